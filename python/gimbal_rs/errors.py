@@ -1,0 +1,43 @@
+"""The typed exceptions of gimbal_rs; the Rust core's errors are converted into these."""
+
+from __future__ import annotations
+
+__all__ = [
+    "GimbalError",
+    "InvalidParameterError",
+    "SingularMassMatrixError",
+    "IntegrationError",
+]
+
+
+class GimbalError(Exception):
+    """Base class of every error gimbal_rs raises on purpose."""
+
+
+class InvalidParameterError(GimbalError, ValueError):
+    """A parameter, initial state, profile or solver option is invalid.
+
+    The message names the offending value, what was expected and how to fix it.
+    """
+
+
+class SingularMassMatrixError(GimbalError):
+    """The mass matrix is singular or numerically singular: some coordinate has no inertia.
+
+    This is the report's balanced point-mass camera: its centre of mass sits on the psi axis and,
+    with no rotational inertia, nothing resists psi''. Attributes ``coordinate`` and ``t`` name
+    the coordinate and the time.
+    """
+
+    def __init__(self, message: str, coordinate: str | None = None, t: float | None = None):
+        super().__init__(message)
+        self.coordinate = coordinate
+        self.t = t
+
+
+class IntegrationError(GimbalError):
+    """The integrator could not finish (step size too small, too many steps, non-finite state)."""
+
+    def __init__(self, message: str, t: float | None = None):
+        super().__init__(message)
+        self.t = t

@@ -1,0 +1,204 @@
+"""Gimbal parameters (MODEL.md, 'Bodies, positions, parameters') and rigid-body inertia helpers."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import InvalidParameterError
+
+__all__ = ["GimbalParams", "box_inertia", "cylinder_inertia", "PARAM_LAYOUT"]
+
+# The order in which parameters cross into Rust (`_core`); keep in step with src/params.rs.
+PARAM_LAYOUT = (
+    "m1", "m2", "m3", "mc", "L1a", "L1b", "L2a", "L2b", "Lcam", "Hcam", "g", "h0",
+    "camera_offset[3]", "I2[9]", "I3[9]", "Ic[9]", "damping[3]",
+)  # fmt: skip
+
+_AXES = {"x": 0, "y": 1, "z": 2}
+
+
+def box_inertia(m: float, lx: float, ly: float, lz: float) -> NDArray[np.float64]:
+    """Inertia tensor (3, 3) of a solid box of mass ``m`` and edges ``lx, ly, lz`` about its centre.
+
+    The box's edges lie along the body frame's x, y and z axes.
+    """
+    for name, v in (("m", m), ("lx", lx), ("ly", ly), ("lz", lz)):
+        if not math.isfinite(v) or v < 0:
+            raise InvalidParameterError(f"box_inertia: {name} = {v!r} must be finite and >= 0")
+    return (m / 12.0) * np.diag([ly**2 + lz**2, lx**2 + lz**2, lx**2 + ly**2])
+
+
+def cylinder_inertia(m: float, r: float, h: float, axis: str = "z") -> NDArray[np.float64]:
+    """Inertia tensor (3, 3) of a solid cylinder (mass ``m``, radius ``r``, height ``h``).
+
+    ``axis`` ('x', 'y' or 'z') is the body-frame axis the cylinder's symmetry axis lies along.
+    """
+    if axis not in _AXES:
+        raise InvalidParameterError(f"cylinder_inertia: axis = {axis!r}; expected 'x', 'y' or 'z'")
+    for name, v in (("m", m), ("r", r), ("h", h)):
+        if not math.isfinite(v) or v < 0:
+            raise InvalidParameterError(f"cylinder_inertia: {name} = {v!r} must be finite and >= 0")
+    axial = 0.5 * m * r**2
+    transverse = m * (3.0 * r**2 + h**2) / 12.0
+    d = [transverse] * 3
+    d[_AXES[axis]] = axial
+    return np.diag(d)
+
+
+def _zeros33() -> NDArray[np.float64]:
+    return np.zeros((3, 3))
+
+
+@dataclass(frozen=True, eq=False)
+class GimbalParams:
+    """Physical parameters of the 2.5-axis gimbal; defaults are MODEL.md's.
+
+    Masses in kg, lengths in m. ``camera_offset`` is the camera's centre of mass in frame C
+    relative to motor 3 (default ``[Lcam/3, 0, Hcam/2]``). ``I2``, ``I3``, ``Ic`` are the
+    rotational inertia tensors (3, 3) of motor 2 (in frame A), motor 3 (in B) and the camera
+    (in C) about their own centres of mass; zero tensors give the report's point-mass model.
+    ``damping`` holds the viscous joint damping (N m s/rad) of the rho, phi and psi joints.
+    """
+
+    m1: float = 0.35
+    m2: float = 0.25
+    m3: float = 0.25
+    mc: float = 0.80
+    L1a: float = 0.12
+    L1b: float = 0.15
+    L2a: float = 0.12
+    L2b: float = 0.10
+    Lcam: float = 0.12
+    Hcam: float = 0.08
+    g: float = 9.81
+    h0: float = 0.0
+    camera_offset: ArrayLike | None = None
+    I2: ArrayLike = field(default_factory=_zeros33)
+    I3: ArrayLike = field(default_factory=_zeros33)
+    Ic: ArrayLike = field(default_factory=_zeros33)
+    damping: ArrayLike = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        for f in ("m1", "m2", "m3", "mc", "L1a", "L1b", "L2a", "L2b", "Lcam", "Hcam", "g", "h0"):
+            v = getattr(self, f)
+            try:
+                fv = float(v)
+            except (TypeError, ValueError):
+                raise InvalidParameterError(
+                    f"GimbalParams.{f} = {v!r}: expected a real number"
+                ) from None
+            object.__setattr__(self, f, fv)
+        if self.camera_offset is None:
+            c = np.array([self.Lcam / 3.0, 0.0, self.Hcam / 2.0])
+        else:
+            c = _as_array("camera_offset", self.camera_offset, (3,))
+        object.__setattr__(self, "camera_offset", c)
+        for f in ("I2", "I3", "Ic"):
+            object.__setattr__(self, f, _as_array(f, getattr(self, f), (3, 3)))
+        object.__setattr__(self, "damping", _as_array("damping", self.damping, (3,)))
+        # Full physical validation (signs, positive semi-definiteness, triangle inequality)
+        # lives in the Rust core so that every entry point shares it.
+        from . import _core
+
+        _core.validate_params(self.to_array())
+
+    # -- presets -------------------------------------------------------------------------------
+    @classmethod
+    def balanced(cls, **overrides: object) -> GimbalParams:
+        """MODEL.md's balanced preset: ``L2a = L1a``, ``camera_offset = [0, 0, L2b]``, the camera a
+        solid box Lcam x 0.07 x Hcam, motors 2 and 3 solid cylinders (r 0.025 m, h 0.03 m) along
+        their own motor axes (x_A and z_B). Keyword overrides are applied on top (masses and
+        lengths given here also resize the inertias)."""
+        base = cls(**{k: v for k, v in overrides.items() if k in _SCALARS})  # type: ignore[arg-type]
+        kw: dict[str, object] = {
+            "L2a": base.L1a,
+            "camera_offset": np.array([0.0, 0.0, base.L2b]),
+            "Ic": box_inertia(base.mc, base.Lcam, 0.07, base.Hcam),
+            "I2": cylinder_inertia(base.m2, 0.025, 0.03, axis="x"),
+            "I3": cylinder_inertia(base.m3, 0.025, 0.03, axis="z"),
+        }
+        kw.update(overrides)
+        return dataclasses.replace(base, **kw)  # type: ignore[arg-type]
+
+    def replace(self, **changes: object) -> GimbalParams:
+        """A copy with some fields changed (``dataclasses.replace``)."""
+        return dataclasses.replace(self, **changes)  # type: ignore[arg-type]
+
+    # -- geometry ------------------------------------------------------------------------------
+    @property
+    def axes_intersect(self) -> bool:
+        """True when the three motor axes meet in one point (``L2a == L1a``)."""
+        return bool(abs(self.L2a - self.L1a) <= 1e-12 * max(1.0, abs(self.L1a)))
+
+    @property
+    def is_balanced(self) -> bool:
+        """True when the axes meet and the camera's centre of mass is at their common point."""
+        c = np.asarray(self.camera_offset)
+        return self.axes_intersect and bool(np.allclose(c, [0.0, 0.0, self.L2b], atol=1e-12))
+
+    @property
+    def total_mass(self) -> float:
+        return self.m1 + self.m2 + self.m3 + self.mc
+
+    def to_array(self) -> NDArray[np.float64]:
+        """The flat float64 layout (``PARAM_LAYOUT``) the Rust core takes."""
+        return np.concatenate(
+            [
+                [self.m1, self.m2, self.m3, self.mc, self.L1a, self.L1b, self.L2a, self.L2b,
+                 self.Lcam, self.Hcam, self.g, self.h0],
+                np.asarray(self.camera_offset).ravel(),
+                np.asarray(self.I2).ravel(),
+                np.asarray(self.I3).ravel(),
+                np.asarray(self.Ic).ravel(),
+                np.asarray(self.damping).ravel(),
+            ]
+        ).astype(np.float64)  # fmt: skip
+
+    def to_dict(self) -> dict[str, object]:
+        """Plain-Python fields (lists for arrays), e.g. for TOML/JSON output."""
+        out: dict[str, object] = {}
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            out[f.name] = np.asarray(v).tolist() if isinstance(v, np.ndarray) else v
+        return out
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, GimbalParams):
+            return NotImplemented
+        return bool(np.array_equal(self.to_array(), other.to_array()))
+
+    def __repr__(self) -> str:
+        parts = []
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, np.ndarray):
+                if not v.any():
+                    continue
+                v = np.round(v, 12).tolist()
+            parts.append(f"{f.name}={v!r}")
+        return f"GimbalParams({', '.join(parts)})"
+
+
+_SCALARS = ("m1", "m2", "m3", "mc", "L1a", "L1b", "L2a", "L2b", "Lcam", "Hcam", "g", "h0")
+
+
+def _as_array(name: str, value: object, shape: Sequence[int]) -> NDArray[np.float64]:
+    try:
+        a = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InvalidParameterError(
+            f"GimbalParams.{name}: expected an array of shape {tuple(shape)} of real numbers, "
+            f"got {value!r}"
+        ) from None
+    if a.shape != tuple(shape):
+        raise InvalidParameterError(
+            f"GimbalParams.{name}: expected shape {tuple(shape)}, got shape {a.shape}"
+        )
+    a.setflags(write=False)
+    return a
