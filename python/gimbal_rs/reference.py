@@ -95,7 +95,7 @@ def _elementary(axis: str, a: Any) -> Any:
     return sp.Matrix([[c, -s, 0], [s, c, 0], [0, 0, 1]])
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _rate_rule(axis: str) -> tuple[Any, Any, Any, Any]:
     """Body-frame rate after appending the elementary factor ``S = R_axis(alpha)`` to a chain
     whose body-frame rate is ``w``: from ``skew(w') = S^T skew(w) S + S^T S'``.
@@ -304,7 +304,7 @@ def _sources(kind: str) -> dict[str, str]:
     return src
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _compiled(kind: str) -> dict[str, Callable[..., Any]]:
     out = {}
     for name, src in _sources(kind).items():
@@ -353,9 +353,7 @@ def _torque_profiles(torques: Sequence[Profile | float] | None) -> list[Profile]
         return None
     tq = list(torques)
     if len(tq) != 3:
-        raise InvalidParameterError(
-            f"torques: expected 3 entries (rho, phi, psi), got {len(tq)}"
-        )
+        raise InvalidParameterError(f"torques: expected 3 entries (rho, phi, psi), got {len(tq)}")
     return [as_profile(x, f"torques[{k}]") for k, x in enumerate(tq)]
 
 
