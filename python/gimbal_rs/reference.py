@@ -260,10 +260,16 @@ def _cache_dir() -> Path | None:
 
 @functools.lru_cache(maxsize=1)
 def _cache_key() -> str:
-    import sympy as sp
+    from importlib.metadata import PackageNotFoundError, version
 
+    try:
+        sympy_version = version("sympy")  # without importing sympy on the warm path
+    except PackageNotFoundError:  # pragma: no cover - sympy vendored or renamed
+        import sympy
+
+        sympy_version = sympy.__version__
     h = hashlib.sha256(Path(__file__).read_bytes())
-    h.update(sp.__version__.encode())
+    h.update(sympy_version.encode())
     return h.hexdigest()[:16]
 
 
