@@ -401,3 +401,21 @@ def test_bad_inputs_are_refused():
         ref.forcing(GimbalParams(), [0.0] * 3, [0.0] * 3, torques=[0.0, 1.0])
     with pytest.raises(ValueError, match="x"):
         ref.mass_matrix(GimbalParams(), [0.0] * 3, base=ForceDrivenBase())
+
+
+def test_report_hand_velocity_of_motor_3_misses_the_parent_rotation():
+    """MODEL.md: the report's v_m3 = v_m2 + R_B [0, L2b phi', 0] leaves out frame A's rotation.
+    It agrees with the reference's total derivative when rho' = 0 and not otherwise."""
+    p = GimbalParams()
+    q = np.array([0.4, 0.7, -0.3])
+
+    def report_v3(qd):
+        k = ref.kinematics(p, q, qd)
+        v2 = k["R_A"] @ np.array([0.0, p.L1a * qd[0], 0.0])
+        _close(v2, k["v2"], 1e-13)  # the report's v_m2 is right on a fixed base
+        return v2 + k["R_B"] @ np.array([0.0, p.L2b * qd[1], 0.0]), k["v3"]
+
+    a, b = report_v3(np.array([0.0, 1.3, 0.5]))
+    _close(a, b, 1e-13)
+    a, b = report_v3(np.array([1.0, 1.3, 0.5]))
+    assert np.linalg.norm(a - b) > 0.05 * np.linalg.norm(b)
