@@ -1,0 +1,194 @@
+"""The ``gimbal-rs`` command line: run the study set or scenario files, list and show scenarios.
+
+``gimbal-rs run`` with no arguments runs the built-in study set (the report's studies and the ones
+it could not do) and writes figures, animations, data and ``summary.md`` into one folder
+(``./gimbal-rs-out`` unless ``--out`` says otherwise).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import sys
+import time
+from collections.abc import Sequence
+
+from .errors import GimbalError
+
+__all__ = ["main", "build_parser", "DEFAULT_OUT"]
+
+#: The default output folder of ``gimbal-rs run``.
+DEFAULT_OUT = "gimbal-rs-out"
+
+_EPILOG = """examples:
+  gimbal-rs run                          # the built-in study set into ./gimbal-rs-out
+  gimbal-rs run balance --out balance-out
+  gimbal-rs run my_scenario.toml --t-end 1
+  gimbal-rs list
+  gimbal-rs show handheld > my_handheld.toml
+  gimbal-rs check my_handheld.toml
+"""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser (sub-commands run, list, show, check, and montecarlo if present)."""
+    from . import scenario
+
+    parser = argparse.ArgumentParser(
+        prog="gimbal-rs",
+        description="Dynamics of a 2.5-axis hand-held camera gimbal: run studies, write figures.",
+        epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    run = sub.add_parser(
+        "run",
+        help="run scenarios and write their figures, animations, data and summary",
+        description="Run scenarios (shipped names or TOML files; none = the built-in study set: "
+        f"{', '.join(scenario.BUILTIN_STUDY)}) and write one output folder.",
+    )
+    run.add_argument(
+        "scenarios",
+        nargs="*",
+        metavar="SCENARIO_OR_FILE",
+        help="shipped scenario name or path to a .toml file",
+    )
+    run.add_argument(
+        "-o",
+        "--out",
+        default=DEFAULT_OUT,
+        metavar="DIR",
+        help=f"output folder (default: ./{DEFAULT_OUT})",
+    )
+    run.add_argument(
+        "--t-end",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="shorten every run to this duration (quick looks, tests)",
+    )
+    run.add_argument(
+        "--frames",
+        type=int,
+        default=None,
+        metavar="N",
+        help="animation frames (overrides the scenarios' [output] frames)",
+    )
+    run.add_argument("--no-animation", action="store_true", help="skip animations and stills")
+    run.add_argument("-q", "--quiet", action="store_true", help="no progress lines on stderr")
+    run.set_defaults(func=_cmd_run)
+
+    lst = sub.add_parser("list", help="list the shipped scenarios")
+    lst.set_defaults(func=_cmd_list)
+
+    show = sub.add_parser("show", help="print a shipped scenario's TOML (a template to edit)")
+    show.add_argument("name", metavar="NAME", help="shipped scenario name")
+    show.add_argument(
+        "--resolved",
+        action="store_true",
+        help="print the fully resolved form (every variant spelled out, radians)",
+    )
+    show.set_defaults(func=_cmd_show)
+
+    check = sub.add_parser("check", help="validate scenario files without running them")
+    check.add_argument("scenarios", nargs="+", metavar="SCENARIO_OR_FILE")
+    check.set_defaults(func=_cmd_check)
+
+    mc = _montecarlo_module()
+    if mc is not None:
+        mc.add_parser(sub)
+    return parser
+
+
+def _montecarlo_module() -> object | None:
+    """``gimbal_rs.montecarlo_cli`` if it exists (its own import errors are not hidden)."""
+    name = f"{__package__ or 'gimbal_rs'}.montecarlo_cli"
+    if importlib.util.find_spec(name) is None:
+        return None
+    return importlib.import_module(name)
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from . import scenario
+
+    names = args.scenarios or list(scenario.BUILTIN_STUDY)
+    scenarios = [scenario.load(n) for n in names]  # validate everything before running
+    if args.t_end is not None or args.frames is not None:
+        scenarios = [s.with_horizon(args.t_end, args.frames) for s in scenarios]
+    progress = None if args.quiet else _progress
+    t0 = time.perf_counter()
+    # An earlier gimbal-rs output folder is replaced (only once everything succeeded); any other
+    # non-empty folder is refused.
+    scenario.run_study(
+        scenarios, args.out, animate=not args.no_animation, overwrite=True, progress=progress
+    )
+    if not args.quiet:
+        _progress(
+            f"wrote {args.out}/ (summary.md, {len(scenarios)} scenario folder"
+            f"{'s' if len(scenarios) != 1 else ''}) in {time.perf_counter() - t0:.1f} s"
+        )
+    return 0
+
+
+def _cmd_list(args: argparse.Namespace) -> int:
+    from . import scenario
+
+    names = scenario.builtin_names()
+    width = max(map(len, names))
+    for n in names:
+        s = scenario.load(n)
+        print(
+            f"{n:<{width}}  {len(s.variants)} variant{'s' if len(s.variants) != 1 else ' '}  "
+            f"{s.title}"
+        )
+    return 0
+
+
+def _cmd_show(args: argparse.Namespace) -> int:
+    from . import scenario
+
+    if args.resolved:
+        print(scenario.to_toml(scenario.load(args.name).resolved()), end="")
+    else:
+        print(scenario.builtin_text(args.name), end="")
+    return 0
+
+
+def _cmd_check(args: argparse.Namespace) -> int:
+    from . import scenario
+
+    for n in args.scenarios:
+        s = scenario.load(n)
+        print(f"{n}: ok ({len(s.variants)} variant{'s' if len(s.variants) != 1 else ''})")
+    return 0
+
+
+def _progress(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``gimbal-rs`` console script; returns the exit status.
+
+    0 on success, 1 when a scenario is invalid or a run fails (the reason on stderr), 2 for
+    command-line usage errors, 130 when interrupted.
+    """
+    parser = build_parser()
+    args = parser.parse_args(None if argv is None else list(argv))
+    try:
+        return int(args.func(args))
+    except GimbalError as e:
+        print(f"gimbal-rs {args.command}: error: {e}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"gimbal-rs {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:  # e.g. `gimbal-rs show x | head`
+        return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

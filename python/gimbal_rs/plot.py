@@ -1,0 +1,601 @@
+"""Figures, stills and the 3D animation of simulation results (matplotlib, headless Agg).
+
+Every function takes one result or several labelled ones (``[("balanced", res1), ...]`` or a
+``{label: result}`` mapping) and returns a :class:`matplotlib.figure.Figure` that is not attached
+to pyplot: save it with ``fig.savefig(path)``; nothing here touches pyplot's global state.
+
+>>> from gimbal_rs import plot  # doctest: +SKIP
+>>> plot.angles({"released at 30 deg": result}).savefig("angles.png")  # doctest: +SKIP
+>>> plot.animate(result, "gimbal.gif")  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from numpy.typing import NDArray
+
+__all__ = [
+    "angles",
+    "rates",
+    "direction",
+    "camera_force",
+    "joint_forces",
+    "energy",
+    "lock",
+    "base_motion",
+    "figure",
+    "FIGURES",
+    "stills",
+    "still",
+    "animate",
+    "camera_azimuth_elevation",
+]
+
+Runs = Any  # a result, a sequence of results or of (label, result) pairs, or a mapping
+Named = list[tuple[str, Any]]
+FloatArray = NDArray[np.float64]
+
+_UNITS = {"rho": "deg", "phi": "deg", "psi": "deg", "x": "m"}
+_SYMBOL = {"rho": "ρ", "phi": "φ", "psi": "ψ", "x": "x"}
+
+
+# -- helpers -----------------------------------------------------------------------------------
+def _named(runs: Runs) -> Named:
+    """Normalise the accepted forms of ``runs`` to a list of (label, result)."""
+    if hasattr(runs, "t") and hasattr(runs, "q"):
+        return [("", runs)]
+    if isinstance(runs, Mapping):
+        return [(str(k), v) for k, v in runs.items()]
+    out: Named = []
+    for i, r in enumerate(runs):
+        if isinstance(r, tuple) and len(r) == 2:
+            out.append((str(r[0]), r[1]))
+        else:
+            out.append((f"run {i + 1}", r))
+    if not out:
+        raise ValueError("no results to plot")
+    return out
+
+
+def _new_figure(
+    nrows: int, ncols: int = 1, *, height: float = 1.9, width: float = 8.0, sharex: bool = True
+) -> tuple[Figure, NDArray[Any]]:
+    fig = Figure(figsize=(width, 0.8 + height * nrows), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(nrows, ncols, sharex=sharex, squeeze=False)
+    return fig, axes
+
+
+def _finish(fig: Figure, axes: NDArray[Any], named: Named, title: str | None, what: str) -> Figure:
+    """Common decoration: time label, grid, one legend of the variants, a title."""
+    for ax in axes[-1]:
+        ax.set_xlabel("time t (s)")
+    for ax in axes.flat:
+        ax.grid(True, alpha=0.3)
+    labels = [lab for lab, _ in named if lab]
+    if labels:
+        handles, labs = axes.flat[0].get_legend_handles_labels()
+        if handles:
+            axes.flat[0].legend(
+                handles, labs, loc="best", fontsize="small", ncols=2 if len(labs) > 3 else 1
+            )
+    fig.suptitle(what if not title else f"{title}\n{what}", fontsize="medium")
+    return fig
+
+
+def _colors(n: int) -> list[str]:
+    base = ["C0", "C1", "C2", "C3", "C4", "C5", "C6", "C7", "C8", "C9"]
+    return [base[i % len(base)] for i in range(n)]
+
+
+def _coord_values(res: Any, j: int, name: str, rate: bool) -> FloatArray:
+    a = np.asarray(res.qd if rate else res.q)[:, j]
+    return np.degrees(a) if name != "x" else a
+
+
+def _coordinates(named: Named) -> tuple[str, ...]:
+    coords: tuple[str, ...] = ()
+    for _, r in named:
+        c = tuple(r.coordinates)
+        if len(c) > len(coords):
+            coords = c
+    return coords
+
+
+# -- time-series figures -----------------------------------------------------------------------
+def angles(runs: Runs, *, title: str | None = None) -> Figure:
+    """Joint angles rho, phi, psi (deg) over time, and the base coordinate x (m) if present."""
+    return _coords_figure(runs, rate=False, title=title)
+
+
+def rates(runs: Runs, *, title: str | None = None) -> Figure:
+    """Joint rates (deg/s) over time, and the base velocity x' (m/s) if present."""
+    return _coords_figure(runs, rate=True, title=title)
+
+
+def _coords_figure(runs: Runs, *, rate: bool, title: str | None) -> Figure:
+    named = _named(runs)
+    coords = _coordinates(named)
+    fig, axes = _new_figure(len(coords))
+    for (label, res), color in zip(named, _colors(len(named)), strict=True):
+        for j, c in enumerate(res.coordinates):
+            axes[coords.index(c), 0].plot(
+                res.t, _coord_values(res, j, c, rate), color=color, lw=1.2, label=label or None
+            )
+    for i, c in enumerate(coords):
+        unit = _UNITS[c] + ("/s" if rate else "")
+        sym = _SYMBOL[c] + ("'" if rate else "")
+        axes[i, 0].set_ylabel(f"{sym} ({unit})")
+    what = "Joint rates" if rate else "Joint angles"
+    if "x" in coords:
+        what += " and base " + ("velocity" if rate else "displacement")
+    return _finish(fig, axes, named, title, what)
+
+
+def camera_azimuth_elevation(d: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Azimuth (about k, from i, unwrapped) and elevation (above the horizontal plane) in deg of
+    the camera's pointing direction ``d`` (n, 3)."""
+    d = np.asarray(d, dtype=np.float64)
+    az = np.degrees(np.unwrap(np.arctan2(d[:, 1], d[:, 0])))
+    el = np.degrees(np.arcsin(np.clip(d[:, 2], -1.0, 1.0)))
+    return az, el
+
+
+def direction(runs: Runs, *, title: str | None = None) -> Figure:
+    """The camera's pointing direction x_C as azimuth and elevation (deg) over time."""
+    named = _named(runs)
+    fig, axes = _new_figure(2)
+    for (label, res), color in zip(named, _colors(len(named)), strict=True):
+        az, el = camera_azimuth_elevation(res.d)
+        axes[0, 0].plot(res.t, az, color=color, lw=1.2, label=label or None)
+        axes[1, 0].plot(res.t, el, color=color, lw=1.2)
+    axes[0, 0].set_ylabel("azimuth (deg)")
+    axes[1, 0].set_ylabel("elevation (deg)")
+    return _finish(fig, axes, named, title, "Camera pointing direction (lens axis x_C)")
+
+
+def camera_force(runs: Runs, *, title: str | None = None) -> Figure:
+    """The force the gimbal exerts on the camera, in frame C (N): its three components and its
+    magnitude, with the camera's weight mc g for reference (the report's balance figure)."""
+    named = _named(runs)
+    fig, axes = _new_figure(4, height=1.7)
+    weights = set()
+    for (label, res), color in zip(named, _colors(len(named)), strict=True):
+        f = np.asarray(res.F_cam)
+        for i in range(3):
+            axes[i, 0].plot(res.t, f[:, i], color=color, lw=1.1, label=label or None)
+        axes[3, 0].plot(res.t, np.linalg.norm(f, axis=1), color=color, lw=1.2)
+        p = getattr(res, "params", None)
+        if p is not None:
+            weights.add(round(float(p.mc) * float(p.g), 9))
+    for i, comp in enumerate(("x_C", "y_C", "z_C")):
+        axes[i, 0].set_ylabel(f"F along {comp} (N)")
+    axes[3, 0].set_ylabel("|F_cam| (N)")
+    for w in sorted(weights):
+        axes[3, 0].axhline(w, color="0.4", ls=":", lw=1.0)
+        axes[3, 0].annotate(
+            f"weight mc·g = {w:.2f} N",
+            (0.995, w),
+            xycoords=("axes fraction", "data"),
+            ha="right",
+            va="bottom",
+            fontsize="x-small",
+            color="0.3",
+        )
+    return _finish(fig, axes, named, title, "Force on the camera, in frame C")
+
+
+def joint_forces(runs: Runs, *, title: str | None = None) -> Figure:
+    """Magnitudes of the joint reaction forces F_C (on the camera), F_A2 (on arm 2 and motor 3)
+    and F_A1 (on arm 1 and motor 2), in N."""
+    named = _named(runs)
+    fig, axes = _new_figure(3, height=1.7)
+    names = (
+        ("F_C", "camera joint |F_C| (N)"),
+        ("F_A2", "arm 2 joint |F_A2| (N)"),
+        ("F_A1", "arm 1 joint |F_A1| (N)"),
+    )
+    for (label, res), color in zip(named, _colors(len(named)), strict=True):
+        for i, (f, _) in enumerate(names):
+            axes[i, 0].plot(
+                res.t,
+                np.linalg.norm(np.asarray(getattr(res, f)), axis=1),
+                color=color,
+                lw=1.1,
+                label=label or None,
+            )
+    for i, (_, lab) in enumerate(names):
+        axes[i, 0].set_ylabel(lab)
+    return _finish(fig, axes, named, title, "Joint reaction forces (parent on child)")
+
+
+def energy(runs: Runs, *, title: str | None = None) -> Figure:
+    """Total energy change E(t) - E(0) (J) and kinetic energy T (J) over time; the change is the
+    integrator's drift when nothing drives or damps the gimbal."""
+    named = _named(runs)
+    fig, axes = _new_figure(2)
+    for (label, res), color in zip(named, _colors(len(named)), strict=True):
+        e = np.asarray(res.E)
+        axes[0, 0].plot(res.t, e - e[0], color=color, lw=1.2, label=label or None)
+        axes[1, 0].plot(res.t, res.T, color=color, lw=1.2)
+    axes[0, 0].set_ylabel("E − E(0) (J)")
+    axes[0, 0].ticklabel_format(axis="y", style="sci", scilimits=(-3, 3))
+    axes[1, 0].set_ylabel("kinetic energy T (J)")
+    return _finish(fig, axes, named, title, "Energy: drift of E = T + V, and T")
+
+
+def lock(runs: Runs, *, title: str | None = None) -> Figure:
+    """Gimbal lock: the lock index |sin φ| next to the rho and psi rates and their sum.
+
+    Near phi = 0 motor 1's and motor 3's axes align; the camera's orientation then depends on
+    rho + psi only, so rho' and psi' may be large and opposite while their sum stays moderate.
+    """
+    named = _named(runs)
+    fig, axes = _new_figure(4, height=1.6)
+    for (label, res), color in zip(named, _colors(len(named)), strict=True):
+        qd = np.degrees(np.asarray(res.qd))
+        axes[0, 0].plot(res.t, res.lock_index, color=color, lw=1.2, label=label or None)
+        axes[1, 0].plot(res.t, qd[:, 0], color=color, lw=1.1)
+        axes[2, 0].plot(res.t, qd[:, 2], color=color, lw=1.1)
+        axes[3, 0].plot(res.t, qd[:, 0] + qd[:, 2], color=color, lw=1.1)
+    axes[0, 0].set_ylabel("lock index |sin φ| (–)")
+    axes[0, 0].set_ylim(-0.03, 1.03)
+    axes[1, 0].set_ylabel("ρ' (deg/s)")
+    axes[2, 0].set_ylabel("ψ' (deg/s)")
+    axes[3, 0].set_ylabel("ρ' + ψ' (deg/s)")
+    return _finish(fig, axes, named, title, "Gimbal lock: lock index and the ρ, ψ rates")
+
+
+def _base_channels(res: Any) -> tuple[FloatArray, FloatArray]:
+    """Base displacement (n, 3) in m and roll, pitch, yaw (n, 3) in deg from a result."""
+    base = res.base
+    x = None
+    if "x" in tuple(res.coordinates):
+        x = np.asarray(res.q)[:, tuple(res.coordinates).index("x")]
+    p, r = base.pose(res.t, x)
+    r = np.asarray(r)
+    pitch = -np.arcsin(np.clip(r[:, 2, 0], -1.0, 1.0))
+    roll = np.arctan2(r[:, 2, 1], r[:, 2, 2])
+    yaw = np.arctan2(r[:, 1, 0], r[:, 0, 0])
+    ang = np.degrees(np.unwrap(np.stack([roll, pitch, yaw], -1), axis=0))
+    return np.asarray(p), ang
+
+
+def base_motion(runs: Runs, *, title: str | None = None) -> Figure | None:
+    """The base's motion: displacement px, py, pz (mm) and roll, pitch, yaw (deg), plus the
+    driving force (N) in the force-driven mode. None when every base is fixed and untilted."""
+    named = _named(runs)
+    moving = [(lab, r) for lab, r in named if getattr(r.base, "kind", "fixed") != "fixed"]
+    if not moving:
+        return None
+    forced = [(lab, r) for lab, r in named if getattr(r.base, "kind", "") == "force"]
+    nrows = 3 + (1 if forced else 0)
+    fig, axes = _new_figure(nrows, 2, height=1.5, width=10.0)
+    colors = dict(zip([lab for lab, _ in named], _colors(len(named)), strict=True))
+    for label, res in named:
+        c = colors[label]
+        p, ang = _base_channels(res)
+        for i in range(3):
+            axes[i, 0].plot(res.t, 1e3 * p[:, i], color=c, lw=1.1, label=label or None)
+            axes[i, 1].plot(res.t, ang[:, i], color=c, lw=1.1)
+        if forced and getattr(res.base, "kind", "") == "force":
+            axes[3, 0].plot(res.t, res.base.force(res.t), color=c, lw=1.1)
+    for i, s in enumerate(("x", "y", "z")):
+        axes[i, 0].set_ylabel(f"base p{s} (mm)")
+    for i, s in enumerate(("roll", "pitch θ", "yaw")):
+        axes[i, 1].set_ylabel(f"base {s} (deg)")
+    if forced:
+        axes[3, 0].set_ylabel("force on base F (N)")
+        axes[3, 1].set_visible(False)
+        axes[2, 1].set_xlabel("time t (s)")
+        axes[2, 1].xaxis.set_tick_params(labelbottom=True)
+    return _finish(fig, axes, named, title, "Base (handle) motion")
+
+
+#: The figure kinds a scenario may list in ``[output] plots``, by name.
+FIGURES: dict[str, Callable[..., Figure | None]] = {
+    "angles": angles,
+    "rates": rates,
+    "direction": direction,
+    "camera_force": camera_force,
+    "forces": joint_forces,
+    "energy": energy,
+    "lock": lock,
+    "base": base_motion,
+}
+
+
+def figure(kind: str, runs: Runs, *, title: str | None = None) -> Figure | None:
+    """The figure ``kind`` (a key of :data:`FIGURES`) of ``runs``; None if it does not apply."""
+    try:
+        fn = FIGURES[kind]
+    except KeyError:
+        raise ValueError(f"unknown figure {kind!r}; expected one of {', '.join(FIGURES)}") from None
+    return fn(runs, title=title)
+
+
+# -- the 3D gimbal drawing ---------------------------------------------------------------------
+def _rz(a: FloatArray) -> FloatArray:
+    c, s = np.cos(a), np.sin(a)
+    z, o = np.zeros_like(a), np.ones_like(a)
+    return np.stack(
+        [np.stack([c, -s, z], -1), np.stack([s, c, z], -1), np.stack([z, z, o], -1)], -2
+    )
+
+
+def _rx(a: FloatArray) -> FloatArray:
+    c, s = np.cos(a), np.sin(a)
+    z, o = np.zeros_like(a), np.ones_like(a)
+    return np.stack(
+        [np.stack([o, z, z], -1), np.stack([z, c, -s], -1), np.stack([z, s, c], -1)], -2
+    )
+
+
+_BOX_CORNERS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) / 2
+_BOX_FACES = ((0, 1, 3, 2), (4, 5, 7, 6), (0, 1, 5, 4), (2, 3, 7, 6), (0, 2, 6, 4), (1, 3, 7, 5))
+
+
+class _Geometry:
+    """Everything the 3D drawing needs, per output sample, computed once from a result."""
+
+    def __init__(self, res: Any) -> None:
+        p = res.params
+        self.t = np.asarray(res.t)
+        q = np.asarray(res.q)
+        self.R_H = np.asarray(res.R_H)
+        self.R_A = self.R_H @ _rz(q[:, 0])
+        self.R_B = self.R_A @ _rx(q[:, 1])
+        self.R_C = np.asarray(res.R_C)
+        self.p1, self.p2 = np.asarray(res.p1), np.asarray(res.p2)
+        self.p3, self.pc = np.asarray(res.p3), np.asarray(res.pc)
+        self.d = np.asarray(res.d)
+        self.lock = np.asarray(res.lock_index)
+        self.L1b, self.L2a = float(p.L1b), float(p.L2a)
+        self.box = np.array([float(p.Lcam), 0.07, float(p.Hcam)])
+        self.size = max(0.12, float(p.L1a) + float(p.L1b), float(p.L2a) + float(p.L2b))
+
+    def arms(self, i: int) -> FloatArray:
+        """Polyline handle - motor 1 - arm 1 - motor 2 - arm 2 - motor 3 - camera (m, 3)."""
+        p1, p2, p3 = self.p1[i], self.p2[i], self.p3[i]
+        elbow1 = p1 + self.R_A[i] @ np.array([0.0, 0.0, self.L1b])
+        elbow2 = p2 + self.R_B[i] @ np.array([-self.L2a, 0.0, 0.0])
+        return np.array([p1, elbow1, p2, elbow2, p3, self.pc[i]])
+
+    def handle(self, i: int) -> FloatArray:
+        p1 = self.p1[i]
+        return np.array([p1, p1 - self.R_H[i] @ np.array([0.0, 0.0, 0.6 * self.size])])
+
+    def axes_lines(self, i: int) -> list[FloatArray]:
+        """Motor axes (z_H through p1, x_A through p2, z_B through p3) as short segments."""
+        h = 0.35 * self.size
+        out = []
+        for p, a in (
+            (self.p1[i], self.R_H[i][:, 2]),
+            (self.p2[i], self.R_A[i][:, 0]),
+            (self.p3[i], self.R_B[i][:, 2]),
+        ):
+            out.append(np.array([p - h * a, p + h * a]))
+        return out
+
+    def camera_faces(self, i: int) -> list[FloatArray]:
+        corners = self.pc[i] + (_BOX_CORNERS * self.box) @ self.R_C[i].T
+        return [corners[list(f)] for f in _BOX_FACES]
+
+    def lens(self, i: int) -> FloatArray:
+        start = self.pc[i] + 0.5 * self.box[0] * self.d[i]
+        return np.array([start, start + 0.7 * self.size * self.d[i]])
+
+
+class _GimbalArtist:
+    """Artists for one 3D axes, updated in place frame by frame."""
+
+    def __init__(
+        self, ax: Any, geo: _Geometry, *, follow: bool, trail: float = 1.0, bare: bool = False
+    ) -> None:
+        from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
+
+        self.ax, self.geo, self.follow, self.trail = ax, geo, follow, trail
+        self.half = 1.1 * geo.size
+        (self.handle,) = ax.plot([], [], [], color="0.35", lw=6, solid_capstyle="round")
+        (self.arm,) = ax.plot([], [], [], color="0.15", lw=2.5)
+        self.axis_lines = [
+            ax.plot([], [], [], color=c, lw=0.9, ls="--")[0] for c in ("C0", "C1", "C2")
+        ]
+        self.motors = [
+            ax.plot([], [], [], "o", color=c, ms=9, mec="k", mew=0.6)[0] for c in ("C0", "C1", "C2")
+        ]
+        self.box = Poly3DCollection(
+            [np.zeros((4, 3))] * 6, facecolor="0.75", edgecolor="0.1", linewidths=0.6, alpha=0.85
+        )
+        ax.add_collection3d(self.box)
+        (self.lens,) = ax.plot([], [], [], color="C3", lw=2.2)
+        (self.tip,) = ax.plot([], [], [], ">", color="C3", ms=6)
+        (self.path,) = ax.plot([], [], [], color="C3", lw=0.8, alpha=0.45)
+        if bare:
+            # No axis boxes (their tick labels cost half of every frame): a floor grid of
+            # 5 cm squares fixed in the inertial frame shows scale and base motion instead.
+            ax.set_axis_off()
+            lo = np.minimum(geo.p1.min(0), geo.pc.min(0)) - 1.2 * geo.size
+            hi = np.maximum(geo.p1.max(0), geo.pc.max(0)) + 1.2 * geo.size
+            z = float(geo.p1[:, 2].min()) - 0.6 * geo.size
+            xs = np.arange(np.floor(lo[0] / 0.05), np.ceil(hi[0] / 0.05) + 1) * 0.05
+            ys = np.arange(np.floor(lo[1] / 0.05), np.ceil(hi[1] / 0.05) + 1) * 0.05
+            segs = [[(x, ys[0], z), (x, ys[-1], z)] for x in xs]
+            segs += [[(xs[0], y, z), (xs[-1], y, z)] for y in ys]
+            ax.add_collection3d(Line3DCollection(segs, colors="0.8", linewidths=0.5))
+        else:
+            ax.set_xlabel("x (m)", fontsize="x-small", labelpad=-6)
+            ax.set_ylabel("y (m)", fontsize="x-small", labelpad=-6)
+            ax.set_zlabel("z (m)", fontsize="x-small", labelpad=-6)
+            ax.tick_params(labelsize=5, pad=-2)
+        ax.set_box_aspect((1, 1, 1), zoom=1.35 if bare else 1.0)
+        ax.view_init(elev=22, azim=-58)
+        p_all = np.concatenate([geo.p1, geo.pc])
+        self.center0 = 0.5 * (p_all.min(0) + p_all.max(0))
+        self.center0[2] = float(np.mean(geo.p1[:, 2])) + 0.15 * geo.size
+        if not follow:
+            self._limits(self.center0, max(self.half, 0.55 * float(np.ptp(p_all, 0).max())))
+
+    def _limits(self, c: FloatArray, h: float) -> None:
+        self.ax.set_xlim(c[0] - h, c[0] + h)
+        self.ax.set_ylim(c[1] - h, c[1] + h)
+        self.ax.set_zlim(c[2] - h, c[2] + h)
+
+    @staticmethod
+    def _set(line: Any, pts: FloatArray) -> None:
+        line.set_data_3d(pts[:, 0], pts[:, 1], pts[:, 2])
+
+    def update(self, i: int) -> None:
+        g = self.geo
+        self._set(self.handle, g.handle(i))
+        self._set(self.arm, g.arms(i))
+        for line, seg in zip(self.axis_lines, g.axes_lines(i), strict=True):
+            self._set(line, seg)
+        for m, p in zip(self.motors, (g.p1[i], g.p2[i], g.p3[i]), strict=True):
+            self._set(m, p[None, :])
+        self.box.set_verts(g.camera_faces(i))
+        lens = g.lens(i)
+        self._set(self.lens, lens)
+        self._set(self.tip, lens[1:])
+        j0 = int(np.searchsorted(g.t, g.t[i] - self.trail))
+        tips = g.pc[j0 : i + 1] + 0.5 * g.box[0] * g.d[j0 : i + 1] + 0.7 * g.size * g.d[j0 : i + 1]
+        self._set(self.path, tips)
+        if self.follow:
+            c = g.p1[i] + np.array([0.0, 0.0, 0.15 * g.size])
+            self._limits(c, self.half)
+
+
+def _indices(t: FloatArray, times: Sequence[float]) -> list[int]:
+    return [int(np.argmin(np.abs(t - s))) for s in times]
+
+
+def _follow(geo: _Geometry) -> bool:
+    return bool(np.ptp(geo.p1, axis=0).max() > 0.5 * geo.size)
+
+
+def _legend_text(res: Any) -> str:
+    return (
+        "motor axes: blue z_H (ρ), orange x_A (φ), green z_B (ψ); red: lens direction x_C"
+        if res is not None
+        else ""
+    )
+
+
+def still(result: Any, t: float, *, title: str | None = None) -> Figure:
+    """One 3D still frame of ``result`` at the output time nearest ``t`` (s)."""
+    return stills(result, [t], title=title)
+
+
+def stills(result: Any, times: Sequence[float], *, title: str | None = None) -> Figure:
+    """3D still frames of ``result`` at the output times nearest ``times`` (s), side by side
+    (the report's figure 4)."""
+    times = list(times)
+    if not times:
+        raise ValueError("stills: give at least one time")
+    geo = _Geometry(result)
+    n = len(times)
+    ncols = min(n, 4)
+    nrows = math.ceil(n / ncols)
+    fig = Figure(figsize=(3.3 * ncols, 3.4 * nrows + 0.5), layout="constrained")
+    FigureCanvasAgg(fig)
+    follow = _follow(geo)
+    for k, i in enumerate(_indices(geo.t, times)):
+        ax = fig.add_subplot(nrows, ncols, k + 1, projection="3d")
+        art = _GimbalArtist(ax, geo, follow=follow)
+        art.update(i)
+        ax.set_title(f"t = {geo.t[i]:.2f} s, lock index {geo.lock[i]:.2f}", fontsize="small")
+    fig.suptitle((f"{title}\n" if title else "") + _legend_text(result), fontsize="small")
+    return fig
+
+
+def animate(
+    result: Any,
+    path: str | os.PathLike[str],
+    *,
+    frames: int = 72,
+    fps: float | None = None,
+    t_range: tuple[float, float] | None = None,
+    title: str | None = None,
+    dpi: int = 80,
+    mp4: bool | None = None,
+) -> list[Path]:
+    """Write a 3D animation of ``result``: base (handle), arms, motors with their axes, and the
+    camera as a box oriented by R_C with its lens direction.
+
+    Parameters
+    ----------
+    result : simulation result
+        Needs ``t, q, p1, p2, p3, pc, R_H, R_C, d, lock_index, params``.
+    path : path
+        The GIF file to write (Pillow).
+    frames : int
+        Number of frames, spread evenly over ``t_range``.
+    fps : float, optional
+        Frame rate; by default chosen so the animation plays in real time (clamped to 4..25).
+    t_range : (float, float), optional
+        The time window to animate (default: the whole run).
+    title : str, optional
+        Figure title.
+    dpi : int
+        Resolution (the figure is 5 x 5 in).
+    mp4 : bool, optional
+        Also write ``path`` with suffix ``.mp4``; default: when ffmpeg is available.
+
+    Returns
+    -------
+    list of Path
+        The files written (the GIF, and the MP4 if any).
+    """
+    from matplotlib.animation import FFMpegWriter, PillowWriter
+
+    geo = _Geometry(result)
+    t = geo.t
+    lo, hi = (t[0], t[-1]) if t_range is None else t_range
+    frames = max(2, int(frames))
+    idx = _indices(t, np.linspace(lo, hi, frames).tolist())
+    if fps is None:
+        fps = min(25.0, max(4.0, (frames - 1) / max(hi - lo, 1e-9)))
+    fig = Figure(figsize=(5, 5))
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(projection="3d")
+    fig.subplots_adjust(left=0.0, right=1.0, bottom=0.02, top=0.9)
+    art = _GimbalArtist(ax, geo, follow=_follow(geo), bare=True)
+    head = fig.suptitle("", fontsize="small")
+    fig.text(
+        0.5, 0.015, _legend_text(result) + "; floor grid 5 cm", ha="center", fontsize=6, color="0.3"
+    )
+
+    def draw(i: int) -> None:
+        art.update(i)
+        head.set_text(
+            (f"{title}\n" if title else "")
+            + f"t = {t[i]:5.2f} s   lock index |sin φ| = {geo.lock[i]:.2f}"
+        )
+
+    path = Path(path)
+    written = []
+    writers: list[tuple[Any, Path]] = [(PillowWriter(fps=fps), path)]
+    if mp4 is None:
+        mp4 = FFMpegWriter.isAvailable()
+    if mp4:
+        writers.append(
+            (
+                FFMpegWriter(fps=fps, codec="libx264", extra_args=["-pix_fmt", "yuv420p"]),
+                path.with_suffix(".mp4"),
+            )
+        )
+    for writer, p in writers:
+        with writer.saving(fig, str(p), dpi):
+            for i in idx:
+                draw(i)
+                writer.grab_frame()
+        written.append(p)
+    return written

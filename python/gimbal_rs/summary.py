@@ -1,0 +1,311 @@
+"""Key numbers of simulation results (peak camera force, energy drift, oscillation periods, lock
+index, integrator statistics), the study's ``summary.md``, and NPZ/CSV export of a result."""
+
+from __future__ import annotations
+
+import datetime as _dt
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = [
+    "Oscillation",
+    "oscillation",
+    "energy_drift",
+    "conservative",
+    "write_data",
+    "markdown",
+    "ARRAY_FIELDS",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: The array fields of a result that go into its NPZ file.
+ARRAY_FIELDS = (
+    "t",
+    "y",
+    "q",
+    "qd",
+    "qdd",
+    "p1",
+    "p2",
+    "p3",
+    "pc",
+    "R_H",
+    "R_C",
+    "d",
+    "T",
+    "V",
+    "E",
+    "F_cam",
+    "F_C",
+    "F_A2",
+    "F_A1",
+    "lock_index",
+)
+
+
+@dataclass(frozen=True)
+class Oscillation:
+    """Period and amplitude of one coordinate's oscillation.
+
+    Attributes
+    ----------
+    coordinate : str
+    amplitude : float
+        Half the peak-to-peak range (rad, or m for x).
+    centre : float
+        Middle of the range.
+    period : float
+        Mean time between upward crossings of the centre (s); NaN if fewer than two crossings.
+    cycles : int
+        Number of full cycles the period is averaged over.
+    """
+
+    coordinate: str
+    amplitude: float
+    centre: float
+    period: float
+    cycles: int
+
+
+def oscillation(t: FloatArray, y: FloatArray, coordinate: str = "") -> Oscillation:
+    """Amplitude and period of the oscillation ``y(t)`` about the middle of its range.
+
+    The period is the mean spacing of upward crossings of the centre line, each located by linear
+    interpolation between samples.
+    """
+    t = np.asarray(t, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    lo, hi = float(y.min()), float(y.max())
+    centre = 0.5 * (lo + hi)
+    s = y - centre
+    i = np.flatnonzero((s[:-1] < 0) & (s[1:] >= 0))
+    tc = t[i] - s[i] * (t[i + 1] - t[i]) / (s[i + 1] - s[i])
+    period = float(np.mean(np.diff(tc))) if tc.size >= 2 else math.nan
+    return Oscillation(coordinate, 0.5 * (hi - lo), centre, period, max(0, int(tc.size) - 1))
+
+
+def conservative(result: Any) -> bool:
+    """True when energy must be conserved: fixed base, no damping, no joint torques."""
+    base_fixed = getattr(result.base, "kind", "") == "fixed"
+    damping = np.asarray(getattr(result.params, "damping", np.zeros(3)))
+    return base_fixed and not np.any(damping)
+
+
+def energy_drift(result: Any) -> tuple[float, float]:
+    """``max |E - E(0)|`` (J), and the same relative to the run's energy scale
+    (``max T + max V - min V``)."""
+    e = np.asarray(result.E)
+    drift = float(np.max(np.abs(e - e[0])))
+    v = np.asarray(result.V)
+    scale = float(np.max(result.T) + np.ptp(v))
+    return drift, drift / scale if scale > 0 else math.nan
+
+
+def write_data(result: Any, stem: str | Path, *, csv: bool = True, label: str = "") -> list[Path]:
+    """Write ``result`` to ``stem.npz`` (every array field, the coordinate names and the
+    integrator statistics) and, with ``csv``, its main time series to ``stem.csv``.
+
+    Returns the paths written."""
+    stem = Path(stem)
+    arrays: dict[str, Any] = {
+        f: np.asarray(getattr(result, f))
+        for f in ARRAY_FIELDS
+        if getattr(result, f, None) is not None
+    }
+    arrays["coordinates"] = np.array(result.coordinates)
+    arrays["label"] = np.array(label)
+    for k in ("nfev", "n_accepted", "n_rejected", "status"):
+        arrays[k] = np.array(int(getattr(result, k)))
+    arrays["params"] = np.asarray(result.params.to_array())
+    npz = stem.with_suffix(".npz")
+    np.savez_compressed(npz, **arrays)  # type: ignore[arg-type]
+    out = [npz]
+    if csv:
+        cols: list[tuple[str, FloatArray]] = [("t [s]", result.t)]
+        coords = tuple(result.coordinates)
+        q, qd, qdd = np.asarray(result.q), np.asarray(result.qd), np.asarray(result.qdd)
+        for j, c in enumerate(coords):
+            u = "m" if c == "x" else "rad"
+            cols.append((f"{c} [{u}]", q[:, j]))
+        for j, c in enumerate(coords):
+            u = "m/s" if c == "x" else "rad/s"
+            cols.append((f"{c}_dot [{u}]", qd[:, j]))
+        for j, c in enumerate(coords):
+            u = "m/s^2" if c == "x" else "rad/s^2"
+            cols.append((f"{c}_ddot [{u}]", qdd[:, j]))
+        for name, unit in (("p1", "m"), ("pc", "m"), ("d", "1"), ("F_cam", "N")):
+            a = np.asarray(getattr(result, name))
+            for j, ax in enumerate(("x", "y", "z")):
+                cols.append((f"{name}_{ax} [{unit}]", a[:, j]))
+        cols.append(("F_cam_norm [N]", np.linalg.norm(np.asarray(result.F_cam), axis=1)))
+        for name in ("T", "V", "E"):
+            cols.append((f"{name} [J]", np.asarray(getattr(result, name))))
+        cols.append(("lock_index [1]", np.asarray(result.lock_index)))
+        data = np.column_stack([c for _, c in cols])
+        path = stem.with_suffix(".csv")
+        np.savetxt(
+            path, data, delimiter=",", header=",".join(n for n, _ in cols), comments="", fmt="%.10g"
+        )
+        out.append(path)
+    return out
+
+
+# -- summary.md --------------------------------------------------------------------------------
+def _fmt(x: float, digits: int = 3) -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "–"
+    if x == 0:
+        return "0"
+    if abs(x) >= 1e4 or abs(x) < 1e-3:
+        return f"{x:.{digits - 1}e}"
+    return f"{x:.{digits}g}"
+
+
+def _base_text(result: Any, variant: Any) -> str:
+    kind = getattr(variant.base, "kind", "?")
+    return {"fixed": "fixed", "force": "force-driven", "prescribed": "prescribed"}.get(kind, kind)
+
+
+_SINGULAR_WHY = (
+    "In the report's point-mass model the balanced camera's centre of mass sits on motor 3's "
+    "axis (z_B), and a point mass has no rotational inertia: nothing resists ψ'', so the mass "
+    "matrix has a zero row and column and the equations of motion are ill-posed. The simulator "
+    "refuses to integrate it rather than produce the report's high-frequency force oscillations; "
+    "giving the camera an inertia tensor (the balanced preset does: a solid box) fixes it."
+)
+
+
+def markdown(runs: Sequence[Any], *, total_time: float | None = None) -> str:
+    """The study's ``summary.md`` from a list of :class:`gimbal_rs.scenario.ScenarioRun`."""
+    try:
+        from importlib.metadata import version
+
+        ver = version("gimbal_rs")
+    except Exception:  # pragma: no cover - not installed as a distribution
+        ver = "unknown"
+    lines = ["# gimbal_rs study summary", ""]
+    stamp = _dt.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z")
+    head = f"Written {stamp} by gimbal_rs {ver}"
+    if total_time is not None:
+        head += f"; the whole study took {total_time:.1f} s"
+    lines += [head + ".", ""]
+    lines += ["| scenario | variants | figures |", "| --- | --- | --- |"]
+    for sr in runs:
+        sc = sr.scenario
+        figs = ", ".join(f"[{k}]({sc.name}/{k}.png)" for k in sc.output.plots)
+        if sc.output.animate is not None:
+            figs += f", [animation]({sc.name}/animation.gif)"
+        lines.append(f"| [{sc.name}](#{sc.name.replace('_', '-')}) | {len(sc.variants)} | {figs} |")
+    lines.append("")
+    for sr in runs:
+        lines += _scenario_section(sr)
+    lines += [
+        "## Columns",
+        "",
+        "- *peak \\|F_cam\\|*: largest magnitude of the force the gimbal exerts on the camera "
+        "(N); *range* is its max minus min (a balanced camera on a still base feels only its "
+        "weight mc·g, so its range is ~0).",
+        "- *energy*: for undriven, undamped runs on a fixed base, `max |E − E(0)|` (J) and "
+        "relative to the run's energy scale (max T + range of V): the integrator's drift. For "
+        "driven or damped runs, the change `E(end) − E(0)` (J), which is physics, not drift.",
+        "- *min lock index*: smallest |sin φ| (0 at gimbal lock).",
+        "- *steps*: accepted (rejected) integrator steps; *evals*: right-hand-side evaluations; "
+        "*wall*: time in `simulate`.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def _scenario_section(sr: Any) -> list[str]:
+    sc = sr.scenario
+    lines = [f"## {sc.name}", "", f"**{sc.title}**", ""]
+    if sc.description:
+        lines += [sc.description, ""]
+    lines += [
+        f"Source: `{sc.source}`; resolved config: `{sc.name}/config.toml`; data: "
+        f"`{sc.name}/data/`.",
+        "",
+    ]
+    lines += [
+        "| variant | base | peak \\|F_cam\\| (N) | \\|F_cam\\| range (N) | energy (J) "
+        "| min lock index | steps | evals | wall (ms) |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    notes: list[str] = []
+    for r in sr.runs:
+        v = r.variant
+        res = r.result
+        if res is None:
+            lines.append(
+                f"| {v.label} | {_base_text(None, v)} | singular | – | – | – | – | – "
+                f"| {r.wall_time * 1e3:.0f} |"
+            )
+            err = r.error
+            where = []
+            if getattr(err, "coordinate", None):
+                where.append(f"coordinate `{err.coordinate}`")
+            if getattr(err, "t", None) is not None:
+                where.append(f"t = {err.t:g} s")
+            notes += [
+                f"**{v.label}: the mass matrix is singular** "
+                f"({type(err).__name__}{', ' + ', '.join(where) if where else ''}). "
+                "The simulator says:",
+                "",
+                f"> {err}",
+                "",
+                _SINGULAR_WHY,
+                "",
+            ]
+            if v.description:
+                notes[-1:-1] = [v.description, ""]
+            continue
+        fmag = np.linalg.norm(np.asarray(res.F_cam), axis=1)
+        if conservative(res):
+            drift, rel = energy_drift(res)
+            etext = f"drift {_fmt(drift)} ({_fmt(rel)} rel.)"
+        else:
+            e = np.asarray(res.E)
+            etext = f"Δ {_fmt(float(e[-1] - e[0]))} (driven)"
+        lines.append(
+            f"| {v.label} | {_base_text(res, v)} | {_fmt(float(fmag.max()))} "
+            f"| {_fmt(float(np.ptp(fmag)))} | {etext} | {_fmt(float(np.min(res.lock_index)))} "
+            f"| {res.n_accepted} ({res.n_rejected}) | {res.nfev} | {r.wall_time * 1e3:.0f} |"
+        )
+    lines.append("")
+    described = [r for r in sr.runs if r.variant.description and r.result is not None]
+    if described:
+        lines += [f"- *{r.variant.label}*: {r.variant.description}" for r in described]
+        lines.append("")
+    lines += notes
+    if sc.output.oscillation:
+        lines += _oscillation_table(sr)
+    return lines
+
+
+def _oscillation_table(sr: Any) -> list[str]:
+    lines = [
+        "Oscillation of each joint angle (amplitude = half the peak-to-peak range; period = "
+        "mean time between upward crossings of the range's centre):",
+        "",
+        "| variant | coordinate | amplitude (deg) | centre (deg) | period (s) | cycles |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    for r in sr.completed():
+        res = r.result
+        for j, c in enumerate(tuple(res.coordinates)[:3]):
+            o = oscillation(res.t, np.asarray(res.q)[:, j], c)
+            if math.degrees(o.amplitude) < 0.5:
+                continue
+            lines.append(
+                f"| {r.variant.label} | {c} | {math.degrees(o.amplitude):.2f} | "
+                f"{math.degrees(o.centre):.2f} | {_fmt(o.period, 4)} | {o.cycles} |"
+            )
+    lines.append("")
+    return lines
