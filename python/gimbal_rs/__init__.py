@@ -1,0 +1,41 @@
+"""gimbal_rs: fast dynamics of a 2.5-axis hand-held camera gimbal (Rust core, Python studies).
+
+>>> import gimbal_rs as g
+>>> r = g.simulate(g.GimbalParams(), [0.3, 0.5, 0.2], [0, 0, 0], (0.0, 1.0))
+>>> r.success
+True
+"""
+
+from __future__ import annotations
+
+from . import profiles
+from ._core import __version__
+from .base import Base, FixedBase, ForceDrivenBase, PrescribedBase
+from .errors import (
+    GimbalError,
+    IntegrationError,
+    InvalidParameterError,
+    SingularMassMatrixError,
+)
+from .params import GimbalParams, box_inertia, cylinder_inertia
+from .simulate import SimulationResult, forcing, mass_matrix, simulate
+
+__all__ = [
+    "__version__",
+    "GimbalParams",
+    "box_inertia",
+    "cylinder_inertia",
+    "Base",
+    "FixedBase",
+    "ForceDrivenBase",
+    "PrescribedBase",
+    "profiles",
+    "simulate",
+    "mass_matrix",
+    "forcing",
+    "SimulationResult",
+    "GimbalError",
+    "InvalidParameterError",
+    "SingularMassMatrixError",
+    "IntegrationError",
+]

@@ -1,0 +1,774 @@
+//! Dormand-Prince 5(4) with FSAL, scipy-RK45-compatible error norm, step-size control and dense
+//! output, over stack-allocated nalgebra vectors.
+//!
+//! The design follows scipy's `scipy/integrate/_ivp/rk.py` (RK45) so that, on the same problem
+//! and tolerances, the accepted and rejected step counts agree with scipy's: the same initial-step
+//! heuristic (Hairer, Norsett & Wanner, "Solving ODEs I", II.4), the same RMS error norm, the same
+//! safety factor and step-factor limits, the same FSAL bookkeeping.
+
+use crate::error::{CoreError, Result};
+use nalgebra::SVector;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// The Dormand-Prince 5(4) tableau (Dormand & Prince 1980; Shampine 1986 for the dense output).
+pub mod tableau {
+    pub const STAGES: usize = 6;
+    pub const C: [f64; 6] = [0.0, 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0, 1.0];
+    pub const A: [[f64; 5]; 6] = [
+        [0.0, 0.0, 0.0, 0.0, 0.0],
+        [1.0 / 5.0, 0.0, 0.0, 0.0, 0.0],
+        [3.0 / 40.0, 9.0 / 40.0, 0.0, 0.0, 0.0],
+        [44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0, 0.0, 0.0],
+        [
+            19372.0 / 6561.0,
+            -25360.0 / 2187.0,
+            64448.0 / 6561.0,
+            -212.0 / 729.0,
+            0.0,
+        ],
+        [
+            9017.0 / 3168.0,
+            -355.0 / 33.0,
+            46732.0 / 5247.0,
+            49.0 / 176.0,
+            -5103.0 / 18656.0,
+        ],
+    ];
+    /// Fifth-order weights (the propagated solution).
+    pub const B: [f64; 6] = [
+        35.0 / 384.0,
+        0.0,
+        500.0 / 1113.0,
+        125.0 / 192.0,
+        -2187.0 / 6784.0,
+        11.0 / 84.0,
+    ];
+    /// Error weights: B minus the embedded fourth-order weights, over the 7 FSAL stages.
+    pub const E: [f64; 7] = [
+        -71.0 / 57600.0,
+        0.0,
+        71.0 / 16695.0,
+        -71.0 / 1920.0,
+        17253.0 / 339200.0,
+        -22.0 / 525.0,
+        1.0 / 40.0,
+    ];
+    /// Dense-output coefficients: y(t_old + x h) = y_old + h sum_j (K^T P)_j x^(j+1).
+    pub const P: [[f64; 4]; 7] = [
+        [
+            1.0,
+            -8048581381.0 / 2820520608.0,
+            8663915743.0 / 2820520608.0,
+            -12715105075.0 / 11282082432.0,
+        ],
+        [0.0, 0.0, 0.0, 0.0],
+        [
+            0.0,
+            131558114200.0 / 32700410799.0,
+            -68118460800.0 / 10900136933.0,
+            87487479700.0 / 32700410799.0,
+        ],
+        [
+            0.0,
+            -1754552775.0 / 470086768.0,
+            14199869525.0 / 1410260304.0,
+            -10690763975.0 / 1880347072.0,
+        ],
+        [
+            0.0,
+            127303824393.0 / 49829197408.0,
+            -318862633887.0 / 49829197408.0,
+            701980252875.0 / 199316789632.0,
+        ],
+        [
+            0.0,
+            -282668133.0 / 205662961.0,
+            2019193451.0 / 616988883.0,
+            -1453857185.0 / 822651844.0,
+        ],
+        [
+            0.0,
+            40617522.0 / 29380423.0,
+            -110615467.0 / 29380423.0,
+            69997945.0 / 29380423.0,
+        ],
+    ];
+    /// Order of the error estimator; the step-size exponent is -1 / (ORDER + 1).
+    pub const ERROR_ESTIMATOR_ORDER: i32 = 4;
+}
+
+/// Step-size control constants (scipy's values).
+pub const SAFETY: f64 = 0.9;
+pub const MIN_FACTOR: f64 = 0.2;
+pub const MAX_FACTOR: f64 = 10.0;
+const ERROR_EXPONENT: f64 = -1.0 / (tableau::ERROR_ESTIMATOR_ORDER as f64 + 1.0);
+/// rtol below this is raised to it (scipy does the same: 100 machine epsilons).
+pub const MIN_RTOL: f64 = 100.0 * f64::EPSILON;
+/// How many steps pass between checks of the cancel flag.
+const CANCEL_CHECK_EVERY: usize = 64;
+
+/// Solver options, as scipy's `solve_ivp` names them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SolverOptions {
+    pub rtol: f64,
+    /// One value for every component, or one per component.
+    pub atol: Vec<f64>,
+    pub first_step: Option<f64>,
+    pub max_step: f64,
+    /// Cap on the number of step attempts (accepted plus rejected).
+    pub max_steps: usize,
+}
+
+impl Default for SolverOptions {
+    fn default() -> Self {
+        SolverOptions {
+            rtol: 1e-6,
+            atol: vec![1e-9],
+            first_step: None,
+            max_step: f64::INFINITY,
+            max_steps: 1_000_000,
+        }
+    }
+}
+
+impl SolverOptions {
+    pub fn validate(&self, dim: usize) -> Result<()> {
+        if !(self.rtol > 0.0) || !self.rtol.is_finite() {
+            return Err(CoreError::invalid(
+                "rtol",
+                self.rtol,
+                "must be a finite number > 0 (e.g. 1e-6)",
+            ));
+        }
+        if self.atol.len() != 1 && self.atol.len() != dim {
+            return Err(CoreError::invalid(
+                "atol",
+                format!("{} values", self.atol.len()),
+                format!("give one value or one per state component ({dim})"),
+            ));
+        }
+        if let Some(a) = self.atol.iter().find(|a| !(**a >= 0.0) || !a.is_finite()) {
+            return Err(CoreError::invalid("atol", a, "must be finite and >= 0"));
+        }
+        if !(self.max_step > 0.0) {
+            return Err(CoreError::invalid("max_step", self.max_step, "must be > 0"));
+        }
+        if let Some(h) = self.first_step {
+            if !(h > 0.0) || !h.is_finite() {
+                return Err(CoreError::invalid(
+                    "first_step",
+                    h,
+                    "must be finite and > 0",
+                ));
+            }
+        }
+        if self.max_steps == 0 {
+            return Err(CoreError::invalid("max_steps", 0, "must be >= 1"));
+        }
+        Ok(())
+    }
+}
+
+/// Counters of one integration.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Stats {
+    /// Right-hand-side evaluations by the solver (output evaluations are not counted).
+    pub nfev: usize,
+    pub n_accepted: usize,
+    pub n_rejected: usize,
+}
+
+/// How an integration ended (scipy's `status`: 0 success, -1 failure).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Status {
+    Success,
+    StepSizeTooSmall { t: f64 },
+    TooManySteps { t: f64, max_steps: usize },
+    NonFinite { t: f64 },
+}
+
+impl Status {
+    pub fn code(&self) -> i32 {
+        match self {
+            Status::Success => 0,
+            _ => -1,
+        }
+    }
+
+    pub fn message(&self) -> String {
+        match self {
+            Status::Success => {
+                "The solver successfully reached the end of the integration interval.".to_string()
+            }
+            Status::StepSizeTooSmall { t } => format!(
+                "Required step size is less than spacing between numbers (at t = {t}). The \
+                 motion may be singular there (e.g. a mass matrix close to singular); loosen \
+                 the tolerances or check the model."
+            ),
+            Status::TooManySteps { t, max_steps } => format!(
+                "The solver stopped at t = {t} after max_steps = {max_steps} step attempts; \
+                 raise max_steps or shorten t_span."
+            ),
+            Status::NonFinite { t } => format!(
+                "The state became non-finite (NaN or inf) near t = {t}; the motion blew up."
+            ),
+        }
+    }
+
+    pub fn time(&self) -> Option<f64> {
+        match self {
+            Status::Success => None,
+            Status::StepSizeTooSmall { t }
+            | Status::TooManySteps { t, .. }
+            | Status::NonFinite { t } => Some(*t),
+        }
+    }
+}
+
+/// The method's continuous extension over one accepted step.
+#[derive(Debug, Clone, Copy)]
+pub struct DenseStep<const D: usize> {
+    pub t_old: f64,
+    pub t: f64,
+    h: f64,
+    y_old: SVector<f64, D>,
+    q: [SVector<f64, D>; 4],
+}
+
+impl<const D: usize> DenseStep<D> {
+    fn new(t_old: f64, t: f64, y_old: SVector<f64, D>, k: &[SVector<f64, D>; 7]) -> Self {
+        let mut q = [SVector::<f64, D>::zeros(); 4];
+        for (j, qj) in q.iter_mut().enumerate() {
+            for (i, ki) in k.iter().enumerate() {
+                let p = tableau::P[i][j];
+                if p != 0.0 {
+                    *qj += ki * p;
+                }
+            }
+        }
+        DenseStep {
+            t_old,
+            t,
+            h: t - t_old,
+            y_old,
+            q,
+        }
+    }
+
+    /// The interpolated state at `t` (within the step).
+    #[inline]
+    pub fn eval(&self, t: f64) -> SVector<f64, D> {
+        let x = (t - self.t_old) / self.h;
+        // Horner: y_old + h x (q0 + x (q1 + x (q2 + x q3)))
+        let inner = self.q[0] + (self.q[1] + (self.q[2] + self.q[3] * x) * x) * x;
+        self.y_old + inner * (self.h * x)
+    }
+}
+
+#[inline]
+fn rms_norm<const D: usize>(v: &SVector<f64, D>) -> f64 {
+    (v.norm_squared() / D as f64).sqrt()
+}
+
+/// scipy's `select_initial_step` (Hairer, Norsett & Wanner, II.4); costs one evaluation.
+fn select_initial_step<const D: usize, F>(
+    fun: &mut F,
+    t0: f64,
+    y0: &SVector<f64, D>,
+    f0: &SVector<f64, D>,
+    t_bound: f64,
+    max_step: f64,
+    direction: f64,
+    rtol: f64,
+    atol: &SVector<f64, D>,
+    nfev: &mut usize,
+) -> Result<f64>
+where
+    F: FnMut(f64, &SVector<f64, D>) -> Result<SVector<f64, D>>,
+{
+    let interval = (t_bound - t0).abs();
+    if interval == 0.0 {
+        return Ok(0.0);
+    }
+    let scale = atol + y0.abs() * rtol;
+    let d0 = rms_norm(&y0.component_div(&scale));
+    let d1 = rms_norm(&f0.component_div(&scale));
+    let h0 = if d0 < 1e-5 || d1 < 1e-5 {
+        1e-6
+    } else {
+        0.01 * d0 / d1
+    };
+    let h0 = h0.min(interval);
+    let y1 = y0 + f0 * (h0 * direction);
+    let f1 = fun(t0 + h0 * direction, &y1)?;
+    *nfev += 1;
+    let d2 = rms_norm(&(f1 - f0).component_div(&scale)) / h0;
+    let h1 = if d1 <= 1e-15 && d2 <= 1e-15 {
+        (h0 * 1e-3).max(1e-6)
+    } else {
+        (0.01 / d1.max(d2)).powf(1.0 / (tableau::ERROR_ESTIMATOR_ORDER as f64 + 1.0))
+    };
+    Ok((100.0 * h0).min(h1).min(interval).min(max_step))
+}
+
+/// One adaptive Dormand-Prince integration in progress.
+pub struct Dopri5<const D: usize, F>
+where
+    F: FnMut(f64, &SVector<f64, D>) -> Result<SVector<f64, D>>,
+{
+    fun: F,
+    pub t: f64,
+    pub y: SVector<f64, D>,
+    f: SVector<f64, D>,
+    t_bound: f64,
+    direction: f64,
+    h_abs: f64,
+    rtol: f64,
+    atol: SVector<f64, D>,
+    max_step: f64,
+    k: [SVector<f64, D>; 7],
+    pub stats: Stats,
+}
+
+/// What one call of [`Dopri5::step`] did.
+#[derive(Debug, Clone, Copy)]
+pub enum StepResult<const D: usize> {
+    /// A step was accepted; its dense output covers `[t_old, t]`.
+    Accepted(DenseStep<D>),
+    /// The integration failed; the solver stays at its last accepted state.
+    Failed,
+}
+
+impl<const D: usize, F> Dopri5<D, F>
+where
+    F: FnMut(f64, &SVector<f64, D>) -> Result<SVector<f64, D>>,
+{
+    pub fn new(
+        mut fun: F,
+        t0: f64,
+        y0: SVector<f64, D>,
+        t_bound: f64,
+        opts: &SolverOptions,
+    ) -> Result<Self> {
+        opts.validate(D)?;
+        if !t0.is_finite() || !t_bound.is_finite() {
+            return Err(CoreError::invalid(
+                "t_span",
+                format!("({t0}, {t_bound})"),
+                "both ends must be finite",
+            ));
+        }
+        if let Some((i, v)) = y0.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(CoreError::invalid(
+                format!("initial state y0[{i}]"),
+                v,
+                "must be finite",
+            ));
+        }
+        let rtol = opts.rtol.max(MIN_RTOL);
+        let atol = if opts.atol.len() == 1 {
+            SVector::<f64, D>::repeat(opts.atol[0])
+        } else {
+            SVector::<f64, D>::from_column_slice(&opts.atol)
+        };
+        let direction = if t_bound >= t0 { 1.0 } else { -1.0 };
+        let mut stats = Stats::default();
+        let f = fun(t0, &y0)?;
+        stats.nfev += 1;
+        let h_abs = match opts.first_step {
+            Some(h) => {
+                if h > (t_bound - t0).abs() && t_bound != t0 {
+                    return Err(CoreError::invalid(
+                        "first_step",
+                        h,
+                        "must not exceed the length of t_span",
+                    ));
+                }
+                h
+            }
+            None => select_initial_step(
+                &mut fun,
+                t0,
+                &y0,
+                &f,
+                t_bound,
+                opts.max_step,
+                direction,
+                rtol,
+                &atol,
+                &mut stats.nfev,
+            )?,
+        };
+        Ok(Dopri5 {
+            fun,
+            t: t0,
+            y: y0,
+            f,
+            t_bound,
+            direction,
+            h_abs,
+            rtol,
+            atol,
+            max_step: opts.max_step,
+            k: [SVector::<f64, D>::zeros(); 7],
+            stats,
+        })
+    }
+
+    /// True once the end of the interval is reached.
+    pub fn finished(&self) -> bool {
+        self.direction * (self.t - self.t_bound) >= 0.0
+    }
+
+    /// Attempt steps until one is accepted (or the step size underflows).
+    pub fn step(&mut self) -> Result<std::result::Result<DenseStep<D>, Status>> {
+        use tableau::{A, B, C, E, STAGES};
+        let t = self.t;
+        let y = self.y;
+        let next = if self.direction > 0.0 {
+            t.next_up()
+        } else {
+            t.next_down()
+        };
+        let min_step = 10.0 * (next - t).abs();
+        let mut h_abs = if self.h_abs > self.max_step {
+            self.max_step
+        } else if self.h_abs < min_step {
+            min_step
+        } else {
+            self.h_abs
+        };
+        let mut rejected = false;
+        let mut last_nonfinite = false;
+        loop {
+            if h_abs < min_step {
+                return Ok(Err(if last_nonfinite {
+                    Status::NonFinite { t }
+                } else {
+                    Status::StepSizeTooSmall { t }
+                }));
+            }
+            let mut h = h_abs * self.direction;
+            let mut t_new = t + h;
+            if self.direction * (t_new - self.t_bound) > 0.0 {
+                t_new = self.t_bound;
+            }
+            h = t_new - t;
+            h_abs = h.abs();
+
+            self.k[0] = self.f;
+            for s in 1..STAGES {
+                let mut dy = SVector::<f64, D>::zeros();
+                for (j, kj) in self.k[..s].iter().enumerate() {
+                    dy += kj * A[s][j];
+                }
+                self.k[s] = (self.fun)(t + C[s] * h, &(y + dy * h))?;
+            }
+            let mut incr = SVector::<f64, D>::zeros();
+            for (j, kj) in self.k[..STAGES].iter().enumerate() {
+                incr += kj * B[j];
+            }
+            let y_new = y + incr * h;
+            let f_new = (self.fun)(t + h, &y_new)?;
+            self.k[STAGES] = f_new;
+            self.stats.nfev += STAGES;
+
+            let scale = self.atol + y.abs().sup(&y_new.abs()) * self.rtol;
+            let mut err = SVector::<f64, D>::zeros();
+            for (j, kj) in self.k.iter().enumerate() {
+                err += kj * E[j];
+            }
+            let error_norm = rms_norm(&(err * h).component_div(&scale));
+
+            if error_norm < 1.0 {
+                let mut factor = if error_norm == 0.0 {
+                    MAX_FACTOR
+                } else {
+                    MAX_FACTOR.min(SAFETY * error_norm.powf(ERROR_EXPONENT))
+                };
+                if rejected {
+                    factor = factor.min(1.0);
+                }
+                h_abs *= factor;
+                self.stats.n_accepted += 1;
+                let dense = DenseStep::new(t, t_new, y, &self.k);
+                self.t = t_new;
+                self.y = y_new;
+                self.f = f_new;
+                self.h_abs = h_abs;
+                return Ok(Ok(dense));
+            }
+            // NaN error norms (a non-finite trial state) are rejected with the smallest factor.
+            last_nonfinite = !error_norm.is_finite();
+            let factor = if last_nonfinite {
+                MIN_FACTOR
+            } else {
+                MIN_FACTOR.max(SAFETY * error_norm.powf(ERROR_EXPONENT))
+            };
+            h_abs *= factor;
+            rejected = true;
+            self.stats.n_rejected += 1;
+        }
+    }
+}
+
+/// How a whole integration ended.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SolveReport {
+    pub status: Status,
+    pub stats: Stats,
+    /// Time of the last accepted state.
+    pub t_final: f64,
+}
+
+/// Integrate `y' = fun(t, y)` from `t0` to `t_bound`, calling `sink(t, y)` at every output time:
+/// the points of `t_eval` (by dense output; they must lie in the span and be sorted in the
+/// direction of integration), or else `t0` and every accepted step. A `cancel` flag set from
+/// another thread stops the run with [`CoreError::Cancelled`].
+pub fn solve<const D: usize, F, S>(
+    fun: F,
+    t0: f64,
+    y0: SVector<f64, D>,
+    t_bound: f64,
+    opts: &SolverOptions,
+    t_eval: Option<&[f64]>,
+    cancel: Option<&AtomicBool>,
+    mut sink: S,
+) -> Result<SolveReport>
+where
+    F: FnMut(f64, &SVector<f64, D>) -> Result<SVector<f64, D>>,
+    S: FnMut(f64, &SVector<f64, D>) -> Result<()>,
+{
+    if let Some(te) = t_eval {
+        validate_t_eval(te, t0, t_bound)?;
+    }
+    let mut solver = Dopri5::new(fun, t0, y0, t_bound, opts)?;
+    let direction = solver.direction;
+    let mut next_eval = 0usize;
+    match t_eval {
+        None => sink(t0, &y0)?,
+        Some(te) => {
+            // Points at t0 itself (also when t0 == t_bound).
+            while next_eval < te.len() && te[next_eval] == t0 {
+                sink(t0, &y0)?;
+                next_eval += 1;
+            }
+        }
+    }
+    let mut attempts = 0usize;
+    while !solver.finished() {
+        if attempts >= opts.max_steps {
+            return Ok(SolveReport {
+                status: Status::TooManySteps {
+                    t: solver.t,
+                    max_steps: opts.max_steps,
+                },
+                stats: solver.stats,
+                t_final: solver.t,
+            });
+        }
+        if let Some(flag) = cancel {
+            if attempts % CANCEL_CHECK_EVERY == 0 && flag.load(Ordering::Relaxed) {
+                return Err(CoreError::Cancelled);
+            }
+        }
+        let before = solver.stats.n_accepted + solver.stats.n_rejected;
+        let outcome = solver.step()?;
+        attempts += solver.stats.n_accepted + solver.stats.n_rejected - before;
+        match outcome {
+            Err(status) => {
+                return Ok(SolveReport {
+                    status,
+                    stats: solver.stats,
+                    t_final: solver.t,
+                })
+            }
+            Ok(dense) => match t_eval {
+                None => sink(solver.t, &solver.y)?,
+                Some(te) => {
+                    while next_eval < te.len() && direction * (te[next_eval] - dense.t) <= 0.0 {
+                        let ti = te[next_eval];
+                        let yi = if ti == dense.t {
+                            solver.y
+                        } else {
+                            dense.eval(ti)
+                        };
+                        sink(ti, &yi)?;
+                        next_eval += 1;
+                    }
+                }
+            },
+        }
+    }
+    Ok(SolveReport {
+        status: Status::Success,
+        stats: solver.stats,
+        t_final: solver.t,
+    })
+}
+
+/// `t_eval` must be finite, within `t_span` and sorted in the direction of integration.
+pub fn validate_t_eval(te: &[f64], t0: f64, t_bound: f64) -> Result<()> {
+    let (lo, hi) = if t0 <= t_bound {
+        (t0, t_bound)
+    } else {
+        (t_bound, t0)
+    };
+    let dir = if t_bound >= t0 { 1.0 } else { -1.0 };
+    for (i, &v) in te.iter().enumerate() {
+        if !v.is_finite() || v < lo || v > hi {
+            return Err(CoreError::invalid(
+                format!("t_eval[{i}]"),
+                v,
+                format!("must lie within t_span [{lo}, {hi}]"),
+            ));
+        }
+        if i > 0 && dir * (v - te[i - 1]) < 0.0 {
+            return Err(CoreError::invalid(
+                format!("t_eval[{i}]"),
+                v,
+                if dir > 0.0 {
+                    "t_eval must be sorted in increasing order"
+                } else {
+                    "t_eval must be sorted in decreasing order for a backward t_span"
+                },
+            ));
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector2;
+
+    #[test]
+    fn tableau_invariants() {
+        use tableau::*;
+        for s in 0..STAGES {
+            let row: f64 = A[s].iter().sum();
+            assert!((row - C[s]).abs() < 1e-14, "row {s}");
+        }
+        assert!((B.iter().sum::<f64>() - 1.0).abs() < 1e-14);
+        assert!(E.iter().sum::<f64>().abs() < 1e-14);
+        // Fifth-order conditions (a few): sum b c = 1/2, sum b c^2 = 1/3, sum b c^4 = 1/5.
+        let bc = |p: i32| -> f64 { (0..6).map(|i| B[i] * C[i].powi(p)).sum() };
+        assert!((bc(1) - 0.5).abs() < 1e-14);
+        assert!((bc(2) - 1.0 / 3.0).abs() < 1e-14);
+        assert!((bc(4) - 0.2).abs() < 1e-14);
+        // Dense output reproduces the step end: sum_j P[i][j] = B[i] (B[6] = 0 for FSAL).
+        for i in 0..7 {
+            let s: f64 = P[i].iter().sum();
+            let b = if i < 6 { B[i] } else { 0.0 };
+            assert!((s - b).abs() < 1e-12, "P row {i}: {s} vs {b}");
+        }
+    }
+
+    fn oscillator(_t: f64, y: &Vector2<f64>) -> Result<Vector2<f64>> {
+        Ok(Vector2::new(y[1], -y[0]))
+    }
+
+    #[test]
+    fn harmonic_oscillator_converges_at_fifth_order() {
+        let mut errs = vec![];
+        for &rtol in &[1e-4, 1e-6, 1e-8] {
+            let opts = SolverOptions {
+                rtol,
+                atol: vec![rtol * 1e-3],
+                ..Default::default()
+            };
+            let mut last = Vector2::zeros();
+            let rep = solve(
+                oscillator,
+                0.0,
+                Vector2::new(1.0, 0.0),
+                10.0,
+                &opts,
+                None,
+                None,
+                |_, y| {
+                    last = *y;
+                    Ok(())
+                },
+            )
+            .unwrap();
+            assert_eq!(rep.status, Status::Success);
+            assert_eq!(
+                rep.stats.nfev,
+                2 + 6 * (rep.stats.n_accepted + rep.stats.n_rejected)
+            );
+            let err = ((last[0] - 10f64.cos()).powi(2) + (last[1] + 10f64.sin()).powi(2)).sqrt();
+            errs.push((rtol, err, rep.stats.n_accepted));
+            assert!(err < 100.0 * rtol, "rtol {rtol}: err {err}");
+        }
+        // Steps grow like rtol^(-1/5): a factor 100 in rtol is about 2.5x the steps.
+        let ratio = errs[2].2 as f64 / errs[1].2 as f64;
+        assert!(ratio > 2.0 && ratio < 3.2, "{errs:?}");
+    }
+
+    #[test]
+    fn dense_output_matches_solution_and_backward_works() {
+        let te: Vec<f64> = (0..=50).map(|i| -0.1 * i as f64).collect();
+        let opts = SolverOptions {
+            rtol: 1e-9,
+            atol: vec![1e-12],
+            ..Default::default()
+        };
+        let mut got = vec![];
+        solve(
+            oscillator,
+            0.0,
+            Vector2::new(1.0, 0.0),
+            -5.0,
+            &opts,
+            Some(&te),
+            None,
+            |t, y| {
+                got.push((t, *y));
+                Ok(())
+            },
+        )
+        .unwrap();
+        assert_eq!(got.len(), te.len());
+        for (t, y) in got {
+            assert!((y[0] - t.cos()).abs() < 1e-7, "t {t}");
+        }
+    }
+
+    #[test]
+    fn t_eval_outside_span_is_rejected() {
+        let opts = SolverOptions::default();
+        let r = solve(
+            oscillator,
+            0.0,
+            Vector2::new(1.0, 0.0),
+            1.0,
+            &opts,
+            Some(&[0.5, 2.0]),
+            None,
+            |_, _| Ok(()),
+        );
+        assert!(matches!(r, Err(CoreError::InvalidParameter { .. })));
+    }
+
+    #[test]
+    fn blow_up_reports_failure() {
+        // y' = y^2 blows up at t = 1.
+        let f = |_t: f64, y: &nalgebra::Vector1<f64>| Ok(nalgebra::Vector1::new(y[0] * y[0]));
+        let opts = SolverOptions::default();
+        let rep = solve(
+            f,
+            0.0,
+            nalgebra::Vector1::new(1.0),
+            2.0,
+            &opts,
+            None,
+            None,
+            |_, _| Ok(()),
+        )
+        .unwrap();
+        assert_eq!(rep.status.code(), -1);
+        assert!((rep.t_final - 1.0).abs() < 1e-3, "{rep:?}");
+    }
+}

@@ -1,0 +1,30 @@
+//! gimbal_rs: the dynamics of a 2.5-axis hand-held camera gimbal (see MODEL.md).
+//!
+//! The physics (`params`, `profile`, `base`, `model`), the integrator (`dopri5`) and runs
+//! (`simulate`) are plain Rust; the Python bindings live in `python/` behind the `python` feature.
+
+// `!(x > 0.0)` is how the checks below reject NaN along with the out-of-range values.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+// Solver entry points take scipy's list of options.
+#![allow(clippy::too_many_arguments)]
+// Loops over the four bodies index several parallel arrays at once.
+#![allow(clippy::needless_range_loop)]
+
+pub mod base;
+pub mod dopri5;
+pub mod error;
+pub mod model;
+pub mod params;
+pub mod profile;
+pub mod simulate;
+
+#[cfg(feature = "python")]
+mod python;
+
+pub use base::{BaseMode, BasePose};
+pub use dopri5::{SolverOptions, Stats, Status};
+pub use error::{CoreError, Result};
+pub use model::{Model, Outputs};
+pub use params::Params;
+pub use profile::{CubicSpline, Profile};
+pub use simulate::{simulate, simulate_with, Trajectory};

@@ -1,0 +1,406 @@
+//! The gimbal's equations of motion: kinematics, the closed-form mass matrix M(q, t), the
+//! forcing vector f(q, q', t), q'' by Cholesky, and the derived outputs of MODEL.md.
+//!
+//! The form is Kane's (equivalently Lagrange's with analytic Jacobians):
+//! `M = sum m_i J_i^T J_i + Jw_i^T I_i Jw_i` and
+//! `f = Q - sum [m_i J_i^T (a_i^0 + g k) + Jw_i^T (I_i alpha_i^0 + w_i x I_i w_i)]`, where `a_i^0`, `alpha_i^0` are the accelerations at q'' = 0
+//! (Coriolis, centripetal and base-motion terms). Generic over the number of coordinates N
+//! (3, or 4 with the base slide x in the force-driven mode).
+
+use crate::base::{rot_x, rot_z, BaseMode, BasePose};
+use crate::error::{CoreError, Result};
+use crate::params::Params;
+use crate::profile::Profile;
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+
+type V3 = Vector3<f64>;
+type M3 = Matrix3<f64>;
+
+/// Names of the generalized coordinates, in order.
+pub const COORDS: [&str; 4] = ["rho", "phi", "psi", "x"];
+
+/// A Cholesky pivot of M smaller than this times M's largest diagonal entry marks the matrix
+/// numerically singular (q'' along that coordinate would be rounding noise).
+pub const SINGULAR_RTOL: f64 = 1e-12;
+
+/// Parameters, base mode and joint torques: everything the right-hand side needs.
+#[derive(Debug, Clone)]
+pub struct Model {
+    pub params: Params,
+    pub base: BaseMode,
+    /// Joint torques on (rho, phi, psi), N m.
+    pub torques: [Profile; 3],
+    fixed_pose: BasePose,
+    has_torque: bool,
+    has_inertia: [bool; 3],
+}
+
+/// Kinematic state at (q, q', t) with q'' = 0 terms separated (the bias accelerations).
+#[derive(Debug, Clone, Copy)]
+pub struct Kinematics<const N: usize> {
+    pub base: BasePose,
+    /// Orientations of H, A, B, C.
+    pub r: [M3; 4],
+    /// Centres of mass of motor 1, motor 2, motor 3, camera.
+    pub p: [V3; 4],
+    pub v: [V3; 4],
+    /// Accelerations at q'' = 0.
+    pub a0: [V3; 4],
+    /// Linear Jacobians dv_i/dq' of the four centres of mass.
+    pub jv: [SMatrix<f64, 3, N>; 4],
+    /// Angular velocities of A, B, C.
+    pub w: [V3; 3],
+    /// Angular accelerations of A, B, C at q'' = 0.
+    pub alpha0: [V3; 3],
+    /// Angular Jacobians of A, B, C.
+    pub jw: [SMatrix<f64, 3, N>; 3],
+}
+
+/// Everything MODEL.md's "What a run reports" lists, at one state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Outputs {
+    pub p: [V3; 4],
+    pub r_h: M3,
+    pub r_c: M3,
+    pub d: V3,
+    pub kinetic: f64,
+    pub potential: f64,
+    /// Force on the camera, in frame C (`F_cam = F_C`).
+    pub f_cam: V3,
+    /// Force of arm 2 on motor 3 and the camera, in frame B.
+    pub f_a2: V3,
+    /// Force of arm 1 on motor 2 and everything beyond, in frame A.
+    pub f_a1: V3,
+    pub lock_index: f64,
+}
+
+fn fix_for(coordinate: usize) -> &'static str {
+    match coordinate {
+        0 => {
+            "Nothing resists rho'': give motor 2, motor 3 or the camera an inertia tensor (I2, \
+              I3, Ic), or move a mass off motor 1's axis z_H."
+        }
+        1 => {
+            "Nothing resists phi'': give motor 3 or the camera an inertia tensor (I3, Ic), or \
+              move their centres of mass off motor 2's axis x_A."
+        }
+        2 => {
+            "Nothing resists psi'' (the report's balanced point-mass camera sits on motor 3's \
+              axis z_B): give the camera an inertia tensor (Ic, e.g. box_inertia) or move its \
+              centre of mass off the psi axis (a camera_offset with non-zero x or y)."
+        }
+        _ => "Nothing resists x'': give the base a positive mass m1.",
+    }
+}
+
+#[inline]
+fn col<const N: usize>(m: &mut SMatrix<f64, 3, N>, k: usize, v: &V3) {
+    m[(0, k)] = v.x;
+    m[(1, k)] = v.y;
+    m[(2, k)] = v.z;
+}
+
+impl Model {
+    pub fn new(params: Params, base: BaseMode, torques: Option<[Profile; 3]>) -> Result<Self> {
+        params.validate()?;
+        base.validate()?;
+        let fixed_pose = match &base {
+            BaseMode::Fixed { theta } => BasePose::tilt(params.h0, (*theta, 0.0, 0.0)),
+            _ => BasePose::tilt(params.h0, (0.0, 0.0, 0.0)),
+        };
+        let torques = torques.unwrap_or_default();
+        let has_torque = torques.iter().any(|p| *p != Profile::Constant(0.0));
+        let nz = |m: &M3| m.iter().any(|v| *v != 0.0);
+        let has_inertia = [nz(&params.i2), nz(&params.i3), nz(&params.ic)];
+        Ok(Model {
+            params,
+            base,
+            torques,
+            fixed_pose,
+            has_torque,
+            has_inertia,
+        })
+    }
+
+    /// Number of generalized coordinates (3 or 4).
+    pub fn ncoords(&self) -> usize {
+        self.base.ncoords()
+    }
+
+    pub fn coordinate_names(&self) -> &'static [&'static str] {
+        &COORDS[..self.ncoords()]
+    }
+
+    /// The handle's prescribed pose at t (without the slide x).
+    #[inline]
+    pub fn base_pose(&self, t: f64) -> BasePose {
+        match &self.base {
+            BaseMode::Fixed { .. } => self.fixed_pose,
+            BaseMode::ForceDriven { theta, .. } => BasePose::tilt(self.params.h0, theta.eval(t)),
+            BaseMode::Prescribed { channels } => {
+                let ch: [(f64, f64, f64); 6] = std::array::from_fn(|i| channels[i].eval(t));
+                BasePose::six_dof(self.params.h0, &ch)
+            }
+        }
+    }
+
+    fn check_dim<const N: usize>(&self) {
+        debug_assert_eq!(
+            N,
+            self.ncoords(),
+            "state dimension does not match the base mode"
+        );
+    }
+
+    /// Positions, velocities, Jacobians and bias accelerations at (q, q', t).
+    #[inline]
+    pub fn kinematics<const N: usize>(
+        &self,
+        t: f64,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+    ) -> Kinematics<N> {
+        self.check_dim::<N>();
+        let pr = &self.params;
+        let mut base = self.base_pose(t);
+        if N == 4 {
+            base.p.x += q[3];
+            base.v.x += qd[3];
+        }
+        let r_h = base.r;
+        let r_a = r_h * rot_z(q[0]);
+        let r_b = r_a * rot_x(q[1]);
+        let r_c = r_b * rot_z(q[2]);
+        let u0: V3 = r_h.column(2).into(); // motor 1 axis z_H
+        let u1: V3 = r_a.column(0).into(); // motor 2 axis x_A
+        let u2: V3 = r_b.column(2).into(); // motor 3 axis z_B
+
+        let w_h = base.w;
+        let w_a = w_h + u0 * qd[0];
+        let w_b = w_a + u1 * qd[1];
+        let w_c = w_b + u2 * qd[2];
+        let al_a = base.alpha + w_h.cross(&u0) * qd[0];
+        let al_b = al_a + w_a.cross(&u1) * qd[1];
+        let al_c = al_b + w_b.cross(&u2) * qd[2];
+
+        let s1 = r_a * V3::new(pr.l1a, 0.0, pr.l1b);
+        let s2 = r_b * V3::new(-pr.l2a, 0.0, -pr.l2b);
+        let s3 = r_c * pr.camera_offset;
+        let p1 = base.p;
+        let p2 = p1 + s1;
+        let p3 = p2 + s2;
+        let pc = p3 + s3;
+        let v1 = base.v;
+        let v2 = v1 + w_a.cross(&s1);
+        let v3 = v2 + w_b.cross(&s2);
+        let vc = v3 + w_c.cross(&s3);
+        let a1 = base.a;
+        let a2 = a1 + al_a.cross(&s1) + w_a.cross(&w_a.cross(&s1));
+        let a3 = a2 + al_b.cross(&s2) + w_b.cross(&w_b.cross(&s2));
+        let ac = a3 + al_c.cross(&s3) + w_c.cross(&w_c.cross(&s3));
+
+        let mut jv = [SMatrix::<f64, 3, N>::zeros(); 4];
+        let mut jw = [SMatrix::<f64, 3, N>::zeros(); 3];
+        col(&mut jv[1], 0, &u0.cross(&s1));
+        col(&mut jv[2], 0, &u0.cross(&(s1 + s2)));
+        col(&mut jv[2], 1, &u1.cross(&s2));
+        col(&mut jv[3], 0, &u0.cross(&(s1 + s2 + s3)));
+        col(&mut jv[3], 1, &u1.cross(&(s2 + s3)));
+        col(&mut jv[3], 2, &u2.cross(&s3));
+        if N == 4 {
+            for j in jv.iter_mut() {
+                j[(0, 3)] = 1.0;
+            }
+        }
+        for (b, j) in jw.iter_mut().enumerate() {
+            col(j, 0, &u0);
+            if b >= 1 {
+                col(j, 1, &u1);
+            }
+            if b >= 2 {
+                col(j, 2, &u2);
+            }
+        }
+        Kinematics {
+            base,
+            r: [r_h, r_a, r_b, r_c],
+            p: [p1, p2, p3, pc],
+            v: [v1, v2, v3, vc],
+            a0: [a1, a2, a3, ac],
+            jv,
+            w: [w_a, w_b, w_c],
+            alpha0: [al_a, al_b, al_c],
+            jw,
+        }
+    }
+
+    #[inline]
+    fn masses(&self) -> [f64; 4] {
+        let p = &self.params;
+        [p.m1, p.m2, p.m3, p.mc]
+    }
+
+    /// Mass matrix and forcing vector at (q, q', t), with the kinematics they came from.
+    #[inline]
+    pub fn mass_and_forcing<const N: usize>(
+        &self,
+        t: f64,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+    ) -> (SMatrix<f64, N, N>, SVector<f64, N>, Kinematics<N>) {
+        let k = self.kinematics(t, q, qd);
+        let pr = &self.params;
+        let masses = self.masses();
+        let gk = V3::new(0.0, 0.0, pr.g);
+        let mut m = SMatrix::<f64, N, N>::zeros();
+        let mut f = SVector::<f64, N>::zeros();
+        // Motor 1 moves only with the base: it enters through x alone.
+        let first = if N == 4 { 0 } else { 1 };
+        for i in first..4 {
+            let j = &k.jv[i];
+            m += j.transpose() * j * masses[i];
+            f -= j.transpose() * ((k.a0[i] + gk) * masses[i]);
+        }
+        let inertias = [&pr.i2, &pr.i3, &pr.ic];
+        for b in 0..3 {
+            if !self.has_inertia[b] {
+                continue;
+            }
+            let r = &k.r[b + 1];
+            let iw = r * inertias[b] * r.transpose();
+            let j = &k.jw[b];
+            let w = &k.w[b];
+            m += j.transpose() * iw * j;
+            f -= j.transpose() * (iw * k.alpha0[b] + w.cross(&(iw * w)));
+        }
+        // Generalized forces: damping and motor torques on the joints, F on the slide.
+        for i in 0..3 {
+            f[i] -= pr.damping[i] * qd[i];
+        }
+        if self.has_torque {
+            for i in 0..3 {
+                f[i] += self.torques[i].eval(t).0;
+            }
+        }
+        if N == 4 {
+            if let BaseMode::ForceDriven { force, .. } = &self.base {
+                f[3] += force.eval(t).0;
+            }
+        }
+        (m, f, k)
+    }
+
+    /// q'' = M^-1 f by Cholesky; a (numerically) singular M names the coordinate without inertia.
+    #[inline]
+    pub fn solve<const N: usize>(
+        &self,
+        t: f64,
+        m: &SMatrix<f64, N, N>,
+        f: &SVector<f64, N>,
+    ) -> Result<SVector<f64, N>> {
+        let mut l = SMatrix::<f64, N, N>::zeros();
+        let mut dmax = 0.0f64;
+        for i in 0..N {
+            dmax = dmax.max(m[(i, i)].abs());
+        }
+        for j in 0..N {
+            let mut d = m[(j, j)];
+            for k in 0..j {
+                d -= l[(j, k)] * l[(j, k)];
+            }
+            // Not finite, or a pivot lost to rounding: M is singular along coordinate j.
+            if !(d > SINGULAR_RTOL * dmax) {
+                return Err(CoreError::SingularMassMatrix {
+                    coordinate: COORDS[j],
+                    t,
+                    pivot: d,
+                    relative: if dmax > 0.0 { d / dmax } else { 0.0 },
+                    fix: fix_for(j),
+                });
+            }
+            let ljj = d.sqrt();
+            l[(j, j)] = ljj;
+            for i in j + 1..N {
+                let mut s = m[(i, j)];
+                for k in 0..j {
+                    s -= l[(i, k)] * l[(j, k)];
+                }
+                l[(i, j)] = s / ljj;
+            }
+        }
+        let mut y = SVector::<f64, N>::zeros();
+        for i in 0..N {
+            let mut s = f[i];
+            for k in 0..i {
+                s -= l[(i, k)] * y[k];
+            }
+            y[i] = s / l[(i, i)];
+        }
+        let mut x = SVector::<f64, N>::zeros();
+        for i in (0..N).rev() {
+            let mut s = y[i];
+            for k in i + 1..N {
+                s -= l[(k, i)] * x[k];
+            }
+            x[i] = s / l[(i, i)];
+        }
+        Ok(x)
+    }
+
+    /// Generalized accelerations q''.
+    #[inline]
+    pub fn accel<const N: usize>(
+        &self,
+        t: f64,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+    ) -> Result<SVector<f64, N>> {
+        let (m, f, _) = self.mass_and_forcing(t, q, qd);
+        self.solve(t, &m, &f)
+    }
+
+    /// Derived outputs at one state; `qdd` must be the accelerations of that state.
+    pub fn outputs<const N: usize>(
+        &self,
+        t: f64,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+        qdd: &SVector<f64, N>,
+    ) -> Outputs {
+        let k = self.kinematics(t, q, qd);
+        let pr = &self.params;
+        let masses = self.masses();
+        let gk = V3::new(0.0, 0.0, pr.g);
+        let acc: [V3; 4] = std::array::from_fn(|i| k.a0[i] + k.jv[i] * qdd);
+        let inertias = [&pr.i2, &pr.i3, &pr.ic];
+        let mut kinetic = 0.0;
+        let mut potential = 0.0;
+        for i in 0..4 {
+            kinetic += 0.5 * masses[i] * k.v[i].norm_squared();
+            potential += masses[i] * pr.g * k.p[i].z;
+        }
+        for b in 0..3 {
+            if self.has_inertia[b] {
+                let r = &k.r[b + 1];
+                let w_body = r.transpose() * k.w[b];
+                kinetic += 0.5 * w_body.dot(&(inertias[b] * w_body));
+            }
+        }
+        let fc = (acc[3] + gk) * pr.mc;
+        let fa2 = (acc[2] + gk) * pr.m3 + fc;
+        let fa1 = (acc[1] + gk) * pr.m2 + fa2;
+        let [_, r_a, r_b, r_c] = k.r;
+        Outputs {
+            p: k.p,
+            r_h: k.r[0],
+            r_c,
+            d: r_c.column(0).into(),
+            kinetic,
+            potential,
+            f_cam: r_c.transpose() * fc,
+            f_a2: r_b.transpose() * fa2,
+            f_a1: r_a.transpose() * fa1,
+            lock_index: q[1].sin().abs(),
+        }
+    }
+}

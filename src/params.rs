@@ -1,0 +1,354 @@
+//! Physical parameters of the gimbal (MODEL.md, "Bodies, positions, parameters") and their checks.
+
+use crate::error::{CoreError, Result};
+use nalgebra::{Matrix3, Vector3};
+
+/// Number of floats in the flat parameter layout shared with Python (`PARAM_LAYOUT`).
+pub const PARAM_LEN: usize = 12 + 3 + 27 + 3;
+
+/// The gimbal's parameters, SI units. Inertia tensors are about each body's own centre of mass,
+/// in its own frame: `i2` in A, `i3` in B, `ic` in C.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Params {
+    pub m1: f64,
+    pub m2: f64,
+    pub m3: f64,
+    pub mc: f64,
+    pub l1a: f64,
+    pub l1b: f64,
+    pub l2a: f64,
+    pub l2b: f64,
+    pub lcam: f64,
+    pub hcam: f64,
+    pub g: f64,
+    pub h0: f64,
+    /// Camera centre of mass in frame C, relative to motor 3.
+    pub camera_offset: Vector3<f64>,
+    pub i2: Matrix3<f64>,
+    pub i3: Matrix3<f64>,
+    pub ic: Matrix3<f64>,
+    /// Viscous damping of the rho, phi, psi joints (N m s / rad).
+    pub damping: Vector3<f64>,
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        let lcam = 0.12;
+        let hcam = 0.08;
+        Params {
+            m1: 0.35,
+            m2: 0.25,
+            m3: 0.25,
+            mc: 0.80,
+            l1a: 0.12,
+            l1b: 0.15,
+            l2a: 0.12,
+            l2b: 0.10,
+            lcam,
+            hcam,
+            g: 9.81,
+            h0: 0.0,
+            camera_offset: Vector3::new(lcam / 3.0, 0.0, hcam / 2.0),
+            i2: Matrix3::zeros(),
+            i3: Matrix3::zeros(),
+            ic: Matrix3::zeros(),
+            damping: Vector3::zeros(),
+        }
+    }
+}
+
+/// Inertia (3x3) of a solid box with edges `lx, ly, lz` along the body axes.
+pub fn box_inertia(m: f64, lx: f64, ly: f64, lz: f64) -> Matrix3<f64> {
+    Matrix3::from_diagonal(&Vector3::new(
+        ly * ly + lz * lz,
+        lx * lx + lz * lz,
+        lx * lx + ly * ly,
+    )) * (m / 12.0)
+}
+
+/// Inertia (3x3) of a solid cylinder (radius `r`, height `h`) whose symmetry axis is body axis
+/// `axis` (0 = x, 1 = y, 2 = z).
+pub fn cylinder_inertia(m: f64, r: f64, h: f64, axis: usize) -> Matrix3<f64> {
+    let t = m * (3.0 * r * r + h * h) / 12.0;
+    let mut d = Vector3::new(t, t, t);
+    d[axis.min(2)] = 0.5 * m * r * r;
+    Matrix3::from_diagonal(&d)
+}
+
+impl Params {
+    /// MODEL.md's balanced preset: `L2a = L1a`, camera at the axes' common point, box camera,
+    /// cylinder motors along their axes.
+    pub fn balanced() -> Self {
+        let mut p = Params::default();
+        p.l2a = p.l1a;
+        p.camera_offset = Vector3::new(0.0, 0.0, p.l2b);
+        p.ic = box_inertia(p.mc, p.lcam, 0.07, p.hcam);
+        p.i2 = cylinder_inertia(p.m2, 0.025, 0.03, 0);
+        p.i3 = cylinder_inertia(p.m3, 0.025, 0.03, 2);
+        p
+    }
+
+    /// Build from the flat layout shared with Python, then validate.
+    pub fn from_slice(v: &[f64]) -> Result<Self> {
+        if v.len() != PARAM_LEN {
+            return Err(CoreError::invalid(
+                "parameter array",
+                format!("length {}", v.len()),
+                format!("expected {PARAM_LEN} floats in PARAM_LAYOUT order"),
+            ));
+        }
+        let m3 = |o: usize| Matrix3::from_row_slice(&v[o..o + 9]);
+        let p = Params {
+            m1: v[0],
+            m2: v[1],
+            m3: v[2],
+            mc: v[3],
+            l1a: v[4],
+            l1b: v[5],
+            l2a: v[6],
+            l2b: v[7],
+            lcam: v[8],
+            hcam: v[9],
+            g: v[10],
+            h0: v[11],
+            camera_offset: Vector3::new(v[12], v[13], v[14]),
+            i2: m3(15),
+            i3: m3(24),
+            ic: m3(33),
+            damping: Vector3::new(v[42], v[43], v[44]),
+        };
+        p.validate()?;
+        Ok(p)
+    }
+
+    /// The flat layout (inverse of [`Params::from_slice`]).
+    pub fn to_vec(&self) -> Vec<f64> {
+        let mut v = vec![
+            self.m1, self.m2, self.m3, self.mc, self.l1a, self.l1b, self.l2a, self.l2b, self.lcam,
+            self.hcam, self.g, self.h0,
+        ];
+        v.extend(self.camera_offset.iter());
+        for m in [&self.i2, &self.i3, &self.ic] {
+            for r in 0..3 {
+                for c in 0..3 {
+                    v.push(m[(r, c)]);
+                }
+            }
+        }
+        v.extend(self.damping.iter());
+        v
+    }
+
+    /// Check every parameter's domain; the error names the parameter and the fix.
+    pub fn validate(&self) -> Result<()> {
+        let scalars = [
+            ("m1", self.m1),
+            ("m2", self.m2),
+            ("m3", self.m3),
+            ("mc", self.mc),
+            ("L1a", self.l1a),
+            ("L1b", self.l1b),
+            ("L2a", self.l2a),
+            ("L2b", self.l2b),
+            ("Lcam", self.lcam),
+            ("Hcam", self.hcam),
+            ("g", self.g),
+            ("h0", self.h0),
+        ];
+        for (name, v) in scalars {
+            if !v.is_finite() {
+                return Err(CoreError::invalid(name, v, "must be a finite number"));
+            }
+        }
+        for (name, v) in [
+            ("m1", self.m1),
+            ("m2", self.m2),
+            ("m3", self.m3),
+            ("mc", self.mc),
+        ] {
+            if v < 0.0 {
+                return Err(CoreError::invalid(name, v, "a mass must be >= 0 (kg)"));
+            }
+        }
+        for (name, v) in [("m2", self.m2), ("m3", self.m3), ("mc", self.mc)] {
+            if v == 0.0 {
+                return Err(CoreError::invalid(
+                    name,
+                    v,
+                    "the moving masses (motor 2, motor 3, camera) must be > 0: a massless body \
+                     leaves its joint without inertia; give it a small positive mass",
+                ));
+            }
+        }
+        for (name, v) in [
+            ("L1a", self.l1a),
+            ("L1b", self.l1b),
+            ("L2a", self.l2a),
+            ("L2b", self.l2b),
+            ("Lcam", self.lcam),
+            ("Hcam", self.hcam),
+        ] {
+            if v < 0.0 {
+                return Err(CoreError::invalid(
+                    name,
+                    v,
+                    "a length must be >= 0 (m); the arm directions are fixed by MODEL.md's \
+                     geometry, so flip the sign of the camera offset instead",
+                ));
+            }
+        }
+        if self.g < 0.0 {
+            return Err(CoreError::invalid(
+                "g",
+                self.g,
+                "gravity must be >= 0 (m/s^2)",
+            ));
+        }
+        for (i, v) in self.camera_offset.iter().enumerate() {
+            if !v.is_finite() {
+                return Err(CoreError::invalid(
+                    format!("camera_offset[{i}]"),
+                    v,
+                    "must be a finite number",
+                ));
+            }
+        }
+        for (i, v) in self.damping.iter().enumerate() {
+            let joint = ["rho", "phi", "psi"][i];
+            if !v.is_finite() || *v < 0.0 {
+                return Err(CoreError::invalid(
+                    format!("damping[{i}] ({joint})"),
+                    v,
+                    "joint damping must be finite and >= 0 (N m s/rad)",
+                ));
+            }
+        }
+        for (name, m) in [("I2", &self.i2), ("I3", &self.i3), ("Ic", &self.ic)] {
+            validate_inertia(name, m)?;
+        }
+        Ok(())
+    }
+}
+
+/// An inertia tensor must be finite, symmetric, positive semi-definite and obey the triangle
+/// inequality of its principal moments (`I1 + I2 >= I3` and permutations).
+pub fn validate_inertia(name: &str, m: &Matrix3<f64>) -> Result<()> {
+    if m.iter().any(|v| !v.is_finite()) {
+        return Err(CoreError::invalid(
+            name,
+            fmt_mat(m),
+            "has a non-finite entry",
+        ));
+    }
+    let scale = m.abs().max().max(f64::MIN_POSITIVE);
+    let asym = (m - m.transpose()).abs().max();
+    if asym > 1e-12 * scale {
+        return Err(CoreError::invalid(
+            name,
+            fmt_mat(m),
+            format!("an inertia tensor must be symmetric (largest asymmetry {asym:.3e})"),
+        ));
+    }
+    if m.abs().max() == 0.0 {
+        return Ok(());
+    }
+    let sym = (m + m.transpose()) * 0.5;
+    let eig = sym.symmetric_eigenvalues();
+    let tol = 1e-12 * scale;
+    let (mut a, mut b, mut c) = (eig[0], eig[1], eig[2]);
+    if a.min(b).min(c) < -tol {
+        return Err(CoreError::invalid(
+            name,
+            fmt_mat(m),
+            format!(
+                "an inertia tensor must be positive semi-definite (principal moments {a:.4e}, \
+                 {b:.4e}, {c:.4e})"
+            ),
+        ));
+    }
+    // Sort ascending so that the binding inequality is a + b >= c.
+    if a > b {
+        std::mem::swap(&mut a, &mut b);
+    }
+    if b > c {
+        std::mem::swap(&mut b, &mut c);
+    }
+    if a > b {
+        std::mem::swap(&mut a, &mut b);
+    }
+    if a + b < c - tol {
+        return Err(CoreError::invalid(
+            name,
+            fmt_mat(m),
+            format!(
+                "principal moments {a:.4e}, {b:.4e}, {c:.4e} break the triangle inequality \
+                 (the two smaller must add up to at least the largest); no real body has them"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+fn fmt_mat(m: &Matrix3<f64>) -> String {
+    format!(
+        "[[{}, {}, {}], [{}, {}, {}], [{}, {}, {}]]",
+        m[(0, 0)],
+        m[(0, 1)],
+        m[(0, 2)],
+        m[(1, 0)],
+        m[(1, 1)],
+        m[(1, 2)],
+        m[(2, 0)],
+        m[(2, 1)],
+        m[(2, 2)]
+    )
+}
+
+#[cfg(test)]
+#[allow(clippy::field_reassign_with_default)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid_and_round_trip() {
+        let p = Params::default();
+        p.validate().unwrap();
+        assert_eq!(Params::from_slice(&p.to_vec()).unwrap(), p);
+        Params::balanced().validate().unwrap();
+    }
+
+    #[test]
+    fn rejects_bad_values() {
+        let mut p = Params::default();
+        p.m2 = -1.0;
+        assert!(
+            matches!(p.validate(), Err(CoreError::InvalidParameter { name, .. }) if name == "m2")
+        );
+        let mut p = Params::default();
+        p.mc = 0.0;
+        assert!(p.validate().is_err());
+        let mut p = Params::default();
+        p.l1b = f64::NAN;
+        assert!(p.validate().is_err());
+        let mut p = Params::default();
+        p.ic = Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, 3.0));
+        let e = p.validate().unwrap_err().to_string();
+        assert!(e.contains("triangle"), "{e}");
+        let mut p = Params::default();
+        p.i2[(0, 1)] = 0.1;
+        assert!(p.validate().unwrap_err().to_string().contains("symmetric"));
+        let mut p = Params::default();
+        p.i3 = Matrix3::from_diagonal(&Vector3::new(-1.0, 1.0, 1.0));
+        assert!(p
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("semi-definite"));
+    }
+
+    #[test]
+    fn helpers_obey_triangle_inequality() {
+        validate_inertia("box", &box_inertia(1.0, 0.1, 0.2, 0.3)).unwrap();
+        validate_inertia("cyl", &cylinder_inertia(1.0, 0.1, 0.0, 2)).unwrap();
+    }
+}

@@ -1,0 +1,347 @@
+//! The pyo3 binding layer: converts arrays and specs, releases the GIL, maps CoreError to the
+//! Python exceptions of `gimbal_rs.errors`. No physics lives here.
+
+use crate::base::BaseMode;
+use crate::dopri5::SolverOptions;
+use crate::error::CoreError;
+use crate::model::Model;
+use crate::params::Params;
+use crate::profile::Profile;
+use crate::simulate::{simulate as run_simulation, Trajectory};
+use nalgebra::SVector;
+use numpy::{IntoPyArray, PyArrayMethods, PyReadonlyArray1};
+use pyo3::exceptions::PyKeyboardInterrupt;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use std::panic::{catch_unwind, AssertUnwindSafe};
+
+/// The single conversion point from core errors to the typed Python exceptions.
+pub(crate) fn to_pyerr(err: CoreError) -> PyErr {
+    Python::attach(|py| {
+        let build = || -> PyResult<PyErr> {
+            let errors = py.import("gimbal_rs.errors")?;
+            let msg = err.to_string();
+            let value = match &err {
+                CoreError::InvalidParameter { .. } => {
+                    errors.getattr("InvalidParameterError")?.call1((msg,))?
+                }
+                CoreError::SingularMassMatrix { coordinate, t, .. } => errors
+                    .getattr("SingularMassMatrixError")?
+                    .call1((msg, *coordinate, *t))?,
+                CoreError::Integration { t, .. } => {
+                    errors.getattr("IntegrationError")?.call1((msg, *t))?
+                }
+                CoreError::Cancelled => {
+                    return Ok(PyKeyboardInterrupt::new_err("gimbal_rs: run cancelled"));
+                }
+            };
+            Ok(PyErr::from_value(value))
+        };
+        build().unwrap_or_else(|e| e)
+    })
+}
+
+/// Run pure-Rust work with the GIL released; a panic becomes a GimbalError, never a
+/// PanicException.
+pub(crate) fn detached<T: Send, F>(py: Python<'_>, f: F) -> PyResult<T>
+where
+    F: FnOnce() -> Result<T, CoreError> + Send,
+{
+    let out = py.detach(|| catch_unwind(AssertUnwindSafe(f)));
+    match out {
+        Ok(Ok(v)) => Ok(v),
+        Ok(Err(e)) => Err(to_pyerr(e)),
+        Err(panic) => {
+            let what = panic
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| panic.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "unknown".into());
+            let errors = py.import("gimbal_rs.errors")?;
+            let cls = errors.getattr("GimbalError")?;
+            Err(PyErr::from_value(cls.call1((format!(
+                "internal error in the Rust core ({what}); please report it with the inputs"
+            ),))?))
+        }
+    }
+}
+
+/// A profile from its `(kind, numbers, children)` spec.
+pub(crate) fn extract_profile(obj: &Bound<'_, PyAny>) -> PyResult<Profile> {
+    let (kind, nums, children): (String, Vec<f64>, Vec<Bound<'_, PyAny>>) =
+        obj.extract().map_err(|_| {
+            to_pyerr(CoreError::invalid(
+                "profile spec",
+                obj.repr().map(|r| r.to_string()).unwrap_or_default(),
+                "expected (kind, [numbers], [children]); build profiles with gimbal_rs.profiles",
+            ))
+        })?;
+    let kids = children
+        .iter()
+        .map(extract_profile)
+        .collect::<PyResult<Vec<_>>>()?;
+    Profile::from_spec(&kind, &nums, kids).map_err(to_pyerr)
+}
+
+fn extract_profiles(list: &Bound<'_, PyAny>) -> PyResult<Vec<Profile>> {
+    let items: Vec<Bound<'_, PyAny>> = list.extract()?;
+    items.iter().map(extract_profile).collect()
+}
+
+/// The model from the flat parameters, the base spec `(kind, [profile specs])` and torques.
+pub(crate) fn build_model(
+    params: &[f64],
+    base: &Bound<'_, PyAny>,
+    torques: Option<&Bound<'_, PyAny>>,
+) -> PyResult<Model> {
+    let params = Params::from_slice(params).map_err(to_pyerr)?;
+    let (kind, specs): (String, Bound<'_, PyAny>) = base.extract()?;
+    let profs = extract_profiles(&specs)?;
+    let wrong = |n: usize| {
+        to_pyerr(CoreError::invalid(
+            format!("{kind} base spec"),
+            format!("{} profiles", profs.len()),
+            format!("expected {n}"),
+        ))
+    };
+    let mode = match kind.as_str() {
+        "fixed" => match profs.as_slice() {
+            [Profile::Constant(theta)] => BaseMode::Fixed { theta: *theta },
+            _ => return Err(wrong(1)),
+        },
+        "force" => {
+            let mut it = profs.clone().into_iter();
+            match (it.next(), it.next(), it.next()) {
+                (Some(force), Some(theta), None) => BaseMode::ForceDriven { force, theta },
+                _ => return Err(wrong(2)),
+            }
+        }
+        "prescribed" => {
+            let arr: [Profile; 6] = profs.clone().try_into().map_err(|_| wrong(6))?;
+            BaseMode::Prescribed {
+                channels: Box::new(arr),
+            }
+        }
+        other => {
+            return Err(to_pyerr(CoreError::invalid(
+                "base kind",
+                other,
+                "expected fixed, force or prescribed",
+            )))
+        }
+    };
+    let torques = match torques {
+        None => None,
+        Some(t) if t.is_none() => None,
+        Some(t) => {
+            let v = extract_profiles(t)?;
+            let n = v.len();
+            Some(v.try_into().map_err(|_| {
+                to_pyerr(CoreError::invalid(
+                    "torques",
+                    format!("{n} profiles"),
+                    "give three (rho, phi, psi)",
+                ))
+            })?)
+        }
+    };
+    Model::new(params, mode, torques).map_err(to_pyerr)
+}
+
+#[pyfunction]
+fn validate_params(params: PyReadonlyArray1<'_, f64>) -> PyResult<()> {
+    Params::from_slice(params.as_slice()?)
+        .map(|_| ())
+        .map_err(to_pyerr)
+}
+
+fn state<const N: usize>(model: &Model, name: &str, v: &[f64]) -> PyResult<SVector<f64, N>> {
+    if v.len() != N {
+        return Err(to_pyerr(CoreError::invalid(
+            name,
+            format!("{} values", v.len()),
+            format!(
+                "the {} base has {N} coordinates ({}); give {N} values",
+                model.base.kind(),
+                model.coordinate_names().join(", ")
+            ),
+        )));
+    }
+    if let Some((i, x)) = v.iter().enumerate().find(|(_, x)| !x.is_finite()) {
+        return Err(to_pyerr(CoreError::invalid(
+            format!("{name}[{i}]"),
+            x,
+            "must be finite",
+        )));
+    }
+    Ok(SVector::from_column_slice(v))
+}
+
+fn mf<const N: usize>(
+    model: &Model,
+    q: &[f64],
+    qd: &[f64],
+    t: f64,
+) -> PyResult<(Vec<f64>, Vec<f64>)> {
+    let q = state::<N>(model, "q", q)?;
+    let qd = state::<N>(model, "qd", qd)?;
+    let (m, f, _) = model.mass_and_forcing(t, &q, &qd);
+    // Row-major for numpy.
+    Ok((m.transpose().as_slice().to_vec(), f.as_slice().to_vec()))
+}
+
+/// Mass matrix (n, n) and forcing vector (n,) at one state.
+#[pyfunction]
+#[pyo3(signature = (params, base, q, qd, t, torques=None))]
+fn mass_and_forcing<'py>(
+    py: Python<'py>,
+    params: PyReadonlyArray1<'py, f64>,
+    base: &Bound<'py, PyAny>,
+    q: PyReadonlyArray1<'py, f64>,
+    qd: PyReadonlyArray1<'py, f64>,
+    t: f64,
+    torques: Option<&Bound<'py, PyAny>>,
+) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+    if !t.is_finite() {
+        return Err(to_pyerr(CoreError::invalid("t", t, "must be finite")));
+    }
+    let model = build_model(params.as_slice()?, base, torques)?;
+    let n = model.ncoords();
+    let (m, f) = if n == 3 {
+        mf::<3>(&model, q.as_slice()?, qd.as_slice()?, t)?
+    } else {
+        mf::<4>(&model, q.as_slice()?, qd.as_slice()?, t)?
+    };
+    let m = m.into_pyarray(py).reshape([n, n])?.into_any();
+    Ok((m, f.into_pyarray(py).into_any()))
+}
+
+/// Value, first and second derivative (3, len(t)) of a profile spec.
+#[pyfunction]
+fn profile_eval<'py>(
+    py: Python<'py>,
+    spec: &Bound<'py, PyAny>,
+    t: PyReadonlyArray1<'py, f64>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let p = extract_profile(spec)?;
+    let t = t.as_slice()?;
+    let mut out = vec![0.0; 3 * t.len()];
+    for (i, &ti) in t.iter().enumerate() {
+        let (a, b, c) = p.eval(ti);
+        out[i] = a;
+        out[t.len() + i] = b;
+        out[2 * t.len() + i] = c;
+    }
+    Ok(out.into_pyarray(py).reshape([3, t.len()])?.into_any())
+}
+
+fn arr<'py>(py: Python<'py>, v: Vec<f64>, shape: &[usize]) -> PyResult<Bound<'py, PyAny>> {
+    let a = v.into_pyarray(py);
+    Ok(match shape {
+        [_] => a.into_any(),
+        [a0, a1] => a.reshape([*a0, *a1])?.into_any(),
+        [a0, a1, a2] => a.reshape([*a0, *a1, *a2])?.into_any(),
+        _ => unreachable!(),
+    })
+}
+
+/// Convert a finished trajectory into a dict of numpy arrays and counters.
+pub(crate) fn trajectory_dict<'py>(
+    py: Python<'py>,
+    tr: Trajectory,
+) -> PyResult<Bound<'py, PyDict>> {
+    let n = tr.len();
+    let k = tr.ncoords;
+    let d = PyDict::new(py);
+    let status = tr.status.clone().unwrap_or(crate::Status::Success);
+    d.set_item("status", status.code())?;
+    d.set_item("message", status.message())?;
+    d.set_item("t_failed", status.time())?;
+    d.set_item("nfev", tr.stats.nfev)?;
+    d.set_item("n_accepted", tr.stats.n_accepted)?;
+    d.set_item("n_rejected", tr.stats.n_rejected)?;
+    d.set_item("t_final", tr.t_final)?;
+    d.set_item("t", arr(py, tr.t, &[n])?)?;
+    d.set_item("q", arr(py, tr.q, &[n, k])?)?;
+    d.set_item("qd", arr(py, tr.qd, &[n, k])?)?;
+    d.set_item("qdd", arr(py, tr.qdd, &[n, k])?)?;
+    d.set_item("p", arr(py, tr.p, &[n, 4, 3])?)?;
+    d.set_item("R_H", arr(py, tr.r_h, &[n, 3, 3])?)?;
+    d.set_item("R_C", arr(py, tr.r_c, &[n, 3, 3])?)?;
+    d.set_item("d", arr(py, tr.d, &[n, 3])?)?;
+    d.set_item("T", arr(py, tr.kinetic, &[n])?)?;
+    d.set_item("V", arr(py, tr.potential, &[n])?)?;
+    d.set_item("F_cam", arr(py, tr.f_cam, &[n, 3])?)?;
+    d.set_item("F_A2", arr(py, tr.f_a2, &[n, 3])?)?;
+    d.set_item("F_A1", arr(py, tr.f_a1, &[n, 3])?)?;
+    d.set_item("lock_index", arr(py, tr.lock_index, &[n])?)?;
+    Ok(d)
+}
+
+/// Solver options from keyword values (validated in the core).
+pub(crate) fn solver_options(
+    rtol: f64,
+    atol: Vec<f64>,
+    first_step: Option<f64>,
+    max_step: f64,
+    max_steps: usize,
+) -> SolverOptions {
+    SolverOptions {
+        rtol,
+        atol,
+        first_step,
+        max_step,
+        max_steps,
+    }
+}
+
+/// One run; returns a dict of numpy arrays (see `gimbal_rs.simulate`).
+#[pyfunction]
+#[pyo3(signature = (params, base, q0, qd0, t0, t1, *, t_eval=None, rtol=1e-6, atol=None,
+                    first_step=None, max_step=f64::INFINITY, max_steps=1_000_000, torques=None))]
+#[allow(clippy::too_many_arguments)]
+fn simulate<'py>(
+    py: Python<'py>,
+    params: PyReadonlyArray1<'py, f64>,
+    base: &Bound<'py, PyAny>,
+    q0: PyReadonlyArray1<'py, f64>,
+    qd0: PyReadonlyArray1<'py, f64>,
+    t0: f64,
+    t1: f64,
+    t_eval: Option<PyReadonlyArray1<'py, f64>>,
+    rtol: f64,
+    atol: Option<PyReadonlyArray1<'py, f64>>,
+    first_step: Option<f64>,
+    max_step: f64,
+    max_steps: usize,
+    torques: Option<&Bound<'py, PyAny>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let model = build_model(params.as_slice()?, base, torques)?;
+    let q0 = q0.as_slice()?.to_vec();
+    let qd0 = qd0.as_slice()?.to_vec();
+    let t_eval: Option<Vec<f64>> = match t_eval {
+        Some(a) => Some(a.as_slice()?.to_vec()),
+        None => None,
+    };
+    let atol = match atol {
+        Some(a) => a.as_slice()?.to_vec(),
+        None => vec![1e-9],
+    };
+    let opts = solver_options(rtol, atol, first_step, max_step, max_steps);
+    let traj = detached(py, move || {
+        run_simulation(&model, &q0, &qd0, (t0, t1), t_eval.as_deref(), &opts, None)
+    })?;
+    trajectory_dict(py, traj)
+}
+
+/// The compiled core of gimbal_rs (private: use the `gimbal_rs` package).
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("PARAM_LEN", crate::params::PARAM_LEN)?;
+    m.add_function(wrap_pyfunction!(validate_params, m)?)?;
+    m.add_function(wrap_pyfunction!(mass_and_forcing, m)?)?;
+    m.add_function(wrap_pyfunction!(profile_eval, m)?)?;
+    m.add_function(wrap_pyfunction!(simulate, m)?)?;
+    Ok(())
+}
