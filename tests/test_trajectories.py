@@ -214,3 +214,40 @@ def test_momentum_gained_equals_the_impulse(theta):
     impulse = a / w * (np.cos(ph) - np.cos(w * res.t + ph)) + 0.5 * np.clip(res.t - 0.8, 0, None)
     px = _px(p, base, res)
     np.testing.assert_allclose(px - px[0], impulse, rtol=0, atol=1e-8 * np.max(np.abs(impulse)))
+
+
+def test_lock_index_is_a_measure_of_the_camera_rate_jacobian():
+    """lock_index is |det J_w| or the smallest singular value of w_C = J_w q' (MODEL.md), with
+    J_w built from the reference's angular velocities."""
+    p = _unbalanced_with_inertia()
+    base = FixedBase(0.2)
+    res = gimbal_rs.simulate(
+        p,
+        [0.1, 0.4, 0.2],
+        [1.0, 3.0, -1.0],
+        (0.0, 1.0),
+        t_eval=np.linspace(0, 1.0, 21),
+        base=base,
+        **SIM,
+    )
+    assert res.success
+    assert res.q[:, 1].min() < 0.0 < res.q[:, 1].max()  # phi passes through the lock at 0
+    dets, svals = [], []
+    for q in res.q:
+        cols = []
+        for k in range(3):
+            kk = ref.kinematics(p, q, np.eye(3)[k], base=base)
+            cols.append(kk["R_C"] @ kk["w_C"])
+        jw = np.array(cols).T
+        dets.append(abs(np.linalg.det(jw)))
+        svals.append(np.linalg.svd(jw, compute_uv=False).min())
+    li = np.asarray(res.lock_index)
+    assert np.allclose(li, dets, rtol=0, atol=1e-12) or np.allclose(li, svals, rtol=0, atol=1e-12)
+
+
+def test_balanced_point_mass_camera_is_refused():
+    """The reference's M has a zero psi row here; the simulator must say so, naming psi."""
+    p = GimbalParams(L2a=GimbalParams().L1a, camera_offset=[0.0, 0.0, GimbalParams().L2b])
+    with pytest.raises(gimbal_rs.SingularMassMatrixError, match="psi") as err:
+        gimbal_rs.simulate(p, [0.3, 0.5, 0.2], [0.0, 0.0, 0.0], (0.0, 1.0))
+    assert err.value.coordinate == "psi"
