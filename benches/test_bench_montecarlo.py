@@ -1,0 +1,111 @@
+"""Many 5-second releases from random starts (see _problem.py): throughput in samples per second.
+
+gimbal_rs (its ``monte_carlo`` when it exists, and a loop of ``simulate`` calls on one and two
+Python threads, which works because ``simulate`` releases the GIL) against numba's ``prange``
+and against a Python loop over scipy. The slow scipy loops run the first ``MC_N_SLOW`` samples
+of the same set; every row records its mean function evaluations per sample, so that a subset of
+easier or harder samples would show. Times are recorded, never asserted.
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
+
+import _problem as pb
+import alternatives as alt
+import gimbal_rs
+import numpy as np
+import pytest
+
+PARAMS = gimbal_rs.GimbalParams()
+Y0S = pb.mc_initial_states()
+T1 = np.array([pb.T_END])
+
+
+def _record(benchmark, label: str, n: int, threads: int, nfev: float) -> None:
+    benchmark.extra_info.update(
+        {"label": label, "samples": n, "threads": threads, "mean_nfev": float(nfev)}
+    )
+
+
+def _simulate_one(y0: np.ndarray) -> tuple[np.ndarray, int]:
+    r = gimbal_rs.simulate(PARAMS, y0[:3], y0[3:], pb.T_SPAN, t_eval=T1, rtol=pb.RTOL, atol=pb.ATOL)
+    return r.q[-1], r.nfev
+
+
+@pytest.mark.benchmark(group="monte_carlo")
+def test_mc_gimbal_rs_monte_carlo(benchmark):
+    if not hasattr(gimbal_rs, "monte_carlo"):
+        pytest.skip(
+            "gimbal_rs.monte_carlo does not exist yet (the Monte Carlo issue); the simulate loops "
+            "below stand in for it"
+        )
+    pytest.skip("gimbal_rs.monte_carlo exists: wire its fixed-base release API into this bench")
+
+
+@pytest.mark.benchmark(group="monte_carlo")
+@pytest.mark.parametrize("threads", [1, 2])
+def test_mc_gimbal_rs_simulate_loop(benchmark, threads):
+    def run():
+        if threads == 1:
+            return [_simulate_one(y) for y in Y0S]
+        with ThreadPoolExecutor(threads) as ex:
+            return list(ex.map(_simulate_one, Y0S))
+
+    out = benchmark.pedantic(run, rounds=3, iterations=1, warmup_rounds=1)
+    nfev = np.mean([o[1] for o in out])
+    how = "a loop" if threads == 1 else f"{threads} Python threads"
+    _record(benchmark, f"gimbal_rs.simulate in {how}", len(Y0S), threads, nfev)
+
+
+@pytest.mark.benchmark(group="monte_carlo")
+@pytest.mark.parametrize("threads", [1, 2])
+def test_mc_numba_prange(benchmark, threads, numba_compile_seconds):
+    import numba
+
+    P = alt.pack_params(PARAMS)
+    before = numba.get_num_threads()
+    numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+    try:
+        finals, status, nfev = benchmark.pedantic(
+            alt.monte_carlo_numba, args=(None, Y0S, pb.T_END, pb.RTOL, pb.ATOL, P),
+            rounds=3, iterations=1, warmup_rounds=1,
+        )  # fmt: skip
+    finally:
+        numba.set_num_threads(before)
+    assert (status == 0).all()
+    _record(benchmark, f"numba prange, {threads} thread(s)", len(Y0S), threads, nfev.mean())
+
+
+def _scipy_loop(rhs, n: int):
+    def run():
+        nf = []
+        for y0 in Y0S[:n]:
+            sol = alt.scipy_solve(rhs, y0, pb.T_SPAN, T1, rtol=pb.RTOL, atol=pb.ATOL)
+            nf.append(sol.nfev)
+        return nf
+
+    return run
+
+
+@pytest.mark.benchmark(group="monte_carlo")
+def test_mc_scipy_numba_rhs(benchmark, numba_compile_seconds):
+    P = alt.pack_params(PARAMS)
+    f = alt.numba_rhs
+    n = 4 * pb.MC_N_SLOW
+    nf = benchmark.pedantic(_scipy_loop(lambda t, y: f(t, y, P), n), rounds=1, iterations=1)
+    _record(benchmark, "Python loop over scipy RK45 + numba rhs", n, 1, np.mean(nf))
+
+
+@pytest.mark.benchmark(group="monte_carlo")
+def test_mc_scipy_scalar(benchmark):
+    n = pb.MC_N_SLOW
+    nf = benchmark.pedantic(_scipy_loop(alt.scalar_rhs(PARAMS), n), rounds=1, iterations=1)
+    _record(benchmark, "Python loop over scipy RK45 + scalar rhs", n, 1, np.mean(nf))
+
+
+@pytest.mark.benchmark(group="monte_carlo")
+def test_mc_scipy_numpy(benchmark):
+    n = pb.MC_N_SLOW
+    nf = benchmark.pedantic(_scipy_loop(alt.numpy_rhs(PARAMS), n), rounds=1, iterations=1)
+    _record(benchmark, "Python loop over scipy RK45 + numpy rhs (a)", n, 1, np.mean(nf))

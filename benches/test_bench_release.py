@@ -1,0 +1,178 @@
+"""The 5-second release (see _problem.py) by gimbal_rs.simulate and by what users write instead,
+at the same tolerances, with each method's error next to its time; and per-call overheads.
+
+Groups: ``release`` (whole runs), ``overhead`` (one call on a one-step span), ``rhs`` (one
+right-hand-side evaluation called from Python). Times are recorded, never asserted.
+"""
+
+from __future__ import annotations
+
+import _problem as pb
+import alternatives as alt
+import gimbal_rs
+import numpy as np
+import pytest
+
+PARAMS = gimbal_rs.GimbalParams()
+
+
+def _record(benchmark, label: str, Y: np.ndarray, nfev: int, **extra: object) -> None:
+    benchmark.extra_info.update({"label": label, "nfev": int(nfev), **pb.errors(Y), **extra})
+
+
+def _scipy_release(rhs):
+    def run():
+        sol = alt.scipy_solve(rhs, pb.Y0, pb.T_SPAN, pb.T_EVAL, rtol=pb.RTOL, atol=pb.ATOL)
+        assert sol.status == 0
+        return sol.y.T, sol.nfev
+
+    return run
+
+
+# -- release ------------------------------------------------------------------------------------
+
+
+@pytest.mark.benchmark(group="release")
+def test_release_gimbal_rs(benchmark, truth):
+    def run():
+        return gimbal_rs.simulate(
+            PARAMS, pb.Q0, pb.QD0, pb.T_SPAN, t_eval=pb.T_EVAL, rtol=pb.RTOL, atol=pb.ATOL
+        )
+
+    r = benchmark(run)
+    assert r.success
+    Y = np.column_stack([r.q, r.qd])
+    _record(benchmark, "gimbal_rs.simulate", Y, r.nfev, n_steps=r.n_accepted + r.n_rejected)
+
+
+@pytest.mark.benchmark(group="release")
+def test_release_numba_dopri5(benchmark, truth, numba_compile_seconds):
+    P = alt.pack_params(PARAMS)
+
+    def run():
+        return alt.dopri5(None, pb.Y0, pb.T_SPAN, pb.T_EVAL, pb.RTOL, pb.ATOL, packed=P)
+
+    Y, st = benchmark(run)
+    assert st["status"] == 0
+    _record(
+        benchmark, "numba @njit rhs + Dormand-Prince loop", Y, st["nfev"],
+        compile_s=round(sum(numba_compile_seconds.values()), 2),
+    )  # fmt: skip
+
+
+@pytest.mark.benchmark(group="release")
+def test_release_scipy_numba_rhs(benchmark, truth, numba_compile_seconds):
+    P = alt.pack_params(PARAMS)
+    numba_rhs = alt.numba_rhs
+    Y, nfev = benchmark(_scipy_release(lambda t, y: numba_rhs(t, y, P)))
+    _record(benchmark, "scipy RK45 + numba @njit rhs", Y, nfev)
+
+
+@pytest.mark.benchmark(group="release")
+def test_release_scipy_scalar(benchmark, truth):
+    Y, nfev = benchmark.pedantic(_scipy_release(alt.scalar_rhs(PARAMS)), rounds=5, iterations=1)
+    _record(benchmark, "scipy RK45 + plain-Python scalar rhs", Y, nfev)
+
+
+@pytest.mark.benchmark(group="release")
+def test_release_scipy_numpy(benchmark, truth):
+    Y, nfev = benchmark.pedantic(_scipy_release(alt.numpy_rhs(PARAMS)), rounds=5, iterations=1)
+    _record(benchmark, "scipy RK45 + numpy rhs (a)", Y, nfev)
+
+
+@pytest.mark.benchmark(group="release")
+def test_release_scipy_reference(benchmark, truth):
+    pytest.importorskip("sympy")
+    rhs = alt.reference_rhs(PARAMS)
+    rhs(0.0, pb.Y0)  # derive (or load the cached derivation) outside the timing
+    Y, nfev = benchmark.pedantic(_scipy_release(rhs), rounds=3, iterations=1)
+    _record(benchmark, "scipy RK45 + sympy reference rhs (c)", Y, nfev)
+
+
+# -- overhead of one call ---------------------------------------------------------------------
+
+
+@pytest.mark.benchmark(group="overhead")
+def test_overhead_gimbal_rs(benchmark):
+    r = benchmark(gimbal_rs.simulate, PARAMS, pb.Q0, pb.QD0, pb.TINY_SPAN)
+    benchmark.extra_info.update({"label": "gimbal_rs.simulate, one-step span", "nfev": r.nfev})
+
+
+@pytest.mark.benchmark(group="overhead")
+def test_overhead_gimbal_rs_with_params(benchmark):
+    def run():
+        return gimbal_rs.simulate(gimbal_rs.GimbalParams(), pb.Q0, pb.QD0, pb.TINY_SPAN)
+
+    r = benchmark(run)
+    benchmark.extra_info.update(
+        {"label": "gimbal_rs.simulate + GimbalParams(), one-step span", "nfev": r.nfev}
+    )
+
+
+@pytest.mark.benchmark(group="overhead")
+def test_overhead_mass_matrix_forcing(benchmark):
+    def run():
+        return gimbal_rs.mass_matrix(PARAMS, pb.Q0), gimbal_rs.forcing(PARAMS, pb.Q0, pb.QD0)
+
+    benchmark(run)
+    benchmark.extra_info.update({"label": "gimbal_rs.mass_matrix + gimbal_rs.forcing"})
+
+
+@pytest.mark.benchmark(group="overhead")
+def test_overhead_scipy(benchmark, numba_compile_seconds):
+    P = alt.pack_params(PARAMS)
+    numba_rhs = alt.numba_rhs
+
+    def run():
+        return alt.scipy_solve(lambda t, y: numba_rhs(t, y, P), pb.Y0, pb.TINY_SPAN, None)
+
+    sol = benchmark(run)
+    benchmark.extra_info.update({"label": "scipy solve_ivp RK45 (numba rhs), one-step span",
+                                 "nfev": sol.nfev})  # fmt: skip
+
+
+@pytest.mark.benchmark(group="overhead")
+def test_overhead_numba_dopri5(benchmark, numba_compile_seconds):
+    P = alt.pack_params(PARAMS)
+    te = np.array([pb.TINY_SPAN[1]])
+
+    def run():
+        return alt.dopri5(None, pb.Y0, pb.TINY_SPAN, te, pb.RTOL, pb.ATOL, packed=P)
+
+    _, st = benchmark(run)
+    benchmark.extra_info.update(
+        {"label": "numba Dormand-Prince, one-step span", "nfev": st["nfev"]}
+    )
+
+
+# -- one right-hand side from Python ----------------------------------------------------------
+
+_Y = np.array([0.3, 0.5, 0.2, 1.1, -0.7, 2.3])
+
+
+@pytest.mark.benchmark(group="rhs")
+def test_rhs_numpy(benchmark):
+    benchmark(alt.numpy_rhs(PARAMS), 0.0, _Y)
+    benchmark.extra_info["label"] = "numpy rhs (a)"
+
+
+@pytest.mark.benchmark(group="rhs")
+def test_rhs_scalar(benchmark):
+    benchmark(alt.scalar_rhs(PARAMS), 0.0, _Y)
+    benchmark.extra_info["label"] = "plain-Python scalar rhs"
+
+
+@pytest.mark.benchmark(group="rhs")
+def test_rhs_reference(benchmark):
+    pytest.importorskip("sympy")
+    rhs = alt.reference_rhs(PARAMS)
+    rhs(0.0, _Y)
+    benchmark(rhs, 0.0, _Y)
+    benchmark.extra_info["label"] = "sympy reference rhs (c)"
+
+
+@pytest.mark.benchmark(group="rhs")
+def test_rhs_numba_from_python(benchmark, numba_compile_seconds):
+    P = alt.pack_params(PARAMS)
+    benchmark(alt.numba_rhs, 0.0, _Y, P)
+    benchmark.extra_info["label"] = "numba rhs called from Python"
