@@ -38,6 +38,8 @@ pub enum Profile {
         width: f64,
         amplitude: f64,
     },
+    /// `c0 + c1 t + c2 t^2 + ...` (ramps, constant accelerations).
+    Polynomial(Vec<f64>),
     /// Natural cubic spline through a table.
     Spline(CubicSpline),
     Sum(Vec<Profile>),
@@ -118,6 +120,16 @@ impl Profile {
                 0.0,
                 0.0,
             ),
+            Profile::Polynomial(c) => {
+                // Horner for the value and both derivatives at once.
+                let (mut v, mut d1, mut d2) = (0.0, 0.0, 0.0);
+                for &ck in c.iter().rev() {
+                    d2 = d2 * t + 2.0 * d1;
+                    d1 = d1 * t + v;
+                    v = v * t + ck;
+                }
+                (v, d1, d2)
+            }
             Profile::Spline(s) => s.eval(t),
             Profile::Sum(ps) => ps.iter().fold((0.0, 0.0, 0.0), |acc, p| {
                 let (a, b, c) = p.eval(t);
@@ -147,6 +159,7 @@ impl Profile {
             Profile::Sum(ps) => ps.iter().all(Profile::is_constant),
             Profile::Scale(_, p) => p.is_constant(),
             Profile::SumOfSines { terms, .. } => terms.is_empty(),
+            Profile::Polynomial(c) => c.iter().skip(1).all(|x| *x == 0.0),
             _ => false,
         }
     }
@@ -231,6 +244,16 @@ impl Profile {
                     amplitude: nums[2],
                 }
             }
+            "polynomial" => {
+                if nums.is_empty() {
+                    return Err(CoreError::invalid(
+                        "polynomial profile",
+                        "no coefficients",
+                        "give at least one coefficient (c0, c1, ...)",
+                    ));
+                }
+                Profile::Polynomial(nums.to_vec())
+            }
             "spline" => {
                 let n = nums.first().copied().unwrap_or(0.0) as usize;
                 if nums.len() != 1 + 2 * n {
@@ -260,7 +283,7 @@ impl Profile {
                     "profile kind",
                     other,
                     "expected one of constant, sine, sum_of_sines, smooth_step, step, pulse, \
-                     spline, sum, scale",
+                     polynomial, spline, sum, scale",
                 ))
             }
         };
@@ -403,6 +426,7 @@ mod tests {
                 v1: 2.0,
             },
             Profile::Spline(spline),
+            Profile::Polynomial(vec![0.3, -1.0, 0.5, 0.25]),
             Profile::Scale(
                 2.0,
                 Box::new(Profile::Sum(vec![

@@ -29,6 +29,7 @@ __all__ = [
     "SmoothStep",
     "Step",
     "Pulse",
+    "Polynomial",
     "Spline",
     "Sum",
     "Scaled",
@@ -38,6 +39,7 @@ __all__ = [
     "smooth_step",
     "step",
     "pulse",
+    "polynomial",
     "spline",
     "from_function",
     "as_profile",
@@ -255,6 +257,29 @@ class Pulse(Profile):
         return np.where(on, self.amplitude, 0.0) + z, z, z.copy()
 
 
+@dataclass(frozen=True)
+class Polynomial(Profile):
+    """``c0 + c1 t + c2 t^2 + ...``: ramps and constant accelerations."""
+
+    coefficients: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        c = tuple(float(x) for x in np.atleast_1d(self.coefficients))
+        if not c:
+            raise InvalidParameterError("polynomial: give at least one coefficient (c0, c1, ...)")
+        if not all(map(math.isfinite, c)):
+            raise InvalidParameterError(f"polynomial: coefficients {c} must be finite")
+        object.__setattr__(self, "coefficients", c)
+
+    def spec(self) -> Spec:
+        return ("polynomial", list(self.coefficients), [])
+
+    def derivatives(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        tt = _t(t)
+        c = np.polynomial.Polynomial(self.coefficients)
+        return c(tt) + 0.0 * tt, c.deriv(1)(tt) + 0.0 * tt, c.deriv(2)(tt) + 0.0 * tt
+
+
 @dataclass(frozen=True, eq=False)
 class Spline(Profile):
     """A C2 natural cubic spline through the table ``(t, values)``.
@@ -393,6 +418,11 @@ def step(t0: float, v1: float = 1.0, v0: float = 0.0) -> Step:
 def pulse(t0: float, width: float, amplitude: float = 1.0) -> Pulse:
     """A rectangular pulse of height ``amplitude`` from ``t0`` to ``t0 + width``."""
     return Pulse(float(t0), float(width), float(amplitude))
+
+
+def polynomial(*coefficients: float) -> Polynomial:
+    """``c0 + c1 t + c2 t^2 + ...``; e.g. ``polynomial(0, 0, a / 2)`` is a constant acceleration a."""
+    return Polynomial(tuple(float(c) for c in coefficients))
 
 
 def spline(t: ArrayLike, values: ArrayLike) -> Spline:
