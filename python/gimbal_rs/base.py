@@ -28,10 +28,13 @@ class Base:
         """(kind, profile specs) as the Rust core takes them."""
         raise NotImplementedError  # pragma: no cover - concrete classes override it
 
-    def pose(self, t: ArrayLike, x: ArrayLike | None = None) -> tuple[NDArray[np.float64], ...]:
+    def pose(
+        self, t: ArrayLike, x: ArrayLike | None = None, h0: float = 0.0
+    ) -> tuple[NDArray[np.float64], ...]:
         """Base position p_H (n, 3) and orientation R_H (n, 3, 3) at times ``t`` (numpy).
 
-        In the force-driven mode pass the coordinate ``x`` (n,) of a result."""
+        ``h0`` is the parameter of the same name (the handle's height); in the force-driven mode
+        pass the coordinate ``x`` (n,) of a result."""
         raise NotImplementedError  # pragma: no cover - concrete classes override it
 
 
@@ -92,9 +95,12 @@ class FixedBase(Base):
     def spec(self) -> tuple[str, list[object]]:
         return ("fixed", [constant(self.theta).spec()])
 
-    def pose(self, t: ArrayLike, x: ArrayLike | None = None) -> tuple[NDArray[np.float64], ...]:
+    def pose(
+        self, t: ArrayLike, x: ArrayLike | None = None, h0: float = 0.0
+    ) -> tuple[NDArray[np.float64], ...]:
         tt = np.atleast_1d(np.asarray(t, dtype=np.float64))
         p = np.zeros((tt.size, 3))
+        p[:, 2] = h0
         return p, _ry(np.full(tt.size, self.theta))
 
 
@@ -118,10 +124,13 @@ class ForceDrivenBase(Base):
         assert isinstance(self.force, Profile) and isinstance(self.theta, Profile)
         return ("force", [self.force.spec(), self.theta.spec()])
 
-    def pose(self, t: ArrayLike, x: ArrayLike | None = None) -> tuple[NDArray[np.float64], ...]:
+    def pose(
+        self, t: ArrayLike, x: ArrayLike | None = None, h0: float = 0.0
+    ) -> tuple[NDArray[np.float64], ...]:
         assert isinstance(self.theta, Profile)
         tt = np.atleast_1d(np.asarray(t, dtype=np.float64))
         p = np.zeros((tt.size, 3))
+        p[:, 2] = h0
         if x is not None:
             p[:, 0] = np.asarray(x, dtype=np.float64)
         return p, _ry(np.asarray(self.theta(tt), dtype=np.float64))
@@ -157,8 +166,10 @@ class PrescribedBase(Base):
     def spec(self) -> tuple[str, list[object]]:
         return ("prescribed", [getattr(self, ch).spec() for ch in _CHANNELS])
 
-    def pose(self, t: ArrayLike, x: ArrayLike | None = None) -> tuple[NDArray[np.float64], ...]:
+    def pose(
+        self, t: ArrayLike, x: ArrayLike | None = None, h0: float = 0.0
+    ) -> tuple[NDArray[np.float64], ...]:
         tt = np.atleast_1d(np.asarray(t, dtype=np.float64))
         v = {ch: np.asarray(getattr(self, ch)(tt), dtype=np.float64) for ch in _CHANNELS}
-        p = np.stack([v["px"], v["py"], v["pz"]], -1)
+        p = np.stack([v["px"], v["py"], h0 + v["pz"]], -1)
         return p, _rz(v["yaw"]) @ _ry(v["pitch"]) @ _rx(v["roll"])

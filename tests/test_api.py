@@ -1,0 +1,202 @@
+"""End-to-end checks of the public API: results, solver behaviour against scipy, errors, GIL."""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import gimbal_rs as g
+from gimbal_rs import _core, profiles
+
+Q0 = [0.3, 0.5, 0.2]
+QD0 = [0.0, 0.0, 0.0]
+
+
+def numpy_rhs(params, base=None):
+    """scipy-style rhs through the fast path's M and f (to compare the integrators alone)."""
+
+    def f(t, y):
+        n = y.size // 2
+        q, qd = y[:n], y[n:]
+        m = g.mass_matrix(params, q, t=t, base=base)
+        return np.concatenate([qd, np.linalg.solve(m, g.forcing(params, q, qd, t=t, base=base))])
+
+    return f
+
+
+def test_result_shapes_and_scipy_layout():
+    r = g.simulate(g.GimbalParams(), Q0, QD0, (0.0, 1.0), t_eval=np.linspace(0, 1, 11))
+    assert r.success and r.status == 0
+    assert r.t.shape == (11,) and r.q.shape == (11, 3) and r.y.shape == (6, 11)
+    np.testing.assert_array_equal(r.y[:3].T, r.q)
+    np.testing.assert_array_equal(r.y[3:].T, r.qd)
+    for name in ("p1", "p2", "p3", "pc", "d", "F_cam", "F_C", "F_A1", "F_A2"):
+        assert getattr(r, name).shape == (11, 3), name
+    assert r.R_C.shape == (11, 3, 3)
+    np.testing.assert_allclose(np.linalg.norm(r.d, axis=1), 1.0, rtol=1e-14)
+    np.testing.assert_allclose(r.lock_index, np.abs(np.sin(r.q[:, 1])))
+    assert r.coordinates == ("rho", "phi", "psi")
+    np.testing.assert_allclose(r.q[0], Q0)
+
+
+def test_geometry_of_the_default_pose():
+    p = g.GimbalParams()
+    r = g.simulate(p, [0.0, 0.0, 0.0], QD0, (0.0, 0.0), t_eval=[0.0])
+    np.testing.assert_allclose(r.p1[0], [0, 0, 0], atol=1e-15)
+    np.testing.assert_allclose(r.p2[0], [p.L1a, 0, p.L1b], atol=1e-15)
+    np.testing.assert_allclose(r.p3[0], [p.L1a - p.L2a, 0, p.L1b - p.L2b], atol=1e-15)
+    np.testing.assert_allclose(r.pc[0], r.p3[0] + [p.Lcam / 3, 0, p.Hcam / 2], atol=1e-15)
+    np.testing.assert_allclose(r.d[0], [1, 0, 0])
+    # At rest the camera feels its weight: F_cam = mc g k, in C (= I here).
+    np.testing.assert_allclose(r.V[0], p.g * (p.m2 * r.p2[0, 2] + p.m3 * r.p3[0, 2] + p.mc * r.pc[0, 2]))
+
+
+def test_step_counts_equal_scipy_rk45_and_accuracy_no_worse():
+    p = g.GimbalParams()
+    y0 = np.array(Q0 + QD0)
+    ours = g.simulate(p, Q0, QD0, (0.0, 5.0), rtol=1e-6, atol=1e-9)
+    sp = solve_ivp(numpy_rhs(p), (0.0, 5.0), y0, method="RK45", rtol=1e-6, atol=1e-9)
+    assert abs(ours.n_accepted - (sp.t.size - 1)) <= 0.03 * sp.t.size
+    assert abs(ours.nfev - sp.nfev) <= 0.03 * sp.nfev
+    # Accuracy against a tight DOP853 over a horizon where the motion is still predictable.
+    t1 = 1.0
+    ref = solve_ivp(numpy_rhs(p), (0, t1), y0, method="DOP853", rtol=1e-12, atol=1e-12)
+    a = g.simulate(p, Q0, QD0, (0, t1), t_eval=[t1])
+    b = solve_ivp(numpy_rhs(p), (0, t1), y0, method="RK45", rtol=1e-6, atol=1e-9, t_eval=[t1])
+    err_ours = np.abs(a.y[:, -1] - ref.y[:, -1]).max()
+    err_scipy = np.abs(b.y[:, -1] - ref.y[:, -1]).max()
+    assert err_ours <= 1.5 * err_scipy + 1e-12
+
+
+def test_t_eval_uses_dense_output_and_does_not_change_steps():
+    p = g.GimbalParams()
+    free = g.simulate(p, Q0, QD0, (0.0, 2.0))
+    te = np.linspace(0.0, 2.0, 1001)
+    dense = g.simulate(p, Q0, QD0, (0.0, 2.0), t_eval=te)
+    assert (free.n_accepted, free.n_rejected, free.nfev) == (
+        dense.n_accepted, dense.n_rejected, dense.nfev)  # fmt: skip
+    np.testing.assert_array_equal(dense.t, te)
+    np.testing.assert_allclose(dense.q[-1], free.q[-1], rtol=1e-12)
+    sp = solve_ivp(numpy_rhs(p), (0, 2.0), Q0 + QD0, method="RK45", rtol=1e-6, atol=1e-9,
+                   t_eval=te)  # fmt: skip
+    np.testing.assert_allclose(dense.y, sp.y, rtol=1e-6, atol=1e-6)
+
+
+def test_backward_integration_returns_to_the_start():
+    p = g.GimbalParams.balanced()
+    fwd = g.simulate(p, Q0, [1.0, -0.5, 2.0], (0.0, 2.0), rtol=1e-11, atol=1e-12)
+    back = g.simulate(p, fwd.q[-1], fwd.qd[-1], (2.0, 0.0), rtol=1e-11, atol=1e-12,
+                      t_eval=[2.0, 1.0, 0.0])  # fmt: skip
+    assert back.success and np.all(np.diff(back.t) < 0)
+    np.testing.assert_allclose(back.q[-1], Q0, atol=1e-7)
+
+
+def test_constant_torque_against_damping_reaches_its_terminal_rate():
+    # Motor 1's axis is vertical on an untilted base: gravity does no work on rho, so a constant
+    # torque tau against damping c spins the whole gimbal up to rho' = tau / c.
+    p = g.GimbalParams.balanced(damping=(0.05, 0.05, 0.05))
+    r = g.simulate(p, Q0, QD0, (0.0, 60.0), torques=(0.01, 0.0, 0.0), t_eval=[60.0])
+    assert r.qd[-1, 0] == pytest.approx(0.01 / 0.05, rel=1e-4)
+
+
+def test_force_driven_with_prescribed_tilt_runs():
+    base = g.ForceDrivenBase(force=profiles.step(0.5, 2.0), theta=profiles.sine(0.2, 1.0))
+    r = g.simulate(g.GimbalParams(), Q0 + [0.0], QD0 + [0.0], (0.0, 2.0), base=base)
+    assert r.success and r.q.shape[1] == 4 and r.coordinates[-1] == "x"
+    assert r.q[-1, 3] > 0.0  # pushed along +i
+    np.testing.assert_allclose(r.R_H[-1], base.pose([2.0])[1][0], atol=1e-14)
+
+
+def test_prescribed_base_with_constant_channels_equals_fixed_base():
+    p = g.GimbalParams()
+    a = g.simulate(p, Q0, QD0, (0, 1), base=g.FixedBase(theta=0.3), t_eval=[1.0])
+    b = g.simulate(p, Q0, QD0, (0, 1), base=g.PrescribedBase(pitch=0.3), t_eval=[1.0])
+    np.testing.assert_allclose(a.y, b.y, rtol=1e-12, atol=1e-12)
+    assert a.nfev == b.nfev
+
+
+@pytest.mark.parametrize(
+    "prof",
+    [
+        profiles.constant(0.4),
+        profiles.sine(0.3, 1.7, 0.4, 0.1),
+        profiles.sum_of_sines([0.1, 0.05], [2.0, 7.0], [0.3, 1.0], offset=0.2),
+        profiles.smooth_step(0.2, 1.1, -1.0, 2.0),
+        profiles.step(0.5, 2.0, -1.0),
+        profiles.pulse(0.3, 0.4, 3.0),
+        profiles.polynomial(0.3, -1.0, 0.5, 0.25),
+        profiles.spline([0.0, 0.3, 0.7, 1.2, 2.0], [0.0, 1.0, -0.5, 0.2, 0.1]),
+        2.0 * profiles.sine(1.0, 0.5) - profiles.constant(1.0),
+    ],
+)
+def test_rust_profiles_equal_numpy_profiles(prof):
+    t = np.linspace(-0.5, 2.5, 301)
+    rust = _core.profile_eval(prof.spec(), t)
+    py = np.vstack(prof.derivatives(t))
+    np.testing.assert_allclose(rust, py, rtol=1e-9, atol=1e-9)
+
+
+def test_balanced_point_mass_camera_is_refused_with_the_coordinate_and_fix():
+    p = g.GimbalParams(L2a=0.12, camera_offset=[0.0, 0.0, 0.10])
+    with pytest.raises(g.SingularMassMatrixError) as ei:
+        g.simulate(p, Q0, QD0, (0.0, 1.0))
+    assert ei.value.coordinate == "psi" and ei.value.t == 0.0
+    assert "Ic" in str(ei.value) and "camera_offset" in str(ei.value)
+    assert g.simulate(g.GimbalParams.balanced(), Q0, QD0, (0.0, 1.0)).success
+
+
+@pytest.mark.parametrize(
+    ("call", "match"),
+    [
+        (lambda: g.simulate(g.GimbalParams(), [np.nan, 0, 0], QD0, (0, 1)), r"q0\[0\] \(rho\)"),
+        (lambda: g.simulate(g.GimbalParams(), [0, 0], QD0, (0, 1)), "3 coordinates"),
+        (lambda: g.simulate(g.GimbalParams(), Q0, QD0, (0, 1), base=g.ForceDrivenBase()),
+         "4 coordinates"),
+        (lambda: g.GimbalParams(m2=-1.0), "m2"),
+        (lambda: g.GimbalParams(mc=0.0), "mc"),
+        (lambda: g.GimbalParams(Ic=np.diag([1.0, 1.0, 3.0])), "triangle"),
+        (lambda: g.GimbalParams(I2=[[1, 0.5, 0], [0, 1, 0], [0, 0, 1]]), "symmetric"),
+        (lambda: g.GimbalParams(damping=(0, -1, 0)), "damping"),
+        (lambda: g.simulate(g.GimbalParams(), Q0, QD0, (0, 1), rtol=0.0), "rtol"),
+        (lambda: g.simulate(g.GimbalParams(), Q0, QD0, (0, 1), rtol=-1e-3), "rtol"),
+        (lambda: g.simulate(g.GimbalParams(), Q0, QD0, (0, 1), t_eval=[0.5, 2.0]), "t_span"),
+        (lambda: g.simulate(g.GimbalParams(), Q0, QD0, (0, 1), t_eval=[0.5, 0.2]), "sorted"),
+        (lambda: g.simulate(g.GimbalParams(), Q0, QD0, (0, 1), atol=[1e-9, 1e-9]), "atol"),
+        (lambda: profiles.spline([0.0, 2.0, 1.0], [0.0, 1.0, 2.0]), "strictly increasing"),
+        (lambda: g.PrescribedBase(px=profiles.step(0.1)), "twice differentiable"),
+        (lambda: g.simulate(g.GimbalParams(), Q0, QD0, (0, float("inf"))), "finite"),
+    ],
+)
+def test_bad_input_raises_a_typed_error_with_a_useful_message(call, match):
+    with pytest.raises(g.InvalidParameterError, match=match) as ei:
+        call()
+    assert isinstance(ei.value, ValueError) and isinstance(ei.value, g.GimbalError)
+
+
+def test_failed_integration_reports_status_like_scipy():
+    r = g.simulate(g.GimbalParams(), Q0, QD0, (0.0, 5.0), max_steps=10)
+    assert r.status == -1 and not r.success and "max_steps" in r.message
+    assert r.t_failed is not None and r.t[-1] == pytest.approx(r.t_failed)
+
+
+def test_simulate_releases_the_gil():
+    """While one thread integrates, another keeps running Python code."""
+    p = g.GimbalParams.balanced(damping=(0.001, 0.001, 0.001))
+    done = threading.Event()
+    counter = 0
+
+    def work():
+        g.simulate(p, Q0, [3.0, 2.0, 5.0], (0.0, 400.0), rtol=1e-10, atol=1e-12,
+                   t_eval=[400.0])  # fmt: skip
+        done.set()
+
+    th = threading.Thread(target=work)
+    th.start()
+    while not done.is_set():
+        counter += 1
+    th.join()
+    # Holding the GIL for the whole call would leave this loop a few hundred turns at most.
+    assert counter > 100_000
