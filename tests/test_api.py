@@ -50,8 +50,9 @@ def test_geometry_of_the_default_pose():
     np.testing.assert_allclose(r.p3[0], [p.L1a - p.L2a, 0, p.L1b - p.L2b], atol=1e-15)
     np.testing.assert_allclose(r.pc[0], r.p3[0] + [p.Lcam / 3, 0, p.Hcam / 2], atol=1e-15)
     np.testing.assert_allclose(r.d[0], [1, 0, 0])
-    # At rest the camera feels its weight: F_cam = mc g k, in C (= I here).
-    np.testing.assert_allclose(r.V[0], p.g * (p.m2 * r.p2[0, 2] + p.m3 * r.p3[0, 2] + p.mc * r.pc[0, 2]))
+    heights = p.m2 * r.p2[0, 2] + p.m3 * r.p3[0, 2] + p.mc * r.pc[0, 2]
+    np.testing.assert_allclose(r.V[0], p.g * heights)
+    assert r.T[0] == 0.0
 
 
 def test_step_counts_equal_scipy_rk45_and_accuracy_no_worse():

@@ -1,4 +1,4 @@
-# Type stubs of the compiled core (src/python/); kept honest by `python -m mypy.stubtest gimbal_rs._core`.
+# Type stubs of the compiled core (src/python/), checked by mypy.stubtest.
 from typing import Any
 
 import numpy as np

@@ -421,7 +421,7 @@ def pulse(t0: float, width: float, amplitude: float = 1.0) -> Pulse:
 
 
 def polynomial(*coefficients: float) -> Polynomial:
-    """``c0 + c1 t + c2 t^2 + ...``; e.g. ``polynomial(0, 0, a / 2)`` is a constant acceleration a."""
+    """``c0 + c1 t + c2 t^2 + ...``; ``polynomial(0, 0, a / 2)`` is a constant acceleration a."""
     return Polynomial(tuple(float(c) for c in coefficients))
 
 

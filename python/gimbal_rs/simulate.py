@@ -105,9 +105,11 @@ class SimulationResult:
         return float(np.max(np.abs(self.E - self.E[0]))) if self.E.size else 0.0
 
     def __repr__(self) -> str:
-        return (f"SimulationResult({len(self.t)} points, t=[{self.t[0] if len(self.t) else ''}"
-                f"..{self.t[-1] if len(self.t) else ''}], status={self.status}, "
-                f"nfev={self.nfev}, accepted={self.n_accepted}, rejected={self.n_rejected})")  # fmt: skip
+        span = f"[{self.t[0]}..{self.t[-1]}]" if len(self.t) else "[]"
+        return (
+            f"SimulationResult({len(self.t)} points, t={span}, status={self.status}, "
+            f"nfev={self.nfev}, accepted={self.n_accepted}, rejected={self.n_rejected})"
+        )
 
 
 def _check_params(params: object) -> GimbalParams:
