@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import functools
 
-import alternatives as alt
 import numpy as np
 from numpy.typing import NDArray
 
@@ -49,6 +48,8 @@ def mc_initial_states(n: int = MC_N, seed: int = MC_SEED) -> NDArray[np.float64]
 
 
 def _truth_rhs():
+    import alternatives as alt  # imported here: the memory worker uses this module without numba
+
     if alt.HAVE_NUMBA:
         P = alt.pack_params(None)
         return lambda t, y: alt.numba_rhs(t, y, P)
@@ -58,6 +59,8 @@ def _truth_rhs():
 @functools.cache
 def truth(tol: float = 1e-12) -> NDArray[np.float64]:
     """The release by scipy DOP853 at rtol = atol = ``tol``: y(T_EVAL), shape (51, 6)."""
+    import alternatives as alt
+
     sol = alt.scipy_solve(_truth_rhs(), Y0, T_SPAN, T_EVAL, rtol=tol, atol=tol, method="DOP853")
     assert sol.status == 0, sol.message
     return sol.y.T.copy()

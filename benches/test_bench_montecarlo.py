@@ -13,9 +13,10 @@ from concurrent.futures import ThreadPoolExecutor
 
 import _problem as pb
 import alternatives as alt
-import gimbal_rs
 import numpy as np
 import pytest
+
+import gimbal_rs
 
 PARAMS = gimbal_rs.GimbalParams()
 Y0S = pb.mc_initial_states()

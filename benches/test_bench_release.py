@@ -9,9 +9,10 @@ from __future__ import annotations
 
 import _problem as pb
 import alternatives as alt
-import gimbal_rs
 import numpy as np
 import pytest
+
+import gimbal_rs
 
 PARAMS = gimbal_rs.GimbalParams()
 

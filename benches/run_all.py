@@ -1,0 +1,469 @@
+"""Run every benchmark (pytest-benchmark, criterion, memory) and write one markdown report.
+
+    python benches/run_all.py --out benches/RESULTS.md           # everything, ~5 minutes
+    python benches/run_all.py --quick --out /tmp/RESULTS.md      # a short pass
+    python benches/run_all.py --skip-rust --skip-memory          # Python benches only
+
+The Python benches run in one pytest process (so gimbal_rs and its alternatives share the same
+machine state), the Rust benches through ``cargo bench --bench core``, and each memory case in
+its own pair of processes: a launcher starts the worker and reads the worker's peak resident size
+from ``resource.getrusage(RUSAGE_CHILDREN)``. Times are medians.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import json
+import os
+import platform
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+PY = sys.executable
+
+# The issue's figures for this machine, as a guide: (what, target, how to compare).
+TARGETS = {
+    "release_s": 0.25e-3,  # simulate of the 5 s release, Python boundary included
+    "accel_ns": 60.0,  # one evaluation of M, f and q'' (45-60 ns)
+    "ratio_reference": 2000.0,  # vs scipy RK45 + lambdified reference
+    "ratio_numpy": 300.0,  # vs scipy RK45 + numpy
+    "mc_per_core": 5000.0,  # five-second samples per second per core
+    "mc_scaling": 1.8,  # two threads vs one
+}
+
+
+# -- machine ----------------------------------------------------------------------------------
+
+
+def _cmd(*args: str) -> str:
+    try:
+        return subprocess.run(args, capture_output=True, text=True, check=False).stdout.strip()
+    except OSError:
+        return "unavailable"
+
+
+def machine_info() -> dict[str, str]:
+    cpu = platform.processor() or "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import numpy
+    import scipy
+
+    try:
+        import numba
+
+        numba_v = numba.__version__
+    except ImportError:
+        numba_v = "not installed"
+    import gimbal_rs
+
+    return {
+        "CPU": cpu,
+        "cores (os.cpu_count)": str(os.cpu_count()),
+        "OS": f"{platform.system()} {platform.release()} ({platform.machine()})",
+        "rustc": _cmd("rustc", "--version"),
+        "python": platform.python_version(),
+        "numpy": numpy.__version__,
+        "scipy": scipy.__version__,
+        "numba": numba_v,
+        "gimbal_rs": getattr(gimbal_rs, "__version__", "?"),
+        "git commit": _cmd("git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"),
+        "load average at start": " ".join(f"{x:.2f}" for x in os.getloadavg()),
+    }
+
+
+# -- Python benches ---------------------------------------------------------------------------
+
+
+def run_python(quick: bool) -> dict[str, Any]:
+    out = Path(tempfile.mkdtemp()) / "bench.json"
+    args = [
+        PY,
+        "-m",
+        "pytest",
+        str(HERE),
+        "-q",
+        "-rs",
+        "-p",
+        "no:cacheprovider",
+        f"--benchmark-json={out}",
+        "--benchmark-columns=min,median,rounds",
+    ]
+    if quick:
+        args += ["--benchmark-max-time=0.2", "--benchmark-min-rounds=3"]
+    print("+", " ".join(args), flush=True)
+    proc = subprocess.run(args, cwd=ROOT, text=True, capture_output=True)
+    sys.stdout.write(proc.stdout[-4000:])
+    if proc.returncode not in (0,):
+        sys.stderr.write(proc.stderr[-4000:])
+    skipped = re.findall(r"SKIPPED \[\d+\] ([^\n]+)", proc.stdout)
+    data = json.loads(out.read_text()) if out.exists() else {"benchmarks": []}
+    data["skipped"] = skipped
+    data["returncode"] = proc.returncode
+    return data
+
+
+# -- Rust benches -----------------------------------------------------------------------------
+
+
+def _bench_crate() -> tuple[Path, dict[str, str]]:
+    """The crate to run ``cargo bench`` in. While Cargo.toml lacks the ``[[bench]] core`` entry,
+    an overlay crate in a temporary folder (symlinks to src/ and benches/) supplies it."""
+    manifest = (ROOT / "Cargo.toml").read_text()
+    if re.search(r'\[\[bench\]\]\s*name\s*=\s*"core"', manifest):
+        return ROOT, {}
+    overlay = Path(tempfile.gettempdir()) / "gimbal_rs_bench_crate"
+    overlay.mkdir(exist_ok=True)
+    for name in ("src", "benches"):
+        link = overlay / name
+        if not link.exists():
+            link.symlink_to(ROOT / name)
+    if (ROOT / "Cargo.lock").exists():
+        shutil.copy(ROOT / "Cargo.lock", overlay / "Cargo.lock")
+    (overlay / "README.md").touch()
+    manifest = manifest.replace('crate-type = ["cdylib", "rlib"]', 'crate-type = ["rlib"]')
+    manifest += '\n[[bench]]\nname = "core"\nharness = false\n'
+    (overlay / "Cargo.toml").write_text(manifest)
+    return overlay, {"CARGO_TARGET_DIR": str(overlay / "target")}
+
+
+def run_rust(quick: bool) -> dict[str, Any]:
+    crate, env_extra = _bench_crate()
+    env = {**os.environ, **env_extra}
+    target = Path(env.get("CARGO_TARGET_DIR", crate / "target"))
+    crit = target / "criterion"
+    if crit.exists():
+        shutil.rmtree(crit)
+    args = ["cargo", "bench", "--bench", "core", "--", "--noplot"]
+    if quick:
+        args += ["--warm-up-time", "1", "--measurement-time", "2"]
+    print("+", " ".join(args), f"(in {crate})", flush=True)
+    proc = subprocess.run(args, cwd=crate, env=env, text=True, capture_output=True)
+    if proc.returncode != 0:
+        sys.stderr.write(proc.stderr[-4000:])
+        return {"error": f"cargo bench failed (exit {proc.returncode})", "rows": []}
+    rows = []
+    for bj in sorted(crit.glob("**/new/benchmark.json")):
+        b = json.loads(bj.read_text())
+        est = json.loads((bj.parent / "estimates.json").read_text())
+        med = est["median"]
+        rows.append(
+            {
+                "id": b["full_id"],
+                "median_s": med["point_estimate"] * 1e-9,
+                "lo_s": med["confidence_interval"]["lower_bound"] * 1e-9,
+                "hi_s": med["confidence_interval"]["upper_bound"] * 1e-9,
+                "throughput": b.get("throughput"),
+            }
+        )
+    return {"rows": rows, "overlay": bool(env_extra)}
+
+
+# -- memory -----------------------------------------------------------------------------------
+
+_MEM_WORKER = r"""
+import sys, numpy as np
+sys.path.insert(0, {benches!r})
+import gimbal_rs, _problem as pb
+case, n = sys.argv[1], int(sys.argv[2])
+Y0 = pb.mc_initial_states(n)
+p = gimbal_rs.GimbalParams()
+te = np.linspace(0.0, pb.T_END, 501)
+if case == "baseline":
+    pass
+elif case in ("loop_stats", "loop_traj"):
+    keep = []
+    for y in Y0:
+        r = gimbal_rs.simulate(p, y[:3], y[3:], pb.T_SPAN, t_eval=te, rtol=pb.RTOL, atol=pb.ATOL)
+        if case == "loop_traj":
+            keep.append(np.column_stack([r.q, r.qd]))   # (501, 6) per sample
+        else:
+            keep.append((np.abs(r.q).max(axis=0), r.nfev))  # a few statistics per sample
+elif case in ("mc_stats", "mc_traj"):
+    mc = gimbal_rs.monte_carlo
+    res = mc(n=n, trajectories=(case == "mc_traj"))
+print("done")
+"""
+
+_MEM_LAUNCHER = r"""
+import resource, subprocess, sys
+subprocess.run(sys.argv[1:], check=True, stdout=subprocess.DEVNULL)
+print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)
+"""
+
+
+def measure_memory(n: int) -> list[dict[str, Any]]:
+    import gimbal_rs
+
+    worker = Path(tempfile.mkdtemp()) / "mem_worker.py"
+    worker.write_text(_MEM_WORKER.format(benches=str(HERE)))
+    cases = [
+        ("baseline", "import gimbal_rs, numpy (no run)"),
+        ("loop_stats", f"{n:,} x simulate, 501 outputs each, statistics kept"),
+        ("loop_traj", f"{n:,} x simulate, 501 outputs each, (q, q') trajectories kept"),
+    ]
+    if hasattr(gimbal_rs, "monte_carlo"):
+        cases += [
+            ("mc_stats", f"gimbal_rs.monte_carlo, {n:,} samples, statistics only"),
+            ("mc_traj", f"gimbal_rs.monte_carlo, {n:,} samples, with trajectories"),
+        ]
+    rows = []
+    for case, what in cases:
+        print(f"+ memory: {case}", flush=True)
+        proc = subprocess.run(
+            [PY, "-c", _MEM_LAUNCHER, PY, str(worker), case, str(n)], capture_output=True, text=True
+        )
+        if proc.returncode != 0:
+            rows.append({"case": case, "what": what, "error": proc.stderr.strip()[-300:]})
+            continue
+        kib = int(proc.stdout.strip().splitlines()[-1])  # Linux: ru_maxrss in KiB
+        rows.append({"case": case, "what": what, "peak_rss_mib": kib / 1024})
+    if not hasattr(gimbal_rs, "monte_carlo"):
+        rows.append(
+            {
+                "case": "mc",
+                "what": "gimbal_rs.monte_carlo",
+                "error": "not measured: gimbal_rs.monte_carlo does not exist yet",
+            }
+        )
+    return rows
+
+
+# -- report -----------------------------------------------------------------------------------
+
+
+def _t(s: float) -> str:
+    if s >= 1:
+        return f"{s:.2f} s"
+    if s >= 1e-3:
+        return f"{s * 1e3:.3g} ms"
+    if s >= 1e-6:
+        return f"{s * 1e6:.3g} µs"
+    return f"{s * 1e9:.3g} ns"
+
+
+def _e(x: float | None) -> str:
+    return "" if x is None else f"{x:.1e}"
+
+
+def _by_group(py: dict[str, Any]) -> dict[str, list[dict[str, Any]]]:
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for b in py.get("benchmarks", []):
+        groups.setdefault(b.get("group") or "", []).append(b)
+    for rows in groups.values():
+        rows.sort(key=lambda b: b["stats"]["median"])
+    return groups
+
+
+def report(
+    info: dict[str, str],
+    py: dict[str, Any] | None,
+    rust: dict[str, Any] | None,
+    mem: list[dict[str, Any]] | None,
+) -> tuple[str, dict[str, Any]]:
+    L: list[str] = []
+    key: dict[str, Any] = {}
+    L.append("# gimbal_rs benchmarks\n")
+    L.append(
+        f"Written by `python benches/run_all.py` on {dt.datetime.now():%Y-%m-%d %H:%M}. "
+        "Times are medians; ratios are each method's time over gimbal_rs's, measured in the "
+        "same process. Errors are the largest joint-angle error (rad) against scipy DOP853 at "
+        "rtol = atol = 1e-12.\n"
+    )
+    L.append("| machine | |\n| --- | --- |")
+    L += [f"| {k} | {v} |" for k, v in info.items()]
+    L.append("")
+    if py is not None:
+        g = _by_group(py)
+        rel = g.get("release", [])
+        ref = next((b for b in rel if b["name"] == "test_release_gimbal_rs"), None)
+        t0 = ref["stats"]["median"] if ref else None
+        L.append("## The 5-second release (Python)\n")
+        L.append(
+            "Default unbalanced gimbal, fixed level base, released from rest at "
+            "q0 = (0.3, 0.5, 0.2) rad, 5 s, rtol = 1e-6, atol = 1e-9, output every 0.1 s. "
+            "Every method runs the same Dormand-Prince 5(4) steps (scipy RK45's), so their "
+            "errors agree; at 5 s the chaos has amplified the 1e-5 rad error at 1 s to "
+            "radians, for every method alike.\n"
+        )
+        L.append("| method | time | × gimbal_rs | err q @ 1 s | err q @ 5 s | nfev |")
+        L.append("| --- | ---: | ---: | ---: | ---: | ---: |")
+        for b in rel:
+            x, m = b["extra_info"], b["stats"]["median"]
+            ratio = f"{m / t0:,.1f}" if t0 else ""
+            L.append(
+                f"| {x.get('label', b['name'])} | {_t(m)} | {ratio} | "
+                f"{_e(x.get('err_q_1s'))} | {_e(x.get('err_q_5s'))} | {x.get('nfev', '')} |"
+            )
+            key[b["name"]] = m
+        try:
+            import _problem
+
+            tu = _problem.truth_uncertainty()
+            L.append(
+                f"| *truth: DOP853 1e-12 vs 1e-13* | | | {_e(tu['err_q_1s'])} | "
+                f"{_e(tu['err_q_5s'])} | |"
+            )
+        except Exception as exc:  # pragma: no cover - informational only
+            L.append(f"| truth check failed: {exc} | | | | | |")
+        comp = next(
+            (b["extra_info"].get("compile_s") for b in rel if "compile_s" in b["extra_info"]), None
+        )
+        if comp is not None:
+            L.append(
+                f"\nnumba compile time (all functions, first call, not in the times above): "
+                f"{comp:.1f} s.\n"
+            )
+        for grp, title, note in [
+            (
+                "overhead",
+                "Per-call overhead (Python)",
+                "A span of 1e-4 s: two steps, 14 evaluations.",
+            ),
+            ("rhs", "One right-hand side called from Python", ""),
+        ]:
+            rows = g.get(grp, [])
+            if not rows:
+                continue
+            L.append(f"## {title}\n")
+            if note:
+                L.append(note + "\n")
+            L.append("| what | time |\n| --- | ---: |")
+            for b in rows:
+                L.append(
+                    f"| {b['extra_info'].get('label', b['name'])} | {_t(b['stats']['median'])} |"
+                )
+                key[b["name"]] = b["stats"]["median"]
+            L.append("")
+        mc = g.get("monte_carlo", [])
+        if mc:
+            L.append("## Monte Carlo: 5-second releases from random starts (Python)\n")
+            L.append(
+                "| method | threads | samples | time | samples/s | samples/s per thread | "
+                "× gimbal_rs (1 thread) | mean nfev |"
+            )
+            L.append("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+            base = next((b for b in mc if b["name"] == "test_mc_gimbal_rs_simulate_loop[1]"), None)
+            rate0 = base["extra_info"]["samples"] / base["stats"]["median"] if base else None
+            for b in sorted(mc, key=lambda b: -b["extra_info"]["samples"] / b["stats"]["median"]):
+                x, m = b["extra_info"], b["stats"]["median"]
+                rate = x["samples"] / m
+                key[b["name"]] = rate
+                ratio = f"{rate0 / rate:,.1f}" if rate0 else ""
+                L.append(
+                    f"| {x['label']} | {x['threads']} | {x['samples']} | {_t(m)} | "
+                    f"{rate:,.0f} | {rate / x['threads']:,.0f} | {ratio} | "
+                    f"{x['mean_nfev']:.0f} |"
+                )
+            L.append("")
+        if py.get("skipped"):
+            L.append("Skipped: " + "; ".join(py["skipped"]) + "\n")
+    if rust is not None:
+        L.append("## Rust core (criterion, `cargo bench --bench core`)\n")
+        if rust.get("error"):
+            L.append(rust["error"] + "\n")
+        L.append("| benchmark | median | 95% interval | throughput |\n| --- | ---: | ---: | ---: |")
+        for r in rust["rows"]:
+            thr = ""
+            if r["throughput"] and "Elements" in r["throughput"]:
+                thr = f"{r['throughput']['Elements'] / r['median_s']:,.0f} samples/s"
+            L.append(
+                f"| {r['id']} | {_t(r['median_s'])} | {_t(r['lo_s'])} – {_t(r['hi_s'])} | {thr} |"
+            )
+            key["rust:" + r["id"]] = r["median_s"]
+        if rust.get("overlay"):
+            L.append(
+                '\n(Cargo.toml has no `[[bench]] name = "core"` entry yet: run_all.py ran '
+                "the benches in a temporary overlay crate that adds it.)"
+            )
+        L.append("")
+    if mem is not None:
+        L.append("## Memory: peak resident set size\n")
+        L.append("| case | peak RSS |\n| --- | ---: |")
+        for r in mem:
+            val = f"{r['peak_rss_mib']:.0f} MiB" if "peak_rss_mib" in r else r["error"]
+            L.append(f"| {r['what']} | {val} |")
+        L.append("")
+    L.append(targets_section(key))
+    L.append(f"Load average at the end: {' '.join(f'{x:.2f}' for x in os.getloadavg())}.\n")
+    return "\n".join(L), key
+
+
+def targets_section(k: dict[str, Any]) -> str:
+    rows = []
+
+    def add(what: str, got: str, target: str, ok: bool | None) -> None:
+        verdict = "—" if ok is None else "met" if ok else "missed"
+        rows.append(f"| {what} | {got} | {target} | {verdict} |")
+
+    t = k.get("test_release_gimbal_rs")
+    if t:
+        add("simulate, 5 s release (incl. Python)", _t(t), "< 0.25 ms", t < TARGETS["release_s"])
+        for name, tk, lab in [
+            ("test_release_scipy_reference", "ratio_reference", "scipy + reference"),
+            ("test_release_scipy_numpy", "ratio_numpy", "scipy + numpy"),
+        ]:
+            if name in k:
+                r = k[name] / t
+                add(f"× faster than {lab}", f"{r:,.0f}×", f"{TARGETS[tk]:,.0f}×", r >= TARGETS[tk])
+        if "test_release_numba_dopri5" in k:
+            r = k["test_release_numba_dopri5"] / t
+            add("× faster than numba", f"{r:.2f}×", "> 1×", r > 1)
+    a = k.get("rust:terms/accel/point_mass")
+    if a:
+        add("M, f and q'' (Rust, point masses)", _t(a), "45–60 ns", a * 1e9 <= TARGETS["accel_ns"])
+    b1, b2 = k.get("rust:batch_release_5s/threads/1"), k.get("rust:batch_release_5s/threads/2")
+    if b1:
+        rate = 256 / b1
+        add("batch, samples/s on one core (Rust)", f"{rate:,.0f}", "≥ 5,000", rate >= 5000)
+    if b1 and b2:
+        s = b1 / b2
+        add("two threads vs one (Rust)", f"{s:.2f}×", "≥ 1.8×", s >= TARGETS["mc_scaling"])
+    if not rows:
+        return ""
+    return (
+        "## Against the issue's targets\n\n| figure | measured | target | |\n"
+        "| --- | ---: | ---: | --- |\n" + "\n".join(rows) + "\n"
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--out", type=Path, default=HERE / "RESULTS.md")
+    ap.add_argument("--quick", action="store_true", help="fewer rounds, shorter criterion runs")
+    ap.add_argument("--skip-python", action="store_true")
+    ap.add_argument("--skip-rust", action="store_true")
+    ap.add_argument("--skip-memory", action="store_true")
+    ap.add_argument("--mc-n", type=int, default=10_000, help="samples in the memory runs")
+    a = ap.parse_args(argv)
+    sys.path.insert(0, str(HERE))
+    info = machine_info()
+    py = None if a.skip_python else run_python(a.quick)
+    rust = None if a.skip_rust else run_rust(a.quick)
+    mem = None if a.skip_memory else measure_memory(a.mc_n)
+    text, key = report(info, py, rust, mem)
+    a.out.write_text(text)
+    a.out.with_suffix(".json").write_text(
+        json.dumps(
+            {"machine": info, "python": py, "rust": rust, "memory": mem}, indent=1, default=str
+        )
+    )
+    print(f"wrote {a.out}")
+    return 0 if (py is None or py.get("returncode") == 0) else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
