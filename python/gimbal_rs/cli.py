@@ -13,6 +13,7 @@ import importlib.util
 import sys
 import time
 from collections.abc import Sequence
+from typing import Any
 
 from .errors import GimbalError
 
@@ -103,7 +104,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _montecarlo_module() -> object | None:
+def _montecarlo_module() -> Any:
     """``gimbal_rs.montecarlo_cli`` if it exists (its own import errors are not hidden)."""
     name = f"{__package__ or 'gimbal_rs'}.montecarlo_cli"
     if importlib.util.find_spec(name) is None:

@@ -80,13 +80,19 @@ def _finish(fig: Figure, axes: NDArray[Any], named: Named, title: str | None, wh
         ax.set_xlabel("time t (s)")
     for ax in axes.flat:
         ax.grid(True, alpha=0.3)
-    labels = [lab for lab, _ in named if lab]
-    if labels:
-        handles, labs = axes.flat[0].get_legend_handles_labels()
-        if handles:
-            axes.flat[0].legend(
-                handles, labs, loc="best", fontsize="small", ncols=2 if len(labs) > 3 else 1
-            )
+    handles: dict[str, Any] = {}
+    for ax in axes.flat:
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            handles.setdefault(lab, h)
+    if handles:
+        fig.legend(
+            list(handles.values()),
+            list(handles),
+            loc="outside lower center",
+            fontsize="small",
+            ncols=min(len(handles), 3),
+            frameon=False,
+        )
     fig.suptitle(what if not title else f"{title}\n{what}", fontsize="medium")
     return fig
 
@@ -180,16 +186,7 @@ def camera_force(runs: Runs, *, title: str | None = None) -> Figure:
         axes[i, 0].set_ylabel(f"F along {comp} (N)")
     axes[3, 0].set_ylabel("|F_cam| (N)")
     for w in sorted(weights):
-        axes[3, 0].axhline(w, color="0.4", ls=":", lw=1.0)
-        axes[3, 0].annotate(
-            f"weight mc·g = {w:.2f} N",
-            (0.995, w),
-            xycoords=("axes fraction", "data"),
-            ha="right",
-            va="bottom",
-            fontsize="x-small",
-            color="0.3",
-        )
+        axes[3, 0].axhline(w, color="0.4", ls=":", lw=1.0, label=f"camera weight mc·g = {w:.2f} N")
     return _finish(fig, axes, named, title, "Force on the camera, in frame C")
 
 
@@ -403,7 +400,7 @@ class _GimbalArtist:
         from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
 
         self.ax, self.geo, self.follow, self.trail = ax, geo, follow, trail
-        self.half = 1.1 * geo.size
+        self.half = 0.9 * geo.size
         (self.handle,) = ax.plot([], [], [], color="0.35", lw=6, solid_capstyle="round")
         (self.arm,) = ax.plot([], [], [], color="0.15", lw=2.5)
         self.axis_lines = [
@@ -489,6 +486,22 @@ def _legend_text(res: Any) -> str:
     )
 
 
+def _palette_writer() -> type:
+    """matplotlib's PillowWriter, with each frame reduced to a 128-colour palette as it is
+    grabbed (fast octree) so that writing the GIF does not quantise every frame again."""
+    from matplotlib.animation import PillowWriter
+    from PIL import Image
+
+    class _PaletteWriter(PillowWriter):
+        def grab_frame(self, **savefig_kwargs: Any) -> None:
+            super().grab_frame(**savefig_kwargs)
+            frames = self._frames  # type: ignore[attr-defined]
+            rgb = frames[-1].convert("RGB")
+            frames[-1] = rgb.quantize(colors=128, method=Image.Quantize.FASTOCTREE)
+
+    return _PaletteWriter
+
+
 def still(result: Any, t: float, *, title: str | None = None) -> Figure:
     """One 3D still frame of ``result`` at the output time nearest ``t`` (s)."""
     return stills(result, [t], title=title)
@@ -554,7 +567,7 @@ def animate(
     list of Path
         The files written (the GIF, and the MP4 if any).
     """
-    from matplotlib.animation import FFMpegWriter, PillowWriter
+    from matplotlib.animation import FFMpegWriter
 
     geo = _Geometry(result)
     t = geo.t
@@ -582,13 +595,15 @@ def animate(
 
     path = Path(path)
     written = []
-    writers: list[tuple[Any, Path]] = [(PillowWriter(fps=fps), path)]
+    writers: list[tuple[Any, Path]] = [(_palette_writer()(fps=fps), path)]
     if mp4 is None:
         mp4 = FFMpegWriter.isAvailable()
     if mp4:
         writers.append(
             (
-                FFMpegWriter(fps=fps, codec="libx264", extra_args=["-pix_fmt", "yuv420p"]),
+                FFMpegWriter(
+                    fps=max(1, round(fps)), codec="libx264", extra_args=["-pix_fmt", "yuv420p"]
+                ),
                 path.with_suffix(".mp4"),
             )
         )

@@ -2,7 +2,8 @@
 
 A scenario is a TOML file holding the parameters (a preset plus overrides), the base mode and its
 profiles, the initial state, the time grid, solver tolerances and what to plot. It may hold
-several ``[[variant]]`` tables that override any of those sections and are run and plotted
+several ``[[variant]]`` tables that override any of those sections key by key (a variant that
+names another base ``mode`` or params ``preset`` starts that table afresh) and are run and plotted
 together. Everything is validated when the file is loaded, before anything runs: every problem is
 a :class:`ScenarioError` that names the file, the key, what was expected and what was found.
 
@@ -342,6 +343,23 @@ def loads(text: str, *, source: str = "<string>", default_name: str = "scenario"
     return _Loader(source).scenario(doc, default_name)
 
 
+def _shortest_pulse(base: Base) -> float | None:
+    """The narrowest pulse width (s) among the base's profiles, or None."""
+    widths: list[float] = []
+
+    def walk(spec: Any) -> None:
+        kind, nums, children = spec
+        if kind == "pulse":
+            widths.append(float(nums[1]))
+        for c in children:
+            walk(c)
+
+    for p in (getattr(base, "force", None), getattr(base, "theta", None)):
+        if isinstance(p, _profiles.Profile):
+            walk(p.spec())
+    return min(widths) if widths else None
+
+
 def _describe(v: object) -> str:
     if isinstance(v, dict):
         return "a table" if not v else f"a table with keys {', '.join(map(str, v))}"
@@ -452,7 +470,7 @@ class _Loader:
         description = self.string("description", doc.get("description", "")).strip()
         unit = self.string("angle_unit", doc.get("angle_unit", "rad"), ("rad", "deg"))
         self.deg = unit == "deg"
-        common = {
+        common: dict[str, dict[str, Any]] = {
             k: self.table(k, doc[k])
             for k in ("params", "base", "initial", "time", "solver")
             if k in doc
@@ -489,8 +507,16 @@ class _Loader:
         for sec in ("params", "base", "initial", "time", "solver"):
             top = dict(common.get(sec, {}))
             own = self.table(f"{key}.{sec}", rv[sec]) if sec in rv else {}
+            # A different base mode or parameter preset replaces the scenario's table: its
+            # keys belong to the other mode, its overrides to the other preset.
             if sec == "base" and "mode" in own and own["mode"] != top.get("mode", "fixed"):
-                top = {}  # a different base mode replaces the scenario's base table
+                top = {}
+            if (
+                sec == "params"
+                and "preset" in own
+                and own["preset"] != top.get("preset", "default")
+            ):
+                top = {}
             top.update(own)
             merged[sec] = top
         where = {sec: (f"{key}.{sec}" if sec in rv else sec) for sec in merged}
@@ -501,6 +527,11 @@ class _Loader:
         q0, qd0, icfg = self.initial(where["initial"], merged["initial"], base)
         t_eval, tcfg = self.time(where["time"], merged["time"])
         solver = self.solver(where["solver"], merged["solver"], t_eval)
+        width = _shortest_pulse(base)
+        if width is not None and "max_step" not in solver:
+            # An adaptive step may stride over a short pulse and never see it; keep the step
+            # below half its width (the resolved config records this).
+            solver["max_step"] = width / 2.0
         config: dict[str, Any] = {"label": label}
         if description:
             config["description"] = description
@@ -588,8 +619,9 @@ class _Loader:
             for i, x in enumerate(d):
                 if x < 0:
                     raise self.fail(f"{key}[{i}]", "a principal moment >= 0 (kg m^2)", x)
-            a, b, c = d
-            if a + b < c - 1e-15 or a + c < b - 1e-15 or b + c < a - 1e-15:
+            ixx, iyy, izz = d
+            tol = 1e-15
+            if ixx + iyy < izz - tol or ixx + izz < iyy - tol or iyy + izz < ixx - tol:
                 raise self.fail(
                     key,
                     "principal moments obeying the triangle inequality (Ixx + Iyy >= Izz, ...)",
@@ -702,9 +734,9 @@ class _Loader:
         qd0 = np.zeros(n)
         cfg: dict[str, Any] = {}
         for i, c in enumerate(names):
-            k = math.pi / 180.0 if (self.deg and c in _ANGLE_COORDS) else 1.0
-            q0[i] = self.number(f"{key}.{c}", t.get(c, 0.0)) * k
-            qd0[i] = self.number(f"{key}.{c}_dot", t.get(f"{c}_dot", 0.0)) * k
+            unit = math.pi / 180.0 if (self.deg and c in _ANGLE_COORDS) else 1.0
+            q0[i] = self.number(f"{key}.{c}", t.get(c, 0.0)) * unit
+            qd0[i] = self.number(f"{key}.{c}_dot", t.get(f"{c}_dot", 0.0)) * unit
             cfg[c] = float(q0[i])
             cfg[f"{c}_dot"] = float(qd0[i])
         return q0, qd0, cfg
@@ -870,7 +902,7 @@ def run_variant(variant: Variant) -> VariantRun:
             variant.t_span,
             base=variant.base,
             t_eval=variant.t_eval,
-            **variant.solver,
+            **variant.solver,  # type: ignore[arg-type]
         )
     except GimbalError as e:
         return VariantRun(variant, None, e, time.perf_counter() - t0)
@@ -910,7 +942,8 @@ def run_scenario(
 
 
 def _slug(label: str) -> str:
-    s = re.sub(r"[^A-Za-z0-9.+-]+", "_", label).strip("_")
+    """A file-name stem from a variant label (letters, digits, '-' and '_' only)."""
+    s = re.sub(r"[^A-Za-z0-9-]+", "_", label).strip("_")
     return s or "variant"
 
 
@@ -920,10 +953,13 @@ def write_study(
     *,
     animate: bool = True,
     progress: Callable[[str], None] | None = _stderr,
-    total_time: float | None = None,
+    started: float | None = None,
 ) -> list[Path]:
     """Write figures, animation, data, resolved configs and ``summary.md`` of ``runs`` into the
-    existing, empty folder ``out_dir`` (one sub-folder per scenario). Returns the files written."""
+    existing, empty folder ``out_dir`` (one sub-folder per scenario); ``started`` is the
+    ``time.perf_counter()`` at which the study began (for the summary).
+
+    Returns the files written."""
     from . import plot, summary
 
     out = Path(out_dir)
@@ -975,7 +1011,8 @@ def write_study(
                     f"{sc.output.frames} frames, {time.perf_counter() - t0:.1f} s"
                 )
     p = out / "summary.md"
-    p.write_text(summary.markdown(runs, total_time=total_time), "utf-8")
+    total = None if started is None else time.perf_counter() - started
+    p.write_text(summary.markdown(runs, total_time=total), "utf-8")
     written.append(p)
     return written
 
@@ -1046,9 +1083,7 @@ def run_study(
             if not sr.ok:
                 bad = next(r for r in sr.runs if not r.ok)
                 raise GimbalError(f"scenario {s.name!r} ({s.source}): {bad.problem()}")
-        write_study(
-            runs, tmp, animate=animate, progress=progress, total_time=time.perf_counter() - t_start
-        )
+        write_study(runs, tmp, animate=animate, progress=progress, started=t_start)
         (tmp / _MARKER).write_text("written by gimbal-rs run\n", "utf-8")
         if out.exists():
             old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))

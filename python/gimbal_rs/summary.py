@@ -124,7 +124,7 @@ def write_data(result: Any, stem: str | Path, *, csv: bool = True, label: str = 
     for k in ("nfev", "n_accepted", "n_rejected", "status"):
         arrays[k] = np.array(int(getattr(result, k)))
     arrays["params"] = np.asarray(result.params.to_array())
-    npz = stem.with_suffix(".npz")
+    npz = stem.parent / f"{stem.name}.npz"
     np.savez_compressed(npz, **arrays)  # type: ignore[arg-type]
     out = [npz]
     if csv:
@@ -149,7 +149,7 @@ def write_data(result: Any, stem: str | Path, *, csv: bool = True, label: str = 
             cols.append((f"{name} [J]", np.asarray(getattr(result, name))))
         cols.append(("lock_index [1]", np.asarray(result.lock_index)))
         data = np.column_stack([c for _, c in cols])
-        path = stem.with_suffix(".csv")
+        path = stem.parent / f"{stem.name}.csv"
         np.savetxt(
             path, data, delimiter=",", header=",".join(n for n, _ in cols), comments="", fmt="%.10g"
         )
@@ -256,15 +256,14 @@ def _scenario_section(sr: Any) -> list[str]:
             notes += [
                 f"**{v.label}: the mass matrix is singular** "
                 f"({type(err).__name__}{', ' + ', '.join(where) if where else ''}). "
-                "The simulator says:",
+                + (f"{v.description} " if v.description else "")
+                + "The simulator says:",
                 "",
                 f"> {err}",
                 "",
                 _SINGULAR_WHY,
                 "",
             ]
-            if v.description:
-                notes[-1:-1] = [v.description, ""]
             continue
         fmag = np.linalg.norm(np.asarray(res.F_cam), axis=1)
         if conservative(res):
@@ -300,8 +299,15 @@ def _oscillation_table(sr: Any) -> list[str]:
     for r in sr.completed():
         res = r.result
         for j, c in enumerate(tuple(res.coordinates)[:3]):
-            o = oscillation(res.t, np.asarray(res.q)[:, j], c)
+            y = np.asarray(res.q)[:, j]
+            o = oscillation(res.t, y, c)
             if math.degrees(o.amplitude) < 0.5:
+                continue
+            if 2.0 * o.amplitude > 2.0 * math.pi:
+                lines.append(
+                    f"| {r.variant.label} | {c} | turns through "
+                    f"{math.degrees(2 * o.amplitude):.0f} deg (no oscillation) | – | – | – |"
+                )
                 continue
             lines.append(
                 f"| {r.variant.label} | {c} | {math.degrees(o.amplitude):.2f} | "

@@ -1,0 +1,272 @@
+"""Scenario files: every shipped one loads and runs; every kind of config error names its key."""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gimbal_rs import scenario
+from gimbal_rs.errors import GimbalError, SingularMassMatrixError
+from gimbal_rs.scenario import ScenarioError
+from gimbal_rs.summary import energy_drift, oscillation
+
+SHIPPED = ("balance", "release", "base_push", "base_tilt", "gimbal_lock", "handheld")
+
+MINIMAL = """
+name = "mini"
+[time]
+t_end = 0.2
+n_out = 21
+"""
+
+
+def test_the_six_studies_are_shipped_in_order() -> None:
+    assert tuple(scenario.builtin_names()[:6]) == SHIPPED
+    assert scenario.BUILTIN_STUDY == SHIPPED
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_scenario_loads_and_runs(name: str) -> None:
+    sc = scenario.load(name).with_horizon(0.3)
+    lines: list[str] = []
+    sr = scenario.run_scenario(sc, progress=lines.append)
+    assert sr.ok, [r.problem() for r in sr.runs]
+    assert len(lines) == len(sc.variants)  # one progress line per variant
+    for r in sr.completed():
+        res = r.result
+        assert res.t[-1] == pytest.approx(min(0.3, r.variant.t_span[1]))
+        assert res.q.shape == (res.t.size, r.variant.base.n_coords)
+        assert np.all(np.isfinite(res.y))
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_resolved_config_loads_back_to_the_same_runs(name: str) -> None:
+    sc = scenario.load(name)
+    again = scenario.loads(scenario.to_toml(sc.resolved()), source="resolved.toml")
+    assert [v.label for v in again.variants] == [v.label for v in sc.variants]
+    for a, b in zip(sc.variants, again.variants, strict=True):
+        assert a.params == b.params
+        assert a.base.spec() == b.base.spec()
+        np.testing.assert_array_equal(a.q0, b.q0)
+        np.testing.assert_array_equal(a.qd0, b.qd0)
+        np.testing.assert_array_equal(a.t_eval, b.t_eval)
+        assert a.solver == b.solver and a.expect == b.expect
+    assert again.output == sc.output
+
+
+def test_balance_point_mass_camera_is_singular_and_named() -> None:
+    sc = scenario.load("balance").with_horizon(0.1)
+    sr = scenario.run_scenario(sc, progress=None)
+    (r,) = [r for r in sr.runs if r.variant.expect == "singular"]
+    assert r.ok and isinstance(r.error, SingularMassMatrixError)
+    assert r.error.coordinate == "psi"
+    assert "psi" in str(r.error)
+    balanced = next(r for r in sr.runs if r.variant.label == "balanced").result
+    # The balanced camera's centre of mass sits at the fixed point O: it feels only its weight.
+    mg = balanced.params.mc * balanced.params.g
+    np.testing.assert_allclose(np.linalg.norm(balanced.F_cam, axis=1), mg, rtol=1e-6)
+
+
+def test_release_period_grows_with_amplitude() -> None:
+    sc = scenario.load("release")
+    runs = {v.label: scenario.run_variant(v).result for v in sc.variants[:3]}
+    osc = [oscillation(r.t, r.q[:, 1], "phi") for r in runs.values()]
+    assert [math.degrees(o.amplitude) for o in osc] == pytest.approx([10, 45, 90], rel=0.02)
+    periods = [o.period for o in osc]
+    assert all(o.cycles >= 2 for o in osc)
+    assert periods[0] < periods[1] < periods[2]
+    for r in runs.values():  # undriven, undamped: energy conserved
+        assert energy_drift(r)[1] < 1e-6
+
+
+def test_oscillation_of_a_known_sine() -> None:
+    t = np.linspace(0.0, 10.0, 5001)
+    o = oscillation(t, 0.3 + 2.0 * np.sin(2 * np.pi * t / 1.25), "phi")
+    assert o.amplitude == pytest.approx(2.0, rel=1e-5)
+    assert o.centre == pytest.approx(0.3, abs=1e-5)
+    assert o.period == pytest.approx(1.25, rel=1e-6)
+    assert o.cycles == 6  # upward crossings at 1.25, 2.5, ..., 8.75 s
+
+
+def test_minimal_file_defaults(tmp_path: Path) -> None:
+    f = tmp_path / "mini.toml"
+    f.write_text(MINIMAL)
+    sc = scenario.load(f)
+    (v,) = sc.variants
+    assert v.label == "mini" and v.base.kind == "fixed" and v.t_eval.size == 21
+    assert sc.output.animate is None
+
+
+def test_angle_units_and_profiles() -> None:
+    sc = scenario.loads(
+        """
+        angle_unit = "deg"
+        [time]
+        t_end = 1.0
+        [base]
+        mode = "prescribed"
+        pitch = { kind = "sine", amplitude = 10.0, frequency = 1.0 }
+        px = { kind = "sum", terms = [0.01, { kind = "smooth_step", t0 = 0, t1 = 1, v1 = 0.02 }] }
+        [initial]
+        phi = 90.0
+        """
+    )
+    (v,) = sc.variants
+    assert v.q0[1] == pytest.approx(math.pi / 2)
+    t = np.array([0.25])
+    assert v.base.pitch(t)[0] == pytest.approx(math.radians(10.0))
+    assert v.base.px(np.array([1.0]))[0] == pytest.approx(0.03)
+
+
+# -- errors ------------------------------------------------------------------------------------
+BAD = [
+    # (kind, TOML appended to MINIMAL or a whole file, substrings the message must contain)
+    ("unknown key", "colour = 1", ["colour", "unknown key", "expected one of"]),
+    ("unknown param", "[params]\nmass2 = 1.0", ["params.mass2", "unknown key", "m2, m3"]),
+    ("unknown base key", '[base]\nmode = "prescribed"\ntheta = 0.1', ["base.theta", "pitch"]),
+    ("unknown profile key",
+     '[base]\nmode = "force"\nforce = { kind = "sine", amplitude = 1, frequency = 1, freq = 2 }',
+     ["base.force.freq", "unknown key", "'frequency'"]),
+    ("wrong type", '[params]\nm2 = "heavy"', ["params.m2", "expected a finite number", "'heavy'"]),
+    ("boolean for number", "[params]\nmc = true", ["params.mc", "expected a finite number",
+                                                   "boolean true"]),
+    ("wrong length", "[params]\ncamera_offset = [0.0, 0.1]",
+     ["params.camera_offset", "array of 3 numbers", "[0.0, 0.1]"]),
+    ("wrong table", "params = 3", ["params", "expected a table", "int 3"]),
+    ("unknown preset", '[params]\npreset = "wobbly"', ["params.preset", "'balanced'", "'wobbly'"]),
+    ("unknown mode", '[base]\nmode = "flying"', ["base.mode", "'prescribed'", "'flying'"]),
+    ("negative mass", "[params]\nm3 = -0.25", ["params.m3", ">= 0", "-0.25"]),
+    ("zero camera mass", "[params]\nmc = 0", ["params.mc", "> 0", "int 0"]),
+    ("negative damping", "[params]\ndamping = [0.0, -1.0, 0.0]", ["damping[1]", ">= 0", "-1.0"]),
+    ("bad inertia", "[params]\nIc = [1.0, 1.0, 3.0]", ["params.Ic", "triangle inequality"]),
+    ("asymmetric inertia", "[params]\nI2 = [[1, 2, 0], [0, 1, 0], [0, 0, 1]]",
+     ["params.I2", "symmetric"]),
+    ("x in fixed mode", "[initial]\nx = 0.1", ["initial.x", "base mode 'force'", "'fixed'"]),
+    ("step for base motion", '[base]\nmode = "prescribed"\npz = { kind = "step", t0 = 0.1 }',
+     ["base", "twice differentiable", "smooth_step"]),
+    ("profile missing kind", '[base]\nmode = "force"\nforce = { amplitude = 1 }',
+     ["base.force.kind", "missing"]),
+    ("profile missing value", '[base]\nmode = "force"\nforce = { kind = "pulse", t0 = 0.1 }',
+     ["base.force.width", "missing"]),
+    ("bad profile value",
+     '[base]\nmode = "force"\nforce = { kind = "smooth_step", t0 = 1, t1 = 0 }',
+     ["base.force", "t1", "greater than t0"]),
+    ("bad rtol", "[solver]\nrtol = 2.0", ["solver.rtol", "< 1", "2.0"]),
+    ("bad n_out", "n_out = 1", ["time.n_out", "integer >= 2", "int 1"]),
+    ("dt and n_out", "dt = 0.01", ["time", "n_out or dt, not both"]),
+    ("unknown plot", '[output]\nplots = ["angles", "spaghetti"]', ["output.plots[1]", "'lock'",
+                                                                   "'spaghetti'"]),
+    ("animate unknown label", '[output]\nanimate = "nope"', ["output.animate", "'mini'", "'nope'"]),
+    ("stills outside span", "[output]\nanimate = true\nstills = [5.0]",
+     ["output.stills[0]", "within [0, 0.2]", "5.0"]),
+    ("variant without label", "[[variant]]\ninitial = { phi = 0.1 }", ["variant[0].label",
+                                                                       "missing"]),
+    ("duplicate label", '[[variant]]\nlabel = "a"\n[[variant]]\nlabel = "a"',
+     ["variant[1].label", "unique"]),
+    ("variant unknown key", '[[variant]]\nlabel = "a"\nparam = {}',
+     ["variant[0].param", "unknown key", "'params'"]),
+    ("variant bad value", '[[variant]]\nlabel = "a"\ninitial = { phi = "up" }',
+     ["variant[0] ('a').initial.phi", "finite number", "'up'"]),
+    ("expect", '[[variant]]\nlabel = "a"\nexpect = "fail"', ["expect", "'singular'", "'fail'"]),
+    ("negative length", "[params]\nL1b = -0.1", ["params.L1b", ">= 0", "-0.1"]),
+    ("inertia not PSD", "[params]\nIc = [[1, 0, 0], [0, -1, 0], [0, 0, 1]]",
+     ["params.Ic", "positive semi-definite"]),
+    ("box inertia", "[params]\nIc = { box = [0.1, 0.07] }", ["params.Ic.box", "3 numbers"]),
+]  # fmt: skip
+
+
+def _with(extra: str) -> str:
+    # Keys of [time] go into the [time] table; everything else after it.
+    if extra.startswith(("n_out", "dt")):
+        return MINIMAL.replace("n_out = 21", extra if extra.startswith("n_out") else
+                               "n_out = 21\n" + extra)  # fmt: skip
+    head, rest = (extra, "") if not extra.startswith("[") else ("", extra)
+    return head + "\n" + MINIMAL + "\n" + rest
+
+
+@pytest.mark.parametrize(("kind", "extra", "needles"), BAD, ids=[b[0] for b in BAD])
+def test_config_error_names_file_key_expected_found(
+    tmp_path: Path, kind: str, extra: str, needles: list[str]
+) -> None:
+    f = tmp_path / "bad_scenario.toml"
+    f.write_text(_with(extra))
+    with pytest.raises(ScenarioError) as info:
+        scenario.load(f)
+    msg = str(info.value)
+    assert str(f) in msg
+    for n in needles:
+        assert n in msg, f"{n!r} not in {msg!r}"
+
+
+def test_missing_t_end(tmp_path: Path) -> None:
+    f = tmp_path / "no_time.toml"
+    f.write_text('name = "x"\n')
+    with pytest.raises(ScenarioError, match=r"no_time\.toml: time\.t_end: missing"):
+        scenario.load(f)
+
+
+def test_t_end_before_start() -> None:
+    with pytest.raises(ScenarioError, match=r"time\.t_end: expected a time greater than t_start"):
+        scenario.loads("[time]\nt_start = 1.0\nt_end = 0.5", source="s.toml")
+
+
+def test_invalid_toml_and_missing_file(tmp_path: Path) -> None:
+    f = tmp_path / "broken.toml"
+    f.write_text("[time\nt_end = 1")
+    with pytest.raises(ScenarioError, match=r"broken\.toml: not valid TOML"):
+        scenario.load(f)
+    with pytest.raises(ScenarioError, match="no such scenario file"):
+        scenario.load(tmp_path / "absent.toml")
+    with pytest.raises(ScenarioError, match=r"did you mean 'balance'"):
+        scenario.load("balanse")
+
+
+def test_scenario_error_is_a_gimbal_and_value_error() -> None:
+    assert issubclass(ScenarioError, GimbalError) and issubclass(ScenarioError, ValueError)
+
+
+# -- the study folder --------------------------------------------------------------------------
+def _leftovers(parent: Path, name: str) -> list[str]:
+    return [p.name for p in parent.iterdir() if p.name.startswith(f".{name}.")]
+
+
+def test_failed_run_leaves_no_output_folder(tmp_path: Path) -> None:
+    good = scenario.loads(MINIMAL, source="good.toml")
+    bad = scenario.loads(
+        MINIMAL.replace('"mini"', '"bad"')
+        + '[[variant]]\nlabel = "not singular"\nexpect = "singular"\n',
+        source="bad.toml",
+    )
+    out = tmp_path / "study"
+    with pytest.raises(GimbalError, match=r"'not singular' was expected to raise"):
+        scenario.run_study([good, bad], out, progress=None)
+    assert not out.exists()
+    assert _leftovers(tmp_path, "study") == []
+
+
+def test_integration_failure_is_reported_and_nothing_written(tmp_path: Path) -> None:
+    sc = scenario.loads(MINIMAL + "[solver]\nmax_steps = 2\n", source="tight.toml")
+    out = tmp_path / "study"
+    with pytest.raises(GimbalError, match="'mini'"):
+        scenario.run_study([sc], out, progress=None)
+    assert not out.exists() and _leftovers(tmp_path, "study") == []
+
+
+def test_study_folder_replaces_only_its_own_kind(tmp_path: Path) -> None:
+    sc = scenario.loads(MINIMAL + '[output]\nplots = ["angles"]\n', source="m.toml")
+    out = tmp_path / "study"
+    scenario.run_study([sc], out, progress=None)
+    assert (out / "summary.md").exists() and (out / "mini" / "angles.png").exists()
+    (out / "stale.txt").write_text("old")
+    scenario.run_study([sc], out, progress=None)  # an earlier study folder is replaced
+    assert not (out / "stale.txt").exists() and (out / "summary.md").exists()
+    other = tmp_path / "precious"
+    other.mkdir()
+    (other / "thesis.tex").write_text("do not delete")
+    with pytest.raises(GimbalError, match="not a gimbal-rs output folder"):
+        scenario.run_study([sc], other, progress=None)
+    assert os.listdir(other) == ["thesis.tex"]
