@@ -281,6 +281,20 @@ fn bench_release(c: &mut Criterion) {
     g.finish();
 }
 
+/// `BATCH` deterministic starts spread over a box of angles (at rest).
+fn batch_starts() -> Vec<[f64; 3]> {
+    (0..BATCH)
+        .map(|i| {
+            let u = i as f64 / BATCH as f64;
+            [
+                0.6 * u - 0.3,
+                0.2 + 0.6 * ((7.0 * u) % 1.0),
+                0.4 * ((13.0 * u) % 1.0),
+            ]
+        })
+        .collect()
+}
+
 /// `BATCH` releases from random-ish starts (a deterministic grid), final states only, on a rayon
 /// pool of 1 and 2 threads: the shape of the Monte Carlo's inner loop.
 fn bench_batch(c: &mut Criterion) {
@@ -336,5 +350,66 @@ fn bench_batch(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench_terms, bench_release, bench_batch);
+/// The Monte Carlo module itself (`montecarlo::run_samples`, statistics at every step, no
+/// trajectories): the same `BATCH` fixed-base releases, and `BATCH` samples of the default
+/// hand-shake study (balanced preset, light damping, start at equilibrium), at 1 and 2 threads.
+fn bench_montecarlo(c: &mut Criterion) {
+    use gimbal_rs::montecarlo::{
+        default_components, disturbance::Disturbance, run_samples, run_study, Control, Initial,
+        Job, SampleInput, StatsAt, Study,
+    };
+    let mut g = c.benchmark_group("montecarlo_5s");
+    g.sample_size(10);
+    g.throughput(Throughput::Elements(BATCH as u64));
+    let m = model(Params::default());
+    let samples: Vec<SampleInput> = batch_starts()
+        .into_iter()
+        .map(|q0| SampleInput {
+            model: m.clone(),
+            q0: q0.to_vec(),
+            qd0: QD0.to_vec(),
+            drawn: vec![],
+        })
+        .collect();
+    let job = Job {
+        t_span: (0.0, T_END),
+        t_eval: None,
+        stats_at: StatsAt::Steps,
+        record: false,
+        opts: SolverOptions::default(),
+    };
+    let mut p = Params::balanced();
+    p.damping = nalgebra::Vector3::new(0.01, 0.01, 0.01);
+    let study = Study {
+        params: p.to_vec(),
+        vary: vec![],
+        disturbance: Disturbance {
+            components: default_components(),
+            recorded: None,
+        },
+        initial: Initial::default(),
+    };
+    for threads in [1usize, 2] {
+        let ctl = Control {
+            threads: Some(threads),
+            ..Default::default()
+        };
+        g.bench_function(
+            BenchmarkId::new("release_run_samples_threads", threads),
+            |b| b.iter(|| black_box(run_samples(&samples, &job, ctl).unwrap().len())),
+        );
+        g.bench_function(BenchmarkId::new("hand_shake_study_threads", threads), |b| {
+            b.iter(|| black_box(run_study(&study, 7, 0..BATCH, &job, ctl).unwrap().len()))
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(
+    benches,
+    bench_terms,
+    bench_release,
+    bench_batch,
+    bench_montecarlo
+);
 criterion_main!(benches);
