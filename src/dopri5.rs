@@ -517,8 +517,9 @@ where
 pub struct SolveReport {
     pub status: Status,
     pub stats: Stats,
-    /// Time of the last accepted state.
+    /// Time and value of the last accepted state.
     pub t_final: f64,
+    pub y_final: Vec<f64>,
 }
 
 /// Integrate `y' = fun(t, y)` from `t0` to `t_bound`, calling `sink(t, y)` at every output time:
@@ -565,6 +566,7 @@ where
                 },
                 stats: solver.stats,
                 t_final: solver.t,
+                y_final: solver.y.as_slice().to_vec(),
             });
         }
         if let Some(flag) = cancel {
@@ -581,6 +583,7 @@ where
                     status,
                     stats: solver.stats,
                     t_final: solver.t,
+                    y_final: solver.y.as_slice().to_vec(),
                 })
             }
             Ok(dense) => match t_eval {
@@ -604,6 +607,7 @@ where
         status: Status::Success,
         stats: solver.stats,
         t_final: solver.t,
+        y_final: solver.y.as_slice().to_vec(),
     })
 }
 

@@ -7,7 +7,7 @@
 //! (Coriolis, centripetal and base-motion terms). Generic over the number of coordinates N
 //! (3, or 4 with the base slide x in the force-driven mode).
 
-use crate::base::{rot_x, rot_z, BaseMode, BasePose};
+use crate::base::{BaseMode, BasePose};
 use crate::error::{CoreError, Result};
 use crate::params::Params;
 use crate::profile::Profile;
@@ -31,6 +31,7 @@ pub struct Model {
     /// Joint torques on (rho, phi, psi), N m.
     pub torques: [Profile; 3],
     fixed_pose: BasePose,
+    stationary_base: bool,
     has_torque: bool,
     has_inertia: [bool; 3],
 }
@@ -106,20 +107,45 @@ impl Model {
         base.validate()?;
         let fixed_pose = match &base {
             BaseMode::Fixed { theta } => BasePose::tilt(params.h0, (*theta, 0.0, 0.0)),
+            BaseMode::ForceDriven { theta, .. } if theta.is_constant() => {
+                BasePose::tilt(params.h0, (theta.eval(0.0).0, 0.0, 0.0))
+            }
             _ => BasePose::tilt(params.h0, (0.0, 0.0, 0.0)),
         };
         let torques = torques.unwrap_or_default();
         let has_torque = torques.iter().any(|p| *p != Profile::Constant(0.0));
         let nz = |m: &M3| m.iter().any(|v| *v != 0.0);
         let has_inertia = [nz(&params.i2), nz(&params.i3), nz(&params.ic)];
+        let stationary_base = base.is_stationary();
         Ok(Model {
             params,
+            stationary_base,
             base,
             torques,
             fixed_pose,
             has_torque,
             has_inertia,
         })
+    }
+
+    /// Times strictly inside `(a, b)` (either order) where a force or torque jumps, sorted in
+    /// the direction from `a` to `b`. The integrator restarts there instead of stepping over.
+    pub fn breakpoints(&self, a: f64, b: f64) -> Vec<f64> {
+        let mut out = vec![];
+        if let BaseMode::ForceDriven { force, .. } = &self.base {
+            force.breakpoints(&mut out);
+        }
+        for p in &self.torques {
+            p.breakpoints(&mut out);
+        }
+        let (lo, hi) = if a <= b { (a, b) } else { (b, a) };
+        out.retain(|t| *t > lo && *t < hi);
+        out.sort_by(|x, y| x.total_cmp(y));
+        out.dedup();
+        if b < a {
+            out.reverse();
+        }
+        out
     }
 
     /// Number of generalized coordinates (3 or 4).
@@ -136,6 +162,7 @@ impl Model {
     pub fn base_pose(&self, t: f64) -> BasePose {
         match &self.base {
             BaseMode::Fixed { .. } => self.fixed_pose,
+            BaseMode::ForceDriven { .. } if self.stationary_base => self.fixed_pose,
             BaseMode::ForceDriven { theta, .. } => BasePose::tilt(self.params.h0, theta.eval(t)),
             BaseMode::Prescribed { channels } => {
                 let ch: [(f64, f64, f64); 6] = std::array::from_fn(|i| channels[i].eval(t));
@@ -153,7 +180,7 @@ impl Model {
     }
 
     /// Positions, velocities, Jacobians and bias accelerations at (q, q', t).
-    #[inline]
+    #[inline(always)]
     pub fn kinematics<const N: usize>(
         &self,
         t: f64,
@@ -167,13 +194,31 @@ impl Model {
             base.p.x += q[3];
             base.v.x += qd[3];
         }
+        // Each elementary rotation mixes two columns of its parent frame.
         let r_h = base.r;
-        let r_a = r_h * rot_z(q[0]);
-        let r_b = r_a * rot_x(q[1]);
-        let r_c = r_b * rot_z(q[2]);
-        let u0: V3 = r_h.column(2).into(); // motor 1 axis z_H
-        let u1: V3 = r_a.column(0).into(); // motor 2 axis x_A
-        let u2: V3 = r_b.column(2).into(); // motor 3 axis z_B
+        let (xh, yh, zh): (V3, V3, V3) = (
+            r_h.column(0).into(),
+            r_h.column(1).into(),
+            r_h.column(2).into(),
+        );
+        let (s0, c0) = q[0].sin_cos();
+        let (s1_, c1) = q[1].sin_cos();
+        let (s2_, c2) = q[2].sin_cos();
+        let xa = xh * c0 + yh * s0;
+        let ya = yh * c0 - xh * s0;
+        let za = zh;
+        let yb = ya * c1 + za * s1_;
+        let zb = za * c1 - ya * s1_;
+        let xb = xa;
+        let xc = xb * c2 + yb * s2_;
+        let yc = yb * c2 - xb * s2_;
+        let zc = zb;
+        let r_a = M3::from_columns(&[xa, ya, za]);
+        let r_b = M3::from_columns(&[xb, yb, zb]);
+        let r_c = M3::from_columns(&[xc, yc, zc]);
+        let u0 = zh; // motor 1 axis z_H
+        let u1 = xa; // motor 2 axis x_A
+        let u2 = zb; // motor 3 axis z_B
 
         let w_h = base.w;
         let w_a = w_h + u0 * qd[0];
@@ -183,9 +228,10 @@ impl Model {
         let al_b = al_a + w_a.cross(&u1) * qd[1];
         let al_c = al_b + w_b.cross(&u2) * qd[2];
 
-        let s1 = r_a * V3::new(pr.l1a, 0.0, pr.l1b);
-        let s2 = r_b * V3::new(-pr.l2a, 0.0, -pr.l2b);
-        let s3 = r_c * pr.camera_offset;
+        let s1 = xa * pr.l1a + za * pr.l1b;
+        let s2 = -(xb * pr.l2a + zb * pr.l2b);
+        let cam = &pr.camera_offset;
+        let s3 = xc * cam.x + yc * cam.y + zc * cam.z;
         let p1 = base.p;
         let p2 = p1 + s1;
         let p3 = p2 + s2;
@@ -240,38 +286,75 @@ impl Model {
         [p.m1, p.m2, p.m3, p.mc]
     }
 
-    /// Mass matrix and forcing vector at (q, q', t), with the kinematics they came from.
+    /// Mass matrix and forcing vector at (q, q', t).
     #[inline]
     pub fn mass_and_forcing<const N: usize>(
         &self,
         t: f64,
         q: &SVector<f64, N>,
         qd: &SVector<f64, N>,
-    ) -> (SMatrix<f64, N, N>, SVector<f64, N>, Kinematics<N>) {
+    ) -> (SMatrix<f64, N, N>, SVector<f64, N>) {
         let k = self.kinematics(t, q, qd);
         let pr = &self.params;
         let masses = self.masses();
         let gk = V3::new(0.0, 0.0, pr.g);
         let mut m = SMatrix::<f64, N, N>::zeros();
         let mut f = SVector::<f64, N>::zeros();
-        // Motor 1 moves only with the base: it enters through x alone.
-        let first = if N == 4 { 0 } else { 1 };
-        for i in first..4 {
-            let j = &k.jv[i];
-            m += j.transpose() * j * masses[i];
-            f -= j.transpose() * ((k.a0[i] + gk) * masses[i]);
+        // Body b (motor 2, motor 3, camera = 1, 2, 3) moves with the first b joints only, so its
+        // Jacobian has b non-zero joint columns: sum over those alone.
+        let jcol = |b: usize, i: usize| -> V3 {
+            V3::new(k.jv[b][(0, i)], k.jv[b][(1, i)], k.jv[b][(2, i)])
+        };
+        for b in 1..4 {
+            let mb = masses[b];
+            let load = (k.a0[b] + gk) * mb;
+            for i in 0..b {
+                let ci = jcol(b, i);
+                f[i] -= ci.dot(&load);
+                for j in 0..=i {
+                    m[(i, j)] += mb * ci.dot(&jcol(b, j));
+                }
+            }
+        }
+        if N == 4 {
+            // The slide x moves every body along i (motor 1 included).
+            let mut total = 0.0;
+            for b in 0..4 {
+                total += masses[b];
+                f[3] -= masses[b] * k.a0[b].x;
+                for i in 0..b {
+                    m[(3, i)] += masses[b] * k.jv[b][(0, i)];
+                }
+            }
+            m[(3, 3)] = total;
         }
         let inertias = [&pr.i2, &pr.i3, &pr.ic];
+        let axes = [
+            V3::new(k.jw[2][(0, 0)], k.jw[2][(1, 0)], k.jw[2][(2, 0)]),
+            V3::new(k.jw[2][(0, 1)], k.jw[2][(1, 1)], k.jw[2][(2, 1)]),
+            V3::new(k.jw[2][(0, 2)], k.jw[2][(1, 2)], k.jw[2][(2, 2)]),
+        ];
         for b in 0..3 {
             if !self.has_inertia[b] {
                 continue;
             }
             let r = &k.r[b + 1];
             let iw = r * inertias[b] * r.transpose();
-            let j = &k.jw[b];
             let w = &k.w[b];
-            m += j.transpose() * iw * j;
-            f -= j.transpose() * (iw * k.alpha0[b] + w.cross(&(iw * w)));
+            let load = iw * k.alpha0[b] + w.cross(&(iw * w));
+            // Frame A turns with joint 0, B with joints 0-1, C with joints 0-2.
+            for i in 0..=b {
+                let iu = iw * axes[i];
+                f[i] -= axes[i].dot(&load);
+                for j in 0..=i {
+                    m[(i, j)] += iu.dot(&axes[j]);
+                }
+            }
+        }
+        for i in 0..N {
+            for j in 0..i {
+                m[(j, i)] = m[(i, j)];
+            }
         }
         // Generalized forces: damping and motor torques on the joints, F on the slide.
         for i in 0..3 {
@@ -287,7 +370,20 @@ impl Model {
                 f[3] += force.eval(t).0;
             }
         }
-        (m, f, k)
+        (m, f)
+    }
+
+    /// Mass matrix, forcing vector and the kinematics they came from (for runs that also need
+    /// positions, velocities or accelerations at the same state).
+    #[inline]
+    pub fn mass_forcing_and_kinematics<const N: usize>(
+        &self,
+        t: f64,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+    ) -> (SMatrix<f64, N, N>, SVector<f64, N>, Kinematics<N>) {
+        let (m, f) = self.mass_and_forcing(t, q, qd);
+        (m, f, self.kinematics(t, q, qd))
     }
 
     /// q'' = M^-1 f by Cholesky; a (numerically) singular M names the coordinate without inertia.
@@ -355,7 +451,7 @@ impl Model {
         q: &SVector<f64, N>,
         qd: &SVector<f64, N>,
     ) -> Result<SVector<f64, N>> {
-        let (m, f, _) = self.mass_and_forcing(t, q, qd);
+        let (m, f) = self.mass_and_forcing(t, q, qd);
         self.solve(t, &m, &f)
     }
 

@@ -152,6 +152,17 @@ impl Profile {
         }
     }
 
+    /// Times where the value jumps (step and pulse edges), appended to `out`.
+    pub fn breakpoints(&self, out: &mut Vec<f64>) {
+        match self {
+            Profile::Step { t0, .. } => out.push(*t0),
+            Profile::Pulse { t0, width, .. } => out.extend([*t0, t0 + width]),
+            Profile::Sum(ps) => ps.iter().for_each(|p| p.breakpoints(out)),
+            Profile::Scale(_, p) => p.breakpoints(out),
+            _ => {}
+        }
+    }
+
     /// True for a profile that does not depend on time.
     pub fn is_constant(&self) -> bool {
         match self {

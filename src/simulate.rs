@@ -135,25 +135,94 @@ where
     S: FnMut(f64, &[f64], &[f64], &[f64]) -> Result<()>,
 {
     assert_eq!(D, 2 * N);
-    let mut y0 = SVector::<f64, D>::zeros();
-    y0.as_mut_slice()[..N].copy_from_slice(q0);
-    y0.as_mut_slice()[N..].copy_from_slice(qd0);
-    let rhs = |t: f64, y: &SVector<f64, D>| -> Result<SVector<f64, D>> {
-        let q = SVector::<f64, N>::from_column_slice(&y.as_slice()[..N]);
-        let qd = SVector::<f64, N>::from_column_slice(&y.as_slice()[N..]);
-        let qdd = model.accel(t, &q, &qd)?;
-        let mut out = SVector::<f64, D>::zeros();
-        out.as_mut_slice()[..N].copy_from_slice(qd.as_slice());
-        out.as_mut_slice()[N..].copy_from_slice(qdd.as_slice());
-        Ok(out)
-    };
-    let record = |t: f64, y: &SVector<f64, D>| -> Result<()> {
-        let q = SVector::<f64, N>::from_column_slice(&y.as_slice()[..N]);
-        let qd = SVector::<f64, N>::from_column_slice(&y.as_slice()[N..]);
-        let qdd = model.accel(t, &q, &qd)?;
-        sink(t, q.as_slice(), qd.as_slice(), qdd.as_slice())
-    };
-    solve(rhs, t_span.0, y0, t_span.1, opts, t_eval, cancel, record)
+    let mut y = SVector::<f64, D>::zeros();
+    y.as_mut_slice()[..N].copy_from_slice(q0);
+    y.as_mut_slice()[N..].copy_from_slice(qd0);
+    let (t_start, t_end) = t_span;
+    let dir = if t_end >= t_start { 1.0 } else { -1.0 };
+    if let Some(te) = t_eval {
+        crate::dopri5::validate_t_eval(te, t_start, t_end)?;
+    }
+    // Forces and torques that jump split the run into segments, each integrated afresh, so that
+    // no step straddles a discontinuity (scipy users do the same by hand).
+    let mut ends = model.breakpoints(t_start, t_end);
+    ends.push(t_end);
+    let mut report: Option<SolveReport> = None;
+    let mut seg_start = t_start;
+    let mut next_eval = 0usize;
+    for (si, &seg_end) in ends.iter().enumerate() {
+        let last = si + 1 == ends.len();
+        // At a segment's far end a jumping profile is read just before the jump.
+        let clamp = |t: f64| -> f64 {
+            if !last && dir * (t - seg_end) >= 0.0 {
+                if dir > 0.0 {
+                    seg_end.next_down()
+                } else {
+                    seg_end.next_up()
+                }
+            } else {
+                t
+            }
+        };
+        let rhs = |t: f64, y: &SVector<f64, D>| -> Result<SVector<f64, D>> {
+            let q = SVector::<f64, N>::from_column_slice(&y.as_slice()[..N]);
+            let qd = SVector::<f64, N>::from_column_slice(&y.as_slice()[N..]);
+            let qdd = model.accel(clamp(t), &q, &qd)?;
+            let mut out = SVector::<f64, D>::zeros();
+            out.as_mut_slice()[..N].copy_from_slice(qd.as_slice());
+            out.as_mut_slice()[N..].copy_from_slice(qdd.as_slice());
+            Ok(out)
+        };
+        let mut skip_first = si > 0 && t_eval.is_none();
+        let record = |t: f64, y: &SVector<f64, D>| -> Result<()> {
+            if std::mem::take(&mut skip_first) {
+                return Ok(()); // the previous segment already reported its end point
+            }
+            let q = SVector::<f64, N>::from_column_slice(&y.as_slice()[..N]);
+            let qd = SVector::<f64, N>::from_column_slice(&y.as_slice()[N..]);
+            let qdd = model.accel(t, &q, &qd)?;
+            sink(t, q.as_slice(), qd.as_slice(), qdd.as_slice())
+        };
+        let seg_eval = t_eval.map(|te| {
+            let from = next_eval;
+            while next_eval < te.len() && dir * (te[next_eval] - seg_end) <= 0.0 {
+                next_eval += 1;
+            }
+            &te[from..next_eval]
+        });
+        let used = report
+            .as_ref()
+            .map_or(0, |r| r.stats.n_accepted + r.stats.n_rejected);
+        let mut seg_opts = opts.clone();
+        seg_opts.max_steps = opts.max_steps.saturating_sub(used).max(1);
+        if seg_opts
+            .first_step
+            .is_some_and(|h| h > (seg_end - seg_start).abs())
+        {
+            seg_opts.first_step = None;
+        }
+        let rep = solve(
+            rhs, seg_start, y, seg_end, &seg_opts, seg_eval, cancel, record,
+        )?;
+        let ok = rep.status == Status::Success;
+        y = SVector::<f64, D>::from_column_slice(&rep.y_final);
+        report = Some(match report {
+            None => rep,
+            Some(prev) => SolveReport {
+                stats: Stats {
+                    nfev: prev.stats.nfev + rep.stats.nfev,
+                    n_accepted: prev.stats.n_accepted + rep.stats.n_accepted,
+                    n_rejected: prev.stats.n_rejected + rep.stats.n_rejected,
+                },
+                ..rep
+            },
+        });
+        if !ok {
+            break;
+        }
+        seg_start = seg_end;
+    }
+    Ok(report.expect("at least one segment"))
 }
 
 /// A full run with every derived output of MODEL.md at every output time.

@@ -1,6 +1,8 @@
 //! The pyo3 binding layer: converts arrays and specs, releases the GIL, maps CoreError to the
 //! Python exceptions of `gimbal_rs.errors`. No physics lives here.
 
+mod montecarlo;
+
 use crate::base::BaseMode;
 use crate::dopri5::SolverOptions;
 use crate::error::CoreError;
@@ -185,7 +187,7 @@ fn mf<const N: usize>(
 ) -> PyResult<(Vec<f64>, Vec<f64>)> {
     let q = state::<N>(model, "q", q)?;
     let qd = state::<N>(model, "qd", qd)?;
-    let (m, f, _) = model.mass_and_forcing(t, &q, &qd);
+    let (m, f) = model.mass_and_forcing(t, &q, &qd);
     // Row-major for numpy.
     Ok((m.transpose().as_slice().to_vec(), f.as_slice().to_vec()))
 }
@@ -343,5 +345,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(mass_and_forcing, m)?)?;
     m.add_function(wrap_pyfunction!(profile_eval, m)?)?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
+    montecarlo::register(m)?;
     Ok(())
 }
