@@ -142,6 +142,8 @@ class _NumpyModel:
         # each body's offset from its joint, in the body's own frame (A, B, C)
         self.local = np.array([[L1a, 0.0, L1b], [-L2a, 0.0, -L2b], p[9:12]])
         self.gk = np.array([0.0, 0.0, self.g])
+        # Skip the rotational terms of point masses, as the Rust core does.
+        self.has_inertia = bool(self.I.any())
 
     def terms(self, q: NDArray[np.float64], qd: NDArray[np.float64]):
         RA = self.RH @ _rz(q[0])
@@ -154,10 +156,8 @@ class _NumpyModel:
         joint = np.concatenate([np.zeros((1, 3)), pos[:2]])  # p1, p2, p3
         lever = pos[:, None, :] - joint[None, :, :]  # [body, joint, xyz]
         J = _np_cross(axes[None, :, :], lever) * _LOWER[:, :, None]  # linear Jacobian columns
-        Jw = axes[None, :, :] * _LOWER[:, :, None]  # angular Jacobian columns
-        Iw = R @ self.I @ R.transpose(0, 2, 1)  # inertia tensors in the inertial frame
         Js = (J * self.sqrt_m.transpose(1, 0, 2)).transpose(1, 0, 2).reshape(3, 9)
-        M = Js @ Js.T + (Jw @ Iw @ Jw.transpose(0, 2, 1)).sum(axis=0)
+        M = Js @ Js.T
         # bias (q'' = 0) angular velocities and accelerations, then CoM accelerations
         av = axes * qd[:, None]
         w = np.cumsum(av, axis=0)  # w_A, w_B, w_C
@@ -165,9 +165,14 @@ class _NumpyModel:
         alpha[1:] = np.cumsum(_np_cross(w[:2], av[1:]), axis=0)  # alpha_A = 0
         acc = np.cumsum(_np_cross(alpha, r) + _np_cross(w, _np_cross(w, r)), axis=0)
         F = self.m[:, None] * (acc + self.gk)  # m (a + g k): inertial force plus weight
-        Iw_w = (Iw @ w[:, :, None])[:, :, 0]
-        T = (Iw @ alpha[:, :, None])[:, :, 0] + _np_cross(w, Iw_w)  # Euler: I alpha + w x I w
-        f = -((J @ F[:, :, None]).sum(axis=0)[:, 0] + (Jw @ T[:, :, None]).sum(axis=0)[:, 0])
+        f = -(J @ F[:, :, None]).sum(axis=0)[:, 0]
+        if self.has_inertia:
+            Jw = axes[None, :, :] * _LOWER[:, :, None]  # angular Jacobian columns
+            Iw = R @ self.I @ R.transpose(0, 2, 1)  # inertia tensors in the inertial frame
+            M = M + (Jw @ Iw @ Jw.transpose(0, 2, 1)).sum(axis=0)
+            Iw_w = (Iw @ w[:, :, None])[:, :, 0]
+            T = (Iw @ alpha[:, :, None])[:, :, 0] + _np_cross(w, Iw_w)  # I alpha + w x I w
+            f = f - (Jw @ T[:, :, None]).sum(axis=0)[:, 0]
         return M, f - self.damping * qd
 
 

@@ -384,6 +384,8 @@ def report(
                 f"| {r['id']} | {_t(r['median_s'])} | {_t(r['lo_s'])} – {_t(r['hi_s'])} | {thr} |"
             )
             key["rust:" + r["id"]] = r["median_s"]
+            if thr:
+                key["rate:" + r["id"]] = r["throughput"]["Elements"] / r["median_s"]
         if rust.get("overlay"):
             L.append(
                 '\n(Cargo.toml has no `[[bench]] name = "core"` entry yet: run_all.py ran '
@@ -425,13 +427,24 @@ def targets_section(k: dict[str, Any]) -> str:
     a = k.get("rust:terms/accel/point_mass")
     if a:
         add("M, f and q'' (Rust, point masses)", _t(a), "45–60 ns", a * 1e9 <= TARGETS["accel_ns"])
-    b1, b2 = k.get("rust:batch_release_5s/threads/1"), k.get("rust:batch_release_5s/threads/2")
-    if b1:
-        rate = 256 / b1
-        add("batch, samples/s on one core (Rust)", f"{rate:,.0f}", "≥ 5,000", rate >= 5000)
-    if b1 and b2:
-        s = b1 / b2
-        add("two threads vs one (Rust)", f"{s:.2f}×", "≥ 1.8×", s >= TARGETS["mc_scaling"])
+    for stem, what in [
+        ("batch_release_5s/threads", "plain rayon loop of releases"),
+        ("montecarlo_5s/release_run_samples_threads", "montecarlo::run_samples, releases"),
+        ("montecarlo_5s/hand_shake_study_threads", "montecarlo::run_study, default hand shake"),
+    ]:
+        r1, r2 = k.get(f"rate:{stem}/1"), k.get(f"rate:{stem}/2")
+        if r1:
+            add(f"{what}: samples/s, 1 thread (Rust)", f"{r1:,.0f}", "≥ 5,000", r1 >= 5000)
+        if r1 and r2:
+            s = r2 / r1
+            add(f"{what}: 2 threads vs 1", f"{s:.2f}×", "≥ 1.8×", s >= TARGETS["mc_scaling"])
+    mc1 = k.get("test_mc_gimbal_rs_monte_carlo[1]")
+    mc2 = k.get("test_mc_gimbal_rs_monte_carlo[2]")
+    if mc1:
+        add("gimbal_rs.monte_carlo: samples/s, 1 thread", f"{mc1:,.0f}", "≥ 5,000", mc1 >= 5000)
+    if mc1 and mc2:
+        s = mc2 / mc1
+        add("gimbal_rs.monte_carlo: 2 threads vs 1", f"{s:.2f}×", "≥ 1.8×", s >= 1.8)
     if not rows:
         return ""
     return (
