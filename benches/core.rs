@@ -389,6 +389,23 @@ fn bench_montecarlo(c: &mut Criterion) {
         },
         initial: Initial::default(),
     };
+    // One pass outside the timing: the work per sample, for the report (run_all.py parses it).
+    for (name, res) in [
+        (
+            "release_run_samples",
+            run_samples(&samples, &job, Control::default()).unwrap(),
+        ),
+        (
+            "hand_shake_study",
+            run_study(&study, 7, 0..BATCH, &job, Control::default()).unwrap(),
+        ),
+    ] {
+        let n = res.len() as f64;
+        let nfev: f64 = res.iter().map(|r| r.solver.nfev as f64).sum::<f64>() / n;
+        let steps: f64 = res.iter().map(|r| r.solver.n_accepted as f64).sum::<f64>() / n;
+        let failed = res.iter().filter(|r| r.status != 0).count();
+        eprintln!("WORK montecarlo_5s/{name}: mean nfev {nfev:.0}, mean accepted steps {steps:.0}, failed {failed}");
+    }
     for threads in [1usize, 2] {
         let ctl = Control {
             threads: Some(threads),
