@@ -169,7 +169,8 @@ def run_rust(quick: bool) -> dict[str, Any]:
                 "throughput": b.get("throughput"),
             }
         )
-    return {"rows": rows, "overlay": bool(env_extra)}
+    work = re.findall(r"^WORK (.+)$", proc.stderr, flags=re.M)
+    return {"rows": rows, "overlay": bool(env_extra), "work": work}
 
 
 # -- memory -----------------------------------------------------------------------------------
@@ -386,6 +387,8 @@ def report(
             key["rust:" + r["id"]] = r["median_s"]
             if thr:
                 key["rate:" + r["id"]] = r["throughput"]["Elements"] / r["median_s"]
+        if rust.get("work"):
+            L.append("\nWork per sample (one untimed pass): " + "; ".join(rust["work"]) + ".")
         if rust.get("overlay"):
             L.append(
                 '\n(Cargo.toml has no `[[bench]] name = "core"` entry yet: run_all.py ran '
