@@ -194,8 +194,11 @@ elif case in ("loop_stats", "loop_traj"):
         else:
             keep.append((np.abs(r.q).max(axis=0), r.nfev))  # a few statistics per sample
 elif case in ("mc_stats", "mc_traj"):
-    mc = gimbal_rs.monte_carlo
-    res = mc(n=n, trajectories=(case == "mc_traj"))
+    from gimbal_rs.montecarlo import monte_carlo
+    traj = case == "mc_traj"
+    res = monte_carlo(gimbal_rs.GimbalParams.balanced(), n, seed=1, t_end=pb.T_END,
+                      t_eval=te if traj else None, trajectories=traj)
+    assert res.ok.all()
 print("done")
 """
 
@@ -207,8 +210,6 @@ print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)
 
 
 def measure_memory(n: int) -> list[dict[str, Any]]:
-    import gimbal_rs
-
     worker = Path(tempfile.mkdtemp()) / "mem_worker.py"
     worker.write_text(_MEM_WORKER.format(benches=str(HERE)))
     cases = [
@@ -216,10 +217,21 @@ def measure_memory(n: int) -> list[dict[str, Any]]:
         ("loop_stats", f"{n:,} x simulate, 501 outputs each, statistics kept"),
         ("loop_traj", f"{n:,} x simulate, 501 outputs each, (q, q') trajectories kept"),
     ]
-    if hasattr(gimbal_rs, "monte_carlo"):
+    try:
+        from gimbal_rs.montecarlo import monte_carlo  # noqa: F401
+
+        have_mc = True
+    except ImportError:
+        have_mc = False
+    if have_mc:
+        traj_mib = n * 501 * 16 * 8 / 2**20
         cases += [
-            ("mc_stats", f"gimbal_rs.monte_carlo, {n:,} samples, statistics only"),
-            ("mc_traj", f"gimbal_rs.monte_carlo, {n:,} samples, with trajectories"),
+            ("mc_stats", f"monte_carlo, {n:,} hand-shake samples, statistics only"),
+            (
+                "mc_traj",
+                f"monte_carlo, {n:,} hand-shake samples, trajectories at 501 times "
+                f"(the array alone: {traj_mib:.0f} MiB)",
+            ),
         ]
     rows = []
     for case, what in cases:
@@ -232,7 +244,7 @@ def measure_memory(n: int) -> list[dict[str, Any]]:
             continue
         kib = int(proc.stdout.strip().splitlines()[-1])  # Linux: ru_maxrss in KiB
         rows.append({"case": case, "what": what, "peak_rss_mib": kib / 1024})
-    if not hasattr(gimbal_rs, "monte_carlo"):
+    if not have_mc:
         rows.append(
             {
                 "case": "mc",
@@ -349,21 +361,29 @@ def report(
                 )
                 key[b["name"]] = b["stats"]["median"]
             L.append("")
-        mc = g.get("monte_carlo", [])
-        if mc:
-            L.append("## Monte Carlo: 5-second releases from random starts (Python)\n")
+        for grp, title, ref_names in [
+            ("monte_carlo", "Monte Carlo: 5-second releases from random starts (Python)",
+             ("test_mc_gimbal_rs_run_batch[1]", "test_mc_gimbal_rs_simulate_loop[1]")),
+            ("monte_carlo_hand_shake",
+             "Monte Carlo: the hand-shake study (balanced preset, default hand motion, 5 s)",
+             ("test_mc_gimbal_rs_monte_carlo[1]",)),
+        ]:  # fmt: skip
+            mc = g.get(grp, [])
+            if not mc:
+                continue
+            L.append(f"## {title}\n")
             L.append(
                 "| method | threads | samples | time | samples/s | samples/s per thread | "
-                "× gimbal_rs (1 thread) | mean nfev |"
+                "× slower than gimbal_rs (1 thread) | mean nfev |"
             )
             L.append("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
-            base = next((b for b in mc if b["name"] == "test_mc_gimbal_rs_simulate_loop[1]"), None)
+            base = next((b for n in ref_names for b in mc if b["name"] == n), None)
             rate0 = base["extra_info"]["samples"] / base["stats"]["median"] if base else None
             for b in sorted(mc, key=lambda b: -b["extra_info"]["samples"] / b["stats"]["median"]):
                 x, m = b["extra_info"], b["stats"]["median"]
                 rate = x["samples"] / m
                 key[b["name"]] = rate
-                ratio = f"{rate0 / rate:,.1f}" if rate0 else ""
+                ratio = f"{rate0 / rate:,.2f}" if rate0 else ""
                 L.append(
                     f"| {x['label']} | {x['threads']} | {x['samples']} | {_t(m)} | "
                     f"{rate:,.0f} | {rate / x['threads']:,.0f} | {ratio} | "
@@ -441,13 +461,19 @@ def targets_section(k: dict[str, Any]) -> str:
         if r1 and r2:
             s = r2 / r1
             add(f"{what}: 2 threads vs 1", f"{s:.2f}×", "≥ 1.8×", s >= TARGETS["mc_scaling"])
-    mc1 = k.get("test_mc_gimbal_rs_monte_carlo[1]")
-    mc2 = k.get("test_mc_gimbal_rs_monte_carlo[2]")
-    if mc1:
-        add("gimbal_rs.monte_carlo: samples/s, 1 thread", f"{mc1:,.0f}", "≥ 5,000", mc1 >= 5000)
-    if mc1 and mc2:
-        s = mc2 / mc1
-        add("gimbal_rs.monte_carlo: 2 threads vs 1", f"{s:.2f}×", "≥ 1.8×", s >= 1.8)
+    for stem, what in [
+        ("test_mc_gimbal_rs_run_batch", "run_batch, releases (Python)"),
+        ("test_mc_gimbal_rs_monte_carlo", "monte_carlo, hand shake (Python)"),
+    ]:
+        r1, r2 = k.get(f"{stem}[1]"), k.get(f"{stem}[2]")
+        if r1:
+            add(f"{what}: samples/s, 1 thread", f"{r1:,.0f}", "≥ 5,000", r1 >= 5000)
+        if r1 and r2:
+            s = r2 / r1
+            add(f"{what}: 2 threads vs 1", f"{s:.2f}×", "≥ 1.8×", s >= TARGETS["mc_scaling"])
+    if "test_mc_numba_prange[1]" in k and "test_mc_gimbal_rs_run_batch[1]" in k:
+        r = k["test_mc_gimbal_rs_run_batch[1]"] / k["test_mc_numba_prange[1]"]
+        add("run_batch vs numba prange, 1 thread", f"{r:.2f}×", "> 1×", r > 1)
     if not rows:
         return ""
     return (

@@ -9,6 +9,7 @@ easier or harder samples would show. Times are recorded, never asserted.
 
 from __future__ import annotations
 
+import importlib
 from concurrent.futures import ThreadPoolExecutor
 
 import _problem as pb
@@ -34,14 +35,55 @@ def _simulate_one(y0: np.ndarray) -> tuple[np.ndarray, int]:
     return r.q[-1], r.nfev
 
 
-@pytest.mark.benchmark(group="monte_carlo")
-def test_mc_gimbal_rs_monte_carlo(benchmark):
-    if not hasattr(gimbal_rs, "monte_carlo"):
+def _mc_module():
+    """gimbal_rs's Monte Carlo module, or a skip naming what is missing."""
+    try:
+        return importlib.import_module("gimbal_rs.montecarlo")
+    except ImportError:
         pytest.skip(
-            "gimbal_rs.monte_carlo does not exist yet (the Monte Carlo issue); the simulate loops "
+            "gimbal_rs.montecarlo does not exist yet (the Monte Carlo issue); the simulate loops "
             "below stand in for it"
         )
-    pytest.skip("gimbal_rs.monte_carlo exists: wire its fixed-base release API into this bench")
+
+
+@pytest.mark.benchmark(group="monte_carlo")
+@pytest.mark.parametrize("threads", [1, 2])
+def test_mc_gimbal_rs_run_batch(benchmark, threads):
+    """The same releases through the core's batch runner (statistics at every step)."""
+    mc = _mc_module()
+    if not hasattr(mc, "run_batch"):
+        pytest.skip("gimbal_rs.montecarlo.run_batch does not exist")
+
+    def run():
+        return mc.run_batch(PARAMS, Y0S[:, :3], Y0S[:, 3:], t_end=pb.T_END, rtol=pb.RTOL,
+                            atol=pb.ATOL, threads=threads)  # fmt: skip
+
+    res = benchmark.pedantic(run, rounds=3, iterations=1, warmup_rounds=1)
+    assert res.ok.all()
+    _record(benchmark, f"gimbal_rs.montecarlo.run_batch, {threads} thread(s)", len(Y0S), threads,
+            res["nfev"].mean())  # fmt: skip
+
+
+@pytest.mark.benchmark(group="monte_carlo_hand_shake")
+@pytest.mark.parametrize("threads", [1, 2])
+def test_mc_gimbal_rs_monte_carlo(benchmark, threads):
+    """The study the Monte Carlo exists for: the balanced preset held by a hand (default hand
+    shake, unpowered damping, start at equilibrium), 5 s each. No alternative runs this one."""
+    mc = _mc_module()
+    fn = getattr(gimbal_rs, "monte_carlo", None) or getattr(mc, "monte_carlo", None)
+    if fn is None:
+        pytest.skip("gimbal_rs.monte_carlo does not exist yet")
+    n = pb.MC_N
+    balanced = gimbal_rs.GimbalParams.balanced()
+
+    def run():
+        return fn(balanced, n, seed=1, t_end=pb.T_END, rtol=pb.RTOL, atol=pb.ATOL,
+                  threads=threads)  # fmt: skip
+
+    res = benchmark.pedantic(run, rounds=3, iterations=1, warmup_rounds=1)
+    assert res.ok.all()
+    _record(benchmark, f"gimbal_rs.monte_carlo (hand shake), {threads} thread(s)", n, threads,
+            res["nfev"].mean())  # fmt: skip
 
 
 @pytest.mark.benchmark(group="monte_carlo")
