@@ -14,6 +14,7 @@ pub mod base;
 pub mod dopri5;
 pub mod error;
 pub mod model;
+pub mod montecarlo;
 pub mod params;
 pub mod profile;
 pub mod simulate;

@@ -1,0 +1,475 @@
+//! Bindings of the Monte Carlo batch runner and the equilibrium search: spec conversion, the GIL
+//! released while samples run on a rayon pool, Ctrl-C and progress polled from the calling
+//! thread every few tens of milliseconds, results as numpy arrays.
+
+use super::{build_model, extract_profile, solver_options, to_pyerr};
+use crate::error::CoreError;
+use crate::montecarlo::disturbance::{Component, Disturbance, Freq, Quantity};
+use crate::montecarlo::equilibrium::equilibrium as find_equilibrium;
+use crate::montecarlo::random::Dist;
+use crate::montecarlo::{
+    run_indexed, run_study, Control, Initial, Job, SampleInput, SampleResult, StatsAt, Study,
+    Varied, NSTAT, NTRAJ, STAT_NAMES, TRAJ_NAMES,
+};
+use crate::params::Params;
+use crate::profile::Profile;
+use crate::Model;
+use numpy::{IntoPyArray, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::exceptions::PyKeyboardInterrupt;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::time::Duration;
+
+/// How often the calling thread wakes to check Ctrl-C and report progress.
+const POLL: Duration = Duration::from_millis(25);
+
+fn bad(name: &str, value: impl ToString, reason: &str) -> PyErr {
+    to_pyerr(CoreError::invalid(name, value, reason))
+}
+
+fn item<'py>(d: &Bound<'py, PyDict>, key: &str) -> PyResult<Bound<'py, PyAny>> {
+    d.get_item(key)?.ok_or_else(|| {
+        bad(
+            "Monte Carlo spec",
+            key,
+            "missing key (build specs in Python)",
+        )
+    })
+}
+
+fn dist(what: &str, obj: &Bound<'_, PyAny>) -> PyResult<Dist> {
+    let (kind, nums): (String, Vec<f64>) = obj
+        .extract()
+        .map_err(|_| bad(what, obj.to_string(), "expected (kind, [numbers])"))?;
+    Dist::from_spec(what, &kind, &nums).map_err(to_pyerr)
+}
+
+fn job(d: &Bound<'_, PyDict>) -> PyResult<Job> {
+    let t_eval: Option<Vec<f64>> = item(d, "t_eval")?.extract()?;
+    let stats_at = match item(d, "stats_at")?.extract::<String>()?.as_str() {
+        "steps" => StatsAt::Steps,
+        "t_eval" => StatsAt::OutputTimes,
+        other => return Err(bad("stats_at", other, "expected 'steps' or 't_eval'")),
+    };
+    Ok(Job {
+        t_span: (item(d, "t0")?.extract()?, item(d, "t1")?.extract()?),
+        t_eval,
+        stats_at,
+        record: item(d, "record")?.extract()?,
+        opts: solver_options(
+            item(d, "rtol")?.extract()?,
+            item(d, "atol")?.extract()?,
+            item(d, "first_step")?.extract()?,
+            item(d, "max_step")?.extract()?,
+            item(d, "max_steps")?.extract()?,
+        ),
+    })
+}
+
+fn component(obj: &Bound<'_, PyAny>) -> PyResult<Component> {
+    let d = obj.cast::<PyDict>()?;
+    let name: String = item(d, "name")?.extract()?;
+    let what = |f: &str| format!("disturbance.{name}.{f}");
+    let (fkind, fnums): (String, Vec<f64>) = item(d, "freq")?.extract()?;
+    let freq = match fkind.as_str() {
+        "band" => {
+            if fnums.len() != 3 || fnums[2] < 1.0 || fnums[2] > 64.0 {
+                return Err(bad(
+                    &what("band"),
+                    format!("{fnums:?}"),
+                    "expected [low, high, terms 1..64]",
+                ));
+            }
+            Freq::Band {
+                low: fnums[0],
+                high: fnums[1],
+                terms: fnums[2] as usize,
+            }
+        }
+        "harmonics" => Freq::Harmonics {
+            fundamental: dist(&what("fundamental"), &item(d, "fundamental")?)?,
+            multiples: fnums
+                .chunks(2)
+                .map(|c| (c[0], *c.get(1).unwrap_or(&f64::NAN)))
+                .collect(),
+        },
+        "constant" => Freq::Constant,
+        other => {
+            return Err(bad(
+                &what("kind"),
+                other,
+                "expected band, harmonics or constant",
+            ))
+        }
+    };
+    let quantity = match item(d, "quantity")?.extract::<String>()?.as_str() {
+        "displacement" => Quantity::Displacement,
+        "acceleration" => Quantity::Acceleration,
+        other => {
+            return Err(bad(
+                &what("quantity"),
+                other,
+                "expected 'displacement' or 'acceleration'",
+            ))
+        }
+    };
+    Ok(Component {
+        key: item(d, "key")?.extract()?,
+        channels: item(d, "channels")?.extract()?,
+        freq,
+        amplitude: dist(&what("amplitude"), &item(d, "amplitude")?)?,
+        quantity,
+        name,
+    })
+}
+
+fn study(d: &Bound<'_, PyDict>) -> PyResult<Study> {
+    let params: Vec<f64> = item(d, "params")?.extract()?;
+    let mut vary = vec![];
+    for v in item(d, "vary")?.try_iter()? {
+        let (index, key, name, spec): (usize, u64, String, Bound<'_, PyAny>) = v?.extract()?;
+        vary.push(Varied {
+            index,
+            key,
+            dist: dist(&name, &spec)?,
+        });
+    }
+    let components = item(d, "components")?
+        .try_iter()?
+        .map(|c| component(&c?))
+        .collect::<PyResult<Vec<_>>>()?;
+    let rec = item(d, "recorded")?;
+    let recorded = if rec.is_none() {
+        None
+    } else {
+        let v = rec
+            .try_iter()?
+            .map(|p| extract_profile(&p?))
+            .collect::<PyResult<Vec<Profile>>>()?;
+        let arr: [Profile; 6] = v
+            .try_into()
+            .map_err(|_| bad("recorded motion", "profiles", "expected 6 channels"))?;
+        Some(Box::new(arr))
+    };
+    let ini = item(d, "initial")?;
+    let ini = ini.cast::<PyDict>()?;
+    let dists = |key: &str| -> PyResult<[Dist; 3]> {
+        let v: Vec<Bound<'_, PyAny>> = item(ini, key)?.extract()?;
+        if v.len() != 3 {
+            return Err(bad(
+                &format!("initial.{key}"),
+                v.len(),
+                "expected 3 entries",
+            ));
+        }
+        Ok([
+            dist(&format!("initial.{key}[0]"), &v[0])?,
+            dist(&format!("initial.{key}[1]"), &v[1])?,
+            dist(&format!("initial.{key}[2]"), &v[2])?,
+        ])
+    };
+    Ok(Study {
+        params,
+        vary,
+        disturbance: Disturbance {
+            components,
+            recorded,
+        },
+        initial: Initial {
+            equilibrium: item(ini, "equilibrium")?.extract()?,
+            guess: item(ini, "guess")?.extract()?,
+            q: dists("q")?,
+            qd: dists("qd")?,
+        },
+    })
+}
+
+/// Run `work` on a helper thread with the GIL released; every POLL, take the GIL to check
+/// signals and report progress. A KeyboardInterrupt (Ctrl-C, or raised by the progress
+/// callback) sets the cancel flag: the finished samples come back and `interrupted` is true.
+fn polled<F>(
+    py: Python<'_>,
+    total: usize,
+    progress: Option<Py<PyAny>>,
+    work: F,
+) -> PyResult<(Vec<SampleResult>, bool)>
+where
+    F: FnOnce(Control<'_>) -> Result<Vec<SampleResult>, CoreError> + Send,
+{
+    let cancel = AtomicBool::new(false);
+    let done = AtomicUsize::new(0);
+    let mut error: Option<PyErr> = None;
+    let report = |py: Python<'_>, n: usize| -> PyResult<()> {
+        match &progress {
+            Some(cb) => cb.bind(py).call1((n, total)).map(|_| ()),
+            None => Ok(()),
+        }
+    };
+    let joined = py.detach(|| {
+        std::thread::scope(|s| {
+            let ctl = Control {
+                threads: None,
+                cancel: Some(&cancel),
+                progress: Some(&done),
+            };
+            let handle = s.spawn(move || catch_unwind(AssertUnwindSafe(|| work(ctl))));
+            let mut last = usize::MAX;
+            while !handle.is_finished() {
+                std::thread::sleep(POLL);
+                Python::attach(|py| {
+                    if error.is_some() {
+                        return;
+                    }
+                    let n = done.load(Ordering::Relaxed);
+                    let r = py.check_signals().and_then(|_| {
+                        if n != last {
+                            last = n;
+                            report(py, n)
+                        } else {
+                            Ok(())
+                        }
+                    });
+                    if let Err(e) = r {
+                        error = Some(e);
+                        cancel.store(true, Ordering::Relaxed);
+                    }
+                });
+            }
+            handle.join()
+        })
+    });
+    let results = match joined {
+        Ok(Ok(Ok(v))) => v,
+        Ok(Ok(Err(e))) => return Err(to_pyerr(e)),
+        Ok(Err(_)) | Err(_) => {
+            return Err(bad(
+                "Monte Carlo batch",
+                "panic",
+                "internal error in the Rust core; please report it with the inputs",
+            ))
+        }
+    };
+    match error {
+        None => {
+            report(py, done.load(Ordering::Relaxed))?;
+            Ok((results, false))
+        }
+        Some(e) if e.is_instance_of::<PyKeyboardInterrupt>(py) => Ok((results, true)),
+        Some(e) => Err(e),
+    }
+}
+
+fn with_threads<'a>(ctl: Control<'a>, threads: Option<usize>) -> Control<'a> {
+    Control { threads, ..ctl }
+}
+
+fn results_dict<'py>(
+    py: Python<'py>,
+    res: Vec<SampleResult>,
+    ndrawn: usize,
+    nt: usize,
+    record: bool,
+    interrupted: bool,
+) -> PyResult<Bound<'py, PyDict>> {
+    let n = res.len();
+    let d = PyDict::new(py);
+    let col = |f: &dyn Fn(&SampleResult) -> f64| -> Vec<f64> { res.iter().map(f).collect() };
+    d.set_item(
+        "index",
+        res.iter()
+            .map(|r| r.index as i64)
+            .collect::<Vec<_>>()
+            .into_pyarray(py),
+    )?;
+    d.set_item(
+        "status",
+        res.iter()
+            .map(|r| r.status)
+            .collect::<Vec<_>>()
+            .into_pyarray(py),
+    )?;
+    d.set_item(
+        "message",
+        res.iter().map(|r| r.message.clone()).collect::<Vec<_>>(),
+    )?;
+    d.set_item("t_final", col(&|r| r.t_final).into_pyarray(py))?;
+    for (name, f) in [
+        (
+            "nfev",
+            (|r: &SampleResult| r.solver.nfev) as fn(&SampleResult) -> usize,
+        ),
+        ("n_accepted", |r| r.solver.n_accepted),
+        ("n_rejected", |r| r.solver.n_rejected),
+    ] {
+        d.set_item(
+            name,
+            res.iter()
+                .map(|r| f(r) as i64)
+                .collect::<Vec<_>>()
+                .into_pyarray(py),
+        )?;
+    }
+    let mut stats = Vec::with_capacity(n * NSTAT);
+    let mut q0 = Vec::with_capacity(n * 3);
+    let mut qd0 = Vec::with_capacity(n * 3);
+    let mut drawn = Vec::with_capacity(n * ndrawn);
+    for r in &res {
+        stats.extend_from_slice(&r.stats);
+        q0.extend_from_slice(&r.q0);
+        qd0.extend_from_slice(&r.qd0);
+        if r.drawn.len() == ndrawn {
+            drawn.extend_from_slice(&r.drawn);
+        } else {
+            drawn.extend(std::iter::repeat_n(f64::NAN, ndrawn));
+        }
+    }
+    d.set_item("stats", stats.into_pyarray(py).reshape([n, NSTAT])?)?;
+    d.set_item("stat_names", STAT_NAMES.to_vec())?;
+    d.set_item("q0", q0.into_pyarray(py).reshape([n, 3])?)?;
+    d.set_item("qd0", qd0.into_pyarray(py).reshape([n, 3])?)?;
+    d.set_item("drawn", drawn.into_pyarray(py).reshape([n, ndrawn])?)?;
+    if record {
+        let mut traj = Vec::with_capacity(n * nt * NTRAJ);
+        for r in &res {
+            if r.trajectory.len() == nt * NTRAJ {
+                traj.extend_from_slice(&r.trajectory);
+            } else {
+                traj.extend(std::iter::repeat_n(f64::NAN, nt * NTRAJ));
+            }
+        }
+        d.set_item("trajectory", traj.into_pyarray(py).reshape([n, nt, NTRAJ])?)?;
+    } else {
+        d.set_item("trajectory", py.None())?;
+    }
+    d.set_item("trajectory_names", TRAJ_NAMES.to_vec())?;
+    d.set_item("interrupted", interrupted)?;
+    Ok(d)
+}
+
+/// Samples `start..stop` of a study drawn with `seed` (see `gimbal_rs.montecarlo`).
+#[pyfunction]
+#[pyo3(signature = (spec, seed, start, stop, *, threads=None, progress=None))]
+fn mc_study<'py>(
+    py: Python<'py>,
+    spec: &Bound<'py, PyDict>,
+    seed: u64,
+    start: usize,
+    stop: usize,
+    threads: Option<usize>,
+    progress: Option<Py<PyAny>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let st = study(spec)?;
+    let jb = job(spec)?;
+    if stop < start {
+        return Err(bad(
+            "sample range",
+            format!("{start}..{stop}"),
+            "needs start <= stop",
+        ));
+    }
+    let nt = jb.t_eval.as_ref().map_or(0, |t| t.len());
+    let (ndrawn, record) = (st.vary.len(), jb.record);
+    let (res, interrupted) = polled(py, stop - start, progress, |ctl| {
+        run_study(&st, seed, start..stop, &jb, with_threads(ctl, threads))
+    })?;
+    results_dict(py, res, ndrawn, nt, record, interrupted)
+}
+
+/// Fully specified samples: one parameter row per sample (or one for all), one base, given
+/// initial states (n, k).
+#[pyfunction]
+#[pyo3(signature = (params, base, q0, qd0, spec, *, threads=None, progress=None))]
+#[allow(clippy::too_many_arguments)]
+fn mc_batch<'py>(
+    py: Python<'py>,
+    params: PyReadonlyArray2<'py, f64>,
+    base: &Bound<'py, PyAny>,
+    q0: PyReadonlyArray2<'py, f64>,
+    qd0: PyReadonlyArray2<'py, f64>,
+    spec: &Bound<'py, PyDict>,
+    threads: Option<usize>,
+    progress: Option<Py<PyAny>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let jb = job(spec)?;
+    let q0 = q0.as_array();
+    let qd0 = qd0.as_array();
+    let n = q0.nrows();
+    if qd0.nrows() != n {
+        return Err(bad(
+            "qd0",
+            qd0.nrows(),
+            &format!("expected {n} rows, as q0"),
+        ));
+    }
+    let prm = params.as_array();
+    if prm.nrows() != 1 && prm.nrows() != n {
+        return Err(bad(
+            "params",
+            prm.nrows(),
+            &format!("expected 1 or {n} rows"),
+        ));
+    }
+    // Models are built up front (with the GIL: base specs are Python objects); a row that fails
+    // validation is kept as an error for its sample only.
+    let mut models: Vec<Result<Model, String>> = Vec::with_capacity(prm.nrows());
+    for r in prm.rows() {
+        let row: Vec<f64> = r.iter().copied().collect();
+        let m = match Params::from_slice(&row) {
+            Err(e) => Err(e.to_string()),
+            Ok(_) => build_model(&row, base, None).map_err(|e| e.to_string()),
+        };
+        models.push(m);
+    }
+    let rows: Vec<(Vec<f64>, Vec<f64>)> = (0..n)
+        .map(|i| (q0.row(i).to_vec(), qd0.row(i).to_vec()))
+        .collect();
+    let nt = jb.t_eval.as_ref().map_or(0, |t| t.len());
+    let record = jb.record;
+    let (res, interrupted) = polled(py, n, progress, |ctl| {
+        let build = |i: usize| -> Result<SampleInput, CoreError> {
+            let m = &models[if models.len() == 1 { 0 } else { i }];
+            let model = m
+                .clone()
+                .map_err(|msg| CoreError::invalid("params", format!("row {i}"), msg))?;
+            Ok(SampleInput {
+                model,
+                q0: rows[i].0.clone(),
+                qd0: rows[i].1.clone(),
+                drawn: vec![],
+            })
+        };
+        run_indexed(0..n, build, &jb, with_threads(ctl, threads))
+    })?;
+    results_dict(py, res, 0, nt, record, interrupted)
+}
+
+/// The static resting pose (see `gimbal_rs.equilibrium`).
+#[pyfunction]
+#[pyo3(signature = (params, base, guess, t=0.0))]
+fn equilibrium<'py>(
+    py: Python<'py>,
+    params: PyReadonlyArray1<'py, f64>,
+    base: &Bound<'py, PyAny>,
+    guess: [f64; 3],
+    t: f64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let model = build_model(params.as_slice()?, base, None)?;
+    let e = find_equilibrium(&model, t, guess).map_err(to_pyerr)?;
+    let d = PyDict::new(py);
+    d.set_item("q", e.q.to_vec().into_pyarray(py))?;
+    d.set_item("gradient", e.gradient)?;
+    d.set_item("curvatures", e.curvatures.to_vec().into_pyarray(py))?;
+    d.set_item("iterations", e.iterations)?;
+    Ok(d)
+}
+
+pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(mc_study, m)?)?;
+    m.add_function(wrap_pyfunction!(mc_batch, m)?)?;
+    m.add_function(wrap_pyfunction!(equilibrium, m)?)?;
+    m.add("MC_STAT_NAMES", STAT_NAMES.to_vec())?;
+    m.add("MC_TRAJECTORY_NAMES", TRAJ_NAMES.to_vec())?;
+    Ok(())
+}
