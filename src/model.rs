@@ -220,11 +220,17 @@ impl Model {
         let u1 = xa; // motor 2 axis x_A
         let u2 = zb; // motor 3 axis z_B
 
+        // A stationary base (the common case) skips the base's own rates and accelerations.
+        let moving = !self.stationary_base;
         let w_h = base.w;
-        let w_a = w_h + u0 * qd[0];
+        let w_a = if moving { w_h + u0 * qd[0] } else { u0 * qd[0] };
         let w_b = w_a + u1 * qd[1];
         let w_c = w_b + u2 * qd[2];
-        let al_a = base.alpha + w_h.cross(&u0) * qd[0];
+        let al_a = if moving {
+            base.alpha + w_h.cross(&u0) * qd[0]
+        } else {
+            V3::zeros()
+        };
         let al_b = al_a + w_a.cross(&u1) * qd[1];
         let al_c = al_b + w_b.cross(&u2) * qd[2];
 
@@ -241,7 +247,11 @@ impl Model {
         let v3 = v2 + w_b.cross(&s2);
         let vc = v3 + w_c.cross(&s3);
         let a1 = base.a;
-        let a2 = a1 + al_a.cross(&s1) + w_a.cross(&w_a.cross(&s1));
+        let a2 = if moving {
+            a1 + al_a.cross(&s1) + w_a.cross(&w_a.cross(&s1))
+        } else {
+            w_a.cross(&w_a.cross(&s1))
+        };
         let a3 = a2 + al_b.cross(&s2) + w_b.cross(&w_b.cross(&s2));
         let ac = a3 + al_c.cross(&s3) + w_c.cross(&w_c.cross(&s3));
 
@@ -386,7 +396,7 @@ impl Model {
         (m, f, self.kinematics(t, q, qd))
     }
 
-    /// q'' = M^-1 f by Cholesky; a (numerically) singular M names the coordinate without inertia.
+    /// q'' = M^-1 f by LDL^T; a (numerically) singular M names the coordinate without inertia.
     #[inline]
     pub fn solve<const N: usize>(
         &self,
@@ -394,34 +404,39 @@ impl Model {
         m: &SMatrix<f64, N, N>,
         f: &SVector<f64, N>,
     ) -> Result<SVector<f64, N>> {
-        let mut l = SMatrix::<f64, N, N>::zeros();
+        // LDL^T (Cholesky without square roots): d_j is the squared Cholesky pivot, so the
+        // singularity test reads the same, and the solves multiply by 1/d instead of dividing.
+        let mut l = SMatrix::<f64, N, N>::identity();
+        let mut inv_d = SVector::<f64, N>::zeros();
+        let mut d = SVector::<f64, N>::zeros();
         let mut dmax = 0.0f64;
         for i in 0..N {
             dmax = dmax.max(m[(i, i)].abs());
         }
         for j in 0..N {
-            let mut d = m[(j, j)];
+            let mut dj = m[(j, j)];
             for k in 0..j {
-                d -= l[(j, k)] * l[(j, k)];
+                dj -= l[(j, k)] * l[(j, k)] * d[k];
             }
             // Not finite, or a pivot lost to rounding: M is singular along coordinate j.
-            if !(d > SINGULAR_RTOL * dmax) {
+            if !(dj > SINGULAR_RTOL * dmax) {
                 return Err(CoreError::SingularMassMatrix {
                     coordinate: COORDS[j],
                     t,
-                    pivot: d,
-                    relative: if dmax > 0.0 { d / dmax } else { 0.0 },
+                    pivot: dj,
+                    relative: if dmax > 0.0 { dj / dmax } else { 0.0 },
                     fix: fix_for(j),
                 });
             }
-            let ljj = d.sqrt();
-            l[(j, j)] = ljj;
+            d[j] = dj;
+            let inv = 1.0 / dj;
+            inv_d[j] = inv;
             for i in j + 1..N {
                 let mut s = m[(i, j)];
                 for k in 0..j {
-                    s -= l[(i, k)] * l[(j, k)];
+                    s -= l[(i, k)] * l[(j, k)] * d[k];
                 }
-                l[(i, j)] = s / ljj;
+                l[(i, j)] = s * inv;
             }
         }
         let mut y = SVector::<f64, N>::zeros();
@@ -430,15 +445,15 @@ impl Model {
             for k in 0..i {
                 s -= l[(i, k)] * y[k];
             }
-            y[i] = s / l[(i, i)];
+            y[i] = s;
         }
         let mut x = SVector::<f64, N>::zeros();
         for i in (0..N).rev() {
-            let mut s = y[i];
+            let mut s = y[i] * inv_d[i];
             for k in i + 1..N {
                 s -= l[(k, i)] * x[k];
             }
-            x[i] = s / l[(i, i)];
+            x[i] = s;
         }
         Ok(x)
     }
