@@ -2,6 +2,8 @@
 //! conservation laws, a reduction to a compound pendulum, and the equivalence of a uniformly
 //! accelerated base with a tilted gravity field.
 
+#![allow(clippy::field_reassign_with_default, clippy::needless_range_loop)]
+
 use gimbal_rs::dopri5::{solve, SolverOptions, Status};
 use gimbal_rs::{simulate, simulate_with, BaseMode, Model, Params, Profile};
 use nalgebra::{Matrix3, SVector, Vector3};
@@ -378,11 +380,32 @@ fn stats_only_runs_match_full_runs() {
 fn a_short_force_pulse_is_never_stepped_over() {
     // 10 N for 50 ms on a base at rest: the run must restart at both edges and gain 0.5 N s.
     let p = Params::balanced();
-    let force = Profile::Pulse { t0: 1.0, width: 0.05, amplitude: 10.0 };
-    let m = Model::new(p, BaseMode::ForceDriven { force, theta: Profile::Constant(0.0) }, None).unwrap();
+    let force = Profile::Pulse {
+        t0: 1.0,
+        width: 0.05,
+        amplitude: 10.0,
+    };
+    let m = Model::new(
+        p,
+        BaseMode::ForceDriven {
+            force,
+            theta: Profile::Constant(0.0),
+        },
+        None,
+    )
+    .unwrap();
     assert_eq!(m.breakpoints(0.0, 3.0), vec![1.0, 1.05]);
     let q0 = [0.0, 0.0, 0.0, 0.0];
-    let tr = simulate(&m, &q0, &q0, (0.0, 3.0), None, &SolverOptions::default(), None).unwrap();
+    let tr = simulate(
+        &m,
+        &q0,
+        &q0,
+        (0.0, 3.0),
+        None,
+        &SolverOptions::default(),
+        None,
+    )
+    .unwrap();
     assert_eq!(tr.status, Some(Status::Success));
     let n = tr.len() - 1;
     let gained = momentum_x(&m, 3.0, &tr.q[4 * n..4 * n + 4], &tr.qd[4 * n..4 * n + 4]);
@@ -391,7 +414,15 @@ fn a_short_force_pulse_is_never_stepped_over() {
     assert!(tr.t.windows(2).all(|w| w[1] > w[0]));
     assert!(tr.t.contains(&1.0) && tr.t.contains(&1.05));
     // Backward through the same pulse also restarts at its edges.
-    let back = simulate(&m, &tr.q[4 * n..4 * n + 4], &tr.qd[4 * n..4 * n + 4], (3.0, 0.0), Some(&[0.0]), &tight(), None)
-        .unwrap();
+    let back = simulate(
+        &m,
+        &tr.q[4 * n..4 * n + 4],
+        &tr.qd[4 * n..4 * n + 4],
+        (3.0, 0.0),
+        Some(&[0.0]),
+        &tight(),
+        None,
+    )
+    .unwrap();
     assert!(back.qd[3].abs() < 1e-8, "back at rest: {}", back.qd[3]);
 }
