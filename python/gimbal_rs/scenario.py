@@ -343,23 +343,6 @@ def loads(text: str, *, source: str = "<string>", default_name: str = "scenario"
     return _Loader(source).scenario(doc, default_name)
 
 
-def _shortest_pulse(base: Base) -> float | None:
-    """The narrowest pulse width (s) among the base's profiles, or None."""
-    widths: list[float] = []
-
-    def walk(spec: Any) -> None:
-        kind, nums, children = spec
-        if kind == "pulse":
-            widths.append(float(nums[1]))
-        for c in children:
-            walk(c)
-
-    for p in (getattr(base, "force", None), getattr(base, "theta", None)):
-        if isinstance(p, _profiles.Profile):
-            walk(p.spec())
-    return min(widths) if widths else None
-
-
 def _describe(v: object) -> str:
     if isinstance(v, dict):
         return "a table" if not v else f"a table with keys {', '.join(map(str, v))}"
@@ -527,11 +510,6 @@ class _Loader:
         q0, qd0, icfg = self.initial(where["initial"], merged["initial"], base)
         t_eval, tcfg = self.time(where["time"], merged["time"])
         solver = self.solver(where["solver"], merged["solver"], t_eval)
-        width = _shortest_pulse(base)
-        if width is not None and "max_step" not in solver:
-            # An adaptive step may stride over a short pulse and never see it; keep the step
-            # below half its width (the resolved config records this).
-            solver["max_step"] = width / 2.0
         config: dict[str, Any] = {"label": label}
         if description:
             config["description"] = description
