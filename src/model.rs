@@ -60,7 +60,13 @@ pub struct Kinematics<const N: usize> {
 /// Everything MODEL.md's "What a run reports" lists, at one state.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Outputs {
+    /// Centres of mass of motor 1, motor 2, motor 3 and the camera, their inertial velocities
+    /// and accelerations.
     pub p: [V3; 4],
+    pub v: [V3; 4],
+    pub a: [V3; 4],
+    /// Inertial angular velocities of frames A, B, C.
+    pub w: [V3; 3],
     pub r_h: M3,
     pub r_c: M3,
     pub d: V3,
@@ -503,6 +509,9 @@ impl Model {
         let [_, r_a, r_b, r_c] = k.r;
         Outputs {
             p: k.p,
+            v: k.v,
+            a: acc,
+            w: k.w,
             r_h: k.r[0],
             r_c,
             d: r_c.column(0).into(),

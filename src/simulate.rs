@@ -18,6 +18,11 @@ pub struct Trajectory {
     pub qd: Vec<f64>,
     pub qdd: Vec<f64>,
     pub p: Vec<f64>,
+    /// Velocities and accelerations of the four centres of mass, (n, 4, 3).
+    pub v: Vec<f64>,
+    pub a: Vec<f64>,
+    /// Angular velocities of A, B, C, (n, 3, 3).
+    pub w: Vec<f64>,
     pub r_h: Vec<f64>,
     pub r_c: Vec<f64>,
     pub d: Vec<f64>,
@@ -46,8 +51,13 @@ impl Trajectory {
         self.q.extend_from_slice(q);
         self.qd.extend_from_slice(qd);
         self.qdd.extend_from_slice(qdd);
-        for p in &o.p {
-            self.p.extend_from_slice(p.as_slice());
+        for i in 0..4 {
+            self.p.extend_from_slice(o.p[i].as_slice());
+            self.v.extend_from_slice(o.v[i].as_slice());
+            self.a.extend_from_slice(o.a[i].as_slice());
+        }
+        for w in &o.w {
+            self.w.extend_from_slice(w.as_slice());
         }
         for m in [&o.r_h, &o.r_c] {
             let dst = if std::ptr::eq(m, &o.r_h) {

@@ -201,3 +201,22 @@ def test_simulate_releases_the_gil():
     th.join()
     # Holding the GIL for the whole call would leave this loop a few hundred turns at most.
     assert counter > 100_000
+
+
+def test_velocities_accelerations_and_rates_are_the_time_derivatives():
+    base = g.PrescribedBase(px=profiles.sine(0.02, 1.5), yaw=profiles.sine(0.2, 0.7),
+                            roll=profiles.sine(0.1, 1.1, 0.3))  # fmt: skip
+    p = g.GimbalParams.balanced(camera_offset=[0.02, 0.01, 0.09])
+    h = 1e-5
+    te = np.array([0.5 - h, 0.5, 0.5 + h])
+    r = g.simulate(p, Q0, [1.0, -0.5, 2.0], (0.0, 1.0), base=base, t_eval=te,
+                   rtol=1e-12, atol=1e-13)  # fmt: skip
+    for pos, vel, acc in (("p2", "v2", "a2"), ("p3", "v3", "a3"), ("pc", "vc", "ac")):
+        x, v, a = getattr(r, pos), getattr(r, vel), getattr(r, acc)
+        np.testing.assert_allclose((x[2] - x[0]) / (2 * h), v[1], atol=1e-7)
+        np.testing.assert_allclose((v[2] - v[0]) / (2 * h), a[1], atol=1e-5)
+    rdot = (r.R_C[2] - r.R_C[0]) / (2 * h)
+    skew = rdot @ r.R_C[1].T
+    np.testing.assert_allclose([skew[2, 1], skew[0, 2], skew[1, 0]], r.w_C[1], atol=1e-7)
+    fc = p.mc * (r.ac[1] + [0.0, 0.0, p.g])
+    np.testing.assert_allclose(r.R_C[1].T @ fc, r.F_cam[1], rtol=1e-12)

@@ -34,6 +34,9 @@ class SimulationResult:
     y : (2k, n) the state [q, qd] in scipy's layout.
     q, qd, qdd : (n, k) coordinates (rho, phi, psi[, x]), their rates and accelerations.
     p1, p2, p3, pc : (n, 3) inertial positions of motor 1, motor 2, motor 3 and the camera.
+    v1, v2, v3, vc, a1, a2, a3, ac : (n, 3) their inertial velocities and accelerations.
+    w_A, w_B, w_C : (n, 3) inertial angular velocities of arm 1 (with motor 2), arm 2 (with
+        motor 3) and the camera.
     R_H, R_C : (n, 3, 3) orientations of the base and the camera.
     d : (n, 3) the camera's pointing direction x_C.
     T, V, E : (n,) kinetic, potential and total energy.
@@ -54,6 +57,17 @@ class SimulationResult:
     p2: FloatArray
     p3: FloatArray
     pc: FloatArray
+    v1: FloatArray
+    v2: FloatArray
+    v3: FloatArray
+    vc: FloatArray
+    a1: FloatArray
+    a2: FloatArray
+    a3: FloatArray
+    ac: FloatArray
+    w_A: FloatArray
+    w_B: FloatArray
+    w_C: FloatArray
     R_H: FloatArray
     R_C: FloatArray
     d: FloatArray
@@ -245,8 +259,9 @@ def _result(out: dict[str, object], params: GimbalParams, base: Base) -> Simulat
     q = out["q"]
     qd = out["qd"]
     assert isinstance(q, np.ndarray) and isinstance(qd, np.ndarray)
-    p = out["p"]
-    assert isinstance(p, np.ndarray)
+    p, v, a, w = out["p"], out["v"], out["a"], out["w"]
+    assert isinstance(p, np.ndarray) and isinstance(v, np.ndarray)
+    assert isinstance(a, np.ndarray) and isinstance(w, np.ndarray)
     T, V = out["T"], out["V"]
     assert isinstance(T, np.ndarray) and isinstance(V, np.ndarray)
     return SimulationResult(
@@ -254,6 +269,9 @@ def _result(out: dict[str, object], params: GimbalParams, base: Base) -> Simulat
         y=np.concatenate([q, qd], axis=1).T.copy(),
         q=q, qd=qd, qdd=out["qdd"],  # type: ignore[arg-type]
         p1=p[:, 0], p2=p[:, 1], p3=p[:, 2], pc=p[:, 3],
+        v1=v[:, 0], v2=v[:, 1], v3=v[:, 2], vc=v[:, 3],
+        a1=a[:, 0], a2=a[:, 1], a3=a[:, 2], ac=a[:, 3],
+        w_A=w[:, 0], w_B=w[:, 1], w_C=w[:, 2],
         R_H=out["R_H"], R_C=out["R_C"], d=out["d"],  # type: ignore[arg-type]
         T=T, V=V, E=T + V,
         F_cam=out["F_cam"], F_C=out["F_cam"],  # type: ignore[arg-type]

@@ -268,6 +268,9 @@ pub(crate) fn trajectory_dict<'py>(
     d.set_item("qd", arr(py, tr.qd, &[n, k])?)?;
     d.set_item("qdd", arr(py, tr.qdd, &[n, k])?)?;
     d.set_item("p", arr(py, tr.p, &[n, 4, 3])?)?;
+    d.set_item("v", arr(py, tr.v, &[n, 4, 3])?)?;
+    d.set_item("a", arr(py, tr.a, &[n, 4, 3])?)?;
+    d.set_item("w", arr(py, tr.w, &[n, 3, 3])?)?;
     d.set_item("R_H", arr(py, tr.r_h, &[n, 3, 3])?)?;
     d.set_item("R_C", arr(py, tr.r_c, &[n, 3, 3])?)?;
     d.set_item("d", arr(py, tr.d, &[n, 3])?)?;
