@@ -60,12 +60,13 @@ def plot_comparison(
         for j, (name, v) in enumerate(vals.items()):
             c = colors[j % len(colors)]
             ax.hist(v, bins=edges, alpha=0.45, color=c, label=f"{name} (n={v.size})")
-            for q, ls in zip(np.percentile(v, [5, 50, 95]) if v.size else [], (":", "-", ":"),
-                             strict=False):  # fmt: skip
+            for q, ls in zip(
+                np.percentile(v, [5, 50, 95]) if v.size else [], (":", "-", ":"), strict=False
+            ):
                 ax.axvline(q, color=c, ls=ls, lw=1.2)
         ax.set_xlabel(label)
         ax.set_ylabel("samples")
-    for ax in list(axes.flat)[len(cols):]:
+    for ax in list(axes.flat)[len(cols) :]:
         ax.set_visible(False)
     axes.flat[0].legend(fontsize=8, title="lines: 5th, 50th, 95th pct", title_fontsize=7)
     if title:

@@ -177,9 +177,7 @@ _DIST_ARGS = {
 def _check(d: Distribution, what: str = "distribution") -> Distribution:
     # The core validates the same rules; checking here names the config key early.
     try:
-        _core.mc_study(
-            {**_minimal_spec(), "vary": [(0, 1, what, d.spec())]}, 0, 0, 0, threads=1
-        )
+        _core.mc_study({**_minimal_spec(), "vary": [(0, 1, what, d.spec())]}, 0, 0, 0, threads=1)
     except InvalidParameterError as e:
         raise InvalidParameterError(str(e)) from None
     return d
@@ -232,7 +230,9 @@ def as_distribution(value: object, name: str = "value") -> Distribution:
         if kind == "choice":
             extra = set(value) - {"dist", "values"}
             if extra or "values" not in value:
-                raise InvalidParameterError(f"{name}: a choice takes `values` only, got {dict(value)}")
+                raise InvalidParameterError(
+                    f"{name}: a choice takes `values` only, got {dict(value)}"
+                )
             return _named(choice, name, value["values"])
         if kind == "lognormal" and "median" in value:
             return _named(lognormal, name, value["median"], value.get("sigma", math.nan))
@@ -349,14 +349,19 @@ class Component:
         return replace(self, amplitude=_scale(self.amplitude, k))
 
     def to_dict(self) -> dict[str, Any]:
-        d: dict[str, Any] = {"channels": list(self.channels), "kind": self.kind,
-                             "amplitude": self.amplitude.to_dict(), "quantity": self.quantity}  # fmt: skip
+        d: dict[str, Any] = {
+            "channels": list(self.channels),
+            "kind": self.kind,
+            "amplitude": self.amplitude.to_dict(),
+            "quantity": self.quantity,
+        }
         if self.kind == "band":
             d.update(band=list(self.band), terms=self.terms)
         if self.kind == "harmonics":
             assert self.fundamental is not None
-            d.update(fundamental=self.fundamental.to_dict(),
-                     harmonics=[list(h) for h in self.harmonics])  # fmt: skip
+            d.update(
+                fundamental=self.fundamental.to_dict(), harmonics=[list(h) for h in self.harmonics]
+            )
         return d
 
 
@@ -378,15 +383,37 @@ def _scale(d: Distribution, k: float) -> Distribution:
 
 def _default_components() -> tuple[Component, ...]:
     return (
-        Component("tremor", ("px", "py", "pz"), triangular(0.0015 * _G, 0.01 * _G, 0.035 * _G),
-                  band=(6.0, 12.0), terms=3, quantity="acceleration"),
-        Component("hold", ("roll", "pitch", "yaw"), uniform(0.1 * _DEG, 0.5 * _DEG),
-                  band=(2.0, 4.0), terms=3),
-        Component("walking", ("pz",), uniform(0.01, 0.025), kind="harmonics",
-                  fundamental=uniform(1.7, 2.2), harmonics=((1.0, 1.0), (2.0, 0.25), (3.0, 0.1))),
-        Component("rotation", ("roll", "pitch", "yaw"), uniform(1.0 * _DEG, 4.0 * _DEG),
-                  band=(0.1, 1.0), terms=2),
-    )  # fmt: skip
+        Component(
+            "tremor",
+            ("px", "py", "pz"),
+            triangular(0.0015 * _G, 0.01 * _G, 0.035 * _G),
+            band=(6.0, 12.0),
+            terms=3,
+            quantity="acceleration",
+        ),
+        Component(
+            "hold",
+            ("roll", "pitch", "yaw"),
+            uniform(0.1 * _DEG, 0.5 * _DEG),
+            band=(2.0, 4.0),
+            terms=3,
+        ),
+        Component(
+            "walking",
+            ("pz",),
+            uniform(0.01, 0.025),
+            kind="harmonics",
+            fundamental=uniform(1.7, 2.2),
+            harmonics=((1.0, 1.0), (2.0, 0.25), (3.0, 0.1)),
+        ),
+        Component(
+            "rotation",
+            ("roll", "pitch", "yaw"),
+            uniform(1.0 * _DEG, 4.0 * _DEG),
+            band=(0.1, 1.0),
+            terms=2,
+        ),
+    )
 
 
 @dataclass(frozen=True)
@@ -484,15 +511,18 @@ def recorded_motion(source: str | Path | ArrayLike, *, angle_unit: str = "rad") 
         raise InvalidParameterError(f"angle_unit = {angle_unit!r}: expected 'rad' or 'deg'")
     k = _DEG if angle_unit == "deg" else 1.0
     t = table[:, 0]
-    return tuple(
-        profiles.spline(t, table[:, 1 + j] * (k if j >= 3 else 1.0)) for j in range(6)
-    )
+    return tuple(profiles.spline(t, table[:, 1 + j] * (k if j >= 3 else 1.0)) for j in range(6))
 
 
 # -- parameters and initial state ----------------------------------------------------------------
 _SCALARS = ("m1", "m2", "m3", "mc", "L1a", "L1b", "L2a", "L2b", "Lcam", "Hcam", "g", "h0")
-_ARRAYS = {"camera_offset": (12, (3,)), "I2": (15, (3, 3)), "I3": (24, (3, 3)),
-           "Ic": (33, (3, 3)), "damping": (42, (3,))}  # fmt: skip
+_ARRAYS = {
+    "camera_offset": (12, (3,)),
+    "I2": (15, (3, 3)),
+    "I3": (24, (3, 3)),
+    "Ic": (33, (3, 3)),
+    "damping": (42, (3,)),
+}
 _AXES = {"x": 0, "y": 1, "z": 2, "rho": 0, "phi": 1, "psi": 2}
 
 
@@ -575,9 +605,17 @@ def _minimal_spec() -> dict[str, Any]:
     }
 
 
-def _job(t_end: float, t_eval: FloatArray | None, stats_at: str, record: bool, rtol: float,
-         atol: float | ArrayLike, first_step: float | None, max_step: float,
-         max_steps: int) -> dict[str, Any]:  # fmt: skip
+def _job(
+    t_end: float,
+    t_eval: FloatArray | None,
+    stats_at: str,
+    record: bool,
+    rtol: float,
+    atol: float | ArrayLike,
+    first_step: float | None,
+    max_step: float,
+    max_steps: int,
+) -> dict[str, Any]:
     return {
         "t0": 0.0,
         "t1": float(t_end),
@@ -644,23 +682,28 @@ class MonteCarloResult:
         """{sample: message} of the samples that failed (not those left unrun)."""
         st = self.table["status"]
         bad = (st != 0) & (st != STATUS["not_run"])
-        return {int(i): str(m) for i, m in zip(self.table["sample"][bad],
-                                                self.table["message"][bad], strict=True)}  # fmt: skip
+        return {
+            int(i): str(m)
+            for i, m in zip(self.table["sample"][bad], self.table["message"][bad], strict=True)
+        }
 
     def percentiles(self, column: str, q: Sequence[float] = (5, 50, 95)) -> FloatArray:
         """Percentiles of a statistic over the successful samples."""
         v = np.asarray(self.table[column], dtype=np.float64)[self.ok]
         return np.percentile(v, q) if v.size else np.full(len(q), np.nan)
 
-    def summary(self, columns: Sequence[str] | None = None,
-                q: Sequence[float] = (5, 50, 95)) -> dict[str, dict[str, float]]:  # fmt: skip
+    def summary(
+        self, columns: Sequence[str] | None = None, q: Sequence[float] = (5, 50, 95)
+    ) -> dict[str, dict[str, float]]:
         """{column: {"mean": .., "p5": .., "p50": .., "p95": ..}} over the successful samples."""
         cols = columns or [c for c in _STAT_COLUMNS if c in self.table]
         out = {}
         for c in cols:
             v = np.asarray(self.table[c], dtype=np.float64)[self.ok]
             row = {"mean": float(v.mean()) if v.size else math.nan}
-            row.update({f"p{g:g}": float(x) for g, x in zip(q, self.percentiles(c, q), strict=True)})
+            row.update(
+                {f"p{g:g}": float(x) for g, x in zip(q, self.percentiles(c, q), strict=True)}
+            )
             out[c] = row
         return out
 
@@ -692,7 +735,9 @@ class MonteCarloResult:
         """Write the table (and the study's metadata) to a Parquet file (needs pyarrow).
         Trajectories are not written: save them with ``np.save``."""
         pa, pq = _pyarrow()
-        cols = {k: pa.array(v.tolist() if v.dtype.kind == "O" else v) for k, v in self.table.items()}
+        cols = {
+            k: pa.array(v.tolist() if v.dtype.kind == "O" else v) for k, v in self.table.items()
+        }
         meta = {**self.meta, "interrupted": self.interrupted}
         table = pa.table(cols).replace_schema_metadata(
             {b"gimbal_rs": json.dumps(meta, default=_jsonable).encode()}
@@ -737,16 +782,35 @@ def load_parquet(path: str | Path) -> MonteCarloResult:
 
 
 _STAT_COLUMNS = (
-    "camera_deviation_max", "camera_rotation_max", "camera_rate_rms", "handle_rotation_max",
-    "handle_rate_rms", "isolation", "f_cam_peak", "excursion_rho", "excursion_phi",
-    "excursion_psi", "lock_index_min", "energy_change_max",
-)  # fmt: skip
+    "camera_deviation_max",
+    "camera_rotation_max",
+    "camera_rate_rms",
+    "handle_rotation_max",
+    "handle_rate_rms",
+    "isolation",
+    "f_cam_peak",
+    "excursion_rho",
+    "excursion_phi",
+    "excursion_psi",
+    "lock_index_min",
+    "energy_change_max",
+)
 
 
 def _merge(parts: list[dict[str, Any]]) -> dict[str, Any]:
     out: dict[str, Any] = {}
-    for k in ("index", "status", "t_final", "nfev", "n_accepted", "n_rejected", "stats", "q0",
-              "qd0", "drawn"):  # fmt: skip
+    for k in (
+        "index",
+        "status",
+        "t_final",
+        "nfev",
+        "n_accepted",
+        "n_rejected",
+        "stats",
+        "q0",
+        "qd0",
+        "drawn",
+    ):
         out[k] = np.concatenate([p[k] for p in parts], axis=0)
     out["message"] = [m for p in parts for m in p["message"]]
     tr = [p["trajectory"] for p in parts]
@@ -799,8 +863,12 @@ class _Progress:
             self.bar.update(done - max(self.last, 0))
         elif done != self.last:
             pct = 100.0 * done / max(self.total, 1)
-            print(f"\r{self.label}: {done}/{self.total} samples ({pct:.0f}%)", end="",
-                  file=sys.stderr, flush=True)  # fmt: skip
+            print(
+                f"\r{self.label}: {done}/{self.total} samples ({pct:.0f}%)",
+                end="",
+                file=sys.stderr,
+                flush=True,
+            )
         self.last = done
 
     def close(self) -> None:
@@ -811,8 +879,9 @@ class _Progress:
 
 
 # -- running -------------------------------------------------------------------------------------
-def _run_chunk(spec: dict[str, Any], seed: int, start: int, stop: int,
-               threads: int | None) -> dict[str, Any]:  # fmt: skip
+def _run_chunk(
+    spec: dict[str, Any], seed: int, start: int, stop: int, threads: int | None
+) -> dict[str, Any]:
     """One chunk on a Dask worker (module-level so that it pickles by reference)."""
     from gimbal_rs import _core as core
 
@@ -912,10 +981,16 @@ def monte_carlo(
     if not isinstance(disturbance, DisturbanceModel):
         raise InvalidParameterError("disturbance must be a DisturbanceModel")
     initial = Initial() if initial is None else initial
+    if not isinstance(initial, Initial):
+        raise InvalidParameterError(
+            f"initial must be an Initial(mode=..., guess=..., q=..., qd=...), got {initial!r}"
+        )
     vary = dict(vary or {})
     names = list(vary)
-    varied = [(param_index(k), _key(f"params.{k}"), f"vary.{k}",
-               as_distribution(v, f"vary.{k}").spec()) for k, v in vary.items()]  # fmt: skip
+    varied = [
+        (param_index(k), _key(f"params.{k}"), f"vary.{k}", as_distribution(v, f"vary.{k}").spec())
+        for k, v in vary.items()
+    ]
     te = None if t_eval is None else np.asarray(t_eval, dtype=np.float64).reshape(-1)
     comps, rec = disturbance.spec()
     spec: dict[str, Any] = {
@@ -934,9 +1009,12 @@ def monte_carlo(
         "params": params.to_dict(),
         "vary": {k: as_distribution(v).to_dict() for k, v in vary.items()},
         "disturbance": disturbance.to_dict(),
-        "initial": {"mode": initial.mode, "guess": list(initial.guess),
-                    "q": [d.to_dict() for d in initial.q],
-                    "qd": [d.to_dict() for d in initial.qd]},  # fmt: skip
+        "initial": {
+            "mode": initial.mode,
+            "guess": list(initial.guess),
+            "q": [d.to_dict() for d in initial.q],
+            "qd": [d.to_dict() for d in initial.qd],
+        },
         "t_end": float(t_end),
         "stats_at": stats_at,
         "rtol": float(rtol),
@@ -968,8 +1046,15 @@ def monte_carlo(
     return res
 
 
-def _run_local(spec: dict[str, Any], seed: int, start: int, n: int, threads: int | None,
-               chunk_size: int | None, cb: Callable[[int, int], object] | None) -> dict[str, Any]:  # fmt: skip
+def _run_local(
+    spec: dict[str, Any],
+    seed: int,
+    start: int,
+    n: int,
+    threads: int | None,
+    chunk_size: int | None,
+    cb: Callable[[int, int], object] | None,
+) -> dict[str, Any]:
     size = n if not chunk_size else max(1, int(chunk_size))
     parts: list[dict[str, Any]] = []
     done = 0
@@ -1016,9 +1101,16 @@ def _not_run(spec: dict[str, Any], lo: int, hi: int) -> dict[str, Any]:
     }
 
 
-def _run_dask(client: Any, spec: dict[str, Any], seed: int, start: int, n: int,
-              threads: int | None, chunk_size: int | None,
-              cb: Callable[[int, int], object] | None) -> dict[str, Any]:  # fmt: skip
+def _run_dask(
+    client: Any,
+    spec: dict[str, Any],
+    seed: int,
+    start: int,
+    n: int,
+    threads: int | None,
+    chunk_size: int | None,
+    cb: Callable[[int, int], object] | None,
+) -> dict[str, Any]:
     from distributed import as_completed
 
     workers = max(1, len(client.scheduler_info().get("workers", {})))
@@ -1026,8 +1118,9 @@ def _run_dask(client: Any, spec: dict[str, Any], seed: int, start: int, n: int,
     bounds = [(lo, min(lo + size, start + n)) for lo in range(start, start + n, size)]
     if not bounds:
         return _core.mc_study(spec, seed, start, start, threads=1)
-    futures = [client.submit(_run_chunk, spec, seed, lo, hi, threads or 1, pure=False)
-               for lo, hi in bounds]  # fmt: skip
+    futures = [
+        client.submit(_run_chunk, spec, seed, lo, hi, threads or 1, pure=False) for lo, hi in bounds
+    ]
     order = {f.key: k for k, f in enumerate(futures)}
     parts: list[dict[str, Any] | None] = [None] * len(bounds)
     done = 0
@@ -1069,8 +1162,11 @@ def run_batch(
     :func:`monte_carlo`; parameters and damping are used as given."""
     base = FixedBase() if base is None else base
     q = np.ascontiguousarray(np.atleast_2d(np.asarray(q0, dtype=np.float64)))
-    qd = np.zeros_like(q) if qd0 is None else np.ascontiguousarray(
-        np.atleast_2d(np.asarray(qd0, dtype=np.float64)))  # fmt: skip
+    qd = (
+        np.zeros_like(q)
+        if qd0 is None
+        else np.ascontiguousarray(np.atleast_2d(np.asarray(qd0, dtype=np.float64)))
+    )
     plist = [params] if isinstance(params, GimbalParams) else list(params)
     if not all(isinstance(p, GimbalParams) for p in plist):
         raise InvalidParameterError("params must be a GimbalParams or a sequence of them")
@@ -1084,10 +1180,14 @@ def run_batch(
     finally:
         if bar is not None:
             bar.close()
-    res = MonteCarloResult(table=_table(raw, ()), meta={"label": "batch", "base": base.kind},
-                           trajectories=raw["trajectory"],
-                           trajectory_names=tuple(raw["trajectory_names"]), t_eval=te,
-                           interrupted=bool(raw["interrupted"]))  # fmt: skip
+    res = MonteCarloResult(
+        table=_table(raw, ()),
+        meta={"label": "batch", "base": base.kind},
+        trajectories=raw["trajectory"],
+        trajectory_names=tuple(raw["trajectory_names"]),
+        t_eval=te,
+        interrupted=bool(raw["interrupted"]),
+    )
     if res.interrupted:
         raise MonteCarloInterrupted(res)
     return res

@@ -49,11 +49,32 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10 only
 
 __all__ = ["StudyConfig", "Design", "load_config", "run_config", "add_parser", "builtin_names"]
 
-_TOP = {"name", "title", "description", "seed", "n", "time", "solver", "disturbance", "initial",
-        "vary", "design", "damping"}  # fmt: skip
+_TOP = {
+    "name",
+    "title",
+    "description",
+    "seed",
+    "n",
+    "time",
+    "solver",
+    "disturbance",
+    "initial",
+    "vary",
+    "design",
+    "damping",
+}
 _SCALARS = ("m1", "m2", "m3", "mc", "L1a", "L1b", "L2a", "L2b", "Lcam", "Hcam", "g", "h0")
-_COMPONENT_KEYS = {"channels", "amplitude", "kind", "band", "terms", "fundamental", "harmonics",
-                   "quantity", "enabled"}  # fmt: skip
+_COMPONENT_KEYS = {
+    "channels",
+    "amplitude",
+    "kind",
+    "band",
+    "terms",
+    "fundamental",
+    "harmonics",
+    "quantity",
+    "enabled",
+}
 
 
 @dataclass(frozen=True)
@@ -125,8 +146,11 @@ def _vary(src: str, key: str, t: object) -> dict[str, mc.Distribution]:
 
 def _disturbance(src: str, t: dict[str, Any], base_dir: Path) -> mc.DisturbanceModel:
     preset = t.get("preset", "default")
-    presets = {"default": mc.DisturbanceModel.default, "standing": mc.DisturbanceModel.standing,
-               "none": mc.DisturbanceModel.none}  # fmt: skip
+    presets = {
+        "default": mc.DisturbanceModel.default,
+        "standing": mc.DisturbanceModel.standing,
+        "none": mc.DisturbanceModel.none,
+    }
     if preset not in presets:
         raise _fail(src, "disturbance.preset", f"{preset!r}: expected {', '.join(presets)}")
     model = presets[preset]()
@@ -146,7 +170,9 @@ def _disturbance(src: str, t: dict[str, Any], base_dir: Path) -> mc.DisturbanceM
         try:
             existing = {c.name: c for c in model.components}.get(name)
             if "amplitude" in kw:
-                kw["amplitude"] = mc.as_distribution(kw["amplitude"], f"disturbance.{name}.amplitude")
+                kw["amplitude"] = mc.as_distribution(
+                    kw["amplitude"], f"disturbance.{name}.amplitude"
+                )
             if existing is not None:
                 comp = replace(existing, **kw)
             else:
@@ -193,24 +219,33 @@ def loads(text: str, source: str = "<string>", base_dir: Path | None = None) -> 
     t_end = tm.get("t_end", 5.0)
     if not isinstance(t_end, (int, float)) or not 0 < t_end < math.inf:
         raise _fail(src, "time.t_end", f"{t_end!r}: expected a duration > 0 (s)")
-    options: dict[str, Any] = {"t_end": float(t_end), "stats_at": tm.get("stats_at", "steps"),
-                               "rtol": sv.get("rtol", 1e-6), "atol": sv.get("atol", 1e-9),
-                               "max_step": sv.get("max_step", math.inf),
-                               "max_steps": sv.get("max_steps", 1_000_000)}  # fmt: skip
+    options: dict[str, Any] = {
+        "t_end": float(t_end),
+        "stats_at": tm.get("stats_at", "steps"),
+        "rtol": sv.get("rtol", 1e-6),
+        "atol": sv.get("atol", 1e-9),
+        "max_step": sv.get("max_step", math.inf),
+        "max_steps": sv.get("max_steps", 1_000_000),
+    }
     if options["stats_at"] == "t_eval":
         k = int(tm.get("n_out", 501))
         options["t_eval"] = [t_end * i / (k - 1) for i in range(k)]
     elif options["stats_at"] != "steps":
         raise _fail(src, "time.stats_at", f"{options['stats_at']!r}: expected steps or t_eval")
-    dist = _disturbance(src, _table(src, "disturbance", doc.get("disturbance", {})),
-                        base_dir or Path.cwd())  # fmt: skip
+    dist = _disturbance(
+        src, _table(src, "disturbance", doc.get("disturbance", {})), base_dir or Path.cwd()
+    )
     ini = _table(src, "initial", doc.get("initial", {}))
     _keys(src, "initial", ini, {"mode", "guess", "q", "qd"})
     try:
         q = ini.get("q", (0.0, 0.0, 0.0))
         qd = ini.get("qd", (0.0, 0.0, 0.0))
-        initial = mc.Initial(mode=ini.get("mode", "equilibrium"),
-                             guess=tuple(ini.get("guess", (0.0, 0.0, 0.0))), q=q, qd=qd)  # fmt: skip
+        initial = mc.Initial(
+            mode=ini.get("mode", "equilibrium"),
+            guess=tuple(ini.get("guess", (0.0, 0.0, 0.0))),
+            q=q,
+            qd=qd,
+        )
     except (InvalidParameterError, TypeError) as e:
         raise _fail(src, "initial", str(e)) from None
     common = _vary(src, "vary", doc.get("vary", {}))
@@ -224,16 +259,24 @@ def loads(text: str, source: str = "<string>", base_dir: Path | None = None) -> 
         _keys(src, key, d, {"label", "params", "vary"})
         label = d.get("label", f"design {k}")
         params = _params(src, f"{key}.params", _table(src, f"{key}.params", d.get("params", {})))
-        designs.append(Design(str(label), params, {**common, **_vary(src, f"{key}.vary",
-                                                                     d.get("vary", {}))}))  # fmt: skip
+        designs.append(
+            Design(str(label), params, {**common, **_vary(src, f"{key}.vary", d.get("vary", {}))})
+        )
     labels = [d.label for d in designs]
     if len(set(labels)) != len(labels):
         raise _fail(src, "design", f"labels must be unique: {labels}")
     return StudyConfig(
-        name=str(doc.get("name", Path(source).stem)), title=str(doc.get("title", "")),
-        description=str(doc.get("description", "")).strip(), seed=seed, n=n,
-        designs=tuple(designs), disturbance=dist, initial=initial, options=options, source=src,
-    )  # fmt: skip
+        name=str(doc.get("name", Path(source).stem)),
+        title=str(doc.get("title", "")),
+        description=str(doc.get("description", "")).strip(),
+        seed=seed,
+        n=n,
+        designs=tuple(designs),
+        disturbance=dist,
+        initial=initial,
+        options=options,
+        source=src,
+    )
 
 
 def load_config(path_or_name: str | Path) -> StudyConfig:
@@ -273,9 +316,19 @@ def run_config(
         outdir.mkdir(parents=True, exist_ok=True)
     for d in cfg.designs:
         try:
-            r = mc.monte_carlo(d.params, count, seed=cfg.seed, disturbance=cfg.disturbance,
-                               vary=d.vary, initial=cfg.initial, client=client, threads=threads,
-                               progress=progress, label=d.label, **cfg.options)  # fmt: skip
+            r = mc.monte_carlo(
+                d.params,
+                count,
+                seed=cfg.seed,
+                disturbance=cfg.disturbance,
+                vary=d.vary,
+                initial=cfg.initial,
+                client=client,
+                threads=threads,
+                progress=progress,
+                label=d.label,
+                **cfg.options,
+            )
         except mc.MonteCarloInterrupted as e:
             results[d.label] = e.result
             if outdir is not None:
@@ -296,13 +349,25 @@ def _write(cfg: StudyConfig, results: dict[str, mc.MonteCarloResult], outdir: Pa
 
     for label, r in results.items():
         r.save_parquet(outdir / f"{_slug(label)}.parquet")
-    mcplot.plot_comparison(results, path=outdir / "comparison.png",
-                           title=cfg.title or cfg.name)  # fmt: skip
-    lines = [f"# {cfg.title or cfg.name}", "", cfg.description, "",
-             f"seed {cfg.seed}, {cfg.options['t_end']:g} s per sample", ""]  # fmt: skip
-    cols = ["camera_deviation_max", "camera_rate_rms", "f_cam_peak", "excursion_phi",
-            "lock_index_min"]  # fmt: skip
-    lines.append("| design | samples ok | " + " | ".join(f"{c} p5 / p50 / p95" for c in cols) + " |")
+    mcplot.plot_comparison(results, path=outdir / "comparison.png", title=cfg.title or cfg.name)
+    lines = [
+        f"# {cfg.title or cfg.name}",
+        "",
+        cfg.description,
+        "",
+        f"seed {cfg.seed}, {cfg.options['t_end']:g} s per sample",
+        "",
+    ]
+    cols = [
+        "camera_deviation_max",
+        "camera_rate_rms",
+        "f_cam_peak",
+        "excursion_phi",
+        "lock_index_min",
+    ]
+    lines.append(
+        "| design | samples ok | " + " | ".join(f"{c} p5 / p50 / p95" for c in cols) + " |"
+    )
     lines.append("|" + " --- |" * (2 + len(cols)))
     for label, r in results.items():
         cells = []
@@ -328,8 +393,12 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("-o", "--out", default="gimbal-rs-mc", metavar="DIR", help="output folder")
     p.add_argument("--seed", type=int, default=None, help="override the file's seed")
     p.add_argument("--threads", type=int, default=None, help="rayon threads (default: all)")
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="a dask.distributed scheduler address to run the chunks on")  # fmt: skip
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="a dask.distributed scheduler address to run the chunks on",
+    )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd)
     return p
@@ -346,8 +415,14 @@ def _cmd(args: argparse.Namespace) -> int:
         client = Client(args.scheduler)
     t0 = time.perf_counter()
     try:
-        res = run_config(cfg, n=args.n, out=args.out, client=client, threads=args.threads,
-                         progress=not args.quiet)  # fmt: skip
+        res = run_config(
+            cfg,
+            n=args.n,
+            out=args.out,
+            client=client,
+            threads=args.threads,
+            progress=not args.quiet,
+        )
     except mc.MonteCarloInterrupted as e:
         print(f"gimbal-rs montecarlo: {e}; partial results in {args.out}/", file=sys.stderr)
         return 130
@@ -356,6 +431,9 @@ def _cmd(args: argparse.Namespace) -> int:
             client.close()
     if not args.quiet:
         total = sum(len(r) for r in res.values())
-        print(f"wrote {args.out}/ ({len(res)} designs, {total} samples) in "
-              f"{time.perf_counter() - t0:.1f} s", file=sys.stderr)  # fmt: skip
+        print(
+            f"wrote {args.out}/ ({len(res)} designs, {total} samples) in "
+            f"{time.perf_counter() - t0:.1f} s",
+            file=sys.stderr,
+        )
     return 0

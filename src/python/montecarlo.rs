@@ -251,11 +251,12 @@ where
             ))
         }
     };
+    let error = match error {
+        None => report(py, done.load(Ordering::Relaxed)).err(),
+        e => e,
+    };
     match error {
-        None => {
-            report(py, done.load(Ordering::Relaxed))?;
-            Ok((results, false))
-        }
+        None => Ok((results, false)),
         Some(e) if e.is_instance_of::<PyKeyboardInterrupt>(py) => Ok((results, true)),
         Some(e) => Err(e),
     }

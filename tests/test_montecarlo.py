@@ -1,0 +1,263 @@
+"""Monte Carlo batches: reproducibility (threads, ranges, a Dask cluster), interruption, failure
+isolation, statistics against numpy recomputations, tables and files, config errors."""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+
+import numpy as np
+import pytest
+
+import gimbal_rs as g
+from gimbal_rs import montecarlo as mc
+from gimbal_rs import montecarlo_cli
+from gimbal_rs.equilibrium import equilibrium
+from gimbal_rs.errors import InvalidParameterError
+
+BAL = g.GimbalParams.balanced()
+SHORT = {"t_end": 0.5, "seed": 7}
+
+
+def _same(a: mc.MonteCarloResult, b: mc.MonteCarloResult, rows=slice(None)) -> None:
+    for k, v in a.table.items():
+        w = b.table[k]
+        if v.dtype.kind == "O":
+            assert list(v[rows]) == list(w), k
+        else:
+            np.testing.assert_array_equal(v[rows], w, err_msg=k)
+
+
+def test_one_and_two_threads_give_identical_results():
+    vary = {"mc": mc.normal(0.8, 0.05)}
+    a = mc.monte_carlo(BAL, 6, threads=1, vary=vary, **SHORT)
+    b = mc.monte_carlo(BAL, 6, threads=2, vary=vary, chunk_size=4, **SHORT)
+    _same(a, b)
+    assert a.ok.all() and np.all(a["camera_deviation_max"] > 0)
+    assert len(set(a["param.mc"])) == 6
+
+
+def test_sample_i_does_not_depend_on_n_or_start():
+    full = mc.monte_carlo(BAL, 5, **SHORT)
+    part = mc.monte_carlo(BAL, 2, start=3, **SHORT)
+    _same(full, part, rows=slice(3, 5))
+    np.testing.assert_array_equal(part["sample"], [3, 4])
+    other = mc.monte_carlo(BAL, 2, start=3, t_end=0.5, seed=8)
+    assert not np.array_equal(other["camera_deviation_max"], part["camera_deviation_max"])
+
+
+def test_common_random_numbers_across_designs():
+    # The hand motion of sample i is the same for every design: the handle statistics agree.
+    a = mc.monte_carlo(BAL, 3, **SHORT)
+    b = mc.monte_carlo(g.GimbalParams(), 3, **SHORT)
+    np.testing.assert_array_equal(a["handle_rotation_max"], b["handle_rotation_max"])
+
+
+@pytest.mark.filterwarnings("ignore::DeprecationWarning")
+@pytest.mark.filterwarnings("ignore::ResourceWarning")
+@pytest.mark.filterwarnings("ignore:.*Port .* is already in use.*:UserWarning")
+def test_dask_local_cluster_gives_the_local_results():
+    distributed = pytest.importorskip("distributed")
+    local = mc.monte_carlo(BAL, 8, threads=1, **SHORT)
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        with distributed.Client(cluster) as client:
+            remote = mc.monte_carlo(BAL, 8, client=client, chunk_size=3, **SHORT)
+    _same(local, remote)
+
+
+def test_progress_callback_interrupt_keeps_finished_samples():
+    calls = []
+
+    def stop(done, total):
+        calls.append(done)
+        raise KeyboardInterrupt
+
+    with pytest.raises(mc.MonteCarloInterrupted) as exc:
+        mc.monte_carlo(BAL, 300, t_end=2.0, seed=3, threads=1, progress=stop)
+    r = exc.value.result
+    assert r.interrupted and len(r) == 300 and calls
+    st = r["status"]
+    assert set(np.unique(st)) <= {0, mc.STATUS["not_run"]}
+    assert (st == mc.STATUS["not_run"]).any()
+    done = np.flatnonzero(st == 0)
+    if done.size:  # the finished ones are exactly those of an uninterrupted run
+        k = int(done[-1]) + 1
+        full = mc.monte_carlo(BAL, k, t_end=2.0, seed=3)
+        np.testing.assert_array_equal(
+            full["camera_deviation_max"][done], r["camera_deviation_max"][done]
+        )
+
+
+def test_sigint_stops_a_batch():
+    if threading.current_thread() is not threading.main_thread():  # pragma: no cover
+        pytest.skip("signals are delivered to the main thread")
+    timer = threading.Timer(0.2, os.kill, (os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        with pytest.raises(mc.MonteCarloInterrupted) as exc:
+            mc.monte_carlo(BAL, 100_000, t_end=5.0, seed=1)
+    finally:
+        timer.cancel()
+    r = exc.value.result
+    assert (r["status"] == mc.STATUS["not_run"]).sum() > 0
+    assert set(np.unique(r["status"])) <= {0, mc.STATUS["not_run"]}
+
+
+def test_a_singular_sample_is_recorded_and_the_others_go_on():
+    # The report's balanced point-mass camera (no inertia about psi) in about half the samples.
+    pm = g.GimbalParams(L2a=0.12, camera_offset=[0.0, 0.0, 0.10])
+    r = mc.monte_carlo(pm, 10, vary={"camera_offset[0]": mc.choice([0.0, 0.03])}, **SHORT)
+    bad = r["param.camera_offset[0]"] == 0.0
+    assert bad.any() and (~bad).any()
+    assert np.all(r["status"][bad] == mc.STATUS["model_error"])
+    assert all("psi" in r["message"][i] for i in np.flatnonzero(bad))
+    assert np.all(r["status"][~bad] == 0)
+    assert set(r.failed) == set(r["sample"][bad].tolist())
+    assert np.all(np.isnan(r["camera_deviation_max"][bad]))
+
+
+def test_statistics_match_numpy_recomputation_from_trajectories():
+    te = np.linspace(0.0, 1.0, 401)
+    r = mc.monte_carlo(
+        g.GimbalParams(), 3, seed=2, t_end=1.0, t_eval=te, stats_at="t_eval", trajectories=True
+    )
+    assert r.trajectories is not None and r.trajectories.shape == (3, te.size, 16)
+    col = {n: k for k, n in enumerate(r.trajectory_names)}
+    for i in range(3):
+        tr = r.trajectories[i]
+        d = tr[:, [col["d_x"], col["d_y"], col["d_z"]]]
+        dev = np.arccos(np.clip(d @ d[0], -1.0, 1.0)).max()
+        np.testing.assert_allclose(r["camera_deviation_max"][i], dev, atol=1e-7)
+        q = tr[:, :3]
+        for k, a in enumerate(("rho", "phi", "psi")):
+            np.testing.assert_allclose(
+                r[f"excursion_{a}"][i], np.abs(q[:, k] - q[0, k]).max(), rtol=1e-12, atol=1e-15
+            )
+        f = tr[:, [col["F_cam_x"], col["F_cam_y"], col["F_cam_z"]]]
+        np.testing.assert_allclose(r["f_cam_peak"][i], np.linalg.norm(f, axis=1).max(), rtol=1e-12)
+        np.testing.assert_allclose(
+            r["lock_index_min"][i], np.abs(np.sin(q[:, 1])).min(), rtol=1e-12
+        )
+        w = tr[:, [col["w_x"], col["w_y"], col["w_z"]]]
+        w2 = (w**2).sum(axis=1)
+        rms = np.sqrt(np.sum(0.5 * (w2[1:] + w2[:-1]) * np.diff(te)) / (te[-1] - te[0]))
+        np.testing.assert_allclose(r["camera_rate_rms"][i], rms, rtol=1e-12)
+        np.testing.assert_allclose(r["q0_phi"][i], q[0, 1])
+    # Statistics at the accepted steps see the same motion (peaks within a few per cent).
+    s = mc.monte_carlo(g.GimbalParams(), 3, seed=2, t_end=1.0)
+    np.testing.assert_allclose(s["f_cam_peak"], r["f_cam_peak"], rtol=0.03)
+    np.testing.assert_array_equal(s["nfev"], r["nfev"])
+
+
+def test_default_start_is_the_equilibrium_and_no_shake_means_no_motion():
+    r = mc.monte_carlo(g.GimbalParams(), 2, disturbance=mc.DisturbanceModel.none(), **SHORT)
+    q = equilibrium(g.GimbalParams())
+    np.testing.assert_allclose(r["q0_phi"], q[1], atol=1e-9)
+    assert np.all(r["camera_deviation_max"] < 1e-8)
+
+
+def test_given_states_batch_and_release_conserves_energy():
+    q0 = np.array([[0.3, 0.5, 0.2], [0.1, 0.9, -1.0]])
+    r = mc.run_batch(g.GimbalParams(), q0, t_end=1.0, rtol=1e-9, atol=1e-12)
+    assert r.ok.all()
+    assert np.all(r["energy_change_max"] < 1e-6) and np.all(r["excursion_phi"] > 0.05)
+    np.testing.assert_array_equal(r["q0_phi"], q0[:, 1])
+    bad = g.GimbalParams(L2a=0.12, camera_offset=[0.0, 0.0, 0.10])
+    r2 = mc.run_batch([g.GimbalParams(), bad], q0, t_end=0.2)
+    assert list(r2["status"]) == [0, mc.STATUS["model_error"]]
+
+
+def test_tables_parquet_and_pandas(tmp_path):
+    pytest.importorskip("pyarrow")
+    r = mc.monte_carlo(BAL, 4, vary={"damping[1]": mc.uniform(0.001, 0.003)}, **SHORT)
+    p = r.save_parquet(tmp_path / "r.parquet")
+    back = mc.load_parquet(p)
+    _same(r, back)
+    assert back.meta["seed"] == 7 and back.meta["vary"]["damping[1]"]["dist"] == "uniform"
+    df = r.to_pandas()
+    assert list(df.columns) == list(r.columns) and len(df) == 4
+    s = r.to_structured()
+    np.testing.assert_array_equal(s["camera_deviation_max"], r["camera_deviation_max"])
+    summ = r.summary()
+    assert summ["f_cam_peak"]["p50"] > 0
+
+
+def test_recorded_motion_table_plays_through_splines(tmp_path):
+    t = np.linspace(0.0, 1.0, 51)
+    rows = np.stack([t, 0 * t, 0 * t, 0.01 * np.sin(4 * t), 0 * t, 3.0 * np.sin(2 * t), 0 * t], 1)
+    path = tmp_path / "motion.csv"
+    np.savetxt(path, rows, delimiter=",", header="t,px,py,pz,roll,pitch,yaw", comments="")
+    rec = mc.recorded_motion(path, angle_unit="deg")
+    d = mc.DisturbanceModel(components=(), recorded=rec)
+    r = mc.monte_carlo(BAL, 2, disturbance=d, t_end=1.0)
+    assert r.ok.all()
+    np.testing.assert_allclose(r["handle_rotation_max"], np.deg2rad(3.0 * np.sin(2.0)), rtol=1e-3)
+    assert r["handle_rotation_max"][0] == r["handle_rotation_max"][1]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"vary": {"mass": mc.fixed(1.0)}}, "unknown parameter 'mass'"),
+        ({"vary": {"mc": {"dist": "gamma", "k": 1}}}, "unknown distribution 'gamma'"),
+        ({"vary": {"mc": {"dist": "uniform", "low": 2, "high": 1}}}, "low <= high"),
+        ({"vary": {"mc": {"dist": "normal", "mean": 1}}}, "missing"),
+        ({"t_end": -1.0}, "t_end"),
+        ({"stats_at": "t_eval"}, "t_eval"),
+        ({"trajectories": True}, "t_eval"),
+        ({"initial": "rest"}, "Initial"),
+    ],
+)
+def test_config_errors_are_clear(kwargs, match):
+    with pytest.raises(InvalidParameterError, match=match):
+        mc.monte_carlo(BAL, 2, **kwargs)
+
+
+def test_component_errors_are_clear():
+    with pytest.raises(InvalidParameterError, match="channels"):
+        mc.Component("x", ("surge",), mc.fixed(1.0))
+    with pytest.raises(InvalidParameterError, match="band"):
+        mc.Component("x", ("px",), mc.fixed(1.0), band=(5.0, 2.0))
+    with pytest.raises(InvalidParameterError, match="fundamental"):
+        mc.Component("x", ("px",), mc.fixed(1.0), kind="harmonics")
+    with pytest.raises(InvalidParameterError, match="no component"):
+        mc.DisturbanceModel().without("sneeze")
+
+
+def test_study_file_errors_name_the_key():
+    ok = '[[design]]\nlabel = "a"\n'
+    assert montecarlo_cli.loads(ok).designs[0].label == "a"
+    for text, match in [
+        ("seed = 1\n", "design"),
+        (ok + "[time]\nt_stop = 3\n", "unknown key"),
+        (ok + "[disturbance.tremor]\nband = [9, 3]\n", "disturbance.tremor"),
+        (ok + "[disturbance.sneeze]\nband = [9, 12]\n", "new component needs"),
+        (ok + "[vary]\nmc = {dist = 'normal', mean = 1, sd = -1}\n", "vary.mc"),
+        ('[[design]]\nparams = {preset = "wobbly"}\n', "preset"),
+        ("[[design\n", "TOML"),
+    ]:
+        with pytest.raises(InvalidParameterError, match=match):
+            montecarlo_cli.loads(text)
+
+
+def test_shipped_study_runs_from_the_command_line(tmp_path):
+    from gimbal_rs import cli
+
+    cfg = montecarlo_cli.load_config("mc_balanced_vs_unbalanced")
+    assert [d.label for d in cfg.designs] == ["balanced", "unbalanced"]
+    out = tmp_path / "mc"
+    code = cli.main(
+        ["montecarlo", "mc_balanced_vs_unbalanced", "--n", "3", "--out", str(out), "-q"]
+    )
+    assert code == 0
+    assert {p.name for p in out.iterdir()} >= {
+        "balanced.parquet",
+        "unbalanced.parquet",
+        "comparison.png",
+        "summary.md",
+    }
+    assert len(mc.load_parquet(out / "balanced.parquet")) == 3
+    assert cli.main(["montecarlo", "no_such_study", "-q"]) == 1
