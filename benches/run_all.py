@@ -477,7 +477,9 @@ def targets_section(k: dict[str, Any]) -> str:
     if not rows:
         return ""
     return (
-        "## Against the issue's targets\n\n| figure | measured | target | |\n"
+        "## Against the issue's targets\n\nThe machine has two cores: the two-thread figures "
+        "mean something only when nothing else ran (see the load averages at the top).\n\n"
+        "| figure | measured | target | |\n"
         "| --- | ---: | ---: | --- |\n" + "\n".join(rows) + "\n"
     )
 
@@ -493,9 +495,20 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     sys.path.insert(0, str(HERE))
     info = machine_info()
-    py = None if a.skip_python else run_python(a.quick)
-    rust = None if a.skip_rust else run_rust(a.quick)
-    mem = None if a.skip_memory else measure_memory(a.mc_n)
+    loads = []
+
+    def phase(name: str, fn: Any, *args: Any) -> Any:
+        before = os.getloadavg()[0]
+        out = fn(*args)
+        loads.append(f"{name} {before:.2f} → {os.getloadavg()[0]:.2f}")
+        return out
+
+    py = None if a.skip_python else phase("python", run_python, a.quick)
+    rust = None if a.skip_rust else phase("rust", run_rust, a.quick)
+    mem = None if a.skip_memory else phase("memory", measure_memory, a.mc_n)
+    # Other work on the machine shows as a 1-minute load average above what a phase itself adds
+    # (about 1 for the serial benches, 2 during the two-thread ones).
+    info["1-min load average per phase (start → end)"] = "; ".join(loads)
     text, key = report(info, py, rust, mem)
     a.out.write_text(text)
     a.out.with_suffix(".json").write_text(
