@@ -166,6 +166,21 @@ pub fn equilibrium(model: &Model, t: f64, guess: [f64; 3]) -> Result<Equilibrium
             break;
         }
     }
+    // A nearly neutral valley (a camera balanced to within a millimetre on a tilted base) can
+    // stall the line search within rounding; a residual moment this small is a rest all the same.
+    let g = gradient(&m, &q);
+    let eig = SymmetricEigen::new(hessian(&m, &q));
+    let lam_min = eig.eigenvalues.min();
+    if g.amax() <= 1e-7 * scale && lam_min >= -c_tol {
+        let mut lam: [f64; 3] = eig.eigenvalues.into();
+        lam.sort_by(f64::total_cmp);
+        return Ok(Equilibrium {
+            q: q.into(),
+            gradient: g.amax(),
+            curvatures: lam,
+            iterations: MAX_ITER,
+        });
+    }
     Err(CoreError::Integration {
         message: format!(
             "the equilibrium search from {guess:?} did not converge (stopped at q = [{:.6}, \
@@ -199,7 +214,9 @@ mod tests {
         assert!(e.curvatures[0].abs() < 1e-6 && e.curvatures[1] > 0.0);
         // From near the other minimum, the other one.
         let e2 = equilibrium(&fixed(Params::default(), 0.0), 0.0, [0.0, -0.3, 1.2]).unwrap();
-        assert!((e2.q[1] + phi).abs() < 1e-8 && (e2.q[2] - std::f64::consts::FRAC_PI_2).abs() < 1e-6);
+        assert!(
+            (e2.q[1] + phi).abs() < 1e-8 && (e2.q[2] - std::f64::consts::FRAC_PI_2).abs() < 1e-6
+        );
     }
 
     #[test]
