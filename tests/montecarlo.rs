@@ -80,7 +80,11 @@ fn throughput() {
     let samples: Vec<SampleInput> = (0..n)
         .map(|_| SampleInput {
             model: model.clone(),
-            q0: vec![(u() - 0.5) * std::f64::consts::TAU, 0.2 + u(), (u() - 0.5) * std::f64::consts::TAU],
+            q0: vec![
+                (u() - 0.5) * std::f64::consts::TAU,
+                0.2 + u(),
+                (u() - 0.5) * std::f64::consts::TAU,
+            ],
             qd0: vec![0.0; 3],
             drawn: vec![],
         })
