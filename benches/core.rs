@@ -86,9 +86,40 @@ mod lean {
             }
         }
 
-        /// q'' at (q, q').
+        /// q'' at (q, q') by Cholesky.
         #[inline]
         pub fn accel(&self, q: V, v: V) -> V {
+            let (mm, f) = self.terms(q, v);
+            chol_solve(&mm, &f)
+        }
+
+        /// q'' at (q, q') by the adjugate: one division instead of a chain of square roots and
+        /// divisions. The Cholesky pivots are ratios of leading principal minors (d0 = D1,
+        /// d1 = D2 / D1, d2 = D3 / D2), so the singularity test needs no square root either.
+        #[inline]
+        pub fn accel_adjugate(&self, q: V, v: V) -> Option<V> {
+            let (m, f) = self.terms(q, v);
+            let [a, b, c, d, e, g] = m; // [[a b c] [b d e] [c e g]]
+            let (c00, c01, c02) = (d * g - e * e, c * e - b * g, b * e - c * d);
+            let (c11, c12, c22) = (a * g - c * c, b * c - a * e, a * d - b * b);
+            let det = a * c00 + b * c01 + c * c02;
+            let dmax = a.max(d).max(g);
+            // pivots d1 = c22 / a and d2 = det / c22 must exceed 1e-12 * dmax
+            let tol = 1e-12 * dmax;
+            if !(a > tol && c22 > tol * a && det > tol * c22) {
+                return None;
+            }
+            let inv = 1.0 / det;
+            Some([
+                (c00 * f[0] + c01 * f[1] + c02 * f[2]) * inv,
+                (c01 * f[0] + c11 * f[1] + c12 * f[2]) * inv,
+                (c02 * f[0] + c12 * f[1] + c22 * f[2]) * inv,
+            ])
+        }
+
+        /// The six distinct entries of M (M00, M01, M02, M11, M12, M22) and f.
+        #[inline(always)]
+        fn terms(&self, q: V, v: V) -> ([f64; 6], V) {
             let [m2, m3, mc] = self.m;
             let [l1a, l1b, l2a, l2b] = self.l;
             let [h0, h1, h2] = self.h;
@@ -160,7 +191,14 @@ mod lean {
                 f[1] -= dot(u2, t3c);
                 f[2] -= dot(u3, tc);
             }
-            // Cholesky of the 3x3 and two triangular solves
+            (mm, f)
+        }
+    }
+
+    /// Cholesky of the 3x3 and two triangular solves.
+    #[inline(always)]
+    fn chol_solve(mm: &[f64; 6], f: &V) -> V {
+        {
             let l00 = mm[0].sqrt();
             let l10 = mm[1] / l00;
             let l20 = mm[2] / l00;
@@ -219,6 +257,11 @@ fn bench_terms(c: &mut Criterion) {
         g.bench_function(BenchmarkId::new("lean_accel", name), |b| {
             b.iter(|| black_box(ln.accel(black_box(qa), black_box(qda))))
         });
+        let adj = ln.accel_adjugate(qa, qda).unwrap();
+        assert!((0..3).all(|i| (want[i] - adj[i]).abs() <= 1e-10 * want.amax().max(1.0)));
+        g.bench_function(BenchmarkId::new("lean_accel_adjugate", name), |b| {
+            b.iter(|| black_box(ln.accel_adjugate(black_box(qa), black_box(qda))))
+        });
     }
     g.finish();
 }
@@ -260,6 +303,26 @@ fn bench_release(c: &mut Criterion) {
     // time between the model and the integrator.
     let ln = lean::Lean::new(&m.params, 0.0);
     let y0 = SVector::<f64, 6>::from([Q0[0], Q0[1], Q0[2], 0.0, 0.0, 0.0]);
+    g.bench_function("core_dopri5_lean_adjugate_rhs", |b| {
+        b.iter(|| {
+            let rhs = |_t: f64, y: &SVector<f64, 6>| {
+                let a = ln
+                    .accel_adjugate([y[0], y[1], y[2]], [y[3], y[4], y[5]])
+                    .unwrap();
+                Ok(SVector::<f64, 6>::from([
+                    y[3], y[4], y[5], a[0], a[1], a[2],
+                ]))
+            };
+            let mut last = 0.0;
+            let rep = dopri5::solve(rhs, 0.0, y0, T_END, &opts, Some(&[T_END]), None, |_, y| {
+                last = y[0];
+                Ok(())
+            })
+            .unwrap();
+            assert_eq!(rep.stats.nfev, 2192);
+            black_box(last)
+        })
+    });
     g.bench_function("core_dopri5_lean_rhs", |b| {
         b.iter(|| {
             let rhs = |_t: f64, y: &SVector<f64, 6>| {
