@@ -11,9 +11,10 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-import gimbal_rs
 import numpy as np
 import pytest
+
+import gimbal_rs
 from gimbal_rs import FixedBase, GimbalParams
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benches"))

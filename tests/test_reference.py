@@ -8,11 +8,12 @@ import pytest
 pytest.importorskip("sympy")
 pytest.importorskip("scipy")
 
+from scipy.integrate import solve_ivp  # noqa: E402
+
 from gimbal_rs import profiles as P  # noqa: E402
 from gimbal_rs import reference as ref  # noqa: E402
 from gimbal_rs.base import FixedBase, ForceDrivenBase, PrescribedBase  # noqa: E402
 from gimbal_rs.params import GimbalParams  # noqa: E402
-from scipy.integrate import solve_ivp  # noqa: E402
 
 # -- independent plain-numpy forward kinematics, written from MODEL.md ----------------------------
 

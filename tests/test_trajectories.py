@@ -8,12 +8,13 @@ import pytest
 pytest.importorskip("sympy")
 pytest.importorskip("scipy")
 
+from scipy.integrate import solve_ivp  # noqa: E402
+
 import gimbal_rs  # noqa: E402
 from gimbal_rs import profiles as P  # noqa: E402
 from gimbal_rs import reference as ref  # noqa: E402
 from gimbal_rs.base import FixedBase, ForceDrivenBase, PrescribedBase  # noqa: E402
 from gimbal_rs.params import GimbalParams, box_inertia, cylinder_inertia  # noqa: E402
-from scipy.integrate import solve_ivp  # noqa: E402
 
 SIM = dict(rtol=1e-10, atol=1e-12)
 REF = dict(method="DOP853", rtol=1e-12, atol=1e-12)

@@ -8,14 +8,24 @@ True
 
 from __future__ import annotations
 
-from . import profiles
+from . import montecarlo, profiles
 from ._core import __version__
 from .base import Base, FixedBase, ForceDrivenBase, PrescribedBase
+from .equilibrium import EquilibriumInfo, equilibrium
 from .errors import (
     GimbalError,
     IntegrationError,
     InvalidParameterError,
     SingularMassMatrixError,
+)
+from .montecarlo import (
+    UNPOWERED_DAMPING,
+    DisturbanceModel,
+    Initial,
+    MonteCarloInterrupted,
+    MonteCarloResult,
+    monte_carlo,
+    run_batch,
 )
 from .params import GimbalParams, box_inertia, cylinder_inertia
 from .simulate import SimulationResult, forcing, mass_matrix, simulate
@@ -34,6 +44,16 @@ __all__ = [
     "mass_matrix",
     "forcing",
     "SimulationResult",
+    "equilibrium",
+    "EquilibriumInfo",
+    "montecarlo",
+    "monte_carlo",
+    "run_batch",
+    "MonteCarloResult",
+    "MonteCarloInterrupted",
+    "DisturbanceModel",
+    "Initial",
+    "UNPOWERED_DAMPING",
     "GimbalError",
     "InvalidParameterError",
     "SingularMassMatrixError",

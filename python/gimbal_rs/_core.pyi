@@ -1,4 +1,5 @@
 # Type stubs of the compiled core (src/python/), checked by mypy.stubtest.
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -11,10 +12,17 @@ __all__ = [
     "mass_and_forcing",
     "profile_eval",
     "simulate",
+    "mc_study",
+    "mc_batch",
+    "equilibrium",
+    "MC_STAT_NAMES",
+    "MC_TRAJECTORY_NAMES",
 ]
 
 __version__: str
 PARAM_LEN: int
+MC_STAT_NAMES: list[str]
+MC_TRAJECTORY_NAMES: list[str]
 
 _Spec = tuple[str, list[float], list[Any]]
 _BaseSpec = tuple[str, list[Any]]
@@ -44,4 +52,26 @@ def simulate(
     max_step: float = ...,
     max_steps: int = 1000000,
     torques: list[Any] | None = None,
+) -> dict[str, Any]: ...
+def mc_study(
+    spec: dict[str, Any],
+    seed: int,
+    start: int,
+    stop: int,
+    *,
+    threads: int | None = None,
+    progress: Callable[[int, int], object] | None = None,
+) -> dict[str, Any]: ...
+def mc_batch(
+    params: NDArray[np.float64],
+    base: _BaseSpec,
+    q0: NDArray[np.float64],
+    qd0: NDArray[np.float64],
+    spec: dict[str, Any],
+    *,
+    threads: int | None = None,
+    progress: Callable[[int, int], object] | None = None,
+) -> dict[str, Any]: ...
+def equilibrium(
+    params: NDArray[np.float64], base: _BaseSpec, guess: list[float], t: float = 0.0
 ) -> dict[str, Any]: ...

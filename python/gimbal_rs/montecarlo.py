@@ -499,7 +499,8 @@ def recorded_motion(source: str | Path | ArrayLike, *, angle_unit: str = "rad") 
                 f"recorded motion {source}: missing column(s) {missing}; the header must name "
                 f"t, {', '.join(CHANNELS)}"
             )
-        table = np.stack([np.atleast_1d(data[c]) for c in ("t", *CHANNELS)], axis=1)
+        cols: Any = data  # a structured array, indexed by column name
+        table = np.stack([np.atleast_1d(cols[c]) for c in ("t", *CHANNELS)], axis=1)
     else:
         table = np.asarray(source, dtype=np.float64)
         if table.ndim != 2 or table.shape[1] != 7:
@@ -665,6 +666,15 @@ class MonteCarloResult:
     def __len__(self) -> int:
         return len(self.table["sample"])
 
+    def __repr__(self) -> str:
+        ok = int(np.sum(self.ok))
+        traj = "" if self.trajectories is None else f", trajectories {self.trajectories.shape}"
+        return (
+            f"MonteCarloResult({self.meta.get('label', 'monte carlo')!r}: {len(self)} samples, "
+            f"{ok} succeeded, seed {self.meta.get('seed')}{traj}"
+            f"{', interrupted' if self.interrupted else ''})"
+        )
+
     def __getitem__(self, column: str) -> NDArray[Any]:
         return self.table[column]
 
@@ -709,7 +719,7 @@ class MonteCarloResult:
 
     def to_structured(self) -> NDArray[Any]:
         """The table as a numpy structured array (messages as fixed-width strings)."""
-        dtypes = []
+        dtypes: list[tuple[str, Any]] = []
         for k, v in self.table.items():
             if v.dtype.kind in "OU":
                 width = max(1, max((len(str(s)) for s in v), default=1))
