@@ -57,6 +57,26 @@ pub struct Kinematics<const N: usize> {
     pub jw: [SMatrix<f64, 3, N>; 3],
 }
 
+/// The frames and vectors M and f are built from (no Jacobian matrices, so that they stay in
+/// registers).
+#[derive(Debug, Clone, Copy)]
+struct Frames {
+    base: BasePose,
+    /// Columns of R_A, R_B, R_C.
+    cols: [[V3; 3]; 3],
+    /// Joint axes z_H, x_A, z_B.
+    u: [V3; 3],
+    /// Lever arms p2 - p1, p3 - p2, pc - p3.
+    s: [V3; 3],
+    w: [V3; 3],
+    alpha0: [V3; 3],
+    a0: [V3; 4],
+    /// Non-zero joint columns of the linear Jacobians of motor 2, motor 3 and the camera.
+    j2: V3,
+    j3: [V3; 2],
+    jc: [V3; 3],
+}
+
 /// Everything MODEL.md's "What a run reports" lists, at one state.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Outputs {
@@ -185,14 +205,9 @@ impl Model {
         );
     }
 
-    /// Positions, velocities, Jacobians and bias accelerations at (q, q', t).
+    /// Frames, lever arms, rates and bias accelerations at (q, q', t), as plain vectors.
     #[inline(always)]
-    pub fn kinematics<const N: usize>(
-        &self,
-        t: f64,
-        q: &SVector<f64, N>,
-        qd: &SVector<f64, N>,
-    ) -> Kinematics<N> {
+    fn frames<const N: usize>(&self, t: f64, q: &SVector<f64, N>, qd: &SVector<f64, N>) -> Frames {
         self.check_dim::<N>();
         let pr = &self.params;
         let mut base = self.base_pose(t);
@@ -219,21 +234,20 @@ impl Model {
         let xc = xb * c2 + yb * s2_;
         let yc = yb * c2 - xb * s2_;
         let zc = zb;
-        let r_a = M3::from_columns(&[xa, ya, za]);
-        let r_b = M3::from_columns(&[xb, yb, zb]);
-        let r_c = M3::from_columns(&[xc, yc, zc]);
-        let u0 = zh; // motor 1 axis z_H
-        let u1 = xa; // motor 2 axis x_A
-        let u2 = zb; // motor 3 axis z_B
+        // Joint axes: motor 1 z_H, motor 2 x_A, motor 3 z_B.
+        let (u0, u1, u2) = (zh, xa, zb);
 
         // A stationary base (the common case) skips the base's own rates and accelerations.
         let moving = !self.stationary_base;
-        let w_h = base.w;
-        let w_a = if moving { w_h + u0 * qd[0] } else { u0 * qd[0] };
+        let w_a = if moving {
+            base.w + u0 * qd[0]
+        } else {
+            u0 * qd[0]
+        };
         let w_b = w_a + u1 * qd[1];
         let w_c = w_b + u2 * qd[2];
         let al_a = if moving {
-            base.alpha + w_h.cross(&u0) * qd[0]
+            base.alpha + base.w.cross(&u0) * qd[0]
         } else {
             V3::zeros()
         };
@@ -244,14 +258,6 @@ impl Model {
         let s2 = -(xb * pr.l2a + zb * pr.l2b);
         let cam = &pr.camera_offset;
         let s3 = xc * cam.x + yc * cam.y + zc * cam.z;
-        let p1 = base.p;
-        let p2 = p1 + s1;
-        let p3 = p2 + s2;
-        let pc = p3 + s3;
-        let v1 = base.v;
-        let v2 = v1 + w_a.cross(&s1);
-        let v3 = v2 + w_b.cross(&s2);
-        let vc = v3 + w_c.cross(&s3);
         let a1 = base.a;
         let a2 = if moving {
             a1 + al_a.cross(&s1) + w_a.cross(&w_a.cross(&s1))
@@ -260,38 +266,73 @@ impl Model {
         };
         let a3 = a2 + al_b.cross(&s2) + w_b.cross(&w_b.cross(&s2));
         let ac = a3 + al_c.cross(&s3) + w_c.cross(&w_c.cross(&s3));
+        let s23 = s2 + s3;
+        Frames {
+            base,
+            cols: [[xa, ya, za], [xb, yb, zb], [xc, yc, zc]],
+            u: [u0, u1, u2],
+            s: [s1, s2, s3],
+            w: [w_a, w_b, w_c],
+            alpha0: [al_a, al_b, al_c],
+            a0: [a1, a2, a3, ac],
+            j2: u0.cross(&s1),
+            j3: [u0.cross(&(s1 + s2)), u1.cross(&s2)],
+            jc: [u0.cross(&(s1 + s23)), u1.cross(&s23), u2.cross(&s3)],
+        }
+    }
 
+    /// Positions, velocities, Jacobians and bias accelerations at (q, q', t).
+    #[inline]
+    pub fn kinematics<const N: usize>(
+        &self,
+        t: f64,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+    ) -> Kinematics<N> {
+        let fr = self.frames(t, q, qd);
+        let [s1, s2, s3] = fr.s;
+        let [w_a, w_b, w_c] = fr.w;
+        let p1 = fr.base.p;
+        let p2 = p1 + s1;
+        let p3 = p2 + s2;
+        let pc = p3 + s3;
+        let v1 = fr.base.v;
+        let v2 = v1 + w_a.cross(&s1);
+        let v3 = v2 + w_b.cross(&s2);
+        let vc = v3 + w_c.cross(&s3);
         let mut jv = [SMatrix::<f64, 3, N>::zeros(); 4];
         let mut jw = [SMatrix::<f64, 3, N>::zeros(); 3];
-        col(&mut jv[1], 0, &u0.cross(&s1));
-        col(&mut jv[2], 0, &u0.cross(&(s1 + s2)));
-        col(&mut jv[2], 1, &u1.cross(&s2));
-        col(&mut jv[3], 0, &u0.cross(&(s1 + s2 + s3)));
-        col(&mut jv[3], 1, &u1.cross(&(s2 + s3)));
-        col(&mut jv[3], 2, &u2.cross(&s3));
+        col(&mut jv[1], 0, &fr.j2);
+        col(&mut jv[2], 0, &fr.j3[0]);
+        col(&mut jv[2], 1, &fr.j3[1]);
+        for i in 0..3 {
+            col(&mut jv[3], i, &fr.jc[i]);
+        }
         if N == 4 {
             for j in jv.iter_mut() {
                 j[(0, 3)] = 1.0;
             }
         }
         for (b, j) in jw.iter_mut().enumerate() {
-            col(j, 0, &u0);
-            if b >= 1 {
-                col(j, 1, &u1);
-            }
-            if b >= 2 {
-                col(j, 2, &u2);
+            for i in 0..=b {
+                col(j, i, &fr.u[i]);
             }
         }
+        let [ca, cb, cc] = fr.cols;
         Kinematics {
-            base,
-            r: [r_h, r_a, r_b, r_c],
+            base: fr.base,
+            r: [
+                fr.base.r,
+                M3::from_columns(&ca),
+                M3::from_columns(&cb),
+                M3::from_columns(&cc),
+            ],
             p: [p1, p2, p3, pc],
             v: [v1, v2, v3, vc],
-            a0: [a1, a2, a3, ac],
+            a0: fr.a0,
             jv,
-            w: [w_a, w_b, w_c],
-            alpha0: [al_a, al_b, al_c],
+            w: fr.w,
+            alpha0: fr.alpha0,
             jw,
         }
     }
@@ -310,60 +351,50 @@ impl Model {
         q: &SVector<f64, N>,
         qd: &SVector<f64, N>,
     ) -> (SMatrix<f64, N, N>, SVector<f64, N>) {
-        let k = self.kinematics(t, q, qd);
+        let k = self.frames(t, q, qd);
         let pr = &self.params;
-        let masses = self.masses();
         let gk = V3::new(0.0, 0.0, pr.g);
+        let (m2, m3, mc) = (pr.m2, pr.m3, pr.mc);
         let mut m = SMatrix::<f64, N, N>::zeros();
         let mut f = SVector::<f64, N>::zeros();
-        // Body b (motor 2, motor 3, camera = 1, 2, 3) moves with the first b joints only, so its
-        // Jacobian has b non-zero joint columns: sum over those alone.
-        let jcol = |b: usize, i: usize| -> V3 {
-            V3::new(k.jv[b][(0, i)], k.jv[b][(1, i)], k.jv[b][(2, i)])
-        };
-        for b in 1..4 {
-            let mb = masses[b];
-            let load = (k.a0[b] + gk) * mb;
-            for i in 0..b {
-                let ci = jcol(b, i);
-                f[i] -= ci.dot(&load);
-                for j in 0..=i {
-                    m[(i, j)] += mb * ci.dot(&jcol(b, j));
-                }
-            }
-        }
+        // Motor 2 moves with joint rho only, motor 3 with rho and phi, the camera with all three:
+        // the sums run over the non-zero Jacobian columns alone.
+        let (j2, [j30, j31], [jc0, jc1, jc2]) = (k.j2, k.j3, k.jc);
+        let l2 = (k.a0[1] + gk) * m2;
+        let l3 = (k.a0[2] + gk) * m3;
+        let lc = (k.a0[3] + gk) * mc;
+        m[(0, 0)] = m2 * j2.dot(&j2) + m3 * j30.dot(&j30) + mc * jc0.dot(&jc0);
+        m[(1, 0)] = m3 * j31.dot(&j30) + mc * jc1.dot(&jc0);
+        m[(2, 0)] = mc * jc2.dot(&jc0);
+        m[(1, 1)] = m3 * j31.dot(&j31) + mc * jc1.dot(&jc1);
+        m[(2, 1)] = mc * jc2.dot(&jc1);
+        m[(2, 2)] = mc * jc2.dot(&jc2);
+        f[0] = -(j2.dot(&l2) + j30.dot(&l3) + jc0.dot(&lc));
+        f[1] = -(j31.dot(&l3) + jc1.dot(&lc));
+        f[2] = -jc2.dot(&lc);
         if N == 4 {
             // The slide x moves every body along i (motor 1 included).
-            let mut total = 0.0;
-            for b in 0..4 {
-                total += masses[b];
-                f[3] -= masses[b] * k.a0[b].x;
-                for i in 0..b {
-                    m[(3, i)] += masses[b] * k.jv[b][(0, i)];
-                }
-            }
-            m[(3, 3)] = total;
+            m[(3, 0)] = m2 * j2.x + m3 * j30.x + mc * jc0.x;
+            m[(3, 1)] = m3 * j31.x + mc * jc1.x;
+            m[(3, 2)] = mc * jc2.x;
+            m[(3, 3)] = pr.m1 + m2 + m3 + mc;
+            f[3] = -(pr.m1 * k.a0[0].x + l2.x + l3.x + lc.x);
         }
         let inertias = [&pr.i2, &pr.i3, &pr.ic];
-        let axes = [
-            V3::new(k.jw[2][(0, 0)], k.jw[2][(1, 0)], k.jw[2][(2, 0)]),
-            V3::new(k.jw[2][(0, 1)], k.jw[2][(1, 1)], k.jw[2][(2, 1)]),
-            V3::new(k.jw[2][(0, 2)], k.jw[2][(1, 2)], k.jw[2][(2, 2)]),
-        ];
         for b in 0..3 {
             if !self.has_inertia[b] {
                 continue;
             }
-            let r = &k.r[b + 1];
+            let r = M3::from_columns(&k.cols[b]);
             let iw = r * inertias[b] * r.transpose();
             let w = &k.w[b];
             let load = iw * k.alpha0[b] + w.cross(&(iw * w));
             // Frame A turns with joint 0, B with joints 0-1, C with joints 0-2.
             for i in 0..=b {
-                let iu = iw * axes[i];
-                f[i] -= axes[i].dot(&load);
+                let iu = iw * k.u[i];
+                f[i] -= k.u[i].dot(&load);
                 for j in 0..=i {
-                    m[(i, j)] += iu.dot(&axes[j]);
+                    m[(i, j)] += iu.dot(&k.u[j]);
                 }
             }
         }
