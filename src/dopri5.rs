@@ -104,6 +104,18 @@ pub const MAX_FACTOR: f64 = 10.0;
 const ERROR_EXPONENT: f64 = -1.0 / (tableau::ERROR_ESTIMATOR_ORDER as f64 + 1.0);
 /// rtol below this is raised to it (scipy does the same: 100 machine epsilons).
 pub const MIN_RTOL: f64 = 100.0 * f64::EPSILON;
+/// Asks a running integration to stop: a flag set from another thread, or a check for Ctrl-C.
+/// Polled every `CANCEL_CHECK_EVERY` step attempts.
+pub trait Cancel {
+    fn cancelled(&self) -> bool;
+}
+
+impl Cancel for AtomicBool {
+    fn cancelled(&self) -> bool {
+        self.load(Ordering::Relaxed)
+    }
+}
+
 /// How many steps pass between checks of the cancel flag.
 const CANCEL_CHECK_EVERY: usize = 64;
 
@@ -533,7 +545,7 @@ pub fn solve<const D: usize, F, S>(
     t_bound: f64,
     opts: &SolverOptions,
     t_eval: Option<&[f64]>,
-    cancel: Option<&AtomicBool>,
+    cancel: Option<&dyn Cancel>,
     mut sink: S,
 ) -> Result<SolveReport>
 where
@@ -570,7 +582,7 @@ where
             });
         }
         if let Some(flag) = cancel {
-            if attempts % CANCEL_CHECK_EVERY == 0 && flag.load(Ordering::Relaxed) {
+            if attempts % CANCEL_CHECK_EVERY == 0 && flag.cancelled() {
                 return Err(CoreError::Cancelled);
             }
         }

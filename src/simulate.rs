@@ -1,11 +1,10 @@
 //! One simulation run: the model's right-hand side through Dormand-Prince, with MODEL.md's
 //! derived outputs recorded at every output time.
 
-use crate::dopri5::{solve, SolveReport, SolverOptions, Stats, Status};
+use crate::dopri5::{solve, Cancel, SolveReport, SolverOptions, Stats, Status};
 use crate::error::{CoreError, Result};
 use crate::model::{Model, Outputs};
 use nalgebra::SVector;
-use std::sync::atomic::AtomicBool;
 
 /// A run's time series, stored flat and row-major so that they cross into numpy without copies
 /// of structure: `q` is (n, k), `p` is (n, 4, 3) for p1, p2, p3, pc, `r_h` and `r_c` are
@@ -116,7 +115,7 @@ pub fn simulate_with<S>(
     t_span: (f64, f64),
     t_eval: Option<&[f64]>,
     opts: &SolverOptions,
-    cancel: Option<&AtomicBool>,
+    cancel: Option<&dyn Cancel>,
     sink: S,
 ) -> Result<SolveReport>
 where
@@ -138,7 +137,7 @@ fn run<const N: usize, const D: usize, S>(
     t_span: (f64, f64),
     t_eval: Option<&[f64]>,
     opts: &SolverOptions,
-    cancel: Option<&AtomicBool>,
+    cancel: Option<&dyn Cancel>,
     mut sink: S,
 ) -> Result<SolveReport>
 where
@@ -243,7 +242,7 @@ pub fn simulate(
     t_span: (f64, f64),
     t_eval: Option<&[f64]>,
     opts: &SolverOptions,
-    cancel: Option<&AtomicBool>,
+    cancel: Option<&dyn Cancel>,
 ) -> Result<Trajectory> {
     let n = model.ncoords();
     let mut traj = Trajectory {

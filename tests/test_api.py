@@ -220,3 +220,19 @@ def test_velocities_accelerations_and_rates_are_the_time_derivatives():
     np.testing.assert_allclose([skew[2, 1], skew[0, 2], skew[1, 0]], r.w_C[1], atol=1e-7)
     fc = p.mc * (r.ac[1] + [0.0, 0.0, p.g])
     np.testing.assert_allclose(r.R_C[1].T @ fc, r.F_cam[1], rtol=1e-12)
+
+
+def test_ctrl_c_interrupts_a_long_simulate():
+    """SIGINT during a run (GIL released) stops it and raises KeyboardInterrupt promptly."""
+    import os
+    import signal
+
+    timer = threading.Timer(0.3, lambda: os.kill(os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            # Without the interrupt this runs for max_steps (several seconds), then returns.
+            g.simulate(g.GimbalParams.balanced(), Q0, [3.0, 2.0, 5.0], (0.0, 1e7),
+                       rtol=1e-12, atol=1e-13, t_eval=[1e7], max_steps=20_000_000)  # fmt: skip
+    finally:
+        timer.cancel()

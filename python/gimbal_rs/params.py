@@ -106,7 +106,10 @@ class GimbalParams:
         # lives in the Rust core so that every entry point shares it.
         from . import _core
 
-        _core.validate_params(self.to_array())
+        flat = self._flatten()
+        flat.setflags(write=False)
+        _core.validate_params(flat)
+        object.__setattr__(self, "_flat", flat)
 
     # -- presets -------------------------------------------------------------------------------
     @classmethod
@@ -147,7 +150,10 @@ class GimbalParams:
         return self.m1 + self.m2 + self.m3 + self.mc
 
     def to_array(self) -> NDArray[np.float64]:
-        """The flat float64 layout (``PARAM_LAYOUT``) the Rust core takes."""
+        """The flat float64 layout (``PARAM_LAYOUT``) the Rust core takes (read-only)."""
+        return self._flat  # type: ignore[no-any-return, attr-defined]
+
+    def _flatten(self) -> NDArray[np.float64]:
         return np.concatenate(
             [
                 [self.m1, self.m2, self.m3, self.mc, self.L1a, self.L1b, self.L2a, self.L2b,

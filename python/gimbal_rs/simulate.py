@@ -18,10 +18,11 @@ from .profiles import Profile, as_profile
 __all__ = ["simulate", "mass_matrix", "forcing", "SimulationResult"]
 
 FloatArray = NDArray[np.float64]
+_DEFAULT_BASE = FixedBase()
 TorqueSpec = Sequence["Profile | float"] | None
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(eq=False)
 class SimulationResult:
     """One run. Fields that scipy's ``OdeResult`` also has mean the same (``t``, ``y``, ``nfev``,
     ``status``, ``message``, ``success``); the rest are MODEL.md's outputs at each time ``t``.
@@ -157,9 +158,9 @@ def _vector(name: str, value: ArrayLike, n: int, base: Base) -> FloatArray:
             f"{name}: the {base.kind} base has {n} coordinates "
             f"({', '.join(coordinate_names(n))}); got {a.size} values"
         )
-    bad = np.flatnonzero(~np.isfinite(a))
-    if bad.size:
-        i = int(bad[0])
+    finite = np.isfinite(a)
+    if not finite.all():
+        i = int(np.argmin(finite))
         raise InvalidParameterError(
             f"{name}[{i}] ({coordinate_names(n)[i]}) = {a[i]} must be finite"
         )
@@ -230,7 +231,7 @@ def simulate(
         A coordinate without inertia (e.g. the balanced point-mass camera about psi).
     """
     params = _check_params(params)
-    base = _check_base(FixedBase() if base is None else base)
+    base = _check_base(_DEFAULT_BASE if base is None else base)
     n = base.n_coords
     q0a = _vector("q0", q0, n, base)
     qd0a = _vector("qd0", qd0, n, base)
@@ -286,7 +287,7 @@ def _result(out: dict[str, object], params: GimbalParams, base: Base) -> Simulat
 def _mf(params: GimbalParams, q: ArrayLike, qd: ArrayLike | None, t: float, base: Base | None,
         torques: TorqueSpec) -> tuple[FloatArray, FloatArray]:  # fmt: skip
     params = _check_params(params)
-    base = _check_base(FixedBase() if base is None else base)
+    base = _check_base(_DEFAULT_BASE if base is None else base)
     n = base.n_coords
     qa = _vector("q", q, n, base)
     qda = np.zeros(n) if qd is None else _vector("qd", qd, n, base)

@@ -4,7 +4,7 @@
 mod montecarlo;
 
 use crate::base::BaseMode;
-use crate::dopri5::SolverOptions;
+use crate::dopri5::{Cancel, SolverOptions};
 use crate::error::CoreError;
 use crate::model::Model;
 use crate::params::Params;
@@ -15,6 +15,7 @@ use numpy::{IntoPyArray, PyArrayMethods, PyReadonlyArray1};
 use pyo3::exceptions::PyKeyboardInterrupt;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
+use std::cell::{Cell, RefCell};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
 /// The single conversion point from core errors to the typed Python exceptions.
@@ -65,6 +66,60 @@ where
                 "internal error in the Rust core ({what}); please report it with the inputs"
             ),))?))
         }
+    }
+}
+
+/// Checks for Ctrl-C from inside a run whose GIL is released, on the calling thread: every
+/// `EVERY`-th poll by the integrator (about every millisecond of work) it takes the GIL for
+/// `check_signals`. A raised signal cancels the run and its exception is kept to re-raise.
+struct Signals {
+    polls: Cell<u32>,
+    raised: RefCell<Option<PyErr>>,
+}
+
+impl Signals {
+    const EVERY: u32 = 16;
+}
+
+impl Cancel for Signals {
+    fn cancelled(&self) -> bool {
+        if self.raised.borrow().is_some() {
+            return true;
+        }
+        let n = self.polls.get().wrapping_add(1);
+        self.polls.set(n);
+        if n % Self::EVERY != 0 {
+            return false;
+        }
+        match Python::attach(|py| py.check_signals()) {
+            Ok(()) => false,
+            Err(e) => {
+                *self.raised.borrow_mut() = Some(e);
+                true
+            }
+        }
+    }
+}
+
+/// Like [`detached`], for work that can be interrupted with Ctrl-C: the signal's own exception
+/// (KeyboardInterrupt, or whatever a Python signal handler raised) comes back.
+pub(crate) fn detached_interruptible<T: Send, F>(py: Python<'_>, f: F) -> PyResult<T>
+where
+    F: FnOnce(&dyn Cancel) -> Result<T, CoreError> + Send,
+{
+    let mut raised: Option<PyErr> = None;
+    let out = detached(py, || {
+        let sig = Signals {
+            polls: Cell::new(0),
+            raised: RefCell::new(None),
+        };
+        let r = f(&sig);
+        raised = sig.raised.into_inner();
+        r
+    });
+    match (out, raised) {
+        (Err(_), Some(e)) => Err(e),
+        (out, _) => out,
     }
 }
 
@@ -333,8 +388,16 @@ fn simulate<'py>(
         None => vec![1e-9],
     };
     let opts = solver_options(rtol, atol, first_step, max_step, max_steps);
-    let traj = detached(py, move || {
-        run_simulation(&model, &q0, &qd0, (t0, t1), t_eval.as_deref(), &opts, None)
+    let traj = detached_interruptible(py, move |cancel| {
+        run_simulation(
+            &model,
+            &q0,
+            &qd0,
+            (t0, t1),
+            t_eval.as_deref(),
+            &opts,
+            Some(cancel),
+        )
     })?;
     trajectory_dict(py, traj)
 }
