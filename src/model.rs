@@ -120,6 +120,19 @@ fn fix_for(coordinate: usize) -> &'static str {
     }
 }
 
+/// The handle's pose at t from the base mode's profiles.
+#[inline]
+fn pose_at(base: &BaseMode, h0: f64, t: f64) -> BasePose {
+    match base {
+        BaseMode::Fixed { theta } => BasePose::tilt(h0, (*theta, 0.0, 0.0)),
+        BaseMode::ForceDriven { theta, .. } => BasePose::tilt(h0, theta.eval(t)),
+        BaseMode::Prescribed { channels } => {
+            let ch: [(f64, f64, f64); 6] = std::array::from_fn(|i| channels[i].eval(t));
+            BasePose::six_dof(h0, &ch)
+        }
+    }
+}
+
 #[inline]
 fn col<const N: usize>(m: &mut SMatrix<f64, 3, N>, k: usize, v: &V3) {
     m[(0, k)] = v.x;
@@ -131,13 +144,8 @@ impl Model {
     pub fn new(params: Params, base: BaseMode, torques: Option<[Profile; 3]>) -> Result<Self> {
         params.validate()?;
         base.validate()?;
-        let fixed_pose = match &base {
-            BaseMode::Fixed { theta } => BasePose::tilt(params.h0, (*theta, 0.0, 0.0)),
-            BaseMode::ForceDriven { theta, .. } if theta.is_constant() => {
-                BasePose::tilt(params.h0, (theta.eval(0.0).0, 0.0, 0.0))
-            }
-            _ => BasePose::tilt(params.h0, (0.0, 0.0, 0.0)),
-        };
+        // A base that does not move has one pose for all time: evaluate it once.
+        let fixed_pose = pose_at(&base, params.h0, 0.0);
         let torques = torques.unwrap_or_default();
         let has_torque = torques.iter().any(|p| *p != Profile::Constant(0.0));
         let nz = |m: &M3| m.iter().any(|v| *v != 0.0);
@@ -186,14 +194,10 @@ impl Model {
     /// The handle's prescribed pose at t (without the slide x).
     #[inline]
     pub fn base_pose(&self, t: f64) -> BasePose {
-        match &self.base {
-            BaseMode::Fixed { .. } => self.fixed_pose,
-            BaseMode::ForceDriven { .. } if self.stationary_base => self.fixed_pose,
-            BaseMode::ForceDriven { theta, .. } => BasePose::tilt(self.params.h0, theta.eval(t)),
-            BaseMode::Prescribed { channels } => {
-                let ch: [(f64, f64, f64); 6] = std::array::from_fn(|i| channels[i].eval(t));
-                BasePose::six_dof(self.params.h0, &ch)
-            }
+        if self.stationary_base {
+            self.fixed_pose
+        } else {
+            pose_at(&self.base, self.params.h0, t)
         }
     }
 
