@@ -111,6 +111,8 @@ def run_python(quick: bool) -> dict[str, Any]:
         sys.stderr.write(proc.stderr[-4000:])
     skipped = re.findall(r"SKIPPED \[\d+\] ([^\n]+)", proc.stdout)
     data = json.loads(out.read_text()) if out.exists() else {"benchmarks": []}
+    for b in data.get("benchmarks", []):
+        b.get("stats", {}).pop("data", None)  # per-round times: megabytes, not needed here
     data["skipped"] = skipped
     data["returncode"] = proc.returncode
     return data
