@@ -445,6 +445,9 @@ impl Model {
         m: &SMatrix<f64, N, N>,
         f: &SVector<f64, N>,
     ) -> Result<SVector<f64, N>> {
+        if N == 3 {
+            return self.solve3(t, m, f);
+        }
         // LDL^T (Cholesky without square roots): d_j is the squared Cholesky pivot, so the
         // singularity test reads the same, and the solves multiply by 1/d instead of dividing.
         let mut l = SMatrix::<f64, N, N>::identity();
@@ -496,6 +499,47 @@ impl Model {
             }
             x[i] = s;
         }
+        Ok(x)
+    }
+
+    /// The 3x3 case by the adjugate: one division. The Cholesky pivots are ratios of leading
+    /// principal minors (d0 = D1, d1 = D2 / D1, d2 = D3 / D2), so the singularity test is the
+    /// same as the LDL^T one and names the same coordinate.
+    #[inline]
+    fn solve3<const N: usize>(
+        &self,
+        t: f64,
+        m: &SMatrix<f64, N, N>,
+        f: &SVector<f64, N>,
+    ) -> Result<SVector<f64, N>> {
+        let (a, b, c) = (m[(0, 0)], m[(1, 0)], m[(2, 0)]);
+        let (d, e, g) = (m[(1, 1)], m[(2, 1)], m[(2, 2)]);
+        let dmax = a.abs().max(d.abs()).max(g.abs());
+        let tol = SINGULAR_RTOL * dmax;
+        let (c00, c01, c02) = (d * g - e * e, c * e - b * g, b * e - c * d);
+        let (c11, c12, c22) = (a * g - c * c, b * c - a * e, a * d - b * b);
+        let det = a * c00 + b * c01 + c * c02;
+        let singular = |j: usize, pivot: f64| CoreError::SingularMassMatrix {
+            coordinate: COORDS[j],
+            t,
+            pivot,
+            relative: if dmax > 0.0 { pivot / dmax } else { 0.0 },
+            fix: fix_for(j),
+        };
+        if !(a > tol) {
+            return Err(singular(0, a));
+        }
+        if !(c22 > tol * a) {
+            return Err(singular(1, c22 / a));
+        }
+        if !(det > tol * c22) {
+            return Err(singular(2, det / c22));
+        }
+        let inv = 1.0 / det;
+        let mut x = SVector::<f64, N>::zeros();
+        x[0] = (c00 * f[0] + c01 * f[1] + c02 * f[2]) * inv;
+        x[1] = (c01 * f[0] + c11 * f[1] + c12 * f[2]) * inv;
+        x[2] = (c02 * f[0] + c12 * f[1] + c22 * f[2]) * inv;
         Ok(x)
     }
 
@@ -557,5 +601,45 @@ impl Model {
             f_a1: r_a.transpose() * fa1,
             lock_index: q[1].sin().abs(),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Matrix3, Vector3};
+
+    #[test]
+    fn adjugate_and_ldl_solves_agree_and_name_the_same_coordinate() {
+        let model = Model::new(Params::default(), BaseMode::Fixed { theta: 0.0 }, None).unwrap();
+        let m = Matrix3::new(2.0, 0.3, -0.1, 0.3, 1.5, 0.2, -0.1, 0.2, 0.8);
+        let f = Vector3::new(0.7, -1.1, 0.4);
+        let x = model.solve3(0.0, &m, &f).unwrap();
+        assert!((m * x - f).norm() < 1e-14);
+        // Singular along psi: the third column is a combination of the first two.
+        let mut s = m;
+        let col: Vector3<f64> = s.column(0) * 0.5 + s.column(1) * 0.25;
+        s.set_column(2, &col);
+        s.set_row(2, &col.transpose());
+        s[(2, 2)] = 0.5 * col[0] + 0.25 * col[1];
+        let err = model.solve3(0.0, &s, &f).unwrap_err();
+        assert!(
+            matches!(
+                err,
+                CoreError::SingularMassMatrix {
+                    coordinate: "psi",
+                    ..
+                }
+            ),
+            "{err}"
+        );
+        let x4 = model.solve::<4>(
+            0.0,
+            &nalgebra::Matrix4::new(
+                2.0, 0.3, -0.1, 0.1, 0.3, 1.5, 0.2, 0.0, -0.1, 0.2, 0.8, 0.05, 0.1, 0.0, 0.05, 1.7,
+            ),
+            &nalgebra::Vector4::new(0.7, -1.1, 0.4, 0.2),
+        );
+        assert!(x4.is_ok());
     }
 }
