@@ -341,6 +341,17 @@ fn integrate<const N: usize, const D: usize>(
     res: &mut SampleResult,
 ) -> Result<()> {
     let model = &s.model;
+    let (t0, t1) = job.t_span;
+    if let Some(tb) = model.breakpoints(t0, t1).first() {
+        // This loop keeps statistics step by step and does not restart at jumps the way
+        // `simulate` does; refuse rather than risk stepping over a short pulse.
+        return Err(CoreError::invalid(
+            "force or torque profile",
+            format!("a jump at t = {tb}"),
+            "Monte Carlo runs need continuous forces and torques; use smooth_step instead of \
+             step or pulse (or gimbal_rs.simulate, which restarts at jumps)",
+        ));
+    }
     let with_energy = model.base.is_stationary();
     let mut y0 = SVector::<f64, D>::zeros();
     y0.as_mut_slice()[..N].copy_from_slice(&s.q0);
@@ -363,7 +374,6 @@ fn integrate<const N: usize, const D: usize>(
         out.as_mut_slice()[N..].copy_from_slice(qdd.as_slice());
         Ok(out)
     };
-    let (t0, t1) = job.t_span;
     let te: &[f64] = job.t_eval.as_deref().unwrap_or(&[]);
     let mut acc = Acc::new();
     let mut traj: Vec<f64> = Vec::new();

@@ -119,6 +119,13 @@ def test_a_singular_sample_is_recorded_and_the_others_go_on():
     assert np.all(np.isnan(r["camera_deviation_max"][bad]))
 
 
+def test_a_force_pulse_is_refused_per_sample_rather_than_stepped_over():
+    base = g.ForceDrivenBase(force=g.profiles.pulse(0.2, 0.01, 10.0))
+    r = mc.run_batch(BAL, np.zeros((2, 4)), base=base, t_end=0.5)
+    assert np.all(r["status"] == mc.STATUS["model_error"])
+    assert all("smooth_step" in m for m in r["message"])
+
+
 def test_statistics_match_numpy_recomputation_from_trajectories():
     te = np.linspace(0.0, 1.0, 401)
     r = mc.monte_carlo(
