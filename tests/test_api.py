@@ -222,7 +222,7 @@ def test_velocities_accelerations_and_rates_are_the_time_derivatives():
     np.testing.assert_allclose(r.R_C[1].T @ fc, r.F_cam[1], rtol=1e-12)
 
 
-def test_ctrl_c_interrupts_a_long_simulate():
+def test_ctrl_c_interrupts_a_long_simulate(sigint_raises):
     """SIGINT during a run (GIL released) stops it and raises KeyboardInterrupt promptly."""
     import os
     import signal

@@ -91,7 +91,7 @@ def test_progress_callback_interrupt_keeps_finished_samples():
         )
 
 
-def test_sigint_stops_a_batch():
+def test_sigint_stops_a_batch(sigint_raises):
     if threading.current_thread() is not threading.main_thread():  # pragma: no cover
         pytest.skip("signals are delivered to the main thread")
     timer = threading.Timer(0.2, os.kill, (os.getpid(), signal.SIGINT))
