@@ -133,6 +133,34 @@ fn pose_at(base: &BaseMode, h0: f64, t: f64) -> BasePose {
     }
 }
 
+/// At gimbal lock (phi = 0 or pi) motor 1's and motor 3's axes coincide; a mass matrix singular
+/// along rho or psi there (while psi has inertia of its own) is the lock itself, and the
+/// message says so.
+#[cold]
+fn at_lock(e: CoreError, phi: f64) -> CoreError {
+    match e {
+        CoreError::SingularMassMatrix {
+            coordinate,
+            t,
+            pivot,
+            relative,
+            ..
+        } if (coordinate == "psi" || coordinate == "rho") && phi.sin().abs() < 1e-3 => {
+            CoreError::SingularMassMatrix {
+                coordinate,
+                t,
+                pivot,
+                relative,
+                fix: "This is gimbal lock (phi = 0 or pi): motor 1's and motor 3's axes \
+                      coincide, and no mass sits off that shared axis to tell rho from psi. \
+                      Give motor 2 or the camera an inertia tensor (I2, Ic), or move a mass off \
+                      the axis (L1a, camera_offset).",
+            }
+        }
+        other => other,
+    }
+}
+
 #[inline]
 fn col<const N: usize>(m: &mut SMatrix<f64, 3, N>, k: usize, v: &V3) {
     m[(0, k)] = v.x;
@@ -552,7 +580,15 @@ impl Model {
         qd: &SVector<f64, N>,
     ) -> Result<SVector<f64, N>> {
         let (m, f) = self.mass_and_forcing(t, q, qd);
-        self.solve(t, &m, &f)
+        self.solve(t, &m, &f).map_err(|e| {
+            // psi with inertia of its own but none independent of rho: the lock's coupling.
+            let own = m[(2, 2)] > SINGULAR_RTOL * m.diagonal().amax();
+            if own {
+                at_lock(e, q[1])
+            } else {
+                e
+            }
+        })
     }
 
     /// Derived outputs at one state; `qdd` must be the accelerations of that state.

@@ -287,6 +287,24 @@ fn decoupled_geometry_reduces_to_a_compound_pendulum() {
 }
 
 #[test]
+fn a_point_mass_gimbal_locked_with_nothing_off_axis_is_refused_as_gimbal_lock() {
+    let mut p = Params::default();
+    p.l1a = 0.0;
+    p.l2a = 0.0;
+    p.camera_offset = Vector3::new(0.0, 0.0, 0.03);
+    p.ic = Matrix3::from_diagonal(&Vector3::new(2e-3, 2e-3, 1e-3));
+    let m = Model::new(p, BaseMode::Fixed { theta: 0.0 }, None).unwrap();
+    let err = m
+        .accel::<3>(0.0, &SVector::from([0.1, 0.0, 0.2]), &SVector::zeros())
+        .unwrap_err();
+    assert!(err.to_string().contains("gimbal lock"), "{err}");
+    // Away from the lock the same gimbal is fine.
+    assert!(m
+        .accel::<3>(0.0, &SVector::from([0.1, 0.5, 0.2]), &SVector::zeros())
+        .is_ok());
+}
+
+#[test]
 fn accelerating_base_equals_tilted_gravity() {
     // A base accelerating at a along i is, in the base frame, gravity tilted by -atan(a / g)
     // about j with magnitude sqrt(g^2 + a^2).
