@@ -314,10 +314,19 @@ fn bench_release(c: &mut Criterion) {
                 ]))
             };
             let mut last = 0.0;
-            let rep = dopri5::solve(rhs, 0.0, y0, T_END, &opts, Some(&[T_END]), None, |_, y| {
-                last = y[0];
-                Ok(())
-            })
+            let rep = dopri5::solve(
+                rhs,
+                0.0,
+                y0,
+                T_END,
+                &opts,
+                Some(&[T_END]),
+                None,
+                |_, y, _| {
+                    last = y[0];
+                    Ok(())
+                },
+            )
             .unwrap();
             assert_eq!(rep.stats.nfev, 2192);
             black_box(last)
@@ -332,10 +341,19 @@ fn bench_release(c: &mut Criterion) {
                 ]))
             };
             let mut last = 0.0;
-            let rep = dopri5::solve(rhs, 0.0, y0, T_END, &opts, Some(&[T_END]), None, |_, y| {
-                last = y[0];
-                Ok(())
-            })
+            let rep = dopri5::solve(
+                rhs,
+                0.0,
+                y0,
+                T_END,
+                &opts,
+                Some(&[T_END]),
+                None,
+                |_, y, _| {
+                    last = y[0];
+                    Ok(())
+                },
+            )
             .unwrap();
             assert_eq!(rep.stats.nfev, 2192);
             black_box(last)

@@ -534,7 +534,8 @@ pub struct SolveReport {
     pub y_final: Vec<f64>,
 }
 
-/// Integrate `y' = fun(t, y)` from `t0` to `t_bound`, calling `sink(t, y)` at every output time:
+/// Integrate `y' = fun(t, y)` from `t0` to `t_bound`, calling `sink(t, y, y')` at every output
+/// time (`y'` is the solver's own FSAL derivative where it has one, at step ends, else `None`):
 /// the points of `t_eval` (by dense output; they must lie in the span and be sorted in the
 /// direction of integration), or else `t0` and every accepted step. A `cancel` flag set from
 /// another thread stops the run with [`CoreError::Cancelled`].
@@ -550,7 +551,7 @@ pub fn solve<const D: usize, F, S>(
 ) -> Result<SolveReport>
 where
     F: FnMut(f64, &SVector<f64, D>) -> Result<SVector<f64, D>>,
-    S: FnMut(f64, &SVector<f64, D>) -> Result<()>,
+    S: FnMut(f64, &SVector<f64, D>, Option<&SVector<f64, D>>) -> Result<()>,
 {
     if let Some(te) = t_eval {
         validate_t_eval(te, t0, t_bound)?;
@@ -559,11 +560,11 @@ where
     let direction = solver.direction;
     let mut next_eval = 0usize;
     match t_eval {
-        None => sink(t0, &y0)?,
+        None => sink(t0, &y0, Some(&solver.f))?,
         Some(te) => {
             // Points at t0 itself (also when t0 == t_bound).
             while next_eval < te.len() && te[next_eval] == t0 {
-                sink(t0, &y0)?;
+                sink(t0, &y0, Some(&solver.f))?;
                 next_eval += 1;
             }
         }
@@ -599,16 +600,15 @@ where
                 })
             }
             Ok(dense) => match t_eval {
-                None => sink(solver.t, &solver.y)?,
+                None => sink(solver.t, &solver.y, Some(&solver.f))?,
                 Some(te) => {
                     while next_eval < te.len() && direction * (te[next_eval] - dense.t) <= 0.0 {
                         let ti = te[next_eval];
-                        let yi = if ti == dense.t {
-                            solver.y
+                        if ti == dense.t {
+                            sink(ti, &solver.y, Some(&solver.f))?;
                         } else {
-                            dense.eval(ti)
-                        };
-                        sink(ti, &yi)?;
+                            sink(ti, &dense.eval(ti), None)?;
+                        }
                         next_eval += 1;
                     }
                 }
@@ -703,7 +703,7 @@ mod tests {
                 &opts,
                 None,
                 None,
-                |_, y| {
+                |_, y, _| {
                     last = *y;
                     Ok(())
                 },
@@ -740,7 +740,7 @@ mod tests {
             &opts,
             Some(&te),
             None,
-            |t, y| {
+            |t, y, _| {
                 got.push((t, *y));
                 Ok(())
             },
@@ -763,7 +763,7 @@ mod tests {
             &opts,
             Some(&[0.5, 2.0]),
             None,
-            |_, _| Ok(()),
+            |_, _, _| Ok(()),
         );
         assert!(matches!(r, Err(CoreError::InvalidParameter { .. })));
     }
@@ -781,7 +781,7 @@ mod tests {
             &opts,
             None,
             None,
-            |_, _| Ok(()),
+            |_, _, _| Ok(()),
         )
         .unwrap();
         assert_eq!(rep.status.code(), -1);

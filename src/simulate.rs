@@ -183,13 +183,20 @@ where
             Ok(out)
         };
         let mut skip_first = si > 0 && t_eval.is_none();
-        let record = |t: f64, y: &SVector<f64, D>| -> Result<()> {
+        let record = |t: f64, y: &SVector<f64, D>, dy: Option<&SVector<f64, D>>| -> Result<()> {
             if std::mem::take(&mut skip_first) {
                 return Ok(()); // the previous segment already reported its end point
             }
             let q = SVector::<f64, N>::from_column_slice(&y.as_slice()[..N]);
             let qd = SVector::<f64, N>::from_column_slice(&y.as_slice()[N..]);
-            let qdd = model.accel(t, &q, &qd)?;
+            // At step ends the solver's FSAL derivative already holds q''; but a segment's far
+            // end read its jumping profile from the left, and outputs there take the new value.
+            let qdd = match dy {
+                Some(d) if last || t != seg_end => {
+                    SVector::<f64, N>::from_column_slice(&d.as_slice()[N..])
+                }
+                _ => model.accel(t, &q, &qd)?,
+            };
             sink(t, q.as_slice(), qd.as_slice(), qdd.as_slice())
         };
         let seg_eval = t_eval.map(|te| {

@@ -260,7 +260,7 @@ fn decoupled_geometry_reduces_to_a_compound_pendulum() {
         &opts,
         Some(&te),
         None,
-        |_, y| {
+        |_, y, _| {
             phi_ref.push(y[0]);
             Ok(())
         },
