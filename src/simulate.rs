@@ -152,6 +152,16 @@ where
     if let Some(te) = t_eval {
         crate::dopri5::validate_t_eval(te, t_start, t_end)?;
     }
+    opts.validate(D)?;
+    if let Some(h) = opts.first_step {
+        if t_end != t_start && h > (t_end - t_start).abs() {
+            return Err(crate::CoreError::invalid(
+                "first_step",
+                h,
+                "must not exceed the length of t_span",
+            ));
+        }
+    }
     // Forces and torques that jump split the run into segments, each integrated afresh, so that
     // no step straddles a discontinuity (scipy users do the same by hand).
     let mut ends = model.breakpoints(t_start, t_end);
@@ -211,12 +221,12 @@ where
             .map_or(0, |r| r.stats.n_accepted + r.stats.n_rejected);
         let mut seg_opts = opts.clone();
         seg_opts.max_steps = opts.max_steps.saturating_sub(used).max(1);
-        if seg_opts
-            .first_step
-            .is_some_and(|h| h > (seg_end - seg_start).abs())
-        {
-            seg_opts.first_step = None;
-        }
+        // The user's first step starts the run; restarts after a jump choose their own, and a
+        // first segment shorter than the step is simply taken whole.
+        seg_opts.first_step = match opts.first_step {
+            Some(h) if si == 0 => Some(h.min((seg_end - seg_start).abs())),
+            _ => None,
+        };
         let rep = solve(
             rhs, seg_start, y, seg_end, &seg_opts, seg_eval, cancel, record,
         )?;

@@ -236,3 +236,11 @@ def test_ctrl_c_interrupts_a_long_simulate(sigint_raises):
                        rtol=1e-12, atol=1e-13, t_eval=[1e7], max_steps=20_000_000)  # fmt: skip
     finally:
         timer.cancel()
+
+
+def test_first_step_longer_than_the_span_is_refused_and_a_valid_one_is_used():
+    with pytest.raises(g.InvalidParameterError, match="first_step"):
+        g.simulate(g.GimbalParams(), Q0, QD0, (0.0, 1.0), first_step=5.0)
+    a = g.simulate(g.GimbalParams(), Q0, QD0, (0.0, 1.0), first_step=1e-4)
+    b = g.simulate(g.GimbalParams(), Q0, QD0, (0.0, 1.0))
+    assert a.success and a.t[1] == pytest.approx(1e-4) and b.t[1] != pytest.approx(1e-4)
