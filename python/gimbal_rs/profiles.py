@@ -435,7 +435,13 @@ def from_function(fn: Callable[[FloatArray], ArrayLike], t: ArrayLike) -> Spline
     ``t`` and played through a C2 spline, so no Python call sits in the integrator's loop.
     Choose the grid fine enough for the function's fastest variation."""
     tt = np.asarray(t, dtype=np.float64)
-    return spline(tt, np.asarray(fn(tt), dtype=np.float64).reshape(tt.shape))
+    values = np.asarray(fn(tt), dtype=np.float64)
+    if values.size != tt.size:
+        raise InvalidParameterError(
+            f"from_function: fn(t) gave {values.size} values for {tt.size} times; it must map "
+            "an array of times to an array of values of the same length"
+        )
+    return spline(tt, values.reshape(tt.shape))
 
 
 def as_profile(value: Profile | float | int, name: str = "profile") -> Profile:
