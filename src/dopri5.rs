@@ -237,42 +237,52 @@ impl Status {
     }
 }
 
-/// The method's continuous extension over one accepted step.
-#[derive(Debug, Clone, Copy)]
+/// The method's continuous extension over one accepted step. Its polynomial coefficients are
+/// formed on the first evaluation, so steps without output times cost nothing extra.
+#[derive(Debug, Clone)]
 pub struct DenseStep<const D: usize> {
     pub t_old: f64,
     pub t: f64,
     h: f64,
     y_old: SVector<f64, D>,
-    q: [SVector<f64, D>; 4],
+    k: [SVector<f64, D>; 7],
+    q: std::cell::OnceCell<[SVector<f64, D>; 4]>,
 }
 
 impl<const D: usize> DenseStep<D> {
     fn new(t_old: f64, t: f64, y_old: SVector<f64, D>, k: &[SVector<f64, D>; 7]) -> Self {
-        let mut q = [SVector::<f64, D>::zeros(); 4];
-        for (j, qj) in q.iter_mut().enumerate() {
-            for (i, ki) in k.iter().enumerate() {
-                let p = tableau::P[i][j];
-                if p != 0.0 {
-                    *qj += ki * p;
-                }
-            }
-        }
         DenseStep {
             t_old,
             t,
             h: t - t_old,
             y_old,
-            q,
+            k: *k,
+            q: std::cell::OnceCell::new(),
         }
+    }
+
+    fn coefficients(&self) -> &[SVector<f64, D>; 4] {
+        self.q.get_or_init(|| {
+            let mut q = [SVector::<f64, D>::zeros(); 4];
+            for (j, qj) in q.iter_mut().enumerate() {
+                for (i, ki) in self.k.iter().enumerate() {
+                    let p = tableau::P[i][j];
+                    if p != 0.0 {
+                        *qj += ki * p;
+                    }
+                }
+            }
+            q
+        })
     }
 
     /// The interpolated state at `t` (within the step).
     #[inline]
     pub fn eval(&self, t: f64) -> SVector<f64, D> {
+        let q = self.coefficients();
         let x = (t - self.t_old) / self.h;
         // Horner: y_old + h x (q0 + x (q1 + x (q2 + x q3)))
-        let inner = self.q[0] + (self.q[1] + (self.q[2] + self.q[3] * x) * x) * x;
+        let inner = q[0] + (q[1] + (q[2] + q[3] * x) * x) * x;
         self.y_old + inner * (self.h * x)
     }
 }
@@ -343,7 +353,7 @@ where
 }
 
 /// What one call of [`Dopri5::step`] did.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub enum StepResult<const D: usize> {
     /// A step was accepted; its dense output covers `[t_old, t]`.
     Accepted(DenseStep<D>),

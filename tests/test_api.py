@@ -222,20 +222,12 @@ def test_velocities_accelerations_and_rates_are_the_time_derivatives():
     np.testing.assert_allclose(r.R_C[1].T @ fc, r.F_cam[1], rtol=1e-12)
 
 
-def test_ctrl_c_interrupts_a_long_simulate(sigint_raises):
+def test_ctrl_c_interrupts_a_long_simulate(ctrl_c_during):
     """SIGINT during a run (GIL released) stops it and raises KeyboardInterrupt promptly."""
-    import os
-    import signal
-
-    timer = threading.Timer(0.3, lambda: os.kill(os.getpid(), signal.SIGINT))
-    timer.start()
-    try:
-        with pytest.raises(KeyboardInterrupt):
-            # Without the interrupt this runs for max_steps (several seconds), then returns.
-            g.simulate(g.GimbalParams.balanced(), Q0, [3.0, 2.0, 5.0], (0.0, 1e7),
-                       rtol=1e-12, atol=1e-13, t_eval=[1e7], max_steps=20_000_000)  # fmt: skip
-    finally:
-        timer.cancel()
+    with pytest.raises(KeyboardInterrupt), ctrl_c_during():
+        # Without the interrupt this runs for max_steps (several seconds), then returns.
+        g.simulate(g.GimbalParams.balanced(), Q0, [3.0, 2.0, 5.0], (0.0, 1e7),
+                   rtol=1e-12, atol=1e-13, t_eval=[1e7], max_steps=20_000_000)  # fmt: skip
 
 
 def test_first_step_longer_than_the_span_is_refused_and_a_valid_one_is_used():

@@ -3,8 +3,6 @@ isolation, statistics against numpy recomputations, tables and files, config err
 
 from __future__ import annotations
 
-import os
-import signal
 import threading
 
 import numpy as np
@@ -91,16 +89,11 @@ def test_progress_callback_interrupt_keeps_finished_samples():
         )
 
 
-def test_sigint_stops_a_batch(sigint_raises):
+def test_sigint_stops_a_batch(ctrl_c_during):
     if threading.current_thread() is not threading.main_thread():  # pragma: no cover
         pytest.skip("signals are delivered to the main thread")
-    timer = threading.Timer(0.2, os.kill, (os.getpid(), signal.SIGINT))
-    timer.start()
-    try:
-        with pytest.raises(mc.MonteCarloInterrupted) as exc:
-            mc.monte_carlo(BAL, 100_000, t_end=5.0, seed=1)
-    finally:
-        timer.cancel()
+    with pytest.raises(mc.MonteCarloInterrupted) as exc, ctrl_c_during():
+        mc.monte_carlo(BAL, 100_000, t_end=5.0, seed=1)
     r = exc.value.result
     assert (r["status"] == mc.STATUS["not_run"]).sum() > 0
     assert set(np.unique(r["status"])) <= {0, mc.STATUS["not_run"]}
