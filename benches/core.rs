@@ -303,61 +303,37 @@ fn bench_release(c: &mut Criterion) {
     // time between the model and the integrator.
     let ln = lean::Lean::new(&m.params, 0.0);
     let y0 = SVector::<f64, 6>::from([Q0[0], Q0[1], Q0[2], 0.0, 0.0, 0.0]);
+    // Both solves of the port through the same integration.
+    let release = |accel: &dyn Fn([f64; 3], [f64; 3]) -> [f64; 3]| {
+        let rhs = |_t: f64, y: &SVector<f64, 6>| {
+            let a = accel([y[0], y[1], y[2]], [y[3], y[4], y[5]]);
+            Ok(SVector::<f64, 6>::from([
+                y[3], y[4], y[5], a[0], a[1], a[2],
+            ]))
+        };
+        let mut last = 0.0;
+        let rep = dopri5::solve(
+            rhs,
+            0.0,
+            y0,
+            T_END,
+            &opts,
+            Some(&[T_END]),
+            None,
+            |_, y, _| {
+                last = y[0];
+                Ok(())
+            },
+        )
+        .unwrap();
+        assert_eq!(rep.stats.nfev, 2192);
+        last
+    };
     g.bench_function("core_dopri5_lean_adjugate_rhs", |b| {
-        b.iter(|| {
-            let rhs = |_t: f64, y: &SVector<f64, 6>| {
-                let a = ln
-                    .accel_adjugate([y[0], y[1], y[2]], [y[3], y[4], y[5]])
-                    .unwrap();
-                Ok(SVector::<f64, 6>::from([
-                    y[3], y[4], y[5], a[0], a[1], a[2],
-                ]))
-            };
-            let mut last = 0.0;
-            let rep = dopri5::solve(
-                rhs,
-                0.0,
-                y0,
-                T_END,
-                &opts,
-                Some(&[T_END]),
-                None,
-                |_, y, _| {
-                    last = y[0];
-                    Ok(())
-                },
-            )
-            .unwrap();
-            assert_eq!(rep.stats.nfev, 2192);
-            black_box(last)
-        })
+        b.iter(|| black_box(release(&|q, v| ln.accel_adjugate(q, v).unwrap())))
     });
     g.bench_function("core_dopri5_lean_rhs", |b| {
-        b.iter(|| {
-            let rhs = |_t: f64, y: &SVector<f64, 6>| {
-                let a = ln.accel([y[0], y[1], y[2]], [y[3], y[4], y[5]]);
-                Ok(SVector::<f64, 6>::from([
-                    y[3], y[4], y[5], a[0], a[1], a[2],
-                ]))
-            };
-            let mut last = 0.0;
-            let rep = dopri5::solve(
-                rhs,
-                0.0,
-                y0,
-                T_END,
-                &opts,
-                Some(&[T_END]),
-                None,
-                |_, y, _| {
-                    last = y[0];
-                    Ok(())
-                },
-            )
-            .unwrap();
-            assert_eq!(rep.stats.nfev, 2192);
-            black_box(last)
-        })
+        b.iter(|| black_box(release(&|q, v| ln.accel(q, v))))
     });
     g.finish();
 }

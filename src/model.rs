@@ -452,19 +452,6 @@ impl Model {
         (m, f)
     }
 
-    /// Mass matrix, forcing vector and the kinematics they came from (for runs that also need
-    /// positions, velocities or accelerations at the same state).
-    #[inline]
-    pub fn mass_forcing_and_kinematics<const N: usize>(
-        &self,
-        t: f64,
-        q: &SVector<f64, N>,
-        qd: &SVector<f64, N>,
-    ) -> (SMatrix<f64, N, N>, SVector<f64, N>, Kinematics<N>) {
-        let (m, f) = self.mass_and_forcing(t, q, qd);
-        (m, f, self.kinematics(t, q, qd))
-    }
-
     /// q'' = M^-1 f by LDL^T; a (numerically) singular M names the coordinate without inertia.
     #[inline]
     pub fn solve<const N: usize>(

@@ -123,10 +123,7 @@ impl Params {
 
     /// The flat layout (inverse of [`Params::from_slice`]).
     pub fn to_vec(&self) -> Vec<f64> {
-        let mut v = vec![
-            self.m1, self.m2, self.m3, self.mc, self.l1a, self.l1b, self.l2a, self.l2b, self.lcam,
-            self.hcam, self.g, self.h0,
-        ];
+        let mut v: Vec<f64> = self.named_scalars().iter().map(|(_, x)| *x).collect();
         v.extend(self.camera_offset.iter());
         for m in [&self.i2, &self.i3, &self.ic] {
             for r in 0..3 {
@@ -139,9 +136,10 @@ impl Params {
         v
     }
 
-    /// Check every parameter's domain; the error names the parameter and the fix.
-    pub fn validate(&self) -> Result<()> {
-        let scalars = [
+    /// The twelve scalar parameters with MODEL.md's names, in layout order: masses (0..4),
+    /// lengths (4..10), g, h0.
+    fn named_scalars(&self) -> [(&'static str, f64); 12] {
+        [
             ("m1", self.m1),
             ("m2", self.m2),
             ("m3", self.m3),
@@ -154,23 +152,25 @@ impl Params {
             ("Hcam", self.hcam),
             ("g", self.g),
             ("h0", self.h0),
-        ];
+        ]
+    }
+
+    /// Check every parameter's domain; the error names the parameter and the fix.
+    pub fn validate(&self) -> Result<()> {
+        let scalars = self.named_scalars();
         for (name, v) in scalars {
             if !v.is_finite() {
                 return Err(CoreError::invalid(name, v, "must be a finite number"));
             }
         }
-        for (name, v) in [
-            ("m1", self.m1),
-            ("m2", self.m2),
-            ("m3", self.m3),
-            ("mc", self.mc),
-        ] {
+        let (masses, lengths) = (&scalars[0..4], &scalars[4..10]);
+        for &(name, v) in masses {
             if v < 0.0 {
                 return Err(CoreError::invalid(name, v, "a mass must be >= 0 (kg)"));
             }
         }
-        for (name, v) in [("m2", self.m2), ("m3", self.m3), ("mc", self.mc)] {
+        // Motor 1 may be massless (it only moves with the base); the moving bodies may not.
+        for &(name, v) in &masses[1..] {
             if v == 0.0 {
                 return Err(CoreError::invalid(
                     name,
@@ -180,14 +180,7 @@ impl Params {
                 ));
             }
         }
-        for (name, v) in [
-            ("L1a", self.l1a),
-            ("L1b", self.l1b),
-            ("L2a", self.l2a),
-            ("L2b", self.l2b),
-            ("Lcam", self.lcam),
-            ("Hcam", self.hcam),
-        ] {
+        for &(name, v) in lengths {
             if v < 0.0 {
                 return Err(CoreError::invalid(
                     name,

@@ -82,26 +82,30 @@ impl Trajectory {
 
 /// Check the initial state's length and finiteness.
 pub fn validate_initial_state(model: &Model, q0: &[f64], qd0: &[f64]) -> Result<()> {
+    validate_state(model, "q0", q0)?;
+    validate_state(model, "qd0", qd0)
+}
+
+/// One state vector (`name` as the user knows it): one finite value per coordinate.
+pub fn validate_state(model: &Model, name: &str, v: &[f64]) -> Result<()> {
     let n = model.ncoords();
-    let names = model.coordinate_names().join(", ");
-    for (name, v) in [("q0", q0), ("qd0", qd0)] {
-        if v.len() != n {
-            return Err(CoreError::invalid(
-                name,
-                format!("{} values", v.len()),
-                format!(
-                    "the {} base has {n} coordinates ({names}); give {n} values",
-                    model.base.kind()
-                ),
-            ));
-        }
-        if let Some((i, x)) = v.iter().enumerate().find(|(_, x)| !x.is_finite()) {
-            return Err(CoreError::invalid(
-                format!("{name}[{i}] ({})", model.coordinate_names()[i]),
-                x,
-                "must be finite",
-            ));
-        }
+    if v.len() != n {
+        return Err(CoreError::invalid(
+            name,
+            format!("{} values", v.len()),
+            format!(
+                "the {} base has {n} coordinates ({}); give {n} values",
+                model.base.kind(),
+                model.coordinate_names().join(", ")
+            ),
+        ));
+    }
+    if let Some((i, x)) = v.iter().enumerate().find(|(_, x)| !x.is_finite()) {
+        return Err(CoreError::invalid(
+            format!("{name}[{i}] ({})", model.coordinate_names()[i]),
+            x,
+            "must be finite",
+        ));
     }
     Ok(())
 }

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import abc
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -13,8 +14,9 @@ from .profiles import Profile, as_profile, constant
 __all__ = ["Base", "FixedBase", "ForceDrivenBase", "PrescribedBase", "coordinate_names"]
 
 
-class Base:
-    """Common interface of the base modes."""
+class Base(abc.ABC):
+    """Common interface of the base modes (abstract: use FixedBase, ForceDrivenBase or
+    PrescribedBase)."""
 
     kind: str = ""
     #: Number of generalized coordinates in this mode: 3 (rho, phi, psi) or 4 (..., x).
@@ -24,10 +26,11 @@ class Base:
     def coordinates(self) -> tuple[str, ...]:
         return coordinate_names(self.n_coords)
 
+    @abc.abstractmethod
     def spec(self) -> tuple[str, list[object]]:
         """(kind, profile specs) as the Rust core takes them."""
-        raise NotImplementedError  # pragma: no cover - concrete classes override it
 
+    @abc.abstractmethod
     def pose(
         self, t: ArrayLike, x: ArrayLike | None = None, h0: float = 0.0
     ) -> tuple[NDArray[np.float64], ...]:
@@ -35,7 +38,6 @@ class Base:
 
         ``h0`` is the parameter of the same name (the handle's height); in the force-driven mode
         pass the coordinate ``x`` (n,) of a result."""
-        raise NotImplementedError  # pragma: no cover - concrete classes override it
 
 
 def coordinate_names(n: int) -> tuple[str, ...]:

@@ -12,6 +12,7 @@ formulas in numpy (used by plots and by the independent sympy reference).
 
 from __future__ import annotations
 
+import abc
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -55,20 +56,21 @@ def _finite(owner: str, **values: float) -> None:
             raise InvalidParameterError(f"{owner}: {name} = {v!r} must be a finite real number")
 
 
-class Profile:
-    """A scalar function of time with exact first and second derivatives."""
+class Profile(abc.ABC):
+    """A scalar function of time with exact first and second derivatives (abstract: build
+    profiles with the constructors below)."""
 
     #: True when the profile has jumps in its value (a hard step or pulse): allowed for forces and
     #: torques, refused for base motion, whose acceleration must exist.
     discontinuous: bool = False
 
+    @abc.abstractmethod
     def spec(self) -> Spec:
         """The (kind, numbers, children) form the Rust core takes."""
-        raise NotImplementedError  # pragma: no cover - every concrete class overrides it
 
+    @abc.abstractmethod
     def derivatives(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Value, first and second derivative at ``t`` (scalar or array), in numpy."""
-        raise NotImplementedError  # pragma: no cover - every concrete class overrides it
 
     def __call__(self, t: ArrayLike) -> FloatArray:
         return self.derivatives(t)[0]

@@ -144,7 +144,8 @@ def _check_base(base: object) -> Base:
     return base
 
 
-def _vector(name: str, value: ArrayLike, n: int, base: Base) -> FloatArray:
+def _vector(name: str, value: ArrayLike, n: int) -> FloatArray:
+    """A float64 vector; its length and finiteness are checked by the core (one place)."""
     try:
         a = np.array(value, dtype=np.float64).reshape(-1) if np.ndim(value) else None
     except (TypeError, ValueError):
@@ -152,17 +153,6 @@ def _vector(name: str, value: ArrayLike, n: int, base: Base) -> FloatArray:
     if a is None:
         raise InvalidParameterError(
             f"{name}: expected {n} numbers ({', '.join(coordinate_names(n))}), got {value!r}"
-        )
-    if a.shape != (n,):
-        raise InvalidParameterError(
-            f"{name}: the {base.kind} base has {n} coordinates "
-            f"({', '.join(coordinate_names(n))}); got {a.size} values"
-        )
-    finite = np.isfinite(a)
-    if not finite.all():
-        i = int(np.argmin(finite))
-        raise InvalidParameterError(
-            f"{name}[{i}] ({coordinate_names(n)[i]}) = {a[i]} must be finite"
         )
     return a
 
@@ -233,8 +223,8 @@ def simulate(
     params = _check_params(params)
     base = _check_base(_DEFAULT_BASE if base is None else base)
     n = base.n_coords
-    q0a = _vector("q0", q0, n, base)
-    qd0a = _vector("qd0", qd0, n, base)
+    q0a = _vector("q0", q0, n)
+    qd0a = _vector("qd0", qd0, n)
     try:
         t0, t1 = t_span
     except (TypeError, ValueError):
@@ -289,8 +279,8 @@ def _mf(params: GimbalParams, q: ArrayLike, qd: ArrayLike | None, t: float, base
     params = _check_params(params)
     base = _check_base(_DEFAULT_BASE if base is None else base)
     n = base.n_coords
-    qa = _vector("q", q, n, base)
-    qda = np.zeros(n) if qd is None else _vector("qd", qd, n, base)
+    qa = _vector("q", q, n)
+    qda = np.zeros(n) if qd is None else _vector("qd", qd, n)
     m, f = _core.mass_and_forcing(params.to_array(), base.spec(), qa, qda, _time("t", t),
                                   torques=_torque_specs(torques))  # fmt: skip
     return m, f

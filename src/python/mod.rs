@@ -213,24 +213,7 @@ fn validate_params(params: PyReadonlyArray1<'_, f64>) -> PyResult<()> {
 }
 
 fn state<const N: usize>(model: &Model, name: &str, v: &[f64]) -> PyResult<SVector<f64, N>> {
-    if v.len() != N {
-        return Err(to_pyerr(CoreError::invalid(
-            name,
-            format!("{} values", v.len()),
-            format!(
-                "the {} base has {N} coordinates ({}); give {N} values",
-                model.base.kind(),
-                model.coordinate_names().join(", ")
-            ),
-        )));
-    }
-    if let Some((i, x)) = v.iter().enumerate().find(|(_, x)| !x.is_finite()) {
-        return Err(to_pyerr(CoreError::invalid(
-            format!("{name}[{i}]"),
-            x,
-            "must be finite",
-        )));
-    }
+    crate::simulate::validate_state(model, name, v).map_err(to_pyerr)?;
     Ok(SVector::from_column_slice(v))
 }
 
@@ -338,23 +321,6 @@ pub(crate) fn trajectory_dict<'py>(
     Ok(d)
 }
 
-/// Solver options from keyword values (validated in the core).
-pub(crate) fn solver_options(
-    rtol: f64,
-    atol: Vec<f64>,
-    first_step: Option<f64>,
-    max_step: f64,
-    max_steps: usize,
-) -> SolverOptions {
-    SolverOptions {
-        rtol,
-        atol,
-        first_step,
-        max_step,
-        max_steps,
-    }
-}
-
 /// One run; returns a dict of numpy arrays (see `gimbal_rs.simulate`).
 #[pyfunction]
 #[pyo3(signature = (params, base, q0, qd0, t0, t1, *, t_eval=None, rtol=1e-6, atol=None,
@@ -387,7 +353,13 @@ fn simulate<'py>(
         Some(a) => a.as_slice()?.to_vec(),
         None => vec![1e-9],
     };
-    let opts = solver_options(rtol, atol, first_step, max_step, max_steps);
+    let opts = SolverOptions {
+        rtol,
+        atol,
+        first_step,
+        max_step,
+        max_steps,
+    };
     let traj = detached_interruptible(py, move |cancel| {
         run_simulation(
             &model,

@@ -2,7 +2,8 @@
 //! released while samples run on a rayon pool, Ctrl-C and progress polled from the calling
 //! thread every few tens of milliseconds, results as numpy arrays.
 
-use super::{build_model, extract_profile, solver_options, to_pyerr};
+use super::{build_model, extract_profile, to_pyerr};
+use crate::dopri5::SolverOptions;
 use crate::error::CoreError;
 use crate::montecarlo::disturbance::{Component, Disturbance, Freq, Quantity};
 use crate::montecarlo::equilibrium::equilibrium as find_equilibrium;
@@ -58,13 +59,13 @@ fn job(d: &Bound<'_, PyDict>) -> PyResult<Job> {
         t_eval,
         stats_at,
         record: item(d, "record")?.extract()?,
-        opts: solver_options(
-            item(d, "rtol")?.extract()?,
-            item(d, "atol")?.extract()?,
-            item(d, "first_step")?.extract()?,
-            item(d, "max_step")?.extract()?,
-            item(d, "max_steps")?.extract()?,
-        ),
+        opts: SolverOptions {
+            rtol: item(d, "rtol")?.extract()?,
+            atol: item(d, "atol")?.extract()?,
+            first_step: item(d, "first_step")?.extract()?,
+            max_step: item(d, "max_step")?.extract()?,
+            max_steps: item(d, "max_steps")?.extract()?,
+        },
     })
 }
 
