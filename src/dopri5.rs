@@ -101,7 +101,7 @@ pub mod tableau {
 pub const SAFETY: f64 = 0.9;
 pub const MIN_FACTOR: f64 = 0.2;
 pub const MAX_FACTOR: f64 = 10.0;
-const ERROR_EXPONENT: f64 = -1.0 / (tableau::ERROR_ESTIMATOR_ORDER as f64 + 1.0);
+pub const ERROR_EXPONENT: f64 = -1.0 / (tableau::ERROR_ESTIMATOR_ORDER as f64 + 1.0);
 /// rtol below this is raised to it (scipy does the same: 100 machine epsilons).
 pub const MIN_RTOL: f64 = 100.0 * f64::EPSILON;
 /// Asks a running integration to stop: a flag set from another thread, or a check for Ctrl-C.
@@ -250,7 +250,12 @@ pub struct DenseStep<const D: usize> {
 }
 
 impl<const D: usize> DenseStep<D> {
-    fn new(t_old: f64, t: f64, y_old: SVector<f64, D>, k: &[SVector<f64, D>; 7]) -> Self {
+    pub(crate) fn new(
+        t_old: f64,
+        t: f64,
+        y_old: SVector<f64, D>,
+        k: &[SVector<f64, D>; 7],
+    ) -> Self {
         DenseStep {
             t_old,
             t,

@@ -17,6 +17,7 @@ pub mod model;
 pub mod montecarlo;
 pub mod params;
 pub mod profile;
+pub mod simd;
 pub mod simulate;
 
 #[cfg(feature = "python")]

@@ -11,6 +11,8 @@
 
 pub mod disturbance;
 pub mod equilibrium;
+mod lane_model;
+mod lanes;
 pub mod random;
 
 use crate::base::BaseMode;
@@ -19,6 +21,7 @@ use crate::error::{CoreError, Result};
 use crate::model::Model;
 use crate::params::Params;
 use crate::profile::Profile;
+use crate::simd;
 use crate::simulate::validate_initial_state;
 use disturbance::Disturbance;
 use nalgebra::{Matrix3, SVector, Vector3};
@@ -464,33 +467,53 @@ fn integrate<const N: usize, const D: usize>(
     Ok(())
 }
 
-fn run_one(index: usize, s: &SampleInput, job: &Job, cancel: Option<&AtomicBool>) -> SampleResult {
+/// A result for sample `index` before it runs: its drawn values and initial state.
+fn new_result(index: usize, s: &SampleInput) -> SampleResult {
     let mut res = SampleResult::empty(index, code::NOT_RUN, "not run".into());
     res.drawn = s.drawn.clone();
     for k in 0..3 {
         res.q0[k] = s.q0.get(k).copied().unwrap_or(f64::NAN);
         res.qd0[k] = s.qd0.get(k).copied().unwrap_or(f64::NAN);
     }
+    res
+}
+
+/// Record the error that ended a sample (statistics and trajectory become NaN).
+fn record_error(res: &mut SampleResult, e: CoreError, job: &Job) {
+    res.status = match e {
+        CoreError::Cancelled => code::NOT_RUN,
+        CoreError::Integration { .. } => code::INTEGRATION_FAILED,
+        _ => code::MODEL_ERROR,
+    };
+    res.message = e.to_string();
+    res.stats = [f64::NAN; NSTAT];
+    res.trajectory.clear();
+    if job.record {
+        res.trajectory
+            .resize(job.t_eval.as_ref().map_or(0, |t| t.len()) * NTRAJ, f64::NAN);
+    }
+}
+
+/// One sample on the scalar path (models the lanes do not cover, and the reference for them).
+fn run_one(index: usize, s: &SampleInput, job: &Job, cancel: Option<&AtomicBool>) -> SampleResult {
+    let mut res = new_result(index, s);
     let out =
         validate_initial_state(&s.model, &s.q0, &s.qd0).and_then(|_| match s.model.ncoords() {
             3 => integrate::<3, 6>(s, job, cancel, &mut res),
             _ => integrate::<4, 8>(s, job, cancel, &mut res),
         });
     if let Err(e) = out {
-        res.status = match e {
-            CoreError::Cancelled => code::NOT_RUN,
-            CoreError::Integration { .. } => code::INTEGRATION_FAILED,
-            _ => code::MODEL_ERROR,
-        };
-        res.message = e.to_string();
-        res.stats = [f64::NAN; NSTAT];
-        res.trajectory.clear();
-        if job.record {
-            res.trajectory
-                .resize(job.t_eval.as_ref().map_or(0, |t| t.len()) * NTRAJ, f64::NAN);
-        }
+        record_error(&mut res, e, job);
     }
     res
+}
+
+/// The text of a caught panic.
+fn panic_text(p: &(dyn std::any::Any + Send)) -> String {
+    p.downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| p.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "unknown".into())
 }
 
 /// Shared controls of a batch: thread count, cancel flag, progress counter.
@@ -501,6 +524,10 @@ pub struct Control<'a> {
     pub cancel: Option<&'a AtomicBool>,
     /// Incremented once per finished (or failed, or skipped) sample.
     pub progress: Option<&'a AtomicUsize>,
+    /// Run every sample alone on the scalar integrator instead of in SIMD lanes (for
+    /// comparisons; the lanes are the default and cover every model the scalar path does
+    /// except force-driven bases and time-varying torques, which run scalar either way).
+    pub scalar: bool,
 }
 
 /// Run samples `indices`, each built by `build(i)`, in parallel. A sample that fails to build
@@ -516,36 +543,52 @@ where
     B: Fn(usize) -> Result<SampleInput> + Sync,
 {
     job.validate()?;
+    let build = &build;
+    let scalar_one = |i: usize| {
+        let res = if ctl.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
+            SampleResult::empty(i, code::NOT_RUN, "not run: the batch was cancelled".into())
+        } else {
+            catch_unwind(AssertUnwindSafe(|| match build(i) {
+                Ok(s) => run_one(i, &s, job, ctl.cancel),
+                Err(e) => SampleResult::empty(i, code::MODEL_ERROR, e.to_string()),
+            }))
+            .unwrap_or_else(|p| {
+                SampleResult::empty(
+                    i,
+                    code::INTERNAL_ERROR,
+                    format!(
+                        "internal error in the Rust core ({}); please report it",
+                        panic_text(&*p)
+                    ),
+                )
+            })
+        };
+        if let Some(p) = ctl.progress {
+            p.fetch_add(1, Ordering::Relaxed);
+        }
+        res
+    };
     let work = || {
-        indices
-            .clone()
+        if ctl.scalar {
+            return indices
+                .clone()
+                .into_par_iter()
+                .with_min_len(1)
+                .map(scalar_one)
+                .collect::<Vec<_>>();
+        }
+        // Chunks of samples for the lanes: small enough to spread over the threads, large
+        // enough that lanes rarely idle while a chunk drains. Results do not depend on it.
+        let n = indices.len();
+        let threads = rayon::current_num_threads().max(1);
+        let chunk = (n / (threads * 4)).clamp(simd::W, 512);
+        let starts: Vec<usize> = indices.clone().step_by(chunk).collect();
+        starts
             .into_par_iter()
             .with_min_len(1)
-            .map(|i| {
-                let res = if ctl.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
-                    SampleResult::empty(i, code::NOT_RUN, "not run: the batch was cancelled".into())
-                } else {
-                    catch_unwind(AssertUnwindSafe(|| match build(i) {
-                        Ok(s) => run_one(i, &s, job, ctl.cancel),
-                        Err(e) => SampleResult::empty(i, code::MODEL_ERROR, e.to_string()),
-                    }))
-                    .unwrap_or_else(|p| {
-                        let what = p
-                            .downcast_ref::<&str>()
-                            .map(|s| s.to_string())
-                            .or_else(|| p.downcast_ref::<String>().cloned())
-                            .unwrap_or_else(|| "unknown".into());
-                        SampleResult::empty(
-                            i,
-                            code::INTERNAL_ERROR,
-                            format!("internal error in the Rust core ({what}); please report it"),
-                        )
-                    })
-                };
-                if let Some(p) = ctl.progress {
-                    p.fetch_add(1, Ordering::Relaxed);
-                }
-                res
+            .flat_map_iter(|a| {
+                let b = (a + chunk).min(indices.end);
+                lanes::run_chunk(a..b, build, job, ctl.cancel, ctl.progress)
             })
             .collect::<Vec<_>>()
     };
@@ -861,7 +904,8 @@ mod tests {
         let lock = (0..n)
             .map(|k| tr.lock_index[k])
             .fold(f64::INFINITY, f64::min);
-        assert!((lock - r.stats[9]).abs() < 1e-14);
+        // The lanes and `simulate` differ in the last bits (their sines differ by an ulp).
+        assert!((lock - r.stats[9]).abs() < 1e-11);
         assert_eq!(r.solver, tr.stats);
     }
 
@@ -899,27 +943,40 @@ mod tests {
     #[test]
     fn cancel_stops_the_batch_and_keeps_what_finished() {
         let st = study(Params::balanced());
-        let cancel = AtomicBool::new(false);
-        let progress = AtomicUsize::new(0);
         let j = job(false, StatsAt::Steps);
-        let build = |i: usize| {
-            if i == 3 {
-                cancel.store(true, Ordering::Relaxed);
+        let full = run_study(&st, 2, 0..24, &j, Control::default()).unwrap();
+        for scalar in [false, true] {
+            let cancel = AtomicBool::new(false);
+            let progress = AtomicUsize::new(0);
+            // Cancel when sample 12 is built: samples still running or not started stop.
+            let build = |i: usize| {
+                if i == 12 {
+                    cancel.store(true, Ordering::Relaxed);
+                }
+                st.sample(2, i)
+            };
+            let ctl = Control {
+                threads: Some(1),
+                cancel: Some(&cancel),
+                progress: Some(&progress),
+                scalar,
+            };
+            let r = run_indexed(0..24, build, &j, ctl).unwrap();
+            let codes: Vec<i32> = r.iter().map(|r| r.status).collect();
+            assert!(
+                codes.iter().all(|c| *c == 0 || *c == code::NOT_RUN),
+                "{codes:?}"
+            );
+            let kept = codes.iter().filter(|c| **c == 0).count();
+            assert!((8..24).contains(&kept), "scalar {scalar}: {codes:?}");
+            assert!(codes[12..].iter().all(|c| *c == code::NOT_RUN), "{codes:?}");
+            assert_eq!(progress.load(Ordering::Relaxed), 24);
+            for (a, b) in r.iter().zip(&full) {
+                if a.status == 0 && !scalar {
+                    assert_eq!(a, b);
+                }
             }
-            st.sample(2, i)
-        };
-        let ctl = Control {
-            threads: Some(1),
-            cancel: Some(&cancel),
-            progress: Some(&progress),
-        };
-        let r = run_indexed(0..10, build, &j, ctl).unwrap();
-        let codes: Vec<i32> = r.iter().map(|r| r.status).collect();
-        assert_eq!(&codes[..3], &[0, 0, 0]);
-        assert!(codes[3..].iter().all(|c| *c == code::NOT_RUN), "{codes:?}");
-        assert_eq!(progress.load(Ordering::Relaxed), 10);
-        let full = run_study(&st, 2, 0..3, &j, Control::default()).unwrap();
-        assert_eq!(&full[..], &r[..3]);
+        }
     }
 
     #[test]

@@ -142,3 +142,116 @@ fn throughput() {
         }
     }
 }
+
+/// The lanes and the scalar integrator solve the same equations with the same step-size
+/// control: on a damped hand shake (not chaotic over 2 s) their statistics agree to the
+/// integrator's tolerance, and their step counts agree but for rare accept/reject flips where
+/// an error estimate sits at 1 (their sines differ in the last bit).
+#[test]
+fn lanes_agree_with_the_scalar_integrator() {
+    let mut st = hand_shake_study(Params::balanced());
+    st.vary = vec![gimbal_rs::montecarlo::Varied {
+        index: 3,
+        key: 99,
+        dist: gimbal_rs::montecarlo::random::Dist::Uniform {
+            low: 0.6,
+            high: 1.0,
+        },
+    }];
+    let j = job(2.0);
+    let n = 37;
+    let lanes = run_study(&st, 5, 0..n, &j, Control::default()).unwrap();
+    let scalar = run_study(
+        &st,
+        5,
+        0..n,
+        &j,
+        Control {
+            scalar: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let mut same_steps = 0;
+    for (a, b) in lanes.iter().zip(&scalar) {
+        assert_eq!((a.index, a.status, &a.drawn), (b.index, b.status, &b.drawn));
+        assert_eq!(a.status, 0, "{}", a.message);
+        for k in 0..a.stats.len() {
+            let (x, y) = (a.stats[k], b.stats[k]);
+            assert!(
+                (x - y).abs() <= 1e-5 * y.abs().max(1e-3),
+                "sample {} stat {k}: lanes {x} vs scalar {y}",
+                a.index
+            );
+        }
+        let (sa, sb) = (a.solver, b.solver);
+        assert!(
+            sa.n_accepted.abs_diff(sb.n_accepted) <= 2,
+            "{sa:?} vs {sb:?}"
+        );
+        same_steps += usize::from(sa == sb);
+    }
+    assert!(
+        same_steps * 10 >= n * 9,
+        "only {same_steps} of {n} with equal step counts"
+    );
+}
+
+/// A fixed-base release (the lanes' still-base path) and a sample the lanes do not cover
+/// (force-driven base) side by side in one batch.
+#[test]
+fn releases_and_uncovered_models_in_one_batch() {
+    let release = |q0: [f64; 3]| SampleInput {
+        model: Model::new(Params::default(), BaseMode::Fixed { theta: 0.1 }, None).unwrap(),
+        q0: q0.to_vec(),
+        qd0: vec![0.0; 3],
+        drawn: vec![],
+    };
+    let force = SampleInput {
+        model: Model::new(
+            Params::default(),
+            BaseMode::ForceDriven {
+                force: gimbal_rs::Profile::Constant(0.5),
+                theta: gimbal_rs::Profile::Constant(0.0),
+            },
+            None,
+        )
+        .unwrap(),
+        q0: vec![0.1, 0.4, 0.2, 0.0],
+        qd0: vec![0.0; 4],
+        drawn: vec![],
+    };
+    let mut samples: Vec<SampleInput> = (0..11)
+        .map(|i| release([0.05 * i as f64, 0.3 + 0.02 * i as f64, 0.1]))
+        .collect();
+    samples.insert(4, force);
+    let j = job(0.5);
+    let a = run_samples(&samples, &j, Control::default()).unwrap();
+    let b = run_samples(
+        &samples,
+        &j,
+        Control {
+            scalar: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(a[4], b[4], "the uncovered model runs scalar either way");
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(x.status, 0, "{}", x.message);
+        for k in 0..x.stats.len() {
+            assert!(
+                (x.stats[k] - y.stats[k]).abs() <= 1e-6 * y.stats[k].abs().max(1e-3),
+                "sample {} stat {k}: {} vs {}",
+                x.index,
+                x.stats[k],
+                y.stats[k]
+            );
+        }
+        // Energy is conserved on the undamped fixed base (the lanes compute it themselves);
+        // the force on the slide does work.
+        if x.index != 4 {
+            assert!(x.stats[10] < 1e-4, "energy change {}", x.stats[10]);
+        }
+    }
+}

@@ -12,6 +12,7 @@ __all__ = [
     "mass_and_forcing",
     "profile_eval",
     "simulate",
+    "lane_isa",
     "mc_study",
     "mc_batch",
     "equilibrium",
@@ -53,6 +54,7 @@ def simulate(
     max_steps: int = 1000000,
     torques: list[Any] | None = None,
 ) -> dict[str, Any]: ...
+def lane_isa() -> str: ...
 def mc_study(
     spec: dict[str, Any],
     seed: int,

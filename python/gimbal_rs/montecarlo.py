@@ -616,8 +616,12 @@ def _job(
     first_step: float | None,
     max_step: float,
     max_steps: int,
+    engine: str = "lanes",
 ) -> dict[str, Any]:
+    if engine not in ("lanes", "scalar"):
+        raise InvalidParameterError(f"engine = {engine!r}: expected 'lanes' or 'scalar'")
     return {
+        "engine": engine,
         "t0": 0.0,
         "t1": float(t_end),
         "t_eval": None if t_eval is None else [float(x) for x in t_eval],
@@ -931,6 +935,7 @@ def monte_carlo(
     first_step: float | None = None,
     max_step: float = math.inf,
     max_steps: int = 1_000_000,
+    engine: str = "lanes",
     start: int = 0,
     threads: int | None = None,
     chunk_size: int | None = None,
@@ -956,6 +961,11 @@ def monte_carlo(
     stats_at : ``"steps"`` (every accepted step, free) or ``"t_eval"``.
     trajectories : also return (n, m, 16) trajectories at ``t_eval``.
     rtol, atol, first_step, max_step, max_steps : integrator options, as in :func:`simulate`.
+    engine : ``"lanes"`` (default): samples stepped side by side in SIMD lanes, 8 at a time,
+        each with its own step size (AVX-512 or AVX2 where the CPU has them, chosen at run
+        time; the same numbers on any CPU). ``"scalar"``: one sample at a time, for comparison.
+        Both follow scipy's RK45 step-size control; their results agree to the tolerances
+        (their sines differ in the last bit, so chaotic samples part ways over long runs).
     threads : rayon threads (default: all cores; per task on a Dask cluster, default 1).
     chunk_size : samples per core call (default: all at once locally; about 4 chunks per
         worker on Dask).
@@ -1009,7 +1019,9 @@ def monte_carlo(
         "components": comps,
         "recorded": rec,
         "initial": initial.spec(),
-        **_job(t_end, te, stats_at, trajectories, rtol, atol, first_step, max_step, max_steps),
+        **_job(
+            t_end, te, stats_at, trajectories, rtol, atol, first_step, max_step, max_steps, engine
+        ),
     }
     meta = {
         "label": label,
@@ -1029,6 +1041,8 @@ def monte_carlo(
         "stats_at": stats_at,
         "rtol": float(rtol),
         "atol": np.atleast_1d(np.asarray(atol, dtype=np.float64)).tolist(),
+        "engine": engine,
+        "lane_isa": _core.lane_isa(),
         "version": _core.__version__,
     }
     # Validate everything (cheaply, on an empty range) before any work starts.
@@ -1164,6 +1178,7 @@ def run_batch(
     first_step: float | None = None,
     max_step: float = math.inf,
     max_steps: int = 1_000_000,
+    engine: str = "lanes",
     threads: int | None = None,
     progress: bool | Callable[[int, int], object] = False,
 ) -> MonteCarloResult:
@@ -1182,7 +1197,9 @@ def run_batch(
         raise InvalidParameterError("params must be a GimbalParams or a sequence of them")
     rows = np.ascontiguousarray(np.stack([p.to_array() for p in plist]))
     te = None if t_eval is None else np.asarray(t_eval, dtype=np.float64).reshape(-1)
-    spec = _job(t_end, te, stats_at, trajectories, rtol, atol, first_step, max_step, max_steps)
+    spec = _job(
+        t_end, te, stats_at, trajectories, rtol, atol, first_step, max_step, max_steps, engine
+    )
     bar = _Progress(len(q), "batch") if progress is True else None
     cb = bar if bar is not None else (progress if callable(progress) else None)
     try:

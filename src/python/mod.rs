@@ -375,11 +375,18 @@ fn simulate<'py>(
 }
 
 /// The compiled core of gimbal_rs (private: use the `gimbal_rs` package).
+/// The instruction set the Monte Carlo lanes run on here: "avx512f", "avx2" or "portable".
+#[pyfunction]
+fn lane_isa() -> &'static str {
+    crate::simd::lane_isa()
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("PARAM_LEN", crate::params::PARAM_LEN)?;
     m.add_function(wrap_pyfunction!(validate_params, m)?)?;
+    m.add_function(wrap_pyfunction!(lane_isa, m)?)?;
     m.add_function(wrap_pyfunction!(mass_and_forcing, m)?)?;
     m.add_function(wrap_pyfunction!(profile_eval, m)?)?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;

@@ -214,6 +214,7 @@ where
                 threads: None,
                 cancel: Some(&cancel),
                 progress: Some(&done),
+                scalar: false,
             };
             let handle = s.spawn(move || catch_unwind(AssertUnwindSafe(|| work(ctl))));
             let mut last = usize::MAX;
@@ -263,8 +264,24 @@ where
     }
 }
 
-fn with_threads<'a>(ctl: Control<'a>, threads: Option<usize>) -> Control<'a> {
-    Control { threads, ..ctl }
+/// The spec's integrator: SIMD lanes (the default) or one sample at a time.
+fn scalar_engine(d: &Bound<'_, PyDict>) -> PyResult<bool> {
+    match d.get_item("engine")? {
+        None => Ok(false),
+        Some(v) => match v.extract::<String>()?.as_str() {
+            "lanes" => Ok(false),
+            "scalar" => Ok(true),
+            other => Err(bad("engine", other, "expected 'lanes' or 'scalar'")),
+        },
+    }
+}
+
+fn with_threads<'a>(ctl: Control<'a>, threads: Option<usize>, scalar: bool) -> Control<'a> {
+    Control {
+        threads,
+        scalar,
+        ..ctl
+    }
 }
 
 fn results_dict<'py>(
@@ -364,6 +381,7 @@ fn mc_study<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let st = study(spec)?;
     let jb = job(spec)?;
+    let scalar = scalar_engine(spec)?;
     if stop < start {
         return Err(bad(
             "sample range",
@@ -374,7 +392,13 @@ fn mc_study<'py>(
     let nt = jb.t_eval.as_ref().map_or(0, |t| t.len());
     let (ndrawn, record) = (st.vary.len(), jb.record);
     let (res, interrupted) = polled(py, stop - start, progress, |ctl| {
-        run_study(&st, seed, start..stop, &jb, with_threads(ctl, threads))
+        run_study(
+            &st,
+            seed,
+            start..stop,
+            &jb,
+            with_threads(ctl, threads, scalar),
+        )
     })?;
     results_dict(py, res, ndrawn, nt, record, interrupted)
 }
@@ -395,6 +419,7 @@ fn mc_batch<'py>(
     progress: Option<Py<PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let jb = job(spec)?;
+    let scalar = scalar_engine(spec)?;
     let q0 = q0.as_array();
     let qd0 = qd0.as_array();
     let n = q0.nrows();
@@ -442,7 +467,7 @@ fn mc_batch<'py>(
                 drawn: vec![],
             })
         };
-        run_indexed(0..n, build, &jb, with_threads(ctl, threads))
+        run_indexed(0..n, build, &jb, with_threads(ctl, threads, scalar))
     })?;
     results_dict(py, res, 0, nt, record, interrupted)
 }

@@ -1,0 +1,463 @@
+//! Lanes of `W` doubles for stepping several Monte Carlo samples side by side.
+//!
+//! [`F`] is a plain `[f64; W]` with element-wise arithmetic written as fixed-length loops. The
+//! loops carry no intrinsics: compiled inside a function with `#[target_feature(enable =
+//! "avx512f")]` or `"avx2"` (see [`dispatch`]) they become 8- or 4-wide vector instructions,
+//! and in the portable build SSE2 pairs. Only IEEE add, subtract, multiply, divide and square
+//! root are used (never a fused multiply-add), so every lane's result is bit for bit the same
+//! whichever instruction set runs it: a Monte Carlo sample does not depend on the machine.
+//!
+//! [`sin_cos`] is the vector sine and cosine the lanes need (glibc's is scalar): fdlibm's
+//! kernels after a three-part Cody-Waite reduction by pi/2, within about 1 ulp of the true
+//! value for |x| up to 1e6; larger arguments go to the scalar `f64::sin_cos`.
+
+// fdlibm's constants are quoted as fdlibm prints them (k_sin.c, k_cos.c, e_rem_pio2.c).
+#![allow(clippy::excessive_precision)]
+
+use std::ops::{Add, AddAssign, Div, Mul, MulAssign, Neg, Sub, SubAssign};
+
+/// Number of lanes.
+pub const W: usize = 8;
+
+/// `W` doubles, one per lane.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C, align(64))]
+pub struct F(pub [f64; W]);
+
+impl Default for F {
+    fn default() -> Self {
+        F([0.0; W])
+    }
+}
+
+macro_rules! binop {
+    ($tr:ident, $f:ident, $op:tt) => {
+        impl $tr for F {
+            type Output = F;
+            #[inline(always)]
+            fn $f(self, o: F) -> F {
+                let mut r = [0.0; W];
+                for i in 0..W {
+                    r[i] = self.0[i] $op o.0[i];
+                }
+                F(r)
+            }
+        }
+        impl $tr<f64> for F {
+            type Output = F;
+            #[inline(always)]
+            fn $f(self, o: f64) -> F {
+                let mut r = [0.0; W];
+                for i in 0..W {
+                    r[i] = self.0[i] $op o;
+                }
+                F(r)
+            }
+        }
+        impl $tr<F> for f64 {
+            type Output = F;
+            #[inline(always)]
+            fn $f(self, o: F) -> F {
+                let mut r = [0.0; W];
+                for i in 0..W {
+                    r[i] = self $op o.0[i];
+                }
+                F(r)
+            }
+        }
+    };
+}
+
+macro_rules! assignop {
+    ($tr:ident, $f:ident, $op:tt) => {
+        impl $tr for F {
+            #[inline(always)]
+            fn $f(&mut self, o: F) {
+                *self = *self $op o;
+            }
+        }
+    };
+}
+
+binop!(Add, add, +);
+binop!(Sub, sub, -);
+binop!(Mul, mul, *);
+binop!(Div, div, /);
+assignop!(AddAssign, add_assign, +);
+assignop!(SubAssign, sub_assign, -);
+assignop!(MulAssign, mul_assign, *);
+
+impl Neg for F {
+    type Output = F;
+    #[inline(always)]
+    fn neg(self) -> F {
+        self.map(|x| -x)
+    }
+}
+
+impl F {
+    #[inline(always)]
+    pub fn splat(x: f64) -> F {
+        F([x; W])
+    }
+
+    #[inline(always)]
+    pub fn zero() -> F {
+        F([0.0; W])
+    }
+
+    #[inline(always)]
+    pub fn map(self, f: impl Fn(f64) -> f64) -> F {
+        let mut r = [0.0; W];
+        for i in 0..W {
+            r[i] = f(self.0[i]);
+        }
+        F(r)
+    }
+
+    #[inline(always)]
+    pub fn zip(self, o: F, f: impl Fn(f64, f64) -> f64) -> F {
+        let mut r = [0.0; W];
+        for i in 0..W {
+            r[i] = f(self.0[i], o.0[i]);
+        }
+        F(r)
+    }
+
+    #[inline(always)]
+    pub fn sqrt(self) -> F {
+        self.map(f64::sqrt)
+    }
+
+    #[inline(always)]
+    pub fn abs(self) -> F {
+        self.map(f64::abs)
+    }
+
+    /// Lane-wise `a if a > b else b` (the NaN rules of a compare-and-select, not `f64::max`).
+    #[inline(always)]
+    pub fn gt_max(self, o: F) -> F {
+        self.zip(o, |a, b| if a > b { a } else { b })
+    }
+
+    /// Lane-wise `a if a < b else b`.
+    #[inline(always)]
+    pub fn lt_min(self, o: F) -> F {
+        self.zip(o, |a, b| if a < b { a } else { b })
+    }
+
+    /// Lanes where `mask` is set take `a`, the others keep `self`.
+    #[inline(always)]
+    pub fn blend(&mut self, mask: &[bool; W], a: F) {
+        for i in 0..W {
+            if mask[i] {
+                self.0[i] = a.0[i];
+            }
+        }
+    }
+}
+
+/// A 3-vector of lanes.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct V(pub F, pub F, pub F);
+
+impl V {
+    #[inline(always)]
+    pub fn zero() -> V {
+        V(F::zero(), F::zero(), F::zero())
+    }
+    #[inline(always)]
+    pub fn splat(x: f64, y: f64, z: f64) -> V {
+        V(F::splat(x), F::splat(y), F::splat(z))
+    }
+    #[inline(always)]
+    pub fn dot(&self, o: &V) -> F {
+        self.0 * o.0 + self.1 * o.1 + self.2 * o.2
+    }
+    #[inline(always)]
+    pub fn cross(&self, o: &V) -> V {
+        V(
+            self.1 * o.2 - self.2 * o.1,
+            self.2 * o.0 - self.0 * o.2,
+            self.0 * o.1 - self.1 * o.0,
+        )
+    }
+    #[inline(always)]
+    pub fn norm_squared(&self) -> F {
+        self.dot(self)
+    }
+    /// Lanes where `mask` is set take `a`, the others keep `self`.
+    #[inline(always)]
+    pub fn blend(&mut self, mask: &[bool; W], a: &V) {
+        self.0.blend(mask, a.0);
+        self.1.blend(mask, a.1);
+        self.2.blend(mask, a.2);
+    }
+
+    /// Lane `j` as plain numbers.
+    #[inline(always)]
+    pub fn lane(&self, j: usize) -> [f64; 3] {
+        [self.0 .0[j], self.1 .0[j], self.2 .0[j]]
+    }
+}
+
+impl Add for V {
+    type Output = V;
+    #[inline(always)]
+    fn add(self, o: V) -> V {
+        V(self.0 + o.0, self.1 + o.1, self.2 + o.2)
+    }
+}
+
+impl Sub for V {
+    type Output = V;
+    #[inline(always)]
+    fn sub(self, o: V) -> V {
+        V(self.0 - o.0, self.1 - o.1, self.2 - o.2)
+    }
+}
+
+impl Neg for V {
+    type Output = V;
+    #[inline(always)]
+    fn neg(self) -> V {
+        V(-self.0, -self.1, -self.2)
+    }
+}
+
+impl Mul<F> for V {
+    type Output = V;
+    #[inline(always)]
+    fn mul(self, s: F) -> V {
+        V(self.0 * s, self.1 * s, self.2 * s)
+    }
+}
+
+impl Mul<f64> for V {
+    type Output = V;
+    #[inline(always)]
+    fn mul(self, s: f64) -> V {
+        V(self.0 * s, self.1 * s, self.2 * s)
+    }
+}
+
+// fdlibm's split of pi/2: P1 and P2 carry 33 bits each, so n * P1 and n * P2 are exact for
+// |n| < 2^20; P3 is the rest.
+const PIO2_1: f64 = 1.570_796_326_734_125_614_17e+00;
+const PIO2_2: f64 = 6.077_100_506_303_965_976_60e-11;
+const PIO2_3: f64 = 2.022_266_248_795_950_631_54e-21;
+/// Arguments beyond this go to the scalar `f64::sin_cos` (the reduction above needs |n| < 2^20).
+pub const SIN_COS_LIMIT: f64 = 1.0e6;
+/// 1.5 * 2^52: adding and subtracting it rounds to the nearest integer (ties to even), and the
+/// sum's low mantissa bits hold that integer.
+const ROUND_MAGIC: f64 = 6_755_399_441_055_744.0;
+
+const S1: f64 = -1.666_666_666_666_663_243_48e-01;
+const S2: f64 = 8.333_333_333_322_489_461_24e-03;
+const S3: f64 = -1.984_126_982_985_794_931_34e-04;
+const S4: f64 = 2.755_731_370_707_006_767_89e-06;
+const S5: f64 = -2.505_076_025_340_686_341_95e-08;
+const S6: f64 = 1.589_690_995_211_550_102_21e-10;
+const C1: f64 = 4.166_666_666_666_660_190_37e-02;
+const C2: f64 = -1.388_888_888_887_410_957_49e-03;
+const C3: f64 = 2.480_158_728_947_672_941_78e-05;
+const C4: f64 = -2.755_731_435_139_066_330_35e-07;
+const C5: f64 = 2.087_572_321_298_174_827_90e-09;
+const C6: f64 = -1.135_964_755_778_819_482_65e-11;
+
+/// sin and cos of one double by the same arithmetic as the lanes (for scalar callers that must
+/// agree with them bit for bit).
+#[inline(always)]
+pub fn sin_cos1(x: f64) -> (f64, f64) {
+    if !(x.abs() <= SIN_COS_LIMIT) {
+        return x.sin_cos();
+    }
+    let v = x * std::f64::consts::FRAC_2_PI + ROUND_MAGIC;
+    let quadrant = v.to_bits();
+    let n = v - ROUND_MAGIC;
+    let r = ((x - n * PIO2_1) - n * PIO2_2) - n * PIO2_3;
+    let z = r * r;
+    let s = r + r * z * (S1 + z * (S2 + z * (S3 + z * (S4 + z * (S5 + z * S6)))));
+    let hz = 0.5 * z;
+    let w = 1.0 - hz;
+    let c =
+        w + (((1.0 - w) - hz) + z * z * (C1 + z * (C2 + z * (C3 + z * (C4 + z * (C5 + z * C6))))));
+    // Quadrant n mod 4: 1 swaps sin and cos; sin is negated in 2 and 3, cos in 1 and 2.
+    let (a, b) = if quadrant & 1 == 1 { (c, s) } else { (s, c) };
+    let sign_s = (quadrant & 2) << 62;
+    let sign_c = ((quadrant + 1) & 2) << 62;
+    (
+        f64::from_bits(a.to_bits() ^ sign_s),
+        f64::from_bits(b.to_bits() ^ sign_c),
+    )
+}
+
+/// Lane-wise sin and cos (see the module docs for the accuracy).
+#[inline(always)]
+pub fn sin_cos(x: F) -> (F, F) {
+    let mut s = [0.0; W];
+    let mut c = [0.0; W];
+    let mut far = false;
+    for i in 0..W {
+        far |= x.0[i].abs() > SIN_COS_LIMIT;
+    }
+    for i in 0..W {
+        // The same steps as `sin_cos1`, written out so that they vectorise.
+        let xi = x.0[i];
+        let v = xi * std::f64::consts::FRAC_2_PI + ROUND_MAGIC;
+        let quadrant = v.to_bits();
+        let n = v - ROUND_MAGIC;
+        let r = ((xi - n * PIO2_1) - n * PIO2_2) - n * PIO2_3;
+        let z = r * r;
+        let si = r + r * z * (S1 + z * (S2 + z * (S3 + z * (S4 + z * (S5 + z * S6)))));
+        let hz = 0.5 * z;
+        let w = 1.0 - hz;
+        let ci = w
+            + (((1.0 - w) - hz)
+                + z * z * (C1 + z * (C2 + z * (C3 + z * (C4 + z * (C5 + z * C6))))));
+        let odd = quadrant & 1 == 1;
+        let (a, b) = if odd { (ci, si) } else { (si, ci) };
+        s[i] = f64::from_bits(a.to_bits() ^ ((quadrant & 2) << 62));
+        c[i] = f64::from_bits(b.to_bits() ^ (((quadrant + 1) & 2) << 62));
+    }
+    if far {
+        for i in 0..W {
+            if x.0[i].abs() > SIN_COS_LIMIT {
+                (s[i], c[i]) = x.0[i].sin_cos();
+            }
+        }
+    }
+    (F(s), F(c))
+}
+
+/// Which instruction set the lanes run on here: "avx512f", "avx2" or "portable".
+pub fn lane_isa() -> &'static str {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::is_x86_feature_detected!("avx512f") {
+            return "avx512f";
+        }
+        if std::is_x86_feature_detected!("avx2") {
+            return "avx2";
+        }
+    }
+    "portable"
+}
+
+/// Define `fn $name(args) -> R { body }` compiled three times, for AVX-512, AVX2 and the
+/// portable baseline, and pick at run time the widest this CPU has, so one portable wheel runs
+/// 8-wide where it can. `body`, and everything it calls with `#[inline(always)]`, is compiled
+/// inside each variant; results are identical on all three (see the module docs).
+#[macro_export]
+macro_rules! lane_dispatch {
+    ($(#[$m:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)? $body:block) => {
+        $(#[$m])*
+        $vis fn $name($($arg: $ty),*) $(-> $ret)? {
+            #[inline(always)]
+            fn body($($arg: $ty),*) $(-> $ret)? $body
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx512f")]
+                fn avx512($($arg: $ty),*) $(-> $ret)? {
+                    body($($arg),*)
+                }
+                #[target_feature(enable = "avx2")]
+                fn avx2($($arg: $ty),*) $(-> $ret)? {
+                    body($($arg),*)
+                }
+                if std::is_x86_feature_detected!("avx512f") {
+                    // SAFETY: the CPU was just found to support the feature.
+                    return unsafe { avx512($($arg),*) };
+                }
+                if std::is_x86_feature_detected!("avx2") {
+                    // SAFETY: as above.
+                    return unsafe { avx2($($arg),*) };
+                }
+            }
+            body($($arg),*)
+        }
+    };
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ulps(a: f64, b: f64) -> f64 {
+        ((a - b).abs() / f64::EPSILON / b.abs().max(f64::MIN_POSITIVE)).max(0.0)
+    }
+
+    #[test]
+    fn sin_cos_is_within_two_ulps_of_libm_and_lanes_agree_with_scalar() {
+        let mut worst = 0.0f64;
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut xs = Vec::new();
+        for k in 0..200_000 {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            let u = (state >> 11) as f64 / (1u64 << 53) as f64;
+            let scale = [1.0, 10.0, 1e3, 1e5][k % 4];
+            xs.push((2.0 * u - 1.0) * scale);
+        }
+        xs.extend([
+            0.0,
+            -0.0,
+            1e-300,
+            std::f64::consts::FRAC_PI_2,
+            3.0e6,
+            -7.5e8,
+        ]);
+        for chunk in xs.chunks(W) {
+            let mut x = F::zero();
+            x.0[..chunk.len()].copy_from_slice(chunk);
+            let (s, c) = sin_cos(x);
+            for (i, &xi) in chunk.iter().enumerate() {
+                let (s1, c1) = sin_cos1(xi);
+                assert_eq!(
+                    (s.0[i].to_bits(), c.0[i].to_bits()),
+                    (s1.to_bits(), c1.to_bits())
+                );
+                let (sr, cr) = xi.sin_cos();
+                // Absolute error against the size of the result's scale (sin near a zero of
+                // a reduced argument has only absolute accuracy).
+                let es = (s1 - sr).abs() / f64::EPSILON;
+                let ec = (c1 - cr).abs() / f64::EPSILON;
+                worst = worst.max(es).max(ec);
+                if sr.abs() > 1e-3 {
+                    assert!(ulps(s1, sr) <= 2.0, "sin({xi}) = {s1} vs {sr}");
+                }
+                if cr.abs() > 1e-3 {
+                    assert!(ulps(c1, cr) <= 2.0, "cos({xi}) = {c1} vs {cr}");
+                }
+            }
+        }
+        assert!(worst <= 2.0, "worst absolute error {worst} eps");
+    }
+
+    #[test]
+    fn non_finite_arguments_give_nan() {
+        let mut x = F::splat(0.5);
+        x.0[1] = f64::NAN;
+        x.0[2] = f64::INFINITY;
+        let (s, c) = sin_cos(x);
+        assert!(s.0[1].is_nan() && c.0[1].is_nan() && s.0[2].is_nan() && c.0[2].is_nan());
+        assert_eq!(s.0[0], sin_cos1(0.5).0);
+    }
+
+    #[test]
+    fn dispatch_gives_the_portable_result() {
+        fn portable(x: F) -> ([u64; W], [u64; W]) {
+            let (s, c) = sin_cos(x);
+            (s.0.map(f64::to_bits), c.0.map(f64::to_bits))
+        }
+        crate::lane_dispatch! {
+            fn fast(x: F) -> ([u64; W], [u64; W]) {
+                let (s, c) = sin_cos(x);
+                (s.0.map(f64::to_bits), c.0.map(f64::to_bits))
+            }
+        }
+        let x = F([0.1, 1.0, 2.0, 3.0, -4.0, 50.0, 600.0, 7000.0]);
+        assert_eq!(portable(x), fast(x), "on {}", lane_isa());
+    }
+}
