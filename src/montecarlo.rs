@@ -581,7 +581,7 @@ where
         // enough that lanes rarely idle while a chunk drains. Results do not depend on it.
         let n = indices.len();
         let threads = rayon::current_num_threads().max(1);
-        let chunk = (n / (threads * 4)).clamp(simd::W, 512);
+        let chunk = (n / (threads * 2)).clamp(simd::W, 1024);
         let starts: Vec<usize> = indices.clone().step_by(chunk).collect();
         starts
             .into_par_iter()

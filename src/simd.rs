@@ -15,6 +15,7 @@
 #![allow(clippy::excessive_precision)]
 
 use std::ops::{Add, AddAssign, Div, Mul, MulAssign, Neg, Sub, SubAssign};
+use std::sync::atomic::{AtomicU8, Ordering};
 
 /// Number of lanes.
 pub const W: usize = 8;
@@ -149,10 +150,10 @@ impl F {
     /// Lanes where `mask` is set take `a`, the others keep `self`.
     #[inline(always)]
     pub fn blend(&mut self, mask: &[bool; W], a: F) {
+        // A select and an unconditional store (a conditional store would not vectorise).
         for i in 0..W {
-            if mask[i] {
-                self.0[i] = a.0[i];
-            }
+            let keep = self.0[i];
+            self.0[i] = if mask[i] { a.0[i] } else { keep };
         }
     }
 }
@@ -330,18 +331,80 @@ pub fn sin_cos(x: F) -> (F, F) {
     (F(s), F(c))
 }
 
-/// Which instruction set the lanes run on here: "avx512f", "avx2" or "portable".
-pub fn lane_isa() -> &'static str {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::is_x86_feature_detected!("avx512f") {
-            return "avx512f";
-        }
-        if std::is_x86_feature_detected!("avx2") {
-            return "avx2";
+/// The instruction sets the lanes are compiled for, narrowest first.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Isa {
+    Portable = 0,
+    Avx2 = 1,
+    Avx512 = 2,
+}
+
+impl Isa {
+    pub fn name(self) -> &'static str {
+        match self {
+            Isa::Portable => "portable",
+            Isa::Avx2 => "avx2",
+            Isa::Avx512 => "avx512f",
         }
     }
-    "portable"
+
+    pub fn from_name(s: &str) -> Option<Isa> {
+        match s {
+            "portable" => Some(Isa::Portable),
+            "avx2" => Some(Isa::Avx2),
+            "avx512f" | "avx512" => Some(Isa::Avx512),
+            _ => None,
+        }
+    }
+
+    /// The widest this CPU has.
+    pub fn detected() -> Isa {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::is_x86_feature_detected!("avx512f") {
+                return Isa::Avx512;
+            }
+            if std::is_x86_feature_detected!("avx2") {
+                return Isa::Avx2;
+            }
+        }
+        Isa::Portable
+    }
+}
+
+/// A cap on the instruction set (for benchmarks and the test that all three agree): unset
+/// (255) until first read, then the environment's `GIMBAL_RS_LANES_ISA` or no cap (254).
+static CAP: AtomicU8 = AtomicU8::new(255);
+const NO_CAP: u8 = 254;
+
+/// Cap the lanes' instruction set at `cap` (None: the widest the CPU has). Process-wide.
+pub fn set_isa_cap(cap: Option<Isa>) {
+    CAP.store(cap.map_or(NO_CAP, |c| c as u8), Ordering::Relaxed);
+}
+
+/// The instruction set the lanes run on: the widest this CPU has, capped by
+/// [`set_isa_cap`] or the environment variable `GIMBAL_RS_LANES_ISA` (portable, avx2, avx512f).
+pub fn isa() -> Isa {
+    let mut cap = CAP.load(Ordering::Relaxed);
+    if cap == 255 {
+        cap = std::env::var("GIMBAL_RS_LANES_ISA")
+            .ok()
+            .and_then(|v| Isa::from_name(v.trim()))
+            .map_or(NO_CAP, |c| c as u8);
+        CAP.store(cap, Ordering::Relaxed);
+    }
+    let found = Isa::detected();
+    match cap {
+        0 => Isa::Portable,
+        1 => found.min(Isa::Avx2),
+        2 => found.min(Isa::Avx512),
+        _ => found,
+    }
+}
+
+/// Which instruction set the lanes run on here: "avx512f", "avx2" or "portable".
+pub fn lane_isa() -> &'static str {
+    isa().name()
 }
 
 /// Define `fn $name(args) -> R { body }` compiled three times, for AVX-512, AVX2 and the
@@ -365,13 +428,12 @@ macro_rules! lane_dispatch {
                 fn avx2($($arg: $ty),*) $(-> $ret)? {
                     body($($arg),*)
                 }
-                if std::is_x86_feature_detected!("avx512f") {
-                    // SAFETY: the CPU was just found to support the feature.
-                    return unsafe { avx512($($arg),*) };
-                }
-                if std::is_x86_feature_detected!("avx2") {
+                match $crate::simd::isa() {
+                    // SAFETY: `isa()` never exceeds what the CPU was found to support.
+                    $crate::simd::Isa::Avx512 => return unsafe { avx512($($arg),*) },
                     // SAFETY: as above.
-                    return unsafe { avx2($($arg),*) };
+                    $crate::simd::Isa::Avx2 => return unsafe { avx2($($arg),*) },
+                    $crate::simd::Isa::Portable => {}
                 }
             }
             body($($arg),*)

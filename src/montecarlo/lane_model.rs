@@ -260,6 +260,11 @@ impl LaneModel {
         }
     }
 
+    /// True when the base moves in any lane in use.
+    pub(crate) fn moving(&self) -> bool {
+        self.any_moving
+    }
+
     /// True when lane `j`'s base stands still (its energy is then a conserved quantity).
     pub(crate) fn still(&self, j: usize) -> bool {
         !self.moving[j]

@@ -126,7 +126,15 @@ impl Stat {
 
     /// Add the observation `o` of state `y` at `t` to the lanes in `mask`.
     #[inline(always)]
-    fn push(&mut self, mask: &[bool; W], t: F, y: &[F; 6], o: &Obs, energy: &[bool; W]) {
+    fn push(
+        &mut self,
+        mask: &[bool; W],
+        t: F,
+        y: &[F; 6],
+        o: &Obs,
+        energy: &[bool; W],
+        moving: bool,
+    ) {
         let mut s = *self;
         let wc2 = o.w_c.norm_squared();
         let wh2 = o.w_h.norm_squared();
@@ -136,7 +144,12 @@ impl Stat {
         let d = o.r_c[0];
         let dev = (d.cross(&s.d0).norm_squared().sqrt(), d.dot(&s.d0));
         let rc = rotation_sc(&o.r_c, &s.r_c0);
-        let rh = rotation_sc(&o.r_h, &s.r_h0);
+        // A base that stands still in every lane has not turned (exactly: r_h = r_h0).
+        let rh = if moving {
+            rotation_sc(&o.r_h, &s.r_h0)
+        } else {
+            (F::zero(), F::splat(1.0))
+        };
         for (k, (sn, cs)) in [dev, rc, rh].into_iter().enumerate() {
             let key = cs / (sn * sn + cs * cs).sqrt();
             for j in 0..W {
@@ -441,7 +454,14 @@ impl<'a> Engine<'a> {
         }
         self.stat.start(&mask, self.t, &self.y, &obs);
         if job.stats_at == StatsAt::Steps {
-            self.stat.push(&mask, self.t, &self.y, &obs, &self.energy);
+            self.stat.push(
+                &mask,
+                self.t,
+                &self.y,
+                &obs,
+                &self.energy,
+                self.model.moving(),
+            );
         }
         let te: &[f64] = job.t_eval.as_deref().unwrap_or(&[]);
         for j in 0..W {
@@ -715,7 +735,14 @@ impl<'a> Engine<'a> {
         }
         self.t.blend(&accepted, t_new);
         if job.stats_at == StatsAt::Steps {
-            self.stat.push(&accepted, t_new, &y_new, &obs, &self.energy);
+            self.stat.push(
+                &accepted,
+                t_new,
+                &y_new,
+                &obs,
+                &self.energy,
+                self.model.moving(),
+            );
         }
         for j in 0..W {
             if accepted[j] && t_new.0[j] >= t_bound {
