@@ -1,5 +1,6 @@
 //! Criterion benchmarks of the Rust core: M and f, one right-hand side, one 5-second release,
-//! and a batch of releases on one and two rayon threads.
+//! a batch of releases on one and two rayon threads, and the Monte Carlo module on its SIMD
+//! lanes (at each instruction set this CPU has) against its scalar engine.
 //!
 //! Run with `cargo bench --bench core` (add `-- --quick` for a short pass). The problem is the
 //! one `benches/test_bench_simulate.py` times from Python: MODEL.md's default (unbalanced,
@@ -7,6 +8,7 @@
 //! over 5 s at rtol = 1e-6, atol = 1e-9 with output every 0.1 s.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use gimbal_rs::simd::{self, Isa};
 use gimbal_rs::{dopri5, simulate, simulate_with, BaseMode, Model, Params, SolverOptions};
 use nalgebra::SVector;
 use rayon::prelude::*;
@@ -476,6 +478,36 @@ fn bench_montecarlo(c: &mut Criterion) {
             b.iter(|| black_box(run_study(&study, 7, 0..BATCH, &job, ctl).unwrap().len()))
         });
     }
+    // What the lanes gain: the scalar engine (one sample at a time) on one thread, and the
+    // lanes capped at each instruction set this CPU has (the wheel picks the widest).
+    let scalar = Control {
+        threads: Some(1),
+        scalar: true,
+        ..Default::default()
+    };
+    g.bench_function(BenchmarkId::new("release_scalar_threads", 1), |b| {
+        b.iter(|| black_box(run_samples(&samples, &job, scalar).unwrap().len()))
+    });
+    g.bench_function(BenchmarkId::new("hand_shake_scalar_threads", 1), |b| {
+        b.iter(|| black_box(run_study(&study, 7, 0..BATCH, &job, scalar).unwrap().len()))
+    });
+    let one = Control {
+        threads: Some(1),
+        ..Default::default()
+    };
+    for isa in [Isa::Portable, Isa::Avx2, Isa::Avx512] {
+        if isa > Isa::detected() {
+            continue;
+        }
+        simd::set_isa_cap(Some(isa));
+        g.bench_function(BenchmarkId::new("release_lanes_isa", isa.name()), |b| {
+            b.iter(|| black_box(run_samples(&samples, &job, one).unwrap().len()))
+        });
+        g.bench_function(BenchmarkId::new("hand_shake_lanes_isa", isa.name()), |b| {
+            b.iter(|| black_box(run_study(&study, 7, 0..BATCH, &job, one).unwrap().len()))
+        });
+    }
+    simd::set_isa_cap(None);
     g.finish();
 }
 

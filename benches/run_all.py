@@ -463,6 +463,21 @@ def targets_section(k: dict[str, Any]) -> str:
         if r1 and r2:
             s = r2 / r1
             add(f"{what}: 2 threads vs 1", f"{s:.2f}×", "≥ 1.8×", s >= TARGETS["mc_scaling"])
+    for what, lanes, scalar in [
+        ("releases", "rate:montecarlo_5s/release_run_samples_threads/1",
+         "rate:montecarlo_5s/release_scalar_threads/1"),
+        ("hand shake", "rate:montecarlo_5s/hand_shake_study_threads/1",
+         "rate:montecarlo_5s/hand_shake_scalar_threads/1"),
+    ]:  # fmt: skip
+        if k.get(lanes) and k.get(scalar):
+            r = k[lanes] / k[scalar]
+            add(f"SIMD lanes vs scalar engine, {what}, 1 thread (Rust)", f"{r:.2f}×", "> 1×", r > 1)
+    for isa in ("portable", "avx2", "avx512f"):
+        r = k.get(f"rate:montecarlo_5s/release_lanes_isa/{isa}")
+        if r:
+            target, goal = ("≈ 10,000", 10_000) if isa != "portable" else ("≥ 4,700", 4_700)
+            add(f"lanes capped at {isa}: releases/s, 1 thread (Rust)", f"{r:,.0f}", target,
+                r >= goal)  # fmt: skip
     for stem, what in [
         ("test_mc_gimbal_rs_run_batch", "run_batch, releases (Python)"),
         ("test_mc_gimbal_rs_monte_carlo", "monte_carlo, hand shake (Python)"),

@@ -64,6 +64,37 @@ def test_mc_gimbal_rs_run_batch(benchmark, threads):
             res["nfev"].mean())  # fmt: skip
 
 
+@pytest.mark.benchmark(group="monte_carlo")
+def test_mc_gimbal_rs_run_batch_scalar(benchmark):
+    """The same batch on the scalar engine (one sample at a time): what the SIMD lanes gain."""
+    mc = _mc_module()
+
+    def run():
+        return mc.run_batch(PARAMS, Y0S[:, :3], Y0S[:, 3:], t_end=pb.T_END, rtol=pb.RTOL,
+                            atol=pb.ATOL, threads=1, engine="scalar")  # fmt: skip
+
+    res = benchmark.pedantic(run, rounds=3, iterations=1, warmup_rounds=1)
+    assert res.ok.all()
+    _record(benchmark, "gimbal_rs.montecarlo.run_batch, engine='scalar', 1 thread", len(Y0S), 1,
+            res["nfev"].mean())  # fmt: skip
+
+
+@pytest.mark.benchmark(group="monte_carlo_hand_shake")
+def test_mc_gimbal_rs_monte_carlo_scalar(benchmark):
+    """The hand-shake study on the scalar engine, for the lanes' gain."""
+    n = pb.MC_N
+    balanced = gimbal_rs.GimbalParams.balanced()
+
+    def run():
+        return gimbal_rs.monte_carlo(balanced, n, seed=1, t_end=pb.T_END, rtol=pb.RTOL,
+                                     atol=pb.ATOL, threads=1, engine="scalar")  # fmt: skip
+
+    res = benchmark.pedantic(run, rounds=3, iterations=1, warmup_rounds=1)
+    assert res.ok.all()
+    _record(benchmark, "gimbal_rs.monte_carlo (hand shake), engine='scalar', 1 thread", n, 1,
+            res["nfev"].mean())  # fmt: skip
+
+
 @pytest.mark.benchmark(group="monte_carlo_hand_shake")
 @pytest.mark.parametrize("threads", [1, 2])
 def test_mc_gimbal_rs_monte_carlo(benchmark, threads):

@@ -154,8 +154,10 @@ def test_balanced_point_mass_camera_is_refused_with_the_coordinate_and_fix():
     [
         (lambda: g.simulate(g.GimbalParams(), [np.nan, 0, 0], QD0, (0, 1)), r"q0\[0\] \(rho\)"),
         (lambda: g.simulate(g.GimbalParams(), [0, 0], QD0, (0, 1)), "3 coordinates"),
-        (lambda: g.simulate(g.GimbalParams(), Q0, QD0, (0, 1), base=g.ForceDrivenBase()),
-         "4 coordinates"),
+        (
+            lambda: g.simulate(g.GimbalParams(), Q0, QD0, (0, 1), base=g.ForceDrivenBase()),
+            "4 coordinates",
+        ),
         (lambda: g.GimbalParams(m2=-1.0), "m2"),
         (lambda: g.GimbalParams(mc=0.0), "mc"),
         (lambda: g.GimbalParams(Ic=np.diag([1.0, 1.0, 3.0])), "triangle"),

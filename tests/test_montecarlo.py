@@ -209,11 +209,29 @@ def test_recorded_motion_table_plays_through_splines(tmp_path):
         ({"stats_at": "t_eval"}, "t_eval"),
         ({"trajectories": True}, "t_eval"),
         ({"initial": "rest"}, "Initial"),
+        ({"engine": "gpu"}, "expected 'lanes' or 'scalar'"),
     ],
 )
 def test_config_errors_are_clear(kwargs, match):
     with pytest.raises(InvalidParameterError, match=match):
         mc.monte_carlo(BAL, 2, **kwargs)
+
+
+def test_lanes_and_scalar_engine_agree():
+    """The SIMD lanes (default) and the one-at-a-time engine integrate the same equations with
+    the same step control: on a damped hand shake (not chaotic over 1 s) every statistic agrees
+    to the tolerance, whichever lanes the samples shared."""
+    kw = {"t_end": 1.0, "seed": 3, "vary": {"mc": mc.uniform(0.6, 1.0)}, "damping": 0.01}
+    lanes = mc.monte_carlo(BAL, 19, **kw)
+    scalar = mc.monte_carlo(BAL, 19, engine="scalar", **kw)
+    assert lanes.meta["engine"] == "lanes" and scalar.meta["engine"] == "scalar"
+    assert lanes.meta["lane_isa"] in ("avx512f", "avx2", "portable")
+    assert lanes.ok.all() and scalar.ok.all()
+    for name in g._core.MC_STAT_NAMES:
+        np.testing.assert_allclose(lanes[name], scalar[name], rtol=1e-5, atol=1e-8, err_msg=name)
+    # A sample's result does not depend on its neighbours in the lanes.
+    one = mc.monte_carlo(BAL, 1, start=11, **kw)
+    _same(lanes, one, rows=slice(11, 12))
 
 
 def test_component_errors_are_clear():
