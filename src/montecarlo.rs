@@ -8,6 +8,10 @@
 //! in the integrator's loop, at every accepted step (no extra evaluations: the right-hand side
 //! caches what the statistics need) or at the output times; memory stays O(N) unless
 //! trajectories are asked for.
+//!
+//! Samples run 8 at a time in SIMD lanes (`lanes`, over `lane_model`'s equations), each lane
+//! with its own step size; `Control::scalar` runs them one at a time on the scalar integrator
+//! instead, which force-driven bases and time-varying torques always use.
 
 pub mod disturbance;
 pub mod equilibrium;
