@@ -168,10 +168,6 @@ impl V {
         V(F::zero(), F::zero(), F::zero())
     }
     #[inline(always)]
-    pub fn splat(x: f64, y: f64, z: f64) -> V {
-        V(F::splat(x), F::splat(y), F::splat(z))
-    }
-    #[inline(always)]
     pub fn dot(&self, o: &V) -> F {
         self.0 * o.0 + self.1 * o.1 + self.2 * o.2
     }
@@ -273,6 +269,13 @@ pub fn sin_cos1(x: f64) -> (f64, f64) {
     if !(x.abs() <= SIN_COS_LIMIT) {
         return x.sin_cos();
     }
+    reduced_sin_cos(x)
+}
+
+/// fdlibm's kernels after the Cody-Waite reduction, for |x| <= SIN_COS_LIMIT (branch-free, so
+/// that a loop over lanes vectorises).
+#[inline(always)]
+fn reduced_sin_cos(x: f64) -> (f64, f64) {
     let v = x * std::f64::consts::FRAC_2_PI + ROUND_MAGIC;
     let quadrant = v.to_bits();
     let n = v - ROUND_MAGIC;
@@ -285,11 +288,9 @@ pub fn sin_cos1(x: f64) -> (f64, f64) {
         w + (((1.0 - w) - hz) + z * z * (C1 + z * (C2 + z * (C3 + z * (C4 + z * (C5 + z * C6))))));
     // Quadrant n mod 4: 1 swaps sin and cos; sin is negated in 2 and 3, cos in 1 and 2.
     let (a, b) = if quadrant & 1 == 1 { (c, s) } else { (s, c) };
-    let sign_s = (quadrant & 2) << 62;
-    let sign_c = ((quadrant + 1) & 2) << 62;
     (
-        f64::from_bits(a.to_bits() ^ sign_s),
-        f64::from_bits(b.to_bits() ^ sign_c),
+        f64::from_bits(a.to_bits() ^ ((quadrant & 2) << 62)),
+        f64::from_bits(b.to_bits() ^ (((quadrant + 1) & 2) << 62)),
     )
 }
 
@@ -303,23 +304,7 @@ pub fn sin_cos(x: F) -> (F, F) {
         far |= x.0[i].abs() > SIN_COS_LIMIT;
     }
     for i in 0..W {
-        // The same steps as `sin_cos1`, written out so that they vectorise.
-        let xi = x.0[i];
-        let v = xi * std::f64::consts::FRAC_2_PI + ROUND_MAGIC;
-        let quadrant = v.to_bits();
-        let n = v - ROUND_MAGIC;
-        let r = ((xi - n * PIO2_1) - n * PIO2_2) - n * PIO2_3;
-        let z = r * r;
-        let si = r + r * z * (S1 + z * (S2 + z * (S3 + z * (S4 + z * (S5 + z * S6)))));
-        let hz = 0.5 * z;
-        let w = 1.0 - hz;
-        let ci = w
-            + (((1.0 - w) - hz)
-                + z * z * (C1 + z * (C2 + z * (C3 + z * (C4 + z * (C5 + z * C6))))));
-        let odd = quadrant & 1 == 1;
-        let (a, b) = if odd { (ci, si) } else { (si, ci) };
-        s[i] = f64::from_bits(a.to_bits() ^ ((quadrant & 2) << 62));
-        c[i] = f64::from_bits(b.to_bits() ^ (((quadrant + 1) & 2) << 62));
+        (s[i], c[i]) = reduced_sin_cos(x.0[i]);
     }
     if far {
         for i in 0..W {

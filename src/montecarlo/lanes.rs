@@ -734,7 +734,7 @@ impl<'a> Engine<'a> {
             self.f[c].blend(&accepted, f_new[c]);
         }
         self.t.blend(&accepted, t_new);
-        if job.stats_at == StatsAt::Steps {
+        if job.stats_at == StatsAt::Steps && accepted.iter().any(|a| *a) {
             self.stat.push(
                 &accepted,
                 t_new,
