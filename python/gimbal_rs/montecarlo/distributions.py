@@ -1,0 +1,170 @@
+"""The laws of the scalars a study draws: fixed, uniform, normal, truncated normal, lognormal,
+triangular and choice, checked by the core's own rules."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .. import _core
+from ..errors import InvalidParameterError
+from ..params import GimbalParams
+from ._spec import _job
+
+
+@dataclass(frozen=True)
+class Distribution:
+    """The law of one scalar. Build with :func:`normal`, :func:`uniform`, :func:`truncnormal`,
+    :func:`lognormal`, :func:`triangular`, :func:`choice` or :func:`fixed`."""
+
+    kind: str
+    args: tuple[float, ...]
+
+    def spec(self) -> tuple[str, list[float]]:
+        return (self.kind, [float(a) for a in self.args])
+
+    @property
+    def is_fixed(self) -> bool:
+        return self.kind == "fixed"
+
+    def to_dict(self) -> dict[str, Any]:
+        names = _DIST_ARGS.get(self.kind)
+        if names is None:
+            return {"dist": self.kind, "values": list(self.args)}
+        return {"dist": self.kind, **dict(zip(names, self.args, strict=True))}
+
+
+_DIST_ARGS = {
+    "fixed": ("value",),
+    "uniform": ("low", "high"),
+    "normal": ("mean", "sd"),
+    "truncnormal": ("mean", "sd", "low", "high"),
+    "lognormal": ("mu", "sigma"),
+    "triangular": ("low", "mode", "high"),
+}
+
+
+def _check(d: Distribution, what: str = "distribution") -> Distribution:
+    # The core validates the same rules; checking here names the config key early.
+    try:
+        _core.mc_study({**_minimal_spec(), "vary": [(0, 1, what, d.spec())]}, 0, 0, 0, threads=1)
+    except InvalidParameterError as e:
+        raise InvalidParameterError(str(e)) from None
+    return d
+
+
+def fixed(value: float) -> Distribution:
+    return Distribution("fixed", (float(value),))
+
+
+def uniform(low: float, high: float) -> Distribution:
+    return _check(Distribution("uniform", (float(low), float(high))))
+
+
+def normal(mean: float, sd: float) -> Distribution:
+    return _check(Distribution("normal", (float(mean), float(sd))))
+
+
+def truncnormal(
+    mean: float, sd: float, low: float = -math.inf, high: float = math.inf
+) -> Distribution:
+    """Normal(mean, sd) restricted to [low, high]."""
+    return _check(Distribution("truncnormal", (float(mean), float(sd), float(low), float(high))))
+
+
+def lognormal(median: float, sigma: float) -> Distribution:
+    """exp(N(log(median), sigma)): positive, with the given median."""
+    if not median > 0:
+        raise InvalidParameterError(f"lognormal: median = {median!r} must be > 0")
+    return _check(Distribution("lognormal", (math.log(median), float(sigma))))
+
+
+def triangular(low: float, mode: float, high: float) -> Distribution:
+    return _check(Distribution("triangular", (float(low), float(mode), float(high))))
+
+
+def choice(values: Sequence[float]) -> Distribution:
+    """One of ``values``, each equally likely."""
+    return _check(Distribution("choice", tuple(float(v) for v in values)))
+
+
+def as_distribution(value: object, name: str = "value") -> Distribution:
+    """A distribution from a number (fixed), a :class:`Distribution`, or a config table such as
+    ``{dist = "normal", mean = 0.8, sd = 0.05}`` / ``{dist = "choice", values = [...]}``."""
+    if isinstance(value, Distribution):
+        return value
+    if isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool):
+        return fixed(float(value))
+    if isinstance(value, Mapping):
+        kind = value.get("dist")
+        if kind == "choice":
+            extra = set(value) - {"dist", "values"}
+            if extra or "values" not in value:
+                raise InvalidParameterError(
+                    f"{name}: a choice takes `values` only, got {dict(value)}"
+                )
+            return _named(choice, name, value["values"])
+        if kind == "lognormal" and "median" in value:
+            return _named(lognormal, name, value["median"], value.get("sigma", math.nan))
+        if kind not in _DIST_ARGS:
+            raise InvalidParameterError(
+                f"{name}: unknown distribution {kind!r}; expected one of "
+                f"{', '.join([*_DIST_ARGS, 'choice'])} (as `dist = ...`)"
+            )
+        names = _DIST_ARGS[kind]
+        extra = set(value) - {"dist", *names}
+        optional = {"low": -math.inf, "high": math.inf} if kind == "truncnormal" else {}
+        missing = [n for n in names if n not in value and n not in optional]
+        if extra or missing:
+            raise InvalidParameterError(
+                f"{name}: a {kind} distribution takes {', '.join(names)}; "
+                + (f"unknown {sorted(extra)}" if extra else f"missing {missing}")
+            )
+        args = tuple(float(value.get(n, optional.get(n, math.nan))) for n in names)
+        return _named(lambda *a: _check(Distribution(kind, a), name), name, *args)
+    raise InvalidParameterError(
+        f"{name}: expected a number or a distribution table (e.g. {{dist = 'normal', mean = 0.8, "
+        f"sd = 0.05}}), got {value!r}"
+    )
+
+
+def _named(fn: Callable[..., Distribution], name: str, *args: Any) -> Distribution:
+    try:
+        return fn(*args)
+    except InvalidParameterError as e:
+        raise InvalidParameterError(f"{name}: {e}") from None
+    except (TypeError, ValueError) as e:
+        raise InvalidParameterError(f"{name}: {e}") from None
+
+
+def _scale(d: Distribution, k: float) -> Distribution:
+    if d.kind == "lognormal":
+        return Distribution("lognormal", (d.args[0] + math.log(k), d.args[1]))
+    if d.kind == "normal":
+        return Distribution("normal", (d.args[0] * k, d.args[1] * abs(k)))
+    if d.kind == "truncnormal":
+        m, s, lo, hi = d.args
+        lo2, hi2 = sorted((lo * k, hi * k))
+        return Distribution("truncnormal", (m * k, s * abs(k), lo2, hi2))
+    if d.kind == "choice":
+        return Distribution("choice", tuple(a * k for a in d.args))
+    if d.kind in ("uniform", "triangular") and k < 0:
+        return Distribution(d.kind, tuple(sorted(a * k for a in d.args)))
+    return Distribution(d.kind, tuple(a * k for a in d.args))
+
+
+def _minimal_spec() -> dict[str, Any]:
+    from .initial import Initial  # initial.py builds on this module
+
+    return {
+        "params": GimbalParams.balanced().to_array().tolist(),
+        "vary": [],
+        "components": [],
+        "recorded": None,
+        "initial": Initial(mode="given").spec(),
+        **_job(1.0, None, "steps", False, 1e-6, 1e-9, None, math.inf, 1_000_000),
+    }

@@ -1,0 +1,247 @@
+"""The hand's motion: band-limited components, their default set and recorded motion tables
+(see the package docs for the default components and their sources)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ..errors import InvalidParameterError
+from ._spec import _DEG, _G, CHANNELS, _key
+from .distributions import Distribution, _scale, as_distribution, fixed, triangular, uniform
+
+
+@dataclass(frozen=True)
+class Component:
+    """One band-limited component of the hand's motion.
+
+    ``kind`` is ``"band"`` (``terms`` sines, frequencies uniform in ``band`` Hz, random weights),
+    ``"harmonics"`` (a ``fundamental`` drawn once per sample, shared by the channels, and its
+    ``harmonics`` as (multiple, relative amplitude) pairs) or ``"constant"`` (an offset, e.g. a
+    mean tilt). ``amplitude`` is drawn independently per channel; ``quantity`` says whether it is
+    a displacement (m, rad) or an acceleration (m/s^2, rad/s^2) bound.
+    """
+
+    name: str
+    channels: tuple[str, ...]
+    amplitude: Distribution
+    kind: str = "band"
+    band: tuple[float, float] = (1.0, 2.0)
+    terms: int = 3
+    fundamental: Distribution | None = None
+    harmonics: tuple[tuple[float, float], ...] = ((1.0, 1.0),)
+    quantity: str = "displacement"
+
+    def __post_init__(self) -> None:
+        where = f"disturbance.{self.name}"
+        chans = (self.channels,) if isinstance(self.channels, str) else tuple(self.channels)
+        bad = [c for c in chans if c not in CHANNELS]
+        if bad or not chans:
+            raise InvalidParameterError(
+                f"{where}.channels = {list(chans)}: expected names from {', '.join(CHANNELS)}"
+            )
+        object.__setattr__(self, "channels", chans)
+        if self.kind not in ("band", "harmonics", "constant"):
+            raise InvalidParameterError(
+                f"{where}.kind = {self.kind!r}: expected 'band', 'harmonics' or 'constant'"
+            )
+        if self.quantity not in ("displacement", "acceleration"):
+            raise InvalidParameterError(
+                f"{where}.quantity = {self.quantity!r}: expected 'displacement' or 'acceleration'"
+            )
+        object.__setattr__(self, "amplitude", as_distribution(self.amplitude, f"{where}.amplitude"))
+        lo, hi = (float(x) for x in self.band)
+        if self.kind == "band" and not (0 < lo <= hi < math.inf):
+            raise InvalidParameterError(f"{where}.band = [{lo}, {hi}]: needs 0 < low <= high (Hz)")
+        object.__setattr__(self, "band", (lo, hi))
+        if self.kind == "band" and not (isinstance(self.terms, int) and 1 <= self.terms <= 64):
+            raise InvalidParameterError(f"{where}.terms = {self.terms!r}: expected 1..64")
+        if self.kind == "harmonics":
+            if self.fundamental is None:
+                raise InvalidParameterError(f"{where}: a harmonics component needs `fundamental`")
+            object.__setattr__(
+                self, "fundamental", as_distribution(self.fundamental, f"{where}.fundamental")
+            )
+            hs = tuple((float(m), float(r)) for m, r in self.harmonics)
+            if not hs or any(not (m > 0 and r >= 0) for m, r in hs) or sum(r for _, r in hs) <= 0:
+                raise InvalidParameterError(
+                    f"{where}.harmonics = {self.harmonics!r}: give [multiple > 0, relative "
+                    "amplitude >= 0] pairs, not all zero"
+                )
+            object.__setattr__(self, "harmonics", hs)
+
+    def spec(self) -> dict[str, Any]:
+        if self.kind == "band":
+            freq = ("band", [self.band[0], self.band[1], float(self.terms)])
+        elif self.kind == "harmonics":
+            freq = ("harmonics", [x for mr in self.harmonics for x in mr])
+        else:
+            freq = ("constant", [])
+        return {
+            "name": self.name,
+            "key": _key(f"disturbance.{self.name}"),
+            "channels": [CHANNELS.index(c) for c in self.channels],
+            "freq": freq,
+            "fundamental": (self.fundamental or fixed(0.0)).spec(),
+            "amplitude": self.amplitude.spec(),
+            "quantity": self.quantity,
+        }
+
+    def scaled(self, k: float) -> Component:
+        """The same component with its amplitude law scaled by ``k``."""
+        return replace(self, amplitude=_scale(self.amplitude, k))
+
+    def to_dict(self) -> dict[str, Any]:
+        d: dict[str, Any] = {
+            "channels": list(self.channels),
+            "kind": self.kind,
+            "amplitude": self.amplitude.to_dict(),
+            "quantity": self.quantity,
+        }
+        if self.kind == "band":
+            d.update(band=list(self.band), terms=self.terms)
+        if self.kind == "harmonics":
+            assert self.fundamental is not None
+            d.update(
+                fundamental=self.fundamental.to_dict(), harmonics=[list(h) for h in self.harmonics]
+            )
+        return d
+
+
+def _default_components() -> tuple[Component, ...]:
+    return (
+        Component(
+            "tremor",
+            ("px", "py", "pz"),
+            triangular(0.0015 * _G, 0.01 * _G, 0.035 * _G),
+            band=(6.0, 12.0),
+            terms=3,
+            quantity="acceleration",
+        ),
+        Component(
+            "hold",
+            ("roll", "pitch", "yaw"),
+            uniform(0.1 * _DEG, 0.5 * _DEG),
+            band=(2.0, 4.0),
+            terms=3,
+        ),
+        Component(
+            "walking",
+            ("pz",),
+            uniform(0.01, 0.025),
+            kind="harmonics",
+            fundamental=uniform(1.7, 2.2),
+            harmonics=((1.0, 1.0), (2.0, 0.25), (3.0, 0.1)),
+        ),
+        Component(
+            "rotation",
+            ("roll", "pitch", "yaw"),
+            uniform(1.0 * _DEG, 4.0 * _DEG),
+            band=(0.1, 1.0),
+            terms=2,
+        ),
+    )
+
+
+@dataclass(frozen=True)
+class DisturbanceModel:
+    """The hand's motion: components (see the module docs) and an optional recorded table.
+
+    ``DisturbanceModel.default()`` is tremor + holding/shutter + walking + slow rotations;
+    ``.standing()`` drops walking; ``.none()`` holds the handle still.
+    """
+
+    components: tuple[Component, ...] = field(default_factory=_default_components)
+    recorded: tuple[Any, ...] | None = None
+
+    def __post_init__(self) -> None:
+        comps = tuple(self.components)
+        names = [c.name for c in comps]
+        if len(set(names)) != len(names):
+            raise InvalidParameterError(f"disturbance: component names must be unique: {names}")
+        object.__setattr__(self, "components", comps)
+        if self.recorded is not None and len(self.recorded) != 6:
+            raise InvalidParameterError("disturbance.recorded: expected 6 channel profiles")
+
+    @classmethod
+    def default(cls) -> DisturbanceModel:
+        return cls()
+
+    @classmethod
+    def standing(cls) -> DisturbanceModel:
+        return cls().without("walking")
+
+    @classmethod
+    def none(cls) -> DisturbanceModel:
+        return cls(components=())
+
+    def without(self, *names: str) -> DisturbanceModel:
+        unknown = set(names) - {c.name for c in self.components}
+        if unknown:
+            raise InvalidParameterError(f"disturbance: no component {sorted(unknown)}")
+        return replace(self, components=tuple(c for c in self.components if c.name not in names))
+
+    def with_component(self, comp: Component) -> DisturbanceModel:
+        """Add ``comp``, or replace the component of the same name."""
+        rest = tuple(c for c in self.components if c.name != comp.name)
+        return replace(self, components=(*rest, comp))
+
+    def scaled(self, k: float) -> DisturbanceModel:
+        """Every component's amplitude scaled by ``k`` (the recorded motion is kept)."""
+        return replace(self, components=tuple(c.scaled(k) for c in self.components))
+
+    def component(self, name: str) -> Component:
+        for c in self.components:
+            if c.name == name:
+                return c
+        raise KeyError(name)
+
+    def spec(self) -> tuple[list[dict[str, Any]], list[Any] | None]:
+        rec = None if self.recorded is None else [p.spec() for p in self.recorded]
+        return [c.spec() for c in self.components], rec
+
+    def to_dict(self) -> dict[str, Any]:
+        d: dict[str, Any] = {c.name: c.to_dict() for c in self.components}
+        if self.recorded is not None:
+            d["recorded"] = "(table)"
+        return d
+
+
+def recorded_motion(source: str | Path | ArrayLike, *, angle_unit: str = "rad") -> tuple[Any, ...]:
+    """Six spline profiles (px, py, pz, roll, pitch, yaw) from a recorded motion table: a CSV
+    file with a header ``t, px, py, pz, roll, pitch, yaw`` (m, and rad or deg per
+    ``angle_unit``), or an array (m, 7) in that column order. Pass the result as
+    ``DisturbanceModel(recorded=...)`` (with ``components=()`` to play it alone)."""
+    from .. import profiles
+
+    if isinstance(source, (str, Path)):
+        try:
+            data = np.genfromtxt(source, delimiter=",", names=True, dtype=np.float64)
+        except (OSError, ValueError) as e:
+            raise InvalidParameterError(f"recorded motion {source}: {e}") from None
+        names = data.dtype.names or ()
+        missing = [c for c in ("t", *CHANNELS) if c not in names]
+        if missing:
+            raise InvalidParameterError(
+                f"recorded motion {source}: missing column(s) {missing}; the header must name "
+                f"t, {', '.join(CHANNELS)}"
+            )
+        cols: Any = data  # a structured array, indexed by column name
+        table = np.stack([np.atleast_1d(cols[c]) for c in ("t", *CHANNELS)], axis=1)
+    else:
+        table = np.asarray(source, dtype=np.float64)
+        if table.ndim != 2 or table.shape[1] != 7:
+            raise InvalidParameterError(
+                f"recorded motion: expected an array (m, 7) of t, {', '.join(CHANNELS)}; got "
+                f"shape {table.shape}"
+            )
+    if angle_unit not in ("rad", "deg"):
+        raise InvalidParameterError(f"angle_unit = {angle_unit!r}: expected 'rad' or 'deg'")
+    k = _DEG if angle_unit == "deg" else 1.0
+    t = table[:, 0]
+    return tuple(profiles.spline(t, table[:, 1 + j] * (k if j >= 3 else 1.0)) for j in range(6))

@@ -1,0 +1,36 @@
+"""The names of the parameters a study can vary and their index in the core's flat layout."""
+
+from __future__ import annotations
+
+from ..errors import InvalidParameterError
+
+_SCALARS = ("m1", "m2", "m3", "mc", "L1a", "L1b", "L2a", "L2b", "Lcam", "Hcam", "g", "h0")
+_ARRAYS = {
+    "camera_offset": (12, (3,)),
+    "I2": (15, (3, 3)),
+    "I3": (24, (3, 3)),
+    "Ic": (33, (3, 3)),
+    "damping": (42, (3,)),
+}
+_AXES = {"x": 0, "y": 1, "z": 2, "rho": 0, "phi": 1, "psi": 2}
+
+
+def param_index(name: str) -> int:
+    """Index of a parameter in the flat layout: ``"mc"``, ``"camera_offset[0]"`` (or
+    ``"camera_offset.x"``), ``"damping[1]"`` (or ``"damping.phi"``), ``"Ic[2,2]"``."""
+    if name in _SCALARS:
+        return _SCALARS.index(name)
+    base, _, rest = name.replace("]", "").replace("[", ".").partition(".")
+    if base in _ARRAYS and rest:
+        off, shape = _ARRAYS[base]
+        parts = [p.strip() for p in rest.replace(",", ".").split(".") if p.strip()]
+        try:
+            idx = [_AXES[p] if p in _AXES else int(p) for p in parts]
+        except ValueError:
+            idx = []
+        if len(idx) == len(shape) and all(0 <= i < n for i, n in zip(idx, shape, strict=True)):
+            return off + (idx[0] if len(idx) == 1 else idx[0] * 3 + idx[1])
+    raise InvalidParameterError(
+        f"vary: unknown parameter {name!r}; expected one of {', '.join(_SCALARS)}, "
+        "camera_offset[i], damping[i] (or .x/.y/.z, .rho/.phi/.psi), I2[i,j], I3[i,j], Ic[i,j]"
+    )

@@ -1,0 +1,38 @@
+"""A progress bar for long batches."""
+
+from __future__ import annotations
+
+import sys
+from typing import Any
+
+
+class _Progress:
+    """tqdm when installed, else one self-overwriting stderr line."""
+
+    def __init__(self, total: int, label: str):
+        self.total, self.label, self.last = total, label, -1
+        try:
+            from tqdm import tqdm  # type: ignore[import-untyped]
+
+            self.bar: Any = tqdm(total=total, desc=label, unit="sample", leave=True)
+        except ImportError:
+            self.bar = None
+
+    def __call__(self, done: int, total: int | None = None) -> None:
+        if self.bar is not None:
+            self.bar.update(done - max(self.last, 0))
+        elif done != self.last:
+            pct = 100.0 * done / max(self.total, 1)
+            print(
+                f"\r{self.label}: {done}/{self.total} samples ({pct:.0f}%)",
+                end="",
+                file=sys.stderr,
+                flush=True,
+            )
+        self.last = done
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+        elif self.last >= 0:
+            print(file=sys.stderr, flush=True)

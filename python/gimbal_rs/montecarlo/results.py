@@ -1,0 +1,212 @@
+"""A batch's results: the per-sample table, its statistics, and Parquet files."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import GimbalError
+from ._spec import STATUS, FloatArray
+
+
+class MonteCarloInterrupted(KeyboardInterrupt):
+    """Ctrl-C (or a progress callback's KeyboardInterrupt) stopped a batch; ``.result`` holds
+    every sample that finished (the others have status ``not_run``)."""
+
+    def __init__(self, result: MonteCarloResult):
+        done = int(np.sum(result.table["status"] != STATUS["not_run"]))
+        super().__init__(f"Monte Carlo interrupted: {done} of {len(result)} samples finished")
+        self.result = result
+
+
+@dataclass(eq=False)
+class MonteCarloResult:
+    """A batch's results: one row per sample.
+
+    ``table`` is a dict of equal-length numpy arrays: ``sample``, ``status``, ``message``, the
+    statistics (module docs), ``isolation`` (camera_rotation_max / handle_rotation_max), the
+    integrator counters, the initial state ``q0_rho`` ... ``qd0_psi`` and the drawn parameters
+    (``param.<name>``). ``trajectories`` (n, len(t_eval), k) with columns
+    ``trajectory_names`` when asked for.
+    """
+
+    table: dict[str, NDArray[Any]]
+    meta: dict[str, Any] = field(default_factory=dict)
+    trajectories: FloatArray | None = None
+    trajectory_names: tuple[str, ...] = ()
+    t_eval: FloatArray | None = None
+    interrupted: bool = False
+
+    def __len__(self) -> int:
+        return len(self.table["sample"])
+
+    def __repr__(self) -> str:
+        ok = int(np.sum(self.ok))
+        traj = "" if self.trajectories is None else f", trajectories {self.trajectories.shape}"
+        return (
+            f"MonteCarloResult({self.meta.get('label', 'monte carlo')!r}: {len(self)} samples, "
+            f"{ok} succeeded, seed {self.meta.get('seed')}{traj}"
+            f"{', interrupted' if self.interrupted else ''})"
+        )
+
+    def __getitem__(self, column: str) -> NDArray[Any]:
+        return self.table[column]
+
+    @property
+    def columns(self) -> tuple[str, ...]:
+        return tuple(self.table)
+
+    @property
+    def ok(self) -> NDArray[np.bool_]:
+        """Mask of the samples that succeeded."""
+        return self.table["status"] == 0
+
+    @property
+    def failed(self) -> dict[int, str]:
+        """{sample: message} of the samples that failed (not those left unrun)."""
+        st = self.table["status"]
+        bad = (st != 0) & (st != STATUS["not_run"])
+        return {
+            int(i): str(m)
+            for i, m in zip(self.table["sample"][bad], self.table["message"][bad], strict=True)
+        }
+
+    def percentiles(self, column: str, q: Sequence[float] = (5, 50, 95)) -> FloatArray:
+        """Percentiles of a statistic over the successful samples."""
+        v = np.asarray(self.table[column], dtype=np.float64)[self.ok]
+        return np.percentile(v, q) if v.size else np.full(len(q), np.nan)
+
+    def summary(
+        self, columns: Sequence[str] | None = None, q: Sequence[float] = (5, 50, 95)
+    ) -> dict[str, dict[str, float]]:
+        """{column: {"mean": .., "p5": .., "p50": .., "p95": ..}} over the successful samples."""
+        cols = columns or [c for c in _STAT_COLUMNS if c in self.table]
+        out = {}
+        for c in cols:
+            v = np.asarray(self.table[c], dtype=np.float64)[self.ok]
+            row = {"mean": float(v.mean()) if v.size else math.nan}
+            row.update(
+                {f"p{g:g}": float(x) for g, x in zip(q, self.percentiles(c, q), strict=True)}
+            )
+            out[c] = row
+        return out
+
+    def to_structured(self) -> NDArray[Any]:
+        """The table as a numpy structured array (messages as fixed-width strings)."""
+        dtypes: list[tuple[str, Any]] = []
+        for k, v in self.table.items():
+            if v.dtype.kind in "OU":
+                width = max(1, max((len(str(s)) for s in v), default=1))
+                dtypes.append((k, f"U{width}"))
+            else:
+                dtypes.append((k, v.dtype))
+        out = np.empty(len(self), dtype=dtypes)
+        for k, v in self.table.items():
+            out[k] = v
+        return out
+
+    def to_pandas(self) -> Any:
+        """The table as a pandas DataFrame (needs pandas: ``pip install gimbal_rs[mc]``)."""
+        try:
+            import pandas as pd
+        except ImportError:  # pragma: no cover - pandas is in the mc extra
+            raise GimbalError("to_pandas needs pandas: pip install 'gimbal_rs[mc]'") from None
+        df = pd.DataFrame({k: v for k, v in self.table.items()})
+        df.attrs["gimbal_rs"] = self.meta
+        return df
+
+    def save_parquet(self, path: str | Path) -> Path:
+        """Write the table (and the study's metadata) to a Parquet file (needs pyarrow).
+        Trajectories are not written: save them with ``np.save``."""
+        pa, pq = _pyarrow()
+        cols = {
+            k: pa.array(v.tolist() if v.dtype.kind == "O" else v) for k, v in self.table.items()
+        }
+        meta = {**self.meta, "interrupted": self.interrupted}
+        table = pa.table(cols).replace_schema_metadata(
+            {b"gimbal_rs": json.dumps(meta, default=_jsonable).encode()}
+        )
+        p = Path(path)
+        pq.write_table(table, p)
+        return p
+
+
+def _jsonable(o: object) -> object:
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.integer, np.floating)):
+        return o.item()
+    return str(o)
+
+
+def _pyarrow() -> tuple[Any, Any]:
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:  # pragma: no cover - pyarrow is in the mc extra
+        raise GimbalError("Parquet files need pyarrow: pip install 'gimbal_rs[mc]'") from None
+    return pa, pq
+
+
+def load_parquet(path: str | Path) -> MonteCarloResult:
+    """Read a table written by :meth:`MonteCarloResult.save_parquet`."""
+    _, pq = _pyarrow()
+    t = pq.read_table(Path(path))
+    md = t.schema.metadata or {}
+    meta = json.loads(md.get(b"gimbal_rs", b"{}"))
+    interrupted = bool(meta.pop("interrupted", False))
+    table: dict[str, NDArray[Any]] = {}
+    for name in t.column_names:
+        col = t.column(name)
+        if name == "message":
+            table[name] = np.array(col.to_pylist(), dtype=object)
+        else:
+            table[name] = col.to_numpy()
+    return MonteCarloResult(table=table, meta=meta, interrupted=interrupted)
+
+
+_STAT_COLUMNS = (
+    "camera_deviation_max",
+    "camera_rotation_max",
+    "camera_rate_rms",
+    "handle_rotation_max",
+    "handle_rate_rms",
+    "isolation",
+    "f_cam_peak",
+    "excursion_rho",
+    "excursion_phi",
+    "excursion_psi",
+    "lock_index_min",
+    "energy_change_max",
+)
+
+
+def _table(raw: dict[str, Any], drawn_names: Sequence[str]) -> dict[str, NDArray[Any]]:
+    t: dict[str, NDArray[Any]] = {
+        "sample": np.asarray(raw["index"], dtype=np.int64),
+        "status": np.asarray(raw["status"], dtype=np.int32),
+        "message": np.array(raw["message"], dtype=object),
+    }
+    stats = raw["stats"]
+    for j, name in enumerate(raw["stat_names"]):
+        t[name] = stats[:, j].copy()
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t["isolation"] = t["camera_rotation_max"] / t["handle_rotation_max"]
+    for k in ("t_final",):
+        t[k] = np.asarray(raw[k], dtype=np.float64)
+    for k in ("nfev", "n_accepted", "n_rejected"):
+        t[k] = np.asarray(raw[k], dtype=np.int64)
+    for j, a in enumerate(("rho", "phi", "psi")):
+        t[f"q0_{a}"] = raw["q0"][:, j].copy()
+    for j, a in enumerate(("rho", "phi", "psi")):
+        t[f"qd0_{a}"] = raw["qd0"][:, j].copy()
+    for j, name in enumerate(drawn_names):
+        t[f"param.{name}"] = raw["drawn"][:, j].copy()
+    return t

@@ -1,0 +1,252 @@
+"""The entry points: :func:`monte_carlo` (a hand-held study) and :func:`run_batch` (fully
+specified samples)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .. import _core
+from ..base import Base, FixedBase
+from ..errors import InvalidParameterError
+from ..params import GimbalParams
+from ._spec import _job, _key
+from .distributions import as_distribution
+from .hand import DisturbanceModel
+from .initial import Initial
+from .layout import param_index
+from .progress import _Progress
+from .results import MonteCarloInterrupted, MonteCarloResult, _table
+from .runners import _run_dask, _run_local
+
+#: Viscous joint damping of unpowered gimbal motors, N m s/rad (see the module docs).
+UNPOWERED_DAMPING = 0.002
+
+
+def _resolve_damping(params: GimbalParams, damping: object) -> GimbalParams:
+    if damping is None:
+        return params
+    if isinstance(damping, str):
+        if damping != "unpowered":
+            raise InvalidParameterError(
+                f"damping = {damping!r}: expected 'unpowered', None, a number or 3 numbers"
+            )
+        if np.any(np.asarray(params.damping) != 0):
+            return params
+        return params.replace(damping=(UNPOWERED_DAMPING,) * 3)
+    d = np.broadcast_to(np.asarray(damping, dtype=np.float64), (3,))
+    return params.replace(damping=tuple(d))
+
+
+def monte_carlo(
+    params: GimbalParams,
+    n: int,
+    *,
+    seed: int = 0,
+    disturbance: DisturbanceModel | None = None,
+    vary: Mapping[str, object] | None = None,
+    initial: Initial | None = None,
+    damping: object = "unpowered",
+    t_end: float = 5.0,
+    t_eval: ArrayLike | None = None,
+    stats_at: str = "steps",
+    trajectories: bool = False,
+    rtol: float = 1e-6,
+    atol: float | ArrayLike = 1e-9,
+    first_step: float | None = None,
+    max_step: float = math.inf,
+    max_steps: int = 1_000_000,
+    engine: str = "lanes",
+    start: int = 0,
+    threads: int | None = None,
+    chunk_size: int | None = None,
+    client: Any = None,
+    progress: bool | Callable[[int, int], object] = False,
+    label: str = "monte carlo",
+) -> MonteCarloResult:
+    """Run samples ``start .. start + n`` of a hand-held study in the Rust core, in parallel.
+
+    Parameters
+    ----------
+    params : nominal GimbalParams of the design.
+    n : number of samples.
+    seed : the study's seed; sample i depends only on (seed, i).
+    disturbance : the hand's motion (default :meth:`DisturbanceModel.default`).
+    vary : {parameter name: distribution} (see :func:`param_index` for names), e.g.
+        ``{"mc": normal(0.8, 0.05), "camera_offset[0]": uniform(-0.005, 0.005)}``.
+    initial : how each sample starts (default: at rest in its equilibrium).
+    damping : ``"unpowered"`` (default: :data:`UNPOWERED_DAMPING` on every joint, unless
+        ``params`` has damping of its own), ``None`` (``params`` as given), or values.
+    t_end : duration of each run, s.
+    t_eval : (m,) output times; needed for ``trajectories`` and ``stats_at="t_eval"``.
+    stats_at : ``"steps"`` (every accepted step, free) or ``"t_eval"``.
+    trajectories : also return (n, m, 16) trajectories at ``t_eval``.
+    rtol, atol, first_step, max_step, max_steps : integrator options, as in :func:`simulate`.
+    engine : ``"lanes"`` (default): samples stepped side by side in SIMD lanes, 8 at a time,
+        each with its own step size (AVX-512 or AVX2 where the CPU has them, chosen at run
+        time; the same numbers on any CPU). ``"scalar"``: one sample at a time, for comparison.
+        Both follow scipy's RK45 step-size control; their results agree to the tolerances
+        (their sines differ in the last bit, so chaotic samples part ways over long runs).
+    threads : rayon threads (default: all cores; per task on a Dask cluster, default 1).
+    chunk_size : samples per core call (default: all at once locally; about 4 chunks per
+        worker on Dask).
+    client : a ``dask.distributed.Client``: run the chunks on its workers (same results).
+    progress : True for a progress bar (tqdm if installed, else a stderr line), or a callable
+        ``(done, total)``; raising KeyboardInterrupt from it stops the batch like Ctrl-C.
+
+    Returns
+    -------
+    MonteCarloResult
+
+    Raises
+    ------
+    MonteCarloInterrupted
+        On Ctrl-C (within about 25 ms locally); ``.result`` keeps the finished samples.
+    InvalidParameterError
+        A bad configuration (before anything runs).
+    """
+    if not isinstance(params, GimbalParams):
+        raise InvalidParameterError(f"params must be a GimbalParams, got {type(params).__name__}")
+    if not isinstance(n, (int, np.integer)) or n < 0:
+        raise InvalidParameterError(f"n = {n!r}: expected an integer >= 0")
+    if not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**64:
+        raise InvalidParameterError(f"seed = {seed!r}: expected an integer in [0, 2**64)")
+    if not isinstance(start, (int, np.integer)) or start < 0:
+        raise InvalidParameterError(f"start = {start!r}: expected an integer >= 0")
+    if stats_at not in ("steps", "t_eval"):
+        raise InvalidParameterError(f"stats_at = {stats_at!r}: expected 'steps' or 't_eval'")
+    if not (isinstance(t_end, (int, float)) and 0 < t_end < math.inf):
+        raise InvalidParameterError(f"t_end = {t_end!r}: expected a duration > 0 (s)")
+    params = _resolve_damping(params, damping)
+    disturbance = DisturbanceModel.default() if disturbance is None else disturbance
+    if not isinstance(disturbance, DisturbanceModel):
+        raise InvalidParameterError("disturbance must be a DisturbanceModel")
+    initial = Initial() if initial is None else initial
+    if not isinstance(initial, Initial):
+        raise InvalidParameterError(
+            f"initial must be an Initial(mode=..., guess=..., q=..., qd=...), got {initial!r}"
+        )
+    vary = dict(vary or {})
+    names = list(vary)
+    varied = [
+        (param_index(k), _key(f"params.{k}"), f"vary.{k}", as_distribution(v, f"vary.{k}").spec())
+        for k, v in vary.items()
+    ]
+    te = None if t_eval is None else np.asarray(t_eval, dtype=np.float64).reshape(-1)
+    comps, rec = disturbance.spec()
+    spec: dict[str, Any] = {
+        "params": params.to_array().tolist(),
+        "vary": varied,
+        "components": comps,
+        "recorded": rec,
+        "initial": initial.spec(),
+        **_job(
+            t_end, te, stats_at, trajectories, rtol, atol, first_step, max_step, max_steps, engine
+        ),
+    }
+    meta = {
+        "label": label,
+        "seed": int(seed),
+        "start": int(start),
+        "n": int(n),
+        "params": params.to_dict(),
+        "vary": {k: as_distribution(v).to_dict() for k, v in vary.items()},
+        "disturbance": disturbance.to_dict(),
+        "initial": {
+            "mode": initial.mode,
+            "guess": list(initial.guess),
+            "q": [d.to_dict() for d in initial.q],
+            "qd": [d.to_dict() for d in initial.qd],
+        },
+        "t_end": float(t_end),
+        "stats_at": stats_at,
+        "rtol": float(rtol),
+        "atol": np.atleast_1d(np.asarray(atol, dtype=np.float64)).tolist(),
+        "engine": engine,
+        "lane_isa": _core.lane_isa(),
+        "version": _core.__version__,
+    }
+    # Validate everything (cheaply, on an empty range) before any work starts.
+    _core.mc_study(spec, int(seed), 0, 0, threads=1)
+    bar = _Progress(n, label) if progress is True else None
+    cb = bar if bar is not None else (progress if callable(progress) else None)
+    try:
+        if client is not None:
+            raw = _run_dask(client, spec, int(seed), start, n, threads, chunk_size, cb)
+        else:
+            raw = _run_local(spec, int(seed), start, n, threads, chunk_size, cb)
+    finally:
+        if bar is not None:
+            bar.close()
+    res = MonteCarloResult(
+        table=_table(raw, names),
+        meta=meta,
+        trajectories=raw["trajectory"],
+        trajectory_names=tuple(raw["trajectory_names"]),
+        t_eval=te,
+        interrupted=bool(raw["interrupted"]),
+    )
+    if res.interrupted:
+        raise MonteCarloInterrupted(res)
+    return res
+
+
+def run_batch(
+    params: GimbalParams | Sequence[GimbalParams],
+    q0: ArrayLike,
+    qd0: ArrayLike | None = None,
+    *,
+    base: Base | None = None,
+    t_end: float = 5.0,
+    t_eval: ArrayLike | None = None,
+    stats_at: str = "steps",
+    trajectories: bool = False,
+    rtol: float = 1e-6,
+    atol: float | ArrayLike = 1e-9,
+    first_step: float | None = None,
+    max_step: float = math.inf,
+    max_steps: int = 1_000_000,
+    engine: str = "lanes",
+    threads: int | None = None,
+    progress: bool | Callable[[int, int], object] = False,
+) -> MonteCarloResult:
+    """Fully specified samples on all cores: initial states ``q0``, ``qd0`` (n, k), one
+    parameter set for all or one per sample, one base (default fixed). The same statistics as
+    :func:`monte_carlo`; parameters and damping are used as given."""
+    base = FixedBase() if base is None else base
+    q = np.ascontiguousarray(np.atleast_2d(np.asarray(q0, dtype=np.float64)))
+    qd = (
+        np.zeros_like(q)
+        if qd0 is None
+        else np.ascontiguousarray(np.atleast_2d(np.asarray(qd0, dtype=np.float64)))
+    )
+    plist = [params] if isinstance(params, GimbalParams) else list(params)
+    if not all(isinstance(p, GimbalParams) for p in plist):
+        raise InvalidParameterError("params must be a GimbalParams or a sequence of them")
+    rows = np.ascontiguousarray(np.stack([p.to_array() for p in plist]))
+    te = None if t_eval is None else np.asarray(t_eval, dtype=np.float64).reshape(-1)
+    spec = _job(
+        t_end, te, stats_at, trajectories, rtol, atol, first_step, max_step, max_steps, engine
+    )
+    bar = _Progress(len(q), "batch") if progress is True else None
+    cb = bar if bar is not None else (progress if callable(progress) else None)
+    try:
+        raw = _core.mc_batch(rows, base.spec(), q, qd, spec, threads=threads, progress=cb)
+    finally:
+        if bar is not None:
+            bar.close()
+    res = MonteCarloResult(
+        table=_table(raw, ()),
+        meta={"label": "batch", "base": base.kind},
+        trajectories=raw["trajectory"],
+        trajectory_names=tuple(raw["trajectory_names"]),
+        t_eval=te,
+        interrupted=bool(raw["interrupted"]),
+    )
+    if res.interrupted:
+        raise MonteCarloInterrupted(res)
+    return res
