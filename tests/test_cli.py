@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -15,7 +15,7 @@ import pytest
 import tomllib
 from PIL import Image
 
-from gimbal_rs import cli, scenario
+from gimbal_rs import cli, montecarlo_cli, scenario
 
 SHIPPED = scenario.BUILTIN_STUDY
 
@@ -34,7 +34,7 @@ def _promised(out: Path, names: tuple[str, ...] = SHIPPED, *, animate: bool = Tr
                 files.append(d / "stills.png")
         for v in sc.variants:
             if v.expect == "ok":
-                stem = scenario._slug(v.label)
+                stem = scenario.slug(v.label)
                 files += [d / "data" / f"{stem}.npz", d / "data" / f"{stem}.csv"]
     return files
 
@@ -181,10 +181,174 @@ def test_console_script_is_installed() -> None:
     assert proc.returncode == 0 and "balance" in proc.stdout
 
 
-def test_montecarlo_subcommand_is_optional() -> None:
+def test_every_subcommand_is_there() -> None:
     parser = cli.build_parser()
     sub = next(a for a in parser._actions if a.dest == "command")
-    names = set(sub.choices)  # type: ignore[union-attr]
-    assert {"run", "list", "show", "check"} <= names
-    if importlib.util.find_spec("gimbal_rs.montecarlo_cli") is None:
-        assert "montecarlo" not in names
+    assert set(sub.choices) == {"run", "list", "show", "check", "montecarlo"}  # type: ignore[arg-type]
+    args = parser.parse_args(["montecarlo", "mc_balanced_vs_unbalanced", "--n", "7"])
+    assert args.func is montecarlo_cli._cmd and args.n == 7
+
+
+# -- Monte Carlo studies in list, show and check ---------------------------------------------------
+MC_STUDIES = montecarlo_cli.builtin_names()
+
+
+def test_list_shows_the_monte_carlo_studies(capsys: pytest.CaptureFixture) -> None:
+    assert MC_STUDIES, "a Monte Carlo study is shipped"
+    assert cli.main(["list"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [ln.split()[0] for ln in lines] == [*SHIPPED, *MC_STUDIES]
+    for n, line in zip(MC_STUDIES, lines[len(SHIPPED):], strict=True):  # fmt: skip
+        cfg = montecarlo_cli.load_config(n)
+        assert f"{len(cfg.designs)} designs" in line and f"gimbal-rs montecarlo {n}" in line
+
+
+def test_show_and_check_a_monte_carlo_study(tmp_path: Path, capsys) -> None:
+    name = MC_STUDIES[0]
+    assert cli.main(["show", name]) == 0
+    text = capsys.readouterr().out
+    doc = tomllib.loads(text)
+    assert doc["name"] == name and doc["design"]
+    f = tmp_path / "mine.toml"
+    f.write_text(text)
+    assert cli.main(["check", name, str(f), "balance"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0] == f"{name}: ok (Monte Carlo study, {len(doc['design'])} designs)"
+    assert out[1].startswith(f"{f}: ok (Monte Carlo study")
+    assert out[2] == "balance: ok (4 variants)"
+    f.write_text(text.replace("[time]", "[time]\nt_stop = 1"))
+    assert cli.main(["check", str(f)]) == 1
+    assert "mine.toml: time.t_stop: unknown key" in capsys.readouterr().err
+    assert cli.main(["show", name, "--resolved"]) == 1
+    assert "--resolved is for scenarios" in capsys.readouterr().err
+
+
+def test_check_refuses_a_variant_singular_at_its_start(tmp_path: Path, capsys) -> None:
+    bad = tmp_path / "pointmass.toml"
+    bad.write_text('[time]\nt_end = 1.0\n[params]\nL2a = 0.12\ncamera_offset = [0, 0, 0.10]\n')
+    assert cli.main(["check", str(bad)]) == 1
+    err = capsys.readouterr().err
+    assert f"{bad}: variant[0] ('pointmass'): the mass matrix is singular" in err
+    assert "psi" in err and err.count("\n") == 1
+
+
+# -- output folders: permissions, signals, atomic Monte Carlo ------------------------------------
+def _leftovers(parent: Path) -> list[str]:
+    return sorted(p.name for p in parent.iterdir() if ".tmp-" in p.name or ".old-" in p.name)
+
+
+def test_unwritable_out_is_one_line_and_exit_1(tmp_path: Path, monkeypatch, capsys) -> None:
+    # As root, permission bits do not stop writes: the folder refuses to be written instead.
+    import tempfile
+
+    def refuse(*args: object, **kw: object) -> str:
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(tempfile, "mkdtemp", refuse)
+    out = tmp_path / "ro" / "out"
+    assert cli.main(["run", "balance", "--out", str(out), "--t-end", "0.05", "-q"]) == 1
+    err = capsys.readouterr().err
+    assert err == (f"gimbal-rs run: error: {out}: cannot write the output folder here "
+                   "(Permission denied); choose another --out\n")  # fmt: skip
+    assert not out.exists()
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
+def test_read_only_folder_for_real(tmp_path: Path) -> None:
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    try:
+        proc = subprocess.run([sys.executable, "-m", "gimbal_rs", "run", "balance", "--t-end",
+                               "0.05", "-q", "--out", str(ro / "out")],
+                              capture_output=True, text=True)  # fmt: skip
+        assert proc.returncode == 1
+        assert "cannot write the output folder here" in proc.stderr
+        assert "Traceback" not in proc.stderr and proc.stderr.count("\n") == 1
+        # A read-only study folder from an earlier run is replaced, and nothing is left over.
+        ro.chmod(0o755)
+        out = ro / "out"
+        args = ["run", "balance", "--t-end", "0.05", "-q", "--no-animation", "--out", str(out)]
+        assert cli.main(args) == 0
+        for p in [out, *out.rglob("*")]:
+            if p.is_dir():
+                p.chmod(0o555)
+        assert cli.main(args) == 0
+        assert (out / "summary.md").exists() and _leftovers(ro) == []
+    finally:
+        for p in [ro, *ro.rglob("*")]:
+            if p.is_dir():
+                p.chmod(0o755)
+
+
+def test_replacing_a_study_leaves_no_old_folder(tmp_path: Path, monkeypatch) -> None:
+    out = tmp_path / "out"
+    args = ["run", "balance", "--t-end", "0.05", "-q", "--no-animation", "--out", str(out)]
+    assert cli.main(args) == 0
+    (out / "balance" / "data").chmod(0o555)  # read-only parts of the old study
+    (out / "stale.txt").write_text("from the first run")
+    assert cli.main(args) == 0
+    assert not (out / "stale.txt").exists() and _leftovers(tmp_path) == []
+    # If the new folder cannot take the old one's place, the old one stays where it was.
+    real = os.rename
+
+    def rename(src: object, dst: object) -> None:
+        if ".tmp-" in str(src):
+            raise PermissionError(13, "Permission denied")
+        real(src, dst)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(os, "rename", rename)
+    (out / "stale.txt").write_text("from the second run")
+    assert cli.main(args) == 1
+    assert (out / "stale.txt").read_text() == "from the second run"
+    assert _leftovers(tmp_path) == []
+
+
+def test_sigterm_cleans_up_like_ctrl_c(tmp_path: Path) -> None:
+    long = tmp_path / "long.toml"
+    long.write_text(scenario.builtin_text("handheld").replace("t_end = 5.0", "t_end = 2000.0")
+                    .replace("n_out = 1001", "n_out = 2001"))  # fmt: skip
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "gimbal_rs", "run", str(long), "--out",
+                             str(out), "-q"], stderr=subprocess.PIPE, text=True)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60
+        while not _leftovers(tmp_path) and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert _leftovers(tmp_path), "the run started writing"
+        time.sleep(0.3)  # inside the Rust core by now
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 128 + signal.SIGTERM, err
+    assert not out.exists() and _leftovers(tmp_path) == []
+
+
+def _mc(out: Path, *extra: str) -> int:
+    return cli.main(["montecarlo", "mc_balanced_vs_unbalanced", "--n", "2", "-q",
+                     "--out", str(out), *extra])  # fmt: skip
+
+
+def test_montecarlo_output_is_atomic_and_its_own(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "mc"
+    assert _mc(out, "--seed", "-1") == 1  # fails after loading: nothing is created
+    assert "seed" in capsys.readouterr().err
+    assert not out.exists() and _leftovers(tmp_path) == []
+    assert _mc(out) == 0
+    first = sorted(p.name for p in out.iterdir())
+    assert {"summary.md", "comparison.png"} <= set(first)
+    assert _mc(out) == 0  # its own earlier output is replaced
+    assert sorted(p.name for p in out.iterdir()) == first and _leftovers(tmp_path) == []
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("keep")
+    assert _mc(mine) == 1
+    assert "not a gimbal-rs output folder" in capsys.readouterr().err
+    assert [p.name for p in mine.iterdir()] == ["notes.txt"]
+    study = tmp_path / "study"
+    assert cli.main(["run", "balance", "--t-end", "0.05", "-q", "--no-animation", "--out",
+                     str(study)]) == 0  # fmt: skip
+    assert _mc(study) == 1  # a `gimbal-rs run` folder is not montecarlo's to replace
+    assert "output of another command" in capsys.readouterr().err
+    assert (study / "summary.md").exists() and (study / "balance").is_dir()

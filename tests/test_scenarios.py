@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 import os
+import re
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +16,7 @@ from gimbal_rs.errors import GimbalError, SingularMassMatrixError
 from gimbal_rs.scenario import ScenarioError
 from gimbal_rs.summary import energy_drift, oscillation
 
-SHIPPED = ("balance", "release", "base_push", "base_tilt", "gimbal_lock", "handheld")
+SHIPPED = scenario.BUILTIN_STUDY
 
 MINIMAL = """
 name = "mini"
@@ -24,9 +26,18 @@ n_out = 21
 """
 
 
-def test_the_six_studies_are_shipped_in_order() -> None:
-    assert tuple(scenario.builtin_names()[:6]) == SHIPPED
-    assert scenario.BUILTIN_STUDY == SHIPPED
+def test_the_default_study_is_every_shipped_scenario_and_the_readmes_list() -> None:
+    # The files in the package, the set `gimbal-rs run` runs and the README's list all agree: a
+    # scenario file added without joining the default study (or the README) fails here.
+    shipped = {p.stem for p in resources.files("gimbal_rs").joinpath("scenarios").iterdir()
+               if p.name.endswith(".toml")}  # fmt: skip
+    assert shipped == set(scenario.BUILTIN_STUDY)
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    m = re.search(r"runs the \w+ shipped studies\s*\(([^)]*)\)", readme)
+    assert m is not None, "the README lists the default study"
+    listed = tuple(n.strip() for n in m.group(1).replace("\n", " ").split(","))
+    assert listed == scenario.BUILTIN_STUDY
+    assert scenario.builtin_names() == list(scenario.BUILTIN_STUDY)  # in the study's order
 
 
 @pytest.mark.parametrize("name", SHIPPED)
@@ -270,3 +281,222 @@ def test_study_folder_replaces_only_its_own_kind(tmp_path: Path) -> None:
     with pytest.raises(GimbalError, match="not a gimbal-rs output folder"):
         scenario.run_study([sc], other, progress=None)
     assert os.listdir(other) == ["thesis.tex"]
+
+
+# -- configuration traps -------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("extra", "key"),
+    [
+        ("[initial]\nphi = 30", "initial.phi"),
+        ("[base]\ntheta = 45", "base.theta"),
+        ('[base]\nmode = "prescribed"\npitch = { kind = "sine", amplitude = 10, frequency = 1 }',
+         "base.pitch"),
+    ],
+)  # fmt: skip
+def test_degrees_without_angle_unit_are_refused(tmp_path: Path, extra: str, key: str) -> None:
+    f = tmp_path / "degrees.toml"
+    f.write_text(MINIMAL + extra)
+    with pytest.raises(ScenarioError) as info:
+        scenario.load(f)
+    msg = str(info.value)
+    assert str(f) in msg and f"{key}:" in msg and "full turn" in msg
+    assert 'angle_unit = "deg"' in msg
+    # Saying the unit takes the numbers as written, in either unit.
+    deg = scenario.loads('angle_unit = "deg"\n' + MINIMAL + extra)
+    rad = scenario.loads('angle_unit = "rad"\n' + MINIMAL + extra)
+    if key == "initial.phi":
+        assert deg.variants[0].q0[1] == pytest.approx(math.radians(30))
+        assert rad.variants[0].q0[1] == 30.0
+
+
+def test_angles_within_a_turn_need_no_unit() -> None:
+    (v,) = scenario.loads(MINIMAL + "[initial]\nphi = 6.0\nrho = -6.2").variants
+    assert v.q0.tolist() == [-6.2, 6.0, 0.0]
+
+
+SINGULAR = 'params = { preset = "default", L2a = 0.12, camera_offset = [0.0, 0.0, 0.10] }'
+
+
+def test_a_variant_singular_at_its_start_fails_at_load(tmp_path: Path) -> None:
+    f = tmp_path / "pointmass.toml"
+    f.write_text(MINIMAL + f'[[variant]]\nlabel = "balanced point masses"\n{SINGULAR}\n')
+    with pytest.raises(ScenarioError) as info:
+        scenario.load(f)
+    msg = str(info.value)
+    assert str(f) in msg and "variant[0] ('balanced point masses')" in msg
+    assert "singular" in msg and "psi" in msg and 'expect = "singular"' in msg
+    # Expected, it is a finding, and the file loads.
+    ok = f.read_text().replace(SINGULAR, SINGULAR + '\nexpect = "singular"')
+    assert scenario.loads(ok).variants[0].expect == "singular"
+
+
+def test_joint_torques_reach_simulate() -> None:
+    import gimbal_rs as g
+    from gimbal_rs import profiles
+
+    sc = scenario.loads(
+        MINIMAL + '[torques]\nphi = { kind = "step", t0 = 0.05, v1 = 0.02 }\npsi = -0.01\n'
+    )
+    (v,) = sc.variants
+    res = scenario.run_variant(v).result
+    ref = g.simulate(v.params, v.q0, v.qd0, v.t_span, t_eval=v.t_eval,
+                     torques=(0.0, profiles.step(0.05, 0.02), -0.01))  # fmt: skip
+    np.testing.assert_array_equal(res.q, ref.q)
+    free = g.simulate(v.params, v.q0, v.qd0, v.t_span, t_eval=v.t_eval)
+    assert np.abs(res.q - free.q).max() > 1e-4  # the torques act
+    again = scenario.loads(scenario.to_toml(sc.resolved()))
+    np.testing.assert_array_equal(scenario.run_variant(again.variants[0]).result.q, res.q)
+
+
+def test_torques_take_only_the_joint_angles() -> None:
+    with pytest.raises(ScenarioError, match=r"torques\.x: unknown key.*rho, phi, psi"):
+        scenario.loads(MINIMAL + "[torques]\nx = 1.0\n", source="t.toml")
+
+
+def test_equilibrium_start_is_at_rest() -> None:
+    import gimbal_rs as g
+
+    text = MINIMAL + '[base]\ntheta = 0.2\n[initial]\nmode = "equilibrium"\n'
+    text += "guess = [0, 0.3, -1.5]\n"
+    sc = scenario.loads(text)
+    (v,) = sc.variants
+    q = g.equilibrium(v.params, v.base, guess=[0, 0.3, -1.5])
+    np.testing.assert_allclose(v.q0, q, atol=0)
+    assert v.qd0.tolist() == [0.0, 0.0, 0.0]
+    res = scenario.run_variant(v).result
+    assert np.abs(res.q - res.q[0]).max() < 1e-8  # held at rest by gravity alone
+    assert np.abs(res.qdd).max() < 1e-6
+    again = scenario.loads(scenario.to_toml(sc.resolved()))
+    np.testing.assert_array_equal(again.variants[0].q0, v.q0)
+    with pytest.raises(ScenarioError, match=r"initial\.phi_dot: unknown key.*only a guess"):
+        scenario.loads(text + "phi_dot = 1.0\n", source="e.toml")
+    with pytest.raises(ScenarioError, match=r"initial\.mode: .*force-driven"):
+        scenario.loads(MINIMAL + '[base]\nmode = "force"\n[initial]\nmode = "equilibrium"\n')
+
+
+def test_polynomial_profile() -> None:
+    sc = scenario.loads(
+        'angle_unit = "deg"\n' + MINIMAL + '[base]\nmode = "prescribed"\n'
+        'yaw = { kind = "polynomial", coefficients = [1.0, 2.0, 3.0] }\n'
+        'px = { kind = "polynomial", coefficients = [0.0, 0.01] }\n'
+    )  # fmt: skip
+    (v,) = sc.variants
+    t = np.array([0.0, 0.1, 0.2])
+    np.testing.assert_allclose(v.base.yaw(t), np.radians(1 + 2 * t + 3 * t**2), rtol=1e-15)
+    np.testing.assert_allclose(v.base.px(t), 0.01 * t, rtol=1e-15)
+
+
+def _write_hand_csv(folder: Path) -> tuple[np.ndarray, np.ndarray]:
+    t = np.linspace(0.0, 0.3, 31)
+    pitch = 2.0 * np.sin(2 * np.pi * 3 * t)  # deg
+    pairs = zip(t.tolist(), pitch.tolist(), strict=True)
+    rows = ["t,pitch,unused"] + [f"{a!r},{b!r},0" for a, b in pairs]
+    (folder / "hand.csv").write_text("\n".join(rows) + "\n")
+    return t, pitch
+
+
+def test_spline_from_a_csv_file_beside_the_toml(tmp_path: Path, monkeypatch) -> None:
+    from gimbal_rs import profiles
+
+    d = tmp_path / "study"
+    d.mkdir()
+    t, pitch = _write_hand_csv(d)
+    f = d / "hand.toml"
+    f.write_text('angle_unit = "deg"\n' + MINIMAL + '[base]\nmode = "prescribed"\n'
+                 'pitch = { kind = "spline", file = "hand.csv", column = "pitch" }\n')  # fmt: skip
+    monkeypatch.chdir(tmp_path)  # the path is relative to the TOML file, not the current folder
+    sc = scenario.load(f)
+    (v,) = sc.variants
+    tt = np.linspace(0.0, 0.3, 7)
+    np.testing.assert_allclose(
+        v.base.pitch(tt), profiles.spline(t, np.radians(pitch))(tt), rtol=1e-12, atol=1e-15
+    )
+    # The resolved config holds the table itself: it loads anywhere.
+    again = scenario.loads(scenario.to_toml(sc.resolved()))
+    np.testing.assert_allclose(again.variants[0].base.pitch(tt), v.base.pitch(tt), rtol=1e-15)
+
+
+@pytest.mark.parametrize(
+    ("spec", "needles"),
+    [
+        ('{ kind = "spline", file = "hand.csv", column = "roll" }',
+         ["base.pitch.file", "no column 'roll'", "t, pitch, unused"]),
+        ('{ kind = "spline", file = "absent.csv", column = "pitch" }',
+         ["base.pitch.file", "cannot read the CSV file", "absent.csv"]),
+        ('{ kind = "spline", file = "hand.csv" }', ["base.pitch.column", "missing"]),
+        ('{ kind = "spline", file = "hand.csv", column = "pitch", t = [0, 1] }',
+         ["base.pitch", "not both"]),
+        ('{ kind = "spline" }', ["base.pitch.t", "file and column"]),
+    ],
+)  # fmt: skip
+def test_csv_spline_errors(tmp_path: Path, spec: str, needles: list[str]) -> None:
+    _write_hand_csv(tmp_path)
+    f = tmp_path / "s.toml"
+    f.write_text(MINIMAL + f'[base]\nmode = "prescribed"\npitch = {spec}\n')
+    with pytest.raises(ScenarioError) as info:
+        scenario.load(f)
+    msg = str(info.value)
+    assert msg.startswith(str(f)), msg
+    for n in needles:
+        assert n in msg, f"{n!r} not in {msg!r}"
+
+
+def test_csv_spline_bad_cell_names_the_row(tmp_path: Path) -> None:
+    (tmp_path / "hand.csv").write_text("t,pitch\n0,0\n0.1,oops\n0.2,0\n")
+    f = tmp_path / "s.toml"
+    f.write_text(MINIMAL + '[base]\nmode = "prescribed"\n'
+                 'pitch = { kind = "spline", file = "hand.csv", column = "pitch" }\n')  # fmt: skip
+    with pytest.raises(ScenarioError, match=r"row 3, column 'pitch': expected a number.*'oops'"):
+        scenario.load(f)
+
+
+def test_a_python_function_points_to_from_function() -> None:
+    with pytest.raises(ScenarioError, match=r"profiles\.from_function\(fn, t\)") as info:
+        scenario.loads(MINIMAL + '[base]\nmode = "force"\nforce = { kind = "function" }\n',
+                       source="f.toml")  # fmt: skip
+    assert "base.force.kind" in str(info.value) and "kind = 'spline'" in str(info.value)
+
+
+def test_deeply_nested_toml_is_a_scenario_error() -> None:
+    # Far past Python's recursion limit inside the TOML parser ...
+    deep = "x = " + "[" * 5000 + "]" * 5000 + "\n"
+    with pytest.raises(ScenarioError, match=r"deep\.toml: .*nest more than 32 levels"):
+        scenario.loads(deep, source="deep.toml")
+    # ... and within it, but past the config's own limit (a profile sum of sums of sums ...).
+    prof = "0.0"
+    for _ in range(40):
+        prof = f'{{ kind = "sum", terms = [{prof}] }}'
+    with pytest.raises(ScenarioError, match=r"base\.force(\.terms\[0\])+.*nest more than"):
+        scenario.loads(MINIMAL + f'[base]\nmode = "force"\nforce = {prof}\n')
+    from gimbal_rs import montecarlo_cli
+
+    with pytest.raises(ScenarioError, match="nest more than"):
+        montecarlo_cli.loads(deep, source="deep.toml")
+
+
+def test_scenario_and_study_files_are_told_apart() -> None:
+    from gimbal_rs import montecarlo_cli
+
+    with pytest.raises(ScenarioError, match=r"design: .*Monte Carlo study.*gimbal-rs montecarlo"):
+        scenario.loads('[[design]]\nlabel = "a"\n', source="mc.toml")
+    with pytest.raises(ScenarioError, match=r"variant: .*scenario file.*gimbal-rs run"):
+        montecarlo_cli.loads(MINIMAL + '[[variant]]\nlabel = "a"\n', source="sc.toml")
+
+
+def test_study_files_share_the_validator() -> None:
+    # One validator: a Monte Carlo design's params are checked exactly as a scenario's are.
+    from gimbal_rs import montecarlo_cli
+
+    for text, needles in [
+        ('[[design]]\nparams = { m2 = "heavy" }\n',
+         ["mc.toml: design[0].params.m2: expected a finite number, found the string 'heavy'"]),
+        ('[[design]]\nparams = { Ic = [1.0, 1.0, 3.0] }\n', ["design[0].params.Ic", "triangle"]),
+        ('seed = -1\n[[design]]\n', ["mc.toml: seed: expected an integer >= 0", "int -1"]),
+        ('[time]\nt_end = 0\n[[design]]\n', ["time.t_end: expected a finite number > 0"]),
+        ('[initial]\nmode = "resting"\n[[design]]\n', ["initial.mode", "'equilibrium'"]),
+        ('damping = -1\n[[design]]\n', ["damping: expected 'unpowered'", "int -1"]),
+    ]:  # fmt: skip
+        with pytest.raises(ScenarioError) as info:
+            montecarlo_cli.loads(text, source="mc.toml")
+        for n in needles:
+            assert n in str(info.value), f"{n!r} not in {info.value}"

@@ -8,16 +8,16 @@ it could not do) and writes figures, animations, data and ``summary.md`` into on
 from __future__ import annotations
 
 import argparse
-import importlib
-import importlib.util
+import signal
 import sys
 import time
 from collections.abc import Sequence
-from typing import Any
 
 from .errors import GimbalError
 
 __all__ = ["main", "build_parser", "DEFAULT_OUT"]
+
+_TERMINATED = 128 + signal.SIGTERM
 
 #: The default output folder of ``gimbal-rs run``.
 DEFAULT_OUT = "gimbal-rs-out"
@@ -29,11 +29,12 @@ _EPILOG = """examples:
   gimbal-rs list
   gimbal-rs show handheld > my_handheld.toml
   gimbal-rs check my_handheld.toml
+  gimbal-rs montecarlo mc_balanced_vs_unbalanced --n 200 --out mc-out
 """
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The argument parser (sub-commands run, list, show, check, and montecarlo if present)."""
+    """The argument parser (sub-commands run, list, show, check and montecarlo)."""
     from . import scenario
 
     parser = argparse.ArgumentParser(
@@ -82,11 +83,13 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("-q", "--quiet", action="store_true", help="no progress lines on stderr")
     run.set_defaults(func=_cmd_run)
 
-    lst = sub.add_parser("list", help="list the shipped scenarios")
+    lst = sub.add_parser("list", help="list the shipped scenarios and Monte Carlo studies")
     lst.set_defaults(func=_cmd_list)
 
-    show = sub.add_parser("show", help="print a shipped scenario's TOML (a template to edit)")
-    show.add_argument("name", metavar="NAME", help="shipped scenario name")
+    show = sub.add_parser(
+        "show", help="print a shipped scenario's or Monte Carlo study's TOML (a template to edit)"
+    )
+    show.add_argument("name", metavar="NAME", help="shipped scenario or study name")
     show.add_argument(
         "--resolved",
         action="store_true",
@@ -94,22 +97,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     show.set_defaults(func=_cmd_show)
 
-    check = sub.add_parser("check", help="validate scenario files without running them")
+    check = sub.add_parser(
+        "check", help="validate scenario or Monte Carlo study files without running them"
+    )
     check.add_argument("scenarios", nargs="+", metavar="SCENARIO_OR_FILE")
     check.set_defaults(func=_cmd_check)
 
-    mc = _montecarlo_module()
-    if mc is not None:
-        mc.add_parser(sub)
+    from . import montecarlo_cli
+
+    montecarlo_cli.add_parser(sub)
     return parser
-
-
-def _montecarlo_module() -> Any:
-    """``gimbal_rs.montecarlo_cli`` if it exists (its own import errors are not hidden)."""
-    name = f"{__package__ or 'gimbal_rs'}.montecarlo_cli"
-    if importlib.util.find_spec(name) is None:
-        return None
-    return importlib.import_module(name)
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -135,23 +132,39 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
-    from . import scenario
+    from . import montecarlo_cli, scenario
 
-    names = scenario.builtin_names()
-    width = max(map(len, names))
-    for n in names:
+    scenarios = scenario.builtin_names()
+    studies = montecarlo_cli.builtin_names()
+    width = max(map(len, scenarios + studies))
+    for n in scenarios:
         s = scenario.load(n)
+        k = len(s.variants)
+        print(f"{n:<{width}}  {k} variant{'s' if k != 1 else ' '}  {s.title}")
+    for n in studies:
+        c = montecarlo_cli.load_config(n)
+        k = len(c.designs)
         print(
-            f"{n:<{width}}  {len(s.variants)} variant{'s' if len(s.variants) != 1 else ' '}  "
-            f"{s.title}"
+            f"{n:<{width}}  {k} design{'s' if k != 1 else ' '}   {c.title or c.name}  "
+            f"(Monte Carlo: gimbal-rs montecarlo {n})"
         )
     return 0
 
 
 def _cmd_show(args: argparse.Namespace) -> int:
     from . import scenario
+    from .studies import catalog
 
-    if args.resolved:
+    if args.name in catalog.builtin_names(catalog.MONTECARLO) and (
+        args.name not in scenario.builtin_names()
+    ):
+        if args.resolved:
+            raise GimbalError(
+                f"{args.name} is a Monte Carlo study; --resolved is for scenarios "
+                f"(gimbal-rs show {args.name} prints the study file)"
+            )
+        print(catalog.builtin_text(args.name, catalog.MONTECARLO), end="")
+    elif args.resolved:
         print(scenario.to_toml(scenario.load(args.name).resolved()), end="")
     else:
         print(scenario.builtin_text(args.name), end="")
@@ -159,12 +172,38 @@ def _cmd_show(args: argparse.Namespace) -> int:
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
-    from . import scenario
+    from . import montecarlo_cli, scenario
 
     for n in args.scenarios:
-        s = scenario.load(n)
-        print(f"{n}: ok ({len(s.variants)} variant{'s' if len(s.variants) != 1 else ''})")
+        if _is_montecarlo(n):
+            c = montecarlo_cli.load_config(n)
+            k = len(c.designs)
+            print(f"{n}: ok (Monte Carlo study, {k} design{'s' if k != 1 else ''})")
+        else:
+            s = scenario.load(n)
+            k = len(s.variants)
+            print(f"{n}: ok ({k} variant{'s' if k != 1 else ''})")
     return 0
+
+
+def _is_montecarlo(name: str) -> bool:
+    """A shipped Monte Carlo study's name, or a file holding ``[[design]]`` tables."""
+    from . import scenario
+    from .studies import catalog, schema
+
+    if name in scenario.builtin_names():
+        return False
+    if name in catalog.builtin_names(catalog.MONTECARLO):
+        return True
+    try:
+        c = catalog.find(name)
+    except schema.ScenarioError:
+        return False  # scenario.load reports it
+    try:
+        doc = schema.parse(c.text, c.source)
+    except schema.ScenarioError:
+        return False
+    return "design" in doc and "variant" not in doc
 
 
 def _progress(msg: str) -> None:
@@ -175,7 +214,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``gimbal-rs`` console script; returns the exit status.
 
     0 on success, 1 when a scenario is invalid or a run fails (the reason on stderr), 2 for
-    command-line usage errors, 130 when interrupted.
+    command-line usage errors, 130 when interrupted (Ctrl-C), 143 when terminated (SIGTERM);
+    a failed or terminated run leaves no output folder behind (after Ctrl-C, ``montecarlo``
+    writes the samples done so far, ``run`` nothing).
     """
     parser = build_parser()
     args = parser.parse_args(None if argv is None else list(argv))
@@ -187,6 +228,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"gimbal-rs {args.command}: interrupted", file=sys.stderr)
         return 130
+    except SystemExit as e:  # SIGTERM during a run (see gimbal_rs.studies.folder)
+        if e.code != _TERMINATED:
+            raise
+        print(f"gimbal-rs {args.command}: terminated", file=sys.stderr)
+        return _TERMINATED
     except BrokenPipeError:  # e.g. `gimbal-rs show x | head`
         return 0
 

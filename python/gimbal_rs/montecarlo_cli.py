@@ -34,37 +34,44 @@ import math
 import sys
 import time
 from dataclasses import dataclass, field, replace
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 from . import montecarlo as mc
 from .errors import InvalidParameterError
 from .params import GimbalParams
+from .studies import catalog, sections
+from .studies.folder import atomic_folder
+from .studies.schema import ScenarioError, Validator, is_number, parse
 
-try:  # Python >= 3.11
-    import tomllib
-except ModuleNotFoundError:  # pragma: no cover - Python 3.10 only
-    import tomli as tomllib  # type: ignore[no-redef]
+__all__ = [
+    "StudyConfig",
+    "Design",
+    "loads",
+    "load_config",
+    "run_config",
+    "add_parser",
+    "builtin_names",
+]
 
-__all__ = ["StudyConfig", "Design", "load_config", "run_config", "add_parser", "builtin_names"]
-
-_TOP = {
+_TOP = (
     "name",
     "title",
     "description",
     "seed",
     "n",
+    "damping",
     "time",
     "solver",
     "disturbance",
     "initial",
     "vary",
     "design",
-    "damping",
-}
-_SCALARS = ("m1", "m2", "m3", "mc", "L1a", "L1b", "L2a", "L2b", "Lcam", "Hcam", "g", "h0")
-_COMPONENT_KEYS = {
+)
+_TIME = ("t_end", "stats_at", "n_out")
+_SOLVER = ("rtol", "atol", "max_step", "max_steps")
+_DISTURBANCE = ("preset", "scale", "recorded", "angle_unit")
+_COMPONENT_KEYS = (
     "channels",
     "amplitude",
     "kind",
@@ -74,11 +81,21 @@ _COMPONENT_KEYS = {
     "harmonics",
     "quantity",
     "enabled",
+)
+_INITIAL = ("mode", "guess", "q", "qd")
+_DESIGN = ("label", "params", "vary")
+_PRESETS = {
+    "default": mc.DisturbanceModel.default,
+    "standing": mc.DisturbanceModel.standing,
+    "none": mc.DisturbanceModel.none,
 }
+_MARKER_TEXT = "written by gimbal-rs montecarlo\n"
 
 
 @dataclass(frozen=True)
 class Design:
+    """One design of a study: a label, its nominal parameters and what varies per sample."""
+
     label: str
     params: GimbalParams
     vary: dict[str, mc.Distribution] = field(default_factory=dict)
@@ -86,6 +103,8 @@ class Design:
 
 @dataclass(frozen=True)
 class StudyConfig:
+    """A validated Monte Carlo study file: every design runs with the same seed and options."""
+
     name: str
     title: str
     description: str
@@ -99,203 +118,206 @@ class StudyConfig:
 
 
 def builtin_names() -> list[str]:
-    root = resources.files("gimbal_rs") / "scenarios" / "montecarlo"
-    return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml"))
+    """The shipped Monte Carlo studies (``gimbal_rs/scenarios/montecarlo/*.toml``)."""
+    return catalog.builtin_names(catalog.MONTECARLO)
 
 
-def _fail(src: str, key: str, msg: str) -> InvalidParameterError:
-    return InvalidParameterError(f"{src}: {key}: {msg}")
+class _Loader(Validator):
+    """Validates one study document (the shared validator; mc's own checks are wrapped so that
+    their messages name the file and key too)."""
 
+    def __init__(self, source: str, base_dir: Path) -> None:
+        super().__init__(source)
+        self.base_dir = base_dir
 
-def _table(src: str, key: str, v: object) -> dict[str, Any]:
-    if not isinstance(v, dict):
-        raise _fail(src, key, f"expected a table, got {v!r}")
-    return v
-
-
-def _keys(src: str, key: str, t: dict[str, Any], allowed: set[str]) -> None:
-    extra = sorted(set(t) - allowed)
-    if extra:
-        raise _fail(src, key, f"unknown key(s) {extra}; expected some of {sorted(allowed)}")
-
-
-def _params(src: str, key: str, t: dict[str, Any]) -> GimbalParams:
-    _keys(src, key, t, {"preset", *_SCALARS, "camera_offset", "damping"})
-    preset = t.get("preset", "default")
-    if preset not in ("default", "balanced"):
-        raise _fail(src, f"{key}.preset", f"{preset!r}: expected 'default' or 'balanced'")
-    kw = {k: v for k, v in t.items() if k != "preset"}
-    if "damping" in kw and isinstance(kw["damping"], (int, float)):
-        kw["damping"] = [float(kw["damping"])] * 3
-    try:
-        return GimbalParams.balanced(**kw) if preset == "balanced" else GimbalParams(**kw)
-    except (InvalidParameterError, TypeError, ValueError) as e:
-        raise _fail(src, key, f"impossible parameters: {e}") from None
-
-
-def _vary(src: str, key: str, t: object) -> dict[str, mc.Distribution]:
-    out = {}
-    for name, spec in _table(src, key, t).items():
+    def wrapped(self, key: str, fn: Any, *args: Any, **kw: Any) -> Any:
         try:
-            mc.param_index(name)
-            out[name] = mc.as_distribution(spec, f"{key}.{name}")
-        except InvalidParameterError as e:
-            raise _fail(src, f"{key}.{name}", str(e)) from None
-    return out
+            return fn(*args, **kw)
+        except ScenarioError:
+            raise
+        except (InvalidParameterError, TypeError, ValueError) as e:
+            raise self.error(key, str(e)) from None
 
+    def study(self, doc: dict[str, Any], default_name: str) -> StudyConfig:
+        if "variant" in doc and "design" not in doc:
+            raise self.error(
+                "variant", "this is a scenario file ([[variant]]): run it with gimbal-rs run"
+            )
+        self.check_keys("", doc, _TOP)
+        name = self.string("name", doc.get("name", default_name))
+        title = self.string("title", doc.get("title", ""))
+        description = self.string("description", doc.get("description", "")).strip()
+        seed = self.integer("seed", doc.get("seed", 0), lo=0, hi=2**64 - 1)
+        n = self.integer("n", doc.get("n", 1000), lo=0)
+        options = self.options(doc)
+        dist = self.disturbance(self.table("disturbance", doc.get("disturbance", {})))
+        initial = self.initial(self.table("initial", doc.get("initial", {})))
+        common = self.vary("vary", doc.get("vary", {}))
+        raw = doc.get("design")
+        if raw is None:
+            raise self.missing("design", "at least one [[design]] table (label, params, vary)")
+        if not isinstance(raw, list) or not raw:
+            raise self.fail("design", "an array of tables ([[design]]), at least one", raw)
+        designs = []
+        for k, d in enumerate(raw):
+            key = f"design[{k}]"
+            d = self.table(key, d)
+            self.check_keys(key, d, _DESIGN)
+            label = self.string(f"{key}.label", d.get("label", f"design {k}"))
+            params, _ = sections.params(
+                self, f"{key}.params", self.table(f"{key}.params", d.get("params", {}))
+            )
+            vary = {**common, **self.vary(f"{key}.vary", d.get("vary", {}))}
+            designs.append(Design(label, params, vary))
+        labels = [d.label for d in designs]
+        if len(set(labels)) != len(labels):
+            raise self.fail("design", "designs with unique labels", labels)
+        return StudyConfig(
+            name=name,
+            title=title,
+            description=description,
+            seed=seed,
+            n=n,
+            designs=tuple(designs),
+            disturbance=dist,
+            initial=initial,
+            options=options,
+            source=self.source,
+        )
 
-def _disturbance(src: str, t: dict[str, Any], base_dir: Path) -> mc.DisturbanceModel:
-    preset = t.get("preset", "default")
-    presets = {
-        "default": mc.DisturbanceModel.default,
-        "standing": mc.DisturbanceModel.standing,
-        "none": mc.DisturbanceModel.none,
-    }
-    if preset not in presets:
-        raise _fail(src, "disturbance.preset", f"{preset!r}: expected {', '.join(presets)}")
-    model = presets[preset]()
-    for name, v in t.items():
-        if name in ("preset", "scale", "recorded", "angle_unit"):
-            continue
-        ct = _table(src, f"disturbance.{name}", v)
-        _keys(src, f"disturbance.{name}", ct, _COMPONENT_KEYS)
-        if ct.get("enabled", True) is False:
-            if name in {c.name for c in model.components}:
-                model = model.without(name)
-            continue
-        kw = {k: v for k, v in ct.items() if k != "enabled"}
-        for k in ("band", "harmonics", "channels"):
-            if k in kw and isinstance(kw[k], list):
-                kw[k] = tuple(tuple(x) if isinstance(x, list) else x for x in kw[k])
-        try:
-            existing = {c.name: c for c in model.components}.get(name)
+    def options(self, doc: dict[str, Any]) -> dict[str, Any]:
+        tm = self.table("time", doc.get("time", {}))
+        self.check_keys("time", tm, _TIME)
+        sv = self.table("solver", doc.get("solver", {}))
+        self.check_keys("solver", sv, _SOLVER)
+        t_end = self.number("time.t_end", tm.get("t_end", 5.0), lo=0.0, lo_open=True)
+        stats_at = self.string("time.stats_at", tm.get("stats_at", "steps"), ("steps", "t_eval"))
+        max_step = sv.get("max_step", math.inf)
+        options: dict[str, Any] = {
+            "t_end": t_end,
+            "stats_at": stats_at,
+            "rtol": self.number("solver.rtol", sv.get("rtol", 1e-6), lo=0.0, lo_open=True, hi=1.0),
+            "atol": self.number("solver.atol", sv.get("atol", 1e-9), lo=0.0, lo_open=True),
+            "max_step": max_step
+            if max_step == math.inf
+            else self.number("solver.max_step", max_step, lo=0.0, lo_open=True),
+            "max_steps": self.integer("solver.max_steps", sv.get("max_steps", 1_000_000), lo=1),
+        }
+        if stats_at == "t_eval":
+            k = self.integer("time.n_out", tm.get("n_out", 501), lo=2, hi=2_000_001)
+            options["t_eval"] = [t_end * i / (k - 1) for i in range(k)]
+        elif "n_out" in tm:
+            raise self.error("time.n_out", 'output times are used only with stats_at = "t_eval"')
+        if "damping" in doc:
+            options["damping"] = self.damping(doc["damping"])
+        return options
+
+    def damping(self, d: object) -> object:
+        """``"unpowered"`` (the default), ``"params"`` (each design's own), or N m s/rad."""
+        if d == "params":
+            return None
+        if d == "unpowered":
+            return d
+        vals = self.vector("damping", [d] if is_number(d) else d, None)
+        if len(vals) not in (1, 3) or min(vals) < 0:
+            raise self.fail(
+                "damping",
+                "'unpowered', 'params' (each design's own), or 1 or 3 coefficients >= 0 "
+                "(N m s/rad)",
+                d,
+            )
+        return vals[0] if len(vals) == 1 else vals
+
+    def disturbance(self, t: dict[str, Any]) -> mc.DisturbanceModel:
+        preset = self.string("disturbance.preset", t.get("preset", "default"), tuple(_PRESETS))
+        model = _PRESETS[preset]()
+        for name, v in t.items():
+            if name in _DISTURBANCE:
+                continue
+            key = f"disturbance.{name}"
+            ct = self.table(key, v)
+            self.check_keys(key, ct, _COMPONENT_KEYS)
+            if self.boolean(f"{key}.enabled", ct.get("enabled", True)) is False:
+                if name in {c.name for c in model.components}:
+                    model = model.without(name)
+                continue
+            kw = {k: x for k, x in ct.items() if k != "enabled"}
+            for k in ("band", "harmonics", "channels"):
+                if k in kw and isinstance(kw[k], list):
+                    kw[k] = tuple(tuple(x) if isinstance(x, list) else x for x in kw[k])
             if "amplitude" in kw:
-                kw["amplitude"] = mc.as_distribution(
-                    kw["amplitude"], f"disturbance.{name}.amplitude"
+                kw["amplitude"] = self.wrapped(
+                    f"{key}.amplitude", mc.as_distribution, kw["amplitude"], f"{key}.amplitude"
                 )
+            existing = {c.name: c for c in model.components}.get(name)
             if existing is not None:
-                comp = replace(existing, **kw)
+                comp = self.wrapped(key, replace, existing, **kw)
             else:
                 missing = [k for k in ("channels", "amplitude") if k not in kw]
                 if missing:
-                    raise InvalidParameterError(
-                        f"a new component needs {missing} (known components: "
-                        f"{', '.join(c.name for c in model.components) or 'none'})"
+                    known = ", ".join(c.name for c in model.components) or "none"
+                    raise self.error(
+                        key,
+                        f"a new component needs {', '.join(missing)} (the components of preset "
+                        f"{preset!r}: {known})",
                     )
-                comp = mc.Component(name=name, **kw)
-        except (InvalidParameterError, TypeError) as e:
-            raise _fail(src, f"disturbance.{name}", str(e)) from None
-        model = model.with_component(comp)
-    scale = t.get("scale", 1.0)
-    if not isinstance(scale, (int, float)) or not scale >= 0:
-        raise _fail(src, "disturbance.scale", f"{scale!r}: expected a number >= 0")
-    if scale != 1.0:
-        model = model.scaled(float(scale))
-    if "recorded" in t:
-        path = Path(t["recorded"])
-        path = path if path.is_absolute() else base_dir / path
-        rec = mc.recorded_motion(path, angle_unit=t.get("angle_unit", "rad"))
-        model = replace(model, recorded=rec)
-    return model
+                comp = self.wrapped(key, mc.Component, name=name, **kw)
+            model = model.with_component(comp)
+        scale = self.number("disturbance.scale", t.get("scale", 1.0), lo=0.0)
+        if scale != 1.0:
+            model = model.scaled(scale)
+        if "recorded" in t:
+            path = Path(self.string("disturbance.recorded", t["recorded"]))
+            path = path if path.is_absolute() else self.base_dir / path
+            unit = self.string("disturbance.angle_unit", t.get("angle_unit", "rad"), ("rad", "deg"))
+            rec = self.wrapped("disturbance.recorded", mc.recorded_motion, path, angle_unit=unit)
+            model = replace(model, recorded=rec)
+        elif "angle_unit" in t:
+            raise self.error(
+                "disturbance.angle_unit", "the unit of a recorded table: give recorded too"
+            )
+        return model
+
+    def initial(self, t: dict[str, Any]) -> mc.Initial:
+        self.check_keys("initial", t, _INITIAL)
+        mode = self.string("initial.mode", t.get("mode", "equilibrium"), ("equilibrium", "given"))
+        guess = self.vector("initial.guess", t.get("guess", [0.0, 0.0, 0.0]), 3)
+        return self.wrapped(  # type: ignore[no-any-return]
+            "initial",
+            mc.Initial,
+            mode=mode,
+            guess=tuple(guess),
+            q=t.get("q", (0.0, 0.0, 0.0)),
+            qd=t.get("qd", (0.0, 0.0, 0.0)),
+        )
+
+    def vary(self, key: str, t: object) -> dict[str, mc.Distribution]:
+        out = {}
+        for name, spec in self.table(key, t).items():
+            self.wrapped(f"{key}.{name}", mc.param_index, name)
+            out[name] = self.wrapped(f"{key}.{name}", mc.as_distribution, spec, f"{key}.{name}")
+        return out
 
 
-def loads(text: str, source: str = "<string>", base_dir: Path | None = None) -> StudyConfig:
-    """Parse a study file's text."""
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise InvalidParameterError(f"{source}: not valid TOML: {e}") from None
-    src = source
-    _keys(src, "top level", doc, _TOP)
-    seed, n = doc.get("seed", 0), doc.get("n", 1000)
-    if not isinstance(seed, int) or seed < 0:
-        raise _fail(src, "seed", f"{seed!r}: expected an integer >= 0")
-    if not isinstance(n, int) or n < 0:
-        raise _fail(src, "n", f"{n!r}: expected an integer >= 0")
-    tm = _table(src, "time", doc.get("time", {}))
-    _keys(src, "time", tm, {"t_end", "stats_at", "n_out"})
-    sv = _table(src, "solver", doc.get("solver", {}))
-    _keys(src, "solver", sv, {"rtol", "atol", "max_step", "max_steps"})
-    t_end = tm.get("t_end", 5.0)
-    if not isinstance(t_end, (int, float)) or not 0 < t_end < math.inf:
-        raise _fail(src, "time.t_end", f"{t_end!r}: expected a duration > 0 (s)")
-    options: dict[str, Any] = {
-        "t_end": float(t_end),
-        "stats_at": tm.get("stats_at", "steps"),
-        "rtol": sv.get("rtol", 1e-6),
-        "atol": sv.get("atol", 1e-9),
-        "max_step": sv.get("max_step", math.inf),
-        "max_steps": sv.get("max_steps", 1_000_000),
-    }
-    if options["stats_at"] == "t_eval":
-        k = int(tm.get("n_out", 501))
-        options["t_eval"] = [t_end * i / (k - 1) for i in range(k)]
-    elif options["stats_at"] != "steps":
-        raise _fail(src, "time.stats_at", f"{options['stats_at']!r}: expected steps or t_eval")
-    dist = _disturbance(
-        src, _table(src, "disturbance", doc.get("disturbance", {})), base_dir or Path.cwd()
-    )
-    ini = _table(src, "initial", doc.get("initial", {}))
-    _keys(src, "initial", ini, {"mode", "guess", "q", "qd"})
-    try:
-        q = ini.get("q", (0.0, 0.0, 0.0))
-        qd = ini.get("qd", (0.0, 0.0, 0.0))
-        initial = mc.Initial(
-            mode=ini.get("mode", "equilibrium"),
-            guess=tuple(ini.get("guess", (0.0, 0.0, 0.0))),
-            q=q,
-            qd=qd,
-        )
-    except (InvalidParameterError, TypeError) as e:
-        raise _fail(src, "initial", str(e)) from None
-    common = _vary(src, "vary", doc.get("vary", {}))
-    raw_designs = doc.get("design")
-    if not isinstance(raw_designs, list) or not raw_designs:
-        raise _fail(src, "design", "give at least one [[design]] table (label, params, vary)")
-    designs = []
-    for k, d in enumerate(raw_designs):
-        key = f"design[{k}]"
-        d = _table(src, key, d)
-        _keys(src, key, d, {"label", "params", "vary"})
-        label = d.get("label", f"design {k}")
-        params = _params(src, f"{key}.params", _table(src, f"{key}.params", d.get("params", {})))
-        designs.append(
-            Design(str(label), params, {**common, **_vary(src, f"{key}.vary", d.get("vary", {}))})
-        )
-    labels = [d.label for d in designs]
-    if len(set(labels)) != len(labels):
-        raise _fail(src, "design", f"labels must be unique: {labels}")
-    return StudyConfig(
-        name=str(doc.get("name", Path(source).stem)),
-        title=str(doc.get("title", "")),
-        description=str(doc.get("description", "")).strip(),
-        seed=seed,
-        n=n,
-        designs=tuple(designs),
-        disturbance=dist,
-        initial=initial,
-        options=options,
-        source=src,
-    )
+def loads(
+    text: str,
+    source: str = "<string>",
+    base_dir: Path | None = None,
+    *,
+    default_name: str | None = None,
+) -> StudyConfig:
+    """Parse and validate a study file's text; ``source`` names it in errors, ``base_dir`` is
+    where a relative ``recorded`` CSV path starts (default: the current folder), and
+    ``default_name`` names a study whose file has no ``name`` (default: from ``source``)."""
+    doc = parse(text, source)
+    name = Path(source).stem if default_name is None else default_name
+    return _Loader(source, base_dir or Path.cwd()).study(doc, name)
 
 
 def load_config(path_or_name: str | Path) -> StudyConfig:
     """A study from a TOML file, or a shipped study by name (see :func:`builtin_names`)."""
-    p = Path(path_or_name)
-    if p.suffix != ".toml" and not p.exists():
-        names = builtin_names()
-        if str(path_or_name) not in names:
-            raise InvalidParameterError(
-                f"no study file {str(path_or_name)!r} and no shipped study of that name "
-                f"(shipped: {', '.join(names)})"
-            )
-        res = resources.files("gimbal_rs") / "scenarios" / "montecarlo" / f"{path_or_name}.toml"
-        return loads(res.read_text(), source=f"{path_or_name}.toml")
-    try:
-        text = p.read_text()
-    except OSError as e:
-        raise InvalidParameterError(f"cannot read study file {p}: {e}") from None
-    return loads(text, source=str(p), base_dir=p.parent)
+    c = catalog.find(path_or_name, catalog.MONTECARLO)
+    return loads(c.text, source=c.source, base_dir=c.base_dir, default_name=c.name)
 
 
 def run_config(
@@ -308,17 +330,32 @@ def run_config(
     progress: bool = False,
 ) -> dict[str, mc.MonteCarloResult]:
     """Run every design of a study; with ``out``, write ``<label>.parquet`` per design,
-    ``comparison.png`` and ``summary.md`` there. Returns {label: result}."""
+    ``comparison.png`` and ``summary.md`` into that folder, atomically: the folder appears only
+    when everything was written (after Ctrl-C, with the samples done so far, and
+    MonteCarloInterrupted is raised again), never on an error; an earlier output folder of
+    ``gimbal-rs montecarlo`` is replaced, any other non-empty folder refused. Returns
+    {label: result}."""
+    kw = dict(n=n, client=client, threads=threads, progress=progress)
+    if out is None:
+        results, stopped = _run(cfg, **kw)
+    else:
+        with atomic_folder(out, overwrite=True, marker_text=_MARKER_TEXT) as tmp:
+            results, stopped = _run(cfg, **kw)
+            _write(cfg, results, tmp)
+    if stopped is not None:
+        raise stopped
+    return results
+
+
+def _run(
+    cfg: StudyConfig, *, n: int | None, client: Any, threads: int | None, progress: bool
+) -> tuple[dict[str, mc.MonteCarloResult], mc.MonteCarloInterrupted | None]:
     results: dict[str, mc.MonteCarloResult] = {}
-    count = cfg.n if n is None else n
-    outdir = None if out is None else Path(out)
-    if outdir is not None:
-        outdir.mkdir(parents=True, exist_ok=True)
     for d in cfg.designs:
         try:
-            r = mc.monte_carlo(
+            results[d.label] = mc.monte_carlo(
                 d.params,
-                count,
+                cfg.n if n is None else n,
                 seed=cfg.seed,
                 disturbance=cfg.disturbance,
                 vary=d.vary,
@@ -331,13 +368,8 @@ def run_config(
             )
         except mc.MonteCarloInterrupted as e:
             results[d.label] = e.result
-            if outdir is not None:
-                _write(cfg, results, outdir)
-            raise
-        results[d.label] = r
-    if outdir is not None:
-        _write(cfg, results, outdir)
-    return results
+            return results, e
+    return results, None
 
 
 def _slug(label: str) -> str:
@@ -358,25 +390,18 @@ def _write(cfg: StudyConfig, results: dict[str, mc.MonteCarloResult], outdir: Pa
         f"seed {cfg.seed}, {cfg.options['t_end']:g} s per sample",
         "",
     ]
-    cols = [
-        "camera_deviation_max",
-        "camera_rate_rms",
-        "f_cam_peak",
-        "excursion_phi",
-        "lock_index_min",
-    ]
+    cols = [mc.METRICS[c] for c in mc.HEADLINE]
     lines.append(
-        "| design | samples ok | " + " | ".join(f"{c} p5 / p50 / p95" for c in cols) + " |"
+        "| design | samples ok | "
+        + " | ".join(f"{m.label} ({m.shown}) p5 / p50 / p95" for m in cols)
+        + " |"
     )
     lines.append("|" + " --- |" * (2 + len(cols)))
     for label, r in results.items():
-        cells = []
-        for c in cols:
-            p = r.percentiles(c)
-            cells.append(" / ".join(f"{x:.4g}" for x in p))
+        cells = [" / ".join(f"{m.show(x):.4g}" for x in r.percentiles(m.name)) for m in cols]
         lines.append(f"| {label} | {int(r.ok.sum())}/{len(r)} | " + " | ".join(cells) + " |")
-    lines += ["", "Angles in rad, rates in rad/s, forces in N. Figure: comparison.png."]
-    (outdir / "summary.md").write_text("\n".join(lines) + "\n")
+    lines += ["", mc.metrics_markdown(mc.HEADLINE), "", "Figure: comparison.png."]
+    (outdir / "summary.md").write_text("\n".join(lines) + "\n", "utf-8")
 
 
 # -- command line --------------------------------------------------------------------------------

@@ -1,0 +1,422 @@
+"""Scenario files: from TOML text to a validated :class:`~gimbal_rs.studies.objects.Scenario`.
+
+A scenario file holds the parameters (a preset plus overrides), the base mode and its profiles,
+joint torques, the initial state (given, or the static equilibrium), the time grid, solver
+tolerances and what to plot. It may hold several ``[[variant]]`` tables that override any of
+those sections key by key (a variant that names another base ``mode``, params ``preset`` or
+initial ``mode`` starts that table afresh). Everything is checked when the file is loaded, before
+anything runs, down to the mass matrix at each variant's start state.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .. import profiles as _profiles
+from ..base import Base, FixedBase, ForceDrivenBase, PrescribedBase
+from ..errors import GimbalError, InvalidParameterError, SingularMassMatrixError
+from . import catalog, sections
+from .objects import DEFAULT_FRAMES, EXPECT, PLOT_KINDS, OutputSpec, Scenario, Variant
+from .schema import ScenarioError, Validator, parse
+
+__all__ = ["load", "loads", "FULL_TURN"]
+
+#: Without an ``angle_unit`` line, angles beyond this (rad) are refused: likely degrees.
+FULL_TURN = 2.0 * math.pi
+
+_ANGLE_COORDS = ("rho", "phi", "psi")
+_BASE_MODES = ("fixed", "force", "prescribed")
+_BASE_KEYS = {
+    "fixed": ("theta",),
+    "force": ("force", "theta"),
+    "prescribed": ("px", "py", "pz", "roll", "pitch", "yaw"),
+}
+_ANGLE_CHANNELS = {"theta", "roll", "pitch", "yaw"}
+_SECTIONS = ("params", "base", "initial", "torques", "time", "solver")
+_TOP_KEYS = ("name", "title", "description", "angle_unit", *_SECTIONS, "output", "variant")
+_VARIANT_KEYS = ("label", "description", "expect", *_SECTIONS)
+_STATE_KEYS = ("rho", "phi", "psi", "x", "rho_dot", "phi_dot", "psi_dot", "x_dot")
+_INITIAL_MODES = ("given", "equilibrium")
+_TORQUE_KEYS = ("rho", "phi", "psi")
+_TIME_KEYS = ("t_start", "t_end", "n_out", "dt")
+_SOLVER_KEYS = ("rtol", "atol", "first_step", "max_step", "max_steps")
+_OUTPUT_KEYS = ("plots", "animate", "stills", "frames", "oscillation", "csv")
+_DEFAULT_N_OUT = 1001
+_MAX_N_OUT = 2_000_001
+
+
+def load(name_or_path: str | os.PathLike[str]) -> Scenario:
+    """Load and validate a scenario: a shipped name (``"balance"``) or a path to a TOML file.
+
+    Raises
+    ------
+    ScenarioError
+        The file is missing, unreadable or invalid; the message names the file and the key.
+    """
+    c = catalog.find(name_or_path, catalog.SCENARIO)
+    return loads(c.text, source=c.source, default_name=c.name, base_dir=c.base_dir)
+
+
+def loads(
+    text: str,
+    *,
+    source: str = "<string>",
+    default_name: str = "scenario",
+    base_dir: str | os.PathLike[str] | None = None,
+) -> Scenario:
+    """Parse and validate scenario TOML ``text``; ``source`` names it in error messages and
+    ``base_dir`` is where relative CSV paths start (default: the current folder)."""
+    doc = parse(text, source)
+    return _Loader(source, Path(base_dir) if base_dir is not None else None).scenario(
+        doc, default_name
+    )
+
+
+class _Loader(Validator):
+    """Validates one scenario document."""
+
+    def __init__(self, source: str, base_dir: Path | None) -> None:
+        super().__init__(source)
+        self.base_dir = base_dir
+        self.unit = 1.0  # the file's angle unit in rad
+        self.unit_given = False
+
+    # -- angles --------------------------------------------------------------------------------
+    def angle(self, key: str, value: float) -> float:
+        """An angle from the file in rad; without an ``angle_unit`` line, more than a full turn
+        is refused (it was probably meant in degrees)."""
+        a = value * self.unit
+        self.within_a_turn(key, a)
+        return a
+
+    def within_a_turn(self, key: str, a: float, what: str = "") -> None:
+        if self.unit_given or abs(a) <= FULL_TURN:
+            return
+        raise self.error(
+            key,
+            f"{what or f'{a:g}'} rad ({math.degrees(a):.4g} deg) is more than a full turn; "
+            'angles are in radians unless the file says otherwise: add angle_unit = "deg" at '
+            'the top of the file if these are degrees (or angle_unit = "rad" to keep radians)',
+        )
+
+    # -- the document --------------------------------------------------------------------------
+    def scenario(self, doc: dict[str, Any], default_name: str) -> Scenario:
+        if "design" in doc and "variant" not in doc:
+            raise self.error(
+                "design",
+                "this is a Monte Carlo study file ([[design]]): run it with gimbal-rs montecarlo",
+            )
+        self.check_keys("", doc, _TOP_KEYS)
+        name = self.string("name", doc.get("name", default_name))
+        if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", name):
+            raise self.fail("name", "letters, digits, '_', '-' or '.' (it names a folder)", name)
+        title = self.string("title", doc.get("title", name))
+        description = self.string("description", doc.get("description", "")).strip()
+        unit = self.string("angle_unit", doc.get("angle_unit", "rad"), ("rad", "deg"))
+        self.unit = math.pi / 180.0 if unit == "deg" else 1.0
+        self.unit_given = "angle_unit" in doc
+        common = {k: self.table(k, doc[k]) for k in _SECTIONS if k in doc}
+        raw_variants = doc.get("variant", [{"label": name}])
+        if not isinstance(raw_variants, list) or not raw_variants:
+            raise self.fail(
+                "variant", "an array of tables ([[variant]]), at least one", raw_variants
+            )
+        variants: list[Variant] = []
+        labels: set[str] = set()
+        for i, rv in enumerate(raw_variants):
+            key = f"variant[{i}]"
+            rv = self.table(key, rv)
+            self.check_keys(key, rv, _VARIANT_KEYS)
+            if "label" not in rv:
+                raise self.missing(
+                    f"{key}.label",
+                    "a unique label for every variant (it names the legend entry and the data "
+                    "file)",
+                )
+            label = self.string(f"{key}.label", rv["label"])
+            if not label.strip() or label in labels:
+                raise self.fail(f"{key}.label", "a unique, non-empty label", label)
+            labels.add(label)
+            variants.append(self.variant(f"variant[{i}] ({label!r})", label, common, rv))
+        output = self.output(doc.get("output", {}), variants)
+        return Scenario(name, title, description, self.source, tuple(variants), output)
+
+    def variant(
+        self, key: str, label: str, common: dict[str, dict[str, Any]], rv: dict[str, Any]
+    ) -> Variant:
+        merged: dict[str, dict[str, Any]] = {}
+        for sec in _SECTIONS:
+            top = dict(common.get(sec, {}))
+            own = self.table(f"{key}.{sec}", rv[sec]) if sec in rv else {}
+            # Another base mode, parameter preset or initial mode replaces the scenario's table:
+            # its keys belong to the other mode, its overrides to the other preset.
+            for s, k, default in (
+                ("base", "mode", "fixed"),
+                ("params", "preset", "default"),
+                ("initial", "mode", "given"),
+            ):
+                if sec == s and k in own and own[k] != top.get(k, default):
+                    top = {}
+            top.update(own)
+            merged[sec] = top
+        where = {sec: (f"{key}.{sec}" if sec in rv else sec) for sec in merged}
+        expect = self.string(f"{key}.expect", rv.get("expect", "ok"), EXPECT)
+        description = self.string(f"{key}.description", rv.get("description", "")).strip()
+        params, pcfg = sections.params(self, where["params"], merged["params"])
+        t_eval, tcfg = self.time(where["time"], merged["time"])
+        base, bcfg = self.base(where["base"], merged["base"], t_eval)
+        q0, qd0, icfg = self.initial(where["initial"], merged["initial"], params, base, t_eval)
+        torques, qcfg = self.torques(where["torques"], merged["torques"])
+        solver = self.solver(where["solver"], merged["solver"])
+        config: dict[str, Any] = {"label": label}
+        if description:
+            config["description"] = description
+        config.update(expect=expect, params=pcfg, base=bcfg, initial=icfg)
+        if qcfg:
+            config["torques"] = qcfg
+        config.update(time=tcfg, solver=dict(solver))
+        v = Variant(
+            label, params, base, q0, qd0, t_eval, solver, expect, description, config, torques
+        )
+        self.start_state(key, v)
+        return v
+
+    def start_state(self, key: str, v: Variant) -> None:
+        """Evaluate the equations at the start state (M, f and q'' in the core), so that a
+        variant that cannot start fails here, naming the variant, not when it runs."""
+        from ..simulate import simulate
+
+        t0 = v.t_span[0]
+        kw = {"base": v.base, "torques": v.torques}
+        try:
+            simulate(v.params, v.q0, v.qd0, (t0, t0), **kw)  # type: ignore[arg-type]
+        except SingularMassMatrixError as e:
+            if v.expect == "singular":
+                return
+            raise self.error(
+                key,
+                f"the mass matrix is singular at the start state ({e}); if that is the "
+                'finding, say expect = "singular" in this variant',
+            ) from None
+        except GimbalError as e:
+            raise self.error(key, f"cannot start: {e}") from None
+
+    # -- base ----------------------------------------------------------------------------------
+    def base(
+        self, key: str, t: dict[str, Any], t_eval: NDArray[np.float64]
+    ) -> tuple[Base, dict[str, Any]]:
+        mode = self.string(f"{key}.mode", t.get("mode", "fixed"), _BASE_MODES)
+        allowed = ("mode", *_BASE_KEYS[mode])
+        others = sorted({k for m, ks in _BASE_KEYS.items() if m != mode for k in ks} - set(allowed))
+        hint = ""
+        bad = [k for k in t if k in others]
+        if bad:
+            modes = [m for m, ks in _BASE_KEYS.items() if bad[0] in ks]
+            hint = f"{bad[0]!r} belongs to base mode {' or '.join(map(repr, modes))}"
+            if bad[0] == "theta" and mode == "prescribed":
+                hint += " (in the prescribed mode the report's tilt theta is 'pitch')"
+        self.check_keys(key, t, allowed, hint)
+        cfg: dict[str, Any] = {"mode": mode}
+        try:
+            if mode == "fixed":
+                theta = self.angle(f"{key}.theta", self.number(f"{key}.theta", t.get("theta", 0.0)))
+                cfg["theta"] = theta
+                return FixedBase(theta), cfg
+            chans: dict[str, _profiles.Profile] = {}
+            for ch in _BASE_KEYS[mode]:
+                if ch in t:
+                    angle = ch in _ANGLE_CHANNELS
+                    prof, pcfg = sections.profile(
+                        self, f"{key}.{ch}", t[ch], unit=self.unit if angle else 1.0,
+                        base_dir=self.base_dir,
+                    )  # fmt: skip
+                    if angle:
+                        peak = float(np.max(np.abs(prof(t_eval))))
+                        self.within_a_turn(f"{key}.{ch}", peak, f"the profile reaches {peak:g}")
+                    chans[ch] = prof
+                    cfg[ch] = pcfg
+            if mode == "force":
+                return ForceDrivenBase(**chans), cfg  # type: ignore[arg-type]
+            return PrescribedBase(**chans), cfg  # type: ignore[arg-type]
+        except InvalidParameterError as e:
+            if isinstance(e, ScenarioError):
+                raise
+            raise self.error(key, str(e)) from None
+
+    # -- torques -------------------------------------------------------------------------------
+    def torques(
+        self, key: str, t: dict[str, Any]
+    ) -> tuple[tuple[_profiles.Profile, _profiles.Profile, _profiles.Profile] | None, dict]:
+        """Joint torques (N m) on rho, phi, psi: numbers or profiles (steps and pulses too)."""
+        self.check_keys(key, t, _TORQUE_KEYS)
+        if not t:
+            return None, {}
+        profs: list[_profiles.Profile] = []
+        cfg: dict[str, Any] = {}
+        for c in _TORQUE_KEYS:
+            if c in t:
+                p, pcfg = sections.profile(self, f"{key}.{c}", t[c], base_dir=self.base_dir)
+                cfg[c] = pcfg
+            else:
+                p = _profiles.constant(0.0)
+            profs.append(p)
+        return (profs[0], profs[1], profs[2]), cfg
+
+    # -- initial state -------------------------------------------------------------------------
+    def initial(
+        self,
+        key: str,
+        t: dict[str, Any],
+        params: Any,
+        base: Base,
+        t_eval: NDArray[np.float64],
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], dict[str, Any]]:
+        mode = self.string(f"{key}.mode", t.get("mode", "given"), _INITIAL_MODES)
+        if mode == "equilibrium":
+            return self.equilibrium(key, t, params, base, float(t_eval[0]))
+        self.check_keys(key, t, ("mode", *_STATE_KEYS))
+        n = base.n_coords
+        if n == 3:
+            for k in ("x", "x_dot"):
+                if k in t:
+                    raise self.error(
+                        f"{key}.{k}",
+                        "the base coordinate x exists only in base mode 'force', but this "
+                        f"variant's base mode is {base.kind!r}",
+                    )
+        names = ("rho", "phi", "psi", "x")[:n]
+        q0 = np.zeros(n)
+        qd0 = np.zeros(n)
+        cfg: dict[str, Any] = {}
+        for i, c in enumerate(names):
+            angle = c in _ANGLE_COORDS
+            q = self.number(f"{key}.{c}", t.get(c, 0.0))
+            q0[i] = self.angle(f"{key}.{c}", q) if angle else q
+            qd0[i] = self.number(f"{key}.{c}_dot", t.get(f"{c}_dot", 0.0)) * (
+                self.unit if angle else 1.0
+            )
+            cfg[c] = float(q0[i])
+            cfg[f"{c}_dot"] = float(qd0[i])
+        return q0, qd0, cfg
+
+    def equilibrium(
+        self, key: str, t: dict[str, Any], params: Any, base: Base, t0: float
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], dict[str, Any]]:
+        """At rest in the static equilibrium for the handle's pose at t_start, the search
+        starting from ``guess``; resolves to the pose found."""
+        from ..equilibrium import equilibrium
+
+        self.check_keys(
+            key, t, ("mode", "guess"), "an equilibrium start is at rest: it takes only a guess"
+        )
+        if isinstance(base, ForceDrivenBase):
+            raise self.error(
+                f"{key}.mode",
+                "an equilibrium start needs a base that can be held still (fixed or "
+                "prescribed); a force-driven base slides freely and has no rest position",
+            )
+        guess = [
+            self.angle(f"{key}.guess[{i}]", g)
+            for i, g in enumerate(self.vector(f"{key}.guess", t.get("guess", [0.0] * 3), 3))
+        ]
+        try:
+            q0 = np.asarray(equilibrium(params, base, guess=guess, t=t0), dtype=np.float64)
+        except GimbalError as e:
+            raise self.error(key, f"no static equilibrium from guess = {guess}: {e}") from None
+        qd0 = np.zeros(3)
+        cfg = {c: float(q) for c, q in zip(_ANGLE_COORDS, q0, strict=True)}
+        cfg.update({f"{c}_dot": 0.0 for c in _ANGLE_COORDS})
+        return q0, qd0, cfg
+
+    # -- time and solver -----------------------------------------------------------------------
+    def time(self, key: str, t: dict[str, Any]) -> tuple[NDArray[np.float64], dict[str, Any]]:
+        self.check_keys(key, t, _TIME_KEYS)
+        if "t_end" not in t:
+            raise self.missing(
+                f"{key}.t_end", "the end time of the run in s (e.g. [time] t_end = 5.0)"
+            )
+        t0 = self.number(f"{key}.t_start", t.get("t_start", 0.0))
+        t1 = self.number(f"{key}.t_end", t["t_end"])
+        if not t1 > t0:
+            raise self.fail(f"{key}.t_end", f"a time greater than t_start = {t0:g} s", t["t_end"])
+        if "n_out" in t and "dt" in t:
+            raise self.error(key, "give n_out or dt, not both")
+        if "dt" in t:
+            dt = self.number(f"{key}.dt", t["dt"], lo=0.0, lo_open=True)
+            n = (t1 - t0) / dt + 1
+            if n < 2:
+                raise self.fail(f"{key}.dt", f"a step smaller than the span {t1 - t0:g} s", dt)
+            if n > _MAX_N_OUT:
+                raise self.fail(f"{key}.dt", f"at most {_MAX_N_OUT} output points", dt)
+            n = int(round(n))
+        else:
+            n = self.integer(f"{key}.n_out", t.get("n_out", _DEFAULT_N_OUT), lo=2)
+        if n > _MAX_N_OUT:
+            raise self.fail(f"{key}.n_out", f"at most {_MAX_N_OUT} output points", n)
+        return np.linspace(t0, t1, n), {"t_start": t0, "t_end": t1, "n_out": n}
+
+    def solver(self, key: str, t: dict[str, Any]) -> dict[str, float | int]:
+        self.check_keys(key, t, _SOLVER_KEYS)
+        out: dict[str, float | int] = {}
+        if "rtol" in t:
+            out["rtol"] = self.number(f"{key}.rtol", t["rtol"], lo=0.0, lo_open=True, hi=1.0)
+        if "atol" in t:
+            out["atol"] = self.number(f"{key}.atol", t["atol"], lo=0.0, lo_open=True)
+        for k in ("first_step", "max_step"):
+            if k in t:
+                out[k] = self.number(f"{key}.{k}", t[k], lo=0.0, lo_open=True)
+        if "max_steps" in t:
+            out["max_steps"] = self.integer(f"{key}.max_steps", t["max_steps"], lo=1)
+        return out
+
+    # -- output --------------------------------------------------------------------------------
+    def output(self, v: object, variants: list[Variant]) -> OutputSpec:
+        t = self.table("output", v)
+        self.check_keys("output", t, _OUTPUT_KEYS)
+        plots = t.get("plots", list(OutputSpec.plots))
+        if not isinstance(plots, list):
+            raise self.fail("output.plots", "an array of figure names", plots)
+        for i, p in enumerate(plots):
+            self.string(f"output.plots[{i}]", p, PLOT_KINDS)
+        labels = [v.label for v in variants]
+        anim = t.get("animate", False)
+        animate: str | None
+        if isinstance(anim, bool):
+            animate = labels[0] if anim else None
+        elif isinstance(anim, str) and anim in labels:
+            animate = anim
+        else:
+            raise self.fail(
+                "output.animate",
+                f"true, false or a variant label (one of {', '.join(map(repr, labels))})",
+                anim,
+            )
+        if animate is not None and next(v for v in variants if v.label == animate).expect != "ok":
+            raise self.fail("output.animate", "a variant that is expected to run", anim)
+        stills: list[float] = []
+        if t.get("stills"):
+            if animate is None:
+                raise self.error(
+                    "output.stills",
+                    "still frames are drawn from the animated variant; set output.animate too",
+                )
+            if not isinstance(t["stills"], list):
+                raise self.fail("output.stills", "an array of times (s)", t["stills"])
+            var = next(v for v in variants if v.label == animate)
+            lo, hi = var.t_span
+            for i, s in enumerate(t["stills"]):
+                x = self.number(f"output.stills[{i}]", s)
+                if not lo <= x <= hi:
+                    raise self.fail(f"output.stills[{i}]", f"a time within [{lo:g}, {hi:g}] s", s)
+                stills.append(x)
+        frames = self.integer("output.frames", t.get("frames", DEFAULT_FRAMES), lo=2)
+        osc = self.boolean("output.oscillation", t.get("oscillation", False))
+        csv = self.boolean("output.csv", t.get("csv", True))
+        return OutputSpec(tuple(plots), animate, tuple(stills), frames, osc, csv)

@@ -1,0 +1,179 @@
+"""The domain objects of a scenario file once validated: its variants (each the arguments of one
+:func:`gimbal_rs.simulate` call) and what to write."""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..base import Base
+from ..profiles import Profile
+from .schema import ScenarioError
+
+__all__ = ["PLOT_KINDS", "EXPECT", "DEFAULT_FRAMES", "OutputSpec", "Variant", "Scenario"]
+
+#: The figures a scenario may ask for in ``[output] plots`` (see :mod:`gimbal_rs.plot`).
+PLOT_KINDS = ("angles", "rates", "direction", "camera_force", "energy", "lock", "base", "forces")
+
+#: What a variant may expect: a run, or SingularMassMatrixError (a finding, not a failure).
+EXPECT = ("ok", "singular")
+
+DEFAULT_FRAMES = 72
+
+
+@dataclass(frozen=True)
+class OutputSpec:
+    """What a scenario writes: figure kinds, which variant to animate, still times.
+
+    Attributes
+    ----------
+    plots : tuple of str
+        Figure kinds from :data:`PLOT_KINDS`.
+    animate : str or None
+        Label of the variant to animate, or None for no animation.
+    stills : tuple of float
+        Times (s) of the still frames (of the animated variant); empty for none.
+    frames : int
+        Number of animation frames.
+    oscillation : bool
+        Report each variant's oscillation period and amplitude in the summary.
+    csv : bool
+        Also write each variant's time series as CSV (NPZ is always written).
+    """
+
+    plots: tuple[str, ...] = ("angles", "camera_force", "energy")
+    animate: str | None = None
+    stills: tuple[float, ...] = ()
+    frames: int = DEFAULT_FRAMES
+    oscillation: bool = False
+    csv: bool = True
+
+
+@dataclass(frozen=True, eq=False)
+class Variant:
+    """One fully resolved run of a scenario: the arguments of :func:`gimbal_rs.simulate`.
+
+    Attributes
+    ----------
+    label : str
+        Unique name within the scenario (legends, file names).
+    params : GimbalParams
+        The gimbal's parameters.
+    base : Base
+        The base mode (fixed, force-driven or prescribed).
+    q0, qd0 : ndarray, shape (k,)
+        Initial joint angles (rad) and rates (rad/s); x (m, m/s) last in the force-driven mode.
+    t_eval : ndarray, shape (n,)
+        The output grid (s); ``t_span`` is its first and last value.
+    solver : dict
+        Keyword options passed to ``simulate`` (rtol, atol, ...).
+    expect : str
+        ``"ok"`` or ``"singular"`` (the run must raise SingularMassMatrixError: it is a finding).
+    description : str
+        Free text for the summary.
+    config : dict
+        The resolved variant as plain TOML-ready data (SI units, radians).
+    torques : tuple of 3 Profile, or None
+        Joint torques on rho, phi, psi (N m), or None for none.
+    """
+
+    label: str
+    params: Any
+    base: Base
+    q0: NDArray[np.float64]
+    qd0: NDArray[np.float64]
+    t_eval: NDArray[np.float64]
+    solver: dict[str, float | int]
+    expect: str
+    description: str
+    config: dict[str, Any]
+    torques: tuple[Profile, Profile, Profile] | None = None
+
+    @property
+    def t_span(self) -> tuple[float, float]:
+        return float(self.t_eval[0]), float(self.t_eval[-1])
+
+    def simulate_kwargs(self) -> dict[str, Any]:
+        """The keyword arguments of :func:`gimbal_rs.simulate` after ``(params, q0, qd0,
+        t_span)``."""
+        kw: dict[str, Any] = {"base": self.base, "t_eval": self.t_eval, **self.solver}
+        if self.torques is not None:
+            kw["torques"] = self.torques
+        return kw
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """A validated scenario file: its variants and what to write.
+
+    Attributes
+    ----------
+    name, title, description : str
+        Identification and free text for the summary.
+    source : str
+        The file it came from (``builtin:NAME`` for a shipped one).
+    variants : tuple of Variant
+    output : OutputSpec
+    """
+
+    name: str
+    title: str
+    description: str
+    source: str
+    variants: tuple[Variant, ...]
+    output: OutputSpec
+
+    def resolved(self) -> dict[str, Any]:
+        """The scenario with every variant fully spelled out (SI units, radians): loading it
+        again gives the same runs."""
+        out: dict[str, Any] = {"name": self.name, "title": self.title}
+        if self.description:
+            out["description"] = self.description
+        out["angle_unit"] = "rad"
+        o = self.output
+        out["output"] = {
+            "plots": list(o.plots),
+            "frames": o.frames,
+            "oscillation": o.oscillation,
+            "csv": o.csv,
+        }
+        if o.animate is not None:
+            out["output"]["animate"] = o.animate
+        if o.stills:
+            out["output"]["stills"] = list(o.stills)
+        out["variant"] = [copy.deepcopy(v.config) for v in self.variants]
+        return out
+
+    def with_horizon(self, t_end: float | None = None, frames: int | None = None) -> Scenario:
+        """A copy with a shorter time span (the grid keeps its spacing) and/or fewer frames:
+        for quick checks and tests."""
+        variants = self.variants
+        if t_end is not None:
+            if not (math.isfinite(t_end) and t_end > 0):
+                raise ScenarioError(f"{self.source}: t_end override = {t_end!r}: expected > 0")
+            variants = tuple(_shortened(v, t_end) for v in variants)
+        out = self.output
+        tmax = max(v.t_span[1] for v in variants)
+        out = replace(
+            out,
+            stills=tuple(s for s in out.stills if s <= tmax),
+            frames=out.frames if frames is None else max(2, int(frames)),
+        )
+        return replace(self, variants=variants, output=out)
+
+
+def _shortened(v: Variant, t_end: float) -> Variant:
+    t = v.t_eval
+    if t_end >= t[-1]:
+        return v
+    keep = t[t <= t[0] + t_end]
+    if keep.size < 2:
+        keep = np.linspace(t[0], t[0] + t_end, 2)
+    cfg = copy.deepcopy(v.config)
+    cfg["time"] = {"t_start": float(keep[0]), "t_end": float(keep[-1]), "n_out": int(keep.size)}
+    return replace(v, t_eval=np.linspace(keep[0], keep[-1], keep.size), config=cfg)

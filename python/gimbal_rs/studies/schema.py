@@ -1,0 +1,177 @@
+"""The one TOML validator of gimbal_rs's config files (scenarios and Monte Carlo studies).
+
+Reading a file's text into plain data (with a nesting limit) and checking each value against what
+its key expects. Every problem is a :class:`ScenarioError` whose message names the file, the key,
+what was expected and what was found, in one form: ``FILE: KEY: expected WHAT, found WHAT``.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from ..errors import InvalidParameterError
+
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10 only
+    import tomli as tomllib  # type: ignore[no-redef]
+
+__all__ = ["ScenarioError", "MAX_DEPTH", "parse", "describe", "is_number", "Validator"]
+
+#: How deeply tables and arrays may nest in a config file (the deepest shipped file uses 5).
+MAX_DEPTH = 32
+
+
+class ScenarioError(InvalidParameterError):
+    """A scenario or study file is invalid: unreadable, an unknown key, a wrong type, a missing
+    value or a physically impossible one. The message names the file, the key, what was expected
+    and what was found. It is an :class:`InvalidParameterError` (so also a ``ValueError``)."""
+
+
+def parse(text: str, source: str) -> dict[str, Any]:
+    """The TOML ``text`` as plain data; ``source`` names it in errors. Nesting deeper than
+    :data:`MAX_DEPTH` is refused with a ScenarioError (never a RecursionError)."""
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioError(f"{source}: not valid TOML: {e}") from None
+    except RecursionError:
+        raise _too_deep(source, "the document") from None
+    _check_depth(source, doc)
+    return doc
+
+
+def _too_deep(source: str, key: str) -> ScenarioError:
+    return ScenarioError(
+        f"{source}: {key}: tables and arrays nest more than {MAX_DEPTH} levels deep; no config "
+        "needs that many (flatten the nesting, e.g. one 'sum' profile with many terms)"
+    )
+
+
+def _check_depth(source: str, doc: object) -> None:
+    """Refuse nesting beyond MAX_DEPTH (iteratively: no recursion on hostile input)."""
+    stack: list[tuple[object, str, int]] = [(doc, "", 0)]
+    while stack:
+        v, key, depth = stack.pop()
+        if depth > MAX_DEPTH:
+            raise _too_deep(source, key)
+        if isinstance(v, dict):
+            stack.extend((x, f"{key}.{k}" if key else str(k), depth + 1) for k, x in v.items())
+        elif isinstance(v, list):
+            stack.extend((x, f"{key}[{i}]", depth + 1) for i, x in enumerate(v))
+
+
+def describe(v: object) -> str:
+    """A found value, as error messages quote it ("the string 'heavy'", "int 3")."""
+    if isinstance(v, dict):
+        return "a table" if not v else f"a table with keys {', '.join(map(str, v))}"
+    if isinstance(v, list):
+        return f"an array {_short(v)}"
+    if isinstance(v, bool):
+        return f"the boolean {str(v).lower()}"
+    if isinstance(v, str):
+        return f"the string {_short(v)}"
+    return f"{type(v).__name__} {_short(v)}"
+
+
+def _short(v: object) -> str:
+    r = repr(v)
+    return r if len(r) <= 60 else r[:57] + "..."
+
+
+def is_number(v: object) -> bool:
+    """An int or float, not a bool."""
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+class Validator:
+    """Checks the values of one file; every error names ``source`` and the dotted key."""
+
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def error(self, key: str, message: str) -> ScenarioError:
+        """A ScenarioError ``SOURCE: KEY: message``."""
+        return ScenarioError(f"{self.source}: {key}: {message}")
+
+    def fail(self, key: str, expected: str, found: object) -> ScenarioError:
+        """``SOURCE: KEY: expected EXPECTED, found FOUND``."""
+        return self.error(key, f"expected {expected}, found {describe(found)}")
+
+    def missing(self, key: str, expected: str) -> ScenarioError:
+        return self.error(key, f"missing; expected {expected}")
+
+    def check_keys(
+        self, key: str, table: Mapping[str, Any], allowed: Sequence[str], hint: str = ""
+    ) -> None:
+        """Refuse keys of ``table`` not in ``allowed`` (with a did-you-mean)."""
+        for k in table:
+            if k not in allowed:
+                close = difflib.get_close_matches(k, allowed, n=1)
+                where = f"{key}.{k}" if key else k
+                msg = f"unknown key; expected one of: {', '.join(allowed)}"
+                if close:
+                    msg += f" (did you mean {close[0]!r}?)"
+                if hint:
+                    msg += f"; {hint}"
+                raise self.error(where, msg)
+
+    def table(self, key: str, v: object) -> dict[str, Any]:
+        if not isinstance(v, dict):
+            raise self.fail(key, "a table", v)
+        return v
+
+    def number(
+        self,
+        key: str,
+        v: object,
+        *,
+        lo: float | None = None,
+        lo_open: bool = False,
+        hi: float | None = None,
+    ) -> float:
+        """A finite number, optionally ``>= lo`` (``> lo`` with ``lo_open``) and ``< hi``."""
+        cond = ""
+        if lo is not None:
+            cond = f" {'>' if lo_open else '>='} {lo:g}"
+        if hi is not None:
+            cond += f"{' and' if cond else ''} < {hi:g}"
+        expected = f"a finite number{cond}"
+        if not is_number(v) or not math.isfinite(float(v)):  # type: ignore[arg-type]
+            raise self.fail(key, expected, v)
+        f = float(v)  # type: ignore[arg-type]
+        if lo is not None and (f <= lo if lo_open else f < lo):
+            raise self.fail(key, expected, v)
+        if hi is not None and f >= hi:
+            raise self.fail(key, expected, v)
+        return f
+
+    def integer(self, key: str, v: object, *, lo: int, hi: int | None = None) -> int:
+        expected = f"an integer >= {lo}" + ("" if hi is None else f" and <= {hi}")
+        if not isinstance(v, int) or isinstance(v, bool) or v < lo or (hi is not None and v > hi):
+            raise self.fail(key, expected, v)
+        return v
+
+    def string(self, key: str, v: object, choices: Sequence[str] | None = None) -> str:
+        if not isinstance(v, str) or (choices is not None and v not in choices):
+            exp = "a string" if choices is None else "one of " + ", ".join(map(repr, choices))
+            raise self.fail(key, exp, v)
+        return v
+
+    def boolean(self, key: str, v: object) -> bool:
+        if not isinstance(v, bool):
+            raise self.fail(key, "true or false", v)
+        return v
+
+    def vector(self, key: str, v: object, n: int | None = None) -> list[float]:
+        """A non-empty array of finite numbers (of length ``n`` if given)."""
+        exp = f"an array of {n} numbers" if n else "an array of numbers"
+        if not isinstance(v, list) or (n is not None and len(v) != n) or not v:
+            raise self.fail(key, exp, v)
+        for i, x in enumerate(v):
+            if not is_number(x) or not math.isfinite(float(x)):
+                raise self.fail(f"{key}[{i}]", "a finite number", x)
+        return [float(x) for x in v]

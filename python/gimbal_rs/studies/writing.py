@@ -1,0 +1,148 @@
+"""A study folder: run scenarios and write their figures, animations, data, resolved configs and
+``summary.md``, atomically (see :mod:`gimbal_rs.studies.folder`)."""
+
+from __future__ import annotations
+
+import os
+import re
+import time
+from collections.abc import Callable, Iterable, Sequence
+from pathlib import Path
+
+from ..errors import GimbalError
+from .folder import atomic_folder
+from .objects import Scenario
+from .running import ScenarioRun, run_scenario, stderr_progress
+from .schema import ScenarioError
+from .tomlwrite import to_toml
+
+__all__ = ["slug", "write_study", "run_study"]
+
+
+def slug(label: str) -> str:
+    """A file-name stem from a variant label (letters, digits, '-' and '_' only)."""
+    s = re.sub(r"[^A-Za-z0-9-]+", "_", label).strip("_")
+    return s or "variant"
+
+
+def write_study(
+    runs: Sequence[ScenarioRun],
+    out_dir: str | os.PathLike[str],
+    *,
+    animate: bool = True,
+    progress: Callable[[str], None] | None = stderr_progress,
+    started: float | None = None,
+) -> list[Path]:
+    """Write figures, animation, data, resolved configs and ``summary.md`` of ``runs`` into the
+    existing, empty folder ``out_dir`` (one sub-folder per scenario); ``started`` is the
+    ``time.perf_counter()`` at which the study began (for the summary).
+
+    Returns the files written."""
+    from .. import plot, summary
+
+    out = Path(out_dir)
+    written: list[Path] = []
+    for sr in runs:
+        sc = sr.scenario
+        d = out / sc.name
+        (d / "data").mkdir(parents=True)
+        cfg = d / "config.toml"
+        cfg.write_text(to_toml(sc.resolved()), "utf-8")
+        written.append(cfg)
+        used: set[str] = set()
+        done = sr.completed()
+        for r in done:
+            stem = slug(r.variant.label)
+            while stem in used:
+                stem += "_"
+            used.add(stem)
+            written += summary.write_data(
+                r.result, d / "data" / stem, csv=sc.output.csv, label=r.variant.label
+            )
+        named = [(r.variant.label, r.result) for r in done]
+        for kind in sc.output.plots if named else ():
+            fig = plot.figure(kind, named, title=sc.name)
+            if fig is None:
+                continue
+            p = d / f"{kind}.png"
+            fig.savefig(p, dpi=110)
+            written.append(p)
+        if animate and sc.output.animate is not None:
+            r = next(r for r in done if r.variant.label == sc.output.animate)
+            t0 = time.perf_counter()
+            written += plot.animate(
+                r.result,
+                d / "animation.gif",
+                frames=sc.output.frames,
+                title=f"{sc.name}: {r.variant.label}",
+            )
+            if sc.output.stills:
+                p = d / "stills.png"
+                plot.stills(
+                    r.result, sc.output.stills, title=f"{sc.name}: {r.variant.label}"
+                ).savefig(p, dpi=100)
+                written.append(p)
+            if progress is not None:
+                progress(
+                    f"[{sc.name}] animation of {r.variant.label!r}: "
+                    f"{sc.output.frames} frames, {time.perf_counter() - t0:.1f} s"
+                )
+    p = out / "summary.md"
+    total = None if started is None else time.perf_counter() - started
+    p.write_text(summary.markdown(runs, total_time=total), "utf-8")
+    written.append(p)
+    return written
+
+
+def run_study(
+    scenarios: Iterable[Scenario],
+    out_dir: str | os.PathLike[str],
+    *,
+    animate: bool = True,
+    overwrite: bool = True,
+    progress: Callable[[str], None] | None = stderr_progress,
+) -> list[ScenarioRun]:
+    """Run ``scenarios`` and write their study folder ``out_dir`` atomically.
+
+    Everything is written into a temporary folder beside ``out_dir`` and renamed into place only
+    when every variant gave its expected outcome and every file was written; a failure, Ctrl-C or
+    SIGTERM leaves no half-finished folder (an existing study folder from an earlier run is
+    replaced only on success).
+
+    Parameters
+    ----------
+    scenarios : iterable of Scenario
+        Validated scenarios (see :func:`gimbal_rs.scenario.load`); their names must be distinct.
+    out_dir : path
+        The output folder.
+    animate : bool
+        Write the animations and stills the scenarios ask for.
+    overwrite : bool
+        Replace an existing gimbal-rs output folder; a non-empty folder that is not one is never
+        replaced.
+    progress : callable or None
+        Receives one line per variant (default: stderr).
+
+    Raises
+    ------
+    GimbalError
+        A variant failed (the message names scenario and variant), or the folder is not
+        replaceable or not writable. ScenarioError for duplicate scenario names.
+    """
+    scenarios = list(scenarios)
+    names = [s.name for s in scenarios]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise ScenarioError(f"two scenarios share the name {dup[0]!r}; their folders would clash")
+    t_start = time.perf_counter()
+    mark = "written by gimbal-rs run\n"
+    with atomic_folder(out_dir, overwrite=overwrite, marker_text=mark) as tmp:
+        runs = []
+        for s in scenarios:
+            sr = run_scenario(s, progress)
+            runs.append(sr)
+            if not sr.ok:
+                bad = next(r for r in sr.runs if not r.ok)
+                raise GimbalError(f"scenario {s.name!r} ({s.source}): {bad.problem()}")
+        write_study(runs, tmp, animate=animate, progress=progress, started=t_start)
+    return runs
