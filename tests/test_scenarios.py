@@ -489,7 +489,7 @@ def test_study_files_share_the_validator() -> None:
 
     for text, needles in [
         ('[[design]]\nparams = { m2 = "heavy" }\n',
-         ["mc.toml: design[0].params.m2: expected a finite number, found the string 'heavy'"]),
+         ["mc.toml: design[0].params.m2: expected a finite number >= 0, found the string 'heavy'"]),
         ('[[design]]\nparams = { Ic = [1.0, 1.0, 3.0] }\n', ["design[0].params.Ic", "triangle"]),
         ('seed = -1\n[[design]]\n', ["mc.toml: seed: expected an integer >= 0", "int -1"]),
         ('[time]\nt_end = 0\n[[design]]\n', ["time.t_end: expected a finite number > 0"]),
