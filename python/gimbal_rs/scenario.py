@@ -8,6 +8,27 @@ file is loaded, before anything runs: every problem is a :class:`ScenarioError` 
 file, the key, what was expected and what was found. The code lives in :mod:`gimbal_rs.studies`;
 this module gathers its public names.
 
+Keys (every section may also appear in a ``[[variant]]``, overriding key by key)::
+
+    name = "mine"   title = "..."   description = "..."
+    angle_unit = "deg"            # or "rad"; without it an angle beyond a full turn is refused
+    [params]     preset = "balanced"   mc = 0.9   camera_offset = [0, 0, 0.1]   damping = 0.002
+                 Ic = {box = [0.12, 0.07, 0.08]}   I2 = {cylinder = [0.025, 0.03], axis = "x"}
+    [base]       mode = "fixed" | "force" | "prescribed"   theta | force | px py pz roll pitch yaw
+    [torques]    rho | phi | psi = a number or a profile (N m)
+    [initial]    rho = 10   phi_dot = 5   x = 0.1      # or: mode = "equilibrium", guess = [...]
+    [time]       t_start = 0   t_end = 5   n_out = 1001 (or dt = 0.005)
+    [solver]     rtol   atol   first_step   max_step   max_steps
+    [output]     plots = [...]   animate = true | "label"   stills = [...]   frames   csv
+    [[variant]]  label = "..."   expect = "ok" | "singular"   description = "..."
+
+A profile is a number or a table: ``{kind = "sine", amplitude, frequency, phase, offset}``,
+``sum_of_sines`` (amplitudes, frequencies, phases), ``smooth_step`` (t0, t1, v0, v1), ``step``
+and ``pulse`` (forces and torques only), ``polynomial`` (coefficients = [c0, c1, ...]),
+``constant`` (value), ``spline`` (t and values, or ``file = "hand.csv"`` and ``column``, the
+file's path relative to the TOML file, its first row the column names, ``time_column = "t"``),
+``sum`` (terms = [...]); each takes ``scale``.
+
 >>> from gimbal_rs import scenario
 >>> "balance" in scenario.builtin_names()
 True
