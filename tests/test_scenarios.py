@@ -187,6 +187,9 @@ BAD = [
     ("inertia not PSD", "[params]\nIc = [[1, 0, 0], [0, -1, 0], [0, 0, 1]]",
      ["params.Ic", "positive semi-definite"]),
     ("box inertia", "[params]\nIc = { box = [0.1, 0.07] }", ["params.Ic.box", "3 numbers"]),
+    ("too many frames", "[output]\nframes = 1000000", ["output.frames", "<= 10000", "1000000"]),
+    ("max_steps past u64", "[solver]\nmax_steps = 9223372036854775807",
+     ["solver.max_steps", "<= 1000000000"]),
 ]  # fmt: skip
 
 
@@ -223,6 +226,8 @@ def test_missing_t_end(tmp_path: Path) -> None:
 def test_t_end_before_start() -> None:
     with pytest.raises(ScenarioError, match=r"time\.t_end: expected a time greater than t_start"):
         scenario.loads("[time]\nt_start = 1.0\nt_end = 0.5", source="s.toml")
+    with pytest.raises(ScenarioError, match=r"time\.t_end: expected a span .* finite"):
+        scenario.loads("[time]\nt_start = -1e308\nt_end = 1e308", source="s.toml")
 
 
 def test_invalid_toml_and_missing_file(tmp_path: Path) -> None:

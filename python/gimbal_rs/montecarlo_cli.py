@@ -42,7 +42,7 @@ from .errors import InvalidParameterError
 from .params import GimbalParams
 from .studies import catalog, sections
 from .studies.folder import atomic_folder
-from .studies.schema import ScenarioError, Validator, is_number, parse
+from .studies.schema import MAX_STEPS, ScenarioError, Validator, is_number, parse
 
 __all__ = [
     "StudyConfig",
@@ -201,7 +201,9 @@ class _Loader(Validator):
             "max_step": max_step
             if max_step == math.inf
             else self.number("solver.max_step", max_step, lo=0.0, lo_open=True),
-            "max_steps": self.integer("solver.max_steps", sv.get("max_steps", 1_000_000), lo=1),
+            "max_steps": self.integer(
+                "solver.max_steps", sv.get("max_steps", 1_000_000), lo=1, hi=MAX_STEPS
+            ),
         }
         if stats_at == "t_eval":
             k = self.integer("time.n_out", tm.get("n_out", 501), lo=2, hi=2_000_001)

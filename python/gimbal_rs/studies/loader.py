@@ -24,9 +24,9 @@ from ..base import Base, FixedBase, ForceDrivenBase, PrescribedBase
 from ..errors import GimbalError, InvalidParameterError, SingularMassMatrixError
 from . import catalog, sections
 from .objects import DEFAULT_FRAMES, EXPECT, PLOT_KINDS, OutputSpec, Scenario, Variant
-from .schema import ScenarioError, Validator, parse
+from .schema import MAX_STEPS, ScenarioError, Validator, parse
 
-__all__ = ["load", "loads", "FULL_TURN"]
+__all__ = ["load", "loads", "FULL_TURN", "MAX_FRAMES"]
 
 #: Without an ``angle_unit`` line, angles beyond this (rad) are refused: likely degrees.
 FULL_TURN = 2.0 * math.pi
@@ -49,6 +49,8 @@ _TIME_KEYS = ("t_start", "t_end", "n_out", "dt")
 _SOLVER_KEYS = ("rtol", "atol", "first_step", "max_step", "max_steps")
 _OUTPUT_KEYS = ("plots", "animate", "stills", "frames", "oscillation", "csv")
 _DEFAULT_N_OUT = 1001
+#: The most animation frames a scenario may ask for.
+MAX_FRAMES = 10_000
 _MAX_N_OUT = 2_000_001
 
 
@@ -346,6 +348,8 @@ class _Loader(Validator):
         t1 = self.number(f"{key}.t_end", t["t_end"])
         if not t1 > t0:
             raise self.fail(f"{key}.t_end", f"a time greater than t_start = {t0:g} s", t["t_end"])
+        if not math.isfinite(t1 - t0):
+            raise self.fail(f"{key}.t_end", "a span t_end - t_start that is a finite number", t1)
         if "n_out" in t and "dt" in t:
             raise self.error(key, "give n_out or dt, not both")
         if "dt" in t:
@@ -373,7 +377,7 @@ class _Loader(Validator):
             if k in t:
                 out[k] = self.number(f"{key}.{k}", t[k], lo=0.0, lo_open=True)
         if "max_steps" in t:
-            out["max_steps"] = self.integer(f"{key}.max_steps", t["max_steps"], lo=1)
+            out["max_steps"] = self.integer(f"{key}.max_steps", t["max_steps"], lo=1, hi=MAX_STEPS)
         return out
 
     # -- output --------------------------------------------------------------------------------
@@ -416,7 +420,7 @@ class _Loader(Validator):
                 if not lo <= x <= hi:
                     raise self.fail(f"output.stills[{i}]", f"a time within [{lo:g}, {hi:g}] s", s)
                 stills.append(x)
-        frames = self.integer("output.frames", t.get("frames", DEFAULT_FRAMES), lo=2)
+        frames = self.integer("output.frames", t.get("frames", DEFAULT_FRAMES), lo=2, hi=MAX_FRAMES)
         osc = self.boolean("output.oscillation", t.get("oscillation", False))
         csv = self.boolean("output.csv", t.get("csv", True))
         return OutputSpec(tuple(plots), animate, tuple(stills), frames, osc, csv)

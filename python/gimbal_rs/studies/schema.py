@@ -19,7 +19,10 @@ try:  # Python >= 3.11
 except ModuleNotFoundError:  # pragma: no cover - Python 3.10 only
     import tomli as tomllib  # type: ignore[no-redef]
 
-__all__ = ["ScenarioError", "MAX_DEPTH", "parse", "describe", "is_number", "Validator"]
+__all__ = ["ScenarioError", "MAX_DEPTH", "MAX_STEPS", "parse", "describe", "is_number", "Validator"]
+
+#: The most integrator steps a config may allow (``max_steps``).
+MAX_STEPS = 10**9
 
 #: How deeply tables and arrays may nest in a config file (the deepest shipped file uses 5).
 MAX_DEPTH = 32
