@@ -15,7 +15,7 @@ from gimbal_rs import reference as ref  # noqa: E402
 from gimbal_rs.base import FixedBase, ForceDrivenBase, PrescribedBase  # noqa: E402
 from gimbal_rs.params import GimbalParams  # noqa: E402
 
-# -- independent plain-numpy forward kinematics, written from MODEL.md ----------------------------
+# -- independent plain-numpy forward kinematics, written from docs/MODEL.md -----------------------
 
 
 def _rx(a: float) -> np.ndarray:
@@ -405,7 +405,7 @@ def test_bad_inputs_are_refused():
 
 
 def test_report_hand_velocity_of_motor_3_misses_the_parent_rotation():
-    """MODEL.md: the report's v_m3 = v_m2 + R_B [0, L2b phi', 0] leaves out frame A's rotation.
+    """docs/MODEL.md: the report's v_m3 = v_m2 + R_B [0, L2b phi', 0] leaves out frame A's rotation.
     It agrees with the reference's total derivative when rho' = 0 and not otherwise."""
     p = GimbalParams()
     q = np.array([0.4, 0.7, -0.3])

@@ -218,7 +218,7 @@ def test_momentum_gained_equals_the_impulse(theta):
 
 
 def test_lock_index_is_a_measure_of_the_camera_rate_jacobian():
-    """lock_index is |det J_w| or the smallest singular value of w_C = J_w q' (MODEL.md), with
+    """lock_index is |det J_w| or the smallest singular value of w_C = J_w q' (docs/MODEL.md), with
     J_w built from the reference's angular velocities."""
     p = _unbalanced_with_inertia()
     base = FixedBase(0.2)

@@ -1,6 +1,6 @@
-"""Independent sympy reference of the gimbal's equations of motion (Lagrange, MODEL.md).
+"""Independent sympy reference of the gimbal's equations of motion (Lagrange, docs/MODEL.md).
 
-This module re-derives ``M(q, t) q'' = f(q, q', t)`` from nothing but MODEL.md's positions and
+This module re-derives ``M(q, t) q'' = f(q, q', t)`` from nothing but docs/MODEL.md's positions and
 orientations, so that the Rust core can be checked against it:
 
 * positions ``p1 = p_H``, ``p2 = p1 + R_A [L1a, 0, L1b]``, ``p3 = p2 + R_B [-L2a, 0, -L2b]``,
