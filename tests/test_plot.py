@@ -1,7 +1,9 @@
-"""Figures, stills and the animation of real simulation results: files decode and are not blank."""
+"""Figures, stills and the animation of real simulation results: files decode and are not blank,
+titles, labels and units say what is shown, animations keep time."""
 
 from __future__ import annotations
 
+import subprocess
 import sys
 from pathlib import Path
 
@@ -13,6 +15,7 @@ from PIL import Image
 import gimbal_rs
 from gimbal_rs import plot, profiles
 from gimbal_rs.base import FixedBase, ForceDrivenBase, PrescribedBase
+from gimbal_rs.errors import GimbalError, InvalidParameterError
 from gimbal_rs.params import GimbalParams
 
 T = np.linspace(0.0, 1.0, 201)
@@ -92,6 +95,103 @@ def test_stills_png(runs: list, tmp_path: Path) -> None:
     _check_png(tmp_path / "one.png")
 
 
+def _text_inside(fig: Figure, text) -> bool:
+    fig.canvas.draw()
+    box = text.get_window_extent(fig.canvas.get_renderer())
+    w, h = fig.canvas.get_width_height()
+    return bool(box.x0 >= 0 and box.y0 >= 0 and box.x1 <= w and box.y1 <= h)
+
+
+def test_stills_keep_every_axis_label_and_the_trail_inside(runs: list) -> None:
+    fig = plot.stills(runs[2][1], [0.0, 0.3, 0.6, 1.0], title="hand")
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+            assert _text_inside(fig, axis.label), axis.label.get_text()
+
+def test_the_lens_trail_stays_in_its_panel_on_a_translating_base() -> None:
+    # The handle travels 0.6 m in a second: the view follows it, and the trail of the last
+    # second would reach across the neighbouring panels unless it is clipped to the box.
+    walk = PrescribedBase(px=profiles.sine(0.3, 0.5, phase=-np.pi / 2, offset=0.3))
+    res = gimbal_rs.simulate(GimbalParams.balanced(), [0.0, 0.7, 0.5], [1.0, 0.0, -0.8],
+                             (0.0, 1.0), base=walk, t_eval=T)  # fmt: skip
+    fig = plot.stills(res, [0.0, 0.5, 1.0])
+    assert "following the handle" in fig.get_supxlabel()
+    blanked = 0
+    for ax in fig.axes:
+        (trail,) = [line for line in ax.lines if line.get_alpha() == 0.45]
+        pts = np.stack(trail.get_data_3d(), axis=1)
+        blanked += int(np.isnan(pts).any(axis=1).sum())
+        inside = pts[~np.isnan(pts).any(axis=1)]
+        assert len(inside) > 0
+        for k, lim in enumerate((ax.get_xlim(), ax.get_ylim(), ax.get_zlim())):
+            assert np.all((inside[:, k] >= lim[0]) & (inside[:, k] <= lim[1]))
+    assert blanked > 0
+
+
+def test_stills_view_and_follow_are_set_and_said(runs: list) -> None:
+    res = runs[2][1]
+    fig = plot.stills(res, [0.0, 1.0], view=(35.0, -120.0), follow=True)
+    assert all((ax.elev, ax.azim) == (35.0, -120.0) for ax in fig.axes)
+    note = fig.get_supxlabel()
+    assert "elevation 35°, azimuth -120°" in note and "following the handle" in note
+    fixed = plot.stills(res, [0.0, 1.0], follow=False)
+    assert "fixed in space" in fixed.get_supxlabel()
+    lims = [ax.get_xlim() for ax in fixed.axes]
+    assert lims[0] == lims[1]  # one box for every panel
+    assert fixed.get_suptitle() == "3D stills"
+    with pytest.raises(InvalidParameterError, match="elevation, azimuth"):
+        plot.stills(res, [0.0], view=(10.0,))
+
+
+def test_titles_belong_to_the_figure_not_the_study(runs: list) -> None:
+    titles = {}
+    for kind in plot.FIGURES:
+        fig = plot.figure(kind, runs, title="balance")
+        assert fig is not None
+        head = fig.get_suptitle()
+        assert head.startswith("balance: ") and "\n" not in head
+        titles[kind] = head
+    assert len(set(titles.values())) == len(titles)
+    assert titles["camera_force"] == "balance: force on the camera, in frame C"
+    assert plot.angles(runs).get_suptitle() == "Joint angles and base displacement"
+
+
+def test_energy_says_drift_or_work_done(runs: list) -> None:
+    fixed = plot.energy(runs[:2])  # fixed bases, no damping: E is conserved
+    assert "drift" in fixed.axes[0].get_ylabel() and "drift" in fixed.get_suptitle()
+    driven = plot.energy(runs[2:])  # a hand and a push: the change is work done
+    assert "work done" in driven.axes[0].get_ylabel()
+    assert "drift" not in driven.get_suptitle()
+    damped = gimbal_rs.simulate(
+        GimbalParams.balanced(damping=[0.01] * 3), [0.0, 0.7, 0.5], [1.0, 0.0, -0.8],
+        (0.0, 0.5), t_eval=T[:101],
+    )  # fmt: skip
+    assert "work done" in plot.energy(damped).axes[0].get_ylabel()
+
+
+def test_base_motion_shows_the_channels_that_move_read_from_the_result(runs: list) -> None:
+    fig = plot.base_motion(runs)
+    assert fig is not None
+    labels = [ax.get_ylabel() for ax in fig.axes]
+    # The hand moves px, roll and yaw; the push moves px and has a force; nothing moves py, pz
+    # or pitch.
+    assert labels == [
+        "base px (mm)",
+        "base roll (deg)",
+        "base yaw (deg)",
+        "force on base F (N)",
+    ]
+    assert "py, pz, pitch constant" in fig.get_suptitle()
+    hand = runs[2][1]
+    ch = plot._base_channels(hand)
+    np.testing.assert_allclose(ch[:, 0], 0.004 * np.sin(2 * np.pi * 2.0 * T), atol=1e-12)
+    np.testing.assert_allclose(ch[:, 3], 0.05 * np.sin(2 * np.pi * 1.5 * T), atol=1e-12)
+    np.testing.assert_allclose(ch[:, 5], 0.04 * np.sin(2 * np.pi * 0.8 * T), atol=1e-12)
+    np.testing.assert_allclose(ch[:, [1, 2, 4]], 0.0, atol=1e-12)
+    push = runs[3][1]
+    np.testing.assert_allclose(plot._base_channels(push)[:, 0], push.coordinate("x"), atol=1e-15)
+
+
 @pytest.mark.parametrize("which", [1, 3])
 def test_animation_gif_has_many_distinct_frames(runs: list, which: int, tmp_path: Path) -> None:
     label, res = runs[which]
@@ -106,6 +206,66 @@ def test_animation_gif_has_many_distinct_frames(runs: list, which: int, tmp_path
             frames.append(np.asarray(im.convert("RGB"), dtype=np.float64))
     assert frames[0].std() > 5.0
     assert np.abs(frames[0] - frames[2]).mean() > 0.2, "the animation does not move"
+
+
+def _gif_durations(path: Path) -> list[int]:
+    out = []
+    with Image.open(path) as im:
+        for k in range(im.n_frames):
+            im.seek(k)
+            out.append(int(im.info["duration"]))
+    return out
+
+
+@pytest.mark.parametrize("fps", [None, 14.75, 7.0])
+def test_gif_keeps_time(runs: list, fps: float | None, tmp_path: Path) -> None:
+    res = runs[0][1]  # 1 s: by default 12 frames play in real time, 11 intervals per second
+    paths = plot.animate(res, tmp_path / "a.gif", frames=12, fps=fps, dpi=30, mp4=False)
+    d = _gif_durations(paths[0])
+    rate = 11.0 if fps is None else fps
+    assert len(d) == 12 and all(x % 10 == 0 and x >= 10 for x in d)
+    # The total is right to GIF's 10 ms unit (truncating each frame to 10 ms played 10-15 %
+    # fast), and so is every partial sum.
+    assert abs(sum(d) - 12 * 1000 / rate) <= 5
+    assert np.all(np.abs(np.cumsum(d) - np.arange(1, 13) * 1000 / rate) <= 5)
+
+
+def test_frame_durations_spread_the_rounding() -> None:
+    d = plot._frame_durations(60, 14.75)
+    assert set(d) == {60, 70} and sum(d) == 4070
+    assert plot._frame_durations(3, 25.0) == [40, 40, 40]
+
+
+def test_animation_says_its_pace_and_refuses_bad_rates(runs: list, tmp_path: Path) -> None:
+    with pytest.raises(InvalidParameterError, match="fps"):
+        plot.animate(runs[0][1], tmp_path / "a.gif", frames=4, fps=120.0, mp4=False)
+
+
+def test_mp4_needs_ffmpeg(runs: list, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(plot, "ffmpeg_executable", lambda: None)
+    with pytest.raises(GimbalError, match="ffmpeg"):
+        plot.animate(runs[0][1], tmp_path / "a.gif", frames=4, mp4=True)
+    # By default, without ffmpeg, only the GIF is written.
+    assert plot.animate(runs[0][1], tmp_path / "b.gif", frames=4, dpi=30) == [tmp_path / "b.gif"]
+
+
+def test_mp4_has_the_frames_at_the_frame_rate(runs: list, tmp_path: Path) -> None:
+    ffmpeg = pytest.importorskip("imageio_ffmpeg")  # the test extra bundles an ffmpeg
+    exe = plot.ffmpeg_executable()
+    assert exe is not None
+    res = runs[3][1]
+    paths = plot.animate(res, tmp_path / "a.gif", frames=24, fps=12.5, dpi=40, mp4=True)
+    assert paths == [tmp_path / "a.gif", tmp_path / "a.mp4"]
+    nframes, secs = ffmpeg.count_frames_and_secs(str(paths[1]))
+    assert nframes == 24 and abs(secs - 24 / 12.5) < 0.02  # the frame rate as asked, not rounded
+    raw = subprocess.run(
+        [exe, "-v", "error", "-i", str(paths[1]), "-f", "rawvideo", "-pix_fmt", "rgb24", "-"],
+        capture_output=True,
+        check=True,
+    ).stdout
+    frames = np.frombuffer(raw, dtype=np.uint8).reshape(24, 200, 200, 3)  # 5 in at 40 dpi
+    assert frames[0].std() > 5.0
+    assert np.abs(frames[0].astype(float) - frames[-1]).mean() > 0.2, "the video does not move"
 
 
 def test_camera_azimuth_elevation() -> None:

@@ -3,6 +3,10 @@
 Every function takes one result or several labelled ones (``[("balanced", res1), ...]`` or a
 ``{label: result}`` mapping) and returns a :class:`matplotlib.figure.Figure` that is not attached
 to pyplot: save it with ``fig.savefig(path)``; nothing here touches pyplot's global state.
+Each figure has its own title ("force on the camera, in frame C"); ``title=`` (a study's name)
+goes before it ("balance: force on the camera, in frame C"). Angles are in degrees, lengths of
+the base's motion in mm, forces in N, energies in J. Stills and animations take their view
+(``view=(elevation, azimuth)``, ``follow=``) and say it in the figure.
 
 >>> from gimbal_rs import plot  # doctest: +SKIP
 >>> plot.angles({"released at 30 deg": result}).savefig("angles.png")  # doctest: +SKIP
@@ -22,6 +26,9 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
+from .errors import GimbalError, InvalidParameterError
+from .summary import conservative
+
 __all__ = [
     "angles",
     "rates",
@@ -37,11 +44,16 @@ __all__ = [
     "still",
     "animate",
     "camera_azimuth_elevation",
+    "ffmpeg_executable",
+    "VIEW",
 ]
 
 Runs = Any  # a result, a sequence of results or of (label, result) pairs, or a mapping
 Named = list[tuple[str, Any]]
 FloatArray = NDArray[np.float64]
+
+#: The default 3D view of stills and animations: (elevation, azimuth) in degrees.
+VIEW = (22.0, -58.0)
 
 _UNITS = {"rho": "deg", "phi": "deg", "psi": "deg", "x": "m"}
 _SYMBOL = {"rho": "ρ", "phi": "φ", "psi": "ψ", "x": "x"}
@@ -75,7 +87,8 @@ def _new_figure(
 
 
 def _finish(fig: Figure, axes: NDArray[Any], named: Named, title: str | None, what: str) -> Figure:
-    """Common decoration: time label, grid, one legend of the variants, a title."""
+    """Common decoration: time label, grid, one legend of the variants, and the figure's own
+    title ``what``, after ``title`` (the study's name) when given."""
     for ax in axes[-1]:
         ax.set_xlabel("time t (s)")
     for ax in axes.flat:
@@ -93,7 +106,7 @@ def _finish(fig: Figure, axes: NDArray[Any], named: Named, title: str | None, wh
             ncols=min(len(handles), 3),
             frameon=False,
         )
-    fig.suptitle(what if not title else f"{title}\n{what}", fontsize="medium")
+    fig.suptitle(f"{title}: {what}" if title else what[:1].upper() + what[1:], fontsize="medium")
     return fig
 
 
@@ -140,7 +153,7 @@ def _coords_figure(runs: Runs, *, rate: bool, title: str | None) -> Figure:
         unit = _UNITS[c] + ("/s" if rate else "")
         sym = _SYMBOL[c] + ("'" if rate else "")
         axes[i, 0].set_ylabel(f"{sym} ({unit})")
-    what = "Joint rates" if rate else "Joint angles"
+    what = "joint rates" if rate else "joint angles"
     if "x" in coords:
         what += " and base " + ("velocity" if rate else "displacement")
     return _finish(fig, axes, named, title, what)
@@ -165,7 +178,7 @@ def direction(runs: Runs, *, title: str | None = None) -> Figure:
         axes[1, 0].plot(res.t, el, color=color, lw=1.2)
     axes[0, 0].set_ylabel("azimuth (deg)")
     axes[1, 0].set_ylabel("elevation (deg)")
-    return _finish(fig, axes, named, title, "Camera pointing direction (lens axis x_C)")
+    return _finish(fig, axes, named, title, "camera pointing direction (lens axis x_C)")
 
 
 def camera_force(runs: Runs, *, title: str | None = None) -> Figure:
@@ -187,7 +200,7 @@ def camera_force(runs: Runs, *, title: str | None = None) -> Figure:
     axes[3, 0].set_ylabel("|F_cam| (N)")
     for w in sorted(weights):
         axes[3, 0].axhline(w, color="0.4", ls=":", lw=1.0, label=f"camera weight mc·g = {w:.2f} N")
-    return _finish(fig, axes, named, title, "Force on the camera, in frame C")
+    return _finish(fig, axes, named, title, "force on the camera, in frame C")
 
 
 def joint_forces(runs: Runs, *, title: str | None = None) -> Figure:
@@ -211,22 +224,38 @@ def joint_forces(runs: Runs, *, title: str | None = None) -> Figure:
             )
     for i, (_, lab) in enumerate(names):
         axes[i, 0].set_ylabel(lab)
-    return _finish(fig, axes, named, title, "Joint reaction forces (parent on child)")
+    return _finish(fig, axes, named, title, "joint reaction forces (parent on child)")
 
 
 def energy(runs: Runs, *, title: str | None = None) -> Figure:
-    """Total energy change E(t) - E(0) (J) and kinetic energy T (J) over time; the change is the
-    integrator's drift when nothing drives or damps the gimbal."""
+    """Total energy change E(t) - E(0) (J) and kinetic energy T (J) over time.
+
+    On a fixed base without damping (:func:`gimbal_rs.summary.conservative`) E is conserved and
+    its change is the integrator's drift; on a moving base or with damping the change is the
+    work done on the gimbal (by the hand or the pushing force, less what the damping takes).
+    The labels say which of the two the figure shows."""
     named = _named(runs)
     fig, axes = _new_figure(2)
     for (label, res), color in zip(named, _colors(len(named)), strict=True):
         e = np.asarray(res.E)
         axes[0, 0].plot(res.t, e - e[0], color=color, lw=1.2, label=label or None)
         axes[1, 0].plot(res.t, res.T, color=color, lw=1.2)
-    axes[0, 0].set_ylabel("E − E(0) (J)")
+    kinds = {conservative(res) for _, res in named}
+    if kinds == {True}:
+        ylabel, what = "E − E(0), drift (J)", "energy: integrator drift of E = T + V, and T"
+    elif kinds == {False}:
+        ylabel = "E − E(0), work done (J)"
+        what = "energy: change of E = T + V (work done by the base and the damping), and T"
+    else:
+        ylabel = "E − E(0) (J)"
+        what = (
+            "energy: change of E = T + V (drift where nothing drives or damps, "
+            "work done elsewhere), and T"
+        )
+    axes[0, 0].set_ylabel(ylabel)
     axes[0, 0].ticklabel_format(axis="y", style="sci", scilimits=(-3, 3))
     axes[1, 0].set_ylabel("kinetic energy T (J)")
-    return _finish(fig, axes, named, title, "Energy: drift of E = T + V, and T")
+    return _finish(fig, axes, named, title, what)
 
 
 def lock(runs: Runs, *, title: str | None = None) -> Figure:
@@ -248,53 +277,67 @@ def lock(runs: Runs, *, title: str | None = None) -> Figure:
     axes[1, 0].set_ylabel("ρ' (deg/s)")
     axes[2, 0].set_ylabel("ψ' (deg/s)")
     axes[3, 0].set_ylabel("ρ' + ψ' (deg/s)")
-    return _finish(fig, axes, named, title, "Gimbal lock: lock index and the ρ, ψ rates")
+    return _finish(fig, axes, named, title, "gimbal lock: lock index and the ρ, ψ rates")
 
 
-def _base_channels(res: Any) -> tuple[FloatArray, FloatArray]:
-    """Base displacement (n, 3) in m and roll, pitch, yaw (n, 3) in deg from a result."""
-    base = res.base
-    x = None
-    if "x" in tuple(res.coordinates):
-        x = np.asarray(res.q)[:, tuple(res.coordinates).index("x")]
-    p, r = base.pose(res.t, x)
-    r = np.asarray(r)
+#: The base's channels as :func:`base_motion` shows them: (name, axis label, factor from SI).
+_BASE_CHANNELS = (
+    ("px", "base px (mm)", 1e3),
+    ("py", "base py (mm)", 1e3),
+    ("pz", "base pz (mm)", 1e3),
+    ("roll", "base roll (deg)", 180.0 / math.pi),
+    ("pitch", "base pitch θ (deg)", 180.0 / math.pi),
+    ("yaw", "base yaw (deg)", 180.0 / math.pi),
+)
+#: A channel whose range over a run stays below this (m or rad) does not move.
+_STILL = 1e-9
+
+
+def _base_channels(res: Any) -> FloatArray:
+    """The base's pose as docs/MODEL.md's channels (n, 6): px, py, pz (m; pz without h0) and roll,
+    pitch, yaw (rad, unwrapped), read from the result's ``p1`` and ``R_H``."""
+    p = np.array(res.p1, dtype=np.float64)
+    p[:, 2] -= float(res.params.h0)
+    r = np.asarray(res.R_H, dtype=np.float64)
+    # R_H = R_z(yaw) R_y(pitch) R_x(roll)
     pitch = -np.arcsin(np.clip(r[:, 2, 0], -1.0, 1.0))
     roll = np.arctan2(r[:, 2, 1], r[:, 2, 2])
     yaw = np.arctan2(r[:, 1, 0], r[:, 0, 0])
-    ang = np.degrees(np.unwrap(np.stack([roll, pitch, yaw], -1), axis=0))
-    return np.asarray(p), ang
+    ang = np.unwrap(np.stack([roll, pitch, yaw], -1), axis=0)
+    return np.concatenate([p, ang], axis=1)
 
 
 def base_motion(runs: Runs, *, title: str | None = None) -> Figure | None:
-    """The base's motion: displacement px, py, pz (mm) and roll, pitch, yaw (deg), plus the
-    driving force (N) in the force-driven mode. None when every base is fixed and untilted."""
+    """The base's motion: the channels among px, py, pz (mm) and roll, pitch, yaw (deg) that
+    move in some run, plus the driving force (N) in the force-driven mode. None when nothing
+    moves (every base fixed or still)."""
     named = _named(runs)
-    moving = [(lab, r) for lab, r in named if getattr(r.base, "kind", "fixed") != "fixed"]
-    if not moving:
-        return None
+    chans = {lab: _base_channels(r) for lab, r in named}
+    moving = [
+        j
+        for j in range(len(_BASE_CHANNELS))
+        if any(np.ptp(c[:, j]) > _STILL for c in chans.values() if len(c))
+    ]
     forced = [(lab, r) for lab, r in named if getattr(r.base, "kind", "") == "force"]
-    nrows = 3 + (1 if forced else 0)
-    fig, axes = _new_figure(nrows, 2, height=1.5, width=10.0)
-    colors = dict(zip([lab for lab, _ in named], _colors(len(named)), strict=True))
-    for label, res in named:
-        c = colors[label]
-        p, ang = _base_channels(res)
-        for i in range(3):
-            axes[i, 0].plot(res.t, 1e3 * p[:, i], color=c, lw=1.1, label=label or None)
-            axes[i, 1].plot(res.t, ang[:, i], color=c, lw=1.1)
+    nrows = len(moving) + (1 if forced else 0)
+    if nrows == 0:
+        return None
+    fig, axes = _new_figure(nrows, height=1.4)
+    for (label, res), color in zip(named, _colors(len(named)), strict=True):
+        c = chans[label]
+        for row, j in enumerate(moving):
+            k = _BASE_CHANNELS[j][2]
+            axes[row, 0].plot(res.t, k * c[:, j], color=color, lw=1.1, label=label or None)
         if forced and getattr(res.base, "kind", "") == "force":
-            axes[3, 0].plot(res.t, res.base.force(res.t), color=c, lw=1.1)
-    for i, s in enumerate(("x", "y", "z")):
-        axes[i, 0].set_ylabel(f"base p{s} (mm)")
-    for i, s in enumerate(("roll", "pitch θ", "yaw")):
-        axes[i, 1].set_ylabel(f"base {s} (deg)")
+            f = np.asarray(res.base.force(res.t), dtype=np.float64)
+            axes[-1, 0].plot(res.t, f, color=color, lw=1.1, label=label or None)
+    for row, j in enumerate(moving):
+        axes[row, 0].set_ylabel(_BASE_CHANNELS[j][1])
     if forced:
-        axes[3, 0].set_ylabel("force on base F (N)")
-        axes[3, 1].set_visible(False)
-        axes[2, 1].set_xlabel("time t (s)")
-        axes[2, 1].xaxis.set_tick_params(labelbottom=True)
-    return _finish(fig, axes, named, title, "Base (handle) motion")
+        axes[-1, 0].set_ylabel("force on base F (N)")
+    still = [_BASE_CHANNELS[j][0] for j in range(len(_BASE_CHANNELS)) if j not in moving]
+    what = "base (handle) motion" + (f" ({', '.join(still)} constant)" if still else "")
+    return _finish(fig, axes, named, title, what)
 
 
 #: The figure kinds a scenario may list in ``[output] plots``, by name.
@@ -395,7 +438,14 @@ class _GimbalArtist:
     """Artists for one 3D axes, updated in place frame by frame."""
 
     def __init__(
-        self, ax: Any, geo: _Geometry, *, follow: bool, trail: float = 1.0, bare: bool = False
+        self,
+        ax: Any,
+        geo: _Geometry,
+        *,
+        follow: bool,
+        view: tuple[float, float] = VIEW,
+        trail: float = 1.0,
+        bare: bool = False,
     ) -> None:
         from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
 
@@ -433,8 +483,8 @@ class _GimbalArtist:
             ax.set_ylabel("y (m)", fontsize="x-small", labelpad=-6)
             ax.set_zlabel("z (m)", fontsize="x-small", labelpad=-6)
             ax.tick_params(labelsize=5, pad=-2)
-        ax.set_box_aspect((1, 1, 1), zoom=1.35 if bare else 1.0)
-        ax.view_init(elev=22, azim=-58)
+        ax.set_box_aspect((1, 1, 1), zoom=1.35 if bare else 0.9)
+        ax.view_init(elev=view[0], azim=view[1])
         p_all = np.concatenate([geo.p1, geo.pc])
         self.center0 = 0.5 * (p_all.min(0) + p_all.max(0))
         self.center0[2] = float(np.mean(geo.p1[:, 2])) + 0.15 * geo.size
@@ -442,9 +492,19 @@ class _GimbalArtist:
             self._limits(self.center0, max(self.half, 0.55 * float(np.ptp(p_all, 0).max())))
 
     def _limits(self, c: FloatArray, h: float) -> None:
+        self.box_lo, self.box_hi = c - h, c + h
         self.ax.set_xlim(c[0] - h, c[0] + h)
         self.ax.set_ylim(c[1] - h, c[1] + h)
         self.ax.set_zlim(c[2] - h, c[2] + h)
+
+    def _clipped(self, pts: FloatArray) -> FloatArray:
+        """``pts`` with those outside the axes' box blanked: matplotlib's 3D lines are not
+        clipped, so on a translating base, with the view following the handle, the trail's
+        older part would be drawn over the neighbouring panels."""
+        out = np.array(pts, dtype=np.float64)
+        outside = np.any((out < self.box_lo) | (out > self.box_hi), axis=1)
+        out[outside] = np.nan
+        return out
 
     @staticmethod
     def _set(line: Any, pts: FloatArray) -> None:
@@ -462,33 +522,59 @@ class _GimbalArtist:
         lens = g.lens(i)
         self._set(self.lens, lens)
         self._set(self.tip, lens[1:])
-        j0 = int(np.searchsorted(g.t, g.t[i] - self.trail))
-        tips = g.pc[j0 : i + 1] + 0.5 * g.box[0] * g.d[j0 : i + 1] + 0.7 * g.size * g.d[j0 : i + 1]
-        self._set(self.path, tips)
         if self.follow:
             c = g.p1[i] + np.array([0.0, 0.0, 0.15 * g.size])
             self._limits(c, self.half)
+        j0 = int(np.searchsorted(g.t, g.t[i] - self.trail))
+        tips = g.pc[j0 : i + 1] + 0.5 * g.box[0] * g.d[j0 : i + 1] + 0.7 * g.size * g.d[j0 : i + 1]
+        self._set(self.path, self._clipped(tips))
 
 
 def _indices(t: FloatArray, times: Sequence[float]) -> list[int]:
     return [int(np.argmin(np.abs(t - s))) for s in times]
 
 
-def _follow(geo: _Geometry) -> bool:
+def _follow(geo: _Geometry, follow: bool | None) -> bool:
+    """``follow`` as given, or (None) whether the handle travels more than half the gimbal's
+    size, so that a view fixed in space would lose it."""
+    if follow is not None:
+        return bool(follow)
     return bool(np.ptp(geo.p1, axis=0).max() > 0.5 * geo.size)
 
 
-def _legend_text(res: Any) -> str:
+def _view(view: object) -> tuple[float, float]:
+    try:
+        elev, azim = (float(v) for v in view)  # type: ignore[attr-defined]
+    except (TypeError, ValueError):
+        raise InvalidParameterError(
+            f"view = {view!r}: expected (elevation, azimuth) in degrees, e.g. {VIEW}"
+        ) from None
+    if not (math.isfinite(elev) and math.isfinite(azim)):
+        raise InvalidParameterError(f"view = {view!r}: the angles must be finite (degrees)")
+    return elev, azim
+
+
+def _legend_text(view: tuple[float, float], follow: bool) -> str:
+    where = "following the handle" if follow else "fixed in space"
     return (
-        "motor axes: blue z_H (ρ), orange x_A (φ), green z_B (ψ); red: lens direction x_C"
-        if res is not None
-        else ""
+        "motor axes: blue z_H (ρ), orange x_A (φ), green z_B (ψ); red: lens direction x_C\n"
+        f"view: elevation {view[0]:g}°, azimuth {view[1]:g}°, {where}"
     )
+
+
+def _frame_durations(n: int, fps: float) -> list[int]:
+    """Display times (ms) of ``n`` GIF frames at ``fps``: GIF counts in 10 ms units, so each is a
+    multiple of 10 ms, chosen so that the first k frames last k / fps to within 5 ms (the
+    rounding is spread over the frames instead of accumulating)."""
+    edges = np.round(np.arange(n + 1) * (100.0 / fps)) * 10
+    return [int(d) for d in np.diff(edges)]
 
 
 def _palette_writer() -> type:
     """matplotlib's PillowWriter, with each frame reduced to a 128-colour palette as it is
-    grabbed (fast octree) so that writing the GIF does not quantise every frame again."""
+    grabbed (fast octree) so that writing the GIF does not quantise every frame again, and
+    frame times from :func:`_frame_durations` (matplotlib's truncate to whole milliseconds and
+    Pillow's to 10 ms, which made animations play up to 15 % fast)."""
     from matplotlib.animation import PillowWriter
     from PIL import Image
 
@@ -499,33 +585,88 @@ def _palette_writer() -> type:
             rgb = frames[-1].convert("RGB")
             frames[-1] = rgb.quantize(colors=128, method=Image.Quantize.FASTOCTREE)
 
+        def finish(self) -> None:
+            frames = self._frames  # type: ignore[attr-defined]
+            frames[0].save(
+                self.outfile,
+                save_all=True,
+                append_images=frames[1:],
+                duration=_frame_durations(len(frames), self.fps),
+                loop=0,
+            )
+
     return _PaletteWriter
 
 
-def still(result: Any, t: float, *, title: str | None = None) -> Figure:
-    """One 3D still frame of ``result`` at the output time nearest ``t`` (s)."""
-    return stills(result, [t], title=title)
+def ffmpeg_executable() -> str | None:
+    """The ffmpeg that MP4 output uses: matplotlib's (``rcParams["animation.ffmpeg_path"]``,
+    by default ``ffmpeg`` on the PATH) when it runs, else the one the ``imageio-ffmpeg``
+    package bundles when that is installed, else None."""
+    import matplotlib
+    from matplotlib.animation import FFMpegWriter
+
+    if FFMpegWriter.isAvailable():
+        return str(matplotlib.rcParams["animation.ffmpeg_path"])
+    try:
+        import imageio_ffmpeg  # type: ignore[import-untyped]
+
+        return str(imageio_ffmpeg.get_ffmpeg_exe())
+    except (ImportError, RuntimeError):
+        return None
 
 
-def stills(result: Any, times: Sequence[float], *, title: str | None = None) -> Figure:
+def still(
+    result: Any,
+    t: float,
+    *,
+    title: str | None = None,
+    view: tuple[float, float] = VIEW,
+    follow: bool | None = None,
+) -> Figure:
+    """One 3D still frame of ``result`` at the output time nearest ``t`` (s); see
+    :func:`stills` for the options."""
+    return stills(result, [t], title=title, view=view, follow=follow)
+
+
+def stills(
+    result: Any,
+    times: Sequence[float],
+    *,
+    title: str | None = None,
+    view: tuple[float, float] = VIEW,
+    follow: bool | None = None,
+) -> Figure:
     """3D still frames of ``result`` at the output times nearest ``times`` (s), side by side
-    (the report's figure 4)."""
+    (the report's figure 4).
+
+    Parameters
+    ----------
+    title : the study's name, put before the figure's own title.
+    view : (elevation, azimuth) of the view in degrees (matplotlib's ``view_init``).
+    follow : centre each panel on the handle (True) or keep one box fixed in space (False);
+        by default it follows when the handle travels more than half the gimbal's size. The
+        figure says which.
+    """
     times = list(times)
     if not times:
-        raise ValueError("stills: give at least one time")
+        raise InvalidParameterError("stills: give at least one time (s)")
+    v = _view(view)
     geo = _Geometry(result)
     n = len(times)
     ncols = min(n, 4)
     nrows = math.ceil(n / ncols)
-    fig = Figure(figsize=(3.3 * ncols, 3.4 * nrows + 0.5), layout="constrained")
+    fig = Figure(figsize=(3.4 * ncols, 3.4 * nrows + 0.7), layout="constrained")
     FigureCanvasAgg(fig)
-    follow = _follow(geo)
+    fig.get_layout_engine().set(w_pad=0.12, wspace=0.06)  # type: ignore[union-attr, call-arg]
+    fol = _follow(geo, follow)
     for k, i in enumerate(_indices(geo.t, times)):
         ax = fig.add_subplot(nrows, ncols, k + 1, projection="3d")
-        art = _GimbalArtist(ax, geo, follow=follow)
+        art = _GimbalArtist(ax, geo, follow=fol, view=v)
         art.update(i)
         ax.set_title(f"t = {geo.t[i]:.2f} s, lock index {geo.lock[i]:.2f}", fontsize="small")
-    fig.suptitle((f"{title}\n" if title else "") + _legend_text(result), fontsize="small")
+    head = f"{title}: 3D stills" if title else "3D stills"
+    fig.suptitle(head, fontsize="medium")
+    fig.supxlabel(_legend_text(v, fol), fontsize="x-small", color="0.3")
     return fig
 
 
@@ -539,6 +680,8 @@ def animate(
     title: str | None = None,
     dpi: int = 80,
     mp4: bool | None = None,
+    view: tuple[float, float] = VIEW,
+    follow: bool | None = None,
 ) -> list[Path]:
     """Write a 3D animation of ``result``: base (handle), arms, motors with their axes, and the
     camera as a box oriented by R_C with its lens direction.
@@ -552,38 +695,70 @@ def animate(
     frames : int
         Number of frames, spread evenly over ``t_range``.
     fps : float, optional
-        Frame rate; by default chosen so the animation plays in real time (clamped to 4..25).
+        Frame rate, at most 50 (browsers slow faster GIFs down); by default the animation
+        plays in real time, within 4..25 frames per second (a slower or faster playback is
+        said in the figure). Frame times are kept to 10 ms in total (GIF's unit).
     t_range : (float, float), optional
         The time window to animate (default: the whole run).
     title : str, optional
-        Figure title.
+        Put before the time in the figure's title.
     dpi : int
         Resolution (the figure is 5 x 5 in).
     mp4 : bool, optional
-        Also write ``path`` with suffix ``.mp4``; default: when ffmpeg is available.
+        Also write ``path`` with suffix ``.mp4`` (H.264, same frames and frame rate); needs
+        ffmpeg (:func:`ffmpeg_executable`). Default: when ffmpeg is there.
+    view : (float, float)
+        (elevation, azimuth) of the view in degrees.
+    follow : bool, optional
+        Keep the handle in the middle of the view (True) or the view fixed in space (False);
+        by default it follows when the handle travels more than half the gimbal's size. The
+        figure says which.
 
     Returns
     -------
     list of Path
         The files written (the GIF, and the MP4 if any).
+
+    Raises
+    ------
+    GimbalError
+        ``mp4=True`` and no ffmpeg found.
     """
+    import matplotlib
     from matplotlib.animation import FFMpegWriter
 
+    v = _view(view)
     geo = _Geometry(result)
     t = geo.t
-    lo, hi = (t[0], t[-1]) if t_range is None else t_range
+    lo, hi = (float(t[0]), float(t[-1])) if t_range is None else (float(x) for x in t_range)
     frames = max(2, int(frames))
     idx = _indices(t, np.linspace(lo, hi, frames).tolist())
     if fps is None:
         fps = min(25.0, max(4.0, (frames - 1) / max(hi - lo, 1e-9)))
+    if not 0 < fps <= 50:
+        raise InvalidParameterError(f"fps = {fps!r}: expected a frame rate in (0, 50] per second")
+    speed = fps * (hi - lo) / (frames - 1)
+    exe = ffmpeg_executable() if mp4 is not False else None
+    if mp4 and exe is None:
+        raise GimbalError(
+            "mp4=True needs ffmpeg: install it (e.g. apt-get install ffmpeg) or the Python "
+            "package imageio-ffmpeg, or pass mp4=False"
+        )
+    fol = _follow(geo, follow)
     fig = Figure(figsize=(5, 5))
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(projection="3d")
-    fig.subplots_adjust(left=0.0, right=1.0, bottom=0.02, top=0.9)
-    art = _GimbalArtist(ax, geo, follow=_follow(geo), bare=True)
+    fig.subplots_adjust(left=0.0, right=1.0, bottom=0.04, top=0.9)
+    art = _GimbalArtist(ax, geo, follow=fol, view=v, bare=True)
     head = fig.suptitle("", fontsize="small")
+    pace = "" if abs(speed - 1.0) < 0.005 else f"; plays at {speed:.2g}× real time"
     fig.text(
-        0.5, 0.015, _legend_text(result) + "; floor grid 5 cm", ha="center", fontsize=6, color="0.3"
+        0.5,
+        0.012,
+        _legend_text(v, fol) + "; floor grid 5 cm" + pace,
+        ha="center",
+        fontsize=6,
+        color="0.3",
     )
 
     def draw(i: int) -> None:
@@ -596,21 +771,23 @@ def animate(
     path = Path(path)
     written = []
     writers: list[tuple[Any, Path]] = [(_palette_writer()(fps=fps), path)]
-    if mp4 is None:
-        mp4 = FFMpegWriter.isAvailable()
-    if mp4:
+    if exe is not None:
         writers.append(
             (
+                # The frame rate as it is (matplotlib passes it on as text; its stub says int).
                 FFMpegWriter(
-                    fps=max(1, round(fps)), codec="libx264", extra_args=["-pix_fmt", "yuv420p"]
+                    fps=fps,  # type: ignore[arg-type]
+                    codec="libx264",
+                    extra_args=["-pix_fmt", "yuv420p"],
                 ),
                 path.with_suffix(".mp4"),
             )
         )
-    for writer, p in writers:
-        with writer.saving(fig, str(p), dpi):
-            for i in idx:
-                draw(i)
-                writer.grab_frame()
-        written.append(p)
+    with matplotlib.rc_context({"animation.ffmpeg_path": exe or "ffmpeg"}):
+        for writer, p in writers:
+            with writer.saving(fig, str(p), dpi):
+                for i in idx:
+                    draw(i)
+                    writer.grab_frame()
+            written.append(p)
     return written

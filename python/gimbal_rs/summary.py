@@ -214,7 +214,8 @@ def markdown(runs: Sequence[Any], *, total_time: float | None = None) -> str:
         "weight mc·g, so its range is ~0).",
         "- *energy*: for undriven, undamped runs on a fixed base, `max |E − E(0)|` (J) and "
         "relative to the run's energy scale (max T + range of V): the integrator's drift. For "
-        "driven or damped runs, the change `E(end) − E(0)` (J), which is physics, not drift.",
+        "driven or damped runs, the change `E(end) − E(0)` (J): the work done on the gimbal by "
+        "the base and the damping, physics, not drift.",
         "- *min lock index*: smallest |sin φ| (0 at gimbal lock).",
         "- *steps*: accepted (rejected) integrator steps; *evals*: right-hand-side evaluations; "
         "*wall*: time in `simulate`.",
@@ -271,7 +272,7 @@ def _scenario_section(sr: Any) -> list[str]:
             etext = f"drift {_fmt(drift)} ({_fmt(rel)} rel.)"
         else:
             e = np.asarray(res.E)
-            etext = f"Δ {_fmt(float(e[-1] - e[0]))} (driven)"
+            etext = f"Δ {_fmt(float(e[-1] - e[0]))} (work done)"
         lines.append(
             f"| {v.label} | {_base_text(res, v)} | {_fmt(float(fmag.max()))} "
             f"| {_fmt(float(np.ptp(fmag)))} | {etext} | {_fmt(float(np.min(res.lock_index)))} "
