@@ -1,57 +1,63 @@
-"""Plots of Monte Carlo results: distributions with percentiles, and designs side by side."""
+"""Plots of Monte Carlo results: distributions with percentiles, and designs side by side.
+
+Labels and units come from :data:`gimbal_rs.montecarlo.METRICS` (angles in degrees); the figures
+are not attached to pyplot (save them with ``fig.savefig(path)`` or pass ``path``).
+"""
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
 
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
-from .montecarlo import MonteCarloResult
+from .montecarlo import HEADLINE, METRICS, MonteCarloResult
 
 __all__ = ["plot_distributions", "plot_comparison", "DEFAULT_COLUMNS"]
 
-#: (column, axis label, factor) shown by default; angles in degrees.
-DEFAULT_COLUMNS: tuple[tuple[str, str, float], ...] = (
-    ("camera_deviation_max", "largest camera direction change (deg)", 180.0 / np.pi),
-    ("camera_rate_rms", "RMS camera angular rate (deg/s)", 180.0 / np.pi),
-    ("f_cam_peak", "peak force on the camera (N)", 1.0),
-    ("excursion_phi", "largest phi excursion (deg)", 180.0 / np.pi),
-    ("excursion_rho", "largest rho excursion (deg)", 180.0 / np.pi),
-    ("lock_index_min", "smallest lock index |sin phi|", 1.0),
+Column = str | tuple[str, str, float]
+
+#: (column, axis label, factor from the table's unit) shown by default: the jitter first.
+DEFAULT_COLUMNS: tuple[tuple[str, str, float], ...] = tuple(
+    (n, METRICS[n].axis_label, METRICS[n].factor) for n in HEADLINE
 )
 
 
-def _columns(cols: Sequence[str | tuple[str, str, float]] | None) -> list[tuple[str, str, float]]:
+def _columns(cols: Sequence[Column] | None) -> list[tuple[str, str, float]]:
     if cols is None:
         return list(DEFAULT_COLUMNS)
-    known = {c[0]: c for c in DEFAULT_COLUMNS}
-    return [c if isinstance(c, tuple) else known.get(c, (c, c, 1.0)) for c in cols]
+    out = []
+    for c in cols:
+        if isinstance(c, tuple):
+            out.append(c)
+        elif c in METRICS:
+            out.append((c, METRICS[c].axis_label, METRICS[c].factor))
+        else:
+            out.append((c, c, 1.0))
+    return out
 
 
 def plot_comparison(
     results: Mapping[str, MonteCarloResult],
-    columns: Sequence[str | tuple[str, str, float]] | None = None,
+    columns: Sequence[Column] | None = None,
     *,
     path: str | Path | None = None,
     title: str | None = None,
     bins: int = 40,
-) -> Any:
+) -> Figure:
     """Histograms of each statistic for several designs (e.g. balanced vs unbalanced), with their
-    5th, 50th and 95th percentiles marked; only successful samples are shown. Returns the figure
-    (saved to ``path`` when given)."""
-    import matplotlib
-
-    if path is not None:
-        matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
+    5th, 50th and 95th percentiles marked; only successful samples are shown. ``title`` (the
+    study's name) goes before the figure's own title. Returns the figure (saved to ``path`` when
+    given)."""
     cols = _columns(columns)
     ncol = 3 if len(cols) > 4 else 2
     nrow = -(-len(cols) // ncol)
-    fig, axes = plt.subplots(nrow, ncol, figsize=(4.6 * ncol, 3.3 * nrow), squeeze=False)
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    fig = Figure(figsize=(4.6 * ncol, 3.3 * nrow + 0.9), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(nrow, ncol, squeeze=False)
+    colors = [f"C{i}" for i in range(10)]
     for ax, (col, label, k) in zip(axes.flat, cols, strict=False):
         vals = {n: np.asarray(r[col], dtype=float)[r.ok] * k for n, r in results.items()}
         finite = np.concatenate([v[np.isfinite(v)] for v in vals.values()] or [np.zeros(1)])
@@ -66,26 +72,35 @@ def plot_comparison(
                 ax.axvline(q, color=c, ls=ls, lw=1.2)
         ax.set_xlabel(label)
         ax.set_ylabel("samples")
+        ax.grid(True, alpha=0.3)
     for ax in list(axes.flat)[len(cols) :]:
         ax.set_visible(False)
-    axes.flat[0].legend(fontsize=8, title="lines: 5th, 50th, 95th pct", title_fontsize=7)
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    fig.legend(
+        handles,
+        labels,
+        loc="outside lower center",
+        ncols=min(len(labels), 3),
+        fontsize="small",
+        title="lines: 5th, 50th (solid) and 95th percentiles",
+        title_fontsize="x-small",
+        frameon=False,
+    )
+    what = "distribution over samples" if len(results) == 1 else "designs side by side"
+    fig.suptitle(f"{title}: {what}" if title else what[:1].upper() + what[1:])
     if path is not None:
         fig.savefig(path, dpi=110)
-        plt.close(fig)
     return fig
 
 
 def plot_distributions(
     result: MonteCarloResult,
-    columns: Sequence[str | tuple[str, str, float]] | None = None,
+    columns: Sequence[Column] | None = None,
     *,
     path: str | Path | None = None,
     title: str | None = None,
     bins: int = 40,
-) -> Any:
+) -> Figure:
     """Histograms with percentiles of one result's statistics."""
     name = str(result.meta.get("label", "samples"))
     return plot_comparison({name: result}, columns, path=path, title=title, bins=bins)

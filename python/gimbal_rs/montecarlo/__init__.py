@@ -60,16 +60,20 @@ Start and damping
     ``damping=None``), not the default.
 
 Statistics per sample (computed in Rust while integrating; memory O(n))
-    ``camera_deviation_max`` (rad, the largest angle between the camera's direction and its
-    initial direction), ``camera_rotation_max`` (rad, the same for its whole orientation),
-    ``camera_rate_rms`` (rad/s, RMS of its inertial angular velocity, time-weighted),
-    ``handle_rotation_max``, ``handle_rate_rms`` (the same for the handle), ``f_cam_peak`` (N,
-    largest force on the camera), ``excursion_rho/phi/psi`` (rad, largest joint excursions from
-    the start), ``lock_index_min`` (smallest |sin phi|), ``energy_change_max`` (J, on still bases
-    only), the integrator's ``nfev``, ``n_accepted``, ``n_rejected``, and ``status`` with its
-    ``message``. They are taken at every accepted step (``stats_at="steps"``, free) or at the
-    output times (``stats_at="t_eval"``). These motions can be chaotic: compare results as
-    statistics, never sample by sample against another integrator.
+    The headline is the camera's jitter, ``camera_jitter_rms`` and ``camera_jitter_max``: the
+    angle between the lens direction and its slow drift (the direction low-passed with a 0.5 s
+    time constant), which is the shake that reaches the picture. Unpowered, both a balanced and
+    an unbalanced gimbal drift slowly in heading about motor 1's axis, so the change of the lens
+    direction from the start (``camera_deviation_max``) saturates near 180 deg - 2 |the lens's
+    elevation at rest| and ranks nothing. Then ``camera_rate_rms``, the handle's
+    ``handle_rotation_max`` and ``handle_rate_rms``, ``rotation_transmission``, ``f_cam_peak``,
+    the joint excursions, ``lock_index_min``, ``energy_change_max``, the integrator's
+    ``nfev``, ``n_accepted``, ``n_rejected``, and ``status`` with its ``message``.
+    :data:`METRICS` says what each measures, its unit in the table (SI: rad, rad/s, N, J) and
+    the unit it is shown in (degrees for angles); :func:`metrics_markdown` prints it. They are
+    taken at every accepted step (``stats_at="steps"``, free) or at the output times
+    (``stats_at="t_eval"``). These motions can be chaotic: compare results as statistics,
+    never sample by sample against another integrator.
 """
 
 from __future__ import annotations
@@ -89,6 +93,7 @@ from .distributions import (
 from .hand import Component, DisturbanceModel, recorded_motion
 from .initial import Initial
 from .layout import param_index
+from .metrics import HEADLINE, METRICS, Metric, metrics_markdown
 from .results import MonteCarloInterrupted, MonteCarloResult, load_parquet
 from .study import UNPOWERED_DAMPING, monte_carlo, run_batch
 
@@ -115,4 +120,8 @@ __all__ = [
     "run_batch",
     "load_parquet",
     "param_index",
+    "Metric",
+    "METRICS",
+    "HEADLINE",
+    "metrics_markdown",
 ]

@@ -14,6 +14,7 @@ from numpy.typing import NDArray
 
 from ..errors import GimbalError
 from ._spec import STATUS, FloatArray
+from .metrics import METRICS
 
 
 class MonteCarloInterrupted(KeyboardInterrupt):
@@ -31,10 +32,29 @@ class MonteCarloResult:
     """A batch's results: one row per sample.
 
     ``table`` is a dict of equal-length numpy arrays: ``sample``, ``status``, ``message``, the
-    statistics (module docs), ``isolation`` (camera_rotation_max / handle_rotation_max), the
-    integrator counters, the initial state ``q0_rho`` ... ``qd0_psi`` and the drawn parameters
-    (``param.<name>``). ``trajectories`` (n, len(t_eval), k) with columns
+    statistics, the integrator counters (``nfev``, ``n_accepted``, ``n_rejected``), ``t_final``
+    (s), the initial state ``q0_rho`` ... ``qd0_psi`` (rad, rad/s) and the drawn parameters
+    (``param.<name>``, SI). ``trajectories`` (n, len(t_eval), k) with columns
     ``trajectory_names`` when asked for.
+
+    The statistics, in SI units in the table (:data:`~gimbal_rs.montecarlo.METRICS` says what
+    each measures and how it is shown; ``summary(shown=True)``, ``summary.md`` and the figures
+    give angles in degrees):
+
+    - ``camera_jitter_rms``, ``camera_jitter_max`` (rad): the angle between the lens direction
+      and its 0.5 s low-passed drift, RMS and largest: the shake that reaches the picture, the
+      headline;
+    - ``camera_rate_rms`` (rad/s): RMS of the camera's inertial angular rate;
+    - ``camera_deviation_max``, ``camera_rotation_max`` (rad): the largest change of the lens
+      direction and of the camera's orientation from the start, the slow heading drift
+      included (they saturate: do not compare designs by them);
+    - ``handle_rotation_max`` (rad), ``handle_rate_rms`` (rad/s): the same for the handle;
+    - ``rotation_transmission`` (1): camera_rotation_max / handle_rotation_max, bigger is
+      worse;
+    - ``f_cam_peak`` (N): the largest force on the camera;
+    - ``excursion_rho``, ``excursion_phi``, ``excursion_psi`` (rad): largest joint excursions;
+    - ``lock_index_min`` (1): the smallest |sin phi|;
+    - ``energy_change_max`` (J): the largest |E - E(0)| on a base at rest.
     """
 
     table: dict[str, NDArray[Any]]
@@ -84,16 +104,23 @@ class MonteCarloResult:
         return np.percentile(v, q) if v.size else np.full(len(q), np.nan)
 
     def summary(
-        self, columns: Sequence[str] | None = None, q: Sequence[float] = (5, 50, 95)
+        self,
+        columns: Sequence[str] | None = None,
+        q: Sequence[float] = (5, 50, 95),
+        *,
+        shown: bool = False,
     ) -> dict[str, dict[str, float]]:
-        """{column: {"mean": .., "p5": .., "p50": .., "p95": ..}} over the successful samples."""
-        cols = columns or [c for c in _STAT_COLUMNS if c in self.table]
+        """{column: {"mean": .., "p5": .., "p50": .., "p95": ..}} over the successful samples,
+        in the table's SI units, or with ``shown`` in the units a person reads (degrees for
+        angles; :data:`~gimbal_rs.montecarlo.METRICS`)."""
+        cols = columns or [c for c in METRICS if c in self.table]
         out = {}
         for c in cols:
+            k = METRICS[c].factor if shown and c in METRICS else 1.0
             v = np.asarray(self.table[c], dtype=np.float64)[self.ok]
-            row = {"mean": float(v.mean()) if v.size else math.nan}
+            row = {"mean": float(v.mean()) * k if v.size else math.nan}
             row.update(
-                {f"p{g:g}": float(x) for g, x in zip(q, self.percentiles(c, q), strict=True)}
+                {f"p{g:g}": float(x) * k for g, x in zip(q, self.percentiles(c, q), strict=True)}
             )
             out[c] = row
         return out
@@ -123,14 +150,17 @@ class MonteCarloResult:
         return df
 
     def save_parquet(self, path: str | Path) -> Path:
-        """Write the table (and the study's metadata) to a Parquet file (needs pyarrow).
-        Trajectories are not written: save them with ``np.save``."""
+        """Write the table (and the study's metadata) to a Parquet file (needs pyarrow); each
+        statistic's column carries its unit (field metadata ``unit``). Trajectories are not
+        written: save them with ``np.save``."""
         pa, pq = _pyarrow()
-        cols = {
-            k: pa.array(v.tolist() if v.dtype.kind == "O" else v) for k, v in self.table.items()
-        }
+        arrays = [pa.array(v.tolist() if v.dtype.kind == "O" else v) for v in self.table.values()]
+        fields = [
+            pa.field(k, a.type, metadata={"unit": METRICS[k].unit} if k in METRICS else None)
+            for k, a in zip(self.table, arrays, strict=True)
+        ]
         meta = {**self.meta, "interrupted": self.interrupted}
-        table = pa.table(cols).replace_schema_metadata(
+        table = pa.Table.from_arrays(arrays, schema=pa.schema(fields)).replace_schema_metadata(
             {b"gimbal_rs": json.dumps(meta, default=_jsonable).encode()}
         )
         p = Path(path)
@@ -172,22 +202,6 @@ def load_parquet(path: str | Path) -> MonteCarloResult:
     return MonteCarloResult(table=table, meta=meta, interrupted=interrupted)
 
 
-_STAT_COLUMNS = (
-    "camera_deviation_max",
-    "camera_rotation_max",
-    "camera_rate_rms",
-    "handle_rotation_max",
-    "handle_rate_rms",
-    "isolation",
-    "f_cam_peak",
-    "excursion_rho",
-    "excursion_phi",
-    "excursion_psi",
-    "lock_index_min",
-    "energy_change_max",
-)
-
-
 def _table(raw: dict[str, Any], drawn_names: Sequence[str]) -> dict[str, NDArray[Any]]:
     t: dict[str, NDArray[Any]] = {
         "sample": np.asarray(raw["index"], dtype=np.int64),
@@ -198,7 +212,7 @@ def _table(raw: dict[str, Any], drawn_names: Sequence[str]) -> dict[str, NDArray
     for j, name in enumerate(raw["stat_names"]):
         t[name] = stats[:, j].copy()
     with np.errstate(divide="ignore", invalid="ignore"):
-        t["isolation"] = t["camera_rotation_max"] / t["handle_rotation_max"]
+        t["rotation_transmission"] = t["camera_rotation_max"] / t["handle_rotation_max"]
     for k in ("t_final",):
         t[k] = np.asarray(raw[k], dtype=np.float64)
     for k in ("nfev", "n_accepted", "n_rejected"):

@@ -1,0 +1,160 @@
+"""What each per-sample statistic measures, its unit in the table (SI) and the unit a person
+reads it in (degrees for angles: ``summary.md``, tables and figures).
+
+The table of a :class:`~gimbal_rs.montecarlo.MonteCarloResult` holds SI values, as the core
+computes them (rad, rad/s, N, J); :data:`METRICS` says for each column what it is and how to
+show it, and every figure and summary takes its labels and units from here.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+__all__ = ["Metric", "METRICS", "HEADLINE", "metrics_markdown"]
+
+_DEG = 180.0 / math.pi
+
+
+@dataclass(frozen=True)
+class Metric:
+    """One statistic: its column ``name``, the ``unit`` of the table column (SI), the unit it
+    is ``shown`` in and the ``factor`` from one to the other, a short ``label`` for axes, and
+    what it ``means``."""
+
+    name: str
+    unit: str
+    shown: str
+    factor: float
+    label: str
+    means: str
+
+    @property
+    def axis_label(self) -> str:
+        """``label (shown unit)``, for a figure's axis or a table's header."""
+        return f"{self.label} ({self.shown})"
+
+    def show(self, value: float) -> float:
+        """``value`` (SI, as in the table) in the unit a person reads."""
+        return value * self.factor
+
+
+def _angle(name: str, label: str, means: str) -> Metric:
+    return Metric(name, "rad", "deg", _DEG, label, means)
+
+
+def _rate(name: str, label: str, means: str) -> Metric:
+    return Metric(name, "rad/s", "deg/s", _DEG, label, means)
+
+
+_LIST = (
+    _angle(
+        "camera_jitter_rms",
+        "camera jitter, RMS",
+        "RMS over the run (time-weighted) of the angle between the lens direction d(t) and its "
+        "slow drift: d passed through a first-order low-pass of time constant 0.5 s (corner "
+        "0.32 Hz, the core's JITTER_TAU), renormalised. The shake that reaches the picture, "
+        "without the slow heading drift about motor 1. The headline statistic.",
+    ),
+    _angle(
+        "camera_jitter_max",
+        "largest camera jitter",
+        "The largest angle between the lens direction and its 0.5 s low-passed drift (as "
+        "camera_jitter_rms).",
+    ),
+    _rate(
+        "camera_rate_rms",
+        "RMS camera angular rate",
+        "RMS (time-weighted) of the magnitude of the camera's inertial angular velocity.",
+    ),
+    _angle(
+        "camera_deviation_max",
+        "largest pointing change, drift included",
+        "The largest angle between the lens direction and its initial direction. It includes "
+        "the slow drift in heading about motor 1's axis, so on runs of a few seconds it "
+        "saturates near 180 deg - 2 |the lens's elevation at rest| whatever the design: read "
+        "the jitter to compare designs.",
+    ),
+    _angle(
+        "camera_rotation_max",
+        "largest camera rotation, drift included",
+        "The largest rotation angle of the camera's orientation relative to its initial one "
+        "(drift included, as camera_deviation_max).",
+    ),
+    _angle(
+        "handle_rotation_max",
+        "largest handle rotation",
+        "The largest rotation angle of the handle relative to its initial orientation: the "
+        "hand's input.",
+    ),
+    _rate(
+        "handle_rate_rms",
+        "RMS handle angular rate",
+        "RMS (time-weighted) of the magnitude of the handle's angular velocity.",
+    ),
+    Metric(
+        "rotation_transmission",
+        "1",
+        "–",
+        1.0,
+        "camera rotation / handle rotation",
+        "camera_rotation_max / handle_rotation_max: how much of the hand's largest rotation "
+        "reaches the camera; 0 isolates perfectly, 1 follows the handle, above 1 amplifies it. "
+        "Includes the drift. (Named `isolation` before; bigger is worse.)",
+    ),
+    Metric(
+        "f_cam_peak",
+        "N",
+        "N",
+        1.0,
+        "peak force on the camera",
+        "The largest magnitude of the force the gimbal exerts on the camera, F_cam = mc (a_c + "
+        "g k): its weight mc g at rest.",
+    ),
+    _angle("excursion_rho", "largest ρ excursion", "The largest |rho(t) - rho(0)|."),
+    _angle("excursion_phi", "largest φ excursion", "The largest |phi(t) - phi(0)|."),
+    _angle("excursion_psi", "largest ψ excursion", "The largest |psi(t) - psi(0)|."),
+    Metric(
+        "lock_index_min",
+        "1",
+        "–",
+        1.0,
+        "smallest lock index |sin φ|",
+        "The smallest |sin phi| over the run: 0 at gimbal lock (motor 1's and motor 3's axes "
+        "parallel).",
+    ),
+    Metric(
+        "energy_change_max",
+        "J",
+        "J",
+        1.0,
+        "largest energy change",
+        "The largest |E(t) - E(0)| on a base at rest (the integrator's drift when nothing "
+        "damps the joints); NaN on a moving base.",
+    ),
+)
+
+#: Every per-sample statistic, by column name, in the order summaries show them.
+METRICS: dict[str, Metric] = {m.name: m for m in _LIST}
+
+#: The statistics a study's figure and summary show first: the jitter, then the rest.
+HEADLINE = (
+    "camera_jitter_rms",
+    "camera_jitter_max",
+    "camera_rate_rms",
+    "camera_deviation_max",
+    "f_cam_peak",
+    "lock_index_min",
+)
+
+
+def metrics_markdown(names: Iterable[str] | None = None) -> str:
+    """A Markdown table of what the statistics ``names`` (default: all) measure and their
+    units."""
+    rows = ["| statistic | unit shown (table) | what it measures |", "| --- | --- | --- |"]
+    for n in METRICS if names is None else names:
+        m = METRICS[n]
+        unit = m.shown if m.shown == m.unit else f"{m.shown} ({m.unit})"
+        rows.append(f"| `{m.name}` | {unit} | {m.means} |")
+    return "\n".join(rows)
