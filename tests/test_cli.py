@@ -153,6 +153,13 @@ def test_check(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     bad.write_text("[time]\nt_end = -1.0\n")
     assert cli.main(["check", str(bad)]) == 1
     assert "bad.toml: time.t_end: expected a time greater than t_start" in capsys.readouterr().err
+    # Every file is checked, each error on its own line.
+    worse = tmp_path / "worse.toml"
+    worse.write_text("[time]\nt_end = 1.0\n[params]\nmc = 0\n")
+    assert cli.main(["check", str(bad), "balance", str(worse)]) == 1
+    out, err = capsys.readouterr()
+    assert out == "balance: ok (4 variants)\n"
+    assert [ln.split(": ")[2] for ln in err.splitlines()] == [str(bad), str(worse)]
 
 
 def test_failed_run_exit_status_and_no_folder(tmp_path: Path) -> None:

@@ -172,18 +172,22 @@ def _cmd_show(args: argparse.Namespace) -> int:
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
+    """Validate every file named (each one's error on its own line); 1 if any is invalid."""
     from . import montecarlo_cli, scenario
 
+    failed = 0
     for n in args.scenarios:
-        if _is_montecarlo(n):
-            c = montecarlo_cli.load_config(n)
-            k = len(c.designs)
-            print(f"{n}: ok (Monte Carlo study, {k} design{'s' if k != 1 else ''})")
-        else:
-            s = scenario.load(n)
-            k = len(s.variants)
-            print(f"{n}: ok ({k} variant{'s' if k != 1 else ''})")
-    return 0
+        try:
+            if _is_montecarlo(n):
+                k = len(montecarlo_cli.load_config(n).designs)
+                print(f"{n}: ok (Monte Carlo study, {k} design{'s' if k != 1 else ''})")
+            else:
+                k = len(scenario.load(n).variants)
+                print(f"{n}: ok ({k} variant{'s' if k != 1 else ''})")
+        except GimbalError as e:
+            print(f"gimbal-rs check: error: {e}", file=sys.stderr)
+            failed += 1
+    return 1 if failed else 0
 
 
 def _is_montecarlo(name: str) -> bool:
