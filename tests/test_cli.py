@@ -230,6 +230,12 @@ def test_show_and_check_a_monte_carlo_study(tmp_path: Path, capsys) -> None:
     assert "--resolved is for scenarios" in capsys.readouterr().err
 
 
+def test_a_study_name_given_as_a_scenario_says_what_it_is(capsys) -> None:
+    name = MC_STUDIES[0]
+    assert cli.main(["run", name[:6], "-q"]) == 1
+    assert f"({name!r} is a shipped Monte Carlo study)" in capsys.readouterr().err
+
+
 def test_check_refuses_a_variant_singular_at_its_start(tmp_path: Path, capsys) -> None:
     bad = tmp_path / "pointmass.toml"
     bad.write_text('[time]\nt_end = 1.0\n[params]\nL2a = 0.12\ncamera_offset = [0, 0, 0.10]\n')

@@ -57,10 +57,16 @@ def builtin_text(name: str, kind: str = SCENARIO) -> str:
 
 def _unknown(name: str, kind: str) -> str:
     names = builtin_names(kind)
-    hint = difflib.get_close_matches(name, names, n=1)
-    what = _WHAT[kind]
-    msg = f"no shipped {what} and no file named {name!r}; shipped: {', '.join(names)}"
-    return msg + (f" (did you mean {hint[0]!r}?)" if hint else "")
+    other = MONTECARLO if kind == SCENARIO else SCENARIO
+    others = builtin_names(other)
+    msg = f"no shipped {_WHAT[kind]} and no file named {name!r}; shipped: {', '.join(names)}"
+    starts = [n for n in names + others if name and n.startswith(name)]
+    hint = starts[:1] or difflib.get_close_matches(name, names + others, n=1)
+    if not hint:
+        return msg
+    if hint[0] in names:
+        return msg + f" (did you mean {hint[0]!r}?)"
+    return msg + f" ({hint[0]!r} is a shipped {_WHAT[other]})"
 
 
 @dataclass(frozen=True)
