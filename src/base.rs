@@ -1,4 +1,4 @@
-//! Base (handle) modes of MODEL.md and the base pose, velocity and acceleration at time t.
+//! Base (handle) modes of docs/MODEL.md and the base pose, velocity and acceleration at time t.
 
 use crate::error::{CoreError, Result};
 use crate::profile::Profile;
@@ -96,61 +96,17 @@ pub struct BasePose {
     pub alpha: Vector3<f64>,
 }
 
-#[inline]
-pub fn rot_x(a: f64) -> Matrix3<f64> {
-    let (s, c) = a.sin_cos();
-    Matrix3::new(1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c)
-}
-
-#[inline]
-pub fn rot_y(a: f64) -> Matrix3<f64> {
-    let (s, c) = a.sin_cos();
-    Matrix3::new(c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c)
-}
-
-#[inline]
-pub fn rot_z(a: f64) -> Matrix3<f64> {
-    let (s, c) = a.sin_cos();
-    Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
-}
-
 impl BasePose {
+    /// The tilt `R_y(theta)` at rest at `[0, 0, h0]` (value, rate, acceleration of theta).
     pub fn tilt(h0: f64, theta: (f64, f64, f64)) -> Self {
-        let j = Vector3::y();
-        BasePose {
-            p: Vector3::new(0.0, 0.0, h0),
-            v: Vector3::zeros(),
-            a: Vector3::zeros(),
-            r: rot_y(theta.0),
-            w: j * theta.1,
-            alpha: j * theta.2,
-        }
+        let z = (0.0, 0.0, 0.0);
+        BasePose::six_dof(h0, &[z, z, z, z, theta, z])
     }
 
-    /// MODEL.md's 6-DOF convention from the channel values (value, rate, acceleration).
+    /// docs/MODEL.md's 6-DOF convention from the channel values (value, rate, acceleration); the
+    /// kernel's [`crate::kernel::equations::six_dof`].
     pub fn six_dof(h0: f64, ch: &[(f64, f64, f64); 6]) -> Self {
-        let [px, py, pz, roll, pitch, yaw] = *ch;
-        let rz = rot_z(yaw.0);
-        let rzy = rz * rot_y(pitch.0);
-        // Angular velocity of Rz(yaw) Ry(pitch) Rx(roll): yaw' k + pitch' (Rz j) + roll' (Rz Ry i).
-        let a1 = Vector3::z();
-        let a2: Vector3<f64> = rz.column(1).into();
-        let a3: Vector3<f64> = rzy.column(0).into();
-        let w = a1 * yaw.1 + a2 * pitch.1 + a3 * roll.1;
-        let w12 = a1 * yaw.1 + a2 * pitch.1;
-        let alpha = a1 * yaw.2
-            + a2 * pitch.2
-            + a3 * roll.2
-            + (a1 * yaw.1).cross(&a2) * pitch.1
-            + w12.cross(&a3) * roll.1;
-        BasePose {
-            p: Vector3::new(px.0, py.0, h0 + pz.0),
-            v: Vector3::new(px.1, py.1, pz.1),
-            a: Vector3::new(px.2, py.2, pz.2),
-            r: rzy * rot_x(roll.0),
-            w,
-            alpha,
-        }
+        crate::model::base_pose_of(&crate::kernel::equations::six_dof(h0, ch))
     }
 }
 

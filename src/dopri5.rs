@@ -7,6 +7,7 @@
 //! safety factor and step-factor limits, the same FSAL bookkeeping.
 
 use crate::error::{CoreError, Result};
+use crate::kernel::Real;
 use nalgebra::SVector;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -104,6 +105,206 @@ pub const MAX_FACTOR: f64 = 10.0;
 pub const ERROR_EXPONENT: f64 = -1.0 / (tableau::ERROR_ESTIMATOR_ORDER as f64 + 1.0);
 /// rtol below this is raised to it (scipy does the same: 100 machine epsilons).
 pub const MIN_RTOL: f64 = 100.0 * f64::EPSILON;
+
+/// One Dormand-Prince attempt from `(t, y)` with step `h`, written once for a single sample
+/// (`f64`) and for the lanes (each lane with its own t and h): `k[0]` holds the FSAL
+/// derivative at `(t, y)`; fills the other stages (the last one, `k[STAGES]`, is the derivative
+/// at the new state) and returns the new state and the RMS error norm. Zero coefficients of the
+/// tableau are skipped (they would add exact zeros).
+#[inline(always)]
+pub(crate) fn attempt<T: Real, const D: usize, E>(
+    t: T,
+    y: &[T; D],
+    h: T,
+    k: &mut [[T; D]; tableau::STAGES + 1],
+    atol: &[f64; D],
+    rtol: f64,
+    mut rhs: impl FnMut(usize, T, &[T; D]) -> std::result::Result<[T; D], E>,
+) -> std::result::Result<([T; D], T), E> {
+    use tableau::{A, B, C, E as ERR, STAGES};
+    let mut ys = *y;
+    for s in 1..STAGES {
+        for c in 0..D {
+            let mut dy = k[0][c] * A[s][0];
+            for j in 1..s {
+                if A[s][j] != 0.0 {
+                    dy += k[j][c] * A[s][j];
+                }
+            }
+            ys[c] = y[c] + dy * h;
+        }
+        k[s] = rhs(s, t + h * C[s], &ys)?;
+    }
+    let mut y_new = *y;
+    for c in 0..D {
+        let mut incr = k[0][c] * B[0];
+        for j in 1..STAGES {
+            if B[j] != 0.0 {
+                incr += k[j][c] * B[j];
+            }
+        }
+        y_new[c] = y[c] + incr * h;
+    }
+    k[STAGES] = rhs(STAGES, t + h, &y_new)?;
+    let mut sum = T::splat(0.0);
+    for c in 0..D {
+        let scale = y[c].abs().gt_max(y_new[c].abs()) * rtol + atol[c];
+        let mut err = k[0][c] * ERR[0];
+        for j in 1..=STAGES {
+            if ERR[j] != 0.0 {
+                err += k[j][c] * ERR[j];
+            }
+        }
+        let e = err * h / scale;
+        sum += e * e;
+    }
+    Ok((y_new, (sum / D as f64).sqrt()))
+}
+
+/// The RMS norm of `v` (a plain sum, the same for every D).
+#[inline]
+fn rms<const D: usize>(v: &[f64; D]) -> f64 {
+    let mut s = 0.0;
+    for x in v {
+        s += x * x;
+    }
+    (s / D as f64).sqrt()
+}
+
+/// scipy's `select_initial_step` (Hairer, Norsett & Wanner, II.4), first half: the trial
+/// step `h0` (to evaluate `f1 = f(t0 + h0, y0 + h0 f0)` at) and the norm `d1` of `f0`.
+pub(crate) fn initial_trial<const D: usize>(
+    y0: &[f64; D],
+    f0: &[f64; D],
+    atol: &[f64; D],
+    rtol: f64,
+    interval: f64,
+) -> (f64, f64) {
+    let scale: [f64; D] = std::array::from_fn(|i| atol[i] + y0[i].abs() * rtol);
+    let d0 = rms::<D>(&std::array::from_fn(|i| y0[i] / scale[i]));
+    let d1 = rms::<D>(&std::array::from_fn(|i| f0[i] / scale[i]));
+    let h0 = if d0 < 1e-5 || d1 < 1e-5 {
+        1e-6
+    } else {
+        0.01 * d0 / d1
+    };
+    (h0.min(interval), d1)
+}
+
+/// `select_initial_step`, second half: the first step from `f1` (see [`initial_trial`]).
+pub(crate) fn initial_step<const D: usize>(
+    y0: &[f64; D],
+    f0: &[f64; D],
+    f1: &[f64; D],
+    atol: &[f64; D],
+    rtol: f64,
+    (h0, d1): (f64, f64),
+    interval: f64,
+    max_step: f64,
+) -> f64 {
+    let scale: [f64; D] = std::array::from_fn(|i| atol[i] + y0[i].abs() * rtol);
+    let d2 = rms::<D>(&std::array::from_fn(|i| (f1[i] - f0[i]) / scale[i])) / h0;
+    let h1 = if d1 <= 1e-15 && d2 <= 1e-15 {
+        (h0 * 1e-3).max(1e-6)
+    } else {
+        (0.01 / d1.max(d2)).powf(1.0 / (tableau::ERROR_ESTIMATOR_ORDER as f64 + 1.0))
+    };
+    (100.0 * h0).min(h1).min(interval).min(max_step)
+}
+
+/// scipy's step-size control for one sample, shared by [`Dopri5`] and the Monte Carlo lanes:
+/// the step clipped to [min_step, max_step] when a step begins, the trial clipped to the end
+/// of the span, the accept/reject rule with the safety factor, and no growth after a rejection.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct StepControl {
+    /// The step size to try next.
+    pub h_abs: f64,
+    min_step: f64,
+    rejected: bool,
+    last_nonfinite: bool,
+}
+
+impl StepControl {
+    pub(crate) fn new(h_abs: f64) -> Self {
+        StepControl {
+            h_abs,
+            ..Default::default()
+        }
+    }
+
+    /// Begin a step at `t` (moving in `direction`).
+    #[inline]
+    pub(crate) fn begin(&mut self, t: f64, direction: f64, max_step: f64) {
+        let next = if direction > 0.0 {
+            t.next_up()
+        } else {
+            t.next_down()
+        };
+        self.min_step = 10.0 * (next - t).abs();
+        self.h_abs = if self.h_abs > max_step {
+            max_step
+        } else if self.h_abs < self.min_step {
+            self.min_step
+        } else {
+            self.h_abs
+        };
+        self.rejected = false;
+        self.last_nonfinite = false;
+    }
+
+    /// The failure at `t` once the step can shrink no more.
+    #[inline]
+    pub(crate) fn stalled(&self, t: f64) -> Option<Status> {
+        if self.h_abs < self.min_step {
+            Some(if self.last_nonfinite {
+                Status::NonFinite { t }
+            } else {
+                Status::StepSizeTooSmall { t }
+            })
+        } else {
+            None
+        }
+    }
+
+    /// The trial step from `t` towards `t_bound`: its end and signed length.
+    #[inline]
+    pub(crate) fn trial(&mut self, t: f64, direction: f64, t_bound: f64) -> (f64, f64) {
+        let mut t_new = t + self.h_abs * direction;
+        if direction * (t_new - t_bound) > 0.0 {
+            t_new = t_bound;
+        }
+        let h = t_new - t;
+        self.h_abs = h.abs();
+        (t_new, h)
+    }
+
+    /// Accept (true) or reject the trial by its error norm, and size the next trial. NaN norms
+    /// (a non-finite trial state) are rejected with the smallest factor.
+    #[inline]
+    pub(crate) fn judge(&mut self, error_norm: f64) -> bool {
+        if error_norm < 1.0 {
+            let mut factor = if error_norm == 0.0 {
+                MAX_FACTOR
+            } else {
+                MAX_FACTOR.min(SAFETY * error_norm.powf(ERROR_EXPONENT))
+            };
+            if self.rejected {
+                factor = factor.min(1.0);
+            }
+            self.h_abs *= factor;
+            return true;
+        }
+        self.last_nonfinite = !error_norm.is_finite();
+        let factor = if self.last_nonfinite {
+            MIN_FACTOR
+        } else {
+            MIN_FACTOR.max(SAFETY * error_norm.powf(ERROR_EXPONENT))
+        };
+        self.h_abs *= factor;
+        self.rejected = true;
+        false
+    }
+}
 /// Asks a running integration to stop: a flag set from another thread, or a check for Ctrl-C.
 /// Polled every `CANCEL_CHECK_EVERY` step attempts.
 pub trait Cancel {
@@ -292,12 +493,13 @@ impl<const D: usize> DenseStep<D> {
     }
 }
 
-#[inline]
-fn rms_norm<const D: usize>(v: &SVector<f64, D>) -> f64 {
-    (v.norm_squared() / D as f64).sqrt()
+/// The state as an array.
+#[inline(always)]
+fn arr<const D: usize>(v: &SVector<f64, D>) -> [f64; D] {
+    std::array::from_fn(|i| v[i])
 }
 
-/// scipy's `select_initial_step` (Hairer, Norsett & Wanner, II.4); costs one evaluation.
+/// scipy's `select_initial_step`; costs one evaluation.
 fn select_initial_step<const D: usize, F>(
     fun: &mut F,
     t0: f64,
@@ -307,7 +509,7 @@ fn select_initial_step<const D: usize, F>(
     max_step: f64,
     direction: f64,
     rtol: f64,
-    atol: &SVector<f64, D>,
+    atol: &[f64; D],
     nfev: &mut usize,
 ) -> Result<f64>
 where
@@ -317,25 +519,15 @@ where
     if interval == 0.0 {
         return Ok(0.0);
     }
-    let scale = atol + y0.abs() * rtol;
-    let d0 = rms_norm(&y0.component_div(&scale));
-    let d1 = rms_norm(&f0.component_div(&scale));
-    let h0 = if d0 < 1e-5 || d1 < 1e-5 {
-        1e-6
-    } else {
-        0.01 * d0 / d1
-    };
-    let h0 = h0.min(interval);
-    let y1 = y0 + f0 * (h0 * direction);
-    let f1 = fun(t0 + h0 * direction, &y1)?;
+    let (y0, f0) = (arr(y0), arr(f0));
+    let trial = initial_trial(&y0, &f0, atol, rtol, interval);
+    let h0 = trial.0;
+    let y1: [f64; D] = std::array::from_fn(|i| y0[i] + f0[i] * (h0 * direction));
+    let f1 = arr(&fun(t0 + h0 * direction, &SVector::from(y1))?);
     *nfev += 1;
-    let d2 = rms_norm(&(f1 - f0).component_div(&scale)) / h0;
-    let h1 = if d1 <= 1e-15 && d2 <= 1e-15 {
-        (h0 * 1e-3).max(1e-6)
-    } else {
-        (0.01 / d1.max(d2)).powf(1.0 / (tableau::ERROR_ESTIMATOR_ORDER as f64 + 1.0))
-    };
-    Ok((100.0 * h0).min(h1).min(interval).min(max_step))
+    Ok(initial_step(
+        &y0, &f0, &f1, atol, rtol, trial, interval, max_step,
+    ))
 }
 
 /// One adaptive Dormand-Prince integration in progress.
@@ -349,11 +541,11 @@ where
     f: SVector<f64, D>,
     t_bound: f64,
     direction: f64,
-    h_abs: f64,
+    control: StepControl,
     rtol: f64,
-    atol: SVector<f64, D>,
+    atol: [f64; D],
     max_step: f64,
-    k: [SVector<f64, D>; 7],
+    k: [[f64; D]; 7],
     pub stats: Stats,
 }
 
@@ -364,6 +556,15 @@ pub enum StepResult<const D: usize> {
     Accepted(DenseStep<D>),
     /// The integration failed; the solver stays at its last accepted state.
     Failed,
+}
+
+/// `opts.atol` as one value per state component.
+pub(crate) fn atol_of<const D: usize>(opts: &SolverOptions) -> [f64; D] {
+    if opts.atol.len() == 1 {
+        [opts.atol[0]; D]
+    } else {
+        std::array::from_fn(|k| opts.atol[k])
+    }
 }
 
 impl<const D: usize, F> Dopri5<D, F>
@@ -393,11 +594,7 @@ where
             ));
         }
         let rtol = opts.rtol.max(MIN_RTOL);
-        let atol = if opts.atol.len() == 1 {
-            SVector::<f64, D>::repeat(opts.atol[0])
-        } else {
-            SVector::<f64, D>::from_column_slice(&opts.atol)
-        };
+        let atol = atol_of::<D>(opts);
         let direction = if t_bound >= t0 { 1.0 } else { -1.0 };
         let mut stats = Stats::default();
         let f = fun(t0, &y0)?;
@@ -433,11 +630,11 @@ where
             f,
             t_bound,
             direction,
-            h_abs,
+            control: StepControl::new(h_abs),
             rtol,
             atol,
             max_step: opts.max_step,
-            k: [SVector::<f64, D>::zeros(); 7],
+            k: [[0.0; D]; 7],
             stats,
         })
     }
@@ -449,91 +646,30 @@ where
 
     /// Attempt steps until one is accepted (or the step size underflows).
     pub fn step(&mut self) -> Result<std::result::Result<DenseStep<D>, Status>> {
-        use tableau::{A, B, C, E, STAGES};
         let t = self.t;
-        let y = self.y;
-        let next = if self.direction > 0.0 {
-            t.next_up()
-        } else {
-            t.next_down()
-        };
-        let min_step = 10.0 * (next - t).abs();
-        let mut h_abs = if self.h_abs > self.max_step {
-            self.max_step
-        } else if self.h_abs < min_step {
-            min_step
-        } else {
-            self.h_abs
-        };
-        let mut rejected = false;
-        let mut last_nonfinite = false;
+        let y = arr(&self.y);
+        self.control.begin(t, self.direction, self.max_step);
         loop {
-            if h_abs < min_step {
-                return Ok(Err(if last_nonfinite {
-                    Status::NonFinite { t }
-                } else {
-                    Status::StepSizeTooSmall { t }
-                }));
+            if let Some(status) = self.control.stalled(t) {
+                return Ok(Err(status));
             }
-            let mut h = h_abs * self.direction;
-            let mut t_new = t + h;
-            if self.direction * (t_new - self.t_bound) > 0.0 {
-                t_new = self.t_bound;
-            }
-            h = t_new - t;
-            h_abs = h.abs();
-
-            self.k[0] = self.f;
-            for s in 1..STAGES {
-                let mut dy = SVector::<f64, D>::zeros();
-                for (j, kj) in self.k[..s].iter().enumerate() {
-                    dy += kj * A[s][j];
-                }
-                self.k[s] = (self.fun)(t + C[s] * h, &(y + dy * h))?;
-            }
-            let mut incr = SVector::<f64, D>::zeros();
-            for (j, kj) in self.k[..STAGES].iter().enumerate() {
-                incr += kj * B[j];
-            }
-            let y_new = y + incr * h;
-            let f_new = (self.fun)(t + h, &y_new)?;
-            self.k[STAGES] = f_new;
-            self.stats.nfev += STAGES;
-
-            let scale = self.atol + y.abs().sup(&y_new.abs()) * self.rtol;
-            let mut err = SVector::<f64, D>::zeros();
-            for (j, kj) in self.k.iter().enumerate() {
-                err += kj * E[j];
-            }
-            let error_norm = rms_norm(&(err * h).component_div(&scale));
-
-            if error_norm < 1.0 {
-                let mut factor = if error_norm == 0.0 {
-                    MAX_FACTOR
-                } else {
-                    MAX_FACTOR.min(SAFETY * error_norm.powf(ERROR_EXPONENT))
-                };
-                if rejected {
-                    factor = factor.min(1.0);
-                }
-                h_abs *= factor;
+            let (t_new, h) = self.control.trial(t, self.direction, self.t_bound);
+            self.k[0] = arr(&self.f);
+            let fun = &mut self.fun;
+            let (y_new, error_norm) =
+                attempt(t, &y, h, &mut self.k, &self.atol, self.rtol, |_, ts, ys| {
+                    fun(ts, &SVector::from(*ys)).map(|v| arr(&v))
+                })?;
+            self.stats.nfev += tableau::STAGES;
+            if self.control.judge(error_norm) {
                 self.stats.n_accepted += 1;
-                let dense = DenseStep::new(t, t_new, y, &self.k);
+                let k: [SVector<f64, D>; 7] = std::array::from_fn(|s| SVector::from(self.k[s]));
+                let dense = DenseStep::new(t, t_new, self.y, &k);
                 self.t = t_new;
-                self.y = y_new;
-                self.f = f_new;
-                self.h_abs = h_abs;
+                self.y = SVector::from(y_new);
+                self.f = k[tableau::STAGES];
                 return Ok(Ok(dense));
             }
-            // NaN error norms (a non-finite trial state) are rejected with the smallest factor.
-            last_nonfinite = !error_norm.is_finite();
-            let factor = if last_nonfinite {
-                MIN_FACTOR
-            } else {
-                MIN_FACTOR.max(SAFETY * error_norm.powf(ERROR_EXPONENT))
-            };
-            h_abs *= factor;
-            rejected = true;
             self.stats.n_rejected += 1;
         }
     }

@@ -1,4 +1,4 @@
-//! gimbal_rs: the dynamics of a 2.5-axis hand-held camera gimbal (see MODEL.md).
+//! gimbal_rs: the dynamics of a 2.5-axis hand-held camera gimbal (see docs/MODEL.md).
 //!
 //! The physics (`params`, `profile`, `base`, `model`), the integrator (`dopri5`) and runs
 //! (`simulate`) are plain Rust; the Python bindings live in `python/` behind the `python` feature.
@@ -13,6 +13,7 @@
 pub mod base;
 pub mod dopri5;
 pub mod error;
+pub mod kernel;
 pub mod model;
 pub mod montecarlo;
 pub mod params;

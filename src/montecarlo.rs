@@ -9,50 +9,34 @@
 //! caches what the statistics need) or at the output times; memory stays O(N) unless
 //! trajectories are asked for.
 //!
-//! Samples run 8 at a time in SIMD lanes (`lanes`, over `lane_model`'s equations), each lane
-//! with its own step size; `Control::scalar` runs them one at a time on the scalar integrator
-//! instead, which force-driven bases and time-varying torques always use.
+//! Samples run 8 at a time in SIMD lanes (`lanes`, over the kernel's equations and step
+//! controller, the ones `simulate` runs: a sample's numbers are those of `simulate`, bit for
+//! bit), each lane with its own step size; `Control::scalar` runs them one at a time in the
+//! same engine, for comparisons.
 
 pub mod disturbance;
 pub mod equilibrium;
 mod lane_model;
 mod lanes;
 pub mod random;
+mod statistics;
 
 use crate::base::BaseMode;
-use crate::dopri5::{Dopri5, SolverOptions, Stats, Status};
+use crate::dopri5::{SolverOptions, Stats};
 use crate::error::{CoreError, Result};
+use crate::kernel::equations::{self as eq, Obs};
 use crate::model::Model;
 use crate::params::Params;
 use crate::profile::Profile;
 use crate::simd;
-use crate::simulate::validate_initial_state;
 use disturbance::Disturbance;
-use nalgebra::{Matrix3, SVector, Vector3};
+use nalgebra::SVector;
 use random::{Dist, Stream};
 use rayon::prelude::*;
-use std::cell::Cell;
-use std::panic::{catch_unwind, AssertUnwindSafe};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize};
 
-type V3 = Vector3<f64>;
-type M3 = Matrix3<f64>;
 
-/// Names of the per-sample statistics, in the order of [`SampleResult::stats`].
-pub const STAT_NAMES: [&str; 11] = [
-    "camera_deviation_max",
-    "camera_rotation_max",
-    "camera_rate_rms",
-    "handle_rotation_max",
-    "handle_rate_rms",
-    "f_cam_peak",
-    "excursion_rho",
-    "excursion_phi",
-    "excursion_psi",
-    "lock_index_min",
-    "energy_change_max",
-];
-pub const NSTAT: usize = STAT_NAMES.len();
+pub use statistics::{JITTER_TAU, NSTAT, STAT_NAMES};
 
 /// Columns of a recorded trajectory, per output time.
 pub const TRAJ_NAMES: [&str; 16] = [
@@ -130,7 +114,9 @@ impl Job {
                 "trajectories and statistics at output times need output times t_eval",
             ));
         }
-        self.opts.validate(6)
+        // One atol per state component: 6, or 8 on a force-driven base (checked per model).
+        self.opts
+            .validate(if self.opts.atol.len() == 8 { 8 } else { 6 })
     }
 }
 
@@ -177,21 +163,7 @@ impl SampleResult {
     }
 }
 
-/// What the statistics need at one state, taken from the right-hand side's own evaluation.
-#[derive(Debug, Clone, Copy)]
-struct Obs {
-    t: f64,
-    d: V3,
-    r_c: M3,
-    r_h: M3,
-    w_c: V3,
-    w_h: V3,
-    /// mc (a_c + g k), inertial.
-    f_cam: V3,
-    energy: f64,
-}
-
-/// The observation at one state whose accelerations `qdd` are known.
+/// The kernel's observation at one state whose accelerations `qdd` are known.
 #[inline]
 fn observe<const N: usize>(
     model: &Model,
@@ -200,275 +172,20 @@ fn observe<const N: usize>(
     qd: &SVector<f64, N>,
     qdd: &SVector<f64, N>,
     with_energy: bool,
-) -> Obs {
-    let k = model.kinematics(t, q, qd);
-    let p = &model.params;
-    let ac = k.a0[3] + k.jv[3] * qdd;
-    let energy = if with_energy {
-        // E = T + V; only asked for on stationary bases, where it is what a release converts.
-        let masses = [p.m1, p.m2, p.m3, p.mc];
-        let inertias = [&p.i2, &p.i3, &p.ic];
-        let mut e = 0.0;
-        for i in 0..4 {
-            e += masses[i] * (0.5 * k.v[i].norm_squared() + p.g * k.p[i].z);
-        }
-        for b in 0..3 {
-            let wb = k.r[b + 1].transpose() * k.w[b];
-            e += 0.5 * wb.dot(&(inertias[b] * wb));
-        }
-        e
-    } else {
-        0.0
-    };
-    Obs {
-        t,
-        d: k.r[3].column(0).into(),
-        r_c: k.r[3],
-        r_h: k.r[0],
-        w_c: k.w[2],
-        w_h: k.base.w,
-        f_cam: (ac + V3::new(0.0, 0.0, p.g)) * p.mc,
-        energy,
-    }
+) -> Obs<f64> {
+    let fr = model.frames(t, q, qd);
+    let (par, inertia) = model.kernel_par();
+    let qdd: [f64; N] = std::array::from_fn(|i| qdd[i]);
+    eq::observe(par, &fr, inertia, &qdd, with_energy)
 }
 
-/// Rotation angle of `r * r0^T`, accurate near zero.
-#[inline]
-fn rotation_angle(r: &M3, r0: &M3) -> f64 {
-    let m = r * r0.transpose();
-    let s = V3::new(
-        m[(2, 1)] - m[(1, 2)],
-        m[(0, 2)] - m[(2, 0)],
-        m[(1, 0)] - m[(0, 1)],
-    )
-    .norm()
-        * 0.5;
-    let c = 0.5 * (m.trace() - 1.0);
-    s.atan2(c)
-}
-
-/// Running statistics of one sample.
-struct Acc {
-    n: usize,
-    t_first: f64,
-    t_prev: f64,
-    wc2_prev: f64,
-    wh2_prev: f64,
-    int_wc2: f64,
-    int_wh2: f64,
-    d0: V3,
-    r_c0: M3,
-    r_h0: M3,
-    q0: [f64; 3],
-    e0: f64,
-    out: [f64; NSTAT],
-}
-
-impl Acc {
-    fn new() -> Self {
-        Acc {
-            n: 0,
-            t_first: 0.0,
-            t_prev: 0.0,
-            wc2_prev: 0.0,
-            wh2_prev: 0.0,
-            int_wc2: 0.0,
-            int_wh2: 0.0,
-            d0: V3::zeros(),
-            r_c0: M3::identity(),
-            r_h0: M3::identity(),
-            q0: [0.0; 3],
-            e0: 0.0,
-            out: [0.0; NSTAT],
-        }
-    }
-
-    #[inline]
-    fn push(&mut self, q: &[f64], o: &Obs) {
-        let wc2 = o.w_c.norm_squared();
-        let wh2 = o.w_h.norm_squared();
-        if self.n == 0 {
-            self.t_first = o.t;
-            self.d0 = o.d;
-            self.r_c0 = o.r_c;
-            self.r_h0 = o.r_h;
-            self.q0 = [q[0], q[1], q[2]];
-            self.e0 = o.energy;
-            self.out = [0.0; NSTAT];
-            self.out[9] = f64::INFINITY;
-        } else {
-            let dt = o.t - self.t_prev;
-            self.int_wc2 += 0.5 * (wc2 + self.wc2_prev) * dt;
-            self.int_wh2 += 0.5 * (wh2 + self.wh2_prev) * dt;
-        }
-        let s = &mut self.out;
-        let dev = o.d.cross(&self.d0).norm().atan2(o.d.dot(&self.d0));
-        s[0] = s[0].max(dev);
-        s[1] = s[1].max(rotation_angle(&o.r_c, &self.r_c0));
-        s[3] = s[3].max(rotation_angle(&o.r_h, &self.r_h0));
-        s[5] = s[5].max(o.f_cam.norm());
-        for k in 0..3 {
-            s[6 + k] = s[6 + k].max((q[k] - self.q0[k]).abs());
-        }
-        s[9] = s[9].min(q[1].sin().abs());
-        s[10] = s[10].max((o.energy - self.e0).abs());
-        self.t_prev = o.t;
-        self.wc2_prev = wc2;
-        self.wh2_prev = wh2;
-        self.n += 1;
-    }
-
-    fn finish(mut self) -> [f64; NSTAT] {
-        let span = self.t_prev - self.t_first;
-        if span > 0.0 {
-            self.out[2] = (self.int_wc2 / span).sqrt();
-            self.out[4] = (self.int_wh2 / span).sqrt();
-        } else {
-            self.out[2] = self.wc2_prev.sqrt();
-            self.out[4] = self.wh2_prev.sqrt();
-        }
-        self.out
-    }
-}
-
-fn record_row<const N: usize>(traj: &mut Vec<f64>, q: &[f64], qd: &[f64], o: &Obs) {
+fn record_row(traj: &mut Vec<f64>, q: &[f64], qd: &[f64], o: &Obs<f64>) {
     traj.extend_from_slice(&q[..3]);
     traj.extend_from_slice(&qd[..3]);
-    traj.extend_from_slice(o.d.as_slice());
-    traj.extend_from_slice(o.w_c.as_slice());
-    traj.extend_from_slice((o.r_c.transpose() * o.f_cam).as_slice());
-    traj.push(q[1].sin().abs());
-}
-
-/// Integrate one sample and accumulate its statistics.
-fn integrate<const N: usize, const D: usize>(
-    s: &SampleInput,
-    job: &Job,
-    cancel: Option<&AtomicBool>,
-    res: &mut SampleResult,
-) -> Result<()> {
-    let model = &s.model;
-    let (t0, t1) = job.t_span;
-    if let Some(tb) = model.breakpoints(t0, t1).first() {
-        // This loop keeps statistics step by step and does not restart at jumps the way
-        // `simulate` does; refuse rather than risk stepping over a short pulse.
-        return Err(CoreError::invalid(
-            "force or torque profile",
-            format!("a jump at t = {tb}"),
-            "Monte Carlo runs need continuous forces and torques; use smooth_step instead of \
-             step or pulse (or gimbal_rs.simulate, which restarts at jumps)",
-        ));
-    }
-    let with_energy = model.base.is_stationary();
-    let mut y0 = SVector::<f64, D>::zeros();
-    y0.as_mut_slice()[..N].copy_from_slice(&s.q0);
-    y0.as_mut_slice()[N..].copy_from_slice(&s.qd0);
-    let split = |y: &SVector<f64, D>| -> (SVector<f64, N>, SVector<f64, N>) {
-        (
-            SVector::<f64, N>::from_column_slice(&y.as_slice()[..N]),
-            SVector::<f64, N>::from_column_slice(&y.as_slice()[N..]),
-        )
-    };
-    // The last evaluation's (t, q''): after an accepted step it is the FSAL stage at the new
-    // state, so the statistics need one kinematics pass per step and no extra solve.
-    let cache: Cell<(f64, SVector<f64, N>)> = Cell::new((f64::NAN, SVector::zeros()));
-    let rhs = |t: f64, y: &SVector<f64, D>| -> Result<SVector<f64, D>> {
-        let (q, qd) = split(y);
-        let qdd = model.accel(t, &q, &qd)?;
-        cache.set((t, qdd));
-        let mut out = SVector::<f64, D>::zeros();
-        out.as_mut_slice()[..N].copy_from_slice(qd.as_slice());
-        out.as_mut_slice()[N..].copy_from_slice(qdd.as_slice());
-        Ok(out)
-    };
-    let te: &[f64] = job.t_eval.as_deref().unwrap_or(&[]);
-    let mut acc = Acc::new();
-    let mut traj: Vec<f64> = Vec::new();
-    if job.record {
-        traj.reserve_exact(te.len() * NTRAJ);
-    }
-    let observe_at = |t: f64, y: &SVector<f64, D>| -> Result<Obs> {
-        let (q, qd) = split(y);
-        let qdd = model.accel(t, &q, &qd)?;
-        Ok(observe::<N>(model, t, &q, &qd, &qdd, with_energy))
-    };
-    // Output times at t0.
-    let mut next = 0usize;
-    let o0 = observe_at(t0, &y0)?;
-    if job.stats_at == StatsAt::Steps {
-        acc.push(y0.as_slice(), &o0);
-    }
-    while next < te.len() && te[next] == t0 {
-        if job.stats_at == StatsAt::OutputTimes {
-            acc.push(y0.as_slice(), &o0);
-        }
-        if job.record {
-            record_row::<N>(&mut traj, &y0.as_slice()[..N], &y0.as_slice()[N..], &o0);
-        }
-        next += 1;
-    }
-    let mut solver = Dopri5::new(rhs, t0, y0, t1, &job.opts)?;
-    let mut attempts = 0usize;
-    let mut status = Status::Success;
-    let mut checks = 0usize;
-    while !solver.finished() {
-        if attempts >= job.opts.max_steps {
-            status = Status::TooManySteps {
-                t: solver.t,
-                max_steps: job.opts.max_steps,
-            };
-            break;
-        }
-        if let Some(flag) = cancel {
-            checks += 1;
-            if checks % 32 == 0 && flag.load(Ordering::Relaxed) {
-                return Err(CoreError::Cancelled);
-            }
-        }
-        let before = solver.stats.n_accepted + solver.stats.n_rejected;
-        let outcome = solver.step()?;
-        attempts += solver.stats.n_accepted + solver.stats.n_rejected - before;
-        let dense = match outcome {
-            Ok(d) => d,
-            Err(st) => {
-                status = st;
-                break;
-            }
-        };
-        let y = solver.y;
-        if job.stats_at == StatsAt::Steps {
-            let (tc, qdd) = cache.get();
-            let o = if tc == solver.t {
-                let (q, qd) = split(&y);
-                observe::<N>(model, tc, &q, &qd, &qdd, with_energy)
-            } else {
-                observe_at(solver.t, &y)?
-            };
-            acc.push(y.as_slice(), &o);
-        }
-        while next < te.len() && te[next] <= dense.t {
-            let ti = te[next];
-            let yi = if ti == dense.t { y } else { dense.eval(ti) };
-            let o = observe_at(ti, &yi)?;
-            if job.stats_at == StatsAt::OutputTimes {
-                acc.push(yi.as_slice(), &o);
-            }
-            if job.record {
-                record_row::<N>(&mut traj, &yi.as_slice()[..N], &yi.as_slice()[N..], &o);
-            }
-            next += 1;
-        }
-    }
-    if job.record {
-        traj.resize(te.len() * NTRAJ, f64::NAN);
-    }
-    res.t_final = solver.t;
-    res.solver = solver.stats;
-    res.stats = acc.finish();
-    res.trajectory = traj;
-    res.status = status.code();
-    res.message = status.message();
-    Ok(())
+    traj.extend_from_slice(&o.r_c[0].to_array());
+    traj.extend_from_slice(&o.w_c.to_array());
+    traj.extend_from_slice(&eq::in_frame(&o.r_c, &o.f_cam).to_array());
+    traj.push(o.lock);
 }
 
 /// A result for sample `index` before it runs: its drawn values and initial state.
@@ -498,20 +215,6 @@ fn record_error(res: &mut SampleResult, e: CoreError, job: &Job) {
     }
 }
 
-/// One sample on the scalar path (models the lanes do not cover, and the reference for them).
-fn run_one(index: usize, s: &SampleInput, job: &Job, cancel: Option<&AtomicBool>) -> SampleResult {
-    let mut res = new_result(index, s);
-    let out =
-        validate_initial_state(&s.model, &s.q0, &s.qd0).and_then(|_| match s.model.ncoords() {
-            3 => integrate::<3, 6>(s, job, cancel, &mut res),
-            _ => integrate::<4, 8>(s, job, cancel, &mut res),
-        });
-    if let Err(e) = out {
-        record_error(&mut res, e, job);
-    }
-    res
-}
-
 /// The text of a caught panic.
 fn panic_text(p: &(dyn std::any::Any + Send)) -> String {
     p.downcast_ref::<&str>()
@@ -528,9 +231,8 @@ pub struct Control<'a> {
     pub cancel: Option<&'a AtomicBool>,
     /// Incremented once per finished (or failed, or skipped) sample.
     pub progress: Option<&'a AtomicUsize>,
-    /// Run every sample alone on the scalar integrator instead of in SIMD lanes (for
-    /// comparisons; the lanes are the default and cover every model the scalar path does
-    /// except force-driven bases and time-varying torques, which run scalar either way).
+    /// Run the samples one at a time (one lane of the same engine) instead of `simd::W`
+    /// side by side: the same numbers, for speed comparisons.
     pub scalar: bool,
 }
 
@@ -548,51 +250,23 @@ where
 {
     job.validate()?;
     let build = &build;
-    let scalar_one = |i: usize| {
-        let res = if ctl.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
-            SampleResult::empty(i, code::NOT_RUN, "not run: the batch was cancelled".into())
-        } else {
-            catch_unwind(AssertUnwindSafe(|| match build(i) {
-                Ok(s) => run_one(i, &s, job, ctl.cancel),
-                Err(e) => SampleResult::empty(i, code::MODEL_ERROR, e.to_string()),
-            }))
-            .unwrap_or_else(|p| {
-                SampleResult::empty(
-                    i,
-                    code::INTERNAL_ERROR,
-                    format!(
-                        "internal error in the Rust core ({}); please report it",
-                        panic_text(&*p)
-                    ),
-                )
-            })
-        };
-        if let Some(p) = ctl.progress {
-            p.fetch_add(1, Ordering::Relaxed);
-        }
-        res
-    };
     let work = || {
-        if ctl.scalar {
-            return indices
-                .clone()
-                .into_par_iter()
-                .with_min_len(1)
-                .map(scalar_one)
-                .collect::<Vec<_>>();
-        }
         // Chunks of samples for the lanes: small enough to spread over the threads, large
         // enough that lanes rarely idle while a chunk drains. Results do not depend on it.
         let n = indices.len();
         let threads = rayon::current_num_threads().max(1);
-        let chunk = (n / (threads * 2)).clamp(simd::W, 1024);
+        let (chunk, width) = if ctl.scalar {
+            (1, 1)
+        } else {
+            ((n / (threads * 2)).clamp(simd::W, 1024), simd::W)
+        };
         let starts: Vec<usize> = indices.clone().step_by(chunk).collect();
         starts
             .into_par_iter()
             .with_min_len(1)
             .flat_map_iter(|a| {
                 let b = (a + chunk).min(indices.end);
-                lanes::run_chunk(a..b, build, job, ctl.cancel, ctl.progress)
+                lanes::run_chunk(a..b, build, job, ctl.cancel, ctl.progress, width)
             })
             .collect::<Vec<_>>()
     };
@@ -811,6 +485,9 @@ pub type ChannelProfile = Profile;
 mod tests {
     use super::*;
     use crate::simulate::simulate;
+    use nalgebra::Vector3;
+    use std::sync::atomic::Ordering;
+    type V3 = Vector3<f64>;
 
     fn job(record: bool, stats_at: StatsAt) -> Job {
         Job {

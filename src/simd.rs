@@ -158,31 +158,10 @@ impl F {
     }
 }
 
-/// A 3-vector of lanes.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct V(pub F, pub F, pub F);
+/// A 3-vector of lanes (the kernel's vector over lanes).
+pub type V = crate::kernel::Vec3<F>;
 
 impl V {
-    #[inline(always)]
-    pub fn zero() -> V {
-        V(F::zero(), F::zero(), F::zero())
-    }
-    #[inline(always)]
-    pub fn dot(&self, o: &V) -> F {
-        self.0 * o.0 + self.1 * o.1 + self.2 * o.2
-    }
-    #[inline(always)]
-    pub fn cross(&self, o: &V) -> V {
-        V(
-            self.1 * o.2 - self.2 * o.1,
-            self.2 * o.0 - self.0 * o.2,
-            self.0 * o.1 - self.1 * o.0,
-        )
-    }
-    #[inline(always)]
-    pub fn norm_squared(&self) -> F {
-        self.dot(self)
-    }
     /// Lanes where `mask` is set take `a`, the others keep `self`.
     #[inline(always)]
     pub fn blend(&mut self, mask: &[bool; W], a: &V) {
@@ -195,46 +174,6 @@ impl V {
     #[inline(always)]
     pub fn lane(&self, j: usize) -> [f64; 3] {
         [self.0 .0[j], self.1 .0[j], self.2 .0[j]]
-    }
-}
-
-impl Add for V {
-    type Output = V;
-    #[inline(always)]
-    fn add(self, o: V) -> V {
-        V(self.0 + o.0, self.1 + o.1, self.2 + o.2)
-    }
-}
-
-impl Sub for V {
-    type Output = V;
-    #[inline(always)]
-    fn sub(self, o: V) -> V {
-        V(self.0 - o.0, self.1 - o.1, self.2 - o.2)
-    }
-}
-
-impl Neg for V {
-    type Output = V;
-    #[inline(always)]
-    fn neg(self) -> V {
-        V(-self.0, -self.1, -self.2)
-    }
-}
-
-impl Mul<F> for V {
-    type Output = V;
-    #[inline(always)]
-    fn mul(self, s: F) -> V {
-        V(self.0 * s, self.1 * s, self.2 * s)
-    }
-}
-
-impl Mul<f64> for V {
-    type Output = V;
-    #[inline(always)]
-    fn mul(self, s: f64) -> V {
-        V(self.0 * s, self.1 * s, self.2 * s)
     }
 }
 

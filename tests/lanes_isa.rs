@@ -1,13 +1,110 @@
 //! The Monte Carlo lanes give the same numbers, bit for bit, whichever instruction set runs
 //! them (AVX-512, AVX2 or the portable baseline): no fused multiply-adds, and a sine of their
-//! own. Its own test binary, because the instruction-set cap is process-wide.
+//! own. And they give the numbers `simulate` gives: one kernel and one step controller. Its
+//! own test binary, because the instruction-set cap is process-wide.
 
 use gimbal_rs::montecarlo::disturbance::Disturbance;
 use gimbal_rs::montecarlo::{
     default_components, run_samples, run_study, Control, Initial, Job, SampleInput, StatsAt, Study,
 };
+use gimbal_rs::montecarlo::{SampleResult, NTRAJ};
 use gimbal_rs::simd::{self, Isa};
-use gimbal_rs::{BaseMode, Model, Params, SolverOptions};
+use gimbal_rs::{simulate, BaseMode, Model, Params, Profile, SolverOptions};
+
+/// Samples on a fixed, a prescribed (hand-shake channels plus a ramp) and a force-driven base,
+/// all with time-varying joint torques.
+fn mixed_samples() -> Vec<SampleInput> {
+    let torques = || {
+        Some([
+            Profile::sine(0.02, 1.3, 0.2, 0.01),
+            Profile::Polynomial(vec![0.0, 0.01, -0.002]),
+            Profile::SumOfSines {
+                offset: -0.005,
+                terms: vec![(0.004, 9.0, 0.3), (0.002, 23.0, 1.1)],
+            },
+        ])
+    };
+    let mut p = Params::balanced();
+    p.damping = nalgebra::Vector3::new(0.02, 0.01, 0.01);
+    let fixed = Model::new(p.clone(), BaseMode::Fixed { theta: 0.2 }, torques()).unwrap();
+    let channels: [Profile; 6] = std::array::from_fn(|c| {
+        let sines = Profile::SumOfSines {
+            offset: 0.001 * c as f64,
+            terms: vec![(0.002, 40.0 + c as f64, 0.1 * c as f64), (0.01, 13.0, 0.5)],
+        };
+        if c == 5 {
+            Profile::Sum(vec![sines, Profile::Polynomial(vec![0.0, 0.05])])
+        } else {
+            sines
+        }
+    });
+    let prescribed = Model::new(
+        Params::default(),
+        BaseMode::Prescribed {
+            channels: Box::new(channels),
+        },
+        torques(),
+    )
+    .unwrap();
+    let force = Model::new(
+        Params::default(),
+        BaseMode::ForceDriven {
+            force: Profile::sine(0.5, 2.0, 0.0, 0.1),
+            theta: Profile::Constant(0.1),
+        },
+        torques(),
+    )
+    .unwrap();
+    let mut out = vec![];
+    for i in 0..3 {
+        let a = 0.1 * i as f64;
+        for m in [&fixed, &prescribed] {
+            out.push(SampleInput {
+                model: m.clone(),
+                q0: vec![0.2 + a, 0.4 - a, 0.1],
+                qd0: vec![0.0, 0.1, -0.1],
+                drawn: vec![],
+            });
+        }
+        out.push(SampleInput {
+            model: force.clone(),
+            q0: vec![0.2 + a, 0.4, 0.1, 0.0],
+            qd0: vec![0.0, 0.1, -0.1, 0.05],
+            drawn: vec![],
+        });
+    }
+    out
+}
+
+/// `r` (a recorded sample) holds exactly the numbers `simulate` gives for the same inputs.
+fn assert_same_as_simulate(s: &SampleInput, r: &SampleResult, job: &Job) {
+    assert_eq!(r.status, 0, "{}", r.message);
+    let te = job.t_eval.as_deref().unwrap();
+    let tr = simulate(&s.model, &s.q0, &s.qd0, job.t_span, Some(te), &job.opts, None).unwrap();
+    assert_eq!(r.solver, tr.stats, "sample {}: step counts", r.index);
+    assert_eq!(r.t_final, tr.t_final);
+    let n = s.model.ncoords();
+    for (k, row) in r.trajectory.chunks(NTRAJ).enumerate() {
+        let want: Vec<f64> = [
+            &tr.q[k * n..k * n + 3],
+            &tr.qd[k * n..k * n + 3],
+            &tr.d[k * 3..k * 3 + 3],
+            &tr.w[k * 9 + 6..k * 9 + 9],
+            &tr.f_cam[k * 3..k * 3 + 3],
+            &tr.lock_index[k..k + 1],
+        ]
+        .concat();
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(
+            bits(row),
+            bits(&want),
+            "sample {} ({}), t = {}: {row:?} vs {want:?}",
+            r.index,
+            s.model.base.kind(),
+            te[k]
+        );
+    }
+}
 
 #[test]
 fn every_instruction_set_gives_the_same_bits() {
@@ -37,11 +134,21 @@ fn every_instruction_set_gives_the_same_bits() {
             drawn: vec![],
         })
         .collect();
+    let mixed = mixed_samples();
     let run = |isa: Isa| {
         simd::set_isa_cap(Some(isa));
         assert!(simd::isa() <= isa);
         let a = run_study(&study, 3, 0..21, &job, Control::default()).unwrap();
         let b = run_samples(&release, &job, Control::default()).unwrap();
+        // A sample run in the lanes is the same run by `simulate`, on every instruction set.
+        let m = run_samples(&mixed, &job, Control::default()).unwrap();
+        for (s, r) in mixed.iter().zip(&m) {
+            assert_same_as_simulate(s, r, &job);
+        }
+        for i in [0, 7, 20] {
+            let r = &a[i];
+            assert_same_as_simulate(&study.sample(3, i).unwrap(), r, &job);
+        }
         (simd::isa(), a, b)
     };
     let (_, base_a, base_b) = run(Isa::Portable);

@@ -255,3 +255,64 @@ fn releases_and_uncovered_models_in_one_batch() {
         }
     }
 }
+
+/// The jitter statistics measure the lens against its own slow drift (a first-order low-pass
+/// with time constant `JITTER_TAU`): a handle turning steadily about motor 1's axis drags the
+/// camera round, a large deviation but a jitter of only the filter's lag (rate x tau), and the
+/// lanes and the scalar engine agree on both.
+#[test]
+fn a_slow_yaw_drift_is_deviation_not_jitter() {
+    use gimbal_rs::montecarlo::{JITTER_TAU, STAT_NAMES};
+    let mut p = Params::balanced();
+    p.damping = nalgebra::Vector3::new(2.0, 0.01, 0.5);
+    let rate = 0.05;
+    let mut channels: [gimbal_rs::Profile; 6] = Default::default();
+    channels[5] = gimbal_rs::Profile::Polynomial(vec![0.0, rate]);
+    let model = Model::new(
+        p,
+        BaseMode::Prescribed {
+            channels: Box::new(channels),
+        },
+        None,
+    )
+    .unwrap();
+    let s = SampleInput {
+        model,
+        q0: vec![0.0; 3],
+        qd0: vec![0.0; 3],
+        drawn: vec![],
+    };
+    let j = job(8.0);
+    let lanes = &run_samples(std::slice::from_ref(&s), &j, Control::default()).unwrap()[0];
+    let scalar = &run_samples(
+        &[s],
+        &j,
+        Control {
+            scalar: true,
+            ..Default::default()
+        },
+    )
+    .unwrap()[0];
+    let at = |name: &str| STAT_NAMES.iter().position(|n| *n == name).unwrap();
+    let (dev, rms, max) = (
+        at("camera_deviation_max"),
+        at("camera_jitter_rms"),
+        at("camera_jitter_max"),
+    );
+    for r in [lanes, scalar] {
+        assert_eq!(r.status, 0, "{}", r.message);
+        let lag = rate * JITTER_TAU;
+        assert!(r.stats[dev] > 0.35, "deviation {}", r.stats[dev]);
+        assert!(
+            (r.stats[max] - lag).abs() < 0.2 * lag,
+            "jitter max {} vs the filter's lag {lag}",
+            r.stats[max]
+        );
+        assert!(r.stats[max] < 0.1 * r.stats[dev]);
+        assert!(r.stats[rms] > 0.5 * lag && r.stats[rms] <= r.stats[max]);
+    }
+    for k in [rms, max] {
+        let (x, y) = (lanes.stats[k], scalar.stats[k]);
+        assert!((x - y).abs() <= 1e-9 * y, "{}: lanes {x} vs scalar {y}", STAT_NAMES[k]);
+    }
+}

@@ -13,196 +13,64 @@
 //! times (`t_eval`: trajectories, statistics at output times) are served per lane from the
 //! step's dense output and the scalar model.
 
-use super::lane_model::{self, LaneModel, Obs};
+use super::lane_model::{LaneModel, Obs};
+use super::statistics::{Acc, Stat};
 use super::{
-    code, observe, record_error, record_row, Acc, Job, SampleInput, SampleResult, StatsAt, NSTAT,
-    NTRAJ,
+    code, observe, record_error, record_row, Job, SampleInput, SampleResult, StatsAt, NTRAJ,
 };
 use crate::dopri5::{
-    tableau, DenseStep, Stats, Status, ERROR_EXPONENT, MAX_FACTOR, MIN_FACTOR, MIN_RTOL, SAFETY,
+    atol_of, attempt, initial_step, initial_trial, tableau, DenseStep, Stats, Status, StepControl,
+    MIN_RTOL,
 };
 use crate::error::{CoreError, Result};
-use crate::simd::{F, V, W};
+use crate::simd::{F, W};
 use crate::simulate::validate_initial_state;
 use nalgebra::SVector;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
-type Y = SVector<f64, 6>;
+type Y<const D: usize> = SVector<f64, D>;
 /// How sample `i` is made.
 type Build<'b> = dyn Fn(usize) -> Result<SampleInput> + Sync + 'b;
 
 crate::lane_dispatch! {
-    /// `Engine::run`, compiled for the vector unit at hand.
-    fn run_lanes(engine: &mut Engine<'_>, indices: &mut std::ops::Range<usize>, build: &Build<'_>) {
-        engine.run(indices, build)
+    /// `Engine::run` for three coordinates, compiled for the vector unit at hand.
+    fn run_lanes3(engine: &mut Engine<'_, 3, 6>, feed: &mut Feed<'_>) {
+        engine.run(feed)
     }
 }
 
-/// Running statistics of the lanes (the lane form of `montecarlo::Acc`). The largest angles
-/// are tracked by their (sin, cos) pair with the smallest cos/hypot, and turned into angles
-/// once at the end.
-#[derive(Clone, Copy, Default)]
-struct Stat {
-    t_first: F,
-    t_prev: F,
-    wc2_prev: F,
-    wh2_prev: F,
-    int_wc2: F,
-    int_wh2: F,
-    d0: V,
-    r_c0: [V; 3],
-    r_h0: [V; 3],
-    q0: [F; 3],
-    e0: F,
-    /// (key, sin, cos) of the largest camera deviation, camera rotation, handle rotation.
-    best: [(F, F, F); 3],
-    f_cam: F,
-    excursion: [F; 3],
-    lock: F,
-    energy: F,
+crate::lane_dispatch! {
+    /// `Engine::run` for four coordinates (the force-driven base's slide x).
+    fn run_lanes4(engine: &mut Engine<'_, 4, 8>, feed: &mut Feed<'_>) {
+        engine.run(feed)
+    }
 }
 
-/// (sin, cos) of the rotation `r r0^T` from the columns of both.
-#[inline(always)]
-fn rotation_sc(r: &[V; 3], r0: &[V; 3]) -> (F, F) {
-    let skew = r0[0].cross(&r[0]) + r0[1].cross(&r[1]) + r0[2].cross(&r[2]);
-    let tr = r[0].dot(&r0[0]) + r[1].dot(&r0[1]) + r[2].dot(&r0[2]);
-    (skew.norm_squared().sqrt() * 0.5, (tr - 1.0) * 0.5)
+/// Where an engine's samples come from.
+enum Feed<'f> {
+    /// Samples `indices`, each built when a lane takes it.
+    Build {
+        indices: std::ops::Range<usize>,
+        build: &'f Build<'f>,
+    },
+    /// Samples built already (set aside by an engine of the other dimension).
+    Built(std::vec::IntoIter<(usize, SampleInput)>),
 }
 
-impl Stat {
-    /// Start the lanes in `mask` at the observation `o` of state `y` at time `t`.
-    #[inline(always)]
-    fn start(&mut self, mask: &[bool; W], t: F, y: &[F; 6], o: &Obs) {
-        let mut s = *self;
-        s.t_first = t;
-        s.t_prev = t;
-        s.wc2_prev = F::zero();
-        s.wh2_prev = F::zero();
-        s.int_wc2 = F::zero();
-        s.int_wh2 = F::zero();
-        s.d0 = o.r_c[0];
-        s.r_c0 = o.r_c;
-        s.r_h0 = o.r_h;
-        s.q0 = [y[0], y[1], y[2]];
-        s.e0 = o.energy;
-        s.best = [(F::splat(f64::INFINITY), F::zero(), F::splat(1.0)); 3];
-        s.f_cam = F::zero();
-        s.excursion = [F::zero(); 3];
-        s.lock = F::splat(f64::INFINITY);
-        s.energy = F::zero();
-        self.take(mask, &s);
-    }
-
-    /// Lanes in `mask` take `s`'s values.
-    #[inline(always)]
-    fn take(&mut self, mask: &[bool; W], s: &Stat) {
-        let d = self;
-        for (a, b) in [
-            (&mut d.t_first, s.t_first),
-            (&mut d.t_prev, s.t_prev),
-            (&mut d.wc2_prev, s.wc2_prev),
-            (&mut d.wh2_prev, s.wh2_prev),
-            (&mut d.int_wc2, s.int_wc2),
-            (&mut d.int_wh2, s.int_wh2),
-            (&mut d.e0, s.e0),
-            (&mut d.f_cam, s.f_cam),
-            (&mut d.lock, s.lock),
-            (&mut d.energy, s.energy),
-        ] {
-            a.blend(mask, b);
-        }
-        d.d0.blend(mask, &s.d0);
-        for k in 0..3 {
-            d.r_c0[k].blend(mask, &s.r_c0[k]);
-            d.r_h0[k].blend(mask, &s.r_h0[k]);
-            d.q0[k].blend(mask, s.q0[k]);
-            d.excursion[k].blend(mask, s.excursion[k]);
-            d.best[k].0.blend(mask, s.best[k].0);
-            d.best[k].1.blend(mask, s.best[k].1);
-            d.best[k].2.blend(mask, s.best[k].2);
+impl Feed<'_> {
+    fn next(&mut self) -> Option<(usize, Result<SampleInput>)> {
+        match self {
+            Feed::Build { indices, build } => indices.next().map(|i| (i, build(i))),
+            Feed::Built(it) => it.next().map(|(i, s)| (i, Ok(s))),
         }
     }
 
-    /// Add the observation `o` of state `y` at `t` to the lanes in `mask`.
-    #[inline(always)]
-    fn push(
-        &mut self,
-        mask: &[bool; W],
-        t: F,
-        y: &[F; 6],
-        o: &Obs,
-        energy: &[bool; W],
-        moving: bool,
-    ) {
-        let mut s = *self;
-        let wc2 = o.w_c.norm_squared();
-        let wh2 = o.w_h.norm_squared();
-        let dt = t - s.t_prev;
-        s.int_wc2 += 0.5 * (wc2 + s.wc2_prev) * dt;
-        s.int_wh2 += 0.5 * (wh2 + s.wh2_prev) * dt;
-        let d = o.r_c[0];
-        let dev = (d.cross(&s.d0).norm_squared().sqrt(), d.dot(&s.d0));
-        let rc = rotation_sc(&o.r_c, &s.r_c0);
-        // A base that stands still in every lane has not turned (exactly: r_h = r_h0).
-        let rh = if moving {
-            rotation_sc(&o.r_h, &s.r_h0)
-        } else {
-            (F::zero(), F::splat(1.0))
-        };
-        for (k, (sn, cs)) in [dev, rc, rh].into_iter().enumerate() {
-            let key = cs / (sn * sn + cs * cs).sqrt();
-            for j in 0..W {
-                if key.0[j] < s.best[k].0 .0[j] {
-                    s.best[k].0 .0[j] = key.0[j];
-                    s.best[k].1 .0[j] = sn.0[j];
-                    s.best[k].2 .0[j] = cs.0[j];
-                }
-            }
+    /// The indices not yet taken (without building them).
+    fn rest(&mut self) -> Vec<usize> {
+        match self {
+            Feed::Build { indices, .. } => indices.by_ref().collect(),
+            Feed::Built(it) => it.by_ref().map(|(i, _)| i).collect(),
         }
-        s.f_cam = s.f_cam.gt_max(o.f_cam.norm_squared().sqrt());
-        for k in 0..3 {
-            s.excursion[k] = s.excursion[k].gt_max((y[k] - s.q0[k]).abs());
-        }
-        s.lock = s.lock.lt_min(o.lock);
-        let mut de = (o.energy - s.e0).abs();
-        for j in 0..W {
-            if !energy[j] {
-                de.0[j] = 0.0;
-            }
-        }
-        s.energy = s.energy.gt_max(de);
-        s.t_prev = t;
-        s.wc2_prev = wc2;
-        s.wh2_prev = wh2;
-        self.take(mask, &s);
-    }
-
-    /// Lane `j`'s statistics, in `STAT_NAMES` order.
-    fn finish(&self, j: usize) -> [f64; NSTAT] {
-        let l = |f: &F| f.0[j];
-        let angle = |k: usize| l(&self.best[k].1).atan2(l(&self.best[k].2));
-        let span = l(&self.t_prev) - l(&self.t_first);
-        let rms = |int: &F, prev: &F| {
-            if span > 0.0 {
-                (l(int) / span).sqrt()
-            } else {
-                l(prev).sqrt()
-            }
-        };
-        [
-            angle(0),
-            angle(1),
-            rms(&self.int_wc2, &self.wc2_prev),
-            angle(2),
-            rms(&self.int_wh2, &self.wh2_prev),
-            l(&self.f_cam),
-            l(&self.excursion[0]),
-            l(&self.excursion[1]),
-            l(&self.excursion[2]),
-            l(&self.lock),
-            l(&self.energy),
-        ]
     }
 }
 
@@ -218,15 +86,17 @@ struct Slot {
     traj: Vec<f64>,
     /// Starting a new step (the step size is clipped to [min_step, max_step] then).
     fresh: bool,
-    rejected: bool,
-    last_nonfinite: bool,
-    min_step: f64,
-    h_abs: f64,
+    control: StepControl,
 }
 
 /// Remember where each lane first met a singular mass matrix.
 #[inline(always)]
-fn note(sing: &[bool; W], t: &F, y: &[F; 6], singular: &mut [Option<(f64, Y)>; W]) {
+fn note<const D: usize>(
+    sing: &[bool; W],
+    t: &F,
+    y: &[F; D],
+    singular: &mut [Option<(f64, Y<D>)>; W],
+) {
     for j in 0..W {
         if sing[j] && singular[j].is_none() {
             singular[j] = Some((t.0[j], lane(y, j)));
@@ -234,35 +104,44 @@ fn note(sing: &[bool; W], t: &F, y: &[F; 6], singular: &mut [Option<(f64, Y)>; W
     }
 }
 
-fn lane(y: &[F; 6], j: usize) -> Y {
-    Y::from_fn(|k, _| y[k].0[j])
+fn lane_arr<const D: usize>(y: &[F; D], j: usize) -> [f64; D] {
+    std::array::from_fn(|k| y[k].0[j])
 }
 
-fn put(y: &mut [F; 6], j: usize, v: &Y) {
-    for k in 0..6 {
+fn lane<const D: usize>(y: &[F; D], j: usize) -> Y<D> {
+    Y::from(lane_arr(y, j))
+}
+
+fn put<const D: usize>(y: &mut [F; D], j: usize, v: &impl std::ops::Index<usize, Output = f64>) {
+    for k in 0..D {
         y[k].0[j] = v[k];
     }
 }
 
-/// The integrator of `W` lanes, fed from a queue of samples.
-struct Engine<'a> {
+/// The integrator of `W` lanes (of which `width` are used), for samples with `N` coordinates
+/// (state dimension `D = 2 N`), fed from a queue of samples.
+struct Engine<'a, const N: usize, const D: usize> {
     job: &'a Job,
     cancel: Option<&'a AtomicBool>,
     progress: Option<&'a AtomicUsize>,
     model: LaneModel,
     slots: [Option<Slot>; W],
+    /// How many lanes take samples (1 runs them one at a time, for comparisons).
+    width: usize,
     active: [bool; W],
     energy: [bool; W],
     t: F,
-    y: [F; 6],
-    f: [F; 6],
-    stat: Stat,
+    y: [F; D],
+    f: [F; D],
+    stat: Stat<F>,
     rtol: f64,
-    atol: [f64; 6],
+    atol: [f64; D],
     done: Vec<SampleResult>,
+    /// Samples of the other dimension, set aside for an engine of their own.
+    other: Vec<(usize, SampleInput)>,
 }
 
-impl<'a> Engine<'a> {
+impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
     fn finish_result(&mut self, res: SampleResult) {
         if let Some(p) = self.progress {
             p.fetch_add(1, Ordering::Relaxed);
@@ -304,10 +183,10 @@ impl<'a> Engine<'a> {
     }
 
     /// Why lane `j`'s mass matrix is singular at (t, y): the scalar model's own error.
-    fn singular_error(&self, j: usize, t: f64, y: &Y) -> CoreError {
+    fn singular_error(&self, j: usize, t: f64, y: &Y<D>) -> CoreError {
         let model = &self.slots[j].as_ref().expect("an active lane").input.model;
-        let q = SVector::<f64, 3>::from_column_slice(&y.as_slice()[..3]);
-        let qd = SVector::<f64, 3>::from_column_slice(&y.as_slice()[3..]);
+        let q = SVector::<f64, N>::from_column_slice(&y.as_slice()[..N]);
+        let qd = SVector::<f64, N>::from_column_slice(&y.as_slice()[N..]);
         match model.accel(t, &q, &qd) {
             Err(e) => e,
             Ok(_) => CoreError::Integration {
@@ -321,36 +200,43 @@ impl<'a> Engine<'a> {
         }
     }
 
-    /// Observe lane `j` at an output time with the scalar model (dense output between steps).
-    fn output(&mut self, j: usize, ti: f64, yi: &Y) -> Result<()> {
+    /// Observe lane `j` at an output time with the scalar model: at a step's end with the
+    /// step's own derivative `dy` (as `simulate` does), between steps from the dense output.
+    fn output(&mut self, j: usize, ti: f64, yi: &Y<D>, dy: Option<&Y<D>>) -> Result<()> {
         let job = self.job;
         let s = self.slots[j].as_mut().expect("an active lane");
         let model = &s.input.model;
-        let q = SVector::<f64, 3>::from_column_slice(&yi.as_slice()[..3]);
-        let qd = SVector::<f64, 3>::from_column_slice(&yi.as_slice()[3..]);
-        let qdd = model.accel(ti, &q, &qd)?;
-        let o = observe::<3>(model, ti, &q, &qd, &qdd, model.base.is_stationary());
+        let q = SVector::<f64, N>::from_column_slice(&yi.as_slice()[..N]);
+        let qd = SVector::<f64, N>::from_column_slice(&yi.as_slice()[N..]);
+        let qdd = match dy {
+            Some(d) => SVector::<f64, N>::from_column_slice(&d.as_slice()[N..]),
+            None => model.accel(ti, &q, &qd)?,
+        };
+        let still = model.base.is_stationary();
+        let o = observe::<N>(model, ti, &q, &qd, &qdd, still);
         if job.stats_at == StatsAt::OutputTimes {
-            s.acc.push(yi.as_slice(), &o);
+            s.acc.push(ti, yi.as_slice(), &o, still, !still);
         }
         if job.record {
-            record_row::<3>(&mut s.traj, q.as_slice(), qd.as_slice(), &o);
+            record_row(&mut s.traj, q.as_slice(), qd.as_slice(), &o);
         }
         Ok(())
     }
 }
 
-impl<'a> Engine<'a> {
+impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
     fn new(
         job: &'a Job,
         cancel: Option<&'a AtomicBool>,
         progress: Option<&'a AtomicUsize>,
+        width: usize,
     ) -> Self {
         let opts = &job.opts;
-        let atol = if opts.atol.len() == 1 {
-            [opts.atol[0]; 6]
+        let atol = if opts.atol.len() == 1 || opts.atol.len() == D {
+            atol_of::<D>(opts)
         } else {
-            std::array::from_fn(|k| opts.atol[k])
+            // Per-component atol of the other dimension: this engine gets no samples.
+            [opts.atol[0]; D]
         };
         Engine {
             job,
@@ -358,15 +244,17 @@ impl<'a> Engine<'a> {
             progress,
             model: LaneModel::default(),
             slots: Default::default(),
+            width: width.clamp(1, W),
             active: [false; W],
             energy: [false; W],
             t: F::zero(),
-            y: [F::zero(); 6],
-            f: [F::zero(); 6],
-            stat: Stat::default(),
+            y: [F::zero(); D],
+            f: [F::zero(); D],
+            stat: Stat::new(),
             rtol: opts.rtol.max(MIN_RTOL),
             atol,
             done: Vec::new(),
+            other: Vec::new(),
         }
     }
 
@@ -374,23 +262,22 @@ impl<'a> Engine<'a> {
         self.cancel.is_some_and(|c| c.load(Ordering::Relaxed))
     }
 
-    /// Build sample `i` and put it in lane `j`; false when it was settled without a lane
-    /// (a build or state error, or a model the lanes do not cover, run on the scalar path).
-    fn admit(&mut self, i: usize, build: &Build<'_>, j: usize) -> bool {
-        let input = match build(i) {
+    /// Put sample `i` (built or failed to build) in lane `j`; false when it was settled
+    /// without a lane (a build, model or state error) or set aside for the other dimension.
+    fn admit(&mut self, i: usize, input: Result<SampleInput>, j: usize) -> bool {
+        let input = match input {
             Ok(s) => s,
             Err(e) => {
                 self.finish_result(SampleResult::empty(i, code::MODEL_ERROR, e.to_string()));
                 return false;
             }
         };
-        if !lane_model::supports(&input.model) {
-            let r = super::run_one(i, &input, self.job, self.cancel);
-            self.finish_result(r);
+        if input.model.ncoords() != N {
+            self.other.push((i, input));
             return false;
         }
         let mut res = super::new_result(i, &input);
-        if let Err(e) = validate_initial_state(&input.model, &input.q0, &input.qd0) {
+        if let Err(e) = admissible(&input, self.job) {
             record_error(&mut res, e, self.job);
             self.finish_result(res);
             return false;
@@ -410,10 +297,7 @@ impl<'a> Engine<'a> {
                 Vec::new()
             },
             fresh: true,
-            rejected: false,
-            last_nonfinite: false,
-            min_step: 0.0,
-            h_abs: 0.0,
+            control: StepControl::default(),
         });
         self.active[j] = true;
         true
@@ -421,7 +305,9 @@ impl<'a> Engine<'a> {
 
     /// Start the lanes in `mask` at t0: the first evaluation, the statistics' reference, the
     /// output times at t0 and scipy's initial step (one more evaluation).
-    #[inline(always)]
+    #[cfg_attr(not(debug_assertions), inline(always))]
+    // Not forced inline in debug builds, whose inlined temporaries would overflow the stack.
+    #[cfg_attr(debug_assertions, inline(never))]
     fn start(&mut self, mask: [bool; W]) {
         let job = self.job;
         let (t0, t1) = job.t_span;
@@ -429,11 +315,11 @@ impl<'a> Engine<'a> {
         for j in 0..W {
             if mask[j] {
                 let s = self.slots[j].as_ref().expect("an admitted lane");
-                let y0 = Y::from_fn(|k, _| {
-                    if k < 3 {
+                let y0 = Y::<D>::from_fn(|k, _| {
+                    if k < N {
                         s.input.q0[k]
                     } else {
-                        s.input.qd0[k - 3]
+                        s.input.qd0[k - N]
                     }
                 });
                 self.t.0[j] = t0;
@@ -441,7 +327,7 @@ impl<'a> Engine<'a> {
             }
         }
         let mut obs = Obs::default();
-        let (f0, sing) = self.model.rhs::<true>(self.t, &self.y, &mut obs);
+        let (f0, sing) = self.model.rhs::<true, N, D>(self.t, &self.y, &mut obs);
         for j in 0..W {
             if mask[j] && sing[j] {
                 let e = self.singular_error(j, t0, &lane(&self.y, j));
@@ -449,15 +335,16 @@ impl<'a> Engine<'a> {
                 mask[j] = false;
             }
         }
-        for c in 0..6 {
+        for c in 0..D {
             self.f[c].blend(&mask, f0[c]);
         }
-        self.stat.start(&mask, self.t, &self.y, &obs);
+        let q = [self.y[0], self.y[1], self.y[2]];
+        self.stat.start(&mask, self.t, &q, &obs);
         if job.stats_at == StatsAt::Steps {
             self.stat.push(
                 &mask,
                 self.t,
-                &self.y,
+                &q,
                 &obs,
                 &self.energy,
                 self.model.moving(),
@@ -469,13 +356,13 @@ impl<'a> Engine<'a> {
                 continue;
             }
             self.slots[j].as_mut().expect("lane").stats.nfev = 1;
-            let y0 = lane(&self.y, j);
+            let (y0, f0) = (lane(&self.y, j), lane(&self.f, j));
             let mut failed = None;
             while let Some(next) = self.slots[j].as_ref().map(|s| s.next) {
                 if next >= te.len() || te[next] != t0 {
                     break;
                 }
-                if let Err(e) = self.output(j, t0, &y0) {
+                if let Err(e) = self.output(j, t0, &y0, Some(&f0)) {
                     failed = Some(e);
                     break;
                 }
@@ -498,39 +385,28 @@ impl<'a> Engine<'a> {
                         CoreError::invalid("first_step", h, "must not exceed the length of t_span"),
                     );
                 } else {
-                    self.slots[j].as_mut().expect("lane").h_abs = h;
+                    self.slots[j].as_mut().expect("lane").control = StepControl::new(h);
                 }
             }
             return;
         }
         // scipy's select_initial_step, per lane, with the second evaluation across the lanes.
-        let rms = |v: &Y| (v.norm_squared() / 6.0).sqrt();
         let mut y1 = self.y;
         let mut t_1 = self.t;
-        let mut h0s = [0.0; W];
-        let mut d1s = [0.0; W];
-        let scale_of =
-            |y0: &Y, atol: &[f64; 6], rtol: f64| Y::from_fn(|k, _| atol[k] + y0[k].abs() * rtol);
+        let mut trials = [(0.0, 0.0); W];
         for j in 0..W {
             if !mask[j] {
                 continue;
             }
-            let (y0, fj) = (lane(&self.y, j), lane(&self.f, j));
-            let scale = scale_of(&y0, &self.atol, self.rtol);
-            let d0 = rms(&y0.component_div(&scale));
-            let d1 = rms(&fj.component_div(&scale));
-            let h0 = if d0 < 1e-5 || d1 < 1e-5 {
-                1e-6
-            } else {
-                0.01 * d0 / d1
-            };
-            let h0 = h0.min(interval);
-            put(&mut y1, j, &(y0 + fj * h0));
+            let (y0, fj) = (lane_arr(&self.y, j), lane_arr(&self.f, j));
+            let trial = initial_trial(&y0, &fj, &self.atol, self.rtol, interval);
+            let h0 = trial.0;
+            let y1j: [f64; D] = std::array::from_fn(|i| y0[i] + fj[i] * h0);
+            put(&mut y1, j, &y1j);
             t_1.0[j] = t0 + h0;
-            h0s[j] = h0;
-            d1s[j] = d1;
+            trials[j] = trial;
         }
-        let (f1, sing) = self.model.rhs::<false>(t_1, &y1, &mut obs);
+        let (f1, sing) = self.model.rhs::<false, N, D>(t_1, &y1, &mut obs);
         for j in 0..W {
             if !mask[j] {
                 continue;
@@ -540,25 +416,29 @@ impl<'a> Engine<'a> {
                 self.fail(j, e);
                 continue;
             }
-            let (y0, fj) = (lane(&self.y, j), lane(&self.f, j));
-            let scale = scale_of(&y0, &self.atol, self.rtol);
-            let (h0, d1) = (h0s[j], d1s[j]);
-            let d2 = rms(&(lane(&f1, j) - fj).component_div(&scale)) / h0;
-            let h1 = if d1 <= 1e-15 && d2 <= 1e-15 {
-                (h0 * 1e-3).max(1e-6)
-            } else {
-                (0.01 / d1.max(d2)).powf(1.0 / (tableau::ERROR_ESTIMATOR_ORDER as f64 + 1.0))
-            };
+            let (y0, fj) = (lane_arr(&self.y, j), lane_arr(&self.f, j));
+            let h = initial_step(
+                &y0,
+                &fj,
+                &lane_arr(&f1, j),
+                &self.atol,
+                self.rtol,
+                trials[j],
+                interval,
+                job.opts.max_step,
+            );
             let s = self.slots[j].as_mut().expect("lane");
             s.stats.nfev += 1;
-            s.h_abs = (100.0 * h0).min(h1).min(interval).min(job.opts.max_step);
+            s.control = StepControl::new(h);
         }
     }
 
     /// One step attempt in every active lane.
-    #[inline(always)]
-    fn attempt(&mut self, k: &mut [[F; 6]; 7]) {
-        use tableau::{A, B, C, E, STAGES};
+    #[cfg_attr(not(debug_assertions), inline(always))]
+    // Not forced inline in debug builds, whose inlined temporaries would overflow the stack.
+    #[cfg_attr(debug_assertions, inline(never))]
+    fn attempt(&mut self, k: &mut [[F; D]; 7]) {
+        use tableau::STAGES;
         let job = self.job;
         let t_bound = job.t_span.1;
         let mut h = F::zero();
@@ -581,79 +461,43 @@ impl<'a> Engine<'a> {
                     );
                     continue;
                 }
-                s.min_step = 10.0 * (tj.next_up() - tj);
-                let max_step = job.opts.max_step;
-                s.h_abs = if s.h_abs > max_step {
-                    max_step
-                } else if s.h_abs < s.min_step {
-                    s.min_step
-                } else {
-                    s.h_abs
-                };
-                s.rejected = false;
-                s.last_nonfinite = false;
+                s.control.begin(tj, 1.0, job.opts.max_step);
                 s.fresh = false;
             }
-            if s.h_abs < s.min_step {
-                let st = if s.last_nonfinite {
-                    Status::NonFinite { t: tj }
-                } else {
-                    Status::StepSizeTooSmall { t: tj }
-                };
+            if let Some(st) = s.control.stalled(tj) {
                 self.end(j, st);
                 continue;
             }
-            let mut tn = tj + s.h_abs;
-            if tn > t_bound {
-                tn = t_bound;
-            }
-            h.0[j] = tn - tj;
-            s.h_abs = h.0[j].abs();
+            let (tn, hj) = s.control.trial(tj, 1.0, t_bound);
+            h.0[j] = hj;
             t_new.0[j] = tn;
         }
         if !self.active.iter().any(|a| *a) {
             return;
         }
         let mut obs = Obs::default();
-        let mut singular: [Option<(f64, Y)>; W] = [None; W];
+        let mut singular: [Option<(f64, Y<D>)>; W] = [None; W];
         k[0] = self.f;
-        for s in 1..STAGES {
-            let mut ys = self.y;
-            for c in 0..6 {
-                let mut dy = k[0][c] * A[s][0];
-                for (jj, kj) in k.iter().enumerate().take(s).skip(1) {
-                    dy += kj[c] * A[s][jj];
-                }
-                ys[c] = self.y[c] + dy * h;
-            }
-            let ts = self.t + h * C[s];
-            let (ks, sing) = self.model.rhs::<false>(ts, &ys, &mut obs);
-            note(&sing, &ts, &ys, &mut singular);
-            k[s] = ks;
-        }
-        let mut y_new = self.y;
-        for c in 0..6 {
-            let mut incr = k[0][c] * B[0];
-            for (jj, kj) in k.iter().enumerate().take(STAGES).skip(1) {
-                incr += kj[c] * B[jj];
-            }
-            y_new[c] = self.y[c] + incr * h;
-        }
-        let t_end = self.t + h;
-        let (f_new, sing) = self.model.rhs::<true>(t_end, &y_new, &mut obs);
-        note(&sing, &t_end, &y_new, &mut singular);
-        k[STAGES] = f_new;
-        let mut sum = F::zero();
-        for c in 0..6 {
-            let scale = self.atol[c] + self.y[c].abs().gt_max(y_new[c].abs()) * self.rtol;
-            let mut err = k[0][c] * E[0];
-            for (jj, kj) in k.iter().enumerate().skip(2) {
-                err += kj[c] * E[jj];
-            }
-            let e = err * h / scale;
-            sum += e * e;
-        }
-        let norm = (sum * (1.0 / 6.0)).sqrt();
+        let model = &self.model;
+        let (y_new, norm) = attempt(
+            self.t,
+            &self.y,
+            h,
+            k,
+            &self.atol,
+            self.rtol,
+            |stage, ts, ys| -> std::result::Result<[F; D], std::convert::Infallible> {
+                let (ks, sing) = if stage == STAGES {
+                    model.rhs::<true, N, D>(ts, ys, &mut obs)
+                } else {
+                    model.rhs::<false, N, D>(ts, ys, &mut obs)
+                };
+                note(&sing, &ts, ys, &mut singular);
+                Ok(ks)
+            },
+        )
+        .unwrap_or_else(|never| match never {});
+        let f_new = k[STAGES];
         let mut accepted = [false; W];
         for j in 0..W {
             if !self.active[j] {
@@ -664,31 +508,13 @@ impl<'a> Engine<'a> {
                 self.fail(j, e);
                 continue;
             }
-            let en = norm.0[j];
             let s = self.slots[j].as_mut().expect("an active lane");
             s.stats.nfev += STAGES;
-            if en < 1.0 {
-                let mut factor = if en == 0.0 {
-                    MAX_FACTOR
-                } else {
-                    MAX_FACTOR.min(SAFETY * en.powf(ERROR_EXPONENT))
-                };
-                if s.rejected {
-                    factor = factor.min(1.0);
-                }
-                s.h_abs *= factor;
+            if s.control.judge(norm.0[j]) {
                 s.stats.n_accepted += 1;
                 s.fresh = true;
                 accepted[j] = true;
             } else {
-                s.last_nonfinite = !en.is_finite();
-                let factor = if s.last_nonfinite {
-                    MIN_FACTOR
-                } else {
-                    MIN_FACTOR.max(SAFETY * en.powf(ERROR_EXPONENT))
-                };
-                s.h_abs *= factor;
-                s.rejected = true;
                 s.stats.n_rejected += 1;
             }
         }
@@ -700,7 +526,7 @@ impl<'a> Engine<'a> {
                     continue;
                 }
                 let (t_old, tn) = (self.t.0[j], t_new.0[j]);
-                let mut dense: Option<DenseStep<6>> = None;
+                let mut dense: Option<DenseStep<D>> = None;
                 let mut failed = None;
                 loop {
                     let next = self.slots[j].as_ref().expect("lane").next;
@@ -708,16 +534,17 @@ impl<'a> Engine<'a> {
                         break;
                     }
                     let ti = te[next];
-                    let yi = if ti == tn {
-                        lane(&y_new, j)
+                    let out = if ti == tn {
+                        self.output(j, ti, &lane(&y_new, j), Some(&lane(&f_new, j)))
                     } else {
                         let d = dense.get_or_insert_with(|| {
-                            let kj: [Y; 7] = std::array::from_fn(|s| lane(&k[s], j));
+                            let kj: [Y<D>; 7] = std::array::from_fn(|s| lane(&k[s], j));
                             DenseStep::new(t_old, tn, lane(&self.y, j), &kj)
                         });
-                        d.eval(ti)
+                        let yi = d.eval(ti);
+                        self.output(j, ti, &yi, None)
                     };
-                    if let Err(e) = self.output(j, ti, &yi) {
+                    if let Err(e) = out {
                         failed = Some(e);
                         break;
                     }
@@ -729,7 +556,7 @@ impl<'a> Engine<'a> {
                 }
             }
         }
-        for c in 0..6 {
+        for c in 0..D {
             self.y[c].blend(&accepted, y_new[c]);
             self.f[c].blend(&accepted, f_new[c]);
         }
@@ -738,7 +565,7 @@ impl<'a> Engine<'a> {
             self.stat.push(
                 &accepted,
                 t_new,
-                &y_new,
+                &[y_new[0], y_new[1], y_new[2]],
                 &obs,
                 &self.energy,
                 self.model.moving(),
@@ -751,10 +578,10 @@ impl<'a> Engine<'a> {
         }
     }
 
-    /// Run samples `indices` (built by `build`) through the lanes.
+    /// Run the samples of `feed` through the lanes.
     #[inline(always)]
-    fn run(&mut self, indices: &mut std::ops::Range<usize>, build: &Build<'_>) {
-        let mut k = [[F::zero(); 6]; 7];
+    fn run(&mut self, feed: &mut Feed<'_>) {
+        let mut k = [[F::zero(); D]; 7];
         let mut attempts = 0usize;
         loop {
             if attempts % 32 == 0 && self.cancelled() {
@@ -763,7 +590,7 @@ impl<'a> Engine<'a> {
                         self.fail(j, CoreError::Cancelled);
                     }
                 }
-                for i in indices.by_ref() {
+                for i in feed.rest() {
                     let r = SampleResult::empty(
                         i,
                         code::NOT_RUN,
@@ -774,10 +601,14 @@ impl<'a> Engine<'a> {
                 return;
             }
             let mut fresh = [false; W];
-            for j in 0..W {
+            let mut drained = false;
+            for j in 0..self.width {
                 while !self.active[j] {
-                    let Some(i) = indices.next() else { break };
-                    fresh[j] = self.admit(i, build, j);
+                    let Some((i, input)) = feed.next() else {
+                        drained = true;
+                        break;
+                    };
+                    fresh[j] = self.admit(i, input, j);
                 }
             }
             if fresh.iter().any(|f| *f) {
@@ -785,7 +616,7 @@ impl<'a> Engine<'a> {
                 self.start(fresh);
             }
             if !self.active.iter().any(|a| *a) {
-                if indices.start >= indices.end {
+                if drained {
                     return;
                 }
                 continue;
@@ -796,25 +627,69 @@ impl<'a> Engine<'a> {
     }
 }
 
-/// Run samples `indices` on the lanes (samples the lanes do not cover run on the scalar path
-/// in place). Returns the results in index order; a panic marks the unfinished samples as
-/// internal errors and keeps the finished ones.
+/// Whether sample `s` can run under `job` (its state fits its model; no jumping force or
+/// torque, which the lanes would step over).
+fn admissible(s: &SampleInput, job: &Job) -> Result<()> {
+    validate_initial_state(&s.model, &s.q0, &s.qd0)?;
+    let (t0, t1) = job.t_span;
+    if let Some(tb) = s.model.breakpoints(t0, t1).first() {
+        return Err(CoreError::invalid(
+            "force or torque profile",
+            format!("a jump at t = {tb}"),
+            "Monte Carlo runs need continuous forces and torques; use smooth_step instead of \
+             step or pulse (or gimbal_rs.simulate, which restarts at jumps)",
+        ));
+    }
+    if s.model.ncoords() == 4 && job.opts.atol.len() != 1 && job.opts.atol.len() != 8 {
+        return Err(CoreError::invalid(
+            "atol",
+            format!("{} values", job.opts.atol.len()),
+            "a force-driven base has 8 state components: give one atol or 8",
+        ));
+    }
+    job.opts.validate(2 * s.model.ncoords())
+}
+
+/// Run samples `indices` on the lanes, `width` at a time (W, or 1 to run them one by one):
+/// the three-coordinate samples first, then those of force-driven bases (four coordinates) in
+/// an engine of their own. Returns the results in index order; a panic marks the unfinished
+/// samples as internal errors and keeps the finished ones.
 pub(super) fn run_chunk<B>(
-    mut indices: std::ops::Range<usize>,
+    indices: std::ops::Range<usize>,
     build: &B,
     job: &Job,
     cancel: Option<&AtomicBool>,
     progress: Option<&AtomicUsize>,
+    width: usize,
 ) -> Vec<SampleResult>
 where
     B: Fn(usize) -> Result<SampleInput> + Sync,
 {
     let all = indices.clone();
-    let mut engine = Engine::new(job, cancel, progress);
+    let mut done = Vec::new();
     let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        run_lanes(&mut engine, &mut indices, build)
+        let mut three = Engine::<3, 6>::new(job, cancel, progress, width);
+        let mut feed = Feed::Build { indices, build };
+        let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            run_lanes3(&mut three, &mut feed)
+        }));
+        done.append(&mut three.done);
+        if let Err(p) = r {
+            std::panic::resume_unwind(p);
+        }
+        let other = std::mem::take(&mut three.other);
+        if !other.is_empty() {
+            let mut four = Engine::<4, 8>::new(job, cancel, progress, width);
+            let mut feed = Feed::Built(other.into_iter());
+            let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                run_lanes4(&mut four, &mut feed)
+            }));
+            done.append(&mut four.done);
+            if let Err(p) = r {
+                std::panic::resume_unwind(p);
+            }
+        }
     }));
-    let mut done = std::mem::take(&mut engine.done);
     if let Err(p) = outcome {
         let what = super::panic_text(&p);
         let seen: std::collections::HashSet<usize> = done.iter().map(|r| r.index).collect();

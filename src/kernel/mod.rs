@@ -1,0 +1,164 @@
+//! docs/MODEL.md's arithmetic written once, over [`Real`]: `f64` for single runs and
+//! [`crate::simd::F`] for `W` Monte Carlo samples side by side. Only the IEEE operations both
+//! implement exactly rounded are used (never a fused multiply-add), and the one sine is fdlibm's
+//! kernel in [`crate::simd`], so a lane's numbers are those of the scalar path bit for bit.
+
+pub mod equations;
+pub mod motion;
+mod vec3;
+
+pub use vec3::Vec3;
+
+use crate::simd::{self, F, W};
+use std::ops::{Add, AddAssign, Div, Mul, MulAssign, Neg, Sub, SubAssign};
+
+/// The arithmetic the kernel needs: a double, or a vector of doubles operated on lane by lane.
+pub trait Real:
+    Copy
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+    + Add<f64, Output = Self>
+    + Sub<f64, Output = Self>
+    + Mul<f64, Output = Self>
+    + Div<f64, Output = Self>
+    + AddAssign
+    + SubAssign
+    + MulAssign
+{
+    /// How many independent numbers one value holds (1 for `f64`).
+    const LANES: usize;
+    fn splat(x: f64) -> Self;
+    /// Lane `j`'s number.
+    fn lane(self, j: usize) -> f64;
+    fn set_lane(&mut self, j: usize, x: f64);
+    /// The lanes where `mask` is set take `a`'s numbers (`mask` has `LANES` entries).
+    fn select(self, mask: &[bool], a: Self) -> Self;
+    fn sqrt(self) -> Self;
+    fn abs(self) -> Self;
+    /// sin and cos by fdlibm's kernels ([`simd::sin_cos1`]).
+    fn sin_cos(self) -> (Self, Self);
+    /// `atan2(self, x)` (libm's, lane by lane).
+    fn atan2(self, x: Self) -> Self;
+    /// `self if self > o else o` (a compare and select: NaN in `self` gives `o`).
+    fn gt_max(self, o: Self) -> Self;
+    /// `self if self < o else o`.
+    fn lt_min(self, o: Self) -> Self;
+}
+
+impl Real for f64 {
+    const LANES: usize = 1;
+    #[inline(always)]
+    fn splat(x: f64) -> Self {
+        x
+    }
+    #[inline(always)]
+    fn lane(self, _j: usize) -> f64 {
+        self
+    }
+    #[inline(always)]
+    fn set_lane(&mut self, _j: usize, x: f64) {
+        *self = x;
+    }
+    #[inline(always)]
+    fn select(self, mask: &[bool], a: Self) -> Self {
+        if mask[0] {
+            a
+        } else {
+            self
+        }
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        f64::sqrt(self)
+    }
+    #[inline(always)]
+    fn abs(self) -> Self {
+        f64::abs(self)
+    }
+    #[inline(always)]
+    fn sin_cos(self) -> (Self, Self) {
+        simd::sin_cos1(self)
+    }
+    #[inline(always)]
+    fn atan2(self, x: Self) -> Self {
+        f64::atan2(self, x)
+    }
+    #[inline(always)]
+    fn gt_max(self, o: Self) -> Self {
+        if self > o {
+            self
+        } else {
+            o
+        }
+    }
+    #[inline(always)]
+    fn lt_min(self, o: Self) -> Self {
+        if self < o {
+            self
+        } else {
+            o
+        }
+    }
+}
+
+impl Real for F {
+    const LANES: usize = W;
+    #[inline(always)]
+    fn splat(x: f64) -> Self {
+        F::splat(x)
+    }
+    #[inline(always)]
+    fn lane(self, j: usize) -> f64 {
+        self.0[j]
+    }
+    #[inline(always)]
+    fn set_lane(&mut self, j: usize, x: f64) {
+        self.0[j] = x;
+    }
+    #[inline(always)]
+    fn select(self, mask: &[bool], a: Self) -> Self {
+        let mut r = self;
+        let m: &[bool; W] = mask.try_into().expect("one mask entry per lane");
+        r.blend(m, a);
+        r
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        F::sqrt(self)
+    }
+    #[inline(always)]
+    fn abs(self) -> Self {
+        F::abs(self)
+    }
+    #[inline(always)]
+    fn sin_cos(self) -> (Self, Self) {
+        simd::sin_cos(self)
+    }
+    #[inline(always)]
+    fn atan2(self, x: Self) -> Self {
+        self.zip(x, f64::atan2)
+    }
+    #[inline(always)]
+    fn gt_max(self, o: Self) -> Self {
+        F::gt_max(self, o)
+    }
+    #[inline(always)]
+    fn lt_min(self, o: Self) -> Self {
+        F::lt_min(self, o)
+    }
+}
+
+/// The angle between two vectors, `atan2(|a x b|, a . b)` (accurate near zero and near pi).
+#[inline(always)]
+pub fn angle_between<T: Real>(a: &[T; 3], b: &[T; 3]) -> T {
+    let c = [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ];
+    let s = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt();
+    s.atan2(a[0] * b[0] + a[1] * b[1] + a[2] * b[2])
+}

@@ -1,0 +1,295 @@
+//! The per-sample statistics of a Monte Carlo run, accumulated in the integrator's loop: one
+//! accumulator written over [`Real`], for one sample (`f64`) or a lane per sample, fed with the
+//! kernel's observation ([`Obs`]) of each state, so both engines compute the same numbers.
+//!
+//! The largest angles are tracked by their (sin, cos) pair with the smallest cos/hypot, and
+//! turned into angles once at the end; the RMS values are trapezoid integrals over time.
+
+use crate::kernel::equations::Obs;
+use crate::kernel::{angle_between, Real, Vec3};
+
+/// Names of the per-sample statistics, in the order of `SampleResult::stats`.
+pub const STAT_NAMES: [&str; 13] = [
+    "camera_deviation_max",
+    "camera_rotation_max",
+    "camera_rate_rms",
+    "handle_rotation_max",
+    "handle_rate_rms",
+    "f_cam_peak",
+    "excursion_rho",
+    "excursion_phi",
+    "excursion_psi",
+    "lock_index_min",
+    "energy_change_max",
+    "camera_jitter_rms",
+    "camera_jitter_max",
+];
+pub const NSTAT: usize = STAT_NAMES.len();
+
+/// Time constant (s) of the first-order low-pass that gives the camera's slow drift `d_slow`
+/// (corner frequency 1 / (2 pi tau) = 0.32 Hz). The jitter statistics measure the lens
+/// direction `d` against `d_slow`, so that the slow heading drift about motor 1, which
+/// saturates `camera_deviation_max` in a hand-held run, does not count as shake.
+pub const JITTER_TAU: f64 = 0.5;
+
+/// One update of the slow drift over a step of length `h`: `d_slow += a (d - d_slow)` with
+/// `a = h / (tau + h)` (exact for a first-order low-pass of a signal held over the step, and
+/// stable for any h), renormalised to a unit vector. Returns the jitter angle between `d` and
+/// the updated `d_slow`.
+#[inline(always)]
+pub(crate) fn jitter_step<T: Real>(slow: &mut [T; 3], d: &[T; 3], h: T) -> T {
+    let a = h / (h + JITTER_TAU);
+    for k in 0..3 {
+        slow[k] += a * (d[k] - slow[k]);
+    }
+    let n = (slow[0] * slow[0] + slow[1] * slow[1] + slow[2] * slow[2]).sqrt();
+    for k in 0..3 {
+        slow[k] = slow[k] / n;
+    }
+    angle_between(d, slow)
+}
+
+/// Running statistics of one sample per lane.
+#[derive(Clone, Copy)]
+pub(crate) struct Stat<T> {
+    t_first: T,
+    t_prev: T,
+    wc2_prev: T,
+    wh2_prev: T,
+    int_wc2: T,
+    int_wh2: T,
+    /// The camera's slow drift (`jitter_step`), the last jitter angle squared, its integral, its
+    /// largest value.
+    slow: [T; 3],
+    j2_prev: T,
+    int_j2: T,
+    jitter: T,
+    d0: Vec3<T>,
+    r_c0: [Vec3<T>; 3],
+    r_h0: [Vec3<T>; 3],
+    q0: [T; 3],
+    e0: T,
+    /// (key, sin, cos) of the largest camera deviation, camera rotation, handle rotation.
+    best: [(T, T, T); 3],
+    f_cam: T,
+    excursion: [T; 3],
+    lock: T,
+    energy: T,
+}
+
+/// (sin, cos) of the rotation `r r0^T` from the columns of both.
+#[inline(always)]
+fn rotation_sc<T: Real>(r: &[Vec3<T>; 3], r0: &[Vec3<T>; 3]) -> (T, T) {
+    let skew = r0[0].cross(&r[0]) + r0[1].cross(&r[1]) + r0[2].cross(&r[2]);
+    let tr = r[0].dot(&r0[0]) + r[1].dot(&r0[1]) + r[2].dot(&r0[2]);
+    (skew.norm_squared().sqrt() * 0.5, (tr - 1.0) * 0.5)
+}
+
+impl<T: Real> Stat<T> {
+    pub(crate) fn new() -> Self {
+        let z = T::splat(0.0);
+        let v = Vec3::zero();
+        Stat {
+            t_first: z,
+            t_prev: z,
+            wc2_prev: z,
+            wh2_prev: z,
+            int_wc2: z,
+            int_wh2: z,
+            slow: [z; 3],
+            j2_prev: z,
+            int_j2: z,
+            jitter: z,
+            d0: v,
+            r_c0: [v; 3],
+            r_h0: [v; 3],
+            q0: [z; 3],
+            e0: z,
+            best: [(z, z, z); 3],
+            f_cam: z,
+            excursion: [z; 3],
+            lock: z,
+            energy: z,
+        }
+    }
+
+    /// Start the lanes in `mask` at the observation `o` of angles `q` at time `t`.
+    #[inline(always)]
+    pub(crate) fn start(&mut self, mask: &[bool], t: T, q: &[T; 3], o: &Obs<T>) {
+        let z = T::splat(0.0);
+        let d = o.r_c[0];
+        let s = Stat {
+            t_first: t,
+            t_prev: t,
+            slow: d.to_array(),
+            d0: d,
+            r_c0: o.r_c,
+            r_h0: o.r_h,
+            q0: *q,
+            e0: o.energy,
+            best: [(T::splat(f64::INFINITY), z, T::splat(1.0)); 3],
+            lock: T::splat(f64::INFINITY),
+            ..Stat::new()
+        };
+        self.take(mask, &s);
+    }
+
+    /// Lanes in `mask` take `s`'s values.
+    #[inline(always)]
+    fn take(&mut self, mask: &[bool], s: &Stat<T>) {
+        let d = self;
+        for (a, b) in [
+            (&mut d.t_first, s.t_first),
+            (&mut d.t_prev, s.t_prev),
+            (&mut d.wc2_prev, s.wc2_prev),
+            (&mut d.wh2_prev, s.wh2_prev),
+            (&mut d.int_wc2, s.int_wc2),
+            (&mut d.int_wh2, s.int_wh2),
+            (&mut d.j2_prev, s.j2_prev),
+            (&mut d.int_j2, s.int_j2),
+            (&mut d.jitter, s.jitter),
+            (&mut d.e0, s.e0),
+            (&mut d.f_cam, s.f_cam),
+            (&mut d.lock, s.lock),
+            (&mut d.energy, s.energy),
+        ] {
+            *a = a.select(mask, b);
+        }
+        let sel = |a: &mut Vec3<T>, b: &Vec3<T>| {
+            a.0 = a.0.select(mask, b.0);
+            a.1 = a.1.select(mask, b.1);
+            a.2 = a.2.select(mask, b.2);
+        };
+        sel(&mut d.d0, &s.d0);
+        for k in 0..3 {
+            sel(&mut d.r_c0[k], &s.r_c0[k]);
+            sel(&mut d.r_h0[k], &s.r_h0[k]);
+            d.q0[k] = d.q0[k].select(mask, s.q0[k]);
+            d.slow[k] = d.slow[k].select(mask, s.slow[k]);
+            d.excursion[k] = d.excursion[k].select(mask, s.excursion[k]);
+            d.best[k].0 = d.best[k].0.select(mask, s.best[k].0);
+            d.best[k].1 = d.best[k].1.select(mask, s.best[k].1);
+            d.best[k].2 = d.best[k].2.select(mask, s.best[k].2);
+        }
+    }
+
+    /// Add the observation `o` of angles `q` at `t` to the lanes in `mask`; `energy[j]`: lane
+    /// j's energy is a conserved quantity (a still base); `moving`: some lane's base moves.
+    #[cfg_attr(not(debug_assertions), inline(always))]
+    // Not forced inline in debug builds, whose inlined temporaries would overflow the stack.
+    #[cfg_attr(debug_assertions, inline(never))]
+    pub(crate) fn push(
+        &mut self,
+        mask: &[bool],
+        t: T,
+        q: &[T; 3],
+        o: &Obs<T>,
+        energy: &[bool],
+        moving: bool,
+    ) {
+        let mut s = *self;
+        let wc2 = o.w_c.norm_squared();
+        let wh2 = o.w_h.norm_squared();
+        let dt = t - s.t_prev;
+        s.int_wc2 += (wc2 + s.wc2_prev) * dt * 0.5;
+        s.int_wh2 += (wh2 + s.wh2_prev) * dt * 0.5;
+        let d = o.r_c[0];
+        let jitter = jitter_step(&mut s.slow, &d.to_array(), dt);
+        let j2 = jitter * jitter;
+        s.int_j2 += (j2 + s.j2_prev) * dt * 0.5;
+        s.jitter = s.jitter.gt_max(jitter);
+        let dev = (d.cross(&s.d0).norm_squared().sqrt(), d.dot(&s.d0));
+        let rc = rotation_sc(&o.r_c, &s.r_c0);
+        // A base that stands still in every lane has not turned (exactly: r_h = r_h0).
+        let rh = if moving {
+            rotation_sc(&o.r_h, &s.r_h0)
+        } else {
+            (T::splat(0.0), T::splat(1.0))
+        };
+        for (k, (sn, cs)) in [dev, rc, rh].into_iter().enumerate() {
+            let key = cs / (sn * sn + cs * cs).sqrt();
+            for j in 0..T::LANES {
+                if key.lane(j) < s.best[k].0.lane(j) {
+                    s.best[k].0.set_lane(j, key.lane(j));
+                    s.best[k].1.set_lane(j, sn.lane(j));
+                    s.best[k].2.set_lane(j, cs.lane(j));
+                }
+            }
+        }
+        s.f_cam = s.f_cam.gt_max(o.f_cam.norm_squared().sqrt());
+        for k in 0..3 {
+            s.excursion[k] = s.excursion[k].gt_max((q[k] - s.q0[k]).abs());
+        }
+        s.lock = s.lock.lt_min(o.lock);
+        let mut de = (o.energy - s.e0).abs();
+        for j in 0..T::LANES {
+            if !energy[j] {
+                de.set_lane(j, 0.0);
+            }
+        }
+        s.energy = s.energy.gt_max(de);
+        s.t_prev = t;
+        s.wc2_prev = wc2;
+        s.wh2_prev = wh2;
+        s.j2_prev = j2;
+        self.take(mask, &s);
+    }
+
+    /// Lane `j`'s statistics, in `STAT_NAMES` order.
+    pub(crate) fn finish(&self, j: usize) -> [f64; NSTAT] {
+        let l = |f: T| f.lane(j);
+        let angle = |k: usize| l(self.best[k].1).atan2(l(self.best[k].2));
+        let span = l(self.t_prev) - l(self.t_first);
+        let rms = |int: T, prev: T| {
+            if span > 0.0 {
+                (l(int) / span).sqrt()
+            } else {
+                l(prev).sqrt()
+            }
+        };
+        [
+            angle(0),
+            angle(1),
+            rms(self.int_wc2, self.wc2_prev),
+            angle(2),
+            rms(self.int_wh2, self.wh2_prev),
+            l(self.f_cam),
+            l(self.excursion[0]),
+            l(self.excursion[1]),
+            l(self.excursion[2]),
+            l(self.lock),
+            l(self.energy),
+            rms(self.int_j2, self.j2_prev),
+            l(self.jitter),
+        ]
+    }
+}
+
+/// One sample's statistics at points pushed one by one (the first point is the reference).
+pub(crate) struct Acc {
+    started: bool,
+    s: Stat<f64>,
+}
+
+impl Acc {
+    pub(crate) fn new() -> Self {
+        Acc {
+            started: false,
+            s: Stat::new(),
+        }
+    }
+
+    /// Add the observation `o` of angles `q` at `t`.
+    pub(crate) fn push(&mut self, t: f64, q: &[f64], o: &Obs<f64>, energy: bool, moving: bool) {
+        let q = [q[0], q[1], q[2]];
+        if !self.started {
+            self.s.start(&[true], t, &q, o);
+            self.started = true;
+        }
+        self.s.push(&[true], t, &q, o, &[energy], moving);
+    }
+
+    pub(crate) fn finish(&self) -> [f64; NSTAT] {
+        self.s.finish(0)
+    }
+}
