@@ -1,7 +1,21 @@
-//! Physical parameters of the gimbal (MODEL.md, "Bodies, positions, parameters") and their checks.
+//! Physical parameters of the gimbal (docs/MODEL.md, "Bodies and parameters") and their checks.
 
 use crate::error::{CoreError, Result};
 use nalgebra::{Matrix3, Vector3};
+
+/// Largest accepted mass (kg): with the other limits below, M, f and the energies stay far from
+/// overflow for any state a run can reach before it is reported as blown up.
+pub const MAX_MASS: f64 = 1e6;
+/// Largest accepted length, and largest |component| of the camera offset (m).
+pub const MAX_LENGTH: f64 = 1e3;
+/// Largest accepted gravity (m/s^2; about 1,000 g).
+pub const MAX_G: f64 = 1e4;
+/// Largest accepted |h0| (m).
+pub const MAX_H0: f64 = 1e6;
+/// Largest accepted |entry| of an inertia tensor (kg m^2): MAX_MASS x MAX_LENGTH^2.
+pub const MAX_INERTIA: f64 = 1e12;
+/// Largest accepted joint damping (N m s/rad).
+pub const MAX_DAMPING: f64 = 1e12;
 
 /// Number of floats in the flat parameter layout shared with Python (`PARAM_LAYOUT`).
 pub const PARAM_LEN: usize = 12 + 3 + 27 + 3;
@@ -76,7 +90,7 @@ pub fn cylinder_inertia(m: f64, r: f64, h: f64, axis: usize) -> Matrix3<f64> {
 }
 
 impl Params {
-    /// MODEL.md's balanced preset: `L2a = L1a`, camera at the axes' common point, box camera,
+    /// docs/MODEL.md's balanced preset: `L2a = L1a`, camera at the axes' common point, box camera,
     /// cylinder motors along their axes.
     pub fn balanced() -> Self {
         let mut p = Params::default();
@@ -136,7 +150,7 @@ impl Params {
         v
     }
 
-    /// The twelve scalar parameters with MODEL.md's names, in layout order: masses (0..4),
+    /// The twelve scalar parameters with docs/MODEL.md's names, in layout order: masses (0..4),
     /// lengths (4..10), g, h0.
     fn named_scalars(&self) -> [(&'static str, f64); 12] {
         [
@@ -168,6 +182,13 @@ impl Params {
             if v < 0.0 {
                 return Err(CoreError::invalid(name, v, "a mass must be >= 0 (kg)"));
             }
+            if v > MAX_MASS {
+                return Err(CoreError::invalid(
+                    name,
+                    v,
+                    format!("a mass must be <= {MAX_MASS:e} kg (larger ones overflow the model)"),
+                ));
+            }
         }
         // Motor 1 may be massless (it only moves with the base); the moving bodies may not.
         for &(name, v) in &masses[1..] {
@@ -189,30 +210,44 @@ impl Params {
                      geometry, so flip the sign of the camera offset instead",
                 ));
             }
+            if v > MAX_LENGTH {
+                return Err(CoreError::invalid(
+                    name,
+                    v,
+                    format!("a length must be <= {MAX_LENGTH:e} m (give lengths in metres)"),
+                ));
+            }
         }
-        if self.g < 0.0 {
+        if !(0.0..=MAX_G).contains(&self.g) {
             return Err(CoreError::invalid(
                 "g",
                 self.g,
-                "gravity must be >= 0 (m/s^2)",
+                format!("gravity must be between 0 and {MAX_G:e} m/s^2"),
+            ));
+        }
+        if self.h0.abs() > MAX_H0 {
+            return Err(CoreError::invalid(
+                "h0",
+                self.h0,
+                format!("the handle height must be within +-{MAX_H0:e} m"),
             ));
         }
         for (i, v) in self.camera_offset.iter().enumerate() {
-            if !v.is_finite() {
+            if !v.is_finite() || v.abs() > MAX_LENGTH {
                 return Err(CoreError::invalid(
                     format!("camera_offset[{i}]"),
                     v,
-                    "must be a finite number",
+                    format!("must be a finite number within +-{MAX_LENGTH:e} m"),
                 ));
             }
         }
         for (i, v) in self.damping.iter().enumerate() {
             let joint = ["rho", "phi", "psi"][i];
-            if !v.is_finite() || *v < 0.0 {
+            if !v.is_finite() || *v < 0.0 || *v > MAX_DAMPING {
                 return Err(CoreError::invalid(
                     format!("damping[{i}] ({joint})"),
                     v,
-                    "joint damping must be finite and >= 0 (N m s/rad)",
+                    format!("joint damping must be between 0 and {MAX_DAMPING:e} N m s/rad"),
                 ));
             }
         }
@@ -223,8 +258,10 @@ impl Params {
     }
 }
 
-/// An inertia tensor must be finite, symmetric, positive semi-definite and obey the triangle
-/// inequality of its principal moments (`I1 + I2 >= I3` and permutations).
+/// An inertia tensor must be finite, within +-[`MAX_INERTIA`], symmetric, positive
+/// semi-definite and obey the triangle inequality of its principal moments (`I1 + I2 >= I3` and
+/// permutations). The checks run on the tensor divided by its largest entry, so that they
+/// cannot overflow.
 pub fn validate_inertia(name: &str, m: &Matrix3<f64>) -> Result<()> {
     if m.iter().any(|v| !v.is_finite()) {
         return Err(CoreError::invalid(
@@ -233,21 +270,31 @@ pub fn validate_inertia(name: &str, m: &Matrix3<f64>) -> Result<()> {
             "has a non-finite entry",
         ));
     }
-    let scale = m.abs().max().max(f64::MIN_POSITIVE);
-    let asym = (m - m.transpose()).abs().max();
-    if asym > 1e-12 * scale {
+    let largest = m.abs().max();
+    if largest > MAX_INERTIA {
         return Err(CoreError::invalid(
             name,
             fmt_mat(m),
-            format!("an inertia tensor must be symmetric (largest asymmetry {asym:.3e})"),
+            format!("an inertia entry must be within +-{MAX_INERTIA:e} kg m^2"),
         ));
     }
-    if m.abs().max() == 0.0 {
+    if largest == 0.0 {
         return Ok(());
     }
-    let sym = (m + m.transpose()) * 0.5;
-    let eig = sym.symmetric_eigenvalues();
-    let tol = 1e-12 * scale;
+    // The checks run on u = m / largest (entries within +-1), the moments scaled back.
+    let u = m / largest;
+    let asym = (u - u.transpose()).abs().max();
+    if asym > 1e-12 {
+        return Err(CoreError::invalid(
+            name,
+            fmt_mat(m),
+            format!("an inertia tensor must be symmetric (largest asymmetry {:.3e})",
+                asym * largest),
+        ));
+    }
+    let sym = (u + u.transpose()) * 0.5;
+    let eig = sym.symmetric_eigenvalues() * largest;
+    let tol = 1e-12 * largest;
     let (mut a, mut b, mut c) = (eig[0], eig[1], eig[2]);
     if a.min(b).min(c) < -tol {
         return Err(CoreError::invalid(
@@ -284,7 +331,7 @@ pub fn validate_inertia(name: &str, m: &Matrix3<f64>) -> Result<()> {
 
 fn fmt_mat(m: &Matrix3<f64>) -> String {
     format!(
-        "[[{}, {}, {}], [{}, {}, {}], [{}, {}, {}]]",
+        "[[{:?}, {:?}, {:?}], [{:?}, {:?}, {:?}], [{:?}, {:?}, {:?}]]",
         m[(0, 0)],
         m[(0, 1)],
         m[(0, 2)],
@@ -337,6 +384,27 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("semi-definite"));
+    }
+
+    #[test]
+    fn huge_values_are_refused_without_overflow() {
+        let mut p = Params::default();
+        p.ic = Matrix3::repeat(1e308);
+        let e = p.validate().unwrap_err().to_string();
+        assert!(e.contains("within"), "{e}");
+        // Within the limit, the checks still see a non-physical tensor (rank one: moments
+        // 0, 0, 3e12 break the triangle inequality).
+        p.ic = Matrix3::repeat(1e12);
+        let e = p.validate().unwrap_err().to_string();
+        assert!(e.contains("triangle"), "{e}");
+        for (i, v) in [(0, 1e7), (4, 1e4), (10, 1e5), (11, 1e308)] {
+            let mut flat = Params::default().to_vec();
+            flat[i] = v;
+            assert!(Params::from_slice(&flat).is_err(), "{i} {v}");
+        }
+        let mut p = Params::default();
+        p.camera_offset.z = 1e300;
+        assert!(p.validate().is_err());
     }
 
     #[test]

@@ -3,6 +3,11 @@
 use crate::error::{CoreError, Result};
 use std::f64::consts::TAU;
 
+/// Deepest nesting of sums and scalings a profile tree may have (the root is level 1): deep
+/// enough for any real composition, shallow enough that building, evaluating and dropping a
+/// tree can never exhaust a thread's stack.
+pub const MAX_DEPTH: usize = 64;
+
 /// A scalar function of time. `eval(t)` returns (value, d/dt, d2/dt2).
 #[derive(Debug, Clone, PartialEq)]
 pub enum Profile {

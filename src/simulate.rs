@@ -1,4 +1,4 @@
-//! One simulation run: the model's right-hand side through Dormand-Prince, with MODEL.md's
+//! One simulation run: the model's right-hand side through Dormand-Prince, with docs/MODEL.md's
 //! derived outputs recorded at every output time.
 
 use crate::dopri5::{solve, Cancel, SolveReport, SolverOptions, Stats, Status};
@@ -45,7 +45,45 @@ impl Trajectory {
         self.t.is_empty()
     }
 
-    fn push(&mut self, t: f64, q: &[f64], qd: &[f64], qdd: &[f64], o: &Outputs) {
+    /// Room for `n` more output times in every series, or an OutOfMemory error.
+    fn reserve(&mut self, n: usize) -> Result<()> {
+        let k = self.ncoords;
+        let (what, fix) = (
+            "the trajectory's output times",
+            "pass fewer output times (t_eval), or a shorter t_span",
+        );
+        use crate::error::try_reserve;
+        try_reserve(&mut self.t, n, what, fix)?;
+        for v in [&mut self.q, &mut self.qd, &mut self.qdd] {
+            try_reserve(v, n.saturating_mul(k), what, fix)?;
+        }
+        for v in [&mut self.p, &mut self.v, &mut self.a] {
+            try_reserve(v, n.saturating_mul(12), what, fix)?;
+        }
+        for v in [&mut self.w, &mut self.r_h, &mut self.r_c] {
+            try_reserve(v, n.saturating_mul(9), what, fix)?;
+        }
+        for v in [&mut self.d, &mut self.f_cam, &mut self.f_a2, &mut self.f_a1] {
+            try_reserve(v, n.saturating_mul(3), what, fix)?;
+        }
+        for v in [&mut self.kinetic, &mut self.potential, &mut self.lock_index] {
+            try_reserve(v, n, what, fix)?;
+        }
+        Ok(())
+    }
+
+    fn push(&mut self, t: f64, q: &[f64], qd: &[f64], qdd: &[f64], o: &Outputs) -> Result<()> {
+        if self.t.len() == self.t.capacity() {
+            self.reserve(self.t.len().max(64))?;
+        }
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        let forces_ok = [&o.f_cam, &o.f_a2, &o.f_a1]
+            .iter()
+            .all(|f| finite(f.as_slice()));
+        let motion_ok = o.p.iter().chain(&o.v).chain(&o.a).all(|x| finite(x.as_slice()));
+        if !(forces_ok && motion_ok && o.kinetic.is_finite() && o.potential.is_finite()) {
+            return Err(CoreError::non_finite("an output (positions, forces or energies)", t));
+        }
         self.t.push(t);
         self.q.extend_from_slice(q);
         self.qd.extend_from_slice(qd);
@@ -77,6 +115,7 @@ impl Trajectory {
         self.f_a2.extend_from_slice(o.f_a2.as_slice());
         self.f_a1.extend_from_slice(o.f_a1.as_slice());
         self.lock_index.push(o.lock_index);
+        Ok(())
     }
 }
 
@@ -166,6 +205,12 @@ where
             ));
         }
     }
+    // An initial state whose M, f or q'' overflow is an error, not a step to reject.
+    model.accel(
+        t_start,
+        &SVector::<f64, N>::from_column_slice(q0),
+        &SVector::<f64, N>::from_column_slice(qd0),
+    )?;
     // Forces and torques that jump split the run into segments, each integrated afresh, so that
     // no step straddles a discontinuity (scipy users do the same by hand).
     let mut ends = model.breakpoints(t_start, t_end);
@@ -190,7 +235,12 @@ where
         let rhs = |t: f64, y: &SVector<f64, D>| -> Result<SVector<f64, D>> {
             let q = SVector::<f64, N>::from_column_slice(&y.as_slice()[..N]);
             let qd = SVector::<f64, N>::from_column_slice(&y.as_slice()[N..]);
-            let qdd = model.accel(clamp(t), &q, &qd)?;
+            // A trial state that overflows gives NaN, which the solver rejects like any
+            // non-finite trial (a smaller step, or status -1 "the motion blew up").
+            let qdd = match model.accel(clamp(t), &q, &qd) {
+                Err(CoreError::Integration { .. }) => SVector::<f64, N>::repeat(f64::NAN),
+                r => r?,
+            };
             let mut out = SVector::<f64, D>::zeros();
             out.as_mut_slice()[..N].copy_from_slice(qd.as_slice());
             out.as_mut_slice()[N..].copy_from_slice(qdd.as_slice());
@@ -227,8 +277,9 @@ where
         seg_opts.max_steps = opts.max_steps.saturating_sub(used).max(1);
         // The user's first step starts the run; restarts after a jump choose their own, and a
         // first segment shorter than the step is simply taken whole.
+        // (A zero-length span takes no step: its first_step is moot.)
         seg_opts.first_step = match opts.first_step {
-            Some(h) if si == 0 => Some(h.min((seg_end - seg_start).abs())),
+            Some(h) if si == 0 && seg_end != seg_start => Some(h.min((seg_end - seg_start).abs())),
             _ => None,
         };
         let rep = solve(
@@ -255,7 +306,7 @@ where
     Ok(report.expect("at least one segment"))
 }
 
-/// A full run with every derived output of MODEL.md at every output time.
+/// A full run with every derived output of docs/MODEL.md at every output time.
 pub fn simulate(
     model: &Model,
     q0: &[f64],
@@ -271,7 +322,7 @@ pub fn simulate(
         ..Default::default()
     };
     if let Some(te) = t_eval {
-        traj.t.reserve(te.len());
+        traj.reserve(te.len())?;
     }
     let report = simulate_with(
         model,
@@ -296,8 +347,7 @@ pub fn simulate(
                     &SVector::from_column_slice(qdd),
                 ),
             };
-            traj.push(t, q, qd, qdd, &o);
-            Ok(())
+            traj.push(t, q, qd, qdd, &o)
         },
     )?;
     traj.status = Some(report.status);

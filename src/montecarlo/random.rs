@@ -144,11 +144,28 @@ impl Dist {
             }
             "truncnormal" => {
                 need(4, "mean, sd, low, high")?;
-                if !v[0].is_finite() || !v[1].is_finite() || !(v[1] >= 0.0) {
-                    return Err(bad("needs a finite mean and a finite sd >= 0"));
+                if !v[0].is_finite() || !v[1].is_finite() || !(v[1] >= f64::MIN_POSITIVE) {
+                    return Err(bad(
+                        "needs a finite mean and a finite sd > 0 (at least 2.2e-308); for a \
+                         fixed value use fixed(value)",
+                    ));
                 }
                 if !(v[3] > v[2]) {
-                    return Err(bad("needs low < high"));
+                    return Err(bad(
+                        "needs low < high (an empty or one-point window has no distribution); \
+                         for a fixed value use fixed(value)",
+                    ));
+                }
+                let (za, zb) = ((v[2] - v[0]) / v[1], (v[3] - v[0]) / v[1]);
+                if (v[2].is_finite() && !za.is_finite())
+                    || (v[3].is_finite() && !zb.is_finite())
+                    || !(zb > za)
+                {
+                    return Err(bad(
+                        "the window lies too far from the mean in units of sd (more than about \
+                         1e308 sd, or narrower than the rounding of sd) for a truncated normal: \
+                         widen sd, or use uniform(low, high) for a window this far out",
+                    ));
                 }
                 Dist::TruncNormal {
                     mean: v[0],
@@ -229,45 +246,76 @@ fn fmt(v: &[f64]) -> String {
     format!("{v:?}")
 }
 
-/// Normal(mean, sd) restricted to [low, high]: plain rejection while it accepts often enough;
-/// then a uniform proposal (finite interval) or Robert's (1995) exponential proposal (a tail).
+/// Normal(mean, sd) restricted to [low, high]: plain rejection while it accepts often enough
+/// (the common case, a window holding a good part of the mass); then a sampler that works
+/// anywhere, however far in a tail the window lies ([`trunc_std_normal`]).
 fn trunc_normal(s: &mut Stream, mean: f64, sd: f64, low: f64, high: f64) -> f64 {
-    if sd == 0.0 {
-        return mean.clamp(low, high);
-    }
     for _ in 0..TRUNC_NORMAL_TRIES {
         let x = mean + sd * s.normal();
-        if x >= low && x <= high {
+        if x >= low && x <= high && x.is_finite() {
             return x;
         }
     }
-    // Standardised bounds.
+    // Standardised bounds; `from_spec` made sure that finite bounds stay finite here.
     let (a, b) = ((low - mean) / sd, (high - mean) / sd);
-    let z = if a.is_finite() && b.is_finite() {
-        // Uniform proposal with envelope exp(-z*^2/2), z* the point of [a, b] nearest 0.
-        let zs = 0.0f64.clamp(a, b);
-        loop {
-            let z = a + (b - a) * s.uniform();
-            if s.uniform() <= (0.5 * (zs * zs - z * z)).exp() {
-                break z;
+    (mean + sd * trunc_std_normal(s, a, b)).clamp(low, high)
+}
+
+/// Proposals a truncated sampler may draw before it gives up and keeps its last proposal (which
+/// lies in the window). Every proposal below is accepted with probability at least about 0.3,
+/// so this bound is never reached in practice; it only guarantees that no draw can loop.
+const TRUNC_MAX_PROPOSALS: usize = 10_000;
+
+/// The standard normal restricted to `[a, b]` (`a < b`, either may be infinite), accepting with
+/// probability bounded away from 0 wherever the window lies:
+/// - a window holding 0 and wider than sqrt(2 pi): plain normal rejection (accepts > 0.48);
+/// - a narrower window holding 0: a uniform proposal under the envelope exp(0) (accepts > 0.5);
+/// - a window in one tail (mirrored to `[a, b]` with `a >= 0`): Robert's (1995) exponential
+///   proposal of rate `alpha = (a + sqrt(a^2 + 4)) / 2`, itself truncated to `[a, b]` by its
+///   inverse distribution function, accepted with `exp(((z* - alpha)^2 - (z - alpha)^2) / 2)`
+///   where `z*` is the point of the window nearest `alpha`. Every quantity stays finite for
+///   `a` up to 1e308 (no `a^2`, no difference of large squares).
+fn trunc_std_normal(s: &mut Stream, a: f64, b: f64) -> f64 {
+    if a < 0.0 && b > 0.0 {
+        if b - a > (TAU).sqrt() {
+            let mut z = 0.0;
+            for _ in 0..TRUNC_MAX_PROPOSALS {
+                z = s.normal();
+                if z >= a && z <= b {
+                    break;
+                }
+            }
+            return z.clamp(a, b);
+        }
+        let mut z = 0.0;
+        for _ in 0..TRUNC_MAX_PROPOSALS {
+            z = a + (b - a) * s.uniform();
+            if s.uniform() <= (-0.5 * z * z).exp() {
+                break;
             }
         }
+        return z;
+    }
+    // One tail: mirror the left one onto the right.
+    let (lo, hi, sign) = if a >= 0.0 { (a, b, 1.0) } else { (-b, -a, -1.0) };
+    // alpha = (lo + sqrt(lo^2 + 4)) / 2 without overflow for large lo.
+    let alpha = if lo > 1.0 {
+        0.5 * lo * (1.0 + (1.0 + 4.0 / lo / lo).sqrt())
     } else {
-        // One-sided tail [a, inf) (or its mirror (-inf, b]).
-        let (lo, hi, sign) = if a.is_finite() {
-            (a, b, 1.0)
-        } else {
-            (-b, -a, -1.0)
-        };
-        let alpha = 0.5 * (lo + (lo * lo + 4.0).sqrt());
-        loop {
-            let z = lo - s.uniform_open0().ln() / alpha;
-            if z <= hi && s.uniform() <= (-0.5 * (z - alpha) * (z - alpha)).exp() {
-                break sign * z;
-            }
-        }
+        0.5 * (lo + (lo * lo + 4.0).sqrt())
     };
-    (mean + sd * z).clamp(low, high)
+    // Probability mass of the exponential proposal inside [lo, hi] (1 for an infinite window).
+    let mass = -(-alpha * (hi - lo)).exp_m1();
+    let zs = alpha.clamp(lo, hi);
+    let mut z = lo;
+    for _ in 0..TRUNC_MAX_PROPOSALS {
+        z = (lo - (-s.uniform() * mass).ln_1p() / alpha).min(hi);
+        let (dz, ds) = (z - alpha, zs - alpha);
+        if s.uniform() <= (0.5 * (ds - dz) * (ds + dz)).exp() {
+            break;
+        }
+    }
+    sign * z
 }
 
 #[cfg(test)]
@@ -369,5 +417,50 @@ mod tests {
         assert!(Dist::from_spec("mc", "truncnormal", &[0.0, 1.0, 0.0, f64::INFINITY]).is_ok());
         let e = Dist::from_spec("params.mc", "uniform", &[1.0, f64::NAN]).unwrap_err();
         assert!(e.to_string().contains("params.mc"), "{e}");
+        // Degenerate truncated normals: no sd, a subnormal sd, an empty window, a window more
+        // than 1e308 sd away.
+        for v in [
+            [0.0, 0.0, 0.0, 1.0],
+            [0.0, 1e-310, 0.0, 1.0],
+            [0.0, 1.0, 1.0, 1.0],
+            [0.0, 1e-300, 1e10, 2e10],
+            [0.0, 1.0, f64::INFINITY, f64::INFINITY],
+        ] {
+            assert!(Dist::from_spec("h0", "truncnormal", &v).is_err(), "{v:?}");
+        }
+    }
+
+    /// The windows of issue 12 that made the old sampler loop forever: far tails, one-sided
+    /// and two-sided, and a window 1e300 sd away. Each draw ends, inside its window, near
+    /// the window's near edge (the conditional law concentrates there).
+    #[test]
+    fn truncated_normal_samples_far_tails() {
+        for (v, near) in [
+            ([0.0, 1.0, 40.0, 1e12], 40.0),
+            ([0.0, 1.0, 1e300, f64::INFINITY], 1e300),
+            ([0.0, 1e-300, 1.0, 2.0], 1.0),
+            ([0.0, 1.0, -1e12, -40.0], -40.0),
+            ([0.0, 1.0, 40.0, 40.001], 40.0),
+            ([5.0, 2.0, -f64::INFINITY, -1e200], -1e200),
+        ] {
+            let d = Dist::from_spec("x", "truncnormal", &v).unwrap();
+            let mut s = Stream::new(3, 4, 5);
+            for _ in 0..2_000 {
+                let x = d.sample(&mut s);
+                assert!(x >= v[2] && x <= v[3], "{v:?}: {x}");
+                assert!((x - near).abs() <= 1e-6 * near.abs() + 0.1, "{v:?}: {x}");
+            }
+        }
+        // Far-tail moments: mean of Z | Z > a is about a + 1/a for large a.
+        let d = Dist::from_spec("x", "truncnormal", &[0.0, 1.0, 40.0, f64::INFINITY]).unwrap();
+        let mut s = Stream::new(1, 1, 1);
+        let m = (0..20_000).map(|_| d.sample(&mut s)).sum::<f64>() / 20_000.0;
+        let exact = 40.0 + 1.0 / 40.0 - 2.0 / 40f64.powi(3);
+        assert!((m - exact).abs() < 1e-3, "{m} vs {exact}");
+        // A narrow window straddling 0 and a wide one: the two central samplers.
+        for (lo, hi) in [(-0.01, 0.02), (-3.0, 50.0)] {
+            let x = trunc_std_normal(&mut s, lo, hi);
+            assert!(x >= lo && x <= hi);
+        }
     }
 }

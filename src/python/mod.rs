@@ -12,7 +12,7 @@ use crate::profile::Profile;
 use crate::simulate::{simulate as run_simulation, Trajectory};
 use nalgebra::SVector;
 use numpy::{IntoPyArray, PyArrayMethods, PyReadonlyArray1};
-use pyo3::exceptions::PyKeyboardInterrupt;
+use pyo3::exceptions::{PyKeyboardInterrupt, PyMemoryError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::cell::{Cell, RefCell};
@@ -34,6 +34,7 @@ pub(crate) fn to_pyerr(err: CoreError) -> PyErr {
                 CoreError::Integration { t, .. } => {
                     errors.getattr("IntegrationError")?.call1((msg, *t))?
                 }
+                CoreError::OutOfMemory { .. } => return Ok(PyMemoryError::new_err(msg)),
                 CoreError::Cancelled => {
                     return Ok(PyKeyboardInterrupt::new_err("gimbal_rs: run cancelled"));
                 }
@@ -54,19 +55,25 @@ where
     match out {
         Ok(Ok(v)) => Ok(v),
         Ok(Err(e)) => Err(to_pyerr(e)),
-        Err(panic) => {
-            let what = panic
-                .downcast_ref::<&str>()
-                .map(|s| s.to_string())
-                .or_else(|| panic.downcast_ref::<String>().cloned())
-                .unwrap_or_else(|| "unknown".into());
-            let errors = py.import("gimbal_rs.errors")?;
-            let cls = errors.getattr("GimbalError")?;
-            Err(PyErr::from_value(cls.call1((format!(
-                "internal error in the Rust core ({what}); please report it with the inputs"
-            ),))?))
-        }
+        Err(panic) => Err(panic_error(py, &*panic)),
     }
+}
+
+/// A caught panic as the Python `GimbalError` (never a PanicException, never a parameter
+/// error: it is a bug of the core).
+pub(crate) fn panic_error(py: Python<'_>, panic: &(dyn std::any::Any + Send)) -> PyErr {
+    let what = panic
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| panic.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "unknown".into());
+    let build = || -> PyResult<PyErr> {
+        let cls = py.import("gimbal_rs.errors")?.getattr("GimbalError")?;
+        Ok(PyErr::from_value(cls.call1((format!(
+            "internal error in the Rust core ({what}); please report it with the inputs"
+        ),))?))
+    };
+    build().unwrap_or_else(|e| e)
 }
 
 /// Checks for Ctrl-C from inside a run whose GIL is released, on the calling thread: every
@@ -123,19 +130,33 @@ where
     }
 }
 
-/// A profile from its `(kind, numbers, children)` spec.
+/// A profile from its `(kind, numbers, children)` spec, at most `profile::MAX_DEPTH` levels
+/// deep.
 pub(crate) fn extract_profile(obj: &Bound<'_, PyAny>) -> PyResult<Profile> {
+    extract_profile_at(obj, 1)
+}
+
+fn extract_profile_at(obj: &Bound<'_, PyAny>, depth: usize) -> PyResult<Profile> {
+    if depth > crate::profile::MAX_DEPTH {
+        return Err(to_pyerr(CoreError::invalid(
+            "profile",
+            format!("a tree more than {} levels deep", crate::profile::MAX_DEPTH),
+            "nest sums and scalings less deeply (add the terms into one sum instead)",
+        )));
+    }
     let (kind, nums, children): (String, Vec<f64>, Vec<Bound<'_, PyAny>>) =
         obj.extract().map_err(|_| {
+            let repr = obj.repr().map(|r| r.to_string()).unwrap_or_default();
+            let repr: String = repr.chars().take(200).collect();
             to_pyerr(CoreError::invalid(
                 "profile spec",
-                obj.repr().map(|r| r.to_string()).unwrap_or_default(),
+                repr,
                 "expected (kind, [numbers], [children]); build profiles with gimbal_rs.profiles",
             ))
         })?;
     let kids = children
         .iter()
-        .map(extract_profile)
+        .map(|c| extract_profile_at(c, depth + 1))
         .collect::<PyResult<Vec<_>>>()?;
     Profile::from_spec(&kind, &nums, kids).map_err(to_pyerr)
 }
@@ -226,6 +247,13 @@ fn mf<const N: usize>(
     let q = state::<N>(model, "q", q)?;
     let qd = state::<N>(model, "qd", qd)?;
     let (m, f) = model.mass_and_forcing(t, &q, &qd);
+    // Never a NaN or inf result: the state (or a profile's value at t) overflowed.
+    if m.iter().any(|v| !v.is_finite()) {
+        return Err(to_pyerr(CoreError::non_finite("the mass matrix M", t)));
+    }
+    if f.iter().any(|v| !v.is_finite()) {
+        return Err(to_pyerr(CoreError::non_finite("the forcing f", t)));
+    }
     // Row-major for numpy.
     Ok((m.transpose().as_slice().to_vec(), f.as_slice().to_vec()))
 }
@@ -265,9 +293,30 @@ fn profile_eval<'py>(
 ) -> PyResult<Bound<'py, PyAny>> {
     let p = extract_profile(spec)?;
     let t = t.as_slice()?;
+    crate::error::ensure_memory(
+        "the profile's values at the times t",
+        t.len(),
+        3 * std::mem::size_of::<f64>(),
+        "evaluate fewer times at once",
+    )
+    .map_err(to_pyerr)?;
     let mut out = vec![0.0; 3 * t.len()];
     for (i, &ti) in t.iter().enumerate() {
+        if !ti.is_finite() {
+            return Err(to_pyerr(CoreError::invalid(
+                format!("profile time t[{i}]"),
+                ti,
+                "must be finite",
+            )));
+        }
         let (a, b, c) = p.eval(ti);
+        if !(a.is_finite() && b.is_finite() && c.is_finite()) {
+            return Err(to_pyerr(CoreError::invalid(
+                format!("profile at t[{i}]"),
+                ti,
+                "its value or a derivative overflows double precision (not finite) there",
+            )));
+        }
         out[i] = a;
         out[t.len() + i] = b;
         out[2 * t.len() + i] = c;
@@ -321,6 +370,20 @@ pub(crate) fn trajectory_dict<'py>(
     Ok(d)
 }
 
+/// `atol` must be > 0: with 0, the error test divides 0 by 0 wherever a state component is
+/// exactly zero (as at rest), and the run would be reported as blown up.
+pub(crate) fn check_atol(atol: &[f64]) -> PyResult<()> {
+    match atol.iter().find(|a| !(**a > 0.0)) {
+        Some(a) => Err(to_pyerr(CoreError::invalid(
+            "atol",
+            a,
+            "must be > 0 (a zero absolute tolerance fails wherever a state component is exactly \
+             0, as at rest); use a small value such as 1e-12",
+        ))),
+        None => Ok(()),
+    }
+}
+
 /// One run; returns a dict of numpy arrays (see `gimbal_rs.simulate`).
 #[pyfunction]
 #[pyo3(signature = (params, base, q0, qd0, t0, t1, *, t_eval=None, rtol=1e-6, atol=None,
@@ -353,6 +416,7 @@ fn simulate<'py>(
         Some(a) => a.as_slice()?.to_vec(),
         None => vec![1e-9],
     };
+    check_atol(&atol)?;
     let opts = SolverOptions {
         rtol,
         atol,
@@ -385,6 +449,7 @@ fn lane_isa() -> &'static str {
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("PARAM_LEN", crate::params::PARAM_LEN)?;
+    m.add("PROFILE_MAX_DEPTH", crate::profile::MAX_DEPTH)?;
     m.add_function(wrap_pyfunction!(validate_params, m)?)?;
     m.add_function(wrap_pyfunction!(lane_isa, m)?)?;
     m.add_function(wrap_pyfunction!(mass_and_forcing, m)?)?;

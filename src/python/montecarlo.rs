@@ -2,7 +2,7 @@
 //! released while samples run on a rayon pool, Ctrl-C and progress polled from the calling
 //! thread every few tens of milliseconds, results as numpy arrays.
 
-use super::{build_model, extract_profile, to_pyerr};
+use super::{build_model, check_atol, extract_profile, panic_error, to_pyerr};
 use crate::dopri5::SolverOptions;
 use crate::error::CoreError;
 use crate::montecarlo::disturbance::{Component, Disturbance, Freq, Quantity};
@@ -23,8 +23,74 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::Duration;
 
-/// How often the calling thread wakes to check Ctrl-C and report progress.
+/// How often the calling thread wakes to check Ctrl-C and report progress (it also wakes the
+/// moment the work ends, so a short batch does not wait for the next tick).
 const POLL: Duration = Duration::from_millis(25);
+
+/// Most threads a batch may ask for, per CPU: more only adds switching, and thousands of
+/// threads take seconds to start and cannot be interrupted meanwhile.
+const THREADS_PER_CPU: usize = 4;
+
+/// The `threads` argument: None (all cores) or an integer 1 ..= THREADS_PER_CPU x the CPUs.
+fn check_threads(threads: Option<&Bound<'_, PyAny>>) -> PyResult<Option<usize>> {
+    let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let max = THREADS_PER_CPU * cpus;
+    let t = match threads {
+        None => return Ok(None),
+        Some(t) if t.is_none() => return Ok(None),
+        Some(t) => t,
+    };
+    let n = if t.is_instance_of::<pyo3::types::PyBool>() {
+        None
+    } else {
+        t.extract::<i64>().ok()
+    };
+    match n {
+        Some(n) if n >= 1 && n as u64 <= max as u64 => Ok(Some(n as usize)),
+        _ => Err(bad(
+            "threads",
+            t.repr().map(|r| r.to_string()).unwrap_or_default(),
+            &format!(
+                "expected an integer from 1 to {max} ({THREADS_PER_CPU} per CPU, {cpus} CPUs \
+                 here), or None for all cores"
+            ),
+        )),
+    }
+}
+
+/// Bytes a finished sample holds until it reaches numpy, and its numpy copy: the result itself,
+/// its statistics, initial state, drawn values and message (Rust and Python), and a recorded
+/// trajectory of `nt` points.
+fn sample_bytes(ndrawn: usize, nt: usize, record: bool) -> usize {
+    let floats = NSTAT + 6 + ndrawn + 6 + if record { nt * NTRAJ } else { 0 };
+    std::mem::size_of::<SampleResult>() + 2 * 8 * floats + 160
+}
+
+fn ensure_batch_memory(n: usize, ndrawn: usize, nt: usize, record: bool) -> PyResult<()> {
+    crate::error::ensure_memory(
+        &format!("a batch of {n} samples"),
+        n,
+        sample_bytes(ndrawn, nt, record),
+        "run fewer samples per call (chunk_size), or record no trajectories",
+    )
+    .map_err(to_pyerr)
+}
+
+/// A status-0 sample whose statistics or trajectory overflowed is a failed one: success never
+/// carries NaN or inf.
+fn fail_non_finite(res: &mut [SampleResult]) {
+    for r in res.iter_mut().filter(|r| r.status == 0) {
+        let bad_stat = r.stats.iter().position(|v| !v.is_finite());
+        let bad_traj = r.trajectory.iter().any(|v| !v.is_finite());
+        if bad_stat.is_some() || bad_traj {
+            let what = bad_stat.map_or("the recorded trajectory", |i| STAT_NAMES[i]);
+            r.status = crate::montecarlo::code::INTEGRATION_FAILED;
+            r.message = CoreError::non_finite(what, r.t_final).to_string();
+            r.stats = [f64::NAN; NSTAT];
+            r.trajectory.iter_mut().for_each(|v| *v = f64::NAN);
+        }
+    }
+}
 
 fn bad(name: &str, value: impl ToString, reason: &str) -> PyErr {
     to_pyerr(CoreError::invalid(name, value, reason))
@@ -49,6 +115,8 @@ fn dist(what: &str, obj: &Bound<'_, PyAny>) -> PyResult<Dist> {
 
 fn job(d: &Bound<'_, PyDict>) -> PyResult<Job> {
     let t_eval: Option<Vec<f64>> = item(d, "t_eval")?.extract()?;
+    let atol: Vec<f64> = item(d, "atol")?.extract()?;
+    check_atol(&atol)?;
     let stats_at = match item(d, "stats_at")?.extract::<String>()?.as_str() {
         "steps" => StatsAt::Steps,
         "t_eval" => StatsAt::OutputTimes,
@@ -61,7 +129,7 @@ fn job(d: &Bound<'_, PyDict>) -> PyResult<Job> {
         record: item(d, "record")?.extract()?,
         opts: SolverOptions {
             rtol: item(d, "rtol")?.extract()?,
-            atol: item(d, "atol")?.extract()?,
+            atol,
             first_step: item(d, "first_step")?.extract()?,
             max_step: item(d, "max_step")?.extract()?,
             max_steps: item(d, "max_steps")?.extract()?,
@@ -208,6 +276,7 @@ where
             None => Ok(()),
         }
     };
+    let finished = AtomicBool::new(false);
     let joined = py.detach(|| {
         std::thread::scope(|s| {
             let ctl = Control {
@@ -216,10 +285,20 @@ where
                 progress: Some(&done),
                 scalar: false,
             };
-            let handle = s.spawn(move || catch_unwind(AssertUnwindSafe(|| work(ctl))));
+            let caller = std::thread::current();
+            let finished = &finished;
+            let handle = s.spawn(move || {
+                let r = catch_unwind(AssertUnwindSafe(|| work(ctl)));
+                finished.store(true, Ordering::Release);
+                caller.unpark();
+                r
+            });
             let mut last = usize::MAX;
-            while !handle.is_finished() {
-                std::thread::sleep(POLL);
+            while !finished.load(Ordering::Acquire) {
+                std::thread::park_timeout(POLL);
+                if finished.load(Ordering::Acquire) {
+                    break;
+                }
                 Python::attach(|py| {
                     if error.is_some() {
                         return;
@@ -242,17 +321,12 @@ where
             handle.join()
         })
     });
-    let results = match joined {
+    let mut results = match joined {
         Ok(Ok(Ok(v))) => v,
         Ok(Ok(Err(e))) => return Err(to_pyerr(e)),
-        Ok(Err(_)) | Err(_) => {
-            return Err(bad(
-                "Monte Carlo batch",
-                "panic",
-                "internal error in the Rust core; please report it with the inputs",
-            ))
-        }
+        Ok(Err(panic)) | Err(panic) => return Err(panic_error(py, &*panic)),
     };
+    fail_non_finite(&mut results);
     let error = match error {
         None => report(py, done.load(Ordering::Relaxed)).err(),
         e => e,
@@ -376,9 +450,10 @@ fn mc_study<'py>(
     seed: u64,
     start: usize,
     stop: usize,
-    threads: Option<usize>,
+    threads: Option<&Bound<'py, PyAny>>,
     progress: Option<Py<PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let threads = check_threads(threads)?;
     let st = study(spec)?;
     let jb = job(spec)?;
     let scalar = scalar_engine(spec)?;
@@ -391,6 +466,7 @@ fn mc_study<'py>(
     }
     let nt = jb.t_eval.as_ref().map_or(0, |t| t.len());
     let (ndrawn, record) = (st.vary.len(), jb.record);
+    ensure_batch_memory(stop - start, ndrawn, nt, record)?;
     let (res, interrupted) = polled(py, stop - start, progress, |ctl| {
         run_study(
             &st,
@@ -415,14 +491,25 @@ fn mc_batch<'py>(
     q0: PyReadonlyArray2<'py, f64>,
     qd0: PyReadonlyArray2<'py, f64>,
     spec: &Bound<'py, PyDict>,
-    threads: Option<usize>,
+    threads: Option<&Bound<'py, PyAny>>,
     progress: Option<Py<PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let threads = check_threads(threads)?;
     let jb = job(spec)?;
     let scalar = scalar_engine(spec)?;
     let q0 = q0.as_array();
     let qd0 = qd0.as_array();
     let n = q0.nrows();
+    let nt = jb.t_eval.as_ref().map_or(0, |t| t.len());
+    // The samples' inputs (two state rows each, with their allocations) and their results.
+    crate::error::ensure_memory(
+        &format!("the initial states of a batch of {n} samples"),
+        n,
+        2 * (std::mem::size_of::<Vec<f64>>() + 16 + 8 * q0.ncols()),
+        "run fewer samples per call",
+    )
+    .map_err(to_pyerr)?;
+    ensure_batch_memory(n, 0, nt, jb.record)?;
     if qd0.nrows() != n {
         return Err(bad(
             "qd0",
@@ -440,6 +527,13 @@ fn mc_batch<'py>(
     }
     // Models are built up front (with the GIL: base specs are Python objects); a row that fails
     // validation is kept as an error for its sample only.
+    crate::error::ensure_memory(
+        "the batch's models (one per parameter row)",
+        prm.nrows(),
+        std::mem::size_of::<Result<Model, String>>() + 256,
+        "pass one parameter row for all samples, or fewer samples per call",
+    )
+    .map_err(to_pyerr)?;
     let mut models: Vec<Result<Model, String>> = Vec::with_capacity(prm.nrows());
     for r in prm.rows() {
         let row: Vec<f64> = r.iter().copied().collect();
@@ -449,10 +543,22 @@ fn mc_batch<'py>(
         };
         models.push(m);
     }
+    if let Some(Ok(m)) = models.iter().find(|m| m.is_ok()) {
+        let (na, dim) = (jb.opts.atol.len(), 2 * m.ncoords());
+        if na != 1 && na != dim {
+            return Err(bad(
+                "atol",
+                format!("{na} values"),
+                &format!(
+                    "give one value or one per state component: {dim} for the {} base",
+                    m.base.kind()
+                ),
+            ));
+        }
+    }
     let rows: Vec<(Vec<f64>, Vec<f64>)> = (0..n)
         .map(|i| (q0.row(i).to_vec(), qd0.row(i).to_vec()))
         .collect();
-    let nt = jb.t_eval.as_ref().map_or(0, |t| t.len());
     let record = jb.record;
     let (res, interrupted) = polled(py, n, progress, |ctl| {
         let build = |i: usize| -> Result<SampleInput, CoreError> {
@@ -482,6 +588,9 @@ fn equilibrium<'py>(
     guess: [f64; 3],
     t: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
+    if !t.is_finite() {
+        return Err(bad("t", t, "the time of the pose must be finite"));
+    }
     let model = build_model(params.as_slice()?, base, None)?;
     let e = find_equilibrium(&model, t, guess).map_err(to_pyerr)?;
     let d = PyDict::new(py);
