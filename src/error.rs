@@ -102,7 +102,9 @@ pub fn ensure_memory(what: &str, count: usize, item_bytes: usize, fix: &str) -> 
         bytes,
         fix: fix.to_string(),
     };
-    let bytes = count.checked_mul(item_bytes).ok_or_else(|| fail(usize::MAX))?;
+    let bytes = count
+        .checked_mul(item_bytes)
+        .ok_or_else(|| fail(usize::MAX))?;
     if bytes > isize::MAX as usize {
         return Err(fail(bytes));
     }

@@ -288,8 +288,10 @@ pub fn validate_inertia(name: &str, m: &Matrix3<f64>) -> Result<()> {
         return Err(CoreError::invalid(
             name,
             fmt_mat(m),
-            format!("an inertia tensor must be symmetric (largest asymmetry {:.3e})",
-                asym * largest),
+            format!(
+                "an inertia tensor must be symmetric (largest asymmetry {:.3e})",
+                asym * largest
+            ),
         ));
     }
     let sym = (u + u.transpose()) * 0.5;

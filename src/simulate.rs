@@ -80,9 +80,16 @@ impl Trajectory {
         let forces_ok = [&o.f_cam, &o.f_a2, &o.f_a1]
             .iter()
             .all(|f| finite(f.as_slice()));
-        let motion_ok = o.p.iter().chain(&o.v).chain(&o.a).all(|x| finite(x.as_slice()));
+        let motion_ok =
+            o.p.iter()
+                .chain(&o.v)
+                .chain(&o.a)
+                .all(|x| finite(x.as_slice()));
         if !(forces_ok && motion_ok && o.kinetic.is_finite() && o.potential.is_finite()) {
-            return Err(CoreError::non_finite("an output (positions, forces or energies)", t));
+            return Err(CoreError::non_finite(
+                "an output (positions, forces or energies)",
+                t,
+            ));
         }
         self.t.push(t);
         self.q.extend_from_slice(q);

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import importlib
+import inspect
+import sys
 import threading
 
 import numpy as np
@@ -9,7 +12,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import gimbal_rs as g
-from gimbal_rs import _core, profiles
+from gimbal_rs import profiles
 
 Q0 = [0.3, 0.5, 0.2]
 QD0 = [0.0, 0.0, 0.0]
@@ -119,25 +122,63 @@ def test_prescribed_base_with_constant_channels_equals_fixed_base():
     assert a.nfev == b.nfev
 
 
-@pytest.mark.parametrize(
-    "prof",
-    [
-        profiles.constant(0.4),
-        profiles.sine(0.3, 1.7, 0.4, 0.1),
-        profiles.sum_of_sines([0.1, 0.05], [2.0, 7.0], [0.3, 1.0], offset=0.2),
-        profiles.smooth_step(0.2, 1.1, -1.0, 2.0),
-        profiles.step(0.5, 2.0, -1.0),
-        profiles.pulse(0.3, 0.4, 3.0),
-        profiles.polynomial(0.3, -1.0, 0.5, 0.25),
-        profiles.spline([0.0, 0.3, 0.7, 1.2, 2.0], [0.0, 1.0, -0.5, 0.2, 0.1]),
-        2.0 * profiles.sine(1.0, 0.5) - profiles.constant(1.0),
-    ],
-)
-def test_rust_profiles_equal_numpy_profiles(prof):
+def _closed_form(t):
+    """Value, rate, acceleration of each profile below, written out by hand (independent of
+    the core, which evaluates every profile)."""
+    w1, w2, w3 = 2 * np.pi * 1.7, 2 * np.pi * 2.0, 2 * np.pi * 7.0
+    s = np.clip((t - 0.2) / 0.9, 0.0, 1.0)
+    inside = (t > 0.2) & (t < 1.1)
+    return [
+        (0.4 + 0 * t, 0 * t, 0 * t),
+        (0.1 + 0.3 * np.sin(w1 * t + 0.4), 0.3 * w1 * np.cos(w1 * t + 0.4),
+         -0.3 * w1**2 * np.sin(w1 * t + 0.4)),
+        (0.2 + 0.1 * np.sin(w2 * t + 0.3) + 0.05 * np.sin(w3 * t + 1.0),
+         0.1 * w2 * np.cos(w2 * t + 0.3) + 0.05 * w3 * np.cos(w3 * t + 1.0),
+         -0.1 * w2**2 * np.sin(w2 * t + 0.3) - 0.05 * w3**2 * np.sin(w3 * t + 1.0)),
+        (-1.0 + 3.0 * s**3 * (10 - 15 * s + 6 * s * s),
+         np.where(inside, 3.0 * 30 * s * s * (1 - s) ** 2 / 0.9, 0.0),
+         np.where(inside, 3.0 * 60 * s * (1 - s) * (1 - 2 * s) / 0.81, 0.0)),
+        (np.where(t >= 0.5, 2.0, -1.0), 0 * t, 0 * t),
+        (np.where((t >= 0.3) & (t < 0.7), 3.0, 0.0), 0 * t, 0 * t),
+        (0.3 - t + 0.5 * t**2 + 0.25 * t**3, -1 + t + 0.75 * t**2, 1 + 1.5 * t),
+        (2 * np.sin(np.pi * t) - 1, 2 * np.pi * np.cos(np.pi * t),
+         -2 * np.pi**2 * np.sin(np.pi * t)),
+    ]  # fmt: skip
+
+
+PROFILES = [
+    profiles.constant(0.4),
+    profiles.sine(0.3, 1.7, 0.4, 0.1),
+    profiles.sum_of_sines([0.1, 0.05], [2.0, 7.0], [0.3, 1.0], offset=0.2),
+    profiles.smooth_step(0.2, 1.1, -1.0, 2.0),
+    profiles.step(0.5, 2.0, -1.0),
+    profiles.pulse(0.3, 0.4, 3.0),
+    profiles.polynomial(0.3, -1.0, 0.5, 0.25),
+    2.0 * profiles.sine(1.0, 0.5) - profiles.constant(1.0),
+]
+
+
+@pytest.mark.parametrize("k", range(len(PROFILES)))
+def test_profiles_match_their_closed_forms(k):
     t = np.linspace(-0.5, 2.5, 301)
-    rust = _core.profile_eval(prof.spec(), t)
-    py = np.vstack(prof.derivatives(t))
-    np.testing.assert_allclose(rust, py, rtol=1e-9, atol=1e-9)
+    got = np.vstack(PROFILES[k].derivatives(t))
+    np.testing.assert_allclose(got, np.vstack(_closed_form(t)[k]), rtol=1e-9, atol=1e-9)
+    assert np.shape(PROFILES[k](0.25)) == ()
+    assert PROFILES[k].derivatives(t[:300].reshape(6, 50))[0].shape == (6, 50)
+
+
+def test_spline_profile_matches_scipy_natural_spline():
+    interpolate = pytest.importorskip("scipy.interpolate")
+    tk, yk = [0.0, 0.3, 0.7, 1.2, 2.0], [0.0, 1.0, -0.5, 0.2, 0.1]
+    cs = interpolate.CubicSpline(tk, yk, bc_type="natural")
+    t = np.linspace(0.0, 2.0, 201)
+    got = np.vstack(profiles.spline(tk, yk).derivatives(t))
+    np.testing.assert_allclose(got, np.vstack([cs(t), cs(t, 1), cs(t, 2)]), rtol=1e-9, atol=1e-9)
+    # Beyond the table: the end tangent, no curvature.
+    v, d1, d2 = profiles.spline(tk, yk).derivatives(np.array([-1.0, 3.0]))
+    np.testing.assert_allclose(v, [cs(0.0) - cs(0.0, 1), cs(2.0) + cs(2.0, 1)], rtol=1e-12)
+    np.testing.assert_allclose(d1, [cs(0.0, 1), cs(2.0, 1)], rtol=1e-12)
+    assert np.all(d2 == 0.0)
 
 
 def test_balanced_point_mass_camera_is_refused_with_the_coordinate_and_fix():
@@ -185,24 +226,45 @@ def test_failed_integration_reports_status_like_scipy():
     assert r.t_failed is not None and r.t[-1] == pytest.approx(r.t_failed)
 
 
-def test_simulate_releases_the_gil():
-    """While one thread integrates, another keeps running Python code."""
-    p = g.GimbalParams.balanced(damping=(0.001, 0.001, 0.001))
-    done = threading.Event()
-    counter = 0
+def test_simulate_releases_the_gil_while_the_core_runs() -> None:
+    """A second thread sees the first one inside the core call (its innermost Python frame
+    at the ``_core.simulate`` line), twice, with time to run in between: impossible if the call
+    held the GIL. No timing is asserted; the run only has to outlast a few thread switches."""
+    sim = importlib.import_module("gimbal_rs.simulate")  # the module, not the function
 
-    def work():
-        g.simulate(p, Q0, [3.0, 2.0, 5.0], (0.0, 400.0), rtol=1e-10, atol=1e-12,
-                   t_eval=[400.0])  # fmt: skip
-        done.set()
+    src, first = inspect.getsourcelines(sim.simulate)
+    line = first + next(i for i, s in enumerate(src) if "_core.simulate(" in s)
+    inside = threading.Event()
+    seen = 0
+    runner_id: list[int] = []
 
-    th = threading.Thread(target=work)
-    th.start()
-    while not done.is_set():
-        counter += 1
-    th.join()
-    # Holding the GIL for the whole call would leave this loop a few hundred turns at most.
-    assert counter > 100_000
+    def watch() -> None:
+        nonlocal seen
+        while not inside.is_set() and runner.is_alive():
+            frame = sys._current_frames().get(runner_id[0]) if runner_id else None
+            if frame is not None and frame.f_code is sim.simulate.__code__ \
+                    and frame.f_lineno == line:  # fmt: skip
+                seen += 1
+                if seen >= 2:
+                    inside.set()
+            threading.Event().wait(0.001)
+
+    def work() -> None:
+        runner_id.append(threading.get_ident())
+        ready.wait()
+        g.simulate(g.GimbalParams.balanced(damping=(0.001,) * 3), [0, 0.3, 0], [3.0, 2.0, 5.0],
+                   (0.0, 2000.0), rtol=1e-10, atol=1e-12, t_eval=[2000.0],
+                   max_steps=100_000_000)  # fmt: skip
+
+    ready = threading.Event()
+    runner = threading.Thread(target=work)
+    runner.start()
+    watcher = threading.Thread(target=watch)
+    ready.set()
+    watcher.start()
+    watcher.join()
+    runner.join()
+    assert inside.is_set(), f"seen inside the core {seen} times"
 
 
 def test_velocities_accelerations_and_rates_are_the_time_derivatives():

@@ -8,6 +8,7 @@ from numpy.typing import NDArray
 __all__ = [
     "__version__",
     "PARAM_LEN",
+    "PROFILE_MAX_DEPTH",
     "validate_params",
     "mass_and_forcing",
     "profile_eval",
@@ -22,6 +23,7 @@ __all__ = [
 
 __version__: str
 PARAM_LEN: int
+PROFILE_MAX_DEPTH: int
 MC_STAT_NAMES: list[str]
 MC_TRAJECTORY_NAMES: list[str]
 

@@ -1,4 +1,4 @@
-"""The three base (handle) modes of MODEL.md: fixed, force-driven, prescribed 6-DOF motion."""
+"""The three base (handle) modes of docs/MODEL.md: fixed, force-driven, prescribed 6-DOF motion."""
 
 from __future__ import annotations
 
@@ -84,8 +84,10 @@ class FixedBase(Base):
 
     def __post_init__(self) -> None:
         try:
+            if isinstance(self.theta, (bool, str, bytes)):
+                raise TypeError
             th = float(self.theta)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise InvalidParameterError(
                 f"FixedBase.theta = {self.theta!r}: expected a constant angle in rad "
                 "(for a tilt that changes in time use ForceDrivenBase or PrescribedBase)"

@@ -11,6 +11,7 @@ from . import _core
 from .base import Base, FixedBase, ForceDrivenBase
 from .errors import InvalidParameterError
 from .params import GimbalParams
+from .simulate import _time
 
 __all__ = ["equilibrium", "EquilibriumInfo"]
 
@@ -51,7 +52,7 @@ def equilibrium(
     level base (motor 1's axis is vertical) and psi when the camera is balanced. From the
     default guess q = 0, which for the unbalanced default gimbal is a saddle (the camera's
     offset can swing down either way), the search leaves along the direction of most negative
-    curvature, signed so that its largest component is positive: for MODEL.md's defaults
+    curvature, signed so that its largest component is positive: for docs/MODEL.md's defaults
     this is phi = -0.413 rad, psi = +pi/2 (the camera's centre of mass hangs below motor 3);
     ``guess=(0, 0.3, -1.5)`` gives the mirror image phi = +0.413, psi = -pi/2. The balanced
     preset rests at phi = 0, which in this z-x-z gimbal is also the gimbal lock.
@@ -61,7 +62,8 @@ def equilibrium(
     Raises
     ------
     InvalidParameterError
-        A force-driven base (its slide has no rest position under gravity), bad inputs.
+        A force-driven base (its slide has no rest position under gravity), bad inputs (``t``
+        must be finite, ``guess`` three finite angles).
     IntegrationError
         The search did not converge (try another guess).
     """
@@ -75,10 +77,14 @@ def equilibrium(
         )
     if not isinstance(base, Base):
         raise InvalidParameterError(f"base must be a FixedBase or PrescribedBase, got {base!r}")
-    g = np.asarray(guess, dtype=np.float64).reshape(-1)
+    try:
+        g = np.asarray(guess, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError, OverflowError):
+        g = np.full(1, np.nan)
     if g.shape != (3,) or not np.all(np.isfinite(g)):
         raise InvalidParameterError(f"guess = {guess!r}: expected 3 finite angles (rad)")
-    out = _core.equilibrium(params.to_array(), base.spec(), [float(x) for x in g], float(t))
+    tf = _time("t", t)
+    out = _core.equilibrium(params.to_array(), base.spec(), [float(x) for x in g], tf)
     info = EquilibriumInfo(
         q=np.asarray(out["q"]),
         gradient=float(out["gradient"]),

@@ -1,4 +1,4 @@
-"""Gimbal parameters (MODEL.md, 'Bodies, positions, parameters') and rigid-body inertia helpers."""
+"""Gimbal parameters (docs/MODEL.md, 'Bodies and parameters') and rigid-body inertia helpers."""
 
 from __future__ import annotations
 
@@ -23,15 +23,36 @@ PARAM_LAYOUT = (
 _AXES = {"x": 0, "y": 1, "z": 2}
 
 
+def _nonneg(owner: str, name: str, v: object) -> float:
+    """``v`` as a finite float >= 0, or an InvalidParameterError naming it."""
+    try:
+        f = float(v)  # type: ignore[arg-type]
+    except (TypeError, ValueError, OverflowError):
+        raise InvalidParameterError(f"{owner}: {name} = {v!r}: expected a real number") from None
+    if isinstance(v, bool) or not math.isfinite(f) or f < 0:
+        raise InvalidParameterError(f"{owner}: {name} = {v!r} must be finite and >= 0")
+    return f
+
+
+def _finite_tensor(owner: str, t: NDArray[np.float64]) -> NDArray[np.float64]:
+    if not np.all(np.isfinite(t)):
+        raise InvalidParameterError(
+            f"{owner}: the inertia overflows double precision; give the mass in kg and the "
+            "sizes in m (GimbalParams accepts inertia entries up to 1e12 kg m^2)"
+        )
+    return t
+
+
 def box_inertia(m: float, lx: float, ly: float, lz: float) -> NDArray[np.float64]:
     """Inertia tensor (3, 3) of a solid box of mass ``m`` and edges ``lx, ly, lz`` about its centre.
 
     The box's edges lie along the body frame's x, y and z axes.
     """
-    for name, v in (("m", m), ("lx", lx), ("ly", ly), ("lz", lz)):
-        if not math.isfinite(v) or v < 0:
-            raise InvalidParameterError(f"box_inertia: {name} = {v!r} must be finite and >= 0")
-    return (m / 12.0) * np.diag([ly**2 + lz**2, lx**2 + lz**2, lx**2 + ly**2])
+    m, lx, ly, lz = (np.float64(_nonneg("box_inertia", n, v))
+                     for n, v in (("m", m), ("lx", lx), ("ly", ly), ("lz", lz)))  # fmt: skip
+    with np.errstate(over="ignore", invalid="ignore"):
+        t = (m / 12.0) * np.diag([ly**2 + lz**2, lx**2 + lz**2, lx**2 + ly**2])
+    return _finite_tensor("box_inertia", t)
 
 
 def cylinder_inertia(m: float, r: float, h: float, axis: str = "z") -> NDArray[np.float64]:
@@ -39,16 +60,16 @@ def cylinder_inertia(m: float, r: float, h: float, axis: str = "z") -> NDArray[n
 
     ``axis`` ('x', 'y' or 'z') is the body-frame axis the cylinder's symmetry axis lies along.
     """
-    if axis not in _AXES:
+    if not isinstance(axis, str) or axis not in _AXES:
         raise InvalidParameterError(f"cylinder_inertia: axis = {axis!r}; expected 'x', 'y' or 'z'")
-    for name, v in (("m", m), ("r", r), ("h", h)):
-        if not math.isfinite(v) or v < 0:
-            raise InvalidParameterError(f"cylinder_inertia: {name} = {v!r} must be finite and >= 0")
-    axial = 0.5 * m * r**2
-    transverse = m * (3.0 * r**2 + h**2) / 12.0
+    m, r, h = (np.float64(_nonneg("cylinder_inertia", n, v))
+               for n, v in (("m", m), ("r", r), ("h", h)))  # fmt: skip
+    with np.errstate(over="ignore", invalid="ignore"):
+        axial = 0.5 * m * r**2
+        transverse = m * (3.0 * r**2 + h**2) / 12.0
     d = [transverse] * 3
     d[_AXES[axis]] = axial
-    return np.diag(d)
+    return _finite_tensor("cylinder_inertia", np.diag(d))
 
 
 def _zeros33() -> NDArray[np.float64]:
@@ -57,13 +78,19 @@ def _zeros33() -> NDArray[np.float64]:
 
 @dataclass(frozen=True, eq=False)
 class GimbalParams:
-    """Physical parameters of the 2.5-axis gimbal; defaults are MODEL.md's.
+    """Physical parameters of the 2.5-axis gimbal; defaults are docs/MODEL.md's.
 
     Masses in kg, lengths in m. ``camera_offset`` is the camera's centre of mass in frame C
     relative to motor 3 (default ``[Lcam/3, 0, Hcam/2]``). ``I2``, ``I3``, ``Ic`` are the
     rotational inertia tensors (3, 3) of motor 2 (in frame A), motor 3 (in B) and the camera
     (in C) about their own centres of mass; zero tensors give the report's point-mass model.
     ``damping`` holds the viscous joint damping (N m s/rad) of the rho, phi and psi joints.
+
+    Accepted ranges (checked by the core; beyond them the model would overflow double
+    precision): masses 0..1e6 kg (m2, m3, mc > 0), lengths 0..1e3 m, each camera_offset
+    component within +-1e3 m, g 0..1e4 m/s^2, |h0| <= 1e6 m, inertia entries within
+    +-1e12 kg m^2 (symmetric, positive semi-definite, obeying the triangle inequality),
+    damping 0..1e12 N m s/rad. Anything else raises InvalidParameterError naming the field.
     """
 
     m1: float = 0.35
@@ -88,8 +115,10 @@ class GimbalParams:
         for f in ("m1", "m2", "m3", "mc", "L1a", "L1b", "L2a", "L2b", "Lcam", "Hcam", "g", "h0"):
             v = getattr(self, f)
             try:
+                if isinstance(v, bool):
+                    raise TypeError
                 fv = float(v)
-            except (TypeError, ValueError):
+            except (TypeError, ValueError, OverflowError):
                 raise InvalidParameterError(
                     f"GimbalParams.{f} = {v!r}: expected a real number"
                 ) from None
@@ -114,10 +143,34 @@ class GimbalParams:
     # -- presets -------------------------------------------------------------------------------
     @classmethod
     def balanced(cls, **overrides: object) -> GimbalParams:
-        """MODEL.md's balanced preset: ``L2a = L1a``, ``camera_offset = [0, 0, L2b]``, the camera a
-        solid box Lcam x 0.07 x Hcam, motors 2 and 3 solid cylinders (r 0.025 m, h 0.03 m) along
-        their own motor axes (x_A and z_B). Keyword overrides are applied on top (masses and
-        lengths given here also resize the inertias)."""
+        """The balanced preset of docs/MODEL.md: ``L2a = L1a``, ``camera_offset = [0, 0, L2b]``,
+        the camera a solid box Lcam x 0.07 x Hcam, motors 2 and 3 solid cylinders (r 0.025 m,
+        h 0.03 m) along their own motor axes (x_A and z_B). Keyword overrides are applied on top
+        (masses and lengths given here also resize the inertias).
+
+        The balance conditions are kept: ``L2a`` given alone moves ``L1a`` with it (and ``L1a``
+        alone moves ``L2a``), so the motor axes still meet at the camera's centre of mass;
+        ``L1a`` and ``L2a`` given with different values raise InvalidParameterError. To
+        unbalance the preset on purpose, move the camera: ``balanced(camera_offset=[0.015, 0,
+        L2b])`` (nose-heavy by 15 mm; ``is_balanced`` is then False), or use
+        ``balanced().replace(L2a=...)`` for motor axes that do not meet."""
+        for k in overrides:
+            if k not in _FIELDS:
+                raise InvalidParameterError(
+                    f"GimbalParams.balanced: unknown parameter {k!r}; expected one of "
+                    f"{', '.join(_FIELDS)}"
+                )
+        if "L2a" in overrides and "L1a" in overrides:
+            l1a, l2a = cls(L1a=overrides["L1a"]).L1a, cls(L2a=overrides["L2a"]).L2a  # type: ignore[arg-type]
+            if l1a != l2a:
+                raise InvalidParameterError(
+                    f"GimbalParams.balanced: L1a = {l1a!r} and L2a = {l2a!r} differ, so the motor "
+                    "axes would not meet and the preset would not be balanced; give one of them "
+                    "(the other follows), or use GimbalParams.balanced().replace(L2a=...) for "
+                    "an unbalanced design on purpose"
+                )
+        elif "L2a" in overrides:
+            overrides = {**overrides, "L1a": overrides["L2a"]}
         base = cls(**{k: v for k, v in overrides.items() if k in _SCALARS})  # type: ignore[arg-type]
         kw: dict[str, object] = {
             "L2a": base.L1a,
@@ -131,6 +184,12 @@ class GimbalParams:
 
     def replace(self, **changes: object) -> GimbalParams:
         """A copy with some fields changed (``dataclasses.replace``)."""
+        unknown = [k for k in changes if k not in _FIELDS]
+        if unknown:
+            raise InvalidParameterError(
+                f"GimbalParams.replace: unknown parameter(s) {unknown}; expected one of "
+                f"{', '.join(_FIELDS)}"
+            )
         return dataclasses.replace(self, **changes)  # type: ignore[arg-type]
 
     # -- geometry ------------------------------------------------------------------------------
@@ -192,12 +251,13 @@ class GimbalParams:
 
 
 _SCALARS = ("m1", "m2", "m3", "mc", "L1a", "L1b", "L2a", "L2b", "Lcam", "Hcam", "g", "h0")
+_FIELDS = (*_SCALARS, "camera_offset", "I2", "I3", "Ic", "damping")
 
 
 def _as_array(name: str, value: object, shape: Sequence[int]) -> NDArray[np.float64]:
     try:
         a = np.array(value, dtype=np.float64)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise InvalidParameterError(
             f"GimbalParams.{name}: expected an array of shape {tuple(shape)} of real numbers, "
             f"got {value!r}"

@@ -1,8 +1,11 @@
 """Declarative time profiles (forces, tilts, base-motion channels) evaluated in the Rust core.
 
 Every profile knows its value and its first and second time derivatives. The Rust core evaluates
-them inside the integrator with no Python call; ``Profile.derivatives`` evaluates the same
-formulas in numpy (used by plots and by the independent sympy reference).
+them inside the integrator with no Python call, and ``Profile.derivatives`` (and calling a profile)
+asks the same Rust code (``_core.profile_eval``), so there is one implementation of each formula
+and no scipy at run time.
+
+A profile tree (sums and scalings of profiles) may be at most ``MAX_DEPTH`` (64) levels deep.
 
 >>> from gimbal_rs import profiles
 >>> p = profiles.sine(0.1, 2.0) + profiles.constant(0.5)
@@ -20,9 +23,11 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import _core
 from .errors import InvalidParameterError
 
 __all__ = [
+    "MAX_DEPTH",
     "Profile",
     "Constant",
     "Sine",
@@ -50,10 +55,36 @@ Spec = tuple[str, list[float], list["Spec"]]
 FloatArray = NDArray[np.float64]
 
 
-def _finite(owner: str, **values: float) -> None:
-    for name, v in values.items():
-        if not isinstance(v, (int, float, np.floating, np.integer)) or not math.isfinite(v):
-            raise InvalidParameterError(f"{owner}: {name} = {v!r} must be a finite real number")
+#: Deepest nesting of sums and scalings (the root is level 1), the same limit as the core's.
+MAX_DEPTH: int = getattr(_core, "PROFILE_MAX_DEPTH", 64)
+
+
+def _num(owner: str, name: str, v: object) -> float:
+    """``v`` as a finite float, or an InvalidParameterError naming ``owner`` and ``name``."""
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)):
+        raise InvalidParameterError(f"{owner}: {name} = {v!r} must be a finite real number")
+    try:
+        f = float(v)
+    except OverflowError:
+        f = math.inf
+    if not math.isfinite(f):
+        raise InvalidParameterError(f"{owner}: {name} = {v!r} must be a finite real number")
+    return f
+
+
+def _floats(owner: str, name: str, v: object) -> tuple[float, ...]:
+    """A 1-D sequence of finite floats, or an InvalidParameterError."""
+    try:
+        a = np.atleast_1d(np.asarray(v, dtype=np.float64))
+    except (TypeError, ValueError, OverflowError):
+        raise InvalidParameterError(
+            f"{owner}: {name} = {v!r} must be a sequence of real numbers"
+        ) from None
+    if a.ndim != 1:
+        raise InvalidParameterError(f"{owner}: {name} must be 1-D, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise InvalidParameterError(f"{owner}: {name} = {a.tolist()} must all be finite")
+    return tuple(float(x) for x in a)
 
 
 class Profile(abc.ABC):
@@ -63,14 +94,29 @@ class Profile(abc.ABC):
     #: True when the profile has jumps in its value (a hard step or pulse): allowed for forces and
     #: torques, refused for base motion, whose acceleration must exist.
     discontinuous: bool = False
+    #: numpy defers arithmetic with arrays to the profile (``array * p`` is refused with a
+    #: message, not turned into an array of profiles).
+    __array_ufunc__ = None
 
     @abc.abstractmethod
     def spec(self) -> Spec:
         """The (kind, numbers, children) form the Rust core takes."""
 
-    @abc.abstractmethod
+    @property
+    def depth(self) -> int:
+        """Levels of the profile tree (1 for a leaf)."""
+        return 1
+
     def derivatives(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Value, first and second derivative at ``t`` (scalar or array), in numpy."""
+        """Value, first and second derivative at ``t`` (scalar or array of any shape), evaluated
+        by the Rust core. Times must be finite; a value that overflows raises
+        InvalidParameterError."""
+        try:
+            tt = np.asarray(t, dtype=np.float64)
+        except (TypeError, ValueError, OverflowError):
+            raise InvalidParameterError(f"profile times t = {t!r}: expected real numbers") from None
+        out = _core.profile_eval(self.spec(), np.ascontiguousarray(tt.reshape(-1)))
+        return out[0].reshape(tt.shape), out[1].reshape(tt.shape), out[2].reshape(tt.shape)
 
     def __call__(self, t: ArrayLike) -> FloatArray:
         return self.derivatives(t)[0]
@@ -87,14 +133,9 @@ class Profile(abc.ABC):
         return Scaled(-1.0, self)
 
     def __mul__(self, k: float) -> Profile:
-        _finite("Profile * k", k=k)
-        return Scaled(float(k), self)
+        return Scaled(_num("Profile * k", "k", k), self)
 
     __rmul__ = __mul__
-
-
-def _t(t: ArrayLike) -> FloatArray:
-    return np.asarray(t, dtype=np.float64)
 
 
 @dataclass(frozen=True)
@@ -102,14 +143,10 @@ class Constant(Profile):
     value: float = 0.0
 
     def __post_init__(self) -> None:
-        _finite("constant", value=self.value)
+        object.__setattr__(self, "value", _num("constant", "value", self.value))
 
     def spec(self) -> Spec:
-        return ("constant", [float(self.value)], [])
-
-    def derivatives(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
-        z = np.zeros_like(_t(t))
-        return z + self.value, z, z.copy()
+        return ("constant", [self.value], [])
 
 
 @dataclass(frozen=True)
@@ -122,18 +159,11 @@ class Sine(Profile):
     offset: float = 0.0
 
     def __post_init__(self) -> None:
-        _finite("sine", amplitude=self.amplitude, frequency=self.frequency, phase=self.phase,
-                offset=self.offset)  # fmt: skip
+        for f in ("amplitude", "frequency", "phase", "offset"):
+            object.__setattr__(self, f, _num("sine", f, getattr(self, f)))
 
     def spec(self) -> Spec:
         return ("sine", [self.amplitude, self.frequency, self.phase, self.offset], [])
-
-    def derivatives(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
-        w = 2.0 * math.pi * self.frequency
-        arg = w * _t(t) + self.phase
-        s, c = np.sin(arg), np.cos(arg)
-        a = self.amplitude
-        return self.offset + a * s, a * w * c, -a * w * w * s
 
 
 @dataclass(frozen=True)
@@ -146,18 +176,16 @@ class SumOfSines(Profile):
     offset: float = 0.0
 
     def __post_init__(self) -> None:
-        a = tuple(float(x) for x in np.atleast_1d(self.amplitudes))
-        f = tuple(float(x) for x in np.atleast_1d(self.frequencies))
-        p = (0.0,) * len(a) if self.phases is None else tuple(
-            float(x) for x in np.atleast_1d(self.phases))  # fmt: skip
+        a = _floats("sum_of_sines", "amplitudes", self.amplitudes)
+        f = _floats("sum_of_sines", "frequencies", self.frequencies)
+        p = (0.0,) * len(a) if self.phases is None else _floats("sum_of_sines", "phases",
+                                                                self.phases)  # fmt: skip
         if not (len(a) == len(f) == len(p)):
             raise InvalidParameterError(
                 f"sum_of_sines: amplitudes ({len(a)}), frequencies ({len(f)}) and phases "
                 f"({len(p)}) must have the same length"
             )
-        if not all(map(math.isfinite, a + f + p)) or not math.isfinite(self.offset):
-            raise InvalidParameterError("sum_of_sines: every amplitude, frequency, phase and the "
-                                        "offset must be finite")  # fmt: skip
+        object.__setattr__(self, "offset", _num("sum_of_sines", "offset", self.offset))
         object.__setattr__(self, "amplitudes", a)
         object.__setattr__(self, "frequencies", f)
         object.__setattr__(self, "phases", p)
@@ -167,19 +195,6 @@ class SumOfSines(Profile):
         for a, f, p in zip(self.amplitudes, self.frequencies, self.phases or (), strict=True):
             nums += [a, f, p]
         return ("sum_of_sines", nums, [])
-
-    def derivatives(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
-        tt = _t(t)
-        v = np.zeros_like(tt) + self.offset
-        d1 = np.zeros_like(tt)
-        d2 = np.zeros_like(tt)
-        for a, f, p in zip(self.amplitudes, self.frequencies, self.phases or (), strict=True):
-            w = 2.0 * math.pi * f
-            s, c = np.sin(w * tt + p), np.cos(w * tt + p)
-            v = v + a * s
-            d1 = d1 + a * w * c
-            d2 = d2 - a * w * w * s
-        return v, d1, d2
 
 
 @dataclass(frozen=True)
@@ -193,25 +208,15 @@ class SmoothStep(Profile):
     v1: float = 1.0
 
     def __post_init__(self) -> None:
-        _finite("smooth_step", t0=self.t0, t1=self.t1, v0=self.v0, v1=self.v1)
+        for f in ("t0", "t1", "v0", "v1"):
+            object.__setattr__(self, f, _num("smooth_step", f, getattr(self, f)))
         if not self.t1 > self.t0:
             raise InvalidParameterError(
-                f"smooth_step: t1 = {self.t1} must be greater than t0 = {self.t0}"
+                f"smooth_step: t1 = {self.t1!r} must be greater than t0 = {self.t0!r}"
             )
 
     def spec(self) -> Spec:
         return ("smooth_step", [self.t0, self.t1, self.v0, self.v1], [])
-
-    def derivatives(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
-        tt = _t(t)
-        dur = self.t1 - self.t0
-        s = np.clip((tt - self.t0) / dur, 0.0, 1.0)
-        inside = (tt > self.t0) & (tt < self.t1)
-        dv = self.v1 - self.v0
-        h = s**3 * (10.0 - 15.0 * s + 6.0 * s * s)
-        h1 = np.where(inside, 30.0 * s * s * (1.0 - s) ** 2, 0.0)
-        h2 = np.where(inside, 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s), 0.0)
-        return self.v0 + dv * h, dv * h1 / dur, dv * h2 / dur**2
 
 
 @dataclass(frozen=True)
@@ -224,15 +229,11 @@ class Step(Profile):
     discontinuous = True
 
     def __post_init__(self) -> None:
-        _finite("step", t0=self.t0, v0=self.v0, v1=self.v1)
+        for f in ("t0", "v1", "v0"):
+            object.__setattr__(self, f, _num("step", f, getattr(self, f)))
 
     def spec(self) -> Spec:
         return ("step", [self.t0, self.v0, self.v1], [])
-
-    def derivatives(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
-        tt = _t(t)
-        z = np.zeros_like(tt)
-        return np.where(tt >= self.t0, self.v1, self.v0) + z, z, z.copy()
 
 
 @dataclass(frozen=True)
@@ -245,18 +246,13 @@ class Pulse(Profile):
     discontinuous = True
 
     def __post_init__(self) -> None:
-        _finite("pulse", t0=self.t0, width=self.width, amplitude=self.amplitude)
+        for f in ("t0", "width", "amplitude"):
+            object.__setattr__(self, f, _num("pulse", f, getattr(self, f)))
         if not self.width > 0:
-            raise InvalidParameterError(f"pulse: width = {self.width} must be > 0")
+            raise InvalidParameterError(f"pulse: width = {self.width!r} must be > 0")
 
     def spec(self) -> Spec:
         return ("pulse", [self.t0, self.width, self.amplitude], [])
-
-    def derivatives(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
-        tt = _t(t)
-        z = np.zeros_like(tt)
-        on = (tt >= self.t0) & (tt < self.t0 + self.width)
-        return np.where(on, self.amplitude, 0.0) + z, z, z.copy()
 
 
 @dataclass(frozen=True)
@@ -266,20 +262,13 @@ class Polynomial(Profile):
     coefficients: tuple[float, ...]
 
     def __post_init__(self) -> None:
-        c = tuple(float(x) for x in np.atleast_1d(self.coefficients))
+        c = _floats("polynomial", "coefficients", self.coefficients)
         if not c:
             raise InvalidParameterError("polynomial: give at least one coefficient (c0, c1, ...)")
-        if not all(map(math.isfinite, c)):
-            raise InvalidParameterError(f"polynomial: coefficients {c} must be finite")
         object.__setattr__(self, "coefficients", c)
 
     def spec(self) -> Spec:
         return ("polynomial", list(self.coefficients), [])
-
-    def derivatives(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
-        tt = _t(t)
-        c = np.polynomial.Polynomial(self.coefficients)
-        return c(tt) + 0.0 * tt, c.deriv(1)(tt) + 0.0 * tt, c.deriv(2)(tt) + 0.0 * tt
 
 
 @dataclass(frozen=True, eq=False)
@@ -294,8 +283,14 @@ class Spline(Profile):
     values: FloatArray
 
     def __post_init__(self) -> None:
-        t = np.array(self.t, dtype=np.float64)
-        y = np.array(self.values, dtype=np.float64)
+        try:
+            t = np.array(self.t, dtype=np.float64)
+            y = np.array(self.values, dtype=np.float64)
+        except (TypeError, ValueError, OverflowError):
+            raise InvalidParameterError(
+                "spline: t and values must be arrays of real numbers, got "
+                f"{_short(self.t)} and {_short(self.values)}"
+            ) from None
         if t.ndim != 1 or y.ndim != 1 or t.shape != y.shape:
             raise InvalidParameterError(
                 f"spline: t and values must be 1-D arrays of the same length, got shapes "
@@ -309,8 +304,8 @@ class Spline(Profile):
         if bad.size:
             i = int(bad[0])
             raise InvalidParameterError(
-                f"spline: t must be strictly increasing, but t[{i}] = {t[i]} and "
-                f"t[{i + 1}] = {t[i + 1]}; sort the table (and drop duplicate times)"
+                f"spline: t must be strictly increasing, but t[{i}] = {t[i]!r} and "
+                f"t[{i + 1}] = {t[i + 1]!r}; sort the table (and drop duplicate times)"
             )
         t.setflags(write=False)
         y.setflags(write=False)
@@ -320,24 +315,19 @@ class Spline(Profile):
     def spec(self) -> Spec:
         return ("spline", [float(len(self.t)), *self.t.tolist(), *self.values.tolist()], [])
 
-    def derivatives(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
-        from scipy.interpolate import CubicSpline
-
-        cs = CubicSpline(self.t, self.values, bc_type="natural", extrapolate=True)
-        tt = _t(t)
-        lo, hi = self.t[0], self.t[-1]
-        tc = np.clip(tt, lo, hi)
-        v, d1, d2 = cs(tc), cs(tc, 1), cs(tc, 2)
-        # Linear continuation beyond the table.
-        v = v + d1 * (tt - tc)
-        d2 = np.where((tt < lo) | (tt > hi), 0.0, d2)
-        return np.asarray(v), np.asarray(d1), np.asarray(d2)
-
     def __eq__(self, other: object) -> bool:
         return (isinstance(other, Spline) and np.array_equal(self.t, other.t)
                 and np.array_equal(self.values, other.values))  # fmt: skip
 
     __hash__ = None  # type: ignore[assignment]
+
+
+def _check_depth(owner: str, depth: int) -> None:
+    if depth > MAX_DEPTH:
+        raise InvalidParameterError(
+            f"{owner}: the profile tree would be {depth} levels deep, more than MAX_DEPTH = "
+            f"{MAX_DEPTH}; nest sums and scalings less deeply (add terms into one sum instead)"
+        )
 
 
 @dataclass(frozen=True)
@@ -348,9 +338,18 @@ class Sum(Profile):
         flat: list[Profile] = []
         for p in self.terms:
             if not isinstance(p, Profile):
-                raise InvalidParameterError(f"Sum: {p!r} is not a Profile")
+                raise InvalidParameterError(
+                    f"Sum: {_short(p)} is not a Profile; build terms with gimbal_rs.profiles"
+                )
             flat.extend(p.terms if isinstance(p, Sum) else (p,))
+        depth = 1 + max((p.depth for p in flat), default=0)
+        _check_depth("Sum", depth)
         object.__setattr__(self, "terms", tuple(flat))
+        object.__setattr__(self, "_depth", depth)
+
+    @property
+    def depth(self) -> int:
+        return self._depth  # type: ignore[attr-defined, no-any-return]
 
     @property
     def discontinuous(self) -> bool:  # type: ignore[override]
@@ -359,19 +358,24 @@ class Sum(Profile):
     def spec(self) -> Spec:
         return ("sum", [], [p.spec() for p in self.terms])
 
-    def derivatives(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
-        tt = _t(t)
-        acc = [np.zeros_like(tt), np.zeros_like(tt), np.zeros_like(tt)]
-        for p in self.terms:
-            for k, d in enumerate(p.derivatives(tt)):
-                acc[k] = acc[k] + d
-        return acc[0], acc[1], acc[2]
-
 
 @dataclass(frozen=True)
 class Scaled(Profile):
     factor: float
     inner: Profile
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "factor", _num("Scaled", "factor", self.factor))
+        if not isinstance(self.inner, Profile):
+            raise InvalidParameterError(
+                f"Scaled: {_short(self.inner)} is not a Profile; build it with gimbal_rs.profiles"
+            )
+        _check_depth("Scaled", 1 + self.inner.depth)
+        object.__setattr__(self, "_depth", 1 + self.inner.depth)
+
+    @property
+    def depth(self) -> int:
+        return self._depth  # type: ignore[attr-defined, no-any-return]
 
     @property
     def discontinuous(self) -> bool:  # type: ignore[override]
@@ -380,20 +384,21 @@ class Scaled(Profile):
     def spec(self) -> Spec:
         return ("scale", [self.factor], [self.inner.spec()])
 
-    def derivatives(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
-        v, d1, d2 = self.inner.derivatives(t)
-        return self.factor * v, self.factor * d1, self.factor * d2
+
+def _short(v: object, n: int = 80) -> str:
+    r = repr(v)
+    return r if len(r) <= n else r[: n - 3] + "..."
 
 
 # -- constructors (the documented public spelling) ---------------------------------------------
 def constant(value: float) -> Constant:
     """A constant ``value``."""
-    return Constant(float(value))
+    return Constant(value)
 
 
 def sine(amplitude: float, frequency: float, phase: float = 0.0, offset: float = 0.0) -> Sine:
     """``offset + amplitude * sin(2 pi frequency t + phase)``, frequency in Hz."""
-    return Sine(float(amplitude), float(frequency), float(phase), float(offset))
+    return Sine(amplitude, frequency, phase, offset)
 
 
 def sum_of_sines(
@@ -403,41 +408,53 @@ def sum_of_sines(
     offset: float = 0.0,
 ) -> SumOfSines:
     """``offset + sum_k amplitudes[k] sin(2 pi frequencies[k] t + phases[k])``."""
-    return SumOfSines(tuple(amplitudes), tuple(frequencies),
-                      None if phases is None else tuple(phases), float(offset))  # fmt: skip
+    return SumOfSines(amplitudes, frequencies, phases, offset)  # type: ignore[arg-type]
 
 
 def smooth_step(t0: float, t1: float, v0: float = 0.0, v1: float = 1.0) -> SmoothStep:
     """A C2 (quintic) transition from ``v0`` at ``t0`` to ``v1`` at ``t1``."""
-    return SmoothStep(float(t0), float(t1), float(v0), float(v1))
+    return SmoothStep(t0, t1, v0, v1)
 
 
 def step(t0: float, v1: float = 1.0, v0: float = 0.0) -> Step:
     """A hard step from ``v0`` to ``v1`` at ``t0`` (forces and torques only)."""
-    return Step(float(t0), float(v1), float(v0))
+    return Step(t0, v1, v0)
 
 
 def pulse(t0: float, width: float, amplitude: float = 1.0) -> Pulse:
     """A rectangular pulse of height ``amplitude`` from ``t0`` to ``t0 + width``."""
-    return Pulse(float(t0), float(width), float(amplitude))
+    return Pulse(t0, width, amplitude)
 
 
 def polynomial(*coefficients: float) -> Polynomial:
     """``c0 + c1 t + c2 t^2 + ...``; ``polynomial(0, 0, a / 2)`` is a constant acceleration a."""
-    return Polynomial(tuple(float(c) for c in coefficients))
+    return Polynomial(coefficients)
 
 
 def spline(t: ArrayLike, values: ArrayLike) -> Spline:
     """A C2 natural cubic spline through a sampled table (e.g. a recorded motion channel)."""
-    return Spline(np.asarray(t, dtype=np.float64), np.asarray(values, dtype=np.float64))
+    return Spline(t, values)  # type: ignore[arg-type]
 
 
 def from_function(fn: Callable[[FloatArray], ArrayLike], t: ArrayLike) -> Spline:
     """The slow path for an arbitrary Python function of time: it is sampled once on the grid
     ``t`` and played through a C2 spline, so no Python call sits in the integrator's loop.
     Choose the grid fine enough for the function's fastest variation."""
-    tt = np.asarray(t, dtype=np.float64)
-    values = np.asarray(fn(tt), dtype=np.float64)
+    if not callable(fn):
+        raise InvalidParameterError(f"from_function: fn = {_short(fn)} is not callable")
+    # The grid is checked before fn sees it (the spline's checks, on the times alone).
+    try:
+        tt = Spline(t, t).t  # type: ignore[arg-type]
+    except InvalidParameterError as e:
+        raise InvalidParameterError(f"from_function: the grid t: {e}") from None
+    raw = fn(tt.copy())
+    try:
+        values = np.asarray(raw, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError):
+        raise InvalidParameterError(
+            f"from_function: fn(t) returned {_short(raw)}; it must return real numbers, one "
+            "per time"
+        ) from None
     if values.size != tt.size:
         raise InvalidParameterError(
             f"from_function: fn(t) gave {values.size} values for {tt.size} times; it must map "
@@ -451,7 +468,12 @@ def as_profile(value: Profile | float | int, name: str = "profile") -> Profile:
     if isinstance(value, Profile):
         return value
     if isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, bool):
-        return constant(float(value))
+        return Constant(_num(name, "value", value))
+    if callable(value):
+        raise InvalidParameterError(
+            f"{name}: a Python function is not a profile; sample it onto a grid with "
+            "gimbal_rs.profiles.from_function(fn, t) (played through a C2 spline)"
+        )
     raise InvalidParameterError(
-        f"{name}: expected a number or a gimbal_rs.profiles profile, got {value!r}"
+        f"{name}: expected a number or a gimbal_rs.profiles profile, got {_short(value)}"
     )

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -25,7 +25,7 @@ TorqueSpec = Sequence["Profile | float"] | None
 @dataclass(eq=False)
 class SimulationResult:
     """One run. Fields that scipy's ``OdeResult`` also has mean the same (``t``, ``y``, ``nfev``,
-    ``status``, ``message``, ``success``); the rest are MODEL.md's outputs at each time ``t``.
+    ``status``, ``message``, ``success``); the rest are docs/MODEL.md's outputs at each time ``t``.
 
     Shapes: n output times, k coordinates (3, or 4 with x in the force-driven mode).
 
@@ -103,8 +103,13 @@ class SimulationResult:
         return 0
 
     def __getitem__(self, name: str) -> object:
-        """Dict-style access, as on scipy's OdeResult."""
-        return getattr(self, name)
+        """Dict-style access, as on scipy's OdeResult; an unknown name raises KeyError."""
+        if not isinstance(name, str) or name.startswith("_"):
+            raise KeyError(name)
+        try:
+            return getattr(self, name)
+        except AttributeError:
+            raise KeyError(name) from None
 
     def coordinate(self, name: str) -> FloatArray:
         """The time series of one coordinate ('rho', 'phi', 'psi' or 'x')."""
@@ -148,7 +153,7 @@ def _vector(name: str, value: ArrayLike, n: int) -> FloatArray:
     """A float64 vector; its length and finiteness are checked by the core (one place)."""
     try:
         a = np.array(value, dtype=np.float64).reshape(-1) if np.ndim(value) else None
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         a = None
     if a is None:
         raise InvalidParameterError(
@@ -160,6 +165,11 @@ def _vector(name: str, value: ArrayLike, n: int) -> FloatArray:
 def _torque_specs(torques: TorqueSpec) -> list[object] | None:
     if torques is None:
         return None
+    if isinstance(torques, (str, bytes)) or not isinstance(torques, Iterable):
+        raise InvalidParameterError(
+            f"torques = {torques!r}: give three profiles or numbers (rho, phi, psi), e.g. "
+            "torques=[0.0, profiles.step(0.5, 0.1), 0.0]"
+        )
     ts = list(torques)
     if len(ts) != 3:
         raise InvalidParameterError(
@@ -168,14 +178,59 @@ def _torque_specs(torques: TorqueSpec) -> list[object] | None:
     return [as_profile(v, f"torques[{i}]").spec() for i, v in enumerate(ts)]
 
 
-def _time(name: str, v: object) -> float:
+def _real(name: str, v: object) -> float:
+    """``v`` as a float (inf allowed), or an InvalidParameterError naming ``name``."""
+    if isinstance(v, (bool, str, bytes)):
+        raise InvalidParameterError(f"{name} = {v!r}: expected a real number")
     try:
-        f = float(v)  # type: ignore[arg-type]
+        return float(v)  # type: ignore[arg-type]
+    except OverflowError:
+        return math.inf if v > 0 else -math.inf  # type: ignore[operator]
     except (TypeError, ValueError):
         raise InvalidParameterError(f"{name} = {v!r}: expected a real number") from None
+
+
+def _time(name: str, v: object) -> float:
+    f = _real(name, v)
     if not math.isfinite(f):
-        raise InvalidParameterError(f"{name} = {f} must be finite")
+        raise InvalidParameterError(f"{name} = {f!r} must be finite")
     return f
+
+
+def _floats(name: str, v: object, what: str) -> FloatArray:
+    """A contiguous 1-D float64 array, or an InvalidParameterError naming ``name``."""
+    try:
+        a = np.asarray(v, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError):
+        raise InvalidParameterError(f"{name} = {_short(v)}: expected {what}") from None
+    return np.ascontiguousarray(np.atleast_1d(a).reshape(-1))
+
+
+def _short(v: object, n: int = 80) -> str:
+    r = repr(v)
+    return r if len(r) <= n else r[: n - 3] + "..."
+
+
+#: Largest max_steps accepted (a run never needs more; larger integers do not fit the core).
+MAX_STEPS_LIMIT = 2**53
+
+
+def solver_options(
+    rtol: object, atol: object, first_step: object, max_step: object, max_steps: object
+) -> tuple[float, FloatArray, float | None, float, int]:
+    """The integrator options of every entry point (simulate, monte_carlo, run_batch), checked
+    for type here and for range by the core: ``(rtol, atol array, first_step, max_step,
+    max_steps)``."""
+    rtol_f = _time("rtol", rtol)
+    atol_a = _floats("atol", atol, "one tolerance or one per state component")
+    fs = None if first_step is None else _real("first_step", first_step)
+    ms = _real("max_step", max_step)
+    if (isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer))
+            or not 1 <= max_steps <= MAX_STEPS_LIMIT):  # fmt: skip
+        raise InvalidParameterError(
+            f"max_steps = {max_steps!r}: expected an integer from 1 to 2**53"
+        )
+    return rtol_f, atol_a, fs, ms, int(max_steps)
 
 
 def simulate(
@@ -205,8 +260,13 @@ def simulate(
     t_eval : (m,) output times within t_span, sorted in the direction of integration; by
         default every accepted step. Output times never shorten steps (dense output).
     rtol, atol : tolerances as in scipy (atol scalar or one per state component, 2k).
-    first_step, max_step, max_steps : step control; max_steps caps step attempts.
+    first_step, max_step, max_steps : step control: first_step > 0 (ignored for a zero-length
+        span), max_step > 0 (may be inf), max_steps an integer 1 .. 2**53 capping step attempts.
     torques : optional joint torques (rho, phi, psi), each a profile or a number (N m).
+
+    A state or an input too large for double precision (M, f or q'' not finite) is never a
+    result: at the start it raises IntegrationError; during the run the trial step is rejected,
+    and a run that cannot continue ends with status -1 ("the motion blew up").
 
     Returns
     -------
@@ -219,6 +279,10 @@ def simulate(
         Bad parameters, state, tolerances, t_span or t_eval.
     SingularMassMatrixError
         A coordinate without inertia (e.g. the balanced point-mass camera about psi).
+    IntegrationError
+        M, f or q'' are not finite at the initial state (it overflows), or an output is.
+    MemoryError
+        The outputs asked for (t_eval, or every step) cannot be allocated.
     """
     params = _check_params(params)
     base = _check_base(_DEFAULT_BASE if base is None else base)
@@ -230,18 +294,12 @@ def simulate(
     except (TypeError, ValueError):
         raise InvalidParameterError(f"t_span = {t_span!r}: expected (t0, t1)") from None
     t0, t1 = _time("t_span[0]", t0), _time("t_span[1]", t1)
-    te = None
-    if t_eval is not None:
-        te = np.ascontiguousarray(np.asarray(t_eval, dtype=np.float64).reshape(-1))
-    rtol_f = _time("rtol", rtol)
-    atol_a = np.ascontiguousarray(np.atleast_1d(np.asarray(atol, dtype=np.float64)).reshape(-1))
-    if not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
-        raise InvalidParameterError(f"max_steps = {max_steps!r}: expected an integer >= 1")
+    te = None if t_eval is None else _floats("t_eval", t_eval, "an array of output times")
+    rtol_f, atol_a, fs, ms, steps = solver_options(rtol, atol, first_step, max_step, max_steps)
     out = _core.simulate(
         params.to_array(), base.spec(), q0a, qd0a, t0, t1,
-        t_eval=te, rtol=rtol_f, atol=atol_a,
-        first_step=None if first_step is None else float(first_step),
-        max_step=float(max_step), max_steps=int(max_steps), torques=_torque_specs(torques),
+        t_eval=te, rtol=rtol_f, atol=atol_a, first_step=fs,
+        max_step=ms, max_steps=steps, torques=_torque_specs(torques),
     )  # fmt: skip
     return _result(out, params, base)
 
@@ -289,7 +347,9 @@ def _mf(params: GimbalParams, q: ArrayLike, qd: ArrayLike | None, t: float, base
 def mass_matrix(
     params: GimbalParams, q: ArrayLike, *, t: float = 0.0, base: Base | None = None
 ) -> FloatArray:
-    """The mass matrix M(q, t), shape (k, k), symmetric positive (semi-)definite."""
+    """The mass matrix M(q, t), shape (k, k), symmetric positive (semi-)definite.
+
+    Raises IntegrationError when M overflows (is not finite) at this state."""
     return _mf(params, q, None, t, base, None)[0]
 
 
@@ -302,5 +362,8 @@ def forcing(
     base: Base | None = None,
     torques: TorqueSpec = None,
 ) -> FloatArray:
-    """The forcing vector f(q, qd, t), shape (k,), so that ``M q'' = f``."""
+    """The forcing vector f(q, qd, t), shape (k,), so that ``M q'' = f``.
+
+    Raises IntegrationError when M or f overflow (are not finite) at this state, e.g. for
+    rates far beyond physical ones."""
     return _mf(params, q, qd, t, base, torques)[1]

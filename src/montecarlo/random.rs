@@ -297,7 +297,11 @@ fn trunc_std_normal(s: &mut Stream, a: f64, b: f64) -> f64 {
         return z;
     }
     // One tail: mirror the left one onto the right.
-    let (lo, hi, sign) = if a >= 0.0 { (a, b, 1.0) } else { (-b, -a, -1.0) };
+    let (lo, hi, sign) = if a >= 0.0 {
+        (a, b, 1.0)
+    } else {
+        (-b, -a, -1.0)
+    };
     // alpha = (lo + sqrt(lo^2 + 4)) / 2 without overflow for large lo.
     let alpha = if lo > 1.0 {
         0.5 * lo * (1.0 + (1.0 + 4.0 / lo / lo).sqrt())

@@ -10,8 +10,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InvalidParameterError
+from ..simulate import _floats, _time, solver_options
 
-#: The base-motion channels, in the order the core takes them (MODEL.md's 6-DOF convention).
+#: The base-motion channels, in the order the core takes them (docs/MODEL.md's 6-DOF convention).
 CHANNELS = ("px", "py", "pz", "roll", "pitch", "yaw")
 #: Sample status codes.
 STATUS = {
@@ -37,7 +38,7 @@ def _key(name: str) -> int:
 
 def _job(
     t_end: float,
-    t_eval: FloatArray | None,
+    t_eval: ArrayLike | None,
     stats_at: str,
     record: bool,
     rtol: float,
@@ -47,18 +48,26 @@ def _job(
     max_steps: int,
     engine: str = "lanes",
 ) -> dict[str, Any]:
-    if engine not in ("lanes", "scalar"):
+    """The integrator job of a batch, every option checked (as for ``simulate``)."""
+    if not isinstance(engine, str) or engine not in ("lanes", "scalar"):
         raise InvalidParameterError(f"engine = {engine!r}: expected 'lanes' or 'scalar'")
+    if not isinstance(stats_at, str) or stats_at not in ("steps", "t_eval"):
+        raise InvalidParameterError(f"stats_at = {stats_at!r}: expected 'steps' or 't_eval'")
+    t1 = _time("t_end", t_end)
+    if not t1 > 0:
+        raise InvalidParameterError(f"t_end = {t_end!r}: expected a duration > 0 (s)")
+    te = None if t_eval is None else _floats("t_eval", t_eval, "an array of output times")
+    rtol_f, atol_a, fs, ms, steps = solver_options(rtol, atol, first_step, max_step, max_steps)
     return {
         "engine": engine,
         "t0": 0.0,
-        "t1": float(t_end),
-        "t_eval": None if t_eval is None else [float(x) for x in t_eval],
+        "t1": t1,
+        "t_eval": None if te is None else te.tolist(),
         "stats_at": stats_at,
         "record": bool(record),
-        "rtol": float(rtol),
-        "atol": [float(a) for a in np.atleast_1d(np.asarray(atol, dtype=np.float64))],
-        "first_step": None if first_step is None else float(first_step),
-        "max_step": float(max_step),
-        "max_steps": int(max_steps),
+        "rtol": rtol_f,
+        "atol": atol_a.tolist(),
+        "first_step": fs,
+        "max_step": ms,
+        "max_steps": steps,
     }

@@ -4,7 +4,7 @@ triangular and choice, checked by the core's own rules."""
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -57,39 +57,66 @@ def _check(d: Distribution, what: str = "distribution") -> Distribution:
     return d
 
 
+def _args(kind: str, **values: object) -> tuple[float, ...]:
+    """The numbers of a distribution as floats (their ranges are checked by the core)."""
+    out = []
+    for name, v in values.items():
+        if isinstance(v, (bool, str, bytes)) or not isinstance(
+            v, (int, float, np.integer, np.floating)
+        ):
+            raise InvalidParameterError(f"{kind}: {name} = {v!r}: expected a real number")
+        try:
+            out.append(float(v))
+        except OverflowError:
+            out.append(math.inf if v > 0 else -math.inf)
+    return tuple(out)
+
+
 def fixed(value: float) -> Distribution:
-    return Distribution("fixed", (float(value),))
+    (v,) = _args("fixed", value=value)
+    if not math.isfinite(v):
+        raise InvalidParameterError(f"fixed: value = {value!r} must be finite")
+    return Distribution("fixed", (v,))
 
 
 def uniform(low: float, high: float) -> Distribution:
-    return _check(Distribution("uniform", (float(low), float(high))))
+    return _check(Distribution("uniform", _args("uniform", low=low, high=high)))
 
 
 def normal(mean: float, sd: float) -> Distribution:
-    return _check(Distribution("normal", (float(mean), float(sd))))
+    return _check(Distribution("normal", _args("normal", mean=mean, sd=sd)))
 
 
 def truncnormal(
     mean: float, sd: float, low: float = -math.inf, high: float = math.inf
 ) -> Distribution:
-    """Normal(mean, sd) restricted to [low, high]."""
-    return _check(Distribution("truncnormal", (float(mean), float(sd), float(low), float(high))))
+    """Normal(mean, sd) restricted to [low, high]: needs a finite mean, a finite sd > 0 and
+    low < high (either may be infinite); the window may lie anywhere, however far in a tail."""
+    return _check(
+        Distribution("truncnormal", _args("truncnormal", mean=mean, sd=sd, low=low, high=high))
+    )
 
 
 def lognormal(median: float, sigma: float) -> Distribution:
     """exp(N(log(median), sigma)): positive, with the given median."""
-    if not median > 0:
-        raise InvalidParameterError(f"lognormal: median = {median!r} must be > 0")
-    return _check(Distribution("lognormal", (math.log(median), float(sigma))))
+    med, sig = _args("lognormal", median=median, sigma=sigma)
+    if not 0 < med < math.inf:
+        raise InvalidParameterError(f"lognormal: median = {median!r} must be finite and > 0")
+    return _check(Distribution("lognormal", (math.log(med), sig)))
 
 
 def triangular(low: float, mode: float, high: float) -> Distribution:
-    return _check(Distribution("triangular", (float(low), float(mode), float(high))))
+    return _check(Distribution("triangular", _args("triangular", low=low, mode=mode, high=high)))
 
 
 def choice(values: Sequence[float]) -> Distribution:
     """One of ``values``, each equally likely."""
-    return _check(Distribution("choice", tuple(float(v) for v in values)))
+    if isinstance(values, (str, bytes)) or not isinstance(values, Iterable):
+        raise InvalidParameterError(f"choice: values = {values!r}: expected a sequence of numbers")
+    vals = list(values)
+    return _check(
+        Distribution("choice", _args("choice", **{f"values[{i}]": v for i, v in enumerate(vals)}))
+    )
 
 
 def as_distribution(value: object, name: str = "value") -> Distribution:

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 from ..errors import InvalidParameterError
-from .distributions import as_distribution
+from .distributions import _args, as_distribution
 
 
 @dataclass(frozen=True)
@@ -37,10 +38,15 @@ class Initial:
                 if unknown:
                     raise InvalidParameterError(f"initial.{f}: unknown angle(s) {sorted(unknown)}")
                 v = [v.get(a, 0.0) for a in ("rho", "phi", "psi")]
-            if isinstance(v, (str, bytes)) or len(v) != 3:
-                raise InvalidParameterError(f"initial.{f}: expected 3 values (rho, phi, psi)")
+            if isinstance(v, (str, bytes)) or not isinstance(v, Sequence) or len(v) != 3:
+                raise InvalidParameterError(
+                    f"initial.{f} = {v!r}: expected 3 values (rho, phi, psi)"
+                )
             object.__setattr__(self, f, tuple(v))
-        object.__setattr__(self, "guess", tuple(float(x) for x in self.guess))
+        guess = _args("initial.guess", **dict(zip(("rho", "phi", "psi"), self.guess, strict=True)))
+        if not all(map(math.isfinite, guess)):
+            raise InvalidParameterError(f"initial.guess = {guess}: expected 3 finite angles (rad)")
+        object.__setattr__(self, "guess", guess)
         for f in ("q", "qd"):
             ds = tuple(
                 as_distribution(x, f"initial.{f}[{a}]")

@@ -11,9 +11,10 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .. import _core
-from ..base import Base, FixedBase
+from ..base import Base, FixedBase, coordinate_names
 from ..errors import InvalidParameterError
 from ..params import GimbalParams
+from ..simulate import FloatArray, _check_base, _short
 from ._spec import _job, _key
 from .distributions import as_distribution
 from .hand import DisturbanceModel
@@ -38,7 +39,13 @@ def _resolve_damping(params: GimbalParams, damping: object) -> GimbalParams:
         if np.any(np.asarray(params.damping) != 0):
             return params
         return params.replace(damping=(UNPOWERED_DAMPING,) * 3)
-    d = np.broadcast_to(np.asarray(damping, dtype=np.float64), (3,))
+    try:
+        d = np.broadcast_to(np.asarray(damping, dtype=np.float64), (3,))
+    except (TypeError, ValueError, OverflowError):
+        raise InvalidParameterError(
+            f"damping = {_short(damping)}: expected 'unpowered', None, a number or 3 numbers "
+            "(N m s/rad)"
+        ) from None
     return params.replace(damping=tuple(d))
 
 
@@ -91,7 +98,8 @@ def monte_carlo(
         time; the same numbers on any CPU). ``"scalar"``: one sample at a time, for comparison.
         Both follow scipy's RK45 step-size control; their results agree to the tolerances
         (their sines differ in the last bit, so chaotic samples part ways over long runs).
-    threads : rayon threads (default: all cores; per task on a Dask cluster, default 1).
+    threads : rayon threads, an integer from 1 to 4 per CPU (default: all cores; per task on a
+        Dask cluster, default 1).
     chunk_size : samples per core call (default: all at once locally; about 4 chunks per
         worker on Dask).
     client : a ``dask.distributed.Client``: run the chunks on its workers (same results).
@@ -108,6 +116,9 @@ def monte_carlo(
         On Ctrl-C (within about 25 ms locally); ``.result`` keeps the finished samples.
     InvalidParameterError
         A bad configuration (before anything runs).
+    MemoryError
+        The results of ``n`` samples (with trajectories, if asked) cannot be allocated: pass a
+        ``chunk_size`` or fewer samples.
     """
     if not isinstance(params, GimbalParams):
         raise InvalidParameterError(f"params must be a GimbalParams, got {type(params).__name__}")
@@ -130,13 +141,32 @@ def monte_carlo(
         raise InvalidParameterError(
             f"initial must be an Initial(mode=..., guess=..., q=..., qd=...), got {initial!r}"
         )
+    if vary is not None and not isinstance(vary, Mapping):
+        raise InvalidParameterError(
+            f"vary = {vary!r}: expected a mapping {{parameter name: distribution}}, e.g. "
+            "{'mc': normal(0.8, 0.05)}"
+        )
     vary = dict(vary or {})
+    for k in vary:
+        if not isinstance(k, str):
+            raise InvalidParameterError(
+                f"vary: the key {k!r} is not a parameter name; use names such as 'mc', "
+                "'camera_offset[0]' or 'Ic[2,2]'"
+            )
     names = list(vary)
     varied = [
         (param_index(k), _key(f"params.{k}"), f"vary.{k}", as_distribution(v, f"vary.{k}").spec())
         for k, v in vary.items()
     ]
-    te = None if t_eval is None else np.asarray(t_eval, dtype=np.float64).reshape(-1)
+    job = _job(
+        t_end, t_eval, stats_at, trajectories, rtol, atol, first_step, max_step, max_steps, engine
+    )
+    te = None if job["t_eval"] is None else np.asarray(job["t_eval"], dtype=np.float64)
+    if chunk_size is not None and (
+        isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer))
+        or chunk_size < 1
+    ):  # fmt: skip
+        raise InvalidParameterError(f"chunk_size = {chunk_size!r}: expected an integer >= 1")
     comps, rec = disturbance.spec()
     spec: dict[str, Any] = {
         "params": params.to_array().tolist(),
@@ -144,9 +174,7 @@ def monte_carlo(
         "components": comps,
         "recorded": rec,
         "initial": initial.spec(),
-        **_job(
-            t_end, te, stats_at, trajectories, rtol, atol, first_step, max_step, max_steps, engine
-        ),
+        **job,
     }
     meta = {
         "label": label,
@@ -164,8 +192,8 @@ def monte_carlo(
         },
         "t_end": float(t_end),
         "stats_at": stats_at,
-        "rtol": float(rtol),
-        "atol": np.atleast_1d(np.asarray(atol, dtype=np.float64)).tolist(),
+        "rtol": job["rtol"],
+        "atol": job["atol"],
         "engine": engine,
         "lane_isa": _core.lane_isa(),
         "version": _core.__version__,
@@ -195,6 +223,20 @@ def monte_carlo(
     return res
 
 
+def _states(name: str, v: object, k: int) -> FloatArray:
+    """Initial states (n, k) as a contiguous float64 array, or an InvalidParameterError."""
+    try:
+        a = np.atleast_2d(np.asarray(v, dtype=np.float64))
+    except (TypeError, ValueError, OverflowError):
+        a = np.empty((0, 0, 0))
+    if a.ndim != 2 or a.shape[1] != k:
+        raise InvalidParameterError(
+            f"{name}: expected an array of shape (n, {k}), one row of {k} values "
+            f"({', '.join(coordinate_names(k))}) per sample, got {_short(v)}"
+        )
+    return np.ascontiguousarray(a)
+
+
 def run_batch(
     params: GimbalParams | Sequence[GimbalParams],
     q0: ArrayLike,
@@ -217,21 +259,25 @@ def run_batch(
     """Fully specified samples on all cores: initial states ``q0``, ``qd0`` (n, k), one
     parameter set for all or one per sample, one base (default fixed). The same statistics as
     :func:`monte_carlo`; parameters and damping are used as given."""
-    base = FixedBase() if base is None else base
-    q = np.ascontiguousarray(np.atleast_2d(np.asarray(q0, dtype=np.float64)))
-    qd = (
-        np.zeros_like(q)
-        if qd0 is None
-        else np.ascontiguousarray(np.atleast_2d(np.asarray(qd0, dtype=np.float64)))
-    )
-    plist = [params] if isinstance(params, GimbalParams) else list(params)
-    if not all(isinstance(p, GimbalParams) for p in plist):
-        raise InvalidParameterError("params must be a GimbalParams or a sequence of them")
+    base = _check_base(FixedBase() if base is None else base)
+    k = base.n_coords
+    q = _states("q0", q0, k)
+    qd = np.zeros_like(q) if qd0 is None else _states("qd0", qd0, k)
+    if isinstance(params, GimbalParams):
+        plist = [params]
+    elif isinstance(params, Sequence) and not isinstance(params, str):
+        plist = list(params)
+    else:
+        plist = []
+    if not plist or not all(isinstance(p, GimbalParams) for p in plist):
+        raise InvalidParameterError(
+            "params must be a GimbalParams or a non-empty sequence of them (one per sample)"
+        )
     rows = np.ascontiguousarray(np.stack([p.to_array() for p in plist]))
-    te = None if t_eval is None else np.asarray(t_eval, dtype=np.float64).reshape(-1)
     spec = _job(
-        t_end, te, stats_at, trajectories, rtol, atol, first_step, max_step, max_steps, engine
+        t_end, t_eval, stats_at, trajectories, rtol, atol, first_step, max_step, max_steps, engine
     )
+    te = None if spec["t_eval"] is None else np.asarray(spec["t_eval"], dtype=np.float64)
     bar = _Progress(len(q), "batch") if progress is True else None
     cb = bar if bar is not None else (progress if callable(progress) else None)
     try:
