@@ -335,20 +335,33 @@ pub fn lane_isa() -> &'static str {
 /// portable baseline, and pick at run time the widest this CPU has, so one portable wheel runs
 /// 8-wide where it can. `body`, and everything it calls with `#[inline(always)]`, is compiled
 /// inside each variant; results are identical on all three (see the module docs).
+///
+/// Each variant is a function of its own that is never inlined into a caller, so a dispatched
+/// function called from inside another one (the lanes' right-hand side, from the integrator's
+/// loop) is compiled once per instruction set, not once per call site: inlined at every call
+/// site, the right-hand side made single functions of hundreds of kilobytes that took LLVM ten
+/// minutes to build, for no speed (the call costs nothing next to an 8-lane evaluation).
 #[macro_export]
 macro_rules! lane_dispatch {
     ($(#[$m:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)? $body:block) => {
         $(#[$m])*
+        #[inline]
         $vis fn $name($($arg: $ty),*) $(-> $ret)? {
             #[inline(always)]
             fn body($($arg: $ty),*) $(-> $ret)? $body
+            #[inline(never)]
+            fn portable($($arg: $ty),*) $(-> $ret)? {
+                body($($arg),*)
+            }
             #[cfg(target_arch = "x86_64")]
             {
                 #[target_feature(enable = "avx512f")]
+                #[inline(never)]
                 fn avx512($($arg: $ty),*) $(-> $ret)? {
                     body($($arg),*)
                 }
                 #[target_feature(enable = "avx2")]
+                #[inline(never)]
                 fn avx2($($arg: $ty),*) $(-> $ret)? {
                     body($($arg),*)
                 }
@@ -360,7 +373,7 @@ macro_rules! lane_dispatch {
                     $crate::simd::Isa::Portable => {}
                 }
             }
-            body($($arg),*)
+            portable($($arg),*)
         }
     };
 }

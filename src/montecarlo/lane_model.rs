@@ -122,14 +122,37 @@ impl LaneModel {
 
     /// `y' = (q', q'')` at (t, y) in every lane (N coordinates, y of length D = 2 N), and the
     /// lanes whose mass matrix is singular. With `OBS`, also what the statistics read there.
-    #[cfg_attr(not(debug_assertions), inline(always))]
-    // Not forced inline in debug builds, whose inlined temporaries would overflow the stack.
-    #[cfg_attr(debug_assertions, inline(never))]
+    ///
+    /// The evaluation itself is compiled once per instruction set and coordinate count
+    /// ([`rhs3`], [`rhs4`]) and called, not inlined, from the integrator's call sites.
+    #[inline(always)]
     pub(crate) fn rhs<const OBS: bool, const N: usize, const D: usize>(
         &self,
         t: F,
         y: &[F; D],
         obs: &mut Obs,
+    ) -> ([F; D], [bool; W]) {
+        let obs = if OBS { Some(obs) } else { None };
+        let mut dy = [F::zero(); D];
+        let singular = if N == 3 {
+            let (d, s) = rhs3(self, t, same_len(y), obs);
+            dy.copy_from_slice(&d);
+            s
+        } else {
+            let (d, s) = rhs4(self, t, same_len(y), obs);
+            dy.copy_from_slice(&d);
+            s
+        };
+        (dy, singular)
+    }
+
+    /// The body of [`LaneModel::rhs`]; `obs`, when given, receives what the statistics read.
+    #[inline(always)]
+    fn rhs_body<const N: usize, const D: usize>(
+        &self,
+        t: F,
+        y: &[F; D],
+        obs: Option<&mut Obs>,
     ) -> ([F; D], [bool; W]) {
         let qd: [F; N] = std::array::from_fn(|i| y[N + i]);
         let mut base = self.pose(t);
@@ -160,11 +183,33 @@ impl LaneModel {
         let (m, f) = eq::mass_forcing(&self.par, &fr, self.any_inertia, &qd, &loads);
         let s = eq::solve(&m, &f);
         let singular: [bool; W] = std::array::from_fn(|j| s.singular(j).is_some());
-        if OBS {
+        if let Some(obs) = obs {
             *obs = eq::observe(&self.par, &fr, self.any_inertia, &s.qdd, true);
         }
         let dy = std::array::from_fn(|i| if i < N { qd[i] } else { s.qdd[i - N] });
         (dy, singular)
+    }
+}
+
+/// `y` as an array of the length it has (`D == 2 N` is known only after monomorphisation).
+#[inline(always)]
+fn same_len<const A: usize, const B: usize>(y: &[F; A]) -> &[F; B] {
+    y.as_slice()
+        .try_into()
+        .expect("the lane state holds 2 N entries")
+}
+
+crate::lane_dispatch! {
+    /// [`LaneModel::rhs`] for three coordinates, one copy per instruction set.
+    fn rhs3(m: &LaneModel, t: F, y: &[F; 6], obs: Option<&mut Obs>) -> ([F; 6], [bool; W]) {
+        m.rhs_body::<3, 6>(t, y, obs)
+    }
+}
+
+crate::lane_dispatch! {
+    /// [`LaneModel::rhs`] for four coordinates (the force-driven base's slide x).
+    fn rhs4(m: &LaneModel, t: F, y: &[F; 8], obs: Option<&mut Obs>) -> ([F; 8], [bool; W]) {
+        m.rhs_body::<4, 8>(t, y, obs)
     }
 }
 
