@@ -1,5 +1,6 @@
 """Monte Carlo batches: reproducibility (threads, ranges, a Dask cluster), interruption, failure
-isolation, statistics against numpy recomputations, tables and files, config errors."""
+isolation, statistics against numpy recomputations, what each statistic means and its units,
+tables and files, config errors."""
 
 from __future__ import annotations
 
@@ -146,10 +147,83 @@ def test_statistics_match_numpy_recomputation_from_trajectories():
         rms = np.sqrt(np.sum(0.5 * (w2[1:] + w2[:-1]) * np.diff(te)) / (te[-1] - te[0]))
         np.testing.assert_allclose(r["camera_rate_rms"][i], rms, rtol=1e-12)
         np.testing.assert_allclose(r["q0_phi"][i], q[0, 1])
+        jit = _jitter(te, d)
+        np.testing.assert_allclose(r["camera_jitter_max"][i], jit.max(), rtol=1e-9, atol=1e-12)
+        jrms = np.sqrt(np.sum(0.5 * (jit[1:] ** 2 + jit[:-1] ** 2) * np.diff(te)) / te[-1])
+        np.testing.assert_allclose(r["camera_jitter_rms"][i], jrms, rtol=1e-9, atol=1e-12)
     # Statistics at the accepted steps see the same motion (peaks within a few per cent).
     s = mc.monte_carlo(g.GimbalParams(), 3, seed=2, t_end=1.0)
     np.testing.assert_allclose(s["f_cam_peak"], r["f_cam_peak"], rtol=0.03)
     np.testing.assert_array_equal(s["nfev"], r["nfev"])
+
+
+def _jitter(t, d, tau=0.5):
+    """The angle between d(t) and its first-order low-passed drift (time constant tau), the
+    drift updated once per interval as the core does."""
+    slow = d[0].copy()
+    out = np.zeros(len(t))
+    for k in range(1, len(t)):
+        h = t[k] - t[k - 1]
+        slow += h / (h + tau) * (d[k] - slow)
+        slow /= np.linalg.norm(slow)
+        out[k] = np.arctan2(np.linalg.norm(np.cross(d[k], slow)), d[k] @ slow)
+    return out
+
+
+def _tilting_hand(t_end, pitch):
+    """A recorded hand motion: the handle pitches by ``pitch(t)`` (rad), nothing else."""
+    t = np.linspace(0.0, t_end, 401)
+    rows = np.zeros((t.size, 7))
+    rows[:, 0], rows[:, 5] = t, pitch(t)
+    return mc.DisturbanceModel(components=(), recorded=mc.recorded_motion(rows))
+
+
+def test_jitter_leaves_out_the_slow_drift():
+    # The handle tilts slowly by 20 degrees, and the lens with it: the direction changes by
+    # about as much, but there is next to no shake in it. A quick 2 degree shake of the same
+    # handle is all jitter.
+    params = g.GimbalParams.balanced(damping=[0.05] * 3)
+    kw = {"t_end": 8.0, "seed": 5}
+    slow = mc.monte_carlo(
+        params,
+        1,
+        disturbance=_tilting_hand(8.0, lambda t: np.radians(10) * (1 - np.cos(np.pi * t / 8))),
+        **kw,
+    )
+    shake = mc.monte_carlo(
+        params,
+        1,
+        disturbance=_tilting_hand(8.0, lambda t: np.radians(2) * np.sin(2 * np.pi * 3 * t)),
+        **kw,
+    )
+    assert slow.ok.all() and shake.ok.all()
+    assert slow["camera_deviation_max"][0] > np.radians(15.0)
+    assert slow["camera_jitter_max"][0] < 0.15 * slow["camera_deviation_max"][0]
+    assert shake["camera_jitter_max"][0] > 0.5 * shake["camera_deviation_max"][0]
+    for r in (slow, shake):
+        assert 0 < r["camera_jitter_rms"][0] <= r["camera_jitter_max"][0]
+
+
+def test_every_statistic_says_what_it_measures_and_its_units():
+    assert set(mc.METRICS) == set(g._core.MC_STAT_NAMES) | {"rotation_transmission"}
+    assert mc.HEADLINE[0] == "camera_jitter_rms" and set(mc.HEADLINE) <= set(mc.METRICS)
+    for m in mc.METRICS.values():
+        assert m.means and m.label
+        if m.unit in ("rad", "rad/s"):
+            assert m.shown == m.unit.replace("rad", "deg") and m.factor == 180.0 / np.pi
+        else:
+            assert m.factor == 1.0
+    table = mc.metrics_markdown(["camera_jitter_rms", "f_cam_peak"])
+    assert "| `camera_jitter_rms` | deg (rad) |" in table and "| `f_cam_peak` | N |" in table
+    r = mc.monte_carlo(BAL, 3, **SHORT)
+    np.testing.assert_allclose(
+        r["rotation_transmission"], r["camera_rotation_max"] / r["handle_rotation_max"]
+    )
+    si, shown = r.summary(), r.summary(shown=True)
+    assert list(si) == [c for c in mc.METRICS if c in r.columns]
+    for c in ("camera_jitter_rms", "camera_rate_rms", "excursion_phi"):
+        assert shown[c]["p50"] == pytest.approx(np.degrees(si[c]["p50"]), rel=1e-12)
+    assert shown["f_cam_peak"] == si["f_cam_peak"]
 
 
 def test_default_start_is_the_equilibrium_and_no_shake_means_no_motion():
@@ -157,6 +231,7 @@ def test_default_start_is_the_equilibrium_and_no_shake_means_no_motion():
     q = equilibrium(g.GimbalParams())
     np.testing.assert_allclose(r["q0_phi"], q[1], atol=1e-9)
     assert np.all(r["camera_deviation_max"] < 1e-8)
+    assert np.all(r["camera_jitter_max"] < 1e-8)
 
 
 def test_given_states_batch_and_release_conserves_energy():
@@ -176,6 +251,11 @@ def test_tables_parquet_and_pandas(tmp_path):
     p = r.save_parquet(tmp_path / "r.parquet")
     back = mc.load_parquet(p)
     _same(r, back)
+    import pyarrow.parquet as pq
+
+    schema = pq.read_schema(p)
+    assert schema.field("camera_jitter_rms").metadata == {b"unit": b"rad"}
+    assert schema.field("f_cam_peak").metadata == {b"unit": b"N"}
     assert back.meta["seed"] == 7 and back.meta["vary"]["damping[1]"]["dist"] == "uniform"
     df = r.to_pandas()
     assert list(df.columns) == list(r.columns) and len(df) == 4
@@ -265,7 +345,14 @@ def test_shipped_study_runs_from_the_command_line(tmp_path):
     from gimbal_rs import cli
 
     cfg = montecarlo_cli.load_config("mc_balanced_vs_unbalanced")
-    assert [d.label for d in cfg.designs] == ["balanced", "unbalanced"]
+    labels = ["balanced", "nose-heavy 15 mm", "point masses (report)"]
+    assert [d.label for d in cfg.designs] == labels
+    # The balanced and the nose-heavy design are the same bodies; only the camera moves.
+    bal, nose, pm = cfg.designs
+    assert bal.params == nose.params and bal.params.to_dict() != pm.params.to_dict()
+    assert bal.vary["camera_offset[0]"].args == (0.0, 0.002)
+    assert nose.vary["camera_offset[0]"].args == (0.015, 0.002)
+    assert np.all(np.asarray(pm.params.Ic) == 0)
     out = tmp_path / "mc"
     code = cli.main(
         ["montecarlo", "mc_balanced_vs_unbalanced", "--n", "3", "--out", str(out), "-q"]
@@ -273,9 +360,19 @@ def test_shipped_study_runs_from_the_command_line(tmp_path):
     assert code == 0
     assert {p.name for p in out.iterdir()} >= {
         "balanced.parquet",
-        "unbalanced.parquet",
+        "nose-heavy_15_mm.parquet",
+        "point_masses__report_.parquet",
         "comparison.png",
         "summary.md",
     }
+    text = (out / "summary.md").read_text()
+    head = next(line for line in text.splitlines() if line.startswith("| design"))
+    assert "camera jitter, RMS (deg)" in head and "rad" not in head
+    # The table shows degrees: the balanced design's median jitter, read back from its file.
+    row = next(line for line in text.splitlines() if line.startswith("| balanced |"))
+    p50 = float(row.split("|")[3].split("/")[1])
+    bal = mc.load_parquet(out / "balanced.parquet")
+    assert p50 == pytest.approx(np.degrees(np.median(bal["camera_jitter_rms"])), rel=1e-3)
+    assert "low-pass of time constant 0.5 s" in text
     assert len(mc.load_parquet(out / "balanced.parquet")) == 3
     assert cli.main(["montecarlo", "no_such_study", "-q"]) == 1
