@@ -4,6 +4,7 @@ tables and files, config errors."""
 
 from __future__ import annotations
 
+import re
 import threading
 
 import numpy as np
@@ -215,6 +216,10 @@ def test_every_statistic_says_what_it_measures_and_its_units():
             assert m.factor == 1.0
     table = mc.metrics_markdown(["camera_jitter_rms", "f_cam_peak"])
     assert "| `camera_jitter_rms` | deg (rad) |" in table and "| `f_cam_peak` | N |" in table
+    # Three cells in every row: a bar in a text (|sin phi|) is escaped, labels have none.
+    for line in mc.metrics_markdown().splitlines():
+        assert len(re.findall(r"(?<!\\)\|", line)) == 4, line
+    assert not any("|" in m.label for m in mc.METRICS.values())
     r = mc.monte_carlo(BAL, 3, **SHORT)
     np.testing.assert_allclose(
         r["rotation_transmission"], r["camera_rotation_max"] / r["handle_rotation_max"]

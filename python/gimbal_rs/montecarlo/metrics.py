@@ -120,7 +120,7 @@ _LIST = (
         "1",
         "–",
         1.0,
-        "smallest lock index |sin φ|",
+        "smallest lock index",
         "The smallest |sin phi| over the run: 0 at gimbal lock (motor 1's and motor 3's axes "
         "parallel).",
     ),
@@ -156,5 +156,6 @@ def metrics_markdown(names: Iterable[str] | None = None) -> str:
     for n in METRICS if names is None else names:
         m = METRICS[n]
         unit = m.shown if m.shown == m.unit else f"{m.shown} ({m.unit})"
-        rows.append(f"| `{m.name}` | {unit} | {m.means} |")
+        means = m.means.replace("|", "\\|")  # a bar would end the table's cell
+        rows.append(f"| `{m.name}` | {unit} | {means} |")
     return "\n".join(rows)
