@@ -190,6 +190,13 @@ def test_base_motion_shows_the_channels_that_move_read_from_the_result(runs: lis
     np.testing.assert_allclose(ch[:, [1, 2, 4]], 0.0, atol=1e-12)
     push = runs[3][1]
     np.testing.assert_allclose(plot._base_channels(push)[:, 0], push.coordinate("x"), atol=1e-15)
+    # A free slide that nobody pushes: its motion, and no panel of zero force.
+    slide = ForceDrivenBase(theta=profiles.sine(0.2, 1.0))
+    free = gimbal_rs.simulate(GimbalParams.balanced(), [0.0, 0.7, 0.5, 0.0], [0.0] * 4,
+                              (0.0, 1.0), base=slide, t_eval=T)  # fmt: skip
+    fig = plot.base_motion(free)
+    assert fig is not None
+    assert [ax.get_ylabel() for ax in fig.axes] == ["base px (mm)", "base pitch θ (deg)"]
 
 
 @pytest.mark.parametrize("which", [1, 3])

@@ -245,7 +245,7 @@ def energy(runs: Runs, *, title: str | None = None) -> Figure:
         ylabel, what = "E − E(0), drift (J)", "energy: integrator drift of E = T + V, and T"
     elif kinds == {False}:
         ylabel = "E − E(0), work done (J)"
-        what = "energy: change of E = T + V (work done by the base and the damping), and T"
+        what = "energy: change of E = T + V (the work done on the gimbal), and T"
     else:
         ylabel = "E − E(0) (J)"
         what = (
@@ -309,8 +309,8 @@ def _base_channels(res: Any) -> FloatArray:
 
 def base_motion(runs: Runs, *, title: str | None = None) -> Figure | None:
     """The base's motion: the channels among px, py, pz (mm) and roll, pitch, yaw (deg) that
-    move in some run, plus the driving force (N) in the force-driven mode. None when nothing
-    moves (every base fixed or still)."""
+    move in some run, plus the driving force (N) when a force-driven base is pushed. None when
+    nothing moves (every base fixed or still)."""
     named = _named(runs)
     chans = {lab: _base_channels(r) for lab, r in named}
     moving = [
@@ -318,7 +318,12 @@ def base_motion(runs: Runs, *, title: str | None = None) -> Figure | None:
         for j in range(len(_BASE_CHANNELS))
         if any(np.ptp(c[:, j]) > _STILL for c in chans.values() if len(c))
     ]
-    forced = [(lab, r) for lab, r in named if getattr(r.base, "kind", "") == "force"]
+    forces = {
+        lab: np.asarray(r.base.force(r.t), dtype=np.float64)
+        for lab, r in named
+        if getattr(r.base, "kind", "") == "force"
+    }
+    forced = any(np.any(f != 0) for f in forces.values())
     nrows = len(moving) + (1 if forced else 0)
     if nrows == 0:
         return None
@@ -328,9 +333,8 @@ def base_motion(runs: Runs, *, title: str | None = None) -> Figure | None:
         for row, j in enumerate(moving):
             k = _BASE_CHANNELS[j][2]
             axes[row, 0].plot(res.t, k * c[:, j], color=color, lw=1.1, label=label or None)
-        if forced and getattr(res.base, "kind", "") == "force":
-            f = np.asarray(res.base.force(res.t), dtype=np.float64)
-            axes[-1, 0].plot(res.t, f, color=color, lw=1.1, label=label or None)
+        if forced and label in forces:
+            axes[-1, 0].plot(res.t, forces[label], color=color, lw=1.1, label=label or None)
     for row, j in enumerate(moving):
         axes[row, 0].set_ylabel(_BASE_CHANNELS[j][1])
     if forced:
