@@ -243,9 +243,10 @@ def test_frame_durations_spread_the_rounding() -> None:
     assert plot._frame_durations(3, 25.0) == [40, 40, 40]
 
 
-def test_animation_says_its_pace_and_refuses_bad_rates(runs: list, tmp_path: Path) -> None:
+@pytest.mark.parametrize("fps", [120.0, 0.0, -3.0, "fast"])
+def test_animation_refuses_bad_frame_rates(runs: list, fps: object, tmp_path: Path) -> None:
     with pytest.raises(InvalidParameterError, match="fps"):
-        plot.animate(runs[0][1], tmp_path / "a.gif", frames=4, fps=120.0, mp4=False)
+        plot.animate(runs[0][1], tmp_path / "a.gif", frames=4, fps=fps, mp4=False)  # type: ignore[arg-type]
 
 
 def test_mp4_needs_ffmpeg(runs: list, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

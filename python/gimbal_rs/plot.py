@@ -739,7 +739,7 @@ def animate(
     idx = _indices(t, np.linspace(lo, hi, frames).tolist())
     if fps is None:
         fps = min(25.0, max(4.0, (frames - 1) / max(hi - lo, 1e-9)))
-    if not 0 < fps <= 50:
+    if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not 0 < fps <= 50:
         raise InvalidParameterError(f"fps = {fps!r}: expected a frame rate in (0, 50] per second")
     speed = fps * (hi - lo) / (frames - 1)
     exe = ffmpeg_executable() if mp4 is not False else None
