@@ -56,7 +56,7 @@ FloatArray = NDArray[np.float64]
 
 
 #: Deepest nesting of sums and scalings (the root is level 1), the same limit as the core's.
-MAX_DEPTH: int = getattr(_core, "PROFILE_MAX_DEPTH", 64)
+MAX_DEPTH: int = _core.PROFILE_MAX_DEPTH
 
 
 def _num(owner: str, name: str, v: object) -> float:
