@@ -35,7 +35,6 @@ use random::{Dist, Stream};
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, AtomicUsize};
 
-
 pub use statistics::{JITTER_TAU, NSTAT, STAT_NAMES};
 
 /// Columns of a recorded trajectory, per output time.

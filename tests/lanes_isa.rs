@@ -80,7 +80,16 @@ fn mixed_samples() -> Vec<SampleInput> {
 fn assert_same_as_simulate(s: &SampleInput, r: &SampleResult, job: &Job) {
     assert_eq!(r.status, 0, "{}", r.message);
     let te = job.t_eval.as_deref().unwrap();
-    let tr = simulate(&s.model, &s.q0, &s.qd0, job.t_span, Some(te), &job.opts, None).unwrap();
+    let tr = simulate(
+        &s.model,
+        &s.q0,
+        &s.qd0,
+        job.t_span,
+        Some(te),
+        &job.opts,
+        None,
+    )
+    .unwrap();
     assert_eq!(r.solver, tr.stats, "sample {}: step counts", r.index);
     assert_eq!(r.t_final, tr.t_final);
     let n = s.model.ncoords();

@@ -313,6 +313,10 @@ fn a_slow_yaw_drift_is_deviation_not_jitter() {
     }
     for k in [rms, max] {
         let (x, y) = (lanes.stats[k], scalar.stats[k]);
-        assert!((x - y).abs() <= 1e-9 * y, "{}: lanes {x} vs scalar {y}", STAT_NAMES[k]);
+        assert!(
+            (x - y).abs() <= 1e-9 * y,
+            "{}: lanes {x} vs scalar {y}",
+            STAT_NAMES[k]
+        );
     }
 }

@@ -289,7 +289,11 @@ pub fn mass_forcing<T: Real, const N: usize>(
         let wb = to_body(c, &fr.w[b]);
         let iwb = apply(ii, &wb);
         let load = apply(ii, &to_body(c, &fr.alpha0[b])) + wb.cross(&iwb);
-        let ub = [to_body(c, &fr.u[0]), to_body(c, &fr.u[1]), to_body(c, &fr.u[2])];
+        let ub = [
+            to_body(c, &fr.u[0]),
+            to_body(c, &fr.u[1]),
+            to_body(c, &fr.u[2]),
+        ];
         // Frame A turns with joint 0, B with joints 0-1, C with joints 0-2.
         for i in 0..=b {
             f[i] -= ub[i].dot(&load);

@@ -60,10 +60,7 @@ impl LaneModel {
             _ => Profile::Constant(0.0),
         };
         self.force.load(j, &force);
-        self.has_torque[j] = model
-            .torques
-            .iter()
-            .any(|p| *p != Profile::Constant(0.0));
+        self.has_torque[j] = model.torques.iter().any(|p| *p != Profile::Constant(0.0));
         self.moving[j] = !model.base.is_stationary();
         // The pose of a still base, by the same arithmetic as a moving one (it is constant).
         let pose = eq::six_dof(

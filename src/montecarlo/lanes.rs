@@ -341,14 +341,8 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
         let q = [self.y[0], self.y[1], self.y[2]];
         self.stat.start(&mask, self.t, &q, &obs);
         if job.stats_at == StatsAt::Steps {
-            self.stat.push(
-                &mask,
-                self.t,
-                &q,
-                &obs,
-                &self.energy,
-                self.model.moving(),
-            );
+            self.stat
+                .push(&mask, self.t, &q, &obs, &self.energy, self.model.moving());
         }
         let te: &[f64] = job.t_eval.as_deref().unwrap_or(&[]);
         for j in 0..W {
