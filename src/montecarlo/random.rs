@@ -452,7 +452,8 @@ mod tests {
             for _ in 0..2_000 {
                 let x = d.sample(&mut s);
                 assert!(x >= v[2] && x <= v[3], "{v:?}: {x}");
-                assert!((x - near).abs() <= 1e-6 * near.abs() + 0.1, "{v:?}: {x}");
+                // Beyond a far edge a the excess is about exponential with mean sd / a.
+                assert!((x - near).abs() <= 1e-6 * near.abs() + 0.5, "{v:?}: {x}");
             }
         }
         // Far-tail moments: mean of Z | Z > a is about a + 1/a for large a.
