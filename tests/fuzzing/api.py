@@ -257,7 +257,8 @@ def monte_carlo_call(draw: st.DrawFn) -> str:
                                        st.sampled_from(['"equilibrium"', '"given"', '"x"']),
                                        distribution))),
         draw(_opt("rtol", maybe_number)),
-        draw(_opt("max_steps", st.sampled_from(["2000", "0", "2**64"]))),
+        # Always a step budget: a huge t_end must not make one call run for seconds.
+        ", max_steps=" + draw(st.sampled_from(["3000", "3000", "3000", "0", "2**64"])),
     ])  # fmt: skip
     return f"g.monte_carlo({draw(params())}, {n}, t_end={t_end}{opts})"
 
