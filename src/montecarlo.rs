@@ -584,8 +584,8 @@ mod tests {
         let lock = (0..n)
             .map(|k| tr.lock_index[k])
             .fold(f64::INFINITY, f64::min);
-        // The lanes and `simulate` differ in the last bits (their sines differ by an ulp).
-        assert!((lock - r.stats[9]).abs() < 1e-11);
+        // One kernel: the lanes read the lock index `simulate` reports, to the bit.
+        assert_eq!(lock, r.stats[9]);
         assert_eq!(r.solver, tr.stats);
     }
 

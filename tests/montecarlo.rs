@@ -143,10 +143,8 @@ fn throughput() {
     }
 }
 
-/// The lanes and the scalar integrator solve the same equations with the same step-size
-/// control: on a damped hand shake (not chaotic over 2 s) their statistics agree to the
-/// integrator's tolerance, and their step counts agree but for rare accept/reject flips where
-/// an error estimate sits at 1 (their sines differ in the last bit).
+/// The lanes and the one-at-a-time engine are the same code over the same kernel: on a damped
+/// hand shake every sample's result is the same to the bit, whichever samples shared its lanes.
 #[test]
 fn lanes_agree_with_the_scalar_integrator() {
     let mut st = hand_shake_study(Params::balanced());
@@ -172,33 +170,14 @@ fn lanes_agree_with_the_scalar_integrator() {
         },
     )
     .unwrap();
-    let mut same_steps = 0;
     for (a, b) in lanes.iter().zip(&scalar) {
-        assert_eq!((a.index, a.status, &a.drawn), (b.index, b.status, &b.drawn));
         assert_eq!(a.status, 0, "{}", a.message);
-        for k in 0..a.stats.len() {
-            let (x, y) = (a.stats[k], b.stats[k]);
-            assert!(
-                (x - y).abs() <= 1e-5 * y.abs().max(1e-3),
-                "sample {} stat {k}: lanes {x} vs scalar {y}",
-                a.index
-            );
-        }
-        let (sa, sb) = (a.solver, b.solver);
-        assert!(
-            sa.n_accepted.abs_diff(sb.n_accepted) <= 2,
-            "{sa:?} vs {sb:?}"
-        );
-        same_steps += usize::from(sa == sb);
+        assert_eq!(a, b, "sample {}", a.index);
     }
-    assert!(
-        same_steps * 10 >= n * 9,
-        "only {same_steps} of {n} with equal step counts"
-    );
 }
 
-/// A fixed-base release (the lanes' still-base path) and a sample the lanes do not cover
-/// (force-driven base) side by side in one batch.
+/// Fixed-base releases (the lanes' still-base path) and a force-driven base (four coordinates,
+/// its own engine) side by side in one batch.
 #[test]
 fn releases_and_uncovered_models_in_one_batch() {
     let release = |q0: [f64; 3]| SampleInput {
@@ -236,7 +215,10 @@ fn releases_and_uncovered_models_in_one_batch() {
         },
     )
     .unwrap();
-    assert_eq!(a[4], b[4], "the uncovered model runs scalar either way");
+    assert_eq!(
+        a[4], b[4],
+        "the force-driven sample is the same alone or in lanes"
+    );
     for (x, y) in a.iter().zip(&b) {
         assert_eq!(x.status, 0, "{}", x.message);
         for k in 0..x.stats.len() {
@@ -311,12 +293,5 @@ fn a_slow_yaw_drift_is_deviation_not_jitter() {
         assert!(r.stats[max] < 0.1 * r.stats[dev]);
         assert!(r.stats[rms] > 0.5 * lag && r.stats[rms] <= r.stats[max]);
     }
-    for k in [rms, max] {
-        let (x, y) = (lanes.stats[k], scalar.stats[k]);
-        assert!(
-            (x - y).abs() <= 1e-9 * y,
-            "{}: lanes {x} vs scalar {y}",
-            STAT_NAMES[k]
-        );
-    }
+    assert_eq!(lanes, scalar);
 }

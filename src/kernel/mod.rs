@@ -139,7 +139,7 @@ impl Real for F {
     }
     #[inline(always)]
     fn atan2(self, x: Self) -> Self {
-        self.zip(x, f64::atan2)
+        atan2_lanes(self, x)
     }
     #[inline(always)]
     fn gt_max(self, o: Self) -> Self {
@@ -149,6 +149,13 @@ impl Real for F {
     fn lt_min(self, o: Self) -> Self {
         F::lt_min(self, o)
     }
+}
+
+/// libm's atan2 lane by lane, in a function of its own: called from vector code, one call
+/// saves and restores the vector registers once instead of once per lane.
+#[inline(never)]
+fn atan2_lanes(y: F, x: F) -> F {
+    y.zip(x, f64::atan2)
 }
 
 /// The angle between two vectors, `atan2(|a x b|, a . b)` (accurate near zero and near pi).

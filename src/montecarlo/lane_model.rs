@@ -9,7 +9,7 @@
 use crate::base::BaseMode;
 use crate::kernel::equations::{self as eq, Loads, Par, Pose};
 use crate::kernel::motion::Motion;
-use crate::kernel::Vec3;
+use crate::kernel::{Real, Vec3};
 use crate::model::{base_channels, Model};
 use crate::profile::Profile;
 use crate::simd::{F, W};
@@ -179,7 +179,14 @@ impl LaneModel {
         };
         let (m, f) = eq::mass_forcing(&self.par, &fr, self.any_inertia, &qd, &loads);
         let s = eq::solve(&m, &f);
-        let singular: [bool; W] = std::array::from_fn(|j| s.singular(j).is_some());
+        // A lane whose M or f is not finite (a state too large for double precision) is not
+        // singular: its NaN derivative makes the step controller reject the trial, as
+        // `simulate` does (`Model::accel` reports it as non-finite, not singular).
+        let finite = |j: usize| {
+            m.iter().flatten().all(|x| x.lane(j).is_finite())
+                && f.iter().all(|x| x.lane(j).is_finite())
+        };
+        let singular: [bool; W] = std::array::from_fn(|j| s.singular(j).is_some() && finite(j));
         if let Some(obs) = obs {
             *obs = eq::observe(&self.par, &fr, self.any_inertia, &s.qdd, true);
         }
