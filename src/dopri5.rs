@@ -233,7 +233,7 @@ impl StepControl {
     }
 
     /// Begin a step at `t` (moving in `direction`).
-    #[inline]
+    #[inline(always)]
     pub(crate) fn begin(&mut self, t: f64, direction: f64, max_step: f64) {
         let next = if direction > 0.0 {
             t.next_up()
@@ -253,7 +253,7 @@ impl StepControl {
     }
 
     /// The failure at `t` once the step can shrink no more.
-    #[inline]
+    #[inline(always)]
     pub(crate) fn stalled(&self, t: f64) -> Option<Status> {
         if self.h_abs < self.min_step {
             Some(if self.last_nonfinite {
@@ -267,7 +267,7 @@ impl StepControl {
     }
 
     /// The trial step from `t` towards `t_bound`: its end and signed length.
-    #[inline]
+    #[inline(always)]
     pub(crate) fn trial(&mut self, t: f64, direction: f64, t_bound: f64) -> (f64, f64) {
         let mut t_new = t + self.h_abs * direction;
         if direction * (t_new - t_bound) > 0.0 {
@@ -280,7 +280,7 @@ impl StepControl {
 
     /// Accept (true) or reject the trial by its error norm, and size the next trial. NaN norms
     /// (a non-finite trial state) are rejected with the smallest factor.
-    #[inline]
+    #[inline(always)]
     pub(crate) fn judge(&mut self, error_norm: f64) -> bool {
         if error_norm < 1.0 {
             let mut factor = if error_norm == 0.0 {

@@ -328,12 +328,16 @@ pub struct Solved<T, const N: usize> {
 impl<T: Real, const N: usize> Solved<T, N> {
     /// Lane `j`'s first coordinate whose pivot is lost to rounding (or not finite), with the
     /// pivot: there M is (numerically) singular.
-    #[inline]
+    #[inline(always)]
     pub fn singular(&self, j: usize) -> Option<(usize, f64)> {
         let tol = SINGULAR_RTOL * self.dmax.lane(j);
-        (0..N)
-            .map(|i| (i, self.pivot[i].lane(j)))
-            .find(|(_, p)| !(*p > tol))
+        for i in 0..N {
+            let p = self.pivot[i].lane(j);
+            if !(p > tol) {
+                return Some((i, p));
+            }
+        }
+        None
     }
 }
 
