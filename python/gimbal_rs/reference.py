@@ -23,8 +23,9 @@ plain-Python (``math``) functions with common-subexpression elimination and cach
 (``functools.lru_cache``) and on disk (the generated source, under ``$GIMBAL_RS_REFERENCE_CACHE``
 or ``~/.cache/gimbal_rs/reference``; set the variable to ``0`` or ``off`` to disable), keyed by
 this file's contents and the sympy version. It shares no code with the Rust core: the only common
-code is ``gimbal_rs.profiles`` (``Profile.derivatives`` in numpy) to evaluate base-motion and
-force profiles, and the parameter and base-mode containers.
+code is ``gimbal_rs.profiles`` to evaluate base-motion and force profiles (evaluated by the core;
+checked against their closed forms in ``tests/test_api.py``), and the parameter and base-mode
+containers.
 
 It is slow (a Python call per evaluation) and meant for tests and cross-checks, not for studies.
 """

@@ -108,9 +108,20 @@ impl LaneModel {
     #[inline(always)]
     fn pose(&self, t: F) -> Pose<F> {
         if self.any_moving {
+            // Written out, not `array::from_fn`: its closure is a function of its own that LLVM
+            // may leave out of line, and out of line it loses the caller's vector instruction
+            // set (the hand's sines then ran on the portable baseline, a third of the time).
+            let ch = &self.channels;
             eq::six_dof(
                 self.par.h0,
-                &std::array::from_fn(|c| self.channels[c].eval(t)),
+                &[
+                    ch[0].eval(t),
+                    ch[1].eval(t),
+                    ch[2].eval(t),
+                    ch[3].eval(t),
+                    ch[4].eval(t),
+                    ch[5].eval(t),
+                ],
             )
         } else {
             self.still
@@ -167,7 +178,12 @@ impl LaneModel {
         );
         let loads = Loads {
             torque: if self.any_torque {
-                std::array::from_fn(|i| self.torques[i].value(t))
+                // Written out for the reason given in `pose`.
+                [
+                    self.torques[0].value(t),
+                    self.torques[1].value(t),
+                    self.torques[2].value(t),
+                ]
             } else {
                 [F::zero(); 3]
             },
@@ -186,7 +202,10 @@ impl LaneModel {
             m.iter().flatten().all(|x| x.lane(j).is_finite())
                 && f.iter().all(|x| x.lane(j).is_finite())
         };
-        let singular: [bool; W] = std::array::from_fn(|j| s.singular(j).is_some() && finite(j));
+        let mut singular = [false; W];
+        for (j, sj) in singular.iter_mut().enumerate() {
+            *sj = s.singular(j).is_some() && finite(j);
+        }
         if let Some(obs) = obs {
             *obs = eq::observe(&self.par, &fr, self.any_inertia, &s.qdd, true);
         }
