@@ -514,13 +514,33 @@ mod tests {
             ),
             "{err}"
         );
-        let x4 = model.solve::<4>(
-            0.0,
-            &nalgebra::Matrix4::new(
-                2.0, 0.3, -0.1, 0.1, 0.3, 1.5, 0.2, 0.0, -0.1, 0.2, 0.8, 0.05, 0.1, 0.0, 0.05, 1.7,
-            ),
-            &nalgebra::Vector4::new(0.7, -1.1, 0.4, 0.2),
+        // The 4x4 LDL^T solve (the force-driven slide): the residual, not just success.
+        let m4 = nalgebra::Matrix4::new(
+            2.0, 0.3, -0.1, 0.1, 0.3, 1.5, 0.2, 0.0, -0.1, 0.2, 0.8, 0.05, 0.1, 0.0, 0.05, 1.7,
         );
-        assert!(x4.is_ok());
+        let f4 = nalgebra::Vector4::new(0.7, -1.1, 0.4, 0.2);
+        let x4 = model.solve::<4>(0.0, &m4, &f4).unwrap();
+        assert!(
+            (m4 * x4 - f4).norm() < 1e-14,
+            "residual {}",
+            (m4 * x4 - f4).norm()
+        );
+        // Singular along x: the slide's row a combination of the joints' rows.
+        let mut s4 = m4;
+        let r: nalgebra::Vector4<f64> = s4.column(0) * 0.5 - s4.column(2) * 0.25;
+        s4.set_column(3, &r);
+        s4.set_row(3, &r.transpose());
+        s4[(3, 3)] = 0.5 * r[0] - 0.25 * r[2];
+        let err = model.solve::<4>(0.0, &s4, &f4).unwrap_err();
+        assert!(
+            matches!(
+                err,
+                CoreError::SingularMassMatrix {
+                    coordinate: "x",
+                    ..
+                }
+            ),
+            "{err}"
+        );
     }
 }
