@@ -250,7 +250,7 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
             t: F::zero(),
             y: [F::zero(); D],
             f: [F::zero(); D],
-            stat: Stat::new(),
+            stat: Stat::default(),
             rtol: opts.rtol.max(MIN_RTOL),
             atol,
             done: Vec::new(),

@@ -49,8 +49,8 @@ pub(crate) fn jitter_step<T: Real>(slow: &mut [T; 3], d: &[T; 3], h: T) -> T {
     angle_between(d, slow)
 }
 
-/// Running statistics of one sample per lane.
-#[derive(Clone, Copy)]
+/// Running statistics of one sample per lane; `default()` is all zeros.
+#[derive(Clone, Copy, Default)]
 pub(crate) struct Stat<T> {
     t_first: T,
     t_prev: T,
@@ -86,33 +86,6 @@ fn rotation_sc<T: Real>(r: &[Vec3<T>; 3], r0: &[Vec3<T>; 3]) -> (T, T) {
 }
 
 impl<T: Real> Stat<T> {
-    pub(crate) fn new() -> Self {
-        let z = T::splat(0.0);
-        let v = Vec3::zero();
-        Stat {
-            t_first: z,
-            t_prev: z,
-            wc2_prev: z,
-            wh2_prev: z,
-            int_wc2: z,
-            int_wh2: z,
-            slow: [z; 3],
-            j2_prev: z,
-            int_j2: z,
-            jitter: z,
-            d0: v,
-            r_c0: [v; 3],
-            r_h0: [v; 3],
-            q0: [z; 3],
-            e0: z,
-            best: [(z, z, z); 3],
-            f_cam: z,
-            excursion: [z; 3],
-            lock: z,
-            energy: z,
-        }
-    }
-
     /// Start the lanes in `mask` at the observation `o` of angles `q` at time `t`.
     #[inline(always)]
     pub(crate) fn start(&mut self, mask: &[bool], t: T, q: &[T; 3], o: &Obs<T>) {
@@ -129,7 +102,7 @@ impl<T: Real> Stat<T> {
             e0: o.energy,
             best: [(T::splat(f64::INFINITY), z, T::splat(1.0)); 3],
             lock: T::splat(f64::INFINITY),
-            ..Stat::new()
+            ..Stat::default()
         };
         self.take(mask, &s);
     }
@@ -275,7 +248,7 @@ impl Acc {
     pub(crate) fn new() -> Self {
         Acc {
             started: false,
-            s: Stat::new(),
+            s: Stat::default(),
         }
     }
 
