@@ -436,24 +436,26 @@ impl Model {
         qd: &SVector<f64, N>,
     ) -> Result<SVector<f64, N>> {
         let (m, f) = self.eom(t, q, qd);
-        // A state or input too large for double precision is not a singular mass matrix.
+        let s = eq::solve(&m, &f);
+        let singular = s.singular(0);
+        if singular.is_none() && s.qdd.iter().all(|v| v.is_finite()) {
+            return Ok(SVector::<f64, N>::from(s.qdd));
+        }
+        // Only a failed solve looks further (the lanes do the same): a state or input too large
+        // for double precision is not a singular mass matrix.
         if m.iter().flatten().any(|v| !v.is_finite()) {
             return Err(CoreError::non_finite("the mass matrix M", t));
         }
         if f.iter().any(|v| !v.is_finite()) {
             return Err(CoreError::non_finite("the forcing f", t));
         }
-        let s = eq::solve(&m, &f);
-        if let Some((j, pivot)) = s.singular(0) {
+        if let Some((j, pivot)) = singular {
             let e = singular_error(j, t, pivot, s.dmax);
             // psi with inertia of its own but none independent of rho: the lock's coupling.
             let own = m[2][2] > SINGULAR_RTOL * s.dmax;
             return Err(if own { at_lock(e, q[1]) } else { e });
         }
-        if s.qdd.iter().any(|v| !v.is_finite()) {
-            return Err(CoreError::non_finite("the accelerations q''", t));
-        }
-        Ok(SVector::<f64, N>::from(s.qdd))
+        Err(CoreError::non_finite("the accelerations q''", t))
     }
 
     /// Derived outputs at one state; `qdd` must be the accelerations of that state.
