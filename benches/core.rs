@@ -8,7 +8,7 @@
 //! over 5 s at rtol = 1e-6, atol = 1e-9 with output every 0.1 s.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use gimbal_rs::simd::{self, Isa};
+use gimbal_rs::montecarlo::lanes::simd::{self, Isa};
 use gimbal_rs::{dopri5, simulate, simulate_with, BaseMode, Model, Params, SolverOptions};
 use nalgebra::SVector;
 use rayon::prelude::*;

@@ -12,13 +12,13 @@
 
 pub mod base;
 pub mod dopri5;
+pub mod equilibrium;
 pub mod error;
 pub mod kernel;
 pub mod model;
 pub mod montecarlo;
 pub mod params;
 pub mod profile;
-pub mod simd;
 pub mod simulate;
 
 #[cfg(feature = "python")]

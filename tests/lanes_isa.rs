@@ -4,11 +4,11 @@
 //! own test binary, because the instruction-set cap is process-wide.
 
 use gimbal_rs::montecarlo::disturbance::Disturbance;
+use gimbal_rs::montecarlo::lanes::simd::{self, Isa};
 use gimbal_rs::montecarlo::{
     default_components, run_samples, run_study, Control, Initial, Job, SampleInput, StatsAt, Study,
 };
 use gimbal_rs::montecarlo::{SampleResult, NTRAJ};
-use gimbal_rs::simd::{self, Isa};
 use gimbal_rs::{simulate, BaseMode, Model, Params, Profile, SolverOptions};
 
 /// Samples on a fixed, a prescribed (hand-shake channels plus a ramp) and a force-driven base,

@@ -1,15 +1,16 @@
 //! docs/MODEL.md's arithmetic written once, over [`Real`]: `f64` for single runs and
-//! [`crate::simd::F`] for `W` Monte Carlo samples side by side. Only the IEEE operations both
-//! implement exactly rounded are used (never a fused multiply-add), and the one sine is fdlibm's
-//! kernel in [`crate::simd`], so a lane's numbers are those of the scalar path bit for bit.
+//! [`crate::montecarlo::lanes::simd::F`] for `W` Monte Carlo samples side by side. Only the
+//! IEEE operations both implement exactly rounded are used (never a fused multiply-add), and the
+//! one sine is fdlibm's kernel ([`sine`]), so a lane's numbers are those of the scalar path bit
+//! for bit.
 
 pub mod equations;
 pub mod motion;
+pub mod sine;
 mod vec3;
 
 pub use vec3::Vec3;
 
-use crate::simd::{self, F, W};
 use std::ops::{Add, AddAssign, Div, Mul, MulAssign, Neg, Sub, SubAssign};
 
 /// The arithmetic the kernel needs: a double, or a vector of doubles operated on lane by lane.
@@ -39,7 +40,7 @@ pub trait Real:
     fn select(self, mask: &[bool], a: Self) -> Self;
     fn sqrt(self) -> Self;
     fn abs(self) -> Self;
-    /// sin and cos by fdlibm's kernels ([`simd::sin_cos1`]).
+    /// sin and cos by fdlibm's kernels ([`sine::sin_cos1`]).
     fn sin_cos(self) -> (Self, Self);
     /// `atan2(self, x)` (libm's, lane by lane).
     fn atan2(self, x: Self) -> Self;
@@ -81,7 +82,7 @@ impl Real for f64 {
     }
     #[inline(always)]
     fn sin_cos(self) -> (Self, Self) {
-        simd::sin_cos1(self)
+        sine::sin_cos1(self)
     }
     #[inline(always)]
     fn atan2(self, x: Self) -> Self {
@@ -103,60 +104,6 @@ impl Real for f64 {
             o
         }
     }
-}
-
-impl Real for F {
-    const LANES: usize = W;
-    #[inline(always)]
-    fn splat(x: f64) -> Self {
-        F::splat(x)
-    }
-    #[inline(always)]
-    fn lane(self, j: usize) -> f64 {
-        self.0[j]
-    }
-    #[inline(always)]
-    fn set_lane(&mut self, j: usize, x: f64) {
-        self.0[j] = x;
-    }
-    #[inline(always)]
-    fn select(self, mask: &[bool], a: Self) -> Self {
-        let mut r = self;
-        let m: &[bool; W] = mask.try_into().expect("one mask entry per lane");
-        r.blend(m, a);
-        r
-    }
-    #[inline(always)]
-    fn sqrt(self) -> Self {
-        F::sqrt(self)
-    }
-    #[inline(always)]
-    fn abs(self) -> Self {
-        F::abs(self)
-    }
-    #[inline(always)]
-    fn sin_cos(self) -> (Self, Self) {
-        simd::sin_cos(self)
-    }
-    #[inline(always)]
-    fn atan2(self, x: Self) -> Self {
-        atan2_lanes(self, x)
-    }
-    #[inline(always)]
-    fn gt_max(self, o: Self) -> Self {
-        F::gt_max(self, o)
-    }
-    #[inline(always)]
-    fn lt_min(self, o: Self) -> Self {
-        F::lt_min(self, o)
-    }
-}
-
-/// libm's atan2 lane by lane, in a function of its own: called from vector code, one call
-/// saves and restores the vector registers once instead of once per lane.
-#[inline(never)]
-fn atan2_lanes(y: F, x: F) -> F {
-    y.zip(x, f64::atan2)
 }
 
 /// The angle between two vectors, `atan2(|a x b|, a . b)` (accurate near zero and near pi).

@@ -442,7 +442,7 @@ fn simulate<'py>(
 /// The instruction set the Monte Carlo lanes run on here: "avx512f", "avx2" or "portable".
 #[pyfunction]
 fn lane_isa() -> &'static str {
-    crate::simd::lane_isa()
+    crate::montecarlo::lanes::simd::lane_isa()
 }
 
 #[pymodule]

@@ -6,7 +6,7 @@ use super::{build_model, check_atol, extract_profile, panic_error, to_pyerr};
 use crate::dopri5::SolverOptions;
 use crate::error::CoreError;
 use crate::montecarlo::disturbance::{Component, Disturbance, Freq, Quantity};
-use crate::montecarlo::equilibrium::equilibrium as find_equilibrium;
+use crate::equilibrium::equilibrium as find_equilibrium;
 use crate::montecarlo::random::Dist;
 use crate::montecarlo::{
     run_indexed, run_study, Control, Initial, Job, SampleInput, SampleResult, StatsAt, Study,

@@ -1,18 +1,18 @@
 //! `W` gimbals at once, one per SIMD lane: the kernel's equations
-//! ([`crate::kernel::equations`]) evaluated over [`crate::simd::F`], each lane with its own
+//! ([`crate::kernel::equations`]) evaluated over [`super::simd::F`], each lane with its own
 //! parameters, hand motion, torques, time and state. Single runs ([`crate::model::Model`])
 //! evaluate the same equations over `f64`, so a lane's numbers are those of the scalar model.
 //!
 //! Every model is covered: the fixed, the prescribed (6-DOF) and the force-driven base (four
 //! coordinates, with the slide x), any joint torques, any inertia tensors.
 
+use super::simd::{F, W};
 use crate::base::BaseMode;
 use crate::kernel::equations::{self as eq, Loads, Par, Pose};
 use crate::kernel::motion::Motion;
 use crate::kernel::{Real, Vec3};
 use crate::model::{base_channels, Model};
 use crate::profile::Profile;
-use crate::simd::{F, W};
 
 pub(crate) type Obs = eq::Obs<F>;
 

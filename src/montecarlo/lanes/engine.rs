@@ -7,23 +7,24 @@
 //!
 //! A lane's arithmetic never mixes with another lane's, so sample `i`'s result depends only on
 //! its own inputs: not on which samples share the vector, the chunking, the thread count, or
-//! (no fused multiply-adds, see [`crate::simd`]) the instruction set.
+//! (no fused multiply-adds, see [`super::simd`]) the instruction set.
 //!
 //! Statistics at every step are accumulated across the lanes from the FSAL evaluation. Output
 //! times (`t_eval`: trajectories, statistics at output times) are served per lane from the
 //! step's dense output and the scalar model.
 
-use super::lane_model::{LaneModel, Obs};
-use super::statistics::{Acc, Stat};
-use super::{
-    code, observe, record_error, record_row, Job, SampleInput, SampleResult, StatsAt, NTRAJ,
-};
+use super::model::{LaneModel, Obs};
+use super::simd::{F, W};
 use crate::dopri5::{
     atol_of, attempt, initial_step, initial_trial, tableau, DenseStep, Stats, Status, StepControl,
     MIN_RTOL,
 };
 use crate::error::{CoreError, Result};
-use crate::simd::{F, W};
+use crate::montecarlo::batch::{
+    code, new_result, observe, panic_text, record_error, record_row, Job, SampleInput,
+    SampleResult, StatsAt, NTRAJ,
+};
+use crate::montecarlo::statistics::{Acc, Stat};
 use crate::simulate::validate_initial_state;
 use nalgebra::SVector;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -276,7 +277,7 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
             self.other.push((i, input));
             return false;
         }
-        let mut res = super::new_result(i, &input);
+        let mut res = new_result(i, &input);
         if let Err(e) = admissible(&input, self.job) {
             record_error(&mut res, e, self.job);
             self.finish_result(res);
@@ -648,7 +649,7 @@ fn admissible(s: &SampleInput, job: &Job) -> Result<()> {
 /// the three-coordinate samples first, then those of force-driven bases (four coordinates) in
 /// an engine of their own. Returns the results in index order; a panic marks the unfinished
 /// samples as internal errors and keeps the finished ones.
-pub(super) fn run_chunk<B>(
+pub(crate) fn run_chunk<B>(
     indices: std::ops::Range<usize>,
     build: &B,
     job: &Job,
@@ -685,7 +686,7 @@ where
         }
     }));
     if let Err(p) = outcome {
-        let what = super::panic_text(&p);
+        let what = panic_text(&p);
         let seen: std::collections::HashSet<usize> = done.iter().map(|r| r.index).collect();
         for i in all {
             if !seen.contains(&i) {

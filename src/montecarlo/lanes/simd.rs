@@ -7,13 +7,11 @@
 //! root are used (never a fused multiply-add), so every lane's result is bit for bit the same
 //! whichever instruction set runs it: a Monte Carlo sample does not depend on the machine.
 //!
-//! [`sin_cos`] is the vector sine and cosine the lanes need (glibc's is scalar): fdlibm's
-//! kernels after a three-part Cody-Waite reduction by pi/2, within about 1 ulp of the true
-//! value for |x| up to 1e6; larger arguments go to the scalar `f64::sin_cos`.
+//! [`sin_cos`] is the vector sine and cosine the lanes need (glibc's is scalar): the kernel's
+//! fdlibm sine ([`crate::kernel::sine`]) lane by lane.
 
-// fdlibm's constants are quoted as fdlibm prints them (k_sin.c, k_cos.c, e_rem_pio2.c).
-#![allow(clippy::excessive_precision)]
-
+use crate::kernel::sine::{reduced_sin_cos, SIN_COS_LIMIT};
+use crate::kernel::Real;
 use std::ops::{Add, AddAssign, Div, Mul, MulAssign, Neg, Sub, SubAssign};
 use std::sync::atomic::{AtomicU8, Ordering};
 
@@ -177,63 +175,61 @@ impl V {
     }
 }
 
-// fdlibm's split of pi/2: P1 and P2 carry 33 bits each, so n * P1 and n * P2 are exact for
-// |n| < 2^20; P3 is the rest.
-const PIO2_1: f64 = 1.570_796_326_734_125_614_17e+00;
-const PIO2_2: f64 = 6.077_100_506_303_965_976_60e-11;
-const PIO2_3: f64 = 2.022_266_248_795_950_631_54e-21;
-/// Arguments beyond this go to the scalar `f64::sin_cos` (the reduction above needs |n| < 2^20).
-pub const SIN_COS_LIMIT: f64 = 1.0e6;
-/// 1.5 * 2^52: adding and subtracting it rounds to the nearest integer (ties to even), and the
-/// sum's low mantissa bits hold that integer.
-const ROUND_MAGIC: f64 = 6_755_399_441_055_744.0;
-
-const S1: f64 = -1.666_666_666_666_663_243_48e-01;
-const S2: f64 = 8.333_333_333_322_489_461_24e-03;
-const S3: f64 = -1.984_126_982_985_794_931_34e-04;
-const S4: f64 = 2.755_731_370_707_006_767_89e-06;
-const S5: f64 = -2.505_076_025_340_686_341_95e-08;
-const S6: f64 = 1.589_690_995_211_550_102_21e-10;
-const C1: f64 = 4.166_666_666_666_660_190_37e-02;
-const C2: f64 = -1.388_888_888_887_410_957_49e-03;
-const C3: f64 = 2.480_158_728_947_672_941_78e-05;
-const C4: f64 = -2.755_731_435_139_066_330_35e-07;
-const C5: f64 = 2.087_572_321_298_174_827_90e-09;
-const C6: f64 = -1.135_964_755_778_819_482_65e-11;
-
-/// sin and cos of one double by the same arithmetic as the lanes (for scalar callers that must
-/// agree with them bit for bit).
-#[inline(always)]
-pub fn sin_cos1(x: f64) -> (f64, f64) {
-    if !(x.abs() <= SIN_COS_LIMIT) {
-        return x.sin_cos();
+impl Real for F {
+    const LANES: usize = W;
+    #[inline(always)]
+    fn splat(x: f64) -> Self {
+        F::splat(x)
     }
-    reduced_sin_cos(x)
+    #[inline(always)]
+    fn lane(self, j: usize) -> f64 {
+        self.0[j]
+    }
+    #[inline(always)]
+    fn set_lane(&mut self, j: usize, x: f64) {
+        self.0[j] = x;
+    }
+    #[inline(always)]
+    fn select(self, mask: &[bool], a: Self) -> Self {
+        let mut r = self;
+        let m: &[bool; W] = mask.try_into().expect("one mask entry per lane");
+        r.blend(m, a);
+        r
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        F::sqrt(self)
+    }
+    #[inline(always)]
+    fn abs(self) -> Self {
+        F::abs(self)
+    }
+    #[inline(always)]
+    fn sin_cos(self) -> (Self, Self) {
+        sin_cos(self)
+    }
+    #[inline(always)]
+    fn atan2(self, x: Self) -> Self {
+        atan2_lanes(self, x)
+    }
+    #[inline(always)]
+    fn gt_max(self, o: Self) -> Self {
+        F::gt_max(self, o)
+    }
+    #[inline(always)]
+    fn lt_min(self, o: Self) -> Self {
+        F::lt_min(self, o)
+    }
 }
 
-/// fdlibm's kernels after the Cody-Waite reduction, for |x| <= SIN_COS_LIMIT (branch-free, so
-/// that a loop over lanes vectorises).
-#[inline(always)]
-fn reduced_sin_cos(x: f64) -> (f64, f64) {
-    let v = x * std::f64::consts::FRAC_2_PI + ROUND_MAGIC;
-    let quadrant = v.to_bits();
-    let n = v - ROUND_MAGIC;
-    let r = ((x - n * PIO2_1) - n * PIO2_2) - n * PIO2_3;
-    let z = r * r;
-    let s = r + r * z * (S1 + z * (S2 + z * (S3 + z * (S4 + z * (S5 + z * S6)))));
-    let hz = 0.5 * z;
-    let w = 1.0 - hz;
-    let c =
-        w + (((1.0 - w) - hz) + z * z * (C1 + z * (C2 + z * (C3 + z * (C4 + z * (C5 + z * C6))))));
-    // Quadrant n mod 4: 1 swaps sin and cos; sin is negated in 2 and 3, cos in 1 and 2.
-    let (a, b) = if quadrant & 1 == 1 { (c, s) } else { (s, c) };
-    (
-        f64::from_bits(a.to_bits() ^ ((quadrant & 2) << 62)),
-        f64::from_bits(b.to_bits() ^ (((quadrant + 1) & 2) << 62)),
-    )
+/// libm's atan2 lane by lane, in a function of its own: called from vector code, one call
+/// saves and restores the vector registers once instead of once per lane.
+#[inline(never)]
+fn atan2_lanes(y: F, x: F) -> F {
+    y.zip(x, f64::atan2)
 }
 
-/// Lane-wise sin and cos (see the module docs for the accuracy).
+/// Lane-wise sin and cos (the accuracy of [`crate::kernel::sine`]).
 #[inline(always)]
 pub fn sin_cos(x: F) -> (F, F) {
     let mut s = [0.0; W];
@@ -365,12 +361,12 @@ macro_rules! lane_dispatch {
                 fn avx2($($arg: $ty),*) $(-> $ret)? {
                     body($($arg),*)
                 }
-                match $crate::simd::isa() {
+                match $crate::montecarlo::lanes::simd::isa() {
                     // SAFETY: `isa()` never exceeds what the CPU was found to support.
-                    $crate::simd::Isa::Avx512 => return unsafe { avx512($($arg),*) },
+                    $crate::montecarlo::lanes::simd::Isa::Avx512 => return unsafe { avx512($($arg),*) },
                     // SAFETY: as above.
-                    $crate::simd::Isa::Avx2 => return unsafe { avx2($($arg),*) },
-                    $crate::simd::Isa::Portable => {}
+                    $crate::montecarlo::lanes::simd::Isa::Avx2 => return unsafe { avx2($($arg),*) },
+                    $crate::montecarlo::lanes::simd::Isa::Portable => {}
                 }
             }
             portable($($arg),*)
@@ -381,6 +377,7 @@ macro_rules! lane_dispatch {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::kernel::sine::sin_cos1;
 
     fn ulps(a: f64, b: f64) -> f64 {
         ((a - b).abs() / f64::EPSILON / b.abs().max(f64::MIN_POSITIVE)).max(0.0)

@@ -1,0 +1,235 @@
+//! Monte Carlo batches: many runs on all cores (rayon), statistics computed while integrating,
+//! a cancel flag and a progress counter, and failures recorded per sample.
+//!
+//! A sample is either given whole (a model and an initial state: [`run_samples`]) or built
+//! from `(seed, i)` by a [`Study`]: parameters, hand motion and initial angles each drawn from
+//! their own counter-based random stream ([`random`]), so sample `i` is the same whatever the
+//! number of samples, the chunking, the thread count or the machine. Statistics are accumulated
+//! in the integrator's loop, at every accepted step (no extra evaluations: the right-hand side
+//! caches what the statistics need) or at the output times; memory stays O(N) unless
+//! trajectories are asked for.
+//!
+//! Samples run 8 at a time in SIMD lanes (`lanes`, over the kernel's equations and step
+//! controller, the ones `simulate` runs: a sample's numbers are those of `simulate`, bit for
+//! bit), each lane with its own step size; `Control::scalar` runs them one at a time in the
+//! same engine, for comparisons.
+
+mod batch;
+pub mod disturbance;
+mod hand;
+pub mod lanes;
+pub mod random;
+mod scheduler;
+mod statistics;
+mod study;
+
+pub use batch::{code, Job, SampleInput, SampleResult, StatsAt, NTRAJ, TRAJ_NAMES};
+pub use hand::default_components;
+pub use scheduler::{run_indexed, run_samples, Control};
+pub use statistics::{JITTER_TAU, NSTAT, STAT_NAMES};
+pub use study::{run_study, Initial, Study, Varied};
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::base::BaseMode;
+    use crate::dopri5::SolverOptions;
+    use crate::model::Model;
+    use crate::params::Params;
+    use crate::simulate::simulate;
+    use disturbance::Disturbance;
+    use nalgebra::Vector3;
+    use random::Dist;
+    use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+    type V3 = Vector3<f64>;
+
+    fn job(record: bool, stats_at: StatsAt) -> Job {
+        Job {
+            t_span: (0.0, 1.0),
+            t_eval: Some((0..=100).map(|k| k as f64 * 0.01).collect()),
+            stats_at,
+            record,
+            opts: SolverOptions::default(),
+        }
+    }
+
+    fn study(params: Params) -> Study {
+        let mut p = params;
+        p.damping = Vector3::new(0.01, 0.01, 0.01);
+        Study {
+            params: p.to_vec(),
+            vary: vec![Varied {
+                index: 3,
+                key: random::key_of("params.mc"),
+                dist: Dist::Normal {
+                    mean: 0.8,
+                    sd: 0.05,
+                },
+            }],
+            disturbance: Disturbance {
+                components: default_components(),
+                recorded: None,
+            },
+            initial: Initial::default(),
+        }
+    }
+
+    #[test]
+    fn samples_depend_only_on_seed_and_index() {
+        let st = study(Params::balanced());
+        let j = job(false, StatsAt::Steps);
+        let all = run_study(
+            &st,
+            5,
+            0..6,
+            &j,
+            Control {
+                threads: Some(2),
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let one = run_study(
+            &st,
+            5,
+            4..5,
+            &j,
+            Control {
+                threads: Some(1),
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        assert_eq!(all[4], one[0]);
+        assert!(all.iter().all(|r| r.status == 0), "{:?}", all[0].message);
+        let other = run_study(&st, 6, 4..5, &j, Control::default()).unwrap();
+        assert_ne!(other[0].stats, one[0].stats);
+    }
+
+    #[test]
+    fn statistics_match_a_recomputation_from_the_trajectory() {
+        let st = study(Params::default());
+        let j = job(true, StatsAt::OutputTimes);
+        let r = &run_study(&st, 1, 0..1, &j, Control::default()).unwrap()[0];
+        assert_eq!(r.status, 0, "{}", r.message);
+        let te = j.t_eval.as_ref().unwrap();
+        let s = st.sample(1, 0).unwrap();
+        let tr = simulate(&s.model, &s.q0, &s.qd0, j.t_span, Some(te), &j.opts, None).unwrap();
+        let n = te.len();
+        let traj = &r.trajectory;
+        for k in 0..n {
+            for c in 0..3 {
+                assert!((traj[k * NTRAJ + c] - tr.q[k * 3 + c]).abs() < 1e-12);
+                assert!((traj[k * NTRAJ + 6 + c] - tr.d[k * 3 + c]).abs() < 1e-12);
+                assert!((traj[k * NTRAJ + 12 + c] - tr.f_cam[k * 3 + c]).abs() < 1e-9);
+            }
+        }
+        let dev = (0..n)
+            .map(|k| {
+                let d = V3::from_column_slice(&tr.d[k * 3..k * 3 + 3]);
+                let d0 = V3::from_column_slice(&tr.d[0..3]);
+                d.dot(&d0).clamp(-1.0, 1.0).acos()
+            })
+            .fold(0.0, f64::max);
+        assert!((dev - r.stats[0]).abs() < 1e-7, "{dev} vs {}", r.stats[0]);
+        let fpk = (0..n)
+            .map(|k| V3::from_column_slice(&tr.f_cam[k * 3..k * 3 + 3]).norm())
+            .fold(0.0, f64::max);
+        assert!((fpk - r.stats[5]).abs() < 1e-9);
+        let lock = (0..n)
+            .map(|k| tr.lock_index[k])
+            .fold(f64::INFINITY, f64::min);
+        // One kernel: the lanes read the lock index `simulate` reports, to the bit.
+        assert_eq!(lock, r.stats[9]);
+        assert_eq!(r.solver, tr.stats);
+    }
+
+    #[test]
+    fn a_singular_sample_is_recorded_and_the_others_go_on() {
+        let mut st = study(Params::default());
+        // Point-mass camera on the psi axis in half of the samples.
+        st.params[12] = 0.0;
+        st.params[14] = st.params[7];
+        st.params[6] = st.params[4];
+        st.vary = vec![Varied {
+            index: 12,
+            key: 1,
+            dist: Dist::Choice(vec![0.0, 0.04]),
+        }];
+        let r = run_study(
+            &st,
+            3,
+            0..8,
+            &job(false, StatsAt::Steps),
+            Control::default(),
+        )
+        .unwrap();
+        let bad: Vec<_> = r.iter().filter(|r| r.status == code::MODEL_ERROR).collect();
+        let good: Vec<_> = r.iter().filter(|r| r.status == 0).collect();
+        assert!(!bad.is_empty() && !good.is_empty(), "{r:?}");
+        assert!(bad
+            .iter()
+            .all(|r| r.drawn[0] == 0.0 && r.message.contains("psi")));
+        assert!(good
+            .iter()
+            .all(|r| r.drawn[0] == 0.04 && r.stats[0].is_finite()));
+    }
+
+    #[test]
+    fn cancel_stops_the_batch_and_keeps_what_finished() {
+        let st = study(Params::balanced());
+        let j = job(false, StatsAt::Steps);
+        let full = run_study(&st, 2, 0..24, &j, Control::default()).unwrap();
+        for scalar in [false, true] {
+            let cancel = AtomicBool::new(false);
+            let progress = AtomicUsize::new(0);
+            // Cancel when sample 12 is built: samples still running or not started stop.
+            let build = |i: usize| {
+                if i == 12 {
+                    cancel.store(true, Ordering::Relaxed);
+                }
+                st.sample(2, i)
+            };
+            let ctl = Control {
+                threads: Some(1),
+                cancel: Some(&cancel),
+                progress: Some(&progress),
+                scalar,
+            };
+            let r = run_indexed(0..24, build, &j, ctl).unwrap();
+            let codes: Vec<i32> = r.iter().map(|r| r.status).collect();
+            assert!(
+                codes.iter().all(|c| *c == 0 || *c == code::NOT_RUN),
+                "{codes:?}"
+            );
+            let kept = codes.iter().filter(|c| **c == 0).count();
+            assert!((8..24).contains(&kept), "scalar {scalar}: {codes:?}");
+            assert!(codes[12..].iter().all(|c| *c == code::NOT_RUN), "{codes:?}");
+            assert_eq!(progress.load(Ordering::Relaxed), 24);
+            for (a, b) in r.iter().zip(&full) {
+                if a.status == 0 && !scalar {
+                    assert_eq!(a, b);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn released_unbalanced_gimbal_converts_potential_energy() {
+        // A given sample: held off its rest pose, undamped, fixed base: E is conserved.
+        let model = Model::new(Params::default(), BaseMode::Fixed { theta: 0.0 }, None).unwrap();
+        let s = SampleInput {
+            model,
+            q0: vec![0.3, 0.5, 0.2],
+            qd0: vec![0.0; 3],
+            drawn: vec![],
+        };
+        let mut j = job(false, StatsAt::Steps);
+        j.opts.rtol = 1e-9;
+        j.opts.atol = vec![1e-12];
+        let r = &run_samples(&[s], &j, Control::default()).unwrap()[0];
+        assert_eq!(r.status, 0);
+        assert!(r.stats[10] < 1e-6, "energy change {}", r.stats[10]);
+        assert!(r.stats[7] > 0.1, "it moves: {:?}", r.stats);
+    }
+}

@@ -1,0 +1,76 @@
+//! The scheduler: a batch's samples, in chunks, over the SIMD lanes of rayon's threads, with the
+//! thread count, cancel flag and progress counter of [`Control`].
+
+use super::batch::{Job, SampleInput, SampleResult};
+use super::lanes::{self, simd};
+use crate::error::{CoreError, Result};
+use rayon::prelude::*;
+use std::sync::atomic::{AtomicBool, AtomicUsize};
+
+/// Shared controls of a batch: thread count, cancel flag, progress counter.
+#[derive(Default, Clone, Copy)]
+pub struct Control<'a> {
+    /// Rayon threads; `None` uses the global pool (all cores).
+    pub threads: Option<usize>,
+    pub cancel: Option<&'a AtomicBool>,
+    /// Incremented once per finished (or failed, or skipped) sample.
+    pub progress: Option<&'a AtomicUsize>,
+    /// Run the samples one at a time (one lane of the same engine) instead of `simd::W`
+    /// side by side: the same numbers, for speed comparisons.
+    pub scalar: bool,
+}
+
+/// Run samples `indices`, each built by `build(i)`, in parallel. A sample that fails to build
+/// or to integrate is recorded with its status and message; the others go on. After a cancel,
+/// the remaining samples come back as `code::NOT_RUN`.
+pub fn run_indexed<B>(
+    indices: std::ops::Range<usize>,
+    build: B,
+    job: &Job,
+    ctl: Control<'_>,
+) -> Result<Vec<SampleResult>>
+where
+    B: Fn(usize) -> Result<SampleInput> + Sync,
+{
+    job.validate()?;
+    let build = &build;
+    let work = || {
+        // Chunks of samples for the lanes: small enough to spread over the threads, large
+        // enough that lanes rarely idle while a chunk drains. Results do not depend on it.
+        let n = indices.len();
+        let threads = rayon::current_num_threads().max(1);
+        let (chunk, width) = if ctl.scalar {
+            (1, 1)
+        } else {
+            ((n / (threads * 2)).clamp(simd::W, 1024), simd::W)
+        };
+        let starts: Vec<usize> = indices.clone().step_by(chunk).collect();
+        starts
+            .into_par_iter()
+            .with_min_len(1)
+            .flat_map_iter(|a| {
+                let b = (a + chunk).min(indices.end);
+                lanes::run_chunk(a..b, build, job, ctl.cancel, ctl.progress, width)
+            })
+            .collect::<Vec<_>>()
+    };
+    match ctl.threads {
+        None => Ok(work()),
+        Some(n) => {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(n.max(1))
+                .build()
+                .map_err(|e| CoreError::invalid("threads", n, e.to_string()))?;
+            Ok(pool.install(work))
+        }
+    }
+}
+
+/// Run fully specified samples.
+pub fn run_samples(
+    samples: &[SampleInput],
+    job: &Job,
+    ctl: Control<'_>,
+) -> Result<Vec<SampleResult>> {
+    run_indexed(0..samples.len(), |i| Ok(samples[i].clone()), job, ctl)
+}
