@@ -6,6 +6,7 @@
 //! Monte Carlo lanes; this file only evaluates them for one sample (`f64`).
 
 use crate::base::{BaseMode, BasePose};
+use crate::control::Control;
 use crate::error::{CoreError, Result};
 use crate::kernel::equations::{self as eq, Frames, Loads, Par, Pose};
 use crate::kernel::motion::Motion;
@@ -13,6 +14,7 @@ use crate::kernel::Vec3;
 use crate::params::Params;
 use crate::profile::Profile;
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+use std::sync::Arc;
 
 pub use crate::kernel::equations::SINGULAR_RTOL;
 
@@ -29,6 +31,8 @@ pub struct Model {
     pub base: BaseMode,
     /// Joint torques on (rho, phi, psi), N m.
     pub torques: [Profile; 3],
+    /// Motors and controller ([`Model::with_control`]); None: the motors are off.
+    pub control: Option<Arc<Control>>,
     eval: Eval,
 }
 
@@ -44,6 +48,8 @@ struct Eval {
     moving: bool,
     torques: [Motion<f64>; 3],
     has_torque: bool,
+    /// Some joint has a motor (its armature, friction and limit enter M and f).
+    motors: bool,
     /// The force on the slide (force-driven mode).
     force: Motion<f64>,
 }
@@ -230,14 +236,41 @@ impl Model {
             moving,
             has_torque: torques.iter().any(|p| *p != Profile::Constant(0.0)),
             torques: std::array::from_fn(|i| Motion::new(&torques[i])),
+            motors: false,
             force,
         };
         Ok(Model {
             params,
             base,
             torques,
+            control: None,
             eval,
         })
+    }
+
+    /// This model with motors on its joints and, optionally, a controller commanding them.
+    pub fn with_control(mut self, control: Control) -> Result<Self> {
+        control.validate(&self.base)?;
+        crate::control::load_motors(&mut self.eval.par.motor, 0, &control.motors);
+        self.eval.motors = control.motors.iter().any(|m| m.is_some());
+        self.control = Some(Arc::new(control));
+        Ok(self)
+    }
+
+    /// Some joint has a motor.
+    pub fn has_motors(&self) -> bool {
+        self.eval.motors
+    }
+
+    /// The joint torques of the `torques` profiles at t (a motor's open-loop command).
+    #[inline(always)]
+    pub(crate) fn profile_torques(&self, t: f64) -> [f64; 3] {
+        self.loads(t).torque
+    }
+
+    /// Whether the handle moves (turns or accelerates) at all.
+    pub(crate) fn base_moves(&self) -> bool {
+        self.eval.moving
     }
 
     /// Times strictly inside `(a, b)` (either order) where a force or torque jumps, sorted in
@@ -249,6 +282,10 @@ impl Model {
         }
         for p in &self.torques {
             p.breakpoints(&mut out);
+        }
+        // A sampled controller's command jumps at every sample instant.
+        if let Some(c) = &self.control {
+            c.sample_instants(a, b, &mut out);
         }
         let (lo, hi) = if a <= b { (a, b) } else { (b, a) };
         out.retain(|t| *t > lo && *t < hi);
@@ -321,6 +358,23 @@ impl Model {
         )
     }
 
+    /// The kernel's frames at a state given as slices (3 or 4 coordinates; the joints' part
+    /// when longer).
+    pub(crate) fn frames_of(&self, t: f64, q: &[f64], qd: &[f64]) -> Frames<f64> {
+        let mut base = self.pose(t);
+        if self.ncoords() == 4 && q.len() == 4 {
+            base.p.0 += q[3];
+            base.v.0 += qd[3];
+        }
+        eq::frames(
+            &self.eval.par,
+            base,
+            self.eval.moving,
+            &[q[0], q[1], q[2]],
+            &[qd[0], qd[1], qd[2]],
+        )
+    }
+
     /// Positions, velocities, Jacobians and bias accelerations at (q, q', t).
     #[inline]
     pub fn kinematics<const N: usize>(
@@ -377,22 +431,42 @@ impl Model {
         }
     }
 
-    /// M and f as the kernel's arrays.
+    /// M and f as the kernel's arrays; `cmd`: the motors' commanded torques (None: the torque
+    /// profiles, which on a joint without a motor are applied as given).
     #[inline(always)]
     fn eom<const N: usize>(
         &self,
         t: f64,
         q: &SVector<f64, N>,
         qd: &SVector<f64, N>,
+        cmd: Option<&[f64; 3]>,
     ) -> ([[f64; N]; N], [f64; N]) {
         let fr = self.frames(t, q, qd);
-        eq::mass_forcing(
-            &self.eval.par,
-            &fr,
-            self.eval.inertia,
-            &arr(qd),
-            &self.loads(t),
-        )
+        self.eom_at(&fr, t, &arr(qd), cmd)
+    }
+
+    /// M and f from the frames of a state.
+    #[inline(always)]
+    pub(crate) fn eom_at<const N: usize>(
+        &self,
+        fr: &Frames<f64>,
+        t: f64,
+        qd: &[f64; N],
+        cmd: Option<&[f64; 3]>,
+    ) -> ([[f64; N]; N], [f64; N]) {
+        let e = &self.eval;
+        let mut loads = self.loads(t);
+        if !e.motors && cmd.is_none() {
+            return eq::mass_forcing(&e.par, fr, e.inertia, qd, &loads);
+        }
+        let u = match cmd {
+            Some(c) => *c,
+            None => loads.torque,
+        };
+        loads.torque = [0.0; 3];
+        let (mut m, mut f) = eq::mass_forcing(&e.par, fr, e.inertia, qd, &loads);
+        eq::apply_motors(&e.par.motor, qd, &u, &mut m, &mut f);
+        (m, f)
     }
 
     /// Mass matrix and forcing vector at (q, q', t).
@@ -403,7 +477,7 @@ impl Model {
         q: &SVector<f64, N>,
         qd: &SVector<f64, N>,
     ) -> (SMatrix<f64, N, N>, SVector<f64, N>) {
-        let (m, f) = self.eom(t, q, qd);
+        let (m, f) = self.eom(t, q, qd, None);
         (
             SMatrix::<f64, N, N>::from_fn(|i, j| m[i][j]),
             SVector::<f64, N>::from(f),
@@ -435,7 +509,19 @@ impl Model {
         q: &SVector<f64, N>,
         qd: &SVector<f64, N>,
     ) -> Result<SVector<f64, N>> {
-        let (m, f) = self.eom(t, q, qd);
+        self.accel_cmd(t, q, qd, None)
+    }
+
+    /// q'' with the motors commanded `cmd` (None: the torque profiles).
+    #[inline]
+    pub fn accel_cmd<const N: usize>(
+        &self,
+        t: f64,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+        cmd: Option<&[f64; 3]>,
+    ) -> Result<SVector<f64, N>> {
+        let (m, f) = self.eom(t, q, qd, cmd);
         let s = eq::solve(&m, &f);
         let singular = s.singular(0);
         if singular.is_none() && s.qdd.iter().all(|v| v.is_finite()) {

@@ -19,7 +19,7 @@ use crate::params::Params;
 pub const SINGULAR_RTOL: f64 = 1e-12;
 
 /// The parameters the equations read, one set per lane.
-#[derive(Clone, Copy, Debug, Default)]
+#[derive(Clone, Copy, Debug)]
 pub struct Par<T> {
     /// m1, m2, m3, mc.
     pub m: [T; 4],
@@ -33,6 +33,27 @@ pub struct Par<T> {
     /// Body inertias (xx, yy, zz, xy, xz, yz) of motor 2, motor 3 and the camera.
     pub inertia: [[T; 6]; 3],
     pub damping: [T; 3],
+    /// The joints' motors (all zero and unlimited when there are none).
+    pub motor: MotorPar<T>,
+}
+
+impl<T: Real> Default for Par<T> {
+    fn default() -> Self {
+        let z = T::splat(0.0);
+        Par {
+            m: [z; 4],
+            l1a: z,
+            l1b: z,
+            l2a: z,
+            l2b: z,
+            cam: Vec3(z, z, z),
+            g: z,
+            h0: z,
+            inertia: [[z; 6]; 3],
+            damping: [z; 3],
+            motor: MotorPar::default(),
+        }
+    }
 }
 
 impl<T: Real> Par<T> {
@@ -313,6 +334,63 @@ pub fn mass_forcing<T: Real, const N: usize>(
         f[i] = f[i] - par.damping[i] * qd[i] + loads.torque[i];
     }
     (m, f)
+}
+
+/// The motors on (rho, phi, psi), one set per lane: the rotor's inertia about its axis
+/// (armature, on M's diagonal), viscous and Coulomb friction and the torque limit. The Coulomb
+/// term is smoothed as `coulomb qd / sqrt(qd^2 + width^2)` (a sign function over a band of
+/// `width` rad/s; square root only, so that lanes and single runs agree to the bit).
+#[derive(Clone, Copy, Debug)]
+pub struct MotorPar<T> {
+    pub armature: [T; 3],
+    pub viscous: [T; 3],
+    pub coulomb: [T; 3],
+    pub width: [T; 3],
+    /// Largest torque a motor delivers, N m (inf: no limit).
+    pub limit: [T; 3],
+}
+
+impl<T: Real> Default for MotorPar<T> {
+    fn default() -> Self {
+        let (zero, one) = (T::splat(0.0), T::splat(1.0));
+        MotorPar {
+            armature: [zero; 3],
+            viscous: [zero; 3],
+            coulomb: [zero; 3],
+            width: [one; 3],
+            limit: [T::splat(f64::INFINITY); 3],
+        }
+    }
+}
+
+/// The commanded torque `u` clipped to `[-limit, limit]`.
+#[inline(always)]
+pub fn saturate<T: Real>(u: T, limit: T) -> T {
+    u.lt_min(limit).gt_max(-limit)
+}
+
+/// The friction torque motor `i` opposes its joint's rate `qd` with (positive along qd).
+#[inline(always)]
+pub fn friction<T: Real>(mp: &MotorPar<T>, i: usize, qd: T) -> T {
+    let w = mp.width[i];
+    mp.viscous[i] * qd + mp.coulomb[i] * qd / (qd * qd + w * w).sqrt()
+}
+
+/// Add the motors to M and f from [`mass_forcing`] (which was given no joint torques): the
+/// armature on M's diagonal, and in f the commanded torques `cmd` saturated at the limits less
+/// the friction. With no motor (zero armature and friction, no limit) this adds `cmd` alone.
+#[inline(always)]
+pub fn apply_motors<T: Real, const N: usize>(
+    mp: &MotorPar<T>,
+    qd: &[T; N],
+    cmd: &[T; 3],
+    m: &mut [[T; N]; N],
+    f: &mut [T; N],
+) {
+    for i in 0..3 {
+        m[i][i] += mp.armature[i];
+        f[i] = f[i] + saturate(cmd[i], mp.limit[i]) - friction(mp, i, qd[i]);
+    }
 }
 
 /// q'' = M^-1 f, with what the singularity test reads.

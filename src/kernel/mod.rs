@@ -4,6 +4,7 @@
 //! one sine is fdlibm's kernel ([`sine`]), so a lane's numbers are those of the scalar path bit
 //! for bit.
 
+pub mod dual;
 pub mod equations;
 pub mod motion;
 pub mod sine;

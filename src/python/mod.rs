@@ -1,6 +1,7 @@
 //! The pyo3 binding layer: converts arrays and specs, releases the GIL, maps CoreError to the
 //! Python exceptions of `gimbal_rs.errors`. No physics lives here.
 
+mod designer;
 mod montecarlo;
 
 use crate::base::BaseMode;
@@ -456,5 +457,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(profile_eval, m)?)?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     montecarlo::register(m)?;
+    designer::register(m)?;
     Ok(())
 }

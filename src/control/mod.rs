@@ -1,0 +1,387 @@
+//! Motors and controllers evaluated inside the integrator: a model's [`Control`] (one optional
+//! [`Motor`] per joint and an optional [`Controller`]), and the [`Runtime`] that a run carries:
+//! the controller's state (integrators, the follow filter, the delayed command, the noise
+//! stream) and the command it holds between samples.
+//!
+//! A sampled controller runs as firmware does: at each sample instant `t0 + k / rate` it reads
+//! its sensors (encoders, the camera's IMU: attitude and gyro, with optional seeded noise),
+//! computes a command and holds it (zero-order hold, optionally one sample late) until the next
+//! instant; the integrator restarts at every instant, as at a pulse's edges. A continuous
+//! controller is evaluated at every evaluation of the right-hand side, on the true state.
+
+pub mod law;
+pub mod motor;
+
+pub use law::{CustomLaw, FeedForward, Law, Target};
+pub use motor::{load_motors, motor_output, Motor, MotorOutput, COULOMB_WIDTH};
+
+use crate::base::BaseMode;
+use crate::error::{CoreError, Result};
+use crate::model::Model;
+use crate::montecarlo::random::{key_of, Stream};
+use nalgebra::SVector;
+use std::cell::{Cell, RefCell};
+
+/// Most sample instants one run may have (a control rate times the span).
+pub const MAX_SAMPLES: f64 = 5e7;
+
+/// Standard deviations of the sensors' noise (Gaussian, independent per sample and axis).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Noise {
+    /// Encoder angle, rad.
+    pub encoder: f64,
+    /// Encoder rate, rad/s.
+    pub encoder_rate: f64,
+    /// IMU attitude, rad (a small random rotation of the measured R_C).
+    pub attitude: f64,
+    /// Gyro, rad/s.
+    pub gyro: f64,
+    /// Seed of the noise's random stream.
+    pub seed: u64,
+}
+
+impl Noise {
+    fn any(&self) -> bool {
+        self.encoder > 0.0 || self.encoder_rate > 0.0 || self.attitude > 0.0 || self.gyro > 0.0
+    }
+}
+
+/// A controller: its law, feed-forward, timing and sensors.
+#[derive(Debug, Clone)]
+pub struct Controller {
+    pub law: Law,
+    pub feedforward: FeedForward,
+    /// Samples per second (zero-order hold); None: continuous (evaluated at every
+    /// right-hand-side evaluation, no noise, no delay, no integrators).
+    pub rate: Option<f64>,
+    /// Apply each command one sample late (as firmware that computes during the interval).
+    pub delay: bool,
+    pub noise: Noise,
+}
+
+/// A model's motors (None: that joint has none) and controller.
+#[derive(Debug, Clone, Default)]
+pub struct Control {
+    pub motors: [Option<Motor>; 3],
+    pub controller: Option<Controller>,
+}
+
+impl Control {
+    /// Every field in its domain for this base, or an error naming it and the fix.
+    pub fn validate(&self, base: &BaseMode) -> Result<()> {
+        for (i, m) in self.motors.iter().enumerate() {
+            if let Some(m) = m {
+                m.validate(i)?;
+            }
+        }
+        let Some(c) = &self.controller else {
+            return Ok(());
+        };
+        c.law.validate()?;
+        if let Some(r) = c.rate {
+            if !(r > 0.0) || !r.is_finite() {
+                return Err(CoreError::invalid(
+                    "controller.rate",
+                    r,
+                    "must be a finite number of samples per second > 0 (e.g. 1000), or None for \
+                     a continuous controller",
+                ));
+            }
+        } else {
+            let why = |what: &str| {
+                CoreError::invalid(
+                    "controller.rate",
+                    "None (continuous)",
+                    format!(
+                        "{what} needs a sampled controller: give a control rate (e.g. 1000 Hz)"
+                    ),
+                )
+            };
+            if c.delay {
+                return Err(why("a one-sample delay"));
+            }
+            if c.noise.any() {
+                return Err(why("sensor noise"));
+            }
+            if c.law.has_state() {
+                return Err(why(
+                    "integral action (ki), the follow filter or a custom (Python) controller",
+                ));
+            }
+        }
+        for (f, v) in [
+            ("encoder", c.noise.encoder),
+            ("encoder_rate", c.noise.encoder_rate),
+            ("attitude", c.noise.attitude),
+            ("gyro", c.noise.gyro),
+        ] {
+            if !(v >= 0.0) || !v.is_finite() {
+                return Err(CoreError::invalid(
+                    format!("controller.noise.{f}"),
+                    v,
+                    "must be a finite standard deviation >= 0",
+                ));
+            }
+        }
+        if c.feedforward != FeedForward::None && base.ncoords() != 3 {
+            return Err(CoreError::invalid(
+                "controller.feedforward",
+                c.feedforward.name(),
+                "is available for the fixed and prescribed bases (3 coordinates), not the \
+                 force-driven slide; use feedforward = none there",
+            ));
+        }
+        Ok(())
+    }
+
+    /// The controller commands something (a law with some non-zero gain, a feed-forward or a
+    /// custom law); a null controller leaves the motors to the torque profiles.
+    pub fn active(&self) -> Option<&Controller> {
+        self.controller
+            .as_ref()
+            .filter(|c| !c.law.is_null() || c.feedforward != FeedForward::None)
+    }
+
+    /// The sample period of an active sampled controller.
+    pub fn period(&self) -> Option<f64> {
+        self.active().and_then(|c| c.rate).map(|r| 1.0 / r)
+    }
+
+    /// The sample instants strictly after `a` and before `b` (a run from `a` forward).
+    pub fn sample_instants(&self, a: f64, b: f64, out: &mut Vec<f64>) {
+        let Some(dt) = self.period() else { return };
+        if !(b > a) || (b - a) / dt > MAX_SAMPLES {
+            return; // refused by Runtime::new
+        }
+        let mut k = 1u64;
+        loop {
+            let t = sample_time(a, dt, k);
+            if !(t < b) {
+                break;
+            }
+            out.push(t);
+            k += 1;
+        }
+    }
+}
+
+/// The `k`-th sample instant of a run from `t0` (the one formula for breakpoints and samples).
+#[inline]
+pub fn sample_time(t0: f64, dt: f64, k: u64) -> f64 {
+    t0 + k as f64 * dt
+}
+
+/// A run's controller state, owned by the run and updated at each sample.
+#[derive(Debug)]
+struct State {
+    /// Index of the next sample.
+    next: u64,
+    law: law::LawState,
+    /// The command computed at the last sample, waiting one sample (delay).
+    pending: [f64; 3],
+    noise: Option<StreamBox>,
+}
+
+/// The noise stream (not Debug itself).
+struct StreamBox(Stream);
+
+impl std::fmt::Debug for StreamBox {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Stream")
+    }
+}
+
+/// What a run carries for its controller: the held command and the state behind it.
+#[derive(Debug)]
+pub struct Runtime<'m> {
+    model: &'m Model,
+    ctl: Option<&'m Controller>,
+    t0: f64,
+    dt: f64,
+    held: Cell<[f64; 3]>,
+    st: RefCell<State>,
+}
+
+impl<'m> Runtime<'m> {
+    /// The runtime of a run of `model` from `(t0, q0, qd0)` to `t1`.
+    pub fn new(model: &'m Model, t0: f64, t1: f64, q0: &[f64], qd0: &[f64]) -> Result<Self> {
+        let ctl = model.control.as_ref().and_then(|c| c.active());
+        let dt = ctl.and_then(|c| c.rate).map_or(0.0, |r| 1.0 / r);
+        if let Some(c) = ctl {
+            if c.rate.is_some() && t1 < t0 {
+                return Err(CoreError::invalid(
+                    "t_span",
+                    format!("({t0}, {t1})"),
+                    "a sampled controller runs forward in time: give t1 >= t0",
+                ));
+            }
+            if c.rate.is_some() && (t1 - t0) / dt > MAX_SAMPLES {
+                return Err(CoreError::invalid(
+                    "controller.rate",
+                    1.0 / dt,
+                    format!(
+                        "gives more than {MAX_SAMPLES:e} samples over t_span: lower the rate or \
+                         shorten the run"
+                    ),
+                ));
+            }
+        }
+        let law = match ctl {
+            Some(c) => c.law.init(model, t0, q0, qd0)?,
+            None => law::start(model, t0, q0, qd0),
+        };
+        let noise = ctl
+            .filter(|c| c.noise.any())
+            .map(|c| StreamBox(Stream::new(c.noise.seed, key_of("control.noise"), 0)));
+        Ok(Runtime {
+            model,
+            ctl,
+            t0,
+            dt,
+            held: Cell::new([0.0; 3]),
+            st: RefCell::new(State {
+                next: 0,
+                law,
+                pending: [0.0; 3],
+                noise,
+            }),
+        })
+    }
+
+    /// The controller's command from the state at `t`, if `t` is its next sample instant
+    /// (called at every restart of the integrator; other restarts leave the command held).
+    pub fn sample(&self, t: f64, q: &[f64], qd: &[f64]) -> Result<()> {
+        let Some(c) = self.ctl else { return Ok(()) };
+        if c.rate.is_none() {
+            return Ok(());
+        }
+        let mut st = self.st.borrow_mut();
+        if t != sample_time(self.t0, self.dt, st.next) {
+            return Ok(());
+        }
+        st.next += 1;
+        let State {
+            law, noise, pending, ..
+        } = &mut *st;
+        let rng = noise.as_mut().map(|s| &mut s.0);
+        let u = c.command(self.model, law, t, q, qd, Some(self.dt), rng)?;
+        if let Some((i, v)) = u.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(CoreError::Integration {
+                message: format!(
+                    "the controller's command for joint {i} is not finite ({v}) at t = {t:?}: \
+                     check its gains, references and (for a custom controller) its return value"
+                ),
+                t,
+            });
+        }
+        if c.delay {
+            self.held.set(*pending);
+            *pending = u;
+        } else {
+            self.held.set(u);
+        }
+        Ok(())
+    }
+
+    /// The motors' command at a state: the held (or continuous) control plus the torque
+    /// profiles; None when nothing commands the motors but the profiles.
+    #[inline(always)]
+    pub fn command(&self, t: f64, q: &[f64], qd: &[f64]) -> Result<Option<[f64; 3]>> {
+        let Some(c) = self.ctl else { return Ok(None) };
+        let u = match c.rate {
+            Some(_) => self.held.get(),
+            None => {
+                let mut st = self.st.borrow_mut();
+                c.command(self.model, &mut st.law, t, q, qd, None, None)?
+            }
+        };
+        let p = self.model.profile_torques(t);
+        Ok(Some([u[0] + p[0], u[1] + p[1], u[2] + p[2]]))
+    }
+
+    /// q'' at a state, the motors commanded by the controller.
+    #[inline(always)]
+    pub fn accel<const N: usize>(
+        &self,
+        model: &Model,
+        t: f64,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+    ) -> Result<SVector<f64, N>> {
+        let cmd = self.command(t, q.as_slice(), qd.as_slice())?;
+        model.accel_cmd(t, q, qd, cmd.as_ref())
+    }
+
+    /// Append the motors' and the controller's outputs at one output time to `rec`.
+    pub fn record(&self, t: f64, q: &[f64], qd: &[f64], rec: &mut Record) -> Result<()> {
+        let m = self.model;
+        let motors = m.control.as_ref().map(|c| c.motors.clone()).unwrap_or_default();
+        let cmd = self
+            .command(t, q, qd)?
+            .unwrap_or_else(|| m.profile_torques(t));
+        let (mp, _) = m.kernel_par();
+        for i in 0..3 {
+            let o = motor_output(&mp.motor, motors[i].as_ref(), i, cmd[i], qd[i]);
+            rec.cmd.push(cmd[i]);
+            rec.tau.push(o.delivered);
+            rec.saturated.push(o.saturated);
+            rec.friction.push(o.friction);
+            rec.current.push(o.current);
+            rec.power.push(o.power);
+        }
+        let st = self.st.borrow();
+        let (err, integral, yaw) = match self.ctl {
+            Some(c) => c.law.report(m, &st.law, t, q, qd)?,
+            None => law::report_free(m, &st.law, t, q, qd),
+        };
+        rec.att_error.push(err);
+        rec.integral.extend_from_slice(&integral);
+        rec.target_yaw.push(yaw);
+        Ok(())
+    }
+}
+
+/// The motors' and controller's time series of a run, (n, 3) row-major unless noted.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Record {
+    /// Commanded torque (controller plus torque profiles), N m.
+    pub cmd: Vec<f64>,
+    /// Delivered torque (the command clipped at the motor's limit), N m.
+    pub tau: Vec<f64>,
+    pub saturated: Vec<bool>,
+    /// Friction torque opposing each joint's rate, N m.
+    pub friction: Vec<f64>,
+    /// Winding current, A (0 for a motor without kt).
+    pub current: Vec<f64>,
+    /// Electrical power, W (0 for a motor without kt and resistance).
+    pub power: Vec<f64>,
+    /// The camera's attitude error from the controller's target, deg, (n,).
+    pub att_error: Vec<f64>,
+    /// The integrators of the law (per joint, or per world axis for attitude control).
+    pub integral: Vec<f64>,
+    /// The follow filter's heading, rad, (n,) (the target's heading for other targets).
+    pub target_yaw: Vec<f64>,
+}
+
+impl Controller {
+    /// The control command (law plus feed-forward) from the state at `t`; with `dt` (sampled)
+    /// the sensors are read with noise and the law's state advances by one sample.
+    fn command(
+        &self,
+        model: &Model,
+        st: &mut law::LawState,
+        t: f64,
+        q: &[f64],
+        qd: &[f64],
+        dt: Option<f64>,
+        rng: Option<&mut Stream>,
+    ) -> Result<[f64; 3]> {
+        let meas = law::measure(model, t, q, qd, &self.noise, rng);
+        let mut u = self.law.torques(model, st, t, &meas, dt)?;
+        let ff = law::feedforward(model, self.feedforward, &self.law, t, &meas);
+        for i in 0..3 {
+            u[i] += ff[i];
+        }
+        Ok(u)
+    }
+}

@@ -1,0 +1,144 @@
+//! One motor per joint: its torque limit, rotor inertia (armature), friction and, optionally, the
+//! electrical constants that give its current and power. The arithmetic it adds to the equations
+//! of motion is [`crate::kernel::equations::apply_motors`] (written once over `Real`).
+
+use crate::error::{CoreError, Result};
+use crate::kernel::equations::{friction, saturate, MotorPar};
+use crate::kernel::Real;
+
+/// The default width of the Coulomb friction's smoothing, rad/s: the friction reaches 71% of
+/// its full value at 0.01 rad/s (0.57 deg/s), well below the rates a stabiliser works at.
+pub const COULOMB_WIDTH: f64 = 0.01;
+
+/// A motor on one joint. All torques in N m, rates in rad/s.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Motor {
+    /// Largest torque delivered (inf: no limit); a command beyond it is clipped.
+    pub limit: f64,
+    /// The rotor's inertia about the joint axis, kg m^2 (added to M's diagonal).
+    pub armature: f64,
+    /// Viscous friction, N m s/rad.
+    pub viscous: f64,
+    /// Coulomb friction, N m, smoothed as `coulomb qd / sqrt(qd^2 + width^2)`.
+    pub coulomb: f64,
+    pub width: f64,
+    /// Torque constant, N m/A (None: no current reported).
+    pub kt: Option<f64>,
+    /// Winding resistance, ohm (with `kt`: the electrical power).
+    pub resistance: Option<f64>,
+}
+
+impl Default for Motor {
+    fn default() -> Self {
+        Motor {
+            limit: f64::INFINITY,
+            armature: 0.0,
+            viscous: 0.0,
+            coulomb: 0.0,
+            width: COULOMB_WIDTH,
+            kt: None,
+            resistance: None,
+        }
+    }
+}
+
+impl Motor {
+    /// Each field in its domain, or an error naming `motors[joint].field`.
+    pub fn validate(&self, joint: usize) -> Result<()> {
+        let name = |f: &str| format!("motors[{joint}].{f}");
+        if !(self.limit > 0.0) {
+            return Err(CoreError::invalid(
+                name("torque_limit"),
+                self.limit,
+                "must be > 0 N m (inf for no limit)",
+            ));
+        }
+        for (f, v) in [
+            ("armature", self.armature),
+            ("viscous", self.viscous),
+            ("coulomb", self.coulomb),
+        ] {
+            if !(v >= 0.0) || !v.is_finite() {
+                return Err(CoreError::invalid(name(f), v, "must be finite and >= 0"));
+            }
+        }
+        if !(self.width > 0.0) || !self.width.is_finite() {
+            return Err(CoreError::invalid(
+                name("coulomb_width"),
+                self.width,
+                "must be finite and > 0 rad/s (the Coulomb friction's smoothing, e.g. 0.01)",
+            ));
+        }
+        if let Some(k) = self.kt {
+            if !(k > 0.0) || !k.is_finite() {
+                return Err(CoreError::invalid(
+                    name("kt"),
+                    k,
+                    "must be finite and > 0 N m/A",
+                ));
+            }
+        }
+        if let Some(r) = self.resistance {
+            if !(r >= 0.0) || !r.is_finite() {
+                return Err(CoreError::invalid(
+                    name("resistance"),
+                    r,
+                    "must be finite and >= 0 ohm",
+                ));
+            }
+            if self.kt.is_none() {
+                return Err(CoreError::invalid(
+                    name("resistance"),
+                    r,
+                    "needs the torque constant kt too (the current is torque / kt)",
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Load the three joints' motors (None: no motor) into lane `j` of the kernel's motor terms.
+pub fn load_motors<T: Real>(mp: &mut MotorPar<T>, j: usize, motors: &[Option<Motor>; 3]) {
+    let none = Motor::default();
+    for (i, m) in motors.iter().enumerate() {
+        let m = m.as_ref().unwrap_or(&none);
+        mp.armature[i].set_lane(j, m.armature);
+        mp.viscous[i].set_lane(j, m.viscous);
+        mp.coulomb[i].set_lane(j, m.coulomb);
+        mp.width[i].set_lane(j, m.width);
+        mp.limit[i].set_lane(j, m.limit);
+    }
+}
+
+/// What one motor does at one instant.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct MotorOutput {
+    /// The torque the motor delivers (the command clipped at the limit).
+    pub delivered: f64,
+    /// The command exceeds the limit.
+    pub saturated: bool,
+    /// Friction torque opposing the joint's rate.
+    pub friction: f64,
+    /// Winding current, A (NaN-free: 0 when the motor has no kt, flagged by `has_current`).
+    pub current: f64,
+    /// Electrical power drawn, W: `R i^2 + delivered qd` (copper loss plus mechanical power).
+    pub power: f64,
+}
+
+/// Motor `i` commanded `cmd` at joint rate `qd`.
+pub fn motor_output(mp: &MotorPar<f64>, motor: Option<&Motor>, i: usize, cmd: f64, qd: f64) -> MotorOutput {
+    let delivered = saturate(cmd, mp.limit[i]);
+    let current = motor.and_then(|m| m.kt).map_or(0.0, |kt| delivered / kt);
+    let power = match motor.and_then(|m| m.resistance) {
+        Some(r) => r * current * current + delivered * qd,
+        None => 0.0,
+    };
+    MotorOutput {
+        delivered,
+        saturated: cmd.abs() > mp.limit[i],
+        friction: friction(mp, i, qd),
+        current,
+        power,
+    }
+}

@@ -1,0 +1,349 @@
+//! Inverse dynamics (the generalized forces `M q'' - f` that make a motion happen, with the
+//! joint reaction forces), the exact linearisation `(A, B)` of `q'' = M^-1 f` by dual numbers
+//! through the kernel, and the joint trajectory that holds the camera at a fixed world
+//! orientation on a moving handle (rates and accelerations from the angular-velocity Jacobian).
+
+use super::kinematics::{camera_angles, check_rotation, AtLock, Start};
+use crate::base::BaseMode;
+use crate::error::{CoreError, Result};
+use crate::kernel::dual::Dual;
+use crate::kernel::equations::{self as eq, Loads, Par, Pose};
+use crate::kernel::{Real, Vec3};
+use crate::model::{singular_error, Model};
+use crate::profile::Profile;
+use nalgebra::{DMatrix, Matrix3, SVector, Vector3};
+
+type V3 = Vector3<f64>;
+type M3 = Matrix3<f64>;
+
+/// The same model with no joint torques and no force on the slide: its `f` holds gravity,
+/// inertia and damping only, so `M q'' - f` is everything the motors (and the push on the slide)
+/// must supply.
+pub fn unloaded(model: &Model) -> Result<Model> {
+    let base = match &model.base {
+        BaseMode::ForceDriven { theta, .. } => BaseMode::ForceDriven {
+            force: Profile::Constant(0.0),
+            theta: theta.clone(),
+        },
+        other => other.clone(),
+    };
+    Model::new(model.params.clone(), base, None)
+}
+
+/// M and f at `(q, q', t)` with joint torques `tau`, evaluated over any [`Real`] (dual numbers
+/// for derivatives): the kernel's frames and mass-forcing, as [`Model::mass_and_forcing`].
+pub fn eom_real<T: Real, const N: usize>(
+    model: &Model,
+    t: f64,
+    q: &[T; N],
+    qd: &[T; N],
+    tau: [T; 3],
+) -> ([[T; N]; N], [T; N]) {
+    let (_, inertia) = model.kernel_par();
+    let mut par = Par::<T>::default();
+    par.load(0, &model.params);
+    let p = model.pose(t);
+    let lift = |v: &Vec3<f64>| Vec3(T::splat(v.0), T::splat(v.1), T::splat(v.2));
+    let mut base = Pose {
+        p: lift(&p.p),
+        v: lift(&p.v),
+        a: lift(&p.a),
+        r: [lift(&p.r[0]), lift(&p.r[1]), lift(&p.r[2])],
+        w: lift(&p.w),
+        alpha: lift(&p.alpha),
+    };
+    if N == 4 {
+        base.p.0 += q[3];
+        base.v.0 += qd[3];
+    }
+    let force = match &model.base {
+        BaseMode::ForceDriven { force, .. } => force.eval(t).0,
+        _ => 0.0,
+    };
+    let moving = !model.base.is_stationary();
+    let fr = eq::frames(
+        &par,
+        base,
+        moving,
+        &[q[0], q[1], q[2]],
+        &[qd[0], qd[1], qd[2]],
+    );
+    let loads = Loads {
+        torque: tau,
+        force: T::splat(force),
+    };
+    eq::mass_forcing(&par, &fr, inertia, qd, &loads)
+}
+
+/// What [`inverse_dynamics`] returns, row-major per sample.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct InverseDynamics {
+    /// Number of coordinates k (3, or 4 with the slide).
+    pub k: usize,
+    /// `M q'' - f` per sample (k values): the torques on rho, phi, psi (N m) and the force on
+    /// the slide x (N).
+    pub tau: Vec<f64>,
+    /// Joint reaction forces (3 values per sample): on the camera in C, on arm 2 and motor 3 in
+    /// B, on arm 1 and motor 2 in A (N).
+    pub f_cam: Vec<f64>,
+    pub f_a2: Vec<f64>,
+    pub f_a1: Vec<f64>,
+    /// `|sin phi|`.
+    pub lock_index: Vec<f64>,
+}
+
+fn check_finite(name: &str, v: &[f64], k: usize) -> Result<()> {
+    if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+        return Err(CoreError::invalid(
+            format!("{name}[{}, {}]", i / k, i % k),
+            v[i],
+            "must be finite",
+        ));
+    }
+    Ok(())
+}
+
+/// The generalized forces that make the motion `(q, q', q'')(t)` happen on `model`'s base (its
+/// own torques and slide force are ignored: this is what they would have to be), with the joint
+/// reaction forces along it. `q`, `qd`, `qdd`: n rows of k values.
+pub fn inverse_dynamics(
+    model: &Model,
+    t: &[f64],
+    q: &[f64],
+    qd: &[f64],
+    qdd: &[f64],
+) -> Result<InverseDynamics> {
+    let k = model.ncoords();
+    let n = t.len();
+    for (name, v) in [("q", q), ("qd", qd), ("qdd", qdd)] {
+        if v.len() != n * k {
+            return Err(CoreError::invalid(
+                name,
+                format!("{} values", v.len()),
+                format!(
+                    "expected one row of {k} ({}) per time: {n} x {k}",
+                    model.coordinate_names().join(", ")
+                ),
+            ));
+        }
+        check_finite(name, v, k)?;
+    }
+    if let Some(i) = t.iter().position(|x| !x.is_finite()) {
+        return Err(CoreError::invalid(format!("t[{i}]"), t[i], "must be finite"));
+    }
+    let m = unloaded(model)?;
+    let mut out = InverseDynamics {
+        k,
+        ..Default::default()
+    };
+    for i in 0..n {
+        let rows = i * k..(i + 1) * k;
+        if k == 3 {
+            sample::<3>(&m, t[i], &q[rows.clone()], &qd[rows.clone()], &qdd[rows], &mut out)?;
+        } else {
+            sample::<4>(&m, t[i], &q[rows.clone()], &qd[rows.clone()], &qdd[rows], &mut out)?;
+        }
+    }
+    Ok(out)
+}
+
+fn sample<const N: usize>(
+    m: &Model,
+    t: f64,
+    q: &[f64],
+    qd: &[f64],
+    qdd: &[f64],
+    out: &mut InverseDynamics,
+) -> Result<()> {
+    let q = SVector::<f64, N>::from_column_slice(q);
+    let qd = SVector::<f64, N>::from_column_slice(qd);
+    let qdd = SVector::<f64, N>::from_column_slice(qdd);
+    let (mm, f) = m.mass_and_forcing(t, &q, &qd);
+    let tau = mm * qdd - f;
+    if tau.iter().any(|v| !v.is_finite()) {
+        return Err(CoreError::non_finite("the inverse-dynamics forces M q'' - f", t));
+    }
+    let o = m.outputs(t, &q, &qd, &qdd);
+    out.tau.extend(tau.iter());
+    out.f_cam.extend(o.f_cam.iter());
+    out.f_a2.extend(o.f_a2.iter());
+    out.f_a1.extend(o.f_a1.iter());
+    out.lock_index.push(o.lock_index);
+    Ok(())
+}
+
+/// The state-space form `x' = A x + B u` of the gimbal about `(q, q', t)`, with the state
+/// `x = (q, q')` (2k) and the input u the three joint torques: exact derivatives of
+/// `q'' = M^-1 (f + tau)` by forward-mode dual numbers through the kernel. Also returns q''.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Linearization {
+    pub a: DMatrix<f64>,
+    pub b: DMatrix<f64>,
+    pub qdd: Vec<f64>,
+}
+
+/// See [`Linearization`]. `tau`: the torques about which to linearise (N m).
+pub fn linearize(
+    model: &Model,
+    t: f64,
+    q: &[f64],
+    qd: &[f64],
+    tau: [f64; 3],
+) -> Result<Linearization> {
+    crate::simulate::validate_state(model, "q", q)?;
+    crate::simulate::validate_state(model, "qd", qd)?;
+    if !t.is_finite() {
+        return Err(CoreError::invalid("t", t, "must be finite"));
+    }
+    if let Some(i) = tau.iter().position(|x| !x.is_finite()) {
+        return Err(CoreError::invalid(format!("tau[{i}]"), tau[i], "must be finite"));
+    }
+    if model.ncoords() == 3 {
+        lin::<3, 9>(model, t, q, qd, tau)
+    } else {
+        lin::<4, 11>(model, t, q, qd, tau)
+    }
+}
+
+fn lin<const N: usize, const K: usize>(
+    model: &Model,
+    t: f64,
+    q: &[f64],
+    qd: &[f64],
+    tau: [f64; 3],
+) -> Result<Linearization> {
+    // Seeds: q (0..N), q' (N..2N), tau (2N..2N+3).
+    let qs: [Dual<K>; N] = std::array::from_fn(|i| Dual::seed(q[i], i));
+    let qds: [Dual<K>; N] = std::array::from_fn(|i| Dual::seed(qd[i], N + i));
+    let taus: [Dual<K>; 3] = std::array::from_fn(|i| Dual::seed(tau[i], 2 * N + i));
+    let (m, f) = eom_real(model, t, &qs, &qds, taus);
+    let s = eq::solve(&m, &f);
+    let piv = eq::Solved::<f64, N> {
+        qdd: s.qdd.map(|x| x.v),
+        pivot: s.pivot.map(|x| x.v),
+        dmax: s.dmax.v,
+    };
+    if let Some((j, p)) = piv.singular(0) {
+        return Err(singular_error(j, t, p, piv.dmax));
+    }
+    let n2 = 2 * N;
+    let mut a = DMatrix::<f64>::zeros(n2, n2);
+    let mut b = DMatrix::<f64>::zeros(n2, 3);
+    for i in 0..N {
+        a[(i, N + i)] = 1.0;
+        for j in 0..n2 {
+            a[(N + i, j)] = s.qdd[i].g[j];
+        }
+        for j in 0..3 {
+            b[(N + i, j)] = s.qdd[i].g[n2 + j];
+        }
+    }
+    if a.iter().chain(b.iter()).any(|v| !v.is_finite()) {
+        return Err(CoreError::non_finite("the linearisation (A, B)", t));
+    }
+    Ok(Linearization {
+        a,
+        b,
+        qdd: piv.qdd.to_vec(),
+    })
+}
+
+/// The joint trajectory that holds the camera at the world orientation `r_target` on `model`'s
+/// moving handle, at times `t`.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Hold {
+    /// (rho, phi, psi), their rates and accelerations per sample (3 values each).
+    pub q: Vec<f64>,
+    pub qd: Vec<f64>,
+    pub qdd: Vec<f64>,
+}
+
+/// Joint angles from the z-x-z decomposition of `R_H(t)^T R_target` (continuous, starting
+/// `start`); rates from `w_C = w_H + J_w q' = 0` and accelerations from `alpha_C = alpha_C^0 +
+/// J_w q'' = 0`, with `J_w = [z_H, x_A, z_B]` (`|det J_w| = |sin phi|`). A target at lock
+/// somewhere along the way cannot be held with finite rates: that is an error naming the time.
+pub fn hold_orientation(
+    model: &Model,
+    t: &[f64],
+    r_target: &M3,
+    start: Start,
+    lock_tol: f64,
+) -> Result<Hold> {
+    if model.ncoords() != 3 {
+        return Err(CoreError::invalid(
+            "base",
+            model.base.kind(),
+            "holding the camera needs a fixed or prescribed handle (a force-driven base's \
+             motion depends on the torques themselves)",
+        ));
+    }
+    check_rotation("target", r_target)?;
+    if let Some(i) = t.iter().position(|x| !x.is_finite()) {
+        return Err(CoreError::invalid(format!("t[{i}]"), t[i], "must be finite"));
+    }
+    let r_h: Vec<M3> = t.iter().map(|&ti| model.base_pose(ti).r).collect();
+    let r_c = vec![*r_target; t.len()];
+    let ang = camera_angles(&r_c, &r_h, start, AtLock::Flag, lock_tol)?;
+    let mut out = Hold::default();
+    for (i, &ti) in t.iter().enumerate() {
+        let q = V3::from(ang.q[i]);
+        if ang.flagged[i] {
+            return Err(CoreError::invalid(
+                "target",
+                format!("an orientation at gimbal lock at t = {ti:?} (phi = {})", q[1]),
+                "cannot be held on a moving handle with finite joint rates (only rho + psi is \
+                 defined there); hold the camera off lock (phi away from 0 and pi), or point it \
+                 with pointing_angles instead",
+            ));
+        }
+        let k0 = model.kinematics::<3>(ti, &q, &V3::zeros());
+        let jw = k0.jw[2];
+        let lu = jw.lu();
+        let qd = lu.solve(&(-k0.base.w)).ok_or_else(|| lock_at(ti))?;
+        let k1 = model.kinematics::<3>(ti, &q, &qd);
+        let qdd = lu.solve(&(-k1.alpha0[2])).ok_or_else(|| lock_at(ti))?;
+        if qd.iter().chain(qdd.iter()).any(|v| !v.is_finite()) {
+            return Err(lock_at(ti));
+        }
+        out.q.extend(q.iter());
+        out.qd.extend(qd.iter());
+        out.qdd.extend(qdd.iter());
+    }
+    Ok(out)
+}
+
+#[cold]
+fn lock_at(t: f64) -> CoreError {
+    CoreError::invalid(
+        "target",
+        format!("an orientation next to gimbal lock at t = {t:?}"),
+        "needs joint rates beyond double precision there; hold the camera further from lock",
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::params::Params;
+
+    #[test]
+    fn dual_mass_and_forcing_equal_the_f64_ones() {
+        let model = Model::new(Params::default(), BaseMode::Fixed { theta: 0.2 }, None).unwrap();
+        let q = [0.3, 0.7, -0.4];
+        let qd = [0.5, -0.2, 0.9];
+        let (m, f) = eom_real::<Dual<9>, 3>(
+            &model,
+            0.0,
+            &q.map(Dual::constant),
+            &qd.map(Dual::constant),
+            [Dual::constant(0.0); 3],
+        );
+        let (m0, f0) = model.mass_and_forcing::<3>(0.0, &V3::from(q), &V3::from(qd));
+        for i in 0..3 {
+            assert_eq!(f[i].v, f0[i]);
+            for j in 0..3 {
+                assert_eq!(m[i][j].v, m0[(i, j)]);
+            }
+        }
+    }
+}
