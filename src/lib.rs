@@ -11,6 +11,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod base;
+pub mod control;
 pub mod designer;
 pub mod dopri5;
 pub mod equilibrium;

@@ -86,7 +86,11 @@ fn check_linearization<const N: usize>(model: &Model) {
         }
     }
     // Central differences are good to about h^2 + eps / h ~ 1e-9 here.
-    assert!(worst < 1e-7, "{} base: worst relative gap {worst:e}", model.base.kind());
+    assert!(
+        worst < 1e-7,
+        "{} base: worst relative gap {worst:e}",
+        model.base.kind()
+    );
     let qdd = accel::<N>(model, t, &q, &qd, tau);
     for i in 0..N {
         assert!((qdd[i] - lin.qdd[i]).abs() < 1e-12);

@@ -129,7 +129,11 @@ pub fn inverse_dynamics(
         check_finite(name, v, k)?;
     }
     if let Some(i) = t.iter().position(|x| !x.is_finite()) {
-        return Err(CoreError::invalid(format!("t[{i}]"), t[i], "must be finite"));
+        return Err(CoreError::invalid(
+            format!("t[{i}]"),
+            t[i],
+            "must be finite",
+        ));
     }
     let m = unloaded(model)?;
     let mut out = InverseDynamics {
@@ -139,9 +143,23 @@ pub fn inverse_dynamics(
     for i in 0..n {
         let rows = i * k..(i + 1) * k;
         if k == 3 {
-            sample::<3>(&m, t[i], &q[rows.clone()], &qd[rows.clone()], &qdd[rows], &mut out)?;
+            sample::<3>(
+                &m,
+                t[i],
+                &q[rows.clone()],
+                &qd[rows.clone()],
+                &qdd[rows],
+                &mut out,
+            )?;
         } else {
-            sample::<4>(&m, t[i], &q[rows.clone()], &qd[rows.clone()], &qdd[rows], &mut out)?;
+            sample::<4>(
+                &m,
+                t[i],
+                &q[rows.clone()],
+                &qd[rows.clone()],
+                &qdd[rows],
+                &mut out,
+            )?;
         }
     }
     Ok(out)
@@ -161,7 +179,10 @@ fn sample<const N: usize>(
     let (mm, f) = m.mass_and_forcing(t, &q, &qd);
     let tau = mm * qdd - f;
     if tau.iter().any(|v| !v.is_finite()) {
-        return Err(CoreError::non_finite("the inverse-dynamics forces M q'' - f", t));
+        return Err(CoreError::non_finite(
+            "the inverse-dynamics forces M q'' - f",
+            t,
+        ));
     }
     let o = m.outputs(t, &q, &qd, &qdd);
     out.tau.extend(tau.iter());
@@ -196,7 +217,11 @@ pub fn linearize(
         return Err(CoreError::invalid("t", t, "must be finite"));
     }
     if let Some(i) = tau.iter().position(|x| !x.is_finite()) {
-        return Err(CoreError::invalid(format!("tau[{i}]"), tau[i], "must be finite"));
+        return Err(CoreError::invalid(
+            format!("tau[{i}]"),
+            tau[i],
+            "must be finite",
+        ));
     }
     if model.ncoords() == 3 {
         lin::<3, 9>(model, t, q, qd, tau)
@@ -279,7 +304,11 @@ pub fn hold_orientation(
     }
     check_rotation("target", r_target)?;
     if let Some(i) = t.iter().position(|x| !x.is_finite()) {
-        return Err(CoreError::invalid(format!("t[{i}]"), t[i], "must be finite"));
+        return Err(CoreError::invalid(
+            format!("t[{i}]"),
+            t[i],
+            "must be finite",
+        ));
     }
     let r_h: Vec<M3> = t.iter().map(|&ti| model.base_pose(ti).r).collect();
     let r_c = vec![*r_target; t.len()];
@@ -290,7 +319,10 @@ pub fn hold_orientation(
         if ang.flagged[i] {
             return Err(CoreError::invalid(
                 "target",
-                format!("an orientation at gimbal lock at t = {ti:?} (phi = {})", q[1]),
+                format!(
+                    "an orientation at gimbal lock at t = {ti:?} (phi = {})",
+                    q[1]
+                ),
                 "cannot be held on a moving handle with finite joint rates (only rho + psi is \
                  defined there); hold the camera off lock (phi away from 0 and pi), or point it \
                  with pointing_angles instead",

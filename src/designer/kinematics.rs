@@ -103,7 +103,11 @@ fn wrap(a: f64) -> f64 {
 
 /// The candidate (each angle moved by whole turns) closest to `prev`, and its distance.
 fn closest(c: [f64; 3], prev: &[f64; 3]) -> ([f64; 3], f64) {
-    let u = [near(c[0], prev[0]), near(c[1], prev[1]), near(c[2], prev[2])];
+    let u = [
+        near(c[0], prev[0]),
+        near(c[1], prev[1]),
+        near(c[2], prev[2]),
+    ];
     let d = (0..3).map(|i| (u[i] - prev[i]).abs()).sum();
     (u, d)
 }
@@ -154,7 +158,11 @@ impl Angles {
 enum Decomposition {
     Two([f64; 3], [f64; 3]),
     /// phi (0 or pi) and `rho + sign psi` = `angle`, `sign` = cos phi.
-    Lock { phi: f64, angle: f64, sign: f64 },
+    Lock {
+        phi: f64,
+        angle: f64,
+        sign: f64,
+    },
 }
 
 fn decompose(r: &M3, lock_tol: f64) -> Decomposition {
@@ -172,10 +180,7 @@ fn decompose(r: &M3, lock_tol: f64) -> Decomposition {
     }
     let rho = r[(0, 2)].atan2(-r[(1, 2)]);
     let psi = r[(2, 0)].atan2(r[(2, 1)]);
-    Decomposition::Two(
-        [rho, phi, psi],
-        [wrap(rho + PI), -phi, wrap(psi + PI)],
-    )
+    Decomposition::Two([rho, phi, psi], [wrap(rho + PI), -phi, wrap(psi + PI)])
 }
 
 /// Joint angles giving the camera orientations `r_c` (inertial) on handles `r_h` (inertial):
@@ -408,7 +413,11 @@ pub fn pointing_angles(
 pub fn motor_axes(r_h: &M3, q: &[f64; 3]) -> [V3; 3] {
     let r_a = r_h * rz(q[0]);
     let r_b = r_a * rx(q[1]);
-    [r_h.column(2).into(), r_a.column(0).into(), r_b.column(2).into()]
+    [
+        r_h.column(2).into(),
+        r_a.column(0).into(),
+        r_b.column(2).into(),
+    ]
 }
 
 /// The pointing index: the smallest non-zero singular value of the pointing Jacobian
@@ -421,7 +430,13 @@ pub fn pointing_index(axes: &[V3; 3], d: &V3, joints: [bool; 3]) -> f64 {
         None => return 0.0,
     };
     let cols: Vec<V3> = (0..3)
-        .map(|i| if joints[i] { axes[i].cross(&u) } else { V3::zeros() })
+        .map(|i| {
+            if joints[i] {
+                axes[i].cross(&u)
+            } else {
+                V3::zeros()
+            }
+        })
         .collect();
     let j = M3::from_columns(&cols);
     let mut s: Vec<f64> = j.singular_values().iter().copied().collect();
@@ -442,8 +457,14 @@ mod tests {
         let h = rz(0.3) * ry(-0.2) * rx(0.1);
         for q in [[0.4, 1.1, -2.0], [-2.9, -0.5, 3.0], [1.0, 3.0, 0.2]] {
             let c = h * zxz(&q);
-            let a = camera_angles(&[c], &[h], Start::Branch(q[1].signum()), AtLock::Raise, LOCK_TOL)
-                .unwrap();
+            let a = camera_angles(
+                &[c],
+                &[h],
+                Start::Branch(q[1].signum()),
+                AtLock::Raise,
+                LOCK_TOL,
+            )
+            .unwrap();
             assert!(close(&zxz(&a.q[0]), &zxz(&q)));
             assert!(close(&zxz(&a.alt[0]), &zxz(&q)));
             assert!((a.q[0][1] - q[1]).abs() < 1e-12, "{:?} vs {q:?}", a.q[0]);
@@ -456,8 +477,14 @@ mod tests {
         let c = zxz(&[0.5, 0.0, 0.25]);
         let e = camera_angles(&[c], &[h], Start::Branch(1.0), AtLock::Raise, LOCK_TOL).unwrap_err();
         assert!(e.to_string().contains("gimbal lock"), "{e}");
-        let a = camera_angles(&[c], &[h], Start::Near([0.1, 0.0, 0.0]), AtLock::Flag, LOCK_TOL)
-            .unwrap();
+        let a = camera_angles(
+            &[c],
+            &[h],
+            Start::Near([0.1, 0.0, 0.0]),
+            AtLock::Flag,
+            LOCK_TOL,
+        )
+        .unwrap();
         assert!(a.flagged[0]);
         assert!((a.q[0][0] - 0.1).abs() < 1e-15 && (a.q[0][2] - 0.65).abs() < 1e-12);
         // phi = pi: rho - psi is what is defined.
@@ -489,9 +516,15 @@ mod tests {
     fn bad_rotations_and_directions_are_refused() {
         let mut r = M3::identity();
         r[(0, 1)] = 0.1;
-        assert!(check_rotation("R", &r).unwrap_err().to_string().contains("orthonormal"));
+        assert!(check_rotation("R", &r)
+            .unwrap_err()
+            .to_string()
+            .contains("orthonormal"));
         let f = M3::from_diagonal(&V3::new(1.0, 1.0, -1.0));
-        assert!(check_rotation("R", &f).unwrap_err().to_string().contains("reflection"));
+        assert!(check_rotation("R", &f)
+            .unwrap_err()
+            .to_string()
+            .contains("reflection"));
         assert!(unit_direction("d", &V3::zeros()).is_err());
     }
 
@@ -518,7 +551,14 @@ mod tests {
             }
         }
         let up = V3::z();
-        assert!(pointing_angles(&[up], &[M3::identity()], Strategy::Level, Start::Branch(1.0), LOCK_TOL).is_err());
+        assert!(pointing_angles(
+            &[up],
+            &[M3::identity()],
+            Strategy::Level,
+            Start::Branch(1.0),
+            LOCK_TOL
+        )
+        .is_err());
     }
 
     #[test]

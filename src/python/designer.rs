@@ -3,7 +3,7 @@
 
 use super::{build_model, detached, to_pyerr};
 use crate::designer::{
-    self, AtLock, Angles, InverseDynamics, Start, Strategy, LOCK_TOL as CORE_LOCK_TOL,
+    self, Angles, AtLock, InverseDynamics, Start, Strategy, LOCK_TOL as CORE_LOCK_TOL,
 };
 use crate::error::CoreError;
 use nalgebra::{Matrix3, Vector3};
@@ -161,7 +161,11 @@ fn pointing_index<'py>(
         let mut dd: Vec<f64> = Vec::with_capacity(3 * qs.len());
         for (i, (q, h)) in qs.iter().zip(&rh).enumerate() {
             if let Some(k) = q.iter().position(|x| !x.is_finite()) {
-                return Err(CoreError::invalid(format!("q[{i}, {k}]"), q[k], "must be finite"));
+                return Err(CoreError::invalid(
+                    format!("q[{i}, {k}]"),
+                    q[k],
+                    "must be finite",
+                ));
             }
             designer::check_rotation(&format!("R_H[{i}]"), h)?;
             let qa = [q[0], q[1], q[2]];
@@ -235,9 +239,23 @@ fn linearize<'py>(
     let l = detached(py, move || designer::linearize(&model, t, &q, &qd, tau))?;
     let (n, m) = (l.a.nrows(), l.b.ncols());
     // nalgebra is column-major: the transpose's storage is row-major.
-    let a = l.a.transpose().as_slice().to_vec().into_pyarray(py).reshape([n, n])?;
-    let b = l.b.transpose().as_slice().to_vec().into_pyarray(py).reshape([n, m])?;
-    Ok((a.into_any(), b.into_any(), l.qdd.into_pyarray(py).into_any()))
+    let a =
+        l.a.transpose()
+            .as_slice()
+            .to_vec()
+            .into_pyarray(py)
+            .reshape([n, n])?;
+    let b =
+        l.b.transpose()
+            .as_slice()
+            .to_vec()
+            .into_pyarray(py)
+            .reshape([n, m])?;
+    Ok((
+        a.into_any(),
+        b.into_any(),
+        l.qdd.into_pyarray(py).into_any(),
+    ))
 }
 
 /// Joint trajectory holding the camera at a world orientation, with its inverse dynamics (see
