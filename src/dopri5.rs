@@ -1,10 +1,13 @@
-//! Dormand-Prince 5(4) with FSAL, scipy-RK45-compatible error norm, step-size control and dense
-//! output, over stack-allocated nalgebra vectors.
+//! The explicit Runge-Kutta integrator: Dormand-Prince 5(4) (scipy's RK45, the default) and,
+//! on the same step controller and driver, Dormand-Prince 8(5,3) (scipy's DOP853, tableau in
+//! [`crate::dop853`]), with FSAL, scipy's error norms, step-size control and dense output, over
+//! stack-allocated vectors.
 //!
-//! The design follows scipy's `scipy/integrate/_ivp/rk.py` (RK45) so that, on the same problem
-//! and tolerances, the accepted and rejected step counts agree with scipy's: the same initial-step
-//! heuristic (Hairer, Norsett & Wanner, "Solving ODEs I", II.4), the same RMS error norm, the same
-//! safety factor and step-factor limits, the same FSAL bookkeeping.
+//! The design follows scipy's `scipy/integrate/_ivp/rk.py` so that, on the same problem and
+//! tolerances, the accepted and rejected step counts agree with scipy's: the same initial-step
+//! heuristic (Hairer, Norsett & Wanner, "Solving ODEs I", II.4), the same error norms, the same
+//! safety factor and step-factor limits, the same FSAL bookkeeping. The driver [`solve_observed`]
+//! lets an observer see every accepted step with its interpolant (events, dense output).
 
 use crate::error::{CoreError, Result};
 use crate::kernel::Real;
@@ -98,11 +101,65 @@ pub mod tableau {
     pub const ERROR_ESTIMATOR_ORDER: i32 = 4;
 }
 
+/// The integration method, as scipy's `solve_ivp(method=...)` names it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Method {
+    /// Dormand-Prince 5(4), 6 evaluations per step, 4th-order dense output.
+    #[default]
+    Rk45,
+    /// Dormand-Prince 8(5,3), 12 evaluations per step, 7th-order dense output (3 more
+    /// evaluations for each step the output is asked of).
+    Dop853,
+}
+
+impl Method {
+    /// The method named as in scipy (`"RK45"`, `"DOP853"`).
+    pub fn from_name(name: &str) -> Result<Method> {
+        match name {
+            "RK45" => Ok(Method::Rk45),
+            "DOP853" => Ok(Method::Dop853),
+            other => Err(CoreError::invalid(
+                "method",
+                other,
+                "expected \"RK45\" (the default) or \"DOP853\" (fewer evaluations at tight \
+                 tolerances)",
+            )),
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Rk45 => "RK45",
+            Method::Dop853 => "DOP853",
+        }
+    }
+
+    /// Order of the error estimator: the error controlled is ~ h^(order + 1).
+    pub fn error_estimator_order(self) -> i32 {
+        match self {
+            Method::Rk45 => tableau::ERROR_ESTIMATOR_ORDER,
+            Method::Dop853 => crate::dop853::tableau::ERROR_ESTIMATOR_ORDER,
+        }
+    }
+
+    /// The step-size exponent -1 / (order + 1).
+    pub fn error_exponent(self) -> f64 {
+        -1.0 / (self.error_estimator_order() as f64 + 1.0)
+    }
+
+    /// Right-hand-side evaluations of one step attempt.
+    pub fn stages(self) -> usize {
+        match self {
+            Method::Rk45 => tableau::STAGES,
+            Method::Dop853 => crate::dop853::tableau::STAGES,
+        }
+    }
+}
+
 /// Step-size control constants (scipy's values).
 pub const SAFETY: f64 = 0.9;
 pub const MIN_FACTOR: f64 = 0.2;
 pub const MAX_FACTOR: f64 = 10.0;
-pub const ERROR_EXPONENT: f64 = -1.0 / (tableau::ERROR_ESTIMATOR_ORDER as f64 + 1.0);
 /// rtol below this is raised to it (scipy does the same: 100 machine epsilons).
 pub const MIN_RTOL: f64 = 100.0 * f64::EPSILON;
 
@@ -198,6 +255,31 @@ pub(crate) fn initial_step<const D: usize>(
     f1: &[f64; D],
     atol: &[f64; D],
     rtol: f64,
+    trial: (f64, f64),
+    interval: f64,
+    max_step: f64,
+) -> f64 {
+    initial_step_of(
+        Method::Rk45,
+        y0,
+        f0,
+        f1,
+        atol,
+        rtol,
+        trial,
+        interval,
+        max_step,
+    )
+}
+
+/// [`initial_step`] for `method` (its error estimator's order sets the exponent).
+pub(crate) fn initial_step_of<const D: usize>(
+    method: Method,
+    y0: &[f64; D],
+    f0: &[f64; D],
+    f1: &[f64; D],
+    atol: &[f64; D],
+    rtol: f64,
     (h0, d1): (f64, f64),
     interval: f64,
     max_step: f64,
@@ -207,28 +289,45 @@ pub(crate) fn initial_step<const D: usize>(
     let h1 = if d1 <= 1e-15 && d2 <= 1e-15 {
         (h0 * 1e-3).max(1e-6)
     } else {
-        (0.01 / d1.max(d2)).powf(1.0 / (tableau::ERROR_ESTIMATOR_ORDER as f64 + 1.0))
+        (0.01 / d1.max(d2)).powf(1.0 / (method.error_estimator_order() as f64 + 1.0))
     };
     (100.0 * h0).min(h1).min(interval).min(max_step)
 }
 
-/// scipy's step-size control for one sample, shared by [`Dopri5`] and the Monte Carlo lanes:
-/// the step clipped to [min_step, max_step] when a step begins, the trial clipped to the end
-/// of the span, the accept/reject rule with the safety factor, and no growth after a rejection.
-#[derive(Debug, Clone, Copy, Default)]
+/// scipy's step-size control for one sample, shared by [`Solver`] (every method) and the Monte
+/// Carlo lanes: the step clipped to [min_step, max_step] when a step begins, the trial clipped to
+/// the end of the span, the accept/reject rule with the safety factor and the method's error
+/// exponent, and no growth after a rejection.
+#[derive(Debug, Clone, Copy)]
 pub(crate) struct StepControl {
     /// The step size to try next.
     pub h_abs: f64,
     min_step: f64,
     rejected: bool,
     last_nonfinite: bool,
+    exponent: f64,
+}
+
+impl Default for StepControl {
+    fn default() -> Self {
+        StepControl::new(0.0)
+    }
 }
 
 impl StepControl {
+    /// RK45's controller.
     pub(crate) fn new(h_abs: f64) -> Self {
+        StepControl::of(Method::Rk45, h_abs)
+    }
+
+    /// The controller of `method`.
+    pub(crate) fn of(method: Method, h_abs: f64) -> Self {
         StepControl {
             h_abs,
-            ..Default::default()
+            min_step: 0.0,
+            rejected: false,
+            last_nonfinite: false,
+            exponent: method.error_exponent(),
         }
     }
 
@@ -286,7 +385,7 @@ impl StepControl {
             let mut factor = if error_norm == 0.0 {
                 MAX_FACTOR
             } else {
-                MAX_FACTOR.min(SAFETY * error_norm.powf(ERROR_EXPONENT))
+                MAX_FACTOR.min(SAFETY * error_norm.powf(self.exponent))
             };
             if self.rejected {
                 factor = factor.min(1.0);
@@ -298,7 +397,7 @@ impl StepControl {
         let factor = if self.last_nonfinite {
             MIN_FACTOR
         } else {
-            MIN_FACTOR.max(SAFETY * error_norm.powf(ERROR_EXPONENT))
+            MIN_FACTOR.max(SAFETY * error_norm.powf(self.exponent))
         };
         self.h_abs *= factor;
         self.rejected = true;
@@ -330,6 +429,7 @@ pub struct SolverOptions {
     pub max_step: f64,
     /// Cap on the number of step attempts (accepted plus rejected).
     pub max_steps: usize,
+    pub method: Method,
 }
 
 impl Default for SolverOptions {
@@ -340,6 +440,7 @@ impl Default for SolverOptions {
             first_step: None,
             max_step: f64::INFINITY,
             max_steps: 1_000_000,
+            method: Method::Rk45,
         }
     }
 }
@@ -391,19 +492,24 @@ pub struct Stats {
     pub n_rejected: usize,
 }
 
-/// How an integration ended (scipy's `status`: 0 success, -1 failure).
+/// How an integration ended (scipy's `status`: 0 success, 1 a terminal event, -1 failure).
 #[derive(Debug, Clone, PartialEq)]
 pub enum Status {
     Success,
+    /// A terminal event stopped the run at `t`.
+    Terminated { t: f64 },
     StepSizeTooSmall { t: f64 },
     TooManySteps { t: f64, max_steps: usize },
     NonFinite { t: f64 },
+    /// A joint came to rest against its stop (impacts without progress in time).
+    RestingOnStop { t: f64, joint: usize },
 }
 
 impl Status {
     pub fn code(&self) -> i32 {
         match self {
             Status::Success => 0,
+            Status::Terminated { .. } => 1,
             _ => -1,
         }
     }
@@ -413,6 +519,7 @@ impl Status {
             Status::Success => {
                 "The solver successfully reached the end of the integration interval.".to_string()
             }
+            Status::Terminated { .. } => "A termination event occurred.".to_string(),
             Status::StepSizeTooSmall { t } => format!(
                 "Required step size is less than spacing between numbers (at t = {t}). The \
                  motion may be singular there (e.g. a mass matrix close to singular); loosen \
@@ -425,15 +532,22 @@ impl Status {
             Status::NonFinite { t } => format!(
                 "The state became non-finite (NaN or inf) near t = {t}; the motion blew up."
             ),
+            Status::RestingOnStop { t, joint } => format!(
+                "Joint {} came to rest against its stop at t = {t}: a stop with restitution \
+                 bounces the joint and cannot hold it there; raise the restitution, keep the \
+                 motion away from the stop, or end the run before.",
+                ["rho", "phi", "psi"].get(*joint).copied().unwrap_or("?")
+            ),
         }
     }
 
     pub fn time(&self) -> Option<f64> {
         match self {
-            Status::Success => None,
+            Status::Success | Status::Terminated { .. } => None,
             Status::StepSizeTooSmall { t }
             | Status::TooManySteps { t, .. }
-            | Status::NonFinite { t } => Some(*t),
+            | Status::NonFinite { t }
+            | Status::RestingOnStop { t, .. } => Some(*t),
         }
     }
 }
@@ -482,14 +596,26 @@ impl<const D: usize> DenseStep<D> {
         })
     }
 
+    fn rows(&self) -> [[f64; D]; 4] {
+        let q = self.coefficients();
+        std::array::from_fn(|j| arr(&q[j]))
+    }
+
     /// The interpolated state at `t` (within the step).
     #[inline]
     pub fn eval(&self, t: f64) -> SVector<f64, D> {
-        let q = self.coefficients();
         let x = (t - self.t_old) / self.h;
-        // Horner: y_old + h x (q0 + x (q1 + x (q2 + x q3)))
-        let inner = q[0] + (q[1] + (q[2] + q[3] * x) * x) * x;
-        self.y_old + inner * (self.h * x)
+        SVector::from(rk45_point(&arr(&self.y_old), &self.rows(), self.h, x))
+    }
+
+    /// The step's interpolant as the solvers store it.
+    pub fn interp(&self) -> Interp<D> {
+        Interp::Rk45 {
+            t_old: self.t_old,
+            h: self.h,
+            y_old: arr(&self.y_old),
+            q: self.rows(),
+        }
     }
 }
 
@@ -499,9 +625,74 @@ fn arr<const D: usize>(v: &SVector<f64, D>) -> [f64; D] {
     std::array::from_fn(|i| v[i])
 }
 
+/// One accepted step's interpolant in its method's own form (scipy's `RkDenseOutput` and
+/// `Dop853DenseOutput`), valid on `[t_old, t_old + h]` and evaluated by extrapolation outside.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Interp<const D: usize> {
+    /// `y_old + h x (q0 + x (q1 + x (q2 + x q3)))`, x the fraction of the step.
+    Rk45 {
+        t_old: f64,
+        h: f64,
+        y_old: [f64; D],
+        q: [[f64; D]; 4],
+    },
+    /// scipy's seven rows `F` (see [`crate::dop853::dense_eval`]).
+    Dop853 {
+        t_old: f64,
+        h: f64,
+        y_old: [f64; D],
+        f: [[f64; D]; 7],
+    },
+}
+
+impl<const D: usize> Interp<D> {
+    /// Start of the step.
+    pub fn t_old(&self) -> f64 {
+        match self {
+            Interp::Rk45 { t_old, .. } | Interp::Dop853 { t_old, .. } => *t_old,
+        }
+    }
+
+    /// End of the step.
+    pub fn t(&self) -> f64 {
+        match self {
+            Interp::Rk45 { t_old, h, .. } | Interp::Dop853 { t_old, h, .. } => t_old + h,
+        }
+    }
+
+    /// The interpolated state at `t`.
+    #[inline]
+    pub fn eval(&self, t: f64) -> [f64; D] {
+        match self {
+            Interp::Rk45 { t_old, h, y_old, q } => rk45_point(y_old, q, *h, (t - t_old) / h),
+            Interp::Dop853 { t_old, h, y_old, f } => {
+                crate::dop853::dense_eval(y_old, f, (t - t_old) / h)
+            }
+        }
+    }
+
+    /// The state at the step's start and the coefficient rows (4 for RK45, 7 for DOP853).
+    pub fn rows(&self) -> (&[f64; D], &[[f64; D]]) {
+        match self {
+            Interp::Rk45 { y_old, q, .. } => (y_old, q),
+            Interp::Dop853 { y_old, f, .. } => (y_old, f),
+        }
+    }
+}
+
+/// RK45's dense output at the fraction `x` of a step of length `h` (Horner).
+#[inline(always)]
+fn rk45_point<const D: usize>(y_old: &[f64; D], q: &[[f64; D]; 4], h: f64, x: f64) -> [f64; D] {
+    std::array::from_fn(|c| {
+        let inner = q[0][c] + (q[1][c] + (q[2][c] + q[3][c] * x) * x) * x;
+        y_old[c] + inner * (h * x)
+    })
+}
+
 /// scipy's `select_initial_step`; costs one evaluation.
 fn select_initial_step<const D: usize, F>(
     fun: &mut F,
+    method: Method,
     t0: f64,
     y0: &SVector<f64, D>,
     f0: &SVector<f64, D>,
@@ -525,37 +716,34 @@ where
     let y1: [f64; D] = std::array::from_fn(|i| y0[i] + f0[i] * (h0 * direction));
     let f1 = arr(&fun(t0 + h0 * direction, &SVector::from(y1))?);
     *nfev += 1;
-    Ok(initial_step(
-        &y0, &f0, &f1, atol, rtol, trial, interval, max_step,
+    Ok(initial_step_of(
+        method, &y0, &f0, &f1, atol, rtol, trial, interval, max_step,
     ))
 }
 
-/// One adaptive Dormand-Prince integration in progress.
-pub struct Dopri5<const D: usize, F>
+/// One adaptive explicit Runge-Kutta integration in progress (RK45 or DOP853).
+pub struct Solver<const D: usize, F>
 where
     F: FnMut(f64, &SVector<f64, D>) -> Result<SVector<f64, D>>,
 {
     fun: F,
+    method: Method,
     pub t: f64,
     pub y: SVector<f64, D>,
     f: SVector<f64, D>,
+    t_old: f64,
+    y_old: SVector<f64, D>,
     t_bound: f64,
     direction: f64,
     control: StepControl,
     rtol: f64,
     atol: [f64; D],
     max_step: f64,
-    k: [[f64; D]; 7],
+    /// RK45's stages (FSAL: the last is the derivative at the new state).
+    k5: [[f64; D]; tableau::STAGES + 1],
+    /// DOP853's stages, the FSAL stage, then the dense output's three.
+    k8: [[f64; D]; crate::dop853::tableau::STAGES_EXTENDED],
     pub stats: Stats,
-}
-
-/// What one call of [`Dopri5::step`] did.
-#[derive(Debug, Clone)]
-pub enum StepResult<const D: usize> {
-    /// A step was accepted; its dense output covers `[t_old, t]`.
-    Accepted(DenseStep<D>),
-    /// The integration failed; the solver stays at its last accepted state.
-    Failed,
 }
 
 /// `opts.atol` as one value per state component.
@@ -567,7 +755,7 @@ pub(crate) fn atol_of<const D: usize>(opts: &SolverOptions) -> [f64; D] {
     }
 }
 
-impl<const D: usize, F> Dopri5<D, F>
+impl<const D: usize, F> Solver<D, F>
 where
     F: FnMut(f64, &SVector<f64, D>) -> Result<SVector<f64, D>>,
 {
@@ -593,6 +781,7 @@ where
                 "must be finite",
             ));
         }
+        let method = opts.method;
         let rtol = opts.rtol.max(MIN_RTOL);
         let atol = atol_of::<D>(opts);
         let direction = if t_bound >= t0 { 1.0 } else { -1.0 };
@@ -612,6 +801,7 @@ where
             }
             None => select_initial_step(
                 &mut fun,
+                method,
                 t0,
                 &y0,
                 &f,
@@ -623,18 +813,22 @@ where
                 &mut stats.nfev,
             )?,
         };
-        Ok(Dopri5 {
+        Ok(Solver {
             fun,
+            method,
             t: t0,
             y: y0,
             f,
+            t_old: t0,
+            y_old: y0,
             t_bound,
             direction,
-            control: StepControl::new(h_abs),
+            control: StepControl::of(method, h_abs),
             rtol,
             atol,
             max_step: opts.max_step,
-            k: [[0.0; D]; 7],
+            k5: [[0.0; D]; tableau::STAGES + 1],
+            k8: [[0.0; D]; crate::dop853::tableau::STAGES_EXTENDED],
             stats,
         })
     }
@@ -644,8 +838,13 @@ where
         self.direction * (self.t - self.t_bound) >= 0.0
     }
 
+    /// The derivative at the current state (the FSAL stage of the last step).
+    pub fn derivative(&self) -> &SVector<f64, D> {
+        &self.f
+    }
+
     /// Attempt steps until one is accepted (or the step size underflows).
-    pub fn step(&mut self) -> Result<std::result::Result<DenseStep<D>, Status>> {
+    pub fn step(&mut self) -> Result<std::result::Result<(), Status>> {
         let t = self.t;
         let y = arr(&self.y);
         self.control.begin(t, self.direction, self.max_step);
@@ -654,23 +853,66 @@ where
                 return Ok(Err(status));
             }
             let (t_new, h) = self.control.trial(t, self.direction, self.t_bound);
-            self.k[0] = arr(&self.f);
             let fun = &mut self.fun;
-            let (y_new, error_norm) =
-                attempt(t, &y, h, &mut self.k, &self.atol, self.rtol, |_, ts, ys| {
-                    fun(ts, &SVector::from(*ys)).map(|v| arr(&v))
-                })?;
-            self.stats.nfev += tableau::STAGES;
+            let rhs = |ts: f64, ys: &[f64; D]| fun(ts, &SVector::from(*ys)).map(|v| arr(&v));
+            let (y_new, error_norm, f_new) = match self.method {
+                Method::Rk45 => {
+                    self.k5[0] = arr(&self.f);
+                    let mut rhs = rhs;
+                    let (y_new, e) = attempt(t, &y, h, &mut self.k5, &self.atol, self.rtol, {
+                        |_, ts, ys: &[f64; D]| rhs(ts, ys)
+                    })?;
+                    (y_new, e, self.k5[tableau::STAGES])
+                }
+                Method::Dop853 => {
+                    use crate::dop853::tableau::STAGES;
+                    self.k8[0] = arr(&self.f);
+                    let (y_new, e) =
+                        crate::dop853::attempt(t, &y, h, &mut self.k8, &self.atol, self.rtol, rhs)?;
+                    (y_new, e, self.k8[STAGES])
+                }
+            };
+            self.stats.nfev += self.method.stages();
             if self.control.judge(error_norm) {
                 self.stats.n_accepted += 1;
-                let k: [SVector<f64, D>; 7] = std::array::from_fn(|s| SVector::from(self.k[s]));
-                let dense = DenseStep::new(t, t_new, self.y, &k);
+                self.t_old = t;
+                self.y_old = self.y;
                 self.t = t_new;
                 self.y = SVector::from(y_new);
-                self.f = k[tableau::STAGES];
-                return Ok(Ok(dense));
+                self.f = SVector::from(f_new);
+                return Ok(Ok(()));
             }
             self.stats.n_rejected += 1;
+        }
+    }
+
+    /// The interpolant of the last accepted step (DOP853 evaluates its three extra stages,
+    /// counted in `nfev` as scipy does).
+    pub fn interp(&mut self) -> Result<Interp<D>> {
+        let h = self.t - self.t_old;
+        match self.method {
+            Method::Rk45 => {
+                let k: [SVector<f64, D>; 7] = std::array::from_fn(|s| SVector::from(self.k5[s]));
+                Ok(DenseStep::new(self.t_old, self.t, self.y_old, &k).interp())
+            }
+            Method::Dop853 => {
+                let fun = &mut self.fun;
+                let f = crate::dop853::dense_rows(
+                    self.t_old,
+                    &arr(&self.y_old),
+                    &arr(&self.y),
+                    h,
+                    &mut self.k8,
+                    |ts, ys: &[f64; D]| fun(ts, &SVector::from(*ys)).map(|v| arr(&v)),
+                )?;
+                self.stats.nfev += 3;
+                Ok(Interp::Dop853 {
+                    t_old: self.t_old,
+                    h,
+                    y_old: arr(&self.y_old),
+                    f,
+                })
+            }
         }
     }
 }
@@ -680,9 +922,24 @@ where
 pub struct SolveReport {
     pub status: Status,
     pub stats: Stats,
-    /// Time and value of the last accepted state.
+    /// Time and value of the last accepted state (or of the stop an observer asked for).
     pub t_final: f64,
     pub y_final: Vec<f64>,
+}
+
+/// Sees every accepted step of [`solve_observed`] (events, dense output) and may stop the run
+/// inside a step.
+pub trait Observer<const D: usize> {
+    /// At the initial state, before the first step.
+    fn start(&mut self, t0: f64, y0: &[f64; D]) -> Result<()>;
+    /// After each accepted step, ending at `(t, y)`; `interp` gives the step's interpolant
+    /// (built on the first call). Returns a time within the step to stop the run at, or None.
+    fn step(
+        &mut self,
+        t: f64,
+        y: &[f64; D],
+        interp: &mut dyn FnMut() -> Result<Interp<D>>,
+    ) -> Result<Option<f64>>;
 }
 
 /// Integrate `y' = fun(t, y)` from `t0` to `t_bound`, calling `sink(t, y, y')` at every output
@@ -698,7 +955,43 @@ pub fn solve<const D: usize, F, S>(
     opts: &SolverOptions,
     t_eval: Option<&[f64]>,
     cancel: Option<&dyn Cancel>,
+    sink: S,
+) -> Result<SolveReport>
+where
+    F: FnMut(f64, &SVector<f64, D>) -> Result<SVector<f64, D>>,
+    S: FnMut(f64, &SVector<f64, D>, Option<&SVector<f64, D>>) -> Result<()>,
+{
+    solve_observed(fun, t0, y0, t_bound, opts, t_eval, cancel, sink, None)
+}
+
+/// The interpolant of the solver's last step, built once per step.
+fn cached<const D: usize, F>(
+    solver: &mut Solver<D, F>,
+    cache: &mut Option<Interp<D>>,
+) -> Result<Interp<D>>
+where
+    F: FnMut(f64, &SVector<f64, D>) -> Result<SVector<f64, D>>,
+{
+    if let Some(i) = cache {
+        return Ok(*i);
+    }
+    let i = solver.interp()?;
+    *cache = Some(i);
+    Ok(i)
+}
+
+/// [`solve`] with an [`Observer`] of every accepted step; a stop it asks for ends the run there
+/// with [`Status::Terminated`] (outputs up to and including the stop).
+pub fn solve_observed<const D: usize, F, S>(
+    fun: F,
+    t0: f64,
+    y0: SVector<f64, D>,
+    t_bound: f64,
+    opts: &SolverOptions,
+    t_eval: Option<&[f64]>,
+    cancel: Option<&dyn Cancel>,
     mut sink: S,
+    mut observer: Option<&mut dyn Observer<D>>,
 ) -> Result<SolveReport>
 where
     F: FnMut(f64, &SVector<f64, D>) -> Result<SVector<f64, D>>,
@@ -707,9 +1000,12 @@ where
     if let Some(te) = t_eval {
         validate_t_eval(te, t0, t_bound)?;
     }
-    let mut solver = Dopri5::new(fun, t0, y0, t_bound, opts)?;
+    let mut solver = Solver::new(fun, t0, y0, t_bound, opts)?;
     let direction = solver.direction;
     let mut next_eval = 0usize;
+    if let Some(o) = observer.as_deref_mut() {
+        o.start(t0, &arr(&y0))?;
+    }
     match t_eval {
         None => sink(t0, &y0, Some(&solver.f))?,
         Some(te) => {
@@ -741,29 +1037,50 @@ where
         let before = solver.stats.n_accepted + solver.stats.n_rejected;
         let outcome = solver.step()?;
         attempts += solver.stats.n_accepted + solver.stats.n_rejected - before;
-        match outcome {
-            Err(status) => {
-                return Ok(SolveReport {
-                    status,
-                    stats: solver.stats,
-                    t_final: solver.t,
-                    y_final: solver.y.as_slice().to_vec(),
-                })
-            }
-            Ok(dense) => match t_eval {
-                None => sink(solver.t, &solver.y, Some(&solver.f))?,
-                Some(te) => {
-                    while next_eval < te.len() && direction * (te[next_eval] - dense.t) <= 0.0 {
-                        let ti = te[next_eval];
-                        if ti == dense.t {
-                            sink(ti, &solver.y, Some(&solver.f))?;
-                        } else {
-                            sink(ti, &dense.eval(ti), None)?;
-                        }
-                        next_eval += 1;
+        if let Err(status) = outcome {
+            return Ok(SolveReport {
+                status,
+                stats: solver.stats,
+                t_final: solver.t,
+                y_final: solver.y.as_slice().to_vec(),
+            });
+        }
+        let (t_new, y_new, f_new) = (solver.t, solver.y, solver.f);
+        let mut cache: Option<Interp<D>> = None;
+        let stop = match observer.as_deref_mut() {
+            Some(o) => o.step(t_new, &arr(&y_new), &mut || cached(&mut solver, &mut cache))?,
+            None => None,
+        };
+        let t_end = stop.unwrap_or(t_new);
+        // The state at a stop inside the step, from the interpolant.
+        let y_end = if t_end == t_new {
+            y_new
+        } else {
+            SVector::from(cached(&mut solver, &mut cache)?.eval(t_end))
+        };
+        match t_eval {
+            None if t_end == t_new => sink(t_new, &y_new, Some(&f_new))?,
+            None => sink(t_end, &y_end, None)?,
+            Some(te) => {
+                while next_eval < te.len() && direction * (te[next_eval] - t_end) <= 0.0 {
+                    let ti = te[next_eval];
+                    if ti == t_new {
+                        sink(ti, &y_new, Some(&f_new))?;
+                    } else {
+                        let yi = cached(&mut solver, &mut cache)?.eval(ti);
+                        sink(ti, &SVector::from(yi), None)?;
                     }
+                    next_eval += 1;
                 }
-            },
+            }
+        }
+        if stop.is_some() {
+            return Ok(SolveReport {
+                status: Status::Terminated { t: t_end },
+                stats: solver.stats,
+                t_final: t_end,
+                y_final: y_end.as_slice().to_vec(),
+            });
         }
     }
     Ok(SolveReport {
@@ -901,6 +1218,74 @@ mod tests {
         for (t, y) in got {
             assert!((y[0] - t.cos()).abs() < 1e-7, "t {t}");
         }
+    }
+
+    #[test]
+    fn dop853_converges_at_eighth_order_with_dense_output_to_match() {
+        let mut errs = vec![];
+        let te: Vec<f64> = (0..=100).map(|i| 0.1 * i as f64).collect();
+        for &rtol in &[1e-6, 1e-8, 1e-10] {
+            let opts = SolverOptions {
+                rtol,
+                atol: vec![rtol * 1e-3],
+                method: Method::Dop853,
+                ..Default::default()
+            };
+            let mut last = Vector2::zeros();
+            let rep = solve(
+                oscillator,
+                0.0,
+                Vector2::new(1.0, 0.0),
+                10.0,
+                &opts,
+                None,
+                None,
+                |_, y, _| {
+                    last = *y;
+                    Ok(())
+                },
+            )
+            .unwrap();
+            let attempts = rep.stats.n_accepted + rep.stats.n_rejected;
+            assert_eq!(rep.stats.nfev, 2 + 12 * attempts);
+            let err = ((last[0] - 10f64.cos()).powi(2) + (last[1] + 10f64.sin()).powi(2)).sqrt();
+            assert!(err < 100.0 * rtol, "rtol {rtol}: err {err}");
+            errs.push(rep.stats.n_accepted);
+            // The dense output is as accurate as the steps (3 more evaluations per step).
+            let mut worst: f64 = 0.0;
+            let dense = solve(
+                oscillator,
+                0.0,
+                Vector2::new(1.0, 0.0),
+                10.0,
+                &opts,
+                Some(&te),
+                None,
+                |t, y, _| {
+                    worst = worst.max((y[0] - t.cos()).abs());
+                    Ok(())
+                },
+            )
+            .unwrap();
+            assert!(worst < 100.0 * rtol, "rtol {rtol}: dense err {worst}");
+            // The same steps; 3 more evaluations for each step holding an output time.
+            assert_eq!(dense.stats.n_accepted, rep.stats.n_accepted);
+            let extra = dense.stats.nfev - rep.stats.nfev;
+            assert!(extra % 3 == 0 && extra > 0 && extra <= 3 * rep.stats.n_accepted);
+        }
+        // Steps grow like rtol^(-1/8): a factor 100 in rtol is about 1.8x the steps.
+        let ratio = errs[2] as f64 / errs[1] as f64;
+        assert!(ratio > 1.4 && ratio < 2.3, "{errs:?}");
+    }
+
+    #[test]
+    fn method_names_are_scipys() {
+        assert_eq!(Method::from_name("DOP853").unwrap(), Method::Dop853);
+        assert_eq!(Method::from_name("RK45").unwrap().name(), "RK45");
+        assert!(matches!(
+            Method::from_name("LSODA"),
+            Err(CoreError::InvalidParameter { .. })
+        ));
     }
 
     #[test]

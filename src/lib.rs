@@ -13,6 +13,7 @@
 pub mod base;
 pub mod control;
 pub mod designer;
+pub mod dop853;
 pub mod dopri5;
 pub mod equilibrium;
 pub mod error;

@@ -1,14 +1,18 @@
-//! One simulation run: the model's right-hand side through Dormand-Prince, with docs/MODEL.md's
-//! derived outputs recorded at every output time.
+//! One simulation run: the model's right-hand side through the Runge-Kutta solver (RK45 or
+//! DOP853), restarted at profile edges and at joint-stop impacts, with events (scipy's
+//! semantics), the steps' interpolants kept on request, and docs/MODEL.md's derived outputs
+//! computed from the recorded states (all at once, or on demand by the bindings).
 
-use crate::dopri5::{solve, Cancel, SolveReport, SolverOptions, Stats, Status};
+use crate::dopri5::{
+    solve_observed, Cancel, Interp, Method, Observer, SolveReport, SolverOptions, Stats, Status,
+};
 use crate::error::{CoreError, Result};
 use crate::model::{Model, Outputs};
 use nalgebra::SVector;
-
 /// A run's time series, stored flat and row-major so that they cross into numpy without copies
 /// of structure: `q` is (n, k), `p` is (n, 4, 3) for p1, p2, p3, pc, `r_h` and `r_c` are
-/// (n, 3, 3), the forces and `d` are (n, 3).
+/// (n, 3, 3), the forces and `d` are (n, 3). [`integrate`] fills the states (`t`, `q`, `qd`,
+/// `qdd`) only; [`Trajectory::derive`] (or [`simulate`]) fills the derived outputs.
 #[derive(Debug, Clone, Default)]
 pub struct Trajectory {
     pub ncoords: usize,
@@ -34,7 +38,19 @@ pub struct Trajectory {
     pub status: Option<Status>,
     pub stats: Stats,
     pub t_final: f64,
+    /// Per event: the times it occurred (scipy's `t_events`) and the states there, flat
+    /// (n_e, 2k) (`y_events`).
+    pub t_events: Vec<Vec<f64>>,
+    pub y_events: Vec<Vec<f64>>,
+    /// Every joint-stop impact, in order.
+    pub impacts: Vec<Impact>,
+    /// The steps' interpolants, when asked for.
+    pub dense: Option<DenseSolution>,
 }
+
+/// The outputs of [`Trajectory::derive`], for an OutOfMemory message.
+const WHAT: &str = "the trajectory's output times";
+const FIX: &str = "pass fewer output times (t_eval), or a shorter t_span";
 
 impl Trajectory {
     pub fn len(&self) -> usize {
@@ -45,37 +61,47 @@ impl Trajectory {
         self.t.is_empty()
     }
 
-    /// Room for `n` more output times in every series, or an OutOfMemory error.
-    fn reserve(&mut self, n: usize) -> Result<()> {
+    /// Room for `n` more states.
+    fn reserve_states(&mut self, n: usize) -> Result<()> {
         let k = self.ncoords;
-        let (what, fix) = (
-            "the trajectory's output times",
-            "pass fewer output times (t_eval), or a shorter t_span",
-        );
         use crate::error::try_reserve;
-        try_reserve(&mut self.t, n, what, fix)?;
+        try_reserve(&mut self.t, n, WHAT, FIX)?;
         for v in [&mut self.q, &mut self.qd, &mut self.qdd] {
-            try_reserve(v, n.saturating_mul(k), what, fix)?;
-        }
-        for v in [&mut self.p, &mut self.v, &mut self.a] {
-            try_reserve(v, n.saturating_mul(12), what, fix)?;
-        }
-        for v in [&mut self.w, &mut self.r_h, &mut self.r_c] {
-            try_reserve(v, n.saturating_mul(9), what, fix)?;
-        }
-        for v in [&mut self.d, &mut self.f_cam, &mut self.f_a2, &mut self.f_a1] {
-            try_reserve(v, n.saturating_mul(3), what, fix)?;
-        }
-        for v in [&mut self.kinetic, &mut self.potential, &mut self.lock_index] {
-            try_reserve(v, n, what, fix)?;
+            try_reserve(v, n.saturating_mul(k), WHAT, FIX)?;
         }
         Ok(())
     }
 
-    fn push(&mut self, t: f64, q: &[f64], qd: &[f64], qdd: &[f64], o: &Outputs) -> Result<()> {
-        if self.t.len() == self.t.capacity() {
-            self.reserve(self.t.len().max(64))?;
+    /// Room for `n` more rows of derived outputs.
+    fn reserve_outputs(&mut self, n: usize) -> Result<()> {
+        use crate::error::try_reserve;
+        for v in [&mut self.p, &mut self.v, &mut self.a] {
+            try_reserve(v, n.saturating_mul(12), WHAT, FIX)?;
         }
+        for v in [&mut self.w, &mut self.r_h, &mut self.r_c] {
+            try_reserve(v, n.saturating_mul(9), WHAT, FIX)?;
+        }
+        for v in [&mut self.d, &mut self.f_cam, &mut self.f_a2, &mut self.f_a1] {
+            try_reserve(v, n.saturating_mul(3), WHAT, FIX)?;
+        }
+        for v in [&mut self.kinetic, &mut self.potential, &mut self.lock_index] {
+            try_reserve(v, n, WHAT, FIX)?;
+        }
+        Ok(())
+    }
+
+    fn push_state(&mut self, t: f64, q: &[f64], qd: &[f64], qdd: &[f64]) -> Result<()> {
+        if self.t.len() == self.t.capacity() {
+            self.reserve_states(self.t.len().max(64))?;
+        }
+        self.t.push(t);
+        self.q.extend_from_slice(q);
+        self.qd.extend_from_slice(qd);
+        self.qdd.extend_from_slice(qdd);
+        Ok(())
+    }
+
+    fn push_outputs(&mut self, t: f64, o: &Outputs) -> Result<()> {
         let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
         let forces_ok = [&o.f_cam, &o.f_a2, &o.f_a1]
             .iter()
@@ -91,10 +117,6 @@ impl Trajectory {
                 t,
             ));
         }
-        self.t.push(t);
-        self.q.extend_from_slice(q);
-        self.qd.extend_from_slice(qd);
-        self.qdd.extend_from_slice(qdd);
         for i in 0..4 {
             self.p.extend_from_slice(o.p[i].as_slice());
             self.v.extend_from_slice(o.v[i].as_slice());
@@ -103,12 +125,7 @@ impl Trajectory {
         for w in &o.w {
             self.w.extend_from_slice(w.as_slice());
         }
-        for m in [&o.r_h, &o.r_c] {
-            let dst = if std::ptr::eq(m, &o.r_h) {
-                &mut self.r_h
-            } else {
-                &mut self.r_c
-            };
+        for (m, dst) in [(&o.r_h, &mut self.r_h), (&o.r_c, &mut self.r_c)] {
             for r in 0..3 {
                 for c in 0..3 {
                     dst.push(m[(r, c)]);
@@ -124,8 +141,195 @@ impl Trajectory {
         self.lock_index.push(o.lock_index);
         Ok(())
     }
+
+    /// Fill the derived outputs of docs/MODEL.md at every recorded state (in one pass; an
+    /// output that is not finite is an IntegrationError).
+    pub fn derive(&mut self, model: &Model) -> Result<()> {
+        let (n, k) = (self.len(), self.ncoords);
+        self.reserve_outputs(n)?;
+        for i in 0..n {
+            let s = i * k..(i + 1) * k;
+            let o = outputs_at(model, self.t[i], &self.q[s.clone()], &self.qd[s.clone()], &self.qdd[s])?;
+            self.push_outputs(self.t[i], &o)?;
+        }
+        Ok(())
+    }
 }
 
+/// The derived outputs at one state, `qdd` its accelerations.
+pub fn outputs_at(model: &Model, t: f64, q: &[f64], qd: &[f64], qdd: &[f64]) -> Result<Outputs> {
+    Ok(match model.ncoords() {
+        3 => model.outputs::<3>(
+            t,
+            &SVector::from_column_slice(q),
+            &SVector::from_column_slice(qd),
+            &SVector::from_column_slice(qdd),
+        ),
+        _ => model.outputs::<4>(
+            t,
+            &SVector::from_column_slice(q),
+            &SVector::from_column_slice(qd),
+            &SVector::from_column_slice(qdd),
+        ),
+    })
+}
+
+/// A derived-output table at states `(t, q, qd)` that no run recorded (e.g. from a dense
+/// solution): q'' from the model, then every output. `q`, `qd` are flat (n, k).
+pub fn outputs_table(model: &Model, t: &[f64], q: &[f64], qd: &[f64]) -> Result<Trajectory> {
+    let k = model.ncoords();
+    if q.len() != t.len() * k || qd.len() != t.len() * k {
+        return Err(CoreError::invalid(
+            "states",
+            format!("{} times, {} q and {} qd values", t.len(), q.len(), qd.len()),
+            format!("give {k} coordinates and {k} rates per time"),
+        ));
+    }
+    let mut tr = Trajectory {
+        ncoords: k,
+        ..Default::default()
+    };
+    tr.reserve_states(t.len())?;
+    for (i, &ti) in t.iter().enumerate() {
+        let s = i * k..(i + 1) * k;
+        let qdd = accel_slices(model, ti, &q[s.clone()], &qd[s.clone()])?;
+        tr.push_state(ti, &q[s.clone()], &qd[s], &qdd)?;
+    }
+    tr.derive(model)?;
+    Ok(tr)
+}
+
+/// q'' at one state given as slices.
+fn accel_slices(model: &Model, t: f64, q: &[f64], qd: &[f64]) -> Result<Vec<f64>> {
+    Ok(match model.ncoords() {
+        3 => model
+            .accel::<3>(t, &SVector::from_column_slice(q), &SVector::from_column_slice(qd))?
+            .as_slice()
+            .to_vec(),
+        _ => model
+            .accel::<4>(t, &SVector::from_column_slice(q), &SVector::from_column_slice(qd))?
+            .as_slice()
+            .to_vec(),
+    })
+}
+
+/// One joint-stop impact: the joint hit `limit` at `t` with rate `rate_before`, and left with
+/// `rate_after = -e rate_before`; the kinetic energy fell by `energy_lost` (J).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Impact {
+    pub t: f64,
+    pub joint: usize,
+    pub limit: f64,
+    pub rate_before: f64,
+    pub rate_after: f64,
+    pub energy_lost: f64,
+}
+
+/// Every accepted step's interpolant, in time order: `ts` are the n + 1 step boundaries (the
+/// last one where the run ended, which a terminal event may put inside its step), `hs` the
+/// steps' own lengths, and `data` holds per step the state at its start, then its coefficient
+/// rows (4 for RK45, 7 for DOP853), each `dim` long. Evaluated like scipy's `OdeSolution`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DenseSolution {
+    pub method: Method,
+    pub dim: usize,
+    pub ts: Vec<f64>,
+    pub hs: Vec<f64>,
+    pub data: Vec<f64>,
+}
+
+impl DenseSolution {
+    fn new(method: Method, dim: usize) -> Self {
+        DenseSolution {
+            method,
+            dim,
+            ts: vec![],
+            hs: vec![],
+            data: vec![],
+        }
+    }
+
+    /// Coefficient rows per step.
+    fn rows(&self) -> usize {
+        match self.method {
+            Method::Rk45 => 4,
+            Method::Dop853 => 7,
+        }
+    }
+
+    fn push<const D: usize>(&mut self, i: &Interp<D>, t_end: f64) -> Result<()> {
+        let (y_old, rows) = i.rows();
+        let (what, fix) = (
+            "the dense output",
+            "integrate a shorter t_span, or without dense_output",
+        );
+        crate::error::try_reserve(&mut self.data, D * (1 + rows.len()), what, fix)?;
+        if self.ts.is_empty() {
+            self.ts.push(i.t_old());
+        }
+        self.ts.push(t_end);
+        self.hs.push(i.t() - i.t_old());
+        self.data.extend_from_slice(y_old);
+        for r in rows {
+            self.data.extend_from_slice(r);
+        }
+        Ok(())
+    }
+
+    /// Number of steps.
+    pub fn n_segments(&self) -> usize {
+        self.hs.len()
+    }
+
+    /// The step that holds `t`, as scipy's `OdeSolution` picks it: at a boundary the earlier
+    /// step in the direction of integration; beyond the ends, the first or last step.
+    pub fn segment(&self, t: f64) -> usize {
+        let n = self.n_segments();
+        if self.ts[n] >= self.ts[0] {
+            let ind = self.ts.partition_point(|&b| b < t);
+            ind.saturating_sub(1).min(n - 1)
+        } else {
+            let ind = n + 1 - self.ts.partition_point(|&b| b > t);
+            n - 1 - ind.saturating_sub(1).min(n - 1)
+        }
+    }
+
+    /// The state at `t` into `out` (`dim` values; NaN for a solution without steps).
+    pub fn eval_into(&self, t: f64, out: &mut [f64]) {
+        if self.n_segments() == 0 {
+            out.fill(f64::NAN);
+            return;
+        }
+        let seg = self.segment(t);
+        match self.dim {
+            6 => out.copy_from_slice(&self.interp::<6>(seg).eval(t)),
+            8 => out.copy_from_slice(&self.interp::<8>(seg).eval(t)),
+            d => unreachable!("states have 6 or 8 components, not {d}"),
+        }
+    }
+
+    /// Step `seg`'s interpolant.
+    fn interp<const D: usize>(&self, seg: usize) -> Interp<D> {
+        let w = D * (1 + self.rows());
+        let block = &self.data[seg * w..(seg + 1) * w];
+        let row = |r: usize| -> [f64; D] { std::array::from_fn(|c| block[D * r + c]) };
+        let (t_old, h, y_old) = (self.ts[seg], self.hs[seg], row(0));
+        match self.method {
+            Method::Rk45 => Interp::Rk45 {
+                t_old,
+                h,
+                y_old,
+                q: std::array::from_fn(|r| row(r + 1)),
+            },
+            Method::Dop853 => Interp::Dop853 {
+                t_old,
+                h,
+                y_old,
+                f: std::array::from_fn(|r| row(r + 1)),
+            },
+        }
+    }
+}
 /// Check the initial state's length and finiteness.
 pub fn validate_initial_state(model: &Model, q0: &[f64], qd0: &[f64]) -> Result<()> {
     validate_state(model, "q0", q0)?;
@@ -156,6 +360,445 @@ pub fn validate_state(model: &Model, name: &str, v: &[f64]) -> Result<()> {
     Ok(())
 }
 
+
+/// An event function `g(t, y)` of the state `y = [q, qd]`; its events are where it crosses 0.
+pub type EventFn<'a> = Box<dyn FnMut(f64, &[f64]) -> Result<f64> + Send + 'a>;
+
+/// One event, with the semantics of scipy's `solve_ivp(events=...)`.
+pub struct Event<'a> {
+    pub g: EventFn<'a>,
+    /// Stop the run at this many occurrences (scipy's `terminal`: True is 1); None: never.
+    pub terminal: Option<usize>,
+    /// Only zeros crossed in this direction count: > 0 rising, < 0 falling, 0 either.
+    pub direction: f64,
+}
+
+/// Event functions evaluated in Rust (no call into Python per step).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum EventKind {
+    /// `q[index] - value`: a coordinate crossing a value.
+    Coordinate { index: usize, value: f64 },
+    /// `qd[index] - value`: a rate crossing a value.
+    Rate { index: usize, value: f64 },
+    /// `|sin phi| - value`: the lock index crossing a value (falling: approaching the lock).
+    LockIndex { value: f64 },
+    /// `(angle between the camera's pointing direction and its direction at the start) -
+    /// angle`: rising when the camera deviates more than `angle` (rad) from where it pointed.
+    CameraDeviation { angle: f64 },
+    /// `(q_j - lower) (upper - q_j)` of joint stop `stop`: falls through 0 when the joint
+    /// reaches either limit.
+    JointStop { stop: usize },
+}
+
+impl EventKind {
+    /// The event function on `model` (`stops` are the run's joint stops).
+    pub fn function<'a>(self, model: &'a Model, stops: &[JointStop]) -> Result<EventFn<'a>> {
+        let k = model.ncoords();
+        let finite = |name: &str, v: f64| {
+            if v.is_finite() {
+                Ok(())
+            } else {
+                Err(CoreError::invalid(name, v, "must be finite"))
+            }
+        };
+        let index = |i: usize| {
+            if i < k {
+                Ok(())
+            } else {
+                Err(CoreError::invalid(
+                    "event coordinate",
+                    i,
+                    format!(
+                        "this base has {k} coordinates ({}): give an index below {k}",
+                        model.coordinate_names().join(", ")
+                    ),
+                ))
+            }
+        };
+        Ok(match self {
+            EventKind::Coordinate { index: i, value } => {
+                index(i)?;
+                finite("event value", value)?;
+                Box::new(move |_, y| Ok(y[i] - value))
+            }
+            EventKind::Rate { index: i, value } => {
+                index(i)?;
+                finite("event value", value)?;
+                Box::new(move |_, y| Ok(y[k + i] - value))
+            }
+            EventKind::LockIndex { value } => {
+                finite("lock index value", value)?;
+                Box::new(move |_, y| Ok(y[1].sin().abs() - value))
+            }
+            EventKind::CameraDeviation { angle } => {
+                if !(angle > 0.0 && angle <= std::f64::consts::PI) {
+                    return Err(CoreError::invalid(
+                        "camera deviation angle",
+                        angle,
+                        "must be in (0, pi] rad",
+                    ));
+                }
+                let mut d0: Option<[f64; 3]> = None;
+                Box::new(move |t, y| {
+                    let d = pointing(model, t, y);
+                    let d0 = *d0.get_or_insert(d);
+                    let cross = [
+                        d[1] * d0[2] - d[2] * d0[1],
+                        d[2] * d0[0] - d[0] * d0[2],
+                        d[0] * d0[1] - d[1] * d0[0],
+                    ];
+                    let sin = (cross[0] * cross[0] + cross[1] * cross[1] + cross[2] * cross[2]).sqrt();
+                    let cos = d[0] * d0[0] + d[1] * d0[1] + d[2] * d0[2];
+                    Ok(sin.atan2(cos) - angle)
+                })
+            }
+            EventKind::JointStop { stop } => {
+                let s = *stops.get(stop).ok_or_else(|| {
+                    CoreError::invalid(
+                        "joint stop event",
+                        stop,
+                        format!("this run has {} joint stops", stops.len()),
+                    )
+                })?;
+                Box::new(move |_, y| Ok((y[s.joint] - s.lower) * (s.upper - y[s.joint])))
+            }
+        })
+    }
+}
+
+/// The camera's pointing direction x_C at the state `y`.
+fn pointing(model: &Model, t: f64, y: &[f64]) -> [f64; 3] {
+    let k = model.ncoords();
+    let r = match k {
+        3 => model.kinematics::<3>(t, &SVector::from_column_slice(&y[..3]), &SVector::from_column_slice(&y[3..6])).r[3],
+        _ => model.kinematics::<4>(t, &SVector::from_column_slice(&y[..4]), &SVector::from_column_slice(&y[4..8])).r[3],
+    };
+    [r[(0, 0)], r[(1, 0)], r[(2, 0)]]
+}
+
+/// Angle limits of one joint (rho, phi or psi: 0, 1, 2): when the joint reaches a limit its
+/// rate is reversed and scaled by the coefficient of restitution `restitution` in (0, 1].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointStop {
+    pub joint: usize,
+    pub lower: f64,
+    pub upper: f64,
+    pub restitution: f64,
+}
+
+impl JointStop {
+    fn validate(&self, q0: &[f64]) -> Result<()> {
+        let name = |i: usize| ["rho", "phi", "psi"].get(i).copied().unwrap_or("?");
+        if self.joint > 2 {
+            return Err(CoreError::invalid(
+                "joint stop joint",
+                self.joint,
+                "must be 0 (rho), 1 (phi) or 2 (psi)",
+            ));
+        }
+        let j = name(self.joint);
+        if !(self.lower < self.upper) || !self.lower.is_finite() || !self.upper.is_finite() {
+            return Err(CoreError::invalid(
+                format!("joint stop of {j}"),
+                format!("[{}, {}]", self.lower, self.upper),
+                "give finite limits lower < upper (rad)",
+            ));
+        }
+        if !(self.restitution > 0.0 && self.restitution <= 1.0) {
+            return Err(CoreError::invalid(
+                format!("joint stop of {j}: restitution"),
+                self.restitution,
+                "must be in (0, 1] (1: elastic, energy conserved; smaller: energy lost at impact)",
+            ));
+        }
+        let q = q0[self.joint];
+        if !(q >= self.lower && q <= self.upper) {
+            return Err(CoreError::invalid(
+                format!("q0[{}] ({j})", self.joint),
+                q,
+                format!("starts outside its joint stop [{}, {}]", self.lower, self.upper),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// scipy's `brentq` (Brent 1973, as in scipy's `brentq.c`): a root of `f` in `[a, b]`, where
+/// `f(a)` and `f(b)` differ in sign or one is zero.
+pub fn brentq(
+    mut f: impl FnMut(f64) -> Result<f64>,
+    a: f64,
+    b: f64,
+    xtol: f64,
+    rtol: f64,
+    maxiter: usize,
+) -> Result<f64> {
+    let (mut xpre, mut xcur) = (a, b);
+    let (mut xblk, mut fblk, mut spre, mut scur) = (0.0, 0.0, 0.0, 0.0);
+    let mut fpre = f(xpre)?;
+    let mut fcur = f(xcur)?;
+    if fpre == 0.0 {
+        return Ok(xpre);
+    }
+    if fcur == 0.0 {
+        return Ok(xcur);
+    }
+    for _ in 0..maxiter {
+        if fpre != 0.0 && fcur != 0.0 && (fpre.is_sign_negative() != fcur.is_sign_negative()) {
+            xblk = xpre;
+            fblk = fpre;
+            spre = xcur - xpre;
+            scur = spre;
+        }
+        if fblk.abs() < fcur.abs() {
+            xpre = xcur;
+            xcur = xblk;
+            xblk = xpre;
+            fpre = fcur;
+            fcur = fblk;
+            fblk = fpre;
+        }
+        let delta = (xtol + rtol * xcur.abs()) / 2.0;
+        let sbis = (xblk - xcur) / 2.0;
+        if fcur == 0.0 || sbis.abs() < delta {
+            return Ok(xcur);
+        }
+        if spre.abs() > delta && fcur.abs() < fpre.abs() {
+            let stry = if xpre == xblk {
+                // interpolate
+                -fcur * (xcur - xpre) / (fcur - fpre)
+            } else {
+                // extrapolate
+                let dpre = (fpre - fcur) / (xpre - xcur);
+                let dblk = (fblk - fcur) / (xblk - xcur);
+                -fcur * (fblk * dblk - fpre * dpre) / (dblk * dpre * (fblk - fpre))
+            };
+            if 2.0 * stry.abs() < spre.abs().min(3.0 * sbis.abs() - delta) {
+                spre = scur;
+                scur = stry;
+            } else {
+                spre = sbis;
+                scur = sbis;
+            }
+        } else {
+            spre = sbis;
+            scur = sbis;
+        }
+        xpre = xcur;
+        fpre = fcur;
+        if scur.abs() > delta {
+            xcur += scur;
+        } else {
+            xcur += if sbis > 0.0 { delta } else { -delta };
+        }
+        fcur = f(xcur)?;
+    }
+    Ok(xcur)
+}
+
+/// scipy's `find_active_events`: the indices whose sign change between `g` and `g_new` counts
+/// for their direction.
+fn active(g: &[f64], g_new: &[f64], direction: impl Fn(usize) -> f64) -> Vec<usize> {
+    (0..g.len())
+        .filter(|&i| {
+            let up = g[i] <= 0.0 && g_new[i] >= 0.0;
+            let down = g[i] >= 0.0 && g_new[i] <= 0.0;
+            let d = direction(i);
+            (up && d > 0.0) || (down && d < 0.0) || ((up || down) && d == 0.0)
+        })
+        .collect()
+}
+
+/// scipy's tolerance for event roots (`solve_event_equation`).
+const ROOT_TOL: f64 = 4.0 * f64::EPSILON;
+
+/// Why an observed segment stopped.
+#[derive(Debug, Clone, Copy)]
+enum Hit {
+    Terminal,
+    Impact { stop: usize, limit: f64 },
+}
+
+/// The [`Observer`] of a run: events, joint stops, dense output.
+struct Tracker<'m> {
+    events: Vec<Event<'m>>,
+    g: Vec<f64>,
+    count: Vec<usize>,
+    t_events: Vec<Vec<f64>>,
+    y_events: Vec<Vec<f64>>,
+    stops: Vec<JointStop>,
+    gs: Vec<f64>,
+    dense: Option<DenseSolution>,
+    hit: Option<Hit>,
+}
+
+impl<'m> Tracker<'m> {
+    fn new(events: Vec<Event<'m>>, stops: Vec<JointStop>, dense: Option<DenseSolution>) -> Self {
+        let n = events.len();
+        Tracker {
+            events,
+            g: vec![0.0; n],
+            count: vec![0; n],
+            t_events: vec![vec![]; n],
+            y_events: vec![vec![]; n],
+            stops,
+            gs: vec![],
+            dense,
+            hit: None,
+        }
+    }
+
+    fn idle(&self) -> bool {
+        self.events.is_empty() && self.stops.is_empty() && self.dense.is_none()
+    }
+
+    fn eval_g(&mut self, t: f64, y: &[f64]) -> Result<Vec<f64>> {
+        let mut out = Vec::with_capacity(self.events.len());
+        for (i, e) in self.events.iter_mut().enumerate() {
+            let v = (e.g)(t, y)?;
+            if !v.is_finite() {
+                return Err(CoreError::invalid(
+                    format!("event {i}"),
+                    v,
+                    format!("its function returned a non-finite value at t = {t}"),
+                ));
+            }
+            out.push(v);
+        }
+        Ok(out)
+    }
+
+    /// The stops' functions: `q - lower` and `upper - q` per stop, both falling at a contact.
+    fn eval_stops(&self, y: &[f64]) -> Vec<f64> {
+        self.stops
+            .iter()
+            .flat_map(|s| [y[s.joint] - s.lower, s.upper - y[s.joint]])
+            .collect()
+    }
+
+    fn stop_fn(&self, i: usize, y: &[f64]) -> f64 {
+        let s = &self.stops[i / 2];
+        if i % 2 == 0 {
+            y[s.joint] - s.lower
+        } else {
+            s.upper - y[s.joint]
+        }
+    }
+}
+
+impl<const D: usize> Observer<D> for Tracker<'_> {
+    fn start(&mut self, t0: f64, y0: &[f64; D]) -> Result<()> {
+        self.g = self.eval_g(t0, y0)?;
+        self.gs = self.eval_stops(y0);
+        Ok(())
+    }
+
+    fn step(
+        &mut self,
+        t: f64,
+        y: &[f64; D],
+        interp: &mut dyn FnMut() -> Result<Interp<D>>,
+    ) -> Result<Option<f64>> {
+        let g_new = self.eval_g(t, y)?;
+        let gs_new = self.eval_stops(y);
+        let dirs: Vec<f64> = self.events.iter().map(|e| e.direction).collect();
+        let user = active(&self.g, &g_new, |i| dirs[i]);
+        let contacts = active(&self.gs, &gs_new, |_| -1.0);
+        self.g = g_new;
+        self.gs = gs_new;
+        if user.is_empty() && contacts.is_empty() {
+            if let Some(d) = self.dense.as_mut() {
+                d.push(&interp()?, t)?;
+            }
+            return Ok(None);
+        }
+        let it = interp()?;
+        let t_old = it.t_old();
+        let forward = t > t_old;
+        let earlier = |a: f64, b: f64| if forward { a < b } else { a > b };
+        // The first contact with a stop ends the step there.
+        let mut impact: Option<(f64, usize)> = None;
+        for &i in &contacts {
+            let r = brentq(|tt| Ok(self.stop_fn(i, &it.eval(tt))), t_old, t, ROOT_TOL, ROOT_TOL, 100)?;
+            if impact.is_none_or(|(ri, _)| earlier(r, ri)) {
+                impact = Some((r, i));
+            }
+        }
+        // Events up to it (one located within the root tolerance of the contact counts).
+        let mut found: Vec<(usize, f64)> = vec![];
+        for &e in &user {
+            let g = &mut self.events[e].g;
+            let r = brentq(|tt| g(tt, &it.eval(tt)), t_old, t, ROOT_TOL, ROOT_TOL, 100)?;
+            let after = impact.is_some_and(|(ri, _)| {
+                earlier(ri + (if forward { 1.0 } else { -1.0 }) * 8.0 * ROOT_TOL * ri.abs().max(1.0), r)
+            });
+            if !after {
+                found.push((e, r));
+            }
+        }
+        for &(e, _) in &found {
+            self.count[e] += 1;
+        }
+        // scipy's handle_events: when some event reaches its count, the run ends at the first
+        // such one in time, and only the events up to it are recorded.
+        let reached = |e: usize, c: &[usize], ev: &[Event]| ev[e].terminal.is_some_and(|m| c[e] >= m);
+        let mut terminal_at: Option<f64> = None;
+        if found.iter().any(|&(e, _)| reached(e, &self.count, &self.events)) {
+            found.sort_by(|a, b| {
+                if forward {
+                    a.1.total_cmp(&b.1)
+                } else {
+                    b.1.total_cmp(&a.1)
+                }
+            });
+            let k = found
+                .iter()
+                .position(|&(e, _)| reached(e, &self.count, &self.events))
+                .expect("a terminal event");
+            found.truncate(k + 1);
+            terminal_at = Some(found[k].1);
+        }
+        for &(e, r) in &found {
+            self.t_events[e].push(r);
+            self.y_events[e].extend_from_slice(&it.eval(r));
+        }
+        let stop = match (terminal_at, impact) {
+            (Some(tt), _) => {
+                self.hit = Some(Hit::Terminal);
+                Some(tt)
+            }
+            (None, Some((tc, i))) => {
+                let s = &self.stops[i / 2];
+                let limit = if i % 2 == 0 { s.lower } else { s.upper };
+                self.hit = Some(Hit::Impact { stop: i / 2, limit });
+                Some(tc)
+            }
+            (None, None) => None,
+        };
+        if let Some(d) = self.dense.as_mut() {
+            d.push(&it, stop.unwrap_or(t))?;
+        }
+        Ok(stop)
+    }
+}
+
+/// What a run does beyond integrating: events, joint stops, keeping the interpolants.
+#[derive(Default)]
+pub struct RunOptions<'a> {
+    pub events: Vec<Event<'a>>,
+    pub stops: Vec<JointStop>,
+    pub dense_output: bool,
+}
+
+/// What a run found beyond its output states.
+#[derive(Debug, Clone, Default)]
+pub struct RunRecord {
+    pub t_events: Vec<Vec<f64>>,
+    pub y_events: Vec<Vec<f64>>,
+    pub impacts: Vec<Impact>,
+    pub dense: Option<DenseSolution>,
+}
+
 /// Integrate and call `sink(t, q, qd, qdd)` at each output time (`t_eval`, or every step).
 /// This is the building block for runs that keep only statistics (Monte Carlo).
 pub fn simulate_with<S>(
@@ -171,12 +814,50 @@ pub fn simulate_with<S>(
 where
     S: FnMut(f64, &[f64], &[f64], &[f64]) -> Result<()>,
 {
+    let (report, _) = simulate_observed(
+        model,
+        q0,
+        qd0,
+        t_span,
+        t_eval,
+        opts,
+        cancel,
+        RunOptions::default(),
+        sink,
+    )?;
+    Ok(report)
+}
+
+/// [`simulate_with`] with events, joint stops and dense output ([`RunOptions`]).
+pub fn simulate_observed<S>(
+    model: &Model,
+    q0: &[f64],
+    qd0: &[f64],
+    t_span: (f64, f64),
+    t_eval: Option<&[f64]>,
+    opts: &SolverOptions,
+    cancel: Option<&dyn Cancel>,
+    run_opts: RunOptions<'_>,
+    sink: S,
+) -> Result<(SolveReport, RunRecord)>
+where
+    S: FnMut(f64, &[f64], &[f64], &[f64]) -> Result<()>,
+{
     validate_initial_state(model, q0, qd0)?;
+    for s in &run_opts.stops {
+        s.validate(q0)?;
+    }
     match model.ncoords() {
-        3 => run::<3, 6, S>(model, q0, qd0, t_span, t_eval, opts, cancel, sink),
-        4 => run::<4, 8, S>(model, q0, qd0, t_span, t_eval, opts, cancel, sink),
+        3 => run::<3, 6, S>(model, q0, qd0, t_span, t_eval, opts, cancel, run_opts, sink),
+        4 => run::<4, 8, S>(model, q0, qd0, t_span, t_eval, opts, cancel, run_opts, sink),
         n => unreachable!("base modes have 3 or 4 coordinates, not {n}"),
     }
+}
+
+/// Kinetic energy at a state (q'' does not enter it).
+fn kinetic(model: &Model, t: f64, q: &[f64], qd: &[f64]) -> Result<f64> {
+    let zero = vec![0.0; q.len()];
+    Ok(outputs_at(model, t, q, qd, &zero)?.kinetic)
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -188,8 +869,9 @@ fn run<const N: usize, const D: usize, S>(
     t_eval: Option<&[f64]>,
     opts: &SolverOptions,
     cancel: Option<&dyn Cancel>,
+    run_opts: RunOptions<'_>,
     mut sink: S,
-) -> Result<SolveReport>
+) -> Result<(SolveReport, RunRecord)>
 where
     S: FnMut(f64, &[f64], &[f64], &[f64]) -> Result<()>,
 {
@@ -218,15 +900,25 @@ where
         &SVector::<f64, N>::from_column_slice(q0),
         &SVector::<f64, N>::from_column_slice(qd0),
     )?;
+    let dense = run_opts
+        .dense_output
+        .then(|| DenseSolution::new(opts.method, D));
+    let mut tracker = Tracker::new(run_opts.events, run_opts.stops, dense);
+    let observe = !tracker.idle();
+    let mut impacts: Vec<Impact> = vec![];
     // Forces and torques that jump split the run into segments, each integrated afresh, so that
-    // no step straddles a discontinuity (scipy users do the same by hand).
+    // no step straddles a discontinuity (scipy users do the same by hand); a joint-stop impact
+    // restarts the current segment from the contact with the joint's rate reversed.
     let mut ends = model.breakpoints(t_start, t_end);
     ends.push(t_end);
     let mut report: Option<SolveReport> = None;
     let mut seg_start = t_start;
     let mut next_eval = 0usize;
-    for (si, &seg_end) in ends.iter().enumerate() {
-        let last = si + 1 == ends.len();
+    let mut bi = 0usize;
+    let mut segments = 0usize;
+    while bi < ends.len() {
+        let seg_end = ends[bi];
+        let last = bi + 1 == ends.len();
         // At a segment's far end a jumping profile is read just before the jump.
         let clamp = |t: f64| -> f64 {
             if !last && dir * (t - seg_end) >= 0.0 {
@@ -253,7 +945,7 @@ where
             out.as_mut_slice()[N..].copy_from_slice(qdd.as_slice());
             Ok(out)
         };
-        let mut skip_first = si > 0 && t_eval.is_none();
+        let mut skip_first = segments > 0 && t_eval.is_none();
         let record = |t: f64, y: &SVector<f64, D>, dy: Option<&SVector<f64, D>>| -> Result<()> {
             if std::mem::take(&mut skip_first) {
                 return Ok(()); // the previous segment already reported its end point
@@ -271,11 +963,11 @@ where
             sink(t, q.as_slice(), qd.as_slice(), qdd.as_slice())
         };
         let seg_eval = t_eval.map(|te| {
-            let from = next_eval;
-            while next_eval < te.len() && dir * (te[next_eval] - seg_end) <= 0.0 {
-                next_eval += 1;
+            let mut upto = next_eval;
+            while upto < te.len() && dir * (te[upto] - seg_end) <= 0.0 {
+                upto += 1;
             }
-            &te[from..next_eval]
+            &te[next_eval..upto]
         });
         let used = report
             .as_ref()
@@ -286,14 +978,23 @@ where
         // first segment shorter than the step is simply taken whole.
         // (A zero-length span takes no step: its first_step is moot.)
         seg_opts.first_step = match opts.first_step {
-            Some(h) if si == 0 && seg_end != seg_start => Some(h.min((seg_end - seg_start).abs())),
+            Some(h) if segments == 0 && seg_end != seg_start => {
+                Some(h.min((seg_end - seg_start).abs()))
+            }
             _ => None,
         };
-        let rep = solve(
-            rhs, seg_start, y, seg_end, &seg_opts, seg_eval, cancel, record,
+        let observer: Option<&mut dyn Observer<D>> = if observe {
+            Some(&mut tracker)
+        } else {
+            None
+        };
+        let rep = solve_observed(
+            rhs, seg_start, y, seg_end, &seg_opts, seg_eval, cancel, record, observer,
         )?;
-        let ok = rep.status == Status::Success;
+        segments += 1;
         y = SVector::<f64, D>::from_column_slice(&rep.y_final);
+        let status = rep.status.clone();
+        let t_stop = rep.t_final;
         report = Some(match report {
             None => rep,
             Some(prev) => SolveReport {
@@ -305,12 +1006,96 @@ where
                 ..rep
             },
         });
-        if !ok {
-            break;
+        if let Some(te) = t_eval {
+            // Output times up to where this segment ended were given out.
+            while next_eval < te.len() && dir * (te[next_eval] - t_stop) <= 0.0 {
+                next_eval += 1;
+            }
         }
-        seg_start = seg_end;
+        match status {
+            Status::Success => {
+                seg_start = seg_end;
+                bi += 1;
+            }
+            Status::Terminated { t } => match tracker.hit.take() {
+                Some(Hit::Impact { stop, limit }) => {
+                    let s = tracker.stops[stop];
+                    let r = report.as_mut().expect("a segment ran");
+                    if t == seg_start && segments > 1 {
+                        // No progress since the last restart: the joint rests on its stop.
+                        r.status = Status::RestingOnStop { t, joint: s.joint };
+                        break;
+                    }
+                    let (q, qd) = (y.as_slice()[..N].to_vec(), y.as_slice()[N..].to_vec());
+                    let before = kinetic(model, t, &q, &qd)?;
+                    let rate = y[N + s.joint];
+                    y[s.joint] = limit;
+                    y[N + s.joint] = -s.restitution * rate;
+                    let after = kinetic(model, t, &y.as_slice()[..N], &y.as_slice()[N..])?;
+                    impacts.push(Impact {
+                        t,
+                        joint: s.joint,
+                        limit,
+                        rate_before: rate,
+                        rate_after: y[N + s.joint],
+                        energy_lost: before - after,
+                    });
+                    r.status = Status::Success;
+                    r.y_final = y.as_slice().to_vec();
+                    seg_start = t;
+                }
+                _ => break,
+            },
+            _ => break,
+        }
     }
-    Ok(report.expect("at least one segment"))
+    let record = RunRecord {
+        t_events: std::mem::take(&mut tracker.t_events),
+        y_events: std::mem::take(&mut tracker.y_events),
+        impacts,
+        dense: tracker.dense.take(),
+    };
+    Ok((report.expect("at least one segment"), record))
+}
+
+/// Integrate and keep the states (`t`, `q`, `qd`, `qdd`) at every output time, with the run's
+/// events, impacts and dense output; [`Trajectory::derive`] adds the derived outputs.
+pub fn integrate(
+    model: &Model,
+    q0: &[f64],
+    qd0: &[f64],
+    t_span: (f64, f64),
+    t_eval: Option<&[f64]>,
+    opts: &SolverOptions,
+    cancel: Option<&dyn Cancel>,
+    run_opts: RunOptions<'_>,
+) -> Result<Trajectory> {
+    let mut traj = Trajectory {
+        ncoords: model.ncoords(),
+        ..Default::default()
+    };
+    if let Some(te) = t_eval {
+        traj.reserve_states(te.len())?;
+    }
+    let (report, rec) = simulate_observed(
+        model,
+        q0,
+        qd0,
+        t_span,
+        t_eval,
+        opts,
+        cancel,
+        run_opts,
+        |t, q, qd, qdd| traj.push_state(t, q, qd, qdd),
+    )?;
+    traj.status = Some(report.status);
+    traj.stats = report.stats;
+    traj.t_final = report.t_final;
+    traj.t_events = rec.t_events;
+    traj.y_events = rec.y_events;
+    traj.impacts = rec.impacts;
+    traj.dense = rec.dense;
+    Ok(traj)
 }
 
 /// A full run with every derived output of docs/MODEL.md at every output time.
@@ -323,15 +1108,7 @@ pub fn simulate(
     opts: &SolverOptions,
     cancel: Option<&dyn Cancel>,
 ) -> Result<Trajectory> {
-    let n = model.ncoords();
-    let mut traj = Trajectory {
-        ncoords: n,
-        ..Default::default()
-    };
-    if let Some(te) = t_eval {
-        traj.reserve(te.len())?;
-    }
-    let report = simulate_with(
+    let mut traj = integrate(
         model,
         q0,
         qd0,
@@ -339,26 +1116,8 @@ pub fn simulate(
         t_eval,
         opts,
         cancel,
-        |t, q, qd, qdd| {
-            let o = match n {
-                3 => model.outputs::<3>(
-                    t,
-                    &SVector::from_column_slice(q),
-                    &SVector::from_column_slice(qd),
-                    &SVector::from_column_slice(qdd),
-                ),
-                _ => model.outputs::<4>(
-                    t,
-                    &SVector::from_column_slice(q),
-                    &SVector::from_column_slice(qd),
-                    &SVector::from_column_slice(qdd),
-                ),
-            };
-            traj.push(t, q, qd, qdd, &o)
-        },
+        RunOptions::default(),
     )?;
-    traj.status = Some(report.status);
-    traj.stats = report.stats;
-    traj.t_final = report.t_final;
+    traj.derive(model)?;
     Ok(traj)
 }

@@ -388,7 +388,8 @@ pub(crate) fn check_atol(atol: &[f64]) -> PyResult<()> {
 /// One run; returns a dict of numpy arrays (see `gimbal_rs.simulate`).
 #[pyfunction]
 #[pyo3(signature = (params, base, q0, qd0, t0, t1, *, t_eval=None, rtol=1e-6, atol=None,
-                    first_step=None, max_step=f64::INFINITY, max_steps=1_000_000, torques=None))]
+                    first_step=None, max_step=f64::INFINITY, max_steps=1_000_000, torques=None,
+                    method="RK45"))]
 #[allow(clippy::too_many_arguments)]
 fn simulate<'py>(
     py: Python<'py>,
@@ -405,6 +406,7 @@ fn simulate<'py>(
     max_step: f64,
     max_steps: usize,
     torques: Option<&Bound<'py, PyAny>>,
+    method: &str,
 ) -> PyResult<Bound<'py, PyDict>> {
     let model = build_model(params.as_slice()?, base, torques)?;
     let q0 = q0.as_slice()?.to_vec();
@@ -424,6 +426,7 @@ fn simulate<'py>(
         first_step,
         max_step,
         max_steps,
+        method: crate::dopri5::Method::from_name(method).map_err(to_pyerr)?,
     };
     let traj = detached_interruptible(py, move |cancel| {
         run_simulation(

@@ -133,6 +133,7 @@ fn job(d: &Bound<'_, PyDict>) -> PyResult<Job> {
             first_step: item(d, "first_step")?.extract()?,
             max_step: item(d, "max_step")?.extract()?,
             max_steps: item(d, "max_steps")?.extract()?,
+            ..Default::default()
         },
     })
 }
