@@ -12,7 +12,8 @@ use gimbal_rs::montecarlo::{SampleResult, NTRAJ};
 use gimbal_rs::{simulate, BaseMode, Model, Params, Profile, SolverOptions};
 
 /// Samples on a fixed, a prescribed (hand-shake channels plus a ramp) and a force-driven base,
-/// all with time-varying joint torques.
+/// all with time-varying joint torques; and forces and torques that jump (a step and a pulse on
+/// the slide's force, a torque step on a prescribed base), where runs restart.
 fn mixed_samples() -> Vec<SampleInput> {
     let torques = || {
         Some([
@@ -55,6 +56,49 @@ fn mixed_samples() -> Vec<SampleInput> {
         torques(),
     )
     .unwrap();
+    let jumping_force = Model::new(
+        Params::default(),
+        BaseMode::ForceDriven {
+            force: Profile::Sum(vec![
+                Profile::sine(0.3, 2.0, 0.0, 0.0),
+                Profile::Step {
+                    t0: 0.35,
+                    v0: 0.0,
+                    v1: 2.0,
+                },
+                Profile::Pulse {
+                    t0: 1.2,
+                    width: 0.05,
+                    amplitude: -6.0,
+                },
+            ]),
+            theta: Profile::Constant(0.1),
+        },
+        torques(),
+    )
+    .unwrap();
+    // The step lands on an output time (t_eval is a multiple of 0.05): outputs there read
+    // the new torque, the step before it the old one.
+    let mut jumping_torques = torques().unwrap();
+    jumping_torques[1] = Profile::Sum(vec![
+        jumping_torques[1].clone(),
+        Profile::Step {
+            t0: 0.5,
+            v0: 0.0,
+            v1: 0.05,
+        },
+    ]);
+    let jumping_torque = Model::new(
+        Params::default(),
+        BaseMode::Prescribed {
+            channels: Box::new(std::array::from_fn(|c| {
+                Profile::sine(0.002, 7.0 + c as f64, 0.3 * c as f64, 0.0)
+            })),
+        },
+        Some(jumping_torques),
+    )
+    .unwrap();
+    assert_eq!(jumping_force.breakpoints(0.0, 2.0), vec![0.35, 1.2, 1.25]);
     let mut out = vec![];
     for i in 0..3 {
         let a = 0.1 * i as f64;
@@ -66,10 +110,18 @@ fn mixed_samples() -> Vec<SampleInput> {
                 drawn: vec![],
             });
         }
+        for m in [&force, &jumping_force] {
+            out.push(SampleInput {
+                model: m.clone(),
+                q0: vec![0.2 + a, 0.4, 0.1, 0.0],
+                qd0: vec![0.0, 0.1, -0.1, 0.05],
+                drawn: vec![],
+            });
+        }
         out.push(SampleInput {
-            model: force.clone(),
-            q0: vec![0.2 + a, 0.4, 0.1, 0.0],
-            qd0: vec![0.0, 0.1, -0.1, 0.05],
+            model: jumping_torque.clone(),
+            q0: vec![0.1, 0.3 + a, -0.1],
+            qd0: vec![0.0; 3],
             drawn: vec![],
         });
     }

@@ -114,11 +114,23 @@ def test_a_singular_sample_is_recorded_and_the_others_go_on():
     assert np.all(np.isnan(r["camera_deviation_max"][bad]))
 
 
-def test_a_force_pulse_is_refused_per_sample_rather_than_stepped_over():
+def test_a_force_pulse_sample_is_the_run_simulate_makes():
+    # The lanes restart at the pulse's edges as simulate does: the same steps, the same bits.
     base = g.ForceDrivenBase(force=g.profiles.pulse(0.2, 0.01, 10.0))
-    r = mc.run_batch(BAL, np.zeros((2, 4)), base=base, t_end=0.5)
-    assert np.all(r["status"] == mc.STATUS["model_error"])
-    assert all("smooth_step" in m for m in r["message"])
+    te = np.linspace(0.0, 0.5, 51)
+    q0 = np.array([[0.1, 0.2, 0.0, 0.0], [0.0, 0.3, 0.1, 0.0]])
+    r = mc.run_batch(BAL, q0, base=base, t_end=0.5, t_eval=te, trajectories=True)
+    assert r.ok.all() and r.trajectories is not None
+    col = {n: k for k, n in enumerate(r.trajectory_names)}
+    for i in range(2):
+        s = g.simulate(BAL, q0[i], np.zeros(4), (0.0, 0.5), base=base, t_eval=te)
+        assert (r["nfev"][i], r["n_accepted"][i]) == (s.nfev, s.n_accepted)
+        tr = r.trajectories[i]
+        np.testing.assert_array_equal(tr[:, [col["rho"], col["phi"], col["psi"]]], s.q[:, :3])
+        # The camera force reads the force's value: at the pulse's edges, the value after.
+        np.testing.assert_array_equal(
+            tr[:, [col["F_cam_x"], col["F_cam_y"], col["F_cam_z"]]], s.F_cam
+        )
 
 
 def test_statistics_match_numpy_recomputation_from_trajectories():

@@ -36,10 +36,12 @@ mod tests {
     use crate::dopri5::SolverOptions;
     use crate::model::Model;
     use crate::params::Params;
-    use crate::simulate::simulate;
+    use crate::profile::Profile;
+    use crate::simulate::{simulate, simulate_with};
     use disturbance::Disturbance;
-    use nalgebra::Vector3;
+    use nalgebra::{SVector, Vector3};
     use random::Dist;
+    use statistics::Stat;
     use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
     type V3 = Vector3<f64>;
 
@@ -231,5 +233,81 @@ mod tests {
         assert_eq!(r.status, 0);
         assert!(r.stats[10] < 1e-6, "energy change {}", r.stats[10]);
         assert!(r.stats[7] > 0.1, "it moves: {:?}", r.stats);
+    }
+
+    #[test]
+    fn statistics_at_steps_are_those_of_simulates_steps_across_jumps() {
+        // A force step and a torque pulse: the lanes restart at each jump as `simulate` does,
+        // and their statistics at steps are the accumulator's over simulate's own steps.
+        let torques = [
+            Profile::Constant(0.0),
+            Profile::Pulse {
+                t0: 0.4,
+                width: 0.1,
+                amplitude: 0.05,
+            },
+            Profile::sine(0.01, 3.0, 0.0, 0.0),
+        ];
+        let base = BaseMode::ForceDriven {
+            force: Profile::Step {
+                t0: 0.25,
+                v0: 0.5,
+                v1: -1.5,
+            },
+            theta: Profile::Constant(0.1),
+        };
+        let model = Model::new(Params::default(), base, Some(torques)).unwrap();
+        assert_eq!(model.breakpoints(0.0, 1.0).len(), 3);
+        let s = SampleInput {
+            model,
+            q0: vec![0.3, 0.4, 0.1, 0.0],
+            qd0: vec![0.0, 0.1, 0.0, 0.05],
+            drawn: vec![],
+        };
+        let j = Job {
+            t_eval: None,
+            ..job(false, StatsAt::Steps)
+        };
+        for scalar in [false, true] {
+            let ctl = Control {
+                scalar,
+                ..Default::default()
+            };
+            let r = &run_samples(std::slice::from_ref(&s), &j, ctl).unwrap()[0];
+            assert_eq!(r.status, 0, "{}", r.message);
+            let still = s.model.base.is_stationary();
+            let mut acc: Option<Stat<f64>> = None;
+            let rep = simulate_with(
+                &s.model,
+                &s.q0,
+                &s.qd0,
+                j.t_span,
+                None,
+                &j.opts,
+                None,
+                |t, q, qd, qdd| {
+                    let v = |x: &[f64]| SVector::<f64, 4>::from_column_slice(x);
+                    let o = batch::observe::<4>(&s.model, t, &v(q), &v(qd), &v(qdd), true);
+                    let q3 = [q[0], q[1], q[2]];
+                    let st = acc.get_or_insert_with(|| {
+                        let mut st = Stat::default();
+                        st.start(&[true], t, &q3, &o);
+                        st
+                    });
+                    st.push(&[true], t, &q3, &o, &[still], !still);
+                    Ok(())
+                },
+            )
+            .unwrap();
+            assert_eq!(r.solver, rep.stats);
+            assert_eq!(r.t_final, rep.t_final);
+            let want = acc.unwrap().finish(0);
+            assert_eq!(
+                r.stats.map(f64::to_bits),
+                want.map(f64::to_bits),
+                "{:?}",
+                r.stats
+            );
+        }
     }
 }

@@ -237,32 +237,3 @@ impl<T: Real> Stat<T> {
         ]
     }
 }
-
-/// One sample's statistics at points pushed one by one (the first point is the reference).
-pub(crate) struct Acc {
-    started: bool,
-    s: Stat<f64>,
-}
-
-impl Acc {
-    pub(crate) fn new() -> Self {
-        Acc {
-            started: false,
-            s: Stat::default(),
-        }
-    }
-
-    /// Add the observation `o` of angles `q` at `t`.
-    pub(crate) fn push(&mut self, t: f64, q: &[f64], o: &Obs<f64>, energy: bool, moving: bool) {
-        let q = [q[0], q[1], q[2]];
-        if !self.started {
-            self.s.start(&[true], t, &q, o);
-            self.started = true;
-        }
-        self.s.push(&[true], t, &q, o, &[energy], moving);
-    }
-
-    pub(crate) fn finish(&self) -> [f64; NSTAT] {
-        self.s.finish(0)
-    }
-}

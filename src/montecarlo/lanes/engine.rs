@@ -24,7 +24,7 @@ use crate::montecarlo::batch::{
     code, new_result, observe, panic_text, record_error, record_row, Job, SampleInput,
     SampleResult, StatsAt, NTRAJ,
 };
-use crate::montecarlo::statistics::{Acc, Stat};
+use crate::montecarlo::statistics::Stat;
 use crate::simulate::validate_initial_state;
 use nalgebra::SVector;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -79,9 +79,19 @@ impl Feed<'_> {
 struct Slot {
     input: SampleInput,
     res: SampleResult,
-    /// Statistics at output times (statistics at steps are the lanes' `Stat`).
-    acc: Acc,
+    /// Statistics at output times, from the first one on (statistics at steps are the lanes'
+    /// `Stat`).
+    out_stat: Option<Stat<f64>>,
     stats: Stats,
+    /// Where the sample's segments end: its force and torque jumps, then t1. As `simulate`
+    /// does, the integration restarts at each jump, so that no step straddles it.
+    ends: Vec<f64>,
+    /// The segment being integrated (an index into `ends`).
+    seg: usize,
+    /// Step attempts made before this segment, and the segment's own budget (`simulate`'s
+    /// per-segment max_steps: what is left of max_steps, at least 1).
+    used: usize,
+    budget: usize,
     /// Next output time.
     next: usize,
     traj: Vec<f64>,
@@ -134,6 +144,12 @@ struct Engine<'a, const N: usize, const D: usize> {
     t: F,
     y: [F; D],
     f: [F; D],
+    /// Each lane's segment end, and the latest time its profiles are read at: just before the
+    /// end when a jump follows (the profile's value from the left), else +inf.
+    t_bound: F,
+    t_cap: F,
+    /// Lanes whose step reached a jump: they restart there.
+    restart: [bool; W],
     stat: Stat<F>,
     rtol: f64,
     atol: [f64; D],
@@ -166,7 +182,7 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
         res.solver = s.stats;
         res.stats = match self.job.stats_at {
             StatsAt::Steps => self.stat.finish(j),
-            StatsAt::OutputTimes => s.acc.finish(),
+            StatsAt::OutputTimes => s.out_stat.unwrap_or_default().finish(0),
         };
         res.trajectory = traj;
         res.status = status.code();
@@ -216,7 +232,13 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
         let still = model.base.is_stationary();
         let o = observe::<N>(model, ti, &q, &qd, &qdd, still);
         if job.stats_at == StatsAt::OutputTimes {
-            s.acc.push(ti, yi.as_slice(), &o, still, !still);
+            let q = [yi[0], yi[1], yi[2]];
+            let st = s.out_stat.get_or_insert_with(|| {
+                let mut st = Stat::default();
+                st.start(&[true], ti, &q, &o);
+                st
+            });
+            st.push(&[true], ti, &q, &o, &[still], !still);
         }
         if job.record {
             record_row(&mut s.traj, q.as_slice(), qd.as_slice(), &o);
@@ -251,6 +273,9 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
             t: F::zero(),
             y: [F::zero(); D],
             f: [F::zero(); D],
+            t_bound: F::zero(),
+            t_cap: F::zero(),
+            restart: [false; W],
             stat: Stat::default(),
             rtol: opts.rtol.max(MIN_RTOL),
             atol,
@@ -286,11 +311,18 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
         self.model.load(j, &input.model);
         self.energy[j] = self.model.still(j);
         let n_out = self.job.t_eval.as_ref().map_or(0, |t| t.len());
+        let (t0, t1) = self.job.t_span;
+        let mut ends = input.model.breakpoints(t0, t1);
+        ends.push(t1);
         self.slots[j] = Some(Slot {
             input,
             res,
-            acc: Acc::new(),
+            out_stat: None,
             stats: Stats::default(),
+            ends,
+            seg: 0,
+            used: 0,
+            budget: self.job.opts.max_steps,
             next: 0,
             traj: if self.job.record {
                 Vec::with_capacity(n_out * NTRAJ)
@@ -304,17 +336,32 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
         true
     }
 
-    /// Start the lanes in `mask` at t0: the first evaluation, the statistics' reference, the
-    /// output times at t0 and scipy's initial step (one more evaluation).
+    /// Lane `j` enters its current segment: its end, the time its profiles are read up to,
+    /// and its step budget.
+    fn enter(&mut self, j: usize) {
+        let max_steps = self.job.opts.max_steps;
+        let s = self.slots[j].as_mut().expect("an active lane");
+        let end = s.ends[s.seg];
+        let last = s.seg + 1 == s.ends.len();
+        self.t_bound.0[j] = end;
+        self.t_cap.0[j] = if last { f64::INFINITY } else { end.next_down() };
+        s.used = s.stats.n_accepted + s.stats.n_rejected;
+        s.budget = max_steps.saturating_sub(s.used).max(1);
+    }
+
+    /// Start the lanes in `mask` where they stand (at t0 for the new samples in `first`, at a
+    /// jump for the others), as `simulate` starts each segment: the first evaluation, the
+    /// statistics' reference (new samples) or point (restarts), the output times there and
+    /// scipy's initial step (one more evaluation); the user's first step only at t0.
     #[cfg_attr(not(debug_assertions), inline(always))]
     // Not forced inline in debug builds, whose inlined temporaries would overflow the stack.
     #[cfg_attr(debug_assertions, inline(never))]
-    fn start(&mut self, mask: [bool; W]) {
+    fn start(&mut self, mask: [bool; W], first: [bool; W]) {
         let job = self.job;
         let (t0, t1) = job.t_span;
         let mut mask = mask;
         for j in 0..W {
-            if mask[j] {
+            if first[j] {
                 let s = self.slots[j].as_ref().expect("an admitted lane");
                 let y0 = Y::<D>::from_fn(|k, _| {
                     if k < N {
@@ -326,21 +373,26 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
                 self.t.0[j] = t0;
                 put(&mut self.y, j, &y0);
             }
+            if mask[j] {
+                self.enter(j);
+            }
         }
         let mut obs = Obs::default();
-        let (f0, sing) = self.model.rhs::<true, N, D>(self.t, &self.y, &mut obs);
+        let t = self.t.lt_min(self.t_cap);
+        let (f0, sing) = self.model.rhs::<true, N, D>(t, &self.y, &mut obs);
         for j in 0..W {
             if mask[j] && sing[j] {
-                let e = self.singular_error(j, t0, &lane(&self.y, j));
+                let e = self.singular_error(j, t.0[j], &lane(&self.y, j));
                 self.fail(j, e);
                 mask[j] = false;
             }
         }
+        let first: [bool; W] = std::array::from_fn(|j| first[j] && mask[j]);
         for c in 0..D {
             self.f[c].blend(&mask, f0[c]);
         }
         let q = [self.y[0], self.y[1], self.y[2]];
-        self.stat.start(&mask, self.t, &q, &obs);
+        self.stat.start(&first, self.t, &q, &obs);
         if job.stats_at == StatsAt::Steps {
             self.stat
                 .push(&mask, self.t, &q, &obs, &self.energy, self.model.moving());
@@ -350,14 +402,20 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
             if !mask[j] {
                 continue;
             }
-            self.slots[j].as_mut().expect("lane").stats.nfev = 1;
+            let tj = self.t.0[j];
+            let s = self.slots[j].as_mut().expect("lane");
+            if first[j] {
+                s.stats.nfev = 1;
+            } else {
+                s.stats.nfev += 1;
+            }
             let (y0, f0) = (lane(&self.y, j), lane(&self.f, j));
             let mut failed = None;
             while let Some(next) = self.slots[j].as_ref().map(|s| s.next) {
-                if next >= te.len() || te[next] != t0 {
+                if next >= te.len() || te[next] != tj {
                     break;
                 }
-                if let Err(e) = self.output(j, t0, &y0, Some(&f0)) {
+                if let Err(e) = self.output(j, tj, &y0, Some(&f0)) {
                     failed = Some(e);
                     break;
                 }
@@ -368,24 +426,29 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
                 mask[j] = false;
             }
         }
-        let interval = t1 - t0;
         if let Some(h) = job.opts.first_step {
             for j in 0..W {
-                if !mask[j] {
+                if !(mask[j] && first[j]) {
                     continue;
                 }
-                if h > interval {
+                mask[j] = false;
+                if h > t1 - t0 {
                     self.fail(
                         j,
                         CoreError::invalid("first_step", h, "must not exceed the length of t_span"),
                     );
                 } else {
-                    self.slots[j].as_mut().expect("lane").control = StepControl::new(h);
+                    let first_segment = self.t_bound.0[j] - t0;
+                    self.slots[j].as_mut().expect("lane").control =
+                        StepControl::new(h.min(first_segment));
                 }
             }
+        }
+        if !mask.iter().any(|m| *m) {
             return;
         }
         // scipy's select_initial_step, per lane, with the second evaluation across the lanes.
+        let interval = self.t_bound - self.t;
         let mut y1 = self.y;
         let mut t_1 = self.t;
         let mut trials = [(0.0, 0.0); W];
@@ -394,13 +457,14 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
                 continue;
             }
             let (y0, fj) = (lane_arr(&self.y, j), lane_arr(&self.f, j));
-            let trial = initial_trial(&y0, &fj, &self.atol, self.rtol, interval);
+            let trial = initial_trial(&y0, &fj, &self.atol, self.rtol, interval.0[j]);
             let h0 = trial.0;
             let y1j: [f64; D] = std::array::from_fn(|i| y0[i] + fj[i] * h0);
             put(&mut y1, j, &y1j);
-            t_1.0[j] = t0 + h0;
+            t_1.0[j] = self.t.0[j] + h0;
             trials[j] = trial;
         }
+        let t_1 = t_1.lt_min(self.t_cap);
         let (f1, sing) = self.model.rhs::<false, N, D>(t_1, &y1, &mut obs);
         for j in 0..W {
             if !mask[j] {
@@ -419,7 +483,7 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
                 &self.atol,
                 self.rtol,
                 trials[j],
-                interval,
+                interval.0[j],
                 job.opts.max_step,
             );
             let s = self.slots[j].as_mut().expect("lane");
@@ -435,7 +499,6 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
     fn attempt(&mut self, k: &mut [[F; D]; 7]) {
         use tableau::STAGES;
         let job = self.job;
-        let t_bound = job.t_span.1;
         let mut h = F::zero();
         let mut t_new = self.t;
         for j in 0..W {
@@ -446,14 +509,10 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
             let s = self.slots[j].as_mut().expect("an active lane");
             if s.fresh {
                 let attempts = s.stats.n_accepted + s.stats.n_rejected;
-                if attempts >= job.opts.max_steps {
-                    self.end(
-                        j,
-                        Status::TooManySteps {
-                            t: tj,
-                            max_steps: job.opts.max_steps,
-                        },
-                    );
+                if attempts - s.used >= s.budget {
+                    // As `simulate` reports it: the budget of the segment.
+                    let max_steps = s.budget;
+                    self.end(j, Status::TooManySteps { t: tj, max_steps });
                     continue;
                 }
                 s.control.begin(tj, 1.0, job.opts.max_step);
@@ -463,7 +522,7 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
                 self.end(j, st);
                 continue;
             }
-            let (tn, hj) = s.control.trial(tj, 1.0, t_bound);
+            let (tn, hj) = s.control.trial(tj, 1.0, self.t_bound.0[j]);
             h.0[j] = hj;
             t_new.0[j] = tn;
         }
@@ -474,6 +533,7 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
         let mut singular: [Option<(f64, Y<D>)>; W] = [None; W];
         k[0] = self.f;
         let model = &self.model;
+        let t_cap = self.t_cap;
         let (y_new, norm) = attempt(
             self.t,
             &self.y,
@@ -482,6 +542,7 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
             &self.atol,
             self.rtol,
             |stage, ts, ys| -> std::result::Result<[F; D], std::convert::Infallible> {
+                let ts = ts.lt_min(t_cap);
                 let (ks, sing) = if stage == STAGES {
                     model.rhs::<true, N, D>(ts, ys, &mut obs)
                 } else {
@@ -513,7 +574,18 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
                 s.stats.n_rejected += 1;
             }
         }
-        // Output times inside the accepted steps, from each lane's dense output.
+        // Steps that reached a segment's end: the end of the run, or a jump to restart at.
+        let mut reached = [false; W];
+        let mut jump = [false; W];
+        for j in 0..W {
+            if accepted[j] && t_new.0[j] >= self.t_bound.0[j] {
+                reached[j] = true;
+                jump[j] = self.t_cap.0[j] < f64::INFINITY;
+            }
+        }
+        // Output times inside the accepted steps, from each lane's dense output. At a jump the
+        // step's last derivative read the force from the left; outputs there take its new
+        // value, as in `simulate`.
         let te: &[f64] = job.t_eval.as_deref().unwrap_or(&[]);
         if !te.is_empty() {
             for j in 0..W {
@@ -530,7 +602,8 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
                     }
                     let ti = te[next];
                     let out = if ti == tn {
-                        self.output(j, ti, &lane(&y_new, j), Some(&lane(&f_new, j)))
+                        let dy = if jump[j] { None } else { Some(lane(&f_new, j)) };
+                        self.output(j, ti, &lane(&y_new, j), dy.as_ref())
                     } else {
                         let d = dense.get_or_insert_with(|| {
                             let kj: [Y<D>; 7] = std::array::from_fn(|s| lane(&k[s], j));
@@ -556,9 +629,11 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
             self.f[c].blend(&accepted, f_new[c]);
         }
         self.t.blend(&accepted, t_new);
-        if job.stats_at == StatsAt::Steps && accepted.iter().any(|a| *a) {
+        // A lane at a jump takes its statistics' point when it restarts, with the new force.
+        let steps: [bool; W] = std::array::from_fn(|j| accepted[j] && !jump[j]);
+        if job.stats_at == StatsAt::Steps && steps.iter().any(|a| *a) {
             self.stat.push(
-                &accepted,
+                &steps,
                 t_new,
                 &[y_new[0], y_new[1], y_new[2]],
                 &obs,
@@ -567,7 +642,10 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
             );
         }
         for j in 0..W {
-            if accepted[j] && t_new.0[j] >= t_bound {
+            if accepted[j] && jump[j] {
+                self.slots[j].as_mut().expect("an active lane").seg += 1;
+                self.restart[j] = true;
+            } else if accepted[j] && reached[j] {
                 self.end(j, Status::Success);
             }
         }
@@ -608,7 +686,11 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
             }
             if fresh.iter().any(|f| *f) {
                 self.model.refresh(&self.active);
-                self.start(fresh);
+            }
+            let restart = std::mem::take(&mut self.restart);
+            let begin: [bool; W] = std::array::from_fn(|j| fresh[j] || restart[j]);
+            if begin.iter().any(|b| *b) {
+                self.start(begin, fresh);
             }
             if !self.active.iter().any(|a| *a) {
                 if drained {
@@ -622,19 +704,9 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
     }
 }
 
-/// Whether sample `s` can run under `job` (its state fits its model; no jumping force or
-/// torque, which the lanes would step over).
+/// Whether sample `s` can run under `job`: its state fits its model, and its atol its state.
 fn admissible(s: &SampleInput, job: &Job) -> Result<()> {
     validate_initial_state(&s.model, &s.q0, &s.qd0)?;
-    let (t0, t1) = job.t_span;
-    if let Some(tb) = s.model.breakpoints(t0, t1).first() {
-        return Err(CoreError::invalid(
-            "force or torque profile",
-            format!("a jump at t = {tb}"),
-            "Monte Carlo runs need continuous forces and torques; use smooth_step instead of \
-             step or pulse (or gimbal_rs.simulate, which restarts at jumps)",
-        ));
-    }
     if s.model.ncoords() == 4 && job.opts.atol.len() != 1 && job.opts.atol.len() != 8 {
         return Err(CoreError::invalid(
             "atol",
