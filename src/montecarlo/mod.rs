@@ -310,4 +310,13 @@ mod tests {
             );
         }
     }
+
+    #[test]
+    fn a_method_the_lanes_do_not_run_is_refused_for_the_batch() {
+        let mut j = job(false, StatsAt::Steps);
+        j.opts.method = crate::dopri5::Method::Dop853;
+        let st = study(Params::balanced());
+        let e = run_study(&st, 1, 0..2, &j, Control::default()).unwrap_err();
+        assert!(e.to_string().contains("RK45"), "{e}");
+    }
 }
