@@ -46,6 +46,10 @@ pub struct Trajectory {
     pub impacts: Vec<Impact>,
     /// The steps' interpolants, when asked for.
     pub dense: Option<DenseSolution>,
+    /// A sampled controller's samples (with motors or a controller; see crate::control).
+    pub control_log: Option<crate::control::Log>,
+    /// The motors' and controller's outputs at every output time (filled by `derive`).
+    pub control: Option<crate::control::Record>,
 }
 
 /// The outputs of [`Trajectory::derive`], for an OutOfMemory message.
@@ -149,8 +153,18 @@ impl Trajectory {
         self.reserve_outputs(n)?;
         for i in 0..n {
             let s = i * k..(i + 1) * k;
-            let o = outputs_at(model, self.t[i], &self.q[s.clone()], &self.qd[s.clone()], &self.qdd[s])?;
+            let o = outputs_at(
+                model,
+                self.t[i],
+                &self.q[s.clone()],
+                &self.qd[s.clone()],
+                &self.qdd[s],
+            )?;
             self.push_outputs(self.t[i], &o)?;
+        }
+        if let Some(log) = &self.control_log {
+            let rec = crate::control::records(model, log, &self.t, &self.q, &self.qd, k)?;
+            self.control = Some(rec);
         }
         Ok(())
     }
@@ -181,7 +195,12 @@ pub fn outputs_table(model: &Model, t: &[f64], q: &[f64], qd: &[f64]) -> Result<
     if q.len() != t.len() * k || qd.len() != t.len() * k {
         return Err(CoreError::invalid(
             "states",
-            format!("{} times, {} q and {} qd values", t.len(), q.len(), qd.len()),
+            format!(
+                "{} times, {} q and {} qd values",
+                t.len(),
+                q.len(),
+                qd.len()
+            ),
             format!("give {k} coordinates and {k} rates per time"),
         ));
     }
@@ -203,11 +222,19 @@ pub fn outputs_table(model: &Model, t: &[f64], q: &[f64], qd: &[f64]) -> Result<
 fn accel_slices(model: &Model, t: f64, q: &[f64], qd: &[f64]) -> Result<Vec<f64>> {
     Ok(match model.ncoords() {
         3 => model
-            .accel::<3>(t, &SVector::from_column_slice(q), &SVector::from_column_slice(qd))?
+            .accel::<3>(
+                t,
+                &SVector::from_column_slice(q),
+                &SVector::from_column_slice(qd),
+            )?
             .as_slice()
             .to_vec(),
         _ => model
-            .accel::<4>(t, &SVector::from_column_slice(q), &SVector::from_column_slice(qd))?
+            .accel::<4>(
+                t,
+                &SVector::from_column_slice(q),
+                &SVector::from_column_slice(qd),
+            )?
             .as_slice()
             .to_vec(),
     })
@@ -360,7 +387,6 @@ pub fn validate_state(model: &Model, name: &str, v: &[f64]) -> Result<()> {
     Ok(())
 }
 
-
 /// An event function `g(t, y)` of the state `y = [q, qd]`; its events are where it crosses 0.
 pub type EventFn<'a> = Box<dyn FnMut(f64, &[f64]) -> Result<f64> + Send + 'a>;
 
@@ -447,7 +473,8 @@ impl EventKind {
                         d[2] * d0[0] - d[0] * d0[2],
                         d[0] * d0[1] - d[1] * d0[0],
                     ];
-                    let sin = (cross[0] * cross[0] + cross[1] * cross[1] + cross[2] * cross[2]).sqrt();
+                    let sin =
+                        (cross[0] * cross[0] + cross[1] * cross[1] + cross[2] * cross[2]).sqrt();
                     let cos = d[0] * d0[0] + d[1] * d0[1] + d[2] * d0[2];
                     Ok(sin.atan2(cos) - angle)
                 })
@@ -470,8 +497,24 @@ impl EventKind {
 fn pointing(model: &Model, t: f64, y: &[f64]) -> [f64; 3] {
     let k = model.ncoords();
     let r = match k {
-        3 => model.kinematics::<3>(t, &SVector::from_column_slice(&y[..3]), &SVector::from_column_slice(&y[3..6])).r[3],
-        _ => model.kinematics::<4>(t, &SVector::from_column_slice(&y[..4]), &SVector::from_column_slice(&y[4..8])).r[3],
+        3 => {
+            model
+                .kinematics::<3>(
+                    t,
+                    &SVector::from_column_slice(&y[..3]),
+                    &SVector::from_column_slice(&y[3..6]),
+                )
+                .r[3]
+        }
+        _ => {
+            model
+                .kinematics::<4>(
+                    t,
+                    &SVector::from_column_slice(&y[..4]),
+                    &SVector::from_column_slice(&y[4..8]),
+                )
+                .r[3]
+        }
     };
     [r[(0, 0)], r[(1, 0)], r[(2, 0)]]
 }
@@ -516,7 +559,10 @@ impl JointStop {
             return Err(CoreError::invalid(
                 format!("q0[{}] ({j})", self.joint),
                 q,
-                format!("starts outside its joint stop [{}, {}]", self.lower, self.upper),
+                format!(
+                    "starts outside its joint stop [{}, {}]",
+                    self.lower, self.upper
+                ),
             ));
         }
         Ok(())
@@ -719,7 +765,14 @@ impl<const D: usize> Observer<D> for Tracker<'_> {
         // The first contact with a stop ends the step there.
         let mut impact: Option<(f64, usize)> = None;
         for &i in &contacts {
-            let r = brentq(|tt| Ok(self.stop_fn(i, &it.eval(tt))), t_old, t, ROOT_TOL, ROOT_TOL, 100)?;
+            let r = brentq(
+                |tt| Ok(self.stop_fn(i, &it.eval(tt))),
+                t_old,
+                t,
+                ROOT_TOL,
+                ROOT_TOL,
+                100,
+            )?;
             if impact.is_none_or(|(ri, _)| earlier(r, ri)) {
                 impact = Some((r, i));
             }
@@ -730,7 +783,10 @@ impl<const D: usize> Observer<D> for Tracker<'_> {
             let g = &mut self.events[e].g;
             let r = brentq(|tt| g(tt, &it.eval(tt)), t_old, t, ROOT_TOL, ROOT_TOL, 100)?;
             let after = impact.is_some_and(|(ri, _)| {
-                earlier(ri + (if forward { 1.0 } else { -1.0 }) * 8.0 * ROOT_TOL * ri.abs().max(1.0), r)
+                earlier(
+                    ri + (if forward { 1.0 } else { -1.0 }) * 8.0 * ROOT_TOL * ri.abs().max(1.0),
+                    r,
+                )
             });
             if !after {
                 found.push((e, r));
@@ -741,9 +797,13 @@ impl<const D: usize> Observer<D> for Tracker<'_> {
         }
         // scipy's handle_events: when some event reaches its count, the run ends at the first
         // such one in time, and only the events up to it are recorded.
-        let reached = |e: usize, c: &[usize], ev: &[Event]| ev[e].terminal.is_some_and(|m| c[e] >= m);
+        let reached =
+            |e: usize, c: &[usize], ev: &[Event]| ev[e].terminal.is_some_and(|m| c[e] >= m);
         let mut terminal_at: Option<f64> = None;
-        if found.iter().any(|&(e, _)| reached(e, &self.count, &self.events)) {
+        if found
+            .iter()
+            .any(|&(e, _)| reached(e, &self.count, &self.events))
+        {
             found.sort_by(|a, b| {
                 if forward {
                     a.1.total_cmp(&b.1)
@@ -797,6 +857,7 @@ pub struct RunRecord {
     pub y_events: Vec<Vec<f64>>,
     pub impacts: Vec<Impact>,
     pub dense: Option<DenseSolution>,
+    pub control: Option<crate::control::Log>,
 }
 
 /// Integrate and call `sink(t, q, qd, qdd)` at each output time (`t_eval`, or every step).
@@ -900,6 +961,9 @@ where
         &SVector::<f64, N>::from_column_slice(q0),
         &SVector::<f64, N>::from_column_slice(qd0),
     )?;
+    // The controller's state and held command (restarts at its sample instants come with the
+    // breakpoints).
+    let rt = crate::control::Runtime::new(model, t_start, t_end, q0, qd0)?;
     let dense = run_opts
         .dense_output
         .then(|| DenseSolution::new(opts.method, D));
@@ -919,6 +983,7 @@ where
     while bi < ends.len() {
         let seg_end = ends[bi];
         let last = bi + 1 == ends.len();
+        rt.sample(seg_start, &y.as_slice()[..N], &y.as_slice()[N..])?;
         // At a segment's far end a jumping profile is read just before the jump.
         let clamp = |t: f64| -> f64 {
             if !last && dir * (t - seg_end) >= 0.0 {
@@ -936,7 +1001,7 @@ where
             let qd = SVector::<f64, N>::from_column_slice(&y.as_slice()[N..]);
             // A trial state that overflows gives NaN, which the solver rejects like any
             // non-finite trial (a smaller step, or status -1 "the motion blew up").
-            let qdd = match model.accel(clamp(t), &q, &qd) {
+            let qdd = match rt.accel(model, clamp(t), &q, &qd) {
                 Err(CoreError::Integration { .. }) => SVector::<f64, N>::repeat(f64::NAN),
                 r => r?,
             };
@@ -958,7 +1023,7 @@ where
                 Some(d) if last || t != seg_end => {
                     SVector::<f64, N>::from_column_slice(&d.as_slice()[N..])
                 }
-                _ => model.accel(t, &q, &qd)?,
+                _ => rt.accel(model, t, &q, &qd)?,
             };
             sink(t, q.as_slice(), qd.as_slice(), qdd.as_slice())
         };
@@ -983,11 +1048,8 @@ where
             }
             _ => None,
         };
-        let observer: Option<&mut dyn Observer<D>> = if observe {
-            Some(&mut tracker)
-        } else {
-            None
-        };
+        let observer: Option<&mut dyn Observer<D>> =
+            if observe { Some(&mut tracker) } else { None };
         let rep = solve_observed(
             rhs, seg_start, y, seg_end, &seg_opts, seg_eval, cancel, record, observer,
         )?;
@@ -1054,6 +1116,7 @@ where
         y_events: std::mem::take(&mut tracker.y_events),
         impacts,
         dense: tracker.dense.take(),
+        control: rt.into_log(),
     };
     Ok((report.expect("at least one segment"), record))
 }
@@ -1095,6 +1158,7 @@ pub fn integrate(
     traj.y_events = rec.y_events;
     traj.impacts = rec.impacts;
     traj.dense = rec.dense;
+    traj.control_log = rec.control;
     Ok(traj)
 }
 

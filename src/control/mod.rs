@@ -23,7 +23,7 @@ use nalgebra::SVector;
 use std::cell::{Cell, RefCell};
 
 /// Most sample instants one run may have (a control rate times the span).
-pub const MAX_SAMPLES: f64 = 5e7;
+pub const MAX_SAMPLES: f64 = 1e7;
 
 /// Standard deviations of the sensors' noise (Gaussian, independent per sample and axis).
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -180,6 +180,7 @@ struct State {
     /// The command computed at the last sample, waiting one sample (delay).
     pending: [f64; 3],
     noise: Option<StreamBox>,
+    log: Log,
 }
 
 /// The noise stream (not Debug itself).
@@ -188,6 +189,31 @@ struct StreamBox(Stream);
 impl std::fmt::Debug for StreamBox {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str("Stream")
+    }
+}
+
+/// What a sampled controller did: at each sample instant the command it then held and its
+/// state after the sample; and the state at the start. A run's outputs at any time are read
+/// from it (the command in effect at `t` is the last sample's before `t`, or the first one's).
+#[derive(Debug, Clone, Default)]
+pub struct Log {
+    pub start: law::LawState,
+    pub t: Vec<f64>,
+    pub held: Vec<[f64; 3]>,
+    pub state: Vec<law::LawState>,
+}
+
+impl Log {
+    /// The sample in effect at `t` (None before any).
+    fn at(&self, t: f64) -> Option<usize> {
+        let k = self.t.partition_point(|&s| s < t);
+        if k > 0 {
+            Some(k - 1)
+        } else if !self.t.is_empty() && self.t[0] == t {
+            Some(0)
+        } else {
+            None
+        }
     }
 }
 
@@ -233,6 +259,10 @@ impl<'m> Runtime<'m> {
         let noise = ctl
             .filter(|c| c.noise.any())
             .map(|c| StreamBox(Stream::new(c.noise.seed, key_of("control.noise"), 0)));
+        let log = Log {
+            start: law.clone(),
+            ..Default::default()
+        };
         Ok(Runtime {
             model,
             ctl,
@@ -244,6 +274,7 @@ impl<'m> Runtime<'m> {
                 law,
                 pending: [0.0; 3],
                 noise,
+                log,
             }),
         })
     }
@@ -261,7 +292,11 @@ impl<'m> Runtime<'m> {
         }
         st.next += 1;
         let State {
-            law, noise, pending, ..
+            law,
+            noise,
+            pending,
+            log,
+            ..
         } = &mut *st;
         let rng = noise.as_mut().map(|s| &mut s.0);
         let u = c.command(self.model, law, t, q, qd, Some(self.dt), rng)?;
@@ -274,12 +309,15 @@ impl<'m> Runtime<'m> {
                 t,
             });
         }
-        if c.delay {
-            self.held.set(*pending);
-            *pending = u;
+        let held = if c.delay {
+            std::mem::replace(pending, u)
         } else {
-            self.held.set(u);
-        }
+            u
+        };
+        self.held.set(held);
+        log.t.push(t);
+        log.held.push(held);
+        log.state.push(law.clone());
         Ok(())
     }
 
@@ -312,33 +350,54 @@ impl<'m> Runtime<'m> {
         model.accel_cmd(t, q, qd, cmd.as_ref())
     }
 
-    /// Append the motors' and the controller's outputs at one output time to `rec`.
-    pub fn record(&self, t: f64, q: &[f64], qd: &[f64], rec: &mut Record) -> Result<()> {
-        let m = self.model;
-        let motors = m.control.as_ref().map(|c| c.motors.clone()).unwrap_or_default();
-        let cmd = self
-            .command(t, q, qd)?
-            .unwrap_or_else(|| m.profile_torques(t));
-        let (mp, _) = m.kernel_par();
-        for i in 0..3 {
-            let o = motor_output(&mp.motor, motors[i].as_ref(), i, cmd[i], qd[i]);
-            rec.cmd.push(cmd[i]);
+    /// The log of the samples (None when the model has no motors and no controller).
+    pub fn into_log(self) -> Option<Log> {
+        self.model.control.as_ref()?;
+        Some(self.st.into_inner().log)
+    }
+}
+
+/// The motors' and the controller's outputs at states `(t, q, qd)` (flat, `k` per time) of a
+/// run whose samples `log` holds.
+pub fn records(model: &Model, log: &Log, t: &[f64], q: &[f64], qd: &[f64], k: usize) -> Result<Record> {
+    let mut rec = Record::default();
+    let motors = model.control.as_ref().map(|c| c.motors.clone()).unwrap_or_default();
+    let ctl = model.control.as_ref().and_then(|c| c.active());
+    let (par, _) = model.kernel_par();
+    for (i, &ti) in t.iter().enumerate() {
+        let (qi, qdi) = (&q[i * k..(i + 1) * k], &qd[i * k..(i + 1) * k]);
+        let mut st = log.start.clone();
+        let u = match ctl {
+            None => [0.0; 3],
+            Some(c) if c.rate.is_none() => c.command(model, &mut st, ti, qi, qdi, None, None)?,
+            Some(_) => match log.at(ti) {
+                Some(s) => {
+                    st = log.state[s].clone();
+                    log.held[s]
+                }
+                None => [0.0; 3],
+            },
+        };
+        let p = model.profile_torques(ti);
+        for j in 0..3 {
+            let cmd = u[j] + p[j];
+            let o = motor_output(&par.motor, motors[j].as_ref(), j, cmd, qdi[j]);
+            rec.cmd.push(cmd);
             rec.tau.push(o.delivered);
             rec.saturated.push(o.saturated);
             rec.friction.push(o.friction);
             rec.current.push(o.current);
             rec.power.push(o.power);
         }
-        let st = self.st.borrow();
-        let (err, integral, yaw) = match self.ctl {
-            Some(c) => c.law.report(m, &st.law, t, q, qd)?,
-            None => law::report_free(m, &st.law, t, q, qd),
+        let (err, integral, yaw) = match ctl {
+            Some(c) => c.law.report(model, &st, ti, qi, qdi)?,
+            None => law::report_free(model, &st, ti, qi, qdi),
         };
         rec.att_error.push(err);
         rec.integral.extend_from_slice(&integral);
         rec.target_yaw.push(yaw);
-        Ok(())
     }
+    Ok(rec)
 }
 
 /// The motors' and controller's time series of a run, (n, 3) row-major unless noted.
