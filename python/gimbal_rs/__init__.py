@@ -8,9 +8,20 @@ True
 
 from __future__ import annotations
 
-from . import montecarlo, profiles
+from . import designer, montecarlo, profiles
 from ._core import __version__
 from .base import Base, FixedBase, ForceDrivenBase, PrescribedBase
+from .designer import (
+    camera_angles,
+    camera_orientation,
+    holding,
+    holding_torque_map,
+    inverse_dynamics,
+    linearize,
+    natural_frequencies,
+    pointing_angles,
+    pointing_index,
+)
 from .equilibrium import EquilibriumInfo, equilibrium
 from .errors import (
     GimbalError,
@@ -46,6 +57,16 @@ __all__ = [
     "SimulationResult",
     "equilibrium",
     "EquilibriumInfo",
+    "designer",
+    "inverse_dynamics",
+    "camera_orientation",
+    "camera_angles",
+    "pointing_angles",
+    "pointing_index",
+    "holding",
+    "linearize",
+    "natural_frequencies",
+    "holding_torque_map",
     "montecarlo",
     "monte_carlo",
     "run_batch",

@@ -19,6 +19,14 @@ __all__ = [
     "equilibrium",
     "MC_STAT_NAMES",
     "MC_TRAJECTORY_NAMES",
+    # H14: the designer (src/python/designer.rs)
+    "DESIGNER_LOCK_TOL",
+    "camera_angles",
+    "pointing_angles",
+    "pointing_index",
+    "inverse_dynamics",
+    "linearize",
+    "hold_orientation",
 ]
 
 __version__: str
@@ -78,4 +86,57 @@ def mc_batch(
 ) -> dict[str, Any]: ...
 def equilibrium(
     params: NDArray[np.float64], base: _BaseSpec, guess: list[float], t: float = 0.0
+) -> dict[str, Any]: ...
+
+# --- H14: the designer (src/python/designer.rs) ---------------------------------------------
+DESIGNER_LOCK_TOL: float
+
+def camera_angles(
+    r_c: NDArray[np.float64],
+    r_h: NDArray[np.float64],
+    *,
+    branch: float = 1.0,
+    near: list[float] | None = None,
+    at_lock: str = "flag",
+    lock_tol: float = ...,
+) -> dict[str, Any]: ...
+def pointing_angles(
+    d: NDArray[np.float64],
+    r_h: NDArray[np.float64],
+    strategy: str,
+    *,
+    rho: float = 0.0,
+    azimuth: float = 0.0,
+    branch: float = 1.0,
+    near: list[float] | None = None,
+    lock_tol: float = ...,
+) -> dict[str, Any]: ...
+def pointing_index(
+    q: NDArray[np.float64], r_h: NDArray[np.float64], joints: list[bool] = ...
+) -> dict[str, Any]: ...
+def inverse_dynamics(
+    params: NDArray[np.float64],
+    base: _BaseSpec,
+    t: NDArray[np.float64],
+    q: NDArray[np.float64],
+    qd: NDArray[np.float64],
+    qdd: NDArray[np.float64],
+) -> dict[str, Any]: ...
+def linearize(
+    params: NDArray[np.float64],
+    base: _BaseSpec,
+    q: NDArray[np.float64],
+    qd: NDArray[np.float64],
+    t: float,
+    tau: list[float],
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]: ...
+def hold_orientation(
+    params: NDArray[np.float64],
+    base: _BaseSpec,
+    t: NDArray[np.float64],
+    target: NDArray[np.float64],
+    *,
+    branch: float = 1.0,
+    near: list[float] | None = None,
+    lock_tol: float = ...,
 ) -> dict[str, Any]: ...

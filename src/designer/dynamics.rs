@@ -7,7 +7,7 @@ use super::kinematics::{camera_angles, check_rotation, AtLock, Start};
 use crate::base::BaseMode;
 use crate::error::{CoreError, Result};
 use crate::kernel::dual::Dual;
-use crate::kernel::equations::{self as eq, Loads, Par, Pose};
+use crate::kernel::equations::{self as eq, Loads, MotorPar, Par, Pose};
 use crate::kernel::{Real, Vec3};
 use crate::model::{singular_error, Model};
 use crate::profile::Profile;
@@ -31,7 +31,9 @@ pub fn unloaded(model: &Model) -> Result<Model> {
 }
 
 /// M and f at `(q, q', t)` with joint torques `tau`, evaluated over any [`Real`] (dual numbers
-/// for derivatives): the kernel's frames and mass-forcing, as [`Model::mass_and_forcing`].
+/// for derivatives): the kernel's frames and mass-forcing, and the motors' armature, friction
+/// and saturation when the model has motors (`tau` is then their command), as the model's own
+/// right-hand side.
 pub fn eom_real<T: Real, const N: usize>(
     model: &Model,
     t: f64,
@@ -39,9 +41,18 @@ pub fn eom_real<T: Real, const N: usize>(
     qd: &[T; N],
     tau: [T; 3],
 ) -> ([[T; N]; N], [T; N]) {
-    let (_, inertia) = model.kernel_par();
+    let (par64, inertia) = model.kernel_par();
     let mut par = Par::<T>::default();
     par.load(0, &model.params);
+    let c = |x: [f64; 3]| x.map(T::splat);
+    let mp = &par64.motor;
+    par.motor = MotorPar {
+        armature: c(mp.armature),
+        viscous: c(mp.viscous),
+        coulomb: c(mp.coulomb),
+        width: c(mp.width),
+        limit: c(mp.limit),
+    };
     let p = model.pose(t);
     let lift = |v: &Vec3<f64>| Vec3(T::splat(v.0), T::splat(v.1), T::splat(v.2));
     let mut base = Pose {
@@ -68,11 +79,20 @@ pub fn eom_real<T: Real, const N: usize>(
         &[q[0], q[1], q[2]],
         &[qd[0], qd[1], qd[2]],
     );
+    if !model.has_motors() {
+        let loads = Loads {
+            torque: tau,
+            force: T::splat(force),
+        };
+        return eq::mass_forcing(&par, &fr, inertia, qd, &loads);
+    }
     let loads = Loads {
-        torque: tau,
+        torque: [T::splat(0.0); 3],
         force: T::splat(force),
     };
-    eq::mass_forcing(&par, &fr, inertia, qd, &loads)
+    let (mut m, mut f) = eq::mass_forcing(&par, &fr, inertia, qd, &loads);
+    eq::apply_motors(&par.motor, qd, &tau, &mut m, &mut f);
+    (m, f)
 }
 
 /// What [`inverse_dynamics`] returns, row-major per sample.
