@@ -31,7 +31,7 @@ pub enum Target {
     /// gimbals' follow mode).
     Follow { tau: f64 },
     /// Point the lens x_C along a world direction over time (three profiles: its x, y, z; any
-    /// length but zero) with the camera's horizon (y_C) kept level.
+    /// length but zero); the roll about the lens is free (pointing needs two axes).
     Point { direction: Box<[Profile; 3]> },
 }
 
@@ -385,9 +385,8 @@ fn attitude_error(st: &LawState, target: &Target, t: f64, rc: &[V; 3]) -> Result
     Ok(match target {
         Target::Point { direction } => {
             let (d, dd) = direction_at(direction, t)?;
-            // Turn x_C onto d, and roll about x_C until y_C is horizontal.
-            let e = rc[0].cross(&d) - rc[0] * rc[1].2;
-            (e, d.cross(&dd))
+            // Turn x_C onto d; the roll about the lens is left free (damped by kd alone).
+            (rc[0].cross(&d), d.cross(&dd))
         }
         _ => {
             let (rt, w) = target_orientation(st, target);

@@ -1,0 +1,466 @@
+//! Motors and controllers against what control theory predicts: a PD-controlled joint's step
+//! response against its closed form (continuous) and against the exact zero-order-hold
+//! recurrence (sampled, with and without a one-sample delay), viscous spin-down, a saturated
+//! motor that never exceeds its limit, zero motors and gains reproducing the unpowered run bit
+//! for bit, attitude stabilisation beating the motors-off camera, and seeded noise.
+
+use gimbal_rs::control::{Control, Controller, FeedForward, Law, Motor, Noise, Target};
+use gimbal_rs::{simulate, BaseMode, Model, Params, Profile, SolverOptions, Trajectory};
+use nalgebra::{Matrix3, Vector3};
+
+/// Every mass at the point where the axes meet and an isotropic camera inertia `k`: at
+/// phi = 90 deg the mass matrix is `k I` and nothing couples rho to the other joints, so a
+/// controlled rho obeys `(k + armature) rho'' = tau` exactly.
+fn point_gimbal(k: f64) -> Params {
+    let mut p = Params::default();
+    p.l1a = 0.0;
+    p.l1b = 0.0;
+    p.l2a = 0.0;
+    p.l2b = 0.0;
+    p.camera_offset = Vector3::zeros();
+    p.i2 = Matrix3::zeros();
+    p.i3 = Matrix3::zeros();
+    p.ic = Matrix3::identity() * k;
+    p.damping = Default::default();
+    p
+}
+
+fn fixed() -> BaseMode {
+    BaseMode::Fixed { theta: 0.0 }
+}
+
+fn tight() -> SolverOptions {
+    SolverOptions {
+        rtol: 1e-11,
+        atol: vec![1e-13],
+        ..Default::default()
+    }
+}
+
+fn pd_rho(kp: f64, kd: f64, r: f64, rate: Option<f64>, delay: bool) -> Controller {
+    Controller {
+        law: Law::Joint {
+            kp: [kp, 0.0, 0.0],
+            ki: [0.0; 3],
+            kd: [kd, 0.0, 0.0],
+            reference: Box::new([
+                Profile::Constant(r),
+                Profile::Constant(0.0),
+                Profile::Constant(0.0),
+            ]),
+        },
+        feedforward: FeedForward::None,
+        rate,
+        delay,
+        noise: Noise::default(),
+    }
+}
+
+fn run(model: &Model, q0: [f64; 3], t_end: f64, te: &[f64]) -> Trajectory {
+    simulate(model, &q0, &[0.0; 3], (0.0, t_end), Some(te), &tight(), None).unwrap()
+}
+
+fn grid(t_end: f64, n: usize) -> Vec<f64> {
+    (0..=n).map(|i| t_end * i as f64 / n as f64).collect()
+}
+
+const HALF_PI: f64 = std::f64::consts::FRAC_PI_2;
+
+#[test]
+fn continuous_pd_step_response_matches_the_second_order_closed_form() {
+    let (k, arm, kp, kd, r) = (0.004, 0.001, 0.2, 0.01, 0.3);
+    let motor = Motor {
+        armature: arm,
+        ..Default::default()
+    };
+    let model = Model::new(point_gimbal(k), fixed(), None)
+        .unwrap()
+        .with_control(Control {
+            motors: [Some(motor), None, None],
+            controller: Some(pd_rho(kp, kd, r, None, false)),
+        })
+        .unwrap();
+    let te = grid(1.0, 200);
+    let tr = run(&model, [0.0, HALF_PI, 0.0], 1.0, &te);
+    let j = k + arm;
+    let wn = (kp / j).sqrt();
+    let zeta = kd / (2.0 * (kp * j).sqrt());
+    assert!(zeta < 1.0, "an underdamped case: {zeta}");
+    let wd = wn * (1.0 - zeta * zeta).sqrt();
+    let mut worst = 0.0f64;
+    for (i, t) in tr.t.iter().enumerate() {
+        let exact = r
+            * (1.0
+                - (-zeta * wn * t).exp()
+                    * ((wd * t).cos() + zeta / (1.0 - zeta * zeta).sqrt() * (wd * t).sin()));
+        worst = worst.max((tr.q[3 * i] - exact).abs());
+        // phi and psi never move.
+        assert!((tr.q[3 * i + 1] - HALF_PI).abs() < 1e-12 && tr.q[3 * i + 2].abs() < 1e-12);
+    }
+    assert!(worst < 1e-8, "largest deviation from the closed form: {worst:e}");
+    // The record: the delivered torque is the PD law of the state.
+    let rec = tr.control.as_ref().unwrap();
+    for i in 0..tr.len() {
+        let u = kp * (r - tr.q[3 * i]) - kd * tr.qd[3 * i];
+        assert!((rec.cmd[3 * i] - u).abs() < 1e-12 && rec.tau[3 * i] == rec.cmd[3 * i]);
+    }
+}
+
+/// The sampled closed loop in closed form: between samples the torque is constant, so
+/// `rho` is a parabola and the recurrence over one period is exact.
+fn zoh_recurrence(j: f64, kp: f64, kd: f64, r: f64, dt: f64, n: usize, delay: bool) -> Vec<f64> {
+    let (mut x, mut v, mut pending) = (0.0f64, 0.0f64, 0.0f64);
+    let mut out = vec![x];
+    for _ in 0..n {
+        let u_now = kp * (r - x) - kd * v;
+        let u = if delay {
+            std::mem::replace(&mut pending, u_now)
+        } else {
+            u_now
+        };
+        let a = u / j;
+        x += v * dt + 0.5 * a * dt * dt;
+        v += a * dt;
+        out.push(x);
+    }
+    out
+}
+
+#[test]
+fn sampled_pd_matches_the_exact_zero_order_hold_recurrence_with_and_without_delay() {
+    let (k, kp, kd, r, rate) = (0.005, 0.3, 0.012, 0.2, 200.0);
+    for delay in [false, true] {
+        let model = Model::new(point_gimbal(k), fixed(), None)
+            .unwrap()
+            .with_control(Control {
+                motors: [Some(Motor::default()), None, None],
+                controller: Some(pd_rho(kp, kd, r, Some(rate), delay)),
+            })
+            .unwrap();
+        let n = 100;
+        let dt = 1.0 / rate;
+        let te: Vec<f64> = (0..=n).map(|i| i as f64 * dt).collect();
+        let tr = run(&model, [0.0, HALF_PI, 0.0], te[n], &te);
+        let exact = zoh_recurrence(k, kp, kd, r, dt, n, delay);
+        let worst = (0..=n)
+            .map(|i| (tr.q[3 * i] - exact[i]).abs())
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-9, "delay {delay}: deviation {worst:e}");
+        // The sampled loop differs from the continuous one by far more than that.
+        let cont = zoh_recurrence(k, kp, kd, r, dt / 64.0, 64 * n, delay);
+        assert!((cont[64 * n] - exact[n]).abs() > 1e-6 || delay);
+    }
+}
+
+#[test]
+fn viscous_friction_spins_down_exponentially() {
+    let (k, b) = (0.004, 0.01);
+    let motor = Motor {
+        viscous: b,
+        ..Default::default()
+    };
+    let model = Model::new(point_gimbal(k), fixed(), None)
+        .unwrap()
+        .with_control(Control {
+            motors: [Some(motor), None, None],
+            controller: None,
+        })
+        .unwrap();
+    let te = grid(1.0, 50);
+    let tr = simulate(
+        &model,
+        &[0.0, HALF_PI, 0.0],
+        &[2.0, 0.0, 0.0],
+        (0.0, 1.0),
+        Some(&te),
+        &tight(),
+        None,
+    )
+    .unwrap();
+    for (i, t) in tr.t.iter().enumerate() {
+        let exact = 2.0 * (-b * t / k).exp();
+        assert!((tr.qd[3 * i] - exact).abs() < 1e-8, "t {t}: {}", tr.qd[3 * i]);
+    }
+    let rec = tr.control.unwrap();
+    assert!((rec.friction[0] - 2.0 * b).abs() < 1e-9);
+}
+
+#[test]
+fn a_saturated_motor_never_exceeds_its_limit_and_accelerates_at_limit_over_inertia() {
+    let (k, limit) = (0.004, 0.05);
+    let motor = Motor {
+        limit,
+        ..Default::default()
+    };
+    for rate in [None, Some(1000.0)] {
+        let model = Model::new(point_gimbal(k), fixed(), None)
+            .unwrap()
+            .with_control(Control {
+                motors: [Some(motor.clone()), None, None],
+                controller: Some(pd_rho(50.0, 0.5, 1.0, rate, false)),
+            })
+            .unwrap();
+        let te = grid(0.5, 500);
+        let tr = run(&model, [0.0, HALF_PI, 0.0], 0.5, &te);
+        let rec = tr.control.as_ref().unwrap();
+        for i in 0..tr.len() {
+            assert!(rec.tau[3 * i].abs() <= limit, "{}", rec.tau[3 * i]);
+            assert_eq!(rec.saturated[3 * i], rec.cmd[3 * i].abs() > limit);
+        }
+        let first_free = (0..tr.len()).find(|&i| !rec.saturated[3 * i]).unwrap();
+        let saturated_until = tr.t[first_free - 1];
+        assert!(saturated_until > 0.05, "the step saturates for a while");
+        // While saturated from the start, rho is the constant-torque parabola.
+        for i in 0..tr.len() {
+            if tr.t[i] <= saturated_until {
+                let exact = 0.5 * limit / k * tr.t[i] * tr.t[i];
+                assert!((tr.q[3 * i] - exact).abs() < 1e-8, "t {}", tr.t[i]);
+            }
+        }
+    }
+}
+
+fn hand() -> BaseMode {
+    let s = |a: [f64; 3], f: [f64; 3]| Profile::SumOfSines {
+        offset: 0.0,
+        terms: (0..3)
+            .map(|i| (a[i], std::f64::consts::TAU * f[i], 0.3 * i as f64))
+            .collect(),
+    };
+    let d = std::f64::consts::PI / 180.0;
+    BaseMode::Prescribed {
+        channels: Box::new([
+            s([0.004, 0.0015, 0.0006], [1.1, 3.7, 8.3]),
+            s([0.003, 0.0012, 0.0005], [0.9, 4.1, 7.9]),
+            s([0.005, 0.001, 0.0004], [0.7, 3.3, 9.1]),
+            s([3.0 * d, 1.0 * d, 0.4 * d], [1.3, 3.1, 6.7]),
+            s([4.0 * d, 1.2 * d, 0.5 * d], [0.8, 2.9, 7.3]),
+            s([5.0 * d, 1.5 * d, 0.5 * d], [0.6, 2.3, 5.9]),
+        ]),
+    }
+}
+
+#[test]
+fn zero_motors_and_zero_gains_reproduce_the_unpowered_run_bit_for_bit() {
+    let p = Params::balanced();
+    let torques = Some([
+        Profile::sine(0.01, 2.0, 0.0, 0.0),
+        Profile::Constant(0.0),
+        Profile::sine(0.002, 5.0, 0.3, 0.001),
+    ]);
+    let off = Model::new(p.clone(), hand(), torques.clone()).unwrap();
+    let q0 = [0.1, 1.2, -0.2];
+    let opts = SolverOptions::default();
+    let a = simulate(&off, &q0, &[0.0; 3], (0.0, 2.0), None, &opts, None).unwrap();
+    let zero_law = |rate| Controller {
+        law: Law::Attitude {
+            kp: 0.0,
+            ki: 0.0,
+            kd: 0.0,
+            target: Target::Hold(None),
+        },
+        feedforward: FeedForward::None,
+        rate,
+        delay: false,
+        noise: Noise::default(),
+    };
+    for rate in [Some(1000.0), None] {
+        let on = Model::new(p.clone(), hand(), torques.clone())
+            .unwrap()
+            .with_control(Control {
+                motors: [Some(Motor::default()), Some(Motor::default()), Some(Motor::default())],
+                controller: Some(Controller {
+                    rate,
+                    ..zero_law(rate)
+                }),
+            })
+            .unwrap();
+        assert!(on.has_motors());
+        let b = simulate(&on, &q0, &[0.0; 3], (0.0, 2.0), None, &opts, None).unwrap();
+        assert_eq!(a.t, b.t);
+        assert_eq!(a.q, b.q);
+        assert_eq!(a.qd, b.qd);
+        assert_eq!(a.stats, b.stats);
+        // The record says the motors delivered the torque profiles.
+        let rec = b.control.as_ref().unwrap();
+        for i in 0..b.len() {
+            let t = b.t[i];
+            let want = 0.01 * (std::f64::consts::TAU * 2.0 * t).sin();
+            assert!((rec.tau[3 * i] - want).abs() < 1e-15);
+        }
+    }
+}
+
+fn attitude(kp: f64, kd: f64, rate: Option<f64>, target: Target) -> Controller {
+    Controller {
+        law: Law::Attitude {
+            kp,
+            ki: 0.0,
+            kd,
+            target,
+        },
+        feedforward: FeedForward::None,
+        rate,
+        delay: false,
+        noise: Noise::default(),
+    }
+}
+
+fn rms(v: &[f64]) -> f64 {
+    (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt()
+}
+
+#[test]
+fn attitude_hold_keeps_the_camera_far_steadier_than_the_motors_off() {
+    let p = Params::balanced();
+    let q0 = [0.0, HALF_PI, 0.0];
+    let te = grid(3.0, 600);
+    let opts = SolverOptions {
+        rtol: 1e-8,
+        atol: vec![1e-10],
+        ..Default::default()
+    };
+    let motors = || {
+        let m = Motor {
+            limit: 2.0,
+            ..Default::default()
+        };
+        [Some(m.clone()), Some(m.clone()), Some(m)]
+    };
+    let off = Model::new(p.clone(), hand(), None)
+        .unwrap()
+        .with_control(Control {
+            motors: motors(),
+            controller: None,
+        })
+        .unwrap();
+    let free = simulate(&off, &q0, &[0.0; 3], (0.0, 3.0), Some(&te), &opts, None).unwrap();
+    let free_err = rms(&free.control.unwrap().att_error);
+    for rate in [Some(1000.0), None] {
+        let on = Model::new(p.clone(), hand(), None)
+            .unwrap()
+            .with_control(Control {
+                motors: motors(),
+                controller: Some(attitude(20.0, 0.5, rate, Target::Hold(None))),
+            })
+            .unwrap();
+        let tr = simulate(&on, &q0, &[0.0; 3], (0.0, 3.0), Some(&te), &opts, None).unwrap();
+        let err = rms(&tr.control.unwrap().att_error);
+        assert!(
+            err < 0.01 * free_err && err < 1.0,
+            "rate {rate:?}: {err} deg vs {free_err} deg off"
+        );
+    }
+}
+
+#[test]
+fn point_target_turns_the_lens_onto_the_direction() {
+    let p = Params::balanced();
+    let d = [Profile::Constant(1.0), Profile::Constant(1.0), Profile::Constant(1.0)];
+    // Motor 3 hangs off the phi axis: proportional control alone leaves gravity's steady
+    // error (kp e = the holding torque); the gravity feed-forward removes it.
+    let mut errs = vec![];
+    for ff in [FeedForward::None, FeedForward::Gravity] {
+        let mut c = attitude(
+            1.0,
+            0.06,
+            Some(1000.0),
+            Target::Point {
+                direction: Box::new(d.clone()),
+            },
+        );
+        c.feedforward = ff;
+        let model = Model::new(p.clone(), fixed(), None)
+            .unwrap()
+            .with_control(Control {
+                motors: Default::default(),
+                controller: Some(c),
+            })
+            .unwrap();
+        let te = [0.0, 3.0];
+        let tr = simulate(&model, &[0.0, HALF_PI, 0.0], &[0.0; 3], (0.0, 3.0), Some(&te), &tight(), None)
+            .unwrap();
+        let rec = tr.control.unwrap();
+        assert!(rec.att_error[0] > 50.0, "starts far off: {}", rec.att_error[0]);
+        errs.push(rec.att_error[1]);
+        if ff == FeedForward::Gravity {
+            let dx = &tr.d[3..6];
+            let n = 3f64.sqrt();
+            assert!((dx[0] - 1.0 / n).abs() < 1e-4 && (dx[2] - 1.0 / n).abs() < 1e-4);
+        }
+    }
+    assert!(errs[0] > 1.0 && errs[1] < 0.01, "{errs:?}");
+}
+
+#[test]
+fn seeded_noise_is_reproducible_and_the_seed_matters() {
+    let p = Params::balanced();
+    let make = |seed| {
+        let mut c = attitude(2.0, 0.08, Some(500.0), Target::Follow { tau: 0.5 });
+        c.noise = Noise {
+            encoder: 1e-4,
+            encoder_rate: 0.0,
+            attitude: 1e-3,
+            gyro: 0.01,
+            seed,
+        };
+        Model::new(p.clone(), hand(), None)
+            .unwrap()
+            .with_control(Control {
+                motors: Default::default(),
+                controller: Some(c),
+            })
+            .unwrap()
+    };
+    let te = grid(0.5, 50);
+    let opts = SolverOptions::default();
+    let q0 = [0.0, HALF_PI, 0.0];
+    let go = |m: &Model| simulate(m, &q0, &[0.0; 3], (0.0, 0.5), Some(&te), &opts, None).unwrap();
+    let (a, b, c) = (go(&make(1)), go(&make(1)), go(&make(2)));
+    assert_eq!(a.q, b.q);
+    assert_ne!(a.q, c.q);
+}
+
+#[test]
+fn bad_motors_and_controllers_are_typed_errors_that_name_the_field() {
+    let m = || Model::new(Params::balanced(), fixed(), None).unwrap();
+    let bad_motor = Motor {
+        limit: 0.0,
+        ..Default::default()
+    };
+    let e = m()
+        .with_control(Control {
+            motors: [None, Some(bad_motor), None],
+            controller: None,
+        })
+        .unwrap_err();
+    assert!(e.to_string().contains("motors[1].torque_limit"), "{e}");
+    let mut c = attitude(1.0, 0.1, None, Target::Follow { tau: 0.5 });
+    let e = m()
+        .with_control(Control {
+            motors: Default::default(),
+            controller: Some(c.clone()),
+        })
+        .unwrap_err();
+    assert!(e.to_string().contains("needs a sampled controller"), "{e}");
+    c.rate = Some(-1.0);
+    let e = m()
+        .with_control(Control {
+            motors: Default::default(),
+            controller: Some(c),
+        })
+        .unwrap_err();
+    assert!(e.to_string().contains("controller.rate"), "{e}");
+    let e = m()
+        .with_control(Control {
+            motors: Default::default(),
+            controller: Some(attitude(
+                1.0,
+                0.1,
+                Some(100.0),
+                Target::Hold(Some(Matrix3::identity() * 2.0)),
+            )),
+        })
+        .unwrap_err();
+    assert!(e.to_string().contains("rotation matrix"), "{e}");
+}
