@@ -737,7 +737,7 @@ class HoldingMap:
     elevation : (ne,) lens elevations above the horizon (rad).
     roll : (nr,) camera rolls about the lens (rad).
     heading : the lens heading (rad).
-    q : (ne, nr, 3) the joint angles (continuous along roll in each row).
+    q : (ne, nr, 3) the joint angles, all on the branch ``branch`` (rho = 0 at lock).
     tau : (ne, nr, 3) static torques on rho, phi, psi (N m): gravity only.
     flagged : (ne, nr) bool: at gimbal lock (rho kept; the torques are those of that split).
     lock_index : (ne, nr) ``|sin phi|``.
@@ -775,7 +775,8 @@ def holding_torque_map(
     elevation, roll : 1-D arrays of angles (rad).
     heading : the lens heading (rad).
     base : the handle's pose (FixedBase by default: level; a PrescribedBase at time ``t``).
-    branch : the z-x-z branch each row starts on (+1: sin phi >= 0).
+    branch : the z-x-z branch of every point (+1: sin phi >= 0, -1: <= 0); the torques of the
+        two branches differ (arm 1 on the other side of the handle).
     """
     params = _check_params(params)
     b = _still(_check_base(FixedBase() if base is None else base), _time("t", t), params.h0)
@@ -787,10 +788,18 @@ def holding_torque_map(
     hd = _time("heading", heading)
     q = np.empty((el.size, ro.size, 3))
     flagged = np.empty((el.size, ro.size), dtype=bool)
+    tol = _tol(LOCK_TOL)
+    flat_rh = _flat(rh)
+    # Each point on the same branch (continuous over the map except at lock itself), not
+    # continuous along a row: a row through lock would come out of it on the other branch.
     for i, e in enumerate(el):
-        ang = camera_angles(camera_orientation(hd, e, ro), rh, branch=branch)
-        q[i] = np.asarray(ang.q).reshape(ro.size, 3)
-        flagged[i] = np.asarray(ang.flagged).reshape(ro.size)
+        for j, r in enumerate(ro):
+            out = _core.camera_angles(
+                _flat(camera_orientation(hd, e, r)), flat_rh, branch=_branch(branch),
+                lock_tol=tol,
+            )  # fmt: skip
+            q[i, j] = out["q"][0]
+            flagged[i, j] = out["flagged"][0]
     flat = q.reshape(-1, 3)
     zero = np.zeros_like(flat)
     tau = inverse_dynamics(params, flat, zero, zero, base=b).tau.reshape(el.size, ro.size, 3)

@@ -23,7 +23,17 @@ from .. import profiles as _profiles
 from ..base import Base, FixedBase, ForceDrivenBase, PrescribedBase
 from ..errors import GimbalError, InvalidParameterError, SingularMassMatrixError
 from . import catalog, sections
-from .objects import DEFAULT_FRAMES, EXPECT, PLOT_KINDS, OutputSpec, Scenario, Variant
+from .objects import (
+    DEFAULT_FRAMES,
+    EXPECT,
+    PLOT_KINDS,
+    DesignerSpec,
+    HoldSpec,
+    MapSpec,
+    OutputSpec,
+    Scenario,
+    Variant,
+)
 from .schema import MAX_STEPS, ScenarioError, Validator, parse
 
 __all__ = ["load", "loads", "FULL_TURN", "MAX_FRAMES"]
@@ -40,7 +50,9 @@ _BASE_KEYS = {
 }
 _ANGLE_CHANNELS = {"theta", "roll", "pitch", "yaw"}
 _SECTIONS = ("params", "base", "initial", "torques", "time", "solver")
-_TOP_KEYS = ("name", "title", "description", "angle_unit", *_SECTIONS, "output", "variant")
+_TOP_KEYS = (
+    "name", "title", "description", "angle_unit", *_SECTIONS, "output", "designer", "variant",
+)  # fmt: skip
 _VARIANT_KEYS = ("label", "description", "expect", *_SECTIONS)
 _STATE_KEYS = ("rho", "phi", "psi", "x", "rho_dot", "phi_dot", "psi_dot", "x_dot")
 _INITIAL_MODES = ("given", "equilibrium")
@@ -49,6 +61,7 @@ _TIME_KEYS = ("t_start", "t_end", "n_out", "dt")
 _SOLVER_KEYS = ("rtol", "atol", "first_step", "max_step", "max_steps")
 _OUTPUT_KEYS = ("plots", "animate", "stills", "frames", "oscillation", "csv")
 _DEFAULT_N_OUT = 1001
+_DESIGNER_KEYS = ("holding_map", "hold", "modes", "n_out")
 #: The most animation frames a scenario may ask for.
 MAX_FRAMES = 10_000
 _MAX_N_OUT = 2_000_001
@@ -148,7 +161,8 @@ class _Loader(Validator):
             labels.add(label)
             variants.append(self.variant(f"variant[{i}] ({label!r})", label, common, rv))
         output = self.output(doc.get("output", {}), variants)
-        return Scenario(name, title, description, self.source, tuple(variants), output)
+        designer = self.designer(doc["designer"], variants) if "designer" in doc else None
+        return Scenario(name, title, description, self.source, tuple(variants), output, designer)
 
     def variant(
         self, key: str, label: str, common: dict[str, dict[str, Any]], rv: dict[str, Any]
@@ -424,3 +438,90 @@ class _Loader(Validator):
         osc = self.boolean("output.oscillation", t.get("oscillation", False))
         csv = self.boolean("output.csv", t.get("csv", True))
         return OutputSpec(tuple(plots), animate, tuple(stills), frames, osc, csv)
+
+    # -- designer ------------------------------------------------------------------------------
+    def designer(self, v: object, variants: list[Variant]) -> DesignerSpec:
+        """``[designer]``: a holding-torque map, camera targets to hold under each variant's
+        base motion, and the natural frequencies (see :class:`DesignerSpec`)."""
+        t = self.table("designer", v)
+        self.check_keys("designer", t, _DESIGNER_KEYS)
+        modes = self.boolean("designer.modes", t.get("modes", False))
+        n_out = None
+        if "n_out" in t:
+            n_out = self.integer("designer.n_out", t["n_out"], lo=2, hi=_MAX_N_OUT)
+        hmap = None
+        if "holding_map" in t:
+            hmap = self.holding_map("designer.holding_map", t["holding_map"])
+        holds: list[HoldSpec] = []
+        raw = t.get("hold", [])
+        if not isinstance(raw, list):
+            raise self.fail("designer.hold", "an array of tables ([[designer.hold]])", raw)
+        labels: set[str] = set()
+        for i, h in enumerate(raw):
+            spec = self.hold(f"designer.hold[{i}]", h)
+            if spec.label in labels:
+                raise self.fail(f"designer.hold[{i}].label", "a unique label", spec.label)
+            labels.add(spec.label)
+            holds.append(spec)
+        if not (modes or hmap or holds):
+            raise self.error(
+                "designer",
+                "asks for nothing; give holding_map, [[designer.hold]] or modes = true",
+            )
+        if holds and any(isinstance(x.base, ForceDrivenBase) for x in variants):
+            raise self.error(
+                "designer.hold",
+                "holding needs the hand's motion (a fixed or prescribed base); a force-driven "
+                "base's motion depends on the torques themselves",
+            )
+        return DesignerSpec(hmap, tuple(holds), modes, n_out)
+
+    def holding_map(self, key: str, v: object) -> MapSpec:
+        t = self.table(key, v)
+        self.check_keys(key, t, ("elevation", "roll", "n", "heading"))
+        grids = []
+        for k, default in (("elevation", [-60.0, 60.0]), ("roll", [-90.0, 90.0])):
+            lo, hi = self.vector(f"{key}.{k}", t.get(k, default), 2)
+            lo, hi = self.angle(f"{key}.{k}[0]", lo), self.angle(f"{key}.{k}[1]", hi)
+            if not hi > lo:
+                raise self.fail(f"{key}.{k}", "[low, high] with high > low", t.get(k))
+            grids.append((lo, hi))
+        n = t.get("n", [25, 37])
+        if not isinstance(n, list) or len(n) != 2:
+            raise self.fail(f"{key}.n", "two grid sizes [elevations, rolls]", n)
+        ne = self.integer(f"{key}.n[0]", n[0], lo=2, hi=1000)
+        nr = self.integer(f"{key}.n[1]", n[1], lo=2, hi=1000)
+        heading = self.angle(f"{key}.heading", self.number(f"{key}.heading", t.get("heading", 0.0)))
+        el = tuple(float(x) for x in np.linspace(*grids[0], ne))
+        ro = tuple(float(x) for x in np.linspace(*grids[1], nr))
+        return MapSpec(el, ro, heading)
+
+    def hold(self, key: str, v: object) -> HoldSpec:
+        from ..designer import STRATEGIES
+
+        t = self.table(key, v)
+        orient = ("heading", "elevation", "roll")
+        self.check_keys(key, t, ("label", *orient, "direction", "strategy", "rho", "azimuth"))
+        if "label" not in t:
+            raise self.missing(f"{key}.label", "a label naming the target")
+        label = self.string(f"{key}.label", t["label"])
+        if "direction" in t:
+            both = [k for k in orient if k in t]
+            if both:
+                raise self.error(
+                    key, f"give a direction or an orientation ({', '.join(orient)}), not both"
+                )
+            d = self.vector(f"{key}.direction", t["direction"], 3)
+            if not np.linalg.norm(d) > 0:
+                raise self.fail(f"{key}.direction", "a direction of non-zero length", d)
+            strategy = self.string(f"{key}.strategy", t.get("strategy", "level"), STRATEGIES)
+            rho = self.angle(f"{key}.rho", self.number(f"{key}.rho", t.get("rho", 0.0)))
+            az = self.angle(f"{key}.azimuth", self.number(f"{key}.azimuth", t.get("azimuth", 0.0)))
+            return HoldSpec(label, None, (d[0], d[1], d[2]), strategy, rho, az)
+        for k in ("strategy", "rho", "azimuth"):
+            if k in t:
+                raise self.error(f"{key}.{k}", "applies to a direction target only")
+        hd, el, ro = (
+            self.angle(f"{key}.{k}", self.number(f"{key}.{k}", t.get(k, 0.0))) for k in orient
+        )
+        return HoldSpec(label, (hd, el, ro))

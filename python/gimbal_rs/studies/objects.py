@@ -15,7 +15,17 @@ from ..base import Base
 from ..profiles import Profile
 from .schema import ScenarioError
 
-__all__ = ["PLOT_KINDS", "EXPECT", "DEFAULT_FRAMES", "OutputSpec", "Variant", "Scenario"]
+__all__ = [
+    "PLOT_KINDS",
+    "EXPECT",
+    "DEFAULT_FRAMES",
+    "OutputSpec",
+    "Variant",
+    "Scenario",
+    "HoldSpec",
+    "MapSpec",
+    "DesignerSpec",
+]
 
 #: The figures a scenario may ask for in ``[output] plots`` (see :mod:`gimbal_rs.plot`).
 PLOT_KINDS = ("angles", "rates", "direction", "camera_force", "energy", "lock", "base", "forces")
@@ -52,6 +62,92 @@ class OutputSpec:
     frames: int = DEFAULT_FRAMES
     oscillation: bool = False
     csv: bool = True
+
+
+@dataclass(frozen=True)
+class HoldSpec:
+    """A camera target to hold under each variant's base motion (:func:`gimbal_rs.holding`).
+
+    Attributes
+    ----------
+    label : str
+        Names the target in figures and the summary.
+    orientation : (heading, elevation, roll) in rad, or None
+        A fixed world orientation (:func:`gimbal_rs.camera_orientation`).
+    direction : (3,) or None
+        A fixed world direction of the lens instead, with ``strategy``, ``rho``, ``azimuth``.
+    """
+
+    label: str
+    orientation: tuple[float, float, float] | None = None
+    direction: tuple[float, float, float] | None = None
+    strategy: str = "level"
+    rho: float = 0.0
+    azimuth: float = 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"label": self.label}
+        if self.orientation is not None:
+            out.update(zip(("heading", "elevation", "roll"), self.orientation, strict=True))
+        else:
+            out.update(direction=list(self.direction or ()), strategy=self.strategy)
+            if self.strategy == "hold-rho":
+                out["rho"] = self.rho
+            if self.strategy == "track-aligned":
+                out["azimuth"] = self.azimuth
+        return out
+
+
+@dataclass(frozen=True)
+class MapSpec:
+    """A holding-torque map (:func:`gimbal_rs.holding_torque_map`): elevation x roll grids
+    (rad) at a heading (rad), on a level handle held still (the hand's mean pose)."""
+
+    elevation: tuple[float, ...]
+    roll: tuple[float, ...]
+    heading: float = 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        e, r = self.elevation, self.roll
+        return {
+            "elevation": [e[0], e[-1]],
+            "roll": [r[0], r[-1]],
+            "n": [len(e), len(r)],
+            "heading": self.heading,
+        }
+
+
+@dataclass(frozen=True)
+class DesignerSpec:
+    """The designer's outputs a scenario asks for, computed for every variant that runs (its
+    parameters and base): a holding-torque map, camera targets held under the base motion, and
+    the natural frequencies about the variant's start pose (its equilibrium when the start is
+    ``mode = "equilibrium"``).
+
+    Attributes
+    ----------
+    holding_map : MapSpec or None
+    holds : tuple of HoldSpec
+    modes : bool
+    n_out : int or None
+        Samples of the holding trajectories over the variant's time span (default: its
+        output grid).
+    """
+
+    holding_map: MapSpec | None = None
+    holds: tuple[HoldSpec, ...] = ()
+    modes: bool = False
+    n_out: int | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"modes": self.modes}
+        if self.n_out is not None:
+            out["n_out"] = self.n_out
+        if self.holding_map is not None:
+            out["holding_map"] = self.holding_map.to_dict()
+        if self.holds:
+            out["hold"] = [h.to_dict() for h in self.holds]
+        return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -119,6 +215,8 @@ class Scenario:
         The file it came from (``builtin:NAME`` for a shipped one).
     variants : tuple of Variant
     output : OutputSpec
+    designer : DesignerSpec or None
+        The designer's outputs (``[designer]``), or None.
     """
 
     name: str
@@ -127,6 +225,7 @@ class Scenario:
     source: str
     variants: tuple[Variant, ...]
     output: OutputSpec
+    designer: DesignerSpec | None = None
 
     def resolved(self) -> dict[str, Any]:
         """The scenario with every variant fully spelled out (SI units, radians): loading it
@@ -146,6 +245,8 @@ class Scenario:
             out["output"]["animate"] = o.animate
         if o.stills:
             out["output"]["stills"] = list(o.stills)
+        if self.designer is not None:
+            out["designer"] = self.designer.to_dict()
         out["variant"] = [copy.deepcopy(v.config) for v in self.variants]
         return out
 

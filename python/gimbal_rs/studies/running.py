@@ -61,10 +61,13 @@ class VariantRun:
 
 @dataclass(eq=False)
 class ScenarioRun:
-    """All variant runs of one scenario."""
+    """All variant runs of one scenario, and the designer's outputs of the variants that ran
+    (``design``, one :class:`~gimbal_rs.studies.design.DesignOutcome` per such variant, when the
+    scenario has a ``[designer]`` table)."""
 
     scenario: Scenario
     runs: list[VariantRun] = field(default_factory=list)
+    design: list[Any] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
@@ -105,6 +108,17 @@ def run_scenario(
         out.runs.append(r)
         if progress is not None:
             progress(f"[{scenario.name} {i}/{n}] {v.label}: {_outcome(r)}")
+    if scenario.designer is not None and out.ok:
+        from .design import run_designer
+
+        for r in out.completed():
+            t0 = time.perf_counter()
+            out.design.append(run_designer(scenario, r.variant))
+            if progress is not None:
+                progress(
+                    f"[{scenario.name}] designer, {r.variant.label}: "
+                    f"{(time.perf_counter() - t0) * 1e3:.0f} ms"
+                )
     return out
 
 

@@ -59,6 +59,8 @@ def write_study(
             written += summary.write_data(
                 r.result, d / "data" / stem, csv=sc.output.csv, label=r.variant.label
             )
+        if sr.design:
+            written += _write_design(sr, d)
         named = [(r.variant.label, r.result) for r in done]
         for kind in sc.output.plots if named else ():
             fig = plot.figure(kind, named, title=sc.name)
@@ -89,8 +91,43 @@ def write_study(
                 )
     p = out / "summary.md"
     total = None if started is None else time.perf_counter() - started
-    p.write_text(summary.markdown(runs, total_time=total), "utf-8")
+    text = summary.markdown(runs, total_time=total)
+    designed = [sr for sr in runs if sr.design]
+    if designed:
+        from .design import markdown as design_markdown
+
+        text += "\n## The designer's questions\n\n"
+        for sr in designed:
+            text += "\n".join(design_markdown(sr.scenario.name, sr.design)) + "\n"
+    p.write_text(text, "utf-8")
     written.append(p)
+    return written
+
+
+def _write_design(sr: ScenarioRun, d: Path) -> list[Path]:
+    """The designer's figures (holding-torque map, held trajectories, modes) and data files
+    (``data/<variant>.designer.npz``)."""
+    from .. import designplot
+    from .design import write_data
+
+    written: list[Path] = []
+    used: set[str] = set()
+    for o in sr.design:
+        stem = slug(o.variant.label)
+        while stem in used:
+            stem += "_"
+        used.add(stem)
+        written += write_data(o, d / "data" / stem)
+    name = sr.scenario.name
+    for kind, fig in (
+        ("holding_map", designplot.holding_map(sr.design, title=name)),
+        ("holding", designplot.holding(sr.design, title=name)),
+        ("modes", designplot.modes(sr.design, title=name)),
+    ):
+        if fig is not None:
+            p = d / f"{kind}.png"
+            fig.savefig(p, dpi=110)
+            written.append(p)
     return written
 
 

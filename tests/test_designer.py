@@ -1,0 +1,282 @@
+"""The designer (gimbal_rs.designer): inverse dynamics against the sympy reference in every base
+mode and through simulate (round trip), inverse kinematics against plain numpy, the exact
+linearisation's frequencies against the period of small free swings, the issue's quoted numbers
+recomputed from the model, and typed errors for bad input."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import gimbal_rs as g
+from gimbal_rs import designer as D
+from gimbal_rs import profiles as P
+from gimbal_rs.errors import InvalidParameterError
+from gimbal_rs.summary import oscillation
+
+
+def _rz(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _rx(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def _zxz(q) -> np.ndarray:
+    return _rz(q[0]) @ _rx(q[1]) @ _rz(q[2])
+
+
+def _hand() -> g.PrescribedBase:
+    """The shipped handheld scenario's hand shake (python/gimbal_rs/scenarios/handheld.toml)."""
+    from gimbal_rs import scenario
+
+    return scenario.load("handheld").variants[0].base  # type: ignore[return-value]
+
+
+def _params() -> g.GimbalParams:
+    return g.GimbalParams.balanced(camera_offset=[0.02, 0.01, 0.08], damping=[0.02, 0.03, 0.01])
+
+
+_BASES = [
+    g.FixedBase(0.2),
+    g.ForceDrivenBase(force=P.sine(1.5, 2.0, offset=0.3), theta=P.sine(0.1, 0.5, 0.2)),
+    g.PrescribedBase(
+        px=P.sine(0.004, 1.1), py=P.sine(0.003, 0.9, 0.7), pz=P.sine(0.005, 0.7, 1.9),
+        roll=P.sine(0.05, 1.3, 0.3), pitch=P.sine(0.07, 0.8, 2.4), yaw=P.sine(0.09, 0.6, 1.0),
+    ),
+]  # fmt: skip
+
+
+# -- inverse dynamics ---------------------------------------------------------------------------
+@pytest.mark.parametrize("base", _BASES, ids=lambda b: b.kind)
+def test_inverse_dynamics_matches_the_sympy_reference(base: g.Base) -> None:
+    pytest.importorskip("sympy")
+    from gimbal_rs import reference as ref
+
+    rng = np.random.default_rng(14)
+    p = _params()
+    k = base.n_coords
+    n = 6
+    t = rng.uniform(0.0, 3.0, n)
+    q = rng.uniform(-2.0, 2.0, (n, k))
+    qd = rng.uniform(-3.0, 3.0, (n, k))
+    qdd = rng.uniform(-5.0, 5.0, (n, k))
+    res = D.inverse_dynamics(p, q, qd, qdd, t=t, base=base)
+    for i in range(n):
+        m = ref.mass_matrix(p, q[i], t=t[i], base=base)
+        f = ref.forcing(p, q[i], qd[i], t=t[i], base=base)
+        want = m @ qdd[i] - f
+        if k == 4:  # the reference's f holds the base's own force; inverse dynamics does not
+            want[3] += float(base.force(t[i]))  # type: ignore[attr-defined]
+        np.testing.assert_allclose(res.tau[i], want, rtol=1e-10, atol=1e-10)
+    one = D.inverse_dynamics(p, q[0], qd[0], qdd[0], t=t[0], base=base)
+    np.testing.assert_array_equal(one.tau, res.tau[0])
+    assert res.F_cam.shape == (n, 3) and res.lock_index.shape == (n,)
+
+
+def _motion(t: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A smooth joint motion with exact rates and accelerations."""
+    amp = np.array([0.6, 0.4, 0.8, 0.05])[:k]
+    w = np.array([2.1, 3.3, 1.7, 2.6])[:k]
+    off = np.array([0.2, 0.7, -0.3, 0.0])[:k]
+    ph = np.array([0.3, 1.1, 0.0, 0.5])[:k]
+    arg = np.outer(t, w) + ph
+    return off + amp * np.sin(arg), amp * w * np.cos(arg), -amp * w**2 * np.sin(arg)
+
+
+@pytest.mark.parametrize("base", _BASES, ids=lambda b: b.kind)
+def test_simulate_driven_by_the_inverse_dynamics_reproduces_the_motion(base: g.Base) -> None:
+    p = _params()
+    k = base.n_coords
+    t = np.linspace(0.0, 2.0, 2001)
+    q, qd, qdd = _motion(t, k)
+    tau = D.inverse_dynamics(p, q, qd, qdd, t=t, base=base).tau
+    torques = [P.spline(t, tau[:, i]) for i in range(3)]
+    if isinstance(base, g.ForceDrivenBase):
+        base = g.ForceDrivenBase(force=P.spline(t, tau[:, 3]), theta=base.theta)
+    r = g.simulate(p, q[0], qd[0], (t[0], t[-1]), base=base, t_eval=t, torques=torques,
+                   rtol=1e-10, atol=1e-12)  # fmt: skip
+    assert r.success, r.message
+    # The torques are splines through samples 1 ms apart: the motion follows to ~1e-6 rad.
+    assert np.max(np.abs(r.q - q)) < 2e-5, np.max(np.abs(r.q - q))
+
+
+# -- inverse kinematics -------------------------------------------------------------------------
+def test_camera_angles_give_the_orientation_on_both_branches_and_stay_continuous() -> None:
+    base = _BASES[2]
+    t = np.linspace(0.0, 3.0, 301)
+    q_true = np.stack([0.3 + 2.0 * t, 0.9 - 0.55 * t, -1.0 + 3.0 * t], axis=1)  # through phi = 0
+    r_h = base.pose(t)[1]
+    r_c = r_h @ np.array([_zxz(qi) for qi in q_true])
+    a = D.camera_angles(r_c, base, t=t, near=q_true[0])
+    for i in range(t.size):
+        np.testing.assert_allclose(r_h[i] @ _zxz(a.q[i]), r_c[i], atol=1e-12)
+        np.testing.assert_allclose(r_h[i] @ _zxz(a.alternate[i]), r_c[i], atol=1e-12)
+    np.testing.assert_allclose(a.q, q_true, atol=1e-8)
+    np.testing.assert_allclose(a.lock_index, np.abs(np.sin(q_true[:, 1])), atol=1e-12)
+    b = D.camera_angles(r_c[5], r_h[5], branch=-1)
+    assert math.sin(b.q[1]) < 0 and a.q[5][1] > 0
+
+
+def test_an_upright_level_camera_is_gimbal_lock() -> None:
+    a = D.camera_angles(np.eye(3))
+    assert a.flagged and a.lock_index == 0.0 and a.q[1] == 0.0
+    with pytest.raises(InvalidParameterError, match="gimbal lock"):
+        D.camera_angles(np.eye(3), at_lock="raise")
+    # Level and looking at the horizon, anywhere: the same.
+    level = D.pointing_angles([1.0, 0.3, 0.0], strategy="level")
+    assert level.flagged and level.lock_index < 1e-12
+    # And it cannot pitch the lens either: the pointing index is zero there.
+    assert D.pointing_index([0.0, 0.0, 0.0]) < 1e-12
+
+
+@pytest.mark.parametrize("strategy", D.STRATEGIES)
+def test_pointing_angles_point_the_lens(strategy: str) -> None:
+    base = _BASES[2]
+    t = np.linspace(0.0, 2.0, 101)
+    d = np.stack([np.cos(t), 0.5 * np.sin(t), 0.4 + 0.3 * t], axis=1)
+    a = D.pointing_angles(d, base, strategy=strategy, rho=0.3, azimuth=0.7, t=t)
+    r_h = base.pose(t)[1]
+    lens = (r_h @ np.array([_zxz(x) for x in a.q]))[:, :, 0]
+    np.testing.assert_allclose(lens, d / np.linalg.norm(d, axis=1)[:, None], atol=1e-12)
+    assert np.all(np.abs(np.diff(a.q, axis=0)) < 0.2)  # continuous
+    if strategy == "hold-rho":
+        assert np.all(a.q[:, 0] == 0.3)
+    if strategy == "level":
+        y_c = (r_h @ np.array([_zxz(x) for x in a.q]))[:, :, 1]
+        assert np.max(np.abs(y_c[:, 2])) < 1e-12
+    if strategy == "track-aligned":
+        assert np.all(a.q[:, 0] == a.q[0, 0])
+        x_a = (r_h[0] @ _rz(a.q[0, 0]))[:, 0]
+        assert abs(math.atan2(x_a[1], x_a[0]) - 0.7) < 1e-12
+
+
+def test_pointing_straight_up_is_a_keyhole_only_for_a_gimbal_holding_phi() -> None:
+    up = D.pointing_angles([0.0, 0.0, 1.0], strategy="track-aligned", azimuth=0.0)
+    assert abs(up.q[1] - math.pi / 2) < 1e-12  # far from orientation lock
+    assert up.lock_index == pytest.approx(1.0)
+    assert up.pointing_index == pytest.approx(1.0)
+    assert D.pointing_index(up.q, joints=(True, False, True)) < 1e-12
+
+
+# -- holding ------------------------------------------------------------------------------------
+def test_holding_keeps_the_camera_still_and_simulate_agrees() -> None:
+    p = g.GimbalParams.balanced(damping=[0.01, 0.01, 0.01])
+    base = _hand()
+    target = D.camera_orientation(0.3, math.radians(20.0), math.radians(10.0))
+    t = np.linspace(0.0, 2.0, 2001)
+    h = D.holding(p, base, target, t)
+    assert h.exact
+    r_h = base.pose(t)[1]
+    r_c = r_h @ np.array([_zxz(x) for x in h.q])
+    assert np.max(np.abs(r_c - target)) < 1e-12
+    torques = [P.spline(t, h.tau[:, i]) for i in range(3)]
+    r = g.simulate(p, h.q[0], h.qd[0], (0.0, 2.0), base=base, t_eval=t, torques=torques,
+                   rtol=1e-10, atol=1e-12)  # fmt: skip
+    assert r.success
+    drift = np.max(np.abs(r.R_C - target))
+    assert drift < 1e-4, drift
+    np.testing.assert_allclose(h.power, h.tau * h.qd)
+    assert h.peak_torque.shape == (3,) and h.min_lock_index > 0
+
+
+def test_holding_five_degrees_from_lock_under_the_hand_shake() -> None:
+    """The issue's figure (about 4.4 N m and 1,500 deg/s of motor 1), recomputed: the camera
+    held still, level in heading and elevation, rolled 5 deg off the upright (phi = 5 deg),
+    under the handheld scenario's hand shake. Near lock, motor 1 and motor 3 fight each other:
+    their rates go as the hand's rate over |sin phi|, and |sin phi| drops to ~0.02 when the
+    hand's own roll brings the camera within about a degree of lock."""
+    base = _hand()
+    t = np.linspace(0.0, 5.0, 5001)
+    target = D.camera_orientation(0.0, 0.0, math.radians(5.0))
+    for p in (g.GimbalParams.balanced(damping=[0.01] * 3),
+              g.GimbalParams.balanced(camera_offset=[0.015, 0.0, 0.10])):  # fmt: skip
+        h = D.holding(p, base, target, t)
+        rate1 = math.degrees(h.peak_rate[0])
+        assert 1300 < rate1 < 1700, rate1
+        assert 3.8 < h.peak_torque[0] < 5.0, h.peak_torque
+        # Motor 1 and motor 3 turn nearly opposite each other (their axes almost coincide).
+        assert math.degrees(h.peak_rate[2]) > 0.9 * rate1
+        assert h.min_lock_index < 0.03
+
+
+def test_a_target_at_lock_or_out_of_reach_is_refused() -> None:
+    p = g.GimbalParams.balanced()
+    t = np.linspace(0.0, 1.0, 11)
+    with pytest.raises(InvalidParameterError, match="gimbal lock"):
+        D.holding(p, g.FixedBase(), np.eye(3), t)
+    with pytest.raises(InvalidParameterError, match="level horizon"):
+        D.holding(p, _hand(), [0.0, 0.0, 1.0], t, strategy="level")
+    with pytest.raises(InvalidParameterError, match="orthonormal"):
+        D.camera_angles(np.array([[1.0, 0.1, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]))
+    with pytest.raises(InvalidParameterError, match="reflection"):
+        D.camera_angles(np.diag([1.0, 1.0, -1.0]))
+    with pytest.raises(InvalidParameterError, match="non-zero length"):
+        D.pointing_angles([0.0, 0.0, 0.0])
+    with pytest.raises(InvalidParameterError, match="strategy"):
+        D.pointing_angles([1.0, 0.0, 0.0], strategy="keep-calm")
+    with pytest.raises(InvalidParameterError, match="force-driven"):
+        D.holding(p, g.ForceDrivenBase(), np.eye(3), t)
+    with pytest.raises(InvalidParameterError, match="shape"):
+        D.inverse_dynamics(p, [0.0, 0.0], [0.0] * 3, [0.0] * 3)
+
+
+# -- statics ------------------------------------------------------------------------------------
+def test_the_balanced_camera_still_needs_a_static_phi_hold_from_motor_3s_weight() -> None:
+    """Motor 3 hangs L2b = 10 cm below motor 2's axis: with the camera's roll at 90 deg (phi =
+    90 deg) its weight needs m3 g L2b on phi, balanced camera or not."""
+    p = g.GimbalParams.balanced()
+    m = D.holding_torque_map(p, np.radians([-30.0, 0.0, 30.0]), np.radians(np.arange(-90, 91, 15)))
+    assert m.peak[1] == pytest.approx(p.m3 * p.g * p.L2b, rel=1e-12)
+    assert m.peak[1] == pytest.approx(0.245, abs=0.001)
+    assert m.peak[0] < 1e-12  # a level handle: gravity never turns rho
+    # The map's torques are the static inverse dynamics: -f(q, 0).
+    i, j = 2, 3
+    np.testing.assert_allclose(m.tau[i, j], -g.forcing(p, m.q[i, j], np.zeros(3)), atol=1e-14)
+    assert m.flagged[1, 6] and not m.flagged[0, 0]
+
+
+# -- linearisation and modes --------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "offset", [[0.0, 0.0, 0.10], [0.015, 0.0, 0.10]], ids=["balanced", "nose-heavy"]
+)
+def test_natural_frequencies_match_small_free_swings(offset: list[float]) -> None:
+    p = g.GimbalParams.balanced(camera_offset=offset)
+    modes = D.natural_frequencies(p, guess=(0.0, 0.1, -1.0))
+    assert modes.frequency.size >= 1 and np.all(np.abs(modes.damping_ratio) < 1e-9)
+    for f, shape in zip(modes.frequency, modes.shape, strict=True):
+        amp = 1e-4
+        q0 = modes.q + amp * shape
+        period = 1.0 / f
+        t = np.linspace(0.0, 6 * period, 6001)
+        r = g.simulate(p, q0, np.zeros(3), (0.0, t[-1]), t_eval=t, rtol=1e-11, atol=1e-14)
+        i = int(np.argmax(np.abs(shape)))
+        osc = oscillation(r.t, r.q[:, i])
+        assert osc.period == pytest.approx(period, rel=2e-4), (osc.period, period)
+
+
+def test_linearize_is_the_derivative_of_the_forward_dynamics() -> None:
+    """Against complex-free central differences of q'' = M^-1 (f + tau) from mass_matrix and
+    forcing (the Rust tests check every base mode; here the Python boundary)."""
+    p = _params()
+    base = _BASES[2]
+    q, qd, t = np.array([0.3, 0.8, -0.5]), np.array([0.4, -0.3, 0.7]), 0.37
+    a, b = D.linearize(p, q, qd, base=base, t=t)
+    assert a.shape == (6, 6) and b.shape == (6, 3)
+
+    def qdd(x: np.ndarray) -> np.ndarray:
+        m = g.mass_matrix(p, x[:3], t=t, base=base)
+        f = g.forcing(p, x[:3], x[3:6], t=t, base=base, torques=list(x[6:]))
+        return np.linalg.solve(m, f)
+
+    x0 = np.concatenate([q, qd, np.zeros(3)])
+    h = 1e-6
+    jac = np.array([(qdd(x0 + h * e) - qdd(x0 - h * e)) / (2 * h) for e in np.eye(9)]).T
+    np.testing.assert_allclose(a[3:], jac[:, :6], rtol=1e-6, atol=1e-7)
+    np.testing.assert_allclose(b[3:], jac[:, 6:], rtol=1e-6, atol=1e-7)
+    np.testing.assert_array_equal(a[:3], np.hstack([np.zeros((3, 3)), np.eye(3)]))
