@@ -1046,7 +1046,8 @@ where
             Some(h) if segments == 0 && seg_end != seg_start => {
                 Some(h.min((seg_end - seg_start).abs()))
             }
-            _ => None,
+            // A control sample's restart tries its interval whole (only q'' jumped there).
+            _ => rt.first_step(seg_start, seg_end, opts.max_step),
         };
         let observer: Option<&mut dyn Observer<D>> =
             if observe { Some(&mut tracker) } else { None };

@@ -57,7 +57,16 @@ fn pd_rho(kp: f64, kd: f64, r: f64, rate: Option<f64>, delay: bool) -> Controlle
 }
 
 fn run(model: &Model, q0: [f64; 3], t_end: f64, te: &[f64]) -> Trajectory {
-    simulate(model, &q0, &[0.0; 3], (0.0, t_end), Some(te), &tight(), None).unwrap()
+    simulate(
+        model,
+        &q0,
+        &[0.0; 3],
+        (0.0, t_end),
+        Some(te),
+        &tight(),
+        None,
+    )
+    .unwrap()
 }
 
 fn grid(t_end: f64, n: usize) -> Vec<f64> {
@@ -97,7 +106,10 @@ fn continuous_pd_step_response_matches_the_second_order_closed_form() {
         // phi and psi never move.
         assert!((tr.q[3 * i + 1] - HALF_PI).abs() < 1e-12 && tr.q[3 * i + 2].abs() < 1e-12);
     }
-    assert!(worst < 1e-8, "largest deviation from the closed form: {worst:e}");
+    assert!(
+        worst < 1e-8,
+        "largest deviation from the closed form: {worst:e}"
+    );
     // The record: the delivered torque is the PD law of the state.
     let rec = tr.control.as_ref().unwrap();
     for i in 0..tr.len() {
@@ -179,7 +191,11 @@ fn viscous_friction_spins_down_exponentially() {
     .unwrap();
     for (i, t) in tr.t.iter().enumerate() {
         let exact = 2.0 * (-b * t / k).exp();
-        assert!((tr.qd[3 * i] - exact).abs() < 1e-8, "t {t}: {}", tr.qd[3 * i]);
+        assert!(
+            (tr.qd[3 * i] - exact).abs() < 1e-8,
+            "t {t}: {}",
+            tr.qd[3 * i]
+        );
     }
     let rec = tr.control.unwrap();
     assert!((rec.friction[0] - 2.0 * b).abs() < 1e-9);
@@ -268,7 +284,11 @@ fn zero_motors_and_zero_gains_reproduce_the_unpowered_run_bit_for_bit() {
         let on = Model::new(p.clone(), hand(), torques.clone())
             .unwrap()
             .with_control(Control {
-                motors: [Some(Motor::default()), Some(Motor::default()), Some(Motor::default())],
+                motors: [
+                    Some(Motor::default()),
+                    Some(Motor::default()),
+                    Some(Motor::default()),
+                ],
                 controller: Some(Controller {
                     rate,
                     ..zero_law(rate)
@@ -356,7 +376,11 @@ fn attitude_hold_keeps_the_camera_far_steadier_than_the_motors_off() {
 #[test]
 fn point_target_turns_the_lens_onto_the_direction() {
     let p = Params::balanced();
-    let d = [Profile::Constant(1.0), Profile::Constant(1.0), Profile::Constant(1.0)];
+    let d = [
+        Profile::Constant(1.0),
+        Profile::Constant(1.0),
+        Profile::Constant(1.0),
+    ];
     // Motor 3 hangs off the phi axis: proportional control alone leaves gravity's steady
     // error (kp e = the holding torque); the gravity feed-forward removes it.
     let mut errs = vec![];
@@ -378,10 +402,22 @@ fn point_target_turns_the_lens_onto_the_direction() {
             })
             .unwrap();
         let te = [0.0, 3.0];
-        let tr = simulate(&model, &[0.0, HALF_PI, 0.0], &[0.0; 3], (0.0, 3.0), Some(&te), &tight(), None)
-            .unwrap();
+        let tr = simulate(
+            &model,
+            &[0.0, HALF_PI, 0.0],
+            &[0.0; 3],
+            (0.0, 3.0),
+            Some(&te),
+            &tight(),
+            None,
+        )
+        .unwrap();
         let rec = tr.control.unwrap();
-        assert!(rec.att_error[0] > 50.0, "starts far off: {}", rec.att_error[0]);
+        assert!(
+            rec.att_error[0] > 50.0,
+            "starts far off: {}",
+            rec.att_error[0]
+        );
         errs.push(rec.att_error[1]);
         if ff == FeedForward::Gravity {
             let dx = &tr.d[3..6];
@@ -463,4 +499,42 @@ fn bad_motors_and_controllers_are_typed_errors_that_name_the_field() {
         })
         .unwrap_err();
     assert!(e.to_string().contains("rotation matrix"), "{e}");
+}
+
+/// A restart at each sample costs the new derivative and one step over the whole interval when
+/// the dynamics allow it: seven evaluations per sample, not a fresh step-size search.
+#[test]
+fn a_sampled_run_takes_one_step_per_control_interval() {
+    let p = Params::balanced();
+    let m = Motor {
+        limit: 1.2,
+        ..Default::default()
+    };
+    let on = Model::new(p, hand(), None)
+        .unwrap()
+        .with_control(Control {
+            motors: [Some(m.clone()), Some(m.clone()), Some(m)],
+            controller: Some(attitude(
+                20.0,
+                0.5,
+                Some(1000.0),
+                Target::Follow { tau: 0.5 },
+            )),
+        })
+        .unwrap();
+    let opts = SolverOptions::default();
+    let te = grid(5.0, 500);
+    let tr = simulate(
+        &on,
+        &[0.0, HALF_PI, 0.0],
+        &[0.0; 3],
+        (0.0, 5.0),
+        Some(&te),
+        &opts,
+        None,
+    )
+    .unwrap();
+    assert!(tr.stats.n_accepted <= 5010, "{:?}", tr.stats);
+    assert!(tr.stats.nfev <= 7 * 5000 + 100, "{:?}", tr.stats);
+    assert!(rms(&tr.control.unwrap().att_error) < 1.0);
 }

@@ -215,12 +215,7 @@ impl Law {
                 }
                 Ok(u)
             }
-            Law::Attitude {
-                kp,
-                ki,
-                kd,
-                target,
-            } => {
+            Law::Attitude { kp, ki, kd, target } => {
                 if let (Target::Follow { tau }, Some(dt)) = (target, dt) {
                     let raw = handle_heading(&m.rc, &m.q);
                     st.yaw_h += wrap(raw - st.yaw_h);

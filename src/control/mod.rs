@@ -321,6 +321,17 @@ impl<'m> Runtime<'m> {
         Ok(())
     }
 
+    /// The first step to try after a restart at `seg_start`: a sample interval whole (when
+    /// `seg_start` is a sample instant after the first), else None (the solver's own choice).
+    pub fn first_step(&self, seg_start: f64, seg_end: f64, max_step: f64) -> Option<f64> {
+        let c = self.ctl?;
+        c.rate?;
+        let st = self.st.borrow();
+        let last = st.log.t.last()?;
+        (st.next > 1 && *last == seg_start && seg_end > seg_start)
+            .then(|| (seg_end - seg_start).min(max_step))
+    }
+
     /// The motors' command at a state: the held (or continuous) control plus the torque
     /// profiles; None when nothing commands the motors but the profiles.
     #[inline(always)]
@@ -359,9 +370,20 @@ impl<'m> Runtime<'m> {
 
 /// The motors' and the controller's outputs at states `(t, q, qd)` (flat, `k` per time) of a
 /// run whose samples `log` holds.
-pub fn records(model: &Model, log: &Log, t: &[f64], q: &[f64], qd: &[f64], k: usize) -> Result<Record> {
+pub fn records(
+    model: &Model,
+    log: &Log,
+    t: &[f64],
+    q: &[f64],
+    qd: &[f64],
+    k: usize,
+) -> Result<Record> {
     let mut rec = Record::default();
-    let motors = model.control.as_ref().map(|c| c.motors.clone()).unwrap_or_default();
+    let motors = model
+        .control
+        .as_ref()
+        .map(|c| c.motors.clone())
+        .unwrap_or_default();
     let ctl = model.control.as_ref().and_then(|c| c.active());
     let (par, _) = model.kernel_par();
     for (i, &ti) in t.iter().enumerate() {

@@ -127,7 +127,13 @@ pub struct MotorOutput {
 }
 
 /// Motor `i` commanded `cmd` at joint rate `qd`.
-pub fn motor_output(mp: &MotorPar<f64>, motor: Option<&Motor>, i: usize, cmd: f64, qd: f64) -> MotorOutput {
+pub fn motor_output(
+    mp: &MotorPar<f64>,
+    motor: Option<&Motor>,
+    i: usize,
+    cmd: f64,
+    qd: f64,
+) -> MotorOutput {
     let delivered = saturate(cmd, mp.limit[i]);
     let current = motor.and_then(|m| m.kt).map_or(0.0, |kt| delivered / kt);
     let power = match motor.and_then(|m| m.resistance) {
