@@ -6,6 +6,7 @@ recomputed from the model, and typed errors for bad input."""
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -280,3 +281,57 @@ def test_linearize_is_the_derivative_of_the_forward_dynamics() -> None:
     np.testing.assert_allclose(a[3:], jac[:, :6], rtol=1e-6, atol=1e-7)
     np.testing.assert_allclose(b[3:], jac[:, 6:], rtol=1e-6, atol=1e-7)
     np.testing.assert_array_equal(a[:3], np.hstack([np.zeros((3, 3)), np.eye(3)]))
+
+
+# -- the shipped sizing study -------------------------------------------------------------------
+def test_the_sizing_study_shakes_the_hand_of_the_handheld_scenario() -> None:
+    from gimbal_rs import scenario
+
+    sizing = scenario.load("sizing")
+    assert [v.base.spec() for v in sizing.variants] == [_hand().spec()] * 2
+    a, b = (v.params for v in sizing.variants)
+    # Only the balance differs.
+    assert a.is_balanced and not b.is_balanced
+    assert a.replace(camera_offset=b.camera_offset) == b
+    again = scenario.loads(scenario.to_toml(sizing.resolved()), source="resolved.toml")
+    assert again.designer == sizing.designer
+
+
+def test_the_sizing_study_writes_its_figures_numbers_and_data(tmp_path) -> None:
+    from gimbal_rs import scenario
+
+    sc = scenario.load("sizing").with_horizon(0.5)
+    scenario.run_study([sc], tmp_path / "out", animate=False, progress=None)
+    d = tmp_path / "out" / "sizing"
+    for f in ("holding_map.png", "holding.png", "modes.png"):
+        assert (d / f).stat().st_size > 10_000, f
+    text = (tmp_path / "out" / "summary.md").read_text()
+    assert "## The designer's questions" in text
+    assert "| balanced | 0 | 0.245 |" in text  # the static phi hold of motor 3's weight
+    with np.load(d / "data" / "unbalanced.designer.npz") as z:
+        assert z["map_tau"].shape == (25, 37, 3)
+        assert z["hold0_tau"].shape == (5001, 3)
+        assert np.all(z["modes_frequency"] > 0)
+
+
+@pytest.mark.parametrize(
+    ("table", "needle"),
+    [
+        ("[designer]\n", "asks for nothing"),
+        ("[designer]\nmodez = true\n", "did you mean 'modes'"),
+        ("[designer]\n[[designer.hold]]\nroll = 5.0\n", "designer.hold[0].label"),
+        ("[designer]\n[[designer.hold]]\nlabel = 'x'\ndirection = [0, 0, 0]\n", "non-zero length"),
+        (
+            "[designer]\n[[designer.hold]]\nlabel = 'x'\ndirection = [1, 0, 0]\nroll = 1\n",
+            "not both",
+        ),
+        ("[designer]\n[[designer.hold]]\nlabel = 'x'\nstrategy = 'level'\n", "direction target"),
+        ("[designer.holding_map]\nelevation = [0.5, -0.5]\n", "high > low"),
+    ],
+)
+def test_bad_designer_tables_name_the_key(table: str, needle: str) -> None:
+    from gimbal_rs import scenario
+
+    text = 'name = "d"\n[time]\nt_end = 0.1\nn_out = 3\n' + table
+    with pytest.raises(scenario.ScenarioError, match=re.escape(needle)):
+        scenario.loads(text)

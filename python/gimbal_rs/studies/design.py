@@ -104,7 +104,8 @@ def markdown(name: str, outcomes: list[DesignOutcome]) -> list[str]:
         lines += [
             f"Static holding torque over the camera's workspace (elevation {el[0]:g}..{el[-1]:g} "
             f"deg x roll {ro[0]:g}..{ro[-1]:g} deg, heading {math.degrees(m0.heading):g} deg, "
-            f"handle level and still): the largest |torque| per motor ([figure]({name}/holding_map.png)).",
+            f"handle level and still): the largest |torque| per motor "
+            f"([figure]({name}/holding_map.png)).",
             "",
             "| design | rho (N m) | phi (N m) | psi (N m) |",
             "| --- | --- | --- | --- |",

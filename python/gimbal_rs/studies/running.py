@@ -111,14 +111,8 @@ def run_scenario(
     if scenario.designer is not None and out.ok:
         from .design import run_designer
 
-        for r in out.completed():
-            t0 = time.perf_counter()
-            out.design.append(run_designer(scenario, r.variant))
-            if progress is not None:
-                progress(
-                    f"[{scenario.name}] designer, {r.variant.label}: "
-                    f"{(time.perf_counter() - t0) * 1e3:.0f} ms"
-                )
+        # One progress line per variant stays the rule: the designer's share is quick.
+        out.design = [run_designer(scenario, r.variant) for r in out.completed()]
     return out
 
 
