@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 from .. import profiles as _profiles
 from ..base import Base, FixedBase, ForceDrivenBase, PrescribedBase
 from ..errors import GimbalError, InvalidParameterError, SingularMassMatrixError
+from .. import control_config
 from . import catalog, sections
 from .objects import (
     DEFAULT_FRAMES,
@@ -49,7 +50,7 @@ _BASE_KEYS = {
     "prescribed": ("px", "py", "pz", "roll", "pitch", "yaw"),
 }
 _ANGLE_CHANNELS = {"theta", "roll", "pitch", "yaw"}
-_SECTIONS = ("params", "base", "initial", "torques", "time", "solver")
+_SECTIONS = ("params", "base", "initial", "torques", "time", "solver", "motors", "controller")
 _TOP_KEYS = (
     "name", "title", "description", "angle_unit", *_SECTIONS, "output", "designer", "variant",
 )  # fmt: skip
@@ -177,6 +178,7 @@ class _Loader(Validator):
                 ("base", "mode", "fixed"),
                 ("params", "preset", "default"),
                 ("initial", "mode", "given"),
+                ("controller", "kind", "attitude"),
             ):
                 if sec == s and k in own and own[k] != top.get(k, default):
                     top = {}
@@ -191,6 +193,10 @@ class _Loader(Validator):
         q0, qd0, icfg = self.initial(where["initial"], merged["initial"], params, base, t_eval)
         torques, qcfg = self.torques(where["torques"], merged["torques"])
         solver = self.solver(where["solver"], merged["solver"])
+        motors, mcfg = control_config.motors(self, where["motors"], merged["motors"])
+        controller, ccfg = control_config.controller(
+            self, where["controller"], merged["controller"], self.unit
+        )
         config: dict[str, Any] = {"label": label}
         if description:
             config["description"] = description
@@ -198,9 +204,14 @@ class _Loader(Validator):
         if qcfg:
             config["torques"] = qcfg
         config.update(time=tcfg, solver=dict(solver))
+        if mcfg:
+            config["motors"] = mcfg
+        if ccfg:
+            config["controller"] = ccfg
         v = Variant(
-            label, params, base, q0, qd0, t_eval, solver, expect, description, config, torques
-        )
+            label, params, base, q0, qd0, t_eval, solver, expect, description, config, torques,
+            motors=motors, controller=controller,
+        )  # fmt: skip
         self.start_state(key, v)
         return v
 
@@ -211,6 +222,8 @@ class _Loader(Validator):
 
         t0 = v.t_span[0]
         kw = {"base": v.base, "torques": v.torques}
+        if v.motors is not None or v.controller is not None:
+            kw.update(motors=v.motors, controller=v.controller)
         try:
             simulate(v.params, v.q0, v.qd0, (t0, t0), **kw)  # type: ignore[arg-type]
         except SingularMassMatrixError as e:

@@ -176,6 +176,10 @@ class Variant:
         The resolved variant as plain TOML-ready data (SI units, radians).
     torques : tuple of 3 Profile, or None
         Joint torques on rho, phi, psi (N m), or None for none.
+    motors : list of 3 control.Motor or None, or None
+        The joints' motors (``[motors]``), or None with the motors off.
+    controller : control.Controller or None
+        The controller (``[controller]``), or None.
     """
 
     label: str
@@ -189,6 +193,8 @@ class Variant:
     description: str
     config: dict[str, Any]
     torques: tuple[Profile, Profile, Profile] | None = None
+    motors: list[Any] | None = None
+    controller: Any = None
 
     @property
     def t_span(self) -> tuple[float, float]:
@@ -200,6 +206,10 @@ class Variant:
         kw: dict[str, Any] = {"base": self.base, "t_eval": self.t_eval, **self.solver}
         if self.torques is not None:
             kw["torques"] = self.torques
+        if self.motors is not None:
+            kw["motors"] = self.motors
+        if self.controller is not None:
+            kw["controller"] = self.controller
         return kw
 
 

@@ -1,0 +1,377 @@
+"""Motors and controllers, evaluated in the Rust core inside the integrator.
+
+A joint's :class:`Motor` has a torque limit, a rotor inertia (armature, added to the mass
+matrix), viscous and Coulomb friction (the Coulomb term smoothed as
+``coulomb * qd / sqrt(qd**2 + coulomb_width**2)``, ``coulomb_width`` = 0.01 rad/s by default) and,
+optionally, a torque constant and winding resistance for current and electrical power.
+
+Controllers run as firmware does: sampled at ``rate`` Hz with zero-order hold (the integrator
+restarts at every sample instant), optionally one sample late (``delay``) and with seeded sensor
+noise; ``rate=None`` evaluates the law at every right-hand-side evaluation (continuous, for
+comparison: no noise, delay or integrators there).
+
+- :class:`JointPID`: per-joint PID on the encoder angles to reference profiles.
+- :class:`AttitudeController`: the camera's IMU (attitude and gyro) fed back in the world frame,
+  ``torque = kp e + ki int(e) + kd (w_target - w_C)``, mapped to the joints through the transpose
+  of the camera's angular-velocity Jacobian (``tau_i = a_i . torque``, a_i the motor axes);
+  targets ``"hold"`` (a world orientation, by default the camera's at the start), ``"follow"``
+  (the start orientation turned to follow the handle's heading through a first-order lag of
+  ``follow_tau`` s, as hand-held gimbals do) and ``"point"`` (the lens along a direction over
+  time, horizon level).
+- :class:`CustomController`: a Python callable ``func(t, y) -> 3 torques`` (``y = [q, qd]`` as
+  measured) called at the control rate: the documented slow path for custom designs (each call
+  takes the GIL; a 1 kHz controller adds about a microsecond per sample of Python overhead plus
+  whatever the function costs).
+
+``feedforward`` adds ``"gravity"`` compensation (the torques that hold the measured angles still)
+or ``"computed_torque"`` (the model's inverse dynamics ``M q''_ref - f`` at the measured state) to
+any law.
+
+>>> import gimbal_rs as g
+>>> from gimbal_rs import control
+>>> pid = control.JointPID(kp=2.0, kd=0.2, reference=[0.0, 0.5, 0.0])
+>>> r = g.simulate(g.GimbalParams.balanced(), [0, 0.2, 0], [0, 0, 0], (0.0, 2.0),
+...                motors=control.Motor(torque_limit=1.0), controller=pid)
+>>> abs(float(r.q[-1, 1]) - 0.5) < 0.01
+True
+"""
+
+from __future__ import annotations
+
+import abc
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import InvalidParameterError
+from .profiles import Profile, as_profile
+
+__all__ = [
+    "COULOMB_WIDTH",
+    "Motor",
+    "SensorNoise",
+    "Controller",
+    "JointPID",
+    "AttitudeController",
+    "CustomController",
+    "ControlResult",
+    "control_spec",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: Default smoothing of the Coulomb friction, rad/s (the core's COULOMB_WIDTH).
+COULOMB_WIDTH = 0.01
+FEEDFORWARDS = ("none", "gravity", "computed_torque")
+TARGETS = ("hold", "follow", "point")
+
+
+def _real(owner: str, name: str, v: object, *, lo: float | None = None,
+          inf_ok: bool = False, strict: bool = False) -> float:  # fmt: skip
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+        raise InvalidParameterError(f"{owner}: {name} = {v!r} must be a real number")
+    f = float(v)
+    if math.isnan(f) or (math.isinf(f) and not inf_ok):
+        raise InvalidParameterError(f"{owner}: {name} = {v!r} must be finite")
+    if lo is not None and (f < lo or (strict and f == lo)):
+        op = ">" if strict else ">="
+        raise InvalidParameterError(f"{owner}: {name} = {v!r} must be {op} {lo}")
+    return f
+
+
+def _three(owner: str, name: str, v: object) -> tuple[float, float, float]:
+    """One number for all three joints, or three."""
+    if isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool):
+        f = _real(owner, name, v)
+        return (f, f, f)
+    try:
+        items = list(v)  # type: ignore[call-overload]
+    except TypeError:
+        raise InvalidParameterError(
+            f"{owner}: {name} = {v!r}: give one number or three (rho, phi, psi)"
+        ) from None
+    if len(items) != 3:
+        raise InvalidParameterError(
+            f"{owner}: {name} has {len(items)} values; give one number or three (rho, phi, psi)"
+        )
+    a, b, c = (_real(owner, f"{name}[{i}]", x) for i, x in enumerate(items))
+    return (a, b, c)
+
+
+def _profiles3(owner: str, name: str, v: object) -> tuple[Profile, Profile, Profile]:
+    if isinstance(v, (str, bytes)) or not isinstance(v, Sequence):
+        raise InvalidParameterError(
+            f"{owner}: {name} = {v!r}: give three profiles or numbers"
+        )
+    if len(v) != 3:
+        raise InvalidParameterError(f"{owner}: {name} needs three entries, got {len(v)}")
+    a, b, c = (as_profile(x, f"{owner}.{name}[{i}]") for i, x in enumerate(v))
+    return (a, b, c)
+
+
+@dataclass(frozen=True)
+class Motor:
+    """A joint's motor. Torques N m, rates rad/s.
+
+    Parameters
+    ----------
+    torque_limit : largest torque delivered (> 0, inf: none); commands beyond are clipped.
+    armature : the rotor's inertia about the joint axis, kg m^2 (added to M's diagonal).
+    viscous : viscous friction, N m s/rad.
+    coulomb : Coulomb friction, N m, smoothed over ``coulomb_width`` rad/s (> 0).
+    kt : torque constant, N m/A, for the winding current (None: not reported).
+    resistance : winding resistance, ohm (needs kt), for the electrical power
+        ``R i**2 + tau * qd``.
+    """
+
+    torque_limit: float = math.inf
+    armature: float = 0.0
+    viscous: float = 0.0
+    coulomb: float = 0.0
+    coulomb_width: float = COULOMB_WIDTH
+    kt: float | None = None
+    resistance: float | None = None
+
+    def __post_init__(self) -> None:
+        o = "Motor"
+        _real(o, "torque_limit", self.torque_limit, lo=0.0, strict=True, inf_ok=True)
+        for n in ("armature", "viscous", "coulomb"):
+            _real(o, n, getattr(self, n), lo=0.0)
+        _real(o, "coulomb_width", self.coulomb_width, lo=0.0, strict=True)
+        if self.kt is not None:
+            _real(o, "kt", self.kt, lo=0.0, strict=True)
+        if self.resistance is not None:
+            _real(o, "resistance", self.resistance, lo=0.0)
+            if self.kt is None:
+                raise InvalidParameterError(
+                    "Motor: resistance needs the torque constant kt too (current = torque / kt)"
+                )
+
+    def spec(self) -> tuple[float, float, float, float, float, float | None, float | None]:
+        return (float(self.torque_limit), float(self.armature), float(self.viscous),
+                float(self.coulomb), float(self.coulomb_width),
+                None if self.kt is None else float(self.kt),
+                None if self.resistance is None else float(self.resistance))  # fmt: skip
+
+
+@dataclass(frozen=True)
+class SensorNoise:
+    """Standard deviations of the sensors' Gaussian noise, drawn per sample from a stream
+    seeded by ``seed``: encoder angle (rad) and rate (rad/s), IMU attitude (rad, a small random
+    rotation) and gyro (rad/s)."""
+
+    encoder: float = 0.0
+    encoder_rate: float = 0.0
+    attitude: float = 0.0
+    gyro: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for n in ("encoder", "encoder_rate", "attitude", "gyro"):
+            _real("SensorNoise", n, getattr(self, n), lo=0.0)
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) \
+                or not 0 <= self.seed < 2**64:  # fmt: skip
+            raise InvalidParameterError(
+                f"SensorNoise: seed = {self.seed!r} must be an integer in [0, 2**64)"
+            )
+
+    def spec(self) -> tuple[float, float, float, float, int]:
+        return (float(self.encoder), float(self.encoder_rate), float(self.attitude),
+                float(self.gyro), int(self.seed))  # fmt: skip
+
+
+@dataclass(frozen=True, kw_only=True)
+class Controller(abc.ABC):
+    """What every controller has: ``rate`` (Hz, None: continuous), a one-sample ``delay``,
+    sensor ``noise`` and a ``feedforward`` ("none", "gravity" or "computed_torque")."""
+
+    rate: float | None = 1000.0
+    delay: bool = False
+    noise: SensorNoise = field(default_factory=SensorNoise)
+    feedforward: str = "none"
+
+    def __post_init__(self) -> None:
+        o = type(self).__name__
+        if self.rate is not None:
+            _real(o, "rate", self.rate, lo=0.0, strict=True)
+        if not isinstance(self.delay, bool):
+            raise InvalidParameterError(f"{o}: delay = {self.delay!r} must be True or False")
+        if not isinstance(self.noise, SensorNoise):
+            raise InvalidParameterError(f"{o}: noise must be a control.SensorNoise")
+        if self.feedforward not in FEEDFORWARDS:
+            raise InvalidParameterError(
+                f"{o}: feedforward = {self.feedforward!r}: expected one of {FEEDFORWARDS}"
+            )
+
+    @abc.abstractmethod
+    def law(self) -> tuple[object, ...]:
+        """The law's spec for the core."""
+
+    def spec(self) -> dict[str, object]:
+        return {"law": self.law(), "feedforward": self.feedforward,
+                "rate": None if self.rate is None else float(self.rate),
+                "delay": self.delay, "noise": self.noise.spec()}  # fmt: skip
+
+
+@dataclass(frozen=True, kw_only=True)
+class JointPID(Controller):
+    """Per-joint PID on the encoders: ``kp e + ki int(e) + kd (r' - qd)``, e = r - q.
+
+    Gains are one number for all joints or three (N m/rad, N m/(rad s), N m s/rad); a joint
+    with all three gains zero is not driven. ``reference``: three profiles or numbers (rad)."""
+
+    kp: float | Sequence[float] = 0.0
+    ki: float | Sequence[float] = 0.0
+    kd: float | Sequence[float] = 0.0
+    reference: Sequence[Profile | float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for n in ("kp", "ki", "kd"):
+            object.__setattr__(self, n, _three("JointPID", n, getattr(self, n)))
+        object.__setattr__(self, "reference", _profiles3("JointPID", "reference",
+                                                         self.reference))  # fmt: skip
+
+    def law(self) -> tuple[object, ...]:
+        return ("joint", list(self.kp), list(self.ki), list(self.kd),  # type: ignore[arg-type]
+                [p.spec() for p in self.reference])  # type: ignore[union-attr]  # fmt: skip
+
+
+@dataclass(frozen=True, kw_only=True)
+class AttitudeController(Controller):
+    """Camera attitude stabilisation from the camera's IMU (see the module's docstring).
+
+    Parameters
+    ----------
+    kp, ki, kd : N m/rad, N m/(rad s), N m s/rad, the same about every world axis.
+    target : "hold", "follow" or "point".
+    orientation : (3, 3) world rotation to hold (default: the camera's at the start).
+    follow_tau : the follow filter's time constant, s.
+    direction : for "point", three profiles or numbers (world x, y, z; any non-zero length).
+    """
+
+    kp: float = 0.0
+    ki: float = 0.0
+    kd: float = 0.0
+    target: str = "hold"
+    orientation: ArrayLike | None = None
+    follow_tau: float = 0.5
+    direction: Sequence[Profile | float] | None = None
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        o = "AttitudeController"
+        for n in ("kp", "ki", "kd"):
+            _real(o, n, getattr(self, n))
+        if self.target not in TARGETS:
+            raise InvalidParameterError(f"{o}: target = {self.target!r}: expected {TARGETS}")
+        _real(o, "follow_tau", self.follow_tau, lo=0.0, strict=True)
+        if self.orientation is not None:
+            r = np.asarray(self.orientation, dtype=np.float64)
+            if r.shape != (3, 3) or not np.all(np.isfinite(r)):
+                raise InvalidParameterError(f"{o}: orientation must be a finite 3x3 rotation")
+            object.__setattr__(self, "orientation", r.copy())
+        if self.target == "point":
+            if self.direction is None:
+                raise InvalidParameterError(f"{o}: target 'point' needs a direction (x, y, z)")
+            object.__setattr__(self, "direction", _profiles3(o, "direction", self.direction))
+
+    def law(self) -> tuple[object, ...]:
+        r = None if self.orientation is None else [float(x) for x in
+                                                   np.asarray(self.orientation).ravel()]
+        d = None if self.direction is None else [p.spec() for p in self.direction]  # type: ignore[union-attr]
+        return ("attitude", float(self.kp), float(self.ki), float(self.kd), self.target, r,
+                float(self.follow_tau), d)  # fmt: skip
+
+
+@dataclass(frozen=True, kw_only=True)
+class CustomController(Controller):
+    """``func(t, y) -> (tau_rho, tau_phi, tau_psi)`` called at each sample (y = [q, qd] as
+    measured, with the noise); sampled only (``rate`` must be given). An exception raised by
+    ``func`` stops the run and propagates."""
+
+    func: Callable[[float, FloatArray], ArrayLike]
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not callable(self.func):
+            raise InvalidParameterError("CustomController: func must be callable (t, y) -> 3 torques")
+        if self.rate is None:
+            raise InvalidParameterError(
+                "CustomController: a Python controller is sampled: give a rate (e.g. 1000.0)"
+            )
+
+    def law(self) -> tuple[object, ...]:
+        return ("custom", self.func)
+
+
+def control_spec(motors: object, controller: object) -> dict[str, object] | None:
+    """The core's spec of ``simulate``'s ``motors`` and ``controller`` (None: both off)."""
+    if motors is None and controller is None:
+        return None
+    if motors is None:
+        ms: list[Motor | None] = [None, None, None]
+    elif isinstance(motors, Motor):
+        ms = [motors, motors, motors]
+    elif isinstance(motors, Sequence) and not isinstance(motors, (str, bytes)) \
+            and len(motors) == 3 and all(m is None or isinstance(m, Motor) for m in motors):  # fmt: skip
+        ms = list(motors)
+    else:
+        raise InvalidParameterError(
+            f"motors = {motors!r}: give a control.Motor (on every joint) or three "
+            "(Motor or None per joint rho, phi, psi)"
+        )
+    if controller is not None and not isinstance(controller, Controller):
+        if callable(controller):
+            controller = CustomController(func=controller)
+        else:
+            raise InvalidParameterError(
+                f"controller = {controller!r}: give a control.JointPID, AttitudeController, "
+                "CustomController, or a callable (t, y) -> 3 torques"
+            )
+    return {"motors": [None if m is None else m.spec() for m in ms],
+            "controller": None if controller is None else controller.spec()}  # fmt: skip
+
+
+@dataclass(eq=False)
+class ControlResult:
+    """The motors' and the controller's outputs of a run, at each output time (n of them).
+
+    Attributes
+    ----------
+    tau_cmd : (n, 3) commanded torque (controller plus torque profiles), N m.
+    tau : (n, 3) delivered torque (the command clipped at the limit), N m.
+    saturated : (n, 3) bool, the command beyond the limit.
+    friction : (n, 3) friction torque opposing each joint's rate, N m.
+    current, power : (n, 3) winding current (A) and electrical power (W); zero for a motor
+        without kt (current) or without resistance (power).
+    attitude_error : (n,) the camera's angle from the controller's target, deg (the joint
+        reference's camera orientation for JointPID; the start orientation without a target).
+    integral : (n, 3) the law's integrators.
+    target_yaw : (n,) the follow filter's heading (rad; the pointing direction's for "point").
+    torque_limit : (3,) the motors' limits (N m; inf: no limit or no motor).
+    """
+
+    tau_cmd: FloatArray
+    tau: FloatArray
+    saturated: NDArray[np.bool_]
+    friction: FloatArray
+    current: FloatArray
+    power: FloatArray
+    attitude_error: FloatArray
+    integral: FloatArray
+    target_yaw: FloatArray
+    torque_limit: FloatArray
+
+    @classmethod
+    def from_core(cls, d: dict[str, FloatArray], spec: dict[str, object]) -> ControlResult:
+        """From the core's dict and the control spec the run was given."""
+        motors = spec["motors"]
+        assert isinstance(motors, list)
+        lim = np.array([math.inf if m is None else m[0] for m in motors], dtype=np.float64)
+        return cls(**{k: d[k] for k in (
+            "tau_cmd", "tau", "saturated", "friction", "current", "power",
+            "attitude_error", "integral", "target_yaw")}, torque_limit=lim)  # type: ignore[arg-type]  # fmt: skip

@@ -1,0 +1,179 @@
+"""The ``[motors]`` and ``[controller]`` sections of scenario and study files.
+
+``[motors]`` gives every joint the same motor; ``[motors.rho]`` (``phi``, ``psi``) overrides
+keys for one joint; ``enabled = false`` (top level or per joint) leaves joints without a motor::
+
+    [motors]
+    torque_limit = 1.5      # N m (inf: none)
+    armature = 2e-5         # kg m^2
+    viscous = 1e-3          # N m s/rad
+    coulomb = 5e-3          # N m, smoothed over coulomb_width (rad/s, default 0.01)
+    kt = 0.08               # N m/A (current)
+    resistance = 6.0        # ohm (electrical power)
+
+``[controller]``: ``kind = "attitude" | "joint" | "none"``, ``rate`` (Hz, or ``"continuous"``),
+``delay``, ``feedforward`` (``"none"``, ``"gravity"``, ``"computed_torque"``), ``noise = {encoder,
+encoder_rate, attitude, gyro, seed}`` and the law's keys: ``kp, ki, kd`` (numbers; three for
+``joint``), ``target`` (``hold``, ``follow``, ``point``), ``follow_tau``, ``orientation`` (3x3),
+``direction = {x, y, z}`` (profiles) for attitude; ``reference = {rho, phi, psi}`` (profiles, in
+the file's angle unit) for joint.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from .control import (
+    FEEDFORWARDS,
+    TARGETS,
+    AttitudeController,
+    Controller,
+    JointPID,
+    Motor,
+    SensorNoise,
+)
+from .errors import InvalidParameterError
+
+__all__ = ["MOTOR_KEYS", "CONTROLLER_KEYS", "motors", "controller"]
+
+_JOINTS = ("rho", "phi", "psi")
+MOTOR_KEYS = ("torque_limit", "armature", "viscous", "coulomb", "coulomb_width", "kt",
+              "resistance", "enabled")  # fmt: skip
+CONTROLLER_KEYS = ("kind", "rate", "delay", "feedforward", "noise", "kp", "ki", "kd", "target",
+                   "follow_tau", "orientation", "direction", "reference")  # fmt: skip
+_KINDS = ("none", "joint", "attitude")
+_NOISE_KEYS = ("encoder", "encoder_rate", "attitude", "gyro", "seed")
+
+
+def _motor_number(v: Any, key: str, x: object, name: str) -> float:
+    if name == "torque_limit" and isinstance(x, float) and math.isinf(x) and x > 0:
+        return math.inf
+    return float(v.number(key, x, lo=0.0, lo_open=name in ("torque_limit", "coulomb_width", "kt")))
+
+
+def motors(v: Any, key: str, t: dict[str, Any]) -> tuple[list[Motor | None] | None, dict[str, Any]]:
+    """The three joints' motors from ``[motors]`` (None: no section, the motors are off) and
+    the resolved form."""
+    if not t:
+        return None, {}
+    v.check_keys(key, t, (*MOTOR_KEYS, *_JOINTS))
+    common = {k: t[k] for k in MOTOR_KEYS if k in t}
+    out: list[Motor | None] = []
+    cfg: dict[str, Any] = {}
+    for j in _JOINTS:
+        own = v.table(f"{key}.{j}", t[j]) if j in t else {}
+        v.check_keys(f"{key}.{j}", own, MOTOR_KEYS)
+        merged = {**common, **own}
+        where = {k: f"{key}.{j}.{k}" if k in own else f"{key}.{k}" for k in merged}
+        if not v.boolean(where.get("enabled", key), merged.pop("enabled", True)):
+            out.append(None)
+            cfg[j] = {"enabled": False}
+            continue
+        kw = {k: _motor_number(v, where[k], x, k) for k, x in merged.items()}
+        try:
+            m = Motor(**kw)
+        except InvalidParameterError as e:
+            raise v.error(f"{key}.{j}", str(e)) from None
+        out.append(m)
+        cfg[j] = {k: x for k, x in kw.items() if not (isinstance(x, float) and math.isinf(x))}
+    if all(m is None for m in out):
+        return None, cfg
+    return out, cfg
+
+
+def _gains(v: Any, key: str, t: dict[str, Any], name: str, joint: bool) -> Any:
+    x = t.get(name, 0.0)
+    if joint and isinstance(x, list):
+        return tuple(v.vector(f"{key}.{name}", x, 3))
+    return v.number(f"{key}.{name}", x)
+
+
+def controller(
+    v: Any, key: str, t: dict[str, Any], unit: float = 1.0
+) -> tuple[Controller | None, dict[str, Any]]:
+    """The controller of ``[controller]`` (None: no section or ``kind = "none"``) and the
+    resolved form; ``unit`` converts the file's angles (a joint reference) to radians."""
+    from .studies import sections
+
+    if not t:
+        return None, {}
+    v.check_keys(key, t, CONTROLLER_KEYS)
+    kind = v.string(f"{key}.kind", t.get("kind", "attitude"), _KINDS)
+    if kind == "none":
+        return None, {"kind": "none"}
+    cfg: dict[str, Any] = {"kind": kind}
+    rate_raw = t.get("rate", 1000.0)
+    if rate_raw == "continuous":
+        rate: float | None = None
+    else:
+        if isinstance(rate_raw, str):
+            raise v.fail(f"{key}.rate", "a rate in Hz > 0, or 'continuous'", rate_raw)
+        rate = v.number(f"{key}.rate", rate_raw, lo=0.0, lo_open=True)
+    cfg["rate"] = "continuous" if rate is None else rate
+    delay = v.boolean(f"{key}.delay", t.get("delay", False))
+    ff = v.string(f"{key}.feedforward", t.get("feedforward", "none"), FEEDFORWARDS)
+    nt = v.table(f"{key}.noise", t.get("noise", {}))
+    v.check_keys(f"{key}.noise", nt, _NOISE_KEYS)
+    nkw: dict[str, Any] = {k: v.number(f"{key}.noise.{k}", nt[k], lo=0.0)
+                           for k in _NOISE_KEYS[:4] if k in nt}  # fmt: skip
+    if "seed" in nt:
+        nkw["seed"] = v.integer(f"{key}.noise.seed", nt["seed"], lo=0, hi=2**63 - 1)
+    cfg.update(delay=delay, feedforward=ff, noise=dict(nkw))
+    common: dict[str, Any] = {"rate": rate, "delay": delay, "feedforward": ff,
+                              "noise": SensorNoise(**nkw)}  # fmt: skip
+    joint = kind == "joint"
+    gains = {g: _gains(v, key, t, g, joint) for g in ("kp", "ki", "kd")}
+    cfg.update(gains)
+    try:
+        if joint:
+            for bad in ("target", "follow_tau", "orientation", "direction"):
+                if bad in t:
+                    raise v.error(f"{key}.{bad}", "belongs to kind = 'attitude'")
+            rt = v.table(f"{key}.reference", t.get("reference", {}))
+            v.check_keys(f"{key}.reference", rt, _JOINTS)
+            refs = []
+            rcfg: dict[str, Any] = {}
+            for j in _JOINTS:
+                p, pc = sections.profile(v, f"{key}.reference.{j}", rt.get(j, 0.0), unit=unit)
+                refs.append(p)
+                rcfg[j] = pc
+            cfg["reference"] = rcfg
+            c: Controller = JointPID(kp=gains["kp"], ki=gains["ki"], kd=gains["kd"],
+                                     reference=refs, **common)  # fmt: skip
+        else:
+            if "reference" in t:
+                raise v.error(f"{key}.reference", "belongs to kind = 'joint'")
+            target = v.string(f"{key}.target", t.get("target", "hold"), TARGETS)
+            tau = v.number(f"{key}.follow_tau", t.get("follow_tau", 0.5), lo=0.0, lo_open=True)
+            orientation = None
+            if "orientation" in t:
+                rows = t["orientation"]
+                if not isinstance(rows, list) or len(rows) != 3:
+                    raise v.fail(f"{key}.orientation", "a 3x3 rotation matrix", rows)
+                orientation = [v.vector(f"{key}.orientation[{i}]", r, 3) for i, r in enumerate(rows)]
+                cfg["orientation"] = orientation
+            direction = None
+            if target == "point":
+                dt = v.table(f"{key}.direction", t.get("direction", {}))
+                v.check_keys(f"{key}.direction", dt, ("x", "y", "z"))
+                if not dt:
+                    raise v.missing(f"{key}.direction", "{x = ..., y = ..., z = ...} (profiles)")
+                direction = []
+                dcfg: dict[str, Any] = {}
+                for ax in ("x", "y", "z"):
+                    p, pc = sections.profile(v, f"{key}.direction.{ax}", dt.get(ax, 0.0))
+                    direction.append(p)
+                    dcfg[ax] = pc
+                cfg["direction"] = dcfg
+            elif "direction" in t:
+                raise v.error(f"{key}.direction", "only target = 'point' takes a direction")
+            cfg.update(target=target, follow_tau=tau)
+            c = AttitudeController(kp=gains["kp"], ki=gains["ki"], kd=gains["kd"], target=target,
+                                   orientation=orientation, follow_tau=tau, direction=direction,
+                                   **common)  # fmt: skip
+    except InvalidParameterError as e:
+        if type(e).__name__ == "ScenarioError":
+            raise
+        raise v.error(key, str(e)) from None
+    return c, cfg
