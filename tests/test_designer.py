@@ -335,3 +335,25 @@ def test_bad_designer_tables_name_the_key(table: str, needle: str) -> None:
     text = 'name = "d"\n[time]\nt_end = 0.1\nn_out = 3\n' + table
     with pytest.raises(scenario.ScenarioError, match=re.escape(needle)):
         scenario.loads(text)
+
+
+def test_tracking_an_overhead_pass_with_rho_turned_to_the_track() -> None:
+    """A plane 300 m up at 70 m/s passing 10 m to the side: with rho turned once to the track,
+    phi stays near 90 deg and psi sweeps the elevation (no keyhole); the lens follows the plane
+    exactly and the joint rates are the spline derivatives of the sampled angles."""
+    p = g.GimbalParams.balanced()
+    t = np.linspace(-10.0, 10.0, 2001)
+    plane = np.stack([70.0 * t, np.full_like(t, 10.0), np.full_like(t, 300.0)], axis=1)
+    h = D.holding(p, g.FixedBase(), plane, t, strategy="track-aligned", azimuth=0.0)
+    assert not h.exact
+    lens = np.array([_zxz(x) for x in h.q])[:, :, 0]
+    np.testing.assert_allclose(lens, plane / np.linalg.norm(plane, axis=1)[:, None], atol=1e-12)
+    assert np.all(h.qd[:, 0] == 0.0)  # rho held
+    assert np.max(np.abs(np.degrees(h.q[:, 1]) - 90.0)) < 2.0
+    inner = slice(5, -5)
+    fd = np.gradient(h.q[:, 2], t)
+    np.testing.assert_allclose(h.qd[inner, 2], fd[inner], rtol=1e-3, atol=1e-5)
+    assert h.min_pointing_index > 0.9
+    # An azimuth-elevation mount holding phi at 90 deg meets the keyhole overhead.
+    az_el = D.pointing_index(h.q, joints=(True, False, True))
+    assert np.min(az_el) < 0.05
