@@ -497,12 +497,24 @@ pub struct Stats {
 pub enum Status {
     Success,
     /// A terminal event stopped the run at `t`.
-    Terminated { t: f64 },
-    StepSizeTooSmall { t: f64 },
-    TooManySteps { t: f64, max_steps: usize },
-    NonFinite { t: f64 },
+    Terminated {
+        t: f64,
+    },
+    StepSizeTooSmall {
+        t: f64,
+    },
+    TooManySteps {
+        t: f64,
+        max_steps: usize,
+    },
+    NonFinite {
+        t: f64,
+    },
     /// A joint came to rest against its stop (impacts without progress in time).
-    RestingOnStop { t: f64, joint: usize },
+    RestingOnStop {
+        t: f64,
+        joint: usize,
+    },
 }
 
 impl Status {

@@ -19,6 +19,9 @@ __all__ = [
     "equilibrium",
     "MC_STAT_NAMES",
     "MC_TRAJECTORY_NAMES",
+    # H10: runs (src/python/run.rs)
+    "DenseSolution",
+    "outputs",
     # H14: the designer (src/python/designer.rs)
     "DESIGNER_LOCK_TOL",
     "camera_angles",
@@ -63,6 +66,10 @@ def simulate(
     max_step: float = ...,
     max_steps: int = 1000000,
     torques: list[Any] | None = None,
+    method: str = "RK45",
+    dense_output: bool = False,
+    events: list[Any] | None = None,
+    stops: list[Any] | None = None,
 ) -> dict[str, Any]: ...
 def lane_isa() -> str: ...
 def mc_study(
@@ -139,4 +146,28 @@ def hold_orientation(
     branch: float = 1.0,
     near: list[float] | None = None,
     lock_tol: float = ...,
+) -> dict[str, Any]: ...
+
+# --- H10: runs (src/python/run.rs) ---------------------------------------------------------
+class DenseSolution:
+    def __call__(self, t: float | NDArray[np.float64]) -> NDArray[np.float64]: ...
+    @property
+    def ts(self) -> NDArray[np.float64]: ...
+    @property
+    def n_segments(self) -> int: ...
+    @property
+    def method(self) -> str: ...
+    @property
+    def t_min(self) -> float: ...
+    @property
+    def t_max(self) -> float: ...
+
+def outputs(
+    params: NDArray[np.float64],
+    base: _BaseSpec,
+    t: NDArray[np.float64],
+    q: NDArray[np.float64],
+    qd: NDArray[np.float64],
+    qdd: NDArray[np.float64] | None = None,
+    torques: list[Any] | None = None,
 ) -> dict[str, Any]: ...

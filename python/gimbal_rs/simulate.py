@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
+import os
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, NamedTuple, overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -12,20 +14,68 @@ from numpy.typing import ArrayLike, NDArray
 from . import _core
 from .base import Base, FixedBase, coordinate_names
 from .errors import InvalidParameterError
+from .events import Event, JointStop, terminal_count
 from .params import GimbalParams
 from .profiles import Profile, as_profile
 
-__all__ = ["simulate", "mass_matrix", "forcing", "SimulationResult"]
+if TYPE_CHECKING:
+    import pandas as pd
+
+__all__ = ["simulate", "mass_matrix", "forcing", "SimulationResult", "Impact", "METHODS"]
+
+#: The integration methods (scipy's names).
+METHODS = ("RK45", "DOP853")
 
 FloatArray = NDArray[np.float64]
 _DEFAULT_BASE = FixedBase()
 TorqueSpec = Sequence["Profile | float"] | None
 
 
+class _Derived:
+    """A derived output of docs/MODEL.md: computed in Rust, together with every other derived
+    output and in one call, the first time any of them is read."""
+
+    def __init__(self, doc: str) -> None:
+        self.__doc__ = doc
+        self.name = ""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    @overload
+    def __get__(self, obj: None, owner: type | None = None) -> _Derived: ...
+    @overload
+    def __get__(self, obj: SimulationResult, owner: type | None = None) -> FloatArray: ...
+    def __get__(
+        self, obj: SimulationResult | None, owner: type | None = None
+    ) -> FloatArray | _Derived:
+        if obj is None:
+            return self
+        return obj._derived()[self.name]
+
+
+class Impact(NamedTuple):
+    """One joint-stop impact: joint ``joint`` (0 rho, 1 phi, 2 psi) reached ``limit`` at ``t``
+    with rate ``rate_before`` and left with ``rate_after`` (= -e rate_before); the kinetic energy
+    fell by ``energy_lost`` (J)."""
+
+    t: float
+    joint: int
+    limit: float
+    rate_before: float
+    rate_after: float
+    energy_lost: float
+
+
 @dataclass(eq=False)
 class SimulationResult:
-    """One run. Fields that scipy's ``OdeResult`` also has mean the same (``t``, ``y``, ``nfev``,
-    ``status``, ``message``, ``success``); the rest are docs/MODEL.md's outputs at each time ``t``.
+    """One run. Fields that scipy's ``OdeResult`` also has mean the same (``t``, ``y``, ``sol``,
+    ``t_events``, ``y_events``, ``nfev``, ``status``, ``message``, ``success``); the rest are
+    docs/MODEL.md's outputs at each time ``t``.
+
+    The run keeps ``t``, ``q``, ``qd`` and ``qdd``; the derived outputs (positions, rotation
+    matrices, forces, energies, ...) are computed in Rust, all in one call, the first time one
+    of them is read (``IntegrationError`` then if one is not finite).
 
     Shapes: n output times, k coordinates (3, or 4 with x in the force-driven mode).
 
@@ -45,8 +95,16 @@ class SimulationResult:
     F_C, F_A2, F_A1 : (n, 3) joint reaction forces on the camera (in C), on arm 2 and motor 3
         (in B) and on arm 1 and motor 2 (in A).
     lock_index : (n,) ``|sin phi|``, zero at gimbal lock.
-    nfev, n_accepted, n_rejected : integrator statistics (output evaluations not counted).
-    status : 0 when the end of t_span was reached, -1 when the integration failed.
+    sol : DenseSolution or None; with ``dense_output=True``, the steps' interpolants:
+        ``sol(t)`` is the state (2k,) at a time or (2k, m) at m times, like scipy's OdeSolution.
+    t_events, y_events : per event, the times (m,) it occurred and the states (m, 2k) there
+        (None without events).
+    impacts : tuple of Impact, every joint-stop impact in order.
+    method : "RK45" or "DOP853".
+    nfev, n_accepted, n_rejected : integrator statistics (output evaluations not counted;
+        DOP853's 3 dense-output evaluations per step are, as in scipy).
+    status : 0 when the end of t_span was reached, 1 when a terminal event stopped the run, -1
+        when the integration failed.
     """
 
     t: FloatArray
@@ -54,32 +112,6 @@ class SimulationResult:
     q: FloatArray
     qd: FloatArray
     qdd: FloatArray
-    p1: FloatArray
-    p2: FloatArray
-    p3: FloatArray
-    pc: FloatArray
-    v1: FloatArray
-    v2: FloatArray
-    v3: FloatArray
-    vc: FloatArray
-    a1: FloatArray
-    a2: FloatArray
-    a3: FloatArray
-    ac: FloatArray
-    w_A: FloatArray
-    w_B: FloatArray
-    w_C: FloatArray
-    R_H: FloatArray
-    R_C: FloatArray
-    d: FloatArray
-    T: FloatArray
-    V: FloatArray
-    E: FloatArray
-    F_cam: FloatArray
-    F_C: FloatArray
-    F_A2: FloatArray
-    F_A1: FloatArray
-    lock_index: FloatArray
     nfev: int
     n_accepted: int
     n_rejected: int
@@ -89,6 +121,47 @@ class SimulationResult:
     params: GimbalParams
     base: Base
     coordinates: tuple[str, ...] = field(default=("rho", "phi", "psi"))
+    sol: _core.DenseSolution | None = None
+    t_events: list[FloatArray] | None = None
+    y_events: list[FloatArray] | None = None
+    impacts: tuple[Impact, ...] = ()
+    method: str = "RK45"
+    _torques: list[object] | None = field(default=None, repr=False)
+    _cache: dict[str, FloatArray] | None = field(default=None, repr=False)
+
+    p1 = _Derived("(n, 3) inertial position of motor 1.")
+    p2 = _Derived("(n, 3) inertial position of motor 2.")
+    p3 = _Derived("(n, 3) inertial position of motor 3.")
+    pc = _Derived("(n, 3) inertial position of the camera.")
+    v1 = _Derived("(n, 3) inertial velocity of motor 1.")
+    v2 = _Derived("(n, 3) inertial velocity of motor 2.")
+    v3 = _Derived("(n, 3) inertial velocity of motor 3.")
+    vc = _Derived("(n, 3) inertial velocity of the camera.")
+    a1 = _Derived("(n, 3) inertial acceleration of motor 1.")
+    a2 = _Derived("(n, 3) inertial acceleration of motor 2.")
+    a3 = _Derived("(n, 3) inertial acceleration of motor 3.")
+    ac = _Derived("(n, 3) inertial acceleration of the camera.")
+    w_A = _Derived("(n, 3) inertial angular velocity of arm 1 (with motor 2).")
+    w_B = _Derived("(n, 3) inertial angular velocity of arm 2 (with motor 3).")
+    w_C = _Derived("(n, 3) inertial angular velocity of the camera.")
+    R_H = _Derived("(n, 3, 3) orientation of the base.")
+    R_C = _Derived("(n, 3, 3) orientation of the camera.")
+    d = _Derived("(n, 3) the camera's pointing direction x_C.")
+    T = _Derived("(n,) kinetic energy (J).")
+    V = _Derived("(n,) potential energy (J).")
+    E = _Derived("(n,) total energy T + V (J).")
+    F_cam = _Derived("(n, 3) force the gimbal exerts on the camera, in frame C.")
+    F_C = _Derived("(n, 3) joint reaction force on the camera, in C (equal to F_cam).")
+    F_A2 = _Derived("(n, 3) joint reaction force on arm 2 and motor 3, in B.")
+    F_A1 = _Derived("(n, 3) joint reaction force on arm 1 and motor 2, in A.")
+    lock_index = _Derived("(n,) |sin phi|, zero at gimbal lock.")
+
+    def _derived(self) -> dict[str, FloatArray]:
+        if self._cache is None:
+            self._cache = _derived_outputs(
+                self.params, self.base, self._torques, self.t, self.q, self.qd, self.qdd
+            )
+        return self._cache
 
     @property
     def success(self) -> bool:
@@ -122,7 +195,80 @@ class SimulationResult:
     @property
     def energy_drift(self) -> float:
         """Largest |E(t) - E(t0)| over the run (J)."""
-        return float(np.max(np.abs(self.E - self.E[0]))) if self.E.size else 0.0
+        return float(np.max(np.abs(self.E - self.E[0]))) if self.t.size else 0.0
+
+    @property
+    def energy_lost(self) -> float:
+        """Kinetic energy removed by all joint-stop impacts (J); 0 with e = 1 or no impact."""
+        return float(sum(i.energy_lost for i in self.impacts))
+
+    def outputs_at(self, t: ArrayLike) -> dict[str, FloatArray]:
+        """Every output at arbitrary times in the run, from the dense solution.
+
+        Parameters
+        ----------
+        t : float or (m,) times (the run must have been made with ``dense_output=True``).
+
+        Returns
+        -------
+        dict
+            ``"t"`` (m,), ``"q"``, ``"qd"``, ``"qdd"`` (m, k) and every derived output under its
+            attribute name (``"p1"``, ..., ``"R_C"``, ``"E"``, ``"lock_index"``), shaped as the
+            attributes with m rows.
+        """
+        if self.sol is None:
+            raise InvalidParameterError(
+                "outputs_at needs the dense solution: run simulate(..., dense_output=True)"
+            )
+        ts = _floats("t", t, "a time or an array of times")
+        y = np.asarray(self.sol(ts)).reshape(2 * len(self.coordinates), ts.size)
+        k = len(self.coordinates)
+        q = np.ascontiguousarray(y[:k].T)
+        qd = np.ascontiguousarray(y[k:].T)
+        out = _derived_outputs(self.params, self.base, self._torques, ts, q, qd, None)
+        return {"t": ts, "q": q, "qd": qd, **out}
+
+    def table(self) -> dict[str, FloatArray]:
+        """The run as named columns (1-D, n each): ``t``, the coordinates (``rho``, ``phi``,
+        ``psi``[, ``x``]), their rates (``rho_dot``, ...) and accelerations (``rho_ddot``, ...),
+        then every derived output, vectors as ``p1_x``, ``p1_y``, ``p1_z``, matrices as
+        ``R_C_00`` .. ``R_C_22``."""
+        cols: dict[str, FloatArray] = {"t": self.t}
+        for suffix, s in (("", self.q), ("_dot", self.qd), ("_ddot", self.qdd)):
+            for i, c in enumerate(self.coordinates):
+                cols[c + suffix] = s[:, i]
+        for name in _DERIVED:
+            a = getattr(self, name)
+            if a.ndim == 1:
+                cols[name] = a
+            elif a.ndim == 2:
+                for i, axis in enumerate("xyz"):
+                    cols[f"{name}_{axis}"] = a[:, i]
+            else:
+                for row in range(3):
+                    for col in range(3):
+                        cols[f"{name}_{row}{col}"] = a[:, row, col]
+        return cols
+
+    def to_pandas(self) -> pd.DataFrame:
+        """A tidy DataFrame, one row per output time, the columns of :meth:`table`.
+
+        Raises ImportError with the fix when pandas is not installed (it is optional)."""
+        try:
+            import pandas as pd
+        except ImportError:
+            raise ImportError(
+                "SimulationResult.to_pandas needs pandas, an optional dependency: "
+                "pip install pandas (or use to_csv, which needs only numpy)"
+            ) from None
+        return pd.DataFrame(self.table())
+
+    def to_csv(self, path: str | os.PathLike[str]) -> None:
+        """Write the columns of :meth:`table` as CSV (a header row, then one row per output
+        time, full double precision); needs only numpy."""
+        cols = self.table()
+        data = np.column_stack(list(cols.values())) if self.t.size else np.empty((0, len(cols)))
+        np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt="%.17g")
 
     def __repr__(self) -> str:
         span = f"[{self.t[0]}..{self.t[-1]}]" if len(self.t) else "[]"
@@ -130,6 +276,41 @@ class SimulationResult:
             f"SimulationResult({len(self.t)} points, t={span}, status={self.status}, "
             f"nfev={self.nfev}, accepted={self.n_accepted}, rejected={self.n_rejected})"
         )
+
+
+#: The derived outputs, in the order of the table's columns.
+_DERIVED = (
+    "p1", "p2", "p3", "pc", "v1", "v2", "v3", "vc", "a1", "a2", "a3", "ac",
+    "w_A", "w_B", "w_C", "R_H", "R_C", "d", "T", "V", "E",
+    "F_cam", "F_A2", "F_A1", "lock_index",
+)  # fmt: skip
+
+
+def _derived_outputs(params: GimbalParams, base: Base, torques: list[object] | None,
+                     t: FloatArray, q: FloatArray, qd: FloatArray,
+                     qdd: FloatArray | None) -> dict[str, FloatArray]:  # fmt: skip
+    """Every derived output at the states, from one core call."""
+    out = _core.outputs(
+        params.to_array(), base.spec(), np.ascontiguousarray(t, dtype=np.float64),
+        np.ascontiguousarray(q).reshape(-1), np.ascontiguousarray(qd).reshape(-1),
+        None if qdd is None else np.ascontiguousarray(qdd).reshape(-1), torques=torques,
+    )  # fmt: skip
+    p, v, a, w = out["p"], out["v"], out["a"], out["w"]
+    T, V = out["T"], out["V"]
+    d: dict[str, FloatArray] = {
+        "qdd": out["qdd"],
+        "p1": p[:, 0], "p2": p[:, 1], "p3": p[:, 2], "pc": p[:, 3],
+        "v1": v[:, 0], "v2": v[:, 1], "v3": v[:, 2], "vc": v[:, 3],
+        "a1": a[:, 0], "a2": a[:, 1], "a3": a[:, 2], "ac": a[:, 3],
+        "w_A": w[:, 0], "w_B": w[:, 1], "w_C": w[:, 2],
+        "R_H": out["R_H"], "R_C": out["R_C"], "d": out["d"],
+        "T": T, "V": V, "E": T + V,
+        "F_cam": out["F_cam"], "F_C": out["F_cam"], "F_A2": out["F_A2"], "F_A1": out["F_A1"],
+        "lock_index": out["lock_index"],
+    }  # fmt: skip
+    if qdd is not None:
+        del d["qdd"]
+    return d
 
 
 def _check_params(params: object) -> GimbalParams:
@@ -233,6 +414,65 @@ def solver_options(
     return rtol_f, atol_a, fs, ms, int(max_steps)
 
 
+EventLike = Event | Callable[[float, FloatArray], float]
+
+
+def _event_specs(events: object) -> list[object] | None:
+    """Events as the core takes them: built-in Event specs, or Python callables with scipy's
+    ``terminal`` and ``direction`` attributes."""
+    if events is None:
+        return None
+    if isinstance(events, Event) or callable(events):
+        events = [events]
+    if isinstance(events, (str, bytes)) or not isinstance(events, Iterable):
+        raise InvalidParameterError(
+            f"events = {_short(events)}: give a function g(t, y), a gimbal_rs.events.Event, "
+            "or a list of them"
+        )
+    specs: list[object] = []
+    for i, e in enumerate(events):
+        if isinstance(e, Event):
+            specs.append(e.spec())
+        elif callable(e):
+            direction = _real(f"events[{i}].direction", getattr(e, "direction", 0.0))
+            count = terminal_count(getattr(e, "terminal", None), f"events[{i}].terminal")
+            specs.append(("callable", e, 0, 0.0, count, direction))
+        else:
+            raise InvalidParameterError(
+                f"events[{i}] = {_short(e)}: expected a function g(t, y) or a "
+                "gimbal_rs.events.Event"
+            )
+    return specs
+
+
+def _stop_specs(stops: object) -> list[object] | None:
+    if stops is None:
+        return None
+    if isinstance(stops, JointStop):
+        stops = [stops]
+    if isinstance(stops, (str, bytes)) or not isinstance(stops, Iterable):
+        raise InvalidParameterError(
+            f"joint_stops = {_short(stops)}: give a list of gimbal_rs.events.JointStop"
+        )
+    out: list[object] = []
+    for i, s in enumerate(stops):
+        if not isinstance(s, JointStop):
+            raise InvalidParameterError(
+                f"joint_stops[{i}] = {_short(s)}: expected a gimbal_rs.events.JointStop"
+            )
+        out.append(s.spec())
+    return out
+
+
+def _method(method: object) -> str:
+    if method not in METHODS:
+        raise InvalidParameterError(
+            f"method = {_short(method)}: expected 'RK45' (the default) or 'DOP853' (fewer "
+            "evaluations at tight tolerances)"
+        )
+    return str(method)
+
+
 def simulate(
     params: GimbalParams,
     q0: ArrayLike,
@@ -247,8 +487,12 @@ def simulate(
     max_step: float = math.inf,
     max_steps: int = 1_000_000,
     torques: TorqueSpec = None,
+    method: str = "RK45",
+    dense_output: bool = False,
+    events: EventLike | Sequence[EventLike] | None = None,
+    joint_stops: JointStop | Sequence[JointStop] | None = None,
 ) -> SimulationResult:
-    """Integrate the gimbal from ``(q0, qd0)`` over ``t_span`` (adaptive Dormand-Prince 5(4)).
+    """Integrate the gimbal from ``(q0, qd0)`` over ``t_span`` (adaptive Dormand-Prince).
 
     Parameters
     ----------
@@ -263,6 +507,17 @@ def simulate(
     first_step, max_step, max_steps : step control: first_step > 0 (ignored for a zero-length
         span), max_step > 0 (may be inf), max_steps an integer 1 .. 2**53 capping step attempts.
     torques : optional joint torques (rho, phi, psi), each a profile or a number (N m).
+    method : "RK45" (Dormand-Prince 5(4), scipy's steps exactly) or "DOP853" (Dormand-Prince
+        8(5,3), scipy's DOP853: far fewer evaluations at tight tolerances).
+    dense_output : keep every step's interpolant as ``result.sol`` (like scipy's OdeSolution,
+        evaluated in Rust), and allow ``result.outputs_at(t)``.
+    events : a function ``g(t, y)`` or a ``gimbal_rs.events.Event``, or a list of them, with
+        scipy's semantics (``terminal``: bool or a count; ``direction``); zeros are located on
+        the interpolant by Brent's method to 4 machine epsilons. Python functions are called
+        once per accepted step (plus ~10 times per zero located), with the GIL taken: about
+        1 us each; the built-in events of ``gimbal_rs.events`` are evaluated in Rust.
+    joint_stops : ``gimbal_rs.events.JointStop`` angle limits (with a coefficient of
+        restitution); each impact is in ``result.impacts``.
 
     A state or an input too large for double precision (M, f or q'' not finite) is never a
     result: at the start it raises IntegrationError; during the run the trial step is rejected,
@@ -271,12 +526,13 @@ def simulate(
     Returns
     -------
     SimulationResult
-        ``status`` is -1 with a ``message`` when the integration failed (as in scipy).
+        ``status`` is 1 when a terminal event stopped the run, -1 with a ``message`` when the
+        integration failed (as in scipy). Derived outputs are computed on first read.
 
     Raises
     ------
     InvalidParameterError
-        Bad parameters, state, tolerances, t_span or t_eval.
+        Bad parameters, state, tolerances, t_span, t_eval, method, events or joint stops.
     SingularMassMatrixError
         A coordinate without inertia (e.g. the balanced point-mass camera about psi).
     IntegrationError
@@ -296,39 +552,51 @@ def simulate(
     t0, t1 = _time("t_span[0]", t0), _time("t_span[1]", t1)
     te = None if t_eval is None else _floats("t_eval", t_eval, "an array of output times")
     rtol_f, atol_a, fs, ms, steps = solver_options(rtol, atol, first_step, max_step, max_steps)
+    meth = _method(method)
+    if not isinstance(dense_output, (bool, np.bool_)):
+        raise InvalidParameterError(f"dense_output = {dense_output!r}: expected True or False")
+    ev = _event_specs(events)
+    torque_specs = _torque_specs(torques)
     out = _core.simulate(
         params.to_array(), base.spec(), q0a, qd0a, t0, t1,
         t_eval=te, rtol=rtol_f, atol=atol_a, first_step=fs,
-        max_step=ms, max_steps=steps, torques=_torque_specs(torques),
+        max_step=ms, max_steps=steps, torques=torque_specs, method=meth,
+        dense_output=bool(dense_output), events=ev, stops=_stop_specs(joint_stops),
     )  # fmt: skip
-    return _result(out, params, base)
+    return _result(out, params, base, torque_specs, meth, ev is not None)
 
 
-def _result(out: dict[str, object], params: GimbalParams, base: Base) -> SimulationResult:
-    q = out["q"]
-    qd = out["qd"]
-    assert isinstance(q, np.ndarray) and isinstance(qd, np.ndarray)
-    p, v, a, w = out["p"], out["v"], out["a"], out["w"]
-    assert isinstance(p, np.ndarray) and isinstance(v, np.ndarray)
-    assert isinstance(a, np.ndarray) and isinstance(w, np.ndarray)
-    T, V = out["T"], out["V"]
-    assert isinstance(T, np.ndarray) and isinstance(V, np.ndarray)
+def _result(
+    out: dict[str, Any],
+    params: GimbalParams,
+    base: Base,
+    torques: list[object] | None,
+    method: str,
+    events: bool,
+) -> SimulationResult:
+    q, qd = out["q"], out["qd"]
+    n, k = q.shape
+    try:
+        y = np.empty((2 * k, n))
+    except MemoryError:
+        raise MemoryError(
+            f"the state y (2k, n) at {n} output times needs {16 * k * n / 1e9:.2f} GB more; "
+            "pass fewer output times (t_eval), or a shorter t_span"
+        ) from None
+    y[:k] = q.T
+    y[k:] = qd.T
     return SimulationResult(
-        t=out["t"],  # type: ignore[arg-type]
-        y=np.concatenate([q, qd], axis=1).T.copy(),
-        q=q, qd=qd, qdd=out["qdd"],  # type: ignore[arg-type]
-        p1=p[:, 0], p2=p[:, 1], p3=p[:, 2], pc=p[:, 3],
-        v1=v[:, 0], v2=v[:, 1], v3=v[:, 2], vc=v[:, 3],
-        a1=a[:, 0], a2=a[:, 1], a3=a[:, 2], ac=a[:, 3],
-        w_A=w[:, 0], w_B=w[:, 1], w_C=w[:, 2],
-        R_H=out["R_H"], R_C=out["R_C"], d=out["d"],  # type: ignore[arg-type]
-        T=T, V=V, E=T + V,
-        F_cam=out["F_cam"], F_C=out["F_cam"],  # type: ignore[arg-type]
-        F_A2=out["F_A2"], F_A1=out["F_A1"], lock_index=out["lock_index"],  # type: ignore[arg-type]
-        nfev=int(out["nfev"]), n_accepted=int(out["n_accepted"]),  # type: ignore[call-overload]
-        n_rejected=int(out["n_rejected"]), status=int(out["status"]),  # type: ignore[call-overload]
-        message=str(out["message"]), t_failed=out["t_failed"],  # type: ignore[arg-type]
+        t=out["t"], y=y,
+        q=q, qd=qd, qdd=out["qdd"],
+        nfev=int(out["nfev"]), n_accepted=int(out["n_accepted"]),
+        n_rejected=int(out["n_rejected"]), status=int(out["status"]),
+        message=str(out["message"]), t_failed=out["t_failed"],
         params=params, base=base, coordinates=base.coordinates,
+        sol=out["sol"],
+        t_events=out["t_events"] if events else None,
+        y_events=out["y_events"] if events else None,
+        impacts=tuple(Impact(*i) for i in out["impacts"]),
+        method=method, _torques=torques,
     )  # fmt: skip
 
 

@@ -3,19 +3,18 @@
 
 mod designer;
 mod montecarlo;
+mod run;
 
 use crate::base::BaseMode;
-use crate::dopri5::{Cancel, SolverOptions};
+use crate::dopri5::Cancel;
 use crate::error::CoreError;
 use crate::model::Model;
 use crate::params::Params;
 use crate::profile::Profile;
-use crate::simulate::{simulate as run_simulation, Trajectory};
 use nalgebra::SVector;
 use numpy::{IntoPyArray, PyArrayMethods, PyReadonlyArray1};
 use pyo3::exceptions::{PyKeyboardInterrupt, PyMemoryError};
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
 use std::cell::{Cell, RefCell};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
@@ -325,52 +324,6 @@ fn profile_eval<'py>(
     Ok(out.into_pyarray(py).reshape([3, t.len()])?.into_any())
 }
 
-fn arr<'py>(py: Python<'py>, v: Vec<f64>, shape: &[usize]) -> PyResult<Bound<'py, PyAny>> {
-    let a = v.into_pyarray(py);
-    Ok(match shape {
-        [_] => a.into_any(),
-        [a0, a1] => a.reshape([*a0, *a1])?.into_any(),
-        [a0, a1, a2] => a.reshape([*a0, *a1, *a2])?.into_any(),
-        _ => unreachable!(),
-    })
-}
-
-/// Convert a finished trajectory into a dict of numpy arrays and counters.
-pub(crate) fn trajectory_dict<'py>(
-    py: Python<'py>,
-    tr: Trajectory,
-) -> PyResult<Bound<'py, PyDict>> {
-    let n = tr.len();
-    let k = tr.ncoords;
-    let d = PyDict::new(py);
-    let status = tr.status.clone().unwrap_or(crate::Status::Success);
-    d.set_item("status", status.code())?;
-    d.set_item("message", status.message())?;
-    d.set_item("t_failed", status.time())?;
-    d.set_item("nfev", tr.stats.nfev)?;
-    d.set_item("n_accepted", tr.stats.n_accepted)?;
-    d.set_item("n_rejected", tr.stats.n_rejected)?;
-    d.set_item("t_final", tr.t_final)?;
-    d.set_item("t", arr(py, tr.t, &[n])?)?;
-    d.set_item("q", arr(py, tr.q, &[n, k])?)?;
-    d.set_item("qd", arr(py, tr.qd, &[n, k])?)?;
-    d.set_item("qdd", arr(py, tr.qdd, &[n, k])?)?;
-    d.set_item("p", arr(py, tr.p, &[n, 4, 3])?)?;
-    d.set_item("v", arr(py, tr.v, &[n, 4, 3])?)?;
-    d.set_item("a", arr(py, tr.a, &[n, 4, 3])?)?;
-    d.set_item("w", arr(py, tr.w, &[n, 3, 3])?)?;
-    d.set_item("R_H", arr(py, tr.r_h, &[n, 3, 3])?)?;
-    d.set_item("R_C", arr(py, tr.r_c, &[n, 3, 3])?)?;
-    d.set_item("d", arr(py, tr.d, &[n, 3])?)?;
-    d.set_item("T", arr(py, tr.kinetic, &[n])?)?;
-    d.set_item("V", arr(py, tr.potential, &[n])?)?;
-    d.set_item("F_cam", arr(py, tr.f_cam, &[n, 3])?)?;
-    d.set_item("F_A2", arr(py, tr.f_a2, &[n, 3])?)?;
-    d.set_item("F_A1", arr(py, tr.f_a1, &[n, 3])?)?;
-    d.set_item("lock_index", arr(py, tr.lock_index, &[n])?)?;
-    Ok(d)
-}
-
 /// `atol` must be > 0: with 0, the error test divides 0 by 0 wherever a state component is
 /// exactly zero (as at rest), and the run would be reported as blown up.
 pub(crate) fn check_atol(atol: &[f64]) -> PyResult<()> {
@@ -383,63 +336,6 @@ pub(crate) fn check_atol(atol: &[f64]) -> PyResult<()> {
         ))),
         None => Ok(()),
     }
-}
-
-/// One run; returns a dict of numpy arrays (see `gimbal_rs.simulate`).
-#[pyfunction]
-#[pyo3(signature = (params, base, q0, qd0, t0, t1, *, t_eval=None, rtol=1e-6, atol=None,
-                    first_step=None, max_step=f64::INFINITY, max_steps=1_000_000, torques=None,
-                    method="RK45"))]
-#[allow(clippy::too_many_arguments)]
-fn simulate<'py>(
-    py: Python<'py>,
-    params: PyReadonlyArray1<'py, f64>,
-    base: &Bound<'py, PyAny>,
-    q0: PyReadonlyArray1<'py, f64>,
-    qd0: PyReadonlyArray1<'py, f64>,
-    t0: f64,
-    t1: f64,
-    t_eval: Option<PyReadonlyArray1<'py, f64>>,
-    rtol: f64,
-    atol: Option<PyReadonlyArray1<'py, f64>>,
-    first_step: Option<f64>,
-    max_step: f64,
-    max_steps: usize,
-    torques: Option<&Bound<'py, PyAny>>,
-    method: &str,
-) -> PyResult<Bound<'py, PyDict>> {
-    let model = build_model(params.as_slice()?, base, torques)?;
-    let q0 = q0.as_slice()?.to_vec();
-    let qd0 = qd0.as_slice()?.to_vec();
-    let t_eval: Option<Vec<f64>> = match t_eval {
-        Some(a) => Some(a.as_slice()?.to_vec()),
-        None => None,
-    };
-    let atol = match atol {
-        Some(a) => a.as_slice()?.to_vec(),
-        None => vec![1e-9],
-    };
-    check_atol(&atol)?;
-    let opts = SolverOptions {
-        rtol,
-        atol,
-        first_step,
-        max_step,
-        max_steps,
-        method: crate::dopri5::Method::from_name(method).map_err(to_pyerr)?,
-    };
-    let traj = detached_interruptible(py, move |cancel| {
-        run_simulation(
-            &model,
-            &q0,
-            &qd0,
-            (t0, t1),
-            t_eval.as_deref(),
-            &opts,
-            Some(cancel),
-        )
-    })?;
-    trajectory_dict(py, traj)
 }
 
 /// The compiled core of gimbal_rs (private: use the `gimbal_rs` package).
@@ -458,7 +354,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(lane_isa, m)?)?;
     m.add_function(wrap_pyfunction!(mass_and_forcing, m)?)?;
     m.add_function(wrap_pyfunction!(profile_eval, m)?)?;
-    m.add_function(wrap_pyfunction!(simulate, m)?)?;
+    run::register(m)?;
     montecarlo::register(m)?;
     designer::register(m)?;
     Ok(())

@@ -1,0 +1,165 @@
+"""Events and joint stops for ``simulate`` (scipy's ``solve_ivp(events=...)`` semantics).
+
+An event is a function ``g(t, y)`` of the state ``y = [q, qd]`` whose zeros are located during
+the run; like scipy's, it may carry ``terminal`` (bool, or a count of occurrences after which the
+run stops) and ``direction`` (> 0: only rising zeros, < 0: only falling, 0: both). Any Python
+callable works (it is called once per accepted step and a few times more per zero it brackets,
+with the GIL: about 1 us per call); the built-in events below are evaluated in Rust and cost
+nothing noticeable.
+
+>>> import gimbal_rs as g
+>>> from gimbal_rs import events
+>>> r = g.simulate(g.GimbalParams(), [0, 0.5, 0], [0, 0, 0], (0.0, 2.0),
+...                events=[events.coordinate("phi", 0.0, terminal=True)])
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .errors import InvalidParameterError
+
+__all__ = [
+    "Event",
+    "JointStop",
+    "coordinate",
+    "rate",
+    "lock_index",
+    "camera_deviation",
+    "joint_stop",
+]
+
+_NAMES = ("rho", "phi", "psi", "x")
+
+
+def _index(name: str | int, what: str, n: int = 4) -> int:
+    if isinstance(name, bool) or not isinstance(name, (str, int)):
+        raise InvalidParameterError(f"{what} = {name!r}: give a name {_NAMES[:n]} or an index")
+    if isinstance(name, str):
+        if name not in _NAMES[:n]:
+            raise InvalidParameterError(f"{what} = {name!r}: expected one of {_NAMES[:n]}")
+        return _NAMES.index(name)
+    if not 0 <= name < n:
+        raise InvalidParameterError(f"{what} = {name}: expected an index 0 .. {n - 1}")
+    return name
+
+
+def _number(name: str, v: object) -> float:
+    if isinstance(v, (bool, str, bytes)):
+        raise InvalidParameterError(f"{name} = {v!r}: expected a real number")
+    try:
+        f = float(v)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise InvalidParameterError(f"{name} = {v!r}: expected a real number") from None
+    if not math.isfinite(f):
+        raise InvalidParameterError(f"{name} = {f!r} must be finite")
+    return f
+
+
+def terminal_count(terminal: object, what: str = "terminal") -> int:
+    """scipy's ``terminal`` as a count: 0 (never stop), or the occurrence to stop at."""
+    if terminal is None or terminal is False:
+        return 0
+    if terminal is True:
+        return 1
+    if isinstance(terminal, (int, float)) and int(terminal) == terminal and terminal >= 0:
+        return int(terminal)
+    raise InvalidParameterError(
+        f"{what} = {terminal!r}: the terminal attribute of an event must be a boolean or a "
+        "positive integer (the occurrence to stop at)"
+    )
+
+
+@dataclass(frozen=True)
+class Event:
+    """A built-in event, evaluated in Rust. Build it with the functions of this module.
+
+    Attributes
+    ----------
+    kind : one of "coordinate", "rate", "lock_index", "camera_deviation", "joint_stop".
+    index : the coordinate (0 rho, 1 phi, 2 psi, 3 x) or the joint stop it refers to.
+    value : the level crossed (rad, rad/s, the lock index, or the deviation angle in rad).
+    terminal : bool or the occurrence count at which the run stops (scipy's semantics).
+    direction : > 0 rising zeros only, < 0 falling only, 0 both.
+    """
+
+    kind: str
+    index: int = 0
+    value: float = 0.0
+    terminal: bool | int = False
+    direction: float = 0.0
+
+    def spec(self) -> tuple[str, None, int, float, int, float]:
+        return (self.kind, None, self.index, self.value, terminal_count(self.terminal),
+                float(self.direction))  # fmt: skip
+
+
+def coordinate(
+    name: str | int, value: float, *, terminal: bool | int = False, direction: float = 0.0
+) -> Event:
+    """``q[name] - value``: a coordinate ('rho', 'phi', 'psi' or 'x') crossing ``value``."""
+    return Event("coordinate", _index(name, "coordinate"), _number("value", value),
+                 terminal, _number("direction", direction))  # fmt: skip
+
+
+def rate(
+    name: str | int, value: float, *, terminal: bool | int = False, direction: float = 0.0
+) -> Event:
+    """``qd[name] - value``: a rate crossing ``value`` (rad/s; m/s for x)."""
+    return Event("rate", _index(name, "coordinate"), _number("value", value),
+                 terminal, _number("direction", direction))  # fmt: skip
+
+
+def lock_index(
+    value: float, *, terminal: bool | int = False, direction: float = -1.0
+) -> Event:
+    """``|sin phi| - value``; by default it fires when the lock index falls below ``value``
+    (the gimbal approaching lock)."""
+    return Event("lock_index", 0, _number("value", value), terminal,
+                 _number("direction", direction))  # fmt: skip
+
+
+def camera_deviation(
+    angle: float, *, terminal: bool | int = False, direction: float = 1.0
+) -> Event:
+    """The angle between the camera's pointing direction and its direction at the start, minus
+    ``angle`` (rad, in (0, pi]); by default it fires when the camera deviates more than
+    ``angle``."""
+    return Event("camera_deviation", 0, _number("angle", angle), terminal,
+                 _number("direction", direction))  # fmt: skip
+
+
+def joint_stop(
+    stop: int = 0, *, terminal: bool | int = False, direction: float = -1.0
+) -> Event:
+    """``(q - lower) (upper - q)`` of joint stop number ``stop`` (its index in ``joint_stops``):
+    fires when the joint reaches either limit (at each impact)."""
+    if isinstance(stop, bool) or not isinstance(stop, int) or stop < 0:
+        raise InvalidParameterError(f"stop = {stop!r}: expected the index of a joint stop")
+    return Event("joint_stop", stop, 0.0, terminal, _number("direction", direction))
+
+
+@dataclass(frozen=True)
+class JointStop:
+    """Angle limits of one joint, as an event with restitution: when the joint reaches a limit
+    (located on the dense output to near machine precision), its rate relative to the parent
+    body is reversed and scaled by ``restitution`` in (0, 1], and the run restarts there
+    (``restitution = 1`` conserves energy). Each impact is reported in
+    ``SimulationResult.impacts`` with the kinetic energy it removed.
+
+    Attributes
+    ----------
+    joint : 'rho', 'phi' or 'psi' (or 0, 1, 2).
+    lower, upper : the limits (rad), lower < upper; the run must start within them.
+    restitution : coefficient of restitution e in (0, 1].
+    """
+
+    joint: str | int
+    lower: float
+    upper: float
+    restitution: float = 1.0
+
+    def spec(self) -> tuple[int, float, float, float]:
+        return (_index(self.joint, "joint", 3), _number("lower", self.lower),
+                _number("upper", self.upper), _number("restitution", self.restitution))  # fmt: skip

@@ -1,0 +1,413 @@
+//! Binding of single runs: `simulate` (states, events, impacts, the dense solution), the derived
+//! outputs computed on demand (`outputs`), and the dense solution as a callable (`DenseSolution`).
+
+use super::{build_model, check_atol, detached_interruptible, to_pyerr};
+use crate::dopri5::{Method, SolverOptions};
+use crate::error::CoreError;
+use crate::simulate::{
+    integrate, outputs_table, DenseSolution as CoreDense, Event, EventKind, JointStop, RunOptions,
+    Trajectory,
+};
+use numpy::{IntoPyArray, PyArray1, PyArrayMethods, PyReadonlyArray1};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use std::sync::{Arc, Mutex};
+
+fn arr<'py>(py: Python<'py>, v: Vec<f64>, shape: &[usize]) -> PyResult<Bound<'py, PyAny>> {
+    let a = v.into_pyarray(py);
+    Ok(match shape {
+        [_] => a.into_any(),
+        [a0, a1] => a.reshape([*a0, *a1])?.into_any(),
+        [a0, a1, a2] => a.reshape([*a0, *a1, *a2])?.into_any(),
+        _ => unreachable!(),
+    })
+}
+
+/// A copy of an input array, or a MemoryError (never the abort of an infallible allocation).
+fn copy_of(what: &str, v: &[f64]) -> PyResult<Vec<f64>> {
+    let mut out = Vec::new();
+    crate::error::try_reserve(
+        &mut out,
+        v.len(),
+        what,
+        "pass fewer times or states at once",
+    )
+    .map_err(to_pyerr)?;
+    out.extend_from_slice(v);
+    Ok(out)
+}
+
+/// Bytes of one output time's derived outputs (78 numbers) and of the states copied for them.
+const DERIVED_ROW_BYTES: usize = (78 + 13) * std::mem::size_of::<f64>();
+
+/// The derived outputs of a trajectory (filled by `derive`) into `d`.
+fn derived_into<'py>(py: Python<'py>, tr: Trajectory, d: &Bound<'py, PyDict>) -> PyResult<()> {
+    let n = tr.len();
+    d.set_item("p", arr(py, tr.p, &[n, 4, 3])?)?;
+    d.set_item("v", arr(py, tr.v, &[n, 4, 3])?)?;
+    d.set_item("a", arr(py, tr.a, &[n, 4, 3])?)?;
+    d.set_item("w", arr(py, tr.w, &[n, 3, 3])?)?;
+    d.set_item("R_H", arr(py, tr.r_h, &[n, 3, 3])?)?;
+    d.set_item("R_C", arr(py, tr.r_c, &[n, 3, 3])?)?;
+    d.set_item("d", arr(py, tr.d, &[n, 3])?)?;
+    d.set_item("T", arr(py, tr.kinetic, &[n])?)?;
+    d.set_item("V", arr(py, tr.potential, &[n])?)?;
+    d.set_item("F_cam", arr(py, tr.f_cam, &[n, 3])?)?;
+    d.set_item("F_A2", arr(py, tr.f_a2, &[n, 3])?)?;
+    d.set_item("F_A1", arr(py, tr.f_a1, &[n, 3])?)?;
+    d.set_item("lock_index", arr(py, tr.lock_index, &[n])?)?;
+    Ok(())
+}
+
+/// The steps' interpolants of one run, callable like scipy's `OdeSolution`: `sol(t)` is the
+/// state (2k,) at a time, or (2k, m) at m times.
+#[pyclass(frozen, module = "gimbal_rs._core")]
+pub(crate) struct DenseSolution {
+    sol: CoreDense,
+}
+
+#[pymethods]
+impl DenseSolution {
+    /// The state [q, qd] at `t`: (2k,) for a number, (2k, m) for m times.
+    fn __call__<'py>(&self, py: Python<'py>, t: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+        let d = self.sol.dim;
+        if let Ok(x) = t.extract::<f64>() {
+            let mut out = vec![0.0; d];
+            self.sol.eval_into(x, &mut out);
+            return Ok(out.into_pyarray(py).into_any());
+        }
+        let ts: PyReadonlyArray1<'py, f64> = t.extract().map_err(|_| {
+            to_pyerr(CoreError::invalid(
+                "sol(t)",
+                t.repr().map(|r| r.to_string()).unwrap_or_default(),
+                "give a number or a 1-D array of times",
+            ))
+        })?;
+        let ts = ts.as_slice()?;
+        crate::error::ensure_memory(
+            "the dense output's values",
+            ts.len(),
+            d * std::mem::size_of::<f64>(),
+            "evaluate fewer times at once",
+        )
+        .map_err(to_pyerr)?;
+        let m = ts.len();
+        let mut out = vec![0.0; d * m];
+        let mut col = vec![0.0; d];
+        for (j, &x) in ts.iter().enumerate() {
+            self.sol.eval_into(x, &mut col);
+            for (c, v) in col.iter().enumerate() {
+                out[c * m + j] = *v;
+            }
+        }
+        arr(py, out, &[d, m])
+    }
+
+    /// The step boundaries (n_segments + 1,), in the direction of integration.
+    #[getter]
+    fn ts<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, &self.sol.ts)
+    }
+
+    /// Number of steps.
+    #[getter]
+    fn n_segments(&self) -> usize {
+        self.sol.n_segments()
+    }
+
+    /// The method whose interpolant this is ("RK45" or "DOP853").
+    #[getter]
+    fn method(&self) -> &'static str {
+        self.sol.method.name()
+    }
+
+    /// First and last time covered.
+    #[getter]
+    fn t_min(&self) -> f64 {
+        self.sol.ts.iter().copied().fold(f64::INFINITY, f64::min)
+    }
+
+    #[getter]
+    fn t_max(&self) -> f64 {
+        self.sol
+            .ts
+            .iter()
+            .copied()
+            .fold(f64::NEG_INFINITY, f64::max)
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "DenseSolution({} steps of {}, t in [{}, {}])",
+            self.sol.n_segments(),
+            self.sol.method.name(),
+            self.sol.ts.first().copied().unwrap_or(f64::NAN),
+            self.sol.ts.last().copied().unwrap_or(f64::NAN)
+        )
+    }
+}
+
+/// One event as the Python layer gives it: `(kind, callable or None, index, value, max count
+/// (0: not terminal), direction)`.
+type EventSpec = (String, Option<Py<PyAny>>, usize, f64, usize, f64);
+
+/// A Python event function, called with the GIL taken; its exception is kept to re-raise.
+fn py_event(
+    func: Py<PyAny>,
+    raised: Arc<Mutex<Option<PyErr>>>,
+    i: usize,
+) -> crate::simulate::EventFn<'static> {
+    Box::new(move |t, y| {
+        Python::attach(|py| {
+            let call = || -> PyResult<f64> {
+                let out = func.bind(py).call1((t, PyArray1::from_slice(py, y)))?;
+                out.extract::<f64>().map_err(|_| {
+                    to_pyerr(CoreError::invalid(
+                        format!("events[{i}] return value"),
+                        out.repr().map(|r| r.to_string()).unwrap_or_default(),
+                        "an event function g(t, y) must return a real number",
+                    ))
+                })
+            };
+            call().map_err(|e| {
+                *raised.lock().expect("event error slot") = Some(e);
+                CoreError::Cancelled
+            })
+        })
+    })
+}
+
+/// One run; returns a dict of the states (t, q, qd, qdd), counters, events, impacts and the
+/// dense solution (see `gimbal_rs.simulate`); the derived outputs come from [`outputs`].
+#[pyfunction]
+#[pyo3(signature = (params, base, q0, qd0, t0, t1, *, t_eval=None, rtol=1e-6, atol=None,
+                    first_step=None, max_step=f64::INFINITY, max_steps=1_000_000, torques=None,
+                    method="RK45", dense_output=false, events=None, stops=None))]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn simulate<'py>(
+    py: Python<'py>,
+    params: PyReadonlyArray1<'py, f64>,
+    base: &Bound<'py, PyAny>,
+    q0: PyReadonlyArray1<'py, f64>,
+    qd0: PyReadonlyArray1<'py, f64>,
+    t0: f64,
+    t1: f64,
+    t_eval: Option<PyReadonlyArray1<'py, f64>>,
+    rtol: f64,
+    atol: Option<PyReadonlyArray1<'py, f64>>,
+    first_step: Option<f64>,
+    max_step: f64,
+    max_steps: usize,
+    torques: Option<&Bound<'py, PyAny>>,
+    method: &str,
+    dense_output: bool,
+    events: Option<Vec<EventSpec>>,
+    stops: Option<Vec<(usize, f64, f64, f64)>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let model = build_model(params.as_slice()?, base, torques)?;
+    let q0 = q0.as_slice()?.to_vec();
+    let qd0 = qd0.as_slice()?.to_vec();
+    let t_eval: Option<Vec<f64>> = match t_eval {
+        Some(a) => Some(copy_of("a copy of the times", a.as_slice()?)?),
+        None => None,
+    };
+    let atol = match atol {
+        Some(a) => a.as_slice()?.to_vec(),
+        None => vec![1e-9],
+    };
+    check_atol(&atol)?;
+    let opts = SolverOptions {
+        rtol,
+        atol,
+        first_step,
+        max_step,
+        max_steps,
+        method: Method::from_name(method).map_err(to_pyerr)?,
+    };
+    let stops: Vec<JointStop> = stops
+        .unwrap_or_default()
+        .into_iter()
+        .map(|(joint, lower, upper, restitution)| JointStop {
+            joint,
+            lower,
+            upper,
+            restitution,
+        })
+        .collect();
+    let specs = events.unwrap_or_default();
+    let n_events = specs.len();
+    let raised: Arc<Mutex<Option<PyErr>>> = Arc::new(Mutex::new(None));
+    let slot = raised.clone();
+    let out = detached_interruptible(py, move |cancel| {
+        let mut evs = Vec::with_capacity(specs.len());
+        for (i, (kind, func, index, value, count, direction)) in specs.into_iter().enumerate() {
+            let g = match (kind.as_str(), func) {
+                ("callable", Some(f)) => py_event(f, slot.clone(), i),
+                (k, _) => {
+                    let kind = match k {
+                        "coordinate" => EventKind::Coordinate { index, value },
+                        "rate" => EventKind::Rate { index, value },
+                        "lock_index" => EventKind::LockIndex { value },
+                        "camera_deviation" => EventKind::CameraDeviation { angle: value },
+                        "joint_stop" => EventKind::JointStop { stop: index },
+                        other => {
+                            return Err(CoreError::invalid(
+                                format!("events[{i}] kind"),
+                                other,
+                                "build events with gimbal_rs.events",
+                            ))
+                        }
+                    };
+                    kind.function(&model, &stops)?
+                }
+            };
+            evs.push(Event {
+                g,
+                terminal: (count > 0).then_some(count),
+                direction,
+            });
+        }
+        let run = RunOptions {
+            events: evs,
+            stops: stops.clone(),
+            dense_output,
+        };
+        integrate(
+            &model,
+            &q0,
+            &qd0,
+            (t0, t1),
+            t_eval.as_deref(),
+            &opts,
+            Some(cancel),
+            run,
+        )
+    });
+    if let Some(e) = raised.lock().expect("event error slot").take() {
+        return Err(e);
+    }
+    let tr = out?;
+    // The derived outputs are computed when first read: make sure now that they will fit, so
+    // that a run too large for them fails here, with the fix, and not at an attribute read.
+    crate::error::ensure_memory(
+        "the derived outputs at the output times",
+        tr.len(),
+        DERIVED_ROW_BYTES,
+        "pass fewer output times (t_eval), or a shorter t_span",
+    )
+    .map_err(to_pyerr)?;
+    let (n, k) = (tr.len(), tr.ncoords);
+    let d = PyDict::new(py);
+    let status = tr.status.clone().unwrap_or(crate::Status::Success);
+    d.set_item("status", status.code())?;
+    d.set_item("message", status.message())?;
+    d.set_item("t_failed", status.time())?;
+    d.set_item("nfev", tr.stats.nfev)?;
+    d.set_item("n_accepted", tr.stats.n_accepted)?;
+    d.set_item("n_rejected", tr.stats.n_rejected)?;
+    d.set_item("t_final", tr.t_final)?;
+    let mut t_events = Vec::with_capacity(n_events);
+    let mut y_events = Vec::with_capacity(n_events);
+    for (te, ye) in tr.t_events.into_iter().zip(tr.y_events) {
+        let m = te.len();
+        t_events.push(arr(py, te, &[m])?);
+        y_events.push(arr(py, ye, &[m, 2 * k])?);
+    }
+    d.set_item("t_events", t_events)?;
+    d.set_item("y_events", y_events)?;
+    let impacts: Vec<(f64, usize, f64, f64, f64, f64)> = tr
+        .impacts
+        .iter()
+        .map(|i| {
+            (
+                i.t,
+                i.joint,
+                i.limit,
+                i.rate_before,
+                i.rate_after,
+                i.energy_lost,
+            )
+        })
+        .collect();
+    d.set_item("impacts", impacts)?;
+    match tr.dense {
+        Some(sol) => d.set_item("sol", Py::new(py, DenseSolution { sol })?)?,
+        None => d.set_item("sol", py.None())?,
+    }
+    d.set_item("t", arr(py, tr.t, &[n])?)?;
+    d.set_item("q", arr(py, tr.q, &[n, k])?)?;
+    d.set_item("qd", arr(py, tr.qd, &[n, k])?)?;
+    d.set_item("qdd", arr(py, tr.qdd, &[n, k])?)?;
+    Ok(d)
+}
+
+/// The derived outputs of docs/MODEL.md at states `(t, q, qd)`, (n,), (n, k), (n, k), with the
+/// accelerations `qdd` when known (else computed): a dict of numpy arrays, in one call.
+#[pyfunction]
+#[pyo3(signature = (params, base, t, q, qd, qdd=None, torques=None))]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn outputs<'py>(
+    py: Python<'py>,
+    params: PyReadonlyArray1<'py, f64>,
+    base: &Bound<'py, PyAny>,
+    t: PyReadonlyArray1<'py, f64>,
+    q: PyReadonlyArray1<'py, f64>,
+    qd: PyReadonlyArray1<'py, f64>,
+    qdd: Option<PyReadonlyArray1<'py, f64>>,
+    torques: Option<&Bound<'py, PyAny>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let model = build_model(params.as_slice()?, base, torques)?;
+    let (t, q, qd) = (
+        copy_of("a copy of the states", t.as_slice()?)?,
+        copy_of("a copy of the states", q.as_slice()?)?,
+        copy_of("a copy of the states", qd.as_slice()?)?,
+    );
+    let qdd = match qdd {
+        Some(a) => Some(copy_of("a copy of the accelerations", a.as_slice()?)?),
+        None => None,
+    };
+    let tr = super::detached(py, move || match qdd {
+        Some(qdd) => {
+            let k = model.ncoords();
+            if q.len() != t.len() * k || qd.len() != q.len() || qdd.len() != q.len() {
+                return Err(CoreError::invalid(
+                    "states",
+                    format!(
+                        "{} times, {} q, {} qd, {} qdd values",
+                        t.len(),
+                        q.len(),
+                        qd.len(),
+                        qdd.len()
+                    ),
+                    format!("give {k} values of each per time"),
+                ));
+            }
+            let mut tr = Trajectory {
+                ncoords: k,
+                t,
+                q,
+                qd,
+                qdd,
+                ..Default::default()
+            };
+            tr.derive(&model)?;
+            Ok(tr)
+        }
+        None => outputs_table(&model, &t, &q, &qd),
+    })?;
+    let d = PyDict::new(py);
+    let (n, k) = (tr.len(), tr.ncoords);
+    d.set_item(
+        "qdd",
+        arr(py, copy_of("the accelerations", &tr.qdd)?, &[n, k])?,
+    )?;
+    derived_into(py, tr, &d)?;
+    Ok(d)
+}
+
+pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<DenseSolution>()?;
+    m.add_function(wrap_pyfunction!(simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(outputs, m)?)?;
+    Ok(())
+}
