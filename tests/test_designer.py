@@ -357,3 +357,14 @@ def test_tracking_an_overhead_pass_with_rho_turned_to_the_track() -> None:
     # An azimuth-elevation mount holding phi at 90 deg meets the keyhole overhead.
     az_el = D.pointing_index(h.q, joints=(True, False, True))
     assert np.min(az_el) < 0.05
+
+
+def test_a_held_orientation_at_lock_is_refused_when_the_file_is_loaded() -> None:
+    from gimbal_rs import scenario
+
+    text = (
+        'name = "d"\n[time]\nt_end = 0.1\nn_out = 3\n'
+        "[[designer.hold]]\nlabel = 'upright and level'\n"
+    )
+    with pytest.raises(scenario.ScenarioError, match="upright and level.*gimbal lock"):
+        scenario.loads(text)

@@ -134,6 +134,23 @@ def _handle(base_pose: object, t: FloatArray, params: GimbalParams | None = None
     return r
 
 
+def _samples(targets: FloatArray, t: ArrayLike, base_pose: object) -> tuple[FloatArray, FloatArray]:
+    """Targets and handle orientations broadcast to one common number of samples: one target
+    held over many times or handle orientations, or one handle for many targets."""
+    n = targets.shape[0]
+    nt = int(np.size(t)) if np.ndim(t) else 1
+    nh = 1
+    if not (base_pose is None or isinstance(base_pose, Base)):
+        nh = _mats("base_pose", base_pose)[0].shape[0]
+    m = max(n, nt, nh)
+    for what, k in (("targets", n), ("times t", nt), ("handle orientations", nh)):
+        if k not in (1, m):
+            raise InvalidParameterError(f"{k} {what} for {m} samples: give one, or one per sample")
+    if n == 1 and m > 1:
+        targets = np.broadcast_to(targets, (m, *targets.shape[1:]))
+    return targets, _handle(base_pose, _times(t, m) if nt == m else _times(t, 1).repeat(m))
+
+
 def _branch(branch: object) -> float:
     if branch in (1, -1) and not isinstance(branch, bool):
         return float(branch)  # type: ignore[arg-type]
@@ -304,7 +321,8 @@ def camera_angles(
     ----------
     R_C : (3, 3) or (n, 3, 3) camera orientations (inertial; columns x_C, y_C, z_C).
     base_pose : the handle: None (level, at rest), a Base (its orientation at ``t``), or
-        orientations R_H (3, 3) / (n, 3, 3).
+        orientations R_H (3, 3) / (n, 3, 3). One target, one time or one handle orientation is
+        used for every sample (one orientation held over a moving handle's times, say).
     t : time(s) at which a Base's pose is taken.
     branch : +1 starts on the branch with sin phi >= 0, -1 on the other; ``near`` (3 angles)
         instead starts nearest those angles.
@@ -318,10 +336,10 @@ def camera_angles(
         lock with ``at_lock="raise"``, wrong shapes.
     """
     rc, one = _mats("R_C", R_C)
-    n = rc.shape[0]
     if at_lock not in ("flag", "raise"):
         raise InvalidParameterError(f"at_lock = {at_lock!r}: expected 'flag' or 'raise'")
-    rh = _handle(base_pose, _times(t, n))
+    rc, rh = _samples(rc, t, base_pose)
+    one = one and rc.shape[0] == 1
     out = _core.camera_angles(
         _flat(rc), _flat(rh), branch=_branch(branch), near=_near(near), at_lock=at_lock,
         lock_tol=_tol(lock_tol),
@@ -361,12 +379,12 @@ def pointing_angles(
         track azimuth across which the handle's axis lies), bad rotations or shapes.
     """
     da, one = _rows("d", d, 3)
-    n = da.shape[0]
     if strategy not in STRATEGIES:
         raise InvalidParameterError(
             f"strategy = {strategy!r}: expected one of {', '.join(map(repr, STRATEGIES))}"
         )
-    rh = _handle(base_pose, _times(t, n))
+    da, rh = _samples(da, t, base_pose)
+    one = one and da.shape[0] == 1
     out = _core.pointing_angles(
         _flat(da), _flat(rh), strategy, rho=_time("rho", rho), azimuth=_time("azimuth", azimuth),
         branch=_branch(branch), near=_near(near), lock_tol=_tol(lock_tol),
@@ -391,11 +409,11 @@ def pointing_index(
     orientation lock). Compare the lock index ``|sin phi|``, which measures the full orientation.
     """
     qa, one = _rows("q", q, 3)
-    n = qa.shape[0]
     js = [bool(j) for j in joints]
     if len(js) != 3:
         raise InvalidParameterError(f"joints = {joints!r}: expected 3 booleans (rho, phi, psi)")
-    rh = _handle(base_pose, _times(t, n))
+    qa, rh = _samples(qa, t, base_pose)
+    one = one and qa.shape[0] == 1
     out = _core.pointing_index(_flat(qa), _flat(rh), js)
     idx = out["pointing_index"]
     return idx[0] if one else idx  # type: ignore[no-any-return]

@@ -487,7 +487,26 @@ class _Loader(Validator):
                 "holding needs the hand's motion (a fixed or prescribed base); a force-driven "
                 "base's motion depends on the torques themselves",
             )
+        self.reachable(holds, variants)
         return DesignerSpec(hmap, tuple(holds), modes, n_out)
+
+    def reachable(self, holds: list[HoldSpec], variants: list[Variant]) -> None:
+        """Refuse, at load time, a held orientation that meets gimbal lock on some variant's
+        handle at some output time (no finite joint rates hold it there)."""
+        from .. import designer as D
+
+        for i, h in enumerate(holds):
+            if h.orientation is None:
+                continue
+            target = D.camera_orientation(*h.orientation)
+            for v in variants:
+                try:
+                    D.camera_angles(target, v.base, t=v.t_eval, at_lock="raise")
+                except InvalidParameterError as e:
+                    raise self.error(
+                        f"designer.hold[{i}] ({h.label!r})",
+                        f"cannot be held on variant {v.label!r}'s handle: {e}",
+                    ) from None
 
     def holding_map(self, key: str, v: object) -> MapSpec:
         t = self.table(key, v)
