@@ -17,7 +17,30 @@ pub const MAX_INERTIA: f64 = 1e12;
 /// Largest accepted joint damping (N m s/rad).
 pub const MAX_DAMPING: f64 = 1e12;
 
-/// Number of floats in the flat parameter layout shared with Python (`PARAM_LAYOUT`).
+/// The flat parameter layout shared with Python, field by field: docs/MODEL.md's name, the
+/// offset of its first float, and its shape (scalars `[]`, vectors `[3]`, tensors `[3, 3]` row
+/// by row). Python's `PARAM_LAYOUT` and Monte Carlo parameter names derive from it.
+pub const PARAM_LAYOUT: [(&str, usize, &[usize]); 17] = [
+    ("m1", 0, &[]),
+    ("m2", 1, &[]),
+    ("m3", 2, &[]),
+    ("mc", 3, &[]),
+    ("L1a", 4, &[]),
+    ("L1b", 5, &[]),
+    ("L2a", 6, &[]),
+    ("L2b", 7, &[]),
+    ("Lcam", 8, &[]),
+    ("Hcam", 9, &[]),
+    ("g", 10, &[]),
+    ("h0", 11, &[]),
+    ("camera_offset", 12, &[3]),
+    ("I2", 15, &[3, 3]),
+    ("I3", 24, &[3, 3]),
+    ("Ic", 33, &[3, 3]),
+    ("damping", 42, &[3]),
+];
+
+/// Number of floats in the flat parameter layout ([`PARAM_LAYOUT`]).
 pub const PARAM_LEN: usize = 12 + 3 + 27 + 3;
 
 /// The gimbal's parameters, SI units. Inertia tensors are about each body's own centre of mass,
@@ -350,6 +373,42 @@ fn fmt_mat(m: &Matrix3<f64>) -> String {
 #[allow(clippy::field_reassign_with_default)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_layout_tiles_the_flat_array_and_names_the_scalars() {
+        let mut next = 0;
+        for (name, offset, shape) in PARAM_LAYOUT {
+            assert_eq!(offset, next, "{name}");
+            next += shape.iter().product::<usize>();
+        }
+        assert_eq!(next, PARAM_LEN);
+        let names: Vec<&str> = Params::default()
+            .named_scalars()
+            .iter()
+            .map(|(n, _)| *n)
+            .collect();
+        let scalars: Vec<&str> = PARAM_LAYOUT[..12].iter().map(|f| f.0).collect();
+        assert_eq!(names, scalars);
+        // Each field's floats are where to_vec (and from_slice, its inverse) puts them.
+        let mut p = Params::balanced();
+        p.damping = Vector3::new(0.1, 0.2, 0.3);
+        p.ic[(0, 1)] = 1e-5;
+        p.ic[(1, 0)] = 1e-5;
+        let v = p.to_vec();
+        let field = |name: &str| {
+            let (_, o, shape) = PARAM_LAYOUT.iter().find(|f| f.0 == name).unwrap();
+            v[*o..o + shape.iter().product::<usize>()].to_vec()
+        };
+        for (name, x) in p.named_scalars() {
+            assert_eq!(field(name), [x]);
+        }
+        assert_eq!(field("camera_offset"), p.camera_offset.as_slice());
+        for (name, m) in [("I2", &p.i2), ("I3", &p.i3), ("Ic", &p.ic)] {
+            assert_eq!(field(name), m.transpose().as_slice(), "{name}, row by row");
+        }
+        assert_eq!(field("damping"), p.damping.as_slice());
+        assert_eq!(Params::from_slice(&v).unwrap(), p);
+    }
 
     #[test]
     fn defaults_are_valid_and_round_trip() {

@@ -1,6 +1,6 @@
 # Type stubs of the compiled core (src/python/), checked by mypy.stubtest.
 from collections.abc import Callable
-from typing import Any
+from typing import Any, TypedDict
 
 import numpy as np
 from numpy.typing import NDArray
@@ -19,6 +19,13 @@ __all__ = [
     "equilibrium",
     "MC_STAT_NAMES",
     "MC_TRAJECTORY_NAMES",
+    # H9b: the single-sourced Monte Carlo boundary (src/python/montecarlo.rs, src/python/mod.rs)
+    "PARAM_LAYOUT",
+    "BASE_CHANNELS",
+    "MC_STATUS",
+    "mc_validate",
+    "mc_check_dist",
+    "mc_default_components",
     # H10: runs (src/python/run.rs)
     "DenseSolution",
     "outputs",
@@ -80,7 +87,7 @@ def mc_study(
     *,
     threads: int | None = None,
     progress: Callable[[int, int], object] | None = None,
-) -> dict[str, Any]: ...
+) -> _McResult: ...
 def mc_batch(
     params: NDArray[np.float64],
     base: _BaseSpec,
@@ -90,10 +97,10 @@ def mc_batch(
     *,
     threads: int | None = None,
     progress: Callable[[int, int], object] | None = None,
-) -> dict[str, Any]: ...
+) -> _McResult: ...
 def equilibrium(
     params: NDArray[np.float64], base: _BaseSpec, guess: list[float], t: float = 0.0
-) -> dict[str, Any]: ...
+) -> _Equilibrium: ...
 
 # --- H14: the designer (src/python/designer.rs) ---------------------------------------------
 DESIGNER_LOCK_TOL: float
@@ -171,3 +178,46 @@ def outputs(
     qdd: NDArray[np.float64] | None = None,
     torques: list[Any] | None = None,
 ) -> dict[str, Any]: ...
+
+# --- H9b: the Monte Carlo boundary (src/python/montecarlo.rs) ------------------------------
+PARAM_LAYOUT: list[tuple[str, int, list[int]]]
+BASE_CHANNELS: list[str]
+MC_STATUS: dict[str, int]
+
+class _McResult(TypedDict):
+    index: NDArray[np.int64]
+    status: NDArray[np.int32]
+    message: list[str]
+    t_final: NDArray[np.float64]
+    nfev: NDArray[np.int64]
+    n_accepted: NDArray[np.int64]
+    n_rejected: NDArray[np.int64]
+    stats: NDArray[np.float64]
+    stat_names: list[str]
+    q0: NDArray[np.float64]
+    qd0: NDArray[np.float64]
+    drawn: NDArray[np.float64]
+    trajectory: NDArray[np.float64] | None
+    trajectory_names: list[str]
+    interrupted: bool
+
+class _Equilibrium(TypedDict):
+    q: NDArray[np.float64]
+    gradient: float
+    curvatures: NDArray[np.float64]
+    iterations: int
+
+class _DefaultComponent(TypedDict, total=False):
+    name: str
+    channels: list[str]
+    amplitude: tuple[str, list[float]]
+    kind: str
+    band: tuple[float, float]
+    terms: int
+    fundamental: tuple[str, list[float]]
+    harmonics: list[tuple[float, float]]
+    quantity: str
+
+def mc_validate(spec: dict[str, Any]) -> None: ...
+def mc_check_dist(what: str, kind: str, nums: list[float]) -> None: ...
+def mc_default_components() -> list[_DefaultComponent]: ...

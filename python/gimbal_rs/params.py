@@ -10,15 +10,16 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import _core
 from .errors import InvalidParameterError
 
 __all__ = ["GimbalParams", "box_inertia", "cylinder_inertia", "PARAM_LAYOUT"]
 
-# The order in which parameters cross into Rust (`_core`); keep in step with src/params.rs.
-PARAM_LAYOUT = (
-    "m1", "m2", "m3", "mc", "L1a", "L1b", "L2a", "L2b", "Lcam", "Hcam", "g", "h0",
-    "camera_offset[3]", "I2[9]", "I3[9]", "Ic[9]", "damping[3]",
-)  # fmt: skip
+# The order in which parameters cross into Rust: the core's layout (src/params.rs), with each
+# array's float count, e.g. "camera_offset[3]".
+PARAM_LAYOUT = tuple(
+    name + (f"[{math.prod(shape)}]" if shape else "") for name, _, shape in _core.PARAM_LAYOUT
+)
 
 _AXES = {"x": 0, "y": 1, "z": 2}
 
@@ -133,8 +134,6 @@ class GimbalParams:
         object.__setattr__(self, "damping", _as_array("damping", self.damping, (3,)))
         # Full physical validation (signs, positive semi-definiteness, triangle inequality)
         # lives in the Rust core so that every entry point shares it.
-        from . import _core
-
         flat = self._flatten()
         flat.setflags(write=False)
         _core.validate_params(flat)
@@ -214,16 +213,8 @@ class GimbalParams:
 
     def _flatten(self) -> NDArray[np.float64]:
         return np.concatenate(
-            [
-                [self.m1, self.m2, self.m3, self.mc, self.L1a, self.L1b, self.L2a, self.L2b,
-                 self.Lcam, self.Hcam, self.g, self.h0],
-                np.asarray(self.camera_offset).ravel(),
-                np.asarray(self.I2).ravel(),
-                np.asarray(self.I3).ravel(),
-                np.asarray(self.Ic).ravel(),
-                np.asarray(self.damping).ravel(),
-            ]
-        ).astype(np.float64)  # fmt: skip
+            [np.ravel(getattr(self, name)) for name, _, _ in _core.PARAM_LAYOUT]
+        ).astype(np.float64)
 
     def to_dict(self) -> dict[str, object]:
         """Plain-Python fields (lists for arrays), e.g. for TOML/JSON output."""

@@ -41,7 +41,18 @@ pub mod code {
     pub const NOT_RUN: i32 = -3;
     /// A bug: the core panicked on this sample.
     pub const INTERNAL_ERROR: i32 = -4;
+    /// Every code by the name Python gives it (`gimbal_rs.montecarlo.STATUS`).
+    pub const NAMES: [(&str, i32); 5] = [
+        ("success", SUCCESS),
+        ("integration_failed", INTEGRATION_FAILED),
+        ("model_error", MODEL_ERROR),
+        ("not_run", NOT_RUN),
+        ("internal_error", INTERNAL_ERROR),
+    ];
 }
+
+/// The message of a sample a cancel kept from starting.
+pub const NOT_RUN_MESSAGE: &str = "not run: the batch was cancelled";
 
 /// Where statistics are taken.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

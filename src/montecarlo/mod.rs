@@ -23,10 +23,14 @@ mod scheduler;
 mod statistics;
 mod study;
 
-pub use batch::{code, Job, SampleInput, SampleResult, StatsAt, NTRAJ, TRAJ_NAMES};
+pub use batch::{
+    code, Job, SampleInput, SampleResult, StatsAt, NOT_RUN_MESSAGE, NTRAJ, TRAJ_NAMES,
+};
 pub use hand::default_components;
+pub(crate) use scheduler::run_started;
 pub use scheduler::{run_indexed, run_samples, Control};
 pub use statistics::{JITTER_TAU, NSTAT, STAT_NAMES};
+pub(crate) use study::run_study_started;
 pub use study::{run_study, Initial, Study, Varied};
 
 #[cfg(test)]
@@ -318,5 +322,45 @@ mod tests {
         let st = study(Params::balanced());
         let e = run_study(&st, 1, 0..2, &j, Control::default()).unwrap_err();
         assert!(e.to_string().contains("RK45"), "{e}");
+    }
+
+    #[test]
+    fn a_cancelled_batch_makes_no_rows_for_samples_it_never_started() {
+        let st = study(Params::balanced());
+        let j = job(false, StatsAt::Steps);
+        let (cancel, progress) = (AtomicBool::new(true), AtomicUsize::new(0));
+        let ctl = Control {
+            threads: Some(1),
+            cancel: Some(&cancel),
+            progress: Some(&progress),
+            scalar: false,
+        };
+        let n = 100_000;
+        let started = run_started(0..n, |i| st.sample(1, i), &j, ctl).unwrap();
+        assert!(started.is_empty(), "{} rows", started.len());
+        assert_eq!(progress.load(Ordering::Relaxed), n);
+        // The public runner fills them in as not run.
+        let all = run_indexed(0..3, |i| st.sample(1, i), &j, ctl).unwrap();
+        assert!(all.iter().enumerate().all(|(i, r)| r.index == i
+            && r.status == code::NOT_RUN
+            && r.message == NOT_RUN_MESSAGE));
+    }
+
+    #[test]
+    fn a_panic_on_one_sample_is_an_internal_error_of_that_sample() {
+        let st = study(Params::balanced());
+        let j = job(false, StatsAt::Steps);
+        let build = |i: usize| {
+            assert!(i != 5, "a bug on sample 5");
+            st.sample(1, i)
+        };
+        let r = run_indexed(0..3, build, &j, Control::default()).unwrap();
+        assert!(r.iter().all(|r| r.status == 0));
+        let r = run_indexed(0..16, build, &j, Control::default()).unwrap();
+        assert_eq!(r.len(), 16);
+        assert!(r
+            .iter()
+            .any(|r| r.status == code::INTERNAL_ERROR && r.message.contains("a bug on sample 5")));
+        assert!(r[5].status == code::INTERNAL_ERROR);
     }
 }

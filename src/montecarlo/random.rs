@@ -97,6 +97,24 @@ pub enum Dist {
 const TRUNC_NORMAL_TRIES: usize = 64;
 
 impl Dist {
+    /// The `(kind, numbers)` spec shared with Python (the inverse of [`Dist::from_spec`]).
+    pub fn spec(&self) -> (&'static str, Vec<f64>) {
+        match self {
+            Dist::Fixed(v) => ("fixed", vec![*v]),
+            Dist::Uniform { low, high } => ("uniform", vec![*low, *high]),
+            Dist::Normal { mean, sd } => ("normal", vec![*mean, *sd]),
+            Dist::TruncNormal {
+                mean,
+                sd,
+                low,
+                high,
+            } => ("truncnormal", vec![*mean, *sd, *low, *high]),
+            Dist::LogNormal { mu, sigma } => ("lognormal", vec![*mu, *sigma]),
+            Dist::Triangular { low, mode, high } => ("triangular", vec![*low, *mode, *high]),
+            Dist::Choice(v) => ("choice", v.clone()),
+        }
+    }
+
     /// From the `(kind, numbers)` spec shared with Python; `what` names it in errors.
     pub fn from_spec(what: &str, kind: &str, v: &[f64]) -> Result<Self> {
         let need = |n: usize, names: &str| -> Result<()> {
@@ -325,6 +343,37 @@ fn trunc_std_normal(s: &mut Stream, a: f64, b: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_spec_reads_back_as_the_same_distribution() {
+        for d in [
+            Dist::Fixed(0.5),
+            Dist::Uniform {
+                low: -1.0,
+                high: 2.0,
+            },
+            Dist::Normal { mean: 1.0, sd: 0.1 },
+            Dist::TruncNormal {
+                mean: 0.0,
+                sd: 1.0,
+                low: f64::NEG_INFINITY,
+                high: 0.5,
+            },
+            Dist::LogNormal {
+                mu: -2.0,
+                sigma: 0.3,
+            },
+            Dist::Triangular {
+                low: 0.0,
+                mode: 0.1,
+                high: 0.4,
+            },
+            Dist::Choice(vec![0.0, 0.03]),
+        ] {
+            let (kind, nums) = d.spec();
+            assert_eq!(Dist::from_spec("d", kind, &nums).unwrap(), d);
+        }
+    }
 
     fn moments(d: &Dist, n: usize) -> (f64, f64, f64, f64) {
         let mut s = Stream::new(1, 2, 3);

@@ -1,7 +1,7 @@
 //! The scheduler: a batch's samples, in chunks, over the SIMD lanes of rayon's threads, with the
 //! thread count, cancel flag and progress counter of [`Control`].
 
-use super::batch::{Job, SampleInput, SampleResult};
+use super::batch::{code, Job, SampleInput, SampleResult, NOT_RUN_MESSAGE};
 use super::lanes::{self, simd};
 use crate::error::{CoreError, Result};
 use rayon::prelude::*;
@@ -24,6 +24,40 @@ pub struct Control<'a> {
 /// or to integrate is recorded with its status and message; the others go on. After a cancel,
 /// the remaining samples come back as `code::NOT_RUN`.
 pub fn run_indexed<B>(
+    indices: std::ops::Range<usize>,
+    build: B,
+    job: &Job,
+    ctl: Control<'_>,
+) -> Result<Vec<SampleResult>>
+where
+    B: Fn(usize) -> Result<SampleInput> + Sync,
+{
+    let started = run_started(indices.clone(), build, job, ctl)?;
+    Ok(with_not_run(indices, started))
+}
+
+/// `started` (in index order) with a `code::NOT_RUN` row for every index of `indices` it
+/// lacks.
+pub(crate) fn with_not_run(
+    indices: std::ops::Range<usize>,
+    started: Vec<SampleResult>,
+) -> Vec<SampleResult> {
+    if started.len() == indices.len() {
+        return started;
+    }
+    let mut got = started.into_iter().peekable();
+    indices
+        .map(|i| match got.next_if(|r| r.index == i) {
+            Some(r) => r,
+            None => SampleResult::empty(i, code::NOT_RUN, NOT_RUN_MESSAGE.into()),
+        })
+        .collect()
+}
+
+/// [`run_indexed`] without rows for the samples a cancel kept from starting: the results of
+/// the samples that started, in index order. A cancel then costs the same whatever the size
+/// of the batch.
+pub(crate) fn run_started<B>(
     indices: std::ops::Range<usize>,
     build: B,
     job: &Job,

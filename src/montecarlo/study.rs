@@ -4,7 +4,7 @@
 use super::batch::{Job, SampleInput, SampleResult};
 use super::disturbance::Disturbance;
 use super::random::{self, Dist, Stream};
-use super::scheduler::{run_indexed, Control};
+use super::scheduler::{run_started, with_not_run, Control};
 use crate::base::BaseMode;
 use crate::equilibrium;
 use crate::error::{CoreError, Result};
@@ -117,6 +117,19 @@ pub fn run_study(
     job: &Job,
     ctl: Control<'_>,
 ) -> Result<Vec<SampleResult>> {
+    let started = run_study_started(study, seed, indices.clone(), job, ctl)?;
+    Ok(with_not_run(indices, started))
+}
+
+/// [`run_study`] without rows for the samples a cancel kept from starting (see
+/// [`run_started`]).
+pub(crate) fn run_study_started(
+    study: &Study,
+    seed: u64,
+    indices: std::ops::Range<usize>,
+    job: &Job,
+    ctl: Control<'_>,
+) -> Result<Vec<SampleResult>> {
     study.validate()?;
-    run_indexed(indices, |i| study.sample(seed, i), job, ctl)
+    run_started(indices, |i| study.sample(seed, i), job, ctl)
 }

@@ -67,13 +67,25 @@ pub(crate) fn panic_error(py: Python<'_>, panic: &(dyn std::any::Any + Send)) ->
         .map(|s| s.to_string())
         .or_else(|| panic.downcast_ref::<String>().cloned())
         .unwrap_or_else(|| "unknown".into());
+    gimbal_error(
+        py,
+        format!("internal error in the Rust core ({what}); please report it with the inputs"),
+    )
+}
+
+/// The Python `GimbalError` with `message` (a bug of the core, see [`panic_error`]).
+pub(crate) fn gimbal_error(py: Python<'_>, message: String) -> PyErr {
     let build = || -> PyResult<PyErr> {
         let cls = py.import("gimbal_rs.errors")?.getattr("GimbalError")?;
-        Ok(PyErr::from_value(cls.call1((format!(
-            "internal error in the Rust core ({what}); please report it with the inputs"
-        ),))?))
+        Ok(PyErr::from_value(cls.call1((message,))?))
     };
     build().unwrap_or_else(|e| e)
+}
+
+/// Run a binding's body with the GIL held (converting arguments, building results): a panic
+/// there becomes the GimbalError of [`panic_error`] too, never a PanicException.
+pub(crate) fn guarded<T>(py: Python<'_>, f: impl FnOnce() -> PyResult<T>) -> PyResult<T> {
+    catch_unwind(AssertUnwindSafe(f)).unwrap_or_else(|panic| Err(panic_error(py, &*panic)))
 }
 
 /// Checks for Ctrl-C from inside a run whose GIL is released, on the calling thread: every
@@ -349,6 +361,8 @@ fn lane_isa() -> &'static str {
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("PARAM_LEN", crate::params::PARAM_LEN)?;
+    m.add("PARAM_LAYOUT", crate::params::PARAM_LAYOUT.map(|(n, o, s)| (n, o, s.to_vec())))?;
+    m.add("BASE_CHANNELS", crate::base::CHANNEL_NAMES.to_vec())?;
     m.add("PROFILE_MAX_DEPTH", crate::profile::MAX_DEPTH)?;
     m.add_function(wrap_pyfunction!(validate_params, m)?)?;
     m.add_function(wrap_pyfunction!(lane_isa, m)?)?;

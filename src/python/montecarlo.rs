@@ -2,15 +2,18 @@
 //! released while samples run on a rayon pool, Ctrl-C and progress polled from the calling
 //! thread every few tens of milliseconds, results as numpy arrays.
 
-use super::{build_model, check_atol, extract_profile, panic_error, to_pyerr};
+use super::{
+    build_model, check_atol, extract_profile, gimbal_error, guarded, panic_error, to_pyerr,
+};
+use crate::base::CHANNEL_NAMES;
 use crate::dopri5::SolverOptions;
+use crate::equilibrium::equilibrium as find_equilibrium;
 use crate::error::CoreError;
 use crate::montecarlo::disturbance::{Component, Disturbance, Freq, Quantity};
-use crate::equilibrium::equilibrium as find_equilibrium;
-use crate::montecarlo::random::Dist;
+use crate::montecarlo::random::{key_of, Dist};
 use crate::montecarlo::{
-    run_indexed, run_study, Control, Initial, Job, SampleInput, SampleResult, StatsAt, Study,
-    Varied, NSTAT, NTRAJ, STAT_NAMES, TRAJ_NAMES,
+    code, default_components, run_started, run_study_started, Control, Initial, Job, SampleInput,
+    SampleResult, StatsAt, Study, Varied, NOT_RUN_MESSAGE, NSTAT, NTRAJ, STAT_NAMES, TRAJ_NAMES,
 };
 use crate::params::Params;
 use crate::profile::Profile;
@@ -18,7 +21,7 @@ use crate::Model;
 use numpy::{IntoPyArray, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::PyKeyboardInterrupt;
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyDict, PyList, PyString};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::Duration;
@@ -186,7 +189,9 @@ fn component(obj: &Bound<'_, PyAny>) -> PyResult<Component> {
         }
     };
     Ok(Component {
-        key: item(d, "key")?.extract()?,
+        // Each component's stream follows from its name, so a component keeps its draws when
+        // others are added or removed.
+        key: key_of(&format!("disturbance.{name}")),
         channels: item(d, "channels")?.extract()?,
         freq,
         amplitude: dist(&what("amplitude"), &item(d, "amplitude")?)?,
@@ -199,11 +204,12 @@ fn study(d: &Bound<'_, PyDict>) -> PyResult<Study> {
     let params: Vec<f64> = item(d, "params")?.extract()?;
     let mut vary = vec![];
     for v in item(d, "vary")?.try_iter()? {
-        let (index, key, name, spec): (usize, u64, String, Bound<'_, PyAny>) = v?.extract()?;
+        // (index in the layout, the name the user gave, law): the stream follows the name.
+        let (index, name, spec): (usize, String, Bound<'_, PyAny>) = v?.extract()?;
         vary.push(Varied {
             index,
-            key,
-            dist: dist(&name, &spec)?,
+            key: key_of(&format!("params.{name}")),
+            dist: dist(&format!("vary.{name}"), &spec)?,
         });
     }
     let components = item(d, "components")?
@@ -327,6 +333,14 @@ where
         Ok(Ok(Err(e))) => return Err(to_pyerr(e)),
         Ok(Err(panic)) | Err(panic) => return Err(panic_error(py, &*panic)),
     };
+    // A sample the core panicked on is a bug, raised as one (the lanes caught it so that the
+    // other threads' samples could finish and the process survive).
+    if let Some(r) = results.iter().find(|r| r.status == code::INTERNAL_ERROR) {
+        return Err(gimbal_error(
+            py,
+            format!("sample {}: {}", r.index, r.message),
+        ));
+    }
     fail_non_finite(&mut results);
     let error = match error {
         None => report(py, done.load(Ordering::Relaxed)).err(),
@@ -359,64 +373,91 @@ fn with_threads<'a>(ctl: Control<'a>, threads: Option<usize>, scalar: bool) -> C
     }
 }
 
+/// The batch's table for samples `indices`: `res` holds the samples that started, in index
+/// order; the others (kept from starting by a cancel) are filled in as not run, in bulk, so
+/// that an interrupted batch returns as fast whatever its size.
 fn results_dict<'py>(
     py: Python<'py>,
     res: Vec<SampleResult>,
+    indices: std::ops::Range<usize>,
     ndrawn: usize,
     nt: usize,
     record: bool,
     interrupted: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let n = res.len();
+    let n = indices.len();
+    let mut got = res.iter().peekable();
+    let rows: Vec<Option<&SampleResult>> = indices
+        .clone()
+        .map(|i| got.next_if(|r| r.index == i))
+        .collect();
     let d = PyDict::new(py);
-    let col = |f: &dyn Fn(&SampleResult) -> f64| -> Vec<f64> { res.iter().map(f).collect() };
+    let col = |f: &dyn Fn(&SampleResult) -> f64, none: f64| -> Vec<f64> {
+        rows.iter().map(|r| r.map_or(none, f)).collect()
+    };
+    let ints = |f: &dyn Fn(&SampleResult) -> i64, none: i64| -> Vec<i64> {
+        rows.iter().map(|r| r.map_or(none, f)).collect()
+    };
     d.set_item(
         "index",
-        res.iter()
-            .map(|r| r.index as i64)
+        indices
+            .map(|i| i as i64)
             .collect::<Vec<_>>()
             .into_pyarray(py),
     )?;
+    let status: Vec<i32> = rows
+        .iter()
+        .map(|r| r.map_or(code::NOT_RUN, |r| r.status))
+        .collect();
+    d.set_item("status", status.into_pyarray(py))?;
+    let not_run = PyString::new(py, NOT_RUN_MESSAGE);
+    let messages = rows.iter().map(|r| match r {
+        Some(r) => PyString::new(py, &r.message),
+        None => not_run.clone(),
+    });
+    d.set_item("message", PyList::new(py, messages)?)?;
+    d.set_item("t_final", col(&|r| r.t_final, f64::NAN).into_pyarray(py))?;
+    d.set_item("nfev", ints(&|r| r.solver.nfev as i64, 0).into_pyarray(py))?;
     d.set_item(
-        "status",
-        res.iter()
-            .map(|r| r.status)
-            .collect::<Vec<_>>()
-            .into_pyarray(py),
+        "n_accepted",
+        ints(&|r| r.solver.n_accepted as i64, 0).into_pyarray(py),
     )?;
     d.set_item(
-        "message",
-        res.iter().map(|r| r.message.clone()).collect::<Vec<_>>(),
+        "n_rejected",
+        ints(&|r| r.solver.n_rejected as i64, 0).into_pyarray(py),
     )?;
-    d.set_item("t_final", col(&|r| r.t_final).into_pyarray(py))?;
-    for (name, f) in [
-        (
-            "nfev",
-            (|r: &SampleResult| r.solver.nfev) as fn(&SampleResult) -> usize,
-        ),
-        ("n_accepted", |r| r.solver.n_accepted),
-        ("n_rejected", |r| r.solver.n_rejected),
-    ] {
-        d.set_item(
-            name,
-            res.iter()
-                .map(|r| f(r) as i64)
-                .collect::<Vec<_>>()
-                .into_pyarray(py),
-        )?;
-    }
     let mut stats = Vec::with_capacity(n * NSTAT);
     let mut q0 = Vec::with_capacity(n * 3);
     let mut qd0 = Vec::with_capacity(n * 3);
     let mut drawn = Vec::with_capacity(n * ndrawn);
-    for r in &res {
-        stats.extend_from_slice(&r.stats);
-        q0.extend_from_slice(&r.q0);
-        qd0.extend_from_slice(&r.qd0);
-        if r.drawn.len() == ndrawn {
-            drawn.extend_from_slice(&r.drawn);
-        } else {
-            drawn.extend(std::iter::repeat_n(f64::NAN, ndrawn));
+    let mut traj = Vec::with_capacity(if record { n * nt * NTRAJ } else { 0 });
+    let nan = |v: &mut Vec<f64>, k: usize| v.extend(std::iter::repeat_n(f64::NAN, k));
+    for r in &rows {
+        match r {
+            Some(r) => {
+                stats.extend_from_slice(&r.stats);
+                q0.extend_from_slice(&r.q0);
+                qd0.extend_from_slice(&r.qd0);
+                if r.drawn.len() == ndrawn {
+                    drawn.extend_from_slice(&r.drawn);
+                } else {
+                    nan(&mut drawn, ndrawn);
+                }
+                if record && r.trajectory.len() == nt * NTRAJ {
+                    traj.extend_from_slice(&r.trajectory);
+                } else if record {
+                    nan(&mut traj, nt * NTRAJ);
+                }
+            }
+            None => {
+                nan(&mut stats, NSTAT);
+                nan(&mut q0, 3);
+                nan(&mut qd0, 3);
+                nan(&mut drawn, ndrawn);
+                if record {
+                    nan(&mut traj, nt * NTRAJ);
+                }
+            }
         }
     }
     d.set_item("stats", stats.into_pyarray(py).reshape([n, NSTAT])?)?;
@@ -425,14 +466,6 @@ fn results_dict<'py>(
     d.set_item("qd0", qd0.into_pyarray(py).reshape([n, 3])?)?;
     d.set_item("drawn", drawn.into_pyarray(py).reshape([n, ndrawn])?)?;
     if record {
-        let mut traj = Vec::with_capacity(n * nt * NTRAJ);
-        for r in &res {
-            if r.trajectory.len() == nt * NTRAJ {
-                traj.extend_from_slice(&r.trajectory);
-            } else {
-                traj.extend(std::iter::repeat_n(f64::NAN, nt * NTRAJ));
-            }
-        }
         d.set_item("trajectory", traj.into_pyarray(py).reshape([n, nt, NTRAJ])?)?;
     } else {
         d.set_item("trajectory", py.None())?;
@@ -446,6 +479,20 @@ fn results_dict<'py>(
 #[pyfunction]
 #[pyo3(signature = (spec, seed, start, stop, *, threads=None, progress=None))]
 fn mc_study<'py>(
+    py: Python<'py>,
+    spec: &Bound<'py, PyDict>,
+    seed: u64,
+    start: usize,
+    stop: usize,
+    threads: Option<&Bound<'py, PyAny>>,
+    progress: Option<Py<PyAny>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    guarded(py, || {
+        mc_study_body(py, spec, seed, start, stop, threads, progress)
+    })
+}
+
+fn mc_study_body<'py>(
     py: Python<'py>,
     spec: &Bound<'py, PyDict>,
     seed: u64,
@@ -469,7 +516,7 @@ fn mc_study<'py>(
     let (ndrawn, record) = (st.vary.len(), jb.record);
     ensure_batch_memory(stop - start, ndrawn, nt, record)?;
     let (res, interrupted) = polled(py, stop - start, progress, |ctl| {
-        run_study(
+        run_study_started(
             &st,
             seed,
             start..stop,
@@ -477,7 +524,7 @@ fn mc_study<'py>(
             with_threads(ctl, threads, scalar),
         )
     })?;
-    results_dict(py, res, ndrawn, nt, record, interrupted)
+    results_dict(py, res, start..stop, ndrawn, nt, record, interrupted)
 }
 
 /// Fully specified samples: one parameter row per sample (or one for all), one base, given
@@ -486,6 +533,22 @@ fn mc_study<'py>(
 #[pyo3(signature = (params, base, q0, qd0, spec, *, threads=None, progress=None))]
 #[allow(clippy::too_many_arguments)]
 fn mc_batch<'py>(
+    py: Python<'py>,
+    params: PyReadonlyArray2<'py, f64>,
+    base: &Bound<'py, PyAny>,
+    q0: PyReadonlyArray2<'py, f64>,
+    qd0: PyReadonlyArray2<'py, f64>,
+    spec: &Bound<'py, PyDict>,
+    threads: Option<&Bound<'py, PyAny>>,
+    progress: Option<Py<PyAny>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    guarded(py, || {
+        mc_batch_body(py, params, base, q0, qd0, spec, threads, progress)
+    })
+}
+
+#[allow(clippy::too_many_arguments)]
+fn mc_batch_body<'py>(
     py: Python<'py>,
     params: PyReadonlyArray2<'py, f64>,
     base: &Bound<'py, PyAny>,
@@ -574,9 +637,9 @@ fn mc_batch<'py>(
                 drawn: vec![],
             })
         };
-        run_indexed(0..n, build, &jb, with_threads(ctl, threads, scalar))
+        run_started(0..n, build, &jb, with_threads(ctl, threads, scalar))
     })?;
-    results_dict(py, res, 0, nt, record, interrupted)
+    results_dict(py, res, 0..n, 0, nt, record, interrupted)
 }
 
 /// The static resting pose (see `gimbal_rs.equilibrium`).
@@ -589,23 +652,100 @@ fn equilibrium<'py>(
     guess: [f64; 3],
     t: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
-    if !t.is_finite() {
-        return Err(bad("t", t, "the time of the pose must be finite"));
-    }
-    let model = build_model(params.as_slice()?, base, None)?;
-    let e = find_equilibrium(&model, t, guess).map_err(to_pyerr)?;
-    let d = PyDict::new(py);
-    d.set_item("q", e.q.to_vec().into_pyarray(py))?;
-    d.set_item("gradient", e.gradient)?;
-    d.set_item("curvatures", e.curvatures.to_vec().into_pyarray(py))?;
-    d.set_item("iterations", e.iterations)?;
-    Ok(d)
+    guarded(py, || {
+        if !t.is_finite() {
+            return Err(bad("t", t, "the time of the pose must be finite"));
+        }
+        let model = build_model(params.as_slice()?, base, None)?;
+        let e = find_equilibrium(&model, t, guess).map_err(to_pyerr)?;
+        let d = PyDict::new(py);
+        d.set_item("q", e.q.to_vec().into_pyarray(py))?;
+        d.set_item("gradient", e.gradient)?;
+        d.set_item("curvatures", e.curvatures.to_vec().into_pyarray(py))?;
+        d.set_item("iterations", e.iterations)?;
+        Ok(d)
+    })
+}
+
+/// Check a study spec whole (parameters, laws, hand motion, initial state, job) without
+/// running a sample: the checks `mc_study` makes, once, before a batch is split up.
+#[pyfunction]
+fn mc_validate(py: Python<'_>, spec: &Bound<'_, PyDict>) -> PyResult<()> {
+    guarded(py, || {
+        let st = study(spec)?;
+        let jb = job(spec)?;
+        scalar_engine(spec)?;
+        st.validate().and_then(|_| jb.validate()).map_err(to_pyerr)
+    })
+}
+
+/// Check one law `(kind, numbers)`, named `what` in the error.
+#[pyfunction]
+fn mc_check_dist(py: Python<'_>, what: &str, kind: &str, nums: Vec<f64>) -> PyResult<()> {
+    guarded(py, || {
+        Dist::from_spec(what, kind, &nums)
+            .map(|_| ())
+            .map_err(to_pyerr)
+    })
+}
+
+/// A law as the `(kind, numbers)` Python builds its `Distribution` from.
+fn dist_spec(py: Python<'_>, d: &Dist) -> PyResult<Py<PyAny>> {
+    let (kind, nums) = d.spec();
+    Ok((kind, nums).into_pyobject(py)?.into_any().unbind())
+}
+
+/// The default hand model's components, as `gimbal_rs.montecarlo.Component` takes them
+/// (`montecarlo::default_components`: defined once, in the core).
+#[pyfunction]
+fn mc_default_components(py: Python<'_>) -> PyResult<Vec<Bound<'_, PyDict>>> {
+    guarded(py, || {
+        let mut out = Vec::new();
+        for c in default_components() {
+            let d = PyDict::new(py);
+            d.set_item("name", &c.name)?;
+            let chans: Vec<&str> = c.channels.iter().map(|&k| CHANNEL_NAMES[k]).collect();
+            d.set_item("channels", chans)?;
+            d.set_item("amplitude", dist_spec(py, &c.amplitude)?)?;
+            match &c.freq {
+                Freq::Band { low, high, terms } => {
+                    d.set_item("kind", "band")?;
+                    d.set_item("band", (*low, *high))?;
+                    d.set_item("terms", *terms)?;
+                }
+                Freq::Harmonics {
+                    fundamental,
+                    multiples,
+                } => {
+                    d.set_item("kind", "harmonics")?;
+                    d.set_item("fundamental", dist_spec(py, fundamental)?)?;
+                    d.set_item("harmonics", multiples.clone())?;
+                }
+                Freq::Constant => d.set_item("kind", "constant")?,
+            }
+            let quantity = match c.quantity {
+                Quantity::Displacement => "displacement",
+                Quantity::Acceleration => "acceleration",
+            };
+            d.set_item("quantity", quantity)?;
+            out.push(d);
+        }
+        Ok(out)
+    })
 }
 
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(mc_study, m)?)?;
     m.add_function(wrap_pyfunction!(mc_batch, m)?)?;
     m.add_function(wrap_pyfunction!(equilibrium, m)?)?;
+    m.add_function(wrap_pyfunction!(mc_validate, m)?)?;
+    m.add_function(wrap_pyfunction!(mc_check_dist, m)?)?;
+    m.add_function(wrap_pyfunction!(mc_default_components, m)?)?;
+    let status = PyDict::new(m.py());
+    for (name, c) in code::NAMES {
+        status.set_item(name, c)?;
+    }
+    m.add("MC_STATUS", status)?;
     m.add("MC_STAT_NAMES", STAT_NAMES.to_vec())?;
     m.add("MC_TRAJECTORY_NAMES", TRAJ_NAMES.to_vec())?;
     Ok(())

@@ -1,5 +1,5 @@
-"""What the core's Monte Carlo entry points take: the channel order, the status codes, the
-random-stream keys and the integrator job."""
+"""What the core's Monte Carlo entry points take: the channel order and the status codes (both
+defined in the core and read from it) and the integrator job."""
 
 from __future__ import annotations
 
@@ -9,31 +9,16 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .. import _core
 from ..errors import InvalidParameterError
 from ..simulate import _floats, _time, solver_options
 
 #: The base-motion channels, in the order the core takes them (docs/MODEL.md's 6-DOF convention).
-CHANNELS = ("px", "py", "pz", "roll", "pitch", "yaw")
+CHANNELS: tuple[str, ...] = tuple(_core.BASE_CHANNELS)
 #: Sample status codes.
-STATUS = {
-    "success": 0,
-    "integration_failed": -1,
-    "model_error": -2,
-    "not_run": -3,
-    "internal_error": -4,
-}
-_G = 9.81
+STATUS: dict[str, int] = dict(_core.MC_STATUS)
 _DEG = math.pi / 180.0
 FloatArray = NDArray[np.float64]
-
-
-def _key(name: str) -> int:
-    """FNV-1a 64 of ``name``: the stream key (the same function as the core's ``key_of``)."""
-    h = 0xCBF29CE484222325
-    for b in name.encode():
-        h ^= b
-        h = (h * 0x100000001B3) & 0xFFFFFFFFFFFFFFFF
-    return h
 
 
 def _job(

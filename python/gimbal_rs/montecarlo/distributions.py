@@ -12,8 +12,6 @@ import numpy as np
 
 from .. import _core
 from ..errors import InvalidParameterError
-from ..params import GimbalParams
-from ._spec import _job
 
 
 @dataclass(frozen=True)
@@ -49,11 +47,8 @@ _DIST_ARGS = {
 
 
 def _check(d: Distribution, what: str = "distribution") -> Distribution:
-    # The core validates the same rules; checking here names the config key early.
-    try:
-        _core.mc_study({**_minimal_spec(), "vary": [(0, 1, what, d.spec())]}, 0, 0, 0, threads=1)
-    except InvalidParameterError as e:
-        raise InvalidParameterError(str(e)) from None
+    # The core's own rules, checked when the law is made (so the error names the config key).
+    _core.mc_check_dist(what, *d.spec())
     return d
 
 
@@ -183,15 +178,3 @@ def _scale(d: Distribution, k: float) -> Distribution:
         return Distribution(d.kind, tuple(sorted(a * k for a in d.args)))
     return Distribution(d.kind, tuple(a * k for a in d.args))
 
-
-def _minimal_spec() -> dict[str, Any]:
-    from .initial import Initial  # initial.py builds on this module
-
-    return {
-        "params": GimbalParams.balanced().to_array().tolist(),
-        "vary": [],
-        "components": [],
-        "recorded": None,
-        "initial": Initial(mode="given").spec(),
-        **_job(1.0, None, "steps", False, 1e-6, 1e-9, None, math.inf, 1_000_000),
-    }

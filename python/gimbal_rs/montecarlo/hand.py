@@ -11,9 +11,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .. import _core
 from ..errors import InvalidParameterError
-from ._spec import _DEG, _G, CHANNELS, _key
-from .distributions import Distribution, _scale, as_distribution, fixed, triangular, uniform
+from ._spec import _DEG, CHANNELS
+from .distributions import Distribution, _scale, as_distribution, fixed
 
 
 @dataclass(frozen=True)
@@ -84,7 +85,6 @@ class Component:
             freq = ("constant", [])
         return {
             "name": self.name,
-            "key": _key(f"disturbance.{self.name}"),
             "channels": [CHANNELS.index(c) for c in self.channels],
             "freq": freq,
             "fundamental": (self.fundamental or fixed(0.0)).spec(),
@@ -114,38 +114,20 @@ class Component:
 
 
 def _default_components() -> tuple[Component, ...]:
-    return (
-        Component(
-            "tremor",
-            ("px", "py", "pz"),
-            triangular(0.0015 * _G, 0.01 * _G, 0.035 * _G),
-            band=(6.0, 12.0),
-            terms=3,
-            quantity="acceleration",
-        ),
-        Component(
-            "hold",
-            ("roll", "pitch", "yaw"),
-            uniform(0.1 * _DEG, 0.5 * _DEG),
-            band=(2.0, 4.0),
-            terms=3,
-        ),
-        Component(
-            "walking",
-            ("pz",),
-            uniform(0.01, 0.025),
-            kind="harmonics",
-            fundamental=uniform(1.7, 2.2),
-            harmonics=((1.0, 1.0), (2.0, 0.25), (3.0, 0.1)),
-        ),
-        Component(
-            "rotation",
-            ("roll", "pitch", "yaw"),
-            uniform(1.0 * _DEG, 4.0 * _DEG),
-            band=(0.1, 1.0),
-            terms=2,
-        ),
-    )
+    """The default hand model, as the core defines it (``montecarlo::default_components``)."""
+
+    def law(spec: tuple[str, list[float]]) -> Distribution:
+        return Distribution(spec[0], tuple(spec[1]))
+
+    out = []
+    for c in _core.mc_default_components():
+        kw: dict[str, Any] = {"kind": c["kind"], "quantity": c["quantity"]}
+        if c["kind"] == "band":
+            kw.update(band=c["band"], terms=c["terms"])
+        elif c["kind"] == "harmonics":
+            kw.update(fundamental=law(c["fundamental"]), harmonics=tuple(c["harmonics"]))
+        out.append(Component(c["name"], tuple(c["channels"]), law(c["amplitude"]), **kw))
+    return tuple(out)
 
 
 @dataclass(frozen=True)

@@ -1,17 +1,13 @@
-"""The names of the parameters a study can vary and their index in the core's flat layout."""
+"""The names of the parameters a study can vary and their index in the core's flat layout
+(``_core.PARAM_LAYOUT``, defined once in src/params.rs)."""
 
 from __future__ import annotations
 
+from .. import _core
 from ..errors import InvalidParameterError
 
-_SCALARS = ("m1", "m2", "m3", "mc", "L1a", "L1b", "L2a", "L2b", "Lcam", "Hcam", "g", "h0")
-_ARRAYS = {
-    "camera_offset": (12, (3,)),
-    "I2": (15, (3, 3)),
-    "I3": (24, (3, 3)),
-    "Ic": (33, (3, 3)),
-    "damping": (42, (3,)),
-}
+_SCALARS = tuple(name for name, _, shape in _core.PARAM_LAYOUT if not shape)
+_ARRAYS = {name: (off, tuple(shape)) for name, off, shape in _core.PARAM_LAYOUT if shape}
 _AXES = {"x": 0, "y": 1, "z": 2, "rho": 0, "phi": 1, "psi": 2}
 
 

@@ -7,7 +7,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -15,6 +15,9 @@ from numpy.typing import NDArray
 from ..errors import GimbalError
 from ._spec import STATUS, FloatArray
 from .metrics import METRICS
+
+if TYPE_CHECKING:
+    from .._core import _McResult
 
 
 class MonteCarloInterrupted(KeyboardInterrupt):
@@ -202,25 +205,28 @@ def load_parquet(path: str | Path) -> MonteCarloResult:
     return MonteCarloResult(table=table, meta=meta, interrupted=interrupted)
 
 
-def _table(raw: dict[str, Any], drawn_names: Sequence[str]) -> dict[str, NDArray[Any]]:
+def _table(raw: _McResult, drawn_names: Sequence[str]) -> dict[str, NDArray[Any]]:
     t: dict[str, NDArray[Any]] = {
         "sample": np.asarray(raw["index"], dtype=np.int64),
         "status": np.asarray(raw["status"], dtype=np.int32),
         "message": np.array(raw["message"], dtype=object),
     }
-    stats = raw["stats"]
+    # Columns as contiguous rows of one transposed copy (one pass, not one strided copy each).
+    stats = np.ascontiguousarray(raw["stats"].T)
     for j, name in enumerate(raw["stat_names"]):
-        t[name] = stats[:, j].copy()
+        t[name] = stats[j]
     with np.errstate(divide="ignore", invalid="ignore"):
         t["rotation_transmission"] = t["camera_rotation_max"] / t["handle_rotation_max"]
-    for k in ("t_final",):
-        t[k] = np.asarray(raw[k], dtype=np.float64)
-    for k in ("nfev", "n_accepted", "n_rejected"):
-        t[k] = np.asarray(raw[k], dtype=np.int64)
+    t["t_final"] = np.asarray(raw["t_final"], dtype=np.float64)
+    t["nfev"] = np.asarray(raw["nfev"], dtype=np.int64)
+    t["n_accepted"] = np.asarray(raw["n_accepted"], dtype=np.int64)
+    t["n_rejected"] = np.asarray(raw["n_rejected"], dtype=np.int64)
+    q0, qd0 = np.ascontiguousarray(raw["q0"].T), np.ascontiguousarray(raw["qd0"].T)
     for j, a in enumerate(("rho", "phi", "psi")):
-        t[f"q0_{a}"] = raw["q0"][:, j].copy()
+        t[f"q0_{a}"] = q0[j]
     for j, a in enumerate(("rho", "phi", "psi")):
-        t[f"qd0_{a}"] = raw["qd0"][:, j].copy()
+        t[f"qd0_{a}"] = qd0[j]
+    drawn = np.ascontiguousarray(raw["drawn"].T)
     for j, name in enumerate(drawn_names):
-        t[f"param.{name}"] = raw["drawn"][:, j].copy()
+        t[f"param.{name}"] = drawn[j]
     return t

@@ -4,17 +4,20 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
 from .. import _core
 from ._spec import STATUS
 
+if TYPE_CHECKING:
+    from .._core import _McResult
+
 
 def _run_chunk(
     spec: dict[str, Any], seed: int, start: int, stop: int, threads: int | None
-) -> dict[str, Any]:
+) -> _McResult:
     """One chunk on a Dask worker (module-level so that it pickles by reference)."""
     from gimbal_rs import _core as core
 
@@ -29,9 +32,9 @@ def _run_local(
     threads: int | None,
     chunk_size: int | None,
     cb: Callable[[int, int], object] | None,
-) -> dict[str, Any]:
+) -> _McResult:
     size = n if not chunk_size else max(1, int(chunk_size))
-    parts: list[dict[str, Any]] = []
+    parts: list[_McResult] = []
     done = 0
     for lo in range(start, start + max(n, 1), max(size, 1)):
         hi = min(lo + size, start + n)
@@ -52,7 +55,7 @@ def _run_local(
     return _merge(parts)
 
 
-def _not_run(spec: dict[str, Any], lo: int, hi: int) -> dict[str, Any]:
+def _not_run(spec: dict[str, Any], lo: int, hi: int) -> _McResult:
     """The rows of samples ``lo .. hi`` that never started (a batch interrupted before them)."""
     k = hi - lo
     nt = len(spec["t_eval"] or ())
@@ -85,7 +88,7 @@ def _run_dask(
     threads: int | None,
     chunk_size: int | None,
     cb: Callable[[int, int], object] | None,
-) -> dict[str, Any]:
+) -> _McResult:
     from distributed import as_completed
 
     workers = max(1, len(client.scheduler_info().get("workers", {})))
@@ -97,7 +100,7 @@ def _run_dask(
         client.submit(_run_chunk, spec, seed, lo, hi, threads or 1, pure=False) for lo, hi in bounds
     ]
     order = {f.key: k for k, f in enumerate(futures)}
-    parts: list[dict[str, Any] | None] = [None] * len(bounds)
+    parts: list[_McResult | None] = [None] * len(bounds)
     done = 0
     try:
         for fut in as_completed(futures):
@@ -114,7 +117,10 @@ def _run_dask(
     return _merge([p for p in parts if p is not None])
 
 
-def _merge(parts: list[dict[str, Any]]) -> dict[str, Any]:
+def _merge(parts: list[_McResult]) -> _McResult:
+    if len(parts) == 1:
+        return parts[0]
+    ps = [cast("dict[str, Any]", p) for p in parts]
     out: dict[str, Any] = {}
     for k in (
         "index",
@@ -128,11 +134,11 @@ def _merge(parts: list[dict[str, Any]]) -> dict[str, Any]:
         "qd0",
         "drawn",
     ):
-        out[k] = np.concatenate([p[k] for p in parts], axis=0)
-    out["message"] = [m for p in parts for m in p["message"]]
-    tr = [p["trajectory"] for p in parts]
+        out[k] = np.concatenate([p[k] for p in ps], axis=0)
+    out["message"] = [m for p in ps for m in p["message"]]
+    tr = [p["trajectory"] for p in ps]
     out["trajectory"] = None if any(t is None for t in tr) else np.concatenate(tr, axis=0)
-    out["stat_names"] = parts[0]["stat_names"]
-    out["trajectory_names"] = parts[0]["trajectory_names"]
-    out["interrupted"] = any(p["interrupted"] for p in parts)
-    return out
+    out["stat_names"] = ps[0]["stat_names"]
+    out["trajectory_names"] = ps[0]["trajectory_names"]
+    out["interrupted"] = any(p["interrupted"] for p in ps)
+    return cast("_McResult", out)

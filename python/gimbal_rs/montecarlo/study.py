@@ -15,7 +15,7 @@ from ..base import Base, FixedBase, coordinate_names
 from ..errors import InvalidParameterError
 from ..params import GimbalParams
 from ..simulate import FloatArray, _check_base, _short
-from ._spec import _job, _key
+from ._spec import _job
 from .distributions import as_distribution
 from .hand import DisturbanceModel
 from .initial import Initial
@@ -155,7 +155,7 @@ def monte_carlo(
             )
     names = list(vary)
     varied = [
-        (param_index(k), _key(f"params.{k}"), f"vary.{k}", as_distribution(v, f"vary.{k}").spec())
+        (param_index(k), k, as_distribution(v, f"vary.{k}").spec())
         for k, v in vary.items()
     ]
     job = _job(
@@ -198,8 +198,8 @@ def monte_carlo(
         "lane_isa": _core.lane_isa(),
         "version": _core.__version__,
     }
-    # Validate everything (cheaply, on an empty range) before any work starts.
-    _core.mc_study(spec, int(seed), 0, 0, threads=1)
+    # Validate everything in the core before any work starts (or is sent to a cluster).
+    _core.mc_validate(spec)
     bar = _Progress(n, label) if progress is True else None
     cb = bar if bar is not None else (progress if callable(progress) else None)
     try:

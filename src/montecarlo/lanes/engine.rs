@@ -66,11 +66,19 @@ impl Feed<'_> {
         }
     }
 
-    /// The indices not yet taken (without building them).
-    fn rest(&mut self) -> Vec<usize> {
+    /// Drop the samples not yet taken (without building them); how many there were.
+    fn skip(&mut self) -> usize {
         match self {
-            Feed::Build { indices, .. } => indices.by_ref().collect(),
-            Feed::Built(it) => it.by_ref().map(|(i, _)| i).collect(),
+            Feed::Build { indices, .. } => {
+                let n = indices.len();
+                *indices = indices.end..indices.end;
+                n
+            }
+            Feed::Built(it) => {
+                let n = it.len();
+                *it = Vec::new().into_iter();
+                n
+            }
         }
     }
 }
@@ -663,13 +671,11 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
                         self.fail(j, CoreError::Cancelled);
                     }
                 }
-                for i in feed.rest() {
-                    let r = SampleResult::empty(
-                        i,
-                        code::NOT_RUN,
-                        "not run: the batch was cancelled".into(),
-                    );
-                    self.finish_result(r);
+                // Samples never started get no result (the caller knows their indices), so
+                // that a cancel costs the same whatever the batch's size.
+                let skipped = feed.skip();
+                if let Some(p) = self.progress {
+                    p.fetch_add(skipped, Ordering::Relaxed);
                 }
                 return;
             }
@@ -719,8 +725,9 @@ fn admissible(s: &SampleInput, job: &Job) -> Result<()> {
 
 /// Run samples `indices` on the lanes, `width` at a time (W, or 1 to run them one by one):
 /// the three-coordinate samples first, then those of force-driven bases (four coordinates) in
-/// an engine of their own. Returns the results in index order; a panic marks the unfinished
-/// samples as internal errors and keeps the finished ones.
+/// an engine of their own. Returns the results in index order, none for the samples a cancel
+/// kept from starting; a panic marks the unfinished samples as internal errors and keeps the
+/// finished ones.
 pub(crate) fn run_chunk<B>(
     indices: std::ops::Range<usize>,
     build: &B,
@@ -758,7 +765,7 @@ where
         }
     }));
     if let Err(p) = outcome {
-        let what = panic_text(&p);
+        let what = panic_text(&*p);
         let seen: std::collections::HashSet<usize> = done.iter().map(|r| r.index).collect();
         for i in all {
             if !seen.contains(&i) {
