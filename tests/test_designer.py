@@ -368,3 +368,48 @@ def test_a_held_orientation_at_lock_is_refused_when_the_file_is_loaded() -> None
     )
     with pytest.raises(scenario.ScenarioError, match="upright and level.*gimbal lock"):
         scenario.loads(text)
+
+
+def test_inverse_dynamics_releases_the_gil_while_the_core_runs() -> None:
+    """As simulate's test in test_api.py: a second thread sees the first one inside the core
+    call twice, with time to run in between (impossible if the call held the GIL)."""
+    import inspect
+    import sys
+    import threading
+
+    src, first = inspect.getsourcelines(D.inverse_dynamics)
+    line = first + next(i for i, s in enumerate(src) if "_core.inverse_dynamics(" in s)
+    inside = threading.Event()
+    seen = 0
+    runner_id: list[int] = []
+    n = 400_000
+    q = np.tile([0.3, 0.5, -0.2], (n, 1))
+
+    def watch() -> None:
+        nonlocal seen
+        while not inside.is_set() and runner.is_alive():
+            frame = sys._current_frames().get(runner_id[0]) if runner_id else None
+            if frame is not None and frame.f_code is D.inverse_dynamics.__code__ \
+                    and frame.f_lineno == line:  # fmt: skip
+                seen += 1
+                if seen >= 2:
+                    inside.set()
+            threading.Event().wait(0.001)
+
+    def work() -> None:
+        runner_id.append(threading.get_ident())
+        ready.wait()
+        for _ in range(20):
+            if inside.is_set():
+                break
+            D.inverse_dynamics(_params(), q, q, q, base=_BASES[2], t=np.zeros(n))
+
+    ready = threading.Event()
+    runner = threading.Thread(target=work)
+    runner.start()
+    watcher = threading.Thread(target=watch)
+    ready.set()
+    watcher.start()
+    watcher.join()
+    runner.join()
+    assert inside.is_set(), f"seen inside the core {seen} times"
