@@ -29,11 +29,11 @@ any law.
 
 >>> import gimbal_rs as g
 >>> from gimbal_rs import control
->>> pid = control.JointPID(kp=2.0, kd=0.2, reference=[0.0, 0.5, 0.0])
+>>> pid = control.JointPID(kp=2.0, kd=0.2, reference=[0.0, 0.5, 0.0], feedforward="gravity")
 >>> r = g.simulate(g.GimbalParams.balanced(), [0, 0.2, 0], [0, 0, 0], (0.0, 2.0),
 ...                motors=control.Motor(torque_limit=1.0), controller=pid)
->>> abs(float(r.q[-1, 1]) - 0.5) < 0.01
-True
+>>> round(float(r.q[-1, 1]), 6), round(float(r.control.tau[-1, 1]), 3)  # held against gravity
+(0.5, 0.118)
 """
 
 from __future__ import annotations

@@ -2,10 +2,12 @@
 error from the controller's target, and per motor the RMS and peak torque, the time saturated
 and the electrical power (the stabilised-camera, transmissibility and tracking studies use them).
 
-The jitter is the project's one definition (as the Monte Carlo statistics compute it): the angle
-between the lens direction ``d`` and its slow drift, a first-order low-pass of time constant
-``JITTER_TAU`` (0.5 s) renormalised to a unit vector, so that a slow follow of the handle's
-heading is not counted as shake. Recomputed here on the output grid.
+The jitter is the camera's attitude error with the commanded slow follow removed: the angle
+between R_C and the follow target, the start orientation turned about the vertical by the
+handle's heading through a first-order lag of ``FOLLOW_TAU`` (0.5 s), the follow-mode
+controller's own target, here recomputed on the output grid for every run (motors off too), so
+that all runs are measured alike. :func:`direction_jitter` is the Monte Carlo statistics' other
+measure (the lens direction against its own 0.5 s low-pass; direction only, no roll).
 """
 
 from __future__ import annotations
@@ -18,22 +20,57 @@ from numpy.typing import NDArray
 
 __all__ = [
     "JITTER_TAU",
-    "jitter",
+    "FOLLOW_TAU",
+    "follow_error",
+    "direction_jitter",
     "metrics",
     "METRIC_COLUMNS",
     "markdown_table",
+    "summary_lines",
     "attitude_error",
     "motor_torque",
 ]
 
 FloatArray = NDArray[np.float64]
 
-#: The jitter's low-pass time constant, s (the core's JITTER_TAU).
+#: The direction jitter's low-pass time constant, s (the core's JITTER_TAU).
 JITTER_TAU = 0.5
+#: The follow target's lag, s (the shipped follow-mode controller's follow_tau).
+FOLLOW_TAU = 0.5
 _JOINTS = ("rho", "phi", "psi")
 
 
-def jitter(t: FloatArray, d: FloatArray) -> FloatArray:
+def _rz(a: FloatArray) -> FloatArray:
+    c, s = np.cos(a), np.sin(a)
+    r = np.zeros((len(a), 3, 3))
+    r[:, 0, 0], r[:, 0, 1], r[:, 1, 0], r[:, 1, 1], r[:, 2, 2] = c, -s, s, c, 1.0
+    return r
+
+
+def follow_error(t: FloatArray, r_h: FloatArray, r_c: FloatArray,
+                 tau: float = FOLLOW_TAU) -> FloatArray:  # fmt: skip
+    """The angle (deg) between the camera's orientation ``r_c`` (n, 3, 3) and the follow target:
+    ``Rz(psi_f - psi_f(t0)) R_C(t0)``, psi_f the handle's heading (of x_H, unwrapped) through
+    ``psi_f += (1 - exp(-h / tau)) (psi_H - psi_f)`` over each output interval h."""
+    t = np.asarray(t, dtype=np.float64)
+    r_h = np.asarray(r_h, dtype=np.float64)
+    r_c = np.asarray(r_c, dtype=np.float64)
+    yaw = np.unwrap(np.arctan2(r_h[:, 1, 0], r_h[:, 0, 0]))
+    f = np.empty_like(yaw)
+    if len(t):
+        f[0] = yaw[0]
+    for i in range(1, len(t)):
+        f[i] = f[i - 1] + (1.0 - np.exp(-(t[i] - t[i - 1]) / tau)) * (yaw[i] - f[i - 1])
+    target = _rz(f - f[0] if len(t) else f) @ r_c[0]
+    # angle of R_T^T R_C from its trace and its skew part (accurate near 0 and pi)
+    rel = np.einsum("nji,njk->nik", target, r_c)
+    cos = (np.trace(rel, axis1=1, axis2=2) - 1.0) / 2.0
+    skew = np.stack([rel[:, 2, 1] - rel[:, 1, 2], rel[:, 0, 2] - rel[:, 2, 0],
+                     rel[:, 1, 0] - rel[:, 0, 1]], axis=1) / 2.0  # fmt: skip
+    return np.degrees(np.arctan2(np.linalg.norm(skew, axis=1), cos))
+
+
+def direction_jitter(t: FloatArray, d: FloatArray) -> FloatArray:
     """The jitter angle (deg) at each output time: ``d`` (n, 3) against its slow drift, updated
     over each output interval ``h`` as ``slow += h / (h + tau) (d - slow)``, renormalised."""
     t = np.asarray(t, dtype=np.float64)
@@ -63,8 +100,8 @@ def _rms(x: FloatArray) -> float:
 METRIC_COLUMNS: tuple[tuple[str, str], ...] = (
     ("jitter_rms", "jitter RMS (deg)"),
     ("jitter_p95", "jitter p95 (deg)"),
-    ("error_rms", "attitude error from target, RMS (deg)"),
-    ("error_p95", "attitude error p95 (deg)"),
+    ("direction_jitter_rms", "lens-direction jitter RMS (deg)"),
+    ("error_rms", "error from the controller's target, RMS (deg)"),
     *((f"tau_rms_{j}", f"RMS torque {j} (N m)") for j in _JOINTS),
     *((f"tau_peak_{j}", f"peak torque {j} (N m)") for j in _JOINTS),
     *((f"saturated_{j}", f"time saturated {j} (%)") for j in _JOINTS),
@@ -76,18 +113,20 @@ METRIC_COLUMNS: tuple[tuple[str, str], ...] = (
 def metrics(result: Any) -> dict[str, float]:
     """The study's numbers of one run (a SimulationResult; motors off gives zero torques)."""
     out: dict[str, float] = {}
-    jit = jitter(result.t, result.d)
+    jit = follow_error(result.t, result.R_H, result.R_C)
+    out["jitter_rms"] = _rms(jit)
+    out["jitter_p95"] = _p95(jit)
     # The first JITTER_TAU is the low-pass settling on the start direction: left out.
     keep = result.t >= result.t[0] + JITTER_TAU
-    out["jitter_rms"] = _rms(jit[keep])
-    out["jitter_p95"] = _p95(jit[keep])
+    out["direction_jitter_rms"] = _rms(direction_jitter(result.t, result.d)[keep])
     c = getattr(result, "control", None)
     if c is None:
-        for k, _ in METRIC_COLUMNS[2:]:
+        for k, _ in METRIC_COLUMNS[3:]:
             out[k] = 0.0
+        out["controlled"] = 0.0
         return out
-    out["error_rms"] = _rms(c.attitude_error[keep])
-    out["error_p95"] = _p95(c.attitude_error[keep])
+    out["controlled"] = 1.0
+    out["error_rms"] = _rms(c.attitude_error)
     dt = np.diff(result.t)
     for i, j in enumerate(_JOINTS):
         out[f"tau_rms_{j}"] = _rms(c.tau[:, i])
@@ -108,9 +147,36 @@ def markdown_table(rows: Mapping[str, Mapping[str, float]]) -> list[str]:
     head = "| run | " + " | ".join(name for _, name in METRIC_COLUMNS) + " |"
     lines = [head, "|" + "---|" * (len(METRIC_COLUMNS) + 1)]
     for label, m in rows.items():
-        cells = [f"{m.get(k, 0.0):.3g}" for k, _ in METRIC_COLUMNS]
+        cells = [
+            "–" if k == "error_rms" and not m.get("controlled") else f"{m.get(k, 0.0):.3g}"
+            for k, _ in METRIC_COLUMNS
+        ]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return lines
+
+
+def summary_lines(sr: Any) -> list[str]:
+    """The motors-and-controller section of a scenario's summary (nothing when no run has
+    motors): the :func:`metrics` of every run that completed."""
+    done = [r for r in sr.runs if r.result is not None]
+    if not any(getattr(r.result, "control", None) is not None for r in done):
+        return []
+    rows = {}
+    for r in done:
+        m = metrics(r.result)
+        if r.variant.controller is None:
+            m["controlled"] = 0.0
+        rows[r.variant.label] = m
+    return [
+        "Motors and controller (jitter: the camera's attitude from the follow target, the start "
+        f"orientation turned with the handle's heading through a {FOLLOW_TAU:g} s lag, so that "
+        "the commanded slow follow is not counted; lens-direction jitter: the Monte Carlo "
+        f"statistic, d against its {JITTER_TAU:g} s low-pass; torques delivered; power: "
+        "electrical, all motors, R i^2 + tau qd):",
+        "",
+        *markdown_table(rows),
+        "",
+    ]
 
 
 def _named(runs: Any) -> list[tuple[str, Any]]:
@@ -122,20 +188,18 @@ def _named(runs: Any) -> list[tuple[str, Any]]:
 
 
 def attitude_error(runs: Any, *, title: str | None = None) -> Any:
-    """The camera's jitter (deg) over time and, for runs with a controller, its attitude
-    error from the controller's target."""
+    """The camera's jitter (deg, its attitude error from the follow target) over time, and
+    the lens-direction jitter."""
     import matplotlib.pyplot as plt
 
     named = _named(runs)
     fig, axes = plt.subplots(2, 1, figsize=(8.0, 5.6), sharex=True, constrained_layout=True)
     for label, r in named:
-        axes[0].plot(r.t, jitter(r.t, r.d), lw=0.9, label=label)
-        c = getattr(r, "control", None)
-        if c is not None:
-            axes[1].plot(r.t, c.attitude_error, lw=0.9, label=label)
-    axes[0].set_ylabel("jitter (deg)")
+        axes[0].plot(r.t, follow_error(r.t, r.R_H, r.R_C), lw=0.9, label=label)
+        axes[1].plot(r.t, direction_jitter(r.t, r.d), lw=0.9, label=label)
+    axes[0].set_ylabel("attitude from follow target (deg)")
     axes[0].set_yscale("symlog", linthresh=0.01)
-    axes[1].set_ylabel("error from target (deg)")
+    axes[1].set_ylabel("lens-direction jitter (deg)")
     axes[1].set_yscale("symlog", linthresh=0.01)
     axes[1].set_xlabel("t (s)")
     axes[0].legend(fontsize=8, loc="upper right")

@@ -354,7 +354,20 @@ FIGURES: dict[str, Callable[..., Figure | None]] = {
     "energy": energy,
     "lock": lock,
     "base": base_motion,
+    # Runs with motors and a controller (gimbal_rs.control_study).
+    "attitude_error": lambda runs, title=None: _control_study().attitude_error(
+        _named(runs), title=title
+    ),
+    "motor_torque": lambda runs, title=None: _control_study().motor_torque(
+        _named(runs), title=title
+    ),
 }
+
+
+def _control_study() -> Any:
+    from . import control_study
+
+    return control_study
 
 
 def figure(kind: str, runs: Runs, *, title: str | None = None) -> Figure | None:

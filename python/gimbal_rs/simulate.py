@@ -13,6 +13,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _core
 from .base import Base, FixedBase, coordinate_names
+from .control import Controller, ControlResult, Motor, control_spec
 from .errors import InvalidParameterError
 from .events import Event, JointStop, terminal_count
 from .params import GimbalParams
@@ -100,6 +101,9 @@ class SimulationResult:
     t_events, y_events : per event, the times (m,) it occurred and the states (m, 2k) there
         (None without events).
     impacts : tuple of Impact, every joint-stop impact in order.
+    control : gimbal_rs.control.ControlResult or None; with ``motors=`` or ``controller=``, the
+        commanded and delivered torques, saturation, friction, current, power, the attitude
+        error from the controller's target and its state at each output time.
     method : "RK45" or "DOP853".
     nfev, n_accepted, n_rejected : integrator statistics (output evaluations not counted;
         DOP853's 3 dense-output evaluations per step are, as in scipy).
@@ -126,6 +130,7 @@ class SimulationResult:
     y_events: list[FloatArray] | None = None
     impacts: tuple[Impact, ...] = ()
     method: str = "RK45"
+    control: ControlResult | None = None
     _torques: list[object] | None = field(default=None, repr=False)
     _cache: dict[str, FloatArray] | None = field(default=None, repr=False)
 
@@ -219,6 +224,12 @@ class SimulationResult:
         if self.sol is None:
             raise InvalidParameterError(
                 "outputs_at needs the dense solution: run simulate(..., dense_output=True)"
+            )
+        if self.control is not None:
+            raise InvalidParameterError(
+                "outputs_at recomputes q'' from the model without the run's motors and "
+                "controller; for a run with motors=/controller= read the outputs at the run's "
+                "output times (pass them as t_eval)"
             )
         ts = _floats("t", t, "a time or an array of times")
         y = np.asarray(self.sol(ts)).reshape(2 * len(self.coordinates), ts.size)
@@ -491,6 +502,8 @@ def simulate(
     dense_output: bool = False,
     events: EventLike | Sequence[EventLike] | None = None,
     joint_stops: JointStop | Sequence[JointStop] | None = None,
+    motors: Motor | Sequence[Motor | None] | None = None,
+    controller: Controller | Callable[[float, FloatArray], ArrayLike] | None = None,
 ) -> SimulationResult:
     """Integrate the gimbal from ``(q0, qd0)`` over ``t_span`` (adaptive Dormand-Prince).
 
@@ -507,6 +520,14 @@ def simulate(
     first_step, max_step, max_steps : step control: first_step > 0 (ignored for a zero-length
         span), max_step > 0 (may be inf), max_steps an integer 1 .. 2**53 capping step attempts.
     torques : optional joint torques (rho, phi, psi), each a profile or a number (N m).
+        On a joint with a motor they are the motor's open-loop command (added to the
+        controller's and clipped at its limit with it).
+    motors : a ``gimbal_rs.control.Motor`` on every joint, or three (Motor or None per joint):
+        torque limit, rotor inertia, friction, torque constant and resistance.
+    controller : a ``gimbal_rs.control`` controller (JointPID, AttitudeController,
+        CustomController) or a callable ``(t, y) -> 3 torques`` (a CustomController at 1 kHz),
+        evaluated in the core at its rate (zero-order hold; the integrator restarts at every
+        sample) or continuously.
     method : "RK45" (Dormand-Prince 5(4), scipy's steps exactly) or "DOP853" (Dormand-Prince
         8(5,3), scipy's DOP853: far fewer evaluations at tight tolerances).
     dense_output : keep every step's interpolant as ``result.sol`` (like scipy's OdeSolution,
@@ -557,13 +578,18 @@ def simulate(
         raise InvalidParameterError(f"dense_output = {dense_output!r}: expected True or False")
     ev = _event_specs(events)
     torque_specs = _torque_specs(torques)
+    cspec = control_spec(motors, controller)
     out = _core.simulate(
         params.to_array(), base.spec(), q0a, qd0a, t0, t1,
         t_eval=te, rtol=rtol_f, atol=atol_a, first_step=fs,
         max_step=ms, max_steps=steps, torques=torque_specs, method=meth,
         dense_output=bool(dense_output), events=ev, stops=_stop_specs(joint_stops),
+        control=cspec,
     )  # fmt: skip
-    return _result(out, params, base, torque_specs, meth, ev is not None)
+    res = _result(out, params, base, torque_specs, meth, ev is not None)
+    if cspec is not None:
+        res.control = ControlResult.from_core(out["control"], cspec)
+    return res
 
 
 def _result(

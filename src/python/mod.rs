@@ -1,6 +1,7 @@
 //! The pyo3 binding layer: converts arrays and specs, releases the GIL, maps CoreError to the
 //! Python exceptions of `gimbal_rs.errors`. No physics lives here.
 
+mod control;
 mod designer;
 mod montecarlo;
 mod run;

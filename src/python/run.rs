@@ -182,7 +182,7 @@ fn py_event(
 #[pyfunction]
 #[pyo3(signature = (params, base, q0, qd0, t0, t1, *, t_eval=None, rtol=1e-6, atol=None,
                     first_step=None, max_step=f64::INFINITY, max_steps=1_000_000, torques=None,
-                    method="RK45", dense_output=false, events=None, stops=None))]
+                    method="RK45", dense_output=false, events=None, stops=None, control=None))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn simulate<'py>(
     py: Python<'py>,
@@ -203,8 +203,10 @@ pub(crate) fn simulate<'py>(
     dense_output: bool,
     events: Option<Vec<EventSpec>>,
     stops: Option<Vec<(usize, f64, f64, f64)>>,
+    control: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let model = build_model(params.as_slice()?, base, torques)?;
+    let (model, custom) = super::control::apply(model, control)?;
     let q0 = q0.as_slice()?.to_vec();
     let qd0 = qd0.as_slice()?.to_vec();
     let t_eval: Option<Vec<f64>> = match t_eval {
@@ -272,7 +274,7 @@ pub(crate) fn simulate<'py>(
             stops: stops.clone(),
             dense_output,
         };
-        integrate(
+        let mut tr = integrate(
             &model,
             &q0,
             &qd0,
@@ -281,12 +283,17 @@ pub(crate) fn simulate<'py>(
             &opts,
             Some(cancel),
             run,
-        )
+        )?;
+        super::control::finish(&model, &mut tr)?;
+        Ok(tr)
     });
     if let Some(e) = raised.lock().expect("event error slot").take() {
         return Err(e);
     }
-    let tr = out?;
+    if let Some(e) = super::control::raised(&custom) {
+        return Err(e);
+    }
+    let mut tr = out?;
     // The derived outputs are computed when first read: make sure now that they will fit, so
     // that a run too large for them fails here, with the fix, and not at an attribute read.
     crate::error::ensure_memory(
@@ -333,6 +340,9 @@ pub(crate) fn simulate<'py>(
     match tr.dense {
         Some(sol) => d.set_item("sol", Py::new(py, DenseSolution { sol })?)?,
         None => d.set_item("sol", py.None())?,
+    }
+    if let Some(rec) = tr.control.take() {
+        d.set_item("control", super::control::control_dict(py, rec)?)?;
     }
     d.set_item("t", arr(py, tr.t, &[n])?)?;
     d.set_item("q", arr(py, tr.q, &[n, k])?)?;

@@ -26,6 +26,7 @@ __all__ = [
 #: The scenarios ``gimbal-rs run`` runs with no arguments, in this order.
 BUILTIN_STUDY = (
     "balance", "release", "base_push", "base_tilt", "gimbal_lock", "handheld", "sizing",
+    "stabilised",
 )  # fmt: skip
 
 #: The kinds of shipped config: single-run scenarios and Monte Carlo studies.

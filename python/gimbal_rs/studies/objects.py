@@ -28,7 +28,10 @@ __all__ = [
 ]
 
 #: The figures a scenario may ask for in ``[output] plots`` (see :mod:`gimbal_rs.plot`).
-PLOT_KINDS = ("angles", "rates", "direction", "camera_force", "energy", "lock", "base", "forces")
+PLOT_KINDS = (
+    "angles", "rates", "direction", "camera_force", "energy", "lock", "base", "forces",
+    "attitude_error", "motor_torque",
+)  # fmt: skip
 
 #: What a variant may expect: a run, or SingularMassMatrixError (a finding, not a failure).
 EXPECT = ("ok", "singular")

@@ -1,0 +1,289 @@
+//! Binding of the motors and controllers: the control spec built by `gimbal_rs.control` into a
+//! core [`Control`], a Python callable as a [`CustomLaw`], and a run's control record as numpy
+//! arrays.
+
+use super::{extract_profile, to_pyerr};
+use crate::control::{
+    Control, Controller, CustomLaw, FeedForward, Law, Motor, Noise, Record, Target,
+};
+use crate::error::{CoreError, Result};
+use crate::profile::Profile;
+use numpy::{IntoPyArray, PyArray1, PyArrayMethods};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use std::sync::{Arc, Mutex};
+
+/// A Python callable `controller(t, y) -> 3 torques` (y = [q, qd] as measured), called at the
+/// control rate with the GIL taken. An exception it raises stops the run and is re-raised.
+#[derive(Debug)]
+pub(crate) struct PyLaw {
+    func: Py<PyAny>,
+    pub(crate) raised: Mutex<Option<PyErr>>,
+}
+
+impl CustomLaw for PyLaw {
+    fn torques(&self, t: f64, y: &[f64]) -> Result<[f64; 3]> {
+        Python::attach(|py| {
+            let call = || -> PyResult<[f64; 3]> {
+                let arr = PyArray1::from_slice(py, y);
+                let out = self.func.bind(py).call1((t, arr))?;
+                let v: Vec<f64> = out.extract().map_err(|_| {
+                    to_pyerr(CoreError::invalid(
+                        "controller return value",
+                        out.repr().map(|r| r.to_string()).unwrap_or_default(),
+                        "a custom controller must return three torques (rho, phi, psi), N m",
+                    ))
+                })?;
+                v.try_into().map_err(|v: Vec<f64>| {
+                    to_pyerr(CoreError::invalid(
+                        "controller return value",
+                        format!("{} numbers", v.len()),
+                        "a custom controller must return three torques (rho, phi, psi), N m",
+                    ))
+                })
+            };
+            call().map_err(|e| {
+                let msg = e.to_string();
+                *self.raised.lock().expect("one run at a time") = Some(e);
+                CoreError::Integration {
+                    message: format!("the custom controller failed at t = {t:?}: {msg}"),
+                    t,
+                }
+            })
+        })
+    }
+}
+
+fn motor(obj: &Bound<'_, PyAny>) -> PyResult<Option<Motor>> {
+    if obj.is_none() {
+        return Ok(None);
+    }
+    let (limit, armature, viscous, coulomb, width, kt, resistance): (
+        f64,
+        f64,
+        f64,
+        f64,
+        f64,
+        Option<f64>,
+        Option<f64>,
+    ) = obj.extract()?;
+    Ok(Some(Motor {
+        limit,
+        armature,
+        viscous,
+        coulomb,
+        width,
+        kt,
+        resistance,
+    }))
+}
+
+fn profiles3(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Box<[Profile; 3]>> {
+    let items: Vec<Bound<'_, PyAny>> = obj.extract()?;
+    let ps = items
+        .iter()
+        .map(extract_profile)
+        .collect::<PyResult<Vec<_>>>()?;
+    let n = ps.len();
+    let arr: [Profile; 3] = ps.try_into().map_err(|_| {
+        to_pyerr(CoreError::invalid(
+            what,
+            format!("{n} profiles"),
+            "give three (rho, phi, psi or x, y, z)",
+        ))
+    })?;
+    Ok(Box::new(arr))
+}
+
+/// The law from `(kind, ...)` as `gimbal_rs.control` builds it.
+fn law(obj: &Bound<'_, PyAny>) -> PyResult<(Law, Option<Arc<PyLaw>>)> {
+    let kind: String = obj.get_item(0)?.extract()?;
+    Ok(match kind.as_str() {
+        "joint" => {
+            let (_, kp, ki, kd, reference): (
+                String,
+                [f64; 3],
+                [f64; 3],
+                [f64; 3],
+                Bound<'_, PyAny>,
+            ) = obj.extract()?;
+            let reference = profiles3(&reference, "controller.reference")?;
+            (
+                Law::Joint {
+                    kp,
+                    ki,
+                    kd,
+                    reference,
+                },
+                None,
+            )
+        }
+        "attitude" => {
+            let (_, kp, ki, kd, target, orientation, tau, direction): (
+                String,
+                f64,
+                f64,
+                f64,
+                String,
+                Option<Vec<f64>>,
+                f64,
+                Option<Bound<'_, PyAny>>,
+            ) = obj.extract()?;
+            let target = match (target.as_str(), orientation, direction) {
+                ("hold", r, _) => Target::Hold(match r {
+                    Some(r) if r.len() == 9 => Some(nalgebra::Matrix3::from_row_slice(&r)),
+                    Some(r) => {
+                        return Err(to_pyerr(CoreError::invalid(
+                            "controller.orientation",
+                            format!("{} numbers", r.len()),
+                            "give a 3x3 rotation matrix",
+                        )))
+                    }
+                    None => None,
+                }),
+                ("follow", _, _) => Target::Follow { tau },
+                ("point", _, Some(d)) => Target::Point {
+                    direction: profiles3(&d, "controller.direction")?,
+                },
+                (other, _, _) => {
+                    return Err(to_pyerr(CoreError::invalid(
+                        "controller.target",
+                        other,
+                        "expected 'hold', 'follow' or 'point' (with a direction)",
+                    )))
+                }
+            };
+            (Law::Attitude { kp, ki, kd, target }, None)
+        }
+        "custom" => {
+            let (_, func): (String, Py<PyAny>) = obj.extract()?;
+            let l = Arc::new(PyLaw {
+                func,
+                raised: Mutex::new(None),
+            });
+            (Law::Custom(l.clone()), Some(l))
+        }
+        other => {
+            return Err(to_pyerr(CoreError::invalid(
+                "controller kind",
+                other,
+                "expected joint, attitude or custom",
+            )))
+        }
+    })
+}
+
+/// The control spec `{"motors": [3 x None | tuple], "controller": None | dict}`, with the
+/// custom law (if any) whose exception the run re-raises.
+pub(crate) fn parse_control(obj: &Bound<'_, PyAny>) -> PyResult<(Control, Option<Arc<PyLaw>>)> {
+    let motors_obj = obj.get_item("motors")?;
+    let items: Vec<Bound<'_, PyAny>> = motors_obj.extract()?;
+    if items.len() != 3 {
+        return Err(to_pyerr(CoreError::invalid(
+            "motors",
+            format!("{} entries", items.len()),
+            "give three (one per joint rho, phi, psi; None for no motor)",
+        )));
+    }
+    let motors = [motor(&items[0])?, motor(&items[1])?, motor(&items[2])?];
+    let c = obj.get_item("controller")?;
+    if c.is_none() {
+        return Ok((
+            Control {
+                motors,
+                controller: None,
+            },
+            None,
+        ));
+    }
+    let (law, custom) = law(&c.get_item("law")?)?;
+    let ff: String = c.get_item("feedforward")?.extract()?;
+    let feedforward = match ff.as_str() {
+        "none" => FeedForward::None,
+        "gravity" => FeedForward::Gravity,
+        "computed_torque" => FeedForward::ComputedTorque,
+        other => {
+            return Err(to_pyerr(CoreError::invalid(
+                "controller.feedforward",
+                other,
+                "expected 'none', 'gravity' or 'computed_torque'",
+            )))
+        }
+    };
+    let (encoder, encoder_rate, attitude, gyro, seed): (f64, f64, f64, f64, u64) =
+        c.get_item("noise")?.extract()?;
+    let controller = Controller {
+        law,
+        feedforward,
+        rate: c.get_item("rate")?.extract()?,
+        delay: c.get_item("delay")?.extract()?,
+        noise: Noise {
+            encoder,
+            encoder_rate,
+            attitude,
+            gyro,
+            seed,
+        },
+    };
+    Ok((
+        Control {
+            motors,
+            controller: Some(controller),
+        },
+        custom,
+    ))
+}
+
+/// A run's control record as a dict of numpy arrays.
+pub(crate) fn control_dict<'py>(py: Python<'py>, rec: Record) -> PyResult<Bound<'py, PyDict>> {
+    let n = rec.att_error.len();
+    let d = PyDict::new(py);
+    let a3 = |v: Vec<f64>| -> PyResult<Bound<'py, PyAny>> {
+        Ok(v.into_pyarray(py).reshape([n, 3])?.into_any())
+    };
+    d.set_item("tau_cmd", a3(rec.cmd)?)?;
+    d.set_item("tau", a3(rec.tau)?)?;
+    d.set_item("saturated", rec.saturated.into_pyarray(py).reshape([n, 3])?)?;
+    d.set_item("friction", a3(rec.friction)?)?;
+    d.set_item("current", a3(rec.current)?)?;
+    d.set_item("power", a3(rec.power)?)?;
+    d.set_item("attitude_error", rec.att_error.into_pyarray(py))?;
+    d.set_item("integral", a3(rec.integral)?)?;
+    d.set_item("target_yaw", rec.target_yaw.into_pyarray(py))?;
+    Ok(d)
+}
+
+/// `model` with the motors and controller of a spec (None: as it is), and the custom law
+/// whose exception a run re-raises.
+pub(crate) fn apply(
+    model: crate::model::Model,
+    spec: Option<&Bound<'_, PyAny>>,
+) -> PyResult<(crate::model::Model, Option<Arc<PyLaw>>)> {
+    match spec {
+        None => Ok((model, None)),
+        Some(s) if s.is_none() => Ok((model, None)),
+        Some(s) => {
+            let (control, custom) = parse_control(s)?;
+            Ok((model.with_control(control).map_err(to_pyerr)?, custom))
+        }
+    }
+}
+
+/// After a run (GIL released): the motors' and controller's outputs from its samples.
+pub(crate) fn finish(
+    model: &crate::model::Model,
+    tr: &mut crate::simulate::Trajectory,
+) -> Result<()> {
+    if let Some(log) = &tr.control_log {
+        let rec = crate::control::records(model, log, &tr.t, &tr.q, &tr.qd, tr.ncoords)?;
+        tr.control = Some(rec);
+    }
+    Ok(())
+}
+
+/// The exception a custom controller raised during the run, if any.
+pub(crate) fn raised(custom: &Option<Arc<PyLaw>>) -> Option<PyErr> {
+    custom
+        .as_ref()
+        .and_then(|c| c.raised.lock().expect("one run at a time").take())
+}
