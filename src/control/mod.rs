@@ -332,6 +332,12 @@ impl<'m> Runtime<'m> {
             .then(|| (seg_end - seg_start).min(max_step))
     }
 
+    /// The control command a sampled controller holds now (zero before its first sample and
+    /// without a controller; the torque profiles are not in it).
+    pub fn command_held(&self) -> [f64; 3] {
+        self.held.get()
+    }
+
     /// The motors' command at a state: the held (or continuous) control plus the torque
     /// profiles; None when nothing commands the motors but the profiles.
     #[inline(always)]
