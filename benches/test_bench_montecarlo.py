@@ -183,3 +183,50 @@ def test_mc_scipy_numpy(benchmark):
     n = pb.MC_N_SLOW
     nf = benchmark.pedantic(_scipy_loop(alt.numpy_rhs(PARAMS), n), rounds=1, iterations=1)
     _record(benchmark, "Python loop over scipy RK45 + numpy rhs (a)", n, 1, np.mean(nf))
+
+
+# -- The Rust engine's own studies (benches/core.rs `montecarlo_5s`), from Python -----------------
+# The same samples as the criterion rows `release_run_samples_threads/N` and
+# `hand_shake_study_threads/N`, so that run_all.py can print the Python-over-Rust ratio on one
+# study: what the Python layer (spec, GIL release, polling, the results table) costs.
+
+
+def _core_rs_release_starts(n: int = 256) -> np.ndarray:
+    """benches/core.rs `batch_starts`: a deterministic grid of starts, at rest."""
+    u = np.arange(n) / n
+    return np.stack([0.6 * u - 0.3, 0.2 + 0.6 * ((7.0 * u) % 1.0), 0.4 * ((13.0 * u) % 1.0)], 1)
+
+
+@pytest.mark.benchmark(group="monte_carlo_vs_rust")
+@pytest.mark.parametrize("threads", [1, 2])
+def test_mc_core_rs_release_from_python(benchmark, threads):
+    """core.rs `release_run_samples_threads`: 256 fixed-base releases, default tolerances."""
+    mc = _mc_module()
+    q0 = _core_rs_release_starts()
+
+    def run():
+        return mc.run_batch(gimbal_rs.GimbalParams(), q0, t_end=5.0, threads=threads)
+
+    res = benchmark.pedantic(run, rounds=3, iterations=1, warmup_rounds=1)
+    assert res.ok.all()
+    _record(benchmark, f"run_batch on core.rs's releases, {threads} thread(s)", len(q0), threads,
+            res["nfev"].mean())  # fmt: skip
+    benchmark.extra_info["rust_row"] = f"montecarlo_5s/release_run_samples_threads/{threads}"
+
+
+@pytest.mark.benchmark(group="monte_carlo_vs_rust")
+@pytest.mark.parametrize("threads", [1, 2])
+def test_mc_core_rs_hand_shake_from_python(benchmark, threads):
+    """core.rs `hand_shake_study_threads`: the balanced preset with 0.01 N m s/rad on every
+    joint, the default hand shake, at rest in equilibrium, seed 7, 256 samples."""
+    mc = _mc_module()
+    params = gimbal_rs.GimbalParams.balanced().replace(damping=(0.01, 0.01, 0.01))
+
+    def run():
+        return mc.monte_carlo(params, 256, seed=7, t_end=5.0, damping=None, threads=threads)
+
+    res = benchmark.pedantic(run, rounds=3, iterations=1, warmup_rounds=1)
+    assert res.ok.all()
+    _record(benchmark, f"monte_carlo on core.rs's hand shake, {threads} thread(s)", 256, threads,
+            res["nfev"].mean())  # fmt: skip
+    benchmark.extra_info["rust_row"] = f"montecarlo_5s/hand_shake_study_threads/{threads}"

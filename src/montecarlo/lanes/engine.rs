@@ -710,9 +710,17 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
     }
 }
 
-/// Whether sample `s` can run under `job`: its state fits its model, and its atol its state.
+/// Whether sample `s` can run under `job`: its state fits its model (which has no motors or
+/// controller), and its atol its state.
 fn admissible(s: &SampleInput, job: &Job) -> Result<()> {
     validate_initial_state(&s.model, &s.q0, &s.qd0)?;
+    if s.model.control.is_some() {
+        return Err(CoreError::invalid(
+            "control",
+            "motors or a controller",
+            "the Monte Carlo lanes do not run motors or controllers yet; use simulate",
+        ));
+    }
     if s.model.ncoords() == 4 && job.opts.atol.len() != 1 && job.opts.atol.len() != 8 {
         return Err(CoreError::invalid(
             "atol",
