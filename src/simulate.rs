@@ -519,8 +519,9 @@ fn pointing(model: &Model, t: f64, y: &[f64]) -> [f64; 3] {
     [r[(0, 0)], r[(1, 0)], r[(2, 0)]]
 }
 
-/// Angle limits of one joint (rho, phi or psi: 0, 1, 2): when the joint reaches a limit its
-/// rate is reversed and scaled by the coefficient of restitution `restitution` in (0, 1].
+/// Angle limits of one joint (rho, phi or psi: 0, 1, 2): when the joint reaches a limit an
+/// impulse along its coordinate reverses its rate, scaled by the coefficient of restitution
+/// `restitution` in (0, 1] (the coupled rates change with it, see `impact_jump`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct JointStop {
     pub joint: usize,
@@ -915,6 +916,27 @@ where
     }
 }
 
+/// The rate change of an impact at a joint stop (Newton's impact law for one contact): an
+/// impulse `lambda` along the joint's coordinate changes the generalized momentum by `lambda
+/// e_j`, so the rates by `lambda M^-1 e_j`, with `lambda` chosen so that the joint's rate
+/// becomes `-e` times its value. Every coordinate coupled to the joint through M feels the
+/// impulse; with e = 1 the kinetic energy is unchanged.
+fn impact_jump<const N: usize>(
+    model: &Model,
+    t: f64,
+    q: &SVector<f64, N>,
+    qd: &SVector<f64, N>,
+    joint: usize,
+    restitution: f64,
+) -> Result<SVector<f64, N>> {
+    let (m, _) = model.mass_and_forcing(t, q, qd);
+    let mut unit = SVector::<f64, N>::zeros();
+    unit[joint] = 1.0;
+    let x = model.solve(t, &m, &unit)?;
+    let lambda = -(1.0 + restitution) * qd[joint] / x[joint];
+    Ok(x * lambda)
+}
+
 /// Kinetic energy at a state (q'' does not enter it).
 fn kinetic(model: &Model, t: f64, q: &[f64], qd: &[f64]) -> Result<f64> {
     let zero = vec![0.0; q.len()];
@@ -1093,7 +1115,12 @@ where
                     let before = kinetic(model, t, &q, &qd)?;
                     let rate = y[N + s.joint];
                     y[s.joint] = limit;
-                    y[N + s.joint] = -s.restitution * rate;
+                    let q = SVector::<f64, N>::from_column_slice(&y.as_slice()[..N]);
+                    let qd = SVector::<f64, N>::from_column_slice(&y.as_slice()[N..]);
+                    let jump = impact_jump(model, t, &q, &qd, s.joint, s.restitution)?;
+                    for c in 0..N {
+                        y[N + c] += jump[c];
+                    }
                     let after = kinetic(model, t, &y.as_slice()[..N], &y.as_slice()[N..])?;
                     impacts.push(Impact {
                         t,

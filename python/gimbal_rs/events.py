@@ -143,10 +143,12 @@ def joint_stop(
 @dataclass(frozen=True)
 class JointStop:
     """Angle limits of one joint, as an event with restitution: when the joint reaches a limit
-    (located on the dense output to near machine precision), its rate relative to the parent
-    body is reversed and scaled by ``restitution`` in (0, 1], and the run restarts there
-    (``restitution = 1`` conserves energy). Each impact is reported in
-    ``SimulationResult.impacts`` with the kinetic energy it removed.
+    (located on the dense output to near machine precision), an impulse along the joint's
+    coordinate reverses its rate relative to the parent body, scaled by ``restitution`` in
+    (0, 1] (Newton's impact law: the rates coupled to it through the mass matrix change too),
+    and the run restarts there; ``restitution = 1`` conserves energy. Each impact is reported
+    in ``SimulationResult.impacts`` with the kinetic energy it removed (docs/MODEL.md, "Joint
+    stops").
 
     Attributes
     ----------
