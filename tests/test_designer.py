@@ -413,3 +413,40 @@ def test_inverse_dynamics_releases_the_gil_while_the_core_runs() -> None:
     watcher.join()
     runner.join()
     assert inside.is_set(), f"seen inside the core {seen} times"
+
+
+def test_hostile_designer_input_gets_typed_errors() -> None:
+    p = g.GimbalParams.balanced()
+    # Directions of any finite, non-zero size point the same way.
+    np.testing.assert_allclose(
+        D.pointing_angles([1e300, 1e300, 0.0]).q, D.pointing_angles([1.0, 1.0, 0.0]).q
+    )
+    np.testing.assert_allclose(
+        D.pointing_angles([1e-300, 0.0, 1e-300]).q, D.pointing_angles([1.0, 0.0, 1.0]).q
+    )
+    bad = [
+        lambda: D.camera_orientation("a", 0.0, 0.0),
+        lambda: D.camera_orientation(np.nan, 0.0, 0.0),
+        lambda: D.camera_orientation([0.0, 1.0], [0.0, 1.0, 2.0], 0.0),
+        lambda: D.camera_angles(np.full((3, 3), np.nan)),
+        lambda: D.camera_angles(np.eye(3), lock_tol=float("nan")),
+        lambda: D.camera_angles(np.eye(3), g.FixedBase(), t=float("nan")),
+        lambda: D.pointing_angles([np.inf, 0.0, 0.0]),
+        lambda: D.pointing_angles([1.0, 0.0, 0.0], rho=float("nan")),
+        lambda: D.inverse_dynamics(p, [0.0, np.nan, 0.0], [0.0] * 3, [0.0] * 3),
+        lambda: D.inverse_dynamics(p, [0.0] * 3, [1e200] * 3, [0.0] * 3),
+        lambda: D.linearize(p, [0.0, 0.1, 0.0], [1e200] * 3),
+        lambda: D.linearize(p, [0.0, 0.1, 0.0], tau=[np.inf, 0.0, 0.0]),
+        lambda: D.natural_frequencies(p, g.ForceDrivenBase()),
+        lambda: D.natural_frequencies(g.GimbalParams(L2a=0.12, camera_offset=[0.0, 0.0, 0.1])),
+        lambda: D.holding(p, None, np.eye(3), [0.0]),
+        lambda: D.holding(p, None, np.ones((2, 2)), [0.0, 1.0]),
+        lambda: D.holding_torque_map(p, [], [0.0]),
+        lambda: D.holding_torque_map(p, np.zeros(1000), np.zeros(1000)),
+        lambda: D.pointing_index([0.0, np.inf, 0.0]),
+        lambda: D.pointing_index([0.0, 0.0, 0.0], joints=(True,)),
+    ]
+    for i, call in enumerate(bad):
+        with pytest.raises(g.GimbalError):
+            call()
+            pytest.fail(f"case {i} did not raise")

@@ -36,6 +36,7 @@ from .simulate import _check_base, _check_params, _time
 __all__ = [
     "STRATEGIES",
     "LOCK_TOL",
+    "MAX_MAP_POINTS",
     "camera_orientation",
     "inverse_dynamics",
     "InverseDynamicsResult",
@@ -61,6 +62,9 @@ STRATEGIES = ("hold-rho", "level", "track-aligned")
 LOCK_TOL: float = float(_core.DESIGNER_LOCK_TOL)
 
 _MOTORS = ("rho", "phi", "psi")
+
+#: Most grid points :func:`holding_torque_map` evaluates (each is one inverse-kinematics call).
+MAX_MAP_POINTS = 250_000
 
 
 # --------------------------------------------------------------------------------------------
@@ -183,9 +187,18 @@ def camera_orientation(heading: ArrayLike = 0.0, elevation: ArrayLike = 0.0,
     """The camera's world orientation ``R_z(heading) R_y(-elevation) R_x(roll)`` (broadcast
     over arrays: shape ``(..., 3, 3)``): the lens x_C heads along ``heading`` (rad from i towards
     j), raised ``elevation`` above the horizon, and turned by ``roll`` about itself."""
-    h, e, r = np.broadcast_arrays(
-        *(np.asarray(x, dtype=np.float64) for x in (heading, elevation, roll))
-    )
+    angles = [_array(n, x) for n, x in (("heading", heading), ("elevation", elevation),
+                                         ("roll", roll))]  # fmt: skip
+    for n, a in zip(("heading", "elevation", "roll"), angles, strict=True):
+        if not np.all(np.isfinite(a)):
+            raise InvalidParameterError(f"camera_orientation: {n} must be finite angles (rad)")
+    try:
+        h, e, r = np.broadcast_arrays(*angles)
+    except ValueError:
+        raise InvalidParameterError(
+            "camera_orientation: heading, elevation and roll must broadcast to one shape, got "
+            f"{', '.join(str(a.shape) for a in angles)}"
+        ) from None
     return _rz(h) @ _ry(-e) @ _rx(r)  # type: ignore[no-any-return]
 
 
@@ -802,6 +815,11 @@ def holding_torque_map(
     ro = _array("roll", roll).reshape(-1)
     if el.size < 1 or ro.size < 1 or not (np.all(np.isfinite(el)) and np.all(np.isfinite(ro))):
         raise InvalidParameterError("holding_torque_map: elevation and roll: finite angles (rad)")
+    if el.size * ro.size > MAX_MAP_POINTS:
+        raise InvalidParameterError(
+            f"holding_torque_map: {el.size} x {ro.size} grid points; at most {MAX_MAP_POINTS} "
+            "(a map of a few hundred per axis is finer than any motor needs)"
+        )
     rh = _handle(b, np.zeros(1), params)[0]
     hd = _time("heading", heading)
     q = np.empty((el.size, ro.size, 3))

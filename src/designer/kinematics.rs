@@ -71,17 +71,24 @@ pub fn check_rotation(name: &str, r: &M3) -> Result<()> {
     Ok(())
 }
 
-/// Refuse a direction of zero (or non-finite) length; returns it normalised.
+/// Refuse a direction of zero (or non-finite) length; returns it normalised (scaled by its
+/// largest component first, so that neither 1e-300 nor 1e300 is lost to the norm's squares).
 pub fn unit_direction(name: &str, d: &V3) -> Result<V3> {
-    let n = d.norm();
-    if !(n.is_finite() && n > 1e-12) {
+    let big = d.amax();
+    let scaled = if big > 0.0 && big.is_finite() {
+        d / big
+    } else {
+        *d
+    };
+    let n = scaled.norm();
+    if !(n.is_finite() && n > 0.0 && big.is_finite()) {
         return Err(CoreError::invalid(
             name,
-            format!("[{}, {}, {}]", d.x, d.y, d.z),
+            format!("[{:?}, {:?}, {:?}]", d.x, d.y, d.z),
             "a direction must have a finite, non-zero length (it is normalised)",
         ));
     }
-    Ok(d / n)
+    Ok(scaled / n)
 }
 
 /// `a + 2 pi k` nearest to `reference`.
@@ -285,7 +292,7 @@ fn level_frame(i: usize, d: &V3, lock_tol: f64) -> Result<M3> {
     if n <= lock_tol.max(1e-12) {
         return Err(CoreError::invalid(
             format!("d[{i}]"),
-            format!("[{}, {}, {}]", d.x, d.y, d.z),
+            format!("[{:?}, {:?}, {:?}]", d.x, d.y, d.z),
             "cannot be reached with a level horizon: pointing straight up or down, the horizon \
              is undefined; use strategy \"hold-rho\" or \"track-aligned\" for such directions",
         ));
