@@ -12,17 +12,18 @@ use nalgebra::{Matrix3, Vector3};
 /// phi = 90 deg the mass matrix is `k I` and nothing couples rho to the other joints, so a
 /// controlled rho obeys `(k + armature) rho'' = tau` exactly.
 fn point_gimbal(k: f64) -> Params {
-    let mut p = Params::default();
-    p.l1a = 0.0;
-    p.l1b = 0.0;
-    p.l2a = 0.0;
-    p.l2b = 0.0;
-    p.camera_offset = Vector3::zeros();
-    p.i2 = Matrix3::zeros();
-    p.i3 = Matrix3::zeros();
-    p.ic = Matrix3::identity() * k;
-    p.damping = Default::default();
-    p
+    Params {
+        l1a: 0.0,
+        l1b: 0.0,
+        l2a: 0.0,
+        l2b: 0.0,
+        camera_offset: Vector3::zeros(),
+        i2: Matrix3::zeros(),
+        i3: Matrix3::zeros(),
+        ic: Matrix3::identity() * k,
+        damping: Default::default(),
+        ..Default::default()
+    }
 }
 
 fn fixed() -> BaseMode {

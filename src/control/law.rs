@@ -138,14 +138,12 @@ impl Law {
                             ));
                         }
                     }
-                    Target::Follow { tau } => {
-                        if !(*tau > 0.0) || !tau.is_finite() {
-                            return Err(CoreError::invalid(
-                                "controller.follow_tau",
-                                tau,
-                                "must be a finite time constant > 0 s (e.g. 0.5)",
-                            ));
-                        }
+                    Target::Follow { tau } if !(*tau > 0.0) || !tau.is_finite() => {
+                        return Err(CoreError::invalid(
+                            "controller.follow_tau",
+                            tau,
+                            "must be a finite time constant > 0 s (e.g. 0.5)",
+                        ));
                     }
                     _ => {}
                 }

@@ -95,6 +95,18 @@ fn profiles3(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Box<[Profile; 3]>> 
     Ok(Box::new(arr))
 }
 
+/// `("attitude", kp, ki, kd, target, orientation (9) or None, follow_tau, direction or None)`.
+type AttitudeSpec<'py> = (
+    String,
+    f64,
+    f64,
+    f64,
+    String,
+    Option<Vec<f64>>,
+    f64,
+    Option<Bound<'py, PyAny>>,
+);
+
 /// The law from `(kind, ...)` as `gimbal_rs.control` builds it.
 fn law(obj: &Bound<'_, PyAny>) -> PyResult<(Law, Option<Arc<PyLaw>>)> {
     let kind: String = obj.get_item(0)?.extract()?;
@@ -119,16 +131,8 @@ fn law(obj: &Bound<'_, PyAny>) -> PyResult<(Law, Option<Arc<PyLaw>>)> {
             )
         }
         "attitude" => {
-            let (_, kp, ki, kd, target, orientation, tau, direction): (
-                String,
-                f64,
-                f64,
-                f64,
-                String,
-                Option<Vec<f64>>,
-                f64,
-                Option<Bound<'_, PyAny>>,
-            ) = obj.extract()?;
+            let (_, kp, ki, kd, target, orientation, tau, direction): AttitudeSpec<'_> =
+                obj.extract()?;
             let target = match (target.as_str(), orientation, direction) {
                 ("hold", r, _) => Target::Hold(match r {
                     Some(r) if r.len() == 9 => Some(nalgebra::Matrix3::from_row_slice(&r)),
