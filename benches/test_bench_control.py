@@ -100,8 +100,10 @@ def _python_loop() -> tuple[g.SimulationResult, np.ndarray]:
 def test_control_python_loop_over_1ms_chunks(benchmark):
     last, errs = benchmark.pedantic(_python_loop, rounds=1, iterations=1)
     assert last.success
-    benchmark.extra_info.update(label="Python loop over 1 ms simulate() chunks",
-                                attitude_error_rms_deg=float(np.sqrt(np.mean(errs**2))))  # fmt: skip
+    rms = float(np.sqrt(np.mean(errs**2)))
+    benchmark.extra_info.update(
+        label="Python loop over 1 ms simulate() chunks", attitude_error_rms_deg=rms
+    )
 
 
 @pytest.mark.benchmark(group="control")

@@ -153,9 +153,9 @@ def test_the_core_refuses_what_needs_a_sampled_controller() -> None:
         g.simulate(p, [0, 1, 0], [0, 0, 0], (0, 0.1), motors=[control.Motor()])
     with pytest.raises(InvalidParameterError, match="controller"):
         g.simulate(p, [0, 1, 0], [0, 0, 0], (0, 0.1), controller=3)  # type: ignore[arg-type]
+    bad = control.AttitudeController(kp=1.0, orientation=2 * np.eye(3))
     with pytest.raises(GimbalError, match="rotation"):
-        g.simulate(p, [0, 1, 0], [0, 0, 0], (0, 0.1),
-                   controller=control.AttitudeController(kp=1.0, orientation=2 * np.eye(3)))  # fmt: skip
+        g.simulate(p, [0, 1, 0], [0, 0, 0], (0, 0.1), controller=bad)
 
 
 SCENARIO = """

@@ -77,6 +77,7 @@ def simulate(
     dense_output: bool = False,
     events: list[Any] | None = None,
     stops: list[Any] | None = None,
+    control: dict[str, Any] | None = None,  # H13: motors and controller (gimbal_rs.control)
 ) -> dict[str, Any]: ...
 def lane_isa() -> str: ...
 def mc_study(

@@ -298,7 +298,9 @@ class CustomController(Controller):
     def __post_init__(self) -> None:
         super().__post_init__()
         if not callable(self.func):
-            raise InvalidParameterError("CustomController: func must be callable (t, y) -> 3 torques")
+            raise InvalidParameterError(
+                "CustomController: func must be callable (t, y) -> 3 torques"
+            )
         if self.rate is None:
             raise InvalidParameterError(
                 "CustomController: a Python controller is sampled: give a rate (e.g. 1000.0)"
@@ -316,8 +318,12 @@ def control_spec(motors: object, controller: object) -> dict[str, object] | None
         ms: list[Motor | None] = [None, None, None]
     elif isinstance(motors, Motor):
         ms = [motors, motors, motors]
-    elif isinstance(motors, Sequence) and not isinstance(motors, (str, bytes)) \
-            and len(motors) == 3 and all(m is None or isinstance(m, Motor) for m in motors):  # fmt: skip
+    elif (
+        isinstance(motors, Sequence)
+        and not isinstance(motors, (str, bytes))
+        and len(motors) == 3
+        and all(m is None or isinstance(m, Motor) for m in motors)
+    ):
         ms = list(motors)
     else:
         raise InvalidParameterError(

@@ -151,7 +151,9 @@ def controller(
                 rows = t["orientation"]
                 if not isinstance(rows, list) or len(rows) != 3:
                     raise v.fail(f"{key}.orientation", "a 3x3 rotation matrix", rows)
-                orientation = [v.vector(f"{key}.orientation[{i}]", r, 3) for i, r in enumerate(rows)]
+                orientation = [
+                    v.vector(f"{key}.orientation[{i}]", r, 3) for i, r in enumerate(rows)
+                ]
                 cfg["orientation"] = orientation
             direction = None
             if target == "point":

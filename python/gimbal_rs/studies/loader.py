@@ -19,10 +19,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import control_config
 from .. import profiles as _profiles
 from ..base import Base, FixedBase, ForceDrivenBase, PrescribedBase
 from ..errors import GimbalError, InvalidParameterError, SingularMassMatrixError
-from .. import control_config
 from . import catalog, sections
 from .objects import (
     DEFAULT_FRAMES,
@@ -221,7 +221,7 @@ class _Loader(Validator):
         from ..simulate import simulate
 
         t0 = v.t_span[0]
-        kw = {"base": v.base, "torques": v.torques}
+        kw: dict[str, Any] = {"base": v.base, "torques": v.torques}
         if v.motors is not None or v.controller is not None:
             kw.update(motors=v.motors, controller=v.controller)
         try:
