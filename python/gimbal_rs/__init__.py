@@ -8,7 +8,7 @@ True
 
 from __future__ import annotations
 
-from . import designer, montecarlo, profiles
+from . import control, designer, montecarlo, profiles
 from ._core import __version__
 from .base import Base, FixedBase, ForceDrivenBase, PrescribedBase
 from .designer import (
@@ -51,6 +51,7 @@ __all__ = [
     "ForceDrivenBase",
     "PrescribedBase",
     "profiles",
+    "control",
     "simulate",
     "mass_matrix",
     "forcing",
