@@ -29,6 +29,13 @@ METHODS = ("RK45", "DOP853")
 
 FloatArray = NDArray[np.float64]
 _DEFAULT_BASE = FixedBase()
+_DEFAULT_SPEC = _DEFAULT_BASE.spec()
+
+
+def _spec(base: Base) -> tuple[str, list[object]]:
+    """The core's spec of ``base`` (the default base's built once)."""
+    return _DEFAULT_SPEC if base is _DEFAULT_BASE else base.spec()
+
 TorqueSpec = Sequence["Profile | float"] | None
 
 
@@ -112,7 +119,6 @@ class SimulationResult:
     """
 
     t: FloatArray
-    y: FloatArray
     q: FloatArray
     qd: FloatArray
     qdd: FloatArray
@@ -133,6 +139,7 @@ class SimulationResult:
     control: ControlResult | None = None
     _torques: list[object] | None = field(default=None, repr=False)
     _cache: dict[str, FloatArray] | None = field(default=None, repr=False)
+    _y: FloatArray | None = field(default=None, repr=False)
 
     p1 = _Derived("(n, 3) inertial position of motor 1.")
     p2 = _Derived("(n, 3) inertial position of motor 2.")
@@ -160,6 +167,23 @@ class SimulationResult:
     F_A2 = _Derived("(n, 3) joint reaction force on arm 2 and motor 3, in B.")
     F_A1 = _Derived("(n, 3) joint reaction force on arm 1 and motor 2, in A.")
     lock_index = _Derived("(n,) |sin phi|, zero at gimbal lock.")
+
+    @property
+    def y(self) -> FloatArray:
+        """(2k, n) the state [q, qd] in scipy's layout (built on first read)."""
+        if self._y is None:
+            n, k = self.q.shape
+            try:
+                y = np.empty((2 * k, n))
+            except MemoryError:
+                raise MemoryError(
+                    f"the state y (2k, n) at {n} output times needs {16 * k * n / 1e9:.2f} GB "
+                    "more; pass fewer output times (t_eval), or a shorter t_span"
+                ) from None
+            y[:k] = self.q.T
+            y[k:] = self.qd.T
+            self._y = y
+        return self._y
 
     def _derived(self) -> dict[str, FloatArray]:
         if self._cache is None:
@@ -302,7 +326,7 @@ def _derived_outputs(params: GimbalParams, base: Base, torques: list[object] | N
                      qdd: FloatArray | None) -> dict[str, FloatArray]:  # fmt: skip
     """Every derived output at the states, from one core call."""
     out = _core.outputs(
-        params.to_array(), base.spec(), np.ascontiguousarray(t, dtype=np.float64),
+        params.to_array(), _spec(base), np.ascontiguousarray(t, dtype=np.float64),
         np.ascontiguousarray(q).reshape(-1), np.ascontiguousarray(qd).reshape(-1),
         None if qdd is None else np.ascontiguousarray(qdd).reshape(-1), torques=torques,
     )  # fmt: skip
@@ -343,6 +367,8 @@ def _check_base(base: object) -> Base:
 
 def _vector(name: str, value: ArrayLike, n: int) -> FloatArray:
     """A float64 vector; its length and finiteness are checked by the core (one place)."""
+    if type(value) is np.ndarray and value.dtype == np.float64 and value.ndim == 1:
+        return value
     try:
         a = np.array(value, dtype=np.float64).reshape(-1) if np.ndim(value) else None
     except (TypeError, ValueError, OverflowError):
@@ -580,7 +606,7 @@ def simulate(
     torque_specs = _torque_specs(torques)
     cspec = control_spec(motors, controller)
     out = _core.simulate(
-        params.to_array(), base.spec(), q0a, qd0a, t0, t1,
+        params.to_array(), _spec(base), q0a, qd0a, t0, t1,
         t_eval=te, rtol=rtol_f, atol=atol_a, first_step=fs,
         max_step=ms, max_steps=steps, torques=torque_specs, method=meth,
         dense_output=bool(dense_output), events=ev, stops=_stop_specs(joint_stops),
@@ -601,18 +627,8 @@ def _result(
     events: bool,
 ) -> SimulationResult:
     q, qd = out["q"], out["qd"]
-    n, k = q.shape
-    try:
-        y = np.empty((2 * k, n))
-    except MemoryError:
-        raise MemoryError(
-            f"the state y (2k, n) at {n} output times needs {16 * k * n / 1e9:.2f} GB more; "
-            "pass fewer output times (t_eval), or a shorter t_span"
-        ) from None
-    y[:k] = q.T
-    y[k:] = qd.T
     return SimulationResult(
-        t=out["t"], y=y,
+        t=out["t"],
         q=q, qd=qd, qdd=out["qdd"],
         nfev=int(out["nfev"]), n_accepted=int(out["n_accepted"]),
         n_rejected=int(out["n_rejected"]), status=int(out["status"]),
@@ -633,7 +649,7 @@ def _mf(params: GimbalParams, q: ArrayLike, qd: ArrayLike | None, t: float, base
     n = base.n_coords
     qa = _vector("q", q, n)
     qda = np.zeros(n) if qd is None else _vector("qd", qd, n)
-    m, f = _core.mass_and_forcing(params.to_array(), base.spec(), qa, qda, _time("t", t),
+    m, f = _core.mass_and_forcing(params.to_array(), _spec(base), qa, qda, _time("t", t),
                                   torques=_torque_specs(torques))  # fmt: skip
     return m, f
 

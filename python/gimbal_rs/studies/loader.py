@@ -23,6 +23,7 @@ from .. import control_config
 from .. import profiles as _profiles
 from ..base import Base, FixedBase, ForceDrivenBase, PrescribedBase
 from ..errors import GimbalError, InvalidParameterError, SingularMassMatrixError
+from ..simulate import METHODS
 from . import catalog, sections
 from .objects import (
     DEFAULT_FRAMES,
@@ -59,7 +60,7 @@ _STATE_KEYS = ("rho", "phi", "psi", "x", "rho_dot", "phi_dot", "psi_dot", "x_dot
 _INITIAL_MODES = ("given", "equilibrium")
 _TORQUE_KEYS = ("rho", "phi", "psi")
 _TIME_KEYS = ("t_start", "t_end", "n_out", "dt")
-_SOLVER_KEYS = ("rtol", "atol", "first_step", "max_step", "max_steps")
+_SOLVER_KEYS = ("rtol", "atol", "first_step", "max_step", "max_steps", "method")
 _OUTPUT_KEYS = ("plots", "animate", "stills", "frames", "oscillation", "csv")
 _DEFAULT_N_OUT = 1001
 _DESIGNER_KEYS = ("holding_map", "hold", "modes", "n_out")
@@ -393,9 +394,11 @@ class _Loader(Validator):
             raise self.fail(f"{key}.n_out", f"at most {_MAX_N_OUT} output points", n)
         return np.linspace(t0, t1, n), {"t_start": t0, "t_end": t1, "n_out": n}
 
-    def solver(self, key: str, t: dict[str, Any]) -> dict[str, float | int]:
+    def solver(self, key: str, t: dict[str, Any]) -> dict[str, float | int | str]:
         self.check_keys(key, t, _SOLVER_KEYS)
-        out: dict[str, float | int] = {}
+        out: dict[str, float | int | str] = {}
+        if "method" in t:
+            out["method"] = self.string(f"{key}.method", t["method"], METHODS)
         if "rtol" in t:
             out["rtol"] = self.number(f"{key}.rtol", t["rtol"], lo=0.0, lo_open=True, hi=1.0)
         if "atol" in t:

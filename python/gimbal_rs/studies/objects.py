@@ -170,7 +170,7 @@ class Variant:
     t_eval : ndarray, shape (n,)
         The output grid (s); ``t_span`` is its first and last value.
     solver : dict
-        Keyword options passed to ``simulate`` (rtol, atol, ...).
+        Keyword options passed to ``simulate`` (rtol, atol, ..., method).
     expect : str
         ``"ok"`` or ``"singular"`` (the run must raise SingularMassMatrixError: it is a finding).
     description : str
@@ -191,7 +191,7 @@ class Variant:
     q0: NDArray[np.float64]
     qd0: NDArray[np.float64]
     t_eval: NDArray[np.float64]
-    solver: dict[str, float | int]
+    solver: dict[str, float | int | str]
     expect: str
     description: str
     config: dict[str, Any]
