@@ -450,3 +450,29 @@ def test_hostile_designer_input_gets_typed_errors() -> None:
         with pytest.raises(g.GimbalError):
             call()
             pytest.fail(f"case {i} did not raise")
+
+
+@pytest.mark.parametrize("strategy", ["hold-rho", "track-aligned"])
+def test_holding_a_fixed_direction_with_rho_held_is_exact(strategy: str) -> None:
+    p = g.GimbalParams.balanced(damping=[0.01, 0.01, 0.01])
+    base = _hand()
+    d = np.array([0.8, 0.3, -0.4])
+    t = np.linspace(0.0, 2.0, 2001)
+    h = D.holding(p, base, d, t, strategy=strategy, rho=0.2, azimuth=0.4)
+    assert h.exact and np.all(h.qd[:, 0] == 0.0) and np.all(h.qdd[:, 0] == 0.0)
+    r_h = base.pose(t)[1]
+    lens = (r_h @ np.array([_zxz(x) for x in h.q]))[:, :, 0]
+    np.testing.assert_allclose(lens, np.broadcast_to(d / np.linalg.norm(d), lens.shape), atol=1e-12)
+    dt = t[1] - t[0]
+
+    def d4(y: np.ndarray) -> np.ndarray:  # fourth-order central differences, inner samples
+        return (-y[4:] + 8 * y[3:-1] - 8 * y[1:-3] + y[:-4]) / (12 * dt)
+
+    for k in (1, 2):
+        np.testing.assert_allclose(h.qd[2:-2, k], d4(h.q[:, k]), rtol=1e-5, atol=1e-5)
+        np.testing.assert_allclose(h.qdd[2:-2, k], d4(h.qd[:, k]), rtol=1e-4, atol=1e-4)
+    torques = [P.spline(t, h.tau[:, i]) for i in range(3)]
+    r = g.simulate(p, h.q[0], h.qd[0], (0.0, 2.0), base=base, t_eval=t, torques=torques,
+                   rtol=1e-10, atol=1e-12)  # fmt: skip
+    assert r.success
+    assert np.max(np.abs(r.d - d / np.linalg.norm(d))) < 1e-4

@@ -37,6 +37,7 @@ __all__ = [
     "inverse_dynamics",
     "linearize",
     "hold_orientation",
+    "hold_direction",
 ]
 
 __version__: str
@@ -145,6 +146,19 @@ def linearize(
     t: float,
     tau: list[float],
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]: ...
+def hold_direction(
+    params: NDArray[np.float64],
+    base: _BaseSpec,
+    t: NDArray[np.float64],
+    d: list[float],
+    strategy: str,
+    *,
+    rho: float = 0.0,
+    azimuth: float = 0.0,
+    branch: float = 1.0,
+    near: list[float] | None = None,
+    lock_tol: float = ...,
+) -> dict[str, Any]: ...
 def hold_orientation(
     params: NDArray[np.float64],
     base: _BaseSpec,

@@ -449,9 +449,9 @@ class Holding:
     lock_index, pointing_index : (n,) along the trajectory.
     F_cam : (n, 3) the force on the camera, in frame C (N).
     exact : True when rates and accelerations are exact (a fixed world orientation, or a fixed
-        direction with a level horizon); False when they are the derivatives of a C2 spline
-        through the sampled joint angles (directions, or held-rho strategies), whose end
-        samples are less accurate (the natural spline's ends have zero curvature).
+        world direction under any strategy); False when they are the derivatives of a C2 spline
+        through the sampled joint angles (a direction that moves), whose end samples are less
+        accurate (the natural spline's ends have zero curvature).
     """
 
     t: FloatArray
@@ -572,11 +572,22 @@ def holding(
         # A fixed direction with a level horizon is a fixed orientation: exact rates.
         q_level = pointing_angles(tgt, None, strategy="level", lock_tol=lock_tol).q
         tgt = _rz(q_level[0]) @ _rx(q_level[1]) @ _rz(q_level[2])
-    if tgt.shape == (3, 3):
-        out = _core.hold_orientation(
-            params.to_array(), base.spec(), ta, _flat(tgt), branch=_branch(branch),
-            near=_near(near), lock_tol=_tol(lock_tol),
-        )  # fmt: skip
+    if tgt.shape in ((3, 3), (3,)):
+        if tgt.shape == (3, 3):
+            out = _core.hold_orientation(
+                params.to_array(), base.spec(), ta, _flat(tgt), branch=_branch(branch),
+                near=_near(near), lock_tol=_tol(lock_tol),
+            )  # fmt: skip
+        else:
+            if strategy not in STRATEGIES:
+                raise InvalidParameterError(
+                    f"strategy = {strategy!r}: expected one of {', '.join(map(repr, STRATEGIES))}"
+                )
+            out = _core.hold_direction(
+                params.to_array(), base.spec(), ta, [float(x) for x in tgt], strategy,
+                rho=_time("rho", rho), azimuth=_time("azimuth", azimuth), branch=_branch(branch),
+                near=_near(near), lock_tol=_tol(lock_tol),
+            )  # fmt: skip
         q, qd, qdd = out["q"], out["qd"], out["qdd"]
         tau, f_cam, lock = out["tau"], out["F_cam"], out["lock_index"]
         exact = True

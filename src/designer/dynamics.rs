@@ -3,7 +3,9 @@
 //! through the kernel, and the joint trajectory that holds the camera at a fixed world
 //! orientation on a moving handle (rates and accelerations from the angular-velocity Jacobian).
 
-use super::kinematics::{camera_angles, check_rotation, AtLock, Start};
+use super::kinematics::{
+    camera_angles, check_rotation, pointing_angles, unit_direction, AtLock, Start, Strategy,
+};
 use crate::base::BaseMode;
 use crate::error::{CoreError, Result};
 use crate::kernel::dual::Dual;
@@ -356,6 +358,81 @@ pub fn hold_orientation(
         let qdd = lu.solve(&(-k1.alpha0[2])).ok_or_else(|| lock_at(ti))?;
         if qd.iter().chain(qdd.iter()).any(|v| !v.is_finite()) {
             return Err(lock_at(ti));
+        }
+        out.q.extend(q.iter());
+        out.qd.extend(qd.iter());
+        out.qdd.extend(qdd.iter());
+    }
+    Ok(out)
+}
+
+/// Joint angles that keep the lens on the fixed world direction `d` with rho held (strategy
+/// `HoldRho` or `TrackAligned`), and their exact rates and accelerations: the lens u stays put
+/// when `w_C x u = 0` and `alpha_C x u = 0`, with `w_C = w_H + x_A phi' + z_B psi'` and
+/// `alpha_C = alpha_C^0 + x_A phi'' + z_B psi''` (rho' = rho'' = 0): two unknowns, solved in
+/// the plane perpendicular to u. The keyhole (lens along arm 1, where phi does not move it)
+/// along the way is an error naming the time.
+pub fn hold_direction(
+    model: &Model,
+    t: &[f64],
+    d: &V3,
+    strategy: Strategy,
+    start: Start,
+    lock_tol: f64,
+) -> Result<Hold> {
+    if model.ncoords() != 3 {
+        return Err(CoreError::invalid(
+            "base",
+            model.base.kind(),
+            "holding the camera needs a fixed or prescribed handle",
+        ));
+    }
+    if matches!(strategy, Strategy::Level) {
+        return Err(CoreError::invalid(
+            "strategy",
+            "level",
+            "a fixed direction with a level horizon is a fixed orientation: hold that instead",
+        ));
+    }
+    let u = unit_direction("target", d)?;
+    if let Some(i) = t.iter().position(|x| !x.is_finite()) {
+        return Err(CoreError::invalid(
+            format!("t[{i}]"),
+            t[i],
+            "must be finite",
+        ));
+    }
+    let r_h: Vec<M3> = t.iter().map(|&ti| model.base_pose(ti).r).collect();
+    let ang = pointing_angles(&vec![u; t.len()], &r_h, strategy, start, lock_tol)?;
+    let mut out = Hold::default();
+    for (i, &ti) in t.iter().enumerate() {
+        let q = V3::from(ang.q[i]);
+        let keyhole = || {
+            CoreError::invalid(
+                "target",
+                format!("a direction in the pointing keyhole at t = {ti:?} (lens along arm 1)"),
+                "cannot be followed with rho held: phi does not move the lens there; choose \
+                 another rho or azimuth, or the level strategy",
+            )
+        };
+        if ang.flagged[i] {
+            return Err(keyhole());
+        }
+        let k0 = model.kinematics::<3>(ti, &q, &V3::zeros());
+        let (xa, zb): (V3, V3) = (k0.jw[2].column(1).into(), k0.jw[2].column(2).into());
+        let j = nalgebra::Matrix3x2::from_columns(&[xa.cross(&u), zb.cross(&u)]);
+        let normal = (j.transpose() * j).lu();
+        let rates = normal
+            .solve(&(j.transpose() * u.cross(&k0.base.w)))
+            .ok_or_else(keyhole)?;
+        let qd = V3::new(0.0, rates[0], rates[1]);
+        let k1 = model.kinematics::<3>(ti, &q, &qd);
+        let acc = normal
+            .solve(&(j.transpose() * u.cross(&k1.alpha0[2])))
+            .ok_or_else(keyhole)?;
+        let qdd = V3::new(0.0, acc[0], acc[1]);
+        if qd.iter().chain(qdd.iter()).any(|v| !v.is_finite()) {
+            return Err(keyhole());
         }
         out.q.extend(q.iter());
         out.qd.extend(qd.iter());

@@ -6,7 +6,8 @@ pub mod dynamics;
 pub mod kinematics;
 
 pub use dynamics::{
-    eom_real, hold_orientation, inverse_dynamics, linearize, Hold, InverseDynamics, Linearization,
+    eom_real, hold_direction, hold_orientation, inverse_dynamics, linearize, Hold, InverseDynamics,
+    Linearization,
 };
 pub use kinematics::{
     camera_angles, check_rotation, motor_axes, pointing_angles, pointing_index, unit_direction,

@@ -55,6 +55,21 @@ fn start(branch: f64, near: Option<[f64; 3]>) -> PyResult<Start> {
     Ok(Start::Branch(branch))
 }
 
+fn parse_strategy(strategy: &str, rho: f64, azimuth: f64) -> PyResult<Strategy> {
+    Ok(match strategy {
+        "hold-rho" => Strategy::HoldRho { rho },
+        "level" => Strategy::Level,
+        "track-aligned" => Strategy::TrackAligned { azimuth },
+        other => {
+            return Err(to_pyerr(CoreError::invalid(
+                "strategy",
+                other,
+                "expected \"hold-rho\", \"level\" or \"track-aligned\"",
+            )))
+        }
+    })
+}
+
 fn flat(rows: &[[f64; 3]]) -> Vec<f64> {
     rows.iter().flatten().copied().collect()
 }
@@ -118,18 +133,7 @@ fn pointing_angles<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let dirs = vectors("d", d.as_slice()?)?;
     let rh = rotations("R_H", r_h.as_slice()?)?;
-    let strat = match strategy {
-        "hold-rho" => Strategy::HoldRho { rho },
-        "level" => Strategy::Level,
-        "track-aligned" => Strategy::TrackAligned { azimuth },
-        other => {
-            return Err(to_pyerr(CoreError::invalid(
-                "strategy",
-                other,
-                "expected \"hold-rho\", \"level\" or \"track-aligned\"",
-            )))
-        }
-    };
+    let strat = parse_strategy(strategy, rho, azimuth)?;
     let s = start(branch, near)?;
     let a = detached(py, move || {
         designer::pointing_angles(&dirs, &rh, strat, s, lock_tol)
@@ -289,6 +293,15 @@ fn hold_orientation<'py>(
         let id = designer::inverse_dynamics(&model, &t, &h.q, &h.qd, &h.qdd)?;
         Ok((h, id))
     })?;
+    hold_dict(py, h, id, n)
+}
+
+fn hold_dict<'py>(
+    py: Python<'py>,
+    h: designer::Hold,
+    id: InverseDynamics,
+    n: usize,
+) -> PyResult<Bound<'py, PyDict>> {
     let d = id_dict(py, id, n)?;
     d.set_item("q", h.q.into_pyarray(py).reshape([n, 3])?)?;
     d.set_item("qd", h.qd.into_pyarray(py).reshape([n, 3])?)?;
@@ -296,7 +309,39 @@ fn hold_orientation<'py>(
     Ok(d)
 }
 
+/// Joint trajectory keeping the lens on a fixed world direction with rho held, with its
+/// inverse dynamics (see `gimbal_rs.designer.holding`).
+#[pyfunction]
+#[pyo3(signature = (params, base, t, d, strategy, *, rho=0.0, azimuth=0.0, branch=1.0,
+                    near=None, lock_tol=CORE_LOCK_TOL))]
+fn hold_direction<'py>(
+    py: Python<'py>,
+    params: PyReadonlyArray1<'py, f64>,
+    base: &Bound<'py, PyAny>,
+    t: PyReadonlyArray1<'py, f64>,
+    d: [f64; 3],
+    strategy: &str,
+    rho: f64,
+    azimuth: f64,
+    branch: f64,
+    near: Option<[f64; 3]>,
+    lock_tol: f64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let model = build_model(params.as_slice()?, base, None)?;
+    let strat = parse_strategy(strategy, rho, azimuth)?;
+    let t = t.as_slice()?.to_vec();
+    let n = t.len();
+    let s = start(branch, near)?;
+    let (h, id) = detached(py, move || {
+        let h = designer::hold_direction(&model, &t, &Vector3::from(d), strat, s, lock_tol)?;
+        let id = designer::inverse_dynamics(&model, &t, &h.q, &h.qd, &h.qdd)?;
+        Ok((h, id))
+    })?;
+    hold_dict(py, h, id, n)
+}
+
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(hold_direction, m)?)?;
     m.add_function(wrap_pyfunction!(camera_angles, m)?)?;
     m.add_function(wrap_pyfunction!(pointing_angles, m)?)?;
     m.add_function(wrap_pyfunction!(pointing_index, m)?)?;
