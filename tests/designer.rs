@@ -32,10 +32,11 @@ fn bases() -> Vec<BaseMode> {
 }
 
 fn params() -> Params {
-    let mut p = Params::default();
-    p.damping = Vector3::new(0.02, 0.03, 0.01);
-    p.ic = nalgebra::Matrix3::from_diagonal(&Vector3::new(1e-3, 2e-3, 1.5e-3));
-    p
+    Params {
+        damping: Vector3::new(0.02, 0.03, 0.01),
+        ic: nalgebra::Matrix3::from_diagonal(&Vector3::new(1e-3, 2e-3, 1.5e-3)),
+        ..Default::default()
+    }
 }
 
 /// q'' with torques tau (any N).
@@ -92,8 +93,8 @@ fn check_linearization<const N: usize>(model: &Model) {
         model.base.kind()
     );
     let qdd = accel::<N>(model, t, &q, &qd, tau);
-    for i in 0..N {
-        assert!((qdd[i] - lin.qdd[i]).abs() < 1e-12);
+    for (i, (got, want)) in lin.qdd.iter().zip(&qdd).enumerate() {
+        assert!((got - want).abs() < 1e-12);
         assert_eq!(lin.a[(i, N + i)], 1.0);
     }
 }
