@@ -1,6 +1,6 @@
 # Type stubs of the compiled core (src/python/), checked by mypy.stubtest.
 from collections.abc import Callable
-from typing import Any, TypedDict
+from typing import Any, NotRequired, TypedDict, final
 
 import numpy as np
 from numpy.typing import NDArray
@@ -79,7 +79,7 @@ def simulate(
     events: list[Any] | None = None,
     stops: list[Any] | None = None,
     control: dict[str, Any] | None = None,  # H13: motors and controller (gimbal_rs.control)
-) -> dict[str, Any]: ...
+) -> _SimResult: ...
 def lane_isa() -> str: ...
 def mc_study(
     spec: dict[str, Any],
@@ -171,6 +171,43 @@ def hold_orientation(
 ) -> dict[str, Any]: ...
 
 # --- H10: runs (src/python/run.rs) ---------------------------------------------------------
+_F = NDArray[np.float64]
+
+class _SimResult(TypedDict):
+    status: int
+    message: str
+    t_failed: float | None
+    nfev: int
+    n_accepted: int
+    n_rejected: int
+    t_final: float
+    t_events: list[_F]
+    y_events: list[_F]
+    impacts: list[tuple[float, int, float, float, float, float]]
+    sol: DenseSolution | None
+    control: NotRequired[dict[str, Any]]
+    t: _F
+    q: _F
+    qd: _F
+    qdd: _F
+
+class _Outputs(TypedDict):
+    qdd: _F
+    p: _F
+    v: _F
+    a: _F
+    w: _F
+    R_H: _F
+    R_C: _F
+    d: _F
+    T: _F
+    V: _F
+    F_cam: _F
+    F_A2: _F
+    F_A1: _F
+    lock_index: _F
+
+@final
 class DenseSolution:
     def __call__(self, t: float | NDArray[np.float64]) -> NDArray[np.float64]: ...
     @property
@@ -192,7 +229,7 @@ def outputs(
     qd: NDArray[np.float64],
     qdd: NDArray[np.float64] | None = None,
     torques: list[Any] | None = None,
-) -> dict[str, Any]: ...
+) -> _Outputs: ...
 
 # --- H9b: the Monte Carlo boundary (src/python/montecarlo.rs) ------------------------------
 PARAM_LAYOUT: list[tuple[str, int, list[int]]]

@@ -6,7 +6,7 @@ import math
 import os
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, NamedTuple, overload
+from typing import TYPE_CHECKING, NamedTuple, overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -619,7 +619,7 @@ def simulate(
 
 
 def _result(
-    out: dict[str, Any],
+    out: _core._SimResult,
     params: GimbalParams,
     base: Base,
     torques: list[object] | None,
