@@ -687,7 +687,7 @@ class Modes:
         positive and real).
     eigenvalues : (2k,) all eigenvalues of A (1/s).
     neutral : number of zero eigenvalues (directions nothing restores: rho on a level base, psi
-        of a balanced camera; each counts once for the angle and once for its rate).
+        of a balanced camera; each gives one, or two without joint damping).
     A : (2k, 2k) the state matrix.
     """
 

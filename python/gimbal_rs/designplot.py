@@ -139,5 +139,5 @@ def modes(outcomes: Sequence[Any], *, title: str | None = None) -> Figure | None
     ax.grid(True, alpha=0.3, which="both")
     if band is not None:
         ax.legend(fontsize="small", loc="lower right", frameon=False)
-    _suptitle(fig, title, "natural frequencies of the unpowered gimbal about its rest pose")
+    _suptitle(fig, title, "natural frequencies of the unpowered gimbal (handle level, at rest)")
     return fig

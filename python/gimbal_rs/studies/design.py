@@ -76,9 +76,8 @@ def run_designer(scenario: Scenario, variant: Variant) -> DesignOutcome:
         for h in spec.holds:
             out.holds.append((h, _hold(h, variant, t)))
         if spec.modes:
-            out.modes = D.natural_frequencies(
-                variant.params, variant.base, guess=variant.q0[:3], t=t0
-            )
+            # About the rest pose on a level handle, found from the variant's start.
+            out.modes = D.natural_frequencies(variant.params, guess=variant.q0[:3])
     except GimbalError as e:
         raise type(e)(f"{where}: designer: {e}") from None
     return out
@@ -141,8 +140,9 @@ def markdown(name: str, outcomes: list[DesignOutcome]) -> list[str]:
     modes = [o for o in outcomes if o.modes is not None]
     if modes:
         lines += [
-            "Natural frequencies of the unpowered gimbal about its rest pose (motors off, joint "
-            "damping only; the eigenvalues of the exact linearisation) "
+            "Natural frequencies of the unpowered gimbal about its rest pose on a level handle "
+            "held still (motors off, joint damping only; the eigenvalues of the exact "
+            "linearisation) "
             f"([figure]({name}/modes.png)).",
             "",
             "| design | rest pose (rho, phi, psi) deg | frequencies (Hz) | damping ratios "
@@ -151,7 +151,7 @@ def markdown(name: str, outcomes: list[DesignOutcome]) -> list[str]:
         ]
         for o in modes:
             md = o.modes
-            pose = ", ".join(f"{math.degrees(x):.1f}" for x in md.q)
+            pose = ", ".join(f"{round(math.degrees(x), 1) + 0.0:.1f}" for x in md.q)
             fr = ", ".join(_f(x) for x in md.frequency) or "none"
             zeta = ", ".join(_f(x, 2) for x in md.damping_ratio) or "-"
             lines.append(f"| {o.variant.label} | {pose} | {fr} | {zeta} | {md.neutral} |")

@@ -123,9 +123,9 @@ class MapSpec:
 @dataclass(frozen=True)
 class DesignerSpec:
     """The designer's outputs a scenario asks for, computed for every variant that runs (its
-    parameters and base): a holding-torque map, camera targets held under the base motion, and
-    the natural frequencies about the variant's start pose (its equilibrium when the start is
-    ``mode = "equilibrium"``).
+    parameters and base): a holding-torque map and the natural frequencies, both on a level
+    handle held still (the hand's mean pose; the frequencies about the rest pose found from the
+    variant's start), and camera targets held under the variant's base motion.
 
     Attributes
     ----------
