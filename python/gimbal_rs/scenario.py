@@ -8,7 +8,8 @@ file is loaded, before anything runs: every problem is a :class:`ScenarioError` 
 file, the key, what was expected and what was found. The code lives in :mod:`gimbal_rs.studies`;
 this module gathers its public names.
 
-Keys (every section may also appear in a ``[[variant]]``, overriding key by key)::
+Keys (every section but ``[designer]`` may also appear in a ``[[variant]]``, overriding key by
+key)::
 
     name = "mine"   title = "..."   description = "..."
     angle_unit = "deg"            # or "rad"; without it an angle beyond a full turn is refused
@@ -21,6 +22,11 @@ Keys (every section may also appear in a ``[[variant]]``, overriding key by key)
     [solver]     rtol   atol   first_step   max_step   max_steps
     [output]     plots = [...]   animate = true | "label"   stills = [...]   frames   csv
     [[variant]]  label = "..."   expect = "ok" | "singular"   description = "..."
+    [designer]   modes = true   n_out = 5001   # per variant: natural frequencies, held targets
+                 holding_map = {elevation = [-60, 60], roll = [-90, 90], n = [25, 37], heading = 0}
+    [[designer.hold]]  label = "..."   heading elevation roll     # a fixed world orientation
+                       # or: direction = [1, 0, -0.5]   strategy = "level" | "hold-rho" (rho)
+                       #     | "track-aligned" (azimuth)   (not in [[variant]] tables)
 
 A profile is a number or a table: ``{kind = "sine", amplitude, frequency, phase, offset}``,
 ``sum_of_sines`` (amplitudes, frequencies, phases), ``smooth_step`` (t0, t1, v0, v1), ``step``
