@@ -47,6 +47,37 @@ def test_release_gimbal_rs(benchmark, truth):
 
 
 @pytest.mark.benchmark(group="release")
+def test_release_gimbal_rs_all_outputs(benchmark, truth):
+    """The same run with every derived output read (computed on first read, in one call)."""
+
+    def run():
+        r = gimbal_rs.simulate(
+            PARAMS, pb.Q0, pb.QD0, pb.T_SPAN, t_eval=pb.T_EVAL, rtol=pb.RTOL, atol=pb.ATOL
+        )
+        _ = r.E
+        return r
+
+    r = benchmark(run)
+    Y = np.column_stack([r.q, r.qd])
+    _record(benchmark, "gimbal_rs.simulate + every derived output", Y, r.nfev)
+
+
+@pytest.mark.benchmark(group="release")
+def test_release_gimbal_rs_dop853(benchmark, truth):
+    def run():
+        return gimbal_rs.simulate(
+            PARAMS, pb.Q0, pb.QD0, pb.T_SPAN, t_eval=pb.T_EVAL, rtol=pb.RTOL, atol=pb.ATOL,
+            method="DOP853",
+        )  # fmt: skip
+
+    r = benchmark(run)
+    assert r.success
+    Y = np.column_stack([r.q, r.qd])
+    _record(benchmark, "gimbal_rs.simulate(method='DOP853')", Y, r.nfev,
+            n_steps=r.n_accepted + r.n_rejected)  # fmt: skip
+
+
+@pytest.mark.benchmark(group="release")
 def test_release_numba_dopri5(benchmark, truth, numba_compile_seconds):
     P = alt.pack_params(PARAMS)
 
@@ -97,6 +128,17 @@ def test_release_scipy_reference(benchmark, truth):
 def test_overhead_gimbal_rs(benchmark):
     r = benchmark(gimbal_rs.simulate, PARAMS, pb.Q0, pb.QD0, pb.TINY_SPAN)
     benchmark.extra_info.update({"label": "gimbal_rs.simulate, one-step span", "nfev": r.nfev})
+
+
+@pytest.mark.benchmark(group="overhead")
+def test_overhead_gimbal_rs_core(benchmark):
+    """The compiled core's share of the one-step call (no Python-side checks)."""
+    from gimbal_rs import _core
+
+    args = (PARAMS.to_array(), gimbal_rs.FixedBase().spec(), np.array(pb.Q0), np.array(pb.QD0),
+            *pb.TINY_SPAN)  # fmt: skip
+    benchmark(_core.simulate, *args)
+    benchmark.extra_info.update({"label": "gimbal_rs._core.simulate, one-step span"})
 
 
 @pytest.mark.benchmark(group="overhead")
