@@ -142,14 +142,11 @@ impl LaneModel {
     ) -> ([F; D], [bool; W]) {
         let obs = if OBS { Some(obs) } else { None };
         let mut dy = [F::zero(); D];
+        // Written in place through a reference of the known length (no copy of the result).
         let singular = if N == 3 {
-            let (d, s) = rhs3(self, t, same_len(y), obs);
-            dy.copy_from_slice(&d);
-            s
+            rhs3(self, t, same_len(y), obs, same_len_mut(&mut dy))
         } else {
-            let (d, s) = rhs4(self, t, same_len(y), obs);
-            dy.copy_from_slice(&d);
-            s
+            rhs4(self, t, same_len(y), obs, same_len_mut(&mut dy))
         };
         (dy, singular)
     }
@@ -161,7 +158,8 @@ impl LaneModel {
         t: F,
         y: &[F; D],
         obs: Option<&mut Obs>,
-    ) -> ([F; D], [bool; W]) {
+        dy: &mut [F; D],
+    ) -> [bool; W] {
         let qd: [F; N] = std::array::from_fn(|i| y[N + i]);
         let mut base = self.pose(t);
         if N == 4 {
@@ -209,8 +207,10 @@ impl LaneModel {
         if let Some(obs) = obs {
             *obs = eq::observe(&self.par, &fr, self.any_inertia, &s.qdd, true);
         }
-        let dy = std::array::from_fn(|i| if i < N { qd[i] } else { s.qdd[i - N] });
-        (dy, singular)
+        for i in 0..D {
+            dy[i] = if i < N { qd[i] } else { s.qdd[i - N] };
+        }
+        singular
     }
 }
 
@@ -222,17 +222,25 @@ fn same_len<const A: usize, const B: usize>(y: &[F; A]) -> &[F; B] {
         .expect("the lane state holds 2 N entries")
 }
 
+/// [`same_len`] for the derivative being written.
+#[inline(always)]
+fn same_len_mut<const A: usize, const B: usize>(y: &mut [F; A]) -> &mut [F; B] {
+    y.as_mut_slice()
+        .try_into()
+        .expect("the lane state holds 2 N entries")
+}
+
 crate::lane_dispatch! {
     /// [`LaneModel::rhs`] for three coordinates, one copy per instruction set.
-    fn rhs3(m: &LaneModel, t: F, y: &[F; 6], obs: Option<&mut Obs>) -> ([F; 6], [bool; W]) {
-        m.rhs_body::<3, 6>(t, y, obs)
+    fn rhs3(m: &LaneModel, t: F, y: &[F; 6], obs: Option<&mut Obs>, dy: &mut [F; 6]) -> [bool; W] {
+        m.rhs_body::<3, 6>(t, y, obs, dy)
     }
 }
 
 crate::lane_dispatch! {
     /// [`LaneModel::rhs`] for four coordinates (the force-driven base's slide x).
-    fn rhs4(m: &LaneModel, t: F, y: &[F; 8], obs: Option<&mut Obs>) -> ([F; 8], [bool; W]) {
-        m.rhs_body::<4, 8>(t, y, obs)
+    fn rhs4(m: &LaneModel, t: F, y: &[F; 8], obs: Option<&mut Obs>, dy: &mut [F; 8]) -> [bool; W] {
+        m.rhs_body::<4, 8>(t, y, obs, dy)
     }
 }
 
