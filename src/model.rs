@@ -521,7 +521,22 @@ impl Model {
         qd: &SVector<f64, N>,
         cmd: Option<&[f64; 3]>,
     ) -> Result<SVector<f64, N>> {
-        let (m, f) = self.eom(t, q, qd, cmd);
+        let fr = self.frames(t, q, qd);
+        self.accel_at(&fr, t, q, qd, cmd)
+    }
+
+    /// [`Model::accel_cmd`] from the state's frames (computed once by a caller that also reads
+    /// them, as a continuous controller does).
+    #[inline]
+    pub(crate) fn accel_at<const N: usize>(
+        &self,
+        fr: &Frames<f64>,
+        t: f64,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+        cmd: Option<&[f64; 3]>,
+    ) -> Result<SVector<f64, N>> {
+        let (m, f) = self.eom_at(fr, t, &arr(qd), cmd);
         let s = eq::solve(&m, &f);
         let singular = s.singular(0);
         if singular.is_none() && s.qdd.iter().all(|v| v.is_finite()) {

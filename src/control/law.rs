@@ -6,7 +6,7 @@
 
 use super::Noise;
 use crate::error::{CoreError, Result};
-use crate::kernel::equations::{self as eq, Loads, Pose};
+use crate::kernel::equations::{self as eq, Frames, Loads, Pose};
 use crate::kernel::Vec3;
 use crate::model::Model;
 use crate::montecarlo::random::Stream;
@@ -99,7 +99,9 @@ pub struct Meas {
     /// Encoder angles and rates (joints), and the whole measured state [q, qd].
     pub q: [f64; 3],
     pub qd: [f64; 3],
-    pub y: Vec<f64>,
+    /// [q, qd] in its first 2 k entries (k coordinates).
+    pub y: [f64; 8],
+    pub k: usize,
     /// The IMU: the camera's orientation (columns of R_C) and its angular velocity (gyro).
     pub rc: [V; 3],
     pub w: V,
@@ -232,7 +234,7 @@ impl Law {
             }
             Law::Custom(c) => {
                 let _ = model;
-                c.torques(t, &m.y)
+                c.torques(t, &m.y[..2 * m.k])
             }
         }
     }
@@ -432,11 +434,27 @@ pub fn measure(
     noise: &Noise,
     rng: Option<&mut Stream>,
 ) -> Meas {
-    let fr = model.frames_of(t, q, qd);
+    measure_at(&model.frames_of(t, q, qd), q, qd, noise, rng)
+}
+
+/// [`measure`] from the state's frames.
+#[inline]
+pub fn measure_at(
+    fr: &Frames<f64>,
+    q: &[f64],
+    qd: &[f64],
+    noise: &Noise,
+    rng: Option<&mut Stream>,
+) -> Meas {
+    let k = q.len();
+    let mut y = [0.0; 8];
+    y[..k].copy_from_slice(q);
+    y[k..2 * k].copy_from_slice(qd);
     let mut m = Meas {
         q: [q[0], q[1], q[2]],
         qd: [qd[0], qd[1], qd[2]],
-        y: q.iter().chain(qd).copied().collect(),
+        y,
+        k,
         rc: fr.cols[2],
         w: fr.w[2],
     };

@@ -363,6 +363,16 @@ impl<'m> Runtime<'m> {
         q: &SVector<f64, N>,
         qd: &SVector<f64, N>,
     ) -> Result<SVector<f64, N>> {
+        if let Some(c) = self.ctl.filter(|c| c.rate.is_none()) {
+            // Continuous: the law reads the state's frames, which q'' then reuses.
+            let fr = model.frames(t, q, qd);
+            let meas = law::measure_at(&fr, q.as_slice(), qd.as_slice(), &c.noise, None);
+            let mut st = self.st.borrow_mut();
+            let u = c.command_from(model, &mut st.law, t, &meas, None)?;
+            let p = model.profile_torques(t);
+            let cmd = [u[0] + p[0], u[1] + p[1], u[2] + p[2]];
+            return model.accel_at(&fr, t, q, qd, Some(&cmd));
+        }
         let cmd = self.command(t, q.as_slice(), qd.as_slice())?;
         model.accel_cmd(t, q, qd, cmd.as_ref())
     }
@@ -464,8 +474,21 @@ impl Controller {
         rng: Option<&mut Stream>,
     ) -> Result<[f64; 3]> {
         let meas = law::measure(model, t, q, qd, &self.noise, rng);
-        let mut u = self.law.torques(model, st, t, &meas, dt)?;
-        let ff = law::feedforward(model, self.feedforward, &self.law, t, &meas);
+        self.command_from(model, st, t, &meas, dt)
+    }
+
+    /// The control command from the sensors' readings.
+    #[inline]
+    fn command_from(
+        &self,
+        model: &Model,
+        st: &mut law::LawState,
+        t: f64,
+        meas: &law::Meas,
+        dt: Option<f64>,
+    ) -> Result<[f64; 3]> {
+        let mut u = self.law.torques(model, st, t, meas, dt)?;
+        let ff = law::feedforward(model, self.feedforward, &self.law, t, meas);
         for i in 0..3 {
             u[i] += ff[i];
         }
