@@ -303,7 +303,7 @@ def test_the_sizing_study_writes_its_figures_numbers_and_data(tmp_path) -> None:
     sc = scenario.load("sizing").with_horizon(0.5)
     scenario.run_study([sc], tmp_path / "out", animate=False, progress=None)
     d = tmp_path / "out" / "sizing"
-    for f in ("holding_map.png", "holding.png", "modes.png"):
+    for f in ("holding_map.png", "holding.png", "indices.png", "modes.png"):
         assert (d / f).stat().st_size > 10_000, f
     text = (tmp_path / "out" / "summary.md").read_text()
     assert "## The designer's questions" in text

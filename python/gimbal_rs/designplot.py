@@ -16,7 +16,7 @@ from matplotlib.figure import Figure
 from .plot import _colors, _new_figure
 from .profiles import Scaled, Sine, Sum, SumOfSines
 
-__all__ = ["holding_map", "holding", "modes", "shake_band"]
+__all__ = ["holding_map", "holding", "indices", "modes", "shake_band"]
 
 _MOTORS = ("rho (motor 1)", "phi (motor 2)", "psi (motor 3)")
 
@@ -88,6 +88,32 @@ def holding(outcomes: Sequence[Any], *, title: str | None = None) -> Figure | No
     for ax in axes[-1]:
         ax.set_xlabel("time t (s)")
     _suptitle(fig, title, "torque and rate each motor needs to hold the camera on target")
+    return fig
+
+
+def indices(outcomes: Sequence[Any], *, title: str | None = None) -> Figure | None:
+    """For each held target: the lock index |sin phi| and the pointing index along the way (the
+    same for every design: they depend on the kinematics alone, so the first design's are
+    drawn), on a log scale: how close to the singular poses the work happens."""
+    designs = [o for o in outcomes if o.holds]
+    if not designs:
+        return None
+    holds = designs[0].holds
+    fig, axes = _new_figure(len(holds), 1, height=1.7, width=8.0)
+    low = min(min(h.min_lock_index, h.min_pointing_index) for _, h in holds)
+    bottom = max(min(0.01, 0.5 * low), 1e-6)
+    for ax, (spec, h) in zip(axes[:, 0], holds, strict=True):
+        ax.semilogy(h.t, np.maximum(h.lock_index, 1e-6), color="C3",
+                    label=f"lock index |sin φ| (min {h.min_lock_index:.3g})")  # fmt: skip
+        ax.semilogy(h.t, np.maximum(h.pointing_index, 1e-6), color="C0",
+                    label=f"pointing index (min {h.min_pointing_index:.3g})")  # fmt: skip
+        ax.set_title(spec.label, fontsize="small")
+        ax.set_ylabel("index")
+        ax.set_ylim(bottom, 1.5)
+        ax.grid(True, alpha=0.3, which="both")
+        ax.legend(fontsize="x-small", loc="lower left", frameon=False, ncols=2)
+    axes[-1, 0].set_xlabel("time t (s)")
+    _suptitle(fig, title, "distance from gimbal lock and from the pointing keyhole (0 = singular)")
     return fig
 
 

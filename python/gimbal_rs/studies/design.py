@@ -119,7 +119,7 @@ def markdown(name: str, outcomes: list[DesignOutcome]) -> list[str]:
             "Holding the camera on target under each design's base motion "
             f"([figure]({name}/holding.png)): per motor the peak and RMS torque, the peak rate "
             "and the peak mechanical power; the smallest lock index |sin φ| and pointing index "
-            "met along the way.",
+            f"met along the way ([figure]({name}/indices.png)).",
             "",
             "| design | target | motor | peak torque (N m) | RMS torque (N m) | peak rate (deg/s) "
             "| peak power (W) | min lock index | min pointing index |",

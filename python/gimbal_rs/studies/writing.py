@@ -122,6 +122,7 @@ def _write_design(sr: ScenarioRun, d: Path) -> list[Path]:
     for kind, fig in (
         ("holding_map", designplot.holding_map(sr.design, title=name)),
         ("holding", designplot.holding(sr.design, title=name)),
+        ("indices", designplot.indices(sr.design, title=name)),
         ("modes", designplot.modes(sr.design, title=name)),
     ):
         if fig is not None:
