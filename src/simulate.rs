@@ -675,6 +675,9 @@ struct Tracker<'m> {
     y_events: Vec<Vec<f64>>,
     stops: Vec<JointStop>,
     gs: Vec<f64>,
+    /// The functions at the end of the step (kept to reuse their room).
+    g_new: Vec<f64>,
+    gs_new: Vec<f64>,
     dense: Option<DenseSolution>,
     hit: Option<Hit>,
 }
@@ -690,6 +693,8 @@ impl<'m> Tracker<'m> {
             y_events: vec![vec![]; n],
             stops,
             gs: vec![],
+            g_new: vec![],
+            gs_new: vec![],
             dense,
             hit: None,
         }
@@ -699,8 +704,9 @@ impl<'m> Tracker<'m> {
         self.events.is_empty() && self.stops.is_empty() && self.dense.is_none()
     }
 
-    fn eval_g(&mut self, t: f64, y: &[f64]) -> Result<Vec<f64>> {
-        let mut out = Vec::with_capacity(self.events.len());
+    /// The event functions at `(t, y)` into `out`.
+    fn eval_g(&mut self, t: f64, y: &[f64], out: &mut Vec<f64>) -> Result<()> {
+        out.clear();
         for (i, e) in self.events.iter_mut().enumerate() {
             let v = (e.g)(t, y)?;
             if !v.is_finite() {
@@ -712,15 +718,18 @@ impl<'m> Tracker<'m> {
             }
             out.push(v);
         }
-        Ok(out)
+        Ok(())
     }
 
-    /// The stops' functions: `q - lower` and `upper - q` per stop, both falling at a contact.
-    fn eval_stops(&self, y: &[f64]) -> Vec<f64> {
-        self.stops
-            .iter()
-            .flat_map(|s| [y[s.joint] - s.lower, s.upper - y[s.joint]])
-            .collect()
+    /// The stops' functions into `out`: `q - lower` and `upper - q` per stop, both falling at
+    /// a contact.
+    fn eval_stops(&self, y: &[f64], out: &mut Vec<f64>) {
+        out.clear();
+        out.extend(
+            self.stops
+                .iter()
+                .flat_map(|s| [y[s.joint] - s.lower, s.upper - y[s.joint]]),
+        );
     }
 
     fn stop_fn(&self, i: usize, y: &[f64]) -> f64 {
@@ -735,8 +744,12 @@ impl<'m> Tracker<'m> {
 
 impl<const D: usize> Observer<D> for Tracker<'_> {
     fn start(&mut self, t0: f64, y0: &[f64; D]) -> Result<()> {
-        self.g = self.eval_g(t0, y0)?;
-        self.gs = self.eval_stops(y0);
+        let mut g = std::mem::take(&mut self.g);
+        self.eval_g(t0, y0, &mut g)?;
+        self.g = g;
+        let mut gs = std::mem::take(&mut self.gs);
+        self.eval_stops(y0, &mut gs);
+        self.gs = gs;
         Ok(())
     }
 
@@ -746,13 +759,18 @@ impl<const D: usize> Observer<D> for Tracker<'_> {
         y: &[f64; D],
         interp: &mut dyn FnMut() -> Result<Interp<D>>,
     ) -> Result<Option<f64>> {
-        let g_new = self.eval_g(t, y)?;
-        let gs_new = self.eval_stops(y);
-        let dirs: Vec<f64> = self.events.iter().map(|e| e.direction).collect();
-        let user = active(&self.g, &g_new, |i| dirs[i]);
+        let (mut g_new, mut gs_new) = (
+            std::mem::take(&mut self.g_new),
+            std::mem::take(&mut self.gs_new),
+        );
+        self.eval_g(t, y, &mut g_new)?;
+        self.eval_stops(y, &mut gs_new);
+        // (No crossing allocates nothing here.)
+        let user = active(&self.g, &g_new, |i| self.events[i].direction);
         let contacts = active(&self.gs, &gs_new, |_| -1.0);
-        self.g = g_new;
-        self.gs = gs_new;
+        // The step's end is the next step's start.
+        self.g_new = std::mem::replace(&mut self.g, g_new);
+        self.gs_new = std::mem::replace(&mut self.gs, gs_new);
         if user.is_empty() && contacts.is_empty() {
             if let Some(d) = self.dense.as_mut() {
                 d.push(&interp()?, t)?;
