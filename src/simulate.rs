@@ -1231,3 +1231,70 @@ pub fn simulate(
     traj.derive(model)?;
     Ok(traj)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn brentq_finds_roots_to_the_tolerance_and_takes_exact_zeros_at_the_ends() {
+        let r = brentq(|x| Ok(x.cos()), 1.0, 2.0, ROOT_TOL, ROOT_TOL, 100).unwrap();
+        assert!((r - std::f64::consts::FRAC_PI_2).abs() <= 4.0 * ROOT_TOL);
+        let mut calls = 0;
+        let r = brentq(
+            |x| {
+                calls += 1;
+                Ok(x * x * x - 0.001)
+            },
+            0.0,
+            1.0,
+            ROOT_TOL,
+            ROOT_TOL,
+            100,
+        )
+        .unwrap();
+        assert!((r - 0.1).abs() < 1e-15 && calls < 30, "{r} after {calls}");
+        assert_eq!(brentq(|x| Ok(x), 0.0, 1.0, 1e-12, 1e-12, 100).unwrap(), 0.0);
+    }
+
+    #[test]
+    fn active_events_follow_scipys_rule() {
+        // Rising, falling, touching zero, and no change; direction filters.
+        let (g, g_new) = ([-1.0, 1.0, 0.0, 1.0], [1.0, -1.0, 1.0, 2.0]);
+        assert_eq!(active(&g, &g_new, |_| 0.0), vec![0, 1, 2]);
+        assert_eq!(active(&g, &g_new, |_| 1.0), vec![0, 2]);
+        assert_eq!(active(&g, &g_new, |_| -1.0), vec![1]);
+    }
+
+    fn linear_solution(ts: &[f64]) -> DenseSolution {
+        // Steps of y = t: RK45 rows with q0 = 1 (y = y_old + h x).
+        let mut sol = DenseSolution::new(Method::Rk45, 6);
+        for w in ts.windows(2) {
+            let i = Interp::<6>::Rk45 {
+                t_old: w[0],
+                h: w[1] - w[0],
+                y_old: [w[0]; 6],
+                q: [[1.0; 6], [0.0; 6], [0.0; 6], [0.0; 6]],
+            };
+            sol.push(&i, w[1]).unwrap();
+        }
+        sol
+    }
+
+    #[test]
+    fn dense_solution_picks_segments_like_scipys_ode_solution() {
+        let up = linear_solution(&[0.0, 1.0, 2.0, 3.0]);
+        assert_eq!(up.segment(1.0), 0); // a boundary belongs to the earlier step
+        assert_eq!(up.segment(1.5), 1);
+        assert_eq!(up.segment(-1.0), 0);
+        assert_eq!(up.segment(9.0), 2);
+        let down = linear_solution(&[3.0, 2.0, 1.0, 0.0]);
+        assert_eq!(down.segment(2.0), 0); // the earlier step in the direction of integration
+        assert_eq!(down.segment(2.5), 0);
+        assert_eq!(down.segment(0.5), 2);
+        assert_eq!(down.segment(-1.0), 2);
+        let mut y = [0.0; 6];
+        down.eval_into(0.25, &mut y);
+        assert!((y[0] - 0.25).abs() < 1e-15);
+    }
+}
