@@ -1254,7 +1254,7 @@ mod tests {
         )
         .unwrap();
         assert!((r - 0.1).abs() < 1e-15 && calls < 30, "{r} after {calls}");
-        assert_eq!(brentq(|x| Ok(x), 0.0, 1.0, 1e-12, 1e-12, 100).unwrap(), 0.0);
+        assert_eq!(brentq(Ok, 0.0, 1.0, 1e-12, 1e-12, 100).unwrap(), 0.0);
     }
 
     #[test]
