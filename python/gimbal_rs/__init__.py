@@ -8,7 +8,7 @@ True
 
 from __future__ import annotations
 
-from . import control, designer, montecarlo, profiles
+from . import control, designer, events, montecarlo, profiles
 from ._core import __version__
 from .base import Base, FixedBase, ForceDrivenBase, PrescribedBase
 from .designer import (
@@ -29,6 +29,7 @@ from .errors import (
     InvalidParameterError,
     SingularMassMatrixError,
 )
+from .events import JointStop
 from .montecarlo import (
     UNPOWERED_DAMPING,
     DisturbanceModel,
@@ -39,7 +40,7 @@ from .montecarlo import (
     run_batch,
 )
 from .params import GimbalParams, box_inertia, cylinder_inertia
-from .simulate import SimulationResult, forcing, mass_matrix, simulate
+from .simulate import Impact, SimulationResult, forcing, mass_matrix, simulate
 
 __all__ = [
     "__version__",
@@ -51,6 +52,9 @@ __all__ = [
     "ForceDrivenBase",
     "PrescribedBase",
     "profiles",
+    "events",
+    "JointStop",
+    "Impact",
     "control",
     "simulate",
     "mass_matrix",
