@@ -50,6 +50,16 @@ HOLD = control.AttitudeController(kp=20.0, kd=0.5, target="hold", rate=1000.0,
                                   feedforward="gravity")  # fmt: skip
 
 
+def _figure(width: float, height: float) -> Any:
+    """A matplotlib Figure with its own Agg canvas (no pyplot state)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height), layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
 # -- study 2: transmissibility --------------------------------------------------------------
 @dataclass(frozen=True)
 class TransmissibilityResult:
@@ -103,14 +113,10 @@ def transmissibility(
 
 
 def write_transmissibility(out: Path, res: TransmissibilityResult | None = None) -> list[Path]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     res = transmissibility() if res is None else res
     out.mkdir(parents=True, exist_ok=True)
-    fig, ax = plt.subplots(figsize=(7.5, 4.5), constrained_layout=True)
+    fig = _figure(7.5, 4.5)
+    ax = fig.subplots()
     ax.loglog(res.f, res.off, "o-", label="motors off (rotors and friction only)")
     ax.loglog(res.f, res.on, "s-", label="motors on: hold attitude, 1 kHz")
     ax.axhline(1.0, color="0.5", lw=0.7, ls="--")
@@ -121,7 +127,6 @@ def write_transmissibility(out: Path, res: TransmissibilityResult | None = None)
     ax.legend()
     png = out / "transmissibility.png"
     fig.savefig(png, dpi=120)
-    plt.close(fig)
     npz = out / "transmissibility.npz"
     np.savez(npz, f=res.f, off=res.off, on=res.on)
     rows = "\n".join(
@@ -231,15 +236,11 @@ STRATEGIES = ("az-el", "2.5-axis")
 
 
 def write_overhead_pass(out: Path, runs: list[PassResult] | None = None) -> list[Path]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     runs = [overhead_pass(e, s) for e in OFFSETS for s in STRATEGIES] if runs is None else runs
     out.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
-    fig, axes = plt.subplots(4, 1, figsize=(8.5, 10.0), sharex=True, constrained_layout=True)
+    fig = _figure(8.5, 10.0)
+    axes = fig.subplots(4, 1, sharex=True)
     for r in runs:
         ls = "-" if r.strategy == "2.5-axis" else "--"
         lab = f"{r.strategy}, offset {r.offset:g} m"
@@ -260,7 +261,6 @@ def write_overhead_pass(out: Path, runs: list[PassResult] | None = None) -> list
     fig.suptitle("Overhead pass at H = 300 m, v = 70 m/s: az-el mount vs 2.5-axis strategy")
     png = out / "overhead_pass.png"
     fig.savefig(png, dpi=120)
-    plt.close(fig)
     written.append(png)
     npz = out / "overhead_pass.npz"
     keys = ("t", "q_ref", "qd_ref", "tau_ref", "pointing_index", "error_deg")

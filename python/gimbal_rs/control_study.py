@@ -12,7 +12,7 @@ measure (the lens direction against its own 0.5 s low-pass; direction only, no r
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -179,59 +179,42 @@ def summary_lines(sr: Any) -> list[str]:
     ]
 
 
-def _named(runs: Any) -> list[tuple[str, Any]]:
-    if isinstance(runs, Mapping):
-        return [(str(k), v) for k, v in runs.items()]
-    if isinstance(runs, Sequence):
-        return [(str(k), v) for k, v in runs]
-    return [("", runs)]
-
-
 def attitude_error(runs: Any, *, title: str | None = None) -> Any:
-    """The camera's jitter (deg, its attitude error from the follow target) over time, and
-    the lens-direction jitter."""
-    import matplotlib.pyplot as plt
+    """The camera's jitter over time: its attitude from the follow target (deg, top) and the
+    lens-direction jitter (deg, bottom)."""
+    from .plot import _colors, _finish, _named, _new_figure
 
     named = _named(runs)
-    fig, axes = plt.subplots(2, 1, figsize=(8.0, 5.6), sharex=True, constrained_layout=True)
-    for label, r in named:
-        axes[0].plot(r.t, follow_error(r.t, r.R_H, r.R_C), lw=0.9, label=label)
-        axes[1].plot(r.t, direction_jitter(r.t, r.d), lw=0.9, label=label)
-    axes[0].set_ylabel("attitude from follow target (deg)")
-    axes[0].set_yscale("symlog", linthresh=0.01)
-    axes[1].set_ylabel("lens-direction jitter (deg)")
-    axes[1].set_yscale("symlog", linthresh=0.01)
-    axes[1].set_xlabel("t (s)")
-    axes[0].legend(fontsize=8, loc="upper right")
-    for ax in axes:
-        ax.grid(True, alpha=0.3)
-    if title:
-        fig.suptitle(title)
-    return fig
+    fig, axes = _new_figure(2, height=2.4)
+    for (label, r), color in zip(named, _colors(len(named)), strict=True):
+        axes[0, 0].plot(r.t, follow_error(r.t, r.R_H, r.R_C), color=color, lw=0.9,
+                        label=label or None)  # fmt: skip
+        axes[1, 0].plot(r.t, direction_jitter(r.t, r.d), color=color, lw=0.9)
+    axes[0, 0].set_ylabel("from follow target (deg)")
+    axes[1, 0].set_ylabel("lens-direction jitter (deg)")
+    for ax in axes[:, 0]:
+        ax.set_yscale("symlog", linthresh=0.01)
+    return _finish(fig, axes, named, title, "camera jitter: attitude from the follow target")
 
 
 def motor_torque(runs: Any, *, title: str | None = None) -> Any:
-    """The delivered torque of each motor (N m) over time, the limits dashed; None when no
-    run has motors."""
-    import matplotlib.pyplot as plt
+    """The torque each motor delivers (N m) over time, its limit dotted (zero for runs
+    without motors)."""
+    from .plot import _colors, _finish, _named, _new_figure
 
-    named = [(k, r) for k, r in _named(runs) if getattr(r, "control", None) is not None]
-    if not named:
-        return None
-    fig, axes = plt.subplots(3, 1, figsize=(8.0, 7.0), sharex=True, constrained_layout=True)
-    for label, r in named:
-        for i, ax in enumerate(axes):
-            ax.plot(r.t, r.control.tau[:, i], lw=0.8, label=label)
-    for i, ax in enumerate(axes):
-        ax.set_ylabel(f"τ {_JOINTS[i]} (N m)")
-        ax.grid(True, alpha=0.3)
-        for _, r in named:
-            lim = r.control.torque_limit
-            if np.isfinite(lim[i]):
-                ax.axhline(lim[i], ls="--", lw=0.6, color="0.4")
-                ax.axhline(-lim[i], ls="--", lw=0.6, color="0.4")
-    axes[-1].set_xlabel("t (s)")
-    axes[0].legend(fontsize=8, loc="upper right")
-    if title:
-        fig.suptitle(title)
-    return fig
+    named = _named(runs)
+    fig, axes = _new_figure(3, height=1.9)
+    limits: set[float] = set()
+    for (label, r), color in zip(named, _colors(len(named)), strict=True):
+        c = getattr(r, "control", None)
+        tau = np.zeros((len(r.t), 3)) if c is None else c.tau
+        for i in range(3):
+            axes[i, 0].plot(r.t, tau[:, i], color=color, lw=0.8, label=label or None)
+        if c is not None:
+            limits.update(float(x) for x in c.torque_limit if np.isfinite(x))
+    for i, j in enumerate(_JOINTS):
+        axes[i, 0].set_ylabel(f"torque on {j} (N m)")
+        for lim in sorted(limits):
+            for sign in (1.0, -1.0):
+                axes[i, 0].axhline(sign * lim, color="0.4", ls=":", lw=0.8)
+    return _finish(fig, axes, named, title, "torque delivered by each motor")

@@ -355,12 +355,8 @@ FIGURES: dict[str, Callable[..., Figure | None]] = {
     "lock": lock,
     "base": base_motion,
     # Runs with motors and a controller (gimbal_rs.control_study).
-    "attitude_error": lambda runs, title=None: _control_study().attitude_error(
-        _named(runs), title=title
-    ),
-    "motor_torque": lambda runs, title=None: _control_study().motor_torque(
-        _named(runs), title=title
-    ),
+    "attitude_error": lambda runs, title=None: _control_study().attitude_error(runs, title=title),
+    "motor_torque": lambda runs, title=None: _control_study().motor_torque(runs, title=title),
 }
 
 
