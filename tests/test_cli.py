@@ -129,7 +129,7 @@ def test_run_no_animation(tmp_path: Path) -> None:
 def test_list(capsys: pytest.CaptureFixture) -> None:
     assert cli.main(["list"]) == 0
     lines = capsys.readouterr().out.splitlines()
-    assert [ln.split()[0] for ln in lines[:6]] == list(SHIPPED)
+    assert [ln.split()[0] for ln in lines[: len(SHIPPED)]] == list(SHIPPED)
 
 
 def test_show_prints_loadable_toml(capsys: pytest.CaptureFixture) -> None:
