@@ -488,43 +488,31 @@ fn mc_study<'py>(
     progress: Option<Py<PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     guarded(py, || {
-        mc_study_body(py, spec, seed, start, stop, threads, progress)
+        let threads = check_threads(threads)?;
+        let st = study(spec)?;
+        let jb = job(spec)?;
+        let scalar = scalar_engine(spec)?;
+        if stop < start {
+            return Err(bad(
+                "sample range",
+                format!("{start}..{stop}"),
+                "needs start <= stop",
+            ));
+        }
+        let nt = jb.t_eval.as_ref().map_or(0, |t| t.len());
+        let (ndrawn, record) = (st.vary.len(), jb.record);
+        ensure_batch_memory(stop - start, ndrawn, nt, record)?;
+        let (res, interrupted) = polled(py, stop - start, progress, |ctl| {
+            run_study_started(
+                &st,
+                seed,
+                start..stop,
+                &jb,
+                with_threads(ctl, threads, scalar),
+            )
+        })?;
+        results_dict(py, res, start..stop, ndrawn, nt, record, interrupted)
     })
-}
-
-fn mc_study_body<'py>(
-    py: Python<'py>,
-    spec: &Bound<'py, PyDict>,
-    seed: u64,
-    start: usize,
-    stop: usize,
-    threads: Option<&Bound<'py, PyAny>>,
-    progress: Option<Py<PyAny>>,
-) -> PyResult<Bound<'py, PyDict>> {
-    let threads = check_threads(threads)?;
-    let st = study(spec)?;
-    let jb = job(spec)?;
-    let scalar = scalar_engine(spec)?;
-    if stop < start {
-        return Err(bad(
-            "sample range",
-            format!("{start}..{stop}"),
-            "needs start <= stop",
-        ));
-    }
-    let nt = jb.t_eval.as_ref().map_or(0, |t| t.len());
-    let (ndrawn, record) = (st.vary.len(), jb.record);
-    ensure_batch_memory(stop - start, ndrawn, nt, record)?;
-    let (res, interrupted) = polled(py, stop - start, progress, |ctl| {
-        run_study_started(
-            &st,
-            seed,
-            start..stop,
-            &jb,
-            with_threads(ctl, threads, scalar),
-        )
-    })?;
-    results_dict(py, res, start..stop, ndrawn, nt, record, interrupted)
 }
 
 /// Fully specified samples: one parameter row per sample (or one for all), one base, given
@@ -543,103 +531,89 @@ fn mc_batch<'py>(
     progress: Option<Py<PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     guarded(py, || {
-        mc_batch_body(py, params, base, q0, qd0, spec, threads, progress)
-    })
-}
-
-#[allow(clippy::too_many_arguments)]
-fn mc_batch_body<'py>(
-    py: Python<'py>,
-    params: PyReadonlyArray2<'py, f64>,
-    base: &Bound<'py, PyAny>,
-    q0: PyReadonlyArray2<'py, f64>,
-    qd0: PyReadonlyArray2<'py, f64>,
-    spec: &Bound<'py, PyDict>,
-    threads: Option<&Bound<'py, PyAny>>,
-    progress: Option<Py<PyAny>>,
-) -> PyResult<Bound<'py, PyDict>> {
-    let threads = check_threads(threads)?;
-    let jb = job(spec)?;
-    let scalar = scalar_engine(spec)?;
-    let q0 = q0.as_array();
-    let qd0 = qd0.as_array();
-    let n = q0.nrows();
-    let nt = jb.t_eval.as_ref().map_or(0, |t| t.len());
-    // The samples' inputs (two state rows each, with their allocations) and their results.
-    crate::error::ensure_memory(
-        &format!("the initial states of a batch of {n} samples"),
-        n,
-        2 * (std::mem::size_of::<Vec<f64>>() + 16 + 8 * q0.ncols()),
-        "run fewer samples per call",
-    )
-    .map_err(to_pyerr)?;
-    ensure_batch_memory(n, 0, nt, jb.record)?;
-    if qd0.nrows() != n {
-        return Err(bad(
-            "qd0",
-            qd0.nrows(),
-            &format!("expected {n} rows, as q0"),
-        ));
-    }
-    let prm = params.as_array();
-    if prm.nrows() != 1 && prm.nrows() != n {
-        return Err(bad(
-            "params",
-            prm.nrows(),
-            &format!("expected 1 or {n} rows"),
-        ));
-    }
-    // Models are built up front (with the GIL: base specs are Python objects); a row that fails
-    // validation is kept as an error for its sample only.
-    crate::error::ensure_memory(
-        "the batch's models (one per parameter row)",
-        prm.nrows(),
-        std::mem::size_of::<Result<Model, String>>() + 256,
-        "pass one parameter row for all samples, or fewer samples per call",
-    )
-    .map_err(to_pyerr)?;
-    let mut models: Vec<Result<Model, String>> = Vec::with_capacity(prm.nrows());
-    for r in prm.rows() {
-        let row: Vec<f64> = r.iter().copied().collect();
-        let m = match Params::from_slice(&row) {
-            Err(e) => Err(e.to_string()),
-            Ok(_) => build_model(&row, base, None).map_err(|e| e.to_string()),
-        };
-        models.push(m);
-    }
-    if let Some(Ok(m)) = models.iter().find(|m| m.is_ok()) {
-        let (na, dim) = (jb.opts.atol.len(), 2 * m.ncoords());
-        if na != 1 && na != dim {
+        let threads = check_threads(threads)?;
+        let jb = job(spec)?;
+        let scalar = scalar_engine(spec)?;
+        let q0 = q0.as_array();
+        let qd0 = qd0.as_array();
+        let n = q0.nrows();
+        let nt = jb.t_eval.as_ref().map_or(0, |t| t.len());
+        // The samples' inputs (two state rows each, with their allocations) and their results.
+        crate::error::ensure_memory(
+            &format!("the initial states of a batch of {n} samples"),
+            n,
+            2 * (std::mem::size_of::<Vec<f64>>() + 16 + 8 * q0.ncols()),
+            "run fewer samples per call",
+        )
+        .map_err(to_pyerr)?;
+        ensure_batch_memory(n, 0, nt, jb.record)?;
+        if qd0.nrows() != n {
             return Err(bad(
-                "atol",
-                format!("{na} values"),
-                &format!(
-                    "give one value or one per state component: {dim} for the {} base",
-                    m.base.kind()
-                ),
+                "qd0",
+                qd0.nrows(),
+                &format!("expected {n} rows, as q0"),
             ));
         }
-    }
-    let rows: Vec<(Vec<f64>, Vec<f64>)> = (0..n)
-        .map(|i| (q0.row(i).to_vec(), qd0.row(i).to_vec()))
-        .collect();
-    let record = jb.record;
-    let (res, interrupted) = polled(py, n, progress, |ctl| {
-        let build = |i: usize| -> Result<SampleInput, CoreError> {
-            let m = &models[if models.len() == 1 { 0 } else { i }];
-            let model = m
-                .clone()
-                .map_err(|msg| CoreError::invalid("params", format!("row {i}"), msg))?;
-            Ok(SampleInput {
-                model,
-                q0: rows[i].0.clone(),
-                qd0: rows[i].1.clone(),
-                drawn: vec![],
-            })
-        };
-        run_started(0..n, build, &jb, with_threads(ctl, threads, scalar))
-    })?;
-    results_dict(py, res, 0..n, 0, nt, record, interrupted)
+        let prm = params.as_array();
+        if prm.nrows() != 1 && prm.nrows() != n {
+            return Err(bad(
+                "params",
+                prm.nrows(),
+                &format!("expected 1 or {n} rows"),
+            ));
+        }
+        // Models are built up front (with the GIL: base specs are Python objects); a row that fails
+        // validation is kept as an error for its sample only.
+        crate::error::ensure_memory(
+            "the batch's models (one per parameter row)",
+            prm.nrows(),
+            std::mem::size_of::<Result<Model, String>>() + 256,
+            "pass one parameter row for all samples, or fewer samples per call",
+        )
+        .map_err(to_pyerr)?;
+        let mut models: Vec<Result<Model, String>> = Vec::with_capacity(prm.nrows());
+        for r in prm.rows() {
+            let row: Vec<f64> = r.iter().copied().collect();
+            let m = match Params::from_slice(&row) {
+                Err(e) => Err(e.to_string()),
+                Ok(_) => build_model(&row, base, None).map_err(|e| e.to_string()),
+            };
+            models.push(m);
+        }
+        if let Some(Ok(m)) = models.iter().find(|m| m.is_ok()) {
+            let (na, dim) = (jb.opts.atol.len(), 2 * m.ncoords());
+            if na != 1 && na != dim {
+                return Err(bad(
+                    "atol",
+                    format!("{na} values"),
+                    &format!(
+                        "give one value or one per state component: {dim} for the {} base",
+                        m.base.kind()
+                    ),
+                ));
+            }
+        }
+        let rows: Vec<(Vec<f64>, Vec<f64>)> = (0..n)
+            .map(|i| (q0.row(i).to_vec(), qd0.row(i).to_vec()))
+            .collect();
+        let record = jb.record;
+        let (res, interrupted) = polled(py, n, progress, |ctl| {
+            let build = |i: usize| -> Result<SampleInput, CoreError> {
+                let m = &models[if models.len() == 1 { 0 } else { i }];
+                let model = m
+                    .clone()
+                    .map_err(|msg| CoreError::invalid("params", format!("row {i}"), msg))?;
+                Ok(SampleInput {
+                    model,
+                    q0: rows[i].0.clone(),
+                    qd0: rows[i].1.clone(),
+                    drawn: vec![],
+                })
+            };
+            run_started(0..n, build, &jb, with_threads(ctl, threads, scalar))
+        })?;
+        results_dict(py, res, 0..n, 0, nt, record, interrupted)
+    })
 }
 
 /// The static resting pose (see `gimbal_rs.equilibrium`).
