@@ -362,7 +362,10 @@ fn lane_isa() -> &'static str {
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("PARAM_LEN", crate::params::PARAM_LEN)?;
-    m.add("PARAM_LAYOUT", crate::params::PARAM_LAYOUT.map(|(n, o, s)| (n, o, s.to_vec())))?;
+    m.add(
+        "PARAM_LAYOUT",
+        crate::params::PARAM_LAYOUT.map(|(n, o, s)| (n, o, s.to_vec())),
+    )?;
     m.add("BASE_CHANNELS", crate::base::CHANNEL_NAMES.to_vec())?;
     m.add("PROFILE_MAX_DEPTH", crate::profile::MAX_DEPTH)?;
     m.add_function(wrap_pyfunction!(validate_params, m)?)?;
