@@ -177,4 +177,3 @@ def _scale(d: Distribution, k: float) -> Distribution:
     if d.kind in ("uniform", "triangular") and k < 0:
         return Distribution(d.kind, tuple(sorted(a * k for a in d.args)))
     return Distribution(d.kind, tuple(a * k for a in d.args))
-

@@ -154,10 +154,7 @@ def monte_carlo(
                 "'camera_offset[0]' or 'Ic[2,2]'"
             )
     names = list(vary)
-    varied = [
-        (param_index(k), k, as_distribution(v, f"vary.{k}").spec())
-        for k, v in vary.items()
-    ]
+    varied = [(param_index(k), k, as_distribution(v, f"vary.{k}").spec()) for k, v in vary.items()]
     job = _job(
         t_end, t_eval, stats_at, trajectories, rtol, atol, first_step, max_step, max_steps, engine
     )
