@@ -305,6 +305,27 @@ pub struct Hold {
     pub qdd: Vec<f64>,
 }
 
+/// The handle's orientations at times `t` of a model whose handle moves on its own (fixed or
+/// prescribed: a force-driven base's motion depends on the torques themselves).
+fn handle(model: &Model, t: &[f64]) -> Result<Vec<M3>> {
+    if model.ncoords() != 3 {
+        return Err(CoreError::invalid(
+            "base",
+            model.base.kind(),
+            "holding the camera needs a fixed or prescribed handle (a force-driven base's \
+             motion depends on the torques themselves)",
+        ));
+    }
+    if let Some(i) = t.iter().position(|x| !x.is_finite()) {
+        return Err(CoreError::invalid(
+            format!("t[{i}]"),
+            t[i],
+            "must be finite",
+        ));
+    }
+    Ok(t.iter().map(|&ti| model.base_pose(ti).r).collect())
+}
+
 /// Joint angles from the z-x-z decomposition of `R_H(t)^T R_target` (continuous, starting
 /// `start`); rates from `w_C = w_H + J_w q' = 0` and accelerations from `alpha_C = alpha_C^0 +
 /// J_w q'' = 0`, with `J_w = [z_H, x_A, z_B]` (`|det J_w| = |sin phi|`). A target at lock
@@ -316,23 +337,8 @@ pub fn hold_orientation(
     start: Start,
     lock_tol: f64,
 ) -> Result<Hold> {
-    if model.ncoords() != 3 {
-        return Err(CoreError::invalid(
-            "base",
-            model.base.kind(),
-            "holding the camera needs a fixed or prescribed handle (a force-driven base's \
-             motion depends on the torques themselves)",
-        ));
-    }
     check_rotation("target", r_target)?;
-    if let Some(i) = t.iter().position(|x| !x.is_finite()) {
-        return Err(CoreError::invalid(
-            format!("t[{i}]"),
-            t[i],
-            "must be finite",
-        ));
-    }
-    let r_h: Vec<M3> = t.iter().map(|&ti| model.base_pose(ti).r).collect();
+    let r_h = handle(model, t)?;
     let r_c = vec![*r_target; t.len()];
     let ang = camera_angles(&r_c, &r_h, start, AtLock::Flag, lock_tol)?;
     let mut out = Hold::default();
@@ -380,13 +386,6 @@ pub fn hold_direction(
     start: Start,
     lock_tol: f64,
 ) -> Result<Hold> {
-    if model.ncoords() != 3 {
-        return Err(CoreError::invalid(
-            "base",
-            model.base.kind(),
-            "holding the camera needs a fixed or prescribed handle",
-        ));
-    }
     if matches!(strategy, Strategy::Level) {
         return Err(CoreError::invalid(
             "strategy",
@@ -395,14 +394,7 @@ pub fn hold_direction(
         ));
     }
     let u = unit_direction("target", d)?;
-    if let Some(i) = t.iter().position(|x| !x.is_finite()) {
-        return Err(CoreError::invalid(
-            format!("t[{i}]"),
-            t[i],
-            "must be finite",
-        ));
-    }
-    let r_h: Vec<M3> = t.iter().map(|&ti| model.base_pose(ti).r).collect();
+    let r_h = handle(model, t)?;
     let ang = pointing_angles(&vec![u; t.len()], &r_h, strategy, start, lock_tol)?;
     let mut out = Hold::default();
     for (i, &ti) in t.iter().enumerate() {

@@ -11,27 +11,37 @@ use numpy::{IntoPyArray, PyArrayMethods, PyReadonlyArray1};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-/// Rotation matrices from a flat row-major array of n 3 x 3 blocks.
-fn rotations(name: &str, v: &[f64]) -> PyResult<Vec<Matrix3<f64>>> {
-    if v.len() % 9 != 0 {
+/// A flat array as consecutive blocks of `size` numbers, each made into a `T`.
+fn blocks<T>(
+    name: &str,
+    v: &[f64],
+    size: usize,
+    what: &str,
+    make: fn(&[f64]) -> T,
+) -> PyResult<Vec<T>> {
+    if v.len() % size != 0 {
         return Err(to_pyerr(CoreError::invalid(
             name,
             format!("{} numbers", v.len()),
-            "expected 3 x 3 rotation matrices",
+            format!("expected {what}"),
         )));
     }
-    Ok(v.chunks_exact(9).map(Matrix3::from_row_slice).collect())
+    Ok(v.chunks_exact(size).map(make).collect())
+}
+
+/// Rotation matrices from a flat row-major array of n 3 x 3 blocks.
+fn rotations(name: &str, v: &[f64]) -> PyResult<Vec<Matrix3<f64>>> {
+    blocks(
+        name,
+        v,
+        9,
+        "3 x 3 rotation matrices",
+        Matrix3::from_row_slice,
+    )
 }
 
 fn vectors(name: &str, v: &[f64]) -> PyResult<Vec<Vector3<f64>>> {
-    if v.len() % 3 != 0 {
-        return Err(to_pyerr(CoreError::invalid(
-            name,
-            format!("{} numbers", v.len()),
-            "expected 3-vectors",
-        )));
-    }
-    Ok(v.chunks_exact(3).map(Vector3::from_column_slice).collect())
+    blocks(name, v, 3, "3-vectors", Vector3::from_column_slice)
 }
 
 fn start(branch: f64, near: Option<[f64; 3]>) -> PyResult<Start> {
