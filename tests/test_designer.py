@@ -476,3 +476,29 @@ def test_holding_a_fixed_direction_with_rho_held_is_exact(strategy: str) -> None
                    rtol=1e-10, atol=1e-12)  # fmt: skip
     assert r.success
     assert np.max(np.abs(r.d - d / np.linalg.norm(d))) < 1e-4
+
+
+def test_inverse_kinematics_inverts_the_chain_at_random_poses() -> None:
+    """Property: any camera orientation on any handle decomposes into joint angles (either
+    branch) that rebuild it; any direction is reached by every strategy that can reach it."""
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    angle = st.floats(-math.pi, math.pi, allow_nan=False)
+
+    @settings(max_examples=300, derandomize=True, database=None, deadline=None)
+    @given(st.tuples(*[angle] * 6), st.sampled_from([1, -1]))
+    def check(a: tuple[float, ...], branch: int) -> None:
+        r_h = _rz(a[0]) @ _rx(a[1]) @ _rz(a[2])
+        q = np.array(a[3:])
+        r_c = r_h @ _zxz(q)
+        got = D.camera_angles(r_c, r_h, branch=branch)
+        np.testing.assert_allclose(r_h @ _zxz(got.q), r_c, atol=1e-9)
+        np.testing.assert_allclose(r_h @ _zxz(got.alternate), r_c, atol=1e-9)
+        assert got.flagged or branch * math.sin(got.q[1]) >= 0
+        d = r_c[:, 0]
+        for strategy in ("hold-rho", "track-aligned"):
+            p = D.pointing_angles(d, r_h, strategy=strategy, rho=a[3], azimuth=a[4])
+            np.testing.assert_allclose((r_h @ _zxz(p.q))[:, 0], d, atol=1e-9)
+
+    check()

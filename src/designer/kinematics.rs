@@ -119,6 +119,36 @@ fn closest(c: [f64; 3], prev: &[f64; 3]) -> ([f64; 3], f64) {
     (u, d)
 }
 
+/// Of the two solutions `a` (sin phi >= 0) and `b`, the one (moved by whole turns) nearest
+/// the previous sample's, or at the first sample the one `start` asks for.
+fn choose(a: [f64; 3], b: [f64; 3], prev: Option<[f64; 3]>, start: Start) -> [f64; 3] {
+    match (prev, start) {
+        (Some(p), _) | (None, Start::Near(p)) => {
+            let (ua, da) = closest(a, &p);
+            let (ub, db) = closest(b, &p);
+            if db < da {
+                ub
+            } else {
+                ua
+            }
+        }
+        (None, Start::Branch(sign)) if sign < 0.0 => b,
+        (None, Start::Branch(_)) => a,
+    }
+}
+
+/// The same number of targets as handle orientations, and a lock tolerance in [0, 1).
+fn check_samples(targets: usize, handles: usize, what: &str, lock_tol: f64) -> Result<()> {
+    if targets != handles {
+        return Err(CoreError::invalid(
+            "R_H",
+            format!("{handles} handle orientations"),
+            format!("give one per {what} ({targets})"),
+        ));
+    }
+    check_tolerance(lock_tol)
+}
+
 /// How a sequence of solutions starts: on the branch with `sin phi >= 0` (`+1`) or `<= 0`
 /// (`-1`), or nearest to given joint angles (then unwrapped to them).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -200,38 +230,14 @@ pub fn camera_angles(
     at_lock: AtLock,
     lock_tol: f64,
 ) -> Result<Angles> {
-    if r_c.len() != r_h.len() {
-        return Err(CoreError::invalid(
-            "R_H",
-            format!("{} handle orientations", r_h.len()),
-            format!("give one per camera orientation ({})", r_c.len()),
-        ));
-    }
-    check_tolerance(lock_tol)?;
+    check_samples(r_c.len(), r_h.len(), "camera orientation", lock_tol)?;
     let mut out = Angles::default();
     for (i, (c, h)) in r_c.iter().zip(r_h).enumerate() {
         check_rotation(&format!("R_C[{i}]"), c)?;
         check_rotation(&format!("R_H[{i}]"), h)?;
         let prev = out.q.last().copied();
         let q = match decompose(&(h.transpose() * c), lock_tol) {
-            Decomposition::Two(a, b) => match (prev, start) {
-                (Some(p), _) | (None, Start::Near(p)) => {
-                    let (ua, da) = closest(a, &p);
-                    let (ub, db) = closest(b, &p);
-                    if db < da {
-                        ub
-                    } else {
-                        ua
-                    }
-                }
-                (None, Start::Branch(sign)) => {
-                    if sign < 0.0 {
-                        b
-                    } else {
-                        a
-                    }
-                }
-            },
+            Decomposition::Two(a, b) => choose(a, b, prev, start),
             Decomposition::Lock { phi, angle, sign } => {
                 if at_lock == AtLock::Raise {
                     return Err(CoreError::invalid(
@@ -312,14 +318,7 @@ pub fn pointing_angles(
     start: Start,
     lock_tol: f64,
 ) -> Result<Angles> {
-    if d.len() != r_h.len() {
-        return Err(CoreError::invalid(
-            "R_H",
-            format!("{} handle orientations", r_h.len()),
-            format!("give one per direction ({})", d.len()),
-        ));
-    }
-    check_tolerance(lock_tol)?;
+    check_samples(d.len(), r_h.len(), "direction", lock_tol)?;
     let mut units = Vec::with_capacity(d.len());
     for (i, (di, h)) in d.iter().zip(r_h).enumerate() {
         units.push(unit_direction(&format!("d[{i}]"), di)?);
@@ -395,22 +394,8 @@ pub fn pointing_angles(
         let phi = v.z.atan2(v.y);
         let a = [rho, phi, psi];
         let b = [rho, wrap(phi + PI), -psi];
-        let q = match (prev, start) {
-            (Some(p), _) | (None, Start::Near(p)) => {
-                let (ua, da) = closest(a, &p);
-                let (ub, db) = closest(b, &p);
-                let mut q = if db < da { ub } else { ua };
-                q[0] = rho;
-                q
-            }
-            (None, Start::Branch(sign)) => {
-                if sign < 0.0 {
-                    b
-                } else {
-                    a
-                }
-            }
-        };
+        let mut q = choose(a, b, prev, start);
+        q[0] = rho;
         out.push(q, false);
     }
     Ok(out)
