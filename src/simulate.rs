@@ -146,6 +146,33 @@ impl Trajectory {
         Ok(())
     }
 
+    /// A cheap sufficient test that every derived output at the recorded states will be
+    /// finite: the states and the handle's pose within bounds under which, for parameters in
+    /// the ranges the core enforces (masses <= 1e6 kg, lengths <= 1e3 m, inertia entries <=
+    /// 1e12, g <= 1e4, |h0| <= 1e6), no sum or product in docs/MODEL.md's outputs can overflow
+    /// (rates and angular velocities <= 1e100, accelerations and positions <= 1e200: kinetic
+    /// energies stay below ~1e215, forces below ~1e210). When it fails, [`Trajectory::derive`]
+    /// must run to find out.
+    pub fn outputs_surely_finite(&self, model: &Model) -> bool {
+        const RATE: f64 = 1e100;
+        const BIG: f64 = 1e200;
+        let small = |v: &[f64], bound: f64| v.iter().all(|x| x.abs() <= bound);
+        if !(small(&self.q, BIG) && small(&self.qd, RATE) && small(&self.qdd, BIG)) {
+            return false;
+        }
+        let mag = |v: &crate::kernel::Vec3<f64>| v.0.abs().max(v.1.abs()).max(v.2.abs());
+        let pose_ok = |t: f64| {
+            let p = model.pose(t);
+            mag(&p.p) <= BIG
+                && mag(&p.v) <= RATE
+                && mag(&p.a) <= BIG
+                && mag(&p.w) <= RATE
+                && mag(&p.alpha) <= BIG
+        };
+        matches!(model.base, crate::base::BaseMode::Fixed { .. })
+            || self.t.iter().all(|&t| pose_ok(t))
+    }
+
     /// Fill the derived outputs of docs/MODEL.md at every recorded state (in one pass; an
     /// output that is not finite is an IntegrationError).
     pub fn derive(&mut self, model: &Model) -> Result<()> {

@@ -186,6 +186,20 @@ class _SimResult(TypedDict):
     impacts: list[tuple[float, int, float, float, float, float]]
     sol: DenseSolution | None
     control: NotRequired[dict[str, Any]]
+    # The derived outputs, present when the run computed them (states too large to be sure).
+    p: NotRequired[_F]
+    v: NotRequired[_F]
+    a: NotRequired[_F]
+    w: NotRequired[_F]
+    R_H: NotRequired[_F]
+    R_C: NotRequired[_F]
+    d: NotRequired[_F]
+    T: NotRequired[_F]
+    V: NotRequired[_F]
+    F_cam: NotRequired[_F]
+    F_A2: NotRequired[_F]
+    F_A1: NotRequired[_F]
+    lock_index: NotRequired[_F]
     t: _F
     q: _F
     qd: _F

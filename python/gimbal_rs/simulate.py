@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, NamedTuple, overload
+from typing import TYPE_CHECKING, Any, NamedTuple, overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -325,11 +325,15 @@ def _derived_outputs(params: GimbalParams, base: Base, torques: list[object] | N
                      t: FloatArray, q: FloatArray, qd: FloatArray,
                      qdd: FloatArray | None) -> dict[str, FloatArray]:  # fmt: skip
     """Every derived output at the states, from one core call."""
-    out = _core.outputs(
+    return _unpack_derived(_core.outputs(
         params.to_array(), _spec(base), np.ascontiguousarray(t, dtype=np.float64),
         np.ascontiguousarray(q).reshape(-1), np.ascontiguousarray(qd).reshape(-1),
         None if qdd is None else np.ascontiguousarray(qdd).reshape(-1), torques=torques,
-    )  # fmt: skip
+    ), qdd is None)  # fmt: skip
+
+
+def _unpack_derived(out: Mapping[str, Any], with_qdd: bool) -> dict[str, FloatArray]:
+    """The core's derived-output arrays under the attribute names (``qdd`` too if asked)."""
     p, v, a, w = out["p"], out["v"], out["a"], out["w"]
     T, V = out["T"], out["V"]
     d: dict[str, FloatArray] = {
@@ -343,7 +347,7 @@ def _derived_outputs(params: GimbalParams, base: Base, torques: list[object] | N
         "F_cam": out["F_cam"], "F_C": out["F_cam"], "F_A2": out["F_A2"], "F_A1": out["F_A1"],
         "lock_index": out["lock_index"],
     }  # fmt: skip
-    if qdd is not None:
+    if not with_qdd:
         del d["qdd"]
     return d
 
@@ -639,6 +643,8 @@ def _result(
         y_events=out["y_events"] if events else None,
         impacts=tuple(Impact(*i) for i in out["impacts"]),
         method=method, _torques=torques,
+        # Computed by the run already when its states were too large to be sure of them.
+        _cache=_unpack_derived(out, False) if "p" in out else None,  # type: ignore[arg-type]
     )  # fmt: skip
 
 

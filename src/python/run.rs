@@ -41,21 +41,22 @@ fn copy_of(what: &str, v: &[f64]) -> PyResult<Vec<f64>> {
 const DERIVED_ROW_BYTES: usize = (78 + 13) * std::mem::size_of::<f64>();
 
 /// The derived outputs of a trajectory (filled by `derive`) into `d`.
-fn derived_into<'py>(py: Python<'py>, tr: Trajectory, d: &Bound<'py, PyDict>) -> PyResult<()> {
+fn derived_into<'py>(py: Python<'py>, tr: &mut Trajectory, d: &Bound<'py, PyDict>) -> PyResult<()> {
+    use std::mem::take;
     let n = tr.len();
-    d.set_item("p", arr(py, tr.p, &[n, 4, 3])?)?;
-    d.set_item("v", arr(py, tr.v, &[n, 4, 3])?)?;
-    d.set_item("a", arr(py, tr.a, &[n, 4, 3])?)?;
-    d.set_item("w", arr(py, tr.w, &[n, 3, 3])?)?;
-    d.set_item("R_H", arr(py, tr.r_h, &[n, 3, 3])?)?;
-    d.set_item("R_C", arr(py, tr.r_c, &[n, 3, 3])?)?;
-    d.set_item("d", arr(py, tr.d, &[n, 3])?)?;
-    d.set_item("T", arr(py, tr.kinetic, &[n])?)?;
-    d.set_item("V", arr(py, tr.potential, &[n])?)?;
-    d.set_item("F_cam", arr(py, tr.f_cam, &[n, 3])?)?;
-    d.set_item("F_A2", arr(py, tr.f_a2, &[n, 3])?)?;
-    d.set_item("F_A1", arr(py, tr.f_a1, &[n, 3])?)?;
-    d.set_item("lock_index", arr(py, tr.lock_index, &[n])?)?;
+    d.set_item("p", arr(py, take(&mut tr.p), &[n, 4, 3])?)?;
+    d.set_item("v", arr(py, take(&mut tr.v), &[n, 4, 3])?)?;
+    d.set_item("a", arr(py, take(&mut tr.a), &[n, 4, 3])?)?;
+    d.set_item("w", arr(py, take(&mut tr.w), &[n, 3, 3])?)?;
+    d.set_item("R_H", arr(py, take(&mut tr.r_h), &[n, 3, 3])?)?;
+    d.set_item("R_C", arr(py, take(&mut tr.r_c), &[n, 3, 3])?)?;
+    d.set_item("d", arr(py, take(&mut tr.d), &[n, 3])?)?;
+    d.set_item("T", arr(py, take(&mut tr.kinetic), &[n])?)?;
+    d.set_item("V", arr(py, take(&mut tr.potential), &[n])?)?;
+    d.set_item("F_cam", arr(py, take(&mut tr.f_cam), &[n, 3])?)?;
+    d.set_item("F_A2", arr(py, take(&mut tr.f_a2), &[n, 3])?)?;
+    d.set_item("F_A1", arr(py, take(&mut tr.f_a1), &[n, 3])?)?;
+    d.set_item("lock_index", arr(py, take(&mut tr.lock_index), &[n])?)?;
     Ok(())
 }
 
@@ -285,7 +286,13 @@ pub(crate) fn simulate<'py>(
             run,
         )?;
         super::control::finish(&model, &mut tr)?;
-        Ok(tr)
+        // Outputs are computed on first read, unless the states are so large that one might
+        // not be finite: then now, so that the run raises IntegrationError here.
+        let eager = !tr.outputs_surely_finite(&model);
+        if eager {
+            tr.derive(&model)?;
+        }
+        Ok((tr, eager))
     });
     if let Some(e) = raised.lock().expect("event error slot").take() {
         return Err(e);
@@ -293,7 +300,7 @@ pub(crate) fn simulate<'py>(
     if let Some(e) = super::control::raised(&custom) {
         return Err(e);
     }
-    let mut tr = out?;
+    let (mut tr, eager) = out?;
     // The derived outputs are computed when first read: make sure now that they will fit, so
     // that a run too large for them fails here, with the fix, and not at an attribute read.
     crate::error::ensure_memory(
@@ -315,7 +322,13 @@ pub(crate) fn simulate<'py>(
     d.set_item("t_final", tr.t_final)?;
     let mut t_events = Vec::with_capacity(n_events);
     let mut y_events = Vec::with_capacity(n_events);
-    for (te, ye) in tr.t_events.into_iter().zip(tr.y_events) {
+    if eager {
+        derived_into(py, &mut tr, &d)?;
+    }
+    for (te, ye) in std::mem::take(&mut tr.t_events)
+        .into_iter()
+        .zip(std::mem::take(&mut tr.y_events))
+    {
         let m = te.len();
         t_events.push(arr(py, te, &[m])?);
         y_events.push(arr(py, ye, &[m, 2 * k])?);
@@ -376,7 +389,7 @@ pub(crate) fn outputs<'py>(
         Some(a) => Some(copy_of("a copy of the accelerations", a.as_slice()?)?),
         None => None,
     };
-    let tr = super::detached(py, move || match qdd {
+    let mut tr = super::detached(py, move || match qdd {
         Some(qdd) => {
             let k = model.ncoords();
             if q.len() != t.len() * k || qd.len() != q.len() || qdd.len() != q.len() {
@@ -411,7 +424,7 @@ pub(crate) fn outputs<'py>(
         "qdd",
         arr(py, copy_of("the accelerations", &tr.qdd)?, &[n, k])?,
     )?;
-    derived_into(py, tr, &d)?;
+    derived_into(py, &mut tr, &d)?;
     Ok(d)
 }
 
