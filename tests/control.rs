@@ -539,3 +539,124 @@ fn a_sampled_run_takes_one_step_per_control_interval() {
     assert!(tr.stats.nfev <= 7 * 5000 + 100, "{:?}", tr.stats);
     assert!(rms(&tr.control.unwrap().att_error) < 1.0);
 }
+
+/// Monte Carlo with motors on: a lane runs the sampled controller exactly as `simulate` does
+/// (the same samples, held commands, restarts and first steps), so its statistics' inputs are
+/// the run's to the bit; a batch mixes controlled, motor-only and unpowered samples.
+#[test]
+fn sampled_controllers_in_the_lanes_match_simulate_bit_for_bit() {
+    use gimbal_rs::montecarlo::{run_samples, Control as Run, Job, SampleInput, StatsAt, NTRAJ};
+    let motor = Motor {
+        limit: 0.3,
+        armature: 2e-6,
+        viscous: 1e-3,
+        coulomb: 5e-3,
+        ..Default::default()
+    };
+    let motors = || {
+        [
+            Some(motor.clone()),
+            Some(motor.clone()),
+            Some(motor.clone()),
+        ]
+    };
+    let mut samples = vec![];
+    for i in 0..7 {
+        let mut p = Params::balanced();
+        p.camera_offset.x = 0.003 * i as f64;
+        let ctl = match i % 3 {
+            0 => Some(attitude(
+                20.0 + i as f64,
+                0.5,
+                Some(1000.0),
+                Target::Follow { tau: 0.5 },
+            )),
+            1 => Some(Controller {
+                delay: true,
+                noise: Noise {
+                    gyro: 0.01,
+                    encoder: 1e-4,
+                    seed: i,
+                    ..Default::default()
+                },
+                feedforward: FeedForward::Gravity,
+                ..attitude(15.0, 0.4, Some(500.0), Target::Hold(None))
+            }),
+            _ => None,
+        };
+        let model = Model::new(p, hand(), None).unwrap();
+        let model = if i == 6 {
+            model // unpowered
+        } else {
+            model
+                .with_control(Control {
+                    motors: motors(),
+                    controller: ctl,
+                })
+                .unwrap()
+        };
+        samples.push(SampleInput {
+            model,
+            q0: vec![0.0, HALF_PI + 0.01 * i as f64, 0.0],
+            qd0: vec![0.0; 3],
+            drawn: vec![],
+        });
+    }
+    let job = Job {
+        t_span: (0.0, 0.6),
+        t_eval: Some((0..=60).map(|k| k as f64 * 0.01).collect()),
+        stats_at: StatsAt::Steps,
+        record: true,
+        opts: SolverOptions::default(),
+    };
+    let res = run_samples(&samples, &job, Run::default()).unwrap();
+    let te = job.t_eval.as_deref().unwrap();
+    for (s, r) in samples.iter().zip(&res) {
+        assert_eq!(r.status, 0, "{}", r.message);
+        let tr = simulate(
+            &s.model,
+            &s.q0,
+            &s.qd0,
+            job.t_span,
+            Some(te),
+            &job.opts,
+            None,
+        )
+        .unwrap();
+        assert_eq!(r.solver, tr.stats, "sample {}: step counts", r.index);
+        for (k, row) in r.trajectory.chunks(NTRAJ).enumerate() {
+            assert_eq!(
+                &row[..3],
+                &tr.q[3 * k..3 * k + 3],
+                "sample {} at {k}",
+                r.index
+            );
+            assert_eq!(
+                &row[3..6],
+                &tr.qd[3 * k..3 * k + 3],
+                "sample {} at {k}",
+                r.index
+            );
+        }
+    }
+    // A continuous controller is refused by the lanes (with a typed error), not run unpowered.
+    let cont = SampleInput {
+        model: Model::new(Params::balanced(), hand(), None)
+            .unwrap()
+            .with_control(Control {
+                motors: motors(),
+                controller: Some(attitude(20.0, 0.5, None, Target::Hold(None))),
+            })
+            .unwrap(),
+        q0: vec![0.0, HALF_PI, 0.0],
+        qd0: vec![0.0; 3],
+        drawn: vec![],
+    };
+    let r = run_samples(&[cont], &job, Run::default()).unwrap();
+    assert_ne!(r[0].status, 0);
+    assert!(
+        r[0].message.contains("sampled controllers only"),
+        "{}",
+        r[0].message
+    );
+}

@@ -21,6 +21,7 @@ use crate::model::Model;
 use crate::montecarlo::random::{key_of, Stream};
 use nalgebra::SVector;
 use std::cell::{Cell, RefCell};
+use std::ops::Deref;
 
 /// Most sample instants one run may have (a control rate times the span).
 pub const MAX_SAMPLES: f64 = 1e7;
@@ -217,20 +218,26 @@ impl Log {
     }
 }
 
-/// What a run carries for its controller: the held command and the state behind it.
+/// What a run carries for its controller: the held command and the state behind it. `M` is
+/// how it holds the model: `&Model` in `simulate`, an owned copy in a Monte Carlo lane.
 #[derive(Debug)]
-pub struct Runtime<'m> {
-    model: &'m Model,
-    ctl: Option<&'m Controller>,
+pub struct Runtime<M: Deref<Target = Model>> {
+    model: M,
     t0: f64,
     dt: f64,
     held: Cell<[f64; 3]>,
     st: RefCell<State>,
 }
 
-impl<'m> Runtime<'m> {
+impl<M: Deref<Target = Model>> Runtime<M> {
+    /// The active controller.
+    #[inline(always)]
+    fn ctl(&self) -> Option<&Controller> {
+        self.model.control.as_ref().and_then(|c| c.active())
+    }
+
     /// The runtime of a run of `model` from `(t0, q0, qd0)` to `t1`.
-    pub fn new(model: &'m Model, t0: f64, t1: f64, q0: &[f64], qd0: &[f64]) -> Result<Self> {
+    pub fn new(model: M, t0: f64, t1: f64, q0: &[f64], qd0: &[f64]) -> Result<Self> {
         let ctl = model.control.as_ref().and_then(|c| c.active());
         let dt = ctl.and_then(|c| c.rate).map_or(0.0, |r| 1.0 / r);
         if let Some(c) = ctl {
@@ -253,8 +260,8 @@ impl<'m> Runtime<'m> {
             }
         }
         let law = match ctl {
-            Some(c) => c.law.init(model, t0, q0, qd0)?,
-            None => law::start(model, t0, q0, qd0),
+            Some(c) => c.law.init(&model, t0, q0, qd0)?,
+            None => law::start(&model, t0, q0, qd0),
         };
         let noise = ctl
             .filter(|c| c.noise.any())
@@ -265,7 +272,6 @@ impl<'m> Runtime<'m> {
         };
         Ok(Runtime {
             model,
-            ctl,
             t0,
             dt,
             held: Cell::new([0.0; 3]),
@@ -282,7 +288,7 @@ impl<'m> Runtime<'m> {
     /// The controller's command from the state at `t`, if `t` is its next sample instant
     /// (called at every restart of the integrator; other restarts leave the command held).
     pub fn sample(&self, t: f64, q: &[f64], qd: &[f64]) -> Result<()> {
-        let Some(c) = self.ctl else { return Ok(()) };
+        let Some(c) = self.ctl() else { return Ok(()) };
         if c.rate.is_none() {
             return Ok(());
         }
@@ -299,7 +305,7 @@ impl<'m> Runtime<'m> {
             ..
         } = &mut *st;
         let rng = noise.as_mut().map(|s| &mut s.0);
-        let u = c.command(self.model, law, t, q, qd, Some(self.dt), rng)?;
+        let u = c.command(&self.model, law, t, q, qd, Some(self.dt), rng)?;
         if let Some((i, v)) = u.iter().enumerate().find(|(_, v)| !v.is_finite()) {
             return Err(CoreError::Integration {
                 message: format!(
@@ -324,7 +330,7 @@ impl<'m> Runtime<'m> {
     /// The first step to try after a restart at `seg_start`: a sample interval whole (when
     /// `seg_start` is a sample instant after the first), else None (the solver's own choice).
     pub fn first_step(&self, seg_start: f64, seg_end: f64, max_step: f64) -> Option<f64> {
-        let c = self.ctl?;
+        let c = self.ctl()?;
         c.rate?;
         let st = self.st.borrow();
         let last = st.log.t.last()?;
@@ -342,12 +348,12 @@ impl<'m> Runtime<'m> {
     /// profiles; None when nothing commands the motors but the profiles.
     #[inline(always)]
     pub fn command(&self, t: f64, q: &[f64], qd: &[f64]) -> Result<Option<[f64; 3]>> {
-        let Some(c) = self.ctl else { return Ok(None) };
+        let Some(c) = self.ctl() else { return Ok(None) };
         let u = match c.rate {
             Some(_) => self.held.get(),
             None => {
                 let mut st = self.st.borrow_mut();
-                c.command(self.model, &mut st.law, t, q, qd, None, None)?
+                c.command(&self.model, &mut st.law, t, q, qd, None, None)?
             }
         };
         let p = self.model.profile_torques(t);
@@ -363,7 +369,7 @@ impl<'m> Runtime<'m> {
         q: &SVector<f64, N>,
         qd: &SVector<f64, N>,
     ) -> Result<SVector<f64, N>> {
-        if let Some(c) = self.ctl.filter(|c| c.rate.is_none()) {
+        if let Some(c) = self.ctl().filter(|c| c.rate.is_none()) {
             // Continuous: the law reads the state's frames, which q'' then reuses.
             let fr = model.frames(t, q, qd);
             let meas = law::measure_at(&fr, q.as_slice(), qd.as_slice(), &c.noise, None);

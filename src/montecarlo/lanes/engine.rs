@@ -15,11 +15,13 @@
 
 use super::model::{LaneModel, Obs};
 use super::simd::{F, W};
+use crate::control::Runtime;
 use crate::dopri5::{
     atol_of, attempt, initial_step, initial_trial, tableau, DenseStep, Stats, Status, StepControl,
     MIN_RTOL,
 };
 use crate::error::{CoreError, Result};
+use crate::model::Model;
 use crate::montecarlo::batch::{
     code, new_result, observe, panic_text, record_error, record_row, Job, SampleInput,
     SampleResult, StatsAt, NTRAJ,
@@ -106,6 +108,8 @@ struct Slot {
     /// Starting a new step (the step size is clipped to [min_step, max_step] then).
     fresh: bool,
     control: StepControl,
+    /// The sample's sampled controller (crate::control), as `simulate` carries it.
+    sampler: Option<Runtime<Box<Model>>>,
 }
 
 /// Remember where each lane first met a singular mass matrix.
@@ -316,10 +320,24 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
             self.finish_result(res);
             return false;
         }
+        let (t0, t1) = self.job.t_span;
+        let sampler = match input.model.control.as_ref().and_then(|c| c.active()) {
+            Some(_) => {
+                let m = Box::new(input.model.clone());
+                match Runtime::new(m, t0, t1, &input.q0, &input.qd0) {
+                    Ok(rt) => Some(rt),
+                    Err(e) => {
+                        record_error(&mut res, e, self.job);
+                        self.finish_result(res);
+                        return false;
+                    }
+                }
+            }
+            None => None,
+        };
         self.model.load(j, &input.model);
         self.energy[j] = self.model.still(j);
         let n_out = self.job.t_eval.as_ref().map_or(0, |t| t.len());
-        let (t0, t1) = self.job.t_span;
         let mut ends = input.model.breakpoints(t0, t1);
         ends.push(t1);
         self.slots[j] = Some(Slot {
@@ -339,6 +357,7 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
             },
             fresh: true,
             control: StepControl::default(),
+            sampler,
         });
         self.active[j] = true;
         true
@@ -383,6 +402,19 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
             }
             if mask[j] {
                 self.enter(j);
+                // A sampled controller reads the state where the lane (re)starts, as
+                // simulate's segment start does.
+                let s = self.slots[j].as_ref().expect("an admitted lane");
+                if let Some(rt) = &s.sampler {
+                    let y = lane_arr(&self.y, j);
+                    match rt.sample(self.t.0[j], &y[..N], &y[N..]) {
+                        Ok(()) => self.model.set_command(j, rt.command_held()),
+                        Err(e) => {
+                            self.fail(j, e);
+                            mask[j] = false;
+                        }
+                    }
+                }
             }
         }
         let mut obs = Obs::default();
@@ -450,6 +482,22 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
                     self.slots[j].as_mut().expect("lane").control =
                         StepControl::new(h.min(first_segment));
                 }
+            }
+        }
+        // A control sample's restart tries its interval whole, as simulate's does.
+        for j in 0..W {
+            if !mask[j] || first[j] {
+                continue;
+            }
+            let (tj, end) = (self.t.0[j], self.t_bound.0[j]);
+            let s = self.slots[j].as_mut().expect("lane");
+            if let Some(h) = s
+                .sampler
+                .as_ref()
+                .and_then(|rt| rt.first_step(tj, end, job.opts.max_step))
+            {
+                s.control = StepControl::new(h);
+                mask[j] = false;
             }
         }
         if !mask.iter().any(|m| *m) {
@@ -714,11 +762,17 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
 /// controller), and its atol its state.
 fn admissible(s: &SampleInput, job: &Job) -> Result<()> {
     validate_initial_state(&s.model, &s.q0, &s.qd0)?;
-    if s.model.control.is_some() {
+    let continuous = s
+        .model
+        .control
+        .as_ref()
+        .and_then(|c| c.active())
+        .is_some_and(|c| c.rate.is_none());
+    if continuous {
         return Err(CoreError::invalid(
-            "control",
-            "motors or a controller",
-            "the Monte Carlo lanes do not run motors or controllers yet; use simulate",
+            "controller.rate",
+            "None (continuous)",
+            "the Monte Carlo lanes run sampled controllers only; give a control rate (e.g. 1000 Hz), or use simulate",
         ));
     }
     if s.model.ncoords() == 4 && job.opts.atol.len() != 1 && job.opts.atol.len() != 8 {

@@ -34,6 +34,12 @@ pub(crate) struct LaneModel {
     any_moving: bool,
     any_inertia: [bool; 3],
     any_torque: bool,
+    /// Lanes with motors (their terms from `par.motor`), lanes with a sampled controller, and
+    /// the command each controller holds (crate::control; set at each of its samples).
+    has_motors: [bool; W],
+    controlled: [bool; W],
+    held: [F; 3],
+    any_motors: bool,
 }
 
 /// Lane `j` of `dst` takes lane `j` of `src`.
@@ -61,6 +67,15 @@ impl LaneModel {
         };
         self.force.load(j, &force);
         self.has_torque[j] = model.torques.iter().any(|p| *p != Profile::Constant(0.0));
+        let motors = model
+            .control
+            .as_ref()
+            .map(|c| c.motors.clone())
+            .unwrap_or_default();
+        crate::control::load_motors(&mut self.par.motor, j, &motors);
+        self.controlled[j] = model.control.as_ref().and_then(|c| c.active()).is_some();
+        self.has_motors[j] = model.has_motors() || self.controlled[j];
+        self.set_command(j, [0.0; 3]);
         self.moving[j] = !model.base.is_stationary();
         // The pose of a still base, by the same arithmetic as a moving one (it is constant).
         let pose = eq::six_dof(
@@ -88,9 +103,17 @@ impl LaneModel {
         self.any_moving = any(&|j| self.moving[j]);
         self.any_inertia = std::array::from_fn(|b| any(&|j| self.has_inertia[j][b]));
         self.any_torque = any(&|j| self.has_torque[j]);
+        self.any_motors = any(&|j| self.has_motors[j]);
         let motions = self.channels.iter_mut().chain(self.torques.iter_mut());
         for m in motions.chain(std::iter::once(&mut self.force)) {
             m.refresh(active);
+        }
+    }
+
+    /// Lane `j`'s controller now holds `cmd` (crate::control::Runtime::command_held).
+    pub(crate) fn set_command(&mut self, j: usize, cmd: [f64; 3]) {
+        for (h, c) in self.held.iter_mut().zip(cmd) {
+            h.set_lane(j, c);
         }
     }
 
@@ -191,7 +214,19 @@ impl LaneModel {
                 F::zero()
             },
         };
-        let (m, f) = eq::mass_forcing(&self.par, &fr, self.any_inertia, &qd, &loads);
+        let (m, f) = if self.any_motors {
+            // As Model::eom_at with motors: the profiles' torques (plus a controller's held
+            // command) go through the motors, which clip them and add their rotors and friction.
+            let mut loads = loads;
+            let p = std::mem::replace(&mut loads.torque, [F::zero(); 3]);
+            let (mut m, mut f) = eq::mass_forcing(&self.par, &fr, self.any_inertia, &qd, &loads);
+            let cmd: [F; 3] =
+                std::array::from_fn(|i| p[i].select(&self.controlled, self.held[i] + p[i]));
+            eq::apply_motors(&self.par.motor, &qd, &cmd, &mut m, &mut f);
+            (m, f)
+        } else {
+            eq::mass_forcing(&self.par, &fr, self.any_inertia, &qd, &loads)
+        };
         let s = eq::solve(&m, &f);
         // A lane whose M or f is not finite (a state too large for double precision) is not
         // singular: its NaN derivative makes the step controller reject the trial, as
