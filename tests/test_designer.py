@@ -222,7 +222,7 @@ def test_a_target_at_lock_or_out_of_reach_is_refused() -> None:
     with pytest.raises(InvalidParameterError, match="strategy"):
         D.pointing_angles([1.0, 0.0, 0.0], strategy="keep-calm")
     with pytest.raises(InvalidParameterError, match="force-driven"):
-        D.holding(p, g.ForceDrivenBase(), np.eye(3), t)
+        D.holding(p, g.ForceDrivenBase(), np.tile([1.0, 0.0, -0.5], (t.size, 1)), t)
     with pytest.raises(InvalidParameterError, match="shape"):
         D.inverse_dynamics(p, [0.0, 0.0], [0.0] * 3, [0.0] * 3)
 
@@ -502,3 +502,29 @@ def test_inverse_kinematics_inverts_the_chain_at_random_poses() -> None:
             np.testing.assert_allclose((r_h @ _zxz(p.q))[:, 0], d, atol=1e-9)
 
     check()
+
+
+def test_holding_on_a_force_driven_base_follows_its_tilt_while_the_force_moves_the_slide() -> None:
+    """The report's Lagrange case with a tilt: the joints that hold the camera follow theta(t)
+    alone; the slide moves as F(t) makes it. simulate, driven by the held torques and the
+    base's own force, keeps the camera at the target and the slide at the predicted x''."""
+    p = g.GimbalParams.balanced(camera_offset=[0.02, 0.0, 0.09])
+    base = g.ForceDrivenBase(force=P.sine(2.0, 1.5, offset=0.5), theta=P.sine(0.15, 0.8))
+    target = D.camera_orientation(0.2, math.radians(-20.0), math.radians(10.0))
+    t = np.linspace(0.0, 2.0, 2001)
+    h = D.holding(p, base, target, t)
+    assert h.exact and h.slide_acceleration is not None
+    torques = [P.spline(t, h.tau[:, i]) for i in range(3)]
+    q0 = np.append(h.q[0], 0.0)
+    qd0 = np.append(h.qd[0], 0.0)
+    r = g.simulate(p, q0, qd0, (0.0, 2.0), base=base, t_eval=t, torques=torques,
+                   rtol=1e-10, atol=1e-12)  # fmt: skip
+    assert r.success
+    assert np.max(np.abs(r.R_C - target)) < 1e-4
+    np.testing.assert_allclose(r.qdd[:, 3], h.slide_acceleration, atol=1e-3)
+    # The fourth generalized force along the held motion is the base's own force.
+    q4 = np.column_stack([h.q, r.q[:, 3]])
+    qd4 = np.column_stack([h.qd, r.qd[:, 3]])
+    qdd4 = np.column_stack([h.qdd, h.slide_acceleration])
+    res = D.inverse_dynamics(p, q4, qd4, qdd4, t=t, base=base)
+    np.testing.assert_allclose(res.tau[:, 3], base.force(t), atol=1e-9)

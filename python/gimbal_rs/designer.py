@@ -448,6 +448,8 @@ class Holding:
     power : (n, 3) mechanical power ``tau * qd`` each motor delivers (W; negative: absorbs).
     lock_index, pointing_index : (n,) along the trajectory.
     F_cam : (n, 3) the force on the camera, in frame C (N).
+    slide_acceleration : (n,) on a force-driven base, the slide's acceleration x'' (m/s^2) that
+        the base's force F(t) gives while the joints hold the camera (None otherwise).
     exact : True when rates and accelerations are exact (a fixed world orientation, or a fixed
         world direction under any strategy); False when they are the derivatives of a C2 spline
         through the sampled joint angles (a direction that moves), whose end samples are less
@@ -464,6 +466,7 @@ class Holding:
     pointing_index: FloatArray
     F_cam: FloatArray
     exact: bool
+    slide_acceleration: FloatArray | None = None
 
     @property
     def peak_torque(self) -> FloatArray:
@@ -513,13 +516,7 @@ class Holding:
 
 
 def _holding_base(base: Base | None) -> Base:
-    base = _check_base(FixedBase() if base is None else base)
-    if isinstance(base, ForceDrivenBase):
-        raise InvalidParameterError(
-            "holding: a force-driven base's motion depends on the torques themselves; give the "
-            "hand's motion as a PrescribedBase (or a FixedBase)"
-        )
-    return base
+    return _check_base(FixedBase() if base is None else base)
 
 
 def holding(
@@ -541,7 +538,9 @@ def holding(
     Parameters
     ----------
     params : GimbalParams
-    base : the hand's motion: a PrescribedBase (or a FixedBase; None is a level fixed base).
+    base : the hand's motion: a PrescribedBase (or a FixedBase; None is a level fixed base), or
+        a ForceDrivenBase, whose tilt theta(t) the joints follow while its force F(t) moves
+        the slide (the camera's orientation does not depend on the slide).
     target : a (3, 3) world orientation to hold still (e.g. :func:`camera_orientation`); or a
         (3,) world direction to keep the lens on; or (n, 3) directions, one per time.
     t : (n,) times (s), increasing.
@@ -560,7 +559,8 @@ def holding(
     InvalidParameterError
         A target that cannot be reached: an orientation at gimbal lock at some time (finite
         joint rates cannot hold it on a moving handle), a level horizon pointing straight up; a
-        rotation that is not orthonormal, a zero direction, a force-driven base, bad times.
+        rotation that is not orthonormal, a zero direction, bad times; a moving direction on a
+        force-driven base.
     """
     params = _check_params(params)
     base = _holding_base(base)
@@ -589,9 +589,16 @@ def holding(
                 near=_near(near), lock_tol=_tol(lock_tol),
             )  # fmt: skip
         q, qd, qdd = out["q"], out["qd"], out["qdd"]
-        tau, f_cam, lock = out["tau"], out["F_cam"], out["lock_index"]
+        tau, f_cam, lock = out["tau"][:, :3], out["F_cam"], out["lock_index"]
+        xdd = out.get("xdd")
         exact = True
     else:
+        if isinstance(base, ForceDrivenBase):
+            raise InvalidParameterError(
+                "holding: on a force-driven base, give a fixed orientation or a fixed direction "
+                "(a moving direction is sampled and needs the slide's motion as data)"
+            )
+        xdd = None
         if tgt.shape == (3,):
             tgt = np.broadcast_to(tgt, (ta.size, 3))
         if tgt.shape != (ta.size, 3):
@@ -624,7 +631,7 @@ def holding(
     idx = _core.pointing_index(_flat(q), _flat(rh), [True, True, True])["pointing_index"]
     return Holding(
         t=ta, q=q, qd=qd, qdd=qdd, tau=tau, power=tau * qd, lock_index=lock,
-        pointing_index=idx, F_cam=f_cam, exact=exact,
+        pointing_index=idx, F_cam=f_cam, exact=exact, slide_acceleration=xdd,
     )  # fmt: skip
 
 

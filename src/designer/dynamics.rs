@@ -305,15 +305,14 @@ pub struct Hold {
     pub qdd: Vec<f64>,
 }
 
-/// The handle's orientations at times `t` of a model whose handle moves on its own (fixed or
-/// prescribed: a force-driven base's motion depends on the torques themselves).
+/// The handle's orientations at times `t` of a model with three coordinates (fixed or
+/// prescribed; see [`joint_model`] for the force-driven base).
 fn handle(model: &Model, t: &[f64]) -> Result<Vec<M3>> {
     if model.ncoords() != 3 {
         return Err(CoreError::invalid(
             "base",
             model.base.kind(),
-            "holding the camera needs a fixed or prescribed handle (a force-driven base's \
-             motion depends on the torques themselves)",
+            "give the joints' model (designer::joint_model) of a force-driven base",
         ));
     }
     if let Some(i) = t.iter().position(|x| !x.is_finite()) {
@@ -324,6 +323,83 @@ fn handle(model: &Model, t: &[f64]) -> Result<Vec<M3>> {
         ));
     }
     Ok(t.iter().map(|&ti| model.base_pose(ti).r).collect())
+}
+
+/// The model whose handle turns as `model`'s does, with three coordinates: `model` itself, or
+/// for a force-driven base the handle tilted by the same theta(t) and not sliding. The camera's
+/// orientation does not depend on the slide, so the joints that hold it are found on this model;
+/// the slide's acceleration follows from its own row ([`slide_acceleration`]).
+pub fn joint_model(model: &Model) -> Result<Model> {
+    match &model.base {
+        BaseMode::ForceDriven { theta, .. } => {
+            let mut ch: [Profile; 6] = Default::default();
+            ch[4] = theta.clone();
+            Model::new(
+                model.params.clone(),
+                BaseMode::Prescribed {
+                    channels: Box::new(ch),
+                },
+                None,
+            )
+        }
+        _ => Ok(model.clone()),
+    }
+}
+
+/// The slide's acceleration x'' along held joints (force-driven base): from the slide's row of
+/// `M q'' = f` with the base's own force F(t), `x'' = (f_x - M_x,joints q''_joints) / M_xx`. M
+/// and f do not depend on x or x' (the dynamics are the same on a slide moving at constant
+/// speed), so x'' needs no integration.
+pub fn slide_acceleration(model: &Model, t: &[f64], hold: &Hold) -> Result<Vec<f64>> {
+    if model.ncoords() != 4 {
+        return Err(CoreError::invalid(
+            "base",
+            model.base.kind(),
+            "only a force-driven base has a slide",
+        ));
+    }
+    let mut out = Vec::with_capacity(t.len());
+    for (i, &ti) in t.iter().enumerate() {
+        let j = 3 * i..3 * i + 3;
+        let (q, qd) = (&hold.q[j.clone()], &hold.qd[j.clone()]);
+        let q4 = nalgebra::Vector4::new(q[0], q[1], q[2], 0.0);
+        let qd4 = nalgebra::Vector4::new(qd[0], qd[1], qd[2], 0.0);
+        let (m, f) = model.mass_and_forcing(ti, &q4, &qd4);
+        let qdd = &hold.qdd[j];
+        let rest: f64 = (0..3).map(|k| m[(3, k)] * qdd[k]).sum();
+        let xdd = (f[3] - rest) / m[(3, 3)];
+        if !xdd.is_finite() {
+            return Err(CoreError::non_finite("the slide's acceleration", ti));
+        }
+        out.push(xdd);
+    }
+    Ok(out)
+}
+
+/// The inverse dynamics along held joints on `model` (any base mode): for a force-driven base
+/// with the slide moving as the base's force F(t) makes it ([`slide_acceleration`]); the
+/// fourth generalized force is then F(t) itself. Returns the slide's accelerations too.
+pub fn held_forces(
+    model: &Model,
+    t: &[f64],
+    hold: &Hold,
+) -> Result<(InverseDynamics, Option<Vec<f64>>)> {
+    if model.ncoords() == 3 {
+        return Ok((
+            inverse_dynamics(model, t, &hold.q, &hold.qd, &hold.qdd)?,
+            None,
+        ));
+    }
+    let xdd = slide_acceleration(model, t, hold)?;
+    let four = |v: &[f64], x: &dyn Fn(usize) -> f64| -> Vec<f64> {
+        (0..t.len())
+            .flat_map(|i| [v[3 * i], v[3 * i + 1], v[3 * i + 2], x(i)])
+            .collect()
+    };
+    let q = four(&hold.q, &|_| 0.0);
+    let qd = four(&hold.qd, &|_| 0.0);
+    let qdd = four(&hold.qdd, &|i| xdd[i]);
+    Ok((inverse_dynamics(model, t, &q, &qd, &qdd)?, Some(xdd)))
 }
 
 /// Joint angles from the z-x-z decomposition of `R_H(t)^T R_target` (continuous, starting

@@ -6,8 +6,8 @@ pub mod dynamics;
 pub mod kinematics;
 
 pub use dynamics::{
-    eom_real, hold_direction, hold_orientation, inverse_dynamics, linearize, Hold, InverseDynamics,
-    Linearization,
+    eom_real, held_forces, hold_direction, hold_orientation, inverse_dynamics, joint_model,
+    linearize, slide_acceleration, Hold, InverseDynamics, Linearization,
 };
 pub use kinematics::{
     camera_angles, check_rotation, motor_axes, pointing_angles, pointing_index, unit_direction,

@@ -299,8 +299,9 @@ fn hold_orientation<'py>(
     let n = t.len();
     let s = start(branch, near)?;
     let (h, id) = detached(py, move || {
-        let h = designer::hold_orientation(&model, &t, &r[0], s, lock_tol)?;
-        let id = designer::inverse_dynamics(&model, &t, &h.q, &h.qd, &h.qdd)?;
+        let h =
+            designer::hold_orientation(&designer::joint_model(&model)?, &t, &r[0], s, lock_tol)?;
+        let id = designer::held_forces(&model, &t, &h)?;
         Ok((h, id))
     })?;
     hold_dict(py, h, id, n)
@@ -309,10 +310,13 @@ fn hold_orientation<'py>(
 fn hold_dict<'py>(
     py: Python<'py>,
     h: designer::Hold,
-    id: InverseDynamics,
+    (id, xdd): (InverseDynamics, Option<Vec<f64>>),
     n: usize,
 ) -> PyResult<Bound<'py, PyDict>> {
     let d = id_dict(py, id, n)?;
+    if let Some(x) = xdd {
+        d.set_item("xdd", x.into_pyarray(py))?;
+    }
     d.set_item("q", h.q.into_pyarray(py).reshape([n, 3])?)?;
     d.set_item("qd", h.qd.into_pyarray(py).reshape([n, 3])?)?;
     d.set_item("qdd", h.qdd.into_pyarray(py).reshape([n, 3])?)?;
@@ -343,8 +347,9 @@ fn hold_direction<'py>(
     let n = t.len();
     let s = start(branch, near)?;
     let (h, id) = detached(py, move || {
-        let h = designer::hold_direction(&model, &t, &Vector3::from(d), strat, s, lock_tol)?;
-        let id = designer::inverse_dynamics(&model, &t, &h.q, &h.qd, &h.qdd)?;
+        let joints = designer::joint_model(&model)?;
+        let h = designer::hold_direction(&joints, &t, &Vector3::from(d), strat, s, lock_tol)?;
+        let id = designer::held_forces(&model, &t, &h)?;
         Ok((h, id))
     })?;
     hold_dict(py, h, id, n)
