@@ -393,3 +393,34 @@ def test_shipped_study_runs_from_the_command_line(tmp_path):
     assert "low-pass of time constant 0.5 s" in text
     assert len(mc.load_parquet(out / "balanced.parquet")) == 3
     assert cli.main(["montecarlo", "no_such_study", "-q"]) == 1
+
+
+def test_layout_status_channels_and_hand_model_come_from_the_core():
+    from gimbal_rs import _core
+    from gimbal_rs.montecarlo.layout import param_index
+
+    assert mc.STATUS == _core.MC_STATUS and mc.CHANNELS == tuple(_core.BASE_CHANNELS)
+    p = g.GimbalParams.balanced().replace(damping=(0.1, 0.2, 0.3), camera_offset=(0.01, 0.0, 0.1))
+    flat = p.to_array()
+    assert flat.size == _core.PARAM_LEN
+    for name, off, shape in _core.PARAM_LAYOUT:
+        k = int(np.prod(shape))
+        np.testing.assert_array_equal(flat[off : off + k], np.ravel(getattr(p, name)), err_msg=name)
+        if shape:
+            assert f"{name}[{k}]" in g.params.PARAM_LAYOUT
+    assert (param_index("Ic[2,2]"), param_index("damping.phi"), param_index("mc")) == (41, 43, 3)
+    core = _core.mc_default_components()
+    comps = mc.DisturbanceModel.default().components
+    assert [c.name for c in comps] == [c["name"] for c in core]
+    assert [c.amplitude.spec() for c in comps] == [tuple(c["amplitude"]) for c in core]
+
+
+def test_a_study_is_checked_by_the_core_before_any_sample_runs(monkeypatch):
+    from gimbal_rs import _core
+
+    def no_batch(*args, **kwargs):
+        raise AssertionError("a batch ran")
+
+    monkeypatch.setattr(_core, "mc_study", no_batch)
+    with pytest.raises(InvalidParameterError, match="first_step"):
+        mc.monte_carlo(BAL, 4, t_end=0.5, first_step=1.0)

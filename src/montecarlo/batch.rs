@@ -87,6 +87,13 @@ impl Job {
         if let Some(te) = &self.t_eval {
             crate::dopri5::validate_t_eval(te, t0, t1)?;
         }
+        if let Some(h) = self.opts.first_step.filter(|h| *h > t1 - t0) {
+            return Err(CoreError::invalid(
+                "first_step",
+                h,
+                "must not exceed the length of t_span",
+            ));
+        }
         if (self.record || self.stats_at == StatsAt::OutputTimes)
             && self.t_eval.as_ref().is_none_or(|t| t.is_empty())
         {
