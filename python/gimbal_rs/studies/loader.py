@@ -484,12 +484,6 @@ class _Loader(Validator):
                 "designer",
                 "asks for nothing; give holding_map, [[designer.hold]] or modes = true",
             )
-        if holds and any(isinstance(x.base, ForceDrivenBase) for x in variants):
-            raise self.error(
-                "designer.hold",
-                "holding needs the hand's motion (a fixed or prescribed base); a force-driven "
-                "base's motion depends on the torques themselves",
-            )
         self.reachable(holds, variants)
         return DesignerSpec(hmap, tuple(holds), modes, n_out)
 
