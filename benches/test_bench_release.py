@@ -162,6 +162,12 @@ def test_overhead_mass_matrix_forcing(benchmark):
 
 
 @pytest.mark.benchmark(group="overhead")
+def test_overhead_mass_and_forcing(benchmark):
+    benchmark(gimbal_rs.mass_and_forcing, PARAMS, pb.Q0, pb.QD0)
+    benchmark.extra_info.update({"label": "gimbal_rs.mass_and_forcing (both in one call)"})
+
+
+@pytest.mark.benchmark(group="overhead")
 def test_overhead_scipy(benchmark, numba_compile_seconds):
     P = alt.pack_params(PARAMS)
     numba_rhs = alt.numba_rhs

@@ -254,3 +254,9 @@ def test_to_pandas_without_pandas_says_how_to_fix(monkeypatch):
     monkeypatch.setitem(sys.modules, "pandas", None)
     with pytest.raises(ImportError, match="pip install pandas"):
         r.to_pandas()
+
+
+def test_mass_and_forcing_is_both_in_one_call():
+    m, f = g.mass_and_forcing(P, Q0, [0.1, -0.2, 0.3], t=0.5)
+    np.testing.assert_array_equal(m, g.mass_matrix(P, Q0, t=0.5))
+    np.testing.assert_array_equal(f, g.forcing(P, Q0, [0.1, -0.2, 0.3], t=0.5))

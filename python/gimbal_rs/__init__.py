@@ -40,7 +40,14 @@ from .montecarlo import (
     run_batch,
 )
 from .params import GimbalParams, box_inertia, cylinder_inertia
-from .simulate import Impact, SimulationResult, forcing, mass_matrix, simulate
+from .simulate import (
+    Impact,
+    SimulationResult,
+    forcing,
+    mass_and_forcing,
+    mass_matrix,
+    simulate,
+)
 
 __all__ = [
     "__version__",
@@ -59,6 +66,7 @@ __all__ = [
     "simulate",
     "mass_matrix",
     "forcing",
+    "mass_and_forcing",
     "SimulationResult",
     "equilibrium",
     "EquilibriumInfo",

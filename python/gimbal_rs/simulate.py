@@ -22,7 +22,15 @@ from .profiles import Profile, as_profile
 if TYPE_CHECKING:
     import pandas as pd
 
-__all__ = ["simulate", "mass_matrix", "forcing", "SimulationResult", "Impact", "METHODS"]
+__all__ = [
+    "simulate",
+    "mass_matrix",
+    "forcing",
+    "mass_and_forcing",
+    "SimulationResult",
+    "Impact",
+    "METHODS",
+]
 
 #: The integration methods (scipy's names).
 METHODS = ("RK45", "DOP853")
@@ -658,6 +666,23 @@ def _mf(params: GimbalParams, q: ArrayLike, qd: ArrayLike | None, t: float, base
     m, f = _core.mass_and_forcing(params.to_array(), _spec(base), qa, qda, _time("t", t),
                                   torques=_torque_specs(torques))  # fmt: skip
     return m, f
+
+
+def mass_and_forcing(
+    params: GimbalParams,
+    q: ArrayLike,
+    qd: ArrayLike,
+    *,
+    t: float = 0.0,
+    base: Base | None = None,
+    torques: TorqueSpec = None,
+) -> tuple[FloatArray, FloatArray]:
+    """``(M, f)`` at one state in one call: M (k, k) and f (k,), so that ``M q'' = f``; what a
+    ``solve_ivp`` right-hand side needs, at half the cost of :func:`mass_matrix` and
+    :func:`forcing` called one after the other.
+
+    Raises IntegrationError when M or f overflow (are not finite) at this state."""
+    return _mf(params, q, qd, t, base, torques)
 
 
 def mass_matrix(
