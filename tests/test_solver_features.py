@@ -260,3 +260,16 @@ def test_mass_and_forcing_is_both_in_one_call():
     m, f = g.mass_and_forcing(P, Q0, [0.1, -0.2, 0.3], t=0.5)
     np.testing.assert_array_equal(m, g.mass_matrix(P, Q0, t=0.5))
     np.testing.assert_array_equal(f, g.forcing(P, Q0, [0.1, -0.2, 0.3], t=0.5))
+
+
+def test_scenario_files_take_the_method():
+    from gimbal_rs import scenario
+
+    text = 'name = "m"\n[time]\nt_end = 0.2\nn_out = 5\n[solver]\nmethod = "DOP853"\nrtol = 1e-9\n'
+    sc = scenario.loads(text, source="m.toml")
+    (v,) = sc.variants
+    assert v.solver["method"] == "DOP853"
+    (run,) = scenario.run_scenario(sc).runs
+    assert run.result.method == "DOP853"
+    with pytest.raises(scenario.ScenarioError, match="method"):
+        scenario.loads(text.replace("DOP853", "LSODA"), source="m.toml")
