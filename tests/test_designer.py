@@ -223,6 +223,12 @@ def test_a_target_at_lock_or_out_of_reach_is_refused() -> None:
         D.pointing_angles([1.0, 0.0, 0.0], strategy="keep-calm")
     with pytest.raises(InvalidParameterError, match="force-driven"):
         D.holding(p, g.ForceDrivenBase(), np.tile([1.0, 0.0, -0.5], (t.size, 1)), t)
+    # The lens along arm 1 (x_A) with rho held: phi does not move it, the keyhole.
+    with pytest.raises(InvalidParameterError, match="keyhole"):
+        D.holding(p, g.FixedBase(), [1.0, 0.0, 0.0], t, strategy="hold-rho", rho=0.0)
+    with pytest.raises(InvalidParameterError, match="keyhole"):
+        D.holding(p, g.FixedBase(), np.tile([1.0, 0.0, 0.0], (t.size, 1)), t, strategy="hold-rho")
+    assert D.pointing_angles([1.0, 0.0, 0.0], strategy="hold-rho").flagged
     with pytest.raises(InvalidParameterError, match="shape"):
         D.inverse_dynamics(p, [0.0, 0.0], [0.0] * 3, [0.0] * 3)
 
