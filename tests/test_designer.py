@@ -256,6 +256,8 @@ def test_natural_frequencies_match_small_free_swings(offset: list[float]) -> Non
     p = g.GimbalParams.balanced(camera_offset=offset)
     modes = D.natural_frequencies(p, guess=(0.0, 0.1, -1.0))
     assert modes.frequency.size >= 1 and np.all(np.abs(modes.damping_ratio) < 1e-9)
+    if p.is_balanced:  # the pendulum of motor 3 about motor 2's axis alone
+        assert modes.dominant == ("phi",) and modes.neutral == 4
     for f, shape in zip(modes.frequency, modes.shape, strict=True):
         amp = 1e-4
         q0 = modes.q + amp * shape

@@ -712,6 +712,11 @@ class Modes:
         """Damped periods of the oscillatory modes (s)."""
         return 1.0 / self.damped_frequency  # type: ignore[no-any-return]
 
+    @property
+    def dominant(self) -> tuple[str, ...]:
+        """The joint that moves most in each mode ('rho', 'phi' or 'psi')."""
+        return tuple(_MOTORS[int(np.argmax(np.abs(v)))] for v in self.shape)
+
 
 def _still(base: Base, t: float, h0: float) -> Base:
     """The handle held still in its pose at ``t`` (for modes about a rest pose)."""

@@ -155,8 +155,9 @@ def modes(outcomes: Sequence[Any], *, title: str | None = None) -> Figure | None
     for i, (c, o) in enumerate(zip(_colors(len(rows)), rows, strict=True)):
         md = o.modes
         ax.plot(md.frequency, np.full(md.frequency.size, i), "o", color=c, ms=8)
-        for j, (f, z) in enumerate(zip(md.frequency, md.damping_ratio, strict=True)):
-            ax.annotate(f"{f:.3g} Hz, ζ = {z:.2g}", (f, i), textcoords="offset points",
+        for j, (f, z, w) in enumerate(zip(md.frequency, md.damping_ratio, md.dominant,
+                                          strict=True)):  # fmt: skip
+            ax.annotate(f"{f:.3g} Hz ({w}), ζ = {z:.2g}", (f, i), textcoords="offset points",
                         xytext=(6, 7 if j % 2 == 0 else -14), fontsize="x-small")  # fmt: skip
     ax.set_yticks(range(len(rows)), [o.variant.label for o in rows])
     ax.set_ylim(-0.7, len(rows) - 0.3)

@@ -145,14 +145,16 @@ def markdown(name: str, outcomes: list[DesignOutcome]) -> list[str]:
             "linearisation) "
             f"([figure]({name}/modes.png)).",
             "",
-            "| design | rest pose (rho, phi, psi) deg | frequencies (Hz) | damping ratios "
+            "| design | rest pose (rho, phi, psi) deg | frequencies (Hz) (joint moving most) "
+            "| damping ratios "
             "| neutral eigenvalues |",
             "| --- | --- | --- | --- | --- |",
         ]
         for o in modes:
             md = o.modes
             pose = ", ".join(f"{round(math.degrees(x), 1) + 0.0:.1f}" for x in md.q)
-            fr = ", ".join(_f(x) for x in md.frequency) or "none"
+            fr = ", ".join(f"{_f(x)} ({j})" for x, j in zip(md.frequency, md.dominant, strict=True))
+            fr = fr or "none"
             zeta = ", ".join(_f(x, 2) for x in md.damping_ratio) or "-"
             lines.append(f"| {o.variant.label} | {pose} | {fr} | {zeta} | {md.neutral} |")
         lines.append("")
