@@ -160,52 +160,69 @@ impl<T: Real> Stat<T> {
         energy: &[bool],
         moving: bool,
     ) {
-        let mut s = *self;
+        // The new values of the fields a point changes, then taken by the lanes in `mask` (the
+        // reference fields are only read: no copy of the whole accumulator).
         let wc2 = o.w_c.norm_squared();
         let wh2 = o.w_h.norm_squared();
-        let dt = t - s.t_prev;
-        s.int_wc2 += (wc2 + s.wc2_prev) * dt * 0.5;
-        s.int_wh2 += (wh2 + s.wh2_prev) * dt * 0.5;
+        let dt = t - self.t_prev;
+        let int_wc2 = self.int_wc2 + (wc2 + self.wc2_prev) * dt * 0.5;
+        let int_wh2 = self.int_wh2 + (wh2 + self.wh2_prev) * dt * 0.5;
         let d = o.r_c[0];
-        let jitter = jitter_step(&mut s.slow, &d.to_array(), dt);
+        let mut slow = self.slow;
+        let jitter = jitter_step(&mut slow, &d.to_array(), dt);
         let j2 = jitter * jitter;
-        s.int_j2 += (j2 + s.j2_prev) * dt * 0.5;
-        s.jitter = s.jitter.gt_max(jitter);
-        let dev = (d.cross(&s.d0).norm_squared().sqrt(), d.dot(&s.d0));
-        let rc = rotation_sc(&o.r_c, &s.r_c0);
+        let int_j2 = self.int_j2 + (j2 + self.j2_prev) * dt * 0.5;
+        let jitter_max = self.jitter.gt_max(jitter);
+        let dev = (d.cross(&self.d0).norm_squared().sqrt(), d.dot(&self.d0));
+        let rc = rotation_sc(&o.r_c, &self.r_c0);
         // A base that stands still in every lane has not turned (exactly: r_h = r_h0).
         let rh = if moving {
-            rotation_sc(&o.r_h, &s.r_h0)
+            rotation_sc(&o.r_h, &self.r_h0)
         } else {
             (T::splat(0.0), T::splat(1.0))
         };
         for (k, (sn, cs)) in [dev, rc, rh].into_iter().enumerate() {
             let key = cs / (sn * sn + cs * cs).sqrt();
+            let best = &mut self.best[k];
             for j in 0..T::LANES {
-                if key.lane(j) < s.best[k].0.lane(j) {
-                    s.best[k].0.set_lane(j, key.lane(j));
-                    s.best[k].1.set_lane(j, sn.lane(j));
-                    s.best[k].2.set_lane(j, cs.lane(j));
+                if mask[j] && key.lane(j) < best.0.lane(j) {
+                    best.0.set_lane(j, key.lane(j));
+                    best.1.set_lane(j, sn.lane(j));
+                    best.2.set_lane(j, cs.lane(j));
                 }
             }
         }
-        s.f_cam = s.f_cam.gt_max(o.f_cam.norm_squared().sqrt());
-        for k in 0..3 {
-            s.excursion[k] = s.excursion[k].gt_max((q[k] - s.q0[k]).abs());
-        }
-        s.lock = s.lock.lt_min(o.lock);
-        let mut de = (o.energy - s.e0).abs();
+        let f_cam = self.f_cam.gt_max(o.f_cam.norm_squared().sqrt());
+        let excursion: [T; 3] =
+            std::array::from_fn(|k| self.excursion[k].gt_max((q[k] - self.q0[k]).abs()));
+        let lock = self.lock.lt_min(o.lock);
+        let mut de = (o.energy - self.e0).abs();
         for j in 0..T::LANES {
             if !energy[j] {
                 de.set_lane(j, 0.0);
             }
         }
-        s.energy = s.energy.gt_max(de);
-        s.t_prev = t;
-        s.wc2_prev = wc2;
-        s.wh2_prev = wh2;
-        s.j2_prev = j2;
-        self.take(mask, &s);
+        let energy_max = self.energy.gt_max(de);
+        let d = self;
+        for (a, b) in [
+            (&mut d.t_prev, t),
+            (&mut d.wc2_prev, wc2),
+            (&mut d.wh2_prev, wh2),
+            (&mut d.int_wc2, int_wc2),
+            (&mut d.int_wh2, int_wh2),
+            (&mut d.j2_prev, j2),
+            (&mut d.int_j2, int_j2),
+            (&mut d.jitter, jitter_max),
+            (&mut d.f_cam, f_cam),
+            (&mut d.lock, lock),
+            (&mut d.energy, energy_max),
+        ] {
+            *a = a.select(mask, b);
+        }
+        for k in 0..3 {
+            d.slow[k] = d.slow[k].select(mask, slow[k]);
+            d.excursion[k] = d.excursion[k].select(mask, excursion[k]);
+        }
     }
 
     /// Lane `j`'s statistics, in `STAT_NAMES` order.
