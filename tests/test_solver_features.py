@@ -88,6 +88,9 @@ def test_sol_reproduces_t_eval_and_matches_the_truth(truth, method):
                    dense_output=True)  # fmt: skip
     assert r.sol is not None and r.sol.method == method
     assert r.sol(te).shape == (6, te.size) and r.sol(1.0).shape == (6,)
+    np.testing.assert_array_equal(r.sol([0.5, 1]), r.sol(np.array([0.5, 1.0])))
+    with pytest.raises(g.InvalidParameterError, match="1-D array"):
+        r.sol(np.zeros((2, 2)))
     np.testing.assert_allclose(r.sol(te), r.y, rtol=0, atol=1e-12)
     assert np.max(np.abs(r.sol(te)[:3] - truth.sol(te)[:3])) < 1e-6
     # The boundaries are scipy's: t0, each step end.

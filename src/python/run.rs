@@ -77,6 +77,11 @@ impl DenseSolution {
             self.sol.eval_into(x, &mut out);
             return Ok(out.into_pyarray(py).into_any());
         }
+        // Any array-like of times (a list, integers): as a contiguous float64 array.
+        let t = py
+            .import("numpy")?
+            .call_method1("ascontiguousarray", (t, "float64"))
+            .unwrap_or_else(|_| t.clone());
         let ts: PyReadonlyArray1<'py, f64> = t.extract().map_err(|_| {
             to_pyerr(CoreError::invalid(
                 "sol(t)",
