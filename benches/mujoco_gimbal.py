@@ -62,21 +62,27 @@ def release(p: g.GimbalParams, q0, qd0, t_end: float, dt: float, integrator: str
     """Step from (q0, qd0) to ``t_end`` at ``dt``: (final q, final qd, wall seconds of the loop).
 
     ``t_end / dt`` must be a whole number of steps."""
-    import mujoco
-
     m, d = model(p, dt, integrator)
     n = round(t_end / dt)
     if abs(n * dt - t_end) > 1e-9 * t_end:
         raise ValueError(f"t_end = {t_end} is not a whole number of steps of {dt}")
+    t0 = time.perf_counter()
+    q, qd = steps(m, d, q0, qd0, n)
+    return q, qd, time.perf_counter() - t0
+
+
+def steps(m, d, q0, qd0, n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:  # noqa: ANN001
+    """Reset a compiled model's data to (q0, qd0) at t = 0 and take ``n`` steps: the final q and
+    qd. (What a user of a compiled model pays per run; compiling the MJCF is not included.)"""
+    import mujoco
+
+    mujoco.mj_resetData(m, d)
     d.qpos[:] = q0
     d.qvel[:] = qd0
-    mujoco.mj_forward(m, d)
     step = mujoco.mj_step
-    t0 = time.perf_counter()
     for _ in range(n):
         step(m, d)
-    wall = time.perf_counter() - t0
-    return d.qpos.copy(), d.qvel.copy(), wall
+    return d.qpos.copy(), d.qvel.copy()
 
 
 def trajectory(p: g.GimbalParams, q0, qd0, t_eval: NDArray[np.float64], dt: float

@@ -4,8 +4,10 @@ second for an error of 1e-6 and of 1e-9 rad at 5 s, MuJoCo's RK4 at the step tha
 and gimbal_rs's RK45 and DOP853 at the tolerance that reaches it (atol = rtol / 1000).
 
 The error is max |q(5 s) - truth| over rho, phi, psi; the truth is DOP853 at rtol 1e-13 (it
-agrees with RK45 at rtol 1e-13 to ~2e-12). MuJoCo is stepped from Python (``mj_step`` per step,
-as a user would); run ``python benches/test_bench_mujoco.py`` for the table.
+agrees with RK45 at rtol 1e-13 to ~2e-12). MuJoCo's model is compiled once and each run resets
+its data and calls ``mj_step`` per step from Python, as a user would (gimbal_rs's time includes
+building its model from the parameters); ``python benches/test_bench_mujoco.py`` prints the
+table.
 """
 
 from __future__ import annotations
@@ -63,9 +65,15 @@ def matched(target: float) -> dict[str, tuple[float, float]]:
     return out
 
 
+@functools.cache
+def _compiled(dt: float):  # noqa: ANN202
+    return mg.model(P, dt)
+
+
 def _run(tool: str, setting: float) -> None:
     if tool == "mujoco_rk4":
-        mg.release(P, Q0, QD0, T_END, setting)
+        m, d = _compiled(setting)  # compiled once, as a user would; each run resets and steps
+        mg.steps(m, d, Q0, QD0, round(T_END / setting))
     else:
         g.simulate(P, Q0, QD0, (0, T_END), t_eval=[T_END], rtol=setting, atol=setting * 1e-3,
                    method=tool)  # fmt: skip
