@@ -153,6 +153,12 @@ def test_the_core_refuses_what_needs_a_sampled_controller() -> None:
         g.simulate(p, [0, 1, 0], [0, 0, 0], (0, 0.1), motors=[control.Motor()])
     with pytest.raises(InvalidParameterError, match="controller"):
         g.simulate(p, [0, 1, 0], [0, 0, 0], (0, 0.1), controller=3)  # type: ignore[arg-type]
+    with pytest.raises(InvalidParameterError, match="samples over t_span"):
+        g.simulate(p, [0, 1, 0], [0, 0, 0], (0, 10.0),
+                   controller=control.AttitudeController(kp=1.0, rate=1e6))  # fmt: skip
+    with pytest.raises(InvalidParameterError, match="forward in time"):
+        g.simulate(p, [0, 1, 0], [0, 0, 0], (1.0, 0.0),
+                   controller=control.AttitudeController(kp=1.0))  # fmt: skip
     bad = control.AttitudeController(kp=1.0, orientation=2 * np.eye(3))
     with pytest.raises(GimbalError, match="rotation"):
         g.simulate(p, [0, 1, 0], [0, 0, 0], (0, 0.1), controller=bad)

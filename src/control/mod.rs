@@ -23,8 +23,9 @@ use nalgebra::SVector;
 use std::cell::{Cell, RefCell};
 use std::ops::Deref;
 
-/// Most sample instants one run may have (a control rate times the span).
-pub const MAX_SAMPLES: f64 = 1e7;
+/// Most sample instants one run may have (a control rate times the span: 1 kHz for 33 min);
+/// each keeps 64 bytes in the run's log.
+pub const MAX_SAMPLES: f64 = 2e6;
 
 /// Standard deviations of the sensors' noise (Gaussian, independent per sample and axis).
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -201,7 +202,9 @@ pub struct Log {
     pub start: law::LawState,
     pub t: Vec<f64>,
     pub held: Vec<[f64; 3]>,
-    pub state: Vec<law::LawState>,
+    /// What changes from sample to sample: the integrators, the follow filter's heading and
+    /// the handle's last heading.
+    pub state: Vec<([f64; 3], f64, f64)>,
 }
 
 impl Log {
@@ -323,7 +326,7 @@ impl<M: Deref<Target = Model>> Runtime<M> {
         self.held.set(held);
         log.t.push(t);
         log.held.push(held);
-        log.state.push(law.clone());
+        log.state.push((law.integ, law.follow, law.yaw_h));
         Ok(())
     }
 
@@ -416,7 +419,7 @@ pub fn records(
             Some(c) if c.rate.is_none() => c.command(model, &mut st, ti, qi, qdi, None, None)?,
             Some(_) => match log.at(ti) {
                 Some(s) => {
-                    st = log.state[s].clone();
+                    (st.integ, st.follow, st.yaw_h) = log.state[s];
                     log.held[s]
                 }
                 None => [0.0; 3],
