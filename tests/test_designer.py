@@ -365,6 +365,18 @@ def test_tracking_an_overhead_pass_with_rho_turned_to_the_track() -> None:
     # An azimuth-elevation mount holding phi at 90 deg meets the keyhole overhead.
     az_el = D.pointing_index(h.q, joints=(True, False, True))
     assert np.min(az_el) < 0.05
+    # Given the line of sight's rates, the joint rates are exact; the spline's agree inside.
+    speed = np.tile([70.0, 0.0, 0.0], (t.size, 1))
+    ex = D.holding(p, g.FixedBase(), plane, t, strategy="track-aligned", azimuth=0.0,
+                   target_rate=speed, target_acceleration=np.zeros_like(plane))  # fmt: skip
+    assert ex.exact
+    np.testing.assert_allclose(ex.q, h.q, atol=1e-12)
+    dt = t[1] - t[0]
+    d4 = (-ex.q[4:] + 8 * ex.q[3:-1] - 8 * ex.q[1:-3] + ex.q[:-4]) / (12 * dt)
+    np.testing.assert_allclose(ex.qd[2:-2], d4, rtol=1e-6, atol=1e-8)
+    d4 = (-ex.qd[4:] + 8 * ex.qd[3:-1] - 8 * ex.qd[1:-3] + ex.qd[:-4]) / (12 * dt)
+    np.testing.assert_allclose(ex.qdd[2:-2], d4, rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(h.qd[inner], ex.qd[inner], rtol=1e-3, atol=1e-5)
 
 
 def test_a_held_orientation_at_lock_is_refused_when_the_file_is_loaded() -> None:

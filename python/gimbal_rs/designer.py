@@ -450,10 +450,11 @@ class Holding:
     F_cam : (n, 3) the force on the camera, in frame C (N).
     slide_acceleration : (n,) on a force-driven base, the slide's acceleration x'' (m/s^2) that
         the base's force F(t) gives while the joints hold the camera (None otherwise).
-    exact : True when rates and accelerations are exact (a fixed world orientation, or a fixed
-        world direction under any strategy); False when they are the derivatives of a C2 spline
-        through the sampled joint angles (a direction that moves), whose end samples are less
-        accurate (the natural spline's ends have zero curvature).
+    exact : True when rates and accelerations are exact (a fixed world orientation, a fixed
+        world direction under any strategy, a moving direction given with its rates and rho
+        held); False when they are the derivatives of a C2 spline through the sampled joint
+        angles, whose end samples are less accurate (the natural spline's ends have zero
+        curvature).
     """
 
     t: FloatArray
@@ -531,6 +532,8 @@ def holding(
     branch: int = 1,
     near: ArrayLike | None = None,
     lock_tol: float = LOCK_TOL,
+    target_rate: ArrayLike | None = None,
+    target_acceleration: ArrayLike | None = None,
 ) -> Holding:
     """The joint trajectory that keeps the camera on ``target`` while the handle moves as
     ``base`` prescribes, and the torques, rates and power each motor must deliver for it.
@@ -546,6 +549,10 @@ def holding(
     t : (n,) times (s), increasing.
     strategy, rho, azimuth : how a direction target fixes the third angle (see
         :func:`pointing_angles`). Ignored for an orientation target.
+    target_rate, target_acceleration : (n, 3) the time derivatives of (n, 3) directions (of the
+        vector itself, any length: e.g. the line of sight to a moving object and its rates):
+        with a held-rho strategy the joint rates are then exact; without them they are the
+        derivatives of a spline through the sampled joint angles.
     branch, near, lock_tol : as in :func:`camera_angles`.
 
     Returns
@@ -568,25 +575,51 @@ def holding(
     if ta.size < 2 or not np.all(np.isfinite(ta)) or np.any(np.diff(ta) <= 0):
         raise InvalidParameterError("holding: t must be at least 2 finite, increasing times (s)")
     tgt = _array("target", target)
+    if strategy not in STRATEGIES:
+        raise InvalidParameterError(
+            f"strategy = {strategy!r}: expected one of {', '.join(map(repr, STRATEGIES))}"
+        )
     if tgt.shape == (3,) and strategy == "level":
         # A fixed direction with a level horizon is a fixed orientation: exact rates.
         q_level = pointing_angles(tgt, None, strategy="level", lock_tol=lock_tol).q
         tgt = _rz(q_level[0]) @ _rx(q_level[1]) @ _rz(q_level[2])
-    if tgt.shape in ((3, 3), (3,)):
+    n = ta.size
+    if tgt.shape == (3,):
+        tgt = np.broadcast_to(tgt, (n, 3))
+        target_rate = target_acceleration = np.zeros((n, 3))
+    if tgt.shape not in ((3, 3), (n, 3)):
+        raise InvalidParameterError(
+            f"target: expected a (3, 3) orientation, a (3,) direction or ({n}, 3) directions "
+            f"(one per time), got shape {tgt.shape}"
+        )
+    rates = (target_rate, target_acceleration)
+    if tgt.shape == (n, 3) and (rates[0] is None) != (rates[1] is None):
+        raise InvalidParameterError(
+            "holding: give both target_rate and target_acceleration, or neither"
+        )
+    given = tgt.shape == (n, 3) and rates[0] is not None
+    if given and strategy == "level":
+        raise InvalidParameterError(
+            "holding: a moving direction with a level horizon takes its rates from the sampled "
+            "joint angles; leave target_rate and target_acceleration out"
+        )
+    if tgt.shape == (3, 3) or given:
         if tgt.shape == (3, 3):
             out = _core.hold_orientation(
                 params.to_array(), base.spec(), ta, _flat(tgt), branch=_branch(branch),
                 near=_near(near), lock_tol=_tol(lock_tol),
             )  # fmt: skip
         else:
-            if strategy not in STRATEGIES:
+            dr = [_rows(k, v, 3)[0] for k, v in zip(("target_rate", "target_acceleration"),
+                                                   rates, strict=True)]  # fmt: skip
+            if any(x.shape != (n, 3) for x in dr):
                 raise InvalidParameterError(
-                    f"strategy = {strategy!r}: expected one of {', '.join(map(repr, STRATEGIES))}"
+                    f"target_rate, target_acceleration: expected ({n}, 3) each (one per time)"
                 )
             out = _core.hold_direction(
-                params.to_array(), base.spec(), ta, [float(x) for x in tgt], strategy,
-                rho=_time("rho", rho), azimuth=_time("azimuth", azimuth), branch=_branch(branch),
-                near=_near(near), lock_tol=_tol(lock_tol),
+                params.to_array(), base.spec(), ta, _flat(tgt), _flat(dr[0]), _flat(dr[1]),
+                strategy, rho=_time("rho", rho), azimuth=_time("azimuth", azimuth),
+                branch=_branch(branch), near=_near(near), lock_tol=_tol(lock_tol),
             )  # fmt: skip
         q, qd, qdd = out["q"], out["qd"], out["qdd"]
         tau, f_cam, lock = out["tau"][:, :3], out["F_cam"], out["lock_index"]
@@ -595,17 +628,10 @@ def holding(
     else:
         if isinstance(base, ForceDrivenBase):
             raise InvalidParameterError(
-                "holding: on a force-driven base, give a fixed orientation or a fixed direction "
-                "(a moving direction is sampled and needs the slide's motion as data)"
+                "holding: on a force-driven base, give a fixed orientation or direction, or the "
+                "moving direction's target_rate and target_acceleration (with rho held)"
             )
         xdd = None
-        if tgt.shape == (3,):
-            tgt = np.broadcast_to(tgt, (ta.size, 3))
-        if tgt.shape != (ta.size, 3):
-            raise InvalidParameterError(
-                f"target: expected a (3, 3) orientation, a (3,) direction or ({ta.size}, 3) "
-                f"directions (one per time), got shape {tgt.shape}"
-            )
         ang = pointing_angles(
             tgt, base, strategy=strategy, rho=rho, azimuth=azimuth, t=ta, branch=branch,
             near=near, lock_tol=lock_tol,

@@ -448,16 +448,26 @@ pub fn hold_orientation(
     Ok(out)
 }
 
-/// Joint angles that keep the lens on the fixed world direction `d` with rho held (strategy
-/// `HoldRho` or `TrackAligned`), and their exact rates and accelerations: the lens u stays put
-/// when `w_C x u = 0` and `alpha_C x u = 0`, with `w_C = w_H + x_A phi' + z_B psi'` and
-/// `alpha_C = alpha_C^0 + x_A phi'' + z_B psi''` (rho' = rho'' = 0): two unknowns, solved in
-/// the plane perpendicular to u. The keyhole (lens along arm 1, where phi does not move it)
-/// along the way is an error naming the time.
+/// A direction target at each sample: the world vector `p` the lens points along (any length
+/// > 0, e.g. from the camera to a moving object) with its first and second time derivatives.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DirectionTarget {
+    pub p: V3,
+    pub dp: V3,
+    pub ddp: V3,
+}
+
+/// Joint angles that keep the lens on the world directions `targets` (one per time, with their
+/// rates) with rho held (strategy `HoldRho` or `TrackAligned`), and their exact rates and
+/// accelerations. With `u = p / |p|` and its derivatives u', u'' (exact, from p', p''), the
+/// lens follows when `w_C x u = u'` and `alpha_C x u = u'' - w_C x u'`, where
+/// `w_C = w_H + x_A phi' + z_B psi'` and `alpha_C = alpha_C^0 + x_A phi'' + z_B psi''` (rho' =
+/// rho'' = 0): two unknowns, solved in the plane perpendicular to u. The keyhole (lens along
+/// arm 1, where phi does not move it) along the way is an error naming the time.
 pub fn hold_direction(
     model: &Model,
     t: &[f64],
-    d: &V3,
+    targets: &[DirectionTarget],
     strategy: Strategy,
     start: Start,
     lock_tol: f64,
@@ -466,14 +476,42 @@ pub fn hold_direction(
         return Err(CoreError::invalid(
             "strategy",
             "level",
-            "a fixed direction with a level horizon is a fixed orientation: hold that instead",
+            "hold a fixed direction with a level horizon as the fixed orientation it is; a \
+             moving one with its sampled joint angles",
         ));
     }
-    let u = unit_direction("target", d)?;
+    if targets.len() != t.len() {
+        return Err(CoreError::invalid(
+            "target",
+            format!("{} directions", targets.len()),
+            format!("give one per time ({})", t.len()),
+        ));
+    }
+    let mut units = Vec::with_capacity(t.len());
+    for (i, d) in targets.iter().enumerate() {
+        let u = unit_direction(&format!("target[{i}]"), &d.p)?;
+        if d.dp.iter().chain(d.ddp.iter()).any(|x| !x.is_finite()) {
+            return Err(CoreError::invalid(
+                format!("target rate or acceleration [{i}]"),
+                "a NaN or inf",
+                "must be finite",
+            ));
+        }
+        // |p| = r: u' = (p' - u r') / r, u'' = (p'' - 2 u' r' - u r'') / r, r' = u.p',
+        // r'' = u'.p' + u.p''.
+        let r = d.p.norm();
+        let r1 = u.dot(&d.dp);
+        let u1 = (d.dp - u * r1) / r;
+        let r2 = u1.dot(&d.dp) + u.dot(&d.ddp);
+        let u2 = (d.ddp - u1 * (2.0 * r1) - u * r2) / r;
+        units.push((u, u1, u2));
+    }
     let r_h = handle(model, t)?;
-    let ang = pointing_angles(&vec![u; t.len()], &r_h, strategy, start, lock_tol)?;
+    let dirs: Vec<V3> = units.iter().map(|x| x.0).collect();
+    let ang = pointing_angles(&dirs, &r_h, strategy, start, lock_tol)?;
     let mut out = Hold::default();
     for (i, &ti) in t.iter().enumerate() {
+        let (u, u1, u2) = units[i];
         let q = V3::from(ang.q[i]);
         let keyhole = || {
             CoreError::invalid(
@@ -491,13 +529,12 @@ pub fn hold_direction(
         let j = nalgebra::Matrix3x2::from_columns(&[xa.cross(&u), zb.cross(&u)]);
         let normal = (j.transpose() * j).lu();
         let rates = normal
-            .solve(&(j.transpose() * u.cross(&k0.base.w)))
+            .solve(&(j.transpose() * (u1 - k0.base.w.cross(&u))))
             .ok_or_else(keyhole)?;
         let qd = V3::new(0.0, rates[0], rates[1]);
         let k1 = model.kinematics::<3>(ti, &q, &qd);
-        let acc = normal
-            .solve(&(j.transpose() * u.cross(&k1.alpha0[2])))
-            .ok_or_else(keyhole)?;
+        let rhs = u2 - k1.w[2].cross(&u1) - k1.alpha0[2].cross(&u);
+        let acc = normal.solve(&(j.transpose() * rhs)).ok_or_else(keyhole)?;
         let qdd = V3::new(0.0, acc[0], acc[1]);
         if qd.iter().chain(qdd.iter()).any(|v| !v.is_finite()) {
             return Err(keyhole());

@@ -7,7 +7,7 @@ pub mod kinematics;
 
 pub use dynamics::{
     eom_real, held_forces, hold_direction, hold_orientation, inverse_dynamics, joint_model,
-    linearize, slide_acceleration, Hold, InverseDynamics, Linearization,
+    linearize, slide_acceleration, DirectionTarget, Hold, InverseDynamics, Linearization,
 };
 pub use kinematics::{
     camera_angles, check_rotation, motor_axes, pointing_angles, pointing_index, unit_direction,

@@ -326,14 +326,16 @@ fn hold_dict<'py>(
 /// Joint trajectory keeping the lens on a fixed world direction with rho held, with its
 /// inverse dynamics (see `gimbal_rs.designer.holding`).
 #[pyfunction]
-#[pyo3(signature = (params, base, t, d, strategy, *, rho=0.0, azimuth=0.0, branch=1.0,
-                    near=None, lock_tol=CORE_LOCK_TOL))]
+#[pyo3(signature = (params, base, t, d, d_rate, d_acc, strategy, *, rho=0.0, azimuth=0.0,
+                    branch=1.0, near=None, lock_tol=CORE_LOCK_TOL))]
 fn hold_direction<'py>(
     py: Python<'py>,
     params: PyReadonlyArray1<'py, f64>,
     base: &Bound<'py, PyAny>,
     t: PyReadonlyArray1<'py, f64>,
-    d: [f64; 3],
+    d: PyReadonlyArray1<'py, f64>,
+    d_rate: PyReadonlyArray1<'py, f64>,
+    d_acc: PyReadonlyArray1<'py, f64>,
     strategy: &str,
     rho: f64,
     azimuth: f64,
@@ -343,12 +345,31 @@ fn hold_direction<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let model = build_model(params.as_slice()?, base, None)?;
     let strat = parse_strategy(strategy, rho, azimuth)?;
+    let (p, dp, ddp) = (
+        vectors("d", d.as_slice()?)?,
+        vectors("d_rate", d_rate.as_slice()?)?,
+        vectors("d_acc", d_acc.as_slice()?)?,
+    );
+    if dp.len() != p.len() || ddp.len() != p.len() {
+        return Err(to_pyerr(CoreError::invalid(
+            "d_rate, d_acc",
+            format!("{} and {} vectors", dp.len(), ddp.len()),
+            format!("give one per direction ({})", p.len()),
+        )));
+    }
+    let targets: Vec<designer::DirectionTarget> = (0..p.len())
+        .map(|i| designer::DirectionTarget {
+            p: p[i],
+            dp: dp[i],
+            ddp: ddp[i],
+        })
+        .collect();
     let t = t.as_slice()?.to_vec();
     let n = t.len();
     let s = start(branch, near)?;
     let (h, id) = detached(py, move || {
         let joints = designer::joint_model(&model)?;
-        let h = designer::hold_direction(&joints, &t, &Vector3::from(d), strat, s, lock_tol)?;
+        let h = designer::hold_direction(&joints, &t, &targets, strat, s, lock_tol)?;
         let id = designer::held_forces(&model, &t, &h)?;
         Ok((h, id))
     })?;
