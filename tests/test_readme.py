@@ -16,7 +16,8 @@ def _blocks(lang: str) -> list[str]:
 
 
 @pytest.mark.parametrize("i", range(len(_blocks("python"))))
-def test_python_snippet_runs(i, capsys):
+def test_python_snippet_runs(i, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # a snippet that writes a file (to_csv) writes it here
     code = _blocks("python")[i]
     exec(compile(code, f"README.md python block {i}", "exec"), {"__name__": "__readme__"})
     assert capsys.readouterr().out.strip(), "a README snippet should show its result"
