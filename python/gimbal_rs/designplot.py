@@ -35,6 +35,8 @@ def holding_map(outcomes: Sequence[Any], *, title: str | None = None) -> Figure 
     vmax = [
         max(float(np.max(np.abs(o.holding_map.tau[..., k]))) for o in rows) or 1.0 for k in range(3)
     ]
+    # A torque a billionth of the map's largest is rounding (a balanced axis), shown as 0.
+    floor = 1e-9 * max(float(np.max(np.abs(o.holding_map.tau))) for o in rows)
     for i, o in enumerate(rows):
         m = o.holding_map
         ro, el = np.degrees(m.roll), np.degrees(m.elevation)
@@ -47,6 +49,7 @@ def holding_map(outcomes: Sequence[Any], *, title: str | None = None) -> Figure 
                 ii, jj = np.nonzero(m.flagged)
                 ax.plot(ro[jj], el[ii], "kx", ms=7, label="gimbal lock (phi = 0)")
             peak = float(np.max(np.abs(m.tau[..., k])))
+            peak = 0.0 if peak <= floor else peak
             ax.set_title(f"{o.variant.label}: {_MOTORS[k]}\npeak {peak:.3g} N m", fontsize="small")
             ax.set_xlabel("camera roll (deg)")
             if k == 0:
