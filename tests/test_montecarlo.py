@@ -424,3 +424,13 @@ def test_a_study_is_checked_by_the_core_before_any_sample_runs(monkeypatch):
     monkeypatch.setattr(_core, "mc_study", no_batch)
     with pytest.raises(InvalidParameterError, match="first_step"):
         mc.monte_carlo(BAL, 4, t_end=0.5, first_step=1.0)
+
+
+@pytest.mark.parametrize(
+    "law",
+    [10**400, {"dist": "normal", "mean": 10**400, "sd": 1.0}, {"dist": "uniform", "low": 0,
+                                                               "high": -(10**400)}],
+)  # fmt: skip
+def test_a_number_beyond_double_range_in_a_law_is_an_invalid_parameter(law):
+    with pytest.raises(InvalidParameterError, match="vary.mc"):
+        mc.monte_carlo(BAL, 2, vary={"mc": law}, t_end=0.1)

@@ -12,6 +12,7 @@ import numpy as np
 
 from .. import _core
 from ..errors import InvalidParameterError
+from ..simulate import _short
 
 
 @dataclass(frozen=True)
@@ -70,7 +71,10 @@ def _args(kind: str, **values: object) -> tuple[float, ...]:
 def fixed(value: float) -> Distribution:
     (v,) = _args("fixed", value=value)
     if not math.isfinite(v):
-        raise InvalidParameterError(f"fixed: value = {value!r} must be finite")
+        raise InvalidParameterError(
+            f"fixed: value = {_short(value)} must be finite (within the range of a double, "
+            "|x| < 1.8e308)"
+        )
     return Distribution("fixed", (v,))
 
 
@@ -120,7 +124,7 @@ def as_distribution(value: object, name: str = "value") -> Distribution:
     if isinstance(value, Distribution):
         return value
     if isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool):
-        return fixed(float(value))
+        return _named(fixed, name, value)  # a number too large for a double is refused
     if isinstance(value, Mapping):
         kind = value.get("dist")
         if kind == "choice":
@@ -146,7 +150,10 @@ def as_distribution(value: object, name: str = "value") -> Distribution:
                 f"{name}: a {kind} distribution takes {', '.join(names)}; "
                 + (f"unknown {sorted(extra)}" if extra else f"missing {missing}")
             )
-        args = tuple(float(value.get(n, optional.get(n, math.nan))) for n in names)
+        try:
+            args = _args(kind, **{n: value.get(n, optional.get(n, math.nan)) for n in names})
+        except InvalidParameterError as e:
+            raise InvalidParameterError(f"{name}: {e}") from None
         return _named(lambda *a: _check(Distribution(kind, a), name), name, *args)
     raise InvalidParameterError(
         f"{name}: expected a number or a distribution table (e.g. {{dist = 'normal', mean = 0.8, "
@@ -159,7 +166,7 @@ def _named(fn: Callable[..., Distribution], name: str, *args: Any) -> Distributi
         return fn(*args)
     except InvalidParameterError as e:
         raise InvalidParameterError(f"{name}: {e}") from None
-    except (TypeError, ValueError) as e:
+    except (TypeError, ValueError, OverflowError) as e:
         raise InvalidParameterError(f"{name}: {e}") from None
 
 
