@@ -11,6 +11,7 @@
 
 pub mod law;
 pub mod motor;
+pub mod study;
 
 pub use law::{CustomLaw, FeedForward, Law, Target};
 pub use motor::{load_motors, motor_output, Motor, MotorOutput, COULOMB_WIDTH};

@@ -1,0 +1,279 @@
+//! Monte Carlo with motors on: a study's motors and controller, and laws over their numbers
+//! (torque limits, motor constants, gains, sensor noise, the control rate), drawn per sample by
+//! the study's own mechanism ([`Varied`]: a law and a stream keyed by the number's name), so
+//! sample `i` depends only on `(seed, i)` here too.
+//!
+//! The numbers a study may vary are named in [`CONTROL_LAYOUT`], as the parameters are in
+//! `PARAM_LAYOUT`; a [`Varied`] entry's `index` points into it.
+
+use super::{Control, Law};
+use crate::error::{CoreError, Result};
+use crate::montecarlo::random::{key_of, Stream};
+use crate::montecarlo::{
+    run_started, with_not_run, Control as Run, Job, SampleInput, SampleResult, Study, Varied,
+};
+
+const JOINTS: [&str; 3] = ["rho", "phi", "psi"];
+const MOTOR_FIELDS: [&str; 7] = [
+    "torque_limit",
+    "armature",
+    "viscous",
+    "coulomb",
+    "coulomb_width",
+    "kt",
+    "resistance",
+];
+const GAINS: [&str; 3] = ["kp", "ki", "kd"];
+const NOISE: [&str; 4] = ["encoder", "encoder_rate", "attitude", "gyro"];
+
+/// Entries of [`CONTROL_LAYOUT`].
+pub const NCONTROL: usize = 7 * 4 + 3 * 4 + 4 + 2;
+
+/// The names of the control numbers a study may vary, in index order: `motors.<field>` (every
+/// joint that has a motor, one draw), `motors.<joint>.<field>`, `controller.<gain>` (the
+/// attitude law's gain, or a joint law's gain on all three joints), `controller.<gain>.<joint>`
+/// (a joint law), `controller.noise.<sensor>` (standard deviations), `controller.rate` (Hz)
+/// and `controller.follow_tau` (s).
+pub static CONTROL_LAYOUT: std::sync::LazyLock<Vec<String>> = std::sync::LazyLock::new(|| {
+    let mut v = Vec::with_capacity(NCONTROL);
+    for f in MOTOR_FIELDS {
+        v.push(format!("motors.{f}"));
+    }
+    for j in JOINTS {
+        for f in MOTOR_FIELDS {
+            v.push(format!("motors.{j}.{f}"));
+        }
+    }
+    for g in GAINS {
+        v.push(format!("controller.{g}"));
+    }
+    for g in GAINS {
+        for j in JOINTS {
+            v.push(format!("controller.{g}.{j}"));
+        }
+    }
+    for s in NOISE {
+        v.push(format!("controller.noise.{s}"));
+    }
+    v.push("controller.rate".into());
+    v.push("controller.follow_tau".into());
+    debug_assert_eq!(v.len(), NCONTROL);
+    v
+});
+
+/// The index of a control number's name in [`CONTROL_LAYOUT`].
+pub fn control_index(name: &str) -> Option<usize> {
+    CONTROL_LAYOUT.iter().position(|n| n == name)
+}
+
+/// Set the number `index` of [`CONTROL_LAYOUT`] in `c` to `x`, or say why it is not there.
+pub fn set(c: &mut Control, index: usize, x: f64) -> Result<()> {
+    let name = || CONTROL_LAYOUT.get(index).cloned().unwrap_or_default();
+    let absent = |why: &str| Err(CoreError::invalid("vary", name(), why.to_string()));
+    let nm = MOTOR_FIELDS.len();
+    if index < nm * 4 {
+        let (joint, field) = (index / nm, index % nm);
+        let joints: Vec<usize> = if joint == 0 {
+            (0..3).filter(|&j| c.motors[j].is_some()).collect()
+        } else {
+            vec![joint - 1]
+        };
+        if joints.is_empty() || joints.iter().any(|&j| c.motors[j].is_none()) {
+            return absent(
+                "varies a motor's number, but that joint has no motor: give it one (motors=)",
+            );
+        }
+        for j in joints {
+            let m = c.motors[j].as_mut().expect("checked above");
+            match field {
+                0 => m.limit = x,
+                1 => m.armature = x,
+                2 => m.viscous = x,
+                3 => m.coulomb = x,
+                4 => m.width = x,
+                5 => m.kt = Some(x),
+                _ => {
+                    if m.kt.is_none() {
+                        return absent("varies the winding resistance of a motor without kt: give the motor a torque constant");
+                    }
+                    m.resistance = Some(x)
+                }
+            }
+        }
+        return Ok(());
+    }
+    let Some(ctl) = c.controller.as_mut() else {
+        return absent("varies a controller's number, but the study has none: give controller=");
+    };
+    let k = index - nm * 4;
+    match k {
+        0..=11 => {
+            let (g, joint) = if k < 3 {
+                (k, None)
+            } else {
+                ((k - 3) / 3, Some((k - 3) % 3))
+            };
+            match (&mut ctl.law, joint) {
+                (Law::Attitude { kp, ki, kd, .. }, None) => *[kp, ki, kd][g] = x,
+                (Law::Joint { kp, ki, kd, .. }, j) => {
+                    let gain = [kp, ki, kd].into_iter().nth(g).expect("3 gains");
+                    match j {
+                        None => *gain = [x; 3],
+                        Some(j) => gain[j] = x,
+                    }
+                }
+                (Law::Attitude { .. }, Some(_)) => {
+                    return absent("is a per-joint gain: the attitude controller has one kp, ki, kd (vary controller.kp)")
+                }
+                (Law::Custom(_), _) => {
+                    return absent("varies a gain, but a custom (Python) controller has none")
+                }
+            }
+        }
+        12..=15 => {
+            let n = &mut ctl.noise;
+            *[
+                &mut n.encoder,
+                &mut n.encoder_rate,
+                &mut n.attitude,
+                &mut n.gyro,
+            ][k - 12] = x;
+        }
+        16 => {
+            if ctl.rate.is_none() {
+                return absent(
+                    "varies the control rate of a continuous controller: give it a rate",
+                );
+            }
+            ctl.rate = Some(x);
+        }
+        17 => match &mut ctl.law {
+            Law::Attitude {
+                target: super::Target::Follow { tau },
+                ..
+            } => *tau = x,
+            _ => return absent("needs an attitude controller with target 'follow'"),
+        },
+        _ => {
+            return Err(CoreError::invalid(
+                "varied control index",
+                index,
+                format!("the control layout has {NCONTROL} entries"),
+            ))
+        }
+    }
+    Ok(())
+}
+
+/// A study's motors and controller, and the laws of the numbers that vary among samples.
+#[derive(Debug, Clone)]
+pub struct ControlStudy {
+    pub control: Control,
+    /// `index` into [`CONTROL_LAYOUT`]; the stream key follows the name.
+    pub vary: Vec<Varied>,
+}
+
+impl ControlStudy {
+    /// Motors and controller without varied numbers.
+    pub fn new(control: Control) -> Self {
+        ControlStudy {
+            control,
+            vary: vec![],
+        }
+    }
+
+    /// Vary the number `name` (see [`CONTROL_LAYOUT`]) with law `dist`.
+    pub fn vary(mut self, name: &str, dist: crate::montecarlo::random::Dist) -> Result<Self> {
+        let index = control_index(name).ok_or_else(|| {
+            CoreError::invalid(
+                "vary",
+                name,
+                format!(
+                    "is not a control number; expected one of {}",
+                    CONTROL_LAYOUT.join(", ")
+                ),
+            )
+        })?;
+        self.vary.push(Varied {
+            index,
+            key: key_of(name),
+            dist,
+        });
+        Ok(self)
+    }
+
+    /// Every varied number exists in this control (a custom controller is refused: Monte
+    /// Carlo runs its samples on many threads, without Python).
+    pub fn validate(&self) -> Result<()> {
+        if let Some(c) = &self.control.controller {
+            if matches!(c.law, Law::Custom(_)) {
+                return Err(CoreError::invalid(
+                    "controller",
+                    "custom (Python)",
+                    "Monte Carlo runs in Rust on all cores: use a JointPID or AttitudeController, or run a custom controller with simulate",
+                ));
+            }
+        }
+        let mut c = self.control.clone();
+        for v in &self.vary {
+            set(&mut c, v.index, 0.0)?;
+        }
+        Ok(())
+    }
+
+    /// Sample `i`'s control (drawn with `seed`) put on `s`'s model; the drawn numbers are
+    /// appended to `s.drawn`. The sensor noise of sample `i` has its own stream too.
+    pub fn apply(&self, seed: u64, i: usize, mut s: SampleInput) -> Result<SampleInput> {
+        let ii = i as u64;
+        let mut c = self.control.clone();
+        for v in &self.vary {
+            let x = v.dist.sample(&mut Stream::new(seed, v.key, ii));
+            set(&mut c, v.index, x)?;
+            s.drawn.push(x);
+        }
+        if let Some(ctl) = c.controller.as_mut() {
+            ctl.noise.seed = noise_seed(seed, ii, ctl.noise.seed);
+        }
+        s.model = s.model.with_control(c)?;
+        Ok(s)
+    }
+}
+
+/// The seed of sample `i`'s sensor noise: from the study's seed, the sample and the noise's
+/// own seed (so two studies with different noise seeds see different noise).
+fn noise_seed(seed: u64, i: u64, own: u64) -> u64 {
+    key_of(&format!("controller.noise/{seed}/{i}/{own}"))
+}
+
+/// Samples `indices` of `study` with `control`'s motors and controller (see
+/// [`crate::montecarlo::run_study`]), without rows for samples a cancel kept from starting.
+pub(crate) fn run_study_started(
+    study: &Study,
+    control: &ControlStudy,
+    seed: u64,
+    indices: std::ops::Range<usize>,
+    job: &Job,
+    ctl: Run<'_>,
+) -> Result<Vec<SampleResult>> {
+    study.validate()?;
+    control.validate()?;
+    run_started(
+        indices,
+        |i| control.apply(seed, i, study.sample(seed, i)?),
+        job,
+        ctl,
+    )
+}
+
+/// Samples `indices` of `study` with `control`'s motors and controller.
+pub fn run_study(
+    study: &Study,
+    control: &ControlStudy,
+    seed: u64,
+    indices: std::ops::Range<usize>,
+    job: &Job,
+    ctl: Run<'_>,
+) -> Result<Vec<SampleResult>> {
+    let started = run_study_started(study, control, seed, indices.clone(), job, ctl)?;
+    Ok(with_not_run(indices, started))
+}
