@@ -434,3 +434,9 @@ def test_a_study_is_checked_by_the_core_before_any_sample_runs(monkeypatch):
 def test_a_number_beyond_double_range_in_a_law_is_an_invalid_parameter(law):
     with pytest.raises(InvalidParameterError, match="vary.mc"):
         mc.monte_carlo(BAL, 2, vary={"mc": law}, t_end=0.1)
+
+
+@pytest.mark.parametrize("kw", [{"n": 10**400}, {"n": 2, "start": 10**400}, {"n": -1}])
+def test_a_sample_range_beyond_64_bits_is_an_invalid_parameter(kw):
+    with pytest.raises(InvalidParameterError, match="n|start"):
+        mc.monte_carlo(BAL, t_end=0.1, **kw)

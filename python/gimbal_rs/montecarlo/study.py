@@ -122,12 +122,15 @@ def monte_carlo(
     """
     if not isinstance(params, GimbalParams):
         raise InvalidParameterError(f"params must be a GimbalParams, got {type(params).__name__}")
-    if not isinstance(n, (int, np.integer)) or n < 0:
-        raise InvalidParameterError(f"n = {n!r}: expected an integer >= 0")
+    # Sample indices are 64-bit in the core (and a batch is sized before it is allocated).
+    if not isinstance(n, (int, np.integer)) or not 0 <= n < 2**63:
+        raise InvalidParameterError(f"n = {_short(n)}: expected an integer in [0, 2**63)")
     if not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**64:
         raise InvalidParameterError(f"seed = {seed!r}: expected an integer in [0, 2**64)")
-    if not isinstance(start, (int, np.integer)) or start < 0:
-        raise InvalidParameterError(f"start = {start!r}: expected an integer >= 0")
+    if not isinstance(start, (int, np.integer)) or not 0 <= start < 2**63 - n:
+        raise InvalidParameterError(
+            f"start = {_short(start)}: expected an integer >= 0 with start + n < 2**63"
+        )
     if stats_at not in ("steps", "t_eval"):
         raise InvalidParameterError(f"stats_at = {stats_at!r}: expected 'steps' or 't_eval'")
     if not (isinstance(t_end, (int, float)) and 0 < t_end < math.inf):
