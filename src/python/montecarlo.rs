@@ -109,7 +109,7 @@ fn item<'py>(d: &Bound<'py, PyDict>, key: &str) -> PyResult<Bound<'py, PyAny>> {
     })
 }
 
-fn dist(what: &str, obj: &Bound<'_, PyAny>) -> PyResult<Dist> {
+pub(crate) fn dist(what: &str, obj: &Bound<'_, PyAny>) -> PyResult<Dist> {
     let (kind, nums): (String, Vec<f64>) = obj
         .extract()
         .map_err(|_| bad(what, obj.to_string(), "expected (kind, [numbers])"))?;
@@ -490,6 +490,7 @@ fn mc_study<'py>(
     guarded(py, || {
         let threads = check_threads(threads)?;
         let st = study(spec)?;
+        let cs = super::control::control_study(spec)?;
         let jb = job(spec)?;
         let scalar = scalar_engine(spec)?;
         if stop < start {
@@ -500,16 +501,22 @@ fn mc_study<'py>(
             ));
         }
         let nt = jb.t_eval.as_ref().map_or(0, |t| t.len());
-        let (ndrawn, record) = (st.vary.len(), jb.record);
+        let ndrawn = st.vary.len() + cs.as_ref().map_or(0, |c| c.vary.len());
+        let record = jb.record;
         ensure_batch_memory(stop - start, ndrawn, nt, record)?;
         let (res, interrupted) = polled(py, stop - start, progress, |ctl| {
-            run_study_started(
-                &st,
-                seed,
-                start..stop,
-                &jb,
-                with_threads(ctl, threads, scalar),
-            )
+            let ctl = with_threads(ctl, threads, scalar);
+            match &cs {
+                Some(c) => crate::control::study::run_study_started(
+                    &st,
+                    c,
+                    seed,
+                    start..stop,
+                    &jb,
+                    ctl,
+                ),
+                None => run_study_started(&st, seed, start..stop, &jb, ctl),
+            }
         })?;
         results_dict(py, res, start..stop, ndrawn, nt, record, interrupted)
     })
@@ -533,6 +540,7 @@ fn mc_batch<'py>(
     guarded(py, || {
         let threads = check_threads(threads)?;
         let jb = job(spec)?;
+        let cs = super::control::control_study(spec)?;
         let scalar = scalar_engine(spec)?;
         let q0 = q0.as_array();
         let qd0 = qd0.as_array();
@@ -603,12 +611,17 @@ fn mc_batch<'py>(
                 let model = m
                     .clone()
                     .map_err(|msg| CoreError::invalid("params", format!("row {i}"), msg))?;
-                Ok(SampleInput {
+                let s = SampleInput {
                     model,
                     q0: rows[i].0.clone(),
                     qd0: rows[i].1.clone(),
                     drawn: vec![],
-                })
+                };
+                // Motors and controller (the sensor noise of sample i from its own stream).
+                match &cs {
+                    Some(c) => c.apply(0, i, s),
+                    None => Ok(s),
+                }
             };
             run_started(0..n, build, &jb, with_threads(ctl, threads, scalar))
         })?;
@@ -647,6 +660,7 @@ fn equilibrium<'py>(
 fn mc_validate(py: Python<'_>, spec: &Bound<'_, PyDict>) -> PyResult<()> {
     guarded(py, || {
         let st = study(spec)?;
+        super::control::control_study(spec)?;
         let jb = job(spec)?;
         scalar_engine(spec)?;
         st.validate().and_then(|_| jb.validate()).map_err(to_pyerr)
