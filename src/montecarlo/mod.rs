@@ -27,8 +27,8 @@ pub use batch::{
     code, Job, SampleInput, SampleResult, StatsAt, NOT_RUN_MESSAGE, NTRAJ, TRAJ_NAMES,
 };
 pub use hand::default_components;
-pub(crate) use scheduler::{run_started, with_not_run};
 pub use scheduler::{run_indexed, run_samples, Control};
+pub(crate) use scheduler::{run_started, with_not_run};
 pub use statistics::{JITTER_TAU, NSTAT, STAT_NAMES};
 pub(crate) use study::run_study_started;
 pub use study::{run_study, Initial, Study, Varied};
