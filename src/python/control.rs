@@ -3,10 +3,10 @@
 //! arrays.
 
 use super::{extract_profile, to_pyerr};
+use crate::control::study::ControlStudy;
 use crate::control::{
     Control, Controller, CustomLaw, FeedForward, Law, Motor, Noise, Record, Target,
 };
-use crate::control::study::ControlStudy;
 use crate::error::{CoreError, Result};
 use crate::profile::Profile;
 use numpy::{IntoPyArray, PyArray1, PyArrayMethods};
