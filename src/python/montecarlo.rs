@@ -507,14 +507,9 @@ fn mc_study<'py>(
         let (res, interrupted) = polled(py, stop - start, progress, |ctl| {
             let ctl = with_threads(ctl, threads, scalar);
             match &cs {
-                Some(c) => crate::control::study::run_study_started(
-                    &st,
-                    c,
-                    seed,
-                    start..stop,
-                    &jb,
-                    ctl,
-                ),
+                Some(c) => {
+                    crate::control::study::run_study_started(&st, c, seed, start..stop, &jb, ctl)
+                }
                 None => run_study_started(&st, seed, start..stop, &jb, ctl),
             }
         })?;
