@@ -41,7 +41,7 @@ from __future__ import annotations
 import abc
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -59,6 +59,8 @@ __all__ = [
     "CustomController",
     "ControlResult",
     "control_spec",
+    "study_control_spec",
+    "CONTROL_VARY_PREFIXES",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -340,6 +342,57 @@ def control_spec(motors: object, controller: object) -> dict[str, object] | None
             )
     return {"motors": [None if m is None else m.spec() for m in ms],
             "controller": None if controller is None else controller.spec()}  # fmt: skip
+
+
+#: The prefixes of the control numbers a Monte Carlo study may vary (``vary=`` keys):
+#: ``motors.<field>`` (every joint with a motor, one draw), ``motors.<joint>.<field>``,
+#: ``controller.kp`` (``ki``, ``kd``; a JointPID's gain on all joints),
+#: ``controller.kp.<joint>`` (JointPID), ``controller.noise.<sensor>``, ``controller.rate``,
+#: ``controller.follow_tau``. The core's ``CONTROL_LAYOUT`` (src/control/study.rs) names them.
+CONTROL_VARY_PREFIXES = ("motors.", "controller.")
+
+
+def study_control_spec(
+    motors: object, controller: object, vary: dict[str, tuple[str, list[float]]]
+) -> dict[str, object] | None:
+    """The core's spec of a Monte Carlo study's ``motors``, ``controller`` and the laws ``vary``
+    of their numbers ({name: law spec}; see :data:`CONTROL_VARY_PREFIXES`); None: motors off.
+    A Python controller is refused: the samples run in Rust on all cores."""
+    if isinstance(controller, CustomController) or (
+        controller is not None and not isinstance(controller, Controller) and callable(controller)
+    ):
+        raise InvalidParameterError(
+            "controller: Monte Carlo runs its samples in Rust on all cores, without Python: use "
+            "a control.JointPID or AttitudeController (a custom controller runs in simulate)"
+        )
+    if controller is not None and isinstance(controller, Controller) and controller.rate is None:
+        raise InvalidParameterError(
+            "controller: rate = None (continuous): the Monte Carlo lanes run sampled controllers "
+            "only; give a control rate (e.g. rate=1000.0), or use simulate"
+        )
+    spec = control_spec(motors, controller)
+    if spec is None:
+        if vary:
+            raise InvalidParameterError(
+                f"vary: {', '.join(vary)} vary motor or controller numbers, but the study has "
+                "neither: give motors= (and controller=)"
+            )
+        return None
+    spec["vary"] = list(vary.items())
+    return spec
+
+
+def describe(motors: object, controller: object) -> dict[str, object]:
+    """The motors and controller as plain data (a study's metadata)."""
+    ms = list(motors) if isinstance(motors, (list, tuple)) else [motors] * 3
+    return {
+        "motors": None if motors is None else
+        [asdict(m) if isinstance(m, Motor) else None for m in ms],
+        "controller": {
+            "kind": type(controller).__name__,
+            **{k: v for k, v in asdict(controller).items() if not isinstance(v, (list, tuple))},
+        } if isinstance(controller, Controller) else None,
+    }  # fmt: skip
 
 
 @dataclass(eq=False)

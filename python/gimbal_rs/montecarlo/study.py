@@ -12,6 +12,7 @@ from numpy.typing import ArrayLike
 
 from .. import _core
 from ..base import Base, FixedBase, coordinate_names
+from ..control import CONTROL_VARY_PREFIXES, describe, study_control_spec
 from ..errors import InvalidParameterError
 from ..params import GimbalParams
 from ..simulate import FloatArray, _check_base, _short
@@ -58,6 +59,8 @@ def monte_carlo(
     vary: Mapping[str, object] | None = None,
     initial: Initial | None = None,
     damping: object = "unpowered",
+    motors: object = None,
+    controller: object = None,
     t_end: float = 5.0,
     t_eval: ArrayLike | None = None,
     stats_at: str = "steps",
@@ -84,10 +87,16 @@ def monte_carlo(
     seed : the study's seed; sample i depends only on (seed, i).
     disturbance : the hand's motion (default :meth:`DisturbanceModel.default`).
     vary : {parameter name: distribution} (see :func:`param_index` for names), e.g.
-        ``{"mc": normal(0.8, 0.05), "camera_offset[0]": uniform(-0.005, 0.005)}``.
+        ``{"mc": normal(0.8, 0.05), "camera_offset[0]": uniform(-0.005, 0.005)}``; with
+        ``motors``/``controller`` also their numbers (``"motors.torque_limit"``,
+        ``"motors.phi.kt"``, ``"controller.kp"``, ``"controller.noise.gyro"``, ...; see
+        :data:`gimbal_rs.control.CONTROL_VARY_PREFIXES`).
     initial : how each sample starts (default: at rest in its equilibrium).
     damping : ``"unpowered"`` (default: :data:`UNPOWERED_DAMPING` on every joint, unless
         ``params`` has damping of its own), ``None`` (``params`` as given), or values.
+    motors, controller : as in :func:`gimbal_rs.simulate` (``gimbal_rs.control``), for every
+        sample; the controller must be sampled (a ``rate``) and not a Python callable. Each
+        sample's sensor noise has its own stream (from ``seed``, the sample and the noise's seed).
     t_end : duration of each run, s.
     t_eval : (m,) output times; needed for ``trajectories`` and ``stats_at="t_eval"``.
     stats_at : ``"steps"`` (every accepted step, free) or ``"t_eval"``.
@@ -156,8 +165,12 @@ def monte_carlo(
                 f"vary: the key {k!r} is not a parameter name; use names such as 'mc', "
                 "'camera_offset[0]' or 'Ic[2,2]'"
             )
-    names = list(vary)
-    varied = [(param_index(k), k, as_distribution(v, f"vary.{k}").spec()) for k, v in vary.items()]
+    cvary = {k: as_distribution(v, f"vary.{k}").spec() for k, v in vary.items()
+             if k.startswith(CONTROL_VARY_PREFIXES)}  # fmt: skip
+    varied = [(param_index(k), k, as_distribution(v, f"vary.{k}").spec()) for k, v in vary.items()
+              if k not in cvary]  # fmt: skip
+    names = [k for _, k, _ in varied] + list(cvary)
+    cspec = study_control_spec(motors, controller, cvary)
     job = _job(
         t_end, t_eval, stats_at, trajectories, rtol, atol, first_step, max_step, max_steps, engine
     )
@@ -174,6 +187,7 @@ def monte_carlo(
         "components": comps,
         "recorded": rec,
         "initial": initial.spec(),
+        "control": cspec,
         **job,
     }
     meta = {
@@ -190,6 +204,7 @@ def monte_carlo(
             "q": [d.to_dict() for d in initial.q],
             "qd": [d.to_dict() for d in initial.qd],
         },
+        **describe(motors, controller),
         "t_end": float(t_end),
         "stats_at": stats_at,
         "rtol": job["rtol"],
@@ -253,12 +268,15 @@ def run_batch(
     max_step: float = math.inf,
     max_steps: int = 1_000_000,
     engine: str = "lanes",
+    motors: object = None,
+    controller: object = None,
     threads: int | None = None,
     progress: bool | Callable[[int, int], object] = False,
 ) -> MonteCarloResult:
     """Fully specified samples on all cores: initial states ``q0``, ``qd0`` (n, k), one
     parameter set for all or one per sample, one base (default fixed). The same statistics as
-    :func:`monte_carlo`; parameters and damping are used as given."""
+    :func:`monte_carlo`; parameters and damping are used as given; ``motors``/``controller``
+    as in :func:`monte_carlo`, for every sample."""
     base = _check_base(FixedBase() if base is None else base)
     k = base.n_coords
     q = _states("q0", q0, k)
@@ -277,6 +295,7 @@ def run_batch(
     spec = _job(
         t_end, t_eval, stats_at, trajectories, rtol, atol, first_step, max_step, max_steps, engine
     )
+    spec["control"] = study_control_spec(motors, controller, {})
     te = None if spec["t_eval"] is None else np.asarray(spec["t_eval"], dtype=np.float64)
     bar = _Progress(len(q), "batch") if progress is True else None
     cb = bar if bar is not None else (progress if callable(progress) else None)

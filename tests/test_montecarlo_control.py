@@ -1,0 +1,161 @@
+"""Monte Carlo with motors on: motors and a sampled controller in every sample (the same numbers
+as simulate), laws over their numbers drawn reproducibly per sample, and clear refusals."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import gimbal_rs as g
+from gimbal_rs import control as c
+from gimbal_rs import montecarlo as mc
+from gimbal_rs.errors import InvalidParameterError
+
+BAL = g.GimbalParams.balanced()
+MOTOR = c.Motor(torque_limit=0.5, armature=2e-5, viscous=1e-3, coulomb=2e-3, kt=0.08,
+                resistance=6.0)  # fmt: skip
+FOLLOW = c.AttitudeController(kp=2.0, kd=0.15, target="follow", rate=1000.0)
+SHORT = {"t_end": 0.3, "seed": 3}
+
+
+def _same(a: mc.MonteCarloResult, b: mc.MonteCarloResult, rows=slice(None)) -> None:
+    for k, v in a.table.items():
+        w = b.table[k]
+        if v.dtype.kind == "O":
+            assert list(v[rows]) == list(w), k
+        else:
+            np.testing.assert_array_equal(v[rows], w, err_msg=k)
+
+
+@pytest.mark.parametrize(
+    "controller",
+    [
+        c.AttitudeController(kp=2.0, kd=0.15, target="follow", rate=1000.0, delay=True),
+        c.JointPID(
+            kp=[1.0, 2.0, 1.5],
+            ki=0.5,
+            kd=0.1,
+            reference=[0.0, 0.3, 0.0],
+            rate=500.0,
+            feedforward="gravity",
+        ),  # fmt: skip
+    ],
+)
+def test_a_controlled_batch_sample_is_the_run_simulate_makes(controller):
+    # The lanes sample the controller and apply the motors as simulate does: the same bits.
+    base = g.PrescribedBase(roll=g.profiles.sine(0.05, 3.0), pz=g.profiles.sine(0.01, 2.0))
+    te = np.linspace(0.0, 0.3, 31)
+    q0 = np.array([[0.1, 0.2, 0.0], [0.0, 0.3, 0.1], [0.2, -0.1, 0.05]])
+    r = mc.run_batch(BAL, q0, base=base, t_end=0.3, t_eval=te, trajectories=True,
+                     motors=MOTOR, controller=controller)  # fmt: skip
+    assert r.ok.all() and r.trajectories is not None
+    col = {n: k for k, n in enumerate(r.trajectory_names)}
+    for i in range(len(q0)):
+        s = g.simulate(BAL, q0[i], np.zeros(3), (0.0, 0.3), base=base, t_eval=te, motors=MOTOR,
+                       controller=controller)  # fmt: skip
+        assert (r["nfev"][i], r["n_accepted"][i]) == (s.nfev, s.n_accepted)
+        np.testing.assert_array_equal(r.trajectories[i][:, [col["rho"], col["phi"], col["psi"]]],
+                                      s.q)  # fmt: skip
+
+
+def test_motors_on_hold_the_camera_far_steadier_than_motors_off():
+    # The same hands (common random numbers), 5 s each: unpowered, the camera swings on its
+    # joints by many degrees; the follow controller keeps it within about a degree.
+    off = g.monte_carlo(BAL, 8, seed=1)
+    on = g.monte_carlo(BAL, 8, seed=1, motors=MOTOR, controller=FOLLOW)
+    assert off.ok.all() and on.ok.all()
+    assert np.median(on["camera_jitter_rms"]) < 0.2 * np.median(off["camera_jitter_rms"])
+    assert np.max(on["camera_jitter_rms"]) < np.radians(3.0)
+
+
+def test_varied_control_numbers_are_drawn_per_sample_and_reproducible():
+    vary = {
+        "mc": mc.normal(0.8, 0.02),
+        "controller.kp": mc.uniform(1.0, 3.0),
+        "motors.torque_limit": mc.uniform(0.2, 0.6),
+        "motors.phi.kt": mc.choice([0.05, 0.1]),
+        "controller.noise.gyro": mc.uniform(0.0, 0.01),
+    }
+    a = g.monte_carlo(BAL, 6, vary=vary, motors=MOTOR, controller=FOLLOW, **SHORT)
+    assert a.ok.all()
+    kp, lim = a["param.controller.kp"], a["param.motors.torque_limit"]
+    assert np.all((kp >= 1.0) & (kp < 3.0)) and np.all((lim >= 0.2) & (lim < 0.6))
+    assert set(a["param.motors.phi.kt"]) <= {0.05, 0.1} and len(set(kp)) == 6
+    # Sample i depends only on (seed, i): not on n or start.
+    b = g.monte_carlo(BAL, 2, start=3, vary=vary, motors=MOTOR, controller=FOLLOW, **SHORT)
+    _same(a, b, rows=slice(3, 5))
+    # A different key's law does not change the draws of the others (streams keyed by name).
+    vary2 = {**vary, "motors.phi.kt": mc.choice([0.2, 0.3])}
+    d = g.monte_carlo(BAL, 6, vary=vary2, motors=MOTOR, controller=FOLLOW, **SHORT)
+    np.testing.assert_array_equal(d["param.controller.kp"], kp)
+    assert a.meta["motors"][0]["torque_limit"] == 0.5
+    assert a.meta["controller"]["kind"] == "AttitudeController"
+
+
+def test_a_drawn_number_changes_the_run_as_setting_it_does():
+    # A varied torque limit is the run with that limit given: compare with run_batch.
+    a = g.monte_carlo(BAL, 3, vary={"motors.torque_limit": mc.uniform(0.01, 0.03)},
+                      motors=MOTOR, controller=FOLLOW, **SHORT)  # fmt: skip
+    for i in range(3):
+        lim = float(a["param.motors.torque_limit"][i])
+        m = c.Motor(**{**MOTOR.__dict__, "torque_limit": lim})
+        b = g.monte_carlo(BAL, 1, start=i, motors=m, controller=FOLLOW, **SHORT)
+        for k in ("camera_jitter_rms", "nfev", "f_cam_peak"):
+            assert a[k][i] == b[k][0], k
+
+
+def test_sensor_noise_differs_between_samples_but_not_between_runs():
+    noisy = c.AttitudeController(kp=2.0, kd=0.15, target="hold", rate=1000.0,
+                                 noise=c.SensorNoise(gyro=0.05, attitude=0.01, seed=4))  # fmt: skip
+    quiet = c.AttitudeController(kp=2.0, kd=0.15, target="hold", rate=1000.0)
+    still = mc.DisturbanceModel(components=())
+    kw = {"disturbance": still, "motors": MOTOR, **SHORT}
+    q = g.monte_carlo(BAL, 3, controller=quiet, **kw)
+    a = g.monte_carlo(BAL, 3, controller=noisy, **kw)
+    b = g.monte_carlo(BAL, 3, controller=noisy, **kw)
+    _same(a, b)
+    # No hand motion: without noise every sample is the same run; with it, each has its own.
+    assert len(set(q["camera_rate_rms"])) == 1
+    assert len(set(a["camera_rate_rms"])) == 3 and np.all(a["camera_rate_rms"] > 0)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"controller": lambda t, y: (0.0, 0.0, 0.0)}, "without Python"),
+        ({"controller": c.CustomController(func=lambda t, y: (0, 0, 0), rate=100.0)}, "Python"),
+        ({"controller": c.AttitudeController(kp=1.0, rate=None)}, "sampled controllers only"),
+        ({"vary": {"motors.kt": mc.uniform(0.1, 0.2)}}, "neither"),
+        ({"motors": MOTOR, "vary": {"controller.kp": mc.uniform(1, 2)}}, "has none"),
+        (
+            {"motors": (MOTOR, None, None), "vary": {"motors.phi.viscous": mc.uniform(0, 1)}},
+            "no motor",
+        ),  # fmt: skip
+        (
+            {
+                "motors": MOTOR,
+                "controller": FOLLOW,
+                "vary": {"controller.kp.rho": mc.uniform(1, 2)},
+            },
+            "per-joint",
+        ),  # fmt: skip
+        (
+            {"motors": MOTOR, "controller": FOLLOW, "vary": {"controller.gain": mc.uniform(1, 2)}},
+            "not a control number",
+        ),  # fmt: skip
+        ({"motors": c.Motor(), "vary": {"motors.resistance": mc.uniform(1, 2)}}, "without kt"),
+    ],
+)
+def test_control_config_errors_are_clear(kwargs, match):
+    with pytest.raises(InvalidParameterError, match=match):
+        g.monte_carlo(BAL, 2, **{**SHORT, **kwargs})
+
+
+def test_a_drawn_limit_out_of_range_fails_that_sample_only():
+    r = g.monte_carlo(BAL, 8, vary={"motors.torque_limit": mc.uniform(-0.5, 0.5)},
+                      motors=MOTOR, controller=FOLLOW, **SHORT)  # fmt: skip
+    # A sample whose drawn limit is <= 0 fails with the reason; the others run.
+    bad = ~r.ok
+    assert bad.any() and (~bad).any()
+    assert all("torque_limit" in m and "must be > 0" in m for m in r["message"][bad])
+    assert np.all(r["param.motors.torque_limit"][~bad] > 0)
