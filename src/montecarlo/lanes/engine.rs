@@ -229,6 +229,27 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
         }
     }
 
+    /// Serve lane `j`'s output times up to `t_end`: `state(ti)` gives the state at `ti` and,
+    /// at a step's end, the step's own derivative there.
+    fn outputs_until(
+        &mut self,
+        j: usize,
+        t_end: f64,
+        mut state: impl FnMut(f64) -> (Y<D>, Option<Y<D>>),
+    ) -> Result<()> {
+        let te: &[f64] = self.job.t_eval.as_deref().unwrap_or(&[]);
+        loop {
+            let next = self.slots[j].as_ref().expect("an active lane").next;
+            if next >= te.len() || te[next] > t_end {
+                return Ok(());
+            }
+            let ti = te[next];
+            let (yi, dy) = state(ti);
+            self.output(j, ti, &yi, dy.as_ref())?;
+            self.slots[j].as_mut().expect("an active lane").next += 1;
+        }
+    }
+
     /// Observe lane `j` at an output time with the scalar model: at a step's end with the
     /// step's own derivative `dy` (as `simulate` does), between steps from the dense output.
     fn output(&mut self, j: usize, ti: f64, yi: &Y<D>, dy: Option<&Y<D>>) -> Result<()> {
@@ -437,7 +458,6 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
             self.stat
                 .push(&mask, self.t, &q, &obs, &self.energy, self.model.moving());
         }
-        let te: &[f64] = job.t_eval.as_deref().unwrap_or(&[]);
         for j in 0..W {
             if !mask[j] {
                 continue;
@@ -449,19 +469,9 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
             } else {
                 s.stats.nfev += 1;
             }
+            // Output times where the lane starts (the earlier ones are served already).
             let (y0, f0) = (lane(&self.y, j), lane(&self.f, j));
-            let mut failed = None;
-            while let Some(next) = self.slots[j].as_ref().map(|s| s.next) {
-                if next >= te.len() || te[next] != tj {
-                    break;
-                }
-                if let Err(e) = self.output(j, tj, &y0, Some(&f0)) {
-                    failed = Some(e);
-                    break;
-                }
-                self.slots[j].as_mut().expect("lane").next += 1;
-            }
-            if let Some(e) = failed {
+            if let Err(e) = self.outputs_until(j, tj, |_| (y0, Some(f0))) {
                 self.fail(j, e);
                 mask[j] = false;
             }
@@ -648,33 +658,21 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
                 if !accepted[j] {
                     continue;
                 }
-                let (t_old, tn) = (self.t.0[j], t_new.0[j]);
+                let (t_old, tn, y_old) = (self.t.0[j], t_new.0[j], lane(&self.y, j));
+                let (y_end, f_end) = (lane(&y_new, j), lane(&f_new, j));
+                let f_end = if jump[j] { None } else { Some(f_end) };
                 let mut dense: Option<DenseStep<D>> = None;
-                let mut failed = None;
-                loop {
-                    let next = self.slots[j].as_ref().expect("lane").next;
-                    if next >= te.len() || te[next] > tn {
-                        break;
+                let served = self.outputs_until(j, tn, |ti| {
+                    if ti == tn {
+                        return (y_end, f_end);
                     }
-                    let ti = te[next];
-                    let out = if ti == tn {
-                        let dy = if jump[j] { None } else { Some(lane(&f_new, j)) };
-                        self.output(j, ti, &lane(&y_new, j), dy.as_ref())
-                    } else {
-                        let d = dense.get_or_insert_with(|| {
-                            let kj: [Y<D>; 7] = std::array::from_fn(|s| lane(&k[s], j));
-                            DenseStep::new(t_old, tn, lane(&self.y, j), &kj)
-                        });
-                        let yi = d.eval(ti);
-                        self.output(j, ti, &yi, None)
-                    };
-                    if let Err(e) = out {
-                        failed = Some(e);
-                        break;
-                    }
-                    self.slots[j].as_mut().expect("lane").next += 1;
-                }
-                if let Some(e) = failed {
+                    let d = dense.get_or_insert_with(|| {
+                        let kj: [Y<D>; 7] = std::array::from_fn(|s| lane(&k[s], j));
+                        DenseStep::new(t_old, tn, y_old, &kj)
+                    });
+                    (d.eval(ti), None)
+                });
+                if let Err(e) = served {
                     self.fail(j, e);
                     accepted[j] = false;
                 }
