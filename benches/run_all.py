@@ -29,16 +29,6 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 PY = sys.executable
 
-# The issue's figures for this machine, as a guide: (what, target, how to compare).
-TARGETS = {
-    "release_s": 0.25e-3,  # simulate of the 5 s release, Python boundary included
-    "accel_ns": 60.0,  # one evaluation of M, f and q'' (45-60 ns)
-    "ratio_reference": 2000.0,  # vs scipy RK45 + lambdified reference
-    "ratio_numpy": 300.0,  # vs scipy RK45 + numpy
-    "mc_per_core": 5000.0,  # five-second samples per second per core
-    "mc_scaling": 1.8,  # two threads vs one
-}
-
 
 # -- machine ----------------------------------------------------------------------------------
 
@@ -392,6 +382,9 @@ def report(
                     f"{x['mean_nfev']:.0f} |"
                 )
             L.append("")
+        L += _vs_rust_section(g.get("monte_carlo_vs_rust", []), rust, key)
+        L += _control_section(g.get("control", []), key)
+        L += _mujoco_section(g.get("mujoco", []), key)
         if py.get("skipped"):
             L.append("Skipped: " + "; ".join(py["skipped"]) + "\n")
     if rust is not None:
@@ -429,72 +422,154 @@ def report(
     return "\n".join(L), key
 
 
+def _rust_rates(rust: dict[str, Any] | None) -> dict[str, float]:
+    rates: dict[str, float] = {}
+    for r in (rust or {}).get("rows", []):
+        if r["throughput"] and "Elements" in r["throughput"]:
+            rates[r["id"]] = r["throughput"]["Elements"] / r["median_s"]
+    return rates
+
+
+def _vs_rust_section(rows: list[dict[str, Any]], rust: dict[str, Any] | None,
+                     key: dict[str, Any]) -> list[str]:  # fmt: skip
+    """The same study from Python and in the Rust engine alone (criterion's row of that name)."""
+    if not rows:
+        return []
+    rates = _rust_rates(rust)
+    L = ["## Monte Carlo: the same study from Python and in the Rust engine\n",
+         "| study | threads | Python samples/s | Rust engine samples/s | Rust / Python |",
+         "| --- | ---: | ---: | ---: | ---: |"]  # fmt: skip
+    for b in rows:
+        x = b["extra_info"]
+        rate = x["samples"] / b["stats"]["median"]
+        key[b["name"]] = rate
+        rr = rates.get(x.get("rust_row", ""))
+        if rr:
+            key["vs_rust:" + b["name"]] = rr / rate
+        rust_s, ratio = (f"{rr:,.0f}", f"{rr / rate:.2f}") if rr else ("not run", "")
+        L.append(f"| {x['label']} | {x['threads']} | {rate:,.0f} | {rust_s} | {ratio} |")
+    L.append("")
+    return L
+
+
+def _control_section(rows: list[dict[str, Any]], key: dict[str, Any]) -> list[str]:
+    """Motors on: the 5 s stabilised hand-shake run, in the core and as a Python loop."""
+    if not rows:
+        return []
+    L = ["## Motors on: a 5 s stabilised hand-shake run (Python)\n",
+         "| run | time | evaluations | attitude error RMS (deg) |",
+         "| --- | ---: | ---: | ---: |"]  # fmt: skip
+    for b in rows:
+        x, m = b["extra_info"], b["stats"]["median"]
+        key[b["name"]] = m
+        err = x.get("attitude_error_rms_deg")
+        L.append(f"| {x.get('label', b['name'])} | {_t(m)} | {x.get('nfev', '')} | "
+                 f"{'' if err is None else f'{err:.3f}'} |")  # fmt: skip
+    L.append("")
+    return L
+
+
+def _mujoco_section(rows: list[dict[str, Any]], key: dict[str, Any]) -> list[str]:
+    """MuJoCo's RK4 against gimbal_rs at matched accuracy (benches/test_bench_mujoco.py)."""
+    rows = [b for b in rows if b["name"].startswith("test_matched_accuracy")]
+    if not rows:
+        return []
+    L = ["## MuJoCo at matched accuracy: the balanced release, 5 s\n",
+         "Each tool at the coarsest setting whose joint-angle error at 5 s is within the target "
+         "(MuJoCo's RK4 by its time step, gimbal_rs by rtol); wall time per simulated second.\n",
+         "| target (rad) | tool | setting | error at 5 s (rad) | ms per simulated s | "
+         "x DOP853 |", "| ---: | --- | --- | ---: | ---: | ---: |"]  # fmt: skip
+    per: dict[float, dict[str, tuple[float, float, float]]] = {}
+    for b in rows:
+        x, prm = b["extra_info"], b.get("params") or {}
+        per.setdefault(float(x["target"]), {})[prm.get("tool", b["name"])] = (
+            x["setting"],
+            x["error"],
+            b["stats"]["median"] / 5.0 * 1e3,
+        )
+    for target, tools in sorted(per.items(), reverse=True):
+        ref = tools.get("DOP853", (0.0, 0.0, 0.0))[2]
+        for tool in ("mujoco_rk4", "RK45", "DOP853"):
+            if tool not in tools:
+                continue
+            setting, err, ms = tools[tool]
+            what = (
+                f"dt = {setting * 1e3:.3g} ms" if tool == "mujoco_rk4" else f"rtol = {setting:.2g}"
+            )
+            key[f"mujoco:{tool}:{target:g}"] = ms
+            ratio = f"{ms / ref:.1f}" if ref else ""
+            L.append(f"| {target:g} | {tool} | {what} | {err:.2g} | {ms:.3f} | {ratio} |")
+    L.append("")
+    return L
+
+
 def targets_section(k: dict[str, Any]) -> str:
+    """The issues' speed targets against this run (issue 9: the kernel; 10: MuJoCo; 13: motors)."""
     rows = []
 
     def add(what: str, got: str, target: str, ok: bool | None) -> None:
         verdict = "—" if ok is None else "met" if ok else "missed"
         rows.append(f"| {what} | {got} | {target} | {verdict} |")
 
+    for case, goal in (("point_mass", 60.0), ("balanced_inertia", 75.0)):
+        a = k.get(f"rust:terms/accel/{case}")
+        if a:
+            add(f"q'' per evaluation, {case.replace('_', ' ')} (criterion)", _t(a),
+                f"<= {goal:.0f} ns", a * 1e9 <= goal)  # fmt: skip
     t = k.get("test_release_gimbal_rs")
+    lean = k.get("rust:release_5s/core_dopri5_lean_adjugate_rhs")
     if t:
-        add("simulate, 5 s release (incl. Python)", _t(t), "< 0.25 ms", t < TARGETS["release_s"])
-        for name, tk, lab in [
-            ("test_release_scipy_reference", "ratio_reference", "scipy + reference"),
-            ("test_release_scipy_numpy", "ratio_numpy", "scipy + numpy"),
-        ]:
-            if name in k:
-                r = k[name] / t
-                add(f"× faster than {lab}", f"{r:,.0f}×", f"{TARGETS[tk]:,.0f}×", r >= TARGETS[tk])
-        if "test_release_numba_dopri5" in k:
-            r = k["test_release_numba_dopri5"] / t
-            add("× faster than numba", f"{r:.2f}×", "> 1×", r > 1)
-    a = k.get("rust:terms/accel/point_mass")
-    if a:
-        add("M, f and q'' (Rust, point masses)", _t(a), "45–60 ns", a * 1e9 <= TARGETS["accel_ns"])
-    for stem, what in [
-        ("batch_release_5s/threads", "plain rayon loop of releases"),
-        ("montecarlo_5s/release_run_samples_threads", "montecarlo::run_samples, releases"),
-        ("montecarlo_5s/hand_shake_study_threads", "montecarlo::run_study, default hand shake"),
-    ]:
-        r1, r2 = k.get(f"rate:{stem}/1"), k.get(f"rate:{stem}/2")
-        if r1:
-            add(f"{what}: samples/s, 1 thread (Rust)", f"{r1:,.0f}", "≥ 5,000", r1 >= 5000)
-        if r1 and r2:
-            s = r2 / r1
-            add(f"{what}: 2 threads vs 1", f"{s:.2f}×", "≥ 1.8×", s >= TARGETS["mc_scaling"])
-    for what, lanes, scalar in [
-        ("releases", "rate:montecarlo_5s/release_run_samples_threads/1",
-         "rate:montecarlo_5s/release_scalar_threads/1"),
-        ("hand shake", "rate:montecarlo_5s/hand_shake_study_threads/1",
-         "rate:montecarlo_5s/hand_shake_scalar_threads/1"),
-    ]:  # fmt: skip
-        if k.get(lanes) and k.get(scalar):
-            r = k[lanes] / k[scalar]
-            add(f"SIMD lanes vs scalar engine, {what}, 1 thread (Rust)", f"{r:.2f}×", "> 1×", r > 1)
-    for isa in ("portable", "avx2", "avx512f"):
-        r = k.get(f"rate:montecarlo_5s/release_lanes_isa/{isa}")
-        if r:
-            target, goal = ("≈ 10,000", 10_000) if isa != "portable" else ("≥ 4,700", 4_700)
-            add(f"lanes capped at {isa}: releases/s, 1 thread (Rust)", f"{r:,.0f}", target,
-                r >= goal)  # fmt: skip
-    for stem, what in [
-        ("test_mc_gimbal_rs_run_batch", "run_batch, releases (Python)"),
-        ("test_mc_gimbal_rs_monte_carlo", "monte_carlo, hand shake (Python)"),
-    ]:
-        r1, r2 = k.get(f"{stem}[1]"), k.get(f"{stem}[2]")
-        if r1:
-            add(f"{what}: samples/s, 1 thread", f"{r1:,.0f}", "≥ 5,000", r1 >= 5000)
-        if r1 and r2:
-            s = r2 / r1
-            add(f"{what}: 2 threads vs 1", f"{s:.2f}×", "≥ 1.8×", s >= TARGETS["mc_scaling"])
-    if "test_mc_numba_prange[1]" in k and "test_mc_gimbal_rs_run_batch[1]" in k:
-        r = k["test_mc_gimbal_rs_run_batch[1]"] / k["test_mc_numba_prange[1]"]
-        add("run_batch vs numba prange, 1 thread", f"{r:.2f}×", "> 1×", r > 1)
+        add("simulate, 5 s release through Python, default outputs", _t(t),
+            "<= 1.15 × 175 µs (the issue's hand-written code)", t <= 1.15 * 175e-6)  # fmt: skip
+    if t and lean:
+        # Informational: the core's own integrator on a hand-flattened right-hand side.
+        add("  against the core's integrator on a hand-flattened rhs (criterion)",
+            f"{t / lean:.2f}×", "—", None)  # fmt: skip
+    for name, goal, what in (("test_overhead_gimbal_rs", 8e-6, "per-call overhead, one-step span"),
+                             ("test_overhead_mass_matrix_forcing", 2e-6,
+                              "per-call overhead, mass_matrix + forcing")):  # fmt: skip
+        if name in k:
+            add(what, _t(k[name]), f"<= {_t(goal)}", k[name] <= goal)
+    r1 = k.get("test_mc_gimbal_rs_run_batch[1]")
+    if r1:
+        add("run_batch, 5 s releases from random starts, 1 thread", f"{r1:,.0f}/s", ">= 10,000/s",
+            r1 >= 10_000)  # fmt: skip
+    for name, goal, what in (
+        ("test_mc_core_rs_release_from_python[1]", 1.1, "run_batch against the Rust engine"),
+        (
+            "test_mc_core_rs_hand_shake_from_python[1]",
+            1.15,
+            "monte_carlo (hand shake) against Rust run_study",
+        ),
+    ):
+        v = k.get("vs_rust:" + name)
+        if v:
+            add(f"{what}, 1 thread", f"{v:.2f}×", f"<= {goal}×", v <= goal)
+    for stem in ("test_mc_gimbal_rs_monte_carlo", "test_mc_core_rs_hand_shake_from_python"):
+        a, b = k.get(f"{stem}[1]"), k.get(f"{stem}[2]")
+        if a and b:
+            add(f"two threads against one from Python ({stem[8:]})", f"{b / a:.2f}×", ">= 1.8×",
+                b / a >= 1.8)  # fmt: skip
+    c1 = k.get("test_control_in_the_core_1khz")
+    if c1:
+        add("motors on: 5 s stabilised run at 1 kHz control (issue 13)", _t(c1), "<= 5 ms",
+            c1 <= 5e-3)  # fmt: skip
+    cc, cu = k.get("test_control_continuous"), k.get("test_control_unpowered_same_hand")
+    if cc and cu:
+        add("continuous-time controller against the unpowered run", f"{cc / cu:.1f}×", "<= 3×",
+            cc / cu <= 3)  # fmt: skip
+    py = k.get("test_control_python_loop_over_1ms_chunks")
+    if c1 and py:
+        add("the 1 kHz run against the same loop in Python", f"{py / c1:,.0f}× faster", "—", None)
+    mj, d8 = k.get("mujoco:mujoco_rk4:1e-09"), k.get("mujoco:DOP853:1e-09")
+    if mj and d8:
+        add(
+            "MuJoCo RK4 / DOP853 at 1e-9 rad (issue 10)", f"{mj / d8:.1f}×", ">= 20×", mj / d8 >= 20
+        )
     if not rows:
         return ""
     return (
-        "## Against the issue's targets\n\nThe machine has two cores: the two-thread figures "
+        "## Against the issues' targets\n\nThe machine has two cores: the two-thread figures "
         "mean something only when nothing else ran (see the load averages at the top).\n\n"
         "| figure | measured | target | |\n"
         "| --- | ---: | ---: | --- |\n" + "\n".join(rows) + "\n"

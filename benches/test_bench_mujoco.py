@@ -79,6 +79,7 @@ def _run(tool: str, setting: float) -> None:
                    method=tool)  # fmt: skip
 
 
+@pytest.mark.benchmark(group="mujoco")
 @pytest.mark.parametrize("target", TARGETS)
 @pytest.mark.parametrize("tool", ["mujoco_rk4", "RK45", "DOP853"])
 def test_matched_accuracy(benchmark, tool, target):
