@@ -410,6 +410,8 @@ def _torque_specs(torques: TorqueSpec) -> list[object] | None:
 
 def _real(name: str, v: object) -> float:
     """``v`` as a float (inf allowed), or an InvalidParameterError naming ``name``."""
+    if type(v) is float:
+        return v
     if isinstance(v, (bool, str, bytes)):
         raise InvalidParameterError(f"{name} = {v!r}: expected a real number")
     try:
@@ -429,6 +431,8 @@ def _time(name: str, v: object) -> float:
 
 def _floats(name: str, v: object, what: str) -> FloatArray:
     """A contiguous 1-D float64 array, or an InvalidParameterError naming ``name``."""
+    if type(v) is float:  # the common scalar (a default tolerance): no numpy round trip
+        return np.array([v])
     try:
         a = np.asarray(v, dtype=np.float64)
     except (TypeError, ValueError, OverflowError):
@@ -649,7 +653,7 @@ def _result(
         sol=out["sol"],
         t_events=out["t_events"] if events else None,
         y_events=out["y_events"] if events else None,
-        impacts=tuple(Impact(*i) for i in out["impacts"]),
+        impacts=tuple(Impact(*i) for i in out["impacts"]) if out["impacts"] else (),
         method=method, _torques=torques,
         # Computed by the run already when its states were too large to be sure of them.
         _cache=_unpack_derived(out, False) if "p" in out else None,  # type: ignore[arg-type]
