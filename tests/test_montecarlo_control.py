@@ -159,3 +159,53 @@ def test_a_drawn_limit_out_of_range_fails_that_sample_only():
     assert bad.any() and (~bad).any()
     assert all("torque_limit" in m and "must be > 0" in m for m in r["message"][bad])
     assert np.all(r["param.motors.torque_limit"][~bad] > 0)
+
+
+def test_motor_statistics_are_the_integrals_of_simulates_control_record():
+    # Zero-order hold: each step holds the torque it starts with, so the RMS torque, the time
+    # saturated and the mean power are the exact integrals of the held commands over the run.
+    weak = c.Motor(torque_limit=0.05, armature=2e-5, viscous=1e-3, kt=0.08, resistance=6.0)
+    motors = (weak, weak, None)  # psi without a motor: its command passes through
+    base = g.PrescribedBase(roll=g.profiles.sine(0.2, 3.0), pz=g.profiles.sine(0.01, 2.0),
+                            yaw=g.profiles.sine(0.3, 1.0))  # fmt: skip
+    q0 = np.array([[0.1, 0.2, 0.0]])
+    r = mc.run_batch(BAL, q0, base=base, t_end=0.5, motors=motors, controller=FOLLOW)
+    s = g.simulate(BAL, q0[0], np.zeros(3), (0.0, 0.5), base=base, motors=motors,
+                   controller=FOLLOW)  # fmt: skip
+    ct, dt, span = s.control, np.diff(s.t), s.t[-1] - s.t[0]
+    assert ct is not None and r.ok.all()
+    # simulate's record at t shows the command in effect just before t: the one held over
+    # the step ending at t.
+    tau = ct.tau[1:]
+    for j, n in enumerate(("rho", "phi", "psi")):
+        rms = np.sqrt(np.sum(tau[:, j] ** 2 * dt) / span)
+        np.testing.assert_allclose(r[f"torque_rms_{n}"][0], rms, rtol=1e-12)
+        assert r[f"torque_peak_{n}"][0] == np.abs(ct.tau[:, j]).max()
+        sat = np.sum(ct.saturated[1:, j] * dt)
+        np.testing.assert_allclose(r[f"saturated_time_{n}"][0], sat, rtol=1e-12, atol=1e-15)
+    assert r["torque_peak_rho"][0] == 0.05 and r["saturated_time_phi"][0] > 0.1
+    assert r["saturated_time_psi"][0] == 0.0 and r["torque_peak_psi"][0] > 0.05
+    # R i^2 + tau qd of the two motors with kt and R, at each step's start.
+    p = sum(6.0 * (tau[:, j] / 0.08) ** 2 + tau[:, j] * s.qd[:-1, j] for j in (0, 1))
+    np.testing.assert_allclose(r["power_mean"][0], np.sum(p * dt) / span, rtol=1e-12)
+    np.testing.assert_allclose(r["power_peak"][0], max(0.0, ct.power.sum(axis=1).max()),
+                               rtol=1e-12)  # fmt: skip
+    # At output times (stats_at="t_eval") the statistics read what simulate's record reads
+    # there (the command in effect just before each time), held over the interval that follows.
+    rt = mc.run_batch(BAL, q0, base=base, t_end=0.5, motors=motors, controller=FOLLOW,
+                      t_eval=s.t, stats_at="t_eval")  # fmt: skip
+    left = ct.tau[:-1]
+    for j, n in enumerate(("rho", "phi", "psi")):
+        rms = np.sqrt(np.sum(left[:, j] ** 2 * dt) / span)
+        np.testing.assert_allclose(rt[f"torque_rms_{n}"][0], rms, rtol=1e-12)
+    p = sum(6.0 * (left[:, j] / 0.08) ** 2 + left[:, j] * s.qd[:-1, j] for j in (0, 1))
+    np.testing.assert_allclose(rt["power_mean"][0], np.sum(p * dt) / span, rtol=1e-12)
+
+
+def test_motors_off_report_no_torque_and_no_power():
+    r = g.monte_carlo(BAL, 3, **SHORT)
+    names = [f"{k}_{j}" for k in ("torque_rms", "torque_peak", "saturated_time")
+             for j in ("rho", "phi", "psi")] + ["power_mean", "power_peak"]  # fmt: skip
+    for n in names:
+        assert np.all(r[n] == 0.0), n
+        assert n in mc.METRICS

@@ -22,6 +22,7 @@ __all__ = [
     # H9b: the single-sourced Monte Carlo boundary (src/python/montecarlo.rs, src/python/mod.rs)
     "PARAM_LAYOUT",
     "BASE_CHANNELS",
+    "CONTROL_LAYOUT",
     "MC_STATUS",
     "mc_validate",
     "mc_check_dist",
@@ -289,3 +290,6 @@ class _DefaultComponent(TypedDict, total=False):
 def mc_validate(spec: dict[str, Any]) -> None: ...
 def mc_check_dist(what: str, kind: str, nums: list[float]) -> None: ...
 def mc_default_components() -> list[_DefaultComponent]: ...
+
+# --- H13b: Monte Carlo with motors on (src/control/study.rs) ------------------------------
+CONTROL_LAYOUT: list[str]

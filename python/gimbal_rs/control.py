@@ -46,6 +46,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import _core
 from .errors import InvalidParameterError
 from .profiles import Profile, as_profile
 
@@ -60,7 +61,10 @@ __all__ = [
     "ControlResult",
     "control_spec",
     "study_control_spec",
+    "CONTROL_VARY_NAMES",
     "CONTROL_VARY_PREFIXES",
+    "is_control_name",
+    "control_index",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -344,12 +348,28 @@ def control_spec(motors: object, controller: object) -> dict[str, object] | None
             "controller": None if controller is None else controller.spec()}  # fmt: skip
 
 
-#: The prefixes of the control numbers a Monte Carlo study may vary (``vary=`` keys):
-#: ``motors.<field>`` (every joint with a motor, one draw), ``motors.<joint>.<field>``,
-#: ``controller.kp`` (``ki``, ``kd``; a JointPID's gain on all joints),
-#: ``controller.kp.<joint>`` (JointPID), ``controller.noise.<sensor>``, ``controller.rate``,
-#: ``controller.follow_tau``. The core's ``CONTROL_LAYOUT`` (src/control/study.rs) names them.
+#: The control numbers a Monte Carlo study may vary (``vary=`` keys), from the core's
+#: ``CONTROL_LAYOUT`` (src/control/study.rs): ``motors.<field>`` (every joint with a motor, one
+#: draw), ``motors.<joint>.<field>``, ``controller.kp`` (``ki``, ``kd``; a JointPID's gain on
+#: all joints), ``controller.kp.<joint>`` (JointPID), ``controller.noise.<sensor>``,
+#: ``controller.rate``, ``controller.follow_tau``.
+CONTROL_VARY_NAMES: tuple[str, ...] = tuple(_core.CONTROL_LAYOUT)
 CONTROL_VARY_PREFIXES = ("motors.", "controller.")
+
+
+def is_control_name(name: str) -> bool:
+    """``name`` is a motor's or the controller's number (a ``vary=`` key for them)."""
+    return name.startswith(CONTROL_VARY_PREFIXES)
+
+
+def control_index(name: str) -> int:
+    """The index of a control number in the core's layout, or an InvalidParameterError."""
+    if name not in CONTROL_VARY_NAMES:
+        raise InvalidParameterError(
+            f"vary: {name!r} is not a control number; expected one of "
+            f"{', '.join(CONTROL_VARY_NAMES)}"
+        )
+    return CONTROL_VARY_NAMES.index(name)
 
 
 def study_control_spec(
@@ -370,6 +390,8 @@ def study_control_spec(
             "controller: rate = None (continuous): the Monte Carlo lanes run sampled controllers "
             "only; give a control rate (e.g. rate=1000.0), or use simulate"
         )
+    for k in vary:
+        control_index(k)
     spec = control_spec(motors, controller)
     if spec is None:
         if vary:

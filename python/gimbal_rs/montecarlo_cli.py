@@ -21,10 +21,15 @@ Keys (all optional except ``[[design]]``)::
                                   # harmonics = [[1, 1.0], [2, 0.25]], enabled = false
     [initial]    mode = "equilibrium"   guess = [0, 0, 0]   q = {phi = {dist = "normal", ...}}
     [vary]       mc = {dist = "normal", mean = 0.8, sd = 0.04}       # for every design
+                 "controller.kp" = {dist = "uniform", low = 1.5, high = 2.5} # motor/controller
+                                  # numbers too: gimbal_rs.control.CONTROL_VARY_NAMES
+    [motors]     torque_limit = 0.5   kt = 0.08   resistance = 6.0   # as in scenario files
+    [controller] kind = "attitude"    target = "follow"   kp = 2.0   kd = 0.15   rate = 1000
     [[design]]
     label = "balanced"
     params = {preset = "balanced", damping = 0.002}   # preset default|balanced + overrides
     vary = {"camera_offset[0]" = {dist = "uniform", low = -0.003, high = 0.003}}
+    motors = {enabled = false}   controller = {kind = "none"}   # a design's own (here: off)
 """
 
 from __future__ import annotations
@@ -37,7 +42,9 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from . import control_config
 from . import montecarlo as mc
+from .control import Controller, Motor, control_index, is_control_name, study_control_spec
 from .errors import InvalidParameterError
 from .params import GimbalParams
 from .studies import catalog, sections
@@ -66,6 +73,8 @@ _TOP = (
     "disturbance",
     "initial",
     "vary",
+    "motors",
+    "controller",
     "design",
 )
 _TIME = ("t_end", "stats_at", "n_out")
@@ -83,7 +92,7 @@ _COMPONENT_KEYS = (
     "enabled",
 )
 _INITIAL = ("mode", "guess", "q", "qd")
-_DESIGN = ("label", "params", "vary")
+_DESIGN = ("label", "params", "vary", "motors", "controller")
 _PRESETS = {
     "default": mc.DisturbanceModel.default,
     "standing": mc.DisturbanceModel.standing,
@@ -99,6 +108,10 @@ class Design:
     label: str
     params: GimbalParams
     vary: dict[str, mc.Distribution] = field(default_factory=dict)
+    #: Motors (three, None per joint without one; None: motors off) and controller, as
+    #: ``monte_carlo`` takes them.
+    motors: tuple[Motor | None, ...] | None = None
+    controller: Controller | None = None
 
 
 @dataclass(frozen=True)
@@ -153,6 +166,7 @@ class _Loader(Validator):
         dist = self.disturbance(self.table("disturbance", doc.get("disturbance", {})))
         initial = self.initial(self.table("initial", doc.get("initial", {})))
         common = self.vary("vary", doc.get("vary", {}))
+        motors, controller = self.control("", doc)
         raw = doc.get("design")
         if raw is None:
             raise self.missing("design", "at least one [[design]] table (label, params, vary)")
@@ -168,7 +182,13 @@ class _Loader(Validator):
                 self, f"{key}.params", self.table(f"{key}.params", d.get("params", {}))
             )
             vary = {**common, **self.vary(f"{key}.vary", d.get("vary", {}))}
-            designs.append(Design(label, params, vary))
+            # A design's own [motors]/[controller] table replaces the study's.
+            m, c = self.control(f"{key}.", d)
+            m = motors if "motors" not in d else m
+            c = controller if "controller" not in d else c
+            self.wrapped(key, study_control_spec, m, c,
+                         {k: x.spec() for k, x in vary.items() if is_control_name(k)})  # fmt: skip
+            designs.append(Design(label, params, vary, m, c))
         labels = [d.label for d in designs]
         if len(set(labels)) != len(labels):
             raise self.fail("design", "designs with unique labels", labels)
@@ -293,10 +313,24 @@ class _Loader(Validator):
             qd=t.get("qd", (0.0, 0.0, 0.0)),
         )
 
+    def control(
+        self, prefix: str, t: dict[str, Any]
+    ) -> tuple[tuple[Motor | None, ...] | None, Controller | None]:
+        """The ``motors`` and ``controller`` tables of ``t`` (gimbal_rs.control_config, as in
+        scenario files; angles in rad)."""
+        ms, _ = control_config.motors(self, f"{prefix}motors", self.table(
+            f"{prefix}motors", t.get("motors", {})))  # fmt: skip
+        c, _ = control_config.controller(self, f"{prefix}controller", self.table(
+            f"{prefix}controller", t.get("controller", {})))  # fmt: skip
+        return (None if ms is None else tuple(ms)), c
+
     def vary(self, key: str, t: object) -> dict[str, mc.Distribution]:
         out = {}
         for name, spec in self.table(key, t).items():
-            self.wrapped(f"{key}.{name}", mc.param_index, name)
+            if is_control_name(name):
+                self.wrapped(f"{key}.{name}", control_index, name)
+            else:
+                self.wrapped(f"{key}.{name}", mc.param_index, name)
             out[name] = self.wrapped(f"{key}.{name}", mc.as_distribution, spec, f"{key}.{name}")
         return out
 
@@ -366,6 +400,8 @@ def _run(
                 threads=threads,
                 progress=progress,
                 label=d.label,
+                motors=d.motors,
+                controller=d.controller,
                 **cfg.options,
             )
         except mc.MonteCarloInterrupted as e:

@@ -108,6 +108,10 @@ pub fn load_motors<T: Real>(mp: &mut MotorPar<T>, j: usize, motors: &[Option<Mot
         mp.coulomb[i].set_lane(j, m.coulomb);
         mp.width[i].set_lane(j, m.width);
         mp.limit[i].set_lane(j, m.limit);
+        mp.kt[i].set_lane(j, m.kt.unwrap_or(1.0));
+        let r = m.kt.and(m.resistance);
+        mp.resistance[i].set_lane(j, r.unwrap_or(0.0));
+        mp.electrical[i].set_lane(j, if r.is_some() { 1.0 } else { 0.0 });
     }
 }
 

@@ -54,6 +54,7 @@ pub fn eom_real<T: Real, const N: usize>(
         coulomb: c(mp.coulomb),
         width: c(mp.width),
         limit: c(mp.limit),
+        ..MotorPar::default()
     };
     let p = model.pose(t);
     let lift = |v: &Vec3<f64>| Vec3(T::splat(v.0), T::splat(v.1), T::splat(v.2));

@@ -348,6 +348,12 @@ pub struct MotorPar<T> {
     pub width: [T; 3],
     /// Largest torque a motor delivers, N m (inf: no limit).
     pub limit: [T; 3],
+    /// The electrical constants (read by the statistics only): torque constant (1 without
+    /// one), winding resistance (0 without one), and 1 where the motor has both (its power is
+    /// reported), else 0.
+    pub kt: [T; 3],
+    pub resistance: [T; 3],
+    pub electrical: [T; 3],
 }
 
 impl<T: Real> Default for MotorPar<T> {
@@ -359,6 +365,9 @@ impl<T: Real> Default for MotorPar<T> {
             coulomb: [zero; 3],
             width: [one; 3],
             limit: [T::splat(f64::INFINITY); 3],
+            kt: [one; 3],
+            resistance: [zero; 3],
+            electrical: [zero; 3],
         }
     }
 }
@@ -608,6 +617,11 @@ pub struct Obs<T> {
     pub energy: T,
     /// The gimbal-lock index |sin phi|.
     pub lock: T,
+    /// The motors ([`observe_motors`]; zero without motors): the torque each delivers, 1 where
+    /// its command exceeds its limit (else 0), and the electrical power of those with kt and R.
+    pub tau: [T; 3],
+    pub saturated: [T; 3],
+    pub power: T,
 }
 
 /// The statistics' observation at one state whose accelerations `qdd` are known.
@@ -637,5 +651,37 @@ pub fn observe<T: Real, const N: usize>(
         f_cam: (camera_acceleration(fr, qdd) + gk) * par.m[3],
         energy,
         lock: fr.sin_phi.abs(),
+        tau: [zero; 3],
+        saturated: [zero; 3],
+        power: zero,
     }
+}
+
+/// The motors' part of the observation at joint rates `qd` with commands `cmd` (as
+/// [`apply_motors`] takes them): per motor the delivered torque `saturate(cmd, limit)`, the
+/// saturation flag, and the electrical power `R i^2 + tau qd` (i = tau / kt) summed over the
+/// motors that have kt and R (`crate::control::motor_output`'s formula, in the same order).
+#[inline(always)]
+pub fn observe_motors<T: Real, const N: usize>(
+    mp: &MotorPar<T>,
+    qd: &[T; N],
+    cmd: &[T; 3],
+    o: &mut Obs<T>,
+) {
+    let mut power = T::splat(0.0);
+    for i in 0..3 {
+        let tau = saturate(cmd[i], mp.limit[i]);
+        let (a, lim) = (cmd[i].abs(), mp.limit[i]);
+        let mut flag = T::splat(0.0);
+        for j in 0..T::LANES {
+            if a.lane(j) > lim.lane(j) {
+                flag.set_lane(j, 1.0);
+            }
+        }
+        let current = tau / mp.kt[i];
+        power += mp.electrical[i] * (mp.resistance[i] * current * current + tau * qd[i]);
+        o.tau[i] = tau;
+        o.saturated[i] = flag;
+    }
+    o.power = power;
 }

@@ -3,13 +3,15 @@
 //! kernel's observation ([`Obs`]) of each state, so both engines compute the same numbers.
 //!
 //! The largest angles are tracked by their (sin, cos) pair with the smallest cos/hypot, and
-//! turned into angles once at the end; the RMS values are trapezoid integrals over time.
+//! turned into angles once at the end; the RMS values are trapezoid integrals over time, except
+//! the motors', which hold each step's starting value (their commands are held between control
+//! samples).
 
 use crate::kernel::equations::Obs;
 use crate::kernel::{angle_between, Real, Vec3};
 
 /// Names of the per-sample statistics, in the order of `SampleResult::stats`.
-pub const STAT_NAMES: [&str; 13] = [
+pub const STAT_NAMES: [&str; 24] = [
     "camera_deviation_max",
     "camera_rotation_max",
     "camera_rate_rms",
@@ -23,6 +25,17 @@ pub const STAT_NAMES: [&str; 13] = [
     "energy_change_max",
     "camera_jitter_rms",
     "camera_jitter_max",
+    "torque_rms_rho",
+    "torque_rms_phi",
+    "torque_rms_psi",
+    "torque_peak_rho",
+    "torque_peak_phi",
+    "torque_peak_psi",
+    "saturated_time_rho",
+    "saturated_time_phi",
+    "saturated_time_psi",
+    "power_mean",
+    "power_peak",
 ];
 pub const NSTAT: usize = STAT_NAMES.len();
 
@@ -75,6 +88,18 @@ pub(crate) struct Stat<T> {
     excursion: [T; 3],
     lock: T,
     energy: T,
+    /// The motors (crate::kernel::equations::observe_motors): per motor the last delivered
+    /// torque squared, its integral, its largest magnitude; the last saturation flag and its
+    /// integral (the time saturated); the last electrical power, its integral and its largest
+    /// value (from 0).
+    tau2_prev: [T; 3],
+    int_tau2: [T; 3],
+    tau_peak: [T; 3],
+    sat_prev: [T; 3],
+    int_sat: [T; 3],
+    p_prev: T,
+    int_p: T,
+    p_peak: T,
 }
 
 /// (sin, cos) of the rotation `r r0^T` from the columns of both.
@@ -125,8 +150,22 @@ impl<T: Real> Stat<T> {
             (&mut d.f_cam, s.f_cam),
             (&mut d.lock, s.lock),
             (&mut d.energy, s.energy),
+            (&mut d.p_prev, s.p_prev),
+            (&mut d.int_p, s.int_p),
+            (&mut d.p_peak, s.p_peak),
         ] {
             *a = a.select(mask, b);
+        }
+        for k in 0..3 {
+            for (a, b) in [
+                (&mut d.tau2_prev[k], s.tau2_prev[k]),
+                (&mut d.int_tau2[k], s.int_tau2[k]),
+                (&mut d.tau_peak[k], s.tau_peak[k]),
+                (&mut d.sat_prev[k], s.sat_prev[k]),
+                (&mut d.int_sat[k], s.int_sat[k]),
+            ] {
+                *a = a.select(mask, b);
+            }
         }
         let sel = |a: &mut Vec3<T>, b: &Vec3<T>| {
             a.0 = a.0.select(mask, b.0);
@@ -203,6 +242,15 @@ impl<T: Real> Stat<T> {
             }
         }
         let energy_max = self.energy.gt_max(de);
+        // The motors' integrals take the value at a step's start over the step (zero-order
+        // hold): exact for a command held between control samples, whose new value a lane
+        // observes where it restarts at the sample instant.
+        let tau2: [T; 3] = std::array::from_fn(|k| o.tau[k] * o.tau[k]);
+        let int_tau2: [T; 3] = std::array::from_fn(|k| self.int_tau2[k] + self.tau2_prev[k] * dt);
+        let tau_peak: [T; 3] = std::array::from_fn(|k| self.tau_peak[k].gt_max(o.tau[k].abs()));
+        let int_sat: [T; 3] = std::array::from_fn(|k| self.int_sat[k] + self.sat_prev[k] * dt);
+        let int_p = self.int_p + self.p_prev * dt;
+        let p_peak = self.p_peak.gt_max(o.power);
         let d = self;
         for (a, b) in [
             (&mut d.t_prev, t),
@@ -216,12 +264,20 @@ impl<T: Real> Stat<T> {
             (&mut d.f_cam, f_cam),
             (&mut d.lock, lock),
             (&mut d.energy, energy_max),
+            (&mut d.p_prev, o.power),
+            (&mut d.int_p, int_p),
+            (&mut d.p_peak, p_peak),
         ] {
             *a = a.select(mask, b);
         }
         for k in 0..3 {
             d.slow[k] = d.slow[k].select(mask, slow[k]);
             d.excursion[k] = d.excursion[k].select(mask, excursion[k]);
+            d.tau2_prev[k] = d.tau2_prev[k].select(mask, tau2[k]);
+            d.int_tau2[k] = d.int_tau2[k].select(mask, int_tau2[k]);
+            d.tau_peak[k] = d.tau_peak[k].select(mask, tau_peak[k]);
+            d.sat_prev[k] = d.sat_prev[k].select(mask, o.saturated[k]);
+            d.int_sat[k] = d.int_sat[k].select(mask, int_sat[k]);
         }
     }
 
@@ -251,6 +307,21 @@ impl<T: Real> Stat<T> {
             l(self.energy),
             rms(self.int_j2, self.j2_prev),
             l(self.jitter),
+            rms(self.int_tau2[0], self.tau2_prev[0]),
+            rms(self.int_tau2[1], self.tau2_prev[1]),
+            rms(self.int_tau2[2], self.tau2_prev[2]),
+            l(self.tau_peak[0]),
+            l(self.tau_peak[1]),
+            l(self.tau_peak[2]),
+            l(self.int_sat[0]),
+            l(self.int_sat[1]),
+            l(self.int_sat[2]),
+            if span > 0.0 {
+                l(self.int_p) / span
+            } else {
+                l(self.p_prev)
+            },
+            l(self.p_peak),
         ]
     }
 }

@@ -367,6 +367,10 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
         crate::params::PARAM_LAYOUT.map(|(n, o, s)| (n, o, s.to_vec())),
     )?;
     m.add("BASE_CHANNELS", crate::base::CHANNEL_NAMES.to_vec())?;
+    m.add(
+        "CONTROL_LAYOUT",
+        crate::control::study::CONTROL_LAYOUT.clone(),
+    )?;
     m.add("PROFILE_MAX_DEPTH", crate::profile::MAX_DEPTH)?;
     m.add_function(wrap_pyfunction!(validate_params, m)?)?;
     m.add_function(wrap_pyfunction!(lane_isa, m)?)?;

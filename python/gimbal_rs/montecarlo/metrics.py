@@ -133,7 +133,42 @@ _LIST = (
         "The largest |E(t) - E(0)| on a base at rest (the integrator's drift when nothing "
         "damps the joints); NaN on a moving base.",
     ),
-)
+    *(
+        m
+        for j, sym in (("rho", "ρ"), ("phi", "φ"), ("psi", "ψ"))
+        for m in (
+            Metric(
+                f"torque_rms_{j}", "N m", "N m", 1.0, f"RMS motor torque {sym}",
+                f"RMS (time-weighted) of the torque the {j} motor delivers (its command "
+                "clipped at its limit; a joint without a motor passes its command through); 0 "
+                "when the sample has no motors.",
+            ),
+            Metric(
+                f"torque_peak_{j}", "N m", "N m", 1.0, f"peak motor torque {sym}",
+                f"The largest |torque| the {j} motor delivers; 0 when the sample has no motors.",
+            ),
+            Metric(
+                f"saturated_time_{j}", "s", "s", 1.0, f"time saturated {sym}",
+                f"How long the {j} motor's command exceeds its torque limit (the saturation "
+                "flag integrated over the steps); 0 without a motor.",
+            ),
+        )
+    ),
+    Metric(
+        "power_mean", "W", "W", 1.0, "mean electrical power",
+        "The motors' electrical power R i^2 + tau qd (i = tau / kt: copper loss plus mechanical "
+        "power), summed over the motors with kt and resistance, averaged over the run; 0 when "
+        "none has them. Taken at the steps, each step holding the value it starts with "
+        "(exact for commands held between control samples, as these torques and the time "
+        "saturated are); at output times (stats_at='t_eval') the value read there is the "
+        "command in effect just before it, as simulate's control record reads it.",
+    ),
+    Metric(
+        "power_peak", "W", "W", 1.0, "peak electrical power",
+        "The largest summed electrical power of the motors with kt and resistance (from 0: "
+        "regeneration does not count); 0 when none has them.",
+    ),
+)  # fmt: skip
 
 #: Every per-sample statistic, by column name, in the order summaries show them.
 METRICS: dict[str, Metric] = {m.name: m for m in _LIST}

@@ -12,7 +12,7 @@ from numpy.typing import ArrayLike
 
 from .. import _core
 from ..base import Base, FixedBase, coordinate_names
-from ..control import CONTROL_VARY_PREFIXES, describe, study_control_spec
+from ..control import describe, is_control_name, study_control_spec
 from ..errors import InvalidParameterError
 from ..params import GimbalParams
 from ..simulate import FloatArray, _check_base, _short
@@ -90,7 +90,7 @@ def monte_carlo(
         ``{"mc": normal(0.8, 0.05), "camera_offset[0]": uniform(-0.005, 0.005)}``; with
         ``motors``/``controller`` also their numbers (``"motors.torque_limit"``,
         ``"motors.phi.kt"``, ``"controller.kp"``, ``"controller.noise.gyro"``, ...; see
-        :data:`gimbal_rs.control.CONTROL_VARY_PREFIXES`).
+        :data:`gimbal_rs.control.CONTROL_VARY_NAMES`).
     initial : how each sample starts (default: at rest in its equilibrium).
     damping : ``"unpowered"`` (default: :data:`UNPOWERED_DAMPING` on every joint, unless
         ``params`` has damping of its own), ``None`` (``params`` as given), or values.
@@ -166,7 +166,7 @@ def monte_carlo(
                 "'camera_offset[0]' or 'Ic[2,2]'"
             )
     cvary = {k: as_distribution(v, f"vary.{k}").spec() for k, v in vary.items()
-             if k.startswith(CONTROL_VARY_PREFIXES)}  # fmt: skip
+             if is_control_name(k)}  # fmt: skip
     varied = [(param_index(k), k, as_distribution(v, f"vary.{k}").spec()) for k, v in vary.items()
               if k not in cvary]  # fmt: skip
     names = [k for _, k, _ in varied] + list(cvary)

@@ -21,6 +21,7 @@ use crate::dopri5::{
     MIN_RTOL,
 };
 use crate::error::{CoreError, Result};
+use crate::kernel::equations as eq;
 use crate::model::Model;
 use crate::montecarlo::batch::{
     code, new_result, observe, panic_text, record_error, record_row, Job, SampleInput,
@@ -258,12 +259,23 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
         let model = &s.input.model;
         let q = SVector::<f64, N>::from_column_slice(&yi.as_slice()[..N]);
         let qd = SVector::<f64, N>::from_column_slice(&yi.as_slice()[N..]);
+        // The motors' command in effect (a sampled controller's held one plus the profiles), as
+        // simulate's outputs read it.
+        let cmd = match &s.sampler {
+            Some(rt) => rt.command(ti, q.as_slice(), qd.as_slice())?,
+            None => None,
+        };
         let qdd = match dy {
             Some(d) => SVector::<f64, N>::from_column_slice(&d.as_slice()[N..]),
-            None => model.accel(ti, &q, &qd)?,
+            None => model.accel_cmd(ti, &q, &qd, cmd.as_ref())?,
         };
         let still = model.base.is_stationary();
-        let o = observe::<N>(model, ti, &q, &qd, &qdd, still);
+        let mut o = observe::<N>(model, ti, &q, &qd, &qdd, still);
+        if model.has_motors() {
+            let c = cmd.unwrap_or_else(|| model.profile_torques(ti));
+            let rates: [f64; N] = std::array::from_fn(|i| qd[i]);
+            eq::observe_motors(&model.kernel_par().0.motor, &rates, &c, &mut o);
+        }
         if job.stats_at == StatsAt::OutputTimes {
             let q = [yi[0], yi[1], yi[2]];
             let st = s.out_stat.get_or_insert_with(|| {

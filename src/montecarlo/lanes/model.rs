@@ -214,15 +214,17 @@ impl LaneModel {
                 F::zero()
             },
         };
+        let mut cmd = None;
         let (m, f) = if self.any_motors {
             // As Model::eom_at with motors: the profiles' torques (plus a controller's held
             // command) go through the motors, which clip them and add their rotors and friction.
             let mut loads = loads;
             let p = std::mem::replace(&mut loads.torque, [F::zero(); 3]);
             let (mut m, mut f) = eq::mass_forcing(&self.par, &fr, self.any_inertia, &qd, &loads);
-            let cmd: [F; 3] =
+            let c: [F; 3] =
                 std::array::from_fn(|i| p[i].select(&self.controlled, self.held[i] + p[i]));
-            eq::apply_motors(&self.par.motor, &qd, &cmd, &mut m, &mut f);
+            eq::apply_motors(&self.par.motor, &qd, &c, &mut m, &mut f);
+            cmd = Some(c);
             (m, f)
         } else {
             eq::mass_forcing(&self.par, &fr, self.any_inertia, &qd, &loads)
@@ -241,6 +243,16 @@ impl LaneModel {
         }
         if let Some(obs) = obs {
             *obs = eq::observe(&self.par, &fr, self.any_inertia, &s.qdd, true);
+            if let Some(c) = &cmd {
+                eq::observe_motors(&self.par.motor, &qd, c, obs);
+                // A lane without motors reports none (as when no lane has motors).
+                let z = F::zero();
+                for i in 0..3 {
+                    obs.tau[i] = z.select(&self.has_motors, obs.tau[i]);
+                    obs.saturated[i] = z.select(&self.has_motors, obs.saturated[i]);
+                }
+                obs.power = z.select(&self.has_motors, obs.power);
+            }
         }
         for i in 0..D {
             dy[i] = if i < N { qd[i] } else { s.qdd[i - N] };
