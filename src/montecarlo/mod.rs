@@ -30,6 +30,8 @@ pub use hand::default_components;
 pub use scheduler::{run_indexed, run_samples, Control};
 pub(crate) use scheduler::{run_started, with_not_run};
 pub use statistics::{JITTER_TAU, NSTAT, STAT_NAMES};
+// Only the Python binding starts a study with its own cancel and progress control.
+#[cfg(feature = "python")]
 pub(crate) use study::run_study_started;
 pub use study::{run_study, Initial, Study, Varied};
 
