@@ -95,7 +95,9 @@ def run_python(quick: bool) -> dict[str, Any]:
     if quick:
         args += ["--benchmark-max-time=0.2", "--benchmark-min-rounds=3"]
     print("+", " ".join(args), flush=True)
-    proc = subprocess.run(args, cwd=ROOT, text=True, capture_output=True)
+    # numpy's OpenBLAS threads spin beside the benchmarks and take the second core from them.
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
+    proc = subprocess.run(args, cwd=ROOT, text=True, capture_output=True, env=env)
     sys.stdout.write(proc.stdout[-4000:])
     if proc.returncode not in (0,):
         sys.stderr.write(proc.stderr[-4000:])
