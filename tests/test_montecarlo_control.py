@@ -209,3 +209,34 @@ def test_motors_off_report_no_torque_and_no_power():
     for n in names:
         assert np.all(r[n] == 0.0), n
         assert n in mc.METRICS
+
+
+def test_the_shipped_stabilised_study_runs_from_the_command_line(tmp_path):
+    from gimbal_rs import cli, montecarlo_cli
+
+    cfg = montecarlo_cli.load_config("mc_stabilised")
+    on_b, on_n, off_b, off_n = cfg.designs
+    assert [d.label for d in cfg.designs] == [
+        "balanced, motors on",
+        "nose-heavy 15 mm, motors on",
+        "balanced, motors off",
+        "nose-heavy 15 mm, motors off",
+    ]
+    # Only the balance differs between the designs' bodies; every design has the same motors,
+    # the motors-off designs no controller.
+    assert all(d.params == on_b.params for d in cfg.designs)
+    assert all(d.motors == on_b.motors and d.motors is not None for d in cfg.designs)
+    assert on_b.controller == on_n.controller and off_b.controller is off_n.controller is None
+    assert on_n.vary["camera_offset[0]"].args[0] == off_n.vary["camera_offset[0]"].args[0] == 0.015
+    out = tmp_path / "mc"
+    assert cli.main(["montecarlo", "mc_stabilised", "--n", "3", "--out", str(out), "-q"]) == 0
+    summary = (out / "summary.md").read_text()
+    assert "Motors (p50 / p95" in summary and "`power_mean`" in summary
+    res = {d.label: mc.load_parquet(out / f"{montecarlo_cli._slug(d.label)}.parquet")
+           for d in cfg.designs}  # fmt: skip
+    assert all(r.ok.all() for r in res.values())
+    on, off = res["balanced, motors on"], res["balanced, motors off"]
+    assert np.all(on["torque_rms_phi"] > 0) and np.all(off["torque_rms_phi"] == 0)
+    assert np.all(on["power_mean"] > 0) and np.all(off["power_mean"] == 0)
+    # The same hands: the motors cut every sample's jitter.
+    assert np.all(on["camera_jitter_rms"] < off["camera_jitter_rms"])

@@ -99,6 +99,9 @@ _PRESETS = {
     "none": mc.DisturbanceModel.none,
 }
 _MARKER_TEXT = "written by gimbal-rs montecarlo\n"
+#: The motors' statistics a study with motors adds to its summary.
+_MOTOR_STATS = [f"{k}_{j}" for k in ("torque_rms", "torque_peak", "saturated_time")
+                for j in ("rho", "phi", "psi")] + ["power_mean", "power_peak"]  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -438,7 +441,18 @@ def _write(cfg: StudyConfig, results: dict[str, mc.MonteCarloResult], outdir: Pa
     for label, r in results.items():
         cells = [" / ".join(f"{m.show(x):.4g}" for x in r.percentiles(m.name)) for m in cols]
         lines.append(f"| {label} | {int(r.ok.sum())}/{len(r)} | " + " | ".join(cells) + " |")
-    lines += ["", mc.metrics_markdown(mc.HEADLINE), "", "Figure: comparison.png."]
+    shown = list(mc.HEADLINE)
+    if any(d.motors is not None or d.controller is not None for d in cfg.designs):
+        motor_cols = [mc.METRICS[c] for c in _MOTOR_STATS]
+        lines += ["", "Motors (p50 / p95 over the samples):", ""]
+        lines.append("| design | " + " | ".join(m.axis_label for m in motor_cols) + " |")
+        lines.append("|" + " --- |" * (1 + len(motor_cols)))
+        for label, r in results.items():
+            cells = [" / ".join(f"{m.show(x):.3g}" for x in r.percentiles(m.name, (50, 95)))
+                     for m in motor_cols]  # fmt: skip
+            lines.append(f"| {label} | " + " | ".join(cells) + " |")
+        shown += _MOTOR_STATS
+    lines += ["", mc.metrics_markdown(shown), "", "Figure: comparison.png."]
     (outdir / "summary.md").write_text("\n".join(lines) + "\n", "utf-8")
 
 
