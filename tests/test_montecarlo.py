@@ -440,3 +440,23 @@ def test_a_number_beyond_double_range_in_a_law_is_an_invalid_parameter(law):
 def test_a_sample_range_beyond_64_bits_is_an_invalid_parameter(kw):
     with pytest.raises(InvalidParameterError, match="n|start"):
         mc.monte_carlo(BAL, t_end=0.1, **kw)
+
+
+def test_comparison_figure_puts_designs_decades_apart_on_a_log_axis():
+    # Motors on against off: one design's jitter ~100x the other's; on a linear axis the first
+    # would be a spike at zero. A statistic in [0, 1] that reaches zero stays linear.
+    import dataclasses
+
+    from gimbal_rs import mcplot
+
+    res = g.monte_carlo(g.GimbalParams.balanced(), 8, seed=3, t_end=0.5)
+    loud = dataclasses.replace(
+        res, table={**res.table, "camera_jitter_rms": res.table["camera_jitter_rms"] * 1000.0}
+    )
+    lock = {**res.table, "lock_index_min": np.linspace(0.0, 1.0, len(res))}
+    fig = mcplot.plot_comparison(
+        {"on": dataclasses.replace(res, table=lock), "off": loud},
+        ["camera_jitter_rms", "lock_index_min"],
+    )
+    assert fig.axes[0].get_xscale() == "log"
+    assert fig.axes[1].get_xscale() == "linear"

@@ -19,6 +19,9 @@ __all__ = ["plot_distributions", "plot_comparison", "DEFAULT_COLUMNS"]
 
 Column = str | tuple[str, str, float]
 
+#: A statistic whose positive samples span more than this factor is drawn on a log axis.
+LOG_SPAN = 100.0
+
 #: (column, axis label, factor from the table's unit) shown by default: the jitter first.
 DEFAULT_COLUMNS: tuple[tuple[str, str, float], ...] = tuple(
     (n, METRICS[n].axis_label, METRICS[n].factor) for n in HEADLINE
@@ -48,9 +51,10 @@ def plot_comparison(
     bins: int = 40,
 ) -> Figure:
     """Histograms of each statistic for several designs (e.g. balanced vs unbalanced), with their
-    5th, 50th and 95th percentiles marked; only successful samples are shown. ``title`` (the
-    study's name) goes before the figure's own title. Returns the figure (saved to ``path`` when
-    given)."""
+    5th, 50th and 95th percentiles marked; only successful samples are shown. A statistic whose
+    positive samples span more than :data:`LOG_SPAN` is binned and drawn on a log axis.
+    ``title`` (the study's name) goes before the figure's own title. Returns the figure (saved
+    to ``path`` when given)."""
     cols = _columns(columns)
     ncol = 3 if len(cols) > 4 else 2
     nrow = -(-len(cols) // ncol)
@@ -62,7 +66,13 @@ def plot_comparison(
         vals = {n: np.asarray(r[col], dtype=float)[r.ok] * k for n, r in results.items()}
         finite = np.concatenate([v[np.isfinite(v)] for v in vals.values()] or [np.zeros(1)])
         lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
-        edges = np.linspace(lo, hi if hi > lo else lo + 1.0, bins + 1)
+        # Designs decades apart (motors on against off) on a log axis, or one would be a spike.
+        log = lo > 0.0 and hi > LOG_SPAN * lo
+        if log:
+            edges = np.geomspace(lo, hi, bins + 1)
+            ax.set_xscale("log")
+        else:
+            edges = np.linspace(lo, hi if hi > lo else lo + 1.0, bins + 1)
         for j, (name, v) in enumerate(vals.items()):
             c = colors[j % len(colors)]
             ax.hist(v, bins=edges, alpha=0.45, color=c, label=f"{name} (n={v.size})")
