@@ -604,6 +604,10 @@ def main(argv: list[str] | None = None) -> int:
     # (about 1 for the serial benches, 2 during the two-thread ones).
     info["1-min load average per phase (start → end)"] = "; ".join(loads)
     text, key = report(info, py, rust, mem)
+    # Sections measured by hand (headed "(measured by hand ...)") are kept from the old report.
+    old = a.out.read_text() if a.out.exists() else ""
+    kept = [sec for sec in re.split(r"(?m)^(?=## )", old) if "(measured by hand" in sec[:200]]
+    text = text.rstrip("\n") + "\n\n" + "".join(kept) if kept else text
     a.out.write_text(text)
     a.out.with_suffix(".json").write_text(
         json.dumps(
