@@ -5,6 +5,8 @@
 //! (E. Hairer, S. P. Norsett, G. Wanner, "Solving ODEs I", II.10); the step control is the
 //! shared [`crate::dopri5::StepControl`] with the error exponent -1/8.
 
+use crate::dopri5::combine;
+
 /// The DOP853 tableau: 12 stages plus the FSAL stage, then 3 stages for the dense output.
 pub mod tableau {
     pub const STAGES: usize = 12;
@@ -423,19 +425,10 @@ pub(crate) fn attempt<const D: usize, E>(
 ) -> std::result::Result<([f64; D], f64), E> {
     use tableau::{A, B, C, E3, E5, STAGES};
     for s in 1..STAGES {
-        let ys = stage_state(y, h, k, &A[s], s);
+        let ys = combine(y, h, &k[..s], &A[s]);
         k[s] = rhs(t + h * C[s], &ys)?;
     }
-    let mut y_new = *y;
-    for c in 0..D {
-        let mut incr = k[0][c] * B[0];
-        for j in 1..STAGES {
-            if B[j] != 0.0 {
-                incr += k[j][c] * B[j];
-            }
-        }
-        y_new[c] = y[c] + incr * h;
-    }
+    let y_new = combine(y, h, &k[..STAGES], &B);
     k[STAGES] = rhs(t + h, &y_new)?;
     let (mut n5, mut n3) = (0.0, 0.0);
     for c in 0..D {
@@ -461,28 +454,6 @@ pub(crate) fn attempt<const D: usize, E>(
     Ok((y_new, h.abs() * n5 / (denom * D as f64).sqrt()))
 }
 
-/// `y + h sum_j a[j] k[j]` over the first `s` stages (zero coefficients skipped).
-#[inline(always)]
-fn stage_state<const D: usize>(
-    y: &[f64; D],
-    h: f64,
-    k: &[[f64; D]; tableau::STAGES_EXTENDED],
-    a: &[f64; 15],
-    s: usize,
-) -> [f64; D] {
-    let mut ys = *y;
-    for c in 0..D {
-        let mut dy = k[0][c] * a[0];
-        for j in 1..s {
-            if a[j] != 0.0 {
-                dy += k[j][c] * a[j];
-            }
-        }
-        ys[c] = y[c] + dy * h;
-    }
-    ys
-}
-
 /// The dense output of one accepted step: evaluates the three extra stages into `k[13..16]`
 /// (from `t_old`, `y_old`, step `h`; `k[0..13]` as the attempt left them) and returns scipy's
 /// seven interpolation rows `F`, with `y(t_old + x h) = y_old + x (F0 + (1-x) (F1 + x (F2 +
@@ -497,7 +468,7 @@ pub(crate) fn dense_rows<const D: usize, E>(
 ) -> std::result::Result<[[f64; D]; 7], E> {
     use tableau::{A, C, D as DD, STAGES, STAGES_EXTENDED};
     for s in STAGES + 1..STAGES_EXTENDED {
-        let ys = stage_state(y_old, h, k, &A[s], s);
+        let ys = combine(y_old, h, &k[..s], &A[s]);
         k[s] = rhs(t_old + C[s] * h, &ys)?;
     }
     let f_old = k[0];

@@ -163,6 +163,29 @@ pub const MAX_FACTOR: f64 = 10.0;
 /// rtol below this is raised to it (scipy does the same: 100 machine epsilons).
 pub const MIN_RTOL: f64 = 100.0 * f64::EPSILON;
 
+/// `y + h sum_j a[j] k[j]` over the stages in `k` (an explicit Runge-Kutta stage state or the
+/// new state, for every tableau): summed in stage order from `a[0] k[0]`, zero coefficients
+/// skipped (they would add exact zeros), the same rounding for a single sample and the lanes.
+#[inline(always)]
+pub(crate) fn combine<T: Real, const D: usize>(
+    y: &[T; D],
+    h: T,
+    k: &[[T; D]],
+    a: &[f64],
+) -> [T; D] {
+    let mut out = *y;
+    for c in 0..D {
+        let mut dy = k[0][c] * a[0];
+        for j in 1..k.len() {
+            if a[j] != 0.0 {
+                dy += k[j][c] * a[j];
+            }
+        }
+        out[c] = y[c] + dy * h;
+    }
+    out
+}
+
 /// One Dormand-Prince attempt from `(t, y)` with step `h`, written once for a single sample
 /// (`f64`) and for the lanes (each lane with its own t and h): `k[0]` holds the FSAL
 /// derivative at `(t, y)`; fills the other stages (the last one, `k[STAGES]`, is the derivative
@@ -179,29 +202,11 @@ pub(crate) fn attempt<T: Real, const D: usize, E>(
     mut rhs: impl FnMut(usize, T, &[T; D]) -> std::result::Result<[T; D], E>,
 ) -> std::result::Result<([T; D], T), E> {
     use tableau::{A, B, C, E as ERR, STAGES};
-    let mut ys = *y;
     for s in 1..STAGES {
-        for c in 0..D {
-            let mut dy = k[0][c] * A[s][0];
-            for j in 1..s {
-                if A[s][j] != 0.0 {
-                    dy += k[j][c] * A[s][j];
-                }
-            }
-            ys[c] = y[c] + dy * h;
-        }
+        let ys = combine(y, h, &k[..s], &A[s]);
         k[s] = rhs(s, t + h * C[s], &ys)?;
     }
-    let mut y_new = *y;
-    for c in 0..D {
-        let mut incr = k[0][c] * B[0];
-        for j in 1..STAGES {
-            if B[j] != 0.0 {
-                incr += k[j][c] * B[j];
-            }
-        }
-        y_new[c] = y[c] + incr * h;
-    }
+    let y_new = combine(y, h, &k[..STAGES], &B);
     k[STAGES] = rhs(STAGES, t + h, &y_new)?;
     let mut sum = T::splat(0.0);
     for c in 0..D {

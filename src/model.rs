@@ -200,12 +200,6 @@ fn col<const N: usize>(m: &mut SMatrix<f64, 3, N>, k: usize, v: &Vec3<f64>) {
     m[(2, k)] = v.2;
 }
 
-/// The joint part (rho, phi, psi) of a state vector.
-#[inline(always)]
-fn joints<const N: usize>(v: &SVector<f64, N>) -> [f64; 3] {
-    [v[0], v[1], v[2]]
-}
-
 #[inline(always)]
 fn arr<const N: usize>(v: &SVector<f64, N>) -> [f64; N] {
     std::array::from_fn(|i| v[i])
@@ -344,25 +338,15 @@ impl Model {
         qd: &SVector<f64, N>,
     ) -> Frames<f64> {
         self.check_dim::<N>();
-        let mut base = self.pose(t);
-        if N == 4 {
-            base.p.0 += q[3];
-            base.v.0 += qd[3];
-        }
-        eq::frames(
-            &self.eval.par,
-            base,
-            self.eval.moving,
-            &joints(q),
-            &joints(qd),
-        )
+        self.frames_of(t, q.as_slice(), qd.as_slice())
     }
 
     /// The kernel's frames at a state given as slices (3 or 4 coordinates; the joints' part
-    /// when longer).
+    /// when longer): the handle's pose moved by the slide x in the force-driven mode.
+    #[inline(always)]
     pub(crate) fn frames_of(&self, t: f64, q: &[f64], qd: &[f64]) -> Frames<f64> {
         let mut base = self.pose(t);
-        if self.ncoords() == 4 && q.len() == 4 {
+        if q.len() == 4 && self.ncoords() == 4 {
             base.p.0 += q[3];
             base.v.0 += qd[3];
         }
