@@ -361,6 +361,10 @@ def report(
             ("monte_carlo_hand_shake",
              "Monte Carlo: the hand-shake study (balanced preset, default hand motion, 5 s)",
              ("test_mc_gimbal_rs_monte_carlo[1]",)),
+            ("monte_carlo_motors",
+             "Monte Carlo with the motors on: the mc_stabilised study's balanced design (1 kHz "
+             "follow-mode controller, default random hand, 5 s)",
+             ("test_mc_stabilised[balanced, motors on-1-lanes]",)),
         ]:  # fmt: skip
             mc = g.get(grp, [])
             if not mc:
@@ -464,6 +468,8 @@ def _control_section(rows: list[dict[str, Any]], key: dict[str, Any]) -> list[st
     for b in rows:
         x, m = b["extra_info"], b["stats"]["median"]
         key[b["name"]] = m
+        if x.get("nfev"):
+            key["nfev:" + b["name"]] = x["nfev"]
         err = x.get("attitude_error_rms_deg")
         L.append(f"| {x.get('label', b['name'])} | {_t(m)} | {x.get('nfev', '')} | "
                  f"{'' if err is None else f'{err:.3f}'} |")  # fmt: skip
@@ -560,6 +566,15 @@ def targets_section(k: dict[str, Any]) -> str:
     if cc and cu:
         add("continuous-time controller against the unpowered run", f"{cc / cu:.1f}×", "<= 3×",
             cc / cu <= 3)  # fmt: skip
+    ec, eu = k.get("nfev:test_control_continuous"), k.get("nfev:test_control_unpowered_same_hand")
+    if cc and cu and ec and eu:
+        # Informational: the closed loop's fast modes bound an explicit method's step.
+        add("  of which: evaluations / cost per evaluation", f"{ec / eu:.1f}× / "
+            f"{(cc / ec) / (cu / eu):.2f}×", "—", None)  # fmt: skip
+    m1 = k.get("test_mc_stabilised[balanced, motors on-1-lanes]")
+    if m1:
+        add("Monte Carlo with motors on at 1 kHz, 1 thread (issue 13)", f"{m1:,.0f}/s",
+            ">= 500/s per core", m1 >= 500)  # fmt: skip
     py = k.get("test_control_python_loop_over_1ms_chunks")
     if c1 and py:
         add("the 1 kHz run against the same loop in Python", f"{py / c1:,.0f}× faster", "—", None)

@@ -230,3 +230,43 @@ def test_mc_core_rs_hand_shake_from_python(benchmark, threads):
     _record(benchmark, f"monte_carlo on core.rs's hand shake, {threads} thread(s)", 256, threads,
             res["nfev"].mean())  # fmt: skip
     benchmark.extra_info["rust_row"] = f"montecarlo_5s/hand_shake_study_threads/{threads}"
+
+
+# -- Monte Carlo with the motors on (issue 13) ---------------------------------------------------
+# The shipped mc_stabilised study's designs (1 kHz follow-mode attitude controller, the default
+# random hand, 5 s): its balanced design with the motors on and off, on the lanes and on the scalar
+# engine. The target is samples per second per core with the motors on.
+
+
+def _stabilised_design(label: str):
+    from gimbal_rs import montecarlo_cli
+
+    cfg = montecarlo_cli.load_config("mc_stabilised")
+    d = next(d for d in cfg.designs if d.label == label)
+    return cfg, d
+
+
+@pytest.mark.benchmark(group="monte_carlo_motors")
+@pytest.mark.parametrize(
+    "label,threads,engine",
+    [
+        ("balanced, motors on", 1, "lanes"),
+        ("balanced, motors on", 2, "lanes"),
+        ("balanced, motors on", 1, "scalar"),
+        ("balanced, motors off", 1, "lanes"),
+    ],
+)
+def test_mc_stabilised(benchmark, label, threads, engine):
+    cfg, d = _stabilised_design(label)
+    n = 32 if engine == "scalar" else 64
+
+    def run():
+        return gimbal_rs.monte_carlo(d.params, n, seed=cfg.seed, disturbance=cfg.disturbance,
+                                     vary=d.vary, initial=cfg.initial, motors=d.motors,
+                                     controller=d.controller, threads=threads, engine=engine,
+                                     **cfg.options)  # fmt: skip
+
+    res = benchmark.pedantic(run, rounds=3, iterations=1, warmup_rounds=1)
+    assert res.ok.all()
+    _record(benchmark, f"mc_stabilised '{label}', engine='{engine}'", n, threads,
+            res["nfev"].mean())  # fmt: skip
