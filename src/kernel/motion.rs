@@ -42,32 +42,42 @@ impl<T: Real> Default for Motion<T> {
     }
 }
 
-/// `p` as offset + sine terms + whatever else it sums.
-fn split(p: &Profile, offset: &mut f64, terms: &mut Vec<(f64, f64, f64)>, rest: &mut Vec<Profile>) {
+/// `k p` as offset + sine terms + whatever else it sums: a scaled profile's sines are sine
+/// terms too (their amplitudes scaled), so that a hand given in degrees (`Scale(pi / 180, ..)`)
+/// takes the kernel's sine like any other.
+fn split(
+    p: &Profile,
+    k: f64,
+    offset: &mut f64,
+    terms: &mut Vec<(f64, f64, f64)>,
+    rest: &mut Vec<Profile>,
+) {
     match p {
-        Profile::Constant(c) => *offset += c,
+        Profile::Constant(c) => *offset += k * c,
         Profile::Sine {
             amplitude,
             frequency,
             phase,
             offset: o,
         } => {
-            *offset += o;
-            terms.push((*amplitude, std::f64::consts::TAU * frequency, *phase));
+            *offset += k * o;
+            terms.push((k * amplitude, std::f64::consts::TAU * frequency, *phase));
         }
         Profile::SumOfSines {
             offset: o,
             terms: t,
         } => {
-            *offset += o;
-            terms.extend_from_slice(t);
+            *offset += k * o;
+            terms.extend(t.iter().map(|&(a, w, ph)| (k * a, w, ph)));
         }
         Profile::Sum(ps) => {
             for q in ps {
-                split(q, offset, terms, rest);
+                split(q, k, offset, terms, rest);
             }
         }
-        other => rest.push(other.clone()),
+        Profile::Scale(s, q) => split(q, k * s, offset, terms, rest),
+        other if k == 1.0 => rest.push(other.clone()),
+        other => rest.push(Profile::Scale(k, Box::new(other.clone()))),
     }
 }
 
@@ -85,7 +95,7 @@ impl<T: Real> Motion<T> {
     /// Put profile `p` in lane `j` (call [`Motion::refresh`] before evaluating).
     pub fn load(&mut self, j: usize, p: &Profile) {
         let (mut offset, mut terms, mut rest) = (0.0, Vec::new(), Vec::new());
-        split(p, &mut offset, &mut terms, &mut rest);
+        split(p, 1.0, &mut offset, &mut terms, &mut rest);
         self.varies[j] = !terms.is_empty() || !rest.is_empty();
         self.offset.set_lane(j, offset);
         let zero = T::splat(0.0);
