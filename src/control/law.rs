@@ -6,8 +6,8 @@
 
 use super::Noise;
 use crate::error::{CoreError, Result};
-use crate::kernel::equations::{self as eq, Frames, Loads, Pose};
-use crate::kernel::Vec3;
+use crate::kernel::equations::{self as eq, Frames, Loads, Par, Pose};
+use crate::kernel::{Real, Vec3};
 use crate::model::Model;
 use crate::montecarlo::random::Stream;
 use crate::profile::Profile;
@@ -80,31 +80,224 @@ impl FeedForward {
     }
 }
 
-/// The state a law carries from sample to sample.
+/// The state a law carries from sample to sample: of one run (`f64`), or of a Monte Carlo
+/// lane per run ([`crate::montecarlo::lanes::simd::F`]).
 #[derive(Debug, Clone, Default)]
-pub struct LawState {
+pub struct LawState<T = f64> {
     /// Integrators (per joint, or per world axis).
-    pub integ: [f64; 3],
+    pub integ: [T; 3],
     /// The follow filter's heading and the handle's last (unwrapped) heading, rad.
-    pub follow: f64,
-    pub yaw_h: f64,
+    pub follow: T,
+    pub yaw_h: T,
     /// The handle's heading and the camera's orientation (columns) at the start.
-    pub yaw_h0: f64,
-    pub r0: [V; 3],
+    pub yaw_h0: T,
+    pub r0: [Vec3<T>; 3],
 }
 
-/// What the sensors read.
+/// What the sensors read (of one run, or a lane per run).
 #[derive(Debug, Clone)]
-pub struct Meas {
+pub struct Meas<T = f64> {
     /// Encoder angles and rates (joints), and the whole measured state [q, qd].
-    pub q: [f64; 3],
-    pub qd: [f64; 3],
+    pub q: [T; 3],
+    pub qd: [T; 3],
     /// [q, qd] in its first 2 k entries (k coordinates).
-    pub y: [f64; 8],
+    pub y: [T; 8],
     pub k: usize,
     /// The IMU: the camera's orientation (columns of R_C) and its angular velocity (gyro).
-    pub rc: [V; 3],
-    pub w: V,
+    pub rc: [Vec3<T>; 3],
+    pub w: Vec3<T>,
+}
+
+/// Lane `j` of a vector `v` as one run's vector.
+fn v_lane<T: Real>(v: &Vec3<T>, j: usize) -> V {
+    Vec3(v.0.lane(j), v.1.lane(j), v.2.lane(j))
+}
+
+/// Lane `j` of `v` takes one run's `x`.
+fn v_set<T: Real>(v: &mut Vec3<T>, j: usize, x: &V) {
+    v.0.set_lane(j, x.0);
+    v.1.set_lane(j, x.1);
+    v.2.set_lane(j, x.2);
+}
+
+impl<T: Real> LawState<T> {
+    /// Lane `j`'s state (one run's).
+    pub fn lane(&self, j: usize) -> LawState {
+        LawState {
+            integ: self.integ.map(|x| x.lane(j)),
+            follow: self.follow.lane(j),
+            yaw_h: self.yaw_h.lane(j),
+            yaw_h0: self.yaw_h0.lane(j),
+            r0: std::array::from_fn(|k| v_lane(&self.r0[k], j)),
+        }
+    }
+
+    /// Lane `j` takes one run's state `s`.
+    pub fn set_lane(&mut self, j: usize, s: &LawState) {
+        for k in 0..3 {
+            self.integ[k].set_lane(j, s.integ[k]);
+            v_set(&mut self.r0[k], j, &s.r0[k]);
+        }
+        self.follow.set_lane(j, s.follow);
+        self.yaw_h.set_lane(j, s.yaw_h);
+        self.yaw_h0.set_lane(j, s.yaw_h0);
+    }
+}
+
+impl<T: Real> Meas<T> {
+    /// Lane `j`'s readings (one run's).
+    pub fn lane(&self, j: usize) -> Meas {
+        Meas {
+            q: self.q.map(|x| x.lane(j)),
+            qd: self.qd.map(|x| x.lane(j)),
+            y: self.y.map(|x| x.lane(j)),
+            k: self.k,
+            rc: std::array::from_fn(|k| v_lane(&self.rc[k], j)),
+            w: v_lane(&self.w, j),
+        }
+    }
+
+    /// Lane `j` takes one run's readings `m`.
+    pub fn set_lane(&mut self, j: usize, m: &Meas) {
+        for k in 0..3 {
+            self.q[k].set_lane(j, m.q[k]);
+            self.qd[k].set_lane(j, m.qd[k]);
+            v_set(&mut self.rc[k], j, &m.rc[k]);
+        }
+        for k in 0..8 {
+            self.y[k].set_lane(j, m.y[k]);
+        }
+        v_set(&mut self.w, j, &m.w);
+    }
+}
+
+/// An attitude law with a hold or follow target, as numbers over `T` (one run, or a lane per
+/// run, each with its own gains and target): the one arithmetic of both.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Attitude<T> {
+    pub kp: T,
+    pub ki: T,
+    pub kd: T,
+    /// The follow filter's time constant (lanes in follow mode; 1 elsewhere).
+    pub tau: T,
+    /// The orientation held (columns): a hold target's, else the start's (`LawState::r0`),
+    /// which follow mode turns about the vertical.
+    pub base: [Vec3<T>; 3],
+}
+
+impl Law {
+    /// This law as an [`Attitude`] of one run in state `st`, and whether it follows the
+    /// handle; None for the other laws and targets.
+    pub fn attitude(&self, st: &LawState) -> Option<(Attitude<f64>, bool)> {
+        let Law::Attitude { kp, ki, kd, target } = self else {
+            return None;
+        };
+        let (tau, base, follow) = match target {
+            Target::Hold(Some(r)) => (
+                1.0,
+                std::array::from_fn(|k| Vec3(r[(0, k)], r[(1, k)], r[(2, k)])),
+                false,
+            ),
+            Target::Hold(None) => (1.0, st.r0, false),
+            Target::Follow { tau } => (*tau, st.r0, true),
+            Target::Point { .. } => return None,
+        };
+        Some((
+            Attitude {
+                kp: *kp,
+                ki: *ki,
+                kd: *kd,
+                tau,
+                base,
+            },
+            follow,
+        ))
+    }
+}
+
+impl<T: Real> Attitude<T> {
+    /// Lane `j` takes one run's law `a`.
+    pub fn set_lane(&mut self, j: usize, a: &Attitude<f64>) {
+        self.kp.set_lane(j, a.kp);
+        self.ki.set_lane(j, a.ki);
+        self.kd.set_lane(j, a.kd);
+        self.tau.set_lane(j, a.tau);
+        for k in 0..3 {
+            v_set(&mut self.base[k], j, &a.base[k]);
+        }
+    }
+
+    /// The command at a measured state, the lanes in `follow` in follow mode; with `dt` (a
+    /// sample) the state advances (the follow filter, the integrators).
+    #[inline(always)]
+    pub fn torques(
+        &self,
+        follow: &[bool],
+        st: &mut LawState<T>,
+        m: &Meas<T>,
+        dt: Option<T>,
+    ) -> [T; 3] {
+        let any_follow = follow.iter().take(T::LANES).any(|f| *f);
+        if let (true, Some(dt)) = (any_follow, dt) {
+            let raw = handle_heading(&m.rc, &m.q);
+            for j in (0..T::LANES).filter(|j| follow[*j]) {
+                let (mut yaw_h, mut fo) = (st.yaw_h.lane(j), st.follow.lane(j));
+                follow_step(&mut yaw_h, &mut fo, raw.lane(j), dt.lane(j), self.tau.lane(j));
+                st.yaw_h.set_lane(j, yaw_h);
+                st.follow.set_lane(j, fo);
+            }
+        }
+        let mut rt = self.base;
+        let mut rate = T::splat(0.0);
+        if any_follow {
+            let (s, c) = (st.follow - st.yaw_h0).sin_cos();
+            for v in rt.iter_mut() {
+                let turned = Vec3(c * v.0 - s * v.1, s * v.0 + c * v.1, v.2);
+                *v = Vec3(
+                    v.0.select(follow, turned.0),
+                    v.1.select(follow, turned.1),
+                    v.2,
+                );
+            }
+            rate = rate.select(follow, (st.yaw_h - st.follow) / self.tau);
+        }
+        let z = T::splat(0.0);
+        let e = rotation_vector(&m.rc, &rt);
+        attitude_torques(self.kp, self.ki, self.kd, e, Vec3(z, z, rate), st, m, dt)
+    }
+}
+
+/// The follow filter's step at a sample: the handle's heading `raw` unwrapped onto `yaw_h`,
+/// the filtered heading `follow` moved towards it through a first-order lag of time constant
+/// `tau` over `dt`.
+fn follow_step(yaw_h: &mut f64, follow: &mut f64, raw: f64, dt: f64, tau: f64) {
+    *yaw_h += wrap(raw - *yaw_h);
+    *follow += (1.0 - (-dt / tau).exp()) * (*yaw_h - *follow);
+}
+
+/// An attitude law's torque `kp e + ki integral(e) + kd (w_target - w_C)` (the integrators
+/// advanced by a sample `dt`), mapped to the joints as `tau_i = a_i . torque`.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn attitude_torques<T: Real>(
+    kp: T,
+    ki: T,
+    kd: T,
+    e: Vec3<T>,
+    w_t: Vec3<T>,
+    st: &mut LawState<T>,
+    m: &Meas<T>,
+    dt: Option<T>,
+) -> [T; 3] {
+    if let Some(dt) = dt {
+        for (k, ek) in e.to_array().into_iter().enumerate() {
+            st.integ[k] += ek * dt;
+        }
+    }
+    let integ = Vec3(st.integ[0], st.integ[1], st.integ[2]);
+    let torque = e * kp + integ * ki + (w_t - m.w) * kd;
+    let a = joint_axes(&m.rc, &m.q);
+    [a[0].dot(&torque), a[1].dot(&torque), a[2].dot(&torque)]
 }
 
 fn finite(name: &str, v: f64) -> Result<()> {
@@ -215,22 +408,20 @@ impl Law {
                 }
                 Ok(u)
             }
-            Law::Attitude { kp, ki, kd, target } => {
-                if let (Target::Follow { tau }, Some(dt)) = (target, dt) {
-                    let raw = handle_heading(&m.rc, &m.q);
-                    st.yaw_h += wrap(raw - st.yaw_h);
-                    st.follow += (1.0 - (-dt / tau).exp()) * (st.yaw_h - st.follow);
-                }
-                let (e, w_t) = attitude_error(st, target, t, &m.rc)?;
-                if let Some(dt) = dt {
-                    for (k, ek) in e.to_array().into_iter().enumerate() {
-                        st.integ[k] += ek * dt;
-                    }
-                }
-                let integ = Vec3(st.integ[0], st.integ[1], st.integ[2]);
-                let torque = e * *kp + integ * *ki + (w_t - m.w) * *kd;
-                let a = joint_axes(&m.rc, &m.q);
-                Ok([a[0].dot(&torque), a[1].dot(&torque), a[2].dot(&torque)])
+            Law::Attitude {
+                kp,
+                ki,
+                kd,
+                target: Target::Point { direction },
+            } => {
+                let (d, dd) = direction_at(direction, t)?;
+                // Turn x_C onto d; the roll about the lens is left free (damped by kd alone).
+                let (e, w_t) = (m.rc[0].cross(&d), d.cross(&dd));
+                Ok(attitude_torques(*kp, *ki, *kd, e, w_t, st, m, dt))
+            }
+            Law::Attitude { .. } => {
+                let (a, follow) = self.attitude(st).expect("a hold or follow target");
+                Ok(a.torques(&[follow], st, m, dt))
             }
             Law::Custom(c) => {
                 let _ = model;
@@ -321,8 +512,8 @@ fn wrap(x: f64) -> f64 {
 
 /// The rotation vector (small-angle: `(1/2) sum c_i x t_i`, magnitude sin of the angle) that
 /// turns the frame with columns `c` towards the one with columns `tgt`, world axes.
-fn rotation_vector(c: &[V; 3], tgt: &[V; 3]) -> V {
-    (c[0].cross(&tgt[0]) + c[1].cross(&tgt[1]) + c[2].cross(&tgt[2])) * 0.5
+fn rotation_vector<T: Real>(c: &[Vec3<T>; 3], tgt: &[Vec3<T>; 3]) -> Vec3<T> {
+    (c[0].cross(&tgt[0]) + c[1].cross(&tgt[1]) + c[2].cross(&tgt[2])) * T::splat(0.5)
 }
 
 /// The angle between two orientations, rad.
@@ -332,9 +523,9 @@ fn rotation_angle(c: &[V; 3], tgt: &[V; 3]) -> f64 {
     s.atan2(cos)
 }
 
-/// `v` turned by `a` about the world's vertical.
+/// `v` turned by `a` about the world's vertical (as [`Attitude::torques`] turns it).
 fn rot_z(v: &V, a: f64) -> V {
-    let (s, c) = a.sin_cos();
+    let (s, c) = Real::sin_cos(a);
     Vec3(c * v.0 - s * v.1, s * v.0 + c * v.1, v.2)
 }
 
@@ -375,24 +566,10 @@ fn direction_at(dir: &[Profile; 3], t: f64) -> Result<(V, V)> {
     Ok((u, ud))
 }
 
-/// The attitude error (rotation vector, world axes) and the target's angular velocity.
-fn attitude_error(st: &LawState, target: &Target, t: f64, rc: &[V; 3]) -> Result<(V, V)> {
-    Ok(match target {
-        Target::Point { direction } => {
-            let (d, dd) = direction_at(direction, t)?;
-            // Turn x_C onto d; the roll about the lens is left free (damped by kd alone).
-            (rc[0].cross(&d), d.cross(&dd))
-        }
-        _ => {
-            let (rt, w) = target_orientation(st, target);
-            (rotation_vector(rc, &rt), w)
-        }
-    })
-}
-
 /// The motor axes in the world (z_H, x_A, z_B) from the IMU's R_C and the encoders: the
 /// columns of the camera's angular-velocity Jacobian.
-pub fn joint_axes(rc: &[V; 3], q: &[f64; 3]) -> [V; 3] {
+#[inline(always)]
+pub fn joint_axes<T: Real>(rc: &[Vec3<T>; 3], q: &[T; 3]) -> [Vec3<T>; 3] {
     let (sp, cp) = q[1].sin_cos();
     let (ss, cs) = q[2].sin_cos();
     // R_B = R_C Rz(-psi), then z_H = R_B Rx(-phi) e_z.
@@ -403,7 +580,8 @@ pub fn joint_axes(rc: &[V; 3], q: &[f64; 3]) -> [V; 3] {
 }
 
 /// The handle's heading (of x_H) from the IMU's R_C and the encoders.
-fn handle_heading(rc: &[V; 3], q: &[f64; 3]) -> f64 {
+#[inline(always)]
+fn handle_heading<T: Real>(rc: &[Vec3<T>; 3], q: &[T; 3]) -> T {
     let (sr, cr) = q[0].sin_cos();
     let (sp, cp) = q[1].sin_cos();
     let (ss, cs) = q[2].sin_cos();
@@ -446,20 +624,34 @@ pub fn measure_at(
     noise: &Noise,
     rng: Option<&mut Stream>,
 ) -> Meas {
+    let mut m = read(fr, q, qd);
+    if let Some(rng) = rng {
+        perturb(&mut m, noise, rng);
+    }
+    m
+}
+
+/// What noiseless sensors read at a state from its frames (one run's, or a lane per run's).
+#[inline(always)]
+pub fn read<T: Real>(fr: &Frames<T>, q: &[T], qd: &[T]) -> Meas<T> {
     let k = q.len();
-    let mut y = [0.0; 8];
+    let mut y = [T::splat(0.0); 8];
     y[..k].copy_from_slice(q);
     y[k..2 * k].copy_from_slice(qd);
-    let mut m = Meas {
+    Meas {
         q: [q[0], q[1], q[2]],
         qd: [qd[0], qd[1], qd[2]],
         y,
         k,
         rc: fr.cols[2],
         w: fr.w[2],
-    };
-    if let Some(rng) = rng {
-        let n = q.len();
+    }
+}
+
+/// The sensors' noise added to a reading, drawn from the run's stream.
+pub fn perturb(m: &mut Meas, noise: &Noise, rng: &mut Stream) {
+    {
+        let n = m.k;
         for i in 0..3 {
             m.q[i] += noise.encoder * rng.normal();
             m.qd[i] += noise.encoder_rate * rng.normal();
@@ -470,7 +662,6 @@ pub fn measure_at(
         m.rc = m.rc.map(|c| rotate(&c, &k));
         m.w = m.w + Vec3(rng.normal(), rng.normal(), rng.normal()) * noise.gyro;
     }
-    m
 }
 
 /// The feed-forward torques at a measured state (3 coordinates; validated).
@@ -478,21 +669,7 @@ pub fn feedforward(model: &Model, ff: FeedForward, law: &Law, t: f64, m: &Meas) 
     let (par, inertia) = model.kernel_par();
     match ff {
         FeedForward::None => [0.0; 3],
-        FeedForward::Gravity => {
-            let p = model.pose(t);
-            let still = Pose {
-                p: p.p,
-                r: p.r,
-                ..Default::default()
-            };
-            let fr = eq::frames(par, still, false, &m.q, &[0.0; 3]);
-            let loads = Loads {
-                torque: [0.0; 3],
-                force: 0.0,
-            };
-            let (_, f) = eq::mass_forcing::<f64, 3>(par, &fr, inertia, &[0.0; 3], &loads);
-            [-f[0], -f[1], -f[2]]
-        }
+        FeedForward::Gravity => gravity(par, inertia, &model.pose(t), &m.q),
         FeedForward::ComputedTorque => {
             let qdd: [f64; 3] = match law {
                 Law::Joint { reference, .. } => std::array::from_fn(|i| reference[i].eval(t).2),
@@ -505,4 +682,23 @@ pub fn feedforward(model: &Model, ff: FeedForward, law: &Law, t: f64, m: &Meas) 
             })
         }
     }
+}
+
+/// The gravity compensation at joint angles `q` on the handle's pose (its position and
+/// orientation; the handle held still): the torques that hold the angles against gravity.
+#[inline(always)]
+pub fn gravity<T: Real>(par: &Par<T>, inertia: [bool; 3], pose: &Pose<T>, q: &[T; 3]) -> [T; 3] {
+    let still = Pose {
+        p: pose.p,
+        r: pose.r,
+        ..Default::default()
+    };
+    let z = T::splat(0.0);
+    let fr = eq::frames(par, still, false, q, &[z; 3]);
+    let loads = Loads {
+        torque: [z; 3],
+        force: z,
+    };
+    let (_, f) = eq::mass_forcing::<T, 3>(par, &fr, inertia, &[z; 3], &loads);
+    [-f[0], -f[1], -f[2]]
 }

@@ -44,7 +44,7 @@ pub struct Noise {
 }
 
 impl Noise {
-    fn any(&self) -> bool {
+    pub fn any(&self) -> bool {
         self.encoder > 0.0 || self.encoder_rate > 0.0 || self.attitude > 0.0 || self.gyro > 0.0
     }
 }
@@ -236,6 +236,11 @@ pub struct Runtime<M: Deref<Target = Model>> {
 impl<M: Deref<Target = Model>> Runtime<M> {
     /// The active controller.
     #[inline(always)]
+    pub fn controller(&self) -> Option<&Controller> {
+        self.ctl()
+    }
+
+    #[inline(always)]
     fn ctl(&self) -> Option<&Controller> {
         self.model.control.as_ref().and_then(|c| c.active())
     }
@@ -292,24 +297,43 @@ impl<M: Deref<Target = Model>> Runtime<M> {
     /// The controller's command from the state at `t`, if `t` is its next sample instant
     /// (called at every restart of the integrator; other restarts leave the command held).
     pub fn sample(&self, t: f64, q: &[f64], qd: &[f64]) -> Result<()> {
-        let Some(c) = self.ctl() else { return Ok(()) };
-        if c.rate.is_none() {
+        let Some((mut law, dt)) = self.due(t) else {
             return Ok(());
-        }
+        };
+        let c = self.ctl().expect("a due sample has a controller");
+        let mut meas = law::measure(&self.model, t, q, qd, &c.noise, None);
+        self.perturb(&mut meas);
+        let u = c.command_from(&self.model, &mut law, t, &meas, Some(dt))?;
+        self.finish(t, u, law)
+    }
+
+    /// When `t` is the next sample instant of a sampled controller: the law's state before
+    /// the sample and the sample period (the sample is then taken: finish it with
+    /// [`Runtime::finish`]). [`Runtime::sample`] is `due`, the sensors, the law and `finish`;
+    /// the Monte Carlo lanes take `W` samples at once between `due` and `finish`.
+    pub fn due(&self, t: f64) -> Option<(law::LawState, f64)> {
+        self.ctl()?.rate?;
         let mut st = self.st.borrow_mut();
         if t != sample_time(self.t0, self.dt, st.next) {
-            return Ok(());
+            return None;
         }
         st.next += 1;
-        let State {
-            law,
-            noise,
-            pending,
-            log,
-            ..
-        } = &mut *st;
-        let rng = noise.as_mut().map(|s| &mut s.0);
-        let u = c.command(&self.model, law, t, q, qd, Some(self.dt), rng)?;
+        Some((st.law.clone(), self.dt))
+    }
+
+    /// The sensors' noise of the sample being taken, added to the reading `m` (nothing
+    /// without noise).
+    pub fn perturb(&self, m: &mut law::Meas) {
+        let mut st = self.st.borrow_mut();
+        if let (Some(c), Some(rng)) = (self.ctl(), st.noise.as_mut()) {
+            law::perturb(m, &c.noise, &mut rng.0);
+        }
+    }
+
+    /// Finish the sample at `t` that [`Runtime::due`] began: the command `u` (law plus
+    /// feed-forward) and the law's state `law` after the sample.
+    pub fn finish(&self, t: f64, u: [f64; 3], law: law::LawState) -> Result<()> {
+        let c = self.ctl().expect("a due sample has a controller");
         if let Some((i, v)) = u.iter().enumerate().find(|(_, v)| !v.is_finite()) {
             return Err(CoreError::Integration {
                 message: format!(
@@ -319,6 +343,11 @@ impl<M: Deref<Target = Model>> Runtime<M> {
                 t,
             });
         }
+        let mut st = self.st.borrow_mut();
+        st.law = law;
+        let State {
+            law, pending, log, ..
+        } = &mut *st;
         let held = if c.delay {
             std::mem::replace(pending, u)
         } else {
