@@ -321,6 +321,11 @@ impl<M: Deref<Target = Model>> Runtime<M> {
         Some((st.law.clone(), self.dt))
     }
 
+    /// The law's state now (a continuous law's is its start's).
+    pub fn law_state(&self) -> law::LawState {
+        self.st.borrow().law.clone()
+    }
+
     /// The sensors' noise of the sample being taken, added to the reading `m` (nothing
     /// without noise).
     pub fn perturb(&self, m: &mut law::Meas) {
