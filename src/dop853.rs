@@ -6,6 +6,7 @@
 //! shared [`crate::dopri5::StepControl`] with the error exponent -1/8.
 
 use crate::dopri5::combine;
+use crate::kernel::Real;
 
 /// The DOP853 tableau: 12 stages plus the FSAL stage, then 3 stages for the dense output.
 pub mod tableau {
@@ -411,29 +412,33 @@ pub mod tableau {
     ];
 }
 
-/// One DOP853 attempt from `(t, y)` with step `h`: `k[0]` holds the derivative at `(t, y)`;
-/// fills stages 1..=12 (`k[12]` is the derivative at the new state) and returns the new state
-/// and scipy's error norm `|h| |err5|^2 / sqrt((|err5|^2 + 0.01 |err3|^2) D)`.
-pub(crate) fn attempt<const D: usize, E>(
-    t: f64,
-    y: &[f64; D],
-    h: f64,
-    k: &mut [[f64; D]; tableau::STAGES_EXTENDED],
+/// One DOP853 attempt from `(t, y)` with step `h`, written once for a single sample (`f64`)
+/// and for the Monte Carlo lanes (each lane with its own t and h): `k[0]` holds the derivative
+/// at `(t, y)`; fills stages 1..=12 (`k[12]` is the derivative at the new state; `rhs` gets the
+/// stage's index) and returns the new state and scipy's error norm
+/// `|h| |err5|^2 / sqrt((|err5|^2 + 0.01 |err3|^2) D)` (0 when both estimates vanish).
+#[inline(always)]
+pub(crate) fn attempt<T: Real, const D: usize, E>(
+    t: T,
+    y: &[T; D],
+    h: T,
+    k: &mut [[T; D]; tableau::STAGES_EXTENDED],
     atol: &[f64; D],
     rtol: f64,
-    mut rhs: impl FnMut(f64, &[f64; D]) -> std::result::Result<[f64; D], E>,
-) -> std::result::Result<([f64; D], f64), E> {
+    mut rhs: impl FnMut(usize, T, &[T; D]) -> std::result::Result<[T; D], E>,
+) -> std::result::Result<([T; D], T), E> {
     use tableau::{A, B, C, E3, E5, STAGES};
     for s in 1..STAGES {
         let ys = combine(y, h, &k[..s], &A[s]);
-        k[s] = rhs(t + h * C[s], &ys)?;
+        k[s] = rhs(s, t + h * C[s], &ys)?;
     }
     let y_new = combine(y, h, &k[..STAGES], &B);
-    k[STAGES] = rhs(t + h, &y_new)?;
-    let (mut n5, mut n3) = (0.0, 0.0);
+    k[STAGES] = rhs(STAGES, t + h, &y_new)?;
+    let zero = T::splat(0.0);
+    let (mut n5, mut n3) = (zero, zero);
     for c in 0..D {
-        let scale = y[c].abs().max(y_new[c].abs()) * rtol + atol[c];
-        let (mut e5, mut e3) = (0.0, 0.0);
+        let scale = y[c].abs().gt_max(y_new[c].abs()) * rtol + atol[c];
+        let (mut e5, mut e3) = (zero, zero);
         for j in 0..=STAGES {
             if E5[j] != 0.0 {
                 e5 += k[j][c] * E5[j];
@@ -446,31 +451,46 @@ pub(crate) fn attempt<const D: usize, E>(
         n5 += e5 * e5;
         n3 += e3 * e3;
     }
+    let denom = n5 + n3 * 0.01;
+    let mut norm = h.abs() * n5 / (denom * D as f64).sqrt();
     // scipy's norm is 0 when both estimates vanish (not 0 / 0).
-    if n5 == 0.0 && n3 == 0.0 {
-        return Ok((y_new, 0.0));
+    for j in 0..T::LANES {
+        if n5.lane(j) == 0.0 && n3.lane(j) == 0.0 {
+            norm.set_lane(j, 0.0);
+        }
     }
-    let denom = n5 + 0.01 * n3;
-    Ok((y_new, h.abs() * n5 / (denom * D as f64).sqrt()))
+    Ok((y_new, norm))
 }
 
-/// The dense output of one accepted step: evaluates the three extra stages into `k[13..16]`
-/// (from `t_old`, `y_old`, step `h`; `k[0..13]` as the attempt left them) and returns scipy's
-/// seven interpolation rows `F`, with `y(t_old + x h) = y_old + x (F0 + (1-x) (F1 + x (F2 +
-/// (1-x) (F3 + x (F4 + (1-x) (F5 + x F6))))))`.
-pub(crate) fn dense_rows<const D: usize, E>(
-    t_old: f64,
+/// The three extra stages of DOP853's dense output for the step from `(t_old, y_old)` of
+/// length `h`, into `k[13..16]` (`k[0..13]` as the accepted attempt left them); `rhs` gets the
+/// stage's index. For a single sample and the lanes alike.
+#[inline(always)]
+pub(crate) fn dense_stages<T: Real, const D: usize, E>(
+    t_old: T,
+    y_old: &[T; D],
+    h: T,
+    k: &mut [[T; D]; tableau::STAGES_EXTENDED],
+    mut rhs: impl FnMut(usize, T, &[T; D]) -> std::result::Result<[T; D], E>,
+) -> std::result::Result<(), E> {
+    use tableau::{A, C, STAGES, STAGES_EXTENDED};
+    for s in STAGES + 1..STAGES_EXTENDED {
+        let ys = combine(y_old, h, &k[..s], &A[s]);
+        k[s] = rhs(s, t_old + h * C[s], &ys)?;
+    }
+    Ok(())
+}
+
+/// scipy's seven interpolation rows `F` of one accepted step from its 16 stages (see
+/// [`dense_stages`]), with `y(t_old + x h) = y_old + x (F0 + (1-x) (F1 + x (F2 + (1-x) (F3 +
+/// x (F4 + (1-x) (F5 + x F6))))))`.
+pub(crate) fn rows_of<const D: usize>(
     y_old: &[f64; D],
     y: &[f64; D],
     h: f64,
-    k: &mut [[f64; D]; tableau::STAGES_EXTENDED],
-    mut rhs: impl FnMut(f64, &[f64; D]) -> std::result::Result<[f64; D], E>,
-) -> std::result::Result<[[f64; D]; 7], E> {
-    use tableau::{A, C, D as DD, STAGES, STAGES_EXTENDED};
-    for s in STAGES + 1..STAGES_EXTENDED {
-        let ys = combine(y_old, h, &k[..s], &A[s]);
-        k[s] = rhs(t_old + C[s] * h, &ys)?;
-    }
+    k: &[[f64; D]; tableau::STAGES_EXTENDED],
+) -> [[f64; D]; 7] {
+    use tableau::{D as DD, STAGES, STAGES_EXTENDED};
     let f_old = k[0];
     let f_new = k[STAGES];
     let mut rows = [[0.0; D]; 7];
@@ -489,7 +509,22 @@ pub(crate) fn dense_rows<const D: usize, E>(
             rows[3 + r][c] = h * acc;
         }
     }
-    Ok(rows)
+    rows
+}
+
+/// The dense output of one accepted step of a single sample: evaluates the three extra stages
+/// into `k[13..16]` (from `t_old`, `y_old`, step `h`; `k[0..13]` as the attempt left them) and
+/// returns scipy's seven interpolation rows (see [`rows_of`]).
+pub(crate) fn dense_rows<const D: usize, E>(
+    t_old: f64,
+    y_old: &[f64; D],
+    y: &[f64; D],
+    h: f64,
+    k: &mut [[f64; D]; tableau::STAGES_EXTENDED],
+    mut rhs: impl FnMut(f64, &[f64; D]) -> std::result::Result<[f64; D], E>,
+) -> std::result::Result<[[f64; D]; 7], E> {
+    dense_stages(t_old, y_old, h, k, |_, ts, ys| rhs(ts, ys))?;
+    Ok(rows_of(y_old, y, h, k))
 }
 
 /// Evaluate scipy's `Dop853DenseOutput` at the fraction `x` of the step.

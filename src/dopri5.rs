@@ -253,31 +253,8 @@ pub(crate) fn initial_trial<const D: usize>(
     (h0.min(interval), d1)
 }
 
-/// `select_initial_step`, second half: the first step from `f1` (see [`initial_trial`]).
-pub(crate) fn initial_step<const D: usize>(
-    y0: &[f64; D],
-    f0: &[f64; D],
-    f1: &[f64; D],
-    atol: &[f64; D],
-    rtol: f64,
-    trial: (f64, f64),
-    interval: f64,
-    max_step: f64,
-) -> f64 {
-    initial_step_of(
-        Method::Rk45,
-        y0,
-        f0,
-        f1,
-        atol,
-        rtol,
-        trial,
-        interval,
-        max_step,
-    )
-}
-
-/// [`initial_step`] for `method` (its error estimator's order sets the exponent).
+/// `select_initial_step`, second half: the first step from `f1` (see [`initial_trial`]), for
+/// `method` (its error estimator's order sets the exponent).
 pub(crate) fn initial_step_of<const D: usize>(
     method: Method,
     y0: &[f64; D],
@@ -884,8 +861,11 @@ where
                 Method::Dop853 => {
                     use crate::dop853::tableau::STAGES;
                     self.k8[0] = arr(&self.f);
+                    let mut rhs = rhs;
                     let (y_new, e) =
-                        crate::dop853::attempt(t, &y, h, &mut self.k8, &self.atol, self.rtol, rhs)?;
+                        crate::dop853::attempt(t, &y, h, &mut self.k8, &self.atol, self.rtol, {
+                            |_, ts, ys: &[f64; D]| rhs(ts, ys)
+                        })?;
                     (y_new, e, self.k8[STAGES])
                 }
             };

@@ -3,6 +3,8 @@
 //! own. And they give the numbers `simulate` gives: one kernel and one step controller. Its
 //! own test binary, because the instruction-set cap is process-wide.
 
+use gimbal_rs::control::{Control as Motors, Controller, FeedForward, Law, Motor, Noise, Target};
+use gimbal_rs::dopri5::Method;
 use gimbal_rs::montecarlo::disturbance::Disturbance;
 use gimbal_rs::montecarlo::lanes::simd::{self, Isa};
 use gimbal_rs::montecarlo::{
@@ -128,6 +130,82 @@ fn mixed_samples() -> Vec<SampleInput> {
     out
 }
 
+/// Motors on a hand-held gimbal: sampled attitude controllers (one with a delay, sensor noise
+/// and gravity feed-forward), and motors unpowered; then the same gimbal without motors.
+fn controlled_samples() -> Vec<SampleInput> {
+    let d = std::f64::consts::PI / 180.0;
+    let hand = BaseMode::Prescribed {
+        channels: Box::new(std::array::from_fn(|c| Profile::SumOfSines {
+            offset: 0.0,
+            terms: vec![
+                (
+                    if c < 3 { 0.004 } else { 3.0 * d },
+                    7.0 + c as f64,
+                    0.3 * c as f64,
+                ),
+                (if c < 3 { 0.001 } else { 1.0 * d }, 19.0 + c as f64, 0.1),
+            ],
+        })),
+    };
+    let motor = Motor {
+        limit: 0.3,
+        armature: 2e-6,
+        viscous: 1e-3,
+        coulomb: 5e-3,
+        ..Default::default()
+    };
+    let attitude = |kp: f64, rate: f64| Controller {
+        law: Law::Attitude {
+            kp,
+            ki: 0.0,
+            kd: 0.5,
+            target: Target::Follow { tau: 0.5 },
+        },
+        feedforward: FeedForward::None,
+        rate: Some(rate),
+        delay: false,
+        noise: Noise::default(),
+    };
+    (0..4)
+        .map(|i| {
+            let mut p = Params::balanced();
+            p.camera_offset.x = 0.003 * i as f64;
+            let controller = match i {
+                0 => Some(attitude(20.0, 1000.0)),
+                1 => Some(Controller {
+                    delay: true,
+                    noise: Noise {
+                        gyro: 0.01,
+                        encoder: 1e-4,
+                        seed: 7,
+                        ..Default::default()
+                    },
+                    feedforward: FeedForward::Gravity,
+                    ..attitude(15.0, 500.0)
+                }),
+                _ => None,
+            };
+            let model = Model::new(p, hand.clone(), None).unwrap();
+            let model = if i == 3 {
+                model
+            } else {
+                model
+                    .with_control(Motors {
+                        motors: std::array::from_fn(|_| Some(motor.clone())),
+                        controller,
+                    })
+                    .unwrap()
+            };
+            SampleInput {
+                model,
+                q0: vec![0.0, std::f64::consts::FRAC_PI_2 + 0.01 * i as f64, 0.0],
+                qd0: vec![0.0; 3],
+                drawn: vec![],
+            }
+        })
+        .collect()
+}
+
 /// `r` (a recorded sample) holds exactly the numbers `simulate` gives for the same inputs.
 fn assert_same_as_simulate(s: &SampleInput, r: &SampleResult, job: &Job) {
     assert_eq!(r.status, 0, "{}", r.message);
@@ -196,6 +274,23 @@ fn every_instruction_set_gives_the_same_bits() {
         })
         .collect();
     let mixed = mixed_samples();
+    // DOP853 in the lanes: the same steps and numbers as simulate(method = DOP853), with its
+    // dense output between steps (t_eval every 0.05 s at a tolerance that takes longer steps).
+    let dop = Job {
+        opts: SolverOptions {
+            method: Method::Dop853,
+            rtol: 1e-7,
+            atol: vec![1e-10],
+            ..Default::default()
+        },
+        ..job.clone()
+    };
+    let controlled = controlled_samples();
+    let dop_controlled = Job {
+        t_span: (0.0, 0.3),
+        t_eval: Some((0..=60).map(|k| k as f64 * 0.005).collect()),
+        ..dop.clone()
+    };
     let run = |isa: Isa| {
         simd::set_isa_cap(Some(isa));
         assert!(simd::isa() <= isa);
@@ -210,16 +305,29 @@ fn every_instruction_set_gives_the_same_bits() {
             let r = &a[i];
             assert_same_as_simulate(&study.sample(3, i).unwrap(), r, &job);
         }
-        (simd::isa(), a, b)
+        let d = run_samples(&mixed, &dop, Control::default()).unwrap();
+        for (s, r) in mixed.iter().zip(&d) {
+            assert_same_as_simulate(s, r, &dop);
+        }
+        let c = run_samples(&controlled, &dop_controlled, Control::default()).unwrap();
+        for (s, r) in controlled.iter().zip(&c) {
+            assert_same_as_simulate(s, r, &dop_controlled);
+        }
+        let h = run_study(&study, 3, 0..9, &dop, Control::default()).unwrap();
+        for i in [0, 8] {
+            assert_same_as_simulate(&study.sample(3, i).unwrap(), &h[i], &dop);
+        }
+        (simd::isa(), a, b, [d, c, h].concat())
     };
-    let (_, base_a, base_b) = run(Isa::Portable);
+    let (_, base_a, base_b, base_d) = run(Isa::Portable);
     assert!(base_a.iter().chain(&base_b).all(|r| r.status == 0));
     let found = Isa::detected();
     for isa in [Isa::Avx2, Isa::Avx512] {
-        let (used, a, b) = run(isa);
+        let (used, a, b, d) = run(isa);
         assert_eq!(used, isa.min(found));
         assert_eq!(a, base_a, "hand shake on {used:?} differs from portable");
         assert_eq!(b, base_b, "releases on {used:?} differ from portable");
+        assert_eq!(d, base_d, "DOP853 samples on {used:?} differ from portable");
     }
     simd::set_isa_cap(None);
 }

@@ -3,7 +3,7 @@
 //! bookkeeping the engine does on results.
 
 use super::statistics::NSTAT;
-use crate::dopri5::{Method, SolverOptions, Stats};
+use crate::dopri5::{SolverOptions, Stats};
 use crate::error::{CoreError, Result};
 use crate::kernel::equations::{self as eq, Obs};
 use crate::model::Model;
@@ -101,14 +101,6 @@ impl Job {
                 "t_eval",
                 "none",
                 "trajectories and statistics at output times need output times t_eval",
-            ));
-        }
-        if self.opts.method != Method::Rk45 {
-            return Err(CoreError::invalid(
-                "method",
-                self.opts.method.name(),
-                "Monte Carlo runs integrate with RK45 (Dormand-Prince 5(4), in SIMD lanes); \
-                 use method RK45, or gimbal_rs.simulate for DOP853",
             ));
         }
         // One atol per state component: 6, or 8 on a force-driven base (checked per model).

@@ -318,12 +318,44 @@ mod tests {
     }
 
     #[test]
-    fn a_method_the_lanes_do_not_run_is_refused_for_the_batch() {
-        let mut j = job(false, StatsAt::Steps);
+    fn a_dop853_batch_takes_simulates_steps_in_the_lanes_and_one_by_one() {
+        let mut j = job(true, StatsAt::OutputTimes);
         j.opts.method = crate::dopri5::Method::Dop853;
+        j.opts.rtol = 1e-9;
+        j.opts.atol = vec![1e-12];
         let st = study(Params::balanced());
-        let e = run_study(&st, 1, 0..2, &j, Control::default()).unwrap_err();
-        assert!(e.to_string().contains("RK45"), "{e}");
+        let lanes = run_study(&st, 4, 0..9, &j, Control::default()).unwrap();
+        let one = Control {
+            scalar: true,
+            ..Default::default()
+        };
+        assert_eq!(lanes, run_study(&st, 4, 0..9, &j, one).unwrap());
+        let mut rk45 = j.clone();
+        rk45.opts.method = crate::dopri5::Method::Rk45;
+        let slower = run_study(&st, 4, 0..9, &rk45, Control::default()).unwrap();
+        for (i, (a, b)) in lanes.iter().zip(&slower).enumerate() {
+            assert_eq!(a.status, 0, "{}", a.message);
+            let s = st.sample(4, i).unwrap();
+            let tr = simulate(
+                &s.model,
+                &s.q0,
+                &s.qd0,
+                j.t_span,
+                j.t_eval.as_deref(),
+                &j.opts,
+                None,
+            )
+            .unwrap();
+            assert_eq!(a.solver, tr.stats);
+            // At a tight tolerance the eighth-order pair takes far longer steps, and fewer
+            // evaluations even with 3 more for each step holding an output time.
+            assert!(
+                3 * a.solver.n_accepted < b.solver.n_accepted && a.solver.nfev < b.solver.nfev,
+                "{:?} {:?}",
+                a.solver,
+                b.solver
+            );
+        }
     }
 
     #[test]

@@ -1,9 +1,11 @@
 //! Monte Carlo samples stepped side by side: `W` samples in the SIMD lanes of one Dormand-Prince
-//! integrator, each with its own time, step size and step-size history, and a lane refilled
-//! with the next sample the moment its sample ends. Each lane follows scipy's RK45 step-size
-//! control exactly as [`crate::dopri5::Dopri5`] does for one sample (initial step, error norm,
-//! safety factor, the no-growth rule after a rejection, minimum step, step cap), so a lane's
-//! accepted and rejected step counts are those of the scalar integrator on the same equations.
+//! integrator (RK45 or DOP853, the job's method), each with its own time, step size and
+//! step-size history, and a lane refilled with the next sample the moment its sample ends. Each
+//! lane follows scipy's step-size control exactly as [`crate::dopri5::Solver`] does for one
+//! sample (initial step, error norm, safety factor and the method's exponent, the no-growth
+//! rule after a rejection, minimum step, step cap) with the same stage arithmetic
+//! ([`crate::dopri5::attempt`], [`crate::dop853::attempt`]), so a lane's steps and numbers are
+//! those of `simulate` on the same equations, bit for bit.
 //!
 //! A lane's arithmetic never mixes with another lane's, so sample `i`'s result depends only on
 //! its own inputs: not on which samples share the vector, the chunking, the thread count, or
@@ -11,13 +13,16 @@
 //!
 //! Statistics at every step are accumulated across the lanes from the FSAL evaluation. Output
 //! times (`t_eval`: trajectories, statistics at output times) are served per lane from the
-//! step's dense output and the scalar model.
+//! step's dense output (DOP853's three extra stages evaluated across the lanes, only when a
+//! lane has an output time inside its step, and counted in that lane's evaluations as scipy
+//! counts them) and the scalar model.
 
 use super::model::{LaneModel, Obs};
 use super::simd::{F, W};
 use crate::control::Runtime;
+use crate::dop853::tableau::STAGES_EXTENDED;
 use crate::dopri5::{
-    atol_of, attempt, initial_step, initial_trial, tableau, DenseStep, Stats, Status, StepControl,
+    atol_of, initial_step_of, initial_trial, DenseStep, Interp, Method, Stats, Status, StepControl,
     MIN_RTOL,
 };
 use crate::error::{CoreError, Result};
@@ -33,6 +38,143 @@ use nalgebra::SVector;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 type Y<const D: usize> = SVector<f64, D>;
+/// The stages of one attempt across the lanes: DOP853's 13 and its dense output's 3 (RK45 uses
+/// the first 7).
+type Stages<const D: usize> = [[F; D]; STAGES_EXTENDED];
+
+/// The Runge-Kutta pair the lanes step with, chosen per job: the engine's loop is written once
+/// and compiled for each pair.
+trait Pair {
+    const METHOD: Method;
+    /// The stage holding the derivative at the new state (FSAL).
+    const FSAL: usize;
+    /// The evaluations a step's dense output needs of its own (DOP853's 3 extra stages).
+    const EXTRA: usize;
+    /// One attempt in every lane (see [`crate::dopri5::attempt`]); `rhs(stage, t, y)`.
+    fn attempt<const D: usize>(
+        t: F,
+        y: &[F; D],
+        h: F,
+        k: &mut Stages<D>,
+        atol: &[f64; D],
+        rtol: f64,
+        rhs: impl FnMut(usize, F, &[F; D]) -> [F; D],
+    ) -> ([F; D], F);
+    /// The dense output's extra stages of the attempt just made, into `k` (when `EXTRA`).
+    fn extra_stages<const D: usize>(
+        t_old: F,
+        y_old: &[F; D],
+        h: F,
+        k: &mut Stages<D>,
+        rhs: impl FnMut(usize, F, &[F; D]) -> [F; D],
+    );
+    /// One lane's interpolant of its accepted step, from the lane's stages `k`.
+    fn interp<const D: usize>(
+        t_old: f64,
+        h: f64,
+        y_old: &[f64; D],
+        y_new: &[f64; D],
+        k: &[[f64; D]; STAGES_EXTENDED],
+    ) -> Interp<D>;
+}
+
+/// Dormand-Prince 5(4), scipy's RK45.
+struct Rk45;
+/// Dormand-Prince 8(5,3), scipy's DOP853.
+struct Dop853;
+
+/// The stage function of [`Pair`] as the shared attempts take it.
+#[inline(always)]
+fn infallible<const D: usize>(
+    mut rhs: impl FnMut(usize, F, &[F; D]) -> [F; D],
+) -> impl FnMut(usize, F, &[F; D]) -> std::result::Result<[F; D], std::convert::Infallible> {
+    move |s, t, y| Ok(rhs(s, t, y))
+}
+
+impl Pair for Rk45 {
+    const METHOD: Method = Method::Rk45;
+    const FSAL: usize = crate::dopri5::tableau::STAGES;
+    const EXTRA: usize = 0;
+    #[inline(always)]
+    fn attempt<const D: usize>(
+        t: F,
+        y: &[F; D],
+        h: F,
+        k: &mut Stages<D>,
+        atol: &[f64; D],
+        rtol: f64,
+        rhs: impl FnMut(usize, F, &[F; D]) -> [F; D],
+    ) -> ([F; D], F) {
+        let k7 = k
+            .first_chunk_mut::<{ crate::dopri5::tableau::STAGES + 1 }>()
+            .expect("16 stages hold RK45's 7");
+        crate::dopri5::attempt(t, y, h, k7, atol, rtol, infallible(rhs))
+            .unwrap_or_else(|never| match never {})
+    }
+    #[inline(always)]
+    fn extra_stages<const D: usize>(
+        _t_old: F,
+        _y_old: &[F; D],
+        _h: F,
+        _k: &mut Stages<D>,
+        _rhs: impl FnMut(usize, F, &[F; D]) -> [F; D],
+    ) {
+    }
+    fn interp<const D: usize>(
+        t_old: f64,
+        h: f64,
+        y_old: &[f64; D],
+        _y_new: &[f64; D],
+        k: &[[f64; D]; STAGES_EXTENDED],
+    ) -> Interp<D> {
+        let k7: [Y<D>; 7] = std::array::from_fn(|s| Y::from(k[s]));
+        DenseStep::new(t_old, t_old + h, Y::from(*y_old), &k7).interp()
+    }
+}
+
+impl Pair for Dop853 {
+    const METHOD: Method = Method::Dop853;
+    const FSAL: usize = crate::dop853::tableau::STAGES;
+    const EXTRA: usize = STAGES_EXTENDED - crate::dop853::tableau::STAGES - 1;
+    #[inline(always)]
+    fn attempt<const D: usize>(
+        t: F,
+        y: &[F; D],
+        h: F,
+        k: &mut Stages<D>,
+        atol: &[f64; D],
+        rtol: f64,
+        rhs: impl FnMut(usize, F, &[F; D]) -> [F; D],
+    ) -> ([F; D], F) {
+        crate::dop853::attempt(t, y, h, k, atol, rtol, infallible(rhs))
+            .unwrap_or_else(|never| match never {})
+    }
+    #[inline(always)]
+    fn extra_stages<const D: usize>(
+        t_old: F,
+        y_old: &[F; D],
+        h: F,
+        k: &mut Stages<D>,
+        rhs: impl FnMut(usize, F, &[F; D]) -> [F; D],
+    ) {
+        crate::dop853::dense_stages(t_old, y_old, h, k, infallible(rhs))
+            .unwrap_or_else(|never| match never {})
+    }
+    fn interp<const D: usize>(
+        t_old: f64,
+        h: f64,
+        y_old: &[f64; D],
+        y_new: &[f64; D],
+        k: &[[f64; D]; STAGES_EXTENDED],
+    ) -> Interp<D> {
+        Interp::Dop853 {
+            t_old,
+            h,
+            y_old: *y_old,
+            f: crate::dop853::rows_of(y_old, y_new, h, k),
+        }
+    }
+}
 /// How sample `i` is made.
 type Build<'b> = dyn Fn(usize) -> Result<SampleInput> + Sync + 'b;
 
@@ -418,6 +560,7 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
     #[cfg_attr(debug_assertions, inline(never))]
     fn start(&mut self, mask: [bool; W], first: [bool; W]) {
         let job = self.job;
+        let method = job.opts.method;
         let (t0, t1) = job.t_span;
         let mut mask = mask;
         for j in 0..W {
@@ -435,19 +578,19 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
             }
             if mask[j] {
                 self.enter(j);
-                // A sampled controller reads the state where the lane (re)starts, as
-                // simulate's segment start does.
-                let s = self.slots[j].as_ref().expect("an admitted lane");
-                if let Some(rt) = &s.sampler {
-                    let y = lane_arr(&self.y, j);
-                    match rt.sample(self.t.0[j], &y[..N], &y[N..]) {
-                        Ok(()) => self.model.set_command(j, rt.command_held()),
-                        Err(e) => {
-                            self.fail(j, e);
-                            mask[j] = false;
-                        }
-                    }
-                }
+            }
+        }
+        // The lanes' sampled controllers read the state where the lanes (re)start, as
+        // simulate's segment start does: every lane due at once (lanes/model.rs).
+        let runs: [Option<(&Model, &Runtime<Box<Model>>)>; W] = std::array::from_fn(|j| {
+            let s = self.slots[j].as_ref().filter(|_| mask[j])?;
+            Some((&s.input.model, s.sampler.as_ref()?))
+        });
+        let errors = self.model.sample::<N, D>(self.t, &self.y, runs);
+        for (j, e) in errors.into_iter().enumerate() {
+            if let Some(e) = e {
+                self.fail(j, e);
+                mask[j] = false;
             }
         }
         let mut obs = Obs::default();
@@ -502,7 +645,7 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
                 } else {
                     let first_segment = self.t_bound.0[j] - t0;
                     self.slots[j].as_mut().expect("lane").control =
-                        StepControl::new(h.min(first_segment));
+                        StepControl::of(method, h.min(first_segment));
                 }
             }
         }
@@ -518,7 +661,7 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
                 .as_ref()
                 .and_then(|rt| rt.first_step(tj, end, job.opts.max_step))
             {
-                s.control = StepControl::new(h);
+                s.control = StepControl::of(method, h);
                 mask[j] = false;
             }
         }
@@ -554,7 +697,8 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
                 continue;
             }
             let (y0, fj) = (lane_arr(&self.y, j), lane_arr(&self.f, j));
-            let h = initial_step(
+            let h = initial_step_of(
+                method,
                 &y0,
                 &fj,
                 &lane_arr(&f1, j),
@@ -566,7 +710,51 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
             );
             let s = self.slots[j].as_mut().expect("lane");
             s.stats.nfev += 1;
-            s.control = StepControl::new(h);
+            s.control = StepControl::of(method, h);
+        }
+    }
+
+    /// The dense output's own stages (DOP853's three) of the attempt just made, evaluated across
+    /// the lanes when an accepted lane has an output time inside its step (not at its end), and
+    /// counted in those lanes' evaluations, as `simulate` counts them; a lane whose mass matrix
+    /// is singular there fails as `simulate` does.
+    fn extra_stages<P: Pair>(
+        &mut self,
+        k: &mut Stages<D>,
+        h: F,
+        accepted: &mut [bool; W],
+        t_new: &F,
+    ) {
+        let te: &[f64] = self.job.t_eval.as_deref().unwrap_or(&[]);
+        let need: [bool; W] = std::array::from_fn(|j| {
+            accepted[j]
+                && self.slots[j]
+                    .as_ref()
+                    .is_some_and(|s| s.next < te.len() && te[s.next] < t_new.0[j])
+        });
+        if !need.iter().any(|n| *n) {
+            return;
+        }
+        let mut obs = Obs::default();
+        let mut singular: [Option<(f64, Y<D>)>; W] = [None; W];
+        let (model, t_cap) = (&self.model, self.t_cap);
+        P::extra_stages(self.t, &self.y, h, k, |_, ts, ys| {
+            let ts = ts.lt_min(t_cap);
+            let (ks, sing) = model.rhs::<false, N, D>(ts, ys, &mut obs);
+            note(&sing, &ts, ys, &mut singular);
+            ks
+        });
+        for j in 0..W {
+            if !need[j] {
+                continue;
+            }
+            if let Some((ts, ys)) = singular[j] {
+                let e = self.singular_error(j, ts, &ys);
+                self.fail(j, e);
+                accepted[j] = false;
+                continue;
+            }
+            self.slots[j].as_mut().expect("an active lane").stats.nfev += P::EXTRA;
         }
     }
 
@@ -574,8 +762,7 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
     #[cfg_attr(not(debug_assertions), inline(always))]
     // Not forced inline in debug builds, whose inlined temporaries would overflow the stack.
     #[cfg_attr(debug_assertions, inline(never))]
-    fn attempt(&mut self, k: &mut [[F; D]; 7]) {
-        use tableau::STAGES;
+    fn attempt<P: Pair>(&mut self, k: &mut Stages<D>) {
         let job = self.job;
         let mut h = F::zero();
         let mut t_new = self.t;
@@ -612,26 +799,25 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
         k[0] = self.f;
         let model = &self.model;
         let t_cap = self.t_cap;
-        let (y_new, norm) = attempt(
+        let (y_new, norm) = P::attempt(
             self.t,
             &self.y,
             h,
             k,
             &self.atol,
             self.rtol,
-            |stage, ts, ys| -> std::result::Result<[F; D], std::convert::Infallible> {
+            |stage, ts, ys| {
                 let ts = ts.lt_min(t_cap);
-                let (ks, sing) = if stage == STAGES {
+                let (ks, sing) = if stage == P::FSAL {
                     model.rhs::<true, N, D>(ts, ys, &mut obs)
                 } else {
                     model.rhs::<false, N, D>(ts, ys, &mut obs)
                 };
                 note(&sing, &ts, ys, &mut singular);
-                Ok(ks)
+                ks
             },
-        )
-        .unwrap_or_else(|never| match never {});
-        let f_new = k[STAGES];
+        );
+        let f_new = k[P::FSAL];
         let mut accepted = [false; W];
         for j in 0..W {
             if !self.active[j] {
@@ -643,7 +829,7 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
                 continue;
             }
             let s = self.slots[j].as_mut().expect("an active lane");
-            s.stats.nfev += STAGES;
+            s.stats.nfev += P::METHOD.stages();
             if s.control.judge(norm.0[j]) {
                 s.stats.n_accepted += 1;
                 s.fresh = true;
@@ -666,23 +852,27 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
         // value, as in `simulate`.
         let te: &[f64] = job.t_eval.as_deref().unwrap_or(&[]);
         if !te.is_empty() {
+            if P::EXTRA > 0 {
+                self.extra_stages::<P>(k, h, &mut accepted, &t_new);
+            }
             for j in 0..W {
                 if !accepted[j] {
                     continue;
                 }
-                let (t_old, tn, y_old) = (self.t.0[j], t_new.0[j], lane(&self.y, j));
+                let (t_old, tn, y_old) = (self.t.0[j], t_new.0[j], lane_arr(&self.y, j));
                 let (y_end, f_end) = (lane(&y_new, j), lane(&f_new, j));
                 let f_end = if jump[j] { None } else { Some(f_end) };
-                let mut dense: Option<DenseStep<D>> = None;
+                let mut dense: Option<Interp<D>> = None;
                 let served = self.outputs_until(j, tn, |ti| {
                     if ti == tn {
                         return (y_end, f_end);
                     }
                     let d = dense.get_or_insert_with(|| {
-                        let kj: [Y<D>; 7] = std::array::from_fn(|s| lane(&k[s], j));
-                        DenseStep::new(t_old, tn, y_old, &kj)
+                        let kj: [[f64; D]; STAGES_EXTENDED] =
+                            std::array::from_fn(|s| lane_arr(&k[s], j));
+                        P::interp(t_old, h.0[j], &y_old, &lane_arr(&y_new, j), &kj)
                     });
-                    (d.eval(ti), None)
+                    (Y::from(d.eval(ti)), None)
                 });
                 if let Err(e) = served {
                     self.fail(j, e);
@@ -720,7 +910,16 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
     /// Run the samples of `feed` through the lanes.
     #[inline(always)]
     fn run(&mut self, feed: &mut Feed<'_>) {
-        let mut k = [[F::zero(); D]; 7];
+        match self.job.opts.method {
+            Method::Rk45 => self.run_with::<Rk45>(feed),
+            Method::Dop853 => self.run_with::<Dop853>(feed),
+        }
+    }
+
+    /// [`Engine::run`] with the pair `P`.
+    #[inline(always)]
+    fn run_with<P: Pair>(&mut self, feed: &mut Feed<'_>) {
+        let mut k: Stages<D> = [[F::zero(); D]; STAGES_EXTENDED];
         let mut attempts = 0usize;
         loop {
             if attempts % 32 == 0 && self.cancelled() {
@@ -762,7 +961,7 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
                 }
                 continue;
             }
-            self.attempt(&mut k);
+            self.attempt::<P>(&mut k);
             attempts += 1;
         }
     }
@@ -772,19 +971,6 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
 /// controller), and its atol its state.
 fn admissible(s: &SampleInput, job: &Job) -> Result<()> {
     validate_initial_state(&s.model, &s.q0, &s.qd0)?;
-    let continuous = s
-        .model
-        .control
-        .as_ref()
-        .and_then(|c| c.active())
-        .is_some_and(|c| c.rate.is_none());
-    if continuous {
-        return Err(CoreError::invalid(
-            "controller.rate",
-            "None (continuous)",
-            "the Monte Carlo lanes run sampled controllers only; give a control rate (e.g. 1000 Hz), or use simulate",
-        ));
-    }
     if s.model.ncoords() == 4 && job.opts.atol.len() != 1 && job.opts.atol.len() != 8 {
         return Err(CoreError::invalid(
             "atol",
