@@ -543,73 +543,19 @@ fn a_sampled_run_takes_one_step_per_control_interval() {
 /// Monte Carlo with motors on: a lane runs the sampled controller exactly as `simulate` does
 /// (the same samples, held commands, restarts and first steps), so its statistics' inputs are
 /// the run's to the bit; a batch mixes controlled, motor-only and unpowered samples.
-#[test]
-fn sampled_controllers_in_the_lanes_match_simulate_bit_for_bit() {
-    use gimbal_rs::montecarlo::{run_samples, Control as Run, Job, SampleInput, StatsAt, NTRAJ};
-    let motor = Motor {
-        limit: 0.3,
-        armature: 2e-6,
-        viscous: 1e-3,
-        coulomb: 5e-3,
-        ..Default::default()
-    };
-    let motors = || {
-        [
-            Some(motor.clone()),
-            Some(motor.clone()),
-            Some(motor.clone()),
-        ]
-    };
-    let mut samples = vec![];
-    for i in 0..7 {
-        let mut p = Params::balanced();
-        p.camera_offset.x = 0.003 * i as f64;
-        let ctl = match i % 3 {
-            0 => Some(attitude(
-                20.0 + i as f64,
-                0.5,
-                Some(1000.0),
-                Target::Follow { tau: 0.5 },
-            )),
-            1 => Some(Controller {
-                delay: true,
-                noise: Noise {
-                    gyro: 0.01,
-                    encoder: 1e-4,
-                    seed: i,
-                    ..Default::default()
-                },
-                feedforward: FeedForward::Gravity,
-                ..attitude(15.0, 0.4, Some(500.0), Target::Hold(None))
-            }),
-            _ => None,
-        };
-        let model = Model::new(p, hand(), None).unwrap();
-        let model = if i == 6 {
-            model // unpowered
-        } else {
-            model
-                .with_control(Control {
-                    motors: motors(),
-                    controller: ctl,
-                })
-                .unwrap()
-        };
-        samples.push(SampleInput {
-            model,
-            q0: vec![0.0, HALF_PI + 0.01 * i as f64, 0.0],
-            qd0: vec![0.0; 3],
-            drawn: vec![],
-        });
-    }
+/// Every sample run through the Monte Carlo lanes equals `simulate` of its model bit for bit:
+/// step counts, states at the output times and the motors' statistics' inputs (the sample's
+/// q, q' and, through them, everything derived).
+fn lanes_match_simulate(samples: &[gimbal_rs::montecarlo::SampleInput], t1: f64) {
+    use gimbal_rs::montecarlo::{run_samples, Control as Run, Job, StatsAt, NTRAJ};
     let job = Job {
-        t_span: (0.0, 0.6),
-        t_eval: Some((0..=60).map(|k| k as f64 * 0.01).collect()),
+        t_span: (0.0, t1),
+        t_eval: Some((0..=60).map(|k| k as f64 * t1 / 60.0).collect()),
         stats_at: StatsAt::Steps,
         record: true,
         opts: SolverOptions::default(),
     };
-    let res = run_samples(&samples, &job, Run::default()).unwrap();
+    let res = run_samples(samples, &job, Run::default()).unwrap();
     let te = job.t_eval.as_deref().unwrap();
     for (s, r) in samples.iter().zip(&res) {
         assert_eq!(r.status, 0, "{}", r.message);
@@ -639,24 +585,153 @@ fn sampled_controllers_in_the_lanes_match_simulate_bit_for_bit() {
             );
         }
     }
-    // A continuous controller is refused by the lanes (with a typed error), not run unpowered.
-    let cont = SampleInput {
-        model: Model::new(Params::balanced(), hand(), None)
-            .unwrap()
-            .with_control(Control {
-                motors: motors(),
-                controller: Some(attitude(20.0, 0.5, None, Target::Hold(None))),
-            })
-            .unwrap(),
-        q0: vec![0.0, HALF_PI, 0.0],
-        qd0: vec![0.0; 3],
-        drawn: vec![],
+}
+
+fn lane_motors() -> [Option<Motor>; 3] {
+    let motor = Motor {
+        limit: 0.3,
+        armature: 2e-6,
+        viscous: 1e-3,
+        coulomb: 5e-3,
+        ..Default::default()
     };
-    let r = run_samples(&[cont], &job, Run::default()).unwrap();
-    assert_ne!(r[0].status, 0);
-    assert!(
-        r[0].message.contains("sampled controllers only"),
-        "{}",
-        r[0].message
-    );
+    [Some(motor.clone()), Some(motor.clone()), Some(motor)]
+}
+
+/// Samples of the balanced gimbal in the hand, camera offsets differing, one per controller.
+fn controlled_samples(ctls: Vec<Option<Controller>>) -> Vec<gimbal_rs::montecarlo::SampleInput> {
+    ctls.into_iter()
+        .enumerate()
+        .map(|(i, ctl)| {
+            let mut p = Params::balanced();
+            p.camera_offset.x = 0.003 * i as f64;
+            let model = Model::new(p, hand(), None).unwrap();
+            let model = match ctl {
+                Some(c) => model
+                    .with_control(Control {
+                        motors: lane_motors(),
+                        controller: Some(c),
+                    })
+                    .unwrap(),
+                None => model, // unpowered
+            };
+            gimbal_rs::montecarlo::SampleInput {
+                model,
+                q0: vec![0.0, HALF_PI + 0.01 * i as f64, 0.0],
+                qd0: vec![0.0; 3],
+                drawn: vec![],
+            }
+        })
+        .collect()
+}
+
+fn joint_pid(rate: Option<f64>, ki: f64, ff: FeedForward) -> Controller {
+    Controller {
+        law: Law::Joint {
+            kp: [0.8, 0.6, 0.4],
+            ki: [ki, 0.5 * ki, 0.0],
+            kd: [0.02, 0.015, 0.01],
+            reference: Box::new([
+                Profile::sine(0.2, 0.7, 0.0, 0.0),
+                Profile::Constant(HALF_PI),
+                Profile::Constant(0.1),
+            ]),
+        },
+        feedforward: ff,
+        rate,
+        delay: false,
+        noise: Noise::default(),
+    }
+}
+
+fn point(rate: Option<f64>) -> Controller {
+    attitude(
+        1.0,
+        0.06,
+        rate,
+        Target::Point {
+            direction: Box::new([
+                Profile::Constant(1.0),
+                Profile::sine(0.3, 0.5, 0.0, 0.2),
+                Profile::Constant(0.5),
+            ]),
+        },
+    )
+}
+
+#[test]
+fn sampled_controllers_in_the_lanes_match_simulate_bit_for_bit() {
+    // The lanes evaluate attitude laws with hold and follow targets and the gravity
+    // feed-forward over the lanes at once, the others lane by lane: a mix of both in one batch.
+    let r = Matrix3::new(0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0);
+    let ctls = (0..10)
+        .map(|i| match i {
+            0 | 3 => Some(attitude(
+                20.0 + i as f64,
+                0.5,
+                Some(1000.0),
+                Target::Follow { tau: 0.5 },
+            )),
+            1 | 4 => Some(Controller {
+                delay: true,
+                noise: Noise {
+                    gyro: 0.01,
+                    encoder: 1e-4,
+                    seed: i,
+                    ..Default::default()
+                },
+                feedforward: FeedForward::Gravity,
+                ..attitude(15.0, 0.4, Some(500.0), Target::Hold(None))
+            }),
+            2 => Some(Controller {
+                feedforward: FeedForward::ComputedTorque,
+                ..attitude(12.0, 0.3, Some(800.0), Target::Hold(Some(r)))
+            }),
+            5 => Some(joint_pid(Some(1000.0), 2.0, FeedForward::Gravity)),
+            6 => Some(point(Some(700.0))),
+            7 => Some(Controller {
+                law: Law::Attitude {
+                    kp: 18.0,
+                    ki: 3.0,
+                    kd: 0.45,
+                    target: Target::Follow { tau: 0.3 },
+                },
+                feedforward: FeedForward::Gravity,
+                ..attitude(0.0, 0.0, Some(1000.0), Target::Hold(None))
+            }),
+            _ => None,
+        })
+        .collect();
+    lanes_match_simulate(&controlled_samples(ctls), 0.6);
+}
+
+#[test]
+fn continuous_controllers_in_the_lanes_match_simulate_bit_for_bit() {
+    // Evaluated at every evaluation of the right-hand side on the true state, in the lanes as
+    // in simulate: hold targets over the lanes at once, joint PD and pointing lane by lane,
+    // with each feed-forward, beside sampled and unpowered samples in the same batch.
+    let r = Matrix3::new(0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0);
+    let ctls = vec![
+        Some(attitude(20.0, 0.5, None, Target::Hold(None))),
+        Some(Controller {
+            feedforward: FeedForward::Gravity,
+            ..attitude(15.0, 0.4, None, Target::Hold(Some(r)))
+        }),
+        Some(joint_pid(None, 0.0, FeedForward::None)),
+        Some(joint_pid(None, 0.0, FeedForward::ComputedTorque)),
+        Some(point(None)),
+        Some(attitude(
+            20.0,
+            0.5,
+            Some(1000.0),
+            Target::Follow { tau: 0.5 },
+        )),
+        None,
+        Some(Controller {
+            feedforward: FeedForward::Gravity,
+            ..attitude(10.0, 0.3, None, Target::Hold(None))
+        }),
+        Some(joint_pid(None, 0.0, FeedForward::Gravity)),
+    ];
+    lanes_match_simulate(&controlled_samples(ctls), 0.3);
 }

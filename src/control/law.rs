@@ -242,7 +242,13 @@ impl<T: Real> Attitude<T> {
             let raw = handle_heading(&m.rc, &m.q);
             for j in (0..T::LANES).filter(|j| follow[*j]) {
                 let (mut yaw_h, mut fo) = (st.yaw_h.lane(j), st.follow.lane(j));
-                follow_step(&mut yaw_h, &mut fo, raw.lane(j), dt.lane(j), self.tau.lane(j));
+                follow_step(
+                    &mut yaw_h,
+                    &mut fo,
+                    raw.lane(j),
+                    dt.lane(j),
+                    self.tau.lane(j),
+                );
                 st.yaw_h.set_lane(j, yaw_h);
                 st.follow.set_lane(j, fo);
             }

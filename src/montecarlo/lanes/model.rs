@@ -8,7 +8,10 @@
 
 use super::simd::{F, W};
 use crate::base::BaseMode;
-use crate::kernel::equations::{self as eq, Loads, Par, Pose};
+use crate::control::law::{self, feedforward, read, Attitude, LawState, Meas};
+use crate::control::{FeedForward, Runtime};
+use crate::error::{CoreError, Result};
+use crate::kernel::equations::{self as eq, Frames, Loads, Par, Pose};
 use crate::kernel::motion::Motion;
 use crate::kernel::{Real, Vec3};
 use crate::model::{base_channels, Model};
@@ -40,6 +43,17 @@ pub(crate) struct LaneModel {
     controlled: [bool; W],
     held: [F; 3],
     any_motors: bool,
+    /// Continuous controllers (evaluated at every evaluation, on the true state): their lanes,
+    /// the attitude laws with a hold target evaluated over the lanes (`cont_vector`, their
+    /// numbers `cont_law` and state `cont_st`), the lanes with gravity compensation, and each
+    /// lane's model for the laws and feed-forwards evaluated lane by lane.
+    continuous: [bool; W],
+    any_continuous: bool,
+    cont_vector: [bool; W],
+    cont_gravity: [bool; W],
+    cont_law: Attitude<F>,
+    cont_st: LawState<F>,
+    cont_model: [Option<Box<Model>>; W],
 }
 
 /// Lane `j` of `dst` takes lane `j` of `src`.
@@ -73,7 +87,12 @@ impl LaneModel {
             .map(|c| c.motors.clone())
             .unwrap_or_default();
         crate::control::load_motors(&mut self.par.motor, j, &motors);
-        self.controlled[j] = model.control.as_ref().and_then(|c| c.active()).is_some();
+        let active = model.control.as_ref().and_then(|c| c.active());
+        self.controlled[j] = active.is_some();
+        self.continuous[j] = active.is_some_and(|c| c.rate.is_none());
+        self.cont_model[j] = self.continuous[j].then(|| Box::new(model.clone()));
+        self.cont_vector[j] = false;
+        self.cont_gravity[j] = false;
         self.has_motors[j] = model.has_motors() || self.controlled[j];
         self.set_command(j, [0.0; 3]);
         self.moving[j] = !model.base.is_stationary();
@@ -104,6 +123,7 @@ impl LaneModel {
         self.any_inertia = std::array::from_fn(|b| any(&|j| self.has_inertia[j][b]));
         self.any_torque = any(&|j| self.has_torque[j]);
         self.any_motors = any(&|j| self.has_motors[j]);
+        self.any_continuous = any(&|j| self.continuous[j]);
         let motions = self.channels.iter_mut().chain(self.torques.iter_mut());
         for m in motions.chain(std::iter::once(&mut self.force)) {
             m.refresh(active);
@@ -174,6 +194,192 @@ impl LaneModel {
         (dy, singular)
     }
 
+    /// The handle's pose at t (without the slide x) and the frames at (t, y), as `Model`'s
+    /// `pose` and `frames_of` compute them.
+    #[inline(always)]
+    fn frames_at<const N: usize, const D: usize>(&self, t: F, y: &[F; D]) -> (Pose<F>, Frames<F>) {
+        let pose = self.pose(t);
+        let mut base = pose;
+        if N == 4 {
+            // The slide x moves the handle along i.
+            base.p.0 += y[3];
+            base.v.0 += y[N + 3];
+        }
+        let fr = eq::frames(
+            &self.par,
+            base,
+            self.any_moving,
+            &[y[0], y[1], y[2]],
+            &[y[N], y[N + 1], y[N + 2]],
+        );
+        (pose, fr)
+    }
+
+    /// The lanes' sampled controllers at (t, y): each lane `j` with `runs[j]` (its model and
+    /// controller runtime) takes its sample if `t` is its next sample instant, as
+    /// `Runtime::sample` does in `simulate`, and holds its command from then on. The sensors
+    /// read the lanes' own frames; attitude laws with a hold or follow target and gravity
+    /// compensation are evaluated over the lanes at once (the same code as one run's, over
+    /// [`F`]), other laws and feed-forwards lane by lane. A lane whose sample fails gets its
+    /// error.
+    pub(crate) fn sample<const N: usize, const D: usize>(
+        &mut self,
+        t: F,
+        y: &[F; D],
+        runs: [Option<(&Model, &Runtime<Box<Model>>)>; W],
+    ) -> [Option<CoreError>; W] {
+        let mut errors: [Option<CoreError>; W] = Default::default();
+        let mut due: [Option<(LawState, f64)>; W] = Default::default();
+        for j in 0..W {
+            if let Some((_, rt)) = runs[j] {
+                due[j] = rt.due(t.0[j]);
+                if self.continuous[j] {
+                    self.load_continuous(j, rt);
+                }
+            }
+        }
+        if due.iter().all(|d| d.is_none()) {
+            return errors;
+        }
+        let (mut meas, pose) = if N == 3 {
+            sense3(self, t, same_len(y))
+        } else {
+            sense4(self, t, same_len(y))
+        };
+        // The vector path's lanes: an attitude law with a hold or follow target (`vector`), in
+        // follow mode (`follow`), with gravity compensation (`gravity`).
+        let mut law = Attitude::<F> {
+            tau: F::splat(1.0),
+            ..Default::default()
+        };
+        let mut st = LawState::<F>::default();
+        let mut dt = F::splat(1.0);
+        let (mut vector, mut follow, mut gravity) = ([false; W], [false; W], [false; W]);
+        for j in 0..W {
+            let (Some((_, rt)), Some((sj, dtj))) = (runs[j], &due[j]) else {
+                continue;
+            };
+            let c = rt.controller().expect("a due sample has a controller");
+            if c.noise.any() {
+                let mut m = meas.lane(j);
+                rt.perturb(&mut m);
+                meas.set_lane(j, &m);
+            }
+            if let Some((a, f)) = c.law.attitude(sj) {
+                law.set_lane(j, &a);
+                st.set_lane(j, sj);
+                (vector[j], follow[j]) = (true, f);
+            }
+            gravity[j] = c.feedforward == FeedForward::Gravity;
+            dt.set_lane(j, *dtj);
+        }
+        let (u, ff) = law_lanes(
+            self, &law, &vector, &follow, &gravity, &mut st, &meas, dt, &pose,
+        );
+        for j in 0..W {
+            let (Some((model, rt)), Some((sj, dtj))) = (runs[j], due[j].take()) else {
+                continue;
+            };
+            let c = rt.controller().expect("a due sample has a controller");
+            let tj = t.0[j];
+            let m = meas.lane(j);
+            // As Controller::command_from: the law, plus the feed-forward.
+            let command = || -> Result<([f64; 3], LawState)> {
+                let (mut u, st) = if vector[j] {
+                    (u.map(|x| x.lane(j)), st.lane(j))
+                } else {
+                    let mut sj = sj;
+                    (c.law.torques(model, &mut sj, tj, &m, Some(dtj))?, sj)
+                };
+                let ff = if gravity[j] {
+                    ff.map(|x| x.lane(j))
+                } else {
+                    feedforward(model, c.feedforward, &c.law, tj, &m)
+                };
+                for i in 0..3 {
+                    u[i] += ff[i];
+                }
+                Ok((u, st))
+            };
+            match command().and_then(|(u, st)| rt.finish(tj, u, st)) {
+                Ok(()) => self.set_command(j, rt.command_held()),
+                Err(e) => errors[j] = Some(e),
+            }
+        }
+        errors
+    }
+
+    /// Lane `j`'s continuous controller, in the state its runtime `rt` holds (its start's).
+    fn load_continuous(&mut self, j: usize, rt: &Runtime<Box<Model>>) {
+        let c = rt.controller().expect("a continuous controller");
+        let st = rt.law_state();
+        self.cont_st.set_lane(j, &st);
+        self.cont_vector[j] = match c.law.attitude(&st) {
+            Some((a, false)) => {
+                self.cont_law.set_lane(j, &a);
+                true
+            }
+            _ => false,
+        };
+        self.cont_gravity[j] = c.feedforward == FeedForward::Gravity;
+    }
+
+    /// The continuous controllers' commands at (t, y), from the state's frames and the
+    /// handle's pose (as `Runtime::accel` computes them for one run); zero in other lanes. A
+    /// lane whose law fails there (a pointing direction of zero length) gets NaN, which the
+    /// step control rejects.
+    #[inline(always)]
+    fn continuous_command<const N: usize, const D: usize>(
+        &self,
+        t: F,
+        y: &[F; D],
+        fr: &Frames<F>,
+        pose: &Pose<F>,
+    ) -> [F; 3] {
+        let meas = read(fr, &y[..N], &y[N..]);
+        let z = [F::zero(); 3];
+        let mut u = if self.cont_vector.iter().any(|v| *v) {
+            let mut st = self.cont_st.clone();
+            self.cont_law.torques(&[false; W], &mut st, &meas, None)
+        } else {
+            z
+        };
+        let ff = if self.cont_gravity.iter().any(|g| *g) {
+            law::gravity(&self.par, self.any_inertia, pose, &meas.q)
+        } else {
+            z
+        };
+        for j in 0..W {
+            let Some(model) = self.cont_model[j].as_deref() else {
+                continue;
+            };
+            let c = model
+                .control
+                .as_ref()
+                .and_then(|c| c.active())
+                .expect("a continuous controller");
+            let (tj, m) = (t.lane(j), meas.lane(j));
+            // As Controller::command_from: the law, plus the feed-forward.
+            let uj = if self.cont_vector[j] {
+                Ok(u.map(|x| x.lane(j)))
+            } else {
+                c.law
+                    .torques(model, &mut self.cont_st.lane(j), tj, &m, None)
+            };
+            let mut uj = uj.unwrap_or([f64::NAN; 3]);
+            let fj = if self.cont_gravity[j] {
+                ff.map(|x| x.lane(j))
+            } else {
+                feedforward(model, c.feedforward, &c.law, tj, &m)
+            };
+            for i in 0..3 {
+                uj[i] += fj[i];
+                u[i].set_lane(j, uj[i]);
+            }
+        }
+        u
+    }
+
     /// The body of [`LaneModel::rhs`]; `obs`, when given, receives what the statistics read.
     #[inline(always)]
     fn rhs_body<const N: usize, const D: usize>(
@@ -184,19 +390,7 @@ impl LaneModel {
         dy: &mut [F; D],
     ) -> [bool; W] {
         let qd: [F; N] = std::array::from_fn(|i| y[N + i]);
-        let mut base = self.pose(t);
-        if N == 4 {
-            // The slide x moves the handle along i.
-            base.p.0 += y[3];
-            base.v.0 += qd[3];
-        }
-        let fr = eq::frames(
-            &self.par,
-            base,
-            self.any_moving,
-            &[y[0], y[1], y[2]],
-            &[qd[0], qd[1], qd[2]],
-        );
+        let (pose, fr) = self.frames_at::<N, D>(t, y);
         let loads = Loads {
             torque: if self.any_torque {
                 // Written out for the reason given in `pose`.
@@ -221,8 +415,13 @@ impl LaneModel {
             let mut loads = loads;
             let p = std::mem::replace(&mut loads.torque, [F::zero(); 3]);
             let (mut m, mut f) = eq::mass_forcing(&self.par, &fr, self.any_inertia, &qd, &loads);
-            let c: [F; 3] =
-                std::array::from_fn(|i| p[i].select(&self.controlled, self.held[i] + p[i]));
+            let held = if self.any_continuous {
+                let u = self.continuous_command::<N, D>(t, y, &fr, &pose);
+                std::array::from_fn(|i| self.held[i].select(&self.continuous, u[i]))
+            } else {
+                self.held
+            };
+            let c: [F; 3] = std::array::from_fn(|i| p[i].select(&self.controlled, held[i] + p[i]));
             eq::apply_motors(&self.par.motor, &qd, &c, &mut m, &mut f);
             cmd = Some(c);
             (m, f)
@@ -275,6 +474,52 @@ fn same_len_mut<const A: usize, const B: usize>(y: &mut [F; A]) -> &mut [F; B] {
     y.as_mut_slice()
         .try_into()
         .expect("the lane state holds 2 N entries")
+}
+
+crate::lane_dispatch! {
+    /// What the lanes' sensors read at (t, y) (three coordinates), and the handle's pose.
+    fn sense3(m: &LaneModel, t: F, y: &[F; 6]) -> (Meas<F>, Pose<F>) {
+        let (pose, fr) = m.frames_at::<3, 6>(t, y);
+        (read(&fr, &y[..3], &y[3..]), pose)
+    }
+}
+
+crate::lane_dispatch! {
+    /// [`sense3`] for four coordinates.
+    fn sense4(m: &LaneModel, t: F, y: &[F; 8]) -> (Meas<F>, Pose<F>) {
+        let (pose, fr) = m.frames_at::<4, 8>(t, y);
+        (read(&fr, &y[..4], &y[4..]), pose)
+    }
+}
+
+crate::lane_dispatch! {
+    /// The attitude laws of the lanes in `vector` and the gravity compensation of those in
+    /// `gravity`, over the lanes at once (a sample: the laws' state advances by `dt`).
+    #[allow(clippy::too_many_arguments)]
+    fn law_lanes(
+        m: &LaneModel,
+        law: &Attitude<F>,
+        vector: &[bool; W],
+        follow: &[bool; W],
+        gravity: &[bool; W],
+        st: &mut LawState<F>,
+        meas: &Meas<F>,
+        dt: F,
+        pose: &Pose<F>,
+    ) -> ([F; 3], [F; 3]) {
+        let z = [F::zero(); 3];
+        let u = if vector.iter().any(|v| *v) {
+            law.torques(follow, st, meas, Some(dt))
+        } else {
+            z
+        };
+        let ff = if gravity.iter().any(|g| *g) {
+            law::gravity(&m.par, m.any_inertia, pose, &meas.q)
+        } else {
+            z
+        };
+        (u, ff)
+    }
 }
 
 crate::lane_dispatch! {
