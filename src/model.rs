@@ -9,7 +9,7 @@ use crate::base::{BaseMode, BasePose};
 use crate::control::Control;
 use crate::error::{CoreError, Result};
 use crate::kernel::equations::{self as eq, Frames, Loads, Par, Pose};
-use crate::kernel::motion::Motion;
+use crate::kernel::motion::{Hand, Motion};
 use crate::kernel::Vec3;
 use crate::params::Params;
 use crate::profile::Profile;
@@ -42,7 +42,7 @@ struct Eval {
     par: Par<f64>,
     inertia: [bool; 3],
     /// The base's channels (px, py, pz, roll, pitch, yaw); a tilt theta is the pitch.
-    channels: Box<[Motion<f64>; 6]>,
+    channels: Box<Hand>,
     /// The pose of a base that does not move.
     still: Pose<f64>,
     moving: bool,
@@ -205,6 +205,55 @@ fn arr<const N: usize>(v: &SVector<f64, N>) -> [f64; N] {
     std::array::from_fn(|i| v[i])
 }
 
+/// One evaluation of the right-hand side kept for the next at the same state: the frames and
+/// the motor-free M and f at the bits of `(t, q, qd)`, and the hand's pose at the bits of `t`.
+/// A sampled controller's restart evaluates q'' afresh at the state where the last step ended
+/// (only the command jumped), and its sample reads the same frames; Dormand-Prince's last two
+/// stages share their time.
+#[derive(Clone, Debug)]
+pub(crate) struct EomCache<const N: usize> {
+    key: Option<(u64, [u64; 8], bool)>,
+    fr: Option<Frames<f64>>,
+    m: [[f64; N]; N],
+    f: [f64; N],
+    pose_t: Option<u64>,
+    pose: Pose<f64>,
+}
+
+impl<const N: usize> EomCache<N> {
+    pub(crate) fn new() -> Self {
+        EomCache {
+            key: None,
+            fr: None,
+            m: [[0.0; N]; N],
+            f: [0.0; N],
+            pose_t: None,
+            pose: Pose::default(),
+        }
+    }
+
+    #[inline(always)]
+    fn key(
+        t: f64,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+        motored: bool,
+    ) -> (u64, [u64; 8], bool) {
+        let mut y = [0u64; 8];
+        for i in 0..N {
+            y[i] = q[i].to_bits();
+            y[N + i] = qd[i].to_bits();
+        }
+        (t.to_bits(), y, motored)
+    }
+
+    /// The frames of the state last filled ([`Model::fill`]).
+    #[inline(always)]
+    pub(crate) fn frames(&self) -> &Frames<f64> {
+        self.fr.as_ref().expect("a filled cache")
+    }
+}
+
 impl Model {
     pub fn new(params: Params, base: BaseMode, torques: Option<[Profile; 3]>) -> Result<Self> {
         params.validate()?;
@@ -213,11 +262,10 @@ impl Model {
         let mut par = Par::default();
         par.load(0, &params);
         let chans = base_channels(&base);
-        let channels: Box<[Motion<f64>; 6]> =
-            Box::new(std::array::from_fn(|c| Motion::new(&chans[c])));
+        let channels = Box::new(Hand::new(&chans));
         let moving = !base.is_stationary();
         // A base that does not move has one pose for all time: evaluate it once.
-        let still = eq::six_dof(par.h0, &std::array::from_fn(|c| channels[c].eval(0.0)));
+        let still = eq::six_dof(par.h0, &channels.eval(0.0));
         let force = match &base {
             BaseMode::ForceDriven { force, .. } => Motion::new(force),
             _ => Motion::default(),
@@ -305,7 +353,7 @@ impl Model {
     pub(crate) fn pose(&self, t: f64) -> Pose<f64> {
         let e = &self.eval;
         if e.moving {
-            eq::six_dof(e.par.h0, &std::array::from_fn(|c| e.channels[c].eval(t)))
+            eq::six_dof(e.par.h0, &e.channels.eval(t))
         } else {
             e.still
         }
@@ -345,7 +393,12 @@ impl Model {
     /// when longer): the handle's pose moved by the slide x in the force-driven mode.
     #[inline(always)]
     pub(crate) fn frames_of(&self, t: f64, q: &[f64], qd: &[f64]) -> Frames<f64> {
-        let mut base = self.pose(t);
+        self.frames_on(self.pose(t), q, qd)
+    }
+
+    /// [`Model::frames_of`] on the handle's pose at t, `pose`.
+    #[inline(always)]
+    fn frames_on(&self, mut base: Pose<f64>, q: &[f64], qd: &[f64]) -> Frames<f64> {
         if q.len() == 4 && self.ncoords() == 4 {
             base.p.0 += q[3];
             base.v.0 += qd[3];
@@ -438,19 +491,54 @@ impl Model {
         qd: &[f64; N],
         cmd: Option<&[f64; 3]>,
     ) -> ([[f64; N]; N], [f64; N]) {
+        let motored = self.motored(cmd);
+        let (mut m, mut f) = self.eom_pre(fr, t, qd, motored);
+        if motored {
+            self.add_motors(t, qd, cmd, &mut m, &mut f);
+        }
+        (m, f)
+    }
+
+    /// Whether the motors enter M and f (some joint has one, or a controller commands them).
+    #[inline(always)]
+    fn motored(&self, cmd: Option<&[f64; 3]>) -> bool {
+        self.eval.motors || cmd.is_some()
+    }
+
+    /// M and f without the motors (`motored`: and without the torque profiles, which the
+    /// motors then apply; otherwise with them).
+    #[inline(always)]
+    fn eom_pre<const N: usize>(
+        &self,
+        fr: &Frames<f64>,
+        t: f64,
+        qd: &[f64; N],
+        motored: bool,
+    ) -> ([[f64; N]; N], [f64; N]) {
         let e = &self.eval;
         let mut loads = self.loads(t);
-        if !e.motors && cmd.is_none() {
-            return eq::mass_forcing(&e.par, fr, e.inertia, qd, &loads);
+        if motored {
+            loads.torque = [0.0; 3];
         }
+        eq::mass_forcing(&e.par, fr, e.inertia, qd, &loads)
+    }
+
+    /// The motors' armature, friction and torque (`cmd`, or the torque profiles) added to
+    /// the motor-free M and f.
+    #[inline(always)]
+    fn add_motors<const N: usize>(
+        &self,
+        t: f64,
+        qd: &[f64; N],
+        cmd: Option<&[f64; 3]>,
+        m: &mut [[f64; N]; N],
+        f: &mut [f64; N],
+    ) {
         let u = match cmd {
             Some(c) => *c,
-            None => loads.torque,
+            None => self.loads(t).torque,
         };
-        loads.torque = [0.0; 3];
-        let (mut m, mut f) = eq::mass_forcing(&e.par, fr, e.inertia, qd, &loads);
-        eq::apply_motors(&e.par.motor, qd, &u, &mut m, &mut f);
-        (m, f)
+        eq::apply_motors(&self.eval.par.motor, qd, &u, m, f);
     }
 
     /// Mass matrix and forcing vector at (q, q', t).
@@ -521,7 +609,20 @@ impl Model {
         cmd: Option<&[f64; 3]>,
     ) -> Result<SVector<f64, N>> {
         let (m, f) = self.eom_at(fr, t, &arr(qd), cmd);
-        let s = eq::solve(&m, &f);
+        self.solved(t, q, &m, &f)
+    }
+
+    /// q'' = M^-1 f, or the error that says why there is none (a singular or non-finite M,
+    /// a non-finite f).
+    #[inline(always)]
+    fn solved<const N: usize>(
+        &self,
+        t: f64,
+        q: &SVector<f64, N>,
+        m: &[[f64; N]; N],
+        f: &[f64; N],
+    ) -> Result<SVector<f64, N>> {
+        let s = eq::solve(m, f);
         let singular = s.singular(0);
         if singular.is_none() && s.qdd.iter().all(|v| v.is_finite()) {
             return Ok(SVector::<f64, N>::from(s.qdd));
@@ -541,6 +642,64 @@ impl Model {
             return Err(if own { at_lock(e, q[1]) } else { e });
         }
         Err(CoreError::non_finite("the accelerations q''", t))
+    }
+
+    /// The frames and motor-free M and f at `(t, q, qd)` in `c`, computed unless `c` already
+    /// holds that state (the same bits of t, q and qd), and the hand's pose unless `c` holds
+    /// it at t. Bit for bit what [`Model::frames`] and [`Model::eom_at`] compute.
+    #[inline(always)]
+    pub(crate) fn fill<const N: usize>(
+        &self,
+        c: &mut EomCache<N>,
+        t: f64,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+        motored: bool,
+    ) {
+        let key = EomCache::<N>::key(t, q, qd, motored);
+        if c.key == Some(key) {
+            return;
+        }
+        if c.pose_t != Some(t.to_bits()) {
+            c.pose = self.pose(t);
+            c.pose_t = Some(t.to_bits());
+        }
+        c.fr = Some(self.frames_on(c.pose, q.as_slice(), qd.as_slice()));
+        let fr = c.fr.as_ref().expect("just filled");
+        (c.m, c.f) = self.eom_pre(fr, t, &arr(qd), motored);
+        c.key = Some(key);
+    }
+
+    /// [`Model::accel_cmd`] through the one-state cache `c` ([`Model::fill`]): at a state `c`
+    /// holds, only the motors' command is applied again and M solved.
+    #[inline(always)]
+    pub(crate) fn accel_cached<const N: usize>(
+        &self,
+        c: &mut EomCache<N>,
+        t: f64,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+        cmd: Option<&[f64; 3]>,
+    ) -> Result<SVector<f64, N>> {
+        let motored = self.motored(cmd);
+        self.fill(c, t, q, qd, motored);
+        let (mut m, mut f) = (c.m, c.f);
+        if motored {
+            self.add_motors(t, &arr(qd), cmd, &mut m, &mut f);
+        }
+        self.solved(t, q, &m, &f)
+    }
+
+    /// Some torque or force profile jumps (a step or a pulse): the integrator then reads the
+    /// profiles just before each segment's end. Without one, a run's only segment ends are a
+    /// sampled controller's instants, where nothing that depends on t jumps (the command
+    /// changes between the segments), and every evaluation reads t itself.
+    pub fn profiles_jump(&self) -> bool {
+        let force = match &self.base {
+            BaseMode::ForceDriven { force, .. } => force.is_discontinuous(),
+            _ => false,
+        };
+        force || self.torques.iter().any(Profile::is_discontinuous)
     }
 
     /// Derived outputs at one state; `qdd` must be the accelerations of that state.

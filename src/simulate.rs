@@ -1031,6 +1031,9 @@ where
     // The controller's state and held command (restarts at its sample instants come with the
     // breakpoints).
     let rt = crate::control::Runtime::new(model, t_start, t_end, q0, qd0)?;
+    // The last evaluation's frames and M (a restart and a sample read the state where the last
+    // step ended).
+    let cache = std::cell::RefCell::new(crate::model::EomCache::<N>::new());
     let dense = run_opts
         .dense_output
         .then(|| DenseSolution::new(opts.method, D));
@@ -1050,7 +1053,12 @@ where
     while bi < ends.len() {
         let seg_end = ends[bi];
         let last = bi + 1 == ends.len();
-        rt.sample(seg_start, &y.as_slice()[..N], &y.as_slice()[N..])?;
+        rt.sample_cached(
+            &mut cache.borrow_mut(),
+            seg_start,
+            &SVector::<f64, N>::from_column_slice(&y.as_slice()[..N]),
+            &SVector::<f64, N>::from_column_slice(&y.as_slice()[N..]),
+        )?;
         // At a segment's far end a jumping profile is read just before the jump.
         let clamp = |t: f64| -> f64 {
             if !last && dir * (t - seg_end) >= 0.0 {
@@ -1068,7 +1076,7 @@ where
             let qd = SVector::<f64, N>::from_column_slice(&y.as_slice()[N..]);
             // A trial state that overflows gives NaN, which the solver rejects like any
             // non-finite trial (a smaller step, or status -1 "the motion blew up").
-            let qdd = match rt.accel(model, clamp(t), &q, &qd) {
+            let qdd = match rt.accel_cached(model, &mut cache.borrow_mut(), clamp(t), &q, &qd) {
                 Err(CoreError::Integration { .. }) => SVector::<f64, N>::repeat(f64::NAN),
                 r => r?,
             };
@@ -1090,7 +1098,7 @@ where
                 Some(d) if last || t != seg_end => {
                     SVector::<f64, N>::from_column_slice(&d.as_slice()[N..])
                 }
-                _ => rt.accel(model, t, &q, &qd)?,
+                _ => rt.accel_cached(model, &mut cache.borrow_mut(), t, &q, &qd)?,
             };
             sink(t, q.as_slice(), qd.as_slice(), qdd.as_slice())
         };

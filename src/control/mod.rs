@@ -18,7 +18,8 @@ pub use motor::{load_motors, motor_output, Motor, MotorOutput, COULOMB_WIDTH};
 
 use crate::base::BaseMode;
 use crate::error::{CoreError, Result};
-use crate::model::Model;
+use crate::kernel::equations::Frames;
+use crate::model::{EomCache, Model};
 use crate::montecarlo::random::{key_of, Stream};
 use nalgebra::SVector;
 use std::cell::{Cell, RefCell};
@@ -300,8 +301,38 @@ impl<M: Deref<Target = Model>> Runtime<M> {
         let Some((mut law, dt)) = self.due(t) else {
             return Ok(());
         };
+        let fr = self.model.frames_of(t, q, qd);
+        self.sample_on(&fr, t, q, qd, law, dt)
+    }
+
+    /// [`Runtime::sample`] reading the state's frames from a run's one-state cache (which the
+    /// restart's first evaluation then finds filled).
+    pub(crate) fn sample_cached<const N: usize>(
+        &self,
+        c: &mut EomCache<N>,
+        t: f64,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+    ) -> Result<()> {
+        let Some((law, dt)) = self.due(t) else {
+            return Ok(());
+        };
+        self.model.fill(c, t, q, qd, true);
+        self.sample_on(c.frames(), t, q.as_slice(), qd.as_slice(), law, dt)
+    }
+
+    /// A due sample from the state's frames: the sensors, the law, [`Runtime::finish`].
+    fn sample_on(
+        &self,
+        fr: &Frames<f64>,
+        t: f64,
+        q: &[f64],
+        qd: &[f64],
+        mut law: law::LawState,
+        dt: f64,
+    ) -> Result<()> {
         let c = self.ctl().expect("a due sample has a controller");
-        let mut meas = law::measure(&self.model, t, q, qd, &c.noise, None);
+        let mut meas = law::measure_at(fr, q, qd, &c.noise, None);
         self.perturb(&mut meas);
         let u = c.command_from(&self.model, &mut law, t, &meas, Some(dt))?;
         self.finish(t, u, law)
@@ -419,6 +450,30 @@ impl<M: Deref<Target = Model>> Runtime<M> {
         }
         let cmd = self.command(t, q.as_slice(), qd.as_slice())?;
         model.accel_cmd(t, q, qd, cmd.as_ref())
+    }
+
+    /// [`Runtime::accel`] through a run's one-state cache ([`Model::accel_cached`]): the same
+    /// numbers, without recomputing the frames and M at a state the cache holds.
+    #[inline(always)]
+    pub(crate) fn accel_cached<const N: usize>(
+        &self,
+        model: &Model,
+        c: &mut EomCache<N>,
+        t: f64,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+    ) -> Result<SVector<f64, N>> {
+        if let Some(ctl) = self.ctl().filter(|c| c.rate.is_none()) {
+            model.fill(c, t, q, qd, true);
+            let meas = law::measure_at(c.frames(), q.as_slice(), qd.as_slice(), &ctl.noise, None);
+            let mut st = self.st.borrow_mut();
+            let u = ctl.command_from(model, &mut st.law, t, &meas, None)?;
+            let p = model.profile_torques(t);
+            let cmd = [u[0] + p[0], u[1] + p[1], u[2] + p[2]];
+            return model.accel_cached(c, t, q, qd, Some(&cmd));
+        }
+        let cmd = self.command(t, q.as_slice(), qd.as_slice())?;
+        model.accel_cached(c, t, q, qd, cmd.as_ref())
     }
 
     /// The log of the samples (None when the model has no motors and no controller).

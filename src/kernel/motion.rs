@@ -5,6 +5,7 @@
 //! with the same arithmetic, so they read the same hand motion and torques to the bit.
 
 use super::Real;
+use crate::montecarlo::lanes::simd::{self, F, W};
 use crate::profile::Profile;
 
 /// One sine term `a sin(w t + p)`, with `a w` and `a w w` kept for the derivatives.
@@ -144,9 +145,16 @@ impl<T: Real> Motion<T> {
     /// Value, rate and acceleration at the lanes' times.
     #[inline(always)]
     pub fn eval(&self, t: T) -> (T, T, T) {
+        self.eval_with(t, |_, term| (term.w * t + term.p).sin_cos())
+    }
+
+    /// [`Motion::eval`] with term `k`'s sine and cosine from `sin_cos(k, term)` (which must
+    /// be `(term.w * t + term.p).sin_cos()`, however it is computed).
+    #[inline(always)]
+    fn eval_with(&self, t: T, sin_cos: impl Fn(usize, &Term<T>) -> (T, T)) -> (T, T, T) {
         let (mut v, mut d1, mut d2) = (self.offset, T::splat(0.0), T::splat(0.0));
-        for term in &self.terms {
-            let (s, co) = (term.w * t + term.p).sin_cos();
+        for (k, term) in self.terms.iter().enumerate() {
+            let (s, co) = sin_cos(k, term);
             v += term.a * s;
             d1 += term.aw * co;
             d2 -= term.aww * s;
@@ -180,5 +188,79 @@ impl<T: Real> Motion<T> {
             }
         }
         v
+    }
+}
+
+/// Most vectors of [`W`] sine terms a [`Hand`] evaluates at once (beyond: channel by channel).
+const HAND_CHUNKS: usize = 8;
+
+/// A single run's six base channels (px, py, pz, roll, pitch, yaw) with the sines of all
+/// their terms computed at once, [`W`] per vector instruction, instead of one term after the
+/// other: the same arithmetic per term as [`Motion::eval`] and each channel's sums in the
+/// same order, so the pose is that of the channels' [`Motion`]s (and the lanes') to the bit.
+#[derive(Clone, Debug)]
+pub struct Hand {
+    channels: [Motion<f64>; 6],
+    /// Every channel's terms' `w` and `p` in one padded array (zero terms at the end).
+    w: Vec<F>,
+    p: Vec<F>,
+    /// Where each channel's terms start in `w` and `p`.
+    start: [usize; 6],
+}
+
+crate::lane_dispatch! {
+    /// sin and cos of `w t + p` for each term, the kernel's sine in vectors of `W`.
+    fn hand_sines(w: &[F], p: &[F], t: f64, s: &mut [F], c: &mut [F]) {
+        let t = F::splat(t);
+        for i in 0..w.len() {
+            (s[i], c[i]) = simd::sin_cos(w[i] * t + p[i]);
+        }
+    }
+}
+
+impl Hand {
+    pub fn new(channels: &[Profile; 6]) -> Self {
+        let channels: [Motion<f64>; 6] = std::array::from_fn(|c| Motion::new(&channels[c]));
+        let mut start = [0; 6];
+        let (mut w, mut p) = (Vec::new(), Vec::new());
+        for (c, m) in channels.iter().enumerate() {
+            start[c] = w.len();
+            w.extend(m.terms.iter().map(|t| t.w));
+            p.extend(m.terms.iter().map(|t| t.p));
+        }
+        let pack = |x: Vec<f64>| -> Vec<F> {
+            x.chunks(W)
+                .map(|c| {
+                    let mut v = F::zero();
+                    v.0[..c.len()].copy_from_slice(c);
+                    v
+                })
+                .collect()
+        };
+        Hand {
+            channels,
+            w: pack(w),
+            p: pack(p),
+            start,
+        }
+    }
+
+    /// Each channel's value, rate and acceleration at `t`.
+    #[inline]
+    pub fn eval(&self, t: f64) -> [(f64, f64, f64); 6] {
+        let n = self.w.len();
+        if n > HAND_CHUNKS {
+            return std::array::from_fn(|c| self.channels[c].eval(t));
+        }
+        let mut s = [F::zero(); HAND_CHUNKS];
+        let mut c = [F::zero(); HAND_CHUNKS];
+        hand_sines(&self.w, &self.p, t, &mut s[..n], &mut c[..n]);
+        std::array::from_fn(|ch| {
+            let k0 = self.start[ch];
+            self.channels[ch].eval_with(t, |k, _| {
+                let i = k0 + k;
+                (s[i / W].0[i % W], c[i / W].0[i % W])
+            })
+        })
     }
 }
