@@ -385,11 +385,6 @@ def study_control_spec(
             "controller: Monte Carlo runs its samples in Rust on all cores, without Python: use "
             "a control.JointPID or AttitudeController (a custom controller runs in simulate)"
         )
-    if controller is not None and isinstance(controller, Controller) and controller.rate is None:
-        raise InvalidParameterError(
-            "controller: rate = None (continuous): the Monte Carlo lanes run sampled controllers "
-            "only; give a control rate (e.g. rate=1000.0), or use simulate"
-        )
     for k in vary:
         control_index(k)
     spec = control_spec(motors, controller)
