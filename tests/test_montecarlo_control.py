@@ -1,5 +1,6 @@
-"""Monte Carlo with motors on: motors and a sampled controller in every sample (the same numbers
-as simulate), laws over their numbers drawn reproducibly per sample, and clear refusals."""
+"""Monte Carlo with motors on: motors and a sampled or continuous controller in every sample (the
+same numbers as simulate), laws over their numbers drawn reproducibly per sample, clear
+refusals, and the transmissibility study through the lanes."""
 
 from __future__ import annotations
 
@@ -39,6 +40,9 @@ def _same(a: mc.MonteCarloResult, b: mc.MonteCarloResult, rows=slice(None)) -> N
             rate=500.0,
             feedforward="gravity",
         ),  # fmt: skip
+        # Continuous: evaluated at every evaluation of the right-hand side, in the lanes too.
+        c.AttitudeController(kp=2.0, kd=0.15, target="hold", rate=None, feedforward="gravity"),
+        c.JointPID(kp=[1.0, 2.0, 1.5], kd=0.1, reference=[0.0, 0.3, 0.0], rate=None),
     ],
 )
 def test_a_controlled_batch_sample_is_the_run_simulate_makes(controller):
@@ -124,7 +128,6 @@ def test_sensor_noise_differs_between_samples_but_not_between_runs():
     [
         ({"controller": lambda t, y: (0.0, 0.0, 0.0)}, "without Python"),
         ({"controller": c.CustomController(func=lambda t, y: (0, 0, 0), rate=100.0)}, "Python"),
-        ({"controller": c.AttitudeController(kp=1.0, rate=None)}, "sampled controllers only"),
         ({"vary": {"motors.kt": mc.uniform(0.1, 0.2)}}, "neither"),
         ({"motors": MOTOR, "vary": {"controller.kp": mc.uniform(1, 2)}}, "has none"),
         (
@@ -240,3 +243,22 @@ def test_the_shipped_stabilised_study_runs_from_the_command_line(tmp_path):
     assert np.all(on["power_mean"] > 0) and np.all(off["power_mean"] == 0)
     # The same hands: the motors cut every sample's jitter.
     assert np.all(on["camera_jitter_rms"] < off["camera_jitter_rms"])
+
+
+def test_a_lanes_transmissibility_point_is_the_simulate_one():
+    # The study runs one Monte Carlo sample per frequency; each is simulate's run to the bit,
+    # so the fitted amplitude is too.
+    from gimbal_rs import control_studies as cs
+
+    fs = np.array([4.0, 12.0])
+    res = cs.transmissibility(freqs=fs)
+    bases, t_end, t = cs.transmissibility_runs(fs, 1.0)
+    for key, ctl in (("off", None), ("on", cs.HOLD)):
+        for i, f in enumerate(fs):
+            s = g.simulate(BAL, cs.TRANSMISSIBILITY_Q0, [0, 0, 0], (0.0, t_end), base=bases[i],
+                           t_eval=t, motors=cs.MOTOR, controller=ctl, rtol=1e-8,
+                           atol=1e-10)  # fmt: skip
+            want = cs.transmissibility_point(t, s.w_C, float(f), 1.0)
+            assert getattr(res, key)[i] == want, (key, f)
+    # The controller holds the camera: far less rotation than with the motors off.
+    assert np.all(res.on < 0.2 * res.off)

@@ -93,7 +93,7 @@ def mc_study(
 ) -> _McResult: ...
 def mc_batch(
     params: NDArray[np.float64],
-    base: _BaseSpec,
+    base: _BaseSpec | list[_BaseSpec],
     q0: NDArray[np.float64],
     qd0: NDArray[np.float64],
     spec: dict[str, Any],

@@ -1,7 +1,8 @@
 """Studies 2 and 3 of the motors-on issue, each written as figures, data and ``summary.md``:
 
 - ``transmissibility``: the camera's attitude response to a sinusoidal rotation of the handle
-  (pitch, 1 deg) over 0.5-30 Hz, motors off and on (a 1 kHz hold-attitude controller).
+  (pitch, 1 deg) over 0.5-30 Hz, motors off and on (a 1 kHz hold-attitude controller), through
+  the Monte Carlo lanes: one sample per frequency.
 - ``overhead_pass``: a plane at altitude H = 300 m and speed v = 70 m/s passing with lateral
   offsets of 1, 10 and 50 m over a gimbal on a fixed, upright handle. The gimbal as an
   azimuth-elevation mount (phi held at 90 deg: rho is the azimuth, psi the elevation, a keyhole
@@ -27,6 +28,8 @@ from numpy.typing import NDArray
 
 from . import control, designer, profiles
 from .base import FixedBase, PrescribedBase
+from .errors import IntegrationError
+from .montecarlo import run_batch
 from .params import GimbalParams
 from .simulate import simulate
 
@@ -80,35 +83,54 @@ def _amplitude(t: FloatArray, x: FloatArray, f: float) -> float:
     return float(math.hypot(c[0], c[1]))
 
 
-def _pitch_of(r_c: FloatArray, r0: FloatArray) -> FloatArray:
-    """The camera's rotation from ``r0`` about world j (rad): the j-component of the rotation
-    vector of ``R_C R0^T`` (small-angle: its skew part)."""
-    rel = np.einsum("nij,kj->nik", r_c, r0)
-    return 0.5 * (rel[:, 0, 2] - rel[:, 2, 0])
+#: The sweep's initial state: the balanced gimbal at phi = 90 deg, at rest.
+TRANSMISSIBILITY_Q0 = (0.0, math.pi / 2, 0.0)
+
+
+def transmissibility_runs(
+    freqs: FloatArray, amplitude_deg: float
+) -> tuple[list[PrescribedBase], float, FloatArray]:  # fmt: skip
+    """Each frequency's handle (a sinusoidal pitch), the runs' common length (3 s plus 10
+    periods of the lowest frequency) and output times (at most 400 per second, 40 per period
+    of the highest frequency)."""
+    amp = amplitude_deg * _DEG
+    bases = [PrescribedBase(pitch=profiles.sine(amp, float(f))) for f in freqs]
+    t_end = 3.0 + 10.0 / float(np.min(freqs))
+    n = int(min(40 * float(np.max(freqs)), 400) * t_end) + 1
+    return bases, t_end, np.linspace(0.0, t_end, n)
+
+
+def transmissibility_point(t: FloatArray, w: FloatArray, f: float, amplitude_deg: float) -> float:
+    """The camera's over the handle's rotation amplitude about world j at ``f``, from one
+    run's camera angular velocities ``w`` (n, 3, world axes) at times ``t``: the ratio of the
+    rates' amplitudes, fitted over the run's last 6 periods (whatever orientation the camera
+    has settled in: unpowered, the balanced gimbal falls from phi = 90 deg)."""
+    fit = t >= t[-1] - 6.0 / f
+    return _amplitude(t[fit], w[fit, 1], f) / (amplitude_deg * _DEG * 2 * math.pi * f)
 
 
 def transmissibility(
     freqs: Sequence[float] | None = None, amplitude_deg: float = 1.0,
-    params: GimbalParams | None = None,
+    params: GimbalParams | None = None, threads: int | None = None,
 ) -> TransmissibilityResult:  # fmt: skip
-    """The sweep (default 16 frequencies, log-spaced over 0.5-30 Hz); each run lasts 3 s plus
-    10 periods, of which the last 6 periods are fitted."""
+    """The sweep (default 16 frequencies, log-spaced over 0.5-30 Hz) through the Monte Carlo
+    lanes: one batch per motor setting (off, on) of one sample per frequency, each its own
+    sinusoidal pitch of the handle (:func:`transmissibility_runs`); every run's last 6 periods
+    are fitted."""
     fs = np.geomspace(0.5, 30.0, 16) if freqs is None else np.asarray(freqs, dtype=float)
     p = GimbalParams.balanced() if params is None else params
-    amp = amplitude_deg * _DEG
+    bases, t_end, t = transmissibility_runs(fs, amplitude_deg)
+    q0 = np.tile(TRANSMISSIBILITY_Q0, (len(fs), 1))
     out: dict[str, list[float]] = {"off": [], "on": []}
-    for f in fs:
-        t_end = 3.0 + 10.0 / f
-        n = int(min(40 * f, 400) * t_end) + 1
-        t = np.linspace(0.0, t_end, n)
-        base = PrescribedBase(pitch=profiles.sine(amp, float(f)))
-        fit = t >= t_end - 6.0 / f
-        for key, ctl in (("off", None), ("on", HOLD)):
-            r = simulate(p, [0.0, math.pi / 2, 0.0], [0, 0, 0], (0.0, t_end), base=base,
-                         t_eval=t, motors=MOTOR, controller=ctl, rtol=1e-8,
-                         atol=1e-10)  # fmt: skip
-            cam = _pitch_of(r.R_C, r.R_C[0])
-            out[key].append(_amplitude(t[fit], cam[fit], float(f)) / amp)
+    for key, ctl in (("off", None), ("on", HOLD)):
+        r = run_batch(p, q0, base=bases, t_end=t_end, t_eval=t, trajectories=True, motors=MOTOR,
+                      controller=ctl, rtol=1e-8, atol=1e-10, threads=threads)  # fmt: skip
+        if not r.ok.all():
+            raise IntegrationError(f"transmissibility ({key}): runs failed: {r.failed}")
+        names = list(r.trajectory_names)
+        w = np.asarray(r.trajectories)[..., [names.index(c) for c in ("w_x", "w_y", "w_z")]]
+        out[key] = [transmissibility_point(t, w[i], float(f), amplitude_deg)
+                    for i, f in enumerate(fs)]  # fmt: skip
     return TransmissibilityResult(fs, np.array(out["off"]), np.array(out["on"]), amplitude_deg)
 
 
@@ -136,13 +158,15 @@ def write_transmissibility(out: Path, res: TransmissibilityResult | None = None)
     md.write_text(
         "# Disturbance rejection versus frequency\n\n"
         f"The handle pitches sinusoidally ({res.amplitude_deg:g} deg) about the world's j axis; "
-        "the balanced preset at phi = 90 deg. Transmissibility: the amplitude of the camera's "
-        "rotation about the same axis over the handle's, fitted over the last 6 periods of a "
-        "3 s + 10-period run. Motors off: the motors' rotors (2e-6 kg m^2) and friction "
+        "the balanced preset starts at rest at phi = 90 deg (unpowered, it falls from there and "
+        "settles). Transmissibility: the amplitude of the camera's rotation about the same axis "
+        "over the handle's (of their angular rates about world j), fitted over the last 6 "
+        "periods of runs of 3 s plus 10 periods of the lowest frequency. Motors off: the "
+        "motors' rotors (2e-6 kg m^2) and friction "
         "(1 mN m s/rad viscous, 5 mN m Coulomb), no torque. Motors on: a hold-attitude "
         "controller (kp = 20 N m/rad, kd = 0.5 N m s/rad, gravity feed-forward) at 1 kHz, "
-        "1.2 N m limits. Single runs through `simulate` (the Monte Carlo lanes do not run "
-        "controllers yet).\n\n"
+        "1.2 N m limits. One Monte Carlo batch per motor setting, a sample per frequency "
+        "(each equals `simulate` of its run bit for bit).\n\n"
         "![transmissibility](transmissibility.png)\n\n"
         "| f (Hz) | motors off | motors on |\n|---|---|---|\n" + rows + "\n",
         "utf-8",

@@ -517,8 +517,8 @@ fn mc_study<'py>(
     })
 }
 
-/// Fully specified samples: one parameter row per sample (or one for all), one base, given
-/// initial states (n, k).
+/// Fully specified samples: one parameter row per sample (or one for all), one base spec for
+/// all or a list of them (one per sample), given initial states (n, k).
 #[pyfunction]
 #[pyo3(signature = (params, base, q0, qd0, spec, *, threads=None, progress=None))]
 #[allow(clippy::too_many_arguments)]
@@ -565,21 +565,36 @@ fn mc_batch<'py>(
                 &format!("expected 1 or {n} rows"),
             ));
         }
+        let bases: Vec<Bound<'py, PyAny>> = match base.cast::<PyList>() {
+            Ok(l) => l.iter().collect(),
+            Err(_) => vec![base.clone()],
+        };
+        if bases.len() != 1 && bases.len() != n {
+            return Err(bad(
+                "base",
+                format!("a list of {}", bases.len()),
+                &format!("expected one base for all samples or one per sample ({n})"),
+            ));
+        }
+        let n_models = prm.nrows().max(bases.len());
         // Models are built up front (with the GIL: base specs are Python objects); a row that fails
         // validation is kept as an error for its sample only.
         crate::error::ensure_memory(
-            "the batch's models (one per parameter row)",
-            prm.nrows(),
+            "the batch's models (one per parameter row or base)",
+            n_models,
             std::mem::size_of::<Result<Model, String>>() + 256,
             "pass one parameter row for all samples, or fewer samples per call",
         )
         .map_err(to_pyerr)?;
-        let mut models: Vec<Result<Model, String>> = Vec::with_capacity(prm.nrows());
-        for r in prm.rows() {
-            let row: Vec<f64> = r.iter().copied().collect();
+        let mut models: Vec<Result<Model, String>> = Vec::with_capacity(n_models);
+        let one = |k: usize, len: usize| if len == 1 { 0 } else { k };
+        for k in 0..n_models {
+            let row: Vec<f64> = prm.row(one(k, prm.nrows())).iter().copied().collect();
             let m = match Params::from_slice(&row) {
                 Err(e) => Err(e.to_string()),
-                Ok(_) => build_model(&row, base, None).map_err(|e| e.to_string()),
+                Ok(_) => {
+                    build_model(&row, &bases[one(k, bases.len())], None).map_err(|e| e.to_string())
+                }
             };
             models.push(m);
         }

@@ -257,7 +257,7 @@ def run_batch(
     q0: ArrayLike,
     qd0: ArrayLike | None = None,
     *,
-    base: Base | None = None,
+    base: Base | Sequence[Base] | None = None,
     t_end: float = 5.0,
     t_eval: ArrayLike | None = None,
     stats_at: str = "steps",
@@ -274,11 +274,22 @@ def run_batch(
     progress: bool | Callable[[int, int], object] = False,
 ) -> MonteCarloResult:
     """Fully specified samples on all cores: initial states ``q0``, ``qd0`` (n, k), one
-    parameter set for all or one per sample, one base (default fixed). The same statistics as
+    parameter set for all or one per sample, one base for all (default fixed) or one per
+    sample (all with the same number of coordinates). The same statistics as
     :func:`monte_carlo`; parameters and damping are used as given; ``motors``/``controller``
     as in :func:`monte_carlo`, for every sample."""
-    base = _check_base(FixedBase() if base is None else base)
-    k = base.n_coords
+    if isinstance(base, Sequence) and not isinstance(base, str):
+        bases = [_check_base(b) for b in base]
+        if not bases:
+            raise InvalidParameterError("base: give one base, or a non-empty list of them")
+    else:
+        bases = [_check_base(FixedBase() if base is None else base)]
+    k = bases[0].n_coords
+    if any(b.n_coords != k for b in bases):
+        raise InvalidParameterError(
+            "base: every sample's base must have the same number of coordinates (the "
+            "force-driven base has 4, the others 3); run them in separate batches"
+        )
     q = _states("q0", q0, k)
     qd = np.zeros_like(q) if qd0 is None else _states("qd0", qd0, k)
     if isinstance(params, GimbalParams):
@@ -300,13 +311,14 @@ def run_batch(
     bar = _Progress(len(q), "batch") if progress is True else None
     cb = bar if bar is not None else (progress if callable(progress) else None)
     try:
-        raw = _core.mc_batch(rows, base.spec(), q, qd, spec, threads=threads, progress=cb)
+        specs = bases[0].spec() if len(bases) == 1 else [b.spec() for b in bases]
+        raw = _core.mc_batch(rows, specs, q, qd, spec, threads=threads, progress=cb)
     finally:
         if bar is not None:
             bar.close()
     res = MonteCarloResult(
         table=_table(raw, ()),
-        meta={"label": "batch", "base": base.kind},
+        meta={"label": "batch", "base": bases[0].kind},
         trajectories=raw["trajectory"],
         trajectory_names=tuple(raw["trajectory_names"]),
         t_eval=te,
