@@ -147,6 +147,14 @@ impl Method {
         -1.0 / (self.error_estimator_order() as f64 + 1.0)
     }
 
+    /// Coefficient rows of one step's interpolant besides its start state (see [`Interp`]).
+    pub fn dense_rows(self) -> usize {
+        match self {
+            Method::Rk45 => 4,
+            Method::Dop853 => 7,
+        }
+    }
+
     /// Right-hand-side evaluations of one step attempt.
     pub fn stages(self) -> usize {
         match self {

@@ -460,3 +460,66 @@ def test_comparison_figure_puts_designs_decades_apart_on_a_log_axis():
     )
     assert fig.axes[0].get_xscale() == "log"
     assert fig.axes[1].get_xscale() == "linear"
+
+
+@pytest.mark.parametrize(
+    "base",
+    [
+        g.FixedBase(),
+        g.PrescribedBase(roll=g.profiles.sine(0.05, 3.0), pz=g.profiles.sine(0.01, 2.0)),
+        g.ForceDrivenBase(force=g.profiles.pulse(0.2, 0.01, 10.0)),
+    ],
+)
+def test_a_dop853_batch_sample_is_the_run_simulate_makes(base):
+    """method="DOP853" in the lanes: each sample takes simulate(method="DOP853")'s steps (its
+    dense output between them for t_eval, 3 more evaluations per such step) to the bit."""
+    k = base.n_coords
+    te = np.linspace(0.0, 0.5, 37)
+    q0 = np.array([[0.1, 0.2, 0.0, 0.0], [0.0, 0.9, 0.1, 0.0], [0.4, 0.5, -0.3, 0.0]])[:, :k]
+    qd0 = np.array([[0.0, 0.5, -0.2, 0.1]] * 3)[:, :k]
+    kw = {"rtol": 1e-8, "atol": 1e-11, "method": "DOP853"}
+    r = mc.run_batch(BAL, q0, qd0, base=base, t_end=0.5, t_eval=te, trajectories=True, **kw)
+    assert r.ok.all() and r.trajectories is not None
+    col = {n: j for j, n in enumerate(r.trajectory_names)}
+    names = ["rho", "phi", "psi"]
+    for i in range(len(q0)):
+        s = g.simulate(BAL, q0[i], qd0[i], (0.0, 0.5), base=base, t_eval=te, **kw)
+        assert s.method == "DOP853" and s.status == r["status"][i] == 0
+        counts = (r["nfev"][i], r["n_accepted"][i], r["n_rejected"][i])
+        assert counts == (s.nfev, s.n_accepted, s.n_rejected)
+        tr = r.trajectories[i]
+        np.testing.assert_array_equal(tr[:, [col[n] for n in names]], s.q[:, :3])
+        np.testing.assert_array_equal(tr[:, [col[n + "_dot"] for n in names]], s.qd[:, :3])
+        np.testing.assert_array_equal(
+            tr[:, [col["F_cam_x"], col["F_cam_y"], col["F_cam_z"]]], s.F_cam
+        )
+
+
+def test_a_dop853_study_gives_the_statistics_of_rk45_with_fewer_evaluations():
+    kw = {"t_end": 1.0, "seed": 3, "vary": {"mc": mc.uniform(0.6, 1.0)}, "damping": 0.01,
+          "rtol": 1e-10, "atol": 1e-13, "t_eval": np.linspace(0.0, 1.0, 201),
+          "stats_at": "t_eval"}  # fmt: skip
+    dop = mc.monte_carlo(BAL, 11, method="DOP853", **kw)
+    rk = mc.monte_carlo(BAL, 11, **kw)
+    assert dop.meta["method"] == "DOP853" and rk.meta["method"] == "RK45"
+    assert dop.ok.all() and rk.ok.all()
+    # Both converged: every statistic at the same output times agrees to the tolerance.
+    for name in g._core.MC_STAT_NAMES:
+        np.testing.assert_allclose(dop[name], rk[name], rtol=1e-6, atol=1e-9, err_msg=name)
+    # Far longer steps, and fewer evaluations even with 3 more per step holding an output time.
+    assert np.all(3 * dop["n_accepted"] < rk["n_accepted"]), (dop["n_accepted"], rk["n_accepted"])
+    assert np.all(dop["nfev"] < rk["nfev"])
+    # A sample does not depend on its neighbours in the lanes, nor on the engine.
+    _same(dop, mc.monte_carlo(BAL, 1, start=4, method="DOP853", **kw), rows=slice(4, 5))
+    _same(dop, mc.monte_carlo(BAL, 11, method="DOP853", engine="scalar", **kw))
+    with pytest.raises(InvalidParameterError, match="method"):
+        mc.monte_carlo(BAL, 2, method="RK23", **SHORT)
+
+
+def test_study_files_take_the_method():
+    ok = '[[design]]\nlabel = "a"\n'
+    cfg = montecarlo_cli.loads(ok + '[solver]\nmethod = "DOP853"\n')
+    assert cfg.options["method"] == "DOP853"
+    assert "method" not in montecarlo_cli.loads(ok).options
+    with pytest.raises(InvalidParameterError, match="solver.method"):
+        montecarlo_cli.loads(ok + '[solver]\nmethod = "LSODA"\n')

@@ -100,6 +100,84 @@ def test_sol_reproduces_t_eval_and_matches_the_truth(truth, method):
     np.testing.assert_array_equal(r.sol(t_mid), r.sol(np.array([t_mid]))[:, 0])
 
 
+@pytest.mark.parametrize("method", ["RK45", "DOP853"])
+def test_sol_is_called_like_scipys_odesolution(method):
+    """Shapes and values at the edges as scipy's OdeSolution gives them on the same problem
+    (the same steps): a number or a 0-d array gives (2k,), a list or a 1-D array (2k, m); a
+    time outside the run extrapolates its first or last step; a non-finite time gives NaN
+    (scipy's polynomials give inf or NaN)."""
+    q0, qd0 = [0.3, 0.5, 0.2], [1.0, 0.5, -0.8]
+    kw = {"method": method, "rtol": 1e-8, "atol": 1e-11}
+    r = g.simulate(P, q0, qd0, (0, 2), dense_output=True, **kw)
+    s = solve_ivp(ref.rhs(P), (0, 2), np.r_[q0, qd0], dense_output=True, **kw)
+    assert r.sol is not None and r.sol.n_segments == s.sol.n_segments
+    np.testing.assert_allclose(r.sol.ts, s.sol.ts, rtol=0, atol=1e-7)
+    for t in [1.0, np.float64(1.0), np.array(1.0), 1, np.float32(1.0)]:
+        assert r.sol(t).shape == s.sol(t).shape == (6,)
+        np.testing.assert_array_equal(r.sol(t), r.sol(1.0))
+    for t in [[1.0], np.array([1.0]), [0.5, 1.0, 1.5], (0.5, 1.0), np.arange(3)]:
+        assert r.sol(t).shape == s.sol(t).shape == (6, np.size(t))
+    # Unsorted times, and a strided view, are each evaluated where they are.
+    t = np.array([1.7, 0.2, 1.1, 0.2])
+    np.testing.assert_array_equal(r.sol(t), np.stack([r.sol(x) for x in t], axis=1))
+    np.testing.assert_array_equal(r.sol(np.linspace(0, 2, 9)[::2]), r.sol([0, 0.5, 1, 1.5, 2]))
+    assert r.sol([]).shape == (6, 0)  # (scipy raises on an empty array)
+    # Extrapolation: the end steps' polynomials, as scipy's (whose steps match to 1e-7 s).
+    for t in [-0.05, 2.0, 2.05, [-0.02, 0.3, 2.01]]:
+        np.testing.assert_allclose(r.sol(t), s.sol(t), rtol=0, atol=1e-5)
+    with np.errstate(invalid="ignore"):
+        for t in [np.nan, np.inf, -np.inf]:
+            # scipy's polynomials give inf or NaN there; gimbal_rs says NaN: no value.
+            assert not np.isfinite(s.sol(t)).any() and np.isnan(r.sol(t)).all()
+        mixed = r.sol([np.nan, 1.0])
+    assert np.isnan(mixed[:, 0]).all() and np.array_equal(mixed[:, 1], r.sol(1.0))
+    for bad in [np.zeros((2, 2)), "soon", 1j, [[1.0]], None]:
+        with pytest.raises(g.InvalidParameterError, match="1-D array"):
+            r.sol(bad)
+
+
+@pytest.mark.parametrize("method", ["RK45", "DOP853"])
+def test_sol_and_the_result_pickle_and_copy_to_the_same_numbers(method):
+    import copy
+    import pickle
+
+    r = g.simulate(P, Q0, [1.0, 0.5, -0.8], (0, 1), method=method, dense_output=True,
+                   t_eval=np.linspace(0, 1, 11))  # fmt: skip
+    force = g.ForceDrivenBase(force=g.profiles.sine(0.5, 2.0))
+    r8 = g.simulate(P, [0.3, 0.5, 0.2, 0.0], [0, 0, 0, 0.1], (0, 1), base=force,
+                    method=method, dense_output=True)  # fmt: skip
+    ts = np.linspace(-0.1, 1.1, 97)
+    for res in (r, r8):
+        assert res.sol is not None
+        for other in (pickle.loads(pickle.dumps(res.sol)), copy.deepcopy(res.sol),
+                      copy.copy(res.sol)):  # fmt: skip
+            assert type(other) is type(res.sol) and other.method == method
+            np.testing.assert_array_equal(other.ts, res.sol.ts)
+            np.testing.assert_array_equal(other(ts), res.sol(ts))
+            np.testing.assert_array_equal(other(0.37), res.sol(0.37))
+        back = pickle.loads(pickle.dumps(res))
+        assert type(back) is g.SimulationResult and back.method == method
+        for name in ("t", "q", "qd", "qdd", "E", "F_cam", "R_C"):
+            np.testing.assert_array_equal(getattr(back, name), getattr(res, name), err_msg=name)
+        assert back.sol is not None
+        np.testing.assert_array_equal(back.sol(ts), res.sol(ts))
+        inside = ts[1:-1]
+        np.testing.assert_array_equal(back.outputs_at(inside)["pc"], res.outputs_at(inside)["pc"])
+    # Parts that do not make a solution are refused with a typed error.
+    method_, dim, t, h, data = r.sol.__reduce__()[1]
+    Dense = type(r.sol)
+    for args, match in [
+        (("RK23", dim, t, h, data), "method"),
+        ((method_, 5, t, h, data), "dim"),
+        ((method_, dim, t[:-1], h, data), "boundaries"),
+        ((method_, dim, t, h, data[:-1]), "coefficients"),
+        ((method_, dim, t[[0, 2, 1, *range(3, t.size)]], h, data), "one direction"),
+        ((method_, dim, t, h, np.where(np.arange(data.size) == 3, np.nan, data)), "finite"),
+    ]:
+        with pytest.raises(g.InvalidParameterError, match=match):
+            Dense(*args)
+
+
 def test_dense_output_without_t_eval_passes_through_every_step():
     r = g.simulate(P, Q0, QD0, (0, 1), method="DOP853", dense_output=True)
     np.testing.assert_allclose(r.sol(r.t), r.y, rtol=0, atol=1e-13)

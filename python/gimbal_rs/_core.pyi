@@ -226,7 +226,24 @@ class _Outputs(TypedDict):
 
 @final
 class DenseSolution:
-    def __call__(self, t: float | NDArray[np.float64]) -> NDArray[np.float64]: ...
+    # H10L: built from its parts (what pickling stores), and pickled by __reduce__.
+    def __new__(
+        cls,
+        method: str,
+        dim: int,
+        ts: NDArray[np.float64],
+        hs: NDArray[np.float64],
+        data: NDArray[np.float64],
+    ) -> DenseSolution: ...
+    def __reduce__(
+        self,
+    ) -> tuple[
+        type[DenseSolution],
+        tuple[str, int, NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]],
+    ]: ...
+    def __call__(
+        self, t: float | NDArray[np.float64] | list[float] | tuple[float, ...]
+    ) -> NDArray[np.float64]: ...
     @property
     def ts(self) -> NDArray[np.float64]: ...
     @property

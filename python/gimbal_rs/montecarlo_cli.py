@@ -10,6 +10,7 @@ Keys (all optional except ``[[design]]``)::
     seed = 1                      n = 1000                  title = "..."
     [time]       t_end = 5.0      stats_at = "steps"        # or "t_eval" with n_out = 501
     [solver]     rtol = 1e-6      atol = 1e-9               max_steps = 1000000
+                 method = "RK45"  # or "DOP853" (as in scenario files; the same steps as simulate)
     [disturbance]
     preset = "default"            # default | standing | none
     scale = 1.0                   # every component's amplitude times this
@@ -47,6 +48,7 @@ from . import montecarlo as mc
 from .control import Controller, Motor, control_index, is_control_name, study_control_spec
 from .errors import InvalidParameterError
 from .params import GimbalParams
+from .simulate import METHODS
 from .studies import catalog, sections
 from .studies.folder import atomic_folder
 from .studies.schema import MAX_STEPS, ScenarioError, Validator, is_number, parse
@@ -78,7 +80,7 @@ _TOP = (
     "design",
 )
 _TIME = ("t_end", "stats_at", "n_out")
-_SOLVER = ("rtol", "atol", "max_step", "max_steps")
+_SOLVER = ("rtol", "atol", "max_step", "max_steps", "method")
 _DISTURBANCE = ("preset", "scale", "recorded", "angle_unit")
 _COMPONENT_KEYS = (
     "channels",
@@ -228,6 +230,8 @@ class _Loader(Validator):
                 "solver.max_steps", sv.get("max_steps", 1_000_000), lo=1, hi=MAX_STEPS
             ),
         }
+        if "method" in sv:
+            options["method"] = self.string("solver.method", sv["method"], METHODS)
         if stats_at == "t_eval":
             k = self.integer("time.n_out", tm.get("n_out", 501), lo=2, hi=2_000_001)
             options["t_eval"] = [t_end * i / (k - 1) for i in range(k)]

@@ -112,7 +112,10 @@ class SimulationResult:
         (in B) and on arm 1 and motor 2 (in A).
     lock_index : (n,) ``|sin phi|``, zero at gimbal lock.
     sol : DenseSolution or None; with ``dense_output=True``, the steps' interpolants:
-        ``sol(t)`` is the state (2k,) at a time or (2k, m) at m times, like scipy's OdeSolution.
+        ``sol(t)`` is the state (2k,) at a time (a number or a 0-d array) or (2k, m) at m times
+        (a list or a 1-D array), like scipy's OdeSolution: a time outside the run extrapolates
+        its first or last step, a non-finite time gives NaN. It pickles and deep-copies to the
+        same numbers (and so does the whole result).
     t_events, y_events : per event, the times (m,) it occurred and the states (m, 2k) there
         (None without events).
     impacts : tuple of Impact, every joint-stop impact in order.

@@ -6,7 +6,7 @@ use super::{
     build_model, check_atol, extract_profile, gimbal_error, guarded, panic_error, to_pyerr,
 };
 use crate::base::CHANNEL_NAMES;
-use crate::dopri5::SolverOptions;
+use crate::dopri5::{Method, SolverOptions};
 use crate::equilibrium::equilibrium as find_equilibrium;
 use crate::error::CoreError;
 use crate::montecarlo::disturbance::{Component, Disturbance, Freq, Quantity};
@@ -136,7 +136,8 @@ fn job(d: &Bound<'_, PyDict>) -> PyResult<Job> {
             first_step: item(d, "first_step")?.extract()?,
             max_step: item(d, "max_step")?.extract()?,
             max_steps: item(d, "max_steps")?.extract()?,
-            ..Default::default()
+            method: Method::from_name(&item(d, "method")?.extract::<String>()?)
+                .map_err(to_pyerr)?,
         },
     })
 }

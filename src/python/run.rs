@@ -10,7 +10,7 @@ use crate::simulate::{
 };
 use numpy::{IntoPyArray, PyArray1, PyArrayMethods, PyReadonlyArray1};
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyDict, PyFloat};
 use std::sync::{Arc, Mutex};
 
 fn arr<'py>(py: Python<'py>, v: Vec<f64>, shape: &[usize]) -> PyResult<Bound<'py, PyAny>> {
@@ -61,35 +61,158 @@ fn derived_into<'py>(py: Python<'py>, tr: &mut Trajectory, d: &Bound<'py, PyDict
 }
 
 /// The steps' interpolants of one run, callable like scipy's `OdeSolution`: `sol(t)` is the
-/// state (2k,) at a time, or (2k, m) at m times.
+/// state (2k,) at a time, or (2k, m) at m times. Pickles (and deep-copies) to the same numbers.
 #[pyclass(frozen, module = "gimbal_rs._core")]
 pub(crate) struct DenseSolution {
     sol: CoreDense,
 }
 
+/// The parts of a dense solution, checked (they come from `__reduce__`, or from a caller).
+fn dense_from_parts(
+    method: &str,
+    dim: usize,
+    ts: Vec<f64>,
+    hs: Vec<f64>,
+    data: Vec<f64>,
+) -> crate::error::Result<CoreDense> {
+    let method = Method::from_name(method)?;
+    if dim != 6 && dim != 8 {
+        return Err(CoreError::invalid(
+            "DenseSolution dim",
+            dim,
+            "a state has 6 components (8 on a force-driven base)",
+        ));
+    }
+    let n = hs.len();
+    let width = dim * (1 + method.dense_rows());
+    if ts.len() != if n == 0 { 0 } else { n + 1 } || data.len() != n * width {
+        return Err(CoreError::invalid(
+            "DenseSolution parts",
+            format!(
+                "{} boundaries, {n} steps, {} coefficients",
+                ts.len(),
+                data.len()
+            ),
+            format!("expected n + 1 boundaries and n * {width} coefficients for n steps"),
+        ));
+    }
+    let monotone = ts.windows(2).all(|w| w[1] >= w[0]) || ts.windows(2).all(|w| w[1] <= w[0]);
+    if !monotone || ts.iter().chain(&hs).chain(&data).any(|v| !v.is_finite()) {
+        return Err(CoreError::invalid(
+            "DenseSolution parts",
+            "unordered or non-finite values",
+            "the step boundaries must be finite and in one direction, the coefficients finite",
+        ));
+    }
+    Ok(CoreDense {
+        method,
+        dim,
+        ts,
+        hs,
+        data,
+    })
+}
+
+impl DenseSolution {
+    /// The state at `t` into `out`; NaN at a non-finite time (where scipy's polynomials give
+    /// inf or NaN, their terms' infinities cancelling).
+    fn eval_into(&self, t: f64, out: &mut [f64]) {
+        if t.is_finite() {
+            self.sol.eval_into(t, out);
+        } else {
+            out.fill(f64::NAN);
+        }
+    }
+}
+
 #[pymethods]
 impl DenseSolution {
-    /// The state [q, qd] at `t`: (2k,) for a number, (2k, m) for m times.
+    /// A dense solution from its parts (what pickling stores: see `__reduce__`).
+    ///
+    /// Parameters
+    /// ----------
+    /// method : "RK45" or "DOP853".
+    /// dim : state components (6, or 8 on a force-driven base).
+    /// ts : (n + 1,) step boundaries; hs : (n,) the steps' lengths; data : (n * dim * (1 + r),)
+    ///     per step its start state then its r coefficient rows (4 for RK45, 7 for DOP853).
+    #[new]
+    fn py_new(
+        method: &str,
+        dim: usize,
+        ts: PyReadonlyArray1<'_, f64>,
+        hs: PyReadonlyArray1<'_, f64>,
+        data: PyReadonlyArray1<'_, f64>,
+    ) -> PyResult<Self> {
+        let v = |a: &PyReadonlyArray1<'_, f64>| a.as_array().to_vec();
+        dense_from_parts(method, dim, v(&ts), v(&hs), v(&data))
+            .map(|sol| DenseSolution { sol })
+            .map_err(to_pyerr)
+    }
+
+    /// Pickling: the class and its parts, the numbers exactly.
+    #[allow(clippy::type_complexity)]
+    fn __reduce__<'py>(
+        slf: &Bound<'py, Self>,
+    ) -> PyResult<(
+        Bound<'py, PyAny>,
+        (
+            &'static str,
+            usize,
+            Bound<'py, PyArray1<f64>>,
+            Bound<'py, PyArray1<f64>>,
+            Bound<'py, PyArray1<f64>>,
+        ),
+    )> {
+        let py = slf.py();
+        let s = &slf.get().sol;
+        Ok((
+            slf.get_type().into_any(),
+            (
+                s.method.name(),
+                s.dim,
+                PyArray1::from_slice(py, &s.ts),
+                PyArray1::from_slice(py, &s.hs),
+                PyArray1::from_slice(py, &s.data),
+            ),
+        ))
+    }
+
+    /// The state [q, qd] at `t`: (2k,) for a number or a 0-d array, (2k, m) for m times (a
+    /// list or a 1-D array), as scipy's `OdeSolution` gives it. Times outside the run
+    /// extrapolate its first or last step's polynomial, and a non-finite time gives NaN, as in
+    /// scipy.
     fn __call__<'py>(&self, py: Python<'py>, t: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
         let d = self.sol.dim;
-        if let Ok(x) = t.extract::<f64>() {
+        let one = |x: f64| {
             let mut out = vec![0.0; d];
-            self.sol.eval_into(x, &mut out);
-            return Ok(out.into_pyarray(py).into_any());
+            self.eval_into(x, &mut out);
+            out.into_pyarray(py).into_any()
+        };
+        // Python's own numbers (np.float64 is a float) without a round trip through numpy.
+        if let Ok(f) = t.cast::<PyFloat>() {
+            return Ok(one(f.value()));
         }
-        // Any array-like of times (a list, integers): as a contiguous float64 array.
-        let t = py
-            .import("numpy")?
-            .call_method1("ascontiguousarray", (t, "float64"))
-            .unwrap_or_else(|_| t.clone());
-        let ts: PyReadonlyArray1<'py, f64> = t.extract().map_err(|_| {
+        let bad = || {
             to_pyerr(CoreError::invalid(
                 "sol(t)",
                 t.repr().map(|r| r.to_string()).unwrap_or_default(),
                 "give a number or a 1-D array of times",
             ))
-        })?;
-        let ts = ts.as_slice()?;
+        };
+        // Anything else (an int, a 0-d or 1-D array, a list) as numpy reads it; numpy would
+        // read None as NaN.
+        if t.is_none() {
+            return Err(bad());
+        }
+        let a = py
+            .import("numpy")?
+            .call_method1("asarray", (t, "float64"))
+            .map_err(|_| bad())?;
+        if a.getattr("ndim")?.extract::<usize>()? == 0 {
+            return Ok(one(a.call_method0("item")?.extract::<f64>()?));
+        }
+        let ts: PyReadonlyArray1<'py, f64> = a.extract().map_err(|_| bad())?;
+        let ts = ts.as_array();
         crate::error::ensure_memory(
             "the dense output's values",
             ts.len(),
@@ -101,7 +224,7 @@ impl DenseSolution {
         let mut out = vec![0.0; d * m];
         let mut col = vec![0.0; d];
         for (j, &x) in ts.iter().enumerate() {
-            self.sol.eval_into(x, &mut col);
+            self.eval_into(x, &mut col);
             for (c, v) in col.iter().enumerate() {
                 out[c * m + j] = *v;
             }

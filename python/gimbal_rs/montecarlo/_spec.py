@@ -11,7 +11,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .. import _core
 from ..errors import InvalidParameterError
-from ..simulate import _floats, _time, solver_options
+from ..simulate import _floats, _method, _time, solver_options
 
 #: The base-motion channels, in the order the core takes them (docs/MODEL.md's 6-DOF convention).
 CHANNELS: tuple[str, ...] = tuple(_core.BASE_CHANNELS)
@@ -32,6 +32,7 @@ def _job(
     max_step: float,
     max_steps: int,
     engine: str = "lanes",
+    method: str = "RK45",
 ) -> dict[str, Any]:
     """The integrator job of a batch, every option checked (as for ``simulate``)."""
     if not isinstance(engine, str) or engine not in ("lanes", "scalar"):
@@ -55,4 +56,5 @@ def _job(
         "first_step": fs,
         "max_step": ms,
         "max_steps": steps,
+        "method": _method(method),
     }

@@ -70,6 +70,7 @@ def monte_carlo(
     first_step: float | None = None,
     max_step: float = math.inf,
     max_steps: int = 1_000_000,
+    method: str = "RK45",
     engine: str = "lanes",
     start: int = 0,
     threads: int | None = None,
@@ -102,11 +103,16 @@ def monte_carlo(
     stats_at : ``"steps"`` (every accepted step, free) or ``"t_eval"``.
     trajectories : also return (n, m, 16) trajectories at ``t_eval``.
     rtol, atol, first_step, max_step, max_steps : integrator options, as in :func:`simulate`.
+    method : ``"RK45"`` (default) or ``"DOP853"``, as in :func:`simulate`: each sample takes
+        the steps ``simulate(..., method=method)`` takes and gives its numbers bit for bit
+        (DOP853's 7th-order dense output serves ``t_eval``, 3 more evaluations for each step
+        holding an output time).
     engine : ``"lanes"`` (default): samples stepped side by side in SIMD lanes, 8 at a time,
         each with its own step size (AVX-512 or AVX2 where the CPU has them, chosen at run
         time; the same numbers on any CPU). ``"scalar"``: one sample at a time, for comparison.
-        Both follow scipy's RK45 step-size control; their results agree to the tolerances
-        (their sines differ in the last bit, so chaotic samples part ways over long runs).
+        Both follow scipy's step-size control for ``method``; their results agree to the
+        tolerances (their sines differ in the last bit, so chaotic samples part ways over long
+        runs).
     threads : rayon threads, an integer from 1 to 4 per CPU (default: all cores; per task on a
         Dask cluster, default 1).
     chunk_size : samples per core call (default: all at once locally; about 4 chunks per
@@ -172,7 +178,8 @@ def monte_carlo(
     names = [k for _, k, _ in varied] + list(cvary)
     cspec = study_control_spec(motors, controller, cvary)
     job = _job(
-        t_end, t_eval, stats_at, trajectories, rtol, atol, first_step, max_step, max_steps, engine
+        t_end, t_eval, stats_at, trajectories, rtol, atol, first_step, max_step, max_steps, engine,
+        method,
     )
     te = None if job["t_eval"] is None else np.asarray(job["t_eval"], dtype=np.float64)
     if chunk_size is not None and (
@@ -209,6 +216,7 @@ def monte_carlo(
         "stats_at": stats_at,
         "rtol": job["rtol"],
         "atol": job["atol"],
+        "method": job["method"],
         "engine": engine,
         "lane_isa": _core.lane_isa(),
         "version": _core.__version__,
@@ -267,6 +275,7 @@ def run_batch(
     first_step: float | None = None,
     max_step: float = math.inf,
     max_steps: int = 1_000_000,
+    method: str = "RK45",
     engine: str = "lanes",
     motors: object = None,
     controller: object = None,
@@ -304,7 +313,8 @@ def run_batch(
         )
     rows = np.ascontiguousarray(np.stack([p.to_array() for p in plist]))
     spec = _job(
-        t_end, t_eval, stats_at, trajectories, rtol, atol, first_step, max_step, max_steps, engine
+        t_end, t_eval, stats_at, trajectories, rtol, atol, first_step, max_step, max_steps, engine,
+        method,
     )
     spec["control"] = study_control_spec(motors, controller, {})
     te = None if spec["t_eval"] is None else np.asarray(spec["t_eval"], dtype=np.float64)
