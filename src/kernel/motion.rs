@@ -145,20 +145,19 @@ impl<T: Real> Motion<T> {
     /// Value, rate and acceleration at the lanes' times.
     #[inline(always)]
     pub fn eval(&self, t: T) -> (T, T, T) {
-        self.eval_with(t, |_, term| (term.w * t + term.p).sin_cos())
-    }
-
-    /// [`Motion::eval`] with term `k`'s sine and cosine from `sin_cos(k, term)` (which must
-    /// be `(term.w * t + term.p).sin_cos()`, however it is computed).
-    #[inline(always)]
-    fn eval_with(&self, t: T, sin_cos: impl Fn(usize, &Term<T>) -> (T, T)) -> (T, T, T) {
         let (mut v, mut d1, mut d2) = (self.offset, T::splat(0.0), T::splat(0.0));
-        for (k, term) in self.terms.iter().enumerate() {
-            let (s, co) = sin_cos(k, term);
+        for term in &self.terms {
+            let (s, co) = (term.w * t + term.p).sin_cos();
             v += term.a * s;
             d1 += term.aw * co;
             d2 -= term.aww * s;
         }
+        self.add_rest(t, v, d1, d2)
+    }
+
+    /// The remainder's value, rate and acceleration added to the sine terms' sums.
+    #[inline(always)]
+    fn add_rest(&self, t: T, mut v: T, mut d1: T, mut d2: T) -> (T, T, T) {
         if self.any_rest {
             for j in 0..T::LANES {
                 if let Some(p) = &self.rest[j] {
@@ -192,28 +191,32 @@ impl<T: Real> Motion<T> {
 }
 
 /// Most vectors of [`W`] sine terms a [`Hand`] evaluates at once (beyond: channel by channel).
-const HAND_CHUNKS: usize = 8;
+const HAND_CHUNKS: usize = 4;
 
 /// A single run's six base channels (px, py, pz, roll, pitch, yaw) with the sines of all
-/// their terms computed at once, [`W`] per vector instruction, instead of one term after the
-/// other: the same arithmetic per term as [`Motion::eval`] and each channel's sums in the
-/// same order, so the pose is that of the channels' [`Motion`]s (and the lanes') to the bit.
+/// their terms, and the terms' products `a s`, `a w c` and `a w^2 s`, computed at once, [`W`]
+/// per vector instruction, instead of one term after the other: the same arithmetic per term
+/// as [`Motion::eval`] and each channel's sums in the same order, so the pose is that of the
+/// channels' [`Motion`]s (and the lanes') to the bit.
 #[derive(Clone, Debug)]
 pub struct Hand {
     channels: [Motion<f64>; 6],
-    /// Every channel's terms' `w` and `p` in one padded array (zero terms at the end).
-    w: Vec<F>,
-    p: Vec<F>,
-    /// Where each channel's terms start in `w` and `p`.
+    /// Every channel's terms in one padded array (zero terms at the end).
+    terms: Vec<Term<F>>,
+    /// Where each channel's terms start.
     start: [usize; 6],
 }
 
 crate::lane_dispatch! {
-    /// sin and cos of `w t + p` for each term, the kernel's sine in vectors of `W`.
-    fn hand_sines(w: &[F], p: &[F], t: f64, s: &mut [F], c: &mut [F]) {
+    /// Each term's `a sin(w t + p)`, `a w cos(w t + p)` and `a w w sin(w t + p)` (the
+    /// kernel's sine in vectors of `W`), term by term into `v`, `d1` and `d2`.
+    fn hand_terms(terms: &[Term<F>], t: f64, v: &mut [f64], d1: &mut [f64], d2: &mut [f64]) {
         let t = F::splat(t);
-        for i in 0..w.len() {
-            (s[i], c[i]) = simd::sin_cos(w[i] * t + p[i]);
+        for (i, term) in terms.iter().enumerate() {
+            let (s, c) = simd::sin_cos(term.w * t + term.p);
+            v[i * W..(i + 1) * W].copy_from_slice(&(term.a * s).0);
+            d1[i * W..(i + 1) * W].copy_from_slice(&(term.aw * c).0);
+            d2[i * W..(i + 1) * W].copy_from_slice(&(term.aww * s).0);
         }
     }
 }
@@ -222,25 +225,32 @@ impl Hand {
     pub fn new(channels: &[Profile; 6]) -> Self {
         let channels: [Motion<f64>; 6] = std::array::from_fn(|c| Motion::new(&channels[c]));
         let mut start = [0; 6];
-        let (mut w, mut p) = (Vec::new(), Vec::new());
+        let mut flat: Vec<Term<f64>> = Vec::new();
         for (c, m) in channels.iter().enumerate() {
-            start[c] = w.len();
-            w.extend(m.terms.iter().map(|t| t.w));
-            p.extend(m.terms.iter().map(|t| t.p));
+            start[c] = flat.len();
+            flat.extend_from_slice(&m.terms);
         }
-        let pack = |x: Vec<f64>| -> Vec<F> {
-            x.chunks(W)
-                .map(|c| {
-                    let mut v = F::zero();
-                    v.0[..c.len()].copy_from_slice(c);
-                    v
-                })
-                .collect()
-        };
+        let zero = F::zero();
+        let terms = flat
+            .chunks(W)
+            .map(|chunk| {
+                let mut v = Term {
+                    a: zero,
+                    w: zero,
+                    p: zero,
+                    aw: zero,
+                    aww: zero,
+                };
+                for (j, t) in chunk.iter().enumerate() {
+                    (v.a.0[j], v.w.0[j], v.p.0[j]) = (t.a, t.w, t.p);
+                    (v.aw.0[j], v.aww.0[j]) = (t.aw, t.aww);
+                }
+                v
+            })
+            .collect();
         Hand {
             channels,
-            w: pack(w),
-            p: pack(p),
+            terms,
             start,
         }
     }
@@ -248,19 +258,107 @@ impl Hand {
     /// Each channel's value, rate and acceleration at `t`.
     #[inline]
     pub fn eval(&self, t: f64) -> [(f64, f64, f64); 6] {
-        let n = self.w.len();
-        if n > HAND_CHUNKS {
-            return std::array::from_fn(|c| self.channels[c].eval(t));
+        let mut out = [(0.0, 0.0, 0.0); 6];
+        if self.terms.len() > HAND_CHUNKS {
+            for (o, m) in out.iter_mut().zip(&self.channels) {
+                *o = m.eval(t);
+            }
+            return out;
         }
-        let mut s = [F::zero(); HAND_CHUNKS];
-        let mut c = [F::zero(); HAND_CHUNKS];
-        hand_sines(&self.w, &self.p, t, &mut s[..n], &mut c[..n]);
-        std::array::from_fn(|ch| {
-            let k0 = self.start[ch];
-            self.channels[ch].eval_with(t, |k, _| {
-                let i = k0 + k;
-                (s[i / W].0[i % W], c[i / W].0[i % W])
-            })
-        })
+        let mut v = [0.0; HAND_CHUNKS * W];
+        let mut d1 = [0.0; HAND_CHUNKS * W];
+        let mut d2 = [0.0; HAND_CHUNKS * W];
+        hand_terms(&self.terms, t, &mut v, &mut d1, &mut d2);
+        for ((o, m), &k0) in out.iter_mut().zip(&self.channels).zip(&self.start) {
+            // Motion::eval's sums, in its order.
+            let (mut sv, mut s1, mut s2) = (m.offset, 0.0, 0.0);
+            for k in k0..k0 + m.terms.len() {
+                sv += v[k];
+                s1 += d1[k];
+                s2 -= d2[k];
+            }
+            *o = m.add_rest(t, sv, s1, s2);
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sines(n: usize, seed: f64) -> Profile {
+        let nums: Vec<f64> = std::iter::once(0.01 * seed)
+            .chain((0..n).flat_map(|k| {
+                let k = k as f64 + seed;
+                [0.3 / (1.0 + k), 0.7 + 1.3 * k, 0.4 * k]
+            }))
+            .collect();
+        Profile::from_spec("sum_of_sines", &nums, vec![]).unwrap()
+    }
+
+    #[test]
+    fn a_hand_is_its_channels_motions_bit_for_bit() {
+        let deg = std::f64::consts::PI / 180.0;
+        let hands: Vec<[Profile; 6]> = vec![
+            // The stabilised scenario's shape: three sines a channel, rotations in degrees.
+            [
+                sines(3, 1.0),
+                sines(3, 2.0),
+                sines(3, 3.0),
+                Profile::Scale(deg, Box::new(sines(3, 4.0))),
+                Profile::Scale(deg, Box::new(sines(3, 5.0))),
+                Profile::Scale(deg, Box::new(sines(3, 6.0))),
+            ],
+            // Uneven channels, a remainder (polynomial, spline) and constants.
+            [
+                Profile::Constant(0.2),
+                Profile::Sum(vec![
+                    sines(5, 0.5),
+                    Profile::Polynomial(vec![0.1, -0.2, 0.03]),
+                ]),
+                Profile::Scale(-2.0, Box::new(Profile::sine(0.1, 3.0, 0.2, 0.05))),
+                Profile::Spline(
+                    crate::profile::CubicSpline::natural(&[0.0, 1.0, 2.0], &[0.0, 0.3, -0.1])
+                        .unwrap(),
+                ),
+                Profile::default(),
+                sines(11, 0.25),
+            ],
+            // More terms than one call takes: channel by channel.
+            std::array::from_fn(|c| sines(12, c as f64)),
+        ];
+        for chans in &hands {
+            let hand = Hand::new(chans);
+            let motions: [Motion<f64>; 6] = std::array::from_fn(|c| Motion::new(&chans[c]));
+            for t in [0.0, 1e-3, 0.3712, 2.5, -4.25, 1e5, 3e6] {
+                let got = hand.eval(t);
+                for (c, m) in motions.iter().enumerate() {
+                    let want = m.eval(t);
+                    let bits = |x: (f64, f64, f64)| (x.0.to_bits(), x.1.to_bits(), x.2.to_bits());
+                    assert_eq!(bits(got[c]), bits(want), "channel {c} at t = {t}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_scaled_profile_splits_into_scaled_sine_terms() {
+        let deg = std::f64::consts::PI / 180.0;
+        let inner = sines(3, 1.5);
+        let m = Motion::<f64>::new(&Profile::Scale(deg, Box::new(inner.clone())));
+        assert!(m.rest[0].is_none(), "no remainder left for Profile::eval");
+        assert_eq!(m.terms.len(), 3);
+        for t in [0.0, 0.2, 1.7, 40.0] {
+            let (a, b, c) = inner.eval(t);
+            let (v, d1, d2) = m.eval(t);
+            // Scaling each term instead of the sum: the same numbers to rounding.
+            for (x, y) in [(v, deg * a), (d1, deg * b), (d2, deg * c)] {
+                assert!(
+                    (x - y).abs() <= 1e-15 * (1.0 + y.abs()),
+                    "{x} vs {y} at t = {t}"
+                );
+            }
+        }
     }
 }
