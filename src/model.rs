@@ -737,6 +737,57 @@ mod tests {
     use nalgebra::{Matrix3, Vector3};
 
     #[test]
+    fn the_one_state_cache_gives_accel_cmd_bit_for_bit() {
+        use crate::control::{Control, Motor};
+        let sines = |a: f64, f: f64| Profile::sine(a, f, 0.3 * f, 0.0);
+        let base = BaseMode::Prescribed {
+            channels: Box::new([
+                sines(0.004, 1.1),
+                sines(0.003, 0.9),
+                Profile::Constant(0.0),
+                Profile::Scale(0.0175, Box::new(sines(3.0, 1.3))),
+                sines(0.07, 0.8),
+                sines(0.09, 0.6),
+            ]),
+        };
+        let motor = Motor {
+            limit: 0.4,
+            armature: 1e-4,
+            viscous: 0.01,
+            coulomb: 0.02,
+            ..Motor::default()
+        };
+        let model = Model::new(Params::default(), base, None)
+            .unwrap()
+            .with_control(Control {
+                motors: [Some(motor.clone()), None, Some(motor)],
+                controller: None,
+            })
+            .unwrap();
+        let bits = |v: &SVector<f64, 3>| v.map(f64::to_bits);
+        let mut c = EomCache::<3>::new();
+        let states = [
+            (0.25, [0.1, 1.2, -0.3], [0.5, -0.2, 0.1]),
+            (0.25, [0.1, 1.2, -0.3], [0.5, -0.2, 0.1]),
+            (0.25, [0.1, 1.2, -0.31], [0.5, -0.2, 0.1]),
+            (0.3, [0.1, 1.2, -0.31], [0.5, -0.2, 0.1]),
+            (0.3, [0.1, 1.2, -0.31], [0.5, -0.2, 0.1]),
+        ];
+        for (t, q, qd) in states {
+            let (q, qd) = (SVector::from(q), SVector::from(qd));
+            for cmd in [None, Some([0.3, -0.9, 0.0]), Some([0.0, 0.2, 1.5])] {
+                let want = model.accel_cmd(t, &q, &qd, cmd.as_ref()).unwrap();
+                let got = model
+                    .accel_cached(&mut c, t, &q, &qd, cmd.as_ref())
+                    .unwrap();
+                assert_eq!(bits(&got), bits(&want), "t = {t}, q = {q}, cmd = {cmd:?}");
+            }
+            let fr = model.frames(t, &q, &qd);
+            assert_eq!(format!("{:?}", c.frames()), format!("{fr:?}"));
+        }
+    }
+
+    #[test]
     fn adjugate_and_ldl_solves_agree_and_name_the_same_coordinate() {
         let model = Model::new(Params::default(), BaseMode::Fixed { theta: 0.0 }, None).unwrap();
         let m = Matrix3::new(2.0, 0.3, -0.1, 0.3, 1.5, 0.2, -0.1, 0.2, 0.8);
