@@ -1044,12 +1044,17 @@ where
     // no step straddles a discontinuity (scipy users do the same by hand); a joint-stop impact
     // restarts the current segment from the contact with the joint's rate reversed.
     let mut ends = model.breakpoints(t_start, t_end);
+    // Without a jumping profile the ends are a sampled controller's instants, where nothing
+    // read at t jumps: the steps read t itself there, and the restart finds its state cached.
+    let jumps = model.profiles_jump();
     ends.push(t_end);
     let mut report: Option<SolveReport> = None;
     let mut seg_start = t_start;
     let mut next_eval = 0usize;
     let mut bi = 0usize;
     let mut segments = 0usize;
+    // Each segment's options: the run's, with the step budget left and the first step.
+    let mut seg_opts = opts.clone();
     while bi < ends.len() {
         let seg_end = ends[bi];
         let last = bi + 1 == ends.len();
@@ -1061,7 +1066,7 @@ where
         )?;
         // At a segment's far end a jumping profile is read just before the jump.
         let clamp = |t: f64| -> f64 {
-            if !last && dir * (t - seg_end) >= 0.0 {
+            if jumps && !last && dir * (t - seg_end) >= 0.0 {
                 if dir > 0.0 {
                     seg_end.next_down()
                 } else {
@@ -1095,7 +1100,7 @@ where
             // At step ends the solver's FSAL derivative already holds q''; but a segment's far
             // end read its jumping profile from the left, and outputs there take the new value.
             let qdd = match dy {
-                Some(d) if last || t != seg_end => {
+                Some(d) if last || !jumps || t != seg_end => {
                     SVector::<f64, N>::from_column_slice(&d.as_slice()[N..])
                 }
                 _ => rt.accel_cached(model, &mut cache.borrow_mut(), t, &q, &qd)?,
@@ -1112,7 +1117,6 @@ where
         let used = report
             .as_ref()
             .map_or(0, |r| r.stats.n_accepted + r.stats.n_rejected);
-        let mut seg_opts = opts.clone();
         seg_opts.max_steps = opts.max_steps.saturating_sub(used).max(1);
         // The user's first step starts the run; restarts after a jump choose their own, and a
         // first segment shorter than the step is simply taken whole.
