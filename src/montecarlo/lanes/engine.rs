@@ -546,7 +546,15 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
         let end = s.ends[s.seg];
         let last = s.seg + 1 == s.ends.len();
         self.t_bound.0[j] = end;
-        self.t_cap.0[j] = if last { f64::INFINITY } else { end.next_down() };
+        // As simulate: only a jumping profile is read from the left at a segment's end (the
+        // ends of a run without one are a sampled controller's instants, where nothing read
+        // at t jumps).
+        let jumps = !last && s.input.model.profiles_jump();
+        self.t_cap.0[j] = if jumps {
+            end.next_down()
+        } else {
+            f64::INFINITY
+        };
         s.used = s.stats.n_accepted + s.stats.n_rejected;
         s.budget = max_steps.saturating_sub(s.used).max(1);
     }
@@ -586,16 +594,18 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
             let s = self.slots[j].as_ref().filter(|_| mask[j])?;
             Some((&s.input.model, s.sampler.as_ref()?))
         });
-        let errors = self.model.sample::<N, D>(self.t, &self.y, runs);
+        // The first evaluation, after the samples (which read its frames).
+        let mut obs = Obs::default();
+        let t = self.t.lt_min(self.t_cap);
+        let (f0, sing, errors) = self
+            .model
+            .start_rhs::<N, D>(self.t, t, &self.y, runs, &mut obs);
         for (j, e) in errors.into_iter().enumerate() {
             if let Some(e) = e {
                 self.fail(j, e);
                 mask[j] = false;
             }
         }
-        let mut obs = Obs::default();
-        let t = self.t.lt_min(self.t_cap);
-        let (f0, sing) = self.model.rhs::<true, N, D>(t, &self.y, &mut obs);
         for j in 0..W {
             if mask[j] && sing[j] {
                 let e = self.singular_error(j, t.0[j], &lane(&self.y, j));
@@ -844,7 +854,8 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
         for j in 0..W {
             if accepted[j] && t_new.0[j] >= self.t_bound.0[j] {
                 reached[j] = true;
-                jump[j] = self.t_cap.0[j] < f64::INFINITY;
+                let s = self.slots[j].as_ref().expect("an active lane");
+                jump[j] = s.seg + 1 < s.ends.len();
             }
         }
         // Output times inside the accepted steps, from each lane's dense output. At a jump the
@@ -861,7 +872,11 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
                 }
                 let (t_old, tn, y_old) = (self.t.0[j], t_new.0[j], lane_arr(&self.y, j));
                 let (y_end, f_end) = (lane(&y_new, j), lane(&f_new, j));
-                let f_end = if jump[j] { None } else { Some(f_end) };
+                let f_end = if jump[j] && self.t_cap.0[j] < f64::INFINITY {
+                    None
+                } else {
+                    Some(f_end)
+                };
                 let mut dense: Option<Interp<D>> = None;
                 let served = self.outputs_until(j, tn, |ti| {
                     if ti == tn {

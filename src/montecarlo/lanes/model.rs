@@ -222,11 +222,15 @@ impl LaneModel {
     /// compensation are evaluated over the lanes at once (the same code as one run's, over
     /// [`F`]), other laws and feed-forwards lane by lane. A lane whose sample fails gets its
     /// error.
-    pub(crate) fn sample<const N: usize, const D: usize>(
+    ///
+    /// `read`: what the sensors read at (t, y) and the handle's pose there, when the caller
+    /// has them (else they are computed).
+    fn sample<const N: usize, const D: usize>(
         &mut self,
         t: F,
         y: &[F; D],
         runs: [Option<(&Model, &Runtime<Box<Model>>)>; W],
+        read: Option<(Meas<F>, Pose<F>)>,
     ) -> [Option<CoreError>; W] {
         let mut errors: [Option<CoreError>; W] = Default::default();
         let mut due: [Option<(LawState, f64)>; W] = Default::default();
@@ -241,10 +245,10 @@ impl LaneModel {
         if due.iter().all(|d| d.is_none()) {
             return errors;
         }
-        let (mut meas, pose) = if N == 3 {
-            sense3(self, t, same_len(y))
-        } else {
-            sense4(self, t, same_len(y))
+        let (mut meas, pose) = match read {
+            Some(r) => r,
+            None if N == 3 => sense3(self, t, same_len(y)),
+            None => sense4(self, t, same_len(y)),
         };
         // The vector path's lanes: an attitude law with a hold or follow target (`vector`), in
         // follow mode (`follow`), with gravity compensation (`gravity`).
@@ -282,19 +286,21 @@ impl LaneModel {
             };
             let c = rt.controller().expect("a due sample has a controller");
             let tj = t.0[j];
-            let m = meas.lane(j);
+            // The lane's readings, taken out of the vectors only for what runs lane by lane.
+            let cell = std::cell::OnceCell::new();
+            let m = || cell.get_or_init(|| meas.lane(j));
             // As Controller::command_from: the law, plus the feed-forward.
             let command = || -> Result<([f64; 3], LawState)> {
                 let (mut u, st) = if vector[j] {
                     (u.map(|x| x.lane(j)), st.lane(j))
                 } else {
                     let mut sj = sj;
-                    (c.law.torques(model, &mut sj, tj, &m, Some(dtj))?, sj)
+                    (c.law.torques(model, &mut sj, tj, m(), Some(dtj))?, sj)
                 };
-                let ff = if gravity[j] {
-                    ff.map(|x| x.lane(j))
-                } else {
-                    feedforward(model, c.feedforward, &c.law, tj, &m)
+                let ff = match (gravity[j], c.feedforward) {
+                    (true, _) => ff.map(|x| x.lane(j)),
+                    (false, FeedForward::None) => [0.0; 3],
+                    (false, f) => feedforward(model, f, &c.law, tj, m()),
                 };
                 for i in 0..3 {
                     u[i] += ff[i];
@@ -389,8 +395,78 @@ impl LaneModel {
         obs: Option<&mut Obs>,
         dy: &mut [F; D],
     ) -> [bool; W] {
-        let qd: [F; N] = std::array::from_fn(|i| y[N + i]);
         let (pose, fr) = self.frames_at::<N, D>(t, y);
+        self.rhs_from::<N, D>(t, y, &pose, &fr, obs, dy)
+    }
+
+    /// A lane (re)start's first evaluation, `f0` at `(t_rhs, y)`, after the lanes' sampled
+    /// controllers take their samples at `(t, y)` ([`LaneModel::sample`]; their sensors read
+    /// the evaluation's own frames when `t_rhs == t`, as it is but at a zero-length segment):
+    /// the derivative, the singular lanes and each lane's failed sample.
+    pub(crate) fn start_rhs<const N: usize, const D: usize>(
+        &mut self,
+        t: F,
+        t_rhs: F,
+        y: &[F; D],
+        runs: [Option<(&Model, &Runtime<Box<Model>>)>; W],
+        obs: &mut Obs,
+    ) -> ([F; D], [bool; W], [Option<CoreError>; W]) {
+        let mut dy = [F::zero(); D];
+        let (sing, errors) = if N == 3 {
+            start3(
+                self,
+                t,
+                t_rhs,
+                same_len(y),
+                runs,
+                obs,
+                same_len_mut(&mut dy),
+            )
+        } else {
+            start4(
+                self,
+                t,
+                t_rhs,
+                same_len(y),
+                runs,
+                obs,
+                same_len_mut(&mut dy),
+            )
+        };
+        (dy, sing, errors)
+    }
+
+    /// The body of [`LaneModel::start_rhs`].
+    #[inline(always)]
+    fn start_body<const N: usize, const D: usize>(
+        &mut self,
+        t: F,
+        t_rhs: F,
+        y: &[F; D],
+        runs: [Option<(&Model, &Runtime<Box<Model>>)>; W],
+        obs: &mut Obs,
+        dy: &mut [F; D],
+    ) -> ([bool; W], [Option<CoreError>; W]) {
+        let (pose, fr) = self.frames_at::<N, D>(t_rhs, y);
+        let same = (0..W).all(|j| t.0[j].to_bits() == t_rhs.0[j].to_bits());
+        let read = same.then(|| (read(&fr, &y[..N], &y[N..]), pose));
+        let errors = self.sample::<N, D>(t, y, runs, read);
+        let sing = self.rhs_from::<N, D>(t_rhs, y, &pose, &fr, Some(obs), dy);
+        (sing, errors)
+    }
+
+    /// [`LaneModel::rhs_body`] from the handle's pose and the frames at (t, y).
+    #[inline(always)]
+    fn rhs_from<const N: usize, const D: usize>(
+        &self,
+        t: F,
+        y: &[F; D],
+        pose: &Pose<F>,
+        fr: &Frames<F>,
+        obs: Option<&mut Obs>,
+        dy: &mut [F; D],
+    ) -> [bool; W] {
+        let qd: [F; N] = std::array::from_fn(|i| y[N + i]);
         let loads = Loads {
             torque: if self.any_torque {
                 // Written out for the reason given in `pose`.
@@ -414,9 +490,9 @@ impl LaneModel {
             // command) go through the motors, which clip them and add their rotors and friction.
             let mut loads = loads;
             let p = std::mem::replace(&mut loads.torque, [F::zero(); 3]);
-            let (mut m, mut f) = eq::mass_forcing(&self.par, &fr, self.any_inertia, &qd, &loads);
+            let (mut m, mut f) = eq::mass_forcing(&self.par, fr, self.any_inertia, &qd, &loads);
             let held = if self.any_continuous {
-                let u = self.continuous_command::<N, D>(t, y, &fr, &pose);
+                let u = self.continuous_command::<N, D>(t, y, fr, pose);
                 std::array::from_fn(|i| self.held[i].select(&self.continuous, u[i]))
             } else {
                 self.held
@@ -426,7 +502,7 @@ impl LaneModel {
             cmd = Some(c);
             (m, f)
         } else {
-            eq::mass_forcing(&self.par, &fr, self.any_inertia, &qd, &loads)
+            eq::mass_forcing(&self.par, fr, self.any_inertia, &qd, &loads)
         };
         let s = eq::solve(&m, &f);
         // A lane whose M or f is not finite (a state too large for double precision) is not
@@ -441,7 +517,7 @@ impl LaneModel {
             *sj = s.singular(j).is_some() && finite(j);
         }
         if let Some(obs) = obs {
-            *obs = eq::observe(&self.par, &fr, self.any_inertia, &s.qdd, true);
+            *obs = eq::observe(&self.par, fr, self.any_inertia, &s.qdd, true);
             if let Some(c) = &cmd {
                 eq::observe_motors(&self.par.motor, &qd, c, obs);
                 // A lane without motors reports none (as when no lane has motors).
@@ -474,6 +550,36 @@ fn same_len_mut<const A: usize, const B: usize>(y: &mut [F; A]) -> &mut [F; B] {
     y.as_mut_slice()
         .try_into()
         .expect("the lane state holds 2 N entries")
+}
+
+crate::lane_dispatch! {
+    /// [`LaneModel::start_rhs`] for three coordinates.
+    fn start3(
+        m: &mut LaneModel,
+        t: F,
+        t_rhs: F,
+        y: &[F; 6],
+        runs: [Option<(&Model, &Runtime<Box<Model>>)>; W],
+        obs: &mut Obs,
+        dy: &mut [F; 6],
+    ) -> ([bool; W], [Option<CoreError>; W]) {
+        m.start_body::<3, 6>(t, t_rhs, y, runs, obs, dy)
+    }
+}
+
+crate::lane_dispatch! {
+    /// [`LaneModel::start_rhs`] for four coordinates.
+    fn start4(
+        m: &mut LaneModel,
+        t: F,
+        t_rhs: F,
+        y: &[F; 8],
+        runs: [Option<(&Model, &Runtime<Box<Model>>)>; W],
+        obs: &mut Obs,
+        dy: &mut [F; 8],
+    ) -> ([bool; W], [Option<CoreError>; W]) {
+        m.start_body::<4, 8>(t, t_rhs, y, runs, obs, dy)
+    }
 }
 
 crate::lane_dispatch! {
