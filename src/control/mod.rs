@@ -298,7 +298,7 @@ impl<M: Deref<Target = Model>> Runtime<M> {
     /// The controller's command from the state at `t`, if `t` is its next sample instant
     /// (called at every restart of the integrator; other restarts leave the command held).
     pub fn sample(&self, t: f64, q: &[f64], qd: &[f64]) -> Result<()> {
-        let Some((mut law, dt)) = self.due(t) else {
+        let Some((law, dt)) = self.due(t) else {
             return Ok(());
         };
         let fr = self.model.frames_of(t, q, qd);
