@@ -17,7 +17,7 @@
 //! lane has an output time inside its step, and counted in that lane's evaluations as scipy
 //! counts them) and the scalar model.
 
-use super::model::{LaneModel, Obs};
+use super::model::{LaneModel, Obs, Runs};
 use super::simd::{F, W};
 use crate::control::Runtime;
 use crate::dop853::tableau::STAGES_EXTENDED;
@@ -590,7 +590,7 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
         }
         // The lanes' sampled controllers read the state where the lanes (re)start, as
         // simulate's segment start does: every lane due at once (lanes/model.rs).
-        let runs: [Option<(&Model, &Runtime<Box<Model>>)>; W] = std::array::from_fn(|j| {
+        let runs: Runs<'_> = std::array::from_fn(|j| {
             let s = self.slots[j].as_ref().filter(|_| mask[j])?;
             Some((&s.input.model, s.sampler.as_ref()?))
         });
@@ -982,8 +982,8 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
     }
 }
 
-/// Whether sample `s` can run under `job`: its state fits its model (which has no motors or
-/// controller), and its atol its state.
+/// Whether sample `s` can run under `job`: its state fits its model, and its atol its state
+/// (the lanes run every method, motors and controller `simulate` runs).
 fn admissible(s: &SampleInput, job: &Job) -> Result<()> {
     validate_initial_state(&s.model, &s.q0, &s.qd0)?;
     if s.model.ncoords() == 4 && job.opts.atol.len() != 1 && job.opts.atol.len() != 8 {

@@ -19,6 +19,10 @@ use crate::profile::Profile;
 
 pub(crate) type Obs = eq::Obs<F>;
 
+/// Each lane's sample model and controller runtime (None: the lane has no controller or does
+/// not start now).
+pub(crate) type Runs<'a> = [Option<(&'a Model, &'a Runtime<Box<Model>>)>; W];
+
 /// `W` models side by side.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct LaneModel {
@@ -229,7 +233,7 @@ impl LaneModel {
         &mut self,
         t: F,
         y: &[F; D],
-        runs: [Option<(&Model, &Runtime<Box<Model>>)>; W],
+        runs: Runs<'_>,
         read: Option<(Meas<F>, Pose<F>)>,
     ) -> [Option<CoreError>; W] {
         let mut errors: [Option<CoreError>; W] = Default::default();
@@ -408,7 +412,7 @@ impl LaneModel {
         t: F,
         t_rhs: F,
         y: &[F; D],
-        runs: [Option<(&Model, &Runtime<Box<Model>>)>; W],
+        runs: Runs<'_>,
         obs: &mut Obs,
     ) -> ([F; D], [bool; W], [Option<CoreError>; W]) {
         let mut dy = [F::zero(); D];
@@ -443,7 +447,7 @@ impl LaneModel {
         t: F,
         t_rhs: F,
         y: &[F; D],
-        runs: [Option<(&Model, &Runtime<Box<Model>>)>; W],
+        runs: Runs<'_>,
         obs: &mut Obs,
         dy: &mut [F; D],
     ) -> ([bool; W], [Option<CoreError>; W]) {
@@ -559,7 +563,7 @@ crate::lane_dispatch! {
         t: F,
         t_rhs: F,
         y: &[F; 6],
-        runs: [Option<(&Model, &Runtime<Box<Model>>)>; W],
+        runs: Runs<'_>,
         obs: &mut Obs,
         dy: &mut [F; 6],
     ) -> ([bool; W], [Option<CoreError>; W]) {
@@ -574,7 +578,7 @@ crate::lane_dispatch! {
         t: F,
         t_rhs: F,
         y: &[F; 8],
-        runs: [Option<(&Model, &Runtime<Box<Model>>)>; W],
+        runs: Runs<'_>,
         obs: &mut Obs,
         dy: &mut [F; 8],
     ) -> ([bool; W], [Option<CoreError>; W]) {
