@@ -1034,6 +1034,18 @@ where
     // The last evaluation's frames and M (a restart and a sample read the state where the last
     // step ended).
     let cache = std::cell::RefCell::new(crate::model::EomCache::<N>::new());
+    // The cache pays where states repeat (a controller's samples and restarts) or a pose is
+    // shared (the last two stages read a prescribed base at one t); elsewhere its keys and
+    // copies cost ~6 % of an evaluation for nothing. Both paths give the same bits.
+    let cached = model.control.as_ref().and_then(|c| c.active()).is_some()
+        || matches!(model.base, crate::base::BaseMode::Prescribed { .. });
+    let accel = |t: f64, q: &SVector<f64, N>, qd: &SVector<f64, N>| {
+        if cached {
+            rt.accel_cached(model, &mut cache.borrow_mut(), t, q, qd)
+        } else {
+            rt.accel(model, t, q, qd)
+        }
+    };
     let dense = run_opts
         .dense_output
         .then(|| DenseSolution::new(opts.method, D));
@@ -1081,7 +1093,7 @@ where
             let qd = SVector::<f64, N>::from_column_slice(&y.as_slice()[N..]);
             // A trial state that overflows gives NaN, which the solver rejects like any
             // non-finite trial (a smaller step, or status -1 "the motion blew up").
-            let qdd = match rt.accel_cached(model, &mut cache.borrow_mut(), clamp(t), &q, &qd) {
+            let qdd = match accel(clamp(t), &q, &qd) {
                 Err(CoreError::Integration { .. }) => SVector::<f64, N>::repeat(f64::NAN),
                 r => r?,
             };
@@ -1103,7 +1115,7 @@ where
                 Some(d) if last || !jumps || t != seg_end => {
                     SVector::<f64, N>::from_column_slice(&d.as_slice()[N..])
                 }
-                _ => rt.accel_cached(model, &mut cache.borrow_mut(), t, &q, &qd)?,
+                _ => accel(t, &q, &qd)?,
             };
             sink(t, q.as_slice(), qd.as_slice(), qdd.as_slice())
         };
