@@ -238,11 +238,6 @@ impl<M: Deref<Target = Model>> Runtime<M> {
     /// The active controller.
     #[inline(always)]
     pub fn controller(&self) -> Option<&Controller> {
-        self.ctl()
-    }
-
-    #[inline(always)]
-    fn ctl(&self) -> Option<&Controller> {
         self.model.control.as_ref().and_then(|c| c.active())
     }
 
@@ -296,17 +291,9 @@ impl<M: Deref<Target = Model>> Runtime<M> {
     }
 
     /// The controller's command from the state at `t`, if `t` is its next sample instant
-    /// (called at every restart of the integrator; other restarts leave the command held).
-    pub fn sample(&self, t: f64, q: &[f64], qd: &[f64]) -> Result<()> {
-        let Some((law, dt)) = self.due(t) else {
-            return Ok(());
-        };
-        let fr = self.model.frames_of(t, q, qd);
-        self.sample_on(&fr, t, q, qd, law, dt)
-    }
-
-    /// [`Runtime::sample`] reading the state's frames from a run's one-state cache (which the
-    /// restart's first evaluation then finds filled).
+    /// (called at every restart of the integrator; other restarts leave the command held),
+    /// reading the state's frames from a run's one-state cache (which the restart's first
+    /// evaluation then finds filled).
     pub(crate) fn sample_cached<const N: usize>(
         &self,
         c: &mut EomCache<N>,
@@ -331,7 +318,7 @@ impl<M: Deref<Target = Model>> Runtime<M> {
         mut law: law::LawState,
         dt: f64,
     ) -> Result<()> {
-        let c = self.ctl().expect("a due sample has a controller");
+        let c = self.controller().expect("a due sample has a controller");
         let mut meas = law::measure_at(fr, q, qd, &c.noise, None);
         self.perturb(&mut meas);
         let u = c.command_from(&self.model, &mut law, t, &meas, Some(dt))?;
@@ -343,7 +330,7 @@ impl<M: Deref<Target = Model>> Runtime<M> {
     /// [`Runtime::finish`]). [`Runtime::sample`] is `due`, the sensors, the law and `finish`;
     /// the Monte Carlo lanes take `W` samples at once between `due` and `finish`.
     pub fn due(&self, t: f64) -> Option<(law::LawState, f64)> {
-        self.ctl()?.rate?;
+        self.controller()?.rate?;
         let mut st = self.st.borrow_mut();
         if t != sample_time(self.t0, self.dt, st.next) {
             return None;
@@ -361,7 +348,7 @@ impl<M: Deref<Target = Model>> Runtime<M> {
     /// without noise).
     pub fn perturb(&self, m: &mut law::Meas) {
         let mut st = self.st.borrow_mut();
-        if let (Some(c), Some(rng)) = (self.ctl(), st.noise.as_mut()) {
+        if let (Some(c), Some(rng)) = (self.controller(), st.noise.as_mut()) {
             law::perturb(m, &c.noise, &mut rng.0);
         }
     }
@@ -369,7 +356,7 @@ impl<M: Deref<Target = Model>> Runtime<M> {
     /// Finish the sample at `t` that [`Runtime::due`] began: the command `u` (law plus
     /// feed-forward) and the law's state `law` after the sample.
     pub fn finish(&self, t: f64, u: [f64; 3], law: law::LawState) -> Result<()> {
-        let c = self.ctl().expect("a due sample has a controller");
+        let c = self.controller().expect("a due sample has a controller");
         if let Some((i, v)) = u.iter().enumerate().find(|(_, v)| !v.is_finite()) {
             return Err(CoreError::Integration {
                 message: format!(
@@ -399,7 +386,7 @@ impl<M: Deref<Target = Model>> Runtime<M> {
     /// The first step to try after a restart at `seg_start`: a sample interval whole (when
     /// `seg_start` is a sample instant after the first), else None (the solver's own choice).
     pub fn first_step(&self, seg_start: f64, seg_end: f64, max_step: f64) -> Option<f64> {
-        let c = self.ctl()?;
+        let c = self.controller()?;
         c.rate?;
         let st = self.st.borrow();
         let last = st.log.t.last()?;
@@ -417,7 +404,9 @@ impl<M: Deref<Target = Model>> Runtime<M> {
     /// profiles; None when nothing commands the motors but the profiles.
     #[inline(always)]
     pub fn command(&self, t: f64, q: &[f64], qd: &[f64]) -> Result<Option<[f64; 3]>> {
-        let Some(c) = self.ctl() else { return Ok(None) };
+        let Some(c) = self.controller() else {
+            return Ok(None);
+        };
         let u = match c.rate {
             Some(_) => self.held.get(),
             None => {
@@ -438,7 +427,7 @@ impl<M: Deref<Target = Model>> Runtime<M> {
         q: &SVector<f64, N>,
         qd: &SVector<f64, N>,
     ) -> Result<SVector<f64, N>> {
-        if let Some(c) = self.ctl().filter(|c| c.rate.is_none()) {
+        if let Some(c) = self.controller().filter(|c| c.rate.is_none()) {
             // Continuous: the law reads the state's frames, which q'' then reuses.
             let fr = model.frames(t, q, qd);
             let meas = law::measure_at(&fr, q.as_slice(), qd.as_slice(), &c.noise, None);
@@ -463,7 +452,7 @@ impl<M: Deref<Target = Model>> Runtime<M> {
         q: &SVector<f64, N>,
         qd: &SVector<f64, N>,
     ) -> Result<SVector<f64, N>> {
-        if let Some(ctl) = self.ctl().filter(|c| c.rate.is_none()) {
+        if let Some(ctl) = self.controller().filter(|c| c.rate.is_none()) {
             model.fill(c, t, q, qd, true);
             let meas = law::measure_at(c.frames(), q.as_slice(), qd.as_slice(), &ctl.noise, None);
             let mut st = self.st.borrow_mut();
