@@ -344,6 +344,14 @@ def base_motion(runs: Runs, *, title: str | None = None) -> Figure | None:
     return _finish(fig, axes, named, title, what)
 
 
+def _attitude_error(runs: Sequence[tuple[str, Any]], title: str | None = None) -> Figure | None:
+    return _control_study().attitude_error(runs, title=title)
+
+
+def _motor_torque(runs: Sequence[tuple[str, Any]], title: str | None = None) -> Figure | None:
+    return _control_study().motor_torque(runs, title=title)
+
+
 #: The figure kinds a scenario may list in ``[output] plots``, by name.
 FIGURES: dict[str, Callable[..., Figure | None]] = {
     "angles": angles,
@@ -355,8 +363,8 @@ FIGURES: dict[str, Callable[..., Figure | None]] = {
     "lock": lock,
     "base": base_motion,
     # Runs with motors and a controller (gimbal_rs.control_study).
-    "attitude_error": lambda runs, title=None: _control_study().attitude_error(runs, title=title),
-    "motor_torque": lambda runs, title=None: _control_study().motor_torque(runs, title=title),
+    "attitude_error": _attitude_error,
+    "motor_torque": _motor_torque,
 }
 
 
