@@ -188,6 +188,14 @@ BAD = [
      ["params.Ic", "positive semi-definite"]),
     ("box inertia", "[params]\nIc = { box = [0.1, 0.07] }", ["params.Ic.box", "3 numbers"]),
     ("too many frames", "[output]\nframes = 1000000", ["output.frames", "<= 10000", "1000000"]),
+    ("view without animation", "[output]\nview = [30, -60]", ["output.view", "output.animate"]),
+    ("view not a pair", "[output]\nanimate = true\nview = [30]",
+     ["output.view", "[elevation, azimuth]", "[30]"]),
+    ("view elevation", "[output]\nanimate = true\nview = [120, 0]",
+     ["output.view[0]", "within [-90, 90]", "120"]),
+    ("view not finite", '[output]\nanimate = true\nview = [10, "north"]',
+     ["output.view[1]", "finite number", "'north'"]),
+    ("follow not a boolean", '[output]\nanimate = true\nfollow = "yes"', ["output.follow"]),
     ("max_steps past u64", "[solver]\nmax_steps = 9223372036854775807",
      ["solver.max_steps", "<= 1000000000"]),
 ]  # fmt: skip
@@ -505,3 +513,37 @@ def test_study_files_share_the_validator() -> None:
             montecarlo_cli.loads(text, source="mc.toml")
         for n in needles:
             assert n in str(info.value), f"{n!r} not in {info.value}"
+
+
+def test_output_view_and_follow_reach_the_animation_and_stills(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # [output] view and follow are given to plot.animate and plot.stills as written, survive
+    # the resolved round trip, and default to the plot's own choice when absent.
+    from gimbal_rs import plot
+
+    seen: list[tuple[str, object, object]] = []
+    real_animate, real_stills = plot.animate, plot.stills
+
+    def animate(result, path, **kw):  # type: ignore[no-untyped-def]
+        seen.append(("animate", kw["view"], kw["follow"]))
+        return real_animate(result, path, **kw)
+
+    def stills(result, times, **kw):  # type: ignore[no-untyped-def]
+        seen.append(("stills", kw["view"], kw["follow"]))
+        return real_stills(result, times, **kw)
+
+    monkeypatch.setattr(plot, "animate", animate)
+    monkeypatch.setattr(plot, "stills", stills)
+    text = MINIMAL + "[output]\nanimate = true\nframes = 2\nstills = [0.1]\n"
+    sc = scenario.loads(text + "view = [75, 15.5]\nfollow = false\n", source="v.toml")
+    assert (sc.output.view, sc.output.follow) == ((75.0, 15.5), False)
+    again = scenario.loads(scenario.to_toml(sc.resolved()), source="resolved.toml")
+    assert (again.output.view, again.output.follow) == ((75.0, 15.5), False)
+    scenario.run_study([sc], tmp_path / "v", progress=None)
+    assert seen == [("animate", (75.0, 15.5), False), ("stills", (75.0, 15.5), False)]
+    seen.clear()
+    plain = scenario.loads(text, source="plain.toml")
+    assert (plain.output.view, plain.output.follow) == (None, None)
+    scenario.run_study([plain], tmp_path / "plain", progress=None)
+    assert seen == [("animate", plot.VIEW, None), ("stills", plot.VIEW, None)]

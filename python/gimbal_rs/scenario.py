@@ -21,6 +21,7 @@ key)::
     [time]       t_start = 0   t_end = 5   n_out = 1001 (or dt = 0.005)
     [solver]     rtol   atol   first_step   max_step   max_steps
     [output]     plots = [...]   animate = true | "label"   stills = [...]   frames   csv
+                 view = [elevation, azimuth]   follow = true | false   # the 3D view, in degrees
     [[variant]]  label = "..."   expect = "ok" | "singular"   description = "..."
     [designer]   modes = true   n_out = 5001   # per variant: natural frequencies, held targets
                  holding_map = {elevation = [-60, 60], roll = [-90, 90], n = [25, 37], heading = 0}

@@ -61,7 +61,7 @@ _INITIAL_MODES = ("given", "equilibrium")
 _TORQUE_KEYS = ("rho", "phi", "psi")
 _TIME_KEYS = ("t_start", "t_end", "n_out", "dt")
 _SOLVER_KEYS = ("rtol", "atol", "first_step", "max_step", "max_steps", "method")
-_OUTPUT_KEYS = ("plots", "animate", "stills", "frames", "oscillation", "csv")
+_OUTPUT_KEYS = ("plots", "animate", "stills", "frames", "oscillation", "csv", "view", "follow")
 _DEFAULT_N_OUT = 1001
 _DESIGNER_KEYS = ("holding_map", "hold", "modes", "n_out")
 #: The most animation frames a scenario may ask for.
@@ -453,7 +453,23 @@ class _Loader(Validator):
         frames = self.integer("output.frames", t.get("frames", DEFAULT_FRAMES), lo=2, hi=MAX_FRAMES)
         osc = self.boolean("output.oscillation", t.get("oscillation", False))
         csv = self.boolean("output.csv", t.get("csv", True))
-        return OutputSpec(tuple(plots), animate, tuple(stills), frames, osc, csv)
+        for k in ("view", "follow"):
+            if k in t and animate is None:
+                raise self.error(
+                    f"output.{k}",
+                    f"the {k} is the animation's and the stills'; set output.animate too",
+                )
+        view = None
+        if "view" in t:
+            v = t["view"]
+            if not (isinstance(v, list) and len(v) == 2):
+                raise self.fail("output.view", "[elevation, azimuth] in degrees", v)
+            elev = self.number("output.view[0]", v[0])
+            if abs(elev) > 90.0:
+                raise self.fail("output.view[0]", "an elevation within [-90, 90] degrees", v[0])
+            view = (elev, self.number("output.view[1]", v[1]))
+        follow = self.boolean("output.follow", t["follow"]) if "follow" in t else None
+        return OutputSpec(tuple(plots), animate, tuple(stills), frames, osc, csv, view, follow)
 
     # -- designer ------------------------------------------------------------------------------
     def designer(self, v: object, variants: list[Variant]) -> DesignerSpec:

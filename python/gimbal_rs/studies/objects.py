@@ -57,6 +57,13 @@ class OutputSpec:
         Report each variant's oscillation period and amplitude in the summary.
     csv : bool
         Also write each variant's time series as CSV (NPZ is always written).
+    view : (float, float) or None
+        (elevation, azimuth) in degrees of the animation's and the stills' 3D view; None for
+        :data:`gimbal_rs.plot.VIEW`.
+    follow : bool or None
+        Centre the animation and the stills on the handle (True) or keep the view fixed in
+        space (False); None lets :func:`gimbal_rs.plot.animate` choose (it follows a handle
+        that travels more than half the gimbal's size).
     """
 
     plots: tuple[str, ...] = ("angles", "camera_force", "energy")
@@ -65,6 +72,8 @@ class OutputSpec:
     frames: int = DEFAULT_FRAMES
     oscillation: bool = False
     csv: bool = True
+    view: tuple[float, float] | None = None
+    follow: bool | None = None
 
 
 @dataclass(frozen=True)
@@ -258,6 +267,10 @@ class Scenario:
             out["output"]["animate"] = o.animate
         if o.stills:
             out["output"]["stills"] = list(o.stills)
+        if o.view is not None:
+            out["output"]["view"] = list(o.view)
+        if o.follow is not None:
+            out["output"]["follow"] = o.follow
         if self.designer is not None:
             out["designer"] = self.designer.to_dict()
         out["variant"] = [copy.deepcopy(v.config) for v in self.variants]

@@ -72,16 +72,23 @@ def write_study(
         if animate and sc.output.animate is not None:
             r = next(r for r in done if r.variant.label == sc.output.animate)
             t0 = time.perf_counter()
+            view, follow = sc.output.view or plot.VIEW, sc.output.follow
             written += plot.animate(
                 r.result,
                 d / "animation.gif",
                 frames=sc.output.frames,
                 title=f"{sc.name}: {r.variant.label}",
+                view=view,
+                follow=follow,
             )
             if sc.output.stills:
                 p = d / "stills.png"
                 plot.stills(
-                    r.result, sc.output.stills, title=f"{sc.name}: {r.variant.label}"
+                    r.result,
+                    sc.output.stills,
+                    title=f"{sc.name}: {r.variant.label}",
+                    view=view,
+                    follow=follow,
                 ).savefig(p, dpi=100)
                 written.append(p)
             if progress is not None:
