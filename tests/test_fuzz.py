@@ -31,6 +31,10 @@ BUDGET = {
     "simulate_extreme": 1000,
     "forcing_extreme": 800,
     "monte_carlo_extreme": 400,
+    "control": 800,
+    "control_batch": 400,
+    "designer": 800,
+    "scenario": 600,
 }
 #: A single call slower than this is a hang (the budgets keep calls to milliseconds).
 CALL_SECONDS = 20.0

@@ -84,6 +84,13 @@ REPRODUCERS = [
     # A Python function where a profile belongs.
     ("g.simulate(P, [0, .3, 0], [0, 0, 0], (0, 1), torques=[lambda t: t, 0, 0])", "typed",
      "from_function"),
+    # Found by the control and designer fuzz families (issue 13's API).
+    ("control.Motor(coulomb_width=10**400)", "typed", "coulomb_width"),
+    ("g.simulate(P, [0, 1.2, 0], [0, 0, 0], (0, 0.01), motors=control.Motor(torque_limit=10**400))",
+     "ok", ""),
+    ('control.AttitudeController(kp=1.0, target="hold", direction=[1.0, 0.0, 0.0])', "typed",
+     "target='point'"),
+    ("g.pointing_index([0.0, 1.2, 0.0], joints=None)", "typed", "3 booleans"),
 ]
 
 

@@ -79,7 +79,10 @@ def _real(owner: str, name: str, v: object, *, lo: float | None = None,
           inf_ok: bool = False, strict: bool = False) -> float:  # fmt: skip
     if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
         raise InvalidParameterError(f"{owner}: {name} = {v!r} must be a real number")
-    f = float(v)
+    try:
+        f = float(v)
+    except OverflowError:  # an int beyond double range
+        f = math.inf if v > 0 else -math.inf
     if math.isnan(f) or (math.isinf(f) and not inf_ok):
         raise InvalidParameterError(f"{owner}: {name} = {v!r} must be finite")
     if lo is not None and (f < lo or (strict and f == lo)):
@@ -143,14 +146,19 @@ class Motor:
 
     def __post_init__(self) -> None:
         o = "Motor"
-        _real(o, "torque_limit", self.torque_limit, lo=0.0, strict=True, inf_ok=True)
+        # Kept as the floats checked (an int beyond double range is inf, refused or kept).
+        def put(n: str, strict: bool = False, inf_ok: bool = False) -> None:
+            f = _real(o, n, getattr(self, n), lo=0.0, strict=strict, inf_ok=inf_ok)
+            object.__setattr__(self, n, f)
+
+        put("torque_limit", strict=True, inf_ok=True)
         for n in ("armature", "viscous", "coulomb"):
-            _real(o, n, getattr(self, n), lo=0.0)
-        _real(o, "coulomb_width", self.coulomb_width, lo=0.0, strict=True)
+            put(n)
+        put("coulomb_width", strict=True)
         if self.kt is not None:
-            _real(o, "kt", self.kt, lo=0.0, strict=True)
+            put("kt", strict=True)
         if self.resistance is not None:
-            _real(o, "resistance", self.resistance, lo=0.0)
+            put("resistance")
             if self.kt is None:
                 raise InvalidParameterError(
                     "Motor: resistance needs the torque constant kt too (current = torque / kt)"
@@ -284,6 +292,11 @@ class AttitudeController(Controller):
             if self.direction is None:
                 raise InvalidParameterError(f"{o}: target 'point' needs a direction (x, y, z)")
             object.__setattr__(self, "direction", _profiles3(o, "direction", self.direction))
+        elif self.direction is not None:
+            raise InvalidParameterError(
+                f"{o}: direction is the 'point' target's; target {self.target!r} holds or "
+                "follows an orientation (drop direction, or use target='point')"
+            )
 
     def law(self) -> tuple[object, ...]:
         r = None if self.orientation is None else [float(x) for x in

@@ -422,7 +422,10 @@ def pointing_index(
     orientation lock). Compare the lock index ``|sin phi|``, which measures the full orientation.
     """
     qa, one = _rows("q", q, 3)
-    js = [bool(j) for j in joints]
+    try:
+        js = [bool(j) for j in joints] if not isinstance(joints, (str, bytes)) else []
+    except (TypeError, ValueError):  # not iterable, or items without a truth value
+        js = []
     if len(js) != 3:
         raise InvalidParameterError(f"joints = {joints!r}: expected 3 booleans (rho, phi, psi)")
     qa, rh = _samples(qa, t, base_pose)

@@ -31,6 +31,7 @@ from hypothesis import strategies as st
 
 import gimbal_rs as g
 from gimbal_rs import montecarlo as mc
+from gimbal_rs import scenario
 
 OUTCOMES = ("ok", "failed_run", "typed", "memory", "untyped", "nonfinite")
 BROKEN = ("untyped", "nonfinite")
@@ -352,10 +353,268 @@ def monte_carlo_extreme(draw: st.DrawFn) -> str:
             f"max_steps=3000, vary={{{key}: {draw(valid_distribution)}}}{comp}{ini})")  # fmt: skip
 
 
+# -- motors and controllers (issue 13) -----------------------------------------------------------
+
+#: Mostly a valid gain or limit, sometimes extreme or hostile (one bad field at a time is common).
+gain = st.one_of(small_pos, small_pos, small_pos, small_pos, small_pos, st.just("0.0"),
+                 wide_float, number)  # fmt: skip
+maybe_none = st.one_of(st.just("None"), gain)
+motor = st.one_of(
+    st.builds(("control.Motor(torque_limit={}, armature={}, viscous={}, coulomb={}, "
+               "coulomb_width={}, kt={}, resistance={})").format, gain, gain, gain, gain, gain,
+              maybe_none, maybe_none),
+    st.builds("control.Motor(torque_limit={})".format, gain),
+    st.just("control.Motor()"),
+)
+motors = st.one_of(
+    st.just("None"), motor,
+    st.lists(st.one_of(motor, st.just("None")), min_size=3, max_size=3).map(
+        lambda v: "[" + ", ".join(v) + "]"),
+    st.lists(motor, min_size=0, max_size=4).map(lambda v: "[" + ", ".join(v) + "]"),
+)  # fmt: skip
+noise = st.one_of(
+    st.just("control.SensorNoise()"), st.just("control.SensorNoise()"),
+    st.builds("control.SensorNoise(encoder={}, encoder_rate={}, attitude={}, gyro={}, seed={})"
+              .format, gain, gain, gain, gain, st.one_of(st.integers(-5, 2**70).map(str), junk)),
+)  # fmt: skip
+_common = st.builds(
+    ", rate={}, delay={}, noise={}, feedforward={}".format,
+    st.one_of(st.sampled_from(["None", "1000.0", "1000.0", "250.0", "2e5", "1e9"]), gain),
+    st.sampled_from(["False", "False", "True", "1"]),
+    noise,
+    st.sampled_from(['"none"', '"none"', '"gravity"', '"computed_torque"', '"magic"']),
+)
+_custom = st.sampled_from([
+    "lambda t, y: [0.0, 0.01, 0.0]", "lambda t, y: -0.5 * y[3:6]", "lambda t, y: [nan, 0, 0]",
+    "lambda t, y: [inf, 0, 0]", "lambda t, y: 'abc'", "lambda t, y: [1.0, 2.0]",
+    "lambda t, y: None", "lambda t, y: 1 / 0", "lambda t, y: [object(), 0, 0]",
+    "lambda t, y: np.zeros((3, 3))", "lambda t, y: [1e308, -1e308, 0.0]", "5",
+])  # fmt: skip
+controller = st.one_of(
+    st.just("None"),
+    st.builds("control.JointPID(kp={}, ki={}, kd={}, reference={}{})".format,
+              st.one_of(gain, vec(3, gain)), st.one_of(gain, vec(3, gain)),
+              st.one_of(gain, vec(3, gain)),
+              st.one_of(st.just("(0.0, 1.0, 0.0)"), st.lists(profile_or_number, min_size=3,
+                        max_size=3).map(lambda v: "[" + ", ".join(v) + "]"), vec(3), junk),
+              _common),
+    st.builds(("control.AttitudeController(kp={}, ki={}, kd={}, target={}, orientation={}, "
+               "follow_tau={}, direction={}{})").format, gain, gain, gain,
+              st.sampled_from(['"hold"', '"follow"', '"point"', '"point"', '"up"']),
+              st.sampled_from(["None", "np.eye(3)", "np.zeros((3, 3))", "np.full((3, 3), nan)",
+                               "np.eye(2)", "[[0, -1, 0], [1, 0, 0], [0, 0, 1]]", "2 * np.eye(3)"]),
+              gain,
+              st.one_of(st.just("[1.0, 0.0, 0.5]"), st.lists(valid_profile, min_size=3,
+                        max_size=3).map(lambda v: "[" + ", ".join(v) + "]"), vec(3), junk),
+              _common),
+    st.builds("control.CustomController(func={}{})".format, _custom, _common),
+)  # fmt: skip
+
+
+#: Often a plain valid setup, so that most calls reach the core's control loop.
+some_motors = st.one_of(st.just("control.Motor(torque_limit=1.2)"),
+                        st.just("control.Motor(torque_limit=0.3, viscous=1e-3, coulomb=5e-3)"),
+                        motors)  # fmt: skip
+some_controller = st.one_of(
+    st.builds('control.AttitudeController(kp={}, kd={}, target="follow", rate={})'.format,
+              gain, gain, st.sampled_from(["1000.0", "None", "333.3"])),
+    st.builds("control.JointPID(kp={}, kd=0.05, reference=[0.0, 1.2, 0.0], rate={})".format,
+              gain, st.sampled_from(["1000.0", "None"])),
+    controller,
+)  # fmt: skip
+
+
+@st.composite
+def control_call(draw: st.DrawFn) -> str:
+    """simulate with motors and a controller (sampled, continuous, custom), hostile values in
+    every field; short spans, so that a 1 kHz (or faster) controller runs a few samples."""
+    b = draw(st.one_of(valid_base, st.just("B_HAND"), base))
+    k = 4 if "ForceDriven" in b else 3
+    span = draw(st.builds("(0.0, {})".format, st.floats(0.0, 0.02).map(lit)))
+    opts = "".join([
+        draw(_opt("t_eval", st.one_of(st.just("np.linspace(0, 0.005, 4)"), vec(2)))),
+        draw(_opt("torques", st.lists(profile_or_number, min_size=3, max_size=3).map(
+            lambda v: "[" + ", ".join(v) + "]"))),
+        draw(_opt("method", st.sampled_from(['"RK45"', '"DOP853"']))),
+        draw(_opt("dense_output", st.sampled_from(["True", "False"]))),
+    ])  # fmt: skip
+    state = st.lists(extreme, min_size=k, max_size=k).map(lambda v: "[" + ", ".join(v) + "]")
+    q0 = draw(st.one_of(st.just(f"[0.0, 1.2, 0.0{', 0.0' if k == 4 else ''}]"), state))
+    qd0 = draw(st.one_of(st.just(f"[0.0] * {k}"), state))
+    return (f"g.simulate({draw(st.one_of(valid_params, params()))}, {q0}, {qd0}, {span}, "
+            f"base={b}, motors={draw(some_motors)}, controller={draw(some_controller)}, "
+            f"max_steps=3000{opts})")  # fmt: skip
+
+
+@st.composite
+def control_batch_call(draw: st.DrawFn) -> str:
+    """Monte Carlo with motors and controllers: run_batch on the lanes or the scalar engine, and
+    monte_carlo with the controller's gains varied."""
+    engine = draw(st.sampled_from(['"lanes"', '"scalar"']))
+    t_end = draw(st.floats(1e-3, 0.01).map(lit))
+    if draw(st.booleans()):
+        n = draw(st.integers(1, 5))
+        q = f"[[0.0, 1.2, 0.0]] * {n}"
+        return (f"g.run_batch({draw(valid_params)}, {q}, base={draw(valid_base)}, "
+                f"motors={draw(some_motors)}, "
+                f"controller={draw(some_controller)}, t_end={t_end}, engine={engine}, "
+                f"max_steps=3000)")  # fmt: skip
+    key = draw(st.sampled_from(['"controller.kp"', '"controller.kd"', '"motors.torque_limit"',
+                                '"motors.armature"', '"controller.follow_tau"', '"mc"',
+                                '"controller.nope"', '"motors[1].viscous"']))  # fmt: skip
+    dist = draw(st.one_of(
+        st.builds("mc.uniform({}, {})".format, gain, gain),
+        st.builds("mc.normal({}, {})".format, gain, gain), valid_distribution, junk,
+    ))  # fmt: skip
+    return (f"g.monte_carlo({draw(valid_params)}, {draw(st.integers(1, 4))}, t_end={t_end}, "
+            f"motors={draw(some_motors)}, controller={draw(some_controller)}, "
+            f"vary={{{key}: {dist}}}, "
+            f"engine={engine}, max_steps=3000)")  # fmt: skip
+
+
+# -- the designer's functions (issue 11) ---------------------------------------------------------
+
+_angles = st.one_of(maybe_number, vec(3), st.just("np.linspace(-1, 1, 4)"), junk)
+_rot = st.sampled_from(["np.eye(3)", "np.zeros((3, 3))", "np.full((3, 3), nan)", "np.eye(2)",
+                        "g.camera_orientation(0.3, 0.2, 0.1)", "np.stack([np.eye(3)] * 2)",
+                        "2 * np.eye(3)", "[[0, -1, 0], [1, 0, 0], [0, 0, 1]]", '"R"'])  # fmt: skip
+_dir = st.one_of(vec(3), st.sampled_from(["[0, 0, 0]", "[[1, 0, 0], [0, 0, 1]]",
+                                           "[0, 0, 1]", "[nan, 0, 1]"]))  # fmt: skip
+
+
+@st.composite
+def designer_call(draw: st.DrawFn) -> str:
+    b = draw(base)
+    k = 4 if "ForceDriven" in b else 3
+    t = draw(st.one_of(maybe_number, st.just("np.linspace(0, 1, 3)"), junk))
+    fn = draw(st.sampled_from(["camera_orientation", "inverse_dynamics", "camera_angles",
+                               "pointing_angles", "pointing_index", "holding", "linearize",
+                               "natural_frequencies", "holding_torque_map"]))  # fmt: skip
+    p = draw(params())
+    if fn == "camera_orientation":
+        return f"g.camera_orientation({draw(_angles)}, {draw(_angles)}, {draw(_angles)})"
+    if fn == "inverse_dynamics":
+        st3 = _state(k)
+        return (f"g.inverse_dynamics({p}, {draw(st3)}, {draw(st3)}, {draw(st3)}, t={t}, "
+                f"base={b})")  # fmt: skip
+    if fn == "camera_angles":
+        near = draw(st.one_of(st.just("None"), vec(3)))
+        at_lock = draw(st.sampled_from(['"flag"', '"raise"', '"zero"', "1"]))
+        return (f"g.camera_angles({draw(_rot)}, {b}, t={t}, branch={draw(maybe_number)}, "
+                f"near={near}, at_lock={at_lock}, lock_tol={draw(maybe_number)})")
+    if fn == "pointing_angles":
+        strategy = draw(st.sampled_from(['"hold-rho"', '"level"', '"track-aligned"', '"x"']))
+        return (f"g.pointing_angles({draw(_dir)}, {b}, strategy={strategy}, "
+                f"rho={draw(maybe_number)}, azimuth={draw(maybe_number)}, t={t})")  # fmt: skip
+    if fn == "pointing_index":
+        joints = draw(st.sampled_from(["(True, True, True)", "(True, False, True)", "(1, 2)",
+                                       "None"]))  # fmt: skip
+        return f"g.pointing_index({draw(_state(3))}, {b}, t={t}, joints={joints})"
+    if fn == "holding":
+        strategy = draw(st.sampled_from(['"level"', '"hold-rho"', '"track-aligned"', '"no"']))
+        target = draw(st.one_of(_rot, _dir))
+        ts = draw(st.sampled_from(["[0.0]", "np.linspace(0, 0.1, 4)", "[]", "[nan]", "0.0"]))
+        return f"g.holding({p}, {b}, {target}, {ts}, strategy={strategy})"
+    if fn == "linearize":
+        return (f"g.linearize({p}, {draw(_state(k))}, {draw(_state(k))}, base={b}, "
+                f"t={draw(maybe_number)}, tau={draw(vec(3))})")  # fmt: skip
+    if fn == "natural_frequencies":
+        q = draw(st.one_of(st.just("None"), _state(k)))
+        return f"g.natural_frequencies({p}, {b}, q={q}, guess={draw(vec(k))})"
+    n = draw(st.sampled_from(["2", "3", "0", "1", "60"]))
+    return (f"g.holding_torque_map({p}, np.linspace(-0.5, 0.5, {n}), np.linspace(-1, 1, 2), "
+            f"heading={draw(maybe_number)}, base={b})")  # fmt: skip
+
+
+# -- events and the dense output (issue 10) -------------------------------------------------------
+
+_event = st.one_of(
+    st.builds("g.events.coordinate({}, {}, terminal={}, direction={})".format,
+              st.sampled_from(['"phi"', '"rho"', '"x"', "2", "7", '"q"']), maybe_number,
+              st.sampled_from(["False", "True", "2", "-1", "0.5"]), maybe_number),
+    st.builds("g.events.rate({}, {})".format, st.sampled_from(['"psi"', "0", "-3"]),
+              maybe_number),
+    st.builds("g.events.lock_index({})".format, maybe_number),
+    st.builds("g.events.camera_deviation({}, terminal=True)".format, maybe_number),
+    st.builds("g.events.joint_stop({})".format, st.sampled_from(["0", "1", "-1", "True"])),
+    st.sampled_from(["lambda t, y: y[1] - 0.3", "lambda t, y: nan", "lambda t, y: 'x'",
+                     "lambda t, y: 1 / 0", "lambda t, y: [1.0, 2.0]", "lambda t, y: inf"]),
+)  # fmt: skip
+_stop = st.builds("g.JointStop({}, {}, {}, {})".format,
+                  st.sampled_from(['"phi"', '"psi"', "0", '"x"', "5"]), maybe_number,
+                  maybe_number, maybe_number)  # fmt: skip
+
+
+@st.composite
+def dense_call(draw: st.DrawFn) -> str:
+    """simulate with events, joint stops and the dense output, then the interpolant (and
+    outputs_at) at hostile times."""
+    evs = draw(st.lists(_event, max_size=3).map(lambda v: "[" + ", ".join(v) + "]"))
+    stops = draw(st.one_of(st.just("None"), st.lists(_stop, max_size=2).map(
+        lambda v: "[" + ", ".join(v) + "]")))  # fmt: skip
+    method = draw(st.sampled_from(['"RK45"', '"DOP853"']))
+    run = (f"g.simulate({draw(params())}, [0.0, 0.3, 0.0], {draw(_state(3))}, (0.0, "
+           f"{draw(st.floats(0.0, 0.05).map(lit))}), events={evs}, joint_stops={stops}, "
+           f"dense_output=True, method={method}, max_steps=3000)")  # fmt: skip
+    # Times within the run (scipy's semantics outside it: the end steps extrapolated, NaN for a
+    # non-finite time), or junk that must be refused.
+    frac = draw(st.floats(0.0, 1.0).map(lit))
+    t = draw(st.one_of(
+        st.sampled_from([f"{frac} * r.t[-1]", f"[0.0, {frac} * r.t[-1]]",
+                         "np.linspace(0.0, r.t[-1], 5)", f"np.float64({frac} * r.t[-1])",
+                         f"np.array({frac} * r.t[-1])"]),
+        st.sampled_from(["np.zeros((2, 2))", "[]", "None", '"a"', "[object()]", "[[0.0]]"]),
+    ))  # fmt: skip
+    use = draw(st.sampled_from(["r.sol({t})", "r.outputs_at({t})", "r"]))
+    return f"(lambda r: ({use.format(t=t)}) if r.success else r)({run})"
+
+
+# -- scenario files ------------------------------------------------------------------------------
+
+_toml_value = st.one_of(
+    st.floats(allow_nan=False, allow_infinity=False).map(repr),
+    st.sampled_from(["nan", "inf", "-inf", "1e400", "0", "-1", "true", '"a"', "[]", "{}",
+                     "[1, 2]", "[1, 2, 3]", '"deg"', '"balanced"', '"prescribed"', '"force"',
+                     '{ kind = "sine", amplitude = 1, frequency = 2 }', '{ kind = "x" }',
+                     "9223372036854775807", '{ box = [0.1, 0.2, 0.3] }', "[[1, 0], [0, 1]]",
+                     '"equilibrium"', '"follow"', '"attitude"', '{ torque_limit = 0.5 }']),
+)  # fmt: skip
+_sections = {
+    "params": ["preset", "mc", "m2", "L1a", "camera_offset", "damping", "Ic", "I2", "g"],
+    "base": ["mode", "theta", "force", "pz", "pitch", "yaw"],
+    "torques": ["rho", "phi", "psi"],
+    "initial": ["rho", "phi", "phi_dot", "x", "mode", "guess"],
+    "time": ["t_start", "t_end", "n_out", "dt"],
+    "solver": ["rtol", "atol", "first_step", "max_step", "max_steps", "method"],
+    "output": ["plots", "animate", "stills", "frames", "csv", "view", "follow"],
+    "motors": ["torque_limit", "armature", "viscous", "coulomb", "kt", "resistance"],
+    "controller": ["kind", "kp", "ki", "kd", "target", "rate", "follow_tau", "feedforward"],
+    "designer": ["modes", "n_out", "holding_map"],
+}
+
+
+@st.composite
+def scenario_call(draw: st.DrawFn) -> str:
+    """scenario.loads on a small scenario with hostile values in random keys (loading validates
+    every variant, as `gimbal-rs check` does)."""
+    lines = ['name = "fuzz"', "[time]", "t_end = 0.01", "n_out = 3"]
+    for sec in draw(st.lists(st.sampled_from(sorted(_sections)), max_size=3, unique=True)):
+        keys = draw(st.lists(st.sampled_from(_sections[sec]), min_size=1, max_size=3,
+                             unique=True))  # fmt: skip
+        if sec == "time":
+            keys = [k for k in keys if k not in ("t_end", "n_out")]
+        lines.append(f"[{sec}]" if sec != "time" else "")
+        for k in keys:
+            lines.append(f"{k} = {draw(_toml_value)}")
+    text = "\n".join(lines)
+    return f"scenario.loads({text!r}, source='fuzz.toml')"
+
+
 calls = st.one_of(
     simulate_extreme(), matrix_extreme(), monte_carlo_extreme(), simulate_extreme(),
     simulate_call(), simulate_call(), matrix_call(), profile_call(), inertia_call, params_call(),
-    equilibrium_call(), monte_carlo_call(), run_batch_call(),
+    equilibrium_call(), monte_carlo_call(), run_batch_call(), control_call(), control_call(),
+    control_batch_call(), designer_call(), dense_call(), scenario_call(),
 )
 #: Strategies by name, for focused tests.
 CALLS = {
@@ -370,14 +629,26 @@ CALLS = {
     "simulate_extreme": simulate_extreme(),
     "forcing_extreme": matrix_extreme(),
     "monte_carlo_extreme": monte_carlo_extreme(),
+    "control": control_call(),
+    "control_batch": control_batch_call(),
+    "designer": designer_call(),
+    "dense": dense_call(),
+    "scenario": scenario_call(),
 }
 
 # -- the contract -------------------------------------------------------------------------------
 
 
+#: The stabilised study's hand shake (a prescribed 6-DOF base of sums of sines).
+_HAND = g.PrescribedBase(pz=g.profiles.sine(0.01, 2.0),
+                         pitch=g.profiles.sum_of_sines([0.03, 0.01], [1.1, 3.2]),
+                         yaw=g.profiles.sine(0.05, 0.7))  # fmt: skip
+
+
 def namespace() -> dict[str, Any]:
     return {"g": g, "mc": mc, "np": np, "profiles": g.profiles, "nan": math.nan, "inf": math.inf,
-            "P": g.GimbalParams(), "B": g.GimbalParams.balanced()}  # fmt: skip
+            "P": g.GimbalParams(), "B": g.GimbalParams.balanced(), "control": g.control,
+            "scenario": scenario, "B_HAND": _HAND}  # fmt: skip
 
 
 _NS = namespace()
@@ -417,6 +688,13 @@ def check_value(value: object) -> Outcome:
         for name in ("t", "y", "qdd", "pc", "ac", "w_C", "R_C", "E", "F_cam", "F_A1"):
             if not _all_finite(getattr(value, name)):
                 return Outcome("nonfinite", f"SimulationResult.{name} holds NaN/inf at status 0")
+        c = value.control
+        if c is not None:
+            # Every output of the motors and the controller (the limits may be inf: none).
+            for name in ("tau_cmd", "tau", "friction", "current", "power", "attitude_error",
+                         "integral", "target_yaw"):  # fmt: skip
+                if not _all_finite(getattr(c, name)):
+                    return Outcome("nonfinite", f"ControlResult.{name} holds NaN/inf at status 0")
         return Outcome("ok")
     if isinstance(value, g.MonteCarloResult):
         t = value.table
