@@ -18,7 +18,8 @@ import numpy as np
 import pytest
 
 import gimbal_rs as g
-from gimbal_rs import control, control_study
+from gimbal_rs import control
+from gimbal_rs.control import analysis
 from gimbal_rs.studies import loader
 
 RATE = 1000.0
@@ -39,7 +40,7 @@ T_EVAL = np.linspace(0.0, T_END, 501)
 
 
 def _err(r: g.SimulationResult) -> float:
-    e = control_study.follow_error(r.t, r.R_H, r.R_C)
+    e = analysis.follow_error(r.t, r.R_H, r.R_C)
     return float(np.sqrt(np.mean(e**2)))
 
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gimbal_rs import control_studies as cs
+from gimbal_rs.control import studies as cs
 
 
 def test_the_motors_cut_the_transmitted_rotation() -> None:

@@ -43,9 +43,9 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from . import control_config
 from . import montecarlo as mc
 from .control import Controller, Motor, control_index, is_control_name, study_control_spec
+from .control import config as control_config
 from .errors import InvalidParameterError
 from .params import GimbalParams
 from .simulate import METHODS
@@ -323,7 +323,7 @@ class _Loader(Validator):
     def control(
         self, prefix: str, t: dict[str, Any]
     ) -> tuple[tuple[Motor | None, ...] | None, Controller | None]:
-        """The ``motors`` and ``controller`` tables of ``t`` (gimbal_rs.control_config, as in
+        """The ``motors`` and ``controller`` tables of ``t`` (gimbal_rs.control.config, as in
         scenario files; angles in rad)."""
         ms, _ = control_config.motors(self, f"{prefix}motors", self.table(
             f"{prefix}motors", t.get("motors", {})))  # fmt: skip

@@ -345,11 +345,11 @@ def base_motion(runs: Runs, *, title: str | None = None) -> Figure | None:
 
 
 def _attitude_error(runs: Sequence[tuple[str, Any]], title: str | None = None) -> Figure | None:
-    return _control_study().attitude_error(runs, title=title)
+    return _control_analysis().attitude_error(runs, title=title)
 
 
 def _motor_torque(runs: Sequence[tuple[str, Any]], title: str | None = None) -> Figure | None:
-    return _control_study().motor_torque(runs, title=title)
+    return _control_analysis().motor_torque(runs, title=title)
 
 
 #: The figure kinds a scenario may list in ``[output] plots``, by name.
@@ -362,16 +362,16 @@ FIGURES: dict[str, Callable[..., Figure | None]] = {
     "energy": energy,
     "lock": lock,
     "base": base_motion,
-    # Runs with motors and a controller (gimbal_rs.control_study).
+    # Runs with motors and a controller (gimbal_rs.control.analysis).
     "attitude_error": _attitude_error,
     "motor_torque": _motor_torque,
 }
 
 
-def _control_study() -> Any:
-    from . import control_study
+def _control_analysis() -> Any:
+    from .control import analysis
 
-    return control_study
+    return analysis
 
 
 def figure(kind: str, runs: Runs, *, title: str | None = None) -> Figure | None:

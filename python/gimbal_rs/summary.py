@@ -286,7 +286,7 @@ def _scenario_section(sr: Any) -> list[str]:
     lines += notes
     if sc.output.oscillation:
         lines += _oscillation_table(sr)
-    from .control_study import summary_lines
+    from .control.analysis import summary_lines
 
     lines += summary_lines(sr)
     return lines

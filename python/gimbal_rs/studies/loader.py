@@ -19,9 +19,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .. import control_config
 from .. import profiles as _profiles
 from ..base import Base, FixedBase, ForceDrivenBase, PrescribedBase
+from ..control import config as control_config
 from ..errors import GimbalError, InvalidParameterError, SingularMassMatrixError
 from ..simulate import METHODS
 from . import catalog, sections

@@ -11,7 +11,7 @@
   (inverse dynamics along the reference), the pointing error with the motors' torque limits
   (joint PID with computed-torque feed-forward, 1 kHz), and the pointing index along the pass.
 
-Run with ``python -m gimbal_rs.control_studies NAME [-o DIR]``.
+Run with ``python -m gimbal_rs.control.studies NAME [-o DIR]``.
 """
 
 from __future__ import annotations
@@ -26,12 +26,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import control, designer, profiles
-from .base import FixedBase, PrescribedBase
-from .errors import IntegrationError
-from .montecarlo import run_batch
-from .params import GimbalParams
-from .simulate import simulate
+from .. import control, designer, profiles
+from ..base import FixedBase, PrescribedBase
+from ..errors import IntegrationError
+from ..montecarlo import run_batch
+from ..params import GimbalParams
+from ..simulate import simulate
 
 __all__ = [
     "transmissibility",
@@ -320,7 +320,7 @@ def write_overhead_pass(out: Path, runs: list[PassResult] | None = None) -> list
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m gimbal_rs.control_studies",
+    ap = argparse.ArgumentParser(prog="python -m gimbal_rs.control.studies",
                                  description=__doc__.split("\n\n")[0])  # fmt: skip
     ap.add_argument("study", choices=("transmissibility", "overhead_pass"))
     ap.add_argument("-o", "--out", default="gimbal-rs-out", help="output folder")

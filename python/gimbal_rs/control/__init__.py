@@ -46,9 +46,9 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import _core
-from .errors import InvalidParameterError
-from .profiles import Profile, as_profile
+from .. import _core
+from ..errors import InvalidParameterError
+from ..profiles import Profile, as_profile
 
 __all__ = [
     "COULOMB_WIDTH",

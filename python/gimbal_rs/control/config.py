@@ -24,7 +24,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from .control import (
+from ..errors import InvalidParameterError
+from . import (
     FEEDFORWARDS,
     TARGETS,
     AttitudeController,
@@ -33,7 +34,6 @@ from .control import (
     Motor,
     SensorNoise,
 )
-from .errors import InvalidParameterError
 
 __all__ = ["MOTOR_KEYS", "CONTROLLER_KEYS", "motors", "controller"]
 
@@ -94,7 +94,7 @@ def controller(
 ) -> tuple[Controller | None, dict[str, Any]]:
     """The controller of ``[controller]`` (None: no section or ``kind = "none"``) and the
     resolved form; ``unit`` converts the file's angles (a joint reference) to radians."""
-    from .studies import sections
+    from ..studies import sections
 
     if not t:
         return None, {}

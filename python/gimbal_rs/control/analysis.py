@@ -182,7 +182,7 @@ def summary_lines(sr: Any) -> list[str]:
 def attitude_error(runs: Any, *, title: str | None = None) -> Any:
     """The camera's jitter over time: its attitude from the follow target (deg, top) and the
     lens-direction jitter (deg, bottom)."""
-    from .plot import _colors, _finish, _named, _new_figure
+    from ..plot import _colors, _finish, _named, _new_figure
 
     named = _named(runs)
     fig, axes = _new_figure(2, height=2.4)
@@ -200,7 +200,7 @@ def attitude_error(runs: Any, *, title: str | None = None) -> Any:
 def motor_torque(runs: Any, *, title: str | None = None) -> Any:
     """The torque each motor delivers (N m) over time, its limit dotted (zero for runs
     without motors)."""
-    from .plot import _colors, _finish, _named, _new_figure
+    from ..plot import _colors, _finish, _named, _new_figure
 
     named = _named(runs)
     fig, axes = _new_figure(3, height=1.9)
