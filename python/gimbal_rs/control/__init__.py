@@ -17,7 +17,7 @@ comparison: no noise, delay or integrators there).
   targets ``"hold"`` (a world orientation, by default the camera's at the start), ``"follow"``
   (the start orientation turned to follow the handle's heading through a first-order lag of
   ``follow_tau`` s, as hand-held gimbals do) and ``"point"`` (the lens along a direction over
-  time, horizon level).
+  time; the roll about the lens is left free).
 - :class:`CustomController`: a Python callable ``func(t, y) -> 3 torques`` (``y = [q, qd]`` as
   measured) called at the control rate: the documented slow path for custom designs (each call
   takes the GIL; a 1 kHz controller adds about a microsecond per sample of Python overhead plus
