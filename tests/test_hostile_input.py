@@ -91,6 +91,10 @@ REPRODUCERS = [
     ('control.AttitudeController(kp=1.0, target="hold", direction=[1.0, 0.0, 0.0])', "typed",
      "target='point'"),
     ("g.pointing_index([0.0, 1.2, 0.0], joints=None)", "typed", "3 booleans"),
+    ("g.simulate(P, [0, .3, 0], [0, 0, 0], (0, 0.01), events=[g.events.lock_index(10**400)])",
+     "typed", "value"),
+    ('g.simulate(P, [0, .3, 0], [0, 0, 0], (0, 0.01), '
+     'joint_stops=[g.JointStop("psi", 10**400, 1)])', "typed", "lower"),
 ]
 
 

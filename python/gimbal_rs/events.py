@@ -50,6 +50,8 @@ def _number(name: str, v: object) -> float:
         raise InvalidParameterError(f"{name} = {v!r}: expected a real number")
     try:
         f = float(v)  # type: ignore[arg-type]
+    except OverflowError:  # an int beyond double range
+        raise InvalidParameterError(f"{name} = {v!r} must be finite") from None
     except (TypeError, ValueError):
         raise InvalidParameterError(f"{name} = {v!r}: expected a real number") from None
     if not math.isfinite(f):
