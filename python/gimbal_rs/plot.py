@@ -566,7 +566,7 @@ def _follow(geo: _Geometry, follow: bool | None) -> bool:
 def _view(view: object) -> tuple[float, float]:
     try:
         elev, azim = (float(v) for v in view)  # type: ignore[attr-defined]
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise InvalidParameterError(
             f"view = {view!r}: expected (elevation, azimuth) in degrees, e.g. {VIEW}"
         ) from None

@@ -56,7 +56,12 @@ class Component:
                 f"{where}.quantity = {self.quantity!r}: expected 'displacement' or 'acceleration'"
             )
         object.__setattr__(self, "amplitude", as_distribution(self.amplitude, f"{where}.amplitude"))
-        lo, hi = (float(x) for x in self.band)
+        try:
+            lo, hi = (float(x) for x in self.band)
+        except (TypeError, ValueError, OverflowError):
+            raise InvalidParameterError(
+                f"{where}.band = {self.band!r}: expected (low, high) frequencies in Hz"
+            ) from None
         if self.kind == "band" and not (0 < lo <= hi < math.inf):
             raise InvalidParameterError(f"{where}.band = [{lo}, {hi}]: needs 0 < low <= high (Hz)")
         object.__setattr__(self, "band", (lo, hi))
