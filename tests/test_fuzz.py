@@ -35,6 +35,7 @@ BUDGET = {
     "control_batch": 400,
     "designer": 800,
     "scenario": 600,
+    "plot": 200,
 }
 #: A single call slower than this is a hang (the budgets keep calls to milliseconds).
 CALL_SECONDS = 20.0

@@ -27,6 +27,8 @@ from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
 from .errors import GimbalError, InvalidParameterError
+from .simulate import SimulationResult
+from .studies.objects import DEFAULT_FRAMES, MAX_FRAMES, MAX_STILLS
 from .summary import conservative
 
 __all__ = [
@@ -60,21 +62,36 @@ _SYMBOL = {"rho": "ρ", "phi": "φ", "psi": "ψ", "x": "x"}
 
 
 # -- helpers -----------------------------------------------------------------------------------
+_RUNS_FORMS = (
+    "a SimulationResult, a sequence of them or of (label, result) pairs, or a mapping "
+    "label -> result"
+)
+
+
+def _result(r: object, where: str) -> SimulationResult:
+    if not isinstance(r, SimulationResult):
+        raise InvalidParameterError(
+            f"{where} = {r!r:.80}: expected a gimbal_rs.SimulationResult (what simulate returns)"
+        )
+    return r
+
+
 def _named(runs: Runs) -> Named:
     """Normalise the accepted forms of ``runs`` to a list of (label, result)."""
-    if hasattr(runs, "t") and hasattr(runs, "q"):
+    if isinstance(runs, SimulationResult):
         return [("", runs)]
     if isinstance(runs, Mapping):
-        return [(str(k), v) for k, v in runs.items()]
-    out: Named = []
-    for i, r in enumerate(runs):
-        if isinstance(r, tuple) and len(r) == 2:
-            out.append((str(r[0]), r[1]))
-        else:
-            out.append((f"run {i + 1}", r))
-    if not out:
-        raise ValueError("no results to plot")
-    return out
+        items = [(str(k), v) for k, v in runs.items()]
+    elif isinstance(runs, (str, bytes)) or not isinstance(runs, (Sequence, np.ndarray)):
+        raise InvalidParameterError(f"runs = {runs!r:.80}: expected {_RUNS_FORMS}")
+    else:
+        items = [
+            (str(r[0]), r[1]) if isinstance(r, tuple) and len(r) == 2 else (f"run {i + 1}", r)
+            for i, r in enumerate(runs)
+        ]
+    if not items:
+        raise InvalidParameterError(f"runs is empty: no results to plot; give {_RUNS_FORMS}")
+    return [(label, _result(r, f"runs[{label!r}]")) for label, r in items]
 
 
 def _new_figure(
@@ -379,7 +396,9 @@ def figure(kind: str, runs: Runs, *, title: str | None = None) -> Figure | None:
     try:
         fn = FIGURES[kind]
     except KeyError:
-        raise ValueError(f"unknown figure {kind!r}; expected one of {', '.join(FIGURES)}") from None
+        raise InvalidParameterError(
+            f"unknown figure {kind!r}; expected one of {', '.join(FIGURES)}"
+        ) from None
     return fn(runs, title=title)
 
 
@@ -408,7 +427,7 @@ class _Geometry:
     """Everything the 3D drawing needs, per output sample, computed once from a result."""
 
     def __init__(self, res: Any) -> None:
-        p = res.params
+        p = _result(res, "result").params
         self.t = np.asarray(res.t)
         q = np.asarray(res.q)
         self.R_H = np.asarray(res.R_H)
@@ -551,13 +570,26 @@ class _GimbalArtist:
         self._set(self.path, self._clipped(tips))
 
 
-def _indices(t: FloatArray, times: Sequence[float]) -> list[int]:
+def _times(times: object) -> FloatArray:
+    """Still times: one or more finite numbers (s)."""
+    try:
+        a = np.asarray(times, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError, OverflowError):
+        a = np.array([np.nan])
+    if isinstance(times, (str, bytes)) or a.size == 0 or not np.all(np.isfinite(a)):
+        raise InvalidParameterError(f"times = {times!r:.80}: expected one or more finite times (s)")
+    return a
+
+
+def _indices(t: FloatArray, times: FloatArray) -> list[int]:
     return [int(np.argmin(np.abs(t - s))) for s in times]
 
 
 def _follow(geo: _Geometry, follow: bool | None) -> bool:
     """``follow`` as given, or (None) whether the handle travels more than half the gimbal's
     size, so that a view fixed in space would lose it."""
+    if follow is not None and not isinstance(follow, (bool, np.bool_)):
+        raise InvalidParameterError(f"follow = {follow!r}: expected True, False or None (auto)")
     if follow is not None:
         return bool(follow)
     return bool(np.ptp(geo.p1, axis=0).max() > 0.5 * geo.size)
@@ -668,19 +700,19 @@ def stills(
         by default it follows when the handle travels more than half the gimbal's size. The
         figure says which.
     """
-    times = list(times)
-    if not times:
-        raise InvalidParameterError("stills: give at least one time (s)")
+    ts = _times(times)
+    if ts.size > MAX_STILLS:
+        raise InvalidParameterError(f"stills: {ts.size} times; at most {MAX_STILLS} panels")
     v = _view(view)
     geo = _Geometry(result)
-    n = len(times)
+    n = ts.size
     ncols = min(n, 4)
     nrows = math.ceil(n / ncols)
     fig = Figure(figsize=(3.4 * ncols, 3.4 * nrows + 0.7), layout="constrained")
     FigureCanvasAgg(fig)
     fig.get_layout_engine().set(w_pad=0.12, wspace=0.06)  # type: ignore[union-attr, call-arg]
     fol = _follow(geo, follow)
-    for k, i in enumerate(_indices(geo.t, times)):
+    for k, i in enumerate(_indices(geo.t, ts)):
         ax = fig.add_subplot(nrows, ncols, k + 1, projection="3d")
         art = _GimbalArtist(ax, geo, follow=fol, view=v)
         art.update(i)
@@ -695,7 +727,7 @@ def animate(
     result: Any,
     path: str | os.PathLike[str],
     *,
-    frames: int = 72,
+    frames: int = DEFAULT_FRAMES,
     fps: float | None = None,
     t_range: tuple[float, float] | None = None,
     title: str | None = None,
@@ -751,13 +783,32 @@ def animate(
     v = _view(view)
     geo = _Geometry(result)
     t = geo.t
-    lo, hi = (float(t[0]), float(t[-1])) if t_range is None else (float(x) for x in t_range)
-    frames = max(2, int(frames))
-    idx = _indices(t, np.linspace(lo, hi, frames).tolist())
+    if t_range is None:
+        lo, hi = float(t[0]), float(t[-1])
+    else:
+        tr = _times(t_range)
+        if tr.size != 2 or not tr[0] <= tr[1]:
+            raise InvalidParameterError(
+                f"t_range = {t_range!r:.80}: expected (t0, t1) with t0 <= t1 (s)"
+            )
+        lo, hi = float(tr[0]), float(tr[1])
+    if isinstance(frames, bool) or not isinstance(frames, (int, np.integer)):
+        raise InvalidParameterError(f"frames = {frames!r}: expected a whole number of frames")
+    if not 2 <= frames <= MAX_FRAMES:
+        raise InvalidParameterError(f"frames = {frames}: expected 2 .. {MAX_FRAMES}")
+    frames = int(frames)
+    if isinstance(dpi, bool) or not isinstance(dpi, (int, np.integer)) or not 1 <= dpi <= 1000:
+        raise InvalidParameterError(f"dpi = {dpi!r}: expected a whole number 1 .. 1000")
+    if mp4 is not None and not isinstance(mp4, bool):
+        raise InvalidParameterError(f"mp4 = {mp4!r}: expected True, False or None (auto)")
+    idx = _indices(t, np.linspace(lo, hi, frames))
     if fps is None:
         fps = min(25.0, max(4.0, (frames - 1) / max(hi - lo, 1e-9)))
-    if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not 0 < fps <= 50:
-        raise InvalidParameterError(f"fps = {fps!r}: expected a frame rate in (0, 50] per second")
+    # GIF keeps a frame's duration in 10 ms units, at most 655 s.
+    if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not 0.01 <= fps <= 50:
+        raise InvalidParameterError(
+            f"fps = {fps!r}: expected a frame rate in [0.01, 50] per second"
+        )
     speed = fps * (hi - lo) / (frames - 1)
     exe = ffmpeg_executable() if mp4 is not False else None
     if mp4 and exe is None:

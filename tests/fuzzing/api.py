@@ -22,8 +22,10 @@ milliseconds; hostile values sit in every argument position, including the budge
 from __future__ import annotations
 
 import math
+import tempfile
 import traceback
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -610,11 +612,58 @@ def scenario_call(draw: st.DrawFn) -> str:
     return f"scenario.loads({text!r}, source='fuzz.toml')"
 
 
+# -- figures and animations ------------------------------------------------------------------------
+
+#: Small runs to draw: unpowered, with motors and a controller, a zero-length one, a failed one.
+_RUNS = {
+    "R_FREE": "g.simulate(B, [0.0, 0.5, 0.0], [0.0, 0.0, 0.0], (0.0, 0.05))",
+    "R_MOTOR": ("g.simulate(B, [0.0, 1.2, 0.0], [0.0, 0.0, 0.0], (0.0, 0.02), base=B_HAND, "
+                "motors=control.Motor(torque_limit=0.5), "
+                "controller=control.AttitudeController(kp=5.0, kd=0.1, target='follow'))"),
+    "R_ZERO": "g.simulate(P, [0.0, 0.5, 0.0], [0.0, 0.0, 0.0], (0.0, 0.0))",
+    "R_FAILED": "g.simulate(P, [0.0, 0.5, 0.0], [0.0, 0.0, 0.0], (0.0, 5.0), max_steps=3)",
+}
+_run_name = st.sampled_from(sorted(_RUNS))
+_runs_arg = st.one_of(
+    _run_name, st.builds("[('a', {}), ('b', {})]".format, _run_name, _run_name),
+    st.builds("{{'x': {}}}".format, _run_name), st.sampled_from(["[]", "None", "5", '"R"']),
+)  # fmt: skip
+
+
+@st.composite
+def plot_call(draw: st.DrawFn) -> str:
+    """The figures, stills and an animation (2 frames into a temporary folder) of small runs,
+    with hostile options."""
+    kind = draw(st.sampled_from(["figure", "stills", "animate", "fn"]))
+    title = draw(st.sampled_from(["None", '"t"', "5", "'x' * 300"]))
+    if kind == "figure":
+        name = draw(st.sampled_from(["angles", "rates", "direction", "camera_force", "forces",
+                                     "energy", "lock", "base", "attitude_error", "motor_torque",
+                                     "spaghetti"]))  # fmt: skip
+        return f"plot.figure({name!r}, {draw(_runs_arg)}, title={title})"
+    if kind == "fn":
+        fn = draw(st.sampled_from(["angles", "rates", "direction", "camera_force", "energy",
+                                   "lock", "base_motion", "joint_forces"]))  # fmt: skip
+        return f"plot.{fn}({draw(_runs_arg)}, title={title})"
+    view = draw(st.one_of(st.just("plot.VIEW"), vec(2), st.sampled_from(["(90, 0)", "None"])))
+    follow = draw(st.sampled_from(["None", "True", "False", '"yes"']))
+    run = draw(_run_name)
+    if kind == "stills":
+        times = draw(st.one_of(vec(2), st.sampled_from(["[0.01]", "[]", "np.linspace(0, 1, 9)"])))
+        return f"plot.stills({run}, {times}, title={title}, view={view}, follow={follow})"
+    frames = draw(st.one_of(st.sampled_from(["2", "3"]), st.sampled_from(["0", "1", "-5", '"a"',
+                                                                          "2.5", "10**9"])))
+    fps = draw(st.one_of(st.just("None"), maybe_number))
+    t_range = draw(st.one_of(st.just("None"), vec(2)))
+    return (f"plot.animate({run}, TMP / 'a.gif', frames={frames}, fps={fps}, t_range={t_range}, "
+            f"title={title}, dpi=20, mp4=False, view={view}, follow={follow})")  # fmt: skip
+
+
 calls = st.one_of(
     simulate_extreme(), matrix_extreme(), monte_carlo_extreme(), simulate_extreme(),
     simulate_call(), simulate_call(), matrix_call(), profile_call(), inertia_call, params_call(),
     equilibrium_call(), monte_carlo_call(), run_batch_call(), control_call(), control_call(),
-    control_batch_call(), designer_call(), dense_call(), scenario_call(),
+    control_batch_call(), designer_call(), dense_call(), scenario_call(), plot_call(),
 )
 #: Strategies by name, for focused tests.
 CALLS = {
@@ -634,6 +683,7 @@ CALLS = {
     "designer": designer_call(),
     "dense": dense_call(),
     "scenario": scenario_call(),
+    "plot": plot_call(),
 }
 
 # -- the contract -------------------------------------------------------------------------------
@@ -646,12 +696,22 @@ _HAND = g.PrescribedBase(pz=g.profiles.sine(0.01, 2.0),
 
 
 def namespace() -> dict[str, Any]:
-    return {"g": g, "mc": mc, "np": np, "profiles": g.profiles, "nan": math.nan, "inf": math.inf,
-            "P": g.GimbalParams(), "B": g.GimbalParams.balanced(), "control": g.control,
-            "scenario": scenario, "B_HAND": _HAND}  # fmt: skip
+    from gimbal_rs import plot
+
+    ns: dict[str, Any] = {"plot": plot, "TMP": Path(tempfile.mkdtemp(prefix="gimbal-fuzz-"))}
+    return ns | {"g": g, "mc": mc, "np": np, "profiles": g.profiles, "nan": math.nan,
+                 "inf": math.inf, "P": g.GimbalParams(), "B": g.GimbalParams.balanced(),
+                 "control": g.control, "scenario": scenario, "B_HAND": _HAND}  # fmt: skip
 
 
-_NS = namespace()
+def _with_runs(ns: dict[str, Any]) -> dict[str, Any]:
+    """The namespace with the plot family's small runs (made once, on first use)."""
+    for name, src in _RUNS.items():
+        ns[name] = eval(src, dict(ns))  # noqa: S307 - the fuzzer's own source
+    return ns
+
+
+_NS = _with_runs(namespace())
 
 
 class Hang(Exception):  # noqa: N818 - an outcome, not an error of the library

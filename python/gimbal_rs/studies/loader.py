@@ -28,6 +28,8 @@ from . import catalog, sections
 from .objects import (
     DEFAULT_FRAMES,
     EXPECT,
+    MAX_FRAMES,
+    MAX_STILLS,
     PLOT_KINDS,
     DesignerSpec,
     HoldSpec,
@@ -64,8 +66,6 @@ _SOLVER_KEYS = ("rtol", "atol", "first_step", "max_step", "max_steps", "method")
 _OUTPUT_KEYS = ("plots", "animate", "stills", "frames", "oscillation", "csv", "view", "follow")
 _DEFAULT_N_OUT = 1001
 _DESIGNER_KEYS = ("holding_map", "hold", "modes", "n_out")
-#: The most animation frames a scenario may ask for.
-MAX_FRAMES = 10_000
 _MAX_N_OUT = 2_000_001
 
 
@@ -443,6 +443,8 @@ class _Loader(Validator):
                 )
             if not isinstance(t["stills"], list):
                 raise self.fail("output.stills", "an array of times (s)", t["stills"])
+            if len(t["stills"]) > MAX_STILLS:
+                raise self.fail("output.stills", f"at most {MAX_STILLS} times", len(t["stills"]))
             var = next(v for v in variants if v.label == animate)
             lo, hi = var.t_span
             for i, s in enumerate(t["stills"]):

@@ -19,6 +19,8 @@ __all__ = [
     "PLOT_KINDS",
     "EXPECT",
     "DEFAULT_FRAMES",
+    "MAX_FRAMES",
+    "MAX_STILLS",
     "OutputSpec",
     "Variant",
     "Scenario",
@@ -36,7 +38,11 @@ PLOT_KINDS = (
 #: What a variant may expect: a run, or SingularMassMatrixError (a finding, not a failure).
 EXPECT = ("ok", "singular")
 
+#: An animation's frames by default, and the most a scenario or plot.animate may ask for.
 DEFAULT_FRAMES = 72
+MAX_FRAMES = 10_000
+#: The most panels one figure of stills holds.
+MAX_STILLS = 24
 
 
 @dataclass(frozen=True)
