@@ -164,6 +164,44 @@ impl Method {
     }
 }
 
+/// Which evaluation of the right-hand side the solver asks for, so that a caller can keep
+/// what a later evaluation reads again (a run's one-state cache in `simulate`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stage {
+    /// At a state no later evaluation reads: a stage inside the step, the initial step's
+    /// trial, DOP853's dense-output stages.
+    Inner,
+    /// A stage at the step's end time t + h (c = 1) before the new state's: the next
+    /// evaluation reads the same time.
+    AtEnd,
+    /// The derivative at the step's new state (FSAL), at the time the stage before read.
+    New,
+    /// [`Stage::New`] of a step that reaches the end of the span: a restart from there (a
+    /// sampled controller's next interval) reads the same state.
+    Final,
+    /// The derivative at the initial state.
+    Initial,
+}
+
+impl Stage {
+    /// Stage `s` of an attempt by a tableau with nodes `c` and `stages` stages (the FSAL
+    /// stage is `stages`), on a step that ends the span (`last`).
+    #[inline(always)]
+    fn of(s: usize, stages: usize, c: &[f64], last: bool) -> Stage {
+        if s == stages {
+            if last {
+                Stage::Final
+            } else {
+                Stage::New
+            }
+        } else if c[s] == 1.0 {
+            Stage::AtEnd
+        } else {
+            Stage::Inner
+        }
+    }
+}
+
 /// Step-size control constants (scipy's values).
 pub const SAFETY: f64 = 0.9;
 pub const MIN_FACTOR: f64 = 0.2;
@@ -706,7 +744,7 @@ fn select_initial_step<const D: usize, F>(
     nfev: &mut usize,
 ) -> Result<f64>
 where
-    F: FnMut(f64, &SVector<f64, D>) -> Result<SVector<f64, D>>,
+    F: FnMut(Stage, f64, &SVector<f64, D>) -> Result<SVector<f64, D>>,
 {
     let interval = (t_bound - t0).abs();
     if interval == 0.0 {
@@ -716,7 +754,7 @@ where
     let trial = initial_trial(&y0, &f0, atol, rtol, interval);
     let h0 = trial.0;
     let y1: [f64; D] = std::array::from_fn(|i| y0[i] + f0[i] * (h0 * direction));
-    let f1 = arr(&fun(t0 + h0 * direction, &SVector::from(y1))?);
+    let f1 = arr(&fun(Stage::Inner, t0 + h0 * direction, &SVector::from(y1))?);
     *nfev += 1;
     Ok(initial_step_of(
         method, &y0, &f0, &f1, atol, rtol, trial, interval, max_step,
@@ -726,7 +764,7 @@ where
 /// One adaptive explicit Runge-Kutta integration in progress (RK45 or DOP853).
 pub struct Solver<const D: usize, F>
 where
-    F: FnMut(f64, &SVector<f64, D>) -> Result<SVector<f64, D>>,
+    F: FnMut(Stage, f64, &SVector<f64, D>) -> Result<SVector<f64, D>>,
 {
     fun: F,
     method: Method,
@@ -759,7 +797,7 @@ pub(crate) fn atol_of<const D: usize>(opts: &SolverOptions) -> [f64; D] {
 
 impl<const D: usize, F> Solver<D, F>
 where
-    F: FnMut(f64, &SVector<f64, D>) -> Result<SVector<f64, D>>,
+    F: FnMut(Stage, f64, &SVector<f64, D>) -> Result<SVector<f64, D>>,
 {
     pub fn new(
         mut fun: F,
@@ -788,7 +826,7 @@ where
         let atol = atol_of::<D>(opts);
         let direction = if t_bound >= t0 { 1.0 } else { -1.0 };
         let mut stats = Stats::default();
-        let f = fun(t0, &y0)?;
+        let f = fun(Stage::Initial, t0, &y0)?;
         stats.nfev += 1;
         let h_abs = match opts.first_step {
             Some(h) => {
@@ -856,23 +894,25 @@ where
             }
             let (t_new, h) = self.control.trial(t, self.direction, self.t_bound);
             let fun = &mut self.fun;
-            let rhs = |ts: f64, ys: &[f64; D]| fun(ts, &SVector::from(*ys)).map(|v| arr(&v));
+            let last = t_new == self.t_bound;
+            let mut rhs = |stage: Stage, ts: f64, ys: &[f64; D]| {
+                fun(stage, ts, &SVector::from(*ys)).map(|v| arr(&v))
+            };
             let (y_new, error_norm, f_new) = match self.method {
                 Method::Rk45 => {
+                    use tableau::{C, STAGES};
                     self.k5[0] = arr(&self.f);
-                    let mut rhs = rhs;
                     let (y_new, e) = attempt(t, &y, h, &mut self.k5, &self.atol, self.rtol, {
-                        |_, ts, ys: &[f64; D]| rhs(ts, ys)
+                        |s, ts, ys: &[f64; D]| rhs(Stage::of(s, STAGES, &C, last), ts, ys)
                     })?;
-                    (y_new, e, self.k5[tableau::STAGES])
+                    (y_new, e, self.k5[STAGES])
                 }
                 Method::Dop853 => {
-                    use crate::dop853::tableau::STAGES;
+                    use crate::dop853::tableau::{C, STAGES};
                     self.k8[0] = arr(&self.f);
-                    let mut rhs = rhs;
                     let (y_new, e) =
                         crate::dop853::attempt(t, &y, h, &mut self.k8, &self.atol, self.rtol, {
-                            |_, ts, ys: &[f64; D]| rhs(ts, ys)
+                            |s, ts, ys: &[f64; D]| rhs(Stage::of(s, STAGES, &C, last), ts, ys)
                         })?;
                     (y_new, e, self.k8[STAGES])
                 }
@@ -908,7 +948,7 @@ where
                     &arr(&self.y),
                     h,
                     &mut self.k8,
-                    |ts, ys: &[f64; D]| fun(ts, &SVector::from(*ys)).map(|v| arr(&v)),
+                    |ts, ys: &[f64; D]| fun(Stage::Inner, ts, &SVector::from(*ys)).map(|v| arr(&v)),
                 )?;
                 self.stats.nfev += 3;
                 Ok(Interp::Dop853 {
@@ -966,7 +1006,18 @@ where
     F: FnMut(f64, &SVector<f64, D>) -> Result<SVector<f64, D>>,
     S: FnMut(f64, &SVector<f64, D>, Option<&SVector<f64, D>>) -> Result<()>,
 {
-    solve_observed(fun, t0, y0, t_bound, opts, t_eval, cancel, sink, None)
+    let mut fun = fun;
+    solve_observed(
+        |_, t, y: &SVector<f64, D>| fun(t, y),
+        t0,
+        y0,
+        t_bound,
+        opts,
+        t_eval,
+        cancel,
+        sink,
+        None,
+    )
 }
 
 /// The interpolant of the solver's last step, built once per step.
@@ -975,7 +1026,7 @@ fn cached<const D: usize, F>(
     cache: &mut Option<Interp<D>>,
 ) -> Result<Interp<D>>
 where
-    F: FnMut(f64, &SVector<f64, D>) -> Result<SVector<f64, D>>,
+    F: FnMut(Stage, f64, &SVector<f64, D>) -> Result<SVector<f64, D>>,
 {
     if let Some(i) = cache {
         return Ok(*i);
@@ -986,7 +1037,8 @@ where
 }
 
 /// [`solve`] with an [`Observer`] of every accepted step; a stop it asks for ends the run there
-/// with [`Status::Terminated`] (outputs up to and including the stop).
+/// with [`Status::Terminated`] (outputs up to and including the stop). `fun(stage, t, y)` is
+/// told which evaluation it is ([`Stage`]).
 pub fn solve_observed<const D: usize, F, S>(
     fun: F,
     t0: f64,
@@ -999,7 +1051,7 @@ pub fn solve_observed<const D: usize, F, S>(
     mut observer: Option<&mut dyn Observer<D>>,
 ) -> Result<SolveReport>
 where
-    F: FnMut(f64, &SVector<f64, D>) -> Result<SVector<f64, D>>,
+    F: FnMut(Stage, f64, &SVector<f64, D>) -> Result<SVector<f64, D>>,
     S: FnMut(f64, &SVector<f64, D>, Option<&SVector<f64, D>>) -> Result<()>,
 {
     if let Some(te) = t_eval {

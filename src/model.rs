@@ -205,11 +205,24 @@ fn arr<const N: usize>(v: &SVector<f64, N>) -> [f64; N] {
     std::array::from_fn(|i| v[i])
 }
 
-/// One evaluation of the right-hand side kept for the next at the same state: the frames and
-/// the motor-free M and f at the bits of `(t, q, qd)`, and the hand's pose at the bits of `t`.
-/// A sampled controller's restart evaluates q'' afresh at the state where the last step ended
-/// (only the command jumped), and its sample reads the same frames; Dormand-Prince's last two
-/// stages share their time.
+/// How deep an evaluation goes through a run's one-state cache ([`EomCache`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Keep {
+    /// Not at all: no later evaluation reads this state or its time.
+    Nothing,
+    /// The hand's pose at t (read from the cache when it holds t, else kept there): the
+    /// evaluations at a step's end time share it.
+    Pose,
+    /// The frames and the motor-free M and f (read from the cache when it holds the state,
+    /// else kept there): a restart, or a sample, reads the same state again.
+    State,
+}
+
+/// One evaluation of the right-hand side kept for a later one: the frames and the motor-free M
+/// and f at the bits of `(t, q, qd)`, and the hand's pose at the bits of `t`. A sampled
+/// controller's restart evaluates q'' afresh at the state where the last step ended (only the
+/// command jumped), and its sample reads the same frames; Dormand-Prince's last two stages
+/// share their time. Only the evaluations that a later one repeats go through it ([`Keep`]).
 #[derive(Clone, Debug)]
 pub(crate) struct EomCache<const N: usize> {
     key: Option<(u64, [u64; 8], bool)>,
@@ -501,7 +514,7 @@ impl Model {
 
     /// Whether the motors enter M and f (some joint has one, or a controller commands them).
     #[inline(always)]
-    fn motored(&self, cmd: Option<&[f64; 3]>) -> bool {
+    pub(crate) fn motored(&self, cmd: Option<&[f64; 3]>) -> bool {
         self.eval.motors || cmd.is_some()
     }
 
@@ -660,29 +673,59 @@ impl Model {
         if c.key == Some(key) {
             return;
         }
-        if c.pose_t != Some(t.to_bits()) {
-            c.pose = self.pose(t);
-            c.pose_t = Some(t.to_bits());
-        }
-        c.fr = Some(self.frames_on(c.pose, q.as_slice(), qd.as_slice()));
-        let fr = c.fr.as_ref().expect("just filled");
+        let pose = self.pose_kept(c, t);
+        let fr =
+            c.fr.insert(self.frames_on(pose, q.as_slice(), qd.as_slice()));
         (c.m, c.f) = self.eom_pre(fr, t, &arr(qd), motored);
         c.key = Some(key);
     }
 
-    /// [`Model::accel_cmd`] through the one-state cache `c` ([`Model::fill`]): at a state `c`
-    /// holds, only the motors' command is applied again and M solved.
+    /// The hand's pose at t, read from `c` when it holds t, else kept there (a base that does
+    /// not move has one pose, not copied into `c`).
     #[inline(always)]
-    pub(crate) fn accel_cached<const N: usize>(
+    fn pose_kept<const N: usize>(&self, c: &mut EomCache<N>, t: f64) -> Pose<f64> {
+        if !self.eval.moving {
+            return self.eval.still;
+        }
+        if c.pose_t != Some(t.to_bits()) {
+            c.pose = self.pose(t);
+            c.pose_t = Some(t.to_bits());
+        }
+        c.pose
+    }
+
+    /// The frames at `(t, q, qd)`, the hand's pose through `c` when `keep` is [`Keep::Pose`]
+    /// (for [`Keep::State`], [`Model::fill`] keeps the frames themselves).
+    #[inline(always)]
+    pub(crate) fn frames_kept<const N: usize>(
         &self,
         c: &mut EomCache<N>,
+        keep: Keep,
+        t: f64,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+    ) -> Frames<f64> {
+        self.check_dim::<N>();
+        let pose = match keep {
+            Keep::Nothing => self.pose(t),
+            Keep::Pose | Keep::State => self.pose_kept(c, t),
+        };
+        self.frames_on(pose, q.as_slice(), qd.as_slice())
+    }
+
+    /// q'' at the state `c` holds ([`Model::fill`] with `motored` as `cmd` gives it): the
+    /// motors' command applied to the motor-free M and f, and M solved.
+    #[inline(always)]
+    pub(crate) fn accel_filled<const N: usize>(
+        &self,
+        c: &EomCache<N>,
         t: f64,
         q: &SVector<f64, N>,
         qd: &SVector<f64, N>,
         cmd: Option<&[f64; 3]>,
     ) -> Result<SVector<f64, N>> {
         let motored = self.motored(cmd);
-        self.fill(c, t, q, qd, motored);
+        debug_assert_eq!(c.key, Some(EomCache::<N>::key(t, q, qd, motored)));
         let (mut m, mut f) = (c.m, c.f);
         if motored {
             self.add_motors(t, &arr(qd), cmd, &mut m, &mut f);
@@ -737,7 +780,7 @@ mod tests {
     use nalgebra::{Matrix3, Vector3};
 
     #[test]
-    fn the_one_state_cache_gives_accel_cmd_bit_for_bit() {
+    fn the_one_state_cache_gives_accel_cmd_bit_for_bit_at_every_depth() {
         use crate::control::{Control, Motor};
         let sines = |a: f64, f: f64| Profile::sine(a, f, 0.3 * f, 0.0);
         let base = BaseMode::Prescribed {
@@ -777,13 +820,18 @@ mod tests {
             let (q, qd) = (SVector::from(q), SVector::from(qd));
             for cmd in [None, Some([0.3, -0.9, 0.0]), Some([0.0, 0.2, 1.5])] {
                 let want = model.accel_cmd(t, &q, &qd, cmd.as_ref()).unwrap();
-                let got = model
-                    .accel_cached(&mut c, t, &q, &qd, cmd.as_ref())
-                    .unwrap();
+                model.fill(&mut c, t, &q, &qd, model.motored(cmd.as_ref()));
+                let got = model.accel_filled(&c, t, &q, &qd, cmd.as_ref()).unwrap();
                 assert_eq!(bits(&got), bits(&want), "t = {t}, q = {q}, cmd = {cmd:?}");
             }
-            let fr = model.frames(t, &q, &qd);
-            assert_eq!(format!("{:?}", c.frames()), format!("{fr:?}"));
+            let fr = format!("{:?}", model.frames(t, &q, &qd));
+            assert_eq!(format!("{:?}", c.frames()), fr);
+            // The frames on a kept pose (read from the cache, or kept there) are the same.
+            for keep in [Keep::Pose, Keep::Nothing, Keep::Pose] {
+                let kept = model.frames_kept(&mut c, keep, t + 0.01, &q, &qd);
+                let want = model.frames(t + 0.01, &q, &qd);
+                assert_eq!(format!("{kept:?}"), format!("{want:?}"), "{keep:?}");
+            }
         }
     }
 

@@ -4,10 +4,11 @@
 //! computed from the recorded states (all at once, or on demand by the bindings).
 
 use crate::dopri5::{
-    solve_observed, Cancel, Interp, Method, Observer, SolveReport, SolverOptions, Stats, Status,
+    solve_observed, Cancel, Interp, Method, Observer, SolveReport, SolverOptions, Stage, Stats,
+    Status,
 };
 use crate::error::{CoreError, Result};
-use crate::model::{Model, Outputs};
+use crate::model::{Keep, Model, Outputs};
 use nalgebra::SVector;
 /// A run's time series, stored flat and row-major so that they cross into numpy without copies
 /// of structure: `q` is (n, k), `p` is (n, 4, 3) for p1, p2, p3, pc, `r_h` and `r_c` are
@@ -1031,20 +1032,13 @@ where
     // The controller's state and held command (restarts at its sample instants come with the
     // breakpoints).
     let rt = crate::control::Runtime::new(model, t_start, t_end, q0, qd0)?;
-    // The last evaluation's frames and M (a restart and a sample read the state where the last
-    // step ended).
+    // The one-state cache: the frames and M of the state where a segment ends (its restart and
+    // a controller's sample read it again), and the hand's pose at a step's end time (its last
+    // two stages read it). Other evaluations do not touch it (its keys and copies would cost
+    // ~5 % of an evaluation for nothing); every depth gives the same bits.
     let cache = std::cell::RefCell::new(crate::model::EomCache::<N>::new());
-    // The cache pays where states repeat (a controller's samples and restarts) or a pose is
-    // shared (the last two stages read a prescribed base at one t); elsewhere its keys and
-    // copies cost ~6 % of an evaluation for nothing. Both paths give the same bits.
-    let cached = model.control.as_ref().and_then(|c| c.active()).is_some()
-        || matches!(model.base, crate::base::BaseMode::Prescribed { .. });
-    let accel = |t: f64, q: &SVector<f64, N>, qd: &SVector<f64, N>| {
-        if cached {
-            rt.accel_cached(model, &mut cache.borrow_mut(), t, q, qd)
-        } else {
-            rt.accel(model, t, q, qd)
-        }
+    let accel = |keep: Keep, t: f64, q: &SVector<f64, N>, qd: &SVector<f64, N>| {
+        rt.accel(&mut cache.borrow_mut(), keep, t, q, qd)
     };
     let dense = run_opts
         .dense_output
@@ -1088,12 +1082,17 @@ where
                 t
             }
         };
-        let rhs = |t: f64, y: &SVector<f64, D>| -> Result<SVector<f64, D>> {
+        let rhs = |stage: Stage, t: f64, y: &SVector<f64, D>| -> Result<SVector<f64, D>> {
             let q = SVector::<f64, N>::from_column_slice(&y.as_slice()[..N]);
             let qd = SVector::<f64, N>::from_column_slice(&y.as_slice()[N..]);
+            let keep = match stage {
+                Stage::Inner => Keep::Nothing,
+                Stage::AtEnd | Stage::New => Keep::Pose,
+                Stage::Final | Stage::Initial => Keep::State,
+            };
             // A trial state that overflows gives NaN, which the solver rejects like any
             // non-finite trial (a smaller step, or status -1 "the motion blew up").
-            let qdd = match accel(clamp(t), &q, &qd) {
+            let qdd = match accel(keep, clamp(t), &q, &qd) {
                 Err(CoreError::Integration { .. }) => SVector::<f64, N>::repeat(f64::NAN),
                 r => r?,
             };
@@ -1115,7 +1114,9 @@ where
                 Some(d) if last || !jumps || t != seg_end => {
                     SVector::<f64, N>::from_column_slice(&d.as_slice()[N..])
                 }
-                _ => accel(t, &q, &qd)?,
+                // The restart at the segment's end reads the same state (and a sample).
+                _ if t == seg_end => accel(Keep::State, t, &q, &qd)?,
+                _ => accel(Keep::Nothing, t, &q, &qd)?,
             };
             sink(t, q.as_slice(), qd.as_slice(), qdd.as_slice())
         };

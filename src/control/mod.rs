@@ -19,7 +19,7 @@ pub use motor::{load_motors, motor_output, Motor, MotorOutput, COULOMB_WIDTH};
 use crate::base::BaseMode;
 use crate::error::{CoreError, Result};
 use crate::kernel::equations::Frames;
-use crate::model::{EomCache, Model};
+use crate::model::{EomCache, Keep, Model};
 use crate::montecarlo::random::{key_of, Stream};
 use nalgebra::SVector;
 use std::cell::{Cell, RefCell};
@@ -418,51 +418,49 @@ impl<M: Deref<Target = Model>> Runtime<M> {
         Ok(Some([u[0] + p[0], u[1] + p[1], u[2] + p[2]]))
     }
 
-    /// q'' at a state, the motors commanded by the controller.
+    /// q'' at a state, the motors commanded by the controller, through a run's one-state
+    /// cache as deep as `keep` says ([`Keep`]; the same numbers at every depth: only what a
+    /// later evaluation reads again is kept, and what the cache holds is not recomputed).
     #[inline(always)]
-    pub fn accel<const N: usize>(
+    pub(crate) fn accel<const N: usize>(
         &self,
-        model: &Model,
+        c: &mut EomCache<N>,
+        keep: Keep,
         t: f64,
         q: &SVector<f64, N>,
         qd: &SVector<f64, N>,
     ) -> Result<SVector<f64, N>> {
-        if let Some(c) = self.controller().filter(|c| c.rate.is_none()) {
-            // Continuous: the law reads the state's frames, which q'' then reuses.
-            let fr = model.frames(t, q, qd);
-            let meas = law::measure_at(&fr, q.as_slice(), qd.as_slice(), &c.noise, None);
-            let mut st = self.st.borrow_mut();
-            let u = c.command_from(model, &mut st.law, t, &meas, None)?;
-            let p = model.profile_torques(t);
-            let cmd = [u[0] + p[0], u[1] + p[1], u[2] + p[2]];
-            return model.accel_at(&fr, t, q, qd, Some(&cmd));
+        let model = &*self.model;
+        if keep == Keep::State {
+            // The motors enter M and f when some joint has one or the controller commands them.
+            let motored = model.has_motors() || self.controller().is_some();
+            model.fill(c, t, q, qd, motored);
+            let cmd = self.command_on(c.frames(), t, q, qd)?;
+            return model.accel_filled(c, t, q, qd, cmd.as_ref());
         }
-        let cmd = self.command(t, q.as_slice(), qd.as_slice())?;
-        model.accel_cmd(t, q, qd, cmd.as_ref())
+        let fr = model.frames_kept(c, keep, t, q, qd);
+        let cmd = self.command_on(&fr, t, q, qd)?;
+        model.accel_at(&fr, t, q, qd, cmd.as_ref())
     }
 
-    /// [`Runtime::accel`] through a run's one-state cache ([`Model::accel_cached`]): the same
-    /// numbers, without recomputing the frames and M at a state the cache holds.
+    /// [`Runtime::command`] at a state whose frames are `fr` (a continuous law's sensors read
+    /// them).
     #[inline(always)]
-    pub(crate) fn accel_cached<const N: usize>(
+    fn command_on<const N: usize>(
         &self,
-        model: &Model,
-        c: &mut EomCache<N>,
+        fr: &Frames<f64>,
         t: f64,
         q: &SVector<f64, N>,
         qd: &SVector<f64, N>,
-    ) -> Result<SVector<f64, N>> {
-        if let Some(ctl) = self.controller().filter(|c| c.rate.is_none()) {
-            model.fill(c, t, q, qd, true);
-            let meas = law::measure_at(c.frames(), q.as_slice(), qd.as_slice(), &ctl.noise, None);
+    ) -> Result<Option<[f64; 3]>> {
+        if let Some(c) = self.controller().filter(|c| c.rate.is_none()) {
+            let meas = law::measure_at(fr, q.as_slice(), qd.as_slice(), &c.noise, None);
             let mut st = self.st.borrow_mut();
-            let u = ctl.command_from(model, &mut st.law, t, &meas, None)?;
-            let p = model.profile_torques(t);
-            let cmd = [u[0] + p[0], u[1] + p[1], u[2] + p[2]];
-            return model.accel_cached(c, t, q, qd, Some(&cmd));
+            let u = c.command_from(&self.model, &mut st.law, t, &meas, None)?;
+            let p = self.model.profile_torques(t);
+            return Ok(Some([u[0] + p[0], u[1] + p[1], u[2] + p[2]]));
         }
-        let cmd = self.command(t, q.as_slice(), qd.as_slice())?;
-        model.accel_cached(c, t, q, qd, cmd.as_ref())
+        self.command(t, q.as_slice(), qd.as_slice())
     }
 
     /// The log of the samples (None when the model has no motors and no controller).
