@@ -36,6 +36,7 @@ BUDGET = {
     "designer": 800,
     "scenario": 600,
     "plot": 200,
+    "results": 400,
 }
 #: A single call slower than this is a hang (the budgets keep calls to milliseconds).
 CALL_SECONDS = 20.0

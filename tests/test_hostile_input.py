@@ -203,6 +203,25 @@ def test_result_item_access_raises_key_error() -> None:
         r["_result"]
 
 
+def test_result_lookups_and_files_fail_typed_and_as_python_expects(tmp_path) -> None:
+    # An unknown name is a GimbalError and still a KeyError (dict-style access); a file that
+    # cannot be written is a GimbalError and still an OSError, naming the path.
+    r = g.simulate(g.GimbalParams(), [0, 0.3, 0], [0, 0, 0], (0.0, 0.01))
+    m = g.monte_carlo(g.GimbalParams.balanced(), 2, t_end=0.01)
+    for call, names in [(lambda: r.coordinate("x"), "'rho', 'phi', 'psi'"),
+                        (lambda: m["nope"], "camera_deviation_max"),
+                        (lambda: m.percentiles("nope"), "sample")]:  # fmt: skip
+        with pytest.raises(g.UnknownNameError, match=names) as info:
+            call()
+        assert isinstance(info.value, KeyError)
+    for call in (lambda: r.to_csv(tmp_path), lambda: m.save_parquet(tmp_path / "no" / "m.pq")):
+        with pytest.raises(g.OutputFileError, match=str(tmp_path)) as err:
+            call()
+        assert isinstance(err.value, OSError)
+    with pytest.raises(g.InvalidParameterError, match=r"percentiles in \[0, 100\]"):
+        m.percentiles("nfev", (50, 101))
+
+
 def test_float_formatting_in_messages_is_short() -> None:
     with pytest.raises(g.InvalidParameterError) as e:
         g.simulate(g.GimbalParams(), [0, 0.3, 0], [0, 0, 0], (0.0, 1e300), first_step=1e301)

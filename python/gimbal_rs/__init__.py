@@ -27,7 +27,9 @@ from .errors import (
     GimbalError,
     IntegrationError,
     InvalidParameterError,
+    OutputFileError,
     SingularMassMatrixError,
+    UnknownNameError,
 )
 from .events import JointStop
 from .montecarlo import (
@@ -92,4 +94,6 @@ __all__ = [
     "InvalidParameterError",
     "SingularMassMatrixError",
     "IntegrationError",
+    "UnknownNameError",
+    "OutputFileError",
 ]

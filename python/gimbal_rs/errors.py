@@ -7,6 +7,8 @@ __all__ = [
     "InvalidParameterError",
     "SingularMassMatrixError",
     "IntegrationError",
+    "UnknownNameError",
+    "OutputFileError",
 ]
 
 
@@ -33,6 +35,20 @@ class SingularMassMatrixError(GimbalError):
         super().__init__(message)
         self.coordinate = coordinate
         self.t = t
+
+
+class UnknownNameError(GimbalError, KeyError):
+    """A name the object does not have: a coordinate, an output or a table column. It is a
+    KeyError too, as dict-style access raises; the message lists the names there are."""
+
+    def __str__(self) -> str:
+        # KeyError's own str() quotes the message as it would a key.
+        return str(self.args[0]) if self.args else ""
+
+
+class OutputFileError(GimbalError, OSError):
+    """A result could not be written to the file asked for (a folder in the way, a missing
+    parent folder, no permission); the message names the path and the reason."""
 
 
 class IntegrationError(GimbalError):

@@ -13,6 +13,8 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from ._files import output_path, writing
+from .errors import InvalidParameterError
 from .montecarlo import HEADLINE, METRICS, MonteCarloResult
 
 __all__ = ["plot_distributions", "plot_comparison", "DEFAULT_COLUMNS"]
@@ -31,14 +33,20 @@ DEFAULT_COLUMNS: tuple[tuple[str, str, float], ...] = tuple(
 def _columns(cols: Sequence[Column] | None) -> list[tuple[str, str, float]]:
     if cols is None:
         return list(DEFAULT_COLUMNS)
+    if isinstance(cols, (str, bytes)) or not isinstance(cols, Sequence) or not cols:
+        raise InvalidParameterError(
+            f"columns = {cols!r}: expected a non-empty list of statistics' names "
+            "(or (name, axis label, factor) tuples), or None for the headline ones"
+        )
     out = []
     for c in cols:
-        if isinstance(c, tuple):
-            out.append(c)
-        elif c in METRICS:
-            out.append((c, METRICS[c].axis_label, METRICS[c].factor))
+        if isinstance(c, tuple) and len(c) == 3 and isinstance(c[0], str):
+            out.append((c[0], str(c[1]), float(c[2])))
+        elif isinstance(c, str):
+            out.append((c, METRICS[c].axis_label, METRICS[c].factor) if c in METRICS else
+                       (c, c, 1.0))  # fmt: skip
         else:
-            out.append((c, c, 1.0))
+            raise InvalidParameterError(f"columns: {c!r} is not a statistic's name")
     return out
 
 
@@ -56,6 +64,17 @@ def plot_comparison(
     ``title`` (the study's name) goes before the figure's own title. Returns the figure (saved
     to ``path`` when given)."""
     cols = _columns(columns)
+    if not isinstance(results, Mapping) or not results or not all(
+        isinstance(r, MonteCarloResult) for r in results.values()
+    ):
+        raise InvalidParameterError(
+            "results: expected a non-empty mapping of labels to MonteCarloResult"
+        )
+    if isinstance(bins, bool) or not isinstance(bins, (int, np.integer)) or not 1 <= bins <= 1000:
+        raise InvalidParameterError(f"bins = {bins!r}: expected a whole number 1 .. 1000")
+    for r in results.values():
+        for col, _, _ in cols:
+            r.column(col)  # an unknown name says which there are
     ncol = 3 if len(cols) > 4 else 2
     nrow = -(-len(cols) // ncol)
     fig = Figure(figsize=(4.6 * ncol, 3.3 * nrow + 0.9), layout="constrained")
@@ -99,7 +118,9 @@ def plot_comparison(
     what = "distribution over samples" if len(results) == 1 else "designs side by side"
     fig.suptitle(f"{title}: {what}" if title else what[:1].upper() + what[1:])
     if path is not None:
-        fig.savefig(path, dpi=110)
+        p = output_path(path, "plot_comparison")
+        with writing(p, "plot_comparison"):
+            fig.savefig(p, dpi=110)
     return fig
 
 
@@ -112,5 +133,7 @@ def plot_distributions(
     bins: int = 40,
 ) -> Figure:
     """Histograms with percentiles of one result's statistics."""
+    if not isinstance(result, MonteCarloResult):
+        raise InvalidParameterError(f"result = {result!r:.80}: expected a MonteCarloResult")
     name = str(result.meta.get("label", "samples"))
     return plot_comparison({name: result}, columns, path=path, title=title, bins=bins)

@@ -12,9 +12,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
+from ._files import output_path, writing
 from .base import Base, FixedBase, coordinate_names
 from .control import Controller, ControlResult, Motor, control_spec
-from .errors import InvalidParameterError
+from .errors import InvalidParameterError, UnknownNameError
 from .events import Event, JointStop, terminal_count
 from .params import GimbalParams
 from .profiles import Profile, as_profile
@@ -216,20 +217,23 @@ class SimulationResult:
         return 0
 
     def __getitem__(self, name: str) -> object:
-        """Dict-style access, as on scipy's OdeResult; an unknown name raises KeyError."""
-        if not isinstance(name, str) or name.startswith("_"):
-            raise KeyError(name)
-        try:
-            return getattr(self, name)
-        except AttributeError:
-            raise KeyError(name) from None
+        """Dict-style access, as on scipy's OdeResult; an unknown name raises
+        :class:`~gimbal_rs.errors.UnknownNameError` (a KeyError)."""
+        if isinstance(name, str) and not name.startswith("_"):
+            try:
+                return getattr(self, name)
+            except AttributeError:
+                pass
+        raise UnknownNameError(f"SimulationResult has no {name!r}; see help(SimulationResult)")
 
     def coordinate(self, name: str) -> FloatArray:
         """The time series of one coordinate ('rho', 'phi', 'psi' or 'x')."""
         try:
             i = self.coordinates.index(name)
         except ValueError:
-            raise KeyError(f"no coordinate {name!r}; this run has {self.coordinates}") from None
+            raise UnknownNameError(
+                f"no coordinate {name!r}; this run has {self.coordinates}"
+            ) from None
         return self.q[:, i]
 
     @property
@@ -312,9 +316,11 @@ class SimulationResult:
     def to_csv(self, path: str | os.PathLike[str]) -> None:
         """Write the columns of :meth:`table` as CSV (a header row, then one row per output
         time, full double precision); needs only numpy."""
+        p = output_path(path, "to_csv")
         cols = self.table()
         data = np.column_stack(list(cols.values())) if self.t.size else np.empty((0, len(cols)))
-        np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt="%.17g")
+        with writing(p, "to_csv"):
+            np.savetxt(p, data, delimiter=",", header=",".join(cols), comments="", fmt="%.17g")
 
     def __repr__(self) -> str:
         span = f"[{self.t[0]}..{self.t[-1]}]" if len(self.t) else "[]"

@@ -659,11 +659,47 @@ def plot_call(draw: st.DrawFn) -> str:
             f"title={title}, dpi=20, mp4=False, view={view}, follow={follow})")  # fmt: skip
 
 
+# -- results: their methods, tables and files ----------------------------------------------------
+
+_RUNS["MC"] = "g.monte_carlo(B, 3, t_end=0.01)"
+_RUNS["MC_FAILED"] = "g.monte_carlo(B, 2, t_end=0.5, max_steps=3)"
+_name = st.sampled_from(["'rho'", "'phi'", "'x'", "'nope'", "0", "None", "'pitch_rms'",
+                         "'camera_deviation_max'", "'nfev'", "'status'", "'message'"])  # fmt: skip
+_q = st.one_of(vec(2, st.floats(-10, 110).map(lit)), st.sampled_from(["(5, 50, 95)", "[]",
+                                                                       "50", "[nan]", '"a"']))
+_path = st.sampled_from(["TMP / 'r.csv'", "TMP / 'r.parquet'", "TMP / 'no' / 'dir' / 'r.csv'",
+                         "TMP", "5", "None", "''"])  # fmt: skip
+
+
+@st.composite
+def results_call(draw: st.DrawFn) -> str:
+    """Methods of simulate's and monte_carlo's results, and the Monte Carlo figures."""
+    r = draw(st.sampled_from(["R_FREE", "R_MOTOR", "R_ZERO", "R_FAILED"]))
+    m = draw(st.sampled_from(["MC", "MC_FAILED"]))
+    cols = draw(st.sampled_from(["None", "[]", "[5]", "'rho'", "['nope']",
+                                 "['camera_deviation_max']"]))  # fmt: skip
+    return draw(st.sampled_from([
+        f"{r}.coordinate({draw(_name)})",
+        f"{r}[{draw(_name)}]",
+        f"{r}.table()",
+        f"{r}.to_csv({draw(_path)})",
+        f"MC.percentiles({draw(_name)}, {draw(_q)})",
+        f"{m}.summary({cols}, {draw(_q)})",
+        f"{m}.summary(shown=True)",
+        f"{m}.failed",
+        f"{m}.to_structured()",
+        f"{m}.save_parquet({draw(_path)})",
+        f"mcplot.plot_distributions({m}, bins={draw(maybe_number)})",
+        f"mcplot.plot_comparison({{'a': {m}, 'b': MC}}, columns={cols})",
+    ]))  # fmt: skip
+
+
 calls = st.one_of(
     simulate_extreme(), matrix_extreme(), monte_carlo_extreme(), simulate_extreme(),
     simulate_call(), simulate_call(), matrix_call(), profile_call(), inertia_call, params_call(),
     equilibrium_call(), monte_carlo_call(), run_batch_call(), control_call(), control_call(),
     control_batch_call(), designer_call(), dense_call(), scenario_call(), plot_call(),
+    results_call(),
 )
 #: Strategies by name, for focused tests.
 CALLS = {
@@ -684,6 +720,7 @@ CALLS = {
     "dense": dense_call(),
     "scenario": scenario_call(),
     "plot": plot_call(),
+    "results": results_call(),
 }
 
 # -- the contract -------------------------------------------------------------------------------
@@ -696,9 +733,10 @@ _HAND = g.PrescribedBase(pz=g.profiles.sine(0.01, 2.0),
 
 
 def namespace() -> dict[str, Any]:
-    from gimbal_rs import plot
+    from gimbal_rs import mcplot, plot
 
-    ns: dict[str, Any] = {"plot": plot, "TMP": Path(tempfile.mkdtemp(prefix="gimbal-fuzz-"))}
+    ns: dict[str, Any] = {"plot": plot, "mcplot": mcplot,
+                          "TMP": Path(tempfile.mkdtemp(prefix="gimbal-fuzz-"))}  # fmt: skip
     return ns | {"g": g, "mc": mc, "np": np, "profiles": g.profiles, "nan": math.nan,
                  "inf": math.inf, "P": g.GimbalParams(), "B": g.GimbalParams.balanced(),
                  "control": g.control, "scenario": scenario, "B_HAND": _HAND}  # fmt: skip

@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .. import _core
-from ..errors import InvalidParameterError
+from ..errors import InvalidParameterError, UnknownNameError
 from ._spec import _DEG, CHANNELS
 from .distributions import Distribution, _scale, as_distribution, fixed
 
@@ -186,7 +186,9 @@ class DisturbanceModel:
         for c in self.components:
             if c.name == name:
                 return c
-        raise KeyError(name)
+        raise UnknownNameError(
+            f"no component {name!r}; this model has {', '.join(c.name for c in self.components)}"
+        )
 
     def spec(self) -> tuple[list[dict[str, Any]], list[Any] | None]:
         rec = None if self.recorded is None else [p.spec() for p in self.recorded]

@@ -12,7 +12,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import GimbalError
+from .._files import output_path, writing
+from ..errors import GimbalError, InvalidParameterError, UnknownNameError
 from ._spec import STATUS, FloatArray
 from .metrics import METRICS
 
@@ -80,7 +81,7 @@ class MonteCarloResult:
         )
 
     def __getitem__(self, column: str) -> NDArray[Any]:
-        return self.table[column]
+        return self.column(column)
 
     @property
     def columns(self) -> tuple[str, ...]:
@@ -101,10 +102,23 @@ class MonteCarloResult:
             for i, m in zip(self.table["sample"][bad], self.table["message"][bad], strict=True)
         }
 
-    def percentiles(self, column: str, q: Sequence[float] = (5, 50, 95)) -> FloatArray:
-        """Percentiles of a statistic over the successful samples."""
-        v = np.asarray(self.table[column], dtype=np.float64)[self.ok]
-        return np.percentile(v, q) if v.size else np.full(len(q), np.nan)
+    def column(self, name: str) -> NDArray[Any]:
+        """One column of the table; an unknown name raises UnknownNameError (a KeyError)."""
+        if not isinstance(name, str) or name not in self.table:
+            raise UnknownNameError(
+                f"no column {name!r}; this result has {', '.join(self.table)}"
+            )
+        return self.table[name]
+
+    def percentiles(self, column: str, q: Sequence[float] | FloatArray = (5, 50, 95)) -> FloatArray:
+        """Percentiles ``q`` (in [0, 100]) of a numeric statistic over the successful samples;
+        NaN where no sample succeeded (see :attr:`failed`)."""
+        qs = _percents(q)
+        col = self.column(column)
+        if col.dtype.kind not in "biuf":
+            raise InvalidParameterError(f"column {column!r} is not numeric: no percentiles")
+        v = np.asarray(col, dtype=np.float64)[self.ok]
+        return np.percentile(v, qs) if v.size else np.full(len(qs), np.nan)
 
     def summary(
         self,
@@ -116,14 +130,21 @@ class MonteCarloResult:
         """{column: {"mean": .., "p5": .., "p50": .., "p95": ..}} over the successful samples,
         in the table's SI units, or with ``shown`` in the units a person reads (degrees for
         angles; :data:`~gimbal_rs.montecarlo.METRICS`)."""
+        if columns is not None and (
+            isinstance(columns, (str, bytes)) or not isinstance(columns, Sequence)
+        ):
+            raise InvalidParameterError(
+                f"columns = {columns!r}: expected a list of column names (or None: the statistics)"
+            )
+        qs = _percents(q)
         cols = columns or [c for c in METRICS if c in self.table]
         out = {}
         for c in cols:
             k = METRICS[c].factor if shown and c in METRICS else 1.0
-            v = np.asarray(self.table[c], dtype=np.float64)[self.ok]
+            v = np.asarray(self.column(c), dtype=np.float64)[self.ok]
             row = {"mean": float(v.mean()) * k if v.size else math.nan}
             row.update(
-                {f"p{g:g}": float(x) * k for g, x in zip(q, self.percentiles(c, q), strict=True)}
+                {f"p{g:g}": float(x) * k for g, x in zip(qs, self.percentiles(c, qs), strict=True)}
             )
             out[c] = row
         return out
@@ -166,9 +187,23 @@ class MonteCarloResult:
         table = pa.Table.from_arrays(arrays, schema=pa.schema(fields)).replace_schema_metadata(
             {b"gimbal_rs": json.dumps(meta, default=_jsonable).encode()}
         )
-        p = Path(path)
-        pq.write_table(table, p)
+        p = output_path(path, "save_parquet")
+        with writing(p, "save_parquet"):
+            pq.write_table(table, p)
         return p
+
+
+def _percents(q: object) -> FloatArray:
+    """Percentile levels: one or more finite numbers in [0, 100]."""
+    try:
+        a = np.asarray(q, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError, OverflowError):
+        a = np.array([np.nan])
+    if isinstance(q, (str, bytes)) or a.size == 0 or not np.all((a >= 0) & (a <= 100)):
+        raise InvalidParameterError(
+            f"q = {q!r:.80}: expected percentiles in [0, 100], e.g. (5, 50, 95)"
+        )
+    return a
 
 
 def _jsonable(o: object) -> object:
