@@ -17,7 +17,7 @@
 //! lane has an output time inside its step, and counted in that lane's evaluations as scipy
 //! counts them) and the scalar model.
 
-use super::model::{LaneModel, Obs, Runs};
+use super::model::{Kept, LaneModel, Obs, Runs};
 use super::simd::{F, W};
 use crate::control::Runtime;
 use crate::dop853::tableau::STAGES_EXTENDED;
@@ -291,6 +291,8 @@ struct Engine<'a, const N: usize, const D: usize> {
     cancel: Option<&'a AtomicBool>,
     progress: Option<&'a AtomicUsize>,
     model: LaneModel,
+    /// The lanes' last FSAL evaluation before the motors, for a restart where it was made.
+    kept: Kept<N, D>,
     slots: [Option<Slot>; W],
     /// How many lanes take samples (1 runs them one at a time, for comparisons).
     width: usize,
@@ -453,6 +455,7 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
             cancel,
             progress,
             model: LaneModel::default(),
+            kept: Kept::new(),
             slots: Default::default(),
             width: width.clamp(1, W),
             active: [false; W],
@@ -599,7 +602,7 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
         let t = self.t.lt_min(self.t_cap);
         let (f0, sing, errors) = self
             .model
-            .start_rhs::<N, D>(self.t, t, &self.y, runs, &mut obs);
+            .start_rhs::<N, D>(self.t, t, &self.y, runs, &mut obs, &self.kept, &mask);
         for (j, e) in errors.into_iter().enumerate() {
             if let Some(e) = e {
                 self.fail(j, e);
@@ -807,7 +810,7 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
         let mut obs = Obs::default();
         let mut singular: [Option<(f64, Y<D>)>; W] = [None; W];
         k[0] = self.f;
-        let model = &self.model;
+        let (model, kept) = (&self.model, &mut self.kept);
         let t_cap = self.t_cap;
         let (y_new, norm) = P::attempt(
             self.t,
@@ -819,7 +822,7 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
             |stage, ts, ys| {
                 let ts = ts.lt_min(t_cap);
                 let (ks, sing) = if stage == P::FSAL {
-                    model.rhs::<true, N, D>(ts, ys, &mut obs)
+                    model.rhs_fsal::<N, D>(ts, ys, &mut obs, kept)
                 } else {
                     model.rhs::<false, N, D>(ts, ys, &mut obs)
                 };
@@ -964,6 +967,8 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
             }
             if fresh.iter().any(|f| *f) {
                 self.model.refresh(&self.active);
+                // New models, and batch flags that may have changed.
+                self.kept.clear();
             }
             let restart = std::mem::take(&mut self.restart);
             let begin: [bool; W] = std::array::from_fn(|j| fresh[j] || restart[j]);

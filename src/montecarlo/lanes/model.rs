@@ -23,6 +23,104 @@ pub(crate) type Obs = eq::Obs<F>;
 /// not start now).
 pub(crate) type Runs<'a> = [Option<(&'a Model, &'a Runtime<Box<Model>>)>; W];
 
+/// M and f at a state before the motors' command: without the motors when a lane in use has
+/// motors (the torque profiles' values `p` then go through them), else with the profiles in f.
+#[derive(Clone, Copy, Debug)]
+struct Eom<const N: usize> {
+    m: [[F; N]; N],
+    f: [F; N],
+    p: [F; 3],
+}
+
+/// What an evaluation computes before the motors' command: the handle's pose, the frames, M
+/// and f.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Pre<const N: usize> {
+    pose: Pose<F>,
+    fr: Frames<F>,
+    eom: Eom<N>,
+}
+
+/// The lanes' last FSAL evaluation before the motors ([`Pre`]) and the state `(t, y)` it was
+/// made at, as the lanes' step attempts leave it: a lane restarting where its last accepted
+/// step ended (the same bits of t and y) takes it instead of computing it again, as `simulate`
+/// takes its one-state cache (`model::EomCache`). An entry is the lane's only while `valid`
+/// (cleared when lanes take new samples, whose models and batch flags change).
+#[derive(Clone, Debug)]
+pub(crate) struct Kept<const N: usize, const D: usize> {
+    valid: [bool; W],
+    t: F,
+    y: [F; D],
+    pre: Option<Pre<N>>,
+}
+
+impl<const N: usize, const D: usize> Kept<N, D> {
+    pub(crate) fn new() -> Self {
+        Kept {
+            valid: [false; W],
+            t: F::zero(),
+            y: [F::zero(); D],
+            pre: None,
+        }
+    }
+
+    /// Forget every lane's entry (the lanes' models or batch flags change).
+    pub(crate) fn clear(&mut self) {
+        self.valid = [false; W];
+    }
+
+    /// The kept evaluation, when every lane in `mask` holds it at its `(t, y)`, bit for bit.
+    pub(crate) fn at(&self, mask: &[bool; W], t: &F, y: &[F; D]) -> Option<&Pre<N>> {
+        let holds = |j: usize| {
+            self.valid[j]
+                && self.t.0[j].to_bits() == t.0[j].to_bits()
+                && (0..D).all(|k| self.y[k].0[j].to_bits() == y[k].0[j].to_bits())
+        };
+        let pre = self.pre.as_ref()?;
+        (0..W).all(|j| !mask[j] || holds(j)).then_some(pre)
+    }
+
+    /// Keep the evaluation before the motors made at `(t, y)` in every lane.
+    #[inline(always)]
+    fn keep(&mut self, t: F, y: &[F; D], pose: &Pose<F>, fr: &Frames<F>, eom: &Eom<N>) {
+        self.valid = [true; W];
+        self.t = t;
+        self.y = *y;
+        // Copied field by field into the entry (the frames are large).
+        match &mut self.pre {
+            Some(p) => {
+                p.pose = *pose;
+                p.fr = *fr;
+                p.eom = *eom;
+            }
+            None => {
+                self.pre = Some(Pre {
+                    pose: *pose,
+                    fr: *fr,
+                    eom: *eom,
+                })
+            }
+        }
+    }
+}
+
+/// `x` as the type it is (`N` and `D` are known only after monomorphisation, as in
+/// [`same_len`]).
+#[inline(always)]
+fn same_type<A: 'static, B: 'static>(x: &mut A) -> &mut B {
+    (x as &mut dyn std::any::Any)
+        .downcast_mut()
+        .expect("the kept evaluation of the lanes' coordinate count")
+}
+
+/// [`same_type`] for a shared reference.
+#[inline(always)]
+fn same_type_ref<A: 'static, B: 'static>(x: &A) -> &B {
+    (x as &dyn std::any::Any)
+        .downcast_ref()
+        .expect("the kept evaluation of the lanes' coordinate count")
+}
+
 /// `W` models side by side.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct LaneModel {
@@ -191,9 +289,30 @@ impl LaneModel {
         let mut dy = [F::zero(); D];
         // Written in place through a reference of the known length (no copy of the result).
         let singular = if N == 3 {
-            rhs3(self, t, same_len(y), obs, same_len_mut(&mut dy))
+            rhs3(self, t, same_len(y), obs, same_len_mut(&mut dy), None)
         } else {
-            rhs4(self, t, same_len(y), obs, same_len_mut(&mut dy))
+            rhs4(self, t, same_len(y), obs, same_len_mut(&mut dy), None)
+        };
+        (dy, singular)
+    }
+
+    /// [`LaneModel::rhs`] with `OBS` at a step's FSAL stage, keeping the evaluation before
+    /// the motors in `kept` for a restart there ([`LaneModel::start_rhs`]).
+    #[inline(always)]
+    pub(crate) fn rhs_fsal<const N: usize, const D: usize>(
+        &self,
+        t: F,
+        y: &[F; D],
+        obs: &mut Obs,
+        kept: &mut Kept<N, D>,
+    ) -> ([F; D], [bool; W]) {
+        let mut dy = [F::zero(); D];
+        let singular = if N == 3 {
+            let out = same_len_mut(&mut dy);
+            rhs3(self, t, same_len(y), Some(obs), out, Some(same_type(kept)))
+        } else {
+            let out = same_len_mut(&mut dy);
+            rhs4(self, t, same_len(y), Some(obs), out, Some(same_type(kept)))
         };
         (dy, singular)
     }
@@ -390,7 +509,8 @@ impl LaneModel {
         u
     }
 
-    /// The body of [`LaneModel::rhs`]; `obs`, when given, receives what the statistics read.
+    /// The body of [`LaneModel::rhs`]; `obs`, when given, receives what the statistics read,
+    /// and `kept`, when given, the evaluation before the motors.
     #[inline(always)]
     fn rhs_body<const N: usize, const D: usize>(
         &self,
@@ -398,15 +518,25 @@ impl LaneModel {
         y: &[F; D],
         obs: Option<&mut Obs>,
         dy: &mut [F; D],
+        kept: Option<&mut Kept<N, D>>,
     ) -> [bool; W] {
+        // The pose, frames, M and f stay where they are computed (moving them into one value
+        // costs a copy of the frames per evaluation); only a kept evaluation copies them.
         let (pose, fr) = self.frames_at::<N, D>(t, y);
-        self.rhs_from::<N, D>(t, y, &pose, &fr, obs, dy)
+        let eom = self.eom_pre::<N, D>(t, y, &fr);
+        if let Some(k) = kept {
+            k.keep(t, y, &pose, &fr, &eom);
+        }
+        self.rhs_from::<N, D>(t, y, &pose, &fr, &eom, obs, dy)
     }
 
     /// A lane (re)start's first evaluation, `f0` at `(t_rhs, y)`, after the lanes' sampled
     /// controllers take their samples at `(t, y)` ([`LaneModel::sample`]; their sensors read
     /// the evaluation's own frames when `t_rhs == t`, as it is but at a zero-length segment):
-    /// the derivative, the singular lanes and each lane's failed sample.
+    /// the derivative, the singular lanes and each lane's failed sample. When every lane in
+    /// `mask` (those starting) restarts where `kept` was evaluated, the evaluation takes its
+    /// pose, frames, M and f and applies the motors (with the new command) and solves: the
+    /// bits of a full evaluation, as `simulate`'s restart through its one-state cache.
     pub(crate) fn start_rhs<const N: usize, const D: usize>(
         &mut self,
         t: F,
@@ -414,34 +544,27 @@ impl LaneModel {
         y: &[F; D],
         runs: Runs<'_>,
         obs: &mut Obs,
+        kept: &Kept<N, D>,
+        mask: &[bool; W],
     ) -> ([F; D], [bool; W], [Option<CoreError>; W]) {
         let mut dy = [F::zero(); D];
+        let pre = kept.at(mask, &t_rhs, y);
         let (sing, errors) = if N == 3 {
-            start3(
-                self,
-                t,
-                t_rhs,
-                same_len(y),
-                runs,
-                obs,
-                same_len_mut(&mut dy),
-            )
+            let pre = pre.map(same_type_ref);
+            let out = same_len_mut(&mut dy);
+            start3(self, t, t_rhs, same_len(y), runs, obs, out, pre)
         } else {
-            start4(
-                self,
-                t,
-                t_rhs,
-                same_len(y),
-                runs,
-                obs,
-                same_len_mut(&mut dy),
-            )
+            let pre = pre.map(same_type_ref);
+            let out = same_len_mut(&mut dy);
+            start4(self, t, t_rhs, same_len(y), runs, obs, out, pre)
         };
         (dy, sing, errors)
     }
 
-    /// The body of [`LaneModel::start_rhs`].
+    /// The body of [`LaneModel::start_rhs`], with the kept evaluation before the motors when
+    /// the lanes start where it was made.
     #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
     fn start_body<const N: usize, const D: usize>(
         &mut self,
         t: F,
@@ -450,28 +573,30 @@ impl LaneModel {
         runs: Runs<'_>,
         obs: &mut Obs,
         dy: &mut [F; D],
+        kept: Option<&Pre<N>>,
     ) -> ([bool; W], [Option<CoreError>; W]) {
-        let (pose, fr) = self.frames_at::<N, D>(t_rhs, y);
+        let computed;
+        let pre = match kept {
+            Some(p) => p,
+            None => {
+                let (pose, fr) = self.frames_at::<N, D>(t_rhs, y);
+                let eom = self.eom_pre::<N, D>(t_rhs, y, &fr);
+                computed = Pre { pose, fr, eom };
+                &computed
+            }
+        };
         let same = (0..W).all(|j| t.0[j].to_bits() == t_rhs.0[j].to_bits());
-        let read = same.then(|| (read(&fr, &y[..N], &y[N..]), pose));
+        let read = same.then(|| (read(&pre.fr, &y[..N], &y[N..]), pre.pose));
         let errors = self.sample::<N, D>(t, y, runs, read);
-        let sing = self.rhs_from::<N, D>(t_rhs, y, &pose, &fr, Some(obs), dy);
+        let sing = self.rhs_from::<N, D>(t_rhs, y, &pre.pose, &pre.fr, &pre.eom, Some(obs), dy);
         (sing, errors)
     }
 
-    /// [`LaneModel::rhs_body`] from the handle's pose and the frames at (t, y).
+    /// M and f at (t, y) from the frames there, before the motors' command ([`Eom`]).
     #[inline(always)]
-    fn rhs_from<const N: usize, const D: usize>(
-        &self,
-        t: F,
-        y: &[F; D],
-        pose: &Pose<F>,
-        fr: &Frames<F>,
-        obs: Option<&mut Obs>,
-        dy: &mut [F; D],
-    ) -> [bool; W] {
+    fn eom_pre<const N: usize, const D: usize>(&self, t: F, y: &[F; D], fr: &Frames<F>) -> Eom<N> {
         let qd: [F; N] = std::array::from_fn(|i| y[N + i]);
-        let loads = Loads {
+        let mut loads = Loads {
             torque: if self.any_torque {
                 // Written out for the reason given in `pose`.
                 [
@@ -488,13 +613,38 @@ impl LaneModel {
                 F::zero()
             },
         };
+        // As Model::eom_at with motors: the profiles' torques (plus a controller's held
+        // command) go through the motors, which clip them and add their rotors and friction
+        // ([`LaneModel::rhs_from`]).
+        let p = if self.any_motors {
+            std::mem::replace(&mut loads.torque, [F::zero(); 3])
+        } else {
+            [F::zero(); 3]
+        };
+        let (m, f) = eq::mass_forcing(&self.par, fr, self.any_inertia, &qd, &loads);
+        Eom { m, f, p }
+    }
+
+    /// [`LaneModel::rhs_body`] from its evaluation before the motors at (t, y) (the handle's
+    /// pose, the frames, M and f): the motors' command applied (the held or continuous command
+    /// plus the torque profiles), the solve, what the statistics read.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn rhs_from<const N: usize, const D: usize>(
+        &self,
+        t: F,
+        y: &[F; D],
+        pose: &Pose<F>,
+        fr: &Frames<F>,
+        eom: &Eom<N>,
+        obs: Option<&mut Obs>,
+        dy: &mut [F; D],
+    ) -> [bool; W] {
+        let qd: [F; N] = std::array::from_fn(|i| y[N + i]);
+        let (mut m, mut f) = (eom.m, eom.f);
         let mut cmd = None;
-        let (m, f) = if self.any_motors {
-            // As Model::eom_at with motors: the profiles' torques (plus a controller's held
-            // command) go through the motors, which clip them and add their rotors and friction.
-            let mut loads = loads;
-            let p = std::mem::replace(&mut loads.torque, [F::zero(); 3]);
-            let (mut m, mut f) = eq::mass_forcing(&self.par, fr, self.any_inertia, &qd, &loads);
+        if self.any_motors {
+            let p = eom.p;
             let held = if self.any_continuous {
                 let u = self.continuous_command::<N, D>(t, y, fr, pose);
                 std::array::from_fn(|i| self.held[i].select(&self.continuous, u[i]))
@@ -504,10 +654,7 @@ impl LaneModel {
             let c: [F; 3] = std::array::from_fn(|i| p[i].select(&self.controlled, held[i] + p[i]));
             eq::apply_motors(&self.par.motor, &qd, &c, &mut m, &mut f);
             cmd = Some(c);
-            (m, f)
-        } else {
-            eq::mass_forcing(&self.par, fr, self.any_inertia, &qd, &loads)
-        };
+        }
         let s = eq::solve(&m, &f);
         // A lane whose M or f is not finite (a state too large for double precision) is not
         // singular: its NaN derivative makes the step controller reject the trial, as
@@ -558,6 +705,7 @@ fn same_len_mut<const A: usize, const B: usize>(y: &mut [F; A]) -> &mut [F; B] {
 
 crate::lane_dispatch! {
     /// [`LaneModel::start_rhs`] for three coordinates.
+    #[allow(clippy::too_many_arguments)]
     fn start3(
         m: &mut LaneModel,
         t: F,
@@ -566,13 +714,15 @@ crate::lane_dispatch! {
         runs: Runs<'_>,
         obs: &mut Obs,
         dy: &mut [F; 6],
+        kept: Option<&Pre<3>>,
     ) -> ([bool; W], [Option<CoreError>; W]) {
-        m.start_body::<3, 6>(t, t_rhs, y, runs, obs, dy)
+        m.start_body::<3, 6>(t, t_rhs, y, runs, obs, dy, kept)
     }
 }
 
 crate::lane_dispatch! {
     /// [`LaneModel::start_rhs`] for four coordinates.
+    #[allow(clippy::too_many_arguments)]
     fn start4(
         m: &mut LaneModel,
         t: F,
@@ -581,8 +731,9 @@ crate::lane_dispatch! {
         runs: Runs<'_>,
         obs: &mut Obs,
         dy: &mut [F; 8],
+        kept: Option<&Pre<4>>,
     ) -> ([bool; W], [Option<CoreError>; W]) {
-        m.start_body::<4, 8>(t, t_rhs, y, runs, obs, dy)
+        m.start_body::<4, 8>(t, t_rhs, y, runs, obs, dy, kept)
     }
 }
 
@@ -634,15 +785,30 @@ crate::lane_dispatch! {
 
 crate::lane_dispatch! {
     /// [`LaneModel::rhs`] for three coordinates, one copy per instruction set.
-    fn rhs3(m: &LaneModel, t: F, y: &[F; 6], obs: Option<&mut Obs>, dy: &mut [F; 6]) -> [bool; W] {
-        m.rhs_body::<3, 6>(t, y, obs, dy)
+    /// With `kept`, the evaluation before the motors is kept there (a step's FSAL stage).
+    fn rhs3(
+        m: &LaneModel,
+        t: F,
+        y: &[F; 6],
+        obs: Option<&mut Obs>,
+        dy: &mut [F; 6],
+        kept: Option<&mut Kept<3, 6>>,
+    ) -> [bool; W] {
+        m.rhs_body::<3, 6>(t, y, obs, dy, kept)
     }
 }
 
 crate::lane_dispatch! {
     /// [`LaneModel::rhs`] for four coordinates (the force-driven base's slide x).
-    fn rhs4(m: &LaneModel, t: F, y: &[F; 8], obs: Option<&mut Obs>, dy: &mut [F; 8]) -> [bool; W] {
-        m.rhs_body::<4, 8>(t, y, obs, dy)
+    fn rhs4(
+        m: &LaneModel,
+        t: F,
+        y: &[F; 8],
+        obs: Option<&mut Obs>,
+        dy: &mut [F; 8],
+        kept: Option<&mut Kept<4, 8>>,
+    ) -> [bool; W] {
+        m.rhs_body::<4, 8>(t, y, obs, dy, kept)
     }
 }
 
