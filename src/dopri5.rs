@@ -761,12 +761,11 @@ where
     ))
 }
 
-/// One adaptive explicit Runge-Kutta integration in progress (RK45 or DOP853).
-pub struct Solver<const D: usize, F>
-where
-    F: FnMut(Stage, f64, &SVector<f64, D>) -> Result<SVector<f64, D>>,
-{
-    fun: F,
+/// An adaptive explicit Runge-Kutta solver (RK45 or DOP853) for one set of options, and the
+/// integration in progress: [`Solver::start`] begins one (as a fresh scipy `solve_ivp`), and a
+/// run split into segments starts the same solver at each, its options checked once and its
+/// stage buffers reused (every attempt writes the stages it reads).
+pub struct Solver<const D: usize> {
     method: Method,
     pub t: f64,
     pub y: SVector<f64, D>,
@@ -795,18 +794,44 @@ pub(crate) fn atol_of<const D: usize>(opts: &SolverOptions) -> [f64; D] {
     }
 }
 
-impl<const D: usize, F> Solver<D, F>
-where
-    F: FnMut(Stage, f64, &SVector<f64, D>) -> Result<SVector<f64, D>>,
-{
-    pub fn new(
-        mut fun: F,
+impl<const D: usize> Solver<D> {
+    /// A solver with the options `opts` (checked here; their `first_step` and `max_steps` are
+    /// each integration's, given to [`Solver::start`] and [`solve_from`]).
+    pub fn new(opts: &SolverOptions) -> Result<Self> {
+        opts.validate(D)?;
+        let method = opts.method;
+        Ok(Solver {
+            method,
+            t: 0.0,
+            y: SVector::zeros(),
+            f: SVector::zeros(),
+            t_old: 0.0,
+            y_old: SVector::zeros(),
+            t_bound: 0.0,
+            direction: 1.0,
+            control: StepControl::of(method, 0.0),
+            rtol: opts.rtol.max(MIN_RTOL),
+            atol: atol_of::<D>(opts),
+            max_step: opts.max_step,
+            k5: [[0.0; D]; tableau::STAGES + 1],
+            k8: [[0.0; D]; crate::dop853::tableau::STAGES_EXTENDED],
+            stats: Stats::default(),
+        })
+    }
+
+    /// Begin an integration of `fun` from `(t0, y0)` to `t_bound`, trying `first_step` first
+    /// (None: scipy's initial step): the derivative at the start, the first step, fresh counts.
+    pub fn start<F>(
+        &mut self,
+        fun: &mut F,
         t0: f64,
         y0: SVector<f64, D>,
         t_bound: f64,
-        opts: &SolverOptions,
-    ) -> Result<Self> {
-        opts.validate(D)?;
+        first_step: Option<f64>,
+    ) -> Result<()>
+    where
+        F: FnMut(Stage, f64, &SVector<f64, D>) -> Result<SVector<f64, D>>,
+    {
         if !t0.is_finite() || !t_bound.is_finite() {
             return Err(CoreError::invalid(
                 "t_span",
@@ -821,14 +846,11 @@ where
                 "must be finite",
             ));
         }
-        let method = opts.method;
-        let rtol = opts.rtol.max(MIN_RTOL);
-        let atol = atol_of::<D>(opts);
         let direction = if t_bound >= t0 { 1.0 } else { -1.0 };
         let mut stats = Stats::default();
         let f = fun(Stage::Initial, t0, &y0)?;
         stats.nfev += 1;
-        let h_abs = match opts.first_step {
+        let h_abs = match first_step {
             Some(h) => {
                 if h > (t_bound - t0).abs() && t_bound != t0 {
                     return Err(CoreError::invalid(
@@ -840,37 +862,29 @@ where
                 h
             }
             None => select_initial_step(
-                &mut fun,
-                method,
+                fun,
+                self.method,
                 t0,
                 &y0,
                 &f,
                 t_bound,
-                opts.max_step,
+                self.max_step,
                 direction,
-                rtol,
-                &atol,
+                self.rtol,
+                &self.atol,
                 &mut stats.nfev,
             )?,
         };
-        Ok(Solver {
-            fun,
-            method,
-            t: t0,
-            y: y0,
-            f,
-            t_old: t0,
-            y_old: y0,
-            t_bound,
-            direction,
-            control: StepControl::of(method, h_abs),
-            rtol,
-            atol,
-            max_step: opts.max_step,
-            k5: [[0.0; D]; tableau::STAGES + 1],
-            k8: [[0.0; D]; crate::dop853::tableau::STAGES_EXTENDED],
-            stats,
-        })
+        self.t = t0;
+        self.y = y0;
+        self.f = f;
+        self.t_old = t0;
+        self.y_old = y0;
+        self.t_bound = t_bound;
+        self.direction = direction;
+        self.control = StepControl::of(self.method, h_abs);
+        self.stats = stats;
+        Ok(())
     }
 
     /// True once the end of the interval is reached.
@@ -884,7 +898,10 @@ where
     }
 
     /// Attempt steps until one is accepted (or the step size underflows).
-    pub fn step(&mut self) -> Result<std::result::Result<(), Status>> {
+    pub fn step<F>(&mut self, fun: &mut F) -> Result<std::result::Result<(), Status>>
+    where
+        F: FnMut(Stage, f64, &SVector<f64, D>) -> Result<SVector<f64, D>>,
+    {
         let t = self.t;
         let y = arr(&self.y);
         self.control.begin(t, self.direction, self.max_step);
@@ -893,7 +910,6 @@ where
                 return Ok(Err(status));
             }
             let (t_new, h) = self.control.trial(t, self.direction, self.t_bound);
-            let fun = &mut self.fun;
             let last = t_new == self.t_bound;
             let mut rhs = |stage: Stage, ts: f64, ys: &[f64; D]| {
                 fun(stage, ts, &SVector::from(*ys)).map(|v| arr(&v))
@@ -933,7 +949,10 @@ where
 
     /// The interpolant of the last accepted step (DOP853 evaluates its three extra stages,
     /// counted in `nfev` as scipy does).
-    pub fn interp(&mut self) -> Result<Interp<D>> {
+    pub fn interp<F>(&mut self, fun: &mut F) -> Result<Interp<D>>
+    where
+        F: FnMut(Stage, f64, &SVector<f64, D>) -> Result<SVector<f64, D>>,
+    {
         let h = self.t - self.t_old;
         match self.method {
             Method::Rk45 => {
@@ -941,7 +960,6 @@ where
                 Ok(DenseStep::new(self.t_old, self.t, self.y_old, &k).interp())
             }
             Method::Dop853 => {
-                let fun = &mut self.fun;
                 let f = crate::dop853::dense_rows(
                     self.t_old,
                     &arr(&self.y_old),
@@ -1022,7 +1040,8 @@ where
 
 /// The interpolant of the solver's last step, built once per step.
 fn cached<const D: usize, F>(
-    solver: &mut Solver<D, F>,
+    solver: &mut Solver<D>,
+    fun: &mut F,
     cache: &mut Option<Interp<D>>,
 ) -> Result<Interp<D>>
 where
@@ -1031,7 +1050,7 @@ where
     if let Some(i) = cache {
         return Ok(*i);
     }
-    let i = solver.interp()?;
+    let i = solver.interp(fun)?;
     *cache = Some(i);
     Ok(i)
 }
@@ -1047,8 +1066,8 @@ pub fn solve_observed<const D: usize, F, S>(
     opts: &SolverOptions,
     t_eval: Option<&[f64]>,
     cancel: Option<&dyn Cancel>,
-    mut sink: S,
-    mut observer: Option<&mut dyn Observer<D>>,
+    sink: S,
+    observer: Option<&mut dyn Observer<D>>,
 ) -> Result<SolveReport>
 where
     F: FnMut(Stage, f64, &SVector<f64, D>) -> Result<SVector<f64, D>>,
@@ -1057,7 +1076,54 @@ where
     if let Some(te) = t_eval {
         validate_t_eval(te, t0, t_bound)?;
     }
-    let mut solver = Solver::new(fun, t0, y0, t_bound, opts)?;
+    let mut solver = Solver::new(opts)?;
+    let budget = Budget {
+        first_step: opts.first_step,
+        max_steps: opts.max_steps,
+    };
+    solve_from(
+        &mut solver,
+        fun,
+        t0,
+        y0,
+        t_bound,
+        budget,
+        t_eval,
+        cancel,
+        sink,
+        observer,
+    )
+}
+
+/// What one integration of [`solve_from`] may take: its first step (None: scipy's choice)
+/// and the step attempts it may make.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Budget {
+    pub first_step: Option<f64>,
+    pub max_steps: usize,
+}
+
+/// [`solve_observed`] on a [`Solver`] made once (a run split into segments integrates each
+/// with the same solver, as a fresh `solve_ivp`: the same steps and bits); `t_eval` as the
+/// caller checked it ([`validate_t_eval`]).
+#[allow(clippy::too_many_arguments)]
+pub fn solve_from<const D: usize, F, S>(
+    solver: &mut Solver<D>,
+    mut fun: F,
+    t0: f64,
+    y0: SVector<f64, D>,
+    t_bound: f64,
+    budget: Budget,
+    t_eval: Option<&[f64]>,
+    cancel: Option<&dyn Cancel>,
+    mut sink: S,
+    mut observer: Option<&mut dyn Observer<D>>,
+) -> Result<SolveReport>
+where
+    F: FnMut(Stage, f64, &SVector<f64, D>) -> Result<SVector<f64, D>>,
+    S: FnMut(f64, &SVector<f64, D>, Option<&SVector<f64, D>>) -> Result<()>,
+{
+    solver.start(&mut fun, t0, y0, t_bound, budget.first_step)?;
     let direction = solver.direction;
     let mut next_eval = 0usize;
     if let Some(o) = observer.as_deref_mut() {
@@ -1075,11 +1141,11 @@ where
     }
     let mut attempts = 0usize;
     while !solver.finished() {
-        if attempts >= opts.max_steps {
+        if attempts >= budget.max_steps {
             return Ok(SolveReport {
                 status: Status::TooManySteps {
                     t: solver.t,
-                    max_steps: opts.max_steps,
+                    max_steps: budget.max_steps,
                 },
                 stats: solver.stats,
                 t_final: solver.t,
@@ -1092,7 +1158,7 @@ where
             }
         }
         let before = solver.stats.n_accepted + solver.stats.n_rejected;
-        let outcome = solver.step()?;
+        let outcome = solver.step(&mut fun)?;
         attempts += solver.stats.n_accepted + solver.stats.n_rejected - before;
         if let Err(status) = outcome {
             return Ok(SolveReport {
@@ -1105,7 +1171,9 @@ where
         let (t_new, y_new, f_new) = (solver.t, solver.y, solver.f);
         let mut cache: Option<Interp<D>> = None;
         let stop = match observer.as_deref_mut() {
-            Some(o) => o.step(t_new, &arr(&y_new), &mut || cached(&mut solver, &mut cache))?,
+            Some(o) => o.step(t_new, &arr(&y_new), &mut || {
+                cached(solver, &mut fun, &mut cache)
+            })?,
             None => None,
         };
         let t_end = stop.unwrap_or(t_new);
@@ -1113,7 +1181,7 @@ where
         let y_end = if t_end == t_new {
             y_new
         } else {
-            SVector::from(cached(&mut solver, &mut cache)?.eval(t_end))
+            SVector::from(cached(solver, &mut fun, &mut cache)?.eval(t_end))
         };
         match t_eval {
             None if t_end == t_new => sink(t_new, &y_new, Some(&f_new))?,
@@ -1124,7 +1192,7 @@ where
                     if ti == t_new {
                         sink(ti, &y_new, Some(&f_new))?;
                     } else {
-                        let yi = cached(&mut solver, &mut cache)?.eval(ti);
+                        let yi = cached(solver, &mut fun, &mut cache)?.eval(ti);
                         sink(ti, &SVector::from(yi), None)?;
                     }
                     next_eval += 1;

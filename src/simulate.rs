@@ -4,8 +4,8 @@
 //! computed from the recorded states (all at once, or on demand by the bindings).
 
 use crate::dopri5::{
-    solve_observed, Cancel, Interp, Method, Observer, SolveReport, SolverOptions, Stage, Stats,
-    Status,
+    solve_from, Budget, Cancel, Interp, Method, Observer, SolveReport, Solver, SolverOptions,
+    Stage, Stats, Status,
 };
 use crate::error::{CoreError, Result};
 use crate::model::{Keep, Model, Outputs};
@@ -1013,7 +1013,8 @@ where
     if let Some(te) = t_eval {
         crate::dopri5::validate_t_eval(te, t_start, t_end)?;
     }
-    opts.validate(D)?;
+    // One solver for every segment (its options checked here, once).
+    let mut solver = Solver::<D>::new(opts)?;
     if let Some(h) = opts.first_step {
         if t_end != t_start && h > (t_end - t_start).abs() {
             return Err(crate::CoreError::invalid(
@@ -1059,8 +1060,6 @@ where
     let mut next_eval = 0usize;
     let mut bi = 0usize;
     let mut segments = 0usize;
-    // Each segment's options: the run's, with the step budget left and the first step.
-    let mut seg_opts = opts.clone();
     while bi < ends.len() {
         let seg_end = ends[bi];
         let last = bi + 1 == ends.len();
@@ -1130,21 +1129,34 @@ where
         let used = report
             .as_ref()
             .map_or(0, |r| r.stats.n_accepted + r.stats.n_rejected);
-        seg_opts.max_steps = opts.max_steps.saturating_sub(used).max(1);
-        // The user's first step starts the run; restarts after a jump choose their own, and a
+        // Each segment is a fresh solve with the run's options, the step budget left and its
+        // first step: the user's starts the run; restarts after a jump choose their own, and a
         // first segment shorter than the step is simply taken whole.
         // (A zero-length span takes no step: its first_step is moot.)
-        seg_opts.first_step = match opts.first_step {
+        let first_step = match opts.first_step {
             Some(h) if segments == 0 && seg_end != seg_start => {
                 Some(h.min((seg_end - seg_start).abs()))
             }
             // A control sample's restart tries its interval whole (only q'' jumped there).
             _ => rt.first_step(seg_start, seg_end, opts.max_step),
         };
+        let budget = Budget {
+            first_step,
+            max_steps: opts.max_steps.saturating_sub(used).max(1),
+        };
         let observer: Option<&mut dyn Observer<D>> =
             if observe { Some(&mut tracker) } else { None };
-        let rep = solve_observed(
-            rhs, seg_start, y, seg_end, &seg_opts, seg_eval, cancel, record, observer,
+        let rep = solve_from(
+            &mut solver,
+            rhs,
+            seg_start,
+            y,
+            seg_end,
+            budget,
+            seg_eval,
+            cancel,
+            record,
+            observer,
         )?;
         segments += 1;
         y = SVector::<f64, D>::from_column_slice(&rep.y_final);
