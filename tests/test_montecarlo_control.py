@@ -62,6 +62,24 @@ def test_a_controlled_batch_sample_is_the_run_simulate_makes(controller):
                                       s.q)  # fmt: skip
 
 
+def test_a_continuous_law_that_fails_in_the_lanes_fails_the_sample_as_simulate_does():
+    # The pointing direction drops to zero length at t = 0.1: simulate raises the law's own
+    # error at the first evaluation past it; the lanes fail that sample with the same error
+    # (not a NaN command, which the motors' torque limit would clip to a finite torque).
+    point = c.AttitudeController(kp=2.0, kd=0.15, target="point", rate=None,
+                                 direction=[g.profiles.step(0.1, 0.0, 1.0), 0.0, 0.0])  # fmt: skip
+    q0 = np.array([[0.1, 0.2, 0.0], [0.0, 0.3, 0.1], [0.2, -0.1, 0.05]])
+    for method in ("RK45", "DOP853"):
+        r = mc.run_batch(BAL, q0, t_end=0.3, motors=MOTOR, controller=point, method=method)
+        for i in range(len(q0)):
+            with pytest.raises(InvalidParameterError) as e:
+                g.simulate(BAL, q0[i], np.zeros(3), (0.0, 0.3), motors=MOTOR, controller=point,
+                           method=method)  # fmt: skip
+            assert "controller.direction" in str(e.value)
+            assert r["status"][i] == mc.STATUS["model_error"], (method, i)
+            assert r["message"][i] == str(e.value), (method, i)
+
+
 def test_motors_on_hold_the_camera_far_steadier_than_motors_off():
     # The same hands (common random numbers), 5 s each: unpowered, the camera swings on its
     # joints by many degrees; the follow controller keeps it within about a degree.
@@ -248,7 +266,7 @@ def test_the_shipped_stabilised_study_runs_from_the_command_line(tmp_path):
 def test_a_lanes_transmissibility_point_is_the_simulate_one():
     # The study runs one Monte Carlo sample per frequency; each is simulate's run to the bit,
     # so the fitted amplitude is too.
-    from gimbal_rs import control_studies as cs
+    from gimbal_rs.control import studies as cs
 
     fs = np.array([4.0, 12.0])
     res = cs.transmissibility(freqs=fs)

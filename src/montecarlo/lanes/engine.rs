@@ -255,7 +255,8 @@ struct Slot {
     sampler: Option<Runtime<Box<Model>>>,
 }
 
-/// Remember where each lane first met a singular mass matrix.
+/// Remember where each lane's evaluation first failed (a singular mass matrix, a continuous
+/// law's error): `simulate` raises there.
 #[inline(always)]
 fn note<const D: usize>(
     sing: &[bool; W],
@@ -356,12 +357,26 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
         self.finish_result(res);
     }
 
-    /// Why lane `j`'s mass matrix is singular at (t, y): the scalar model's own error.
-    fn singular_error(&self, j: usize, t: f64, y: &Y<D>) -> CoreError {
-        let model = &self.slots[j].as_ref().expect("an active lane").input.model;
+    /// Why lane `j`'s evaluation at (t, y) failed (its mass matrix is singular, or its
+    /// continuous controller's law fails there): the error `simulate`'s evaluation raises, from
+    /// the scalar model (through the lane's runtime with a continuous controller, whose law's
+    /// error comes first, as in `Runtime::accel`).
+    fn eval_error(&self, j: usize, t: f64, y: &Y<D>) -> CoreError {
+        let s = self.slots[j].as_ref().expect("an active lane");
+        let model = &s.input.model;
         let q = SVector::<f64, N>::from_column_slice(&y.as_slice()[..N]);
         let qd = SVector::<f64, N>::from_column_slice(&y.as_slice()[N..]);
-        match model.accel(t, &q, &qd) {
+        let continuous = s
+            .sampler
+            .as_ref()
+            .filter(|rt| rt.controller().is_some_and(|c| c.rate.is_none()));
+        let accel = match continuous {
+            Some(rt) => rt
+                .command(t, q.as_slice(), qd.as_slice())
+                .and_then(|cmd| model.accel_cmd(t, &q, &qd, cmd.as_ref())),
+            None => model.accel(t, &q, &qd),
+        };
+        match accel {
             Err(e) => e,
             Ok(_) => CoreError::Integration {
                 message: format!(
@@ -611,7 +626,7 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
         }
         for j in 0..W {
             if mask[j] && sing[j] {
-                let e = self.singular_error(j, t.0[j], &lane(&self.y, j));
+                let e = self.eval_error(j, t.0[j], &lane(&self.y, j));
                 self.fail(j, e);
                 mask[j] = false;
             }
@@ -705,7 +720,7 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
                 continue;
             }
             if sing[j] {
-                let e = self.singular_error(j, t_1.0[j], &lane(&y1, j));
+                let e = self.eval_error(j, t_1.0[j], &lane(&y1, j));
                 self.fail(j, e);
                 continue;
             }
@@ -729,8 +744,8 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
 
     /// The dense output's own stages (DOP853's three) of the attempt just made, evaluated across
     /// the lanes when an accepted lane has an output time inside its step (not at its end), and
-    /// counted in those lanes' evaluations, as `simulate` counts them; a lane whose mass matrix
-    /// is singular there fails as `simulate` does.
+    /// counted in those lanes' evaluations, as `simulate` counts them; a lane whose evaluation
+    /// fails there (a singular mass matrix, a continuous law's error) fails as `simulate` does.
     fn extra_stages<P: Pair>(
         &mut self,
         k: &mut Stages<D>,
@@ -762,7 +777,7 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
                 continue;
             }
             if let Some((ts, ys)) = singular[j] {
-                let e = self.singular_error(j, ts, &ys);
+                let e = self.eval_error(j, ts, &ys);
                 self.fail(j, e);
                 accepted[j] = false;
                 continue;
@@ -837,7 +852,7 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
                 continue;
             }
             if let Some((ts, ys)) = singular[j] {
-                let e = self.singular_error(j, ts, &ys);
+                let e = self.eval_error(j, ts, &ys);
                 self.fail(j, e);
                 continue;
             }

@@ -274,7 +274,9 @@ impl LaneModel {
     }
 
     /// `y' = (q', q'')` at (t, y) in every lane (N coordinates, y of length D = 2 N), and the
-    /// lanes whose mass matrix is singular. With `OBS`, also what the statistics read there.
+    /// lanes whose evaluation fails: a singular mass matrix, or a continuous controller's law
+    /// that fails there (`simulate` raises either). With `OBS`, also what the statistics read
+    /// there.
     ///
     /// The evaluation itself is compiled once per instruction set and coordinate count
     /// ([`rhs3`], [`rhs4`]) and called, not inlined, from the integrator's call sites.
@@ -454,9 +456,10 @@ impl LaneModel {
     }
 
     /// The continuous controllers' commands at (t, y), from the state's frames and the
-    /// handle's pose (as `Runtime::accel` computes them for one run); zero in other lanes. A
-    /// lane whose law fails there (a pointing direction of zero length) gets NaN, which the
-    /// step control rejects.
+    /// handle's pose (as `Runtime::accel` computes them for one run); zero in other lanes. And
+    /// the lanes whose law fails there (a pointing direction of zero length): their command
+    /// is NaN, and the evaluation fails with the law's own error, as `simulate`'s does (the
+    /// engine asks the lane's runtime for it, `Engine::eval_error`).
     #[inline(always)]
     fn continuous_command<const N: usize, const D: usize>(
         &self,
@@ -464,7 +467,7 @@ impl LaneModel {
         y: &[F; D],
         fr: &Frames<F>,
         pose: &Pose<F>,
-    ) -> [F; 3] {
+    ) -> ([F; 3], [bool; W]) {
         let meas = read(fr, &y[..N], &y[N..]);
         let z = [F::zero(); 3];
         let mut u = if self.cont_vector.iter().any(|v| *v) {
@@ -478,6 +481,7 @@ impl LaneModel {
         } else {
             z
         };
+        let mut failed = [false; W];
         for j in 0..W {
             let Some(model) = self.cont_model[j].as_deref() else {
                 continue;
@@ -495,7 +499,10 @@ impl LaneModel {
                 c.law
                     .torques(model, &mut self.cont_st.lane(j), tj, &m, None)
             };
-            let mut uj = uj.unwrap_or([f64::NAN; 3]);
+            let mut uj = uj.unwrap_or_else(|_| {
+                failed[j] = true;
+                [f64::NAN; 3]
+            });
             let fj = if self.cont_gravity[j] {
                 ff.map(|x| x.lane(j))
             } else {
@@ -506,7 +513,7 @@ impl LaneModel {
                 u[i].set_lane(j, uj[i]);
             }
         }
-        u
+        (u, failed)
     }
 
     /// The body of [`LaneModel::rhs`]; `obs`, when given, receives what the statistics read,
@@ -643,10 +650,12 @@ impl LaneModel {
         let qd: [F; N] = std::array::from_fn(|i| y[N + i]);
         let (mut m, mut f) = (eom.m, eom.f);
         let mut cmd = None;
+        let mut failed = [false; W];
         if self.any_motors {
             let p = eom.p;
             let held = if self.any_continuous {
-                let u = self.continuous_command::<N, D>(t, y, fr, pose);
+                let u;
+                (u, failed) = self.continuous_command::<N, D>(t, y, fr, pose);
                 std::array::from_fn(|i| self.held[i].select(&self.continuous, u[i]))
             } else {
                 self.held
@@ -665,7 +674,7 @@ impl LaneModel {
         };
         let mut singular = [false; W];
         for (j, sj) in singular.iter_mut().enumerate() {
-            *sj = s.singular(j).is_some() && finite(j);
+            *sj = failed[j] || (s.singular(j).is_some() && finite(j));
         }
         if let Some(obs) = obs {
             *obs = eq::observe(&self.par, fr, self.any_inertia, &s.qdd, true);
