@@ -404,14 +404,27 @@ impl<M: Deref<Target = Model>> Runtime<M> {
     /// profiles; None when nothing commands the motors but the profiles.
     #[inline(always)]
     pub fn command(&self, t: f64, q: &[f64], qd: &[f64]) -> Result<Option<[f64; 3]>> {
+        self.command_with(t, |noise| law::measure(&self.model, t, q, qd, noise, None))
+    }
+
+    /// [`Runtime::command`], a continuous law reading the sensors from `meas` (called only
+    /// then, with the controller's noise): the one place where the held or continuous control
+    /// and the torque profiles make the motors' command.
+    #[inline(always)]
+    fn command_with(
+        &self,
+        t: f64,
+        meas: impl FnOnce(&Noise) -> law::Meas,
+    ) -> Result<Option<[f64; 3]>> {
         let Some(c) = self.controller() else {
             return Ok(None);
         };
         let u = match c.rate {
             Some(_) => self.held.get(),
             None => {
+                let m = meas(&c.noise);
                 let mut st = self.st.borrow_mut();
-                c.command(&self.model, &mut st.law, t, q, qd, None, None)?
+                c.command_from(&self.model, &mut st.law, t, &m, None)?
             }
         };
         let p = self.model.profile_torques(t);
@@ -435,32 +448,17 @@ impl<M: Deref<Target = Model>> Runtime<M> {
             // The motors enter M and f when some joint has one or the controller commands them.
             let motored = model.has_motors() || self.controller().is_some();
             model.fill(c, t, q, qd, motored);
-            let cmd = self.command_on(c.frames(), t, q, qd)?;
+            let fr = c.frames();
+            let cmd = self.command_with(t, |n| {
+                law::measure_at(fr, q.as_slice(), qd.as_slice(), n, None)
+            })?;
             return model.accel_filled(c, t, q, qd, cmd.as_ref());
         }
         let fr = model.frames_kept(c, keep, t, q, qd);
-        let cmd = self.command_on(&fr, t, q, qd)?;
+        let cmd = self.command_with(t, |n| {
+            law::measure_at(&fr, q.as_slice(), qd.as_slice(), n, None)
+        })?;
         model.accel_at(&fr, t, q, qd, cmd.as_ref())
-    }
-
-    /// [`Runtime::command`] at a state whose frames are `fr` (a continuous law's sensors read
-    /// them).
-    #[inline(always)]
-    fn command_on<const N: usize>(
-        &self,
-        fr: &Frames<f64>,
-        t: f64,
-        q: &SVector<f64, N>,
-        qd: &SVector<f64, N>,
-    ) -> Result<Option<[f64; 3]>> {
-        if let Some(c) = self.controller().filter(|c| c.rate.is_none()) {
-            let meas = law::measure_at(fr, q.as_slice(), qd.as_slice(), &c.noise, None);
-            let mut st = self.st.borrow_mut();
-            let u = c.command_from(&self.model, &mut st.law, t, &meas, None)?;
-            let p = self.model.profile_torques(t);
-            return Ok(Some([u[0] + p[0], u[1] + p[1], u[2] + p[2]]));
-        }
-        self.command(t, q.as_slice(), qd.as_slice())
     }
 
     /// The log of the samples (None when the model has no motors and no controller).
