@@ -304,14 +304,6 @@ impl DenseSolution {
         }
     }
 
-    /// Coefficient rows per step.
-    fn rows(&self) -> usize {
-        match self.method {
-            Method::Rk45 => 4,
-            Method::Dop853 => 7,
-        }
-    }
-
     fn push<const D: usize>(&mut self, i: &Interp<D>, t_end: f64) -> Result<()> {
         let (y_old, rows) = i.rows();
         let (what, fix) = (
@@ -365,7 +357,7 @@ impl DenseSolution {
 
     /// Step `seg`'s interpolant.
     fn interp<const D: usize>(&self, seg: usize) -> Interp<D> {
-        let w = D * (1 + self.rows());
+        let w = D * (1 + self.method.dense_rows());
         let block = &self.data[seg * w..(seg + 1) * w];
         let row = |r: usize| -> [f64; D] { std::array::from_fn(|c| block[D * r + c]) };
         let (t_old, h, y_old) = (self.ts[seg], self.hs[seg], row(0));
