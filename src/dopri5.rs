@@ -1080,6 +1080,7 @@ where
     let budget = Budget {
         first_step: opts.first_step,
         max_steps: opts.max_steps,
+        limit: opts.max_steps,
     };
     solve_from(
         &mut solver,
@@ -1095,12 +1096,14 @@ where
     )
 }
 
-/// What one integration of [`solve_from`] may take: its first step (None: scipy's choice)
-/// and the step attempts it may make.
+/// What one integration of [`solve_from`] may take: its first step (None: scipy's choice),
+/// the step attempts it may make, and the limit a [`Status::TooManySteps`] names (a run's
+/// `max_steps`, when the integration is a segment of a run that has spent some of them).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Budget {
     pub first_step: Option<f64>,
     pub max_steps: usize,
+    pub limit: usize,
 }
 
 /// [`solve_observed`] on a [`Solver`] made once (a run split into segments integrates each
@@ -1145,7 +1148,7 @@ where
             return Ok(SolveReport {
                 status: Status::TooManySteps {
                     t: solver.t,
-                    max_steps: budget.max_steps,
+                    max_steps: budget.limit,
                 },
                 stats: solver.stats,
                 t_final: solver.t,

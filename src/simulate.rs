@@ -1055,6 +1055,19 @@ where
     while bi < ends.len() {
         let seg_end = ends[bi];
         let last = bi + 1 == ends.len();
+        // max_steps caps the run's step attempts over all its segments: a run that has spent
+        // them stops where the next segment would start (as one solve stops when it has).
+        let used = report
+            .as_ref()
+            .map_or(0, |r| r.stats.n_accepted + r.stats.n_rejected);
+        if used >= opts.max_steps {
+            let r = report.as_mut().expect("a segment ran");
+            r.status = Status::TooManySteps {
+                t: seg_start,
+                max_steps: opts.max_steps,
+            };
+            break;
+        }
         rt.sample_cached(
             &mut cache.borrow_mut(),
             seg_start,
@@ -1118,9 +1131,6 @@ where
             }
             &te[next_eval..upto]
         });
-        let used = report
-            .as_ref()
-            .map_or(0, |r| r.stats.n_accepted + r.stats.n_rejected);
         // Each segment is a fresh solve with the run's options, the step budget left and its
         // first step: the user's starts the run; restarts after a jump choose their own, and a
         // first segment shorter than the step is simply taken whole.
@@ -1134,7 +1144,8 @@ where
         };
         let budget = Budget {
             first_step,
-            max_steps: opts.max_steps.saturating_sub(used).max(1),
+            max_steps: opts.max_steps - used,
+            limit: opts.max_steps,
         };
         let observer: Option<&mut dyn Observer<D>> =
             if observe { Some(&mut tracker) } else { None };

@@ -3,6 +3,7 @@ tables, derived outputs on demand; checked against scipy on the sympy reference.
 
 from __future__ import annotations
 
+import pathlib
 import sys
 
 import numpy as np
@@ -354,3 +355,28 @@ def test_scenario_files_take_the_method():
     assert run.result.method == "DOP853"
     with pytest.raises(scenario.ScenarioError, match="method"):
         scenario.loads(text.replace("DOP853", "LSODA"), source="m.toml")
+
+
+def test_max_steps_caps_a_runs_attempts_over_its_segments_and_names_the_runs_limit():
+    # A 1 kHz controller restarts the solver at every sample (5,000 one-step segments in 5 s):
+    # max_steps=100 stops the run after 100 attempts in all, and says max_steps = 100.
+    sys.path.insert(0, str(pathlib.Path(__file__).parents[1] / "benches"))
+    from test_bench_control import BASE, MOTOR, OPTS, PARAMS, Q0, T_END, T_EVAL, _controller
+
+    r = g.simulate(PARAMS, Q0, [0, 0, 0], (0.0, T_END), base=BASE, t_eval=T_EVAL, motors=MOTOR,
+                   controller=_controller(1000.0), max_steps=100, **OPTS)  # fmt: skip
+    assert r.status == -1 and not r.success
+    assert r.n_accepted + r.n_rejected == 100
+    assert "max_steps = 100 step attempts" in r.message, r.message
+    assert r.t[-1] < 0.2
+    # A limit reached inside a later segment (a torque step splits the run at t = 0.1) names
+    # the run's max_steps too, not what was left of it for that segment.
+    p = g.GimbalParams()
+    kw = dict(torques=[g.profiles.step(0.1, 0.02), 0.0, 0.0], rtol=1e-9, atol=1e-12)
+    full = g.simulate(p, [0.0, 0.3, 0.0], [0.0, 0.0, 0.0], (0.0, 5.0), **kw)
+    first = g.simulate(p, [0.0, 0.3, 0.0], [0.0, 0.0, 0.0], (0.0, 0.1), **kw)
+    limit = full.n_accepted + full.n_rejected - 5
+    assert first.n_accepted + first.n_rejected + 5 < limit
+    r = g.simulate(p, [0.0, 0.3, 0.0], [0.0, 0.0, 0.0], (0.0, 5.0), max_steps=limit, **kw)
+    assert r.status == -1 and r.n_accepted + r.n_rejected == limit
+    assert f"max_steps = {limit} step attempts" in r.message, r.message
