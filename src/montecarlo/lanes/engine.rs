@@ -68,13 +68,15 @@ trait Pair {
         k: &mut Stages<D>,
         rhs: impl FnMut(usize, F, &[F; D]) -> [F; D],
     );
-    /// One lane's interpolant of its accepted step, from the lane's stages `k`.
+    /// Lane `j`'s interpolant of its accepted step, from the lanes' stages `k` (of which it
+    /// copies only the rows its method's interpolant reads).
     fn interp<const D: usize>(
         t_old: f64,
         h: f64,
         y_old: &[f64; D],
         y_new: &[f64; D],
-        k: &[[f64; D]; STAGES_EXTENDED],
+        k: &Stages<D>,
+        j: usize,
     ) -> Interp<D>;
 }
 
@@ -125,9 +127,12 @@ impl Pair for Rk45 {
         h: f64,
         y_old: &[f64; D],
         _y_new: &[f64; D],
-        k: &[[f64; D]; STAGES_EXTENDED],
+        k: &Stages<D>,
+        j: usize,
     ) -> Interp<D> {
-        let k7: [Y<D>; 7] = std::array::from_fn(|s| Y::from(k[s]));
+        // The 7 stages of RK45's step (the other 9 rows are DOP853's).
+        let k7: [Y<D>; crate::dopri5::tableau::STAGES + 1] =
+            std::array::from_fn(|s| lane(&k[s], j));
         DenseStep::new(t_old, t_old + h, Y::from(*y_old), &k7).interp()
     }
 }
@@ -165,13 +170,16 @@ impl Pair for Dop853 {
         h: f64,
         y_old: &[f64; D],
         y_new: &[f64; D],
-        k: &[[f64; D]; STAGES_EXTENDED],
+        k: &Stages<D>,
+        j: usize,
     ) -> Interp<D> {
+        // All 16 rows: the 13 stages and the dense output's 3.
+        let kj: [[f64; D]; STAGES_EXTENDED] = std::array::from_fn(|s| lane_arr(&k[s], j));
         Interp::Dop853 {
             t_old,
             h,
             y_old: *y_old,
-            f: crate::dop853::rows_of(y_old, y_new, h, k),
+            f: crate::dop853::rows_of(y_old, y_new, h, &kj),
         }
     }
 }
@@ -901,9 +909,7 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
                         return (y_end, f_end);
                     }
                     let d = dense.get_or_insert_with(|| {
-                        let kj: [[f64; D]; STAGES_EXTENDED] =
-                            std::array::from_fn(|s| lane_arr(&k[s], j));
-                        P::interp(t_old, h.0[j], &y_old, &lane_arr(&y_new, j), &kj)
+                        P::interp(t_old, h.0[j], &y_old, &lane_arr(&y_new, j), k, j)
                     });
                     (Y::from(d.eval(ti)), None)
                 });
