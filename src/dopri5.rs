@@ -700,10 +700,12 @@ impl<const D: usize> Interp<D> {
         }
     }
 
-    /// The interpolated state at `t`.
+    /// The interpolated state at `t` (a step of length zero, a run that took none, holds its
+    /// state at every time, as scipy's `ConstantDenseOutput`).
     #[inline]
     pub fn eval(&self, t: f64) -> [f64; D] {
         match self {
+            Interp::Rk45 { h, y_old, .. } | Interp::Dop853 { h, y_old, .. } if *h == 0.0 => *y_old,
             Interp::Rk45 { t_old, h, y_old, q } => rk45_point(y_old, q, *h, (t - t_old) / h),
             Interp::Dop853 { t_old, h, y_old, f } => {
                 crate::dop853::dense_eval(y_old, f, (t - t_old) / h)

@@ -323,6 +323,25 @@ impl DenseSolution {
         Ok(())
     }
 
+    /// One step of length zero at `t` holding the state `y` (a run that took no step).
+    fn push_constant<const D: usize>(&mut self, t: f64, y: &[f64; D]) -> Result<()> {
+        let i = match self.method {
+            Method::Rk45 => Interp::Rk45 {
+                t_old: t,
+                h: 0.0,
+                y_old: *y,
+                q: [[0.0; D]; 4],
+            },
+            Method::Dop853 => Interp::Dop853 {
+                t_old: t,
+                h: 0.0,
+                y_old: *y,
+                f: [[0.0; D]; 7],
+            },
+        };
+        self.push(&i, t)
+    }
+
     /// Number of steps.
     pub fn n_segments(&self) -> usize {
         self.hs.len()
@@ -975,6 +994,11 @@ fn impact_jump<const N: usize>(
     Ok(x * lambda)
 }
 
+/// The state `[q, qd]` as one array.
+fn arr_of<const D: usize>(q: &[f64], qd: &[f64]) -> [f64; D] {
+    std::array::from_fn(|i| if i < q.len() { q[i] } else { qd[i - q.len()] })
+}
+
 /// Kinetic energy at a state (q'' does not enter it).
 fn kinetic(model: &Model, t: f64, q: &[f64], qd: &[f64]) -> Result<f64> {
     let zero = vec![0.0; q.len()];
@@ -1222,6 +1246,12 @@ where
                 _ => break,
             },
             _ => break,
+        }
+    }
+    if let Some(d) = tracker.dense.as_mut() {
+        if t_start == t_end && d.n_segments() == 0 {
+            // A run of zero length takes no step; its solution is its start (as scipy's).
+            d.push_constant(t_start, &arr_of::<D>(q0, qd0))?;
         }
     }
     let record = RunRecord {

@@ -380,3 +380,14 @@ def test_max_steps_caps_a_runs_attempts_over_its_segments_and_names_the_runs_lim
     r = g.simulate(p, [0.0, 0.3, 0.0], [0.0, 0.0, 0.0], (0.0, 5.0), max_steps=limit, **kw)
     assert r.status == -1 and r.n_accepted + r.n_rejected == limit
     assert f"max_steps = {limit} step attempts" in r.message, r.message
+
+
+@pytest.mark.parametrize("method", ["RK45", "DOP853"])
+def test_a_zero_length_runs_dense_solution_holds_its_start_state_like_scipys(method):
+    y0 = [0.0, 0.3, 0.0, 0.0, 0.0, 0.0]
+    r = g.simulate(P, y0[:3], y0[3:], (0.0, 0.0), dense_output=True, method=method)
+    want = solve_ivp(lambda t, y: -y, (0.0, 0.0), y0, method=method, dense_output=True).sol
+    assert r.sol.n_segments == want.n_segments == 1
+    np.testing.assert_array_equal(r.sol.ts, want.ts)
+    for t in (0.0, 1.0, -2.5):
+        np.testing.assert_array_equal(r.sol(t), want(t))
