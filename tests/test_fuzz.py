@@ -37,6 +37,7 @@ BUDGET = {
     "scenario": 600,
     "plot": 200,
     "results": 400,
+    "dense": 500,
 }
 #: A single call slower than this is a hang (the budgets keep calls to milliseconds).
 CALL_SECONDS = 20.0
