@@ -3,7 +3,6 @@ tables, derived outputs on demand; checked against scipy on the sympy reference.
 
 from __future__ import annotations
 
-import pathlib
 import sys
 
 import numpy as np
@@ -360,15 +359,23 @@ def test_scenario_files_take_the_method():
 def test_max_steps_caps_a_runs_attempts_over_its_segments_and_names_the_runs_limit():
     # A 1 kHz controller restarts the solver at every sample (5,000 one-step segments in 5 s):
     # max_steps=100 stops the run after 100 attempts in all, and says max_steps = 100.
-    sys.path.insert(0, str(pathlib.Path(__file__).parents[1] / "benches"))
-    from test_bench_control import BASE, MOTOR, OPTS, PARAMS, Q0, T_END, T_EVAL, _controller
+    from gimbal_rs import control
+    from gimbal_rs.studies import loader
 
-    r = g.simulate(PARAMS, Q0, [0, 0, 0], (0.0, T_END), base=BASE, t_eval=T_EVAL, motors=MOTOR,
-                   controller=_controller(1000.0), max_steps=100, **OPTS)  # fmt: skip
+    v = loader.load("stabilised").variants[0]
+    kw = dict(base=v.base, motors=control.Motor(torque_limit=1.2), rtol=1e-6, atol=1e-9,
+              controller=control.AttitudeController(kp=20.0, kd=0.5, target="follow",
+                                                    rate=1000.0), max_steps=100)  # fmt: skip
+    r = g.simulate(v.params, v.q0, [0, 0, 0], (0.0, 5.0), **kw)
     assert r.status == -1 and not r.success
     assert r.n_accepted + r.n_rejected == 100
     assert "max_steps = 100 step attempts" in r.message, r.message
     assert r.t[-1] < 0.2
+    # The Monte Carlo lanes stop the same sample at the same attempt, with the same message.
+    b = g.run_batch(v.params, [v.q0], t_end=5.0, **kw)
+    assert b["status"][0] == -1 and b["message"][0] == r.message
+    assert (b["nfev"][0], b["n_accepted"][0], b["n_rejected"][0]) == (
+        r.nfev, r.n_accepted, r.n_rejected)
     # A limit reached inside a later segment (a torque step splits the run at t = 0.1) names
     # the run's max_steps too, not what was left of it for that segment.
     p = g.GimbalParams()

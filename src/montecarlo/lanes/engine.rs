@@ -582,7 +582,8 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
             f64::INFINITY
         };
         s.used = s.stats.n_accepted + s.stats.n_rejected;
-        s.budget = max_steps.saturating_sub(s.used).max(1);
+        // As simulate: max_steps caps the run's attempts over all its segments.
+        s.budget = max_steps.saturating_sub(s.used);
     }
 
     /// Start the lanes in `mask` where they stand (at t0 for the new samples in `first`, at a
@@ -612,6 +613,15 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
             }
             if mask[j] {
                 self.enter(j);
+                let s = self.slots[j].as_ref().expect("an active lane");
+                if s.budget == 0 {
+                    // As simulate: a run that has spent its attempts stops where its next
+                    // segment would start, before that segment's sample and evaluation (its
+                    // outputs there were served by the step that ended at it).
+                    let (t, max_steps) = (self.t.0[j], job.opts.max_steps);
+                    self.end(j, Status::TooManySteps { t, max_steps });
+                    mask[j] = false;
+                }
             }
         }
         // The lanes' sampled controllers read the state where the lanes (re)start, as
@@ -811,8 +821,8 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
             if s.fresh {
                 let attempts = s.stats.n_accepted + s.stats.n_rejected;
                 if attempts - s.used >= s.budget {
-                    // As `simulate` reports it: the budget of the segment.
-                    let max_steps = s.budget;
+                    // As `simulate` reports it: the run's limit.
+                    let max_steps = job.opts.max_steps;
                     self.end(j, Status::TooManySteps { t: tj, max_steps });
                     continue;
                 }
