@@ -296,15 +296,30 @@ impl Isa {
 /// (255) until first read, then the environment's `GIMBAL_RS_LANES_ISA` or no cap (254).
 static CAP: AtomicU8 = AtomicU8::new(255);
 const NO_CAP: u8 = 254;
+/// The instruction set [`isa`] resolved (255: not yet; every cap change resets it), so that a
+/// single run's many hand evaluations read one byte instead of detecting the CPU each time.
+static RESOLVED: AtomicU8 = AtomicU8::new(255);
 
 /// Cap the lanes' instruction set at `cap` (None: the widest the CPU has). Process-wide.
 pub fn set_isa_cap(cap: Option<Isa>) {
     CAP.store(cap.map_or(NO_CAP, |c| c as u8), Ordering::Relaxed);
+    RESOLVED.store(255, Ordering::Relaxed);
 }
 
 /// The instruction set the lanes run on: the widest this CPU has, capped by
 /// [`set_isa_cap`] or the environment variable `GIMBAL_RS_LANES_ISA` (portable, avx2, avx512f).
+#[inline]
 pub fn isa() -> Isa {
+    match RESOLVED.load(Ordering::Relaxed) {
+        0 => Isa::Portable,
+        1 => Isa::Avx2,
+        2 => Isa::Avx512,
+        _ => resolve_isa(),
+    }
+}
+
+#[cold]
+fn resolve_isa() -> Isa {
     let mut cap = CAP.load(Ordering::Relaxed);
     if cap == 255 {
         cap = std::env::var("GIMBAL_RS_LANES_ISA")
@@ -314,12 +329,14 @@ pub fn isa() -> Isa {
         CAP.store(cap, Ordering::Relaxed);
     }
     let found = Isa::detected();
-    match cap {
+    let isa = match cap {
         0 => Isa::Portable,
         1 => found.min(Isa::Avx2),
         2 => found.min(Isa::Avx512),
         _ => found,
-    }
+    };
+    RESOLVED.store(isa as u8, Ordering::Relaxed);
+    isa
 }
 
 /// Which instruction set the lanes run on here: "avx512f", "avx2" or "portable".
