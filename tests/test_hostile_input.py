@@ -232,3 +232,16 @@ def test_mass_matrix_rejects_a_non_finite_state_with_an_integration_error() -> N
     with pytest.raises(g.IntegrationError, match="overflowed"):
         g.forcing(g.GimbalParams(), [0, 0.3, 0], [1e155, 0, 0])
     assert np.all(np.isfinite(g.forcing(g.GimbalParams(), [0, 0.3, 0], [1e6, 0, 0])))
+
+
+@pytest.mark.parametrize("call", ["monte_carlo", "run_batch"])
+def test_a_bad_thread_count_is_refused_before_the_progress_bar(call: str, capfd) -> None:
+    """threads is checked with the rest of the input: no progress bar starts (and is left on
+    the terminal) for a batch that cannot run."""
+    P = g.GimbalParams.balanced()
+    with pytest.raises(g.InvalidParameterError, match="threads"):
+        if call == "monte_carlo":
+            g.monte_carlo(P, 4, t_end=0.01, threads=0, progress=True)
+        else:
+            g.run_batch(P, np.zeros((2, 3)), t_end=0.01, threads=0, progress=True)
+    assert capfd.readouterr().err == ""
