@@ -4,7 +4,8 @@ A call is drawn by the hypothesis strategy :data:`calls` as Python source text (
 ``g.simulate(P, [0.0, 0.3, 0.0], [1e155, 0.0, 0.0], (0.0, 0.0))``), so that every case prints as
 its own reproducer. :func:`run` evaluates it and sorts the outcome into one of :data:`OUTCOMES`:
 
-- ``ok``: it returned, and what it returned is finite (a successful run holds no NaN or inf);
+- ``ok``: it returned, and what it returned is finite (a successful run, status 0 or a
+  terminal event's 1, holds no NaN or inf);
 - ``failed_run``: a run with ``status = -1`` and a message (or Monte Carlo rows with a failure
   status and a message);
 - ``typed``: it raised a ``GimbalError`` subclass (``InvalidParameterError``, ...);
@@ -780,19 +781,24 @@ def _all_finite(x: object) -> bool:
 def check_value(value: object) -> Outcome:
     """Sort a returned value: finite success, failed run with a message, or a broken contract."""
     if isinstance(value, g.SimulationResult):
-        if value.status != 0:
+        # Status 1 (a terminal event) is a success, as in scipy: its outputs must be finite.
+        if value.status not in (0, 1):
             ok = value.status == -1 and bool(value.message)
             return Outcome("failed_run" if ok else "nonfinite", value.message)
         for name in ("t", "y", "qdd", "pc", "ac", "w_C", "R_C", "E", "F_cam", "F_A1"):
             if not _all_finite(getattr(value, name)):
-                return Outcome("nonfinite", f"SimulationResult.{name} holds NaN/inf at status 0")
+                return Outcome(
+                    "nonfinite", f"SimulationResult.{name} holds NaN/inf at status {value.status}"
+                )
         c = value.control
         if c is not None:
             # Every output of the motors and the controller (the limits may be inf: none).
             for name in ("tau_cmd", "tau", "friction", "current", "power", "attitude_error",
                          "integral", "target_yaw"):  # fmt: skip
                 if not _all_finite(getattr(c, name)):
-                    return Outcome("nonfinite", f"ControlResult.{name} holds NaN/inf at status 0")
+                    return Outcome(
+                        "nonfinite", f"ControlResult.{name} holds NaN/inf at status {value.status}"
+                    )
         return Outcome("ok")
     if isinstance(value, g.MonteCarloResult):
         t = value.table
