@@ -7,6 +7,7 @@ from numpy.typing import NDArray
 
 __all__ = [
     "__version__",
+    "SOLVER_DEFAULTS",
     "PARAM_LEN",
     "PROFILE_MAX_DEPTH",
     "validate_params",
@@ -45,6 +46,7 @@ __all__ = [
 __version__: str
 PARAM_LEN: int
 PROFILE_MAX_DEPTH: int
+SOLVER_DEFAULTS: dict[str, Any]
 MC_STAT_NAMES: list[str]
 MC_TRAJECTORY_NAMES: list[str]
 

@@ -48,7 +48,7 @@ from .control import Controller, Motor, control_index, is_control_name, study_co
 from .control import config as control_config
 from .errors import InvalidParameterError
 from .params import GimbalParams
-from .simulate import METHODS
+from .simulate import DEFAULT_ATOL, DEFAULT_MAX_STEPS, DEFAULT_RTOL, METHODS
 from .studies import catalog, sections
 from .studies.folder import atomic_folder
 from .studies.schema import MAX_STEPS, ScenarioError, Validator, is_number, parse
@@ -221,13 +221,15 @@ class _Loader(Validator):
         options: dict[str, Any] = {
             "t_end": t_end,
             "stats_at": stats_at,
-            "rtol": self.number("solver.rtol", sv.get("rtol", 1e-6), lo=0.0, lo_open=True, hi=1.0),
-            "atol": self.number("solver.atol", sv.get("atol", 1e-9), lo=0.0, lo_open=True),
+            "rtol": self.number(
+                "solver.rtol", sv.get("rtol", DEFAULT_RTOL), lo=0.0, lo_open=True, hi=1.0
+            ),
+            "atol": self.number("solver.atol", sv.get("atol", DEFAULT_ATOL), lo=0.0, lo_open=True),
             "max_step": max_step
             if max_step == math.inf
             else self.number("solver.max_step", max_step, lo=0.0, lo_open=True),
             "max_steps": self.integer(
-                "solver.max_steps", sv.get("max_steps", 1_000_000), lo=1, hi=MAX_STEPS
+                "solver.max_steps", sv.get("max_steps", DEFAULT_MAX_STEPS), lo=1, hi=MAX_STEPS
             ),
         }
         if "method" in sv:

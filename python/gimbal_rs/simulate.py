@@ -36,6 +36,13 @@ __all__ = [
 #: The integration methods (scipy's names).
 METHODS = ("RK45", "DOP853")
 
+#: The integrator's defaults (the core's ``SolverOptions::default``), in every entry point's
+#: signature and the study files.
+DEFAULT_RTOL: float = _core.SOLVER_DEFAULTS["rtol"]
+DEFAULT_ATOL: float = _core.SOLVER_DEFAULTS["atol"]
+DEFAULT_MAX_STEPS: int = _core.SOLVER_DEFAULTS["max_steps"]
+DEFAULT_METHOD: str = _core.SOLVER_DEFAULTS["method"]
+
 FloatArray = NDArray[np.float64]
 _DEFAULT_BASE = FixedBase()
 _DEFAULT_SPEC = _DEFAULT_BASE.spec()
@@ -543,13 +550,13 @@ def simulate(
     *,
     base: Base | None = None,
     t_eval: ArrayLike | None = None,
-    rtol: float = 1e-6,
-    atol: float | ArrayLike = 1e-9,
+    rtol: float = DEFAULT_RTOL,
+    atol: float | ArrayLike = DEFAULT_ATOL,
     first_step: float | None = None,
     max_step: float = math.inf,
-    max_steps: int = 1_000_000,
+    max_steps: int = DEFAULT_MAX_STEPS,
     torques: TorqueSpec = None,
-    method: str = "RK45",
+    method: str = DEFAULT_METHOD,
     dense_output: bool = False,
     events: EventLike | Sequence[EventLike] | None = None,
     joint_stops: JointStop | Sequence[JointStop] | None = None,

@@ -372,6 +372,16 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
         crate::control::study::CONTROL_LAYOUT.clone(),
     )?;
     m.add("PROFILE_MAX_DEPTH", crate::profile::MAX_DEPTH)?;
+    // The integrator's defaults, said once (`SolverOptions::default`): Python's signatures and
+    // the study files take theirs from here.
+    let d = crate::SolverOptions::default();
+    let defaults = pyo3::types::PyDict::new(m.py());
+    defaults.set_item("rtol", d.rtol)?;
+    defaults.set_item("atol", d.atol[0])?;
+    defaults.set_item("max_step", d.max_step)?;
+    defaults.set_item("max_steps", d.max_steps)?;
+    defaults.set_item("method", d.method.name())?;
+    m.add("SOLVER_DEFAULTS", defaults)?;
     m.add_function(wrap_pyfunction!(validate_params, m)?)?;
     m.add_function(wrap_pyfunction!(lane_isa, m)?)?;
     m.add_function(wrap_pyfunction!(mass_and_forcing, m)?)?;

@@ -31,8 +31,8 @@ def _job(
     first_step: float | None,
     max_step: float,
     max_steps: int,
-    engine: str = "lanes",
-    method: str = "RK45",
+    engine: str,
+    method: str,
 ) -> dict[str, Any]:
     """The integrator job of a batch, every option checked (as for ``simulate``)."""
     if not isinstance(engine, str) or engine not in ("lanes", "scalar"):

@@ -15,7 +15,15 @@ from ..base import Base, FixedBase, coordinate_names
 from ..control import describe, is_control_name, study_control_spec
 from ..errors import InvalidParameterError
 from ..params import GimbalParams
-from ..simulate import FloatArray, _check_base, _short
+from ..simulate import (
+    DEFAULT_ATOL,
+    DEFAULT_MAX_STEPS,
+    DEFAULT_METHOD,
+    DEFAULT_RTOL,
+    FloatArray,
+    _check_base,
+    _short,
+)
 from ._spec import _job
 from .distributions import as_distribution
 from .hand import DisturbanceModel
@@ -65,12 +73,12 @@ def monte_carlo(
     t_eval: ArrayLike | None = None,
     stats_at: str = "steps",
     trajectories: bool = False,
-    rtol: float = 1e-6,
-    atol: float | ArrayLike = 1e-9,
+    rtol: float = DEFAULT_RTOL,
+    atol: float | ArrayLike = DEFAULT_ATOL,
     first_step: float | None = None,
     max_step: float = math.inf,
-    max_steps: int = 1_000_000,
-    method: str = "RK45",
+    max_steps: int = DEFAULT_MAX_STEPS,
+    method: str = DEFAULT_METHOD,
     engine: str = "lanes",
     start: int = 0,
     threads: int | None = None,
@@ -273,12 +281,12 @@ def run_batch(
     t_eval: ArrayLike | None = None,
     stats_at: str = "steps",
     trajectories: bool = False,
-    rtol: float = 1e-6,
-    atol: float | ArrayLike = 1e-9,
+    rtol: float = DEFAULT_RTOL,
+    atol: float | ArrayLike = DEFAULT_ATOL,
     first_step: float | None = None,
     max_step: float = math.inf,
-    max_steps: int = 1_000_000,
-    method: str = "RK45",
+    max_steps: int = DEFAULT_MAX_STEPS,
+    method: str = DEFAULT_METHOD,
     engine: str = "lanes",
     motors: object = None,
     controller: object = None,
