@@ -365,20 +365,17 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
         self.finish_result(res);
     }
 
-    /// Why lane `j`'s evaluation at (t, y) failed (its mass matrix is singular, or its
-    /// continuous controller's law fails there): the error `simulate`'s evaluation raises, from
-    /// the scalar model (through the lane's runtime with a continuous controller, whose law's
-    /// error comes first, as in `Runtime::accel`).
+    /// Why lane `j`'s evaluation at (t, y) failed (its mass matrix is singular, its forcing
+    /// overflowed, or its continuous controller's law fails there): the error `simulate`'s
+    /// evaluation raises, from the scalar model, commanded through the lane's runtime as in
+    /// `Runtime::accel` (a continuous law's error comes first; a sampled controller's held
+    /// command is in f, as it was in the failed evaluation).
     fn eval_error(&self, j: usize, t: f64, y: &Y<D>) -> CoreError {
         let s = self.slots[j].as_ref().expect("an active lane");
         let model = &s.input.model;
         let q = SVector::<f64, N>::from_column_slice(&y.as_slice()[..N]);
         let qd = SVector::<f64, N>::from_column_slice(&y.as_slice()[N..]);
-        let continuous = s
-            .sampler
-            .as_ref()
-            .filter(|rt| rt.controller().is_some_and(|c| c.rate.is_none()));
-        let accel = match continuous {
+        let accel = match &s.sampler {
             Some(rt) => rt
                 .command(t, q.as_slice(), qd.as_slice())
                 .and_then(|cmd| model.accel_cmd(t, &q, &qd, cmd.as_ref())),
