@@ -104,8 +104,9 @@ def monte_carlo(
     damping : ``"unpowered"`` (default: :data:`UNPOWERED_DAMPING` on every joint, unless
         ``params`` has damping of its own), ``None`` (``params`` as given), or values.
     motors, controller : as in :func:`gimbal_rs.simulate` (``gimbal_rs.control``), for every
-        sample; the controller must be sampled (a ``rate``) and not a Python callable. Each
-        sample's sensor noise has its own stream (from ``seed``, the sample and the noise's seed).
+        sample: a controller sampled at its ``rate`` or continuous (``rate=None``), not a
+        Python callable; each sample gives simulate's numbers bit for bit. Each sample's
+        sensor noise has its own stream (from ``seed``, the sample and the noise's seed).
     t_end : duration of each run, s.
     t_eval : (m,) output times; needed for ``trajectories`` and ``stats_at="t_eval"``.
     stats_at : ``"steps"`` (every accepted step, free) or ``"t_eval"``.
