@@ -769,7 +769,7 @@ impl Model {
             f_cam: v3(&eq::in_frame(cc, &o.f_c)),
             f_a2: v3(&eq::in_frame(cb, &o.f_a2)),
             f_a1: v3(&eq::in_frame(ca, &o.f_a1)),
-            lock_index: fr.sin_phi.abs(),
+            lock_index: fr.sin_q[1].abs(),
         }
     }
 }

@@ -167,8 +167,9 @@ pub struct Frames<T> {
     pub j2: Vec3<T>,
     pub j3: [Vec3<T>; 2],
     pub jc: [Vec3<T>; 3],
-    /// sin phi (the gimbal-lock index is its magnitude).
-    pub sin_phi: T,
+    /// sin and cos of rho, phi, psi (the gimbal-lock index is |sin phi|).
+    pub sin_q: [T; 3],
+    pub cos_q: [T; 3],
 }
 
 /// Frames, lever arms, rates and bias accelerations at joint angles `q` and rates `qd`, on the
@@ -190,6 +191,7 @@ pub fn frames<T: Real>(
     let (s0, c0) = q[0].sin_cos();
     let (s1_, c1) = q[1].sin_cos();
     let (s2, c2) = q[2].sin_cos();
+    let (sin_q, cos_q) = ([s0, s1_, s2], [c0, c1, c2]);
     let xa = xh * c0 + yh * s0;
     let ya = yh * c0 - xh * s0;
     let za = zh;
@@ -232,7 +234,8 @@ pub fn frames<T: Real>(
         j2: u[0].cross(&s1),
         j3: [u[0].cross(&(s1 + s2)), u[1].cross(&s2)],
         jc: [u[0].cross(&(s1 + s23)), u[1].cross(&s23), u[2].cross(&s3)],
-        sin_phi: s1_,
+        sin_q,
+        cos_q,
     }
 }
 
@@ -251,6 +254,14 @@ fn apply<T: Real>(i: &[T; 6], v: &Vec3<T>) -> Vec3<T> {
         ixy * v.0 + iyy * v.1 + iyz * v.2,
         ixz * v.0 + iyz * v.1 + izz * v.2,
     )
+}
+
+/// Body `b`'s inertial load in its own axes, `I (R^T alpha0) + w x I w` with `w = R^T w_b`.
+#[inline(always)]
+fn body_load<T: Real>(par: &Par<T>, fr: &Frames<T>, b: usize) -> Vec3<T> {
+    let (c, ii) = (&fr.cols[b], &par.inertia[b]);
+    let wb = to_body(c, &fr.w[b]);
+    apply(ii, &to_body(c, &fr.alpha0[b])) + wb.cross(&apply(ii, &wb))
 }
 
 /// The generalized forces besides gravity and inertia: joint torques on (rho, phi, psi) and the
@@ -300,29 +311,56 @@ pub fn mass_forcing<T: Real, const N: usize>(
         m[3][3] = m1 + m2 + m3 + mc;
         f[3] = -(m1 * fr.a0[0].0 + l2.0 + l3.0 + lc.0) + loads.force;
     }
-    for b in 0..3 {
-        if !inertia[b] {
-            continue;
-        }
-        // In body axes: R^T v, the inertia applied there, and R^T (a x b) = R^T a x R^T b.
-        let c = &fr.cols[b];
-        let ii = &par.inertia[b];
-        let wb = to_body(c, &fr.w[b]);
-        let iwb = apply(ii, &wb);
-        let load = apply(ii, &to_body(c, &fr.alpha0[b])) + wb.cross(&iwb);
-        let ub = [
-            to_body(c, &fr.u[0]),
-            to_body(c, &fr.u[1]),
-            to_body(c, &fr.u[2]),
-        ];
-        // Frame A turns with joint 0, B with joints 0-1, C with joints 0-2.
-        for i in 0..=b {
-            f[i] -= ub[i].dot(&load);
-            let iu = apply(ii, &ub[i]);
-            for k in 0..=i {
-                m[i][k] += iu.dot(&ub[k]);
-            }
-        }
+    // The bodies' rotational inertia, in their own axes: the rates R^T w, the load
+    // I (R^T alpha0) + w x I w, and the joint axes, whose body-axis components are known in
+    // closed form (A = H Rz(rho), B = A Rx(phi), C = B Rz(psi)): z_H is (0, 0, 1) in A,
+    // (0, s_phi, c_phi) in B and (s_phi s_psi, s_phi c_psi, c_phi) in C; x_A is (1, 0, 0) in B
+    // and (c_psi, -s_psi, 0) in C; z_B is (0, 0, 1) in C. Frame A turns with joint 0, B with
+    // joints 0-1, C with joints 0-2: f_i -= u_i . load, M_ik += u_i . I u_k.
+    let [_, s1, s2] = fr.sin_q;
+    let [_, c1, c2] = fr.cos_q;
+    if inertia[0] {
+        // Motor 2 on A: u_0 = e_z.
+        let (l, ii) = (body_load(par, fr, 0), &par.inertia[0]);
+        f[0] -= l.2;
+        m[0][0] += ii[2];
+    }
+    if inertia[1] {
+        // Motor 3 on B: u_0 = (0, s_phi, c_phi), u_1 = e_x.
+        let (l, ii) = (body_load(par, fr, 1), &par.inertia[1]);
+        let [ixx, iyy, izz, ixy, ixz, iyz] = *ii;
+        f[0] -= l.1 * s1 + l.2 * c1;
+        f[1] -= l.0;
+        let iu0 = Vec3(
+            ixy * s1 + ixz * c1,
+            iyy * s1 + iyz * c1,
+            iyz * s1 + izz * c1,
+        );
+        m[0][0] += iu0.1 * s1 + iu0.2 * c1;
+        m[1][0] += iu0.0;
+        m[1][1] += ixx;
+    }
+    if inertia[2] {
+        // The camera on C: u_0 = (s_phi s_psi, s_phi c_psi, c_phi), u_1 = (c_psi, -s_psi, 0),
+        // u_2 = e_z.
+        let (l, ii) = (body_load(par, fr, 2), &par.inertia[2]);
+        let [ixx, iyy, izz, ixy, ixz, iyz] = *ii;
+        let u0 = Vec3(s1 * s2, s1 * c2, c1);
+        f[0] -= u0.dot(&l);
+        f[1] -= l.0 * c2 - l.1 * s2;
+        f[2] -= l.2;
+        let iu0 = apply(ii, &u0);
+        let iu1 = Vec3(
+            ixx * c2 - ixy * s2,
+            ixy * c2 - iyy * s2,
+            ixz * c2 - iyz * s2,
+        );
+        m[0][0] += iu0.dot(&u0);
+        m[1][0] += iu1.dot(&u0);
+        m[1][1] += iu1.0 * c2 - iu1.1 * s2;
+        m[2][0] += iu0.2;
+        m[2][1] += iu1.2;
+        m[2][2] += izz;
     }
     for i in 0..N {
         for k in 0..i {
@@ -650,7 +688,7 @@ pub fn observe<T: Real, const N: usize>(
         w_h: fr.base.w,
         f_cam: (camera_acceleration(fr, qdd) + gk) * par.m[3],
         energy,
-        lock: fr.sin_phi.abs(),
+        lock: fr.sin_q[1].abs(),
         tau: [zero; 3],
         saturated: [zero; 3],
         power: zero,
