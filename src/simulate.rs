@@ -1055,7 +1055,7 @@ where
     // ~5 % of an evaluation for nothing); every depth gives the same bits.
     let cache = std::cell::RefCell::new(crate::model::EomCache::<N>::new());
     let accel = |keep: Keep, t: f64, q: &SVector<f64, N>, qd: &SVector<f64, N>| {
-        rt.accel(&mut cache.borrow_mut(), keep, t, q, qd)
+        rt.accel_isa(&mut cache.borrow_mut(), keep, t, q, qd)
     };
     let dense = run_opts
         .dense_output

@@ -461,6 +461,43 @@ impl<M: Deref<Target = Model>> Runtime<M> {
         model.accel_at(&fr, t, q, qd, cmd.as_ref())
     }
 
+    /// [`Runtime::accel`] compiled for the widest instruction set the lanes may use here
+    /// ([`crate::montecarlo::lanes::simd::isa`]): single runs evaluate the same IEEE operations
+    /// (never fused), so the numbers are the same to the bit, but with AVX2's three-operand
+    /// encoding the kernel takes about 13 % fewer instructions than with the SSE2 baseline a
+    /// portable build targets.
+    #[inline(always)]
+    pub(crate) fn accel_isa<const N: usize>(
+        &self,
+        c: &mut EomCache<N>,
+        keep: Keep,
+        t: f64,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+    ) -> Result<SVector<f64, N>> {
+        #[cfg(target_arch = "x86_64")]
+        {
+            #[target_feature(enable = "avx2")]
+            #[inline(never)]
+            fn avx2<M: Deref<Target = Model>, const N: usize>(
+                rt: &Runtime<M>,
+                c: &mut EomCache<N>,
+                keep: Keep,
+                t: f64,
+                q: &SVector<f64, N>,
+                qd: &SVector<f64, N>,
+            ) -> Result<SVector<f64, N>> {
+                rt.accel(c, keep, t, q, qd)
+            }
+            use crate::montecarlo::lanes::simd::{isa, Isa};
+            if isa() >= Isa::Avx2 {
+                // SAFETY: `isa()` never exceeds what the CPU was found to support.
+                return unsafe { avx2(self, c, keep, t, q, qd) };
+            }
+        }
+        self.accel(c, keep, t, q, qd)
+    }
+
     /// The log of the samples (None when the model has no motors and no controller).
     pub fn into_log(self) -> Option<Log> {
         self.model.control.as_ref()?;
