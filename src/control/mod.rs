@@ -464,8 +464,9 @@ impl<M: Deref<Target = Model>> Runtime<M> {
     /// [`Runtime::accel`] compiled for the widest instruction set the lanes may use here
     /// ([`crate::montecarlo::lanes::simd::isa`]): single runs evaluate the same IEEE operations
     /// (never fused), so the numbers are the same to the bit, but with AVX2's three-operand
-    /// encoding the kernel takes about 13 % fewer instructions than with the SSE2 baseline a
-    /// portable build targets.
+    /// encoding a stabilised 1 kHz run takes about 10 % fewer instructions than with the SSE2
+    /// baseline a portable build targets. (Written out, not by `lane_dispatch!`, which takes no
+    /// generics.)
     #[inline(always)]
     pub(crate) fn accel_isa<const N: usize>(
         &self,
