@@ -678,14 +678,6 @@ fn mc_validate(py: Python<'_>, spec: &Bound<'_, PyDict>) -> PyResult<()> {
     })
 }
 
-/// Check a `threads` argument as `mc_study` and `mc_batch` do, so that Python refuses it before
-/// a progress bar starts.
-#[pyfunction]
-#[pyo3(signature = (threads=None))]
-fn mc_check_threads(py: Python<'_>, threads: Option<&Bound<'_, PyAny>>) -> PyResult<()> {
-    guarded(py, || check_threads(threads).map(|_| ()))
-}
-
 /// Check one law `(kind, numbers)`, named `what` in the error.
 #[pyfunction]
 fn mc_check_dist(py: Python<'_>, what: &str, kind: &str, nums: Vec<f64>) -> PyResult<()> {
@@ -747,7 +739,6 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(equilibrium, m)?)?;
     m.add_function(wrap_pyfunction!(mc_validate, m)?)?;
     m.add_function(wrap_pyfunction!(mc_check_dist, m)?)?;
-    m.add_function(wrap_pyfunction!(mc_check_threads, m)?)?;
     m.add_function(wrap_pyfunction!(mc_default_components, m)?)?;
     let status = PyDict::new(m.py());
     for (name, c) in code::NAMES {

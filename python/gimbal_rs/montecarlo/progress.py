@@ -7,18 +7,22 @@ from typing import Any
 
 
 class _Progress:
-    """tqdm when installed, else one self-overwriting stderr line."""
+    """tqdm when installed, else one self-overwriting stderr line. Nothing is drawn until the
+    core first reports (within its 25 ms poll), so a batch the core refuses (a bad thread
+    count, ...) leaves no bar behind."""
 
     def __init__(self, total: int, label: str):
         self.total, self.label, self.last = total, label, -1
-        try:
-            from tqdm import tqdm  # type: ignore[import-untyped]
-
-            self.bar: Any = tqdm(total=total, desc=label, unit="sample", leave=True)
-        except ImportError:
-            self.bar = None
+        self.bar: Any = None
 
     def __call__(self, done: int, total: int | None = None) -> None:
+        if self.last < 0:
+            try:
+                from tqdm import tqdm  # type: ignore[import-untyped]
+
+                self.bar = tqdm(total=self.total, desc=self.label, unit="sample", leave=True)
+            except ImportError:
+                self.bar = None
         if self.bar is not None:
             self.bar.update(done - max(self.last, 0))
         elif done != self.last:

@@ -232,9 +232,6 @@ def monte_carlo(
     }
     # Validate everything in the core before any work starts (or is sent to a cluster).
     _core.mc_validate(spec)
-    if client is None:
-        # (On a cluster each worker checks the count against its own CPUs.)
-        _core.mc_check_threads(threads)
     bar = _Progress(n, label) if progress is True else None
     cb = bar if bar is not None else (progress if callable(progress) else None)
     try:
@@ -330,7 +327,6 @@ def run_batch(
     )
     spec["control"] = study_control_spec(motors, controller, {})
     te = None if spec["t_eval"] is None else np.asarray(spec["t_eval"], dtype=np.float64)
-    _core.mc_check_threads(threads)
     bar = _Progress(len(q), "batch") if progress is True else None
     cb = bar if bar is not None else (progress if callable(progress) else None)
     try:
