@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+import time
 from typing import Any
 
 
@@ -14,6 +15,7 @@ class _Progress:
     def __init__(self, total: int, label: str):
         self.total, self.label, self.last = total, label, -1
         self.bar: Any = None
+        self.t0 = time.time()  # tqdm's clock: its rate counts from the batch's start
 
     def __call__(self, done: int, total: int | None = None) -> None:
         if self.last < 0:
@@ -21,6 +23,7 @@ class _Progress:
                 from tqdm import tqdm  # type: ignore[import-untyped]
 
                 self.bar = tqdm(total=self.total, desc=self.label, unit="sample", leave=True)
+                self.bar.start_t = self.bar.last_print_t = self.t0
             except ImportError:
                 self.bar = None
         if self.bar is not None:
