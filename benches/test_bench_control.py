@@ -111,11 +111,11 @@ def test_control_python_loop_over_1ms_chunks(benchmark):
 def test_control_continuous(benchmark):
     def run():
         return g.simulate(PARAMS, Q0, [0, 0, 0], (0.0, T_END), base=BASE, t_eval=T_EVAL,
-                          motors=MOTOR, controller=_controller(None, "hold"), **OPTS)  # fmt: skip
+                          motors=MOTOR, controller=_controller(None), **OPTS)  # fmt: skip
 
     r = benchmark(run)
     assert r.success
-    benchmark.extra_info.update(label="gimbal_rs, continuous hold controller", nfev=r.nfev,
+    benchmark.extra_info.update(label="gimbal_rs, continuous follow controller", nfev=r.nfev,
                                 attitude_error_rms_deg=_err(r))  # fmt: skip
 
 
@@ -128,18 +128,3 @@ def test_control_unpowered_same_hand(benchmark):
     assert r.success
     benchmark.extra_info.update(label="gimbal_rs, motors off (same hand)", nfev=r.nfev,
                                 attitude_error_rms_deg=_err(r))  # fmt: skip
-
-
-@pytest.mark.benchmark(group="control")
-def test_control_in_the_core_1khz_hold(benchmark):
-    """The continuous controller's target (hold) sampled at 1 kHz: the sampled and the
-    continuous law compared at the same target (continuous mode has no follow filter)."""
-
-    def run():
-        return g.simulate(PARAMS, Q0, [0, 0, 0], (0.0, T_END), base=BASE, t_eval=T_EVAL,
-                          motors=MOTOR, controller=_controller(RATE, "hold"), **OPTS)  # fmt: skip
-
-    r = benchmark(run)
-    assert r.success
-    benchmark.extra_info.update(label="gimbal_rs, 1 kHz hold controller in the core",
-                                nfev=r.nfev, attitude_error_rms_deg=_err(r))  # fmt: skip

@@ -3,6 +3,7 @@
 //! semantics), the steps' interpolants kept on request, and docs/MODEL.md's derived outputs
 //! computed from the recorded states (all at once, or on demand by the bindings).
 
+use crate::control::law::CONTINUOUS_STATES;
 use crate::dopri5::{
     solve_from, Budget, Cancel, Interp, Method, Observer, SolveReport, Solver, SolverOptions,
     Stage, Stats, Status,
@@ -310,15 +311,18 @@ impl DenseSolution {
             "the dense output",
             "integrate a shorter t_span, or without dense_output",
         );
-        crate::error::try_reserve(&mut self.data, D * (1 + rows.len()), what, fix)?;
+        let w = self.dim;
+        crate::error::try_reserve(&mut self.data, w * (1 + rows.len()), what, fix)?;
         if self.ts.is_empty() {
             self.ts.push(i.t_old());
         }
         self.ts.push(t_end);
         self.hs.push(i.t() - i.t_old());
-        self.data.extend_from_slice(y_old);
+        // The first `dim` components: [q, q'] (a continuous controller's states are not
+        // given out).
+        self.data.extend_from_slice(&y_old[..w]);
         for r in rows {
-            self.data.extend_from_slice(r);
+            self.data.extend_from_slice(&r[..w]);
         }
         Ok(())
     }
@@ -707,6 +711,9 @@ enum Hit {
 
 /// The [`Observer`] of a run: events, joint stops, dense output.
 struct Tracker<'m> {
+    /// The state's components that events read and give out: [q, q'] (a continuous
+    /// controller's states follow them in the solver's state).
+    width: usize,
     events: Vec<Event<'m>>,
     g: Vec<f64>,
     count: Vec<usize>,
@@ -722,9 +729,15 @@ struct Tracker<'m> {
 }
 
 impl<'m> Tracker<'m> {
-    fn new(events: Vec<Event<'m>>, stops: Vec<JointStop>, dense: Option<DenseSolution>) -> Self {
+    fn new(
+        width: usize,
+        events: Vec<Event<'m>>,
+        stops: Vec<JointStop>,
+        dense: Option<DenseSolution>,
+    ) -> Self {
         let n = events.len();
         Tracker {
+            width,
             events,
             g: vec![0.0; n],
             count: vec![0; n],
@@ -746,6 +759,7 @@ impl<'m> Tracker<'m> {
     /// The event functions at `(t, y)` into `out`.
     fn eval_g(&mut self, t: f64, y: &[f64], out: &mut Vec<f64>) -> Result<()> {
         out.clear();
+        let y = &y[..self.width];
         for (i, e) in self.events.iter_mut().enumerate() {
             let v = (e.g)(t, y)?;
             if !v.is_finite() {
@@ -839,7 +853,15 @@ impl<const D: usize> Observer<D> for Tracker<'_> {
         let mut found: Vec<(usize, f64)> = vec![];
         for &e in &user {
             let g = &mut self.events[e].g;
-            let r = brentq(|tt| g(tt, &it.eval(tt)), t_old, t, ROOT_TOL, ROOT_TOL, 100)?;
+            let w = self.width;
+            let r = brentq(
+                |tt| g(tt, &it.eval(tt)[..w]),
+                t_old,
+                t,
+                ROOT_TOL,
+                ROOT_TOL,
+                100,
+            )?;
             let after = impact.is_some_and(|(ri, _)| {
                 earlier(
                     ri + (if forward { 1.0 } else { -1.0 }) * 8.0 * ROOT_TOL * ri.abs().max(1.0),
@@ -878,7 +900,7 @@ impl<const D: usize> Observer<D> for Tracker<'_> {
         }
         for &(e, r) in &found {
             self.t_events[e].push(r);
-            self.y_events[e].extend_from_slice(&it.eval(r));
+            self.y_events[e].extend_from_slice(&it.eval(r)[..self.width]);
         }
         let stop = match (terminal_at, impact) {
             (Some(tt), _) => {
@@ -966,10 +988,18 @@ where
     for s in &run_opts.stops {
         s.validate(q0)?;
     }
-    match model.ncoords() {
-        3 => run::<3, 6, S>(model, q0, qd0, t_span, t_eval, opts, cancel, run_opts, sink),
-        4 => run::<4, 8, S>(model, q0, qd0, t_span, t_eval, opts, cancel, run_opts, sink),
-        n => unreachable!("base modes have 3 or 4 coordinates, not {n}"),
+    // A continuous controller's integrators and follow filter are states of the ODE.
+    let extra = model.control.as_ref().map_or(0, |c| c.continuous_states());
+    match (model.ncoords(), extra) {
+        (3, 0) => run::<3, 6, S>(model, q0, qd0, t_span, t_eval, opts, cancel, run_opts, sink),
+        (4, 0) => run::<4, 8, S>(model, q0, qd0, t_span, t_eval, opts, cancel, run_opts, sink),
+        (3, CONTINUOUS_STATES) => {
+            run::<3, 10, S>(model, q0, qd0, t_span, t_eval, opts, cancel, run_opts, sink)
+        }
+        (4, CONTINUOUS_STATES) => {
+            run::<4, 12, S>(model, q0, qd0, t_span, t_eval, opts, cancel, run_opts, sink)
+        }
+        (n, e) => unreachable!("{n} coordinates and {e} controller states"),
     }
 }
 
@@ -994,9 +1024,14 @@ fn impact_jump<const N: usize>(
     Ok(x * lambda)
 }
 
-/// The state `[q, qd]` as one array.
-fn arr_of<const D: usize>(q: &[f64], qd: &[f64]) -> [f64; D] {
-    std::array::from_fn(|i| if i < q.len() { q[i] } else { qd[i - q.len()] })
+/// The state `[q, qd, z]` as one array (`z` a continuous controller's states, or empty).
+fn arr_of<const D: usize>(q: &[f64], qd: &[f64], z: &[f64]) -> [f64; D] {
+    let n = q.len();
+    std::array::from_fn(|i| match i {
+        i if i < n => q[i],
+        i if i < 2 * n => qd[i - n],
+        i => z[i - 2 * n],
+    })
 }
 
 /// Kinetic energy at a state (q'' does not enter it).
@@ -1020,17 +1055,26 @@ fn run<const N: usize, const D: usize, S>(
 where
     S: FnMut(f64, &[f64], &[f64], &[f64]) -> Result<()>,
 {
-    assert_eq!(D, 2 * N);
-    let mut y = SVector::<f64, D>::zeros();
-    y.as_mut_slice()[..N].copy_from_slice(q0);
-    y.as_mut_slice()[N..].copy_from_slice(qd0);
+    // [q, q'] and a continuous controller's states z (integrators, follow heading), if any.
+    let extra = D - 2 * N;
+    assert!(extra == 0 || extra == CONTINUOUS_STATES);
     let (t_start, t_end) = t_span;
     let dir = if t_end >= t_start { 1.0 } else { -1.0 };
     if let Some(te) = t_eval {
         crate::dopri5::validate_t_eval(te, t_start, t_end)?;
     }
-    // One solver for every segment (its options checked here, once).
-    let mut solver = Solver::<D>::new(opts)?;
+    // One solver for every segment (its options checked here, once, for the user's [q, q']).
+    // A controller's states take the tightest atol of the angles (its integrators are of
+    // angle errors, the follow filter's is a heading).
+    opts.validate(2 * N)?;
+    let mut solver = if extra > 0 && opts.atol.len() == 2 * N {
+        let a = opts.atol[..N].iter().copied().fold(f64::INFINITY, f64::min);
+        let mut o = opts.clone();
+        o.atol.extend(std::iter::repeat_n(a, extra));
+        Solver::<D>::new(&o)?
+    } else {
+        Solver::<D>::new(opts)?
+    };
     if let Some(h) = opts.first_step {
         if t_end != t_start && h > (t_end - t_start).abs() {
             return Err(crate::CoreError::invalid(
@@ -1049,6 +1093,8 @@ where
     // The controller's state and held command (restarts at its sample instants come with the
     // breakpoints).
     let rt = crate::control::Runtime::new(model, t_start, t_end, q0, qd0)?;
+    let z0 = rt.law_state().continuous();
+    let mut y = SVector::<f64, D>::from(arr_of::<D>(q0, qd0, &z0[..extra]));
     // The one-state cache: the frames and M of the state where a segment ends (its restart and
     // a controller's sample read it again), and the hand's pose at a step's end time (its last
     // two stages read it). Other evaluations do not touch it (its keys and copies would cost
@@ -1059,8 +1105,8 @@ where
     };
     let dense = run_opts
         .dense_output
-        .then(|| DenseSolution::new(opts.method, D));
-    let mut tracker = Tracker::new(run_opts.events, run_opts.stops, dense);
+        .then(|| DenseSolution::new(opts.method, 2 * N));
+    let mut tracker = Tracker::new(2 * N, run_opts.events, run_opts.stops, dense);
     let observe = !tracker.idle();
     let mut impacts: Vec<Impact> = vec![];
     // Forces and torques that jump split the run into segments, each integrated afresh, so that
@@ -1096,7 +1142,7 @@ where
             &mut cache.borrow_mut(),
             seg_start,
             &SVector::<f64, N>::from_column_slice(&y.as_slice()[..N]),
-            &SVector::<f64, N>::from_column_slice(&y.as_slice()[N..]),
+            &SVector::<f64, N>::from_column_slice(&y.as_slice()[N..2 * N]),
         )?;
         // At a segment's far end a jumping profile is read just before the jump.
         let clamp = |t: f64| -> f64 {
@@ -1112,7 +1158,10 @@ where
         };
         let rhs = |stage: Stage, t: f64, y: &SVector<f64, D>| -> Result<SVector<f64, D>> {
             let q = SVector::<f64, N>::from_column_slice(&y.as_slice()[..N]);
-            let qd = SVector::<f64, N>::from_column_slice(&y.as_slice()[N..]);
+            let qd = SVector::<f64, N>::from_column_slice(&y.as_slice()[N..2 * N]);
+            if extra > 0 {
+                rt.set_continuous(&y.as_slice()[2 * N..]);
+            }
             let keep = match stage {
                 Stage::Inner => Keep::Nothing,
                 Stage::AtEnd | Stage::New => Keep::Pose,
@@ -1126,7 +1175,10 @@ where
             };
             let mut out = SVector::<f64, D>::zeros();
             out.as_mut_slice()[..N].copy_from_slice(qd.as_slice());
-            out.as_mut_slice()[N..].copy_from_slice(qdd.as_slice());
+            out.as_mut_slice()[N..2 * N].copy_from_slice(qdd.as_slice());
+            if extra > 0 {
+                out.as_mut_slice()[2 * N..].copy_from_slice(&rt.continuous_rates()[..extra]);
+            }
             Ok(out)
         };
         let mut skip_first = segments > 0 && t_eval.is_none();
@@ -1135,12 +1187,16 @@ where
                 return Ok(()); // the previous segment already reported its end point
             }
             let q = SVector::<f64, N>::from_column_slice(&y.as_slice()[..N]);
-            let qd = SVector::<f64, N>::from_column_slice(&y.as_slice()[N..]);
+            let qd = SVector::<f64, N>::from_column_slice(&y.as_slice()[N..2 * N]);
+            if extra > 0 {
+                rt.set_continuous(&y.as_slice()[2 * N..]);
+                rt.log_continuous(&y.as_slice()[2 * N..]);
+            }
             // At step ends the solver's FSAL derivative already holds q''; but a segment's far
             // end read its jumping profile from the left, and outputs there take the new value.
             let qdd = match dy {
                 Some(d) if last || !jumps || t != seg_end => {
-                    SVector::<f64, N>::from_column_slice(&d.as_slice()[N..])
+                    SVector::<f64, N>::from_column_slice(&d.as_slice()[N..2 * N])
                 }
                 // The restart at the segment's end reads the same state (and a sample).
                 _ if t == seg_end => accel(Keep::State, t, &q, &qd)?,
@@ -1220,17 +1276,17 @@ where
                         r.status = Status::RestingOnStop { t, joint: s.joint };
                         break;
                     }
-                    let (q, qd) = (y.as_slice()[..N].to_vec(), y.as_slice()[N..].to_vec());
+                    let (q, qd) = (y.as_slice()[..N].to_vec(), y.as_slice()[N..2 * N].to_vec());
                     let before = kinetic(model, t, &q, &qd)?;
                     let rate = y[N + s.joint];
                     y[s.joint] = limit;
                     let q = SVector::<f64, N>::from_column_slice(&y.as_slice()[..N]);
-                    let qd = SVector::<f64, N>::from_column_slice(&y.as_slice()[N..]);
+                    let qd = SVector::<f64, N>::from_column_slice(&y.as_slice()[N..2 * N]);
                     let jump = impact_jump(model, t, &q, &qd, s.joint, s.restitution)?;
                     for c in 0..N {
                         y[N + c] += jump[c];
                     }
-                    let after = kinetic(model, t, &y.as_slice()[..N], &y.as_slice()[N..])?;
+                    let after = kinetic(model, t, &y.as_slice()[..N], &y.as_slice()[N..2 * N])?;
                     impacts.push(Impact {
                         t,
                         joint: s.joint,
@@ -1251,7 +1307,7 @@ where
     if let Some(d) = tracker.dense.as_mut() {
         if t_start == t_end && d.n_segments() == 0 {
             // A run of zero length takes no step; its solution is its start (as scipy's).
-            d.push_constant(t_start, &arr_of::<D>(q0, qd0))?;
+            d.push_constant(t_start, &arr_of::<D>(q0, qd0, &z0[..extra]))?;
         }
     }
     let record = RunRecord {

@@ -472,7 +472,10 @@ fn bad_motors_and_controllers_are_typed_errors_that_name_the_field() {
         })
         .unwrap_err();
     assert!(e.to_string().contains("motors[1].torque_limit"), "{e}");
-    let mut c = attitude(1.0, 0.1, None, Target::Follow { tau: 0.5 });
+    let mut c = Controller {
+        delay: true,
+        ..attitude(1.0, 0.1, None, Target::Follow { tau: 0.5 })
+    };
     let e = m()
         .with_control(Control {
             motors: Default::default(),
@@ -734,4 +737,178 @@ fn continuous_controllers_in_the_lanes_match_simulate_bit_for_bit() {
         Some(joint_pid(None, 0.0, FeedForward::Gravity)),
     ];
     lanes_match_simulate(&controlled_samples(ctls), 0.3);
+}
+
+/// A PID joint against a constant load, continuous: with its integrator a state of the ODE,
+/// rho obeys the linear third-order loop `J e'' = -(kp e + ki I + kd e' + d)`, `I' = e`
+/// (e = r - rho), solved exactly by the matrix exponential; the integral action removes the
+/// offset `d / kp` a PD loop is left with.
+#[test]
+fn continuous_pid_matches_the_third_order_closed_form_and_removes_the_offset() {
+    let (k, kp, ki, kd, r, d) = (0.004, 0.2, 0.6, 0.03, 0.3, 0.05);
+    let ctl = |ki: f64| Controller {
+        law: Law::Joint {
+            kp: [kp, 0.0, 0.0],
+            ki: [ki, 0.0, 0.0],
+            kd: [kd, 0.0, 0.0],
+            reference: Box::new([
+                Profile::Constant(r),
+                Profile::Constant(0.0),
+                Profile::Constant(0.0),
+            ]),
+        },
+        ..pd_rho(kp, kd, r, None, false)
+    };
+    let model = |ki: f64| {
+        let loads = [
+            Profile::Constant(d),
+            Profile::Constant(0.0),
+            Profile::Constant(0.0),
+        ];
+        let m = Model::new(point_gimbal(k), fixed(), Some(loads)).unwrap();
+        m.with_control(Control {
+            motors: [Some(Motor::default()), None, None],
+            controller: Some(ctl(ki)),
+        })
+        .unwrap()
+    };
+    let te = grid(6.0, 300);
+    let tr = run(&model(ki), [0.0, HALF_PI, 0.0], 6.0, &te);
+    // x = (I, e, e'): I' = e, e'' = -(kp e + ki I + kd e' + d) / J.
+    let a = nalgebra::Matrix4::new(
+        0.0,
+        1.0,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        1.0,
+        0.0,
+        -ki / k,
+        -kp / k,
+        -kd / k,
+        -d / k,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+    );
+    let x0 = nalgebra::Vector4::new(0.0, r, 0.0, 1.0);
+    let rec = tr.control.as_ref().unwrap();
+    let mut worst = 0.0f64;
+    for (i, t) in tr.t.iter().enumerate() {
+        let x = (a * *t).exp() * x0;
+        worst = worst.max((r - tr.q[3 * i] - x[1]).abs());
+        // The record reads the solver's integrator, and the law of the state.
+        worst = worst.max((rec.integral[3 * i] - x[0]).abs());
+        let u = kp * (r - tr.q[3 * i]) + ki * rec.integral[3 * i] - kd * tr.qd[3 * i];
+        assert!((rec.cmd[3 * i] - (u + d)).abs() < 1e-12, "t = {t}");
+    }
+    assert!(
+        worst < 1e-8,
+        "largest deviation from the closed form: {worst:e}"
+    );
+    let n = tr.len() - 1;
+    assert!(
+        (tr.q[3 * n] - r).abs() < 1e-3,
+        "the integrator removes the offset"
+    );
+    let pd = run(&model(0.0), [0.0, HALF_PI, 0.0], 6.0, &te);
+    let offset = pd.q[3 * n] - r;
+    assert!(
+        (offset - d / kp).abs() < 1e-3,
+        "PD settles d / kp off: {offset}"
+    );
+}
+
+/// A continuous follow-mode (and integral) attitude loop is the limit of the sampled one: the
+/// sampled filter and integrators are the exact and the rectangle-rule discretisations of the
+/// continuous ones, so the runs' difference shrinks with the sample period.
+#[test]
+fn continuous_follow_mode_is_the_limit_of_the_sampled_one() {
+    let p = Params::balanced();
+    let q0 = [0.0, HALF_PI, 0.0];
+    let te = grid(1.0, 100);
+    let opts = SolverOptions {
+        rtol: 1e-9,
+        atol: vec![1e-11],
+        ..Default::default()
+    };
+    let follow = |rate: Option<f64>| {
+        let m = Model::new(p.clone(), hand(), None)
+            .unwrap()
+            .with_control(Control {
+                motors: [
+                    Some(Motor::default()),
+                    Some(Motor::default()),
+                    Some(Motor::default()),
+                ],
+                controller: Some(Controller {
+                    law: Law::Attitude {
+                        kp: 20.0,
+                        ki: 40.0,
+                        kd: 0.5,
+                        target: Target::Follow { tau: 0.3 },
+                    },
+                    ..attitude(20.0, 0.5, rate, Target::Hold(None))
+                }),
+            })
+            .unwrap();
+        simulate(&m, &q0, &[0.0; 3], (0.0, 1.0), Some(&te), &opts, None).unwrap()
+    };
+    let cont = follow(None);
+    let gap = |tr: &Trajectory| {
+        let (a, b) = (cont.control.as_ref().unwrap(), tr.control.as_ref().unwrap());
+        let dq = cont
+            .q
+            .iter()
+            .zip(&tr.q)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max);
+        let dy = a
+            .target_yaw
+            .iter()
+            .zip(&b.target_yaw)
+            .map(|(x, y)| (x - y).abs());
+        dq.max(dy.fold(0.0, f64::max))
+    };
+    let (g1, g4) = (gap(&follow(Some(1000.0))), gap(&follow(Some(4000.0))));
+    assert!(g4 < 0.4 * g1 && g1 < 1e-3, "1 kHz {g1:e}, 4 kHz {g4:e}");
+    // The follow filter turned the target with the handle's heading.
+    let yaw = &cont.control.as_ref().unwrap().target_yaw;
+    assert!(
+        (yaw[100] - yaw[0]).abs() > 1e-3,
+        "{} -> {}",
+        yaw[0],
+        yaw[100]
+    );
+}
+
+#[test]
+fn the_lanes_refuse_a_continuous_controller_with_states_of_its_own() {
+    let ctls = vec![Some(Controller {
+        law: Law::Attitude {
+            kp: 20.0,
+            ki: 0.0,
+            kd: 0.5,
+            target: Target::Follow { tau: 0.5 },
+        },
+        ..attitude(20.0, 0.5, None, Target::Hold(None))
+    })];
+    use gimbal_rs::montecarlo::{run_samples, Control as Run, Job, StatsAt};
+    let samples = controlled_samples(ctls);
+    let job = Job {
+        t_span: (0.0, 0.2),
+        t_eval: None,
+        stats_at: StatsAt::Steps,
+        record: false,
+        opts: SolverOptions::default(),
+    };
+    let res = run_samples(&samples, &job, Run::default()).unwrap();
+    assert!(res.iter().all(|r| r.status != 0));
+    assert!(
+        res[0].message.contains("give a control rate"),
+        "{}",
+        res[0].message
+    );
 }

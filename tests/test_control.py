@@ -126,6 +126,62 @@ def test_attitude_follow_holds_the_camera_and_saturation_is_respected() -> None:
     assert float(np.sqrt(np.mean(on.control.attitude_error[100:] ** 2))) < 1.5
 
 
+def test_a_continuous_follow_and_integral_loop_is_the_limit_of_the_sampled_one() -> None:
+    """Its integrators and follow heading are states of the ODE: the sampled loop at rising
+    rates closes in on it, its record reads them, and events and the dense output see [q, q']."""
+    p = g.GimbalParams.balanced()
+    m = control.Motor(torque_limit=1.2)
+    t = np.linspace(0, 1, 101)
+
+    def run(rate: float | None, **kw: object) -> g.SimulationResult:
+        c = control.AttitudeController(kp=20.0, ki=40.0, kd=0.5, target="follow",
+                                       follow_tau=0.3, rate=rate)  # fmt: skip
+        return g.simulate(p, [0, math.pi / 2, 0], [0, 0, 0], (0, 1), base=_hand(), t_eval=t,
+                          motors=m, controller=c, rtol=1e-9, atol=1e-11, **kw)  # type: ignore[arg-type]  # fmt: skip
+
+    seen: list[int] = []
+
+    def rho_event(tt: float, y: np.ndarray) -> float:
+        seen.append(len(y))
+        return float(y[0]) - 0.01
+
+    cont = run(None, dense_output=True, events=[rho_event])
+    assert cont.success and cont.control is not None
+    assert set(seen) == {6}
+    assert cont.sol is not None and cont.sol(0.5).shape == (6,)
+    np.testing.assert_allclose(cont.sol(t[50]), np.r_[cont.q[50], cont.qd[50]], atol=1e-9)
+    assert cont.y_events is not None and all(y.shape[1:] == (6,) for y in cont.y_events)
+    # The integrators and the follow heading moved (the heading with the handle's yaw).
+    assert np.ptp(cont.control.integral, axis=0).max() > 1e-4
+    assert np.ptp(cont.control.target_yaw) > 1e-3
+
+    def gap(r: g.SimulationResult) -> float:
+        assert r.control is not None and cont.control is not None
+        return max(float(np.abs(r.q - cont.q).max()),
+                   float(np.abs(r.control.target_yaw - cont.control.target_yaw).max()))  # fmt: skip
+
+    g1, g4 = gap(run(1000.0)), gap(run(4000.0))
+    assert g4 < 0.4 * g1 and g1 < 1e-3, (g1, g4)
+
+
+def test_monte_carlo_refuses_a_continuous_loop_with_states_up_front() -> None:
+    c = control.AttitudeController(kp=20.0, kd=0.5, target="follow", rate=None)
+    with pytest.raises(InvalidParameterError, match="give a control rate"):
+        g.monte_carlo(g.GimbalParams.balanced(), 4, controller=c, motors=control.Motor(),
+                      t_end=0.2, progress=False)  # fmt: skip
+    # A drawn ki would give a continuous PD law integrators of its own.
+    pd = control.AttitudeController(kp=20.0, kd=0.5, rate=None)
+    with pytest.raises(InvalidParameterError, match="give a control rate"):
+        g.monte_carlo(g.GimbalParams.balanced(), 4, controller=pd, motors=control.Motor(),
+                      vary={"controller.ki": {"dist": "uniform", "low": 0.0, "high": 1.0}},
+                      t_end=0.2, progress=False)  # fmt: skip
+    # Sampled, the same law runs.
+    ok = g.monte_carlo(g.GimbalParams.balanced(), 2, motors=control.Motor(), t_end=0.2,
+                       controller=control.AttitudeController(kp=20.0, kd=0.5, target="follow"),
+                       progress=False)  # fmt: skip
+    assert ok.ok.all() and not ok.failed
+
+
 @pytest.mark.parametrize(
     ("make", "match"),
     [
@@ -148,7 +204,8 @@ def test_the_core_refuses_what_needs_a_sampled_controller() -> None:
     p = g.GimbalParams.balanced()
     with pytest.raises(InvalidParameterError, match="sampled"):
         g.simulate(p, [0, 1, 0], [0, 0, 0], (0, 0.1),
-                   controller=control.AttitudeController(kp=1.0, ki=0.1, rate=None))  # fmt: skip
+                   controller=control.AttitudeController(kp=1.0, delay=True,
+                                                         rate=None))  # fmt: skip
     with pytest.raises(InvalidParameterError, match="motors"):
         g.simulate(p, [0, 1, 0], [0, 0, 0], (0, 0.1), motors=[control.Motor()])
     with pytest.raises(InvalidParameterError, match="controller"):

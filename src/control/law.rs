@@ -92,6 +92,38 @@ pub struct LawState<T = f64> {
     /// The handle's heading and the camera's orientation (columns) at the start.
     pub yaw_h0: T,
     pub r0: [Vec3<T>; 3],
+    /// A continuous law's rates of its state at the last evaluation (the solver integrates
+    /// them: [`LawState::integ`]' and [`LawState::follow`]'); untouched by a sampled law.
+    pub d_integ: [T; 3],
+    pub d_follow: T,
+}
+
+/// How many states a continuous law with integrators or a follow filter adds to the ODE: the
+/// three integrators and the follow filter's heading.
+pub const CONTINUOUS_STATES: usize = 4;
+
+impl LawState {
+    /// The solver's part of a continuous law's state: the integrators, then the follow
+    /// filter's heading.
+    pub fn continuous(&self) -> [f64; CONTINUOUS_STATES] {
+        [self.integ[0], self.integ[1], self.integ[2], self.follow]
+    }
+
+    /// Take the solver's part `z` ([`LawState::continuous`]).
+    pub fn set_continuous(&mut self, z: &[f64]) {
+        self.integ = [z[0], z[1], z[2]];
+        self.follow = z[3];
+    }
+
+    /// The rates of [`LawState::continuous`] at the last evaluation.
+    pub fn continuous_rates(&self) -> [f64; CONTINUOUS_STATES] {
+        [
+            self.d_integ[0],
+            self.d_integ[1],
+            self.d_integ[2],
+            self.d_follow,
+        ]
+    }
 }
 
 /// What the sensors read (of one run, or a lane per run).
@@ -129,6 +161,7 @@ impl<T: Real> LawState<T> {
             yaw_h: self.yaw_h.lane(j),
             yaw_h0: self.yaw_h0.lane(j),
             r0: std::array::from_fn(|k| v_lane(&self.r0[k], j)),
+            ..Default::default()
         }
     }
 
@@ -238,17 +271,22 @@ impl<T: Real> Attitude<T> {
         dt: Option<T>,
     ) -> [T; 3] {
         let any_follow = follow.iter().take(T::LANES).any(|f| *f);
-        if let (true, Some(dt)) = (any_follow, dt) {
+        if any_follow {
             let raw = handle_heading(&m.rc, &m.q);
             for j in (0..T::LANES).filter(|j| follow[*j]) {
                 let (mut yaw_h, mut fo) = (st.yaw_h.lane(j), st.follow.lane(j));
-                follow_step(
-                    &mut yaw_h,
-                    &mut fo,
-                    raw.lane(j),
-                    dt.lane(j),
-                    self.tau.lane(j),
-                );
+                match dt {
+                    Some(dt) => follow_step(
+                        &mut yaw_h,
+                        &mut fo,
+                        raw.lane(j),
+                        dt.lane(j),
+                        self.tau.lane(j),
+                    ),
+                    // Continuous: the heading the solver carries, the handle's unwrapped
+                    // onto it (its rate below is the filter's, (yaw_h - follow) / tau).
+                    None => yaw_h = fo + wrap(raw.lane(j) - fo),
+                }
                 st.yaw_h.set_lane(j, yaw_h);
                 st.follow.set_lane(j, fo);
             }
@@ -266,6 +304,9 @@ impl<T: Real> Attitude<T> {
                 );
             }
             rate = rate.select(follow, (st.yaw_h - st.follow) / self.tau);
+        }
+        if dt.is_none() {
+            st.d_follow = rate;
         }
         let z = T::splat(0.0);
         let e = rotation_vector(&m.rc, &rt);
@@ -295,10 +336,13 @@ fn attitude_torques<T: Real>(
     m: &Meas<T>,
     dt: Option<T>,
 ) -> [T; 3] {
-    if let Some(dt) = dt {
-        for (k, ek) in e.to_array().into_iter().enumerate() {
-            st.integ[k] += ek * dt;
+    match dt {
+        Some(dt) => {
+            for (k, ek) in e.to_array().into_iter().enumerate() {
+                st.integ[k] += ek * dt;
+            }
         }
+        None => st.d_integ = e.to_array(),
     }
     let integ = Vec3(st.integ[0], st.integ[1], st.integ[2]);
     let torque = e * kp + integ * ki + (w_t - m.w) * kd;
@@ -363,7 +407,18 @@ impl Law {
         }
     }
 
-    /// The law keeps state between samples (so it cannot run continuously).
+    /// The states a continuous run of this law adds to the ODE ([`CONTINUOUS_STATES`] for
+    /// integral action or a follow filter, else none; a custom law runs only sampled).
+    pub fn continuous_states(&self) -> usize {
+        match self {
+            Law::Custom(_) => 0,
+            _ if self.has_state() => CONTINUOUS_STATES,
+            _ => 0,
+        }
+    }
+
+    /// The law keeps state from evaluation to evaluation: integrators, the follow filter, or a
+    /// custom law's own.
     pub fn has_state(&self) -> bool {
         match self {
             Law::Joint { ki, .. } => ki.iter().any(|k| *k != 0.0),
@@ -407,8 +462,9 @@ impl Law {
                 for i in 0..3 {
                     let (r, rd, _) = reference[i].eval(t);
                     let e = r - m.q[i];
-                    if let Some(dt) = dt {
-                        st.integ[i] += e * dt;
+                    match dt {
+                        Some(dt) => st.integ[i] += e * dt,
+                        None => st.d_integ[i] = e,
                     }
                     u[i] = kp[i] * e + ki[i] * st.integ[i] + kd[i] * (rd - m.qd[i]);
                 }
@@ -507,6 +563,7 @@ pub fn start(model: &Model, t0: f64, q0: &[f64], qd0: &[f64]) -> LawState {
         yaw_h: yaw,
         yaw_h0: yaw,
         r0: fr.cols[2],
+        ..Default::default()
     }
 }
 

@@ -7,7 +7,9 @@
 //! its sensors (encoders, the camera's IMU: attitude and gyro, with optional seeded noise),
 //! computes a command and holds it (zero-order hold, optionally one sample late) until the next
 //! instant; the integrator restarts at every instant, as at a pulse's edges. A continuous
-//! controller is evaluated at every evaluation of the right-hand side, on the true state.
+//! controller is evaluated at every evaluation of the right-hand side, on the true state; its
+//! integrators and follow filter, if it has them, are states of the ODE that the solver
+//! integrates with q and q' (and controls the error of).
 
 pub mod law;
 pub mod motor;
@@ -56,7 +58,8 @@ pub struct Controller {
     pub law: Law,
     pub feedforward: FeedForward,
     /// Samples per second (zero-order hold); None: continuous (evaluated at every
-    /// right-hand-side evaluation, no noise, no delay, no integrators).
+    /// right-hand-side evaluation, no noise, no delay; its integrators and follow filter are
+    /// states of the ODE, [`law::CONTINUOUS_STATES`]).
     pub rate: Option<f64>,
     /// Apply each command one sample late (as firmware that computes during the interval).
     pub delay: bool,
@@ -107,10 +110,8 @@ impl Control {
             if c.noise.any() {
                 return Err(why("sensor noise"));
             }
-            if c.law.has_state() {
-                return Err(why(
-                    "integral action (ki), the follow filter or a custom (Python) controller",
-                ));
+            if matches!(c.law, Law::Custom(_)) {
+                return Err(why("a custom (Python) controller"));
             }
         }
         for (f, v) in [
@@ -144,6 +145,29 @@ impl Control {
         self.controller
             .as_ref()
             .filter(|c| !c.law.is_null() || c.feedforward != FeedForward::None)
+    }
+
+    /// The states an active continuous controller adds to the ODE (its integrators and
+    /// follow filter, [`law::CONTINUOUS_STATES`]; none for other controllers).
+    pub fn continuous_states(&self) -> usize {
+        self.active()
+            .filter(|c| c.rate.is_none())
+            .map_or(0, |c| c.law.continuous_states())
+    }
+
+    /// The Monte Carlo lanes step [q, q'] alone: a continuous controller with states of its
+    /// own runs in `simulate` only.
+    pub fn check_lanes(&self) -> Result<()> {
+        if self.continuous_states() == 0 {
+            return Ok(());
+        }
+        Err(CoreError::invalid(
+            "controller.rate",
+            "None (continuous)",
+            "Monte Carlo runs a controller with integral action (ki) or a follow filter \
+             sampled only (its continuous states are the solver's in simulate): give a control \
+             rate (e.g. 1000 Hz), or simulate the runs one by one",
+        ))
     }
 
     /// The sample period of an active sampled controller.
@@ -207,6 +231,9 @@ pub struct Log {
     /// What changes from sample to sample: the integrators, the follow filter's heading and
     /// the handle's last heading.
     pub state: Vec<([f64; 3], f64, f64)>,
+    /// A continuous law's ODE states at each output time, in output order (empty for laws
+    /// without them).
+    pub continuous: Vec<[f64; law::CONTINUOUS_STATES]>,
 }
 
 impl Log {
@@ -339,9 +366,28 @@ impl<M: Deref<Target = Model>> Runtime<M> {
         Some((st.law.clone(), self.dt))
     }
 
-    /// The law's state now (a continuous law's is its start's).
+    /// The law's state now (a continuous law's is its start's, or the one last set).
     pub fn law_state(&self) -> law::LawState {
         self.st.borrow().law.clone()
+    }
+
+    /// A continuous law's ODE states ([`law::LawState::continuous`]) for the evaluations that
+    /// follow.
+    #[inline(always)]
+    pub fn set_continuous(&self, z: &[f64]) {
+        self.st.borrow_mut().law.set_continuous(z);
+    }
+
+    /// Their rates at the last evaluation.
+    #[inline(always)]
+    pub fn continuous_rates(&self) -> [f64; law::CONTINUOUS_STATES] {
+        self.st.borrow().law.continuous_rates()
+    }
+
+    /// Keep a continuous law's ODE states at an output time (for [`records`]).
+    pub fn log_continuous(&self, z: &[f64]) {
+        let z = std::array::from_fn(|i| z[i]);
+        self.st.borrow_mut().log.continuous.push(z);
     }
 
     /// The sensors' noise of the sample being taken, added to the reading `m` (nothing
@@ -529,7 +575,12 @@ pub fn records(
         let mut st = log.start.clone();
         let u = match ctl {
             None => [0.0; 3],
-            Some(c) if c.rate.is_none() => c.command(model, &mut st, ti, qi, qdi, None, None)?,
+            Some(c) if c.rate.is_none() => {
+                if let Some(z) = log.continuous.get(i) {
+                    st.set_continuous(z);
+                }
+                c.command(model, &mut st, ti, qi, qdi, None, None)?
+            }
             Some(_) => match log.at(ti) {
                 Some(s) => {
                     (st.integ, st.follow, st.yaw_h) = log.state[s];

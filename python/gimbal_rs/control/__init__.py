@@ -8,7 +8,9 @@ optionally, a torque constant and winding resistance for current and electrical 
 Controllers run as firmware does: sampled at ``rate`` Hz with zero-order hold (the integrator
 restarts at every sample instant), optionally one sample late (``delay``) and with seeded sensor
 noise; ``rate=None`` evaluates the law at every right-hand-side evaluation (continuous, for
-comparison: no noise, delay or integrators there).
+comparison: no noise or delay there; its integrators and follow filter are then states of the
+ODE, integrated with q and q' under the same tolerances. ``simulate`` runs such a law; Monte
+Carlo runs a continuous law without them, and integral action or follow mode sampled).
 
 - :class:`JointPID`: per-joint PID on the encoder angles to reference profiles.
 - :class:`AttitudeController`: the camera's IMU (attitude and gyro) fed back in the world frame,

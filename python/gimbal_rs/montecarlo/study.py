@@ -104,7 +104,8 @@ def monte_carlo(
     damping : ``"unpowered"`` (default: :data:`UNPOWERED_DAMPING` on every joint, unless
         ``params`` has damping of its own), ``None`` (``params`` as given), or values.
     motors, controller : as in :func:`gimbal_rs.simulate` (``gimbal_rs.control``), for every
-        sample: a controller sampled at its ``rate`` or continuous (``rate=None``), not a
+        sample: a controller sampled at its ``rate`` or continuous (``rate=None``, without
+        integral action or follow mode, whose states only ``simulate`` integrates), not a
         Python callable; each sample gives simulate's numbers bit for bit. Each sample's
         sensor noise has its own stream (from ``seed``, the sample and the noise's seed).
     t_end : duration of each run, s.

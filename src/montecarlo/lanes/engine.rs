@@ -1019,6 +1019,9 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
 /// (the lanes run every method, motors and controller `simulate` runs).
 fn admissible(s: &SampleInput, job: &Job) -> Result<()> {
     validate_initial_state(&s.model, &s.q0, &s.qd0)?;
+    if let Some(c) = &s.model.control {
+        c.check_lanes()?;
+    }
     if s.model.ncoords() == 4 && job.opts.atol.len() != 1 && job.opts.atol.len() != 8 {
         return Err(CoreError::invalid(
             "atol",
