@@ -15,9 +15,9 @@ nothing noticeable.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
+from ._validate import real
 from .errors import InvalidParameterError
 
 __all__ = [
@@ -45,18 +45,6 @@ def _index(name: str | int, what: str, n: int = 4) -> int:
     return name
 
 
-def _number(name: str, v: object) -> float:
-    if isinstance(v, (bool, str, bytes)):
-        raise InvalidParameterError(f"{name} = {v!r}: expected a real number")
-    try:
-        f = float(v)  # type: ignore[arg-type]
-    except OverflowError:  # an int beyond double range
-        raise InvalidParameterError(f"{name} = {v!r} must be finite") from None
-    except (TypeError, ValueError):
-        raise InvalidParameterError(f"{name} = {v!r}: expected a real number") from None
-    if not math.isfinite(f):
-        raise InvalidParameterError(f"{name} = {f!r} must be finite")
-    return f
 
 
 def terminal_count(terminal: object, what: str = "terminal") -> int:
@@ -101,16 +89,16 @@ def coordinate(
     name: str | int, value: float, *, terminal: bool | int = False, direction: float = 0.0
 ) -> Event:
     """``q[name] - value``: a coordinate ('rho', 'phi', 'psi' or 'x') crossing ``value``."""
-    return Event("coordinate", _index(name, "coordinate"), _number("value", value),
-                 terminal, _number("direction", direction))  # fmt: skip
+    return Event("coordinate", _index(name, "coordinate"), real("value", value),
+                 terminal, real("direction", direction))  # fmt: skip
 
 
 def rate(
     name: str | int, value: float, *, terminal: bool | int = False, direction: float = 0.0
 ) -> Event:
     """``qd[name] - value``: a rate crossing ``value`` (rad/s; m/s for x)."""
-    return Event("rate", _index(name, "coordinate"), _number("value", value),
-                 terminal, _number("direction", direction))  # fmt: skip
+    return Event("rate", _index(name, "coordinate"), real("value", value),
+                 terminal, real("direction", direction))  # fmt: skip
 
 
 def lock_index(
@@ -118,8 +106,8 @@ def lock_index(
 ) -> Event:
     """``|sin phi| - value``; by default it fires when the lock index falls below ``value``
     (the gimbal approaching lock)."""
-    return Event("lock_index", 0, _number("value", value), terminal,
-                 _number("direction", direction))  # fmt: skip
+    return Event("lock_index", 0, real("value", value), terminal,
+                 real("direction", direction))  # fmt: skip
 
 
 def camera_deviation(
@@ -128,8 +116,8 @@ def camera_deviation(
     """The angle between the camera's pointing direction and its direction at the start, minus
     ``angle`` (rad, in (0, pi]); by default it fires when the camera deviates more than
     ``angle``."""
-    return Event("camera_deviation", 0, _number("angle", angle), terminal,
-                 _number("direction", direction))  # fmt: skip
+    return Event("camera_deviation", 0, real("angle", angle), terminal,
+                 real("direction", direction))  # fmt: skip
 
 
 def joint_stop(
@@ -139,7 +127,7 @@ def joint_stop(
     fires when the joint reaches either limit (at each impact)."""
     if isinstance(stop, bool) or not isinstance(stop, int) or stop < 0:
         raise InvalidParameterError(f"stop = {stop!r}: expected the index of a joint stop")
-    return Event("joint_stop", stop, 0.0, terminal, _number("direction", direction))
+    return Event("joint_stop", stop, 0.0, terminal, real("direction", direction))
 
 
 @dataclass(frozen=True)
@@ -165,5 +153,5 @@ class JointStop:
     restitution: float = 1.0
 
     def spec(self) -> tuple[int, float, float, float]:
-        return (_index(self.joint, "joint", 3), _number("lower", self.lower),
-                _number("upper", self.upper), _number("restitution", self.restitution))  # fmt: skip
+        return (_index(self.joint, "joint", 3), real("lower", self.lower),
+                real("upper", self.upper), real("restitution", self.restitution))  # fmt: skip

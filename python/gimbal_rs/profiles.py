@@ -16,7 +16,6 @@ A profile tree (sums and scalings of profiles) may be at most ``MAX_DEPTH`` (64)
 from __future__ import annotations
 
 import abc
-import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -24,6 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
+from ._validate import real, short
 from .errors import InvalidParameterError
 
 __all__ = [
@@ -61,15 +61,7 @@ MAX_DEPTH: int = _core.PROFILE_MAX_DEPTH
 
 def _num(owner: str, name: str, v: object) -> float:
     """``v`` as a finite float, or an InvalidParameterError naming ``owner`` and ``name``."""
-    if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)):
-        raise InvalidParameterError(f"{owner}: {name} = {v!r} must be a finite real number")
-    try:
-        f = float(v)
-    except OverflowError:
-        f = math.inf
-    if not math.isfinite(f):
-        raise InvalidParameterError(f"{owner}: {name} = {v!r} must be a finite real number")
-    return f
+    return real(f"{owner}: {name}", v)
 
 
 def _floats(owner: str, name: str, v: object) -> tuple[float, ...]:
@@ -289,7 +281,7 @@ class Spline(Profile):
         except (TypeError, ValueError, OverflowError):
             raise InvalidParameterError(
                 "spline: t and values must be arrays of real numbers, got "
-                f"{_short(self.t)} and {_short(self.values)}"
+                f"{short(self.t)} and {short(self.values)}"
             ) from None
         if t.ndim != 1 or y.ndim != 1 or t.shape != y.shape:
             raise InvalidParameterError(
@@ -339,7 +331,7 @@ class Sum(Profile):
         for p in self.terms:
             if not isinstance(p, Profile):
                 raise InvalidParameterError(
-                    f"Sum: {_short(p)} is not a Profile; build terms with gimbal_rs.profiles"
+                    f"Sum: {short(p)} is not a Profile; build terms with gimbal_rs.profiles"
                 )
             flat.extend(p.terms if isinstance(p, Sum) else (p,))
         depth = 1 + max((p.depth for p in flat), default=0)
@@ -368,7 +360,7 @@ class Scaled(Profile):
         object.__setattr__(self, "factor", _num("Scaled", "factor", self.factor))
         if not isinstance(self.inner, Profile):
             raise InvalidParameterError(
-                f"Scaled: {_short(self.inner)} is not a Profile; build it with gimbal_rs.profiles"
+                f"Scaled: {short(self.inner)} is not a Profile; build it with gimbal_rs.profiles"
             )
         _check_depth("Scaled", 1 + self.inner.depth)
         object.__setattr__(self, "_depth", 1 + self.inner.depth)
@@ -383,11 +375,6 @@ class Scaled(Profile):
 
     def spec(self) -> Spec:
         return ("scale", [self.factor], [self.inner.spec()])
-
-
-def _short(v: object, n: int = 80) -> str:
-    r = repr(v)
-    return r if len(r) <= n else r[: n - 3] + "..."
 
 
 # -- constructors (the documented public spelling) ---------------------------------------------
@@ -441,7 +428,7 @@ def from_function(fn: Callable[[FloatArray], ArrayLike], t: ArrayLike) -> Spline
     ``t`` and played through a C2 spline, so no Python call sits in the integrator's loop.
     Choose the grid fine enough for the function's fastest variation."""
     if not callable(fn):
-        raise InvalidParameterError(f"from_function: fn = {_short(fn)} is not callable")
+        raise InvalidParameterError(f"from_function: fn = {short(fn)} is not callable")
     # The grid is checked before fn sees it (the spline's checks, on the times alone).
     try:
         tt = Spline(t, t).t  # type: ignore[arg-type]
@@ -452,7 +439,7 @@ def from_function(fn: Callable[[FloatArray], ArrayLike], t: ArrayLike) -> Spline
         values = np.asarray(raw, dtype=np.float64)
     except (TypeError, ValueError, OverflowError):
         raise InvalidParameterError(
-            f"from_function: fn(t) returned {_short(raw)}; it must return real numbers, one "
+            f"from_function: fn(t) returned {short(raw)}; it must return real numbers, one "
             "per time"
         ) from None
     if values.size != tt.size:
@@ -475,5 +462,5 @@ def as_profile(value: Profile | float | int, name: str = "profile") -> Profile:
             "gimbal_rs.profiles.from_function(fn, t) (played through a C2 spline)"
         )
     raise InvalidParameterError(
-        f"{name}: expected a number or a gimbal_rs.profiles profile, got {_short(value)}"
+        f"{name}: expected a number or a gimbal_rs.profiles profile, got {short(value)}"
     )

@@ -13,6 +13,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _core
 from ._files import output_path, writing
+from ._validate import real, short
 from .base import Base, FixedBase, coordinate_names
 from .control import Controller, ControlResult, Motor, control_spec
 from .errors import InvalidParameterError, UnknownNameError
@@ -424,25 +425,8 @@ def _torque_specs(torques: TorqueSpec) -> list[object] | None:
     return [as_profile(v, f"torques[{i}]").spec() for i, v in enumerate(ts)]
 
 
-def _real(name: str, v: object) -> float:
-    """``v`` as a float (inf allowed), or an InvalidParameterError naming ``name``."""
-    if type(v) is float:
-        return v
-    if isinstance(v, (bool, str, bytes)):
-        raise InvalidParameterError(f"{name} = {v!r}: expected a real number")
-    try:
-        return float(v)  # type: ignore[arg-type]
-    except OverflowError:
-        return math.inf if v > 0 else -math.inf  # type: ignore[operator]
-    except (TypeError, ValueError):
-        raise InvalidParameterError(f"{name} = {v!r}: expected a real number") from None
-
-
 def _time(name: str, v: object) -> float:
-    f = _real(name, v)
-    if not math.isfinite(f):
-        raise InvalidParameterError(f"{name} = {f!r} must be finite")
-    return f
+    return real(name, v)
 
 
 def _floats(name: str, v: object, what: str) -> FloatArray:
@@ -452,13 +436,8 @@ def _floats(name: str, v: object, what: str) -> FloatArray:
     try:
         a = np.asarray(v, dtype=np.float64)
     except (TypeError, ValueError, OverflowError):
-        raise InvalidParameterError(f"{name} = {_short(v)}: expected {what}") from None
+        raise InvalidParameterError(f"{name} = {short(v)}: expected {what}") from None
     return np.ascontiguousarray(np.atleast_1d(a).reshape(-1))
-
-
-def _short(v: object, n: int = 80) -> str:
-    r = repr(v)
-    return r if len(r) <= n else r[: n - 3] + "..."
 
 
 #: Largest max_steps accepted (a run never needs more; larger integers do not fit the core).
@@ -473,8 +452,8 @@ def solver_options(
     max_steps)``."""
     rtol_f = _time("rtol", rtol)
     atol_a = _floats("atol", atol, "one tolerance or one per state component")
-    fs = None if first_step is None else _real("first_step", first_step)
-    ms = _real("max_step", max_step)
+    fs = None if first_step is None else real("first_step", first_step, finite=False)
+    ms = real("max_step", max_step, finite=False)
     if (isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer))
             or not 1 <= max_steps <= MAX_STEPS_LIMIT):  # fmt: skip
         raise InvalidParameterError(
@@ -495,7 +474,7 @@ def _event_specs(events: object) -> list[object] | None:
         events = [events]
     if isinstance(events, (str, bytes)) or not isinstance(events, Iterable):
         raise InvalidParameterError(
-            f"events = {_short(events)}: give a function g(t, y), a gimbal_rs.events.Event, "
+            f"events = {short(events)}: give a function g(t, y), a gimbal_rs.events.Event, "
             "or a list of them"
         )
     specs: list[object] = []
@@ -503,12 +482,12 @@ def _event_specs(events: object) -> list[object] | None:
         if isinstance(e, Event):
             specs.append(e.spec())
         elif callable(e):
-            direction = _real(f"events[{i}].direction", getattr(e, "direction", 0.0))
+            direction = real(f"events[{i}].direction", getattr(e, "direction", 0.0))
             count = terminal_count(getattr(e, "terminal", None), f"events[{i}].terminal")
             specs.append(("callable", e, 0, 0.0, count, direction))
         else:
             raise InvalidParameterError(
-                f"events[{i}] = {_short(e)}: expected a function g(t, y) or a "
+                f"events[{i}] = {short(e)}: expected a function g(t, y) or a "
                 "gimbal_rs.events.Event"
             )
     return specs
@@ -521,13 +500,13 @@ def _stop_specs(stops: object) -> list[object] | None:
         stops = [stops]
     if isinstance(stops, (str, bytes)) or not isinstance(stops, Iterable):
         raise InvalidParameterError(
-            f"joint_stops = {_short(stops)}: give a list of gimbal_rs.events.JointStop"
+            f"joint_stops = {short(stops)}: give a list of gimbal_rs.events.JointStop"
         )
     out: list[object] = []
     for i, s in enumerate(stops):
         if not isinstance(s, JointStop):
             raise InvalidParameterError(
-                f"joint_stops[{i}] = {_short(s)}: expected a gimbal_rs.events.JointStop"
+                f"joint_stops[{i}] = {short(s)}: expected a gimbal_rs.events.JointStop"
             )
         out.append(s.spec())
     return out
@@ -536,7 +515,7 @@ def _stop_specs(stops: object) -> list[object] | None:
 def _method(method: object) -> str:
     if method not in METHODS:
         raise InvalidParameterError(
-            f"method = {_short(method)}: expected 'RK45' (the default) or 'DOP853' (fewer "
+            f"method = {short(method)}: expected 'RK45' (the default) or 'DOP853' (fewer "
             "evaluations at tight tolerances)"
         )
     return str(method)

@@ -49,6 +49,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import _core
+from .._validate import real
 from ..errors import InvalidParameterError
 from ..profiles import Profile, as_profile
 
@@ -79,18 +80,7 @@ TARGETS = ("hold", "follow", "point")
 
 def _real(owner: str, name: str, v: object, *, lo: float | None = None,
           inf_ok: bool = False, strict: bool = False) -> float:  # fmt: skip
-    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-        raise InvalidParameterError(f"{owner}: {name} = {v!r} must be a real number")
-    try:
-        f = float(v)
-    except OverflowError:  # an int beyond double range
-        f = math.inf if v > 0 else -math.inf
-    if math.isnan(f) or (math.isinf(f) and not inf_ok):
-        raise InvalidParameterError(f"{owner}: {name} = {v!r} must be finite")
-    if lo is not None and (f < lo or (strict and f == lo)):
-        op = ">" if strict else ">="
-        raise InvalidParameterError(f"{owner}: {name} = {v!r} must be {op} {lo}")
-    return f
+    return real(f"{owner}: {name}", v, finite=not inf_ok, lo=lo, strict=strict)
 
 
 def _three(owner: str, name: str, v: object) -> tuple[float, float, float]:

@@ -11,8 +11,8 @@ from typing import Any
 import numpy as np
 
 from .. import _core
+from .._validate import short
 from ..errors import InvalidParameterError
-from ..simulate import _short
 
 
 @dataclass(frozen=True)
@@ -72,7 +72,7 @@ def fixed(value: float) -> Distribution:
     (v,) = _args("fixed", value=value)
     if not math.isfinite(v):
         raise InvalidParameterError(
-            f"fixed: value = {_short(value)} must be finite (within the range of a double, "
+            f"fixed: value = {short(value)} must be finite (within the range of a double, "
             "|x| < 1.8e308)"
         )
     return Distribution("fixed", (v,))

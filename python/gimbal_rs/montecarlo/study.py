@@ -11,6 +11,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .. import _core
+from .._validate import short
 from ..base import Base, FixedBase, coordinate_names
 from ..control import describe, is_control_name, study_control_spec
 from ..errors import InvalidParameterError
@@ -22,7 +23,6 @@ from ..simulate import (
     DEFAULT_RTOL,
     FloatArray,
     _check_base,
-    _short,
 )
 from ._spec import _job
 from .distributions import as_distribution
@@ -52,7 +52,7 @@ def _resolve_damping(params: GimbalParams, damping: object) -> GimbalParams:
         d = np.broadcast_to(np.asarray(damping, dtype=np.float64), (3,))
     except (TypeError, ValueError, OverflowError):
         raise InvalidParameterError(
-            f"damping = {_short(damping)}: expected 'unpowered', None, a number or 3 numbers "
+            f"damping = {short(damping)}: expected 'unpowered', None, a number or 3 numbers "
             "(N m s/rad)"
         ) from None
     return params.replace(damping=tuple(d))
@@ -149,12 +149,12 @@ def monte_carlo(
         raise InvalidParameterError(f"params must be a GimbalParams, got {type(params).__name__}")
     # Sample indices are 64-bit in the core (and a batch is sized before it is allocated).
     if not isinstance(n, (int, np.integer)) or not 0 <= n < 2**63:
-        raise InvalidParameterError(f"n = {_short(n)}: expected an integer in [0, 2**63)")
+        raise InvalidParameterError(f"n = {short(n)}: expected an integer in [0, 2**63)")
     if not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**64:
         raise InvalidParameterError(f"seed = {seed!r}: expected an integer in [0, 2**64)")
     if not isinstance(start, (int, np.integer)) or not 0 <= start < 2**63 - n:
         raise InvalidParameterError(
-            f"start = {_short(start)}: expected an integer >= 0 with start + n < 2**63"
+            f"start = {short(start)}: expected an integer >= 0 with start + n < 2**63"
         )
     if stats_at not in ("steps", "t_eval"):
         raise InvalidParameterError(f"stats_at = {stats_at!r}: expected 'steps' or 't_eval'")
@@ -265,7 +265,7 @@ def _states(name: str, v: object, k: int) -> FloatArray:
     if a.ndim != 2 or a.shape[1] != k:
         raise InvalidParameterError(
             f"{name}: expected an array of shape (n, {k}), one row of {k} values "
-            f"({', '.join(coordinate_names(k))}) per sample, got {_short(v)}"
+            f"({', '.join(coordinate_names(k))}) per sample, got {short(v)}"
         )
     return np.ascontiguousarray(a)
 

@@ -12,6 +12,7 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from .._validate import short
 from ..errors import InvalidParameterError
 
 try:  # Python >= 3.11
@@ -72,17 +73,12 @@ def describe(v: object) -> str:
     if isinstance(v, dict):
         return "a table" if not v else f"a table with keys {', '.join(map(str, v))}"
     if isinstance(v, list):
-        return f"an array {_short(v)}"
+        return f"an array {short(v, 60)}"
     if isinstance(v, bool):
         return f"the boolean {str(v).lower()}"
     if isinstance(v, str):
-        return f"the string {_short(v)}"
-    return f"{type(v).__name__} {_short(v)}"
-
-
-def _short(v: object) -> str:
-    r = repr(v)
-    return r if len(r) <= 60 else r[:57] + "..."
+        return f"the string {short(v, 60)}"
+    return f"{type(v).__name__} {short(v, 60)}"
 
 
 def is_number(v: object) -> bool:
