@@ -95,6 +95,15 @@ REPRODUCERS = [
      "typed", "value"),
     ('g.simulate(P, [0, .3, 0], [0, 0, 0], (0, 0.01), '
      'joint_stops=[g.JointStop("psi", 10**400, 1)])', "typed", "lower"),
+    # Found by the campaign of 2026-12-22 (seed 20261224): an array as the branch.
+    ("g.camera_angles(np.eye(3), g.FixedBase(0.9), branch=np.zeros((2, 3, 1)))", "typed",
+     "branch"),
+    ("g.camera_angles(np.eye(3), g.FixedBase(0.9), branch=np.array([1]))", "typed", "branch"),
+    # A continuous follow and integral loop (its states the ODE's) under absurd gains: a run
+    # that stops with a message, never NaN reported as a success.
+    ("g.simulate(B, [0, 1.57, 0], [0, 0, 0], (0, 0.05), motors=control.Motor(), "
+     "controller=control.AttitudeController(kp=20.0, ki=1e308, target='follow', rate=None))",
+     "failed_run", ""),
 ]
 
 

@@ -156,7 +156,9 @@ def _samples(targets: FloatArray, t: ArrayLike, base_pose: object) -> tuple[Floa
 
 
 def _branch(branch: object) -> float:
-    if branch in (1, -1) and not isinstance(branch, bool):
+    # A number only: an array's `in` would compare element-wise (and raise).
+    real = isinstance(branch, (int, float, np.integer, np.floating))
+    if real and not isinstance(branch, bool) and branch in (1, -1):
         return float(branch)  # type: ignore[arg-type]
     raise InvalidParameterError(
         f"branch = {branch!r}: expected +1 (sin phi >= 0) or -1 (sin phi <= 0)"
