@@ -381,6 +381,7 @@ def report(
                 x, m = b["extra_info"], b["stats"]["median"]
                 rate = x["samples"] / m
                 key[b["name"]] = rate
+                key["nfev:" + b["name"]] = x["mean_nfev"]
                 ratio = f"{rate0 / rate:,.2f}" if rate0 else ""
                 L.append(
                     f"| {x['label']} | {x['threads']} | {x['samples']} | {_t(m)} | "
@@ -410,6 +411,10 @@ def report(
                 key["rate:" + r["id"]] = r["throughput"]["Elements"] / r["median_s"]
         if rust.get("work"):
             L.append("\nWork per sample (one untimed pass): " + "; ".join(rust["work"]) + ".")
+            for w in rust["work"]:
+                m = re.match(r"(\S+): mean nfev (\d+)", w)
+                if m:
+                    key["work_nfev:" + m[1]] = float(m[2])
         if rust.get("overlay"):
             L.append(
                 '\n(Cargo.toml has no `[[bench]] name = "core"` entry yet: run_all.py ran '
@@ -468,8 +473,9 @@ def _control_section(rows: list[dict[str, Any]], key: dict[str, Any]) -> list[st
     for b in rows:
         x, m = b["extra_info"], b["stats"]["median"]
         key[b["name"]] = m
-        if x.get("nfev"):
-            key["nfev:" + b["name"]] = x["nfev"]
+        for n in ("nfev", "samples"):
+            if x.get(n):
+                key[f"{n}:" + b["name"]] = x[n]
         err = x.get("attitude_error_rms_deg")
         L.append(f"| {x.get('label', b['name'])} | {_t(m)} | {x.get('nfev', '')} | "
                  f"{'' if err is None else f'{err:.3f}'} |")  # fmt: skip
@@ -562,6 +568,17 @@ def targets_section(k: dict[str, Any]) -> str:
     if c1:
         add("motors on: 5 s stabilised run at 1 kHz control (issue 13)", _t(c1), "<= 5 ms",
             c1 <= 5e-3)  # fmt: skip
+    # What the machine can do at best for this run: its full evaluations (each sample's restart
+    # reuses M and f) at the cost of the bare kernel on a still base.
+    e1 = k.get("nfev:test_control_in_the_core_1khz")
+    qdd = k.get("rust:terms/accel/balanced_inertia")
+    if c1 and e1 and qdd:
+        full = e1 - k.get("samples:test_control_in_the_core_1khz", 0)
+        add(f"  floor: its {full:,.0f} full evaluations × q'' alone ({_t(qdd)}, criterion)",
+            _t(full * qdd), "—", None)  # fmt: skip
+    cs = k.get("test_control_in_the_core_1khz_still_base")
+    if c1 and cs:
+        add("  the same run on a still base (no hand motion to evaluate)", _t(cs), "—", None)
     cc, cu = k.get("test_control_continuous"), k.get("test_control_unpowered_same_hand")
     if cc and cu:
         add("continuous-time controller against the unpowered run", f"{cc / cu:.1f}×", "<= 3×",
@@ -575,6 +592,15 @@ def targets_section(k: dict[str, Any]) -> str:
     if m1:
         add("Monte Carlo with motors on at 1 kHz, 1 thread (issue 13)", f"{m1:,.0f}/s",
             ">= 500/s per core", m1 >= 500)  # fmt: skip
+    # At best: its evaluations at the cost of a lane evaluation of still-base releases (no hand,
+    # no motors; criterion, statistics at every step, one thread).
+    em = k.get("nfev:test_mc_stabilised[balanced, motors on-1-lanes]")
+    rr = k.get("rate:montecarlo_5s/release_run_samples_threads/1")
+    er = k.get("work_nfev:montecarlo_5s/release_run_samples")
+    if m1 and em and rr and er:
+        lane = 1.0 / (rr * er)
+        add(f"  floor: its {em:,.0f} evaluations × a still-base release's lane evaluation "
+            f"({_t(lane)})", f"{1.0 / (em * lane):,.0f}/s", "—", None)  # fmt: skip
     py = k.get("test_control_python_loop_over_1ms_chunks")
     if c1 and py:
         add("the 1 kHz run against the same loop in Python", f"{py / c1:,.0f}× faster", "—", None)

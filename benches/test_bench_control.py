@@ -56,7 +56,25 @@ def test_control_in_the_core_1khz(benchmark):
 
     r = benchmark(run)
     assert r.success
+    # samples: the control samples, each a restart whose first evaluation reuses M and f.
     benchmark.extra_info.update(label="gimbal_rs, 1 kHz in the core", nfev=r.nfev,
+                                samples=round(T_END * RATE),
+                                attitude_error_rms_deg=_err(r))  # fmt: skip
+
+
+@pytest.mark.benchmark(group="control")
+def test_control_in_the_core_1khz_still_base(benchmark):
+    """The same run with the handle held still: what the hand's motion costs (its six channels'
+    sine terms at every stage time) against the rest (kernel, motors, controller, solver)."""
+
+    def run():
+        return g.simulate(PARAMS, Q0, [0, 0, 0], (0.0, T_END), base=g.FixedBase(),
+                          t_eval=T_EVAL, motors=MOTOR, controller=_controller(RATE),
+                          **OPTS)  # fmt: skip
+
+    r = benchmark(run)
+    assert r.success
+    benchmark.extra_info.update(label="gimbal_rs, 1 kHz in the core, still base", nfev=r.nfev,
                                 attitude_error_rms_deg=_err(r))  # fmt: skip
 
 
