@@ -16,6 +16,7 @@ import tomllib
 from PIL import Image
 
 from gimbal_rs import cli, montecarlo_cli, scenario
+from gimbal_rs.studies import catalog
 
 SHIPPED = scenario.BUILTIN_STUDY
 
@@ -228,6 +229,18 @@ def test_show_and_check_a_monte_carlo_study(tmp_path: Path, capsys) -> None:
     assert "mine.toml: time.t_stop: unknown key" in capsys.readouterr().err
     assert cli.main(["show", name, "--resolved"]) == 1
     assert "--resolved is for scenarios" in capsys.readouterr().err
+
+
+def test_check_refuses_what_a_monte_carlo_run_would(tmp_path: Path, capsys) -> None:
+    # A continuous follow-mode controller runs in simulate (its filter a state of the ODE), not
+    # in the Monte Carlo lanes: the file's check says so, as its run would.
+    text = catalog.builtin_text("mc_stabilised", catalog.MONTECARLO)
+    assert 'target = "follow"' in text and "rate = 1000.0" in text
+    f = tmp_path / "cont.toml"
+    f.write_text(text.replace("rate = 1000.0", 'rate = "continuous"'))
+    assert cli.main(["check", str(f)]) == 1
+    err = capsys.readouterr().err
+    assert "cont.toml: design[0]" in err and "give a control rate" in err
 
 
 def test_a_study_name_given_as_a_scenario_says_what_it_is(capsys) -> None:

@@ -27,6 +27,7 @@ __all__ = [
     "MC_STATUS",
     "mc_validate",
     "mc_check_dist",
+    "mc_check_control",
     "mc_default_components",
     # H10: runs (src/python/run.rs)
     "DenseSolution",
@@ -308,6 +309,7 @@ class _DefaultComponent(TypedDict, total=False):
 
 def mc_validate(spec: dict[str, Any]) -> None: ...
 def mc_check_dist(what: str, kind: str, nums: list[float]) -> None: ...
+def mc_check_control(control: dict[str, Any] | None) -> None: ...
 def mc_default_components() -> list[_DefaultComponent]: ...
 
 # --- H13b: Monte Carlo with motors on (src/control/study.rs) ------------------------------

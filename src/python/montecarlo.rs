@@ -678,6 +678,17 @@ fn mc_validate(py: Python<'_>, spec: &Bound<'_, PyDict>) -> PyResult<()> {
     })
 }
 
+/// Check a study's motors and controller (`gimbal_rs.control.study_control_spec`, None: the
+/// motors off) as `mc_validate` does: the laws of their numbers, and what the lanes run.
+#[pyfunction]
+fn mc_check_control(py: Python<'_>, control: &Bound<'_, PyAny>) -> PyResult<()> {
+    guarded(py, || {
+        let spec = PyDict::new(py);
+        spec.set_item("control", control)?;
+        super::control::control_study(&spec).map(|_| ())
+    })
+}
+
 /// Check one law `(kind, numbers)`, named `what` in the error.
 #[pyfunction]
 fn mc_check_dist(py: Python<'_>, what: &str, kind: &str, nums: Vec<f64>) -> PyResult<()> {
@@ -739,6 +750,7 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(equilibrium, m)?)?;
     m.add_function(wrap_pyfunction!(mc_validate, m)?)?;
     m.add_function(wrap_pyfunction!(mc_check_dist, m)?)?;
+    m.add_function(wrap_pyfunction!(mc_check_control, m)?)?;
     m.add_function(wrap_pyfunction!(mc_default_components, m)?)?;
     let status = PyDict::new(m.py());
     for (name, c) in code::NAMES {

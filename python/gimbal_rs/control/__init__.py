@@ -401,6 +401,9 @@ def study_control_spec(
             )
         return None
     spec["vary"] = list(vary.items())
+    # The core's checks too (a drawn gain the law has, what the lanes can run), so that a study
+    # file's `gimbal-rs check` refuses what its run would.
+    _core.mc_check_control(spec)
     return spec
 
 
