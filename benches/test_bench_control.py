@@ -44,8 +44,8 @@ def _err(r: g.SimulationResult) -> float:
     return float(np.sqrt(np.mean(e**2)))
 
 
-def _controller(rate: float | None, target: str = "follow") -> control.AttitudeController:
-    return control.AttitudeController(kp=KP, kd=KD, target=target, follow_tau=TAU, rate=rate)
+def _controller(rate: float | None) -> control.AttitudeController:
+    return control.AttitudeController(kp=KP, kd=KD, target="follow", follow_tau=TAU, rate=rate)
 
 
 @pytest.mark.benchmark(group="control")

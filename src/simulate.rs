@@ -1063,11 +1063,11 @@ where
     if let Some(te) = t_eval {
         crate::dopri5::validate_t_eval(te, t_start, t_end)?;
     }
-    // One solver for every segment (its options checked here, once, for the user's [q, q']).
-    // A controller's states take the tightest atol of the angles (its integrators are of
-    // angle errors, the follow filter's is a heading).
-    opts.validate(2 * N)?;
-    let mut solver = if extra > 0 && opts.atol.len() == 2 * N {
+    // One solver for every segment (its options checked here, once). A continuous
+    // controller's states take the tightest atol of the angles (its integrators are of angle
+    // errors, the follow filter's is a heading); the user's options are checked for [q, q'].
+    let mut solver = if extra > 0 && opts.atol.len() != 1 {
+        opts.validate(2 * N)?;
         let a = opts.atol[..N].iter().copied().fold(f64::INFINITY, f64::min);
         let mut o = opts.clone();
         o.atol.extend(std::iter::repeat_n(a, extra));

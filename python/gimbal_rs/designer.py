@@ -28,10 +28,11 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _core
 from . import profiles as _profiles
+from ._validate import real
 from .base import Base, FixedBase, ForceDrivenBase, PrescribedBase, _rx, _ry, _rz
 from .errors import InvalidParameterError
 from .params import GimbalParams
-from .simulate import _check_base, _check_params, _time
+from .simulate import _check_base, _check_params
 
 __all__ = [
     "STRATEGIES",
@@ -106,7 +107,7 @@ def _times(t: ArrayLike, n: int) -> FloatArray:
     """``n`` times from one time or an array of ``n``."""
     a = _array("t", t)
     if a.ndim == 0:
-        return np.full(n, _time("t", float(a)))
+        return np.full(n, real("t", float(a)))
     a = a.reshape(-1)
     if a.size != n:
         raise InvalidParameterError(
@@ -401,7 +402,7 @@ def pointing_angles(
     da, rh = _samples(da, t, base_pose)
     one = one and da.shape[0] == 1
     out = _core.pointing_angles(
-        _flat(da), _flat(rh), strategy, rho=_time("rho", rho), azimuth=_time("azimuth", azimuth),
+        _flat(da), _flat(rh), strategy, rho=real("rho", rho), azimuth=real("azimuth", azimuth),
         branch=_branch(branch), near=_near(near), lock_tol=_tol(lock_tol),
     )  # fmt: skip
     return _angles(out, rh, one)
@@ -623,7 +624,7 @@ def holding(
                 )
             out = _core.hold_direction(
                 params.to_array(), base.spec(), ta, _flat(tgt), _flat(dr[0]), _flat(dr[1]),
-                strategy, rho=_time("rho", rho), azimuth=_time("azimuth", azimuth),
+                strategy, rho=real("rho", rho), azimuth=real("azimuth", azimuth),
                 branch=_branch(branch), near=_near(near), lock_tol=_tol(lock_tol),
             )  # fmt: skip
         q, qd, qdd = out["q"], out["qd"], out["qdd"]
@@ -704,7 +705,7 @@ def linearize(
     if ta.shape != (3,):
         raise InvalidParameterError(f"tau = {tau!r}: expected 3 torques (rho, phi, psi), N m")
     a, b, _ = _core.linearize(
-        params.to_array(), base.spec(), _flat(qa[0]), _flat(qda), _time("t", t),
+        params.to_array(), base.spec(), _flat(qa[0]), _flat(qda), real("t", t),
         [float(x) for x in ta],
     )  # fmt: skip
     return a, b
@@ -778,7 +779,7 @@ def natural_frequencies(
     from .equilibrium import equilibrium
 
     params = _check_params(params)
-    base = _still(_check_base(FixedBase() if base is None else base), _time("t", t), params.h0)
+    base = _still(_check_base(FixedBase() if base is None else base), real("t", t), params.h0)
     if q is None:
         qe = np.asarray(equilibrium(params, base, guess=guess, t=0.0), dtype=np.float64)
     else:
@@ -864,7 +865,7 @@ def holding_torque_map(
         two branches differ (arm 1 on the other side of the handle).
     """
     params = _check_params(params)
-    b = _still(_check_base(FixedBase() if base is None else base), _time("t", t), params.h0)
+    b = _still(_check_base(FixedBase() if base is None else base), real("t", t), params.h0)
     el = _array("elevation", elevation).reshape(-1)
     ro = _array("roll", roll).reshape(-1)
     if el.size < 1 or ro.size < 1 or not (np.all(np.isfinite(el)) and np.all(np.isfinite(ro))):
@@ -875,7 +876,7 @@ def holding_torque_map(
             "(a map of a few hundred per axis is finer than any motor needs)"
         )
     rh = _handle(b, np.zeros(1), params)[0]
-    hd = _time("heading", heading)
+    hd = real("heading", heading)
     q = np.empty((el.size, ro.size, 3))
     flagged = np.empty((el.size, ro.size), dtype=bool)
     tol = _tol(LOCK_TOL)

@@ -8,10 +8,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
+from ._validate import real
 from .base import Base, FixedBase, ForceDrivenBase
 from .errors import InvalidParameterError
 from .params import GimbalParams
-from .simulate import _time
 
 __all__ = ["equilibrium", "EquilibriumInfo"]
 
@@ -83,7 +83,7 @@ def equilibrium(
         g = np.full(1, np.nan)
     if g.shape != (3,) or not np.all(np.isfinite(g)):
         raise InvalidParameterError(f"guess = {guess!r}: expected 3 finite angles (rad)")
-    tf = _time("t", t)
+    tf = real("t", t)
     out = _core.equilibrium(params.to_array(), base.spec(), [float(x) for x in g], tf)
     info = EquilibriumInfo(
         q=np.asarray(out["q"]),

@@ -425,10 +425,6 @@ def _torque_specs(torques: TorqueSpec) -> list[object] | None:
     return [as_profile(v, f"torques[{i}]").spec() for i, v in enumerate(ts)]
 
 
-def _time(name: str, v: object) -> float:
-    return real(name, v)
-
-
 def _floats(name: str, v: object, what: str) -> FloatArray:
     """A contiguous 1-D float64 array, or an InvalidParameterError naming ``name``."""
     if type(v) is float:  # the common scalar (a default tolerance): no numpy round trip
@@ -450,7 +446,7 @@ def solver_options(
     """The integrator options of every entry point (simulate, monte_carlo, run_batch), checked
     for type here and for range by the core: ``(rtol, atol array, first_step, max_step,
     max_steps)``."""
-    rtol_f = _time("rtol", rtol)
+    rtol_f = real("rtol", rtol)
     atol_a = _floats("atol", atol, "one tolerance or one per state component")
     fs = None if first_step is None else real("first_step", first_step, finite=False)
     ms = real("max_step", max_step, finite=False)
@@ -607,7 +603,7 @@ def simulate(
         t0, t1 = t_span
     except (TypeError, ValueError):
         raise InvalidParameterError(f"t_span = {t_span!r}: expected (t0, t1)") from None
-    t0, t1 = _time("t_span[0]", t0), _time("t_span[1]", t1)
+    t0, t1 = real("t_span[0]", t0), real("t_span[1]", t1)
     te = None if t_eval is None else _floats("t_eval", t_eval, "an array of output times")
     rtol_f, atol_a, fs, ms, steps = solver_options(rtol, atol, first_step, max_step, max_steps)
     meth = _method(method)
@@ -662,7 +658,7 @@ def _mf(params: GimbalParams, q: ArrayLike, qd: ArrayLike | None, t: float, base
     n = base.n_coords
     qa = _vector("q", q, n)
     qda = np.zeros(n) if qd is None else _vector("qd", qd, n)
-    m, f = _core.mass_and_forcing(params.to_array(), _spec(base), qa, qda, _time("t", t),
+    m, f = _core.mass_and_forcing(params.to_array(), _spec(base), qa, qda, real("t", t),
                                   torques=_torque_specs(torques))  # fmt: skip
     return m, f
 

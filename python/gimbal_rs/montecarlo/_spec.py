@@ -10,8 +10,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import _core
+from .._validate import real
 from ..errors import InvalidParameterError
-from ..simulate import _floats, _method, _time, solver_options
+from ..simulate import _floats, _method, solver_options
 
 #: The base-motion channels, in the order the core takes them (docs/MODEL.md's 6-DOF convention).
 CHANNELS: tuple[str, ...] = tuple(_core.BASE_CHANNELS)
@@ -39,7 +40,7 @@ def _job(
         raise InvalidParameterError(f"engine = {engine!r}: expected 'lanes' or 'scalar'")
     if not isinstance(stats_at, str) or stats_at not in ("steps", "t_eval"):
         raise InvalidParameterError(f"stats_at = {stats_at!r}: expected 'steps' or 't_eval'")
-    t1 = _time("t_end", t_end)
+    t1 = real("t_end", t_end)
     if not t1 > 0:
         raise InvalidParameterError(f"t_end = {t_end!r}: expected a duration > 0 (s)")
     te = None if t_eval is None else _floats("t_eval", t_eval, "an array of output times")
