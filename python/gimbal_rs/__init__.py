@@ -24,6 +24,7 @@ from .designer import (
 )
 from .equilibrium import EquilibriumInfo, equilibrium
 from .errors import (
+    ClusterError,
     GimbalError,
     IntegrationError,
     InvalidParameterError,
@@ -96,4 +97,5 @@ __all__ = [
     "IntegrationError",
     "UnknownNameError",
     "OutputFileError",
+    "ClusterError",
 ]

@@ -9,6 +9,7 @@ __all__ = [
     "IntegrationError",
     "UnknownNameError",
     "OutputFileError",
+    "ClusterError",
 ]
 
 
@@ -57,3 +58,15 @@ class IntegrationError(GimbalError):
     def __init__(self, message: str, t: float | None = None):
         super().__init__(message)
         self.t = t
+
+
+class ClusterError(GimbalError):
+    """A Dask cluster could not run a Monte Carlo study's samples: a worker died (Dask's
+    ``KilledWorker``), the client lost the cluster, or a worker could not run the core. The
+    message says which samples and what to do; ``result`` is a
+    :class:`~gimbal_rs.MonteCarloResult` of every sample that finished (the others have status
+    ``not_run``), so finished work is never lost."""
+
+    def __init__(self, message: str, result: object = None):
+        super().__init__(message)
+        self.result = result

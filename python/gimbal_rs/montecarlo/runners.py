@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from concurrent.futures import CancelledError
 from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
 from .. import _core
+from ..errors import ClusterError, GimbalError
 from ._spec import STATUS
 
 if TYPE_CHECKING:
@@ -50,33 +52,31 @@ def _run_local(
         if part["interrupted"]:
             # Keep the finished samples; mark the chunks never started as not run.
             if hi < start + n:
-                parts.append(_not_run(spec, hi, start + n))
+                parts.append(_not_run(spec, seed, hi, start + n))
             break
     return _merge(parts)
 
 
-def _not_run(spec: dict[str, Any], lo: int, hi: int) -> _McResult:
-    """The rows of samples ``lo .. hi`` that never started (a batch interrupted before them)."""
+def _not_run(
+    spec: dict[str, Any], seed: int, lo: int, hi: int, why: str = "the batch was interrupted"
+) -> _McResult:
+    """The rows of samples ``lo .. hi`` that never started (a batch interrupted before them).
+
+    Every array is shaped as the core's own result of no samples, so a row has exactly the
+    columns a finished sample has (the drawn parameters and the drawn motor and controller
+    numbers alike, the trajectories when recorded) and the parts always concatenate."""
     k = hi - lo
-    nt = len(spec["t_eval"] or ())
-    names = list(_core.MC_TRAJECTORY_NAMES)
-    return {
-        "index": np.arange(lo, hi, dtype=np.int64),
-        "status": np.full(k, STATUS["not_run"], dtype=np.int32),
-        "message": ["not run: the batch was interrupted"] * k,
-        "t_final": np.full(k, np.nan),
-        "nfev": np.zeros(k, dtype=np.int64),
-        "n_accepted": np.zeros(k, dtype=np.int64),
-        "n_rejected": np.zeros(k, dtype=np.int64),
-        "stats": np.full((k, len(_core.MC_STAT_NAMES)), np.nan),
-        "stat_names": list(_core.MC_STAT_NAMES),
-        "q0": np.full((k, 3), np.nan),
-        "qd0": np.full((k, 3), np.nan),
-        "drawn": np.full((k, len(spec.get("vary", ()))), np.nan),
-        "trajectory": np.full((k, nt, len(names)), np.nan) if spec["record"] else None,
-        "trajectory_names": names,
-        "interrupted": True,
-    }
+    empty = cast("dict[str, Any]", _core.mc_study(spec, seed, lo, lo, threads=1))
+    fill = {"index": 0, "status": STATUS["not_run"], "nfev": 0, "n_accepted": 0,
+            "n_rejected": 0}  # fmt: skip
+    out: dict[str, Any] = dict(empty)
+    for key, a in empty.items():
+        if isinstance(a, np.ndarray):
+            out[key] = np.full((k, *a.shape[1:]), fill.get(key, np.nan), dtype=a.dtype)
+    out["index"] = np.arange(lo, hi, dtype=empty["index"].dtype)
+    out["message"] = [f"not run: {why}"] * k
+    out["interrupted"] = True
+    return cast("_McResult", out)
 
 
 def _run_dask(
@@ -102,19 +102,63 @@ def _run_dask(
     order = {f.key: k for k, f in enumerate(futures)}
     parts: list[_McResult | None] = [None] * len(bounds)
     done = 0
+
+    def rest(why: str) -> _McResult:
+        """The finished chunks, the others as not run."""
+        client.cancel(futures)
+        for k, (lo, hi) in enumerate(bounds):
+            if parts[k] is None:
+                parts[k] = _not_run(spec, seed, lo, hi, why)
+        return _merge([p for p in parts if p is not None])
+
     try:
         for fut in as_completed(futures):
             k = order[fut.key]
-            parts[k] = fut.result()
+            try:
+                parts[k] = fut.result()
+            except (GimbalError, MemoryError):
+                raise  # the core's own refusal, raised on the worker: already typed
+            except Exception as e:  # noqa: BLE001 - every other failure is the cluster's
+                lo, hi = bounds[k]
+                raw = rest("a Dask worker failed")
+                raise _cluster_error(e, lo, hi, done, n, raw) from e
             done += bounds[k][1] - bounds[k][0]
             if cb is not None:
                 cb(done, n)
     except KeyboardInterrupt:
-        client.cancel(futures)
-        for k, (lo, hi) in enumerate(bounds):
-            if parts[k] is None:
-                parts[k] = _not_run(spec, lo, hi)
+        return rest("the batch was interrupted")
     return _merge([p for p in parts if p is not None])
+
+
+def _cluster_error(
+    e: Exception, lo: int, hi: int, done: int, n: int, raw: _McResult
+) -> ClusterError:
+    """A Dask failure as a ClusterError that says what happened and what to do; ``raw`` (the
+    finished samples, the others not run) becomes its ``result``."""
+    what = f"{type(e).__module__}.{type(e).__name__}: {e}"
+    if type(e).__name__ == "KilledWorker":
+        why = (
+            "the task killed every worker it was given (the scheduler's allowed-failures): "
+            "usually a worker out of memory, or workers shut down or restarted; give the "
+            "workers more memory or pass a smaller chunk_size"
+        )
+    elif isinstance(e, (CancelledError, OSError, TimeoutError)):
+        why = (
+            "the client lost its cluster (the client or the scheduler closed, or the "
+            "connection dropped); reconnect and run the missing samples again"
+        )
+    else:
+        why = (
+            "a worker could not run the chunk: every worker needs the same gimbal_rs "
+            "(and numpy) installed as this client"
+        )
+    return ClusterError(
+        f"monte_carlo on a Dask cluster: samples {lo} .. {hi - 1} failed ({what}); {why}. "
+        f"{done} of {n} samples had finished: they are in this error's .result (status "
+        "'not_run' for the others; sample i depends only on the seed and i, so a run with "
+        "start=i gives the same numbers)",
+        raw,
+    )
 
 
 def _merge(parts: list[_McResult]) -> _McResult:

@@ -14,7 +14,7 @@ from .. import _core
 from .._validate import short
 from ..base import Base, FixedBase, coordinate_names
 from ..control import describe, is_control_name, study_control_spec
-from ..errors import InvalidParameterError
+from ..errors import ClusterError, InvalidParameterError
 from ..params import GimbalParams
 from ..simulate import (
     DEFAULT_ATOL,
@@ -141,6 +141,9 @@ def monte_carlo(
         On Ctrl-C (within about 25 ms locally); ``.result`` keeps the finished samples.
     InvalidParameterError
         A bad configuration (before anything runs).
+    ClusterError
+        With ``client``: a Dask worker died (``KilledWorker``), the cluster was lost, or a
+        worker could not run the core; ``.result`` keeps the finished samples.
     MemoryError
         The results of ``n`` samples (with trajectories, if asked) cannot be allocated: pass a
         ``chunk_size`` or fewer samples.
@@ -235,22 +238,29 @@ def monte_carlo(
     _core.mc_validate(spec)
     bar = _Progress(n, label) if progress is True else None
     cb = bar if bar is not None else (progress if callable(progress) else None)
+
+    def result(raw: Any) -> MonteCarloResult:
+        return MonteCarloResult(
+            table=_table(raw, names),
+            meta=meta,
+            trajectories=raw["trajectory"],
+            trajectory_names=tuple(raw["trajectory_names"]),
+            t_eval=te,
+            interrupted=bool(raw["interrupted"]),
+        )
+
     try:
         if client is not None:
             raw = _run_dask(client, spec, int(seed), start, n, threads, chunk_size, cb)
         else:
             raw = _run_local(spec, int(seed), start, n, threads, chunk_size, cb)
+    except ClusterError as e:
+        e.result = result(e.result)  # the finished samples, as a result
+        raise
     finally:
         if bar is not None:
             bar.close()
-    res = MonteCarloResult(
-        table=_table(raw, names),
-        meta=meta,
-        trajectories=raw["trajectory"],
-        trajectory_names=tuple(raw["trajectory_names"]),
-        t_eval=te,
-        interrupted=bool(raw["interrupted"]),
-    )
+    res = result(raw)
     if res.interrupted:
         raise MonteCarloInterrupted(res)
     return res
