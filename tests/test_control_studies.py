@@ -15,8 +15,15 @@ from gimbal_rs.control import studies as cs
 
 def test_the_motors_cut_the_transmitted_rotation() -> None:
     res = cs.transmissibility(freqs=[1.0, 8.0])
-    assert np.all(res.on < 0.1 * res.off), (res.on, res.off)
-    assert np.all(res.on > 0.0)
+    assert res.on.shape == res.off.shape == (2, 3, 3)
+    # about each excited axis: the unpowered camera at 1 Hz follows the handle, the held one
+    # takes a few percent of it at either frequency
+    on, off = (np.abs(np.diagonal(m, axis1=1, axis2=2)) for m in (res.on, res.off))
+    assert np.all(off[0] > 0.8) and np.all(on < 0.05) and np.all(on > 0.0), (on, off)
+    # ... but the held camera turns about the vertical when the handle rolls or pitches, more
+    # the faster it does (issue 22: the term the one-axis study hid)
+    z = np.abs(res.on[:, 2, :2])
+    assert np.all(z[1] > 5 * z[0]) and np.all(z[1] > on[1, :2]), (z, on)
 
 
 def test_overhead_pass_keyhole_and_the_2_5_axis_strategy(tmp_path: Path) -> None:

@@ -264,8 +264,8 @@ def test_the_shipped_stabilised_study_runs_from_the_command_line(tmp_path):
 
 
 def test_a_lanes_transmissibility_point_is_the_simulate_one():
-    # The study runs one Monte Carlo sample per frequency; each is simulate's run to the bit,
-    # so the fitted amplitude is too.
+    # The study runs three Monte Carlo samples per frequency (the handle rotated about world x,
+    # y, z); each is simulate's run to the bit, so the fitted 3x3 is too.
     from gimbal_rs.control import studies as cs
 
     fs = np.array([4.0, 12.0])
@@ -273,10 +273,16 @@ def test_a_lanes_transmissibility_point_is_the_simulate_one():
     bases, t_end, t = cs.transmissibility_runs(fs, 1.0)
     for key, ctl in (("off", None), ("on", cs.HOLD)):
         for i, f in enumerate(fs):
-            s = g.simulate(BAL, cs.TRANSMISSIBILITY_Q0, [0, 0, 0], (0.0, t_end), base=bases[i],
-                           t_eval=t, motors=cs.MOTOR, controller=ctl, rtol=1e-8,
-                           atol=1e-10)  # fmt: skip
-            want = cs.transmissibility_point(t, s.w_C, float(f), 1.0)
-            assert getattr(res, key)[i] == want, (key, f)
-    # The controller holds the camera: far less rotation than with the motors off.
-    assert np.all(res.on < 0.2 * res.off)
+            rot = []
+            for b in bases[3 * i : 3 * i + 3]:
+                s = g.simulate(BAL, cs.TRANSMISSIBILITY_Q0, [0, 0, 0], (0.0, t_end), base=b,
+                               t_eval=t, motors=cs.MOTOR, controller=ctl, rtol=1e-8,
+                               atol=1e-10)  # fmt: skip
+                rot.append(cs.orientations(b, t, s.q))
+            r_h, r_c = (np.array([x[n] for x in rot]) for n in (0, 1))
+            want = cs.transmissibility_matrix(t, r_h, r_c, float(f))
+            assert np.array_equal(getattr(res, key)[i], want), (key, f)
+    # The controller holds the camera: far less rotation about a tilting axis than with the
+    # motors off (about the vertical the unpowered camera is free and stays behind too).
+    on, off = (np.abs(np.diagonal(m, axis1=1, axis2=2)) for m in (res.on, res.off))
+    assert np.all(on[:, :2] < 0.2 * off[:, :2])

@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 __all__ = [
     "JITTER_TAU",
     "FOLLOW_TAU",
+    "rotation_vector",
     "follow_error",
     "direction_jitter",
     "metrics",
@@ -47,6 +48,21 @@ def _rz(a: FloatArray) -> FloatArray:
     return r
 
 
+def rotation_vector(r: FloatArray) -> FloatArray:
+    """The rotation vectors (n, 3: axis times angle, rad) of rotation matrices ``r`` (n, 3, 3),
+    from their skew part and trace (accurate near 0 and to within rounding up to pi). For
+    ``r = R R0^T`` it is the rotation from R0 to R in the axes R and R0 are given in (world)."""
+    r = np.asarray(r, dtype=np.float64)
+    cos = (np.trace(r, axis1=-2, axis2=-1) - 1.0) / 2.0
+    skew = np.stack([r[..., 2, 1] - r[..., 1, 2], r[..., 0, 2] - r[..., 2, 0],
+                     r[..., 1, 0] - r[..., 0, 1]], axis=-1) / 2.0  # fmt: skip
+    sin = np.linalg.norm(skew, axis=-1)
+    angle = np.arctan2(sin, cos)
+    # angle / sin -> 1 as the angle -> 0 (sin = 0 exactly only for the identity, or at pi)
+    scale = np.divide(angle, sin, out=np.ones_like(sin), where=sin > 0.0)
+    return np.asarray(skew * scale[..., None])
+
+
 def follow_error(t: FloatArray, r_h: FloatArray, r_c: FloatArray,
                  tau: float = FOLLOW_TAU) -> FloatArray:  # fmt: skip
     """The angle (deg) between the camera's orientation ``r_c`` (n, 3, 3) and the follow target:
@@ -62,12 +78,8 @@ def follow_error(t: FloatArray, r_h: FloatArray, r_c: FloatArray,
     for i in range(1, len(t)):
         f[i] = f[i - 1] + (1.0 - np.exp(-(t[i] - t[i - 1]) / tau)) * (yaw[i] - f[i - 1])
     target = _rz(f - f[0] if len(t) else f) @ r_c[0]
-    # angle of R_T^T R_C from its trace and its skew part (accurate near 0 and pi)
     rel = np.einsum("nji,njk->nik", target, r_c)
-    cos = (np.trace(rel, axis1=1, axis2=2) - 1.0) / 2.0
-    skew = np.stack([rel[:, 2, 1] - rel[:, 1, 2], rel[:, 0, 2] - rel[:, 2, 0],
-                     rel[:, 1, 0] - rel[:, 0, 1]], axis=1) / 2.0  # fmt: skip
-    return np.degrees(np.arctan2(np.linalg.norm(skew, axis=1), cos))
+    return np.degrees(np.linalg.norm(rotation_vector(rel), axis=1))
 
 
 def direction_jitter(t: FloatArray, d: FloatArray) -> FloatArray:

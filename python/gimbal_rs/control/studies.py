@@ -1,8 +1,10 @@
 """Studies 2 and 3 of the motors-on issue, each written as figures, data and ``summary.md``:
 
 - ``transmissibility``: the camera's attitude response to a sinusoidal rotation of the handle
-  (pitch, 1 deg) over 0.5-30 Hz, motors off and on (a 1 kHz hold-attitude controller), through
-  the Monte Carlo lanes: one sample per frequency.
+  (1 deg, about each world axis in turn) over 0.5-30 Hz, motors off and on (a 1 kHz
+  hold-attitude controller), through the Monte Carlo lanes: three sine dwells per frequency,
+  giving the complex 3x3 of the camera's rotation about each world axis per handle rotation
+  about each.
 - ``overhead_pass``: a plane at altitude H = 300 m and speed v = 70 m/s passing with lateral
   offsets of 1, 10 and 50 m over a gimbal on a fixed, upright handle. The gimbal as an
   azimuth-elevation mount (phi held at 90 deg: rho is the azimuth, psi the elevation, a keyhole
@@ -27,15 +29,21 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import control, designer, profiles
-from ..base import FixedBase, PrescribedBase
+from ..base import FixedBase, PrescribedBase, _rx, _rz
 from ..errors import IntegrationError
 from ..montecarlo import run_batch
 from ..params import GimbalParams
 from ..simulate import simulate
+from .analysis import rotation_vector
 
 __all__ = [
     "transmissibility",
     "TransmissibilityResult",
+    "AXES",
+    "complex_amplitude",
+    "orientations",
+    "transmissibility_matrix",
+    "transmissibility_columns",
     "overhead_pass",
     "PassResult",
     "write_transmissibility",
@@ -64,23 +72,43 @@ def _figure(width: float, height: float) -> Any:
 
 
 # -- study 2: transmissibility --------------------------------------------------------------
+#: The world axes of the transmissibility matrix, and the handle channel that rotates the
+#: upright handle about each (R_H = R_z(yaw) R_y(pitch) R_x(roll), the other two zero).
+AXES = ("x", "y", "z")
+HANDLE_CHANNELS = ("roll", "pitch", "yaw")
+#: Periods of each run fitted: the last ones, after the transient.
+FIT_PERIODS = 6
+
+ComplexArray = NDArray[np.complex128]
+
+
 @dataclass(frozen=True)
 class TransmissibilityResult:
-    """Camera rotation amplitude over handle rotation amplitude (about the excited axis, world
-    j), per frequency: ``off`` with the motors unpowered, ``on`` with the hold controller."""
+    """The camera's small rotation about each world axis per unit small rotation of the handle
+    about each, complex (magnitude and phase), per frequency: ``off[k, i, j]`` (motors
+    unpowered) and ``on[k, i, j]`` (the hold controller) are the camera's rotation about world
+    axis ``AXES[i]`` per handle rotation about world axis ``AXES[j]`` at ``f[k]``; shape
+    (len(f), 3, 3). The phase is the camera's lead over the handle."""
 
     f: FloatArray
-    off: FloatArray
-    on: FloatArray
+    off: ComplexArray
+    on: ComplexArray
     amplitude_deg: float
+    motor: control.Motor = MOTOR
+    controller: control.AttitudeController = HOLD
+
+    def settings(self) -> dict[str, ComplexArray]:
+        """``{"off": ..., "on": ...}``."""
+        return {"off": self.off, "on": self.on}
 
 
-def _amplitude(t: FloatArray, x: FloatArray, f: float) -> float:
-    """Least-squares amplitude of the sine at ``f`` in ``x(t)`` (with an offset and a drift)."""
+def complex_amplitude(t: FloatArray, x: FloatArray, f: float) -> ComplexArray:
+    """The complex amplitudes X (one per column of ``x``, (n,) or (n, m)) of the sine at ``f``
+    in ``x(t) = Re(X exp(i 2 pi f t)) + a + b t``: least squares, with an offset and a drift."""
     w = 2 * math.pi * f
-    a = np.column_stack([np.sin(w * t), np.cos(w * t), np.ones_like(t), t - t.mean()])
+    a = np.column_stack([np.cos(w * t), np.sin(w * t), np.ones_like(t), t - t.mean()])
     c, *_ = np.linalg.lstsq(a, x, rcond=None)
-    return float(math.hypot(c[0], c[1]))
+    return np.asarray(c[0] - 1j * c[1])
 
 
 #: The sweep's initial state: the balanced gimbal at phi = 90 deg, at rest.
@@ -90,88 +118,214 @@ TRANSMISSIBILITY_Q0 = (0.0, math.pi / 2, 0.0)
 def transmissibility_runs(
     freqs: FloatArray, amplitude_deg: float
 ) -> tuple[list[PrescribedBase], float, FloatArray]:  # fmt: skip
-    """Each frequency's handle (a sinusoidal pitch), the runs' common length (3 s plus 10
-    periods of the lowest frequency) and output times (at most 400 per second, 40 per period
-    of the highest frequency)."""
+    """The handles of the sine dwells, three per frequency (run ``3 k + j`` rotates the handle
+    about world axis ``AXES[j]`` at ``freqs[k]``: a sine of its ``HANDLE_CHANNELS[j]``), the
+    runs' common length (3 s plus 10 periods of the lowest frequency) and output times (at most
+    400 per second, 40 per period of the highest frequency)."""
     amp = amplitude_deg * _DEG
-    bases = [PrescribedBase(pitch=profiles.sine(amp, float(f))) for f in freqs]
+    bases = [PrescribedBase(**{ch: profiles.sine(amp, float(f))})
+             for f in freqs for ch in HANDLE_CHANNELS]  # fmt: skip
     t_end = 3.0 + 10.0 / float(np.min(freqs))
     n = int(min(40 * float(np.max(freqs)), 400) * t_end) + 1
     return bases, t_end, np.linspace(0.0, t_end, n)
 
 
-def transmissibility_point(t: FloatArray, w: FloatArray, f: float, amplitude_deg: float) -> float:
-    """The camera's over the handle's rotation amplitude about world j at ``f``, from one
-    run's camera angular velocities ``w`` (n, 3, world axes) at times ``t``: the ratio of the
-    rates' amplitudes, fitted over the run's last 6 periods (whatever orientation the camera
-    has settled in: unpowered, the balanced gimbal falls from phi = 90 deg)."""
-    fit = t >= t[-1] - 6.0 / f
-    return _amplitude(t[fit], w[fit, 1], f) / (amplitude_deg * _DEG * 2 * math.pi * f)
+def orientations(base: PrescribedBase, t: FloatArray, q: FloatArray) -> tuple[FloatArray, ...]:
+    """The handle's and the camera's orientations R_H and R_C = R_H R_z(rho) R_x(phi) R_z(psi)
+    (each (n, 3, 3)) of a run's joint angles ``q`` (n, 3) at times ``t``."""
+    _, r_h = base.pose(t)
+    q = np.asarray(q, dtype=np.float64)
+    return r_h, r_h @ _rz(q[:, 0]) @ _rx(q[:, 1]) @ _rz(q[:, 2])
+
+
+def transmissibility_matrix(t: FloatArray, r_h: FloatArray, r_c: FloatArray,
+                            f: float) -> ComplexArray:  # fmt: skip
+    """The complex 3x3 transmissibility at ``f`` from three sine dwells at ``f`` (the handle
+    rotated about world x, y, z in turn): ``r_h`` and ``r_c`` (3, n, 3, 3), the runs' handle
+    and camera orientations at times ``t``. Over each run's last :data:`FIT_PERIODS` periods,
+    the small-rotation vectors (world axes) of ``R_C R_C0^T`` and ``R_H R_H0^T`` (R_0 at the
+    window's start, whatever orientation the camera has settled in: unpowered, the balanced
+    gimbal falls from phi = 90 deg) are fitted for their complex amplitudes at ``f``: camera
+    C (3 axes x 3 runs) and handle H alike, and T = C H^-1."""
+    fit = t >= t[-1] - FIT_PERIODS / f
+    tf = t[fit]
+    cam, hand = np.empty((3, 3), complex), np.empty((3, 3), complex)
+    for j in range(3):
+        for r, out in ((r_c[j][fit], cam), (r_h[j][fit], hand)):
+            out[:, j] = complex_amplitude(tf, rotation_vector(r @ r[0].T), f)
+    return np.asarray(np.linalg.solve(hand.T, cam.T).T)
 
 
 def transmissibility(
     freqs: Sequence[float] | None = None, amplitude_deg: float = 1.0,
-    params: GimbalParams | None = None, threads: int | None = None,
+    params: GimbalParams | None = None, threads: int | None = None, *,
+    motor: control.Motor = MOTOR, controller: control.AttitudeController = HOLD,
 ) -> TransmissibilityResult:  # fmt: skip
     """The sweep (default 16 frequencies, log-spaced over 0.5-30 Hz) through the Monte Carlo
-    lanes: one batch per motor setting (off, on) of one sample per frequency, each its own
-    sinusoidal pitch of the handle (:func:`transmissibility_runs`); every run's last 6 periods
-    are fitted."""
+    lanes: one batch per motor setting (off: ``motor`` unpowered, on: ``motor`` driven by
+    ``controller``) of three sine dwells per frequency, the handle rotated about world x, y and
+    z (:func:`transmissibility_runs`); every run's last :data:`FIT_PERIODS` periods are fitted
+    (:func:`transmissibility_matrix`). The motors' Coulomb friction makes the response depend
+    on the amplitude."""
     fs = np.geomspace(0.5, 30.0, 16) if freqs is None else np.asarray(freqs, dtype=float)
     p = GimbalParams.balanced() if params is None else params
     bases, t_end, t = transmissibility_runs(fs, amplitude_deg)
-    q0 = np.tile(TRANSMISSIBILITY_Q0, (len(fs), 1))
-    out: dict[str, list[float]] = {"off": [], "on": []}
-    for key, ctl in (("off", None), ("on", HOLD)):
-        r = run_batch(p, q0, base=bases, t_end=t_end, t_eval=t, trajectories=True, motors=MOTOR,
+    q0 = np.tile(TRANSMISSIBILITY_Q0, (len(bases), 1))
+    out: dict[str, ComplexArray] = {}
+    for key, ctl in (("off", None), ("on", controller)):
+        r = run_batch(p, q0, base=bases, t_end=t_end, t_eval=t, trajectories=True, motors=motor,
                       controller=ctl, rtol=1e-8, atol=1e-10, threads=threads)  # fmt: skip
         if not r.ok.all():
             raise IntegrationError(f"transmissibility ({key}): runs failed: {r.failed}")
         names = list(r.trajectory_names)
-        w = np.asarray(r.trajectories)[..., [names.index(c) for c in ("w_x", "w_y", "w_z")]]
-        out[key] = [transmissibility_point(t, w[i], float(f), amplitude_deg)
-                    for i, f in enumerate(fs)]  # fmt: skip
-    return TransmissibilityResult(fs, np.array(out["off"]), np.array(out["on"]), amplitude_deg)
+        q = np.asarray(r.trajectories)[..., [names.index(c) for c in ("rho", "phi", "psi")]]
+        rot = [orientations(b, t, q[i]) for i, b in enumerate(bases)]
+        r_h = np.array([h for h, _ in rot]).reshape(len(fs), 3, len(t), 3, 3)
+        r_c = np.array([c for _, c in rot]).reshape(len(fs), 3, len(t), 3, 3)
+        out[key] = np.array([transmissibility_matrix(t, r_h[k], r_c[k], float(f))
+                             for k, f in enumerate(fs)])  # fmt: skip
+    return TransmissibilityResult(fs, out["off"], out["on"], amplitude_deg, motor, controller)
+
+
+def transmissibility_columns(res: TransmissibilityResult) -> dict[str, FloatArray]:
+    """The data file's columns: ``f`` (Hz), then per setting and pair of axes the magnitude and
+    the phase (deg, the camera's lead), e.g. ``on_camera_z_per_handle_y_mag`` and
+    ``..._phase_deg``."""
+    cols = {"f": res.f}
+    for key, m in res.settings().items():
+        for i, a in enumerate(AXES):
+            for j, b in enumerate(AXES):
+                name = f"{key}_camera_{a}_per_handle_{b}"
+                cols[name + "_mag"] = np.abs(m[:, i, j])
+                cols[name + "_phase_deg"] = np.degrees(np.angle(m[:, i, j]))
+    return cols
+
+
+def _cell(v: complex, floor: float) -> str:
+    if abs(v) < floor:
+        return f"< {floor:.0e}"
+    return f"{abs(v):.3g} ({math.degrees(np.angle(v)):+.0f} deg)"
+
+
+def transmissibility_lines(res: TransmissibilityResult) -> list[str]:
+    """The summary's numbers: per setting and pair of axes, the magnitude (and phase) at the
+    lowest, middle and highest frequency, and its largest magnitude over the sweep; a pair
+    below :func:`transmissibility_floor` at every frequency is left out."""
+    pick = sorted({0, len(res.f) // 2, len(res.f) - 1})
+    floor = transmissibility_floor(res)
+    head = ("| motors | camera about | per handle about | "
+            + " | ".join(f"{res.f[k]:.3g} Hz" for k in pick) + " | largest (at) |")  # fmt: skip
+    lines = [head, "|" + "---|" * (len(pick) + 4)]
+    for key, m in res.settings().items():
+        for i, a in enumerate(AXES):
+            for j, b in enumerate(AXES):
+                v = m[:, i, j]
+                k = int(np.argmax(np.abs(v)))
+                if abs(v[k]) < floor:
+                    continue  # negligible at every frequency
+                cells = [_cell(v[n], floor) for n in pick]
+                lines.append(f"| {key} | {a} | {b} | " + " | ".join(cells)
+                             + f" | {abs(v[k]):.3g} ({res.f[k]:.3g} Hz) |")  # fmt: skip
+    return lines
+
+
+#: Terms of the transmissibility smaller than this fraction of its largest magnitude are
+#: negligible: drawn below the figure's axis and given no phase (some are zero by symmetry,
+#: to rounding, and their phase is noise).
+FLOOR = 1e-5
+
+
+def transmissibility_floor(res: TransmissibilityResult) -> float:
+    """:data:`FLOOR` times the largest magnitude of either setting, down to a power of ten."""
+    top = max(float(np.max(np.abs(m))) for m in res.settings().values())
+    return float(10.0 ** math.floor(math.log10(FLOOR * top))) if top > 0 else FLOOR
+
+
+def _rate(ctl: control.AttitudeController) -> str:
+    return "continuous" if ctl.rate is None else f"at {ctl.rate:g} Hz"
 
 
 def write_transmissibility(out: Path, res: TransmissibilityResult | None = None) -> list[Path]:
     res = transmissibility() if res is None else res
     out.mkdir(parents=True, exist_ok=True)
-    fig = _figure(7.5, 4.5)
-    ax = fig.subplots()
-    ax.loglog(res.f, res.off, "o-", label="motors off (rotors and friction only)")
-    ax.loglog(res.f, res.on, "s-", label="motors on: hold attitude, 1 kHz")
-    ax.axhline(1.0, color="0.5", lw=0.7, ls="--")
-    ax.set_xlabel("handle rotation frequency (Hz)")
-    ax.set_ylabel("camera / handle rotation amplitude")
-    ax.set_title(f"Transmissibility of a {res.amplitude_deg:g} deg handle pitch (balanced gimbal)")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
-    png = out / "transmissibility.png"
-    fig.savefig(png, dpi=120)
+    written: list[Path] = []
+    on = f"motors on: {res.controller.target} attitude, {_rate(res.controller)}"
+    styles = {"off": ("o-", "motors off (rotors and friction only)"), "on": ("s-", on)}
+    floor = transmissibility_floor(res)
+    for kind in ("magnitude", "phase"):
+        fig = _figure(10.0, 8.5)
+        axes = fig.subplots(3, 3, sharex=True, sharey=True)
+        for key, m in res.settings().items():
+            fmt, label = styles[key]
+            for i in range(3):
+                for j in range(3):
+                    ax = axes[i, j]
+                    mag = np.abs(m[:, i, j])
+                    if kind == "magnitude":
+                        ax.loglog(res.f, mag, fmt, ms=3, lw=1.0, label=label)
+                    else:  # a negligible term's phase is noise (rounding, for exact zeros)
+                        ph = np.where(mag >= floor, np.degrees(np.angle(m[:, i, j])), np.nan)
+                        ax.semilogx(res.f, ph, fmt, ms=3, lw=1.0, label=label)
+        for i, a in enumerate(AXES):
+            for j, b in enumerate(AXES):
+                ax = axes[i, j]
+                ax.set_title(f"camera about {a} / handle about {b}", fontsize=9)
+                ax.grid(True, which="both", alpha=0.3)
+                if kind == "magnitude":
+                    ax.axhline(1.0, color="0.5", lw=0.7, ls="--")
+                    ax.set_ylim(bottom=floor)
+                else:
+                    ax.set_yticks([-180, -90, 0, 90, 180])
+            axes[i, 0].set_ylabel("magnitude" if kind == "magnitude" else "phase (deg)")
+            axes[2, i].set_xlabel("handle rotation frequency (Hz)")
+        axes[0, 0].legend(fontsize=7)
+        fig.suptitle(f"Transmissibility of a {res.amplitude_deg:g} deg handle rotation about "
+                     f"each world axis (balanced gimbal): {kind}\n(terms below {floor:.0e}, "
+                     f"{FLOOR:g} x the largest magnitude, are negligible: "
+                     + ("below the axis)" if kind == "magnitude" else "no phase drawn)"),
+                     fontsize=10)  # fmt: skip
+        png = out / f"transmissibility{'' if kind == 'magnitude' else '_phase'}.png"
+        fig.savefig(png, dpi=110)
+        written.append(png)
+    cols = transmissibility_columns(res)
     npz = out / "transmissibility.npz"
-    np.savez(npz, f=res.f, off=res.off, on=res.on)
-    rows = "\n".join(
-        f"| {f:.2f} | {a:.3g} | {b:.3g} |" for f, a, b in zip(res.f, res.off, res.on, strict=True)
-    )
+    arrays: dict[str, Any] = {"off": res.off, "on": res.on, **cols}
+    np.savez(npz, **arrays)
+    csv = out / "transmissibility.csv"
+    np.savetxt(csv, np.column_stack(list(cols.values())), delimiter=",", header=",".join(cols),
+               comments="", fmt="%.9g")  # fmt: skip
+    written += [npz, csv]
     md = out / "summary.md"
+    mo, ct = res.motor, res.controller
     md.write_text(
         "# Disturbance rejection versus frequency\n\n"
-        f"The handle pitches sinusoidally ({res.amplitude_deg:g} deg) about the world's j axis; "
-        "the balanced preset starts at rest at phi = 90 deg (unpowered, it falls from there and "
-        "settles). Transmissibility: the amplitude of the camera's rotation about the same axis "
-        "over the handle's (of their angular rates about world j), fitted over the last 6 "
-        "periods of runs of 3 s plus 10 periods of the lowest frequency. Motors off: the "
-        "motors' rotors (2e-6 kg m^2) and friction "
-        "(1 mN m s/rad viscous, 5 mN m Coulomb), no torque. Motors on: a hold-attitude "
-        "controller (kp = 20 N m/rad, kd = 0.5 N m s/rad, gravity feed-forward) at 1 kHz, "
-        "1.2 N m limits. One Monte Carlo batch per motor setting, a sample per frequency "
-        "(each equals `simulate` of its run bit for bit).\n\n"
+        f"The handle rotates sinusoidally ({res.amplitude_deg:g} deg) about one world axis at a "
+        "time (roll about x, pitch about y, yaw about z); the balanced preset starts at rest at "
+        "phi = 90 deg (unpowered, it falls from there and settles). Transmissibility: the "
+        "camera's small rotation about each world axis per unit small rotation of the handle "
+        "about each, a complex 3x3 per frequency (magnitude, and phase: the camera's lead over "
+        "the handle). Both rotations are the small-rotation vectors (world axes) of R R_0^T, "
+        f"fitted at the drive frequency over the last {FIT_PERIODS} periods of runs of 3 s plus "
+        "10 periods of the lowest frequency (R_0: the orientation at the fit's start). Motors "
+        f"off: the motors' rotors ({mo.armature:g} kg m^2) and friction "
+        f"({mo.viscous * 1e3:g} mN m s/rad viscous, {mo.coulomb * 1e3:g} mN m Coulomb), no "
+        f"torque. Motors on: a {ct.target}-attitude controller (kp = {ct.kp:g} N m/rad, "
+        f"kd = {ct.kd:g} N m s/rad, {ct.feedforward} feed-forward) {_rate(ct)}, "
+        f"{mo.torque_limit:g} N m limits. One Monte Carlo batch per motor setting, three "
+        "samples per frequency (each equals `simulate` of its run bit for bit). All nine "
+        "magnitudes and phases per frequency are in `transmissibility.csv` and "
+        "`transmissibility.npz`.\n\n"
         "![transmissibility](transmissibility.png)\n\n"
-        "| f (Hz) | motors off | motors on |\n|---|---|---|\n" + rows + "\n",
+        "![transmissibility, phase](transmissibility_phase.png)\n\n"
+        "Magnitude (phase) at the lowest, middle and highest frequency, and the largest "
+        f"magnitude over the sweep (pairs below {transmissibility_floor(res):.0e}, "
+        f"{FLOOR:g} of the largest term, at every frequency left out):\n\n"
+        + "\n".join(transmissibility_lines(res))
+        + "\n",
         "utf-8",
     )
-    return [png, npz, md]
+    written.append(md)
+    return written
 
 
 # -- study 3: the overhead pass ---------------------------------------------------------------
