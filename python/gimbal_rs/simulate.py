@@ -32,6 +32,7 @@ __all__ = [
     "SimulationResult",
     "Impact",
     "METHODS",
+    "DERIVED",
 ]
 
 #: The integration methods (scipy's names).
@@ -60,8 +61,9 @@ class _Derived:
     """A derived output of docs/MODEL.md: computed in Rust, together with every other derived
     output and in one call, the first time any of them is read."""
 
-    def __init__(self, doc: str) -> None:
+    def __init__(self, unit: str, doc: str) -> None:
         self.__doc__ = doc
+        self.unit = unit  # of the table's columns (SI; "1": dimensionless)
         self.name = ""
 
     def __set_name__(self, owner: type, name: str) -> None:
@@ -161,32 +163,32 @@ class SimulationResult:
     _cache: dict[str, FloatArray] | None = field(default=None, repr=False)
     _y: FloatArray | None = field(default=None, repr=False)
 
-    p1 = _Derived("(n, 3) inertial position of motor 1.")
-    p2 = _Derived("(n, 3) inertial position of motor 2.")
-    p3 = _Derived("(n, 3) inertial position of motor 3.")
-    pc = _Derived("(n, 3) inertial position of the camera.")
-    v1 = _Derived("(n, 3) inertial velocity of motor 1.")
-    v2 = _Derived("(n, 3) inertial velocity of motor 2.")
-    v3 = _Derived("(n, 3) inertial velocity of motor 3.")
-    vc = _Derived("(n, 3) inertial velocity of the camera.")
-    a1 = _Derived("(n, 3) inertial acceleration of motor 1.")
-    a2 = _Derived("(n, 3) inertial acceleration of motor 2.")
-    a3 = _Derived("(n, 3) inertial acceleration of motor 3.")
-    ac = _Derived("(n, 3) inertial acceleration of the camera.")
-    w_A = _Derived("(n, 3) inertial angular velocity of arm 1 (with motor 2).")
-    w_B = _Derived("(n, 3) inertial angular velocity of arm 2 (with motor 3).")
-    w_C = _Derived("(n, 3) inertial angular velocity of the camera.")
-    R_H = _Derived("(n, 3, 3) orientation of the base.")
-    R_C = _Derived("(n, 3, 3) orientation of the camera.")
-    d = _Derived("(n, 3) the camera's pointing direction x_C.")
-    T = _Derived("(n,) kinetic energy (J).")
-    V = _Derived("(n,) potential energy (J).")
-    E = _Derived("(n,) total energy T + V (J).")
-    F_cam = _Derived("(n, 3) force the gimbal exerts on the camera, in frame C.")
-    F_C = _Derived("(n, 3) joint reaction force on the camera, in C (equal to F_cam).")
-    F_A2 = _Derived("(n, 3) joint reaction force on arm 2 and motor 3, in B.")
-    F_A1 = _Derived("(n, 3) joint reaction force on arm 1 and motor 2, in A.")
-    lock_index = _Derived("(n,) |sin phi|, zero at gimbal lock.")
+    p1 = _Derived("m", "(n, 3) inertial position of motor 1.")
+    p2 = _Derived("m", "(n, 3) inertial position of motor 2.")
+    p3 = _Derived("m", "(n, 3) inertial position of motor 3.")
+    pc = _Derived("m", "(n, 3) inertial position of the camera.")
+    v1 = _Derived("m/s", "(n, 3) inertial velocity of motor 1.")
+    v2 = _Derived("m/s", "(n, 3) inertial velocity of motor 2.")
+    v3 = _Derived("m/s", "(n, 3) inertial velocity of motor 3.")
+    vc = _Derived("m/s", "(n, 3) inertial velocity of the camera.")
+    a1 = _Derived("m/s^2", "(n, 3) inertial acceleration of motor 1.")
+    a2 = _Derived("m/s^2", "(n, 3) inertial acceleration of motor 2.")
+    a3 = _Derived("m/s^2", "(n, 3) inertial acceleration of motor 3.")
+    ac = _Derived("m/s^2", "(n, 3) inertial acceleration of the camera.")
+    w_A = _Derived("rad/s", "(n, 3) inertial angular velocity of arm 1 (with motor 2).")
+    w_B = _Derived("rad/s", "(n, 3) inertial angular velocity of arm 2 (with motor 3).")
+    w_C = _Derived("rad/s", "(n, 3) inertial angular velocity of the camera.")
+    R_H = _Derived("1", "(n, 3, 3) orientation of the base.")
+    R_C = _Derived("1", "(n, 3, 3) orientation of the camera.")
+    d = _Derived("1", "(n, 3) the camera's pointing direction x_C.")
+    T = _Derived("J", "(n,) kinetic energy (J).")
+    V = _Derived("J", "(n,) potential energy (J).")
+    E = _Derived("J", "(n,) total energy T + V (J).")
+    F_cam = _Derived("N", "(n, 3) force the gimbal exerts on the camera, in frame C.")
+    F_C = _Derived("N", "(n, 3) joint reaction force on the camera, in C (equal to F_cam).")
+    F_A2 = _Derived("N", "(n, 3) joint reaction force on arm 2 and motor 3, in B.")
+    F_A1 = _Derived("N", "(n, 3) joint reaction force on arm 1 and motor 2, in A.")
+    lock_index = _Derived("1", "(n,) |sin phi|, zero at gimbal lock.")
 
     @property
     def y(self) -> FloatArray:
@@ -286,27 +288,32 @@ class SimulationResult:
         out = _derived_outputs(self.params, self.base, self._torques, ts, q, qd, None)
         return {"t": ts, "q": q, "qd": qd, **out}
 
-    def table(self) -> dict[str, FloatArray]:
-        """The run as named columns (1-D, n each): ``t``, the coordinates (``rho``, ``phi``,
-        ``psi``[, ``x``]), their rates (``rho_dot``, ...) and accelerations (``rho_ddot``, ...),
-        then every derived output, vectors as ``p1_x``, ``p1_y``, ``p1_z``, matrices as
-        ``R_C_00`` .. ``R_C_22``."""
-        cols: dict[str, FloatArray] = {"t": self.t}
-        for suffix, s in (("", self.q), ("_dot", self.qd), ("_ddot", self.qdd)):
+    def _columns(self) -> list[tuple[str, str, NDArray[Any]]]:
+        """The table's columns as ``(name, unit, values)``: the one list that :meth:`table`,
+        :meth:`to_csv` and the studies' data files write."""
+        cols: list[tuple[str, str, NDArray[Any]]] = [("t", "s", self.t)]
+        for suffix, s, per in (("", self.q, ""), ("_dot", self.qd, "/s"),
+                               ("_ddot", self.qdd, "/s^2")):  # fmt: skip
             for i, c in enumerate(self.coordinates):
-                cols[c + suffix] = s[:, i]
-        for name in _DERIVED:
-            a = getattr(self, name)
-            if a.ndim == 1:
-                cols[name] = a
-            elif a.ndim == 2:
-                for i, axis in enumerate("xyz"):
-                    cols[f"{name}_{axis}"] = a[:, i]
-            else:
-                for row in range(3):
-                    for col in range(3):
-                        cols[f"{name}_{row}{col}"] = a[:, row, col]
+                cols.append((c + suffix, ("m" if c == "x" else "rad") + per, s[:, i]))
+        for name in DERIVED:
+            cols += _split(name, _UNITS[name], getattr(self, name), "xyz")
+        if self.control is not None:
+            for name in ControlResult.SERIES:
+                cols += _split(name, ControlResult.UNITS[name], getattr(self.control, name),
+                               ("rho", "phi", "psi"))  # fmt: skip
         return cols
+
+    def table(self) -> dict[str, NDArray[Any]]:
+        """Every output of the run as named columns (1-D, n each): ``t``, the coordinates
+        (``rho``, ``phi``, ``psi``[, ``x``]), their rates (``rho_dot``, ...) and accelerations
+        (``rho_ddot``, ...), every derived output (:data:`DERIVED`; vectors as ``p1_x``,
+        ``p1_y``, ``p1_z``, matrices as ``R_C_00`` .. ``R_C_22``) and, for a run with motors
+        or a controller, every time series of :attr:`control`
+        (:data:`~gimbal_rs.control.ControlResult.SERIES`; per joint as ``tau_rho``, ``tau_phi``,
+        ``tau_psi``; ``saturated_*`` is bool). Units are SI (:meth:`to_csv` with ``units=True``
+        writes them in the header)."""
+        return {name: a for name, _, a in self._columns()}
 
     def to_pandas(self) -> pd.DataFrame:
         """A tidy DataFrame, one row per output time, the columns of :meth:`table`.
@@ -321,14 +328,23 @@ class SimulationResult:
             ) from None
         return pd.DataFrame(self.table())
 
-    def to_csv(self, path: str | os.PathLike[str]) -> None:
+    def to_csv(self, path: str | os.PathLike[str], *, units: bool = False,
+               digits: int = 17) -> None:  # fmt: skip
         """Write the columns of :meth:`table` as CSV (a header row, then one row per output
-        time, full double precision); needs only numpy."""
+        time, ``digits`` significant digits: 17, the default, is full double precision;
+        ``saturated_*`` as 0 or 1); with ``units`` each header is ``name [unit]``. Needs only
+        numpy."""
+        if isinstance(digits, bool) or not isinstance(digits, (int, np.integer)) \
+                or not 1 <= digits <= 17:  # fmt: skip
+            raise InvalidParameterError(f"digits = {short(digits)}: expected an integer 1 .. 17")
         p = output_path(path, "to_csv")
-        cols = self.table()
-        data = np.column_stack(list(cols.values())) if self.t.size else np.empty((0, len(cols)))
+        cols = self._columns()
+        head = [f"{n} [{u}]" if units else n for n, u, _ in cols]
+        data = (np.column_stack([a for _, _, a in cols]) if self.t.size
+                else np.empty((0, len(cols))))  # fmt: skip
         with writing(p, "to_csv"):
-            np.savetxt(p, data, delimiter=",", header=",".join(cols), comments="", fmt="%.17g")
+            np.savetxt(p, data, delimiter=",", header=",".join(head), comments="",
+                       fmt=f"%.{int(digits)}g")  # fmt: skip
 
     def __repr__(self) -> str:
         span = f"[{self.t[0]}..{self.t[-1]}]" if len(self.t) else "[]"
@@ -338,12 +354,23 @@ class SimulationResult:
         )
 
 
-#: The derived outputs, in the order of the table's columns.
-_DERIVED = (
-    "p1", "p2", "p3", "pc", "v1", "v2", "v3", "vc", "a1", "a2", "a3", "ac",
-    "w_A", "w_B", "w_C", "R_H", "R_C", "d", "T", "V", "E",
-    "F_cam", "F_A2", "F_A1", "lock_index",
-)  # fmt: skip
+#: Every derived output (the ``_Derived`` attributes of :class:`SimulationResult`), in the
+#: order of the table's columns, and their units.
+DERIVED: tuple[str, ...] = tuple(
+    k for k, v in vars(SimulationResult).items() if isinstance(v, _Derived)
+)
+_UNITS: dict[str, str] = {k: vars(SimulationResult)[k].unit for k in DERIVED}
+
+
+def _split(name: str, unit: str, a: NDArray[Any], axes: Sequence[str]) -> list[
+        tuple[str, str, NDArray[Any]]]:  # fmt: skip
+    """An output's table columns: itself (n,), ``name_<axis>`` per column of (n, 3), or
+    ``name_<row><col>`` of (n, 3, 3)."""
+    if a.ndim == 1:
+        return [(name, unit, a)]
+    if a.ndim == 2:
+        return [(f"{name}_{ax}", unit, a[:, i]) for i, ax in enumerate(axes)]
+    return [(f"{name}_{r}{c}", unit, a[:, r, c]) for r in range(3) for c in range(3)]
 
 
 def _derived_outputs(params: GimbalParams, base: Base, torques: list[object] | None,

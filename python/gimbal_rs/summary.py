@@ -3,6 +3,7 @@ index, integrator statistics), the study's ``summary.md``, and NPZ/CSV export of
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as _dt
 import math
 from collections.abc import Sequence
@@ -12,6 +13,8 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from .simulate import DERIVED
 
 __all__ = [
     "Oscillation",
@@ -25,29 +28,13 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 
-#: The array fields of a result that go into its NPZ file.
-ARRAY_FIELDS = (
-    "t",
-    "y",
-    "q",
-    "qd",
-    "qdd",
-    "p1",
-    "p2",
-    "p3",
-    "pc",
-    "R_H",
-    "R_C",
-    "d",
-    "T",
-    "V",
-    "E",
-    "F_cam",
-    "F_C",
-    "F_A2",
-    "F_A1",
-    "lock_index",
-)
+#: The array fields of a result that go into its NPZ file: the states and every derived output
+#: (``SimulationResult``'s own list); a run with motors or a controller adds every array of its
+#: ``control`` as ``control.<name>``.
+ARRAY_FIELDS: tuple[str, ...] = ("t", "y", "q", "qd", "qdd", *DERIVED)
+
+#: Significant digits of a study's CSV files.
+CSV_DIGITS = 10
 
 
 @dataclass(frozen=True)
@@ -109,8 +96,9 @@ def energy_drift(result: Any) -> tuple[float, float]:
 
 
 def write_data(result: Any, stem: str | Path, *, csv: bool = True, label: str = "") -> list[Path]:
-    """Write ``result`` to ``stem.npz`` (every array field, the coordinate names and the
-    integrator statistics) and, with ``csv``, its main time series to ``stem.csv``.
+    """Write ``result`` to ``stem.npz`` (every array field, the control arrays, the coordinate
+    names and the integrator statistics) and, with ``csv``, every column of its table
+    (``SimulationResult.table``, headers with units) to ``stem.csv``.
 
     Returns the paths written."""
     stem = Path(stem)
@@ -119,6 +107,10 @@ def write_data(result: Any, stem: str | Path, *, csv: bool = True, label: str = 
         for f in ARRAY_FIELDS
         if getattr(result, f, None) is not None
     }
+    control = getattr(result, "control", None)
+    if control is not None:
+        arrays.update({f"control.{f.name}": np.asarray(getattr(control, f.name))
+                       for f in dataclasses.fields(control)})  # fmt: skip
     arrays["coordinates"] = np.array(result.coordinates)
     arrays["label"] = np.array(label)
     for k in ("nfev", "n_accepted", "n_rejected", "status"):
@@ -128,31 +120,8 @@ def write_data(result: Any, stem: str | Path, *, csv: bool = True, label: str = 
     np.savez_compressed(npz, **arrays)  # type: ignore[arg-type]
     out = [npz]
     if csv:
-        cols: list[tuple[str, FloatArray]] = [("t [s]", result.t)]
-        coords = tuple(result.coordinates)
-        q, qd, qdd = np.asarray(result.q), np.asarray(result.qd), np.asarray(result.qdd)
-        for j, c in enumerate(coords):
-            u = "m" if c == "x" else "rad"
-            cols.append((f"{c} [{u}]", q[:, j]))
-        for j, c in enumerate(coords):
-            u = "m/s" if c == "x" else "rad/s"
-            cols.append((f"{c}_dot [{u}]", qd[:, j]))
-        for j, c in enumerate(coords):
-            u = "m/s^2" if c == "x" else "rad/s^2"
-            cols.append((f"{c}_ddot [{u}]", qdd[:, j]))
-        for name, unit in (("p1", "m"), ("pc", "m"), ("d", "1"), ("F_cam", "N")):
-            a = np.asarray(getattr(result, name))
-            for j, ax in enumerate(("x", "y", "z")):
-                cols.append((f"{name}_{ax} [{unit}]", a[:, j]))
-        cols.append(("F_cam_norm [N]", np.linalg.norm(np.asarray(result.F_cam), axis=1)))
-        for name in ("T", "V", "E"):
-            cols.append((f"{name} [J]", np.asarray(getattr(result, name))))
-        cols.append(("lock_index [1]", np.asarray(result.lock_index)))
-        data = np.column_stack([c for _, c in cols])
         path = stem.parent / f"{stem.name}.csv"
-        np.savetxt(
-            path, data, delimiter=",", header=",".join(n for n, _ in cols), comments="", fmt="%.10g"
-        )
+        result.to_csv(path, units=True, digits=CSV_DIGITS)
         out.append(path)
     return out
 

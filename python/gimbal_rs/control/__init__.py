@@ -43,7 +43,8 @@ from __future__ import annotations
 import abc
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
+from typing import ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -434,21 +435,30 @@ class ControlResult:
         without kt (current) or without resistance (power).
     attitude_error : (n,) the camera's angle from the controller's target, deg (the joint
         reference's camera orientation for JointPID; the start orientation without a target).
-    integral : (n, 3) the law's integrators.
+    integral : (n, 3) the law's integrators (rad s).
     target_yaw : (n,) the follow filter's heading (rad; the pointing direction's for "point").
-    torque_limit : (3,) the motors' limits (N m; inf: no limit or no motor).
+    torque_limit : (3,) the motors' limits (N m; inf: no limit or no motor), a constant of the
+        run, not a time series.
+
+    :data:`SERIES` names the time series (every field but ``torque_limit``, in order: the
+    columns of ``SimulationResult.table``) and :data:`UNITS` their units.
     """
 
-    tau_cmd: FloatArray
-    tau: FloatArray
-    saturated: NDArray[np.bool_]
-    friction: FloatArray
-    current: FloatArray
-    power: FloatArray
-    attitude_error: FloatArray
-    integral: FloatArray
-    target_yaw: FloatArray
-    torque_limit: FloatArray
+    tau_cmd: FloatArray = field(metadata={"unit": "N m"})
+    tau: FloatArray = field(metadata={"unit": "N m"})
+    saturated: NDArray[np.bool_] = field(metadata={"unit": "1"})
+    friction: FloatArray = field(metadata={"unit": "N m"})
+    current: FloatArray = field(metadata={"unit": "A"})
+    power: FloatArray = field(metadata={"unit": "W"})
+    attitude_error: FloatArray = field(metadata={"unit": "deg"})
+    integral: FloatArray = field(metadata={"unit": "rad s"})
+    target_yaw: FloatArray = field(metadata={"unit": "rad"})
+    torque_limit: FloatArray = field(metadata={"unit": "N m", "constant": True})
+
+    #: The time series, in the order of the table's columns (every field but the constants).
+    SERIES: ClassVar[tuple[str, ...]]
+    #: Every field's unit (SI; "1": dimensionless).
+    UNITS: ClassVar[dict[str, str]]
 
     @classmethod
     def from_core(cls, d: dict[str, FloatArray], spec: dict[str, object]) -> ControlResult:
@@ -456,6 +466,9 @@ class ControlResult:
         motors = spec["motors"]
         assert isinstance(motors, list)
         lim = np.array([math.inf if m is None else m[0] for m in motors], dtype=np.float64)
-        return cls(**{k: d[k] for k in (
-            "tau_cmd", "tau", "saturated", "friction", "current", "power",
-            "attitude_error", "integral", "target_yaw")}, torque_limit=lim)  # type: ignore[arg-type]  # fmt: skip
+        return cls(**{k: d[k] for k in cls.SERIES}, torque_limit=lim)  # type: ignore[arg-type]
+
+
+ControlResult.SERIES = tuple(f.name for f in fields(ControlResult)
+                             if not f.metadata.get("constant"))  # fmt: skip
+ControlResult.UNITS = {f.name: f.metadata["unit"] for f in fields(ControlResult)}
