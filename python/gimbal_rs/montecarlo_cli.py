@@ -50,7 +50,7 @@ from .errors import InvalidParameterError
 from .params import GimbalParams
 from .simulate import DEFAULT_ATOL, DEFAULT_MAX_STEPS, DEFAULT_RTOL, METHODS
 from .studies import catalog, sections
-from .studies.folder import atomic_folder
+from .studies.folder import atomic_folder, hold_signals
 from .studies.schema import MAX_STEPS, ScenarioError, Validator, is_number, parse
 
 __all__ = [
@@ -378,14 +378,15 @@ def run_config(
     ``comparison.png`` and ``summary.md`` into that folder, atomically: the folder appears only
     when everything was written (after Ctrl-C, with the samples done so far, and
     MonteCarloInterrupted is raised again), never on an error; an earlier output folder of
-    ``gimbal-rs montecarlo`` is replaced, any other non-empty folder refused. Returns
-    {label: result}."""
+    ``gimbal-rs montecarlo`` is replaced, any other non-empty folder refused. Once the samples
+    are finished, Ctrl-C or SIGTERM waits until they are written. Returns {label: result}."""
     kw = dict(n=n, client=client, threads=threads, progress=progress)
     if out is None:
         results, stopped = _run(cfg, **kw)
     else:
         with atomic_folder(out, overwrite=True, marker_text=_MARKER_TEXT) as tmp:
             results, stopped = _run(cfg, **kw)
+            hold_signals()  # the samples are finished: writing them is not cut short
             _write(cfg, results, tmp)
     if stopped is not None:
         raise stopped
