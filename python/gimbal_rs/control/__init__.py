@@ -50,7 +50,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import _core
-from .._validate import real
+from .._validate import array, count, real, short
 from ..errors import InvalidParameterError
 from ..profiles import Profile, as_profile
 
@@ -85,32 +85,35 @@ def _real(owner: str, name: str, v: object, *, lo: float | None = None,
 
 
 def _three(owner: str, name: str, v: object) -> tuple[float, float, float]:
-    """One number for all three joints, or three."""
-    if isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool):
-        f = _real(owner, name, v)
+    """One number for all three joints, or three (any array-like, under the one rule)."""
+    a = array(f"{owner}: {name}", v, expected="one number or three (rho, phi, psi)")
+    if a.ndim == 0:
+        f = _real(owner, name, a)
         return (f, f, f)
-    try:
-        items = list(v)  # type: ignore[call-overload]
-    except TypeError:
+    if a.shape != (3,):
         raise InvalidParameterError(
-            f"{owner}: {name} = {v!r}: give one number or three (rho, phi, psi)"
-        ) from None
-    if len(items) != 3:
-        raise InvalidParameterError(
-            f"{owner}: {name} has {len(items)} values; give one number or three (rho, phi, psi)"
+            f"{owner}: {name} has shape {a.shape}; give one number or three (rho, phi, psi)"
         )
-    a, b, c = (_real(owner, f"{name}[{i}]", x) for i, x in enumerate(items))
-    return (a, b, c)
+    x, y, z = (_real(owner, f"{name}[{i}]", a[i]) for i in range(3))
+    return (x, y, z)
 
 
 def _profiles3(owner: str, name: str, v: object) -> tuple[Profile, Profile, Profile]:
-    if isinstance(v, (str, bytes)) or not isinstance(v, Sequence):
+    """Three profiles or numbers: a sequence of them, or an array-like of three numbers."""
+    if isinstance(v, Sequence) and not isinstance(v, (str, bytes)):
+        items = list(v)
+    elif hasattr(v, "__array__") and not isinstance(v, np.generic):
+        arr = array(f"{owner}: {name}", v, expected="three profiles or numbers")
+        items = list(arr) if arr.ndim == 1 else []
+    else:
         raise InvalidParameterError(
-            f"{owner}: {name} = {v!r}: give three profiles or numbers"
+            f"{owner}: {name} = {short(v)}: give three profiles or numbers"
         )
-    if len(v) != 3:
-        raise InvalidParameterError(f"{owner}: {name} needs three entries, got {len(v)}")
-    a, b, c = (as_profile(x, f"{owner}.{name}[{i}]") for i, x in enumerate(v))
+    if len(items) != 3:
+        raise InvalidParameterError(
+            f"{owner}: {name} = {short(v)}: give three profiles or numbers, got {len(items)}"
+        )
+    a, b, c = (as_profile(x, f"{owner}.{name}[{i}]") for i, x in enumerate(items))
     return (a, b, c)
 
 
@@ -178,12 +181,8 @@ class SensorNoise:
 
     def __post_init__(self) -> None:
         for n in ("encoder", "encoder_rate", "attitude", "gyro"):
-            _real("SensorNoise", n, getattr(self, n), lo=0.0)
-        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) \
-                or not 0 <= self.seed < 2**64:  # fmt: skip
-            raise InvalidParameterError(
-                f"SensorNoise: seed = {self.seed!r} must be an integer in [0, 2**64)"
-            )
+            object.__setattr__(self, n, _real("SensorNoise", n, getattr(self, n), lo=0.0))
+        object.__setattr__(self, "seed", count("SensorNoise: seed", self.seed, hi=2**64 - 1))
 
     def spec(self) -> tuple[float, float, float, float, int]:
         return (float(self.encoder), float(self.encoder_rate), float(self.attitude),
@@ -203,12 +202,12 @@ class Controller(abc.ABC):
     def __post_init__(self) -> None:
         o = type(self).__name__
         if self.rate is not None:
-            _real(o, "rate", self.rate, lo=0.0, strict=True)
+            object.__setattr__(self, "rate", _real(o, "rate", self.rate, lo=0.0, strict=True))
         if not isinstance(self.delay, bool):
             raise InvalidParameterError(f"{o}: delay = {self.delay!r} must be True or False")
         if not isinstance(self.noise, SensorNoise):
             raise InvalidParameterError(f"{o}: noise must be a control.SensorNoise")
-        if self.feedforward not in FEEDFORWARDS:
+        if not isinstance(self.feedforward, str) or self.feedforward not in FEEDFORWARDS:
             raise InvalidParameterError(
                 f"{o}: feedforward = {self.feedforward!r}: expected one of {FEEDFORWARDS}"
             )
@@ -272,15 +271,15 @@ class AttitudeController(Controller):
         super().__post_init__()
         o = "AttitudeController"
         for n in ("kp", "ki", "kd"):
-            _real(o, n, getattr(self, n))
-        if self.target not in TARGETS:
+            object.__setattr__(self, n, _real(o, n, getattr(self, n)))
+        if not isinstance(self.target, str) or self.target not in TARGETS:
             raise InvalidParameterError(f"{o}: target = {self.target!r}: expected {TARGETS}")
-        _real(o, "follow_tau", self.follow_tau, lo=0.0, strict=True)
+        object.__setattr__(self, "follow_tau", _real(o, "follow_tau", self.follow_tau, lo=0.0,
+                                                     strict=True))  # fmt: skip
         if self.orientation is not None:
-            r = np.asarray(self.orientation, dtype=np.float64)
-            if r.shape != (3, 3) or not np.all(np.isfinite(r)):
-                raise InvalidParameterError(f"{o}: orientation must be a finite 3x3 rotation")
-            object.__setattr__(self, "orientation", r.copy())
+            r = array(f"{o}: orientation", self.orientation, shape=(3, 3), finite=True,
+                      copy=True, expected="a finite 3x3 rotation")  # fmt: skip
+            object.__setattr__(self, "orientation", r)
         if self.target == "point":
             if self.direction is None:
                 raise InvalidParameterError(f"{o}: target 'point' needs a direction (x, y, z)")
