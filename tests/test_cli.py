@@ -378,3 +378,87 @@ def test_montecarlo_output_is_atomic_and_its_own(tmp_path: Path, capsys) -> None
     assert _mc(study) == 1  # a `gimbal-rs run` folder is not montecarlo's to replace
     assert "output of another command" in capsys.readouterr().err
     assert (study / "summary.md").exists() and (study / "balance").is_dir()
+
+
+# -- the default install: Monte Carlo without pyarrow, finished samples never lost --------------
+@pytest.fixture
+def no_mc_extra(monkeypatch: pytest.MonkeyPatch) -> None:
+    """As on the default install (pip install ., no extras): pyarrow, pandas and Dask absent."""
+    for m in ("pyarrow", "pyarrow.parquet", "pandas", "distributed"):
+        monkeypatch.setitem(sys.modules, m, None)
+
+
+def _read_csv(p: Path) -> dict[str, list[str]]:
+    import csv
+
+    with p.open(newline="") as fh:
+        rows = list(csv.reader(fh))
+    return {k: [r[j] for r in rows[1:]] for j, k in enumerate(rows[0])}
+
+
+def test_montecarlo_runs_on_the_default_install(tmp_path: Path, no_mc_extra, capsys) -> None:
+    out = tmp_path / "mc"
+    assert _mc(out) == 0, capsys.readouterr().err
+    cfg = montecarlo_cli.load_config("mc_balanced_vs_unbalanced")
+    ref = montecarlo_cli.run_config(cfg, n=2)
+    for d in cfg.designs:
+        stem = montecarlo_cli._slug(d.label)
+        table = _read_csv(out / f"{stem}.csv")
+        r = ref[d.label]
+        assert list(table) == list(r.table)
+        for k, v in r.table.items():  # every column, to the last bit
+            want = [str(x) for x in v.tolist()]
+            assert table[k] == want, k
+        import json
+
+        meta = json.loads((out / f"{stem}.json").read_text())
+        assert meta["seed"] == cfg.seed and meta["label"] == d.label
+    assert "Tables (csv" in (out / "summary.md").read_text()
+    # npz needs numpy alone too, and keeps the dtypes.
+    assert _mc(tmp_path / "npz", "--format", "npz") == 0
+    z = np.load(tmp_path / "npz" / "balanced.npz")
+    np.testing.assert_array_equal(z["camera_jitter_rms"], ref["balanced"]["camera_jitter_rms"])
+    assert z["status"].dtype == np.int32 and "message" in z.files
+
+
+def test_a_format_needing_a_missing_package_is_refused_first(
+    tmp_path: Path, no_mc_extra, monkeypatch, capsys
+) -> None:
+    from gimbal_rs import montecarlo
+
+    def never(*a: object, **k: object) -> None:
+        raise AssertionError("a sample ran")
+
+    monkeypatch.setattr(montecarlo, "monte_carlo", never)
+    out = tmp_path / "mc"
+    assert _mc(out, "--format", "parquet") == 1
+    err = capsys.readouterr().err
+    assert err == ('gimbal-rs montecarlo: error: parquet tables need pyarrow, which is not '
+                   'installed: pip install "gimbal_rs[mc]", or write csv or npz tables '
+                   '(--format csv|npz), which need numpy alone\n')  # fmt: skip
+    assert _mc(out, "--scheduler", "tcp://127.0.0.1:1") == 1
+    assert "--scheduler needs dask.distributed, which is not installed: pip install " in (
+        capsys.readouterr().err
+    )
+    assert not out.exists() and _leftovers(tmp_path) == []
+
+
+def test_finished_samples_survive_a_failed_write(tmp_path: Path, monkeypatch, capsys) -> None:
+    from gimbal_rs import mcplot
+
+    def full(*a: object, **k: object) -> None:
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(mcplot, "plot_comparison", full)
+    out = tmp_path / "mc"
+    assert _mc(out) == 1
+    err = capsys.readouterr().err
+    assert "No space left on device" in err and "the 6 finished samples are saved in " in err
+    rescued = Path(err.split("saved in ")[1].split("/ (")[0])
+    assert rescued.parent == tmp_path and rescued.name.startswith("mc.samples-")
+    assert not out.exists() and _leftovers(tmp_path) == []
+    cfg = montecarlo_cli.load_config("mc_balanced_vs_unbalanced")
+    ref = montecarlo_cli.run_config(cfg, n=2)
+    for label, r in ref.items():
+        z = np.load(rescued / f"{montecarlo_cli._slug(label)}.npz")
+        np.testing.assert_array_equal(z["camera_jitter_rms"], r["camera_jitter_rms"])

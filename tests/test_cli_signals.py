@@ -169,13 +169,24 @@ def test_out_naming_a_symlink_is_written_through(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("mask", [0o022, 0o077, 0o002])
-def test_output_folders_respect_the_umask(tmp_path: Path, mask: int) -> None:
+def test_output_folders_respect_the_umask(tmp_path: Path, mask: int, monkeypatch, capsys) -> None:
     old = os.umask(mask)
     try:
         out = tmp_path / "out"
         assert cli.main(["run", "balance", *QUICK, "--out", str(out)]) == 0
         assert stat.S_IMODE(out.stat().st_mode) == 0o777 & ~mask
         assert stat.S_IMODE((out / "balance").stat().st_mode) == 0o777 & ~mask
+        # The folder that keeps finished Monte Carlo samples when writing fails, too.
+        from gimbal_rs import mcplot
+
+        def full(*a: object, **k: object) -> None:
+            raise OSError(28, "No space left on device")
+
+        monkeypatch.setattr(mcplot, "plot_comparison", full)
+        assert cli.main([*MC, "--out", str(tmp_path / "mc")]) == 1
+        err = capsys.readouterr().err
+        rescued = Path(err.split("saved in ")[1].split("/ (")[0])
+        assert stat.S_IMODE(rescued.stat().st_mode) == 0o777 & ~mask
     finally:
         os.umask(old)
 

@@ -36,21 +36,29 @@ Keys (all optional except ``[[design]]``)::
 from __future__ import annotations
 
 import argparse
+import csv
+import importlib.util
+import json
 import math
+import shutil
 import sys
+import tempfile
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from . import montecarlo as mc
 from .control import Controller, Motor, control_index, is_control_name, study_control_spec
 from .control import config as control_config
-from .errors import InvalidParameterError
+from .errors import GimbalError, InvalidParameterError
+from .montecarlo.results import _jsonable
 from .params import GimbalParams
 from .simulate import DEFAULT_ATOL, DEFAULT_MAX_STEPS, DEFAULT_RTOL, METHODS
 from .studies import catalog, sections
-from .studies.folder import atomic_folder, hold_signals
+from .studies.folder import atomic_folder, hold_signals, make_temp_dir
 from .studies.schema import MAX_STEPS, ScenarioError, Validator, is_number, parse
 
 __all__ = [
@@ -61,6 +69,10 @@ __all__ = [
     "run_config",
     "add_parser",
     "builtin_names",
+    "table_format",
+    "save_table",
+    "TABLE_FORMATS",
+    "MC_EXTRA",
 ]
 
 _TOP = (
@@ -101,6 +113,13 @@ _PRESETS = {
     "none": mc.DisturbanceModel.none,
 }
 _MARKER_TEXT = "written by gimbal-rs montecarlo\n"
+#: How to install the optional packages of Monte Carlo at scale (pyarrow, pandas, Dask, tqdm).
+MC_EXTRA = 'pip install "gimbal_rs[mc]"'
+#: The table formats a study's results are written in, and the package each needs beyond the
+#: default install (None: numpy alone).
+TABLE_FORMATS: dict[str, str | None] = {"parquet": "pyarrow", "csv": None, "npz": None}
+#: The entry of an ``.npz`` table holding the study's metadata (JSON).
+NPZ_META = "__meta__"
 #: The motors' statistics a study with motors adds to its summary.
 _MOTOR_STATS = [f"{k}_{j}" for k in ("torque_rms", "torque_peak", "saturated_time")
                 for j in ("rho", "phi", "psi")] + ["power_mean", "power_peak"]  # fmt: skip
@@ -373,30 +392,116 @@ def run_config(
     client: Any = None,
     threads: int | None = None,
     progress: bool = False,
+    tables: str | None = None,
 ) -> dict[str, mc.MonteCarloResult]:
-    """Run every design of a study; with ``out``, write ``<label>.parquet`` per design,
+    """Run every design of a study; with ``out``, write one table per design
+    (``<label>.parquet``, ``.csv`` or ``.npz``: ``tables``, see :func:`table_format`),
     ``comparison.png`` and ``summary.md`` into that folder, atomically: the folder appears only
     when everything was written (after Ctrl-C, with the samples done so far, and
     MonteCarloInterrupted is raised again), never on an error; an earlier output folder of
-    ``gimbal-rs montecarlo`` is replaced, any other non-empty folder refused. Once the samples
-    are finished, Ctrl-C or SIGTERM waits until they are written. Returns {label: result}."""
+    ``gimbal-rs montecarlo`` is replaced, any other non-empty folder refused. Once the
+    samples are finished, Ctrl-C or SIGTERM waits until they are written; if writing fails,
+    they are saved as ``.npz`` files in a folder beside ``out`` (or in the temporary folder)
+    that the error names. Returns {label: result}."""
+    fmt = table_format(tables)  # a missing package is refused before any work
     kw = dict(n=n, client=client, threads=threads, progress=progress)
+    results: dict[str, mc.MonteCarloResult] = {}
     if out is None:
-        results, stopped = _run(cfg, **kw)
+        stopped = _run(cfg, results, **kw)
     else:
-        with atomic_folder(out, overwrite=True, marker_text=_MARKER_TEXT) as tmp:
-            results, stopped = _run(cfg, **kw)
-            hold_signals()  # the samples are finished: writing them is not cut short
-            _write(cfg, results, tmp)
+        try:
+            with atomic_folder(out, overwrite=True, marker_text=_MARKER_TEXT) as tmp:
+                stopped = _run(cfg, results, **kw)
+                hold_signals()  # the samples are finished: writing them is not cut short
+                _write(cfg, results, tmp, fmt)
+        except GimbalError as e:
+            if not results:
+                raise
+            raise GimbalError(f"{e}; {_rescue(results, Path(out))}") from None
     if stopped is not None:
         raise stopped
     return results
 
 
+def table_format(tables: str | None = None) -> str:
+    """The table format to write: ``tables`` (one of :data:`TABLE_FORMATS`), refused up front
+    with a GimbalError if the package it needs is not installed; by default Parquet where
+    pyarrow is installed, else CSV (numpy alone, the default install)."""
+    if tables is None:
+        return "parquet" if _installed(TABLE_FORMATS["parquet"]) else "csv"
+    if tables not in TABLE_FORMATS:
+        raise InvalidParameterError(
+            f"tables = {tables!r}: expected one of {', '.join(TABLE_FORMATS)}"
+        )
+    need = TABLE_FORMATS[tables]
+    if need is not None and not _installed(need):
+        light = [f for f, p in TABLE_FORMATS.items() if p is None]
+        raise GimbalError(
+            f"{tables} tables need {need}, which is not installed: {MC_EXTRA}, or write "
+            f"{' or '.join(light)} tables (--format {'|'.join(light)}), which need numpy alone"
+        )
+    return tables
+
+
+def _installed(module: str | None) -> bool:
+    return module is None or importlib.util.find_spec(module) is not None
+
+
+def save_table(r: mc.MonteCarloResult, stem: Path, fmt: str) -> list[Path]:
+    """Write ``r``'s table to ``stem`` + ``.parquet``, ``.csv`` or ``.npz`` (``fmt``); a CSV
+    table has its metadata (seed, parameters, versions) beside it in ``stem.json``, the others
+    inside. Returns the files written."""
+    meta = {**r.meta, "interrupted": r.interrupted}
+    if fmt == "parquet":
+        return [r.save_parquet(stem.with_suffix(".parquet"))]
+    if fmt == "npz":
+        p = stem.with_suffix(".npz")
+        cols: dict[str, Any] = {k: v.astype(str) if v.dtype.kind == "O" else v
+                                for k, v in r.table.items()}  # fmt: skip
+        cols[NPZ_META] = np.array(json.dumps(meta, default=_jsonable))
+        np.savez(p, **cols)
+        return [p]
+    p, j = stem.with_suffix(".csv"), stem.with_suffix(".json")
+    with p.open("w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(r.table)
+        w.writerows(zip(*(v.tolist() for v in r.table.values()), strict=True))
+    j.write_text(json.dumps(meta, default=_jsonable, indent=1) + "\n", "utf-8")
+    return [p, j]
+
+
+def _rescue(results: dict[str, mc.MonteCarloResult], out: Path) -> str:
+    """Save finished samples as ``.npz`` files (numpy alone) in a new folder beside ``out``, or
+    in the temporary folder; says where (or that they could not be saved)."""
+    done = sum(int(np.sum(r.table["status"] != mc.STATUS["not_run"])) for r in results.values())
+    out = Path(out).absolute()
+    for parent in (out.parent, Path(tempfile.gettempdir())):
+        d = None
+        try:
+            d = make_temp_dir(f"{out.name}.samples-", parent)
+            for label, r in results.items():
+                save_table(r, d / _slug(label), "npz")
+        except OSError:
+            if d is not None:
+                shutil.rmtree(d, ignore_errors=True)
+            continue
+        return (
+            f"the {done} finished samples are saved in {d}/ (one .npz table per design: "
+            "numpy.load reads it)"
+        )
+    return f"the {done} finished samples could not be saved anywhere either"
+
+
 def _run(
-    cfg: StudyConfig, *, n: int | None, client: Any, threads: int | None, progress: bool
-) -> tuple[dict[str, mc.MonteCarloResult], mc.MonteCarloInterrupted | None]:
-    results: dict[str, mc.MonteCarloResult] = {}
+    cfg: StudyConfig,
+    results: dict[str, mc.MonteCarloResult],
+    *,
+    n: int | None,
+    client: Any,
+    threads: int | None,
+    progress: bool,
+) -> mc.MonteCarloInterrupted | None:
+    """Run the designs in turn into ``results`` (kept by the caller if one of them raises)."""
     for d in cfg.designs:
         try:
             results[d.label] = mc.monte_carlo(
@@ -416,19 +521,22 @@ def _run(
             )
         except mc.MonteCarloInterrupted as e:
             results[d.label] = e.result
-            return results, e
-    return results, None
+            return e
+    return None
 
 
 def _slug(label: str) -> str:
     return "".join(c if c.isalnum() or c in "-_" else "_" for c in label)
 
 
-def _write(cfg: StudyConfig, results: dict[str, mc.MonteCarloResult], outdir: Path) -> None:
+def _write(
+    cfg: StudyConfig, results: dict[str, mc.MonteCarloResult], outdir: Path, fmt: str
+) -> None:
     from . import mcplot
 
+    files = []
     for label, r in results.items():
-        r.save_parquet(outdir / f"{_slug(label)}.parquet")
+        files += [p.name for p in save_table(r, outdir / _slug(label), fmt)]
     mcplot.plot_comparison(results, path=outdir / "comparison.png", title=cfg.title or cfg.name)
     lines = [
         f"# {cfg.title or cfg.name}",
@@ -459,7 +567,8 @@ def _write(cfg: StudyConfig, results: dict[str, mc.MonteCarloResult], outdir: Pa
                      for m in motor_cols]  # fmt: skip
             lines.append(f"| {label} | " + " | ".join(cells) + " |")
         shown += _MOTOR_STATS
-    lines += ["", mc.metrics_markdown(shown), "", "Figure: comparison.png."]
+    lines += ["", mc.metrics_markdown(shown), "", "Figure: comparison.png.", "",
+              f"Tables ({fmt}, one row per sample): {', '.join(files)}."]  # fmt: skip
     (outdir / "summary.md").write_text("\n".join(lines) + "\n", "utf-8")
 
 
@@ -470,7 +579,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "montecarlo",
         help="run a Monte Carlo study file (designs under random hand shake)",
         description="Run a Monte Carlo study (a TOML file or a shipped study: "
-        f"{', '.join(builtin_names())}) and write Parquet tables, comparison.png and summary.md.",
+        f"{', '.join(builtin_names())}) and write one table per design, comparison.png and "
+        "summary.md.",
     )
     p.add_argument("config", metavar="CONFIG", help="study file (.toml) or shipped study name")
     p.add_argument("--n", type=int, default=None, help="samples per design (default: the file's)")
@@ -483,12 +593,22 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         metavar="ADDRESS",
         help="a dask.distributed scheduler address to run the chunks on",
     )
+    p.add_argument(
+        "--format",
+        choices=tuple(TABLE_FORMATS),
+        default=None,
+        help="the tables' format (default: parquet where pyarrow is installed, else csv; "
+        "csv and npz need nothing beyond the default install)",
+    )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd)
     return p
 
 
 def _cmd(args: argparse.Namespace) -> int:
+    table_format(args.format)  # what the run needs is checked before it starts
+    if args.scheduler and not _installed("distributed"):
+        raise GimbalError(f"--scheduler needs dask.distributed, which is not installed: {MC_EXTRA}")
     cfg = load_config(args.config)
     if args.seed is not None:
         cfg = replace(cfg, seed=args.seed)
@@ -496,7 +616,10 @@ def _cmd(args: argparse.Namespace) -> int:
     if args.scheduler:
         from distributed import Client
 
-        client = Client(args.scheduler)
+        try:
+            client = Client(args.scheduler, timeout=30)
+        except (OSError, TimeoutError) as e:
+            raise GimbalError(f"--scheduler {args.scheduler}: cannot connect: {e}") from None
     t0 = time.perf_counter()
     try:
         res = run_config(
@@ -506,6 +629,7 @@ def _cmd(args: argparse.Namespace) -> int:
             client=client,
             threads=args.threads,
             progress=not args.quiet,
+            tables=args.format,
         )
     except mc.MonteCarloInterrupted as e:
         print(f"gimbal-rs montecarlo: {e}; partial results in {args.out}/", file=sys.stderr)
