@@ -164,6 +164,7 @@ def test_a_continuous_follow_and_integral_loop_is_the_limit_of_the_sampled_one()
     assert g4 < 0.4 * g1 and g1 < 1e-3, (g1, g4)
 
 
+@pytest.mark.filterwarnings("ignore::gimbal_rs.errors.GimbalLockWarning")  # starts at lock
 def test_monte_carlo_refuses_a_continuous_loop_with_states_up_front() -> None:
     c = control.AttitudeController(kp=20.0, kd=0.5, target="follow", rate=None)
     with pytest.raises(InvalidParameterError, match="give a control rate"):

@@ -80,6 +80,7 @@ def test_a_continuous_law_that_fails_in_the_lanes_fails_the_sample_as_simulate_d
             assert r["message"][i] == str(e.value), (method, i)
 
 
+@pytest.mark.filterwarnings("ignore::gimbal_rs.errors.GimbalLockWarning")  # starts at lock
 def test_motors_on_hold_the_camera_far_steadier_than_motors_off():
     # The same hands (common random numbers), 5 s each: unpowered, the camera swings on its
     # joints by many degrees; the follow controller keeps it within about a degree.
@@ -90,6 +91,7 @@ def test_motors_on_hold_the_camera_far_steadier_than_motors_off():
     assert np.max(on["camera_jitter_rms"]) < np.radians(3.0)
 
 
+@pytest.mark.filterwarnings("ignore::gimbal_rs.errors.GimbalLockWarning")  # starts at lock
 def test_varied_control_numbers_are_drawn_per_sample_and_reproducible():
     vary = {
         "mc": mc.normal(0.8, 0.02),
@@ -114,6 +116,7 @@ def test_varied_control_numbers_are_drawn_per_sample_and_reproducible():
     assert a.meta["controller"]["kind"] == "AttitudeController"
 
 
+@pytest.mark.filterwarnings("ignore::gimbal_rs.errors.GimbalLockWarning")  # starts at lock
 def test_a_drawn_number_changes_the_run_as_setting_it_does():
     # A varied torque limit is the run with that limit given: compare with run_batch.
     a = g.monte_carlo(BAL, 3, vary={"motors.torque_limit": mc.uniform(0.01, 0.03)},
@@ -126,6 +129,7 @@ def test_a_drawn_number_changes_the_run_as_setting_it_does():
             assert a[k][i] == b[k][0], k
 
 
+@pytest.mark.filterwarnings("ignore::gimbal_rs.errors.GimbalLockWarning")  # starts at lock
 def test_sensor_noise_differs_between_samples_but_not_between_runs():
     noisy = c.AttitudeController(kp=2.0, kd=0.15, target="hold", rate=1000.0,
                                  noise=c.SensorNoise(gyro=0.05, attitude=0.01, seed=4))  # fmt: skip
@@ -172,6 +176,7 @@ def test_control_config_errors_are_clear(kwargs, match):
         g.monte_carlo(BAL, 2, **{**SHORT, **kwargs})
 
 
+@pytest.mark.filterwarnings("ignore::gimbal_rs.errors.GimbalLockWarning")  # starts at lock
 def test_a_drawn_limit_out_of_range_fails_that_sample_only():
     r = g.monte_carlo(BAL, 8, vary={"motors.torque_limit": mc.uniform(-0.5, 0.5)},
                       motors=MOTOR, controller=FOLLOW, **SHORT)  # fmt: skip

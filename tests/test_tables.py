@@ -21,13 +21,13 @@ JOINTS = ("rho", "phi", "psi")
 DOCUMENTED = ("p1", "p2", "p3", "pc", "v1", "v2", "v3", "vc", "a1", "a2", "a3", "ac", "w_A",
               "w_B", "w_C", "R_H", "R_C", "d", "T", "V", "E", "F_cam", "F_C", "F_A2", "F_A1",
               "lock_index")  # fmt: skip
-MOTOR = control.Motor(torque_limit=0.05, armature=1e-5, viscous=1e-3, coulomb=2e-3, kt=0.1,
+MOTOR = control.Motor(torque_limit=0.2, armature=1e-5, viscous=1e-3, coulomb=2e-3, kt=0.1,
                       resistance=5.0)  # fmt: skip
 
 
 def _controllers():
     for rate in (1000.0, None):
-        yield control.JointPID(kp=3.0, ki=0.5, kd=0.2, reference=[0.0, 0.6, 0.0], rate=rate)
+        yield control.JointPID(kp=3.0, ki=0.5, kd=0.2, reference=[0.0, 1.05, 0.0], rate=rate)
         yield control.AttitudeController(kp=4.0, ki=0.2, kd=0.3, target="follow", rate=rate)
 
 

@@ -26,6 +26,7 @@ from .equilibrium import EquilibriumInfo, equilibrium
 from .errors import (
     ClusterError,
     GimbalError,
+    GimbalWarning,
     IntegrationError,
     InvalidParameterError,
     OutputFileError,
@@ -98,4 +99,5 @@ __all__ = [
     "UnknownNameError",
     "OutputFileError",
     "ClusterError",
+    "GimbalWarning",
 ]

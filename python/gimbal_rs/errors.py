@@ -1,4 +1,5 @@
-"""The typed exceptions of gimbal_rs; the Rust core's errors are converted into these."""
+"""The typed exceptions of gimbal_rs (the Rust core's errors are converted into these) and its
+typed warnings."""
 
 from __future__ import annotations
 
@@ -10,6 +11,11 @@ __all__ = [
     "UnknownNameError",
     "OutputFileError",
     "ClusterError",
+    "GimbalWarning",
+    "DestabilisingGainWarning",
+    "ControlRateWarning",
+    "SaturationWarning",
+    "GimbalLockWarning",
 ]
 
 
@@ -70,3 +76,34 @@ class ClusterError(GimbalError):
     def __init__(self, message: str, result: object = None):
         super().__init__(message)
         self.result = result
+
+
+# -- warnings: the result is valid, but almost certainly not what was meant --------------------
+class GimbalWarning(UserWarning):
+    """Base class of the warnings gimbal_rs issues (Python ``warnings``): the call succeeded
+    and its result is valid, but it is almost certainly not what was meant. Each says why and
+    how to fix it; a run's warnings are also in its ``warnings`` (``SimulationResult``) or its
+    ``meta["warnings"]`` (``MonteCarloResult``). Silence one class with
+    ``warnings.simplefilter("ignore", gimbal_rs.errors.SaturationWarning)``."""
+
+
+class DestabilisingGainWarning(GimbalWarning):
+    """A controller gain is negative: it pushes the camera away from its target instead of
+    towards it (positive feedback)."""
+
+
+class ControlRateWarning(GimbalWarning):
+    """A sampled controller's rate is too low for its gains: the loop, sampled with zero-order
+    hold (and its one-sample delay, if set), is unstable although the same law run continuously
+    holds. The message gives the rate from which it is stable."""
+
+
+class SaturationWarning(GimbalWarning):
+    """A motor's command exceeded its torque limit for the whole run: the controller never had
+    authority, and the result shows the motor at its limit, not the control law."""
+
+
+class GimbalLockWarning(GimbalWarning):
+    """Motors-on samples start at gimbal lock (phi = 0, motor 1's and motor 3's axes aligned),
+    where the joints cannot turn the camera about one axis: the balanced preset's static
+    equilibrium, the Monte Carlo default start."""

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, NamedTuple, overload
@@ -13,9 +14,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _core
 from ._files import output_path, writing
-from ._validate import array, count, real, short
+from ._validate import real, short
 from .base import Base, FixedBase, coordinate_names
-from .control import Controller, ControlResult, Motor, control_spec
+from .control import Controller, ControlResult, Motor, control_spec, run_warnings
 from .errors import InvalidParameterError, UnknownNameError
 from .events import Event, JointStop, terminal_count
 from .params import GimbalParams
@@ -133,6 +134,9 @@ class SimulationResult:
     control : gimbal_rs.control.ControlResult or None; with ``motors=`` or ``controller=``, the
         commanded and delivered torques, saturation, friction, current, power, the attitude
         error from the controller's target and its state at each output time.
+    warnings : the messages of the gimbal_rs.errors.GimbalWarning the run issued (a valid
+        result that is almost certainly not what was meant: a control rate too low for the
+        gains, a motor saturated for the whole run), also shown in its repr.
     method : "RK45" or "DOP853".
     nfev, n_accepted, n_rejected : integrator statistics (output evaluations not counted;
         DOP853's 3 dense-output evaluations per step are, as in scipy).
@@ -159,6 +163,7 @@ class SimulationResult:
     impacts: tuple[Impact, ...] = ()
     method: str = "RK45"
     control: ControlResult | None = None
+    warnings: tuple[str, ...] = ()
     _torques: list[object] | None = field(default=None, repr=False)
     _cache: dict[str, FloatArray] | None = field(default=None, repr=False)
     _y: FloatArray | None = field(default=None, repr=False)
@@ -350,7 +355,8 @@ class SimulationResult:
         span = f"[{self.t[0]}..{self.t[-1]}]" if len(self.t) else "[]"
         return (
             f"SimulationResult({len(self.t)} points, t={span}, status={self.status}, "
-            f"nfev={self.nfev}, accepted={self.n_accepted}, rejected={self.n_rejected})"
+            f"nfev={self.nfev}, accepted={self.n_accepted}, rejected={self.n_rejected}"
+            + "".join(f"; warning: {w}" for w in self.warnings) + ")"
         )
 
 
@@ -422,24 +428,26 @@ def _check_base(base: object) -> Base:
 
 
 def _vector(name: str, value: ArrayLike, n: int) -> FloatArray:
-    """A state vector under the one rule for arrays (``_validate.array``), flattened; its
-    length and finiteness are checked by the core (one place)."""
-    a = array(name, value, expected=f"{n} numbers ({', '.join(coordinate_names(n))})")
-    if a.ndim == 0:
+    """A float64 vector; its length and finiteness are checked by the core (one place)."""
+    if type(value) is np.ndarray and value.dtype == np.float64 and value.ndim == 1:
+        return value
+    try:
+        a = np.array(value, dtype=np.float64).reshape(-1) if np.ndim(value) else None
+    except (TypeError, ValueError, OverflowError):
+        a = None
+    if a is None:
         raise InvalidParameterError(
-            f"{name} = {short(value)}: expected {n} numbers ({', '.join(coordinate_names(n))}), "
-            "not one"
+            f"{name}: expected {n} numbers ({', '.join(coordinate_names(n))}), got {value!r}"
         )
-    return a.reshape(-1)
+    return a
 
 
 def _torque_specs(torques: TorqueSpec) -> list[object] | None:
     if torques is None:
         return None
-    if isinstance(torques, (str, bytes)) or not isinstance(torques, Iterable) \
-            or (isinstance(torques, np.ndarray) and torques.ndim == 0):  # fmt: skip
+    if isinstance(torques, (str, bytes)) or not isinstance(torques, Iterable):
         raise InvalidParameterError(
-            f"torques = {short(torques)}: give three profiles or numbers (rho, phi, psi), e.g. "
+            f"torques = {torques!r}: give three profiles or numbers (rho, phi, psi), e.g. "
             "torques=[0.0, profiles.step(0.5, 0.1), 0.0]"
         )
     ts = list(torques)
@@ -451,10 +459,14 @@ def _torque_specs(torques: TorqueSpec) -> list[object] | None:
 
 
 def _floats(name: str, v: object, what: str) -> FloatArray:
-    """A 1-D float64 array under the one rule for arrays (``_validate.array``), flattened."""
+    """A contiguous 1-D float64 array, or an InvalidParameterError naming ``name``."""
     if type(v) is float:  # the common scalar (a default tolerance): no numpy round trip
         return np.array([v])
-    return array(name, v, expected=what).reshape(-1)
+    try:
+        a = np.asarray(v, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError):
+        raise InvalidParameterError(f"{name} = {short(v)}: expected {what}") from None
+    return np.ascontiguousarray(np.atleast_1d(a).reshape(-1))
 
 
 #: Largest max_steps accepted (a run never needs more; larger integers do not fit the core).
@@ -471,8 +483,12 @@ def solver_options(
     atol_a = _floats("atol", atol, "one tolerance or one per state component")
     fs = None if first_step is None else real("first_step", first_step, finite=False)
     ms = real("max_step", max_step, finite=False)
-    steps = count("max_steps", max_steps, lo=1, hi=MAX_STEPS_LIMIT)
-    return rtol_f, atol_a, fs, ms, steps
+    if (isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer))
+            or not 1 <= max_steps <= MAX_STEPS_LIMIT):  # fmt: skip
+        raise InvalidParameterError(
+            f"max_steps = {max_steps!r}: expected an integer from 1 to 2**53"
+        )
+    return rtol_f, atol_a, fs, ms, int(max_steps)
 
 
 EventLike = Event | Callable[[float, FloatArray], float]
@@ -526,7 +542,7 @@ def _stop_specs(stops: object) -> list[object] | None:
 
 
 def _method(method: object) -> str:
-    if not isinstance(method, str) or method not in METHODS:
+    if method not in METHODS:
         raise InvalidParameterError(
             f"method = {short(method)}: expected 'RK45' (the default) or 'DOP853' (fewer "
             "evaluations at tight tolerances)"
@@ -639,6 +655,11 @@ def simulate(
     res = _result(out, params, base, torque_specs, meth, ev is not None)
     if cspec is not None:
         res.control = ControlResult.from_core(out["control"], cspec)
+        m0 = _core.mass_and_forcing(params.to_array(), _spec(base), q0a, qd0a, t0)[0]
+        found = run_warnings(cspec, res.control, m0, float(q0a[1]))
+        for w in found:
+            warnings.warn(w, stacklevel=2)
+        res.warnings = tuple(str(w) for w in found)
     return res
 
 

@@ -253,6 +253,9 @@ def _scenario_section(sr: Any) -> list[str]:
         lines += [f"- *{r.variant.label}*: {r.variant.description}" for r in described]
         lines.append("")
     lines += notes
+    for r in sr.runs:
+        for w in getattr(r.result, "warnings", ()):
+            lines += [f"**{r.variant.label}: warning.** {w}", ""]
     if sc.output.oscillation:
         lines += _oscillation_table(sr)
     from .control.analysis import summary_lines

@@ -831,6 +831,8 @@ def run(src: str) -> Outcome:
         return Outcome("typed", f"{type(e).__name__}: {str(e)[:300]}")
     except MemoryError as e:
         return Outcome("memory", str(e)[:300])
+    except g.GimbalWarning as e:  # a typed warning, raised as the filter "error" makes it
+        return Outcome("typed", f"{type(e).__name__}: {str(e)[:300]}")
     except (KeyboardInterrupt, Hang):
         raise
     except BaseException as e:  # noqa: BLE001 - the contract forbids every other exception

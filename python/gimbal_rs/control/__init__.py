@@ -42,16 +42,23 @@ from __future__ import annotations
 
 import abc
 import math
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, fields
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import _core
 from .._validate import array, count, real, short
-from ..errors import InvalidParameterError
+from ..errors import (
+    ControlRateWarning,
+    DestabilisingGainWarning,
+    GimbalWarning,
+    InvalidParameterError,
+    SaturationWarning,
+)
 from ..profiles import Profile, as_profile
 
 __all__ = [
@@ -240,6 +247,7 @@ class JointPID(Controller):
             object.__setattr__(self, n, _three("JointPID", n, getattr(self, n)))
         object.__setattr__(self, "reference", _profiles3("JointPID", "reference",
                                                          self.reference))  # fmt: skip
+        _warn_gains(self)
 
     def law(self) -> tuple[object, ...]:
         return ("joint", list(self.kp), list(self.ki), list(self.kd),  # type: ignore[arg-type]
@@ -272,6 +280,7 @@ class AttitudeController(Controller):
         o = "AttitudeController"
         for n in ("kp", "ki", "kd"):
             object.__setattr__(self, n, _real(o, n, getattr(self, n)))
+        _warn_gains(self)
         if not isinstance(self.target, str) or self.target not in TARGETS:
             raise InvalidParameterError(f"{o}: target = {self.target!r}: expected {TARGETS}")
         object.__setattr__(self, "follow_tau", _real(o, "follow_tau", self.follow_tau, lo=0.0,
@@ -471,3 +480,143 @@ class ControlResult:
 ControlResult.SERIES = tuple(f.name for f in fields(ControlResult)
                              if not f.metadata.get("constant"))  # fmt: skip
 ControlResult.UNITS = {f.name: f.metadata["unit"] for f in fields(ControlResult)}
+
+
+# -- warnings: a valid run that is almost certainly not what was meant -------------------------
+_JOINTS = ("rho", "phi", "psi")
+
+
+def _warn_gains(c: JointPID | AttitudeController) -> None:
+    """A negative gain is accepted (it is a valid law) but warned about: it is positive
+    feedback, pushing the camera away from its target."""
+    bad = []
+    for n in ("kp", "ki", "kd"):
+        v = getattr(c, n)
+        if isinstance(v, tuple):
+            bad += [f"{n}[{i}] ({_JOINTS[i]}) = {x:g}" for i, x in enumerate(v) if x < 0]
+        elif v < 0:
+            bad.append(f"{n} = {v:g}")
+    if bad:
+        warnings.warn(DestabilisingGainWarning(
+            f"{type(c).__name__}: {', '.join(bad)} is negative: the law pushes the camera away "
+            "from its target (positive feedback) and the loop diverges; gains are >= 0 for a "
+            "stabilising controller (the sign convention is torque = kp e + kd e', e = target "
+            "- measured)"), stacklevel=4)  # fmt: skip
+
+
+def _loop_gains(law: tuple[Any, ...], phi: float) -> tuple[FloatArray, FloatArray] | None:
+    """The law's PD gains in joint space (Kp, Kd), (3, 3): a JointPID's on the diagonal; an
+    AttitudeController's ``kp A^T A`` and ``kd A^T A``, A the motor axes (z_H, x_A, z_B),
+    whose Gram matrix depends on phi alone (z_H . z_B = cos phi, the others orthogonal)."""
+    if law[0] == "joint":
+        return np.diag(law[1]), np.diag(law[3])
+    if law[0] == "attitude":
+        c = math.cos(phi)
+        gram = np.array([[1.0, 0.0, c], [0.0, 1.0, 0.0], [c, 0.0, 1.0]])
+        return float(law[1]) * gram, float(law[3]) * gram
+    return None
+
+
+def _sampled_radius(kp: FloatArray, kd: FloatArray, minv: FloatArray, h: float,
+                    delay: bool) -> float:  # fmt: skip
+    """Spectral radius of the sampled loop ``M q'' = tau``, ``tau = -Kp q - Kd q'`` held over
+    each period h (zero-order hold; with ``delay`` computed from the previous sample): the
+    exact discretisation of the rigid body, so the loop is stable iff the radius is < 1."""
+    k = len(kp)
+    eye, zero = np.eye(k), np.zeros((k, k))
+    a = np.block([[eye, h * eye], [zero, eye]])
+    b = np.vstack([0.5 * h * h * minv, h * minv])
+    gain = np.hstack([kp, kd])
+    if delay:
+        cl = np.block([[a, -b @ gain], [np.eye(2 * k), np.zeros((2 * k, 2 * k))]])
+    else:
+        cl = a - b @ gain
+    return float(np.max(np.abs(np.linalg.eigvals(cl))))
+
+
+def rate_warning(spec: dict[str, Any], m: FloatArray, phi: float) -> ControlRateWarning | None:
+    """The warning for a sampled controller whose rate is too low for its gains, or None.
+
+    The loop is linearised at the start: the joints' rigid-body inertia there (``m``, the mass
+    matrix at the initial state, with the motors' armature; a joint without gains and the
+    force-driven base's slide are free, and their inertia is condensed out), the law's PD gains
+    in joint space, gravity, friction and the integral action left out. Run continuously, such
+    a loop is stable for any positive kp and kd. Sampled at ``rate`` with zero-order hold (and
+    one sample late with ``delay``), it is stable only while the sampled loop's poles (the
+    exact discretisation, :func:`_sampled_radius`) stay inside the unit circle: roughly while
+    the period is short against the closed loop's time scales ``sqrt(J / kp)`` and ``J / kd``.
+    The threshold is that stability limit itself, no tuning number: outside it the sampled law
+    cannot hold the camera whatever the run's length (it rings up until the motors saturate;
+    the README's 50 Hz hold loop, kp 20, kd 0.5, is such a case). Only laws that are stable
+    continuously are judged (all driven gains > 0)."""
+    ctrl = spec.get("controller")
+    if not isinstance(ctrl, dict) or ctrl.get("rate") is None:
+        return None
+    law = ctrl["law"]
+    gains = _loop_gains(law, phi)
+    if gains is None:
+        return None
+    kp, kd = gains
+    m = np.array(m, dtype=np.float64)
+    for i, mot in enumerate(spec["motors"]):
+        if mot is not None:
+            m[i, i] += mot[1]
+    driven = [i for i in range(3) if kp[i, i] != 0.0 or kd[i, i] != 0.0]
+    free = [i for i in range(len(m)) if i not in driven]
+    if not driven:
+        return None
+    kp, kd = kp[np.ix_(driven, driven)], kd[np.ix_(driven, driven)]
+    if np.any(np.linalg.eigvalsh(kp) <= 0.0) or np.any(np.linalg.eigvalsh(kd) <= 0.0):
+        return None  # not stable continuously either (or at lock): not the rate's doing
+    md = m[np.ix_(driven, driven)]
+    if free:
+        md = md - m[np.ix_(driven, free)] @ np.linalg.solve(m[np.ix_(free, free)],
+                                                           m[np.ix_(free, driven)])  # fmt: skip
+    minv: FloatArray = np.asarray(np.linalg.inv(md), dtype=np.float64)
+    rate, delay = float(ctrl["rate"]), bool(ctrl["delay"])
+    radius = _sampled_radius(kp, kd, minv, 1.0 / rate, delay)
+    if not radius > 1.0 + 1e-9:
+        return None
+    lo, hi = rate, 2.0 * rate  # the stable rate, by doubling then bisection
+    while _sampled_radius(kp, kd, minv, 1.0 / hi, delay) > 1.0 and hi < 1e9:
+        lo, hi = hi, 2.0 * hi
+    for _ in range(40):
+        mid = math.sqrt(lo * hi)
+        lo, hi = (mid, hi) if _sampled_radius(kp, kd, minv, 1.0 / mid, delay) > 1.0 else (lo, mid)
+    j = np.diag(md)
+    scales = "; ".join(
+        f"{_JOINTS[i]} sqrt(J/kp) {1e3 * math.sqrt(j[n] / kp[n, n]):.3g} ms, "
+        f"J/kd {1e3 * j[n] / kd[n, n]:.3g} ms"
+        for n, i in enumerate(driven)
+    )
+    return ControlRateWarning(
+        f"controller rate {rate:g} Hz is too low for its gains: sampled with zero-order hold"
+        f"{' and one sample of delay' if delay else ''}, the loop is unstable (its poles reach "
+        f"|z| = {radius:.3g} > 1; {scales} at the start, against a period of "
+        f"{1e3 / rate:.3g} ms) although the same law run continuously holds. It is stable from "
+        f"about {hi:.3g} Hz: raise rate well above that (1 kHz, as the shipped studies), or "
+        "lower kd and kp"
+    )
+
+
+def saturation_warnings(c: ControlResult) -> list[SaturationWarning]:
+    """One warning per motor whose command exceeded its limit at every output time."""
+    out = []
+    if len(c.saturated) >= 2:
+        for i, j in enumerate(_JOINTS):
+            if c.saturated[:, i].all():
+                out.append(SaturationWarning(
+                    f"the {j} motor was saturated for the whole run: its command exceeded its "
+                    f"torque limit {c.torque_limit[i]:g} N m at every output time, so the "
+                    "controller never had authority and the run shows the motor at its limit, "
+                    "not the law; raise torque_limit, or lower the gains or the reference step"
+                ))  # fmt: skip
+    return out
+
+
+def run_warnings(spec: dict[str, Any], c: ControlResult, m: FloatArray,
+                 phi: float) -> list[GimbalWarning]:  # fmt: skip
+    """The warnings of a finished run with motors or a controller (``spec`` as
+    :func:`control_spec` gives it, ``m`` the mass matrix at the start, ``phi`` its phi)."""
+    rate = rate_warning(spec, m, phi)
+    return ([rate] if rate is not None else []) + list(saturation_warnings(c))

@@ -9,10 +9,19 @@ show it, and every figure and summary takes its labels and units from here.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+import warnings
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
+from typing import Any
 
-__all__ = ["Metric", "METRICS", "HEADLINE", "metrics_markdown"]
+import numpy as np
+from numpy.typing import NDArray
+
+from .. import _core
+from ..errors import GimbalLockWarning, GimbalWarning, SaturationWarning
+from ._spec import STATUS
+
+__all__ = ["Metric", "METRICS", "HEADLINE", "metrics_markdown", "sample_warnings", "warn_samples"]
 
 _DEG = 180.0 / math.pi
 
@@ -194,3 +203,54 @@ def metrics_markdown(names: Iterable[str] | None = None) -> str:
         means = m.means.replace("|", "\\|")  # a bar would end the table's cell
         rows.append(f"| `{m.name}` | {unit} | {means} |")
     return "\n".join(rows)
+
+
+def sample_warnings(table: Mapping[str, NDArray[Any]], *, motors: bool,
+                    start_at_lock: bool = True) -> list[GimbalWarning]:  # fmt: skip
+    """The warnings a batch's table calls for (a valid result that is almost certainly not what
+    was meant), from its columns: with ``motors``, samples that started at gimbal lock
+    (``|sin q0_phi|`` within the core's lock tolerance; checked with ``start_at_lock``) and
+    samples with a motor saturated for the whole run (``saturated_time_*`` the run's length).
+    :func:`warn_samples` issues them; a summary can list them (``meta["warnings"]``)."""
+    out: list[GimbalWarning] = []
+    if not motors:
+        return out
+    ran = np.asarray(table["status"]) != STATUS["not_run"]
+    n = int(ran.sum())
+    if start_at_lock:
+        lock = ran & (np.abs(np.sin(np.asarray(table["q0_phi"], dtype=np.float64)))
+                      <= _core.DESIGNER_LOCK_TOL)  # fmt: skip
+        if lock.any():
+            out.append(GimbalLockWarning(
+                f"{int(lock.sum())} of {n} motors-on samples start at gimbal lock (phi = 0 at "
+                "t = 0: motor 1's and motor 3's axes aligned, so the motors cannot turn the "
+                "camera about one axis): the static equilibrium each sample starts in by "
+                "default is the lock itself for a balanced design. Start where the stabiliser "
+                "holds the camera, e.g. initial=Initial(mode='given', q=[0, math.pi / 2, 0]) "
+                "(as the shipped mc_stabilised study does)"
+            ))  # fmt: skip
+    good = np.asarray(table["status"]) == 0
+    t_run = np.asarray(table["t_final"], dtype=np.float64)
+    for j in ("rho", "phi", "psi"):
+        col = f"saturated_time_{j}"
+        if col not in table:
+            continue
+        sat = good & (t_run > 0) & (np.asarray(table[col]) >= t_run * (1.0 - 1e-9))
+        if sat.any():
+            out.append(SaturationWarning(
+                f"{int(sat.sum())} of {n} samples had the {j} motor saturated for the whole "
+                "run (its command beyond its torque limit throughout): the controller never "
+                "had authority there; raise the torque limit, or lower the gains"
+            ))  # fmt: skip
+    return out
+
+
+def warn_samples(result: Any, *, motors: bool, start_at_lock: bool = True,
+                 stacklevel: int = 3) -> None:  # fmt: skip
+    """Issue :func:`sample_warnings` for a MonteCarloResult (Python ``warnings``) and record
+    their messages in ``result.meta["warnings"]``."""
+    found = sample_warnings(result.table, motors=motors, start_at_lock=start_at_lock)
+    for w in found:
+        warnings.warn(w, stacklevel=stacklevel)
+    if found:
+        result.meta["warnings"] = [str(w) for w in found]
