@@ -289,3 +289,175 @@ def test_fixed_base_is_drawn_upright(runs: list) -> None:
     geo = plot._Geometry(res)
     handle = geo.handle(0)
     assert handle[1, 2] < handle[0, 2]  # the handle hangs below motor 1
+
+
+# -- issue 22: every drawn artist in the legend, nothing hidden, axes from the data -------------
+def _rgba(c: object) -> tuple[float, ...]:
+    from matplotlib.colors import to_rgba
+
+    return tuple(round(x, 6) for x in to_rgba(c))  # type: ignore[arg-type]
+
+
+_DASHES = {"solid": "-", "dashed": "--", "dashdot": "-.", "dotted": ":"}
+
+
+def _key(a: object) -> tuple[object, ...]:
+    """What tells a line or an outline apart: its colour and line style."""
+    from matplotlib.lines import Line2D
+
+    if isinstance(a, Line2D):
+        return (_rgba(a.get_color()), _DASHES.get(a.get_linestyle(), a.get_linestyle()))
+    ls = a.get_linestyle()  # type: ignore[attr-defined]
+    return (_rgba(a.get_edgecolor()), _DASHES.get(ls, ls))  # type: ignore[attr-defined]
+
+
+def _legend_keys(fig: Figure) -> list[tuple[object, ...]]:
+    legends = list(fig.legends) + [ax.get_legend() for ax in fig.axes if ax.get_legend()]
+    return [_key(h) for leg in legends for h in leg.legend_handles]
+
+
+def assert_every_artist_in_legend(fig: Figure) -> None:
+    """Every line and histogram outline drawn has its colour in the legend (a marker or bar of
+    a design's own colour counts as that design's), the legend's entries are told apart by
+    colour and style, and no histogram is a filled translucent block."""
+    keys = _legend_keys(fig)
+    assert len(set(keys)) == len(keys), f"two legend entries look the same: {keys}"
+    colors = {k[0] for k in keys}
+    for ax in fig.axes:
+        for a in [*ax.lines, *ax.patches]:
+            if hasattr(a, "get_xdata") and len(a.get_xdata()) == 0:
+                continue
+            c = _key(a)[0]
+            assert c in colors, f"{ax.get_xlabel() or ax.get_ylabel()}: {a} not in the legend"
+        for p in ax.patches:
+            assert not p.get_fill() or p.get_alpha() in (None, 1.0), "translucent filled patch"
+
+
+@pytest.fixture(scope="module")
+def passes() -> list:
+    from gimbal_rs.control import studies as cs
+
+    return [cs.overhead_pass(e, s, half=3.0) for e in (1.0, 50.0) for s in cs.STRATEGIES]
+
+
+def test_overhead_pass_axes_from_the_data_and_a_labelled_limit(passes: list) -> None:
+    from gimbal_rs.control import studies as cs
+
+    fig = cs.overhead_pass_figure(passes)
+    assert_every_artist_in_legend(fig)
+    texts = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert any("torque limit" in t and f"{cs.MOTOR.torque_limit:g} N m" in t for t in texts)
+    err_axes = [ax for ax in fig.axes if "pointing error" in ax.get_ylabel()]
+    assert err_axes and err_axes[0].get_yscale() == "log"
+    bottom = err_axes[0].get_ylim()[0]
+    for r in passes:
+        # the 2.5-axis strategy's ~1e-7 deg error is drawn above the floor, not flat on it
+        assert bottom < 0.5 * float(np.median(r.error_deg[r.error_deg > 0])), (r.strategy, bottom)
+        assert np.mean(r.error_deg > bottom) > 0.9
+    # a zoomed panel of the +-1 s around the overhead instant, for every quantity
+    zoomed = [ax for ax in fig.axes if ax.get_xlim() == (-cs.PASS_ZOOM, cs.PASS_ZOOM)]
+    assert len(zoomed) == 4 and cs.PASS_ZOOM == 1.0
+
+
+def test_log_floor_lies_below_every_curve() -> None:
+    from gimbal_rs.control import studies as cs
+
+    a = np.r_[0.0, np.full(99, 2e-7)]
+    b = np.full(100, 3e-3)
+    assert cs.log_floor([a, b]) == pytest.approx(1e-8)
+    assert cs.log_floor([np.zeros(5)]) == 1.0
+
+
+@pytest.fixture(scope="module")
+def mc_designs() -> dict:
+    from gimbal_rs import control
+    from gimbal_rs import montecarlo as mc
+
+    p = GimbalParams.balanced()
+    motor = control.Motor(torque_limit=1.2, kt=0.3, resistance=8.0)
+    ctl = control.AttitudeController(kp=20.0, kd=0.5, target="hold", rate=1000.0,
+                                     feedforward="gravity")  # fmt: skip
+    q0 = mc.Initial(mode="given", q=[0.0, 1.5707963, 0.0])
+    kw = {"t_end": 0.3, "initial": q0, "motors": motor}
+    return {
+        "balanced, motors on": mc.monte_carlo(p, 8, controller=ctl, **kw),
+        "nose-heavy, motors on": mc.monte_carlo(
+            GimbalParams.balanced(camera_offset=[0.015, 0.0, 0.10]), 8, controller=ctl, **kw),
+        "balanced, motors off": mc.monte_carlo(p, 8, **kw),
+    }
+
+
+def test_mc_comparison_outlines_every_design_and_shows_the_motors(mc_designs: dict) -> None:
+    from gimbal_rs import mcplot
+
+    assert all(r.ok.all() for r in mc_designs.values())
+    fig = mcplot.plot_comparison(mc_designs)
+    assert_every_artist_in_legend(fig)
+    labels = {ax.get_xlabel() for ax in fig.axes if ax.get_visible()}
+    from gimbal_rs.montecarlo import METRICS
+
+    for name, _, _ in mcplot.MOTOR_COLUMNS:
+        assert METRICS[name].axis_label in labels, name
+    # histograms are outlines, each design its own colour and line style
+    for ax in fig.axes:
+        assert all(not p.get_fill() for p in ax.patches)
+    # no motors, no motor panels
+    off = {"off": mc_designs["balanced, motors off"]}
+    labels = {ax.get_xlabel() for ax in mcplot.plot_comparison(off).axes if ax.get_visible()}
+    assert not any(METRICS[n].axis_label in labels for n, _, _ in mcplot.MOTOR_COLUMNS)
+
+
+def test_stabilised_figures_hide_no_run(mc_designs: dict) -> None:
+    from gimbal_rs import control
+    from gimbal_rs.control import analysis
+
+    hand = PrescribedBase(pitch=profiles.sine(0.05, 3.0), yaw=profiles.sine(0.05, 1.0))
+    motor = control.Motor(torque_limit=1.2, kt=0.3, resistance=8.0)
+    ctl = control.AttitudeController(kp=20.0, kd=0.5, target="follow", rate=1000.0)
+    t = np.linspace(0.0, 1.0, 201)
+    q0 = [0.0, 1.5707963, 0.0]
+    runs = [
+        (lab, gimbal_rs.simulate(p, q0, [0, 0, 0], (0.0, 1.0), base=hand, t_eval=t, motors=motor,
+                                 controller=c))  # fmt: skip
+        for lab, p, c in (
+            ("balanced, on", GimbalParams.balanced(), ctl),
+            ("nose-heavy, on", GimbalParams.balanced(camera_offset=[0.015, 0.0, 0.10]), ctl),
+            ("balanced, off", GimbalParams.balanced(), None),
+            ("nose-heavy, off", GimbalParams.balanced(camera_offset=[0.015, 0.0, 0.10]), None),
+        )
+    ]
+    att = analysis.attitude_error(runs)
+    assert_every_artist_in_legend(att)
+    # one panel per run: no run drawn over another
+    drawn = [ax for ax in att.axes if any(len(ln.get_xdata()) for ln in ax.lines)]
+    assert len(drawn) == len(runs)
+    for ax, (label, _) in zip(drawn, runs, strict=True):
+        assert ax.get_title(loc="left").startswith(label)
+        assert len({_key(ln)[0] for ln in ax.lines if len(ln.get_xdata())}) == 1
+    tau = analysis.motor_torque(runs)
+    assert_every_artist_in_legend(tau)
+    texts = [t.get_text() for t in tau.legends[0].get_texts()]
+    assert "torque limit ±1.2 N m" in texts
+
+
+# -- issue 22: every shipped study writes an animation and stills ------------------------------
+def test_every_shipped_study_asks_for_an_animation_and_stills() -> None:
+    from gimbal_rs import scenario
+    from gimbal_rs.studies.catalog import BUILTIN_STUDY
+
+    for name in BUILTIN_STUDY:
+        out = scenario.load(name).output
+        assert out.animate is not None and out.stills, name
+
+
+@pytest.mark.parametrize("name", ["stabilised", "sizing"])
+def test_stabilised_and_sizing_write_their_animation_and_stills(name: str, tmp_path: Path) -> None:
+    from gimbal_rs import scenario
+
+    # 0.3 s and 3 frames: the still at 0 s is the one left within it
+    scenario.run_study([scenario.load(name).with_horizon(0.3, frames=3)], tmp_path / "out",
+                       progress=None)  # fmt: skip
+    d = tmp_path / "out" / name
+    with Image.open(d / "animation.gif") as im:
+        assert im.n_frames == 3
+    _check_png(d / "stills.png")
