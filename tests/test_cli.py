@@ -462,3 +462,33 @@ def test_finished_samples_survive_a_failed_write(tmp_path: Path, monkeypatch, ca
     for label, r in ref.items():
         z = np.load(rescued / f"{montecarlo_cli._slug(label)}.npz")
         np.testing.assert_array_equal(z["camera_jitter_rms"], r["camera_jitter_rms"])
+
+
+# -- gimbal-rs run never deletes other studies' output unasked ----------------------------------
+def test_run_refuses_to_replace_other_studies(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "gimbal-rs-out"
+    quick = ["--t-end", "0.05", "-q", "--no-animation", "--out", str(out)]
+    assert cli.main(["run", "balance", "gimbal_lock", *quick]) == 0
+    before = (out / "balance" / "config.toml").stat().st_mtime_ns
+    assert cli.main(["run", "balance", *quick]) == 1  # would delete gimbal_lock's output
+    err = capsys.readouterr().err
+    assert err == (f"gimbal-rs run: error: {out}: holds the output of other studies "
+                   "(gimbal_lock) that replacing it would delete; pass --force to replace it "
+                   "anyway, or choose another --out\n")  # fmt: skip
+    assert (out / "gimbal_lock").is_dir()
+    assert (out / "balance" / "config.toml").stat().st_mtime_ns == before
+    assert cli.main(["run", "gimbal_lock", "balance", *quick]) == 0  # the same studies: replaced
+    assert cli.main(["run", "balance", *quick, "--force"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == [".gimbal-rs-out", "balance", "summary.md"]
+    # The same for Monte Carlo studies: another study's folder is not replaced unasked.
+    mc = tmp_path / "mc"
+    assert _mc(mc) == 0
+    f = tmp_path / "other.toml"
+    f.write_text(catalog.builtin_text("mc_balanced_vs_unbalanced", catalog.MONTECARLO)
+                 .replace('name = "mc_balanced_vs_unbalanced"', 'name = "other"'))  # fmt: skip
+    args = ["montecarlo", str(f), "--n", "2", "-q", "--out", str(mc)]
+    assert cli.main(args) == 1
+    assert "holds the output of other studies (mc_balanced_vs_unbalanced)" in (
+        capsys.readouterr().err
+    )
+    assert cli.main([*args, "--force"]) == 0

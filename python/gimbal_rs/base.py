@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._validate import array, real, short
 from .errors import InvalidParameterError
 from .profiles import Profile, as_profile, constant
 
@@ -65,6 +66,11 @@ def _rz(a: NDArray[np.float64]) -> NDArray[np.float64]:
                      np.stack([z, z, o], -1)], -2)  # fmt: skip
 
 
+def _times(t: ArrayLike) -> NDArray[np.float64]:
+    """Times at which a pose is asked for, under the one rule for arrays (at least 1-D)."""
+    return np.atleast_1d(array("t", t, expected="a time or an array of times (s)"))
+
+
 def _continuous(name: str, p: Profile) -> Profile:
     if p.discontinuous:
         raise InvalidParameterError(
@@ -83,18 +89,12 @@ class FixedBase(Base):
     n_coords = 3
 
     def __post_init__(self) -> None:
-        try:
-            if isinstance(self.theta, (bool, str, bytes)):
-                raise TypeError
-            th = float(self.theta)
-        except (TypeError, ValueError, OverflowError):
+        if isinstance(self.theta, Profile):
             raise InvalidParameterError(
-                f"FixedBase.theta = {self.theta!r}: expected a constant angle in rad "
+                f"FixedBase.theta = {short(self.theta)}: expected a constant angle in rad "
                 "(for a tilt that changes in time use ForceDrivenBase or PrescribedBase)"
-            ) from None
-        if not np.isfinite(th):
-            raise InvalidParameterError(f"FixedBase.theta = {th!r} must be finite")
-        object.__setattr__(self, "theta", th)
+            )
+        object.__setattr__(self, "theta", real("FixedBase.theta", self.theta))
 
     def spec(self) -> tuple[str, list[object]]:
         return ("fixed", [constant(self.theta).spec()])
@@ -102,7 +102,7 @@ class FixedBase(Base):
     def pose(
         self, t: ArrayLike, x: ArrayLike | None = None, h0: float = 0.0
     ) -> tuple[NDArray[np.float64], ...]:
-        tt = np.atleast_1d(np.asarray(t, dtype=np.float64))
+        tt = _times(t)
         p = np.zeros((tt.size, 3))
         p[:, 2] = h0
         return p, _ry(np.full(tt.size, self.theta))
@@ -132,11 +132,11 @@ class ForceDrivenBase(Base):
         self, t: ArrayLike, x: ArrayLike | None = None, h0: float = 0.0
     ) -> tuple[NDArray[np.float64], ...]:
         assert isinstance(self.theta, Profile)
-        tt = np.atleast_1d(np.asarray(t, dtype=np.float64))
+        tt = _times(t)
         p = np.zeros((tt.size, 3))
         p[:, 2] = h0
         if x is not None:
-            p[:, 0] = np.asarray(x, dtype=np.float64)
+            p[:, 0] = array("x", x, expected="the slide coordinate x at each time")
         return p, _ry(np.asarray(self.theta(tt), dtype=np.float64))
 
 
@@ -173,7 +173,7 @@ class PrescribedBase(Base):
     def pose(
         self, t: ArrayLike, x: ArrayLike | None = None, h0: float = 0.0
     ) -> tuple[NDArray[np.float64], ...]:
-        tt = np.atleast_1d(np.asarray(t, dtype=np.float64))
+        tt = _times(t)
         v = {ch: np.asarray(getattr(self, ch)(tt), dtype=np.float64) for ch in _CHANNELS}
         p = np.stack([v["px"], v["py"], h0 + v["pz"]], -1)
         return p, _rz(v["yaw"]) @ _ry(v["pitch"]) @ _rx(v["roll"])

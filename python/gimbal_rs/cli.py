@@ -80,6 +80,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="animation frames (overrides the scenarios' [output] frames)",
     )
     run.add_argument("--no-animation", action="store_true", help="skip animations and stills")
+    run.add_argument(
+        "--force",
+        action="store_true",
+        help="replace an output folder that holds other scenarios' output",
+    )
     run.add_argument("-q", "--quiet", action="store_true", help="no progress lines on stderr")
     run.set_defaults(func=_cmd_run)
 
@@ -118,10 +123,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
         scenarios = [s.with_horizon(args.t_end, args.frames) for s in scenarios]
     progress = None if args.quiet else _progress
     t0 = time.perf_counter()
-    # An earlier gimbal-rs output folder is replaced (only once everything succeeded); any other
-    # non-empty folder is refused.
+    # An earlier gimbal-rs output folder of the same scenarios is replaced (only once everything
+    # succeeded); one holding other scenarios' output only with --force; any other non-empty
+    # folder is refused.
     scenario.run_study(
-        scenarios, args.out, animate=not args.no_animation, overwrite=True, progress=progress
+        scenarios,
+        args.out,
+        animate=not args.no_animation,
+        overwrite=True,
+        force=args.force,
+        progress=progress,
     )
     if not args.quiet:
         _progress(

@@ -28,7 +28,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _core
 from . import profiles as _profiles
-from ._validate import real
+from ._validate import array, real, short
 from .base import Base, FixedBase, ForceDrivenBase, PrescribedBase, _rx, _ry, _rz
 from .errors import InvalidParameterError
 from .params import GimbalParams
@@ -71,18 +71,9 @@ MAX_MAP_POINTS = 250_000
 # --------------------------------------------------------------------------------------------
 # Input checking (shapes and types here; values - orthonormality, finiteness - in the core)
 # --------------------------------------------------------------------------------------------
-def _array(name: str, v: object) -> FloatArray:
-    if isinstance(v, (str, bytes)):
-        raise InvalidParameterError(f"{name} = {v!r}: expected an array of real numbers")
-    try:
-        return np.asarray(v, dtype=np.float64)
-    except (TypeError, ValueError, OverflowError):
-        raise InvalidParameterError(f"{name}: expected an array of real numbers") from None
-
-
 def _rows(name: str, v: object, k: int) -> tuple[FloatArray, bool]:
     """(n, k) rows from a (k,) or (n, k) array; the flag says a single row was given."""
-    a = _array(name, v)
+    a = array(name, v, expected=f"an array of shape ({k},) or (n, {k})")
     if a.ndim == 1 and a.shape == (k,):
         return a.reshape(1, k), True
     if a.ndim == 2 and a.shape[1] == k:
@@ -91,7 +82,7 @@ def _rows(name: str, v: object, k: int) -> tuple[FloatArray, bool]:
 
 
 def _mats(name: str, v: object) -> tuple[FloatArray, bool]:
-    a = _array(name, v)
+    a = array(name, v, expected="a (3, 3) rotation or (n, 3, 3) rotations")
     if a.shape == (3, 3):
         return a.reshape(1, 3, 3), True
     if a.ndim == 3 and a.shape[1:] == (3, 3):
@@ -105,9 +96,9 @@ def _flat(a: FloatArray) -> FloatArray:
 
 def _times(t: ArrayLike, n: int) -> FloatArray:
     """``n`` times from one time or an array of ``n``."""
-    a = _array("t", t)
+    a = array("t", t, expected="a time or an array of times (s)")
     if a.ndim == 0:
-        return np.full(n, real("t", float(a)))
+        return np.full(n, real("t", a))
     a = a.reshape(-1)
     if a.size != n:
         raise InvalidParameterError(
@@ -143,7 +134,8 @@ def _samples(targets: FloatArray, t: ArrayLike, base_pose: object) -> tuple[Floa
     """Targets and handle orientations broadcast to one common number of samples: one target
     held over many times or handle orientations, or one handle for many targets."""
     n = targets.shape[0]
-    nt = int(np.size(t)) if np.ndim(t) else 1
+    ta = array("t", t, expected="a time or an array of times (s)")
+    nt = ta.size if ta.ndim else 1
     nh = 1
     if not (base_pose is None or isinstance(base_pose, Base)):
         nh = _mats("base_pose", base_pose)[0].shape[0]
@@ -153,35 +145,37 @@ def _samples(targets: FloatArray, t: ArrayLike, base_pose: object) -> tuple[Floa
             raise InvalidParameterError(f"{k} {what} for {m} samples: give one, or one per sample")
     if n == 1 and m > 1:
         targets = np.broadcast_to(targets, (m, *targets.shape[1:]))
-    return targets, _handle(base_pose, _times(t, m) if nt == m else _times(t, 1).repeat(m))
+    return targets, _handle(base_pose, _times(ta, m) if nt == m else _times(ta, 1).repeat(m))
 
 
 def _branch(branch: object) -> float:
-    # A number only: an array's `in` would compare element-wise (and raise).
-    real = isinstance(branch, (int, float, np.integer, np.floating))
-    if real and not isinstance(branch, bool) and branch in (1, -1):
-        return float(branch)  # type: ignore[arg-type]
+    try:
+        b = real("branch", branch)  # a number (or a 0-d array of one) under the one rule
+    except InvalidParameterError:
+        b = math.nan
+    if b in (1.0, -1.0):
+        return b
     raise InvalidParameterError(
-        f"branch = {branch!r}: expected +1 (sin phi >= 0) or -1 (sin phi <= 0)"
+        f"branch = {short(branch)}: expected +1 (sin phi >= 0) or -1 (sin phi <= 0)"
     )
 
 
 def _near(near: ArrayLike | None) -> list[float] | None:
     if near is None:
         return None
-    a = _array("near", near).reshape(-1)
-    if a.shape != (3,) or not np.all(np.isfinite(a)):
-        raise InvalidParameterError(f"near = {near!r}: expected 3 finite joint angles (rad)")
-    return [float(x) for x in a]
+    a = array("near", near, expected="3 finite joint angles (rad)", finite=True).reshape(-1)
+    if a.shape != (3,):
+        raise InvalidParameterError(f"near = {short(near)}: expected 3 finite joint angles (rad)")
+    return a.tolist()
 
 
 def _tol(lock_tol: object) -> float:
     try:
-        f = float(lock_tol)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
+        f = real("lock_tol", lock_tol)
+    except InvalidParameterError:
         f = math.nan
-    if isinstance(lock_tol, bool) or not (0.0 <= f < 1.0):
-        raise InvalidParameterError(f"lock_tol = {lock_tol!r}: expected a number in [0, 1)")
+    if not 0.0 <= f < 1.0:
+        raise InvalidParameterError(f"lock_tol = {short(lock_tol)}: expected a number in [0, 1)")
     return f
 
 
@@ -190,7 +184,7 @@ def camera_orientation(heading: ArrayLike = 0.0, elevation: ArrayLike = 0.0,
     """The camera's world orientation ``R_z(heading) R_y(-elevation) R_x(roll)`` (broadcast
     over arrays: shape ``(..., 3, 3)``): the lens x_C heads along ``heading`` (rad from i towards
     j), raised ``elevation`` above the horizon, and turned by ``roll`` about itself."""
-    angles = [_array(n, x) for n, x in (("heading", heading), ("elevation", elevation),
+    angles = [array(n, x) for n, x in (("heading", heading), ("elevation", elevation),
                                          ("roll", roll))]  # fmt: skip
     for n, a in zip(("heading", "elevation", "roll"), angles, strict=True):
         if not np.all(np.isfinite(a)):
@@ -352,7 +346,7 @@ def camera_angles(
         lock with ``at_lock="raise"``, wrong shapes.
     """
     rc, one = _mats("R_C", R_C)
-    if at_lock not in ("flag", "raise"):
+    if not isinstance(at_lock, str) or at_lock not in ("flag", "raise"):
         raise InvalidParameterError(f"at_lock = {at_lock!r}: expected 'flag' or 'raise'")
     rc, rh = _samples(rc, t, base_pose)
     one = one and rc.shape[0] == 1
@@ -395,7 +389,7 @@ def pointing_angles(
         track azimuth across which the handle's axis lies), bad rotations or shapes.
     """
     da, one = _rows("d", d, 3)
-    if strategy not in STRATEGIES:
+    if not isinstance(strategy, str) or strategy not in STRATEGIES:
         raise InvalidParameterError(
             f"strategy = {strategy!r}: expected one of {', '.join(map(repr, STRATEGIES))}"
         )
@@ -577,11 +571,11 @@ def holding(
     """
     params = _check_params(params)
     base = _holding_base(base)
-    ta = _array("t", t).reshape(-1)
+    ta = array("t", t).reshape(-1)
     if ta.size < 2 or not np.all(np.isfinite(ta)) or np.any(np.diff(ta) <= 0):
         raise InvalidParameterError("holding: t must be at least 2 finite, increasing times (s)")
-    tgt = _array("target", target)
-    if strategy not in STRATEGIES:
+    tgt = array("target", target)
+    if not isinstance(strategy, str) or strategy not in STRATEGIES:
         raise InvalidParameterError(
             f"strategy = {strategy!r}: expected one of {', '.join(map(repr, STRATEGIES))}"
         )
@@ -701,12 +695,14 @@ def linearize(
     k = base.n_coords
     qa, _ = _rows("q", q, k)
     qda = np.zeros(k) if qd is None else _rows("qd", qd, k)[0][0]
-    ta = _array("tau", tau).reshape(-1)
+    ta = array("tau", tau, expected="3 torques (rho, phi, psi), N m").reshape(-1)
     if ta.shape != (3,):
-        raise InvalidParameterError(f"tau = {tau!r}: expected 3 torques (rho, phi, psi), N m")
+        raise InvalidParameterError(
+            f"tau = {short(tau)}: expected 3 torques (rho, phi, psi), N m"
+        )
     a, b, _ = _core.linearize(
         params.to_array(), base.spec(), _flat(qa[0]), _flat(qda), real("t", t),
-        [float(x) for x in ta],
+        ta.tolist(),
     )  # fmt: skip
     return a, b
 
@@ -866,8 +862,8 @@ def holding_torque_map(
     """
     params = _check_params(params)
     b = _still(_check_base(FixedBase() if base is None else base), real("t", t), params.h0)
-    el = _array("elevation", elevation).reshape(-1)
-    ro = _array("roll", roll).reshape(-1)
+    el = array("elevation", elevation).reshape(-1)
+    ro = array("roll", roll).reshape(-1)
     if el.size < 1 or ro.size < 1 or not (np.all(np.isfinite(el)) and np.all(np.isfinite(ro))):
         raise InvalidParameterError("holding_torque_map: elevation and roll: finite angles (rad)")
     if el.size * ro.size > MAX_MAP_POINTS:

@@ -8,7 +8,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
-from ._validate import real
+from ._validate import array, real, short
 from .base import Base, FixedBase, ForceDrivenBase
 from .errors import InvalidParameterError
 from .params import GimbalParams
@@ -77,14 +77,11 @@ def equilibrium(
         )
     if not isinstance(base, Base):
         raise InvalidParameterError(f"base must be a FixedBase or PrescribedBase, got {base!r}")
-    try:
-        g = np.asarray(guess, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError, OverflowError):
-        g = np.full(1, np.nan)
-    if g.shape != (3,) or not np.all(np.isfinite(g)):
-        raise InvalidParameterError(f"guess = {guess!r}: expected 3 finite angles (rad)")
+    g = array("guess", guess, expected="3 finite angles (rad)", finite=True).reshape(-1)
+    if g.shape != (3,):
+        raise InvalidParameterError(f"guess = {short(guess)}: expected 3 finite angles (rad)")
     tf = real("t", t)
-    out = _core.equilibrium(params.to_array(), base.spec(), [float(x) for x in g], tf)
+    out = _core.equilibrium(params.to_array(), base.spec(), g.tolist(), tf)
     info = EquilibriumInfo(
         q=np.asarray(out["q"]),
         gradient=float(out["gradient"]),

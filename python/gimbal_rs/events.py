@@ -17,7 +17,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ._validate import real
+import numpy as np
+
+from ._validate import count, real, short
 from .errors import InvalidParameterError
 
 __all__ = [
@@ -34,31 +36,33 @@ _NAMES = ("rho", "phi", "psi", "x")
 
 
 def _index(name: str | int, what: str, n: int = 4) -> int:
-    if isinstance(name, bool) or not isinstance(name, (str, int)):
-        raise InvalidParameterError(f"{what} = {name!r}: give a name {_NAMES[:n]} or an index")
     if isinstance(name, str):
         if name not in _NAMES[:n]:
             raise InvalidParameterError(f"{what} = {name!r}: expected one of {_NAMES[:n]}")
         return _NAMES.index(name)
-    if not 0 <= name < n:
-        raise InvalidParameterError(f"{what} = {name}: expected an index 0 .. {n - 1}")
-    return name
+    try:
+        return count(what, name, hi=n - 1)
+    except InvalidParameterError:
+        raise InvalidParameterError(
+            f"{what} = {short(name)}: give a name {_NAMES[:n]} or an index 0 .. {n - 1}"
+        ) from None
 
 
 
 
 def terminal_count(terminal: object, what: str = "terminal") -> int:
     """scipy's ``terminal`` as a count: 0 (never stop), or the occurrence to stop at."""
-    if terminal is None or terminal is False:
+    if terminal is None:
         return 0
-    if terminal is True:
-        return 1
-    if isinstance(terminal, (int, float)) and int(terminal) == terminal and terminal >= 0:
+    if isinstance(terminal, (bool, np.bool_)):
         return int(terminal)
-    raise InvalidParameterError(
-        f"{what} = {terminal!r}: the terminal attribute of an event must be a boolean or a "
-        "positive integer (the occurrence to stop at)"
-    )
+    try:
+        return count(what, terminal)
+    except InvalidParameterError:
+        raise InvalidParameterError(
+            f"{what} = {short(terminal)}: the terminal attribute of an event must be a boolean "
+            "or a positive integer (the occurrence to stop at)"
+        ) from None
 
 
 @dataclass(frozen=True)
@@ -80,9 +84,19 @@ class Event:
     terminal: bool | int = False
     direction: float = 0.0
 
+    def __post_init__(self) -> None:
+        # The numbers under the one rule, kept as checked (terminal: a bool, or its count).
+        t = self.terminal
+        terminal_count(t, "Event.terminal")
+        object.__setattr__(self, "index", count("Event.index", self.index))
+        object.__setattr__(self, "value", real("Event.value", self.value))
+        object.__setattr__(self, "terminal", bool(t) if t is None or isinstance(t, (bool, np.bool_))
+                           else terminal_count(t, "Event.terminal"))  # fmt: skip
+        object.__setattr__(self, "direction", real("Event.direction", self.direction))
+
     def spec(self) -> tuple[str, None, int, float, int, float]:
         return (self.kind, None, self.index, self.value, terminal_count(self.terminal),
-                float(self.direction))  # fmt: skip
+                self.direction)  # fmt: skip
 
 
 def coordinate(
@@ -125,9 +139,13 @@ def joint_stop(
 ) -> Event:
     """``(q - lower) (upper - q)`` of joint stop number ``stop`` (its index in ``joint_stops``):
     fires when the joint reaches either limit (at each impact)."""
-    if isinstance(stop, bool) or not isinstance(stop, int) or stop < 0:
-        raise InvalidParameterError(f"stop = {stop!r}: expected the index of a joint stop")
-    return Event("joint_stop", stop, 0.0, terminal, real("direction", direction))
+    try:
+        i = count("stop", stop)
+    except InvalidParameterError:
+        raise InvalidParameterError(
+            f"stop = {short(stop)}: expected the index of a joint stop"
+        ) from None
+    return Event("joint_stop", i, 0.0, terminal, real("direction", direction))
 
 
 @dataclass(frozen=True)

@@ -16,8 +16,9 @@ from matplotlib.figure import Figure
 from ._files import output_path, writing
 from .errors import InvalidParameterError
 from .montecarlo import HEADLINE, METRICS, MonteCarloResult
+from .plot import LINESTYLES
 
-__all__ = ["plot_distributions", "plot_comparison", "DEFAULT_COLUMNS"]
+__all__ = ["plot_distributions", "plot_comparison", "DEFAULT_COLUMNS", "MOTOR_COLUMNS"]
 
 Column = str | tuple[str, str, float]
 
@@ -28,6 +29,22 @@ LOG_SPAN = 100.0
 DEFAULT_COLUMNS: tuple[tuple[str, str, float], ...] = tuple(
     (n, METRICS[n].axis_label, METRICS[n].factor) for n in HEADLINE
 )
+
+_JOINTS = ("rho", "phi", "psi")
+#: The panels added to the default ones when a design's motors deliver torque: each motor's
+#: RMS torque (the balance shows in some motors only) and the mean electrical power.
+MOTOR_COLUMNS: tuple[tuple[str, str, float], ...] = tuple(
+    (n, METRICS[n].axis_label, METRICS[n].factor)
+    for n in (*(f"torque_rms_{j}" for j in _JOINTS), "power_mean")
+)
+
+
+def _powered(r: MonteCarloResult) -> bool:
+    """Whether the result's motors deliver torque (the table's, not its metadata's, say)."""
+    cols = [f"torque_rms_{j}" for j in _JOINTS]
+    if not all(c in r.columns for c in cols):
+        return False
+    return bool(any(np.any(np.asarray(r[c], dtype=float)[r.ok] > 0.0) for c in cols))
 
 
 def _columns(cols: Sequence[Column] | None) -> list[tuple[str, str, float]]:
@@ -58,11 +75,15 @@ def plot_comparison(
     title: str | None = None,
     bins: int = 40,
 ) -> Figure:
-    """Histograms of each statistic for several designs (e.g. balanced vs unbalanced), with their
-    5th, 50th and 95th percentiles marked; only successful samples are shown. A statistic whose
-    positive samples span more than :data:`LOG_SPAN` is binned and drawn on a log axis.
-    ``title`` (the study's name) goes before the figure's own title. Returns the figure (saved
-    to ``path`` when given)."""
+    """Histograms of each statistic for several designs (e.g. balanced vs unbalanced), as
+    outlines (each design its own colour and line style, :data:`gimbal_rs.plot.LINESTYLES`),
+    with each design's
+    5th to 95th percentile as a bar above them and its median as a dot; only successful samples
+    are shown. A statistic whose positive samples span more than :data:`LOG_SPAN` is binned and
+    drawn on a log axis. By default (``columns=None``) the :data:`DEFAULT_COLUMNS`, and, when a
+    design's motors deliver torque, each motor's RMS torque and the mean electrical power
+    (:data:`MOTOR_COLUMNS`, of the designs whose motors do). ``title`` (the study's name) goes
+    before the figure's own title. Returns the figure (saved to ``path`` when given)."""
     cols = _columns(columns)
     if not isinstance(results, Mapping) or not results or not all(
         isinstance(r, MonteCarloResult) for r in results.values()
@@ -75,14 +96,20 @@ def plot_comparison(
     for r in results.values():
         for col, _, _ in cols:
             r.column(col)  # an unknown name says which there are
+    powered = {n for n, r in results.items() if _powered(r)}
+    if columns is None and powered:
+        cols += MOTOR_COLUMNS
     ncol = 3 if len(cols) > 4 else 2
     nrow = -(-len(cols) // ncol)
     fig = Figure(figsize=(4.6 * ncol, 3.3 * nrow + 0.9), layout="constrained")
     FigureCanvasAgg(fig)
     axes = fig.subplots(nrow, ncol, squeeze=False)
     colors = [f"C{i}" for i in range(10)]
+    style = {n: (colors[j % len(colors)], LINESTYLES[j % len(LINESTYLES)])
+             for j, n in enumerate(results)}  # fmt: skip
     for ax, (col, label, k) in zip(axes.flat, cols, strict=False):
-        vals = {n: np.asarray(r[col], dtype=float)[r.ok] * k for n, r in results.items()}
+        shown = [n for n in results if n in powered or (col, label, k) not in MOTOR_COLUMNS]
+        vals = {n: np.asarray(results[n][col], dtype=float)[results[n].ok] * k for n in shown}
         finite = np.concatenate([v[np.isfinite(v)] for v in vals.values()] or [np.zeros(1)])
         lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
         # Designs decades apart (motors on against off) on a log axis, or one would be a spike.
@@ -92,13 +119,20 @@ def plot_comparison(
             ax.set_xscale("log")
         else:
             edges = np.linspace(lo, hi if hi > lo else lo + 1.0, bins + 1)
+        for name, v in vals.items():
+            c, ls = style[name]
+            ax.hist(v, bins=edges, histtype="step", lw=1.5, color=c, ls=ls,
+                    label=f"{name} (n={v.size})")  # fmt: skip
+        top = ax.get_ylim()[1]
         for j, (name, v) in enumerate(vals.items()):
-            c = colors[j % len(colors)]
-            ax.hist(v, bins=edges, alpha=0.45, color=c, label=f"{name} (n={v.size})")
-            for q, ls in zip(
-                np.percentile(v, [5, 50, 95]) if v.size else [], (":", "-", ":"), strict=False
-            ):
-                ax.axvline(q, color=c, ls=ls, lw=1.2)
+            if not v.size:
+                continue
+            c, ls = style[name]
+            p5, p50, p95 = np.percentile(v, [5, 50, 95])
+            y = top * (1.05 + 0.07 * j)
+            ax.plot([p5, p95], [y, y], color=c, ls=ls, lw=1.5, label="_percentiles")
+            ax.plot([p50], [y], color=c, marker="o", ms=4, ls="none", label="_median")
+        ax.set_ylim(0.0, top * (1.08 + 0.07 * len(vals)))
         ax.set_xlabel(label)
         ax.set_ylabel("samples")
         ax.grid(True, alpha=0.3)
@@ -111,7 +145,7 @@ def plot_comparison(
         loc="outside lower center",
         ncols=min(len(labels), 3),
         fontsize="small",
-        title="lines: 5th, 50th (solid) and 95th percentiles",
+        title="bars above the histograms: 5th to 95th percentile, dot: median",
         title_fontsize="x-small",
         frameon=False,
     )

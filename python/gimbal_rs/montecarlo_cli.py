@@ -393,16 +393,17 @@ def run_config(
     threads: int | None = None,
     progress: bool = False,
     tables: str | None = None,
+    force: bool = False,
 ) -> dict[str, mc.MonteCarloResult]:
     """Run every design of a study; with ``out``, write one table per design
     (``<label>.parquet``, ``.csv`` or ``.npz``: ``tables``, see :func:`table_format`),
     ``comparison.png`` and ``summary.md`` into that folder, atomically: the folder appears only
     when everything was written (after Ctrl-C, with the samples done so far, and
     MonteCarloInterrupted is raised again), never on an error; an earlier output folder of
-    ``gimbal-rs montecarlo`` is replaced, any other non-empty folder refused. Once the
-    samples are finished, Ctrl-C or SIGTERM waits until they are written; if writing fails,
-    they are saved as ``.npz`` files in a folder beside ``out`` (or in the temporary folder)
-    that the error names. Returns {label: result}."""
+    the same study is replaced (another study's only with ``force``), any other non-empty
+    folder refused. Once the samples are finished, Ctrl-C or SIGTERM waits until they are
+    written; if writing fails, they are saved as ``.npz`` files in a folder beside ``out`` (or
+    in the temporary folder) that the error names. Returns {label: result}."""
     fmt = table_format(tables)  # a missing package is refused before any work
     kw = dict(n=n, client=client, threads=threads, progress=progress)
     results: dict[str, mc.MonteCarloResult] = {}
@@ -410,7 +411,8 @@ def run_config(
         stopped = _run(cfg, results, **kw)
     else:
         try:
-            with atomic_folder(out, overwrite=True, marker_text=_MARKER_TEXT) as tmp:
+            with atomic_folder(out, overwrite=True, marker_text=_MARKER_TEXT,
+                               studies=[cfg.name], force=force) as tmp:  # fmt: skip
                 stopped = _run(cfg, results, **kw)
                 hold_signals()  # the samples are finished: writing them is not cut short
                 _write(cfg, results, tmp, fmt)
@@ -600,6 +602,11 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         help="the tables' format (default: parquet where pyarrow is installed, else csv; "
         "csv and npz need nothing beyond the default install)",
     )
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace an output folder holding another study's results",
+    )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd)
     return p
@@ -630,6 +637,7 @@ def _cmd(args: argparse.Namespace) -> int:
             threads=args.threads,
             progress=not args.quiet,
             tables=args.format,
+            force=args.force,
         )
     except mc.MonteCarloInterrupted as e:
         print(f"gimbal-rs montecarlo: {e}; partial results in {args.out}/", file=sys.stderr)

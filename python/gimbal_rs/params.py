@@ -11,6 +11,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
+from ._validate import array, real
 from .errors import InvalidParameterError
 
 __all__ = ["GimbalParams", "box_inertia", "cylinder_inertia", "PARAM_LAYOUT"]
@@ -26,13 +27,7 @@ _AXES = {"x": 0, "y": 1, "z": 2}
 
 def _nonneg(owner: str, name: str, v: object) -> float:
     """``v`` as a finite float >= 0, or an InvalidParameterError naming it."""
-    try:
-        f = float(v)  # type: ignore[arg-type]
-    except (TypeError, ValueError, OverflowError):
-        raise InvalidParameterError(f"{owner}: {name} = {v!r}: expected a real number") from None
-    if isinstance(v, bool) or not math.isfinite(f) or f < 0:
-        raise InvalidParameterError(f"{owner}: {name} = {v!r} must be finite and >= 0")
-    return f
+    return real(f"{owner}: {name}", v, lo=0.0)
 
 
 def _finite_tensor(owner: str, t: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -114,16 +109,8 @@ class GimbalParams:
 
     def __post_init__(self) -> None:
         for f in ("m1", "m2", "m3", "mc", "L1a", "L1b", "L2a", "L2b", "Lcam", "Hcam", "g", "h0"):
-            v = getattr(self, f)
-            try:
-                if isinstance(v, bool):
-                    raise TypeError
-                fv = float(v)
-            except (TypeError, ValueError, OverflowError):
-                raise InvalidParameterError(
-                    f"GimbalParams.{f} = {v!r}: expected a real number"
-                ) from None
-            object.__setattr__(self, f, fv)
+            # The number's type here; its range (and finiteness) in the core's validation.
+            object.__setattr__(self, f, real(f"GimbalParams.{f}", getattr(self, f), finite=False))
         if self.camera_offset is None:
             c = np.array([self.Lcam / 3.0, 0.0, self.Hcam / 2.0])
         else:
@@ -246,16 +233,8 @@ _FIELDS = (*_SCALARS, "camera_offset", "I2", "I3", "Ic", "damping")
 
 
 def _as_array(name: str, value: object, shape: Sequence[int]) -> NDArray[np.float64]:
-    try:
-        a = np.array(value, dtype=np.float64)
-    except (TypeError, ValueError, OverflowError):
-        raise InvalidParameterError(
-            f"GimbalParams.{name}: expected an array of shape {tuple(shape)} of real numbers, "
-            f"got {value!r}"
-        ) from None
-    if a.shape != tuple(shape):
-        raise InvalidParameterError(
-            f"GimbalParams.{name}: expected shape {tuple(shape)}, got shape {a.shape}"
-        )
+    """A field's own read-only copy, under the one rule for arrays."""
+    a = array(f"GimbalParams.{name}", value, shape=tuple(shape), copy=True,
+              expected=f"an array of shape {tuple(shape)} of real numbers")  # fmt: skip
     a.setflags(write=False)
     return a

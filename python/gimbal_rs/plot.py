@@ -132,6 +132,15 @@ def _colors(n: int) -> list[str]:
     return [base[i % len(base)] for i in range(n)]
 
 
+#: Line styles given to runs or designs in turn, with their colours, where their curves may
+#: coincide (so that one drawn over another still shows, and in grey print).
+LINESTYLES = ("-", "--", "-.", ":")
+
+
+def _linestyles(n: int) -> list[str]:
+    return [LINESTYLES[i % len(LINESTYLES)] for i in range(n)]
+
+
 def _coord_values(res: Any, j: int, name: str, rate: bool) -> FloatArray:
     a = np.asarray(res.qd if rate else res.q)[:, j]
     return np.degrees(a) if name != "x" else a

@@ -16,6 +16,7 @@ A profile tree (sums and scalings of profiles) may be at most ``MAX_DEPTH`` (64)
 from __future__ import annotations
 
 import abc
+import numbers
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -23,7 +24,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
-from ._validate import real, short
+from ._validate import array, real, short
 from .errors import InvalidParameterError
 
 __all__ = [
@@ -65,18 +66,12 @@ def _num(owner: str, name: str, v: object) -> float:
 
 
 def _floats(owner: str, name: str, v: object) -> tuple[float, ...]:
-    """A 1-D sequence of finite floats, or an InvalidParameterError."""
-    try:
-        a = np.atleast_1d(np.asarray(v, dtype=np.float64))
-    except (TypeError, ValueError, OverflowError):
-        raise InvalidParameterError(
-            f"{owner}: {name} = {v!r} must be a sequence of real numbers"
-        ) from None
-    if a.ndim != 1:
+    """A 1-D sequence of finite floats (one number: a sequence of one), or an
+    InvalidParameterError."""
+    a = array(f"{owner}: {name}", v, expected="a sequence of finite real numbers", finite=True)
+    if a.ndim > 1:
         raise InvalidParameterError(f"{owner}: {name} must be 1-D, got shape {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise InvalidParameterError(f"{owner}: {name} = {a.tolist()} must all be finite")
-    return tuple(float(x) for x in a)
+    return tuple(a.reshape(-1).tolist())
 
 
 class Profile(abc.ABC):
@@ -103,11 +98,8 @@ class Profile(abc.ABC):
         """Value, first and second derivative at ``t`` (scalar or array of any shape), evaluated
         by the Rust core. Times must be finite; a value that overflows raises
         InvalidParameterError."""
-        try:
-            tt = np.asarray(t, dtype=np.float64)
-        except (TypeError, ValueError, OverflowError):
-            raise InvalidParameterError(f"profile times t = {t!r}: expected real numbers") from None
-        out = _core.profile_eval(self.spec(), np.ascontiguousarray(tt.reshape(-1)))
+        tt = array("profile times t", t, expected="a time or an array of times (s)")
+        out = _core.profile_eval(self.spec(), tt.reshape(-1))
         return out[0].reshape(tt.shape), out[1].reshape(tt.shape), out[2].reshape(tt.shape)
 
     def __call__(self, t: ArrayLike) -> FloatArray:
@@ -275,14 +267,9 @@ class Spline(Profile):
     values: FloatArray
 
     def __post_init__(self) -> None:
-        try:
-            t = np.array(self.t, dtype=np.float64)
-            y = np.array(self.values, dtype=np.float64)
-        except (TypeError, ValueError, OverflowError):
-            raise InvalidParameterError(
-                "spline: t and values must be arrays of real numbers, got "
-                f"{short(self.t)} and {short(self.values)}"
-            ) from None
+        t = array("spline: t", self.t, expected="a 1-D array of real numbers", copy=True)
+        y = array("spline: values", self.values, expected="a 1-D array of real numbers",
+                  copy=True)  # fmt: skip
         if t.ndim != 1 or y.ndim != 1 or t.shape != y.shape:
             raise InvalidParameterError(
                 f"spline: t and values must be 1-D arrays of the same length, got shapes "
@@ -435,13 +422,7 @@ def from_function(fn: Callable[[FloatArray], ArrayLike], t: ArrayLike) -> Spline
     except InvalidParameterError as e:
         raise InvalidParameterError(f"from_function: the grid t: {e}") from None
     raw = fn(tt.copy())
-    try:
-        values = np.asarray(raw, dtype=np.float64)
-    except (TypeError, ValueError, OverflowError):
-        raise InvalidParameterError(
-            f"from_function: fn(t) returned {short(raw)}; it must return real numbers, one "
-            "per time"
-        ) from None
+    values = array("from_function: fn(t)", raw, expected="real numbers, one per time")
     if values.size != tt.size:
         raise InvalidParameterError(
             f"from_function: fn(t) gave {values.size} values for {tt.size} times; it must map "
@@ -454,7 +435,8 @@ def as_profile(value: Profile | float | int, name: str = "profile") -> Profile:
     """A profile from a profile or a plain number (a constant)."""
     if isinstance(value, Profile):
         return value
-    if isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, bool):
+    if isinstance(value, numbers.Number) or (isinstance(value, np.ndarray) and value.ndim == 0):
+        # A number (refused by the one rule if it is a bool or complex), or a 0-d array of one.
         return Constant(_num(name, "value", value))
     if callable(value):
         raise InvalidParameterError(

@@ -38,13 +38,14 @@ import json
 import math
 import os
 import tempfile
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._validate import array, real, short
 from .base import Base, FixedBase
 from .errors import InvalidParameterError
 from .params import GimbalParams
@@ -355,9 +356,31 @@ def _base_values(base: Base, t: float) -> tuple[list[float], float]:
     raise InvalidParameterError(f"reference: unknown base mode {kind!r}")
 
 
+def _params(params: object) -> GimbalParams:
+    if not isinstance(params, GimbalParams):
+        raise InvalidParameterError(
+            f"params must be a gimbal_rs.GimbalParams, got {type(params).__name__}"
+        )
+    return params
+
+
+def _base(base: object) -> Base:
+    if not isinstance(base, Base):
+        raise InvalidParameterError(
+            f"base must be FixedBase(...), ForceDrivenBase(...) or PrescribedBase(...), got "
+            f"{short(base)}"
+        )
+    return base
+
+
 def _torque_profiles(torques: Sequence[Profile | float] | None) -> list[Profile] | None:
     if torques is None:
         return None
+    if isinstance(torques, (str, bytes)) or not isinstance(torques, Iterable) \
+            or (isinstance(torques, np.ndarray) and torques.ndim == 0):  # fmt: skip
+        raise InvalidParameterError(
+            f"torques = {short(torques)}: expected 3 profiles or numbers (rho, phi, psi)"
+        )
     tq = list(torques)
     if len(tq) != 3:
         raise InvalidParameterError(f"torques: expected 3 entries (rho, phi, psi), got {len(tq)}")
@@ -365,11 +388,11 @@ def _torque_profiles(torques: Sequence[Profile | float] | None) -> list[Profile]
 
 
 def _vec(name: str, v: ArrayLike, n: int) -> list[float]:
-    a = np.asarray(v, dtype=float).ravel()
+    """``n`` numbers under the one rule for arrays (``_validate.array``)."""
+    what = f"{n} values ({', '.join(_QNAMES[:n])})"
+    a = array(name, v, expected=what).reshape(-1)
     if a.shape != (n,):
-        raise InvalidParameterError(
-            f"{name}: expected {n} values ({', '.join(_QNAMES[:n])}), got shape {a.shape}"
-        )
+        raise InvalidParameterError(f"{name} = {short(v)}: expected {what}, got shape {a.shape}")
     return a.tolist()
 
 
@@ -384,9 +407,10 @@ def _args(
     n = base.n_coords
     qv = _vec("q", q, n)
     qdv = [0.0] * n if qd is None else _vec("qd", qd, n)
-    bv, force = _base_values(base, float(t))
-    tau = [0.0] * 3 if torques is None else [_d(p, float(t))[0] for p in torques]
-    return [*qv, *qdv, *_param_values(params), *bv, *tau, force]
+    tf = real("t", t)
+    bv, force = _base_values(base, tf)
+    tau = [0.0] * 3 if torques is None else [_d(p, tf)[0] for p in torques]
+    return [*qv, *qdv, *_param_values(_params(params)), *bv, *tau, force]
 
 
 def _unpack(n: int, vals: Sequence[float]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -403,7 +427,7 @@ def mass_matrix(
     params: GimbalParams, q: ArrayLike, *, t: float = 0.0, base: Base = _FIXED
 ) -> NDArray[np.float64]:
     """Mass matrix ``M(q, t)`` (n, n), n = ``base.n_coords``."""
-    fn = _compiled(base.kind)["dynamics"]
+    fn = _compiled(_base(base).kind)["dynamics"]
     return _unpack(base.n_coords, fn(*_args(params, q, None, t, base, None)))[0]
 
 
@@ -417,7 +441,7 @@ def forcing(
     torques: Sequence[Profile | float] | None = None,
 ) -> NDArray[np.float64]:
     """Right-hand side ``f(q, q', t)`` (n,) of ``M q'' = f``."""
-    fn = _compiled(base.kind)["dynamics"]
+    fn = _compiled(_base(base).kind)["dynamics"]
     args = _args(params, q, qd, t, base, _torque_profiles(torques))
     return _unpack(base.n_coords, fn(*args))[1]
 
@@ -431,7 +455,7 @@ def energy(
     base: Base = _FIXED,
 ) -> tuple[float, float]:
     """(T, V): the total inertial kinetic energy (base motion included) and the potential."""
-    fn = _compiled(base.kind)["energy"]
+    fn = _compiled(_base(base).kind)["energy"]
     big_t, big_v = fn(*_args(params, q, qd, t, base, None))
     return float(big_t), float(big_v)
 
@@ -446,7 +470,7 @@ def momentum(
 ) -> NDArray[np.float64]:
     """Generalized momenta ``dL/dq'`` (n,). In the force-driven mode the last one is the linear
     momentum of the whole gimbal along i, ``sum m_i v_i . i``."""
-    fn = _compiled(base.kind)["momentum"]
+    fn = _compiled(_base(base).kind)["momentum"]
     return np.asarray(fn(*_args(params, q, qd, t, base, None)), dtype=float)
 
 
@@ -461,7 +485,7 @@ def kinematics(
     """Positions ``p1 p2 p3 pc`` and velocities ``v1 v2 v3 vc`` (3,), rotation matrices
     ``R_H R_A R_B R_C`` (3, 3) and body-frame angular velocities ``w_H w_A w_B w_C`` (3,), each
     in its own frame, from the reference's symbolic expressions."""
-    fn = _compiled(base.kind)["kinematics"]
+    fn = _compiled(_base(base).kind)["kinematics"]
     v = np.asarray(fn(*_args(params, q, qd, t, base, None)), dtype=float)
     out: dict[str, NDArray[np.float64]] = {}
     k = 0
@@ -484,9 +508,9 @@ def rhs(
 ) -> Callable[[float, NDArray[np.float64]], NDArray[np.float64]]:
     """``fun(t, y)`` for ``scipy.integrate.solve_ivp`` with ``y = [q, q']``: returns
     ``[q', M^-1 f]``."""
-    fn = _compiled(base.kind)["dynamics"]
+    fn = _compiled(_base(base).kind)["dynamics"]
     n = base.n_coords
-    pv = _param_values(params)
+    pv = _param_values(_params(params))
     tq = _torque_profiles(torques)
 
     def fun(t: float, y: NDArray[np.float64]) -> NDArray[np.float64]:

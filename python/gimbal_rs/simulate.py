@@ -14,7 +14,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _core
 from ._files import output_path, writing
-from ._validate import real, short
+from ._validate import array, count, real, short
 from .base import Base, FixedBase, coordinate_names
 from .control import Controller, ControlResult, Motor, control_spec, run_warnings
 from .errors import InvalidParameterError, UnknownNameError
@@ -428,26 +428,24 @@ def _check_base(base: object) -> Base:
 
 
 def _vector(name: str, value: ArrayLike, n: int) -> FloatArray:
-    """A float64 vector; its length and finiteness are checked by the core (one place)."""
-    if type(value) is np.ndarray and value.dtype == np.float64 and value.ndim == 1:
-        return value
-    try:
-        a = np.array(value, dtype=np.float64).reshape(-1) if np.ndim(value) else None
-    except (TypeError, ValueError, OverflowError):
-        a = None
-    if a is None:
+    """A state vector under the one rule for arrays (``_validate.array``), flattened; its
+    length and finiteness are checked by the core (one place)."""
+    a = array(name, value, expected=f"{n} numbers ({', '.join(coordinate_names(n))})")
+    if a.ndim == 0:
         raise InvalidParameterError(
-            f"{name}: expected {n} numbers ({', '.join(coordinate_names(n))}), got {value!r}"
+            f"{name} = {short(value)}: expected {n} numbers ({', '.join(coordinate_names(n))}), "
+            "not one"
         )
-    return a
+    return a.reshape(-1)
 
 
 def _torque_specs(torques: TorqueSpec) -> list[object] | None:
     if torques is None:
         return None
-    if isinstance(torques, (str, bytes)) or not isinstance(torques, Iterable):
+    if isinstance(torques, (str, bytes)) or not isinstance(torques, Iterable) \
+            or (isinstance(torques, np.ndarray) and torques.ndim == 0):  # fmt: skip
         raise InvalidParameterError(
-            f"torques = {torques!r}: give three profiles or numbers (rho, phi, psi), e.g. "
+            f"torques = {short(torques)}: give three profiles or numbers (rho, phi, psi), e.g. "
             "torques=[0.0, profiles.step(0.5, 0.1), 0.0]"
         )
     ts = list(torques)
@@ -459,14 +457,10 @@ def _torque_specs(torques: TorqueSpec) -> list[object] | None:
 
 
 def _floats(name: str, v: object, what: str) -> FloatArray:
-    """A contiguous 1-D float64 array, or an InvalidParameterError naming ``name``."""
+    """A 1-D float64 array under the one rule for arrays (``_validate.array``), flattened."""
     if type(v) is float:  # the common scalar (a default tolerance): no numpy round trip
         return np.array([v])
-    try:
-        a = np.asarray(v, dtype=np.float64)
-    except (TypeError, ValueError, OverflowError):
-        raise InvalidParameterError(f"{name} = {short(v)}: expected {what}") from None
-    return np.ascontiguousarray(np.atleast_1d(a).reshape(-1))
+    return array(name, v, expected=what).reshape(-1)
 
 
 #: Largest max_steps accepted (a run never needs more; larger integers do not fit the core).
@@ -483,12 +477,8 @@ def solver_options(
     atol_a = _floats("atol", atol, "one tolerance or one per state component")
     fs = None if first_step is None else real("first_step", first_step, finite=False)
     ms = real("max_step", max_step, finite=False)
-    if (isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer))
-            or not 1 <= max_steps <= MAX_STEPS_LIMIT):  # fmt: skip
-        raise InvalidParameterError(
-            f"max_steps = {max_steps!r}: expected an integer from 1 to 2**53"
-        )
-    return rtol_f, atol_a, fs, ms, int(max_steps)
+    steps = count("max_steps", max_steps, lo=1, hi=MAX_STEPS_LIMIT)
+    return rtol_f, atol_a, fs, ms, steps
 
 
 EventLike = Event | Callable[[float, FloatArray], float]
@@ -542,7 +532,7 @@ def _stop_specs(stops: object) -> list[object] | None:
 
 
 def _method(method: object) -> str:
-    if method not in METHODS:
+    if not isinstance(method, str) or method not in METHODS:
         raise InvalidParameterError(
             f"method = {short(method)}: expected 'RK45' (the default) or 'DOP853' (fewer "
             "evaluations at tight tolerances)"

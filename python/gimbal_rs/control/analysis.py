@@ -191,42 +191,63 @@ def summary_lines(sr: Any) -> list[str]:
     ]
 
 
+#: The two jitter measures of :func:`attitude_error`: (label, line style).
+_JITTER_LINES = (("attitude from the follow target", "-"), ("lens-direction jitter", "--"))
+
+
 def attitude_error(runs: Any, *, title: str | None = None) -> Any:
-    """The camera's jitter over time: its attitude from the follow target (deg, top) and the
-    lens-direction jitter (deg, bottom)."""
+    """The camera's jitter over time, one panel per run (so that no run hides another; the
+    panels share their axes): its attitude from the follow target (deg, solid) and the
+    lens-direction jitter (deg, dashed), each run in its colour, with the RMS of both."""
     from ..plot import _colors, _finish, _named, _new_figure
 
     named = _named(runs)
-    fig, axes = _new_figure(2, height=2.4)
-    for (label, r), color in zip(named, _colors(len(named)), strict=True):
-        axes[0, 0].plot(r.t, follow_error(r.t, r.R_H, r.R_C), color=color, lw=0.9,
-                        label=label or None)  # fmt: skip
-        axes[1, 0].plot(r.t, direction_jitter(r.t, r.d), color=color, lw=0.9)
-    axes[0, 0].set_ylabel("from follow target (deg)")
-    axes[1, 0].set_ylabel("lens-direction jitter (deg)")
-    for ax in axes[:, 0]:
+    fig, axes = _new_figure(len(named), height=1.5 if len(named) > 2 else 2.2)
+    for ax in axes[1:, 0]:
+        ax.sharey(axes[0, 0])
+    for (label, r), color, ax in zip(named, _colors(len(named)), axes[:, 0], strict=True):
+        keep = r.t >= r.t[0] + JITTER_TAU
+        # the RMS as metrics() takes them (the lens jitter after its low-pass settled)
+        att, lens = follow_error(r.t, r.R_H, r.R_C), direction_jitter(r.t, r.d)
+        rms = (_rms(att), _rms(lens[keep]))
+        for (_, ls), y in zip(_JITTER_LINES, (att, lens), strict=True):
+            ax.plot(r.t, y, color=color, ls=ls, lw=0.9,
+                    label=(label or "run") if ls == "-" else "_jitter")  # fmt: skip
+        ax.set_title(f"{label + ': ' if label else ''}RMS {rms[0]:.3g} deg from the target, "
+                     f"{rms[1]:.3g} deg lens-direction jitter", fontsize=8, loc="left")  # fmt: skip
+        ax.set_ylabel("jitter (deg)")
         ax.set_yscale("symlog", linthresh=0.01)
-    return _finish(fig, axes, named, title, "camera jitter: attitude from the follow target")
+    # the line styles' key, in the legend after the runs
+    for what, ls in _JITTER_LINES:
+        axes[-1, 0].plot([], [], color="0.3", ls=ls, lw=0.9, label=what)
+    return _finish(fig, axes, named, title, "camera jitter: attitude from the follow target "
+                   "(solid) and lens-direction jitter (dashed), one panel per run")  # fmt: skip
 
 
 def motor_torque(runs: Any, *, title: str | None = None) -> Any:
-    """The torque each motor delivers (N m) over time, its limit dotted (zero for runs
-    without motors)."""
-    from ..plot import _colors, _finish, _named, _new_figure
+    """The torque each motor delivers (N m) over time, each run its colour and line style
+    (runs that coincide, such as motors off, all stay visible), the motors' torque limits
+    dotted and in the legend (zero for runs without motors)."""
+    from ..plot import _colors, _finish, _linestyles, _named, _new_figure
 
     named = _named(runs)
     fig, axes = _new_figure(3, height=1.9)
     limits: set[float] = set()
-    for (label, r), color in zip(named, _colors(len(named)), strict=True):
+    n = len(named)
+    for k, ((label, r), color, ls) in enumerate(
+        zip(named, _colors(n), _linestyles(n), strict=True)
+    ):
         c = getattr(r, "control", None)
         tau = np.zeros((len(r.t), 3)) if c is None else c.tau
+        lw = 2.2 - 1.4 * k / max(n - 1, 1)  # the first drawn widest: coinciding lines nest
         for i in range(3):
-            axes[i, 0].plot(r.t, tau[:, i], color=color, lw=0.8, label=label or None)
+            axes[i, 0].plot(r.t, tau[:, i], color=color, ls=ls, lw=lw, label=label or None)
         if c is not None:
             limits.update(float(x) for x in c.torque_limit if np.isfinite(x))
     for i, j in enumerate(_JOINTS):
         axes[i, 0].set_ylabel(f"torque on {j} (N m)")
-        for lim in sorted(limits):
+        for m, lim in enumerate(sorted(limits)):
             for sign in (1.0, -1.0):
-                axes[i, 0].axhline(sign * lim, color="0.4", ls=":", lw=0.8)
+                axes[i, 0].axhline(sign * lim, color="0.4", ls=":", lw=0.8 + 0.6 * m,
+                                   label=f"torque limit ±{lim:g} N m")  # fmt: skip
     return _finish(fig, axes, named, title, "torque delivered by each motor")

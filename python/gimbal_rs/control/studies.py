@@ -48,6 +48,8 @@ __all__ = [
     "PassResult",
     "write_transmissibility",
     "write_overhead_pass",
+    "overhead_pass_figure",
+    "log_floor",
     "main",
 ]
 
@@ -413,30 +415,87 @@ OFFSETS = (1.0, 10.0, 50.0)
 STRATEGIES = ("az-el", "2.5-axis")
 
 
+#: The overhead pass figure's zoomed window around the overhead instant, s.
+PASS_ZOOM = 1.0
+
+
+def log_floor(curves: Sequence[FloatArray]) -> float:
+    """The bottom of a log axis that shows every curve above it: a power of ten at least a
+    decade below the smallest of the curves' medians of their positive values (a curve that is
+    exactly zero, such as a start on the reference, would otherwise pin the axis or vanish)."""
+    meds = [float(np.median(c[c > 0])) for c in (np.asarray(x) for x in curves) if np.any(c > 0)]
+    return float(10.0 ** math.floor(math.log10(0.1 * min(meds)))) if meds else 1.0
+
+
+def overhead_pass_figure(runs: Sequence[PassResult], motor: control.Motor = MOTOR) -> Any:
+    """Rates, torques, pointing error and pointing index along the passes (left) and in the
+    :data:`PASS_ZOOM` s around the overhead instant (right); log axes floored from the data,
+    the motors' torque limit in the legend."""
+    lim = motor.torque_limit
+    rate = [np.max(np.abs(r.qd_ref), axis=1) / _DEG for r in runs]
+    tau = [np.max(np.abs(r.tau_ref), axis=1) for r in runs]
+    err = [r.error_deg for r in runs]
+    floors = [log_floor(c) for c in (rate, tau, err)]
+    # per panel row: its curves (one per run, clipped to the log axis' floor), the floor (None:
+    # a linear axis), the label
+    rows = (
+        *(([np.maximum(y, f) for y in c], f, lab) for c, f, lab in zip(
+            (rate, tau, err), floors,
+            ("fastest joint rate\nneeded (deg/s)", "largest torque\nneeded (N m)",
+             f"pointing error with\n{lim:g} N m limits (deg)"), strict=True)),
+        ([r.pointing_index for r in runs], None, "pointing index\n(the moving joints)"),
+    )  # fmt: skip
+    fig = _figure(11.0, 10.5)
+    axes = fig.subplots(4, 2, sharex="col", width_ratios=(2, 1))
+    offsets = list(dict.fromkeys(r.offset for r in runs))
+    # one colour per offset, and a narrower line for each: curves that coincide (the 2.5-axis
+    # strategy's barely depends on the offset) show as nested lines, none hidden
+    colors = {e: f"C{i}" for i, e in enumerate(offsets)}
+    widths = {e: 2.6 - 1.8 * i / max(len(offsets) - 1, 1) for i, e in enumerate(offsets)}
+    zoom = [np.abs(r.t) <= PASS_ZOOM for r in runs]
+    for (curves, floor, ylabel), ax_row in zip(rows, axes, strict=True):
+        for col, ax in enumerate(ax_row):
+            for r, y in zip(runs, curves, strict=True):
+                label = f"{r.strategy}, offset {r.offset:g} m" if col == 0 else "_zoom"
+                ax.plot(r.t, y, color=colors[r.offset], lw=widths[r.offset],
+                        ls="-" if r.strategy == "2.5-axis" else "--", label=label)  # fmt: skip
+            if floor is not None:
+                ax.set_yscale("log")
+                ax.set_ylim(bottom=floor)
+        ax_row[0].set_ylabel(ylabel)
+        shown = np.concatenate([y[z] for y, z in zip(curves, zoom, strict=True)])
+        lo, hi = float(np.min(shown)), float(np.max(shown))
+        if ax_row is axes[1]:
+            hi = max(hi, lim)
+        if floor is not None:
+            ax_row[1].set_ylim(floor, 2.0 * hi)
+        else:
+            pad = 0.05 * (hi - lo) or 0.05
+            ax_row[1].set_ylim(lo - pad, hi + pad)
+    for col, ax in enumerate(axes[1]):
+        ax.axhline(lim, color="0.3", lw=0.9, ls=":",
+                   label=f"motor torque limit, {lim:g} N m" if col == 0 else "_zoom")  # fmt: skip
+    axes[3, 0].set_xlabel("t (s), overhead at t = 0")
+    axes[3, 1].set_xlabel(f"t (s): the {PASS_ZOOM:g} s either side of overhead")
+    axes[0, 1].set_xlim(-PASS_ZOOM, PASS_ZOOM)
+    for ax in axes.flat:
+        ax.grid(True, alpha=0.3)
+    handles, labels = [], []
+    for ax in axes[:, 0]:
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            if lab not in labels:
+                handles.append(h)
+                labels.append(lab)
+    fig.legend(handles, labels, loc="outside lower center", ncols=4, fontsize=8, frameon=False)
+    fig.suptitle("Overhead pass at H = 300 m, v = 70 m/s: az-el mount vs 2.5-axis strategy")
+    return fig
+
+
 def write_overhead_pass(out: Path, runs: list[PassResult] | None = None) -> list[Path]:
     runs = [overhead_pass(e, s) for e in OFFSETS for s in STRATEGIES] if runs is None else runs
     out.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
-    fig = _figure(8.5, 10.0)
-    axes = fig.subplots(4, 1, sharex=True)
-    for r in runs:
-        ls = "-" if r.strategy == "2.5-axis" else "--"
-        lab = f"{r.strategy}, offset {r.offset:g} m"
-        rate = np.max(np.abs(r.qd_ref), axis=1) / _DEG
-        axes[0].semilogy(r.t, np.maximum(rate, 1e-3), ls, lw=1.0, label=lab)
-        axes[1].plot(r.t, np.max(np.abs(r.tau_ref), axis=1), ls, lw=1.0, label=lab)
-        axes[2].semilogy(r.t, np.maximum(r.error_deg, 1e-6), ls, lw=1.0, label=lab)
-        axes[3].plot(r.t, r.pointing_index, ls, lw=1.0, label=lab)
-    axes[0].set_ylabel("fastest joint rate\nneeded (deg/s)")
-    axes[1].set_ylabel("largest torque\nneeded (N m)")
-    axes[1].axhline(MOTOR.torque_limit, color="0.4", lw=0.7, ls=":")
-    axes[2].set_ylabel("pointing error with\n1.2 N m limits (deg)")
-    axes[3].set_ylabel("pointing index\n(the moving joints)")
-    axes[3].set_xlabel("t (s), overhead at t = 0")
-    axes[0].legend(fontsize=7, ncol=2)
-    for ax in axes:
-        ax.grid(True, alpha=0.3)
-    fig.suptitle("Overhead pass at H = 300 m, v = 70 m/s: az-el mount vs 2.5-axis strategy")
+    fig = overhead_pass_figure(runs)
     png = out / "overhead_pass.png"
     fig.savefig(png, dpi=120)
     written.append(png)
@@ -465,7 +524,10 @@ def write_overhead_pass(out: Path, runs: list[PassResult] | None = None) -> list
         "overhead tracking meets gimbal lock does not hold for this chain. Torques needed: "
         "inverse dynamics along the reference (balanced preset). Pointing error: joint PID "
         "(kp = 20 N m/rad, kd = 0.6 N m s/rad, computed-torque feed-forward) at 1 kHz with "
-        "1.2 N m torque limits, 20 g cm^2 rotors and friction.\n\n"
+        "1.2 N m torque limits, 20 g cm^2 rotors and friction. The figure's right column is "
+        f"the {PASS_ZOOM:g} s either side of the overhead instant; its log axes start a decade "
+        "below the smallest curve's median (the 2.5-axis strategy's pointing error is ~1e-7 "
+        "deg).\n\n"
         "![overhead pass](overhead_pass.png)\n\n" + "\n".join(lines) + "\n",
         "utf-8",
     )

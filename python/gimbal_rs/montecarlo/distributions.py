@@ -4,6 +4,7 @@ triangular and choice, checked by the core's own rules."""
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -11,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from .. import _core
-from .._validate import short
+from .._validate import array, real, short
 from ..errors import InvalidParameterError
 
 
@@ -54,18 +55,13 @@ def _check(d: Distribution, what: str = "distribution") -> Distribution:
 
 
 def _args(kind: str, **values: object) -> tuple[float, ...]:
-    """The numbers of a distribution as floats (their ranges are checked by the core)."""
-    out = []
-    for name, v in values.items():
-        if isinstance(v, (bool, str, bytes)) or not isinstance(
-            v, (int, float, np.integer, np.floating)
-        ):
-            raise InvalidParameterError(f"{kind}: {name} = {v!r}: expected a real number")
-        try:
-            out.append(float(v))
-        except OverflowError:
-            out.append(math.inf if v > 0 else -math.inf)
-    return tuple(out)
+    """The numbers of a distribution as floats, each under the one rule for numbers (an int
+    beyond double range is +-inf; their ranges, and a NaN standing for a missing number, are
+    checked by the core)."""
+    return tuple(
+        v if isinstance(v, float) and math.isnan(v) else real(f"{kind}: {name}", v, finite=False)
+        for name, v in values.items()
+    )
 
 
 def fixed(value: float) -> Distribution:
@@ -111,7 +107,17 @@ def triangular(low: float, mode: float, high: float) -> Distribution:
 def choice(values: Sequence[float]) -> Distribution:
     """One of ``values``, each equally likely."""
     if isinstance(values, (str, bytes)) or not isinstance(values, Iterable):
-        raise InvalidParameterError(f"choice: values = {values!r}: expected a sequence of numbers")
+        raise InvalidParameterError(
+            f"choice: values = {short(values)}: expected a sequence of numbers"
+        )
+    if hasattr(values, "__array__"):  # an array, a pandas Series: numbers under the one rule
+        a = array("choice: values", values, expected="a sequence of numbers")
+        if a.ndim != 1:
+            raise InvalidParameterError(
+                f"choice: values = {short(values)}: expected a sequence of numbers, not an "
+                f"array of shape {a.shape}"
+            )
+        values = a.tolist()
     vals = list(values)
     return _check(
         Distribution("choice", _args("choice", **{f"values[{i}]": v for i, v in enumerate(vals)}))
@@ -123,7 +129,7 @@ def as_distribution(value: object, name: str = "value") -> Distribution:
     ``{dist = "normal", mean = 0.8, sd = 0.05}`` / ``{dist = "choice", values = [...]}``."""
     if isinstance(value, Distribution):
         return value
-    if isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool):
+    if isinstance(value, numbers.Number) or (isinstance(value, np.ndarray) and value.ndim == 0):
         return _named(fixed, name, value)  # a number too large for a double is refused
     if isinstance(value, Mapping):
         kind = value.get("dist")

@@ -12,6 +12,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .. import _core
+from .._validate import array, count, short
 from ..errors import InvalidParameterError, UnknownNameError
 from ._spec import _DEG, CHANNELS
 from .distributions import Distribution, _scale, as_distribution, fixed
@@ -47,33 +48,32 @@ class Component:
                 f"{where}.channels = {list(chans)}: expected names from {', '.join(CHANNELS)}"
             )
         object.__setattr__(self, "channels", chans)
-        if self.kind not in ("band", "harmonics", "constant"):
+        if not isinstance(self.kind, str) or self.kind not in ("band", "harmonics", "constant"):
             raise InvalidParameterError(
                 f"{where}.kind = {self.kind!r}: expected 'band', 'harmonics' or 'constant'"
             )
-        if self.quantity not in ("displacement", "acceleration"):
+        if not isinstance(self.quantity, str) or self.quantity not in ("displacement",
+                                                                        "acceleration"):
             raise InvalidParameterError(
                 f"{where}.quantity = {self.quantity!r}: expected 'displacement' or 'acceleration'"
             )
         object.__setattr__(self, "amplitude", as_distribution(self.amplitude, f"{where}.amplitude"))
-        try:
-            lo, hi = (float(x) for x in self.band)
-        except (TypeError, ValueError, OverflowError):
-            raise InvalidParameterError(
-                f"{where}.band = {self.band!r}: expected (low, high) frequencies in Hz"
-            ) from None
+        lo, hi = array(f"{where}.band", self.band, shape=(2,),
+                       expected="(low, high) frequencies in Hz").tolist()  # fmt: skip
         if self.kind == "band" and not (0 < lo <= hi < math.inf):
             raise InvalidParameterError(f"{where}.band = [{lo}, {hi}]: needs 0 < low <= high (Hz)")
         object.__setattr__(self, "band", (lo, hi))
-        if self.kind == "band" and not (isinstance(self.terms, int) and 1 <= self.terms <= 64):
-            raise InvalidParameterError(f"{where}.terms = {self.terms!r}: expected 1..64")
+        if self.kind == "band":
+            object.__setattr__(self, "terms", count(f"{where}.terms", self.terms, lo=1, hi=64))
         if self.kind == "harmonics":
             if self.fundamental is None:
                 raise InvalidParameterError(f"{where}: a harmonics component needs `fundamental`")
             object.__setattr__(
                 self, "fundamental", as_distribution(self.fundamental, f"{where}.fundamental")
             )
-            hs = tuple((float(m), float(r)) for m, r in self.harmonics)
+            pairs = "[multiple > 0, relative amplitude >= 0] pairs"
+            ha = array(f"{where}.harmonics", self.harmonics, shape=(None, 2), expected=pairs)
+            hs = tuple((m, r) for m, r in ha.tolist())
             if not hs or any(not (m > 0 and r >= 0) for m, r in hs) or sum(r for _, r in hs) <= 0:
                 raise InvalidParameterError(
                     f"{where}.harmonics = {self.harmonics!r}: give [multiple > 0, relative "
@@ -152,8 +152,16 @@ class DisturbanceModel:
         if len(set(names)) != len(names):
             raise InvalidParameterError(f"disturbance: component names must be unique: {names}")
         object.__setattr__(self, "components", comps)
-        if self.recorded is not None and len(self.recorded) != 6:
-            raise InvalidParameterError("disturbance.recorded: expected 6 channel profiles")
+        if self.recorded is not None:
+            from ..profiles import Profile
+
+            rec = tuple(self.recorded) if isinstance(self.recorded, (tuple, list)) else ()
+            if len(rec) != 6 or not all(isinstance(p, Profile) for p in rec):
+                raise InvalidParameterError(
+                    f"disturbance.recorded = {short(self.recorded)}: expected 6 channel profiles "
+                    "(px, py, pz, roll, pitch, yaw), e.g. from recorded_motion(...)"
+                )
+            object.__setattr__(self, "recorded", rec)
 
     @classmethod
     def default(cls) -> DisturbanceModel:
@@ -223,13 +231,9 @@ def recorded_motion(source: str | Path | ArrayLike, *, angle_unit: str = "rad") 
         cols: Any = data  # a structured array, indexed by column name
         table = np.stack([np.atleast_1d(cols[c]) for c in ("t", *CHANNELS)], axis=1)
     else:
-        table = np.asarray(source, dtype=np.float64)
-        if table.ndim != 2 or table.shape[1] != 7:
-            raise InvalidParameterError(
-                f"recorded motion: expected an array (m, 7) of t, {', '.join(CHANNELS)}; got "
-                f"shape {table.shape}"
-            )
-    if angle_unit not in ("rad", "deg"):
+        table = array("recorded motion", source, shape=(None, 7),
+                      expected=f"an array (m, 7) of t, {', '.join(CHANNELS)}")  # fmt: skip
+    if not isinstance(angle_unit, str) or angle_unit not in ("rad", "deg"):
         raise InvalidParameterError(f"angle_unit = {angle_unit!r}: expected 'rad' or 'deg'")
     k = _DEG if angle_unit == "deg" else 1.0
     t = table[:, 0]

@@ -7,6 +7,9 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
+from .._validate import array, short
 from ..errors import InvalidParameterError
 from .distributions import _args, as_distribution
 
@@ -27,7 +30,7 @@ class Initial:
     qd: tuple[Any, Any, Any] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
-        if self.mode not in ("equilibrium", "given"):
+        if not isinstance(self.mode, str) or self.mode not in ("equilibrium", "given"):
             raise InvalidParameterError(
                 f"initial.mode = {self.mode!r}: expected 'equilibrium' or 'given'"
             )
@@ -38,9 +41,13 @@ class Initial:
                 if unknown:
                     raise InvalidParameterError(f"initial.{f}: unknown angle(s) {sorted(unknown)}")
                 v = [v.get(a, 0.0) for a in ("rho", "phi", "psi")]
+            elif hasattr(v, "__array__") and not isinstance(v, np.generic):
+                # An array or a pandas Series: three numbers under the one rule for arrays.
+                a = array(f"initial.{f}", v, expected="3 values (rho, phi, psi)")
+                v = a.tolist() if a.ndim == 1 else a
             if isinstance(v, (str, bytes)) or not isinstance(v, Sequence) or len(v) != 3:
                 raise InvalidParameterError(
-                    f"initial.{f} = {v!r}: expected 3 values (rho, phi, psi)"
+                    f"initial.{f} = {short(v)}: expected 3 values (rho, phi, psi)"
                 )
             object.__setattr__(self, f, tuple(v))
         guess = _args("initial.guess", **dict(zip(("rho", "phi", "psi"), self.guess, strict=True)))

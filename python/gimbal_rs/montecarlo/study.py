@@ -11,7 +11,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .. import _core
-from .._validate import short
+from .._validate import array, count, real, short
 from ..base import Base, FixedBase, coordinate_names
 from ..control import describe, is_control_name, study_control_spec
 from ..errors import ClusterError, InvalidParameterError
@@ -49,13 +49,11 @@ def _resolve_damping(params: GimbalParams, damping: object) -> GimbalParams:
         if np.any(np.asarray(params.damping) != 0):
             return params
         return params.replace(damping=(UNPOWERED_DAMPING,) * 3)
-    try:
-        d = np.broadcast_to(np.asarray(damping, dtype=np.float64), (3,))
-    except (TypeError, ValueError, OverflowError):
-        raise InvalidParameterError(
-            f"damping = {short(damping)}: expected 'unpowered', None, a number or 3 numbers "
-            "(N m s/rad)"
-        ) from None
+    what = "'unpowered', None, a number or 3 numbers (N m s/rad)"
+    d = array("damping", damping, expected=what)
+    if d.shape not in ((), (1,), (3,)):
+        raise InvalidParameterError(f"damping = {short(damping)}: expected {what}")
+    d = np.broadcast_to(d, (3,))
     return params.replace(damping=tuple(d))
 
 
@@ -152,18 +150,17 @@ def monte_carlo(
     if not isinstance(params, GimbalParams):
         raise InvalidParameterError(f"params must be a GimbalParams, got {type(params).__name__}")
     # Sample indices are 64-bit in the core (and a batch is sized before it is allocated).
-    if not isinstance(n, (int, np.integer)) or not 0 <= n < 2**63:
-        raise InvalidParameterError(f"n = {short(n)}: expected an integer in [0, 2**63)")
-    if not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**64:
-        raise InvalidParameterError(f"seed = {seed!r}: expected an integer in [0, 2**64)")
-    if not isinstance(start, (int, np.integer)) or not 0 <= start < 2**63 - n:
+    n = count("n", n)
+    seed = count("seed", seed, hi=2**64 - 1)
+    start = count("start", start)
+    if start >= 2**63 - n:
         raise InvalidParameterError(
             f"start = {short(start)}: expected an integer >= 0 with start + n < 2**63"
         )
     if stats_at not in ("steps", "t_eval"):
         raise InvalidParameterError(f"stats_at = {stats_at!r}: expected 'steps' or 't_eval'")
-    if not (isinstance(t_end, (int, float)) and 0 < t_end < math.inf):
-        raise InvalidParameterError(f"t_end = {t_end!r}: expected a duration > 0 (s)")
+    if not 0 < real("t_end", t_end, finite=False) < math.inf:
+        raise InvalidParameterError(f"t_end = {short(t_end)}: expected a duration > 0 (s)")
     params = _resolve_damping(params, damping)
     disturbance = DisturbanceModel.default() if disturbance is None else disturbance
     if not isinstance(disturbance, DisturbanceModel):
@@ -196,11 +193,8 @@ def monte_carlo(
         method,
     )
     te = None if job["t_eval"] is None else np.asarray(job["t_eval"], dtype=np.float64)
-    if chunk_size is not None and (
-        isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer))
-        or chunk_size < 1
-    ):  # fmt: skip
-        raise InvalidParameterError(f"chunk_size = {chunk_size!r}: expected an integer >= 1")
+    if chunk_size is not None:
+        chunk_size = count("chunk_size", chunk_size, lo=1)
     comps, rec = disturbance.spec()
     spec: dict[str, Any] = {
         "params": params.to_array().tolist(),
@@ -269,17 +263,13 @@ def monte_carlo(
 
 
 def _states(name: str, v: object, k: int) -> FloatArray:
-    """Initial states (n, k) as a contiguous float64 array, or an InvalidParameterError."""
-    try:
-        a = np.atleast_2d(np.asarray(v, dtype=np.float64))
-    except (TypeError, ValueError, OverflowError):
-        a = np.empty((0, 0, 0))
+    """Initial states (n, k) (one row: (k,)) under the one rule for arrays."""
+    what = (f"an array of shape (n, {k}), one row of {k} values "
+            f"({', '.join(coordinate_names(k))}) per sample")  # fmt: skip
+    a = np.atleast_2d(array(name, v, expected=what))
     if a.ndim != 2 or a.shape[1] != k:
-        raise InvalidParameterError(
-            f"{name}: expected an array of shape (n, {k}), one row of {k} values "
-            f"({', '.join(coordinate_names(k))}) per sample, got {short(v)}"
-        )
-    return np.ascontiguousarray(a)
+        raise InvalidParameterError(f"{name} = {short(v)}: expected {what}")
+    return a
 
 
 def run_batch(

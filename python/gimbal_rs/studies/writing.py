@@ -145,6 +145,7 @@ def run_study(
     *,
     animate: bool = True,
     overwrite: bool = True,
+    force: bool = False,
     progress: Callable[[str], None] | None = stderr_progress,
 ) -> list[ScenarioRun]:
     """Run ``scenarios`` and write their study folder ``out_dir`` atomically.
@@ -163,8 +164,10 @@ def run_study(
     animate : bool
         Write the animations and stills the scenarios ask for.
     overwrite : bool
-        Replace an existing gimbal-rs output folder; a non-empty folder that is not one is never
-        replaced.
+        Replace an existing gimbal-rs output folder of the same scenarios; a non-empty folder
+        that is not one is never replaced.
+    force : bool
+        Also replace an output folder that holds other scenarios' output.
     progress : callable or None
         Receives one line per variant (default: stderr).
 
@@ -181,7 +184,9 @@ def run_study(
         raise ScenarioError(f"two scenarios share the name {dup[0]!r}; their folders would clash")
     t_start = time.perf_counter()
     mark = "written by gimbal-rs run\n"
-    with atomic_folder(out_dir, overwrite=overwrite, marker_text=mark) as tmp:
+    with atomic_folder(
+        out_dir, overwrite=overwrite, marker_text=mark, studies=names, force=force
+    ) as tmp:
         runs = []
         for s in scenarios:
             sr = run_scenario(s, progress)
