@@ -119,6 +119,7 @@ def plot_comparison(
             ax.set_xscale("log")
         else:
             edges = np.linspace(lo, hi if hi > lo else lo + 1.0, bins + 1)
+            ax.locator_params(axis="x", nbins=5)  # long tick labels (0.2475) must not collide
         for name, v in vals.items():
             c, ls = style[name]
             ax.hist(v, bins=edges, histtype="step", lw=1.5, color=c, ls=ls,
