@@ -151,7 +151,7 @@ PROFILES = [
     profiles.sine(0.3, 1.7, 0.4, 0.1),
     profiles.sum_of_sines([0.1, 0.05], [2.0, 7.0], [0.3, 1.0], offset=0.2),
     profiles.smooth_step(0.2, 1.1, -1.0, 2.0),
-    profiles.step(0.5, 2.0, -1.0),
+    profiles.step(0.5, 2.0, v0=-1.0),
     profiles.pulse(0.3, 0.4, 3.0),
     profiles.polynomial(0.3, -1.0, 0.5, 0.25),
     2.0 * profiles.sine(1.0, 0.5) - profiles.constant(1.0),

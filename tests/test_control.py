@@ -123,7 +123,7 @@ def test_attitude_follow_holds_the_camera_and_saturation_is_respected() -> None:
     np.testing.assert_allclose(on.control.current, on.control.tau / 0.1)
     np.testing.assert_allclose(on.control.power, 5.0 * on.control.current**2
                                + on.control.tau * on.qd)  # fmt: skip
-    assert float(np.sqrt(np.mean(on.control.attitude_error[100:] ** 2))) < 1.5
+    assert float(np.degrees(np.sqrt(np.mean(on.control.attitude_error[100:] ** 2)))) < 1.5
 
 
 def test_a_continuous_follow_and_integral_loop_is_the_limit_of_the_sampled_one() -> None:

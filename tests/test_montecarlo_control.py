@@ -66,8 +66,9 @@ def test_a_continuous_law_that_fails_in_the_lanes_fails_the_sample_as_simulate_d
     # The pointing direction drops to zero length at t = 0.1: simulate raises the law's own
     # error at the first evaluation past it; the lanes fail that sample with the same error
     # (not a NaN command, which the motors' torque limit would clip to a finite torque).
+    drop = g.profiles.step(0.1, 0.0, v0=1.0)
     point = c.AttitudeController(kp=2.0, kd=0.15, target="point", rate=None,
-                                 direction=[g.profiles.step(0.1, 0.0, 1.0), 0.0, 0.0])  # fmt: skip
+                                 direction=[drop, 0.0, 0.0])  # fmt: skip
     q0 = np.array([[0.1, 0.2, 0.0], [0.0, 0.3, 0.1], [0.2, -0.1, 0.05]])
     for method in ("RK45", "DOP853"):
         r = mc.run_batch(BAL, q0, t_end=0.3, motors=MOTOR, controller=point, method=method)

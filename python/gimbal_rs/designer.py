@@ -210,8 +210,11 @@ class InverseDynamicsResult:
     Attributes
     ----------
     tau : (n, k) the torques on rho, phi, psi (N m) and, in the force-driven mode, the force on the
-        slide x (N) that make the motion happen: ``M q'' - f`` with f's gravity, inertia and
-        joint damping (the base's own force profile and any torques are not counted).
+        slide x (N) that make the motion happen: ``M q'' - f_0``, f_0 being f with its gravity,
+        inertia and joint-damping terms but without the base's force profile F(t) (and without
+        joint torques). So the slide's entry is the whole push along i the motion needs, the
+        quantity a designer sizes the slide's actuator by; the part F(t) does not supply is
+        ``tau[:, 3] - F(t)``.
     F_cam, F_A2, F_A1 : (n, 3) the joint reaction forces (docs/MODEL.md): on the camera in frame
         C, on arm 2 and motor 3 in B, on arm 1 and motor 2 in A (N).
     lock_index : (n,) ``|sin phi|``.
@@ -233,7 +236,11 @@ def inverse_dynamics(
     t: ArrayLike = 0.0,
     base: Base | None = None,
 ) -> InverseDynamicsResult:
-    """The generalized forces ``M(q, t) q'' - f(q, q', t)`` that make the motion happen.
+    """The generalized forces ``M(q, t) q'' - f_0(q, q', t)`` that make the motion happen: f_0
+    is the forcing vector of :func:`gimbal_rs.forcing` without the joint torques and, for a
+    ForceDrivenBase, without its force profile F(t). The slide's entry (k = 4) is therefore the
+    whole force the slide needs along i for this motion, F(t) included (not ``M q'' - f``, which
+    would be only what F(t) leaves to find: ``tau[:, 3] - F(t)``).
 
     Parameters
     ----------

@@ -205,11 +205,11 @@ class SmoothStep(Profile):
 
 @dataclass(frozen=True)
 class Step(Profile):
-    """A hard step from ``v0`` to ``v1`` at ``t0`` (forces and torques only)."""
+    """A hard step to ``v1`` at ``t0``, from ``v0`` (keyword only) before it: see :func:`step`."""
 
     t0: float
     v1: float = 1.0
-    v0: float = 0.0
+    v0: float = field(default=0.0, kw_only=True)
     discontinuous = True
 
     def __post_init__(self) -> None:
@@ -390,9 +390,22 @@ def smooth_step(t0: float, t1: float, v0: float = 0.0, v1: float = 1.0) -> Smoot
     return SmoothStep(t0, t1, v0, v1)
 
 
-def step(t0: float, v1: float = 1.0, v0: float = 0.0) -> Step:
-    """A hard step from ``v0`` to ``v1`` at ``t0`` (forces and torques only)."""
-    return Step(t0, v1, v0)
+def step(t0: float, v1: float = 1.0, *values: float, v0: float = 0.0) -> Step:
+    """A hard step to ``v1`` at ``t0``: ``step(t0, v1)``, from ``v0 = 0`` unless given by keyword
+    (``step(t0, v1, v0=...)``). Only ``t0`` and ``v1`` are positional: :func:`smooth_step` orders
+    its values ``(v0, v1)``, so a third positional value would read either way and is refused.
+
+    Its value jumps at ``t0`` (its derivatives are 0 on either side, none at the jump): use it
+    for a force, a torque, or a controller's reference or pointing direction (a set-point
+    change; the law sees no derivative kick), not for base motion, whose acceleration must
+    exist (there: :func:`smooth_step`). The integrator restarts at the jump."""
+    if values:
+        raise InvalidParameterError(
+            f"step({t0!r}, {v1!r}, {', '.join(repr(v) for v in values)}): give the value before "
+            "the step by keyword, step(t0, v1, v0=...) (only t0 and v1, the value after the "
+            "step, are positional; smooth_step(t0, t1, v0, v1) orders its values the other way)"
+        )
+    return Step(t0, v1, v0=v0)
 
 
 def pulse(t0: float, width: float, amplitude: float = 1.0) -> Pulse:

@@ -441,10 +441,13 @@ class ControlResult:
     friction : (n, 3) friction torque opposing each joint's rate, N m.
     current, power : (n, 3) winding current (A) and electrical power (W); zero for a motor
         without kt (current) or without resistance (power).
-    attitude_error : (n,) the camera's angle from the controller's target, deg (the joint
-        reference's camera orientation for JointPID; the start orientation without a target).
+    attitude_error : (n,) the camera's angle from the controller's target, rad (the joint
+        reference's camera orientation for JointPID; the start orientation without a target):
+        ``np.degrees(attitude_error)`` for degrees.
     integral : (n, 3) the law's integrators (rad s).
-    target_yaw : (n,) the follow filter's heading (rad; the pointing direction's for "point").
+    target_yaw : (n,) the follow filter's heading, rad (the pointing direction's for "point").
+
+    Every angle is in radians, as everywhere in gimbal_rs (:data:`UNITS`).
     torque_limit : (3,) the motors' limits (N m; inf: no limit or no motor), a constant of the
         run, not a time series.
 
@@ -458,7 +461,7 @@ class ControlResult:
     friction: FloatArray = field(metadata={"unit": "N m"})
     current: FloatArray = field(metadata={"unit": "A"})
     power: FloatArray = field(metadata={"unit": "W"})
-    attitude_error: FloatArray = field(metadata={"unit": "deg"})
+    attitude_error: FloatArray = field(metadata={"unit": "rad"})
     integral: FloatArray = field(metadata={"unit": "rad s"})
     target_yaw: FloatArray = field(metadata={"unit": "rad"})
     torque_limit: FloatArray = field(metadata={"unit": "N m", "constant": True})
@@ -474,7 +477,10 @@ class ControlResult:
         motors = spec["motors"]
         assert isinstance(motors, list)
         lim = np.array([math.inf if m is None else m[0] for m in motors], dtype=np.float64)
-        return cls(**{k: d[k] for k in cls.SERIES}, torque_limit=lim)  # type: ignore[arg-type]
+        out = {k: d[k] for k in cls.SERIES}
+        # The core records the attitude error in degrees; every angle here is in radians.
+        out["attitude_error"] = np.radians(out["attitude_error"])
+        return cls(**out, torque_limit=lim)  # type: ignore[arg-type]
 
 
 ControlResult.SERIES = tuple(f.name for f in fields(ControlResult)

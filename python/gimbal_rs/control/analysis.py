@@ -138,7 +138,7 @@ def metrics(result: Any) -> dict[str, float]:
         out["controlled"] = 0.0
         return out
     out["controlled"] = 1.0
-    out["error_rms"] = _rms(c.attitude_error)
+    out["error_rms"] = float(np.degrees(_rms(c.attitude_error)))  # rad in the record
     dt = np.diff(result.t)
     for i, j in enumerate(_JOINTS):
         out[f"tau_rms_{j}"] = _rms(c.tau[:, i])
