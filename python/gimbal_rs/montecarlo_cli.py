@@ -320,7 +320,9 @@ class _Loader(Validator):
             path = Path(self.string("disturbance.recorded", t["recorded"]))
             path = path if path.is_absolute() else self.base_dir / path
             unit = self.string("disturbance.angle_unit", t.get("angle_unit", "rad"), ("rad", "deg"))
-            rec = self.wrapped("disturbance.recorded", mc.recorded_motion, path, angle_unit=unit)
+            cols = sections.csv_columns(self, "disturbance.recorded", path, ("t", *mc.CHANNELS))
+            rec = self.wrapped("disturbance.recorded", mc.recorded_motion, np.column_stack(cols),
+                               angle_unit=unit)  # fmt: skip
             model = replace(model, recorded=rec)
         elif "angle_unit" in t:
             raise self.error(

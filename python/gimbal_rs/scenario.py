@@ -36,6 +36,13 @@ and ``pulse`` (forces and torques only), ``polynomial`` (coefficients = [c0, c1,
 file's path relative to the TOML file, its first row the column names, ``time_column = "t"``),
 ``sum`` (terms = [...]); each takes ``scale``.
 
+Limits: what a file may make the program read and build is bounded, and beyond a bound the file
+is refused with a ScenarioError naming the file and the key. A config file holds at most 1 MiB,
+10,000 tables, tables and arrays nested at most 32 levels deep and dotted keys of at most 32
+parts; a data file (a spline's ``file``, a Monte Carlo study's ``recorded``) must be a regular
+file (not a FIFO, a device such as ``/dev/zero`` or a folder) of at most 32 MiB, its fields at
+most 131072 characters long (Python's csv limit).
+
 >>> from gimbal_rs import scenario
 >>> "balance" in scenario.builtin_names()
 True

@@ -11,6 +11,7 @@ from importlib import resources
 from importlib.abc import Traversable
 from pathlib import Path
 
+from .._files import MAX_CONFIG_BYTES, read_text
 from .schema import ScenarioError
 
 __all__ = [
@@ -95,11 +96,12 @@ def find(name_or_path: str | os.PathLike[str], kind: str = SCENARIO) -> ConfigTe
     p = Path(s)
     if p.suffix == ".toml" or p.exists() or os.sep in s or "/" in s:
         try:
-            text = p.read_text("utf-8")
+            text = read_text(p, MAX_CONFIG_BYTES)
         except FileNotFoundError:
             raise ScenarioError(f"{s}: no such {_WHAT[kind]} file") from None
         except (OSError, UnicodeDecodeError) as e:
-            raise ScenarioError(f"{s}: cannot read the file: {e}") from None
+            why = e.strerror if isinstance(e, OSError) and e.strerror else e
+            raise ScenarioError(f"{s}: cannot read the file: {why}") from None
         return ConfigText(text, s, p.stem, p.absolute().parent)
     if s in builtin_names(kind):
         folder = Path(str(_folder(kind)))

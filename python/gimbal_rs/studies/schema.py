@@ -9,9 +9,11 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from .._files import MAX_CONFIG_BYTES
 from .._validate import short
 from ..errors import InvalidParameterError
 
@@ -20,13 +22,27 @@ try:  # Python >= 3.11
 except ModuleNotFoundError:  # pragma: no cover - Python 3.10 only
     import tomli as tomllib  # type: ignore[no-redef]
 
-__all__ = ["ScenarioError", "MAX_DEPTH", "MAX_STEPS", "parse", "describe", "is_number", "Validator"]
+__all__ = [
+    "ScenarioError",
+    "MAX_DEPTH",
+    "MAX_TABLES",
+    "MAX_STEPS",
+    "parse",
+    "describe",
+    "is_number",
+    "Validator",
+]
 
 #: The most integrator steps a config may allow (``max_steps``).
 MAX_STEPS = 10**9
 
-#: How deeply tables and arrays may nest in a config file (the deepest shipped file uses 5).
+#: How deeply tables and arrays may nest in a config file (the deepest shipped file uses 5); a
+#: dotted key (``a.b.c = 1``) may have at most this many parts.
 MAX_DEPTH = 32
+
+#: The most tables (``[t]``, ``[[t]]``, ``{...}``) a config file may hold (the shipped ones have
+#: at most a few dozen).
+MAX_TABLES = 10_000
 
 
 class ScenarioError(InvalidParameterError):
@@ -36,8 +52,17 @@ class ScenarioError(InvalidParameterError):
 
 
 def parse(text: str, source: str) -> dict[str, Any]:
-    """The TOML ``text`` as plain data; ``source`` names it in errors. Nesting deeper than
-    :data:`MAX_DEPTH` is refused with a ScenarioError (never a RecursionError)."""
+    """The TOML ``text`` as plain data; ``source`` names it in errors. A text longer than
+    :data:`~gimbal_rs._files.MAX_CONFIG_BYTES`, a dotted key of more than :data:`MAX_DEPTH`
+    parts (checked before parsing: TOML parsers spend memory growing with the square of a
+    dotted key's length), nesting deeper than :data:`MAX_DEPTH` or more than
+    :data:`MAX_TABLES` tables are refused with a ScenarioError (never a RecursionError)."""
+    if len(text) > MAX_CONFIG_BYTES:
+        raise ScenarioError(
+            f"{source}: {len(text)} characters, more than the {MAX_CONFIG_BYTES} a config file "
+            "may hold; put long tables in a CSV file (a spline's file = ...)"
+        )
+    _check_dotted_keys(source, text)
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
@@ -55,14 +80,49 @@ def _too_deep(source: str, key: str) -> ScenarioError:
     )
 
 
+#: TOML's tokens as far as dotted keys go: strings and comments (skipped whole, so that dots
+#: inside them do not count), bare words, dots, blanks; anything else ends a dotted key.
+_TOKENS = re.compile(
+    r'''(?P<str>"""(?:[^\\]|\\.)*?"""|\'\'\'[\s\S]*?\'\'\'|"(?:[^"\\\n]|\\.)*"|'[^'\n]*')'''
+    r"|(?P<comment>#[^\n]*)|(?P<word>[A-Za-z0-9_+-]+)|(?P<dot>\.)|(?P<blank>[ \t]+)|(?P<other>.|\n)"
+)
+
+
+def _check_dotted_keys(source: str, text: str) -> None:
+    """Refuse a dotted key of more than MAX_DEPTH parts, in one pass over the text."""
+    dots, start = 0, -1
+    for m in _TOKENS.finditer(text):
+        kind = m.lastgroup
+        if kind == "dot":
+            dots += 1
+            if dots >= MAX_DEPTH:
+                line = text.count("\n", 0, start) + 1
+                raise ScenarioError(
+                    f"{source}: line {line}: the dotted key {short(text[start : start + 60], 50)} "
+                    f"has more than {MAX_DEPTH} parts; no config needs that many"
+                )
+        elif kind in ("word", "str"):
+            start = m.start() if start < 0 else start
+        elif kind in ("other", "comment"):
+            dots, start = 0, -1
+
+
 def _check_depth(source: str, doc: object) -> None:
-    """Refuse nesting beyond MAX_DEPTH (iteratively: no recursion on hostile input)."""
+    """Refuse nesting beyond MAX_DEPTH and more than MAX_TABLES tables (iteratively: no
+    recursion on hostile input)."""
     stack: list[tuple[object, str, int]] = [(doc, "", 0)]
+    tables = 0
     while stack:
         v, key, depth = stack.pop()
         if depth > MAX_DEPTH:
             raise _too_deep(source, key)
         if isinstance(v, dict):
+            tables += 1
+            if tables > MAX_TABLES:
+                raise ScenarioError(
+                    f"{source}: {key or 'the document'}: more than {MAX_TABLES} tables in one "
+                    "file; no config needs that many (split the study into several files)"
+                )
             stack.extend((x, f"{key}.{k}" if key else str(k), depth + 1) for k, x in v.items())
         elif isinstance(v, list):
             stack.extend((x, f"{key}[{i}]", depth + 1) for i, x in enumerate(v))

@@ -9,14 +9,13 @@ resolved, TOML-ready form (SI units, radians).
 
 from __future__ import annotations
 
-import csv
-import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from .. import profiles as _profiles
+from .._files import csv_table
 from ..errors import InvalidParameterError
 from .schema import Validator, is_number
 
@@ -239,33 +238,9 @@ def _spline_table(v: Validator, key: str, args: dict[str, Any], base_dir: Path |
 def csv_columns(
     v: Validator, key: str, path: Path, columns: tuple[str, ...]
 ) -> list[np.ndarray[Any, np.dtype[np.float64]]]:
-    """The named columns of a CSV file with a header row, as float arrays."""
+    """The named columns of a CSV file with a header row, as float arrays (a regular file of at
+    most :data:`~gimbal_rs._files.MAX_DATA_BYTES`; see :func:`gimbal_rs._files.csv_table`)."""
     try:
-        with path.open(newline="", encoding="utf-8") as fh:
-            rows = list(csv.reader(fh))
-    except (OSError, UnicodeDecodeError) as e:
-        raise v.error(key, f"cannot read the CSV file {path}: {e}") from None
-    rows = [r for r in rows if r and not r[0].lstrip().startswith("#")]
-    if len(rows) < 3:
-        raise v.error(key, f"{path}: expected a header row and at least 2 rows of numbers")
-    header = [h.strip() for h in rows[0]]
-    idx = []
-    for c in columns:
-        if c not in header:
-            raise v.error(key, f"{path}: no column {c!r}; its header names {', '.join(header)}")
-        idx.append(header.index(c))
-    out = np.empty((len(rows) - 1, len(columns)))
-    for i, r in enumerate(rows[1:]):
-        for j, k in enumerate(idx):
-            try:
-                out[i, j] = float(r[k])
-            except (IndexError, ValueError):
-                cell = r[k] if k < len(r) else "nothing"
-                raise v.error(
-                    key,
-                    f"{path}, row {i + 2}, column {columns[j]!r}: expected a number, "
-                    f"found {cell!r}",
-                ) from None
-            if not math.isfinite(out[i, j]):
-                raise v.error(key, f"{path}, row {i + 2}, column {columns[j]!r}: not finite")
-    return [out[:, j].copy() for j in range(len(columns))]
+        return csv_table(path, columns)
+    except InvalidParameterError as e:
+        raise v.error(key, str(e)) from None
