@@ -492,3 +492,33 @@ def test_run_refuses_to_replace_other_studies(tmp_path: Path, capsys) -> None:
         capsys.readouterr().err
     )
     assert cli.main([*args, "--force"]) == 0
+
+
+# -- scenario files: angle units and the help text ------------------------------------------------
+def test_a_phase_is_an_angle_in_the_files_unit() -> None:
+    def base(unit: str, channel: str, prof: str) -> object:
+        mode = "force" if channel == "force" else "prescribed"
+        return scenario.loads(
+            f'angle_unit = "{unit}"\nname = "p"\n[time]\nt_end = 0.2\nn_out = 21\n'
+            f'[base]\nmode = "{mode}"\n{channel} = {prof}\n',
+            source="p.toml",
+        ).variants[0]
+
+    sine = "{kind = 'sine', amplitude = 2, frequency = 1, phase = %s}"
+    sines = "{kind = 'sum_of_sines', amplitudes = [2, 1], frequencies = [1, 3], phases = [%s, %s]}"
+    for unit, quarter in (("deg", 90), ("rad", np.pi / 2)):
+        k = np.pi / 180 if unit == "deg" else 1.0
+        v = base(unit, "pitch", sine % quarter)
+        assert v.base.pitch(0.0) == pytest.approx(2 * k)  # sin(a quarter turn) = 1
+        v = base(unit, "force", sine % quarter)  # a force's phase is an angle too
+        assert v.base.force(0.0) == pytest.approx(2.0)
+        v = base(unit, "force", sines % (quarter, 2 * quarter))
+        assert v.base.force(0.0) == pytest.approx(2.0, abs=1e-12)  # 2 sin(90) + sin(180)
+    # The resolved form is in radians, and loads again to the same profile.
+    text = ('angle_unit = "deg"\nname = "p"\n[time]\nt_end = 0.2\nn_out = 21\n'
+            '[base]\nmode = "force"\nforce = ' + sine % 90 + "\n")  # fmt: skip
+    sc = scenario.loads(text, source="p.toml")
+    again = scenario.loads(scenario.to_toml(sc.resolved()), source="r.toml")
+    assert tomllib.loads(scenario.to_toml(sc.resolved()))["angle_unit"] == "rad"
+    for t in (0.0, 0.1, 0.13):
+        assert again.variants[0].base.force(t) == pytest.approx(sc.variants[0].base.force(t))

@@ -30,7 +30,8 @@ key)::
                        #     | "track-aligned" (azimuth)   (not in [[variant]] tables)
 
 A profile is a number or a table: ``{kind = "sine", amplitude, frequency, phase, offset}``,
-``sum_of_sines`` (amplitudes, frequencies, phases), ``smooth_step`` (t0, t1, v0, v1), ``step``
+``sum_of_sines`` (amplitudes, frequencies, phases; a phase is an angle, in the file's
+``angle_unit`` whatever the profile drives), ``smooth_step`` (t0, t1, v0, v1), ``step``
 and ``pulse`` (forces and torques only), ``polynomial`` (coefficients = [c0, c1, ...]),
 ``constant`` (value), ``spline`` (t and values, or ``file = "hand.csv"`` and ``column``, the
 file's path relative to the TOML file, its first row the column names, ``time_column = "t"``),

@@ -149,6 +149,10 @@ def is_number(v: object) -> bool:
 class Validator:
     """Checks the values of one file; every error names ``source`` and the dotted key."""
 
+    #: The file's angle unit in rad (``angle_unit = "deg"``: pi / 180): every angle the file
+    #: gives, a sine's phase included, is converted by it.
+    unit: float = 1.0
+
     def __init__(self, source: str) -> None:
         self.source = source
 

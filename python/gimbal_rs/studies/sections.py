@@ -50,6 +50,8 @@ PROFILE_KINDS: dict[str, tuple[tuple[str, ...], dict[str, Any]]] = {
     "sum": (("terms",), {}),
 }
 _ARRAYS = ("amplitudes", "frequencies", "phases", "t", "values", "coefficients")
+#: Profile arguments that are angles (in the file's angle unit, like every angle it gives).
+_PHASES = ("phase", "phases")
 _STRINGS = ("file", "column", "time_column")
 _NO_FUNCTIONS = (
     "a config file cannot hold Python code: sample the function into a CSV file and use "
@@ -147,8 +149,9 @@ def profile(
     v: Validator, key: str, x: object, *, unit: float = 1.0, base_dir: Path | None = None
 ) -> tuple[_profiles.Profile, Any]:
     """A profile from a number (a constant) or a table ``{kind = ..., ...}``, with values in the
-    file's unit (times ``unit`` gives SI); ``base_dir`` is where a spline's CSV ``file`` is
-    looked for when relative. Returns the profile and its resolved TOML form."""
+    file's unit (times ``unit`` gives SI) and phases in the file's angle unit (``v.unit``);
+    ``base_dir`` is where a spline's CSV ``file`` is looked for when relative. Returns the
+    profile and its resolved TOML form (SI units, radians)."""
     if is_number(x):
         c = v.number(key, x) * unit
         return _profiles.constant(c), c
@@ -183,6 +186,9 @@ def profile(
             args[name] = v.string(f"{key}.{name}", val)
         else:
             args[name] = v.number(f"{key}.{name}", val)
+        if name in _PHASES and args[name] is not None:  # an angle: in rad from here on
+            a = args[name]
+            args[name] = [p * v.unit for p in a] if isinstance(a, list) else a * v.unit
     if kind == "spline":
         _spline_table(v, key, args, base_dir)
     try:
