@@ -126,3 +126,16 @@ def test_a_run_without_motors_has_no_control_columns_and_units_in_the_header(tmp
     assert head.startswith("t [s],rho [rad],phi [rad],psi [rad],rho_dot [rad/s]")
     with pytest.raises(g.InvalidParameterError, match="digits"):
         r.to_csv(tmp_path / "v.csv", digits=0)
+
+
+def test_a_study_data_file_holds_the_events_and_impacts(tmp_path):
+    stop = g.events.JointStop("phi", -0.2, 0.2, restitution=0.5)
+    r = g.simulate(g.GimbalParams(), [0.0, 0.15, 0.0], [0.0, 3.0, 0.0], (0.0, 0.3),
+                   joint_stops=[stop], events=[lambda t, y: y[1] - 0.1])  # fmt: skip
+    assert r.impacts and r.t_events is not None and r.t_events[0].size
+    (npz,) = [p for p in summary.write_data(r, tmp_path / "ev", csv=False)]
+    with np.load(npz) as z:
+        np.testing.assert_array_equal(z["t_events.0"], r.t_events[0])
+        np.testing.assert_array_equal(z["y_events.0"], r.y_events[0])
+        assert tuple(z["impact_fields"]) == g.Impact._fields
+        np.testing.assert_array_equal(z["impacts"], np.array([tuple(i) for i in r.impacts]))

@@ -176,3 +176,17 @@ def test_monte_carlo_samples_saturated_for_the_whole_run_warn():
     with pytest.warns(SaturationWarning, match="2 of 2 samples had the phi motor saturated"):
         r = mc.run_batch(BAL, [UP, UP], t_end=0.05, motors=weak, controller=pid)
     assert np.all(r["saturated_time_phi"] >= r["t_final"] * (1 - 1e-9))
+
+
+def test_monte_carlo_warns_of_drawn_negative_gains_and_a_rate_too_low():
+    kw = {"motors": MOTOR, "t_end": 0.02, "seed": 4, "initial": mc.Initial(mode="given", q=UP)}
+    with pytest.warns(DestabilisingGainWarning, match="drew a negative controller.kd"):
+        r = g.monte_carlo(BAL, 6, controller=_hold(1000.0),
+                          vary={"controller.kd": mc.uniform(-0.5, 0.5)}, **kw)  # fmt: skip
+    assert any("negative controller.kd" in w for w in r.meta["warnings"])
+    with pytest.warns(ControlRateWarning, match="50 Hz is too low"):
+        g.monte_carlo(BAL, 2, controller=_hold(50.0), **kw)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        g.monte_carlo(BAL, 2, controller=_hold(1000.0),
+                      vary={"controller.kd": mc.uniform(0.4, 0.6)}, **kw)  # fmt: skip

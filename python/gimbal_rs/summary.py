@@ -96,8 +96,9 @@ def energy_drift(result: Any) -> tuple[float, float]:
 
 
 def write_data(result: Any, stem: str | Path, *, csv: bool = True, label: str = "") -> list[Path]:
-    """Write ``result`` to ``stem.npz`` (every array field, the control arrays, the coordinate
-    names and the integrator statistics) and, with ``csv``, every column of its table
+    """Write ``result`` to ``stem.npz`` (every array field, the control arrays, each event's
+    times and states, the impacts, the coordinate names and the integrator statistics) and,
+    with ``csv``, every column of its table
     (``SimulationResult.table``, headers with units) to ``stem.csv``.
 
     Returns the paths written."""
@@ -111,6 +112,15 @@ def write_data(result: Any, stem: str | Path, *, csv: bool = True, label: str = 
     if control is not None:
         arrays.update({f"control.{f.name}": np.asarray(getattr(control, f.name))
                        for f in dataclasses.fields(control)})  # fmt: skip
+    # Events and impacts are not rows of the table: each event's times and states, and the
+    # impacts as rows of their fields (impact_fields).
+    for i, (te, ye) in enumerate(zip(getattr(result, "t_events", None) or (),
+                                     getattr(result, "y_events", None) or (), strict=True)):
+        arrays[f"t_events.{i}"], arrays[f"y_events.{i}"] = np.asarray(te), np.asarray(ye)
+    impacts = tuple(getattr(result, "impacts", ()))
+    if impacts:
+        arrays["impacts"] = np.array([tuple(x) for x in impacts], dtype=np.float64)
+        arrays["impact_fields"] = np.array(type(impacts[0])._fields)
     arrays["coordinates"] = np.array(result.coordinates)
     arrays["label"] = np.array(label)
     for k in ("nfev", "n_accepted", "n_rejected", "status"):

@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import _core
-from ..errors import GimbalLockWarning, GimbalWarning, SaturationWarning
+from ..errors import DestabilisingGainWarning, GimbalLockWarning, GimbalWarning, SaturationWarning
 from ._spec import STATUS
 
 __all__ = ["Metric", "METRICS", "HEADLINE", "metrics_markdown", "sample_warnings", "warn_samples"]
@@ -206,17 +206,46 @@ def metrics_markdown(names: Iterable[str] | None = None) -> str:
 
 
 def sample_warnings(table: Mapping[str, NDArray[Any]], *, motors: bool,
-                    start_at_lock: bool = True) -> list[GimbalWarning]:  # fmt: skip
+                    start_at_lock: bool = True, control: dict[str, Any] | None = None,
+                    params: NDArray[np.float64] | None = None) -> list[GimbalWarning]:  # fmt: skip
     """The warnings a batch's table calls for (a valid result that is almost certainly not what
     was meant), from its columns: with ``motors``, samples that started at gimbal lock
-    (``|sin q0_phi|`` within the core's lock tolerance; checked with ``start_at_lock``) and
-    samples with a motor saturated for the whole run (``saturated_time_*`` the run's length).
+    (``|sin q0_phi|`` within the core's lock tolerance; checked with ``start_at_lock``),
+    samples that drew a negative controller gain (``param.controller.kp`` ...), samples with a
+    motor saturated for the whole run (``saturated_time_*`` the run's length) and, given the
+    study's ``control`` spec and nominal ``params`` (flat), a control rate too low for the
+    nominal gains at the first finished sample's start (:func:`gimbal_rs.control.rate_warning`).
     :func:`warn_samples` issues them; a summary can list them (``meta["warnings"]``)."""
+    from ..base import FixedBase
+    from ..control import rate_warning
+
     out: list[GimbalWarning] = []
     if not motors:
         return out
     ran = np.asarray(table["status"]) != STATUS["not_run"]
     n = int(ran.sum())
+    if control is not None and params is not None:
+        done = np.flatnonzero(np.asarray(table["status"]) == 0)
+        if done.size:
+            k = int(done[0])
+            q0 = np.array([table[f"q0_{j}"][k] for j in ("rho", "phi", "psi")], dtype=np.float64)
+            # The joints' inertia does not depend on the handle's pose: a still handle's M.
+            m0 = _core.mass_and_forcing(np.asarray(params, dtype=np.float64), FixedBase().spec(),
+                                        q0, np.zeros(3), 0.0)[0]  # fmt: skip
+            rate = rate_warning(control, m0, float(q0[1]))
+            if rate is not None:
+                out.append(rate)
+    for col in table:
+        parts = col.split(".")
+        if parts[:2] == ["param", "controller"] and len(parts) >= 3 and parts[2] in GAINS:
+            neg = ran & (np.asarray(table[col], dtype=np.float64) < 0)
+            if neg.any():
+                out.append(DestabilisingGainWarning(
+                    f"{int(neg.sum())} of {n} samples drew a negative {col[6:]} (smallest "
+                    f"{float(np.min(np.asarray(table[col])[neg])):g}): positive feedback, "
+                    "the law pushes the camera away from its target; give the gain's law a "
+                    "lower bound of 0 (e.g. truncnormal or uniform on [0, ...])"
+                ))  # fmt: skip
     if start_at_lock:
         lock = ran & (np.abs(np.sin(np.asarray(table["q0_phi"], dtype=np.float64)))
                       <= _core.DESIGNER_LOCK_TOL)  # fmt: skip
@@ -245,11 +274,17 @@ def sample_warnings(table: Mapping[str, NDArray[Any]], *, motors: bool,
     return out
 
 
+#: The controller gains a study may draw (``vary`` keys ``controller.<gain>[.<joint>]``).
+GAINS = ("kp", "ki", "kd")
+
+
 def warn_samples(result: Any, *, motors: bool, start_at_lock: bool = True,
+                 control: dict[str, Any] | None = None, params: NDArray[np.float64] | None = None,
                  stacklevel: int = 3) -> None:  # fmt: skip
     """Issue :func:`sample_warnings` for a MonteCarloResult (Python ``warnings``) and record
     their messages in ``result.meta["warnings"]``."""
-    found = sample_warnings(result.table, motors=motors, start_at_lock=start_at_lock)
+    found = sample_warnings(result.table, motors=motors, start_at_lock=start_at_lock,
+                            control=control, params=params)  # fmt: skip
     for w in found:
         warnings.warn(w, stacklevel=stacklevel)
     if found:

@@ -258,7 +258,7 @@ def monte_carlo(
     res = result(raw)
     if res.interrupted:
         raise MonteCarloInterrupted(res)
-    warn_samples(res, motors=cspec is not None)
+    warn_samples(res, motors=cspec is not None, control=cspec, params=params.to_array())
     return res
 
 
