@@ -461,3 +461,22 @@ def test_stabilised_and_sizing_write_their_animation_and_stills(name: str, tmp_p
     with Image.open(d / "animation.gif") as im:
         assert im.n_frames == 3
     _check_png(d / "stills.png")
+
+
+def test_each_animation_frame_is_rendered_once_for_gif_and_mp4(
+    runs: list, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # The GIF and the MP4 share each frame's render (they were drawn and rendered once per
+    # writer, twice the time of the default study's eight animations).
+    pytest.importorskip("imageio_ffmpeg")
+    drawn = []
+    real = Figure.draw
+
+    def draw(self: Figure, renderer: object) -> None:
+        drawn.append(1)
+        real(self, renderer)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(Figure, "draw", draw)
+    paths = plot.animate(runs[0][1], tmp_path / "a.gif", frames=6, dpi=30, mp4=True)
+    assert [p.suffix for p in paths] == [".gif", ".mp4"]
+    assert len(drawn) <= 6 + 1  # the frames, and one for the size

@@ -26,6 +26,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
+from ._validate import array
 from .errors import GimbalError, InvalidParameterError
 from .simulate import SimulationResult
 from .studies.objects import DEFAULT_FRAMES, MAX_FRAMES, MAX_STILLS
@@ -580,13 +581,11 @@ class _GimbalArtist:
 
 
 def _times(times: object) -> FloatArray:
-    """Still times: one or more finite numbers (s)."""
-    try:
-        a = np.asarray(times, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError, OverflowError):
-        a = np.array([np.nan])
-    if isinstance(times, (str, bytes)) or a.size == 0 or not np.all(np.isfinite(a)):
-        raise InvalidParameterError(f"times = {times!r:.80}: expected one or more finite times (s)")
+    """Still times: one or more finite numbers (s), under the one rule for arrays."""
+    what = "one or more finite times (s)"
+    a = array("times", times, expected=what, finite=True).reshape(-1)
+    if a.size == 0:
+        raise InvalidParameterError(f"times = {times!r:.80}: expected {what}")
     return a
 
 
@@ -605,14 +604,8 @@ def _follow(geo: _Geometry, follow: bool | None) -> bool:
 
 
 def _view(view: object) -> tuple[float, float]:
-    try:
-        elev, azim = (float(v) for v in view)  # type: ignore[attr-defined]
-    except (TypeError, ValueError, OverflowError):
-        raise InvalidParameterError(
-            f"view = {view!r}: expected (elevation, azimuth) in degrees, e.g. {VIEW}"
-        ) from None
-    if not (math.isfinite(elev) and math.isfinite(azim)):
-        raise InvalidParameterError(f"view = {view!r}: the angles must be finite (degrees)")
+    elev, azim = array("view", view, shape=(2,), finite=True,
+                       expected=f"(elevation, azimuth), finite, in degrees, e.g. {VIEW}").tolist()
     return elev, azim
 
 
@@ -632,32 +625,74 @@ def _frame_durations(n: int, fps: float) -> list[int]:
     return [int(d) for d in np.diff(edges)]
 
 
-def _palette_writer() -> type:
-    """matplotlib's PillowWriter, with each frame reduced to a 128-colour palette as it is
-    grabbed (fast octree) so that writing the GIF does not quantise every frame again, and
-    frame times from :func:`_frame_durations` (matplotlib's truncate to whole milliseconds and
-    Pillow's to 10 ms, which made animations play up to 15 % fast)."""
-    from matplotlib.animation import PillowWriter
-    from PIL import Image
+class _GifFrames:
+    """The GIF's frames, each reduced to a 128-colour palette as it comes (fast octree, so that
+    writing the GIF does not quantise every frame again), written with the frame times of
+    :func:`_frame_durations` (truncating each to 10 ms, GIF's unit, played up to 15 % fast)."""
 
-    class _PaletteWriter(PillowWriter):
-        def grab_frame(self, **savefig_kwargs: Any) -> None:
-            super().grab_frame(**savefig_kwargs)
-            frames = self._frames  # type: ignore[attr-defined]
-            rgb = frames[-1].convert("RGB")
-            frames[-1] = rgb.quantize(colors=128, method=Image.Quantize.FASTOCTREE)
+    def __init__(self, path: Path, fps: float) -> None:
+        self.path = path
+        self.fps = fps
+        self.frames: list[Any] = []
 
-        def finish(self) -> None:
-            frames = self._frames  # type: ignore[attr-defined]
-            frames[0].save(
-                self.outfile,
-                save_all=True,
-                append_images=frames[1:],
-                duration=_frame_durations(len(frames), self.fps),
-                loop=0,
-            )
+    def add(self, rgba: NDArray[np.uint8]) -> None:
+        from PIL import Image
 
-    return _PaletteWriter
+        rgb = Image.fromarray(np.ascontiguousarray(rgba[..., :3]))
+        self.frames.append(rgb.quantize(colors=128, method=Image.Quantize.FASTOCTREE))
+
+    def finish(self) -> None:
+        durations = _frame_durations(len(self.frames), self.fps)
+        self.frames[0].save(self.path, save_all=True, append_images=self.frames[1:],
+                            duration=durations, loop=0)  # fmt: skip
+
+    def abort(self) -> None:
+        self.frames.clear()
+
+
+class _Mp4Pipe:
+    """An H.264 MP4 written by ffmpeg from raw RGBA frames on its stdin, at the frame rate as
+    it is (odd sizes padded to even, which yuv420p needs)."""
+
+    def __init__(self, exe: str, path: Path, fps: float, width: int, height: int) -> None:
+        import subprocess
+
+        self.path = path
+        cmd = [exe, "-y", "-v", "error", "-f", "rawvideo", "-pix_fmt", "rgba",
+               "-s", f"{width}x{height}", "-framerate", repr(float(fps)), "-i", "pipe:0",
+               "-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2", "-c:v", "libx264", "-pix_fmt", "yuv420p",
+               str(path)]  # fmt: skip
+        self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
+                                     stderr=subprocess.PIPE)  # fmt: skip
+
+    def add(self, rgba: NDArray[np.uint8]) -> None:
+        assert self.proc.stdin is not None
+        try:
+            self.proc.stdin.write(np.ascontiguousarray(rgba).tobytes())
+        except BrokenPipeError:
+            self.finish()  # ffmpeg has stopped: say why
+
+    def finish(self) -> None:
+        assert self.proc.stdin is not None and self.proc.stderr is not None
+        try:
+            self.proc.stdin.close()
+        except BrokenPipeError:
+            pass
+        with self.proc.stderr:
+            err = self.proc.stderr.read().decode("utf-8", "replace").strip()
+        if self.proc.wait() != 0:
+            raise GimbalError(f"ffmpeg failed writing {self.path} ({self.proc.returncode}): "
+                              f"{err[-500:] or 'no message'}")  # fmt: skip
+
+    def abort(self) -> None:
+        self.proc.kill()
+        for f in (self.proc.stdin, self.proc.stderr):
+            if f is not None:
+                try:
+                    f.close()
+                except BrokenPipeError:
+                    pass
+        self.proc.wait()
 
 
 def ffmpeg_executable() -> str | None:
@@ -786,9 +821,6 @@ def animate(
     GimbalError
         ``mp4=True`` and no ffmpeg found.
     """
-    import matplotlib
-    from matplotlib.animation import FFMpegWriter
-
     v = _view(view)
     geo = _Geometry(result)
     t = geo.t
@@ -826,7 +858,8 @@ def animate(
             "package imageio-ffmpeg, or pass mp4=False"
         )
     fol = _follow(geo, follow)
-    fig = Figure(figsize=(5, 5))
+    # Drawn at the output's resolution and rendered once per frame for the GIF and the MP4.
+    fig = Figure(figsize=(5, 5), dpi=int(dpi))
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(projection="3d")
     fig.subplots_adjust(left=0.0, right=1.0, bottom=0.04, top=0.9)
@@ -850,25 +883,22 @@ def animate(
         )
 
     path = Path(path)
-    written = []
-    writers: list[tuple[Any, Path]] = [(_palette_writer()(fps=fps), path)]
+    fig.canvas.draw()
+    height, width = np.asarray(fig.canvas.buffer_rgba()).shape[:2]  # type: ignore[attr-defined]
+    outs: list[Any] = [_GifFrames(path, fps)]
     if exe is not None:
-        writers.append(
-            (
-                # The frame rate as it is (matplotlib passes it on as text; its stub says int).
-                FFMpegWriter(
-                    fps=fps,  # type: ignore[arg-type]
-                    codec="libx264",
-                    extra_args=["-pix_fmt", "yuv420p"],
-                ),
-                path.with_suffix(".mp4"),
-            )
-        )
-    with matplotlib.rc_context({"animation.ffmpeg_path": exe or "ffmpeg"}):
-        for writer, p in writers:
-            with writer.saving(fig, str(p), dpi):
-                for i in idx:
-                    draw(i)
-                    writer.grab_frame()
-            written.append(p)
-    return written
+        outs.append(_Mp4Pipe(exe, path.with_suffix(".mp4"), fps, width, height))
+    try:
+        for i in idx:
+            draw(i)
+            fig.canvas.draw()
+            rgba = np.asarray(fig.canvas.buffer_rgba())  # type: ignore[attr-defined]
+            for o in outs:
+                o.add(rgba)
+        for o in outs:
+            o.finish()
+    except BaseException:
+        for o in outs:
+            o.abort()
+        raise
+    return [path] + ([path.with_suffix(".mp4")] if exe is not None else [])
