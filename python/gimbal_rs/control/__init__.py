@@ -626,3 +626,9 @@ def run_warnings(spec: dict[str, Any], c: ControlResult, m: FloatArray,
     :func:`control_spec` gives it, ``m`` the mass matrix at the start, ``phi`` its phi)."""
     rate = rate_warning(spec, m, phi)
     return ([rate] if rate is not None else []) + list(saturation_warnings(c))
+
+
+# The loop analysis (issue 25) builds on the classes above.
+from .loop import LoopAnalysis, analyze  # noqa: E402
+
+__all__ += ["analyze", "LoopAnalysis"]
