@@ -15,6 +15,12 @@ from gimbal_rs import montecarlo as mc
 from gimbal_rs.errors import ClusterError, GimbalError
 from gimbal_rs.montecarlo import runners
 
+# A local cluster's sockets and ports (shared machine): not this module's concern.
+pytestmark = [
+    pytest.mark.filterwarnings("ignore::ResourceWarning"),
+    pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning"),
+    pytest.mark.filterwarnings("ignore:.*Port .* is already in use.*:UserWarning"),
+]
 BAL = g.GimbalParams.balanced()
 NOT_RUN = mc.STATUS["not_run"]
 # A short motors-on study whose controller gain (and a parameter) is drawn per sample.
@@ -70,7 +76,7 @@ def test_interrupted_chunked_run_keeps_drawn_controller_numbers(record):
 def client():
     distributed = pytest.importorskip("distributed")
     with distributed.Client(processes=False, n_workers=1, threads_per_worker=1,
-                            dashboard_address=None) as c:  # fmt: skip
+                            dashboard_address=":0") as c:  # fmt: skip
         yield c
 
 
@@ -112,8 +118,6 @@ def test_the_core_refusing_a_chunk_stays_its_own_typed_error(client, monkeypatch
 
 
 @pytest.mark.filterwarnings("ignore::DeprecationWarning")
-@pytest.mark.filterwarnings("ignore::ResourceWarning")
-@pytest.mark.filterwarnings("ignore:.*Port .* is already in use.*:UserWarning")
 @pytest.mark.filterwarnings("ignore:.*[Rr]estart.*:UserWarning")
 def test_killed_worker_is_a_cluster_error_that_keeps_finished_samples(monkeypatch):
     distributed = pytest.importorskip("distributed")
@@ -130,7 +134,7 @@ def test_killed_worker_is_a_cluster_error_that_keeps_finished_samples(monkeypatc
     monkeypatch.setattr(runners, "_run_chunk", dies)
     with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
         with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
-                                      dashboard_address=None) as cluster:  # fmt: skip
+                                      dashboard_address=":0") as cluster:  # fmt: skip
             with distributed.Client(cluster) as c:
                 with pytest.raises(ClusterError) as exc:
                     mc.monte_carlo(BAL, 6, client=c, chunk_size=2,
@@ -145,3 +149,17 @@ def test_killed_worker_is_a_cluster_error_that_keeps_finished_samples(monkeypatc
     # What finished is kept, with its drawn controller gain.
     assert np.all(np.isfinite(r["param.controller.kp"][st == 0]))
     assert all("Dask worker failed" in m for m in r["message"][st == NOT_RUN])
+
+
+def test_a_client_that_is_not_one_or_is_closed_is_a_typed_error():
+    distributed = pytest.importorskip("distributed")
+    with pytest.raises(g.InvalidParameterError, match="dask.distributed.Client"):
+        mc.monte_carlo(BAL, 2, client="tcp://localhost:8786", **STUDY)  # type: ignore[arg-type]
+    c = distributed.Client(processes=False, n_workers=1, threads_per_worker=1,
+                           dashboard_address=":0")  # fmt: skip
+    c.close()
+    with pytest.raises(ClusterError, match="0 of 4 samples had finished") as exc:
+        mc.monte_carlo(BAL, 4, client=c, chunk_size=2, **STUDY)  # type: ignore[arg-type]
+    r = exc.value.result
+    assert isinstance(r, mc.MonteCarloResult) and len(r) == 4
+    assert np.all(r["status"] == NOT_RUN)

@@ -10,7 +10,8 @@ from typing import TYPE_CHECKING, Any, cast
 import numpy as np
 
 from .. import _core
-from ..errors import ClusterError, GimbalError
+from .._validate import short
+from ..errors import ClusterError, GimbalError, InvalidParameterError
 from ._spec import STATUS
 
 if TYPE_CHECKING:
@@ -91,27 +92,40 @@ def _run_dask(
 ) -> _McResult:
     from distributed import as_completed
 
-    workers = max(1, len(client.scheduler_info().get("workers", {})))
+    if not all(callable(getattr(client, a, None)) for a in ("submit", "scheduler_info", "cancel")):
+        raise InvalidParameterError(
+            f"client = {short(client)}: expected a dask.distributed.Client (or None to run "
+            "locally)"
+        )
+    try:
+        workers = max(1, len(client.scheduler_info().get("workers", {})))
+    except Exception as e:  # noqa: BLE001 - a closed client or a lost scheduler
+        raise _cluster_error(e, None, 0, n, _not_run(spec, seed, start, start + n,
+                                                     "the Dask cluster was not reachable")) from e
     size = int(chunk_size) if chunk_size else max(1, math.ceil(n / (4 * workers)))
     bounds = [(lo, min(lo + size, start + n)) for lo in range(start, start + n, size)]
     if not bounds:
         return _core.mc_study(spec, seed, start, start, threads=1)
-    futures = [
-        client.submit(_run_chunk, spec, seed, lo, hi, threads or 1, pure=False) for lo, hi in bounds
-    ]
-    order = {f.key: k for k, f in enumerate(futures)}
     parts: list[_McResult | None] = [None] * len(bounds)
+    futures: list[Any] = []
     done = 0
 
     def rest(why: str) -> _McResult:
         """The finished chunks, the others as not run."""
-        client.cancel(futures)
+        try:
+            client.cancel(futures)
+        except Exception:  # noqa: BLE001, S110 - best effort: the cluster may be gone
+            pass
         for k, (lo, hi) in enumerate(bounds):
             if parts[k] is None:
                 parts[k] = _not_run(spec, seed, lo, hi, why)
         return _merge([p for p in parts if p is not None])
 
+    failed: tuple[Exception, tuple[int, int] | None] | None = None
     try:
+        futures = [client.submit(_run_chunk, spec, seed, lo, hi, threads or 1, pure=False)
+                   for lo, hi in bounds]  # fmt: skip
+        order = {f.key: k for k, f in enumerate(futures)}
         for fut in as_completed(futures):
             k = order[fut.key]
             try:
@@ -119,19 +133,25 @@ def _run_dask(
             except (GimbalError, MemoryError):
                 raise  # the core's own refusal, raised on the worker: already typed
             except Exception as e:  # noqa: BLE001 - every other failure is the cluster's
-                lo, hi = bounds[k]
-                raw = rest("a Dask worker failed")
-                raise _cluster_error(e, lo, hi, done, n, raw) from e
+                failed = (e, bounds[k])
+                break
             done += bounds[k][1] - bounds[k][0]
             if cb is not None:
                 cb(done, n)
     except KeyboardInterrupt:
         return rest("the batch was interrupted")
+    except (GimbalError, MemoryError):
+        raise
+    except Exception as e:  # noqa: BLE001 - submitting, or waiting on, a lost cluster
+        failed = (e, None)
+    if failed is not None:
+        err, chunk = failed
+        raise _cluster_error(err, chunk, done, n, rest("a Dask worker failed")) from err
     return _merge([p for p in parts if p is not None])
 
 
 def _cluster_error(
-    e: Exception, lo: int, hi: int, done: int, n: int, raw: _McResult
+    e: Exception, chunk: tuple[int, int] | None, done: int, n: int, raw: _McResult
 ) -> ClusterError:
     """A Dask failure as a ClusterError that says what happened and what to do; ``raw`` (the
     finished samples, the others not run) becomes its ``result``."""
@@ -152,8 +172,9 @@ def _cluster_error(
             "a worker could not run the chunk: every worker needs the same gimbal_rs "
             "(and numpy) installed as this client"
         )
+    where = "the Dask cluster" if chunk is None else f"samples {chunk[0]} .. {chunk[1] - 1}"
     return ClusterError(
-        f"monte_carlo on a Dask cluster: samples {lo} .. {hi - 1} failed ({what}); {why}. "
+        f"monte_carlo on a Dask cluster: {where} failed ({what}); {why}. "
         f"{done} of {n} samples had finished: they are in this error's .result (status "
         "'not_run' for the others; sample i depends only on the seed and i, so a run with "
         "start=i gives the same numbers)",
