@@ -143,7 +143,7 @@ def test_step_metrics_match_a_simulated_reference_step() -> None:
     amp, t_step = 1e-4, 0.1025  # between two samples: the loop sees it at the next one
     for j in (0, 2):
         ref = [float(x) for x in POSE]
-        ref_j = profiles.step(t_step, ref[j] + amp, ref[j])
+        ref_j = profiles.step(t_step, ref[j] + amp, v0=ref[j])
         r_ctl = dataclasses.replace(ctl, reference=[ref_j if i == j else ref[i]
                                                     for i in range(3)])  # fmt: skip
         t_end = t_step + 1.5

@@ -648,7 +648,8 @@ def _crossings(loop: _Loop, axis: int | None, w: FloatArray, lam: ComplexArray,
             guess = [li[j]]
 
             def fn(x: float, guess: list[complex] = guess) -> float:
-                ev = np.linalg.eigvals(_loop_at(loop, axis, math.exp(x)))
+                lx = _loop_at(loop, axis, math.exp(x))
+                ev = lx[0] if axis is not None else np.linalg.eigvals(lx)
                 near = ev[int(np.argmin(np.abs(ev - guess[0])))]
                 guess[0] = near
                 return value(near)
@@ -1124,7 +1125,9 @@ def analyze(
     the pose ``q`` (rad) with the handle held still (``base`` in its pose at t = 0; default a
     level FixedBase), and its stability margins (see :class:`LoopAnalysis`).
 
-    The controller's target must be the pose's own (a JointPID's reference at q, a hold
+    Sensor noise drives the loop but does not change it, so it does not enter; nor does the
+    torque limit (the holding torque must be within it). The controller's target must be the
+    pose's own (a JointPID's reference at q, a hold
     orientation of the camera at q; a follow target is), and something must hold the pose
     against gravity (the feed-forward, or integral action): the loop then rests at q.
 
