@@ -298,6 +298,16 @@ def test_a_one_sample_filter_on_the_command_is_the_firmware_delay() -> None:
     assert np.allclose(filtered.isolation(f), delayed.isolation(f), atol=1e-10)
 
 
+def test_at_gimbal_lock_the_axis_no_motor_turns_has_no_bandwidth() -> None:
+    """At phi = 0 the motor axes are z, x, z: nothing turns the camera about world y, so S is
+    1 there at every frequency and the loop has no disturbance-rejection bandwidth."""
+    ctl = control.AttitudeController(kp=20.0, kd=0.5, rate=1000.0)
+    la = control.analyze(PARAMS, MOTOR, ctl, [0.0, 0.0, 0.0])
+    assert la.stable and la.bandwidth == 0.0
+    s = la.frequency_response([0.1, 1.0, 10.0]).S
+    assert np.allclose(np.abs(s[:, 1, 1]), 1.0, atol=1e-9)
+
+
 def test_continuous_pd_has_no_finite_gain_margin() -> None:
     la = control.analyze(PARAMS, MOTOR, dataclasses.replace(FOLLOW, rate=None), POSE)
     assert la.stable and math.isinf(la.gain_margin) and 0 < la.phase_margin < 180

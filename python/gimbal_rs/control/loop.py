@@ -855,13 +855,16 @@ class LoopAnalysis:
         (feed-forward unchanged) before the loop goes unstable (inf: none; negative: the loop is
         unstable and needs its gains scaled down by that much), at ``gain_margin_frequency`` Hz.
     phase_margin : deg, the phase lag on every axis together at which the loop goes unstable
-        (inf: its gain never reaches 1), at ``phase_margin_frequency`` Hz.
+        (inf: its gain never reaches 1), at ``phase_margin_frequency`` Hz; of an unstable loop
+        it is the frequency-domain figure alone (the gain margin says how far from stable).
     loop_margins : the loop-at-a-time margins, one :class:`AxisMargins` per axis.
     disk_margin : alpha of the symmetric multi-loop disk margin (independent complex gain and
         phase changes on all axes at once, Seiler, Packard & Gahinet 2020), with its
         ``disk_gain_margin`` (dB), ``disk_phase_margin`` (deg) and ``disk_frequency`` (Hz).
     bandwidth : Hz, where the largest singular value of S first reaches 1/sqrt(2) from below:
-        below it the loop rejects disturbances at its input.
+        below it the loop rejects disturbances at its input (0: some direction is rejected at no
+        frequency, as at gimbal lock, where no motor turns the camera about one axis; 0 too for
+        an unstable loop).
     holding_torque : (3,) N m, the torques that hold the pose against gravity.
     A, B : the motors-on plant, continuous, state (dq, dqd), input the joint torques.
     """
@@ -1249,7 +1252,7 @@ def _bandwidth(loop: _Loop, w: FloatArray, sv: FloatArray) -> float:
         return float(w[-1] / (2 * math.pi))
     k = int(above[0])
     if k == 0:
-        return float(w[0] / (2 * math.pi))
+        return 0.0  # some direction is rejected at no frequency (gimbal lock: no motor turns it)
     eye = np.eye(3)
 
     def f(lw: float) -> float:
