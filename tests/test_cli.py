@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -522,3 +523,59 @@ def test_a_phase_is_an_angle_in_the_files_unit() -> None:
     assert tomllib.loads(scenario.to_toml(sc.resolved()))["angle_unit"] == "rad"
     for t in (0.0, 0.1, 0.13):
         assert again.variants[0].base.force(t) == pytest.approx(sc.variants[0].base.force(t))
+
+
+def _accepted(table: str, extra: str = "", inside: str = "") -> list[str]:
+    """The keys the loader accepts in ``table``, from its refusal of an unknown one."""
+    head = f"[{table}]\n" if table else ""
+    if table.startswith("[") or table == "variant":
+        head = f"[[{table.strip('[]')}]]\nlabel = 'x'\n"
+    grid = "" if table == "time" else "[time]\nt_end = 0.1\nn_out = 11\n"
+    text = f'name = "k"\n{grid}{extra}{head}{inside}zzz_unknown = 1\n'
+    if not table:  # before the first table
+        text = "zzz_unknown = 1\n" + text.replace("zzz_unknown = 1\n", "")
+    with pytest.raises(scenario.ScenarioError, match="unknown key") as info:
+        scenario.loads(text, source="k.toml")
+    listed = str(info.value).split("expected one of: ")[1]
+    return [k.strip() for k in re.split(r"[;(]", listed)[0].split(",")]
+
+
+def test_the_scenario_help_lists_every_key() -> None:
+    doc = scenario.__doc__ or ""
+    every = doc.split("Every key, table by table::")[1]
+    rows = {}
+    for line in every.splitlines():
+        if line.startswith("    ") and not line.startswith("     "):
+            head = line[4:].split("  ")[0]
+            rows[head] = line[4 + len(head):]
+        elif line.strip() and rows:
+            rows[head] += " " + line.strip()
+    probes = {
+        "top level": ("", ""),
+        "[params]": ("params", ""),
+        "[torques]": ("torques", ""),
+        "[time]": ("time", ""),
+        "[solver]": ("solver", ""),
+        "[motors]": ("motors", ""),
+        "[controller]": ("controller", ""),
+        "[controller.noise]": ("controller.noise", ""),
+        "[controller.reference]": ("controller.reference", "[controller]\nkind = 'joint'\n"),
+        "[controller.direction]": ("controller.direction",
+                                   "[controller]\ntarget = 'point'\n"),
+        "[output]": ("output", ""),
+        "[[variant]]": ("variant", ""),
+        "[designer]": ("designer", ""),
+        "[designer.holding_map]": ("designer.holding_map", ""),
+        "[[designer.hold]]": ("[designer.hold]", ""),
+    }  # fmt: skip
+    assert "[motors]" in rows and "[controller]" in rows
+    for head, (table, extra) in probes.items():
+        for k in _accepted(table, extra):
+            sub = f"{table.strip('[]')}.{k}" if table else k  # a table of its own has its row
+            own = {f"[{sub}]", f"[[{sub}]]"} & set(rows)
+            assert own or re.search(rf"\b{re.escape(k)}\b", rows[head]), f"{head}: {k}"
+    for head, table, modes in (("[base]", "base", ("fixed", "force", "prescribed")),
+                               ("[initial]", "initial", ("given", "equilibrium"))):  # fmt: skip
+        for mode in modes:
+            for k in _accepted(table, inside=f"mode = '{mode}'\n"):
+                assert re.search(rf"\b{re.escape(k)}\b", rows[head]), f"{head} {mode}: {k}"

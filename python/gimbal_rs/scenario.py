@@ -8,8 +8,8 @@ file is loaded, before anything runs: every problem is a :class:`ScenarioError` 
 file, the key, what was expected and what was found. The code lives in :mod:`gimbal_rs.studies`;
 this module gathers its public names.
 
-Keys (every section but ``[designer]`` may also appear in a ``[[variant]]``, overriding key by
-key)::
+Keys, by example (every section but ``[designer]`` may also appear in a ``[[variant]]``,
+overriding key by key; every key of every table is listed under "Every key" at the end)::
 
     name = "mine"   title = "..."   description = "..."
     angle_unit = "deg"            # or "rad"; without it an angle beyond a full turn is refused
@@ -19,7 +19,10 @@ key)::
     [torques]    rho | phi | psi = a number or a profile (N m)
     [initial]    rho = 10   phi_dot = 5   x = 0.1      # or: mode = "equilibrium", guess = [...]
     [time]       t_start = 0   t_end = 5   n_out = 1001 (or dt = 0.005)
-    [solver]     rtol   atol   first_step   max_step   max_steps
+    [solver]     rtol   atol   first_step   max_step   max_steps   method = "RK45" | "DOP853"
+    [motors]     torque_limit = 0.5   kt = 0.08   resistance = 6.0   phi = {torque_limit = 0.3}
+    [controller] kind = "attitude"   target = "follow"   kp = 2.0   kd = 0.15   rate = 1000
+                 noise = {gyro = 1e-4}        # or kind = "joint", reference = {phi = ...}
     [output]     plots = [...]   animate = true | "label"   stills = [...]   frames   csv
                  view = [elevation, azimuth]   follow = true | false   # the 3D view, in degrees
     [[variant]]  label = "..."   expect = "ok" | "singular"   description = "..."
@@ -52,12 +55,20 @@ True
 from __future__ import annotations
 
 from .studies.catalog import BUILTIN_STUDY, builtin_names, builtin_text
+from .studies.loader import key_listing as _key_listing
 from .studies.loader import load, loads
 from .studies.objects import PLOT_KINDS, OutputSpec, Scenario, Variant
 from .studies.running import ScenarioRun, VariantRun, run_scenario, run_variant
 from .studies.schema import ScenarioError
 from .studies.tomlwrite import to_toml
 from .studies.writing import run_study, slug, write_study
+
+if __doc__ is not None:  # the key listing, from the loader's own key lists (python -OO: none)
+    __doc__ += (
+        "\nEvery key, table by table::\n\n"
+        + "\n".join("    " + ln for ln in _key_listing().splitlines())
+        + "\n"
+    )
 
 __all__ = [
     "ScenarioError",

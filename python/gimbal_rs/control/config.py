@@ -35,7 +35,7 @@ from . import (
     SensorNoise,
 )
 
-__all__ = ["MOTOR_KEYS", "CONTROLLER_KEYS", "motors", "controller"]
+__all__ = ["MOTOR_KEYS", "CONTROLLER_KEYS", "CONTROLLER_TABLES", "motors", "controller"]
 
 _JOINTS = ("rho", "phi", "psi")
 MOTOR_KEYS = ("torque_limit", "armature", "viscous", "coulomb", "coulomb_width", "kt",
@@ -44,6 +44,9 @@ CONTROLLER_KEYS = ("kind", "rate", "delay", "feedforward", "noise", "kp", "ki", 
                    "follow_tau", "orientation", "direction", "reference")  # fmt: skip
 _KINDS = ("none", "joint", "attitude")
 _NOISE_KEYS = ("encoder", "encoder_rate", "attitude", "gyro", "seed")
+_AXES = ("x", "y", "z")
+#: The tables inside ``[controller]`` and the keys each takes.
+CONTROLLER_TABLES = {"noise": _NOISE_KEYS, "reference": _JOINTS, "direction": _AXES}
 
 
 def _motor_number(v: Any, key: str, x: object, name: str) -> float:
@@ -158,12 +161,12 @@ def controller(
             direction = None
             if target == "point":
                 dt = v.table(f"{key}.direction", t.get("direction", {}))
-                v.check_keys(f"{key}.direction", dt, ("x", "y", "z"))
+                v.check_keys(f"{key}.direction", dt, _AXES)
                 if not dt:
                     raise v.missing(f"{key}.direction", "{x = ..., y = ..., z = ...} (profiles)")
                 direction = []
                 dcfg: dict[str, Any] = {}
-                for ax in ("x", "y", "z"):
+                for ax in _AXES:
                     p, pc = sections.profile(v, f"{key}.direction.{ax}", dt.get(ax, 0.0))
                     direction.append(p)
                     dcfg[ax] = pc

@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 import os
 import re
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -40,7 +41,7 @@ from .objects import (
 )
 from .schema import MAX_STEPS, ScenarioError, Validator, parse
 
-__all__ = ["load", "loads", "FULL_TURN", "MAX_FRAMES"]
+__all__ = ["load", "loads", "key_listing", "FULL_TURN", "MAX_FRAMES"]
 
 #: Without an ``angle_unit`` line, angles beyond this (rad) are refused: likely degrees.
 FULL_TURN = 2.0 * math.pi
@@ -66,6 +67,10 @@ _SOLVER_KEYS = ("rtol", "atol", "first_step", "max_step", "max_steps", "method")
 _OUTPUT_KEYS = ("plots", "animate", "stills", "frames", "oscillation", "csv", "view", "follow")
 _DEFAULT_N_OUT = 1001
 _DESIGNER_KEYS = ("holding_map", "hold", "modes", "n_out")
+_HOLDING_MAP_KEYS = ("elevation", "roll", "n", "heading")
+_ORIENT = ("heading", "elevation", "roll")
+_HOLD_KEYS = ("label", *_ORIENT, "direction", "strategy", "rho", "azimuth")
+_EQUILIBRIUM_KEYS = ("mode", "guess")
 _MAX_N_OUT = 2_000_001
 
 
@@ -344,7 +349,7 @@ class _Loader(Validator):
         from ..equilibrium import equilibrium
 
         self.check_keys(
-            key, t, ("mode", "guess"), "an equilibrium start is at rest: it takes only a guess"
+            key, t, _EQUILIBRIUM_KEYS, "an equilibrium start is at rest: it takes only a guess"
         )
         if isinstance(base, ForceDrivenBase):
             raise self.error(
@@ -525,7 +530,7 @@ class _Loader(Validator):
 
     def holding_map(self, key: str, v: object) -> MapSpec:
         t = self.table(key, v)
-        self.check_keys(key, t, ("elevation", "roll", "n", "heading"))
+        self.check_keys(key, t, _HOLDING_MAP_KEYS)
         grids = []
         for k, default in (("elevation", [-60.0, 60.0]), ("roll", [-90.0, 90.0])):
             lo, hi = self.vector(f"{key}.{k}", t.get(k, default), 2)
@@ -547,8 +552,8 @@ class _Loader(Validator):
         from ..designer import STRATEGIES
 
         t = self.table(key, v)
-        orient = ("heading", "elevation", "roll")
-        self.check_keys(key, t, ("label", *orient, "direction", "strategy", "rho", "azimuth"))
+        orient = _ORIENT
+        self.check_keys(key, t, _HOLD_KEYS)
         if "label" not in t:
             raise self.missing(f"{key}.label", "a label naming the target")
         label = self.string(f"{key}.label", t["label"])
@@ -572,3 +577,44 @@ class _Loader(Validator):
             self.angle(f"{key}.{k}", self.number(f"{key}.{k}", t.get(k, 0.0))) for k in orient
         )
         return HoldSpec(label, (hd, el, ro))
+
+def key_listing(width: int = 96) -> str:
+    """Every key a scenario file may hold, table by table, from the very tuples the loader
+    checks keys against (so the help text that shows it cannot leave one out)."""
+    import textwrap
+
+    from ..control.config import CONTROLLER_KEYS, CONTROLLER_TABLES, MOTOR_KEYS
+
+    def names(keys: Iterable[str]) -> str:
+        return ", ".join(keys)
+
+    base = "; ".join(f'mode = "{m}": {names(k)}' for m, k in _BASE_KEYS.items())
+    rows = [
+        ("top level", names(k for k in _TOP_KEYS if k not in (*_SECTIONS, "output", "designer",
+                                                               "variant"))),  # fmt: skip
+        ("[params]", names(sections.PARAM_KEYS)),
+        ("[base]", f"mode ({', '.join(_BASE_MODES)}); {base}"),
+        ("[torques]", names(_TORQUE_KEYS)),
+        ("[initial]", f"mode ({', '.join(_INITIAL_MODES)}); mode = \"given\": "
+                      f"{names(_STATE_KEYS)}; mode = \"equilibrium\": {names(_EQUILIBRIUM_KEYS)}"),
+        ("[time]", names(_TIME_KEYS)),
+        ("[solver]", names(_SOLVER_KEYS)),
+        ("[motors]", f"{names(MOTOR_KEYS)}; or per joint, [motors.rho] [motors.phi] "
+                     "[motors.psi] with the same keys"),
+        ("[controller]", names(k for k in CONTROLLER_KEYS if k not in CONTROLLER_TABLES)),
+        *((f"[controller.{t}]", names(k)) for t, k in CONTROLLER_TABLES.items()),
+        ("[output]", names(_OUTPUT_KEYS)),
+        ("[[variant]]", f"{names(k for k in _VARIANT_KEYS if k not in _SECTIONS)}, and the "
+                        f"tables {names(f'[{s}]' for s in _SECTIONS)}"),
+        ("[designer]", names(k for k in _DESIGNER_KEYS if k not in ("holding_map", "hold"))),
+        ("[designer.holding_map]", names(_HOLDING_MAP_KEYS)),
+        ("[[designer.hold]]", names(_HOLD_KEYS)),
+    ]  # fmt: skip
+    col = max(len(r[0]) for r in rows) + 2
+    lines = []
+    for head, keys in rows:
+        wrapped = textwrap.wrap(keys, width - col) or [""]
+        lines.append(f"{head:<{col}}{wrapped[0]}")
+        lines += [" " * col + w for w in wrapped[1:]]
+    return "\n".join(lines)
+
