@@ -281,8 +281,8 @@ def atomic_folder(
             guard.critical = True
             mark = marker_text + "".join(f"{_STUDY}{s}\n" for s in studies or ())
             (tmp / MARKER).write_text(mark, "utf-8")
-            if in_place:
-                for p in tmp.iterdir():
+            if in_place:  # the marker last: the folder is complete once it is there
+                for p in sorted(tmp.iterdir(), key=lambda p: p.name == MARKER):
                     os.rename(p, out / p.name)
                 os.rmdir(tmp)
             else:
