@@ -308,6 +308,19 @@ def test_at_gimbal_lock_the_axis_no_motor_turns_has_no_bandwidth() -> None:
     assert np.allclose(np.abs(s[:, 1, 1]), 1.0, atol=1e-9)
 
 
+def test_a_50_hz_loop_is_unstable_and_says_how_far() -> None:
+    """The issue's 50 Hz loop (9 deg RMS): unstable, with the factor its gains must come down
+    by; every closed-loop pole of this loop is real (their logarithm once warned)."""
+    ctl = dataclasses.replace(FOLLOW, rate=50.0, target="hold")
+    shipped = control.Motor(torque_limit=1.2, armature=2e-6, viscous=1e-3, coulomb=5e-3)
+    la = control.analyze(PARAMS, shipped, ctl, POSE)
+    assert not la.stable and la.gain_margin < 0 and la.poles.dtype == complex
+    assert np.all(la.poles.imag == 0)
+    la = control.analyze(PARAMS, MOTOR, ctl, POSE)
+    assert not la.stable and la.gain_margin < 0
+    assert _growth(_scaled(ctl, 0.8 * 10 ** (la.gain_margin / 20)), 2.0) < 0.2
+
+
 def test_continuous_pd_has_no_finite_gain_margin() -> None:
     la = control.analyze(PARAMS, MOTOR, dataclasses.replace(FOLLOW, rate=None), POSE)
     assert la.stable and math.isinf(la.gain_margin) and 0 < la.phase_margin < 180

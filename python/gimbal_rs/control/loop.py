@@ -1157,7 +1157,7 @@ def _analyze(params: GimbalParams, motors: object, controller: object, q: ArrayL
     axes = _WORLD_AXES if attitude else _JOINTS
     controlled = tuple(bool(kp[i] or ki[i] or kd[i]) for i in range(3))
     acl = loop.A + loop.B @ loop.C
-    poles = np.linalg.eigvals(acl)
+    poles = np.linalg.eigvals(acl).astype(complex)  # (real when all of them are)
     stable = bool(_unstable(loop, poles) <= 0)
     w = _freq_grid(loop, poles)
     g = _open_response(loop, w)
