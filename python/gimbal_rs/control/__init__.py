@@ -199,7 +199,13 @@ class SensorNoise:
 @dataclass(frozen=True, kw_only=True)
 class Controller(abc.ABC):
     """What every controller has: ``rate`` (Hz, None: continuous), a one-sample ``delay``,
-    sensor ``noise`` and a ``feedforward`` ("none", "gravity" or "computed_torque")."""
+    sensor ``noise`` and a ``feedforward`` ("none", "gravity" or "computed_torque").
+
+    Gains are >= 0 for a stabilising law: a negative one is accepted with a
+    :class:`~gimbal_rs.errors.DestabilisingGainWarning`. A run whose ``rate`` is below the
+    sampled loop's stability limit for its gains warns with a
+    :class:`~gimbal_rs.errors.ControlRateWarning` naming the rate it needs (see
+    :func:`rate_warning`: the loop linearised at the start, sampled with zero-order hold)."""
 
     rate: float | None = 1000.0
     delay: bool = False
