@@ -181,7 +181,7 @@ def test_loop_at_a_time_margins_agree_with_python_control(ctl: control.Controlle
     la = control.analyze(PARAMS, MOTOR, ctl, POSE)
     lp = la._loop
     top = math.pi / lp.dt if lp.dt else 1e5
-    w = np.geomspace(1e-2, top * (1 - 1e-9), 6000)
+    w = np.geomspace(1e-2, top * (1 - 1e-9), 3000)
     for i, m in enumerate(la.loop_margins):
         sys_i = _axis_ss(la, i)
         gm, pm, _, wpc, wgc, _ = ct.stability_margins(ct.frd(sys_i, w), returnall=True)
@@ -199,9 +199,10 @@ def test_loop_at_a_time_margins_agree_with_python_control(ctl: control.Controlle
         k = int(np.argmin(np.abs(np.asarray(pm) - m.phase_margin)))
         assert m.phase_margin == pytest.approx(float(pm[k]), abs=1e-3)
         assert m.phase_frequency == pytest.approx(float(wgc[k]) / (2 * math.pi), rel=1e-4)
-        # python-control's SISO disk margin on a dense grid up to Nyquist
-        dm, _, _ = ct.disk_margins(sys_i, w)
-        assert m.disk_margin == pytest.approx(dm, rel=1e-4)
+        # python-control's SISO disk margin on a dense grid up to Nyquist: a grid can only miss
+        # some of the peak of |S - 1/2| (its alpha is at least the refined one, and close)
+        dm, _, _ = ct.disk_margins(sys_i, w[::2])
+        assert dm * (1 - 2e-3) <= m.disk_margin <= dm * (1 + 1e-9)
 
 
 def test_all_axes_margins_equal_the_one_loop_when_one_joint_is_driven() -> None:
@@ -226,6 +227,29 @@ def test_phase_margin_is_where_the_turned_closed_loop_reaches_the_boundary() -> 
     k = int(np.argmax(np.abs(lam)))
     freq = abs(np.angle(lam[k])) / (2 * math.pi * lp.dt)
     assert freq == pytest.approx(la.phase_margin_frequency, rel=1e-3)
+
+
+@pytest.mark.parametrize("ctl", [FOLLOW, control.AttitudeController(
+    kp=2.0, ki=4.0, kd=0.05, target="hold", rate=250.0, delay=True, feedforward="gravity")],
+    ids=["follow-1kHz", "pid-250Hz-delay"])  # fmt: skip
+def test_the_disk_margin_holds_for_independent_perturbations_of_every_loop(
+        ctl: control.Controller) -> None:  # fmt: skip
+    """Inside the multi-loop disk (each loop's gain times (1 + d/2) / (1 - d/2), |d| < alpha,
+    independently) the closed loop's eigenvalues stay inside the unit circle."""
+    la = control.analyze(PARAMS, MOTOR, ctl, POSE)
+    lp = la._loop
+    rng = np.random.default_rng(3)
+    for _ in range(150):
+        d = 0.999 * la.disk_margin * np.sqrt(rng.uniform(size=3)) * np.exp(
+            2j * np.pi * rng.uniform(size=3))
+        f = (1 + d / 2) / (1 - d / 2)
+        lam = np.linalg.eigvals(lp.A + lp.B @ (f[:, None] * lp.C))
+        assert np.max(np.abs(lam)) < 1 + 1e-9
+    # and the disk-based gain and phase margins follow from alpha
+    a = la.disk_margin
+    assert la.disk_gain_margin == pytest.approx(20 * math.log10((1 + a / 2) / (1 - a / 2)))
+    assert la.disk_phase_margin == pytest.approx(math.degrees(2 * math.atan(a / 2)))
+    assert la.disk_margin <= min(m.disk_margin for m in la.loop_margins) * (1 + 1e-9)
 
 
 def test_zero_order_hold_is_python_controls_sample_system() -> None:

@@ -46,7 +46,7 @@ from .._validate import array
 from ..base import Base, FixedBase, ForceDrivenBase, PrescribedBase, _rx, _ry, _rz
 from ..errors import GimbalError, InvalidParameterError
 from ..params import GimbalParams
-from ..profiles import polynomial
+from ..profiles import constant, polynomial
 from ..simulate import _check_base, _check_params, mass_and_forcing
 from . import AttitudeController, Controller, CustomController, JointPID, Motor, control_spec
 
@@ -140,14 +140,14 @@ def _still_channels(base: Base) -> dict[str, float]:
     return {c: float(p(0.0)) for c, p in base.channels.items()}
 
 
-def _motors(motors: object, controller: object) -> list[Motor]:
-    spec = control_spec(motors, controller)  # the one check of motors= (and controller=)
-    assert spec is not None
-    out = []
-    for m in spec["motors"]:  # type: ignore[attr-defined]
-        # A joint without a motor gets the command as it is (the core's default motor).
-        out.append(Motor() if m is None else Motor(*m))
-    return out
+def _motors(motors: object) -> list[Motor]:
+    """The three joints' motors (a joint without one gets the command as it is: the core's
+    default motor), after the one check of ``motors=`` (:func:`control_spec`)."""
+    if motors is None:
+        return [Motor()] * 3
+    control_spec(motors, None)
+    ms = [motors] * 3 if isinstance(motors, Motor) else list(motors)  # type: ignore[call-overload]
+    return [Motor() if m is None else m for m in ms]
 
 
 def _plant(params: GimbalParams, motors: list[Motor], q: FloatArray, base: Base) -> _Plant:
@@ -175,7 +175,9 @@ def _plant(params: GimbalParams, motors: list[Motor], q: FloatArray, base: Base)
     def forcing(euler: FloatArray, acc: FloatArray) -> FloatArray:
         chans = list(spec[1])
         for i in range(3):
-            chans[first + i] = polynomial(float(euler[i]), 0.0, 0.5 * float(acc[i])).spec()
+            e = float(euler[i])
+            chans[first + i] = (polynomial(e, 0.0, 0.5 * float(acc[i])) if acc[i] else
+                                constant(e)).spec()  # fmt: skip
         return _core.mass_and_forcing(p, (spec[0], chans), q, zero, 0.0)[1]
 
     # At rest f is gravity's generalized force, linear in gravity's direction in the handle's
@@ -362,7 +364,7 @@ def _build(
             f"analyze: controller = {controller!r}: give a control.JointPID or "
             "AttitudeController (a custom Python controller is a black box to the analysis)"
         )
-    ms = _motors(motors, controller)
+    ms = _motors(motors)
     base = _check_base(FixedBase() if base is None else base)
     qa = array("q", q, shape=(3,), expected="3 joint angles (rho, phi, psi), rad", finite=True)
     dt = 0.0 if controller.rate is None else 1.0 / float(controller.rate)
@@ -524,7 +526,7 @@ def _open_response(loop: _Loop, w: FloatArray) -> ComplexArray:
     modal = loop.modal
     if modal is not None:
         lam, cv, bv = modal
-        return np.einsum("ik,nk,kj->nij", cv, 1.0 / (zs[:, None] - lam), bv)  # type: ignore[no-any-return]
+        return (cv[None, :, :] * (1.0 / (zs[:, None] - lam))[:, None, :]) @ bv  # type: ignore[no-any-return]
     m = zs[:, None, None] * np.eye(loop.n) - loop.A
     return loop.C @ np.linalg.solve(m, np.broadcast_to(loop.B, (len(w), loop.n, 3)))
 
@@ -760,7 +762,24 @@ def _axis_loops(g: ComplexArray) -> ComplexArray:
 
 
 def _sigma_max(m: ComplexArray) -> FloatArray:
-    return np.linalg.svd(m, compute_uv=False)[..., 0]  # type: ignore[no-any-return]
+    """The largest singular values of 3 x 3 matrices (n, 3, 3): the square root of the largest
+    eigenvalue of the Hermitian M^H M in closed form (the trigonometric solution of its
+    characteristic cubic), vectorised over n."""
+    h = np.conj(np.swapaxes(m, -1, -2)) @ m
+    d0, d1, d2 = h[..., 0, 0].real, h[..., 1, 1].real, h[..., 2, 2].real
+    p1 = np.abs(h[..., 0, 1]) ** 2 + np.abs(h[..., 0, 2]) ** 2 + np.abs(h[..., 1, 2]) ** 2
+    qm = (d0 + d1 + d2) / 3.0
+    p2 = (d0 - qm) ** 2 + (d1 - qm) ** 2 + (d2 - qm) ** 2 + 2.0 * p1
+    pp = np.sqrt(p2 / 6.0)
+    safe = np.where(pp > 0, pp, 1.0)
+    bm = (h - qm[..., None, None] * np.eye(3)) / safe[..., None, None]
+    b = [[bm[..., i, j] for j in range(3)] for i in range(3)]
+    det = (b[0][0] * (b[1][1] * b[2][2] - b[1][2] * b[2][1])
+           - b[0][1] * (b[1][0] * b[2][2] - b[1][2] * b[2][0])
+           + b[0][2] * (b[1][0] * b[2][1] - b[1][1] * b[2][0]))  # fmt: skip
+    r = np.clip(det.real / 2.0, -1.0, 1.0)
+    lam = qm + 2.0 * pp * np.cos(np.arccos(r) / 3.0)
+    return np.sqrt(np.maximum(lam, 0.0))  # type: ignore[no-any-return]
 
 
 def _mu(m: ComplexArray) -> float:
@@ -1161,8 +1180,9 @@ def _analyze(params: GimbalParams, motors: object, controller: object, q: ArrayL
     stable = bool(_unstable(loop, poles) <= 0)
     w = _freq_grid(loop, poles)
     g = _open_response(loop, w)
-    gm, gmf = _gain_margin(loop, None, w, _loop_eigs(-g), stable, True)
-    pm, pmf = _phase_margin(loop, None, w, _loop_eigs(-g), stable, True)
+    lam = _loop_eigs(-g)
+    gm, gmf = _gain_margin(loop, None, w, lam, stable, True)
+    pm, pmf = _phase_margin(loop, None, w, lam, stable, True)
     eye = np.eye(3)
     sens = np.linalg.inv(eye - g)
     # Disk margins: alpha = 1 / max_w mu(S - I/2) (loops together), 1 / max |S_i - 1/2| (each).
@@ -1259,4 +1279,5 @@ def _bandwidth(loop: _Loop, w: FloatArray, sv: FloatArray) -> float:
         g = _open_response(loop, np.array([math.exp(lw)]))
         return float(_sigma_max(np.linalg.inv(eye - g))[0]) - lvl
 
-    return math.exp(_brent(f, math.log(w[k - 1]), math.log(w[k]))) / (2 * math.pi)
+    a, b = math.log(w[k - 1]), math.log(w[k])
+    return math.exp(_root(f, a, b, float(sv[k - 1]) - lvl, float(sv[k]) - lvl)) / (2 * math.pi)
