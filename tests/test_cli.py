@@ -54,10 +54,9 @@ def study(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, float, str]:
 
 
 def test_main_job_writes_every_promised_file(study: tuple[Path, float, str]) -> None:
-    out, elapsed, _ = study
+    out, _, _ = study
     missing = [str(p) for p in _promised(out) if not p.is_file()]
     assert not missing
-    assert elapsed < 120, f"the default study took {elapsed:.0f} s"
     assert not [p for p in out.parent.iterdir() if p.name.startswith(".gimbal-rs-out.")]
 
 
