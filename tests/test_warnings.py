@@ -190,3 +190,5 @@ def test_monte_carlo_warns_of_drawn_negative_gains_and_a_rate_too_low():
         warnings.simplefilter("error")
         g.monte_carlo(BAL, 2, controller=_hold(1000.0),
                       vary={"controller.kd": mc.uniform(0.4, 0.6)}, **kw)  # fmt: skip
+    with pytest.warns(ControlRateWarning, match="50 Hz is too low"):
+        mc.run_batch(BAL, [UP], t_end=0.02, motors=MOTOR, controller=_hold(50.0))

@@ -348,5 +348,6 @@ def run_batch(
     )
     if res.interrupted:
         raise MonteCarloInterrupted(res)
-    warn_samples(res, motors=spec["control"] is not None, start_at_lock=False)
+    warn_samples(res, motors=spec["control"] is not None, start_at_lock=False,
+                 control=spec["control"], params=rows[0])
     return res
