@@ -41,11 +41,13 @@ def _rotvec(r: np.ndarray) -> np.ndarray:
 
 
 def _dwell(ctl: control.Controller, f: float, axis: int, *, amp: float = 1e-3,
-           settle: float = 1.0, periods: int = 8) -> np.ndarray:  # fmt: skip
+           settle: float = 1.0, periods: int = 8, pitch: float = 0.0) -> np.ndarray:  # fmt: skip
     """The camera's rotation (world x, y, z) per unit handle rotation about world ``axis``,
-    fitted at the drive frequency f over whole periods after ``settle`` s."""
+    fitted at the drive frequency f over whole periods after ``settle`` s (the handle pitched
+    by ``pitch``: then only y is a single channel, the pitch itself)."""
     ch = ("roll", "pitch", "yaw")[axis]  # at zero roll, pitch and yaw: world x, y, z
-    base = g.PrescribedBase(**{ch: profiles.sine(amp, f)})
+    base = g.PrescribedBase(**{ch: profiles.sine(amp, f, offset=pitch if axis == 1 else 0.0)},
+                            **({"pitch": pitch} if axis != 1 else {}))  # fmt: skip
     t1 = settle + periods / f
     te = np.concatenate([[0.0], np.linspace(settle, t1, 40 * periods + 1)])
     r = g.simulate(PARAMS, POSE, [0, 0, 0], (0.0, t1), base=base, t_eval=te, motors=MOTOR,
@@ -83,6 +85,24 @@ def test_isolation_of_a_slow_loop_is_the_fundamental_of_the_sampled_response() -
         for axis in (0, 2):
             h = _dwell(ctl, f, axis, settle=3.0, periods=12)  # psi settles in ~1.2 s
             assert np.max(np.abs(h - iso[:, axis])) < 2e-4 * max(1.0, np.max(np.abs(iso)))
+
+
+@pytest.mark.parametrize("ctl, axes, pitch", [
+    (dataclasses.replace(FOLLOW, feedforward="computed_torque"), (0, 2), 0.0),
+    (control.JointPID(kp=3.0, ki=6.0, kd=0.05, reference=list(POSE), rate=500.0,
+                      feedforward="gravity"), (0, 1), 0.0),
+    (dataclasses.replace(FOLLOW, target="hold", ki=40.0), (1,), 0.3),
+], ids=["computed-torque", "joint-pid", "tilted-handle-integral"])  # fmt: skip
+def test_isolation_of_other_laws_and_feedforwards_matches_their_dwell(
+        ctl: control.Controller, axes: tuple[int, ...], pitch: float) -> None:  # fmt: skip
+    """The computed-torque feed-forward (it cancels the handle's acceleration, sampled), a joint
+    PID (the joints hold their angles: the camera turns with the handle), and a handle pitched
+    0.3 rad with integral action, each against its sine-dwell at 9 Hz."""
+    la = control.analyze(PARAMS, MOTOR, ctl, POSE, base=g.FixedBase(theta=pitch))
+    iso = la.isolation(9.0)[0]
+    for axis in axes:
+        h = _dwell(ctl, 9.0, axis, settle=3.0, pitch=pitch)
+        assert np.max(np.abs(h - iso[:, axis])) < 2e-4 * max(1.0, np.max(np.abs(iso)))
 
 
 def test_isolation_of_the_continuous_loop_matches_its_dwell() -> None:
