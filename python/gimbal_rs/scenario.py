@@ -34,8 +34,9 @@ overriding key by key; every key of every table is listed under "Every key" at t
 
 A profile is a number or a table: ``{kind = "sine", amplitude, frequency, phase, offset}``,
 ``sum_of_sines`` (amplitudes, frequencies, phases; a phase is an angle, in the file's
-``angle_unit`` whatever the profile drives), ``smooth_step`` (t0, t1, v0, v1), ``step``
-and ``pulse`` (forces and torques only), ``polynomial`` (coefficients = [c0, c1, ...]),
+``angle_unit`` whatever the profile drives), ``smooth_step`` (t0, t1, v0, v1), ``step`` (t0, v1, v0)
+and ``pulse`` (values that jump: forces, torques, a controller's reference; never base
+motion), ``polynomial`` (coefficients = [c0, c1, ...]),
 ``constant`` (value), ``spline`` (t and values, or ``file = "hand.csv"`` and ``column``, the
 file's path relative to the TOML file, its first row the column names, ``time_column = "t"``),
 ``sum`` (terms = [...]); each takes ``scale``.
