@@ -2,10 +2,13 @@
 
 Every call drawn by ``fuzzing.api`` must end in a typed ``GimbalError`` (or ``MemoryError``), a
 failed run (``status = -1`` with a message), or a finite success; never another exception, a
-NaN or inf reported as success, a hang or a crash. The budget is small (about a minute in all)
-and derandomised, so a failure here reproduces on every machine; the case's source text is its
-reproducer. ``tests/fuzzing/campaign.py`` runs the same strategies for as long as asked, in
-watched subprocesses.
+NaN or inf reported as success (in any output: every array and number of a result, its table,
+its control arrays, events, dense output, statistics), a hang or a crash. Array arguments come
+in every layout and dtype a NumPy user passes, and in the kinds that must be refused (issue
+22). The budget is small (a minute or two in all) and derandomised, so a failure here
+reproduces on every machine; the case's source text is its reproducer.
+``tests/fuzzing/campaign.py`` runs the same strategies for as long as asked, in watched
+subprocesses.
 """
 
 from __future__ import annotations
@@ -18,26 +21,28 @@ import pytest
 from fuzzing import api
 from hypothesis import HealthCheck, given, settings
 
-#: Examples per family (cheap calls get more).
+#: Examples per family (cheap calls get more). Since the calls draw every array layout and dtype
+#: and every output is checked (issue 22), a call costs about a quarter more: the families that
+#: draw arrays have a fifth fewer examples, to keep the suite's time.
 BUDGET = {
-    "simulate": 1000,
-    "matrix": 1200,
-    "profile": 1000,
+    "simulate": 800,
+    "matrix": 950,
+    "profile": 800,
     "inertia": 400,
-    "params": 700,
-    "equilibrium": 600,
+    "params": 560,
+    "equilibrium": 480,
     "monte_carlo": 200,
-    "run_batch": 400,
-    "simulate_extreme": 1000,
+    "run_batch": 320,
+    "simulate_extreme": 850,
     "forcing_extreme": 800,
     "monte_carlo_extreme": 400,
-    "control": 800,
+    "control": 640,
     "control_batch": 400,
-    "designer": 800,
+    "designer": 640,
     "scenario": 600,
     "plot": 200,
     "results": 400,
-    "dense": 500,
+    "dense": 400,
 }
 #: A single call slower than this is a hang (the budgets keep calls to milliseconds).
 CALL_SECONDS = 20.0

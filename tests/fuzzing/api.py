@@ -11,7 +11,10 @@ its own reproducer. :func:`run` evaluates it and sorts the outcome into one of :
 - ``typed``: it raised a ``GimbalError`` subclass (``InvalidParameterError``, ...);
 - ``memory``: it raised ``MemoryError`` (a result too large for this process);
 - ``untyped``: it raised anything else (a broken contract);
-- ``nonfinite``: it returned NaN or inf as a success (a broken contract).
+- ``nonfinite``: it returned NaN or inf as a success (a broken contract);
+- ``accepted_bad``: a call holding an array or number of a kind that must be refused
+  (:data:`BAD_LAYOUTS`, :data:`BAD_NUMBERS`) returned: broken unless that argument is one the
+  call does not read (a campaign lists them for review; the pytest suite does not fail on them).
 
 Hangs and crashes are caught by the watchdog of ``campaign.py`` (a subprocess per batch of
 cases) and, in the pytest suite, by the per-call alarm of ``test_fuzz.py``.
@@ -22,7 +25,9 @@ milliseconds; hostile values sit in every argument position, including the budge
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import re
 import tempfile
 import traceback
 from dataclasses import dataclass
@@ -35,8 +40,9 @@ from hypothesis import strategies as st
 import gimbal_rs as g
 from gimbal_rs import montecarlo as mc
 from gimbal_rs import scenario
+from gimbal_rs._validate import short
 
-OUTCOMES = ("ok", "failed_run", "typed", "memory", "untyped", "nonfinite")
+OUTCOMES = ("ok", "failed_run", "typed", "memory", "untyped", "nonfinite", "accepted_bad")
 BROKEN = ("untyped", "nonfinite")
 
 # -- literals -----------------------------------------------------------------------------------
@@ -69,15 +75,152 @@ junk = st.sampled_from(JUNK)
 number = st.one_of(any_float, any_float, st.integers(-(2**70), 2**70).map(str), junk)
 #: Mostly valid, often extreme, sometimes hostile: most calls get past the argument checks
 #: into the core, and one bad argument at a time is the common case.
+#: Numbers as a NumPy user has them (``N(kind, x)``, :func:`number_as`): 0-d arrays and numpy
+#: scalars; then the forms that must be refused.
+GOOD_NUMBERS = ("zero_d", "float32", "float16", "longdouble", "int64", "zero_d_int")
+BAD_NUMBERS = ("complex", "bool", "zero_d_bool", "one_element", "string", "datetime64",
+               "timedelta64")  # fmt: skip
+numpy_number = st.builds("N({!r}, {})".format, st.one_of(
+    st.sampled_from(GOOD_NUMBERS), st.sampled_from(GOOD_NUMBERS), st.sampled_from(BAD_NUMBERS)),
+    st.one_of(tame_float, wide_float))  # fmt: skip
 maybe_number = st.one_of(tame_float, tame_float, tame_float, tame_float, tame_float, wide_float,
-                         wide_float, number)  # fmt: skip
+                         wide_float, number, numpy_number)  # fmt: skip
+
+
+# -- array layouts and dtypes (issue 22) ---------------------------------------------------------
+
+#: What a NumPy user passes for an array, made by :func:`layout` from a list literal (``L(kind,
+#: [...])`` in a call's source): accepted kinds first, then the kinds that must be refused.
+GOOD_LAYOUTS = ("column", "negative", "every_other", "fortran", "readonly", "float32", "float16",
+                "int64", "uint8", "zero_d", "pandas", "numpy_scalars", "float32_scalars",
+                "tuple", "nested")  # fmt: skip
+BAD_LAYOUTS = ("strings", "one_string", "complex", "one_complex", "bools", "one_bool", "ragged",
+               "objects", "datetime64", "timedelta64", "none_in_list")  # fmt: skip
+
+
+def layout(kind: str, v: Any) -> Any:
+    """``v`` (a list literal, maybe junk) in the layout or dtype ``kind``; junk that is not an
+    array of numbers comes back as it was."""
+    import warnings
+
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore")
+        try:
+            a = np.array(v, dtype=np.float64)
+        except (TypeError, ValueError, OverflowError):
+            return v
+        flat = a.reshape(-1)
+        finite = bool(np.all(np.isfinite(a))) and bool(np.all(np.abs(a) < 2.0**62))
+        if kind == "column":
+            return np.stack([a, np.zeros_like(a)], axis=-1)[..., 0]
+        if kind == "negative":
+            return np.flip(np.flip(a).copy())
+        if kind == "every_other":
+            return np.repeat(a, 2, axis=-1)[..., ::2] if a.ndim else a
+        if kind == "fortran":
+            return np.asfortranarray(a)
+        if kind == "readonly":
+            a.setflags(write=False)
+            return a
+        if kind in ("float32", "float16"):
+            return a.astype(kind)
+        if kind in ("int64", "uint8"):
+            return np.round(np.abs(a) if kind == "uint8" else a).astype(kind) if finite else a
+        if kind == "zero_d":
+            return a.reshape(()) if a.size == 1 else a[..., ::-1][..., ::-1]
+        if kind == "pandas":
+            try:
+                import pandas as pd
+            except ImportError:
+                return a
+            return pd.Series(a) if a.ndim == 1 else pd.DataFrame(a) if a.ndim == 2 else a
+        if kind in ("numpy_scalars", "float32_scalars"):
+            b = a.astype(np.float32) if kind == "float32_scalars" else a
+            return list(b) if b.ndim == 1 else [list(r) for r in b] if b.ndim == 2 else b
+        if kind == "tuple":
+            return tuple(a.tolist()) if a.ndim == 1 else a
+        if kind == "nested":
+            return a.tolist()
+        if kind == "strings":
+            return [str(x) for x in flat.tolist()]
+        if kind == "one_string":
+            return [str(flat[0]), *flat[1:].tolist()] if flat.size else ["0"]
+        if kind == "complex":
+            return a + 1j
+        if kind == "one_complex":
+            return [complex(flat[0], 1.0), *flat[1:].tolist()] if flat.size else [1j]
+        if kind == "bools":
+            return a != 0
+        if kind == "one_bool":
+            return [True, *flat[1:].tolist()]
+        if kind == "ragged":
+            return [flat[:1].tolist(), flat.tolist()]
+        if kind == "objects":
+            return np.array([object()] * max(flat.size, 1), dtype=object)
+        if kind in ("datetime64", "timedelta64"):
+            return np.zeros(a.shape, dtype=f"{kind}[s]")
+        if kind == "none_in_list":
+            return [None, *flat[1:].tolist()]
+    raise ValueError(f"no layout {kind!r}")
+
+
+def number_as(kind: str, x: Any) -> Any:
+    """The number ``x`` in the form ``kind`` (junk comes back as it was)."""
+    import warnings
+
+    if not isinstance(x, (int, float)) or isinstance(x, bool):
+        return x
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore")
+        try:
+            f = float(x)
+        except OverflowError:
+            return x
+        whole = math.isfinite(f) and abs(f) < 2.0**62
+        forms = {
+            "zero_d": lambda: np.array(f), "float32": lambda: np.float32(f),
+            "float16": lambda: np.float16(f), "longdouble": lambda: np.longdouble(f),
+            "int64": lambda: np.int64(round(f)) if whole else f,
+            "zero_d_int": lambda: np.array(round(f)) if whole else f,
+            "complex": lambda: np.complex128(f), "bool": lambda: np.bool_(f != 0),
+            "zero_d_bool": lambda: np.array(f != 0), "one_element": lambda: np.array([f]),
+            "string": lambda: np.str_(repr(f)), "datetime64": lambda: np.datetime64(0, "s"),
+            "timedelta64": lambda: np.timedelta64(1, "s"),
+        }  # fmt: skip
+        return forms[kind]()
+
+
+_layouts = st.one_of(st.sampled_from(GOOD_LAYOUTS), st.sampled_from(GOOD_LAYOUTS),
+                     st.sampled_from(BAD_LAYOUTS))  # fmt: skip
+#: No layout (the plain literal) about half the time.
+_maybe_layout = st.one_of(st.just(None), st.just(None), _layouts)
+
+
+def _lay(kind_literal: tuple[str | None, str]) -> str:
+    kind, literal = kind_literal
+    return literal if kind is None else f"L({kind!r}, {literal})"
+
+
+def laid_out(literal: st.SearchStrategy[str]) -> st.SearchStrategy[str]:
+    """The literal, or the literal in a layout or dtype of :func:`layout` (about half)."""
+    # (tuples, not one_of: the strategy's repr, which hypothesis builds, names literal once)
+    return st.tuples(_maybe_layout, literal).map(_lay)
 
 
 def vec(n: int, elem: st.SearchStrategy[str] = maybe_number) -> st.SearchStrategy[str]:
-    """A list literal of about n numbers (sometimes of another length, sometimes junk)."""
+    """A list literal of about n numbers (sometimes of another length, sometimes junk), often
+    in another array layout or dtype."""
     right = st.lists(elem, min_size=n, max_size=n).map(lambda v: "[" + ", ".join(v) + "]")
     wrong = st.lists(elem, min_size=0, max_size=n + 2).map(lambda v: "[" + ", ".join(v) + "]")
-    return st.one_of(right, right, right, right, right, right, wrong, junk)
+    # (flatmap: one branch drawn, and a short repr)
+    return laid_out(st.integers(0, 7).flatmap(
+        lambda i: wrong if i == 6 else junk if i == 7 else right))  # fmt: skip
+
+
+def nested(n: int, k: int, elem: st.SearchStrategy[str] = maybe_number) -> st.SearchStrategy[str]:
+    """An (n, k) nested list literal, often in another layout or dtype."""
+    row = st.lists(elem, min_size=k, max_size=k).map(lambda v: "[" + ", ".join(v) + "]")
+    return laid_out(st.lists(row, min_size=n, max_size=n).map(lambda v: "[" + ", ".join(v) + "]"))
 
 
 # -- profiles -----------------------------------------------------------------------------------
@@ -155,6 +298,11 @@ base = st.one_of(
 )
 
 
+#: A count as a NumPy user has it (accepted), or as it must be refused.
+COUNT_FORMS = ["np.int64({})", "np.uint32({})", "np.array({})", "{}.0", "np.float64({})",
+               "True", "np.True_", "{}.5", "2**70", "np.array([{}])", "-{}", "{}j"]  # fmt: skip
+
+
 def _state(k: int) -> st.SearchStrategy[str]:
     return vec(k, st.one_of(tame_float, tame_float, any_float))
 
@@ -182,9 +330,10 @@ def simulate_call(draw: st.DrawFn) -> str:
         draw(_opt("first_step", maybe_number)),
         draw(_opt("max_step", maybe_number)),
         draw(_opt("torques", st.one_of(st.lists(profile_or_number, min_size=3, max_size=3).map(
-            lambda v: "[" + ", ".join(v) + "]"), maybe_number, junk))),
+            lambda v: "[" + ", ".join(v) + "]"), maybe_number, junk, vec(3)))),
     ])  # fmt: skip
-    steps = draw(st.one_of(st.just("2000"), st.sampled_from(["0", "2**64", "-1", '"a"', "1.5"])))
+    steps = draw(st.one_of(st.just("2000"), st.sampled_from(["0", "2**64", "-1", '"a"', "1.5"]),
+                           st.sampled_from(COUNT_FORMS).map(lambda f: f.format(2000))))
     return (f"g.simulate({draw(params())}, {draw(_state(k))}, {draw(_state(k))}, {span}, "
             f"base={b}, max_steps={steps}{opts})")  # fmt: skip
 
@@ -248,18 +397,27 @@ def monte_carlo_call(draw: st.DrawFn) -> str:
         st.builds(", vary={{{}: {}}}".format, st.sampled_from(VARY_KEYS), distribution),
         st.builds(", vary={}".format, junk),
     ))  # fmt: skip
-    n = draw(st.one_of(st.integers(0, 16).map(str), st.sampled_from(["-1", '"a"', "1.5"])))
+    n = draw(st.one_of(st.integers(0, 16).map(str), st.sampled_from(["-1", '"a"', "1.5"]),
+                       st.sampled_from(COUNT_FORMS).map(lambda f: f.format(2))))
     t_end = draw(st.one_of(st.floats(1e-3, 0.02).map(lit), maybe_number))
     opts = "".join([
         vary,
         draw(_opt("threads", st.one_of(st.integers(1, 2).map(str),
                                        st.sampled_from(["-1", "0", "100000", "2**64", '"a"'])))),
-        draw(_opt("seed", st.one_of(st.integers(0, 9).map(str), st.sampled_from(["-1", "2**64"])))),
+        draw(_opt("seed", st.one_of(st.integers(0, 9).map(str), st.sampled_from(["-1", "2**64"]),
+                                    st.sampled_from(COUNT_FORMS).map(lambda f: f.format(7))))),
         draw(_opt("engine", st.sampled_from(['"lanes"', '"scalar"', '"gpu"']))),
-        draw(_opt("chunk_size", st.sampled_from(["1", "3", "0", "-2"]))),
-        draw(_opt("initial", st.builds("mc.Initial(mode={}, q=({}, 0.0, 0.0))".format,
-                                       st.sampled_from(['"equilibrium"', '"given"', '"x"']),
-                                       distribution))),
+        draw(_opt("chunk_size", st.one_of(
+            st.sampled_from(["1", "3", "0", "-2"]),
+            st.sampled_from(COUNT_FORMS).map(lambda f: f.format(2))))),
+        draw(_opt("initial", st.one_of(
+            st.builds("mc.Initial(mode={}, q=({}, 0.0, 0.0))".format,
+                      st.sampled_from(['"equilibrium"', '"given"', '"x"']), distribution),
+            st.builds("mc.Initial(mode={}, q={}, guess={})".format,
+                      st.sampled_from(['"equilibrium"', '"given"']), vec(3, tame_float),
+                      vec(3, tame_float))))),
+        draw(_opt("damping", st.one_of(vec(3, small_pos), st.sampled_from(['"unpowered"']),
+                                       numpy_number))),
         draw(_opt("rtol", maybe_number)),
         # Always a step budget: a huge t_end must not make one call run for seconds.
         ", max_steps=" + draw(st.sampled_from(["3000", "3000", "3000", "0", "2**64"])),
@@ -275,6 +433,7 @@ def run_batch_call(draw: st.DrawFn) -> str:
     q = draw(st.one_of(
         st.builds("np.full(({}, {}), {})".format, st.just(rows), st.just(k), tame_float),
         st.builds("[{}]".format, _state(k)),
+        nested(max(rows, 1), k, tame_float),
         st.sampled_from(["np.zeros((2, 3, 1))", "np.zeros((2, 5))", "5", '"a"']),
     ))  # fmt: skip
     opts = "".join([
@@ -404,8 +563,11 @@ controller = st.one_of(
     st.builds(("control.AttitudeController(kp={}, ki={}, kd={}, target={}, orientation={}, "
                "follow_tau={}, direction={}{})").format, gain, gain, gain,
               st.sampled_from(['"hold"', '"follow"', '"point"', '"point"', '"up"']),
-              st.sampled_from(["None", "np.eye(3)", "np.zeros((3, 3))", "np.full((3, 3), nan)",
-                               "np.eye(2)", "[[0, -1, 0], [1, 0, 0], [0, 0, 1]]", "2 * np.eye(3)"]),
+              st.one_of(st.sampled_from(["None", "np.eye(3)", "np.zeros((3, 3))",
+                                         "np.full((3, 3), nan)", "np.eye(2)",
+                                         "[[0, -1, 0], [1, 0, 0], [0, 0, 1]]", "2 * np.eye(3)"]),
+                        st.builds("L({!r}, [[0, -1, 0], [1, 0, 0], [0, 0, 1]])".format,
+                                  _layouts)),
               gain,
               st.one_of(st.just("[1.0, 0.0, 0.5]"), st.lists(valid_profile, min_size=3,
                         max_size=3).map(lambda v: "[" + ", ".join(v) + "]"), vec(3), junk),
@@ -478,9 +640,15 @@ def control_batch_call(draw: st.DrawFn) -> str:
 # -- the designer's functions (issue 11) ---------------------------------------------------------
 
 _angles = st.one_of(maybe_number, vec(3), st.just("np.linspace(-1, 1, 4)"), junk)
-_rot = st.sampled_from(["np.eye(3)", "np.zeros((3, 3))", "np.full((3, 3), nan)", "np.eye(2)",
-                        "g.camera_orientation(0.3, 0.2, 0.1)", "np.stack([np.eye(3)] * 2)",
-                        "2 * np.eye(3)", "[[0, -1, 0], [1, 0, 0], [0, 0, 1]]", '"R"'])  # fmt: skip
+_rot = st.one_of(
+    st.sampled_from(["np.eye(3)", "np.zeros((3, 3))", "np.full((3, 3), nan)", "np.eye(2)",
+                     "g.camera_orientation(0.3, 0.2, 0.1)", "np.stack([np.eye(3)] * 2)",
+                     "2 * np.eye(3)", "[[0, -1, 0], [1, 0, 0], [0, 0, 1]]", '"R"']),
+    st.builds("L({!r}, [[0, -1, 0], [1, 0, 0], [0, 0, 1]])".format, _layouts),
+    st.builds("L({!r}, g.camera_orientation([0.3, 0.1], 0.2, 0.1).tolist())".format, _layouts),
+)  # fmt: skip
+_times = st.one_of(st.sampled_from(["[0.0]", "np.linspace(0, 0.1, 4)", "[]", "[nan]", "0.0"]),
+                   st.builds("L({!r}, [0.0, 0.03, 0.06, 0.1])".format, _layouts))  # fmt: skip
 _dir = st.one_of(vec(3), st.sampled_from(["[0, 0, 0]", "[[1, 0, 0], [0, 0, 1]]",
                                            "[0, 0, 1]", "[nan, 0, 1]"]))  # fmt: skip
 
@@ -489,7 +657,8 @@ _dir = st.one_of(vec(3), st.sampled_from(["[0, 0, 0]", "[[1, 0, 0], [0, 0, 1]]",
 def designer_call(draw: st.DrawFn) -> str:
     b = draw(base)
     k = 4 if "ForceDriven" in b else 3
-    t = draw(st.one_of(maybe_number, st.just("np.linspace(0, 1, 3)"), junk))
+    t = draw(st.one_of(maybe_number, st.just("np.linspace(0, 1, 3)"), junk,
+                       st.builds("L({!r}, [0.0, 0.5, 1.0])".format, _layouts)))  # fmt: skip
     fn = draw(st.sampled_from(["camera_orientation", "inverse_dynamics", "camera_angles",
                                "pointing_angles", "pointing_index", "holding", "linearize",
                                "natural_frequencies", "holding_torque_map"]))  # fmt: skip
@@ -497,7 +666,7 @@ def designer_call(draw: st.DrawFn) -> str:
     if fn == "camera_orientation":
         return f"g.camera_orientation({draw(_angles)}, {draw(_angles)}, {draw(_angles)})"
     if fn == "inverse_dynamics":
-        st3 = _state(k)
+        st3 = st.one_of(_state(k), nested(3, k, tame_float))
         return (f"g.inverse_dynamics({p}, {draw(st3)}, {draw(st3)}, {draw(st3)}, t={t}, "
                 f"base={b})")  # fmt: skip
     if fn == "camera_angles":
@@ -512,11 +681,12 @@ def designer_call(draw: st.DrawFn) -> str:
     if fn == "pointing_index":
         joints = draw(st.sampled_from(["(True, True, True)", "(True, False, True)", "(1, 2)",
                                        "None"]))  # fmt: skip
-        return f"g.pointing_index({draw(_state(3))}, {b}, t={t}, joints={joints})"
+        q = draw(st.one_of(_state(3), nested(3, 3, tame_float)))
+        return f"g.pointing_index({q}, {b}, t={t}, joints={joints})"
     if fn == "holding":
         strategy = draw(st.sampled_from(['"level"', '"hold-rho"', '"track-aligned"', '"no"']))
         target = draw(st.one_of(_rot, _dir))
-        ts = draw(st.sampled_from(["[0.0]", "np.linspace(0, 0.1, 4)", "[]", "[nan]", "0.0"]))
+        ts = draw(_times)
         return f"g.holding({p}, {b}, {target}, {ts}, strategy={strategy})"
     if fn == "linearize":
         return (f"g.linearize({p}, {draw(_state(k))}, {draw(_state(k))}, base={b}, "
@@ -525,7 +695,8 @@ def designer_call(draw: st.DrawFn) -> str:
         q = draw(st.one_of(st.just("None"), _state(k)))
         return f"g.natural_frequencies({p}, {b}, q={q}, guess={draw(vec(k))})"
     n = draw(st.sampled_from(["2", "3", "0", "1", "60"]))
-    return (f"g.holding_torque_map({p}, np.linspace(-0.5, 0.5, {n}), np.linspace(-1, 1, 2), "
+    el = draw(st.one_of(st.just(f"np.linspace(-0.5, 0.5, {n})"), vec(2, tame_float)))
+    return (f"g.holding_torque_map({p}, {el}, np.linspace(-1, 1, 2), "
             f"heading={draw(maybe_number)}, base={b})")  # fmt: skip
 
 
@@ -740,7 +911,8 @@ def namespace() -> dict[str, Any]:
                           "TMP": Path(tempfile.mkdtemp(prefix="gimbal-fuzz-"))}  # fmt: skip
     return ns | {"g": g, "mc": mc, "np": np, "profiles": g.profiles, "nan": math.nan,
                  "inf": math.inf, "P": g.GimbalParams(), "B": g.GimbalParams.balanced(),
-                 "control": g.control, "scenario": scenario, "B_HAND": _HAND}  # fmt: skip
+                 "control": g.control, "scenario": scenario, "B_HAND": _HAND,
+                 "L": layout, "N": number_as}  # fmt: skip
 
 
 def _with_runs(ns: dict[str, Any]) -> dict[str, Any]:
@@ -767,15 +939,72 @@ class Outcome:
         return self.kind in BROKEN
 
 
-def _all_finite(x: object) -> bool:
-    """False only for numbers or numeric arrays holding NaN or inf."""
-    try:
+#: Result dataclasses whose every field is an output (walked by :func:`_nonfinite`).
+_RESULT_MODULES = ("gimbal_rs.designer", "gimbal_rs.equilibrium")
+#: Fields that may be inf in a success: a motor's torque limit (inf: none).
+_MAY_BE_INF = {"torque_limit"}
+
+
+def _nonfinite(x: object, where: str, depth: int = 0) -> str | None:
+    """The path of the first NaN or inf among the numbers reachable from ``x`` (arrays, numbers,
+    lists, tuples, dicts, the designer's and the equilibrium's result dataclasses), or None."""
+    if depth > 6:
+        return None
+    if isinstance(x, (np.ndarray, np.generic, float)):
         a = np.asarray(x)
-    except ValueError:  # ragged (a profile spec): look inside
-        return all(_all_finite(v) for v in x) if isinstance(x, (list, tuple)) else True
-    if a.dtype == object:
-        return all(_all_finite(v) for v in x) if isinstance(x, (list, tuple)) else True
-    return a.dtype.kind not in "fc" or bool(np.all(np.isfinite(a)))
+        if a.dtype.kind in "fc" and not bool(np.all(np.isfinite(a))):
+            return where
+        if a.dtype == object:
+            return next((w for i, v in enumerate(a.reshape(-1)[:64])
+                         if (w := _nonfinite(v, f"{where}[{i}]", depth + 1))), None)  # fmt: skip
+        return None
+    if isinstance(x, (list, tuple)):
+        return next((w for i, v in enumerate(x)
+                     if (w := _nonfinite(v, f"{where}[{i}]", depth + 1))), None)  # fmt: skip
+    if isinstance(x, dict):
+        return next((w for k, v in x.items()
+                     if (w := _nonfinite(v, f"{where}[{k!r}]", depth + 1))), None)  # fmt: skip
+    if dataclasses.is_dataclass(x) and type(x).__module__ in _RESULT_MODULES:
+        found = next((w for f in dataclasses.fields(x)
+                      if (w := _nonfinite(getattr(x, f.name), f"{where}.{f.name}", depth + 1))),
+                     None)  # fmt: skip
+        summary = getattr(x, "summary", None)
+        return found or (_nonfinite(summary(), f"{where}.summary()", depth + 1)
+                         if callable(summary) else None)  # fmt: skip
+    return None
+
+
+def _simulation_nonfinite(r: g.SimulationResult) -> str | None:
+    """Every output of a successful run: every column of its table (the states, every derived
+    output, every control series), y, the control arrays, the impacts, the events' times and
+    states, and the dense output at the run's times."""
+    where = _nonfinite(r.y, "y") or _nonfinite(r.table(), "table()")
+    if where:
+        return where
+    if r.control is not None:
+        where = next((w for f in dataclasses.fields(r.control) if f.name not in _MAY_BE_INF
+                      and (w := _nonfinite(getattr(r.control, f.name), f"control.{f.name}"))),
+                     None)  # fmt: skip
+    where = where or _nonfinite([tuple(i) for i in r.impacts], "impacts")
+    where = where or _nonfinite(r.t_events, "t_events") or _nonfinite(r.y_events, "y_events")
+    if not where and r.sol is not None and r.t.size:
+        where = _nonfinite(r.sol(r.t), "sol(t)")
+    return where
+
+
+def _monte_carlo_nonfinite(r: g.MonteCarloResult) -> str | None:
+    """Every numeric column of the status-0 rows, their trajectories and every summary()
+    statistic (when a sample succeeded)."""
+    good = np.asarray(r.table["status"]) == 0
+    for name, col in r.table.items():
+        a = np.asarray(col)
+        if a.dtype.kind in "fc" and not np.all(np.isfinite(a[good])):
+            return f"table[{name!r}] in a status-0 row"
+    if r.trajectories is not None and good.any():
+        where = _nonfinite(np.asarray(r.trajectories)[good], "trajectories of status-0 rows")
+        if where:
+            return where
+    return _nonfinite(r.summary(), "summary()") if good.any() else None
 
 
 def check_value(value: object) -> Outcome:
@@ -785,39 +1014,28 @@ def check_value(value: object) -> Outcome:
         if value.status not in (0, 1):
             ok = value.status == -1 and bool(value.message)
             return Outcome("failed_run" if ok else "nonfinite", value.message)
-        for name in ("t", "y", "qdd", "pc", "ac", "w_C", "R_C", "E", "F_cam", "F_A1"):
-            if not _all_finite(getattr(value, name)):
-                return Outcome(
-                    "nonfinite", f"SimulationResult.{name} holds NaN/inf at status {value.status}"
-                )
-        c = value.control
-        if c is not None:
-            # Every output of the motors and the controller (the limits may be inf: none).
-            for name in ("tau_cmd", "tau", "friction", "current", "power", "attitude_error",
-                         "integral", "target_yaw"):  # fmt: skip
-                if not _all_finite(getattr(c, name)):
-                    return Outcome(
-                        "nonfinite", f"ControlResult.{name} holds NaN/inf at status {value.status}"
-                    )
+        where = _simulation_nonfinite(value)
+        if where:
+            return Outcome("nonfinite", f"SimulationResult.{where} holds NaN/inf at status "
+                                        f"{value.status}")  # fmt: skip
         return Outcome("ok")
     if isinstance(value, g.MonteCarloResult):
         t = value.table
         status = np.asarray(t["status"])
-        good = status == 0
-        for name in g._core.MC_STAT_NAMES:
-            col = np.asarray(t[name], dtype=float)
-            if not np.all(np.isfinite(col[good])):
-                return Outcome("nonfinite", f"MonteCarloResult {name} NaN/inf in a status-0 row")
+        where = _monte_carlo_nonfinite(value)
+        if where:
+            return Outcome("nonfinite", f"MonteCarloResult.{where} holds NaN/inf")
         msgs = [m for m, s in zip(t["message"], status, strict=True) if s != 0]
         if any(not m for m in msgs):
             return Outcome("nonfinite", "a failed Monte Carlo row without a message")
-        return Outcome("ok" if good.all() else "failed_run")
+        return Outcome("ok" if (status == 0).all() else "failed_run")
     if isinstance(value, (tuple, list)):
         outs = [check_value(v) for v in value]
         bad = [o for o in outs if o.broken]
         return bad[0] if bad else Outcome("ok")
-    if isinstance(value, (np.ndarray, float, np.floating)) and not _all_finite(value):
-        return Outcome("nonfinite", f"returned {np.asarray(value)!r:.200}")
+    where = _nonfinite(value, type(value).__name__)
+    if where:
+        return Outcome("nonfinite", f"returned NaN/inf at {where}: {short(value, 200)}")
     return Outcome("ok")
 
 
@@ -840,7 +1058,16 @@ def run(src: str) -> Outcome:
             return Outcome("typed", f"TypeError at the call site: {e}")
         tb = traceback.format_exception(type(e), e, e.__traceback__)
         return Outcome("untyped", f"{type(e).__name__}: {e}\n{''.join(tb[-3:])}"[:1500])
-    return check_value(value)
+    out = check_value(value)
+    if not out.broken and _BAD_INPUT.search(src):
+        return Outcome("accepted_bad", f"{out.kind}: a refused kind of array or number passed")
+    return out
+
+
+#: A refused kind of array or number in a call's source.
+_BAD_INPUT = re.compile(
+    r"\b(?:L\('(?:" + "|".join(BAD_LAYOUTS) + r")'|N\('(?:" + "|".join(BAD_NUMBERS) + r")')"
+)
 
 
 def _is_junk_at_call_site(e: BaseException) -> bool:

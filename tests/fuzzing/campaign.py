@@ -60,6 +60,7 @@ def worker(seed: int, calls: int, memory_gib: float) -> None:
 def campaign(calls: int, seed: int, timeout: float, memory_gib: float, out: Path) -> int:
     counts: collections.Counter[str] = collections.Counter()
     broken: list[dict[str, str]] = []
+    accepted: list[str] = []  # hostile inputs that passed: reviewed, not counted as broken
     done = 0
     started = time.monotonic()
     while done < calls:
@@ -92,6 +93,8 @@ def campaign(calls: int, seed: int, timeout: float, memory_gib: float, out: Path
                 produced += 1
                 if kind in ("untyped", "nonfinite"):
                     broken.append({"kind": kind, "src": case or "", "detail": detail})
+                elif kind == "accepted_bad":
+                    accepted.append(case or "")
                 case = None
             elif line.startswith("END"):
                 ended = True
@@ -108,13 +111,16 @@ def campaign(calls: int, seed: int, timeout: float, memory_gib: float, out: Path
     elapsed = time.monotonic() - started
     out.mkdir(parents=True, exist_ok=True)
     report = {"calls": done, "seconds": round(elapsed, 1), "outcomes": dict(counts),
-              "broken": broken}  # fmt: skip
+              "broken": broken, "accepted_bad": accepted}  # fmt: skip
     (out / "report.json").write_text(json.dumps(report, indent=2))
     (out / "broken.txt").write_text("".join(b["src"] + "\n" for b in broken))
     print(f"{done} calls in {elapsed:.0f} s")
-    for kind in ("ok", "failed_run", "typed", "memory", "untyped", "nonfinite", "hang", "crash"):
+    for kind in ("ok", "failed_run", "typed", "memory", "untyped", "nonfinite", "hang", "crash",
+                 "accepted_bad"):  # fmt: skip
         k = counts.get(kind, 0)
-        print(f"  {kind:<11} {k:>7}  ({100 * k / max(done, 1):.1f} %)")
+        print(f"  {kind:<12} {k:>7}  ({100 * k / max(done, 1):.1f} %)")
+    for src in accepted[:20]:
+        print(f"ACCEPTED (review: a refused kind of input passed): {src}")
     for b in broken[:20]:
         print(f"BROKEN {b['kind']}: {b['src']}\n    {b['detail'][:300]}")
     return 1 if broken else 0
