@@ -398,3 +398,20 @@ def test_the_issue_examples() -> None:
         g.monte_carlo(P, 2**70, t_end=0.01)
     pid = control.JointPID(kp=1.0, reference=np.array([0, 0.5, 0]))
     assert pid.reference == control.JointPID(kp=1.0, reference=[0.0, 0.5, 0.0]).reference
+
+
+@pytest.mark.parametrize("kind", ["strings in a list", "complex array", "bool array", "ragged",
+                                  "datetime64", "None in a list"])  # fmt: skip
+def test_the_figures_times_and_view_take_the_one_rule(kind: str) -> None:
+    """plot.stills' times, animate's t_range and the view: float() took strings and complex
+    numbers (a ComplexWarning, untyped under warnings-as-errors)."""
+    from gimbal_rs import plot
+
+    run = g.simulate(P, Q, QD, (0, 0.05))
+    bad = REFUSED[kind](np.array([0.0, 0.02]))
+    with pytest.raises(g.InvalidParameterError, match="times"):
+        plot.stills(run, bad)
+    with pytest.raises(g.InvalidParameterError, match="times"):
+        plot.animate(run, "never-written.gif", t_range=bad)
+    with pytest.raises(g.InvalidParameterError, match="view"):
+        plot.stills(run, [0.01], view=REFUSED[kind](np.array([30.0, -60.0])))
