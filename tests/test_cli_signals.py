@@ -227,3 +227,14 @@ def test_an_empty_mount_point_is_written_in_place(tmp_path: Path, capsys) -> Non
         assert list(mnt.iterdir()) == []
     finally:
         subprocess.run(["umount", str(mnt)], capture_output=True)
+
+
+def test_the_signal_handlers_are_restored(tmp_path: Path, capsys) -> None:
+    """In a Python session (run_study, run_config), Ctrl-C works as before once a folder is done,
+    written or not."""
+    out = tmp_path / "out"
+    assert cli.main(["run", "balance", *QUICK, "--out", str(out)]) == 0
+    assert cli.main(["run", "nosuch", *QUICK, "--out", str(out)]) == 1
+    assert cli.main(["run", "gimbal_lock", *QUICK, "--out", str(out)]) == 1  # refused
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL

@@ -268,9 +268,9 @@ def atomic_folder(
     check_target(out, overwrite=overwrite, marker_text=marker_text, studies=studies, force=force)
     in_place = out.is_dir() and _is_mount(out)  # empty (check_target): written inside
     guard = _Signals()
-    guard.install()
     _active.append(guard)
     try:
+        guard.install()  # inside the try: a signal meanwhile still restores the handlers
         try:
             out.parent.mkdir(parents=True, exist_ok=True)
             tmp = make_temp_dir(f".{out.name}.tmp-{os.getpid()}-", out if in_place else out.parent)
