@@ -578,3 +578,11 @@ def test_the_scenario_help_lists_every_key() -> None:
         for mode in modes:
             for k in _accepted(table, inside=f"mode = '{mode}'\n"):
                 assert re.search(rf"\b{re.escape(k)}\b", rows[head]), f"{head} {mode}: {k}"
+
+
+def test_a_batch_too_large_for_memory_is_one_line(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "mc"
+    assert _mc(out, "--n", str(10**12)) == 1  # the last --n wins
+    err = capsys.readouterr().err
+    assert err.startswith("gimbal-rs montecarlo: error: a batch of 1000000000000 samples would ")
+    assert err.count("\n") == 1 and not out.exists() and _leftovers(tmp_path) == []

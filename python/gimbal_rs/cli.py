@@ -228,10 +228,10 @@ def _progress(msg: str) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``gimbal-rs`` console script; returns the exit status.
 
-    0 on success, 1 when a scenario is invalid or a run fails (the reason on stderr), 2 for
-    command-line usage errors, 130 when interrupted (Ctrl-C), 143 when terminated (SIGTERM);
-    a failed or terminated run leaves no output folder behind (after Ctrl-C, ``montecarlo``
-    writes the samples done so far, ``run`` nothing).
+    0 on success, 1 when a scenario is invalid, a run fails or its results would not fit in
+    memory (the reason on stderr), 2 for command-line usage errors, 130 when interrupted
+    (Ctrl-C), 143 when terminated (SIGTERM); a failed or terminated run leaves no output folder
+    behind (after Ctrl-C, ``montecarlo`` writes the samples done so far, ``run`` nothing).
     """
     parser = build_parser()
     args = parser.parse_args(None if argv is None else list(argv))
@@ -239,6 +239,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args))
     except GimbalError as e:
         print(f"gimbal-rs {args.command}: error: {e}", file=sys.stderr)
+        return 1
+    except MemoryError as e:  # e.g. a Monte Carlo batch too large to allocate: says what to do
+        print(f"gimbal-rs {args.command}: error: {e or 'out of memory'}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print(f"gimbal-rs {args.command}: interrupted", file=sys.stderr)
