@@ -12,6 +12,7 @@ Numbers and counts likewise (0-d arrays, numpy scalars; bools, huge ints, comple
 from __future__ import annotations
 
 import datetime
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -129,7 +130,17 @@ CASES = [
     Case("monte_carlo damping", lambda x: g.monte_carlo(P, 1, t_end=0.01, damping=x, threads=1),
          [0.0, 1.0, 2.0], ints=False, optional=True),
     Case("reference forcing q", lambda x: reference.forcing(P, x, QD), [0.25, 0.5, -0.125]),
+    Case("percentiles q", lambda x: _batch().percentiles("camera_jitter_rms", x),
+         [5.0, 50.0, 95.0]),
+    Case("summary q", lambda x: _batch().summary(q=x), [5.0, 50.0, 95.0]),
+    Case("natural_frequencies guess (with q)",
+         lambda x: g.natural_frequencies(P, q=[0.0, -0.5, 1.5], guess=x), [0.0, 0.25, -1.5]),
 ]
+
+
+@functools.cache
+def _batch() -> mc.MonteCarloResult:
+    return g.run_batch(P, [Q, [0.0, 0.5, 0.0], [0.0, 0.7, 0.0]], t_end=0.01, threads=1)
 
 
 def _column(a: np.ndarray) -> np.ndarray:
@@ -415,3 +426,9 @@ def test_the_figures_times_and_view_take_the_one_rule(kind: str) -> None:
         plot.animate(run, "never-written.gif", t_range=bad)
     with pytest.raises(g.InvalidParameterError, match="view"):
         plot.stills(run, [0.01], view=REFUSED[kind](np.array([30.0, -60.0])))
+
+
+def test_a_numpy_bool_is_a_bool_where_one_is_meant() -> None:
+    assert control.JointPID(kp=1.0, delay=np.True_).delay is True
+    with pytest.raises(g.InvalidParameterError, match="delay"):
+        control.JointPID(kp=1.0, delay=1)

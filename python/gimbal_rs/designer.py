@@ -787,6 +787,9 @@ def natural_frequencies(
         qe = np.asarray(equilibrium(params, base, guess=guess, t=0.0), dtype=np.float64)
     else:
         qe = _rows("q", q, 3)[0][0]
+        # guess is not used with q, but is checked as equilibrium would: a bad one is refused.
+        if array("guess", guess, expected="3 finite angles (rad)", finite=True).size != 3:
+            raise InvalidParameterError(f"guess = {short(guess)}: expected 3 finite angles (rad)")
     a, _ = linearize(params, qe, None, base=base)
     lam, vec = np.linalg.eig(a)
     scale = max(1.0, float(np.max(np.abs(lam))))

@@ -216,8 +216,9 @@ class Controller(abc.ABC):
         o = type(self).__name__
         if self.rate is not None:
             object.__setattr__(self, "rate", _real(o, "rate", self.rate, lo=0.0, strict=True))
-        if not isinstance(self.delay, bool):
+        if not isinstance(self.delay, (bool, np.bool_)):
             raise InvalidParameterError(f"{o}: delay = {self.delay!r} must be True or False")
+        object.__setattr__(self, "delay", bool(self.delay))
         if not isinstance(self.noise, SensorNoise):
             raise InvalidParameterError(f"{o}: noise must be a control.SensorNoise")
         if not isinstance(self.feedforward, str) or self.feedforward not in FEEDFORWARDS:

@@ -13,6 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._files import output_path, writing
+from .._validate import array
 from ..errors import GimbalError, InvalidParameterError, UnknownNameError
 from ._spec import STATUS, FloatArray
 from .metrics import METRICS
@@ -194,12 +195,9 @@ class MonteCarloResult:
 
 
 def _percents(q: object) -> FloatArray:
-    """Percentile levels: one or more finite numbers in [0, 100]."""
-    try:
-        a = np.asarray(q, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError, OverflowError):
-        a = np.array([np.nan])
-    if isinstance(q, (str, bytes)) or a.size == 0 or not np.all((a >= 0) & (a <= 100)):
+    """Percentile levels: one or more finite numbers in [0, 100] (the one rule for arrays)."""
+    a = array("q", q, expected="percentiles in [0, 100], e.g. (5, 50, 95)").reshape(-1)
+    if a.size == 0 or not np.all((a >= 0) & (a <= 100)):
         raise InvalidParameterError(
             f"q = {q!r:.80}: expected percentiles in [0, 100], e.g. (5, 50, 95)"
         )
