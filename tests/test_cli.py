@@ -586,3 +586,14 @@ def test_a_batch_too_large_for_memory_is_one_line(tmp_path: Path, capsys) -> Non
     err = capsys.readouterr().err
     assert err.startswith("gimbal-rs montecarlo: error: a batch of 1000000000000 samples would ")
     assert err.count("\n") == 1 and not out.exists() and _leftovers(tmp_path) == []
+
+
+@pytest.mark.parametrize("frames", ["-1", "0", "1", "10000000000", "many"])
+def test_frames_out_of_range_are_a_usage_error(frames: str, capsys) -> None:
+    from gimbal_rs.studies.objects import MAX_FRAMES
+
+    with pytest.raises(SystemExit) as info:
+        cli.main(["run", "balance", "--frames", frames, "-q"])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert f"--frames: expected an integer from 2 to {MAX_FRAMES}, got {frames!r}" in err

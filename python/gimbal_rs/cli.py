@@ -74,7 +74,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument(
         "--frames",
-        type=int,
+        type=_frames,
         default=None,
         metavar="N",
         help="animation frames (overrides the scenarios' [output] frames)",
@@ -112,6 +112,21 @@ def build_parser() -> argparse.ArgumentParser:
 
     montecarlo_cli.add_parser(sub)
     return parser
+
+
+def _frames(text: str) -> int:
+    """``--frames``: what a scenario's ``[output] frames`` may be."""
+    from .studies.objects import MAX_FRAMES
+
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if not 2 <= n <= MAX_FRAMES:
+        raise argparse.ArgumentTypeError(
+            f"expected an integer from 2 to {MAX_FRAMES}, got {text!r}"
+        )
+    return n
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
