@@ -29,6 +29,7 @@ from .errors import (
     GimbalWarning,
     IntegrationError,
     InvalidParameterError,
+    MissingDependencyError,
     OutputFileError,
     SingularMassMatrixError,
     UnknownNameError,
@@ -99,5 +100,6 @@ __all__ = [
     "UnknownNameError",
     "OutputFileError",
     "ClusterError",
+    "MissingDependencyError",
     "GimbalWarning",
 ]

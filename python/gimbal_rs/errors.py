@@ -3,6 +3,9 @@ typed warnings."""
 
 from __future__ import annotations
 
+import importlib
+from types import ModuleType
+
 __all__ = [
     "GimbalError",
     "InvalidParameterError",
@@ -11,6 +14,9 @@ __all__ = [
     "UnknownNameError",
     "OutputFileError",
     "ClusterError",
+    "MissingDependencyError",
+    "optional",
+    "EXTRAS",
     "GimbalWarning",
     "DestabilisingGainWarning",
     "ControlRateWarning",
@@ -64,6 +70,40 @@ class IntegrationError(GimbalError):
     def __init__(self, message: str, t: float | None = None):
         super().__init__(message)
         self.t = t
+
+
+#: The pip extra that brings each optional package (pyproject.toml's optional-dependencies).
+EXTRAS = {
+    "pandas": "mc",
+    "pyarrow": "mc",
+    "distributed": "mc",
+    "dask": "mc",
+    "tqdm": "mc",
+    "control": "control",
+    "scipy": "reference",
+    "sympy": "reference",
+}
+
+
+class MissingDependencyError(GimbalError, ImportError):
+    """An optional package a function needs is not installed; the message names the function,
+    the package and the ``pip install "gimbal_rs[EXTRA]"`` that brings it (and a way without it,
+    where there is one). It is an ImportError too, as a missing import is."""
+
+
+def optional(module: str, what: str, instead: str | None = None) -> ModuleType:
+    """``import module``, or a :class:`MissingDependencyError` saying that ``what`` needs it
+    and how to install it (``instead``: what works without it)."""
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        top = module.split(".")[0]
+        extra = EXTRAS.get(top)
+        fix = f'pip install "gimbal_rs[{extra}]"' if extra else f"pip install {top}"
+        alt = f" (or {instead})" if instead else ""
+        raise MissingDependencyError(
+            f"{what} needs {top}, which is not installed: {fix}{alt}", name=top
+        ) from None
 
 
 class ClusterError(GimbalError):

@@ -53,7 +53,7 @@ import numpy as np
 from . import montecarlo as mc
 from .control import Controller, Motor, control_index, is_control_name, study_control_spec
 from .control import config as control_config
-from .errors import GimbalError, InvalidParameterError
+from .errors import GimbalError, InvalidParameterError, MissingDependencyError
 from .montecarlo.results import _jsonable
 from .params import GimbalParams
 from .simulate import DEFAULT_ATOL, DEFAULT_MAX_STEPS, DEFAULT_RTOL, METHODS
@@ -440,7 +440,7 @@ def table_format(tables: str | None = None) -> str:
     need = TABLE_FORMATS[tables]
     if need is not None and not _installed(need):
         light = [f for f, p in TABLE_FORMATS.items() if p is None]
-        raise GimbalError(
+        raise MissingDependencyError(
             f"{tables} tables need {need}, which is not installed: {MC_EXTRA}, or write "
             f"{' or '.join(light)} tables (--format {'|'.join(light)}), which need numpy alone"
         )
@@ -617,7 +617,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 def _cmd(args: argparse.Namespace) -> int:
     table_format(args.format)  # what the run needs is checked before it starts
     if args.scheduler and not _installed("distributed"):
-        raise GimbalError(f"--scheduler needs dask.distributed, which is not installed: {MC_EXTRA}")
+        raise MissingDependencyError(
+            f"--scheduler needs dask.distributed, which is not installed: {MC_EXTRA}"
+        )
     cfg = load_config(args.config)
     if args.seed is not None:
         cfg = replace(cfg, seed=args.seed)

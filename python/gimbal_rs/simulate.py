@@ -17,7 +17,7 @@ from ._files import output_path, writing
 from ._validate import array, count, real, short
 from .base import Base, FixedBase, coordinate_names
 from .control import Controller, ControlResult, Motor, control_spec, run_warnings
-from .errors import InvalidParameterError, UnknownNameError
+from .errors import InvalidParameterError, UnknownNameError, optional
 from .events import Event, JointStop, terminal_count
 from .params import GimbalParams
 from .profiles import Profile, as_profile
@@ -323,14 +323,10 @@ class SimulationResult:
     def to_pandas(self) -> pd.DataFrame:
         """A tidy DataFrame, one row per output time, the columns of :meth:`table`.
 
-        Raises ImportError with the fix when pandas is not installed (it is optional)."""
-        try:
-            import pandas as pd
-        except ImportError:
-            raise ImportError(
-                "SimulationResult.to_pandas needs pandas, an optional dependency: "
-                "pip install pandas (or use to_csv, which needs only numpy)"
-            ) from None
+        Raises :class:`~gimbal_rs.errors.MissingDependencyError` (an ImportError) with the fix
+        when pandas is not installed (it is optional: the ``mc`` extra)."""
+        pd = optional("pandas", "SimulationResult.to_pandas",
+                      "use table() or to_csv(), which need only numpy")
         return pd.DataFrame(self.table())
 
     def to_csv(self, path: str | os.PathLike[str], *, units: bool = False,
@@ -463,21 +459,23 @@ def _floats(name: str, v: object, what: str) -> FloatArray:
     return array(name, v, expected=what).reshape(-1)
 
 
-#: Largest max_steps accepted (a run never needs more; larger integers do not fit the core).
-MAX_STEPS_LIMIT = 2**53
+#: Largest max_steps accepted (the core's rule: a run never needs more).
+MAX_STEPS_LIMIT: int = _core.SOLVER_MAX_STEPS
 
 
 def solver_options(
     rtol: object, atol: object, first_step: object, max_step: object, max_steps: object
 ) -> tuple[float, FloatArray, float | None, float, int]:
     """The integrator options of every entry point (simulate, monte_carlo, run_batch), checked
-    for type here and for range by the core: ``(rtol, atol array, first_step, max_step,
-    max_steps)``."""
+    for type here and for range by the core's one rule (``_core.check_solver_options``, which
+    the study files' [solver] tables go through too): ``(rtol, atol array, first_step,
+    max_step, max_steps)``."""
     rtol_f = real("rtol", rtol)
     atol_a = _floats("atol", atol, "one tolerance or one per state component")
     fs = None if first_step is None else real("first_step", first_step, finite=False)
     ms = real("max_step", max_step, finite=False)
-    steps = count("max_steps", max_steps, lo=1, hi=MAX_STEPS_LIMIT)
+    steps = count("max_steps", max_steps, lo=-(2**63), hi=2**63 - 1)
+    _core.check_solver_options(rtol_f, atol_a.tolist(), fs, ms, steps)
     return rtol_f, atol_a, fs, ms, steps
 
 

@@ -44,14 +44,13 @@ from numpy.typing import ArrayLike, NDArray
 from .. import _core
 from .._validate import array
 from ..base import Base, FixedBase, ForceDrivenBase, PrescribedBase, _rx, _ry, _rz
-from ..errors import GimbalError, InvalidParameterError
+from ..errors import InvalidParameterError, optional
 from ..params import GimbalParams
 from ..profiles import constant, polynomial
 from ..simulate import _check_base, _check_params, mass_and_forcing
 from . import AttitudeController, Controller, CustomController, JointPID, Motor, control_spec
 
 __all__ = [
-    "CONTROL_EXTRA",
     "analyze",
     "LoopAnalysis",
     "AxisMargins",
@@ -62,9 +61,6 @@ __all__ = [
 # (numpy's linear algebra returns floating[Any] and complexfloating[Any, Any] arrays)
 FloatArray = NDArray[Any]
 ComplexArray = NDArray[Any]
-
-#: How to install what the loop analysis needs.
-CONTROL_EXTRA = 'pip install "gimbal_rs[control]"'
 
 #: A closed-loop pole counts as unstable beyond this growth per sample (|z| > 1 + tol) or per
 #: second times the sample period (Re s > tol / dt; continuous loops: per second): a neutral mode
@@ -81,14 +77,8 @@ _JOINTS = ("rho", "phi", "psi")
 
 
 def _ct() -> Any:
-    """python-control, or a GimbalError that says how to install it."""
-    try:
-        import control
-    except ImportError:
-        raise GimbalError(
-            f"this needs python-control, which is not installed: {CONTROL_EXTRA}"
-        ) from None
-    return control
+    """python-control, or a MissingDependencyError that says how to install it."""
+    return optional("control", "gimbal_rs.control.analyze")
 
 
 # --------------------------------------------------------------------------------------------
