@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -55,7 +54,9 @@ class MonteCarloResult:
       included (they saturate: do not compare designs by them);
     - ``handle_rotation_max`` (rad), ``handle_rate_rms`` (rad/s): the same for the handle;
     - ``rotation_transmission`` (1): camera_rotation_max / handle_rotation_max, bigger is
-      worse;
+      worse. The ratio is undefined where the handle does not rotate (a still or purely
+      translating base): a batch in which a successful sample's ratio is not finite has no
+      such column, and :attr:`notes` says why (a status-0 row never holds inf or NaN);
     - ``f_cam_peak`` (N): the largest force on the camera;
     - ``excursion_rho``, ``excursion_phi``, ``excursion_psi`` (rad): largest joint excursions;
     - ``lock_index_min`` (1): the smallest |sin phi|;
@@ -103,11 +104,19 @@ class MonteCarloResult:
             for i, m in zip(self.table["sample"][bad], self.table["message"][bad], strict=True)
         }
 
+    @property
+    def notes(self) -> tuple[str, ...]:
+        """What the table leaves out and why (empty when it has every column)."""
+        if "handle_rotation_max" in self.table and TRANSMISSION not in self.table:
+            return (TRANSMISSION_NOTE,)
+        return ()
+
     def column(self, name: str) -> NDArray[Any]:
         """One column of the table; an unknown name raises UnknownNameError (a KeyError)."""
         if not isinstance(name, str) or name not in self.table:
+            why = f" ({TRANSMISSION_NOTE})" if name == TRANSMISSION and self.notes else ""
             raise UnknownNameError(
-                f"no column {name!r}; this result has {', '.join(self.table)}"
+                f"no column {name!r}{why}; this result has {', '.join(self.table)}"
             )
         return self.table[name]
 
@@ -130,7 +139,9 @@ class MonteCarloResult:
     ) -> dict[str, dict[str, float]]:
         """{column: {"mean": .., "p5": .., "p50": .., "p95": ..}} over the successful samples,
         in the table's SI units, or with ``shown`` in the units a person reads (degrees for
-        angles; :data:`~gimbal_rs.montecarlo.METRICS`)."""
+        angles; :data:`~gimbal_rs.montecarlo.METRICS`). Every number is finite: a column that
+        no sample succeeded in is left out (:attr:`failed` says why they failed), and so is a
+        statistic the table does not have (:attr:`notes`)."""
         if columns is not None and (
             isinstance(columns, (str, bytes)) or not isinstance(columns, Sequence)
         ):
@@ -143,10 +154,12 @@ class MonteCarloResult:
         for c in cols:
             k = METRICS[c].factor if shown and c in METRICS else 1.0
             v = np.asarray(self.column(c), dtype=np.float64)[self.ok]
-            row = {"mean": float(v.mean()) * k if v.size else math.nan}
-            row.update(
-                {f"p{g:g}": float(x) * k for g, x in zip(qs, self.percentiles(c, qs), strict=True)}
-            )
+            v = v[np.isfinite(v)]
+            if not v.size:
+                continue
+            row = {"mean": _finite_mean(v) * k}
+            row.update({f"p{g:g}": float(x) * k for g, x in zip(qs, _finite_percentiles(v, qs),
+                                                               strict=True)})  # fmt: skip
             out[c] = row
         return out
 
@@ -192,6 +205,30 @@ class MonteCarloResult:
         with writing(p, "save_parquet"):
             pq.write_table(table, p)
         return p
+
+
+TRANSMISSION = "rotation_transmission"
+TRANSMISSION_NOTE = (
+    "rotation_transmission is left out: the handle of a successful sample does not rotate "
+    "(handle_rotation_max is 0 or too small), so camera rotation / handle rotation is undefined; "
+    "read camera_rotation_max instead"
+)
+
+
+def _finite_mean(v: FloatArray) -> float:
+    """The mean of finite values without overflow (their sum may exceed double range)."""
+    scale = float(np.max(np.abs(v)))
+    return float(np.mean(v / scale)) * scale if scale > 0 else 0.0
+
+
+def _finite_percentiles(v: FloatArray, qs: FloatArray) -> FloatArray:
+    """Percentiles of finite values; where interpolating between two overflows (values near
+    +-1.8e308 of both signs), the nearest value."""
+    p = np.percentile(v, qs)
+    bad = ~np.isfinite(p)
+    if bad.any():
+        p[bad] = np.percentile(v, qs[bad], method="nearest")
+    return np.asarray(p, dtype=np.float64)
 
 
 def _percents(q: object) -> FloatArray:
@@ -248,8 +285,11 @@ def _table(raw: _McResult, drawn_names: Sequence[str]) -> dict[str, NDArray[Any]
     stats = np.ascontiguousarray(raw["stats"].T)
     for j, name in enumerate(raw["stat_names"]):
         t[name] = stats[j]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t["rotation_transmission"] = t["camera_rotation_max"] / t["handle_rotation_max"]
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        ratio = t["camera_rotation_max"] / t["handle_rotation_max"]
+    # Undefined without handle rotation: the column only where every success has a ratio.
+    if np.all(np.isfinite(ratio[t["status"] == 0])):
+        t[TRANSMISSION] = ratio
     t["t_final"] = np.asarray(raw["t_final"], dtype=np.float64)
     t["nfev"] = np.asarray(raw["nfev"], dtype=np.int64)
     t["n_accepted"] = np.asarray(raw["n_accepted"], dtype=np.int64)
