@@ -26,7 +26,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
-from ._validate import array
+from ._validate import array, count
 from .errors import GimbalError, InvalidParameterError
 from .simulate import SimulationResult
 from .studies.objects import DEFAULT_FRAMES, MAX_FRAMES, MAX_STILLS
@@ -833,13 +833,8 @@ def animate(
                 f"t_range = {t_range!r:.80}: expected (t0, t1) with t0 <= t1 (s)"
             )
         lo, hi = float(tr[0]), float(tr[1])
-    if isinstance(frames, bool) or not isinstance(frames, (int, np.integer)):
-        raise InvalidParameterError(f"frames = {frames!r}: expected a whole number of frames")
-    if not 2 <= frames <= MAX_FRAMES:
-        raise InvalidParameterError(f"frames = {frames}: expected 2 .. {MAX_FRAMES}")
-    frames = int(frames)
-    if isinstance(dpi, bool) or not isinstance(dpi, (int, np.integer)) or not 1 <= dpi <= 1000:
-        raise InvalidParameterError(f"dpi = {dpi!r}: expected a whole number 1 .. 1000")
+    frames = count("frames", frames, lo=2, hi=MAX_FRAMES)
+    dpi = count("dpi", dpi, lo=1, hi=1000)
     if mp4 is not None and not isinstance(mp4, bool):
         raise InvalidParameterError(f"mp4 = {mp4!r}: expected True, False or None (auto)")
     idx = _indices(t, np.linspace(lo, hi, frames))

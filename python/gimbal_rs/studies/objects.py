@@ -4,16 +4,15 @@
 from __future__ import annotations
 
 import copy
-import math
 from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from .._validate import count, real
 from ..base import Base
 from ..profiles import Profile
-from .schema import ScenarioError
 
 __all__ = [
     "PLOT_KINDS",
@@ -284,18 +283,20 @@ class Scenario:
 
     def with_horizon(self, t_end: float | None = None, frames: int | None = None) -> Scenario:
         """A copy with a shorter time span (the grid keeps its spacing) and/or fewer frames:
-        for quick checks and tests."""
+        for quick checks and tests. ``frames`` is checked as a file's ``[output] frames`` is
+        (2 to :data:`MAX_FRAMES`), never clamped."""
         variants = self.variants
         if t_end is not None:
-            if not (math.isfinite(t_end) and t_end > 0):
-                raise ScenarioError(f"{self.source}: t_end override = {t_end!r}: expected > 0")
+            t_end = real(f"{self.source}: t_end override", t_end, lo=0.0, strict=True)
             variants = tuple(_shortened(v, t_end) for v in variants)
+        if frames is not None:
+            frames = count(f"{self.source}: frames override", frames, lo=2, hi=MAX_FRAMES)
         out = self.output
         tmax = max(v.t_span[1] for v in variants)
         out = replace(
             out,
             stills=tuple(s for s in out.stills if s <= tmax),
-            frames=out.frames if frames is None else max(2, int(frames)),
+            frames=out.frames if frames is None else frames,
         )
         return replace(self, variants=variants, output=out)
 
