@@ -140,9 +140,7 @@ CASES = [
 
 @functools.cache
 def _batch() -> mc.MonteCarloResult:
-    # (on a moving handle: every statistic is defined, rotation_transmission included)
-    return g.run_batch(P, [Q, [0.0, 0.5, 0.0], [0.0, 0.7, 0.0]], base=HAND, t_end=0.01,
-                       threads=1)  # fmt: skip
+    return g.run_batch(P, [Q, [0.0, 0.5, 0.0], [0.0, 0.7, 0.0]], t_end=0.01, threads=1)
 
 
 def _column(a: np.ndarray) -> np.ndarray:

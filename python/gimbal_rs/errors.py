@@ -80,6 +80,7 @@ EXTRAS = {
     "dask": "mc",
     "tqdm": "mc",
     "control": "control",
+    "cma": "tune",
     "scipy": "reference",
     "sympy": "reference",
 }

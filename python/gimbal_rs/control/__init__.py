@@ -639,3 +639,9 @@ def run_warnings(spec: dict[str, Any], c: ControlResult, m: FloatArray,
 from .loop import LoopAnalysis, analyze  # noqa: E402
 
 __all__ += ["analyze", "LoopAnalysis"]
+
+# The auto-tune and motor sizing (issue 25) build on the loop analysis and the Monte Carlo.
+from .sizing import SizingBudget, SizingResult, size_motors  # noqa: E402
+from .tune import TuneResult, tune  # noqa: E402
+
+__all__ += ["tune", "TuneResult", "size_motors", "SizingBudget", "SizingResult"]

@@ -1,0 +1,521 @@
+"""Auto-tune of the powered gimbal (issue 25): the controller's free gains chosen to minimise the
+camera's attitude error over a population of hands, subject to stability margins and budgets.
+
+:func:`tune` draws ``n`` hands from a :class:`~gimbal_rs.montecarlo.DisturbanceModel`
+(:func:`hands`), runs them all through the Rust core's lanes (``run_batch`` with the same hands,
+start and sensor noise at every candidate: common random numbers), and scores each candidate by
+:func:`jitter`: the p95 over hands of each run's RMS attitude error from the controller's own
+target (:func:`attitude_error_rms`, the follow heading included). A candidate is feasible when
+:func:`gimbal_rs.control.analyze` gives at least ``gain_margin`` dB and ``phase_margin`` deg at
+every pose of ``poses`` (the start pose always among them) for the nominal design and every
+design of ``spread``, and its p95 time saturated and p95 mean electrical power are within their
+budgets. CMA-ES (``cma``, the ``tune`` extra) searches the log of the free gains; an infeasible
+candidate scores above every feasible one by how far it misses.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, fields, replace
+from typing import Any, cast
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .._validate import array, count, real, short
+from ..base import PrescribedBase
+from ..errors import GimbalWarning, InvalidParameterError, optional
+from ..montecarlo import DisturbanceModel, MonteCarloInterrupted, run_batch
+from ..montecarlo.distributions import Distribution
+from ..montecarlo.progress import _Progress
+from ..params import GimbalParams
+from ..profiles import sum_of_sines
+from . import AttitudeController, Controller, JointPID
+from .analysis import follow_error
+from .loop import analyze
+from .studies import orientations
+
+__all__ = [
+    "tune",
+    "TuneResult",
+    "Figures",
+    "Candidate",
+    "hands",
+    "attitude_error_rms",
+    "simplebgc_baseline",
+    "START_POSE",
+    "GAIN_MARGIN",
+    "PHASE_MARGIN",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: The default start pose (rad): the stabilised scenario's camera at phi = 90 deg.
+START_POSE = (0.0, math.pi / 2, 0.0)
+#: The default margins a tuned loop keeps (dB, deg).
+GAIN_MARGIN = 6.0
+PHASE_MARGIN = 45.0
+#: Output points per second of the runs scored (the attitude error is taken on them).
+OUTPUT_RATE = 200.0
+_CHANNELS = ("px", "py", "pz", "roll", "pitch", "yaw")
+_JOINTS = ("rho", "phi", "psi")
+
+
+# --------------------------------------------------------------------------------------------
+# The population
+# --------------------------------------------------------------------------------------------
+def _draw(d: Distribution, rng: np.random.Generator) -> float:
+    """One draw of ``d`` (the core's laws, from a numpy stream)."""
+    a = d.args
+    if d.kind == "fixed":
+        return a[0]
+    if d.kind == "uniform":
+        return float(rng.uniform(a[0], a[1]))
+    if d.kind == "normal":
+        return float(rng.normal(a[0], a[1]))
+    if d.kind == "truncnormal":
+        while True:
+            x = float(rng.normal(a[0], a[1]))
+            if a[2] <= x <= a[3]:
+                return x
+    if d.kind == "lognormal":
+        return float(rng.lognormal(a[0], a[1]))
+    if d.kind == "triangular":
+        return float(rng.triangular(a[0], a[1], a[2]))
+    return float(rng.choice(np.asarray(a)))  # choice
+
+
+def hands(disturbance: DisturbanceModel, n: int, seed: int) -> list[PrescribedBase]:
+    """``n`` hands drawn from ``disturbance``'s components (its laws: band frequencies uniform,
+    weights ``0.25 + 0.75 u``, phases uniform, accelerations as displacements ``a / omega^2``),
+    from numpy's stream seeded by ``seed``: hand ``i`` depends on (seed, i) only. A recorded
+    motion table is not drawn (refused)."""
+    if not isinstance(disturbance, DisturbanceModel):
+        raise InvalidParameterError(
+            f"hands = {short(disturbance)}: expected a gimbal_rs.montecarlo.DisturbanceModel"
+        )
+    if disturbance.spec()[1] is not None:
+        raise InvalidParameterError(
+            "tune: a recorded motion table cannot be redrawn per hand; give a DisturbanceModel "
+            "of components (DisturbanceModel.default(), .standing(), ...)"
+        )
+    n = count("n", n, lo=1)
+    seed = count("seed", seed, hi=2**63 - 1)
+    out = []
+    for i in range(n):
+        rng = np.random.default_rng([seed, i])
+        terms: dict[str, list[tuple[float, float, float]]] = {c: [] for c in _CHANNELS}
+        offsets = dict.fromkeys(_CHANNELS, 0.0)
+        for comp in disturbance.components:
+            f0 = _draw(comp.fundamental, rng) if comp.kind == "harmonics" else 0.0  # type: ignore[arg-type]
+            for ch in comp.channels:
+                amp = _draw(comp.amplitude, rng)
+                if comp.kind == "constant":
+                    offsets[ch] += amp
+                    continue
+                if comp.kind == "band":
+                    k = comp.terms
+                    f = rng.uniform(comp.band[0], comp.band[1], k)
+                    w = 0.25 + 0.75 * rng.uniform(size=k)
+                    ph = rng.uniform(0.0, 2 * math.pi, k)
+                    share = w / w.sum()
+                else:
+                    rel = np.array([r for _, r in comp.harmonics])
+                    f = f0 * np.array([m for m, _ in comp.harmonics])
+                    ph = rng.uniform(0.0, 2 * math.pi, len(rel))
+                    share = rel / rel.sum()
+                for fk, sk, pk in zip(f, share, ph, strict=True):
+                    a = amp * sk
+                    if comp.quantity == "acceleration":
+                        a /= (2 * math.pi * fk) ** 2
+                    terms[ch].append((float(a), float(fk), float(pk)))
+        chans = {c: sum_of_sines([a for a, _, _ in terms[c]], [f for _, f, _ in terms[c]],
+                                 [p for _, _, p in terms[c]], offsets[c])  # fmt: skip
+                 for c in _CHANNELS if terms[c] or offsets[c]}  # fmt: skip
+        out.append(PrescribedBase(**chans))  # type: ignore[arg-type]
+    return out
+
+
+def attitude_error_rms(controller: Controller, bases: Sequence[PrescribedBase], t: FloatArray,
+                       q: FloatArray) -> FloatArray:  # fmt: skip
+    """Each run's RMS (deg) attitude error from ``controller``'s own target: the follow target
+    (:func:`gimbal_rs.control.analysis.follow_error` with the controller's ``follow_tau``) or,
+    for "hold" and a JointPID, the start orientation held. ``q`` (n, len(t), 3) joint angles of
+    the runs on ``bases``. (One function, so that a core column can replace it.)"""
+    tau = (controller.follow_tau if isinstance(controller, AttitudeController)
+           and controller.target == "follow" else math.inf)  # fmt: skip
+    out = np.empty(len(bases))
+    for i, b in enumerate(bases):
+        r_h, r_c = orientations(b, t, q[i])
+        e = follow_error(t, r_h, r_c, tau)
+        out[i] = math.sqrt(float(np.mean(e**2)))
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Results
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Figures:
+    """A controller's numbers over a population of hands.
+
+    jitter : p95 over hands of each run's RMS attitude error from the target, deg.
+    jitter_median : the median of the same, deg.
+    saturated : the largest over the motors of the p95 time saturated, % of the run.
+    power : p95 over hands of the run's mean electrical power (all motors), W.
+    gain_margin, phase_margin : the smallest over the poses and designs checked (dB, deg).
+    failed : runs that did not finish (their hands count as missed).
+    warnings : the messages of the warnings the runs raised (a candidate's warnings are
+        recorded here rather than issued: the margins are the search's stability check).
+    """
+
+    jitter: float
+    jitter_median: float
+    saturated: float
+    power: float
+    gain_margin: float
+    phase_margin: float
+    failed: int
+    warnings: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One evaluated set of free gains, its figures on the tuning hands and whether it meets
+    every constraint."""
+
+    gains: dict[str, float]
+    figures: Figures
+    feasible: bool
+
+
+@dataclass(frozen=True)
+class TuneResult:
+    """What :func:`tune` found.
+
+    controller : the tuned controller (the best feasible candidate; the initial controller when
+        none was feasible, with ``feasible`` False).
+    gains : its free gains.
+    fresh : figures on fresh hands (``fresh_seed``) of "tuned", "initial" (the controller given)
+        and "baseline" (:func:`simplebgc_baseline`).
+    candidates : every candidate evaluated, in order; ``pareto`` the feasible ones no other
+        feasible one beats on both jitter and power, by increasing power.
+    baseline : the SimpleBGC-style controller.
+    interrupted : Ctrl-C stopped the search (the best so far is returned).
+    """
+
+    controller: Controller
+    gains: dict[str, float]
+    feasible: bool
+    fresh: dict[str, Figures]
+    candidates: tuple[Candidate, ...]
+    pareto: tuple[Candidate, ...]
+    baseline: Controller
+    iterations: int
+    interrupted: bool
+    seed: int
+    fresh_seed: int
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def markdown(self) -> str:
+        """The fresh-hands comparison and the Pareto front as markdown tables."""
+        lines = ["| controller | " + " | ".join(self.gains) + " | jitter p95 (deg) | "
+                 "jitter median (deg) | saturated p95 (%) | power p95 (W) | GM (dB) | "
+                 "PM (deg) |", "|" + "---|" * (len(self.gains) + 7)]  # fmt: skip
+        ctrls = {"tuned": self.controller, "initial": self.meta["initial"],
+                 "baseline": self.baseline}  # fmt: skip
+        for label, fig in self.fresh.items():
+            gs = " | ".join(f"{getattr(ctrls[label], k):.4g}" for k in self.gains)
+            lines.append(f"| {label} | {gs} | {fig.jitter:.4g} | {fig.jitter_median:.4g} | "
+                         f"{fig.saturated:.3g} | {fig.power:.4g} | {fig.gain_margin:.3g} | "
+                         f"{fig.phase_margin:.3g} |")  # fmt: skip
+        lines += ["", "Pareto front (tuning hands): jitter against power", "",
+                  "| " + " | ".join(self.gains) + " | jitter p95 (deg) | power p95 (W) |",
+                  "|" + "---|" * (len(self.gains) + 2)]  # fmt: skip
+        for c in self.pareto:
+            lines.append("| " + " | ".join(f"{c.gains[k]:.4g}" for k in self.gains)
+                         + f" | {c.figures.jitter:.4g} | {c.figures.power:.4g} |")  # fmt: skip
+        return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------------------------
+# The search
+# --------------------------------------------------------------------------------------------
+def _with(controller: Controller, gains: Mapping[str, float]) -> Controller:
+    """``controller`` with ``gains`` replaced (checked as the controller checks them)."""
+    out: Controller = replace(cast(Any, controller), **gains)
+    return out
+
+
+def _free(controller: Controller, free: object) -> dict[str, tuple[float, float]]:
+    if not isinstance(free, Mapping) or not free:
+        raise InvalidParameterError(
+            f"tune: free = {short(free)}: give a mapping {{gain: (low, high)}}, e.g. "
+            "{'kp': (5.0, 200.0), 'kd': (0.1, 5.0)}"
+        )
+    names = [f.name for f in fields(controller)
+             if f.name != "rate" and isinstance(getattr(controller, f.name), float)]  # fmt: skip
+    out = {}
+    for k, v in free.items():
+        if k not in names:
+            raise InvalidParameterError(
+                f"tune: free gain {k!r} is not a number of {type(controller).__name__}; "
+                f"expected one of {names}"
+            )
+        b = array(f"tune: free[{k!r}]", v, shape=(2,), finite=True, expected="(low, high)")
+        lo, hi = float(b[0]), float(b[1])
+        if not 0.0 < lo < hi:
+            raise InvalidParameterError(
+                f"tune: free[{k!r}] = ({lo:g}, {hi:g}): the bounds must satisfy 0 < low < high "
+                "(the search runs over the gains' logarithms)"
+            )
+        out[k] = (lo, hi)
+    return out
+
+
+def _designs(params: GimbalParams, motors: object, spread: object) -> list[tuple[GimbalParams,
+                                                                                  object]]:
+    if not isinstance(spread, Sequence) or isinstance(spread, str):
+        raise InvalidParameterError(
+            f"tune: spread = {short(spread)}: give a sequence of GimbalParams or "
+            "(GimbalParams, motors) pairs (payload, balance and motor-constant variants)"
+        )
+    out: list[tuple[GimbalParams, object]] = [(params, motors)]
+    for s in spread:
+        p, m = (s, motors) if isinstance(s, GimbalParams) else (tuple(s) + (None,))[:2] \
+            if isinstance(s, (tuple, list)) and len(s) == 2 else (None, None)  # fmt: skip
+        if not isinstance(p, GimbalParams):
+            raise InvalidParameterError(
+                f"tune: spread item {short(s)}: expected a GimbalParams or a (GimbalParams, "
+                "motors) pair"
+            )
+        out.append((p, m))
+    return out
+
+
+def _margins(designs: Sequence[tuple[GimbalParams, object]], controller: Controller,
+             poses: Sequence[FloatArray]) -> tuple[float, float]:  # fmt: skip
+    gm, pm = math.inf, math.inf
+    for p, m in designs:
+        for q in poses:
+            la = analyze(p, m, controller, q)
+            g_ = la.gain_margin if la.stable else -math.inf
+            gm, pm = min(gm, g_), min(pm, la.phase_margin if la.stable else -math.inf)
+    return gm, pm
+
+
+class _Scorer:
+    """Runs a controller on the tuning hands and scores it (common random numbers)."""
+
+    def __init__(self, params: GimbalParams, motors: object, bases: list[PrescribedBase],
+                 q0: FloatArray, t_end: float, threads: int | None):  # fmt: skip
+        self.params, self.motors, self.bases, self.q0 = params, motors, bases, q0
+        self.t_end, self.threads = t_end, threads
+        self.t = np.linspace(0.0, t_end, int(OUTPUT_RATE * t_end) + 1)
+
+    def figures(self, controller: Controller, margins: tuple[float, float]) -> Figures:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", GimbalWarning)
+            r = run_batch(self.params, np.tile(self.q0, (len(self.bases), 1)), base=self.bases,
+                          t_end=self.t_end, t_eval=self.t, trajectories=True,
+                          motors=self.motors, controller=controller,
+                          threads=self.threads)  # fmt: skip
+        ok = r.ok
+        assert r.trajectories is not None
+        err = attitude_error_rms(controller, self.bases, self.t, r.trajectories[:, :, :3])
+        err = np.where(ok & np.isfinite(err), err, math.inf)
+        sat = max(float(np.percentile(np.where(ok, r[f"saturated_time_{j}"], self.t_end), 95))
+                  for j in _JOINTS) / self.t_end * 100.0  # fmt: skip
+        power = float(np.percentile(np.where(ok, r["power_mean"], math.inf), 95))
+        return Figures(jitter=float(np.percentile(err, 95)), jitter_median=float(np.median(err)),
+                       saturated=sat, power=power, gain_margin=margins[0],
+                       phase_margin=margins[1], failed=int((~ok).sum()),
+                       warnings=tuple(str(w.message) for w in caught))  # fmt: skip
+
+
+def simplebgc_baseline(params: GimbalParams, motors: object, controller: Controller,
+                       q: ArrayLike = START_POSE, *, step: float = 1.25) -> Controller:
+    """SimpleBGC's manual tuning: raise P (``kp``, by ``step`` at a time, the other gains as
+    they are) until the loop rings (:func:`analyze` finds it unstable at ``q``), then back off
+    by half."""
+    kp = controller.kp  # type: ignore[attr-defined]
+    if not kp > 0:
+        raise InvalidParameterError("simplebgc_baseline: the controller needs kp > 0 to raise")
+    for _ in range(200):
+        if not analyze(params, motors, _with(controller, {"kp": kp}), q).stable:
+            return _with(controller, {"kp": 0.5 * kp})
+        kp *= step
+    raise InvalidParameterError(
+        f"simplebgc_baseline: the loop did not ring up to kp = {kp:.3g}: it has no gain limit"
+    )
+
+
+def tune(
+    params: GimbalParams,
+    motors: object,
+    controller: Controller,
+    *,
+    free: Mapping[str, tuple[float, float]],
+    n: int = 200,
+    seed: int = 0,
+    fresh_seed: int | None = None,
+    iterations: int = 40,
+    popsize: int | None = None,
+    hands_model: DisturbanceModel | None = None,
+    q0: Sequence[float] = START_POSE,
+    t_end: float = 1.5,
+    poses: Sequence[Sequence[float]] = (),
+    spread: Sequence[object] = (),
+    gain_margin: float = GAIN_MARGIN,
+    phase_margin: float = PHASE_MARGIN,
+    saturated_budget: float = 1.0,
+    power_budget: float = math.inf,
+    threads: int | None = None,
+    progress: bool = False,
+) -> TuneResult:
+    """Choose ``controller``'s ``free`` gains (``{name: (low, high)}``) to minimise the p95 over
+    ``n`` hands of the RMS attitude error from its target (see the module's docstring).
+
+    Parameters
+    ----------
+    params, motors, controller : the design as :func:`gimbal_rs.simulate` takes it
+        (an AttitudeController or a JointPID; the free gains are its scalar numbers).
+    n, seed : the tuning hands (:func:`hands` of ``hands_model``, default the Monte Carlo
+        default); ``fresh_seed`` (default ``seed + 1``) the fresh hands of the figures.
+    iterations, popsize : CMA-ES generations and candidates per generation (default cma's,
+        4 + 3 ln(dimension)); the search is seeded by ``seed``: the same seed, the same tune.
+    q0, t_end : every run's start pose (rad, at rest) and length (s).
+    poses : more poses (rad) at which the margins are checked, besides ``q0``.
+    spread : more designs, each a GimbalParams or a (GimbalParams, motors) pair (payload,
+        balance, motor constants), whose margins are checked at every pose.
+    gain_margin, phase_margin : the least margins (dB, deg).
+    saturated_budget : the most p95 time saturated of any motor, % of the run.
+    power_budget : the most p95 mean electrical power, W.
+    progress : a progress bar over the generations.
+
+    Ctrl-C stops the search and returns the best so far (``interrupted`` True).
+    """
+    cma = optional("cma", "gimbal_rs.control.tune")
+    if not isinstance(params, GimbalParams):
+        raise InvalidParameterError(f"tune: params must be a GimbalParams, got {short(params)}")
+    if not isinstance(controller, (AttitudeController, JointPID)):
+        raise InvalidParameterError(
+            "tune: controller must be a control.AttitudeController or control.JointPID, got "
+            f"{short(controller)}"
+        )
+    if isinstance(controller, AttitudeController) and controller.target == "point":
+        raise InvalidParameterError(
+            "tune: a 'point' target moves by design; tune a 'hold' or 'follow' controller"
+        )
+    bounds = _free(controller, free)
+    n = count("n", n, lo=1)
+    seed = count("seed", seed, hi=2**63 - 2)
+    fresh_seed = seed + 1 if fresh_seed is None else count("fresh_seed", fresh_seed,
+                                                           hi=2**63 - 1)  # fmt: skip
+    iterations = count("iterations", iterations, lo=1)
+    if popsize is not None:
+        popsize = count("popsize", popsize, lo=2)
+    t_end = real("t_end", t_end, lo=0.0, strict=True)
+    gain_margin = real("gain_margin", gain_margin)
+    phase_margin = real("phase_margin", phase_margin)
+    saturated_budget = real("saturated_budget", saturated_budget, lo=0.0)
+    power_budget = real("power_budget", power_budget, lo=0.0, finite=False)
+    start = array("q0", q0, shape=(3,), finite=True, expected="three angles (rho, phi, psi)")
+    grid = [start] + [array(f"poses[{i}]", p, shape=(3,), finite=True,
+                            expected="three angles (rho, phi, psi)")
+                      for i, p in enumerate(poses)]  # fmt: skip
+    designs = _designs(params, motors, spread)
+    model = DisturbanceModel.default() if hands_model is None else hands_model
+    scorer = _Scorer(params, motors, hands(model, n, seed), start, t_end, threads)
+    names = list(bounds)
+    lo = np.log([bounds[k][0] for k in names])
+    hi = np.log([bounds[k][1] for k in names])
+    x0 = np.clip(np.log(np.maximum([getattr(controller, k) for k in names], 1e-300)), lo, hi)
+    # the search runs on the unit cube of the log-gains
+    u0 = (x0 - lo) / (hi - lo)
+
+    def gains_of(u: FloatArray) -> dict[str, float]:
+        return {k: float(np.exp(lo[i] + (hi[i] - lo[i]) * u[i])) for i, k in enumerate(names)}
+
+    candidates: list[Candidate] = []
+
+    def evaluate(g: dict[str, float]) -> tuple[float, Candidate]:
+        c = _with(controller, g)
+        gm, pm = _margins(designs, c, grid)
+        miss = max(gain_margin - gm, 0.0) / 6.0 + max(phase_margin - pm, 0.0) / 45.0
+        if miss > 0:
+            fig = Figures(math.inf, math.inf, math.nan, math.nan, gm, pm, 0)
+            cand = Candidate(g, fig, False)
+            return 1e6 * (1.0 + min(miss, 1e3)), cand
+        fig = scorer.figures(c, (gm, pm))
+        over = max(fig.saturated - saturated_budget, 0.0) / max(saturated_budget, 1.0) + (
+            max(fig.power - power_budget, 0.0) / power_budget if math.isfinite(power_budget)
+            else 0.0)  # fmt: skip
+        feasible = over == 0 and fig.failed == 0 and math.isfinite(fig.jitter)
+        score = fig.jitter if feasible else 1e3 * (1.0 + min(over, 1e3))
+        return score, Candidate(g, fig, feasible)
+
+    opts = {"seed": seed % (2**32 - 1) + 1, "bounds": [0.0, 1.0], "verbose": -9,
+            "maxiter": iterations, "tolfun": 0.0, "tolx": 1e-12}  # fmt: skip
+    if popsize is not None:
+        opts["popsize"] = popsize
+    es = cma.CMAEvolutionStrategy(list(u0), 0.25, opts)
+    bar = _Progress(iterations, "tune") if progress else None
+    interrupted = False
+    done = 0
+    try:
+        if bar is not None:
+            bar(0)
+        # the initial controller first: the search never returns worse than it
+        candidates.append(evaluate(gains_of(u0))[1])
+        while done < iterations and not es.stop():
+            us = es.ask()
+            scores = []
+            for u in us:
+                s, cand = evaluate(gains_of(np.asarray(u)))
+                candidates.append(cand)
+                scores.append(s)
+            es.tell(us, scores)
+            done += 1
+            if bar is not None:
+                bar(done)
+    except (KeyboardInterrupt, MonteCarloInterrupted):
+        interrupted = True
+    finally:
+        if bar is not None:
+            bar.close()
+    feas = [c for c in candidates if c.feasible]
+    best = min(feas, key=lambda c: c.figures.jitter) if feas else None
+    tuned = controller if best is None else _with(controller, best.gains)
+    baseline = simplebgc_baseline(params, motors, controller, start)
+    fresh_scorer = _Scorer(params, motors, hands(model, n, fresh_seed), start, t_end, threads)
+    fresh = {label: fresh_scorer.figures(c, _margins(designs, c, grid))
+             for label, c in (("tuned", tuned), ("initial", controller),
+                              ("baseline", baseline))}  # fmt: skip
+    return TuneResult(
+        controller=tuned,
+        gains={k: float(getattr(tuned, k)) for k in names},
+        feasible=best is not None,
+        fresh=fresh,
+        candidates=tuple(candidates),
+        pareto=_pareto(feas),
+        baseline=baseline,
+        iterations=done,
+        interrupted=interrupted,
+        seed=seed,
+        fresh_seed=fresh_seed,
+        meta={"initial": controller, "n": n, "t_end": t_end, "poses": [list(p) for p in grid],
+              "designs": len(designs), "gain_margin": gain_margin,
+              "phase_margin": phase_margin, "saturated_budget": saturated_budget,
+              "power_budget": power_budget},  # fmt: skip
+    )
+
+
+def _pareto(feas: Sequence[Candidate]) -> tuple[Candidate, ...]:
+    out: list[Candidate] = []
+    for c in sorted(feas, key=lambda c: (c.figures.power, c.figures.jitter)):
+        if not out or c.figures.jitter < out[-1].figures.jitter:
+            out.append(c)
+    return tuple(out)
