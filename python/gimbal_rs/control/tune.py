@@ -433,8 +433,11 @@ def tune(
     lo = np.log([bounds[k][0] for k in names])
     hi = np.log([bounds[k][1] for k in names])
     x0 = np.clip(np.log(np.maximum([getattr(controller, k) for k in names], 1e-300)), lo, hi)
-    # the search runs on the unit cube of the log-gains
+    # the search runs on the unit cube of the log-gains (CMA-ES needs two dimensions or
+    # more: one free gain gets a second coordinate that nothing reads)
     u0 = (x0 - lo) / (hi - lo)
+    if len(names) == 1:
+        u0 = np.append(u0, 0.5)
 
     def gains_of(u: FloatArray) -> dict[str, float]:
         return {k: float(np.exp(lo[i] + (hi[i] - lo[i]) * u[i])) for i, k in enumerate(names)}
