@@ -140,7 +140,9 @@ CASES = [
 
 @functools.cache
 def _batch() -> mc.MonteCarloResult:
-    return g.run_batch(P, [Q, [0.0, 0.5, 0.0], [0.0, 0.7, 0.0]], t_end=0.01, threads=1)
+    # (on a moving handle: every statistic is defined, rotation_transmission included)
+    return g.run_batch(P, [Q, [0.0, 0.5, 0.0], [0.0, 0.7, 0.0]], base=HAND, t_end=0.01,
+                       threads=1)  # fmt: skip
 
 
 def _column(a: np.ndarray) -> np.ndarray:

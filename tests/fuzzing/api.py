@@ -98,11 +98,22 @@ BAD_LAYOUTS = ("strings", "one_string", "complex", "one_complex", "bools", "one_
                "objects", "datetime64", "timedelta64", "none_in_list")  # fmt: skip
 
 
+def _plain(v: Any) -> bool:
+    """True for a real number (not a bool), or a list, tuple or array of them."""
+    if isinstance(v, (list, tuple)):
+        return all(map(_plain, v))
+    if isinstance(v, np.ndarray):
+        return v.dtype.kind in "iuf"
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+
+
 def layout(kind: str, v: Any) -> Any:
     """``v`` (a list literal, maybe junk) in the layout or dtype ``kind``; junk that is not an
     array of numbers comes back as it was."""
     import warnings
 
+    if not _plain(v):  # junk, or a refused kind of number inside: as it was (not converted)
+        return v
     with warnings.catch_warnings(), np.errstate(all="ignore"):
         warnings.simplefilter("ignore")
         try:
