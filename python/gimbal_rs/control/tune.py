@@ -139,17 +139,21 @@ def hands(disturbance: DisturbanceModel, n: int, seed: int) -> list[PrescribedBa
 
 
 def attitude_error_rms(controller: Controller, bases: Sequence[PrescribedBase], t: FloatArray,
-                       q: FloatArray) -> FloatArray:  # fmt: skip
+                       q: FloatArray, *, r_h: FloatArray | None = None) -> FloatArray:  # fmt: skip
     """Each run's RMS (deg) attitude error from ``controller``'s own target: the follow target
     (:func:`gimbal_rs.control.analysis.follow_error` with the controller's ``follow_tau``) or,
     for "hold" and a JointPID, the start orientation held. ``q`` (n, len(t), 3) joint angles of
-    the runs on ``bases``. (One function, so that a core column can replace it.)"""
+    the runs on ``bases``; ``r_h`` (n, len(t), 3, 3), if given, the bases' orientations at
+    ``t`` (a search evaluates them once). (One function, so that a core column can replace
+    it.)"""
     tau = (controller.follow_tau if isinstance(controller, AttitudeController)
            and controller.target == "follow" else math.inf)  # fmt: skip
+    r_h = np.stack([b.pose(t)[1] for b in bases]) if r_h is None else r_h
+    still = PrescribedBase()  # R_H = I: orientations gives the joints' rotation alone
     out = np.empty(len(bases))
-    for i, b in enumerate(bases):
-        r_h, r_c = orientations(b, t, q[i])
-        e = follow_error(t, r_h, r_c, tau)
+    for i in range(len(bases)):
+        r_c = r_h[i] @ orientations(still, t, q[i])[1]
+        e = follow_error(t, r_h[i], r_c, tau)
         out[i] = math.sqrt(float(np.mean(e**2)))
     return out
 
@@ -314,6 +318,7 @@ class _Scorer:
         self.params, self.motors, self.bases, self.q0 = params, motors, bases, q0
         self.t_end, self.threads = t_end, threads
         self.t = np.linspace(0.0, t_end, int(OUTPUT_RATE * t_end) + 1)
+        self.r_h = np.stack([b.pose(self.t)[1] for b in bases])  # the same at every candidate
 
     def figures(self, controller: Controller, margins: tuple[float, float]) -> Figures:
         with warnings.catch_warnings(record=True) as caught:
@@ -324,7 +329,8 @@ class _Scorer:
                           threads=self.threads)  # fmt: skip
         ok = r.ok
         assert r.trajectories is not None
-        err = attitude_error_rms(controller, self.bases, self.t, r.trajectories[:, :, :3])
+        err = attitude_error_rms(controller, self.bases, self.t, r.trajectories[:, :, :3],
+                                 r_h=self.r_h)
         err = np.where(ok & np.isfinite(err), err, math.inf)
         sat = max(float(np.percentile(np.where(ok, r[f"saturated_time_{j}"], self.t_end), 95))
                   for j in _JOINTS) / self.t_end * 100.0  # fmt: skip
