@@ -192,3 +192,14 @@ def test_monte_carlo_warns_of_drawn_negative_gains_and_a_rate_too_low():
                       vary={"controller.kd": mc.uniform(0.4, 0.6)}, **kw)  # fmt: skip
     with pytest.warns(ControlRateWarning, match="50 Hz is too low"):
         mc.run_batch(BAL, [UP], t_end=0.02, motors=MOTOR, controller=_hold(50.0))
+
+
+def test_a_gain_that_overflows_the_rate_check_is_a_warning_not_a_linalg_error() -> None:
+    # kp at the largest double overflowed the sampled loop's matrix: numpy's LinAlgError
+    # ("must not contain infs") escaped from simulate. Such a loop is unstable at every rate.
+    ctl = control.AttitudeController(kp=1.7976931348623157e308, kd=0.25, target="follow",
+                                     rate=333.3)
+    with pytest.warns(ControlRateWarning, match="every rate up to"):
+        r = g.simulate(g.GimbalParams(), [0.0, 1.2, 0.0], [0.0, 0.0, 0.0], (0.0, 0.005),
+                       motors=control.Motor(torque_limit=1.0), controller=ctl, max_steps=3000)
+    assert r.status in (0, -1)

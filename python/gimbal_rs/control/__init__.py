@@ -534,17 +534,25 @@ def _sampled_radius(kp: FloatArray, kd: FloatArray, minv: FloatArray, h: float,
                     delay: bool) -> float:  # fmt: skip
     """Spectral radius of the sampled loop ``M q'' = tau``, ``tau = -Kp q - Kd q'`` held over
     each period h (zero-order hold; with ``delay`` computed from the previous sample): the
-    exact discretisation of the rigid body, so the loop is stable iff the radius is < 1."""
+    exact discretisation of the rigid body, so the loop is stable iff the radius is < 1. Gains
+    so large that the loop matrix overflows give inf (unstable at any rate)."""
     k = len(kp)
     eye, zero = np.eye(k), np.zeros((k, k))
     a = np.block([[eye, h * eye], [zero, eye]])
-    b = np.vstack([0.5 * h * h * minv, h * minv])
-    gain = np.hstack([kp, kd])
-    if delay:
-        cl = np.block([[a, -b @ gain], [np.eye(2 * k), np.zeros((2 * k, 2 * k))]])
-    else:
-        cl = a - b @ gain
+    with np.errstate(over="ignore", invalid="ignore"):
+        b = np.vstack([0.5 * h * h * minv, h * minv])
+        gain = np.hstack([kp, kd])
+        if delay:
+            cl = np.block([[a, -b @ gain], [np.eye(2 * k), np.zeros((2 * k, 2 * k))]])
+        else:
+            cl = a - b @ gain
+    if not np.all(np.isfinite(cl)):
+        return math.inf
     return float(np.max(np.abs(np.linalg.eigvals(cl))))
+
+
+#: The highest control rate the rate check searches for a stable one, Hz.
+_MAX_RATE = 1e9
 
 
 def rate_warning(spec: dict[str, Any], m: FloatArray, phi: float) -> ControlRateWarning | None:
@@ -591,8 +599,15 @@ def rate_warning(spec: dict[str, Any], m: FloatArray, phi: float) -> ControlRate
     if not radius > 1.0 + 1e-9:
         return None
     lo, hi = rate, 2.0 * rate  # the stable rate, by doubling then bisection
-    while _sampled_radius(kp, kd, minv, 1.0 / hi, delay) > 1.0 and hi < 1e9:
+    while _sampled_radius(kp, kd, minv, 1.0 / hi, delay) > 1.0 and hi < _MAX_RATE:
         lo, hi = hi, 2.0 * hi
+    if _sampled_radius(kp, kd, minv, 1.0 / hi, delay) > 1.0:
+        return ControlRateWarning(
+            f"controller rate {rate:g} Hz is too low for its gains: sampled with zero-order hold"
+            f"{' and one sample of delay' if delay else ''}, the loop is unstable (its poles "
+            f"reach |z| = {radius:.3g} > 1) and stays so at every rate up to {_MAX_RATE:.3g} Hz, "
+            "although the same law run continuously holds: lower kp and kd"
+        )
     for _ in range(40):
         mid = math.sqrt(lo * hi)
         lo, hi = (mid, hi) if _sampled_radius(kp, kd, minv, 1.0 / mid, delay) > 1.0 else (lo, mid)
