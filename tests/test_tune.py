@@ -92,6 +92,27 @@ def test_same_seed_same_tune() -> None:
     assert [x.gains for x in a.candidates] != [x.gains for x in c.candidates]
 
 
+def test_margins_cover_every_pose_and_design_of_the_spread() -> None:
+    nose = P.replace(camera_offset=(0.015, 0.0, 0.10))
+    weak = control.Motor(torque_limit=1.2, armature=2e-5, viscous=1e-3, kt=0.2, resistance=8.0)
+    poses = [(0.0, 1.2, 0.0), (0.3, 1.9, -0.2)]
+    r = control.tune(P, MOTOR, SHIPPED, free=FREE, n=2, t_end=0.3, iterations=1, popsize=3,
+                     poses=poses, spread=[nose, (P, weak)])  # fmt: skip
+    assert r.meta["designs"] == 3 and len(r.meta["poses"]) == 3
+    for c in r.candidates:
+        ctl = _with_gains(c.gains)
+        las = [control.analyze(p, m, ctl, q) for p, m in ((P, MOTOR), (nose, MOTOR), (P, weak))
+               for q in (tune_mod.START_POSE, *poses)]  # fmt: skip
+        assert c.figures.gain_margin == min(la.gain_margin for la in las)
+        assert c.feasible == (all(la.stable for la in las) and c.figures.gain_margin >= 6.0
+                              and min(la.phase_margin for la in las) >= 45.0
+                              and c.figures.saturated <= 1.0)  # fmt: skip
+
+
+def _with_gains(gains: dict[str, float]) -> control.AttitudeController:
+    return control.AttitudeController(**{**_fields(SHIPPED), **gains})
+
+
 def test_hands_are_common_random_numbers() -> None:
     model = DisturbanceModel.default()
     a, b = tune_mod.hands(model, 5, 7), tune_mod.hands(model, 3, 7)
@@ -156,6 +177,8 @@ def test_progress_bar(capsys: pytest.CaptureFixture[str]) -> None:
     ({"free": FREE, "q0": [0.0, 1.0]}, "q0"),
     ({"free": FREE, "poses": [[0.0, float("nan"), 0.0]]}, "poses"),
     ({"free": FREE, "spread": [3.0]}, "spread"),
+    ({"free": FREE, "spread": [(P,)]}, "spread"),
+    ({"free": FREE, "spread": [(MOTOR, P)]}, "spread"),
     ({"free": FREE, "t_end": 0.0}, "t_end"),
 ])  # fmt: skip
 def test_bad_input_is_a_typed_error(kw: dict[str, Any], match: str) -> None:
@@ -168,8 +191,11 @@ def test_refused_controllers_and_hands(tmp_path: Any) -> None:
     with pytest.raises(InvalidParameterError, match="point"):
         control.tune(P, MOTOR, point, free=FREE)
     custom = control.CustomController(func=lambda t, y: (0.0, 0.0, 0.0), rate=100.0)
-    with pytest.raises(InvalidParameterError, match="AttitudeController or"):
+    with pytest.raises(InvalidParameterError, match="must be a control.AttitudeController"):
         control.tune(P, MOTOR, custom, free=FREE)  # type: ignore[arg-type]
+    pid = control.JointPID(kp=1.0, kd=0.1)
+    with pytest.raises(InvalidParameterError, match="must be a control.AttitudeController"):
+        control.tune(P, MOTOR, pid, free=FREE)  # type: ignore[arg-type]
     with pytest.raises(InvalidParameterError, match="GimbalParams"):
         control.tune("balanced", MOTOR, SHIPPED, free=FREE)  # type: ignore[arg-type]
     f = tmp_path / "m.csv"

@@ -32,7 +32,7 @@ from ..montecarlo.distributions import Distribution
 from ..montecarlo.progress import _Progress
 from ..params import GimbalParams
 from ..profiles import sum_of_sines
-from . import AttitudeController, Controller, JointPID
+from . import AttitudeController, Controller
 from .analysis import follow_error
 from .loop import analyze
 from .studies import orientations
@@ -142,7 +142,7 @@ def attitude_error_rms(controller: Controller, bases: Sequence[PrescribedBase], 
                        q: FloatArray, *, r_h: FloatArray | None = None) -> FloatArray:  # fmt: skip
     """Each run's RMS (deg) attitude error from ``controller``'s own target: the follow target
     (:func:`gimbal_rs.control.analysis.follow_error` with the controller's ``follow_tau``) or,
-    for "hold" and a JointPID, the start orientation held. ``q`` (n, len(t), 3) joint angles of
+    for "hold", the start orientation held. ``q`` (n, len(t), 3) joint angles of
     the runs on ``bases``; ``r_h`` (n, len(t), 3, 3), if given, the bases' orientations at
     ``t`` (a search evaluates them once). (One function, so that a core column can replace
     it.)"""
@@ -288,14 +288,14 @@ def _designs(params: GimbalParams, motors: object, spread: object) -> list[tuple
         )
     out: list[tuple[GimbalParams, object]] = [(params, motors)]
     for s in spread:
-        p, m = (s, motors) if isinstance(s, GimbalParams) else (tuple(s) + (None,))[:2] \
-            if isinstance(s, (tuple, list)) and len(s) == 2 else (None, None)  # fmt: skip
-        if not isinstance(p, GimbalParams):
+        pair = (s, motors) if isinstance(s, GimbalParams) else tuple(s) \
+            if isinstance(s, (tuple, list)) else ()  # fmt: skip
+        if len(pair) != 2 or not isinstance(pair[0], GimbalParams):
             raise InvalidParameterError(
                 f"tune: spread item {short(s)}: expected a GimbalParams or a (GimbalParams, "
                 "motors) pair"
             )
-        out.append((p, m))
+        out.append((pair[0], pair[1]))
     return out
 
 
@@ -305,8 +305,9 @@ def _margins(designs: Sequence[tuple[GimbalParams, object]], controller: Control
     for p, m in designs:
         for q in poses:
             la = analyze(p, m, controller, q)
-            g_ = la.gain_margin if la.stable else -math.inf
-            gm, pm = min(gm, g_), min(pm, la.phase_margin if la.stable else -math.inf)
+            # an unstable loop's gain margin is negative (how far to scale down): graded, so
+            # that the search is led back; its phase margin counts as none
+            gm, pm = min(gm, la.gain_margin), min(pm, la.phase_margin if la.stable else 0.0)
     return gm, pm
 
 
@@ -361,7 +362,7 @@ def simplebgc_baseline(params: GimbalParams, motors: object, controller: Control
 def tune(
     params: GimbalParams,
     motors: object,
-    controller: Controller,
+    controller: AttitudeController,
     *,
     free: Mapping[str, tuple[float, float]],
     n: int = 200,
@@ -386,8 +387,9 @@ def tune(
 
     Parameters
     ----------
-    params, motors, controller : the design as :func:`gimbal_rs.simulate` takes it
-        (an AttitudeController or a JointPID; the free gains are its scalar numbers).
+    params, motors, controller : the design as :func:`gimbal_rs.simulate` takes it (an
+        AttitudeController, "hold" or "follow"; the free gains are its numbers: kp, ki, kd,
+        follow_tau).
     n, seed : the tuning hands (:func:`hands` of ``hands_model``, default the Monte Carlo
         default); ``fresh_seed`` (default ``seed + 1``) the fresh hands of the figures.
     iterations, popsize : CMA-ES generations and candidates per generation (default cma's,
@@ -406,10 +408,10 @@ def tune(
     cma = optional("cma", "gimbal_rs.control.tune")
     if not isinstance(params, GimbalParams):
         raise InvalidParameterError(f"tune: params must be a GimbalParams, got {short(params)}")
-    if not isinstance(controller, (AttitudeController, JointPID)):
+    if not isinstance(controller, AttitudeController):
         raise InvalidParameterError(
-            "tune: controller must be a control.AttitudeController or control.JointPID, got "
-            f"{short(controller)}"
+            "tune: controller must be a control.AttitudeController (the camera's attitude is "
+            f"what the jitter measures), got {short(controller)}"
         )
     if isinstance(controller, AttitudeController) and controller.target == "point":
         raise InvalidParameterError(
