@@ -24,6 +24,8 @@ def output_path(path: object, what: str) -> Path:
     if isinstance(path, bool) or not isinstance(path, (str, os.PathLike)) or str(path) == "":
         raise InvalidParameterError(f"{what}: path = {path!r}: expected a file name (str or Path)")
     p = Path(path)
+    if "\0" in str(p):  # the OS refuses it with a ValueError, not an OSError
+        raise InvalidParameterError(f"{what}: path = {str(p)!r}: a file name cannot hold a NUL")
     if p.is_dir():
         raise OutputFileError(f"{what}: {p} is a folder; give a file name inside it")
     return p

@@ -13,10 +13,10 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from ._files import output_path, writing
+from ._files import writing
 from .errors import InvalidParameterError
 from .montecarlo import HEADLINE, METRICS, MonteCarloResult
-from .plot import LINESTYLES
+from .plot import LINESTYLES, figure_path
 
 __all__ = ["plot_distributions", "plot_comparison", "DEFAULT_COLUMNS", "MOTOR_COLUMNS"]
 
@@ -93,9 +93,15 @@ def plot_comparison(
         )
     if isinstance(bins, bool) or not isinstance(bins, (int, np.integer)) or not 1 <= bins <= 1000:
         raise InvalidParameterError(f"bins = {bins!r}: expected a whole number 1 .. 1000")
+    p = None if path is None else figure_path(path, "plot_comparison")
     for r in results.values():
         for col, _, _ in cols:
-            r.column(col)  # an unknown name says which there are
+            if r.column(col).dtype.kind not in "biuf":  # an unknown name says which there are
+                numeric = [c for c in r.columns if r.column(c).dtype.kind in "biuf"]
+                raise InvalidParameterError(
+                    f"columns: {col!r} is not a numeric statistic; a histogram needs one of "
+                    + ", ".join(numeric)
+                )
     powered = {n for n, r in results.items() if _powered(r)}
     if columns is None and powered:
         cols += MOTOR_COLUMNS
@@ -152,8 +158,7 @@ def plot_comparison(
     )
     what = "distribution over samples" if len(results) == 1 else "designs side by side"
     fig.suptitle(f"{title}: {what}" if title else what[:1].upper() + what[1:])
-    if path is not None:
-        p = output_path(path, "plot_comparison")
+    if p is not None:
         with writing(p, "plot_comparison"):
             fig.savefig(p, dpi=110)
     return fig

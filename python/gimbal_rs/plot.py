@@ -26,8 +26,9 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
+from ._files import output_path, writing
 from ._validate import array, count
-from .errors import GimbalError, InvalidParameterError
+from .errors import GimbalError, InvalidParameterError, OutputFileError
 from .simulate import SimulationResult
 from .studies.objects import DEFAULT_FRAMES, MAX_FRAMES, MAX_STILLS
 from .summary import conservative
@@ -93,6 +94,27 @@ def _named(runs: Runs) -> Named:
     if not items:
         raise InvalidParameterError(f"runs is empty: no results to plot; give {_RUNS_FORMS}")
     return [(label, _result(r, f"runs[{label!r}]")) for label, r in items]
+
+
+def figure_path(path: object, what: str) -> Path:
+    """``path`` checked before a figure is drawn to be saved there: a file name (not a folder)
+    in a folder that exists, with a suffix matplotlib can write (none: PNG); else
+    InvalidParameterError or OutputFileError, so that no figure is drawn for nothing."""
+    p = output_path(path, what)
+    kinds = FigureCanvasAgg.get_supported_filetypes()
+    if p.suffix and p.suffix[1:].lower() not in kinds:
+        raise InvalidParameterError(
+            f"{what}: {p}: matplotlib cannot write a {p.suffix!r} file; use one of "
+            + ", ".join("." + k for k in sorted(kinds))
+        )
+    _parent_exists(p, what)
+    return p
+
+
+def _parent_exists(p: Path, what: str) -> None:
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.is_dir():
+        raise OutputFileError(f"{what}: cannot write {p}: the folder {parent} does not exist")
 
 
 def _new_figure(
@@ -439,6 +461,11 @@ class _Geometry:
     def __init__(self, res: Any) -> None:
         p = _result(res, "result").params
         self.t = np.asarray(res.t)
+        if self.t.size == 0:
+            raise InvalidParameterError(
+                "result has no output times (a run with t_eval=[]): there is nothing to draw; "
+                "run it with t_eval holding the times to show"
+            )
         q = np.asarray(res.q)
         self.R_H = np.asarray(res.R_H)
         self.R_A = self.R_H @ _rz(q[:, 0])
@@ -641,10 +668,26 @@ class _GifFrames:
         rgb = Image.fromarray(np.ascontiguousarray(rgba[..., :3]))
         self.frames.append(rgb.quantize(colors=128, method=Image.Quantize.FASTOCTREE))
 
+    @staticmethod
+    def check(path: Path) -> None:
+        """Refuse, before any frame is drawn, a path Pillow cannot write an animation to."""
+        from PIL import Image
+
+        Image.init()
+        known = Image.registered_extensions()
+        if known.get(path.suffix.lower()) not in Image.SAVE_ALL:
+            kinds = sorted(e for e, f in known.items() if f in Image.SAVE_ALL)
+            raise InvalidParameterError(
+                f"animate: {path}: cannot write an animation to a "
+                f"{path.suffix or 'suffix-less'!r} file; give a .gif file (Pillow also writes "
+                f"{', '.join(kinds)})"
+            )
+
     def finish(self) -> None:
         durations = _frame_durations(len(self.frames), self.fps)
-        self.frames[0].save(self.path, save_all=True, append_images=self.frames[1:],
-                            duration=durations, loop=0)  # fmt: skip
+        with writing(self.path, "animate"):
+            self.frames[0].save(self.path, save_all=True, append_images=self.frames[1:],
+                                duration=durations, loop=0)  # fmt: skip
 
     def abort(self) -> None:
         self.frames.clear()
@@ -820,6 +863,9 @@ def animate(
     ------
     GimbalError
         ``mp4=True`` and no ffmpeg found.
+    InvalidParameterError, OutputFileError
+        A ``path`` that cannot be written (a suffix Pillow writes no animation to, a folder
+        that does not exist): refused before any frame is drawn.
     """
     v = _view(view)
     geo = _Geometry(result)
@@ -853,6 +899,9 @@ def animate(
             "package imageio-ffmpeg, or pass mp4=False"
         )
     fol = _follow(geo, follow)
+    path = output_path(path, "animate")
+    _GifFrames.check(path)
+    _parent_exists(path, "animate")
     # Drawn at the output's resolution and rendered once per frame for the GIF and the MP4.
     fig = Figure(figsize=(5, 5), dpi=int(dpi))
     FigureCanvasAgg(fig)
@@ -877,7 +926,6 @@ def animate(
             + f"t = {t[i]:5.2f} s   lock index |sin φ| = {geo.lock[i]:.2f}"
         )
 
-    path = Path(path)
     fig.canvas.draw()
     height, width = np.asarray(fig.canvas.buffer_rgba()).shape[:2]  # type: ignore[attr-defined]
     outs: list[Any] = [_GifFrames(path, fps)]
