@@ -327,6 +327,17 @@ def _holding(controller: Controller, plant: _Plant, ki: FloatArray) -> FloatArra
     return t0  # type: ignore[no-any-return]
 
 
+def _finite(what: str, *arrays: FloatArray) -> None:
+    """Refuse a loop that overflows double precision (a gain or a motor number far beyond
+    physical values): its margins, poles and responses would be NaN."""
+    if not all(np.all(np.isfinite(x)) for x in arrays):
+        raise InvalidParameterError(
+            f"analyze: {what} overflow double precision (not finite): a gain (kp, ki, kd) or a "
+            "motor number (armature, viscous, the slope coulomb / coulomb_width at rest) is far "
+            "beyond physical values; bring it to the range of a real gimbal"
+        )
+
+
 def _zoh(a: FloatArray, b: FloatArray, dt: float) -> tuple[FloatArray, FloatArray]:
     """Zero-order hold: (Phi, Gamma) from one exponential of [[A, B], [0, 0]] dt (what
     python-control's ``sample_system(..., 'zoh')`` computes, without its object overhead)."""
@@ -335,7 +346,15 @@ def _zoh(a: FloatArray, b: FloatArray, dt: float) -> tuple[FloatArray, FloatArra
     n, m = b.shape
     blk = np.zeros((n + m, n + m))
     blk[:n, :n], blk[:n, n:] = a, b
-    e = expm(blk * dt)
+    with np.errstate(all="ignore"):  # an overflow is refused below, with its cause
+        e = expm(blk * dt)
+    if not np.all(np.isfinite(e)):
+        raise InvalidParameterError(
+            f"analyze: the loop sampled at the control period 1/rate = {dt:g} s overflows double "
+            "precision (the motors-on plant grows beyond 1e308 within one period): raise the "
+            "control rate, or bring the motor's viscous and Coulomb numbers (the slope "
+            "coulomb / coulomb_width at rest) to physical values"
+        )
     return e[:n, :n], e[:n, n:]
 
 
@@ -441,6 +460,7 @@ def _build(
     u = xr if controller.delay else cmd
     u_plant = u + tq
     a_c, b_c = pl.A, pl.B
+    _finite("the linearised motors-on plant (A, B)", a_c, b_c)
     if dt > 0:
         phi, gam = _zoh(a_c, b_c, dt)
         x_next = phi @ np.vstack([xq, xqd]) + gam @ u_plant
@@ -458,6 +478,7 @@ def _build(
     if nr:
         rows.append(cmd)
     nxt = np.vstack(rows)
+    _finite("the closed loop's matrices", nxt, z, u)
     if np.any(z[:, iw:iw + 3]):
         raise AssertionError("the law reads its own output")  # pragma: no cover
     loop = _Loop(
@@ -960,7 +981,24 @@ class LoopAnalysis:
         return acl, b, c, d
 
     def step(self) -> StepMetrics:
-        """Step-response metrics of each axis (python-control's ``step_info``)."""
+        """Step-response metrics of each axis (python-control's ``step_info``); a metric the
+        response does not reach within the simulated time (7 time constants of the slowest
+        pole, at most 60 s: e.g. a 2 % band it never settles in) is None.
+
+        Raises InvalidParameterError for an unstable loop: its step response diverges and has
+        no rise or settling time (:attr:`gain_margin` says how far the gains are from stable).
+        """
+        if not self.stable:
+            how = (
+                f"its gain margin is {self.gain_margin:.3g} dB (scale the gains by that much to "
+                "reach the stability limit)"
+                if math.isfinite(self.gain_margin)
+                else "no common scaling of its gains makes it stable"
+            )
+            raise InvalidParameterError(
+                "step: the closed loop is unstable (its step response diverges), so it has no "
+                f"step metrics; {how}"
+            )
         ct = _ct()
         acl, b, c, d = self.closed_loop()
         attitude = self.axes == _WORLD_AXES
@@ -985,7 +1023,8 @@ class LoopAnalysis:
                 continue
             info = ct.step_info(y, tt, yfinal=final)
             for k in out:
-                out[k].append(float(info[k]))
+                v = float(info[k])
+                out[k].append(v if math.isfinite(v) else None)
         return StepMetrics(axes=self.axes, rise_time=tuple(out["RiseTime"]),
                            overshoot=tuple(out["Overshoot"]),
                            settling_time=tuple(out["SettlingTime"]),
