@@ -124,3 +124,16 @@ def test_step_metrics_are_finite_or_none() -> None:
     values = [*m.rise_time, *m.overshoot, *m.settling_time, *m.peak, *m.peak_time]
     assert all(v is None or np.isfinite(v) for v in values)
     assert None in m.settling_time  # before: NaN (it does not settle within 60 s)
+
+
+# -- design-review figures given a designer result instead of a study's outcome ----------------
+@pytest.mark.parametrize("name", ["holding_map", "holding", "indices", "modes"])
+def test_design_figures_refuse_what_is_not_a_design_outcome(name: str) -> None:
+    from gimbal_rs import designplot
+
+    hmap = g.holding_torque_map(P, [0.0, 0.3], [0.0, 0.1])
+    # Before: AttributeError "'HoldingMap' object has no attribute 'holding_map'" (or 'holds').
+    with pytest.raises(InvalidParameterError, match="not a DesignOutcome"):
+        getattr(designplot, name)([hmap])
+    with pytest.raises(InvalidParameterError, match="expected a list"):
+        getattr(designplot, name)(hmap)

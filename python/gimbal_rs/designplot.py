@@ -13,12 +13,33 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
+from .errors import InvalidParameterError
 from .plot import _colors, _new_figure
 from .profiles import Scaled, Sine, Sum, SumOfSines
 
 __all__ = ["holding_map", "holding", "indices", "modes", "shake_band"]
 
 _MOTORS = ("rho (motor 1)", "phi (motor 2)", "psi (motor 3)")
+
+
+def _outcomes(outcomes: object, what: str) -> list[Any]:
+    """``outcomes`` as a list of DesignOutcome, or InvalidParameterError saying what was given
+    (a designer result such as a HoldingMap is the most likely mistake)."""
+    from .studies.design import DesignOutcome
+
+    items = [outcomes] if isinstance(outcomes, DesignOutcome) else outcomes
+    if isinstance(items, (str, bytes)) or not isinstance(items, (Sequence, np.ndarray)):
+        raise InvalidParameterError(
+            f"{what}: outcomes = {outcomes!r:.80}: expected a list of "
+            "gimbal_rs.studies.design.DesignOutcome (one per design, as the design study makes)"
+        )
+    for i, o in enumerate(items):
+        if not isinstance(o, DesignOutcome):
+            raise InvalidParameterError(
+                f"{what}: outcomes[{i}] is a {type(o).__name__}, not a DesignOutcome; wrap a "
+                "designer result in DesignOutcome(variant, holding_map=..., holds=..., modes=...)"
+            )
+    return list(items)
 
 
 def _suptitle(fig: Figure, title: str | None, what: str) -> None:
@@ -28,7 +49,7 @@ def _suptitle(fig: Figure, title: str | None, what: str) -> None:
 def holding_map(outcomes: Sequence[Any], *, title: str | None = None) -> Figure | None:
     """Static holding torque (N m) of each motor over camera elevation x roll, one row per
     design, one shared colour scale per motor; gimbal lock marked."""
-    rows = [o for o in outcomes if o.holding_map is not None]
+    rows = [o for o in _outcomes(outcomes, "holding_map") if o.holding_map is not None]
     if not rows:
         return None
     fig, axes = _new_figure(len(rows), 3, height=2.6, width=11.0, sharex=False)
@@ -66,7 +87,7 @@ def holding_map(outcomes: Sequence[Any], *, title: str | None = None) -> Figure 
 def holding(outcomes: Sequence[Any], *, title: str | None = None) -> Figure | None:
     """For each held target: the torque (N m) and rate (deg/s) of each motor over time, one line
     per design, the peaks in the legend."""
-    designs = [o for o in outcomes if o.holds]
+    designs = [o for o in _outcomes(outcomes, "holding") if o.holds]
     if not designs:
         return None
     labels = [h.label for h, _ in designs[0].holds]
@@ -98,7 +119,7 @@ def indices(outcomes: Sequence[Any], *, title: str | None = None) -> Figure | No
     """For each held target: the lock index |sin phi| and the pointing index along the way (the
     same for every design: they depend on the kinematics alone, so the first design's are
     drawn), on a log scale: how close to the singular poses the work happens."""
-    designs = [o for o in outcomes if o.holds]
+    designs = [o for o in _outcomes(outcomes, "indices") if o.holds]
     if not designs:
         return None
     holds = designs[0].holds
@@ -143,7 +164,7 @@ def shake_band(base: Any) -> tuple[float, float] | None:
 def modes(outcomes: Sequence[Any], *, title: str | None = None) -> Figure | None:
     """Natural frequencies (Hz) of each design's unpowered gimbal, with their damping ratios, over
     the band of the hand's shake."""
-    rows = [o for o in outcomes if o.modes is not None]
+    rows = [o for o in _outcomes(outcomes, "modes") if o.modes is not None]
     if not rows:
         return None
     fig, axes = _new_figure(1, 1, height=0.6 + 0.5 * len(rows), width=8.0)
