@@ -192,7 +192,7 @@ def test_console_script_is_installed() -> None:
 def test_every_subcommand_is_there() -> None:
     parser = cli.build_parser()
     sub = next(a for a in parser._actions if a.dest == "command")
-    assert set(sub.choices) == {"run", "list", "show", "check", "montecarlo"}  # type: ignore[arg-type]
+    assert set(sub.choices) == {"run", "list", "show", "check", "montecarlo", "tune"}  # type: ignore[arg-type]
     args = parser.parse_args(["montecarlo", "mc_balanced_vs_unbalanced", "--n", "7"])
     assert args.func is montecarlo_cli._cmd and args.n == 7
 

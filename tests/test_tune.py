@@ -209,3 +209,55 @@ def test_missing_cma_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setitem(sys.modules, "cma", None)
     with pytest.raises(MissingDependencyError, match=r"gimbal_rs\[tune\]"):
         control.tune(P, MOTOR, SHIPPED, free=FREE)
+
+
+TUNE_FILE = """angle_unit = "deg"
+[tune]
+scenario = "stabilised"
+variant = "nose-heavy 15 mm, motors on"
+free = { kp = [5, 400], kd = [0.05, 10] }
+n = 4
+t_end = 0.4
+iterations = 1
+popsize = 2
+poses = [[0, 60, 0]]
+"""
+
+
+def test_tune_file_on_the_command_line(tmp_path: Any, capsys: pytest.CaptureFixture[str]) -> None:
+    from gimbal_rs import cli
+    from gimbal_rs.studies import loader
+
+    f = tmp_path / "t.toml"
+    f.write_text(TUNE_FILE)
+    params, motors, ctl, kw = tune_mod.load_tune(f)
+    v = [x for x in loader.load("stabilised").variants if x.label.startswith("nose")][0]
+    assert params == v.params and ctl == v.controller
+    assert kw["poses"] == [pytest.approx((0.0, math.radians(60), 0.0))]
+    assert kw["q0"] == tuple(v.q0[:3]) and kw["n"] == 4
+    assert cli.main(["tune", str(f), "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "| tuned |" in out and "| initial |" in out and "Pareto" in out
+
+
+@pytest.mark.parametrize("text, match", [
+    ("[tune]\nfree = { kp = [1, 2] }\nsped = 3\n", "sped: unknown key"),
+    ("[tune]\nn = 3\n", "needs free"),
+    ("angle_unit = 'grad'\n[tune]\nfree = { kp = [1, 2] }\n", "angle_unit"),
+    ("[tune]\nfree = { kp = [1, 2] }\nvariant = 'nope'\n", "no variant labelled 'nope'"),
+    ("[tune]\nfree = { kp = [1, 2] }\nscenario = 'no_such'\n", "no_such"),
+    ("[tune]\nfree = { kp = [1, 2] }\nposes = [[0, 1]]\n", "poses"),
+    ("[tun]\nfree = 1\n", r"\[tune\] table"),
+    ("[tune\n", "TOML"),
+])  # fmt: skip
+def test_bad_tune_files(tmp_path: Any, capsys: pytest.CaptureFixture[str], text: str,
+                        match: str) -> None:  # fmt: skip
+    from gimbal_rs import cli
+
+    f = tmp_path / "t.toml"
+    f.write_text(text)
+    with pytest.raises(InvalidParameterError, match=match):
+        tune_mod.load_tune(f)
+    assert cli.main(["tune", str(f)]) == 1
+    assert capsys.readouterr().err.startswith("gimbal-rs tune: error:")
+    assert cli.main(["tune", str(tmp_path / "missing.toml")]) == 1

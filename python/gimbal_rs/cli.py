@@ -108,6 +108,13 @@ def build_parser() -> argparse.ArgumentParser:
     check.add_argument("scenarios", nargs="+", metavar="SCENARIO_OR_FILE")
     check.set_defaults(func=_cmd_check)
 
+    tune = sub.add_parser(
+        "tune", help="auto-tune a scenario's attitude controller from a tune file's [tune] table"
+    )
+    tune.add_argument("file", metavar="FILE")
+    tune.add_argument("--quiet", action="store_true", help="no progress bar")
+    tune.set_defaults(func=_cmd_tune)
+
     from . import montecarlo_cli
 
     montecarlo_cli.add_parser(sub)
@@ -214,6 +221,15 @@ def _cmd_check(args: argparse.Namespace) -> int:
             print(f"gimbal-rs check: error: {e}", file=sys.stderr)
             failed += 1
     return 1 if failed else 0
+
+
+def _cmd_tune(args: argparse.Namespace) -> int:
+    """Tune (gimbal_rs.control.tune) and print the comparison on fresh hands (markdown)."""
+    from .control.tune import load_tune, tune
+
+    params, motors, controller, kwargs = load_tune(args.file)
+    print(tune(params, motors, controller, progress=not args.quiet, **kwargs).markdown())
+    return 0
 
 
 def _is_montecarlo(name: str) -> bool:

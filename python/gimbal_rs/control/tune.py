@@ -16,6 +16,7 @@ candidate scores above every feasible one by how far it misses.
 from __future__ import annotations
 
 import math
+import os
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
@@ -473,7 +474,7 @@ def tune(
     if popsize is not None:
         opts["popsize"] = popsize
     es = cma.CMAEvolutionStrategy(list(u0), 0.25, opts)
-    bar = _Progress(iterations, "tune") if progress else None
+    bar = _Progress(iterations, "tune", unit="generation") if progress else None
     interrupted = False
     done = 0
     try:
@@ -530,3 +531,78 @@ def _pareto(feas: Sequence[Candidate]) -> tuple[Candidate, ...]:
         if not out or c.figures.jitter < out[-1].figures.jitter:
             out.append(c)
     return tuple(out)
+
+
+# --------------------------------------------------------------------------------------------
+# A tune file (gimbal-rs tune FILE)
+# --------------------------------------------------------------------------------------------
+#: The keys of a tune file's ``[tune]`` table besides ``scenario``, ``variant`` and ``free``:
+#: :func:`tune`'s keyword arguments (``q0`` and ``poses`` in the file's ``angle_unit``).
+TUNE_KEYS = ("n", "seed", "fresh_seed", "iterations", "popsize", "t_end", "poses",
+             "gain_margin", "phase_margin", "saturated_budget", "power_budget")  # fmt: skip
+
+
+def load_tune(
+    path: str | os.PathLike[str],
+) -> tuple[GimbalParams, object, AttitudeController, dict[str, Any]]:
+    """The design and :func:`tune`'s arguments of a tune file: TOML with an optional top-level
+    ``angle_unit`` ("rad", default, or "deg") and a ``[tune]`` table: ``scenario`` (a shipped
+    scenario's name or a scenario file, relative to the tune file; default "stabilised"),
+    ``variant`` (its label; default the first with an attitude controller), ``free``
+    (``{gain = [low, high]}``) and any of :data:`TUNE_KEYS`. The run's start pose is the
+    variant's initial pose."""
+    from pathlib import Path
+
+    from .._files import MAX_CONFIG_BYTES, read_text
+    from ..studies import loader, schema
+
+    p = Path(path)
+    try:
+        text = read_text(p, MAX_CONFIG_BYTES)
+    except FileNotFoundError:
+        raise InvalidParameterError(f"{path}: no such tune file") from None
+    except (OSError, UnicodeDecodeError) as e:
+        why = e.strerror if isinstance(e, OSError) and e.strerror else e
+        raise InvalidParameterError(f"{path}: cannot read the tune file: {why}") from None
+    doc = schema.parse(text, str(path))
+    top = set(doc) - {"angle_unit", "tune"}
+    if top or not isinstance(doc.get("tune"), dict):
+        raise InvalidParameterError(
+            f"{path}: a tune file holds a [tune] table (and optionally angle_unit)"
+            + (f"; unknown keys {sorted(top)}" if top else "")
+        )
+    unit = doc.get("angle_unit", "rad")
+    if unit not in ("rad", "deg"):
+        raise InvalidParameterError(f"{path}: angle_unit = {unit!r}: expected 'rad' or 'deg'")
+    t = dict(doc["tune"])
+    known = ("scenario", "variant", "free", *TUNE_KEYS)
+    bad = [k for k in t if k not in known]
+    if bad:
+        raise InvalidParameterError(f"{path}: [tune] {bad[0]}: unknown key; expected one of: "
+                                    f"{', '.join(known)}")  # fmt: skip
+    if "free" not in t:
+        raise InvalidParameterError(f"{path}: [tune] needs free = {{ kp = [low, high], ... }}")
+    name = t.pop("scenario", "stabilised")
+    if not isinstance(name, str):
+        raise InvalidParameterError(f"{path}: [tune] scenario = {short(name)}: expected a name "
+                                    "or a file")  # fmt: skip
+    near = p.parent / name
+    sc = loader.load(near if name.endswith(".toml") and near.exists() else name)
+    label = t.pop("variant", None)
+    vs = [v for v in sc.variants if isinstance(v.controller, AttitudeController)
+          and (label is None or v.label == label)]  # fmt: skip
+    if not vs:
+        raise InvalidParameterError(
+            f"{path}: [tune] scenario {name!r} has no variant "
+            + (f"labelled {label!r} " if label is not None else "")
+            + "with an attitude controller; its variants: "
+            + ", ".join(repr(v.label) for v in sc.variants)
+        )
+    v = vs[0]
+    scale = math.pi / 180.0 if unit == "deg" else 1.0
+    if "poses" in t:
+        poses = array(f"{path}: [tune] poses", t["poses"], shape=(None, 3), finite=True,
+                      expected="a list of poses [rho, phi, psi]")  # fmt: skip
+        t["poses"] = [tuple(row * scale) for row in poses]
+    t["q0"] = tuple(float(x) for x in v.q0[:3])
+    return v.params, v.motors, v.controller, t

@@ -12,8 +12,8 @@ class _Progress:
     core first reports (within its 25 ms poll), so a batch the core refuses (a bad thread
     count, ...) leaves no bar behind."""
 
-    def __init__(self, total: int, label: str):
-        self.total, self.label, self.last = total, label, -1
+    def __init__(self, total: int, label: str, unit: str = "sample"):
+        self.total, self.label, self.last, self.unit = total, label, -1, unit
         self.bar: Any = None
         self.t0 = time.time()  # tqdm's clock: its rate counts from the batch's start
 
@@ -22,7 +22,7 @@ class _Progress:
             try:
                 from tqdm import tqdm  # type: ignore[import-untyped]
 
-                self.bar = tqdm(total=self.total, desc=self.label, unit="sample", leave=True)
+                self.bar = tqdm(total=self.total, desc=self.label, unit=self.unit, leave=True)
                 self.bar.start_t = self.bar.last_print_t = self.t0
             except ImportError:
                 self.bar = None
@@ -31,7 +31,7 @@ class _Progress:
         elif done != self.last:
             pct = 100.0 * done / max(self.total, 1)
             print(
-                f"\r{self.label}: {done}/{self.total} samples ({pct:.0f}%)",
+                f"\r{self.label}: {done}/{self.total} {self.unit}s ({pct:.0f}%)",
                 end="",
                 file=sys.stderr,
                 flush=True,
