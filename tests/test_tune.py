@@ -127,6 +127,21 @@ def test_hands_are_common_random_numbers() -> None:
     assert 0 < np.ptp(roll) <= 2 * (0.5 + 4.0)
 
 
+def test_hands_follow_the_core_s_laws() -> None:
+    # the tuning hands are drawn in numpy with the core's laws: their population's statistics
+    # (handle rotation, rate, the camera's peak force from the translations' tremor) match the
+    # Monte Carlo's own hands (another stream, so as distributions, within their spread)
+    n = 300
+    b = tune_mod.hands(DisturbanceModel.default(), n, 0)
+    ours = g.run_batch(P.replace(damping=(0.002,) * 3), np.tile(tune_mod.START_POSE, (n, 1)),
+                       base=b, t_end=2.0)  # fmt: skip
+    core = g.monte_carlo(P, n, seed=0, t_end=2.0,
+                         initial=g.montecarlo.Initial(mode="given", q=tune_mod.START_POSE))
+    for c in ("handle_rotation_max", "handle_rate_rms", "f_cam_peak"):
+        np.testing.assert_allclose(np.percentile(ours[c], [10, 50, 90]),
+                                   np.percentile(core[c], [10, 50, 90]), rtol=0.1)  # fmt: skip
+
+
 def test_attitude_error_is_the_handle_rotation_for_hold() -> None:
     # a camera locked to the handle (q constant): under "hold" its error is the handle's yaw
     # from the start; under "follow" the yaw less its lagged heading
