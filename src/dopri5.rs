@@ -474,7 +474,17 @@ impl Default for SolverOptions {
 }
 
 impl SolverOptions {
-    pub fn validate(&self, dim: usize) -> Result<()> {
+    /// The most step attempts a run may allow: 2^53, the largest count a double (Python's
+    /// float, TOML's number) holds exactly; a run never needs as many.
+    pub const MAX_STEPS: usize = 1 << 53;
+
+    /// The one rule for each option's value, whoever gives it (simulate, the Monte Carlo
+    /// batches, the study files' [solver] table: Python calls this through
+    /// `_core.check_solver_options`): rtol finite and > 0 (below [`MIN_RTOL`] it is raised to
+    /// it, as scipy does); atol finite and > 0 (0 fails wherever a state component is exactly
+    /// 0, as at rest: the error test divides 0 by 0); first_step finite and > 0; max_step > 0
+    /// (inf: none); max_steps from 1 to [`Self::MAX_STEPS`].
+    pub fn check(&self) -> Result<()> {
         if !(self.rtol > 0.0) || !self.rtol.is_finite() {
             return Err(CoreError::invalid(
                 "rtol",
@@ -482,18 +492,20 @@ impl SolverOptions {
                 "must be a finite number > 0 (e.g. 1e-6)",
             ));
         }
-        if self.atol.len() != 1 && self.atol.len() != dim {
+        if let Some(a) = self.atol.iter().find(|a| !(**a > 0.0) || !a.is_finite()) {
             return Err(CoreError::invalid(
                 "atol",
-                format!("{} values", self.atol.len()),
-                format!("give one value or one per state component ({dim})"),
+                a,
+                "must be finite and > 0 (a zero absolute tolerance fails wherever a state \
+                 component is exactly 0, as at rest); use a small value such as 1e-12",
             ));
         }
-        if let Some(a) = self.atol.iter().find(|a| !(**a >= 0.0) || !a.is_finite()) {
-            return Err(CoreError::invalid("atol", a, "must be finite and >= 0"));
-        }
         if !(self.max_step > 0.0) {
-            return Err(CoreError::invalid("max_step", self.max_step, "must be > 0"));
+            return Err(CoreError::invalid(
+                "max_step",
+                self.max_step,
+                "must be > 0 (inf: no limit)",
+            ));
         }
         if let Some(h) = self.first_step {
             if !(h > 0.0) || !h.is_finite() {
@@ -504,8 +516,30 @@ impl SolverOptions {
                 ));
             }
         }
-        if self.max_steps == 0 {
-            return Err(CoreError::invalid("max_steps", 0, "must be >= 1"));
+        Self::check_max_steps(self.max_steps as i128)
+    }
+
+    /// max_steps from 1 to [`Self::MAX_STEPS`] (any integer given: a negative one too).
+    pub fn check_max_steps(n: i128) -> Result<()> {
+        if n < 1 || n > Self::MAX_STEPS as i128 {
+            return Err(CoreError::invalid(
+                "max_steps",
+                n,
+                format!("must be an integer from 1 to 2**53 = {}", Self::MAX_STEPS),
+            ));
+        }
+        Ok(())
+    }
+
+    /// [`Self::check`], and one atol or one per state component (`dim` of them).
+    pub fn validate(&self, dim: usize) -> Result<()> {
+        self.check()?;
+        if self.atol.len() != 1 && self.atol.len() != dim {
+            return Err(CoreError::invalid(
+                "atol",
+                format!("{} values", self.atol.len()),
+                format!("give one value or one per state component ({dim})"),
+            ));
         }
         Ok(())
     }
@@ -543,6 +577,12 @@ pub enum Status {
         t: f64,
         joint: usize,
     },
+    /// An output of the motors or the controller (`crate::control::CONTROL_OUTPUTS[output]`)
+    /// is not finite at `t` although the state is: the run failed there.
+    OutputNonFinite {
+        t: f64,
+        output: usize,
+    },
 }
 
 impl Status {
@@ -578,6 +618,16 @@ impl Status {
                  motion away from the stop, or end the run before.",
                 ["rho", "phi", "psi"].get(*joint).copied().unwrap_or("?")
             ),
+            Status::OutputNonFinite { t, output } => {
+                let (name, cause) = crate::control::CONTROL_OUTPUTS
+                    .get(*output)
+                    .copied()
+                    .unwrap_or(("output", "an input overflowed double precision"));
+                format!(
+                    "The motors' and controller's output {name} is not finite (NaN or inf) at t = \
+                     {t}: {cause}."
+                )
+            }
         }
     }
 
@@ -587,7 +637,8 @@ impl Status {
             Status::StepSizeTooSmall { t }
             | Status::TooManySteps { t, .. }
             | Status::NonFinite { t }
-            | Status::RestingOnStop { t, .. } => Some(*t),
+            | Status::RestingOnStop { t, .. }
+            | Status::OutputNonFinite { t, .. } => Some(*t),
         }
     }
 }

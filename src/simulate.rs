@@ -199,6 +199,45 @@ impl Trajectory {
     }
 }
 
+impl Trajectory {
+    /// The rule of [`crate::control::CONTROL_OUTPUTS`]: a run whose motors' or controller's
+    /// output is not finite at an output time has failed there (status -1, the output and its
+    /// likely cause named; the first failure, so before one the integrator met later), its
+    /// states and record kept up to the time before; the Monte Carlo lanes fail the same sample
+    /// the same way.
+    pub fn fail_non_finite_control(&mut self) {
+        let Some((i, output)) = self
+            .control
+            .as_ref()
+            .and_then(crate::control::first_non_finite)
+        else {
+            return;
+        };
+        let (t, k) = (self.t[i], self.ncoords);
+        self.status = Some(Status::OutputNonFinite { t, output });
+        self.t_final = t;
+        self.t.truncate(i);
+        for v in [&mut self.q, &mut self.qd, &mut self.qdd] {
+            v.truncate(i * k);
+        }
+        if let Some(rec) = self.control.as_mut() {
+            for v in [
+                &mut rec.cmd,
+                &mut rec.tau,
+                &mut rec.friction,
+                &mut rec.current,
+                &mut rec.power,
+                &mut rec.integral,
+            ] {
+                v.truncate(3 * i);
+            }
+            rec.saturated.truncate(3 * i);
+            rec.att_error.truncate(i);
+            rec.target_yaw.truncate(i);
+        }
+    }
+}
+
 /// The derived outputs at one state, `qdd` its accelerations.
 pub fn outputs_at(model: &Model, t: f64, q: &[f64], qd: &[f64], qdd: &[f64]) -> Result<Outputs> {
     Ok(match model.ncoords() {
@@ -576,9 +615,10 @@ pub struct JointStop {
 impl JointStop {
     fn validate(&self, q0: &[f64]) -> Result<()> {
         let name = |i: usize| ["rho", "phi", "psi"].get(i).copied().unwrap_or("?");
+        // Named as the Python API's JointStop(joint, lower, upper, restitution) fields.
         if self.joint > 2 {
             return Err(CoreError::invalid(
-                "joint stop joint",
+                "JointStop.joint",
                 self.joint,
                 "must be 0 (rho), 1 (phi) or 2 (psi)",
             ));
@@ -586,14 +626,14 @@ impl JointStop {
         let j = name(self.joint);
         if !(self.lower < self.upper) || !self.lower.is_finite() || !self.upper.is_finite() {
             return Err(CoreError::invalid(
-                format!("joint stop of {j}"),
+                format!("JointStop.lower, JointStop.upper (joint {j})"),
                 format!("[{}, {}]", self.lower, self.upper),
                 "give finite limits lower < upper (rad)",
             ));
         }
         if !(self.restitution > 0.0 && self.restitution <= 1.0) {
             return Err(CoreError::invalid(
-                format!("joint stop of {j}: restitution"),
+                format!("JointStop.restitution (joint {j})"),
                 self.restitution,
                 "must be in (0, 1] (1: elastic, energy conserved; smaller: energy lost at impact)",
             ));

@@ -8,6 +8,8 @@ from numpy.typing import NDArray
 __all__ = [
     "__version__",
     "SOLVER_DEFAULTS",
+    "SOLVER_MAX_STEPS",
+    "check_solver_options",
     "PARAM_LEN",
     "PROFILE_MAX_DEPTH",
     "validate_params",
@@ -47,12 +49,21 @@ __version__: str
 PARAM_LEN: int
 PROFILE_MAX_DEPTH: int
 SOLVER_DEFAULTS: dict[str, Any]
+SOLVER_MAX_STEPS: int
 MC_STAT_NAMES: list[str]
 MC_TRAJECTORY_NAMES: list[str]
 
 _Spec = tuple[str, list[float], list[Any]]
 _BaseSpec = tuple[str, list[Any]]
 
+def check_solver_options(
+    rtol: float,
+    atol: list[float],
+    first_step: float | None,
+    max_step: float,
+    max_steps: int,
+    method: str = "RK45",
+) -> None: ...
 def validate_params(params: NDArray[np.float64]) -> None: ...
 def mass_and_forcing(
     params: NDArray[np.float64],

@@ -377,7 +377,7 @@ impl Law {
                         let err = (r.transpose() * r - nalgebra::Matrix3::identity()).norm();
                         if !(err < 1e-9) || !(r.determinant() > 0.0) {
                             return Err(CoreError::invalid(
-                                "controller.target (hold)",
+                                "controller.orientation",
                                 format!("{r:?}"),
                                 "must be a rotation matrix (orthonormal, determinant +1)",
                             ));

@@ -552,6 +552,85 @@ impl<M: Deref<Target = Model>> Runtime<M> {
     }
 }
 
+/// The motors' and controller's outputs of a run (the names of `ControlResult`), each with the
+/// likely cause when it is not finite. A run whose state is finite but one of these is not has
+/// failed at the first such time ([`Status::OutputNonFinite`](crate::Status)): `simulate`
+/// checks its record ([`first_non_finite`]), the Monte Carlo lanes the same outputs as they
+/// observe them ([`non_finite_motor_output`]), so both engines give one verdict.
+pub const CONTROL_OUTPUTS: [(&str, &str); 8] = [
+    (
+        "tau_cmd",
+        "the controller's command overflowed double precision: its gains (kp, ki, kd) are too \
+         large for the error, or a torque profile is",
+    ),
+    (
+        "tau",
+        "the delivered torque overflowed: give the motor a finite torque_limit or lower the gains",
+    ),
+    (
+        "friction",
+        "the friction overflowed: the joint rate or the motor's viscous or coulomb coefficient \
+         is too large",
+    ),
+    (
+        "current",
+        "kt too small: the current torque / kt overflows double precision (give the motor's \
+         torque constant kt in N m/A, e.g. 0.05)",
+    ),
+    (
+        "power",
+        "kt too small or resistance too large: the power R (torque / kt)^2 + torque qd \
+         overflows double precision",
+    ),
+    (
+        "attitude_error",
+        "the camera's attitude error could not be computed (the state overflowed)",
+    ),
+    (
+        "integral",
+        "the controller's integrator overflowed: ki or the error is too large",
+    ),
+    (
+        "target_yaw",
+        "the controller's target heading overflowed: the handle's yaw or follow_tau is extreme",
+    ),
+];
+
+/// Index in [`CONTROL_OUTPUTS`] of the first of the motors' outputs (three each) that is not
+/// finite: the command, the delivered torque, the current and the power (what the lanes
+/// observe), in the order [`first_non_finite`] checks them.
+pub fn non_finite_motor_output(
+    cmd: &[f64; 3],
+    tau: &[f64; 3],
+    current: &[f64; 3],
+    power: &[f64; 3],
+) -> Option<usize> {
+    [(0, cmd), (1, tau), (3, current), (4, power)]
+        .into_iter()
+        .find(|(_, v)| v.iter().any(|x| !x.is_finite()))
+        .map(|(i, _)| i)
+}
+
+/// The first output time (its index) at which an output of `rec` is not finite, and which
+/// output ([`CONTROL_OUTPUTS`] index).
+pub fn first_non_finite(rec: &Record) -> Option<(usize, usize)> {
+    let n = rec.att_error.len();
+    let three = |v: &[f64], i: usize| v[3 * i..3 * i + 3].iter().any(|x| !x.is_finite());
+    (0..n).find_map(|i| {
+        let bad = [
+            three(&rec.cmd, i),
+            three(&rec.tau, i),
+            three(&rec.friction, i),
+            three(&rec.current, i),
+            three(&rec.power, i),
+            !rec.att_error[i].is_finite(),
+            three(&rec.integral, i),
+            !rec.target_yaw[i].is_finite(),
+        ];
+        bad.iter().position(|b| *b).map(|k| (i, k))
+    })
+}
+
 /// The motors' and the controller's outputs at states `(t, q, qd)` (flat, `k` per time) of a
 /// run whose samples `log` holds.
 pub fn records(
@@ -666,5 +745,48 @@ impl Controller {
             u[i] += ff[i];
         }
         Ok(u)
+    }
+}
+
+#[cfg(test)]
+mod output_rule_tests {
+    use super::*;
+
+    fn record(n: usize) -> Record {
+        Record {
+            cmd: vec![0.5; 3 * n],
+            tau: vec![0.5; 3 * n],
+            saturated: vec![false; 3 * n],
+            friction: vec![0.0; 3 * n],
+            current: vec![1.0; 3 * n],
+            power: vec![2.0; 3 * n],
+            att_error: vec![0.1; n],
+            integral: vec![0.0; 3 * n],
+            target_yaw: vec![0.0; n],
+        }
+    }
+
+    #[test]
+    fn the_first_non_finite_output_is_named_with_its_time() {
+        assert_eq!(first_non_finite(&record(4)), None);
+        let mut r = record(4);
+        r.power[3 * 2 + 1] = f64::INFINITY;
+        r.current[3 * 3] = f64::NAN;
+        assert_eq!(first_non_finite(&r), Some((2, 4)));
+        r.cmd[3 + 2] = f64::NEG_INFINITY;
+        assert_eq!(first_non_finite(&r), Some((1, 0)));
+        assert_eq!(CONTROL_OUTPUTS[4].0, "power");
+        assert!(CONTROL_OUTPUTS[3].1.contains("kt too small"));
+    }
+
+    #[test]
+    fn the_lanes_motor_check_orders_outputs_as_the_record() {
+        let ok = [0.1; 3];
+        assert_eq!(non_finite_motor_output(&ok, &ok, &ok, &ok), None);
+        let inf = [0.0, f64::INFINITY, 0.0];
+        assert_eq!(non_finite_motor_output(&ok, &ok, &inf, &inf), Some(3));
+        assert_eq!(non_finite_motor_output(&inf, &ok, &ok, &inf), Some(0));
+        assert_eq!(CONTROL_OUTPUTS[0].0, "tau_cmd");
+        assert_eq!(CONTROL_OUTPUTS[1].0, "tau");
     }
 }

@@ -164,6 +164,7 @@ pub fn inverse_dynamics(
         ..Default::default()
     };
     for i in 0..n {
+        super::poll(i)?;
         let rows = i * k..(i + 1) * k;
         if k == 3 {
             sample::<3>(
@@ -323,7 +324,10 @@ fn handle(model: &Model, t: &[f64]) -> Result<Vec<M3>> {
             "must be finite",
         ));
     }
-    Ok(t.iter().map(|&ti| model.base_pose(ti).r).collect())
+    t.iter()
+        .enumerate()
+        .map(|(i, &ti)| super::poll(i).map(|_| model.base_pose(ti).r))
+        .collect()
 }
 
 /// The model whose handle turns as `model`'s does, with three coordinates: `model` itself, or
@@ -361,6 +365,7 @@ pub fn slide_acceleration(model: &Model, t: &[f64], hold: &Hold) -> Result<Vec<f
     }
     let mut out = Vec::with_capacity(t.len());
     for (i, &ti) in t.iter().enumerate() {
+        super::poll(i)?;
         let j = 3 * i..3 * i + 3;
         let (q, qd) = (&hold.q[j.clone()], &hold.qd[j.clone()]);
         let q4 = nalgebra::Vector4::new(q[0], q[1], q[2], 0.0);
@@ -420,6 +425,7 @@ pub fn hold_orientation(
     let ang = camera_angles(&r_c, &r_h, start, AtLock::Flag, lock_tol)?;
     let mut out = Hold::default();
     for (i, &ti) in t.iter().enumerate() {
+        super::poll(i)?;
         let q = V3::from(ang.q[i]);
         if ang.flagged[i] {
             return Err(CoreError::invalid(
@@ -490,6 +496,7 @@ pub fn hold_direction(
     }
     let mut units = Vec::with_capacity(t.len());
     for (i, d) in targets.iter().enumerate() {
+        super::poll(i)?;
         let u = unit_direction(&format!("target[{i}]"), &d.p)?;
         if d.dp.iter().chain(d.ddp.iter()).any(|x| !x.is_finite()) {
             return Err(CoreError::invalid(
@@ -512,6 +519,7 @@ pub fn hold_direction(
     let ang = pointing_angles(&dirs, &r_h, strategy, start, lock_tol)?;
     let mut out = Hold::default();
     for (i, &ti) in t.iter().enumerate() {
+        super::poll(i)?;
         let (u, u1, u2) = units[i];
         let q = V3::from(ang.q[i]);
         let keyhole = || {

@@ -233,6 +233,7 @@ pub fn camera_angles(
     check_samples(r_c.len(), r_h.len(), "camera orientation", lock_tol)?;
     let mut out = Angles::default();
     for (i, (c, h)) in r_c.iter().zip(r_h).enumerate() {
+        super::poll(i)?;
         check_rotation(&format!("R_C[{i}]"), c)?;
         check_rotation(&format!("R_H[{i}]"), h)?;
         let prev = out.q.last().copied();
@@ -321,6 +322,7 @@ pub fn pointing_angles(
     check_samples(d.len(), r_h.len(), "direction", lock_tol)?;
     let mut units = Vec::with_capacity(d.len());
     for (i, (di, h)) in d.iter().zip(r_h).enumerate() {
+        super::poll(i)?;
         units.push(unit_direction(&format!("d[{i}]"), di)?);
         check_rotation(&format!("R_H[{i}]"), h)?;
     }
@@ -329,7 +331,7 @@ pub fn pointing_angles(
             let r_c = units
                 .iter()
                 .enumerate()
-                .map(|(i, u)| level_frame(i, u, lock_tol))
+                .map(|(i, u)| super::poll(i).and_then(|_| level_frame(i, u, lock_tol)))
                 .collect::<Result<Vec<_>>>()?;
             return camera_angles(&r_c, r_h, start, AtLock::Flag, lock_tol);
         }
@@ -372,7 +374,8 @@ pub fn pointing_angles(
         }
     };
     let mut out = Angles::default();
-    for (u, h) in units.iter().zip(r_h) {
+    for (i, (u, h)) in units.iter().zip(r_h).enumerate() {
+        super::poll(i)?;
         // In frame A: v = (cos psi, sin psi cos phi, sin psi sin phi).
         let v = rz(-rho) * (h.transpose() * u);
         let s = v.y.hypot(v.z);

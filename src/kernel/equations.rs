@@ -660,6 +660,9 @@ pub struct Obs<T> {
     pub tau: [T; 3],
     pub saturated: [T; 3],
     pub power: T,
+    /// 0 where the motors' outputs are finite, else 1 + the index in
+    /// `crate::control::CONTROL_OUTPUTS` of the first that is not (`observe_motors`).
+    pub bad: T,
 }
 
 /// The statistics' observation at one state whose accelerations `qdd` are known.
@@ -692,6 +695,7 @@ pub fn observe<T: Real, const N: usize>(
         tau: [zero; 3],
         saturated: [zero; 3],
         power: zero,
+        bad: zero,
     }
 }
 
@@ -707,6 +711,8 @@ pub fn observe_motors<T: Real, const N: usize>(
     o: &mut Obs<T>,
 ) {
     let mut power = T::splat(0.0);
+    let mut current = [T::splat(0.0); 3];
+    let mut each = [T::splat(0.0); 3];
     for i in 0..3 {
         let tau = saturate(cmd[i], mp.limit[i]);
         let (a, lim) = (cmd[i].abs(), mp.limit[i]);
@@ -716,10 +722,20 @@ pub fn observe_motors<T: Real, const N: usize>(
                 flag.set_lane(j, 1.0);
             }
         }
-        let current = tau / mp.kt[i];
-        power += mp.electrical[i] * (mp.resistance[i] * current * current + tau * qd[i]);
+        current[i] = tau / mp.kt[i];
+        each[i] = mp.electrical[i] * (mp.resistance[i] * current[i] * current[i] + tau * qd[i]);
+        power += each[i];
         o.tau[i] = tau;
         o.saturated[i] = flag;
     }
     o.power = power;
+    // The one rule of crate::control::CONTROL_OUTPUTS, per lane (a motor without kt and R
+    // reports no current or power: its terms are 0 there, as in simulate's record).
+    for j in 0..T::LANES {
+        let l = |v: &[T; 3]| -> [f64; 3] { std::array::from_fn(|i| v[i].lane(j)) };
+        let has = |i: usize| mp.electrical[i].lane(j) != 0.0;
+        let p: [f64; 3] = std::array::from_fn(|i| if has(i) { each[i].lane(j) } else { 0.0 });
+        let bad = crate::control::non_finite_motor_output(&l(cmd), &l(&o.tau), &l(&current), &p);
+        o.bad.set_lane(j, bad.map_or(0.0, |k| (k + 1) as f64));
+    }
 }

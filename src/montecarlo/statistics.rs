@@ -100,6 +100,10 @@ pub(crate) struct Stat<T> {
     p_prev: T,
     int_p: T,
     p_peak: T,
+    /// The first observation whose motors' outputs were not finite: its `Obs::bad` code (0:
+    /// none yet) and its time.
+    bad: T,
+    bad_t: T,
 }
 
 /// (sin, cos) of the rotation `r r0^T` from the columns of both.
@@ -127,6 +131,8 @@ impl<T: Real> Stat<T> {
             e0: o.energy,
             best: [(T::splat(f64::INFINITY), z, T::splat(1.0)); 3],
             lock: T::splat(f64::INFINITY),
+            bad: o.bad,
+            bad_t: t,
             ..Stat::default()
         };
         self.take(mask, &s);
@@ -153,6 +159,8 @@ impl<T: Real> Stat<T> {
             (&mut d.p_prev, s.p_prev),
             (&mut d.int_p, s.int_p),
             (&mut d.p_peak, s.p_peak),
+            (&mut d.bad, s.bad),
+            (&mut d.bad_t, s.bad_t),
         ] {
             *a = a.select(mask, b);
         }
@@ -251,6 +259,12 @@ impl<T: Real> Stat<T> {
         let int_sat: [T; 3] = std::array::from_fn(|k| self.int_sat[k] + self.sat_prev[k] * dt);
         let int_p = self.int_p + self.p_prev * dt;
         let p_peak = self.p_peak.gt_max(o.power);
+        for j in 0..T::LANES {
+            if mask[j] && self.bad.lane(j) == 0.0 && o.bad.lane(j) != 0.0 {
+                self.bad.set_lane(j, o.bad.lane(j));
+                self.bad_t.set_lane(j, t.lane(j));
+            }
+        }
         let d = self;
         for (a, b) in [
             (&mut d.t_prev, t),
@@ -279,6 +293,16 @@ impl<T: Real> Stat<T> {
             d.sat_prev[k] = d.sat_prev[k].select(mask, o.saturated[k]);
             d.int_sat[k] = d.int_sat[k].select(mask, int_sat[k]);
         }
+    }
+
+    /// Lane `j`'s failure by the rule of `crate::control::CONTROL_OUTPUTS`: the first time
+    /// one of its motors' outputs was not finite, and which.
+    pub(crate) fn failure(&self, j: usize) -> Option<crate::Status> {
+        let code = self.bad.lane(j);
+        (code != 0.0).then(|| crate::Status::OutputNonFinite {
+            t: self.bad_t.lane(j),
+            output: code as usize - 1,
+        })
     }
 
     /// Lane `j`'s statistics, in `STAT_NAMES` order.

@@ -300,6 +300,7 @@ pub(crate) fn finish(
     if let Some(log) = &tr.control_log {
         let rec = crate::control::records(model, log, &tr.t, &tr.q, &tr.qd, tr.ncoords)?;
         tr.control = Some(rec);
+        tr.fail_non_finite_control();
     }
     Ok(())
 }

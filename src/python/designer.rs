@@ -1,13 +1,13 @@
 //! Bindings of the designer's functions (src/designer/): flat float64 arrays in (shapes checked
 //! by `gimbal_rs.designer`), the GIL released, dicts of numpy arrays out.
 
-use super::{build_model, detached, to_pyerr};
+use super::{build_model, detached, floats, interruptible, to_pyerr};
 use crate::designer::{
     self, Angles, AtLock, InverseDynamics, Start, Strategy, LOCK_TOL as CORE_LOCK_TOL,
 };
 use crate::error::CoreError;
 use nalgebra::{Matrix3, Vector3};
-use numpy::{IntoPyArray, PyArrayMethods, PyReadonlyArray1};
+use numpy::{IntoPyArray, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -99,15 +99,15 @@ fn angles_dict<'py>(py: Python<'py>, a: Angles) -> PyResult<Bound<'py, PyDict>> 
 #[pyo3(signature = (r_c, r_h, *, branch=1.0, near=None, at_lock="flag", lock_tol=CORE_LOCK_TOL))]
 fn camera_angles<'py>(
     py: Python<'py>,
-    r_c: PyReadonlyArray1<'py, f64>,
-    r_h: PyReadonlyArray1<'py, f64>,
+    r_c: &Bound<'py, PyAny>,
+    r_h: &Bound<'py, PyAny>,
     branch: f64,
     near: Option<[f64; 3]>,
     at_lock: &str,
     lock_tol: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let rc = rotations("R_C", r_c.as_slice()?)?;
-    let rh = rotations("R_H", r_h.as_slice()?)?;
+    let rc = rotations("R_C", &floats("R_C", r_c)?)?;
+    let rh = rotations("R_H", &floats("R_H", r_h)?)?;
     let at = match at_lock {
         "flag" => AtLock::Flag,
         "raise" => AtLock::Raise,
@@ -120,7 +120,7 @@ fn camera_angles<'py>(
         }
     };
     let s = start(branch, near)?;
-    let a = detached(py, move || {
+    let a = interruptible(py, rc.len(), move || {
         designer::camera_angles(&rc, &rh, s, at, lock_tol)
     })?;
     angles_dict(py, a)
@@ -132,8 +132,8 @@ fn camera_angles<'py>(
                     lock_tol=CORE_LOCK_TOL))]
 fn pointing_angles<'py>(
     py: Python<'py>,
-    d: PyReadonlyArray1<'py, f64>,
-    r_h: PyReadonlyArray1<'py, f64>,
+    d: &Bound<'py, PyAny>,
+    r_h: &Bound<'py, PyAny>,
     strategy: &str,
     rho: f64,
     azimuth: f64,
@@ -141,11 +141,11 @@ fn pointing_angles<'py>(
     near: Option<[f64; 3]>,
     lock_tol: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let dirs = vectors("d", d.as_slice()?)?;
-    let rh = rotations("R_H", r_h.as_slice()?)?;
+    let dirs = vectors("d", &floats("d", d)?)?;
+    let rh = rotations("R_H", &floats("R_H", r_h)?)?;
     let strat = parse_strategy(strategy, rho, azimuth)?;
     let s = start(branch, near)?;
-    let a = detached(py, move || {
+    let a = interruptible(py, dirs.len(), move || {
         designer::pointing_angles(&dirs, &rh, strat, s, lock_tol)
     })?;
     angles_dict(py, a)
@@ -156,12 +156,12 @@ fn pointing_angles<'py>(
 #[pyo3(signature = (q, r_h, joints=[true, true, true]))]
 fn pointing_index<'py>(
     py: Python<'py>,
-    q: PyReadonlyArray1<'py, f64>,
-    r_h: PyReadonlyArray1<'py, f64>,
+    q: &Bound<'py, PyAny>,
+    r_h: &Bound<'py, PyAny>,
     joints: [bool; 3],
 ) -> PyResult<Bound<'py, PyDict>> {
-    let qs = vectors("q", q.as_slice()?)?;
-    let rh = rotations("R_H", r_h.as_slice()?)?;
+    let qs = vectors("q", &floats("q", q)?)?;
+    let rh = rotations("R_H", &floats("R_H", r_h)?)?;
     if qs.len() != rh.len() {
         return Err(to_pyerr(CoreError::invalid(
             "R_H",
@@ -169,11 +169,12 @@ fn pointing_index<'py>(
             format!("give one per row of q ({})", qs.len()),
         )));
     }
-    let out = detached(py, move || {
+    let out = interruptible(py, qs.len(), move || {
         let mut pi = Vec::with_capacity(qs.len());
         let mut li = Vec::with_capacity(qs.len());
         let mut dd: Vec<f64> = Vec::with_capacity(3 * qs.len());
         for (i, (q, h)) in qs.iter().zip(&rh).enumerate() {
+            designer::poll(i)?;
             if let Some(k) = q.iter().position(|x| !x.is_finite()) {
                 return Err(CoreError::invalid(
                     format!("q[{i}, {k}]"),
@@ -216,22 +217,22 @@ fn id_dict<'py>(py: Python<'py>, r: InverseDynamics, n: usize) -> PyResult<Bound
 #[pyfunction]
 fn inverse_dynamics<'py>(
     py: Python<'py>,
-    params: PyReadonlyArray1<'py, f64>,
+    params: &Bound<'py, PyAny>,
     base: &Bound<'py, PyAny>,
-    t: PyReadonlyArray1<'py, f64>,
-    q: PyReadonlyArray1<'py, f64>,
-    qd: PyReadonlyArray1<'py, f64>,
-    qdd: PyReadonlyArray1<'py, f64>,
+    t: &Bound<'py, PyAny>,
+    q: &Bound<'py, PyAny>,
+    qd: &Bound<'py, PyAny>,
+    qdd: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let model = build_model(params.as_slice()?, base, None)?;
+    let model = build_model(&floats("params", params)?, base, None)?;
     let (t, q, qd, qdd) = (
-        t.as_slice()?.to_vec(),
-        q.as_slice()?.to_vec(),
-        qd.as_slice()?.to_vec(),
-        qdd.as_slice()?.to_vec(),
+        floats("t", t)?,
+        floats("q", q)?,
+        floats("qd", qd)?,
+        floats("qdd", qdd)?,
     );
     let n = t.len();
-    let r = detached(py, move || {
+    let r = interruptible(py, n, move || {
         designer::inverse_dynamics(&model, &t, &q, &qd, &qdd)
     })?;
     id_dict(py, r, n)
@@ -241,15 +242,15 @@ fn inverse_dynamics<'py>(
 #[pyfunction]
 fn linearize<'py>(
     py: Python<'py>,
-    params: PyReadonlyArray1<'py, f64>,
+    params: &Bound<'py, PyAny>,
     base: &Bound<'py, PyAny>,
-    q: PyReadonlyArray1<'py, f64>,
-    qd: PyReadonlyArray1<'py, f64>,
+    q: &Bound<'py, PyAny>,
+    qd: &Bound<'py, PyAny>,
     t: f64,
     tau: [f64; 3],
 ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>)> {
-    let model = build_model(params.as_slice()?, base, None)?;
-    let (q, qd) = (q.as_slice()?.to_vec(), qd.as_slice()?.to_vec());
+    let model = build_model(&floats("params", params)?, base, None)?;
+    let (q, qd) = (floats("q", q)?, floats("qd", qd)?);
     let l = detached(py, move || designer::linearize(&model, t, &q, &qd, tau))?;
     let (n, m) = (l.a.nrows(), l.b.ncols());
     // nalgebra is column-major: the transpose's storage is row-major.
@@ -278,16 +279,16 @@ fn linearize<'py>(
 #[pyo3(signature = (params, base, t, target, *, branch=1.0, near=None, lock_tol=CORE_LOCK_TOL))]
 fn hold_orientation<'py>(
     py: Python<'py>,
-    params: PyReadonlyArray1<'py, f64>,
+    params: &Bound<'py, PyAny>,
     base: &Bound<'py, PyAny>,
-    t: PyReadonlyArray1<'py, f64>,
-    target: PyReadonlyArray1<'py, f64>,
+    t: &Bound<'py, PyAny>,
+    target: &Bound<'py, PyAny>,
     branch: f64,
     near: Option<[f64; 3]>,
     lock_tol: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let model = build_model(params.as_slice()?, base, None)?;
-    let r = rotations("target", target.as_slice()?)?;
+    let model = build_model(&floats("params", params)?, base, None)?;
+    let r = rotations("target", &floats("target", target)?)?;
     if r.len() != 1 {
         return Err(to_pyerr(CoreError::invalid(
             "target",
@@ -295,10 +296,10 @@ fn hold_orientation<'py>(
             "expected one 3 x 3 rotation",
         )));
     }
-    let t = t.as_slice()?.to_vec();
+    let t = floats("t", t)?;
     let n = t.len();
     let s = start(branch, near)?;
-    let (h, id) = detached(py, move || {
+    let (h, id) = interruptible(py, n, move || {
         let h =
             designer::hold_orientation(&designer::joint_model(&model)?, &t, &r[0], s, lock_tol)?;
         let id = designer::held_forces(&model, &t, &h)?;
@@ -330,12 +331,12 @@ fn hold_dict<'py>(
                     branch=1.0, near=None, lock_tol=CORE_LOCK_TOL))]
 fn hold_direction<'py>(
     py: Python<'py>,
-    params: PyReadonlyArray1<'py, f64>,
+    params: &Bound<'py, PyAny>,
     base: &Bound<'py, PyAny>,
-    t: PyReadonlyArray1<'py, f64>,
-    d: PyReadonlyArray1<'py, f64>,
-    d_rate: PyReadonlyArray1<'py, f64>,
-    d_acc: PyReadonlyArray1<'py, f64>,
+    t: &Bound<'py, PyAny>,
+    d: &Bound<'py, PyAny>,
+    d_rate: &Bound<'py, PyAny>,
+    d_acc: &Bound<'py, PyAny>,
     strategy: &str,
     rho: f64,
     azimuth: f64,
@@ -343,12 +344,12 @@ fn hold_direction<'py>(
     near: Option<[f64; 3]>,
     lock_tol: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let model = build_model(params.as_slice()?, base, None)?;
+    let model = build_model(&floats("params", params)?, base, None)?;
     let strat = parse_strategy(strategy, rho, azimuth)?;
     let (p, dp, ddp) = (
-        vectors("d", d.as_slice()?)?,
-        vectors("d_rate", d_rate.as_slice()?)?,
-        vectors("d_acc", d_acc.as_slice()?)?,
+        vectors("d", &floats("d", d)?)?,
+        vectors("d_rate", &floats("d_rate", d_rate)?)?,
+        vectors("d_acc", &floats("d_acc", d_acc)?)?,
     );
     if dp.len() != p.len() || ddp.len() != p.len() {
         return Err(to_pyerr(CoreError::invalid(
@@ -364,10 +365,10 @@ fn hold_direction<'py>(
             ddp: ddp[i],
         })
         .collect();
-    let t = t.as_slice()?.to_vec();
+    let t = floats("t", t)?;
     let n = t.len();
     let s = start(branch, near)?;
-    let (h, id) = detached(py, move || {
+    let (h, id) = interruptible(py, n, move || {
         let joints = designer::joint_model(&model)?;
         let h = designer::hold_direction(&joints, &t, &targets, strat, s, lock_tol)?;
         let id = designer::held_forces(&model, &t, &h)?;

@@ -13,11 +13,14 @@ use crate::model::Model;
 use crate::params::Params;
 use crate::profile::Profile;
 use nalgebra::SVector;
-use numpy::{IntoPyArray, PyArrayMethods, PyReadonlyArray1};
+use numpy::ndarray::{Dimension, Ix1};
+use numpy::{IntoPyArray, PyArray, PyArrayMethods, PyReadonlyArray, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyKeyboardInterrupt, PyMemoryError};
 use pyo3::prelude::*;
 use std::cell::{Cell, RefCell};
 use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 
 /// The single conversion point from core errors to the typed Python exceptions.
 pub(crate) fn to_pyerr(err: CoreError) -> PyErr {
@@ -143,6 +146,78 @@ where
     }
 }
 
+/// How often the calling thread wakes to check Ctrl-C (and report progress) while [`watched`]
+/// work runs; it also wakes the moment the work ends.
+pub(crate) const POLL: std::time::Duration = std::time::Duration::from_millis(25);
+
+/// The one cancel mechanism of long core calls (Monte Carlo batches, the designer's sample
+/// loops): `work` runs on a helper thread with the GIL released and polls `cancel`; every
+/// [`POLL`] the calling thread takes the GIL, checks signals and runs `tick` (a progress
+/// report), and the first error either raises sets `cancel` and is returned with the work's
+/// outcome (a panic of the work as `Err`).
+pub(crate) fn watched<T: Send>(
+    py: Python<'_>,
+    mut tick: impl FnMut(Python<'_>) -> PyResult<()> + Send,
+    work: impl FnOnce(&Arc<AtomicBool>) -> T + Send,
+) -> (std::thread::Result<T>, Option<PyErr>) {
+    let cancel = Arc::new(AtomicBool::new(false));
+    let finished = AtomicBool::new(false);
+    let mut error: Option<PyErr> = None;
+    let out = py.detach(|| {
+        std::thread::scope(|s| {
+            let caller = std::thread::current();
+            let (finished, cancel) = (&finished, &cancel);
+            let handle = s.spawn(move || {
+                let r = catch_unwind(AssertUnwindSafe(|| work(cancel)));
+                finished.store(true, Ordering::Release);
+                caller.unpark();
+                r
+            });
+            while !finished.load(Ordering::Acquire) {
+                std::thread::park_timeout(POLL);
+                if finished.load(Ordering::Acquire) || error.is_some() {
+                    continue;
+                }
+                Python::attach(|py| {
+                    if let Err(e) = py.check_signals().and_then(|_| tick(py)) {
+                        error = Some(e);
+                        cancel.store(true, Ordering::Relaxed);
+                    }
+                });
+            }
+            handle.join().unwrap_or_else(Err)
+        })
+    });
+    (out, error)
+}
+
+/// Pure-Rust work over many samples that Ctrl-C interrupts ([`watched`]; the designer's loops
+/// poll the flag, see `crate::designer::cancellable`): KeyboardInterrupt (or what a signal
+/// handler raised) within a poll or two whatever the size. `n`: the samples; below a few
+/// thousand the work runs on this thread (a helper thread would cost more than it saves).
+pub(crate) fn interruptible<T: Send>(
+    py: Python<'_>,
+    n: usize,
+    work: impl FnOnce() -> Result<T, CoreError> + Send,
+) -> PyResult<T> {
+    if n < 4096 {
+        return detached(py, work);
+    }
+    let (out, raised) = watched(
+        py,
+        |_| Ok(()),
+        |cancel| crate::designer::cancellable(cancel.clone(), work),
+    );
+    if let Some(e) = raised {
+        return Err(e);
+    }
+    match out {
+        Ok(Ok(v)) => Ok(v),
+        Ok(Err(e)) => Err(to_pyerr(e)),
+        Err(panic) => Err(panic_error(py, &*panic)),
+    }
+}
+
 /// A profile from its `(kind, numbers, children)` spec, at most `profile::MAX_DEPTH` levels
 /// deep.
 pub(crate) fn extract_profile(obj: &Bound<'_, PyAny>) -> PyResult<Profile> {
@@ -177,6 +252,72 @@ fn extract_profile_at(obj: &Bound<'_, PyAny>, depth: usize) -> PyResult<Profile>
 fn extract_profiles(list: &Bound<'_, PyAny>) -> PyResult<Vec<Profile>> {
     let items: Vec<Bound<'_, PyAny>> = list.extract()?;
     items.iter().map(extract_profile).collect()
+}
+
+/// An array argument `name` as a float64 array of `D`'s dimensions, whatever its strides (a
+/// view, a column, a negative stride, Fortran order, read-only): never numpy's untyped
+/// "not contiguous" or pyo3's TypeError. Anything else is refused with an
+/// InvalidParameterError naming the argument (the `gimbal_rs` functions convert lists, other
+/// dtypes and 0-d arrays before they call the core).
+pub(crate) fn float_array<'py, D: Dimension>(
+    name: &str,
+    obj: &Bound<'py, PyAny>,
+) -> PyResult<PyReadonlyArray<'py, f64, D>> {
+    let want = D::NDIM.map_or("a".to_string(), |n| format!("a {n}-D"));
+    let refuse = |what: String| {
+        to_pyerr(CoreError::invalid(
+            name,
+            what,
+            format!(
+                "expected {want} numpy array of float64 (call the gimbal_rs functions, which \
+                 convert lists, other dtypes and shapes, rather than gimbal_rs._core)"
+            ),
+        ))
+    };
+    match obj.cast::<PyArray<f64, D>>() {
+        Ok(a) => a
+            .try_readonly()
+            .map_err(|_| refuse("an array being written to elsewhere".into())),
+        Err(_) => Err(refuse(match obj.cast::<numpy::PyUntypedArray>() {
+            Ok(a) => format!("a {}-D array of dtype {}", a.ndim(), a.dtype().str()?),
+            Err(_) => {
+                let ty = obj
+                    .get_type()
+                    .name()
+                    .map(|n| n.to_string())
+                    .unwrap_or_default();
+                format!("a {ty}")
+            }
+        })),
+    }
+}
+
+/// A 1-D float64 array argument's values, copied (see [`float_array`]: any strides); a
+/// MemoryError, never an abort, when the copy does not fit.
+pub(crate) fn floats(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<Vec<f64>> {
+    let a = float_array::<Ix1>(name, obj)?;
+    copied(name, a.as_array().iter().copied(), a.len())
+}
+
+/// An optional 1-D float64 array argument (None: absent), as [`floats`].
+pub(crate) fn floats_opt(name: &str, obj: Option<&Bound<'_, PyAny>>) -> PyResult<Option<Vec<f64>>> {
+    match obj {
+        Some(o) if !o.is_none() => floats(name, o).map(Some),
+        _ => Ok(None),
+    }
+}
+
+fn copied<T>(name: &str, it: impl Iterator<Item = T>, n: usize) -> PyResult<Vec<T>> {
+    let mut out = Vec::new();
+    crate::error::try_reserve(
+        &mut out,
+        n,
+        &format!("a copy of {name}"),
+        "pass fewer values at once",
+    )
+    .map_err(to_pyerr)?;
+    out.extend(it);
+    Ok(out)
 }
 
 /// The model from the flat parameters, the base spec `(kind, [profile specs])` and torques.
@@ -240,8 +381,8 @@ pub(crate) fn build_model(
 }
 
 #[pyfunction]
-fn validate_params(params: PyReadonlyArray1<'_, f64>) -> PyResult<()> {
-    Params::from_slice(params.as_slice()?)
+fn validate_params(params: &Bound<'_, PyAny>) -> PyResult<()> {
+    Params::from_slice(&floats("params", params)?)
         .map(|_| ())
         .map_err(to_pyerr)
 }
@@ -276,22 +417,23 @@ fn mf<const N: usize>(
 #[pyo3(signature = (params, base, q, qd, t, torques=None))]
 fn mass_and_forcing<'py>(
     py: Python<'py>,
-    params: PyReadonlyArray1<'py, f64>,
+    params: &Bound<'py, PyAny>,
     base: &Bound<'py, PyAny>,
-    q: PyReadonlyArray1<'py, f64>,
-    qd: PyReadonlyArray1<'py, f64>,
+    q: &Bound<'py, PyAny>,
+    qd: &Bound<'py, PyAny>,
     t: f64,
     torques: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
     if !t.is_finite() {
         return Err(to_pyerr(CoreError::invalid("t", t, "must be finite")));
     }
-    let model = build_model(params.as_slice()?, base, torques)?;
+    let model = build_model(&floats("params", params)?, base, torques)?;
     let n = model.ncoords();
+    let (q, qd) = (floats("q", q)?, floats("qd", qd)?);
     let (m, f) = if n == 3 {
-        mf::<3>(&model, q.as_slice()?, qd.as_slice()?, t)?
+        mf::<3>(&model, &q, &qd, t)?
     } else {
-        mf::<4>(&model, q.as_slice()?, qd.as_slice()?, t)?
+        mf::<4>(&model, &q, &qd, t)?
     };
     let m = m.into_pyarray(py).reshape([n, n])?.into_any();
     Ok((m, f.into_pyarray(py).into_any()))
@@ -302,10 +444,10 @@ fn mass_and_forcing<'py>(
 fn profile_eval<'py>(
     py: Python<'py>,
     spec: &Bound<'py, PyAny>,
-    t: PyReadonlyArray1<'py, f64>,
+    t: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let p = extract_profile(spec)?;
-    let t = t.as_slice()?;
+    let t = &floats("t", t)?;
     crate::error::ensure_memory(
         "the profile's values at the times t",
         t.len(),
@@ -337,18 +479,32 @@ fn profile_eval<'py>(
     Ok(out.into_pyarray(py).reshape([3, t.len()])?.into_any())
 }
 
-/// `atol` must be > 0: with 0, the error test divides 0 by 0 wherever a state component is
-/// exactly zero (as at rest), and the run would be reported as blown up.
-pub(crate) fn check_atol(atol: &[f64]) -> PyResult<()> {
-    match atol.iter().find(|a| !(**a > 0.0)) {
-        Some(a) => Err(to_pyerr(CoreError::invalid(
-            "atol",
-            a,
-            "must be > 0 (a zero absolute tolerance fails wherever a state component is exactly \
-             0, as at rest); use a small value such as 1e-12",
-        ))),
-        None => Ok(()),
-    }
+/// The integrator options checked by the one rule of [`crate::SolverOptions::check`]: what
+/// simulate, the Monte Carlo batches and the study files' [solver] table all call. `method`
+/// is checked by name too.
+#[pyfunction]
+#[pyo3(signature = (rtol, atol, first_step, max_step, max_steps, method="RK45"))]
+fn check_solver_options(
+    py: Python<'_>,
+    rtol: f64,
+    atol: Vec<f64>,
+    first_step: Option<f64>,
+    max_step: f64,
+    max_steps: i64,
+    method: &str,
+) -> PyResult<()> {
+    guarded(py, || {
+        crate::SolverOptions::check_max_steps(max_steps.into()).map_err(to_pyerr)?;
+        let opts = crate::SolverOptions {
+            rtol,
+            atol,
+            first_step,
+            max_step,
+            max_steps: max_steps as usize,
+            method: crate::dopri5::Method::from_name(method).map_err(to_pyerr)?,
+        };
+        opts.check().map_err(to_pyerr)
+    })
 }
 
 /// The compiled core of gimbal_rs (private: use the `gimbal_rs` package).
@@ -382,6 +538,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     defaults.set_item("max_steps", d.max_steps)?;
     defaults.set_item("method", d.method.name())?;
     m.add("SOLVER_DEFAULTS", defaults)?;
+    m.add("SOLVER_MAX_STEPS", crate::SolverOptions::MAX_STEPS)?;
+    m.add_function(wrap_pyfunction!(check_solver_options, m)?)?;
     m.add_function(wrap_pyfunction!(validate_params, m)?)?;
     m.add_function(wrap_pyfunction!(lane_isa, m)?)?;
     m.add_function(wrap_pyfunction!(mass_and_forcing, m)?)?;

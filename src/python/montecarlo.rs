@@ -3,7 +3,7 @@
 //! thread every few tens of milliseconds, results as numpy arrays.
 
 use super::{
-    build_model, check_atol, extract_profile, gimbal_error, guarded, panic_error, to_pyerr,
+    build_model, extract_profile, float_array, floats, gimbal_error, guarded, panic_error, to_pyerr,
 };
 use crate::base::CHANNEL_NAMES;
 use crate::dopri5::{Method, SolverOptions};
@@ -18,17 +18,12 @@ use crate::montecarlo::{
 use crate::params::Params;
 use crate::profile::Profile;
 use crate::Model;
-use numpy::{IntoPyArray, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
+use numpy::ndarray::Ix2;
+use numpy::{IntoPyArray, PyArrayMethods};
 use pyo3::exceptions::PyKeyboardInterrupt;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyString};
-use std::panic::{catch_unwind, AssertUnwindSafe};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::time::Duration;
-
-/// How often the calling thread wakes to check Ctrl-C and report progress (it also wakes the
-/// moment the work ends, so a short batch does not wait for the next tick).
-const POLL: Duration = Duration::from_millis(25);
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// Most threads a batch may ask for, per CPU: more only adds switching, and thousands of
 /// threads take seconds to start and cannot be interrupted meanwhile.
@@ -119,7 +114,6 @@ pub(crate) fn dist(what: &str, obj: &Bound<'_, PyAny>) -> PyResult<Dist> {
 fn job(d: &Bound<'_, PyDict>) -> PyResult<Job> {
     let t_eval: Option<Vec<f64>> = item(d, "t_eval")?.extract()?;
     let atol: Vec<f64> = item(d, "atol")?.extract()?;
-    check_atol(&atol)?;
     let stats_at = match item(d, "stats_at")?.extract::<String>()?.as_str() {
         "steps" => StatsAt::Steps,
         "t_eval" => StatsAt::OutputTimes,
@@ -140,6 +134,7 @@ fn job(d: &Bound<'_, PyDict>) -> PyResult<Job> {
                 .map_err(to_pyerr)?,
         },
     })
+    .and_then(|j: Job| j.opts.check().map(|_| j).map_err(to_pyerr))
 }
 
 fn component(obj: &Bound<'_, PyAny>) -> PyResult<Component> {
@@ -275,64 +270,38 @@ fn polled<F>(
 where
     F: FnOnce(Control<'_>) -> Result<Vec<SampleResult>, CoreError> + Send,
 {
-    let cancel = AtomicBool::new(false);
     let done = AtomicUsize::new(0);
-    let mut error: Option<PyErr> = None;
     let report = |py: Python<'_>, n: usize| -> PyResult<()> {
         match &progress {
             Some(cb) => cb.bind(py).call1((n, total)).map(|_| ()),
             None => Ok(()),
         }
     };
-    let finished = AtomicBool::new(false);
-    let joined = py.detach(|| {
-        std::thread::scope(|s| {
-            let ctl = Control {
+    let mut last = usize::MAX;
+    let (joined, error) = super::watched(
+        py,
+        |py| {
+            let n = done.load(Ordering::Relaxed);
+            if n != last {
+                last = n;
+                report(py, n)
+            } else {
+                Ok(())
+            }
+        },
+        |cancel| {
+            work(Control {
                 threads: None,
-                cancel: Some(&cancel),
+                cancel: Some(&**cancel),
                 progress: Some(&done),
                 scalar: false,
-            };
-            let caller = std::thread::current();
-            let finished = &finished;
-            let handle = s.spawn(move || {
-                let r = catch_unwind(AssertUnwindSafe(|| work(ctl)));
-                finished.store(true, Ordering::Release);
-                caller.unpark();
-                r
-            });
-            let mut last = usize::MAX;
-            while !finished.load(Ordering::Acquire) {
-                std::thread::park_timeout(POLL);
-                if finished.load(Ordering::Acquire) {
-                    break;
-                }
-                Python::attach(|py| {
-                    if error.is_some() {
-                        return;
-                    }
-                    let n = done.load(Ordering::Relaxed);
-                    let r = py.check_signals().and_then(|_| {
-                        if n != last {
-                            last = n;
-                            report(py, n)
-                        } else {
-                            Ok(())
-                        }
-                    });
-                    if let Err(e) = r {
-                        error = Some(e);
-                        cancel.store(true, Ordering::Relaxed);
-                    }
-                });
-            }
-            handle.join()
-        })
-    });
+            })
+        },
+    );
     let mut results = match joined {
-        Ok(Ok(Ok(v))) => v,
-        Ok(Ok(Err(e))) => return Err(to_pyerr(e)),
-        Ok(Err(panic)) | Err(panic) => return Err(panic_error(py, &*panic)),
+        Ok(Ok(v)) => v,
+        Ok(Err(e)) => return Err(to_pyerr(e)),
+        Err(panic) => return Err(panic_error(py, &*panic)),
     };
     // A sample the core panicked on is a bug, raised as one (the lanes caught it so that the
     // other threads' samples could finish and the process survive).
@@ -411,11 +380,24 @@ fn results_dict<'py>(
         .map(|r| r.map_or(code::NOT_RUN, |r| r.status))
         .collect();
     d.set_item("status", status.into_pyarray(py))?;
+    // One Python string per distinct message in a run of equal ones (a batch's successes
+    // share one): a table of any size costs about one pointer per row.
     let not_run = PyString::new(py, NOT_RUN_MESSAGE);
-    let messages = rows.iter().map(|r| match r {
-        Some(r) => PyString::new(py, &r.message),
-        None => not_run.clone(),
-    });
+    let mut last: Option<(&str, Bound<'py, PyString>)> = None;
+    let mut messages = Vec::with_capacity(n);
+    for r in &rows {
+        messages.push(match r {
+            None => not_run.clone(),
+            Some(r) => match &last {
+                Some((m, s)) if *m == r.message.as_str() => s.clone(),
+                _ => {
+                    let s = PyString::new(py, &r.message);
+                    last = Some((r.message.as_str(), s.clone()));
+                    s
+                }
+            },
+        });
+    }
     d.set_item("message", PyList::new(py, messages)?)?;
     d.set_item("t_final", col(&|r| r.t_final, f64::NAN).into_pyarray(py))?;
     d.set_item("nfev", ints(&|r| r.solver.nfev as i64, 0).into_pyarray(py))?;
@@ -427,16 +409,20 @@ fn results_dict<'py>(
         "n_rejected",
         ints(&|r| r.solver.n_rejected as i64, 0).into_pyarray(py),
     )?;
-    let mut stats = Vec::with_capacity(n * NSTAT);
+    // The statistics column by column (NSTAT, n), handed over as its (n, NSTAT) transpose: the
+    // table's columns are then views, not one strided copy each.
+    let mut stats = vec![f64::NAN; n * NSTAT];
     let mut q0 = Vec::with_capacity(n * 3);
     let mut qd0 = Vec::with_capacity(n * 3);
     let mut drawn = Vec::with_capacity(n * ndrawn);
     let mut traj = Vec::with_capacity(if record { n * nt * NTRAJ } else { 0 });
     let nan = |v: &mut Vec<f64>, k: usize| v.extend(std::iter::repeat_n(f64::NAN, k));
-    for r in &rows {
+    for (i, r) in rows.iter().enumerate() {
         match r {
             Some(r) => {
-                stats.extend_from_slice(&r.stats);
+                for (j, v) in r.stats.iter().enumerate() {
+                    stats[j * n + i] = *v;
+                }
                 q0.extend_from_slice(&r.q0);
                 qd0.extend_from_slice(&r.qd0);
                 if r.drawn.len() == ndrawn {
@@ -451,7 +437,6 @@ fn results_dict<'py>(
                 }
             }
             None => {
-                nan(&mut stats, NSTAT);
                 nan(&mut q0, 3);
                 nan(&mut qd0, 3);
                 nan(&mut drawn, ndrawn);
@@ -461,7 +446,8 @@ fn results_dict<'py>(
             }
         }
     }
-    d.set_item("stats", stats.into_pyarray(py).reshape([n, NSTAT])?)?;
+    let stats = stats.into_pyarray(py).reshape([NSTAT, n])?;
+    d.set_item("stats", stats.getattr("T")?)?;
     d.set_item("stat_names", STAT_NAMES.to_vec())?;
     d.set_item("q0", q0.into_pyarray(py).reshape([n, 3])?)?;
     d.set_item("qd0", qd0.into_pyarray(py).reshape([n, 3])?)?;
@@ -473,7 +459,17 @@ fn results_dict<'py>(
     }
     d.set_item("trajectory_names", TRAJ_NAMES.to_vec())?;
     d.set_item("interrupted", interrupted)?;
+    drop(rows);
+    drop_later(res);
     Ok(d)
+}
+
+/// Free a batch's inputs or results off the calling thread: their allocations (several per
+/// sample) would cost an interrupted batch of any size time before its Ctrl-C is raised.
+fn drop_later<T: Send + 'static>(v: T) {
+    if std::thread::Builder::new().spawn(move || drop(v)).is_err() {
+        // No thread to spare: freed here, when the spawn's closure (and `v`) is dropped.
+    }
 }
 
 /// Samples `start..stop` of a study drawn with `seed` (see `gimbal_rs.montecarlo`).
@@ -525,10 +521,10 @@ fn mc_study<'py>(
 #[allow(clippy::too_many_arguments)]
 fn mc_batch<'py>(
     py: Python<'py>,
-    params: PyReadonlyArray2<'py, f64>,
+    params: &Bound<'py, PyAny>,
     base: &Bound<'py, PyAny>,
-    q0: PyReadonlyArray2<'py, f64>,
-    qd0: PyReadonlyArray2<'py, f64>,
+    q0: &Bound<'py, PyAny>,
+    qd0: &Bound<'py, PyAny>,
     spec: &Bound<'py, PyDict>,
     threads: Option<&Bound<'py, PyAny>>,
     progress: Option<Py<PyAny>>,
@@ -538,8 +534,11 @@ fn mc_batch<'py>(
         let jb = job(spec)?;
         let cs = super::control::control_study(spec)?;
         let scalar = scalar_engine(spec)?;
-        let q0 = q0.as_array();
-        let qd0 = qd0.as_array();
+        let (q0, qd0) = (
+            float_array::<Ix2>("q0", q0)?,
+            float_array::<Ix2>("qd0", qd0)?,
+        );
+        let (q0, qd0) = (q0.as_array(), qd0.as_array());
         let n = q0.nrows();
         let nt = jb.t_eval.as_ref().map_or(0, |t| t.len());
         // The samples' inputs (two state rows each, with their allocations) and their results.
@@ -558,7 +557,8 @@ fn mc_batch<'py>(
                 &format!("expected {n} rows, as q0"),
             ));
         }
-        let prm = params.as_array();
+        let prm = float_array::<Ix2>("params", params)?;
+        let prm = prm.as_array();
         if prm.nrows() != 1 && prm.nrows() != n {
             return Err(bad(
                 "params",
@@ -636,7 +636,9 @@ fn mc_batch<'py>(
             };
             run_started(0..n, build, &jb, with_threads(ctl, threads, scalar))
         })?;
-        results_dict(py, res, 0..n, 0, nt, record, interrupted)
+        let d = results_dict(py, res, 0..n, 0, nt, record, interrupted);
+        drop_later((rows, models));
+        d
     })
 }
 
@@ -645,7 +647,7 @@ fn mc_batch<'py>(
 #[pyo3(signature = (params, base, guess, t=0.0))]
 fn equilibrium<'py>(
     py: Python<'py>,
-    params: PyReadonlyArray1<'py, f64>,
+    params: &Bound<'py, PyAny>,
     base: &Bound<'py, PyAny>,
     guess: [f64; 3],
     t: f64,
@@ -654,7 +656,7 @@ fn equilibrium<'py>(
         if !t.is_finite() {
             return Err(bad("t", t, "the time of the pose must be finite"));
         }
-        let model = build_model(params.as_slice()?, base, None)?;
+        let model = build_model(&floats("params", params)?, base, None)?;
         let e = find_equilibrium(&model, t, guess).map_err(to_pyerr)?;
         let d = PyDict::new(py);
         d.set_item("q", e.q.to_vec().into_pyarray(py))?;

@@ -1,7 +1,7 @@
 //! Binding of single runs: `simulate` (states, events, impacts, the dense solution), the derived
 //! outputs computed on demand (`outputs`), and the dense solution as a callable (`DenseSolution`).
 
-use super::{build_model, check_atol, detached_interruptible, to_pyerr};
+use super::{build_model, detached_interruptible, floats, floats_opt, to_pyerr};
 use crate::dopri5::{Method, SolverOptions};
 use crate::error::CoreError;
 use crate::simulate::{
@@ -139,12 +139,12 @@ impl DenseSolution {
     fn py_new(
         method: &str,
         dim: usize,
-        ts: PyReadonlyArray1<'_, f64>,
-        hs: PyReadonlyArray1<'_, f64>,
-        data: PyReadonlyArray1<'_, f64>,
+        ts: &Bound<'_, PyAny>,
+        hs: &Bound<'_, PyAny>,
+        data: &Bound<'_, PyAny>,
     ) -> PyResult<Self> {
-        let v = |a: &PyReadonlyArray1<'_, f64>| a.as_array().to_vec();
-        dense_from_parts(method, dim, v(&ts), v(&hs), v(&data))
+        let (ts, hs, data) = (floats("ts", ts)?, floats("hs", hs)?, floats("data", data)?);
+        dense_from_parts(method, dim, ts, hs, data)
             .map(|sol| DenseSolution { sol })
             .map_err(to_pyerr)
     }
@@ -315,15 +315,15 @@ fn py_event(
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn simulate<'py>(
     py: Python<'py>,
-    params: PyReadonlyArray1<'py, f64>,
+    params: &Bound<'py, PyAny>,
     base: &Bound<'py, PyAny>,
-    q0: PyReadonlyArray1<'py, f64>,
-    qd0: PyReadonlyArray1<'py, f64>,
+    q0: &Bound<'py, PyAny>,
+    qd0: &Bound<'py, PyAny>,
     t0: f64,
     t1: f64,
-    t_eval: Option<PyReadonlyArray1<'py, f64>>,
+    t_eval: Option<&Bound<'py, PyAny>>,
     rtol: f64,
-    atol: Option<PyReadonlyArray1<'py, f64>>,
+    atol: Option<&Bound<'py, PyAny>>,
     first_step: Option<f64>,
     max_step: f64,
     max_steps: usize,
@@ -334,19 +334,12 @@ pub(crate) fn simulate<'py>(
     stops: Option<Vec<(usize, f64, f64, f64)>>,
     control: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let model = build_model(params.as_slice()?, base, torques)?;
+    let model = build_model(&floats("params", params)?, base, torques)?;
     let (model, custom) = super::control::apply(model, control)?;
-    let q0 = q0.as_slice()?.to_vec();
-    let qd0 = qd0.as_slice()?.to_vec();
-    let t_eval: Option<Vec<f64>> = match t_eval {
-        Some(a) => Some(copy_of("a copy of the times", a.as_slice()?)?),
-        None => None,
-    };
-    let atol = match atol {
-        Some(a) => a.as_slice()?.to_vec(),
-        None => vec![1e-9],
-    };
-    check_atol(&atol)?;
+    let q0 = floats("q0", q0)?;
+    let qd0 = floats("qd0", qd0)?;
+    let t_eval = floats_opt("t_eval", t_eval)?;
+    let atol = floats_opt("atol", atol)?.unwrap_or_else(|| SolverOptions::default().atol);
     let opts = SolverOptions {
         rtol,
         atol,
@@ -355,6 +348,7 @@ pub(crate) fn simulate<'py>(
         max_steps,
         method: Method::from_name(method).map_err(to_pyerr)?,
     };
+    opts.check().map_err(to_pyerr)?;
     let stops: Vec<JointStop> = stops
         .unwrap_or_default()
         .into_iter()
@@ -499,24 +493,17 @@ pub(crate) fn simulate<'py>(
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn outputs<'py>(
     py: Python<'py>,
-    params: PyReadonlyArray1<'py, f64>,
+    params: &Bound<'py, PyAny>,
     base: &Bound<'py, PyAny>,
-    t: PyReadonlyArray1<'py, f64>,
-    q: PyReadonlyArray1<'py, f64>,
-    qd: PyReadonlyArray1<'py, f64>,
-    qdd: Option<PyReadonlyArray1<'py, f64>>,
+    t: &Bound<'py, PyAny>,
+    q: &Bound<'py, PyAny>,
+    qd: &Bound<'py, PyAny>,
+    qdd: Option<&Bound<'py, PyAny>>,
     torques: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let model = build_model(params.as_slice()?, base, torques)?;
-    let (t, q, qd) = (
-        copy_of("a copy of the states", t.as_slice()?)?,
-        copy_of("a copy of the states", q.as_slice()?)?,
-        copy_of("a copy of the states", qd.as_slice()?)?,
-    );
-    let qdd = match qdd {
-        Some(a) => Some(copy_of("a copy of the accelerations", a.as_slice()?)?),
-        None => None,
-    };
+    let model = build_model(&floats("params", params)?, base, torques)?;
+    let (t, q, qd) = (floats("t", t)?, floats("q", q)?, floats("qd", qd)?);
+    let qdd = floats_opt("qdd", qdd)?;
     let mut tr = super::detached(py, move || match qdd {
         Some(qdd) => {
             let k = model.ncoords();

@@ -346,9 +346,24 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
         }
         res.t_final = self.t.0[j];
         res.solver = s.stats;
-        res.stats = match self.job.stats_at {
-            StatsAt::Steps => self.stat.finish(j),
-            StatsAt::OutputTimes => s.out_stat.unwrap_or_default().finish(0),
+        let failure;
+        (res.stats, failure) = match self.job.stats_at {
+            StatsAt::Steps => (self.stat.finish(j), self.stat.failure(j)),
+            StatsAt::OutputTimes => {
+                let st = s.out_stat.unwrap_or_default();
+                (st.finish(0), st.failure(0))
+            }
+        };
+        // A motors' output that was not finite fails the sample where it first was (before any
+        // later failure of the integrator), as it fails simulate's run
+        // (crate::control::CONTROL_OUTPUTS); its statistics are not kept.
+        let status = match failure {
+            Some(f) => {
+                res.stats = [f64::NAN; crate::montecarlo::NSTAT];
+                traj.iter_mut().for_each(|v| *v = f64::NAN);
+                f
+            }
+            _ => status,
         };
         res.trajectory = traj;
         res.status = status.code();

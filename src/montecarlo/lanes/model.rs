@@ -687,6 +687,7 @@ impl LaneModel {
                     obs.saturated[i] = z.select(&self.has_motors, obs.saturated[i]);
                 }
                 obs.power = z.select(&self.has_motors, obs.power);
+                obs.bad = z.select(&self.has_motors, obs.bad);
             }
         }
         for i in 0..D {
