@@ -166,7 +166,7 @@ BAD = [
     ("bad profile value",
      '[base]\nmode = "force"\nforce = { kind = "smooth_step", t0 = 1, t1 = 0 }',
      ["base.force", "t1", "greater than t0"]),
-    ("bad rtol", "[solver]\nrtol = 2.0", ["solver.rtol", "< 1", "2.0"]),
+    ("bad rtol", "[solver]\nrtol = -1.0", ["solver.rtol", "> 0", "-1"]),
     ("bad n_out", "n_out = 1", ["time.n_out", "integer >= 2", "int 1"]),
     ("dt and n_out", "dt = 0.01", ["time", "n_out or dt, not both"]),
     ("unknown plot", '[output]\nplots = ["angles", "spaghetti"]', ["output.plots[1]", "'lock'",
@@ -197,7 +197,7 @@ BAD = [
      ["output.view[1]", "finite number", "'north'"]),
     ("follow not a boolean", '[output]\nanimate = true\nfollow = "yes"', ["output.follow"]),
     ("max_steps past u64", "[solver]\nmax_steps = 9223372036854775807",
-     ["solver.max_steps", "<= 1000000000"]),
+     ["solver.max_steps", "from 1 to 2**53"]),
 ]  # fmt: skip
 
 

@@ -21,10 +21,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import profiles as _profiles
+from .._core import SOLVER_DEFAULTS
 from ..base import Base, FixedBase, ForceDrivenBase, PrescribedBase
 from ..control import config as control_config
 from ..errors import GimbalError, InvalidParameterError, SingularMassMatrixError
-from ..simulate import METHODS
+from ..simulate import METHODS, solver_options
 from . import catalog, sections
 from .objects import (
     DEFAULT_FRAMES,
@@ -39,7 +40,7 @@ from .objects import (
     Scenario,
     Variant,
 )
-from .schema import MAX_STEPS, ScenarioError, Validator, parse
+from .schema import ScenarioError, Validator, parse
 
 __all__ = ["load", "loads", "key_listing", "FULL_TURN", "MAX_FRAMES"]
 
@@ -404,15 +405,20 @@ class _Loader(Validator):
         out: dict[str, float | int | str] = {}
         if "method" in t:
             out["method"] = self.string(f"{key}.method", t["method"], METHODS)
-        if "rtol" in t:
-            out["rtol"] = self.number(f"{key}.rtol", t["rtol"], lo=0.0, lo_open=True, hi=1.0)
-        if "atol" in t:
-            out["atol"] = self.number(f"{key}.atol", t["atol"], lo=0.0, lo_open=True)
-        for k in ("first_step", "max_step"):
+        # Numbers here; their ranges by the one rule simulate's options follow (the core's).
+        for k in ("rtol", "atol", "first_step", "max_step"):
             if k in t:
-                out[k] = self.number(f"{key}.{k}", t[k], lo=0.0, lo_open=True)
+                inf = k == "max_step" and t[k] == math.inf  # no limit, as in the API
+                out[k] = math.inf if inf else self.number(f"{key}.{k}", t[k])
         if "max_steps" in t:
-            out["max_steps"] = self.integer(f"{key}.max_steps", t["max_steps"], lo=1, hi=MAX_STEPS)
+            out["max_steps"] = self.integer(f"{key}.max_steps", t["max_steps"], lo=-(2**63))
+        opts = {**SOLVER_DEFAULTS, **out}
+        try:
+            solver_options(opts["rtol"], opts["atol"], opts.get("first_step"), opts["max_step"],
+                           opts["max_steps"])  # fmt: skip
+        except InvalidParameterError as e:
+            name = next((k for k in out if str(e).startswith(f"invalid {k} ")), None)
+            raise self.error(f"{key}.{name}" if name else key, str(e)) from None
         return out
 
     # -- output --------------------------------------------------------------------------------
@@ -577,6 +583,7 @@ class _Loader(Validator):
             self.angle(f"{key}.{k}", self.number(f"{key}.{k}", t.get(k, 0.0))) for k in orient
         )
         return HoldSpec(label, (hd, el, ro))
+
 
 def key_listing(width: int = 96) -> str:
     """Every key a scenario file may hold, table by table, from the very tuples the loader
