@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._validate import array, count, real, short
-from ..base import PrescribedBase
+from ..base import PrescribedBase, _rx, _rz
 from ..errors import GimbalWarning, InvalidParameterError, optional
 from ..montecarlo import DisturbanceModel, MonteCarloInterrupted, run_batch
 from ..montecarlo.distributions import Distribution
@@ -36,7 +36,6 @@ from ..profiles import sum_of_sines
 from . import AttitudeController, Controller
 from .analysis import follow_error
 from .loop import analyze
-from .studies import orientations
 
 __all__ = [
     "tune",
@@ -150,11 +149,12 @@ def attitude_error_rms(controller: Controller, bases: Sequence[PrescribedBase], 
     tau = (controller.follow_tau if isinstance(controller, AttitudeController)
            and controller.target == "follow" else math.inf)  # fmt: skip
     r_h = np.stack([b.pose(t)[1] for b in bases]) if r_h is None else r_h
-    still = PrescribedBase()  # R_H = I: orientations gives the joints' rotation alone
+    q = np.asarray(q, dtype=np.float64)
+    # R_C = R_H Rz(rho) Rx(phi) Rz(psi), as studies.orientations, for all runs at once
+    r_c = r_h @ _rz(q[..., 0]) @ _rx(q[..., 1]) @ _rz(q[..., 2])
     out = np.empty(len(bases))
     for i in range(len(bases)):
-        r_c = r_h[i] @ orientations(still, t, q[i])[1]
-        e = follow_error(t, r_h[i], r_c, tau)
+        e = follow_error(t, r_h[i], r_c[i], tau)
         out[i] = math.sqrt(float(np.mean(e**2)))
     return out
 
