@@ -13,7 +13,7 @@ import pytest
 
 import gimbal_rs as g
 from gimbal_rs import control, mcplot, plot
-from gimbal_rs.errors import InvalidParameterError, OutputFileError
+from gimbal_rs.errors import InvalidParameterError, OutputFileError, UnknownNameError
 
 P = g.GimbalParams()
 
@@ -137,3 +137,32 @@ def test_design_figures_refuse_what_is_not_a_design_outcome(name: str) -> None:
         getattr(designplot, name)([hmap])
     with pytest.raises(InvalidParameterError, match="expected a list"):
         getattr(designplot, name)(hmap)
+
+
+# -- Monte Carlo helpers and the study data writers -------------------------------------------
+def test_metrics_markdown_names_an_unknown_statistic_and_takes_one_name() -> None:
+    # Before: a bare KeyError 'bogus', and a string iterated letter by letter (KeyError 'c').
+    with pytest.raises(UnknownNameError, match="unknown statistic 'bogus'"):
+        g.montecarlo.metrics_markdown(["bogus"])
+    with pytest.raises(UnknownNameError, match="unknown statistic 5"):
+        g.montecarlo.metrics_markdown([5])  # type: ignore[list-item]
+    one = g.montecarlo.metrics_markdown("camera_jitter_rms")
+    assert one == g.montecarlo.metrics_markdown(["camera_jitter_rms"])
+
+
+def test_param_index_refuses_a_name_that_is_not_a_string() -> None:
+    # Before: AttributeError "'int' object has no attribute 'replace'".
+    with pytest.raises(InvalidParameterError, match="expected a string"):
+        g.montecarlo.param_index(5)  # type: ignore[arg-type]
+
+
+def test_study_data_of_a_run_without_output_times_and_unwritable_stems(tmp_path: Path) -> None:
+    from gimbal_rs import summary
+
+    empty = g.simulate(P, [0.0, 0.2, 0.0], [0.0, 0.0, 0.0], (0.0, 0.02), t_eval=[])
+    assert summary.energy_drift(empty) == (0.0, 0.0)  # before: IndexError
+    with pytest.raises(OutputFileError, match="write_data"):  # before: FileNotFoundError
+        summary.write_data(empty, tmp_path / "nodir" / "run")
+    with pytest.raises(InvalidParameterError, match="NUL"):  # before: ValueError
+        summary.write_data(empty, str(tmp_path / "r\0un"))
+    assert [p.name for p in summary.write_data(empty, tmp_path / "run")] == ["run.npz", "run.csv"]

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ._files import output_path, writing
 from .simulate import DERIVED
 
 __all__ = [
@@ -89,6 +90,8 @@ def energy_drift(result: Any) -> tuple[float, float]:
     """``max |E - E(0)|`` (J), and the same relative to the run's energy scale
     (``max T + max V - min V``)."""
     e = np.asarray(result.E)
+    if e.size == 0:  # a run with no output times (t_eval=[]): nothing drifted that was seen
+        return 0.0, 0.0
     drift = float(np.max(np.abs(e - e[0])))
     v = np.asarray(result.V)
     scale = float(np.max(result.T) + np.ptp(v))
@@ -126,8 +129,9 @@ def write_data(result: Any, stem: str | Path, *, csv: bool = True, label: str = 
     for k in ("nfev", "n_accepted", "n_rejected", "status"):
         arrays[k] = np.array(int(getattr(result, k)))
     arrays["params"] = np.asarray(result.params.to_array())
-    npz = stem.parent / f"{stem.name}.npz"
-    np.savez_compressed(npz, **arrays)  # type: ignore[arg-type]
+    npz = output_path(stem.parent / f"{stem.name}.npz", "write_data")
+    with writing(npz, "write_data"):
+        np.savez_compressed(npz, **arrays)  # type: ignore[arg-type]
     out = [npz]
     if csv:
         path = stem.parent / f"{stem.name}.csv"

@@ -14,6 +14,10 @@ _AXES = {"x": 0, "y": 1, "z": 2, "rho": 0, "phi": 1, "psi": 2}
 def param_index(name: str) -> int:
     """Index of a parameter in the flat layout: ``"mc"``, ``"camera_offset[0]"`` (or
     ``"camera_offset.x"``), ``"damping[1]"`` (or ``"damping.phi"``), ``"Ic[2,2]"``."""
+    if not isinstance(name, str):
+        raise InvalidParameterError(
+            f"vary: parameter name = {name!r}: expected a string such as 'mc' or 'damping.phi'"
+        )
     if name in _SCALARS:
         return _SCALARS.index(name)
     base, _, rest = name.replace("]", "").replace("[", ".").partition(".")

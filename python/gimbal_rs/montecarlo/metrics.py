@@ -18,7 +18,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import _core
-from ..errors import DestabilisingGainWarning, GimbalLockWarning, GimbalWarning, SaturationWarning
+from ..errors import (
+    DestabilisingGainWarning,
+    GimbalLockWarning,
+    GimbalWarning,
+    SaturationWarning,
+    UnknownNameError,
+)
 from ._spec import STATUS
 
 __all__ = ["Metric", "METRICS", "HEADLINE", "metrics_markdown", "sample_warnings", "warn_samples"]
@@ -197,7 +203,14 @@ def metrics_markdown(names: Iterable[str] | None = None) -> str:
     """A Markdown table of what the statistics ``names`` (default: all) measure and their
     units."""
     rows = ["| statistic | unit shown (table) | what it measures |", "| --- | --- | --- |"]
+    if isinstance(names, str):  # one name, not its letters
+        names = [names]
     for n in METRICS if names is None else names:
+        if not isinstance(n, str) or n not in METRICS:
+            raise UnknownNameError(
+                f"metrics_markdown: unknown statistic {n!r}; the statistics are "
+                + ", ".join(METRICS)
+            )
         m = METRICS[n]
         unit = m.shown if m.shown == m.unit else f"{m.shown} ({m.unit})"
         means = m.means.replace("|", "\\|")  # a bar would end the table's cell
