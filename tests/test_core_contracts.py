@@ -18,6 +18,7 @@ import pytest
 import gimbal_rs as g
 from gimbal_rs import _core, control
 from gimbal_rs import montecarlo as mc
+from gimbal_rs import montecarlo_cli as mc_cli
 from gimbal_rs.errors import InvalidParameterError, SaturationWarning
 from gimbal_rs.studies.schema import ScenarioError
 
@@ -320,6 +321,22 @@ def test_api_and_study_file_apply_one_rule_with_one_message(tmp_path: Path, key,
         assert api is not None and f is not None
         assert api in f, (api, f)
         assert f"solver.{key}" in f
+    # A Monte Carlo study file's [solver] table too (it has no first_step).
+    if key != "first_step":
+        text = (Path(g.__file__).parent / "scenarios/montecarlo/mc_stabilised.toml").read_text()
+        solver = "[solver]\nrtol = 1e-6\natol = 1e-9\n"
+        assert solver in text
+        mine = {"rtol": 1e-6, "atol": 1e-9, key: value}
+        lines = "".join(f"{k} = {v!r}\n" for k, v in mine.items())
+        try:
+            mc_cli.loads(text.replace(solver, "[solver]\n" + lines), source="m.toml")
+            fm = None
+        except ScenarioError as e:
+            fm = str(e)
+        if ok:
+            assert fm is None, fm
+        else:
+            assert fm is not None and api in fm and f"solver.{key}" in fm, (api, fm)
     # The core's check says the same.
     opts = {"rtol": 1e-6, "atol": [1e-9], "first_step": None, "max_step": math.inf,
             "max_steps": 100, **{key: [value] if key == "atol" else value}}  # fmt: skip

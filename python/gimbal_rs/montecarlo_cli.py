@@ -59,7 +59,7 @@ from .params import GimbalParams
 from .simulate import DEFAULT_ATOL, DEFAULT_MAX_STEPS, DEFAULT_RTOL, METHODS
 from .studies import catalog, sections
 from .studies.folder import atomic_folder, hold_signals, make_temp_dir
-from .studies.schema import MAX_STEPS, ScenarioError, Validator, is_number, parse
+from .studies.schema import ScenarioError, Validator, is_number, parse
 
 __all__ = [
     "StudyConfig",
@@ -240,17 +240,17 @@ class _Loader(Validator):
         options: dict[str, Any] = {
             "t_end": t_end,
             "stats_at": stats_at,
-            "rtol": self.number(
-                "solver.rtol", sv.get("rtol", DEFAULT_RTOL), lo=0.0, lo_open=True, hi=1.0
-            ),
-            "atol": self.number("solver.atol", sv.get("atol", DEFAULT_ATOL), lo=0.0, lo_open=True),
+            # Numbers here, their ranges by the one rule (Validator.solver_rule, below).
+            "rtol": self.number("solver.rtol", sv.get("rtol", DEFAULT_RTOL)),
+            "atol": self.number("solver.atol", sv.get("atol", DEFAULT_ATOL)),
             "max_step": max_step
             if max_step == math.inf
-            else self.number("solver.max_step", max_step, lo=0.0, lo_open=True),
+            else self.number("solver.max_step", max_step),
             "max_steps": self.integer(
-                "solver.max_steps", sv.get("max_steps", DEFAULT_MAX_STEPS), lo=1, hi=MAX_STEPS
+                "solver.max_steps", sv.get("max_steps", DEFAULT_MAX_STEPS), lo=-(2**63)
             ),
         }
+        self.solver_rule("solver", options)
         if "method" in sv:
             options["method"] = self.string("solver.method", sv["method"], METHODS)
         if stats_at == "t_eval":

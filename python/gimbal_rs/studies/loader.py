@@ -25,7 +25,7 @@ from .._core import SOLVER_DEFAULTS
 from ..base import Base, FixedBase, ForceDrivenBase, PrescribedBase
 from ..control import config as control_config
 from ..errors import GimbalError, InvalidParameterError, SingularMassMatrixError
-from ..simulate import METHODS, solver_options
+from ..simulate import METHODS
 from . import catalog, sections
 from .objects import (
     DEFAULT_FRAMES,
@@ -412,13 +412,7 @@ class _Loader(Validator):
                 out[k] = math.inf if inf else self.number(f"{key}.{k}", t[k])
         if "max_steps" in t:
             out["max_steps"] = self.integer(f"{key}.max_steps", t["max_steps"], lo=-(2**63))
-        opts = {**SOLVER_DEFAULTS, **out}
-        try:
-            solver_options(opts["rtol"], opts["atol"], opts.get("first_step"), opts["max_step"],
-                           opts["max_steps"])  # fmt: skip
-        except InvalidParameterError as e:
-            name = next((k for k in out if str(e).startswith(f"invalid {k} ")), None)
-            raise self.error(f"{key}.{name}" if name else key, str(e)) from None
+        self.solver_rule(key, {**SOLVER_DEFAULTS, **out})
         return out
 
     # -- output --------------------------------------------------------------------------------

@@ -26,15 +26,11 @@ __all__ = [
     "ScenarioError",
     "MAX_DEPTH",
     "MAX_TABLES",
-    "MAX_STEPS",
     "parse",
     "describe",
     "is_number",
     "Validator",
 ]
-
-#: The most integrator steps a config may allow (``max_steps``).
-MAX_STEPS = 10**9
 
 #: How deeply tables and arrays may nest in a config file (the deepest shipped file uses 5); a
 #: dotted key (``a.b.c = 1``) may have at most this many parts.
@@ -159,6 +155,20 @@ class Validator:
     def error(self, key: str, message: str) -> ScenarioError:
         """A ScenarioError ``SOURCE: KEY: message``."""
         return ScenarioError(f"{self.source}: {key}: {message}")
+
+    def solver_rule(self, key: str, opts: Mapping[str, Any]) -> None:
+        """The one rule of the integrator's options over a [solver] table's numbers ``opts``
+        (defaults filled in): the core's, as ``simulate`` applies it, so a file and the API
+        refuse the same values with the same message; the error names the key."""
+        from ..errors import InvalidParameterError
+        from ..simulate import solver_options
+
+        try:
+            solver_options(opts["rtol"], opts["atol"], opts.get("first_step"), opts["max_step"],
+                           opts["max_steps"])  # fmt: skip
+        except InvalidParameterError as e:
+            name = next((k for k in opts if str(e).startswith(f"invalid {k} ")), None)
+            raise self.error(f"{key}.{name}" if name else key, str(e)) from None
 
     def fail(self, key: str, expected: str, found: object) -> ScenarioError:
         """``SOURCE: KEY: expected EXPECTED, found FOUND``."""
