@@ -17,6 +17,7 @@ of the package.
 from __future__ import annotations
 
 import datetime
+import inspect
 import math
 from collections.abc import Sequence
 from typing import NoReturn
@@ -241,3 +242,22 @@ def array(
     if finite and not np.all(np.isfinite(out)):
         _refuse(what, v, expected, "NaN or infinite values")
     return out
+
+
+def callable_as(what: str, fn: object, n: int, call: str) -> None:
+    """Refuse ``fn`` unless it is callable with ``n`` positional arguments, as the package will
+    call it (``call`` names them: ``"progress(done, total)"``), before any work starts. A
+    callable whose signature Python cannot read (some builtins) is taken as it is."""
+    if not callable(fn):
+        raise InvalidParameterError(f"{what} = {short(fn)}: expected a callable {call}")
+    try:
+        sig = inspect.signature(fn)
+    except (TypeError, ValueError):
+        return
+    try:
+        sig.bind(*range(n))
+    except TypeError as e:
+        raise InvalidParameterError(
+            f"{what} = {short(fn)}: cannot be called as {call} ({e}); give a callable that "
+            f"takes {n} positional argument{'s' if n != 1 else ''}"
+        ) from None

@@ -170,6 +170,26 @@ class JointStop:
     upper: float
     restitution: float = 1.0
 
+    def __post_init__(self) -> None:
+        # Checked here, under the one rule of numbers, so that a bad stop is refused where it
+        # is made (the core checks the same ranges again on every run).
+        _index(self.joint, "JointStop.joint", 3)
+        lo, hi = real("JointStop.lower", self.lower), real("JointStop.upper", self.upper)
+        if not lo < hi:
+            raise InvalidParameterError(
+                f"JointStop.lower = {lo}, JointStop.upper = {hi}: give finite limits "
+                "lower < upper (rad)"
+            )
+        e = real("JointStop.restitution", self.restitution, lo=0.0, strict=True)
+        if e > 1.0:
+            raise InvalidParameterError(
+                f"JointStop.restitution = {short(self.restitution)} must be in (0, 1] "
+                "(1: elastic, energy conserved; smaller: energy lost at impact)"
+            )
+        object.__setattr__(self, "lower", lo)
+        object.__setattr__(self, "upper", hi)
+        object.__setattr__(self, "restitution", e)
+
     def spec(self) -> tuple[int, float, float, float]:
-        return (_index(self.joint, "joint", 3), real("lower", self.lower),
-                real("upper", self.upper), real("restitution", self.restitution))  # fmt: skip
+        return (_index(self.joint, "JointStop.joint", 3), self.lower, self.upper,
+                self.restitution)  # fmt: skip

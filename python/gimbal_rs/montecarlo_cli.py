@@ -55,6 +55,7 @@ from .control import Controller, Motor, control_index, is_control_name, study_co
 from .control import config as control_config
 from .errors import GimbalError, InvalidParameterError, MissingDependencyError
 from .montecarlo.results import _jsonable
+from .montecarlo.study import check_control_span
 from .params import GimbalParams
 from .simulate import DEFAULT_ATOL, DEFAULT_MAX_STEPS, DEFAULT_RTOL, METHODS
 from .studies import catalog, sections
@@ -212,6 +213,8 @@ class _Loader(Validator):
             c = controller if "controller" not in d else c
             self.wrapped(key, study_control_spec, m, c,
                          {k: x.spec() for k, x in vary.items() if is_control_name(k)})  # fmt: skip
+            self.wrapped(f"{key}.controller" if "controller" in d else "controller",
+                         check_control_span, params, m, c, options["t_end"])  # fmt: skip
             designs.append(Design(label, params, vary, m, c))
         labels = [d.label for d in designs]
         if len(set(labels)) != len(labels):

@@ -14,7 +14,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _core
 from ._files import output_path, writing
-from ._validate import array, count, real, short
+from ._validate import array, callable_as, count, real, short
 from .base import Base, FixedBase, coordinate_names
 from .control import Controller, ControlResult, Motor, control_spec, run_warnings
 from .errors import InvalidParameterError, UnknownNameError, optional
@@ -499,6 +499,7 @@ def _event_specs(events: object) -> list[object] | None:
         if isinstance(e, Event):
             specs.append(e.spec())
         elif callable(e):
+            callable_as(f"events[{i}]", e, 2, "g(t, y)")
             direction = real(f"events[{i}].direction", getattr(e, "direction", 0.0))
             count = terminal_count(getattr(e, "terminal", None), f"events[{i}].terminal")
             specs.append(("callable", e, 0, 0.0, count, direction))

@@ -51,7 +51,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import _core
-from .._validate import array, count, real, short
+from .._validate import array, callable_as, count, real, short
 from ..errors import (
     ControlRateWarning,
     DestabilisingGainWarning,
@@ -324,10 +324,7 @@ class CustomController(Controller):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if not callable(self.func):
-            raise InvalidParameterError(
-                "CustomController: func must be callable (t, y) -> 3 torques"
-            )
+        callable_as("CustomController: func", self.func, 2, "func(t, y) -> 3 torques")
         if self.rate is None:
             raise InvalidParameterError(
                 "CustomController: a Python controller is sampled: give a rate (e.g. 1000.0)"

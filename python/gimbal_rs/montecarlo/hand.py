@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -12,6 +13,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .. import _core
+from .._files import csv_table
 from .._validate import array, count, short
 from ..errors import InvalidParameterError, UnknownNameError
 from ._spec import _DEG, CHANNELS
@@ -216,20 +218,14 @@ def recorded_motion(source: str | Path | ArrayLike, *, angle_unit: str = "rad") 
     ``DisturbanceModel(recorded=...)`` (with ``components=()`` to play it alone)."""
     from .. import profiles
 
-    if isinstance(source, (str, Path)):
+    if isinstance(source, (str, os.PathLike)):
+        # The one reader of data files (a regular file of bounded size; not /dev/zero, a FIFO
+        # or a folder), whose every refusal is an InvalidParameterError naming the file.
         try:
-            data = np.genfromtxt(source, delimiter=",", names=True, dtype=np.float64)
-        except (OSError, ValueError) as e:
-            raise InvalidParameterError(f"recorded motion {source}: {e}") from None
-        names = data.dtype.names or ()
-        missing = [c for c in ("t", *CHANNELS) if c not in names]
-        if missing:
-            raise InvalidParameterError(
-                f"recorded motion {source}: missing column(s) {missing}; the header must name "
-                f"t, {', '.join(CHANNELS)}"
-            )
-        cols: Any = data  # a structured array, indexed by column name
-        table = np.stack([np.atleast_1d(cols[c]) for c in ("t", *CHANNELS)], axis=1)
+            cols = csv_table(Path(os.fsdecode(source)), ("t", *CHANNELS))
+        except InvalidParameterError as e:
+            raise InvalidParameterError(f"recorded motion: {e}") from None
+        table = np.stack(cols, axis=1)
     else:
         table = array("recorded motion", source, shape=(None, 7),
                       expected=f"an array (m, 7) of t, {', '.join(CHANNELS)}")  # fmt: skip

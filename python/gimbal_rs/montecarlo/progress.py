@@ -4,7 +4,27 @@ from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Callable
 from typing import Any
+
+from .._validate import callable_as
+
+
+def reporter(
+    progress: object, total: int, label: str
+) -> tuple[_Progress | None, Callable[[int, int], object] | None]:
+    """A batch's ``progress`` argument as ``(bar, callback)``: True draws a bar (the caller
+    closes it), False or None reports nothing, and a callable is checked, before any sample
+    runs, to take ``(done, total)`` as the core calls it."""
+    if progress is True:
+        bar = _Progress(total, label)
+        return bar, bar
+    if progress is None or progress is False:
+        return None, None
+    if not callable(progress):
+        callable_as("progress", progress, 2, "progress(done, total), or True / False")
+    callable_as("progress", progress, 2, "progress(done, total)")
+    return None, progress  # type: ignore[return-value]
 
 
 class _Progress:

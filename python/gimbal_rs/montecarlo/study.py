@@ -13,8 +13,8 @@ from numpy.typing import ArrayLike
 from .. import _core
 from .._validate import array, count, real, short
 from ..base import Base, FixedBase, coordinate_names
-from ..control import describe, is_control_name, study_control_spec
-from ..errors import ClusterError, InvalidParameterError
+from ..control import Controller, control_spec, describe, is_control_name, study_control_spec
+from ..errors import ClusterError, GimbalError, InvalidParameterError
 from ..params import GimbalParams
 from ..simulate import (
     DEFAULT_ATOL,
@@ -30,7 +30,7 @@ from .hand import DisturbanceModel
 from .initial import Initial
 from .layout import param_index
 from .metrics import warn_samples
-from .progress import _Progress
+from .progress import reporter
 from .results import MonteCarloInterrupted, MonteCarloResult, _table
 from .runners import _run_dask, _run_local
 
@@ -55,6 +55,28 @@ def _resolve_damping(params: GimbalParams, damping: object) -> GimbalParams:
         raise InvalidParameterError(f"damping = {short(damping)}: expected {what}")
     d = np.broadcast_to(d, (3,))
     return params.replace(damping=tuple(d))
+
+
+def check_control_span(
+    params: GimbalParams, motors: object, controller: object, t_end: float
+) -> None:
+    """Refuse, before any sample runs, a sampled controller that no run of ``t_end`` seconds
+    can hold (a rate giving more control samples than the core runs over a span): the core's
+    own rule (its run start), reached by a run of one step from rest with the study's motors and
+    controller, so the API, a study file (``gimbal-rs check``) and a sample refuse the same
+    rate with the same message. Other verdicts of that trial run are left to the samples."""
+    if not isinstance(controller, Controller) or getattr(controller, "rate", None) is None:
+        return
+    q0 = np.array([0.0, 0.5 * math.pi, 0.0])
+    try:
+        cspec = control_spec(motors, controller)
+        _core.simulate(params.to_array(), FixedBase().spec(), q0, np.zeros(3), 0.0,
+                       float(t_end), max_steps=1, control=cspec)  # fmt: skip
+    except InvalidParameterError as e:
+        if "controller.rate" in str(e):
+            raise
+    except GimbalError:
+        pass
 
 
 def monte_carlo(
@@ -188,6 +210,7 @@ def monte_carlo(
               if k not in cvary]  # fmt: skip
     names = [k for _, k, _ in varied] + list(cvary)
     cspec = study_control_spec(motors, controller, cvary)
+    check_control_span(params, motors, controller, t_end)
     job = _job(
         t_end, t_eval, stats_at, trajectories, rtol, atol, first_step, max_step, max_steps, engine,
         method,
@@ -231,8 +254,7 @@ def monte_carlo(
     }
     # Validate everything in the core before any work starts (or is sent to a cluster).
     _core.mc_validate(spec)
-    bar = _Progress(n, label) if progress is True else None
-    cb = bar if bar is not None else (progress if callable(progress) else None)
+    bar, cb = reporter(progress, n, label)
 
     def result(raw: Any) -> MonteCarloResult:
         return MonteCarloResult(
@@ -329,9 +351,10 @@ def run_batch(
         method,
     )
     spec["control"] = study_control_spec(motors, controller, {})
+    for p in {id(p): p for p in plist}.values():
+        check_control_span(p, motors, controller, t_end)
     te = None if spec["t_eval"] is None else np.asarray(spec["t_eval"], dtype=np.float64)
-    bar = _Progress(len(q), "batch") if progress is True else None
-    cb = bar if bar is not None else (progress if callable(progress) else None)
+    bar, cb = reporter(progress, len(q), "batch")
     try:
         specs = bases[0].spec() if len(bases) == 1 else [b.spec() for b in bases]
         raw = _core.mc_batch(rows, specs, q, qd, spec, threads=threads, progress=cb)
