@@ -238,3 +238,97 @@ def test_the_signal_handlers_are_restored(tmp_path: Path, capsys) -> None:
     assert cli.main(["run", "gimbal_lock", *QUICK, "--out", str(out)]) == 1  # refused
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
     assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+
+
+# --- campaign G finding 1: a signal at any moment of gimbal-rs montecarlo -----------------------
+
+
+@pytest.mark.parametrize("after", [0, 1, 2])
+def test_a_signal_landing_in_python_between_designs_keeps_the_finished_ones(
+    tmp_path: Path, after: int, monkeypatch
+) -> None:
+    """Ctrl-C delivered while Python (not the core's poll) runs, just after design ``after``'s
+    samples came back: the designs finished before it are written, and the run stops (before,
+    the KeyboardInterrupt unwound the folder and every finished sample was lost)."""
+    from gimbal_rs import montecarlo as mc
+    from gimbal_rs import montecarlo_cli
+
+    cfg = montecarlo_cli.load_config("mc_balanced_vs_unbalanced")
+    labels = [d.label for d in cfg.designs]
+    real = mc.monte_carlo
+    calls: list[str] = []
+
+    def signalled(*a: object, **k: object) -> object:
+        r = real(*a, **k)
+        calls.append(str(k["label"]))
+        if len(calls) == after + 1:
+            os.kill(os.getpid(), signal.SIGINT)  # raised at the next bytecode, here
+        return r
+
+    monkeypatch.setattr(montecarlo_cli.mc, "monte_carlo", signalled)
+    out = tmp_path / "mc"
+    with pytest.raises(KeyboardInterrupt):
+        montecarlo_cli.run_config(cfg, n=2, out=out, tables="csv")
+    kept = labels[:after]
+    if not kept:
+        assert not out.exists() and _leftovers(tmp_path) == []
+        return
+    tables = sorted(p.stem for p in out.iterdir() if p.suffix == ".csv")
+    assert tables == sorted(montecarlo_cli._slug(x) for x in kept)
+    assert (out / "summary.md").is_file() and _leftovers(tmp_path) == []
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def _default_sigint() -> None:
+    # A job started in the background by a non-interactive shell inherits SIGINT ignored,
+    # and a program keeps it so (Python does): campaign G's "SIGINT swallowed, exit 0" runs
+    # were such children. The child here gets Ctrl-C as a terminal would deliver it.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+@pytest.mark.parametrize("twice", [False, True])
+def test_sigint_at_many_moments_of_montecarlo(tmp_path: Path, twice: bool) -> None:
+    """SIGINT (once, or twice 50 ms apart) at moments spread over a whole run, from the
+    interpreter's start to the writing of the files: exit 130 with a complete folder or
+    none, never 0 while running, never a hang, never a temporary folder left behind."""
+    argv = [sys.executable, "-m", "gimbal_rs", *MC, "--format", "csv"]
+    env = dict(os.environ, MPLBACKEND="Agg")
+    t0 = time.monotonic()
+    seen = set()
+    for k, delay in enumerate((0.2, 0.6, 1.0, 1.4, 1.8, 2.4, 3.0)):
+        if time.monotonic() - t0 > 25:
+            break
+        out = tmp_path / f"out{k}"
+        proc = subprocess.Popen([*argv, "--out", str(out)], stderr=subprocess.PIPE, text=True,
+                                env=env, preexec_fn=_default_sigint)  # fmt: skip
+        time.sleep(delay)
+        running = proc.poll() is None
+        if running:
+            proc.send_signal(signal.SIGINT)
+            if twice:
+                time.sleep(0.05)
+                if proc.poll() is None:
+                    proc.send_signal(signal.SIGINT)
+        try:
+            _, err = proc.communicate(timeout=120)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            pytest.fail(f"SIGINT at {delay} s: no exit within 120 s")
+        if not running:
+            assert proc.returncode == 0, err
+            continue
+        seen.add(proc.returncode)
+        if proc.returncode == -signal.SIGINT:
+            # Died of the signal (which a shell reports as 130 too): Python's own Ctrl-C while
+            # it imports the package, before gimbal-rs runs, or a second SIGINT once gimbal-rs
+            # has finished and restored the default handler; a second one may cut Python's
+            # traceback short.
+            assert "build_parser" not in err and "Error" not in err, err
+        else:
+            assert "Traceback" not in err, err
+            assert proc.returncode == 130, f"SIGINT at {delay} s: exit {proc.returncode}: {err}"
+        if out.exists():
+            files = {p.name for p in out.iterdir()}
+            assert {"summary.md", ".gimbal-rs-out"} <= files, files
+        assert _leftovers(tmp_path) == []
+    assert seen, "every run ended before its signal"

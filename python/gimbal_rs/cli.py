@@ -264,7 +264,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     (Ctrl-C), 143 when terminated (SIGTERM); a failed or terminated run leaves no output folder
     behind (after Ctrl-C, ``montecarlo`` writes the samples done so far, ``run`` nothing).
     """
-    parser = build_parser()
+    try:  # Ctrl-C while the parser imports the package's commands: nothing has run yet
+        parser = build_parser()
+    except KeyboardInterrupt:
+        print("gimbal-rs: interrupted", file=sys.stderr)
+        return 130
     args = parser.parse_args(None if argv is None else list(argv))
     try:
         return int(args.func(args))

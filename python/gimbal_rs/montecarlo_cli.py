@@ -413,13 +413,21 @@ def run_config(
     kw = dict(n=n, client=client, threads=threads, progress=progress)
     results: dict[str, mc.MonteCarloResult] = {}
     if out is None:
-        stopped = _run(cfg, results, **kw)
+        stopped: BaseException | None = _run(cfg, results, **kw)
     else:
         try:
             with atomic_folder(out, overwrite=True, marker_text=_MARKER_TEXT,
                                studies=[cfg.name], force=force) as tmp:  # fmt: skip
-                stopped = _run(cfg, results, **kw)
-                hold_signals()  # the samples are finished: writing them is not cut short
+                try:
+                    stopped = _run(cfg, results, **kw)
+                    hold_signals()  # the samples are finished: writing them is not cut short
+                except (KeyboardInterrupt, SystemExit) as e:
+                    # The signal landed in Python (between or after the core's batches, where
+                    # the core's polls cannot turn it into MonteCarloInterrupted): the designs
+                    # finished so far are kept. The first signal makes the rest critical.
+                    if not results:
+                        raise
+                    stopped = e
                 _write(cfg, results, tmp, fmt)
         except GimbalError as e:
             if not results:

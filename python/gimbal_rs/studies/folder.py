@@ -10,11 +10,14 @@ Signals: the first SIGINT or SIGTERM while a folder is being written stops the w
 KeyboardInterrupt or ``SystemExit(143)``); from then on, and once the caller calls
 :func:`hold_signals` (its results are finished and only need writing), further signals are
 held until the folder is complete or removed, so a clean-up or a rename is never cut short; a
-held signal is raised when the folder is done. A process killed outright (SIGKILL) leaves its
-``.NAME.tmp-PID-*`` folder behind: the next run for the same target removes it (its process is
-gone). A target that is a symbolic link is written through (its target folder is replaced); an
-empty mount point is written in place (a mount point cannot be renamed); folders are created
-with the permissions the umask gives, like ``mkdir``.
+held signal is raised when the folder is done. A signal the process was started ignoring (SIGINT
+in a job a non-interactive shell starts in the background) stays ignored, as Python leaves it.
+Where the first signal lands in Python rather than in the core's polls, ``gimbal-rs
+montecarlo`` still writes the designs finished before it. A process killed outright (SIGKILL)
+leaves its ``.NAME.tmp-PID-*`` folder behind: the next run for the same target removes it (its
+process is gone). A target that is a symbolic link is written through (its target folder is
+replaced); an empty mount point is written in place (a mount point cannot be renamed); folders
+are created with the permissions the umask gives, like ``mkdir``.
 """
 
 from __future__ import annotations
