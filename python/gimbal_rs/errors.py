@@ -15,6 +15,8 @@ __all__ = [
     "OutputFileError",
     "ClusterError",
     "MissingDependencyError",
+    "ResourceError",
+    "NoSuccessError",
     "optional",
     "EXTRAS",
     "GimbalWarning",
@@ -70,6 +72,19 @@ class IntegrationError(GimbalError):
     def __init__(self, message: str, t: float | None = None):
         super().__init__(message)
         self.t = t
+
+
+class ResourceError(GimbalError, MemoryError):
+    """A result would not fit in the memory this process can allocate (a Monte Carlo batch of
+    too many samples, too many output times): raised before the work starts, with the size
+    and the fix (fewer samples per call, ``chunk_size``, fewer output times). It is a
+    MemoryError too, so ``except MemoryError`` still catches it."""
+
+
+class NoSuccessError(GimbalError, ValueError):
+    """A statistic was asked of a Monte Carlo result none of whose samples succeeded: there
+    is no value to give (never NaN). The message says how many failed and why the first did;
+    ``MonteCarloResult.failed`` has every message, ``ok.any()`` tells beforehand."""
 
 
 #: The pip extra that brings each optional package (pyproject.toml's optional-dependencies).

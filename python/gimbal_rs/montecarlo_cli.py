@@ -569,7 +569,9 @@ def _write(
     )
     lines.append("|" + " --- |" * (2 + len(cols)))
     for label, r in results.items():
-        cells = [" / ".join(f"{m.show(x):.4g}" for x in r.percentiles(m.name)) for m in cols]
+        # A design none of whose samples succeeded has no percentiles (NoSuccessError).
+        cells = [" / ".join(f"{m.show(x):.4g}" for x in r.percentiles(m.name))
+                 if r.ok.any() else "no sample succeeded" for m in cols]  # fmt: skip
         lines.append(f"| {label} | {int(r.ok.sum())}/{len(r)} | " + " | ".join(cells) + " |")
     shown = list(mc.HEADLINE)
     if any(d.motors is not None or d.controller is not None for d in cfg.designs):
@@ -579,7 +581,7 @@ def _write(
         lines.append("|" + " --- |" * (1 + len(motor_cols)))
         for label, r in results.items():
             cells = [" / ".join(f"{m.show(x):.3g}" for x in r.percentiles(m.name, (50, 95)))
-                     for m in motor_cols]  # fmt: skip
+                     if r.ok.any() else "no sample succeeded" for m in motor_cols]  # fmt: skip
             lines.append(f"| {label} | " + " | ".join(cells) + " |")
         shown += _MOTOR_STATS
     lines += ["", mc.metrics_markdown(shown), "", "Figure: comparison.png.", "",

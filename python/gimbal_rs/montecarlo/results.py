@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 
 from .._files import output_path, writing
 from .._validate import array
-from ..errors import GimbalError, InvalidParameterError, UnknownNameError
+from ..errors import GimbalError, InvalidParameterError, NoSuccessError, UnknownNameError
 from ._spec import STATUS, FloatArray
 from .metrics import METRICS
 
@@ -120,15 +120,28 @@ class MonteCarloResult:
             )
         return self.table[name]
 
-    def percentiles(self, column: str, q: Sequence[float] | FloatArray = (5, 50, 95)) -> FloatArray:
-        """Percentiles ``q`` (in [0, 100]) of a numeric statistic over the successful samples;
-        NaN where no sample succeeded (see :attr:`failed`)."""
-        qs = _percents(q)
+    def _successes(self, column: str, what: str) -> FloatArray:
+        """A numeric column's finite values over the successful samples (the values the
+        statistics are of); a column that is not numeric is refused, naming ``what``."""
         col = self.column(column)
         if col.dtype.kind not in "biuf":
-            raise InvalidParameterError(f"column {column!r} is not numeric: no percentiles")
+            raise InvalidParameterError(
+                f"column {column!r} is not numeric: no {what}; ask for a statistic "
+                f"({', '.join(c for c in METRICS if c in self.table)})"
+            )
         v = np.asarray(col, dtype=np.float64)[self.ok]
-        return np.percentile(v, qs) if v.size else np.full(len(qs), np.nan)
+        return v[np.isfinite(v)]
+
+    def percentiles(self, column: str, q: Sequence[float] | FloatArray = (5, 50, 95)) -> FloatArray:
+        """Percentiles ``q`` (in [0, 100]) of a numeric statistic over the successful samples.
+
+        Raises :class:`~gimbal_rs.errors.NoSuccessError` where no sample succeeded (there is
+        no value to give; :attr:`failed` says why they failed), never NaN."""
+        qs = _percents(q)
+        v = self._successes(column, "percentiles")
+        if not v.size:
+            raise NoSuccessError(f"no percentiles of {column!r}: {_no_success(self)}")
+        return _finite_percentiles(v, qs)
 
     def summary(
         self,
@@ -153,8 +166,7 @@ class MonteCarloResult:
         out = {}
         for c in cols:
             k = METRICS[c].factor if shown and c in METRICS else 1.0
-            v = np.asarray(self.column(c), dtype=np.float64)[self.ok]
-            v = v[np.isfinite(v)]
+            v = self._successes(c, "summary")
             if not v.size:
                 continue
             row = {"mean": _finite_mean(v) * k}
@@ -213,6 +225,22 @@ TRANSMISSION_NOTE = (
     "(handle_rotation_max is 0 or too small), so camera rotation / handle rotation is undefined; "
     "read camera_rotation_max instead"
 )
+
+
+def _no_success(r: MonteCarloResult) -> str:
+    """Why a result has no value to give: how many samples failed or did not run, and why
+    the first failed."""
+    if r.ok.any():
+        return "no successful sample has a finite value"
+    if not len(r):
+        return "the result has no samples"
+    failed = r.failed
+    first = next(iter(failed.items()), None)
+    why = f"; sample {first[0]}: {first[1][:200]}" if first else ""
+    return (
+        f"none of the {len(r)} samples succeeded ({len(failed)} failed, "
+        f"{len(r) - len(failed)} not run{why}); see .failed, or check ok.any() first"
+    )
 
 
 def _finite_mean(v: FloatArray) -> float:
