@@ -240,3 +240,13 @@ def test_a_custom_controller_law_of_the_wrong_arity_is_refused_at_construction()
     with pytest.raises(InvalidParameterError, match="expected a callable"):
         C.CustomController(func=5, rate=1000.0)  # type: ignore[arg-type]
     assert C.CustomController(func=lambda t, y: [0, 0, 0], rate=1000.0).rate == 1000.0
+
+
+def test_a_scenario_file_with_a_rate_no_run_can_hold_is_refused_by_the_loader() -> None:
+    from gimbal_rs import scenario
+
+    text = scenario.builtin_text("stabilised")
+    assert "rate = 1000.0" in text
+    with pytest.raises(ScenarioError, match=r"cannot run: .*controller\.rate .* over t_span"):
+        scenario.loads(text.replace("rate = 1000.0", "rate = 1e9"), source="fast.toml")
+    assert scenario.loads(text, source="ok.toml").variants

@@ -306,13 +306,13 @@ def test_inelastic_joint_stop_loses_the_reported_energy():
 
 
 def test_joint_stops_are_checked():
-    for bad, match in [
-        (ev.JointStop("phi", 1.0, 0.0), "lower < upper"),
-        (ev.JointStop("phi", 0.0, 1.0, restitution=0.0), "restitution"),
-        (ev.JointStop("phi", 0.6, 1.0), "outside"),
-    ]:
-        with pytest.raises(g.InvalidParameterError, match=match):
-            g.simulate(P, Q0, QD0, (0, 1), joint_stops=[bad])
+    # Its own numbers where the stop is made; the start state against it when a run starts.
+    with pytest.raises(g.InvalidParameterError, match="lower < upper"):
+        ev.JointStop("phi", 1.0, 0.0)
+    with pytest.raises(g.InvalidParameterError, match="restitution"):
+        ev.JointStop("phi", 0.0, 1.0, restitution=0.0)
+    with pytest.raises(g.InvalidParameterError, match="outside"):
+        g.simulate(P, Q0, QD0, (0, 1), joint_stops=[ev.JointStop("phi", 0.6, 1.0)])
 
 
 def test_tables(tmp_path):

@@ -243,6 +243,14 @@ class _Loader(Validator):
             ) from None
         except GimbalError as e:
             raise self.error(key, f"cannot start: {e}") from None
+        # The run's length matters too: a controller rate that gives more samples over the
+        # span than the core runs is refused here, by the rule the run would apply.
+        from ..montecarlo.study import check_control_span
+
+        try:
+            check_control_span(v.params, v.motors, v.controller, v.t_span[1] - t0)
+        except GimbalError as e:
+            raise self.error(key, f"cannot run: {e}") from None
 
     # -- base ----------------------------------------------------------------------------------
     def base(
