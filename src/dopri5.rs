@@ -9,7 +9,7 @@
 //! safety factor and step-factor limits, the same FSAL bookkeeping. The driver [`solve_observed`]
 //! lets an observer see every accepted step with its interpolant (events, dense output).
 
-use crate::error::{CoreError, Result};
+use crate::error::{exact, g, CoreError, Result};
 use crate::kernel::Real;
 use nalgebra::SVector;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -601,22 +601,26 @@ impl Status {
             }
             Status::Terminated { .. } => "A termination event occurred.".to_string(),
             Status::StepSizeTooSmall { t } => format!(
-                "Required step size is less than spacing between numbers (at t = {t}). The \
+                "Required step size is less than spacing between numbers (at t = {}). The \
                  motion may be singular there (e.g. a mass matrix close to singular); loosen \
-                 the tolerances or check the model."
+                 the tolerances or check the model.",
+                g(*t)
             ),
             Status::TooManySteps { t, max_steps } => format!(
-                "The solver stopped at t = {t} after max_steps = {max_steps} step attempts; \
-                 raise max_steps or shorten t_span."
+                "The solver stopped at t = {} after max_steps = {max_steps} step attempts; \
+                 raise max_steps or shorten t_span.",
+                g(*t)
             ),
             Status::NonFinite { t } => format!(
-                "The state became non-finite (NaN or inf) near t = {t}; the motion blew up."
+                "The state became non-finite (NaN or inf) near t = {}; the motion blew up.",
+                g(*t)
             ),
             Status::RestingOnStop { t, joint } => format!(
-                "Joint {} came to rest against its stop at t = {t}: a stop with restitution \
+                "Joint {} came to rest against its stop at t = {}: a stop with restitution \
                  bounces the joint and cannot hold it there; raise the restitution, keep the \
                  motion away from the stop, or end the run before.",
-                ["rho", "phi", "psi"].get(*joint).copied().unwrap_or("?")
+                ["rho", "phi", "psi"].get(*joint).copied().unwrap_or("?"),
+                g(*t)
             ),
             Status::OutputNonFinite { t, output } => {
                 let (name, cause) = crate::control::CONTROL_OUTPUTS
@@ -625,7 +629,8 @@ impl Status {
                     .unwrap_or(("output", "an input overflowed double precision"));
                 format!(
                     "The motors' and controller's output {name} is not finite (NaN or inf) at t = \
-                     {t}: {cause}."
+                     {}: {cause}.",
+                    g(*t)
                 )
             }
         }
@@ -888,7 +893,7 @@ impl<const D: usize> Solver<D> {
         if !t0.is_finite() || !t_bound.is_finite() {
             return Err(CoreError::invalid(
                 "t_span",
-                format!("({t0}, {t_bound})"),
+                format!("({}, {})", exact(t0), exact(t_bound)),
                 "both ends must be finite",
             ));
         }
@@ -1285,7 +1290,7 @@ pub fn validate_t_eval(te: &[f64], t0: f64, t_bound: f64) -> Result<()> {
             return Err(CoreError::invalid(
                 format!("t_eval[{i}]"),
                 v,
-                format!("must lie within t_span [{lo}, {hi}]"),
+                format!("must lie within t_span [{}, {}]", exact(lo), exact(hi)),
             ));
         }
         if i > 0 && dir * (v - te[i - 1]) < 0.0 {

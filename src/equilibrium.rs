@@ -183,9 +183,11 @@ pub fn equilibrium(model: &Model, t: f64, guess: [f64; 3]) -> Result<Equilibrium
     }
     Err(CoreError::Integration {
         message: format!(
-            "the equilibrium search from {guess:?} did not converge (stopped at q = [{:.6}, \
-             {:.6}, {:.6}]); try another guess",
-            q[0], q[1], q[2]
+            "the equilibrium search from {guess:?} did not converge (stopped at q = [{}, {}, \
+             {}]); try another guess",
+            crate::error::g(q[0]),
+            crate::error::g(q[1]),
+            crate::error::g(q[2])
         ),
         t,
     })

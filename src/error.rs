@@ -16,8 +16,9 @@ pub enum CoreError {
 
     /// The mass matrix is singular or numerically singular: `coordinate` has no inertia.
     #[error(
-        "mass matrix is singular at t = {t:?}: the coordinate '{coordinate}' has (almost) no \
-         inertia (Cholesky pivot {pivot:.3e}, relative {relative:.3e}). {fix}"
+        "mass matrix is singular at t = {}: the coordinate '{coordinate}' has (almost) no \
+         inertia (Cholesky pivot {}, relative {}). {fix}",
+        g(*.t), g(*.pivot), g(*.relative)
     )]
     SingularMassMatrix {
         coordinate: &'static str,
@@ -31,10 +32,11 @@ pub enum CoreError {
     #[error("{message}")]
     Integration { message: String, t: f64 },
 
-    /// A result would not fit in the memory that can be allocated (Python's MemoryError).
+    /// A result would not fit in the memory that can be allocated (Python's
+    /// `gimbal_rs.errors.ResourceError`, a MemoryError).
     #[error(
-        "{what} would need {:.2} GB, more than this process can allocate: {fix}",
-        gigabytes(.bytes)
+        "{what} would need {} GB, more than this process can allocate: {fix}",
+        g(gigabytes(.bytes))
     )]
     OutOfMemory {
         what: String,
@@ -69,9 +71,10 @@ impl CoreError {
     pub fn non_finite(what: &str, t: f64) -> Self {
         CoreError::Integration {
             message: format!(
-                "{what} is not finite (NaN or inf) at t = {t:?}: the motion blew up or the input \
+                "{what} is not finite (NaN or inf) at t = {}: the motion blew up or the input \
                  overflowed double precision; keep angles, rates (|qd| well below 1e100 rad/s), \
-                 profiles and parameters within physical ranges"
+                 profiles and parameters within physical ranges",
+                g(t)
             ),
             t,
         }
@@ -80,6 +83,66 @@ impl CoreError {
 
 fn gigabytes(bytes: &usize) -> f64 {
     *bytes as f64 / 1e9
+}
+
+/// A number computed by the core (a time, a step, a ratio) as a message shows it: like C's and
+/// Python's `%g`, 6 significant digits (fewer where the shortest exact form has fewer), in
+/// exponent form below 1e-4 and from 1e6 on, the exponent as Rust writes it (`6.44798e-171`,
+/// `1e9`, `0.02`, `inf`). Every number a core message computes goes through here (or, as
+/// given by the caller, [`exact`]).
+pub fn g(x: f64) -> String {
+    layout(x, Some(6))
+}
+
+/// A number as given (echoed in a message): its shortest exact digits, laid out as [`g`]
+/// does (exponent form below 1e-4 and from 10^max(6, digits) on), never hundreds of zeros.
+pub fn exact(x: f64) -> String {
+    layout(x, None)
+}
+
+fn layout(x: f64, digits: Option<usize>) -> String {
+    if !x.is_finite() {
+        return format!("{x}");
+    }
+    if x == 0.0 {
+        return "0".to_string();
+    }
+    // The shortest exact digits, or `digits` significant ones where the exact form has more.
+    let mut sci = format!("{x:e}");
+    if let Some(d) = digits {
+        let (m, _) = sci.split_once('e').expect("exponent form");
+        if m.chars().filter(|c| c.is_ascii_digit()).count() > d {
+            sci = format!("{x:.*e}", d - 1);
+        }
+    }
+    let (m, e) = sci.split_once('e').expect("exponent form");
+    let exp: i32 = e.parse().expect("an integer exponent");
+    let neg = m.starts_with('-');
+    let mut ds: String = m.chars().filter(|c| c.is_ascii_digit()).collect();
+    while ds.len() > 1 && ds.ends_with('0') {
+        ds.pop();
+    }
+    let sign = if neg { "-" } else { "" };
+    let prec = digits.unwrap_or(0).max(ds.len()).max(6) as i32;
+    if exp < -4 || exp >= prec {
+        let frac = if ds.len() > 1 {
+            format!(".{}", &ds[1..])
+        } else {
+            String::new()
+        };
+        return format!("{sign}{}{frac}e{exp}", &ds[..1]);
+    }
+    let body = if exp >= 0 {
+        let int_len = exp as usize + 1;
+        if ds.len() <= int_len {
+            format!("{ds}{}", "0".repeat(int_len - ds.len()))
+        } else {
+            format!("{}.{}", &ds[..int_len], &ds[int_len..])
+        }
+    } else {
+        format!("0.{}{ds}", "0".repeat((-exp - 1) as usize))
+    };
+    format!("{sign}{body}")
 }
 
 /// Reserve room for `n` more items in `v`, or fail with [`CoreError::OutOfMemory`] (instead of
@@ -112,11 +175,11 @@ pub fn ensure_memory(what: &str, count: usize, item_bytes: usize, fix: &str) -> 
     probe.try_reserve_exact(bytes).map_err(|_| fail(bytes))
 }
 
-/// A decimal number longer than 16 characters in its shortest round-trip form (`{:?}`).
+/// A decimal number longer than 16 characters in its shortest exact form ([`exact`]).
 fn short_number(s: String) -> String {
     if s.len() > 16 {
         if let Ok(v) = s.parse::<f64>() {
-            return format!("{v:?}");
+            return exact(v);
         }
     }
     s
@@ -140,5 +203,33 @@ mod tests {
         assert!(CoreError::non_finite("the forcing f", 1e-320)
             .to_string()
             .contains("t = 1e-320"));
+    }
+
+    #[test]
+    fn computed_numbers_are_shown_as_percent_g() {
+        for (x, want) in [
+            (6.447_967_670_859_434e-171, "6.44797e-171"),
+            (1e9, "1e9"),
+            (0.02, "0.02"),
+            (0.019999876543, "0.0199999"),
+            (123456.0, "123456"),
+            (1234567.0, "1.23457e6"),
+            (-2.5e-5, "-2.5e-5"),
+            (1e-4, "0.0001"),
+            (0.0, "0"),
+            (f64::INFINITY, "inf"),
+            (f64::NAN, "NaN"),
+            (1e-320, "1e-320"),
+            (999999.5, "1e6"),
+            (7.0, "7"),
+        ] {
+            assert_eq!(g(x), want, "{x:?}");
+        }
+        assert_eq!(exact(999999999.9999999), "999999999.9999999");
+        assert_eq!(exact(1e300), "1e300");
+        assert_eq!(exact(0.30000000000000004), "0.30000000000000004");
+        assert_eq!(exact(-1.5e-171), "-1.5e-171");
+        let e = CoreError::invalid("first_step", 1e-300, "x");
+        assert_eq!(e.to_string(), "invalid first_step = 1e-300: x");
     }
 }

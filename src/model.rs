@@ -147,9 +147,13 @@ fn at_lock(e: CoreError, phi: f64) -> CoreError {
 }
 
 /// The singular-mass-matrix error for coordinate `j` with pivot `pivot` (M's largest diagonal
-/// entry `dmax`).
+/// entry `dmax`). A pivot that is not finite is no singularity: M's entries are too large for
+/// double precision (their products in the factorisation overflow), and it says so.
 #[cold]
 pub(crate) fn singular_error(j: usize, t: f64, pivot: f64, dmax: f64) -> CoreError {
+    if !pivot.is_finite() || !dmax.is_finite() {
+        return CoreError::non_finite("the mass matrix M's factorisation", t);
+    }
     CoreError::SingularMassMatrix {
         coordinate: COORDS[j],
         t,

@@ -1,6 +1,6 @@
 //! Physical parameters of the gimbal (docs/MODEL.md, "Bodies and parameters") and their checks.
 
-use crate::error::{CoreError, Result};
+use crate::error::{g, CoreError, Result};
 use nalgebra::{Matrix3, Vector3};
 
 /// Largest accepted mass (kg): with the other limits below, M, f and the energies stay far from
@@ -14,8 +14,11 @@ pub const MAX_G: f64 = 1e4;
 pub const MAX_H0: f64 = 1e6;
 /// Largest accepted |entry| of an inertia tensor (kg m^2): MAX_MASS x MAX_LENGTH^2.
 pub const MAX_INERTIA: f64 = 1e12;
-/// Largest accepted joint damping (N m s/rad).
+/// Largest accepted joint damping (N m s/rad), and a motor's viscous friction.
 pub const MAX_DAMPING: f64 = 1e12;
+/// Largest accepted friction torque of a motor (N m): the largest gravity torque the model
+/// holds, MAX_MASS x MAX_G x MAX_LENGTH.
+pub const MAX_TORQUE: f64 = MAX_MASS * MAX_G * MAX_LENGTH;
 
 /// The flat parameter layout shared with Python, field by field: docs/MODEL.md's name, the
 /// offset of its first float, and its shape (scalars `[]`, vectors `[3]`, tensors `[3, 3]` row
@@ -312,8 +315,8 @@ pub fn validate_inertia(name: &str, m: &Matrix3<f64>) -> Result<()> {
             name,
             fmt_mat(m),
             format!(
-                "an inertia tensor must be symmetric (largest asymmetry {:.3e})",
-                asym * largest
+                "an inertia tensor must be symmetric (largest asymmetry {})",
+                g(asym * largest)
             ),
         ));
     }
@@ -326,8 +329,11 @@ pub fn validate_inertia(name: &str, m: &Matrix3<f64>) -> Result<()> {
             name,
             fmt_mat(m),
             format!(
-                "an inertia tensor must be positive semi-definite (principal moments {a:.4e}, \
-                 {b:.4e}, {c:.4e})"
+                "an inertia tensor must be positive semi-definite (principal moments {}, {}, \
+                 {})",
+                g(a),
+                g(b),
+                g(c)
             ),
         ));
     }
@@ -346,8 +352,11 @@ pub fn validate_inertia(name: &str, m: &Matrix3<f64>) -> Result<()> {
             name,
             fmt_mat(m),
             format!(
-                "principal moments {a:.4e}, {b:.4e}, {c:.4e} break the triangle inequality \
-                 (the two smaller must add up to at least the largest); no real body has them"
+                "principal moments {}, {}, {} break the triangle inequality (the two smaller \
+                 must add up to at least the largest); no real body has them",
+                g(a),
+                g(b),
+                g(c)
             ),
         ));
     }

@@ -231,7 +231,7 @@ impl Profile {
                     return Err(CoreError::invalid(
                         "smooth_step t1",
                         nums[1],
-                        format!("must be greater than t0 = {}", nums[0]),
+                        format!("must be greater than t0 = {}", crate::error::exact(nums[0])),
                     ));
                 }
                 Profile::SmoothStep {
@@ -337,7 +337,7 @@ impl CubicSpline {
                         "times must be strictly increasing, but t[{}] = {}; sort the table and \
                          drop duplicate times",
                         i - 1,
-                        t[i - 1]
+                        crate::error::exact(t[i - 1])
                     ),
                 ));
             }

@@ -8,7 +8,7 @@ use crate::dopri5::{
     solve_from, Budget, Cancel, Interp, Method, Observer, SolveReport, Solver, SolverOptions,
     Stage, Stats, Status,
 };
-use crate::error::{CoreError, Result};
+use crate::error::{exact, g, CoreError, Result};
 use crate::model::{Keep, Model, Outputs};
 use nalgebra::SVector;
 /// A run's time series, stored flat and row-major so that they cross into numpy without copies
@@ -627,7 +627,7 @@ impl JointStop {
         if !(self.lower < self.upper) || !self.lower.is_finite() || !self.upper.is_finite() {
             return Err(CoreError::invalid(
                 format!("JointStop.lower, JointStop.upper (joint {j})"),
-                format!("[{}, {}]", self.lower, self.upper),
+                format!("[{}, {}]", exact(self.lower), exact(self.upper)),
                 "give finite limits lower < upper (rad)",
             ));
         }
@@ -645,7 +645,8 @@ impl JointStop {
                 q,
                 format!(
                     "starts outside its joint stop [{}, {}]",
-                    self.lower, self.upper
+                    exact(self.lower),
+                    exact(self.upper)
                 ),
             ));
         }
@@ -806,7 +807,7 @@ impl<'m> Tracker<'m> {
                 return Err(CoreError::invalid(
                     format!("event {i}"),
                     v,
-                    format!("its function returned a non-finite value at t = {t}"),
+                    format!("its function returned a non-finite value at t = {}", g(t)),
                 ));
             }
             out.push(v);

@@ -84,20 +84,21 @@ needs_control = pytest.mark.skipif(
 
 @needs_control
 @pytest.mark.parametrize("motor, rate", [
-    (control.Motor(), 1e-3),  # one control period of 1000 s: exp(A dt) overflows
-    (control.Motor(viscous=1e300), 1000.0),
-    (control.Motor(coulomb=1e3, coulomb_width=1e-300), 1000.0),  # slope at rest 1e303
+    ({}, 1e-3),  # one control period of 1000 s: exp(A dt) overflows
+    # (Motor refuses these two at construction now: the model's bounds, finding 8.)
+    ({"viscous": 1e300}, 1000.0),
+    ({"coulomb": 1e3, "coulomb_width": 1e-300}, 1000.0),  # slope at rest 1e303
 ])  # fmt: skip
 def test_analyze_refuses_a_loop_that_overflows_double_precision(
-    motor: control.Motor, rate: float
+    motor: dict[str, float], rate: float
 ) -> None:
     # Before: numpy's LinAlgError "Array must not contain infs or NaNs" (after scipy's
     # RuntimeWarning of an overflow in expm, itself an error under the tests' filters).
     pid = control.JointPID(kp=20.0, kd=0.5, rate=rate)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", g.GimbalWarning)  # the rate warning of a slow loop
-        with pytest.raises(InvalidParameterError, match="overflow"):
-            control.analyze(P, motor, pid, [0.0, 0.0, 0.0])
+        with pytest.raises(InvalidParameterError, match="overflow|slope at rest"):
+            control.analyze(P, control.Motor(**motor), pid, [0.0, 0.0, 0.0])
 
 
 @needs_control

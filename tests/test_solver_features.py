@@ -164,7 +164,7 @@ def test_sol_and_the_result_pickle_and_copy_to_the_same_numbers(method):
         inside = ts[1:-1]
         np.testing.assert_array_equal(back.outputs_at(inside)["pc"], res.outputs_at(inside)["pc"])
     # Parts that do not make a solution are refused with a typed error.
-    method_, dim, t, h, data = r.sol.__reduce__()[1]
+    method_, dim, t, h, data = r.sol.__reduce__()[1][:5]
     Dense = type(r.sol)
     for args, match in [
         (("RK23", dim, t, h, data), "method"),

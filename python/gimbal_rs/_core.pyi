@@ -13,6 +13,7 @@ __all__ = [
     "PARAM_LEN",
     "PROFILE_MAX_DEPTH",
     "validate_params",
+    "validate_motor",
     "mass_and_forcing",
     "profile_eval",
     "simulate",
@@ -65,6 +66,9 @@ def check_solver_options(
     method: str = "RK45",
 ) -> None: ...
 def validate_params(params: NDArray[np.float64]) -> None: ...
+def validate_motor(
+    spec: tuple[float, float, float, float, float, float | None, float | None],
+) -> None: ...
 def mass_and_forcing(
     params: NDArray[np.float64],
     base: _BaseSpec,
@@ -248,16 +252,15 @@ class DenseSolution:
         ts: NDArray[np.float64],
         hs: NDArray[np.float64],
         data: NDArray[np.float64],
+        failed: bool = False,
     ) -> DenseSolution: ...
     def __reduce__(
         self,
     ) -> tuple[
         type[DenseSolution],
-        tuple[str, int, NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]],
+        tuple[str, int, NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], bool],
     ]: ...
-    def __call__(
-        self, t: float | NDArray[np.float64] | list[float] | tuple[float, ...]
-    ) -> NDArray[np.float64]: ...
+    def __call__(self, t: object) -> NDArray[np.float64]: ...
     @property
     def ts(self) -> NDArray[np.float64]: ...
     @property

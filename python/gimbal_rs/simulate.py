@@ -17,7 +17,7 @@ from ._files import output_path, writing
 from ._validate import array, callable_as, count, real, short
 from .base import Base, FixedBase, coordinate_names
 from .control import Controller, ControlResult, Motor, control_spec, run_warnings
-from .errors import InvalidParameterError, UnknownNameError, optional
+from .errors import InvalidParameterError, ResourceError, UnknownNameError, optional
 from .events import Event, JointStop, terminal_count
 from .params import GimbalParams
 from .profiles import Profile, as_profile
@@ -126,8 +126,11 @@ class SimulationResult:
     sol : DenseSolution or None; with ``dense_output=True``, the steps' interpolants:
         ``sol(t)`` is the state (2k,) at a time (a number or a 0-d array) or (2k, m) at m times
         (a list or a 1-D array), like scipy's OdeSolution: a time outside the run extrapolates
-        its first or last step, a non-finite time gives NaN. It pickles and deep-copies to the
-        same numbers (and so does the whole result).
+        its first or last step, a non-finite time gives NaN; past the end of a failed run
+        (status -1), or where the extrapolation overflows, a time is refused
+        (InvalidParameterError), never answered with inf. Times are numbers by the package's
+        one rule (strings, bools, complex, None, dates refused). It pickles and deep-copies
+        to the same numbers (and so does the whole result).
     t_events, y_events : per event, the times (m,) it occurred and the states (m, 2k) there
         (None without events).
     impacts : tuple of Impact, every joint-stop impact in order.
@@ -203,7 +206,7 @@ class SimulationResult:
             try:
                 y = np.empty((2 * k, n))
             except MemoryError:
-                raise MemoryError(
+                raise ResourceError(
                     f"the state y (2k, n) at {n} output times needs {16 * k * n / 1e9:.2f} GB "
                     "more; pass fewer output times (t_eval), or a shorter t_span"
                 ) from None
@@ -613,8 +616,9 @@ def simulate(
         A coordinate without inertia (e.g. the balanced point-mass camera about psi).
     IntegrationError
         M, f or q'' are not finite at the initial state (it overflows), or an output is.
-    MemoryError
-        The outputs asked for (t_eval, or every step) cannot be allocated.
+    ResourceError
+        The outputs asked for (t_eval, or every step) cannot be allocated (a MemoryError
+        too), with the size and the fix.
     """
     params = _check_params(params)
     base = _check_base(_DEFAULT_BASE if base is None else base)

@@ -620,7 +620,10 @@ fn direction_at(dir: &[Profile; 3], t: f64) -> Result<(V, V)> {
     if !(n > 1e-12) || !n.is_finite() {
         return Err(CoreError::invalid(
             "controller.direction",
-            format!("({}, {}, {}) at t = {t}", d.0, d.1, d.2),
+            {
+                use crate::error::g;
+                format!("({}, {}, {}) at t = {}", g(d.0), g(d.1), g(d.2), g(t))
+            },
             "the pointing direction must have a finite, non-zero length at every time",
         ));
     }

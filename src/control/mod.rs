@@ -276,14 +276,14 @@ impl<M: Deref<Target = Model>> Runtime<M> {
             if c.rate.is_some() && t1 < t0 {
                 return Err(CoreError::invalid(
                     "t_span",
-                    format!("({t0}, {t1})"),
+                    format!("({}, {})", crate::error::exact(t0), crate::error::exact(t1)),
                     "a sampled controller runs forward in time: give t1 >= t0",
                 ));
             }
             if c.rate.is_some() && (t1 - t0) / dt > MAX_SAMPLES {
                 return Err(CoreError::invalid(
                     "controller.rate",
-                    1.0 / dt,
+                    c.rate.unwrap_or(1.0 / dt),
                     format!(
                         "gives more than {MAX_SAMPLES:e} samples over t_span: lower the rate or \
                          shorten the run"
@@ -406,8 +406,9 @@ impl<M: Deref<Target = Model>> Runtime<M> {
         if let Some((i, v)) = u.iter().enumerate().find(|(_, v)| !v.is_finite()) {
             return Err(CoreError::Integration {
                 message: format!(
-                    "the controller's command for joint {i} is not finite ({v}) at t = {t:?}: \
-                     check its gains, references and (for a custom controller) its return value"
+                    "the controller's command for joint {i} is not finite ({v}) at t = {}: \
+                     check its gains, references and (for a custom controller) its return value",
+                    crate::error::g(t)
                 ),
                 t,
             });

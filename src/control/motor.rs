@@ -2,9 +2,10 @@
 //! electrical constants that give its current and power. The arithmetic it adds to the equations
 //! of motion is [`crate::kernel::equations::apply_motors`] (written once over `Real`).
 
-use crate::error::{CoreError, Result};
+use crate::error::{exact, CoreError, Result};
 use crate::kernel::equations::{friction, saturate, MotorPar};
 use crate::kernel::Real;
+use crate::params::{MAX_DAMPING, MAX_INERTIA, MAX_TORQUE};
 
 /// The default width of the Coulomb friction's smoothing, rad/s: the friction reaches 71% of
 /// its full value at 0.01 rad/s (0.57 deg/s), well below the rates a stabiliser works at.
@@ -45,7 +46,18 @@ impl Default for Motor {
 impl Motor {
     /// Each field in its domain, or an error naming `motors[joint].field`.
     pub fn validate(&self, joint: usize) -> Result<()> {
-        let name = |f: &str| format!("motors[{joint}].{f}");
+        self.check(&format!("motors[{joint}]"))
+    }
+
+    /// Each field in its domain, or an error naming `{owner}.field` (`Motor.armature`: the
+    /// Python constructor's check, the same rule). The upper bounds are the model's: a rotor
+    /// inertia up to the largest inertia a body may have, a viscous friction up to the largest
+    /// joint damping, a Coulomb friction up to the largest gravity torque and with a slope at
+    /// rest (coulomb / coulomb_width, a damping) up to the largest damping; beyond them the
+    /// equations overflow double precision, or the friction is so stiff that no step is
+    /// small enough.
+    pub fn check(&self, owner: &str) -> Result<()> {
+        let name = |f: &str| format!("{owner}.{f}");
         if !(self.limit > 0.0) {
             return Err(CoreError::invalid(
                 name("torque_limit"),
@@ -53,13 +65,20 @@ impl Motor {
                 "must be > 0 N m (inf for no limit)",
             ));
         }
-        for (f, v) in [
-            ("armature", self.armature),
-            ("viscous", self.viscous),
-            ("coulomb", self.coulomb),
+        for (f, v, max, unit) in [
+            ("armature", self.armature, MAX_INERTIA, "kg m^2"),
+            ("viscous", self.viscous, MAX_DAMPING, "N m s/rad"),
+            ("coulomb", self.coulomb, MAX_TORQUE, "N m"),
         ] {
-            if !(v >= 0.0) || !v.is_finite() {
-                return Err(CoreError::invalid(name(f), v, "must be finite and >= 0"));
+            if !(v >= 0.0) || !(v <= max) {
+                return Err(CoreError::invalid(
+                    name(f),
+                    v,
+                    format!(
+                        "must be finite, >= 0 and <= {} {unit} (the model overflows beyond)",
+                        exact(max)
+                    ),
+                ));
             }
         }
         if !(self.width > 0.0) || !self.width.is_finite() {
@@ -67,6 +86,17 @@ impl Motor {
                 name("coulomb_width"),
                 self.width,
                 "must be finite and > 0 rad/s (the Coulomb friction's smoothing, e.g. 0.01)",
+            ));
+        }
+        if !(self.coulomb / self.width <= MAX_DAMPING) {
+            return Err(CoreError::invalid(
+                format!("{}, {}", name("coulomb"), name("coulomb_width")),
+                format!("{}, {}", exact(self.coulomb), exact(self.width)),
+                format!(
+                    "the Coulomb friction's slope at rest, coulomb / coulomb_width, must be <= \
+                     {} N m s/rad (the largest damping): lower coulomb or widen coulomb_width",
+                    exact(MAX_DAMPING)
+                ),
             ));
         }
         if let Some(k) = self.kt {

@@ -431,8 +431,9 @@ pub fn hold_orientation(
             return Err(CoreError::invalid(
                 "target",
                 format!(
-                    "an orientation at gimbal lock at t = {ti:?} (phi = {})",
-                    q[1]
+                    "an orientation at gimbal lock at t = {} (phi = {})",
+                    crate::error::g(ti),
+                    crate::error::g(q[1])
                 ),
                 "cannot be held on a moving handle with finite joint rates (only rho + psi is \
                  defined there); hold the camera off lock (phi away from 0 and pi), or point it \
@@ -525,7 +526,10 @@ pub fn hold_direction(
         let keyhole = || {
             CoreError::invalid(
                 "target",
-                format!("a direction in the pointing keyhole at t = {ti:?} (lens along arm 1)"),
+                format!(
+                    "a direction in the pointing keyhole at t = {} (lens along arm 1)",
+                    crate::error::g(ti)
+                ),
                 "cannot be followed with rho held: phi does not move the lens there; choose \
                  another rho or azimuth, or the level strategy",
             )
@@ -559,7 +563,10 @@ pub fn hold_direction(
 fn lock_at(t: f64) -> CoreError {
     CoreError::invalid(
         "target",
-        format!("an orientation next to gimbal lock at t = {t:?}"),
+        format!(
+            "an orientation next to gimbal lock at t = {}",
+            crate::error::g(t)
+        ),
         "needs joint rates beyond double precision there; hold the camera further from lock",
     )
 }

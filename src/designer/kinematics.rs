@@ -53,7 +53,7 @@ pub fn check_rotation(name: &str, r: &M3) -> Result<()> {
     if !(err <= ORTHONORMAL_TOL) {
         return Err(CoreError::invalid(
             name,
-            format!("a matrix with |R^T R - I| = {err:.3e}"),
+            format!("a matrix with |R^T R - I| = {}", crate::error::g(err)),
             format!(
                 "is not orthonormal (tolerance {ORTHONORMAL_TOL:e}); give a rotation matrix \
                  (columns of unit length, mutually perpendicular), e.g. re-orthonormalise it \
@@ -243,7 +243,10 @@ pub fn camera_angles(
                 if at_lock == AtLock::Raise {
                     return Err(CoreError::invalid(
                         format!("R_C[{i}]"),
-                        format!("an orientation at gimbal lock (phi = {phi})"),
+                        format!(
+                            "an orientation at gimbal lock (phi = {})",
+                            crate::error::g(phi)
+                        ),
                         "here motor 1's and motor 3's axes coincide and only rho + psi is \
                          defined; ask for flagged results (at_lock = \"flag\") to keep rho and \
                          solve psi, or move the target off lock",

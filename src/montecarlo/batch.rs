@@ -80,7 +80,7 @@ impl Job {
         if !t0.is_finite() || !t1.is_finite() || !(t1 > t0) {
             return Err(CoreError::invalid(
                 "t_span",
-                format!("({t0}, {t1})"),
+                format!("({}, {})", crate::error::exact(t0), crate::error::exact(t1)),
                 "needs finite t0 < t1",
             ));
         }

@@ -70,7 +70,11 @@ impl Component {
                 if !(*low > 0.0 && high >= low && high.is_finite()) {
                     return Err(CoreError::invalid(
                         what("band"),
-                        format!("[{low}, {high}]"),
+                        format!(
+                            "[{}, {}]",
+                            crate::error::exact(*low),
+                            crate::error::exact(*high)
+                        ),
                         "needs 0 < low <= high (Hz)",
                     ));
                 }

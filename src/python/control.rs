@@ -47,7 +47,10 @@ impl CustomLaw for PyLaw {
                 let msg = e.to_string();
                 *self.raised.lock().expect("one run at a time") = Some(e);
                 CoreError::Integration {
-                    message: format!("the custom controller failed at t = {t:?}: {msg}"),
+                    message: format!(
+                        "the custom controller failed at t = {}: {msg}",
+                        crate::error::g(t)
+                    ),
                     t,
                 }
             })
@@ -77,6 +80,20 @@ fn motor(obj: &Bound<'_, PyAny>) -> PyResult<Option<Motor>> {
         kt,
         resistance,
     }))
+}
+
+/// Check a `Motor`'s numbers (its `spec()` tuple) by the core's one rule, naming them
+/// `Motor.field`: what `gimbal_rs.control.Motor` checks at construction.
+#[pyfunction]
+pub(crate) fn validate_motor(spec: &Bound<'_, PyAny>) -> PyResult<()> {
+    match motor(spec)? {
+        Some(m) => m.check("Motor").map_err(to_pyerr),
+        None => Err(to_pyerr(CoreError::invalid(
+            "Motor",
+            "None",
+            "give the motor's spec tuple",
+        ))),
+    }
 }
 
 fn profiles3(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Box<[Profile; 3]>> {

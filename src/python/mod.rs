@@ -15,7 +15,7 @@ use crate::profile::Profile;
 use nalgebra::SVector;
 use numpy::ndarray::{Dimension, Ix1};
 use numpy::{IntoPyArray, PyArray, PyArrayMethods, PyReadonlyArray, PyUntypedArrayMethods};
-use pyo3::exceptions::{PyKeyboardInterrupt, PyMemoryError};
+use pyo3::exceptions::PyKeyboardInterrupt;
 use pyo3::prelude::*;
 use std::cell::{Cell, RefCell};
 use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -38,7 +38,7 @@ pub(crate) fn to_pyerr(err: CoreError) -> PyErr {
                 CoreError::Integration { t, .. } => {
                     errors.getattr("IntegrationError")?.call1((msg, *t))?
                 }
-                CoreError::OutOfMemory { .. } => return Ok(PyMemoryError::new_err(msg)),
+                CoreError::OutOfMemory { .. } => errors.getattr("ResourceError")?.call1((msg,))?,
                 CoreError::Cancelled => {
                     return Ok(PyKeyboardInterrupt::new_err("gimbal_rs: run cancelled"));
                 }
@@ -541,6 +541,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("SOLVER_MAX_STEPS", crate::SolverOptions::MAX_STEPS)?;
     m.add_function(wrap_pyfunction!(check_solver_options, m)?)?;
     m.add_function(wrap_pyfunction!(validate_params, m)?)?;
+    m.add_function(wrap_pyfunction!(control::validate_motor, m)?)?;
     m.add_function(wrap_pyfunction!(lane_isa, m)?)?;
     m.add_function(wrap_pyfunction!(mass_and_forcing, m)?)?;
     m.add_function(wrap_pyfunction!(profile_eval, m)?)?;

@@ -62,9 +62,12 @@ fn derived_into<'py>(py: Python<'py>, tr: &mut Trajectory, d: &Bound<'py, PyDict
 
 /// The steps' interpolants of one run, callable like scipy's `OdeSolution`: `sol(t)` is the
 /// state (2k,) at a time, or (2k, m) at m times. Pickles (and deep-copies) to the same numbers.
+/// `failed`: the run failed (status -1) where its last step ends, and nothing beyond is
+/// given out.
 #[pyclass(frozen, module = "gimbal_rs._core")]
 pub(crate) struct DenseSolution {
     sol: CoreDense,
+    failed: bool,
 }
 
 /// The parts of a dense solution, checked (they come from `__reduce__`, or from a caller).
@@ -115,13 +118,43 @@ fn dense_from_parts(
 
 impl DenseSolution {
     /// The state at `t` into `out`; NaN at a non-finite time (where scipy's polynomials give
-    /// inf or NaN, their terms' infinities cancelling).
-    fn eval_into(&self, t: f64, out: &mut [f64]) {
-        if t.is_finite() {
-            self.sol.eval_into(t, out);
-        } else {
+    /// inf or NaN, their terms' infinities cancelling). A finite time gives finite values or
+    /// an InvalidParameterError: past the end of a failed run (whose last step may have blown
+    /// up), or where an end step's extrapolation overflows.
+    fn eval_into(&self, t: f64, out: &mut [f64]) -> PyResult<()> {
+        use crate::error::g;
+        if !t.is_finite() {
             out.fill(f64::NAN);
+            return Ok(());
         }
+        let ts = &self.sol.ts;
+        let (first, last) = match (ts.first(), ts.last()) {
+            (Some(&a), Some(&b)) => (a, b),
+            _ => (f64::NAN, f64::NAN),
+        };
+        let covers = || format!("[{}, {}]", g(first.min(last)), g(first.max(last)));
+        let refuse = |reason: String| Err(to_pyerr(CoreError::invalid("sol(t)", t, reason)));
+        let beyond = if last >= first { t > last } else { t < last };
+        if self.failed && beyond {
+            return refuse(format!(
+                "past the end of a failed run (status -1), which stopped at t = {} (sol.t_max): \
+                 its dense solution covers only {} (the result's message says why it stopped)",
+                g(last),
+                covers()
+            ));
+        }
+        self.sol.eval_into(t, out);
+        if out.iter().any(|v| !v.is_finite()) {
+            if self.sol.n_segments() == 0 {
+                return refuse("the run took no step: its dense solution holds no state".into());
+            }
+            return refuse(format!(
+                "the state there is not finite (the run's end steps, extrapolated that far \
+                 from {}, overflow): evaluate within the run or near it",
+                covers()
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -135,17 +168,21 @@ impl DenseSolution {
     /// dim : state components (6, or 8 on a force-driven base).
     /// ts : (n + 1,) step boundaries; hs : (n,) the steps' lengths; data : (n * dim * (1 + r),)
     ///     per step its start state then its r coefficient rows (4 for RK45, 7 for DOP853).
+    /// failed : the run failed (status -1) at the end of its last step: a time beyond it is
+    ///     refused.
     #[new]
+    #[pyo3(signature = (method, dim, ts, hs, data, failed=false))]
     fn py_new(
         method: &str,
         dim: usize,
         ts: &Bound<'_, PyAny>,
         hs: &Bound<'_, PyAny>,
         data: &Bound<'_, PyAny>,
+        failed: bool,
     ) -> PyResult<Self> {
         let (ts, hs, data) = (floats("ts", ts)?, floats("hs", hs)?, floats("data", data)?);
         dense_from_parts(method, dim, ts, hs, data)
-            .map(|sol| DenseSolution { sol })
+            .map(|sol| DenseSolution { sol, failed })
             .map_err(to_pyerr)
     }
 
@@ -161,6 +198,7 @@ impl DenseSolution {
             Bound<'py, PyArray1<f64>>,
             Bound<'py, PyArray1<f64>>,
             Bound<'py, PyArray1<f64>>,
+            bool,
         ),
     )> {
         let py = slf.py();
@@ -173,6 +211,7 @@ impl DenseSolution {
                 PyArray1::from_slice(py, &s.ts),
                 PyArray1::from_slice(py, &s.hs),
                 PyArray1::from_slice(py, &s.data),
+                slf.get().failed,
             ),
         ))
     }
@@ -180,38 +219,39 @@ impl DenseSolution {
     /// The state [q, qd] at `t`: (2k,) for a number or a 0-d array, (2k, m) for m times (a
     /// list or a 1-D array), as scipy's `OdeSolution` gives it. Times outside the run
     /// extrapolate its first or last step's polynomial, and a non-finite time gives NaN, as in
-    /// scipy.
+    /// scipy; but past the end of a failed run, or where the extrapolation overflows, a time
+    /// is refused (InvalidParameterError), never answered with inf. Times are read by the
+    /// package's one rule for arrays of numbers (`gimbal_rs._validate.array`): strings,
+    /// bools, complex numbers, None and dates are refused.
     fn __call__<'py>(&self, py: Python<'py>, t: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
         let d = self.sol.dim;
-        let one = |x: f64| {
+        let one = |x: f64| -> PyResult<Bound<'py, PyAny>> {
             let mut out = vec![0.0; d];
-            self.eval_into(x, &mut out);
-            out.into_pyarray(py).into_any()
+            self.eval_into(x, &mut out)?;
+            Ok(out.into_pyarray(py).into_any())
         };
         // Python's own numbers (np.float64 is a float) without a round trip through numpy.
         if let Ok(f) = t.cast::<PyFloat>() {
-            return Ok(one(f.value()));
+            return one(f.value());
         }
-        let bad = || {
+        let expected = "a time or a 1-D array of times";
+        let kw = PyDict::new(py);
+        kw.set_item("expected", expected)?;
+        let a = py
+            .import("gimbal_rs._validate")?
+            .getattr("array")?
+            .call(("sol(t)", t), Some(&kw))?;
+        let ndim: usize = a.getattr("ndim")?.extract()?;
+        if ndim == 0 {
+            return one(a.call_method0("item")?.extract::<f64>()?);
+        }
+        let ts: PyReadonlyArray1<'py, f64> = a.extract().map_err(|_| {
             to_pyerr(CoreError::invalid(
                 "sol(t)",
                 t.repr().map(|r| r.to_string()).unwrap_or_default(),
-                "give a number or a 1-D array of times",
+                format!("expected {expected}, not an array of {ndim} dimensions"),
             ))
-        };
-        // Anything else (an int, a 0-d or 1-D array, a list) as numpy reads it; numpy would
-        // read None as NaN.
-        if t.is_none() {
-            return Err(bad());
-        }
-        let a = py
-            .import("numpy")?
-            .call_method1("asarray", (t, "float64"))
-            .map_err(|_| bad())?;
-        if a.getattr("ndim")?.extract::<usize>()? == 0 {
-            return Ok(one(a.call_method0("item")?.extract::<f64>()?));
-        }
-        let ts: PyReadonlyArray1<'py, f64> = a.extract().map_err(|_| bad())?;
+        })?;
         let ts = ts.as_array();
         crate::error::ensure_memory(
             "the dense output's values",
@@ -224,7 +264,7 @@ impl DenseSolution {
         let mut out = vec![0.0; d * m];
         let mut col = vec![0.0; d];
         for (j, &x) in ts.iter().enumerate() {
-            self.eval_into(x, &mut col);
+            self.eval_into(x, &mut col)?;
             for (c, v) in col.iter().enumerate() {
                 out[c * m + j] = *v;
             }
@@ -267,11 +307,12 @@ impl DenseSolution {
 
     fn __repr__(&self) -> String {
         format!(
-            "DenseSolution({} steps of {}, t in [{}, {}])",
+            "DenseSolution({} steps of {}, t in [{}, {}]{})",
             self.sol.n_segments(),
             self.sol.method.name(),
-            self.sol.ts.first().copied().unwrap_or(f64::NAN),
-            self.sol.ts.last().copied().unwrap_or(f64::NAN)
+            crate::error::g(self.sol.ts.first().copied().unwrap_or(f64::NAN)),
+            crate::error::g(self.sol.ts.last().copied().unwrap_or(f64::NAN)),
+            if self.failed { ", failed" } else { "" }
         )
     }
 }
@@ -473,7 +514,10 @@ pub(crate) fn simulate<'py>(
         .collect();
     d.set_item("impacts", impacts)?;
     match tr.dense {
-        Some(sol) => d.set_item("sol", Py::new(py, DenseSolution { sol })?)?,
+        Some(sol) => {
+            let failed = status.code() < 0;
+            d.set_item("sol", Py::new(py, DenseSolution { sol, failed })?)?
+        }
         None => d.set_item("sol", py.None())?,
     }
     if let Some(rec) = tr.control.take() {

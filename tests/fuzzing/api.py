@@ -1054,12 +1054,12 @@ def run(src: str) -> Outcome:
     """Evaluate one call and sort what happened."""
     try:
         value = eval(src, dict(_NS))  # noqa: S307 - the fuzzer's own generated source
+    except MemoryError as e:  # (gimbal_rs's ResourceError is one, and a GimbalError)
+        return Outcome("memory", str(e)[:300])
     except g.GimbalError as e:
         if not str(e):
             return Outcome("untyped", f"{type(e).__name__} without a message")
         return Outcome("typed", f"{type(e).__name__}: {str(e)[:300]}")
-    except MemoryError as e:
-        return Outcome("memory", str(e)[:300])
     except g.GimbalWarning as e:  # a typed warning, raised as the filter "error" makes it
         return Outcome("typed", f"{type(e).__name__}: {str(e)[:300]}")
     except (KeyboardInterrupt, Hang):

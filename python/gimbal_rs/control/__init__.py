@@ -148,24 +148,14 @@ class Motor:
     resistance: float | None = None
 
     def __post_init__(self) -> None:
-        o = "Motor"
-        # Kept as the floats checked (an int beyond double range is inf, refused or kept).
-        def put(n: str, strict: bool = False, inf_ok: bool = False) -> None:
-            f = _real(o, n, getattr(self, n), lo=0.0, strict=strict, inf_ok=inf_ok)
-            object.__setattr__(self, n, f)
-
-        put("torque_limit", strict=True, inf_ok=True)
-        for n in ("armature", "viscous", "coulomb"):
-            put(n)
-        put("coulomb_width", strict=True)
-        if self.kt is not None:
-            put("kt", strict=True)
-        if self.resistance is not None:
-            put("resistance")
-            if self.kt is None:
-                raise InvalidParameterError(
-                    "Motor: resistance needs the torque constant kt too (current = torque / kt)"
-                )
+        # The numbers' type here (kept as the floats checked: an int beyond double range is
+        # inf); their ranges in the core's one rule (Motor::check), which runs check too.
+        for n in ("torque_limit", "armature", "viscous", "coulomb", "coulomb_width", "kt",
+                  "resistance"):  # fmt: skip
+            v = getattr(self, n)
+            if v is not None or n not in ("kt", "resistance"):
+                object.__setattr__(self, n, real(f"Motor: {n}", v, finite=False))
+        _core.validate_motor(self.spec())
 
     def spec(self) -> tuple[float, float, float, float, float, float | None, float | None]:
         return (float(self.torque_limit), float(self.armature), float(self.viscous),

@@ -400,9 +400,10 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
             Err(e) => e,
             Ok(_) => CoreError::Integration {
                 message: format!(
-                    "the mass matrix became numerically singular near t = {t} (its smallest \
+                    "the mass matrix became numerically singular near t = {} (its smallest \
                      pivot fell below {} of its largest diagonal entry)",
-                    crate::model::SINGULAR_RTOL
+                    crate::error::g(t),
+                    crate::error::g(crate::model::SINGULAR_RTOL)
                 ),
                 t,
             },
