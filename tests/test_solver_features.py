@@ -333,7 +333,7 @@ def test_tables(tmp_path):
 def test_to_pandas_without_pandas_says_how_to_fix(monkeypatch):
     r = g.simulate(P, Q0, QD0, (0, 0.1))
     monkeypatch.setitem(sys.modules, "pandas", None)
-    with pytest.raises(ImportError, match="pip install pandas"):
+    with pytest.raises(ImportError, match=r'pip install "gimbal_rs\[mc\]"'):
         r.to_pandas()
 
 
