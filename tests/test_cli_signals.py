@@ -324,6 +324,11 @@ def test_sigint_at_many_moments_of_montecarlo(tmp_path: Path, twice: bool) -> No
             # has finished and restored the default handler; a second one may cut Python's
             # traceback short.
             assert "build_parser" not in err and "Error" not in err, err
+        elif proc.returncode == 0:
+            # The signal landed after the run had written its folder and given up its handlers
+            # (interpreter shutdown): nothing was lost, so the folder must be complete.
+            assert "Traceback" not in err, err
+            assert out.is_dir(), f"SIGINT at {delay} s: exit 0 without the output folder: {err}"
         else:
             assert "Traceback" not in err, err
             assert proc.returncode == 130, f"SIGINT at {delay} s: exit {proc.returncode}: {err}"

@@ -19,7 +19,10 @@ def no_pandas(monkeypatch: pytest.MonkeyPatch) -> None:
 
 
 def test_optional_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
+    # Both names: an earlier test may have imported pyarrow.parquet, which import_module would
+    # then return from sys.modules without looking at its package.
     monkeypatch.setitem(sys.modules, "pyarrow", None)
+    monkeypatch.setitem(sys.modules, "pyarrow.parquet", None)
     with pytest.raises(MissingDependencyError, match=r'pip install "gimbal_rs\[mc\]"') as e:
         optional("pyarrow.parquet", "Parquet tables")
     assert isinstance(e.value, ImportError) and isinstance(e.value, GimbalError)
