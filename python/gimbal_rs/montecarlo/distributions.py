@@ -19,10 +19,39 @@ from ..errors import InvalidParameterError
 @dataclass(frozen=True)
 class Distribution:
     """The law of one scalar. Build with :func:`normal`, :func:`uniform`, :func:`truncnormal`,
-    :func:`lognormal`, :func:`triangular`, :func:`choice` or :func:`fixed`."""
+    :func:`lognormal`, :func:`triangular`, :func:`choice` or :func:`fixed`, or by hand:
+    ``Distribution("normal", (mean, sd))`` (the numbers in the order of ``to_dict``; lognormal:
+    ``(mu, sigma)`` of the underlying normal). Either way the law is checked where it is made,
+    by the same rules (:func:`gimbal_rs._validate.real` for each number's type, then the core's
+    ``mc_check_dist``), so a bad one is refused there with an InvalidParameterError, never when
+    a study runs."""
 
     kind: str
     args: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.kind, str):
+            raise InvalidParameterError(
+                f"Distribution: kind = {short(self.kind)}: expected the name of a law, one of "
+                f"{', '.join([*_DIST_ARGS, 'choice'])}"
+            )
+        raw = self.args
+        if isinstance(raw, (str, bytes)) or not isinstance(raw, Iterable):
+            raise InvalidParameterError(
+                f"Distribution: args = {short(raw)}: expected a tuple of numbers (the "
+                f"{self.kind} law's parameters)"
+            )
+        vals = list(raw)
+        names = _DIST_ARGS.get(self.kind)
+        if names is None or len(names) != len(vals):  # (the core names the arity's fault)
+            names = tuple(f"{'values' if self.kind == 'choice' else 'args'}[{i}]"
+                          for i in range(len(vals)))  # fmt: skip
+        nums = _args(self.kind, **dict(zip(names, vals, strict=True)))
+        object.__setattr__(self, "args", nums)
+        # The core's own rules (the kinds, arity, ranges, finiteness: a NaN standing for a
+        # missing number is refused here too); `what` only words the refusal.
+        known = self.kind in _DIST_ARGS or self.kind == "choice"
+        _core.mc_check_dist("distribution" if known else "kind of", self.kind, list(nums))
 
     def spec(self) -> tuple[str, list[float]]:
         return (self.kind, [float(a) for a in self.args])
@@ -48,12 +77,6 @@ _DIST_ARGS = {
 }
 
 
-def _check(d: Distribution, what: str = "distribution") -> Distribution:
-    # The core's own rules, checked when the law is made (so the error names the config key).
-    _core.mc_check_dist(what, *d.spec())
-    return d
-
-
 def _args(kind: str, **values: object) -> tuple[float, ...]:
     """The numbers of a distribution as floats, each under the one rule for numbers (an int
     beyond double range is +-inf; their ranges, and a NaN standing for a missing number, are
@@ -65,21 +88,15 @@ def _args(kind: str, **values: object) -> tuple[float, ...]:
 
 
 def fixed(value: float) -> Distribution:
-    (v,) = _args("fixed", value=value)
-    if not math.isfinite(v):
-        raise InvalidParameterError(
-            f"fixed: value = {short(value)} must be finite (within the range of a double, "
-            "|x| < 1.8e308)"
-        )
-    return Distribution("fixed", (v,))
+    return Distribution("fixed", (value,))
 
 
 def uniform(low: float, high: float) -> Distribution:
-    return _check(Distribution("uniform", _args("uniform", low=low, high=high)))
+    return Distribution("uniform", (low, high))
 
 
 def normal(mean: float, sd: float) -> Distribution:
-    return _check(Distribution("normal", _args("normal", mean=mean, sd=sd)))
+    return Distribution("normal", (mean, sd))
 
 
 def truncnormal(
@@ -87,21 +104,19 @@ def truncnormal(
 ) -> Distribution:
     """Normal(mean, sd) restricted to [low, high]: needs a finite mean, a finite sd > 0 and
     low < high (either may be infinite); the window may lie anywhere, however far in a tail."""
-    return _check(
-        Distribution("truncnormal", _args("truncnormal", mean=mean, sd=sd, low=low, high=high))
-    )
+    return Distribution("truncnormal", (mean, sd, low, high))
 
 
 def lognormal(median: float, sigma: float) -> Distribution:
     """exp(N(log(median), sigma)): positive, with the given median."""
-    med, sig = _args("lognormal", median=median, sigma=sigma)
+    med = real("lognormal: median", median, finite=False)
     if not 0 < med < math.inf:
         raise InvalidParameterError(f"lognormal: median = {median!r} must be finite and > 0")
-    return _check(Distribution("lognormal", (math.log(med), sig)))
+    return Distribution("lognormal", (math.log(med), sigma))
 
 
 def triangular(low: float, mode: float, high: float) -> Distribution:
-    return _check(Distribution("triangular", _args("triangular", low=low, mode=mode, high=high)))
+    return Distribution("triangular", (low, mode, high))
 
 
 def choice(values: Sequence[float]) -> Distribution:
@@ -118,10 +133,7 @@ def choice(values: Sequence[float]) -> Distribution:
                 f"array of shape {a.shape}"
             )
         values = a.tolist()
-    vals = list(values)
-    return _check(
-        Distribution("choice", _args("choice", **{f"values[{i}]": v for i, v in enumerate(vals)}))
-    )
+    return Distribution("choice", tuple(values))
 
 
 def as_distribution(value: object, name: str = "value") -> Distribution:
@@ -141,7 +153,13 @@ def as_distribution(value: object, name: str = "value") -> Distribution:
                 )
             return _named(choice, name, value["values"])
         if kind == "lognormal" and "median" in value:
-            return _named(lognormal, name, value["median"], value.get("sigma", math.nan))
+            extra = set(value) - {"dist", "median", "sigma"}
+            if extra or "sigma" not in value:
+                raise InvalidParameterError(
+                    f"{name}: a lognormal distribution by its median takes median, sigma; "
+                    + (f"unknown {sorted(extra)}" if extra else "missing ['sigma']")
+                )
+            return _named(lognormal, name, value["median"], value["sigma"])
         if kind not in _DIST_ARGS:
             raise InvalidParameterError(
                 f"{name}: unknown distribution {kind!r}; expected one of "
@@ -156,11 +174,8 @@ def as_distribution(value: object, name: str = "value") -> Distribution:
                 f"{name}: a {kind} distribution takes {', '.join(names)}; "
                 + (f"unknown {sorted(extra)}" if extra else f"missing {missing}")
             )
-        try:
-            args = _args(kind, **{n: value.get(n, optional.get(n, math.nan)) for n in names})
-        except InvalidParameterError as e:
-            raise InvalidParameterError(f"{name}: {e}") from None
-        return _named(lambda *a: _check(Distribution(kind, a), name), name, *args)
+        args = tuple(value.get(n, optional.get(n, math.nan)) for n in names)
+        return _named(Distribution, name, kind, args)
     raise InvalidParameterError(
         f"{name}: expected a number or a distribution table (e.g. {{dist = 'normal', mean = 0.8, "
         f"sd = 0.05}}), got {value!r}"
