@@ -214,7 +214,8 @@ class _Loader(Validator):
             self.wrapped(key, study_control_spec, m, c,
                          {k: x.spec() for k, x in vary.items() if is_control_name(k)})  # fmt: skip
             self.wrapped(f"{key}.controller" if "controller" in d else "controller",
-                         check_control_span, params, m, c, options["t_end"])  # fmt: skip
+                         check_control_span, params, m, c, options["t_end"],
+                         vary.get("controller.rate"))  # fmt: skip
             designs.append(Design(label, params, vary, m, c))
         labels = [d.label for d in designs]
         if len(set(labels)) != len(labels):

@@ -4,6 +4,7 @@ specified samples)."""
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
@@ -24,8 +25,8 @@ from ..simulate import (
     FloatArray,
     _check_base,
 )
-from ._spec import _job
-from .distributions import as_distribution
+from ._spec import _job, events_spec
+from .distributions import Distribution, as_distribution
 from .hand import DisturbanceModel
 from .initial import Initial
 from .layout import param_index
@@ -57,26 +58,100 @@ def _resolve_damping(params: GimbalParams, damping: object) -> GimbalParams:
     return params.replace(damping=tuple(d))
 
 
+def _span_refusal(params: GimbalParams, cspec: dict[str, Any] | None,
+                  t_end: float) -> InvalidParameterError | None:  # fmt: skip
+    """The core's refusal of the controller's rate in ``cspec`` over a run of ``t_end`` s (its
+    run start, reached by a run of one step from rest), or None: other verdicts of that trial
+    run are left to the samples."""
+    q0 = np.array([0.0, 0.5 * math.pi, 0.0])
+    try:
+        _core.simulate(params.to_array(), FixedBase().spec(), q0, np.zeros(3), 0.0,
+                       float(t_end), max_steps=1, control=cspec)  # fmt: skip
+    except InvalidParameterError as e:
+        if "controller.rate" in str(e):
+            return e
+    except GimbalError:
+        pass
+    return None
+
+
+def _support(d: Distribution) -> tuple[float | None, float]:
+    """The lowest and highest value a law can draw (+-inf: unbounded that way; None: every
+    value that way is > 0, the lognormal's open end at 0)."""
+    a = d.args
+    if d.kind == "fixed":
+        return a[0], a[0]
+    if d.kind == "choice":
+        return min(a), max(a)
+    if d.kind in ("uniform", "triangular"):
+        return a[0], a[-1]
+    if d.kind == "truncnormal":
+        return a[2], a[3]
+    if d.kind == "normal":
+        return (a[0], a[0]) if a[1] == 0 else (-math.inf, math.inf)
+    if d.kind == "lognormal":
+        return (None, math.exp(a[0])) if a[1] == 0 else (None, math.inf)
+    raise AssertionError(d.kind)  # pragma: no cover (Distribution checks its kind)
+
+
 def check_control_span(
-    params: GimbalParams, motors: object, controller: object, t_end: float
+    params: GimbalParams,
+    motors: object,
+    controller: object,
+    t_end: float,
+    rate_law: object = None,
 ) -> None:
     """Refuse, before any sample runs, a sampled controller that no run of ``t_end`` seconds
     can hold (a rate giving more control samples than the core runs over a span): the core's
     own rule (its run start), reached by a run of one step from rest with the study's motors and
     controller, so the API, a study file (``gimbal-rs check``) and a sample refuse the same
-    rate with the same message. Other verdicts of that trial run are left to the samples."""
-    if not isinstance(controller, Controller) or getattr(controller, "rate", None) is None:
+    rate with the same message. Other verdicts of that trial run are left to the samples.
+
+    ``rate_law``: the law of a drawn ``controller.rate`` (``vary={"controller.rate": ...}``, a
+    Distribution or what :func:`as_distribution` takes), which replaces the controller's own
+    rate in every sample. A sample fails on its drawn rate where the core's rule refuses it
+    (not a finite rate > 0, or more samples than a run holds over ``t_end``), and the rates the
+    rule refuses lie below a bound and above another: the law is refused, naming the extreme
+    that fails and with the core's message, if the lowest or the highest rate it can draw
+    fails. That is the law's support, not the draws of one study: which rates one study draws
+    depends on its seed, start and n (the core draws them per sample), and a law that a study of
+    other samples may draw from must not fail them either. So a law unbounded below (a normal)
+    is always refused (it draws rates <= 0 with nonzero probability), as is one unbounded above
+    (a normal, a lognormal, a truncnormal without ``high``: some draws exceed any span's
+    limit); the message says to bound it (truncnormal with low and high, uniform, triangular,
+    choice)."""
+    if not isinstance(controller, Controller):
         return
-    q0 = np.array([0.0, 0.5 * math.pi, 0.0])
-    try:
-        cspec = control_spec(motors, controller)
-        _core.simulate(params.to_array(), FixedBase().spec(), q0, np.zeros(3), 0.0,
-                       float(t_end), max_steps=1, control=cspec)  # fmt: skip
-    except InvalidParameterError as e:
-        if "controller.rate" in str(e):
-            raise
-    except GimbalError:
-        pass
+    if rate_law is None:
+        if getattr(controller, "rate", None) is None:
+            return
+        err = _span_refusal(params, control_spec(motors, controller), t_end)
+        if err is not None:
+            raise err
+        return
+    d = as_distribution(rate_law, "vary.controller.rate")
+    cspec = control_spec(motors, controller)
+    assert cspec is not None and isinstance(cspec["controller"], dict)
+    low, high = _support(d)
+    law = f"{d.kind}({', '.join(f'{k}={v:g}' for k, v in d.to_dict().items() if k != 'dist')})" \
+        if d.kind != "choice" else f"choice({', '.join(f'{v:g}' for v in d.args)})"  # fmt: skip
+    for side, x in (("lowest", low), ("highest", high)):
+        if x is None:
+            continue
+        if math.isinf(x):  # the core's rule at the farthest finite rate that way
+            where = (f"the {d.kind} law is unbounded {'below' if x < 0 else 'above'}, so some "
+                     "samples draw a rate no run can hold")  # fmt: skip
+            fix = ("; bound the law (truncnormal with low and high, uniform, triangular or "
+                   "choice)")  # fmt: skip
+            x = math.copysign(sys.float_info.max, x)
+        else:
+            which = "its rate" if low == high else f"its {side} rate"
+            where = f"{which}, {x:g} Hz, fails every sample that draws it"
+            fix = ""
+        err = _span_refusal(params, {**cspec, "controller": {**cspec["controller"], "rate": x}},
+                            t_end)  # fmt: skip
+        if err is not None:
+            raise InvalidParameterError(f"vary.controller.rate = {law}: {where}: {err}{fix}")
 
 
 def monte_carlo(
@@ -90,6 +165,8 @@ def monte_carlo(
     damping: object = "unpowered",
     motors: object = None,
     controller: object = None,
+    events: object = None,
+    joint_stops: object = None,
     t_end: float = 5.0,
     t_eval: ArrayLike | None = None,
     stats_at: str = "steps",
@@ -210,11 +287,12 @@ def monte_carlo(
               if k not in cvary]  # fmt: skip
     names = [k for _, k, _ in varied] + list(cvary)
     cspec = study_control_spec(motors, controller, cvary)
-    check_control_span(params, motors, controller, t_end)
+    check_control_span(params, motors, controller, t_end, vary.get("controller.rate"))
     job = _job(
         t_end, t_eval, stats_at, trajectories, rtol, atol, first_step, max_step, max_steps, engine,
         method,
     )
+    job.update(events_spec(events, joint_stops))
     te = None if job["t_eval"] is None else np.asarray(job["t_eval"], dtype=np.float64)
     if chunk_size is not None:
         chunk_size = count("chunk_size", chunk_size, lo=1)
@@ -249,6 +327,7 @@ def monte_carlo(
         "atol": job["atol"],
         "method": job["method"],
         "engine": engine,
+        **{k: job[k] for k in ("events", "joint_stops") if job[k]},
         "lane_isa": _core.lane_isa(),
         "version": _core.__version__,
     }
@@ -258,7 +337,7 @@ def monte_carlo(
 
     def result(raw: Any) -> MonteCarloResult:
         return MonteCarloResult(
-            table=_table(raw, names),
+            table=_table(raw, names, job),
             meta=meta,
             trajectories=raw["trajectory"],
             trajectory_names=tuple(raw["trajectory_names"]),
@@ -313,6 +392,8 @@ def run_batch(
     engine: str = "lanes",
     motors: object = None,
     controller: object = None,
+    events: object = None,
+    joint_stops: object = None,
     threads: int | None = None,
     progress: bool | Callable[[int, int], object] = False,
 ) -> MonteCarloResult:
@@ -350,6 +431,7 @@ def run_batch(
         t_end, t_eval, stats_at, trajectories, rtol, atol, first_step, max_step, max_steps, engine,
         method,
     )
+    spec.update(events_spec(events, joint_stops))
     spec["control"] = study_control_spec(motors, controller, {})
     for p in {id(p): p for p in plist}.values():
         check_control_span(p, motors, controller, t_end)
@@ -362,7 +444,7 @@ def run_batch(
         if bar is not None:
             bar.close()
     res = MonteCarloResult(
-        table=_table(raw, ()),
+        table=_table(raw, (), spec),
         meta={"label": "batch", "base": bases[0].kind},
         trajectories=raw["trajectory"],
         trajectory_names=tuple(raw["trajectory_names"]),
