@@ -122,18 +122,26 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _frames(text: str) -> int:
-    """``--frames``: what a scenario's ``[output] frames`` may be."""
+    """``--frames``: what a scenario's ``[output] frames`` may be, by the package's one rule of
+    counts (:func:`gimbal_rs._validate.count`, 2 to MAX_FRAMES) applied to the number the text
+    spells (``4``, ``4.0``, ``1e3``); argparse's error keeps the rule's words."""
+    from ._validate import count
     from .studies.objects import MAX_FRAMES
 
+    value: object = text
+    for parse in (int, float):
+        try:
+            value = parse(text)
+            break
+        except ValueError:
+            pass
     try:
-        n = int(text)
-    except ValueError:
-        n = 0
-    if not 2 <= n <= MAX_FRAMES:
-        raise argparse.ArgumentTypeError(
-            f"expected an integer from 2 to {MAX_FRAMES}, got {text!r}"
-        )
-    return n
+        return count("--frames", value, lo=2, hi=MAX_FRAMES)
+    except GimbalError as e:
+        # argparse names the option: the rule's "expected ..." without its "= VALUE" echo and
+        # the Python type (on a command line every value is text), then the text given.
+        expected = str(e).split(": ", 1)[1].split(", not ")[0]
+        raise argparse.ArgumentTypeError(f"{expected}, got {text!r}") from None
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -261,8 +269,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     0 on success, 1 when a scenario is invalid, a run fails or its results would not fit in
     memory (the reason on stderr), 2 for command-line usage errors, 130 when interrupted
-    (Ctrl-C), 143 when terminated (SIGTERM); a failed or terminated run leaves no output folder
-    behind (after Ctrl-C, ``montecarlo`` writes the samples done so far, ``run`` nothing).
+    (Ctrl-C), 143 when terminated (SIGTERM); a failed run leaves no output folder behind. After
+    Ctrl-C or SIGTERM, ``montecarlo`` writes the samples done so far; ``run`` writes nothing if
+    its simulations had not all finished, and once they have, it completes their folder first.
     """
     try:  # Ctrl-C while the parser imports the package's commands: nothing has run yet
         parser = build_parser()

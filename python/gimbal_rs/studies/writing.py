@@ -10,7 +10,7 @@ from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 
 from ..errors import GimbalError
-from .folder import atomic_folder
+from .folder import atomic_folder, hold_signals
 from .objects import Scenario
 from .running import ScenarioRun, run_scenario, stderr_progress
 from .schema import ScenarioError
@@ -61,6 +61,10 @@ def write_study(
             )
         if sr.design:
             written += _write_design(sr, d)
+        if sr.tune:
+            from .tuning import write as write_tune
+
+            written += write_tune(sc.name, sr.tune, d)
         named = [(r.variant.label, r.result) for r in done]
         for kind in sc.output.plots if named else ():
             fig = plot.figure(kind, named, title=sc.name)
@@ -106,6 +110,13 @@ def write_study(
         text += "\n## The designer's questions\n\n"
         for sr in designed:
             text += "\n".join(design_markdown(sr.scenario.name, sr.design)) + "\n"
+    tuned = [sr for sr in runs if sr.tune]
+    if tuned:
+        from .tuning import markdown as tune_markdown
+
+        text += "\n## The tuned controllers\n\n"
+        for sr in tuned:
+            text += "\n".join(tune_markdown(sr.scenario.name, sr.tune)) + "\n"
     p.write_text(text, "utf-8")
     written.append(p)
     return written
@@ -153,7 +164,9 @@ def run_study(
     Everything is written into a temporary folder beside ``out_dir`` and renamed into place only
     when every variant gave its expected outcome and every file was written; a failure, Ctrl-C or
     SIGTERM leaves no half-finished folder (an existing study folder from an earlier run is
-    replaced only on success).
+    replaced only on success). Once every variant has run, a Ctrl-C or SIGTERM does not discard
+    the finished simulations: it waits until their folder is complete and in place, then is
+    raised (KeyboardInterrupt, or ``SystemExit(143)``; ``gimbal-rs run`` exits 130 or 143).
 
     Parameters
     ----------
@@ -194,5 +207,9 @@ def run_study(
             if not sr.ok:
                 bad = next(r for r in sr.runs if not r.ok)
                 raise GimbalError(f"scenario {s.name!r} ({s.source}): {bad.problem()}")
+        # Every simulation has finished: writing their files is not cut short (the
+        # mechanism of gimbal-rs montecarlo): a Ctrl-C or SIGTERM from here on is held until
+        # the folder is complete and in place, then raised.
+        hold_signals()
         write_study(runs, tmp, animate=animate, progress=progress, started=t_start)
     return runs
