@@ -24,6 +24,7 @@ __all__ = [
     "ControlRateWarning",
     "SaturationWarning",
     "GimbalLockWarning",
+    "ToleranceWarning",
 ]
 
 
@@ -163,3 +164,9 @@ class GimbalLockWarning(GimbalWarning):
     """Motors-on samples start at gimbal lock (phi = 0, motor 1's and motor 3's axes aligned),
     where the joints cannot turn the camera about one axis: the balanced preset's static
     equilibrium, the Monte Carlo default start."""
+
+
+class ToleranceWarning(GimbalWarning):
+    """A solver tolerance was raised to the floor the integrator can honour: an ``rtol`` below
+    100 machine epsilons (``gimbal_rs.simulate.MIN_RTOL``, the core's) is run at that floor, as
+    scipy does. The message gives the value given and the value used."""

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 import warnings
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -17,7 +18,13 @@ from ._files import output_path, writing
 from ._validate import array, callable_as, count, real, short
 from .base import Base, FixedBase, coordinate_names
 from .control import Controller, ControlResult, Motor, control_spec, run_warnings
-from .errors import InvalidParameterError, ResourceError, UnknownNameError, optional
+from .errors import (
+    InvalidParameterError,
+    ResourceError,
+    ToleranceWarning,
+    UnknownNameError,
+    optional,
+)
 from .events import Event, JointStop, terminal_count
 from .params import GimbalParams
 from .profiles import Profile, as_profile
@@ -464,21 +471,53 @@ def _floats(name: str, v: object, what: str) -> FloatArray:
 
 #: Largest max_steps accepted (the core's rule: a run never needs more).
 MAX_STEPS_LIMIT: int = _core.SOLVER_MAX_STEPS
+#: The smallest rtol the integrator honours (the core's: 100 machine epsilons); a smaller one
+#: is raised to it, with a :class:`~gimbal_rs.errors.ToleranceWarning`.
+MIN_RTOL: float = _core.MIN_RTOL
+
+_PACKAGE_DIR = os.path.dirname(os.path.abspath(__file__)) + os.sep
+
+
+def _caller_stacklevel() -> int:
+    """The ``stacklevel`` that makes a warning issued by the function calling this name the
+    first frame outside the package (the user's call, however deep the package's own calls)."""
+    f = sys._getframe(1)
+    level = 1
+    while f.f_back is not None and f.f_code.co_filename.startswith(_PACKAGE_DIR):
+        f, level = f.f_back, level + 1
+    return level
 
 
 def solver_options(
-    rtol: object, atol: object, first_step: object, max_step: object, max_steps: object
+    rtol: object,
+    atol: object,
+    first_step: object,
+    max_step: object,
+    max_steps: object,
+    *,
+    warned: set[float] | None = None,
 ) -> tuple[float, FloatArray, float | None, float, int]:
     """The integrator options of every entry point (simulate, monte_carlo, run_batch), checked
     for type here and for range by the core's one rule (``_core.check_solver_options``, which
     the study files' [solver] tables go through too): ``(rtol, atol array, first_step,
-    max_step, max_steps)``."""
+    max_step, max_steps)``. An rtol below :data:`MIN_RTOL` is raised to it by the core, and
+    warned about here (:class:`~gimbal_rs.errors.ToleranceWarning`, once per call of the entry
+    point: simulate, monte_carlo, run_batch, a study file when it is loaded: ``warned`` holds
+    the rtols already warned about in the call, e.g. a file's [solver] tables)."""
     rtol_f = real("rtol", rtol)
     atol_a = _floats("atol", atol, "one tolerance or one per state component")
     fs = None if first_step is None else real("first_step", first_step, finite=False)
     ms = real("max_step", max_step, finite=False)
     steps = count("max_steps", max_steps, lo=-(2**63), hi=2**63 - 1)
     _core.check_solver_options(rtol_f, atol_a.tolist(), fs, ms, steps)
+    if rtol_f < MIN_RTOL and (warned is None or rtol_f not in warned):
+        if warned is not None:
+            warned.add(rtol_f)
+        warnings.warn(ToleranceWarning(
+            f"rtol = {short(rtol)} is below {MIN_RTOL!r} (100 machine epsilons), the smallest "
+            f"relative tolerance the integrator can honour: it runs with rtol = {MIN_RTOL!r} "
+            f"(as scipy does); give rtol >= {MIN_RTOL!r}, or a smaller atol for more accuracy "
+            "near zero"), stacklevel=_caller_stacklevel())  # fmt: skip
     return rtol_f, atol_a, fs, ms, steps
 
 

@@ -151,6 +151,8 @@ class Validator:
 
     def __init__(self, source: str) -> None:
         self.source = source
+        #: The sub-floor rtols warned about while loading this file (once per load).
+        self.rtol_warned: set[float] = set()
 
     def error(self, key: str, message: str) -> ScenarioError:
         """A ScenarioError ``SOURCE: KEY: message``."""
@@ -165,7 +167,7 @@ class Validator:
 
         try:
             solver_options(opts["rtol"], opts["atol"], opts.get("first_step"), opts["max_step"],
-                           opts["max_steps"])  # fmt: skip
+                           opts["max_steps"], warned=self.rtol_warned)  # fmt: skip
         except InvalidParameterError as e:
             name = next((k for k in opts if str(e).startswith(f"invalid {k} ")), None)
             raise self.error(f"{key}.{name}" if name else key, str(e)) from None
