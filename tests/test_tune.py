@@ -160,11 +160,11 @@ def test_ctrl_c_returns_the_best_so_far(monkeypatch: pytest.MonkeyPatch) -> None
     real = tune_mod._Scorer.figures
     calls = {"n": 0}
 
-    def figures(self: Any, c: Any, m: Any) -> Any:
+    def figures(self: Any, c: Any, m: Any, *rest: Any) -> Any:
         calls["n"] += 1
-        if calls["n"] == 3:
+        if calls["n"] == 3:  # on whichever lane runs the third candidate
             raise KeyboardInterrupt
-        return real(self, c, m)
+        return real(self, c, m, *rest)
 
     monkeypatch.setattr(tune_mod._Scorer, "figures", figures)
     r = control.tune(P, MOTOR, SHIPPED, free=FREE, n=4, t_end=0.5, iterations=50, seed=2)

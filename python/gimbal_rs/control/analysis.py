@@ -43,8 +43,8 @@ _JOINTS = ("rho", "phi", "psi")
 
 def _rz(a: FloatArray) -> FloatArray:
     c, s = np.cos(a), np.sin(a)
-    r = np.zeros((len(a), 3, 3))
-    r[:, 0, 0], r[:, 0, 1], r[:, 1, 0], r[:, 1, 1], r[:, 2, 2] = c, -s, s, c, 1.0
+    r = np.zeros((*np.shape(a), 3, 3))
+    r[..., 0, 0], r[..., 0, 1], r[..., 1, 0], r[..., 1, 1], r[..., 2, 2] = c, -s, s, c, 1.0
     return r
 
 
@@ -67,19 +67,22 @@ def follow_error(t: FloatArray, r_h: FloatArray, r_c: FloatArray,
                  tau: float = FOLLOW_TAU) -> FloatArray:  # fmt: skip
     """The angle (deg) between the camera's orientation ``r_c`` (n, 3, 3) and the follow target:
     ``Rz(psi_f - psi_f(t0)) R_C(t0)``, psi_f the handle's heading (of x_H, unwrapped) through
-    ``psi_f += (1 - exp(-h / tau)) (psi_H - psi_f)`` over each output interval h."""
+    ``psi_f += (1 - exp(-h / tau)) (psi_H - psi_f)`` over each output interval h. Runs on one
+    time grid may be stacked in front: ``r_h`` and ``r_c`` (..., n, 3, 3) give (..., n), each
+    run's exactly as alone."""
     t = np.asarray(t, dtype=np.float64)
     r_h = np.asarray(r_h, dtype=np.float64)
     r_c = np.asarray(r_c, dtype=np.float64)
-    yaw = np.unwrap(np.arctan2(r_h[:, 1, 0], r_h[:, 0, 0]))
+    yaw = np.unwrap(np.arctan2(r_h[..., 1, 0], r_h[..., 0, 0]), axis=-1)
     f = np.empty_like(yaw)
     if len(t):
-        f[0] = yaw[0]
+        f[..., 0] = yaw[..., 0]
     for i in range(1, len(t)):
-        f[i] = f[i - 1] + (1.0 - np.exp(-(t[i] - t[i - 1]) / tau)) * (yaw[i] - f[i - 1])
-    target = _rz(f - f[0] if len(t) else f) @ r_c[0]
-    rel = np.einsum("nji,njk->nik", target, r_c)
-    return np.degrees(np.linalg.norm(rotation_vector(rel), axis=1))
+        f[..., i] = f[..., i - 1] + (1.0 - np.exp(-(t[i] - t[i - 1]) / tau)) * (
+            yaw[..., i] - f[..., i - 1])  # fmt: skip
+    target = _rz(f - f[..., :1] if len(t) else f) @ r_c[..., :1, :, :]
+    rel = np.einsum("...nji,...njk->...nik", target, r_c)
+    return np.degrees(np.linalg.norm(rotation_vector(rel), axis=-1))
 
 
 def direction_jitter(t: FloatArray, d: FloatArray) -> FloatArray:

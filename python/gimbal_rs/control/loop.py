@@ -56,6 +56,8 @@ __all__ = [
     "AxisMargins",
     "FrequencyResponse",
     "StepMetrics",
+    "bode_figure",
+    "nyquist_figure",
 ]
 
 # (numpy's linear algebra returns floating[Any] and complexfloating[Any, Any] arrays)
@@ -1051,72 +1053,133 @@ class LoopAnalysis:
 
     def bode(self, f: ArrayLike | None = None, *, title: str | None = None) -> Any:
         """Bode plot of each axis's loop-at-a-time gain L_i (the others closed), with its gain
-        and phase margins marked."""
+        and phase margins marked (:func:`bode_figure` of this loop alone)."""
         import matplotlib.pyplot as plt
 
-        fa = self._plot_freqs(f)
-        li = _axis_loops(_open_response(self._loop, 2 * math.pi * fa))
-        fig, (am, ap) = plt.subplots(2, 1, sharex=True, figsize=(7.5, 6.0))
-        for i, ax_name in enumerate(self.axes):
-            if not self._controlled[i]:
-                continue
-            (line,) = am.semilogx(fa, 20 * np.log10(np.abs(li[:, i])), label=f"L {ax_name}")
-            ph = np.degrees(np.unwrap(np.angle(li[:, i])))
-            ap.semilogx(fa, ph, color=line.get_color())
-            m = self.loop_margins[i]
-            if math.isfinite(m.phase_margin) and m.phase_frequency > 0:
-                ap.plot([m.phase_frequency], [-180.0 + m.phase_margin], "o",
-                        color=line.get_color())  # fmt: skip
-                ap.annotate(f"PM {m.phase_margin:.1f} deg", (m.phase_frequency,
-                            -180.0 + m.phase_margin), fontsize=8)  # fmt: skip
-            if math.isfinite(m.gain_margin) and m.gain_frequency > 0:
-                am.plot([m.gain_frequency], [-m.gain_margin], "s", color=line.get_color())
-                am.annotate(f"GM {m.gain_margin:.1f} dB", (m.gain_frequency, -m.gain_margin),
-                            fontsize=8)  # fmt: skip
-        am.axhline(0.0, color="0.5", lw=0.8)
-        ap.axhline(-180.0, color="0.5", lw=0.8)
-        am.set_ylabel("|L| (dB)")
-        ap.set_ylabel("phase L (deg)")
-        ap.set_xlabel("frequency (Hz)")
-        am.legend(fontsize=8)
-        am.set_title(title or f"loop gain, loop at a time (all axes: GM {self.gain_margin:.1f} "
-                     f"dB, PM {self.phase_margin:.1f} deg)")  # fmt: skip
-        fig.tight_layout()
-        return fig
+        fig = plt.figure(figsize=(7.5, 6.0))
+        return _draw_bode(fig, [("", self)], f, title)
 
     def nyquist(self, f: ArrayLike | None = None, *, title: str | None = None) -> Any:
         """Nyquist plot of each axis's loop-at-a-time gain, with -1, the unit circle and the
-        disk of the multi-loop disk margin (alpha: the region -1 +- ... the loop must avoid)."""
+        disk of the multi-loop disk margin (alpha: the region -1 +- ... the loop must avoid)
+        (:func:`nyquist_figure` of this loop alone)."""
         import matplotlib.pyplot as plt
 
-        fa = self._plot_freqs(f)
-        li = _axis_loops(_open_response(self._loop, 2 * math.pi * fa))
-        fig, ax = plt.subplots(figsize=(6.0, 6.0))
-        th = np.linspace(0, 2 * math.pi, 361)
-        ax.plot(np.cos(th), np.sin(th), color="0.7", lw=0.8)
-        for i, ax_name in enumerate(self.axes):
-            if self._controlled[i]:
-                ax.plot(li[:, i].real, li[:, i].imag, label=f"L {ax_name}")
+        fig = plt.figure(figsize=(6.0, 6.0))
+        return _draw_nyquist(fig, [("", self)], f, title)
+
+
+def _figure(width: float, height: float) -> Any:
+    """A matplotlib Figure with its own Agg canvas (no pyplot state: a study draws many)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height))
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _named(named: Sequence[tuple[str, LoopAnalysis]]) -> list[tuple[str, LoopAnalysis]]:
+    out = list(named) if isinstance(named, Sequence) and not isinstance(named, str) else []
+    if not out or not all(isinstance(x, tuple) and len(x) == 2 and isinstance(x[0], str)
+                          and isinstance(x[1], LoopAnalysis) for x in out):  # fmt: skip
+        raise InvalidParameterError(
+            f"named = {named!r:.80}: give a non-empty sequence of (label, LoopAnalysis) pairs"
+        )
+    return out
+
+
+#: Line styles of the loops a figure compares, in order.
+_STYLES = ("-", "--", ":", "-.")
+
+
+def bode_figure(named: Sequence[tuple[str, LoopAnalysis]], f: ArrayLike | None = None, *,
+                title: str | None = None) -> Any:  # fmt: skip
+    """Bode plot of the loop-at-a-time gains of several loops (``(label, analysis)`` pairs,
+    e.g. before and after a tune), each axis in one colour and each loop in its own line style,
+    every loop's gain and phase margins marked; a matplotlib Figure with its own canvas."""
+    return _draw_bode(_figure(7.5, 6.0), _named(named), f, title)
+
+
+def nyquist_figure(named: Sequence[tuple[str, LoopAnalysis]], f: ArrayLike | None = None, *,
+                   title: str | None = None) -> Any:  # fmt: skip
+    """Nyquist plot of several loops' loop-at-a-time gains (``(label, analysis)`` pairs), with
+    -1, the unit circle and each loop's disk-margin disk."""
+    return _draw_nyquist(_figure(6.0, 6.0), _named(named), f, title)
+
+
+def _draw_bode(fig: Any, named: Sequence[tuple[str, LoopAnalysis]], f: ArrayLike | None,
+               title: str | None) -> Any:  # fmt: skip
+    am, ap = fig.subplots(2, 1, sharex=True)
+    for k, (name, la) in enumerate(named):
+        fa = la._plot_freqs(f)
+        li = _axis_loops(_open_response(la._loop, 2 * math.pi * fa))
+        ls = _STYLES[k % len(_STYLES)]
+        pre = f"{name}: " if name else ""
+        for i, ax_name in enumerate(la.axes):
+            if not la._controlled[i]:
+                continue
+            color = f"C{i}"
+            am.semilogx(fa, 20 * np.log10(np.abs(li[:, i])), ls, color=color,
+                        label=f"{pre}L {ax_name}")  # fmt: skip
+            ph = np.degrees(np.unwrap(np.angle(li[:, i])))
+            ap.semilogx(fa, ph, ls, color=color)
+            m = la.loop_margins[i]
+            if math.isfinite(m.phase_margin) and m.phase_frequency > 0:
+                ap.plot([m.phase_frequency], [-180.0 + m.phase_margin], "o", color=color)
+                ap.annotate(f"PM {m.phase_margin:.1f} deg", (m.phase_frequency,
+                            -180.0 + m.phase_margin), fontsize=8)  # fmt: skip
+            if math.isfinite(m.gain_margin) and m.gain_frequency > 0:
+                am.plot([m.gain_frequency], [-m.gain_margin], "s", color=color)
+                am.annotate(f"GM {m.gain_margin:.1f} dB", (m.gain_frequency, -m.gain_margin),
+                            fontsize=8)  # fmt: skip
+    am.axhline(0.0, color="0.5", lw=0.8)
+    ap.axhline(-180.0, color="0.5", lw=0.8)
+    am.set_ylabel("|L| (dB)")
+    ap.set_ylabel("phase L (deg)")
+    ap.set_xlabel("frequency (Hz)")
+    am.legend(fontsize=8)
+    am.set_title(title or "loop gain, loop at a time (all axes: " + "; ".join(
+        f"{name + ' ' if name else ''}GM {la.gain_margin:.1f} dB, PM {la.phase_margin:.1f} deg"
+        for name, la in named) + ")", fontsize=10)  # fmt: skip
+    fig.tight_layout()
+    return fig
+
+
+def _draw_nyquist(fig: Any, named: Sequence[tuple[str, LoopAnalysis]], f: ArrayLike | None,
+                  title: str | None) -> Any:  # fmt: skip
+    ax = fig.subplots()
+    th = np.linspace(0, 2 * math.pi, 361)
+    ax.plot(np.cos(th), np.sin(th), color="0.7", lw=0.8)
+    for k, (name, la) in enumerate(named):
+        fa = la._plot_freqs(f)
+        li = _axis_loops(_open_response(la._loop, 2 * math.pi * fa))
+        ls = _STYLES[k % len(_STYLES)]
+        pre = f"{name}: " if name else ""
+        for i, ax_name in enumerate(la.axes):
+            if la._controlled[i]:
+                ax.plot(li[:, i].real, li[:, i].imag, ls, color=f"C{i}", label=f"{pre}L {ax_name}")
                 ax.plot(li[:, i].real, -li[:, i].imag, lw=0.6, ls=":", color="0.5")
-        a = self.disk_margin
+        a = la.disk_margin
         if 0 < a < 2:
             # The symmetric disk's exclusion region about -1: real axis -1/gmin .. -1/gmax.
             g_lo, g_hi = (1 - a / 2) / (1 + a / 2), (1 + a / 2) / (1 - a / 2)
             c, r = -(1 / g_lo + 1 / g_hi) / 2, (1 / g_lo - 1 / g_hi) / 2
-            ax.plot(c + r * np.cos(th), r * np.sin(th), color="C3", lw=1.0,
-                    label=f"disk margin alpha {a:.2f}")  # fmt: skip
-        ax.plot([-1.0], [0.0], "k+", ms=10)
-        lim = 3.0
-        ax.set_xlim(-lim, lim)
-        ax.set_ylim(-lim, lim)
-        ax.set_aspect("equal")
-        ax.set_xlabel("Re L")
-        ax.set_ylabel("Im L")
-        ax.legend(fontsize=8)
-        ax.set_title(title or f"Nyquist, loop at a time (GM {self.gain_margin:.1f} dB, "
-                     f"PM {self.phase_margin:.1f} deg)")  # fmt: skip
-        fig.tight_layout()
-        return fig
+            ax.plot(c + r * np.cos(th), r * np.sin(th), ls, color="C3", lw=1.0,
+                    label=f"{pre}disk margin alpha {a:.2f}")  # fmt: skip
+    ax.plot([-1.0], [0.0], "k+", ms=10)
+    lim = 3.0
+    ax.set_xlim(-lim, lim)
+    ax.set_ylim(-lim, lim)
+    ax.set_aspect("equal")
+    ax.set_xlabel("Re L")
+    ax.set_ylabel("Im L")
+    ax.legend(fontsize=8)
+    ax.set_title(title or "Nyquist, loop at a time (" + "; ".join(
+        f"{name + ' ' if name else ''}GM {la.gain_margin:.1f} dB, PM {la.phase_margin:.1f} deg"
+        for name, la in named) + ")", fontsize=10)  # fmt: skip
+    fig.tight_layout()
+    return fig
 
 
 def _isolation(loop: _Loop, w: float) -> ComplexArray:

@@ -24,7 +24,7 @@ from ..params import GimbalParams
 from . import Controller, Motor
 from .tune import START_POSE
 
-__all__ = ["size_motors", "SizingBudget", "MotorSizing", "SizingResult"]
+__all__ = ["size_motors", "sizable", "SizingBudget", "MotorSizing", "SizingResult"]
 
 _JOINTS = ("rho", "phi", "psi")
 
@@ -101,6 +101,24 @@ class SizingResult:
         return "\n".join(out)
 
 
+def sizable(what: str, m: object) -> Motor:
+    """``m`` if it is a motor the sizing can size (its kt, a winding resistance > 0 and a
+    torque limit), or InvalidParameterError naming it as ``what``."""
+    if not isinstance(m, Motor):
+        raise InvalidParameterError(f"size_motors: {what} = {short(m)}: expected a "
+                                    "control.Motor")  # fmt: skip
+    if m.kt is None or m.resistance is None or not m.resistance > 0:
+        raise InvalidParameterError(
+            f"size_motors: {what} needs its torque constant kt and a winding resistance > 0 "
+            "(the current and the I^2 R heating come from them)"
+        )
+    if not math.isfinite(m.torque_limit):
+        raise InvalidParameterError(
+            f"size_motors: {what} has no torque limit; give the motor's torque_limit (N m)"
+        )
+    return m
+
+
 def size_motors(
     params: GimbalParams,
     motors: Motor,
@@ -127,19 +145,7 @@ def size_motors(
                                     "sequence of control.Motor")  # fmt: skip
     allm = [motors, *candidates]
     for k, m in enumerate(allm):
-        what = "motors" if k == 0 else f"candidates[{k - 1}]"
-        if not isinstance(m, Motor):
-            raise InvalidParameterError(f"size_motors: {what} = {short(m)}: expected a "
-                                        "control.Motor")  # fmt: skip
-        if m.kt is None or m.resistance is None or not m.resistance > 0:
-            raise InvalidParameterError(
-                f"size_motors: {what} needs its torque constant kt and a winding resistance > 0 "
-                "(the current and the I^2 R heating come from them)"
-            )
-        if not math.isfinite(m.torque_limit):
-            raise InvalidParameterError(
-                f"size_motors: {what} has no torque limit; give the motor's torque_limit (N m)"
-            )
+        sizable("motors" if k == 0 else f"candidates[{k - 1}]", m)
     budget = SizingBudget() if budget is None else budget
     if not isinstance(budget, SizingBudget):
         raise InvalidParameterError(f"size_motors: budget = {short(budget)}: expected a "

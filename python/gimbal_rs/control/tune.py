@@ -17,10 +17,13 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass, field, fields, replace
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -37,6 +40,9 @@ from . import AttitudeController, Controller
 from .analysis import follow_error
 from .loop import analyze
 
+if TYPE_CHECKING:
+    from ..studies.schema import Validator
+
 __all__ = [
     "tune",
     "TuneResult",
@@ -48,6 +54,9 @@ __all__ = [
     "START_POSE",
     "GAIN_MARGIN",
     "PHASE_MARGIN",
+    "TUNE_KEYS",
+    "options",
+    "load_tune",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -150,13 +159,11 @@ def attitude_error_rms(controller: Controller, bases: Sequence[PrescribedBase], 
            and controller.target == "follow" else math.inf)  # fmt: skip
     r_h = np.stack([b.pose(t)[1] for b in bases]) if r_h is None else r_h
     q = np.asarray(q, dtype=np.float64)
-    # R_C = R_H Rz(rho) Rx(phi) Rz(psi), as studies.orientations, for all runs at once
+    # R_C = R_H Rz(rho) Rx(phi) Rz(psi), as studies.orientations, and the errors of all runs
+    # at once
     r_c = r_h @ _rz(q[..., 0]) @ _rx(q[..., 1]) @ _rz(q[..., 2])
-    out = np.empty(len(bases))
-    for i in range(len(bases)):
-        e = follow_error(t, r_h[i], r_c[i], tau)
-        out[i] = math.sqrt(float(np.mean(e**2)))
-    return out
+    e = follow_error(t, r_h, r_c, tau)
+    return np.asarray(np.sqrt(np.mean(e**2, axis=-1)))
 
 
 # --------------------------------------------------------------------------------------------
@@ -312,6 +319,30 @@ def _margins(designs: Sequence[tuple[GimbalParams, object]], controller: Control
     return gm, pm
 
 
+#: The warnings of each thread's runs (see :func:`_recording`): a list while a scorer runs.
+_LOG = threading.local()
+
+
+def _show(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+          file: Any = None, line: str | None = None) -> None:  # fmt: skip
+    log = getattr(_LOG, "messages", None)
+    if log is None:  # not a scorer's run: as Python shows it
+        warnings._showwarning_orig(message, category, filename, lineno, file, line)  # type: ignore[attr-defined]
+    else:
+        log.append(str(message))
+
+
+@contextmanager
+def _recording() -> Iterator[None]:
+    """Record the GimbalWarnings of the scorers' runs, each thread's in its own list
+    (``warnings.catch_warnings`` is process-wide: the runs of a population share it), rather
+    than issue them."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", GimbalWarning)
+        warnings.showwarning = _show
+        yield
+
+
 class _Scorer:
     """Runs a controller on the tuning hands and scores it (common random numbers)."""
 
@@ -321,14 +352,21 @@ class _Scorer:
         self.t_end, self.threads = t_end, threads
         self.t = np.linspace(0.0, t_end, int(OUTPUT_RATE * t_end) + 1)
         self.r_h = np.stack([b.pose(self.t)[1] for b in bases])  # the same at every candidate
+        self.start = np.tile(q0, (len(bases), 1))
 
-    def figures(self, controller: Controller, margins: tuple[float, float]) -> Figures:
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always", GimbalWarning)
-            r = run_batch(self.params, np.tile(self.q0, (len(self.bases), 1)), base=self.bases,
-                          t_end=self.t_end, t_eval=self.t, trajectories=True,
-                          motors=self.motors, controller=controller,
-                          threads=self.threads)  # fmt: skip
+    def figures(self, controller: Controller, margins: tuple[float, float],
+                threads: int | None = None) -> Figures:  # fmt: skip
+        """The figures of ``controller`` (``threads``: the batch's, default the scorer's)."""
+        caught: list[str] = []
+        _LOG.messages = caught
+        try:
+            if warnings.showwarning is _show:
+                r = self._run(controller, threads)
+            else:
+                with _recording():
+                    r = self._run(controller, threads)
+        finally:
+            _LOG.messages = None
         ok = r.ok
         assert r.trajectories is not None
         err = attitude_error_rms(controller, self.bases, self.t, r.trajectories[:, :, :3],
@@ -340,7 +378,45 @@ class _Scorer:
         return Figures(jitter=float(np.percentile(err, 95)), jitter_median=float(np.median(err)),
                        saturated=sat, power=power, gain_margin=margins[0],
                        phase_margin=margins[1], failed=int((~ok).sum()),
-                       warnings=tuple(str(w.message) for w in caught))  # fmt: skip
+                       warnings=tuple(caught))  # fmt: skip
+
+    def _run(self, controller: Controller, threads: int | None) -> Any:
+        return run_batch(self.params, self.start, base=self.bases, t_end=self.t_end,
+                         t_eval=self.t, trajectories=True, motors=self.motors,
+                         controller=controller,
+                         threads=self.threads if threads is None else threads)  # fmt: skip
+
+
+def _lanes(n: int, cores: int, pool: ThreadPoolExecutor | None,
+           job: Callable[[int, int | None], None]) -> None:  # fmt: skip
+    """``job(i, threads)`` for i in 0..n-1, on ``pool``'s threads and the calling one at once
+    (the core runs a batch without the GIL, so one lane's batch overlaps another's Python),
+    ``cores`` shared among the lanes (``threads``: each batch's; None: one lane, the scorer's
+    own). A sample's run does not depend on its batch's threads: the figures are the same. The
+    calling thread takes jobs too, so that Ctrl-C stops its batch at once
+    (MonteCarloInterrupted) and the other lanes take no more."""
+    lanes = max(1, min(n, cores, 1 + (pool._max_workers if pool is not None else 0)))
+    per = None if lanes == 1 else max(1, cores // lanes)
+    queue = iter(range(n))
+    lock = threading.Lock()
+    stop = threading.Event()
+
+    def work() -> None:
+        while not stop.is_set():
+            with lock:
+                i = next(queue, None)
+            if i is None:
+                return
+            job(i, per)
+
+    others = [pool.submit(work) for _ in range(lanes - 1)] if pool is not None else []
+    try:
+        work()
+        for f in others:
+            f.result()
+    except BaseException:
+        stop.set()  # a batch under way on another lane finishes on its own, its figures dropped
+        raise
 
 
 def simplebgc_baseline(params: GimbalParams, motors: object, controller: Controller,
@@ -358,6 +434,49 @@ def simplebgc_baseline(params: GimbalParams, motors: object, controller: Control
     raise InvalidParameterError(
         f"simplebgc_baseline: the loop did not ring up to kp = {kp:.3g}: it has no gain limit"
     )
+
+
+def _tunable(controller: object) -> AttitudeController:
+    """``controller`` if :func:`tune` can tune it (an AttitudeController holding or following)."""
+    if not isinstance(controller, AttitudeController):
+        raise InvalidParameterError(
+            "tune: controller must be a control.AttitudeController (the camera's attitude is "
+            f"what the jitter measures), got {short(controller)}"
+        )
+    if controller.target == "point":
+        raise InvalidParameterError(
+            "tune: a 'point' target moves by design; tune a 'hold' or 'follow' controller"
+        )
+    return controller
+
+
+def _pose(what: str, p: object) -> FloatArray:
+    return array(what, p, shape=(3,), finite=True, expected="three angles (rho, phi, psi)")
+
+
+def _poses(poses: object) -> list[FloatArray]:
+    if not isinstance(poses, Sequence) or isinstance(poses, str):
+        raise InvalidParameterError(f"poses = {short(poses)}: expected a sequence of poses "
+                                    "(rho, phi, psi), rad")  # fmt: skip
+    return [_pose(f"poses[{i}]", p) for i, p in enumerate(poses)]
+
+
+#: The one rule of each of :func:`tune`'s numbers (the API's and a [tune] table's): the value
+#: checked and converted, or InvalidParameterError naming it.
+_RULES: dict[str, Callable[[Any], Any]] = {
+    "n": lambda x: count("n", x, lo=1),
+    "seed": lambda x: count("seed", x, hi=2**63 - 2),
+    "fresh_seed": lambda x: count("fresh_seed", x, hi=2**63 - 1),
+    "iterations": lambda x: count("iterations", x, lo=1),
+    "popsize": lambda x: count("popsize", x, lo=2),
+    "threads": lambda x: count("threads", x, lo=1),
+    "t_end": lambda x: real("t_end", x, lo=0.0, strict=True),
+    "gain_margin": lambda x: real("gain_margin", x),
+    "phase_margin": lambda x: real("phase_margin", x),
+    "saturated_budget": lambda x: real("saturated_budget", x, lo=0.0),
+    "power_budget": lambda x: real("power_budget", x, lo=0.0, finite=False),
+    "poses": _poses,
+}
 
 
 def tune(
@@ -409,32 +528,18 @@ def tune(
     cma = optional("cma", "gimbal_rs.control.tune")
     if not isinstance(params, GimbalParams):
         raise InvalidParameterError(f"tune: params must be a GimbalParams, got {short(params)}")
-    if not isinstance(controller, AttitudeController):
-        raise InvalidParameterError(
-            "tune: controller must be a control.AttitudeController (the camera's attitude is "
-            f"what the jitter measures), got {short(controller)}"
-        )
-    if isinstance(controller, AttitudeController) and controller.target == "point":
-        raise InvalidParameterError(
-            "tune: a 'point' target moves by design; tune a 'hold' or 'follow' controller"
-        )
-    bounds = _free(controller, free)
-    n = count("n", n, lo=1)
-    seed = count("seed", seed, hi=2**63 - 2)
-    fresh_seed = seed + 1 if fresh_seed is None else count("fresh_seed", fresh_seed,
-                                                           hi=2**63 - 1)  # fmt: skip
-    iterations = count("iterations", iterations, lo=1)
-    if popsize is not None:
-        popsize = count("popsize", popsize, lo=2)
-    t_end = real("t_end", t_end, lo=0.0, strict=True)
-    gain_margin = real("gain_margin", gain_margin)
-    phase_margin = real("phase_margin", phase_margin)
-    saturated_budget = real("saturated_budget", saturated_budget, lo=0.0)
-    power_budget = real("power_budget", power_budget, lo=0.0, finite=False)
-    start = array("q0", q0, shape=(3,), finite=True, expected="three angles (rho, phi, psi)")
-    grid = [start] + [array(f"poses[{i}]", p, shape=(3,), finite=True,
-                            expected="three angles (rho, phi, psi)")
-                      for i, p in enumerate(poses)]  # fmt: skip
+    bounds = _free(_tunable(controller), free)
+    n, seed, iterations = _RULES["n"](n), _RULES["seed"](seed), _RULES["iterations"](iterations)
+    fresh_seed = seed + 1 if fresh_seed is None else _RULES["fresh_seed"](fresh_seed)
+    threads = None if threads is None else _RULES["threads"](threads)
+    popsize = None if popsize is None else _RULES["popsize"](popsize)
+    t_end = _RULES["t_end"](t_end)
+    gain_margin, phase_margin = _RULES["gain_margin"](gain_margin), \
+        _RULES["phase_margin"](phase_margin)  # fmt: skip
+    saturated_budget = _RULES["saturated_budget"](saturated_budget)
+    power_budget = _RULES["power_budget"](power_budget)
+    start = _pose("q0", q0)
+    grid = [start, *_RULES["poses"](poses)]
     designs = _designs(params, motors, spread)
     model = DisturbanceModel.default() if hands_model is None else hands_model
     scorer = _Scorer(params, motors, hands(model, n, seed), start, t_end, threads)
@@ -452,16 +557,25 @@ def tune(
         return {k: float(np.exp(lo[i] + (hi[i] - lo[i]) * u[i])) for i, k in enumerate(names)}
 
     candidates: list[Candidate] = []
+    # a candidate's margins (analyze over the poses and designs), by its gains: the fresh
+    # figures' tuned and initial controllers were candidates
+    known: dict[tuple[float, ...], tuple[float, float]] = {}
 
-    def evaluate(g: dict[str, float]) -> tuple[float, Candidate]:
+    def margins(c: Controller) -> tuple[float, float]:
+        key = tuple(float(getattr(c, k)) for k in names)
+        if key not in known:
+            known[key] = _margins(designs, c, grid)
+        return known[key]
+
+    def evaluate(g: dict[str, float], threads: int | None) -> tuple[float, Candidate]:
         c = _with(controller, g)
-        gm, pm = _margins(designs, c, grid)
+        gm, pm = margins(c)
         miss = max(gain_margin - gm, 0.0) / 6.0 + max(phase_margin - pm, 0.0) / 45.0
         if miss > 0:
             fig = Figures(math.inf, math.inf, math.nan, math.nan, gm, pm, 0)
             cand = Candidate(g, fig, False)
             return 1e6 * (1.0 + min(miss, 1e3)), cand
-        fig = scorer.figures(c, (gm, pm))
+        fig = scorer.figures(c, (gm, pm), threads)
         over = max(fig.saturated - saturated_budget, 0.0) / max(saturated_budget, 1.0) + (
             max(fig.power - power_budget, 0.0) / power_budget if math.isfinite(power_budget)
             else 0.0)  # fmt: skip
@@ -477,25 +591,37 @@ def tune(
     bar = _Progress(iterations, "tune", unit="generation") if progress else None
     interrupted = False
     done = 0
+    # a generation's candidates run at once, one lane per core (see _lanes)
+    cores = threads if threads is not None else os.cpu_count() or 1
+    pool = ThreadPoolExecutor(max(min(cores, es.popsize) - 1, 1), "gimbal-rs-tune")
+
+    def generation(gs: list[dict[str, float]]) -> list[float]:
+        out: list[tuple[float, Candidate] | None] = [None] * len(gs)
+
+        def job(i: int, per: int | None) -> None:
+            out[i] = evaluate(gs[i], per)
+
+        try:
+            _lanes(len(gs), cores, pool, job)
+        finally:  # interrupted: the candidates finished so far, in order
+            candidates.extend(x[1] for x in out if x is not None)
+        return [x[0] for x in out if x is not None]
     try:
-        if bar is not None:
-            bar(0)
-        # the initial controller first: the search never returns worse than it
-        candidates.append(evaluate(gains_of(u0))[1])
-        while done < iterations and not es.stop():
-            us = es.ask()
-            scores = []
-            for u in us:
-                s, cand = evaluate(gains_of(np.asarray(u)))
-                candidates.append(cand)
-                scores.append(s)
-            es.tell(us, scores)
-            done += 1
+        with _recording():
             if bar is not None:
-                bar(done)
+                bar(0)
+            # the initial controller first: the search never returns worse than it
+            candidates.append(evaluate(gains_of(u0), None)[1])
+            while done < iterations and not es.stop():
+                us = es.ask()
+                es.tell(us, generation([gains_of(np.asarray(u)) for u in us]))
+                done += 1
+                if bar is not None:
+                    bar(done)
     except (KeyboardInterrupt, MonteCarloInterrupted):
         interrupted = True
     finally:
+        pool.shutdown(wait=False, cancel_futures=True)
         if bar is not None:
             bar.close()
     feas = [c for c in candidates if c.feasible]
@@ -503,9 +629,20 @@ def tune(
     tuned = controller if best is None else _with(controller, best.gains)
     baseline = simplebgc_baseline(params, motors, controller, start)
     fresh_scorer = _Scorer(params, motors, hands(model, n, fresh_seed), start, t_end, threads)
-    fresh = {label: fresh_scorer.figures(c, _margins(designs, c, grid))
-             for label, c in (("tuned", tuned), ("initial", controller),
-                              ("baseline", baseline))}  # fmt: skip
+    compare = (("tuned", tuned), ("initial", controller), ("baseline", baseline))
+    figs: list[Figures | None] = [None] * len(compare)
+
+    def fresh_job(i: int, per: int | None) -> None:
+        figs[i] = fresh_scorer.figures(compare[i][1], margins(compare[i][1]), per)
+
+    pool = ThreadPoolExecutor(max(min(cores, len(compare)) - 1, 1), "gimbal-rs-tune")
+    try:
+        with _recording():
+            _lanes(len(compare), cores, pool, fresh_job)
+    finally:
+        pool.shutdown(wait=False, cancel_futures=True)
+    fresh = {label: f for (label, _), f in zip(compare, figs, strict=True)
+             if f is not None}  # (every one: _lanes raised otherwise)  # fmt: skip
     return TuneResult(
         controller=tuned,
         gains={k: float(getattr(tuned, k)) for k in names},
@@ -518,7 +655,8 @@ def tune(
         interrupted=interrupted,
         seed=seed,
         fresh_seed=fresh_seed,
-        meta={"initial": controller, "n": n, "t_end": t_end, "poses": [list(p) for p in grid],
+        meta={"initial": controller, "free": bounds, "n": n, "t_end": t_end,
+              "poses": [list(p) for p in grid],
               "designs": len(designs), "gain_margin": gain_margin,
               "phase_margin": phase_margin, "saturated_budget": saturated_budget,
               "power_budget": power_budget},  # fmt: skip
@@ -542,6 +680,36 @@ TUNE_KEYS = ("n", "seed", "fresh_seed", "iterations", "popsize", "t_end", "poses
              "gain_margin", "phase_margin", "saturated_budget", "power_budget")  # fmt: skip
 
 
+def options(v: Validator, key: str, t: Mapping[str, Any], controller: object) -> dict[str, Any]:
+    """:func:`tune`'s keyword arguments from a ``[tune]`` table ``t`` at ``key`` (a tune file's
+    or a study file's; the caller checks the table's other keys): ``free`` and any of
+    :data:`TUNE_KEYS`, each value under the rule :func:`tune` applies to it (``poses`` in the
+    file's angle unit, ``v.unit``), for ``controller`` (the variant's); an error is a
+    ScenarioError naming the file and the key."""
+    from ..studies.schema import ScenarioError
+
+    def checked(k: str, rule: Callable[[Any], Any], x: object) -> Any:
+        try:
+            return rule(x)
+        except ScenarioError:
+            raise
+        except InvalidParameterError as e:
+            raise v.error(f"{key}.{k}" if k else key, str(e)) from None
+
+    if "free" not in t:
+        raise v.missing(f"{key}.free", "a [tune] table needs free = { kp = [low, high], ... }, "
+                                       "the gains to tune and their bounds")  # fmt: skip
+    ctl = checked("", _tunable, controller)
+    out: dict[str, Any] = {"free": checked("free", lambda x: _free(ctl, x),
+                                           v.table(f"{key}.free", t["free"]))}  # fmt: skip
+    for k in TUNE_KEYS:
+        if k in t:
+            out[k] = checked(k, _RULES[k], t[k])
+    if "poses" in out:
+        out["poses"] = [tuple(float(a) * v.unit for a in p) for p in out["poses"]]
+    return out
+
+
 def load_tune(
     path: str | os.PathLike[str],
 ) -> tuple[GimbalParams, object, AttitudeController, dict[str, Any]]:
@@ -549,8 +717,8 @@ def load_tune(
     ``angle_unit`` ("rad", default, or "deg") and a ``[tune]`` table: ``scenario`` (a shipped
     scenario's name or a scenario file, relative to the tune file; default "stabilised"),
     ``variant`` (its label; default the first with an attitude controller), ``free``
-    (``{gain = [low, high]}``) and any of :data:`TUNE_KEYS`. The run's start pose is the
-    variant's initial pose."""
+    (``{gain = [low, high]}``) and any of :data:`TUNE_KEYS` (:func:`options`). The run's start
+    pose is the variant's initial pose."""
     from pathlib import Path
 
     from .._files import MAX_CONFIG_BYTES, read_text
@@ -571,38 +739,26 @@ def load_tune(
             f"{path}: a tune file holds a [tune] table (and optionally angle_unit)"
             + (f"; unknown keys {sorted(top)}" if top else "")
         )
-    unit = doc.get("angle_unit", "rad")
-    if unit not in ("rad", "deg"):
-        raise InvalidParameterError(f"{path}: angle_unit = {unit!r}: expected 'rad' or 'deg'")
-    t = dict(doc["tune"])
-    known = ("scenario", "variant", "free", *TUNE_KEYS)
-    bad = [k for k in t if k not in known]
-    if bad:
-        raise InvalidParameterError(f"{path}: [tune] {bad[0]}: unknown key; expected one of: "
-                                    f"{', '.join(known)}")  # fmt: skip
-    if "free" not in t:
-        raise InvalidParameterError(f"{path}: [tune] needs free = {{ kp = [low, high], ... }}")
-    name = t.pop("scenario", "stabilised")
-    if not isinstance(name, str):
-        raise InvalidParameterError(f"{path}: [tune] scenario = {short(name)}: expected a name "
-                                    "or a file")  # fmt: skip
+    v = schema.Validator(str(path))
+    unit = v.string("angle_unit", doc.get("angle_unit", "rad"), ("rad", "deg"))
+    v.unit = math.pi / 180.0 if unit == "deg" else 1.0
+    t = doc["tune"]
+    v.check_keys("tune", t, ("scenario", "variant", "free", *TUNE_KEYS))
+    name = v.string("tune.scenario", t.get("scenario", "stabilised"))
     near = p.parent / name
     sc = loader.load(near if name.endswith(".toml") and near.exists() else name)
-    label = t.pop("variant", None)
-    vs = [v for v in sc.variants if isinstance(v.controller, AttitudeController)
-          and (label is None or v.label == label)]  # fmt: skip
+    label = v.string("tune.variant", t["variant"]) if "variant" in t else None
+    vs = [x for x in sc.variants if isinstance(x.controller, AttitudeController)
+          and (label is None or x.label == label)]  # fmt: skip
     if not vs:
-        raise InvalidParameterError(
-            f"{path}: [tune] scenario {name!r} has no variant "
+        raise v.error(
+            "tune.variant",
+            f"scenario {name!r} has no variant "
             + (f"labelled {label!r} " if label is not None else "")
             + "with an attitude controller; its variants: "
-            + ", ".join(repr(v.label) for v in sc.variants)
+            + ", ".join(repr(x.label) for x in sc.variants),
         )
-    v = vs[0]
-    scale = math.pi / 180.0 if unit == "deg" else 1.0
-    if "poses" in t:
-        poses = array(f"{path}: [tune] poses", t["poses"], shape=(None, 3), finite=True,
-                      expected="a list of poses [rho, phi, psi]")  # fmt: skip
-        t["poses"] = [tuple(row * scale) for row in poses]
-    t["q0"] = tuple(float(x) for x in v.q0[:3])
-    return v.params, v.motors, v.controller, t
+    var = vs[0]
+    kw = options(v, "tune", t, var.controller)
+    kw["q0"] = tuple(float(x) for x in var.q0[:3])
+    return var.params, var.motors, var.controller, kw

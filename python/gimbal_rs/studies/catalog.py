@@ -27,7 +27,7 @@ __all__ = [
 #: The scenarios ``gimbal-rs run`` runs with no arguments, in this order.
 BUILTIN_STUDY = (
     "balance", "release", "base_push", "base_tilt", "gimbal_lock", "handheld", "sizing",
-    "stabilised",
+    "stabilised", "tune",
 )  # fmt: skip
 
 #: The kinds of shipped config: single-run scenarios and Monte Carlo studies.

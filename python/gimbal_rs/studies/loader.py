@@ -57,7 +57,8 @@ _BASE_KEYS = {
 _ANGLE_CHANNELS = {"theta", "roll", "pitch", "yaw"}
 _SECTIONS = ("params", "base", "initial", "torques", "time", "solver", "motors", "controller")
 _TOP_KEYS = (
-    "name", "title", "description", "angle_unit", *_SECTIONS, "output", "designer", "variant",
+    "name", "title", "description", "angle_unit", *_SECTIONS, "output", "designer", "tune",
+    "variant",
 )  # fmt: skip
 _VARIANT_KEYS = ("label", "description", "expect", *_SECTIONS)
 _STATE_KEYS = ("rho", "phi", "psi", "x", "rho_dot", "phi_dot", "psi_dot", "x_dot")
@@ -170,7 +171,13 @@ class _Loader(Validator):
             variants.append(self.variant(f"variant[{i}] ({label!r})", label, common, rv))
         output = self.output(doc.get("output", {}), variants)
         designer = self.designer(doc["designer"], variants) if "designer" in doc else None
-        return Scenario(name, title, description, self.source, tuple(variants), output, designer)
+        tune = None
+        if "tune" in doc:
+            from .tuning import spec
+
+            tune = spec(self, "tune", doc["tune"], variants)
+        return Scenario(name, title, description, self.source, tuple(variants), output, designer,
+                        tune)  # fmt: skip
 
     def variant(
         self, key: str, label: str, common: dict[str, dict[str, Any]], rv: dict[str, Any]
@@ -593,6 +600,8 @@ def key_listing(width: int = 96) -> str:
     import textwrap
 
     from ..control.config import CONTROLLER_KEYS, CONTROLLER_TABLES, MOTOR_KEYS
+    from ..control.tune import TUNE_KEYS
+    from . import tuning
 
     def names(keys: Iterable[str]) -> str:
         return ", ".join(keys)
@@ -600,7 +609,7 @@ def key_listing(width: int = 96) -> str:
     base = "; ".join(f'mode = "{m}": {names(k)}' for m, k in _BASE_KEYS.items())
     rows = [
         ("top level", names(k for k in _TOP_KEYS if k not in (*_SECTIONS, "output", "designer",
-                                                               "variant"))),  # fmt: skip
+                                                               "tune", "variant"))),  # fmt: skip
         ("[params]", names(sections.PARAM_KEYS)),
         ("[base]", f"mode ({', '.join(_BASE_MODES)}); {base}"),
         ("[torques]", names(_TORQUE_KEYS)),
@@ -618,6 +627,10 @@ def key_listing(width: int = 96) -> str:
         ("[designer]", names(k for k in _DESIGNER_KEYS if k not in ("holding_map", "hold"))),
         ("[designer.holding_map]", names(_HOLDING_MAP_KEYS)),
         ("[[designer.hold]]", names(_HOLD_KEYS)),
+        ("[tune]", names(("free", *TUNE_KEYS, *(k for k in tuning.TABLE_KEYS
+                                                 if k != "sizing")))),  # fmt: skip
+        ("[tune.sizing]", names(tuning.SIZING_KEYS) + "; candidates: an array of tables with "
+                          "the keys of [motors] but enabled"),
     ]  # fmt: skip
     col = max(len(r[0]) for r in rows) + 2
     lines = []

@@ -244,6 +244,8 @@ class Scenario:
     output : OutputSpec
     designer : DesignerSpec or None
         The designer's outputs (``[designer]``), or None.
+    tune : TuneSpec or None
+        The tuned controllers (``[tune]``, :mod:`gimbal_rs.studies.tuning`), or None.
     """
 
     name: str
@@ -253,6 +255,7 @@ class Scenario:
     variants: tuple[Variant, ...]
     output: OutputSpec
     designer: DesignerSpec | None = None
+    tune: Any = None
 
     def resolved(self) -> dict[str, Any]:
         """The scenario with every variant fully spelled out (SI units, radians): loading it
@@ -278,17 +281,20 @@ class Scenario:
             out["output"]["follow"] = o.follow
         if self.designer is not None:
             out["designer"] = self.designer.to_dict()
+        if self.tune is not None:
+            out["tune"] = self.tune.to_dict()
         out["variant"] = [copy.deepcopy(v.config) for v in self.variants]
         return out
 
     def with_horizon(self, t_end: float | None = None, frames: int | None = None) -> Scenario:
-        """A copy with a shorter time span (the grid keeps its spacing) and/or fewer frames:
-        for quick checks and tests. ``frames`` is checked as a file's ``[output] frames`` is
-        (2 to :data:`MAX_FRAMES`), never clamped."""
-        variants = self.variants
+        """A copy with a shorter time span (the grid keeps its spacing; a tune's runs too) and/or
+        fewer frames: for quick checks and tests. ``frames`` is checked as a file's ``[output]
+        frames`` is (2 to :data:`MAX_FRAMES`), never clamped."""
+        variants, tune = self.variants, self.tune
         if t_end is not None:
             t_end = real(f"{self.source}: t_end override", t_end, lo=0.0, strict=True)
             variants = tuple(_shortened(v, t_end) for v in variants)
+            tune = None if tune is None else tune.with_horizon(t_end)
         if frames is not None:
             frames = count(f"{self.source}: frames override", frames, lo=2, hi=MAX_FRAMES)
         out = self.output
@@ -298,7 +304,7 @@ class Scenario:
             stills=tuple(s for s in out.stills if s <= tmax),
             frames=out.frames if frames is None else frames,
         )
-        return replace(self, variants=variants, output=out)
+        return replace(self, variants=variants, output=out, tune=tune)
 
 
 def _shortened(v: Variant, t_end: float) -> Variant:

@@ -63,11 +63,13 @@ class VariantRun:
 class ScenarioRun:
     """All variant runs of one scenario, and the designer's outputs of the variants that ran
     (``design``, one :class:`~gimbal_rs.studies.design.DesignOutcome` per such variant, when the
-    scenario has a ``[designer]`` table)."""
+    scenario has a ``[designer]`` table), and its tunes (``tune``, one
+    :class:`~gimbal_rs.studies.tuning.TuneOutcome` per variant its ``[tune]`` table names)."""
 
     scenario: Scenario
     runs: list[VariantRun] = field(default_factory=list)
     design: list[Any] = field(default_factory=list)
+    tune: list[Any] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
@@ -113,6 +115,12 @@ def run_scenario(
 
         # One progress line per variant stays the rule: the designer's share is quick.
         out.design = [run_designer(scenario, r.variant) for r in out.completed()]
+    if scenario.tune is not None and out.ok:
+        from .tuning import run_tune
+
+        # (the tunes' lines come with their figures: one progress line per variant here)
+        out.tune = [run_tune(scenario, v) for v in scenario.variants
+                    if v.label in scenario.tune.labels]  # fmt: skip
     return out
 
 

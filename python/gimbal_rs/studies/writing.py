@@ -62,9 +62,12 @@ def write_study(
         if sr.design:
             written += _write_design(sr, d)
         if sr.tune:
-            from .tuning import write as write_tune
+            from . import tuning
 
-            written += write_tune(sc.name, sr.tune, d)
+            written += tuning.write(sc.name, sr.tune, d)
+            if progress is not None:
+                for o in sr.tune:
+                    progress(tuning.progress_line(sc.name, o))
         named = [(r.variant.label, r.result) for r in done]
         for kind in sc.output.plots if named else ():
             fig = plot.figure(kind, named, title=sc.name)
