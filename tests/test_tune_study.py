@@ -225,3 +225,25 @@ def test_lanes_run_every_job_once_and_stop_on_an_error() -> None:
         with pytest.raises(InvalidParameterError, match="job 2"):
             tune_mod._lanes(50, 2, pool, boom)
         assert len(seen) < 49
+
+
+@pytest.mark.parametrize("module, extra", [("cma", "tune"), ("control", "control")])
+def test_without_the_extras_the_study_runs_and_says_what_to_install(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, module: str, extra: str
+) -> None:
+    # a plain install (no cma, no python-control) runs the default study set, this one too:
+    # its simulations and figures, and a summary that names the missing extra
+    import sys
+
+    monkeypatch.setitem(sys.modules, module, None)
+    sc = scenario.load(_file(tmp_path, _small())).with_horizon(0.2, frames=3)
+    lines: list[str] = []
+    scenario.run_study([sc], tmp_path / "out", progress=lines.append)
+    d = tmp_path / "out" / "tune_small"
+    assert (d / "attitude_error.png").is_file() and (d / "animation.gif").is_file()
+    assert not list(d.glob("tune_*.png")) and not list(d.glob("data/*.tune.npz"))
+    text = (tmp_path / "out" / "summary.md").read_text()
+    fix = f'pip install "gimbal_rs[{extra}]"'
+    assert text.count("Not tuned: ") == 2 and fix in text
+    skipped = [ln for ln in lines if "skipped" in ln]
+    assert len(skipped) == 2 and fix in skipped[0]

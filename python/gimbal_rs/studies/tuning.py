@@ -189,6 +189,9 @@ class TuneOutcome:
     analyses : {"initial": LoopAnalysis, "tuned": LoopAnalysis} at the variant's start pose.
     sizing : the SizingResult under the tuned controller, on the fresh hands.
     wall_time : s.
+    skipped : why the variant was not tuned ('' when it was): the tune needs the ``tune`` and
+        ``control`` extras (CMA-ES, python-control), which a plain install lacks; the study's
+        simulations run without them and the summary says what to install.
     """
 
     variant: Any
@@ -196,6 +199,7 @@ class TuneOutcome:
     analyses: dict[str, Any]
     sizing: Any
     wall_time: float = 0.0
+    skipped: str = ""
 
 
 def run_tune(scenario: Scenario, variant: Variant) -> TuneOutcome:
@@ -208,9 +212,15 @@ def run_tune(scenario: Scenario, variant: Variant) -> TuneOutcome:
         The message names scenario and variant.
     """
     from ..control import analyze, size_motors, tune
+    from ..errors import MissingDependencyError, optional
 
     s = scenario.tune
     assert s is not None
+    try:  # what the tune and the loop analysis need: a plain install runs the rest
+        optional("cma", "the study's [tune] table (gimbal_rs.control.tune)")
+        optional("control", "the study's [tune] table (gimbal_rs.control.analyze)")
+    except MissingDependencyError as e:
+        return TuneOutcome(variant, None, {}, None, skipped=str(e))
     t0 = time.perf_counter()
     q0 = tuple(float(x) for x in variant.q0[:3])
     try:
@@ -229,6 +239,8 @@ def run_tune(scenario: Scenario, variant: Variant) -> TuneOutcome:
 
 def progress_line(name: str, o: TuneOutcome) -> str:
     """The progress line of one tune (no 'i/n': a variant's run has that)."""
+    if o.skipped:
+        return f"[{name}] tune of {o.variant.label!r} skipped: {o.skipped}"
     r = o.result
     gains = ", ".join(f"{k} = {x:.4g}" for k, x in r.gains.items())
     new, old = r.fresh["tuned"], r.fresh["initial"]
@@ -244,11 +256,15 @@ def _slug(label: str) -> str:
 
 
 def markdown(name: str, outcomes: list[TuneOutcome]) -> list[str]:
-    """The summary's lines for one scenario's tunes ([] when there are none)."""
+    """The summary's lines for one scenario's tunes ([] when there are none; a variant the
+    missing extras left untuned says what to install)."""
     if not outcomes:
         return []
     lines = [f"### {name}: the tuned controllers", ""]
     for o in outcomes:
+        if o.skipped:
+            lines += [f"#### {o.variant.label}", "", f"Not tuned: {o.skipped}.", ""]
+            continue
         r, m = o.result, o.result.meta
         stem = _slug(o.variant.label)
         free = ", ".join(f"{k} in [{lo:g}, {hi:g}]" for k, (lo, hi) in m["free"].items())
@@ -344,6 +360,7 @@ def write(name: str, outcomes: list[TuneOutcome], d: Path) -> list[Path]:
     from ..control.loop import bode_figure, nyquist_figure
 
     written: list[Path] = []
+    outcomes = [o for o in outcomes if not o.skipped]
     if not outcomes:
         return written
     for o in outcomes:
