@@ -313,3 +313,56 @@ def test_an_rtol_below_the_floor_warns_with_the_value_given_and_used(entry: str)
         call(floor)  # type: ignore[operator]  # at the floor: as given, no warning
     with pytest.raises(InvalidParameterError, match="rtol"):
         call(0.0)  # type: ignore[operator]  # refused, as before (not raised to the floor)
+
+
+# -- 4. rate_warning judges the sampled loop by the loop analysis's model ----------------------
+def _rate_case(rate: float, delay: bool = False, ff: str = "gravity") -> tuple[object, ...]:
+    import gimbal_rs as g
+    from gimbal_rs import control
+
+    p = g.GimbalParams.balanced()
+    mot = control.Motor(viscous=0.0, coulomb=0.0)  # no friction: the rigid body rate_warning takes
+    q = np.array([0.0, 1.2, 0.3])
+    pid = control.JointPID(kp=20.0, kd=0.5, rate=rate, reference=list(q), delay=delay,
+                           feedforward=ff)  # fmt: skip
+    return p, mot, pid, q, control.control_spec(mot, pid), g.mass_matrix(p, q)
+
+
+def test_the_rate_warning_samples_the_loop_by_the_loop_analysis_model(monkeypatch) -> None:
+    from gimbal_rs import control
+    from gimbal_rs.control import loop
+
+    *_, spec, m = _rate_case(50.0)
+    calls: list[float] = []
+    real = loop._zoh
+
+    def spy(a, b, dt):
+        calls.append(dt)
+        return real(a, b, dt)
+
+    monkeypatch.setattr(loop, "_zoh", spy)
+    assert control.rate_warning(spec, m, 1.2) is not None
+    assert 1 / 50.0 in calls  # the hold is loop.py's
+    # and so is what counts as unstable (its tolerance): a huge one accepts this loop.
+    monkeypatch.setattr(loop, "STABILITY_TOL", 1e3)
+    assert control.rate_warning(spec, m, 1.2) is None
+
+
+@pytest.mark.parametrize("delay", [False, True])
+def test_the_rate_warning_agrees_with_the_loop_analysis_where_their_loops_coincide(
+    delay: bool,
+) -> None:
+    # The gravity feed-forward cancels the pose's gravity stiffness and the motors have no
+    # friction: analyze's loop is the rigid body under the PD law, rate_warning's model.
+    pytest.importorskip("control")
+    from gimbal_rs import control
+
+    *_, spec, m = _rate_case(50.0, delay)
+    w = control.rate_warning(spec, m, 1.2)
+    assert w is not None
+    limit = float(str(w).split("stable from about ")[1].split(" Hz")[0])
+    for rate, stable in ((0.98 * limit, False), (1.01 * limit, True), (50.0, False),
+                         (10 * limit, True)):  # fmt: skip
+        p, mot, pid, q, spec, m = _rate_case(rate, delay)
+        assert control.analyze(p, mot, pid, q).stable is stable
+        assert (control.rate_warning(spec, m, 1.2) is None) is stable

@@ -520,22 +520,34 @@ def _loop_gains(law: tuple[Any, ...], phi: float) -> tuple[FloatArray, FloatArra
 def _sampled_radius(kp: FloatArray, kd: FloatArray, minv: FloatArray, h: float,
                     delay: bool) -> float:  # fmt: skip
     """Spectral radius of the sampled loop ``M q'' = tau``, ``tau = -Kp q - Kd q'`` held over
-    each period h (zero-order hold; with ``delay`` computed from the previous sample): the
-    exact discretisation of the rigid body, so the loop is stable iff the radius is < 1. Gains
-    so large that the loop matrix overflows give inf (unstable at any rate)."""
+    each period h, by the loop analysis's model of the sampled loop (:mod:`.loop`): the plant's
+    zero-order hold (``loop._zoh``, exact), the law's command applied at once or, with
+    ``delay``, held one period as a state of the loop (``u[n] = r[n]``, ``r[n+1] = cmd[n]``).
+    Gains so large that the loop matrix overflows, or a period over which the hold does, give
+    inf (unstable at any rate)."""
+    from .loop import _zoh
+
     k = len(kp)
-    eye, zero = np.eye(k), np.zeros((k, k))
-    a = np.block([[eye, h * eye], [zero, eye]])
+    zero = np.zeros((k, k))
+    a = np.block([[zero, np.eye(k)], [zero, zero]])  # the rigid body: no stiffness, no damping
+    try:
+        phi, gam = _zoh(a, np.vstack([zero, minv]), h)
+    except InvalidParameterError:
+        return math.inf
     with np.errstate(over="ignore", invalid="ignore"):
-        b = np.vstack([0.5 * h * h * minv, h * minv])
         gain = np.hstack([kp, kd])
-        if delay:
-            cl = np.block([[a, -b @ gain], [np.eye(2 * k), np.zeros((2 * k, 2 * k))]])
-        else:
-            cl = a - b @ gain
+        cl = np.block([[phi, gam], [-gain, zero]]) if delay else phi - gam @ gain
     if not np.all(np.isfinite(cl)):
         return math.inf
     return float(np.max(np.abs(np.linalg.eigvals(cl))))
+
+
+def _unstable(radius: float) -> bool:
+    """A sampled loop of this spectral radius is unstable: the loop analysis's tolerance
+    (``loop.STABILITY_TOL``, growth per sample beyond rounding)."""
+    from .loop import STABILITY_TOL
+
+    return radius > 1.0 + STABILITY_TOL
 
 
 #: The highest control rate the rate check searches for a stable one, Hz.
@@ -583,12 +595,12 @@ def rate_warning(spec: dict[str, Any], m: FloatArray, phi: float) -> ControlRate
     minv: FloatArray = np.asarray(np.linalg.inv(md), dtype=np.float64)
     rate, delay = float(ctrl["rate"]), bool(ctrl["delay"])
     radius = _sampled_radius(kp, kd, minv, 1.0 / rate, delay)
-    if not radius > 1.0 + 1e-9:
+    if not _unstable(radius):
         return None
     lo, hi = rate, 2.0 * rate  # the stable rate, by doubling then bisection
-    while _sampled_radius(kp, kd, minv, 1.0 / hi, delay) > 1.0 and hi < _MAX_RATE:
+    while _unstable(_sampled_radius(kp, kd, minv, 1.0 / hi, delay)) and hi < _MAX_RATE:
         lo, hi = hi, 2.0 * hi
-    if _sampled_radius(kp, kd, minv, 1.0 / hi, delay) > 1.0:
+    if _unstable(_sampled_radius(kp, kd, minv, 1.0 / hi, delay)):
         return ControlRateWarning(
             f"controller rate {rate:g} Hz is too low for its gains: sampled with zero-order hold"
             f"{' and one sample of delay' if delay else ''}, the loop is unstable (its poles "
@@ -597,7 +609,8 @@ def rate_warning(spec: dict[str, Any], m: FloatArray, phi: float) -> ControlRate
         )
     for _ in range(40):
         mid = math.sqrt(lo * hi)
-        lo, hi = (mid, hi) if _sampled_radius(kp, kd, minv, 1.0 / mid, delay) > 1.0 else (lo, mid)
+        lo, hi = (mid, hi) if _unstable(_sampled_radius(kp, kd, minv, 1.0 / mid, delay)) \
+            else (lo, mid)  # fmt: skip
     j = np.diag(md)
     scales = "; ".join(
         f"{_JOINTS[i]} sqrt(J/kp) {1e3 * math.sqrt(j[n] / kp[n, n]):.3g} ms, "

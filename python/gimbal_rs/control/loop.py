@@ -340,16 +340,35 @@ def _finite(what: str, *arrays: FloatArray) -> None:
         )
 
 
+def _nilpotent_exp(x: FloatArray) -> FloatArray | None:
+    """exp(x) as its finite series where x is nilpotent (x^k = 0 for some k <= its size: the
+    rigid body's hold, a plant without stiffness or damping), exact; None where it is not."""
+    e = term = np.eye(len(x))
+    for k in range(1, len(x) + 1):
+        term = term @ x / k
+        if not np.all(np.isfinite(term)):
+            return term  # an overflow: refused by the caller
+        if not term.any():
+            return e
+        e = e + term
+    return None
+
+
 def _zoh(a: FloatArray, b: FloatArray, dt: float) -> tuple[FloatArray, FloatArray]:
     """Zero-order hold: (Phi, Gamma) from one exponential of [[A, B], [0, 0]] dt (what
-    python-control's ``sample_system(..., 'zoh')`` computes, without its object overhead)."""
-    from scipy.linalg import expm
-
+    python-control's ``sample_system(..., 'zoh')`` computes, without its object overhead): the
+    one model of the hold in the package (:func:`gimbal_rs.control.rate_warning` samples the
+    rigid body by it, whose nilpotent block's exponential is its finite series, without
+    scipy)."""
     n, m = b.shape
     blk = np.zeros((n + m, n + m))
     blk[:n, :n], blk[:n, n:] = a, b
     with np.errstate(all="ignore"):  # an overflow is refused below, with its cause
-        e = expm(blk * dt)
+        e = _nilpotent_exp(blk * dt)
+        if e is None:
+            from scipy.linalg import expm
+
+            e = expm(blk * dt)
     if not np.all(np.isfinite(e)):
         raise InvalidParameterError(
             f"analyze: the loop sampled at the control period 1/rate = {dt:g} s overflows double "
