@@ -378,7 +378,11 @@ def test_figures_mark_the_margins() -> None:
     la = control.analyze(PARAMS, MOTOR, FOLLOW, POSE)
     fig = la.bode()
     texts = [t.get_text() for ax in fig.axes for t in ax.texts]
-    assert any(t.startswith("PM ") for t in texts) and any(t.startswith("GM ") for t in texts)
+    legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert any(t.startswith("PM ") for t in texts)  # at the crossover
+    # each axis's margins in the legend (the gain margins often share Nyquist's frequency)
+    m = la.loop_margins[0]
+    assert f"L x: GM {m.gain_margin:.1f} dB, PM {m.phase_margin:.1f} deg" in legend
     fig2 = la.nyquist()
     assert any("disk margin" in str(t.get_text()) for t in fig2.axes[0].get_legend().get_texts())
     import matplotlib.pyplot as plt

@@ -1139,19 +1139,19 @@ def _draw_bode(fig: Any, named: Sequence[tuple[str, LoopAnalysis]], f: ArrayLike
             if not la._controlled[i]:
                 continue
             color = f"C{i}"
+            m = la.loop_margins[i]
+            # the margins in the legend (the gain margins often share a frequency, Nyquist's)
             am.semilogx(fa, 20 * np.log10(np.abs(li[:, i])), ls, color=color,
-                        label=f"{pre}L {ax_name}")  # fmt: skip
+                        label=f"{pre}L {ax_name}: GM {m.gain_margin:.1f} dB, "
+                              f"PM {m.phase_margin:.1f} deg")  # fmt: skip
             ph = np.degrees(np.unwrap(np.angle(li[:, i])))
             ap.semilogx(fa, ph, ls, color=color)
-            m = la.loop_margins[i]
             if math.isfinite(m.phase_margin) and m.phase_frequency > 0:
                 ap.plot([m.phase_frequency], [-180.0 + m.phase_margin], "o", color=color)
                 ap.annotate(f"PM {m.phase_margin:.1f} deg", (m.phase_frequency,
                             -180.0 + m.phase_margin), fontsize=8)  # fmt: skip
             if math.isfinite(m.gain_margin) and m.gain_frequency > 0:
                 am.plot([m.gain_frequency], [-m.gain_margin], "s", color=color)
-                am.annotate(f"GM {m.gain_margin:.1f} dB", (m.gain_frequency, -m.gain_margin),
-                            fontsize=8)  # fmt: skip
     am.axhline(0.0, color="0.5", lw=0.8)
     ap.axhline(-180.0, color="0.5", lw=0.8)
     am.set_ylabel("|L| (dB)")

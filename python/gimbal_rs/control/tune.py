@@ -521,6 +521,10 @@ def tune(
     gain_margin, phase_margin : the least margins (dB, deg).
     saturated_budget : the most p95 time saturated of any motor, % of the run.
     power_budget : the most p95 mean electrical power, W.
+    threads : the cores the search uses (default all of them): a generation's candidates run at
+        once, one lane per core (the core runs a batch without the GIL; each batch on
+        ``threads // lanes`` threads). A sample's run does not depend on its batch's threads:
+        the tune is the same for any ``threads``.
     progress : a progress bar over the generations.
 
     Ctrl-C stops the search and returns the best so far (``interrupted`` True).
