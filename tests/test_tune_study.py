@@ -247,3 +247,23 @@ def test_without_the_extras_the_study_runs_and_says_what_to_install(
     assert text.count("Not tuned: ") == 2 and fix in text
     skipped = [ln for ln in lines if "skipped" in ln]
     assert len(skipped) == 2 and fix in skipped[0]
+
+
+def test_ctrl_c_during_a_study_s_tune_stops_the_study(tmp_path: Path,
+                                                      monkeypatch: pytest.MonkeyPatch) -> None:
+    # control.tune answers Ctrl-C with the best so far; gimbal-rs run stops, writing nothing
+    real = tune_mod._Scorer.figures
+    calls = {"n": 0}
+
+    def figures(self: Any, *args: Any) -> Any:
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise KeyboardInterrupt
+        return real(self, *args)
+
+    monkeypatch.setattr(tune_mod._Scorer, "figures", figures)
+    sc = scenario.load(_file(tmp_path, _small())).with_horizon(0.2, frames=3)
+    with pytest.raises(KeyboardInterrupt):
+        scenario.run_study([sc], tmp_path / "out", progress=None)
+    assert not (tmp_path / "out").exists()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".out")]

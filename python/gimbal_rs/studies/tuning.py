@@ -210,6 +210,9 @@ def run_tune(scenario: Scenario, variant: Variant) -> TuneOutcome:
     ------
     GimbalError
         The message names scenario and variant.
+    KeyboardInterrupt
+        Ctrl-C during the search (which :func:`gimbal_rs.control.tune` answers with the best
+        so far): ``gimbal-rs run`` stops, its folder unwritten, as for any run.
     """
     from ..control import analyze, size_motors, tune
     from ..errors import MissingDependencyError, optional
@@ -225,6 +228,8 @@ def run_tune(scenario: Scenario, variant: Variant) -> TuneOutcome:
     q0 = tuple(float(x) for x in variant.q0[:3])
     try:
         res = tune(variant.params, variant.motors, variant.controller, q0=q0, **s.options)
+        if res.interrupted:  # Ctrl-C: the API returns the best so far; a study stops whole
+            raise KeyboardInterrupt
         analyses = {label: analyze(variant.params, variant.motors, c, q0)
                     for label, c in (("initial", variant.controller),
                                      ("tuned", res.controller))}  # fmt: skip
