@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import importlib
 import math
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -48,6 +49,11 @@ def test_the_shipped_study_loads_with_its_tune(capsys: pytest.CaptureFixture[str
     assert o["poses"] == [pytest.approx((0.0, math.radians(60), 0.0)),
                           pytest.approx((0.0, math.radians(120), 0.0))]  # fmt: skip
     assert len(sc.tune.candidates) == 3 and sc.tune.budget.torque_fraction == 0.8
+    # the spread: each design's own, changed (a heavier camera; rotors of twice the inertia)
+    for v in sc.variants:
+        (p1, m1), (p2, m2) = sc.tune.spread[v.label]
+        assert p1 == v.params.replace(mc=1.0) and m1 == v.motors
+        assert p2 == v.params and m2 == [replace(m, armature=4e-6) for m in v.motors]
     assert cli.main(["check", "tune"]) == 0
     assert "tune: ok (2 variants)" in capsys.readouterr().out
     # the resolved config (radians) loads back to the same tune
@@ -55,6 +61,7 @@ def test_the_shipped_study_loads_with_its_tune(capsys: pytest.CaptureFixture[str
     assert again.tune is not None and again.tune.labels == sc.tune.labels
     assert again.tune.options == sc.tune.options
     assert again.tune.candidates == sc.tune.candidates and again.tune.budget == sc.tune.budget
+    assert again.tune.spread == sc.tune.spread
 
 
 def test_with_horizon_shortens_the_tune_too() -> None:
@@ -105,6 +112,11 @@ def test_a_small_tune_study_writes_its_figures_tables_and_data(tmp_path: Path) -
     ("", "tune.sizing.candidates[0].colour", "unknown key"),
     ("", "tune.sizing.torque_fraction", "torque_fraction"),
     ("", "tune.t_end", "t_end = -1"),
+    ("", "tune.spread[0].params.mc", "expected a finite number > 0"),
+    ("", "tune.spread[1].motor", "unknown key"),
+    ("", "tune.spread[1].motors.armature", "expected a finite number >= 0"),
+    ("", "tune.spread[0]", "what this design changes"),
+    ("", "tune.spread[0].params.preset", "no preset"),
 ])  # fmt: skip
 def test_a_bad_tune_table_is_refused_at_load_naming_the_key(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], extra: str, key: str, match: str
@@ -128,6 +140,16 @@ def test_a_bad_tune_table_is_refused_at_load_naming_the_key(
         body = body.replace("torque_fraction = 0.8", "torque_fraction = 0.0")
     elif key == "tune.t_end":
         body = body.replace("t_end = 0.3\n", "t_end = -1.0\n")
+    elif key.startswith("tune.spread"):
+        bad = {"tune.spread[0].params.mc": "{ params = { mc = -1.0 } }",
+               "tune.spread[1].motor": "{ motor = { armature = 4e-6 } }",
+               "tune.spread[1].motors.armature": "{ motors = { armature = 'x' } }",
+               "tune.spread[0]": "{}",
+               "tune.spread[0].params.preset": "{ params = { preset = 'default' } }"}[key]
+        i = int(key[12])
+        ok = ["{ params = { mc = 1.0 } }", "{ motors = { armature = 4e-6 } }"]
+        items = [bad if j == i else x for j, x in enumerate(ok)]
+        body = body.replace(f"spread = [{', '.join(ok)}]", f"spread = [{', '.join(items)}]")
     f = _file(tmp_path, head + "[tune]\n" + body)
     with pytest.raises(ScenarioError, match=match) as e:
         scenario.load(f)
@@ -171,6 +193,16 @@ def test_one_parser_for_the_tune_file_and_the_study_table(tmp_path: Path) -> Non
                      free={"kp": (5.0, 400.0)}, iterations=0)  # fmt: skip
     assert str(a.value) == f"{tune_file}: tune.iterations: {c.value}"
     assert str(b.value) == f"{study}: tune.iterations: {c.value}"
+
+
+def test_a_tune_file_takes_the_spread_too(tmp_path: Path) -> None:
+    f = tmp_path / "t.toml"
+    f.write_text("[tune]\nscenario = 'tune'\nvariant = 'nose-heavy 15 mm'\n"
+                 "free = { kp = [5, 400] }\nspread = [{ params = { mc = 0.9 }, "
+                 "motors = { kt = 0.2 } }]\n")  # fmt: skip
+    params, motors, _, kw = tune_mod.load_tune(f)
+    ((p, m),) = kw["spread"]
+    assert p == params.replace(mc=0.9) and m == [replace(x, kt=0.2) for x in motors]
 
 
 def test_attitude_error_of_stacked_runs_is_each_run_s_alone() -> None:

@@ -679,17 +679,24 @@ def _pareto(feas: Sequence[Candidate]) -> tuple[Candidate, ...]:
 # A tune file (gimbal-rs tune FILE)
 # --------------------------------------------------------------------------------------------
 #: The keys of a tune file's ``[tune]`` table besides ``scenario``, ``variant`` and ``free``:
-#: :func:`tune`'s keyword arguments (``q0`` and ``poses`` in the file's ``angle_unit``).
-TUNE_KEYS = ("n", "seed", "fresh_seed", "iterations", "popsize", "t_end", "poses",
+#: :func:`tune`'s keyword arguments (``q0`` and ``poses`` in the file's ``angle_unit``;
+#: ``spread`` an array of ``{params = {...}, motors = {...}}``, each the variant's design with
+#: those parameters and motor numbers changed).
+TUNE_KEYS = ("n", "seed", "fresh_seed", "iterations", "popsize", "t_end", "poses", "spread",
              "gain_margin", "phase_margin", "saturated_budget", "power_budget")  # fmt: skip
+#: The keys of a ``spread`` item.
+SPREAD_KEYS = ("params", "motors")
 
 
-def options(v: Validator, key: str, t: Mapping[str, Any], controller: object) -> dict[str, Any]:
+def options(v: Validator, key: str, t: Mapping[str, Any], controller: object,
+            params: Mapping[str, Any] | None = None,
+            motors: Sequence[Any] | None = None) -> dict[str, Any]:  # fmt: skip
     """:func:`tune`'s keyword arguments from a ``[tune]`` table ``t`` at ``key`` (a tune file's
     or a study file's; the caller checks the table's other keys): ``free`` and any of
     :data:`TUNE_KEYS`, each value under the rule :func:`tune` applies to it (``poses`` in the
-    file's angle unit, ``v.unit``), for ``controller`` (the variant's); an error is a
-    ScenarioError naming the file and the key."""
+    file's angle unit, ``v.unit``), for ``controller`` (the variant's); ``params`` (the
+    variant's resolved ``[params]`` table) and ``motors`` (its motors) are what a ``spread``
+    item changes. An error is a ScenarioError naming the file and the key."""
     from ..studies.schema import ScenarioError
 
     def checked(k: str, rule: Callable[[Any], Any], x: object) -> Any:
@@ -707,10 +714,53 @@ def options(v: Validator, key: str, t: Mapping[str, Any], controller: object) ->
     out: dict[str, Any] = {"free": checked("free", lambda x: _free(ctl, x),
                                            v.table(f"{key}.free", t["free"]))}  # fmt: skip
     for k in TUNE_KEYS:
-        if k in t:
+        if k in t and k != "spread":
             out[k] = checked(k, _RULES[k], t[k])
     if "poses" in out:
         out["poses"] = [tuple(float(a) * v.unit for a in p) for p in out["poses"]]
+    if "spread" in t:
+        out["spread"] = _spread(v, f"{key}.spread", t["spread"], params or {}, motors)
+    return out
+
+
+def _spread(v: Validator, key: str, raw: object, params: Mapping[str, Any],
+            motors: Sequence[Any] | None) -> list[tuple[GimbalParams, object]]:  # fmt: skip
+    """A ``spread`` array: each item the variant's design (its resolved ``params`` table and
+    its ``motors``) with ``params = {...}`` (keys of ``[params]`` but ``preset``) and
+    ``motors = {...}`` (keys of ``[motors]`` but ``enabled``, on every joint) changed."""
+    from ..studies import sections
+    from . import config as control_config
+
+    if not isinstance(raw, list) or not raw:
+        raise v.fail(key, "a non-empty array of tables {params = {...}, motors = {...}} (the "
+                          "designs whose margins the tune keeps too)", raw)  # fmt: skip
+    motor_keys = [k for k in control_config.MOTOR_KEYS if k != "enabled"]
+    out: list[tuple[GimbalParams, object]] = []
+    for i, item in enumerate(raw):
+        k = f"{key}[{i}]"
+        item = v.table(k, item)
+        v.check_keys(k, item, SPREAD_KEYS)
+        if not item:
+            raise v.error(k, "give params = {...} and/or motors = {...}: what this design "
+                             "changes")  # fmt: skip
+        over = v.table(f"{k}.params", item.get("params", {}))
+        if "preset" in over:
+            raise v.error(f"{k}.params.preset", "a spread design changes the variant's "
+                                                "parameters; it takes no preset")  # fmt: skip
+        p, _ = sections.params(v, f"{k}.params", {**params, **over})
+        ms: object = motors
+        mo = v.table(f"{k}.motors", item.get("motors", {}))
+        if mo:
+            v.check_keys(f"{k}.motors", mo, motor_keys)
+            if not motors or all(m is None for m in motors):
+                raise v.error(f"{k}.motors", "the variant has no motors to change")
+            kw = {n: control_config._motor_number(v, f"{k}.motors.{n}", x, n)
+                  for n, x in mo.items()}  # fmt: skip
+            try:
+                ms = [None if m is None else replace(m, **kw) for m in motors]
+            except InvalidParameterError as e:
+                raise v.error(f"{k}.motors", str(e)) from None
+        out.append((p, ms))
     return out
 
 
@@ -763,6 +813,6 @@ def load_tune(
             + ", ".join(repr(x.label) for x in sc.variants),
         )
     var = vs[0]
-    kw = options(v, "tune", t, var.controller)
+    kw = options(v, "tune", t, var.controller, var.config["params"], var.motors)
     kw["q0"] = tuple(float(x) for x in var.q0[:3])
     return var.params, var.motors, var.controller, kw

@@ -52,11 +52,13 @@ class TuneSpec:
     """A validated ``[tune]`` table.
 
     labels : the variants to tune, in the file's order.
-    options : :func:`gimbal_rs.control.tune`'s keyword arguments (but ``q0``: each variant's
-        start), resolved (rad).
+    options : :func:`gimbal_rs.control.tune`'s keyword arguments (but ``q0``, each variant's
+        start, and ``spread``), resolved (rad).
     candidates : the motors the sizing compares with each variant's own.
     budget : the sizing's budget (a SizingBudget).
     config : the resolved table (TOML-ready, rad).
+    spread : per variant label, the designs of its ``spread`` ((GimbalParams, motors) pairs:
+        the variant's, changed as each item says).
     """
 
     labels: tuple[str, ...]
@@ -64,6 +66,7 @@ class TuneSpec:
     candidates: tuple[Any, ...] = ()
     budget: Any = None
     config: dict[str, Any] = field(default_factory=dict)
+    spread: dict[str, list[Any]] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         return copy.deepcopy(self.config)
@@ -139,6 +142,7 @@ def spec(v: Validator, key: str, t: object, variants: list[Variant]) -> TuneSpec
     from ..control.tune import _tunable
 
     opts: dict[str, Any] = {}
+    spreads: dict[str, list[Any]] = {}
     for x in (x for x in variants if x.label in chosen):
         where = f"{key} (variant {x.label!r})"
         try:
@@ -148,7 +152,8 @@ def spec(v: Validator, key: str, t: object, variants: list[Variant]) -> TuneSpec
             raise v.error(where, str(e)) from None
         if x.expect != "ok":
             raise v.error(where, "a variant expected to fail cannot be tuned")
-        opts = options(v, key, table, x.controller)
+        opts = options(v, key, table, x.controller, x.config["params"], x.motors)
+        spreads[x.label] = opts.pop("spread", [])
     sz = v.table(f"{key}.sizing", table.get("sizing", {}))
     v.check_keys(f"{key}.sizing", sz, SIZING_KEYS)
     cands = sz.get("candidates", [])
@@ -167,6 +172,8 @@ def spec(v: Validator, key: str, t: object, variants: list[Variant]) -> TuneSpec
                 raise v.error(f"{key}.sizing.{k}", str(e)) from None
     budget = SizingBudget(**budget_kw)
     cfg: dict[str, Any] = {"variant": chosen}
+    if "spread" in table:
+        cfg["spread"] = copy.deepcopy(table["spread"])  # (no angles: as given)
     for k, x in opts.items():
         if k == "free":
             cfg[k] = {g: list(b) for g, b in x.items()}
@@ -177,7 +184,7 @@ def spec(v: Validator, key: str, t: object, variants: list[Variant]) -> TuneSpec
     cfg["sizing"] = {"candidates": [c for _, c in motors],
                      **{f.name: getattr(budget, f.name) for f in fields(budget)
                         if math.isfinite(getattr(budget, f.name))}}  # fmt: skip
-    return TuneSpec(tuple(chosen), opts, tuple(m for m, _ in motors), budget, cfg)
+    return TuneSpec(tuple(chosen), opts, tuple(m for m, _ in motors), budget, cfg, spreads)
 
 
 @dataclass(eq=False)
@@ -227,7 +234,8 @@ def run_tune(scenario: Scenario, variant: Variant) -> TuneOutcome:
     t0 = time.perf_counter()
     q0 = tuple(float(x) for x in variant.q0[:3])
     try:
-        res = tune(variant.params, variant.motors, variant.controller, q0=q0, **s.options)
+        res = tune(variant.params, variant.motors, variant.controller, q0=q0,
+                   spread=s.spread.get(variant.label, []), **s.options)  # fmt: skip
         if res.interrupted:  # Ctrl-C: the API returns the best so far; a study stops whole
             raise KeyboardInterrupt
         analyses = {label: analyze(variant.params, variant.motors, c, q0)
@@ -281,7 +289,8 @@ def markdown(name: str, outcomes: list[TuneOutcome]) -> list[str]:
             f"{m['t_end']:g} s (seed {r.seed}): the p95 over hands of the RMS attitude error "
             "from the controller's own target. Constraints: gain margin >= "
             f"{m['gain_margin']:g} dB and phase margin >= {m['phase_margin']:g} deg at "
-            f"{len(m['poses'])} pose(s), p95 time saturated <= {m['saturated_budget']:g} % "
+            f"{len(m['poses'])} pose(s) of {m['designs']} design(s), p95 time saturated <= "
+            f"{m['saturated_budget']:g} % "
             + (f"and p95 power <= {m['power_budget']:g} W" if math.isfinite(m["power_budget"])
                else "(no power budget)")
             + f". {'The search was interrupted. ' if r.interrupted else ''}"
