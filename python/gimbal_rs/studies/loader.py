@@ -629,6 +629,8 @@ def key_listing(width: int = 96) -> str:
         ("[[designer.hold]]", names(_HOLD_KEYS)),
         ("[tune]", names(("free", *TUNE_KEYS, *(k for k in tuning.TABLE_KEYS
                                                  if k != "sizing")))),  # fmt: skip
+        ("[tune] spread items", "params (the keys of [params] but preset), motors (the keys "
+                                "of [motors] but enabled)"),
         ("[tune.sizing]", names(tuning.SIZING_KEYS) + "; candidates: an array of tables with "
                           "the keys of [motors] but enabled"),
     ]  # fmt: skip
