@@ -2,8 +2,9 @@
 on the shipped stabilised study's follow loop (balanced preset, phi = 90 deg, 1 kHz, gravity
 feed-forward, its motors), kp and kd free; the issue's target is a minute on this 2-core
 machine. Group ``tune``. One round (a tune is long); where the time goes is recorded beside it:
-the motors-on batch of 200 hands with trajectories (samples/s), the attitude error of a batch and
-one ``analyze``. Times are recorded, never asserted."""
+the motors-on batch of 200 hands with trajectories (samples/s) on all cores and on one (a
+generation's candidates run on lanes of one thread each), the attitude error of a batch and one
+``analyze``. Times are recorded, never asserted."""
 
 from __future__ import annotations
 
@@ -45,6 +46,11 @@ def test_tune_40_generations_200_hands(benchmark):
                     t_eval=scorer.t, trajectories=True, motors=motors,
                     controller=controller)  # fmt: skip
     t1 = time.perf_counter()
+    # a generation's candidates run on lanes of one thread each (control.tune._lanes)
+    g.run_batch(params, np.tile(tune_mod.START_POSE, (N, 1)), base=scorer.bases, t_end=T_END,
+                t_eval=scorer.t, trajectories=True, motors=motors, controller=controller,
+                threads=1)  # fmt: skip
+    t1b = time.perf_counter()
     tune_mod.attitude_error_rms(controller, scorer.bases, scorer.t, r.trajectories[:, :, :3],
                                 r_h=scorer.r_h)  # fmt: skip
     t2 = time.perf_counter()
@@ -54,7 +60,8 @@ def test_tune_40_generations_200_hands(benchmark):
         label=f"tune, {ITERATIONS} generations x {N} hands of {T_END:g} s",
         evaluations=len(res.candidates), samples=N * len(res.candidates),
         batch_seconds=t1 - t0, batch_samples_per_second=N / (t1 - t0),
-        attitude_error_seconds=t2 - t1, analyze_seconds=t3 - t2,
+        lane_batch_seconds=t1b - t1,
+        attitude_error_seconds=t2 - t1b, analyze_seconds=t3 - t2,
         tuned_kp=res.gains["kp"], tuned_kd=res.gains["kd"],
         jitter_tuned_deg=res.fresh["tuned"].jitter, jitter_initial_deg=res.fresh["initial"].jitter,
         jitter_baseline_deg=res.fresh["baseline"].jitter,
