@@ -299,3 +299,21 @@ def test_ctrl_c_during_a_study_s_tune_stops_the_study(tmp_path: Path,
         scenario.run_study([sc], tmp_path / "out", progress=None)
     assert not (tmp_path / "out").exists()
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".out")]
+
+
+def test_a_pose_beyond_a_full_turn_without_an_angle_unit_is_refused(tmp_path: Path) -> None:
+    # as every angle of a scenario file: probably degrees
+    f = tmp_path / "t.toml"
+    f.write_text("[tune]\nfree = { kp = [5, 400] }\nposes = [[0.0, 90.0, 0.0]]\n")
+    with pytest.raises(ScenarioError, match=r"tune.poses\[0\]\[1\]: 90 rad .* angle_unit"):
+        tune_mod.load_tune(f)
+    f.write_text('angle_unit = "rad"\n[tune]\nfree = { kp = [5, 400] }\n'
+                 "poses = [[0.0, 90.0, 0.0]]\n")  # said: taken  # fmt: skip
+    assert tune_mod.load_tune(f)[3]["poses"] == [(0.0, 90.0, 0.0)]
+    study = _file(tmp_path, "[time]\nt_end = 0.2\nn_out = 21\n[initial]\nphi = 1.5\n"
+                  "[motors]\ntorque_limit = 1.2\nkt = 0.3\nresistance = 8.0\n"
+                  "[controller]\nkind = 'attitude'\ntarget = 'hold'\nkp = 20.0\nkd = 0.5\n"
+                  "rate = 1000.0\nfeedforward = 'gravity'\n"
+                  "[tune]\nfree = { kp = [5, 400] }\nposes = [[0.0, 60.0, 0.0]]\n")
+    with pytest.raises(ScenarioError, match=r"tune.poses\[0\]\[1\]: 60 rad"):
+        scenario.load(study)

@@ -718,6 +718,12 @@ def options(v: Validator, key: str, t: Mapping[str, Any], controller: object,
             out[k] = checked(k, _RULES[k], t[k])
     if "poses" in out:
         out["poses"] = [tuple(float(a) * v.unit for a in p) for p in out["poses"]]
+        # a file's angles beyond a full turn without an angle_unit line: likely degrees
+        turn = getattr(v, "within_a_turn", None)
+        if turn is not None:
+            for i, p in enumerate(out["poses"]):
+                for j, a in enumerate(p):
+                    turn(f"{key}.poses[{i}][{j}]", a)
     if "spread" in t:
         out["spread"] = _spread(v, f"{key}.spread", t["spread"], params or {}, motors)
     return out
@@ -793,9 +799,10 @@ def load_tune(
             f"{path}: a tune file holds a [tune] table (and optionally angle_unit)"
             + (f"; unknown keys {sorted(top)}" if top else "")
         )
-    v = schema.Validator(str(path))
+    v = loader._Loader(str(path), p.parent)  # a scenario file's rules, its angles' too
     unit = v.string("angle_unit", doc.get("angle_unit", "rad"), ("rad", "deg"))
     v.unit = math.pi / 180.0 if unit == "deg" else 1.0
+    v.unit_given = "angle_unit" in doc
     t = doc["tune"]
     v.check_keys("tune", t, ("scenario", "variant", "free", *TUNE_KEYS))
     name = v.string("tune.scenario", t.get("scenario", "stabilised"))
