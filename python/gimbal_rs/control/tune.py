@@ -395,7 +395,7 @@ def _lanes(n: int, cores: int, pool: ThreadPoolExecutor | None,
     own). A sample's run does not depend on its batch's threads: the figures are the same. The
     calling thread takes jobs too, so that Ctrl-C stops its batch at once
     (MonteCarloInterrupted) and the other lanes take no more."""
-    lanes = max(1, min(n, cores, 1 + (pool._max_workers if pool is not None else 0)))
+    lanes = max(1, min(n, cores)) if pool is not None else 1  # (pool: at least lanes - 1)
     per = None if lanes == 1 else max(1, cores // lanes)
     queue = iter(range(n))
     lock = threading.Lock()
