@@ -612,11 +612,12 @@ def rate_warning(spec: dict[str, Any], m: FloatArray, phi: float) -> ControlRate
         lo, hi = (mid, hi) if _unstable(_sampled_radius(kp, kd, minv, 1.0 / mid, delay)) \
             else (lo, mid)  # fmt: skip
     j = np.diag(md)
-    scales = "; ".join(
-        f"{_JOINTS[i]} sqrt(J/kp) {1e3 * math.sqrt(j[n] / kp[n, n]):.3g} ms, "
-        f"J/kd {1e3 * j[n] / kd[n, n]:.3g} ms"
-        for n, i in enumerate(driven)
-    )
+    with np.errstate(over="ignore", divide="ignore"):  # a vanishing gain's scale is inf
+        scales = "; ".join(
+            f"{_JOINTS[i]} sqrt(J/kp) {1e3 * math.sqrt(j[n] / kp[n, n]):.3g} ms, "
+            f"J/kd {1e3 * j[n] / kd[n, n]:.3g} ms"
+            for n, i in enumerate(driven)
+        )
     return ControlRateWarning(
         f"controller rate {rate:g} Hz is too low for its gains: sampled with zero-order hold"
         f"{' and one sample of delay' if delay else ''}, the loop is unstable (its poles reach "
