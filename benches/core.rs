@@ -436,6 +436,8 @@ fn bench_montecarlo(c: &mut Criterion) {
         stats_at: StatsAt::Steps,
         record: false,
         opts: SolverOptions::default(),
+        events: vec![],
+        stops: vec![],
     };
     let mut p = Params::balanced();
     p.damping = nalgebra::Vector3::new(0.01, 0.01, 0.01);

@@ -200,6 +200,18 @@ impl Trajectory {
 }
 
 impl Trajectory {
+    /// The motors' and controller's records at the output times (when the run has motors),
+    /// and the run failed where one of them is not finite ([`Self::fail_non_finite_control`]).
+    pub fn finish_control(&mut self, model: &Model) -> Result<()> {
+        if let Some(log) = &self.control_log {
+            let rec =
+                crate::control::records(model, log, &self.t, &self.q, &self.qd, self.ncoords)?;
+            self.control = Some(rec);
+            self.fail_non_finite_control();
+        }
+        Ok(())
+    }
+
     /// The rule of [`crate::control::CONTROL_OUTPUTS`]: a run whose motors' or controller's
     /// output is not finite at an output time has failed there (status -1, the output and its
     /// likely cause named; the first failure, so before one the integrator met later), its
@@ -481,6 +493,26 @@ pub struct Event<'a> {
     pub direction: f64,
 }
 
+/// A built-in event with its count and direction, as a batch's samples share it: each
+/// sample's run makes its own [`Event`] from it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EventDef {
+    pub kind: EventKind,
+    pub terminal: Option<usize>,
+    pub direction: f64,
+}
+
+impl EventDef {
+    /// The event on `model` (`stops` are the run's joint stops).
+    pub fn event<'a>(&self, model: &'a Model, stops: &[JointStop]) -> Result<Event<'a>> {
+        Ok(Event {
+            g: self.kind.function(model, stops)?,
+            terminal: self.terminal,
+            direction: self.direction,
+        })
+    }
+}
+
 /// Event functions evaluated in Rust (no call into Python per step).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum EventKind {
@@ -499,6 +531,18 @@ pub enum EventKind {
 }
 
 impl EventKind {
+    /// The built-in event of a name (`gimbal_rs.events`' kinds), with its index and value.
+    pub fn named(kind: &str, index: usize, value: f64) -> Option<EventKind> {
+        Some(match kind {
+            "coordinate" => EventKind::Coordinate { index, value },
+            "rate" => EventKind::Rate { index, value },
+            "lock_index" => EventKind::LockIndex { value },
+            "camera_deviation" => EventKind::CameraDeviation { angle: value },
+            "joint_stop" => EventKind::JointStop { stop: index },
+            _ => return None,
+        })
+    }
+
     /// The event function on `model` (`stops` are the run's joint stops).
     pub fn function<'a>(self, model: &'a Model, stops: &[JointStop]) -> Result<EventFn<'a>> {
         let k = model.ncoords();
@@ -610,6 +654,18 @@ pub struct JointStop {
     pub lower: f64,
     pub upper: f64,
     pub restitution: f64,
+}
+
+/// A stop as the Python layer gives it: `(joint, lower, upper, restitution)`.
+impl From<(usize, f64, f64, f64)> for JointStop {
+    fn from((joint, lower, upper, restitution): (usize, f64, f64, f64)) -> Self {
+        JointStop {
+            joint,
+            lower,
+            upper,
+            restitution,
+        }
+    }
 }
 
 impl JointStop {

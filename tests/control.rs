@@ -557,6 +557,8 @@ fn lanes_match_simulate(samples: &[gimbal_rs::montecarlo::SampleInput], t1: f64)
         stats_at: StatsAt::Steps,
         record: true,
         opts: SolverOptions::default(),
+        events: vec![],
+        stops: vec![],
     };
     let res = run_samples(samples, &job, Run::default()).unwrap();
     let te = job.t_eval.as_deref().unwrap();
@@ -885,11 +887,13 @@ fn continuous_follow_mode_is_the_limit_of_the_sampled_one() {
 }
 
 #[test]
-fn the_lanes_refuse_a_continuous_controller_with_states_of_its_own() {
+fn a_batch_runs_a_continuous_controller_with_states_of_its_own_as_simulate_does() {
+    // Its follow heading is a state of simulate's ODE: such a sample runs in simulate's driver
+    // (it was refused before), with simulate's steps.
     let ctls = vec![Some(Controller {
         law: Law::Attitude {
             kp: 20.0,
-            ki: 0.0,
+            ki: 1.0,
             kd: 0.5,
             target: Target::Follow { tau: 0.5 },
         },
@@ -903,12 +907,13 @@ fn the_lanes_refuse_a_continuous_controller_with_states_of_its_own() {
         stats_at: StatsAt::Steps,
         record: false,
         opts: SolverOptions::default(),
+        events: vec![],
+        stops: vec![],
     };
     let res = run_samples(&samples, &job, Run::default()).unwrap();
-    assert!(res.iter().all(|r| r.status != 0));
-    assert!(
-        res[0].message.contains("give a control rate"),
-        "{}",
-        res[0].message
-    );
+    let s = &samples[0];
+    let tr = simulate(&s.model, &s.q0, &s.qd0, job.t_span, None, &job.opts, None).unwrap();
+    assert_eq!(res[0].status, 0, "{}", res[0].message);
+    assert_eq!((res[0].solver, res[0].t_final), (tr.stats, tr.t_final));
+    assert!(res[0].stats.iter().all(|v| v.is_finite()));
 }

@@ -11,7 +11,8 @@ use gimbal_rs::montecarlo::{
     default_components, run_samples, run_study, Control, Initial, Job, SampleInput, StatsAt, Study,
 };
 use gimbal_rs::montecarlo::{SampleResult, NTRAJ};
-use gimbal_rs::{simulate, BaseMode, Model, Params, Profile, SolverOptions};
+use gimbal_rs::simulate::{integrate, EventDef, EventKind, JointStop, RunOptions};
+use gimbal_rs::{BaseMode, Model, Params, Profile, SolverOptions};
 
 /// Samples on a fixed, a prescribed (hand-shake channels plus a ramp) and a force-driven base,
 /// all with time-varying joint torques; and forces and torques that jump (a step and a pulse on
@@ -133,6 +134,31 @@ fn mixed_samples() -> Vec<SampleInput> {
 /// Motors on a hand-held gimbal: sampled attitude controllers (one with a delay, sensor noise
 /// and gravity feed-forward), and motors unpowered; then the same gimbal without motors.
 fn controlled_samples() -> Vec<SampleInput> {
+    controlled(|c| c)
+}
+
+/// The controlled samples with a continuous follow law with integral action (its integrators
+/// and follow heading are states of simulate's ODE).
+fn continuous_samples() -> Vec<SampleInput> {
+    controlled(|c| Controller {
+        rate: None,
+        delay: false,
+        noise: Noise::default(),
+        law: match c.law {
+            Law::Attitude { kp, kd, target, .. } => Law::Attitude {
+                kp,
+                ki: 2.0,
+                kd,
+                target,
+            },
+            law => law,
+        },
+        ..c
+    })
+}
+
+/// Samples on a hand with motors and their controllers (`change` applied to each).
+fn controlled(change: impl Fn(Controller) -> Controller) -> Vec<SampleInput> {
     let d = std::f64::consts::PI / 180.0;
     let hand = BaseMode::Prescribed {
         channels: Box::new(std::array::from_fn(|c| Profile::SumOfSines {
@@ -192,7 +218,7 @@ fn controlled_samples() -> Vec<SampleInput> {
                 model
                     .with_control(Motors {
                         motors: std::array::from_fn(|_| Some(motor.clone())),
-                        controller,
+                        controller: controller.map(&change),
                     })
                     .unwrap()
             };
@@ -206,11 +232,22 @@ fn controlled_samples() -> Vec<SampleInput> {
         .collect()
 }
 
-/// `r` (a recorded sample) holds exactly the numbers `simulate` gives for the same inputs.
-fn assert_same_as_simulate(s: &SampleInput, r: &SampleResult, job: &Job) {
-    assert_eq!(r.status, 0, "{}", r.message);
+/// `r` (a recorded sample) holds exactly the numbers of `simulate`'s run of the same inputs
+/// with the job's events and joint stops: its status, counts, end, first event, impacts and
+/// every recorded row up to where the run ended (NaN after).
+fn assert_same_as_run(s: &SampleInput, r: &SampleResult, job: &Job) {
     let te = job.t_eval.as_deref().unwrap();
-    let tr = simulate(
+    let events = job
+        .events
+        .iter()
+        .map(|e| e.event(&s.model, &job.stops).unwrap())
+        .collect();
+    let run = RunOptions {
+        events,
+        stops: job.stops.clone(),
+        dense_output: false,
+    };
+    let mut tr = integrate(
         &s.model,
         &s.q0,
         &s.qd0,
@@ -218,12 +255,30 @@ fn assert_same_as_simulate(s: &SampleInput, r: &SampleResult, job: &Job) {
         Some(te),
         &job.opts,
         None,
+        run,
     )
     .unwrap();
+    tr.finish_control(&s.model).unwrap();
+    tr.derive(&s.model).unwrap();
+    let status = tr.status.clone().unwrap();
+    assert_eq!((r.status, &r.message), (status.code(), &status.message()));
     assert_eq!(r.solver, tr.stats, "sample {}: step counts", r.index);
-    assert_eq!(r.t_final, tr.t_final);
+    assert_eq!(r.t_final.to_bits(), tr.t_final.to_bits());
+    let first = tr.t_events.iter().filter_map(|t| t.first().copied());
+    assert_eq!(r.t_event, first.reduce(f64::min));
+    assert_eq!(r.n_impacts, tr.impacts.len());
+    let lost = tr.impacts.iter().fold(0.0, |e, i| e + i.energy_lost);
+    assert_eq!(r.energy_lost.to_bits(), lost.to_bits());
+    if r.status >= 0 {
+        assert!(r.stats.iter().all(|v| v.is_finite()), "{:?}", r.stats);
+    }
     let n = s.model.ncoords();
+    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
     for (k, row) in r.trajectory.chunks(NTRAJ).enumerate() {
+        if k >= tr.len() {
+            assert!(row.iter().all(|v| v.is_nan()), "after the end: {row:?}");
+            continue;
+        }
         let want: Vec<f64> = [
             &tr.q[k * n..k * n + 3],
             &tr.qd[k * n..k * n + 3],
@@ -233,16 +288,15 @@ fn assert_same_as_simulate(s: &SampleInput, r: &SampleResult, job: &Job) {
             &tr.lock_index[k..k + 1],
         ]
         .concat();
-        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-        assert_eq!(
-            bits(row),
-            bits(&want),
-            "sample {} ({}), t = {}: {row:?} vs {want:?}",
-            r.index,
-            s.model.base.kind(),
-            te[k]
-        );
+        assert_eq!(bits(row), bits(&want), "sample {}, t = {}", r.index, te[k]);
     }
+}
+
+/// `r` (a recorded sample) holds exactly the numbers `simulate` gives for the same inputs,
+/// and succeeded.
+fn assert_same_as_simulate(s: &SampleInput, r: &SampleResult, job: &Job) {
+    assert_eq!(r.status, 0, "{}", r.message);
+    assert_same_as_run(s, r, job);
 }
 
 #[test]
@@ -264,6 +318,8 @@ fn every_instruction_set_gives_the_same_bits() {
         stats_at: StatsAt::Steps,
         record: true,
         opts: SolverOptions::default(),
+        events: vec![],
+        stops: vec![],
     };
     let release: Vec<SampleInput> = (0..13)
         .map(|i| SampleInput {
@@ -317,7 +373,55 @@ fn every_instruction_set_gives_the_same_bits() {
         for i in [0, 8] {
             assert_same_as_simulate(&study.sample(3, i).unwrap(), &h[i], &dop);
         }
-        (simd::isa(), a, b, [d, c, h].concat())
+        // What only simulate's driver had, on a prescribed hand with motors: (a) a terminal
+        // built-in event, (b) joint stops with restitution, (c) a continuous follow law with
+        // integral action. Each sample is simulate's run, bit for bit.
+        let short = Job {
+            t_span: (0.0, 0.3),
+            t_eval: Some((0..=60).map(|k| k as f64 * 0.005).collect()),
+            ..job.clone()
+        };
+        let event = Job {
+            events: vec![EventDef {
+                kind: EventKind::Coordinate {
+                    index: 0,
+                    value: 0.004,
+                },
+                terminal: Some(1),
+                direction: 0.0,
+            }],
+            ..short.clone()
+        };
+        let stops = Job {
+            stops: vec![JointStop {
+                joint: 0,
+                lower: -0.01,
+                upper: 0.01,
+                restitution: 0.7,
+            }],
+            ..short.clone()
+        };
+        let continuous = continuous_samples();
+        let e = run_samples(&controlled, &event, Control::default()).unwrap();
+        let j = run_samples(&controlled, &stops, Control::default()).unwrap();
+        let f = run_samples(&continuous, &short, Control::default()).unwrap();
+        for (rs, job) in [(&e, &event), (&j, &stops)] {
+            for (s, r) in controlled.iter().zip(rs) {
+                assert_same_as_run(s, r, job);
+            }
+        }
+        for (s, r) in continuous.iter().zip(&f) {
+            assert_same_as_run(s, r, &short);
+        }
+        assert!(
+            e.iter().any(|r| r.status == 1),
+            "no sample ended at its event"
+        );
+        assert!(
+            j.iter().any(|r| r.n_impacts > 0 && r.status == 0),
+            "no sample bounced off its stops to the end"
+        );
+        (simd::isa(), a, b, [d, c, h, e, j, f].concat())
     };
     let (_, base_a, base_b, base_d) = run(Isa::Portable);
     assert!(base_a.iter().chain(&base_b).all(|r| r.status == 0));
@@ -327,7 +431,16 @@ fn every_instruction_set_gives_the_same_bits() {
         assert_eq!(used, isa.min(found));
         assert_eq!(a, base_a, "hand shake on {used:?} differs from portable");
         assert_eq!(b, base_b, "releases on {used:?} differ from portable");
-        assert_eq!(d, base_d, "DOP853 samples on {used:?} differ from portable");
+        // Compared as printed, so that the NaN rows after an event's end compare equal.
+        for (k, (x, y)) in d.iter().zip(&base_d).enumerate() {
+            assert_eq!(
+                format!("{x:?}"),
+                format!("{y:?}"),
+                "sample {k} of the DOP853, controlled and simulate-driver runs on {used:?} \
+                 differs from portable"
+            );
+        }
+        assert_eq!(d.len(), base_d.len());
     }
     simd::set_isa_cap(None);
 }

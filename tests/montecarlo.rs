@@ -30,6 +30,8 @@ fn job(t_end: f64) -> Job {
         stats_at: StatsAt::Steps,
         record: false,
         opts: SolverOptions::default(),
+        events: vec![],
+        stops: vec![],
     }
 }
 

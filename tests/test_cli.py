@@ -231,16 +231,17 @@ def test_show_and_check_a_monte_carlo_study(tmp_path: Path, capsys) -> None:
     assert "--resolved is for scenarios" in capsys.readouterr().err
 
 
-def test_check_refuses_what_a_monte_carlo_run_would(tmp_path: Path, capsys) -> None:
-    # A continuous follow-mode controller runs in simulate (its filter a state of the ODE), not
-    # in the Monte Carlo lanes: the file's check says so, as its run would.
+def test_check_takes_a_continuous_follow_controller_in_a_monte_carlo_study(
+    tmp_path: Path, capsys
+) -> None:
+    # Refused before issue 23 (its follow filter is a state of simulate's ODE): such samples
+    # now run in simulate's driver, and the file's check says ok, as its run does.
     text = catalog.builtin_text("mc_stabilised", catalog.MONTECARLO)
     assert 'target = "follow"' in text and "rate = 1000.0" in text
     f = tmp_path / "cont.toml"
     f.write_text(text.replace("rate = 1000.0", 'rate = "continuous"'))
-    assert cli.main(["check", str(f)]) == 1
-    err = capsys.readouterr().err
-    assert "cont.toml: design[0]" in err and "give a control rate" in err
+    assert cli.main(["check", str(f)]) == 0
+    assert "cont.toml: ok" in capsys.readouterr().out
 
 
 def test_a_study_name_given_as_a_scenario_says_what_it_is(capsys) -> None:

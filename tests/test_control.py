@@ -165,22 +165,19 @@ def test_a_continuous_follow_and_integral_loop_is_the_limit_of_the_sampled_one()
 
 
 @pytest.mark.filterwarnings("ignore::gimbal_rs.errors.GimbalLockWarning")  # starts at lock
-def test_monte_carlo_refuses_a_continuous_loop_with_states_up_front() -> None:
+def test_monte_carlo_runs_a_continuous_loop_with_states_as_simulate_does() -> None:
+    # Refused before issue 23: the follow heading and the integrators are states of
+    # simulate's ODE, and such samples now run in simulate's driver.
     c = control.AttitudeController(kp=20.0, kd=0.5, target="follow", rate=None)
-    with pytest.raises(InvalidParameterError, match="give a control rate"):
-        g.monte_carlo(g.GimbalParams.balanced(), 4, controller=c, motors=control.Motor(),
+    r = g.monte_carlo(g.GimbalParams.balanced(), 4, controller=c, motors=control.Motor(),
                       t_end=0.2, progress=False)  # fmt: skip
-    # A drawn ki would give a continuous PD law integrators of its own.
+    assert r.ok.all() and not r.failed
+    # A drawn ki gives a continuous PD law integrators of its own: it runs too.
     pd = control.AttitudeController(kp=20.0, kd=0.5, rate=None)
-    with pytest.raises(InvalidParameterError, match="give a control rate"):
-        g.monte_carlo(g.GimbalParams.balanced(), 4, controller=pd, motors=control.Motor(),
+    d = g.monte_carlo(g.GimbalParams.balanced(), 4, controller=pd, motors=control.Motor(),
                       vary={"controller.ki": {"dist": "uniform", "low": 0.0, "high": 1.0}},
                       t_end=0.2, progress=False)  # fmt: skip
-    # Sampled, the same law runs.
-    ok = g.monte_carlo(g.GimbalParams.balanced(), 2, motors=control.Motor(), t_end=0.2,
-                       controller=control.AttitudeController(kp=20.0, kd=0.5, target="follow"),
-                       progress=False)  # fmt: skip
-    assert ok.ok.all() and not ok.failed
+    assert d.ok.all() and np.ptp(d["param.controller.ki"]) > 0
 
 
 @pytest.mark.parametrize(

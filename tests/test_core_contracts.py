@@ -248,8 +248,35 @@ def test_designer_core_loops_stop_promptly_on_ctrl_c(which):
         calls[which]()
         time.sleep(5)  # the signal must have come during the call
     latency = time.perf_counter() - sent[0]
-    # Generous on a loaded 2-core VM: the poll is 25 ms, the full call takes seconds.
+    # Generous on a loaded 2-core VM: the poll is 10 ms, the full call takes seconds.
     assert latency < max(0.5, 0.25 * full), (latency, full)
+
+
+@pytest.mark.parametrize("which", ["monte_carlo", "run_batch"])
+def test_a_huge_batch_stops_within_tens_of_milliseconds_of_ctrl_c_and_keeps_its_samples(which):
+    # Issue 22: the latency grew with n (115-760 ms at 400,000 samples) because the core built
+    # its table and Python its columns after the cancel. The core now fills a table allocated
+    # before the run, handed over without a copy; a million samples stop as fast as a few.
+    n = 1_000_000
+    run = {
+        "monte_carlo": lambda: mc.monte_carlo(P, n, t_end=0.05),
+        "run_batch": lambda: g.run_batch(P, np.tile([0.0, 0.3, 0.0], (n, 1)), t_end=0.05),
+    }[which]
+    sent = _interrupt_after(1.0)
+    with pytest.raises(mc.MonteCarloInterrupted) as e:
+        run()
+        time.sleep(5)  # the signal must have come during the call
+    latency = time.perf_counter() - sent[0]
+    r = e.value.result
+    status = r.table["status"]
+    done = status != mc.STATUS["not_run"]
+    assert len(r) == n and 0 < done.sum() < n
+    assert np.all(status[done] == 0) and np.isfinite(r.table["camera_rotation_max"][done]).all()
+    assert np.isnan(r.table["camera_rotation_max"][~done]).all()
+    # Stopped part-way or never started: the same row, the same message.
+    assert set(r.table["message"][~done]) == {"not run: the batch was cancelled"}
+    # The target is 50 ms; generous for a loaded 2-core VM (it was 0.9 s at this size).
+    assert latency < 0.25, latency
 
 
 HELD = g.camera_orientation(0.0, 0.6)

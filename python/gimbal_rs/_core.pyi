@@ -9,6 +9,7 @@ __all__ = [
     "__version__",
     "SOLVER_DEFAULTS",
     "SOLVER_MAX_STEPS",
+    "MIN_RTOL",
     "check_solver_options",
     "PARAM_LEN",
     "PROFILE_MAX_DEPTH",
@@ -51,6 +52,7 @@ PARAM_LEN: int
 PROFILE_MAX_DEPTH: int
 SOLVER_DEFAULTS: dict[str, Any]
 SOLVER_MAX_STEPS: int
+MIN_RTOL: float
 MC_STAT_NAMES: list[str]
 MC_TRAJECTORY_NAMES: list[str]
 
@@ -290,8 +292,12 @@ MC_STATUS: dict[str, int]
 class _McResult(TypedDict):
     index: NDArray[np.int64]
     status: NDArray[np.int32]
-    message: list[str]
+    message_code: NDArray[np.uint32]
+    messages: list[str]
     t_final: NDArray[np.float64]
+    t_event: NDArray[np.float64]
+    n_impacts: NDArray[np.int64]
+    energy_lost: NDArray[np.float64]
     nfev: NDArray[np.int64]
     n_accepted: NDArray[np.int64]
     n_rejected: NDArray[np.int64]

@@ -155,21 +155,6 @@ impl Control {
             .map_or(0, |c| c.law.continuous_states())
     }
 
-    /// The Monte Carlo lanes step [q, q'] alone: a continuous controller with states of its
-    /// own runs in `simulate` only.
-    pub fn check_lanes(&self) -> Result<()> {
-        if self.continuous_states() == 0 {
-            return Ok(());
-        }
-        Err(CoreError::invalid(
-            "controller.rate",
-            "None (continuous)",
-            "Monte Carlo runs a controller with integral action (ki) or a follow filter \
-             sampled only (its continuous states are the solver's in simulate): give a control \
-             rate (e.g. 1000 Hz), or simulate the runs one by one",
-        ))
-    }
-
     /// The sample period of an active sampled controller.
     pub fn period(&self) -> Option<f64> {
         self.active().and_then(|c| c.rate).map(|r| 1.0 / r)

@@ -218,21 +218,6 @@ impl ControlStudy {
         for v in &self.vary {
             set(&mut c, v.index, 0.0)?;
         }
-        // The lanes run a continuous law without states of its own (a drawn ki may give it
-        // some: checked as if it did; a drawn rate makes every sample's law sampled).
-        let mut c = self.control.clone();
-        if !self
-            .vary
-            .iter()
-            .any(|v| CONTROL_LAYOUT[v.index] == "controller.rate")
-        {
-            for v in &self.vary {
-                if CONTROL_LAYOUT[v.index].starts_with("controller.ki") {
-                    set(&mut c, v.index, 1.0)?;
-                }
-            }
-            c.check_lanes()?;
-        }
         Ok(())
     }
 

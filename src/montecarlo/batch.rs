@@ -7,6 +7,7 @@ use crate::dopri5::{SolverOptions, Stats};
 use crate::error::{CoreError, Result};
 use crate::kernel::equations::{self as eq, Obs};
 use crate::model::Model;
+use crate::simulate::{EventDef, JointStop};
 use nalgebra::SVector;
 
 /// Columns of a recorded trajectory, per output time.
@@ -33,6 +34,8 @@ pub const NTRAJ: usize = TRAJ_NAMES.len();
 /// Sample status codes (0 and -1 as scipy's; the rest are the batch's own).
 pub mod code {
     pub const SUCCESS: i32 = 0;
+    /// A terminal event stopped the run (scipy's 1: a success, ended early).
+    pub const EVENT: i32 = 1;
     /// The integrator stopped (step size too small, too many steps, non-finite state).
     pub const INTEGRATION_FAILED: i32 = -1;
     /// The sample's model is invalid or its mass matrix singular.
@@ -42,8 +45,9 @@ pub mod code {
     /// A bug: the core panicked on this sample.
     pub const INTERNAL_ERROR: i32 = -4;
     /// Every code by the name Python gives it (`gimbal_rs.montecarlo.STATUS`).
-    pub const NAMES: [(&str, i32); 5] = [
+    pub const NAMES: [(&str, i32); 6] = [
         ("success", SUCCESS),
+        ("event", EVENT),
         ("integration_failed", INTEGRATION_FAILED),
         ("model_error", MODEL_ERROR),
         ("not_run", NOT_RUN),
@@ -72,6 +76,10 @@ pub struct Job {
     /// Record trajectories (NTRAJ columns at every `t_eval` point).
     pub record: bool,
     pub opts: SolverOptions,
+    /// Built-in events and joint stops of every sample (as `simulate`'s `events` and
+    /// `joint_stops`); a sample with either runs in `simulate`'s driver.
+    pub events: Vec<EventDef>,
+    pub stops: Vec<JointStop>,
 }
 
 impl Job {
@@ -133,6 +141,11 @@ pub struct SampleResult {
     pub drawn: Vec<f64>,
     /// `len(t_eval) * NTRAJ` values when recorded (NaN past a failure).
     pub trajectory: Vec<f64>,
+    /// When the first event fired (None: none did, or the batch has none).
+    pub t_event: Option<f64>,
+    /// Impacts at joint stops, and the kinetic energy they took (J).
+    pub n_impacts: usize,
+    pub energy_lost: f64,
 }
 
 impl SampleResult {
@@ -148,6 +161,9 @@ impl SampleResult {
             qd0: [f64::NAN; 3],
             drawn: vec![],
             trajectory: vec![],
+            t_event: None,
+            n_impacts: 0,
+            energy_lost: 0.0,
         }
     }
 }
@@ -195,7 +211,11 @@ pub(crate) fn record_error(res: &mut SampleResult, e: CoreError, job: &Job) {
         CoreError::Integration { .. } => code::INTEGRATION_FAILED,
         _ => code::MODEL_ERROR,
     };
-    res.message = e.to_string();
+    // A sample a cancel stopped part-way did not run, as one it kept from starting.
+    res.message = match e {
+        CoreError::Cancelled => NOT_RUN_MESSAGE.to_string(),
+        e => e.to_string(),
+    };
     res.stats = [f64::NAN; NSTAT];
     res.trajectory.clear();
     if job.record {

@@ -20,8 +20,10 @@ mod hand;
 pub mod lanes;
 pub mod random;
 mod scheduler;
+mod simulated;
 mod statistics;
 mod study;
+mod table;
 
 pub use batch::{
     code, Job, SampleInput, SampleResult, StatsAt, NOT_RUN_MESSAGE, NTRAJ, TRAJ_NAMES,
@@ -34,6 +36,7 @@ pub use statistics::{JITTER_TAU, NSTAT, STAT_NAMES};
 #[cfg(feature = "python")]
 pub(crate) use study::run_study_started;
 pub use study::{run_study, Initial, Study, Varied};
+pub use table::Table;
 
 #[cfg(test)]
 mod tests {
@@ -58,6 +61,8 @@ mod tests {
             stats_at,
             record,
             opts: SolverOptions::default(),
+            events: vec![],
+            stops: vec![],
         }
     }
 
@@ -203,6 +208,7 @@ mod tests {
                 cancel: Some(&cancel),
                 progress: Some(&progress),
                 scalar,
+                sink: None,
             };
             let r = run_indexed(0..24, build, &j, ctl).unwrap();
             let codes: Vec<i32> = r.iter().map(|r| r.status).collect();
@@ -368,6 +374,7 @@ mod tests {
             cancel: Some(&cancel),
             progress: Some(&progress),
             scalar: false,
+            sink: None,
         };
         let n = 100_000;
         let started = run_started(0..n, |i| st.sample(1, i), &j, ctl).unwrap();

@@ -18,6 +18,9 @@ pub struct Control<'a> {
     /// Run the samples one at a time (one lane of the same engine) instead of `simd::W`
     /// side by side: the same numbers, for speed comparisons.
     pub scalar: bool,
+    /// Where finished samples go as their chunk ends (e.g. into a preallocated
+    /// [`Table`](super::Table)); [`run_started`] then returns none. `None` collects them.
+    pub sink: Option<&'a (dyn Fn(Vec<SampleResult>) + Sync)>,
 }
 
 /// Run samples `indices`, each built by `build(i)`, in parallel. A sample that fails to build
@@ -79,14 +82,24 @@ where
             ((n / (threads * 2)).clamp(simd::W, 1024), simd::W)
         };
         let starts: Vec<usize> = indices.clone().step_by(chunk).collect();
-        starts
-            .into_par_iter()
-            .with_min_len(1)
-            .flat_map_iter(|a| {
-                let b = (a + chunk).min(indices.end);
-                lanes::run_chunk(a..b, build, job, ctl.cancel, ctl.progress, width)
-            })
-            .collect::<Vec<_>>()
+        let run = |a: usize| {
+            let b = (a + chunk).min(indices.end);
+            lanes::run_chunk(a..b, build, job, ctl.cancel, ctl.progress, width)
+        };
+        match ctl.sink {
+            Some(sink) => {
+                starts
+                    .into_par_iter()
+                    .with_min_len(1)
+                    .for_each(|a| sink(run(a)));
+                Vec::new()
+            }
+            None => starts
+                .into_par_iter()
+                .with_min_len(1)
+                .flat_map_iter(run)
+                .collect::<Vec<_>>(),
+        }
     };
     match ctl.threads {
         None => Ok(work()),

@@ -309,19 +309,6 @@ pub(crate) fn apply(
     }
 }
 
-/// After a run (GIL released): the motors' and controller's outputs from its samples.
-pub(crate) fn finish(
-    model: &crate::model::Model,
-    tr: &mut crate::simulate::Trajectory,
-) -> Result<()> {
-    if let Some(log) = &tr.control_log {
-        let rec = crate::control::records(model, log, &tr.t, &tr.q, &tr.qd, tr.ncoords)?;
-        tr.control = Some(rec);
-        tr.fail_non_finite_control();
-    }
-    Ok(())
-}
-
 /// The exception a custom controller raised during the run, if any.
 pub(crate) fn raised(custom: &Option<Arc<PyLaw>>) -> Option<PyErr> {
     custom

@@ -148,7 +148,7 @@ where
 
 /// How often the calling thread wakes to check Ctrl-C (and report progress) while [`watched`]
 /// work runs; it also wakes the moment the work ends.
-pub(crate) const POLL: std::time::Duration = std::time::Duration::from_millis(25);
+pub(crate) const POLL: std::time::Duration = std::time::Duration::from_millis(10);
 
 /// The one cancel mechanism of long core calls (Monte Carlo batches, the designer's sample
 /// loops): `work` runs on a helper thread with the GIL released and polls `cancel`; every
@@ -539,6 +539,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     defaults.set_item("method", d.method.name())?;
     m.add("SOLVER_DEFAULTS", defaults)?;
     m.add("SOLVER_MAX_STEPS", crate::SolverOptions::MAX_STEPS)?;
+    m.add("MIN_RTOL", crate::dopri5::MIN_RTOL)?;
     m.add_function(wrap_pyfunction!(check_solver_options, m)?)?;
     m.add_function(wrap_pyfunction!(validate_params, m)?)?;
     m.add_function(wrap_pyfunction!(control::validate_motor, m)?)?;

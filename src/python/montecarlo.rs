@@ -13,17 +13,19 @@ use crate::montecarlo::disturbance::{Component, Disturbance, Freq, Quantity};
 use crate::montecarlo::random::{key_of, Dist};
 use crate::montecarlo::{
     code, default_components, run_started, run_study_started, Control, Initial, Job, SampleInput,
-    SampleResult, StatsAt, Study, Varied, NOT_RUN_MESSAGE, NSTAT, NTRAJ, STAT_NAMES, TRAJ_NAMES,
+    SampleResult, StatsAt, Study, Table, Varied, NSTAT, NTRAJ, STAT_NAMES, TRAJ_NAMES,
 };
 use crate::params::Params;
 use crate::profile::Profile;
+use crate::simulate::{EventDef, EventKind, JointStop};
 use crate::Model;
 use numpy::ndarray::Ix2;
 use numpy::{IntoPyArray, PyArrayMethods};
 use pyo3::exceptions::PyKeyboardInterrupt;
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyList, PyString};
+use pyo3::types::{PyDict, PyList};
 use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
 
 /// Most threads a batch may ask for, per CPU: more only adds switching, and thousands of
 /// threads take seconds to start and cannot be interrupted meanwhile.
@@ -74,22 +76,6 @@ fn ensure_batch_memory(n: usize, ndrawn: usize, nt: usize, record: bool) -> PyRe
     .map_err(to_pyerr)
 }
 
-/// A status-0 sample whose statistics or trajectory overflowed is a failed one: success never
-/// carries NaN or inf.
-fn fail_non_finite(res: &mut [SampleResult]) {
-    for r in res.iter_mut().filter(|r| r.status == 0) {
-        let bad_stat = r.stats.iter().position(|v| !v.is_finite());
-        let bad_traj = r.trajectory.iter().any(|v| !v.is_finite());
-        if bad_stat.is_some() || bad_traj {
-            let what = bad_stat.map_or("the recorded trajectory", |i| STAT_NAMES[i]);
-            r.status = crate::montecarlo::code::INTEGRATION_FAILED;
-            r.message = CoreError::non_finite(what, r.t_final).to_string();
-            r.stats = [f64::NAN; NSTAT];
-            r.trajectory.iter_mut().for_each(|v| *v = f64::NAN);
-        }
-    }
-}
-
 fn bad(name: &str, value: impl ToString, reason: &str) -> PyErr {
     to_pyerr(CoreError::invalid(name, value, reason))
 }
@@ -119,7 +105,40 @@ fn job(d: &Bound<'_, PyDict>) -> PyResult<Job> {
         "t_eval" => StatsAt::OutputTimes,
         other => return Err(bad("stats_at", other, "expected 'steps' or 't_eval'")),
     };
+    // Built-in events (as `simulate` takes them; no Python function) and joint stops (joint,
+    // lower, upper, restitution), optional.
+    let events: Vec<super::run::EventSpec> = match d.get_item("events")? {
+        Some(v) if !v.is_none() => v.extract()?,
+        _ => vec![],
+    };
+    let events = events
+        .into_iter()
+        .enumerate()
+        .map(|(i, (kind, _, index, value, count, direction))| {
+            let kind = EventKind::named(&kind, index, value).ok_or_else(|| {
+                bad(
+                    &format!("events[{i}] kind"),
+                    &kind,
+                    "Monte Carlo runs in Rust on all cores: use the built-in events of \
+                     gimbal_rs.events (coordinate, rate, lock_index, camera_deviation, \
+                     joint_stop), or run a Python event function with simulate",
+                )
+            })?;
+            Ok(EventDef {
+                kind,
+                terminal: (count > 0).then_some(count),
+                direction,
+            })
+        })
+        .collect::<PyResult<Vec<_>>>()?;
+    let stops: Vec<(usize, f64, f64, f64)> = match d.get_item("joint_stops")? {
+        Some(v) if !v.is_none() => v.extract()?,
+        _ => vec![],
+    };
+    let stops = stops.into_iter().map(JointStop::from).collect();
     Ok(Job {
+        events,
+        stops,
         t_span: (item(d, "t0")?.extract()?, item(d, "t1")?.extract()?),
         t_eval,
         stats_at,
@@ -259,23 +278,34 @@ fn study(d: &Bound<'_, PyDict>) -> PyResult<Study> {
 }
 
 /// Run `work` on a helper thread with the GIL released; every POLL, take the GIL to check
-/// signals and report progress. A KeyboardInterrupt (Ctrl-C, or raised by the progress
-/// callback) sets the cancel flag: the finished samples come back and `interrupted` is true.
+/// signals and report progress. The samples go into `table` as they finish (allocated before
+/// the run, so that an interrupt hands it over as it is). A KeyboardInterrupt (Ctrl-C, or
+/// raised by the progress callback) sets the cancel flag: the table comes back with the
+/// finished samples and `interrupted` is true.
 fn polled<F>(
     py: Python<'_>,
-    total: usize,
+    table: Table,
     progress: Option<Py<PyAny>>,
     work: F,
-) -> PyResult<(Vec<SampleResult>, bool)>
+) -> PyResult<(Table, bool)>
 where
     F: FnOnce(Control<'_>) -> Result<Vec<SampleResult>, CoreError> + Send,
 {
+    let total = table.n;
     let done = AtomicUsize::new(0);
     let report = |py: Python<'_>, n: usize| -> PyResult<()> {
         match &progress {
             Some(cb) => cb.bind(py).call1((n, total)).map(|_| ()),
             None => Ok(()),
         }
+    };
+    let table = Mutex::new(table);
+    let sink = |rows: Vec<SampleResult>| {
+        let mut t = table.lock().unwrap_or_else(|p| p.into_inner());
+        for r in rows {
+            t.put(r);
+        }
+        drop(t);
     };
     let mut last = usize::MAX;
     let (joined, error) = super::watched(
@@ -295,30 +325,28 @@ where
                 cancel: Some(&**cancel),
                 progress: Some(&done),
                 scalar: false,
+                sink: Some(&sink),
             })
         },
     );
-    let mut results = match joined {
-        Ok(Ok(v)) => v,
+    match joined {
+        Ok(Ok(rest)) => sink(rest),
         Ok(Err(e)) => return Err(to_pyerr(e)),
         Err(panic) => return Err(panic_error(py, &*panic)),
-    };
+    }
+    let table = table.into_inner().unwrap_or_else(|p| p.into_inner());
     // A sample the core panicked on is a bug, raised as one (the lanes caught it so that the
     // other threads' samples could finish and the process survive).
-    if let Some(r) = results.iter().find(|r| r.status == code::INTERNAL_ERROR) {
-        return Err(gimbal_error(
-            py,
-            format!("sample {}: {}", r.index, r.message),
-        ));
+    if let Some((i, m)) = &table.internal {
+        return Err(gimbal_error(py, format!("sample {i}: {m}")));
     }
-    fail_non_finite(&mut results);
     let error = match error {
         None => report(py, done.load(Ordering::Relaxed)).err(),
         e => e,
     };
     match error {
-        None => Ok((results, false)),
-        Some(e) if e.is_instance_of::<PyKeyboardInterrupt>(py) => Ok((results, true)),
+        None => Ok((table, false)),
+        Some(e) if e.is_instance_of::<PyKeyboardInterrupt>(py) => Ok((table, true)),
         Some(e) => Err(e),
     }
 }
@@ -343,124 +371,44 @@ fn with_threads<'a>(ctl: Control<'a>, threads: Option<usize>, scalar: bool) -> C
     }
 }
 
-/// The batch's table for samples `indices`: `res` holds the samples that started, in index
-/// order; the others (kept from starting by a cancel) are filled in as not run, in bulk, so
-/// that an interrupted batch returns as fast whatever its size.
-fn results_dict<'py>(
-    py: Python<'py>,
-    res: Vec<SampleResult>,
-    indices: std::ops::Range<usize>,
-    ndrawn: usize,
-    nt: usize,
-    record: bool,
-    interrupted: bool,
-) -> PyResult<Bound<'py, PyDict>> {
-    let n = indices.len();
-    let mut got = res.iter().peekable();
-    let rows: Vec<Option<&SampleResult>> = indices
-        .clone()
-        .map(|i| got.next_if(|r| r.index == i))
-        .collect();
+/// The batch's table as the Python dict `_McResult`: every column moved into numpy, none
+/// copied, so that an interrupted batch returns as fast whatever its size. Messages come as
+/// one code per row (`message_code`) into the distinct `messages`.
+fn results_dict(py: Python<'_>, t: Table, interrupted: bool) -> PyResult<Bound<'_, PyDict>> {
+    let (n, ndrawn, nt) = (t.n, t.ndrawn, t.nt);
     let d = PyDict::new(py);
-    let col = |f: &dyn Fn(&SampleResult) -> f64, none: f64| -> Vec<f64> {
-        rows.iter().map(|r| r.map_or(none, f)).collect()
+    let index: Vec<i64> = (t.start..t.start + n).map(|i| i as i64).collect();
+    d.set_item("index", index.into_pyarray(py))?;
+    d.set_item("status", t.status.into_pyarray(py))?;
+    d.set_item("message_code", t.message.into_pyarray(py))?;
+    d.set_item("messages", PyList::new(py, &t.messages)?)?;
+    d.set_item("t_final", t.t_final.into_pyarray(py))?;
+    d.set_item("t_event", t.t_event.into_pyarray(py))?;
+    d.set_item("n_impacts", t.n_impacts.into_pyarray(py))?;
+    d.set_item("energy_lost", t.energy_lost.into_pyarray(py))?;
+    d.set_item("nfev", t.nfev.into_pyarray(py))?;
+    d.set_item("n_accepted", t.n_accepted.into_pyarray(py))?;
+    d.set_item("n_rejected", t.n_rejected.into_pyarray(py))?;
+    // Column-major columns handed over as their (n, k) transposes: the table's columns are
+    // then views, not one strided copy each.
+    let rows = |v: Vec<f64>, k: usize| -> PyResult<Bound<'_, PyAny>> {
+        v.into_pyarray(py).reshape([k, n])?.getattr("T")
     };
-    let ints = |f: &dyn Fn(&SampleResult) -> i64, none: i64| -> Vec<i64> {
-        rows.iter().map(|r| r.map_or(none, f)).collect()
-    };
-    d.set_item(
-        "index",
-        indices
-            .map(|i| i as i64)
-            .collect::<Vec<_>>()
-            .into_pyarray(py),
-    )?;
-    let status: Vec<i32> = rows
-        .iter()
-        .map(|r| r.map_or(code::NOT_RUN, |r| r.status))
-        .collect();
-    d.set_item("status", status.into_pyarray(py))?;
-    // One Python string per distinct message in a run of equal ones (a batch's successes
-    // share one): a table of any size costs about one pointer per row.
-    let not_run = PyString::new(py, NOT_RUN_MESSAGE);
-    let mut last: Option<(&str, Bound<'py, PyString>)> = None;
-    let mut messages = Vec::with_capacity(n);
-    for r in &rows {
-        messages.push(match r {
-            None => not_run.clone(),
-            Some(r) => match &last {
-                Some((m, s)) if *m == r.message.as_str() => s.clone(),
-                _ => {
-                    let s = PyString::new(py, &r.message);
-                    last = Some((r.message.as_str(), s.clone()));
-                    s
-                }
-            },
-        });
-    }
-    d.set_item("message", PyList::new(py, messages)?)?;
-    d.set_item("t_final", col(&|r| r.t_final, f64::NAN).into_pyarray(py))?;
-    d.set_item("nfev", ints(&|r| r.solver.nfev as i64, 0).into_pyarray(py))?;
-    d.set_item(
-        "n_accepted",
-        ints(&|r| r.solver.n_accepted as i64, 0).into_pyarray(py),
-    )?;
-    d.set_item(
-        "n_rejected",
-        ints(&|r| r.solver.n_rejected as i64, 0).into_pyarray(py),
-    )?;
-    // The statistics column by column (NSTAT, n), handed over as its (n, NSTAT) transpose: the
-    // table's columns are then views, not one strided copy each.
-    let mut stats = vec![f64::NAN; n * NSTAT];
-    let mut q0 = Vec::with_capacity(n * 3);
-    let mut qd0 = Vec::with_capacity(n * 3);
-    let mut drawn = Vec::with_capacity(n * ndrawn);
-    let mut traj = Vec::with_capacity(if record { n * nt * NTRAJ } else { 0 });
-    let nan = |v: &mut Vec<f64>, k: usize| v.extend(std::iter::repeat_n(f64::NAN, k));
-    for (i, r) in rows.iter().enumerate() {
-        match r {
-            Some(r) => {
-                for (j, v) in r.stats.iter().enumerate() {
-                    stats[j * n + i] = *v;
-                }
-                q0.extend_from_slice(&r.q0);
-                qd0.extend_from_slice(&r.qd0);
-                if r.drawn.len() == ndrawn {
-                    drawn.extend_from_slice(&r.drawn);
-                } else {
-                    nan(&mut drawn, ndrawn);
-                }
-                if record && r.trajectory.len() == nt * NTRAJ {
-                    traj.extend_from_slice(&r.trajectory);
-                } else if record {
-                    nan(&mut traj, nt * NTRAJ);
-                }
-            }
-            None => {
-                nan(&mut q0, 3);
-                nan(&mut qd0, 3);
-                nan(&mut drawn, ndrawn);
-                if record {
-                    nan(&mut traj, nt * NTRAJ);
-                }
-            }
-        }
-    }
-    let stats = stats.into_pyarray(py).reshape([NSTAT, n])?;
-    d.set_item("stats", stats.getattr("T")?)?;
+    d.set_item("stats", rows(t.stats, NSTAT)?)?;
     d.set_item("stat_names", STAT_NAMES.to_vec())?;
-    d.set_item("q0", q0.into_pyarray(py).reshape([n, 3])?)?;
-    d.set_item("qd0", qd0.into_pyarray(py).reshape([n, 3])?)?;
-    d.set_item("drawn", drawn.into_pyarray(py).reshape([n, ndrawn])?)?;
-    if record {
-        d.set_item("trajectory", traj.into_pyarray(py).reshape([n, nt, NTRAJ])?)?;
+    d.set_item("q0", rows(t.q0, 3)?)?;
+    d.set_item("qd0", rows(t.qd0, 3)?)?;
+    d.set_item("drawn", rows(t.drawn, ndrawn)?)?;
+    if t.record {
+        d.set_item(
+            "trajectory",
+            t.trajectory.into_pyarray(py).reshape([n, nt, NTRAJ])?,
+        )?;
     } else {
         d.set_item("trajectory", py.None())?;
     }
     d.set_item("trajectory_names", TRAJ_NAMES.to_vec())?;
     d.set_item("interrupted", interrupted)?;
-    drop(rows);
-    drop_later(res);
     Ok(d)
 }
 
@@ -501,7 +449,8 @@ fn mc_study<'py>(
         let ndrawn = st.vary.len() + cs.as_ref().map_or(0, |c| c.vary.len());
         let record = jb.record;
         ensure_batch_memory(stop - start, ndrawn, nt, record)?;
-        let (res, interrupted) = polled(py, stop - start, progress, |ctl| {
+        let table = Table::new(start..stop, ndrawn, nt, record).map_err(to_pyerr)?;
+        let (table, interrupted) = polled(py, table, progress, |ctl| {
             let ctl = with_threads(ctl, threads, scalar);
             match &cs {
                 Some(c) => {
@@ -510,7 +459,7 @@ fn mc_study<'py>(
                 None => run_study_started(&st, seed, start..stop, &jb, ctl),
             }
         })?;
-        results_dict(py, res, start..stop, ndrawn, nt, record, interrupted)
+        results_dict(py, table, interrupted)
     })
 }
 
@@ -616,7 +565,8 @@ fn mc_batch<'py>(
             .map(|i| (q0.row(i).to_vec(), qd0.row(i).to_vec()))
             .collect();
         let record = jb.record;
-        let (res, interrupted) = polled(py, n, progress, |ctl| {
+        let table = Table::new(0..n, 0, nt, record).map_err(to_pyerr)?;
+        let (table, interrupted) = polled(py, table, progress, |ctl| {
             let build = |i: usize| -> Result<SampleInput, CoreError> {
                 let m = &models[if models.len() == 1 { 0 } else { i }];
                 let model = m
@@ -636,7 +586,7 @@ fn mc_batch<'py>(
             };
             run_started(0..n, build, &jb, with_threads(ctl, threads, scalar))
         })?;
-        let d = results_dict(py, res, 0..n, 0, nt, record, interrupted);
+        let d = results_dict(py, table, interrupted);
         drop_later((rows, models));
         d
     })

@@ -319,7 +319,7 @@ impl DenseSolution {
 
 /// One event as the Python layer gives it: `(kind, callable or None, index, value, max count
 /// (0: not terminal), direction)`.
-type EventSpec = (String, Option<Py<PyAny>>, usize, f64, usize, f64);
+pub(crate) type EventSpec = (String, Option<Py<PyAny>>, usize, f64, usize, f64);
 
 /// A Python event function, called with the GIL taken; its exception is kept to re-raise.
 fn py_event(
@@ -393,12 +393,7 @@ pub(crate) fn simulate<'py>(
     let stops: Vec<JointStop> = stops
         .unwrap_or_default()
         .into_iter()
-        .map(|(joint, lower, upper, restitution)| JointStop {
-            joint,
-            lower,
-            upper,
-            restitution,
-        })
+        .map(JointStop::from)
         .collect();
     let specs = events.unwrap_or_default();
     let n_events = specs.len();
@@ -410,20 +405,13 @@ pub(crate) fn simulate<'py>(
             let g = match (kind.as_str(), func) {
                 ("callable", Some(f)) => py_event(f, slot.clone(), i),
                 (k, _) => {
-                    let kind = match k {
-                        "coordinate" => EventKind::Coordinate { index, value },
-                        "rate" => EventKind::Rate { index, value },
-                        "lock_index" => EventKind::LockIndex { value },
-                        "camera_deviation" => EventKind::CameraDeviation { angle: value },
-                        "joint_stop" => EventKind::JointStop { stop: index },
-                        other => {
-                            return Err(CoreError::invalid(
-                                format!("events[{i}] kind"),
-                                other,
-                                "build events with gimbal_rs.events",
-                            ))
-                        }
-                    };
+                    let kind = EventKind::named(k, index, value).ok_or_else(|| {
+                        CoreError::invalid(
+                            format!("events[{i}] kind"),
+                            k,
+                            "build events with gimbal_rs.events",
+                        )
+                    })?;
                     kind.function(&model, &stops)?
                 }
             };
@@ -448,7 +436,7 @@ pub(crate) fn simulate<'py>(
             Some(cancel),
             run,
         )?;
-        super::control::finish(&model, &mut tr)?;
+        tr.finish_control(&model)?;
         // Outputs are computed on first read, unless the states are so large that one might
         // not be finite: then now, so that the run raises IntegrationError here.
         let eager = !tr.outputs_surely_finite(&model);

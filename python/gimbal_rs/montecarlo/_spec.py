@@ -12,13 +12,17 @@ from numpy.typing import ArrayLike, NDArray
 from .. import _core
 from .._validate import real
 from ..errors import InvalidParameterError
-from ..simulate import _floats, _method, solver_options
+from ..simulate import _event_specs, _floats, _method, _stop_specs, solver_options
 
 #: The base-motion channels, in the order the core takes them (docs/MODEL.md's 6-DOF convention).
 CHANNELS: tuple[str, ...] = tuple(_core.BASE_CHANNELS)
 #: Sample status codes.
 STATUS: dict[str, int] = dict(_core.MC_STATUS)
 _DEG = math.pi / 180.0
+#: The columns a batch gains with events (when the first one fired, NaN where none did) and
+#: with joint stops (the impacts per sample and the kinetic energy they took, J).
+EVENT_COLUMNS: tuple[str, ...] = ("t_event",)
+STOP_COLUMNS: tuple[str, ...] = ("n_impacts", "energy_lost")
 FloatArray = NDArray[np.float64]
 
 
@@ -59,3 +63,24 @@ def _job(
         "max_steps": steps,
         "method": _method(method),
     }
+
+
+def succeeded(status: ArrayLike) -> NDArray[np.bool_]:
+    """Which samples succeeded: status 0, or 1 (a terminal event ended the run; scipy's
+    ``success`` is true for both)."""
+    return np.asarray(status) >= STATUS["success"]
+
+
+def events_spec(events: object, joint_stops: object) -> dict[str, Any]:
+    """A batch's built-in events and joint stops, as ``simulate`` takes them (the same
+    objects, checked by the same rules); every sample runs with them."""
+    ev = _event_specs(events) or []
+    for i, e in enumerate(ev):
+        if isinstance(e, tuple) and e[0] == "callable":
+            raise InvalidParameterError(
+                f"events[{i}] is a Python function: Monte Carlo runs its samples in Rust on all "
+                "cores, without Python; use the built-in events of gimbal_rs.events "
+                "(coordinate, rate, lock_index, camera_deviation, joint_stop), or simulate the "
+                "runs one by one"
+            )
+    return {"events": ev, "joint_stops": _stop_specs(joint_stops) or []}

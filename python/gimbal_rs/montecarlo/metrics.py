@@ -25,7 +25,7 @@ from ..errors import (
     SaturationWarning,
     UnknownNameError,
 )
-from ._spec import STATUS
+from ._spec import STATUS, succeeded
 
 __all__ = ["Metric", "METRICS", "HEADLINE", "metrics_markdown", "sample_warnings", "warn_samples"]
 
@@ -238,7 +238,7 @@ def sample_warnings(table: Mapping[str, NDArray[Any]], *, motors: bool,
     ran = np.asarray(table["status"]) != STATUS["not_run"]
     n = int(ran.sum())
     if control is not None and params is not None:
-        done = np.flatnonzero(np.asarray(table["status"]) == 0)
+        done = np.flatnonzero(succeeded(table["status"]))
         if done.size:
             k = int(done[0])
             q0 = np.array([table[f"q0_{j}"][k] for j in ("rho", "phi", "psi")], dtype=np.float64)
@@ -271,7 +271,7 @@ def sample_warnings(table: Mapping[str, NDArray[Any]], *, motors: bool,
                 "holds the camera, e.g. initial=Initial(mode='given', q=[0, math.pi / 2, 0]) "
                 "(as the shipped mc_stabilised study does)"
             ))  # fmt: skip
-    good = np.asarray(table["status"]) == 0
+    good = succeeded(table["status"])
     t_run = np.asarray(table["t_final"], dtype=np.float64)
     for j in ("rho", "phi", "psi"):
         col = f"saturated_time_{j}"

@@ -29,7 +29,7 @@ def reporter(
 
 class _Progress:
     """tqdm when installed, else one self-overwriting stderr line. Nothing is drawn until the
-    core first reports (within its 25 ms poll), so a batch the core refuses (a bad thread
+    core first reports (within its 10 ms poll), so a batch the core refuses (a bad thread
     count, ...) leaves no bar behind."""
 
     def __init__(self, total: int, label: str, unit: str = "sample"):

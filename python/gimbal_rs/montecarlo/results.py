@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 from .._files import output_path, writing
 from .._validate import array
 from ..errors import GimbalError, InvalidParameterError, NoSuccessError, UnknownNameError
-from ._spec import STATUS, FloatArray
+from ._spec import EVENT_COLUMNS, STATUS, STOP_COLUMNS, FloatArray, succeeded
 from .metrics import METRICS
 
 if TYPE_CHECKING:
@@ -91,14 +91,14 @@ class MonteCarloResult:
 
     @property
     def ok(self) -> NDArray[np.bool_]:
-        """Mask of the samples that succeeded."""
-        return self.table["status"] == 0
+        """Mask of the samples that succeeded (status 0, or 1: ended by a terminal event)."""
+        return succeeded(self.table["status"])
 
     @property
     def failed(self) -> dict[int, str]:
         """{sample: message} of the samples that failed (not those left unrun)."""
         st = self.table["status"]
-        bad = (st != 0) & (st != STATUS["not_run"])
+        bad = ~succeeded(st) & (st != STATUS["not_run"])
         return {
             int(i): str(m)
             for i, m in zip(self.table["sample"][bad], self.table["message"][bad], strict=True)
@@ -303,11 +303,21 @@ def load_parquet(path: str | Path) -> MonteCarloResult:
     return MonteCarloResult(table=table, meta=meta, interrupted=interrupted)
 
 
-def _table(raw: _McResult, drawn_names: Sequence[str]) -> dict[str, NDArray[Any]]:
+def _messages(raw: _McResult) -> NDArray[Any]:
+    """The message column: one code per row into the distinct messages (no per-row object
+    is built in the core, so that an interrupted batch of any size returns at once)."""
+    distinct = np.empty(len(raw["messages"]), dtype=object)
+    distinct[:] = raw["messages"]
+    return distinct[np.asarray(raw["message_code"], dtype=np.intp)]
+
+
+def _table(
+    raw: _McResult, drawn_names: Sequence[str], job: Mapping[str, Any] | None = None
+) -> dict[str, NDArray[Any]]:
     t: dict[str, NDArray[Any]] = {
         "sample": np.asarray(raw["index"], dtype=np.int64),
         "status": np.asarray(raw["status"], dtype=np.int32),
-        "message": np.array(raw["message"], dtype=object),
+        "message": _messages(raw),
     }
     # Columns as contiguous rows of one transposed copy (one pass, not one strided copy each).
     stats = np.ascontiguousarray(raw["stats"].T)
@@ -316,9 +326,14 @@ def _table(raw: _McResult, drawn_names: Sequence[str]) -> dict[str, NDArray[Any]
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         ratio = t["camera_rotation_max"] / t["handle_rotation_max"]
     # Undefined without handle rotation: the column only where every success has a ratio.
-    if np.all(np.isfinite(ratio[t["status"] == 0])):
+    if np.all(np.isfinite(ratio[succeeded(t["status"])])):
         t[TRANSMISSION] = ratio
     t["t_final"] = np.asarray(raw["t_final"], dtype=np.float64)
+    # The columns of the batch's events and joint stops (job: the spec the core ran).
+    for names, key in ((EVENT_COLUMNS, "events"), (STOP_COLUMNS, "joint_stops")):
+        if job is not None and job.get(key):
+            for name in names:
+                t[name] = np.asarray(raw[name])  # type: ignore[literal-required]
     t["nfev"] = np.asarray(raw["nfev"], dtype=np.int64)
     t["n_accepted"] = np.asarray(raw["n_accepted"], dtype=np.int64)
     t["n_rejected"] = np.asarray(raw["n_rejected"], dtype=np.int64)

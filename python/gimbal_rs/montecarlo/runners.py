@@ -69,13 +69,13 @@ def _not_run(
     k = hi - lo
     empty = cast("dict[str, Any]", _core.mc_study(spec, seed, lo, lo, threads=1))
     fill = {"index": 0, "status": STATUS["not_run"], "nfev": 0, "n_accepted": 0,
-            "n_rejected": 0}  # fmt: skip
+            "n_rejected": 0, "message_code": 0, "n_impacts": 0}  # fmt: skip
     out: dict[str, Any] = dict(empty)
     for key, a in empty.items():
         if isinstance(a, np.ndarray):
             out[key] = np.full((k, *a.shape[1:]), fill.get(key, np.nan), dtype=a.dtype)
     out["index"] = np.arange(lo, hi, dtype=empty["index"].dtype)
-    out["message"] = [f"not run: {why}"] * k
+    out["messages"] = [f"not run: {why}"]
     out["interrupted"] = True
     return cast("_McResult", out)
 
@@ -194,13 +194,21 @@ def _merge(parts: list[_McResult]) -> _McResult:
         "nfev",
         "n_accepted",
         "n_rejected",
+        "t_event",
+        "n_impacts",
+        "energy_lost",
         "stats",
         "q0",
         "qd0",
         "drawn",
     ):
         out[k] = np.concatenate([p[k] for p in ps], axis=0)
-    out["message"] = [m for p in ps for m in p["message"]]
+    # One list of distinct messages; each part's codes shifted to its place in it.
+    offsets = np.cumsum([0] + [len(p["messages"]) for p in ps[:-1]])
+    out["message_code"] = np.concatenate(
+        [np.asarray(p["message_code"]) + np.uint32(o) for p, o in zip(ps, offsets, strict=True)]
+    )
+    out["messages"] = [m for p in ps for m in p["messages"]]
     tr = [p["trajectory"] for p in ps]
     out["trajectory"] = None if any(t is None for t in tr) else np.concatenate(tr, axis=0)
     out["stat_names"] = ps[0]["stat_names"]

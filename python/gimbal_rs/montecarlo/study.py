@@ -202,10 +202,17 @@ def monte_carlo(
     damping : ``"unpowered"`` (default: :data:`UNPOWERED_DAMPING` on every joint, unless
         ``params`` has damping of its own), ``None`` (``params`` as given), or values.
     motors, controller : as in :func:`gimbal_rs.simulate` (``gimbal_rs.control``), for every
-        sample: a controller sampled at its ``rate`` or continuous (``rate=None``, without
-        integral action or follow mode, whose states only ``simulate`` integrates), not a
-        Python callable; each sample gives simulate's numbers bit for bit. Each sample's
-        sensor noise has its own stream (from ``seed``, the sample and the noise's seed).
+        sample: a controller sampled at its ``rate`` or continuous (``rate=None``, integral
+        action and follow mode included), not a Python callable; each sample gives simulate's
+        numbers bit for bit. Each sample's sensor noise has its own stream (from ``seed``, the
+        sample and the noise's seed).
+    events, joint_stops : as in :func:`gimbal_rs.simulate`, for every sample: built-in events
+        of :mod:`gimbal_rs.events` (a Python function is refused) and ``JointStop`` limits. A
+        terminal event ends a sample with status 1 (``STATUS["event"]``, a success); the table
+        gains ``t_event`` (its first event's time, NaN where none fired) with events, and
+        ``n_impacts`` and ``energy_lost`` (J) with joint stops. Such samples, and those of a
+        continuous controller with integrators or follow mode, run in simulate's own driver,
+        one per core at a time.
     t_end : duration of each run, s.
     t_eval : (m,) output times; needed for ``trajectories`` and ``stats_at="t_eval"``.
     stats_at : ``"steps"`` (every accepted step, free) or ``"t_eval"``.
@@ -236,7 +243,8 @@ def monte_carlo(
     Raises
     ------
     MonteCarloInterrupted
-        On Ctrl-C (within about 25 ms locally); ``.result`` keeps the finished samples.
+        On Ctrl-C (within tens of milliseconds whatever n); ``.result`` keeps the finished
+        samples.
     InvalidParameterError
         A bad configuration (before anything runs).
     ClusterError
@@ -401,7 +409,7 @@ def run_batch(
     parameter set for all or one per sample, one base for all (default fixed) or one per
     sample (all with the same number of coordinates). The same statistics as
     :func:`monte_carlo`; parameters and damping are used as given; ``motors``/``controller``
-    as in :func:`monte_carlo`, for every sample."""
+    and ``events``/``joint_stops`` as in :func:`monte_carlo`, for every sample."""
     if isinstance(base, Sequence) and not isinstance(base, str):
         bases = [_check_base(b) for b in base]
         if not bases:

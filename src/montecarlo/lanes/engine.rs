@@ -32,6 +32,7 @@ use crate::montecarlo::batch::{
     code, new_result, observe, panic_text, record_error, record_row, Job, SampleInput,
     SampleResult, StatsAt, NTRAJ,
 };
+use crate::montecarlo::simulated::{self, needs_driver};
 use crate::montecarlo::statistics::Stat;
 use crate::simulate::validate_initial_state;
 use nalgebra::SVector;
@@ -531,6 +532,11 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
         let mut res = new_result(i, &input);
         if let Err(e) = admissible(&input, self.job) {
             record_error(&mut res, e, self.job);
+            self.finish_result(res);
+            return false;
+        }
+        if needs_driver(&input, self.job) {
+            let res = simulated::run(i, &input, self.job, self.cancel);
             self.finish_result(res);
             return false;
         }
@@ -1035,9 +1041,6 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
 /// (the lanes run every method, motors and controller `simulate` runs).
 fn admissible(s: &SampleInput, job: &Job) -> Result<()> {
     validate_initial_state(&s.model, &s.q0, &s.qd0)?;
-    if let Some(c) = &s.model.control {
-        c.check_lanes()?;
-    }
     if s.model.ncoords() == 4 && job.opts.atol.len() != 1 && job.opts.atol.len() != 8 {
         return Err(CoreError::invalid(
             "atol",

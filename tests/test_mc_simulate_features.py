@@ -1,0 +1,119 @@
+"""Issue 23: a Monte Carlo sample can have what a simulate run has. Events (a terminal one ends
+the sample with status 1 and a ``t_event`` column), joint stops with restitution (columns
+``n_impacts`` and ``energy_lost``) and continuous controllers with integral action or follow
+mode run in simulate's own driver, so that each sample is simulate's run, bit for bit (the
+Rust test ``lanes_isa.rs`` checks it on every instruction set)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import gimbal_rs as g
+from gimbal_rs import control, events
+from gimbal_rs import montecarlo as mc
+from gimbal_rs.errors import InvalidParameterError
+
+P = g.GimbalParams.balanced()
+DEG = math.pi / 180.0
+HAND = g.PrescribedBase(
+    yaw=g.profiles.sine(3.0 * DEG, 7.0), pitch=g.profiles.sine(2.0 * DEG, 9.0),
+    roll=g.profiles.sine(1.0 * DEG, 13.0), px=g.profiles.sine(0.004, 5.0),
+)  # fmt: skip
+MOTOR = control.Motor(torque_limit=0.3, armature=2e-6, viscous=1e-3)
+SAMPLED = control.AttitudeController(kp=20.0, kd=0.5, target="follow", rate=1000.0)
+CONTINUOUS = control.AttitudeController(kp=20.0, ki=2.0, kd=0.5, target="follow", rate=None)
+Q0 = np.array([[0.0, 0.5 * math.pi + 0.01 * i, 0.0] for i in range(3)])
+TE = np.linspace(0.0, 0.3, 61)
+COLS = ("rho", "phi", "psi", "rho_dot", "phi_dot", "psi_dot")
+
+
+def _both(**kw):
+    """A batch of Q0 on the hand with the motors, and simulate's run of each row."""
+    b = mc.run_batch(P, Q0, base=HAND, motors=MOTOR, t_end=0.3, t_eval=TE, trajectories=True,
+                     **kw)  # fmt: skip
+    runs = [g.simulate(P, q, np.zeros(3), (0.0, 0.3), base=HAND, motors=MOTOR, t_eval=TE, **kw)
+            for q in Q0]  # fmt: skip
+    return b, runs
+
+
+def _same(b: mc.MonteCarloResult, runs: list[g.SimulationResult]) -> None:
+    assert b.trajectories is not None
+    for i, r in enumerate(runs):
+        assert b["status"][i] == r.status, (i, b["message"][i], r.message)
+        assert b["message"][i] == r.message
+        assert (b["nfev"][i], b["n_accepted"][i], b["n_rejected"][i]) == (
+            r.nfev, r.n_accepted, r.n_rejected)
+        # Where the run ended: its last output, its event or where it failed.
+        end = r.t_failed if r.status < 0 else (r.t_events[0][0] if r.status == 1 else r.t[-1])
+        assert b["t_final"][i] == end, i
+        rows = b.trajectories[i]
+        m = len(r.t)
+        got = rows[:m, : len(COLS)]
+        want = np.hstack([r.q, r.qd])
+        assert np.array_equal(got, want), i  # bit for bit
+        assert np.isnan(rows[m:]).all()
+
+
+def test_a_terminal_event_ends_a_sample_as_it_ends_simulate():
+    ev = events.coordinate("rho", 0.004, terminal=True)
+    b, runs = _both(controller=SAMPLED, events=[ev])
+    _same(b, runs)
+    assert "t_event" in b.columns and "n_impacts" not in b.columns
+    for i, r in enumerate(runs):
+        assert r.t_events is not None
+        first = r.t_events[0][0] if r.t_events[0].size else math.nan
+        assert np.array_equal(b["t_event"][i], first, equal_nan=True)
+        if r.status == 1:
+            assert b["t_final"][i] == first
+    assert (b["status"] == mc.STATUS["event"]).any()
+    # Ended by its event, a sample succeeded: its statistics count.
+    assert b.ok.all() and np.isfinite(b["camera_rotation_max"]).all()
+    assert b.percentiles("camera_rotation_max").shape == (3,)
+
+
+def test_joint_stops_with_restitution_in_a_batch_are_simulates_impacts():
+    stop = events.JointStop("rho", -0.01, 0.01, restitution=0.7)
+    b, runs = _both(joint_stops=[stop])
+    _same(b, runs)
+    assert (b["n_impacts"] > 0).any()
+    for i, r in enumerate(runs):
+        assert b["n_impacts"][i] == len(r.impacts)
+        assert b["energy_lost"][i] == r.energy_lost
+    # On a moving handle the impact changes the kinetic energy by either sign (the hand works).
+    assert (b["energy_lost"] != 0).any()
+
+
+def test_a_continuous_follow_law_with_integral_action_runs_in_a_batch():
+    b, runs = _both(controller=CONTINUOUS)
+    _same(b, runs)
+    assert b.ok.all()
+    # And in a hand-shake study: refused before, it now runs, the same as its scalar engine.
+    kw = dict(motors=MOTOR, controller=CONTINUOUS, t_end=0.2, initial=mc.Initial(
+        mode="given", q=[0.0, 0.5 * math.pi, 0.0]))  # fmt: skip
+    lanes = mc.monte_carlo(P, 4, **kw)
+    one = mc.monte_carlo(P, 4, engine="scalar", **kw)
+    assert lanes.ok.all()
+    for c in lanes.columns:
+        same = (list(lanes[c]) == list(one[c]) if lanes[c].dtype == object
+                else np.array_equal(lanes[c], one[c], equal_nan=True))  # fmt: skip
+        assert same, c
+
+
+def test_a_study_with_events_and_stops_in_chunks_keeps_every_column():
+    kw = dict(t_end=0.3, events=[events.camera_deviation(0.5 * DEG)],
+              joint_stops=[events.JointStop("psi", -0.01, 0.01)])  # fmt: skip
+    whole = mc.monte_carlo(P, 6, **kw)
+    parts = mc.monte_carlo(P, 6, chunk_size=4, **kw)
+    for c in ("t_event", "n_impacts", "energy_lost"):
+        assert np.array_equal(whole[c], parts[c], equal_nan=True), c
+    assert whole.meta["events"] and whole.meta["joint_stops"]
+
+
+def test_a_python_event_function_is_refused_with_the_built_ins_named():
+    with pytest.raises(InvalidParameterError, match="built-in events of gimbal_rs.events"):
+        mc.monte_carlo(P, 2, t_end=0.1, events=[lambda t, y: y[0]])
+    with pytest.raises(InvalidParameterError, match="joint_stops"):
+        mc.run_batch(P, Q0, t_end=0.1, joint_stops=["rho"])
