@@ -190,10 +190,10 @@ mod tests {
         assert_eq!(t.messages[t.message[2] as usize], "ok");
         assert!(t.messages[t.message[3] as usize].contains(STAT_NAMES[5]));
         assert_eq!(t.stats[3 * 4 + 2], 4.0);
-        assert!(t.stats[3 * 4 + 3].is_nan() && t.stats[2].is_nan());
+        assert!(t.stats[3 * 4 + 3].is_nan() && t.stats[0].is_nan());
         assert_eq!((t.q0[2], t.q0[4 + 2], t.q0[8 + 2]), (0.1, 0.2, 0.3));
         assert_eq!(t.drawn[2], 7.0);
-        assert!(t.drawn[3].is_nan());
+        assert!(t.drawn[0].is_nan() && t.drawn[3] == 7.0);
         let len = 2 * NTRAJ;
         assert!(t.trajectory[2 * len..3 * len].iter().all(|v| *v == 2.0));
         assert!(t.trajectory[3 * len..].iter().all(|v| v.is_nan()));
