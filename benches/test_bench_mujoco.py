@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 import gimbal_rs as g
+from gimbal_rs.simulate import MIN_RTOL
 
 mujoco = pytest.importorskip("mujoco")
 
@@ -31,7 +32,8 @@ T_END = 5.0
 TARGETS = (1e-6, 1e-9)
 #: MuJoCo step counts over 5 s tried (dt = 5 / n), and gimbal_rs tolerances tried.
 STEPS = [int(round(250 * 2 ** (k / 4))) for k in range(0, 29)]
-RTOLS = [10.0 ** (-k / 4) for k in range(20, 56)]
+# Down to the integrator's floor (an rtol below it runs at the floor, with a ToleranceWarning).
+RTOLS = [r for r in (10.0 ** (-k / 4) for k in range(20, 56)) if r >= MIN_RTOL]
 
 
 @functools.cache

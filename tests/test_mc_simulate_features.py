@@ -7,6 +7,7 @@ Rust test ``lanes_isa.rs`` checks it on every instruction set)."""
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -117,3 +118,49 @@ def test_a_python_event_function_is_refused_with_the_built_ins_named():
         mc.monte_carlo(P, 2, t_end=0.1, events=[lambda t, y: y[0]])
     with pytest.raises(InvalidParameterError, match="joint_stops"):
         mc.run_batch(P, Q0, t_end=0.1, joint_stops=["rho"])
+
+
+STUDY = """
+seed = 3
+n = 4
+[time]
+t_end = 0.3
+[[joint_stops]]
+joint = "psi"
+lower = -0.01
+upper = 0.01
+restitution = 0.5
+[[events]]
+kind = "camera_deviation"
+value = 0.004
+terminal = true
+[[design]]
+label = "balanced"
+params = {preset = "balanced"}
+"""
+
+
+def test_a_study_file_takes_joint_stops_and_events():
+    from gimbal_rs import montecarlo_cli
+    from gimbal_rs.studies.schema import ScenarioError
+
+    cfg = montecarlo_cli.loads(STUDY, "stops.toml")
+    assert cfg.options["joint_stops"] == [events.JointStop("psi", -0.01, 0.01, restitution=0.5)]
+    assert cfg.options["events"] == [events.camera_deviation(0.004, terminal=True)]
+    d = cfg.designs[0]
+    r = mc.monte_carlo(d.params, cfg.n, seed=cfg.seed, disturbance=cfg.disturbance,
+                       initial=cfg.initial, **cfg.options)  # fmt: skip
+    assert {"t_event", "n_impacts", "energy_lost"} <= set(r.columns)
+    want = mc.monte_carlo(d.params, 4, seed=3, t_end=0.3, joint_stops=cfg.options["joint_stops"],
+                          events=cfg.options["events"])  # fmt: skip
+    assert np.array_equal(r["t_event"], want["t_event"], equal_nan=True)
+    # A bad table names the file and the key.
+    for bad, key in ((STUDY.replace('kind = "camera_deviation"', 'kind = "pointing"'),
+                      "events[0].kind: expected one of"),
+                     (STUDY.replace("restitution = 0.5", "restitution = 2.0"),
+                      "joint_stops[0]: JointStop.restitution"),
+                     (STUDY.replace("value = 0.004\n", ""), "events[0].value: missing"),
+                     (STUDY.replace("upper = 0.01\n", "upper = 0.01\nspeed = 1\n"),
+                      "joint_stops[0].speed: unknown key")):  # fmt: skip
+        with pytest.raises(ScenarioError, match=re.escape(f"stops.toml: {key}")):
+            montecarlo_cli.loads(bad, "stops.toml")

@@ -26,6 +26,10 @@ Keys (all optional except ``[[design]]``)::
                                   # numbers too: gimbal_rs.control.CONTROL_VARY_NAMES
     [motors]     torque_limit = 0.5   kt = 0.08   resistance = 6.0   # as in scenario files
     [controller] kind = "attitude"    target = "follow"   kp = 2.0   kd = 0.15   rate = 1000
+    [[joint_stops]]  joint = "psi"   lower = -0.5   upper = 0.5   restitution = 0.5   # rad
+    [[events]]   kind = "camera_deviation"   value = 0.3   terminal = true   # every sample's:
+                 # kind coordinate|rate (with name = "rho"...), lock_index, camera_deviation
+                 # (value: the angle, rad), joint_stop (with stop = 0); direction = -1|0|1
     [[design]]
     label = "balanced"
     params = {preset = "balanced", damping = 0.002}   # preset default|balanced + overrides
@@ -50,6 +54,7 @@ from typing import Any
 
 import numpy as np
 
+from . import events
 from . import montecarlo as mc
 from .control import Controller, Motor, control_index, is_control_name, study_control_spec
 from .control import config as control_config
@@ -90,6 +95,8 @@ _TOP = (
     "vary",
     "motors",
     "controller",
+    "joint_stops",
+    "events",
     "design",
 )
 _TIME = ("t_end", "stats_at", "n_out")
@@ -107,6 +114,15 @@ _COMPONENT_KEYS = (
     "enabled",
 )
 _INITIAL = ("mode", "guess", "q", "qd")
+_STOP = ("joint", "lower", "upper", "restitution")
+#: The built-in events a study file names, with the keys each takes beyond ``kind``.
+_EVENTS: dict[str, tuple[Any, tuple[str, ...]]] = {
+    "coordinate": (events.coordinate, ("name", "value")),
+    "rate": (events.rate, ("name", "value")),
+    "lock_index": (events.lock_index, ("value",)),
+    "camera_deviation": (events.camera_deviation, ("value",)),
+    "joint_stop": (events.joint_stop, ("stop",)),
+}
 _DESIGN = ("label", "params", "vary", "motors", "controller")
 _PRESETS = {
     "default": mc.DisturbanceModel.default,
@@ -264,7 +280,40 @@ class _Loader(Validator):
             raise self.error("time.n_out", 'output times are used only with stats_at = "t_eval"')
         if "damping" in doc:
             options["damping"] = self.damping(doc["damping"])
+        if "joint_stops" in doc:
+            options["joint_stops"] = [
+                self.stop(f"joint_stops[{k}]", t)
+                for k, t in enumerate(self.tables("joint_stops", doc["joint_stops"]))
+            ]
+        if "events" in doc:
+            options["events"] = [
+                self.event(f"events[{k}]", t)
+                for k, t in enumerate(self.tables("events", doc["events"]))
+            ]
         return options
+
+    def tables(self, key: str, v: object) -> list[dict[str, Any]]:
+        if not isinstance(v, list):
+            raise self.fail(key, f"an array of tables ([[{key}]])", v)
+        return [self.table(f"{key}[{k}]", t) for k, t in enumerate(v)]
+
+    def stop(self, key: str, t: dict[str, Any]) -> events.JointStop:
+        """A ``[[joint_stops]]`` table: ``gimbal_rs.events.JointStop``'s arguments (rad)."""
+        self.check_keys(key, t, _STOP)
+        return self.wrapped(key, events.JointStop, **t)  # type: ignore[no-any-return]
+
+    def event(self, key: str, t: dict[str, Any]) -> events.Event:
+        """An ``[[events]]`` table: a built-in event of ``gimbal_rs.events`` by ``kind``."""
+        if "kind" not in t:
+            raise self.missing(f"{key}.kind", f"one of {', '.join(_EVENTS)}")
+        kind = self.string(f"{key}.kind", t["kind"], tuple(_EVENTS))
+        build, args = _EVENTS[kind]
+        self.check_keys(key, t, ("kind", *args, "terminal", "direction"))
+        missing = [a for a in args if a not in t]
+        if missing:
+            raise self.missing(f"{key}.{missing[0]}", f"the {kind} event's {missing[0]}")
+        kw = {k: t[k] for k in ("terminal", "direction") if k in t}
+        return self.wrapped(key, build, *(t[a] for a in args), **kw)  # type: ignore[no-any-return]
 
     def damping(self, d: object) -> object:
         """``"unpowered"`` (the default), ``"params"`` (each design's own), or N m s/rad."""
