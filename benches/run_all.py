@@ -392,6 +392,7 @@ def report(
         L += _vs_rust_section(g.get("monte_carlo_vs_rust", []), rust, key)
         L += _control_section(g.get("control", []), key)
         L += _mujoco_section(g.get("mujoco", []), key)
+        L += _tune_section(g.get("loop", []) + g.get("tune", []), key)
         if py.get("skipped"):
             L.append("Skipped: " + "; ".join(py["skipped"]) + "\n")
     if rust is not None:
@@ -479,6 +480,32 @@ def _control_section(rows: list[dict[str, Any]], key: dict[str, Any]) -> list[st
         err = x.get("attitude_error_rms_deg")
         L.append(f"| {x.get('label', b['name'])} | {_t(m)} | {x.get('nfev', '')} | "
                  f"{'' if err is None else f'{err:.3f}'} |")  # fmt: skip
+    L.append("")
+    return L
+
+
+def _tune_section(rows: list[dict[str, Any]], key: dict[str, Any]) -> list[str]:
+    """Loop analysis and the auto-tune (benches/test_bench_loop.py, test_bench_tune.py)."""
+    if not rows:
+        return []
+    L = ["## Loop analysis and auto-tune (Python)\n",
+         "| what | time | result |", "| --- | ---: | --- |"]  # fmt: skip
+    for b in rows:
+        x, m = b["extra_info"], b["stats"]["median"]
+        key[b["name"]] = m
+        if "gain_margin_db" in x:
+            got = (f"gain margin {x['gain_margin_db']:.3g} dB, phase margin "
+                   f"{x['phase_margin_deg']:.3g} deg, "
+                   f"bandwidth {x['bandwidth_hz']:.3g} Hz")  # fmt: skip
+        elif "tuned_kp" in x:
+            got = (f"kp {x['tuned_kp']:.3g}, kd {x['tuned_kd']:.3g}; jitter on fresh hands "
+                   f"{x['jitter_initial_deg']:.3g} -> {x['jitter_tuned_deg']:.3g} deg "
+                   f"(baseline {x['jitter_baseline_deg']:.3g}); one batch of its hands "
+                   f"{_t(x['batch_seconds'])}, "
+                   f"on one thread {_t(x['lane_batch_seconds'])}")  # fmt: skip
+        else:
+            got = ""
+        L.append(f"| {x.get('label', b['name'])} | {_t(m)} | {got} |")
     L.append("")
     return L
 
@@ -604,6 +631,11 @@ def targets_section(k: dict[str, Any]) -> str:
     py = k.get("test_control_python_loop_over_1ms_chunks")
     if c1 and py:
         add("the 1 kHz run against the same loop in Python", f"{py / c1:,.0f}× faster", "—", None)
+    an, tu = k.get("test_analyze_the_stabilised_loop"), k.get("test_tune_40_generations_200_hands")
+    if an:
+        add("one control.analyze of the stabilised loop (issue 25)", _t(an), "<= 10 ms", an <= 1e-2)
+    if tu:
+        add("a tune of 40 generations x 200 hands (issue 25)", _t(tu), "<= 60 s", tu <= 60)
     mj, d8 = k.get("mujoco:mujoco_rk4:1e-09"), k.get("mujoco:DOP853:1e-09")
     if mj and d8:
         add(
@@ -619,6 +651,14 @@ def targets_section(k: dict[str, Any]) -> str:
     )
 
 
+def _with_kept(text: str, out: Path) -> str:
+    """``text`` with the sections of the old report at ``out`` that were measured by hand
+    (headed "(measured by hand ...)"): the runs do not remeasure them."""
+    old = out.read_text() if out.exists() else ""
+    kept = [sec for sec in re.split(r"(?m)^(?=## )", old) if "(measured by hand" in sec[:200]]
+    return text.rstrip("\n") + "\n\n" + "".join(kept) if kept else text
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--out", type=Path, default=HERE / "RESULTS.md")
@@ -627,7 +667,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--skip-rust", action="store_true")
     ap.add_argument("--skip-memory", action="store_true")
     ap.add_argument("--mc-n", type=int, default=10_000, help="samples in the memory runs")
+    ap.add_argument("--from-json", type=Path, default=None,
+                    help="write the report of an earlier run's RESULTS.json, run nothing")
     a = ap.parse_args(argv)
+    if a.from_json is not None:
+        old_run = json.loads(a.from_json.read_text())
+        text, _ = report(old_run["machine"], old_run["python"], old_run["rust"], old_run["memory"])
+        a.out.write_text(_with_kept(text, a.out))
+        print(f"wrote {a.out} from {a.from_json}")
+        return 0
     sys.path.insert(0, str(HERE))
     info = machine_info()
     loads = []
@@ -645,11 +693,7 @@ def main(argv: list[str] | None = None) -> int:
     # (about 1 for the serial benches, 2 during the two-thread ones).
     info["1-min load average per phase (start → end)"] = "; ".join(loads)
     text, key = report(info, py, rust, mem)
-    # Sections measured by hand (headed "(measured by hand ...)") are kept from the old report.
-    old = a.out.read_text() if a.out.exists() else ""
-    kept = [sec for sec in re.split(r"(?m)^(?=## )", old) if "(measured by hand" in sec[:200]]
-    text = text.rstrip("\n") + "\n\n" + "".join(kept) if kept else text
-    a.out.write_text(text)
+    a.out.write_text(_with_kept(text, a.out))
     a.out.with_suffix(".json").write_text(
         json.dumps(
             {"machine": info, "python": py, "rust": rust, "memory": mem}, indent=1, default=str
