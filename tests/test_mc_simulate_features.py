@@ -113,6 +113,22 @@ def test_a_study_with_events_and_stops_in_chunks_keeps_every_column():
     assert whole.meta["events"] and whole.meta["joint_stops"]
 
 
+def test_an_event_no_sample_can_have_is_refused_before_any_runs():
+    # The same rule as each run's (the core builds the events on a model of the batch).
+    stop = events.JointStop("psi", -0.5, 0.5)
+    for kw, match in ((dict(events=[events.coordinate("x", 0.1)]), "event coordinate = 3"),
+                      (dict(events=[events.joint_stop(2)], joint_stops=[stop]),
+                       "joint stop event = 2: this run has 1 joint stops")):  # fmt: skip
+        with pytest.raises(InvalidParameterError, match=match):
+            mc.monte_carlo(P, 3, t_end=0.1, **kw)
+        with pytest.raises(InvalidParameterError, match=match):
+            mc.run_batch(P, Q0, t_end=0.1, **kw)
+    # On a force-driven base the slide x is a coordinate: the same event is taken there.
+    b = mc.run_batch(P, np.zeros((2, 4)), base=g.ForceDrivenBase(), t_end=0.1,
+                     events=[events.coordinate("x", 0.1)])  # fmt: skip
+    assert b.ok.all() and "t_event" in b.columns
+
+
 def test_a_python_event_function_is_refused_with_the_built_ins_named():
     with pytest.raises(InvalidParameterError, match="built-in events of gimbal_rs.events"):
         mc.monte_carlo(P, 2, t_end=0.1, events=[lambda t, y: y[0]])

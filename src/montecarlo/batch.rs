@@ -117,6 +117,18 @@ impl Job {
     }
 }
 
+impl Job {
+    /// The events on a model of the batch's samples, built as each sample's run builds them
+    /// (`EventKind::function`: an index beyond the base's coordinates or the stops, a value
+    /// out of range), so that a bad event is refused before any sample runs.
+    pub fn check_events(&self, model: &Model) -> Result<()> {
+        for e in &self.events {
+            e.event(model, &self.stops)?;
+        }
+        Ok(())
+    }
+}
+
 /// One sample, fully specified.
 #[derive(Debug, Clone)]
 pub struct SampleInput {

@@ -445,6 +445,13 @@ fn mc_study<'py>(
                 "needs start <= stop",
             ));
         }
+        // The hand is a prescribed base: the events of its samples' three coordinates.
+        if let Ok(p) = Params::from_slice(&st.params) {
+            let fixed = crate::base::BaseMode::Fixed { theta: 0.0 };
+            if let Ok(m) = Model::new(p, fixed, None) {
+                jb.check_events(&m).map_err(to_pyerr)?;
+            }
+        }
         let nt = jb.t_eval.as_ref().map_or(0, |t| t.len());
         let ndrawn = st.vary.len() + cs.as_ref().map_or(0, |c| c.vary.len());
         let record = jb.record;
@@ -549,6 +556,7 @@ fn mc_batch<'py>(
             models.push(m);
         }
         if let Some(Ok(m)) = models.iter().find(|m| m.is_ok()) {
+            jb.check_events(m).map_err(to_pyerr)?;
             let (na, dim) = (jb.opts.atol.len(), 2 * m.ncoords());
             if na != 1 && na != dim {
                 return Err(bad(
