@@ -366,3 +366,21 @@ def test_the_rate_warning_agrees_with_the_loop_analysis_where_their_loops_coinci
         p, mot, pid, q, spec, m = _rate_case(rate, delay)
         assert control.analyze(p, mot, pid, q).stable is stable
         assert (control.rate_warning(spec, m, 1.2) is None) is stable
+
+
+def test_a_loop_on_the_edge_of_stability_says_its_radius_is_beyond_one():
+    # kd = 2e-309 leaves the sampled loop a hair outside the unit circle: the warning said
+    # "|z| = 1 > 1" (found by the public-API fuzz).
+    import gimbal_rs as g
+    from gimbal_rs import control
+    from gimbal_rs.control import _beyond_one
+    from gimbal_rs.errors import ControlRateWarning
+
+    assert _beyond_one(1.0 + 2.2e-16) == "1 + 2.2e-16 > 1" and _beyond_one(1.37) == "1.37 > 1"
+    with pytest.warns(ControlRateWarning) as w:
+        g.simulate(g.GimbalParams(), [0.0, 1.2, 0.0], [0.0] * 3, (0.0, 0.0),
+                   motors=control.Motor(torque_limit=1.2),
+                   controller=control.AttitudeController(kp=1.0, kd=2.225073858507203e-309,
+                                                         target="follow", rate=1000.0))  # fmt: skip
+    text = " ".join(str(x.message) for x in w)
+    assert "|z| = 1 > 1" not in text and "> 1" in text

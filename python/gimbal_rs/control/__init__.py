@@ -554,6 +554,14 @@ def _unstable(radius: float) -> bool:
 _MAX_RATE = 1e9
 
 
+def _beyond_one(radius: float) -> str:
+    """``radius > 1`` written so that it reads as more than 1 (``1 + 2.2e-16 > 1``, not
+    ``1 > 1``, for a loop on the edge)."""
+    if f"{radius:.3g}" != "1":
+        return f"{radius:.3g} > 1"
+    return f"1 + {radius - 1.0:.2g} > 1"
+
+
 def rate_warning(spec: dict[str, Any], m: FloatArray, phi: float) -> ControlRateWarning | None:
     """The warning for a sampled controller whose rate is too low for its gains, or None.
 
@@ -604,7 +612,8 @@ def rate_warning(spec: dict[str, Any], m: FloatArray, phi: float) -> ControlRate
         return ControlRateWarning(
             f"controller rate {rate:g} Hz is too low for its gains: sampled with zero-order hold"
             f"{' and one sample of delay' if delay else ''}, the loop is unstable (its poles "
-            f"reach |z| = {radius:.3g} > 1) and stays so at every rate up to {_MAX_RATE:.3g} Hz, "
+            f"reach |z| = {_beyond_one(radius)}) and stays so at every rate up to "
+            f"{_MAX_RATE:.3g} Hz, "
             "although the same law run continuously holds: lower kp and kd"
         )
     for _ in range(40):
@@ -621,7 +630,7 @@ def rate_warning(spec: dict[str, Any], m: FloatArray, phi: float) -> ControlRate
     return ControlRateWarning(
         f"controller rate {rate:g} Hz is too low for its gains: sampled with zero-order hold"
         f"{' and one sample of delay' if delay else ''}, the loop is unstable (its poles reach "
-        f"|z| = {radius:.3g} > 1; {scales} at the start, against a period of "
+        f"|z| = {_beyond_one(radius)}; {scales} at the start, against a period of "
         f"{1e3 / rate:.3g} ms) although the same law run continuously holds. It is stable from "
         f"about {hi:.3g} Hz: raise rate well above that (1 kHz, as the shipped studies), or "
         "lower kd and kp"
