@@ -448,3 +448,18 @@ def test_without_python_control_the_error_says_how_to_install_it(monkeypatch) ->
     monkeypatch.setitem(sys.modules, "control", None)
     with pytest.raises(GimbalError, match=r'pip install "gimbal_rs\[control\]"'):
         control.analyze(PARAMS, MOTOR, FOLLOW, POSE)
+
+
+def test_the_gain_margin_goes_through_0_db_at_the_stability_boundary():
+    # Just below its stable rate a delayed PD loop raised a bare ValueError (math.log10 of a
+    # negative factor: a crossing of L's positive real axis was taken as a gain margin).
+    p = g.GimbalParams.balanced()
+    m = control.Motor(viscous=0.0, coulomb=0.0)
+    margins = []
+    for f in (0.985, 0.99, 0.995, 1.01):
+        c = control.JointPID(kp=20.0, kd=0.5, reference=(0.0, 1.2, 0.3), feedforward="gravity",
+                             delay=True, rate=f * 423.0)  # fmt: skip
+        la = control.analyze(p, m, c, [0.0, 1.2, 0.3])
+        assert la.stable == (la.gain_margin > 0), (f, la.gain_margin)
+        margins.append(la.gain_margin)
+    assert margins == sorted(margins) and abs(margins[1]) < 0.2

@@ -705,7 +705,10 @@ def _gain_margin(loop: _Loop, axis: int | None, w: FloatArray, lam: ComplexArray
     stability: where an eigenvalue of L reaches -1/s. With ``certify`` the closed loop's
     eigenvalues confirm it (stable just below the factor, unstable just above), or a bisection
     on them finds it."""
-    cands = [(-1.0 / x.real, wc) for x, wc in _crossings(loop, axis, w, lam, "gain")]
+    # A factor is positive: a crossing of the positive real axis (-1/s < 0 only for s < 0,
+    # the law's sign reversed) is no gain margin.
+    cands = [(-1.0 / x.real, wc) for x, wc in _crossings(loop, axis, w, lam, "gain")
+             if x.real < 0]  # fmt: skip
     if stable:
         pick = min(((s, wc) for s, wc in cands if s > 1.0), default=None)
     else:
