@@ -1130,14 +1130,29 @@ def nyquist_figure(named: Sequence[tuple[str, LoopAnalysis]], f: ArrayLike | Non
     return _draw_nyquist(_figure(6.0, 6.0), _named(named), f, title)
 
 
-def _draw_bode(fig: Any, named: Sequence[tuple[str, LoopAnalysis]], f: ArrayLike | None,
-               title: str | None) -> Any:  # fmt: skip
-    am, ap = fig.subplots(2, 1, sharex=True)
+def _curves(named: Sequence[tuple[str, LoopAnalysis]], f: ArrayLike | None
+            ) -> list[tuple[LoopAnalysis, FloatArray, ComplexArray, str, str]]:  # fmt: skip
+    """Per loop of a figure: its analysis, frequencies (Hz), loop-at-a-time gains, line style
+    and label prefix."""
+    out = []
     for k, (name, la) in enumerate(named):
         fa = la._plot_freqs(f)
         li = _axis_loops(_open_response(la._loop, 2 * math.pi * fa))
-        ls = _STYLES[k % len(_STYLES)]
-        pre = f"{name}: " if name else ""
+        out.append((la, fa, li, _STYLES[k % len(_STYLES)], f"{name}: " if name else ""))
+    return out
+
+
+def _margins_title(what: str, named: Sequence[tuple[str, LoopAnalysis]], lead: str = "") -> str:
+    """A figure's default title: ``what`` and every loop's gain and phase margins."""
+    return f"{what} ({lead}" + "; ".join(
+        f"{name + ' ' if name else ''}GM {la.gain_margin:.1f} dB, PM {la.phase_margin:.1f} deg"
+        for name, la in named) + ")"  # fmt: skip
+
+
+def _draw_bode(fig: Any, named: Sequence[tuple[str, LoopAnalysis]], f: ArrayLike | None,
+               title: str | None) -> Any:  # fmt: skip
+    am, ap = fig.subplots(2, 1, sharex=True)
+    for la, fa, li, ls, pre in _curves(named, f):
         for i, ax_name in enumerate(la.axes):
             if not la._controlled[i]:
                 continue
@@ -1161,9 +1176,8 @@ def _draw_bode(fig: Any, named: Sequence[tuple[str, LoopAnalysis]], f: ArrayLike
     ap.set_ylabel("phase L (deg)")
     ap.set_xlabel("frequency (Hz)")
     am.legend(fontsize=8)
-    am.set_title(title or "loop gain, loop at a time (all axes: " + "; ".join(
-        f"{name + ' ' if name else ''}GM {la.gain_margin:.1f} dB, PM {la.phase_margin:.1f} deg"
-        for name, la in named) + ")", fontsize=10)  # fmt: skip
+    am.set_title(title or _margins_title("loop gain, loop at a time", named, "all axes: "),
+                 fontsize=10)  # fmt: skip
     fig.tight_layout()
     return fig
 
@@ -1173,11 +1187,7 @@ def _draw_nyquist(fig: Any, named: Sequence[tuple[str, LoopAnalysis]], f: ArrayL
     ax = fig.subplots()
     th = np.linspace(0, 2 * math.pi, 361)
     ax.plot(np.cos(th), np.sin(th), color="0.7", lw=0.8)
-    for k, (name, la) in enumerate(named):
-        fa = la._plot_freqs(f)
-        li = _axis_loops(_open_response(la._loop, 2 * math.pi * fa))
-        ls = _STYLES[k % len(_STYLES)]
-        pre = f"{name}: " if name else ""
+    for la, _fa, li, ls, pre in _curves(named, f):
         for i, ax_name in enumerate(la.axes):
             if la._controlled[i]:
                 ax.plot(li[:, i].real, li[:, i].imag, ls, color=f"C{i}", label=f"{pre}L {ax_name}")
@@ -1197,9 +1207,7 @@ def _draw_nyquist(fig: Any, named: Sequence[tuple[str, LoopAnalysis]], f: ArrayL
     ax.set_xlabel("Re L")
     ax.set_ylabel("Im L")
     ax.legend(fontsize=8)
-    ax.set_title(title or "Nyquist, loop at a time (" + "; ".join(
-        f"{name + ' ' if name else ''}GM {la.gain_margin:.1f} dB, PM {la.phase_margin:.1f} deg"
-        for name, la in named) + ")", fontsize=10)  # fmt: skip
+    ax.set_title(title or _margins_title("Nyquist, loop at a time", named), fontsize=10)
     fig.tight_layout()
     return fig
 
