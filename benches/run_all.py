@@ -566,11 +566,20 @@ def targets_section(k: dict[str, Any]) -> str:
         # Informational: the core's own integrator on a hand-flattened right-hand side.
         add("  against the core's integrator on a hand-flattened rhs (criterion)",
             f"{t / lean:.2f}×", "—", None)  # fmt: skip
-    for name, goal, what in (("test_overhead_gimbal_rs", 8e-6, "per-call overhead, one-step span"),
-                             ("test_overhead_mass_matrix_forcing", 2e-6,
-                              "per-call overhead, mass_matrix + forcing")):  # fmt: skip
+    # Issue 23: the targets are on a gimbal_rs.Model built once (the handle); the plain
+    # functions, which build one per call, are shown for comparison.
+    for name, goal, what in (
+        ("test_overhead_gimbal_rs", None, "per-call overhead, one-step span, simulate"),
+        ("test_overhead_model_simulate", 8e-6, "per-call overhead, one-step span, Model.simulate"),
+        ("test_overhead_mass_and_forcing", None, "per-call overhead, mass_and_forcing"),
+        ("test_overhead_model_mass_and_forcing", 2e-6,
+         "per-call overhead, Model.mass_and_forcing"),
+    ):  # fmt: skip
         if name in k:
-            add(what, _t(k[name]), f"<= {_t(goal)}", k[name] <= goal)
+            if goal is None:
+                add(what, _t(k[name]), "—", None)
+            else:
+                add(what, _t(k[name]), f"<= {_t(goal)}", k[name] <= goal)
     r1 = k.get("test_mc_gimbal_rs_run_batch[1]")
     if r1:
         add("run_batch, 5 s releases from random starts, 1 thread", f"{r1:,.0f}/s", ">= 10,000/s",

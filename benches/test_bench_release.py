@@ -168,6 +168,24 @@ def test_overhead_mass_and_forcing(benchmark):
 
 
 @pytest.mark.benchmark(group="overhead")
+def test_overhead_model_simulate(benchmark):
+    """The same one-step run on a ``gimbal_rs.Model`` built once (issue 23's handle)."""
+    model = gimbal_rs.Model(PARAMS)
+    q0, qd0 = np.array(pb.Q0), np.array(pb.QD0)
+    r = benchmark(model.simulate, q0, qd0, pb.TINY_SPAN)
+    benchmark.extra_info.update({"label": "Model.simulate (built once), one-step span",
+                                 "nfev": r.nfev})  # fmt: skip
+
+
+@pytest.mark.benchmark(group="overhead")
+def test_overhead_model_mass_and_forcing(benchmark):
+    model = gimbal_rs.Model(PARAMS)
+    q0, qd0 = np.array(pb.Q0), np.array(pb.QD0)
+    benchmark(model.mass_and_forcing, q0, qd0)
+    benchmark.extra_info.update({"label": "Model.mass_and_forcing (built once)"})
+
+
+@pytest.mark.benchmark(group="overhead")
 def test_overhead_scipy(benchmark, numba_compile_seconds):
     P = alt.pack_params(PARAMS)
     numba_rhs = alt.numba_rhs

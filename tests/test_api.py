@@ -228,12 +228,14 @@ def test_failed_integration_reports_status_like_scipy():
 
 def test_simulate_releases_the_gil_while_the_core_runs() -> None:
     """A second thread sees the first one inside the core call (its innermost Python frame
-    at the ``_core.simulate`` line), twice, with time to run in between: impossible if the call
-    held the GIL. No timing is asserted; the run only has to outlast a few thread switches."""
+    at the core call of ``Model.simulate``, which ``simulate`` runs), twice, with time to run in
+    between: impossible if the call held the GIL. No timing is asserted; the run only has to
+    outlast a few thread switches."""
     sim = importlib.import_module("gimbal_rs.simulate")  # the module, not the function
 
-    src, first = inspect.getsourcelines(sim.simulate)
-    line = first + next(i for i, s in enumerate(src) if "_core.simulate(" in s)
+    run = sim.Model.simulate
+    src, first = inspect.getsourcelines(run)
+    line = first + next(i for i, s in enumerate(src) if "self._h.simulate(" in s)
     inside = threading.Event()
     seen = 0
     runner_id: list[int] = []
@@ -242,7 +244,7 @@ def test_simulate_releases_the_gil_while_the_core_runs() -> None:
         nonlocal seen
         while not inside.is_set() and runner.is_alive():
             frame = sys._current_frames().get(runner_id[0]) if runner_id else None
-            if frame is not None and frame.f_code is sim.simulate.__code__ \
+            if frame is not None and frame.f_code is run.__code__ \
                     and frame.f_lineno == line:  # fmt: skip
                 seen += 1
                 if seen >= 2:

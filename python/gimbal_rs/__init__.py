@@ -47,6 +47,7 @@ from .montecarlo import (
 from .params import GimbalParams, box_inertia, cylinder_inertia
 from .simulate import (
     Impact,
+    Model,
     SimulationResult,
     forcing,
     mass_and_forcing,
@@ -68,6 +69,7 @@ __all__ = [
     "JointStop",
     "Impact",
     "control",
+    "Model",
     "simulate",
     "mass_matrix",
     "forcing",

@@ -36,6 +36,7 @@ __all__ = [
     # H10: runs (src/python/run.rs)
     "DenseSolution",
     "outputs",
+    "CompiledModel",
     # H14: the designer (src/python/designer.rs)
     "DESIGNER_LOCK_TOL",
     "camera_angles",
@@ -273,6 +274,48 @@ class DenseSolution:
     def t_min(self) -> float: ...
     @property
     def t_max(self) -> float: ...
+
+@final
+class CompiledModel:
+    """A validated model built once (src/python/handle.rs)."""
+
+    def __new__(
+        cls,
+        params: NDArray[np.float64],
+        base: _BaseSpec,
+        torques: list[Any] | None = None,
+        control: dict[str, Any] | None = None,
+    ) -> CompiledModel: ...
+    @property
+    def n_coords(self) -> int: ...
+    def mass_and_forcing(
+        self, q: NDArray[np.float64], qd: NDArray[np.float64], t: float = 0.0
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]: ...
+    def simulate(
+        self,
+        q0: NDArray[np.float64],
+        qd0: NDArray[np.float64],
+        t0: float,
+        t1: float,
+        *,
+        t_eval: NDArray[np.float64] | None = None,
+        rtol: float = 1e-06,
+        atol: NDArray[np.float64] | None = None,
+        first_step: float | None = None,
+        max_step: float = ...,
+        max_steps: int = 1000000,
+        method: str = "RK45",
+        dense_output: bool = False,
+        events: list[Any] | None = None,
+        stops: list[Any] | None = None,
+    ) -> _SimResult: ...
+    def outputs(
+        self,
+        t: NDArray[np.float64],
+        q: NDArray[np.float64],
+        qd: NDArray[np.float64],
+        qdd: NDArray[np.float64] | None = None,
+    ) -> _Outputs: ...
 
 def outputs(
     params: NDArray[np.float64],

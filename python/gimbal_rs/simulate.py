@@ -33,6 +33,7 @@ if TYPE_CHECKING:
     import pandas as pd
 
 __all__ = [
+    "Model",
     "simulate",
     "mass_matrix",
     "forcing",
@@ -436,6 +437,8 @@ def _check_base(base: object) -> Base:
 def _vector(name: str, value: ArrayLike, n: int) -> FloatArray:
     """A state vector under the one rule for arrays (``_validate.array``), flattened; its
     length and finiteness are checked by the core (one place)."""
+    if type(value) is np.ndarray and value.ndim == 1 and value.dtype == np.float64:
+        return value  # already what the core takes (any strides): nothing to convert
     a = array(name, value, expected=f"{n} numbers ({', '.join(coordinate_names(n))})")
     if a.ndim == 0:
         raise InvalidParameterError(
@@ -503,7 +506,17 @@ def solver_options(
     max_step, max_steps)``. An rtol below :data:`MIN_RTOL` is raised to it by the core, and
     warned about here (:class:`~gimbal_rs.errors.ToleranceWarning`, once per call of the entry
     point: simulate, monte_carlo, run_batch, a study file when it is loaded: ``warned`` holds
-    the rtols already warned about in the call, e.g. a file's [solver] tables)."""
+    the rtols already warned about in the call, e.g. a file's [solver] tables).
+
+    Options given as plain floats and ints (the defaults, a loop's fixed tolerances) are
+    checked once and kept: a repeated call (a :class:`Model` run in a loop) finds them."""
+    key = None
+    if type(rtol) is float and type(atol) is float and type(max_step) is float \
+            and type(max_steps) is int and (first_step is None or type(first_step) is float):
+        key = (rtol, atol, first_step, max_step, max_steps)
+        known = _CHECKED_OPTIONS.get(key)
+        if known is not None:
+            return known
     rtol_f = real("rtol", rtol)
     atol_a = _floats("atol", atol, "one tolerance or one per state component")
     fs = None if first_step is None else real("first_step", first_step, finite=False)
@@ -518,7 +531,16 @@ def solver_options(
             f"relative tolerance the integrator can honour: it runs with rtol = {MIN_RTOL!r} "
             f"(as scipy does); give rtol >= {MIN_RTOL!r}, or a smaller atol for more accuracy "
             "near zero"), stacklevel=_caller_stacklevel())  # fmt: skip
-    return rtol_f, atol_a, fs, ms, steps
+    out = rtol_f, atol_a, fs, ms, steps
+    if key is not None and rtol_f >= MIN_RTOL and len(_CHECKED_OPTIONS) < 256:
+        atol_a.flags.writeable = False  # shared by every call that finds it
+        _CHECKED_OPTIONS[key] = out
+    return out
+
+
+#: Scalar solver options already checked (:func:`solver_options`), by their values.
+_CHECKED_OPTIONS: dict[tuple[float, float, float | None, float, int],
+                       tuple[float, FloatArray, float | None, float, int]] = {}  # fmt: skip
 
 
 EventLike = Event | Callable[[float, FloatArray], float]
@@ -659,40 +681,146 @@ def simulate(
         The outputs asked for (t_eval, or every step) cannot be allocated (a MemoryError
         too), with the size and the fix.
     """
-    params = _check_params(params)
-    base = _check_base(_DEFAULT_BASE if base is None else base)
-    n = base.n_coords
-    q0a = _vector("q0", q0, n)
-    qd0a = _vector("qd0", qd0, n)
-    try:
-        t0, t1 = t_span
-    except (TypeError, ValueError):
-        raise InvalidParameterError(f"t_span = {t_span!r}: expected (t0, t1)") from None
-    t0, t1 = real("t_span[0]", t0), real("t_span[1]", t1)
-    te = None if t_eval is None else _floats("t_eval", t_eval, "an array of output times")
-    rtol_f, atol_a, fs, ms, steps = solver_options(rtol, atol, first_step, max_step, max_steps)
-    meth = _method(method)
-    if not isinstance(dense_output, (bool, np.bool_)):
-        raise InvalidParameterError(f"dense_output = {dense_output!r}: expected True or False")
-    ev = _event_specs(events)
-    torque_specs = _torque_specs(torques)
-    cspec = control_spec(motors, controller)
-    out = _core.simulate(
-        params.to_array(), _spec(base), q0a, qd0a, t0, t1,
-        t_eval=te, rtol=rtol_f, atol=atol_a, first_step=fs,
-        max_step=ms, max_steps=steps, torques=torque_specs, method=meth,
-        dense_output=bool(dense_output), events=ev, stops=_stop_specs(joint_stops),
-        control=cspec,
+    model = Model(params, base=base, torques=torques, motors=motors, controller=controller)
+    return model.simulate(
+        q0, qd0, t_span, t_eval=t_eval, rtol=rtol, atol=atol, first_step=first_step,
+        max_step=max_step, max_steps=max_steps, method=method, dense_output=dense_output,
+        events=events, joint_stops=joint_stops,
     )  # fmt: skip
-    res = _result(out, params, base, torque_specs, meth, ev is not None)
-    if cspec is not None:
-        res.control = ControlResult.from_core(out["control"], cspec)
-        m0 = _core.mass_and_forcing(params.to_array(), _spec(base), q0a, qd0a, t0)[0]
-        found = run_warnings(cspec, res.control, m0, float(q0a[1]))
-        for w in found:
-            warnings.warn(w, stacklevel=2)
-        res.warnings = tuple(str(w) for w in found)
-    return res
+
+
+class Model:
+    """A gimbal model built once: the parameters, base, joint torques, motors and controller,
+    validated and assembled in the core when it is made, so that repeated calls on it
+    (:meth:`simulate` in a loop over initial states, :meth:`mass_and_forcing` over a grid of
+    states) do not check and rebuild them each time. The plain functions (:func:`simulate`,
+    :func:`mass_and_forcing`, :func:`mass_matrix`, :func:`forcing`) make one and call it: the
+    numbers are the same.
+
+    >>> import gimbal_rs as g
+    >>> m = g.Model(g.GimbalParams())
+    >>> m.simulate([0.3, 0.5, 0.2], [0, 0, 0], (0.0, 1.0)).success
+    True
+
+    The arguments are :func:`simulate`'s: ``params``, and keyword-only ``base`` (default
+    FixedBase()), ``torques``, ``motors`` and ``controller``, checked here (the same
+    exceptions). ``params`` and ``base`` are read-only attributes. A model pickles and copies
+    as its arguments (built again when loaded; a Python controller must itself pickle).
+    """
+
+    __slots__ = ("_params", "_base", "_torques", "_cspec", "_h", "_n", "_args")
+
+    def __init__(
+        self,
+        params: GimbalParams,
+        *,
+        base: Base | None = None,
+        torques: TorqueSpec = None,
+        motors: Motor | Sequence[Motor | None] | None = None,
+        controller: Controller | Callable[[float, FloatArray], ArrayLike] | None = None,
+    ) -> None:
+        self._params = _check_params(params)
+        self._base = _check_base(_DEFAULT_BASE if base is None else base)
+        self._torques = _torque_specs(torques)
+        self._cspec = control_spec(motors, controller)
+        self._h = _core.CompiledModel(self._params.to_array(), _spec(self._base),
+                                      self._torques, self._cspec)  # fmt: skip
+        self._n = self._base.n_coords
+        self._args = (torques, motors, controller)
+
+    @property
+    def params(self) -> GimbalParams:
+        return self._params
+
+    @property
+    def base(self) -> Base:
+        return self._base
+
+    @property
+    def n_coords(self) -> int:
+        """The number of coordinates k: 3, or 4 with the force-driven base's slide x."""
+        return self._n
+
+    def __repr__(self) -> str:
+        powered = "" if self._cspec is None else ", powered"
+        return f"Model({self._base!r}, k={self._n}{powered})"
+
+    def __reduce__(self) -> str | tuple[Any, ...]:
+        return _rebuild_model, (self._params, self._base, *self._args)
+
+    def simulate(
+        self,
+        q0: ArrayLike,
+        qd0: ArrayLike,
+        t_span: tuple[float, float],
+        *,
+        t_eval: ArrayLike | None = None,
+        rtol: float = DEFAULT_RTOL,
+        atol: float | ArrayLike = DEFAULT_ATOL,
+        first_step: float | None = None,
+        max_step: float = math.inf,
+        max_steps: int = DEFAULT_MAX_STEPS,
+        method: str = DEFAULT_METHOD,
+        dense_output: bool = False,
+        events: EventLike | Sequence[EventLike] | None = None,
+        joint_stops: JointStop | Sequence[JointStop] | None = None,
+    ) -> SimulationResult:
+        """One run of this model: :func:`simulate`'s arguments after ``params`` (without
+        ``base``, ``torques``, ``motors`` and ``controller``, which the model holds); the same
+        result and exceptions."""
+        n = self._n
+        q0a = _vector("q0", q0, n)
+        qd0a = _vector("qd0", qd0, n)
+        try:
+            t0, t1 = t_span
+        except (TypeError, ValueError):
+            raise InvalidParameterError(f"t_span = {t_span!r}: expected (t0, t1)") from None
+        t0, t1 = real("t_span[0]", t0), real("t_span[1]", t1)
+        te = None if t_eval is None else _floats("t_eval", t_eval, "an array of output times")
+        rtol_f, atol_a, fs, ms, steps = solver_options(rtol, atol, first_step, max_step,
+                                                       max_steps)  # fmt: skip
+        meth = _method(method)
+        if not isinstance(dense_output, (bool, np.bool_)):
+            raise InvalidParameterError(f"dense_output = {dense_output!r}: expected True or False")
+        ev = _event_specs(events)
+        out = self._h.simulate(
+            q0a, qd0a, t0, t1, t_eval=te, rtol=rtol_f, atol=atol_a, first_step=fs,
+            max_step=ms, max_steps=steps, method=meth, dense_output=bool(dense_output),
+            events=ev, stops=_stop_specs(joint_stops),
+        )  # fmt: skip
+        res = _result(out, self._params, self._base, self._torques, meth, ev is not None)
+        cspec = self._cspec
+        if cspec is not None:
+            res.control = ControlResult.from_core(out["control"], cspec)
+            m0 = self._h.mass_and_forcing(q0a, qd0a, t0)[0]
+            found = run_warnings(cspec, res.control, m0, float(q0a[1]))
+            for w in found:
+                warnings.warn(w, stacklevel=_caller_stacklevel())
+            res.warnings = tuple(str(w) for w in found)
+        return res
+
+    def mass_and_forcing(
+        self, q: ArrayLike, qd: ArrayLike, *, t: float = 0.0
+    ) -> tuple[FloatArray, FloatArray]:
+        """``(M, f)`` at one state, as :func:`mass_and_forcing` (with the model's torques, and
+        its motors' rotor inertia and friction when it has motors)."""
+        n = self._n
+        return self._h.mass_and_forcing(_vector("q", q, n), _vector("qd", qd, n), real("t", t))
+
+    def mass_matrix(self, q: ArrayLike, *, t: float = 0.0) -> FloatArray:
+        """The mass matrix M(q, t), shape (k, k), as :func:`mass_matrix`."""
+        n = self._n
+        return self._h.mass_and_forcing(_vector("q", q, n), np.zeros(n), real("t", t))[0]
+
+    def forcing(self, q: ArrayLike, qd: ArrayLike, *, t: float = 0.0) -> FloatArray:
+        """The forcing vector f(q, qd, t), shape (k,), as :func:`forcing`."""
+        return self.mass_and_forcing(q, qd, t=t)[1]
+
+
+def _rebuild_model(params: GimbalParams, base: Base, torques: TorqueSpec, motors: Any,
+                   controller: Any) -> Model:  # fmt: skip
+    """A pickled :class:`Model`, built again from its arguments."""
+    return Model(params, base=base, torques=torques, motors=motors, controller=controller)
 
 
 def _result(
@@ -707,9 +835,9 @@ def _result(
     return SimulationResult(
         t=out["t"],
         q=q, qd=qd, qdd=out["qdd"],
-        nfev=int(out["nfev"]), n_accepted=int(out["n_accepted"]),
-        n_rejected=int(out["n_rejected"]), status=int(out["status"]),
-        message=str(out["message"]), t_failed=out["t_failed"],
+        nfev=out["nfev"], n_accepted=out["n_accepted"],
+        n_rejected=out["n_rejected"], status=out["status"],
+        message=out["message"], t_failed=out["t_failed"],
         params=params, base=base, coordinates=base.coordinates,
         sol=out["sol"],
         t_events=out["t_events"] if events else None,
@@ -723,14 +851,10 @@ def _result(
 
 def _mf(params: GimbalParams, q: ArrayLike, qd: ArrayLike | None, t: float, base: Base | None,
         torques: TorqueSpec) -> tuple[FloatArray, FloatArray]:  # fmt: skip
-    params = _check_params(params)
-    base = _check_base(_DEFAULT_BASE if base is None else base)
-    n = base.n_coords
-    qa = _vector("q", q, n)
-    qda = np.zeros(n) if qd is None else _vector("qd", qd, n)
-    m, f = _core.mass_and_forcing(params.to_array(), _spec(base), qa, qda, real("t", t),
-                                  torques=_torque_specs(torques))  # fmt: skip
-    return m, f
+    model = Model(params, base=base, torques=torques)
+    if qd is None:
+        return model.mass_matrix(q, t=t), np.empty(0)
+    return model.mass_and_forcing(q, qd, t=t)
 
 
 def mass_and_forcing(

@@ -3,6 +3,7 @@
 
 mod control;
 mod designer;
+mod handle;
 mod montecarlo;
 mod run;
 
@@ -12,7 +13,6 @@ use crate::error::CoreError;
 use crate::model::Model;
 use crate::params::Params;
 use crate::profile::Profile;
-use nalgebra::SVector;
 use numpy::ndarray::{Dimension, Ix1};
 use numpy::{IntoPyArray, PyArray, PyArrayMethods, PyReadonlyArray, PyUntypedArrayMethods};
 use pyo3::exceptions::PyKeyboardInterrupt;
@@ -387,31 +387,6 @@ fn validate_params(params: &Bound<'_, PyAny>) -> PyResult<()> {
         .map_err(to_pyerr)
 }
 
-fn state<const N: usize>(model: &Model, name: &str, v: &[f64]) -> PyResult<SVector<f64, N>> {
-    crate::simulate::validate_state(model, name, v).map_err(to_pyerr)?;
-    Ok(SVector::from_column_slice(v))
-}
-
-fn mf<const N: usize>(
-    model: &Model,
-    q: &[f64],
-    qd: &[f64],
-    t: f64,
-) -> PyResult<(Vec<f64>, Vec<f64>)> {
-    let q = state::<N>(model, "q", q)?;
-    let qd = state::<N>(model, "qd", qd)?;
-    let (m, f) = model.mass_and_forcing(t, &q, &qd);
-    // Never a NaN or inf result: the state (or a profile's value at t) overflowed.
-    if m.iter().any(|v| !v.is_finite()) {
-        return Err(to_pyerr(CoreError::non_finite("the mass matrix M", t)));
-    }
-    if f.iter().any(|v| !v.is_finite()) {
-        return Err(to_pyerr(CoreError::non_finite("the forcing f", t)));
-    }
-    // Row-major for numpy.
-    Ok((m.transpose().as_slice().to_vec(), f.as_slice().to_vec()))
-}
-
 /// Mass matrix (n, n) and forcing vector (n,) at one state.
 #[pyfunction]
 #[pyo3(signature = (params, base, q, qd, t, torques=None))]
@@ -424,19 +399,7 @@ fn mass_and_forcing<'py>(
     t: f64,
     torques: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
-    if !t.is_finite() {
-        return Err(to_pyerr(CoreError::invalid("t", t, "must be finite")));
-    }
-    let model = build_model(&floats("params", params)?, base, torques)?;
-    let n = model.ncoords();
-    let (q, qd) = (floats("q", q)?, floats("qd", qd)?);
-    let (m, f) = if n == 3 {
-        mf::<3>(&model, &q, &qd, t)?
-    } else {
-        mf::<4>(&model, &q, &qd, t)?
-    };
-    let m = m.into_pyarray(py).reshape([n, n])?.into_any();
-    Ok((m, f.into_pyarray(py).into_any()))
+    handle::CompiledModel::build(params, base, torques, None)?.mass_and_forcing(py, q, qd, t)
 }
 
 /// Value, first and second derivative (3, len(t)) of a profile spec.

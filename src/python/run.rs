@@ -1,19 +1,17 @@
 //! Binding of single runs: `simulate` (states, events, impacts, the dense solution), the derived
 //! outputs computed on demand (`outputs`), and the dense solution as a callable (`DenseSolution`).
 
-use super::{build_model, detached_interruptible, floats, floats_opt, to_pyerr};
-use crate::dopri5::{Method, SolverOptions};
+use super::handle::CompiledModel;
+use super::{floats, to_pyerr};
+use crate::dopri5::Method;
 use crate::error::CoreError;
-use crate::simulate::{
-    integrate, outputs_table, DenseSolution as CoreDense, Event, EventKind, JointStop, RunOptions,
-    Trajectory,
-};
+use crate::simulate::{DenseSolution as CoreDense, Trajectory};
 use numpy::{IntoPyArray, PyArray1, PyArrayMethods, PyReadonlyArray1};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyFloat};
 use std::sync::{Arc, Mutex};
 
-fn arr<'py>(py: Python<'py>, v: Vec<f64>, shape: &[usize]) -> PyResult<Bound<'py, PyAny>> {
+pub(crate) fn arr<'py>(py: Python<'py>, v: Vec<f64>, shape: &[usize]) -> PyResult<Bound<'py, PyAny>> {
     let a = v.into_pyarray(py);
     Ok(match shape {
         [_] => a.into_any(),
@@ -24,7 +22,7 @@ fn arr<'py>(py: Python<'py>, v: Vec<f64>, shape: &[usize]) -> PyResult<Bound<'py
 }
 
 /// A copy of an input array, or a MemoryError (never the abort of an infallible allocation).
-fn copy_of(what: &str, v: &[f64]) -> PyResult<Vec<f64>> {
+pub(crate) fn copy_of(what: &str, v: &[f64]) -> PyResult<Vec<f64>> {
     let mut out = Vec::new();
     crate::error::try_reserve(
         &mut out,
@@ -38,10 +36,10 @@ fn copy_of(what: &str, v: &[f64]) -> PyResult<Vec<f64>> {
 }
 
 /// Bytes of one output time's derived outputs (78 numbers) and of the states copied for them.
-const DERIVED_ROW_BYTES: usize = (78 + 13) * std::mem::size_of::<f64>();
+pub(crate) const DERIVED_ROW_BYTES: usize = (78 + 13) * std::mem::size_of::<f64>();
 
 /// The derived outputs of a trajectory (filled by `derive`) into `d`.
-fn derived_into<'py>(py: Python<'py>, tr: &mut Trajectory, d: &Bound<'py, PyDict>) -> PyResult<()> {
+pub(crate) fn derived_into<'py>(py: Python<'py>, tr: &mut Trajectory, d: &Bound<'py, PyDict>) -> PyResult<()> {
     use std::mem::take;
     let n = tr.len();
     d.set_item("p", arr(py, take(&mut tr.p), &[n, 4, 3])?)?;
@@ -68,6 +66,13 @@ fn derived_into<'py>(py: Python<'py>, tr: &mut Trajectory, d: &Bound<'py, PyDict
 pub(crate) struct DenseSolution {
     sol: CoreDense,
     failed: bool,
+}
+
+impl DenseSolution {
+    /// A run's interpolants; `failed`: the run ended with status -1 where they end.
+    pub(crate) fn new(sol: CoreDense, failed: bool) -> Self {
+        DenseSolution { sol, failed }
+    }
 }
 
 /// The parts of a dense solution, checked (they come from `__reduce__`, or from a caller).
@@ -322,7 +327,7 @@ impl DenseSolution {
 pub(crate) type EventSpec = (String, Option<Py<PyAny>>, usize, f64, usize, f64);
 
 /// A Python event function, called with the GIL taken; its exception is kept to re-raise.
-fn py_event(
+pub(crate) fn py_event(
     func: Py<PyAny>,
     raised: Arc<Mutex<Option<PyErr>>>,
     i: usize,
@@ -349,6 +354,7 @@ fn py_event(
 
 /// One run; returns a dict of the states (t, q, qd, qdd), counters, events, impacts and the
 /// dense solution (see `gimbal_rs.simulate`); the derived outputs come from [`outputs`].
+/// One run on a model built for it ([`CompiledModel::simulate`]).
 #[pyfunction]
 #[pyo3(signature = (params, base, q0, qd0, t0, t1, *, t_eval=None, rtol=1e-6, atol=None,
                     first_step=None, max_step=f64::INFINITY, max_steps=1_000_000, torques=None,
@@ -375,147 +381,23 @@ pub(crate) fn simulate<'py>(
     stops: Option<Vec<(usize, f64, f64, f64)>>,
     control: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let model = build_model(&floats("params", params)?, base, torques)?;
-    let (model, custom) = super::control::apply(model, control)?;
-    let q0 = floats("q0", q0)?;
-    let qd0 = floats("qd0", qd0)?;
-    let t_eval = floats_opt("t_eval", t_eval)?;
-    let atol = floats_opt("atol", atol)?.unwrap_or_else(|| SolverOptions::default().atol);
-    let opts = SolverOptions {
+    CompiledModel::build(params, base, torques, control)?.simulate(
+        py,
+        q0,
+        qd0,
+        t0,
+        t1,
+        t_eval,
         rtol,
         atol,
         first_step,
         max_step,
         max_steps,
-        method: Method::from_name(method).map_err(to_pyerr)?,
-    };
-    opts.check().map_err(to_pyerr)?;
-    let stops: Vec<JointStop> = stops
-        .unwrap_or_default()
-        .into_iter()
-        .map(JointStop::from)
-        .collect();
-    let specs = events.unwrap_or_default();
-    let n_events = specs.len();
-    let raised: Arc<Mutex<Option<PyErr>>> = Arc::new(Mutex::new(None));
-    let slot = raised.clone();
-    let out = detached_interruptible(py, move |cancel| {
-        let mut evs = Vec::with_capacity(specs.len());
-        for (i, (kind, func, index, value, count, direction)) in specs.into_iter().enumerate() {
-            let g = match (kind.as_str(), func) {
-                ("callable", Some(f)) => py_event(f, slot.clone(), i),
-                (k, _) => {
-                    let kind = EventKind::named(k, index, value).ok_or_else(|| {
-                        CoreError::invalid(
-                            format!("events[{i}] kind"),
-                            k,
-                            "build events with gimbal_rs.events",
-                        )
-                    })?;
-                    kind.function(&model, &stops)?
-                }
-            };
-            evs.push(Event {
-                g,
-                terminal: (count > 0).then_some(count),
-                direction,
-            });
-        }
-        let run = RunOptions {
-            events: evs,
-            stops: stops.clone(),
-            dense_output,
-        };
-        let mut tr = integrate(
-            &model,
-            &q0,
-            &qd0,
-            (t0, t1),
-            t_eval.as_deref(),
-            &opts,
-            Some(cancel),
-            run,
-        )?;
-        tr.finish_control(&model)?;
-        // Outputs are computed on first read, unless the states are so large that one might
-        // not be finite: then now, so that the run raises IntegrationError here.
-        let eager = !tr.outputs_surely_finite(&model);
-        if eager {
-            tr.derive(&model)?;
-        }
-        Ok((tr, eager))
-    });
-    if let Some(e) = raised.lock().expect("event error slot").take() {
-        return Err(e);
-    }
-    if let Some(e) = super::control::raised(&custom) {
-        return Err(e);
-    }
-    let (mut tr, eager) = out?;
-    // The derived outputs are computed when first read: make sure now that they will fit, so
-    // that a run too large for them fails here, with the fix, and not at an attribute read.
-    crate::error::ensure_memory(
-        "the derived outputs at the output times",
-        tr.len(),
-        DERIVED_ROW_BYTES,
-        "pass fewer output times (t_eval), or a shorter t_span",
+        method,
+        dense_output,
+        events,
+        stops,
     )
-    .map_err(to_pyerr)?;
-    let (n, k) = (tr.len(), tr.ncoords);
-    let d = PyDict::new(py);
-    let status = tr.status.clone().unwrap_or(crate::Status::Success);
-    d.set_item("status", status.code())?;
-    d.set_item("message", status.message())?;
-    d.set_item("t_failed", status.time())?;
-    d.set_item("nfev", tr.stats.nfev)?;
-    d.set_item("n_accepted", tr.stats.n_accepted)?;
-    d.set_item("n_rejected", tr.stats.n_rejected)?;
-    d.set_item("t_final", tr.t_final)?;
-    let mut t_events = Vec::with_capacity(n_events);
-    let mut y_events = Vec::with_capacity(n_events);
-    if eager {
-        derived_into(py, &mut tr, &d)?;
-    }
-    for (te, ye) in std::mem::take(&mut tr.t_events)
-        .into_iter()
-        .zip(std::mem::take(&mut tr.y_events))
-    {
-        let m = te.len();
-        t_events.push(arr(py, te, &[m])?);
-        y_events.push(arr(py, ye, &[m, 2 * k])?);
-    }
-    d.set_item("t_events", t_events)?;
-    d.set_item("y_events", y_events)?;
-    let impacts: Vec<(f64, usize, f64, f64, f64, f64)> = tr
-        .impacts
-        .iter()
-        .map(|i| {
-            (
-                i.t,
-                i.joint,
-                i.limit,
-                i.rate_before,
-                i.rate_after,
-                i.energy_lost,
-            )
-        })
-        .collect();
-    d.set_item("impacts", impacts)?;
-    match tr.dense {
-        Some(sol) => {
-            let failed = status.code() < 0;
-            d.set_item("sol", Py::new(py, DenseSolution { sol, failed })?)?
-        }
-        None => d.set_item("sol", py.None())?,
-    }
-    if let Some(rec) = tr.control.take() {
-        d.set_item("control", super::control::control_dict(py, rec)?)?;
-    }
-    d.set_item("t", arr(py, tr.t, &[n])?)?;
-    d.set_item("q", arr(py, tr.q, &[n, k])?)?;
-    d.set_item("qd", arr(py, tr.qd, &[n, k])?)?;
-    d.set_item("qdd", arr(py, tr.qdd, &[n, k])?)?;
-    Ok(d)
 }
 
 /// The derived outputs of docs/MODEL.md at states `(t, q, qd)`, (n,), (n, k), (n, k), with the
@@ -533,50 +415,12 @@ pub(crate) fn outputs<'py>(
     qdd: Option<&Bound<'py, PyAny>>,
     torques: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let model = build_model(&floats("params", params)?, base, torques)?;
-    let (t, q, qd) = (floats("t", t)?, floats("q", q)?, floats("qd", qd)?);
-    let qdd = floats_opt("qdd", qdd)?;
-    let mut tr = super::detached(py, move || match qdd {
-        Some(qdd) => {
-            let k = model.ncoords();
-            if q.len() != t.len() * k || qd.len() != q.len() || qdd.len() != q.len() {
-                return Err(CoreError::invalid(
-                    "states",
-                    format!(
-                        "{} times, {} q, {} qd, {} qdd values",
-                        t.len(),
-                        q.len(),
-                        qd.len(),
-                        qdd.len()
-                    ),
-                    format!("give {k} values of each per time"),
-                ));
-            }
-            let mut tr = Trajectory {
-                ncoords: k,
-                t,
-                q,
-                qd,
-                qdd,
-                ..Default::default()
-            };
-            tr.derive(&model)?;
-            Ok(tr)
-        }
-        None => outputs_table(&model, &t, &q, &qd),
-    })?;
-    let d = PyDict::new(py);
-    let (n, k) = (tr.len(), tr.ncoords);
-    d.set_item(
-        "qdd",
-        arr(py, copy_of("the accelerations", &tr.qdd)?, &[n, k])?,
-    )?;
-    derived_into(py, &mut tr, &d)?;
-    Ok(d)
+    CompiledModel::build(params, base, torques, None)?.outputs(py, t, q, qd, qdd)
 }
 
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<DenseSolution>()?;
+    m.add_class::<CompiledModel>()?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(outputs, m)?)?;
     Ok(())
