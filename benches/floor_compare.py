@@ -271,7 +271,7 @@ class Workload:
             "ratio": best_f / best_p,
             "product_ns_per_lane_eval": best_p / nfev_p * 1e9,
             "floor_ns_per_lane_eval": best_f / info["nfev"] * 1e9,
-            "floor_calls": {k: info[k] for k in ("hand_calls", "rhs_calls", "attempts", "nfev")},
+            "floor_calls": {**info["calls"], "nfev": info["nfev"]},
         }
 
     def parts(self) -> dict[str, float]:
@@ -282,14 +282,16 @@ class Workload:
         return d
 
 
-def split(t: dict[str, Any], parts: dict[str, float]) -> dict[str, float]:
-    """The floor's time per lane-evaluation: the hand (sines and pose), the kernel (M, f and
-    the solve), and the rest (integrator, statistics, bookkeeping), from its call counts and
-    the parts' own timings (a call covers 8 lanes; nfev counts lane-evaluations)."""
-    c = t["floor_calls"]
+def split(t: dict[str, Any], parts: dict[str, Any]) -> dict[str, float]:
+    """The floor's time per lane-evaluation: the hand (sines, phasor rotations and the pose),
+    the kernel (M, f and the solve), and the rest (integrator, statistics, bookkeeping), from its
+    call counts and the parts' own timings (a call covers 8 lanes; nfev counts
+    lane-evaluations)."""
+    c, ns = t["floor_calls"], parts["ns_per_call"]
     total = t["floor_ns_per_lane_eval"]
-    hand = c["hand_calls"] * parts["hand_ns_per_call"] / c["nfev"]
-    kern = c["rhs_calls"] * parts["rhs_ns_per_call"] / c["nfev"]
+    hand = sum(c[k] * ns[k] for k in ("hand_base", "phases_base", "turned_base"))
+    hand /= c["nfev"]
+    kern = c["rhs"] * ns["rhs"] / c["nfev"]
     return {"total": total, "hand": hand, "kernel": kern, "rest": total - hand - kern}
 
 

@@ -203,6 +203,35 @@ print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)
 """
 
 
+# -- the floor (issue 24) ---------------------------------------------------------------------
+
+
+def run_floor(quick: bool) -> dict[str, Any]:
+    """Issue 24's floor, ``benches/floor/`` (an independent std-only Rust implementation of the
+    Monte Carlo lanes' work), built with cargo and timed against gimbal_rs in the same minutes
+    by ``floor_compare.py``; skipped, with a message, where cargo is not installed."""
+    if shutil.which("cargo") is None:
+        msg = "cargo is not installed: the floor (benches/floor/) was not built or run"
+        print(msg, flush=True)
+        return {"skipped": msg}
+    import floor_compare
+
+    try:
+        return floor_compare.run(rounds=2 if quick else 5, quiet=True)
+    except (subprocess.CalledProcessError, OSError) as e:
+        print(f"the floor failed: {e}", flush=True)
+        return {"skipped": f"the floor failed: {e}"}
+
+
+def _floor_section(floor: dict[str, Any]) -> list[str]:
+    if "skipped" in floor:
+        return ["## The floor (issue 24)\n", f"Skipped: {floor['skipped']}.\n"]
+    sys.path.insert(0, str(HERE))
+    import floor_compare
+
+    return floor_compare.markdown(floor)
+
+
 def measure_memory(n: int) -> list[dict[str, Any]]:
     worker = Path(tempfile.mkdtemp()) / "mem_worker.py"
     worker.write_text(_MEM_WORKER.format(benches=str(HERE)))
@@ -280,6 +309,7 @@ def report(
     py: dict[str, Any] | None,
     rust: dict[str, Any] | None,
     mem: list[dict[str, Any]] | None,
+    floor: dict[str, Any] | None = None,
 ) -> tuple[str, dict[str, Any]]:
     L: list[str] = []
     key: dict[str, Any] = {}
@@ -429,6 +459,8 @@ def report(
             val = f"{r['peak_rss_mib']:.0f} MiB" if "peak_rss_mib" in r else r["error"]
             L.append(f"| {r['what']} | {val} |")
         L.append("")
+    if floor is not None:
+        L += _floor_section(floor)
     L.append(targets_section(key))
     L.append(f"Load average at the end: {' '.join(f'{x:.2f}' for x in os.getloadavg())}.\n")
     return "\n".join(L), key
@@ -675,13 +707,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--skip-python", action="store_true")
     ap.add_argument("--skip-rust", action="store_true")
     ap.add_argument("--skip-memory", action="store_true")
+    ap.add_argument("--skip-floor", action="store_true", help="do not build and run benches/floor/")
     ap.add_argument("--mc-n", type=int, default=10_000, help="samples in the memory runs")
     ap.add_argument("--from-json", type=Path, default=None,
                     help="write the report of an earlier run's RESULTS.json, run nothing")
     a = ap.parse_args(argv)
     if a.from_json is not None:
         old_run = json.loads(a.from_json.read_text())
-        text, _ = report(old_run["machine"], old_run["python"], old_run["rust"], old_run["memory"])
+        text, _ = report(
+            old_run["machine"],
+            old_run["python"],
+            old_run["rust"],
+            old_run["memory"],
+            old_run.get("floor"),
+        )
         a.out.write_text(_with_kept(text, a.out))
         print(f"wrote {a.out} from {a.from_json}")
         return 0
@@ -698,14 +737,17 @@ def main(argv: list[str] | None = None) -> int:
     py = None if a.skip_python else phase("python", run_python, a.quick)
     rust = None if a.skip_rust else phase("rust", run_rust, a.quick)
     mem = None if a.skip_memory else phase("memory", measure_memory, a.mc_n)
+    fl = None if a.skip_floor else phase("floor", run_floor, a.quick)
     # Other work on the machine shows as a 1-minute load average above what a phase itself adds
     # (about 1 for the serial benches, 2 during the two-thread ones).
     info["1-min load average per phase (start → end)"] = "; ".join(loads)
-    text, key = report(info, py, rust, mem)
+    text, key = report(info, py, rust, mem, fl)
     a.out.write_text(_with_kept(text, a.out))
     a.out.with_suffix(".json").write_text(
         json.dumps(
-            {"machine": info, "python": py, "rust": rust, "memory": mem}, indent=1, default=str
+            {"machine": info, "python": py, "rust": rust, "memory": mem, "floor": fl},
+            indent=1,
+            default=str,
         )
     )
     print(f"wrote {a.out}")

@@ -6,7 +6,10 @@
 
 use crate::hand;
 use crate::lanes::{atan2, cross, dot, F, L, M, V};
-use crate::model::{hand_base, orientations, rhs, Base, Cols, Hands, Obs, Params};
+use crate::model::{
+    hand_base, orientations, phases_base, rhs, turned_base, turned_base_by, Base, Cols, Hands, Obs, Params,
+    Phases,
+};
 
 const Z: F = F::splat(0.0);
 
@@ -73,12 +76,17 @@ pub struct Job {
     pub atol: f64,
     pub t_end: f64,
     pub seed: u64,
+    /// The hand's inner stage times by rotation from the step's ends (else each directly).
+    pub phasor: bool,
 }
 
 /// Calls of the out-of-line parts (each on eight lanes), for the floor's own split.
 #[derive(Default, Debug, Clone, Copy)]
 pub struct Counters {
+    /// hand_base (direct), phases_base (direct, phases kept), turned_base(_by) (phasor).
     pub hand: u64,
+    pub phases: u64,
+    pub turned: u64,
     pub rhs: u64,
     pub attempts: u64,
     pub accepted_pushes: u64,
@@ -315,6 +323,11 @@ pub fn run<const MOVING: bool, const INERTIA: bool>(
     let mut next = 0usize;
     let mut out: Vec<Option<Outcome>> = vec![None; samples.len()];
     let mut obs = Obs::default();
+    let nterms = hands.amp.len();
+    let mut start = Phases::new(nterms);
+    let mut end = Phases::new(nterms);
+    let mut tmp = Phases::new(nterms);
+    let mut off = Phases::new(nterms);
 
     // Lanes in `want` take the next samples and make scipy's first step (two evaluations).
     macro_rules! refill {
@@ -347,8 +360,13 @@ pub fn run<const MOVING: bool, const INERTIA: bool>(
             }
             if loaded.iter().any(|x| *x) {
                 let b0 = if MOVING {
-                    ctr.hand += 1;
-                    hand_base(&hands, t, p.g)
+                    ctr.phases += 1;
+                    let b = phases_base(&hands, t, &mut tmp, p.g);
+                    for k in 0..nterms {
+                        start.s[k] = tmp.s[k].select(&loaded, start.s[k]);
+                        start.c[k] = tmp.c[k].select(&loaded, start.c[k]);
+                    }
+                    b
                 } else {
                     still
                 };
@@ -434,6 +452,18 @@ pub fn run<const MOVING: bool, const INERTIA: bool>(
         }
         let h = F(hh);
         ctr.attempts += 1;
+        // The hand at the step's end, directly; the inner stage times (c = 1/5, 3/10 from the
+        // start, 4/5 = 1 - 1/5 and 8/9 = 1 - 1/9 from the end) by rotation, while every lane's
+        // offsets stay within a quarter turn (3/10 w h <= pi/2).
+        let phasor = MOVING
+            && job.phasor
+            && (0..L).all(|l| !active[l] || hands.om_max[l] * hh[l] * 0.3 <= std::f64::consts::FRAC_PI_2);
+        let b_at_end = if MOVING {
+            ctr.phases += 1;
+            phases_base(&hands, t + h, &mut end, p.g)
+        } else {
+            still
+        };
         // Stages 1..5 (stage 5 is at t + h, where the last evaluation is too: one hand).
         let mut b_end = still;
         for s in 1..6 {
@@ -445,11 +475,21 @@ pub fn run<const MOVING: bool, const INERTIA: bool>(
                 }
                 ys[c] = y[c] + dy * h;
             }
-            let b = if MOVING {
+            let b = if !MOVING {
+                still
+            } else if s == 5 {
+                b_at_end
+            } else if phasor {
+                ctr.turned += 1;
+                match s {
+                    1 => turned_base(&hands, &start, h, 1.0 / 5.0, true, Some(&mut off), p.g),
+                    2 => turned_base(&hands, &start, h, 3.0 / 10.0, true, None, p.g),
+                    3 => turned_base_by(&hands, &end, &off, false, p.g),
+                    _ => turned_base(&hands, &end, h, 1.0 / 9.0, false, None, p.g),
+                }
+            } else {
                 ctr.hand += 1;
                 hand_base(&hands, t + h * C[s], p.g)
-            } else {
-                still
             };
             if s == 5 {
                 b_end = b;
@@ -504,6 +544,12 @@ pub fn run<const MOVING: bool, const INERTIA: bool>(
         }
         let t_new = t + h;
         t = t_new.select(&acc, t);
+        if MOVING {
+            for k in 0..nterms {
+                start.s[k] = end.s[k].select(&acc, start.s[k]);
+                start.c[k] = end.c[k].select(&acc, start.c[k]);
+            }
+        }
         for c in 0..6 {
             y[c] = y_new[c].select(&acc, y[c]);
             k[0][c] = k[6][c].select(&acc, k[0][c]);

@@ -205,6 +205,22 @@ pub fn sincos1(x: f64) -> (f64, f64) {
     (s, c)
 }
 
+/// sin and cos for |x| <= pi/4: the kernel polynomials alone.
+#[inline(always)]
+pub fn sincos_small(x: F) -> (F, F) {
+    let mut s = [0.0; L];
+    let mut c = [0.0; L];
+    for l in 0..L {
+        let r = x.0[l];
+        let z = r * r;
+        s[l] = r + (z * r) * (S1 + z * (S2 + z * (S3 + z * (S4 + z * (S5 + z * S6)))));
+        let hz = 0.5 * z;
+        let w = 1.0 - hz;
+        c[l] = w + (((1.0 - w) - hz) + (z * z) * (C1 + z * (C2 + z * (C3 + z * (C4 + z * (C5 + z * C6))))));
+    }
+    (F(s), F(c))
+}
+
 #[inline(always)]
 pub fn sincos(x: F) -> (F, F) {
     let mut s = [0.0; L];

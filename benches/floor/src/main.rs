@@ -41,7 +41,9 @@ fn read_input(path: &str) -> Input {
     };
     let mut p = None;
     let mut hand = false;
-    let mut job = Job { rtol: 1e-6, atol: 1e-9, t_end: 5.0, seed: 0 };
+    // FLOOR_HAND=direct: every stage time's sines directly (for the phasor's gain).
+    let phasor = std::env::var("FLOOR_HAND").map_or(true, |v| v != "direct");
+    let mut job = Job { rtol: 1e-6, atol: 1e-9, t_end: 5.0, seed: 0, phasor };
     let mut samples = Vec::new();
     let mut states = Vec::new();
     while let Some(key) = w.next() {
@@ -135,10 +137,12 @@ fn cmd_run(args: &[String]) {
     std::fs::write(&args[1], text).unwrap();
     let nfev: u64 = outcomes.iter().map(|o| o.nfev).sum();
     println!(
-        "{{\"samples\": {}, \"times\": {:?}, \"best_s\": {best:e}, \"nfev\": {nfev}, \"hand_calls\": {}, \"rhs_calls\": {}, \"attempts\": {}, \"lanes\": {L}}}",
+        "{{\"samples\": {}, \"times\": {:?}, \"best_s\": {best:e}, \"nfev\": {nfev}, \"calls\": {{\"hand_base\": {}, \"phases_base\": {}, \"turned_base\": {}, \"rhs\": {}}}, \"attempts\": {}, \"lanes\": {L}}}",
         outcomes.len(),
         times,
         ctr.hand,
+        ctr.phases,
+        ctr.turned,
         ctr.rhs,
         ctr.attempts
     );
@@ -228,6 +232,18 @@ fn cmd_parts(args: &[String]) {
         tt = tt + 1e-9;
         black_box(hand_base(black_box(&hands), tt, g));
     });
+    let n_terms = hands.amp.len();
+    let mut ph = model::Phases::new(n_terms);
+    let phases_ns = time(&mut || {
+        tt = tt + 1e-9;
+        black_box(model::phases_base(black_box(&hands), tt, &mut ph, g));
+    });
+    let mut off = model::Phases::new(n_terms);
+    let mut step = F::splat(0.01);
+    let turned_ns = time(&mut || {
+        step = step + 1e-12;
+        black_box(model::turned_base(black_box(&hands), &ph, step, 0.2, true, Some(&mut off), g));
+    });
     let b = hand_base(&hands, t, g);
     let mut obs = Obs::default();
     let p = &inp.p;
@@ -243,7 +259,9 @@ fn cmd_parts(args: &[String]) {
         };
         black_box(r);
     });
-    println!("{{\"hand_ns_per_call\": {hand_ns:.2}, \"rhs_ns_per_call\": {rhs_ns:.2}, \"lanes\": {L}}}");
+    println!(
+        "{{\"ns_per_call\": {{\"hand_base\": {hand_ns:.2}, \"phases_base\": {phases_ns:.2}, \"turned_base\": {turned_ns:.2}, \"rhs\": {rhs_ns:.2}}}, \"lanes\": {L}}}"
+    );
 }
 
 fn main() {

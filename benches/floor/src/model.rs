@@ -6,7 +6,7 @@
 //! with a0, alpha0 the accelerations at q'' = 0 (the base's motion included).
 
 use crate::hand::Drawn;
-use crate::lanes::{cross, dot, matv, sincos, vadd, vscale, vsub, F, V};
+use crate::lanes::{cross, dot, matv, sincos, vadd, vscale, vsub, F, L, V};
 
 const Z: F = F::splat(0.0);
 
@@ -39,6 +39,8 @@ impl Params {
 /// default hand has the same layout in every sample).
 pub struct Hands {
     pub counts: [usize; 6],
+    /// Each lane's largest angular frequency.
+    pub om_max: [f64; L],
     pub amp: Vec<F>,
     pub om: Vec<F>,
     pub ph: Vec<F>,
@@ -49,6 +51,7 @@ impl Hands {
         let n: usize = counts.iter().sum();
         Hands {
             counts,
+            om_max: [0.0; L],
             amp: vec![Z; n],
             om: vec![Z; n],
             ph: vec![Z; n],
@@ -57,12 +60,14 @@ impl Hands {
     /// Lane `l` takes the hand `d`.
     pub fn load(&mut self, l: usize, d: &Drawn) {
         let mut k = 0;
+        self.om_max[l] = 0.0;
         for c in 0..6 {
             assert_eq!(d[c].len(), self.counts[c], "a hand of another layout");
             for &(a, w, p) in &d[c] {
                 self.amp[k].0[l] = a;
                 self.om[k].0[l] = w;
                 self.ph[k].0[l] = p;
+                self.om_max[l] = self.om_max[l].max(w.abs());
                 k += 1;
             }
         }
@@ -113,6 +118,113 @@ pub fn hand_base(h: &Hands, t: F, g: f64) -> Base {
         ch[c] = [v, d1, d2];
     }
     pose(&ch, g)
+}
+
+/// The hand's terms' (sin, cos) at one time, term by term.
+#[derive(Clone)]
+pub struct Phases {
+    pub s: Vec<F>,
+    pub c: Vec<F>,
+}
+
+impl Phases {
+    pub fn new(n: usize) -> Phases {
+        Phases {
+            s: vec![Z; n],
+            c: vec![Z; n],
+        }
+    }
+}
+
+// Each function below sums the terms into the channels as it goes: a loop with a floating-point
+// sum across the terms is not vectorised across them (that would take strided gathers and
+// scatters, several times slower than the lane-wise arithmetic of each term).
+
+/// The channels (value, rate, acceleration) accumulated from one term's (sin, cos).
+#[inline(always)]
+fn accumulate(h: &Hands, ph: impl Fn(usize) -> (F, F), g: f64) -> Base {
+    let mut ch = [[Z; 3]; 6];
+    let mut k = 0;
+    for c in 0..6 {
+        let (mut v, mut d1, mut d2) = (Z, Z, Z);
+        for _ in 0..h.counts[c] {
+            let (a, w) = (h.amp[k], h.om[k]);
+            let (s, co) = ph(k);
+            let aw = a * w;
+            v += a * s;
+            d1 += aw * co;
+            d2 -= aw * w * s;
+            k += 1;
+        }
+        ch[c] = [v, d1, d2];
+    }
+    pose(&ch, g)
+}
+
+/// The base at `t`, its terms' phases evaluated directly (kept in `out`).
+#[inline(never)]
+pub fn phases_base(h: &Hands, t: F, out: &mut Phases, g: f64) -> Base {
+    let out = std::cell::RefCell::new(out);
+    accumulate(
+        h,
+        |k| {
+            let (s, c) = sincos(h.om[k] * t + h.ph[k]);
+            let mut o = out.borrow_mut();
+            o.s[k] = s;
+            o.c[k] = c;
+            (s, c)
+        },
+        g,
+    )
+}
+
+/// (sin, cos) of `x` for |x| <= pi/2: the kernel polynomials at x / 2, doubled.
+#[inline(always)]
+fn offset(x: F) -> (F, F) {
+    let (s, c) = crate::lanes::sincos_small(x * 0.5);
+    ((s * c) * 2.0, c * c - s * s)
+}
+
+#[inline(always)]
+fn turn((s0, c0): (F, F), (so, co): (F, F), forward: bool) -> (F, F) {
+    if forward {
+        (s0 * co + c0 * so, c0 * co - s0 * so)
+    } else {
+        (s0 * co - c0 * so, c0 * co + s0 * so)
+    }
+}
+
+/// The base at a stage time `frac * step` after (`forward`) or before the phases `from`: each
+/// term turned by its offset `w frac step` (kept in `keep` when given).
+#[inline(never)]
+pub fn turned_base(
+    h: &Hands,
+    from: &Phases,
+    step: F,
+    frac: f64,
+    forward: bool,
+    keep: Option<&mut Phases>,
+    g: f64,
+) -> Base {
+    let keep = std::cell::RefCell::new(keep);
+    accumulate(
+        h,
+        |k| {
+            let o = offset(h.om[k] * step * frac);
+            if let Some(kp) = keep.borrow_mut().as_mut() {
+                kp.s[k] = o.0;
+                kp.c[k] = o.1;
+            }
+            turn((from.s[k], from.c[k]), o, forward)
+        },
+        g,
+    )
+}
+
+/// The same with offsets computed before (by [`turned_base`]'s `keep`).
+#[inline(never)]
+pub fn turned_base_by(h: &Hands, from: &Phases, off: &Phases, forward: bool, g: f64) -> Base {
+    accumulate(h, |k| turn((from.s[k], from.c[k]), (off.s[k], off.c[k]), forward), g)
 }
 
 #[inline(always)]
@@ -197,7 +309,6 @@ pub fn mass_forcing<const MOVING: bool, const INERTIA: bool>(
     let to_a = |v: V| [cr * v[0] + sr * v[1], cr * v[1] - sr * v[0], v[2]];
     let to_b = |v: V| [v[0], cf * v[1] + sf * v[2], cf * v[2] - sf * v[1]];
     let gb = to_b(to_a(b.acc));
-    let a1 = [Z, sf, cf];
     // Arm 1 (frame A): angular velocity and acceleration at q'' = 0, in A, then in B.
     let (wa_a, ala_a) = if MOVING {
         let wh = to_a(b.w);
@@ -206,7 +317,7 @@ pub fn mass_forcing<const MOVING: bool, const INERTIA: bool>(
     } else {
         ([Z, Z, rd], [Z; 3])
     };
-    let wa = if MOVING { to_b(wa_a) } else { vscale(a1, rd) };
+    let wa = if MOVING { to_b(wa_a) } else { [Z, sf * rd, cf * rd] };
     let wb = [wa[0] + fd, wa[1], wa[2]];
     let wc = [wb[0], wb[1], wb[2] + pd];
     let alb = if MOVING {
@@ -216,79 +327,97 @@ pub fn mass_forcing<const MOVING: bool, const INERTIA: bool>(
         [Z, fd * wa[2], -(fd * wa[1])]
     };
     let alc = [alb[0] + pd * wb[1], alb[1] - pd * wb[0], alb[2]];
-    // Lever arms in B: p2 - p1, p3 - p2, pc - p3.
-    let r2 = [F::splat(p.l1a), sf * p.l1b, cf * p.l1b];
-    let r3 = [F::splat(-p.l2a), Z, F::splat(-p.l2b)];
+    // Lever arms in B: p2 - p1 = l1a x_B + l1b z_A, p3 - p2 = (-l2a, 0, -l2b), pc - p3 = rc.
+    // Zero components are written out of every product (IEEE 0 * x is not folded away).
+    let (l1a, l1b, l2a, l2b) = (p.l1a, p.l1b, p.l2a, p.l2b);
+    let r2 = [F::splat(l1a), sf * l1b, cf * l1b];
     let rc = [cp * p.c[0] - sp * p.c[1], sp * p.c[0] + cp * p.c[1], F::splat(p.c[2])];
-    let spin = |w: V, r: V| cross(w, cross(w, r));
+    // a2 = (a_H + g) + alpha_A x r2 + w_A x (w_A x r2), at q'' = 0.
     let a2 = if MOVING {
-        vadd(vadd(gb, cross(to_b(ala_a), r2)), spin(wa, r2))
+        let ala = to_b(ala_a);
+        let u = cross(wa, r2);
+        vadd(vadd(gb, cross(ala, r2)), cross(wa, u))
     } else {
-        vadd(gb, spin(wa, r2))
+        // w_A = rd z_A has no x component.
+        let u = [wa[1] * r2[2] - wa[2] * r2[1], wa[2] * l1a, -(wa[1] * l1a)];
+        [
+            gb[0] + (wa[1] * u[2] - wa[2] * u[1]),
+            gb[1] + wa[2] * u[0],
+            gb[2] - wa[1] * u[0],
+        ]
     };
-    let a3 = vadd(vadd(a2, cross(alb, r3)), spin(wb, r3));
-    let ac = vadd(vadd(a3, cross(alc, rc)), spin(wc, rc));
-    // Jacobian columns of the centres of mass: a_k x (p_i - point on axis k).
-    let d3 = vadd(r2, r3);
-    let dc = vadd(d3, rc);
-    let e3c = vadd(r3, rc);
-    let j21 = cross(a1, r2);
-    let j31 = cross(a1, d3);
-    let j32 = [Z, F::splat(p.l2b), Z]; // x_B x r3
-    let jc1 = cross(a1, dc);
-    let jc2 = [Z, -e3c[2], e3c[1]];
-    let jc3 = [-rc[1], rc[0], Z];
+    // v x r3 for r3 = (-l2a, 0, -l2b).
+    let x_r3 = |v: V| [-(v[1] * l2b), v[0] * l2b - v[2] * l2a, v[1] * l2a];
+    let a3 = vadd(vadd(a2, x_r3(alb)), cross(wb, x_r3(wb)));
+    let ac = vadd(vadd(a3, cross(alc, rc)), cross(wc, cross(wc, rc)));
+    // Jacobian columns of the centres of mass, a_k x (p_i - a point on axis k), z_A = (0, sf, cf):
+    // z_A x r2 = l1a (0, cf, -sf); z_A x r3 = (-sf l2b, -cf l2a, sf l2a); x_B x r3 = (0, l2b, 0).
+    let j21 = [cf * l1a, -(sf * l1a)]; // y, z (x = 0)
+    let dl = l1a - l2a;
+    let j31 = [-(sf * l2b), cf * dl, -(sf * dl)];
+    let jc1 = [j31[0] + (sf * rc[2] - cf * rc[1]), j31[1] + cf * rc[0], j31[2] - sf * rc[0]];
+    let jc2 = [l2b - rc[2], rc[1]]; // y, z (x = 0)
+    let jc3 = [-rc[1], rc[0]]; // x, y (z = 0)
     let (m2, m3, mc) = (p.m2, p.m3, p.mc);
     let mut m = [
-        dot(j21, j21) * m2 + dot(j31, j31) * m3 + dot(jc1, jc1) * mc,
-        dot(j31, j32) * m3 + dot(jc1, jc2) * mc,
-        dot(jc1, jc3) * mc,
-        dot(j32, j32) * m3 + dot(jc2, jc2) * mc,
-        dot(jc2, jc3) * mc,
-        dot(jc3, jc3) * mc,
+        (j21[0] * j21[0] + j21[1] * j21[1]) * m2 + dot(j31, j31) * m3 + dot(jc1, jc1) * mc,
+        j31[1] * (l2b * m3) + (jc1[1] * jc2[0] + jc1[2] * jc2[1]) * mc,
+        (jc1[0] * jc3[0] + jc1[1] * jc3[1]) * mc,
+        F::splat(l2b * l2b * m3) + (jc2[0] * jc2[0] + jc2[1] * jc2[1]) * mc,
+        jc2[0] * jc3[1] * mc,
+        (jc3[0] * jc3[0] + jc3[1] * jc3[1]) * mc,
     ];
     let mut f = [
-        -(rd * p.damping[0]) - (dot(j21, a2) * m2 + dot(j31, a3) * m3 + dot(jc1, ac) * mc),
-        -(fd * p.damping[1]) - (dot(j32, a3) * m3 + dot(jc2, ac) * mc),
-        -(pd * p.damping[2]) - dot(jc3, ac) * mc,
+        -(rd * p.damping[0])
+            - ((j21[0] * a2[1] + j21[1] * a2[2]) * m2 + dot(j31, a3) * m3 + dot(jc1, ac) * mc),
+        -(fd * p.damping[1]) - (a3[1] * (l2b * m3) + (jc2[0] * ac[1] + jc2[1] * ac[2]) * mc),
+        -(pd * p.damping[2]) - (jc3[0] * ac[0] + jc3[1] * ac[1]) * mc,
     ];
     if INERTIA {
         // Motor 2, in A (its Jacobian is z_A on rho).
-        let t2 = vadd(matv(&p.i2, ala_a), cross(wa_a, matv(&p.i2, wa_a)));
+        // (On a fixed base w_A = (0, 0, rd) in A, and w_A x I2 w_A has no z component.)
         m[0] += F::splat(p.i2[8]);
-        f[0] -= t2[2];
+        if MOVING {
+            let t2 = vadd(matv(&p.i2, ala_a), cross(wa_a, matv(&p.i2, wa_a)));
+            f[0] -= t2[2];
+        }
         // Motor 3, in B (z_A on rho, x_B on phi).
-        let u = matv(&p.i3, a1);
-        m[0] += dot(a1, u);
+        let i3 = &p.i3;
+        let u = [sf * i3[1] + cf * i3[2], sf * i3[4] + cf * i3[5], sf * i3[7] + cf * i3[8]];
+        m[0] += sf * u[1] + cf * u[2];
         m[1] += u[0];
         m[3] += F::splat(p.i3[0]);
         let t3 = vadd(matv(&p.i3, alb), cross(wb, matv(&p.i3, wb)));
-        f[0] -= dot(a1, t3);
+        f[0] -= sf * t3[1] + cf * t3[2];
         f[1] -= t3[0];
         // The camera, in C (z_A, x_B, z_C).
         let to_c = |v: V| [cp * v[0] + sp * v[1], cp * v[1] - sp * v[0], v[2]];
         let a1c = [sp * sf, cp * sf, cf];
-        let exc = [cp, -sp, Z];
-        let ia = matv(&p.ic, a1c);
-        let ix = matv(&p.ic, exc);
+        // x_B in C is (cp, -sp, 0).
+        let ic = &p.ic;
+        let ia = matv(ic, a1c);
+        let ix = [cp * ic[0] - sp * ic[1], cp * ic[3] - sp * ic[4], cp * ic[6] - sp * ic[7]];
         m[0] += dot(a1c, ia);
-        m[1] += dot(exc, ia);
+        m[1] += cp * ia[0] - sp * ia[1];
         m[2] += ia[2];
-        m[3] += dot(exc, ix);
+        m[3] += cp * ix[0] - sp * ix[1];
         m[4] += ix[2];
         m[5] += F::splat(p.ic[8]);
         let wcc = to_c(wc);
         let tc = vadd(matv(&p.ic, to_c(alc)), cross(wcc, matv(&p.ic, wcc)));
         f[0] -= dot(a1c, tc);
-        f[1] -= dot(exc, tc);
+        f[1] -= cp * tc[0] - sp * tc[1];
         f[2] -= tc[2];
     }
+    let r3 = [F::splat(-l2a), Z, F::splat(-l2b)];
+    let d3 = vadd(r2, r3);
+    let dc = vadd(d3, rc);
     let potential = dot(gb, vadd(vadd(vscale(r2, F::splat(m2)), vscale(d3, F::splat(m3))), vscale(dc, F::splat(mc))));
     Mf {
         m,
         f,
         acam: ac,
-        jc: [jc1, jc2, jc3],
+        jc: [jc1, [Z, jc2[0], jc2[1]], [jc3[0], jc3[1], Z]],
         wc,
         wh: if MOVING { b.w } else { [Z; 3] },
         potential,
@@ -373,4 +502,40 @@ pub fn orientations<const MOVING: bool>(b: &Base, q: &[(F, F); 3]) -> (Cols, Col
     let eye = [[i, o, o], [o, i, o], [o, o, i]];
     let rh = if MOVING { then_x(then_y(then_z(eye, b.sc[2]), b.sc[1]), b.sc[0]) } else { eye };
     (rh, then_z(then_x(then_z(rh, q[0]), q[1]), q[2]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The phasor's stage times agree with direct evaluation to rounding.
+    #[test]
+    fn turned_phases_match_direct_evaluation() {
+        let mut h = Hands::new(crate::hand::layout());
+        for l in 0..L {
+            h.load(l, &crate::hand::draw(1, l as u64));
+        }
+        let t = F([0.0, 0.3, 1.234, 2.5, 3.9, 4.2, 4.75, 4.999]);
+        let step = F([1e-4, 0.003, 0.01, 0.02, 0.015, 0.006, 0.0201, 0.001]);
+        let (mut start, mut end, mut off) = (Phases::new(27), Phases::new(27), Phases::new(27));
+        phases_base(&h, t, &mut start, 9.81);
+        phases_base(&h, t + step, &mut end, 9.81);
+        let cases: [(f64, Base); 4] = [
+            (0.2, turned_base(&h, &start, step, 0.2, true, Some(&mut off), 9.81)),
+            (0.3, turned_base(&h, &start, step, 0.3, true, None, 9.81)),
+            (0.8, turned_base_by(&h, &end, &off, false, 9.81)),
+            (8.0 / 9.0, turned_base(&h, &end, step, 1.0 / 9.0, false, None, 9.81)),
+        ];
+        for (c, b) in cases {
+            let d = hand_base(&h, t + step * c, 9.81);
+            for k in 0..3 {
+                for (x, y) in [(b.w[k], d.w[k]), (b.al[k], d.al[k]), (b.acc[k], d.acc[k])] {
+                    for l in 0..L {
+                        let scale = y.0[l].abs().max(1e-3);
+                        assert!((x.0[l] - y.0[l]).abs() <= 1e-12 * scale, "c {c} lane {l}: {} {}", x.0[l], y.0[l]);
+                    }
+                }
+            }
+        }
+    }
 }
