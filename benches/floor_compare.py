@@ -35,7 +35,11 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+# numpy's OpenBLAS threads would spin beside the timed runs and take the second core (run_all.py
+# runs this script as a process of its own, for the same reason).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 FLOOR = HERE / "floor"

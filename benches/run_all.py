@@ -214,13 +214,18 @@ def run_floor(quick: bool) -> dict[str, Any]:
         msg = "cargo is not installed: the floor (benches/floor/) was not built or run"
         print(msg, flush=True)
         return {"skipped": msg}
-    import floor_compare
-
-    try:
-        return floor_compare.run(rounds=2 if quick else 5, quiet=True)
-    except (subprocess.CalledProcessError, OSError) as e:
-        print(f"the floor failed: {e}", flush=True)
-        return {"skipped": f"the floor failed: {e}"}
+    out = Path(tempfile.mkdtemp()) / "floor.json"
+    rounds = "2" if quick else "5"
+    args = [PY, str(HERE / "floor_compare.py"), "--rounds", rounds, "--json", str(out)]
+    print("+", " ".join(args), flush=True)
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
+    proc = subprocess.run(args, cwd=ROOT, text=True, capture_output=True, env=env)
+    if proc.returncode != 0 or not out.exists():
+        msg = f"the floor failed: {proc.stderr.strip()[-2000:]}"
+        print(msg, flush=True)
+        return {"skipped": msg}
+    res: dict[str, Any] = json.loads(out.read_text())
+    return res
 
 
 def _floor_section(floor: dict[str, Any]) -> list[str]:
