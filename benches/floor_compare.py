@@ -254,7 +254,8 @@ class Workload:
         return out
 
     def timing(self, rounds: int) -> dict[str, Any]:
-        """Product and floor interleaved, `rounds` times each; minimum times."""
+        """Product and floor interleaved, `rounds` times each (each in a warm process); minimum
+        times."""
         tp, tf = [], []
         nfev_p = float(self.product()["nfev"].sum())
         info: dict[str, Any] = {}
@@ -262,8 +263,9 @@ class Workload:
             t0 = time.perf_counter()
             self.product()
             tp.append(time.perf_counter() - t0)
-            info = self.floor(repeats=3)
-            tf.append(info["best_s"])
+            # One warm-up run, then one timed run per round: as many timed runs as the product.
+            info = self.floor(repeats=2)
+            tf.append(info["times"][-1])
         n = len(self.y0)
         best_p, best_f = min(tp), min(tf)
         return {
