@@ -482,10 +482,10 @@ pub fn run<const MOVING: bool, const INERTIA: bool>(
             } else if phasor {
                 ctr.turned += 1;
                 match s {
-                    1 => turned_base(&hands, &start, h, 1.0 / 5.0, true, Some(&mut off), p.g),
-                    2 => turned_base(&hands, &start, h, 3.0 / 10.0, true, None, p.g),
-                    3 => turned_base_by(&hands, &end, &off, false, p.g),
-                    _ => turned_base(&hands, &end, h, 1.0 / 9.0, false, None, p.g),
+                    1 => turned_base::<true, true>(&hands, &start, h, 1.0 / 5.0, &mut off, p.g),
+                    2 => turned_base::<true, false>(&hands, &start, h, 3.0 / 10.0, &mut tmp, p.g),
+                    3 => turned_base_by::<false>(&hands, &end, &off, p.g),
+                    _ => turned_base::<false, false>(&hands, &end, h, 1.0 / 9.0, &mut tmp, p.g),
                 }
             } else {
                 ctr.hand += 1;

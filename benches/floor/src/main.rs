@@ -242,7 +242,7 @@ fn cmd_parts(args: &[String]) {
     let mut step = F::splat(0.01);
     let turned_ns = time(&mut || {
         step = step + 1e-12;
-        black_box(model::turned_base(black_box(&hands), &ph, step, 0.2, true, Some(&mut off), g));
+        black_box(model::turned_base::<true, true>(black_box(&hands), &ph, step, 0.2, &mut off, g));
     });
     let b = hand_base(&hands, t, g);
     let mut obs = Obs::default();

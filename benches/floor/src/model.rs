@@ -140,15 +140,17 @@ impl Phases {
 // sum across the terms is not vectorised across them (that would take strided gathers and
 // scatters, several times slower than the lane-wise arithmetic of each term).
 
-/// The channels (value, rate, acceleration) accumulated from one term's (sin, cos).
+/// The channels (value, rate, acceleration) accumulated from each term's (sin, cos).
 #[inline(always)]
-fn accumulate(h: &Hands, ph: impl Fn(usize) -> (F, F), g: f64) -> Base {
+fn accumulate(h: &Hands, mut ph: impl FnMut(usize) -> (F, F), g: f64) -> Base {
+    let n = h.amp.len();
+    let (amp, om) = (&h.amp[..n], &h.om[..n]);
     let mut ch = [[Z; 3]; 6];
     let mut k = 0;
     for c in 0..6 {
         let (mut v, mut d1, mut d2) = (Z, Z, Z);
         for _ in 0..h.counts[c] {
-            let (a, w) = (h.amp[k], h.om[k]);
+            let (a, w) = (amp[k], om[k]);
             let (s, co) = ph(k);
             let aw = a * w;
             v += a * s;
@@ -164,14 +166,15 @@ fn accumulate(h: &Hands, ph: impl Fn(usize) -> (F, F), g: f64) -> Base {
 /// The base at `t`, its terms' phases evaluated directly (kept in `out`).
 #[inline(never)]
 pub fn phases_base(h: &Hands, t: F, out: &mut Phases, g: f64) -> Base {
-    let out = std::cell::RefCell::new(out);
+    let n = h.amp.len();
+    let (om, ph) = (&h.om[..n], &h.ph[..n]);
+    let (os, oc) = (&mut out.s[..n], &mut out.c[..n]);
     accumulate(
         h,
         |k| {
-            let (s, c) = sincos(h.om[k] * t + h.ph[k]);
-            let mut o = out.borrow_mut();
-            o.s[k] = s;
-            o.c[k] = c;
+            let (s, c) = sincos(om[k] * t + ph[k]);
+            os[k] = s;
+            oc[k] = c;
             (s, c)
         },
         g,
@@ -194,28 +197,31 @@ fn turn((s0, c0): (F, F), (so, co): (F, F), forward: bool) -> (F, F) {
     }
 }
 
-/// The base at a stage time `frac * step` after (`forward`) or before the phases `from`: each
-/// term turned by its offset `w frac step` (kept in `keep` when given).
+/// The base at a stage time `frac * step` after (`FORWARD`) or before the phases `from`: each
+/// term turned by its offset `w frac step` (kept in `keep` with KEEP).
 #[inline(never)]
-pub fn turned_base(
+pub fn turned_base<const FORWARD: bool, const KEEP: bool>(
     h: &Hands,
     from: &Phases,
     step: F,
     frac: f64,
-    forward: bool,
-    keep: Option<&mut Phases>,
+    keep: &mut Phases,
     g: f64,
 ) -> Base {
-    let keep = std::cell::RefCell::new(keep);
+    let n = h.amp.len();
+    let om = &h.om[..n];
+    let (fs, fc) = (&from.s[..n], &from.c[..n]);
+    let (ks, kc) = (&mut keep.s[..n], &mut keep.c[..n]);
+    let sf = step * frac;
     accumulate(
         h,
         |k| {
-            let o = offset(h.om[k] * step * frac);
-            if let Some(kp) = keep.borrow_mut().as_mut() {
-                kp.s[k] = o.0;
-                kp.c[k] = o.1;
+            let o = offset(om[k] * sf);
+            if KEEP {
+                ks[k] = o.0;
+                kc[k] = o.1;
             }
-            turn((from.s[k], from.c[k]), o, forward)
+            turn((fs[k], fc[k]), o, FORWARD)
         },
         g,
     )
@@ -223,8 +229,10 @@ pub fn turned_base(
 
 /// The same with offsets computed before (by [`turned_base`]'s `keep`).
 #[inline(never)]
-pub fn turned_base_by(h: &Hands, from: &Phases, off: &Phases, forward: bool, g: f64) -> Base {
-    accumulate(h, |k| turn((from.s[k], from.c[k]), (off.s[k], off.c[k]), forward), g)
+pub fn turned_base_by<const FORWARD: bool>(h: &Hands, from: &Phases, off: &Phases, g: f64) -> Base {
+    let n = h.amp.len();
+    let (fs, fc, os, oc) = (&from.s[..n], &from.c[..n], &off.s[..n], &off.c[..n]);
+    accumulate(h, |k| turn((fs[k], fc[k]), (os[k], oc[k]), FORWARD), g)
 }
 
 #[inline(always)]
@@ -521,10 +529,10 @@ mod tests {
         phases_base(&h, t, &mut start, 9.81);
         phases_base(&h, t + step, &mut end, 9.81);
         let cases: [(f64, Base); 4] = [
-            (0.2, turned_base(&h, &start, step, 0.2, true, Some(&mut off), 9.81)),
-            (0.3, turned_base(&h, &start, step, 0.3, true, None, 9.81)),
-            (0.8, turned_base_by(&h, &end, &off, false, 9.81)),
-            (8.0 / 9.0, turned_base(&h, &end, step, 1.0 / 9.0, false, None, 9.81)),
+            (0.2, turned_base::<true, true>(&h, &start, step, 0.2, &mut off, 9.81)),
+            (0.3, turned_base::<true, false>(&h, &start, step, 0.3, &mut Phases::new(27), 9.81)),
+            (0.8, turned_base_by::<false>(&h, &end, &off, 9.81)),
+            (8.0 / 9.0, turned_base::<false, false>(&h, &end, step, 1.0 / 9.0, &mut Phases::new(27), 9.81)),
         ];
         for (c, b) in cases {
             let d = hand_base(&h, t + step * c, 9.81);
