@@ -256,16 +256,18 @@ class Workload:
     def timing(self, rounds: int) -> dict[str, Any]:
         """Product and floor interleaved, `rounds` times each (each in a warm process); minimum
         times."""
-        tp, tf = [], []
+        tp, tf, cp, cf = [], [], [], []
         nfev_p = float(self.product()["nfev"].sum())
         info: dict[str, Any] = {}
         for _ in range(rounds):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             self.product()
             tp.append(time.perf_counter() - t0)
+            cp.append(time.process_time() - c0)
             # One warm-up run, then one timed run per round: as many timed runs as the product.
             info = self.floor(repeats=2)
             tf.append(info["times"][-1])
+            cf.append(info["cpu_times"][-1])
         n = len(self.y0)
         best_p, best_f = min(tp), min(tf)
         return {
@@ -275,6 +277,11 @@ class Workload:
             "product_per_s": n / best_p,
             "floor_per_s": n / best_f,
             "ratio": best_f / best_p,
+            # CPU time (the product's process, the floor's thread): what a loaded machine's
+            # time-sharing leaves out of the wall times.
+            "product_cpu_s": min(cp),
+            "floor_cpu_s": min(cf),
+            "ratio_cpu": min(cf) / min(cp),
             "product_ns_per_lane_eval": best_p / nfev_p * 1e9,
             "floor_ns_per_lane_eval": best_f / info["nfev"] * 1e9,
             "floor_calls": {**info["calls"], "nfev": info["nfev"]},
@@ -324,16 +331,18 @@ def motors_on(rounds: int) -> dict[str, float]:
         )
 
     nfev = float(go()["nfev"].sum())
-    best = math.inf
+    best = cpu = math.inf
     for _ in range(rounds):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         go()
         best = min(best, time.perf_counter() - t0)
+        cpu = min(cpu, time.process_time() - c0)
     return {
         "samples": 64,
         "time_s": best,
         "per_s": 64 / best,
         "ns_per_lane_eval": best / nfev * 1e9,
+        "cpu_ns_per_lane_eval": cpu / nfev * 1e9,
         "mean_nfev": nfev / 64,
     }
 
@@ -401,6 +410,12 @@ def markdown(res: dict[str, Any]) -> list[str]:
             f"{sp['total']:.1f} ({sp['hand']:.1f} + {sp['kernel']:.1f} + {sp['rest']:.1f}) | "
             f"{t['product_ns_per_lane_eval']:.1f} | | |"
         )
+        if "ratio_cpu" in t:
+            n = t["samples"]
+            L.append(
+                f"| the same by CPU time (time-sharing left out) | {n / t['floor_cpu_s']:,.0f}/s "
+                f"| {n / t['product_cpu_s']:,.0f}/s | {t['ratio_cpu']:.2f} | |"
+            )
     mo = hand.get("motors_on")
     if mo:
         fl = hand["timing"]["floor_ns_per_lane_eval"]
@@ -410,6 +425,13 @@ def markdown(res: dict[str, Any]) -> list[str]:
             f"{mo['ns_per_lane_eval']:.1f} ({mo['per_s']:,.0f} samples/s) | "
             f"{mo['ns_per_lane_eval'] / fl:.2f}x the floor's cost | <= {TARGETS['motors_on']}x |"
         )
+        t = hand["timing"]
+        if "cpu_ns_per_lane_eval" in mo and "floor_cpu_s" in t:
+            fc = t["floor_cpu_s"] / t["floor_calls"]["nfev"] * 1e9
+            L.append(
+                f"| the same by CPU time | {fc:.1f} | {mo['cpu_ns_per_lane_eval']:.1f} | "
+                f"{mo['cpu_ns_per_lane_eval'] / fc:.2f}x | |"
+            )
     L += [
         "",
         "The floor computes what gimbal_rs computes:",

@@ -97,6 +97,15 @@ fn read_input(path: &str) -> Input {
     Input { p: p.expect("no params"), hand, job, samples, states }
 }
 
+/// This thread's time on a CPU so far (ns), from /proc/self/schedstat (Linux; 0 elsewhere):
+/// the floor runs on one thread, and a loaded machine's time-sharing does not count in it.
+fn cpu_ns() -> f64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| s.split_whitespace().next().and_then(|v| v.parse::<f64>().ok()))
+        .unwrap_or(0.0)
+}
+
 fn run_once(inp: &Input, ctr: &mut Counters) -> Vec<engine::Outcome> {
     match (inp.hand, inp.p.has_inertia()) {
         (true, true) => engine::run::<true, true>(&inp.p, &inp.job, &inp.samples, ctr),
@@ -111,14 +120,16 @@ fn cmd_run(args: &[String]) {
     let repeats: usize = args.get(2).map(|s| s.parse().unwrap()).unwrap_or(1);
     let mut best = f64::INFINITY;
     let mut times = Vec::new();
+    let mut cpu = Vec::new();
     let mut outcomes = Vec::new();
     let mut ctr = Counters::default();
     for r in 0..repeats.max(1) {
         let mut c = Counters::default();
-        let t0 = Instant::now();
+        let (t0, c0) = (Instant::now(), cpu_ns());
         let o = run_once(&inp, &mut c);
         let dt = t0.elapsed().as_secs_f64();
         times.push(dt);
+        cpu.push((cpu_ns() - c0) * 1e-9);
         best = best.min(dt);
         if r == 0 {
             outcomes = o;
@@ -137,9 +148,10 @@ fn cmd_run(args: &[String]) {
     std::fs::write(&args[1], text).unwrap();
     let nfev: u64 = outcomes.iter().map(|o| o.nfev).sum();
     println!(
-        "{{\"samples\": {}, \"times\": {:?}, \"best_s\": {best:e}, \"nfev\": {nfev}, \"calls\": {{\"hand_base\": {}, \"phases_base\": {}, \"turned_base\": {}, \"rhs\": {}}}, \"attempts\": {}, \"lanes\": {L}}}",
+        "{{\"samples\": {}, \"times\": {:?}, \"cpu_times\": {:?}, \"best_s\": {best:e}, \"nfev\": {nfev}, \"calls\": {{\"hand_base\": {}, \"phases_base\": {}, \"turned_base\": {}, \"rhs\": {}}}, \"attempts\": {}, \"lanes\": {L}}}",
         outcomes.len(),
         times,
+        cpu,
         ctr.hand,
         ctr.phases,
         ctr.turned,
