@@ -8,8 +8,8 @@
 //! over 5 s at rtol = 1e-6, atol = 1e-9 with output every 0.1 s.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use gimbal_rs::montecarlo::lanes::simd::{self, Isa};
-use gimbal_rs::{dopri5, simulate, simulate_with, BaseMode, Model, Params, SolverOptions};
+use gimbal_rs::kernel::simd::{self, Isa};
+use gimbal_rs::{integrate, simulate, simulate_with, BaseMode, Model, Params, SolverOptions};
 use nalgebra::SVector;
 use rayon::prelude::*;
 use std::hint::black_box;
@@ -314,7 +314,7 @@ fn bench_release(c: &mut Criterion) {
             ]))
         };
         let mut last = 0.0;
-        let rep = dopri5::solve(
+        let rep = integrate::solve(
             rhs,
             0.0,
             y0,
@@ -413,7 +413,7 @@ fn bench_batch(c: &mut Criterion) {
 /// trajectories): the same `BATCH` fixed-base releases, and `BATCH` samples of the default
 /// hand-shake study (balanced preset, light damping, start at equilibrium), at 1 and 2 threads.
 fn bench_montecarlo(c: &mut Criterion) {
-    use gimbal_rs::montecarlo::{
+    use gimbal_rs::run::montecarlo::{
         default_components, disturbance::Disturbance, run_samples, run_study, Control, Initial,
         Job, SampleInput, StatsAt, Study,
     };

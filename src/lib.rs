@@ -1,6 +1,6 @@
 //! gimbal_rs: the dynamics of a 2.5-axis hand-held camera gimbal (see docs/MODEL.md).
 //!
-//! The physics (`params`, `profile`, `base`, `model`), the integrator (`dopri5`) and runs
+//! The physics (`params`, `profile`, `base`, `model`), the integrator (`integrate`) and runs
 //! (`simulate`) are plain Rust; the Python bindings live in `python/` behind the `python` feature.
 
 // `!(x > 0.0)` is how the checks below reject NaN along with the out-of-range values.
@@ -10,27 +10,22 @@
 // Loops over the four bodies index several parallel arrays at once.
 #![allow(clippy::needless_range_loop)]
 
-pub mod base;
 pub mod control;
 pub mod designer;
-pub mod dop853;
-pub mod dopri5;
-pub mod equilibrium;
 pub mod error;
+pub mod integrate;
 pub mod kernel;
 pub mod model;
-pub mod montecarlo;
-pub mod params;
-pub mod profile;
-pub mod simulate;
+pub mod random;
+pub mod run;
 
 #[cfg(feature = "python")]
 mod python;
 
-pub use base::{BaseMode, BasePose};
-pub use dopri5::{SolverOptions, Stats, Status};
 pub use error::{CoreError, Result};
+pub use integrate::{SolverOptions, Stats, Status};
+pub use model::base::{BaseMode, BasePose};
+pub use model::params::Params;
+pub use model::profile::{CubicSpline, Profile};
 pub use model::{Model, Outputs};
-pub use params::Params;
-pub use profile::{CubicSpline, Profile};
-pub use simulate::{simulate, simulate_with, Trajectory};
+pub use run::simulate::{simulate, simulate_with, Trajectory};

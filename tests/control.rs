@@ -549,8 +549,8 @@ fn a_sampled_run_takes_one_step_per_control_interval() {
 /// Every sample run through the Monte Carlo lanes equals `simulate` of its model bit for bit:
 /// step counts, states at the output times and the motors' statistics' inputs (the sample's
 /// q, q' and, through them, everything derived).
-fn lanes_match_simulate(samples: &[gimbal_rs::montecarlo::SampleInput], t1: f64) {
-    use gimbal_rs::montecarlo::{run_samples, Control as Run, Job, StatsAt, NTRAJ};
+fn lanes_match_simulate(samples: &[gimbal_rs::run::montecarlo::SampleInput], t1: f64) {
+    use gimbal_rs::run::montecarlo::{run_samples, Control as Run, Job, StatsAt, NTRAJ};
     let job = Job {
         t_span: (0.0, t1),
         t_eval: Some((0..=60).map(|k| k as f64 * t1 / 60.0).collect()),
@@ -604,7 +604,9 @@ fn lane_motors() -> [Option<Motor>; 3] {
 }
 
 /// Samples of the balanced gimbal in the hand, camera offsets differing, one per controller.
-fn controlled_samples(ctls: Vec<Option<Controller>>) -> Vec<gimbal_rs::montecarlo::SampleInput> {
+fn controlled_samples(
+    ctls: Vec<Option<Controller>>,
+) -> Vec<gimbal_rs::run::montecarlo::SampleInput> {
     ctls.into_iter()
         .enumerate()
         .map(|(i, ctl)| {
@@ -620,7 +622,7 @@ fn controlled_samples(ctls: Vec<Option<Controller>>) -> Vec<gimbal_rs::montecarl
                     .unwrap(),
                 None => model, // unpowered
             };
-            gimbal_rs::montecarlo::SampleInput {
+            gimbal_rs::run::montecarlo::SampleInput {
                 model,
                 q0: vec![0.0, HALF_PI + 0.01 * i as f64, 0.0],
                 qd0: vec![0.0; 3],
@@ -899,7 +901,7 @@ fn a_batch_runs_a_continuous_controller_with_states_of_its_own_as_simulate_does(
         },
         ..attitude(20.0, 0.5, None, Target::Hold(None))
     })];
-    use gimbal_rs::montecarlo::{run_samples, Control as Run, Job, StatsAt};
+    use gimbal_rs::run::montecarlo::{run_samples, Control as Run, Job, StatsAt};
     let samples = controlled_samples(ctls);
     let job = Job {
         t_span: (0.0, 0.2),

@@ -4,14 +4,14 @@
 //! own test binary, because the instruction-set cap is process-wide.
 
 use gimbal_rs::control::{Control as Motors, Controller, FeedForward, Law, Motor, Noise, Target};
-use gimbal_rs::dopri5::Method;
-use gimbal_rs::montecarlo::disturbance::Disturbance;
-use gimbal_rs::montecarlo::lanes::simd::{self, Isa};
-use gimbal_rs::montecarlo::{
+use gimbal_rs::integrate::Method;
+use gimbal_rs::kernel::simd::{self, Isa};
+use gimbal_rs::run::montecarlo::disturbance::Disturbance;
+use gimbal_rs::run::montecarlo::{
     default_components, run_samples, run_study, Control, Initial, Job, SampleInput, StatsAt, Study,
 };
-use gimbal_rs::montecarlo::{SampleResult, NTRAJ};
-use gimbal_rs::simulate::{integrate, EventDef, EventKind, JointStop, RunOptions};
+use gimbal_rs::run::montecarlo::{SampleResult, NTRAJ};
+use gimbal_rs::run::simulate::{integrate, EventDef, EventKind, JointStop, RunOptions};
 use gimbal_rs::{BaseMode, Model, Params, Profile, SolverOptions};
 
 /// Samples on a fixed, a prescribed (hand-shake channels plus a ramp) and a force-driven base,

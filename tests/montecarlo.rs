@@ -2,8 +2,8 @@
 //! and index ranges, and a throughput probe (ignored by default; `cargo test --release --test
 //! montecarlo -- --ignored --nocapture`).
 
-use gimbal_rs::montecarlo::disturbance::Disturbance;
-use gimbal_rs::montecarlo::{
+use gimbal_rs::run::montecarlo::disturbance::Disturbance;
+use gimbal_rs::run::montecarlo::{
     default_components, run_samples, run_study, Control, Initial, Job, SampleInput, StatsAt, Study,
 };
 use gimbal_rs::{BaseMode, Model, Params, SolverOptions};
@@ -150,10 +150,10 @@ fn throughput() {
 #[test]
 fn lanes_agree_with_the_scalar_integrator() {
     let mut st = hand_shake_study(Params::balanced());
-    st.vary = vec![gimbal_rs::montecarlo::Varied {
+    st.vary = vec![gimbal_rs::run::montecarlo::Varied {
         index: 3,
         key: 99,
-        dist: gimbal_rs::montecarlo::random::Dist::Uniform {
+        dist: gimbal_rs::random::Dist::Uniform {
             low: 0.6,
             high: 1.0,
         },
@@ -246,7 +246,7 @@ fn releases_and_uncovered_models_in_one_batch() {
 /// lanes and the scalar engine agree on both.
 #[test]
 fn a_slow_yaw_drift_is_deviation_not_jitter() {
-    use gimbal_rs::montecarlo::{JITTER_TAU, STAT_NAMES};
+    use gimbal_rs::run::montecarlo::{JITTER_TAU, STAT_NAMES};
     let mut p = Params::balanced();
     p.damping = nalgebra::Vector3::new(2.0, 0.01, 0.5);
     let rate = 0.05;

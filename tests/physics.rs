@@ -4,7 +4,7 @@
 
 #![allow(clippy::field_reassign_with_default, clippy::needless_range_loop)]
 
-use gimbal_rs::dopri5::{solve, SolverOptions, Status};
+use gimbal_rs::integrate::{solve, SolverOptions, Status};
 use gimbal_rs::{simulate, simulate_with, BaseMode, Model, Params, Profile};
 use nalgebra::{Matrix3, SVector, Vector3};
 
@@ -50,14 +50,14 @@ fn random_params(rng: &mut Lcg) -> Params {
         rng.range(-0.05, 0.05),
         rng.range(0.0, 0.08),
     );
-    p.ic = gimbal_rs::params::box_inertia(
+    p.ic = gimbal_rs::model::params::box_inertia(
         p.mc,
         rng.range(0.05, 0.15),
         rng.range(0.05, 0.1),
         rng.range(0.05, 0.1),
     );
-    p.i2 = gimbal_rs::params::cylinder_inertia(p.m2, 0.025, 0.03, 0);
-    p.i3 = gimbal_rs::params::cylinder_inertia(p.m3, 0.025, 0.03, 2);
+    p.i2 = gimbal_rs::model::params::cylinder_inertia(p.m2, 0.025, 0.03, 0);
+    p.i3 = gimbal_rs::model::params::cylinder_inertia(p.m3, 0.025, 0.03, 2);
     p
 }
 

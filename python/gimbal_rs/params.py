@@ -16,7 +16,7 @@ from .errors import InvalidParameterError
 
 __all__ = ["GimbalParams", "box_inertia", "cylinder_inertia", "PARAM_LAYOUT"]
 
-# The order in which parameters cross into Rust: the core's layout (src/params.rs), with each
+# The order in which parameters cross into Rust: the core's layout (src/model/params.rs), with each
 # array's float count, e.g. "camera_offset[3]".
 PARAM_LAYOUT = tuple(
     name + (f"[{math.prod(shape)}]" if shape else "") for name, _, shape in _core.PARAM_LAYOUT

@@ -8,9 +8,9 @@ use super::Noise;
 use crate::error::{CoreError, Result};
 use crate::kernel::equations::{self as eq, Frames, Loads, Par, Pose};
 use crate::kernel::{Real, Vec3};
+use crate::model::profile::Profile;
 use crate::model::Model;
-use crate::montecarlo::random::Stream;
-use crate::profile::Profile;
+use crate::random::Stream;
 use std::sync::Arc;
 
 type V = Vec3<f64>;
@@ -81,7 +81,7 @@ impl FeedForward {
 }
 
 /// The state a law carries from sample to sample: of one run (`f64`), or of a Monte Carlo
-/// lane per run ([`crate::montecarlo::lanes::simd::F`]).
+/// lane per run ([`crate::kernel::simd::F`]).
 #[derive(Debug, Clone, Default)]
 pub struct LawState<T = f64> {
     /// Integrators (per joint, or per world axis).

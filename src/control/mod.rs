@@ -18,11 +18,11 @@ pub mod study;
 pub use law::{CustomLaw, FeedForward, Law, Target};
 pub use motor::{load_motors, motor_output, Motor, MotorOutput, COULOMB_WIDTH};
 
-use crate::base::BaseMode;
 use crate::error::{CoreError, Result};
 use crate::kernel::equations::Frames;
+use crate::model::base::BaseMode;
 use crate::model::{EomCache, Keep, Model};
-use crate::montecarlo::random::{key_of, Stream};
+use crate::random::{key_of, Stream};
 use nalgebra::SVector;
 use std::cell::{Cell, RefCell};
 use std::ops::Deref;
@@ -494,7 +494,7 @@ impl<M: Deref<Target = Model>> Runtime<M> {
     }
 
     /// [`Runtime::accel`] compiled for the widest instruction set the lanes may use here
-    /// ([`crate::montecarlo::lanes::simd::isa`]): single runs evaluate the same IEEE operations
+    /// ([`crate::kernel::simd::isa`]): single runs evaluate the same IEEE operations
     /// (never fused), so the numbers are the same to the bit, but with AVX2's three-operand
     /// encoding a stabilised 1 kHz run takes about 10 % fewer instructions than with the SSE2
     /// baseline a portable build targets. (Written out, not by `lane_dispatch!`, which takes no
@@ -522,7 +522,7 @@ impl<M: Deref<Target = Model>> Runtime<M> {
             ) -> Result<SVector<f64, N>> {
                 rt.accel(c, keep, t, q, qd)
             }
-            use crate::montecarlo::lanes::simd::{isa, Isa};
+            use crate::kernel::simd::{isa, Isa};
             if isa() >= Isa::Avx2 {
                 // SAFETY: `isa()` never exceeds what the CPU was found to support.
                 return unsafe { avx2(self, c, keep, t, q, qd) };

@@ -5,7 +5,7 @@
 use crate::error::{exact, CoreError, Result};
 use crate::kernel::equations::{friction, saturate, MotorPar};
 use crate::kernel::Real;
-use crate::params::{MAX_DAMPING, MAX_INERTIA, MAX_TORQUE};
+use crate::model::params::{MAX_DAMPING, MAX_INERTIA, MAX_TORQUE};
 
 /// The default width of the Coulomb friction's smoothing, rad/s: the friction reaches 71% of
 /// its full value at 0.01 rad/s (0.57 deg/s), well below the rates a stabiliser works at.

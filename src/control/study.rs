@@ -8,8 +8,8 @@
 
 use super::{Control, Law};
 use crate::error::{CoreError, Result};
-use crate::montecarlo::random::{key_of, Stream};
-use crate::montecarlo::{
+use crate::random::{key_of, Stream};
+use crate::run::montecarlo::{
     run_started, with_not_run, Control as Run, Job, SampleInput, SampleResult, Study, Varied,
 };
 
@@ -183,7 +183,7 @@ impl ControlStudy {
     }
 
     /// Vary the number `name` (see [`CONTROL_LAYOUT`]) with law `dist`.
-    pub fn vary(mut self, name: &str, dist: crate::montecarlo::random::Dist) -> Result<Self> {
+    pub fn vary(mut self, name: &str, dist: crate::random::Dist) -> Result<Self> {
         let index = control_index(name).ok_or_else(|| {
             CoreError::invalid(
                 "vary",
@@ -246,7 +246,7 @@ fn noise_seed(seed: u64, i: u64, own: u64) -> u64 {
 }
 
 /// Samples `indices` of `study` with `control`'s motors and controller (see
-/// [`crate::montecarlo::run_study`]), without rows for samples a cancel kept from starting.
+/// [`crate::run::montecarlo::run_study`]), without rows for samples a cancel kept from starting.
 pub(crate) fn run_study_started(
     study: &Study,
     control: &ControlStudy,

@@ -6,13 +6,13 @@
 use super::kinematics::{
     camera_angles, check_rotation, pointing_angles, unit_direction, AtLock, Start, Strategy,
 };
-use crate::base::BaseMode;
 use crate::error::{CoreError, Result};
 use crate::kernel::dual::Dual;
 use crate::kernel::equations::{self as eq, Loads, MotorPar, Par, Pose};
 use crate::kernel::{Real, Vec3};
+use crate::model::base::BaseMode;
+use crate::model::profile::Profile;
 use crate::model::{singular_error, Model};
-use crate::profile::Profile;
 use nalgebra::{DMatrix, Matrix3, SVector, Vector3};
 
 type V3 = Vector3<f64>;
@@ -235,8 +235,8 @@ pub fn linearize(
     qd: &[f64],
     tau: [f64; 3],
 ) -> Result<Linearization> {
-    crate::simulate::validate_state(model, "q", q)?;
-    crate::simulate::validate_state(model, "qd", qd)?;
+    crate::run::simulate::validate_state(model, "q", q)?;
+    crate::run::simulate::validate_state(model, "qd", qd)?;
     if !t.is_finite() {
         return Err(CoreError::invalid("t", t, "must be finite"));
     }
@@ -574,7 +574,7 @@ fn lock_at(t: f64) -> CoreError {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::params::Params;
+    use crate::model::params::Params;
 
     #[test]
     fn dual_mass_and_forcing_equal_the_f64_ones() {

@@ -12,7 +12,6 @@
 //! slide x of the force-driven mode.
 
 use super::{Real, Vec3};
-use crate::params::Params;
 
 /// A Cholesky pivot of M smaller than this times M's largest diagonal entry marks the matrix
 /// numerically singular (q'' along that coordinate would be rounding noise).
@@ -54,51 +53,6 @@ impl<T: Real> Default for Par<T> {
             motor: MotorPar::default(),
         }
     }
-}
-
-impl<T: Real> Par<T> {
-    /// Put `p` in lane `j`.
-    pub fn load(&mut self, j: usize, p: &Params) {
-        let masses = [p.m1, p.m2, p.m3, p.mc];
-        for (f, x) in self.m.iter_mut().zip(masses) {
-            f.set_lane(j, x);
-        }
-        for (f, x) in [
-            (&mut self.l1a, p.l1a),
-            (&mut self.l1b, p.l1b),
-            (&mut self.l2a, p.l2a),
-            (&mut self.l2b, p.l2b),
-            (&mut self.g, p.g),
-            (&mut self.h0, p.h0),
-            (&mut self.cam.0, p.camera_offset.x),
-            (&mut self.cam.1, p.camera_offset.y),
-            (&mut self.cam.2, p.camera_offset.z),
-        ] {
-            f.set_lane(j, x);
-        }
-        for (b, m) in [&p.i2, &p.i3, &p.ic].into_iter().enumerate() {
-            let v = [
-                m[(0, 0)],
-                m[(1, 1)],
-                m[(2, 2)],
-                m[(0, 1)],
-                m[(0, 2)],
-                m[(1, 2)],
-            ];
-            for (k, x) in v.into_iter().enumerate() {
-                self.inertia[b][k].set_lane(j, x);
-            }
-        }
-        for k in 0..3 {
-            self.damping[k].set_lane(j, p.damping[k]);
-        }
-    }
-}
-
-/// Which bodies carry an inertia tensor (the others' terms are skipped).
-pub fn has_inertia(p: &Params) -> [bool; 3] {
-    let nz = |m: &nalgebra::Matrix3<f64>| m.iter().any(|v| *v != 0.0);
-    [nz(&p.i2), nz(&p.i3), nz(&p.ic)]
 }
 
 /// The handle's pose, rates and accelerations (inertial; `r` holds the columns of R_H).

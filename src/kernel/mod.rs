@@ -1,12 +1,12 @@
 //! docs/MODEL.md's arithmetic written once, over [`Real`]: `f64` for single runs and
-//! [`crate::montecarlo::lanes::simd::F`] for `W` Monte Carlo samples side by side. Only the
+//! [`crate::kernel::simd::F`] for `W` Monte Carlo samples side by side. Only the
 //! IEEE operations both implement exactly rounded are used (never a fused multiply-add), and the
 //! one sine is fdlibm's kernel ([`sine`]), so a lane's numbers are those of the scalar path bit
 //! for bit.
 
 pub mod dual;
 pub mod equations;
-pub mod motion;
+pub mod simd;
 pub mod sine;
 mod vec3;
 

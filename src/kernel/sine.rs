@@ -1,7 +1,7 @@
 //! The kernel's one sine: fdlibm's kernels (k_sin.c, k_cos.c) after a three-part Cody-Waite
 //! reduction by pi/2 (e_rem_pio2.c), within about 1 ulp of the true value for |x| up to 1e6;
 //! larger arguments go to `f64::sin_cos`. Branch-free, so that the lanes' loop over it
-//! ([`crate::montecarlo::lanes::simd::sin_cos`]) vectorises and single runs and lanes agree bit
+//! ([`crate::kernel::simd::sin_cos`]) vectorises and single runs and lanes agree bit
 //! for bit.
 
 // fdlibm's constants are quoted as fdlibm prints them (k_sin.c, k_cos.c, e_rem_pio2.c).

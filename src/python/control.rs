@@ -8,7 +8,7 @@ use crate::control::{
     Control, Controller, CustomLaw, FeedForward, Law, Motor, Noise, Record, Target,
 };
 use crate::error::{CoreError, Result};
-use crate::profile::Profile;
+use crate::model::profile::Profile;
 use numpy::{IntoPyArray, PyArray1, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;

@@ -5,13 +5,15 @@
 //! call it: one code path.
 
 use super::control::PyLaw;
-use super::run::{arr, derived_into, py_event, DenseSolution, EventSpec, DERIVED_ROW_BYTES};
 use super::run::copy_of;
+use super::run::{arr, derived_into, py_event, DenseSolution, EventSpec, DERIVED_ROW_BYTES};
 use super::{build_model, detached_interruptible, floats, floats_opt, to_pyerr};
-use crate::dopri5::{Method, SolverOptions};
 use crate::error::CoreError;
+use crate::integrate::{Method, SolverOptions};
 use crate::model::Model;
-use crate::simulate::{integrate, outputs_table, Event, EventKind, JointStop, RunOptions, Trajectory};
+use crate::run::simulate::{
+    integrate, outputs_table, Event, EventKind, JointStop, RunOptions, Trajectory,
+};
 use nalgebra::SVector;
 use numpy::{IntoPyArray, PyArrayMethods};
 use pyo3::intern;
@@ -33,7 +35,7 @@ pub(crate) struct CompiledModel {
 }
 
 fn state<const N: usize>(model: &Model, name: &str, v: &[f64]) -> PyResult<SVector<f64, N>> {
-    crate::simulate::validate_state(model, name, v).map_err(to_pyerr)?;
+    crate::run::simulate::validate_state(model, name, v).map_err(to_pyerr)?;
     Ok(SVector::from_column_slice(v))
 }
 
@@ -270,12 +272,18 @@ impl CompiledModel {
         match tr.dense {
             Some(sol) => {
                 let failed = status.code() < 0;
-                d.set_item(intern!(py, "sol"), Py::new(py, DenseSolution::new(sol, failed))?)?
+                d.set_item(
+                    intern!(py, "sol"),
+                    Py::new(py, DenseSolution::new(sol, failed))?,
+                )?
             }
             None => d.set_item(intern!(py, "sol"), py.None())?,
         }
         if let Some(rec) = tr.control.take() {
-            d.set_item(intern!(py, "control"), super::control::control_dict(py, rec)?)?;
+            d.set_item(
+                intern!(py, "control"),
+                super::control::control_dict(py, rec)?,
+            )?;
         }
         d.set_item(intern!(py, "t"), arr(py, tr.t, &[n])?)?;
         d.set_item(intern!(py, "q"), arr(py, tr.q, &[n, k])?)?;
@@ -336,4 +344,75 @@ impl CompiledModel {
         derived_into(py, &mut tr, &d)?;
         Ok(d)
     }
+}
+
+/// One run on a model built for it ([`CompiledModel::simulate`]).
+#[pyfunction]
+#[pyo3(signature = (params, base, q0, qd0, t0, t1, *, t_eval=None, rtol=1e-6, atol=None,
+                    first_step=None, max_step=f64::INFINITY, max_steps=1_000_000, torques=None,
+                    method="RK45", dense_output=false, events=None, stops=None, control=None))]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn simulate<'py>(
+    py: Python<'py>,
+    params: &Bound<'py, PyAny>,
+    base: &Bound<'py, PyAny>,
+    q0: &Bound<'py, PyAny>,
+    qd0: &Bound<'py, PyAny>,
+    t0: f64,
+    t1: f64,
+    t_eval: Option<&Bound<'py, PyAny>>,
+    rtol: f64,
+    atol: Option<&Bound<'py, PyAny>>,
+    first_step: Option<f64>,
+    max_step: f64,
+    max_steps: usize,
+    torques: Option<&Bound<'py, PyAny>>,
+    method: &str,
+    dense_output: bool,
+    events: Option<Vec<EventSpec>>,
+    stops: Option<Vec<(usize, f64, f64, f64)>>,
+    control: Option<&Bound<'py, PyAny>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    CompiledModel::build(params, base, torques, control)?.simulate(
+        py,
+        q0,
+        qd0,
+        t0,
+        t1,
+        t_eval,
+        rtol,
+        atol,
+        first_step,
+        max_step,
+        max_steps,
+        method,
+        dense_output,
+        events,
+        stops,
+    )
+}
+
+/// The derived outputs of docs/MODEL.md at states `(t, q, qd)`, (n,), (n, k), (n, k), with the
+/// accelerations `qdd` when known (else computed): a dict of numpy arrays, in one call.
+#[pyfunction]
+#[pyo3(signature = (params, base, t, q, qd, qdd=None, torques=None))]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn outputs<'py>(
+    py: Python<'py>,
+    params: &Bound<'py, PyAny>,
+    base: &Bound<'py, PyAny>,
+    t: &Bound<'py, PyAny>,
+    q: &Bound<'py, PyAny>,
+    qd: &Bound<'py, PyAny>,
+    qdd: Option<&Bound<'py, PyAny>>,
+    torques: Option<&Bound<'py, PyAny>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    CompiledModel::build(params, base, torques, None)?.outputs(py, t, q, qd, qdd)
+}
+
+pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<CompiledModel>()?;
+    m.add_function(wrap_pyfunction!(simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(outputs, m)?)?;
+    Ok(())
 }

@@ -7,12 +7,12 @@ mod handle;
 mod montecarlo;
 mod run;
 
-use crate::base::BaseMode;
-use crate::dopri5::Cancel;
 use crate::error::CoreError;
+use crate::integrate::Cancel;
+use crate::model::base::BaseMode;
+use crate::model::params::Params;
+use crate::model::profile::Profile;
 use crate::model::Model;
-use crate::params::Params;
-use crate::profile::Profile;
 use numpy::ndarray::{Dimension, Ix1};
 use numpy::{IntoPyArray, PyArray, PyArrayMethods, PyReadonlyArray, PyUntypedArrayMethods};
 use pyo3::exceptions::PyKeyboardInterrupt;
@@ -225,10 +225,13 @@ pub(crate) fn extract_profile(obj: &Bound<'_, PyAny>) -> PyResult<Profile> {
 }
 
 fn extract_profile_at(obj: &Bound<'_, PyAny>, depth: usize) -> PyResult<Profile> {
-    if depth > crate::profile::MAX_DEPTH {
+    if depth > crate::model::profile::MAX_DEPTH {
         return Err(to_pyerr(CoreError::invalid(
             "profile",
-            format!("a tree more than {} levels deep", crate::profile::MAX_DEPTH),
+            format!(
+                "a tree more than {} levels deep",
+                crate::model::profile::MAX_DEPTH
+            ),
             "nest sums and scalings less deeply (add the terms into one sum instead)",
         )));
     }
@@ -464,7 +467,7 @@ fn check_solver_options(
             first_step,
             max_step,
             max_steps: max_steps as usize,
-            method: crate::dopri5::Method::from_name(method).map_err(to_pyerr)?,
+            method: crate::integrate::Method::from_name(method).map_err(to_pyerr)?,
         };
         opts.check().map_err(to_pyerr)
     })
@@ -474,23 +477,23 @@ fn check_solver_options(
 /// The instruction set the Monte Carlo lanes run on here: "avx512f", "avx2" or "portable".
 #[pyfunction]
 fn lane_isa() -> &'static str {
-    crate::montecarlo::lanes::simd::lane_isa()
+    crate::kernel::simd::lane_isa()
 }
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
-    m.add("PARAM_LEN", crate::params::PARAM_LEN)?;
+    m.add("PARAM_LEN", crate::model::params::PARAM_LEN)?;
     m.add(
         "PARAM_LAYOUT",
-        crate::params::PARAM_LAYOUT.map(|(n, o, s)| (n, o, s.to_vec())),
+        crate::model::params::PARAM_LAYOUT.map(|(n, o, s)| (n, o, s.to_vec())),
     )?;
-    m.add("BASE_CHANNELS", crate::base::CHANNEL_NAMES.to_vec())?;
+    m.add("BASE_CHANNELS", crate::model::base::CHANNEL_NAMES.to_vec())?;
     m.add(
         "CONTROL_LAYOUT",
         crate::control::study::CONTROL_LAYOUT.clone(),
     )?;
-    m.add("PROFILE_MAX_DEPTH", crate::profile::MAX_DEPTH)?;
+    m.add("PROFILE_MAX_DEPTH", crate::model::profile::MAX_DEPTH)?;
     // The integrator's defaults, said once (`SolverOptions::default`): Python's signatures and
     // the study files take theirs from here.
     let d = crate::SolverOptions::default();
@@ -502,7 +505,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     defaults.set_item("method", d.method.name())?;
     m.add("SOLVER_DEFAULTS", defaults)?;
     m.add("SOLVER_MAX_STEPS", crate::SolverOptions::MAX_STEPS)?;
-    m.add("MIN_RTOL", crate::dopri5::MIN_RTOL)?;
+    m.add("MIN_RTOL", crate::integrate::MIN_RTOL)?;
     m.add_function(wrap_pyfunction!(check_solver_options, m)?)?;
     m.add_function(wrap_pyfunction!(validate_params, m)?)?;
     m.add_function(wrap_pyfunction!(control::validate_motor, m)?)?;
@@ -510,6 +513,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(mass_and_forcing, m)?)?;
     m.add_function(wrap_pyfunction!(profile_eval, m)?)?;
     run::register(m)?;
+    handle::register(m)?;
     montecarlo::register(m)?;
     designer::register(m)?;
     Ok(())

@@ -5,19 +5,19 @@
 use super::{
     build_model, extract_profile, float_array, floats, gimbal_error, guarded, panic_error, to_pyerr,
 };
-use crate::base::CHANNEL_NAMES;
-use crate::dopri5::{Method, SolverOptions};
-use crate::equilibrium::equilibrium as find_equilibrium;
 use crate::error::CoreError;
-use crate::montecarlo::disturbance::{Component, Disturbance, Freq, Quantity};
-use crate::montecarlo::random::{key_of, Dist};
-use crate::montecarlo::{
+use crate::integrate::{Method, SolverOptions};
+use crate::model::base::CHANNEL_NAMES;
+use crate::model::equilibrium::equilibrium as find_equilibrium;
+use crate::model::params::Params;
+use crate::model::profile::Profile;
+use crate::random::{key_of, Dist};
+use crate::run::montecarlo::disturbance::{Component, Disturbance, Freq, Quantity};
+use crate::run::montecarlo::{
     code, default_components, run_started, run_study_started, Control, Initial, Job, SampleInput,
     SampleResult, StatsAt, Study, Table, Varied, NSTAT, NTRAJ, STAT_NAMES, TRAJ_NAMES,
 };
-use crate::params::Params;
-use crate::profile::Profile;
-use crate::simulate::{EventDef, EventKind, JointStop};
+use crate::run::simulate::{EventDef, EventKind, JointStop};
 use crate::Model;
 use numpy::ndarray::Ix2;
 use numpy::{IntoPyArray, PyArrayMethods};
@@ -447,7 +447,7 @@ fn mc_study<'py>(
         }
         // The hand is a prescribed base: the events of its samples' three coordinates.
         if let Ok(p) = Params::from_slice(&st.params) {
-            let fixed = crate::base::BaseMode::Fixed { theta: 0.0 };
+            let fixed = crate::model::base::BaseMode::Fixed { theta: 0.0 };
             if let Ok(m) = Model::new(p, fixed, None) {
                 jb.check_events(&m).map_err(to_pyerr)?;
             }

@@ -1,17 +1,21 @@
-//! Binding of single runs: `simulate` (states, events, impacts, the dense solution), the derived
-//! outputs computed on demand (`outputs`), and the dense solution as a callable (`DenseSolution`).
+//! Binding of what single runs give out: the dense solution as a callable (`DenseSolution`), the
+//! derived outputs' arrays, Python event functions; the runs themselves are the compiled
+//! model's (`handle.rs`).
 
-use super::handle::CompiledModel;
 use super::{floats, to_pyerr};
-use crate::dopri5::Method;
 use crate::error::CoreError;
-use crate::simulate::{DenseSolution as CoreDense, Trajectory};
+use crate::integrate::Method;
+use crate::run::simulate::{DenseSolution as CoreDense, Trajectory};
 use numpy::{IntoPyArray, PyArray1, PyArrayMethods, PyReadonlyArray1};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyFloat};
 use std::sync::{Arc, Mutex};
 
-pub(crate) fn arr<'py>(py: Python<'py>, v: Vec<f64>, shape: &[usize]) -> PyResult<Bound<'py, PyAny>> {
+pub(crate) fn arr<'py>(
+    py: Python<'py>,
+    v: Vec<f64>,
+    shape: &[usize],
+) -> PyResult<Bound<'py, PyAny>> {
     let a = v.into_pyarray(py);
     Ok(match shape {
         [_] => a.into_any(),
@@ -39,7 +43,11 @@ pub(crate) fn copy_of(what: &str, v: &[f64]) -> PyResult<Vec<f64>> {
 pub(crate) const DERIVED_ROW_BYTES: usize = (78 + 13) * std::mem::size_of::<f64>();
 
 /// The derived outputs of a trajectory (filled by `derive`) into `d`.
-pub(crate) fn derived_into<'py>(py: Python<'py>, tr: &mut Trajectory, d: &Bound<'py, PyDict>) -> PyResult<()> {
+pub(crate) fn derived_into<'py>(
+    py: Python<'py>,
+    tr: &mut Trajectory,
+    d: &Bound<'py, PyDict>,
+) -> PyResult<()> {
     use std::mem::take;
     let n = tr.len();
     d.set_item("p", arr(py, take(&mut tr.p), &[n, 4, 3])?)?;
@@ -331,7 +339,7 @@ pub(crate) fn py_event(
     func: Py<PyAny>,
     raised: Arc<Mutex<Option<PyErr>>>,
     i: usize,
-) -> crate::simulate::EventFn<'static> {
+) -> crate::run::simulate::EventFn<'static> {
     Box::new(move |t, y| {
         Python::attach(|py| {
             let call = || -> PyResult<f64> {
@@ -354,74 +362,7 @@ pub(crate) fn py_event(
 
 /// One run; returns a dict of the states (t, q, qd, qdd), counters, events, impacts and the
 /// dense solution (see `gimbal_rs.simulate`); the derived outputs come from [`outputs`].
-/// One run on a model built for it ([`CompiledModel::simulate`]).
-#[pyfunction]
-#[pyo3(signature = (params, base, q0, qd0, t0, t1, *, t_eval=None, rtol=1e-6, atol=None,
-                    first_step=None, max_step=f64::INFINITY, max_steps=1_000_000, torques=None,
-                    method="RK45", dense_output=false, events=None, stops=None, control=None))]
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn simulate<'py>(
-    py: Python<'py>,
-    params: &Bound<'py, PyAny>,
-    base: &Bound<'py, PyAny>,
-    q0: &Bound<'py, PyAny>,
-    qd0: &Bound<'py, PyAny>,
-    t0: f64,
-    t1: f64,
-    t_eval: Option<&Bound<'py, PyAny>>,
-    rtol: f64,
-    atol: Option<&Bound<'py, PyAny>>,
-    first_step: Option<f64>,
-    max_step: f64,
-    max_steps: usize,
-    torques: Option<&Bound<'py, PyAny>>,
-    method: &str,
-    dense_output: bool,
-    events: Option<Vec<EventSpec>>,
-    stops: Option<Vec<(usize, f64, f64, f64)>>,
-    control: Option<&Bound<'py, PyAny>>,
-) -> PyResult<Bound<'py, PyDict>> {
-    CompiledModel::build(params, base, torques, control)?.simulate(
-        py,
-        q0,
-        qd0,
-        t0,
-        t1,
-        t_eval,
-        rtol,
-        atol,
-        first_step,
-        max_step,
-        max_steps,
-        method,
-        dense_output,
-        events,
-        stops,
-    )
-}
-
-/// The derived outputs of docs/MODEL.md at states `(t, q, qd)`, (n,), (n, k), (n, k), with the
-/// accelerations `qdd` when known (else computed): a dict of numpy arrays, in one call.
-#[pyfunction]
-#[pyo3(signature = (params, base, t, q, qd, qdd=None, torques=None))]
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn outputs<'py>(
-    py: Python<'py>,
-    params: &Bound<'py, PyAny>,
-    base: &Bound<'py, PyAny>,
-    t: &Bound<'py, PyAny>,
-    q: &Bound<'py, PyAny>,
-    qd: &Bound<'py, PyAny>,
-    qdd: Option<&Bound<'py, PyAny>>,
-    torques: Option<&Bound<'py, PyAny>>,
-) -> PyResult<Bound<'py, PyDict>> {
-    CompiledModel::build(params, base, torques, None)?.outputs(py, t, q, qd, qdd)
-}
-
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<DenseSolution>()?;
-    m.add_class::<CompiledModel>()?;
-    m.add_function(wrap_pyfunction!(simulate, m)?)?;
-    m.add_function(wrap_pyfunction!(outputs, m)?)?;
     Ok(())
 }

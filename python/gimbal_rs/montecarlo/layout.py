@@ -1,5 +1,5 @@
 """The names of the parameters a study can vary and their index in the core's flat layout
-(``_core.PARAM_LAYOUT``, defined once in src/params.rs)."""
+(``_core.PARAM_LAYOUT``, defined once in src/model/params.rs)."""
 
 from __future__ import annotations
 

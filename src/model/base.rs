@@ -1,7 +1,9 @@
 //! Base (handle) modes of docs/MODEL.md and the base pose, velocity and acceleration at time t.
 
 use crate::error::{CoreError, Result};
-use crate::profile::Profile;
+use crate::kernel::equations::Pose;
+use crate::kernel::Vec3;
+use crate::model::profile::Profile;
 use nalgebra::{Matrix3, Vector3};
 
 /// How the handle moves.
@@ -106,7 +108,20 @@ impl BasePose {
     /// docs/MODEL.md's 6-DOF convention from the channel values (value, rate, acceleration); the
     /// kernel's [`crate::kernel::equations::six_dof`].
     pub fn six_dof(h0: f64, ch: &[(f64, f64, f64); 6]) -> Self {
-        crate::model::base_pose_of(&crate::kernel::equations::six_dof(h0, ch))
+        BasePose::of(&crate::kernel::equations::six_dof(h0, ch))
+    }
+
+    /// A kernel pose as the public nalgebra type.
+    pub(crate) fn of(p: &Pose<f64>) -> Self {
+        let v = |v: &Vec3<f64>| v.to_na();
+        BasePose {
+            p: v(&p.p),
+            v: v(&p.v),
+            a: v(&p.a),
+            r: Matrix3::from_columns(&[v(&p.r[0]), v(&p.r[1]), v(&p.r[2])]),
+            w: v(&p.w),
+            alpha: v(&p.alpha),
+        }
     }
 }
 

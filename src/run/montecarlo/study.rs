@@ -3,13 +3,13 @@
 
 use super::batch::{Job, SampleInput, SampleResult};
 use super::disturbance::Disturbance;
-use super::random::{self, Dist, Stream};
 use super::scheduler::{run_started, with_not_run, Control};
-use crate::base::BaseMode;
-use crate::equilibrium;
 use crate::error::{CoreError, Result};
+use crate::model::base::BaseMode;
+use crate::model::equilibrium;
+use crate::model::params::Params;
 use crate::model::Model;
-use crate::params::Params;
+use crate::random::{self, Dist, Stream};
 
 /// How a sample's initial state is made.
 #[derive(Debug, Clone, PartialEq)]

@@ -1,18 +1,26 @@
-//! The single-run wrapper around the kernel's equations ([`crate::kernel::equations`]): a
+//! The model layer: what the kernel's equations ([`crate::kernel::equations`]) are evaluated
+//! for. Its parts: the parameters ([`params`]), profiles of time ([`profile`]) and their values
+//! over the lanes ([`motion`]), the base modes ([`base`]), the static equilibrium ([`equilibrium`]); and here the single-run [`Model`]: a
 //! model's parameters, base motion and torques, q'' with the singularity test that names the
 //! coordinate without inertia, and the derived outputs of docs/MODEL.md as nalgebra values.
 //!
 //! The equations themselves are written once, over [`crate::kernel::Real`], and shared with the
 //! Monte Carlo lanes; this file only evaluates them for one sample (`f64`).
 
-use crate::base::{BaseMode, BasePose};
+pub mod base;
+pub mod equilibrium;
+pub mod motion;
+pub mod params;
+pub mod profile;
+
 use crate::control::Control;
 use crate::error::{CoreError, Result};
 use crate::kernel::equations::{self as eq, Frames, Loads, Par, Pose};
-use crate::kernel::motion::{Hand, Motion};
 use crate::kernel::Vec3;
-use crate::params::Params;
-use crate::profile::Profile;
+use crate::model::base::{BaseMode, BasePose};
+use crate::model::motion::{Hand, Motion};
+use crate::model::params::Params;
+use crate::model::profile::Profile;
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 use std::sync::Arc;
 
@@ -185,18 +193,6 @@ fn m3(c: &[Vec3<f64>; 3]) -> M3 {
     M3::from_columns(&[v3(&c[0]), v3(&c[1]), v3(&c[2])])
 }
 
-/// A kernel pose as the public nalgebra [`BasePose`].
-pub(crate) fn base_pose_of(p: &Pose<f64>) -> BasePose {
-    BasePose {
-        p: v3(&p.p),
-        v: v3(&p.v),
-        a: v3(&p.a),
-        r: m3(&p.r),
-        w: v3(&p.w),
-        alpha: v3(&p.alpha),
-    }
-}
-
 #[inline]
 fn col<const N: usize>(m: &mut SMatrix<f64, 3, N>, k: usize, v: &Vec3<f64>) {
     m[(0, k)] = v.0;
@@ -289,7 +285,7 @@ impl Model {
         };
         let eval = Eval {
             par,
-            inertia: eq::has_inertia(&params),
+            inertia: params.has_inertia(),
             channels,
             still,
             moving,
@@ -378,7 +374,7 @@ impl Model {
 
     /// The handle's prescribed pose at t (without the slide x).
     pub fn base_pose(&self, t: f64) -> BasePose {
-        base_pose_of(&self.pose(t))
+        BasePose::of(&self.pose(t))
     }
 
     /// The kernel's parameters and inertia flags of this model.
@@ -459,7 +455,7 @@ impl Model {
         }
         let [ca, cb, cc] = fr.cols;
         Kinematics {
-            base: base_pose_of(&fr.base),
+            base: BasePose::of(&fr.base),
             r: [m3(&fr.base.r), m3(&ca), m3(&cb), m3(&cc)],
             p: p.map(|x| v3(&x)),
             v: v.map(|x| v3(&x)),

@@ -2,10 +2,10 @@
 //! with random frequencies, phases and amplitudes, so that position, velocity and acceleration
 //! are exact and smooth. The figures and their sources are in `gimbal_rs.montecarlo`'s docs.
 
-use super::random::{Dist, Stream};
-use crate::base::CHANNEL_NAMES;
 use crate::error::{CoreError, Result};
-use crate::profile::Profile;
+use crate::model::base::CHANNEL_NAMES;
+use crate::model::profile::Profile;
+use crate::random::{Dist, Stream};
 use std::f64::consts::TAU;
 
 /// What a component's amplitude measures on each of its channels.
@@ -221,7 +221,7 @@ impl Disturbance {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::montecarlo::random::key_of;
+    use crate::random::key_of;
 
     fn tremor() -> Component {
         Component {

@@ -1,21 +1,21 @@
 //! `W` gimbals at once, one per SIMD lane: the kernel's equations
-//! ([`crate::kernel::equations`]) evaluated over [`super::simd::F`], each lane with its own
+//! ([`crate::kernel::equations`]) evaluated over [`crate::kernel::simd::F`], each lane with its own
 //! parameters, hand motion, torques, time and state. Single runs ([`crate::model::Model`])
 //! evaluate the same equations over `f64`, so a lane's numbers are those of the scalar model.
 //!
 //! Every model is covered: the fixed, the prescribed (6-DOF) and the force-driven base (four
 //! coordinates, with the slide x), any joint torques, any inertia tensors.
 
-use super::simd::{F, W};
-use crate::base::BaseMode;
 use crate::control::law::{self, feedforward, read, Attitude, LawState, Meas};
 use crate::control::{FeedForward, Runtime};
 use crate::error::{CoreError, Result};
 use crate::kernel::equations::{self as eq, Frames, Loads, Par, Pose};
-use crate::kernel::motion::Motion;
+use crate::kernel::simd::{F, W};
 use crate::kernel::{Real, Vec3};
+use crate::model::base::BaseMode;
+use crate::model::motion::Motion;
+use crate::model::profile::Profile;
 use crate::model::{base_channels, Model};
-use crate::profile::Profile;
 
 pub(crate) type Obs = eq::Obs<F>;
 
@@ -169,7 +169,7 @@ impl LaneModel {
     /// Put `model` in lane `j` (which must be `supports`ed).
     pub(crate) fn load(&mut self, j: usize, model: &Model) {
         self.par.load(j, &model.params);
-        self.has_inertia[j] = eq::has_inertia(&model.params);
+        self.has_inertia[j] = model.params.has_inertia();
         let chans = base_channels(&model.base);
         for (c, prof) in chans.iter().enumerate() {
             self.channels[c].load(j, prof);
@@ -825,7 +825,7 @@ crate::lane_dispatch! {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::params::{box_inertia, Params};
+    use crate::model::params::{box_inertia, Params};
     use nalgebra::{SVector, Vector3};
 
     fn lcg(state: &mut u64) -> f64 {
@@ -859,7 +859,7 @@ mod tests {
                     theta: 0.3 * lcg(&mut st),
                 }
             } else {
-                let spline = crate::profile::CubicSpline::natural(
+                let spline = crate::model::profile::CubicSpline::natural(
                     &[0.0, 0.5, 1.0, 2.0],
                     &[0.0, 0.01, -0.02, 0.005],
                 )

@@ -7,11 +7,11 @@
 use super::batch::{new_result, NTRAJ};
 use super::batch::{observe, record_error, record_row, Job, SampleInput, SampleResult, StatsAt};
 use super::statistics::{Stat, NSTAT};
-use crate::dopri5::Cancel;
 use crate::error::Result;
+use crate::integrate::Cancel;
 use crate::kernel::equations::{self as eq, Obs};
 use crate::model::Model;
-use crate::simulate::{integrate, RunOptions, Trajectory};
+use crate::run::simulate::{integrate, RunOptions, Trajectory};
 use nalgebra::SVector;
 use std::sync::atomic::AtomicBool;
 

@@ -1,10 +1,10 @@
 //! Monte Carlo samples stepped side by side: `W` samples in the SIMD lanes of one Dormand-Prince
 //! integrator (RK45 or DOP853, the job's method), each with its own time, step size and
 //! step-size history, and a lane refilled with the next sample the moment its sample ends. Each
-//! lane follows scipy's step-size control exactly as [`crate::dopri5::Solver`] does for one
+//! lane follows scipy's step-size control exactly as [`crate::integrate::Solver`] does for one
 //! sample (initial step, error norm, safety factor and the method's exponent, the no-growth
 //! rule after a rejection, minimum step, step cap) with the same stage arithmetic
-//! ([`crate::dopri5::attempt`], [`crate::dop853::attempt`]), so a lane's steps and numbers are
+//! ([`crate::integrate::attempt`], [`crate::integrate::dop853::attempt`]), so a lane's steps and numbers are
 //! those of `simulate` on the same equations, bit for bit.
 //!
 //! A lane's arithmetic never mixes with another lane's, so sample `i`'s result depends only on
@@ -18,23 +18,23 @@
 //! counts them) and the scalar model.
 
 use super::model::{Kept, LaneModel, Obs, Runs};
-use super::simd::{F, W};
 use crate::control::Runtime;
-use crate::dop853::tableau::STAGES_EXTENDED;
-use crate::dopri5::{
+use crate::error::{CoreError, Result};
+use crate::integrate::dop853::tableau::STAGES_EXTENDED;
+use crate::integrate::{
     atol_of, initial_step_of, initial_trial, DenseStep, Interp, Method, Stats, Status, StepControl,
     MIN_RTOL,
 };
-use crate::error::{CoreError, Result};
 use crate::kernel::equations as eq;
+use crate::kernel::simd::{F, W};
 use crate::model::Model;
-use crate::montecarlo::batch::{
+use crate::run::montecarlo::batch::{
     code, new_result, observe, panic_text, record_error, record_row, Job, SampleInput,
     SampleResult, StatsAt, NTRAJ,
 };
-use crate::montecarlo::simulated::{self, needs_driver};
-use crate::montecarlo::statistics::Stat;
-use crate::simulate::validate_initial_state;
+use crate::run::montecarlo::simulated::{self, needs_driver};
+use crate::run::montecarlo::statistics::Stat;
+use crate::run::simulate::validate_initial_state;
 use nalgebra::SVector;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
@@ -51,7 +51,7 @@ trait Pair {
     const FSAL: usize;
     /// The evaluations a step's dense output needs of its own (DOP853's 3 extra stages).
     const EXTRA: usize;
-    /// One attempt in every lane (see [`crate::dopri5::attempt`]); `rhs(stage, t, y)`.
+    /// One attempt in every lane (see [`crate::integrate::attempt`]); `rhs(stage, t, y)`.
     fn attempt<const D: usize>(
         t: F,
         y: &[F; D],
@@ -96,7 +96,7 @@ fn infallible<const D: usize>(
 
 impl Pair for Rk45 {
     const METHOD: Method = Method::Rk45;
-    const FSAL: usize = crate::dopri5::tableau::STAGES;
+    const FSAL: usize = crate::integrate::tableau::STAGES;
     const EXTRA: usize = 0;
     #[inline(always)]
     fn attempt<const D: usize>(
@@ -109,9 +109,9 @@ impl Pair for Rk45 {
         rhs: impl FnMut(usize, F, &[F; D]) -> [F; D],
     ) -> ([F; D], F) {
         let k7 = k
-            .first_chunk_mut::<{ crate::dopri5::tableau::STAGES + 1 }>()
+            .first_chunk_mut::<{ crate::integrate::tableau::STAGES + 1 }>()
             .expect("16 stages hold RK45's 7");
-        crate::dopri5::attempt(t, y, h, k7, atol, rtol, infallible(rhs))
+        crate::integrate::attempt(t, y, h, k7, atol, rtol, infallible(rhs))
             .unwrap_or_else(|never| match never {})
     }
     #[inline(always)]
@@ -132,7 +132,7 @@ impl Pair for Rk45 {
         j: usize,
     ) -> Interp<D> {
         // The 7 stages of RK45's step (the other 9 rows are DOP853's).
-        let k7: [Y<D>; crate::dopri5::tableau::STAGES + 1] =
+        let k7: [Y<D>; crate::integrate::tableau::STAGES + 1] =
             std::array::from_fn(|s| lane(&k[s], j));
         DenseStep::new(t_old, t_old + h, Y::from(*y_old), &k7).interp()
     }
@@ -140,8 +140,8 @@ impl Pair for Rk45 {
 
 impl Pair for Dop853 {
     const METHOD: Method = Method::Dop853;
-    const FSAL: usize = crate::dop853::tableau::STAGES;
-    const EXTRA: usize = STAGES_EXTENDED - crate::dop853::tableau::STAGES - 1;
+    const FSAL: usize = crate::integrate::dop853::tableau::STAGES;
+    const EXTRA: usize = STAGES_EXTENDED - crate::integrate::dop853::tableau::STAGES - 1;
     #[inline(always)]
     fn attempt<const D: usize>(
         t: F,
@@ -152,7 +152,7 @@ impl Pair for Dop853 {
         rtol: f64,
         rhs: impl FnMut(usize, F, &[F; D]) -> [F; D],
     ) -> ([F; D], F) {
-        crate::dop853::attempt(t, y, h, k, atol, rtol, infallible(rhs))
+        crate::integrate::dop853::attempt(t, y, h, k, atol, rtol, infallible(rhs))
             .unwrap_or_else(|never| match never {})
     }
     #[inline(always)]
@@ -163,7 +163,7 @@ impl Pair for Dop853 {
         k: &mut Stages<D>,
         rhs: impl FnMut(usize, F, &[F; D]) -> [F; D],
     ) {
-        crate::dop853::dense_stages(t_old, y_old, h, k, infallible(rhs))
+        crate::integrate::dop853::dense_stages(t_old, y_old, h, k, infallible(rhs))
             .unwrap_or_else(|never| match never {})
     }
     fn interp<const D: usize>(
@@ -180,7 +180,7 @@ impl Pair for Dop853 {
             t_old,
             h,
             y_old: *y_old,
-            f: crate::dop853::rows_of(y_old, y_new, h, &kj),
+            f: crate::integrate::dop853::rows_of(y_old, y_new, h, &kj),
         }
     }
 }
@@ -360,7 +360,7 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
         // (crate::control::CONTROL_OUTPUTS); its statistics are not kept.
         let status = match failure {
             Some(f) => {
-                res.stats = [f64::NAN; crate::montecarlo::NSTAT];
+                res.stats = [f64::NAN; crate::run::montecarlo::NSTAT];
                 traj.iter_mut().for_each(|v| *v = f64::NAN);
                 f
             }

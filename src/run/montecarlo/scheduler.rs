@@ -2,8 +2,9 @@
 //! thread count, cancel flag and progress counter of [`Control`].
 
 use super::batch::{code, Job, SampleInput, SampleResult, NOT_RUN_MESSAGE};
-use super::lanes::{self, simd};
+use super::lanes;
 use crate::error::{CoreError, Result};
+use crate::kernel::simd;
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, AtomicUsize};
 

@@ -10,10 +10,10 @@
 //! is positive: the choice is deterministic. Directions gravity does not act on (rho on a level
 //! base, psi when the camera is balanced) keep the guess's value.
 
-use crate::base::{BaseMode, BasePose};
 use crate::error::{CoreError, Result};
+use crate::model::base::{BaseMode, BasePose};
+use crate::model::profile::Profile;
 use crate::model::Model;
-use crate::profile::Profile;
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 
 /// Largest Newton step, rad per coordinate.
@@ -196,7 +196,7 @@ pub fn equilibrium(model: &Model, t: f64, guess: [f64; 3]) -> Result<Equilibrium
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::params::Params;
+    use crate::model::params::Params;
 
     fn fixed(params: Params, theta: f64) -> Model {
         Model::new(params, BaseMode::Fixed { theta }, None).unwrap()

@@ -3,9 +3,9 @@
 //!
 //! Coefficients from Hairer's `dop853.f` as scipy's `dop853_coefficients.py` lists them
 //! (E. Hairer, S. P. Norsett, G. Wanner, "Solving ODEs I", II.10); the step control is the
-//! shared [`crate::dopri5::StepControl`] with the error exponent -1/8.
+//! shared [`crate::integrate::StepControl`] with the error exponent -1/8.
 
-use crate::dopri5::combine;
+use super::stages::combine;
 use crate::kernel::Real;
 
 /// The DOP853 tableau: 12 stages plus the FSAL stage, then 3 stages for the dense output.

@@ -4,9 +4,9 @@
 //! each lane evaluates with [`Profile::eval`]. Single runs and lanes evaluate the same split
 //! with the same arithmetic, so they read the same hand motion and torques to the bit.
 
-use super::Real;
-use crate::montecarlo::lanes::simd::{self, F, W};
-use crate::profile::Profile;
+use crate::kernel::simd::{self, F, W};
+use crate::kernel::Real;
+use crate::model::profile::Profile;
 
 /// One sine term `a sin(w t + p)`, with `a w` and `a w w` kept for the derivatives.
 #[derive(Clone, Copy, Debug)]
@@ -319,8 +319,11 @@ mod tests {
                 ]),
                 Profile::Scale(-2.0, Box::new(Profile::sine(0.1, 3.0, 0.2, 0.05))),
                 Profile::Spline(
-                    crate::profile::CubicSpline::natural(&[0.0, 1.0, 2.0], &[0.0, 0.3, -0.1])
-                        .unwrap(),
+                    crate::model::profile::CubicSpline::natural(
+                        &[0.0, 1.0, 2.0],
+                        &[0.0, 0.3, -0.1],
+                    )
+                    .unwrap(),
                 ),
                 Profile::default(),
                 sines(11, 0.25),

@@ -3,11 +3,11 @@
 //! bookkeeping the engine does on results.
 
 use super::statistics::NSTAT;
-use crate::dopri5::{SolverOptions, Stats};
 use crate::error::{CoreError, Result};
+use crate::integrate::{SolverOptions, Stats};
 use crate::kernel::equations::{self as eq, Obs};
 use crate::model::Model;
-use crate::simulate::{EventDef, JointStop};
+use crate::run::simulate::{EventDef, JointStop};
 use nalgebra::SVector;
 
 /// Columns of a recorded trajectory, per output time.
@@ -93,7 +93,7 @@ impl Job {
             ));
         }
         if let Some(te) = &self.t_eval {
-            crate::dopri5::validate_t_eval(te, t0, t1)?;
+            crate::integrate::validate_t_eval(te, t0, t1)?;
         }
         if let Some(h) = self.opts.first_step.filter(|h| *h > t1 - t0) {
             return Err(CoreError::invalid(

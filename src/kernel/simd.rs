@@ -378,12 +378,12 @@ macro_rules! lane_dispatch {
                 fn avx2($($arg: $ty),*) $(-> $ret)? {
                     body($($arg),*)
                 }
-                match $crate::montecarlo::lanes::simd::isa() {
+                match $crate::kernel::simd::isa() {
                     // SAFETY: `isa()` never exceeds what the CPU was found to support.
-                    $crate::montecarlo::lanes::simd::Isa::Avx512 => return unsafe { avx512($($arg),*) },
+                    $crate::kernel::simd::Isa::Avx512 => return unsafe { avx512($($arg),*) },
                     // SAFETY: as above.
-                    $crate::montecarlo::lanes::simd::Isa::Avx2 => return unsafe { avx2($($arg),*) },
-                    $crate::montecarlo::lanes::simd::Isa::Portable => {}
+                    $crate::kernel::simd::Isa::Avx2 => return unsafe { avx2($($arg),*) },
+                    $crate::kernel::simd::Isa::Portable => {}
                 }
             }
             portable($($arg),*)

@@ -1,6 +1,8 @@
 //! Physical parameters of the gimbal (docs/MODEL.md, "Bodies and parameters") and their checks.
 
 use crate::error::{g, CoreError, Result};
+use crate::kernel::equations::Par;
+use crate::kernel::Real;
 use nalgebra::{Matrix3, Vector3};
 
 /// Largest accepted mass (kg): with the other limits below, M, f and the energies stay far from
@@ -376,6 +378,54 @@ fn fmt_mat(m: &Matrix3<f64>) -> String {
         m[(2, 1)],
         m[(2, 2)]
     )
+}
+
+/// The kernel's parameters from these: `Par::load` puts one model's numbers in lane `j`.
+impl<T: Real> Par<T> {
+    /// Put `p` in lane `j`.
+    pub fn load(&mut self, j: usize, p: &Params) {
+        let masses = [p.m1, p.m2, p.m3, p.mc];
+        for (f, x) in self.m.iter_mut().zip(masses) {
+            f.set_lane(j, x);
+        }
+        for (f, x) in [
+            (&mut self.l1a, p.l1a),
+            (&mut self.l1b, p.l1b),
+            (&mut self.l2a, p.l2a),
+            (&mut self.l2b, p.l2b),
+            (&mut self.g, p.g),
+            (&mut self.h0, p.h0),
+            (&mut self.cam.0, p.camera_offset.x),
+            (&mut self.cam.1, p.camera_offset.y),
+            (&mut self.cam.2, p.camera_offset.z),
+        ] {
+            f.set_lane(j, x);
+        }
+        for (b, m) in [&p.i2, &p.i3, &p.ic].into_iter().enumerate() {
+            let v = [
+                m[(0, 0)],
+                m[(1, 1)],
+                m[(2, 2)],
+                m[(0, 1)],
+                m[(0, 2)],
+                m[(1, 2)],
+            ];
+            for (k, x) in v.into_iter().enumerate() {
+                self.inertia[b][k].set_lane(j, x);
+            }
+        }
+        for k in 0..3 {
+            self.damping[k].set_lane(j, p.damping[k]);
+        }
+    }
+}
+
+impl Params {
+    /// Which bodies carry an inertia tensor (the kernel skips the others' terms).
+    pub fn has_inertia(&self) -> [bool; 3] {
+        let nz = |m: &Matrix3<f64>| m.iter().any(|v| *v != 0.0);
+        [nz(&self.i2), nz(&self.i3), nz(&self.ic)]
+    }
 }
 
 #[cfg(test)]

@@ -2,7 +2,7 @@
 //! slow rotation), with their frequency bands and amplitude laws.
 
 use super::disturbance;
-use super::random::{self, Dist};
+use crate::random::{self, Dist};
 
 /// Convenience for tests and benches: the default hand shake's components.
 pub fn default_components() -> Vec<disturbance::Component> {

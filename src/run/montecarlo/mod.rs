@@ -3,7 +3,7 @@
 //!
 //! A sample is either given whole (a model and an initial state: [`run_samples`]) or built
 //! from `(seed, i)` by a [`Study`]: parameters, hand motion and initial angles each drawn from
-//! their own counter-based random stream ([`random`]), so sample `i` is the same whatever the
+//! their own counter-based random stream ([`crate::random`]), so sample `i` is the same whatever the
 //! number of samples, the chunking, the thread count or the machine. Statistics are accumulated
 //! in the integrator's loop, at every accepted step (no extra evaluations: the right-hand side
 //! caches what the statistics need) or at the output times; memory stays O(N) unless
@@ -18,7 +18,6 @@ mod batch;
 pub mod disturbance;
 mod hand;
 pub mod lanes;
-pub mod random;
 mod scheduler;
 mod simulated;
 mod statistics;
@@ -41,15 +40,15 @@ pub use table::Table;
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::base::BaseMode;
-    use crate::dopri5::SolverOptions;
+    use crate::integrate::SolverOptions;
+    use crate::model::base::BaseMode;
+    use crate::model::params::Params;
+    use crate::model::profile::Profile;
     use crate::model::Model;
-    use crate::params::Params;
-    use crate::profile::Profile;
-    use crate::simulate::{simulate, simulate_with};
+    use crate::random::Dist;
+    use crate::run::simulate::{simulate, simulate_with};
     use disturbance::Disturbance;
     use nalgebra::{SVector, Vector3};
-    use random::Dist;
     use statistics::Stat;
     use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
     type V3 = Vector3<f64>;
@@ -73,7 +72,7 @@ mod tests {
             params: p.to_vec(),
             vary: vec![Varied {
                 index: 3,
-                key: random::key_of("params.mc"),
+                key: crate::random::key_of("params.mc"),
                 dist: Dist::Normal {
                     mean: 0.8,
                     sd: 0.05,
@@ -326,7 +325,7 @@ mod tests {
     #[test]
     fn a_dop853_batch_takes_simulates_steps_in_the_lanes_and_one_by_one() {
         let mut j = job(true, StatsAt::OutputTimes);
-        j.opts.method = crate::dopri5::Method::Dop853;
+        j.opts.method = crate::integrate::Method::Dop853;
         j.opts.rtol = 1e-9;
         j.opts.atol = vec![1e-12];
         let st = study(Params::balanced());
@@ -337,7 +336,7 @@ mod tests {
         };
         assert_eq!(lanes, run_study(&st, 4, 0..9, &j, one).unwrap());
         let mut rk45 = j.clone();
-        rk45.opts.method = crate::dopri5::Method::Rk45;
+        rk45.opts.method = crate::integrate::Method::Rk45;
         let slower = run_study(&st, 4, 0..9, &rk45, Control::default()).unwrap();
         for (i, (a, b)) in lanes.iter().zip(&slower).enumerate() {
             assert_eq!(a.status, 0, "{}", a.message);

@@ -1,9 +1,0 @@
-//! The SIMD lanes: `W` Monte Carlo samples stepped side by side. [`simd`] is the vector type
-//! (and the instruction-set dispatch), `model` the kernel's equations over it, `engine` the
-//! Dormand-Prince integrator of the lanes that the scheduler feeds with samples.
-
-mod engine;
-mod model;
-pub mod simd;
-
-pub(crate) use engine::run_chunk;
