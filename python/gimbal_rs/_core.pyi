@@ -167,6 +167,7 @@ def linearize(
     qd: NDArray[np.float64],
     t: float,
     tau: list[float],
+    control: dict[str, Any] | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]: ...
 def hold_direction(
     params: NDArray[np.float64],

@@ -30,6 +30,7 @@ from . import _core
 from . import profiles as _profiles
 from ._validate import array, real, short
 from .base import Base, FixedBase, ForceDrivenBase, PrescribedBase, _rx, _ry, _rz
+from .control import Motor, control_spec
 from .errors import InvalidParameterError
 from .params import GimbalParams
 from .simulate import _check_base, _check_params
@@ -679,6 +680,7 @@ def linearize(
     base: Base | None = None,
     t: float = 0.0,
     tau: ArrayLike = (0.0, 0.0, 0.0),
+    motors: Motor | Sequence[Motor | None] | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """The state-space matrices of the gimbal about ``(q, qd)`` at time ``t``:
     ``d/dt (dq, dqd) = A (dq, dqd) + B dtau``, state ``(q, qd)`` (2k), input the three joint
@@ -686,6 +688,15 @@ def linearize(
 
     Exact: forward-mode dual numbers evaluate the kernel's ``q'' = M^-1 (f + tau)`` with its
     derivatives (no finite-difference step). Joint damping is in A.
+
+    ``motors`` (a ``gimbal_rs.control.Motor`` on every joint, or three, Motor or None each, as
+    :func:`gimbal_rs.simulate` takes them): the plant the motors make, open loop. Each rotor's
+    inertia (``armature``) adds to M, viscous friction to the damping, and the smoothed Coulomb
+    friction ``coulomb qd / sqrt(qd**2 + coulomb_width**2)`` enters with its slope at ``qd``
+    (at rest ``coulomb / coulomb_width``: the damping a small motion through zero speed sees in
+    the simulation); ``tau`` is the motor command, whose slope through the torque limit is 1 inside
+    it and 0 beyond. A controller is not part of A: :func:`gimbal_rs.control.analyze` closes the
+    loop.
 
     Returns
     -------
@@ -709,7 +720,7 @@ def linearize(
         )
     a, b, _ = _core.linearize(
         params.to_array(), base.spec(), _flat(qa[0]), _flat(qda), real("t", t),
-        ta.tolist(),
+        ta.tolist(), control_spec(motors, None),
     )  # fmt: skip
     return a, b
 
@@ -772,10 +783,13 @@ def natural_frequencies(
     q: ArrayLike | None = None,
     guess: ArrayLike = (0.0, 0.0, 0.0),
     t: float = 0.0,
+    motors: Motor | Sequence[Motor | None] | None = None,
 ) -> Modes:
-    """Natural frequencies and damping ratios of the unpowered gimbal (motors off, joint damping
-    only) about a rest pose: ``q``, or the static equilibrium :func:`gimbal_rs.equilibrium`
-    finds from ``guess`` with the handle held still in ``base``'s pose at ``t``.
+    """Natural frequencies and damping ratios of the gimbal about a rest pose: ``q``, or the
+    static equilibrium :func:`gimbal_rs.equilibrium` finds from ``guess`` with the handle held
+    still in ``base``'s pose at ``t``. Unpowered (joint damping only) by default; with
+    ``motors``, of the plant the unpowered motors make (their rotor inertia and friction, see
+    :func:`linearize`; they do not move the equilibrium, at rest their torque is zero).
 
     The eigenvalues of :func:`linearize`'s exact A; a complex pair is one oscillatory mode.
     """
@@ -790,7 +804,7 @@ def natural_frequencies(
         # guess is not used with q, but is checked as equilibrium would: a bad one is refused.
         if array("guess", guess, expected="3 finite angles (rad)", finite=True).size != 3:
             raise InvalidParameterError(f"guess = {short(guess)}: expected 3 finite angles (rad)")
-    a, _ = linearize(params, qe, None, base=base)
+    a, _ = linearize(params, qe, None, base=base, motors=motors)
     lam, vec = np.linalg.eig(a)
     scale = max(1.0, float(np.max(np.abs(lam))))
     tol = 1e-7 * scale

@@ -238,8 +238,11 @@ fn inverse_dynamics<'py>(
     id_dict(py, r, n)
 }
 
-/// The exact state-space matrices about a state (see `gimbal_rs.designer.linearize`).
+/// The exact state-space matrices about a state (see `gimbal_rs.designer.linearize`); with a
+/// control spec, of the model with its motors (their rotor inertia, friction and limits).
 #[pyfunction]
+#[pyo3(signature = (params, base, q, qd, t, tau, control=None))]
+#[allow(clippy::too_many_arguments)]
 fn linearize<'py>(
     py: Python<'py>,
     params: &Bound<'py, PyAny>,
@@ -248,8 +251,10 @@ fn linearize<'py>(
     qd: &Bound<'py, PyAny>,
     t: f64,
     tau: [f64; 3],
+    control: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>)> {
     let model = build_model(&floats("params", params)?, base, None)?;
+    let (model, _) = super::control::apply(model, control)?;
     let (q, qd) = (floats("q", q)?, floats("qd", qd)?);
     let l = detached(py, move || designer::linearize(&model, t, &q, &qd, tau))?;
     let (n, m) = (l.a.nrows(), l.b.ncols());
