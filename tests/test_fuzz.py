@@ -27,6 +27,7 @@ from hypothesis import HealthCheck, given, settings
 BUDGET = {
     "simulate": 800,
     "matrix": 950,
+    "model": 600,
     "profile": 800,
     "inertia": 400,
     "params": 560,

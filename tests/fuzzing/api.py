@@ -349,6 +349,47 @@ def simulate_call(draw: st.DrawFn) -> str:
             f"base={b}, max_steps={steps}{opts})")  # fmt: skip
 
 
+#: Motors for a model, hostile ones among them.
+_MODEL_MOTORS = st.sampled_from([
+    "control.Motor(armature=1e-5)", "control.Motor(torque_limit=0.05, viscous=1e-3)",
+    "[None, control.Motor(coulomb=2e-3), None]", "control.Motor(torque_limit=inf)",
+    "'strong'", "[control.Motor()] * 2", "control.Motor(armature=1e300)",
+])  # fmt: skip
+
+
+@st.composite
+def model_call(draw: st.DrawFn) -> str:
+    """``gimbal_rs.Model`` built once (hostile parameters, bases, torques and motors refused
+    where it is made), then one of its methods with hostile states, spans and options: the
+    plain functions' contract."""
+    b = draw(base)
+    k = 4 if "ForceDriven" in b else 3
+    made = "".join([
+        draw(_opt("torques", st.one_of(st.lists(profile_or_number, min_size=3, max_size=3).map(
+            lambda v: "[" + ", ".join(v) + "]"), maybe_number, junk))),
+        draw(_opt("motors", _MODEL_MOTORS)),
+    ])  # fmt: skip
+    model = f"g.Model({draw(params())}, base={b}{made})"
+    method = draw(st.sampled_from(["simulate", "mass_and_forcing", "mass_matrix", "forcing"]))
+    if method == "simulate":
+        span = draw(st.one_of(
+            st.builds("(0.0, {})".format, st.floats(0.0, 0.05).map(lit)),
+            st.builds("({}, {})".format, maybe_number, maybe_number),
+            junk,
+        ))  # fmt: skip
+        opts = "".join([
+            draw(_opt("t_eval", st.one_of(st.just("np.linspace(0, 0.01, 5)"), vec(3), junk))),
+            draw(_opt("rtol", maybe_number)),
+            draw(_opt("atol", st.one_of(maybe_number, vec(2 * k)))),
+            draw(_opt("dense_output", st.sampled_from(["True", "False", "1", "'yes'"]))),
+            draw(_opt("method", st.sampled_from(["'RK45'", "'DOP853'", "'RK23'", "None"]))),
+        ])  # fmt: skip
+        return (f"{model}.simulate({draw(_state(k))}, {draw(_state(k))}, {span}, "
+                f"max_steps=2000{opts})")  # fmt: skip
+    qd = "" if method == "mass_matrix" else f", {draw(_state(k))}"
+    return f"{model}.{method}({draw(_state(k))}{qd}, t={draw(maybe_number)})"
+
+
 @st.composite
 def matrix_call(draw: st.DrawFn) -> str:
     b = draw(base)
@@ -879,7 +920,8 @@ def results_call(draw: st.DrawFn) -> str:
 
 calls = st.one_of(
     simulate_extreme(), matrix_extreme(), monte_carlo_extreme(), simulate_extreme(),
-    simulate_call(), simulate_call(), matrix_call(), profile_call(), inertia_call, params_call(),
+    simulate_call(), simulate_call(), matrix_call(), model_call(), profile_call(), inertia_call,
+    params_call(),
     equilibrium_call(), monte_carlo_call(), run_batch_call(), control_call(), control_call(),
     control_batch_call(), designer_call(), dense_call(), scenario_call(), plot_call(),
     results_call(),
@@ -888,6 +930,7 @@ calls = st.one_of(
 CALLS = {
     "simulate": simulate_call(),
     "matrix": matrix_call(),
+    "model": model_call(),
     "profile": profile_call(),
     "inertia": inertia_call,
     "params": params_call(),
