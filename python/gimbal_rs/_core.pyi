@@ -129,6 +129,30 @@ def equilibrium(
 # --- H14: the designer (src/python/designer.rs) ---------------------------------------------
 DESIGNER_LOCK_TOL: float
 
+class _Angles(TypedDict):
+    q: NDArray[np.float64]
+    alt: NDArray[np.float64]
+    flagged: NDArray[np.bool_]
+    lock_index: NDArray[np.float64]
+
+class _PointingIndex(TypedDict):
+    pointing_index: NDArray[np.float64]
+    lock_index: NDArray[np.float64]
+    d: NDArray[np.float64]
+
+class _InverseDynamics(TypedDict):
+    tau: NDArray[np.float64]
+    F_cam: NDArray[np.float64]
+    F_A2: NDArray[np.float64]
+    F_A1: NDArray[np.float64]
+    lock_index: NDArray[np.float64]
+
+class _Hold(_InverseDynamics):
+    xdd: NotRequired[NDArray[np.float64]]  # a force-driven base: the slide's x''
+    q: NDArray[np.float64]
+    qd: NDArray[np.float64]
+    qdd: NDArray[np.float64]
+
 def camera_angles(
     r_c: NDArray[np.float64],
     r_h: NDArray[np.float64],
@@ -137,7 +161,7 @@ def camera_angles(
     near: list[float] | None = None,
     at_lock: str = "flag",
     lock_tol: float = ...,
-) -> dict[str, Any]: ...
+) -> _Angles: ...
 def pointing_angles(
     d: NDArray[np.float64],
     r_h: NDArray[np.float64],
@@ -148,10 +172,10 @@ def pointing_angles(
     branch: float = 1.0,
     near: list[float] | None = None,
     lock_tol: float = ...,
-) -> dict[str, Any]: ...
+) -> _Angles: ...
 def pointing_index(
     q: NDArray[np.float64], r_h: NDArray[np.float64], joints: list[bool] = ...
-) -> dict[str, Any]: ...
+) -> _PointingIndex: ...
 def inverse_dynamics(
     params: NDArray[np.float64],
     base: _BaseSpec,
@@ -159,7 +183,7 @@ def inverse_dynamics(
     q: NDArray[np.float64],
     qd: NDArray[np.float64],
     qdd: NDArray[np.float64],
-) -> dict[str, Any]: ...
+) -> _InverseDynamics: ...
 def linearize(
     params: NDArray[np.float64],
     base: _BaseSpec,
@@ -183,7 +207,7 @@ def hold_direction(
     branch: float = 1.0,
     near: list[float] | None = None,
     lock_tol: float = ...,
-) -> dict[str, Any]: ...
+) -> _Hold: ...
 def hold_orientation(
     params: NDArray[np.float64],
     base: _BaseSpec,
@@ -193,7 +217,7 @@ def hold_orientation(
     branch: float = 1.0,
     near: list[float] | None = None,
     lock_tol: float = ...,
-) -> dict[str, Any]: ...
+) -> _Hold: ...
 
 # --- H10: runs (src/python/run.rs) ---------------------------------------------------------
 _F = NDArray[np.float64]

@@ -197,7 +197,7 @@ def camera_orientation(heading: ArrayLike = 0.0, elevation: ArrayLike = 0.0,
             "camera_orientation: heading, elevation and roll must broadcast to one shape, got "
             f"{', '.join(str(a.shape) for a in angles)}"
         ) from None
-    return _rz(h) @ _ry(-e) @ _rx(r)  # type: ignore[no-any-return]
+    return _rz(h) @ _ry(-e) @ _rx(r)
 
 
 # --------------------------------------------------------------------------------------------
@@ -312,7 +312,7 @@ class JointAngles:
     pointing_index: FloatArray
 
 
-def _angles(out: dict[str, FloatArray], r_h: FloatArray, one: bool,
+def _angles(out: _core._Angles, r_h: FloatArray, one: bool,
             joints: tuple[bool, bool, bool] = (True, True, True)) -> JointAngles:  # fmt: skip
     idx = _core.pointing_index(_flat(out["q"]), _flat(r_h), list(joints))
     pick = (lambda a: a[0]) if one else (lambda a: a)
@@ -437,7 +437,7 @@ def pointing_index(
     one = one and qa.shape[0] == 1
     out = _core.pointing_index(_flat(qa), _flat(rh), js)
     idx = out["pointing_index"]
-    return idx[0] if one else idx  # type: ignore[no-any-return]
+    return idx[0] if one else idx
 
 
 # --------------------------------------------------------------------------------------------
@@ -480,22 +480,26 @@ class Holding:
     @property
     def peak_torque(self) -> FloatArray:
         """Largest |torque| per motor (N m)."""
-        return np.max(np.abs(self.tau), axis=0)  # type: ignore[no-any-return]
+        out: FloatArray = np.max(np.abs(self.tau), axis=0)  # numpy: an axis reduction is Any
+        return out
 
     @property
     def rms_torque(self) -> FloatArray:
         """Root-mean-square torque per motor over the samples (N m)."""
-        return np.sqrt(np.mean(self.tau**2, axis=0))  # type: ignore[no-any-return]
+        out: FloatArray = np.sqrt(np.mean(self.tau**2, axis=0))  # numpy: an axis reduction is Any
+        return out
 
     @property
     def peak_rate(self) -> FloatArray:
         """Largest |joint rate| per motor (rad/s)."""
-        return np.max(np.abs(self.qd), axis=0)  # type: ignore[no-any-return]
+        out: FloatArray = np.max(np.abs(self.qd), axis=0)  # numpy: an axis reduction is Any
+        return out
 
     @property
     def peak_power(self) -> FloatArray:
         """Largest |mechanical power| per motor (W)."""
-        return np.max(np.abs(self.power), axis=0)  # type: ignore[no-any-return]
+        out: FloatArray = np.max(np.abs(self.power), axis=0)  # numpy: an axis reduction is Any
+        return out
 
     @property
     def min_lock_index(self) -> float:
@@ -756,7 +760,7 @@ class Modes:
     @property
     def period(self) -> FloatArray:
         """Damped periods of the oscillatory modes (s)."""
-        return 1.0 / self.damped_frequency  # type: ignore[no-any-return]
+        return 1.0 / self.damped_frequency
 
     @property
     def dominant(self) -> tuple[str, ...]:
@@ -769,7 +773,7 @@ def _still(base: Base, t: float, h0: float) -> Base:
     if isinstance(base, FixedBase):
         return base
     if isinstance(base, PrescribedBase):
-        return PrescribedBase(**{c: float(p(t)) for c, p in base.channels.items()})  # type: ignore[arg-type]
+        return PrescribedBase(**{c: float(p(t)) for c, p in base.channels.items()})
     raise InvalidParameterError(
         "natural_frequencies: a force-driven base slides freely and has no rest pose; use a "
         "FixedBase or a PrescribedBase"
@@ -860,7 +864,8 @@ class HoldingMap:
     @property
     def peak(self) -> FloatArray:
         """Largest |static torque| per motor over the map (N m)."""
-        return np.max(np.abs(self.tau), axis=(0, 1))  # type: ignore[no-any-return]
+        out: FloatArray = np.max(np.abs(self.tau), axis=(0, 1))  # numpy: an axis reduction is Any
+        return out
 
 
 def holding_torque_map(
