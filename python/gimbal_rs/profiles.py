@@ -19,6 +19,7 @@ import abc
 import numbers
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -78,9 +79,15 @@ class Profile(abc.ABC):
     """A scalar function of time with exact first and second derivatives (abstract: build
     profiles with the constructors below)."""
 
-    #: True when the profile has jumps in its value (a hard step or pulse): allowed for forces and
-    #: torques, refused for base motion, whose acceleration must exist.
-    discontinuous: bool = False
+    if TYPE_CHECKING:  # read-only to users: leaves set it per class, Sum and Scaled compute it
+
+        @property
+        def discontinuous(self) -> bool: ...
+
+    else:
+        #: True when the profile has jumps in its value (a hard step or pulse): allowed for
+        #: forces and torques, refused for base motion, whose acceleration must exist.
+        discontinuous = False
     #: numpy defers arithmetic with arrays to the profile (``array * p`` is refused with a
     #: message, not turned into an array of profiles).
     __array_ufunc__ = None
@@ -158,6 +165,16 @@ class SumOfSines(Profile):
     frequencies: tuple[float, ...]
     phases: tuple[float, ...] | None = None
     offset: float = 0.0
+
+    if TYPE_CHECKING:  # what the constructor takes; __post_init__ makes the fields' tuples
+
+        def __init__(
+            self,
+            amplitudes: ArrayLike,
+            frequencies: ArrayLike,
+            phases: ArrayLike | None = None,
+            offset: float = 0.0,
+        ) -> None: ...
 
     def __post_init__(self) -> None:
         a = _floats("sum_of_sines", "amplitudes", self.amplitudes)
@@ -266,6 +283,10 @@ class Spline(Profile):
     t: FloatArray
     values: FloatArray
 
+    if TYPE_CHECKING:  # what the constructor takes; __post_init__ makes the fields' arrays
+
+        def __init__(self, t: ArrayLike, values: ArrayLike) -> None: ...
+
     def __post_init__(self) -> None:
         t = array("spline: t", self.t, expected="a 1-D array of real numbers", copy=True)
         y = array("spline: values", self.values, expected="a 1-D array of real numbers",
@@ -312,6 +333,8 @@ def _check_depth(owner: str, depth: int) -> None:
 @dataclass(frozen=True)
 class Sum(Profile):
     terms: tuple[Profile, ...] = field(default_factory=tuple)
+    if TYPE_CHECKING:  # an attribute __post_init__ sets (not a field at run time)
+        _depth: int = field(init=False)
 
     def __post_init__(self) -> None:
         flat: list[Profile] = []
@@ -328,10 +351,10 @@ class Sum(Profile):
 
     @property
     def depth(self) -> int:
-        return self._depth  # type: ignore[attr-defined, no-any-return]
+        return self._depth
 
     @property
-    def discontinuous(self) -> bool:  # type: ignore[override]
+    def discontinuous(self) -> bool:
         return any(p.discontinuous for p in self.terms)
 
     def spec(self) -> Spec:
@@ -342,6 +365,8 @@ class Sum(Profile):
 class Scaled(Profile):
     factor: float
     inner: Profile
+    if TYPE_CHECKING:  # an attribute __post_init__ sets (not a field at run time)
+        _depth: int = field(init=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "factor", _num("Scaled", "factor", self.factor))
@@ -354,10 +379,10 @@ class Scaled(Profile):
 
     @property
     def depth(self) -> int:
-        return self._depth  # type: ignore[attr-defined, no-any-return]
+        return self._depth
 
     @property
-    def discontinuous(self) -> bool:  # type: ignore[override]
+    def discontinuous(self) -> bool:
         return self.inner.discontinuous
 
     def spec(self) -> Spec:
@@ -382,7 +407,7 @@ def sum_of_sines(
     offset: float = 0.0,
 ) -> SumOfSines:
     """``offset + sum_k amplitudes[k] sin(2 pi frequencies[k] t + phases[k])``."""
-    return SumOfSines(amplitudes, frequencies, phases, offset)  # type: ignore[arg-type]
+    return SumOfSines(amplitudes, frequencies, phases, offset)
 
 
 def smooth_step(t0: float, t1: float, v0: float = 0.0, v1: float = 1.0) -> SmoothStep:
@@ -420,7 +445,7 @@ def polynomial(*coefficients: float) -> Polynomial:
 
 def spline(t: ArrayLike, values: ArrayLike) -> Spline:
     """A C2 natural cubic spline through a sampled table (e.g. a recorded motion channel)."""
-    return Spline(t, values)  # type: ignore[arg-type]
+    return Spline(t, values)
 
 
 def from_function(fn: Callable[[FloatArray], ArrayLike], t: ArrayLike) -> Spline:
@@ -431,7 +456,7 @@ def from_function(fn: Callable[[FloatArray], ArrayLike], t: ArrayLike) -> Spline
         raise InvalidParameterError(f"from_function: fn = {short(fn)} is not callable")
     # The grid is checked before fn sees it (the spline's checks, on the times alone).
     try:
-        tt = Spline(t, t).t  # type: ignore[arg-type]
+        tt = Spline(t, t).t
     except InvalidParameterError as e:
         raise InvalidParameterError(f"from_function: the grid t: {e}") from None
     raw = fn(tt.copy())
