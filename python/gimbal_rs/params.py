@@ -6,6 +6,7 @@ import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -106,6 +107,8 @@ class GimbalParams:
     I3: ArrayLike = field(default_factory=_zeros33)
     Ic: ArrayLike = field(default_factory=_zeros33)
     damping: ArrayLike = (0.0, 0.0, 0.0)
+    if TYPE_CHECKING:  # an attribute __post_init__ sets (not a field at run time)
+        _flat: NDArray[np.float64] = field(init=False)
 
     def __post_init__(self) -> None:
         for f in ("m1", "m2", "m3", "mc", "L1a", "L1b", "L2a", "L2b", "Lcam", "Hcam", "g", "h0"):
@@ -196,7 +199,7 @@ class GimbalParams:
 
     def to_array(self) -> NDArray[np.float64]:
         """The flat float64 layout (``PARAM_LAYOUT``) the Rust core takes (read-only)."""
-        return self._flat  # type: ignore[no-any-return, attr-defined]
+        return self._flat
 
     def _flatten(self) -> NDArray[np.float64]:
         return np.concatenate(
