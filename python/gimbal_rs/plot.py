@@ -748,7 +748,7 @@ def ffmpeg_executable() -> str | None:
     if FFMpegWriter.isAvailable():
         return str(matplotlib.rcParams["animation.ffmpeg_path"])
     try:
-        import imageio_ffmpeg  # type: ignore[import-untyped]
+        import imageio_ffmpeg
 
         return str(imageio_ffmpeg.get_ffmpeg_exe())
     except (ImportError, RuntimeError):

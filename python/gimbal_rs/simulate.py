@@ -845,7 +845,7 @@ def _result(
         impacts=tuple(Impact(*i) for i in out["impacts"]) if out["impacts"] else (),
         method=method, _torques=torques,
         # Computed by the run already when its states were too large to be sure of them.
-        _cache=_unpack_derived(out, False) if "p" in out else None,  # type: ignore[arg-type]
+        _cache=_unpack_derived(out, False) if "p" in out else None,
     )  # fmt: skip
 
 

@@ -131,7 +131,7 @@ def write_data(result: Any, stem: str | Path, *, csv: bool = True, label: str = 
     arrays["params"] = np.asarray(result.params.to_array())
     npz = output_path(stem.parent / f"{stem.name}.npz", "write_data")
     with writing(npz, "write_data"):
-        np.savez_compressed(npz, **arrays)  # type: ignore[arg-type]
+        np.savez_compressed(npz, **arrays)
     out = [npz]
     if csv:
         path = stem.parent / f"{stem.name}.csv"

@@ -40,7 +40,7 @@ class _Progress:
     def __call__(self, done: int, total: int | None = None) -> None:
         if self.last < 0:
             try:
-                from tqdm import tqdm  # type: ignore[import-untyped]
+                from tqdm import tqdm
 
                 self.bar = tqdm(total=self.total, desc=self.label, unit=self.unit, leave=True)
                 self.bar.start_t = self.bar.last_print_t = self.t0

@@ -239,7 +239,7 @@ class _Loader(Validator):
         if v.motors is not None or v.controller is not None:
             kw.update(motors=v.motors, controller=v.controller)
         try:
-            simulate(v.params, v.q0, v.qd0, (t0, t0), **kw)  # type: ignore[arg-type]
+            simulate(v.params, v.q0, v.qd0, (t0, t0), **kw)
         except SingularMassMatrixError as e:
             if v.expect == "singular":
                 return
@@ -294,8 +294,8 @@ class _Loader(Validator):
                     chans[ch] = prof
                     cfg[ch] = pcfg
             if mode == "force":
-                return ForceDrivenBase(**chans), cfg  # type: ignore[arg-type]
-            return PrescribedBase(**chans), cfg  # type: ignore[arg-type]
+                return ForceDrivenBase(**chans), cfg
+            return PrescribedBase(**chans), cfg
         except InvalidParameterError as e:
             if isinstance(e, ScenarioError):
                 raise
