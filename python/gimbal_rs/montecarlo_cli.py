@@ -50,7 +50,7 @@ import tempfile
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -66,6 +66,12 @@ from .simulate import DEFAULT_ATOL, DEFAULT_MAX_STEPS, DEFAULT_RTOL, METHODS
 from .studies import catalog, sections
 from .studies.folder import atomic_folder, hold_signals, make_temp_dir
 from .studies.schema import ScenarioError, Validator, is_number, parse
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
+    from typing import TypeVar
+
+    _T = TypeVar("_T")
 
 __all__ = [
     "StudyConfig",
@@ -116,7 +122,7 @@ _COMPONENT_KEYS = (
 _INITIAL = ("mode", "guess", "q", "qd")
 _STOP = ("joint", "lower", "upper", "restitution")
 #: The built-in events a study file names, with the keys each takes beyond ``kind``.
-_EVENTS: dict[str, tuple[Any, tuple[str, ...]]] = {
+_EVENTS: dict[str, tuple[Callable[..., events.Event], tuple[str, ...]]] = {
     "coordinate": (events.coordinate, ("name", "value")),
     "rate": (events.rate, ("name", "value")),
     "lock_index": (events.lock_index, ("value",)),
@@ -184,7 +190,7 @@ class _Loader(Validator):
         super().__init__(source)
         self.base_dir = base_dir
 
-    def wrapped(self, key: str, fn: Any, *args: Any, **kw: Any) -> Any:
+    def wrapped(self, key: str, fn: Callable[..., _T], *args: Any, **kw: Any) -> _T:
         try:
             return fn(*args, **kw)
         except ScenarioError:
@@ -300,7 +306,7 @@ class _Loader(Validator):
     def stop(self, key: str, t: dict[str, Any]) -> events.JointStop:
         """A ``[[joint_stops]]`` table: ``gimbal_rs.events.JointStop``'s arguments (rad)."""
         self.check_keys(key, t, _STOP)
-        return self.wrapped(key, events.JointStop, **t)  # type: ignore[no-any-return]
+        return self.wrapped(key, events.JointStop, **t)
 
     def event(self, key: str, t: dict[str, Any]) -> events.Event:
         """An ``[[events]]`` table: a built-in event of ``gimbal_rs.events`` by ``kind``."""
@@ -313,7 +319,7 @@ class _Loader(Validator):
         if missing:
             raise self.missing(f"{key}.{missing[0]}", f"the {kind} event's {missing[0]}")
         kw = {k: t[k] for k in ("terminal", "direction") if k in t}
-        return self.wrapped(key, build, *(t[a] for a in args), **kw)  # type: ignore[no-any-return]
+        return self.wrapped(key, build, *(t[a] for a in args), **kw)
 
     def damping(self, d: object) -> object:
         """``"unpowered"`` (the default), ``"params"`` (each design's own), or N m s/rad."""
@@ -387,7 +393,7 @@ class _Loader(Validator):
         self.check_keys("initial", t, _INITIAL)
         mode = self.string("initial.mode", t.get("mode", "equilibrium"), ("equilibrium", "given"))
         guess = self.vector("initial.guess", t.get("guess", [0.0, 0.0, 0.0]), 3)
-        return self.wrapped(  # type: ignore[no-any-return]
+        return self.wrapped(
             "initial",
             mc.Initial,
             mode=mode,
@@ -640,7 +646,9 @@ def _write(
 
 
 # -- command line --------------------------------------------------------------------------------
-def add_parser(subparsers: Any) -> argparse.ArgumentParser:
+def add_parser(
+    subparsers: argparse._SubParsersAction[argparse.ArgumentParser],
+) -> argparse.ArgumentParser:
     """Add ``montecarlo`` to the ``gimbal-rs`` sub-commands."""
     p = subparsers.add_parser(
         "montecarlo",
