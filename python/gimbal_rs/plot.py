@@ -19,7 +19,7 @@ import math
 import os
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -32,6 +32,9 @@ from .errors import GimbalError, InvalidParameterError, OutputFileError
 from .simulate import SimulationResult
 from .studies.objects import DEFAULT_FRAMES, MAX_FRAMES, MAX_STILLS
 from .summary import conservative
+
+if TYPE_CHECKING:
+    from matplotlib.layout_engine import ConstrainedLayoutEngine
 
 __all__ = [
     "angles",
@@ -797,7 +800,8 @@ def stills(
     nrows = math.ceil(n / ncols)
     fig = Figure(figsize=(3.4 * ncols, 3.4 * nrows + 0.7), layout="constrained")
     FigureCanvasAgg(fig)
-    fig.get_layout_engine().set(w_pad=0.12, wspace=0.06)  # type: ignore[union-attr, call-arg]
+    # layout="constrained" just above made the engine a ConstrainedLayoutEngine.
+    cast("ConstrainedLayoutEngine", fig.get_layout_engine()).set(w_pad=0.12, wspace=0.06)
     fol = _follow(geo, follow)
     for k, i in enumerate(_indices(geo.t, ts)):
         ax = fig.add_subplot(nrows, ncols, k + 1, projection="3d")
@@ -904,7 +908,7 @@ def animate(
     _parent_exists(path, "animate")
     # Drawn at the output's resolution and rendered once per frame for the GIF and the MP4.
     fig = Figure(figsize=(5, 5), dpi=int(dpi))
-    FigureCanvasAgg(fig)
+    canvas = FigureCanvasAgg(fig)
     ax = fig.add_subplot(projection="3d")
     fig.subplots_adjust(left=0.0, right=1.0, bottom=0.04, top=0.9)
     art = _GimbalArtist(ax, geo, follow=fol, view=v, bare=True)
@@ -927,7 +931,7 @@ def animate(
         )
 
     fig.canvas.draw()
-    height, width = np.asarray(fig.canvas.buffer_rgba()).shape[:2]  # type: ignore[attr-defined]
+    height, width = np.asarray(canvas.buffer_rgba()).shape[:2]
     outs: list[Any] = [_GifFrames(path, fps)]
     if exe is not None:
         outs.append(_Mp4Pipe(exe, path.with_suffix(".mp4"), fps, width, height))
@@ -935,7 +939,7 @@ def animate(
         for i in idx:
             draw(i)
             fig.canvas.draw()
-            rgba = np.asarray(fig.canvas.buffer_rgba())  # type: ignore[attr-defined]
+            rgba = np.asarray(canvas.buffer_rgba())
             for o in outs:
                 o.add(rgba)
         for o in outs:
