@@ -10,17 +10,21 @@ from __future__ import annotations
 import difflib
 import math
 import re
+import sys
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .._files import MAX_CONFIG_BYTES
 from .._validate import short
 from ..errors import InvalidParameterError
 
-try:  # Python >= 3.11
+if sys.version_info >= (3, 11):
     import tomllib
-except ModuleNotFoundError:  # pragma: no cover - Python 3.10 only
-    import tomli as tomllib  # type: ignore[no-redef]
+else:  # pragma: no cover - Python 3.10 only
+    import tomli as tomllib
+
+if TYPE_CHECKING:
+    from typing import TypeGuard
 
 __all__ = [
     "ScenarioError",
@@ -137,7 +141,7 @@ def describe(v: object) -> str:
     return f"{type(v).__name__} {short(v, 60)}"
 
 
-def is_number(v: object) -> bool:
+def is_number(v: object) -> TypeGuard[int | float]:
     """An int or float, not a bool."""
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
@@ -215,9 +219,9 @@ class Validator:
         if hi is not None:
             cond += f"{' and' if cond else ''} < {hi:g}"
         expected = f"a finite number{cond}"
-        if not is_number(v) or not math.isfinite(float(v)):  # type: ignore[arg-type]
+        if not is_number(v) or not math.isfinite(float(v)):
             raise self.fail(key, expected, v)
-        f = float(v)  # type: ignore[arg-type]
+        f = float(v)
         if lo is not None and (f <= lo if lo_open else f < lo):
             raise self.fail(key, expected, v)
         if hi is not None and f >= hi:
