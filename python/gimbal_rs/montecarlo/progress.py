@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import Any, cast
 
 from .._validate import callable_as
 
@@ -24,7 +24,8 @@ def reporter(
     if not callable(progress):
         callable_as("progress", progress, 2, "progress(done, total), or True / False")
     callable_as("progress", progress, 2, "progress(done, total)")
-    return None, progress  # type: ignore[return-value]
+    # callable_as has just checked that progress takes the core's (done, total).
+    return None, cast("Callable[[int, int], object]", progress)
 
 
 class _Progress:
