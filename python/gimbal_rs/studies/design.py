@@ -7,12 +7,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import GimbalError
 from .objects import DesignerSpec, HoldSpec, Scenario, Variant
+
+if TYPE_CHECKING:  # the designer itself is imported where it runs
+    from ..designer import Holding, HoldingMap, Modes
 
 __all__ = ["DesignOutcome", "run_designer", "markdown", "write_data"]
 
@@ -32,12 +35,12 @@ class DesignOutcome:
     """
 
     variant: Variant
-    holding_map: Any = None
-    holds: list[tuple[HoldSpec, Any]] = field(default_factory=list)
-    modes: Any = None
+    holding_map: HoldingMap | None = None
+    holds: list[tuple[HoldSpec, Holding]] = field(default_factory=list)
+    modes: Modes | None = None
 
 
-def _hold(spec: HoldSpec, v: Variant, t: np.ndarray) -> Any:
+def _hold(spec: HoldSpec, v: Variant, t: np.ndarray) -> Holding:
     from .. import designer as D
 
     if spec.orientation is not None:
@@ -96,9 +99,9 @@ def markdown(name: str, outcomes: list[DesignOutcome]) -> list[str]:
     ):
         return []
     lines = [f"### {name}: the designer's numbers", ""]
-    maps = [o for o in outcomes if o.holding_map is not None]
+    maps = [(o, hm) for o in outcomes if (hm := o.holding_map) is not None]
     if maps:
-        m0 = maps[0].holding_map
+        m0 = maps[0][1]
         el, ro = np.degrees(m0.elevation), np.degrees(m0.roll)
         lines += [
             f"Static holding torque over the camera's workspace (elevation {el[0]:g}..{el[-1]:g} "
@@ -109,8 +112,8 @@ def markdown(name: str, outcomes: list[DesignOutcome]) -> list[str]:
             "| design | rho (N m) | phi (N m) | psi (N m) |",
             "| --- | --- | --- | --- |",
         ]
-        for o in maps:
-            pk = o.holding_map.peak
+        for o, hm in maps:
+            pk = hm.peak
             lines.append(f"| {o.variant.label} | " + " | ".join(_f(x) for x in pk) + " |")
         lines.append("")
     holds = [o for o in outcomes if o.holds]
@@ -137,7 +140,7 @@ def markdown(name: str, outcomes: list[DesignOutcome]) -> list[str]:
                         f"| {_f(h.min_pointing_index) if first else ''} |"
                     )
         lines.append("")
-    modes = [o for o in outcomes if o.modes is not None]
+    modes = [(o, md) for o in outcomes if (md := o.modes) is not None]
     if modes:
         lines += [
             "Natural frequencies of the unpowered gimbal about its rest pose on a level handle "
@@ -150,8 +153,7 @@ def markdown(name: str, outcomes: list[DesignOutcome]) -> list[str]:
             "| neutral eigenvalues |",
             "| --- | --- | --- | --- | --- |",
         ]
-        for o in modes:
-            md = o.modes
+        for o, md in modes:
             pose = ", ".join(f"{round(math.degrees(x), 1) + 0.0:.1f}" for x in md.q)
             fr = ", ".join(f"{_f(x)} ({j})" for x, j in zip(md.frequency, md.dominant, strict=True))
             fr = fr or "none"
