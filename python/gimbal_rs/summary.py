@@ -9,13 +9,18 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ._files import output_path, writing
 from .simulate import DERIVED
+
+if TYPE_CHECKING:
+    from .simulate import SimulationResult
+    from .studies.objects import Variant
+    from .studies.running import ScenarioRun
 
 __all__ = [
     "Oscillation",
@@ -79,14 +84,14 @@ def oscillation(t: FloatArray, y: FloatArray, coordinate: str = "") -> Oscillati
     return Oscillation(coordinate, 0.5 * (hi - lo), centre, period, max(0, int(tc.size) - 1))
 
 
-def conservative(result: Any) -> bool:
+def conservative(result: SimulationResult) -> bool:
     """True when energy must be conserved: fixed base, no damping, no joint torques."""
     base_fixed = getattr(result.base, "kind", "") == "fixed"
     damping = np.asarray(getattr(result.params, "damping", np.zeros(3)))
     return base_fixed and not np.any(damping)
 
 
-def energy_drift(result: Any) -> tuple[float, float]:
+def energy_drift(result: SimulationResult) -> tuple[float, float]:
     """``max |E - E(0)|`` (J), and the same relative to the run's energy scale
     (``max T + max V - min V``)."""
     e = np.asarray(result.E)
@@ -98,7 +103,9 @@ def energy_drift(result: Any) -> tuple[float, float]:
     return drift, drift / scale if scale > 0 else math.nan
 
 
-def write_data(result: Any, stem: str | Path, *, csv: bool = True, label: str = "") -> list[Path]:
+def write_data(
+    result: SimulationResult, stem: str | Path, *, csv: bool = True, label: str = ""
+) -> list[Path]:
     """Write ``result`` to ``stem.npz`` (every array field, the control arrays, each event's
     times and states, the impacts, the coordinate names and the integrator statistics) and,
     with ``csv``, every column of its table
@@ -151,7 +158,7 @@ def _fmt(x: float, digits: int = 3) -> str:
     return f"{x:.{digits}g}"
 
 
-def _base_text(result: Any, variant: Any) -> str:
+def _base_text(result: SimulationResult | None, variant: Variant) -> str:
     kind = getattr(variant.base, "kind", "?")
     return {"fixed": "fixed", "force": "force-driven", "prescribed": "prescribed"}.get(kind, kind)
 
@@ -165,7 +172,7 @@ _SINGULAR_WHY = (
 )
 
 
-def markdown(runs: Sequence[Any], *, total_time: float | None = None) -> str:
+def markdown(runs: Sequence[ScenarioRun], *, total_time: float | None = None) -> str:
     """The study's ``summary.md`` from a list of :class:`gimbal_rs.scenario.ScenarioRun`."""
     try:
         from importlib.metadata import version
@@ -207,7 +214,7 @@ def markdown(runs: Sequence[Any], *, total_time: float | None = None) -> str:
     return "\n".join(lines)
 
 
-def _scenario_section(sr: Any) -> list[str]:
+def _scenario_section(sr: ScenarioRun) -> list[str]:
     sc = sr.scenario
     lines = [f"## {sc.name}", "", f"**{sc.title}**", ""]
     if sc.description:
@@ -233,10 +240,11 @@ def _scenario_section(sr: Any) -> list[str]:
             )
             err = r.error
             where = []
-            if getattr(err, "coordinate", None):
-                where.append(f"coordinate `{err.coordinate}`")
-            if getattr(err, "t", None) is not None:
-                where.append(f"t = {err.t:g} s")
+            coordinate, t_err = getattr(err, "coordinate", None), getattr(err, "t", None)
+            if coordinate:
+                where.append(f"coordinate `{coordinate}`")
+            if t_err is not None:
+                where.append(f"t = {t_err:g} s")
             notes += [
                 f"**{v.label}: the mass matrix is singular** "
                 f"({type(err).__name__}{', ' + ', '.join(where) if where else ''}). "
@@ -278,7 +286,7 @@ def _scenario_section(sr: Any) -> list[str]:
     return lines
 
 
-def _oscillation_table(sr: Any) -> list[str]:
+def _oscillation_table(sr: ScenarioRun) -> list[str]:
     lines = [
         "Oscillation of each joint angle (amplitude = half the peak-to-peak range; period = "
         "mean time between upward crossings of the range's centre):",
@@ -287,7 +295,7 @@ def _oscillation_table(sr: Any) -> list[str]:
         "| --- | --- | --- | --- | --- | --- |",
     ]
     for r in sr.completed():
-        res = r.result
+        res = cast("SimulationResult", r.result)  # completed() keeps the runs with a result
         for j, c in enumerate(tuple(res.coordinates)[:3]):
             y = np.asarray(res.q)[:, j]
             o = oscillation(res.t, y, c)

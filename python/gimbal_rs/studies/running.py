@@ -7,10 +7,15 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING
 
 from ..errors import GimbalError, SingularMassMatrixError
 from .objects import Scenario, Variant
+
+if TYPE_CHECKING:
+    from ..simulate import SimulationResult
+    from .design import DesignOutcome
+    from .tuning import TuneOutcome
 
 __all__ = ["VariantRun", "ScenarioRun", "run_variant", "run_scenario", "stderr_progress"]
 
@@ -31,7 +36,7 @@ class VariantRun:
     """
 
     variant: Variant
-    result: Any = None
+    result: SimulationResult | None = None
     error: GimbalError | None = None
     wall_time: float = 0.0
 
@@ -68,8 +73,8 @@ class ScenarioRun:
 
     scenario: Scenario
     runs: list[VariantRun] = field(default_factory=list)
-    design: list[Any] = field(default_factory=list)
-    tune: list[Any] = field(default_factory=list)
+    design: list[DesignOutcome] = field(default_factory=list)
+    tune: list[TuneOutcome] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:

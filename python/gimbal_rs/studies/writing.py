@@ -8,6 +8,7 @@ import re
 import time
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, cast
 
 from ..errors import GimbalError
 from .folder import atomic_folder, hold_signals
@@ -15,6 +16,9 @@ from .objects import Scenario
 from .running import ScenarioRun, run_scenario, stderr_progress
 from .schema import ScenarioError
 from .tomlwrite import to_toml
+
+if TYPE_CHECKING:
+    from ..simulate import SimulationResult
 
 __all__ = ["slug", "write_study", "run_study"]
 
@@ -56,8 +60,10 @@ def write_study(
             while stem in used:
                 stem += "_"
             used.add(stem)
+            # completed() keeps the runs with a result.
+            res = cast("SimulationResult", r.result)
             written += summary.write_data(
-                r.result, d / "data" / stem, csv=sc.output.csv, label=r.variant.label
+                res, d / "data" / stem, csv=sc.output.csv, label=r.variant.label
             )
         if sr.design:
             written += _write_design(sr, d)
