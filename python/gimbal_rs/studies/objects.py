@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -13,6 +13,11 @@ from numpy.typing import NDArray
 from .._validate import count, real
 from ..base import Base
 from ..profiles import Profile
+
+if TYPE_CHECKING:
+    from ..control import Motor
+    from ..params import GimbalParams
+    from .tuning import TuneSpec
 
 __all__ = [
     "PLOT_KINDS",
@@ -200,7 +205,7 @@ class Variant:
     """
 
     label: str
-    params: Any
+    params: GimbalParams
     base: Base
     q0: NDArray[np.float64]
     qd0: NDArray[np.float64]
@@ -210,8 +215,8 @@ class Variant:
     description: str
     config: dict[str, Any]
     torques: tuple[Profile, Profile, Profile] | None = None
-    motors: list[Any] | None = None
-    controller: Any = None
+    motors: list[Motor | None] | None = None
+    controller: Any = None  # a Controller or None (Any: control.tune takes an AttitudeController)
 
     @property
     def t_span(self) -> tuple[float, float]:
@@ -255,7 +260,7 @@ class Scenario:
     variants: tuple[Variant, ...]
     output: OutputSpec
     designer: DesignerSpec | None = None
-    tune: Any = None
+    tune: TuneSpec | None = None
 
     def resolved(self) -> dict[str, Any]:
         """The scenario with every variant fully spelled out (SI units, radians): loading it
