@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -17,12 +17,15 @@ from .errors import InvalidParameterError
 from .plot import _colors, _new_figure
 from .profiles import Scaled, Sine, Sum, SumOfSines
 
+if TYPE_CHECKING:
+    from .studies.design import DesignOutcome
+
 __all__ = ["holding_map", "holding", "indices", "modes", "shake_band"]
 
 _MOTORS = ("rho (motor 1)", "phi (motor 2)", "psi (motor 3)")
 
 
-def _outcomes(outcomes: object, what: str) -> list[Any]:
+def _outcomes(outcomes: object, what: str) -> list[DesignOutcome]:
     """``outcomes`` as a list of DesignOutcome, or InvalidParameterError saying what was given
     (a designer result such as a HoldingMap is the most likely mistake)."""
     from .studies.design import DesignOutcome
@@ -46,20 +49,19 @@ def _suptitle(fig: Figure, title: str | None, what: str) -> None:
     fig.suptitle(f"{title}: {what}" if title else what[:1].upper() + what[1:], fontsize="medium")
 
 
-def holding_map(outcomes: Sequence[Any], *, title: str | None = None) -> Figure | None:
+def holding_map(
+    outcomes: DesignOutcome | Sequence[DesignOutcome], *, title: str | None = None
+) -> Figure | None:
     """Static holding torque (N m) of each motor over camera elevation x roll, one row per
     design, one shared colour scale per motor; gimbal lock marked."""
-    rows = [o for o in _outcomes(outcomes, "holding_map") if o.holding_map is not None]
+    rows = [(o, m) for o in _outcomes(outcomes, "holding_map") if (m := o.holding_map) is not None]
     if not rows:
         return None
     fig, axes = _new_figure(len(rows), 3, height=2.6, width=11.0, sharex=False)
-    vmax = [
-        max(float(np.max(np.abs(o.holding_map.tau[..., k]))) for o in rows) or 1.0 for k in range(3)
-    ]
+    vmax = [max(float(np.max(np.abs(m.tau[..., k]))) for _, m in rows) or 1.0 for k in range(3)]
     # A torque a billionth of the map's largest is rounding (a balanced axis), shown as 0.
-    floor = 1e-9 * max(float(np.max(np.abs(o.holding_map.tau))) for o in rows)
-    for i, o in enumerate(rows):
-        m = o.holding_map
+    floor = 1e-9 * max(float(np.max(np.abs(m.tau))) for _, m in rows)
+    for i, (o, m) in enumerate(rows):
         ro, el = np.degrees(m.roll), np.degrees(m.elevation)
         for k in range(3):
             ax = axes[i, k]
@@ -77,14 +79,16 @@ def holding_map(outcomes: Sequence[Any], *, title: str | None = None) -> Figure 
                 ax.set_ylabel("lens elevation (deg)")
             if i == len(rows) - 1:
                 fig.colorbar(im, ax=axes[:, k], label="static torque (N m)", shrink=0.8)
-    heading = math.degrees(rows[0].holding_map.heading)
+    heading = math.degrees(rows[0][1].heading)
     _suptitle(
         fig, title, f"static holding torque per motor (handle level, lens heading {heading:g} deg)"
     )
     return fig
 
 
-def holding(outcomes: Sequence[Any], *, title: str | None = None) -> Figure | None:
+def holding(
+    outcomes: DesignOutcome | Sequence[DesignOutcome], *, title: str | None = None
+) -> Figure | None:
     """For each held target: the torque (N m) and rate (deg/s) of each motor over time, one line
     per design, the peaks in the legend."""
     designs = [o for o in _outcomes(outcomes, "holding") if o.holds]
@@ -115,7 +119,9 @@ def holding(outcomes: Sequence[Any], *, title: str | None = None) -> Figure | No
     return fig
 
 
-def indices(outcomes: Sequence[Any], *, title: str | None = None) -> Figure | None:
+def indices(
+    outcomes: DesignOutcome | Sequence[DesignOutcome], *, title: str | None = None
+) -> Figure | None:
     """For each held target: the lock index |sin phi| and the pointing index along the way (the
     same for every design: they depend on the kinematics alone, so the first design's are
     drawn), on a log scale: how close to the singular poses the work happens."""
@@ -141,11 +147,11 @@ def indices(outcomes: Sequence[Any], *, title: str | None = None) -> Figure | No
     return fig
 
 
-def shake_band(base: Any) -> tuple[float, float] | None:
+def shake_band(base: object) -> tuple[float, float] | None:
     """The range of frequencies (Hz) of the sine terms in a base's motion channels, or None."""
     freqs: list[float] = []
 
-    def collect(p: Any) -> None:
+    def collect(p: object) -> None:
         if isinstance(p, Sine) and p.amplitude != 0:
             freqs.append(float(p.frequency))
         elif isinstance(p, SumOfSines):
@@ -161,29 +167,30 @@ def shake_band(base: Any) -> tuple[float, float] | None:
     return (min(freqs), max(freqs)) if freqs else None
 
 
-def modes(outcomes: Sequence[Any], *, title: str | None = None) -> Figure | None:
+def modes(
+    outcomes: DesignOutcome | Sequence[DesignOutcome], *, title: str | None = None
+) -> Figure | None:
     """Natural frequencies (Hz) of each design's unpowered gimbal, with their damping ratios, over
     the band of the hand's shake."""
-    rows = [o for o in _outcomes(outcomes, "modes") if o.modes is not None]
+    rows = [(o, md) for o in _outcomes(outcomes, "modes") if (md := o.modes) is not None]
     if not rows:
         return None
     fig, axes = _new_figure(1, 1, height=0.6 + 0.5 * len(rows), width=8.0)
     ax = axes[0, 0]
     band = None
-    for o in rows:
+    for o, _ in rows:
         b = shake_band(o.variant.base)
         if b is not None:
             band = b if band is None else (min(band[0], b[0]), max(band[1], b[1]))
     if band is not None:
         ax.axvspan(*band, color="0.85", label=f"hand shake {band[0]:g}-{band[1]:g} Hz")
-    for i, (c, o) in enumerate(zip(_colors(len(rows)), rows, strict=True)):
-        md = o.modes
+    for i, (c, (_, md)) in enumerate(zip(_colors(len(rows)), rows, strict=True)):
         ax.plot(md.frequency, np.full(md.frequency.size, i), "o", color=c, ms=8)
         for j, (f, z, w) in enumerate(zip(md.frequency, md.damping_ratio, md.dominant,
                                           strict=True)):  # fmt: skip
             ax.annotate(f"{f:.3g} Hz ({w}), ζ = {z:.2g}", (f, i), textcoords="offset points",
                         xytext=(6, 7 if j % 2 == 0 else -14), fontsize="x-small")  # fmt: skip
-    ax.set_yticks(range(len(rows)), [o.variant.label for o in rows])
+    ax.set_yticks(range(len(rows)), [o.variant.label for o, _ in rows])
     ax.set_ylim(-0.7, len(rows) - 0.3)
     ax.set_xscale("log")
     ax.set_xlabel("natural frequency (Hz)")
