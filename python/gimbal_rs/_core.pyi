@@ -57,8 +57,8 @@ MIN_RTOL: float
 MC_STAT_NAMES: list[str]
 MC_TRAJECTORY_NAMES: list[str]
 
-_Spec = tuple[str, list[float], list[Any]]
-_BaseSpec = tuple[str, list[Any]]
+_Spec = tuple[str, list[float], list[_Spec]]
+_BaseSpec = tuple[str, list[_Spec]]
 
 def check_solver_options(
     rtol: float,

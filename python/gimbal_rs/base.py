@@ -10,7 +10,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ._validate import array, real, short
 from .errors import InvalidParameterError
-from .profiles import Profile, as_profile, constant
+from .profiles import Profile, Spec, as_profile, constant
 
 __all__ = ["Base", "FixedBase", "ForceDrivenBase", "PrescribedBase", "coordinate_names"]
 
@@ -28,7 +28,7 @@ class Base(abc.ABC):
         return coordinate_names(self.n_coords)
 
     @abc.abstractmethod
-    def spec(self) -> tuple[str, list[object]]:
+    def spec(self) -> tuple[str, list[Spec]]:
         """(kind, profile specs) as the Rust core takes them."""
 
     @abc.abstractmethod
@@ -96,7 +96,7 @@ class FixedBase(Base):
             )
         object.__setattr__(self, "theta", real("FixedBase.theta", self.theta))
 
-    def spec(self) -> tuple[str, list[object]]:
+    def spec(self) -> tuple[str, list[Spec]]:
         return ("fixed", [constant(self.theta).spec()])
 
     def pose(
@@ -124,7 +124,7 @@ class ForceDrivenBase(Base):
         th = _continuous("ForceDrivenBase.theta", as_profile(self.theta, "ForceDrivenBase.theta"))
         object.__setattr__(self, "theta", th)
 
-    def spec(self) -> tuple[str, list[object]]:
+    def spec(self) -> tuple[str, list[Spec]]:
         assert isinstance(self.force, Profile) and isinstance(self.theta, Profile)
         return ("force", [self.force.spec(), self.theta.spec()])
 
@@ -167,7 +167,7 @@ class PrescribedBase(Base):
     def channels(self) -> dict[str, Profile]:
         return {ch: getattr(self, ch) for ch in _CHANNELS}
 
-    def spec(self) -> tuple[str, list[object]]:
+    def spec(self) -> tuple[str, list[Spec]]:
         return ("prescribed", [getattr(self, ch).spec() for ch in _CHANNELS])
 
     def pose(

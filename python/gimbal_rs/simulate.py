@@ -27,7 +27,7 @@ from .errors import (
 )
 from .events import Event, JointStop, terminal_count
 from .params import GimbalParams
-from .profiles import Profile, as_profile
+from .profiles import Profile, Spec, as_profile
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -59,7 +59,7 @@ _DEFAULT_BASE = FixedBase()
 _DEFAULT_SPEC = _DEFAULT_BASE.spec()
 
 
-def _spec(base: Base) -> tuple[str, list[object]]:
+def _spec(base: Base) -> tuple[str, list[Spec]]:
     """The core's spec of ``base`` (the default base's built once)."""
     return _DEFAULT_SPEC if base is _DEFAULT_BASE else base.spec()
 
