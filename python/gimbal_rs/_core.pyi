@@ -78,7 +78,7 @@ def mass_and_forcing(
     q: NDArray[np.float64],
     qd: NDArray[np.float64],
     t: float,
-    torques: list[Any] | None = None,
+    torques: list[_Spec] | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]: ...
 def profile_eval(spec: _Spec, t: NDArray[np.float64]) -> NDArray[np.float64]: ...
 def simulate(
@@ -95,7 +95,7 @@ def simulate(
     first_step: float | None = None,
     max_step: float = ...,
     max_steps: int = 1000000,
-    torques: list[Any] | None = None,
+    torques: list[_Spec] | None = None,
     method: str = "RK45",
     dense_output: bool = False,
     events: list[Any] | None = None,
@@ -308,7 +308,7 @@ class CompiledModel:
         cls,
         params: NDArray[np.float64],
         base: _BaseSpec,
-        torques: list[Any] | None = None,
+        torques: list[_Spec] | None = None,
         control: dict[str, Any] | None = None,
     ) -> CompiledModel: ...
     @property
@@ -349,7 +349,7 @@ def outputs(
     q: NDArray[np.float64],
     qd: NDArray[np.float64],
     qdd: NDArray[np.float64] | None = None,
-    torques: list[Any] | None = None,
+    torques: list[_Spec] | None = None,
 ) -> _Outputs: ...
 
 # --- H9b: the Monte Carlo boundary (src/python/montecarlo.rs) ------------------------------

@@ -175,7 +175,7 @@ class SimulationResult:
     method: str = "RK45"
     control: ControlResult | None = None
     warnings: tuple[str, ...] = ()
-    _torques: list[object] | None = field(default=None, repr=False)
+    _torques: list[Spec] | None = field(default=None, repr=False)
     _cache: dict[str, FloatArray] | None = field(default=None, repr=False)
     _y: FloatArray | None = field(default=None, repr=False)
 
@@ -386,7 +386,7 @@ def _split(name: str, unit: str, a: NDArray[Any], axes: Sequence[str]) -> list[
     return [(f"{name}_{r}{c}", unit, a[:, r, c]) for r in range(3) for c in range(3)]
 
 
-def _derived_outputs(params: GimbalParams, base: Base, torques: list[object] | None,
+def _derived_outputs(params: GimbalParams, base: Base, torques: list[Spec] | None,
                      t: FloatArray, q: FloatArray, qd: FloatArray,
                      qdd: FloatArray | None) -> dict[str, FloatArray]:  # fmt: skip
     """Every derived output at the states, from one core call."""
@@ -448,7 +448,7 @@ def _vector(name: str, value: ArrayLike, n: int) -> FloatArray:
     return a.reshape(-1)
 
 
-def _torque_specs(torques: TorqueSpec) -> list[object] | None:
+def _torque_specs(torques: TorqueSpec) -> list[Spec] | None:
     if torques is None:
         return None
     if isinstance(torques, (str, bytes)) or not isinstance(torques, Iterable) \
@@ -827,7 +827,7 @@ def _result(
     out: _core._SimResult,
     params: GimbalParams,
     base: Base,
-    torques: list[object] | None,
+    torques: list[Spec] | None,
     method: str,
     events: bool,
 ) -> SimulationResult:
