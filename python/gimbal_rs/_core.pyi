@@ -59,6 +59,10 @@ MC_TRAJECTORY_NAMES: list[str]
 
 _Spec = tuple[str, list[float], list[_Spec]]
 _BaseSpec = tuple[str, list[_Spec]]
+# An event: (kind, g(t, y) for kind "callable" else None, index, value, terminal count,
+# direction); a joint stop: (joint, lower, upper, restitution).
+_EventSpec = tuple[str, Callable[..., object] | None, int, float, int, float]
+_StopSpec = tuple[int, float, float, float]
 
 def check_solver_options(
     rtol: float,
@@ -98,8 +102,8 @@ def simulate(
     torques: list[_Spec] | None = None,
     method: str = "RK45",
     dense_output: bool = False,
-    events: list[Any] | None = None,
-    stops: list[Any] | None = None,
+    events: list[_EventSpec] | None = None,
+    stops: list[_StopSpec] | None = None,
     control: dict[str, Any] | None = None,  # H13: motors and controller (gimbal_rs.control)
 ) -> _SimResult: ...
 def lane_isa() -> str: ...
@@ -331,8 +335,8 @@ class CompiledModel:
         max_steps: int = 1000000,
         method: str = "RK45",
         dense_output: bool = False,
-        events: list[Any] | None = None,
-        stops: list[Any] | None = None,
+        events: list[_EventSpec] | None = None,
+        stops: list[_StopSpec] | None = None,
     ) -> _SimResult: ...
     def outputs(
         self,

@@ -546,7 +546,7 @@ _CHECKED_OPTIONS: dict[tuple[float, float, float | None, float, int],
 EventLike = Event | Callable[[float, FloatArray], float]
 
 
-def _event_specs(events: object) -> list[object] | None:
+def _event_specs(events: object) -> list[_core._EventSpec] | None:
     """Events as the core takes them: built-in Event specs, or Python callables with scipy's
     ``terminal`` and ``direction`` attributes."""
     if events is None:
@@ -558,7 +558,7 @@ def _event_specs(events: object) -> list[object] | None:
             f"events = {short(events)}: give a function g(t, y), a gimbal_rs.events.Event, "
             "or a list of them"
         )
-    specs: list[object] = []
+    specs: list[_core._EventSpec] = []
     for i, e in enumerate(events):
         if isinstance(e, Event):
             specs.append(e.spec())
@@ -575,7 +575,7 @@ def _event_specs(events: object) -> list[object] | None:
     return specs
 
 
-def _stop_specs(stops: object) -> list[object] | None:
+def _stop_specs(stops: object) -> list[_core._StopSpec] | None:
     if stops is None:
         return None
     if isinstance(stops, JointStop):
@@ -584,7 +584,7 @@ def _stop_specs(stops: object) -> list[object] | None:
         raise InvalidParameterError(
             f"joint_stops = {short(stops)}: give a list of gimbal_rs.events.JointStop"
         )
-    out: list[object] = []
+    out: list[_core._StopSpec] = []
     for i, s in enumerate(stops):
         if not isinstance(s, JointStop):
             raise InvalidParameterError(
