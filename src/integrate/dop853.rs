@@ -512,21 +512,6 @@ pub(crate) fn rows_of<const D: usize>(
     rows
 }
 
-/// The dense output of one accepted step of a single sample: evaluates the three extra stages
-/// into `k[13..16]` (from `t_old`, `y_old`, step `h`; `k[0..13]` as the attempt left them) and
-/// returns scipy's seven interpolation rows (see [`rows_of`]).
-pub(crate) fn dense_rows<const D: usize, E>(
-    t_old: f64,
-    y_old: &[f64; D],
-    y: &[f64; D],
-    h: f64,
-    k: &mut [[f64; D]; tableau::STAGES_EXTENDED],
-    mut rhs: impl FnMut(f64, &[f64; D]) -> std::result::Result<[f64; D], E>,
-) -> std::result::Result<[[f64; D]; 7], E> {
-    dense_stages(t_old, y_old, h, k, |_, ts, ys| rhs(ts, ys))?;
-    Ok(rows_of(y_old, y, h, k))
-}
-
 /// Evaluate scipy's `Dop853DenseOutput` at the fraction `x` of the step.
 #[inline]
 pub(crate) fn dense_eval<const D: usize>(

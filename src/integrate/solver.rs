@@ -1,10 +1,10 @@
 //! The adaptive solver and its drivers: one integration from a state over a span, its
 //! segments and step budget, observers that see each accepted step with its interpolant.
 
-use super::dense::{arr, DenseStep, Interp};
+use super::dense::{arr, Interp};
 use super::method::{Method, Stage};
 use super::options::{validate_t_eval, Cancel, SolverOptions, Stats, Status, CANCEL_CHECK_EVERY};
-use super::rk45::{attempt, tableau};
+use super::pair::{Dop853, Pair, Rk45, Rows, STAGE_ROWS};
 use super::step::{select_initial_step, StepControl, MIN_RTOL};
 use crate::error::{exact, CoreError, Result};
 use nalgebra::SVector;
@@ -26,10 +26,9 @@ pub struct Solver<const D: usize> {
     rtol: f64,
     atol: [f64; D],
     max_step: f64,
-    /// RK45's stages (FSAL: the last is the derivative at the new state).
-    k5: [[f64; D]; tableau::STAGES + 1],
-    /// DOP853's stages, the FSAL stage, then the dense output's three.
-    k8: [[f64; D]; crate::integrate::dop853::tableau::STAGES_EXTENDED],
+    /// The last attempt's stages (FSAL: the derivative at the new state at [`Pair::FSAL`]),
+    /// then DOP853's dense output's three.
+    k: Rows<f64, D>,
     pub stats: Stats,
 }
 
@@ -61,8 +60,7 @@ impl<const D: usize> Solver<D> {
             rtol: opts.rtol.max(MIN_RTOL),
             atol: atol_of::<D>(opts),
             max_step: opts.max_step,
-            k5: [[0.0; D]; tableau::STAGES + 1],
-            k8: [[0.0; D]; crate::integrate::dop853::tableau::STAGES_EXTENDED],
+            k: [[0.0; D]; STAGE_ROWS],
             stats: Stats::default(),
         })
     }
@@ -163,28 +161,8 @@ impl<const D: usize> Solver<D> {
                 fun(stage, ts, &SVector::from(*ys)).map(|v| arr(&v))
             };
             let (y_new, error_norm, f_new) = match self.method {
-                Method::Rk45 => {
-                    use tableau::{C, STAGES};
-                    self.k5[0] = arr(&self.f);
-                    let (y_new, e) = attempt(t, &y, h, &mut self.k5, &self.atol, self.rtol, {
-                        |s, ts, ys: &[f64; D]| rhs(Stage::of(s, STAGES, &C, last), ts, ys)
-                    })?;
-                    (y_new, e, self.k5[STAGES])
-                }
-                Method::Dop853 => {
-                    use crate::integrate::dop853::tableau::{C, STAGES};
-                    self.k8[0] = arr(&self.f);
-                    let (y_new, e) = crate::integrate::dop853::attempt(
-                        t,
-                        &y,
-                        h,
-                        &mut self.k8,
-                        &self.atol,
-                        self.rtol,
-                        |s, ts, ys: &[f64; D]| rhs(Stage::of(s, STAGES, &C, last), ts, ys),
-                    )?;
-                    (y_new, e, self.k8[STAGES])
-                }
+                Method::Rk45 => self.attempt::<Rk45>(t, &y, h, last, &mut rhs)?,
+                Method::Dop853 => self.attempt::<Dop853>(t, &y, h, last, &mut rhs)?,
             };
             self.stats.nfev += self.method.stages();
             if self.control.judge(error_norm) {
@@ -206,30 +184,48 @@ impl<const D: usize> Solver<D> {
     where
         F: FnMut(Stage, f64, &SVector<f64, D>) -> Result<SVector<f64, D>>,
     {
-        let h = self.t - self.t_old;
         match self.method {
-            Method::Rk45 => {
-                let k: [SVector<f64, D>; 7] = std::array::from_fn(|s| SVector::from(self.k5[s]));
-                Ok(DenseStep::new(self.t_old, self.t, self.y_old, &k).interp())
-            }
-            Method::Dop853 => {
-                let f = crate::integrate::dop853::dense_rows(
-                    self.t_old,
-                    &arr(&self.y_old),
-                    &arr(&self.y),
-                    h,
-                    &mut self.k8,
-                    |ts, ys: &[f64; D]| fun(Stage::Inner, ts, &SVector::from(*ys)).map(|v| arr(&v)),
-                )?;
-                self.stats.nfev += 3;
-                Ok(Interp::Dop853 {
-                    t_old: self.t_old,
-                    h,
-                    y_old: arr(&self.y_old),
-                    f,
-                })
-            }
+            Method::Rk45 => self.interp_with::<Rk45, F>(fun),
+            Method::Dop853 => self.interp_with::<Dop853, F>(fun),
         }
+    }
+
+    /// One attempt of the pair `P` from `(t, y)` with step `h` (`last`: it ends the span).
+    #[inline(always)]
+    fn attempt<P: Pair>(
+        &mut self,
+        t: f64,
+        y: &[f64; D],
+        h: f64,
+        last: bool,
+        rhs: &mut impl FnMut(Stage, f64, &[f64; D]) -> Result<[f64; D]>,
+    ) -> Result<([f64; D], f64, [f64; D])> {
+        self.k[0] = arr(&self.f);
+        let (y_new, e) = P::attempt(t, y, h, &mut self.k, &self.atol, self.rtol, |s, ts, ys| {
+            rhs(Stage::of(s, P::FSAL, P::C, last), ts, ys)
+        })?;
+        Ok((y_new, e, self.k[P::FSAL]))
+    }
+
+    /// [`Solver::interp`] by the pair `P`.
+    fn interp_with<P: Pair, F>(&mut self, fun: &mut F) -> Result<Interp<D>>
+    where
+        F: FnMut(Stage, f64, &SVector<f64, D>) -> Result<SVector<f64, D>>,
+    {
+        let h = self.t - self.t_old;
+        let (y_old, y) = (arr(&self.y_old), arr(&self.y));
+        if P::EXTRA > 0 {
+            P::extra_stages(
+                self.t_old,
+                &y_old,
+                h,
+                &mut self.k,
+                |_, ts, ys: &[f64; D]| fun(Stage::Inner, ts, &SVector::from(*ys)).map(|v| arr(&v)),
+            )?;
+            self.stats.nfev += P::EXTRA;
+        }
+        let k = &self.k;
+        Ok(P::interp(self.t_old, self.t, h, &y_old, &y, |s| k[s]))
     }
 }
 
@@ -475,6 +471,7 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::integrate::tableau;
     use nalgebra::Vector2;
 
     #[test]

@@ -3,9 +3,9 @@
 //! step-size history, and a lane refilled with the next sample the moment its sample ends. Each
 //! lane follows scipy's step-size control exactly as [`crate::integrate::Solver`] does for one
 //! sample (initial step, error norm, safety factor and the method's exponent, the no-growth
-//! rule after a rejection, minimum step, step cap) with the same stage arithmetic
-//! ([`crate::integrate::attempt`], [`crate::integrate::dop853::attempt`]), so a lane's steps and numbers are
-//! those of `simulate` on the same equations, bit for bit.
+//! rule after a rejection, minimum step, step cap) with the same method table
+//! ([`crate::integrate::Pair`]: the attempts, dense output and interpolants), so a lane's steps
+//! and numbers are those of `simulate` on the same equations, bit for bit.
 //!
 //! A lane's arithmetic never mixes with another lane's, so sample `i`'s result depends only on
 //! its own inputs: not on which samples share the vector, the chunking, the thread count, or
@@ -20,10 +20,9 @@
 use super::model::{Kept, LaneModel, Obs, Runs};
 use crate::control::Runtime;
 use crate::error::{CoreError, Result};
-use crate::integrate::dop853::tableau::STAGES_EXTENDED;
 use crate::integrate::{
-    atol_of, initial_step_of, initial_trial, DenseStep, Interp, Method, Stats, Status, StepControl,
-    MIN_RTOL,
+    atol_of, initial_step_of, initial_trial, Dop853, Interp, Method, Pair, Rk45, Rows, Stats,
+    Status, StepControl, MIN_RTOL, STAGE_ROWS,
 };
 use crate::kernel::equations as eq;
 use crate::kernel::simd::{F, W};
@@ -36,154 +35,14 @@ use crate::run::montecarlo::simulated::{self, needs_driver};
 use crate::run::montecarlo::statistics::Stat;
 use crate::run::simulate::validate_initial_state;
 use nalgebra::SVector;
+use std::convert::Infallible;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 type Y<const D: usize> = SVector<f64, D>;
 /// The stages of one attempt across the lanes: DOP853's 13 and its dense output's 3 (RK45 uses
 /// the first 7).
-type Stages<const D: usize> = [[F; D]; STAGES_EXTENDED];
+type Stages<const D: usize> = Rows<F, D>;
 
-/// The Runge-Kutta pair the lanes step with, chosen per job: the engine's loop is written once
-/// and compiled for each pair.
-trait Pair {
-    const METHOD: Method;
-    /// The stage holding the derivative at the new state (FSAL).
-    const FSAL: usize;
-    /// The evaluations a step's dense output needs of its own (DOP853's 3 extra stages).
-    const EXTRA: usize;
-    /// One attempt in every lane (see [`crate::integrate::attempt`]); `rhs(stage, t, y)`.
-    fn attempt<const D: usize>(
-        t: F,
-        y: &[F; D],
-        h: F,
-        k: &mut Stages<D>,
-        atol: &[f64; D],
-        rtol: f64,
-        rhs: impl FnMut(usize, F, &[F; D]) -> [F; D],
-    ) -> ([F; D], F);
-    /// The dense output's extra stages of the attempt just made, into `k` (when `EXTRA`).
-    fn extra_stages<const D: usize>(
-        t_old: F,
-        y_old: &[F; D],
-        h: F,
-        k: &mut Stages<D>,
-        rhs: impl FnMut(usize, F, &[F; D]) -> [F; D],
-    );
-    /// Lane `j`'s interpolant of its accepted step, from the lanes' stages `k` (of which it
-    /// copies only the rows its method's interpolant reads).
-    fn interp<const D: usize>(
-        t_old: f64,
-        h: f64,
-        y_old: &[f64; D],
-        y_new: &[f64; D],
-        k: &Stages<D>,
-        j: usize,
-    ) -> Interp<D>;
-}
-
-/// Dormand-Prince 5(4), scipy's RK45.
-struct Rk45;
-/// Dormand-Prince 8(5,3), scipy's DOP853.
-struct Dop853;
-
-/// The stage function of [`Pair`] as the shared attempts take it.
-#[inline(always)]
-fn infallible<const D: usize>(
-    mut rhs: impl FnMut(usize, F, &[F; D]) -> [F; D],
-) -> impl FnMut(usize, F, &[F; D]) -> std::result::Result<[F; D], std::convert::Infallible> {
-    move |s, t, y| Ok(rhs(s, t, y))
-}
-
-impl Pair for Rk45 {
-    const METHOD: Method = Method::Rk45;
-    const FSAL: usize = crate::integrate::tableau::STAGES;
-    const EXTRA: usize = 0;
-    #[inline(always)]
-    fn attempt<const D: usize>(
-        t: F,
-        y: &[F; D],
-        h: F,
-        k: &mut Stages<D>,
-        atol: &[f64; D],
-        rtol: f64,
-        rhs: impl FnMut(usize, F, &[F; D]) -> [F; D],
-    ) -> ([F; D], F) {
-        let k7 = k
-            .first_chunk_mut::<{ crate::integrate::tableau::STAGES + 1 }>()
-            .expect("16 stages hold RK45's 7");
-        crate::integrate::attempt(t, y, h, k7, atol, rtol, infallible(rhs))
-            .unwrap_or_else(|never| match never {})
-    }
-    #[inline(always)]
-    fn extra_stages<const D: usize>(
-        _t_old: F,
-        _y_old: &[F; D],
-        _h: F,
-        _k: &mut Stages<D>,
-        _rhs: impl FnMut(usize, F, &[F; D]) -> [F; D],
-    ) {
-    }
-    fn interp<const D: usize>(
-        t_old: f64,
-        h: f64,
-        y_old: &[f64; D],
-        _y_new: &[f64; D],
-        k: &Stages<D>,
-        j: usize,
-    ) -> Interp<D> {
-        // The 7 stages of RK45's step (the other 9 rows are DOP853's).
-        let k7: [Y<D>; crate::integrate::tableau::STAGES + 1] =
-            std::array::from_fn(|s| lane(&k[s], j));
-        DenseStep::new(t_old, t_old + h, Y::from(*y_old), &k7).interp()
-    }
-}
-
-impl Pair for Dop853 {
-    const METHOD: Method = Method::Dop853;
-    const FSAL: usize = crate::integrate::dop853::tableau::STAGES;
-    const EXTRA: usize = STAGES_EXTENDED - crate::integrate::dop853::tableau::STAGES - 1;
-    #[inline(always)]
-    fn attempt<const D: usize>(
-        t: F,
-        y: &[F; D],
-        h: F,
-        k: &mut Stages<D>,
-        atol: &[f64; D],
-        rtol: f64,
-        rhs: impl FnMut(usize, F, &[F; D]) -> [F; D],
-    ) -> ([F; D], F) {
-        crate::integrate::dop853::attempt(t, y, h, k, atol, rtol, infallible(rhs))
-            .unwrap_or_else(|never| match never {})
-    }
-    #[inline(always)]
-    fn extra_stages<const D: usize>(
-        t_old: F,
-        y_old: &[F; D],
-        h: F,
-        k: &mut Stages<D>,
-        rhs: impl FnMut(usize, F, &[F; D]) -> [F; D],
-    ) {
-        crate::integrate::dop853::dense_stages(t_old, y_old, h, k, infallible(rhs))
-            .unwrap_or_else(|never| match never {})
-    }
-    fn interp<const D: usize>(
-        t_old: f64,
-        h: f64,
-        y_old: &[f64; D],
-        y_new: &[f64; D],
-        k: &Stages<D>,
-        j: usize,
-    ) -> Interp<D> {
-        // All 16 rows: the 13 stages and the dense output's 3.
-        let kj: [[f64; D]; STAGES_EXTENDED] = std::array::from_fn(|s| lane_arr(&k[s], j));
-        Interp::Dop853 {
-            t_old,
-            h,
-            y_old: *y_old,
-            f: crate::integrate::dop853::rows_of(y_old, y_new, h, &kj),
-        }
-    }
-}
 /// How sample `i` is made.
 type Build<'b> = dyn Fn(usize) -> Result<SampleInput> + Sync + 'b;
 
@@ -803,12 +662,14 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
         let mut obs = Obs::default();
         let mut singular: [Option<(f64, Y<D>)>; W] = [None; W];
         let (model, t_cap) = (&self.model, self.t_cap);
-        P::extra_stages(self.t, &self.y, h, k, |_, ts, ys| {
-            let ts = ts.lt_min(t_cap);
-            let (ks, sing) = model.rhs::<false, N, D>(ts, ys, &mut obs);
-            note(&sing, &ts, ys, &mut singular);
-            ks
-        });
+        let done: std::result::Result<(), Infallible> =
+            P::extra_stages(self.t, &self.y, h, k, |_, ts, ys| {
+                let ts = ts.lt_min(t_cap);
+                let (ks, sing) = model.rhs::<false, N, D>(ts, ys, &mut obs);
+                note(&sing, &ts, ys, &mut singular);
+                Ok(ks)
+            });
+        done.unwrap_or_else(|never| match never {});
         for j in 0..W {
             if !need[j] {
                 continue;
@@ -879,9 +740,10 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
                     model.rhs::<false, N, D>(ts, ys, &mut obs)
                 };
                 note(&sing, &ts, ys, &mut singular);
-                ks
+                Ok::<_, Infallible>(ks)
             },
-        );
+        )
+        .unwrap_or_else(|never| match never {});
         let f_new = k[P::FSAL];
         let mut accepted = [false; W];
         for j in 0..W {
@@ -938,7 +800,9 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
                         return (y_end, f_end);
                     }
                     let d = dense.get_or_insert_with(|| {
-                        P::interp(t_old, h.0[j], &y_old, &lane_arr(&y_new, j), k, j)
+                        let y_new = lane_arr(&y_new, j);
+                        let (hj, row) = (h.0[j], |s: usize| lane_arr(&k[s], j));
+                        P::interp(t_old, t_old + hj, hj, &y_old, &y_new, row)
                     });
                     (Y::from(d.eval(ti)), None)
                 });
@@ -987,7 +851,7 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
     /// [`Engine::run`] with the pair `P`.
     #[inline(always)]
     fn run_with<P: Pair>(&mut self, feed: &mut Feed<'_>) {
-        let mut k: Stages<D> = [[F::zero(); D]; STAGES_EXTENDED];
+        let mut k: Stages<D> = [[F::zero(); D]; STAGE_ROWS];
         let mut attempts = 0usize;
         loop {
             if attempts % 32 == 0 && self.cancelled() {
