@@ -51,7 +51,14 @@ __all__ = [
 __version__: str
 PARAM_LEN: int
 PROFILE_MAX_DEPTH: int
-SOLVER_DEFAULTS: dict[str, Any]
+class _SolverDefaults(TypedDict):
+    rtol: float
+    atol: float
+    max_step: float
+    max_steps: int
+    method: str
+
+SOLVER_DEFAULTS: _SolverDefaults
 SOLVER_MAX_STEPS: int
 MIN_RTOL: float
 MC_STAT_NAMES: list[str]
