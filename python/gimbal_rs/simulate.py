@@ -817,8 +817,13 @@ class Model:
         return self.mass_and_forcing(q, qd, t=t)[1]
 
 
-def _rebuild_model(params: GimbalParams, base: Base, torques: TorqueSpec, motors: Any,
-                   controller: Any) -> Model:  # fmt: skip
+def _rebuild_model(
+    params: GimbalParams,
+    base: Base,
+    torques: TorqueSpec,
+    motors: Motor | Sequence[Motor | None] | None,
+    controller: Controller | Callable[[float, FloatArray], ArrayLike] | None,
+) -> Model:
     """A pickled :class:`Model`, built again from its arguments."""
     return Model(params, base=base, torques=torques, motors=motors, controller=controller)
 
