@@ -167,7 +167,7 @@ def _linestyles(n: int) -> list[str]:
     return [LINESTYLES[i % len(LINESTYLES)] for i in range(n)]
 
 
-def _coord_values(res: Any, j: int, name: str, rate: bool) -> FloatArray:
+def _coord_values(res: SimulationResult, j: int, name: str, rate: bool) -> FloatArray:
     a = np.asarray(res.qd if rate else res.q)[:, j]
     return np.degrees(a) if name != "x" else a
 
@@ -345,7 +345,7 @@ _BASE_CHANNELS = (
 _STILL = 1e-9
 
 
-def _base_channels(res: Any) -> FloatArray:
+def _base_channels(res: SimulationResult) -> FloatArray:
     """The base's pose as docs/MODEL.md's channels (n, 6): px, py, pz (m; pz without h0) and roll,
     pitch, yaw (rad, unwrapped), read from the result's ``p1`` and ``R_H``."""
     p = np.array(res.p1, dtype=np.float64)
@@ -461,7 +461,7 @@ _BOX_FACES = ((0, 1, 3, 2), (4, 5, 7, 6), (0, 1, 5, 4), (2, 3, 7, 6), (0, 2, 6, 
 class _Geometry:
     """Everything the 3D drawing needs, per output sample, computed once from a result."""
 
-    def __init__(self, res: Any) -> None:
+    def __init__(self, res: SimulationResult) -> None:
         p = _result(res, "result").params
         self.t = np.asarray(res.t)
         if self.t.size == 0:
@@ -759,7 +759,7 @@ def ffmpeg_executable() -> str | None:
 
 
 def still(
-    result: Any,
+    result: SimulationResult,
     t: float,
     *,
     title: str | None = None,
@@ -772,7 +772,7 @@ def still(
 
 
 def stills(
-    result: Any,
+    result: SimulationResult,
     times: Sequence[float],
     *,
     title: str | None = None,
@@ -815,7 +815,7 @@ def stills(
 
 
 def animate(
-    result: Any,
+    result: SimulationResult,
     path: str | os.PathLike[str],
     *,
     frames: int = DEFAULT_FRAMES,

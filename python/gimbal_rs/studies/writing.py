@@ -84,10 +84,11 @@ def write_study(
             written.append(p)
         if animate and sc.output.animate is not None:
             r = next(r for r in done if r.variant.label == sc.output.animate)
+            res = cast("SimulationResult", r.result)  # done holds the runs with a result
             t0 = time.perf_counter()
             view, follow = sc.output.view or plot.VIEW, sc.output.follow
             written += plot.animate(
-                r.result,
+                res,
                 d / "animation.gif",
                 frames=sc.output.frames,
                 title=f"{sc.name}: {r.variant.label}",
@@ -97,7 +98,7 @@ def write_study(
             if sc.output.stills:
                 p = d / "stills.png"
                 plot.stills(
-                    r.result,
+                    res,
                     sc.output.stills,
                     title=f"{sc.name}: {r.variant.label}",
                     view=view,
