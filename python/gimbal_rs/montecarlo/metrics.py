@@ -12,7 +12,7 @@ import math
 import warnings
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -26,6 +26,9 @@ from ..errors import (
     UnknownNameError,
 )
 from ._spec import STATUS, succeeded
+
+if TYPE_CHECKING:
+    from .results import MonteCarloResult
 
 __all__ = ["Metric", "METRICS", "HEADLINE", "metrics_markdown", "sample_warnings", "warn_samples"]
 
@@ -291,7 +294,7 @@ def sample_warnings(table: Mapping[str, NDArray[Any]], *, motors: bool,
 GAINS = ("kp", "ki", "kd")
 
 
-def warn_samples(result: Any, *, motors: bool, start_at_lock: bool = True,
+def warn_samples(result: MonteCarloResult, *, motors: bool, start_at_lock: bool = True,
                  control: dict[str, Any] | None = None, params: NDArray[np.float64] | None = None,
                  stacklevel: int = 3) -> None:  # fmt: skip
     """Issue :func:`sample_warnings` for a MonteCarloResult (Python ``warnings``) and record

@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 import sys
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -343,7 +343,7 @@ def monte_carlo(
     _core.mc_validate(spec)
     bar, cb = reporter(progress, n, label)
 
-    def result(raw: Any) -> MonteCarloResult:
+    def result(raw: _core._McResult) -> MonteCarloResult:
         return MonteCarloResult(
             table=_table(raw, names, job),
             meta=meta,
@@ -359,7 +359,8 @@ def monte_carlo(
         else:
             raw = _run_local(spec, int(seed), start, n, threads, chunk_size, cb)
     except ClusterError as e:
-        e.result = result(e.result)  # the finished samples, as a result
+        # The finished samples, as a result (runners._cluster_error raises it with the raw batch).
+        e.result = result(cast("_core._McResult", e.result))
         raise
     finally:
         if bar is not None:
