@@ -15,7 +15,7 @@ import os
 import re
 from collections.abc import Iterable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -41,6 +41,9 @@ from .objects import (
     Variant,
 )
 from .schema import ScenarioError, Validator, parse
+
+if TYPE_CHECKING:
+    from ..params import GimbalParams
 
 __all__ = ["load", "loads", "key_listing", "FULL_TURN", "MAX_FRAMES"]
 
@@ -325,7 +328,7 @@ class _Loader(Validator):
         self,
         key: str,
         t: dict[str, Any],
-        params: Any,
+        params: GimbalParams,
         base: Base,
         t_eval: NDArray[np.float64],
     ) -> tuple[NDArray[np.float64], NDArray[np.float64], dict[str, Any]]:
@@ -358,7 +361,7 @@ class _Loader(Validator):
         return q0, qd0, cfg
 
     def equilibrium(
-        self, key: str, t: dict[str, Any], params: Any, base: Base, t0: float
+        self, key: str, t: dict[str, Any], params: GimbalParams, base: Base, t0: float
     ) -> tuple[NDArray[np.float64], NDArray[np.float64], dict[str, Any]]:
         """At rest in the static equilibrium for the handle's pose at t_start, the search
         starting from ``guess``; resolves to the pose found."""

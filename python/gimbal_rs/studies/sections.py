@@ -10,7 +10,7 @@ resolved, TOML-ready form (SI units, radians).
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -18,6 +18,9 @@ from .. import profiles as _profiles
 from .._files import csv_table
 from ..errors import InvalidParameterError
 from .schema import Validator, is_number
+
+if TYPE_CHECKING:
+    from ..params import GimbalParams
 
 __all__ = [
     "SCALAR_PARAMS",
@@ -60,7 +63,7 @@ _NO_FUNCTIONS = (
 )
 
 
-def params(v: Validator, key: str, t: dict[str, Any]) -> tuple[Any, dict[str, Any]]:
+def params(v: Validator, key: str, t: dict[str, Any]) -> tuple[GimbalParams, dict[str, Any]]:
     """A :class:`~gimbal_rs.GimbalParams` from ``{preset = 'default'|'balanced', <overrides>}``
     and its resolved form (every parameter spelled out)."""
     from ..params import GimbalParams, box_inertia, cylinder_inertia
