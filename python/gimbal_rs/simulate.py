@@ -6,7 +6,7 @@ import math
 import os
 import sys
 import warnings
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, NamedTuple, overload
 
@@ -397,7 +397,9 @@ def _derived_outputs(params: GimbalParams, base: Base, torques: list[Spec] | Non
     ), qdd is None)  # fmt: skip
 
 
-def _unpack_derived(out: Mapping[str, Any], with_qdd: bool) -> dict[str, FloatArray]:
+def _unpack_derived(
+    out: _core._Outputs | _core._SimResult, with_qdd: bool
+) -> dict[str, FloatArray]:
     """The core's derived-output arrays under the attribute names (``qdd`` too if asked)."""
     p, v, a, w = out["p"], out["v"], out["a"], out["w"]
     T, V = out["T"], out["V"]
