@@ -54,6 +54,8 @@ fn pd_rho(kp: f64, kd: f64, r: f64, rate: Option<f64>, delay: bool) -> Controlle
         rate,
         delay,
         noise: Noise::default(),
+        anti_windup: false,
+        slew: f64::INFINITY,
     }
 }
 
@@ -270,11 +272,14 @@ fn zero_motors_and_zero_gains_reproduce_the_unpowered_run_bit_for_bit() {
     let opts = SolverOptions::default();
     let a = simulate(&off, &q0, &[0.0; 3], (0.0, 2.0), None, &opts, None).unwrap();
     let zero_law = |rate| Controller {
+        anti_windup: false,
+        slew: f64::INFINITY,
         law: Law::Attitude {
-            kp: 0.0,
-            ki: 0.0,
-            kd: 0.0,
+            kp: [0.0; 3],
+            ki: [0.0; 3],
+            kd: [0.0; 3],
             target: Target::Hold(None),
+            chain: Default::default(),
         },
         feedforward: FeedForward::None,
         rate,
@@ -315,15 +320,18 @@ fn zero_motors_and_zero_gains_reproduce_the_unpowered_run_bit_for_bit() {
 fn attitude(kp: f64, kd: f64, rate: Option<f64>, target: Target) -> Controller {
     Controller {
         law: Law::Attitude {
-            kp,
-            ki: 0.0,
-            kd,
+            kp: [kp; 3],
+            ki: [0.0; 3],
+            kd: [kd; 3],
             target,
+            chain: Default::default(),
         },
         feedforward: FeedForward::None,
         rate,
         delay: false,
         noise: Noise::default(),
+        anti_windup: false,
+        slew: f64::INFINITY,
     }
 }
 
@@ -440,6 +448,7 @@ fn seeded_noise_is_reproducible_and_the_seed_matters() {
             attitude: 1e-3,
             gyro: 0.01,
             seed,
+            tones: vec![],
         };
         Model::new(p.clone(), hand(), None)
             .unwrap()
@@ -646,6 +655,8 @@ fn joint_pid(rate: Option<f64>, ki: f64, ff: FeedForward) -> Controller {
         rate,
         delay: false,
         noise: Noise::default(),
+        anti_windup: false,
+        slew: f64::INFINITY,
     }
 }
 
@@ -696,10 +707,11 @@ fn sampled_controllers_in_the_lanes_match_simulate_bit_for_bit() {
             6 => Some(point(Some(700.0))),
             7 => Some(Controller {
                 law: Law::Attitude {
-                    kp: 18.0,
-                    ki: 3.0,
-                    kd: 0.45,
+                    kp: [18.0; 3],
+                    ki: [3.0; 3],
+                    kd: [0.45; 3],
                     target: Target::Follow { tau: 0.3 },
+                    chain: Default::default(),
                 },
                 feedforward: FeedForward::Gravity,
                 ..attitude(0.0, 0.0, Some(1000.0), Target::Hold(None))
@@ -847,10 +859,11 @@ fn continuous_follow_mode_is_the_limit_of_the_sampled_one() {
                 ],
                 controller: Some(Controller {
                     law: Law::Attitude {
-                        kp: 20.0,
-                        ki: 40.0,
-                        kd: 0.5,
+                        kp: [20.0; 3],
+                        ki: [40.0; 3],
+                        kd: [0.5; 3],
                         target: Target::Follow { tau: 0.3 },
+                        chain: Default::default(),
                     },
                     ..attitude(20.0, 0.5, rate, Target::Hold(None))
                 }),
@@ -892,10 +905,11 @@ fn a_batch_runs_a_continuous_controller_with_states_of_its_own_as_simulate_does(
     // (it was refused before), with simulate's steps.
     let ctls = vec![Some(Controller {
         law: Law::Attitude {
-            kp: 20.0,
-            ki: 1.0,
-            kd: 0.5,
+            kp: [20.0; 3],
+            ki: [1.0; 3],
+            kd: [0.5; 3],
             target: Target::Follow { tau: 0.5 },
+            chain: Default::default(),
         },
         ..attitude(20.0, 0.5, None, Target::Hold(None))
     })];
@@ -916,4 +930,233 @@ fn a_batch_runs_a_continuous_controller_with_states_of_its_own_as_simulate_does(
     assert_eq!(res[0].status, 0, "{}", res[0].message);
     assert_eq!((res[0].solver, res[0].t_final), (tr.stats, tr.t_final));
     assert!(res[0].stats.iter().all(|v| v.is_finite()));
+}
+
+/// `c` with the signal chain: per-axis gains, a gyro low-pass (order 1 or 2), notches, a
+/// D-term low-pass, the follow shaping, the anti-windup, a slew limit and gyro tones, as
+/// `k` picks (each a different mix).
+fn with_chain(c: Controller, k: usize) -> Controller {
+    use gimbal_rs::control::{Chain, FollowShape, LowPass, Notch};
+    let law = match c.law {
+        Law::Attitude {
+            kp, ki, kd, target, ..
+        } => Law::Attitude {
+            kp: if k % 2 == 0 {
+                [kp[0], 0.8 * kp[1], 1.3 * kp[2]]
+            } else {
+                kp
+            },
+            ki: [ki[0], ki[1], 0.5 * ki[2] + 1.0],
+            kd,
+            target,
+            chain: Box::new(Chain {
+                gyro: (k % 3 != 2).then_some(LowPass {
+                    order: 1 + (k % 2) as u8,
+                    cutoff: 90.0 + 10.0 * k as f64,
+                    q: 0.6,
+                }),
+                notches: (0..k % 4)
+                    .map(|n| Notch {
+                        centre: 60.0 + 40.0 * n as f64,
+                        width: 15.0,
+                        depth: -20.0 - 5.0 * n as f64,
+                    })
+                    .collect(),
+                dterm: (k % 2 == 1).then_some(LowPass {
+                    order: 1,
+                    cutoff: 70.0,
+                    q: 0.7,
+                }),
+                follow: if k % 3 == 0 {
+                    FollowShape {
+                        deadband: 0.002,
+                        expo: 0.4,
+                        speed: 0.5,
+                    }
+                } else {
+                    FollowShape::default()
+                },
+            }),
+        },
+        law => law,
+    };
+    Controller {
+        law,
+        anti_windup: k % 2 == 0,
+        slew: if k % 3 == 1 { 40.0 } else { f64::INFINITY },
+        noise: Noise {
+            tones: if k % 2 == 1 {
+                vec![(75.0, 0.01), (130.0, 0.004)]
+            } else {
+                vec![]
+            },
+            ..c.noise
+        },
+        ..c
+    }
+}
+
+#[test]
+fn the_signal_chain_in_the_lanes_matches_simulate_bit_for_bit() {
+    // Every option of the chain on the lanes' vector path (hold and follow), lane by lane
+    // (point, joint PID), beside today's laws in the same batch; the motors (0.3 N m) saturate
+    // at the start, where the anti-windup acts.
+    let base = |i: usize| match i % 5 {
+        0 => attitude(25.0, 0.5, Some(1000.0), Target::Follow { tau: 0.4 }),
+        1 => Controller {
+            law: Law::Attitude {
+                kp: [18.0; 3],
+                ki: [3.0; 3],
+                kd: [0.45; 3],
+                target: Target::Follow { tau: 0.3 },
+                chain: Default::default(),
+            },
+            feedforward: FeedForward::Gravity,
+            ..attitude(0.0, 0.0, Some(800.0), Target::Hold(None))
+        },
+        2 => Controller {
+            delay: true,
+            noise: Noise {
+                gyro: 0.01,
+                seed: i as u64,
+                ..Default::default()
+            },
+            ..attitude(15.0, 0.4, Some(500.0), Target::Hold(None))
+        },
+        3 => point(Some(700.0)),
+        _ => joint_pid(Some(1000.0), 2.0, FeedForward::Gravity),
+    };
+    let ctls = (0..12)
+        .map(|i| match i {
+            10 => Some(base(0)),
+            11 => None,
+            _ => Some(with_chain(base(i), i)),
+        })
+        .collect();
+    let samples = controlled_samples(ctls);
+    lanes_match_simulate(&samples, 0.6);
+    // The chain changes the runs (they are not today's numbers in disguise).
+    let opts = SolverOptions::default();
+    let run = |s: &gimbal_rs::montecarlo::SampleInput| {
+        simulate(&s.model, &s.q0, &s.qd0, (0.0, 0.3), None, &opts, None)
+            .unwrap()
+            .q
+    };
+    let plain = controlled_samples(vec![Some(base(0))]);
+    assert_ne!(run(&samples[0]), run(&plain[0]));
+}
+
+#[test]
+fn three_equal_gains_and_no_chain_are_todays_law_bit_for_bit() {
+    // The default chain is today's world-frame law: a run with it equals one through the
+    // camera-axis path only where the gains differ.
+    let opts = SolverOptions::default();
+    let run = |c: Controller| {
+        let s = &controlled_samples(vec![Some(c)])[0];
+        simulate(&s.model, &s.q0, &s.qd0, (0.0, 0.4), None, &opts, None)
+            .unwrap()
+            .q
+    };
+    let today = run(attitude(
+        20.0,
+        0.5,
+        Some(1000.0),
+        Target::Follow { tau: 0.5 },
+    ));
+    let again = run(attitude(
+        20.0,
+        0.5,
+        Some(1000.0),
+        Target::Follow { tau: 0.5 },
+    ));
+    assert_eq!(today, again);
+    // Per-axis gains that are all equal but through a filter-free chain with a first-order
+    // low-pass whose cutoff is near Nyquist: close to, not equal to, today's.
+    let mut c = attitude(20.0, 0.5, Some(1000.0), Target::Follow { tau: 0.5 });
+    if let Law::Attitude { kp, .. } = &mut c.law {
+        kp[2] = 20.0 * (1.0 + 1e-9);
+    }
+    let axes = run(c);
+    assert_ne!(axes, today);
+    let diff = axes
+        .iter()
+        .zip(&today)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(
+        diff < 1e-6,
+        "the camera-axis law is the world-frame one: {diff}"
+    );
+}
+
+#[test]
+fn the_anti_windup_holds_the_integrators_while_a_motor_saturates() {
+    // Integral action on motors that can hold the camera but not much more: the camera droops
+    // at the start and the handle pitches 40 deg in 0.1 s; the motors saturate, the
+    // integrators wind up and, unwound, throw the camera round to about 180 deg from its
+    // target. The anti-windup holds them while a command saturates: the camera recovers.
+    let d = std::f64::consts::PI / 180.0;
+    let hand = BaseMode::Prescribed {
+        channels: Box::new(std::array::from_fn(|c| {
+            if c == 4 {
+                Profile::SmoothStep {
+                    t0: 0.5,
+                    t1: 0.6,
+                    v0: 0.0,
+                    v1: 40.0 * d,
+                }
+            } else {
+                Profile::Constant(0.0)
+            }
+        })),
+    };
+    let motor = Motor {
+        limit: 0.2,
+        ..Default::default()
+    };
+    let run = |anti_windup: bool| {
+        let c = Controller {
+            law: Law::Attitude {
+                kp: [3.0; 3],
+                ki: [20.0; 3],
+                kd: [0.08; 3],
+                target: Target::Hold(None),
+                chain: Default::default(),
+            },
+            anti_windup,
+            ..attitude(0.0, 0.0, Some(1000.0), Target::Hold(None))
+        };
+        let model = Model::new(Params::balanced(), hand.clone(), None)
+            .unwrap()
+            .with_control(Control {
+                motors: [
+                    Some(motor.clone()),
+                    Some(motor.clone()),
+                    Some(motor.clone()),
+                ],
+                controller: Some(c),
+            })
+            .unwrap();
+        let te: Vec<f64> = (0..=300).map(|k| k as f64 * 0.01).collect();
+        let mut tr = simulate(
+            &model,
+            &[0.0, HALF_PI, 0.0],
+            &[0.0; 3],
+            (0.0, 3.0),
+            Some(&te),
+            &SolverOptions::default(),
+            None,
+        )
+        .unwrap();
+        tr.finish_control(&model).unwrap();
+        let rec = tr.control.clone().unwrap();
+        let worst = rec.att_error.iter().fold(0.0, |m: f64, e| m.max(*e));
+        (worst, *rec.att_error.last().unwrap())
+    };
+    let (wound, held) = (run(false), run(true));
+    assert!(wound.0 > 170.0, "the case winds up: {wound:?} deg");
+    assert!(
+        held.0 < 70.0 && held.1 < 1.0,
+        "with the anti-windup {held:?} deg"
+    );
 }

@@ -145,15 +145,81 @@ fn continuous_samples() -> Vec<SampleInput> {
         delay: false,
         noise: Noise::default(),
         law: match c.law {
-            Law::Attitude { kp, kd, target, .. } => Law::Attitude {
+            Law::Attitude {
                 kp,
-                ki: 2.0,
                 kd,
                 target,
+                chain,
+                ..
+            } => Law::Attitude {
+                kp,
+                ki: [2.0; 3],
+                kd,
+                target,
+                chain,
             },
             law => law,
         },
         ..c
+    })
+}
+
+/// The controlled samples with the signal chain on (per-axis gains, every filter, the follow
+/// shaping, the anti-windup, a slew limit and gyro tones; a mix per sample).
+fn chained_samples() -> Vec<SampleInput> {
+    use gimbal_rs::control::{Chain, FollowShape, LowPass, Notch};
+    controlled(|c| {
+        let Law::Attitude {
+            kp, ki, kd, target, ..
+        } = c.law
+        else {
+            return c;
+        };
+        let s = kp[0] / 20.0; // 1 for sample 0, 0.75 for sample 1
+        Controller {
+            law: Law::Attitude {
+                kp: [kp[0], 0.7 * kp[1], 1.2 * kp[2]],
+                ki: [ki[0] + 1.0, ki[1], ki[2] + 2.0],
+                kd,
+                target,
+                chain: Box::new(Chain {
+                    gyro: Some(LowPass {
+                        order: if s == 1.0 { 2 } else { 1 },
+                        cutoff: 120.0,
+                        q: 0.7,
+                    }),
+                    notches: vec![
+                        Notch {
+                            centre: 45.0,
+                            width: 10.0,
+                            depth: -25.0,
+                        },
+                        Notch {
+                            centre: 90.0,
+                            width: 20.0,
+                            depth: -40.0,
+                        },
+                    ],
+                    dterm: Some(LowPass {
+                        order: 1,
+                        cutoff: 80.0,
+                        q: 0.7,
+                    }),
+                    follow: FollowShape {
+                        deadband: 0.001,
+                        expo: 0.3,
+                        speed: 0.4,
+                    },
+                }),
+            },
+            anti_windup: true,
+            slew: 30.0,
+            noise: Noise {
+                tones: vec![(45.0, 0.01)],
+                ..c.noise
+            },
+            ..c
+        }
     })
 }
 
@@ -182,15 +248,18 @@ fn controlled(change: impl Fn(Controller) -> Controller) -> Vec<SampleInput> {
     };
     let attitude = |kp: f64, rate: f64| Controller {
         law: Law::Attitude {
-            kp,
-            ki: 0.0,
-            kd: 0.5,
+            kp: [kp; 3],
+            ki: [0.0; 3],
+            kd: [0.5; 3],
             target: Target::Follow { tau: 0.5 },
+            chain: Default::default(),
         },
         feedforward: FeedForward::None,
         rate: Some(rate),
         delay: false,
         noise: Noise::default(),
+        anti_windup: false,
+        slew: f64::INFINITY,
     };
     (0..4)
         .map(|i| {
@@ -342,6 +411,7 @@ fn every_instruction_set_gives_the_same_bits() {
         ..job.clone()
     };
     let controlled = controlled_samples();
+    let chained = chained_samples();
     let dop_controlled = Job {
         t_span: (0.0, 0.3),
         t_eval: Some((0..=60).map(|k| k as f64 * 0.005).collect()),
@@ -367,6 +437,10 @@ fn every_instruction_set_gives_the_same_bits() {
         }
         let c = run_samples(&controlled, &dop_controlled, Control::default()).unwrap();
         for (s, r) in controlled.iter().zip(&c) {
+            assert_same_as_simulate(s, r, &dop_controlled);
+        }
+        let g = run_samples(&chained, &dop_controlled, Control::default()).unwrap();
+        for (s, r) in chained.iter().zip(&g) {
             assert_same_as_simulate(s, r, &dop_controlled);
         }
         let h = run_study(&study, 3, 0..9, &dop, Control::default()).unwrap();
@@ -421,7 +495,7 @@ fn every_instruction_set_gives_the_same_bits() {
             j.iter().any(|r| r.n_impacts > 0 && r.status == 0),
             "no sample bounced off its stops to the end"
         );
-        (simd::isa(), a, b, [d, c, h, e, j, f].concat())
+        (simd::isa(), a, b, [d, c, h, e, j, f, g].concat())
     };
     let (_, base_a, base_b, base_d) = run(Isa::Portable);
     assert!(base_a.iter().chain(&base_b).all(|r| r.status == 0));

@@ -15,6 +15,7 @@ __all__ = [
     "PROFILE_MAX_DEPTH",
     "validate_params",
     "validate_motor",
+    "chain_coefficients",
     "mass_and_forcing",
     "profile_eval",
     "simulate",
@@ -71,6 +72,17 @@ def validate_params(params: NDArray[np.float64]) -> None: ...
 def validate_motor(
     spec: tuple[float, float, float, float, float, float | None, float | None],
 ) -> None: ...
+def chain_coefficients(
+    spec: tuple[
+        tuple[int, float, float] | None,
+        list[tuple[float, float, float]],
+        tuple[int, float, float] | None,
+        float,
+        float,
+        float,
+    ],
+    rate: float | None,
+) -> list[list[float]]: ...
 def mass_and_forcing(
     params: NDArray[np.float64],
     base: _BaseSpec,

@@ -4,11 +4,13 @@
 //! the camera's angular-velocity Jacobian, a custom law (the Python slow path), and the
 //! feed-forward terms (gravity compensation, computed torque) from the kernel's M and f.
 
+use super::chain::{biquad, Chain, FollowShape, DTERM, STAGES};
 use super::Noise;
 use crate::error::{CoreError, Result};
 use crate::kernel::equations::{self as eq, Frames, Loads, Par, Pose};
 use crate::kernel::{Real, Vec3};
 use crate::model::Model;
+use crate::montecarlo::lanes::simd::W;
 use crate::montecarlo::random::Stream;
 use crate::profile::Profile;
 use std::sync::Arc;
@@ -48,12 +50,16 @@ pub enum Law {
     },
     /// World-frame attitude feedback: the torque `kp e + ki integral(e) + kd (w_target - w_C)`
     /// (e the rotation vector from the camera to the target, w_C the gyro), mapped to the
-    /// joints as `tau_i = a_i . torque` (a_i the motor axes in the world).
+    /// joints as `tau_i = a_i . torque` (a_i the motor axes in the world). Each gain is three
+    /// numbers, about the camera's pitch, roll and yaw axes ([`GAIN_AXES`]); three equal
+    /// gains and no filter in `chain` give the world-frame law above, otherwise the law acts
+    /// on the camera-axis components (see [`attitude_torques`]).
     Attitude {
-        kp: f64,
-        ki: f64,
-        kd: f64,
+        kp: [f64; 3],
+        ki: [f64; 3],
+        kd: [f64; 3],
         target: Target,
+        chain: Box<Chain>,
     },
     Custom(Arc<dyn CustomLaw>),
 }
@@ -96,7 +102,19 @@ pub struct LawState<T = f64> {
     /// them: [`LawState::integ`]' and [`LawState::follow`]'); untouched by a sampled law.
     pub d_integ: [T; 3],
     pub d_follow: T,
+    /// The signal chain's filter states: per stage ([`STAGES`]) and camera axis (pitch, roll,
+    /// yaw), `[x1, x2, y1, y2]`.
+    pub filt: [[[T; 4]; 3]; STAGES],
+    /// Anti-windup: 1 while the last sample's command saturated a motor (the integrators
+    /// then hold), else 0.
+    pub sat: T,
+    /// The last sample's command (law plus feed-forward, after the slew limit), N m.
+    pub prev: [T; 3],
 }
+
+/// The camera axis (column of R_C) each of an attitude law's three gains acts about: pitch
+/// about y_C, roll about x_C (the lens), yaw about z_C.
+pub const GAIN_AXES: [usize; 3] = [1, 0, 2];
 
 /// How many states a continuous law with integrators or a follow filter adds to the ODE: the
 /// three integrators and the follow filter's heading.
@@ -161,6 +179,9 @@ impl<T: Real> LawState<T> {
             yaw_h: self.yaw_h.lane(j),
             yaw_h0: self.yaw_h0.lane(j),
             r0: std::array::from_fn(|k| v_lane(&self.r0[k], j)),
+            filt: self.filt.map(|s| s.map(|a| a.map(|x| x.lane(j)))),
+            sat: self.sat.lane(j),
+            prev: self.prev.map(|x| x.lane(j)),
             ..Default::default()
         }
     }
@@ -174,6 +195,17 @@ impl<T: Real> LawState<T> {
         self.follow.set_lane(j, s.follow);
         self.yaw_h.set_lane(j, s.yaw_h);
         self.yaw_h0.set_lane(j, s.yaw_h0);
+        for (d, o) in self.filt.iter_mut().zip(&s.filt) {
+            for (da, oa) in d.iter_mut().zip(o) {
+                for (x, y) in da.iter_mut().zip(oa) {
+                    x.set_lane(j, *y);
+                }
+            }
+        }
+        self.sat.set_lane(j, s.sat);
+        for k in 0..3 {
+            self.prev[k].set_lane(j, s.prev[k]);
+        }
     }
 }
 
@@ -204,25 +236,67 @@ impl<T: Real> Meas<T> {
     }
 }
 
+/// An attitude law's gains and signal chain over `T` (one run, or a lane per run).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Gains<T> {
+    /// About the camera's pitch, roll and yaw axes ([`GAIN_AXES`]).
+    pub kp: [T; 3],
+    pub ki: [T; 3],
+    pub kd: [T; 3],
+    /// The chain's biquads ([`STAGES`]: gyro low-pass, notches, D-term low-pass).
+    pub coef: [[T; 5]; STAGES],
+    /// The lanes whose law acts on camera-axis components (per-axis gains or filters); the
+    /// others run the world-frame law.
+    pub axes: [bool; W],
+}
+
+impl Gains<f64> {
+    /// One run's gains and chain at sample period `dt` (None: continuous, no filters).
+    pub fn of(kp: &[f64; 3], ki: &[f64; 3], kd: &[f64; 3], chain: &Chain, dt: Option<f64>) -> Self {
+        let same = |g: &[f64; 3]| g[0] == g[1] && g[1] == g[2];
+        let filtered = chain.filtered() && dt.is_some();
+        let coef = match dt {
+            Some(dt) if filtered => chain.coefficients(dt),
+            _ => [super::chain::IDENTITY; STAGES],
+        };
+        let mut axes = [false; W];
+        axes[0] = filtered || !(same(kp) && same(ki) && same(kd));
+        Gains {
+            kp: *kp,
+            ki: *ki,
+            kd: *kd,
+            coef,
+            axes,
+        }
+    }
+}
+
 /// An attitude law with a hold or follow target, as numbers over `T` (one run, or a lane per
 /// run, each with its own gains and target): the one arithmetic of both.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Attitude<T> {
-    pub kp: T,
-    pub ki: T,
-    pub kd: T,
+    pub gains: Gains<T>,
     /// The follow filter's time constant (lanes in follow mode; 1 elsewhere).
     pub tau: T,
+    /// The follow target's shaping per lane.
+    pub shape: [FollowShape; W],
     /// The orientation held (columns): a hold target's, else the start's (`LawState::r0`),
     /// which follow mode turns about the vertical.
     pub base: [Vec3<T>; 3],
 }
 
 impl Law {
-    /// This law as an [`Attitude`] of one run in state `st`, and whether it follows the
-    /// handle; None for the other laws and targets.
-    pub fn attitude(&self, st: &LawState) -> Option<(Attitude<f64>, bool)> {
-        let Law::Attitude { kp, ki, kd, target } = self else {
+    /// This law as an [`Attitude`] of one run in state `st` sampled every `dt` (None:
+    /// continuous), and whether it follows the handle; None for the other laws and targets.
+    pub fn attitude(&self, st: &LawState, dt: Option<f64>) -> Option<(Attitude<f64>, bool)> {
+        let Law::Attitude {
+            kp,
+            ki,
+            kd,
+            target,
+            chain,
+        } = self
+        else {
             return None;
         };
         let (tau, base, follow) = match target {
@@ -235,12 +309,13 @@ impl Law {
             Target::Follow { tau } => (*tau, st.r0, true),
             Target::Point { .. } => return None,
         };
+        let mut shape = [FollowShape::default(); W];
+        shape[0] = chain.follow;
         Some((
             Attitude {
-                kp: *kp,
-                ki: *ki,
-                kd: *kd,
+                gains: Gains::of(kp, ki, kd, chain, dt),
                 tau,
+                shape,
                 base,
             },
             follow,
@@ -251,9 +326,19 @@ impl Law {
 impl<T: Real> Attitude<T> {
     /// Lane `j` takes one run's law `a`.
     pub fn set_lane(&mut self, j: usize, a: &Attitude<f64>) {
-        self.kp.set_lane(j, a.kp);
-        self.ki.set_lane(j, a.ki);
-        self.kd.set_lane(j, a.kd);
+        let (g, o) = (&mut self.gains, &a.gains);
+        for i in 0..3 {
+            g.kp[i].set_lane(j, o.kp[i]);
+            g.ki[i].set_lane(j, o.ki[i]);
+            g.kd[i].set_lane(j, o.kd[i]);
+        }
+        for (d, s) in g.coef.iter_mut().zip(&o.coef) {
+            for (x, y) in d.iter_mut().zip(s) {
+                x.set_lane(j, *y);
+            }
+        }
+        g.axes[j] = o.axes[0];
+        self.shape[j] = a.shape[0];
         self.tau.set_lane(j, a.tau);
         for k in 0..3 {
             v_set(&mut self.base[k], j, &a.base[k]);
@@ -282,6 +367,7 @@ impl<T: Real> Attitude<T> {
                         raw.lane(j),
                         dt.lane(j),
                         self.tau.lane(j),
+                        &self.shape[j],
                     ),
                     // Continuous: the heading the solver carries, the handle's unwrapped
                     // onto it (its rate below is the filter's, (yaw_h - follow) / tau).
@@ -304,32 +390,51 @@ impl<T: Real> Attitude<T> {
                 );
             }
             rate = rate.select(follow, (st.yaw_h - st.follow) / self.tau);
+            for j in (0..T::LANES).filter(|j| follow[*j] && self.shape[*j].active()) {
+                let s = &self.shape[j];
+                let r = s.error(st.yaw_h.lane(j) - st.follow.lane(j)) / self.tau.lane(j);
+                rate.set_lane(j, r.clamp(-s.speed, s.speed));
+            }
         }
         if dt.is_none() {
             st.d_follow = rate;
         }
         let z = T::splat(0.0);
         let e = rotation_vector(&m.rc, &rt);
-        attitude_torques(self.kp, self.ki, self.kd, e, Vec3(z, z, rate), st, m, dt)
+        attitude_torques(&self.gains, e, Vec3(z, z, rate), st, m, dt)
     }
 }
 
 /// The follow filter's step at a sample: the handle's heading `raw` unwrapped onto `yaw_h`,
 /// the filtered heading `follow` moved towards it through a first-order lag of time constant
-/// `tau` over `dt`.
-fn follow_step(yaw_h: &mut f64, follow: &mut f64, raw: f64, dt: f64, tau: f64) {
+/// `tau` over `dt` (the error shaped and the step limited by `shape` when it is active).
+fn follow_step(
+    yaw_h: &mut f64,
+    follow: &mut f64,
+    raw: f64,
+    dt: f64,
+    tau: f64,
+    shape: &FollowShape,
+) {
     *yaw_h += wrap(raw - *yaw_h);
-    *follow += (1.0 - (-dt / tau).exp()) * (*yaw_h - *follow);
+    if !shape.active() {
+        *follow += (1.0 - (-dt / tau).exp()) * (*yaw_h - *follow);
+        return;
+    }
+    let step = (1.0 - (-dt / tau).exp()) * shape.error(*yaw_h - *follow);
+    let lim = shape.speed * dt;
+    *follow += step.clamp(-lim, lim);
 }
 
-/// An attitude law's torque `kp e + ki integral(e) + kd (w_target - w_C)` (the integrators
-/// advanced by a sample `dt`), mapped to the joints as `tau_i = a_i . torque`.
-#[allow(clippy::too_many_arguments)]
+/// An attitude law's torque (the integrators advanced by a sample `dt`, unless the
+/// anti-windup holds them), mapped to the joints as `tau_i = a_i . torque`. The world-frame
+/// law `kp e + ki I + kd (w_target - w_C)` where [`Gains::axes`] is off; elsewhere, on the
+/// camera axes c_k of the gains ([`GAIN_AXES`]): the gyro's component `c_k . w_C` through the
+/// gyro low-pass and the notches (g_k), the rate error `c_k . w_target - g_k` through the
+/// D-term low-pass (d_k), and `torque = sum_k c_k (kp_k c_k . e + ki_k c_k . I + kd_k d_k)`.
 #[inline(always)]
 fn attitude_torques<T: Real>(
-    kp: T,
-    ki: T,
-    kd: T,
+    g: &Gains<T>,
     e: Vec3<T>,
     w_t: Vec3<T>,
     st: &mut LawState<T>,
@@ -338,14 +443,53 @@ fn attitude_torques<T: Real>(
 ) -> [T; 3] {
     match dt {
         Some(dt) => {
+            let held: [bool; W] = std::array::from_fn(|j| j < T::LANES && st.sat.lane(j) != 0.0);
+            let any_held = held.iter().any(|h| *h);
             for (k, ek) in e.to_array().into_iter().enumerate() {
-                st.integ[k] += ek * dt;
+                let next = st.integ[k] + ek * dt;
+                st.integ[k] = if any_held {
+                    next.select(&held, st.integ[k])
+                } else {
+                    next
+                };
             }
         }
         None => st.d_integ = e.to_array(),
     }
     let integ = Vec3(st.integ[0], st.integ[1], st.integ[2]);
-    let torque = e * kp + integ * ki + (w_t - m.w) * kd;
+    let mut torque = e * g.kp[0] + integ * g.ki[0] + (w_t - m.w) * g.kd[0];
+    if g.axes.iter().take(T::LANES).any(|a| *a) {
+        let advance = dt.is_some();
+        let mut filt = st.filt;
+        let mut tc = Vec3(T::splat(0.0), T::splat(0.0), T::splat(0.0));
+        for (i, &c) in GAIN_AXES.iter().enumerate() {
+            let ax = m.rc[c];
+            let mut gy = ax.dot(&m.w);
+            for s in 0..DTERM {
+                gy = biquad(&g.coef[s], &mut filt[s][i], gy, advance);
+            }
+            let d = biquad(
+                &g.coef[DTERM],
+                &mut filt[DTERM][i],
+                ax.dot(&w_t) - gy,
+                advance,
+            );
+            let t = g.kp[i] * ax.dot(&e) + g.ki[i] * ax.dot(&integ) + g.kd[i] * d;
+            tc = tc + ax * t;
+        }
+        for (s, f) in st.filt.iter_mut().zip(&filt) {
+            for (sa, fa) in s.iter_mut().zip(f) {
+                for (x, y) in sa.iter_mut().zip(fa) {
+                    *x = x.select(&g.axes, *y);
+                }
+            }
+        }
+        torque = Vec3(
+            torque.0.select(&g.axes, tc.0),
+            torque.1.select(&g.axes, tc.1),
+            torque.2.select(&g.axes, tc.2),
+        );
+    }
     let a = joint_axes(&m.rc, &m.q);
     [a[0].dot(&torque), a[1].dot(&torque), a[2].dot(&torque)]
 }
@@ -368,9 +512,13 @@ impl Law {
                     }
                 }
             }
-            Law::Attitude { kp, ki, kd, target } => {
-                for (n, v) in [("kp", kp), ("ki", ki), ("kd", kd)] {
-                    finite(&format!("controller.{n}"), *v)?;
+            Law::Attitude {
+                kp, ki, kd, target, ..
+            } => {
+                for (n, g) in [("kp", kp), ("ki", ki), ("kd", kd)] {
+                    for (i, v) in g.iter().enumerate() {
+                        finite(&format!("controller.{n}[{i}]"), *v)?;
+                    }
                 }
                 match target {
                     Target::Hold(Some(r)) => {
@@ -402,7 +550,7 @@ impl Law {
     pub fn is_null(&self) -> bool {
         match self {
             Law::Joint { kp, ki, kd, .. } => kp.iter().chain(ki).chain(kd).all(|g| *g == 0.0),
-            Law::Attitude { kp, ki, kd, .. } => *kp == 0.0 && *ki == 0.0 && *kd == 0.0,
+            Law::Attitude { kp, ki, kd, .. } => kp.iter().chain(ki).chain(kd).all(|g| *g == 0.0),
             Law::Custom(_) => false,
         }
     }
@@ -423,7 +571,7 @@ impl Law {
         match self {
             Law::Joint { ki, .. } => ki.iter().any(|k| *k != 0.0),
             Law::Attitude { ki, target, .. } => {
-                *ki != 0.0 || matches!(target, Target::Follow { .. })
+                ki.iter().any(|k| *k != 0.0) || matches!(target, Target::Follow { .. })
             }
             Law::Custom(_) => true,
         }
@@ -463,6 +611,8 @@ impl Law {
                     let (r, rd, _) = reference[i].eval(t);
                     let e = r - m.q[i];
                     match dt {
+                        // The anti-windup holds the integrators while a motor saturates.
+                        Some(_) if st.sat != 0.0 => {}
                         Some(dt) => st.integ[i] += e * dt,
                         None => st.d_integ[i] = e,
                     }
@@ -475,14 +625,16 @@ impl Law {
                 ki,
                 kd,
                 target: Target::Point { direction },
+                chain,
             } => {
                 let (d, dd) = direction_at(direction, t)?;
                 // Turn x_C onto d; the roll about the lens is left free (damped by kd alone).
                 let (e, w_t) = (m.rc[0].cross(&d), d.cross(&dd));
-                Ok(attitude_torques(*kp, *ki, *kd, e, w_t, st, m, dt))
+                let g = Gains::of(kp, ki, kd, chain, dt);
+                Ok(attitude_torques(&g, e, w_t, st, m, dt))
             }
             Law::Attitude { .. } => {
-                let (a, follow) = self.attitude(st).expect("a hold or follow target");
+                let (a, follow) = self.attitude(st, dt).expect("a hold or follow target");
                 Ok(a.torques(&[follow], st, m, dt))
             }
             Law::Custom(c) => {
@@ -678,21 +830,27 @@ pub fn measure(
     noise: &Noise,
     rng: Option<&mut Stream>,
 ) -> Meas {
-    measure_at(&model.frames_of(t, q, qd), q, qd, noise, rng)
+    measure_at(
+        &model.frames_of(t, q, qd),
+        q,
+        qd,
+        noise,
+        rng.map(|r| (r, t)),
+    )
 }
 
-/// [`measure`] from the state's frames.
+/// [`measure`] from the state's frames (the noise drawn from `rng` at its time).
 #[inline]
 pub fn measure_at(
     fr: &Frames<f64>,
     q: &[f64],
     qd: &[f64],
     noise: &Noise,
-    rng: Option<&mut Stream>,
+    rng: Option<(&mut Stream, f64)>,
 ) -> Meas {
     let mut m = read(fr, q, qd);
-    if let Some(rng) = rng {
-        perturb(&mut m, noise, rng);
+    if let Some((rng, t)) = rng {
+        perturb(&mut m, noise, rng, t);
     }
     m
 }
@@ -714,9 +872,10 @@ pub fn read<T: Real>(fr: &Frames<T>, q: &[T], qd: &[T]) -> Meas<T> {
     }
 }
 
-/// The sensors' noise added to a reading, drawn from the run's stream.
-pub fn perturb(m: &mut Meas, noise: &Noise, rng: &mut Stream) {
-    {
+/// The sensors' noise added to a reading at time `t`, drawn from the run's stream, and the
+/// gyro's vibration tones.
+pub fn perturb(m: &mut Meas, noise: &Noise, rng: &mut Stream, t: f64) {
+    if noise.gaussian() {
         let n = m.k;
         for i in 0..3 {
             m.q[i] += noise.encoder * rng.normal();
@@ -727,6 +886,14 @@ pub fn perturb(m: &mut Meas, noise: &Noise, rng: &mut Stream) {
         let k = Vec3(rng.normal(), rng.normal(), rng.normal()) * noise.attitude;
         m.rc = m.rc.map(|c| rotate(&c, &k));
         m.w = m.w + Vec3(rng.normal(), rng.normal(), rng.normal()) * noise.gyro;
+    }
+    if !noise.tones.is_empty() {
+        let s: f64 = noise
+            .tones
+            .iter()
+            .map(|(f, a)| a * (std::f64::consts::TAU * f * t).sin())
+            .sum();
+        m.w = m.w + (m.rc[0] + m.rc[1] + m.rc[2]) * s;
     }
 }
 

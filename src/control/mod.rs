@@ -11,10 +11,12 @@
 //! integrators and follow filter, if it has them, are states of the ODE that the solver
 //! integrates with q and q' (and controls the error of).
 
+pub mod chain;
 pub mod law;
 pub mod motor;
 pub mod study;
 
+pub use chain::{Chain, FollowShape, LowPass, Notch};
 pub use law::{CustomLaw, FeedForward, Law, Target};
 pub use motor::{load_motors, motor_output, Motor, MotorOutput, COULOMB_WIDTH};
 
@@ -44,10 +46,19 @@ pub struct Noise {
     pub gyro: f64,
     /// Seed of the noise's random stream.
     pub seed: u64,
+    /// Vibration tones on the gyro: (frequency Hz, amplitude rad/s), each
+    /// `amplitude sin(2 pi f t)` added to the gyro's component about each camera axis.
+    pub tones: Vec<(f64, f64)>,
 }
 
 impl Noise {
+    /// Some noise or tone is on.
     pub fn any(&self) -> bool {
+        self.gaussian() || !self.tones.is_empty()
+    }
+
+    /// Some Gaussian noise is on.
+    pub fn gaussian(&self) -> bool {
         self.encoder > 0.0 || self.encoder_rate > 0.0 || self.attitude > 0.0 || self.gyro > 0.0
     }
 }
@@ -64,6 +75,12 @@ pub struct Controller {
     /// Apply each command one sample late (as firmware that computes during the interval).
     pub delay: bool,
     pub noise: Noise,
+    /// Anti-windup by conditional integration: the integrators hold at a sample when the
+    /// command of the sample before saturated a motor (beyond its torque limit).
+    pub anti_windup: bool,
+    /// The command's slew limit, N m/s (inf: none): each sample's command (law plus
+    /// feed-forward) moves at most `slew / rate` from the one before (the first from zero).
+    pub slew: f64,
 }
 
 /// A model's motors (None: that joint has none) and controller.
@@ -85,6 +102,25 @@ impl Control {
             return Ok(());
         };
         c.law.validate()?;
+        if let Law::Attitude { chain, .. } = &c.law {
+            chain.validate(c.rate)?;
+        }
+        if !(c.slew > 0.0) {
+            return Err(CoreError::invalid(
+                "controller.slew_limit",
+                c.slew,
+                "must be a rate > 0 N m/s (inf: no limit)",
+            ));
+        }
+        for (k, (f, a)) in c.noise.tones.iter().enumerate() {
+            if !(*f > 0.0) || !f.is_finite() || !a.is_finite() {
+                return Err(CoreError::invalid(
+                    format!("controller.noise.tones[{k}]"),
+                    format!("({}, {})", crate::error::g(*f), crate::error::g(*a)),
+                    "give (frequency > 0 Hz, finite amplitude rad/s)",
+                ));
+            }
+        }
         if let Some(r) = c.rate {
             if !(r > 0.0) || !r.is_finite() {
                 return Err(CoreError::invalid(
@@ -108,7 +144,13 @@ impl Control {
                 return Err(why("a one-sample delay"));
             }
             if c.noise.any() {
-                return Err(why("sensor noise"));
+                return Err(why("sensor noise (or vibration tones)"));
+            }
+            if c.anti_windup {
+                return Err(why("the anti-windup"));
+            }
+            if c.slew != f64::INFINITY {
+                return Err(why("a slew limit"));
             }
             if matches!(c.law, Law::Custom(_)) {
                 return Err(why("a custom (Python) controller"));
@@ -379,8 +421,10 @@ impl<M: Deref<Target = Model>> Runtime<M> {
     /// without noise).
     pub fn perturb(&self, m: &mut law::Meas) {
         let mut st = self.st.borrow_mut();
+        // The sample being taken (Runtime::due counted it).
+        let t = sample_time(self.t0, self.dt, st.next.saturating_sub(1));
         if let (Some(c), Some(rng)) = (self.controller(), st.noise.as_mut()) {
-            law::perturb(m, &c.noise, &mut rng.0);
+            law::perturb(m, &c.noise, &mut rng.0, t);
         }
     }
 
@@ -397,6 +441,24 @@ impl<M: Deref<Target = Model>> Runtime<M> {
                 ),
                 t,
             });
+        }
+        let (mut u, mut law) = (u, law);
+        if c.slew != f64::INFINITY {
+            let step = c.slew * self.dt;
+            for (x, p) in u.iter_mut().zip(law.prev) {
+                *x = x.max(p - step).min(p + step);
+            }
+        }
+        law.prev = u;
+        if c.anti_windup {
+            let p = self.model.profile_torques(t);
+            let motors = &self.model.control.as_ref().expect("a controller").motors;
+            let sat = (0..3).any(|i| {
+                motors[i]
+                    .as_ref()
+                    .is_some_and(|m| (u[i] + p[i]).abs() > m.limit)
+            });
+            law.sat = if sat { 1.0 } else { 0.0 };
         }
         let mut st = self.st.borrow_mut();
         st.law = law;

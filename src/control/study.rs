@@ -25,15 +25,28 @@ const MOTOR_FIELDS: [&str; 7] = [
 ];
 const GAINS: [&str; 3] = ["kp", "ki", "kd"];
 const NOISE: [&str; 4] = ["encoder", "encoder_rate", "attitude", "gyro"];
+/// The attitude law's gain axes (`GAIN_AXES`' order).
+const AXES: [&str; 3] = ["pitch", "roll", "yaw"];
+const LOWPASSES: [&str; 2] = ["gyro_lowpass", "dterm_lowpass"];
+const LOWPASS_FIELDS: [&str; 2] = ["cutoff", "q"];
+const NOTCH_FIELDS: [&str; 3] = ["centre", "width", "depth"];
+const FOLLOW: [&str; 3] = ["follow_deadband", "follow_expo", "follow_speed"];
 
+/// Entries of [`CONTROL_LAYOUT`] up to the attitude law's per-axis gains (the numbers before
+/// the signal chain's).
+const NBASE: usize = 7 * 4 + 3 * 4 + 4 + 2;
 /// Entries of [`CONTROL_LAYOUT`].
-pub const NCONTROL: usize = 7 * 4 + 3 * 4 + 4 + 2;
+pub const NCONTROL: usize = NBASE + 9 + 1 + 4 + 3 * super::chain::MAX_NOTCHES + 3;
 
 /// The names of the control numbers a study may vary, in index order: `motors.<field>` (every
 /// joint that has a motor, one draw), `motors.<joint>.<field>`, `controller.<gain>` (the
 /// attitude law's gain, or a joint law's gain on all three joints), `controller.<gain>.<joint>`
 /// (a joint law), `controller.noise.<sensor>` (standard deviations), `controller.rate` (Hz)
-/// and `controller.follow_tau` (s).
+/// and `controller.follow_tau` (s); then the attitude law's per-axis gains
+/// `controller.<gain>.<pitch|roll|yaw>`, `controller.slew_limit` (N m/s), the low-passes'
+/// `controller.<gyro_lowpass|dterm_lowpass>.<cutoff|q>`, the notches'
+/// `controller.notches.<k>.<centre|width|depth>` and the follow shaping's
+/// `controller.follow_<deadband|expo|speed>`.
 pub static CONTROL_LAYOUT: std::sync::LazyLock<Vec<String>> = std::sync::LazyLock::new(|| {
     let mut v = Vec::with_capacity(NCONTROL);
     for f in MOTOR_FIELDS {
@@ -57,6 +70,25 @@ pub static CONTROL_LAYOUT: std::sync::LazyLock<Vec<String>> = std::sync::LazyLoc
     }
     v.push("controller.rate".into());
     v.push("controller.follow_tau".into());
+    for g in GAINS {
+        for a in AXES {
+            v.push(format!("controller.{g}.{a}"));
+        }
+    }
+    v.push("controller.slew_limit".into());
+    for l in LOWPASSES {
+        for f in LOWPASS_FIELDS {
+            v.push(format!("controller.{l}.{f}"));
+        }
+    }
+    for k in 0..super::chain::MAX_NOTCHES {
+        for f in NOTCH_FIELDS {
+            v.push(format!("controller.notches.{k}.{f}"));
+        }
+    }
+    for f in FOLLOW {
+        v.push(format!("controller.{f}"));
+    }
     debug_assert_eq!(v.len(), NCONTROL);
     v
 });
@@ -114,7 +146,7 @@ pub fn set(c: &mut Control, index: usize, x: f64) -> Result<()> {
                 ((k - 3) / 3, Some((k - 3) % 3))
             };
             match (&mut ctl.law, joint) {
-                (Law::Attitude { kp, ki, kd, .. }, None) => *[kp, ki, kd][g] = x,
+                (Law::Attitude { kp, ki, kd, .. }, None) => *[kp, ki, kd][g] = [x; 3],
                 (Law::Joint { kp, ki, kd, .. }, j) => {
                     let gain = [kp, ki, kd].into_iter().nth(g).expect("3 gains");
                     match j {
@@ -123,7 +155,7 @@ pub fn set(c: &mut Control, index: usize, x: f64) -> Result<()> {
                     }
                 }
                 (Law::Attitude { .. }, Some(_)) => {
-                    return absent("is a per-joint gain: the attitude controller has one kp, ki, kd (vary controller.kp)")
+                    return absent("is a per-joint gain: the attitude controller's are per camera axis (vary controller.kp, or controller.kp.pitch, .roll, .yaw)")
                 }
                 (Law::Custom(_), _) => {
                     return absent("varies a gain, but a custom (Python) controller has none")
@@ -154,12 +186,65 @@ pub fn set(c: &mut Control, index: usize, x: f64) -> Result<()> {
             } => *tau = x,
             _ => return absent("needs an attitude controller with target 'follow'"),
         },
+        _ if k < NCONTROL - nm * 4 => return set_chain(ctl, k - (NBASE - nm * 4), x, &absent),
         _ => {
             return Err(CoreError::invalid(
                 "varied control index",
                 index,
                 format!("the control layout has {NCONTROL} entries"),
             ))
+        }
+    }
+    Ok(())
+}
+
+/// Set the signal chain's number `k` (from the per-axis gains on, [`CONTROL_LAYOUT`]).
+fn set_chain(
+    ctl: &mut super::Controller,
+    k: usize,
+    x: f64,
+    absent: &dyn Fn(&str) -> Result<()>,
+) -> Result<()> {
+    if k == 9 {
+        ctl.slew = x;
+        return Ok(());
+    }
+    let Law::Attitude {
+        kp, ki, kd, chain, ..
+    } = &mut ctl.law
+    else {
+        return absent("is an attitude controller's number: give an AttitudeController");
+    };
+    match k {
+        0..=8 => [kp, ki, kd][k / 3][k % 3] = x,
+        10..=13 => {
+            let lp = if k < 12 {
+                &mut chain.gyro
+            } else {
+                &mut chain.dterm
+            };
+            let Some(lp) = lp.as_mut() else {
+                return absent("varies a low-pass the controller does not have: give it one");
+            };
+            if k % 2 == 0 {
+                lp.cutoff = x
+            } else {
+                lp.q = x
+            }
+        }
+        _ if k < 14 + 3 * super::chain::MAX_NOTCHES => {
+            let (n, f) = ((k - 14) / 3, (k - 14) % 3);
+            let Some(notch) = chain.notches.get_mut(n) else {
+                return absent(
+                    "varies a notch the controller does not have: give it that many notches",
+                );
+            };
+            *[&mut notch.centre, &mut notch.width, &mut notch.depth][f] = x;
+        }
+        _ => {
+            let f = &mut chain.follow;
+            *[&mut f.deadband, &mut f.expo, &mut f.speed][k - 14 - 3 * super::chain::MAX_NOTCHES] =
+                x;
         }
     }
     Ok(())

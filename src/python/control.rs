@@ -5,7 +5,8 @@
 use super::{extract_profile, to_pyerr};
 use crate::control::study::ControlStudy;
 use crate::control::{
-    Control, Controller, CustomLaw, FeedForward, Law, Motor, Noise, Record, Target,
+    Chain, Control, Controller, CustomLaw, FeedForward, FollowShape, Law, LowPass, Motor, Noise,
+    Notch, Record, Target,
 };
 use crate::error::{CoreError, Result};
 use crate::profile::Profile;
@@ -113,17 +114,73 @@ fn profiles3(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Box<[Profile; 3]>> 
     Ok(Box::new(arr))
 }
 
-/// `("attitude", kp, ki, kd, target, orientation (9) or None, follow_tau, direction or None)`.
+/// `("attitude", kp (3), ki (3), kd (3), target, orientation (9) or None, follow_tau,
+/// direction or None, chain)`, the gains about the camera's pitch, roll and yaw axes.
 type AttitudeSpec<'py> = (
     String,
-    f64,
-    f64,
-    f64,
+    [f64; 3],
+    [f64; 3],
+    [f64; 3],
     String,
     Option<Vec<f64>>,
     f64,
     Option<Bound<'py, PyAny>>,
+    Bound<'py, PyAny>,
 );
+
+/// A low-pass `(order, cutoff Hz, q)` or None.
+type LowPassSpec = Option<(u8, f64, f64)>;
+/// The chain's spec tuple (see [`chain`]).
+type ChainSpec = (
+    LowPassSpec,
+    Vec<(f64, f64, f64)>,
+    LowPassSpec,
+    f64,
+    f64,
+    f64,
+);
+
+/// The signal chain `(gyro low-pass, [(centre, width, depth)], D-term low-pass, follow
+/// deadband rad, expo, speed rad/s)`, as `gimbal_rs.control.AttitudeController` builds it.
+fn chain(obj: &Bound<'_, PyAny>) -> PyResult<Chain> {
+    let (gyro, notches, dterm, deadband, expo, speed): ChainSpec = obj.extract()?;
+    let lp = |s: LowPassSpec| s.map(|(order, cutoff, q)| LowPass { order, cutoff, q });
+    Ok(Chain {
+        gyro: lp(gyro),
+        notches: notches
+            .into_iter()
+            .map(|(centre, width, depth)| Notch {
+                centre,
+                width,
+                depth,
+            })
+            .collect(),
+        dterm: lp(dterm),
+        follow: FollowShape {
+            deadband,
+            expo,
+            speed,
+        },
+    })
+}
+
+/// The signal chain's biquads `[b0, b1, b2, a1, a2]` per stage (gyro low-pass, three
+/// notches, D-term low-pass; the identity where a filter is absent) at control rate `rate`
+/// (None: continuous, which refuses filters), checked as a controller at that rate is: the
+/// one design of the filters, which the loop analysis puts in its loop.
+#[pyfunction]
+#[pyo3(signature = (spec, rate))]
+pub(crate) fn chain_coefficients(
+    spec: &Bound<'_, PyAny>,
+    rate: Option<f64>,
+) -> PyResult<Vec<[f64; 5]>> {
+    let c = chain(spec)?;
+    c.validate(rate).map_err(to_pyerr)?;
+    Ok(match rate {
+        Some(r) => c.coefficients(1.0 / r).to_vec(),
+        None => vec![crate::control::chain::IDENTITY; crate::control::chain::STAGES],
+    })
+}
 
 /// The law from `(kind, ...)` as `gimbal_rs.control` builds it.
 fn law(obj: &Bound<'_, PyAny>) -> PyResult<(Law, Option<Arc<PyLaw>>)> {
@@ -149,8 +206,9 @@ fn law(obj: &Bound<'_, PyAny>) -> PyResult<(Law, Option<Arc<PyLaw>>)> {
             )
         }
         "attitude" => {
-            let (_, kp, ki, kd, target, orientation, tau, direction): AttitudeSpec<'_> =
+            let (_, kp, ki, kd, target, orientation, tau, direction, ch): AttitudeSpec<'_> =
                 obj.extract()?;
+            let chain = Box::new(chain(&ch)?);
             let target = match (target.as_str(), orientation, direction) {
                 ("hold", r, _) => Target::Hold(match r {
                     Some(r) if r.len() == 9 => Some(nalgebra::Matrix3::from_row_slice(&r)),
@@ -175,7 +233,16 @@ fn law(obj: &Bound<'_, PyAny>) -> PyResult<(Law, Option<Arc<PyLaw>>)> {
                     )))
                 }
             };
-            (Law::Attitude { kp, ki, kd, target }, None)
+            (
+                Law::Attitude {
+                    kp,
+                    ki,
+                    kd,
+                    target,
+                    chain,
+                },
+                None,
+            )
         }
         "custom" => {
             let (_, func): (String, Py<PyAny>) = obj.extract()?;
@@ -232,8 +299,14 @@ pub(crate) fn parse_control(obj: &Bound<'_, PyAny>) -> PyResult<(Control, Option
             )))
         }
     };
-    let (encoder, encoder_rate, attitude, gyro, seed): (f64, f64, f64, f64, u64) =
-        c.get_item("noise")?.extract()?;
+    let (encoder, encoder_rate, attitude, gyro, seed, tones): (
+        f64,
+        f64,
+        f64,
+        f64,
+        u64,
+        Vec<(f64, f64)>,
+    ) = c.get_item("noise")?.extract()?;
     let controller = Controller {
         law,
         feedforward,
@@ -245,7 +318,10 @@ pub(crate) fn parse_control(obj: &Bound<'_, PyAny>) -> PyResult<(Control, Option
             attitude,
             gyro,
             seed,
+            tones,
         },
+        anti_windup: c.get_item("anti_windup")?.extract()?,
+        slew: c.get_item("slew_limit")?.extract()?,
     };
     Ok((
         Control {

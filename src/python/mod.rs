@@ -543,6 +543,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(check_solver_options, m)?)?;
     m.add_function(wrap_pyfunction!(validate_params, m)?)?;
     m.add_function(wrap_pyfunction!(control::validate_motor, m)?)?;
+    m.add_function(wrap_pyfunction!(control::chain_coefficients, m)?)?;
     m.add_function(wrap_pyfunction!(lane_isa, m)?)?;
     m.add_function(wrap_pyfunction!(mass_and_forcing, m)?)?;
     m.add_function(wrap_pyfunction!(profile_eval, m)?)?;

@@ -19,7 +19,15 @@ Carlo runs a continuous law without them, and integral action or follow mode sam
   targets ``"hold"`` (a world orientation, by default the camera's at the start), ``"follow"``
   (the start orientation turned to follow the handle's heading through a first-order lag of
   ``follow_tau`` s, as hand-held gimbals do) and ``"point"`` (the lens along a direction over
-  time; the roll about the lens is left free).
+  time; the roll about the lens is left free). Its gains may differ per camera axis (three
+  numbers: pitch about y_C, roll about x_C, the lens, and yaw about z_C), and it has the
+  firmware's signal chain at the control rate: a gyro :class:`LowPass` and up to three
+  :class:`Notch` filters on the gyro, a D-term :class:`LowPass` on the derivative term, and the
+  follow target's deadband, expo and speed limit (docs/MODEL.md, "The signal chain").
+
+Every sampled controller also has ``anti_windup`` (conditional integration: the integrators
+hold at a sample when the command before saturated a motor) and ``slew_limit`` (N m/s on the
+command), and :class:`SensorNoise` has vibration ``tones`` on the gyro.
 - :class:`CustomController`: a Python callable ``func(t, y) -> 3 torques`` (``y = [q, qd]`` as
   measured) called at the control rate: the documented slow path for custom designs (each call
   takes the GIL; a 1 kHz controller adds about a microsecond per sample of Python overhead plus
@@ -65,6 +73,8 @@ __all__ = [
     "COULOMB_WIDTH",
     "Motor",
     "SensorNoise",
+    "LowPass",
+    "Notch",
     "Controller",
     "JointPID",
     "AttitudeController",
@@ -102,6 +112,24 @@ def _three(owner: str, name: str, v: object) -> tuple[float, float, float]:
             f"{owner}: {name} has shape {a.shape}; give one number or three (rho, phi, psi)"
         )
     x, y, z = (_real(owner, f"{name}[{i}]", a[i]) for i in range(3))
+    return (x, y, z)
+
+
+#: The camera axes of an attitude law's three gains, in order (docs/MODEL.md's frame C).
+GAIN_AXES = ("pitch", "roll", "yaw")
+
+
+def _axes_gain(owner: str, name: str, v: object) -> float | tuple[float, float, float]:
+    """An attitude gain: one number (kept as one), or three about the pitch, roll and yaw
+    axes."""
+    a = array(f"{owner}: {name}", v, expected="one number or three (pitch, roll, yaw)")
+    if a.ndim == 0:
+        return _real(owner, name, a)
+    if a.shape != (3,):
+        raise InvalidParameterError(
+            f"{owner}: {name} has shape {a.shape}; give one number or three (pitch, roll, yaw)"
+        )
+    x, y, z = (_real(owner, f"{name}[{i}] ({GAIN_AXES[i]})", a[i]) for i in range(3))
     return (x, y, z)
 
 
@@ -168,28 +196,94 @@ class Motor:
 class SensorNoise:
     """Standard deviations of the sensors' Gaussian noise, drawn per sample from a stream
     seeded by ``seed``: encoder angle (rad) and rate (rad/s), IMU attitude (rad, a small random
-    rotation) and gyro (rad/s)."""
+    rotation) and gyro (rad/s); and vibration ``tones`` on the gyro, ``[(hz, amplitude), ...]``:
+    each adds ``amplitude sin(2 pi hz t)`` (rad/s; t the sample's time) to the gyro's component
+    about each of the camera's three axes x_C, y_C, z_C."""
 
     encoder: float = 0.0
     encoder_rate: float = 0.0
     attitude: float = 0.0
     gyro: float = 0.0
     seed: int = 0
+    tones: Sequence[tuple[float, float]] = ()
 
     def __post_init__(self) -> None:
         for n in ("encoder", "encoder_rate", "attitude", "gyro"):
             object.__setattr__(self, n, _real("SensorNoise", n, getattr(self, n), lo=0.0))
         object.__setattr__(self, "seed", count("SensorNoise: seed", self.seed, hi=2**64 - 1))
+        tones = self.tones
+        if isinstance(tones, (str, bytes)) or not isinstance(tones, (Sequence, np.ndarray)):
+            raise InvalidParameterError(
+                f"SensorNoise: tones = {short(tones)}: give a sequence of (hz, amplitude) pairs"
+            )
+        out = []
+        for k, tone in enumerate(tones):
+            a = array(f"SensorNoise: tones[{k}]", tone, shape=(2,), finite=True,
+                      expected="(hz, amplitude rad/s)")  # fmt: skip
+            hz = _real("SensorNoise", f"tones[{k}] frequency", a[0], lo=0.0, strict=True)
+            out.append((hz, _real("SensorNoise", f"tones[{k}] amplitude", a[1])))
+        object.__setattr__(self, "tones", tuple(out))
 
-    def spec(self) -> tuple[float, float, float, float, int]:
+    def spec(self) -> tuple[float, float, float, float, int, list[tuple[float, float]]]:
         return (float(self.encoder), float(self.encoder_rate), float(self.attitude),
-                float(self.gyro), int(self.seed))  # fmt: skip
+                float(self.gyro), int(self.seed), list(self.tones))  # fmt: skip
+
+
+@dataclass(frozen=True)
+class LowPass:
+    """A low-pass filter evaluated at the control rate: ``cutoff`` Hz (below the Nyquist
+    frequency, half the rate: checked by the controller), ``order`` 1 or 2, and for the second
+    order its quality factor ``q`` (0.7071: Butterworth). Discretised by the bilinear transform
+    prewarped at the cutoff (docs/MODEL.md, "The signal chain")."""
+
+    cutoff: float
+    order: int = 1
+    q: float = 1.0 / math.sqrt(2.0)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "cutoff", _real("LowPass", "cutoff", self.cutoff, lo=0.0,
+                                                 strict=True))  # fmt: skip
+        if isinstance(self.order, bool) or self.order not in (1, 2):
+            raise InvalidParameterError(f"LowPass: order = {short(self.order)} must be 1 or 2")
+        object.__setattr__(self, "order", int(self.order))
+        object.__setattr__(self, "q", _real("LowPass", "q", self.q, lo=0.0, strict=True))
+
+    def spec(self) -> tuple[int, float, float]:
+        return (self.order, float(self.cutoff), float(self.q))
+
+
+@dataclass(frozen=True)
+class Notch:
+    """A notch on the gyro at the control rate: ``centre`` and ``width`` Hz (Q = centre /
+    width; the centre below the Nyquist frequency, checked by the controller) and ``depth``, the
+    attenuation at the centre in dB (in [-200, 0]; e.g. -30)."""
+
+    centre: float
+    width: float
+    depth: float = -30.0
+
+    def __post_init__(self) -> None:
+        for n in ("centre", "width"):
+            object.__setattr__(self, n, _real("Notch", n, getattr(self, n), lo=0.0, strict=True))
+        d = _real("Notch", "depth", self.depth)
+        if not -200.0 <= d <= 0.0:
+            raise InvalidParameterError(
+                f"Notch: depth = {d:g} dB must be an attenuation in [-200, 0] dB (e.g. -30)"
+            )
+        object.__setattr__(self, "depth", d)
+
+    def spec(self) -> tuple[float, float, float]:
+        return (float(self.centre), float(self.width), float(self.depth))
 
 
 @dataclass(frozen=True, kw_only=True)
 class Controller(abc.ABC):
     """What every controller has: ``rate`` (Hz, None: continuous), a one-sample ``delay``,
-    sensor ``noise`` and a ``feedforward`` ("none", "gravity" or "computed_torque").
+    sensor ``noise``, a ``feedforward`` ("none", "gravity" or "computed_torque"),
+    ``anti_windup`` (conditional integration: at a sample the integrators hold when the command
+    of the sample before exceeded a motor's torque limit; sampled controllers only) and
+    ``slew_limit`` (N m/s, > 0; inf: none): each sample's command, law plus feed-forward, moves
+    at most ``slew_limit / rate`` from the one before, the first from zero (sampled only).
 
     Gains are >= 0 for a stabilising law: a negative one is accepted with a
     :class:`~gimbal_rs.errors.DestabilisingGainWarning`. A run whose ``rate`` is below the
@@ -201,6 +295,8 @@ class Controller(abc.ABC):
     delay: bool = False
     noise: SensorNoise = field(default_factory=SensorNoise)
     feedforward: str = "none"
+    anti_windup: bool = False
+    slew_limit: float = math.inf
 
     def __post_init__(self) -> None:
         o = type(self).__name__
@@ -215,6 +311,23 @@ class Controller(abc.ABC):
             raise InvalidParameterError(
                 f"{o}: feedforward = {self.feedforward!r}: expected one of {FEEDFORWARDS}"
             )
+        if not isinstance(self.anti_windup, (bool, np.bool_)):
+            raise InvalidParameterError(
+                f"{o}: anti_windup = {self.anti_windup!r} must be True or False"
+            )
+        object.__setattr__(self, "anti_windup", bool(self.anti_windup))
+        object.__setattr__(self, "slew_limit", _real(o, "slew_limit", self.slew_limit, lo=0.0,
+                                                     strict=True, inf_ok=True))  # fmt: skip
+        if self.rate is None:
+            needs = (("vibration tones", bool(self.noise.tones)),
+                     ("anti_windup", self.anti_windup),
+                     ("a slew_limit", self.slew_limit != math.inf))  # fmt: skip
+            why = [w for w, on in needs if on]
+            if why:
+                raise InvalidParameterError(
+                    f"{o}: {' and '.join(why)} need a sampled controller: give a rate "
+                    "(e.g. 1000.0)"
+                )
 
     @abc.abstractmethod
     def law(self) -> tuple[object, ...]:
@@ -223,7 +336,9 @@ class Controller(abc.ABC):
     def spec(self) -> dict[str, object]:
         return {"law": self.law(), "feedforward": self.feedforward,
                 "rate": None if self.rate is None else float(self.rate),
-                "delay": self.delay, "noise": self.noise.spec()}  # fmt: skip
+                "delay": self.delay, "noise": self.noise.spec(),
+                "anti_windup": self.anti_windup,
+                "slew_limit": float(self.slew_limit)}  # fmt: skip
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -257,27 +372,75 @@ class AttitudeController(Controller):
 
     Parameters
     ----------
-    kp, ki, kd : N m/rad, N m/(rad s), N m s/rad, the same about every world axis.
+    kp, ki, kd : N m/rad, N m/(rad s), N m s/rad: one number, the same about every world axis
+        (the world-frame law), or three, about the camera's pitch, roll and yaw axes in that
+        order: pitch about y_C, roll about x_C (the lens), yaw about z_C (docs/MODEL.md's
+        camera frame C). Three gains act on the camera-axis components of the error, the
+        integrators and the rate error; three equal ones give the world-frame law's torque.
     target : "hold", "follow" or "point".
     orientation : (3, 3) world rotation to hold (default: the camera's at the start).
     follow_tau : the follow filter's time constant, s.
     direction : for "point", three profiles or numbers (world x, y, z; any non-zero length).
+    gyro_lowpass : a :class:`LowPass` on the gyro (None: none).
+    notches : up to three :class:`Notch` filters on the gyro, after its low-pass.
+    dterm_lowpass : a :class:`LowPass` on the derivative term (the rate error), after them.
+    follow_deadband : rad (>= 0): the follow target ignores this much of the handle's heading
+        error (the error beyond it is followed).
+    follow_expo : 0..1: the heading error (after the deadband), as a fraction n of pi, becomes
+        ``pi ((1 - expo) n + expo n**3)``: small errors followed more gently.
+    follow_speed : rad/s (> 0; inf: none): the follow target's speed limit.
+
+    The filters are discrete (at the control rate): a continuous controller (``rate=None``)
+    refuses them.
     """
 
-    kp: float = 0.0
-    ki: float = 0.0
-    kd: float = 0.0
+    kp: float | tuple[float, float, float] = 0.0
+    ki: float | tuple[float, float, float] = 0.0
+    kd: float | tuple[float, float, float] = 0.0
     target: str = "hold"
     orientation: ArrayLike | None = None
     follow_tau: float = 0.5
     direction: Sequence[Profile | float] | None = None
+    gyro_lowpass: LowPass | None = None
+    notches: Sequence[Notch] = ()
+    dterm_lowpass: LowPass | None = None
+    follow_deadband: float = 0.0
+    follow_expo: float = 0.0
+    follow_speed: float = math.inf
 
     def __post_init__(self) -> None:
         super().__post_init__()
         o = "AttitudeController"
         for n in ("kp", "ki", "kd"):
-            object.__setattr__(self, n, _real(o, n, getattr(self, n)))
+            object.__setattr__(self, n, _axes_gain(o, n, getattr(self, n)))
         _warn_gains(self)
+        for n in ("gyro_lowpass", "dterm_lowpass"):
+            v = getattr(self, n)
+            if v is not None and not isinstance(v, LowPass):
+                raise InvalidParameterError(
+                    f"{o}: {n} = {short(v)}: give a control.LowPass(cutoff=..., order=1 or 2) "
+                    "or None"
+                )
+        ns = self.notches
+        if isinstance(ns, Notch):
+            ns = (ns,)
+        if not isinstance(ns, Sequence) or isinstance(ns, str) \
+                or not all(isinstance(x, Notch) for x in ns):  # fmt: skip
+            raise InvalidParameterError(
+                f"{o}: notches = {short(self.notches)}: give a sequence of control.Notch"
+            )
+        object.__setattr__(self, "notches", tuple(ns))
+        for n in ("follow_deadband", "follow_expo"):
+            object.__setattr__(self, n, _real(o, n, getattr(self, n), lo=0.0))
+        if self.follow_expo > 1.0:
+            raise InvalidParameterError(
+                f"{o}: follow_expo = {self.follow_expo:g} must be in [0, 1] (0: linear, 1: cubic)"
+            )
+        speed = _real(o, "follow_speed", self.follow_speed, lo=0.0, strict=True, inf_ok=True)
+        object.__setattr__(self, "follow_speed", speed)
+        # The filters' numbers against the control rate, by the core's one rule.
+        _core.chain_coefficients(self.chain_spec(), None if self.rate is None
+                                 else float(self.rate))  # fmt: skip
         if not isinstance(self.target, str) or self.target not in TARGETS:
             raise InvalidParameterError(f"{o}: target = {self.target!r}: expected {TARGETS}")
         object.__setattr__(self, "follow_tau", _real(o, "follow_tau", self.follow_tau, lo=0.0,
@@ -296,12 +459,27 @@ class AttitudeController(Controller):
                 "follows an orientation (drop direction, or use target='point')"
             )
 
+    def gains(self, name: str) -> tuple[float, float, float]:
+        """The gain ``name`` ("kp", "ki" or "kd") about the pitch, roll and yaw axes."""
+        g = getattr(self, name)
+        return (float(g),) * 3 if isinstance(g, float) else g  # type: ignore[no-any-return]
+
+    def chain_spec(self) -> tuple[Any, list[tuple[float, float, float]], Any, float, float,
+                                  float]:  # fmt: skip
+        """The signal chain's spec for the core."""
+        return (None if self.gyro_lowpass is None else self.gyro_lowpass.spec(),
+                [n.spec() for n in self.notches],
+                None if self.dterm_lowpass is None else self.dterm_lowpass.spec(),
+                float(self.follow_deadband), float(self.follow_expo),
+                float(self.follow_speed))  # fmt: skip
+
     def law(self) -> tuple[object, ...]:
         r = None if self.orientation is None else [float(x) for x in
                                                    np.asarray(self.orientation).ravel()]
         d = None if self.direction is None else [p.spec() for p in self.direction]  # type: ignore[union-attr]
-        return ("attitude", float(self.kp), float(self.ki), float(self.kd), self.target, r,
-                float(self.follow_tau), d)  # fmt: skip
+        return ("attitude", list(self.gains("kp")), list(self.gains("ki")),
+                list(self.gains("kd")), self.target, r, float(self.follow_tau), d,
+                self.chain_spec())  # fmt: skip
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -360,7 +538,11 @@ def control_spec(motors: object, controller: object) -> dict[str, object] | None
 #: ``CONTROL_LAYOUT`` (src/control/study.rs): ``motors.<field>`` (every joint with a motor, one
 #: draw), ``motors.<joint>.<field>``, ``controller.kp`` (``ki``, ``kd``; a JointPID's gain on
 #: all joints), ``controller.kp.<joint>`` (JointPID), ``controller.noise.<sensor>``,
-#: ``controller.rate``, ``controller.follow_tau``.
+#: ``controller.rate``, ``controller.follow_tau``; and the signal chain's:
+#: ``controller.kp.<pitch|roll|yaw>`` (an AttitudeController's gain about one camera axis),
+#: ``controller.slew_limit``, ``controller.<gyro_lowpass|dterm_lowpass>.<cutoff|q>``,
+#: ``controller.notches.<0|1|2>.<centre|width|depth>`` (a filter the controller has) and
+#: ``controller.follow_<deadband|expo|speed>``.
 CONTROL_VARY_NAMES: tuple[str, ...] = tuple(_core.CONTROL_LAYOUT)
 CONTROL_VARY_PREFIXES = ("motors.", "controller.")
 
@@ -490,10 +672,11 @@ def _warn_gains(c: JointPID | AttitudeController) -> None:
     """A negative gain is accepted (it is a valid law) but warned about: it is positive
     feedback, pushing the camera away from its target."""
     bad = []
+    labels = GAIN_AXES if isinstance(c, AttitudeController) else _JOINTS
     for n in ("kp", "ki", "kd"):
         v = getattr(c, n)
         if isinstance(v, tuple):
-            bad += [f"{n}[{i}] ({_JOINTS[i]}) = {x:g}" for i, x in enumerate(v) if x < 0]
+            bad += [f"{n}[{i}] ({labels[i]}) = {x:g}" for i, x in enumerate(v) if x < 0]
         elif v < 0:
             bad.append(f"{n} = {v:g}")
     if bad:
@@ -507,13 +690,14 @@ def _warn_gains(c: JointPID | AttitudeController) -> None:
 def _loop_gains(law: tuple[Any, ...], phi: float) -> tuple[FloatArray, FloatArray] | None:
     """The law's PD gains in joint space (Kp, Kd), (3, 3): a JointPID's on the diagonal; an
     AttitudeController's ``kp A^T A`` and ``kd A^T A``, A the motor axes (z_H, x_A, z_B),
-    whose Gram matrix depends on phi alone (z_H . z_B = cos phi, the others orthogonal)."""
+    whose Gram matrix depends on phi alone (z_H . z_B = cos phi, the others orthogonal); with
+    gains per camera axis, the largest of the three (the most demanding axis)."""
     if law[0] == "joint":
         return np.diag(law[1]), np.diag(law[3])
     if law[0] == "attitude":
         c = math.cos(phi)
         gram = np.array([[1.0, 0.0, c], [0.0, 1.0, 0.0], [c, 0.0, 1.0]])
-        return float(law[1]) * gram, float(law[3]) * gram
+        return float(max(law[1])) * gram, float(max(law[3])) * gram
     return None
 
 

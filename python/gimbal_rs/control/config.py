@@ -17,6 +17,21 @@ encoder_rate, attitude, gyro, seed}`` and the law's keys: ``kp, ki, kd`` (number
 ``joint``), ``target`` (``hold``, ``follow``, ``point``), ``follow_tau``, ``orientation`` (3x3),
 ``direction = {x, y, z}`` (profiles) for attitude; ``reference = {rho, phi, psi}`` (profiles, in
 the file's angle unit) for joint.
+
+The attitude law's gains may be three numbers each (``kp = [pitch, roll, yaw]``, about the
+camera's y_C, x_C and z_C), and its signal chain takes flat keys and sub-tables::
+
+    [controller]
+    kp = [20.0, 20.0, 12.0]   # pitch, roll, yaw
+    anti_windup = true        # conditional integration (any sampled controller)
+    slew_limit = 50.0         # N m/s on the command (any sampled controller)
+    follow_deadband = 2.0     # the file's angle unit
+    follow_expo = 0.3         # 0..1
+    follow_speed = 90.0       # the file's angle unit per second
+    noise = {gyro = 1e-3, tones = [[120.0, 0.02]]}  # (Hz, rad/s) on the gyro
+    gyro_lowpass = {cutoff = 150.0, order = 2, q = 0.7071}
+    dterm_lowpass = {cutoff = 80.0}
+    notches = [{centre = 120.0, width = 30.0, depth = -30.0}]  # at most three
 """
 
 from __future__ import annotations
@@ -31,7 +46,9 @@ from . import (
     AttitudeController,
     Controller,
     JointPID,
+    LowPass,
     Motor,
+    Notch,
     SensorNoise,
 )
 
@@ -40,13 +57,20 @@ __all__ = ["MOTOR_KEYS", "CONTROLLER_KEYS", "CONTROLLER_TABLES", "motors", "cont
 _JOINTS = ("rho", "phi", "psi")
 MOTOR_KEYS = ("torque_limit", "armature", "viscous", "coulomb", "coulomb_width", "kt",
               "resistance", "enabled")  # fmt: skip
+#: The attitude law's signal chain's keys (flat numbers, and the filters' tables).
+_CHAIN_KEYS = ("follow_deadband", "follow_expo", "follow_speed", "gyro_lowpass", "dterm_lowpass",
+               "notches")  # fmt: skip
 CONTROLLER_KEYS = ("kind", "rate", "delay", "feedforward", "noise", "kp", "ki", "kd", "target",
-                   "follow_tau", "orientation", "direction", "reference")  # fmt: skip
+                   "follow_tau", "orientation", "direction", "reference", "anti_windup",
+                   "slew_limit", *_CHAIN_KEYS)  # fmt: skip
 _KINDS = ("none", "joint", "attitude")
-_NOISE_KEYS = ("encoder", "encoder_rate", "attitude", "gyro", "seed")
+_NOISE_KEYS = ("encoder", "encoder_rate", "attitude", "gyro", "seed", "tones")
 _AXES = ("x", "y", "z")
+_LOWPASS_KEYS = ("cutoff", "order", "q")
+_NOTCH_KEYS = ("centre", "width", "depth")
 #: The tables inside ``[controller]`` and the keys each takes.
-CONTROLLER_TABLES = {"noise": _NOISE_KEYS, "reference": _JOINTS, "direction": _AXES}
+CONTROLLER_TABLES = {"noise": _NOISE_KEYS, "reference": _JOINTS, "direction": _AXES,
+                     "gyro_lowpass": _LOWPASS_KEYS, "dterm_lowpass": _LOWPASS_KEYS}  # fmt: skip
 
 
 def _motor_number(v: Any, key: str, x: object, name: str) -> float:
@@ -87,9 +111,59 @@ def motors(v: Any, key: str, t: dict[str, Any]) -> tuple[list[Motor | None] | No
 
 def _gains(v: Any, key: str, t: dict[str, Any], name: str, joint: bool) -> Any:
     x = t.get(name, 0.0)
-    if joint and isinstance(x, list):
+    if isinstance(x, list):
         return tuple(v.vector(f"{key}.{name}", x, 3))
     return v.number(f"{key}.{name}", x)
+
+
+def _lowpass(v: Any, key: str, x: object) -> tuple[LowPass, dict[str, Any]]:
+    lt = v.table(key, x)
+    v.check_keys(key, lt, _LOWPASS_KEYS)
+    if "cutoff" not in lt:
+        raise v.missing(f"{key}.cutoff", "the cutoff frequency, Hz")
+    kw: dict[str, Any] = {"cutoff": v.number(f"{key}.cutoff", lt["cutoff"], lo=0.0, lo_open=True)}
+    if "order" in lt:
+        kw["order"] = v.integer(f"{key}.order", lt["order"], lo=1, hi=2)
+    if "q" in lt:
+        kw["q"] = v.number(f"{key}.q", lt["q"], lo=0.0, lo_open=True)
+    return LowPass(**kw), kw
+
+
+def _chain(v: Any, key: str, t: dict[str, Any], unit: float) -> tuple[dict[str, Any],
+                                                                      dict[str, Any]]:
+    """The attitude law's signal chain keys: the controller's keywords and the resolved form."""
+    kw: dict[str, Any] = {}
+    cfg: dict[str, Any] = {}
+    if "follow_deadband" in t:
+        cfg["follow_deadband"] = v.number(f"{key}.follow_deadband", t["follow_deadband"], lo=0.0)
+        kw["follow_deadband"] = cfg["follow_deadband"] * unit
+    if "follow_expo" in t:
+        cfg["follow_expo"] = kw["follow_expo"] = v.number(f"{key}.follow_expo", t["follow_expo"],
+                                                          lo=0.0)  # fmt: skip
+    if "follow_speed" in t:
+        cfg["follow_speed"] = v.number(f"{key}.follow_speed", t["follow_speed"], lo=0.0,
+                                       lo_open=True)  # fmt: skip
+        kw["follow_speed"] = cfg["follow_speed"] * unit
+    for n in ("gyro_lowpass", "dterm_lowpass"):
+        if n in t:
+            kw[n], cfg[n] = _lowpass(v, f"{key}.{n}", t[n])
+    if "notches" in t:
+        items = t["notches"]
+        if not isinstance(items, list):
+            raise v.fail(f"{key}.notches", "a list of {centre, width, depth} tables", items)
+        notches, ncfg = [], []
+        for k, item in enumerate(items):
+            nk = f"{key}.notches[{k}]"
+            nt = v.table(nk, item)
+            v.check_keys(nk, nt, _NOTCH_KEYS)
+            for need in ("centre", "width"):
+                if need not in nt:
+                    raise v.missing(f"{nk}.{need}", "a frequency, Hz")
+            c = {n: v.number(f"{nk}.{n}", nt[n]) for n in _NOTCH_KEYS if n in nt}
+            notches.append(Notch(**c))
+            ncfg.append(c)
+        kw["notches"], cfg["notches"] = notches, ncfg
+    return kw, cfg
 
 
 def controller(
@@ -122,15 +196,26 @@ def controller(
                            for k in _NOISE_KEYS[:4] if k in nt}  # fmt: skip
     if "seed" in nt:
         nkw["seed"] = v.integer(f"{key}.noise.seed", nt["seed"], lo=0, hi=2**63 - 1)
+    if "tones" in nt:
+        tones = nt["tones"]
+        if not isinstance(tones, list):
+            raise v.fail(f"{key}.noise.tones", "a list of [hz, amplitude] pairs", tones)
+        nkw["tones"] = [tuple(v.vector(f"{key}.noise.tones[{k}]", x, 2))
+                        for k, x in enumerate(tones)]  # fmt: skip
     cfg.update(delay=delay, feedforward=ff, noise=dict(nkw))
+    aw = v.boolean(f"{key}.anti_windup", t.get("anti_windup", False))
     common: dict[str, Any] = {"rate": rate, "delay": delay, "feedforward": ff,
-                              "noise": SensorNoise(**nkw)}  # fmt: skip
+                              "noise": SensorNoise(**nkw), "anti_windup": aw}  # fmt: skip
+    cfg["anti_windup"] = aw
+    if "slew_limit" in t:
+        common["slew_limit"] = cfg["slew_limit"] = v.number(f"{key}.slew_limit", t["slew_limit"],
+                                                            lo=0.0, lo_open=True)  # fmt: skip
     joint = kind == "joint"
     gains = {g: _gains(v, key, t, g, joint) for g in ("kp", "ki", "kd")}
     cfg.update(gains)
     try:
         if joint:
-            for bad in ("target", "follow_tau", "orientation", "direction"):
+            for bad in ("target", "follow_tau", "orientation", "direction", *_CHAIN_KEYS):
                 if bad in t:
                     raise v.error(f"{key}.{bad}", "belongs to kind = 'attitude'")
             rt = v.table(f"{key}.reference", t.get("reference", {}))
@@ -174,9 +259,11 @@ def controller(
             elif "direction" in t:
                 raise v.error(f"{key}.direction", "only target = 'point' takes a direction")
             cfg.update(target=target, follow_tau=tau)
+            chain, ccfg = _chain(v, key, t, unit)
+            cfg.update(ccfg)
             c = AttitudeController(kp=gains["kp"], ki=gains["ki"], kd=gains["kd"], target=target,
                                    orientation=orientation, follow_tau=tau, direction=direction,
-                                   **common)  # fmt: skip
+                                   **chain, **common)  # fmt: skip
     except InvalidParameterError as e:
         if type(e).__name__ == "ScenarioError":
             raise

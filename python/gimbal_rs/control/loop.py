@@ -17,8 +17,17 @@ its stability margins, frequency responses, vibration isolation and step respons
   feed-forward (gravity or computed torque, from the measured state), sampled at ``rate`` with
   zero-order hold, the integrator advanced before the command, and the one-sample ``delay``;
   ``rate=None`` gives the continuous-time loop the core integrates then;
+* the attitude law's signal chain as the core designs it (``_core.chain_coefficients``): the
+  gyro low-pass and notches on the gyro's reading, the D-term low-pass on the rate error, each
+  a discrete transfer function in series where it sits (the same on the three axes, so their
+  world components filter as the camera-axis ones the core filters); gains per camera axis as
+  the world matrices ``sum_k g_k c_k c_k^T`` (c_k the camera axes of pitch, roll, yaw); the
+  follow shaping by its slope at rest (a deadband holds the target still, the expo scales its
+  step by ``1 - expo``; the speed limit is not reached by a small signal). The anti-windup and
+  the slew limit do not act on a small signal either (no motor saturates; the command's step
+  stays within the limit);
 * the command path's filters as discrete transfer functions per axis, in series with the law's
-  output (none today: the firmware's signal chain plugs in there).
+  output.
 
 The loop is broken at the law's output: for :class:`AttitudeController` the world-frame torque
 vector (axes world x, y, z), for :class:`JointPID` the joint commands (rho, phi, psi). The
@@ -239,13 +248,36 @@ class _Loop:
         return self.A.shape[0]
 
 
-def _law_gains(controller: Controller) -> tuple[FloatArray, FloatArray, FloatArray]:
+def _law_gains(controller: Controller,
+               plant: _Plant) -> tuple[FloatArray, FloatArray, FloatArray]:  # fmt: skip
+    """kp, ki, kd per axis (joints, or world axes: (3,)), or, for an attitude law with gains
+    per camera axis, as world matrices ``sum_k g_k c_k c_k^T`` (3, 3), c_k the camera axes of
+    pitch, roll and yaw (y_C, x_C, z_C)."""
     if isinstance(controller, JointPID):
         return (np.array(controller.kp, dtype=float), np.array(controller.ki, dtype=float),
                 np.array(controller.kd, dtype=float))  # fmt: skip
     assert isinstance(controller, AttitudeController)
-    return (np.full(3, float(controller.kp)), np.full(3, float(controller.ki)),
-            np.full(3, float(controller.kd)))  # fmt: skip
+    g = [controller.gains(n) for n in ("kp", "ki", "kd")]
+    if all(x[0] == x[1] == x[2] for x in g):
+        return (np.full(3, g[0][0]), np.full(3, g[1][0]), np.full(3, g[2][0]))
+    cols = plant.R_C[:, [1, 0, 2]]
+    mats = [cols @ np.diag(np.array(x, dtype=float)) @ cols.T for x in g]
+    return (mats[0], mats[1], mats[2])
+
+
+def _cross_matrix(v: FloatArray) -> FloatArray:
+    """``[v x]``: the matrix of the cross product with v."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def _present(k: FloatArray) -> FloatArray:
+    """Per axis, whether a gain of :func:`_law_gains` acts there (its row of a matrix)."""
+    return k != 0.0 if k.ndim == 1 else np.any(k != 0.0, axis=1)  # type: ignore[no-any-return]
+
+
+def _times(k: FloatArray, x: FloatArray) -> FloatArray:
+    """A gain of :func:`_law_gains` applied to the rows of x."""
+    return k[:, None] * x if k.ndim == 1 else k @ x  # type: ignore[no-any-return]
 
 
 def _rotation_angle(a: FloatArray, b: FloatArray) -> float:
@@ -309,8 +341,8 @@ def _holding(controller: Controller, plant: _Plant, ki: FloatArray) -> FloatArra
     loaded = np.abs(need) > 1e-9 * scale
     if not np.any(loaded):
         return np.zeros(3)
-    held = ki[loaded] != 0.0 if isinstance(controller, JointPID) else ki != 0.0
-    if not np.all(held):
+    held = _present(ki)[loaded] if isinstance(controller, JointPID) else _present(ki)
+    if not np.all(held) or (ki.ndim == 2 and np.linalg.matrix_rank(ki) < 3):
         raise InvalidParameterError(
             f"analyze: the pose needs {np.round(plant.tau0, 9).tolist()} N m against gravity, "
             "which this controller does not supply (no feed-forward, no integral action there), "
@@ -404,19 +436,37 @@ def _build(
             "(e.g. 1000 Hz)"
         )
     pl = _plant(params, ms, qa, base)
-    kp, ki, kd = _law_gains(controller)
+    kp, ki, kd = _law_gains(controller, pl)
     proj = _target_check(controller, pl)
     t0 = _holding(controller, pl, ki)
     attitude = isinstance(controller, AttitudeController)
     follow = isinstance(controller, AttitudeController) and controller.target == "follow"
     tau = float(controller.follow_tau) if isinstance(controller, AttitudeController) else 1.0
     has_i = bool(np.any(ki != 0.0))
+    # The follow shaping's slope at rest (a deadband: none; the expo: 1 - expo).
+    slope = 1.0
+    if isinstance(controller, AttitudeController):
+        slope = 0.0 if controller.follow_deadband > 0.0 else 1.0 - controller.follow_expo
 
     # Filter states on the command path (per axis, discrete transfer functions num/den in z).
     fa, fb, fc, fd = _filter_chain(filters, dt)
+    # The signal chain's: the gyro's (low-pass, notches) and the D-term low-pass.
+    gyro_f: list[tuple[ArrayLike, ArrayLike]] = []
+    dterm_f: list[tuple[ArrayLike, ArrayLike]] = []
+    if isinstance(controller, AttitudeController):
+        coef = _core.chain_coefficients(controller.chain_spec(),
+                                        None if controller.rate is None
+                                        else float(controller.rate))  # fmt: skip
+        for k, c in enumerate(coef):
+            if list(c) != [1.0, 0.0, 0.0, 0.0, 0.0]:
+                (dterm_f if k == len(coef) - 1 else gyro_f).append(
+                    ([c[0], c[1], c[2]], [1.0, c[3], c[4]]))
+    ga, gb, gc, gd = _filter_chain(gyro_f, dt)
+    da_, db_, dc_, dd_ = _filter_chain(dterm_f, dt)
     nx, ni, nf, nfl = 6, 3 if has_i else 0, 1 if follow else 0, fa.shape[0]
+    ng, nd = ga.shape[0], da_.shape[0]
     nr = 3 if controller.delay else 0
-    n = nx + ni + nf + nfl + nr
+    n = nx + ni + nf + nfl + nr + ng + nd
     # The extended vector v = [X (n), w (3), r (3), d (3), dw (3), da (3), tq (3)].
     nv = n + 18
     iw, ir, idd, idw, ida, itq = (n + 3 * k for k in range(6))
@@ -429,6 +479,7 @@ def _build(
     xq, xqd = sel(0, 3), sel(3, 3)
     xi, xf = sel(nx, ni), sel(nx + ni, nf)
     xfl, xr = sel(nx + ni + nf, nfl), sel(nx + ni + nf + nfl, nr)
+    xg, xd = sel(nx + ni + nf + nfl + nr, ng), sel(nx + ni + nf + nfl + nr + ng, nd)
     w, r, d, dw, da, tq = (sel(i, 3) for i in (iw, ir, idd, idw, ida, itq))
     ez = np.array([[0.0], [0.0], [1.0]])
     psi_h = pl.heading[None, :] @ d
@@ -439,26 +490,40 @@ def _build(
         if follow:
             if dt > 0:
                 beta = 1.0 - math.exp(-dt / tau)
-                psi_f = (1.0 - beta) * xf + beta * psi_h  # the filter's sample, then the target
+                if slope == 1.0:
+                    psi_f = (1.0 - beta) * xf + beta * psi_h  # the filter's sample, the target
+                else:
+                    psi_f = xf + slope * beta * (psi_h - xf)
                 psi_next = psi_f
             else:
                 psi_f = xf
-                psi_next = (psi_h - xf) / tau  # its rate
+                psi_next = slope * (psi_h - xf) / tau  # its rate
             target = ez @ psi_f + r
-            w_t = ez @ (psi_h - psi_f) / tau
+            w_t = slope * ez @ (psi_h - psi_f) / tau
         else:
             target, w_t = r, np.zeros((3, nv))
         e = proj @ (target - theta_c)
-        rate_err = w_t - omega_c
+        # The gyro through its low-pass and notches, the rate error through the D-term's.
+        omega_f = gc @ xg + gd @ omega_c if ng else omega_c
+        g_next = ga @ xg + gb @ omega_c if ng else np.zeros((0, nv))
+        rate_raw = w_t - omega_f
+        rate_err = dc_ @ xd + dd_ @ rate_raw if nd else rate_raw
+        d_next = da_ @ xd + db_ @ rate_raw if nd else np.zeros((0, nv))
     else:
         e = r - xq
         rate_err = -xqd
+        g_next = d_next = np.zeros((0, nv))
     if has_i:
         integ = xi + dt * e if dt > 0 else xi
         i_next = integ if dt > 0 else e
     else:
         integ = np.zeros((3, nv))
-    z = kp[:, None] * e + ki[:, None] * integ + kd[:, None] * rate_err
+    z = _times(kp, e) + _times(ki, integ) + _times(kd, rate_err)
+    if ki.ndim == 2 and np.any(t0 != 0.0):
+        # Gains per camera axis turn with the camera: the held torque R Ki_C R^T I0 (T0 = Ki I0)
+        # changes by (Ki [I0 x] - [T0 x]) theta_C for a small camera rotation theta_C.
+        i0 = np.linalg.solve(ki, t0)
+        z = z + (ki @ _cross_matrix(i0) - _cross_matrix(t0)) @ theta_c
     # Feed-forward (from the measured state and the handle's known pose and motion).
     ff = np.zeros((3, nv))
     if controller.feedforward == "gravity":
@@ -498,6 +563,10 @@ def _build(
         rows.append(filt_next)
     if nr:
         rows.append(cmd)
+    if ng:
+        rows.append(g_next)
+    if nd:
+        rows.append(d_next)
     nxt = np.vstack(rows)
     _finite("the closed loop's matrices", nxt, z, u)
     if np.any(z[:, iw:iw + 3]):
@@ -1293,7 +1362,7 @@ def _analyze(params: GimbalParams, motors: object, controller: object, q: ArrayL
              filters: Sequence[tuple[ArrayLike, ArrayLike]] = ()) -> LoopAnalysis:  # fmt: skip
     _ct()
     loop, ctl = _build(params, motors, controller, q, base, filters)
-    kp, ki, kd = _law_gains(ctl)
+    kp, ki, kd = (_present(k) for k in _law_gains(ctl, loop.plant))
     attitude = isinstance(ctl, AttitudeController)
     axes = _WORLD_AXES if attitude else _JOINTS
     controlled = tuple(bool(kp[i] or ki[i] or kd[i]) for i in range(3))

@@ -239,7 +239,7 @@ class TuneResult:
         ctrls = {"tuned": self.controller, "initial": self.meta["initial"],
                  "baseline": self.baseline}  # fmt: skip
         for label, fig in self.fresh.items():
-            gs = " | ".join(f"{getattr(ctrls[label], k):.4g}" for k in self.gains)
+            gs = " | ".join(f"{_gain(ctrls[label], k):.4g}" for k in self.gains)
             lines.append(f"| {label} | {gs} | {fig.jitter:.4g} | {fig.jitter_median:.4g} | "
                          f"{fig.saturated:.3g} | {fig.power:.4g} | {fig.gain_margin:.3g} | "
                          f"{fig.phase_margin:.3g} |")  # fmt: skip
@@ -255,9 +255,33 @@ class TuneResult:
 # --------------------------------------------------------------------------------------------
 # The search
 # --------------------------------------------------------------------------------------------
+#: The camera axes of an attitude law's per-axis gains (free names ``kp.pitch`` etc.).
+_AXES = ("pitch", "roll", "yaw")
+
+
+def _gain(controller: Controller, name: str) -> float:
+    """A free number's value: a field, or one axis of an attitude gain (``kp.pitch``); a gain
+    given per axis read as a whole (``kp``) is its largest."""
+    g, _, axis = name.partition(".")
+    v = getattr(controller, g)
+    if axis:
+        return float(controller.gains(g)[_AXES.index(axis)])  # type: ignore[attr-defined]
+    return float(max(v)) if isinstance(v, tuple) else float(v)
+
+
 def _with(controller: Controller, gains: Mapping[str, float]) -> Controller:
-    """``controller`` with ``gains`` replaced (checked as the controller checks them)."""
-    out: Controller = replace(cast(Any, controller), **gains)
+    """``controller`` with ``gains`` replaced (checked as the controller checks them): a
+    field's name sets it (``kp``: the same gain about every axis), ``kp.pitch`` (``.roll``,
+    ``.yaw``) one axis of an attitude gain."""
+    whole = {k: x for k, x in gains.items() if "." not in k}
+    out: Controller = replace(cast(Any, controller), **whole)
+    axes = {k: x for k, x in gains.items() if "." in k}
+    if axes:
+        per: dict[str, list[float]] = {}
+        for k, x in axes.items():
+            g, _, axis = k.partition(".")
+            per.setdefault(g, list(out.gains(g)))[_AXES.index(axis)] = x  # type: ignore[attr-defined]
+        out = replace(cast(Any, out), **{g: tuple(v) for g, v in per.items()})
     return out
 
 
@@ -268,7 +292,9 @@ def _free(controller: Controller, free: object) -> dict[str, tuple[float, float]
             "{'kp': (5.0, 200.0), 'kd': (0.1, 5.0)}"
         )
     names = [f.name for f in fields(controller)
-             if f.name != "rate" and isinstance(getattr(controller, f.name), float)]  # fmt: skip
+             if f.name != "rate" and (isinstance(getattr(controller, f.name), float)
+                                      or f.name in ("kp", "ki", "kd"))]  # fmt: skip
+    names += [f"{g}.{a}" for g in ("kp", "ki", "kd") for a in _AXES]
     out = {}
     for k, v in free.items():
         if k not in names:
@@ -424,13 +450,21 @@ def simplebgc_baseline(params: GimbalParams, motors: object, controller: Control
     """SimpleBGC's manual tuning: raise P (``kp``, by ``step`` at a time, the other gains as
     they are) until the loop rings (:func:`analyze` finds it unstable at ``q``), then back off
     by half."""
-    kp = controller.kp  # type: ignore[attr-defined]
-    if not kp > 0:
+    kp0 = np.array(controller.gains("kp"))  # type: ignore[attr-defined]
+    if not np.all(kp0 > 0):
         raise InvalidParameterError("simplebgc_baseline: the controller needs kp > 0 to raise")
+    one = isinstance(controller.kp, float)  # type: ignore[attr-defined]
+
+    def at(f: float) -> Controller:  # P raised by f on every axis, the axes' ratios kept
+        return replace(cast(Any, controller), kp=float(kp0[0] * f) if one
+                       else tuple(float(x) for x in kp0 * f))  # fmt: skip
+
+    f = 1.0
     for _ in range(200):
-        if not analyze(params, motors, _with(controller, {"kp": kp}), q).stable:
-            return _with(controller, {"kp": 0.5 * kp})
-        kp *= step
+        if not analyze(params, motors, at(f), q).stable:
+            return at(0.5 * f)
+        f *= step
+    kp = float(np.max(kp0) * f)
     raise InvalidParameterError(
         f"simplebgc_baseline: the loop did not ring up to kp = {kp:.3g}: it has no gain limit"
     )
@@ -509,7 +543,10 @@ def tune(
     ----------
     params, motors, controller : the design as :func:`gimbal_rs.simulate` takes it (an
         AttitudeController, "hold" or "follow"; the free gains are its numbers: kp, ki, kd,
-        follow_tau).
+        follow_tau, and the signal chain's follow_deadband, follow_expo, follow_speed,
+        slew_limit). ``kp`` (``ki``, ``kd``) sets one gain about every camera axis (a gain
+        given per axis then becomes one); ``kp.pitch``, ``kp.roll``, ``kp.yaw`` (and ki's,
+        kd's) tune one axis each, the others kept.
     n, seed : the tuning hands (:func:`hands` of ``hands_model``, default the Monte Carlo
         default); ``fresh_seed`` (default ``seed + 1``) the fresh hands of the figures.
     iterations, popsize : CMA-ES generations and candidates per generation (default cma's,
@@ -550,7 +587,7 @@ def tune(
     names = list(bounds)
     lo = np.log([bounds[k][0] for k in names])
     hi = np.log([bounds[k][1] for k in names])
-    x0 = np.clip(np.log(np.maximum([getattr(controller, k) for k in names], 1e-300)), lo, hi)
+    x0 = np.clip(np.log(np.maximum([_gain(controller, k) for k in names], 1e-300)), lo, hi)
     # the search runs on the unit cube of the log-gains (CMA-ES needs two dimensions or
     # more: one free gain gets a second coordinate that nothing reads)
     u0 = (x0 - lo) / (hi - lo)
@@ -566,7 +603,7 @@ def tune(
     known: dict[tuple[float, ...], tuple[float, float]] = {}
 
     def margins(c: Controller) -> tuple[float, float]:
-        key = tuple(float(getattr(c, k)) for k in names)
+        key = tuple(_gain(c, k) for k in names)
         if key not in known:
             known[key] = _margins(designs, c, grid)
         return known[key]
@@ -649,7 +686,7 @@ def tune(
              if f is not None}  # (every one: _lanes raised otherwise)  # fmt: skip
     return TuneResult(
         controller=tuned,
-        gains={k: float(getattr(tuned, k)) for k in names},
+        gains={k: _gain(tuned, k) for k in names},
         feasible=best is not None,
         fresh=fresh,
         candidates=tuple(candidates),

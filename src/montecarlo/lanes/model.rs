@@ -394,7 +394,7 @@ impl LaneModel {
                 rt.perturb(&mut m);
                 meas.set_lane(j, &m);
             }
-            if let Some((a, f)) = c.law.attitude(sj) {
+            if let Some((a, f)) = c.law.attitude(sj, Some(*dtj)) {
                 law.set_lane(j, &a);
                 st.set_lane(j, sj);
                 (vector[j], follow[j]) = (true, f);
@@ -445,7 +445,7 @@ impl LaneModel {
         let c = rt.controller().expect("a continuous controller");
         let st = rt.law_state();
         self.cont_st.set_lane(j, &st);
-        self.cont_vector[j] = match c.law.attitude(&st) {
+        self.cont_vector[j] = match c.law.attitude(&st, None) {
             Some((a, false)) => {
                 self.cont_law.set_lane(j, &a);
                 true
