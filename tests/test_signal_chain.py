@@ -444,3 +444,28 @@ def test_monte_carlo_varies_the_chains_numbers():
     with pytest.raises(InvalidParameterError, match="notch"):
         mc.monte_carlo(P, n=2, seed=3, t_end=0.1, motors=MOTOR, controller=ctrl, initial=start,
                        vary={"controller.notches.0.centre": mc.uniform(50.0, 60.0)})
+
+
+def test_tune_takes_per_axis_gains_and_filter_settings_as_free_numbers():
+    from gimbal_rs.control.tune import _gain, _with
+
+    c = AttitudeController(kp=20.0, kd=0.5, target="follow", rate=RATE, feedforward="gravity",
+                           gyro_lowpass=LowPass(150.0), notches=[Notch(90.0, 20.0)])  # fmt: skip
+    d = _with(c, {"kp.yaw": 12.0, "gyro_lowpass.cutoff": 120.0, "notches.0.width": 30.0})
+    assert d.kp == (20.0, 20.0, 12.0)  # type: ignore[attr-defined]
+    assert d.gyro_lowpass == LowPass(120.0)  # type: ignore[attr-defined]
+    assert d.notches == (Notch(90.0, 30.0),)  # type: ignore[attr-defined]
+    assert _gain(d, "kp.yaw") == 12.0 and _gain(d, "kp") == 20.0
+    assert _with(d, {"kp": 5.0}).kp == 5.0  # type: ignore[attr-defined]
+    # A filter the controller has not got is no free number of it.
+    with pytest.raises(InvalidParameterError, match="dterm_lowpass.cutoff"):
+        control.tune(P, MOTOR, c, free={"dterm_lowpass.cutoff": (50.0, 100.0)}, n=2)
+    pytest.importorskip("cma")
+    free = {"kp.yaw": (10.0, 30.0), "gyro_lowpass.cutoff": (80.0, 300.0)}
+    r = control.tune(P, MOTOR, c, free=free, n=4, t_end=0.3, iterations=1, seed=2)
+    seen = {(x.gains["kp.yaw"], x.gains["gyro_lowpass.cutoff"]) for x in r.candidates}
+    assert len(seen) == len(r.candidates) > 1
+    t = r.controller
+    assert isinstance(t, AttitudeController) and t.gyro_lowpass is not None
+    assert (_gain(t, "kp.yaw"), t.gyro_lowpass.cutoff) == (r.gains["kp.yaw"],
+                                                          r.gains["gyro_lowpass.cutoff"])

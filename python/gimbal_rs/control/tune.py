@@ -259,30 +259,59 @@ class TuneResult:
 _AXES = ("pitch", "roll", "yaw")
 
 
+def _filter_names(controller: Controller) -> list[str]:
+    """The free names of the filters ``controller`` has: ``gyro_lowpass.cutoff`` (``.q``),
+    ``dterm_lowpass.cutoff`` (``.q``), ``notches.<k>.centre`` (``.width``; the depth, in
+    negative dB, is not searched on a log scale)."""
+    out = []
+    for n in ("gyro_lowpass", "dterm_lowpass"):
+        if getattr(controller, n, None) is not None:
+            out += [f"{n}.cutoff", f"{n}.q"]
+    for k in range(len(getattr(controller, "notches", ()))):
+        out += [f"notches.{k}.centre", f"notches.{k}.width"]
+    return out
+
+
 def _gain(controller: Controller, name: str) -> float:
-    """A free number's value: a field, or one axis of an attitude gain (``kp.pitch``); a gain
-    given per axis read as a whole (``kp``) is its largest."""
-    g, _, axis = name.partition(".")
+    """A free number's value: a field, one axis of an attitude gain (``kp.pitch``) or a
+    filter's number (:func:`_filter_names`); a gain given per axis read as a whole (``kp``)
+    is its largest."""
+    g, _, rest = name.partition(".")
     v = getattr(controller, g)
-    if axis:
-        return float(controller.gains(g)[_AXES.index(axis)])  # type: ignore[attr-defined]
+    if rest and g in ("kp", "ki", "kd"):
+        return float(controller.gains(g)[_AXES.index(rest)])  # type: ignore[attr-defined]
+    if g == "notches":
+        k, _, f = rest.partition(".")
+        return float(getattr(v[int(k)], f))
+    if rest:
+        return float(getattr(v, rest))
     return float(max(v)) if isinstance(v, tuple) else float(v)
 
 
 def _with(controller: Controller, gains: Mapping[str, float]) -> Controller:
     """``controller`` with ``gains`` replaced (checked as the controller checks them): a
     field's name sets it (``kp``: the same gain about every axis), ``kp.pitch`` (``.roll``,
-    ``.yaw``) one axis of an attitude gain."""
+    ``.yaw``) one axis of an attitude gain, a filter's name (:func:`_filter_names`) that
+    filter's number."""
     whole = {k: x for k, x in gains.items() if "." not in k}
-    out: Controller = replace(cast(Any, controller), **whole)
-    axes = {k: x for k, x in gains.items() if "." in k}
-    if axes:
-        per: dict[str, list[float]] = {}
-        for k, x in axes.items():
-            g, _, axis = k.partition(".")
-            per.setdefault(g, list(out.gains(g)))[_AXES.index(axis)] = x  # type: ignore[attr-defined]
-        out = replace(cast(Any, out), **{g: tuple(v) for g, v in per.items()})
-    return out
+    out: Any = replace(cast(Any, controller), **whole)
+    parts: dict[str, Any] = {}
+    for k, x in gains.items():
+        g, _, rest = k.partition(".")
+        if not rest:
+            continue
+        if g in ("kp", "ki", "kd"):
+            parts.setdefault(g, list(out.gains(g)))[_AXES.index(rest)] = x
+        elif g == "notches":
+            n, _, f = rest.partition(".")
+            ns = parts.setdefault(g, list(out.notches))
+            ns[int(n)] = replace(ns[int(n)], **{f: x})
+        else:
+            parts[g] = replace(parts.get(g, getattr(out, g)), **{rest: x})
+    if parts:
+        out = replace(out, **{g: tuple(v) if isinstance(v, list) else v
+                              for g, v in parts.items()})  # fmt: skip
+    return out  # type: ignore[no-any-return]
 
 
 def _free(controller: Controller, free: object) -> dict[str, tuple[float, float]]:
@@ -295,6 +324,7 @@ def _free(controller: Controller, free: object) -> dict[str, tuple[float, float]
              if f.name != "rate" and (isinstance(getattr(controller, f.name), float)
                                       or f.name in ("kp", "ki", "kd"))]  # fmt: skip
     names += [f"{g}.{a}" for g in ("kp", "ki", "kd") for a in _AXES]
+    names += _filter_names(controller)
     out = {}
     for k, v in free.items():
         if k not in names:
@@ -546,7 +576,9 @@ def tune(
         follow_tau, and the signal chain's follow_deadband, follow_expo, follow_speed,
         slew_limit). ``kp`` (``ki``, ``kd``) sets one gain about every camera axis (a gain
         given per axis then becomes one); ``kp.pitch``, ``kp.roll``, ``kp.yaw`` (and ki's,
-        kd's) tune one axis each, the others kept.
+        kd's) tune one axis each, the others kept; the filters the controller has tune by
+        ``gyro_lowpass.cutoff`` (``.q``), ``dterm_lowpass.cutoff`` (``.q``) and
+        ``notches.<k>.centre`` (``.width``).
     n, seed : the tuning hands (:func:`hands` of ``hands_model``, default the Monte Carlo
         default); ``fresh_seed`` (default ``seed + 1``) the fresh hands of the figures.
     iterations, popsize : CMA-ES generations and candidates per generation (default cma's,
