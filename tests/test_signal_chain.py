@@ -111,17 +111,20 @@ def _tone_run(ctrl: AttitudeController, t_end: float) -> np.ndarray:
     return r.control.tau_cmd  # type: ignore[no-any-return]
 
 
-@pytest.mark.parametrize("f", [35.0, 120.0])
-def test_a_tone_through_simulate_comes_out_filtered_as_the_transfer_function_says(f):
+_CHAIN = {"gyro_lowpass": LowPass(150.0, order=2, q=0.8),
+          "notches": [Notch(120.0, 25.0, -24.0), Notch(300.0, 60.0, -12.0)],
+          "dterm_lowpass": LowPass(90.0)}  # fmt: skip
+TONES = [(f, kw) for f in (35.0, 120.0) for kw in [_CHAIN, *(k for _, k, _ in FILTERS)]]
+
+
+@pytest.mark.parametrize(("f", "chain"), TONES)
+def test_a_tone_through_simulate_comes_out_filtered_as_the_transfer_function_says(f, chain):
     # kp = ki = 0: the command is kd J^T (camera axes) times the D-term of the gyro, the tone:
     # per joint a constant times the filters' output. Against a run without filters, the
     # chain's difference equations sample by sample, and the steady sine's amplitude and phase
-    # against H(e^{jwT}).
+    # against H(e^{jwT}); each filter alone, and all of them in series.
     amp = 0.02
     noise = SensorNoise(tones=[(f, amp)])
-    chain = {"gyro_lowpass": LowPass(150.0, order=2, q=0.8),
-             "notches": [Notch(120.0, 25.0, -24.0), Notch(300.0, 60.0, -12.0)],
-             "dterm_lowpass": LowPass(90.0)}  # fmt: skip
     plain = AttitudeController(kd=0.05, rate=RATE, noise=noise)
     filt = AttitudeController(kd=0.05, rate=RATE, noise=noise, **chain)
     t_end = 0.6

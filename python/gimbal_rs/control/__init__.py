@@ -375,8 +375,11 @@ class AttitudeController(Controller):
     kp, ki, kd : N m/rad, N m/(rad s), N m s/rad: one number, the same about every world axis
         (the world-frame law), or three, about the camera's pitch, roll and yaw axes in that
         order: pitch about y_C, roll about x_C (the lens), yaw about z_C (docs/MODEL.md's
-        camera frame C). Three gains act on the camera-axis components of the error, the
-        integrators and the rate error; three equal ones give the world-frame law's torque.
+        camera frame C: the camera's own axes, as its IMU's; an upright, level camera, phi =
+        0, has z_C vertical, while at phi = 90 deg the camera is turned a quarter turn about
+        its lens and y_C is vertical). Three gains act on the camera-axis components of the
+        error, the integrators and the rate error; three equal ones give the world-frame law's
+        torque.
     target : "hold", "follow" or "point".
     orientation : (3, 3) world rotation to hold (default: the camera's at the start).
     follow_tau : the follow filter's time constant, s.
