@@ -472,3 +472,16 @@ def test_tune_takes_per_axis_gains_and_filter_settings_as_free_numbers():
     assert isinstance(t, AttitudeController) and t.gyro_lowpass is not None
     assert (_gain(t, "kp.yaw"), t.gyro_lowpass.cutoff) == (r.gains["kp.yaw"],
                                                           r.gains["gyro_lowpass.cutoff"])
+
+
+def test_the_transmissibility_summary_writes_gains_per_axis(tmp_path):
+    # Its text formatted kp with ':g', which a controller with three gains broke.
+    pytest.importorskip("matplotlib")
+    from gimbal_rs.control import studies
+
+    f = np.array([1.0, 2.0])
+    one = np.ones((2, 3, 3), dtype=complex)
+    ctl = AttitudeController(kp=(20.0, 18.0, 12.0), kd=0.5, rate=RATE)
+    res = studies.TransmissibilityResult(f, one, 0.5 * one, 2.0, controller=ctl)
+    studies.write_transmissibility(tmp_path, res)
+    assert "kp = (20, 18, 12) N m/rad" in (tmp_path / "summary.md").read_text()

@@ -133,6 +133,14 @@ def _axes_gain(owner: str, name: str, v: object) -> float | tuple[float, float, 
     return (x, y, z)
 
 
+def _gain_text(g: float | Sequence[float]) -> str:
+    """A gain as text: one number (``20``) or three (``(20, 18, 12)``: pitch, roll, yaw or
+    rho, phi, psi)."""
+    if isinstance(g, (int, float)):
+        return f"{g:g}"
+    return "(" + ", ".join(f"{x:g}" for x in g) + ")"
+
+
 def _profiles3(owner: str, name: str, v: object) -> tuple[Profile, Profile, Profile]:
     """Three profiles or numbers: a sequence of them, or an array-like of three numbers."""
     if isinstance(v, Sequence) and not isinstance(v, (str, bytes)):
