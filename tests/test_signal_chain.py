@@ -6,6 +6,8 @@ them on every instruction set); the loop analysis with the filters; typed errors
 
 from __future__ import annotations
 
+import dataclasses
+import importlib.util
 import math
 import warnings
 
@@ -258,9 +260,9 @@ def test_the_follow_deadband_holds_the_target_and_the_speed_limit_bounds_its_rat
 
 
 # -- the loop analysis -------------------------------------------------------------------------
-pytest.importorskip("control")
-
-
+#: The loop analysis needs python-control (the ``control`` extra).
+needs_control = pytest.mark.skipif(importlib.util.find_spec("control") is None,
+                                   reason="python-control is not installed")  # fmt: skip
 MA = Motor(torque_limit=1.0, armature=2e-5)
 QA = [0.0, 1.2, 0.0]
 
@@ -271,6 +273,7 @@ def _analysis(**kw: object) -> control.LoopAnalysis:
     return control.analyze(P, MA, c, QA)
 
 
+@needs_control
 def test_the_analysis_puts_the_filters_in_the_rate_path_as_their_transfer_functions_say():
     # The law is linear in its gains, so the loop with a filter on the gyro is
     # L = kp L_P + kd F(e^{jwT}) L_D exactly: L_P, L_D the loops of kp = 1 and kd = 1 alone.
@@ -287,6 +290,7 @@ def test_the_analysis_puts_the_filters_in_the_rate_path_as_their_transfer_functi
     np.testing.assert_allclose(filt, want, rtol=1e-8, atol=1e-10)
 
 
+@needs_control
 def test_a_low_pass_lowers_the_phase_margin_by_its_phase_lag_at_crossover():
     base = _analysis()
     lagged = [_analysis(gyro_lowpass=LowPass(fc)) for fc in (400.0, 150.0, 60.0)]
@@ -299,6 +303,7 @@ def test_a_low_pass_lowers_the_phase_margin_by_its_phase_lag_at_crossover():
     assert 0.0 < base.phase_margin - pms[0] < lag
 
 
+@needs_control
 def test_a_notch_at_a_tone_removes_it_from_the_camera():
     tone = 85.0
     noise = SensorNoise(tones=[(tone, 0.2)])
@@ -317,6 +322,7 @@ def test_a_notch_at_a_tone_removes_it_from_the_camera():
     assert _analysis(notches=[Notch(tone, 20.0, -40.0)]).phase_margin != _analysis().phase_margin
 
 
+@needs_control
 def test_per_axis_gains_enter_the_analysis_about_the_camera_axes():
     # Lowering only the yaw gain (about z_C) lowers the loop gain about the camera's z axis.
     a = _analysis()
@@ -449,6 +455,7 @@ def test_monte_carlo_varies_the_chains_numbers():
                        vary={"controller.notches.0.centre": mc.uniform(50.0, 60.0)})
 
 
+@needs_control
 def test_tune_takes_per_axis_gains_and_filter_settings_as_free_numbers():
     from gimbal_rs.control.tune import _gain, _with
 
@@ -485,3 +492,52 @@ def test_the_transmissibility_summary_writes_gains_per_axis(tmp_path):
     res = studies.TransmissibilityResult(f, one, 0.5 * one, 2.0, controller=ctl)
     studies.write_transmissibility(tmp_path, res)
     assert "kp = (20, 18, 12) N m/rad" in (tmp_path / "summary.md").read_text()
+
+
+# -- the analysis against the simulation ---------------------------------------------------------
+_FOLLOW = AttitudeController(kp=20.0, kd=0.5, target="follow", follow_tau=0.5, rate=RATE,
+                             feedforward="gravity")  # fmt: skip
+_POSE = np.radians([0.0, 90.0, 0.0])
+_MOTOR = Motor(armature=2e-6, viscous=1e-3)
+
+
+def _scaled(ctl: AttitudeController, s: float) -> AttitudeController:
+    return dataclasses.replace(ctl, kp=tuple(s * x for x in ctl.gains("kp")),
+                               ki=tuple(s * x for x in ctl.gains("ki")),
+                               kd=tuple(s * x for x in ctl.gains("kd")))  # fmt: skip
+
+
+def _growth(ctl: AttitudeController, t_end: float) -> float:
+    """The joint rates' largest over the last sixth of a run from a small kick over the
+    first sixth's (inf: the run blew up)."""
+    te = np.linspace(0.0, t_end, 1501)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", g.errors.GimbalWarning)
+        r = g.simulate(P, _POSE, [1e-3, 1e-3, 1e-3], (0.0, t_end), t_eval=te, motors=_MOTOR,
+                       controller=ctl, rtol=1e-8, atol=1e-11)  # fmt: skip
+    if not r.success:
+        return math.inf
+    dev = np.max(np.abs(r.qd), axis=1)
+    n = len(te) // 6
+    return float(dev[-n:].max() / dev[:n].max())
+
+
+@needs_control
+@pytest.mark.parametrize("chain", [
+    {"gyro_lowpass": LowPass(120.0, order=2)},
+    {"notches": (Notch(60.0, 15.0, -30.0),)},
+    {"dterm_lowpass": LowPass(100.0)},
+    {"kp": (20.0, 14.0, 26.0), "kd": (0.5, 0.35, 0.7)},
+], ids=["gyro-lowpass", "notch", "dterm-lowpass", "per-axis"])  # fmt: skip
+def test_the_gain_margin_with_the_chain_is_where_the_simulated_loop_stops_decaying(chain):
+    # The analysis's loop and the core's law are one design (the same biquads): x0.8 of the
+    # gain margin decays in simulate, x1.25 grows.
+    ctl = dataclasses.replace(_FOLLOW, **chain)
+    la = control.analyze(P, _MOTOR, ctl, _POSE)
+    assert la.stable and math.isfinite(la.gain_margin)
+    plain = control.analyze(P, _MOTOR, _FOLLOW, _POSE)
+    assert la.gain_margin != plain.gain_margin
+    s = 10 ** (la.gain_margin / 20)
+    t_end = max(0.25, 25.0 / la.gain_margin_frequency)
+    assert _growth(_scaled(ctl, 0.8 * s), t_end) < 0.5
+    assert _growth(_scaled(ctl, 1.25 * s), t_end) > 5.0
