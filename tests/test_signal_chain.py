@@ -541,3 +541,15 @@ def test_the_gain_margin_with_the_chain_is_where_the_simulated_loop_stops_decayi
     t_end = max(0.25, 25.0 / la.gain_margin_frequency)
     assert _growth(_scaled(ctl, 0.8 * s), t_end) < 0.5
     assert _growth(_scaled(ctl, 1.25 * s), t_end) > 5.0
+
+
+def test_a_studys_metadata_keeps_the_gains_per_axis_and_the_chain():
+    # It dropped every tuple (for the profiles): gains per axis and the notches went missing.
+    c = AttitudeController(kp=(20.0, 18.0, 12.0), kd=0.5, notches=[Notch(80.0, 10.0)],
+                           gyro_lowpass=LowPass(100.0), target="point", direction=[1, 0, 0])
+    d = control.describe(MOTOR, c)["controller"]
+    assert isinstance(d, dict)
+    assert d["kp"] == (20.0, 18.0, 12.0) and d["kd"] == 0.5
+    assert d["notches"] == ({"centre": 80.0, "width": 10.0, "depth": -30.0},)
+    assert d["gyro_lowpass"] == {"cutoff": 100.0, "order": 1, "q": 1.0 / math.sqrt(2.0)}
+    assert "direction" not in d  # profiles stay out

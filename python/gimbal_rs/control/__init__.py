@@ -603,6 +603,16 @@ def study_control_spec(
     return spec
 
 
+def _plain(k: str, v: object) -> bool:
+    """A controller field as plain metadata: numbers, strings, tables, gains per axis or
+    joint and the notches (not profiles or matrices)."""
+    if k == "notches":
+        return True
+    if isinstance(v, (list, tuple)):
+        return all(isinstance(x, (int, float)) for x in v)
+    return True
+
+
 def describe(motors: object, controller: object) -> dict[str, object]:
     """The motors and controller as plain data (a study's metadata)."""
     ms = list(motors) if isinstance(motors, (list, tuple)) else [motors] * 3
@@ -611,7 +621,7 @@ def describe(motors: object, controller: object) -> dict[str, object]:
         [asdict(m) if isinstance(m, Motor) else None for m in ms],
         "controller": {
             "kind": type(controller).__name__,
-            **{k: v for k, v in asdict(controller).items() if not isinstance(v, (list, tuple))},
+            **{k: v for k, v in asdict(controller).items() if _plain(k, v)},
         } if isinstance(controller, Controller) else None,
     }  # fmt: skip
 
