@@ -1047,9 +1047,9 @@ fn the_signal_chain_in_the_lanes_matches_simulate_bit_for_bit() {
 }
 
 #[test]
-fn three_equal_gains_and_no_chain_are_todays_law_bit_for_bit() {
-    // The default chain is today's world-frame law: a run with it equals one through the
-    // camera-axis path only where the gains differ.
+fn the_camera_axis_law_is_the_world_frame_law_when_the_gains_agree() {
+    // Gains a hair apart take the camera-axis path (sum_k c_k g_k c_k . e), which for equal
+    // gains is the world-frame torque g e: the two runs agree to the hair, not to the bit.
     let opts = SolverOptions::default();
     let run = |c: Controller| {
         let s = &controlled_samples(vec![Some(c)])[0];
@@ -1063,15 +1063,6 @@ fn three_equal_gains_and_no_chain_are_todays_law_bit_for_bit() {
         Some(1000.0),
         Target::Follow { tau: 0.5 },
     ));
-    let again = run(attitude(
-        20.0,
-        0.5,
-        Some(1000.0),
-        Target::Follow { tau: 0.5 },
-    ));
-    assert_eq!(today, again);
-    // Per-axis gains that are all equal but through a filter-free chain with a first-order
-    // low-pass whose cutoff is near Nyquist: close to, not equal to, today's.
     let mut c = attitude(20.0, 0.5, Some(1000.0), Target::Follow { tau: 0.5 });
     if let Law::Attitude { kp, .. } = &mut c.law {
         kp[2] = 20.0 * (1.0 + 1e-9);

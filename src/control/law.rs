@@ -248,6 +248,8 @@ pub struct Gains<T> {
     /// The lanes whose law acts on camera-axis components (per-axis gains or filters); the
     /// others run the world-frame law.
     pub axes: [bool; W],
+    /// Per stage, the lanes that have that filter (the others pass its input through).
+    pub on: [[bool; W]; STAGES],
 }
 
 impl Gains<f64> {
@@ -261,12 +263,21 @@ impl Gains<f64> {
         };
         let mut axes = [false; W];
         axes[0] = filtered || !(same(kp) && same(ki) && same(kd));
+        let mut on = [[false; W]; STAGES];
+        if filtered {
+            on[0][0] = chain.gyro.is_some();
+            for k in 0..chain.notches.len() {
+                on[1 + k][0] = true;
+            }
+            on[DTERM][0] = chain.dterm.is_some();
+        }
         Gains {
             kp: *kp,
             ki: *ki,
             kd: *kd,
             coef,
             axes,
+            on,
         }
     }
 }
@@ -338,6 +349,9 @@ impl<T: Real> Attitude<T> {
             }
         }
         g.axes[j] = o.axes[0];
+        for (d, s) in g.on.iter_mut().zip(&o.on) {
+            d[j] = s[0];
+        }
         self.shape[j] = a.shape[0];
         self.tau.set_lane(j, a.tau);
         for k in 0..3 {
@@ -462,25 +476,28 @@ fn attitude_torques<T: Real>(
         let advance = dt.is_some();
         let mut filt = st.filt;
         let mut tc = Vec3(T::splat(0.0), T::splat(0.0), T::splat(0.0));
+        // The stages some lane has (a lane without one passes its input through).
+        let live: [bool; STAGES] =
+            std::array::from_fn(|s| g.on[s].iter().take(T::LANES).any(|o| *o));
         for (i, &c) in GAIN_AXES.iter().enumerate() {
             let ax = m.rc[c];
             let mut gy = ax.dot(&m.w);
-            for s in 0..DTERM {
-                gy = biquad(&g.coef[s], &mut filt[s][i], gy, advance);
+            for s in (0..DTERM).filter(|s| live[*s]) {
+                let y = biquad(&g.coef[s], &mut filt[s][i], gy, advance);
+                gy = gy.select(&g.on[s], y);
             }
-            let d = biquad(
-                &g.coef[DTERM],
-                &mut filt[DTERM][i],
-                ax.dot(&w_t) - gy,
-                advance,
-            );
+            let mut d = ax.dot(&w_t) - gy;
+            if live[DTERM] {
+                let y = biquad(&g.coef[DTERM], &mut filt[DTERM][i], d, advance);
+                d = d.select(&g.on[DTERM], y);
+            }
             let t = g.kp[i] * ax.dot(&e) + g.ki[i] * ax.dot(&integ) + g.kd[i] * d;
             tc = tc + ax * t;
         }
-        for (s, f) in st.filt.iter_mut().zip(&filt) {
+        for ((s, f), on) in st.filt.iter_mut().zip(&filt).zip(&g.on) {
             for (sa, fa) in s.iter_mut().zip(f) {
                 for (x, y) in sa.iter_mut().zip(fa) {
-                    *x = x.select(&g.axes, *y);
+                    *x = x.select(on, *y);
                 }
             }
         }
