@@ -150,7 +150,7 @@ pub enum Status {
         t: f64,
         joint: usize,
     },
-    /// An output of the motors or the controller (`crate::control::CONTROL_OUTPUTS[output]`)
+    /// An output of the motors or the controller (`crate::kernel::outputs::CONTROL_OUTPUTS[output]`)
     /// is not finite at `t` although the state is: the run failed there.
     OutputNonFinite {
         t: f64,
@@ -196,7 +196,7 @@ impl Status {
                 g(*t)
             ),
             Status::OutputNonFinite { t, output } => {
-                let (name, cause) = crate::control::CONTROL_OUTPUTS
+                let (name, cause) = crate::kernel::outputs::CONTROL_OUTPUTS
                     .get(*output)
                     .copied()
                     .unwrap_or(("output", "an input overflowed double precision"));

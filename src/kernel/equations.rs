@@ -615,7 +615,7 @@ pub struct Obs<T> {
     pub saturated: [T; 3],
     pub power: T,
     /// 0 where the motors' outputs are finite, else 1 + the index in
-    /// `crate::control::CONTROL_OUTPUTS` of the first that is not (`observe_motors`).
+    /// `crate::kernel::outputs::CONTROL_OUTPUTS` of the first that is not (`observe_motors`).
     pub bad: T,
 }
 
@@ -683,13 +683,14 @@ pub fn observe_motors<T: Real, const N: usize>(
         o.saturated[i] = flag;
     }
     o.power = power;
-    // The one rule of crate::control::CONTROL_OUTPUTS, per lane (a motor without kt and R
+    // The one rule of crate::kernel::outputs::CONTROL_OUTPUTS, per lane (a motor without kt and R
     // reports no current or power: its terms are 0 there, as in simulate's record).
     for j in 0..T::LANES {
         let l = |v: &[T; 3]| -> [f64; 3] { std::array::from_fn(|i| v[i].lane(j)) };
         let has = |i: usize| mp.electrical[i].lane(j) != 0.0;
         let p: [f64; 3] = std::array::from_fn(|i| if has(i) { each[i].lane(j) } else { 0.0 });
-        let bad = crate::control::non_finite_motor_output(&l(cmd), &l(&o.tau), &l(&current), &p);
+        let bad =
+            crate::kernel::outputs::non_finite_motor_output(&l(cmd), &l(&o.tau), &l(&current), &p);
         o.bad.set_lane(j, bad.map_or(0.0, |k| (k + 1) as f64));
     }
 }

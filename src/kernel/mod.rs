@@ -6,6 +6,7 @@
 
 pub mod dual;
 pub mod equations;
+pub mod outputs;
 pub mod simd;
 pub mod sine;
 mod vec3;

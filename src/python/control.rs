@@ -3,7 +3,6 @@
 //! arrays.
 
 use super::{extract_profile, to_pyerr};
-use crate::control::study::ControlStudy;
 use crate::control::{
     Chain, Control, Controller, CustomLaw, FeedForward, FollowShape, Law, LowPass, Motor, Noise,
     Notch, Record, Target,
@@ -330,24 +329,6 @@ pub(crate) fn parse_control(obj: &Bound<'_, PyAny>) -> PyResult<(Control, Option
         },
         custom,
     ))
-}
-
-/// A Monte Carlo spec's motors and controller: `spec["control"]`, the control spec of
-/// `gimbal_rs.control` with `vary`, a list of (name in `CONTROL_LAYOUT`, law); None (or no
-/// key): the motors are off.
-pub(crate) fn control_study(spec: &Bound<'_, PyDict>) -> PyResult<Option<ControlStudy>> {
-    let Some(obj) = spec.get_item("control")?.filter(|o| !o.is_none()) else {
-        return Ok(None);
-    };
-    let (control, _) = parse_control(&obj)?;
-    let mut cs = ControlStudy::new(control);
-    for e in obj.get_item("vary")?.try_iter()? {
-        let (name, law): (String, Bound<'_, PyAny>) = e?.extract()?;
-        let d = super::montecarlo::dist(&format!("vary.{name}"), &law)?;
-        cs = cs.vary(&name, d).map_err(to_pyerr)?;
-    }
-    cs.validate().map_err(to_pyerr)?;
-    Ok(Some(cs))
 }
 
 /// A run's control record as a dict of numpy arrays.

@@ -491,7 +491,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("BASE_CHANNELS", crate::model::base::CHANNEL_NAMES.to_vec())?;
     m.add(
         "CONTROL_LAYOUT",
-        crate::control::study::CONTROL_LAYOUT.clone(),
+        crate::run::montecarlo::control_study::CONTROL_LAYOUT.clone(),
     )?;
     m.add("PROFILE_MAX_DEPTH", crate::model::profile::MAX_DEPTH)?;
     // The integrator's defaults, said once (`SolverOptions::default`): Python's signatures and

@@ -12,6 +12,7 @@ use crate::model::equilibrium::equilibrium as find_equilibrium;
 use crate::model::params::Params;
 use crate::model::profile::Profile;
 use crate::random::{key_of, Dist};
+use crate::run::montecarlo::control_study::ControlStudy;
 use crate::run::montecarlo::disturbance::{Component, Disturbance, Freq, Quantity};
 use crate::run::montecarlo::{
     code, default_components, run_started, run_study_started, Control, Initial, Job, SampleInput,
@@ -435,7 +436,7 @@ fn mc_study<'py>(
     guarded(py, || {
         let threads = check_threads(threads)?;
         let st = study(spec)?;
-        let cs = super::control::control_study(spec)?;
+        let cs = control_study(spec)?;
         let jb = job(spec)?;
         let scalar = scalar_engine(spec)?;
         if stop < start {
@@ -460,9 +461,14 @@ fn mc_study<'py>(
         let (table, interrupted) = polled(py, table, progress, |ctl| {
             let ctl = with_threads(ctl, threads, scalar);
             match &cs {
-                Some(c) => {
-                    crate::control::study::run_study_started(&st, c, seed, start..stop, &jb, ctl)
-                }
+                Some(c) => crate::run::montecarlo::control_study::run_study_started(
+                    &st,
+                    c,
+                    seed,
+                    start..stop,
+                    &jb,
+                    ctl,
+                ),
                 None => run_study_started(&st, seed, start..stop, &jb, ctl),
             }
         })?;
@@ -488,7 +494,7 @@ fn mc_batch<'py>(
     guarded(py, || {
         let threads = check_threads(threads)?;
         let jb = job(spec)?;
-        let cs = super::control::control_study(spec)?;
+        let cs = control_study(spec)?;
         let scalar = scalar_engine(spec)?;
         let (q0, qd0) = (
             float_array::<Ix2>("q0", q0)?,
@@ -631,7 +637,7 @@ fn equilibrium<'py>(
 fn mc_validate(py: Python<'_>, spec: &Bound<'_, PyDict>) -> PyResult<()> {
     guarded(py, || {
         let st = study(spec)?;
-        super::control::control_study(spec)?;
+        control_study(spec)?;
         let jb = job(spec)?;
         scalar_engine(spec)?;
         st.validate().and_then(|_| jb.validate()).map_err(to_pyerr)
@@ -645,7 +651,7 @@ fn mc_check_control(py: Python<'_>, control: &Bound<'_, PyAny>) -> PyResult<()> 
     guarded(py, || {
         let spec = PyDict::new(py);
         spec.set_item("control", control)?;
-        super::control::control_study(&spec).map(|_| ())
+        control_study(&spec).map(|_| ())
     })
 }
 
@@ -702,6 +708,24 @@ fn mc_default_components(py: Python<'_>) -> PyResult<Vec<Bound<'_, PyDict>>> {
         }
         Ok(out)
     })
+}
+
+/// A Monte Carlo spec's motors and controller: `spec["control"]`, the control spec of
+/// `gimbal_rs.control` with `vary`, a list of (name in `CONTROL_LAYOUT`, law); None (or no
+/// key): the motors are off.
+fn control_study(spec: &Bound<'_, PyDict>) -> PyResult<Option<ControlStudy>> {
+    let Some(obj) = spec.get_item("control")?.filter(|o| !o.is_none()) else {
+        return Ok(None);
+    };
+    let (control, _) = super::control::parse_control(&obj)?;
+    let mut cs = ControlStudy::new(control);
+    for e in obj.get_item("vary")?.try_iter()? {
+        let (name, law): (String, Bound<'_, PyAny>) = e?.extract()?;
+        let d = dist(&format!("vary.{name}"), &law)?;
+        cs = cs.vary(&name, d).map_err(to_pyerr)?;
+    }
+    cs.validate().map_err(to_pyerr)?;
+    Ok(Some(cs))
 }
 
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

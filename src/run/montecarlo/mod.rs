@@ -15,6 +15,7 @@
 //! same engine, for comparisons.
 
 mod batch;
+pub mod control_study;
 pub mod disturbance;
 mod hand;
 pub mod lanes;

@@ -6,7 +6,7 @@
 //! The numbers a study may vary are named in [`CONTROL_LAYOUT`], as the parameters are in
 //! `PARAM_LAYOUT`; a [`Varied`] entry's `index` points into it.
 
-use super::{Control, Law};
+use crate::control::{Control, Law};
 use crate::error::{CoreError, Result};
 use crate::random::{key_of, Stream};
 use crate::run::montecarlo::{
@@ -36,7 +36,7 @@ const FOLLOW: [&str; 3] = ["follow_deadband", "follow_expo", "follow_speed"];
 /// the signal chain's).
 const NBASE: usize = 7 * 4 + 3 * 4 + 4 + 2;
 /// Entries of [`CONTROL_LAYOUT`].
-pub const NCONTROL: usize = NBASE + 9 + 1 + 4 + 3 * super::chain::MAX_NOTCHES + 3;
+pub const NCONTROL: usize = NBASE + 9 + 1 + 4 + 3 * crate::control::chain::MAX_NOTCHES + 3;
 
 /// The names of the control numbers a study may vary, in index order: `motors.<field>` (every
 /// joint that has a motor, one draw), `motors.<joint>.<field>`, `controller.<gain>` (the
@@ -81,7 +81,7 @@ pub static CONTROL_LAYOUT: std::sync::LazyLock<Vec<String>> = std::sync::LazyLoc
             v.push(format!("controller.{l}.{f}"));
         }
     }
-    for k in 0..super::chain::MAX_NOTCHES {
+    for k in 0..crate::control::chain::MAX_NOTCHES {
         for f in NOTCH_FIELDS {
             v.push(format!("controller.notches.{k}.{f}"));
         }
@@ -181,7 +181,7 @@ pub fn set(c: &mut Control, index: usize, x: f64) -> Result<()> {
         }
         17 => match &mut ctl.law {
             Law::Attitude {
-                target: super::Target::Follow { tau },
+                target: crate::control::Target::Follow { tau },
                 ..
             } => *tau = x,
             _ => return absent("needs an attitude controller with target 'follow'"),
@@ -200,7 +200,7 @@ pub fn set(c: &mut Control, index: usize, x: f64) -> Result<()> {
 
 /// Set the signal chain's number `k` (from the per-axis gains on, [`CONTROL_LAYOUT`]).
 fn set_chain(
-    ctl: &mut super::Controller,
+    ctl: &mut crate::control::Controller,
     k: usize,
     x: f64,
     absent: &dyn Fn(&str) -> Result<()>,
@@ -232,7 +232,7 @@ fn set_chain(
                 lp.q = x
             }
         }
-        _ if k < 14 + 3 * super::chain::MAX_NOTCHES => {
+        _ if k < 14 + 3 * crate::control::chain::MAX_NOTCHES => {
             let (n, f) = ((k - 14) / 3, (k - 14) % 3);
             let Some(notch) = chain.notches.get_mut(n) else {
                 return absent(
@@ -243,8 +243,8 @@ fn set_chain(
         }
         _ => {
             let f = &mut chain.follow;
-            *[&mut f.deadband, &mut f.expo, &mut f.speed][k - 14 - 3 * super::chain::MAX_NOTCHES] =
-                x;
+            *[&mut f.deadband, &mut f.expo, &mut f.speed]
+                [k - 14 - 3 * crate::control::chain::MAX_NOTCHES] = x;
         }
     }
     Ok(())
