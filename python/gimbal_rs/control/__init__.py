@@ -546,7 +546,7 @@ def control_spec(motors: object, controller: object) -> dict[str, object] | None
 
 
 #: The control numbers a Monte Carlo study may vary (``vary=`` keys), from the core's
-#: ``CONTROL_LAYOUT`` (src/control/study.rs): ``motors.<field>`` (every joint with a motor, one
+#: ``CONTROL_LAYOUT`` (src/run/montecarlo/control_study.rs): ``motors.<field>`` (every joint with a motor, one
 #: draw), ``motors.<joint>.<field>``, ``controller.kp`` (``ki``, ``kd``; a JointPID's gain on
 #: all joints), ``controller.kp.<joint>`` (JointPID), ``controller.noise.<sensor>``,
 #: ``controller.rate``, ``controller.follow_tau``; and the signal chain's:
