@@ -546,9 +546,10 @@ def control_spec(motors: object, controller: object) -> dict[str, object] | None
 
 
 #: The control numbers a Monte Carlo study may vary (``vary=`` keys), from the core's
-#: ``CONTROL_LAYOUT`` (src/run/montecarlo/control_study.rs): ``motors.<field>`` (every joint with a motor, one
-#: draw), ``motors.<joint>.<field>``, ``controller.kp`` (``ki``, ``kd``; a JointPID's gain on
-#: all joints), ``controller.kp.<joint>`` (JointPID), ``controller.noise.<sensor>``,
+#: ``CONTROL_LAYOUT`` (src/run/montecarlo/control_study.rs): ``motors.<field>`` (every joint
+#: with a motor, one draw), ``motors.<joint>.<field>``, ``controller.kp`` (``ki``, ``kd``; a
+#: JointPID's gain on all joints), ``controller.kp.<joint>`` (JointPID),
+#: ``controller.noise.<sensor>``,
 #: ``controller.rate``, ``controller.follow_tau``; and the signal chain's:
 #: ``controller.kp.<pitch|roll|yaw>`` (an AttitudeController's gain about one camera axis),
 #: ``controller.slew_limit``, ``controller.<gyro_lowpass|dterm_lowpass>.<cutoff|q>``,
