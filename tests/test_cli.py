@@ -99,8 +99,8 @@ def test_main_job_summary_and_data(study: tuple[Path, float, str]) -> None:
     for n in SHIPPED:
         again = scenario.load(out / n / "config.toml")
         assert [v.label for v in again.variants] == [v.label for v in scenario.load(n).variants]
-    d = np.load(out / "balance" / "data" / "balanced.npz")
-    assert d["q"].shape == (d["t"].size, 3) and d["F_cam"].shape == (d["t"].size, 3)
+    with np.load(out / "balance" / "data" / "balanced.npz") as d:
+        assert d["q"].shape == (d["t"].size, 3) and d["F_cam"].shape == (d["t"].size, 3)
     head = (out / "base_push" / "data").glob("*.csv").__next__().read_text().splitlines()[0]
     assert head.startswith("t [s],rho [rad],phi [rad],psi [rad],x [m]")
 
@@ -417,9 +417,9 @@ def test_montecarlo_runs_on_the_default_install(tmp_path: Path, no_mc_extra, cap
     assert "Tables (csv" in (out / "summary.md").read_text()
     # npz needs numpy alone too, and keeps the dtypes.
     assert _mc(tmp_path / "npz", "--format", "npz") == 0
-    z = np.load(tmp_path / "npz" / "balanced.npz")
-    np.testing.assert_array_equal(z["camera_jitter_rms"], ref["balanced"]["camera_jitter_rms"])
-    assert z["status"].dtype == np.int32 and "message" in z.files
+    with np.load(tmp_path / "npz" / "balanced.npz") as z:
+        np.testing.assert_array_equal(z["camera_jitter_rms"], ref["balanced"]["camera_jitter_rms"])
+        assert z["status"].dtype == np.int32 and "message" in z.files
 
 
 def test_a_format_needing_a_missing_package_is_refused_first(
@@ -461,8 +461,8 @@ def test_finished_samples_survive_a_failed_write(tmp_path: Path, monkeypatch, ca
     cfg = montecarlo_cli.load_config("mc_balanced_vs_unbalanced")
     ref = montecarlo_cli.run_config(cfg, n=2)
     for label, r in ref.items():
-        z = np.load(rescued / f"{montecarlo_cli._slug(label)}.npz")
-        np.testing.assert_array_equal(z["camera_jitter_rms"], r["camera_jitter_rms"])
+        with np.load(rescued / f"{montecarlo_cli._slug(label)}.npz") as z:
+            np.testing.assert_array_equal(z["camera_jitter_rms"], r["camera_jitter_rms"])
 
 
 # -- gimbal-rs run never deletes other studies' output unasked ----------------------------------

@@ -394,9 +394,11 @@ def test_core_messages_use_the_api_field_names():
         _core.simulate(PARAMS, FIXED, Q0, QD0, 0.0, 0.01, stops=[(1, -1.0, 1.0, 2.0)])
     with pytest.raises(InvalidParameterError, match=r"JointStop\.joint"):
         _core.simulate(PARAMS, FIXED, Q0, QD0, 0.0, 0.01, stops=[(5, -1.0, 1.0, 1.0)])
-    law = ("attitude", 1.0, 0.0, 0.1, "hold", [2.0, 0, 0, 0, 1, 0, 0, 0, 1], 0.5, None)
-    spec = {"motors": [None, None, None],
-            "controller": {"law": law, "feedforward": "none", "rate": 1000.0, "delay": False,
-                           "noise": (0.0, 0.0, 0.0, 0.0, 0)}}  # fmt: skip
+    # The core's spec of a valid controller (its layout is the binding's), with a bad
+    # orientation put in where a caller of _core could.
+    good = control.AttitudeController(kp=1.0, kd=0.1).spec()
+    law = list(good["law"])
+    law[5] = [2.0, 0, 0, 0, 1, 0, 0, 0, 1]
+    spec = {"motors": [None, None, None], "controller": {**good, "law": tuple(law)}}
     with pytest.raises(InvalidParameterError, match=r"controller\.orientation"):
         _core.simulate(PARAMS, FIXED, Q0, QD0, 0.0, 0.01, control=spec)

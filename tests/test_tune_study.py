@@ -80,10 +80,10 @@ def test_a_small_tune_study_writes_its_figures_tables_and_data(tmp_path: Path) -
     for stem in ("balanced", "nose-heavy_15_mm"):
         for kind in ("bode", "nyquist"):
             assert (d / f"tune_{kind}_{stem}.png").stat().st_size > 10_000
-        data = np.load(d / "data" / f"{stem}.tune.npz")
-        assert list(data["gain_names"]) == ["kp", "kd"]
-        assert data["candidate_gains"].shape == (3, 2)  # the initial controller + 2
-        assert list(data["fresh_labels"]) == ["tuned", "initial", "baseline"]
+        with np.load(d / "data" / f"{stem}.tune.npz") as data:  # closed: no ResourceWarning
+            assert list(data["gain_names"]) == ["kp", "kd"]
+            assert data["candidate_gains"].shape == (3, 2)  # the initial controller + 2
+            assert list(data["fresh_labels"]) == ["tuned", "initial", "baseline"]
     assert (d / "tune_pareto.png").stat().st_size > 10_000
     text = (tmp_path / "out" / "summary.md").read_text()
     sec = text[text.index("## The tuned controllers"):]
