@@ -856,14 +856,6 @@ def _result(
     )  # fmt: skip
 
 
-def _mf(params: GimbalParams, q: ArrayLike, qd: ArrayLike | None, t: float, base: Base | None,
-        torques: TorqueSpec) -> tuple[FloatArray, FloatArray]:  # fmt: skip
-    model = Model(params, base=base, torques=torques)
-    if qd is None:
-        return model.mass_matrix(q, t=t), np.empty(0)
-    return model.mass_and_forcing(q, qd, t=t)
-
-
 def mass_and_forcing(
     params: GimbalParams,
     q: ArrayLike,
@@ -878,7 +870,7 @@ def mass_and_forcing(
     :func:`forcing` called one after the other.
 
     Raises IntegrationError when M or f overflow (are not finite) at this state."""
-    return _mf(params, q, qd, t, base, torques)
+    return Model(params, base=base, torques=torques).mass_and_forcing(q, qd, t=t)
 
 
 def mass_matrix(
@@ -887,7 +879,7 @@ def mass_matrix(
     """The mass matrix M(q, t), shape (k, k), symmetric positive (semi-)definite.
 
     Raises IntegrationError when M overflows (is not finite) at this state."""
-    return _mf(params, q, None, t, base, None)[0]
+    return Model(params, base=base).mass_matrix(q, t=t)
 
 
 def forcing(
@@ -903,4 +895,4 @@ def forcing(
 
     Raises IntegrationError when M or f overflow (are not finite) at this state, e.g. for
     rates far beyond physical ones."""
-    return _mf(params, q, qd, t, base, torques)[1]
+    return Model(params, base=base, torques=torques).forcing(q, qd, t=t)

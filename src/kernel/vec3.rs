@@ -43,6 +43,10 @@ impl Vec3<f64> {
     pub fn to_na(self) -> nalgebra::Vector3<f64> {
         nalgebra::Vector3::new(self.0, self.1, self.2)
     }
+    /// The matrix with these three columns (a rotation's columns as the kernel keeps them).
+    pub fn columns_na(c: &[Vec3<f64>; 3]) -> nalgebra::Matrix3<f64> {
+        nalgebra::Matrix3::from_columns(&[c[0].to_na(), c[1].to_na(), c[2].to_na()])
+    }
     pub fn from_na(v: &nalgebra::Vector3<f64>) -> Self {
         Vec3(v.x, v.y, v.z)
     }

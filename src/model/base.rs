@@ -113,14 +113,13 @@ impl BasePose {
 
     /// A kernel pose as the public nalgebra type.
     pub(crate) fn of(p: &Pose<f64>) -> Self {
-        let v = |v: &Vec3<f64>| v.to_na();
         BasePose {
-            p: v(&p.p),
-            v: v(&p.v),
-            a: v(&p.a),
-            r: Matrix3::from_columns(&[v(&p.r[0]), v(&p.r[1]), v(&p.r[2])]),
-            w: v(&p.w),
-            alpha: v(&p.alpha),
+            p: p.p.to_na(),
+            v: p.v.to_na(),
+            a: p.a.to_na(),
+            r: Vec3::columns_na(&p.r),
+            w: p.w.to_na(),
+            alpha: p.alpha.to_na(),
         }
     }
 }

@@ -190,7 +190,7 @@ fn v3(v: &Vec3<f64>) -> V3 {
 }
 
 fn m3(c: &[Vec3<f64>; 3]) -> M3 {
-    M3::from_columns(&[v3(&c[0]), v3(&c[1]), v3(&c[2])])
+    Vec3::columns_na(c)
 }
 
 #[inline]
