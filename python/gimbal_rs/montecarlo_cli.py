@@ -145,7 +145,8 @@ TABLE_FORMATS: dict[str, str | None] = {"parquet": "pyarrow", "csv": None, "npz"
 NPZ_META = "__meta__"
 #: The motors' statistics a study with motors adds to its summary.
 _MOTOR_STATS = [f"{k}_{j}" for k in ("torque_rms", "torque_peak", "saturated_time")
-                for j in ("rho", "phi", "psi")] + ["power_mean", "power_peak"]  # fmt: skip
+                for j in ("rho", "phi", "psi")] + ["power_mean", "power_peak",
+                "attitude_error_rms", "attitude_error_p95", "attitude_error_max"]  # fmt: skip
 
 
 @dataclass(frozen=True)

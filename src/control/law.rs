@@ -672,28 +672,7 @@ impl Law {
         qd: &[f64],
     ) -> Result<(f64, [f64; 3], f64)> {
         let fr = model.frames_of(t, q, qd);
-        let rc = fr.cols[2];
-        let err = match self {
-            Law::Joint { reference, .. } => {
-                let r: [f64; 3] = std::array::from_fn(|i| reference[i].eval(t).0);
-                let mut qr = q.to_vec();
-                qr[..3].copy_from_slice(&r);
-                let fr_ref = model.frames_of(t, &qr, qd);
-                rotation_angle(&rc, &fr_ref.cols[2])
-            }
-            Law::Attitude {
-                target: Target::Point { direction },
-                ..
-            } => {
-                let (d, _) = direction_at(direction, t)?;
-                crate::kernel::angle_between(&rc[0].to_array(), &d.to_array())
-            }
-            Law::Attitude { target, .. } => {
-                let (rt, _) = target_orientation(st, target);
-                rotation_angle(&rc, &rt)
-            }
-            Law::Custom(_) => rotation_angle(&rc, &st.r0),
-        };
+        let err = attitude_error(Some(self), st, t, &fr.cols[2], &fr.base.r)?;
         let yaw = match self {
             Law::Attitude {
                 target: Target::Point { direction },
@@ -706,6 +685,45 @@ impl Law {
         };
         Ok((err.to_degrees(), st.integ, yaw))
     }
+}
+
+/// The camera's attitude error (rad) at `t` from the target of `law` in state `st` (None, or
+/// a custom law: from the orientation at the start), given the camera's orientation `rc` and
+/// the handle's `rh` (columns): the rotation angle to the target orientation (a joint law's:
+/// the camera's orientation at its reference angles, `R_H Rz(r_rho) Rx(r_phi) Rz(r_psi)`), or
+/// for a pointing target the angle between the lens and the direction. The one definition of
+/// the run's `attitude_error` output and of Monte Carlo's `attitude_error_*` statistics.
+pub fn attitude_error(
+    law: Option<&Law>,
+    st: &LawState,
+    t: f64,
+    rc: &[V; 3],
+    rh: &[V; 3],
+) -> Result<f64> {
+    Ok(match law {
+        Some(Law::Joint { reference, .. }) => {
+            let r: [f64; 3] = std::array::from_fn(|i| reference[i].eval(t).0);
+            let (a, b, c) = (r[0].sin_cos(), r[1].sin_cos(), r[2].sin_cos());
+            let turn = |x: &V, y: &V, (s, c): (f64, f64)| (*x * c + *y * s, *y * c - *x * s);
+            // The columns of R_H Rz(r_rho), then Rx(r_phi), then Rz(r_psi).
+            let (xa, ya) = turn(&rh[0], &rh[1], a);
+            let (yb, zb) = turn(&ya, &rh[2], b);
+            let (xc, yc) = turn(&xa, &yb, c);
+            rotation_angle(rc, &[xc, yc, zb])
+        }
+        Some(Law::Attitude {
+            target: Target::Point { direction },
+            ..
+        }) => {
+            let (d, _) = direction_at(direction, t)?;
+            crate::kernel::angle_between(&rc[0].to_array(), &d.to_array())
+        }
+        Some(Law::Attitude { target, .. }) => {
+            let (rt, _) = target_orientation(st, target);
+            rotation_angle(rc, &rt)
+        }
+        Some(Law::Custom(_)) | None => rotation_angle(rc, &st.r0),
+    })
 }
 
 /// The report of a run without an active controller: the attitude change since the start.
@@ -749,7 +767,7 @@ fn rotation_vector<T: Real>(c: &[Vec3<T>; 3], tgt: &[Vec3<T>; 3]) -> Vec3<T> {
 }
 
 /// The angle between two orientations, rad.
-fn rotation_angle(c: &[V; 3], tgt: &[V; 3]) -> f64 {
+pub fn rotation_angle(c: &[V; 3], tgt: &[V; 3]) -> f64 {
     let s = rotation_vector(c, tgt).norm_squared().sqrt();
     let cos = (c[0].dot(&tgt[0]) + c[1].dot(&tgt[1]) + c[2].dot(&tgt[2]) - 1.0) * 0.5;
     s.atan2(cos)

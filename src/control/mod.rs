@@ -22,6 +22,7 @@ pub use motor::{load_motors, motor_output, Motor, MotorOutput, COULOMB_WIDTH};
 
 use crate::error::{CoreError, Result};
 use crate::kernel::equations::Frames;
+use crate::kernel::Vec3;
 use crate::model::base::BaseMode;
 use crate::model::{EomCache, Keep, Model};
 use crate::random::{key_of, Stream};
@@ -264,6 +265,34 @@ pub struct Log {
 }
 
 impl Log {
+    /// The law's state in effect at output `i` (time `t`) of the run (a continuous law's: its
+    /// ODE states logged there), and the sample behind it (None: a continuous law, or before
+    /// any sample).
+    pub fn state_at(
+        &self,
+        ctl: Option<&Controller>,
+        i: usize,
+        t: f64,
+    ) -> (law::LawState, Option<usize>) {
+        let mut st = self.start.clone();
+        match ctl {
+            Some(c) if c.rate.is_none() => {
+                if let Some(z) = self.continuous.get(i) {
+                    st.set_continuous(z);
+                }
+                (st, None)
+            }
+            Some(_) => {
+                let s = self.at(t);
+                if let Some(s) = s {
+                    (st.integ, st.follow, st.yaw_h) = self.state[s];
+                }
+                (st, s)
+            }
+            None => (st, None),
+        }
+    }
+
     /// The sample in effect at `t` (None before any).
     fn at(&self, t: f64) -> Option<usize> {
         let k = self.t.partition_point(|&s| s < t);
@@ -396,6 +425,13 @@ impl<M: Deref<Target = Model>> Runtime<M> {
     /// The law's state now (a continuous law's is its start's, or the one last set).
     pub fn law_state(&self) -> law::LawState {
         self.st.borrow().law.clone()
+    }
+
+    /// The camera's attitude error (rad) at `t` from the target in the state the runtime holds
+    /// ([`law::attitude_error`]), the camera's and the handle's orientations `rc` and `rh`.
+    pub fn attitude_error(&self, t: f64, rc: &[Vec3<f64>; 3], rh: &[Vec3<f64>; 3]) -> Result<f64> {
+        let st = self.st.borrow();
+        law::attitude_error(self.controller().map(|c| &c.law), &st.law, t, rc, rh)
     }
 
     /// A continuous law's ODE states ([`law::LawState::continuous`]) for the evaluations that
@@ -640,22 +676,11 @@ pub fn records(
     let (par, _) = model.kernel_par();
     for (i, &ti) in t.iter().enumerate() {
         let (qi, qdi) = (&q[i * k..(i + 1) * k], &qd[i * k..(i + 1) * k]);
-        let mut st = log.start.clone();
+        let (mut st, sample) = log.state_at(ctl, i, ti);
         let u = match ctl {
             None => [0.0; 3],
-            Some(c) if c.rate.is_none() => {
-                if let Some(z) = log.continuous.get(i) {
-                    st.set_continuous(z);
-                }
-                c.command(model, &mut st, ti, qi, qdi, None, None)?
-            }
-            Some(_) => match log.at(ti) {
-                Some(s) => {
-                    (st.integ, st.follow, st.yaw_h) = log.state[s];
-                    log.held[s]
-                }
-                None => [0.0; 3],
-            },
+            Some(c) if c.rate.is_none() => c.command(model, &mut st, ti, qi, qdi, None, None)?,
+            Some(_) => sample.map_or([0.0; 3], |s| log.held[s]),
         };
         let p = model.profile_torques(ti);
         for j in 0..3 {

@@ -37,6 +37,11 @@ impl<T: Real> Vec3<T> {
     pub fn to_array(self) -> [T; 3] {
         [self.0, self.1, self.2]
     }
+    /// Lane `j`'s vector.
+    #[inline(always)]
+    pub fn lane_vec(&self, j: usize) -> Vec3<f64> {
+        Vec3(self.0.lane(j), self.1.lane(j), self.2.lane(j))
+    }
 }
 
 impl Vec3<f64> {

@@ -5,7 +5,8 @@ camera's attitude error over a population of hands, subject to stability margins
 (:func:`hands`), runs them all through the Rust core's lanes (``run_batch`` with the same hands,
 start and sensor noise at every candidate: common random numbers), and scores each candidate by
 :func:`jitter`: the p95 over hands of each run's RMS attitude error from the controller's own
-target (:func:`attitude_error_rms`, the follow heading included). A candidate is feasible when
+target (the core's ``attitude_error_rms`` column, over the run's steps: simulate's
+``attitude_error``, the follow heading included). A candidate is feasible when
 :func:`gimbal_rs.control.analyze` gives at least ``gain_margin`` dB and ``phase_margin`` deg at
 every pose of ``poses`` (the start pose always among them) for the nominal design and every
 design of ``spread``, and its p95 time saturated and p95 mean electrical power are within their
@@ -66,8 +67,6 @@ START_POSE = (0.0, math.pi / 2, 0.0)
 #: The default margins a tuned loop keeps (dB, deg).
 GAIN_MARGIN = 6.0
 PHASE_MARGIN = 45.0
-#: Output points per second of the runs scored (the attitude error is taken on them).
-OUTPUT_RATE = 200.0
 _CHANNELS = ("px", "py", "pz", "roll", "pitch", "yaw")
 _JOINTS = ("rho", "phi", "psi")
 
@@ -149,12 +148,13 @@ def hands(disturbance: DisturbanceModel, n: int, seed: int) -> list[PrescribedBa
 
 def attitude_error_rms(controller: Controller, bases: Sequence[PrescribedBase], t: FloatArray,
                        q: FloatArray, *, r_h: FloatArray | None = None) -> FloatArray:  # fmt: skip
-    """Each run's RMS (deg) attitude error from ``controller``'s own target: the follow target
-    (:func:`gimbal_rs.control.analysis.follow_error` with the controller's ``follow_tau``) or,
-    for "hold", the start orientation held. ``q`` (n, len(t), 3) joint angles of
-    the runs on ``bases``; ``r_h`` (n, len(t), 3, 3), if given, the bases' orientations at
-    ``t`` (a search evaluates them once). (One function, so that a core column can replace
-    it.)"""
+    """Each run's RMS (deg) attitude error from an ideal follow or hold target, from recorded
+    joint angles: the follow target (:func:`gimbal_rs.control.analysis.follow_error` with the
+    controller's ``follow_tau``, updated over the output intervals) or, for "hold", the start
+    orientation held. ``q`` (n, len(t), 3) joint angles of the runs on ``bases``; ``r_h``
+    (n, len(t), 3, 3), if given, the bases' orientations at ``t``. A post-processing check of
+    recorded runs: the tune scores by the core's ``attitude_error_rms`` column, the error from
+    the controller's own state (its sampled follow heading, shaping included)."""
     tau = (controller.follow_tau if isinstance(controller, AttitudeController)
            and controller.target == "follow" else math.inf)  # fmt: skip
     r_h = np.stack([b.pose(t)[1] for b in bases]) if r_h is None else r_h
@@ -406,8 +406,6 @@ class _Scorer:
                  q0: FloatArray, t_end: float, threads: int | None):  # fmt: skip
         self.params, self.motors, self.bases, self.q0 = params, motors, bases, q0
         self.t_end, self.threads = t_end, threads
-        self.t = np.linspace(0.0, t_end, int(OUTPUT_RATE * t_end) + 1)
-        self.r_h = np.stack([b.pose(self.t)[1] for b in bases])  # the same at every candidate
         self.start = np.tile(q0, (len(bases), 1))
 
     def figures(self, controller: Controller, margins: tuple[float, float],
@@ -424,9 +422,9 @@ class _Scorer:
         finally:
             _LOG.messages = None
         ok = r.ok
-        assert r.trajectories is not None
-        err = attitude_error_rms(controller, self.bases, self.t, r.trajectories[:, :, :3],
-                                 r_h=self.r_h)
+        # The core's column: each run's RMS over its steps of the error from the controller's
+        # own target (simulate's attitude_error), rad.
+        err = np.degrees(r["attitude_error_rms"])
         err = np.where(ok & np.isfinite(err), err, math.inf)
         sat = max(float(np.percentile(np.where(ok, r[f"saturated_time_{j}"], self.t_end), 95))
                   for j in _JOINTS) / self.t_end * 100.0  # fmt: skip
@@ -438,7 +436,7 @@ class _Scorer:
 
     def _run(self, controller: Controller, threads: int | None) -> Any:
         return run_batch(self.params, self.start, base=self.bases, t_end=self.t_end,
-                         t_eval=self.t, trajectories=True, motors=self.motors,
+                         motors=self.motors,
                          controller=controller,
                          threads=self.threads if threads is None else threads)  # fmt: skip
 

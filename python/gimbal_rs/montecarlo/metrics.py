@@ -186,6 +186,26 @@ _LIST = (
         "The largest summed electrical power of the motors with kt and resistance (from 0: "
         "regeneration does not count); 0 when none has them.",
     ),
+    _angle(
+        "attitude_error_rms", "attitude error from the target, RMS",
+        "RMS over the run (time-weighted) of the camera's rotation angle from its controller's "
+        "own target, the one definition of simulate's attitude_error output: the orientation "
+        "held (the start's, or a hold target's), turned about the vertical by the follow "
+        "filter's heading in follow mode (the controller's own state, shaping included), the "
+        "lens's angle from a pointing target's direction, or for a JointPID the camera's "
+        "orientation at the reference angles. Without a controller: the rotation from the "
+        "start orientation. What a controller is tuned to keep small.",
+    ),
+    _angle(
+        "attitude_error_p95", "attitude error from the target, p95",
+        "The 95th percentile over the run's time of the attitude error (as attitude_error_rms): "
+        "the value it stays at or below 95% of the time (each point weighted by half of each "
+        "interval it bounds).",
+    ),
+    _angle(
+        "attitude_error_max", "largest attitude error from the target",
+        "The largest attitude error over the run (as attitude_error_rms).",
+    ),
 )  # fmt: skip
 
 #: Every per-sample statistic, by column name, in the order summaries show them.

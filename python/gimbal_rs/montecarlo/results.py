@@ -60,7 +60,13 @@ class MonteCarloResult:
     - ``f_cam_peak`` (N): the largest force on the camera;
     - ``excursion_rho``, ``excursion_phi``, ``excursion_psi`` (rad): largest joint excursions;
     - ``lock_index_min`` (1): the smallest |sin phi|;
-    - ``energy_change_max`` (J): the largest |E - E(0)| on a base at rest.
+    - ``energy_change_max`` (J): the largest |E - E(0)| on a base at rest;
+    - ``torque_rms_*``, ``torque_peak_*`` (N m), ``saturated_time_*`` (s), ``power_mean``,
+      ``power_peak`` (W): the motors';
+    - ``attitude_error_rms``, ``attitude_error_p95``, ``attitude_error_max`` (rad): the
+      camera's rotation from its controller's own target (simulate's ``attitude_error``; the
+      follow heading included), RMS, 95th percentile over time and largest; without a
+      controller, from the start orientation.
     """
 
     table: dict[str, NDArray[Any]]

@@ -289,6 +289,7 @@ mod tests {
             assert_eq!(r.status, 0, "{}", r.message);
             let still = s.model.base.is_stationary();
             let mut acc: Option<Stat<f64>> = None;
+            let mut r0 = None;
             let rep = simulate_with(
                 &s.model,
                 &s.q0,
@@ -301,12 +302,15 @@ mod tests {
                     let v = |x: &[f64]| SVector::<f64, 4>::from_column_slice(x);
                     let o = batch::observe::<4>(&s.model, t, &v(q), &v(qd), &v(qdd), true);
                     let q3 = [q[0], q[1], q[2]];
+                    // No controller: the attitude error is the rotation from the start.
+                    let r0 = *r0.get_or_insert(o.r_c);
+                    let err = crate::control::law::rotation_angle(&o.r_c, &r0);
                     let st = acc.get_or_insert_with(|| {
                         let mut st = Stat::default();
-                        st.start(&[true], t, &q3, &o);
+                        st.start(&[true], t, &q3, &o, err);
                         st
                     });
-                    st.push(&[true], t, &q3, &o, &[still], !still);
+                    st.push(&[true], t, &q3, &o, err, &[still], !still);
                     Ok(())
                 },
             )

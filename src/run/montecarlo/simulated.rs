@@ -7,6 +7,7 @@
 use super::batch::{new_result, NTRAJ};
 use super::batch::{observe, record_error, record_row, Job, SampleInput, SampleResult, StatsAt};
 use super::statistics::{Stat, NSTAT};
+use crate::control::law;
 use crate::error::Result;
 use crate::integrate::Cancel;
 use crate::kernel::equations::{self as eq, Obs};
@@ -63,7 +64,9 @@ fn fill(
     res.n_impacts = run.impacts.len();
     res.energy_lost = run.impacts.iter().fold(0.0, |e, i| e + i.energy_lost);
     let still = model.base.is_stationary();
+    let ctl = model.control.as_ref().and_then(|c| c.active());
     let mut stat: Option<Stat<f64>> = None;
+    let mut r0 = None;
     for k in 0..run.len() {
         let o = observation(model, &run, k);
         let q = [
@@ -71,12 +74,22 @@ fn fill(
             run.q[k * run.ncoords + 1],
             run.q[k * run.ncoords + 2],
         ];
+        // The attitude error from the target in effect there (the lanes' and simulate's
+        // outputs' one definition), or without a controller from the start's orientation.
+        let r0 = *r0.get_or_insert(o.r_c);
+        let err = match (&run.control_log, ctl) {
+            (Some(log), Some(c)) => {
+                let (st, _) = log.state_at(Some(c), k, run.t[k]);
+                law::attitude_error(Some(&c.law), &st, run.t[k], &o.r_c, &o.r_h)?
+            }
+            _ => law::rotation_angle(&o.r_c, &r0),
+        };
         let st = stat.get_or_insert_with(|| {
             let mut st = Stat::default();
-            st.start(&[true], run.t[k], &q, &o);
+            st.start(&[true], run.t[k], &q, &o, err);
             st
         });
-        st.push(&[true], run.t[k], &q, &o, &[still], !still);
+        st.push(&[true], run.t[k], &q, &o, err, &[still], !still);
     }
     // A motors' output that was not finite failed the run there (simulate's rule): its
     // statistics are not kept, as in the lanes.

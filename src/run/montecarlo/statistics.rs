@@ -11,7 +11,7 @@ use crate::kernel::equations::Obs;
 use crate::kernel::{angle_between, Real, Vec3};
 
 /// Names of the per-sample statistics, in the order of `SampleResult::stats`.
-pub const STAT_NAMES: [&str; 24] = [
+pub const STAT_NAMES: [&str; 27] = [
     "camera_deviation_max",
     "camera_rotation_max",
     "camera_rate_rms",
@@ -36,6 +36,9 @@ pub const STAT_NAMES: [&str; 24] = [
     "saturated_time_psi",
     "power_mean",
     "power_peak",
+    "attitude_error_rms",
+    "attitude_error_p95",
+    "attitude_error_max",
 ];
 pub const NSTAT: usize = STAT_NAMES.len();
 
@@ -63,7 +66,7 @@ pub(crate) fn jitter_step<T: Real>(slow: &mut [T; 3], d: &[T; 3], h: T) -> T {
 }
 
 /// Running statistics of one sample per lane; `default()` is all zeros.
-#[derive(Clone, Copy, Default)]
+#[derive(Clone, Default)]
 pub(crate) struct Stat<T> {
     t_first: T,
     t_prev: T,
@@ -104,6 +107,33 @@ pub(crate) struct Stat<T> {
     /// none yet) and its time.
     bad: T,
     bad_t: T,
+    /// The attitude error from the controller's target (`crate::control::law::attitude_error`):
+    /// its last value squared, the integral, its largest value; and per lane every point's
+    /// value with its share of the run's time (half of each interval it bounds), for the p95.
+    e2_prev: T,
+    int_e2: T,
+    e_max: T,
+    spread: Vec<Vec<(f64, f64)>>,
+}
+
+/// The value below which `points` (value, weight) spend the fraction `p` of their total
+/// weight: the smallest value whose cumulative weight, in ascending order of value, reaches
+/// `p` of the total (the largest value when no point has weight).
+fn weighted_quantile(points: &[(f64, f64)], p: f64) -> f64 {
+    let mut v = points.to_vec();
+    v.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+    let total: f64 = v.iter().map(|x| x.1).sum();
+    if !(total > 0.0) {
+        return v.last().map_or(0.0, |x| x.0);
+    }
+    let mut cum = 0.0;
+    for (x, w) in &v {
+        cum += w;
+        if cum >= p * total {
+            return *x;
+        }
+    }
+    v.last().map_or(0.0, |x| x.0)
 }
 
 /// (sin, cos) of the rotation `r r0^T` from the columns of both.
@@ -117,7 +147,8 @@ fn rotation_sc<T: Real>(r: &[Vec3<T>; 3], r0: &[Vec3<T>; 3]) -> (T, T) {
 impl<T: Real> Stat<T> {
     /// Start the lanes in `mask` at the observation `o` of angles `q` at time `t`.
     #[inline(always)]
-    pub(crate) fn start(&mut self, mask: &[bool], t: T, q: &[T; 3], o: &Obs<T>) {
+    /// `err`: the attitude error there ([`crate::control::law::attitude_error`]).
+    pub(crate) fn start(&mut self, mask: &[bool], t: T, q: &[T; 3], o: &Obs<T>, err: T) {
         let z = T::splat(0.0);
         let d = o.r_c[0];
         let s = Stat {
@@ -133,9 +164,16 @@ impl<T: Real> Stat<T> {
             lock: T::splat(f64::INFINITY),
             bad: o.bad,
             bad_t: t,
+            e2_prev: err * err,
+            e_max: err,
             ..Stat::default()
         };
         self.take(mask, &s);
+        self.spread.resize_with(T::LANES, Vec::new);
+        for j in (0..T::LANES).filter(|j| mask[*j]) {
+            self.spread[j].clear();
+            self.spread[j].push((err.lane(j), 0.0));
+        }
     }
 
     /// Lanes in `mask` take `s`'s values.
@@ -161,6 +199,9 @@ impl<T: Real> Stat<T> {
             (&mut d.p_peak, s.p_peak),
             (&mut d.bad, s.bad),
             (&mut d.bad_t, s.bad_t),
+            (&mut d.e2_prev, s.e2_prev),
+            (&mut d.int_e2, s.int_e2),
+            (&mut d.e_max, s.e_max),
         ] {
             *a = a.select(mask, b);
         }
@@ -193,8 +234,9 @@ impl<T: Real> Stat<T> {
         }
     }
 
-    /// Add the observation `o` of angles `q` at `t` to the lanes in `mask`; `energy[j]`: lane
-    /// j's energy is a conserved quantity (a still base); `moving`: some lane's base moves.
+    /// Add the observation `o` of angles `q` at `t`, with the attitude error `err`, to the lanes
+    /// in `mask`; `energy[j]`: lane j's energy is a conserved quantity (a still base);
+    /// `moving`: some lane's base moves.
     #[cfg_attr(not(debug_assertions), inline(always))]
     // Not forced inline in debug builds, whose inlined temporaries would overflow the stack.
     #[cfg_attr(debug_assertions, inline(never))]
@@ -204,6 +246,7 @@ impl<T: Real> Stat<T> {
         t: T,
         q: &[T; 3],
         o: &Obs<T>,
+        err: T,
         energy: &[bool],
         moving: bool,
     ) {
@@ -259,6 +302,16 @@ impl<T: Real> Stat<T> {
         let int_sat: [T; 3] = std::array::from_fn(|k| self.int_sat[k] + self.sat_prev[k] * dt);
         let int_p = self.int_p + self.p_prev * dt;
         let p_peak = self.p_peak.gt_max(o.power);
+        let e2 = err * err;
+        let int_e2 = self.int_e2 + (e2 + self.e2_prev) * dt * 0.5;
+        let e_max = self.e_max.gt_max(err);
+        for j in (0..T::LANES).filter(|j| mask[*j]) {
+            let (h, spread) = (dt.lane(j) * 0.5, &mut self.spread[j]);
+            if let Some(last) = spread.last_mut() {
+                last.1 += h;
+            }
+            spread.push((err.lane(j), h));
+        }
         for j in 0..T::LANES {
             if mask[j] && self.bad.lane(j) == 0.0 && o.bad.lane(j) != 0.0 {
                 self.bad.set_lane(j, o.bad.lane(j));
@@ -281,6 +334,9 @@ impl<T: Real> Stat<T> {
             (&mut d.p_prev, o.power),
             (&mut d.int_p, int_p),
             (&mut d.p_peak, p_peak),
+            (&mut d.e2_prev, e2),
+            (&mut d.int_e2, int_e2),
+            (&mut d.e_max, e_max),
         ] {
             *a = a.select(mask, b);
         }
@@ -346,6 +402,9 @@ impl<T: Real> Stat<T> {
                 l(self.p_prev)
             },
             l(self.p_peak),
+            rms(self.int_e2, self.e2_prev),
+            weighted_quantile(self.spread.get(j).map_or(&[], |v| v.as_slice()), 0.95),
+            l(self.e_max),
         ]
     }
 }

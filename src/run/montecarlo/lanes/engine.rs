@@ -18,7 +18,7 @@
 //! counts them) and the scalar model.
 
 use super::model::{Kept, LaneModel, Obs, Runs};
-use crate::control::Runtime;
+use crate::control::{law, Runtime};
 use crate::error::{CoreError, Result};
 use crate::integrate::{
     atol_of, initial_step_of, initial_trial, Dop853, Interp, Method, Pair, Rk45, Rows, Stats,
@@ -26,6 +26,7 @@ use crate::integrate::{
 };
 use crate::kernel::equations as eq;
 use crate::kernel::simd::{F, W};
+use crate::kernel::Vec3;
 use crate::model::Model;
 use crate::run::montecarlo::batch::{
     code, new_result, observe, panic_text, record_error, record_row, Job, SampleInput,
@@ -121,6 +122,9 @@ struct Slot {
     control: StepControl,
     /// The sample's sampled controller (crate::control), as `simulate` carries it.
     sampler: Option<Runtime<Box<Model>>>,
+    /// The camera's orientation (columns) at the start: without a controller, the attitude
+    /// error's reference.
+    r0: [Vec3<f64>; 3],
 }
 
 /// Remember where each lane's evaluation first failed (a singular mass matrix, a continuous
@@ -136,6 +140,15 @@ fn note<const D: usize>(
         if sing[j] && singular[j].is_none() {
             singular[j] = Some((t.0[j], lane(y, j)));
         }
+    }
+}
+
+/// A sample's attitude error (rad) at `t` from its controller's target in the state its
+/// runtime holds, or without one from its orientation at the start.
+fn attitude_error(s: &Slot, t: f64, rc: &[Vec3<f64>; 3], rh: &[Vec3<f64>; 3]) -> Result<f64> {
+    match &s.sampler {
+        Some(rt) => rt.attitude_error(t, rc, rh),
+        None => Ok(law::rotation_angle(rc, &s.r0)),
     }
 }
 
@@ -270,6 +283,32 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
         }
     }
 
+    /// The attitude errors ([`law::attitude_error`]) of the lanes in `mask` at their
+    /// observation `obs` (at `t`). A lane whose target cannot be evaluated there (a pointing
+    /// direction of zero length) fails with the law's error, as `simulate`'s outputs do, and
+    /// leaves `mask`.
+    fn attitude_errors(&mut self, mask: &mut [bool; W], t: &F, obs: &Obs) -> F {
+        let mut e = F::zero();
+        for j in 0..W {
+            if !mask[j] {
+                continue;
+            }
+            let s = self.slots[j].as_ref().expect("an active lane");
+            let (rc, rh) = (
+                obs.r_c.map(|v| v.lane_vec(j)),
+                obs.r_h.map(|v| v.lane_vec(j)),
+            );
+            match attitude_error(s, t.0[j], &rc, &rh) {
+                Ok(x) => e.0[j] = x,
+                Err(err) => {
+                    self.fail(j, err);
+                    mask[j] = false;
+                }
+            }
+        }
+        e
+    }
+
     /// Serve lane `j`'s output times up to `t_end`: `state(ti)` gives the state at `ti` and,
     /// at a step's end, the step's own derivative there.
     fn outputs_until(
@@ -318,12 +357,13 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
         }
         if job.stats_at == StatsAt::OutputTimes {
             let q = [yi[0], yi[1], yi[2]];
+            let err = attitude_error(s, ti, &o.r_c, &o.r_h)?;
             let st = s.out_stat.get_or_insert_with(|| {
                 let mut st = Stat::default();
-                st.start(&[true], ti, &q, &o);
+                st.start(&[true], ti, &q, &o, err);
                 st
             });
-            st.push(&[true], ti, &q, &o, &[still], !still);
+            st.push(&[true], ti, &q, &o, err, &[still], !still);
         }
         if job.record {
             record_row(&mut s.traj, q.as_slice(), qd.as_slice(), &o);
@@ -437,6 +477,7 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
             fresh: true,
             control: StepControl::default(),
             sampler,
+            r0: [Vec3::zero(); 3],
         });
         self.active[j] = true;
         true
@@ -531,11 +572,24 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
         for c in 0..D {
             self.f[c].blend(&mask, f0[c]);
         }
+        for j in (0..W).filter(|j| first[*j]) {
+            self.slots[j].as_mut().expect("an active lane").r0 = obs.r_c.map(|v| v.lane_vec(j));
+        }
         let q = [self.y[0], self.y[1], self.y[2]];
-        self.stat.start(&first, self.t, &q, &obs);
         if job.stats_at == StatsAt::Steps {
-            self.stat
-                .push(&mask, self.t, &q, &obs, &self.energy, self.model.moving());
+            let t = self.t;
+            let err = self.attitude_errors(&mut mask, &t, &obs);
+            let first: [bool; W] = std::array::from_fn(|j| first[j] && mask[j]);
+            self.stat.start(&first, self.t, &q, &obs, err);
+            self.stat.push(
+                &mask,
+                self.t,
+                &q,
+                &obs,
+                err,
+                &self.energy,
+                self.model.moving(),
+            );
         }
         for j in 0..W {
             if !mask[j] {
@@ -818,13 +872,21 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
         }
         self.t.blend(&accepted, t_new);
         // A lane at a jump takes its statistics' point when it restarts, with the new force.
-        let steps: [bool; W] = std::array::from_fn(|j| accepted[j] && !jump[j]);
+        let mut steps: [bool; W] = std::array::from_fn(|j| accepted[j] && !jump[j]);
         if job.stats_at == StatsAt::Steps && steps.iter().any(|a| *a) {
+            let err = self.attitude_errors(&mut steps, &t_new, &obs);
+            for j in 0..W {
+                if accepted[j] && !jump[j] && !steps[j] {
+                    accepted[j] = false;
+                    reached[j] = false;
+                }
+            }
             self.stat.push(
                 &steps,
                 t_new,
                 &[y_new[0], y_new[1], y_new[2]],
                 &obs,
+                err,
                 &self.energy,
                 self.model.moving(),
             );
