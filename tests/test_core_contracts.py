@@ -385,7 +385,8 @@ def test_max_steps_limit_is_the_cores():
 
 
 def test_core_messages_use_the_api_field_names():
-    ctl = {"motors": [None, (1.0, 0.0, 0.0, 0.0, -1.0, None, None), None], "controller": None}
+    ctl = {"motors": [None, (1.0, 0.0, 0.0, 0.0, -1.0, None, None, None, 0.0, "link"), None],
+           "controller": None}
     with pytest.raises(InvalidParameterError, match=r"motors\[1\]\.coulomb_width"):
         _core.simulate(PARAMS, FIXED, Q0, QD0, 0.0, 0.01, control=ctl)
     with pytest.raises(InvalidParameterError, match=r"JointStop\.lower, JointStop\.upper"):

@@ -82,7 +82,9 @@ def check_solver_options(
 ) -> None: ...
 def validate_params(params: NDArray[np.float64]) -> None: ...
 def validate_motor(
-    spec: tuple[float, float, float, float, float, float | None, float | None],
+    spec: tuple[
+        float, float, float, float, float, float | None, float | None, float | None, float, str
+    ],
 ) -> None: ...
 def chain_coefficients(
     spec: tuple[

@@ -18,7 +18,9 @@ pub mod motor;
 pub use crate::kernel::outputs::{non_finite_motor_output, CONTROL_OUTPUTS};
 pub use chain::{Chain, FollowShape, LowPass, Notch};
 pub use law::{CustomLaw, FeedForward, Law, Target};
-pub use motor::{load_motors, motor_output, Motor, MotorOutput, COULOMB_WIDTH};
+pub use motor::{
+    load_motors, motor_output, Encoder, Motor, MotorOutput, COULOMB_WIDTH, MAX_STIFFNESS,
+};
 
 use crate::error::{CoreError, Result};
 use crate::kernel::equations::Frames;

@@ -7,16 +7,53 @@ use crate::kernel::equations::{friction, saturate, MotorPar};
 use crate::kernel::Real;
 use crate::model::params::{MAX_DAMPING, MAX_INERTIA, MAX_TORQUE};
 
+/// The largest joint stiffness, N m/rad: the largest torque per radian of twist (as the
+/// largest gravity torque, [`MAX_TORQUE`]).
+pub const MAX_STIFFNESS: f64 = MAX_TORQUE;
+
 /// The default width of the Coulomb friction's smoothing, rad/s: the friction reaches 71% of
 /// its full value at 0.01 rad/s (0.57 deg/s), well below the rates a stabiliser works at.
 pub const COULOMB_WIDTH: f64 = 0.01;
+
+/// What a joint's encoder reads: the link's angle (after the joint's spring) or the rotor's.
+/// For a rigid joint they are the same.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Encoder {
+    #[default]
+    Link,
+    Rotor,
+}
+
+impl Encoder {
+    /// The names `Motor(encoder=...)` takes, in the enum's order.
+    pub const NAMES: [&'static str; 2] = ["link", "rotor"];
+
+    /// The encoder named `s`, or an error naming `owner` and the choices.
+    pub fn parse(s: &str, owner: &str) -> Result<Self> {
+        match s {
+            "link" => Ok(Encoder::Link),
+            "rotor" => Ok(Encoder::Rotor),
+            _ => Err(CoreError::invalid(
+                owner,
+                format!("{s:?}"),
+                "must be \"link\" (the encoder reads the joint's link, after its spring) or \
+                 \"rotor\" (it reads the motor's rotor)",
+            )),
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        Encoder::NAMES[self as usize]
+    }
+}
 
 /// A motor on one joint. All torques in N m, rates in rad/s.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Motor {
     /// Largest torque delivered (inf: no limit); a command beyond it is clipped.
     pub limit: f64,
-    /// The rotor's inertia about the joint axis, kg m^2 (added to M's diagonal).
+    /// The rotor's inertia about the joint axis, kg m^2 (added to M's diagonal for a rigid
+    /// joint; a compliant joint's rotor is a body of its own with this inertia).
     pub armature: f64,
     /// Viscous friction, N m s/rad.
     pub viscous: f64,
@@ -27,6 +64,12 @@ pub struct Motor {
     pub kt: Option<f64>,
     /// Winding resistance, ohm (with `kt`: the electrical power).
     pub resistance: Option<f64>,
+    /// The joint's torsional stiffness between rotor and link, N m/rad (None: rigid).
+    pub stiffness: Option<f64>,
+    /// The spring's damping, N m s/rad (only with `stiffness`).
+    pub stiffness_damping: f64,
+    /// What the joint's encoder reads.
+    pub encoder: Encoder,
 }
 
 impl Default for Motor {
@@ -39,6 +82,9 @@ impl Default for Motor {
             width: COULOMB_WIDTH,
             kt: None,
             resistance: None,
+            stiffness: None,
+            stiffness_damping: 0.0,
+            encoder: Encoder::Link,
         }
     }
 }
@@ -124,7 +170,53 @@ impl Motor {
                 ));
             }
         }
+        if let Some(k) = self.stiffness {
+            if !(k > 0.0) || !(k <= MAX_STIFFNESS) {
+                return Err(CoreError::invalid(
+                    name("stiffness"),
+                    k,
+                    format!(
+                        "must be finite, > 0 and <= {} N m/rad (None: a rigid joint)",
+                        exact(MAX_STIFFNESS)
+                    ),
+                ));
+            }
+            if !(self.armature > 0.0) {
+                return Err(CoreError::invalid(
+                    name("armature"),
+                    self.armature,
+                    "must be > 0 kg m^2 for a compliant joint (stiffness given): the rotor \
+                     between the motor and the spring is a body of its own, and a massless one \
+                     has no dynamics; give the rotor's inertia, or stiffness=None for a rigid \
+                     joint",
+                ));
+            }
+        }
+        let c = self.stiffness_damping;
+        if !(c >= 0.0) || !(c <= MAX_DAMPING) {
+            return Err(CoreError::invalid(
+                name("stiffness_damping"),
+                c,
+                format!(
+                    "must be finite, >= 0 and <= {} N m s/rad (the model overflows beyond)",
+                    exact(MAX_DAMPING)
+                ),
+            ));
+        }
+        if c > 0.0 && self.stiffness.is_none() {
+            return Err(CoreError::invalid(
+                name("stiffness_damping"),
+                c,
+                "damps the joint's spring: give the stiffness too (a rigid joint has none)",
+            ));
+        }
         Ok(())
+    }
+
+    /// The joint is compliant (a spring between rotor and link).
+    #[inline]
+    pub fn compliant(&self) -> bool {
+        self.stiffness.is_some()
     }
 }
 

@@ -4,8 +4,8 @@
 
 use super::{extract_profile, to_pyerr};
 use crate::control::{
-    Chain, Control, Controller, CustomLaw, FeedForward, FollowShape, Law, LowPass, Motor, Noise,
-    Notch, Record, Target,
+    Chain, Control, Controller, CustomLaw, Encoder, FeedForward, FollowShape, Law, LowPass, Motor,
+    Noise, Notch, Record, Target,
 };
 use crate::error::{CoreError, Result};
 use crate::model::profile::Profile;
@@ -62,7 +62,8 @@ fn motor(obj: &Bound<'_, PyAny>) -> PyResult<Option<Motor>> {
     if obj.is_none() {
         return Ok(None);
     }
-    let (limit, armature, viscous, coulomb, width, kt, resistance): (
+    #[allow(clippy::type_complexity)]
+    let (limit, armature, viscous, coulomb, width, kt, resistance, stiffness, damping, encoder): (
         f64,
         f64,
         f64,
@@ -70,6 +71,9 @@ fn motor(obj: &Bound<'_, PyAny>) -> PyResult<Option<Motor>> {
         f64,
         Option<f64>,
         Option<f64>,
+        Option<f64>,
+        f64,
+        String,
     ) = obj.extract()?;
     Ok(Some(Motor {
         limit,
@@ -79,6 +83,9 @@ fn motor(obj: &Bound<'_, PyAny>) -> PyResult<Option<Motor>> {
         width,
         kt,
         resistance,
+        stiffness,
+        stiffness_damping: damping,
+        encoder: Encoder::parse(&encoder, "Motor.encoder").map_err(to_pyerr)?,
     }))
 }
 

@@ -172,7 +172,16 @@ class Motor:
     coulomb : Coulomb friction, N m, smoothed over ``coulomb_width`` rad/s (> 0).
     kt : torque constant, N m/A, for the winding current (None: not reported).
     resistance : winding resistance, ohm (needs kt), for the electrical power
-        ``R i**2 + tau * qd``.
+        ``R i**2 + tau * qd`` (the rotor's rate for a compliant joint).
+    stiffness : the joint's torsional stiffness K between the rotor and the link, N m/rad
+        (finite > 0; None: a rigid joint, the rotor one body with the link). A compliant joint
+        needs ``armature > 0``: its rotor is then a body of its own (inertia J = armature, not
+        added to M) driven by the motor and by the spring ``K (theta - q) + c (theta' - q')``
+        (docs/MODEL.md, "Compliant joints"); the motor's friction acts on the rotor's rate.
+    stiffness_damping : the spring's damping c, N m s/rad (>= 0; only with ``stiffness``).
+    encoder : what the joint's encoder reads: ``"link"`` (the joint angle q, after the spring)
+        or ``"rotor"`` (the rotor angle theta); the same for a rigid joint. The camera's IMU
+        reads the links.
     """
 
     torque_limit: float = math.inf
@@ -182,22 +191,41 @@ class Motor:
     coulomb_width: float = COULOMB_WIDTH
     kt: float | None = None
     resistance: float | None = None
+    stiffness: float | None = None
+    stiffness_damping: float = 0.0
+    encoder: str = "link"
 
     def __post_init__(self) -> None:
         # The numbers' type here (kept as the floats checked: an int beyond double range is
         # inf); their ranges in the core's one rule (Motor::check), which runs check too.
         for n in ("torque_limit", "armature", "viscous", "coulomb", "coulomb_width", "kt",
-                  "resistance"):  # fmt: skip
+                  "resistance", "stiffness", "stiffness_damping"):  # fmt: skip
             v = getattr(self, n)
-            if v is not None or n not in ("kt", "resistance"):
+            if v is not None or n not in _OPTIONAL_MOTOR_FIELDS:
                 object.__setattr__(self, n, real(f"Motor: {n}", v, finite=False))
+        if not isinstance(self.encoder, str):
+            raise InvalidParameterError(
+                f"Motor: encoder = {short(self.encoder)} must be \"link\" or \"rotor\""
+            )
         _core.validate_motor(self.spec())
 
-    def spec(self) -> tuple[float, float, float, float, float, float | None, float | None]:
+    @property
+    def compliant(self) -> bool:
+        """The joint has a spring between the rotor and the link (``stiffness`` given)."""
+        return self.stiffness is not None
+
+    def spec(self) -> tuple[float, float, float, float, float, float | None, float | None,
+                            float | None, float, str]:  # fmt: skip
         return (float(self.torque_limit), float(self.armature), float(self.viscous),
                 float(self.coulomb), float(self.coulomb_width),
                 None if self.kt is None else float(self.kt),
-                None if self.resistance is None else float(self.resistance))  # fmt: skip
+                None if self.resistance is None else float(self.resistance),
+                None if self.stiffness is None else float(self.stiffness),
+                float(self.stiffness_damping), self.encoder)  # fmt: skip
+
+
+#: The Motor fields that may be None.
+_OPTIONAL_MOTOR_FIELDS = ("kt", "resistance", "stiffness")
 
 
 @dataclass(frozen=True)

@@ -10,6 +10,9 @@ keys for one joint; ``enabled = false`` (top level or per joint) leaves joints w
     coulomb = 5e-3          # N m, smoothed over coulomb_width (rad/s, default 0.01)
     kt = 0.08               # N m/A (current)
     resistance = 6.0        # ohm (electrical power)
+    stiffness = 40.0        # N m/rad: a compliant joint (absent: rigid; needs armature > 0)
+    stiffness_damping = 0.01  # N m s/rad (with stiffness)
+    encoder = "rotor"       # what the encoder reads: "link" (default) or "rotor"
 
 ``[controller]``: ``kind = "attitude" | "joint" | "none"``, ``rate`` (Hz, or ``"continuous"``),
 ``delay``, ``feedforward`` (``"none"``, ``"gravity"``, ``"computed_torque"``), ``noise = {encoder,
@@ -56,7 +59,7 @@ __all__ = ["MOTOR_KEYS", "CONTROLLER_KEYS", "CONTROLLER_TABLES", "motors", "cont
 
 _JOINTS = ("rho", "phi", "psi")
 MOTOR_KEYS = ("torque_limit", "armature", "viscous", "coulomb", "coulomb_width", "kt",
-              "resistance", "enabled")  # fmt: skip
+              "resistance", "stiffness", "stiffness_damping", "encoder", "enabled")  # fmt: skip
 #: The attitude law's signal chain's keys (flat numbers, and the filters' tables).
 _CHAIN_KEYS = ("follow_deadband", "follow_expo", "follow_speed", "gyro_lowpass", "dterm_lowpass",
                "notches")  # fmt: skip
@@ -73,10 +76,20 @@ CONTROLLER_TABLES = {"noise": _NOISE_KEYS, "reference": _JOINTS, "direction": _A
                      "gyro_lowpass": _LOWPASS_KEYS, "dterm_lowpass": _LOWPASS_KEYS}  # fmt: skip
 
 
+def _motor_value(v: Any, key: str, x: object, name: str) -> Any:
+    """A ``[motors]`` key's value: the encoder's name, or a number (:func:`_motor_number`)."""
+    if name == "encoder":
+        if not isinstance(x, str):
+            raise v.error(key, f"encoder = {x!r} must be \"link\" or \"rotor\"")
+        return x
+    return _motor_number(v, key, x, name)
+
+
 def _motor_number(v: Any, key: str, x: object, name: str) -> float:
     if name == "torque_limit" and isinstance(x, float) and math.isinf(x) and x > 0:
         return math.inf
-    return float(v.number(key, x, lo=0.0, lo_open=name in ("torque_limit", "coulomb_width", "kt")))
+    return float(v.number(key, x, lo=0.0, lo_open=name in ("torque_limit", "coulomb_width", "kt",
+                                                                  "stiffness")))
 
 
 def motors(v: Any, key: str, t: dict[str, Any]) -> tuple[list[Motor | None] | None, dict[str, Any]]:
@@ -97,7 +110,7 @@ def motors(v: Any, key: str, t: dict[str, Any]) -> tuple[list[Motor | None] | No
             out.append(None)
             cfg[j] = {"enabled": False}
             continue
-        kw = {k: _motor_number(v, where[k], x, k) for k, x in merged.items()}
+        kw = {k: _motor_value(v, where[k], x, k) for k, x in merged.items()}
         try:
             m = Motor(**kw)
         except InvalidParameterError as e:

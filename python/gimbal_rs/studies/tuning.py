@@ -88,7 +88,8 @@ def _motor(v: Validator, key: str, t: object) -> tuple[Any, dict[str, Any]]:
 
     table = v.table(key, t)
     v.check_keys(key, table, [k for k in control_config.MOTOR_KEYS if k != "enabled"])
-    kw = {k: control_config._motor_number(v, f"{key}.{k}", x, k) for k, x in table.items()}
+    kw: dict[str, Any] = {k: control_config._motor_number(v, f"{key}.{k}", x, k)
+                          for k, x in table.items()}
     try:
         m = sizable("the candidate", Motor(**kw))
     except InvalidParameterError as e:
