@@ -5,6 +5,7 @@ and the dense solution's times (their type, and past the end of a failed run).""
 
 from __future__ import annotations
 
+import dataclasses
 import datetime
 import math
 import pickle
@@ -98,8 +99,7 @@ def test_motor_refuses_numbers_the_model_cannot_hold(kw: dict, field: str) -> No
     with pytest.raises(InvalidParameterError, match=rf"Motor\..*{field}") as e:
         C.Motor(**kw)
     # The same rule, the same words, where the core meets a motor in a run.
-    fields = ("torque_limit", "armature", "viscous", "coulomb", "coulomb_width", "kt",
-              "resistance")  # fmt: skip
+    fields = tuple(f.name for f in dataclasses.fields(C.Motor))  # the spec's order
     spec = tuple(kw.get(f, d) for f, d in zip(fields, C.Motor().spec(), strict=True))
     ctl = {"motors": [None, spec, None], "controller": None}
     fixed = g.FixedBase().spec()

@@ -87,21 +87,27 @@ def test_isolation_of_a_slow_loop_is_the_fundamental_of_the_sampled_response() -
             assert np.max(np.abs(h - iso[:, axis])) < 2e-4 * max(1.0, np.max(np.abs(iso)))
 
 
-@pytest.mark.parametrize("ctl, axes, pitch", [
-    (dataclasses.replace(FOLLOW, feedforward="computed_torque"), (0, 2), 0.0),
+@pytest.mark.parametrize("ctl, axes, pitch, settle", [
+    (dataclasses.replace(FOLLOW, feedforward="computed_torque"), (0, 2), 0.0, 3.0),
     (control.JointPID(kp=3.0, ki=6.0, kd=0.05, reference=list(POSE), rate=500.0,
-                      feedforward="gravity"), (0, 1), 0.0),
-    (dataclasses.replace(FOLLOW, target="hold", ki=40.0), (1,), 0.3),
-], ids=["computed-torque", "joint-pid", "tilted-handle-integral"])  # fmt: skip
+                      feedforward="gravity"), (0, 1), 0.0, 3.0),
+    (dataclasses.replace(FOLLOW, target="hold", ki=40.0), (1,), 0.3, 3.0),
+    (dataclasses.replace(FOLLOW, target="hold", ki=40.0, feedforward="none"), (1, 2), 0.0, 6.0),
+], ids=["computed-torque", "joint-pid", "tilted-handle-integral",
+        "integral-holds-gravity"])  # fmt: skip
 def test_isolation_of_other_laws_and_feedforwards_matches_their_dwell(
-        ctl: control.Controller, axes: tuple[int, ...], pitch: float) -> None:  # fmt: skip
+        ctl: control.Controller, axes: tuple[int, ...], pitch: float,
+        settle: float) -> None:  # fmt: skip
     """The computed-torque feed-forward (it cancels the handle's acceleration, sampled), a joint
-    PID (the joints hold their angles: the camera turns with the handle), and a handle pitched
-    0.3 rad with integral action, each against its sine-dwell at 9 Hz."""
+    PID (the joints hold their angles: the camera turns with the handle), a handle pitched
+    0.3 rad with integral action, and the integrators holding phi against gravity (no
+    feed-forward: their world torque, mapped through joint axes the handle's rotation turns,
+    passes the handle's rotation to the joints; the run starts with them empty, so the camera
+    sags before they fill), each against its sine-dwell at 9 Hz."""
     la = control.analyze(PARAMS, MOTOR, ctl, POSE, base=g.FixedBase(theta=pitch))
     iso = la.isolation(9.0)[0]
     for axis in axes:
-        h = _dwell(ctl, 9.0, axis, settle=3.0, pitch=pitch)
+        h = _dwell(ctl, 9.0, axis, settle=settle, pitch=pitch)
         assert np.max(np.abs(h - iso[:, axis])) < 2e-4 * max(1.0, np.max(np.abs(iso)))
 
 

@@ -25,16 +25,20 @@ MOTOR = control.Motor(torque_limit=0.2, armature=1e-5, viscous=1e-3, coulomb=2e-
                       resistance=5.0)  # fmt: skip
 
 
+#: A compliant psi (issue 25): its rotor's angle, rate, spring torque and energies are series too.
+SOFT = [MOTOR, MOTOR, dataclasses.replace(MOTOR, stiffness=30.0, stiffness_damping=1e-3)]
+
+
 def _controllers():
     for rate in (1000.0, None):
         yield control.JointPID(kp=3.0, ki=0.5, kd=0.2, reference=[0.0, 1.05, 0.0], rate=rate)
         yield control.AttitudeController(kp=4.0, ki=0.2, kd=0.3, target="follow", rate=rate)
 
 
-def _run(ctrl):
+def _run(ctrl, motors=MOTOR):
     hand = g.PrescribedBase(pitch=g.profiles.sine(0.05, 3.0))
     return g.simulate(BAL, [0.0, 1.0, 0.0], [0.0, 0.0, 0.0], (0.0, 0.2), t_eval=T_EVAL,
-                      base=hand, motors=MOTOR, controller=ctrl)  # fmt: skip
+                      base=hand, motors=motors, controller=ctrl)  # fmt: skip
 
 
 def _expected(r: g.SimulationResult) -> dict[str, np.ndarray]:
@@ -57,16 +61,21 @@ def _expected(r: g.SimulationResult) -> dict[str, np.ndarray]:
     if r.control is not None:
         for f in dataclasses.fields(r.control):
             a = getattr(r.control, f.name)
-            if a.shape[:1] == r.t.shape:  # a time series (torque_limit is the run's constant)
+            # A time series (torque_limit is the run's constant; a rigid run has no rotors).
+            if a is not None and a.shape[:1] == r.t.shape:
                 put(f.name, a, JOINTS)
     return out
 
 
+@pytest.mark.parametrize("compliant", [False, True], ids=["rigid", "compliant"])
 @pytest.mark.parametrize("ctrl", list(_controllers()), ids=lambda c: f"{type(c).__name__}-"
                          f"{'continuous' if c.rate is None else 'sampled'}")  # fmt: skip
-def test_table_holds_every_control_and_derived_output(ctrl, tmp_path):
-    r = _run(ctrl)
+def test_table_holds_every_control_and_derived_output(ctrl, compliant, tmp_path):
+    r = _run(ctrl, SOFT if compliant else MOTOR)
     assert r.success and r.control is not None
+    rotors = [n for n in ("rotor_angle_psi", "spring_torque_psi", "rotor_kinetic")
+              if n in _expected(r)]
+    assert len(rotors) == (3 if compliant else 0)
     assert r.control.saturated.any()  # the small limit bites: saturation is in the record
     want = _expected(r)
     for name in ("tau_cmd_phi", "tau_phi", "saturated_phi", "current_phi", "power_phi",
@@ -94,8 +103,10 @@ def test_table_holds_every_control_and_derived_output(ctrl, tmp_path):
     np.testing.assert_array_equal(back["attitude_error"], r.control.attitude_error)
 
 
-def test_a_study_data_file_holds_every_output(tmp_path):
-    r = _run(control.AttitudeController(kp=4.0, kd=0.3, target="follow"))
+@pytest.mark.parametrize("compliant", [False, True], ids=["rigid", "compliant"])
+def test_a_study_data_file_holds_every_output(compliant, tmp_path):
+    r = _run(control.AttitudeController(kp=4.0, kd=0.3, target="follow"),
+             SOFT if compliant else MOTOR)
     csv, npz = None, None
     for p in summary.write_data(r, tmp_path / "run", label="on"):
         if p.suffix == ".csv":
@@ -112,7 +123,11 @@ def test_a_study_data_file_holds_every_output(tmp_path):
     np.testing.assert_allclose(data[:, names.index("tau_phi")], r.control.tau[:, 1], rtol=1e-9)
     with np.load(npz) as z:
         for f in dataclasses.fields(r.control):
-            np.testing.assert_array_equal(z[f"control.{f.name}"], getattr(r.control, f.name))
+            want = getattr(r.control, f.name)
+            if want is None:  # a rigid run's rotors
+                assert f"control.{f.name}" not in z and not compliant
+            else:
+                np.testing.assert_array_equal(z[f"control.{f.name}"], want)
         for name in DOCUMENTED:
             np.testing.assert_array_equal(z[name], getattr(r, name), err_msg=name)
 

@@ -28,6 +28,8 @@ __all__ = [
     # H9b: the single-sourced Monte Carlo boundary (src/python/montecarlo.rs, src/python/mod.rs)
     "PARAM_LAYOUT",
     "BASE_CHANNELS",
+    "COMPLIANCE_OUTPUTS",
+    "MOTOR_ENCODERS",
     "CONTROL_LAYOUT",
     "MC_STATUS",
     "mc_validate",
@@ -380,6 +382,8 @@ def outputs(
 # --- H9b: the Monte Carlo boundary (src/python/montecarlo.rs) ------------------------------
 PARAM_LAYOUT: list[tuple[str, int, list[int]]]
 BASE_CHANNELS: list[str]
+COMPLIANCE_OUTPUTS: list[str]
+MOTOR_ENCODERS: list[str]
 MC_STATUS: dict[str, int]
 
 class _McResult(TypedDict):

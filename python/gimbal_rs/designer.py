@@ -702,10 +702,19 @@ def linearize(
     it and 0 beyond. A controller is not part of A: :func:`gimbal_rs.control.analyze` closes the
     loop.
 
+    With some compliant motor (``Motor(stiffness=K, stiffness_damping=c)``) the state is
+    ``(q, qd, theta, theta_dot)``, 2k + 6: the three rotor angles and rates after the links',
+    linearised with every rotor at its link (``theta = q``, ``theta_dot = qd``: the springs
+    unloaded). A compliant joint's rotor (inertia ``armature``, not added to M) carries the
+    motor's torque and friction and is joined to its link by ``K (theta - q) + c (theta_dot -
+    qd)``: B enters at the compliant rotors' rows (and at the links' of the rigid joints). A
+    rigid joint's rotor pair follows its link (its rows are the link's rate and acceleration;
+    two zero eigenvalues each).
+
     Returns
     -------
-    A : (2k, 2k)
-    B : (2k, 3)
+    A : (2k, 2k), or (2k + 6, 2k + 6) with a compliant motor
+    B : (2k, 3), or (2k + 6, 3)
 
     Raises
     ------
@@ -742,10 +751,11 @@ class Modes:
     damping_ratio : (m,) ``-Re(lambda) / |lambda|``.
     shape : (m, 3) the joint-angle part of each mode's eigenvector (normalised, largest entry
         positive and real).
-    eigenvalues : (2k,) all eigenvalues of A (1/s).
+    eigenvalues : (2k,) all eigenvalues of A (1/s); (2k + 6,) with a compliant motor.
     neutral : number of zero eigenvalues (directions nothing restores: rho on a level base, psi
-        of a balanced camera; each gives one, or two without joint damping).
-    A : (2k, 2k) the state matrix.
+        of a balanced camera; each gives one, or two without joint damping; and two per rigid
+        joint's rotor with a compliant motor).
+    A : (2k, 2k) the state matrix ((2k + 6, 2k + 6) with a compliant motor).
     """
 
     q: FloatArray
@@ -794,6 +804,9 @@ def natural_frequencies(
     still in ``base``'s pose at ``t``. Unpowered (joint damping only) by default; with
     ``motors``, of the plant the unpowered motors make (their rotor inertia and friction, see
     :func:`linearize`; they do not move the equilibrium, at rest their torque is zero).
+    A compliant motor adds its joint's structural modes (the rotor against the link through
+    the spring; A is then (2k + 6, 2k + 6), and a rigid joint's rotor adds two zero eigenvalues
+    to ``neutral``); ``shape`` is still the links' part.
 
     The eigenvalues of :func:`linearize`'s exact A; a complex pair is one oscillatory mode.
     """

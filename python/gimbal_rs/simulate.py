@@ -225,10 +225,34 @@ class SimulationResult:
 
     def _derived(self) -> dict[str, FloatArray]:
         if self._cache is None:
-            self._cache = _derived_outputs(
+            out = _derived_outputs(
                 self.params, self.base, self._torques, self.t, self.q, self.qd, self.qdd
             )
+            c = self.control
+            if c is not None and c.rotor_kinetic is not None and c.spring_potential is not None:
+                # Compliant joints: their rotors' kinetic energy and their springs' potential.
+                out["T"] = out["T"] + c.rotor_kinetic
+                out["V"] = out["V"] + c.spring_potential
+                out["E"] = out["T"] + out["V"]
+            self._cache = out
         return self._cache
+
+    @property
+    def rotor_angle(self) -> FloatArray | None:
+        """(n, 3) the rotors' angles theta (rad; a rigid joint's is its link's), with some
+        compliant joint (else None): :attr:`control`'s."""
+        return None if self.control is None else self.control.rotor_angle
+
+    @property
+    def rotor_rate(self) -> FloatArray | None:
+        """(n, 3) the rotors' rates theta' (rad/s), with some compliant joint (else None)."""
+        return None if self.control is None else self.control.rotor_rate
+
+    @property
+    def spring_torque(self) -> FloatArray | None:
+        """(n, 3) the torque each joint transmits to its link (N m; a compliant joint's spring
+        torque), with some compliant joint (else None)."""
+        return None if self.control is None else self.control.spring_torque
 
     @property
     def success(self) -> bool:
@@ -316,6 +340,8 @@ class SimulationResult:
             cols += _split(name, _UNITS[name], getattr(self, name), "xyz")
         if self.control is not None:
             for name in ControlResult.SERIES:
+                if getattr(self.control, name) is None:
+                    continue  # the rotors of a run without a compliant joint
                 cols += _split(name, ControlResult.UNITS[name], getattr(self.control, name),
                                ("rho", "phi", "psi"))  # fmt: skip
         return cols

@@ -120,8 +120,10 @@ def write_data(
     }
     control = getattr(result, "control", None)
     if control is not None:
+        # (A rigid run has no rotors: those fields are None and not written.)
         arrays.update({f"control.{f.name}": np.asarray(getattr(control, f.name))
-                       for f in dataclasses.fields(control)})  # fmt: skip
+                       for f in dataclasses.fields(control)
+                       if getattr(control, f.name) is not None})  # fmt: skip
     # Events and impacts are not rows of the table: each event's times and states, and the
     # impacts as rows of their fields (impact_fields).
     for i, (te, ye) in enumerate(zip(getattr(result, "t_events", None) or (),

@@ -23,10 +23,10 @@ pub use motor::{
 };
 
 use crate::error::{CoreError, Result};
-use crate::kernel::equations::Frames;
+use crate::kernel::equations::{self as eq, Frames};
 use crate::kernel::Vec3;
 use crate::model::base::BaseMode;
-use crate::model::{EomCache, Keep, Model};
+use crate::model::{rotor_at_links, EomCache, Keep, Model, Rotor, ROTOR_STATES};
 use crate::random::{key_of, Stream};
 use nalgebra::SVector;
 use std::cell::{Cell, RefCell};
@@ -264,6 +264,9 @@ pub struct Log {
     /// A continuous law's ODE states at each output time, in output order (empty for laws
     /// without them).
     pub continuous: Vec<[f64; law::CONTINUOUS_STATES]>,
+    /// The rotors' states `[theta, theta']` at each output time, in output order (empty
+    /// without a compliant joint).
+    pub rotor: Vec<Rotor>,
 }
 
 impl Log {
@@ -317,6 +320,10 @@ pub struct Runtime<M: Deref<Target = Model>> {
     dt: f64,
     held: Cell<[f64; 3]>,
     st: RefCell<State>,
+    /// The rotors' state of the evaluation at hand (a model with compliant joints; set by the
+    /// run before each evaluation) and their rates at the last one.
+    rotor: Cell<Option<Rotor>>,
+    rotor_rates: Cell<Rotor>,
 }
 
 impl<M: Deref<Target = Model>> Runtime<M> {
@@ -365,6 +372,8 @@ impl<M: Deref<Target = Model>> Runtime<M> {
             t0,
             dt,
             held: Cell::new([0.0; 3]),
+            rotor: Cell::new(None),
+            rotor_rates: Cell::new([0.0; ROTOR_STATES]),
             st: RefCell::new(State {
                 next: 0,
                 law,
@@ -393,6 +402,25 @@ impl<M: Deref<Target = Model>> Runtime<M> {
         self.sample_on(c.frames(), t, q.as_slice(), qd.as_slice(), law, dt)
     }
 
+    /// The rotors' state `[theta, theta']` for the evaluations that follow (a model with
+    /// compliant joints).
+    #[inline(always)]
+    pub fn set_rotor(&self, r: &[f64]) {
+        self.rotor.set(Some(std::array::from_fn(|i| r[i])));
+    }
+
+    /// Their rates `[theta', theta'']` at the last evaluation.
+    #[inline(always)]
+    pub fn rotor_rates(&self) -> Rotor {
+        self.rotor_rates.get()
+    }
+
+    /// Keep the rotors' state at an output time (for [`records`]).
+    pub fn log_rotor(&self, r: &[f64]) {
+        let r = std::array::from_fn(|i| r[i]);
+        self.st.borrow_mut().log.rotor.push(r);
+    }
+
     /// A due sample from the state's frames: the sensors, the law, [`Runtime::finish`].
     fn sample_on(
         &self,
@@ -404,7 +432,9 @@ impl<M: Deref<Target = Model>> Runtime<M> {
         dt: f64,
     ) -> Result<()> {
         let c = self.controller().expect("a due sample has a controller");
-        let mut meas = law::measure_at(fr, q, qd, &c.noise, None);
+        let (qe, qde) = self.model.encoders(q, qd, self.rotor.get().as_ref());
+        let k = q.len();
+        let mut meas = law::measure_at(fr, &qe[..k], &qde[..k], &c.noise, None);
         self.perturb(&mut meas);
         let u = c.command_from(&self.model, &mut law, t, &meas, Some(dt))?;
         self.finish(t, u, law)
@@ -536,7 +566,17 @@ impl<M: Deref<Target = Model>> Runtime<M> {
     /// profiles; None when nothing commands the motors but the profiles.
     #[inline(always)]
     pub fn command(&self, t: f64, q: &[f64], qd: &[f64]) -> Result<Option<[f64; 3]>> {
-        self.command_with(t, |noise| law::measure(&self.model, t, q, qd, noise, None))
+        self.command_with(t, |noise| {
+            let (qe, qde) = self.model.encoders(q, qd, self.rotor.get().as_ref());
+            let k = q.len();
+            law::measure_at(
+                &self.model.frames_of(t, q, qd),
+                &qe[..k],
+                &qde[..k],
+                noise,
+                None,
+            )
+        })
     }
 
     /// [`Runtime::command`], a continuous law reading the sensors from `meas` (called only
@@ -576,21 +616,32 @@ impl<M: Deref<Target = Model>> Runtime<M> {
         qd: &SVector<f64, N>,
     ) -> Result<SVector<f64, N>> {
         let model = &*self.model;
-        if keep == Keep::State {
+        let rotor = self.rotor.get();
+        // The encoders read the links, or a compliant joint's rotor where its motor says so.
+        let (qe, qde) = model.encoders(q.as_slice(), qd.as_slice(), rotor.as_ref());
+        let (qe, qde) = (&qe[..N], &qde[..N]);
+        let (qdd, rates) = if keep == Keep::State {
             // The motors enter M and f when some joint has one or the controller commands them.
             let motored = model.has_motors() || self.controller().is_some();
             model.fill(c, t, q, qd, motored);
             let fr = c.frames();
-            let cmd = self.command_with(t, |n| {
-                law::measure_at(fr, q.as_slice(), qd.as_slice(), n, None)
-            })?;
-            return model.accel_filled(c, t, q, qd, cmd.as_ref());
+            let cmd = self.command_with(t, |n| law::measure_at(fr, qe, qde, n, None))?;
+            model.accel_filled(c, t, q, qd, rotor.as_ref(), cmd.as_ref())?
+        } else {
+            let fr = model.frames_kept(c, keep, t, q, qd);
+            let cmd = self.command_with(t, |n| law::measure_at(&fr, qe, qde, n, None))?;
+            match rotor {
+                Some(r) => model.accel_rotor_at(&fr, t, q, qd, &r, cmd.as_ref())?,
+                None => (
+                    model.accel_at(&fr, t, q, qd, cmd.as_ref())?,
+                    [0.0; ROTOR_STATES],
+                ),
+            }
+        };
+        if rotor.is_some() {
+            self.rotor_rates.set(rates);
         }
-        let fr = model.frames_kept(c, keep, t, q, qd);
-        let cmd = self.command_with(t, |n| {
-            law::measure_at(&fr, q.as_slice(), qd.as_slice(), n, None)
-        })?;
-        model.accel_at(&fr, t, q, qd, cmd.as_ref())
+        Ok(qdd)
     }
 
     /// [`Runtime::accel`] compiled for the widest instruction set the lanes may use here
@@ -658,14 +709,15 @@ pub fn first_non_finite(rec: &Record) -> Option<(usize, usize)> {
     })
 }
 
-/// The motors' and the controller's outputs at states `(t, q, qd)` (flat, `k` per time) of a
-/// run whose samples `log` holds.
+/// The motors' and the controller's outputs at states `(t, q, qd)` with accelerations `qdd`
+/// (flat, `k` per time) of a run whose samples (and rotors) `log` holds.
 pub fn records(
     model: &Model,
     log: &Log,
     t: &[f64],
     q: &[f64],
     qd: &[f64],
+    qdd: &[f64],
     k: usize,
 ) -> Result<Record> {
     let mut rec = Record::default();
@@ -676,24 +728,64 @@ pub fn records(
         .unwrap_or_default();
     let ctl = model.control.as_ref().and_then(|c| c.active());
     let (par, _) = model.kernel_par();
+    let compliant = model.compliant();
+    rec.compliant = compliant;
     for (i, &ti) in t.iter().enumerate() {
         let (qi, qdi) = (&q[i * k..(i + 1) * k], &qd[i * k..(i + 1) * k]);
+        // The rotors (a compliant model logs them at every output time; a rigid joint's are
+        // its link's).
+        let rotor = compliant.then(|| {
+            log.rotor
+                .get(i)
+                .copied()
+                .unwrap_or_else(|| rotor_at_links(qi, qdi))
+        });
         let (mut st, sample) = log.state_at(ctl, i, ti);
         let u = match ctl {
             None => [0.0; 3],
-            Some(c) if c.rate.is_none() => c.command(model, &mut st, ti, qi, qdi, None, None)?,
+            Some(c) if c.rate.is_none() => {
+                c.command(model, &mut st, ti, qi, qdi, rotor.as_ref())?
+            }
             Some(_) => sample.map_or([0.0; 3], |s| log.held[s]),
         };
         let p = model.profile_torques(ti);
+        let mp = &par.motor;
+        let (mut kinetic, mut potential) = (0.0, 0.0);
         for j in 0..3 {
             let cmd = u[j] + p[j];
-            let o = motor_output(&par.motor, motors[j].as_ref(), j, cmd, qdi[j]);
+            // A compliant joint's motor turns its rotor: its friction and power at the
+            // rotor's rate.
+            let rate = match &rotor {
+                Some(r) if mp.compliant[j] => r[3 + j],
+                _ => qdi[j],
+            };
+            let o = motor_output(mp, motors[j].as_ref(), j, cmd, rate);
             rec.cmd.push(cmd);
             rec.tau.push(o.delivered);
             rec.saturated.push(o.saturated);
             rec.friction.push(o.friction);
             rec.current.push(o.current);
             rec.power.push(o.power);
+            if let Some(r) = &rotor {
+                let (th, thd) = (r[j], r[3 + j]);
+                let tau_s = if mp.compliant[j] {
+                    let s = eq::spring(mp, j, qi[j], qdi[j], th, thd);
+                    kinetic += 0.5 * mp.armature[j] * thd * thd;
+                    potential += 0.5 * mp.stiffness[j] * (th - qi[j]) * (th - qi[j]);
+                    s
+                } else {
+                    // A rigid joint transmits what drives its rotor (and link) less what
+                    // accelerates the rotor.
+                    o.delivered - o.friction - mp.armature[j] * qdd[i * k + j]
+                };
+                rec.rotor_angle.push(th);
+                rec.rotor_rate.push(thd);
+                rec.spring_torque.push(tau_s);
+            }
+        }
+        if rotor.is_some() {
+            rec.rotor_kinetic.push(kinetic);
+            rec.spring_potential.push(potential);
         }
         let (err, integral, yaw) = match ctl {
             Some(c) => c.law.report(model, &st, ti, qi, qdi)?,
@@ -726,11 +818,23 @@ pub struct Record {
     pub integral: Vec<f64>,
     /// The follow filter's heading, rad, (n,) (the target's heading for other targets).
     pub target_yaw: Vec<f64>,
+    /// With some compliant joint (else empty): the rotors' angles (rad) and rates (rad/s),
+    /// the torque each joint transmits to its link (N m: a compliant joint's spring torque
+    /// `K (theta - q) + c (theta' - q')`; a rigid joint's `tau - friction - J q''`), and per
+    /// time (n,) the compliant rotors' kinetic energy `sum J theta'^2 / 2` and the springs'
+    /// `sum K (theta - q)^2 / 2` (J).
+    pub rotor_angle: Vec<f64>,
+    pub rotor_rate: Vec<f64>,
+    pub spring_torque: Vec<f64>,
+    pub rotor_kinetic: Vec<f64>,
+    pub spring_potential: Vec<f64>,
+    /// The model has some compliant joint (the five above are filled).
+    pub compliant: bool,
 }
 
 impl Controller {
-    /// The control command (law plus feed-forward) from the state at `t`; with `dt` (sampled)
-    /// the sensors are read with noise and the law's state advances by one sample.
+    /// A continuous law's command (law plus feed-forward) from the state at `t`, the rotors at
+    /// `rotor` (a compliant model) for the encoders that read them.
     fn command(
         &self,
         model: &Model,
@@ -738,11 +842,18 @@ impl Controller {
         t: f64,
         q: &[f64],
         qd: &[f64],
-        dt: Option<f64>,
-        rng: Option<&mut Stream>,
+        rotor: Option<&Rotor>,
     ) -> Result<[f64; 3]> {
-        let meas = law::measure(model, t, q, qd, &self.noise, rng);
-        self.command_from(model, st, t, &meas, dt)
+        let (qe, qde) = model.encoders(q, qd, rotor);
+        let k = q.len();
+        let meas = law::measure_at(
+            &model.frames_of(t, q, qd),
+            &qe[..k],
+            &qde[..k],
+            &self.noise,
+            None,
+        );
+        self.command_from(model, st, t, &meas, None)
     }
 
     /// The control command from the sensors' readings.
@@ -779,6 +890,7 @@ mod output_rule_tests {
             att_error: vec![0.1; n],
             integral: vec![0.0; 3 * n],
             target_yaw: vec![0.0; n],
+            ..Default::default()
         }
     }
 

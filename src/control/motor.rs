@@ -234,6 +234,10 @@ pub fn load_motors<T: Real>(mp: &mut MotorPar<T>, j: usize, motors: &[Option<Mot
         let r = m.kt.and(m.resistance);
         mp.resistance[i].set_lane(j, r.unwrap_or(0.0));
         mp.electrical[i].set_lane(j, if r.is_some() { 1.0 } else { 0.0 });
+        mp.stiffness[i].set_lane(j, m.stiffness.unwrap_or(0.0));
+        mp.spring_damping[i].set_lane(j, m.stiffness_damping);
+        mp.compliant[i] = m.compliant();
+        mp.rotor_encoder[i] = m.encoder == Encoder::Rotor;
     }
 }
 

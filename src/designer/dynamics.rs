@@ -35,7 +35,8 @@ pub fn unloaded(model: &Model) -> Result<Model> {
 /// M and f at `(q, q', t)` with joint torques `tau`, evaluated over any [`Real`] (dual numbers
 /// for derivatives): the kernel's frames and mass-forcing, and the motors' armature, friction
 /// and saturation when the model has motors (`tau` is then their command), as the model's own
-/// right-hand side.
+/// right-hand side (a compliant joint's motor drives its rotor, not the link: with the rotors
+/// at the links their springs are unloaded; [`eom_rotor_real`] puts them elsewhere).
 pub fn eom_real<T: Real, const N: usize>(
     model: &Model,
     t: f64,
@@ -43,6 +44,23 @@ pub fn eom_real<T: Real, const N: usize>(
     qd: &[T; N],
     tau: [T; 3],
 ) -> ([[T; N]; N], [T; N]) {
+    eom_rotor_real(model, t, q, qd, None, tau).0
+}
+
+/// M and f over a [`Real`].
+type Eom<T, const N: usize> = ([[T; N]; N], [T; N]);
+
+/// [`eom_real`] with the compliant joints' rotors at `rotor` (`[theta, theta']`; None: at the
+/// links), their springs' torques in f, and the rotors' accelerations (zero for the rigid
+/// joints), as the model's own right-hand side has them.
+pub fn eom_rotor_real<T: Real, const N: usize>(
+    model: &Model,
+    t: f64,
+    q: &[T; N],
+    qd: &[T; N],
+    rotor: Option<&[T; 6]>,
+    tau: [T; 3],
+) -> (Eom<T, N>, [T; 3]) {
     let (par64, inertia) = model.kernel_par();
     let mut par = Par::<T>::default();
     par.load(0, &model.params);
@@ -54,6 +72,10 @@ pub fn eom_real<T: Real, const N: usize>(
         coulomb: c(mp.coulomb),
         width: c(mp.width),
         limit: c(mp.limit),
+        stiffness: c(mp.stiffness),
+        spring_damping: c(mp.spring_damping),
+        compliant: mp.compliant,
+        rotor_encoder: mp.rotor_encoder,
         ..MotorPar::default()
     };
     let p = model.pose(t);
@@ -87,7 +109,10 @@ pub fn eom_real<T: Real, const N: usize>(
             torque: tau,
             force: T::splat(force),
         };
-        return eq::mass_forcing(&par, &fr, inertia, qd, &loads);
+        return (
+            eq::mass_forcing(&par, &fr, inertia, qd, &loads),
+            [T::splat(0.0); 3],
+        );
     }
     let loads = Loads {
         torque: [T::splat(0.0); 3],
@@ -95,7 +120,11 @@ pub fn eom_real<T: Real, const N: usize>(
     };
     let (mut m, mut f) = eq::mass_forcing(&par, &fr, inertia, qd, &loads);
     eq::apply_motors(&par.motor, qd, &tau, &mut m, &mut f);
-    (m, f)
+    let acc = match rotor {
+        Some(r) => eq::apply_springs(&par.motor, q, qd, r, &tau, &mut f),
+        None => [T::splat(0.0); 3],
+    };
+    ((m, f), acc)
 }
 
 /// What [`inverse_dynamics`] returns, row-major per sample.
@@ -220,6 +249,10 @@ fn sample<const N: usize>(
 /// The state-space form `x' = A x + B u` of the gimbal about `(q, q', t)`, with the state
 /// `x = (q, q')` (2k) and the input u the three joint torques: exact derivatives of
 /// `q'' = M^-1 (f + tau)` by forward-mode dual numbers through the kernel. Also returns q''.
+/// With some compliant joint the state is `(q, q', theta, theta')` (2k + 6: the rotors, at
+/// rest relative to their links, springs unloaded), and u the motors' commands, which enter
+/// at the compliant joints' rotors; a rigid joint's rotor pair follows its link (its rows are
+/// the link's rate and acceleration, two zero eigenvalues).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Linearization {
     pub a: DMatrix<f64>,
@@ -247,10 +280,11 @@ pub fn linearize(
             "must be finite",
         ));
     }
-    if model.ncoords() == 3 {
-        lin::<3, 9>(model, t, q, qd, tau)
-    } else {
-        lin::<4, 11>(model, t, q, qd, tau)
+    match (model.ncoords(), model.compliant()) {
+        (3, false) => lin::<3, 9>(model, t, q, qd, tau),
+        (_, false) => lin::<4, 11>(model, t, q, qd, tau),
+        (3, true) => lin::<3, 15>(model, t, q, qd, tau),
+        (_, true) => lin::<4, 17>(model, t, q, qd, tau),
     }
 }
 
@@ -261,11 +295,22 @@ fn lin<const N: usize, const K: usize>(
     qd: &[f64],
     tau: [f64; 3],
 ) -> Result<Linearization> {
-    // Seeds: q (0..N), q' (N..2N), tau (2N..2N+3).
+    // Seeds: q (0..N), q' (N..2N), the rotors' theta and theta' (2N..2N+6, a compliant
+    // model), tau (the rest).
+    let nx = K - 3;
+    let compliant = nx > 2 * N;
     let qs: [Dual<K>; N] = std::array::from_fn(|i| Dual::seed(q[i], i));
     let qds: [Dual<K>; N] = std::array::from_fn(|i| Dual::seed(qd[i], N + i));
-    let taus: [Dual<K>; 3] = std::array::from_fn(|i| Dual::seed(tau[i], 2 * N + i));
-    let (m, f) = eom_real(model, t, &qs, &qds, taus);
+    let taus: [Dual<K>; 3] = std::array::from_fn(|i| Dual::seed(tau[i], nx + i));
+    // The rotors at their links (theta = q, theta' = q': the springs unloaded), seeded only
+    // where they are states.
+    let rotor = compliant.then(|| -> [Dual<K>; 6] {
+        std::array::from_fn(|i| {
+            let v = if i < 3 { q[i] } else { qd[i - 3] };
+            Dual::seed(v, 2 * N + i)
+        })
+    });
+    let ((m, f), acc) = eom_rotor_real(model, t, &qs, &qds, rotor.as_ref(), taus);
     let s = eq::solve(&m, &f);
     let piv = eq::Solved::<f64, N> {
         qdd: s.qdd.map(|x| x.v),
@@ -275,16 +320,41 @@ fn lin<const N: usize, const K: usize>(
     if let Some((j, p)) = piv.singular(0) {
         return Err(singular_error(j, t, p, piv.dmax));
     }
-    let n2 = 2 * N;
-    let mut a = DMatrix::<f64>::zeros(n2, n2);
-    let mut b = DMatrix::<f64>::zeros(n2, 3);
-    for i in 0..N {
-        a[(i, N + i)] = 1.0;
-        for j in 0..n2 {
-            a[(N + i, j)] = s.qdd[i].g[j];
+    let mut a = DMatrix::<f64>::zeros(nx, nx);
+    let mut b = DMatrix::<f64>::zeros(nx, 3);
+    let mut row = |r: usize, d: &Dual<K>| {
+        for j in 0..nx {
+            a[(r, j)] = d.g[j];
         }
         for j in 0..3 {
-            b[(N + i, j)] = s.qdd[i].g[n2 + j];
+            b[(r, j)] = d.g[nx + j];
+        }
+    };
+    for i in 0..N {
+        row(N + i, &s.qdd[i]);
+    }
+    if compliant {
+        // theta'' of a compliant rotor; a rigid joint's rotor accelerates with its link.
+        for i in 0..3 {
+            let d = if model.joint_compliant(i) {
+                &acc[i]
+            } else {
+                &s.qdd[i]
+            };
+            row(2 * N + 3 + i, d);
+        }
+    }
+    for i in 0..N {
+        a[(i, N + i)] = 1.0;
+    }
+    if compliant {
+        for i in 0..3 {
+            let rate = if model.joint_compliant(i) {
+                2 * N + 3 + i
+            } else {
+                N + i
+            };
+            a[(2 * N + i, rate)] = 1.0;
         }
     }
     if a.iter().chain(b.iter()).any(|v| !v.is_finite()) {

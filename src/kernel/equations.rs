@@ -346,6 +346,15 @@ pub struct MotorPar<T> {
     pub kt: [T; 3],
     pub resistance: [T; 3],
     pub electrical: [T; 3],
+    /// A compliant joint's spring between rotor and link: stiffness K (N m/rad) and damping c
+    /// (N m s/rad); zero on rigid joints.
+    pub stiffness: [T; 3],
+    pub spring_damping: [T; 3],
+    /// The joints whose motor is compliant (the rotor a body of its own; the same in every
+    /// lane: a structural choice, like a body's inertia tensor).
+    pub compliant: [bool; 3],
+    /// The joints whose encoder reads the rotor (the same in every lane).
+    pub rotor_encoder: [bool; 3],
 }
 
 impl<T: Real> Default for MotorPar<T> {
@@ -360,6 +369,10 @@ impl<T: Real> Default for MotorPar<T> {
             kt: [one; 3],
             resistance: [zero; 3],
             electrical: [zero; 3],
+            stiffness: [zero; 3],
+            spring_damping: [zero; 3],
+            compliant: [false; 3],
+            rotor_encoder: [false; 3],
         }
     }
 }
@@ -377,9 +390,11 @@ pub fn friction<T: Real>(mp: &MotorPar<T>, i: usize, qd: T) -> T {
     mp.viscous[i] * qd + mp.coulomb[i] * qd / (qd * qd + w * w).sqrt()
 }
 
-/// Add the motors to M and f from [`mass_forcing`] (which was given no joint torques): the
-/// armature on M's diagonal, and in f the commanded torques `cmd` saturated at the limits less
-/// the friction. With no motor (zero armature and friction, no limit) this adds `cmd` alone.
+/// Add the motors of the rigid joints to M and f from [`mass_forcing`] (which was given no
+/// joint torques): the armature on M's diagonal, and in f the commanded torques `cmd`
+/// saturated at the limits less the friction. With no motor (zero armature and friction, no
+/// limit) this adds `cmd` alone. A compliant joint's motor drives its rotor, not the link
+/// ([`apply_springs`]).
 #[inline(always)]
 pub fn apply_motors<T: Real, const N: usize>(
     mp: &MotorPar<T>,
@@ -389,9 +404,45 @@ pub fn apply_motors<T: Real, const N: usize>(
     f: &mut [T; N],
 ) {
     for i in 0..3 {
+        if mp.compliant[i] {
+            continue;
+        }
         m[i][i] += mp.armature[i];
         f[i] = f[i] + saturate(cmd[i], mp.limit[i]) - friction(mp, i, qd[i]);
     }
+}
+
+/// The torque compliant joint `i`'s spring transmits to its link at link angle and rate
+/// `(q, qd)` and rotor angle and rate `(th, thd)`: `K (th - q) + c (thd - qd)`.
+#[inline(always)]
+pub fn spring<T: Real>(mp: &MotorPar<T>, i: usize, q: T, qd: T, th: T, thd: T) -> T {
+    mp.stiffness[i] * (th - q) + mp.spring_damping[i] * (thd - qd)
+}
+
+/// The compliant joints (docs/MODEL.md, "Compliant joints"): each spring's torque added to
+/// its link's f, and the rotors' accelerations `(sat(cmd) - friction(thd) - tau_s) / J`
+/// returned (zero for the rigid joints, whose rotor is their link). `rotor` is
+/// `[theta (3), theta' (3)]`.
+#[inline(always)]
+pub fn apply_springs<T: Real, const N: usize>(
+    mp: &MotorPar<T>,
+    q: &[T; N],
+    qd: &[T; N],
+    rotor: &[T; 6],
+    cmd: &[T; 3],
+    f: &mut [T; N],
+) -> [T; 3] {
+    let mut acc = [T::splat(0.0); 3];
+    for i in 0..3 {
+        if !mp.compliant[i] {
+            continue;
+        }
+        let thd = rotor[3 + i];
+        let tau_s = spring(mp, i, q[i], qd[i], rotor[i], thd);
+        f[i] += tau_s;
+        acc[i] = (saturate(cmd[i], mp.limit[i]) - friction(mp, i, thd) - tau_s) / mp.armature[i];
+    }
+    acc
 }
 
 /// q'' = M^-1 f, with what the singularity test reads.

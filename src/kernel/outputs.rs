@@ -46,6 +46,11 @@ pub const CONTROL_OUTPUTS: [(&str, &str); 8] = [
     ),
 ];
 
+/// The outputs a run with some compliant joint adds (each (n, 3)): the rotors' angles theta
+/// and rates theta', and the torque each joint transmits to its link (a compliant joint's
+/// spring torque; a rigid joint's delivered torque less friction and its rotor's J q'').
+pub const COMPLIANCE_OUTPUTS: [&str; 3] = ["rotor_angle", "rotor_rate", "spring_torque"];
+
 /// Index in [`CONTROL_OUTPUTS`] of the first of the motors' outputs (three each) that is not
 /// finite: the command, the delivered torque, the current and the power (what the lanes
 /// observe), in the order [`first_non_finite`] checks them.

@@ -32,6 +32,19 @@ type M3 = Matrix3<f64>;
 /// Names of the generalized coordinates, in order.
 pub const COORDS: [&str; 4] = ["rho", "phi", "psi", "x"];
 
+/// The states a model with some compliant joint adds to the ODE: the three rotor angles theta
+/// and their rates theta' (a rigid joint's pair held equal to its link's).
+pub const ROTOR_STATES: usize = 6;
+
+/// The rotors' state `[theta (3), theta' (3)]` of a model with compliant joints.
+pub type Rotor = [f64; ROTOR_STATES];
+
+/// The rotors at the links (`theta = q`, `theta' = q'`: every spring unloaded).
+#[inline(always)]
+pub fn rotor_at_links(q: &[f64], qd: &[f64]) -> Rotor {
+    [q[0], q[1], q[2], qd[0], qd[1], qd[2]]
+}
+
 /// Parameters, base mode and joint torques: everything the right-hand side needs.
 #[derive(Debug, Clone)]
 pub struct Model {
@@ -317,6 +330,51 @@ impl Model {
         self.eval.motors
     }
 
+    /// Some joint's motor is compliant: the rotors are states of the ODE ([`ROTOR_STATES`]).
+    #[inline(always)]
+    pub fn compliant(&self) -> bool {
+        self.eval.par.motor.compliant.iter().any(|c| *c)
+    }
+
+    /// Joint `i`'s motor is compliant.
+    #[inline(always)]
+    pub fn joint_compliant(&self, i: usize) -> bool {
+        self.eval.par.motor.compliant[i]
+    }
+
+    /// The states the rotors add to the ODE (none without a compliant joint).
+    pub fn rotor_states(&self) -> usize {
+        if self.compliant() {
+            ROTOR_STATES
+        } else {
+            0
+        }
+    }
+
+    /// What the encoders read at the link state `(q, qd)` (3 or 4 coordinates) with the rotors
+    /// at `rotor` (None: at the links): each joint's link, or its rotor where the motor's
+    /// encoder reads the rotor; the slide x as it is.
+    #[inline(always)]
+    pub(crate) fn encoders(
+        &self,
+        q: &[f64],
+        qd: &[f64],
+        rotor: Option<&Rotor>,
+    ) -> ([f64; 4], [f64; 4]) {
+        let (mut qe, mut qde) = ([0.0; 4], [0.0; 4]);
+        qe[..q.len()].copy_from_slice(q);
+        qde[..qd.len()].copy_from_slice(qd);
+        if let Some(r) = rotor {
+            for i in 0..3 {
+                if self.eval.par.motor.rotor_encoder[i] {
+                    qe[i] = r[i];
+                    qde[i] = r[3 + i];
+                }
+            }
+        }
+        (qe, qde)
+    }
+
     /// The joint torques of the `torques` profiles at t (a motor's open-loop command).
     #[inline(always)]
     pub(crate) fn profile_torques(&self, t: f64) -> [f64; 3] {
@@ -536,8 +594,17 @@ impl Model {
         eq::mass_forcing(&e.par, fr, e.inertia, qd, &loads)
     }
 
+    /// The motors' command: `cmd`, or the torque profiles at t.
+    #[inline(always)]
+    fn motor_command(&self, t: f64, cmd: Option<&[f64; 3]>) -> [f64; 3] {
+        match cmd {
+            Some(c) => *c,
+            None => self.loads(t).torque,
+        }
+    }
+
     /// The motors' armature, friction and torque (`cmd`, or the torque profiles) added to
-    /// the motor-free M and f.
+    /// the motor-free M and f (the rigid joints'; a compliant joint's motor drives its rotor).
     #[inline(always)]
     fn add_motors<const N: usize>(
         &self,
@@ -547,11 +614,48 @@ impl Model {
         m: &mut [[f64; N]; N],
         f: &mut [f64; N],
     ) {
-        let u = match cmd {
-            Some(c) => *c,
-            None => self.loads(t).torque,
-        };
+        let u = self.motor_command(t, cmd);
         eq::apply_motors(&self.eval.par.motor, qd, &u, m, f);
+    }
+
+    /// The compliant joints' springs at the rotors' state `rotor` added to f, and the rotors'
+    /// rates `[theta', theta'']` once q'' is known ([`Model::rotor_rates`]): here the
+    /// compliant rotors' accelerations (zero elsewhere).
+    #[inline(always)]
+    fn add_springs<const N: usize>(
+        &self,
+        t: f64,
+        q: &[f64; N],
+        qd: &[f64; N],
+        rotor: &Rotor,
+        cmd: Option<&[f64; 3]>,
+        f: &mut [f64; N],
+    ) -> [f64; 3] {
+        let u = self.motor_command(t, cmd);
+        eq::apply_springs(&self.eval.par.motor, q, qd, rotor, &u, f)
+    }
+
+    /// The rotors' rates `[theta' (3), theta'' (3)]` at the state: a compliant rotor's from
+    /// its own state and `acc` ([`Model::add_springs`]), a rigid joint's its link's (`qd`,
+    /// `qdd`), so that its pair stays equal to the link's.
+    #[inline(always)]
+    fn rotor_rates<const N: usize>(
+        &self,
+        qd: &[f64; N],
+        qdd: &[f64; N],
+        rotor: &Rotor,
+        acc: &[f64; 3],
+    ) -> Rotor {
+        let c = &self.eval.par.motor.compliant;
+        let mut out = [0.0; ROTOR_STATES];
+        for i in 0..3 {
+            (out[i], out[3 + i]) = if c[i] {
+                (rotor[3 + i], acc[i])
+            } else {
+                (qd[i], qdd[i])
+            };
+        }
+        out
     }
 
     /// Mass matrix and forcing vector at (q, q', t).
@@ -623,6 +727,31 @@ impl Model {
     ) -> Result<SVector<f64, N>> {
         let (m, f) = self.eom_at(fr, t, &arr(qd), cmd);
         self.solved(t, q, &m, &f)
+    }
+
+    /// [`Model::accel_at`] with the rotors of the compliant joints at `rotor` (their springs
+    /// load the links), and the rotors' rates `[theta', theta'']` ([`Model::rotor_rates`]).
+    /// Without a compliant joint `rotor` is not read and this is `accel_at` bit for bit.
+    #[inline]
+    pub(crate) fn accel_rotor_at<const N: usize>(
+        &self,
+        fr: &Frames<f64>,
+        t: f64,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+        rotor: &Rotor,
+        cmd: Option<&[f64; 3]>,
+    ) -> Result<(SVector<f64, N>, Rotor)> {
+        let (qa, qda) = (arr(q), arr(qd));
+        let (m, mut f) = self.eom_at(fr, t, &qda, cmd);
+        let acc = if self.compliant() {
+            self.add_springs(t, &qa, &qda, rotor, cmd, &mut f)
+        } else {
+            [0.0; 3]
+        };
+        let qdd = self.solved(t, q, &m, &f)?;
+        let rates = self.rotor_rates(&qda, &arr(&qdd), rotor, &acc);
+        Ok((qdd, rates))
     }
 
     /// q'' = M^-1 f, or the error that says why there is none (a singular or non-finite M,
@@ -714,7 +843,9 @@ impl Model {
     }
 
     /// q'' at the state `c` holds ([`Model::fill`] with `motored` as `cmd` gives it): the
-    /// motors' command applied to the motor-free M and f, and M solved.
+    /// motors' command applied to the motor-free M and f, the compliant joints' springs at
+    /// `rotor` (None: the model has none), and M solved; with the rotors' rates
+    /// ([`Model::accel_rotor_at`]; zero without `rotor`).
     #[inline(always)]
     pub(crate) fn accel_filled<const N: usize>(
         &self,
@@ -722,15 +853,26 @@ impl Model {
         t: f64,
         q: &SVector<f64, N>,
         qd: &SVector<f64, N>,
+        rotor: Option<&Rotor>,
         cmd: Option<&[f64; 3]>,
-    ) -> Result<SVector<f64, N>> {
+    ) -> Result<(SVector<f64, N>, Rotor)> {
         let motored = self.motored(cmd);
         debug_assert_eq!(c.key, Some(EomCache::<N>::key(t, q, qd, motored)));
         let (mut m, mut f) = (c.m, c.f);
+        let (qa, qda) = (arr(q), arr(qd));
         if motored {
-            self.add_motors(t, &arr(qd), cmd, &mut m, &mut f);
+            self.add_motors(t, &qda, cmd, &mut m, &mut f);
         }
-        self.solved(t, q, &m, &f)
+        let acc = match rotor {
+            Some(r) => self.add_springs(t, &qa, &qda, r, cmd, &mut f),
+            None => [0.0; 3],
+        };
+        let qdd = self.solved(t, q, &m, &f)?;
+        let rates = match rotor {
+            Some(r) => self.rotor_rates(&qda, &arr(&qdd), r, &acc),
+            None => [0.0; ROTOR_STATES],
+        };
+        Ok((qdd, rates))
     }
 
     /// Some torque or force profile jumps (a step or a pulse): the integrator then reads the
@@ -821,7 +963,10 @@ mod tests {
             for cmd in [None, Some([0.3, -0.9, 0.0]), Some([0.0, 0.2, 1.5])] {
                 let want = model.accel_cmd(t, &q, &qd, cmd.as_ref()).unwrap();
                 model.fill(&mut c, t, &q, &qd, model.motored(cmd.as_ref()));
-                let got = model.accel_filled(&c, t, &q, &qd, cmd.as_ref()).unwrap();
+                let got = model
+                    .accel_filled(&c, t, &q, &qd, None, cmd.as_ref())
+                    .unwrap()
+                    .0;
                 assert_eq!(bits(&got), bits(&want), "t = {t}, q = {q}, cmd = {cmd:?}");
             }
             let fr = format!("{:?}", model.frames(t, &q, &qd));

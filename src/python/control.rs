@@ -354,6 +354,15 @@ pub(crate) fn control_dict<'py>(py: Python<'py>, rec: Record) -> PyResult<Bound<
     d.set_item("attitude_error", rec.att_error.into_pyarray(py))?;
     d.set_item("integral", a3(rec.integral)?)?;
     d.set_item("target_yaw", rec.target_yaw.into_pyarray(py))?;
+    // A compliant model's rotors (the names of crate::kernel::outputs::COMPLIANCE_OUTPUTS).
+    if rec.compliant {
+        let [angle, rate, spring] = crate::kernel::outputs::COMPLIANCE_OUTPUTS;
+        d.set_item(angle, a3(rec.rotor_angle)?)?;
+        d.set_item(rate, a3(rec.rotor_rate)?)?;
+        d.set_item(spring, a3(rec.spring_torque)?)?;
+        d.set_item("rotor_kinetic", rec.rotor_kinetic.into_pyarray(py))?;
+        d.set_item("spring_potential", rec.spring_potential.into_pyarray(py))?;
+    }
     Ok(d)
 }
 

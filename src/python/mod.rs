@@ -490,6 +490,11 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     )?;
     m.add("BASE_CHANNELS", crate::model::base::CHANNEL_NAMES.to_vec())?;
     m.add(
+        "COMPLIANCE_OUTPUTS",
+        crate::kernel::outputs::COMPLIANCE_OUTPUTS.to_vec(),
+    )?;
+    m.add("MOTOR_ENCODERS", crate::control::Encoder::NAMES.to_vec())?;
+    m.add(
         "CONTROL_LAYOUT",
         crate::run::montecarlo::control_study::CONTROL_LAYOUT.clone(),
     )?;

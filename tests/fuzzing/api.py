@@ -354,6 +354,8 @@ _MODEL_MOTORS = st.sampled_from([
     "control.Motor(armature=1e-5)", "control.Motor(torque_limit=0.05, viscous=1e-3)",
     "[None, control.Motor(coulomb=2e-3), None]", "control.Motor(torque_limit=inf)",
     "'strong'", "[control.Motor()] * 2", "control.Motor(armature=1e300)",
+    "control.Motor(armature=1e-5, stiffness=20.0, stiffness_damping=1e-3, encoder='rotor')",
+    "[None, control.Motor(armature=1e-5, stiffness=1e-300), None]",
 ])  # fmt: skip
 
 
@@ -579,6 +581,9 @@ motor = st.one_of(
               maybe_none, maybe_none),
     st.builds("control.Motor(torque_limit={})".format, gain),
     st.just("control.Motor()"),
+    # Compliant joints (issue 25): a spring and damper between rotor and link.
+    st.builds("control.Motor(armature={}, stiffness={}, stiffness_damping={}, encoder={})".format,
+              gain, maybe_none, gain, st.sampled_from(["'link'", "'rotor'", "'hall'", "None"])),
 )
 motors = st.one_of(
     st.just("None"), motor,

@@ -677,6 +677,17 @@ class ControlResult:
     torque_limit : (3,) the motors' limits (N m; inf: no limit or no motor), a constant of the
         run, not a time series.
 
+    With some compliant joint (``Motor(stiffness=...)``; else None):
+
+    rotor_angle, rotor_rate : (n, 3) the rotors' angles theta (rad) and rates theta' (rad/s),
+        relative to their stators as q; a rigid joint's are its link's.
+    spring_torque : (n, 3) the torque each joint transmits to its link, N m: a compliant
+        joint's spring ``K (theta - q) + c (theta' - q')``, a rigid joint's ``tau - friction -
+        armature q''``.
+    rotor_kinetic, spring_potential : (n,) the compliant rotors' kinetic energy
+        ``sum J theta'^2 / 2`` and the springs' ``sum K (theta - q)^2 / 2`` (J), which the run's
+        ``T``, ``V`` and ``E`` include.
+
     :data:`SERIES` names the time series (every field but ``torque_limit``, in order: the
     columns of ``SimulationResult.table``) and :data:`UNITS` their units.
     """
@@ -691,6 +702,11 @@ class ControlResult:
     integral: FloatArray = field(metadata={"unit": "rad s"})
     target_yaw: FloatArray = field(metadata={"unit": "rad"})
     torque_limit: FloatArray = field(metadata={"unit": "N m", "constant": True})
+    rotor_angle: FloatArray | None = field(default=None, metadata={"unit": "rad"})
+    rotor_rate: FloatArray | None = field(default=None, metadata={"unit": "rad/s"})
+    spring_torque: FloatArray | None = field(default=None, metadata={"unit": "N m"})
+    rotor_kinetic: FloatArray | None = field(default=None, metadata={"unit": "J"})
+    spring_potential: FloatArray | None = field(default=None, metadata={"unit": "J"})
 
     #: The time series, in the order of the table's columns (every field but the constants).
     SERIES: ClassVar[tuple[str, ...]]
@@ -703,9 +719,10 @@ class ControlResult:
         motors = spec["motors"]
         assert isinstance(motors, list)
         lim = np.array([math.inf if m is None else m[0] for m in motors], dtype=np.float64)
-        out = {k: d[k] for k in cls.SERIES}
+        # A run without a compliant joint has no rotors (those fields None).
+        out = {k: d.get(k) for k in cls.SERIES}
         # The core records the attitude error in degrees; every angle here is in radians.
-        out["attitude_error"] = np.radians(out["attitude_error"])
+        out["attitude_error"] = np.radians(d["attitude_error"])
         return cls(**out, torque_limit=lim)  # type: ignore[arg-type]
 
 

@@ -10,7 +10,11 @@ its stability margins, frequency responses, vibration isolation and step respons
   enter the dynamics (commands are torques); the torque limit is assumed not reached. The
   handle's small rotation enters through gravity's direction and the handle's angular
   acceleration (central differences of the core's forcing; its rate enters only in products of
-  rates, zero at rest);
+  rates, zero at rest). A compliant motor (``Motor(stiffness=...)``) puts its rotor in the
+  plant's state, ``(dq, dqd, dtheta, dtheta_dot)`` with a rotor pair per compliant joint: its
+  armature and friction on the rotor, the spring between rotor and link (docs/MODEL.md,
+  "Compliant joints"), the command entering at the rotor; the encoders read the links or the
+  rotors as each motor says, the IMU the camera;
 * the controller exactly as the core evaluates it: the joint PID on the encoders, or the attitude
   law on the camera's IMU (the rotation-vector error, ``kp e + ki I + kd (w_T - w_C)`` mapped to
   the joints by the transpose of the camera's angular-velocity Jacobian, the follow filter), the
@@ -97,12 +101,14 @@ def _ct() -> Any:
 # --------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class _Plant:
-    """d/dt (dq, dqd) = A (dq, dqd) + B u + E_theta theta_H + E_alpha alpha_H (continuous)."""
+    """d/dt x = A x + B u + L M^-1 (G theta_H + D alpha_H) (continuous), the plant's state x
+    = (dq, dqd, dtheta, dtheta_dot): the links', then the rotors' of the compliant joints (none
+    without; docs/MODEL.md, "Compliant joints"), L the links' acceleration rows."""
 
     q: FloatArray
-    M: FloatArray  # with the armature
-    K: FloatArray  # d f / d q at rest (gravity's stiffness)
-    C: FloatArray  # d f / d qd (joint damping, viscous and Coulomb slope)
+    M: FloatArray  # the links' inertia, with the armature of the rigid joints
+    K: FloatArray  # d f / d q at rest (gravity's stiffness; no spring)
+    C: FloatArray  # d f / d qd (joint damping, the rigid motors' viscous and Coulomb slope)
     G: FloatArray  # d f / d theta_H (world), the handle's rotation turning gravity
     D: FloatArray  # d f / d alpha_H (world), the handle's angular acceleration
     tau0: FloatArray  # the torques that hold the pose against gravity
@@ -110,15 +116,76 @@ class _Plant:
     R_C: FloatArray  # the camera's orientation at the pose
     heading: FloatArray  # d psi_H / d theta_H (the handle heading's change per rotation)
     limit: FloatArray  # the motors' torque limits
+    compliant: tuple[int, ...] = ()  # the compliant joints, in order
+    stiffness: FloatArray = field(default_factory=lambda: np.zeros(3))  # K (0: rigid)
+    spring_damping: FloatArray = field(default_factory=lambda: np.zeros(3))  # c (0: rigid)
+    rotor_inertia: FloatArray = field(default_factory=lambda: np.zeros(3))  # J of the rotors
+    rotor_damping: FloatArray = field(default_factory=lambda: np.zeros(3))  # their friction
+    rotor_encoder: tuple[bool, ...] = (False, False, False)  # encoders reading a rotor
+
+    @property
+    def nx(self) -> int:
+        """The plant's states: 6, and two per compliant joint."""
+        return 6 + 2 * len(self.compliant)
+
+    @property
+    def P(self) -> FloatArray:
+        """(nc, 3) picks the compliant joints from the three."""
+        return np.eye(3)[list(self.compliant)]
+
+    @property
+    def L(self) -> FloatArray:
+        """(nx, 3) the links' acceleration rows."""
+        out = np.zeros((self.nx, 3))
+        out[3:6] = np.eye(3)
+        return out
+
+    def encoders(self) -> tuple[FloatArray, FloatArray]:
+        """(3, nx) each: what the encoders read of the state (a joint's link angle and rate,
+        or its compliant rotor's where its encoder reads the rotor)."""
+        nc = len(self.compliant)
+        eq, eqd = np.zeros((3, self.nx)), np.zeros((3, self.nx))
+        eq[:, :3], eqd[:, 3:6] = np.eye(3), np.eye(3)
+        for r, j in enumerate(self.compliant):
+            if self.rotor_encoder[j]:
+                eq[j, j], eqd[j, 3 + j] = 0.0, 0.0
+                eq[j, 6 + r], eqd[j, 6 + nc + r] = 1.0, 1.0
+        return eq, eqd
 
     @property
     def A(self) -> FloatArray:
         minv = np.linalg.inv(self.M)
-        return np.block([[np.zeros((3, 3)), np.eye(3)], [minv @ self.K, minv @ self.C]])
+        ks, cs = np.diag(self.stiffness), np.diag(self.spring_damping)
+        links = np.block([[np.zeros((3, 3)), np.eye(3)],
+                          [minv @ (self.K - ks), minv @ (self.C - cs)]])  # fmt: skip
+        if not self.compliant:
+            return links  # type: ignore[no-any-return]
+        p, nc = self.P, len(self.compliant)
+        jinv = np.diag(1.0 / (p @ self.rotor_inertia))
+        out = np.zeros((self.nx, self.nx))
+        out[:6, :6] = links
+        # The springs pull the links towards their rotors, and the rotors towards their links.
+        out[3:6, 6:6 + nc] = minv @ ks @ p.T
+        out[3:6, 6 + nc:] = minv @ cs @ p.T
+        out[6:6 + nc, 6 + nc:] = np.eye(nc)
+        out[6 + nc:, :3] = jinv @ p @ ks
+        out[6 + nc:, 3:6] = jinv @ p @ cs
+        out[6 + nc:, 6:6 + nc] = -jinv @ p @ ks @ p.T
+        out[6 + nc:, 6 + nc:] = -jinv @ (np.diag(p @ self.rotor_damping) + p @ cs @ p.T)
+        return out
 
     @property
     def B(self) -> FloatArray:
-        return np.vstack([np.zeros((3, 3)), np.linalg.inv(self.M)])
+        """The motors' commands enter at the links of the rigid joints and at the compliant
+        joints' rotors."""
+        rigid = np.eye(3)
+        rigid[list(self.compliant), list(self.compliant)] = 0.0
+        links = np.vstack([np.zeros((3, 3)), np.linalg.inv(self.M) @ rigid])
+        if not self.compliant:
+            return links  # type: ignore[no-any-return]
+        p, nc = self.P, len(self.compliant)
+        rotors = np.vstack([np.zeros((nc, 3)), np.diag(1.0 / (p @ self.rotor_inertia)) @ p])
+        return np.vstack([links, rotors])
 
 
 def _euler_rates(roll: float, pitch: float, yaw: float) -> FloatArray:
@@ -196,6 +263,11 @@ def _plant(params: GimbalParams, motors: list[Motor], q: FloatArray, base: Base)
 
     arm = np.array([mo.armature for mo in motors])
     damp = np.array([mo.viscous + mo.coulomb / mo.coulomb_width for mo in motors])
+    # A compliant joint's motor (its rotor inertia and friction) is on its rotor, not its link.
+    soft = np.array([mo.compliant for mo in motors])
+    comp = tuple(int(j) for j in np.flatnonzero(soft))
+    stiff = np.array([mo.stiffness if mo.stiffness is not None else 0.0 for mo in motors])
+    sdamp = np.array([mo.stiffness_damping for mo in motors])
     r_a = r_h @ _rz(np.array(q[0]))
     r_b = r_a @ _rx(np.array(q[1]))
     r_c = r_b @ _rz(np.array(q[2]))
@@ -203,9 +275,13 @@ def _plant(params: GimbalParams, motors: list[Motor], q: FloatArray, base: Base)
     x_h = r_h[:, 0]
     rho2 = x_h[0] ** 2 + x_h[1] ** 2
     heading = np.array([-x_h[0] * x_h[2], -x_h[1] * x_h[2], rho2]) / rho2
-    return _Plant(q=q, M=m + np.diag(arm), K=k_q, C=c_q - np.diag(damp), G=g_theta,
+    return _Plant(q=q, M=m + np.diag(np.where(soft, 0.0, arm)), K=k_q,
+                  C=c_q - np.diag(np.where(soft, 0.0, damp)), G=g_theta,
                   D=d_e @ np.linalg.inv(rates), tau0=tau0, J=jw, R_C=r_c, heading=heading,
-                  limit=np.array([mo.torque_limit for mo in motors]))  # fmt: skip
+                  limit=np.array([mo.torque_limit for mo in motors]), compliant=comp,
+                  stiffness=np.where(soft, stiff, 0.0), spring_damping=np.where(soft, sdamp, 0.0),
+                  rotor_inertia=np.where(soft, arm, 0.0), rotor_damping=np.where(soft, damp, 0.0),
+                  rotor_encoder=tuple(mo.encoder == "rotor" for mo in motors))  # fmt: skip
 
 
 # --------------------------------------------------------------------------------------------
@@ -463,7 +539,7 @@ def _build(
                     ([c[0], c[1], c[2]], [1.0, c[3], c[4]]))
     ga, gb, gc, gd = _filter_chain(gyro_f, dt)
     da_, db_, dc_, dd_ = _filter_chain(dterm_f, dt)
-    nx, ni, nf, nfl = 6, 3 if has_i else 0, 1 if follow else 0, fa.shape[0]
+    nx, ni, nf, nfl = pl.nx, 3 if has_i else 0, 1 if follow else 0, fa.shape[0]
     ng, nd = ga.shape[0], da_.shape[0]
     nr = 3 if controller.delay else 0
     n = nx + ni + nf + nfl + nr + ng + nd
@@ -476,7 +552,10 @@ def _build(
         s[:, start:start + size] = np.eye(size)
         return s
 
-    xq, xqd = sel(0, 3), sel(3, 3)
+    # The plant's state, the links' angles and rates in it, and what the encoders read.
+    xp, xq, xqd = sel(0, nx), sel(0, 3), sel(3, 3)
+    enc_q, enc_qd = pl.encoders()
+    qe, qde = enc_q @ xp, enc_qd @ xp
     xi, xf = sel(nx, ni), sel(nx + ni, nf)
     xfl, xr = sel(nx + ni + nf, nfl), sel(nx + ni + nf + nfl, nr)
     xg, xd = sel(nx + ni + nf + nfl + nr, ng), sel(nx + ni + nf + nfl + nr + ng, nd)
@@ -510,8 +589,8 @@ def _build(
         rate_err = dc_ @ xd + dd_ @ rate_raw if nd else rate_raw
         d_next = da_ @ xd + db_ @ rate_raw if nd else np.zeros((0, nv))
     else:
-        e = r - xq
-        rate_err = -xqd
+        e = r - qe
+        rate_err = -qde
         g_next = d_next = np.zeros((0, nv))
     if has_i:
         integ = xi + dt * e if dt > 0 else xi
@@ -527,17 +606,22 @@ def _build(
     # Feed-forward (from the measured state and the handle's known pose and motion).
     ff = np.zeros((3, nv))
     if controller.feedforward == "gravity":
-        ff = -pl.K @ xq - pl.G @ d
+        ff = -pl.K @ qe - pl.G @ d
     elif controller.feedforward == "computed_torque":
-        ff = -(pl.K @ xq + pl.C @ xqd + pl.G @ d + pl.D @ da)
-    # The integrators' held torque T0 turning with the joint axes: d(a_k . T0)/d q_j.
+        ff = -(pl.K @ qe + pl.C @ qde + pl.G @ d + pl.D @ da)
+    # The integrators' held torque T0 turning with the joint axes a_k, which the law takes
+    # from the IMU's R_C and the encoders (a_k = R_C g_k(q_e)): a camera rotation theta_C
+    # turns every axis (d a_k = theta_C x a_k), and joint j > k's encoder turns a_k back
+    # against it (d a_k = -(a_j x a_k) dq_j). With links for encoders the two give the
+    # axes' own turn with the joints before them, and the handle's rotation turns them all.
     fix = np.zeros((3, nv))
     if np.any(t0 != 0.0):
-        dj = np.zeros((3, 3))
+        turn = np.array([np.cross(pl.J[:, k], t0) for k in range(3)])
+        back = np.zeros((3, 3))
         for k in range(3):
-            for j in range(k):
-                dj[k, j] = np.cross(pl.J[:, j], pl.J[:, k]) @ t0
-        fix = dj @ xq
+            for j in range(k + 1, 3):
+                back[k, j] = -np.cross(pl.J[:, j], pl.J[:, k]) @ t0
+        fix = turn @ theta_c + back @ qe
     mapped = pl.J.T if attitude else np.eye(3)
     # The command filters act on the law's output (w: what the loop break injects).
     filt_out = fc @ xfl + fd @ (mapped @ w) if nfl else mapped @ w
@@ -549,11 +633,10 @@ def _build(
     _finite("the linearised motors-on plant (A, B)", a_c, b_c)
     if dt > 0:
         phi, gam = _zoh(a_c, b_c, dt)
-        x_next = phi @ np.vstack([xq, xqd]) + gam @ u_plant
+        x_next = phi @ xp + gam @ u_plant
     else:
         minv = np.linalg.inv(pl.M)
-        x_next = a_c @ np.vstack([xq, xqd]) + b_c @ u_plant
-        x_next = x_next + np.vstack([np.zeros((3, nv)), minv @ (pl.G @ d + pl.D @ da)])
+        x_next = a_c @ xp + b_c @ u_plant + pl.L @ minv @ (pl.G @ d + pl.D @ da)
     rows = [x_next]
     if ni:
         rows.append(i_next)
@@ -989,7 +1072,8 @@ class LoopAnalysis:
         frequency, as at gimbal lock, where no motor turns the camera about one axis; 0 too for
         an unstable loop).
     holding_torque : (3,) N m, the torques that hold the pose against gravity.
-    A, B : the motors-on plant, continuous, state (dq, dqd), input the joint torques.
+    A, B : the motors-on plant, continuous, state (dq, dqd) (and the compliant joints' rotor
+        angles and rates after them), input the motors' commands.
     """
 
     axes: tuple[str, ...]
@@ -1057,10 +1141,11 @@ class LoopAnalysis:
         """The closed loop as (A, B, C, D): ``X[n+1] = A X[n] + B v[n]``, ``y = C X + D v``
         (sampled at ``1 / rate``; continuous ``X' = ...`` when ``rate`` is None). Inputs v: the
         setpoint (3: a small rotation of the target about world x, y, z, or the joint
-        references), then a torque disturbance on the joints (3, N m, held between samples).
-        Outputs y: the camera's small rotation about world x, y, z (3, rad), the joint angles
-        (3, rad), the motors' commands (3, N m). The state is the plant's (dq, dqd), then the
-        controller's (integrators, follow filter, command filters, delayed command)."""
+        references), then a torque disturbance on the joints (3, N m, added to the motors'
+        commands, held between samples). Outputs y: the camera's small rotation about world
+        x, y, z (3, rad), the joint angles (3, rad), the motors' commands (3, N m). The state
+        is the plant's (dq, dqd, and a compliant joint's rotor), then the controller's
+        (integrators, follow filter, command filters, delayed command)."""
         lp = self._loop
         acl = lp.A + lp.B @ lp.C
         b = np.hstack([lp.Br + lp.B @ lp.Dr, lp.Bt])
@@ -1301,27 +1386,29 @@ def _isolation(loop: _Loop, w: float) -> ComplexArray:
     # Between samples: x(tau) from x_n, the held command u_n and the handle's rotation
     # d e^{jw tau}, through F = [[A, B, E], [0, 0, 0], [0, 0, jw I]] (E: per unit rotation).
     minv = np.linalg.inv(pl.M)
-    e = np.vstack([np.zeros((3, 3)), minv @ (pl.G - w * w * pl.D)])
+    e = pl.L @ minv @ (pl.G - w * w * pl.D)
     a_c, b_c = pl.A, pl.B
-    big = np.zeros((12, 12), dtype=complex)
-    big[:6, :6], big[:6, 6:9], big[:6, 9:] = a_c, b_c, e
-    big[9:, 9:] = jw * np.eye(3)
+    npx = pl.nx
+    nb = npx + 6
+    big = np.zeros((nb, nb), dtype=complex)
+    big[:npx, :npx], big[:npx, npx:npx + 3], big[:npx, npx + 3:] = a_c, b_c, e
+    big[npx + 3:, npx + 3:] = jw * np.eye(3)
     # One exponential gives e^{F dt} and the mean of e^{-jw tau} e^{F tau} over the interval.
-    vl = np.zeros((24, 24), dtype=complex)
-    vl[:12, :12] = big - jw * np.eye(12)
-    vl[:12, 12:] = np.eye(12)
+    vl = np.zeros((2 * nb, 2 * nb), dtype=complex)
+    vl[:nb, :nb] = big - jw * np.eye(nb)
+    vl[:nb, nb:] = np.eye(nb)
     ex = expm(vl * dt)
-    step = ex[:12, :12] * np.exp(jw * dt)  # e^{F dt}
-    mean = ex[:12, 12:] / dt
+    step = ex[:nb, :nb] * np.exp(jw * dt)  # e^{F dt}
+    mean = ex[:nb, nb:] / dt
     # The handle's intersample effect on the plant's next state (the rest is in the loop).
-    w_d = step[:6, 9:]
+    w_d = step[:npx, npx + 3:]
     bd = bd.copy()
-    bd[:6] = bd[:6] + w_d
+    bd[:npx] = bd[:npx] + w_d
     z = np.exp(jw * dt)
     xs = np.linalg.solve(z * np.eye(n) - acl, bd)  # the state at the samples, per unit d
     u = (loop.Cu + loop.Du @ loop.C) @ xs + loop.Du @ (loop.Dd + jw * loop.Dw) \
         + loop.Dud + jw * loop.Duw - w * w * loop.Dua  # fmt: skip
-    zeta = np.vstack([xs[:6], u, np.eye(3)])
+    zeta = np.vstack([xs[:npx], u, np.eye(3)])
     fund = mean @ zeta
     return np.eye(3) + pl.J @ fund[:3]
 

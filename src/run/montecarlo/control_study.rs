@@ -14,7 +14,7 @@ use crate::run::montecarlo::{
 };
 
 const JOINTS: [&str; 3] = ["rho", "phi", "psi"];
-const MOTOR_FIELDS: [&str; 7] = [
+const MOTOR_FIELDS: [&str; 9] = [
     "torque_limit",
     "armature",
     "viscous",
@@ -22,6 +22,8 @@ const MOTOR_FIELDS: [&str; 7] = [
     "coulomb_width",
     "kt",
     "resistance",
+    "stiffness",
+    "stiffness_damping",
 ];
 const GAINS: [&str; 3] = ["kp", "ki", "kd"];
 const NOISE: [&str; 4] = ["encoder", "encoder_rate", "attitude", "gyro"];
@@ -34,7 +36,7 @@ const FOLLOW: [&str; 3] = ["follow_deadband", "follow_expo", "follow_speed"];
 
 /// Entries of [`CONTROL_LAYOUT`] up to the attitude law's per-axis gains (the numbers before
 /// the signal chain's).
-const NBASE: usize = 7 * 4 + 3 * 4 + 4 + 2;
+const NBASE: usize = MOTOR_FIELDS.len() * 4 + 3 * 4 + 4 + 2;
 /// Entries of [`CONTROL_LAYOUT`].
 pub const NCONTROL: usize = NBASE + 9 + 1 + 4 + 3 * crate::control::chain::MAX_NOTCHES + 3;
 
@@ -124,11 +126,23 @@ pub fn set(c: &mut Control, index: usize, x: f64) -> Result<()> {
                 3 => m.coulomb = x,
                 4 => m.width = x,
                 5 => m.kt = Some(x),
-                _ => {
+                6 => {
                     if m.kt.is_none() {
                         return absent("varies the winding resistance of a motor without kt: give the motor a torque constant");
                     }
                     m.resistance = Some(x)
+                }
+                _ => {
+                    // Compliance is a joint's structure (its rotor a body of its own, with
+                    // states of its own): a draw varies a compliant joint's numbers only.
+                    if !m.compliant() {
+                        return absent("varies a joint's compliance, but its motor is rigid: give the motor a stiffness (Motor(stiffness=..., armature=...))");
+                    }
+                    if field == 7 {
+                        m.stiffness = Some(x)
+                    } else {
+                        m.stiffness_damping = x
+                    }
                 }
             }
         }

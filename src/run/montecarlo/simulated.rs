@@ -1,6 +1,6 @@
 //! Samples run by `simulate`'s own driver, one at a time: those with what the lanes do not
 //! carry (events, joint stops with their impacts, a continuous controller's integrator and
-//! follow states). A sample's numbers are then `simulate`'s by construction, and its
+//! follow states, the rotors of compliant joints). A sample's numbers are then `simulate`'s by construction, and its
 //! statistics are the lanes' accumulator over `simulate`'s outputs: its accepted steps, or
 //! the output times.
 
@@ -24,6 +24,7 @@ pub(crate) fn needs_driver(s: &SampleInput, job: &Job) -> bool {
             .control
             .as_ref()
             .is_some_and(|c| c.continuous_states() > 0)
+        || s.model.compliant()
 }
 
 /// Run sample `index` through `simulate`'s driver.
@@ -168,7 +169,17 @@ fn observation_n<const N: usize>(model: &Model, tr: &Trajectory, k: usize) -> Ob
             Some(rec) => [rec.cmd[3 * k], rec.cmd[3 * k + 1], rec.cmd[3 * k + 2]],
             None => model.profile_torques(t),
         };
-        let rates: [f64; N] = std::array::from_fn(|i| qd[i]);
+        let mut rates: [f64; N] = std::array::from_fn(|i| qd[i]);
+        // A compliant joint's motor turns its rotor (a rigid joint's rotor rate is its link's),
+        // and the energy has the rotors' and the springs'.
+        if let Some(rec) = tr.control.as_ref().filter(|r| r.compliant) {
+            for (i, r) in rates.iter_mut().take(3).enumerate() {
+                *r = rec.rotor_rate[3 * k + i];
+            }
+            if still {
+                o.energy += rec.rotor_kinetic[k] + rec.spring_potential[k];
+            }
+        }
         eq::observe_motors(&model.kernel_par().0.motor, &rates, &c, &mut o);
     }
     o

@@ -18,7 +18,7 @@ use crate::error::{CoreError, Result};
 use crate::integrate::{
     solve_from, Budget, Cancel, Observer, SolveReport, Solver, SolverOptions, Stage, Stats, Status,
 };
-use crate::model::{Keep, Model};
+use crate::model::{Keep, Model, ROTOR_STATES};
 use nalgebra::SVector;
 
 /// Check the initial state's length and finiteness.
@@ -117,20 +117,25 @@ where
     for s in &run_opts.stops {
         s.validate(q0)?;
     }
-    // A continuous controller's integrators and follow filter are states of the ODE.
+    // A continuous controller's integrators and follow filter are states of the ODE, and so
+    // are the rotors of a model with compliant joints (after [q, q'], before the controller's).
     let extra = model.control.as_ref().map_or(0, |c| c.continuous_states());
-    match (model.ncoords(), extra) {
-        (3, 0) => run::<3, 6, S>(model, q0, qd0, t_span, t_eval, opts, cancel, run_opts, sink),
-        (4, 0) => run::<4, 8, S>(model, q0, qd0, t_span, t_eval, opts, cancel, run_opts, sink),
-        (3, CONTINUOUS_STATES) => {
-            run::<3, 10, S>(model, q0, qd0, t_span, t_eval, opts, cancel, run_opts, sink)
-        }
-        (4, CONTINUOUS_STATES) => {
-            run::<4, 12, S>(model, q0, qd0, t_span, t_eval, opts, cancel, run_opts, sink)
-        }
-        (n, e) => unreachable!("{n} coordinates and {e} controller states"),
+    let (a, b, c, d, e) = (t_span, t_eval, opts, cancel, run_opts);
+    match (model.ncoords(), model.rotor_states() + extra) {
+        (3, 0) => run::<3, 6, S>(model, q0, qd0, a, b, c, d, e, sink),
+        (4, 0) => run::<4, 8, S>(model, q0, qd0, a, b, c, d, e, sink),
+        (3, CONTINUOUS_STATES) => run::<3, 10, S>(model, q0, qd0, a, b, c, d, e, sink),
+        (4, CONTINUOUS_STATES) => run::<4, 12, S>(model, q0, qd0, a, b, c, d, e, sink),
+        (3, ROTOR_STATES) => run::<3, 12, S>(model, q0, qd0, a, b, c, d, e, sink),
+        (4, ROTOR_STATES) => run::<4, 14, S>(model, q0, qd0, a, b, c, d, e, sink),
+        (3, ROTORS_AND_CONTROLLER) => run::<3, 16, S>(model, q0, qd0, a, b, c, d, e, sink),
+        (4, ROTORS_AND_CONTROLLER) => run::<4, 18, S>(model, q0, qd0, a, b, c, d, e, sink),
+        (n, e) => unreachable!("{n} coordinates and {e} rotor and controller states"),
     }
 }
+
+/// The states a compliant model with a continuous controller adds to [q, q'].
+const ROTORS_AND_CONTROLLER: usize = ROTOR_STATES + CONTINUOUS_STATES;
 
 #[allow(clippy::too_many_arguments)]
 fn run<const N: usize, const D: usize, S>(
@@ -147,8 +152,11 @@ fn run<const N: usize, const D: usize, S>(
 where
     S: FnMut(f64, &[f64], &[f64], &[f64]) -> Result<()>,
 {
-    // [q, q'] and a continuous controller's states z (integrators, follow heading), if any.
-    let extra = D - 2 * N;
+    // [q, q'], the rotors [theta, theta'] of a compliant model (at `ro`, `rot` of them), and a
+    // continuous controller's states z (integrators, follow heading; at `zo`), if any.
+    let rot = model.rotor_states();
+    let (ro, zo) = (2 * N, 2 * N + rot);
+    let extra = D - zo;
     assert!(extra == 0 || extra == CONTINUOUS_STATES);
     let (t_start, t_end) = t_span;
     let dir = if t_end >= t_start { 1.0 } else { -1.0 };
@@ -158,10 +166,15 @@ where
     // One solver for every segment (its options checked here, once). A continuous
     // controller's states take the tightest atol of the angles (its integrators are of angle
     // errors, the follow filter's is a heading); the user's options are checked for [q, q'].
-    let mut solver = if extra > 0 && opts.atol.len() != 1 {
+    // A rotor's angle and rate take its link's atol.
+    let mut solver = if D > 2 * N && opts.atol.len() != 1 {
         opts.validate(2 * N)?;
         let a = opts.atol[..N].iter().copied().fold(f64::INFINITY, f64::min);
         let mut o = opts.clone();
+        if rot > 0 {
+            let (qa, qda) = (opts.atol[..3].to_vec(), opts.atol[N..N + 3].to_vec());
+            o.atol.extend(qa.into_iter().chain(qda));
+        }
         o.atol.extend(std::iter::repeat_n(a, extra));
         Solver::<D>::new(&o)?
     } else {
@@ -186,7 +199,13 @@ where
     // breakpoints).
     let rt = crate::control::Runtime::new(model, t_start, t_end, q0, qd0)?;
     let z0 = rt.law_state().continuous();
-    let mut y = SVector::<f64, D>::from(arr_of::<D>(q0, qd0, &z0[..extra]));
+    // The rotors start at their links (every spring unloaded).
+    let y0_extra = {
+        let mut v = crate::model::rotor_at_links(q0, qd0)[..rot].to_vec();
+        v.extend_from_slice(&z0[..extra]);
+        v
+    };
+    let mut y = SVector::<f64, D>::from(arr_of::<D>(q0, qd0, &y0_extra));
     // The one-state cache: the frames and M of the state where a segment ends (its restart and
     // a controller's sample read it again), and the hand's pose at a step's end time (its last
     // two stages read it). Other evaluations do not touch it (its keys and copies would cost
@@ -230,6 +249,9 @@ where
             };
             break;
         }
+        if rot > 0 {
+            rt.set_rotor(&y.as_slice()[ro..zo]);
+        }
         rt.sample_cached(
             &mut cache.borrow_mut(),
             seg_start,
@@ -251,8 +273,11 @@ where
         let rhs = |stage: Stage, t: f64, y: &SVector<f64, D>| -> Result<SVector<f64, D>> {
             let q = SVector::<f64, N>::from_column_slice(&y.as_slice()[..N]);
             let qd = SVector::<f64, N>::from_column_slice(&y.as_slice()[N..2 * N]);
+            if rot > 0 {
+                rt.set_rotor(&y.as_slice()[ro..zo]);
+            }
             if extra > 0 {
-                rt.set_continuous(&y.as_slice()[2 * N..]);
+                rt.set_continuous(&y.as_slice()[zo..]);
             }
             let keep = match stage {
                 Stage::Inner => Keep::Nothing,
@@ -261,15 +286,23 @@ where
             };
             // A trial state that overflows gives NaN, which the solver rejects like any
             // non-finite trial (a smaller step, or status -1 "the motion blew up").
-            let qdd = match accel(keep, clamp(t), &q, &qd) {
-                Err(CoreError::Integration { .. }) => SVector::<f64, N>::repeat(f64::NAN),
-                r => r?,
+            let (qdd, failed) = match accel(keep, clamp(t), &q, &qd) {
+                Err(CoreError::Integration { .. }) => (SVector::<f64, N>::repeat(f64::NAN), true),
+                r => (r?, false),
             };
             let mut out = SVector::<f64, D>::zeros();
             out.as_mut_slice()[..N].copy_from_slice(qd.as_slice());
             out.as_mut_slice()[N..2 * N].copy_from_slice(qdd.as_slice());
+            if rot > 0 {
+                let rates = if failed {
+                    [f64::NAN; ROTOR_STATES]
+                } else {
+                    rt.rotor_rates()
+                };
+                out.as_mut_slice()[ro..zo].copy_from_slice(&rates);
+            }
             if extra > 0 {
-                out.as_mut_slice()[2 * N..].copy_from_slice(&rt.continuous_rates()[..extra]);
+                out.as_mut_slice()[zo..].copy_from_slice(&rt.continuous_rates()[..extra]);
             }
             Ok(out)
         };
@@ -280,9 +313,13 @@ where
             }
             let q = SVector::<f64, N>::from_column_slice(&y.as_slice()[..N]);
             let qd = SVector::<f64, N>::from_column_slice(&y.as_slice()[N..2 * N]);
+            if rot > 0 {
+                rt.set_rotor(&y.as_slice()[ro..zo]);
+                rt.log_rotor(&y.as_slice()[ro..zo]);
+            }
             if extra > 0 {
-                rt.set_continuous(&y.as_slice()[2 * N..]);
-                rt.log_continuous(&y.as_slice()[2 * N..]);
+                rt.set_continuous(&y.as_slice()[zo..]);
+                rt.log_continuous(&y.as_slice()[zo..]);
             }
             // At step ends the solver's FSAL derivative already holds q''; but a segment's far
             // end read its jumping profile from the left, and outputs there take the new value.
@@ -378,6 +415,18 @@ where
                     for c in 0..N {
                         y[N + c] += jump[c];
                     }
+                    // A rigid joint's rotor is its link; a compliant joint's rotor is behind
+                    // a spring, which passes no impulse.
+                    if rot > 0 {
+                        let (q, qd) = (y.as_slice()[..N].to_vec(), y.as_slice()[N..2 * N].to_vec());
+                        let r = crate::model::rotor_at_links(&q, &qd);
+                        for i in 0..3 {
+                            if !model.joint_compliant(i) {
+                                y[ro + i] = r[i];
+                                y[ro + 3 + i] = r[3 + i];
+                            }
+                        }
+                    }
                     let after = kinetic(model, t, &y.as_slice()[..N], &y.as_slice()[N..2 * N])?;
                     impacts.push(Impact {
                         t,
@@ -399,7 +448,7 @@ where
     if let Some(d) = tracker.dense.as_mut() {
         if t_start == t_end && d.n_segments() == 0 {
             // A run of zero length takes no step; its solution is its start (as scipy's).
-            d.push_constant(t_start, &arr_of::<D>(q0, qd0, &z0[..extra]))?;
+            d.push_constant(t_start, &arr_of::<D>(q0, qd0, &y0_extra))?;
         }
     }
     let record = RunRecord {

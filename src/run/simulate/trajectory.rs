@@ -187,7 +187,8 @@ impl Trajectory {
             self.push_outputs(self.t[i], &o)?;
         }
         if let Some(log) = &self.control_log {
-            let rec = crate::control::records(model, log, &self.t, &self.q, &self.qd, k)?;
+            let rec =
+                crate::control::records(model, log, &self.t, &self.q, &self.qd, &self.qdd, k)?;
             self.control = Some(rec);
         }
         Ok(())
@@ -199,8 +200,8 @@ impl Trajectory {
     /// and the run failed where one of them is not finite ([`Self::fail_non_finite_control`]).
     pub fn finish_control(&mut self, model: &Model) -> Result<()> {
         if let Some(log) = &self.control_log {
-            let rec =
-                crate::control::records(model, log, &self.t, &self.q, &self.qd, self.ncoords)?;
+            let (t, q, qd, qdd) = (&self.t, &self.q, &self.qd, &self.qdd);
+            let rec = crate::control::records(model, log, t, q, qd, qdd, self.ncoords)?;
             self.control = Some(rec);
             self.fail_non_finite_control();
         }
@@ -235,12 +236,21 @@ impl Trajectory {
                 &mut rec.current,
                 &mut rec.power,
                 &mut rec.integral,
+                &mut rec.rotor_angle,
+                &mut rec.rotor_rate,
+                &mut rec.spring_torque,
             ] {
                 v.truncate(3 * i);
             }
             rec.saturated.truncate(3 * i);
-            rec.att_error.truncate(i);
-            rec.target_yaw.truncate(i);
+            for v in [
+                &mut rec.att_error,
+                &mut rec.target_yaw,
+                &mut rec.rotor_kinetic,
+                &mut rec.spring_potential,
+            ] {
+                v.truncate(i);
+            }
         }
     }
 }
