@@ -2,9 +2,9 @@
 on the shipped stabilised study's follow loop (balanced preset, phi = 90 deg, 1 kHz, gravity
 feed-forward, its motors), kp and kd free; the issue's target is a minute on this 2-core
 machine. Group ``tune``. One round (a tune is long); where the time goes is recorded beside it:
-the motors-on batch of 200 hands with trajectories (samples/s) on all cores and on one (a
-generation's candidates run on lanes of one thread each), the attitude error of a batch and one
-``analyze``. Times are recorded, never asserted."""
+the motors-on batch of 200 hands (samples/s) on all cores and on one (a generation's
+candidates run on lanes of one thread each), scored by the core's ``attitude_error_rms``
+column, and one ``analyze``. Times are recorded, never asserted."""
 
 from __future__ import annotations
 
@@ -38,22 +38,17 @@ def test_tune_40_generations_200_hands(benchmark):
                              kwargs=dict(free=FREE, n=N, t_end=T_END, iterations=ITERATIONS),
                              rounds=1, iterations=1)  # fmt: skip
     assert res.feasible and res.fresh["tuned"].jitter < res.fresh["initial"].jitter
-    # where the time goes: one candidate's parts
+    # where the time goes: one candidate's parts (a batch of the hands, scored by the core's
+    # attitude_error_rms column: no trajectories)
     scorer = tune_mod._Scorer(params, motors, tune_mod.hands(g.DisturbanceModel.default(), N, 0),
                               np.asarray(tune_mod.START_POSE), T_END, None)  # fmt: skip
     t0 = time.perf_counter()
-    r = g.run_batch(params, np.tile(tune_mod.START_POSE, (N, 1)), base=scorer.bases, t_end=T_END,
-                    t_eval=scorer.t, trajectories=True, motors=motors,
-                    controller=controller)  # fmt: skip
+    r = scorer._run(controller, None)
     t1 = time.perf_counter()
     # a generation's candidates run on lanes of one thread each (control.tune._lanes)
-    g.run_batch(params, np.tile(tune_mod.START_POSE, (N, 1)), base=scorer.bases, t_end=T_END,
-                t_eval=scorer.t, trajectories=True, motors=motors, controller=controller,
-                threads=1)  # fmt: skip
+    scorer._run(controller, 1)
     t1b = time.perf_counter()
-    tune_mod.attitude_error_rms(controller, scorer.bases, scorer.t, r.trajectories[:, :, :3],
-                                r_h=scorer.r_h)  # fmt: skip
-    t2 = time.perf_counter()
+    assert r.ok.all() and np.isfinite(r["attitude_error_rms"]).all()
     control.analyze(params, motors, controller, tune_mod.START_POSE)
     t3 = time.perf_counter()
     benchmark.extra_info.update(
@@ -61,7 +56,7 @@ def test_tune_40_generations_200_hands(benchmark):
         evaluations=len(res.candidates), samples=N * len(res.candidates),
         batch_seconds=t1 - t0, batch_samples_per_second=N / (t1 - t0),
         lane_batch_seconds=t1b - t1,
-        attitude_error_seconds=t2 - t1b, analyze_seconds=t3 - t2,
+        analyze_seconds=t3 - t1b,
         tuned_kp=res.gains["kp"], tuned_kd=res.gains["kd"],
         jitter_tuned_deg=res.fresh["tuned"].jitter, jitter_initial_deg=res.fresh["initial"].jitter,
         jitter_baseline_deg=res.fresh["baseline"].jitter,

@@ -773,9 +773,9 @@ pub fn rotation_angle(c: &[V; 3], tgt: &[V; 3]) -> f64 {
     s.atan2(cos)
 }
 
-/// `v` turned by `a` about the world's vertical (as [`Attitude::torques`] turns it).
-fn rot_z(v: &V, a: f64) -> V {
-    let (s, c) = Real::sin_cos(a);
+/// `v` turned about the world's vertical by the angle whose sine and cosine are `(s, c)` (as
+/// [`Attitude::torques`] turns it).
+fn rot_z(v: &V, (s, c): (f64, f64)) -> V {
     Vec3(c * v.0 - s * v.1, s * v.0 + c * v.1, v.2)
 }
 
@@ -787,10 +787,12 @@ fn target_orientation(st: &LawState, target: &Target) -> ([V; 3], V) {
             Vec3::zero(),
         ),
         Target::Follow { tau } => {
-            let a = st.follow - st.yaw_h0;
+            // One sine and cosine for the three columns (this runs at every step of every
+            // Monte Carlo lane, for the attitude-error statistics).
+            let sc = Real::sin_cos(st.follow - st.yaw_h0);
             let rate = (st.yaw_h - st.follow) / tau;
             (
-                std::array::from_fn(|k| rot_z(&st.r0[k], a)),
+                std::array::from_fn(|k| rot_z(&st.r0[k], sc)),
                 Vec3(0.0, 0.0, rate),
             )
         }

@@ -307,10 +307,10 @@ mod tests {
                     let err = crate::control::law::rotation_angle(&o.r_c, &r0);
                     let st = acc.get_or_insert_with(|| {
                         let mut st = Stat::default();
-                        st.start(&[true], t, &q3, &o, err);
+                        st.start(&[true], t, &q3, &o, err, &[false]);
                         st
                     });
-                    st.push(&[true], t, &q3, &o, err, &[still], !still);
+                    st.push(&[true], t, &q3, &o, err, &[false], &[still], !still);
                     Ok(())
                 },
             )

@@ -87,10 +87,10 @@ fn fill(
         };
         let st = stat.get_or_insert_with(|| {
             let mut st = Stat::default();
-            st.start(&[true], run.t[k], &q, &o, err);
+            st.start(&[true], run.t[k], &q, &o, err, &[false]);
             st
         });
-        st.push(&[true], run.t[k], &q, &o, err, &[still], !still);
+        st.push(&[true], run.t[k], &q, &o, err, &[false], &[still], !still);
     }
     // A motors' output that was not finite failed the run there (simulate's rule): its
     // statistics are not kept, as in the lanes.

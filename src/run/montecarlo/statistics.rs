@@ -147,8 +147,21 @@ fn rotation_sc<T: Real>(r: &[Vec3<T>; 3], r0: &[Vec3<T>; 3]) -> (T, T) {
 impl<T: Real> Stat<T> {
     /// Start the lanes in `mask` at the observation `o` of angles `q` at time `t`.
     #[inline(always)]
-    /// `err`: the attitude error there ([`crate::control::law::attitude_error`]).
-    pub(crate) fn start(&mut self, mask: &[bool], t: T, q: &[T; 3], o: &Obs<T>, err: T) {
+    /// `err`: the attitude error there ([`crate::control::law::attitude_error`]); in the lanes
+    /// of `free` (no controller: the error is the camera's rotation from its start) zero.
+    pub(crate) fn start(
+        &mut self,
+        mask: &[bool],
+        t: T,
+        q: &[T; 3],
+        o: &Obs<T>,
+        err: T,
+        free: &[bool],
+    ) {
+        let mut err = err;
+        for j in (0..T::LANES).filter(|j| free[*j]) {
+            err.set_lane(j, 0.0);
+        }
         let z = T::splat(0.0);
         let d = o.r_c[0];
         let s = Stat {
@@ -247,6 +260,7 @@ impl<T: Real> Stat<T> {
         q: &[T; 3],
         o: &Obs<T>,
         err: T,
+        free: &[bool],
         energy: &[bool],
         moving: bool,
     ) {
@@ -265,6 +279,13 @@ impl<T: Real> Stat<T> {
         let jitter_max = self.jitter.gt_max(jitter);
         let dev = (d.cross(&self.d0).norm_squared().sqrt(), d.dot(&self.d0));
         let rc = rotation_sc(&o.r_c, &self.r_c0);
+        // Without a controller the attitude error is this rotation's angle: taken from it here
+        // (the same bits as `law::rotation_angle` of the two orientations) rather than from
+        // the caller, which would build both orientations per lane again.
+        let mut err = err;
+        for j in (0..T::LANES).filter(|j| free[*j] && mask[*j]) {
+            err.set_lane(j, rc.0.lane(j).atan2(rc.1.lane(j)));
+        }
         // A base that stands still in every lane has not turned (exactly: r_h = r_h0).
         let rh = if moving {
             rotation_sc(&o.r_h, &self.r_h0)

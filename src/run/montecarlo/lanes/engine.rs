@@ -294,6 +294,9 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
                 continue;
             }
             let s = self.slots[j].as_ref().expect("an active lane");
+            if s.sampler.is_none() {
+                continue; // the statistics take it from their own rotation ([`Engine::free`])
+            }
             let (rc, rh) = (
                 obs.r_c.map(|v| v.lane_vec(j)),
                 obs.r_h.map(|v| v.lane_vec(j)),
@@ -307,6 +310,12 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
             }
         }
         e
+    }
+
+    /// The lanes without a controller, whose attitude error is the camera's rotation from its
+    /// start: the statistics take it from the rotation they compute anyway.
+    fn free(&self) -> [bool; W] {
+        std::array::from_fn(|j| self.slots[j].as_ref().is_some_and(|s| s.sampler.is_none()))
     }
 
     /// Serve lane `j`'s output times up to `t_end`: `state(ti)` gives the state at `ti` and,
@@ -360,10 +369,10 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
             let err = attitude_error(s, ti, &o.r_c, &o.r_h)?;
             let st = s.out_stat.get_or_insert_with(|| {
                 let mut st = Stat::default();
-                st.start(&[true], ti, &q, &o, err);
+                st.start(&[true], ti, &q, &o, err, &[false]);
                 st
             });
-            st.push(&[true], ti, &q, &o, err, &[still], !still);
+            st.push(&[true], ti, &q, &o, err, &[false], &[still], !still);
         }
         if job.record {
             record_row(&mut s.traj, q.as_slice(), qd.as_slice(), &o);
@@ -580,13 +589,15 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
             let t = self.t;
             let err = self.attitude_errors(&mut mask, &t, &obs);
             let first: [bool; W] = std::array::from_fn(|j| first[j] && mask[j]);
-            self.stat.start(&first, self.t, &q, &obs, err);
+            let free = self.free();
+            self.stat.start(&first, self.t, &q, &obs, err, &free);
             self.stat.push(
                 &mask,
                 self.t,
                 &q,
                 &obs,
                 err,
+                &free,
                 &self.energy,
                 self.model.moving(),
             );
@@ -887,6 +898,7 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
                 &[y_new[0], y_new[1], y_new[2]],
                 &obs,
                 err,
+                &self.free(),
                 &self.energy,
                 self.model.moving(),
             );
