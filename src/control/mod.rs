@@ -432,9 +432,7 @@ impl<M: Deref<Target = Model>> Runtime<M> {
         dt: f64,
     ) -> Result<()> {
         let c = self.controller().expect("a due sample has a controller");
-        let (qe, qde) = self.model.encoders(q, qd, self.rotor.get().as_ref());
-        let k = q.len();
-        let mut meas = law::measure_at(fr, &qe[..k], &qde[..k], &c.noise, None);
+        let mut meas = self.read(fr, q, qd, &c.noise);
         self.perturb(&mut meas);
         let u = c.command_from(&self.model, &mut law, t, &meas, Some(dt))?;
         self.finish(t, u, law)
@@ -567,16 +565,18 @@ impl<M: Deref<Target = Model>> Runtime<M> {
     #[inline(always)]
     pub fn command(&self, t: f64, q: &[f64], qd: &[f64]) -> Result<Option<[f64; 3]>> {
         self.command_with(t, |noise| {
-            let (qe, qde) = self.model.encoders(q, qd, self.rotor.get().as_ref());
-            let k = q.len();
-            law::measure_at(
-                &self.model.frames_of(t, q, qd),
-                &qe[..k],
-                &qde[..k],
-                noise,
-                None,
-            )
+            self.read(&self.model.frames_of(t, q, qd), q, qd, noise)
         })
+    }
+
+    /// What noiseless sensors read at a state from its frames: the IMU the camera, the
+    /// encoders the links, or a compliant joint's rotor where its motor says so (the rotors
+    /// the run set last). Called only where a law reads them, not at every evaluation.
+    #[inline(always)]
+    fn read(&self, fr: &Frames<f64>, q: &[f64], qd: &[f64], noise: &Noise) -> law::Meas {
+        let (qe, qde) = self.model.encoders(q, qd, self.rotor.get().as_ref());
+        let k = q.len();
+        law::measure_at(fr, &qe[..k], &qde[..k], noise, None)
     }
 
     /// [`Runtime::command`], a continuous law reading the sensors from `meas` (called only
@@ -617,26 +617,18 @@ impl<M: Deref<Target = Model>> Runtime<M> {
     ) -> Result<SVector<f64, N>> {
         let model = &*self.model;
         let rotor = self.rotor.get();
-        // The encoders read the links, or a compliant joint's rotor where its motor says so.
-        let (qe, qde) = model.encoders(q.as_slice(), qd.as_slice(), rotor.as_ref());
-        let (qe, qde) = (&qe[..N], &qde[..N]);
+        let (qs, qds) = (q.as_slice(), qd.as_slice());
         let (qdd, rates) = if keep == Keep::State {
             // The motors enter M and f when some joint has one or the controller commands them.
             let motored = model.has_motors() || self.controller().is_some();
             model.fill(c, t, q, qd, motored);
             let fr = c.frames();
-            let cmd = self.command_with(t, |n| law::measure_at(fr, qe, qde, n, None))?;
+            let cmd = self.command_with(t, |n| self.read(fr, qs, qds, n))?;
             model.accel_filled(c, t, q, qd, rotor.as_ref(), cmd.as_ref())?
         } else {
             let fr = model.frames_kept(c, keep, t, q, qd);
-            let cmd = self.command_with(t, |n| law::measure_at(&fr, qe, qde, n, None))?;
-            match rotor {
-                Some(r) => model.accel_rotor_at(&fr, t, q, qd, &r, cmd.as_ref())?,
-                None => (
-                    model.accel_at(&fr, t, q, qd, cmd.as_ref())?,
-                    [0.0; ROTOR_STATES],
-                ),
-            }
+            let cmd = self.command_with(t, |n| self.read(&fr, qs, qds, n))?;
+            model.accel_rotor_at(&fr, t, q, qd, rotor.as_ref(), cmd.as_ref())?
         };
         if rotor.is_some() {
             self.rotor_rates.set(rates);

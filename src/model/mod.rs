@@ -730,8 +730,8 @@ impl Model {
     }
 
     /// [`Model::accel_at`] with the rotors of the compliant joints at `rotor` (their springs
-    /// load the links), and the rotors' rates `[theta', theta'']` ([`Model::rotor_rates`]).
-    /// Without a compliant joint `rotor` is not read and this is `accel_at` bit for bit.
+    /// load the links; None: the model has none, and this is `accel_at` bit for bit), and the
+    /// rotors' rates `[theta', theta'']` ([`Model::rotor_rates`]).
     #[inline]
     pub(crate) fn accel_rotor_at<const N: usize>(
         &self,
@@ -739,18 +739,39 @@ impl Model {
         t: f64,
         q: &SVector<f64, N>,
         qd: &SVector<f64, N>,
-        rotor: &Rotor,
+        rotor: Option<&Rotor>,
+        cmd: Option<&[f64; 3]>,
+    ) -> Result<(SVector<f64, N>, Rotor)> {
+        let (m, f) = self.eom_at(fr, t, &arr(qd), cmd);
+        self.solved_with_rotors(t, q, qd, m, f, rotor, cmd)
+    }
+
+    /// The compliant joints' springs at `rotor` (None: the model has none) added to the
+    /// motors-on M and f, M solved, and the rotors' rates ([`Model::rotor_rates`]; zero
+    /// without `rotor`): the one ending of [`Model::accel_rotor_at`] and
+    /// [`Model::accel_filled`].
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn solved_with_rotors<const N: usize>(
+        &self,
+        t: f64,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+        m: [[f64; N]; N],
+        mut f: [f64; N],
+        rotor: Option<&Rotor>,
         cmd: Option<&[f64; 3]>,
     ) -> Result<(SVector<f64, N>, Rotor)> {
         let (qa, qda) = (arr(q), arr(qd));
-        let (m, mut f) = self.eom_at(fr, t, &qda, cmd);
-        let acc = if self.compliant() {
-            self.add_springs(t, &qa, &qda, rotor, cmd, &mut f)
-        } else {
-            [0.0; 3]
+        let acc = match rotor {
+            Some(r) => self.add_springs(t, &qa, &qda, r, cmd, &mut f),
+            None => [0.0; 3],
         };
         let qdd = self.solved(t, q, &m, &f)?;
-        let rates = self.rotor_rates(&qda, &arr(&qdd), rotor, &acc);
+        let rates = match rotor {
+            Some(r) => self.rotor_rates(&qda, &arr(&qdd), r, &acc),
+            None => [0.0; ROTOR_STATES],
+        };
         Ok((qdd, rates))
     }
 
@@ -859,20 +880,10 @@ impl Model {
         let motored = self.motored(cmd);
         debug_assert_eq!(c.key, Some(EomCache::<N>::key(t, q, qd, motored)));
         let (mut m, mut f) = (c.m, c.f);
-        let (qa, qda) = (arr(q), arr(qd));
         if motored {
-            self.add_motors(t, &qda, cmd, &mut m, &mut f);
+            self.add_motors(t, &arr(qd), cmd, &mut m, &mut f);
         }
-        let acc = match rotor {
-            Some(r) => self.add_springs(t, &qa, &qda, r, cmd, &mut f),
-            None => [0.0; 3],
-        };
-        let qdd = self.solved(t, q, &m, &f)?;
-        let rates = match rotor {
-            Some(r) => self.rotor_rates(&qda, &arr(&qdd), r, &acc),
-            None => [0.0; ROTOR_STATES],
-        };
-        Ok((qdd, rates))
+        self.solved_with_rotors(t, q, qd, m, f, rotor, cmd)
     }
 
     /// Some torque or force profile jumps (a step or a pulse): the integrator then reads the
