@@ -13,6 +13,7 @@ sleeps, then calls the real function:
 from __future__ import annotations
 
 import os
+import re
 import signal
 import stat
 import subprocess
@@ -322,8 +323,10 @@ def test_sigint_at_many_moments_of_montecarlo(tmp_path: Path, twice: bool) -> No
             # Died of the signal (which a shell reports as 130 too): Python's own Ctrl-C while
             # it imports the package, before gimbal-rs runs, or a second SIGINT once gimbal-rs
             # has finished and restored the default handler; a second one may cut Python's
-            # traceback short.
-            assert "build_parser" not in err and "Error" not in err, err
+            # traceback short. No exception but the KeyboardInterrupt is raised: an exception
+            # names itself at a line's start, where a traceback's quoted source (which may read
+            # "import CancelledError" when the signal lands there) never starts.
+            assert "build_parser" not in err and not re.search(r"^[\w.]*Error\b", err, re.M), err
         elif proc.returncode == 0:
             # The signal landed after the run had written its folder and given up its handlers
             # (interpreter shutdown): nothing was lost, so the folder must be complete.
