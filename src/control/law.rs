@@ -770,7 +770,8 @@ fn rotation_vector<T: Real>(c: &[Vec3<T>; 3], tgt: &[Vec3<T>; 3]) -> Vec3<T> {
 pub fn rotation_angle(c: &[V; 3], tgt: &[V; 3]) -> f64 {
     let s = rotation_vector(c, tgt).norm_squared().sqrt();
     let cos = (c[0].dot(&tgt[0]) + c[1].dot(&tgt[1]) + c[2].dot(&tgt[2]) - 1.0) * 0.5;
-    s.atan2(cos)
+    // The kernel's arctangent, which the Monte Carlo statistics take over the lanes.
+    crate::kernel::atan::atan2_1(s, cos)
 }
 
 /// `v` turned about the world's vertical by the angle whose sine and cosine are `(s, c)` (as

@@ -219,7 +219,7 @@ impl<const K: usize> Real for Dual<K> {
         let r2 = y * y + xv * xv;
         let inv = if r2 > 0.0 { 1.0 / r2 } else { 0.0 };
         Dual {
-            v: y.atan2(xv),
+            v: <f64 as Real>::atan2(y, xv),
             g: std::array::from_fn(|k| (xv * self.g[k] - y * x.g[k]) * inv),
         }
     }

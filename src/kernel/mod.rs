@@ -1,9 +1,10 @@
 //! docs/MODEL.md's arithmetic written once, over [`Real`]: `f64` for single runs and
 //! [`crate::kernel::simd::F`] for `W` Monte Carlo samples side by side. Only the
 //! IEEE operations both implement exactly rounded are used (never a fused multiply-add), and the
-//! one sine is fdlibm's kernel ([`sine`]), so a lane's numbers are those of the scalar path bit
-//! for bit.
+//! one sine and the one arctangent are fdlibm's ([`sine`], [`atan`]), so a lane's numbers are
+//! those of the scalar path bit for bit.
 
+pub mod atan;
 pub mod dual;
 pub mod equations;
 pub mod outputs;
@@ -44,7 +45,7 @@ pub trait Real:
     fn abs(self) -> Self;
     /// sin and cos by fdlibm's kernels ([`sine::sin_cos1`]).
     fn sin_cos(self) -> (Self, Self);
-    /// `atan2(self, x)` (libm's, lane by lane).
+    /// `atan2(self, x)` by fdlibm's atan ([`atan::atan2_1`]).
     fn atan2(self, x: Self) -> Self;
     /// `self if self > o else o` (a compare and select: NaN in `self` gives `o`).
     fn gt_max(self, o: Self) -> Self;
@@ -88,7 +89,7 @@ impl Real for f64 {
     }
     #[inline(always)]
     fn atan2(self, x: Self) -> Self {
-        f64::atan2(self, x)
+        atan::atan2_1(self, x)
     }
     #[inline(always)]
     fn gt_max(self, o: Self) -> Self {

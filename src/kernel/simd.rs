@@ -10,6 +10,7 @@
 //! [`sin_cos`] is the vector sine and cosine the lanes need (glibc's is scalar): the kernel's
 //! fdlibm sine ([`crate::kernel::sine`]) lane by lane.
 
+use crate::kernel::atan;
 use crate::kernel::sine::{reduced_sin_cos, SIN_COS_LIMIT};
 use crate::kernel::Real;
 use std::ops::{Add, AddAssign, Div, Mul, MulAssign, Neg, Sub, SubAssign};
@@ -222,11 +223,26 @@ impl Real for F {
     }
 }
 
-/// libm's atan2 lane by lane, in a function of its own: called from vector code, one call
-/// saves and restores the vector registers once instead of once per lane.
-#[inline(never)]
+/// Lane-wise atan2 (the arithmetic of [`crate::kernel::atan::atan2_1`]): the branch-free
+/// path over every lane, then `f64::atan2` for the lanes at a zero, an infinity or NaN.
+#[inline(always)]
 fn atan2_lanes(y: F, x: F) -> F {
-    y.zip(x, f64::atan2)
+    let mut r = [0.0; W];
+    let mut special = false;
+    for i in 0..W {
+        special |= !atan::regular(y.0[i], x.0[i]);
+    }
+    for i in 0..W {
+        r[i] = atan::reduced_atan2(y.0[i], x.0[i]);
+    }
+    if special {
+        for i in 0..W {
+            if !atan::regular(y.0[i], x.0[i]) {
+                r[i] = y.0[i].atan2(x.0[i]);
+            }
+        }
+    }
+    F(r)
 }
 
 /// Lane-wise sin and cos (the accuracy of [`crate::kernel::sine`]).

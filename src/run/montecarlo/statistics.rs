@@ -282,10 +282,16 @@ impl<T: Real> Stat<T> {
         // Without a controller the attitude error is this rotation's angle: taken from it here
         // (the same bits as `law::rotation_angle` of the two orientations) rather than from
         // the caller, which would build both orientations per lane again.
-        let mut err = err;
-        for j in (0..T::LANES).filter(|j| free[*j] && mask[*j]) {
-            err.set_lane(j, rc.0.lane(j).atan2(rc.1.lane(j)));
+        let mut take = [false; crate::kernel::simd::W];
+        for j in 0..T::LANES {
+            take[j] = free[j] && mask[j];
         }
+        let take = &take[..T::LANES];
+        let err = if take.iter().any(|f| *f) {
+            err.select(take, rc.0.atan2(rc.1))
+        } else {
+            err
+        };
         // A base that stands still in every lane has not turned (exactly: r_h = r_h0).
         let rh = if moving {
             rotation_sc(&o.r_h, &self.r_h0)
@@ -385,7 +391,7 @@ impl<T: Real> Stat<T> {
     /// Lane `j`'s statistics, in `STAT_NAMES` order.
     pub(crate) fn finish(&self, j: usize) -> [f64; NSTAT] {
         let l = |f: T| f.lane(j);
-        let angle = |k: usize| l(self.best[k].1).atan2(l(self.best[k].2));
+        let angle = |k: usize| crate::kernel::atan::atan2_1(l(self.best[k].1), l(self.best[k].2));
         let span = l(self.t_prev) - l(self.t_first);
         let rms = |int: T, prev: T| {
             if span > 0.0 {
