@@ -425,15 +425,15 @@ pub(crate) fn attempt<T: Real, const D: usize, E>(
     k: &mut [[T; D]; tableau::STAGES_EXTENDED],
     atol: &[f64; D],
     rtol: f64,
-    mut rhs: impl FnMut(usize, T, &[T; D]) -> std::result::Result<[T; D], E>,
+    mut rhs: impl FnMut(usize, T, &[T; D], &mut [T; D]) -> std::result::Result<(), E>,
 ) -> std::result::Result<([T; D], T), E> {
     use tableau::{A, B, C, E3, E5, STAGES};
     for s in 1..STAGES {
         let ys = combine(y, h, &k[..s], &A[s]);
-        k[s] = rhs(s, t + h * C[s], &ys)?;
+        rhs(s, t + h * C[s], &ys, &mut k[s])?;
     }
     let y_new = combine(y, h, &k[..STAGES], &B);
-    k[STAGES] = rhs(STAGES, t + h, &y_new)?;
+    rhs(STAGES, t + h, &y_new, &mut k[STAGES])?;
     let zero = T::splat(0.0);
     let (mut n5, mut n3) = (zero, zero);
     for c in 0..D {
@@ -471,12 +471,12 @@ pub(crate) fn dense_stages<T: Real, const D: usize, E>(
     y_old: &[T; D],
     h: T,
     k: &mut [[T; D]; tableau::STAGES_EXTENDED],
-    mut rhs: impl FnMut(usize, T, &[T; D]) -> std::result::Result<[T; D], E>,
+    mut rhs: impl FnMut(usize, T, &[T; D], &mut [T; D]) -> std::result::Result<(), E>,
 ) -> std::result::Result<(), E> {
     use tableau::{A, C, STAGES, STAGES_EXTENDED};
     for s in STAGES + 1..STAGES_EXTENDED {
         let ys = combine(y_old, h, &k[..s], &A[s]);
-        k[s] = rhs(s, t_old + h * C[s], &ys)?;
+        rhs(s, t_old + h * C[s], &ys, &mut k[s])?;
     }
     Ok(())
 }

@@ -28,7 +28,8 @@ pub trait Pair {
 
     /// One attempt from `(t, y)` with step `h` (`k[0]` holds the derivative at `(t, y)`):
     /// fills the stages up to [`Pair::FSAL`] and returns the new state and the RMS error norm;
-    /// `rhs(stage, t, y)`.
+    /// `rhs(stage, t, y, k)` writes the derivative at `(t, y)` into the stage's row `k` (in
+    /// place: a lane-wide row is hundreds of bytes, which a returned value would copy).
     fn attempt<T: Real, const D: usize, E>(
         t: T,
         y: &[T; D],
@@ -36,7 +37,7 @@ pub trait Pair {
         k: &mut Rows<T, D>,
         atol: &[f64; D],
         rtol: f64,
-        rhs: impl FnMut(usize, T, &[T; D]) -> Result<[T; D], E>,
+        rhs: impl FnMut(usize, T, &[T; D], &mut [T; D]) -> Result<(), E>,
     ) -> Result<([T; D], T), E>;
 
     /// The dense output's extra stages of the step just accepted from `(t_old, y_old)`, into
@@ -46,7 +47,7 @@ pub trait Pair {
         y_old: &[T; D],
         h: T,
         k: &mut Rows<T, D>,
-        rhs: impl FnMut(usize, T, &[T; D]) -> Result<[T; D], E>,
+        rhs: impl FnMut(usize, T, &[T; D], &mut [T; D]) -> Result<(), E>,
     ) -> Result<(), E>;
 
     /// The interpolant of the step from `(t_old, y_old)` to `(t, y_new)` of length `h`, from
@@ -80,7 +81,7 @@ impl Pair for Rk45 {
         k: &mut Rows<T, D>,
         atol: &[f64; D],
         rtol: f64,
-        rhs: impl FnMut(usize, T, &[T; D]) -> Result<[T; D], E>,
+        rhs: impl FnMut(usize, T, &[T; D], &mut [T; D]) -> Result<(), E>,
     ) -> Result<([T; D], T), E> {
         let k7 = k
             .first_chunk_mut::<{ rk45::tableau::STAGES + 1 }>()
@@ -94,7 +95,7 @@ impl Pair for Rk45 {
         _y_old: &[T; D],
         _h: T,
         _k: &mut Rows<T, D>,
-        _rhs: impl FnMut(usize, T, &[T; D]) -> Result<[T; D], E>,
+        _rhs: impl FnMut(usize, T, &[T; D], &mut [T; D]) -> Result<(), E>,
     ) -> Result<(), E> {
         Ok(())
     }
@@ -128,7 +129,7 @@ impl Pair for Dop853 {
         k: &mut Rows<T, D>,
         atol: &[f64; D],
         rtol: f64,
-        rhs: impl FnMut(usize, T, &[T; D]) -> Result<[T; D], E>,
+        rhs: impl FnMut(usize, T, &[T; D], &mut [T; D]) -> Result<(), E>,
     ) -> Result<([T; D], T), E> {
         dop853::attempt(t, y, h, k, atol, rtol, rhs)
     }
@@ -139,7 +140,7 @@ impl Pair for Dop853 {
         y_old: &[T; D],
         h: T,
         k: &mut Rows<T, D>,
-        rhs: impl FnMut(usize, T, &[T; D]) -> Result<[T; D], E>,
+        rhs: impl FnMut(usize, T, &[T; D], &mut [T; D]) -> Result<(), E>,
     ) -> Result<(), E> {
         dop853::dense_stages(t_old, y_old, h, k, rhs)
     }

@@ -103,15 +103,15 @@ pub(crate) fn attempt<T: Real, const D: usize, E>(
     k: &mut [[T; D]; tableau::STAGES + 1],
     atol: &[f64; D],
     rtol: f64,
-    mut rhs: impl FnMut(usize, T, &[T; D]) -> std::result::Result<[T; D], E>,
+    mut rhs: impl FnMut(usize, T, &[T; D], &mut [T; D]) -> std::result::Result<(), E>,
 ) -> std::result::Result<([T; D], T), E> {
     use tableau::{A, B, C, E as ERR, STAGES};
     for s in 1..STAGES {
         let ys = combine(y, h, &k[..s], &A[s]);
-        k[s] = rhs(s, t + h * C[s], &ys)?;
+        rhs(s, t + h * C[s], &ys, &mut k[s])?;
     }
     let y_new = combine(y, h, &k[..STAGES], &B);
-    k[STAGES] = rhs(STAGES, t + h, &y_new)?;
+    rhs(STAGES, t + h, &y_new, &mut k[STAGES])?;
     let mut sum = T::splat(0.0);
     for c in 0..D {
         let scale = y[c].abs().gt_max(y_new[c].abs()) * rtol + atol[c];

@@ -201,9 +201,18 @@ impl<const D: usize> Solver<D> {
         rhs: &mut impl FnMut(Stage, f64, &[f64; D]) -> Result<[f64; D]>,
     ) -> Result<([f64; D], f64, [f64; D])> {
         self.k[0] = arr(&self.f);
-        let (y_new, e) = P::attempt(t, y, h, &mut self.k, &self.atol, self.rtol, |s, ts, ys| {
-            rhs(Stage::of(s, P::FSAL, P::C, last), ts, ys)
-        })?;
+        let (y_new, e) = P::attempt(
+            t,
+            y,
+            h,
+            &mut self.k,
+            &self.atol,
+            self.rtol,
+            |s, ts, ys, k| {
+                *k = rhs(Stage::of(s, P::FSAL, P::C, last), ts, ys)?;
+                Ok(())
+            },
+        )?;
         Ok((y_new, e, self.k[P::FSAL]))
     }
 
@@ -220,7 +229,10 @@ impl<const D: usize> Solver<D> {
                 &y_old,
                 h,
                 &mut self.k,
-                |_, ts, ys: &[f64; D]| fun(Stage::Inner, ts, &SVector::from(*ys)).map(|v| arr(&v)),
+                |_, ts, ys: &[f64; D], k: &mut [f64; D]| {
+                    *k = arr(&fun(Stage::Inner, ts, &SVector::from(*ys))?);
+                    Ok(())
+                },
             )?;
             self.stats.nfev += P::EXTRA;
         }

@@ -675,7 +675,8 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
             trials[j] = trial;
         }
         let t_1 = t_1.lt_min(self.t_cap);
-        let (f1, sing) = self.model.rhs::<false, N, D>(t_1, &y1, &mut obs);
+        let mut f1 = [F::zero(); D];
+        let sing = self.model.rhs::<false, N, D>(t_1, &y1, &mut obs, &mut f1);
         for j in 0..W {
             if !mask[j] {
                 continue;
@@ -728,11 +729,11 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
         let mut singular: [Option<(f64, Y<D>)>; W] = [None; W];
         let (model, t_cap) = (&self.model, self.t_cap);
         let done: std::result::Result<(), Infallible> =
-            P::extra_stages(self.t, &self.y, h, k, |_, ts, ys| {
+            P::extra_stages(self.t, &self.y, h, k, |_, ts, ys, ks| {
                 let ts = ts.lt_min(t_cap);
-                let (ks, sing) = model.rhs::<false, N, D>(ts, ys, &mut obs);
+                let sing = model.rhs::<false, N, D>(ts, ys, &mut obs, ks);
                 note(&sing, &ts, ys, &mut singular);
-                Ok(ks)
+                Ok(())
             });
         done.unwrap_or_else(|never| match never {});
         for j in 0..W {
@@ -797,15 +798,15 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
             k,
             &self.atol,
             self.rtol,
-            |stage, ts, ys| {
+            |stage, ts, ys, ks| {
                 let ts = ts.lt_min(t_cap);
-                let (ks, sing) = if stage == P::FSAL {
-                    model.rhs_fsal::<N, D>(ts, ys, &mut obs, kept)
+                let sing = if stage == P::FSAL {
+                    model.rhs_fsal::<N, D>(ts, ys, &mut obs, kept, ks)
                 } else {
-                    model.rhs::<false, N, D>(ts, ys, &mut obs)
+                    model.rhs::<false, N, D>(ts, ys, &mut obs, ks)
                 };
                 note(&sing, &ts, ys, &mut singular);
-                Ok::<_, Infallible>(ks)
+                Ok::<_, Infallible>(())
             },
         )
         .unwrap_or_else(|never| match never {});

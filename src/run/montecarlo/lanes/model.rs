@@ -16,6 +16,7 @@ use crate::model::base::BaseMode;
 use crate::model::motion::Motion;
 use crate::model::profile::Profile;
 use crate::model::{base_channels, Model};
+use std::cell::Cell;
 
 pub(crate) type Obs = eq::Obs<F>;
 
@@ -156,6 +157,11 @@ pub(crate) struct LaneModel {
     cont_law: Attitude<F>,
     cont_st: LawState<F>,
     cont_model: [Option<Box<Model>>; W],
+    /// The moving base's last pose and the times it is of (None: none since the lanes were
+    /// last loaded): a step's last stage and its FSAL stage are at the same times (RK45's
+    /// `t + 1 h` and `t + h`), and its hand is evaluated once for both (the same bits).
+    pose_at: Cell<Option<F>>,
+    pose_memo: Cell<Pose<F>>,
 }
 
 /// Lane `j` of `dst` takes lane `j` of `src`.
@@ -168,6 +174,7 @@ fn copy_lane(dst: &mut Vec3<F>, src: &Vec3<F>, j: usize) {
 impl LaneModel {
     /// Put `model` in lane `j` (which must be `supports`ed).
     pub(crate) fn load(&mut self, j: usize, model: &Model) {
+        self.pose_at.set(None);
         self.par.load(j, &model.params);
         self.has_inertia[j] = model.params.has_inertia();
         let chans = base_channels(&model.base);
@@ -220,6 +227,7 @@ impl LaneModel {
 
     /// Recompute the batch flags over the lanes in use.
     pub(crate) fn refresh(&mut self, active: &[bool; W]) {
+        self.pose_at.set(None);
         let any = |f: &dyn Fn(usize) -> bool| (0..W).any(|j| active[j] && f(j));
         self.any_moving = any(&|j| self.moving[j]);
         self.any_inertia = std::array::from_fn(|b| any(&|j| self.has_inertia[j][b]));
@@ -253,24 +261,37 @@ impl LaneModel {
     #[inline(always)]
     fn pose(&self, t: F) -> Pose<F> {
         if self.any_moving {
-            // Written out, not `array::from_fn`: its closure is a function of its own that LLVM
-            // may leave out of line, and out of line it loses the caller's vector instruction
-            // set (the hand's sines then ran on the portable baseline, a third of the time).
-            let ch = &self.channels;
-            eq::six_dof(
-                self.par.h0,
-                &[
-                    ch[0].eval(t),
-                    ch[1].eval(t),
-                    ch[2].eval(t),
-                    ch[3].eval(t),
-                    ch[4].eval(t),
-                    ch[5].eval(t),
-                ],
-            )
+            let same = |a: F| (0..W).all(|j| a.0[j].to_bits() == t.0[j].to_bits());
+            if self.pose_at.get().is_some_and(same) {
+                return self.pose_memo.get();
+            }
+            let p = self.pose_moving(t);
+            self.pose_at.set(Some(t));
+            self.pose_memo.set(p);
+            p
         } else {
             self.still
         }
+    }
+
+    /// The moving base's pose at the lanes' times.
+    #[inline(always)]
+    fn pose_moving(&self, t: F) -> Pose<F> {
+        // Written out, not `array::from_fn`: its closure is a function of its own that LLVM
+        // may leave out of line, and out of line it loses the caller's vector instruction set
+        // (the hand's sines then ran on the portable baseline, a third of the time).
+        let ch = &self.channels;
+        eq::six_dof(
+            self.par.h0,
+            &[
+                ch[0].eval(t),
+                ch[1].eval(t),
+                ch[2].eval(t),
+                ch[3].eval(t),
+                ch[4].eval(t),
+                ch[5].eval(t),
+            ],
+        )
     }
 
     /// `y' = (q', q'')` at (t, y) in every lane (N coordinates, y of length D = 2 N), and the
@@ -286,16 +307,15 @@ impl LaneModel {
         t: F,
         y: &[F; D],
         obs: &mut Obs,
-    ) -> ([F; D], [bool; W]) {
+        dy: &mut [F; D],
+    ) -> [bool; W] {
         let obs = if OBS { Some(obs) } else { None };
-        let mut dy = [F::zero(); D];
         // Written in place through a reference of the known length (no copy of the result).
-        let singular = if N == 3 {
-            rhs3(self, t, same_len(y), obs, same_len_mut(&mut dy), None)
+        if N == 3 {
+            rhs3(self, t, same_len(y), obs, same_len_mut(dy), None)
         } else {
-            rhs4(self, t, same_len(y), obs, same_len_mut(&mut dy), None)
-        };
-        (dy, singular)
+            rhs4(self, t, same_len(y), obs, same_len_mut(dy), None)
+        }
     }
 
     /// [`LaneModel::rhs`] with `OBS` at a step's FSAL stage, keeping the evaluation before
@@ -307,16 +327,15 @@ impl LaneModel {
         y: &[F; D],
         obs: &mut Obs,
         kept: &mut Kept<N, D>,
-    ) -> ([F; D], [bool; W]) {
-        let mut dy = [F::zero(); D];
-        let singular = if N == 3 {
-            let out = same_len_mut(&mut dy);
+        dy: &mut [F; D],
+    ) -> [bool; W] {
+        if N == 3 {
+            let out = same_len_mut(dy);
             rhs3(self, t, same_len(y), Some(obs), out, Some(same_type(kept)))
         } else {
-            let out = same_len_mut(&mut dy);
+            let out = same_len_mut(dy);
             rhs4(self, t, same_len(y), Some(obs), out, Some(same_type(kept)))
-        };
-        (dy, singular)
+        }
     }
 
     /// The handle's pose at t (without the slide x) and the frames at (t, y), as `Model`'s
@@ -902,7 +921,8 @@ mod tests {
                 }
             }
             let mut obs = Obs::default();
-            let (dy, sing) = lm.rhs::<true, 3, 6>(t, &y, &mut obs);
+            let mut dy = [F::zero(); 6];
+            let sing = lm.rhs::<true, 3, 6>(t, &y, &mut obs, &mut dy);
             for j in 0..W {
                 let q = SVector::<f64, 3>::new(y[0].0[j], y[1].0[j], y[2].0[j]);
                 let qd = SVector::<f64, 3>::new(y[3].0[j], y[4].0[j], y[5].0[j]);
