@@ -176,6 +176,8 @@ class SimulationResult:
     control: ControlResult | None = None
     warnings: tuple[str, ...] = ()
     _torques: list[Spec] | None = field(default=None, repr=False)
+    # The model that ran (its motors' rotors are part of the energy).
+    _model: Model | None = field(default=None, repr=False)
     _cache: dict[str, FloatArray] | None = field(default=None, repr=False)
     _y: FloatArray | None = field(default=None, repr=False)
 
@@ -225,9 +227,15 @@ class SimulationResult:
 
     def _derived(self) -> dict[str, FloatArray]:
         if self._cache is None:
-            out = _derived_outputs(
-                self.params, self.base, self._torques, self.t, self.q, self.qd, self.qdd
-            )
+            if self._model is not None:
+                # The run's own model: with its motors, whose rigid rotors' kinetic energy
+                # J q'^2 / 2 is part of T (docs/MODEL.md, "Motors").
+                flat = [np.ascontiguousarray(x).reshape(-1) for x in (self.q, self.qd, self.qdd)]
+                out = _unpack_derived(self._model._h.outputs(self.t, *flat), False)
+            else:
+                out = _derived_outputs(
+                    self.params, self.base, self._torques, self.t, self.q, self.qd, self.qdd
+                )
             c = self.control
             if c is not None and c.rotor_kinetic is not None and c.spring_potential is not None:
                 # Compliant joints: their rotors' kinetic energy and their springs' potential.
@@ -816,7 +824,7 @@ class Model:
             max_step=ms, max_steps=steps, method=meth, dense_output=bool(dense_output),
             events=ev, stops=_stop_specs(joint_stops),
         )  # fmt: skip
-        res = _result(out, self._params, self._base, self._torques, meth, ev is not None)
+        res = _result(out, self, meth, ev is not None)
         cspec = self._cspec
         if cspec is not None:
             res.control = ControlResult.from_core(out["control"], cspec)
@@ -858,13 +866,12 @@ def _rebuild_model(
 
 def _result(
     out: _core._SimResult,
-    params: GimbalParams,
-    base: Base,
-    torques: list[Spec] | None,
+    model: Model,
     method: str,
     events: bool,
 ) -> SimulationResult:
     q, qd = out["q"], out["qd"]
+    params, base = model._params, model._base
     return SimulationResult(
         t=out["t"],
         q=q, qd=qd, qdd=out["qdd"],
@@ -876,7 +883,7 @@ def _result(
         t_events=out["t_events"] if events else None,
         y_events=out["y_events"] if events else None,
         impacts=tuple(Impact(*i) for i in out["impacts"]) if out["impacts"] else (),
-        method=method, _torques=torques,
+        method=method, _torques=model._torques, _model=model,
         # Computed by the run already when its states were too large to be sure of them.
         _cache=_unpack_derived(out, False) if "p" in out else None,
     )  # fmt: skip

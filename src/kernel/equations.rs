@@ -581,9 +581,30 @@ pub fn rotational_energy<T: Real>(par: &Par<T>, fr: &Frames<T>, inertia: [bool; 
     e
 }
 
-/// The energy `T + V` (kinetic and potential) at one state.
+/// The kinetic energy `sum J q'^2 / 2` of the rigid joints' rotors at joint rates `qd`: the
+/// armature J on M's diagonal ([`apply_motors`]) is a rotor spinning at q' (zero without
+/// motors, which adds an exact 0). A compliant joint's rotor has a state of its own, and its
+/// energy is counted with it (`crate::control`'s record).
 #[inline(always)]
-pub fn energy<T: Real>(par: &Par<T>, fr: &Frames<T>, inertia: [bool; 3]) -> (T, T) {
+pub fn rotor_energy<T: Real, const N: usize>(mp: &MotorPar<T>, qd: &[T; N]) -> T {
+    let mut e = T::splat(0.0);
+    for i in 0..3 {
+        if !mp.compliant[i] {
+            e += mp.armature[i] * qd[i] * qd[i] * 0.5;
+        }
+    }
+    e
+}
+
+/// The energy `T + V` (kinetic and potential) at one state with joint rates `qd`: the bodies'
+/// and the rigid joints' rotors' ([`rotor_energy`]).
+#[inline(always)]
+pub fn energy<T: Real, const N: usize>(
+    par: &Par<T>,
+    fr: &Frames<T>,
+    inertia: [bool; 3],
+    qd: &[T; N],
+) -> (T, T) {
     let (p, v) = positions(fr);
     let mut kinetic = rotational_energy(par, fr, inertia);
     let mut potential = T::splat(0.0);
@@ -591,6 +612,7 @@ pub fn energy<T: Real>(par: &Par<T>, fr: &Frames<T>, inertia: [bool; 3]) -> (T, 
         kinetic += par.m[i] * v[i].norm_squared() * 0.5;
         potential += par.m[i] * par.g * p[i].2;
     }
+    kinetic += rotor_energy(&par.motor, qd);
     (kinetic, potential)
 }
 
@@ -610,10 +632,11 @@ pub fn derived<T: Real, const N: usize>(
     par: &Par<T>,
     fr: &Frames<T>,
     inertia: [bool; 3],
+    qd: &[T; N],
     qdd: &[T; N],
 ) -> Derived<T> {
     let (p, v) = positions(fr);
-    let (kinetic, potential) = energy(par, fr, inertia);
+    let (kinetic, potential) = energy(par, fr, inertia, qd);
     let zero = T::splat(0.0);
     let slide = if N == 4 { qdd[3] } else { zero };
     let x = Vec3(slide, zero, zero);
@@ -678,13 +701,14 @@ pub fn observe<T: Real, const N: usize>(
     par: &Par<T>,
     fr: &Frames<T>,
     inertia: [bool; 3],
+    qd: &[T; N],
     qdd: &[T; N],
     with_energy: bool,
 ) -> Obs<T> {
     let zero = T::splat(0.0);
     let gk = Vec3(zero, zero, par.g);
     let energy = if with_energy {
-        let (k, v) = energy(par, fr, inertia);
+        let (k, v) = energy(par, fr, inertia, qd);
         k + v
     } else {
         zero

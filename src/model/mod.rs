@@ -907,7 +907,7 @@ impl Model {
         qdd: &SVector<f64, N>,
     ) -> Outputs {
         let fr = self.frames(t, q, qd);
-        let o = eq::derived(&self.eval.par, &fr, self.eval.inertia, &arr(qdd));
+        let o = eq::derived(&self.eval.par, &fr, self.eval.inertia, &arr(qd), &arr(qdd));
         let [ca, cb, cc] = &fr.cols;
         Outputs {
             p: o.p.map(|x| v3(&x)),

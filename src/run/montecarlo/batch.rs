@@ -193,7 +193,8 @@ pub(crate) fn observe<const N: usize>(
     let fr = model.frames(t, q, qd);
     let (par, inertia) = model.kernel_par();
     let qdd: [f64; N] = std::array::from_fn(|i| qdd[i]);
-    eq::observe(par, &fr, inertia, &qdd, with_energy)
+    let qd: [f64; N] = std::array::from_fn(|i| qd[i]);
+    eq::observe(par, &fr, inertia, &qd, &qdd, with_energy)
 }
 
 pub(crate) fn record_row(traj: &mut Vec<f64>, q: &[f64], qd: &[f64], o: &Obs<f64>) {

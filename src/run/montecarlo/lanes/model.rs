@@ -696,7 +696,7 @@ impl LaneModel {
             *sj = failed[j] || (s.singular(j).is_some() && finite(j));
         }
         if let Some(obs) = obs {
-            *obs = eq::observe(&self.par, fr, self.any_inertia, &s.qdd, true);
+            *obs = eq::observe(&self.par, fr, self.any_inertia, &qd, &s.qdd, true);
             if let Some(c) = &cmd {
                 eq::observe_motors(&self.par.motor, &qd, c, obs);
                 // A lane without motors reports none (as when no lane has motors).
