@@ -305,6 +305,30 @@ def test_inelastic_joint_stop_loses_the_reported_energy():
     np.testing.assert_allclose(r.t_events[0], [i.t for i in r.impacts], atol=1e-12)
 
 
+@pytest.mark.parametrize("e", [0.3, 0.5, 1.0])
+def test_an_impact_on_a_moving_handle_reports_the_energy_it_dissipates(e: float) -> None:
+    """On a shaking handle the kinetic energy also changes by the work the handle's prescribed
+    motion does through the contact; what the impact takes is its dissipation,
+    (1 - e^2) rate^2 / (2 (M^-1)_jj) >= 0, the fall of T on a still handle."""
+    from gimbal_rs import profiles
+
+    base = g.PrescribedBase(px=profiles.sine(0.05, 3.0), pz=profiles.sine(0.04, 2.0),
+                            pitch=profiles.sine(0.4, 1.3), yaw=profiles.sine(0.5, 0.9))  # fmt: skip
+    stop = ev.JointStop("phi", lower=0.0, upper=0.8, restitution=e)
+    r = g.simulate(P, [0.3, 0.5, 0.2], [1.0, 3.0, -1.0], (0, 0.5), base=base, rtol=1e-10,
+                   atol=1e-12, joint_stops=stop)  # fmt: skip
+    assert r.success and len(r.impacts) >= 2
+    for i in r.impacts:
+        k = int(np.searchsorted(r.t, i.t))
+        assert r.t[k] == i.t  # the run reports the impact's state
+        q = r.q[k].copy()
+        q[1] = i.limit
+        inv = np.linalg.inv(g.mass_matrix(P, q, t=i.t, base=base))
+        want = 0.5 * (1 - e * e) * i.rate_before**2 / inv[1, 1]
+        assert i.energy_lost >= 0.0
+        assert i.energy_lost == pytest.approx(want, rel=1e-9, abs=1e-300)
+
+
 def test_joint_stops_are_checked():
     # Its own numbers where the stop is made; the start state against it when a run starts.
     with pytest.raises(g.InvalidParameterError, match="lower < upper"):

@@ -92,8 +92,10 @@ class _Derived:
 
 class Impact(NamedTuple):
     """One joint-stop impact: joint ``joint`` (0 rho, 1 phi, 2 psi) reached ``limit`` at ``t``
-    with rate ``rate_before`` and left with ``rate_after`` (= -e rate_before); the kinetic energy
-    fell by ``energy_lost`` (J)."""
+    with rate ``rate_before`` and left with ``rate_after`` (= -e rate_before), dissipating
+    ``energy_lost`` = (1 - e^2) rate_before^2 / (2 (M^-1)_jj) (J, >= 0): the fall of the kinetic
+    energy on a still handle (on a moving one the handle also exchanges work with the gimbal
+    through the contact, which is not the impact's loss)."""
 
     t: float
     joint: int

@@ -405,13 +405,12 @@ where
                         r.status = Status::RestingOnStop { t, joint: s.joint };
                         break;
                     }
-                    let (q, qd) = (y.as_slice()[..N].to_vec(), y.as_slice()[N..2 * N].to_vec());
-                    let before = kinetic(model, t, &q, &qd)?;
                     let rate = y[N + s.joint];
                     y[s.joint] = limit;
                     let q = SVector::<f64, N>::from_column_slice(&y.as_slice()[..N]);
                     let qd = SVector::<f64, N>::from_column_slice(&y.as_slice()[N..2 * N]);
-                    let jump = impact_jump(model, t, &q, &qd, s.joint, s.restitution)?;
+                    let (jump, energy_lost) =
+                        impact_jump(model, t, &q, &qd, s.joint, s.restitution)?;
                     for c in 0..N {
                         y[N + c] += jump[c];
                     }
@@ -427,14 +426,13 @@ where
                             }
                         }
                     }
-                    let after = kinetic(model, t, &y.as_slice()[..N], &y.as_slice()[N..2 * N])?;
                     impacts.push(Impact {
                         t,
                         joint: s.joint,
                         limit,
                         rate_before: rate,
                         rate_after: y[N + s.joint],
-                        energy_lost: before - after,
+                        energy_lost,
                     });
                     r.status = Status::Success;
                     r.y_final = y.as_slice().to_vec();

@@ -1,6 +1,5 @@
 //! Joint stops: the limits and Newton's impact law with restitution.
 
-use super::trajectory::outputs_at;
 use crate::error::{exact, CoreError, Result};
 use crate::model::Model;
 use nalgebra::SVector;
@@ -74,7 +73,11 @@ impl JointStop {
 /// impulse `lambda` along the joint's coordinate changes the generalized momentum by `lambda
 /// e_j`, so the rates by `lambda M^-1 e_j`, with `lambda` chosen so that the joint's rate
 /// becomes `-e` times its value. Every coordinate coupled to the joint through M feels the
-/// impulse; with e = 1 the kinetic energy is unchanged.
+/// impulse; with e = 1 the kinetic energy is unchanged. Also the energy the impact dissipates,
+/// `(1 - e^2) rate^2 / (2 (M^-1)_jj)` (the fall of `q'^T M q' / 2`: the kinetic energy's, on a
+/// still handle; on a moving one the handle's own motion, which the impulse does not change,
+/// also exchanges work with the gimbal at the contact, and only the dissipation is the
+/// impact's).
 pub(super) fn impact_jump<const N: usize>(
     model: &Model,
     t: f64,
@@ -82,13 +85,15 @@ pub(super) fn impact_jump<const N: usize>(
     qd: &SVector<f64, N>,
     joint: usize,
     restitution: f64,
-) -> Result<SVector<f64, N>> {
+) -> Result<(SVector<f64, N>, f64)> {
     let (m, _) = model.mass_and_forcing(t, q, qd);
     let mut unit = SVector::<f64, N>::zeros();
     unit[joint] = 1.0;
     let x = model.solve(t, &m, &unit)?;
-    let lambda = -(1.0 + restitution) * qd[joint] / x[joint];
-    Ok(x * lambda)
+    let rate = qd[joint];
+    let lambda = -(1.0 + restitution) * rate / x[joint];
+    let lost = 0.5 * (1.0 - restitution * restitution) * rate * rate / x[joint];
+    Ok((x * lambda, lost))
 }
 
 /// The state `[q, qd, z]` as one array (`z` a continuous controller's states, or empty).
@@ -99,10 +104,4 @@ pub(super) fn arr_of<const D: usize>(q: &[f64], qd: &[f64], z: &[f64]) -> [f64; 
         i if i < 2 * n => qd[i - n],
         i => z[i - 2 * n],
     })
-}
-
-/// Kinetic energy at a state (q'' does not enter it).
-pub(super) fn kinetic(model: &Model, t: f64, q: &[f64], qd: &[f64]) -> Result<f64> {
-    let zero = vec![0.0; q.len()];
-    Ok(outputs_at(model, t, q, qd, &zero)?.kinetic)
 }

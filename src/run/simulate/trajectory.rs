@@ -326,7 +326,8 @@ fn accel_slices(model: &Model, t: f64, q: &[f64], qd: &[f64]) -> Result<Vec<f64>
 }
 
 /// One joint-stop impact: the joint hit `limit` at `t` with rate `rate_before`, and left with
-/// `rate_after = -e rate_before`; the kinetic energy fell by `energy_lost` (J).
+/// `rate_after = -e rate_before`; the impact dissipated `energy_lost` (J): the fall of the
+/// kinetic energy on a still handle ([`super::stops`]'s `impact_jump`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Impact {
     pub t: f64,
