@@ -450,3 +450,48 @@ def test_the_isolation_of_an_attitude_loop_on_compliant_joints_matches_a_sine_dw
         co, *_ = np.linalg.lstsq(x, th, rcond=None)
         h = (co[0] + 1j * co[1]) / 1e-3
         assert np.max(np.abs(h - iso[:, axis])) < 5e-4, (axis, h, iso[:, axis])
+
+
+@pytest.mark.parametrize(("kd", "k"), [(0.02, 5.0), (0.02, 50.0), (0.02, 5000.0), (0.05, 5.0),
+                                       (0.05, 5000.0), (0.2, 50.0)])  # fmt: skip
+def test_the_rate_warning_samples_the_rotor_behind_its_spring(kd: float, k: float) -> None:
+    """A PD on psi's rotor encoder at 1 kHz: at high frequency its D term sees the rotor alone
+    (2e-5 kg m^2, not the rotor and the camera's 1.3e-3 of the rigid joint), so the sampled
+    loop can be unstable where the rigid one is not. The warning fires exactly where analyze's
+    sampled loop is unstable."""
+    import warnings
+
+    from gimbal_rs.errors import ControlRateWarning
+
+    q = np.array([0.0, 0.5 * math.pi, 0.0])
+    rigid = control.Motor(armature=1e-4)
+    ms = [rigid, rigid, control.Motor(armature=J, stiffness=k, encoder="rotor")]
+    pid = control.JointPID(kp=(0.0, 0.0, 1.0), kd=(0.0, 0.0, kd), reference=tuple(q),
+                           rate=1000.0, feedforward="gravity")  # fmt: skip
+    stable = control.analyze(BAL, ms, pid, q).stable
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        g.simulate(BAL, q, [0.0, 0.0, 0.0], (0.0, 0.01), motors=ms, controller=pid)
+    warned = [x for x in w if issubclass(x.category, ControlRateWarning)]
+    assert bool(warned) == (not stable), [str(x.message) for x in w]
+    if warned:
+        assert "too low for its gains" in str(warned[0].message)
+
+
+def test_the_rate_warning_leaves_a_loop_unstable_across_its_spring_to_analyze() -> None:
+    """The same PD on the link's encoder across an undamped spring is unstable run
+    continuously: no rate fixes it, so the rate warning does not claim one would."""
+    import warnings
+
+    from gimbal_rs.errors import ControlRateWarning
+
+    q = np.array([0.0, 0.5 * math.pi, 0.0])
+    rigid = control.Motor(armature=1e-4)
+    ms = [rigid, rigid, control.Motor(armature=2e-4, stiffness=6.0, encoder="link")]
+    pid = control.JointPID(kp=0.05, kd=4e-3, reference=tuple(q), rate=2000.0,
+                           feedforward="gravity")  # fmt: skip
+    assert not control.analyze(BAL, ms, pid, q).stable
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        g.simulate(BAL, q, [0.0, 0.0, 0.0], (0.0, 0.01), motors=ms, controller=pid)
+    assert not any(issubclass(x.category, ControlRateWarning) for x in w)

@@ -768,29 +768,67 @@ def _loop_gains(law: tuple[Any, ...], phi: float) -> tuple[FloatArray, FloatArra
     return None
 
 
-def _sampled_radius(kp: FloatArray, kd: FloatArray, minv: FloatArray, h: float,
+def _sampled_radius(a: FloatArray, b: FloatArray, gain: FloatArray, h: float,
                     delay: bool) -> float:  # fmt: skip
-    """Spectral radius of the sampled loop ``M q'' = tau``, ``tau = -Kp q - Kd q'`` held over
-    each period h, by the loop analysis's model of the sampled loop (:mod:`.loop`): the plant's
+    """Spectral radius of the sampled loop ``x' = A x + B u``, ``u = -G x`` held over each
+    period h, by the loop analysis's model of the sampled loop (:mod:`.loop`): the plant's
     zero-order hold (``loop._zoh``, exact), the law's command applied at once or, with
     ``delay``, held one period as a state of the loop (``u[n] = r[n]``, ``r[n+1] = cmd[n]``).
     Gains so large that the loop matrix overflows, or a period over which the hold does, give
     inf (unstable at any rate)."""
     from .loop import _zoh
 
-    k = len(kp)
-    zero = np.zeros((k, k))
-    a = np.block([[zero, np.eye(k)], [zero, zero]])  # the rigid body: no stiffness, no damping
+    k = b.shape[1]
     try:
-        phi, gam = _zoh(a, np.vstack([zero, minv]), h)
+        phi, gam = _zoh(a, b, h)
     except InvalidParameterError:
         return math.inf
     with np.errstate(over="ignore", invalid="ignore"):
-        gain = np.hstack([kp, kd])
-        cl = np.block([[phi, gam], [-gain, zero]]) if delay else phi - gam @ gain
+        cl = np.block([[phi, gam], [-gain, np.zeros((k, k))]]) if delay else phi - gam @ gain
     if not np.all(np.isfinite(cl)):
         return math.inf
     return float(np.max(np.abs(np.linalg.eigvals(cl))))
+
+
+def _pd_plant(md: FloatArray, driven: list[int], springs: dict[int, tuple[float, float, float]],
+              on_rotor: set[int], kp: FloatArray, kd: FloatArray
+              ) -> tuple[FloatArray, FloatArray, FloatArray]:  # fmt: skip
+    """The linear loop :func:`rate_warning` samples: ``(A, B, G)`` of ``x' = A x + B u``,
+    ``u = -G x``. The state is the driven joints' angles and rates, then, for each driven
+    compliant joint (``springs[i] = (J, K, c)``), its rotor's angle and rate: the links of
+    condensed inertia ``md`` feel the springs ``K (theta - q) + c (theta' - q')``, the rotors
+    ``J theta'' = u - spring`` (docs/MODEL.md, "Compliant joints"), a rigid joint's command
+    acts on its link. The law's PD reads each joint's rotor where ``on_rotor`` (a rotor
+    encoder), else its link."""
+    k = len(driven)
+    comp = [n for n, i in enumerate(driven) if i in springs]
+    nc = len(comp)
+    sel = np.zeros((k, nc))
+    for j, n in enumerate(comp):
+        sel[n, j] = 1.0
+    jr, kk, cc = (np.diag([springs[driven[n]][f] for n in comp]) for f in range(3))
+    minv = np.linalg.inv(md)
+    jinv = np.linalg.inv(jr) if nc else np.zeros((0, 0))
+    z = np.zeros
+    spring_q = np.hstack([-sel @ kk @ sel.T, -sel @ cc @ sel.T, sel @ kk, sel @ cc])
+    spring_t = np.hstack([kk @ sel.T, cc @ sel.T, -kk, -cc])
+    a = np.vstack([
+        np.hstack([z((k, k)), np.eye(k), z((k, 2 * nc))]),
+        minv @ spring_q,
+        np.hstack([z((nc, 2 * k + nc)), np.eye(nc)]),
+        jinv @ spring_t,
+    ])  # fmt: skip
+    rigid = np.diag([0.0 if n in comp else 1.0 for n in range(k)])
+    b = np.vstack([z((k, k)), minv @ rigid, z((nc, k)), jinv @ sel.T])
+    n_x = 2 * k + 2 * nc
+    pos, vel = z((k, n_x)), z((k, n_x))
+    for n, i in enumerate(driven):
+        if i in springs and i in on_rotor:
+            j = comp.index(n)
+            pos[n, 2 * k + j], vel[n, 2 * k + nc + j] = 1.0, 1.0
+        else:
+            pos[n, n], vel[n, k + n] = 1.0, 1.0
+    return a, b, kp @ pos + kd @ vel
 
 
 def _unstable(radius: float) -> bool:
@@ -817,9 +855,11 @@ def rate_warning(spec: dict[str, Any], m: FloatArray, phi: float) -> ControlRate
     """The warning for a sampled controller whose rate is too low for its gains, or None.
 
     The loop is linearised at the start: the joints' rigid-body inertia there (``m``, the mass
-    matrix at the initial state, with the motors' armature; a joint without gains and the
-    force-driven base's slide are free, and their inertia is condensed out), the law's PD gains
-    in joint space, gravity, friction and the integral action left out. Run continuously, such
+    matrix at the initial state, with the rigid motors' armature; a joint without gains and the
+    force-driven base's slide are free, and their inertia is condensed out), a compliant
+    joint's rotor behind its spring (:func:`_pd_plant`; a joint law then reads the encoder its
+    motor names), the law's PD gains in joint space, gravity, friction and the integral action
+    left out. Run continuously, such
     a loop is stable for any positive kp and kd. Sampled at ``rate`` with zero-order hold (and
     one sample late with ``delay``), it is stable only while the sampled loop's poles (the
     exact discretisation, :func:`_sampled_radius`) stay inside the unit circle: roughly while
@@ -837,9 +877,18 @@ def rate_warning(spec: dict[str, Any], m: FloatArray, phi: float) -> ControlRate
         return None
     kp, kd = gains
     m = np.array(m, dtype=np.float64)
+    # A rigid joint's rotor is on M; a compliant one's is a body behind its spring.
+    springs: dict[int, tuple[float, float, float]] = {}
+    on_rotor: set[int] = set()
     for i, mot in enumerate(spec["motors"]):
-        if mot is not None:
+        if mot is None:
+            continue
+        if mot[7] is None:
             m[i, i] += mot[1]
+        else:
+            springs[i] = (float(mot[1]), float(mot[7]), float(mot[8]))
+            if law[0] == "joint" and mot[9] == "rotor":
+                on_rotor.add(i)  # a joint law reads its encoders; the attitude law the camera
     driven = [i for i in range(3) if kp[i, i] != 0.0 or kd[i, i] != 0.0]
     free = [i for i in range(len(m)) if i not in driven]
     if not driven:
@@ -851,15 +900,19 @@ def rate_warning(spec: dict[str, Any], m: FloatArray, phi: float) -> ControlRate
     if free:
         md = md - m[np.ix_(driven, free)] @ np.linalg.solve(m[np.ix_(free, free)],
                                                            m[np.ix_(free, driven)])  # fmt: skip
-    minv: FloatArray = np.asarray(np.linalg.inv(md), dtype=np.float64)
+    a, b, gain = _pd_plant(md, driven, springs, on_rotor, kp, kd)
+    if springs and np.max(np.linalg.eigvals(a - b @ gain).real) > 0.0:
+        # A PD across a spring (the link's encoder, the camera's IMU) can be unstable run
+        # continuously: not the rate's doing (control.analyze shows it).
+        return None
     rate, delay = float(ctrl["rate"]), bool(ctrl["delay"])
-    radius = _sampled_radius(kp, kd, minv, 1.0 / rate, delay)
+    radius = _sampled_radius(a, b, gain, 1.0 / rate, delay)
     if not _unstable(radius):
         return None
     lo, hi = rate, 2.0 * rate  # the stable rate, by doubling then bisection
-    while _unstable(_sampled_radius(kp, kd, minv, 1.0 / hi, delay)) and hi < _MAX_RATE:
+    while _unstable(_sampled_radius(a, b, gain, 1.0 / hi, delay)) and hi < _MAX_RATE:
         lo, hi = hi, 2.0 * hi
-    if _unstable(_sampled_radius(kp, kd, minv, 1.0 / hi, delay)):
+    if _unstable(_sampled_radius(a, b, gain, 1.0 / hi, delay)):
         return ControlRateWarning(
             f"controller rate {rate:g} Hz is too low for its gains: sampled with zero-order hold"
             f"{' and one sample of delay' if delay else ''}, the loop is unstable (its poles "
@@ -869,7 +922,7 @@ def rate_warning(spec: dict[str, Any], m: FloatArray, phi: float) -> ControlRate
         )
     for _ in range(40):
         mid = math.sqrt(lo * hi)
-        lo, hi = (mid, hi) if _unstable(_sampled_radius(kp, kd, minv, 1.0 / mid, delay)) \
+        lo, hi = (mid, hi) if _unstable(_sampled_radius(a, b, gain, 1.0 / mid, delay)) \
             else (lo, mid)  # fmt: skip
     j = np.diag(md)
     with np.errstate(over="ignore", divide="ignore"):  # a vanishing gain's scale is inf
