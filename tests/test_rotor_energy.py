@@ -32,7 +32,8 @@ def test_an_undamped_unpowered_gimbal_with_rigid_rotors_conserves_its_energy(met
     # The rotors' part is J q'^2 / 2 exactly: the same run's bodies alone are what the model
     # without motors reports for the same states.
     bare = g.Model(FREE)
-    bodies = np.array([bare.simulate(q, qd, (0.0, 0.0)).T[0] for q, qd in zip(res.q, res.qd, strict=True)])
+    states = zip(res.q, res.qd, strict=True)
+    bodies = np.array([bare.simulate(q, qd, (0.0, 0.0)).T[0] for q, qd in states])
     rotors = 0.5 * res.qd[:, :3] ** 2 @ np.array(J)
     np.testing.assert_allclose(res.T, bodies + rotors, rtol=1e-13, atol=1e-15)
     # ... and leaving it out would show a drift far above the integration's.
