@@ -145,7 +145,7 @@ impl LawState {
 }
 
 /// What the sensors read (of one run, or a lane per run).
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct Meas<T = f64> {
     /// Encoder angles and rates (joints), and the whole measured state [q, qd].
     pub q: [T; 3],
@@ -172,21 +172,34 @@ fn v_set<T: Real>(v: &mut Vec3<T>, j: usize, x: &V) {
 
 impl<T: Real> LawState<T> {
     /// Lane `j`'s state (one run's).
+    #[inline]
     pub fn lane(&self, j: usize) -> LawState {
-        LawState {
-            integ: self.integ.map(|x| x.lane(j)),
+        // Loops rather than nested `map`s: the lanes take a state out at every sample, and the
+        // nested closures were left out of line (9 % of a 1 kHz Monte Carlo run).
+        let mut s = LawState {
             follow: self.follow.lane(j),
             yaw_h: self.yaw_h.lane(j),
             yaw_h0: self.yaw_h0.lane(j),
-            r0: std::array::from_fn(|k| v_lane(&self.r0[k], j)),
-            filt: self.filt.map(|s| s.map(|a| a.map(|x| x.lane(j)))),
             sat: self.sat.lane(j),
-            prev: self.prev.map(|x| x.lane(j)),
             ..Default::default()
+        };
+        for k in 0..3 {
+            s.integ[k] = self.integ[k].lane(j);
+            s.prev[k] = self.prev[k].lane(j);
+            s.r0[k] = v_lane(&self.r0[k], j);
         }
+        for (d, o) in s.filt.iter_mut().zip(&self.filt) {
+            for (da, oa) in d.iter_mut().zip(o) {
+                for (x, y) in da.iter_mut().zip(oa) {
+                    *x = y.lane(j);
+                }
+            }
+        }
+        s
     }
 
     /// Lane `j` takes one run's state `s`.
+    #[inline]
     pub fn set_lane(&mut self, j: usize, s: &LawState) {
         for k in 0..3 {
             self.integ[k].set_lane(j, s.integ[k]);
@@ -211,18 +224,26 @@ impl<T: Real> LawState<T> {
 
 impl<T: Real> Meas<T> {
     /// Lane `j`'s readings (one run's).
+    #[inline]
     pub fn lane(&self, j: usize) -> Meas {
-        Meas {
-            q: self.q.map(|x| x.lane(j)),
-            qd: self.qd.map(|x| x.lane(j)),
-            y: self.y.map(|x| x.lane(j)),
+        let mut m = Meas {
             k: self.k,
-            rc: std::array::from_fn(|k| v_lane(&self.rc[k], j)),
             w: v_lane(&self.w, j),
+            ..Default::default()
+        };
+        for i in 0..3 {
+            m.q[i] = self.q[i].lane(j);
+            m.qd[i] = self.qd[i].lane(j);
+            m.rc[i] = v_lane(&self.rc[i], j);
         }
+        for (x, y) in m.y.iter_mut().zip(&self.y) {
+            *x = y.lane(j);
+        }
+        m
     }
 
     /// Lane `j` takes one run's readings `m`.
+    #[inline]
     pub fn set_lane(&mut self, j: usize, m: &Meas) {
         for k in 0..3 {
             self.q[k].set_lane(j, m.q[k]);

@@ -374,7 +374,7 @@ impl LaneModel {
         t: F,
         y: &[F; D],
         runs: Runs<'_>,
-        read: Option<(Meas<F>, Pose<F>)>,
+        read: Option<(Meas<F>, &Pose<F>)>,
     ) -> [Option<CoreError>; W] {
         let mut errors: [Option<CoreError>; W] = Default::default();
         let mut due: [Option<(LawState, f64)>; W] = Default::default();
@@ -389,10 +389,19 @@ impl LaneModel {
         if due.iter().all(|d| d.is_none()) {
             return errors;
         }
+        // The pose by reference: it is large (the caller's kept one, or computed here).
+        let computed;
         let (mut meas, pose) = match read {
             Some(r) => r,
-            None if N == 3 => sense3(self, t, same_len(y)),
-            None => sense4(self, t, same_len(y)),
+            None => {
+                let (m, p) = if N == 3 {
+                    sense3(self, t, same_len(y))
+                } else {
+                    sense4(self, t, same_len(y))
+                };
+                computed = p;
+                (m, &computed)
+            }
         };
         // The vector path's lanes: an attitude law with a hold or follow target (`vector`), in
         // follow mode (`follow`), with gravity compensation (`gravity`).
@@ -422,7 +431,7 @@ impl LaneModel {
             dt.set_lane(j, *dtj);
         }
         let (u, ff) = law_lanes(
-            self, &law, &vector, &follow, &gravity, &mut st, &meas, dt, &pose,
+            self, &law, &vector, &follow, &gravity, &mut st, &meas, dt, pose,
         );
         for j in 0..W {
             let (Some((model, rt)), Some((sj, dtj))) = (runs[j], due[j].take()) else {
@@ -612,7 +621,7 @@ impl LaneModel {
             }
         };
         let same = (0..W).all(|j| t.0[j].to_bits() == t_rhs.0[j].to_bits());
-        let read = same.then(|| (read(&pre.fr, &y[..N], &y[N..]), pre.pose));
+        let read = same.then(|| (read(&pre.fr, &y[..N], &y[N..]), &pre.pose));
         let errors = self.sample::<N, D>(t, y, runs, read);
         let sing = self.rhs_from::<N, D>(t_rhs, y, &pre.pose, &pre.fr, &pre.eom, Some(obs), dy);
         (sing, errors)
