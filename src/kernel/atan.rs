@@ -8,12 +8,13 @@
 // fdlibm's constants are quoted as fdlibm prints them (s_atan.c, e_atan2.c).
 #![allow(clippy::excessive_precision)]
 
-/// atan(0.5), atan(1), atan(1.5), atan(inf) split into a high part and the rest.
+/// atan(0.5), atan(1), atan(1.5), atan(inf) split into a high part and the rest (fdlibm's high
+/// parts of atan(1) and atan(inf) are the doubles nearest pi/4 and pi/2).
 const ATAN_HI: [f64; 4] = [
     4.636_476_090_008_060_935_15e-01,
-    7.853_981_633_974_482_789_99e-01,
+    std::f64::consts::FRAC_PI_4,
     9.827_937_232_473_290_540_82e-01,
-    1.570_796_326_794_896_558_00e+00,
+    std::f64::consts::FRAC_PI_2,
 ];
 const ATAN_LO: [f64; 4] = [
     2.269_877_745_296_168_709_24e-17,
@@ -34,7 +35,7 @@ const AT: [f64; 11] = [
     -3.653_157_274_421_691_552_70e-02,
     1.628_582_011_536_578_236_23e-02,
 ];
-const PI: f64 = 3.141_592_653_589_793_116_0e+00;
+const PI: f64 = std::f64::consts::PI;
 const PI_LO: f64 = 1.224_646_799_147_353_177_2e-16;
 /// 2^60: e_atan2.c's bound on |y / x| past which the angle is +-pi/2 in either half-plane.
 const FAR: f64 = 1_152_921_504_606_846_976.0;
