@@ -128,7 +128,8 @@ class SimulationResult:
         motor 3) and the camera.
     R_H, R_C : (n, 3, 3) orientations of the base and the camera.
     d : (n, 3) the camera's pointing direction x_C.
-    T, V, E : (n,) kinetic, potential and total energy.
+    T, V, E : (n,) kinetic, potential and total energy (with motors, T has their rotors'
+        J q'^2 / 2, and compliant joints add their rotors and springs).
     F_cam : (n, 3) force the gimbal exerts on the camera, in frame C (equal to F_C).
     F_C, F_A2, F_A1 : (n, 3) joint reaction forces on the camera (in C), on arm 2 and motor 3
         (in B) and on arm 1 and motor 2 (in A).
@@ -201,7 +202,7 @@ class SimulationResult:
     R_H = _Derived("1", "(n, 3, 3) orientation of the base.")
     R_C = _Derived("1", "(n, 3, 3) orientation of the camera.")
     d = _Derived("1", "(n, 3) the camera's pointing direction x_C.")
-    T = _Derived("J", "(n,) kinetic energy (J).")
+    T = _Derived("J", "(n,) kinetic energy (J): the bodies' and the motors' rotors'.")
     V = _Derived("J", "(n,) potential energy (J).")
     E = _Derived("J", "(n,) total energy T + V (J).")
     F_cam = _Derived("N", "(n, 3) force the gimbal exerts on the camera, in frame C.")
