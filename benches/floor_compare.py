@@ -63,15 +63,20 @@ def target_dir() -> Path:
     )
 
 
-def build() -> Path:
-    """Build the floor (release, for this CPU: its .cargo/config.toml) and return the binary."""
+def build(scalar: bool = False) -> Path:
+    """Build the floor (release, for this CPU: its .cargo/config.toml) and return the binary;
+    `scalar`: its one-lane build (the feature `scalar`, in a target folder of its own)."""
     cargo = shutil.which("cargo")
     if cargo is None:
         raise FileNotFoundError("cargo is not installed: the floor cannot be built")
-    env = {**os.environ, "CARGO_TARGET_DIR": str(target_dir())}
+    target = Path(f"{target_dir()}_scalar") if scalar else target_dir()
+    env = {**os.environ, "CARGO_TARGET_DIR": str(target)}
+    features = ["--features", "scalar"] if scalar else []
     # cwd = the floor's folder, so that its .cargo/config.toml (target-cpu=native) applies.
-    subprocess.run([cargo, "build", "--release", "--quiet"], cwd=FLOOR, env=env, check=True)
-    return target_dir() / "release" / "gimbal_floor"
+    subprocess.run(
+        [cargo, "build", "--release", "--quiet", *features], cwd=FLOOR, env=env, check=True
+    )
+    return target / "release" / "gimbal_floor"
 
 
 # -- inputs -----------------------------------------------------------------------------------
@@ -347,13 +352,122 @@ def motors_on(rounds: int) -> dict[str, float]:
     }
 
 
+#: Runs per timed round of the single-run (scalar) comparisons: the release repeated, and the
+#: first hand-shake samples.
+SCALAR_RUNS = 32
+
+
+def _floor_once(binary: Path, path: Path) -> dict[str, Any]:
+    """The floor's run of an input: one warm-up, then one timed pass."""
+    out = subprocess.run(
+        [str(binary), "run", str(path), str(path.with_suffix(".out")), "2"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    info: dict[str, Any] = json.loads(out.stdout)
+    return info
+
+
+def _best(rounds: int, go: Any) -> tuple[float, float]:
+    """Minimum wall and CPU time of `go()` over `rounds` calls."""
+    wall = cpu = math.inf
+    for _ in range(rounds):
+        t0, c0 = time.perf_counter(), time.process_time()
+        go()
+        wall = min(wall, time.perf_counter() - t0)
+        cpu = min(cpu, time.process_time() - c0)
+    return wall, cpu
+
+
+def scalar(binary: Path, hand: Workload, tmp: Path, rounds: int) -> dict[str, Any]:
+    """Single runs through `simulate`, one at a time, against the floor's one-lane build on the
+    same runs (issue 24's scalar rows), interleaved round by round:
+
+    * ``release``: the benches' 5 s release (`_problem`: q0 = (0.3, 0.5, 0.2), the default
+      gimbal, a fixed base, output every 0.1 s), time per run;
+    * ``hand``: the first `SCALAR_RUNS` hand-shake samples (the floor's drawn hands, as
+      `PrescribedBase`s), unpowered, output every 10 ms, ns per evaluation;
+    * ``stabilised``: the 5 s stabilised run with the 1 kHz follow controller in the core
+      (`test_bench_control`'s problem), ns per evaluation, against the floor's hand-held run.
+    """
+    import test_bench_control as tc
+
+    n = SCALAR_RUNS
+    rel_in = tmp / "release_scalar.in"
+    write_input(rel_in, gimbal_rs.GimbalParams(), "release", np.tile(pb.Y0, (n, 1)), np.arange(n))
+    hand_in = tmp / "hand_scalar.in"
+    write_input(hand_in, hand.params, "hand", hand.y0[:n], hand.index[:n])
+    bases = [hand.hand_of(int(i)) for i in hand.index[:n]]
+    opts = {"rtol": pb.RTOL, "atol": pb.ATOL}
+    t_hand = np.linspace(0.0, pb.T_END, 501)
+
+    def release() -> list[Any]:
+        return [
+            gimbal_rs.simulate(gimbal_rs.GimbalParams(), pb.Q0, pb.QD0, pb.T_SPAN,
+                               t_eval=pb.T_EVAL, **opts)  # fmt: skip
+            for _ in range(n)
+        ]
+
+    def hands() -> list[Any]:
+        return [
+            gimbal_rs.simulate(hand.params, y[:3], y[3:], pb.T_SPAN, base=b, t_eval=t_hand, **opts)
+            for y, b in zip(hand.y0[:n], bases, strict=True)
+        ]
+
+    def stabilised() -> Any:
+        return gimbal_rs.simulate(tc.PARAMS, tc.Q0, [0, 0, 0], (0.0, tc.T_END), base=tc.BASE,
+                                  t_eval=tc.T_EVAL, motors=tc.MOTOR,
+                                  controller=tc._controller(tc.RATE), **tc.OPTS)  # fmt: skip
+
+    nfev = {
+        "release": sum(r.nfev for r in release()),
+        "hand": sum(r.nfev for r in hands()),
+        "stabilised": stabilised().nfev,
+    }
+    assert all(r.success for r in hands())
+    best: dict[str, list[float]] = {k: [math.inf, math.inf] for k in nfev}
+    fl: dict[str, list[float]] = {k: [math.inf, math.inf] for k in ("release", "hand")}
+    fl_nfev = {}
+    for _ in range(rounds):
+        for name, go in (("release", release), ("hand", hands), ("stabilised", stabilised)):
+            w, c = _best(1, go)
+            best[name] = [min(best[name][0], w), min(best[name][1], c)]
+        for name, path in (("release", rel_in), ("hand", hand_in)):
+            info = _floor_once(binary, path)
+            assert info["lanes"] == 1, "the scalar floor runs one lane"
+            wall, cpu = info["times"][-1], info["cpu_times"][-1]
+            fl[name] = [min(fl[name][0], wall), min(fl[name][1], cpu)]
+            fl_nfev[name] = info["nfev"]
+    out: dict[str, Any] = {"runs": n}
+    for name in ("release", "hand"):
+        out[name] = {
+            "product_us_per_run": best[name][0] / n * 1e6,
+            "floor_us_per_run": fl[name][0] / n * 1e6,
+            "product_ns_per_eval": best[name][0] / nfev[name] * 1e9,
+            "floor_ns_per_eval": fl[name][0] / fl_nfev[name] * 1e9,
+            "product_cpu_ns_per_eval": best[name][1] / nfev[name] * 1e9,
+            "floor_cpu_ns_per_eval": fl[name][1] / fl_nfev[name] * 1e9,
+            "product_nfev_per_run": nfev[name] / n,
+            "floor_nfev_per_run": fl_nfev[name] / n,
+        }
+    out["stabilised"] = {
+        "time_s": best["stabilised"][0],
+        "nfev": nfev["stabilised"],
+        "ns_per_eval": best["stabilised"][0] / nfev["stabilised"] * 1e9,
+        "cpu_ns_per_eval": best["stabilised"][1] / nfev["stabilised"] * 1e9,
+    }
+    return out
+
+
 def run(rounds: int = 5, quiet: bool = False) -> dict[str, Any]:
     binary = build()
     tmp = Path(tempfile.mkdtemp(prefix="gimbal_floor_"))
     rng = np.random.default_rng(24)
     res: dict[str, Any] = {"cpu_load_start": os.getloadavg(), "rounds": rounds}
+    works = {}
     for name in ("release", "hand"):
-        w = Workload(name, binary, tmp)
+        w = works[name] = Workload(name, binary, tmp)
         w.floor()
         r = {"mf": w.check_mf(rng), "runs": w.check_runs()}
         r["timing"] = w.timing(rounds)
@@ -368,6 +482,9 @@ def run(rounds: int = 5, quiet: bool = False) -> dict[str, Any]:
         res[name] = r
         if not quiet:
             print(name, json.dumps(r, indent=1), flush=True)
+    res["scalar"] = scalar(build(scalar=True), works["hand"], tmp, rounds)
+    if not quiet:
+        print("scalar", json.dumps(res["scalar"], indent=1), flush=True)
     res["cpu_load_end"] = os.getloadavg()
     return res
 
@@ -375,6 +492,42 @@ def run(rounds: int = 5, quiet: bool = False) -> dict[str, Any]:
 #: Issue 24's targets: the product's throughput over the floor's (at least), and the motors-on
 #: lanes' cost per lane-evaluation over the floor's hand lanes (at most).
 TARGETS = {"release": 0.5, "hand": 0.6, "motors_on": 2.0}
+#: Its single-run targets: the product's cost over the one-lane floor's (at most): the release
+#: through `simulate` per run, the stabilised 1 kHz run per evaluation against the floor's
+#: hand-held runs.
+SCALAR_TARGETS = {"release": 1.25, "stabilised": 1.25}
+
+
+def scalar_markdown(sc: dict[str, Any]) -> list[str]:
+    """The single-run table of a run (`scalar()`'s numbers)."""
+    rel, hand, st = sc["release"], sc["hand"], sc["stabilised"]
+    fh, fhc = hand["floor_ns_per_eval"], hand["floor_cpu_ns_per_eval"]
+    return [
+        "",
+        "Single runs, one at a time through `simulate` (Python), against the floor's one-lane "
+        "build (`cargo build --features scalar`: the same code on `[f64; 1]`), "
+        f"{sc['runs']} runs a round:",
+        "",
+        "| run | floor | gimbal_rs | gimbal_rs / floor (cost) | target |",
+        "| --- | ---: | ---: | ---: | ---: |",
+        f"| the 5 s release (benches' `_problem`), time per run | {rel['floor_us_per_run']:.0f} µs "
+        f"({rel['floor_nfev_per_run']:.0f} evaluations) | {rel['product_us_per_run']:.0f} µs "
+        f"({rel['product_nfev_per_run']:.0f}) | "
+        f"{rel['product_us_per_run'] / rel['floor_us_per_run']:.2f}x | "
+        f"<= {SCALAR_TARGETS['release']}x |",
+        f"| the same, ns per evaluation by CPU time | {rel['floor_cpu_ns_per_eval']:.0f} | "
+        f"{rel['product_cpu_ns_per_eval']:.0f} | "
+        f"{rel['product_cpu_ns_per_eval'] / rel['floor_cpu_ns_per_eval']:.2f}x | |",
+        f"| the 1 kHz stabilised run (motors, follow controller), ns per evaluation, against "
+        f"the floor's hand-held runs | {fh:.0f} | {st['ns_per_eval']:.0f} "
+        f"({st['time_s'] * 1e3:.1f} ms, {st['nfev']} evaluations) | "
+        f"{st['ns_per_eval'] / fh:.2f}x | <= {SCALAR_TARGETS['stabilised']}x |",
+        f"| the same by CPU time | {fhc:.0f} | {st['cpu_ns_per_eval']:.0f} | "
+        f"{st['cpu_ns_per_eval'] / fhc:.2f}x | |",
+        f"| the floor's hand-held runs themselves (unpowered, the default hand), ns per "
+        f"evaluation | {fh:.0f} | {hand['product_ns_per_eval']:.0f} | "
+        f"{hand['product_ns_per_eval'] / fh:.2f}x | |",
+    ]
 
 
 def markdown(res: dict[str, Any]) -> list[str]:
@@ -432,6 +585,8 @@ def markdown(res: dict[str, Any]) -> list[str]:
                 f"| the same by CPU time | {fc:.1f} | {mo['cpu_ns_per_lane_eval']:.1f} | "
                 f"{mo['cpu_ns_per_lane_eval'] / fc:.2f}x | |"
             )
+    if "scalar" in res:
+        L += scalar_markdown(res["scalar"])
     L += [
         "",
         "The floor computes what gimbal_rs computes:",

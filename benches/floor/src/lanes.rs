@@ -1,10 +1,16 @@
 //! Eight samples side by side: `F` is a plain `[f64; 8]`, and every operation on it is a loop
 //! over the eight lanes, so the compiler emits straight vector arithmetic (no gathers, no
 //! masked scatters). Comparisons give `M` (`[bool; 8]`), and `select` blends by it.
+//!
+//! Built with the feature `scalar`, the same code runs one lane (`[f64; 1]`): one sample at a
+//! time in plain scalar arithmetic, the floor of a single run (issue 24's scalar rows).
 
 use std::ops::{Add, AddAssign, Div, Mul, Neg, Sub, SubAssign};
 
+#[cfg(not(feature = "scalar"))]
 pub const L: usize = 8;
+#[cfg(feature = "scalar")]
+pub const L: usize = 1;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[repr(C, align(64))]
