@@ -501,12 +501,14 @@ SCALAR_TARGETS = {"release": 1.25, "stabilised": 1.25}
 def scalar_markdown(sc: dict[str, Any]) -> list[str]:
     """The single-run table of a run (`scalar()`'s numbers)."""
     rel, hand, st = sc["release"], sc["hand"], sc["stabilised"]
-    fh, fhc = hand["floor_ns_per_eval"], hand["floor_cpu_ns_per_eval"]
+    fh = hand["floor_ns_per_eval"]
     return [
         "",
         "Single runs, one at a time through `simulate` (Python), against the floor's one-lane "
         "build (`cargo build --features scalar`: the same code on `[f64; 1]`), "
-        f"{sc['runs']} runs a round:",
+        f"{sc['runs']} runs a round, minimum wall times (a round of the floor's is a few "
+        "milliseconds, too short for its thread's CPU time, which the kernel counts by the "
+        "scheduler tick):",
         "",
         "| run | floor | gimbal_rs | gimbal_rs / floor (cost) | target |",
         "| --- | ---: | ---: | ---: | ---: |",
@@ -515,15 +517,13 @@ def scalar_markdown(sc: dict[str, Any]) -> list[str]:
         f"({rel['product_nfev_per_run']:.0f}) | "
         f"{rel['product_us_per_run'] / rel['floor_us_per_run']:.2f}x | "
         f"<= {SCALAR_TARGETS['release']}x |",
-        f"| the same, ns per evaluation by CPU time | {rel['floor_cpu_ns_per_eval']:.0f} | "
-        f"{rel['product_cpu_ns_per_eval']:.0f} | "
-        f"{rel['product_cpu_ns_per_eval'] / rel['floor_cpu_ns_per_eval']:.2f}x | |",
+        f"| the same, ns per evaluation | {rel['floor_ns_per_eval']:.0f} | "
+        f"{rel['product_ns_per_eval']:.0f} | "
+        f"{rel['product_ns_per_eval'] / rel['floor_ns_per_eval']:.2f}x | |",
         f"| the 1 kHz stabilised run (motors, follow controller), ns per evaluation, against "
         f"the floor's hand-held runs | {fh:.0f} | {st['ns_per_eval']:.0f} "
         f"({st['time_s'] * 1e3:.1f} ms, {st['nfev']} evaluations) | "
         f"{st['ns_per_eval'] / fh:.2f}x | <= {SCALAR_TARGETS['stabilised']}x |",
-        f"| the same by CPU time | {fhc:.0f} | {st['cpu_ns_per_eval']:.0f} | "
-        f"{st['cpu_ns_per_eval'] / fhc:.2f}x | |",
         f"| the floor's hand-held runs themselves (unpowered, the default hand), ns per "
         f"evaluation | {fh:.0f} | {hand['product_ns_per_eval']:.0f} | "
         f"{hand['product_ns_per_eval'] / fh:.2f}x | |",
