@@ -10,7 +10,6 @@
 // Loops over the four bodies index several parallel arrays at once.
 #![allow(clippy::needless_range_loop)]
 
-pub mod control;
 pub mod designer;
 pub mod error;
 pub mod integrate;

@@ -4,7 +4,7 @@
 //! motor that never exceeds its limit, zero motors and gains reproducing the unpowered run bit
 //! for bit, attitude stabilisation beating the motors-off camera, and seeded noise.
 
-use gimbal_rs::control::{Control, Controller, FeedForward, Law, Motor, Noise, Target};
+use gimbal_rs::model::control::{Control, Controller, FeedForward, Law, Motor, Noise, Target};
 use gimbal_rs::{simulate, BaseMode, Model, Params, Profile, SolverOptions, Trajectory};
 use nalgebra::{Matrix3, Vector3};
 
@@ -938,7 +938,7 @@ fn a_batch_runs_a_continuous_controller_with_states_of_its_own_as_simulate_does(
 /// D-term low-pass, the follow shaping, the anti-windup, a slew limit and gyro tones, as
 /// `k` picks (each a different mix).
 fn with_chain(c: Controller, k: usize) -> Controller {
-    use gimbal_rs::control::{Chain, FollowShape, LowPass, Notch};
+    use gimbal_rs::model::control::{Chain, FollowShape, LowPass, Notch};
     let law = match c.law {
         Law::Attitude {
             kp, ki, kd, target, ..

@@ -3,9 +3,11 @@
 //! own. And they give the numbers `simulate` gives: one kernel and one step controller. Its
 //! own test binary, because the instruction-set cap is process-wide.
 
-use gimbal_rs::control::{Control as Motors, Controller, FeedForward, Law, Motor, Noise, Target};
 use gimbal_rs::integrate::Method;
 use gimbal_rs::kernel::simd::{self, Isa};
+use gimbal_rs::model::control::{
+    Control as Motors, Controller, FeedForward, Law, Motor, Noise, Target,
+};
 use gimbal_rs::run::montecarlo::disturbance::Disturbance;
 use gimbal_rs::run::montecarlo::{
     default_components, run_samples, run_study, Control, Initial, Job, SampleInput, StatsAt, Study,
@@ -167,7 +169,7 @@ fn continuous_samples() -> Vec<SampleInput> {
 /// The controlled samples with the signal chain on (per-axis gains, every filter, the follow
 /// shaping, the anti-windup, a slew limit and gyro tones; a mix per sample).
 fn chained_samples() -> Vec<SampleInput> {
-    use gimbal_rs::control::{Chain, FollowShape, LowPass, Notch};
+    use gimbal_rs::model::control::{Chain, FollowShape, LowPass, Notch};
     controlled(|c| {
         let Law::Attitude {
             kp, ki, kd, target, ..

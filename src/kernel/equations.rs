@@ -584,7 +584,7 @@ pub fn rotational_energy<T: Real>(par: &Par<T>, fr: &Frames<T>, inertia: [bool; 
 /// The kinetic energy `sum J q'^2 / 2` of the rigid joints' rotors at joint rates `qd`: the
 /// armature J on M's diagonal ([`apply_motors`]) is a rotor spinning at q' (zero without
 /// motors, which adds an exact 0). A compliant joint's rotor has a state of its own, and its
-/// energy is counted with it (`crate::control`'s record).
+/// energy is counted with it (`crate::model::control`'s record).
 #[inline(always)]
 pub fn rotor_energy<T: Real, const N: usize>(mp: &MotorPar<T>, qd: &[T; N]) -> T {
     let mut e = T::splat(0.0);
@@ -731,7 +731,7 @@ pub fn observe<T: Real, const N: usize>(
 /// The motors' part of the observation at joint rates `qd` with commands `cmd` (as
 /// [`apply_motors`] takes them): per motor the delivered torque `saturate(cmd, limit)`, the
 /// saturation flag, and the electrical power `R i^2 + tau qd` (i = tau / kt) summed over the
-/// motors that have kt and R (`crate::control::motor_output`'s formula, in the same order).
+/// motors that have kt and R (`crate::model::control::motor_output`'s formula, in the same order).
 #[inline(always)]
 pub fn observe_motors<T: Real, const N: usize>(
     mp: &MotorPar<T>,

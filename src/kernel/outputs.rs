@@ -5,7 +5,7 @@
 /// The motors' and controller's outputs of a run (the names of `ControlResult`), each with the
 /// likely cause when it is not finite. A run whose state is finite but one of these is not has
 /// failed at the first such time ([`Status::OutputNonFinite`](crate::Status)): `simulate`
-/// checks its record (`crate::control::first_non_finite`), the Monte Carlo lanes the same outputs as they
+/// checks its record (`crate::model::control::first_non_finite`), the Monte Carlo lanes the same outputs as they
 /// observe them ([`non_finite_motor_output`]), so both engines give one verdict.
 pub const CONTROL_OUTPUTS: [(&str, &str); 8] = [
     (

@@ -8,16 +8,17 @@
 //! Monte Carlo lanes; this file only evaluates them for one sample (`f64`).
 
 pub mod base;
+pub mod control;
 pub mod equilibrium;
 pub mod motion;
 pub mod params;
 pub mod profile;
 
-use crate::control::Control;
 use crate::error::{CoreError, Result};
 use crate::kernel::equations::{self as eq, Frames, Loads, Par, Pose};
 use crate::kernel::Vec3;
 use crate::model::base::{BaseMode, BasePose};
+use crate::model::control::Control;
 use crate::model::motion::{Hand, Motion};
 use crate::model::params::Params;
 use crate::model::profile::Profile;
@@ -319,7 +320,7 @@ impl Model {
     /// This model with motors on its joints and, optionally, a controller commanding them.
     pub fn with_control(mut self, control: Control) -> Result<Self> {
         control.validate(&self.base)?;
-        crate::control::load_motors(&mut self.eval.par.motor, 0, &control.motors);
+        crate::model::control::load_motors(&mut self.eval.par.motor, 0, &control.motors);
         self.eval.motors = control.motors.iter().any(|m| m.is_some());
         self.control = Some(Arc::new(control));
         Ok(self)
@@ -934,7 +935,7 @@ mod tests {
 
     #[test]
     fn the_one_state_cache_gives_accel_cmd_bit_for_bit_at_every_depth() {
-        use crate::control::{Control, Motor};
+        use crate::model::control::{Control, Motor};
         let sines = |a: f64, f: f64| Profile::sine(a, f, 0.3 * f, 0.0);
         let base = BaseMode::Prescribed {
             channels: Box::new([

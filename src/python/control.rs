@@ -3,11 +3,11 @@
 //! arrays.
 
 use super::{extract_profile, to_pyerr};
-use crate::control::{
+use crate::error::{CoreError, Result};
+use crate::model::control::{
     Chain, Control, Controller, CustomLaw, Encoder, FeedForward, FollowShape, Law, LowPass, Motor,
     Noise, Notch, Record, Target,
 };
-use crate::error::{CoreError, Result};
 use crate::model::profile::Profile;
 use numpy::{IntoPyArray, PyArray1, PyArrayMethods};
 use pyo3::prelude::*;
@@ -184,7 +184,7 @@ pub(crate) fn chain_coefficients(
     c.validate(rate).map_err(to_pyerr)?;
     Ok(match rate {
         Some(r) => c.coefficients(1.0 / r).to_vec(),
-        None => vec![crate::control::chain::IDENTITY; crate::control::chain::STAGES],
+        None => vec![crate::model::control::chain::IDENTITY; crate::model::control::chain::STAGES],
     })
 }
 

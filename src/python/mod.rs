@@ -493,7 +493,10 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
         "COMPLIANCE_OUTPUTS",
         crate::kernel::outputs::COMPLIANCE_OUTPUTS.to_vec(),
     )?;
-    m.add("MOTOR_ENCODERS", crate::control::Encoder::NAMES.to_vec())?;
+    m.add(
+        "MOTOR_ENCODERS",
+        crate::model::control::Encoder::NAMES.to_vec(),
+    )?;
     m.add(
         "CONTROL_LAYOUT",
         crate::run::montecarlo::control_study::CONTROL_LAYOUT.clone(),

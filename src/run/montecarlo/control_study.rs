@@ -6,8 +6,8 @@
 //! The numbers a study may vary are named in [`CONTROL_LAYOUT`], as the parameters are in
 //! `PARAM_LAYOUT`; a [`Varied`] entry's `index` points into it.
 
-use crate::control::{Control, Law};
 use crate::error::{CoreError, Result};
+use crate::model::control::{Control, Law};
 use crate::random::{key_of, Stream};
 use crate::run::montecarlo::{
     run_started, with_not_run, Control as Run, Job, SampleInput, SampleResult, Study, Varied,
@@ -38,7 +38,7 @@ const FOLLOW: [&str; 3] = ["follow_deadband", "follow_expo", "follow_speed"];
 /// the signal chain's).
 const NBASE: usize = MOTOR_FIELDS.len() * 4 + 3 * 4 + 4 + 2;
 /// Entries of [`CONTROL_LAYOUT`].
-pub const NCONTROL: usize = NBASE + 9 + 1 + 4 + 3 * crate::control::chain::MAX_NOTCHES + 3;
+pub const NCONTROL: usize = NBASE + 9 + 1 + 4 + 3 * crate::model::control::chain::MAX_NOTCHES + 3;
 
 /// The names of the control numbers a study may vary, in index order: `motors.<field>` (every
 /// joint that has a motor, one draw), `motors.<joint>.<field>`, `controller.<gain>` (the
@@ -83,7 +83,7 @@ pub static CONTROL_LAYOUT: std::sync::LazyLock<Vec<String>> = std::sync::LazyLoc
             v.push(format!("controller.{l}.{f}"));
         }
     }
-    for k in 0..crate::control::chain::MAX_NOTCHES {
+    for k in 0..crate::model::control::chain::MAX_NOTCHES {
         for f in NOTCH_FIELDS {
             v.push(format!("controller.notches.{k}.{f}"));
         }
@@ -195,7 +195,7 @@ pub fn set(c: &mut Control, index: usize, x: f64) -> Result<()> {
         }
         17 => match &mut ctl.law {
             Law::Attitude {
-                target: crate::control::Target::Follow { tau },
+                target: crate::model::control::Target::Follow { tau },
                 ..
             } => *tau = x,
             _ => return absent("needs an attitude controller with target 'follow'"),
@@ -214,7 +214,7 @@ pub fn set(c: &mut Control, index: usize, x: f64) -> Result<()> {
 
 /// Set the signal chain's number `k` (from the per-axis gains on, [`CONTROL_LAYOUT`]).
 fn set_chain(
-    ctl: &mut crate::control::Controller,
+    ctl: &mut crate::model::control::Controller,
     k: usize,
     x: f64,
     absent: &dyn Fn(&str) -> Result<()>,
@@ -246,7 +246,7 @@ fn set_chain(
                 lp.q = x
             }
         }
-        _ if k < 14 + 3 * crate::control::chain::MAX_NOTCHES => {
+        _ if k < 14 + 3 * crate::model::control::chain::MAX_NOTCHES => {
             let (n, f) = ((k - 14) / 3, (k - 14) % 3);
             let Some(notch) = chain.notches.get_mut(n) else {
                 return absent(
@@ -258,7 +258,7 @@ fn set_chain(
         _ => {
             let f = &mut chain.follow;
             *[&mut f.deadband, &mut f.expo, &mut f.speed]
-                [k - 14 - 3 * crate::control::chain::MAX_NOTCHES] = x;
+                [k - 14 - 3 * crate::model::control::chain::MAX_NOTCHES] = x;
         }
     }
     Ok(())

@@ -7,10 +7,10 @@
 use super::batch::{new_result, NTRAJ};
 use super::batch::{observe, record_error, record_row, Job, SampleInput, SampleResult, StatsAt};
 use super::statistics::{Stat, NSTAT};
-use crate::control::law;
 use crate::error::Result;
 use crate::integrate::Cancel;
 use crate::kernel::equations::{self as eq, Obs};
+use crate::model::control::law;
 use crate::model::Model;
 use crate::run::simulate::{integrate, RunOptions, Trajectory};
 use nalgebra::SVector;

@@ -107,7 +107,7 @@ pub(crate) struct Stat<T> {
     /// none yet) and its time.
     bad: T,
     bad_t: T,
-    /// The attitude error from the controller's target (`crate::control::law::attitude_error`):
+    /// The attitude error from the controller's target (`crate::model::control::law::attitude_error`):
     /// its last value squared, the integral, its largest value; and per lane every point's
     /// value with its share of the run's time (half of each interval it bounds), for the p95.
     e2_prev: T,
@@ -147,7 +147,7 @@ fn rotation_sc<T: Real>(r: &[Vec3<T>; 3], r0: &[Vec3<T>; 3]) -> (T, T) {
 impl<T: Real> Stat<T> {
     /// Start the lanes in `mask` at the observation `o` of angles `q` at time `t`.
     #[inline(always)]
-    /// `err`: the attitude error there ([`crate::control::law::attitude_error`]); in the lanes
+    /// `err`: the attitude error there ([`crate::model::control::law::attitude_error`]); in the lanes
     /// of `free` (no controller: the error is the camera's rotation from its start) zero.
     pub(crate) fn start(
         &mut self,
@@ -378,7 +378,7 @@ impl<T: Real> Stat<T> {
         }
     }
 
-    /// Lane `j`'s failure by the rule of `crate::control::CONTROL_OUTPUTS`: the first time
+    /// Lane `j`'s failure by the rule of `crate::model::control::CONTROL_OUTPUTS`: the first time
     /// one of its motors' outputs was not finite, and which.
     pub(crate) fn failure(&self, j: usize) -> Option<crate::Status> {
         let code = self.bad.lane(j);

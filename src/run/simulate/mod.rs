@@ -13,11 +13,11 @@ pub use events::*;
 pub use stops::*;
 pub use trajectory::*;
 
-use crate::control::law::CONTINUOUS_STATES;
 use crate::error::{CoreError, Result};
 use crate::integrate::{
     solve_from, Budget, Cancel, Observer, SolveReport, Solver, SolverOptions, Stage, Stats, Status,
 };
+use crate::model::control::law::CONTINUOUS_STATES;
 use crate::model::{Keep, Model, ROTOR_STATES};
 use nalgebra::SVector;
 
@@ -66,7 +66,7 @@ pub struct RunRecord {
     pub y_events: Vec<Vec<f64>>,
     pub impacts: Vec<Impact>,
     pub dense: Option<DenseSolution>,
-    pub control: Option<crate::control::Log>,
+    pub control: Option<crate::model::control::Log>,
 }
 
 /// Integrate and call `sink(t, q, qd, qdd)` at each output time (`t_eval`, or every step).
@@ -197,7 +197,7 @@ where
     )?;
     // The controller's state and held command (restarts at its sample instants come with the
     // breakpoints).
-    let rt = crate::control::Runtime::new(model, t_start, t_end, q0, qd0)?;
+    let rt = crate::model::control::Runtime::new(model, t_start, t_end, q0, qd0)?;
     let z0 = rt.law_state().continuous();
     // The rotors start at their links (every spring unloaded).
     let y0_extra = {

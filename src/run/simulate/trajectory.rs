@@ -43,10 +43,10 @@ pub struct Trajectory {
     pub impacts: Vec<Impact>,
     /// The steps' interpolants, when asked for.
     pub dense: Option<DenseSolution>,
-    /// A sampled controller's samples (with motors or a controller; see crate::control).
-    pub control_log: Option<crate::control::Log>,
+    /// A sampled controller's samples (with motors or a controller; see crate::model::control).
+    pub control_log: Option<crate::model::control::Log>,
     /// The motors' and controller's outputs at every output time (filled by `derive`).
-    pub control: Option<crate::control::Record>,
+    pub control: Option<crate::model::control::Record>,
 }
 
 /// The outputs of [`Trajectory::derive`], for an OutOfMemory message.
@@ -187,8 +187,9 @@ impl Trajectory {
             self.push_outputs(self.t[i], &o)?;
         }
         if let Some(log) = &self.control_log {
-            let rec =
-                crate::control::records(model, log, &self.t, &self.q, &self.qd, &self.qdd, k)?;
+            let rec = crate::model::control::records(
+                model, log, &self.t, &self.q, &self.qd, &self.qdd, k,
+            )?;
             self.control = Some(rec);
         }
         Ok(())
@@ -201,14 +202,14 @@ impl Trajectory {
     pub fn finish_control(&mut self, model: &Model) -> Result<()> {
         if let Some(log) = &self.control_log {
             let (t, q, qd, qdd) = (&self.t, &self.q, &self.qd, &self.qdd);
-            let rec = crate::control::records(model, log, t, q, qd, qdd, self.ncoords)?;
+            let rec = crate::model::control::records(model, log, t, q, qd, qdd, self.ncoords)?;
             self.control = Some(rec);
             self.fail_non_finite_control();
         }
         Ok(())
     }
 
-    /// The rule of [`crate::control::CONTROL_OUTPUTS`]: a run whose motors' or controller's
+    /// The rule of [`crate::model::control::CONTROL_OUTPUTS`]: a run whose motors' or controller's
     /// output is not finite at an output time has failed there (status -1, the output and its
     /// likely cause named; the first failure, so before one the integrator met later), its
     /// states and record kept up to the time before; the Monte Carlo lanes fail the same sample
@@ -217,7 +218,7 @@ impl Trajectory {
         let Some((i, output)) = self
             .control
             .as_ref()
-            .and_then(crate::control::first_non_finite)
+            .and_then(crate::model::control::first_non_finite)
         else {
             return;
         };

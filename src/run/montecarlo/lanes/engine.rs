@@ -18,7 +18,6 @@
 //! counts them) and the scalar model.
 
 use super::model::{Kept, LaneModel, Obs, Runs};
-use crate::control::{law, Runtime};
 use crate::error::{CoreError, Result};
 use crate::integrate::{
     atol_of, initial_step_of, initial_trial, Dop853, Interp, Method, Pair, Rk45, Rows, Stats,
@@ -27,6 +26,7 @@ use crate::integrate::{
 use crate::kernel::equations as eq;
 use crate::kernel::simd::{F, W};
 use crate::kernel::Vec3;
+use crate::model::control::{law, Runtime};
 use crate::model::Model;
 use crate::run::montecarlo::batch::{
     code, new_result, observe, panic_text, record_error, record_row, Job, SampleInput,
@@ -120,7 +120,7 @@ struct Slot {
     /// Starting a new step (the step size is clipped to [min_step, max_step] then).
     fresh: bool,
     control: StepControl,
-    /// The sample's sampled controller (crate::control), as `simulate` carries it.
+    /// The sample's sampled controller (crate::model::control), as `simulate` carries it.
     sampler: Option<Runtime<Box<Model>>>,
     /// The camera's orientation (columns) at the start: without a controller, the attitude
     /// error's reference.
@@ -229,7 +229,7 @@ impl<'a, const N: usize, const D: usize> Engine<'a, N, D> {
         };
         // A motors' output that was not finite fails the sample where it first was (before any
         // later failure of the integrator), as it fails simulate's run
-        // (crate::control::CONTROL_OUTPUTS); its statistics are not kept.
+        // (crate::model::control::CONTROL_OUTPUTS); its statistics are not kept.
         let status = match failure {
             Some(f) => {
                 res.stats = [f64::NAN; crate::run::montecarlo::NSTAT];

@@ -6,13 +6,13 @@
 //! Every model is covered: the fixed, the prescribed (6-DOF) and the force-driven base (four
 //! coordinates, with the slide x), any joint torques, any inertia tensors.
 
-use crate::control::law::{self, feedforward, read, Attitude, LawState, Meas};
-use crate::control::{FeedForward, Runtime};
 use crate::error::{CoreError, Result};
 use crate::kernel::equations::{self as eq, Frames, Loads, Par, Pose};
 use crate::kernel::simd::{F, W};
 use crate::kernel::{Real, Vec3};
 use crate::model::base::BaseMode;
+use crate::model::control::law::{self, feedforward, read, Attitude, LawState, Meas};
+use crate::model::control::{FeedForward, Runtime};
 use crate::model::motion::Motion;
 use crate::model::profile::Profile;
 use crate::model::{base_channels, Model};
@@ -141,7 +141,7 @@ pub(crate) struct LaneModel {
     any_inertia: [bool; 3],
     any_torque: bool,
     /// Lanes with motors (their terms from `par.motor`), lanes with a sampled controller, and
-    /// the command each controller holds (crate::control; set at each of its samples).
+    /// the command each controller holds (crate::model::control; set at each of its samples).
     has_motors: [bool; W],
     controlled: [bool; W],
     held: [F; 3],
@@ -195,7 +195,7 @@ impl LaneModel {
             .as_ref()
             .map(|c| c.motors.clone())
             .unwrap_or_default();
-        crate::control::load_motors(&mut self.par.motor, j, &motors);
+        crate::model::control::load_motors(&mut self.par.motor, j, &motors);
         let active = model.control.as_ref().and_then(|c| c.active());
         self.controlled[j] = active.is_some();
         self.continuous[j] = active.is_some_and(|c| c.rate.is_none());
@@ -240,7 +240,7 @@ impl LaneModel {
         }
     }
 
-    /// Lane `j`'s controller now holds `cmd` (crate::control::Runtime::command_held).
+    /// Lane `j`'s controller now holds `cmd` (crate::model::control::Runtime::command_held).
     pub(crate) fn set_command(&mut self, j: usize, cmd: [f64; 3]) {
         for (h, c) in self.held.iter_mut().zip(cmd) {
             h.set_lane(j, c);
