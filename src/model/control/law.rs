@@ -174,6 +174,19 @@ impl<T: Real> LawState<T> {
     /// Lane `j`'s state (one run's).
     #[inline]
     pub fn lane(&self, j: usize) -> LawState {
+        self.lane_with(j, true)
+    }
+
+    /// Lane `j` takes one run's state `s`.
+    #[inline]
+    pub fn set_lane(&mut self, j: usize, s: &LawState) {
+        self.set_lane_with(j, s, true);
+    }
+
+    /// [`LawState::lane`], the signal chain's filter states only with `filt` (a law whose
+    /// chain has no filter never reads or writes them: they stay zero).
+    #[inline]
+    pub fn lane_with(&self, j: usize, filt: bool) -> LawState {
         // Loops rather than nested `map`s: the lanes take a state out at every sample, and the
         // nested closures were left out of line (9 % of a 1 kHz Monte Carlo run).
         let mut s = LawState {
@@ -188,19 +201,21 @@ impl<T: Real> LawState<T> {
             s.prev[k] = self.prev[k].lane(j);
             s.r0[k] = v_lane(&self.r0[k], j);
         }
-        for (d, o) in s.filt.iter_mut().zip(&self.filt) {
-            for (da, oa) in d.iter_mut().zip(o) {
-                for (x, y) in da.iter_mut().zip(oa) {
-                    *x = y.lane(j);
+        if filt {
+            for (d, o) in s.filt.iter_mut().zip(&self.filt) {
+                for (da, oa) in d.iter_mut().zip(o) {
+                    for (x, y) in da.iter_mut().zip(oa) {
+                        *x = y.lane(j);
+                    }
                 }
             }
         }
         s
     }
 
-    /// Lane `j` takes one run's state `s`.
+    /// [`LawState::set_lane`], the filter states only with `filt` ([`LawState::lane_with`]).
     #[inline]
-    pub fn set_lane(&mut self, j: usize, s: &LawState) {
+    pub fn set_lane_with(&mut self, j: usize, s: &LawState, filt: bool) {
         for k in 0..3 {
             self.integ[k].set_lane(j, s.integ[k]);
             v_set(&mut self.r0[k], j, &s.r0[k]);
@@ -208,10 +223,12 @@ impl<T: Real> LawState<T> {
         self.follow.set_lane(j, s.follow);
         self.yaw_h.set_lane(j, s.yaw_h);
         self.yaw_h0.set_lane(j, s.yaw_h0);
-        for (d, o) in self.filt.iter_mut().zip(&s.filt) {
-            for (da, oa) in d.iter_mut().zip(o) {
-                for (x, y) in da.iter_mut().zip(oa) {
-                    x.set_lane(j, *y);
+        if filt {
+            for (d, o) in self.filt.iter_mut().zip(&s.filt) {
+                for (da, oa) in d.iter_mut().zip(o) {
+                    for (x, y) in da.iter_mut().zip(oa) {
+                        x.set_lane(j, *y);
+                    }
                 }
             }
         }

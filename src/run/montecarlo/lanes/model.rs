@@ -157,6 +157,18 @@ pub(crate) struct LaneModel {
     cont_law: Attitude<F>,
     cont_st: LawState<F>,
     cont_model: [Option<Box<Model>>; W],
+    /// Sampled attitude laws evaluated over the lanes ([`LaneModel::sample`]): each lane's law
+    /// as numbers (`samp_law`: constant over a run, so set at the lane's first sample, when
+    /// `samp_set` is off), whether it runs there (`samp_vector`, `samp_follow`), whether its
+    /// chain filters (`samp_filtered`: only then are the filter states taken in and out), and
+    /// the law states, written for the lanes due at each sample (other lanes hold what an
+    /// earlier sample left: their numbers are never read).
+    samp_set: [bool; W],
+    samp_vector: [bool; W],
+    samp_follow: [bool; W],
+    samp_filtered: [bool; W],
+    samp_law: Attitude<F>,
+    samp_st: LawState<F>,
     /// The moving base's last pose and the times it is of (None: none since the lanes were
     /// last loaded): a step's last stage and its FSAL stage are at the same times (RK45's
     /// `t + 1 h` and `t + h`), and its hand is evaluated once for both (the same bits).
@@ -202,6 +214,7 @@ impl LaneModel {
         self.cont_model[j] = self.continuous[j].then(|| Box::new(model.clone()));
         self.cont_vector[j] = false;
         self.cont_gravity[j] = false;
+        self.samp_set[j] = false;
         self.has_motors[j] = model.has_motors() || self.controlled[j];
         self.set_command(j, [0.0; 3]);
         self.moving[j] = !model.base.is_stationary();
@@ -403,13 +416,8 @@ impl LaneModel {
                 (m, &computed)
             }
         };
-        // The vector path's lanes: an attitude law with a hold or follow target (`vector`), in
-        // follow mode (`follow`), with gravity compensation (`gravity`).
-        let mut law = Attitude::<F> {
-            tau: F::splat(1.0),
-            ..Default::default()
-        };
-        let mut st = LawState::<F>::default();
+        // The vector path's lanes at this sample: an attitude law with a hold or follow
+        // target (`vector`), in follow mode (`follow`), with gravity compensation (`gravity`).
         let mut dt = F::splat(1.0);
         let (mut vector, mut follow, mut gravity) = ([false; W], [false; W], [false; W]);
         for j in 0..W {
@@ -422,17 +430,39 @@ impl LaneModel {
                 rt.perturb(&mut m);
                 meas.set_lane(j, &m);
             }
-            if let Some((a, f)) = c.law.attitude(sj, Some(*dtj)) {
-                law.set_lane(j, &a);
-                st.set_lane(j, sj);
-                (vector[j], follow[j]) = (true, f);
+            if !self.samp_set[j] {
+                // The law's numbers depend on its run's start (the held orientation) and
+                // sample period alone.
+                self.samp_set[j] = true;
+                self.samp_vector[j] = false;
+                if let Some((a, f)) = c.law.attitude(sj, Some(*dtj)) {
+                    self.samp_law.set_lane(j, &a);
+                    self.samp_vector[j] = true;
+                    self.samp_follow[j] = f;
+                    self.samp_filtered[j] = a.gains.on.iter().any(|s| s[0]);
+                }
+            }
+            if self.samp_vector[j] {
+                self.samp_st.set_lane_with(j, sj, self.samp_filtered[j]);
+                (vector[j], follow[j]) = (true, self.samp_follow[j]);
             }
             gravity[j] = c.feedforward == FeedForward::Gravity;
             dt.set_lane(j, *dtj);
         }
         let (u, ff) = law_lanes(
-            self, &law, &vector, &follow, &gravity, &mut st, &meas, dt, pose,
+            &self.par,
+            self.any_inertia,
+            &self.samp_law,
+            &vector,
+            &follow,
+            &gravity,
+            &mut self.samp_st,
+            &meas,
+            dt,
+            pose,
         );
+        let (st, filtered) = (&self.samp_st, &self.samp_filtered);
+        let mut held: [Option<[f64; 3]>; W] = [None; W];
         for j in 0..W {
             let (Some((model, rt)), Some((sj, dtj))) = (runs[j], due[j].take()) else {
                 continue;
@@ -445,7 +475,7 @@ impl LaneModel {
             // As Controller::command_from: the law, plus the feed-forward.
             let command = || -> Result<([f64; 3], LawState)> {
                 let (mut u, st) = if vector[j] {
-                    (u.map(|x| x.lane(j)), st.lane(j))
+                    (u.map(|x| x.lane(j)), st.lane_with(j, filtered[j]))
                 } else {
                     let mut sj = sj;
                     (c.law.torques(model, &mut sj, tj, m(), Some(dtj))?, sj)
@@ -461,8 +491,13 @@ impl LaneModel {
                 Ok((u, st))
             };
             match command().and_then(|(u, st)| rt.finish(tj, u, st)) {
-                Ok(()) => self.set_command(j, rt.command_held()),
+                Ok(()) => held[j] = Some(rt.command_held()),
                 Err(e) => errors[j] = Some(e),
+            }
+        }
+        for (j, h) in held.into_iter().enumerate() {
+            if let Some(h) = h {
+                self.set_command(j, h);
             }
         }
         errors
@@ -796,7 +831,8 @@ crate::lane_dispatch! {
     /// `gravity`, over the lanes at once (a sample: the laws' state advances by `dt`).
     #[allow(clippy::too_many_arguments)]
     fn law_lanes(
-        m: &LaneModel,
+        par: &Par<F>,
+        inertia: [bool; 3],
         law: &Attitude<F>,
         vector: &[bool; W],
         follow: &[bool; W],
@@ -813,7 +849,7 @@ crate::lane_dispatch! {
             z
         };
         let ff = if gravity.iter().any(|g| *g) {
-            law::gravity(&m.par, m.any_inertia, pose, &meas.q)
+            law::gravity(par, inertia, pose, &meas.q)
         } else {
             z
         };
