@@ -118,6 +118,29 @@ def write_input(
     path.write_text("\n".join(lines) + "\n")
 
 
+def _floor_run(binary: Path, path: Path, repeats: int) -> dict[str, Any]:
+    """The floor's run of the input at `path`, `repeats` passes (its timings on stdout)."""
+    out = subprocess.run(
+        [str(binary), "run", str(path), str(path.with_suffix(".out")), str(repeats)],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    info: dict[str, Any] = json.loads(out.stdout)
+    return info
+
+
+def _best(rounds: int, go: Any) -> tuple[float, float]:
+    """Minimum wall and CPU time of `go()` over `rounds` calls."""
+    wall = cpu = math.inf
+    for _ in range(rounds):
+        t0, c0 = time.perf_counter(), time.process_time()
+        go()
+        wall = min(wall, time.perf_counter() - t0)
+        cpu = min(cpu, time.process_time() - c0)
+    return wall, cpu
+
+
 class Workload:
     """One workload: the product's run, its inputs for the floor, and the comparisons."""
 
@@ -125,7 +148,7 @@ class Workload:
         self.name = name
         self.binary = binary
         self.input = tmp / f"{name}.in"
-        self.output = tmp / f"{name}.out"
+        self.output = self.input.with_suffix(".out")
         if name == "release":
             self.params = gimbal_rs.GimbalParams()
             y = pb.mc_initial_states()
@@ -148,14 +171,7 @@ class Workload:
         return gimbal_rs.monte_carlo(gimbal_rs.GimbalParams.balanced(), N, seed=SEED, **opts)
 
     def floor(self, repeats: int = 1) -> dict[str, Any]:
-        out = subprocess.run(
-            [str(self.binary), "run", str(self.input), str(self.output), str(repeats)],
-            capture_output=True,
-            text=True,
-            check=True,
-        )
-        info: dict[str, Any] = json.loads(out.stdout)
-        return info
+        return _floor_run(self.binary, self.input, repeats)
 
     def floor_rows(self) -> tuple[np.ndarray, list[str]]:
         head = self.output.read_text().splitlines()[0].lstrip("# ").split()
@@ -336,12 +352,7 @@ def motors_on(rounds: int) -> dict[str, float]:
         )
 
     nfev = float(go()["nfev"].sum())
-    best = cpu = math.inf
-    for _ in range(rounds):
-        t0, c0 = time.perf_counter(), time.process_time()
-        go()
-        best = min(best, time.perf_counter() - t0)
-        cpu = min(cpu, time.process_time() - c0)
+    best, cpu = _best(rounds, go)
     return {
         "samples": 64,
         "time_s": best,
@@ -355,29 +366,6 @@ def motors_on(rounds: int) -> dict[str, float]:
 #: Runs per timed round of the single-run (scalar) comparisons: the release repeated, and the
 #: first hand-shake samples.
 SCALAR_RUNS = 32
-
-
-def _floor_once(binary: Path, path: Path) -> dict[str, Any]:
-    """The floor's run of an input: one warm-up, then one timed pass."""
-    out = subprocess.run(
-        [str(binary), "run", str(path), str(path.with_suffix(".out")), "2"],
-        capture_output=True,
-        text=True,
-        check=True,
-    )
-    info: dict[str, Any] = json.loads(out.stdout)
-    return info
-
-
-def _best(rounds: int, go: Any) -> tuple[float, float]:
-    """Minimum wall and CPU time of `go()` over `rounds` calls."""
-    wall = cpu = math.inf
-    for _ in range(rounds):
-        t0, c0 = time.perf_counter(), time.process_time()
-        go()
-        wall = min(wall, time.perf_counter() - t0)
-        cpu = min(cpu, time.process_time() - c0)
-    return wall, cpu
 
 
 def scalar(binary: Path, hand: Workload, tmp: Path, rounds: int) -> dict[str, Any]:
@@ -434,7 +422,8 @@ def scalar(binary: Path, hand: Workload, tmp: Path, rounds: int) -> dict[str, An
             w, c = _best(1, go)
             best[name] = [min(best[name][0], w), min(best[name][1], c)]
         for name, path in (("release", rel_in), ("hand", hand_in)):
-            info = _floor_once(binary, path)
+            # One warm-up pass, then one timed.
+            info = _floor_run(binary, path, 2)
             assert info["lanes"] == 1, "the scalar floor runs one lane"
             wall, cpu = info["times"][-1], info["cpu_times"][-1]
             fl[name] = [min(fl[name][0], wall), min(fl[name][1], cpu)]

@@ -48,7 +48,7 @@ pub fn eom_real<T: Real, const N: usize>(
 }
 
 /// M and f over a [`Real`].
-type Eom<T, const N: usize> = ([[T; N]; N], [T; N]);
+type MassForcing<T, const N: usize> = ([[T; N]; N], [T; N]);
 
 /// [`eom_real`] with the compliant joints' rotors at `rotor` (`[theta, theta']`; None: at the
 /// links), their springs' torques in f, and the rotors' accelerations (zero for the rigid
@@ -60,7 +60,7 @@ pub fn eom_rotor_real<T: Real, const N: usize>(
     qd: &[T; N],
     rotor: Option<&[T; 6]>,
     tau: [T; 3],
-) -> (Eom<T, N>, [T; 3]) {
+) -> (MassForcing<T, N>, [T; 3]) {
     let (par64, inertia) = model.kernel_par();
     let mut par = Par::<T>::default();
     par.load(0, &model.params);
@@ -104,24 +104,18 @@ pub fn eom_rotor_real<T: Real, const N: usize>(
         &[q[0], q[1], q[2]],
         &[qd[0], qd[1], qd[2]],
     );
-    if !model.has_motors() {
-        let loads = Loads {
-            torque: tau,
-            force: T::splat(force),
-        };
-        return (
-            eq::mass_forcing(&par, &fr, inertia, qd, &loads),
-            [T::splat(0.0); 3],
-        );
-    }
     let loads = Loads {
-        torque: [T::splat(0.0); 3],
+        torque: tau,
         force: T::splat(force),
     };
-    let (mut m, mut f) = eq::mass_forcing(&par, &fr, inertia, qd, &loads);
-    eq::apply_motors(&par.motor, qd, &tau, &mut m, &mut f);
+    let motored = model.has_motors();
+    let eq::Eom { mut m, mut f, p } = eq::mass_forcing_pre(&par, &fr, inertia, qd, loads, motored);
+    if !motored {
+        return ((m, f), [T::splat(0.0); 3]);
+    }
+    eq::apply_motors(&par.motor, qd, &p, &mut m, &mut f);
     let acc = match rotor {
-        Some(r) => eq::apply_springs(&par.motor, q, qd, r, &tau, &mut f),
+        Some(r) => eq::apply_springs(&par.motor, q, qd, r, &p, &mut f),
         None => [T::splat(0.0); 3],
     };
     ((m, f), acc)

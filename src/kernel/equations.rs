@@ -328,6 +328,51 @@ pub fn mass_forcing<T: Real, const N: usize>(
     (m, f)
 }
 
+/// M and f at a state before the motors' command, and the joint torques `p` the motors are to
+/// apply ([`mass_forcing_pre`]).
+#[derive(Clone, Copy, Debug)]
+pub struct Eom<T, const N: usize> {
+    pub m: [[T; N]; N],
+    pub f: [T; N],
+    pub p: [T; 3],
+}
+
+impl<T: Real, const N: usize> Eom<T, N> {
+    /// All zero.
+    pub fn zero() -> Self {
+        let z = T::splat(0.0);
+        Eom {
+            m: [[z; N]; N],
+            f: [z; N],
+            p: [z; 3],
+        }
+    }
+}
+
+/// [`mass_forcing`] with the generalized `loads`, the one assembly before the motors of every
+/// right-hand side (single runs, the lanes, the designer's dual numbers): `motored` (some joint
+/// has a motor, or a controller commands them) keeps the joint torques out of f and returns
+/// them as `p`, which the motors then apply with any command added ([`apply_motors`]);
+/// otherwise the torques enter f as given and `p` is zero.
+#[inline(always)]
+pub fn mass_forcing_pre<T: Real, const N: usize>(
+    par: &Par<T>,
+    fr: &Frames<T>,
+    inertia: [bool; 3],
+    qd: &[T; N],
+    loads: Loads<T>,
+    motored: bool,
+) -> Eom<T, N> {
+    let mut loads = loads;
+    let p = if motored {
+        std::mem::replace(&mut loads.torque, [T::splat(0.0); 3])
+    } else {
+        [T::splat(0.0); 3]
+    };
+    let (m, f) = mass_forcing(par, fr, inertia, qd, &loads);
+    Eom { m, f, p }
+}
+
 /// The motors on (rho, phi, psi), one set per lane: the rotor's inertia about its axis
 /// (armature, on M's diagonal), viscous and Coulomb friction and the torque limit. The Coulomb
 /// term is smoothed as `coulomb qd / sqrt(qd^2 + width^2)` (a sign function over a band of

@@ -241,8 +241,7 @@ pub(crate) enum Keep {
 pub(crate) struct EomCache<const N: usize> {
     key: Option<(u64, [u64; 8], bool)>,
     fr: Option<Frames<f64>>,
-    m: [[f64; N]; N],
-    f: [f64; N],
+    eom: eq::Eom<f64, N>,
     pose_t: Option<u64>,
     pose: Pose<f64>,
 }
@@ -252,8 +251,7 @@ impl<const N: usize> EomCache<N> {
         EomCache {
             key: None,
             fr: None,
-            m: [[0.0; N]; N],
-            f: [0.0; N],
+            eom: eq::Eom::zero(),
             pose_t: None,
             pose: Pose::default(),
         }
@@ -563,12 +561,21 @@ impl Model {
         qd: &[f64; N],
         cmd: Option<&[f64; 3]>,
     ) -> ([[f64; N]; N], [f64; N]) {
-        let motored = self.motored(cmd);
-        let (mut m, mut f) = self.eom_pre(fr, t, qd, motored);
-        if motored {
-            self.add_motors(t, qd, cmd, &mut m, &mut f);
-        }
+        let (m, f, _) = self.eom_commanded(fr, t, qd, cmd);
         (m, f)
+    }
+
+    /// [`Model::eom_at`], with the motors' command it applied ([`Model::with_motors`]).
+    #[inline(always)]
+    fn eom_commanded<const N: usize>(
+        &self,
+        fr: &Frames<f64>,
+        t: f64,
+        qd: &[f64; N],
+        cmd: Option<&[f64; 3]>,
+    ) -> ([[f64; N]; N], [f64; N], [f64; 3]) {
+        let motored = self.motored(cmd);
+        self.with_motors(self.eom_pre(fr, t, qd, motored), qd, cmd, motored)
     }
 
     /// Whether the motors enter M and f (some joint has one, or a controller commands them).
@@ -577,8 +584,8 @@ impl Model {
         self.eval.motors || cmd.is_some()
     }
 
-    /// M and f without the motors (`motored`: and without the torque profiles, which the
-    /// motors then apply; otherwise with them).
+    /// M and f before the motors ([`eq::mass_forcing_pre`]: with `motored`, the torque
+    /// profiles are kept for the motors to apply; otherwise they are in f).
     #[inline(always)]
     fn eom_pre<const N: usize>(
         &self,
@@ -586,37 +593,29 @@ impl Model {
         t: f64,
         qd: &[f64; N],
         motored: bool,
-    ) -> ([[f64; N]; N], [f64; N]) {
+    ) -> eq::Eom<f64, N> {
         let e = &self.eval;
-        let mut loads = self.loads(t);
-        if motored {
-            loads.torque = [0.0; 3];
-        }
-        eq::mass_forcing(&e.par, fr, e.inertia, qd, &loads)
+        eq::mass_forcing_pre(&e.par, fr, e.inertia, qd, self.loads(t), motored)
     }
 
-    /// The motors' command: `cmd`, or the torque profiles at t.
+    /// The motors' armature, friction and torque added to M and f before the motors (the
+    /// rigid joints'; a compliant joint's motor drives its rotor), when `motored`: their
+    /// command is `cmd` (a controller's, the torque profiles included), else the torque
+    /// profiles. With that command.
     #[inline(always)]
-    fn motor_command(&self, t: f64, cmd: Option<&[f64; 3]>) -> [f64; 3] {
-        match cmd {
-            Some(c) => *c,
-            None => self.loads(t).torque,
-        }
-    }
-
-    /// The motors' armature, friction and torque (`cmd`, or the torque profiles) added to
-    /// the motor-free M and f (the rigid joints'; a compliant joint's motor drives its rotor).
-    #[inline(always)]
-    fn add_motors<const N: usize>(
+    fn with_motors<const N: usize>(
         &self,
-        t: f64,
+        eom: eq::Eom<f64, N>,
         qd: &[f64; N],
         cmd: Option<&[f64; 3]>,
-        m: &mut [[f64; N]; N],
-        f: &mut [f64; N],
-    ) {
-        let u = self.motor_command(t, cmd);
-        eq::apply_motors(&self.eval.par.motor, qd, &u, m, f);
+        motored: bool,
+    ) -> ([[f64; N]; N], [f64; N], [f64; 3]) {
+        let (mut m, mut f) = (eom.m, eom.f);
+        let u = cmd.copied().unwrap_or(eom.p);
+        if motored {
+            eq::apply_motors(&self.eval.par.motor, qd, &u, &mut m, &mut f);
+        }
+        (m, f, u)
     }
 
     /// The compliant joints' springs at the rotors' state `rotor` added to f, and the rotors'
@@ -625,15 +624,13 @@ impl Model {
     #[inline(always)]
     fn add_springs<const N: usize>(
         &self,
-        t: f64,
         q: &[f64; N],
         qd: &[f64; N],
         rotor: &Rotor,
-        cmd: Option<&[f64; 3]>,
+        u: &[f64; 3],
         f: &mut [f64; N],
     ) -> [f64; 3] {
-        let u = self.motor_command(t, cmd);
-        eq::apply_springs(&self.eval.par.motor, q, qd, rotor, &u, f)
+        eq::apply_springs(&self.eval.par.motor, q, qd, rotor, u, f)
     }
 
     /// The rotors' rates `[theta' (3), theta'' (3)]` at the state: a compliant rotor's from
@@ -743,8 +740,8 @@ impl Model {
         rotor: Option<&Rotor>,
         cmd: Option<&[f64; 3]>,
     ) -> Result<(SVector<f64, N>, Rotor)> {
-        let (m, f) = self.eom_at(fr, t, &arr(qd), cmd);
-        self.solved_with_rotors(t, q, qd, m, f, rotor, cmd)
+        let (m, f, u) = self.eom_commanded(fr, t, &arr(qd), cmd);
+        self.solved_with_rotors(t, q, qd, m, f, rotor, &u)
     }
 
     /// The compliant joints' springs at `rotor` (None: the model has none) added to the
@@ -761,11 +758,11 @@ impl Model {
         m: [[f64; N]; N],
         mut f: [f64; N],
         rotor: Option<&Rotor>,
-        cmd: Option<&[f64; 3]>,
+        u: &[f64; 3],
     ) -> Result<(SVector<f64, N>, Rotor)> {
         let (qa, qda) = (arr(q), arr(qd));
         let acc = match rotor {
-            Some(r) => self.add_springs(t, &qa, &qda, r, cmd, &mut f),
+            Some(r) => self.add_springs(&qa, &qda, r, u, &mut f),
             None => [0.0; 3],
         };
         let qdd = self.solved(t, q, &m, &f)?;
@@ -827,7 +824,7 @@ impl Model {
         let pose = self.pose_kept(c, t);
         let fr =
             c.fr.insert(self.frames_on(pose, q.as_slice(), qd.as_slice()));
-        (c.m, c.f) = self.eom_pre(fr, t, &arr(qd), motored);
+        c.eom = self.eom_pre(fr, t, &arr(qd), motored);
         c.key = Some(key);
     }
 
@@ -880,11 +877,8 @@ impl Model {
     ) -> Result<(SVector<f64, N>, Rotor)> {
         let motored = self.motored(cmd);
         debug_assert_eq!(c.key, Some(EomCache::<N>::key(t, q, qd, motored)));
-        let (mut m, mut f) = (c.m, c.f);
-        if motored {
-            self.add_motors(t, &arr(qd), cmd, &mut m, &mut f);
-        }
-        self.solved_with_rotors(t, q, qd, m, f, rotor, cmd)
+        let (m, f, u) = self.with_motors(c.eom, &arr(qd), cmd, motored);
+        self.solved_with_rotors(t, q, qd, m, f, rotor, &u)
     }
 
     /// Some torque or force profile jumps (a step or a pulse): the integrator then reads the

@@ -24,14 +24,10 @@ pub(crate) type Obs = eq::Obs<F>;
 /// not start now).
 pub(crate) type Runs<'a> = [Option<(&'a Model, &'a Runtime<Box<Model>>)>; W];
 
-/// M and f at a state before the motors' command: without the motors when a lane in use has
-/// motors (the torque profiles' values `p` then go through them), else with the profiles in f.
-#[derive(Clone, Copy, Debug)]
-struct Eom<const N: usize> {
-    m: [[F; N]; N],
-    f: [F; N],
-    p: [F; 3],
-}
+/// M and f at a state before the motors' command ([`eq::mass_forcing_pre`]): without the
+/// motors when a lane in use has motors (the torque profiles' values `p` then go through
+/// them), else with the profiles in f.
+type Eom<const N: usize> = eq::Eom<F, N>;
 
 /// What an evaluation computes before the motors' command: the handle's pose, the frames, M
 /// and f.
@@ -666,7 +662,7 @@ impl LaneModel {
     #[inline(always)]
     fn eom_pre<const N: usize, const D: usize>(&self, t: F, y: &[F; D], fr: &Frames<F>) -> Eom<N> {
         let qd: [F; N] = std::array::from_fn(|i| y[N + i]);
-        let mut loads = Loads {
+        let loads = Loads {
             torque: if self.any_torque {
                 // Written out for the reason given in `pose`.
                 [
@@ -686,13 +682,7 @@ impl LaneModel {
         // As Model::eom_at with motors: the profiles' torques (plus a controller's held
         // command) go through the motors, which clip them and add their rotors and friction
         // ([`LaneModel::rhs_from`]).
-        let p = if self.any_motors {
-            std::mem::replace(&mut loads.torque, [F::zero(); 3])
-        } else {
-            [F::zero(); 3]
-        };
-        let (m, f) = eq::mass_forcing(&self.par, fr, self.any_inertia, &qd, &loads);
-        Eom { m, f, p }
+        eq::mass_forcing_pre(&self.par, fr, self.any_inertia, &qd, loads, self.any_motors)
     }
 
     /// [`LaneModel::rhs_body`] from its evaluation before the motors at (t, y) (the handle's
