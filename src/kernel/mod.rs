@@ -109,6 +109,23 @@ impl Real for f64 {
     }
 }
 
+/// (sin, cos) of the angle of the rotation `r r0^T` from the columns of both: half the norm of
+/// `sum_k r0_k x r_k`, and `(trace - 1) / 2`.
+#[inline(always)]
+pub fn rotation_sc<T: Real>(r: &[Vec3<T>; 3], r0: &[Vec3<T>; 3]) -> (T, T) {
+    let skew = r0[0].cross(&r[0]) + r0[1].cross(&r[1]) + r0[2].cross(&r[2]);
+    let tr = r[0].dot(&r0[0]) + r[1].dot(&r0[1]) + r[2].dot(&r0[2]);
+    (skew.norm_squared().sqrt() * 0.5, (tr - 1.0) * 0.5)
+}
+
+/// The angle (rad, in [0, pi]) of the rotation from orientation `r0` to `r` (columns):
+/// `atan2` of [`rotation_sc`], accurate near zero and near pi.
+#[inline(always)]
+pub fn rotation_angle<T: Real>(r: &[Vec3<T>; 3], r0: &[Vec3<T>; 3]) -> T {
+    let (s, c) = rotation_sc(r, r0);
+    s.atan2(c)
+}
+
 /// The angle between two vectors, `atan2(|a x b|, a . b)` (accurate near zero and near pi).
 #[inline(always)]
 pub fn angle_between<T: Real>(a: &[T; 3], b: &[T; 3]) -> T {

@@ -9,7 +9,7 @@ use super::Noise;
 use crate::error::{CoreError, Result};
 use crate::kernel::equations::{self as eq, Frames, Loads, Par, Pose};
 use crate::kernel::simd::W;
-use crate::kernel::{Real, Vec3};
+use crate::kernel::{rotation_angle, Real, Vec3};
 use crate::model::profile::Profile;
 use crate::model::Model;
 use crate::random::Stream;
@@ -802,14 +802,6 @@ fn wrap(x: f64) -> f64 {
 /// turns the frame with columns `c` towards the one with columns `tgt`, world axes.
 fn rotation_vector<T: Real>(c: &[Vec3<T>; 3], tgt: &[Vec3<T>; 3]) -> Vec3<T> {
     (c[0].cross(&tgt[0]) + c[1].cross(&tgt[1]) + c[2].cross(&tgt[2])) * T::splat(0.5)
-}
-
-/// The angle between two orientations, rad.
-pub fn rotation_angle(c: &[V; 3], tgt: &[V; 3]) -> f64 {
-    let s = rotation_vector(c, tgt).norm_squared().sqrt();
-    let cos = (c[0].dot(&tgt[0]) + c[1].dot(&tgt[1]) + c[2].dot(&tgt[2]) - 1.0) * 0.5;
-    // The kernel's arctangent, which the Monte Carlo statistics take over the lanes.
-    crate::kernel::atan::atan2_1(s, cos)
 }
 
 /// `v` turned about the world's vertical by the angle whose sine and cosine are `(s, c)` (as

@@ -304,7 +304,7 @@ mod tests {
                     let q3 = [q[0], q[1], q[2]];
                     // No controller: the attitude error is the rotation from the start.
                     let r0 = *r0.get_or_insert(o.r_c);
-                    let err = crate::model::control::law::rotation_angle(&o.r_c, &r0);
+                    let err = crate::kernel::rotation_angle(&o.r_c, &r0);
                     let st = acc.get_or_insert_with(|| {
                         let mut st = Stat::default();
                         st.start(&[true], t, &q3, &o, err, &[false]);

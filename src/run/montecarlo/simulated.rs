@@ -83,7 +83,7 @@ fn fill(
                 let (st, _) = log.state_at(Some(c), k, run.t[k]);
                 law::attitude_error(Some(&c.law), &st, run.t[k], &o.r_c, &o.r_h)?
             }
-            _ => law::rotation_angle(&o.r_c, &r0),
+            _ => crate::kernel::rotation_angle(&o.r_c, &r0),
         };
         let st = stat.get_or_insert_with(|| {
             let mut st = Stat::default();

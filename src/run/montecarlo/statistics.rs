@@ -8,7 +8,7 @@
 //! samples).
 
 use crate::kernel::equations::Obs;
-use crate::kernel::{angle_between, Real, Vec3};
+use crate::kernel::{angle_between, rotation_sc, Real, Vec3};
 
 /// Names of the per-sample statistics, in the order of `SampleResult::stats`.
 pub const STAT_NAMES: [&str; 27] = [
@@ -134,14 +134,6 @@ fn weighted_quantile(points: &[(f64, f64)], p: f64) -> f64 {
         }
     }
     v.last().map_or(0.0, |x| x.0)
-}
-
-/// (sin, cos) of the rotation `r r0^T` from the columns of both.
-#[inline(always)]
-fn rotation_sc<T: Real>(r: &[Vec3<T>; 3], r0: &[Vec3<T>; 3]) -> (T, T) {
-    let skew = r0[0].cross(&r[0]) + r0[1].cross(&r[1]) + r0[2].cross(&r[2]);
-    let tr = r[0].dot(&r0[0]) + r[1].dot(&r0[1]) + r[2].dot(&r0[2]);
-    (skew.norm_squared().sqrt() * 0.5, (tr - 1.0) * 0.5)
 }
 
 impl<T: Real> Stat<T> {
@@ -280,7 +272,7 @@ impl<T: Real> Stat<T> {
         let dev = (d.cross(&self.d0).norm_squared().sqrt(), d.dot(&self.d0));
         let rc = rotation_sc(&o.r_c, &self.r_c0);
         // Without a controller the attitude error is this rotation's angle: taken from it here
-        // (the same bits as `law::rotation_angle` of the two orientations) rather than from
+        // (`kernel::rotation_angle` of the two orientations, bit for bit) rather than from
         // the caller, which would build both orientations per lane again.
         let mut take = [false; crate::kernel::simd::W];
         for j in 0..T::LANES {

@@ -26,7 +26,7 @@ use crate::integrate::{
 use crate::kernel::equations as eq;
 use crate::kernel::simd::{F, W};
 use crate::kernel::Vec3;
-use crate::model::control::{law, Runtime};
+use crate::model::control::Runtime;
 use crate::model::Model;
 use crate::run::montecarlo::batch::{
     code, new_result, observe, panic_text, record_error, record_row, Job, SampleInput,
@@ -148,7 +148,7 @@ fn note<const D: usize>(
 fn attitude_error(s: &Slot, t: f64, rc: &[Vec3<f64>; 3], rh: &[Vec3<f64>; 3]) -> Result<f64> {
     match &s.sampler {
         Some(rt) => rt.attitude_error(t, rc, rh),
-        None => Ok(law::rotation_angle(rc, &s.r0)),
+        None => Ok(crate::kernel::rotation_angle(rc, &s.r0)),
     }
 }
 
