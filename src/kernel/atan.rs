@@ -102,6 +102,7 @@ pub(crate) fn reduced_atan2(y: f64, x: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::kernel::lcg;
 
     /// The distance in units in the last place between two finite doubles of the same sign.
     fn ulps(a: f64, b: f64) -> u64 {
@@ -110,13 +111,6 @@ mod tests {
         }
         assert_eq!(a.is_sign_negative(), b.is_sign_negative(), "{a} {b}");
         a.to_bits().abs_diff(b.to_bits())
-    }
-
-    fn lcg(state: &mut u64) -> f64 {
-        *state = state
-            .wrapping_mul(6_364_136_223_846_793_005)
-            .wrapping_add(1_442_695_040_888_963_407);
-        (*state >> 11) as f64 / (1u64 << 53) as f64
     }
 
     #[test]

@@ -360,10 +360,9 @@ pub fn mass_forcing_pre<T: Real, const N: usize>(
     fr: &Frames<T>,
     inertia: [bool; 3],
     qd: &[T; N],
-    loads: Loads<T>,
+    mut loads: Loads<T>,
     motored: bool,
 ) -> Eom<T, N> {
-    let mut loads = loads;
     let p = if motored {
         std::mem::replace(&mut loads.torque, [T::splat(0.0); 3])
     } else {

@@ -109,6 +109,16 @@ impl Real for f64 {
     }
 }
 
+/// The tests' uniform draws in [0, 1): a 64-bit linear congruential generator (Knuth's
+/// constants), the top 53 bits.
+#[cfg(test)]
+pub(crate) fn lcg(state: &mut u64) -> f64 {
+    *state = state
+        .wrapping_mul(6_364_136_223_846_793_005)
+        .wrapping_add(1_442_695_040_888_963_407);
+    (*state >> 11) as f64 / (1u64 << 53) as f64
+}
+
 /// (sin, cos) of the angle of the rotation `r r0^T` from the columns of both: half the norm of
 /// `sum_k r0_k x r_k`, and `(trace - 1) / 2`.
 #[inline(always)]

@@ -574,8 +574,7 @@ impl Model {
         qd: &[f64; N],
         cmd: Option<&[f64; 3]>,
     ) -> ([[f64; N]; N], [f64; N], [f64; 3]) {
-        let motored = self.motored(cmd);
-        self.with_motors(self.eom_pre(fr, t, qd, motored), qd, cmd, motored)
+        self.with_motors(self.eom_pre(fr, t, qd, self.motored(cmd)), qd, cmd)
     }
 
     /// Whether the motors enter M and f (some joint has one, or a controller commands them).
@@ -598,21 +597,20 @@ impl Model {
         eq::mass_forcing_pre(&e.par, fr, e.inertia, qd, self.loads(t), motored)
     }
 
-    /// The motors' armature, friction and torque added to M and f before the motors (the
-    /// rigid joints'; a compliant joint's motor drives its rotor), when `motored`: their
-    /// command is `cmd` (a controller's, the torque profiles included), else the torque
-    /// profiles. With that command.
+    /// M and f with the motors, from `eom` (made with [`Model::motored`]`(cmd)`), and the
+    /// motors' command: `cmd` (a controller's, the torque profiles included), else the torque
+    /// profiles `eom` kept. The motors add their armature, friction and saturated command (the
+    /// rigid joints'; a compliant joint's motor drives its rotor).
     #[inline(always)]
     fn with_motors<const N: usize>(
         &self,
         eom: eq::Eom<f64, N>,
         qd: &[f64; N],
         cmd: Option<&[f64; 3]>,
-        motored: bool,
     ) -> ([[f64; N]; N], [f64; N], [f64; 3]) {
         let (mut m, mut f) = (eom.m, eom.f);
         let u = cmd.copied().unwrap_or(eom.p);
-        if motored {
+        if self.motored(cmd) {
             eq::apply_motors(&self.eval.par.motor, qd, &u, &mut m, &mut f);
         }
         (m, f, u)
@@ -875,9 +873,8 @@ impl Model {
         rotor: Option<&Rotor>,
         cmd: Option<&[f64; 3]>,
     ) -> Result<(SVector<f64, N>, Rotor)> {
-        let motored = self.motored(cmd);
-        debug_assert_eq!(c.key, Some(EomCache::<N>::key(t, q, qd, motored)));
-        let (m, f, u) = self.with_motors(c.eom, &arr(qd), cmd, motored);
+        debug_assert_eq!(c.key, Some(EomCache::<N>::key(t, q, qd, self.motored(cmd))));
+        let (m, f, u) = self.with_motors(c.eom, &arr(qd), cmd);
         self.solved_with_rotors(t, q, qd, m, f, rotor, &u)
     }
 

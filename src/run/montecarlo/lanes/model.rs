@@ -153,16 +153,11 @@ pub(crate) struct LaneModel {
     cont_law: Attitude<F>,
     cont_st: LawState<F>,
     cont_model: [Option<Box<Model>>; W],
-    /// Sampled attitude laws evaluated over the lanes ([`LaneModel::sample`]): each lane's law
-    /// as numbers (`samp_law`: constant over a run, so set at the lane's first sample, when
-    /// `samp_set` is off), whether it runs there (`samp_vector`, `samp_follow`), whether its
-    /// chain filters (`samp_filtered`: only then are the filter states taken in and out), and
-    /// the law states, written for the lanes due at each sample (other lanes hold what an
-    /// earlier sample left: their numbers are never read).
-    samp_set: [bool; W],
-    samp_vector: [bool; W],
-    samp_follow: [bool; W],
-    samp_filtered: [bool; W],
+    /// Sampled attitude laws evaluated over the lanes ([`LaneModel::sample`]): how each lane's
+    /// law runs (`samp`), its numbers (`samp_law`: constant over a run, so set at the lane's
+    /// first sample), and the law states, written for the lanes due at each sample (other
+    /// lanes hold what an earlier sample left: their numbers are never read).
+    samp: [Sampled; W],
     samp_law: Attitude<F>,
     samp_st: LawState<F>,
     /// The moving base's last pose and the times it is of (None: none since the lanes were
@@ -170,6 +165,19 @@ pub(crate) struct LaneModel {
     /// `t + 1 h` and `t + h`), and its hand is evaluated once for both (the same bits).
     pose_at: Cell<Option<F>>,
     pose_memo: Cell<Pose<F>>,
+}
+
+/// How a lane's sampled law runs ([`LaneModel::sample`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+enum Sampled {
+    /// Not known yet: the lane has had no sample since it was loaded.
+    #[default]
+    Unset,
+    /// Lane by lane (not an attitude law with a hold or follow target).
+    Alone,
+    /// Across the lanes, in follow mode or not; `filtered`: its chain has a filter (only then
+    /// are the filter states taken in and out).
+    Vector { follow: bool, filtered: bool },
 }
 
 /// Lane `j` of `dst` takes lane `j` of `src`.
@@ -210,7 +218,7 @@ impl LaneModel {
         self.cont_model[j] = self.continuous[j].then(|| Box::new(model.clone()));
         self.cont_vector[j] = false;
         self.cont_gravity[j] = false;
-        self.samp_set[j] = false;
+        self.samp[j] = Sampled::Unset;
         self.has_motors[j] = model.has_motors() || self.controlled[j];
         self.set_command(j, [0.0; 3]);
         self.moving[j] = !model.base.is_stationary();
@@ -426,21 +434,25 @@ impl LaneModel {
                 rt.perturb(&mut m);
                 meas.set_lane(j, &m);
             }
-            if !self.samp_set[j] {
+            if self.samp[j] == Sampled::Unset {
                 // The law's numbers depend on its run's start (the held orientation) and
                 // sample period alone.
-                self.samp_set[j] = true;
-                self.samp_vector[j] = false;
-                if let Some((a, f)) = c.law.attitude(sj, Some(*dtj)) {
-                    self.samp_law.set_lane(j, &a);
-                    self.samp_vector[j] = true;
-                    self.samp_follow[j] = f;
-                    self.samp_filtered[j] = a.gains.on.iter().any(|s| s[0]);
-                }
+                self.samp[j] = match c.law.attitude(sj, Some(*dtj)) {
+                    Some((a, follow)) => {
+                        self.samp_law.set_lane(j, &a);
+                        let filtered = a.gains.on.iter().any(|s| s[0]);
+                        Sampled::Vector { follow, filtered }
+                    }
+                    None => Sampled::Alone,
+                };
             }
-            if self.samp_vector[j] {
-                self.samp_st.set_lane_with(j, sj, self.samp_filtered[j]);
-                (vector[j], follow[j]) = (true, self.samp_follow[j]);
+            if let Sampled::Vector {
+                follow: f,
+                filtered,
+            } = self.samp[j]
+            {
+                self.samp_st.set_lane_with(j, sj, filtered);
+                (vector[j], follow[j]) = (true, f);
             }
             gravity[j] = c.feedforward == FeedForward::Gravity;
             dt.set_lane(j, *dtj);
@@ -457,7 +469,7 @@ impl LaneModel {
             dt,
             pose,
         );
-        let (st, filtered) = (&self.samp_st, &self.samp_filtered);
+        let (st, samp) = (&self.samp_st, &self.samp);
         let mut held: [Option<[f64; 3]>; W] = [None; W];
         for j in 0..W {
             let (Some((model, rt)), Some((sj, dtj))) = (runs[j], due[j].take()) else {
@@ -470,8 +482,8 @@ impl LaneModel {
             let m = || cell.get_or_init(|| meas.lane(j));
             // As Controller::command_from: the law, plus the feed-forward.
             let command = || -> Result<([f64; 3], LawState)> {
-                let (mut u, st) = if vector[j] {
-                    (u.map(|x| x.lane(j)), st.lane_with(j, filtered[j]))
+                let (mut u, st) = if let Sampled::Vector { filtered, .. } = samp[j] {
+                    (u.map(|x| x.lane(j)), st.lane_with(j, filtered))
                 } else {
                     let mut sj = sj;
                     (c.law.torques(model, &mut sj, tj, m(), Some(dtj))?, sj)
@@ -879,15 +891,9 @@ crate::lane_dispatch! {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::kernel::lcg;
     use crate::model::params::{box_inertia, Params};
     use nalgebra::{SVector, Vector3};
-
-    fn lcg(state: &mut u64) -> f64 {
-        *state = state
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (*state >> 11) as f64 / (1u64 << 53) as f64
-    }
 
     /// Lanes of different models (fixed, moving, with and without inertia, a recorded spline
     /// under the sines) against the scalar `Model` at random states.
